@@ -1,0 +1,69 @@
+"""The ``hexagcs`` command line.
+
+Each concern registers its own sub-commands (``register(subparsers)`` in its ``cli``
+module) so this file only wires them together and turns errors into one line and an exit
+code: 0 ok, 2 usage, 3 no vehicle, 4 refused by the vehicle, 5 file or format error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from hexagcs import __version__
+from hexagcs.errors import EXIT_USAGE, HexaError
+
+# Modules with a ``register(subparsers)`` function, in the order --help lists them.
+_COMMAND_MODULES = (
+    "hexagcs.ident.cli",
+    "hexagcs.tune.cli",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, like argparse but shorter
+        self.exit(EXIT_USAGE, f"hexagcs: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hexagcs", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"hexagcs {__version__}")
+    parser.add_argument(
+        "--connect",
+        metavar="ADDR",
+        help="vehicle address (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT); "
+        "default: start a local hexa-sitl",
+    )
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for modname in _COMMAND_MODULES:
+        try:
+            module = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("hexagcs"):
+                continue  # a concern not installed in this build
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.func(args) or 0)
+    except HexaError as exc:
+        print(f"hexagcs: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("hexagcs: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

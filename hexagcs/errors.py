@@ -1,0 +1,37 @@
+"""Errors that the command line turns into one line and an exit code."""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_NO_VEHICLE = 3
+EXIT_REFUSED = 4
+EXIT_FILE = 5
+
+
+class HexaError(Exception):
+    """Base class: a message for the user and the process exit code."""
+
+    exit_code = 1
+
+
+class UsageError(HexaError):
+    exit_code = EXIT_USAGE
+
+
+class NoVehicleError(HexaError):
+    """No heartbeat, or the link was lost, within the timeout."""
+
+    exit_code = EXIT_NO_VEHICLE
+
+
+class RefusedError(HexaError):
+    """The vehicle refused a command or a parameter value."""
+
+    exit_code = EXIT_REFUSED
+
+
+class FileFormatError(HexaError):
+    """A file could not be read or does not have the expected format."""
+
+    exit_code = EXIT_FILE
