@@ -1,0 +1,177 @@
+"""The common result of every model structure."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Polynomials each structure estimates; the others are identically 1.
+FREE_POLYNOMIALS: dict[str, tuple[str, ...]] = {
+    "arx": ("a", "b"),
+    "armax": ("a", "b", "c"),
+    "oe": ("b", "f"),
+    "bj": ("b", "c", "d", "f"),
+    "process": ("b", "f"),
+}
+
+
+@dataclass
+class ContinuousModel:
+    """A continuous transfer function ``num(s)/den(s) · exp(-delay·s)``.
+
+    Parameters
+    ----------
+    num, den
+        Coefficients in descending powers of ``s``; ``den`` is monic.
+    delay
+        Input delay in seconds.
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.num = np.atleast_1d(np.asarray(self.num, dtype=float))
+        self.den = np.atleast_1d(np.asarray(self.den, dtype=float))
+        self.delay = float(self.delay)
+
+    def freqresp(self, w: np.ndarray) -> np.ndarray:
+        """Complex response at angular frequencies ``w`` (rad/s)."""
+        s = 1j * np.asarray(w, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-self.delay * s)
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.den)
+
+    def zeros(self) -> np.ndarray:
+        return np.roots(self.num)
+
+
+@dataclass
+class Model:
+    """A linear model ``A y = B/F u + C/D e`` with polynomials in powers of z⁻¹.
+
+    This is the general polynomial form of which ARX, ARMAX, OE and BJ are special cases
+    (Ljung's notation, the one MATLAB prints): ``a = [1, a1, ..., a_na]``; ``b`` starts with
+    ``nk`` zeros, ``b = [0, ..., 0, b_nk, ...]``; ``c``, ``d`` and ``f`` are monic.
+
+    Parameters
+    ----------
+    structure
+        ``"arx"``, ``"armax"``, ``"oe"``, ``"bj"`` or ``"process"``.
+    orders
+        The orders as named by MATLAB (``na``, ``nb``, ``nc``, ``nd``, ``nf``, ``nk``), or for a
+        process model ``{"type": "P2DZ", "poles": 2, "zero": 1, "delay": 1}``.
+    Ts
+        Sample time in seconds.
+    params
+        The estimated parameter vector, named by ``param_names``. For a process model these
+        are the continuous parameters (K, Tp1, ..., Tz, Td).
+    covariance
+        Covariance of ``params``: λ(ΦᵀΦ)⁻¹ for least squares, λ(JᵀJ)⁻¹ with the Jacobian of
+        the prediction errors otherwise.
+    noise_variance
+        λ = ‖ε‖² / (N − d), the innovations variance with ``d`` estimated parameters.
+    loss
+        V = ‖ε‖² / N on the estimation data.
+    n_samples
+        Number of prediction errors the loss was computed from.
+    continuous
+        The continuous equivalent (ZOH) or, for a process model, the estimated model.
+    fit_est, fit_sim, fit_pred
+        Fit % on the estimation data (simulation), and on validation data by simulation and
+        by k-step-ahead prediction (``k_pred`` steps).
+    """
+
+    structure: str
+    orders: dict
+    Ts: float
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray = field(default_factory=lambda: np.ones(1))
+    d: np.ndarray = field(default_factory=lambda: np.ones(1))
+    f: np.ndarray = field(default_factory=lambda: np.ones(1))
+    params: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    param_names: list[str] = field(default_factory=list)
+    covariance: np.ndarray | None = None
+    noise_variance: float = float("nan")
+    loss: float = float("nan")
+    n_samples: int = 0
+    axis: str | None = None
+    continuous: ContinuousModel | None = None
+    fit_est: float | None = None
+    fit_sim: float | None = None
+    fit_pred: float | None = None
+    k_pred: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in "abcdf":
+            setattr(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=float)))
+        self.params = np.asarray(self.params, dtype=float)
+        if self.covariance is not None:
+            self.covariance = np.asarray(self.covariance, dtype=float)
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviations of ``params`` (square roots of the covariance diagonal)."""
+        if self.covariance is None:
+            return np.full(self.params.shape, np.nan)
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    @property
+    def n_params(self) -> int:
+        return int(self.params.size)
+
+    @property
+    def name(self) -> str:
+        """A short label such as ``arx(2,2,1)`` or ``process(P2D)``."""
+        if self.structure == "process":
+            return f"process({self.orders['type']})"
+        keys = {
+            "arx": ("na", "nb", "nk"),
+            "armax": ("na", "nb", "nc", "nk"),
+            "oe": ("nb", "nf", "nk"),
+            "bj": ("nb", "nc", "nd", "nf", "nk"),
+        }[self.structure]
+        return f"{self.structure}({','.join(str(self.orders[k]) for k in keys)})"
+
+    @property
+    def nk(self) -> int:
+        """Input delay in samples: the number of leading zeros of ``b``."""
+        nz = np.flatnonzero(self.b)
+        return int(nz[0]) if nz.size else 0
+
+    @property
+    def g_den(self) -> np.ndarray:
+        """Denominator of the input–output part G = B/(A·F)."""
+        return np.convolve(self.a, self.f)
+
+    @property
+    def h_num(self) -> np.ndarray:
+        """Numerator of the noise model H = C/(A·D)."""
+        return self.c
+
+    @property
+    def h_den(self) -> np.ndarray:
+        """Denominator of the noise model H = C/(A·D)."""
+        return np.convolve(self.a, self.d)
+
+    def freqresp(self, w: np.ndarray) -> np.ndarray:
+        """Discrete response G(e^{jωTs}) at angular frequencies ``w`` (rad/s)."""
+        zinv = np.exp(-1j * np.asarray(w, dtype=float) * self.Ts)
+        return _polyval_zinv(self.b, zinv) / _polyval_zinv(self.g_den, zinv)
+
+    def poles(self) -> np.ndarray:
+        """Poles of G in the z-plane (roots of A·F)."""
+        return np.roots(self.g_den)
+
+    def zeros(self) -> np.ndarray:
+        """Zeros of G in the z-plane (roots of B without its leading zeros)."""
+        return np.roots(np.trim_zeros(self.b, "f")) if np.any(self.b) else np.zeros(0)
+
+
+def _polyval_zinv(p: np.ndarray, zinv: np.ndarray) -> np.ndarray:
+    # p[0] + p[1] z^-1 + ...: Horner in z^-1 is polyval of the reversed coefficients
+    return np.polyval(p[::-1], zinv)

@@ -1,0 +1,234 @@
+"""Identification data and its preparation: detrending, zero-phase low-pass, resampling.
+
+The thesis (section 5.3.1) detrends the data and filters it with a 10th-order Butterworth
+low-pass, 5 Hz for roll and pitch and 2 Hz for yaw, applied forwards and backwards
+(MATLAB ``filtfilt``) so the filter adds no phase lag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import signal
+
+from hexagcs.ident.errors import IdentError
+
+#: Low-pass cut-off per axis used by the thesis (Hz).
+DEFAULT_CUTOFF_HZ = {"roll": 5.0, "pitch": 5.0, "yaw": 2.0}
+#: Excitation band per axis: the chirp range of Table 5.1 (Hz).
+DEFAULT_BAND_HZ = {"roll": (0.1, 5.0), "pitch": (0.1, 5.0), "yaw": (0.1, 2.0)}
+#: Fewer samples than this cannot give a meaningful model or spectrum.
+MIN_SAMPLES = 50
+# Sample intervals may jitter by this fraction of Ts (float rounding of logged times).
+_RATE_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class IdData:
+    """One input–output record with a uniform sample time.
+
+    Parameters
+    ----------
+    t
+        Sample times in seconds, uniform.
+    u
+        Input (e.g. the virtual control of one axis).
+    y
+        Output (e.g. the angular rate of the same axis, rad/s).
+    Ts
+        Sample time in seconds; inferred from ``t`` when not given.
+    name
+        Free label, e.g. the file it came from.
+    axis
+        ``"roll"``, ``"pitch"``, ``"yaw"`` or None.
+
+    Raises
+    ------
+    IdentError
+        For mismatched lengths, fewer than ``MIN_SAMPLES`` samples, NaN or inf values, or
+        sample times that are not uniform or disagree with ``Ts``.
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    Ts: float = 0.0
+    name: str = ""
+    axis: str | None = None
+
+    def __post_init__(self) -> None:
+        label = f"{self.name}: " if self.name else ""
+        arrays = {}
+        for key in ("t", "u", "y"):
+            arr = np.asarray(getattr(self, key), dtype=float)
+            if arr.ndim > 1:
+                arr = np.squeeze(arr)  # a column or row vector is fine
+            if arr.ndim != 1:
+                raise IdentError(f"{label}{key} must be one-dimensional, got shape {arr.shape}")
+            arrays[key] = arr
+        n = {k: v.size for k, v in arrays.items()}
+        if len(set(n.values())) != 1:
+            raise IdentError(f"{label}t, u and y differ in length ({n['t']}, {n['u']}, {n['y']})")
+        if n["t"] < MIN_SAMPLES:
+            raise IdentError(f"{label}too little data: {n['t']} samples, need {MIN_SAMPLES}")
+        for key, arr in arrays.items():
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                raise IdentError(
+                    f"{label}{key} has {int(bad.sum())} NaN/inf samples "
+                    f"(first at index {int(np.flatnonzero(bad)[0])})"
+                )
+        dt = np.diff(arrays["t"])
+        ts_data = float(np.median(dt))
+        if ts_data <= 0:
+            raise IdentError(f"{label}sample times do not increase")
+        if np.max(np.abs(dt - ts_data)) > _RATE_TOLERANCE * ts_data:
+            worst = int(np.argmax(np.abs(dt - ts_data)))
+            raise IdentError(
+                f"{label}non-uniform sampling: interval {dt[worst]:.6g} s at index {worst}, "
+                f"median {ts_data:.6g} s (resample first)"
+            )
+        ts = float(self.Ts) if self.Ts else ts_data
+        if abs(ts - ts_data) > _RATE_TOLERANCE * ts:
+            raise IdentError(f"{label}Ts = {ts:.6g} s but the time stamps say {ts_data:.6g} s")
+        for key, arr in arrays.items():
+            object.__setattr__(self, key, arr)
+        object.__setattr__(self, "Ts", ts)
+
+    @classmethod
+    def from_arrays(
+        cls, u: np.ndarray, y: np.ndarray, Ts: float, *, t0: float = 0.0, **kw
+    ) -> IdData:
+        """Build from ``u`` and ``y`` sampled every ``Ts`` seconds starting at ``t0``."""
+        t = t0 + Ts * np.arange(np.asarray(u).size)
+        return cls(t=t, u=u, y=y, Ts=Ts, **kw)
+
+    @property
+    def N(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def fs(self) -> float:
+        return 1.0 / self.Ts
+
+    def with_signals(self, u: np.ndarray, y: np.ndarray) -> IdData:
+        return replace(self, u=u, y=y)
+
+
+def check_same_rate(*records: IdData) -> None:
+    """Raise IdentError unless all records share one sample time."""
+    ts = [r.Ts for r in records]
+    if any(abs(x - ts[0]) > _RATE_TOLERANCE * ts[0] for x in ts):
+        names = ", ".join(f"{r.name or 'data'} {1 / r.Ts:.4g} Hz" for r in records)
+        raise IdentError(f"mismatched sample rates: {names} (resample to one rate)")
+
+
+def detrend(data: IdData, kind: str = "linear") -> IdData:
+    """Remove the mean (``kind="constant"``) or a straight line (``"linear"``) from u and y.
+
+    Operating-point offsets are not part of the linear models (5.2)–(5.11), so they are
+    removed before estimation, as MATLAB ``detrend`` does.
+    """
+    return data.with_signals(signal.detrend(data.u, type=kind), signal.detrend(data.y, type=kind))
+
+
+def lowpass(data: IdData, cutoff_hz: float, order: int = 10) -> IdData:
+    """Zero-phase Butterworth low-pass of u and y (thesis §5.3.1: 10th order, 5 Hz / 2 Hz).
+
+    The filter runs in second-order sections because a 10th-order transfer function at a
+    cut-off far below Nyquist is numerically unusable in direct form; forwards–backwards
+    filtering squares the magnitude response and cancels the phase.
+
+    Raises
+    ------
+    IdentError
+        If the cut-off is not below the Nyquist frequency.
+    """
+    nyq = 0.5 * data.fs
+    if not 0.0 < cutoff_hz < nyq:
+        raise IdentError(f"low-pass cut-off {cutoff_hz:g} Hz must lie in (0, {nyq:g}) Hz")
+    sos = signal.butter(order, cutoff_hz, btype="low", fs=data.fs, output="sos")
+    return data.with_signals(signal.sosfiltfilt(sos, data.u), signal.sosfiltfilt(sos, data.y))
+
+
+def resample(data: IdData, fs: float) -> IdData:
+    """Resample to the rate ``fs`` (Hz) on a uniform grid starting at ``data.t[0]``.
+
+    When the rate goes down, an 8th-order zero-phase Butterworth at 80 % of the new Nyquist
+    frequency removes what would alias; values in between samples are linearly interpolated,
+    which keeps non-integer rate ratios simple.
+    """
+    if fs <= 0:
+        raise IdentError(f"resampling rate must be positive, got {fs:g} Hz")
+    u, y = data.u, data.y
+    if fs < data.fs:
+        sos = signal.butter(8, 0.8 * 0.5 * fs, fs=data.fs, output="sos")
+        u, y = signal.sosfiltfilt(sos, u), signal.sosfiltfilt(sos, y)
+    ts = 1.0 / fs
+    t = data.t[0] + ts * np.arange(int(np.floor((data.t[-1] - data.t[0]) / ts + 1e-9)) + 1)
+    return IdData(
+        t=t, u=np.interp(t, data.t, u), y=np.interp(t, data.t, y), Ts=ts,
+        name=data.name, axis=data.axis,
+    )  # fmt: skip
+
+
+def split(data: IdData, fraction: float = 2.0 / 3.0) -> tuple[IdData, IdData]:
+    """Split into estimation (first ``fraction``) and validation (the rest) records."""
+    if not 0.0 < fraction < 1.0:
+        raise IdentError(f"split fraction must be in (0, 1), got {fraction:g}")
+    k = int(round(fraction * data.N))
+
+    def part(sl: slice, tag: str) -> IdData:
+        name = f"{data.name}[{tag}]" if data.name else tag
+        return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], name=name)
+
+    return part(slice(0, k), "est"), part(slice(k, None), "val")
+
+
+def check_excitation(
+    data: IdData, band_hz: tuple[float, float], min_fraction: float = 0.01
+) -> float:
+    """Fraction of the (detrended) input's power inside ``band_hz``.
+
+    Raises
+    ------
+    IdentError
+        If the input is constant, or less than ``min_fraction`` of its power lies in the band:
+        no model can be identified where the input has no power (thesis §5.2.1).
+    """
+    u = signal.detrend(data.u, type="linear")
+    if not np.any(np.abs(u) > 1e-12 * max(1.0, float(np.max(np.abs(data.u))))):
+        raise IdentError(f"{data.name or 'data'}: the input is constant, no excitation")
+    nper = min(data.N, 1024)
+    f, p = signal.welch(u, fs=data.fs, nperseg=nper)
+    lo, hi = band_hz
+    inband = (f >= lo) & (f <= hi)
+    total = float(np.sum(p))
+    frac = float(np.sum(p[inband]) / total) if total > 0 else 0.0
+    if frac < min_fraction:
+        raise IdentError(
+            f"{data.name or 'data'}: no excitation in {lo:g}–{hi:g} Hz "
+            f"({100 * frac:.2g} % of the input power)"
+        )
+    return frac
+
+
+def prepare(
+    data: IdData,
+    *,
+    cutoff_hz: float | None = None,
+    filter_order: int = 10,
+    detrend_kind: str | None = "linear",
+) -> IdData:
+    """Detrend then low-pass as in the thesis; the cut-off defaults per axis (5 or 2 Hz).
+
+    ``cutoff_hz=0`` skips the filter; a cut-off at or above Nyquist skips it too, as there is
+    nothing left to remove.
+    """
+    out = detrend(data, detrend_kind) if detrend_kind else data
+    if cutoff_hz is None:
+        cutoff_hz = DEFAULT_CUTOFF_HZ.get(data.axis or "", 5.0)
+    if cutoff_hz and cutoff_hz < 0.5 * data.fs:
+        out = lowpass(out, cutoff_hz, filter_order)
+    return out
