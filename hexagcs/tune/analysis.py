@@ -1,0 +1,150 @@
+"""Analysis of a designed loop: closed loop (6.3), stability margins, step metrics.
+
+Margins are computed from the loop's frequency response with the exact delay factor
+e^(−jωTd) (python-control's ``stability_margins`` on an FRD), so no Padé error enters them.
+Step responses of the designed loop use the Padé closed loop of the design.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexagcs.tune.dominant_poles import DominantPoleDesign
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Gain margin (dB, inf when the phase never crosses −180°), phase margin (deg, inf
+    when |L| never crosses 1) and the frequencies (rad/s, nan when absent) where they are
+    read."""
+
+    gm_db: float
+    pm_deg: float
+    w_phase_cross: float
+    w_gain_cross: float
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Rise time 10–90 % (s), overshoot (% of the final value), settling time to 2 % (s)."""
+
+    rise_s: float
+    overshoot_pct: float
+    settling_s: float
+    final: float
+
+
+def pid_response(kp: float, ki: float, kd: float, s: ArrayLike) -> NDArray[np.complex128]:
+    """F(s) = KP + KI/s + KD·s, the ideal PID of chapter 6."""
+    s = np.asarray(s, dtype=complex)
+    return kp + ki / s + kd * s
+
+
+def frequency_grid(design: DominantPoleDesign, points: int = 4000) -> NDArray[np.float64]:
+    """Log-spaced ω (rad/s) from well below to well above every pole, zero and λ."""
+    mags = [abs(design.lam)]
+    mags += [abs(x) for x in np.concatenate([design.poles, design.zeros]) if abs(x) > 0]
+    mags += [abs(x) for x in np.roots(design.plant.D) if abs(x) > 0]
+    lo = max(min(mags) * 1e-3, 1e-5)
+    hi = min(max(mags) * 1e2, 1e6)
+    if design.plant.delay > 0:
+        hi = max(hi, 100.0 / design.plant.delay)  # resolve the delay's phase roll-off
+    return np.geomspace(lo, hi, points)
+
+
+def margins_from_response(response: NDArray[np.complex128], omega: ArrayLike) -> Margins:
+    """Margins of a loop given by its frequency response L(jω) on the grid ``omega``."""
+    omega = np.asarray(omega, dtype=float)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
+    gm_db = math.inf if not np.isfinite(gm) else 20.0 * math.log10(gm) if gm > 0 else -math.inf
+    return Margins(
+        gm_db=float(gm_db),
+        pm_deg=float(pm) if np.isfinite(pm) else math.inf,
+        w_phase_cross=float(wpc),
+        w_gain_cross=float(wgc),
+    )
+
+
+def loop_response(design: DominantPoleDesign, omega: ArrayLike) -> NDArray[np.complex128]:
+    """L(jω) = F(jω)·G(jω) of the designed loop, exact delay."""
+    s = 1j * np.asarray(omega, dtype=float)
+    return pid_response(design.kp, design.ki, design.kd, s) * design.plant(s)
+
+
+def design_margins(design: DominantPoleDesign) -> Margins:
+    """Gain and phase margin of the designed continuous loop F·G."""
+    omega = frequency_grid(design)
+    return margins_from_response(loop_response(design, omega), omega)
+
+
+def closed_loop(design: DominantPoleDesign) -> control.TransferFunction:
+    """Gc(s) of (6.3) from reference to output (Padé approximant of the delay)."""
+    return control.tf(design.cl_num, design.cl_den)
+
+
+def step_horizon(design: DominantPoleDesign) -> float:
+    """Simulation length (s): long enough for the dominant poles to settle to far below 2 %.
+
+    The dominant pair decays as e^(−αt); 12/α leaves e^(−12) ≈ 6e-6 of it.
+    """
+    return 12.0 / design.alpha
+
+
+def step_metrics(t: ArrayLike, y: ArrayLike, final: float) -> StepMetrics:
+    """Step metrics of a sampled response ``y(t)`` that should settle at ``final``.
+
+    ``final`` is given, not read from the end of ``y``: with integral action the output
+    must reach the reference, and a response that has not settled should not pass.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e6 * max(abs(final), 1e-12):
+        return StepMetrics(math.inf, math.inf, math.inf, final)
+    info = control.step_info(y, timepts=t, final_output=final)
+    settling = float(info["SettlingTime"])
+    band = 0.02 * abs(final)
+    if abs(y[-1] - final) > band:
+        settling = math.inf  # never settled within the horizon
+    return StepMetrics(
+        rise_s=float(info["RiseTime"]),
+        overshoot_pct=float(info["Overshoot"]),
+        settling_s=settling,
+        final=float(final),
+    )
+
+
+def time_grid(duration: float, points: int = 4001) -> NDArray[np.float64]:
+    return np.linspace(0.0, duration, points)
+
+
+def designed_step(
+    design: DominantPoleDesign, t: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Unit step response of the designed continuous closed loop Gc(s)."""
+    t = time_grid(step_horizon(design)) if t is None else np.asarray(t, dtype=float)
+    resp = control.step_response(closed_loop(design), timepts=t)
+    return np.asarray(resp.time), np.asarray(resp.outputs, dtype=float).ravel()
+
+
+def designed_step_metrics(design: DominantPoleDesign) -> StepMetrics:
+    t, y = designed_step(design)
+    return step_metrics(t, y, 1.0)
+
+
+def intended_step_metrics(lam: complex) -> StepMetrics:
+    """Step metrics of the pure second-order system (C.1) with poles λ, λ̄.
+
+    This is what the choice of λ promises; zeros and the other poles make the designed
+    closed loop differ from it.
+    """
+    a, b = -lam.real, abs(lam.imag)
+    w2 = a * a + b * b
+    sys = control.tf([w2], [1.0, 2 * a, w2])
+    t = time_grid(12.0 / a)
+    resp = control.step_response(sys, timepts=t)
+    return step_metrics(resp.time, np.asarray(resp.outputs).ravel(), 1.0)

@@ -1,0 +1,286 @@
+"""Reality checks of a design before it is uploaded.
+
+The design of chapter 6 assumes a continuous PID with a perfect derivative. The vehicle
+flies the discrete PID of (4.3)–(4.5): Euler backward at the loop rate, a filtered
+derivative with time constant Tf = KD·µ, output and integrator limits, and the propulsion
+delay. :func:`simulate_onboard` flies a reference step through that controller against the
+plant (ZOH-discretised at a fine rate, delay in whole fine steps) and :func:`check` compares
+it with the designed continuous step and reads the margins of both loops.
+
+Warnings (thresholds in :class:`Thresholds`) are issued when
+
+* the phase margin of the designed or of the flown loop is below ``pm_min_deg`` (30°);
+* the gain margin of either is below ``gm_min_db`` (6 dB);
+* the flown overshoot differs from the designed one by more than ``overshoot_diff_pct``
+  percentage points (10), or the flown rise time is more than ``rise_ratio`` (1.5) times
+  longer or shorter than the designed one, or the flown step does not settle;
+* a closed-loop zero lies within ``zero_distance`` · α of λ or λ̄ (factor 1: a zero closer
+  to the dominant pole than that pole is to the imaginary axis reshapes the step);
+* the step drives the controller output into its limit, or the vehicle's declared range of
+  a parameter refuses a gain (e.g. a negative KI).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+from numpy.typing import ArrayLike, NDArray
+
+from hexagcs.errors import RefusedError
+from hexagcs.tune.analysis import (
+    Margins,
+    StepMetrics,
+    design_margins,
+    designed_step,
+    frequency_grid,
+    intended_step_metrics,
+    margins_from_response,
+    step_horizon,
+    step_metrics,
+)
+from hexagcs.tune.dominant_poles import DominantPoleDesign
+from hexagcs.tune.gains import onboard_gains, refusals
+from hexagcs.tune.plant import Plant
+from sitl.flight.pid import PID_SIZE, pid_reset, pid_update
+
+
+@dataclass(frozen=True)
+class OnboardLoop:
+    """How the rate loop flies.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Controller rate (``SCHED_LOOP_HZ``); the thesis's autopilot ran at about 60 Hz.
+    out_max : float
+        Output limit ±% (``ATC_OUT_MAX``).
+    imax : float
+        Integrator limit ±% (``ATC_RAT_X_IMAX``; the vehicle's default is 20 %).
+    tf : float
+        Derivative filter time constant Tf = KD·µ in seconds, (4.2).
+    spw : float
+        Set-point weight of the derivative: 1 differentiates the error, 0 the measurement.
+    step : float
+        Reference step amplitude in rad/s (the thesis stepped 20°/s); matters only once
+        the output limit is reached.
+    sim_rate_hz : float
+        Rate at which the plant is discretised (ZOH) between controller samples.
+    """
+
+    rate_hz: float = 60.0
+    out_max: float = 50.0
+    imax: float = 20.0
+    tf: float = 2.0 / 60.0
+    spw: float = 1.0
+    step: float = math.radians(20.0)
+    sim_rate_hz: float = 1200.0
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Limits beyond which :func:`check` warns; see the module docstring."""
+
+    pm_min_deg: float = 30.0
+    gm_min_db: float = 6.0
+    overshoot_diff_pct: float = 10.0
+    rise_ratio: float = 1.5
+    zero_distance: float = 1.0
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Outcome of :func:`check`; ``t``, ``y_designed`` and ``y_flown`` (normalised by the
+    step) are kept for plotting."""
+
+    designed_margins: Margins
+    flown_margins: Margins
+    intended_step: StepMetrics
+    designed_step: StepMetrics
+    flown_step: StepMetrics
+    saturated_s: float
+    warnings: tuple[str, ...]
+    t: NDArray[np.float64] = field(repr=False)
+    y_designed: NDArray[np.float64] = field(repr=False)
+    y_flown: NDArray[np.float64] = field(repr=False)
+
+
+def discrete_pid_response(
+    kp: float, ki: float, kd: float, tf: float, ts: float, omega: ArrayLike
+) -> NDArray[np.complex128]:
+    """F[z] of (4.3) at z = e^(jωTs): KP + KI·Ts/(1 − z⁻¹) + KD·(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
+    zi = np.exp(-1j * np.asarray(omega, dtype=float) * ts)
+    return kp + ki * ts / (1 - zi) + kd * (1 - zi) / (tf * (1 - zi) + ts)
+
+
+def flown_loop_response(
+    design: DominantPoleDesign, loop: OnboardLoop, omega: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    """The loop as flown, F[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
+
+    The sampled loop is represented by its fundamental: the zero-order hold contributes
+    (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay, and aliasing is neglected,
+    which holds while the plant rolls off below the Nyquist frequency π/Ts. Frequencies
+    at or above π/Ts are dropped; returns the kept ω and the response there.
+    """
+    ts = 1.0 / loop.rate_hz
+    omega = np.asarray(omega, dtype=float)
+    omega = omega[omega < 0.999 * math.pi / ts]
+    s = 1j * omega
+    zoh = (1 - np.exp(-s * ts)) / (s * ts)
+    resp = discrete_pid_response(design.kp, design.ki, design.kd, loop.tf, ts, omega)
+    return omega, resp * zoh * design.plant(s)
+
+
+def flown_margins(design: DominantPoleDesign, loop: OnboardLoop) -> Margins:
+    """Margins of the loop as flown (see :func:`flown_loop_response`)."""
+    omega, resp = flown_loop_response(design, loop, frequency_grid(design))
+    return margins_from_response(resp, omega)
+
+
+def simulate_onboard(
+    plant: Plant, kp: float, ki: float, kd: float, loop: OnboardLoop, duration: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Fly a reference step of ``loop.step`` rad/s through the onboard PID (4.5).
+
+    The controller is the vehicle's :func:`sitl.flight.pid.pid_update`, run every
+    Ts = 1/rate_hz: u = KP·e + KI·Ts·Σe + KD·d, d[k] = Tf/(Tf+Ts)·d[k−1] +
+    (ed[k] − ed[k−1])/(Tf+Ts) with ed = spw·r − y, the integral term clamped to ±imax
+    (and not integrated further into a saturated output), u clamped to ±out_max. The plant runs at the fine rate with
+    the delay rounded to whole fine steps. The reference steps at t = 0 from rest, so the
+    derivative kick of the step is included as it would be flown.
+
+    Returns
+    -------
+    t, y, u : ndarray
+        Fine time grid (s), plant output (rad/s) and plant input after the delay (%).
+    """
+    ts = 1.0 / loop.rate_hz
+    sub = max(1, round(loop.sim_rate_hz / loop.rate_hz))
+    h = ts / sub
+    a, b, c, dm = scipy.signal.tf2ss(plant.num, plant.den)
+    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, dm), h, method="zoh")
+    bd, cd, dd = bd.ravel(), cd.ravel(), float(dd.ravel()[0])
+    nd = round(plant.delay / h)
+    n = int(math.ceil(duration / ts)) * sub + 1
+    line = deque([0.0] * nd)  # commands on their way through the delay
+    x = np.zeros(ad.shape[0])
+    mem = np.zeros(PID_SIZE)
+    pid_reset(mem, 0, 0.0)  # at rest before the step: r = y = 0
+    mu = loop.tf / kd if kd != 0 else 0.0
+    u_cmd = u_in = 0.0
+    ts_out = np.arange(n) * h
+    y_out, u_out = np.empty(n), np.empty(n)
+    for i in range(n):
+        y = float(cd @ x) + dd * u_in
+        if i % sub == 0:
+            # The vehicle's own PID, so that what is checked is what flies.
+            u_cmd = pid_update(
+                mem, 0, loop.step, y, kp, ki, kd, mu, loop.spw, loop.imax, loop.out_max, ts, 0.0
+            )
+        if nd:
+            line.append(u_cmd)
+            u_in = line.popleft()
+        else:
+            u_in = u_cmd
+        y_out[i], u_out[i] = y, u_in
+        x = ad @ x + bd * u_in
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e12:
+            y_out[i:], u_out[i:] = np.nan, np.nan  # diverged: the rest is meaningless
+            break
+    return ts_out, y_out, u_out
+
+
+def check(
+    design: DominantPoleDesign,
+    loop: OnboardLoop | None = None,
+    thresholds: Thresholds | None = None,
+    axis: str = "roll",
+) -> CheckReport:
+    """Compare the design with the loop as it will fly; collect warnings.
+
+    ``axis`` names the parameters whose declared ranges the gains are checked against.
+    """
+    loop = loop or OnboardLoop()
+    th = thresholds or Thresholds()
+    duration = step_horizon(design)
+    t, y, u = simulate_onboard(design.plant, design.kp, design.ki, design.kd, loop, duration)
+    y_flown = y / loop.step
+    _, y_designed = designed_step(design, t)
+    dm = design_margins(design)
+    fm = flown_margins(design, loop)
+    ds = step_metrics(t, y_designed, 1.0)
+    fs = step_metrics(t, y_flown, 1.0)
+    h = t[1] - t[0] if t.size > 1 else 0.0
+    saturated = float(np.sum(np.abs(u) >= loop.out_max * (1 - 1e-9)) * h)
+
+    warn: list[str] = []
+    for label, mg in (("designed loop", dm), (f"as flown at {loop.rate_hz:g} Hz", fm)):
+        if mg.pm_deg < th.pm_min_deg:
+            warn.append(f"phase margin {mg.pm_deg:.1f}° < {th.pm_min_deg:g}° ({label})")
+        if mg.gm_db < th.gm_min_db:
+            warn.append(f"gain margin {mg.gm_db:.1f} dB < {th.gm_min_db:g} dB ({label})")
+    if not math.isfinite(fs.settling_s):
+        warn.append(f"flown step does not settle within 2 % in {duration:.3g} s")
+    if math.isfinite(fs.overshoot_pct) and math.isfinite(ds.overshoot_pct):
+        if abs(fs.overshoot_pct - ds.overshoot_pct) > th.overshoot_diff_pct:
+            warn.append(
+                f"flown overshoot {fs.overshoot_pct:.1f} % vs designed {ds.overshoot_pct:.1f} %"
+                f" (differ by more than {th.overshoot_diff_pct:g} points)"
+            )
+    if math.isfinite(fs.rise_s) and ds.rise_s > 0:
+        ratio = fs.rise_s / ds.rise_s
+        if ratio > th.rise_ratio or ratio < 1.0 / th.rise_ratio:
+            warn.append(
+                f"flown rise time {fs.rise_s:.3g} s vs designed {ds.rise_s:.3g} s "
+                f"(ratio {ratio:.2f}, limit {th.rise_ratio:g})"
+            )
+    limit = th.zero_distance * design.alpha
+    for z, dist in design.nearest_zeros:
+        if dist < limit:
+            warn.append(
+                f"zero at {z.real:.4g}{z.imag:+.4g}j is {dist:.3g} from the dominant pole "
+                f"(< {limit:.3g}): the step will differ from the one λ promises"
+            )
+    if saturated > 0:
+        warn.append(
+            f"a {math.degrees(loop.step):.3g}°/s step holds the output at its ±{loop.out_max:g} % "
+            f"limit for {saturated:.3g} s"
+        )
+    gains = onboard_gains(
+        design.kp, design.ki, design.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw
+    )
+    warn.extend(f"the vehicle would refuse {r}" for r in refusals(gains))
+    if np.any(design.poles.real >= 0):
+        warn.append("the designed closed loop has poles in the right half plane")
+    return CheckReport(
+        designed_margins=dm,
+        flown_margins=fm,
+        intended_step=intended_step_metrics(design.lam),
+        designed_step=ds,
+        flown_step=fs,
+        saturated_s=saturated,
+        warnings=tuple(warn),
+        t=t,
+        y_designed=y_designed,
+        y_flown=y_flown,
+    )
+
+
+def enforce(report: CheckReport, strict: bool) -> None:
+    """With ``strict``, refuse a design that drew warnings.
+
+    Raises
+    ------
+    RefusedError
+        When ``strict`` and the report has warnings.
+    """
+    if strict and report.warnings:
+        n = len(report.warnings)
+        raise RefusedError(
+            f"design refused (--strict): {n} warning{'s' if n > 1 else ''}: "
+            + "; ".join(report.warnings)
+        )
