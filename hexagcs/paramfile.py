@@ -4,7 +4,8 @@ One ``NAME VALUE`` per line; ``#`` starts a comment (whole line or trailing); co
 accepted as separators (``NAME,VALUE`` as Mission Planner writes them); values may be
 decimal, exponent or ``0x`` hexadecimal. :func:`save` writes ``%-16.16s %f`` lines sorted
 by name, as MAVProxy's ``param save`` does, except that a value ``%f`` would round by more
-than one part in 10⁶ (very small gains) is written with enough significant digits instead.
+than one part in 10⁴ (small values such as a derivative filter coefficient of 1e-5) is
+written with seven significant digits instead, all a MAVLink float carries.
 Saving is atomic: readers see the old file or the new one, never a part.
 """
 
@@ -98,9 +99,9 @@ def load(path: str | Path) -> dict[str, float]:
 
 def _format_value(v: float) -> str:
     fixed = f"{v:f}"  # MAVProxy writes %f
-    if abs(float(fixed) - v) <= 1e-6 * abs(v):
+    if abs(float(fixed) - v) <= 1e-4 * abs(v):
         return fixed
-    return repr(float(v))
+    return f"{v:.7g}"  # float32 on the link: 7 significant digits are all there is
 
 
 def dumps(params: Mapping[str, float], comments: Iterable[str] = ()) -> str:

@@ -1,0 +1,263 @@
+"""``hexagcs tune``: PID gains by dominant pole placement, checked and written as .param.
+
+hexagcs tune MODEL_JSON --pole=-2+4j [--m 3] ...
+hexagcs tune --num B0 B1 ... --den A0 A1 ... --pole=-A+Bj --m M [--delay TD] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hexagcs.errors import FileFormatError, UsageError
+from hexagcs.tune.analysis import Margins, StepMetrics
+from hexagcs.tune.checks import CheckReport, OnboardLoop, check, enforce
+from hexagcs.tune.dominant_poles import DominantPoleDesign, design
+from hexagcs.tune.gains import (
+    DEFAULT_TF,
+    DEFAULTS,
+    axis_code,
+    axis_name,
+    onboard_gains,
+    write_gains_file,
+)
+from hexagcs.tune.plant import Plant, load_model
+from sitl.params import atomic_write_text
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``tune`` sub-command."""
+    p = subparsers.add_parser(
+        "tune",
+        help="PID gains by dominant pole placement (thesis ch. 6)",
+        description="Place the dominant closed-loop poles λ, λ̄ with a PID (6.5), pick the "
+        "smallest KP that puts every other pole left of s = -m·α, check the loop as it will "
+        "fly and write the gains as a .param file.",
+    )
+    p.add_argument("model", nargs="?", metavar="MODEL_JSON", help="model file from identification")
+    p.add_argument("--num", nargs="+", type=float, metavar="B", help="numerator N(s), descending")
+    p.add_argument("--den", nargs="+", type=float, metavar="A", help="denominator D(s), descending")
+    p.add_argument(
+        "--delay", type=float, metavar="TD", help="time delay in s (overrides the model's)"
+    )
+    p.add_argument(
+        "--pole", required=True, metavar="-A+Bj", help="desired pole λ, e.g. --pole=-2+4j"
+    )
+    p.add_argument("--m", type=float, default=3.0, help="other poles left of s = -m·α (default 3)")
+    p.add_argument("--kp", type=float, help="use this KP instead of the smallest one")
+    p.add_argument("--axis", help="roll, pitch or yaw (default: the model's, else roll)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=DEFAULTS["SCHED_LOOP_HZ"],
+        metavar="HZ",
+        help="onboard loop rate for the checks (default 60)",
+    )
+    p.add_argument(
+        "--tf",
+        type=float,
+        default=DEFAULT_TF,
+        metavar="S",
+        help="derivative filter time constant KD·µ in s (default 2/60)",
+    )
+    p.add_argument(
+        "--imax", type=float, metavar="PCT", help="integrator limit in % (default: vehicle's)"
+    )
+    p.add_argument(
+        "--out-max",
+        type=float,
+        default=DEFAULTS["ATC_OUT_MAX"],
+        metavar="PCT",
+        help="output limit ATC_OUT_MAX in % (default 50)",
+    )
+    p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
+    p.add_argument(
+        "--step",
+        type=float,
+        default=20.0,
+        metavar="DEG_S",
+        help="reference step for the flown check in deg/s (default 20)",
+    )
+    p.add_argument("--out", metavar="DIR", help="write plots (PNG) and the design (JSON) here")
+    p.add_argument("--gains", metavar="FILE", help="write the gains as a MAVProxy .param file")
+    p.add_argument("--strict", action="store_true", help="refuse (exit 4) when a check warns")
+    p.set_defaults(func=run)
+
+
+def parse_pole(text: str) -> complex:
+    """'-2+4j', '-2+4i', '-2±4j' → complex; the conjugate is implied."""
+    t = text.strip().replace(" ", "").replace("±", "+").replace("+-", "+").replace("i", "j")
+    try:
+        return complex(t)
+    except ValueError:
+        raise UsageError(f"cannot read pole {text!r}; write it like --pole=-2+4j") from None
+
+
+def _plant(args: argparse.Namespace) -> tuple[Plant, str | None]:
+    if args.model and (args.num or args.den):
+        raise UsageError("give either MODEL_JSON or --num/--den, not both")
+    if args.model:
+        plant, axis = load_model(args.model)
+    elif args.num and args.den:
+        plant, axis = Plant(tuple(args.num), tuple(args.den), 0.0), None
+    else:
+        raise UsageError("give a MODEL_JSON or both --num and --den")
+    if args.delay is not None:
+        plant = plant.with_delay(args.delay)
+    return plant, axis
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None  # JSON has no inf: null
+
+
+def _pairs(z: np.ndarray) -> list[list[float]]:
+    return [[float(v.real), float(v.imag)] for v in np.asarray(z, dtype=complex)]
+
+
+def _margins(m: Margins) -> dict:
+    return {"gm_db": _finite(m.gm_db), "pm_deg": _finite(m.pm_deg)}
+
+
+def _step(s: StepMetrics) -> dict:
+    return {
+        "rise_s": _finite(s.rise_s),
+        "overshoot_pct": _finite(s.overshoot_pct),
+        "settling_s": _finite(s.settling_s),
+    }
+
+
+def _poly(p: np.ndarray) -> str:
+    n = len(p) - 1
+    terms = []
+    for k, c in enumerate(p):
+        power = n - k
+        s = "" if power == 0 else "s" if power == 1 else f"s^{power}"
+        terms.append(f"{c:.4g}{' ' + s if s else ''}")
+    return " + ".join(terms).replace("+ -", "- ")
+
+
+def _fmt(z: complex) -> str:
+    return f"{z.real:.4g}{z.imag:+.4g}j" if z.imag else f"{z.real:.4g}"
+
+
+def result_dict(
+    d: DominantPoleDesign, report: CheckReport, axis: str, params: dict[str, float]
+) -> dict:
+    """The ``--json`` document (also written to ``--out``)."""
+    return {
+        "axis": axis,
+        "lambda": [d.lam.real, d.lam.imag],
+        "m": d.m,
+        "KP": d.kp,
+        "KI": d.ki,
+        "KD": d.kd,
+        "poles": _pairs(d.poles),
+        "zeros": _pairs(d.zeros),
+        "closed_loop": {"num": list(map(float, d.cl_num)), "den": list(map(float, d.cl_den))},
+        "pade_order": d.pade_order,
+        "margins": _margins(report.designed_margins),
+        "step": _step(report.designed_step),
+        "intended_step": _step(report.intended_step),
+        "flown": {"margins": _margins(report.flown_margins), "step": _step(report.flown_step)},
+        "nearest_zeros": [
+            {"zero": [z.real, z.imag], "distance": dist} for z, dist in d.nearest_zeros
+        ],
+        "params": params,
+        "warnings": list(report.warnings),
+    }
+
+
+def comments(d: DominantPoleDesign, report: CheckReport, axis: str, loop: OnboardLoop) -> list[str]:
+    """``#`` lines naming the design at the top of the gains file."""
+    pl = d.plant
+    dm, fm = report.designed_margins, report.flown_margins
+    out = [
+        f"hexagcs tune: {axis} rate PID by dominant pole placement (thesis ch. 6)",
+        f"model G(s) = ({_poly(pl.N)}) / ({_poly(pl.D)}) * exp(-{pl.delay:g} s)",
+        f"lambda = {d.lam.real:g} +/- {d.beta:g}j, m = {d.m:g}: "
+        f"KP = {d.kp:.6g}, KI = {d.ki:.6g}, KD = {d.kd:.6g}",
+        f"margins designed: GM {dm.gm_db:.1f} dB, PM {dm.pm_deg:.1f} deg; "
+        f"as flown at {loop.rate_hz:g} Hz: GM {fm.gm_db:.1f} dB, PM {fm.pm_deg:.1f} deg",
+        f"step designed: rise {report.designed_step.rise_s:.3g} s, overshoot "
+        f"{report.designed_step.overshoot_pct:.1f} %; as flown: rise "
+        f"{report.flown_step.rise_s:.3g} s, overshoot {report.flown_step.overshoot_pct:.1f} %",
+        f"derivative filter Tf = {loop.tf:.4g} s (MU = Tf/D); checked with "
+        f"ATC_OUT_MAX {loop.out_max:g} %, SCHED_LOOP_HZ {loop.rate_hz:g}",
+    ]
+    out += [f"warning: {w}" for w in report.warnings]
+    return out
+
+
+def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[str]) -> str:
+    dm, fm = report.designed_margins, report.flown_margins
+    i, ds, fs = report.intended_step, report.designed_step, report.flown_step
+    near = ", ".join(f"{_fmt(z)} at {dist:.3g}" for z, dist in d.nearest_zeros) or "none"
+    lines = [
+        f"axis {res['axis']}  λ = {d.lam.real:g}±{d.beta:g}j  m = {d.m:g}  "
+        f"(other poles left of s = {d.boundary:g}; Padé order {d.pade_order})",
+        f"KP {d.kp:.5g}   KI {d.ki:.5g}   KD {d.kd:.5g}",
+        f"Gc(s) = ({_poly(d.cl_num)}) / ({_poly(d.cl_den)})",
+        "poles: " + ", ".join(_fmt(p) for p in d.poles),
+        "zeros: " + (", ".join(_fmt(z) for z in d.zeros) or "none"),
+        f"zeros nearest λ: {near}",
+        f"margins: designed GM {dm.gm_db:.1f} dB, PM {dm.pm_deg:.1f}°; "
+        f"as flown at {res['rate_hz']:g} Hz GM {fm.gm_db:.1f} dB, PM {fm.pm_deg:.1f}°",
+        "step (λ alone / designed / as flown): "
+        f"rise {i.rise_s:.3g} / {ds.rise_s:.3g} / {fs.rise_s:.3g} s, "
+        f"overshoot {i.overshoot_pct:.1f} / {ds.overshoot_pct:.1f} / {fs.overshoot_pct:.1f} %, "
+        f"settling {i.settling_s:.3g} / {ds.settling_s:.3g} / {fs.settling_s:.3g} s",
+        "parameters: " + "  ".join(f"{k} {v:.6g}" for k, v in res["params"].items()),
+    ]
+    lines += [f"warning: {w}" for w in report.warnings] or ["checks: no warnings"]
+    lines += [f"wrote {w}" for w in written]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    plant, model_axis = _plant(args)
+    axis = axis_name(args.axis or model_axis or "roll")
+    lam = parse_pole(args.pole)
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
+    imax = args.imax if args.imax is not None else DEFAULTS[f"ATC_RAT_{axis_code(axis)}_IMAX"]
+    loop = OnboardLoop(
+        rate_hz=args.rate,
+        out_max=args.out_max,
+        imax=imax,
+        tf=args.tf,
+        spw=args.spw,
+        step=math.radians(args.step),
+    )
+    d = design(plant, lam, args.m, kp=args.kp)
+    gains = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw)
+    report = check(d, loop, axis=axis)
+    enforce(report, args.strict)
+
+    res = result_dict(d, report, axis, gains.params())
+    res["rate_hz"] = loop.rate_hz
+    written: list[str] = []
+    if args.gains:
+        write_gains_file(args.gains, gains, comments(d, report, axis, loop))
+        written.append(str(args.gains))
+    if args.out:
+        from hexagcs.tune.plots import plot_all  # matplotlib only when figures are wanted
+
+        prefix = f"tune_{axis}"
+        doc = Path(args.out) / f"{prefix}.json"
+        try:
+            written += [str(p) for p in plot_all(d, report, loop, args.out, prefix)]
+            atomic_write_text(doc, json.dumps(res, indent=1) + "\n")
+        except OSError as exc:
+            raise FileFormatError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
+        written.append(str(doc))
+    res["files"] = written
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(_text(res, d, report, written))
+    return 0
