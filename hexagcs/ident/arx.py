@@ -79,7 +79,7 @@ def arx(
     # An ill-conditioned R means the input does not excite all parameters: say so rather than
     # return numbers that mean nothing.
     diag = np.abs(np.diag(r))
-    if diag.min() <= 1e-10 * diag.max():
+    if diag.min() <= 1e-13 * diag.max():
         raise IdentError(f"arx({na},{nb},{nk}): regressors are linearly dependent (no excitation?)")
     theta = np.linalg.solve(r, q.T @ target)
     eps = target - phi @ theta

@@ -105,6 +105,34 @@ def d2c(model: Model) -> ContinuousModel:
     return d2c_tf(model.b, model.g_den, model.Ts)
 
 
+def _realise(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Controllable canonical realisation of a proper num/den (descending powers)."""
+    num = _trim_leading(num)
+    den = np.asarray(den, dtype=float)
+    num, den = num / den[0], den / den[0]
+    n = den.size - 1
+    if num.size > den.size:
+        raise IdentError("the continuous model must be proper (deg num <= deg den)")
+    num = np.pad(num, (den.size - num.size, 0))
+    d = num[0]
+    rest = num[1:] - d * den[1:]
+    a = np.zeros((n, n))
+    if n:
+        a[0, :] = -den[1:]
+        a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros((n, 1))
+    if n:
+        b[0, 0] = 1.0
+    return a, b, rest.reshape(1, n), np.array([[d]])
+
+
+def _ss2tf(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+    # SISO: den = det(zI − A), num = det(zI − A + BC) − den + d·den
+    den = np.real(np.poly(a))
+    num = np.real(np.poly(a - b @ c)) - den + d * den
+    return num, den
+
+
 def c2d_zoh(num: np.ndarray, den: np.ndarray, delay: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of num/den·exp(−delay·s), also for a fractional delay.
 
@@ -126,9 +154,7 @@ def c2d_zoh(num: np.ndarray, den: np.ndarray, delay: float, Ts: float) -> tuple[
     frac = max(delay - lag * Ts, 0.0)
     if frac < 1e-9 * Ts:
         frac = 0.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", signal.BadCoefficients)
-        ac, bc, cc, dc = signal.tf2ss(num, den)
+    ac, bc, cc, dc = _realise(num, den)
     k = ac.shape[0]
     if k == 0:  # a pure gain
         b = np.concatenate((np.zeros(lag), [float(dc[0, 0])]))
@@ -151,11 +177,9 @@ def c2d_zoh(num: np.ndarray, den: np.ndarray, delay: float, Ts: float) -> tuple[
         pa = np.block([[phi, g_early], [np.zeros((1, k)), np.zeros((1, 1))]])
         ga = np.vstack((g_late, [[1.0]]))
         ca = np.hstack((cc, dc))
-        da = np.zeros((1, 1))
-        bz, fz = signal.ss2tf(pa, ga, ca, da)
+        bz, fz = _ss2tf(pa, ga, ca, 0.0)
     else:
-        bz, fz = signal.ss2tf(phi, g_full, cc, dc)
-    bz = bz[0]
+        bz, fz = _ss2tf(phi, g_full, cc, float(dc[0, 0]))
     # ss2tf gives equal-length arrays in descending powers of z; divided by zⁿ they are
     # already the coefficients in powers of z⁻¹
     return np.concatenate((np.zeros(lag), bz)), fz

@@ -24,6 +24,7 @@ from scipy import optimize, signal
 from hexagcs.ident.arx import arx, check_orders, regressors
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
+from hexagcs.ident.validate import free_responses
 
 
 @dataclass(frozen=True)
@@ -92,8 +93,20 @@ def _errors_and_jacobian(
     w = signal.lfilter(b, f, u)
     v = signal.lfilter(a, [1.0], y) - w
     eps = signal.lfilter(d, c, v)
+    # The data do not start at rest (detrending alone moves y(0)), so the unknown initial
+    # states of B/F and D/C are estimated: the transients they can cause are projected out
+    # of ε and, to first order, of its gradient (variable projection, Kaufman's form).
+    n = y.size
+    trans = [free_responses(d, c, n)]
+    if lay.nf:
+        g_free = free_responses(b, f, n)
+        trans.append(np.column_stack([signal.lfilter(d, c, g) for g in g_free.T]))
+    basis = np.column_stack(trans)[lay.n0 :]
+    q = np.linalg.qr(basis)[0] if basis.shape[1] else None
+    eps_full = eps
+    eps = _project(eps[lay.n0 :], q)
     if not with_jac:
-        return eps[lay.n0 :], None
+        return eps, None
     cols = []
     if lay.na:
         yd = signal.lfilter(d, c, y)
@@ -104,7 +117,7 @@ def _errors_and_jacobian(
         ud = signal.lfilter(d, cf, u)
         cols += [-_shift(ud, lay.nk + j) for j in range(lay.nb)]
     if lay.nc:
-        ec = signal.lfilter([1.0], c, eps)
+        ec = signal.lfilter([1.0], c, eps_full)
         cols += [-_shift(ec, i) for i in range(1, lay.nc + 1)]
     if lay.nd:
         vc = signal.lfilter([1.0], c, v)
@@ -112,7 +125,11 @@ def _errors_and_jacobian(
     if lay.nf:
         wd = signal.lfilter(d, cf, w)
         cols += [_shift(wd, i) for i in range(1, lay.nf + 1)]
-    return eps[lay.n0 :], np.column_stack(cols)[lay.n0 :]
+    return eps, _project(np.column_stack(cols)[lay.n0 :], q)
+
+
+def _project(x: np.ndarray, q: np.ndarray | None) -> np.ndarray:
+    return x if q is None else x - q @ (q.T @ x)
 
 
 def _lstsq(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -121,8 +138,13 @@ def _lstsq(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def _innovations(u: np.ndarray, y: np.ndarray, n_long: int, nk: int) -> np.ndarray:
     """Estimate of e(t) from the residuals of a long ARX model (Hannan–Rissanen step 1)."""
-    long = arx(u, y, 1.0, n_long, n_long, nk)
-    return signal.lfilter(long.a, [1.0], y) - signal.lfilter(long.b, [1.0], u)
+    # lstsq rather than arx(): a long model of low-passed data is nearly rank deficient, and
+    # here only its residuals matter, not its parameters
+    phi, target, _ = regressors(y, u, n_long, n_long, nk)
+    th = _lstsq(phi, target)
+    a = np.concatenate(([1.0], th[:n_long]))
+    b = np.concatenate((np.zeros(nk), th[n_long:]))
+    return signal.lfilter(a, [1.0], y) - signal.lfilter(b, [1.0], u)
 
 
 def _lagged(x: np.ndarray, lags: range, n0: int) -> list[np.ndarray]:

@@ -34,16 +34,20 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
-def _free_responses(num: np.ndarray, den: np.ndarray, n: int) -> np.ndarray:
-    """Columns: the filter's output from each unit initial state with zero input."""
+def free_responses(num: np.ndarray, den: np.ndarray, n: int) -> np.ndarray:
+    """Basis of the filter's possible transients over ``n`` samples, one column per state.
+
+    A filter at rest before t = 0 has zero transient; its state at t = 0 comes from inputs at
+    t = −1, −2, …, whose effect on the output is the impulse response shifted left. Column j
+    is g(t + j), j = 1 … order: one filtering pass instead of one per state.
+    """
     order = max(num.size, den.size) - 1
-    cols = np.zeros((n, order))
-    zero = np.zeros(n)
-    for i in range(order):
-        zi = np.zeros(order)
-        zi[i] = 1.0
-        cols[:, i] = signal.lfilter(num, den, zero, zi=zi)[0]
-    return cols
+    if order <= 0:
+        return np.zeros((n, 0))
+    imp = np.zeros(n + order)
+    imp[0] = 1.0
+    g = signal.lfilter(num, den, imp)
+    return np.lib.stride_tricks.sliding_window_view(g[1:], n)[:order].T
 
 
 def predictor_filters(model: Model, k: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -91,11 +95,11 @@ def predict(
         raise IdentError(f"initial must be 'zero' or 'estimate', got {initial!r}")
     n = y.size
     cols = []
-    g_free = _free_responses(model.b, gden, n)
+    g_free = free_responses(model.b, gden, n)
     for i in range(g_free.shape[1]):
         cols.append(signal.lfilter(lnum, lden, g_free[:, i]))
     if k is not None:
-        l_free = _free_responses(lnum, lden, n)
+        l_free = free_responses(lnum, lden, n)
         cols.extend(l_free.T)
     if not cols:
         return yhat

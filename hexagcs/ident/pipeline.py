@@ -1,0 +1,300 @@
+"""End-to-end identification of one axis: prepare, estimate, validate (chapter 5).
+
+``identify`` follows the thesis's procedure: detrend and zero-phase low-pass the data
+(§5.3.1), check that the input excites the band, estimate ARX, ARMAX, OE (or BJ) and
+process models, choose orders where none are given, and judge every model on separate
+validation data by simulation fit, k-step prediction fit and the residual tests of
+Appendix B.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from hexagcs.ident.arx import arx
+from hexagcs.ident.d2c import d2c
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.model import Model
+from hexagcs.ident.orders import information_criteria, select_orders, select_process_type
+from hexagcs.ident.pem import armax, bj, oe
+from hexagcs.ident.preprocess import (
+    DEFAULT_BAND_HZ,
+    DEFAULT_CUTOFF_HZ,
+    IdData,
+    check_excitation,
+    check_same_rate,
+    prepare,
+    split,
+)
+from hexagcs.ident.process import procest
+from hexagcs.ident.spectra import FrequencyResponse, frequency_response
+from hexagcs.ident.truth import TruthComparison, compare_to_truth
+from hexagcs.ident.validate import ResidualAnalysis, compare, residual_analysis
+
+STRUCTURES = ("arx", "armax", "oe", "bj", "process")
+#: What ``identify`` tries when no structure is given (the thesis's candidates, §5.3.6;
+#: BJ is left out by default, as the thesis found it no better than ARX).
+DEFAULT_STRUCTURES = ("arx", "armax", "oe", "process")
+#: Process types tried when none is given.
+DEFAULT_PROCESS_TYPES = ("P1", "P2", "P2D", "P3")
+#: Number of orders each structure takes, in MATLAB's order.
+ORDER_NAMES = {
+    "arx": ("na", "nb", "nk"),
+    "armax": ("na", "nb", "nc", "nk"),
+    "oe": ("nb", "nf", "nk"),
+    "bj": ("nb", "nc", "nd", "nf", "nk"),
+}
+
+
+@dataclass
+class IdentResult:
+    """Everything ``identify`` found for one axis.
+
+    Attributes
+    ----------
+    axis
+        The axis name or None.
+    raw_est
+        The estimation record before detrending and filtering (for the PSD plots).
+    est, val
+        Prepared estimation and validation records.
+    models
+        One model per structure, fits filled in.
+    best
+        The model with the highest validation simulation fit.
+    freq
+        H1 frequency response of the estimation data with its coherence mask.
+    residuals
+        Residual analysis on the validation data, by model name.
+    truth
+        Comparison with the true plant, by model name (empty without a truth).
+    selection
+        Order-selection tables, by structure.
+    band_hz
+        The frequency band the input excites (used for the truth comparison).
+    """
+
+    axis: str | None
+    raw_est: IdData
+    est: IdData
+    val: IdData
+    models: list[Model]
+    best: Model
+    freq: FrequencyResponse
+    residuals: dict[str, ResidualAnalysis] = field(default_factory=dict)
+    truth: dict[str, TruthComparison] = field(default_factory=dict)
+    selection: dict[str, list[dict]] = field(default_factory=dict)
+    band_hz: tuple[float, float] = (0.1, 5.0)
+    cutoff_hz: float | None = None
+
+
+def parse_orders(structure: str, orders: Sequence | Mapping | str) -> dict:
+    """Orders as a dict from MATLAB's positional form (``[na nb nk]`` for ARX…).
+
+    A process model takes its type string (``"P2D"``) instead.
+    """
+    if structure == "process":
+        if isinstance(orders, Mapping):
+            return {"type": str(orders["type"])}
+        if isinstance(orders, str):
+            return {"type": orders}
+        if len(orders) != 1:
+            raise IdentError("a process model takes one type string such as P2 or P2D")
+        return {"type": str(orders[0])}
+    names = ORDER_NAMES[structure]
+    if isinstance(orders, Mapping):
+        missing = [n for n in names if n not in orders]
+        if missing:
+            raise IdentError(f"{structure} orders miss {', '.join(missing)}")
+        vals = [orders[n] for n in names]
+    else:
+        vals = list(orders)
+    if len(vals) != len(names):
+        raise IdentError(
+            f"{structure} takes {len(names)} orders ({' '.join(names)}), got {len(vals)}"
+        )
+    try:
+        ints = [int(v) for v in vals]
+    except (TypeError, ValueError) as exc:
+        raise IdentError(f"{structure} orders must be integers, got {vals}") from exc
+    if any(i != float(v) or i < 0 for i, v in zip(ints, vals, strict=True)):
+        raise IdentError(f"{structure} orders must be non-negative integers, got {vals}")
+    return dict(zip(names, ints, strict=True))
+
+
+def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
+    """Estimate one model of ``structure`` with ``orders`` (a dict from ``parse_orders``)."""
+    u, y, ts, ax = data.u, data.y, data.Ts, data.axis
+    o = dict(orders)
+    if structure == "arx":
+        return arx(u, y, ts, o["na"], o["nb"], o["nk"], axis=ax)
+    if structure == "armax":
+        return armax(u, y, ts, o["na"], o["nb"], o["nc"], o["nk"], axis=ax)
+    if structure == "oe":
+        return oe(u, y, ts, o["nb"], o["nf"], o["nk"], axis=ax)
+    if structure == "bj":
+        return bj(u, y, ts, o["nb"], o["nc"], o["nd"], o["nf"], o["nk"], axis=ax)
+    if structure == "process":
+        return procest(u, y, ts, o["type"], axis=ax)
+    raise IdentError(f"unknown model structure {structure!r}, use one of {', '.join(STRUCTURES)}")
+
+
+def _auto(est: IdData, structure: str, arx_orders: dict, criterion: str) -> tuple[Model, list]:
+    """Fit ``structure`` with orders derived from the ARX selection (and a small search)."""
+    na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
+    if structure == "process":
+        fitted = {}
+        for ptype in DEFAULT_PROCESS_TYPES:
+            try:
+                fitted[ptype] = procest(est.u, est.y, est.Ts, ptype, axis=est.axis)
+            except IdentError:
+                continue
+        if not fitted:
+            raise IdentError("no process model could be fitted")
+        best, table = select_process_type(fitted, criterion)
+        return fitted[best], table
+    if structure == "armax":
+        cands = [{"na": na, "nb": nb, "nc": nc, "nk": nk} for nc in (1, 2)]
+    elif structure == "oe":
+        cands = [{"nb": nb, "nf": na, "nk": nk}]
+    elif structure == "bj":
+        cands = [{"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}]
+    else:
+        raise IdentError(f"unknown model structure {structure!r}")
+    rows, models = [], []
+    for o in cands:
+        m = fit_model(est, structure, o)
+        crit = information_criteria(m.loss, m.n_params, m.n_samples)
+        rows.append({"orders": o, "loss": m.loss, "n_params": m.n_params, **crit})
+        models.append(m)
+    i = min(range(len(rows)), key=lambda j: (rows[j][criterion], rows[j]["n_params"]))
+    return models[i], sorted(rows, key=lambda r: r[criterion])
+
+
+def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
+    """Fill in the continuous equivalent and the fits of ``model`` (in place; returned)."""
+    if model.continuous is None:
+        try:
+            model.continuous = d2c(model)
+        except IdentError:
+            model.continuous = None  # e.g. a pole on the negative real axis
+    model.fit_est = compare(model, est.u, est.y)[0]
+    model.fit_sim = compare(model, val.u, val.y)[0]
+    model.fit_pred = compare(model, val.u, val.y, k=k_pred)[0]
+    model.k_pred = k_pred
+    return model
+
+
+def identify(
+    data: IdData,
+    structure: str | Sequence[str] | None = None,
+    orders: Sequence | Mapping | str | None = None,
+    *,
+    validation: IdData | None = None,
+    split_fraction: float = 2.0 / 3.0,
+    prepare_data: bool = True,
+    cutoff_hz: float | None = None,
+    band_hz: tuple[float, float] | None = None,
+    k_pred: int = 5,
+    criterion: str = "aic",
+    truth: object | None = None,
+    max_lag: int = 20,
+) -> IdentResult:
+    """Identify one axis from input–output data.
+
+    Parameters
+    ----------
+    data
+        Estimation data (or all data when ``validation`` is None: it is then split
+        ``split_fraction`` : rest, in time order).
+    structure
+        One of ``"arx"``, ``"armax"``, ``"oe"``, ``"bj"``, ``"process"``, a sequence of them,
+        or None for ``DEFAULT_STRUCTURES``.
+    orders
+        For a single structure, MATLAB's positional orders (ARX ``[na, nb, nk]``, ARMAX
+        ``[na, nb, nc, nk]``, OE ``[nb, nf, nk]``, BJ ``[nb, nc, nd, nf, nk]``, process
+        ``"P2D"``); for several, a mapping structure → orders. Missing orders are chosen: ARX
+        over na, nb ∈ 1…4, nk ∈ 1…3 by ``criterion``, the others from the ARX choice.
+    validation
+        Separate validation data at the same rate.
+    prepare_data
+        Detrend and low-pass both records (10th-order Butterworth, zero phase).
+    cutoff_hz
+        Low-pass cut-off; default 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
+    band_hz
+        Band that must be excited; default 0.1 Hz to the cut-off.
+    k_pred
+        Prediction horizon of ``fit_pred`` (thesis: 5 steps).
+    truth
+        Optional true plant (see ``truth.compare_to_truth``) compared over ``band_hz``.
+    max_lag
+        Lags of the residual tests.
+
+    Returns
+    -------
+    IdentResult
+    """
+    if validation is None:
+        raw_est, raw_val = split(data, split_fraction)
+    else:
+        check_same_rate(data, validation)
+        raw_est, raw_val = data, validation
+    axis = data.axis
+    cut = cutoff_hz if cutoff_hz is not None else DEFAULT_CUTOFF_HZ.get(axis or "", 5.0)
+    if prepare_data:
+        est = prepare(raw_est, cutoff_hz=cut)
+        val = prepare(raw_val, cutoff_hz=cut)
+    else:
+        est, val = raw_est, raw_val
+    if band_hz is None:
+        lo = DEFAULT_BAND_HZ.get(axis or "", (0.1, 5.0))[0]
+        band_hz = (lo, min(cut, 0.45 * est.fs) if cut else 0.45 * est.fs)
+    check_excitation(est, band_hz)
+
+    if structure is None:
+        structures = list(DEFAULT_STRUCTURES)
+    elif isinstance(structure, str):
+        structures = [structure]
+    else:
+        structures = list(structure)
+    for s in structures:
+        if s not in STRUCTURES:
+            raise IdentError(f"unknown model structure {s!r}, use one of {', '.join(STRUCTURES)}")
+    if orders is not None and not isinstance(orders, Mapping) and len(structures) != 1:
+        raise IdentError("orders given for several structures: pass a mapping structure → orders")
+    given: dict[str, dict] = {}
+    if orders is not None:
+        if isinstance(orders, Mapping) and set(orders) <= set(STRUCTURES):
+            given = {s: parse_orders(s, o) for s, o in orders.items()}
+        else:
+            given = {structures[0]: parse_orders(structures[0], orders)}
+
+    selection: dict[str, list[dict]] = {}
+    arx_orders = given.get("arx")
+    needs_arx = any(s not in given and s != "process" for s in structures)
+    if needs_arx and arx_orders is None:
+        sel = select_orders(est.u, est.y, est.Ts, criterion=criterion)
+        arx_orders = sel.orders
+        selection["arx"] = sel.table
+    models: list[Model] = []
+    for s in structures:
+        if s in given:
+            m = fit_model(est, s, given[s])
+        elif s == "arx":
+            m = fit_model(est, s, arx_orders)
+        else:
+            m, selection[s] = _auto(est, s, arx_orders, criterion)
+        models.append(evaluate(m, est, val, k_pred))
+
+    result = IdentResult(
+        axis=axis, raw_est=raw_est, est=est, val=val, models=models,
+        best=max(models, key=lambda m: m.fit_sim if m.fit_sim is not None else -1e300),
+        freq=frequency_response(est.u, est.y, est.fs), selection=selection,
+        band_hz=tuple(band_hz), cutoff_hz=cut if prepare_data else None,
+    )  # fmt: skip
+    for m in models:
+        result.residuals[m.name] = residual_analysis(m, val.u, val.y, max_lag=max_lag)
+        if truth is not None:
+            result.truth[m.name] = compare_to_truth(m, truth, band_hz)
+    return result

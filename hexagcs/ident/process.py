@@ -1,0 +1,177 @@
+"""Continuous process models fitted to sampled data (MATLAB ``procest``).
+
+G(s) = K·(1 + Tz·s) / ((1 + Tp1·s)(1 + Tp2·s)(1 + Tp3·s)) · exp(−Td·s)
+
+with 1–3 real poles, an optional zero and an optional delay, named by MATLAB's type
+strings: ``"P2"``, ``"P2D"``, ``"P1DZ"``, ``"P3Z"``… The section 5.3.7 model is a ``"P2"``.
+The parameters minimise the simulation error of the exact ZOH discretisation (a fractional
+delay included), so the fit is the one ``compare`` reports. K and the initial state enter
+the simulated output linearly and are solved for by least squares inside every evaluation
+(variable projection), which leaves a small, well-conditioned search over the time
+constants and the delay.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from itertools import combinations_with_replacement
+
+import numpy as np
+from scipy import optimize, signal
+
+from hexagcs.ident.d2c import c2d_zoh
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.model import ContinuousModel, Model
+from hexagcs.ident.validate import free_responses
+
+_TYPE = re.compile(r"^P([123])([DZ]*)$")
+
+
+@dataclass(frozen=True)
+class ProcessType:
+    """A parsed MATLAB process-model type string."""
+
+    poles: int
+    zero: bool
+    delay: bool
+
+    @classmethod
+    def parse(cls, text: str) -> ProcessType:
+        m = _TYPE.match(text.strip().upper())
+        if not m or len(set(m.group(2))) != len(m.group(2)):
+            raise IdentError(
+                f"unknown process model type {text!r}: use P1, P2 or P3, "
+                "optionally followed by D (delay) and Z (zero), e.g. P2D"
+            )
+        return cls(int(m.group(1)), "Z" in m.group(2), "D" in m.group(2))
+
+    @property
+    def name(self) -> str:
+        return f"P{self.poles}{'D' if self.delay else ''}{'Z' if self.zero else ''}"
+
+    @property
+    def param_names(self) -> list[str]:
+        names = ["K"] + [f"Tp{i}" for i in range(1, self.poles + 1)]
+        return names + (["Td"] if self.delay else []) + (["Tz"] if self.zero else [])
+
+
+def process_tf(ptype: ProcessType, theta: np.ndarray) -> ContinuousModel:
+    """The transfer function of parameters ``theta`` (ordered as ``param_names``)."""
+    k = theta[0]
+    tps = theta[1 : 1 + ptype.poles]
+    i = 1 + ptype.poles
+    td = theta[i] if ptype.delay else 0.0
+    tz = theta[i + ptype.delay] if ptype.zero else 0.0
+    den = np.ones(1)
+    for tp in tps:
+        den = np.convolve(den, [tp, 1.0])
+    num = k * np.array([tz, 1.0]) if ptype.zero else np.array([k])
+    return ContinuousModel(num=num / den[0], den=den / den[0], delay=td)
+
+
+class _Problem:
+    """Simulation error as a function of the parameters, K and the initial state profiled."""
+
+    def __init__(self, ptype: ProcessType, u: np.ndarray, y: np.ndarray, Ts: float):
+        self.ptype, self.u, self.y, self.Ts = ptype, u, y, Ts
+
+    def full(self, theta: np.ndarray, gain_free: bool) -> tuple[np.ndarray, float]:
+        """Residuals and the gain; with ``gain_free`` K is solved for, else taken from θ."""
+        th = np.array(theta, dtype=float)
+        if gain_free:
+            th = np.concatenate(([1.0], th))
+        g = process_tf(self.ptype, th)
+        b, f = c2d_zoh(g.num, g.den, g.delay, self.Ts)
+        sim = signal.lfilter(b, f, self.u)
+        free = free_responses(b, f, self.y.size)
+        basis = np.column_stack((sim, free)) if gain_free else free
+        target = self.y if gain_free else self.y - sim
+        coef, *_ = np.linalg.lstsq(basis, target, rcond=None)
+        r = target - basis @ coef
+        return r, float(coef[0]) if gain_free else float(th[0])
+
+
+def _grid_starts(ptype: ProcessType, Ts: float, duration: float) -> list[np.ndarray]:
+    taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 7)
+    delays = [0.0, 2.0 * Ts, 5.0 * Ts] if ptype.delay else [None]
+    starts = []
+    for tps in combinations_with_replacement(taus[::-1], ptype.poles):
+        for td in delays:
+            x = list(tps) + ([td] if td is not None else []) + ([0.0] if ptype.zero else [])
+            starts.append(np.array(x))
+    return starts
+
+
+def procest(
+    u: np.ndarray, y: np.ndarray, Ts: float, ptype: str = "P2", *, axis: str | None = None,
+    max_delay: float | None = None,
+) -> Model:  # fmt: skip
+    """Estimate a process model of type ``ptype`` (MATLAB ``procest(data, 'P2D')``).
+
+    Parameters
+    ----------
+    u, y
+        Input and output, detrended.
+    Ts
+        Sample time in seconds; the input is taken as held between samples (ZOH).
+    ptype
+        ``"P1"``–``"P3"`` with optional ``"D"`` and ``"Z"``.
+    max_delay
+        Upper bound of Td in seconds (default: the smaller of 1 s and 1/10 of the record).
+
+    Returns
+    -------
+    Model
+        Structure ``"process"``; ``params`` are the continuous K, Tp1…, Td, Tz with their
+        covariance λ(JᵀJ)⁻¹ (J the Jacobian of the simulation errors, the initial state
+        profiled out); ``b``/``f`` the ZOH discretisation and ``continuous`` the model itself.
+    """
+    pt = ProcessType.parse(ptype)
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = y.size
+    if n < 10 * (pt.poles + 3):
+        raise IdentError(f"too little data for process model {pt.name}: {n} samples")
+    duration = n * Ts
+    tmax = max(duration, 10 * Ts)
+    td_max = max_delay if max_delay is not None else min(1.0, duration / 10.0)
+    lo = [Ts / 20.0] * pt.poles + ([0.0] if pt.delay else []) + ([-tmax] if pt.zero else [])
+    hi = [tmax] * pt.poles + ([td_max] if pt.delay else []) + ([tmax] if pt.zero else [])
+    prob = _Problem(pt, u, y, Ts)
+
+    def cost(x: np.ndarray) -> np.ndarray:
+        return prob.full(x, gain_free=True)[0]
+
+    starts = sorted(_grid_starts(pt, Ts, duration), key=lambda x: float(np.sum(cost(x) ** 2)))
+    best = None
+    for x0 in starts[:2]:
+        x0 = np.clip(x0, lo, hi)
+        res = optimize.least_squares(cost, x0, bounds=(lo, hi), method="trf", x_scale="jac")
+        if best is None or res.cost < best.cost:
+            best = res
+    _, k = prob.full(best.x, gain_free=True)
+    theta = np.concatenate(([k], best.x))
+    # a pole pair may come out in either order; report the slow pole first, like MATLAB's
+    # idproc display, so results of different runs compare
+    tps = np.sort(theta[1 : 1 + pt.poles])[::-1]
+    theta[1 : 1 + pt.poles] = tps
+    r = prob.full(theta, gain_free=False)[0]
+    jac = optimize.approx_fprime(theta, lambda th: prob.full(th, gain_free=False)[0], _steps(theta))
+    sse = float(r @ r)
+    d = theta.size
+    lam = sse / max(n - d, 1)
+    cov = lam * np.linalg.pinv(jac.T @ jac)
+    g = process_tf(pt, theta)
+    b, f = c2d_zoh(g.num, g.den, g.delay, Ts)
+    return Model(
+        structure="process",
+        orders={"type": pt.name, "poles": pt.poles, "zero": int(pt.zero), "delay": int(pt.delay)},
+        Ts=float(Ts), a=[1.0], b=b, f=f, params=theta, param_names=pt.param_names,
+        covariance=cov, noise_variance=lam, loss=sse / n, n_samples=n, axis=axis, continuous=g,
+    )  # fmt: skip
+
+
+def _steps(theta: np.ndarray) -> np.ndarray:
+    # relative steps, with a floor for parameters at zero (a delay or zero time constant)
+    return 1e-6 * np.maximum(np.abs(theta), 1e-3)

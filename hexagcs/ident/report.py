@@ -1,0 +1,248 @@
+"""Identification report: a Markdown page with PNG figures per axis.
+
+Figures follow the thesis's chapter 5: PSDs of input and output before and after the
+low-pass (Fig. 5.7), input–output coherence (5.1) (Fig. 5.5), simulated output against the
+validation data (Fig. 5.12), residual tests with their bounds (Fig. 5.13, Appendix B), Bode
+plots of the models against the H1 estimate and the truth, and the pole–zero map.
+Figures are drawn on bare Agg canvases, so nothing changes pyplot's global backend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from hexagcs.ident.model import ContinuousModel, Model
+from hexagcs.ident.modelfile import atomic_write_text
+from hexagcs.ident.pipeline import IdentResult
+from hexagcs.ident.spectra import coherence, psd
+from hexagcs.ident.truth import truth_response
+from hexagcs.ident.validate import predict
+
+DPI = 90
+
+
+def _save(fig: Figure, path: Path) -> str:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=DPI)
+    return path.name
+
+
+def _db(x: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return 10 * np.log10(np.maximum(x, 1e-300))
+
+
+def _tag(r: IdentResult) -> str:
+    return r.axis or "data"
+
+
+def plot_psd(r: IdentResult, out: Path) -> str:
+    fig = Figure(figsize=(8, 3.2))
+    for ax, key, label in zip(fig.subplots(1, 2), ("u", "y"), ("input u", "output y"), strict=True):
+        f, p = psd(getattr(r.raw_est, key), r.est.fs)
+        ax.plot(f, _db(p), "-", lw=1, label="raw")
+        f, p = psd(getattr(r.est, key), r.est.fs)
+        ax.plot(f, _db(p), ":", lw=1.5, label="filtered" if r.cutoff_hz else "prepared")
+        ax.set(xlabel="Frequency [Hz]", ylabel="Power [dB/Hz]", title=label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out / f"psd_{_tag(r)}.png")
+
+
+def plot_coherence(r: IdentResult, out: Path) -> str:
+    fig = Figure(figsize=(8, 3))
+    ax = fig.subplots()
+    f, c = coherence(r.est.u, r.est.y, r.est.fs)
+    ax.plot(f, c, lw=1, label="estimation data")
+    ax.axhline(r.freq.threshold, color="k", ls="--", lw=0.8, label=f"{r.freq.threshold:g}")
+    ax.axvspan(*r.band_hz, color="C2", alpha=0.08, label="band")
+    ax.set(xlabel="Frequency [Hz]", ylabel="Squared coherence", ylim=(0, 1.05))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out / f"coherence_{_tag(r)}.png")
+
+
+def plot_compare(r: IdentResult, out: Path) -> str:
+    fig = Figure(figsize=(8, 3.5))
+    ax = fig.subplots()
+    t = r.val.t - r.val.t[0]
+    ax.plot(t, r.val.y, "k", lw=1.2, label="measured")
+    for m in r.models:
+        ax.plot(t, predict(m, r.val.u, r.val.y, k=None), lw=0.9, label=f"{m.name}: {m.fit_sim:.1f} %")
+    ax.set(xlabel="Time [s]", ylabel="Output", title="Simulated output, validation data")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out / f"compare_{_tag(r)}.png")
+
+
+def plot_residuals(r: IdentResult, out: Path) -> str:
+    fig = Figure(figsize=(8, 5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for i, m in enumerate(r.models):
+        ra = r.residuals[m.name]
+        ax1.plot(ra.lags, ra.r_ee, ".-", color=f"C{i}", lw=0.8, label=m.name)
+        ax2.plot(ra.lags, ra.r_eu_norm, ".-", color=f"C{i}", lw=0.8)
+        ax2.axhline(ra.r_eu_norm_bound, color=f"C{i}", ls=":", lw=0.8)
+        ax2.axhline(-ra.r_eu_norm_bound, color=f"C{i}", ls=":", lw=0.8)
+    ra = r.residuals[r.models[0].name]
+    for s in (1, -1):
+        ax1.axhline(s * ra.r_ee_bound, color="k", ls="--", lw=0.8)
+    ax1.set(ylabel="R_εε(τ)/R_εε(0)", title="Auto-correlation of residuals (B.4), 99 % bound")
+    ax2.set(xlabel="Lag [samples]", ylabel="normalised R_εu(τ)",
+            title="Input–residual cross-correlation (B.2), ±3√Pr (B.3)")  # fmt: skip
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out / f"residuals_{_tag(r)}.png")
+
+
+def _model_response(m: Model, w: np.ndarray) -> np.ndarray:
+    cont: ContinuousModel | None = m.continuous
+    return cont.freqresp(w) if cont is not None else m.freqresp(w)
+
+
+def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
+    fig = Figure(figsize=(8, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    nyq = 0.5 * r.est.fs
+    f = np.geomspace(max(r.band_hz[0] / 3, 1e-3), 0.95 * nyq, 300)
+    w = 2 * np.pi * f
+    fr = r.freq
+    sel = fr.f > 0
+    for mask, style, label in ((fr.mask & sel, "o", "H1, coherence ≥ 0.6"),
+                               (~fr.mask & sel, "x", "H1, coherence < 0.6")):  # fmt: skip
+        if mask.any():
+            ax1.semilogx(fr.f[mask], 20 * np.log10(np.abs(fr.H[mask])), style, ms=3,
+                         color="0.5", alpha=0.6, label=label)  # fmt: skip
+            ax2.semilogx(fr.f[mask], np.degrees(np.angle(fr.H[mask])), style, ms=3,
+                         color="0.5", alpha=0.6)  # fmt: skip
+    if truth is not None:
+        h, _ = truth_response(truth, f)
+        ax1.semilogx(f, 20 * np.log10(np.abs(h)), "k", lw=2, label="truth")
+        ax2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), "k", lw=2)
+    for i, m in enumerate(r.models):
+        h = _model_response(m, w)
+        ax1.semilogx(f, 20 * np.log10(np.abs(h)), color=f"C{i}", lw=1, label=m.name)
+        ax2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), color=f"C{i}", lw=1)
+    for ax in (ax1, ax2):
+        ax.axvspan(*r.band_hz, color="C2", alpha=0.06)
+        ax.grid(alpha=0.3, which="both")
+    ax1.set(ylabel="Magnitude [dB]", title="Frequency response")
+    ax2.set(xlabel="Frequency [Hz]", ylabel="Phase [deg]")
+    ax1.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out / f"bode_{_tag(r)}.png")
+
+
+def plot_pz(r: IdentResult, out: Path) -> str:
+    fig = Figure(figsize=(4.8, 4.8))
+    ax = fig.subplots()
+    th = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(np.cos(th), np.sin(th), "k", lw=0.6)
+    for i, m in enumerate(r.models):
+        p, z = m.poles(), m.zeros()
+        ax.plot(p.real, p.imag, "x", color=f"C{i}", ms=7, label=m.name)
+        ax.plot(z.real, z.imag, "o", mfc="none", color=f"C{i}", ms=6)
+    ax.set(xlabel="Re z", ylabel="Im z", title="Poles (x) and zeros (o)", aspect="equal")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out / f"pz_{_tag(r)}.png")
+
+
+def _fmt(x: float | None, spec: str = ".1f") -> str:
+    return "–" if x is None or not np.isfinite(x) else format(x, spec)
+
+
+def _poly(coefs: np.ndarray, var: str) -> str:
+    n = len(coefs) - 1
+    terms = []
+    for i, c in enumerate(coefs):
+        p = n - i
+        terms.append(f"{c:.4g}" + (f"·{var}^{p}" if p > 1 else f"·{var}" if p == 1 else ""))
+    return " + ".join(terms).replace("+ -", "− ")
+
+
+def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -> list[str]:
+    name = r.axis or "data"
+    k = r.models[0].k_pred
+    lines = [
+        f"## {name}",
+        "",
+        f"Estimation {r.est.N} samples, validation {r.val.N} samples, Ts = {r.est.Ts:.6g} s; "
+        f"band {r.band_hz[0]:g}–{r.band_hz[1]:g} Hz; "
+        + (f"zero-phase low-pass at {r.cutoff_hz:g} Hz." if r.cutoff_hz else "no low-pass."),
+        "",
+        f"| model | fit est % | fit sim % | fit pred({k}) % | loss | λ | white | independent |"
+        + (" max mag err dB | max phase err ° |" if r.truth else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if r.truth else ""),
+    ]
+    for m in r.models:
+        ra = r.residuals[m.name]
+        row = (f"| {m.name}{' (best)' if m is r.best else ''} | {_fmt(m.fit_est)} | "
+               f"{_fmt(m.fit_sim)} | {_fmt(m.fit_pred)} | {m.loss:.3g} | {m.noise_variance:.3g} | "
+               f"{'yes' if ra.white else 'no'} | {'yes' if ra.independent else 'no'} |")  # fmt: skip
+        if r.truth:
+            tc = r.truth[m.name]
+            row += f" {tc.mag_max_db:.2f} | {tc.phase_max_deg:.1f} |"
+        lines.append(row)
+    b = r.best
+    lines += ["", f"Best model {b.name}; parameters (± one standard deviation):", ""]
+    lines += [f"- {n} = {v:.6g} ± {s:.2g}" for n, v, s in zip(b.param_names, b.params, b.std, strict=True)]
+    if b.continuous is not None:
+        c = b.continuous
+        lines += ["", f"G(s) = ({_poly(c.num, 's')}) / ({_poly(c.den, 's')})"
+                  + (f" · exp(−{c.delay:.4g}·s)" if c.delay else "")]  # fmt: skip
+    lines.append("")
+    for key, title in (("psd", "Spectra"), ("coherence", "Coherence"), ("compare", "Validation"),
+                       ("residuals", "Residuals"), ("bode", "Bode"), ("pz", "Poles and zeros")):  # fmt: skip
+        lines += [f"![{title} {name}]({figs[key]})", ""]
+    return lines
+
+
+def write_report(
+    results: Sequence[IdentResult],
+    out_dir: str | Path,
+    truths: dict[str | None, object] | None = None,
+) -> Path:
+    """Write ``report.md`` and its PNG figures for each axis into ``out_dir``.
+
+    Parameters
+    ----------
+    results
+        One ``IdentResult`` per axis.
+    truths
+        Optional true plant per axis name, drawn in the Bode plots.
+
+    Returns
+    -------
+    Path
+        The Markdown file.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    truths = truths or {}
+    lines = ["# Identification report", ""]
+    for r in results:
+        truth = truths.get(r.axis)
+        figs = {
+            "psd": plot_psd(r, out),
+            "coherence": plot_coherence(r, out),
+            "compare": plot_compare(r, out),
+            "residuals": plot_residuals(r, out),
+            "bode": plot_bode(r, out, truth),
+            "pz": plot_pz(r, out),
+        }
+        lines += _axis_markdown(r, figs, truth)
+    path = out / "report.md"
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
