@@ -95,24 +95,44 @@ def step_horizon(design: DominantPoleDesign) -> float:
     return 12.0 / design.alpha
 
 
+def _first_crossing(t: NDArray[np.float64], y: NDArray[np.float64], level: float) -> float:
+    """First time y reaches ``level`` (rising), linearly interpolated; inf if never."""
+    above = np.flatnonzero(y >= level)
+    if above.size == 0:
+        return math.inf
+    i = int(above[0])
+    if i == 0:
+        return float(t[0])
+    y0, y1 = y[i - 1], y[i]
+    return float(t[i - 1] + (t[i] - t[i - 1]) * (level - y0) / (y1 - y0))
+
+
 def step_metrics(t: ArrayLike, y: ArrayLike, final: float) -> StepMetrics:
     """Step metrics of a sampled response ``y(t)`` that should settle at ``final``.
 
-    ``final`` is given, not read from the end of ``y``: with integral action the output
-    must reach the reference, and a response that has not settled should not pass.
+    Rise time is from 10 % to 90 % of ``final`` (crossings interpolated), overshoot the
+    peak above ``final`` in % of it, settling time the first instant after which ``y``
+    stays within ±2 % of ``final``. ``final`` is given, not read from the end of ``y``: with
+    integral action the output must reach the reference, and a response that has not
+    settled within the record gets an infinite settling time.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
-    if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e6 * max(abs(final), 1e-12):
+    if final == 0 or not np.all(np.isfinite(y)):
         return StepMetrics(math.inf, math.inf, math.inf, final)
-    info = control.step_info(y, timepts=t, final_output=final)
-    settling = float(info["SettlingTime"])
-    band = 0.02 * abs(final)
-    if abs(y[-1] - final) > band:
-        settling = math.inf  # never settled within the horizon
+    yn = y / final  # normalised: rising towards 1
+    rise = _first_crossing(t, yn, 0.9) - _first_crossing(t, yn, 0.1)
+    overshoot = max(0.0, float(np.max(yn)) - 1.0) * 100.0
+    outside = np.flatnonzero(np.abs(yn - 1.0) > 0.02)
+    if outside.size == 0:
+        settling = float(t[0])
+    elif outside[-1] == yn.size - 1:
+        settling = math.inf
+    else:
+        settling = float(t[outside[-1] + 1])
     return StepMetrics(
-        rise_s=float(info["RiseTime"]),
-        overshoot_pct=float(info["Overshoot"]),
+        rise_s=rise if math.isfinite(rise) else math.inf,
+        overshoot_pct=overshoot,
         settling_s=settling,
         final=float(final),
     )

@@ -1,0 +1,62 @@
+"""Reality checks: the loop as flown against the design."""
+
+import math
+
+import pytest
+
+from hexagcs.errors import RefusedError
+from hexagcs.tune.checks import OnboardLoop, check, enforce, simulate_onboard
+from hexagcs.tune.dominant_poles import design
+from hexagcs.tune.plant import Plant
+
+THESIS = Plant((0.0003662, 8.649), (1.0, 4.303, 0.6024))
+
+
+def test_benign_design_has_no_warnings():
+    r = check(design(THESIS, -2 + 4j, 3))
+    assert r.warnings == ()
+    assert r.flown_margins.pm_deg < r.designed_margins.pm_deg  # sampling costs phase
+    assert abs(r.flown_step.overshoot_pct - r.designed_step.overshoot_pct) < 10
+    enforce(r, strict=True)  # nothing to refuse
+
+
+def test_large_delay_warns_and_strict_refuses():
+    r = check(design(THESIS.with_delay(0.1), -2 + 4j, 3))
+    text = " | ".join(r.warnings)
+    assert "phase margin" in text and "< 30°" in text
+    assert "gain margin" in text
+    assert r.flown_margins.pm_deg < 30
+    enforce(r, strict=False)
+    with pytest.raises(RefusedError, match="phase margin") as exc:
+        enforce(r, strict=True)
+    assert exc.value.exit_code == 4
+
+
+def test_nearby_zero_warns():
+    r = check(design(THESIS, -2 + 2j, 3))  # zero at −2.76 ± 0.91j, 1.32 from λ (< α = 2)
+    assert any("zero at -2.756" in w for w in r.warnings)
+
+
+def test_fast_loop_without_filter_flies_like_the_design():
+    d = design(THESIS, -2 + 4j, 3)
+    # A small step keeps the derivative kick KD·r/(Tf + Ts) below the output limit.
+    loop = OnboardLoop(rate_hz=2000.0, tf=1e-4, sim_rate_hz=20000.0, step=math.radians(0.1))
+    r = check(d, loop)
+    assert r.flown_step.overshoot_pct == pytest.approx(r.designed_step.overshoot_pct, abs=1.0)
+    assert r.flown_step.rise_s == pytest.approx(r.designed_step.rise_s, rel=0.05)
+
+
+def test_output_limit_and_saturation_warning():
+    d = design(THESIS, -2 + 4j, 3)
+    loop = OnboardLoop(out_max=2.0, step=math.radians(200))
+    t, y, u = simulate_onboard(d.plant, d.kp, d.ki, d.kd, loop, 3.0)
+    assert max(abs(u)) == pytest.approx(2.0)
+    r = check(d, loop)
+    assert any("limit" in w for w in r.warnings)
+
+
+def test_delay_is_simulated():
+    d = design(THESIS, -2 + 4j, 3)
+    loop = OnboardLoop()
+    t, y, _ = simulate_onboard(THESIS.with_delay(0.1), d.kp, d.ki, d.kd, loop, 1.0)
+    assert max(abs(y[t < 0.099])) == 0.0 and abs(y[t > 0.12]).max() > 0
