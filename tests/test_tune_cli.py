@@ -93,3 +93,10 @@ def test_bad_model_file(tmp_path, capsys):
     bad.write_text('{"axis": "roll"}')
     rc, _, err = run(capsys, "tune", str(bad), "--pole=-2+4j")
     assert rc == 5 and "continuous" in err
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--help"])
+    out = capsys.readouterr().out
+    assert exc.value.code == 0 and "--pole" in out and "ATC_OUT_MAX in %" in out

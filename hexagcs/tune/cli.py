@@ -65,14 +65,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="derivative filter time constant KD·µ in s (default 2/60)",
     )
     p.add_argument(
-        "--imax", type=float, metavar="PCT", help="integrator limit in % (default: vehicle's)"
+        "--imax", type=float, metavar="PCT", help="integrator limit in %% (default: vehicle's)"
     )
     p.add_argument(
         "--out-max",
         type=float,
         default=DEFAULTS["ATC_OUT_MAX"],
         metavar="PCT",
-        help="output limit ATC_OUT_MAX in % (default 50)",
+        help="output limit ATC_OUT_MAX in %% (default 50)",
     )
     p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
     p.add_argument(
