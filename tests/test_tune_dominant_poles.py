@@ -135,3 +135,13 @@ def test_infeasible_and_bad_inputs():
         design(THESIS, 1 + 1j, 3)
     with pytest.raises(UsageError):
         design(THESIS, -2 + 4j, 1.0)
+
+
+@pytest.mark.parametrize("delay", [0.02, 0.1])
+def test_default_pade_order_is_adequate(delay):
+    plant = THESIS.with_delay(delay)
+    d = design(plant, -2 + 4j, 3)
+    fine = design(plant, -2 + 4j, 3, order=10)
+    assert d.kp == pytest.approx(fine.kp, rel=1e-4)
+    assert d.ki == pytest.approx(fine.ki, rel=1e-4)
+    assert d.kd == pytest.approx(fine.kd, rel=1e-4)
