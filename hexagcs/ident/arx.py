@@ -50,7 +50,14 @@ def regressors(
 
 
 def arx(
-    u: np.ndarray, y: np.ndarray, Ts: float, na: int, nb: int, nk: int = 1, *, axis: str | None = None
+    u: np.ndarray,
+    y: np.ndarray,
+    Ts: float,
+    na: int,
+    nb: int,
+    nk: int = 1,
+    *,
+    axis: str | None = None,
 ) -> Model:
     """Estimate an ARX(na, nb, nk) model by least squares.
 

@@ -133,7 +133,9 @@ def _ss2tf(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.nd
     return num, den
 
 
-def c2d_zoh(num: np.ndarray, den: np.ndarray, delay: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+def c2d_zoh(
+    num: np.ndarray, den: np.ndarray, delay: float, Ts: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of num/den·exp(−delay·s), also for a fractional delay.
 
     Write delay = l·Ts + δ with 0 ≤ δ < Ts. Over one sample the delayed input equals

@@ -6,6 +6,13 @@ number of prediction errors, as MATLAB ``aic``/``fpe`` compute them:
 * AIC = N·ln V + 2d + N·(ln 2π + 1)
 * FPE = V·(1 + d/N)/(1 − d/N)
 * BIC = N·ln V + d·ln N + N·(ln 2π + 1)   (MATLAB's ``'BIC'``, Rissanen's MDL)
+
+and, with validation data, ``"sim"``: the simulation fit % on the validation data, taking the
+model with the fewest parameters whose fit is within ``tol`` percentage points of the best.
+The information criteria assume white prediction errors; after the 10th-order low-pass the
+noise is strongly coloured and they keep rewarding extra parameters that model it, while
+the validation simulation fit asks what the thesis asks (§5.5.1: the lowest order that
+reproduces validation data).
 """
 
 from __future__ import annotations
@@ -20,7 +27,9 @@ from hexagcs.ident.arx import arx
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 
-CRITERIA = ("aic", "fpe", "bic")
+CRITERIA = ("aic", "fpe", "bic", "sim")
+#: Fit % a smaller model may lose against the best and still be chosen by ``"sim"``.
+SIM_TOLERANCE = 0.5
 
 
 def information_criteria(loss: float, n_params: int, n: int) -> dict[str, float]:
@@ -58,6 +67,37 @@ class OrderSelection:
     model: Model | None = None
 
 
+def choose(rows: list[dict], criterion: str, tol: float = SIM_TOLERANCE) -> dict:
+    """The row ``criterion`` prefers; rows carry ``n_params``, the criteria and ``fit_val``."""
+    if criterion == "sim":
+        fits = [r["fit_val"] for r in rows]
+        best = max(fits)
+        ok = [r for r in rows if r["fit_val"] >= best - tol]
+        return min(ok, key=lambda r: (r["n_params"], -r["fit_val"]))
+    return min(rows, key=lambda r: (r[criterion], r["n_params"]))
+
+
+def score(model: Model, validation: tuple[np.ndarray, np.ndarray] | None) -> dict:
+    """A table row for ``model``: orders, loss, parameters, criteria and validation fit."""
+    row = {"orders": dict(model.orders), "loss": model.loss, "n_params": model.n_params}
+    row.update(information_criteria(model.loss, model.n_params, model.n_samples))
+    if validation is not None:
+        # local import: validate depends on nothing here, but keep the module graph acyclic
+        from hexagcs.ident.validate import compare
+
+        row["fit_val"] = compare(model, validation[0], validation[1])[0]
+    return row
+
+
+def _check_criterion(criterion: str, validation: object | None) -> str:
+    criterion = criterion.lower()
+    if criterion not in CRITERIA:
+        raise IdentError(f"unknown criterion {criterion!r}, use one of {', '.join(CRITERIA)}")
+    if criterion == "sim" and validation is None:
+        raise IdentError("order selection by 'sim' needs validation data")
+    return criterion
+
+
 def select_orders(
     u: np.ndarray,
     y: np.ndarray,
@@ -67,55 +107,55 @@ def select_orders(
     nk: Iterable[int] = range(1, 4),
     criterion: str = "aic",
     proper: bool = True,
+    validation: tuple[np.ndarray, np.ndarray] | None = None,
+    tol: float = SIM_TOLERANCE,
 ) -> OrderSelection:
-    """Choose ARX orders over a grid by AIC, FPE or BIC (MATLAB ``arxstruc``/``selstruc``).
+    """Choose ARX orders over a grid (MATLAB ``arxstruc``/``selstruc``).
 
-    Every candidate is fitted to the same prediction errors (the samples after the
-    longest lag of the grid), so their losses compare.
+    For AIC, FPE and BIC every candidate is fitted to the same prediction errors (the
+    samples after the longest lag of the grid), so their losses compare.
 
     Parameters
     ----------
     na, nb, nk
         Candidate orders.
     criterion
-        ``"aic"`` (default), ``"fpe"`` or ``"bic"``.
+        ``"aic"`` (default), ``"fpe"``, ``"bic"`` or ``"sim"`` (needs ``validation``).
     proper
         Skip candidates with nk + nb − 1 > na, whose B has more terms than A has poles: their
         continuous ZOH equivalent would need poles at z = 0 (no ``d2c``).
+    validation
+        ``(u_val, y_val)``; adds the validation simulation fit to every row.
+    tol
+        Fit % tolerance of ``"sim"``.
     """
-    criterion = criterion.lower()
-    if criterion not in CRITERIA:
-        raise IdentError(f"unknown criterion {criterion!r}, use one of {', '.join(CRITERIA)}")
+    criterion = _check_criterion(criterion, validation)
     cands = [
-        (a, b, k)
-        for a, b, k in product(na, nb, nk)
-        if a + b > 0 and b > 0 and not (proper and k >= 1 and b > a) and not (proper and k == 0 and b > a + 1)
+        (a, b, k) for a, b, k in product(na, nb, nk) if b > 0 and not (proper and k + b - 1 > a)
     ]
     if not cands:
         raise IdentError("order selection: no candidate orders")
     n0max = max(max(a, k + b - 1) for a, b, k in cands)
-    rows, models = [], {}
+    rows = []
     for a, b, k in cands:
         skip = n0max - max(a, k + b - 1)
-        m = arx(u[skip:], y[skip:], Ts, a, b, k)
-        crit = information_criteria(m.loss, m.n_params, m.n_samples)
-        rows.append({"orders": dict(m.orders), "loss": m.loss, "n_params": m.n_params, **crit})
-        models[(a, b, k)] = m
-    rows.sort(key=lambda r: (r[criterion], r["n_params"]))
-    best = rows[0]["orders"]
+        rows.append(score(arx(u[skip:], y[skip:], Ts, a, b, k), validation))
+    best = choose(rows, criterion, tol)["orders"]
+    key = (lambda r: -r["fit_val"]) if criterion == "sim" else (lambda r: r[criterion])
     return OrderSelection(
-        orders=best, criterion=criterion, table=rows,
+        orders=best, criterion=criterion, table=sorted(rows, key=key),
         model=arx(u, y, Ts, best["na"], best["nb"], best["nk"]),
     )  # fmt: skip
 
 
-def select_process_type(
-    candidates: dict[str, Model], criterion: str = "aic"
-) -> tuple[str, list[dict]]:
-    """The best of fitted process models (type string → model) by the given criterion."""
-    rows = []
-    for name, m in candidates.items():
-        crit = information_criteria(m.loss, m.n_params, m.n_samples)
-        rows.append({"orders": {"type": name}, "loss": m.loss, "n_params": m.n_params, **crit})
-    rows.sort(key=lambda r: (r[criterion], r["n_params"]))
-    return rows[0]["orders"]["type"], rows
+def select_model(
+    candidates: list[Model],
+    criterion: str = "aic",
+    validation: tuple[np.ndarray, np.ndarray] | None = None,
+    tol: float = SIM_TOLERANCE,
+) -> tuple[Model, list[dict]]:
+    """The best of already fitted models of one structure, and the table of all."""
+    criterion = _check_criterion(criterion, validation)
+    rows = [score(m, validation) for m in candidates]
+    best = choose(rows, criterion, tol)
+    return candidates[rows.index(best)], rows

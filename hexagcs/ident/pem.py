@@ -51,8 +51,10 @@ class _Layout:
         for name, n in self.sizes:
             part = theta[i : i + n]
             i += n
-            polys[name] = np.concatenate((np.zeros(self.nk), part)) if name == "b" else (
-                np.concatenate(([1.0], part))
+            polys[name] = (
+                np.concatenate((np.zeros(self.nk), part))
+                if name == "b"
+                else (np.concatenate(([1.0], part)))
             )
         return polys
 
@@ -165,7 +167,9 @@ def _arma_init(v: np.ndarray, nc: int, nd: int) -> tuple[np.ndarray, np.ndarray]
     return c, d
 
 
-def _iv_bf(u: np.ndarray, y: np.ndarray, nb: int, nf: int, nk: int) -> tuple[np.ndarray, np.ndarray]:
+def _iv_bf(
+    u: np.ndarray, y: np.ndarray, nb: int, nf: int, nk: int
+) -> tuple[np.ndarray, np.ndarray]:
     """B and F by instrumental variables, instruments from a first ARX model's simulation.
 
     Least squares on A·y = B·u is biased unless the noise is white in that form; the

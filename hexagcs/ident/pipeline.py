@@ -16,7 +16,7 @@ from hexagcs.ident.arx import arx
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
-from hexagcs.ident.orders import information_criteria, select_orders, select_process_type
+from hexagcs.ident.orders import select_model, select_orders
 from hexagcs.ident.pem import armax, bj, oe
 from hexagcs.ident.preprocess import (
     DEFAULT_BAND_HZ,
@@ -140,21 +140,14 @@ def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
     raise IdentError(f"unknown model structure {structure!r}, use one of {', '.join(STRUCTURES)}")
 
 
-def _auto(est: IdData, structure: str, arx_orders: dict, criterion: str) -> tuple[Model, list]:
+def _auto(
+    est: IdData, val: IdData, structure: str, arx_orders: dict, criterion: str
+) -> tuple[Model, list]:
     """Fit ``structure`` with orders derived from the ARX selection (and a small search)."""
     na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
     if structure == "process":
-        fitted = {}
-        for ptype in DEFAULT_PROCESS_TYPES:
-            try:
-                fitted[ptype] = procest(est.u, est.y, est.Ts, ptype, axis=est.axis)
-            except IdentError:
-                continue
-        if not fitted:
-            raise IdentError("no process model could be fitted")
-        best, table = select_process_type(fitted, criterion)
-        return fitted[best], table
-    if structure == "armax":
+        cands = [{"type": t} for t in DEFAULT_PROCESS_TYPES]
+    elif structure == "armax":
         cands = [{"na": na, "nb": nb, "nc": nc, "nk": nk} for nc in (1, 2)]
     elif structure == "oe":
         cands = [{"nb": nb, "nf": na, "nk": nk}]
@@ -162,14 +155,15 @@ def _auto(est: IdData, structure: str, arx_orders: dict, criterion: str) -> tupl
         cands = [{"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}]
     else:
         raise IdentError(f"unknown model structure {structure!r}")
-    rows, models = [], []
+    fitted = []
     for o in cands:
-        m = fit_model(est, structure, o)
-        crit = information_criteria(m.loss, m.n_params, m.n_samples)
-        rows.append({"orders": o, "loss": m.loss, "n_params": m.n_params, **crit})
-        models.append(m)
-    i = min(range(len(rows)), key=lambda j: (rows[j][criterion], rows[j]["n_params"]))
-    return models[i], sorted(rows, key=lambda r: r[criterion])
+        try:
+            fitted.append(fit_model(est, structure, o))
+        except IdentError:
+            continue  # e.g. too little data for the larger candidate
+    if not fitted:
+        raise IdentError(f"no {structure} model could be fitted")
+    return select_model(fitted, criterion, (val.u, val.y))
 
 
 def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
@@ -194,10 +188,11 @@ def identify(
     validation: IdData | None = None,
     split_fraction: float = 2.0 / 3.0,
     prepare_data: bool = True,
+    detrend: str | None = "constant",
     cutoff_hz: float | None = None,
     band_hz: tuple[float, float] | None = None,
     k_pred: int = 5,
-    criterion: str = "aic",
+    criterion: str = "sim",
     truth: object | None = None,
     max_lag: int = 20,
 ) -> IdentResult:
@@ -215,17 +210,23 @@ def identify(
         For a single structure, MATLAB's positional orders (ARX ``[na, nb, nk]``, ARMAX
         ``[na, nb, nc, nk]``, OE ``[nb, nf, nk]``, BJ ``[nb, nc, nd, nf, nk]``, process
         ``"P2D"``); for several, a mapping structure → orders. Missing orders are chosen: ARX
-        over na, nb ∈ 1…4, nk ∈ 1…3 by ``criterion``, the others from the ARX choice.
+        over na ∈ 1…4, nb ≤ na, nk ∈ 1…3 by ``criterion``; OE and BJ take nf = na and the ARX
+        nb, nk; ARMAX tries nc = 1, 2; process models P1, P2, P2D, P3, by ``criterion``.
     validation
         Separate validation data at the same rate.
     prepare_data
         Detrend and low-pass both records (10th-order Butterworth, zero phase).
+    detrend
+        ``"constant"`` (remove means), ``"linear"`` or None (see ``preprocess.prepare``).
     cutoff_hz
         Low-pass cut-off; default 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
     band_hz
         Band that must be excited; default 0.1 Hz to the cut-off.
     k_pred
         Prediction horizon of ``fit_pred`` (thesis: 5 steps).
+    criterion
+        Order selection: ``"sim"`` (default; validation simulation fit, parsimonious),
+        ``"aic"``, ``"fpe"`` or ``"bic"`` (see ``orders``).
     truth
         Optional true plant (see ``truth.compare_to_truth``) compared over ``band_hz``.
     max_lag
@@ -243,8 +244,8 @@ def identify(
     axis = data.axis
     cut = cutoff_hz if cutoff_hz is not None else DEFAULT_CUTOFF_HZ.get(axis or "", 5.0)
     if prepare_data:
-        est = prepare(raw_est, cutoff_hz=cut)
-        val = prepare(raw_val, cutoff_hz=cut)
+        est = prepare(raw_est, cutoff_hz=cut, detrend_kind=detrend)
+        val = prepare(raw_val, cutoff_hz=cut, detrend_kind=detrend)
     else:
         est, val = raw_est, raw_val
     if band_hz is None:
@@ -274,7 +275,7 @@ def identify(
     arx_orders = given.get("arx")
     needs_arx = any(s not in given and s != "process" for s in structures)
     if needs_arx and arx_orders is None:
-        sel = select_orders(est.u, est.y, est.Ts, criterion=criterion)
+        sel = select_orders(est.u, est.y, est.Ts, criterion=criterion, validation=(val.u, val.y))
         arx_orders = sel.orders
         selection["arx"] = sel.table
     models: list[Model] = []
@@ -284,7 +285,7 @@ def identify(
         elif s == "arx":
             m = fit_model(est, s, arx_orders)
         else:
-            m, selection[s] = _auto(est, s, arx_orders, criterion)
+            m, selection[s] = _auto(est, val, s, arx_orders, criterion)
         models.append(evaluate(m, est, val, k_pred))
 
     result = IdentResult(

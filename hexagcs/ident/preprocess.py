@@ -124,12 +124,14 @@ def check_same_rate(*records: IdData) -> None:
         raise IdentError(f"mismatched sample rates: {names} (resample to one rate)")
 
 
-def detrend(data: IdData, kind: str = "linear") -> IdData:
+def detrend(data: IdData, kind: str = "constant") -> IdData:
     """Remove the mean (``kind="constant"``) or a straight line (``"linear"``) from u and y.
 
     Operating-point offsets are not part of the linear models (5.2)–(5.11), so they are
     removed before estimation, as MATLAB ``detrend`` does.
     """
+    if kind not in ("constant", "linear"):
+        raise IdentError(f"detrend kind must be 'constant' or 'linear', got {kind!r}")
     return data.with_signals(signal.detrend(data.u, type=kind), signal.detrend(data.y, type=kind))
 
 
@@ -219,9 +221,14 @@ def prepare(
     *,
     cutoff_hz: float | None = None,
     filter_order: int = 10,
-    detrend_kind: str | None = "linear",
+    detrend_kind: str | None = "constant",
 ) -> IdData:
     """Detrend then low-pass as in the thesis; the cut-off defaults per axis (5 or 2 Hz).
+
+    The default removes the means (MATLAB's ``detrend`` of iddata): the trim of the virtual
+    control and any rate bias. For a record that starts at rest around a zero operating point,
+    ``detrend_kind=None`` is better: with slow poles, the mean of a finite record of y is not
+    the steady-state response to the mean of u, and subtracting both breaks y = G·u.
 
     ``cutoff_hz=0`` skips the filter; a cut-off at or above Nyquist skips it too, as there is
     nothing left to remove.

@@ -9,6 +9,11 @@ delay included), so the fit is the one ``compare`` reports. K and the initial st
 the simulated output linearly and are solved for by least squares inside every evaluation
 (variable projection), which leaves a small, well-conditioned search over the time
 constants and the delay.
+
+A model with as many zeros as poles (``"P1Z"``) passes input steps straight through; with
+a delay its samples jump when Td crosses a whole number of samples (the step then falls
+just before or just after the sample instant), so Td of such a model is found on a
+piecewise-smooth cost. Strictly proper models have a cost smooth in Td.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.validate import free_responses
 
 _TYPE = re.compile(r"^P([123])([DZ]*)$")
+#: Best grid points refined by the local search (the cost has local minima in Td and Tz).
+N_STARTS = 3
 
 
 @dataclass(frozen=True)
@@ -84,7 +91,12 @@ class _Problem:
         g = process_tf(self.ptype, th)
         b, f = c2d_zoh(g.num, g.den, g.delay, self.Ts)
         sim = signal.lfilter(b, f, self.u)
-        free = free_responses(b, f, self.y.size)
+        # Transients of the plant's own states only (the input delay line starts empty):
+        # their number does not change as Td crosses a whole sample, which keeps the cost
+        # continuous in Td.
+        tps = th[1 : 1 + self.ptype.poles]
+        f_plant = np.real(np.poly(np.exp(-self.Ts / tps)))
+        free = free_responses(np.ones(1), f_plant, self.y.size)
         basis = np.column_stack((sim, free)) if gain_free else free
         target = self.y if gain_free else self.y - sim
         coef, *_ = np.linalg.lstsq(basis, target, rcond=None)
@@ -93,13 +105,17 @@ class _Problem:
 
 
 def _grid_starts(ptype: ProcessType, Ts: float, duration: float) -> list[np.ndarray]:
-    taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 7)
-    delays = [0.0, 2.0 * Ts, 5.0 * Ts] if ptype.delay else [None]
+    # time constants log-spaced from two samples to a fifth of the record; fewer for three
+    # poles, where the combinations multiply
+    taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 7 if ptype.poles < 3 else 5)
+    delays = [0.0, Ts, 3.0 * Ts, 6.0 * Ts] if ptype.delay else [None]
+    zeros = [0.0, taus[1], taus[3], -taus[1]] if ptype.zero else [None]
     starts = []
     for tps in combinations_with_replacement(taus[::-1], ptype.poles):
         for td in delays:
-            x = list(tps) + ([td] if td is not None else []) + ([0.0] if ptype.zero else [])
-            starts.append(np.array(x))
+            for tz in zeros:
+                x = list(tps) + ([td] if td is not None else []) + ([tz] if tz is not None else [])
+                starts.append(np.array(x))
     return starts
 
 
@@ -145,7 +161,7 @@ def procest(
 
     starts = sorted(_grid_starts(pt, Ts, duration), key=lambda x: float(np.sum(cost(x) ** 2)))
     best = None
-    for x0 in starts[:2]:
+    for x0 in starts[:N_STARTS]:
         x0 = np.clip(x0, lo, hi)
         res = optimize.least_squares(cost, x0, bounds=(lo, hi), method="trf", x_scale="jac")
         if best is None or res.cost < best.cost:

@@ -75,7 +75,9 @@ def plot_compare(r: IdentResult, out: Path) -> str:
     t = r.val.t - r.val.t[0]
     ax.plot(t, r.val.y, "k", lw=1.2, label="measured")
     for m in r.models:
-        ax.plot(t, predict(m, r.val.u, r.val.y, k=None), lw=0.9, label=f"{m.name}: {m.fit_sim:.1f} %")
+        ax.plot(
+            t, predict(m, r.val.u, r.val.y, k=None), lw=0.9, label=f"{m.name}: {m.fit_sim:.1f} %"
+        )
     ax.set(xlabel="Time [s]", ylabel="Output", title="Simulated output, validation data")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -197,7 +199,9 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
         lines.append(row)
     b = r.best
     lines += ["", f"Best model {b.name}; parameters (± one standard deviation):", ""]
-    lines += [f"- {n} = {v:.6g} ± {s:.2g}" for n, v, s in zip(b.param_names, b.params, b.std, strict=True)]
+    lines += [
+        f"- {n} = {v:.6g} ± {s:.2g}" for n, v, s in zip(b.param_names, b.params, b.std, strict=True)
+    ]
     if b.continuous is not None:
         c = b.continuous
         lines += ["", f"G(s) = ({_poly(c.num, 's')}) / ({_poly(c.den, 's')})"

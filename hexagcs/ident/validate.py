@@ -22,7 +22,8 @@ Z99 = 2.5758293035489
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     """MATLAB ``compare`` fit: 100·(1 − ‖y − ŷ‖₂ / ‖y − mean(y)‖₂), in percent.
 
-    100 is a perfect match, 0 is no better than the mean, and it is negative when worse.
+    100 is a perfect match, 0 is no better than the mean, and it is negative when worse;
+    −inf when the model output overflowed (an unstable model simulated over a long record).
     """
     y = np.asarray(y, dtype=float)
     yhat = np.asarray(yhat, dtype=float)
@@ -31,7 +32,10 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     den = np.linalg.norm(y - y.mean())
     if den == 0:
         raise IdentError("fit: the measured output is constant")
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
+    if not np.all(np.isfinite(yhat)):
+        return float("-inf")  # a diverging (unstable) simulation
+    with np.errstate(over="ignore"):
+        return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
 def free_responses(num: np.ndarray, den: np.ndarray, n: int) -> np.ndarray:
@@ -83,16 +87,19 @@ def predict(
         the initial filter states are the least-squares fit of the transient to the data, so
         a model is not blamed for not knowing the state at t = 0.
     """
-    u = np.asarray(u, dtype=float)
-    y = np.asarray(y, dtype=float)
+    if initial not in ("zero", "estimate"):
+        raise IdentError(f"initial must be 'zero' or 'estimate', got {initial!r}")
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _predict(model, np.asarray(u, dtype=float), np.asarray(y, dtype=float), k, initial)
+
+
+def _predict(model: Model, u: np.ndarray, y: np.ndarray, k: int | None, initial: str) -> np.ndarray:
     gden = model.g_den
     gu = signal.lfilter(model.b, gden, u)
     lnum, lden = predictor_filters(model, k)
     yhat = y + signal.lfilter(lnum, lden, gu - y)
-    if initial == "zero":
-        return yhat
-    if initial != "estimate":
-        raise IdentError(f"initial must be 'zero' or 'estimate', got {initial!r}")
+    if initial == "zero" or not np.all(np.isfinite(yhat)):
+        return yhat  # an unstable simulation that overflowed has no meaningful transient fit
     n = y.size
     cols = []
     g_free = free_responses(model.b, gden, n)
@@ -104,6 +111,8 @@ def predict(
     if not cols:
         return yhat
     basis = np.column_stack(cols)
+    if not np.all(np.isfinite(basis)):
+        return yhat
     x0, *_ = np.linalg.lstsq(basis, y - yhat, rcond=None)
     return yhat + basis @ x0
 
@@ -115,12 +124,15 @@ def simulate(model: Model, u: np.ndarray, y: np.ndarray | None = None) -> np.nda
     return predict(model, u, y, k=None, initial="estimate")
 
 
-def residuals(model: Model, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Prediction errors (B.1): ε = y − ŷ(t|t−1) = H⁻¹(y − G·u), zero initial state."""
+def residuals(model: Model, u: np.ndarray, y: np.ndarray, initial: str = "estimate") -> np.ndarray:
+    """Prediction errors (B.1): ε = y − ŷ(t|t−1) = H⁻¹(y − G·u).
+
+    The initial state is estimated as in ``predict`` so that a slow pole's start-up transient
+    does not dominate the correlation tests; ``initial="zero"`` starts at rest.
+    """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
-    v = y - signal.lfilter(model.b, model.g_den, u)
-    return signal.lfilter(model.h_den, model.h_num, v)
+    return y - predict(model, u, y, k=1, initial=initial)
 
 
 def compare(

@@ -1,0 +1,116 @@
+"""The ``hexagcs ident`` sub-command: identify models from logged input–output data."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hexagcs.errors import UsageError
+from hexagcs.ident.io import AXES, read_campaign, read_data
+from hexagcs.ident.modelfile import save_model, to_summary_dict
+from hexagcs.ident.orders import CRITERIA
+from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult, identify
+from hexagcs.ident.preprocess import check_same_rate
+
+
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``ident`` sub-command to the main parser's sub-parsers."""
+    p = subparsers.add_parser(
+        "ident",
+        help="identify attitude-rate models from input-output data",
+        description="Estimate ARX, ARMAX, OE, BJ or process models from a .csv/.npz file "
+        "with columns t, u, y, or from a campaign directory (datasets/<axis>_est.npz, "
+        "<axis>_val.npz). Without validation data the record is split 2/3 : 1/3.",
+    )
+    p.add_argument("data", metavar="DATA", help=".csv or .npz file, or a campaign directory")
+    p.add_argument("--structure", choices=(*STRUCTURES, "all"),
+                   help="model structure (default: arx, armax, oe and process)")  # fmt: skip
+    p.add_argument("--orders", nargs="+", metavar="N",
+                   help="orders in MATLAB's order: arx NA NB NK, armax NA NB NC NK, oe NB NF NK, "
+                   "bj NB NC ND NF NK, process TYPE (e.g. P2D); default: chosen by --criterion")  # fmt: skip
+    p.add_argument("--validate", metavar="FILE", help="validation data (.csv or .npz)")
+    p.add_argument("--out", metavar="REPORT_DIR", help="write report.md, figures and model files")
+    p.add_argument("--axis", choices=AXES, help="axis of the data (sets the default low-pass)")
+    p.add_argument("--cutoff", type=float, metavar="HZ",
+                   help="low-pass cut-off (default 5 Hz, yaw 2 Hz; 0 for none)")  # fmt: skip
+    p.add_argument("--no-prepare", action="store_true", help="neither detrend nor filter")
+    p.add_argument("--k", type=int, default=5, metavar="K", help="prediction horizon (default 5)")
+    p.add_argument("--criterion", choices=CRITERIA, default="sim",
+                   help="order selection: sim (validation fit, default), aic, fpe or bic")  # fmt: skip
+    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
+                   help="remove means (default), lines, or nothing before filtering")  # fmt: skip
+    p.set_defaults(func=run)
+    return p
+
+
+def _orders(args: argparse.Namespace) -> tuple[str | list[str] | None, list | None]:
+    structure = None if args.structure in (None, "all") else args.structure
+    if args.orders and structure is None:
+        raise UsageError("--orders needs a single --structure")
+    if args.k < 1:
+        raise UsageError("--k must be at least 1")
+    if args.orders and structure != "process":
+        names = ORDER_NAMES[structure]
+        if len(args.orders) != len(names):
+            raise UsageError(f"--orders for {structure} takes {' '.join(n.upper() for n in names)}")
+        if not all(o.isdigit() for o in args.orders):
+            raise UsageError("--orders takes non-negative integers")
+    return structure, args.orders
+
+
+def _print_text(results: list[IdentResult]) -> None:
+    for r in results:
+        print(f"{r.axis or 'data'}: {r.est.N} estimation / {r.val.N} validation samples, "
+              f"Ts {r.est.Ts:.6g} s")  # fmt: skip
+        for m in r.models:
+            mark = "*" if m is r.best else " "
+            line = (f" {mark} {m.name:<18} fit sim {m.fit_sim:6.1f} %  "
+                    f"pred({m.k_pred}) {m.fit_pred:6.1f} %  est {m.fit_est:6.1f} %")  # fmt: skip
+            if m.continuous is not None:
+                c = m.continuous
+                num = " ".join(f"{v:.4g}" for v in c.num)
+                den = " ".join(f"{v:.4g}" for v in c.den)
+                line += f"  G(s) = [{num}]/[{den}]" + (f" delay {c.delay:.4g} s" if c.delay else "")
+            if r.axis in r.truth or m.name in r.truth:
+                tc = r.truth[m.name]
+                line += f"  vs truth {tc.mag_max_db:.2f} dB / {tc.phase_max_deg:.1f} deg"
+            print(line)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sub-command; errors are raised as HexaError subclasses."""
+    structure, orders = _orders(args)
+    path = Path(args.data)
+    kw = dict(structure=structure, orders=orders, k_pred=args.k, criterion=args.criterion,
+              prepare_data=not args.no_prepare, cutoff_hz=args.cutoff,
+              detrend=None if args.detrend == "none" else args.detrend)  # fmt: skip
+    results: list[IdentResult] = []
+    truths: dict = {}
+    if path.is_dir():
+        if args.validate:
+            raise UsageError("--validate applies to a single data file, not a campaign directory")
+        sets, truths = read_campaign(path, (args.axis,) if args.axis else None)
+        for ax, (est, val) in sets.items():
+            results.append(identify(est, validation=val, truth=truths.get(ax), **kw))
+    else:
+        data = read_data(path, args.axis)
+        val = read_data(args.validate, args.axis) if args.validate else None
+        if val is not None:
+            check_same_rate(data, val)
+        results.append(identify(data, validation=val, **kw))
+    if args.out:
+        from hexagcs.ident.report import write_report  # matplotlib only when a report is asked
+
+        out = Path(args.out)
+        report = write_report(results, out, truths)
+        for r in results:
+            for m in r.models:
+                save_model(out / "models" / f"{r.axis or 'data'}_{m.structure}.json", m)
+    if getattr(args, "json", False):
+        print(json.dumps({"models": [to_summary_dict(m) for r in results for m in r.models]}))
+    else:
+        _print_text(results)
+        if args.out:
+            print(f"report: {report}")
+    return 0

@@ -1,0 +1,133 @@
+"""Reading identification data: CSV, NPZ and campaign directories.
+
+* ``.csv``: a header row naming the columns, at least ``t``, ``u`` and ``y`` (any order,
+  other columns ignored), then one sample per row; ``#`` lines are comments.
+* ``.npz``: arrays ``t``, ``u`` and ``y``.
+* a campaign directory: ``datasets/<axis>_est.npz`` and optionally
+  ``datasets/<axis>_val.npz`` for axis in roll, pitch, yaw, each with ``t``, ``u``, ``y``,
+  and a ``manifest.json`` next to ``datasets/``. From the manifest only an optional
+  ``"truth"`` object is read: ``{"roll": {"num": [...], "den": [...], "delay": 0.0}, ...}``
+  (continuous, descending powers of s, delay in seconds).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.model import ContinuousModel
+from hexagcs.ident.preprocess import IdData
+
+AXES = ("roll", "pitch", "yaw")
+REQUIRED = ("t", "u", "y")
+
+
+def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> IdData:
+    missing = [k for k in REQUIRED if k not in cols]
+    if missing:
+        raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
+    return IdData(t=cols["t"], u=cols["u"], y=cols["y"], name=path.name, axis=axis)
+
+
+def read_csv(path: Path, axis: str | None = None) -> IdData:
+    """Read a CSV file with a header row containing t, u and y."""
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except OSError as exc:
+        raise IdentError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise IdentError(f"{path}: not a text CSV file") from exc
+    if len(rows) < 2:
+        raise IdentError(f"{path}: no data rows")
+    header = [h.strip().lower() for h in rows[0]]
+    idx = {k: header.index(k) for k in REQUIRED if k in header}
+    if len(idx) < len(REQUIRED):
+        missing = [k for k in REQUIRED if k not in idx]
+        raise IdentError(f"{path}: header lacks {', '.join(missing)} (need t, u, y)")
+    cols: dict[str, list[float]] = {k: [] for k in REQUIRED}
+    for line_no, row in enumerate(rows[1:], start=2):
+        try:
+            for k, i in idx.items():
+                cols[k].append(float(row[i]))
+        except (ValueError, IndexError) as exc:
+            raise IdentError(f"{path}: bad value in data row {line_no}") from exc
+    return _from_columns({k: np.array(v) for k, v in cols.items()}, path, axis)
+
+
+def read_npz(path: Path, axis: str | None = None) -> IdData:
+    """Read an NPZ archive with arrays t, u and y."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            cols = {k: np.asarray(z[k]) for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise IdentError(f"cannot read {path} as .npz: {exc}") from exc
+    return _from_columns(cols, path, axis)
+
+
+def read_data(path: str | Path, axis: str | None = None) -> IdData:
+    """Read a ``.csv`` or ``.npz`` file into IdData."""
+    path = Path(path)
+    if not path.exists():
+        raise IdentError(f"no such file: {path}")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return read_csv(path, axis)
+    if suffix == ".npz":
+        return read_npz(path, axis)
+    raise IdentError(f"{path}: unknown data format {suffix or '(none)'}, use .csv or .npz")
+
+
+def read_campaign(
+    directory: str | Path, axes: tuple[str, ...] | None = None
+) -> tuple[dict[str, tuple[IdData, IdData | None]], dict[str, ContinuousModel]]:
+    """Read a campaign directory's data sets and optional truths.
+
+    Returns
+    -------
+    data, truths
+        ``{axis: (estimation, validation or None)}`` for every axis that has an estimation
+        file (or only ``axes``), and ``{axis: ContinuousModel}`` from the manifest.
+    """
+    root = Path(directory)
+    sets = root / "datasets"
+    if not sets.is_dir():
+        raise IdentError(f"{root}: not a campaign directory (no datasets/ folder)")
+    wanted = axes or AXES
+    data: dict[str, tuple[IdData, IdData | None]] = {}
+    for ax in wanted:
+        est_path = sets / f"{ax}_est.npz"
+        if not est_path.exists():
+            if axes:
+                raise IdentError(f"{root}: no {est_path.relative_to(root)}")
+            continue
+        val_path = sets / f"{ax}_val.npz"
+        val = read_npz(val_path, ax) if val_path.exists() else None
+        data[ax] = (read_npz(est_path, ax), val)
+    if not data:
+        raise IdentError(f"{root}: no datasets/<axis>_est.npz for {', '.join(wanted)}")
+    return data, read_manifest_truth(root / "manifest.json")
+
+
+def read_manifest_truth(path: Path) -> dict[str, ContinuousModel]:
+    """The optional ``"truth"`` entry of a campaign manifest (empty if absent)."""
+    if not path.exists():
+        return {}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise IdentError(f"{path}: unreadable manifest ({exc})") from exc
+    truth = doc.get("truth") if isinstance(doc, dict) else None
+    if not isinstance(truth, dict):
+        return {}
+    out = {}
+    for ax, tf in truth.items():
+        try:
+            out[ax] = ContinuousModel(num=tf["num"], den=tf["den"], delay=tf.get("delay", 0.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise IdentError(f"{path}: truth for {ax} needs num, den (and delay)") from exc
+    return out
