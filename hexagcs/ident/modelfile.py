@@ -11,17 +11,16 @@ Layout (``"format": "hexagcs-ident-model"``, ``"version": 1``)::
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import FREE_POLYNOMIALS, ContinuousModel, Model
+from sitl.params import atomic_write_text
 
 FORMAT = "hexagcs-ident-model"
 VERSION = 1
@@ -129,28 +128,10 @@ def _nan(x: float | None) -> float:
     return float("nan") if x is None else float(x)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory and os.replace,
-    so a reader never sees a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a model file is not secret
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def save_model(path: str | os.PathLike, model: Model) -> Path:
-    """Write ``model`` as JSON to ``path`` (atomically). Returns the path."""
-    atomic_write_text(path, json.dumps(to_dict(model), indent=2) + "\n")
+    """Write ``model`` as JSON to ``path`` atomically (temporary file, fsync, os.replace), so
+    a reader never sees half a file. Returns the path."""
+    atomic_write_text(Path(path), json.dumps(to_dict(model), indent=2) + "\n")
     return Path(path)
 
 

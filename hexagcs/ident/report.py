@@ -17,16 +17,22 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from hexagcs.ident.model import ContinuousModel, Model
-from hexagcs.ident.modelfile import atomic_write_text
 from hexagcs.ident.pipeline import IdentResult
 from hexagcs.ident.spectra import coherence, psd
 from hexagcs.ident.truth import truth_response
 from hexagcs.ident.validate import predict
+from sitl.params import atomic_write_text
 
 DPI = 90
 
 
-def _save(fig: Figure, path: Path) -> str:
+def _finish(fig: Figure, path: Path, grid: Sequence, legend: Sequence, fontsize: int = 8) -> str:
+    """Grid and legends, tight layout, write the PNG; returns its file name."""
+    for ax in grid:
+        ax.grid(alpha=0.3, which="both")
+    for ax in legend:
+        ax.legend(fontsize=fontsize)
+    fig.tight_layout()
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI)
     return path.name
@@ -43,16 +49,14 @@ def _tag(r: IdentResult) -> str:
 
 def plot_psd(r: IdentResult, out: Path) -> str:
     fig = Figure(figsize=(8, 3.2))
-    for ax, key, label in zip(fig.subplots(1, 2), ("u", "y"), ("input u", "output y"), strict=True):
+    axes = fig.subplots(1, 2)
+    for ax, key, label in zip(axes, ("u", "y"), ("input u", "output y"), strict=True):
         f, p = psd(getattr(r.raw_est, key), r.est.fs)
         ax.plot(f, _db(p), "-", lw=1, label="raw")
         f, p = psd(getattr(r.est, key), r.est.fs)
         ax.plot(f, _db(p), ":", lw=1.5, label="filtered" if r.cutoff_hz else "prepared")
         ax.set(xlabel="Frequency [Hz]", ylabel="Power [dB/Hz]", title=label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, out / f"psd_{_tag(r)}.png")
+    return _finish(fig, out / f"psd_{_tag(r)}.png", axes, axes)
 
 
 def plot_coherence(r: IdentResult, out: Path) -> str:
@@ -63,10 +67,7 @@ def plot_coherence(r: IdentResult, out: Path) -> str:
     ax.axhline(r.freq.threshold, color="k", ls="--", lw=0.8, label=f"{r.freq.threshold:g}")
     ax.axvspan(*r.band_hz, color="C2", alpha=0.08, label="band")
     ax.set(xlabel="Frequency [Hz]", ylabel="Squared coherence", ylim=(0, 1.05))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, out / f"coherence_{_tag(r)}.png")
+    return _finish(fig, out / f"coherence_{_tag(r)}.png", [ax], [ax], 8)
 
 
 def plot_compare(r: IdentResult, out: Path) -> str:
@@ -79,10 +80,7 @@ def plot_compare(r: IdentResult, out: Path) -> str:
             t, predict(m, r.val.u, r.val.y, k=None), lw=0.9, label=f"{m.name}: {m.fit_sim:.1f} %"
         )
     ax.set(xlabel="Time [s]", ylabel="Output", title="Simulated output, validation data")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, out / f"compare_{_tag(r)}.png")
+    return _finish(fig, out / f"compare_{_tag(r)}.png", [ax], [ax], 8)
 
 
 def plot_residuals(r: IdentResult, out: Path) -> str:
@@ -100,11 +98,7 @@ def plot_residuals(r: IdentResult, out: Path) -> str:
     ax1.set(ylabel="R_εε(τ)/R_εε(0)", title="Auto-correlation of residuals (B.4), 99 % bound")
     ax2.set(xlabel="Lag [samples]", ylabel="normalised R_εu(τ)",
             title="Input–residual cross-correlation (B.2), ±3√Pr (B.3)")  # fmt: skip
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, out / f"residuals_{_tag(r)}.png")
+    return _finish(fig, out / f"residuals_{_tag(r)}.png", (ax1, ax2), [ax1])
 
 
 def _model_response(m: Model, w: np.ndarray) -> np.ndarray:
@@ -137,12 +131,9 @@ def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
         ax2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), color=f"C{i}", lw=1)
     for ax in (ax1, ax2):
         ax.axvspan(*r.band_hz, color="C2", alpha=0.06)
-        ax.grid(alpha=0.3, which="both")
     ax1.set(ylabel="Magnitude [dB]", title="Frequency response")
     ax2.set(xlabel="Frequency [Hz]", ylabel="Phase [deg]")
-    ax1.legend(fontsize=7)
-    fig.tight_layout()
-    return _save(fig, out / f"bode_{_tag(r)}.png")
+    return _finish(fig, out / f"bode_{_tag(r)}.png", (ax1, ax2), [ax1], 7)
 
 
 def plot_pz(r: IdentResult, out: Path) -> str:
@@ -155,10 +146,7 @@ def plot_pz(r: IdentResult, out: Path) -> str:
         ax.plot(p.real, p.imag, "x", color=f"C{i}", ms=7, label=m.name)
         ax.plot(z.real, z.imag, "o", mfc="none", color=f"C{i}", ms=6)
     ax.set(xlabel="Re z", ylabel="Im z", title="Poles (x) and zeros (o)", aspect="equal")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    return _save(fig, out / f"pz_{_tag(r)}.png")
+    return _finish(fig, out / f"pz_{_tag(r)}.png", [ax], [ax], 7)
 
 
 def _fmt(x: float | None, spec: str = ".1f") -> str:
