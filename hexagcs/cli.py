@@ -17,6 +17,7 @@ from hexagcs.errors import EXIT_USAGE, HexaError
 
 # Modules with a ``register(subparsers)`` function, in the order --help lists them.
 _COMMAND_MODULES = (
+    "hexagcs.simcmd",
     "hexagcs.ident.cli",
     "hexagcs.tune.cli",
 )
@@ -46,6 +47,17 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # a concern not installed in this build
             raise
         module.register(sub)
+    # --json is accepted after the command too (``hexagcs status --json``).
+    for command in sub.choices.values():
+        try:
+            command.add_argument(
+                "--json",
+                action="store_true",
+                default=argparse.SUPPRESS,
+                help="machine-readable output",
+            )
+        except argparse.ArgumentError:
+            pass  # the command declares its own
     return parser
 
 

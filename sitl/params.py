@@ -73,7 +73,9 @@ class Param:
         if not (0 < len(self.name) <= MAX_NAME_LEN) or self.name.upper() != self.name:
             raise ValueError(f"bad parameter name {self.name!r}")
         if not (self.min <= self.default <= self.max):
-            raise ValueError(f"{self.name}: default {self.default} outside [{self.min}, {self.max}]")
+            raise ValueError(
+                f"{self.name}: default {self.default} outside [{self.min}, {self.max}]"
+            )
         if self.integer and float(self.default) != int(self.default):
             raise ValueError(f"{self.name}: integer parameter with non-integer default")
 
@@ -86,7 +88,9 @@ class Param:
         if self.integer and float(value) != int(value):
             return f"{self.name}: integer parameter, got {value:g}"
         if value < self.min or value > self.max:
-            return f"{self.name}: {value:g} outside [{self.min:g}, {self.max:g}] {self.units}".rstrip()
+            return (
+                f"{self.name}: {value:g} outside [{self.min:g}, {self.max:g}] {self.units}".rstrip()
+            )
         return None
 
 

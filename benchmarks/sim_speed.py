@@ -1,0 +1,87 @@
+"""Headless simulation speed: physics ≥ 500 Hz, control at 60 Hz, sensors and log on.
+
+Prints one JSON object: rtf (simulated seconds per wall second, median of repeats),
+us_per_step (wall µs per physics step), physics_hz, control_hz, and the baseline of the
+readable reference physics (vector form, one RK4 step) measured in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sitl.core import SimCore
+from sitl.headless import Scenario, merged_params, run_scenario
+from sitl.model import rigid_body
+
+
+def chirp_sticks(t: np.ndarray) -> np.ndarray:
+    s = np.zeros((len(t), 4))
+    s[:, 0] = 0.4 * np.sin(2 * np.pi * (0.1 + 0.01 * t) * t)
+    s[:, 3] = 0.5
+    return s
+
+
+def measure(duration: float, log_dir: Path) -> float:
+    sc = Scenario(
+        duration=duration,
+        start_altitude=10,
+        sticks=chirp_sticks,
+        seed=1,
+        log_path=log_dir / "bench.bin",
+    )
+    t0 = time.perf_counter()
+    run_scenario(sc)
+    return duration / (time.perf_counter() - t0)
+
+
+def reference_step_us(params: dict, steps: int = 300) -> float:
+    core = SimCore(params)
+    x = np.zeros(12 + core.n_rotors)
+    x[2] = -10
+    x[12:] = core.trim.omega
+    volts = np.full(core.n_rotors, core.trim.voltage)
+    wind = np.zeros(3)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        x = rigid_body.rk4_step(core.plant, x, volts, wind, core.dt)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true", help="print JSON only")
+    ap.add_argument("--duration", type=float, default=600.0, help="simulated seconds per run")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    params = merged_params({})
+    core = SimCore(params)
+    with tempfile.TemporaryDirectory() as d:
+        measure(5.0, Path(d))  # compile and warm caches
+        rtfs = [measure(args.duration, Path(d)) for _ in range(args.repeats)]
+        log_bytes = (Path(d) / "bench.bin").stat().st_size
+    rtf = statistics.median(rtfs)
+    physics_hz = core.control_hz * core.nsub
+    ref_us = reference_step_us(params)
+    out = {
+        "rtf": round(rtf, 1),
+        "rtf_runs": [round(r, 1) for r in rtfs],
+        "us_per_step": round(1e6 / (rtf * physics_hz), 3),
+        "physics_hz": physics_hz,
+        "control_hz": core.control_hz,
+        "sensors": True,
+        "log_bytes_per_sim_s": round(log_bytes / args.duration),
+        "reference_rk4_us_per_step": round(ref_us, 1),
+        "speedup_vs_reference": round(ref_us / (1e6 / (rtf * physics_hz)), 1),
+    }
+    print(json.dumps(out) if args.json else json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

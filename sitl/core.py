@@ -1,0 +1,218 @@
+"""The simulation core: parameters packed into the kernel's arrays, noise, and stepping.
+
+:class:`SimCore` owns the plant and controller state and advances it through the compiled
+kernel, many control periods per call when the inputs are known in advance (headless runs)
+or one at a time (the SITL, whose inputs arrive over MAVLink). It knows nothing about
+modes, arming or links; :mod:`sitl.vehicle` adds those.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from sitl.fast import kernel
+from sitl.fast import layout as L
+from sitl.model import airframe, thruster
+from sitl.model.plant import Plant, hover_trim
+from sitl.sensors import lowpass_alpha
+
+NOISE_CHUNK = 600  # control periods of noise drawn at a time
+
+
+def rates_for(p: Mapping[str, float]) -> tuple[float, int, float]:
+    """Control rate (Hz), physics steps per control period and the physics step (s)."""
+    control_hz = float(p["SCHED_LOOP_HZ"])
+    nsub = max(1, math.ceil(float(p["SIM_RATE_HZ"]) / control_hz))
+    return control_hz, nsub, 1.0 / control_hz / nsub
+
+
+def pack_plant(plant: Plant, p: Mapping[str, float], dt: float, nsub: int, bias: np.ndarray):
+    """The plant parameter vector of :mod:`sitl.fast.layout`."""
+    pp = np.zeros(L.PP_SIZE)
+    pp[L.PP_MASS] = plant.mass
+    pp[L.PP_IXX], pp[L.PP_IYY], pp[L.PP_IZZ] = np.diag(plant.inertia)
+    pp[L.PP_G] = plant.gravity
+    pp[L.PP_KT], pp[L.PP_KQ] = plant.k_t, plant.k_q
+    pp[L.PP_KV], pp[L.PP_KTM], pp[L.PP_RES], pp[L.PP_IP] = plant.kv, plant.kt, plant.res, plant.ip
+    pp[L.PP_ESC_SCALE] = thruster.esc_scale(plant.batt_v)
+    pp[L.PP_ESC_ALPHA] = 1.0 if plant.esc_tau <= 0 else 1.0 - math.exp(-dt / plant.esc_tau)
+    pp[L.PP_DRAG_T], pp[L.PP_DRAG_R] = plant.drag_t, plant.drag_r
+    pp[L.PP_FLAP_K], pp[L.PP_FLAP_H] = plant.flap_k, plant.flap_h
+    from sitl.model.aero import steady_wind_ned
+
+    pp[L.PP_WIND_N : L.PP_WIND_D + 1] = steady_wind_ned(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"])
+    a = math.exp(-dt / p["SIM_WIND_TC"])
+    pp[L.PP_TURB_A] = a
+    pp[L.PP_TURB_B] = p["SIM_WIND_TURB"] * math.sqrt(1.0 - a * a)
+    pp[L.PP_GYR_ALPHA] = lowpass_alpha(p["INS_GYRO_FILTER"], dt)
+    pp[L.PP_ACC_ALPHA] = lowpass_alpha(p["INS_ACCEL_FILTER"], dt)
+    pp[L.PP_DT] = dt
+    pp[L.PP_NSUB] = nsub
+    pp[L.PP_DELAY] = min(round(plant.esc_delay / dt), L.DELAY_RING - 1)
+    pp[L.PP_GBX : L.PP_ABZ + 1] = bias
+    return pp
+
+
+def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
+    """The controller parameter vector of :mod:`sitl.fast.layout` (degrees → radians here)."""
+    cp = np.zeros(L.CP_SIZE)
+    ts = 1.0 / control_hz
+    cp[L.CP_TS] = ts
+    cp[L.CP_ANG_P_R] = p["ATC_ANG_RLL_P"]
+    cp[L.CP_ANG_P_P] = p["ATC_ANG_PIT_P"]
+    cp[L.CP_ANGLE_MAX] = math.radians(p["ANGLE_MAX"])
+    cp[L.CP_RATE_MAX] = math.radians(p["ATC_RATE_MAX"])
+    cp[L.CP_YRATE_MAX] = math.radians(p["ATC_YRATE_MAX"])
+    cp[L.CP_OUT_MAX] = p["ATC_OUT_MAX"]
+    for a, axis in enumerate(("RLL", "PIT", "YAW")):
+        for j, key in enumerate(("P", "I", "D", "MU", "IMAX", "SPW")):
+            cp[L.CP_RAT0 + 6 * a + j] = p[f"ATC_RAT_{axis}_{key}"]
+    cp[L.CP_THR_EXPO] = p["THR_EXPO"]
+    cp[L.CP_THR_ULIM] = p["THR_ULIM"]
+    cp[L.CP_THR_HOVER] = p["THR_HOVER"]
+    cp[L.CP_THR_DZ] = p["THR_DZ"]
+    cp[L.CP_SPEED_UP] = p["PILOT_SPEED_UP"]
+    cp[L.CP_SPEED_DN] = p["PILOT_SPEED_DN"]
+    cp[L.CP_POSZ_P] = p["PSC_POSZ_P"]
+    cp[L.CP_VELZ_P] = p["PSC_VELZ_P"]
+    cp[L.CP_VELZ_I] = p["PSC_VELZ_I"]
+    cp[L.CP_ACCZ_K] = p["PSC_ACCZ_K"]
+    cp[L.CP_ACCZ_MAX] = p["PSC_ACCZ_MAX"]
+    cp[L.CP_LAND_SPEED] = p["LAND_SPEED"]
+    cp[L.CP_AHRS_K] = min(ts / p["AHRS_TAU"], 1.0)
+    cp[L.CP_MAG_K] = min(ts / p["AHRS_MAG_TAU"], 1.0)
+    cp[L.CP_INAV_W] = p["INAV_Z_OMEGA"]
+    return cp
+
+
+class SimCore:
+    """Plant, sensors and flight control state, advanced by the compiled kernel.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameter values (a :class:`sitl.params.ParamStore` or a plain dict).
+    seed : int
+        Seed of every random number the simulation draws.
+    """
+
+    def __init__(self, params: Mapping[str, float], seed: int = 0) -> None:
+        self.params = params
+        self.seed = int(seed)
+        root = np.random.default_rng(self.seed)
+        self._rng_bias, self._rng_noise, self.rng_excitation = root.spawn(3)
+        self.plant = Plant.from_params(params)
+        self.control_hz, self.nsub, self.dt = rates_for(params)
+        self.n_rotors = self.plant.n_rotors
+        g = self.plant.geometry
+        self.geom = np.ascontiguousarray(np.stack([g.x, g.y, g.spin]))
+        self.mixer = np.ascontiguousarray(airframe.mixer_matrix(g))
+        self.trim = hover_trim(self.plant)
+        self.bias = self._draw_bias()
+        self.x = np.zeros(12 + self.n_rotors)
+        self.aux = np.zeros(L.AX_SIZE)
+        self.aux[L.AX_GROUND] = 1.0
+        self.aux[L.AX_ACC + 2] = -self.plant.gravity
+        self.ring = np.zeros((L.DELAY_RING, self.n_rotors))
+        self.cm = np.zeros(L.CM_SIZE)
+        self.cm[L.CM_LAST_MODE] = -1
+        self.tick = 0
+        self._noise_fast = np.zeros((0, L.N_FAST))
+        self._noise_tick = np.zeros((0, L.N_TICK))
+        self._noise_pos = 0
+        self.refresh()
+
+    # -- parameters -------------------------------------------------------------------
+    def _draw_bias(self) -> np.ndarray:
+        p = self.params
+        draw = self._rng_bias.normal(size=6)
+        if not p["SIM_SENS_NOISE"]:
+            return np.zeros(6)
+        return np.concatenate([draw[:3] * p["SIM_GYR_BIAS"], draw[3:] * p["SIM_ACC_BIAS"]])
+
+    @property
+    def noise_on(self) -> bool:
+        return bool(self.params["SIM_SENS_NOISE"])
+
+    def refresh(self) -> None:
+        """Re-read the parameters that can change in flight (gains, limits, realism)."""
+        p = self.params
+        plant = Plant.from_params(p)
+        if plant.n_rotors != self.n_rotors:
+            plant = self.plant  # a frame change takes effect on the next start
+        self.plant = plant
+        self.pp = pack_plant(
+            plant, p, self.dt, self.nsub, self.bias if self.noise_on else 0 * self.bias
+        )
+        self.cp = pack_controller(p, self.control_hz)
+
+    # -- time ---------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return self.tick / self.control_hz
+
+    @property
+    def time_us(self) -> int:
+        return round(self.tick * 1e6 / self.control_hz)
+
+    # -- noise --------------------------------------------------------------------------
+    def _noise(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Noise for the next ``n`` periods, drawn in fixed chunks so that the series
+        does not depend on how the caller splits its steps."""
+        if not self.noise_on and self.params["SIM_WIND_TURB"] <= 0.0:
+            return np.zeros((0, L.N_FAST)), np.zeros((0, L.N_TICK))
+        fast_rows, tick_rows = [], []
+        need = n
+        while need > 0:
+            avail = self._noise_tick.shape[0] - self._noise_pos
+            if avail <= 0:
+                self._draw_noise_chunk()
+                continue
+            take = min(avail, need)
+            a = self._noise_pos
+            fast_rows.append(self._noise_fast[a * self.nsub : (a + take) * self.nsub])
+            tick_rows.append(self._noise_tick[a : a + take])
+            self._noise_pos += take
+            need -= take
+        if len(tick_rows) == 1:
+            return fast_rows[0], tick_rows[0]
+        return np.concatenate(fast_rows), np.concatenate(tick_rows)
+
+    def _draw_noise_chunk(self) -> None:
+        p = self.params
+        rng = self._rng_noise
+        fast = rng.standard_normal((NOISE_CHUNK * self.nsub, L.N_FAST))
+        tick = rng.standard_normal((NOISE_CHUNK, L.N_TICK))
+        on = 1.0 if self.noise_on else 0.0
+        fast[:, 0:3] *= p["SIM_GYR_RND"] * on
+        fast[:, 3:6] *= p["SIM_ACC_RND"] * on
+        tick[:, 0] *= p["SIM_BARO_RND"] * on
+        tick[:, 1] *= p["SIM_MAG_RND"] * on
+        self._noise_fast, self._noise_tick, self._noise_pos = fast, tick, 0
+
+    # -- stepping -----------------------------------------------------------------------
+    def run(self, inputs: np.ndarray) -> np.ndarray:
+        """Advance ``len(inputs)`` control periods; returns their records (n, R_SIZE)."""
+        inputs = np.ascontiguousarray(inputs, dtype=np.float64)
+        n = inputs.shape[0]
+        rec = np.zeros((n, L.R_SIZE))
+        fast, tick = self._noise(n)
+        kernel.run(
+            self.x,
+            self.aux,
+            self.ring,
+            self.cm,
+            self.pp,
+            self.cp,
+            self.geom,
+            self.mixer,
+            inputs,
+            fast,
+            tick,
+            rec,
+        )
+        self.tick += n
+        return rec

@@ -1,0 +1,94 @@
+"""Cascade attitude control: P on the angle, PD (or PID) on the rate, (4.6)–(4.10).
+
+Roll and pitch: the outer loop turns the angle error into a desired rate (4.6)/(4.8), the
+inner loop turns the rate error into the virtual control Up/Uq (4.7)/(4.9). Yaw has only
+the inner loop: the pilot commands the yaw rate (4.10). Inputs and outputs are limited as
+§4.3 describes: commanded angle (ANGLE_MAX), desired rate (ATC_RATE_MAX, ATC_YRATE_MAX)
+and virtual control (ATC_OUT_MAX). Gains default to Table 4.1.
+
+Units: the rate loops take their error in rad/s and give the virtual control in percent of
+the rotor range [−100, 100]; so ATC_RAT_*_P is in %/(rad/s), _I in %/rad, _D in %·s/rad.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from sitl.flight.pid import PID_SIZE, pid_update
+from sitl.params import Param, declare
+
+
+def _rate_params(axis: str, p: float, d: float) -> tuple[Param, ...]:
+    name = {"RLL": "roll", "PIT": "pitch", "YAW": "yaw"}[axis]
+    return (
+        Param(f"ATC_RAT_{axis}_P", p, 0.0, 1000.0, "%/(rad/s)", f"{name} rate P gain K_P (4.5)"),
+        Param(f"ATC_RAT_{axis}_I", 0.0, 0.0, 1000.0, "%/rad", f"{name} rate I gain K_I (4.3)"),
+        Param(f"ATC_RAT_{axis}_D", d, 0.0, 1000.0, "%·s/rad", f"{name} rate D gain K_D (4.5)"),
+        Param(
+            f"ATC_RAT_{axis}_MU",
+            0.001,
+            0.0,
+            1.0,
+            "rad/%",
+            f"{name} derivative filter coefficient µ of (4.2): filter time constant K_D·µ seconds",
+        ),
+        Param(f"ATC_RAT_{axis}_IMAX", 20.0, 0.0, 100.0, "%", f"{name} integrator limit"),
+        Param(
+            f"ATC_RAT_{axis}_SPW",
+            1.0,
+            0.0,
+            1.0,
+            "",
+            f"{name} set-point weight of the "
+            "derivative: 1 differentiates the error as §4.3 did, 0 only the measurement (§7.2)",
+        ),
+    )
+
+
+PARAMS = declare(
+    Param("ATC_ANG_RLL_P", 4.0, 0.0, 50.0, "1/s", "roll angle P gain P_φ (4.6), Table 4.1"),
+    Param("ATC_ANG_PIT_P", 4.0, 0.0, 50.0, "1/s", "pitch angle P gain P_θ (4.8), Table 4.1"),
+    Param("ANGLE_MAX", 25.0, 5.0, 80.0, "deg", "roll and pitch command limit (Table 4.1)"),
+    Param(
+        "ATC_RATE_MAX", 100.0, 10.0, 720.0, "deg/s", "roll and pitch desired-rate limit (Table 4.1)"
+    ),
+    Param("ATC_YRATE_MAX", 100.0, 10.0, 720.0, "deg/s", "yaw rate command limit (Table 4.1)"),
+    Param("ATC_OUT_MAX", 50.0, 1.0, 100.0, "%", "limit of the virtual controls Up, Uq, Ur"),
+    *_rate_params("RLL", 10.0, 20.0),
+    *_rate_params("PIT", 10.0, 20.0),
+    *_rate_params("YAW", 60.0, 120.0),
+)
+
+# Memory of the three rate PIDs in the controller state block.
+RATE_MEM_SIZE = 3 * PID_SIZE
+
+
+@njit(cache=True)
+def angle_to_rate(angle_cmd: float, angle: float, kp: float, rate_max: float) -> float:
+    """(4.6)/(4.8): desired rate from the angle error, limited to ±rate_max."""
+    r = kp * (angle_cmd - angle)
+    if r > rate_max:
+        return rate_max
+    if r < -rate_max:
+        return -rate_max
+    return r
+
+
+@njit(cache=True)
+def rate_loop(mem, off, axis_gains, rate_des, rate_meas, ts, out_max, extra):
+    """(4.7)/(4.9)/(4.10) for one axis; ``axis_gains`` = (P, I, D, MU, IMAX, SPW)."""
+    return pid_update(
+        mem,
+        off,
+        rate_des,
+        rate_meas,
+        axis_gains[0],
+        axis_gains[1],
+        axis_gains[2],
+        axis_gains[3],
+        axis_gains[5],
+        axis_gains[4],
+        out_max,
+        ts,
+        extra,
+    )

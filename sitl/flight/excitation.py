@@ -1,0 +1,204 @@
+"""Excitation signals for identification (thesis §5.2) and the onboard System ID settings.
+
+Generators are plain functions of time arrays so the ground station can use the same
+signals for its pilot path. The onboard excitation (SYSTEMID mode) is configured by SID_*
+parameters named like ArduPilot's System ID mode.
+
+SID_AXIS selects where the signal enters (Figures 5.2 and 5.3):
+1 roll angle, 2 pitch angle, 3 yaw rate (as the thesis's yaw experiment, Table 5.1),
+7 roll rate, 8 pitch rate, 9 yaw rate, 10 roll, 11 pitch and 12 yaw controller output
+(mixer input), 13 throttle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl.params import Param, declare
+
+AXIS_NONE = 0
+ANGLE_AXES = {1: 0, 2: 1}  # SID_AXIS → roll/pitch angle reference
+RATE_AXES = {3: 2, 7: 0, 8: 1, 9: 2}  # → rate reference of roll/pitch/yaw
+MIXER_AXES = {10: 0, 11: 1, 12: 2, 13: 3}  # → Up, Uq, Ur, Uw
+VALID_AXES = (1, 2, 3, 7, 8, 9, 10, 11, 12, 13)
+
+SIG_CHIRP, SIG_DOUBLET, SIG_STEP, SIG_MULTISINE = 0, 1, 2, 3
+
+PARAMS = declare(
+    Param(
+        "SID_AXIS",
+        0,
+        0,
+        13,
+        "",
+        "excitation input: 0 none, 1 roll angle, 2 pitch angle, "
+        "3 yaw rate, 7–9 roll/pitch/yaw rate, 10–12 roll/pitch/yaw output, 13 throttle",
+        integer=True,
+    ),
+    Param(
+        "SID_SIGNAL",
+        0,
+        0,
+        3,
+        "",
+        "0 exponential chirp, 1 two-sided doublet, 2 step, 3 multisine",
+        integer=True,
+    ),
+    Param(
+        "SID_MAGNITUDE",
+        15.0,
+        0.0,
+        100.0,
+        "deg|deg/s|%",
+        "amplitude: deg for angles, deg/s for rates, % for outputs",
+    ),
+    Param("SID_F_START_HZ", 0.1, 0.01, 20.0, "Hz", "chirp start frequency"),
+    Param("SID_F_STOP_HZ", 5.0, 0.02, 30.0, "Hz", "chirp stop frequency"),
+    Param("SID_T_REC", 300.0, 0.5, 3600.0, "s", "length of the excitation"),
+    Param("SID_T_FADE_IN", 0.0, 0.0, 60.0, "s", "cosine fade-in time"),
+    Param("SID_T_FADE_OUT", 0.0, 0.0, 60.0, "s", "cosine fade-out time"),
+    Param(
+        "SID_NOISE",
+        0.1,
+        0.0,
+        1.0,
+        "",
+        "Gaussian noise, standard deviation as a fraction of the amplitude (§5.3.1)",
+    ),
+    Param("SID_DBL_T", 1.0, 0.05, 30.0, "s", "doublet pulse width"),
+)
+
+
+def chirp(t: np.ndarray, f_start: float, f_stop: float, duration: float) -> np.ndarray:
+    """Exponential chirp of §5.2.1, unit amplitude.
+
+    A full period at ``f_start`` first, then an exponential sweep to ``f_stop`` over the
+    rest of ``duration``: f(τ) = f0·(f1/f0)^(τ/T), phase continuous at the junction.
+    """
+    t = np.asarray(t, dtype=float)
+    t0 = 1.0 / f_start
+    sweep = max(duration - t0, 1e-9)
+    k = np.log(f_stop / f_start) / sweep
+    tau = np.clip(t - t0, 0.0, None)
+    phase = np.where(
+        t < t0,
+        2.0 * np.pi * f_start * t,
+        2.0 * np.pi + 2.0 * np.pi * f_start * np.expm1(k * tau) / k,
+    )
+    out = np.sin(phase)
+    out[(t < 0) | (t > duration)] = 0.0
+    return out
+
+
+def chirp_frequency(t: np.ndarray, f_start: float, f_stop: float, duration: float) -> np.ndarray:
+    """Instantaneous frequency of :func:`chirp`, Hz."""
+    t = np.asarray(t, dtype=float)
+    t0 = 1.0 / f_start
+    sweep = max(duration - t0, 1e-9)
+    return np.where(
+        t < t0, f_start, f_start * (f_stop / f_start) ** (np.clip(t - t0, 0, None) / sweep)
+    )
+
+
+def doublet(t: np.ndarray, width: float) -> np.ndarray:
+    """Two-sided doublet (§5.3.5): +1, −1 for ``width`` each, a rest of 2·width, then the
+    mirrored −1, +1. Zero mean and symmetric, so the vehicle ends where it started."""
+    t = np.asarray(t, dtype=float)
+    out = np.zeros_like(t)
+    out[(t >= 0) & (t < width)] = 1.0
+    out[(t >= width) & (t < 2 * width)] = -1.0
+    out[(t >= 4 * width) & (t < 5 * width)] = -1.0
+    out[(t >= 5 * width) & (t < 6 * width)] = 1.0
+    return out
+
+
+def doublet_duration(width: float) -> float:
+    return 6.0 * width
+
+
+def step(t: np.ndarray, duration: float) -> np.ndarray:
+    """Unit step held for ``duration`` seconds."""
+    t = np.asarray(t, dtype=float)
+    return ((t >= 0) & (t < duration)).astype(float)
+
+
+def multisine(
+    t: np.ndarray, f_start: float, f_stop: float, duration: float, n_tones: int = 20
+) -> np.ndarray:
+    """Schroeder-phased multisine, unit peak (beyond the thesis).
+
+    ``n_tones`` equally spaced harmonics of 1/duration spanning the band, equal power;
+    Schroeder's phases φ_k = −π k(k−1)/K, which assume such a comb, keep the crest
+    factor low (≈ 1.7 against ≈ 3 for random phases).
+    """
+    t = np.asarray(t, dtype=float)
+    f0 = 1.0 / duration
+    k_lo = max(1, int(np.ceil(f_start / f0)))
+    k_hi = max(k_lo, int(np.floor(f_stop / f0)))
+    stride = max(1, int(np.ceil((k_hi - k_lo + 1) / n_tones)))
+    harmonics = np.arange(k_lo, k_hi + 1, stride)
+    k = np.arange(1, len(harmonics) + 1)
+    phases = -np.pi * k * (k - 1) / len(harmonics)
+    sig = np.zeros_like(t)
+    for h, ph in zip(harmonics, phases, strict=True):
+        sig += np.cos(2 * np.pi * h * f0 * t + ph)
+    peak = np.max(np.abs(sig)) if sig.size else 1.0
+    sig = sig / (peak if peak > 0 else 1.0)
+    sig[(t < 0) | (t > duration)] = 0.0
+    return sig
+
+
+def fade(t: np.ndarray, duration: float, fade_in: float, fade_out: float) -> np.ndarray:
+    """Cosine amplitude envelope: 0 → 1 over ``fade_in``, 1 → 0 over the last ``fade_out``."""
+    t = np.asarray(t, dtype=float)
+    env = np.ones_like(t)
+    if fade_in > 0:
+        m = t < fade_in
+        env[m] = 0.5 - 0.5 * np.cos(np.pi * np.clip(t[m], 0, None) / fade_in)
+    if fade_out > 0:
+        m = t > duration - fade_out
+        env[m] = np.minimum(
+            env[m], 0.5 - 0.5 * np.cos(np.pi * np.clip(duration - t[m], 0, None) / fade_out)
+        )
+    return env
+
+
+def signal_duration(kind: int, t_rec: float, dbl_t: float) -> float:
+    return doublet_duration(dbl_t) if kind == SIG_DOUBLET else t_rec
+
+
+def generate(
+    kind: int,
+    t: np.ndarray,
+    magnitude: float,
+    f_start: float,
+    f_stop: float,
+    t_rec: float,
+    fade_in: float = 0.0,
+    fade_out: float = 0.0,
+    dbl_t: float = 1.0,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """The excitation at times ``t`` (s from its start), in the units of ``magnitude``.
+
+    Gaussian noise of standard deviation ``noise``·``magnitude`` is added while the
+    signal runs (§5.3.1), drawn from ``rng``.
+    """
+    duration = signal_duration(kind, t_rec, dbl_t)
+    if kind == SIG_CHIRP:
+        base = chirp(t, f_start, f_stop, duration)
+    elif kind == SIG_DOUBLET:
+        base = doublet(t, dbl_t)
+    elif kind == SIG_STEP:
+        base = step(t, duration)
+    elif kind == SIG_MULTISINE:
+        base = multisine(t, f_start, f_stop, duration)
+    else:
+        raise ValueError(f"unknown excitation signal {kind}")
+    sig = magnitude * base * fade(t, duration, fade_in, fade_out)
+    if noise > 0.0:
+        gen = rng if rng is not None else np.random.default_rng(0)
+        running = (np.asarray(t) >= 0) & (np.asarray(t) <= duration)
+        sig = sig + running * gen.normal(0.0, noise * magnitude, size=np.shape(t))
+    return sig

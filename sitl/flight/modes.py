@@ -1,0 +1,65 @@
+"""Flight modes, scheduling and failsafe settings.
+
+Mode numbers are ArduCopter's so that MAVProxy and QGroundControl show and set them by
+name: STABILIZE 0 (the thesis's mode: manual throttle through (4.11), angle sticks, yaw-rate
+stick), ALT_HOLD 2 (throttle stick = climb rate, barometric altitude held), LAND 9 (level,
+descend at LAND_SPEED, disarm on the ground) and SYSTEMID 25 (altitude held while the
+onboard excitation of :mod:`sitl.flight.excitation` runs; unlike ArduCopter's it may be
+entered from ALT_HOLD too, so campaigns can run hands-off).
+"""
+
+from __future__ import annotations
+
+from sitl.params import Param, declare
+
+STABILIZE = 0
+ALT_HOLD = 2
+LAND = 9
+SYSTEMID = 25
+MODE_NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", LAND: "LAND", SYSTEMID: "SYSTEMID"}
+MODE_NUMBERS = {v: k for k, v in MODE_NAMES.items()}
+
+PARAMS = declare(
+    Param(
+        "SCHED_LOOP_HZ",
+        60,
+        20,
+        400,
+        "Hz",
+        "rate of the onboard control loop (§4.3: ≈60 Hz)",
+        integer=True,
+    ),
+    Param(
+        "SIM_RATE_HZ",
+        500,
+        100,
+        4000,
+        "Hz",
+        "minimum physics rate; the physics takes a whole number of steps per control period",
+        integer=True,
+    ),
+    Param("ARMING_CHECK", 1, 0, 1, "", "pre-arm checks on (1) or off (0)", integer=True),
+    Param(
+        "DISARM_DELAY",
+        10,
+        0,
+        127,
+        "s",
+        "disarm after this long landed at idle (0 = never)",
+        integer=True,
+    ),
+    Param(
+        "FS_THR_ENABLE",
+        1,
+        0,
+        1,
+        "",
+        "RC-loss failsafe: 1 levels, descends (LAND) and disarms on the ground",
+        integer=True,
+    ),
+    Param("FS_THR_TIMEOUT", 1.0, 0.1, 10.0, "s", "RC input older than this counts as lost"),
+    Param("RC_OVERRIDE_TIME", 3.0, -1.0, 120.0, "s", "RC override timeout (−1 never times out)"),
+    Param("FS_GCS_ENABLE", 0, 0, 1, "", "ground-station heartbeat failsafe: 1 lands", integer=True),
+    Param("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "s", "ground-station heartbeat timeout"),
+    Param("LOG_SIM_TRUTH", 1, 0, 1, "", "log the simulation truth (SIMT records)", integer=True),
+)

@@ -1,0 +1,235 @@
+"""What the vehicle writes to its DataFlash log, and the block writer that does it fast.
+
+Data messages, at the control rate (divided by LOG_RATE_DIV), named and scaled like
+ArduPilot's where ArduPilot has one (angles in degrees and rates in deg/s in ATT and RATE,
+as its users expect; SI elsewhere):
+
+ATT  desired and estimated roll, pitch (deg), yaw (deg)
+RATE desired and measured body rates (deg/s) and the virtual controls (%), like ArduPilot's
+VCTL virtual controls Up, Uq, Ur, Uw (%) of (4.16)
+IMU  filtered gyro (rad/s) and accelerometer (m/s²)
+CTUN estimated altitude, target, climb rate
+RCIN, RCOU  RC input and motor PWM (µs)
+SIDD excitation value, instantaneous frequency and axis
+SIMT simulation truth: NED position and velocity, attitude (rad), body rates (rad/s), thrust
+SIMR rotor speeds (rad/s)
+
+Rows are collected for a few control periods and written with one bulk call per message,
+then flushed to the OS, so a crash loses at most the last block and never leaves a torn
+record behind.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from sitl.dataflash import DataFlashWriter
+from sitl.fast import layout as L
+
+BLOCK_TICKS = 6
+
+_DEG = float(np.degrees(1.0))
+
+
+def _defs(n_rotors: int) -> dict[str, list[tuple[str, str, str, str]]]:
+    rc = [(f"C{i + 1}", "H", "Y", "-") for i in range(8)]
+    return {
+        "ATT": [
+            ("DesRoll", "f", "d", "-"),
+            ("Roll", "f", "d", "-"),
+            ("DesPitch", "f", "d", "-"),
+            ("Pitch", "f", "d", "-"),
+            ("Yaw", "f", "d", "-"),
+        ],
+        "RATE": [
+            ("RDes", "f", "k", "-"),
+            ("R", "f", "k", "-"),
+            ("ROut", "f", "%", "-"),
+            ("PDes", "f", "k", "-"),
+            ("P", "f", "k", "-"),
+            ("POut", "f", "%", "-"),
+            ("YDes", "f", "k", "-"),
+            ("Y", "f", "k", "-"),
+            ("YOut", "f", "%", "-"),
+        ],
+        "VCTL": [
+            ("Up", "f", "%", "-"),
+            ("Uq", "f", "%", "-"),
+            ("Ur", "f", "%", "-"),
+            ("Uw", "f", "%", "-"),
+        ],
+        "IMU": [
+            ("GyrX", "f", "E", "-"),
+            ("GyrY", "f", "E", "-"),
+            ("GyrZ", "f", "E", "-"),
+            ("AccX", "f", "o", "-"),
+            ("AccY", "f", "o", "-"),
+            ("AccZ", "f", "o", "-"),
+        ],
+        "CTUN": [("Alt", "f", "m", "-"), ("DAlt", "f", "m", "-"), ("CRt", "f", "n", "-")],
+        "RCIN": rc,
+        "RCOU": rc,
+        "SIDD": [("Targ", "f", "-", "-"), ("F", "f", "z", "-"), ("Axis", "B", "-", "-")],
+        "SIMT": [
+            ("X", "f", "m", "-"),
+            ("Y", "f", "m", "-"),
+            ("Z", "f", "m", "-"),
+            ("VN", "f", "n", "-"),
+            ("VE", "f", "n", "-"),
+            ("VD", "f", "n", "-"),
+            ("Roll", "f", "r", "-"),
+            ("Pitch", "f", "r", "-"),
+            ("Yaw", "f", "r", "-"),
+            ("P", "f", "E", "-"),
+            ("Q", "f", "E", "-"),
+            ("R", "f", "E", "-"),
+            ("Thr", "f", "N", "-"),
+        ],
+        "SIMR": [(f"O{i + 1}", "f", "E", "-") for i in range(n_rotors)],
+    }
+
+
+def columns_from_records(
+    time_us: np.ndarray,
+    rec: np.ndarray,
+    rcin: np.ndarray,
+    freq: np.ndarray,
+    axis: np.ndarray,
+    n_rotors: int,
+) -> dict[str, list[np.ndarray]]:
+    """Per-message column lists for a block of kernel records (rows = control periods)."""
+    t = time_us.astype(np.uint64)
+    d = _DEG
+    pwm = np.zeros((rec.shape[0], 8))
+    pwm[:, :n_rotors] = rec[:, L.R_PWM : L.R_PWM + n_rotors]
+    tr = L.R_TRUTH
+    return {
+        "ATT": [
+            t,
+            rec[:, L.R_ROLL_CMD] * d,
+            rec[:, L.R_ROLL] * d,
+            rec[:, L.R_PITCH_CMD] * d,
+            rec[:, L.R_PITCH] * d,
+            rec[:, L.R_YAW] * d,
+        ],
+        "RATE": [
+            t,
+            rec[:, L.R_PDES] * d,
+            rec[:, L.R_P] * d,
+            rec[:, L.R_UP],
+            rec[:, L.R_PDES + 1] * d,
+            rec[:, L.R_P + 1] * d,
+            rec[:, L.R_UQ],
+            rec[:, L.R_PDES + 2] * d,
+            rec[:, L.R_P + 2] * d,
+            rec[:, L.R_UR],
+        ],
+        "VCTL": [t, rec[:, L.R_UP], rec[:, L.R_UQ], rec[:, L.R_UR], rec[:, L.R_UW]],
+        "IMU": [
+            t,
+            rec[:, L.R_P],
+            rec[:, L.R_P + 1],
+            rec[:, L.R_P + 2],
+            rec[:, L.R_AX],
+            rec[:, L.R_AX + 1],
+            rec[:, L.R_AX + 2],
+        ],
+        "CTUN": [t, rec[:, L.R_ALT], rec[:, L.R_ALT_TGT], rec[:, L.R_CLIMB]],
+        "RCIN": [t] + [rcin[:, i] for i in range(8)],
+        "RCOU": [t] + [np.rint(pwm[:, i]) for i in range(8)],
+        "SIDD": [t, rec[:, L.R_EXC], freq, axis],
+        "SIMT": [t] + [rec[:, tr + i] for i in range(12)] + [rec[:, L.R_THRUST]],
+        "SIMR": [t] + [rec[:, L.R_OMEGA + i] for i in range(n_rotors)],
+    }
+
+
+class LogWriter:
+    """Buffers control-period records and writes them as DataFlash blocks."""
+
+    def __init__(self, writer: DataFlashWriter, n_rotors: int, rate_div: int = 1) -> None:
+        self.w = writer
+        self.n_rotors = n_rotors
+        self.rate_div = max(1, rate_div)
+        for name, fields in _defs(n_rotors).items():
+            self.w.define(name, fields)
+        self._count = 0
+        self._t: list[int] = []
+        self._rec: list[np.ndarray] = []
+        self._rc: list[Sequence[int]] = []
+        self._freq: list[float] = []
+        self._axis: list[int] = []
+
+    @property
+    def path(self):
+        return self.w.path
+
+    def header(self, time_us: int, params: Mapping[str, float], frame: str, mode: int) -> None:
+        # "ArduCopter" lets pymavlink's tools name the modes of MODE records.
+        self.w.write_message(time_us, f"ArduCopter V4.5-compatible hexagcs SITL ({frame})")
+        self.w.write_params(params, time_us)
+        self.w.write_mode(time_us, mode, 0)
+        self.w.flush()
+
+    def message(self, time_us: int, text: str) -> None:
+        self._drain()
+        self.w.write_message(time_us, text[:64])
+
+    def mode(self, time_us: int, mode: int) -> None:
+        self._drain()
+        self.w.write_mode(time_us, mode, 1)
+
+    def param(self, time_us: int, name: str, value: float) -> None:
+        self._drain()
+        self.w.write_params({name: value}, time_us)
+
+    def append(self, time_us: int, rec: np.ndarray, rcin: Sequence[int], freq: float, axis: int):
+        self._count += 1
+        if (self._count - 1) % self.rate_div:
+            return
+        self._t.append(time_us)
+        self._rec.append(rec.copy())
+        self._rc.append(rcin[:8])
+        self._freq.append(freq)
+        self._axis.append(axis)
+        if len(self._t) >= BLOCK_TICKS:
+            self.flush()
+
+    def append_block(
+        self,
+        time_us: np.ndarray,
+        rec: np.ndarray,
+        rcin: np.ndarray,
+        freq: np.ndarray,
+        axis: np.ndarray,
+    ) -> None:
+        """Write many control periods at once (headless runs)."""
+        self._drain()
+        sel = slice(None, None, self.rate_div)
+        cols = columns_from_records(
+            time_us[sel], rec[sel], rcin[sel], freq[sel], axis[sel], self.n_rotors
+        )
+        for name, c in cols.items():
+            self.w.write_many(name, c)
+
+    def _drain(self) -> None:
+        if not self._t:
+            return
+        t = np.asarray(self._t, dtype=np.uint64)
+        rec = np.stack(self._rec)
+        rc = np.asarray(self._rc, dtype=float)
+        cols = columns_from_records(
+            t, rec, rc, np.asarray(self._freq), np.asarray(self._axis), self.n_rotors
+        )
+        for name, c in cols.items():
+            self.w.write_many(name, c)
+        self._t, self._rec, self._rc, self._freq, self._axis = [], [], [], [], []
+
+    def flush(self) -> None:
+        self._drain()
+        self.w.flush()
+
+    def close(self) -> None:
+        self._drain()
+        self.w.close()

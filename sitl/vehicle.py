@@ -1,0 +1,466 @@
+"""The vehicle: simulation core plus the event-driven flight software around it.
+
+:class:`Vehicle` adds to :class:`sitl.core.SimCore` what a real autopilot decides between
+control periods: RC input and its timeouts, arming with pre-arm checks, mode changes,
+failsafes, the onboard excitation schedule and the onboard DataFlash log. The MAVLink link
+(:mod:`sitl.link`) and headless scenarios drive the same object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sitl.core import SimCore
+from sitl.dataflash import LogStore
+from sitl.fast import layout as L
+from sitl.flight import excitation as exc
+from sitl.flight.modes import ALT_HOLD, LAND, MODE_NAMES, STABILIZE, SYSTEMID
+from sitl.logschema import LogWriter
+from sitl.model.airframe import FRAME_ROTORS
+from sitl.params import ParamStore
+
+FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that skips the checks
+MAV_TYPES = {4: 2, 6: 13, 8: 14}  # rotor count → MAV_TYPE (QUADROTOR, HEXAROTOR, OCTOROTOR)
+FRAME_LABELS = {4: "quad", 6: "hexa", 8: "octa"}
+N_RC = 18
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+LAND_DISARM_S = 1.0
+
+
+@dataclass
+class VehicleState:
+    """Snapshot of the last control period, SI units (angles rad, rates rad/s)."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    p: float = 0.0
+    q: float = 0.0
+    r: float = 0.0
+    roll_des: float = 0.0
+    pitch_des: float = 0.0
+    yawrate_des: float = 0.0
+    p_des: float = 0.0
+    q_des: float = 0.0
+    r_des: float = 0.0
+    up: float = 0.0
+    uq: float = 0.0
+    ur: float = 0.0
+    uw: float = -100.0
+    pwm: list[float] = field(default_factory=list)
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    vn: float = 0.0
+    ve: float = 0.0
+    vd: float = 0.0
+    alt: float = 0.0
+    climb: float = 0.0
+    alt_target: float = 0.0
+    acc: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    on_ground: bool = True
+    excitation: float = 0.0
+    battery_v: float = 12.6
+    thrust: float = 0.0
+    true_roll: float = 0.0
+    true_pitch: float = 0.0
+    true_yaw: float = 0.0
+    rotor_speed: list[float] = field(default_factory=list)
+
+    @classmethod
+    def from_record(cls, rec: np.ndarray, n: int, batt_v: float) -> VehicleState:
+        t = L.R_TRUTH
+        return cls(
+            roll=rec[L.R_ROLL],
+            pitch=rec[L.R_PITCH],
+            yaw=rec[L.R_YAW],
+            p=rec[L.R_P],
+            q=rec[L.R_P + 1],
+            r=rec[L.R_P + 2],
+            roll_des=rec[L.R_ROLL_CMD],
+            pitch_des=rec[L.R_PITCH_CMD],
+            yawrate_des=rec[L.R_YAWRATE_CMD],
+            p_des=rec[L.R_PDES],
+            q_des=rec[L.R_PDES + 1],
+            r_des=rec[L.R_PDES + 2],
+            up=rec[L.R_UP],
+            uq=rec[L.R_UQ],
+            ur=rec[L.R_UR],
+            uw=rec[L.R_UW],
+            pwm=rec[L.R_PWM : L.R_PWM + n].tolist(),
+            x=rec[t],
+            y=rec[t + 1],
+            z=rec[t + 2],
+            vn=rec[t + 3],
+            ve=rec[t + 4],
+            vd=rec[t + 5],
+            true_roll=rec[t + 6],
+            true_pitch=rec[t + 7],
+            true_yaw=rec[t + 8],
+            alt=rec[L.R_ALT],
+            climb=rec[L.R_CLIMB],
+            alt_target=rec[L.R_ALT_TGT],
+            acc=(rec[L.R_AX], rec[L.R_AX + 1], rec[L.R_AX + 2]),
+            gyro=(rec[L.R_P], rec[L.R_P + 1], rec[L.R_P + 2]),
+            on_ground=bool(rec[L.R_GROUND] > 0.5),
+            excitation=rec[L.R_EXC],
+            battery_v=batt_v,
+            thrust=rec[L.R_THRUST],
+            rotor_speed=rec[L.R_OMEGA : L.R_OMEGA + n].tolist(),
+        )
+
+
+def sticks_from_channels(ch: Sequence[int]) -> tuple[float, float, float, float]:
+    """Roll, pitch, yaw in [−1, 1] and throttle in [0, 1] from channels 1–4 (µs).
+
+    A channel nobody drives (0) reads as centred sticks and throttle low.
+    """
+
+    def centred(v: int) -> float:
+        return 0.0 if v <= 0 else min(max((v - 1500) / 500.0, -1.0), 1.0)
+
+    thr = 0.0 if ch[2] <= 0 else min(max((ch[2] - 1000) / 1000.0, 0.0), 1.0)
+    return centred(ch[0]), centred(ch[1]), centred(ch[3]), thr
+
+
+class Vehicle:
+    """One simulated multirotor with its onboard flight software.
+
+    Parameters
+    ----------
+    params : ParamStore, optional
+        Live parameters; a fresh default set when omitted.
+    seed : int
+        Seed of all randomness (sensor noise, biases, excitation noise).
+    state_dir : Path, optional
+        Where logs are kept (``state_dir/logs``); no log without it.
+    """
+
+    def __init__(
+        self, params: ParamStore | None = None, seed: int = 0, state_dir: Path | None = None
+    ) -> None:
+        self.params = params if params is not None else ParamStore()
+        self.core = SimCore(self.params, seed=seed)
+        self.seed = seed
+        self.n_rotors = self.core.n_rotors
+        self.frame_name = FRAME_LABELS[self.n_rotors]
+        self.mav_type = MAV_TYPES[self.n_rotors]
+        self.armed = False
+        self.mode = STABILIZE
+        self._mode_before_sysid = ALT_HOLD
+        self.on_message: Callable[[int, str], None] | None = None
+        self._rc_override = [0] * N_RC
+        self._rc_override_time = -math.inf
+        self._rc_seen = False
+        self._gcs_time = -math.inf
+        self._gcs_seen = False
+        self._landed_time = 0.0
+        self._idle_time = 0.0
+        self.failsafe = ""
+        self._exc_signal: np.ndarray | None = None
+        self._exc_axis = 0
+        self._exc_index = 0
+        self._exc_freq: np.ndarray | None = None
+        self._inputs = np.zeros((1, L.IN_SIZE))
+        self.last_record = np.zeros(L.R_SIZE)
+        self.state = VehicleState(pwm=[1000.0] * self.n_rotors, rotor_speed=[0.0] * self.n_rotors)
+        self.log_store = LogStore(Path(state_dir) / "logs") if state_dir is not None else None
+        self.log: LogWriter | None = None
+        self.params.on_change(self._param_changed)
+        if self.params.load_error:
+            self._say(SEV_WARNING, self.params.load_error)
+        if self.log_store is not None and self.params["LOG_DISARMED"]:
+            self._open_log()
+
+    # -- time ---------------------------------------------------------------------------
+    @property
+    def control_hz(self) -> float:
+        return self.core.control_hz
+
+    @property
+    def time_s(self) -> float:
+        return self.core.time_s
+
+    @property
+    def time_us(self) -> int:
+        return self.core.time_us
+
+    @property
+    def boot_time_ms(self) -> int:
+        return self.core.time_us // 1000
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
+    # -- messages -----------------------------------------------------------------------
+    def _say(self, severity: int, text: str) -> None:
+        if self.log is not None:
+            self.log.message(self.time_us, text)
+        if self.on_message is not None:
+            self.on_message(severity, text)
+
+    def _param_changed(self, name: str, value: float) -> None:
+        self.core.refresh()
+        if (
+            name.startswith("FRAME_")
+            and FRAME_ROTORS[int(self.params["FRAME_CLASS"])] != self.n_rotors
+        ):
+            self._say(SEV_NOTICE, f"{name} takes effect after a restart")
+        if self.log is not None:
+            self.log.param(self.time_us, name, value)
+
+    # -- RC -----------------------------------------------------------------------------
+    def set_rc_override(self, chans: Sequence[int]) -> None:
+        """RC_CHANNELS_OVERRIDE: 0 releases a channel, 65535 leaves it as it is."""
+        for i, v in enumerate(list(chans)[:N_RC]):
+            if v == 65535:
+                continue
+            self._rc_override[i] = int(v) if 800 <= v <= 2200 else 0
+        self._rc_override_time = self.time_s
+        self._rc_seen = self._rc_seen or any(self._rc_override[:4])
+
+    def manual_control(self, x: float, y: float, z: float, r: float) -> None:
+        """MANUAL_CONTROL: x pitch, y roll, r yaw in −1000…1000; z throttle 0…1000."""
+
+        def pwm(v: float) -> int:
+            return int(round(1500 + 0.5 * min(max(v, -1000.0), 1000.0)))
+
+        thr = int(round(1000 + min(max(z, 0.0), 1000.0)))
+        self.set_rc_override([pwm(y), pwm(x), thr, pwm(r)] + [65535] * (N_RC - 4))
+
+    def _rc_fresh(self) -> bool:
+        timeout = self.params["RC_OVERRIDE_TIME"]
+        return timeout < 0 or (self.time_s - self._rc_override_time) <= timeout
+
+    @property
+    def rc_channels(self) -> list[int]:
+        """The 16 channels the vehicle uses (µs; 0 where nothing drives a channel)."""
+        return list(self._rc_override[:16]) if self._rc_fresh() else [0] * 16
+
+    def gcs_heartbeat(self) -> None:
+        self._gcs_time = self.time_s
+        self._gcs_seen = True
+
+    # -- arming -------------------------------------------------------------------------
+    def prearm_failure(self) -> str | None:
+        """Why the vehicle may not arm now, or None."""
+        if self.mode not in (STABILIZE, ALT_HOLD):
+            return f"PreArm: mode {self.mode_name} not armable"
+        _, _, _, thr = sticks_from_channels(self.rc_channels)
+        if self.mode == STABILIZE and thr > 0.05:
+            return "PreArm: throttle too high"
+        if self.mode == ALT_HOLD and thr > 0.5 + self.params["THR_DZ"]:
+            return "PreArm: throttle too high"
+        s = self.state
+        if abs(s.roll) > math.radians(25) or abs(s.pitch) > math.radians(25):
+            return "PreArm: leaning"
+        if max(abs(s.p), abs(s.q), abs(s.r)) > math.radians(10):
+            return "PreArm: gyros not still"
+        if self.failsafe:
+            return f"PreArm: {self.failsafe} failsafe"
+        return None
+
+    def arm(self, force: bool = False) -> str | None:
+        """Arm; returns None on success, else the reason it was refused."""
+        if self.armed:
+            return None
+        if not force and self.params["ARMING_CHECK"]:
+            why = self.prearm_failure()
+            if why:
+                self._say(SEV_CRITICAL, why)
+                return why
+        self.armed = True
+        self._idle_time = 0.0
+        self._landed_time = 0.0
+        if self.log_store is not None and self.params["LOG_BACKEND_TYPE"] and self.log is None:
+            self._open_log()
+        self._say(SEV_INFO, "Arming motors")
+        return None
+
+    def disarm(self, force: bool = False) -> str | None:
+        """Disarm; refused in flight unless forced (as ArduPilot does)."""
+        if not self.armed:
+            return None
+        if not force and not self.state.on_ground:
+            return "Disarm refused: flying"
+        self.armed = False
+        if self.mode in (LAND, SYSTEMID):
+            self._exc_signal = None
+            self.mode = ALT_HOLD if self.mode == SYSTEMID else STABILIZE
+        self._say(SEV_INFO, "Disarming motors")
+        if self.log is not None and not self.params["LOG_DISARMED"]:
+            self._close_log()
+        return None
+
+    # -- modes --------------------------------------------------------------------------
+    def set_mode(self, num: int) -> str | None:
+        """Change mode; returns None on success, else the reason."""
+        num = int(num)
+        if num not in MODE_NAMES:
+            return f"unknown mode {num}"
+        if num == self.mode:
+            return None
+        if num == SYSTEMID:
+            return self.start_excitation()
+        if self.mode == SYSTEMID:
+            self._exc_signal = None
+        self._enter(num)
+        return None
+
+    def _enter(self, num: int) -> None:
+        self.mode = num
+        if self.log is not None:
+            self.log.mode(self.time_us, num)
+
+    def start_excitation(self) -> str | None:
+        """Enter SYSTEMID and run the excitation the SID_* parameters describe."""
+        p = self.params
+        axis = int(p["SID_AXIS"])
+        if axis not in exc.VALID_AXES:
+            return "SystemID: SID_AXIS not set"
+        if not self.armed or self.state.on_ground:
+            return "SystemID: must be flying"
+        kind = int(p["SID_SIGNAL"])
+        dur = exc.signal_duration(kind, p["SID_T_REC"], p["SID_DBL_T"])
+        t = np.arange(int(math.ceil(dur * self.control_hz)) + 1) / self.control_hz
+        noise = p["SID_NOISE"]
+        sig = exc.generate(
+            kind,
+            t,
+            p["SID_MAGNITUDE"],
+            p["SID_F_START_HZ"],
+            p["SID_F_STOP_HZ"],
+            p["SID_T_REC"],
+            p["SID_T_FADE_IN"],
+            p["SID_T_FADE_OUT"],
+            p["SID_DBL_T"],
+            noise,
+            self.core.rng_excitation,
+        )
+        if axis in exc.MIXER_AXES:
+            self._exc_signal = sig  # percent
+        else:
+            self._exc_signal = np.radians(sig)  # deg or deg/s → rad or rad/s
+        self._exc_freq = (
+            exc.chirp_frequency(t, p["SID_F_START_HZ"], p["SID_F_STOP_HZ"], dur)
+            if kind == exc.SIG_CHIRP
+            else np.zeros_like(t)
+        )
+        self._exc_axis = axis
+        self._exc_index = 0
+        if self.mode != SYSTEMID:
+            self._mode_before_sysid = self.mode if self.mode in (ALT_HOLD, STABILIZE) else ALT_HOLD
+        self._enter(SYSTEMID)
+        self._say(SEV_INFO, f"SystemID: axis {axis}, {dur:.1f} s")
+        return None
+
+    def stop_excitation(self) -> None:
+        """End the excitation early and return to the mode it was started from."""
+        if self.mode == SYSTEMID:
+            self._exc_signal = None
+            self._enter(self._mode_before_sysid)
+            self._say(SEV_INFO, "SystemID: stopped")
+
+    # -- stepping -----------------------------------------------------------------------
+    def _check_failsafes(self) -> None:
+        if not self.armed:
+            self.failsafe = ""
+            return
+        if self.params["FS_THR_ENABLE"] and self._rc_seen and not self._rc_fresh():
+            if self.failsafe != "radio" and self.mode != LAND:
+                self.failsafe = "radio"
+                self._say(SEV_CRITICAL, "Failsafe: radio lost, landing")
+                self._exc_signal = None
+                self._enter(LAND)
+        gcs_lost = self.time_s - self._gcs_time > self.params["FS_GCS_TIMEOUT"]
+        if self.params["FS_GCS_ENABLE"] and self._gcs_seen and gcs_lost:
+            if self.failsafe != "gcs" and self.mode != LAND:
+                self.failsafe = "gcs"
+                self._say(SEV_CRITICAL, "Failsafe: GCS lost, landing")
+                self._exc_signal = None
+                self._enter(LAND)
+
+    def _next_excitation(self) -> float:
+        if self._exc_signal is None or self.mode != SYSTEMID:
+            return 0.0
+        if self._exc_index >= len(self._exc_signal):
+            self._exc_signal = None
+            self._enter(self._mode_before_sysid)
+            self._say(SEV_INFO, "SystemID: finished")
+            return 0.0
+        v = float(self._exc_signal[self._exc_index])
+        self._exc_index += 1
+        return v
+
+    def step(self) -> None:
+        """Advance one control period."""
+        self._check_failsafes()
+        row = self._inputs[0]
+        roll, pitch, yaw, thr = sticks_from_channels(self.rc_channels)
+        if self.failsafe and self.mode == LAND:
+            roll = pitch = yaw = 0.0
+        row[L.IN_ROLL], row[L.IN_PITCH], row[L.IN_YAW], row[L.IN_THR] = roll, pitch, yaw, thr
+        row[L.IN_MODE] = self.mode
+        row[L.IN_ARMED] = 1.0 if self.armed else 0.0
+        row[L.IN_EXC] = self._next_excitation()
+        row[L.IN_EXC_AXIS] = self._exc_axis if self.mode == SYSTEMID else 0
+        t_us = self.time_us
+        rec = self.core.run(self._inputs)
+        self.last_record = rec[0]
+        self.state = VehicleState.from_record(rec[0], self.n_rotors, self.params["SIM_BATT_V"])
+        if self.log is not None:
+            freq = 0.0
+            if self._exc_freq is not None and self.mode == SYSTEMID and self._exc_index > 0:
+                freq = float(self._exc_freq[min(self._exc_index - 1, len(self._exc_freq) - 1)])
+            self.log.append(t_us, rec[0], self.rc_channels, freq, int(row[L.IN_EXC_AXIS]))
+        self._after_step()
+
+    def _after_step(self) -> None:
+        if not self.armed:
+            return
+        ts = 1.0 / self.control_hz
+        on_ground = self.state.on_ground
+        if self.mode == LAND and on_ground:
+            self._landed_time += ts
+            if self._landed_time >= LAND_DISARM_S:
+                self._say(SEV_INFO, "Land complete")
+                self.disarm(force=True)
+                self._enter(STABILIZE if self.failsafe == "" else self.mode)
+                return
+        else:
+            self._landed_time = 0.0
+        delay = self.params["DISARM_DELAY"]
+        if delay > 0 and on_ground and self.state.uw <= -0.9 * self.params["THR_ULIM"]:
+            self._idle_time += ts
+            if self._idle_time >= delay:
+                self._say(SEV_INFO, "Auto disarm: landed at idle")
+                self.disarm(force=True)
+        else:
+            self._idle_time = 0.0
+
+    # -- log ------------------------------------------------------------------------------
+    def _open_log(self) -> None:
+        assert self.log_store is not None
+        writer = self.log_store.start_log(time_us=self.time_us)
+        self.log = LogWriter(writer, self.n_rotors, int(self.params["LOG_RATE_DIV"]))
+        self.log.header(self.time_us, dict(self.params.values), self.frame_name, self.mode)
+
+    def _close_log(self) -> None:
+        if self.log is not None:
+            self.log.close()
+            self.log = None
+
+    def flush_log(self) -> None:
+        if self.log is not None:
+            self.log.flush()
+
+    def close(self) -> None:
+        """Close the log (fsync) — call on shutdown."""
+        self._close_log()

@@ -1,0 +1,131 @@
+"""The event-driven flight software: arming, modes, failsafes, excitation, onboard log."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl.dataflash import read_log
+from sitl.flight.modes import ALT_HOLD, LAND, STABILIZE, SYSTEMID
+from sitl.params import ParamStore
+from sitl.vehicle import Vehicle
+
+
+def run_until(v, cond, timeout_s):
+    end = v.time_s + timeout_s
+    while v.time_s < end:
+        v.step()
+        if cond():
+            return True
+    return False
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    store = ParamStore(tmp_path / "params.json")
+    store.set("SIM_SENS_NOISE", 0)
+    v = Vehicle(store, seed=1, state_dir=tmp_path)
+    msgs = []
+    v.on_message = lambda sev, text: msgs.append(text)
+    v.messages = msgs
+    yield v
+    v.close()
+
+
+def sticks(v, roll=1500, pitch=1500, thr=1000, yaw=1500):
+    v.set_rc_override([roll, pitch, thr, yaw] + [0] * 14)
+
+
+def take_off(v, alt=3.0):
+    v.set_mode(ALT_HOLD)
+    sticks(v, thr=1500)
+    assert v.arm() is None
+    sticks(v, thr=1800)
+    assert run_until(v, lambda: v.state.alt > alt, 15)
+    sticks(v, thr=1500)
+
+
+def test_prearm_refuses_throttle_high_and_force_overrides(vehicle):
+    v = vehicle
+    v.set_mode(STABILIZE)
+    sticks(v, thr=1600)
+    v.step()
+    why = v.arm()
+    assert why and "throttle" in why and not v.armed
+    assert v.arm(force=True) is None and v.armed
+
+
+def test_takeoff_hover_land_and_auto_disarm(vehicle):
+    v = vehicle
+    take_off(v)
+    assert run_until(v, lambda: False, 3) is False
+    assert abs(v.state.alt - v.state.alt_target) < 0.5
+    assert v.disarm() == "Disarm refused: flying"
+    assert v.set_mode(LAND) is None
+    assert run_until(v, lambda: not v.armed, 30)
+    assert v.state.on_ground and "Land complete" in v.messages
+
+
+def test_rc_loss_failsafe_lands_and_disarms(vehicle):
+    v = vehicle
+    take_off(v)
+    # No more overrides: after RC_OVERRIDE_TIME the radio counts as lost.
+    assert run_until(v, lambda: v.mode == LAND, v.params["RC_OVERRIDE_TIME"] + 1)
+    assert v.failsafe == "radio"
+    assert run_until(v, lambda: not v.armed, 40)
+    assert v.state.on_ground
+
+
+def test_gcs_failsafe(vehicle):
+    v = vehicle
+    v.params.set("FS_GCS_ENABLE", 1)
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    v.gcs_heartbeat()
+    take_off(v)
+    assert run_until(v, lambda: v.failsafe == "gcs", v.params["FS_GCS_TIMEOUT"] + 1)
+    assert v.mode == LAND
+
+
+def test_onboard_excitation_runs_and_returns(vehicle):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    assert v.start_excitation() is not None  # not flying: refused
+    take_off(v)
+    for name, value in {
+        "SID_AXIS": 1,
+        "SID_SIGNAL": 0,
+        "SID_MAGNITUDE": 10,
+        "SID_T_REC": 12,
+        "SID_F_START_HZ": 0.2,
+        "SID_F_STOP_HZ": 3,
+        "SID_NOISE": 0,
+    }.items():
+        assert v.params.set(name, value) is None
+    assert v.set_mode(SYSTEMID) is None and v.mode == SYSTEMID
+    peak = 0.0
+    while v.mode == SYSTEMID and v.time_s < 60:
+        v.step()
+        peak = max(peak, abs(v.state.roll_des))
+    assert v.mode == ALT_HOLD and "SystemID: finished" in v.messages
+    assert peak == pytest.approx(math.radians(10), rel=0.02)
+
+
+def test_log_per_arm_cycle_reads_back(vehicle, tmp_path):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    take_off(v)
+    sticks(v, roll=1700, thr=1500)
+    run_until(v, lambda: False, 2)
+    sticks(v, thr=1500)
+    v.set_mode(LAND)
+    assert run_until(v, lambda: not v.armed, 40)
+    logs = v.log_store.list()
+    assert len(logs) == 1
+    data = read_log(v.log_store.path(logs[0][0]))
+    att, simt, vctl = data["ATT"], data["SIMT"], data["VCTL"]
+    assert len(att["Roll"]) > 100
+    # Degrees in ATT, radians in the truth record, same period.
+    np.testing.assert_allclose(np.radians(att["Roll"]), simt["Roll"], atol=math.radians(2))
+    assert np.max(att["DesRoll"]) == pytest.approx(0.4 * v.params["ANGLE_MAX"], rel=1e-3)
+    assert np.all(np.abs(vctl["Up"]) <= v.params["ATC_OUT_MAX"] + 1e-3)
+    assert "PARM" in data and "MODE" in data
