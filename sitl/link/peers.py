@@ -1,0 +1,151 @@
+"""Ground stations the vehicle talks to, and the counters of what they sent wrong.
+
+Every UDP address that sends a valid packet becomes a :class:`Peer` with its own parser
+(a half-received frame from one peer cannot corrupt another's), its own sequence numbers,
+stream rates, parameter and log queues and FTP sessions, like one of ArduPilot's
+serial ports. Addresses given with ``--out`` are peers from the start and never expire.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections import deque
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from sitl.link import mav
+
+#: Largest datagram written: several frames are packed into one datagram (MAVLink parsers
+#: take frames back to back) but kept under an Ethernet MTU to avoid IP fragmentation.
+MAX_DATAGRAM = 1200
+
+#: A peer that has said nothing for this long (wall seconds) is forgotten.
+PEER_TIMEOUT_S = 60.0
+
+#: Most peers served at once; datagrams from further addresses are dropped and counted.
+MAX_PEERS = 16
+
+
+@dataclass
+class Counters:
+    """What the link received and rejected, for SYS_STATUS and ``docs/sitl.md``.
+
+    Attributes
+    ----------
+    datagrams, packets : int
+        UDP datagrams read and MAVLink frames decoded.
+    bad_frames : int
+        Frames the parser rejected: bad CRC, bad length, junk between frames.
+    unknown_ids : int
+        Frames with a valid layout but a message id the dialect does not know.
+    sig_rejected : int
+        Frames refused by signing: unsigned, wrongly signed or replayed.
+    bad_values : int
+        Messages refused for their content: non-finite or out-of-range values, wrong types.
+    wrong_target : int
+        Messages addressed to another system or component (ignored, not an error).
+    peer_refused : int
+        Datagrams dropped because :data:`MAX_PEERS` peers were already served.
+    handler_errors : int
+        Exceptions caught while handling a message (the message is dropped).
+    send_errors : int
+        Datagrams the operating system refused to send.
+    """
+
+    datagrams: int = 0
+    packets: int = 0
+    bad_frames: int = 0
+    unknown_ids: int = 0
+    sig_rejected: int = 0
+    bad_values: int = 0
+    wrong_target: int = 0
+    peer_refused: int = 0
+    handler_errors: int = 0
+    send_errors: int = 0
+
+    @property
+    def rejected(self) -> int:
+        """Every packet refused for being malformed, unauthenticated or out of range."""
+        return (
+            self.bad_frames
+            + self.unknown_ids
+            + self.sig_rejected
+            + self.bad_values
+            + self.handler_errors
+            + self.peer_refused
+        )
+
+    def as_dict(self) -> dict[str, int]:
+        """The counters by name (and ``rejected``), e.g. for a status line."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["rejected"] = self.rejected
+        return out
+
+
+@dataclass
+class Peer:
+    """One ground station (UDP address) and everything the link keeps for it.
+
+    Parameters
+    ----------
+    addr : tuple
+        ``(host, port)`` the peer sends from and is answered at.
+    sock : socket.socket
+        The vehicle's socket.
+    counters : Counters
+        Shared counters; send errors are added there.
+    static : bool
+        True for ``--out`` addresses: served without having spoken first, never dropped.
+    """
+
+    addr: tuple[str, int]
+    sock: socket.socket
+    counters: Counters
+    static: bool = False
+    rx: Any = field(default_factory=mav.new_rx)
+    tx: Any = field(default_factory=mav.new_tx)
+    valid: bool = False  # sent at least one valid packet (or static)
+    signed_ok: bool = True  # the last message passed the signature check
+    tokens: float = 0.0  # bulk packets it may be sent now (token bucket)
+    last_heard: float = 0.0  # wall clock (time.monotonic) of the last valid packet
+    sysid: int = 255  # of the ground station, from its packets
+    compid: int = 0
+    streams: Any = None  # sitl.link.telemetry.Streams
+    param_queue: deque = field(default_factory=deque)
+    log_entries: deque = field(default_factory=deque)
+    log_xfer: Any = None  # sitl.link.logs.Transfer
+    ftp: dict = field(default_factory=dict)  # session id → sitl.link.ftp.Session
+    ftp_bursts: deque = field(default_factory=deque)
+    _out: list = field(default_factory=list)
+    _out_len: int = 0
+
+    def send(self, msg: Any) -> None:
+        """Pack ``msg`` for this peer (own sequence numbers, signing) and queue it."""
+        buf = msg.pack(self.tx)
+        self.tx.seq = (self.tx.seq + 1) & 0xFF
+        self.send_bytes(buf)
+
+    def send_bytes(self, buf: bytes) -> None:
+        """Queue one packed frame, writing the datagram out when it would grow too big."""
+        if self._out_len + len(buf) > MAX_DATAGRAM:
+            self.flush()
+        self._out.append(buf)
+        self._out_len += len(buf)
+
+    def flush(self) -> None:
+        """Write the queued frames as one datagram."""
+        if not self._out:
+            return
+        data = b"".join(self._out)
+        self._out.clear()
+        self._out_len = 0
+        try:
+            self.sock.sendto(data, self.addr)
+        except OSError:
+            # A full socket buffer or an unreachable peer: drop, as a radio would.
+            self.counters.send_errors += 1
+
+    @property
+    def busy(self) -> bool:
+        """True while bulk data (parameters, log entries or data, FTP bursts) is pending."""
+        return bool(self.param_queue or self.log_entries or self.log_xfer or self.ftp_bursts)

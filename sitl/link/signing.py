@@ -1,0 +1,173 @@
+"""MAVLink 2 signing: the key store and the check of incoming packets.
+
+A signed frame ends with 13 bytes: link id, a 48-bit timestamp in units of 10 µs since
+2015-01-01 and the first 6 bytes of SHA-256(key + frame up to the timestamp). Once a key
+is set (``SETUP_SIGNING`` or ``--signing-key-file``) every outgoing frame is signed and
+incoming frames that would change the vehicle must carry a valid signature with a
+timestamp newer than the last one seen from the same (link, system, component) stream;
+a stream appearing for the first time may be at most one minute behind the vehicle's
+clock. The check is done here rather than in pymavlink's parser so that each kind of
+rejection can be counted and a frame with a bad signature cannot move a stream's
+timestamp forward.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import time
+from pathlib import Path
+
+from sitl.link.mav import mavlink
+from sitl.params import atomic_write_text
+
+M = mavlink
+
+EPOCH_2015 = 1420070400  # 2015-01-01T00:00:00Z in Unix seconds
+NEW_STREAM_SLACK = 60 * 100_000  # one minute in 10 µs units
+SIGNATURE_LEN = 13
+
+#: Messages accepted without a valid signature while signing is on: they only read state
+#: or announce a peer. A ground station's HEARTBEAT is accepted to find the peer, but
+#: only a signed one feeds the ground-station failsafe.
+UNSIGNED_OK = frozenset(
+    {
+        M.MAVLINK_MSG_ID_HEARTBEAT,
+        M.MAVLINK_MSG_ID_RADIO_STATUS,
+        M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+        M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+        M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+        M.MAVLINK_MSG_ID_LOG_REQUEST_LIST,
+        M.MAVLINK_MSG_ID_LOG_REQUEST_DATA,
+        M.MAVLINK_MSG_ID_LOG_REQUEST_END,
+        M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
+    }
+)
+
+
+def now_timestamp() -> int:
+    """The signing clock: 10 µs units since 2015-01-01 from the system clock."""
+    return int((time.time() - EPOCH_2015) * 100_000)
+
+
+def key_from_text(data: bytes) -> bytes:
+    """A 32-byte key from a key file.
+
+    64 hexadecimal digits are the key itself, 32 raw bytes too; anything else is a
+    passphrase hashed with SHA-256, as MAVProxy's ``signing setup PASSPHRASE`` does.
+    """
+    text = data.strip()
+    try:
+        if len(text) == 64:
+            return bytes.fromhex(text.decode("ascii"))
+    except (ValueError, UnicodeDecodeError):
+        pass
+    if len(data) == 32:
+        return bytes(data)
+    if not text:
+        raise ValueError("empty signing key file")
+    return hashlib.sha256(text).digest()
+
+
+class Signing:
+    """The vehicle's signing key, clock and per-stream timestamps.
+
+    Parameters
+    ----------
+    path : Path or None
+        Where the key and the last timestamp persist (``signing.json`` in the state
+        directory); None keeps them in memory.
+    """
+
+    def __init__(self, path: Path | None = None) -> None:
+        self.path = path
+        self.key: bytes | None = None
+        self.timestamp = now_timestamp()
+        self.streams: dict[tuple[int, int, int], int] = {}
+        self.load_error: str | None = None
+        if path is not None and path.exists():
+            try:
+                data = json.loads(path.read_text())
+                key = bytes.fromhex(data["key"])
+                if len(key) != 32:
+                    raise ValueError("key is not 32 bytes")
+                self.key = key
+                self.timestamp = max(self.timestamp, int(data.get("timestamp", 0)))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                self.load_error = f"signing file {path.name} unreadable ({exc}); signing off"
+
+    @property
+    def enabled(self) -> bool:
+        return self.key is not None
+
+    def set_key(self, key: bytes | None, timestamp: int = 0, persist: bool = True) -> None:
+        """Set (or with None / all zeros, remove) the key; the clock never goes back."""
+        if key is not None and not any(key):
+            key = None
+        self.key = key
+        self.timestamp = max(self.timestamp, int(timestamp), now_timestamp())
+        self.streams.clear()
+        if persist:
+            self.save()
+
+    def save(self) -> None:
+        """Persist the key and the clock (removes the file when signing is off)."""
+        if self.path is None:
+            return
+        if self.key is None:
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+            return
+        atomic_write_text(
+            self.path, json.dumps({"key": self.key.hex(), "timestamp": self.timestamp}) + "\n"
+        )
+
+    def tick(self) -> None:
+        """Advance the clock to the system time (called once per loop iteration)."""
+        now = now_timestamp()
+        if now > self.timestamp:
+            self.timestamp = now
+
+    def check(self, frame: bytes | bytearray, sysid: int, compid: int, signed: bool) -> str:
+        """Check the signature of one frame: ``ok``, ``unsigned``, ``bad`` or ``replay``.
+
+        Parameters
+        ----------
+        frame : bytes
+            The whole frame as received (pymavlink's ``msg._msgbuf``).
+        sysid, compid : int
+            Its source system and component.
+        signed : bool
+            Whether the header's incompat flags say it is signed.
+        """
+        if self.key is None:
+            return "ok"
+        if not signed or len(frame) < SIGNATURE_LEN + 12:
+            return "unsigned"
+        link_id = frame[-13]
+        ts = int.from_bytes(frame[-12:-6], "little")
+        expect = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
+        if not hmac.compare_digest(expect, bytes(frame[-6:])):
+            return "bad"
+        stream = (link_id, sysid, compid)
+        last = self.streams.get(stream)
+        if last is not None:
+            if ts <= last:
+                return "replay"
+        elif ts + NEW_STREAM_SLACK < self.timestamp:
+            return "replay"
+        self.streams[stream] = ts
+        if ts > self.timestamp:
+            self.timestamp = ts
+        return "ok"
+
+    def configure_tx(self, tx: mavlink.MAVLink, link_id: int = 0) -> None:
+        """Make a peer's sender sign (or stop signing) with the current key and clock."""
+        sig = tx.signing
+        sig.secret_key = self.key
+        sig.sign_outgoing = self.key is not None
+        sig.link_id = link_id & 0xFF
+        sig.timestamp = max(sig.timestamp, self.timestamp)
