@@ -4,8 +4,6 @@ import json
 import math
 from pathlib import Path
 
-import pytest
-
 from sitl import paramdoc
 from sitl.params import MAX_NAME_LEN, ParamStore, registry
 
