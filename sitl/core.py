@@ -85,6 +85,10 @@ def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
     cp[L.CP_AHRS_K] = min(ts / p["AHRS_TAU"], 1.0)
     cp[L.CP_MAG_K] = min(ts / p["AHRS_MAG_TAU"], 1.0)
     cp[L.CP_INAV_W] = p["INAV_Z_OMEGA"]
+    cp[L.CP_POSXY_P] = p["PSC_POSXY_P"]
+    cp[L.CP_VELXY_P] = p["PSC_VELXY_P"]
+    cp[L.CP_LOIT_SPEED] = p["LOIT_SPEED"]
+    cp[L.CP_LOIT_ANG_MAX] = math.radians(p["LOIT_ANG_MAX"])
     return cp
 
 

@@ -47,6 +47,9 @@ class Scenario:
         0 starts on the ground; > 0 starts armed, level and in trimmed hover at that height.
     armed : bool
         Armed for the whole run.
+    poshold : float
+        Gain scale of the horizontal position hold (0 off, 1 LOITER's gains); LOITER mode
+        holds position by itself.
     log_path : Path, optional
         Write the onboard DataFlash log there.
     """
@@ -57,6 +60,7 @@ class Scenario:
     mode: int | Callable[[np.ndarray], np.ndarray] = ALT_HOLD
     sticks: Callable[[np.ndarray], np.ndarray] | None = None
     excitation: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    poshold: float = 0.0
     start_altitude: float = 0.0
     armed: bool = True
     log_path: Path | None = None
@@ -177,6 +181,7 @@ def build_inputs(sc: Scenario, params: Mapping[str, float], t: np.ndarray) -> np
     mode = sc.mode(t) if callable(sc.mode) else np.full(n, sc.mode)
     inp[:, L.IN_MODE] = mode
     inp[:, L.IN_ARMED] = 1.0 if sc.armed else 0.0
+    inp[:, L.IN_POSHOLD] = sc.poshold
     if sc.sticks is not None:
         s = np.asarray(sc.sticks(t), dtype=float)
         inp[:, L.IN_ROLL], inp[:, L.IN_PITCH] = s[:, 0], s[:, 1]

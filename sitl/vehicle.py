@@ -19,7 +19,7 @@ from sitl.core import SimCore
 from sitl.dataflash import LogStore
 from sitl.fast import layout as L
 from sitl.flight import excitation as exc
-from sitl.flight.modes import ALT_HOLD, LAND, MODE_NAMES, STABILIZE, SYSTEMID
+from sitl.flight.modes import ALT_HOLD, LAND, LOITER, MODE_NAMES, STABILIZE, SYSTEMID
 from sitl.logschema import LogWriter
 from sitl.model.airframe import FRAME_ROTORS
 from sitl.params import ParamStore
@@ -251,12 +251,12 @@ class Vehicle:
     # -- arming -------------------------------------------------------------------------
     def prearm_failure(self) -> str | None:
         """Why the vehicle may not arm now, or None."""
-        if self.mode not in (STABILIZE, ALT_HOLD):
+        if self.mode not in (STABILIZE, ALT_HOLD, LOITER):
             return f"PreArm: mode {self.mode_name} not armable"
         _, _, _, thr = sticks_from_channels(self.rc_channels)
         if self.mode == STABILIZE and thr > 0.05:
             return "PreArm: throttle too high"
-        if self.mode == ALT_HOLD and thr > 0.5 + self.params["THR_DZ"]:
+        if self.mode in (ALT_HOLD, LOITER) and thr > 0.5 + self.params["THR_DZ"]:
             return "PreArm: throttle too high"
         s = self.state
         if abs(s.roll) > math.radians(25) or abs(s.pitch) > math.radians(25):
@@ -356,7 +356,8 @@ class Vehicle:
         self._exc_axis = axis
         self._exc_index = 0
         if self.mode != SYSTEMID:
-            self._mode_before_sysid = self.mode if self.mode in (ALT_HOLD, STABILIZE) else ALT_HOLD
+            keep = (ALT_HOLD, STABILIZE, LOITER)
+            self._mode_before_sysid = self.mode if self.mode in keep else ALT_HOLD
         self._enter(SYSTEMID)
         self._say(SEV_INFO, f"SystemID: axis {axis}, {dur:.1f} s")
         return None
@@ -411,6 +412,8 @@ class Vehicle:
         row[L.IN_ARMED] = 1.0 if self.armed else 0.0
         row[L.IN_EXC] = self._next_excitation()
         row[L.IN_EXC_AXIS] = self._exc_axis if self.mode == SYSTEMID else 0
+        sysid_hold = self.mode == SYSTEMID and self.params["SID_POSHOLD"]
+        row[L.IN_POSHOLD] = self.params["SID_POS_SCALE"] if sysid_hold else 0.0
         t_us = self.time_us
         rec = self.core.run(self._inputs)
         self.last_record = rec[0]

@@ -172,3 +172,36 @@ def test_same_seed_same_series_and_noise_off_repeatable():
     q1 = run_scenario(Scenario(seed=1, params=QUIET, **sc))
     q2 = run_scenario(Scenario(seed=2, params=QUIET, **sc))
     np.testing.assert_array_equal(q1.rec, q2.rec)
+
+
+def test_loiter_holds_position_and_sticks_move_it():
+    from sitl.flight.modes import LOITER
+
+    def sticks(t):
+        s = np.zeros((len(t), 4))
+        s[:, 3] = 0.5
+        s[(t > 10) & (t < 12), 1] = -1.0  # pitch stick forward: fly north
+        return s
+
+    p = dict(QUIET, SIM_WIND_SPD=3.0, SIM_WIND_DIR=90.0)
+    r = run_scenario(Scenario(duration=25, start_altitude=5, mode=LOITER, params=p, sticks=sticks))
+    still = (r.t > 5) & (r.t < 10)
+    assert np.max(np.hypot(r["x"][still], r["y"][still])) < 1.0  # holds against the wind
+    assert r["x"][-1] > 5.0  # moved north and holds there
+    assert abs(r["vn"][-1]) < 0.3
+
+
+def test_onboard_position_hold_during_excitation_keeps_drift_small():
+    def exc(t):
+        v = np.radians(15) * np.sin(2 * np.pi * 0.2 * t)
+        return v, np.full(len(t), 1)
+
+    free = run_scenario(Scenario(duration=60, start_altitude=10, excitation=exc, params=QUIET))
+    held = run_scenario(
+        Scenario(duration=60, start_altitude=10, excitation=exc, params=QUIET, poshold=0.3)
+    )
+    d_free = np.max(np.hypot(free["x"], free["y"]))
+    d_held = np.max(np.hypot(held["x"], held["y"]))
+    assert d_held < 15.0 and d_held < 0.5 * d_free
+    # The excited roll still swings about as far as without the hold.
+    assert np.ptp(held["true_roll"]) > 0.8 * np.ptp(free["true_roll"])

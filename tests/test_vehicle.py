@@ -99,6 +99,7 @@ def test_onboard_excitation_runs_and_returns(vehicle):
         "SID_F_START_HZ": 0.2,
         "SID_F_STOP_HZ": 3,
         "SID_NOISE": 0,
+        "SID_POSHOLD": 0,
     }.items():
         assert v.params.set(name, value) is None
     assert v.set_mode(SYSTEMID) is None and v.mode == SYSTEMID

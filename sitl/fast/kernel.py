@@ -33,6 +33,7 @@ from sitl.fast.layout import (
     CM_LAST_UW,
     CM_PID0,
     CM_PITCH,
+    CM_POS_ON,
     CM_ROLL,
     CM_YAW,
     CP_ACCZ_K,
@@ -43,8 +44,11 @@ from sitl.fast.layout import (
     CP_ANGLE_MAX,
     CP_INAV_W,
     CP_LAND_SPEED,
+    CP_LOIT_ANG_MAX,
+    CP_LOIT_SPEED,
     CP_MAG_K,
     CP_OUT_MAX,
+    CP_POSXY_P,
     CP_POSZ_P,
     CP_RAT0,
     CP_RATE_MAX,
@@ -55,6 +59,7 @@ from sitl.fast.layout import (
     CP_THR_HOVER,
     CP_THR_ULIM,
     CP_TS,
+    CP_VELXY_P,
     CP_VELZ_I,
     CP_VELZ_P,
     CP_YRATE_MAX,
@@ -64,6 +69,7 @@ from sitl.fast.layout import (
     IN_EXC_AXIS,
     IN_MODE,
     IN_PITCH,
+    IN_POSHOLD,
     IN_ROLL,
     IN_THR,
     IN_YAW,
@@ -119,7 +125,7 @@ from sitl.fast.layout import (
     R_YAW,
     R_YAWRATE_CMD,
 )
-from sitl.flight.altitude import altitude_step, climb_from_stick
+from sitl.flight.altitude import altitude_step, climb_from_stick, position_step
 from sitl.flight.attitude import angle_to_rate, rate_loop
 from sitl.flight.mixer import mix
 from sitl.flight.pid import PID_SIZE, pid_reset
@@ -127,7 +133,7 @@ from sitl.flight.throttle import throttle_map
 from sitl.model.thruster import ESC_POLY, PWM_MAX, PWM_MIN
 from sitl.sensors import accel_tilt, wrap_pi
 
-STABILIZE, ALT_HOLD, LAND, SYSTEMID = 0, 2, 9, 25
+STABILIZE, ALT_HOLD, LOITER, LAND, SYSTEMID = 0, 2, 5, 9, 25
 A3, A2, A1, A0 = ESC_POLY
 N_STATE_BODY = 12
 
@@ -388,7 +394,7 @@ def estimate(cm, aux, cp, truth_x, tick_noise, has_noise, g):
 
 
 @njit(cache=True)
-def control(cm, aux, cp, mixer, inp, pwm, rec_row):
+def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     """The flight software for one period: set-points by mode, cascade control, mixer."""
     ts = cp[CP_TS]
     armed = inp[IN_ARMED] > 0.5
@@ -404,12 +410,35 @@ def control(cm, aux, cp, mixer, inp, pwm, rec_row):
     u_lim = cp[CP_THR_ULIM]
 
     # Pilot set-points: angle sticks and yaw-rate stick (§4.3).
+    pos_scale = inp[IN_POSHOLD]
     if mode == LAND:
         roll_cmd = 0.0
         pitch_cmd = 0.0
+    elif mode == LOITER:
+        roll_cmd = 0.0  # the sticks move the held position instead
+        pitch_cmd = 0.0
+        pos_scale = 1.0
     else:
         roll_cmd = inp[IN_ROLL] * ang_max
         pitch_cmd = inp[IN_PITCH] * ang_max
+    if pos_scale > 0.0 and not on_ground:
+        vn, ve = ned_velocity(x)
+        prm = np.empty(6)
+        prm[0] = cp[CP_POSXY_P]
+        prm[1] = cp[CP_VELXY_P]
+        prm[2] = cp[CP_LOIT_SPEED]
+        prm[3] = cp[CP_LOIT_ANG_MAX]
+        prm[4] = pos_scale
+        prm[5] = 9.80665
+        fwd = inp[IN_PITCH] if mode == LOITER else 0.0
+        right = inp[IN_ROLL] if mode == LOITER else 0.0
+        r_pos, p_pos = position_step(
+            cm, CM_POS_ON, x[0], x[1], vn, ve, cm[CM_YAW], -fwd, right, prm, ts
+        )
+        roll_cmd += r_pos
+        pitch_cmd += p_pos
+    else:
+        cm[CM_POS_ON] = 0.0
     yaw_cmd = inp[IN_YAW] * yrate_max
     extra_p = 0.0
     extra_q = 0.0
@@ -456,7 +485,7 @@ def control(cm, aux, cp, mixer, inp, pwm, rec_row):
     alt_prm[5] = cp[CP_ACCZ_MAX]
     alt_prm[6] = u_lim
     tilt_cos = math.cos(cm[CM_ROLL]) * math.cos(cm[CM_PITCH])
-    alt_mode = mode == ALT_HOLD or mode == SYSTEMID or mode == LAND
+    alt_mode = mode == ALT_HOLD or mode == SYSTEMID or mode == LAND or mode == LOITER
     if alt_mode and int(cm[CM_LAST_MODE]) != mode and cm[CM_LAST_ARMED] > 0.5:
         # Entering altitude control in flight: hold here, continue the current throttle.
         cm[CM_ALT_TGT] = cm[CM_ALT]
@@ -553,6 +582,18 @@ def control(cm, aux, cp, mixer, inp, pwm, rec_row):
 
 
 @njit(cache=True)
+def ned_velocity(x):
+    """North and east velocity from the body velocity, R_Lᵀ V of (3.34a)."""
+    sf, cf = math.sin(x[6]), math.cos(x[6])
+    st, ct = math.sin(x[7]), math.cos(x[7])
+    sp, cp = math.sin(x[8]), math.cos(x[8])
+    u, v, w = x[3], x[4], x[5]
+    vn = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
+    ve = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
+    return vn, ve
+
+
+@njit(cache=True)
 def record_truth(x, aux, pwm, pp, geom, rec_row):
     """Simulation truth at the start of the period: position, NED velocity, attitude."""
     phi, theta, psi = x[6], x[7], x[8]
@@ -597,7 +638,7 @@ def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, r
     for k in range(n_ticks):
         tn = tick_noise[k] if has_noise else dummy_tick
         estimate(cm, aux, cp, x, tn, has_noise, g)
-        control(cm, aux, cp, mixer, inputs[k], pwm, rec[k])
+        control(cm, aux, cp, mixer, inputs[k], x, pwm, rec[k])
         record_truth(x, aux, pwm, pp, geom, rec[k])
         for s in range(nsub):
             row = fast_noise[k * nsub + s] if has_noise else dummy

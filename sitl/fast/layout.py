@@ -64,8 +64,12 @@ CP_RAT0 = 7  # 3 axes × (P, I, D, MU, IMAX, SPW)
     CP_AHRS_K,
     CP_MAG_K,
     CP_INAV_W,
-) = range(CP_RAT0 + 18, CP_RAT0 + 18 + 15)
-CP_SIZE = CP_RAT0 + 18 + 15
+    CP_POSXY_P,
+    CP_VELXY_P,
+    CP_LOIT_SPEED,
+    CP_LOIT_ANG_MAX,
+) = range(CP_RAT0 + 18, CP_RAT0 + 18 + 19)
+CP_SIZE = CP_RAT0 + 18 + 19
 
 # --- controller memory (cm) ------------------------------------------------------------
 CM_PID0 = 0  # 3 PIDs × 3
@@ -76,7 +80,8 @@ CM_ALT_TGT = 10
 CM_LAST_MODE = 16
 CM_LAST_UW = 17
 CM_LAST_ARMED = 18
-CM_SIZE = 19
+(CM_POS_ON, CM_POS_TGT_N, CM_POS_TGT_E) = (19, 20, 21)
+CM_SIZE = 22
 
 # --- physics auxiliary state (aux) -----------------------------------------------------
 AX_ESC_V = 0  # MAX_ROTORS motor voltages after the ESC lag
@@ -88,8 +93,8 @@ AX_RING_IX = AX_GROUND + 1  # write index of the delay ring
 AX_SIZE = AX_RING_IX + 1
 
 # --- inputs per control tick (inputs[k, :]) ---------------------------------------------
-(IN_ROLL, IN_PITCH, IN_THR, IN_YAW, IN_MODE, IN_ARMED, IN_EXC, IN_EXC_AXIS) = range(8)
-IN_SIZE = 8
+(IN_ROLL, IN_PITCH, IN_THR, IN_YAW, IN_MODE, IN_ARMED, IN_EXC, IN_EXC_AXIS, IN_POSHOLD) = range(9)
+IN_SIZE = 9
 
 # --- noise per physics step and per tick -------------------------------------------------
 N_FAST = 9  # gyro xyz, accel xyz (already scaled), turbulence xyz (unit variance)

@@ -65,6 +65,24 @@ PARAMS = declare(
         "",
         "Gaussian noise, standard deviation as a fraction of the amplitude (§5.3.1)",
     ),
+    Param(
+        "SID_POSHOLD",
+        1,
+        0,
+        1,
+        "",
+        "hold the horizontal position with a slow loop while "
+        "the excitation runs (beyond ArduPilot), so long sweeps stay near the start",
+        integer=True,
+    ),
+    Param(
+        "SID_POS_SCALE",
+        0.3,
+        0.05,
+        1.0,
+        "",
+        "gain scale of that position loop: low keeps it well below the excited band",
+    ),
     Param("SID_DBL_T", 1.0, 0.05, 30.0, "s", "doublet pulse width"),
 )
 
