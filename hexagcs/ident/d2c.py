@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 from scipy import linalg, signal
 
+from hexagcs.ident._linalg import expm_small
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
 
@@ -168,7 +169,7 @@ def c2d_zoh(
         big = np.zeros((k + 1, k + 1))
         big[:k, :k] = ac
         big[:k, k:] = bc
-        e = linalg.expm(big * h)
+        e = expm_small(big * h)
         return e[:k, :k], e[:k, k:]
 
     phi, g_full = gamma(Ts)

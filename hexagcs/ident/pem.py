@@ -21,10 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, signal
 
+from hexagcs.ident._linalg import orthonormal_basis, project_out
 from hexagcs.ident.arx import arx, check_orders, regressors
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 from hexagcs.ident.validate import free_responses
+
+# A relative loss decrease below this is far inside the noise of any parameter estimate.
+_FTOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -103,10 +107,9 @@ def _errors_and_jacobian(
     if lay.nf:
         g_free = free_responses(b, f, n)
         trans.append(np.column_stack([signal.lfilter(d, c, g) for g in g_free.T]))
-    basis = np.column_stack(trans)[lay.n0 :]
-    q = np.linalg.qr(basis)[0] if basis.shape[1] else None
+    q = orthonormal_basis(np.column_stack(trans)[lay.n0 :])
     eps_full = eps
-    eps = _project(eps[lay.n0 :], q)
+    eps = project_out(q, eps[lay.n0 :])
     if not with_jac:
         return eps, None
     cols = []
@@ -127,11 +130,7 @@ def _errors_and_jacobian(
     if lay.nf:
         wd = signal.lfilter(d, cf, w)
         cols += [_shift(wd, i) for i in range(1, lay.nf + 1)]
-    return eps, _project(np.column_stack(cols)[lay.n0 :], q)
-
-
-def _project(x: np.ndarray, q: np.ndarray | None) -> np.ndarray:
-    return x if q is None else x - q @ (q.T @ x)
+    return eps, project_out(q, np.column_stack(cols)[lay.n0 :])
 
 
 def _lstsq(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -227,6 +226,7 @@ def _pem(
         jac=lambda th: _errors_and_jacobian(lay, th, u, y, True)[1],
         method="lm",
         x_scale="jac",
+        ftol=_FTOL,
         max_nfev=max_nfev,
     )
     polys = lay.unpack(res.x)

@@ -148,7 +148,7 @@ def _auto(
     if structure == "process":
         cands = [{"type": t} for t in DEFAULT_PROCESS_TYPES]
     elif structure == "armax":
-        cands = [{"na": na, "nb": nb, "nc": nc, "nk": nk} for nc in (1, 2)]
+        cands = [{"na": na, "nb": nb, "nc": 1, "nk": nk}]
     elif structure == "oe":
         cands = [{"nb": nb, "nf": na, "nk": nk}]
     elif structure == "bj":
@@ -211,7 +211,7 @@ def identify(
         ``[na, nb, nc, nk]``, OE ``[nb, nf, nk]``, BJ ``[nb, nc, nd, nf, nk]``, process
         ``"P2D"``); for several, a mapping structure → orders. Missing orders are chosen: ARX
         over na ∈ 1…4, nb ≤ na, nk ∈ 1…3 by ``criterion``; OE and BJ take nf = na and the ARX
-        nb, nk; ARMAX tries nc = 1, 2; process models P1, P2, P2D, P3, by ``criterion``.
+        nb, nk; ARMAX takes nc = 1; process models P1, P2, P2D, P3 are chosen by ``criterion``.
     validation
         Separate validation data at the same rate.
     prepare_data

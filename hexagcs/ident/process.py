@@ -25,6 +25,7 @@ from itertools import combinations_with_replacement
 import numpy as np
 from scipy import optimize, signal
 
+from hexagcs.ident._linalg import lstsq_tall
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
@@ -99,15 +100,14 @@ class _Problem:
         free = free_responses(np.ones(1), f_plant, self.y.size)
         basis = np.column_stack((sim, free)) if gain_free else free
         target = self.y if gain_free else self.y - sim
-        coef, *_ = np.linalg.lstsq(basis, target, rcond=None)
-        r = target - basis @ coef
+        coef, r = lstsq_tall(basis, target)
         return r, float(coef[0]) if gain_free else float(th[0])
 
 
 def _grid_starts(ptype: ProcessType, Ts: float, duration: float) -> list[np.ndarray]:
     # time constants log-spaced from two samples to a fifth of the record; fewer for three
     # poles, where the combinations multiply
-    taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 7 if ptype.poles < 3 else 5)
+    taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 6 if ptype.poles < 3 else 5)
     delays = [0.0, Ts, 3.0 * Ts, 6.0 * Ts] if ptype.delay else [None]
     zeros = [0.0, taus[1], taus[3], -taus[1]] if ptype.zero else [None]
     starts = []
@@ -163,7 +163,9 @@ def procest(
     best = None
     for x0 in starts[:N_STARTS]:
         x0 = np.clip(x0, lo, hi)
-        res = optimize.least_squares(cost, x0, bounds=(lo, hi), method="trf", x_scale="jac")
+        res = optimize.least_squares(
+            cost, x0, bounds=(lo, hi), method="trf", x_scale="jac", ftol=1e-7, max_nfev=200
+        )
         if best is None or res.cost < best.cost:
             best = res
     _, k = prob.full(best.x, gain_free=True)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from hexagcs.ident._linalg import lstsq_tall
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 
@@ -113,8 +114,8 @@ def _predict(model: Model, u: np.ndarray, y: np.ndarray, k: int | None, initial:
     basis = np.column_stack(cols)
     if not np.all(np.isfinite(basis)):
         return yhat
-    x0, *_ = np.linalg.lstsq(basis, y - yhat, rcond=None)
-    return yhat + basis @ x0
+    _, rest = lstsq_tall(basis, y - yhat)
+    return y - rest
 
 
 def simulate(model: Model, u: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:

@@ -1,0 +1,91 @@
+"""Speed of the identification library.
+
+``arx_ms``: median time of ARX(2,2,1) on 15 000 samples. ``report_s``: identification of
+three axes (roll, pitch, yaw) with the four default structures and automatic orders, plus
+the full report with every figure. The data are synthetic rate responses: the models (5.5)
+and (5.7) sampled at 60 Hz, driven by exponential chirps (0.1–5 Hz, yaw 0.1–2 Hz) with
+white measurement noise.
+
+Run: ``python benchmarks/ident_speed.py [--json] [--repeats N] [--threads N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--repeats", type=int, default=50, help="ARX repetitions (default 50)")
+    p.add_argument("--threads", type=int, help="BLAS threads (default: the environment's)")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.threads:
+        # must precede the first numpy import to reach the BLAS library
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = str(args.threads)
+    import json
+    import tempfile
+    import time
+
+    import numpy as np
+
+    from hexagcs.ident.arx import arx
+    from hexagcs.ident.pipeline import identify
+    from hexagcs.ident.report import write_report
+    from hexagcs.ident.synthetic import ROLL_RATE_TF, YAW_RATE_TF, exp_chirp, plant_data
+
+    ts, fs = 1 / 60, 60.0
+    d = plant_data(exp_chirp(0.1, 5.0, 250.0, fs, seed=0), ts, noise_std=0.002, seed=1)
+    assert d.N == 15000
+    arx(d.u, d.y, ts, 2, 2, 1)  # first call pays for imports and caches
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        arx(d.u, d.y, ts, 2, 2, 1)
+        times.append(time.perf_counter() - t0)
+    arx_ms = 1e3 * float(np.median(times))
+
+    records = []
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        num, den = YAW_RATE_TF if axis == "yaw" else ROLL_RATE_TF
+        f1 = 2.0 if axis == "yaw" else 5.0
+        kw = dict(num=num, den=den, noise_std=0.002, axis=axis)
+        est = plant_data(exp_chirp(0.1, f1, 200.0, fs, seed=10 + i), ts, seed=20 + i, **kw)
+        val = plant_data(exp_chirp(0.1, f1, 100.0, fs, seed=30 + i), ts, seed=40 + i, **kw)
+        records.append((est, val))
+    t0 = time.perf_counter()
+    results = [identify(est, validation=val, detrend=None) for est, val in records]
+    t1 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        write_report(results, tmp)
+        n_png = sum(1 for name in os.listdir(tmp) if name.endswith(".png"))
+    t2 = time.perf_counter()
+    out = {
+        "arx_ms": round(arx_ms, 3),
+        "report_s": round(t2 - t0, 3),
+        "ident_s": round(t1 - t0, 3),
+        "plots_s": round(t2 - t1, 3),
+        "figures": n_png,
+        "models": [m.name for r in results for m in r.models],
+        "fit_sim_min": round(min(m.fit_sim for r in results for m in r.models), 2),
+        "arx_samples": d.N,
+        "repeats": args.repeats,
+        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, val in out.items():
+            print(f"{key:>14}: {val}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Small dense linear algebra for tall, thin problems.
+
+Identification solves many least-squares problems with thousands of rows and a handful of
+columns, and exponentiates 2×2 to 5×5 matrices. LAPACK's general routines (SVD, QR, Padé
+with scaling) pay fixed costs that dominate on such shapes, and with multithreaded BLAS on a
+loaded machine those costs grow to milliseconds per call. These helpers reduce the work to
+one Gram matrix product and an n×n eigenproblem, and exponentiate without LAPACK.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Eigenvalues of the (column-scaled) Gram matrix below this fraction of the largest are
+# treated as zero: the columns are then linearly dependent to about 1e-6.
+_RANK_TOL = 1e-12
+
+
+def _scaled_gram_eig(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # unit columns first, so the eigenvalue cut-off means the same for every column scale
+    norms = np.sqrt(np.sum(b * b, axis=0))
+    norms[norms == 0] = 1.0
+    bs = b / norms
+    w, v = np.linalg.eigh(bs.T @ bs)
+    return bs, w, v
+
+
+def orthonormal_basis(b: np.ndarray) -> np.ndarray:
+    """Columns spanning the same space as ``b`` (N×n), orthonormal; dependent ones dropped."""
+    if b.shape[1] == 0:
+        return b
+    bs, w, v = _scaled_gram_eig(b)
+    keep = w > _RANK_TOL * max(w.max(), 0.0)
+    return bs @ (v[:, keep] / np.sqrt(w[keep]))
+
+
+def project_out(q: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x minus its projection onto the orthonormal columns ``q`` (x a vector or N×m)."""
+    if q.shape[1] == 0:
+        return x
+    return x - q @ (q.T @ x)
+
+
+def lstsq_tall(b: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares coefficients of y ≈ b·c and the residual y − b·c (minimum-norm c)."""
+    if b.shape[1] == 0:
+        return np.zeros(0), y
+    bs, w, v = _scaled_gram_eig(b)
+    keep = w > _RANK_TOL * max(w.max(), 0.0)
+    vk = v[:, keep]
+    c_scaled = vk @ ((vk.T @ (bs.T @ y)) / w[keep])
+    norms = np.sqrt(np.sum(b * b, axis=0))
+    norms[norms == 0] = 1.0
+    return c_scaled / norms, y - bs @ c_scaled
+
+
+def expm_small(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix by scaling and squaring a Taylor series.
+
+    The matrix is scaled to 1-norm ≤ 0.5, where 13 terms of the series are exact to about
+    2e-14 relative, then squared back.
+    """
+    n = m.shape[0]
+    norm = float(np.max(np.sum(np.abs(m), axis=0))) if n else 0.0
+    s = int(np.ceil(np.log2(norm / 0.5))) if norm > 0.5 else 0
+    a = m / 2.0**s
+    eye = np.eye(n)
+    e = eye
+    for k in range(13, 0, -1):
+        e = eye + (a @ e) / k
+    for _ in range(s):
+        e = e @ e
+    return e
