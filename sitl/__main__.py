@@ -156,7 +156,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"hexa-sitl: signing key file: {exc}", file=sys.stderr)
             return 2
 
-    vehicle = Vehicle(params, seed=args.seed, state_dir=state)
+    try:
+        vehicle = Vehicle(params, seed=args.seed, state_dir=state)
+    except (ValueError, KeyError) as exc:
+        # Parameters the physics cannot fly with (e.g. a frame that cannot hover).
+        print(f"hexa-sitl: cannot build the vehicle: {exc}", file=sys.stderr)
+        return 1
     kwargs = {} if args.bulk_rate is None else {"bulk_rate": args.bulk_rate}
     try:
         server = Server(

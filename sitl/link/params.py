@@ -121,18 +121,18 @@ class ParamService:
         p = self.store.by_name.get(name)
         if p is None:
             self.link.counters.bad_values += 1
-            self.link.statustext(f"Param set refused: unknown parameter {name!r}", peer=peer)
+            self.link.statustext(f"PARAM_SET: unknown parameter {name}", peer=peer)
             return
         ptype = m.param_type
         if ptype == M.MAV_PARAM_TYPE_REAL32 or (p.integer and ptype in INT_TYPES):
             reason = self.store.set(name, from_float32(float(m.param_value)))
         elif ptype in INT_TYPES:
-            reason = f"{name}: float parameter, sent as integer type {ptype}"
+            reason = f"{name}: float parameter, got int type {ptype}"
         else:
-            reason = f"{name}: unsupported param_type {ptype}"
+            reason = f"{name}: bad param_type {ptype}"
         if reason is not None:
             self.link.counters.bad_values += 1
-            self.link.statustext(f"Param set refused: {reason}", peer=peer)
+            self.link.statustext(reason, peer=peer)
             peer.send(param_value_msg(self.store, name))
 
     def service(self, peer: Any, budget: int) -> int:
