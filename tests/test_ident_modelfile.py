@@ -51,7 +51,8 @@ def test_summary_dict_has_exactly_the_structure_fields(data, make, polys):
 def test_summary_omits_what_is_missing(data):
     m = arx(*data, 0.02, 2, 2, 1)
     s = to_summary_dict(m)
-    assert set(s) == {"structure", "orders", "Ts", "a", "b"}
+    assert set(s) == {"axis", "structure", "orders", "Ts", "a", "b"}
+    assert s["axis"] is None
 
 
 def test_round_trip(tmp_path, data):

@@ -72,7 +72,7 @@ def _print_text(results: list[IdentResult]) -> None:
                 num = " ".join(f"{v:.4g}" for v in c.num)
                 den = " ".join(f"{v:.4g}" for v in c.den)
                 line += f"  G(s) = [{num}]/[{den}]" + (f" delay {c.delay:.4g} s" if c.delay else "")
-            if r.axis in r.truth or m.name in r.truth:
+            if m.name in r.truth:
                 tc = r.truth[m.name]
                 line += f"  vs truth {tc.mag_max_db:.2f} dB / {tc.phase_max_deg:.1f} deg"
             print(line)

@@ -49,7 +49,7 @@ def to_summary_dict(model: Model) -> dict:
 
     Keys ``axis, structure, orders, Ts, a, b, c, d, f, fit_sim, fit_pred, continuous``;
     polynomials the structure does not estimate (identically 1), fits not computed and a
-    missing continuous equivalent are left out.
+    missing continuous equivalent are left out; ``axis`` is null when unknown.
     """
     out: dict = {"axis": model.axis, "structure": model.structure, "orders": dict(model.orders)}
     out["Ts"] = model.Ts
@@ -62,8 +62,6 @@ def to_summary_dict(model: Model) -> dict:
             out[key] = _num(getattr(model, key))
     if model.continuous is not None:
         out["continuous"] = _continuous_dict(model.continuous)
-    if model.axis is None:
-        del out["axis"]
     return out
 
 
