@@ -1,0 +1,89 @@
+"""Manoeuvre signals for the two ways of flying a mission.
+
+The signals are those of the onboard excitation (:mod:`sitl.flight.excitation`, thesis
+§5.2.1: exponential chirp with a full period of its lowest frequency first, Gaussian
+noise as a fraction of the amplitude; two-sided doublet; step; Schroeder multisine), so
+a manoeuvre flown by the ground station's sticks and one flown onboard carry the same
+input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from hexagcs.campaigns.mission import SID_SIGNAL, Manoeuvre
+from sitl.flight import excitation as ex
+
+
+def signal(m: Manoeuvre, t: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+    """The manoeuvre's input at times ``t`` (s from its start), in its own units
+    (deg for angles, deg/s for rates, % for outputs)."""
+    return ex.generate(
+        SID_SIGNAL[m.signal],
+        t,
+        m.amplitude,
+        m.f_start_hz,
+        m.f_stop_hz,
+        m.duration_s,
+        m.fade_s,
+        m.fade_s,
+        m.pulse_s,
+        m.noise,
+        rng,
+    )
+
+
+def onboard_params(m: Manoeuvre) -> dict[str, float]:
+    """SID_* parameter values that make the onboard excitation fly ``m``."""
+    return {
+        "SID_AXIS": float(m.sid_axis),
+        "SID_SIGNAL": float(SID_SIGNAL[m.signal]),
+        "SID_MAGNITUDE": float(m.amplitude),
+        "SID_F_START_HZ": float(m.f_start_hz),
+        "SID_F_STOP_HZ": float(m.f_stop_hz),
+        "SID_T_REC": float(m.duration_s if m.signal != "doublet" else m.length_s),
+        "SID_T_FADE_IN": float(m.fade_s),
+        "SID_T_FADE_OUT": float(m.fade_s),
+        "SID_NOISE": float(m.noise),
+        "SID_DBL_T": float(m.pulse_s),
+    }
+
+
+def stick_value(m: Manoeuvre, value: float, params: Mapping[str, float]) -> float:
+    """Stick deflection in [−1, 1] that commands ``value`` on the pilot path.
+
+    Roll and pitch sticks command angle (full stick = ANGLE_MAX), the yaw stick commands
+    yaw rate (full stick = ATC_YRATE_MAX), as the vehicle's STABILIZE/ALT_HOLD do.
+    """
+    full = params["ATC_YRATE_MAX"] if m.axis == "yaw" else params["ANGLE_MAX"]
+    return float(min(max(value / full, -1.0), 1.0))
+
+
+STICK_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
+
+
+def to_si(m: Manoeuvre, value: np.ndarray | float):
+    """Manoeuvre units → SI: degrees and deg/s to rad and rad/s; % unchanged."""
+    return value if m.input == "output" else np.radians(value)
+
+
+def expected_peak(m: Manoeuvre) -> float:
+    """Largest commanded value without noise, manoeuvre units."""
+    return m.amplitude
+
+
+def describe(m: Manoeuvre) -> str:
+    unit = {"angle": "°", "rate": "°/s", "output": " %"}[m.input]
+    band = (
+        f" {m.f_start_hz:g}–{m.f_stop_hz:g} Hz"
+        if m.signal in ("chirp", "multisine")
+        else f" pulses {m.pulse_s:g} s"
+        if m.signal == "doublet"
+        else ""
+    )
+    return (
+        f"{m.name}: {m.signal}{band}, {m.amplitude:g}{unit} on the {m.axis} {m.input}, "
+        f"{m.length_s:g} s ({m.use})"
+    )

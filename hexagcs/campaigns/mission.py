@@ -1,0 +1,428 @@
+"""Mission files: the identification experiments of a campaign, validated before flight.
+
+A mission is a TOML file (format in ``missions/README.md``): a ``[mission]`` table with
+the flight settings and one ``[[manoeuvre]]`` table per experiment. :func:`load_mission`
+parses and checks everything a flight would trip over (unknown keys, axes, inputs the
+chosen path cannot fly, amplitudes beyond the angle bound, frequencies the logging rate
+cannot carry, overlapping segments) and reports each problem with file, line and field.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hexagcs.errors import FileFormatError
+
+AXES = ("roll", "pitch", "yaw", "thrust")
+INPUTS = ("angle", "rate", "output")
+SIGNALS = ("chirp", "doublet", "step", "multisine")
+USES = ("estimation", "validation")
+PATHS = ("onboard", "pilot")
+
+# SID_AXIS codes of the onboard excitation for (axis, input).
+SID_AXIS = {
+    ("roll", "angle"): 1,
+    ("pitch", "angle"): 2,
+    ("yaw", "rate"): 3,
+    ("roll", "rate"): 7,
+    ("pitch", "rate"): 8,
+    ("roll", "output"): 10,
+    ("pitch", "output"): 11,
+    ("yaw", "output"): 12,
+    ("thrust", "output"): 13,
+}
+SID_SIGNAL = {"chirp": 0, "doublet": 1, "step": 2, "multisine": 3}
+
+MISSION_KEYS = {
+    "name": str,
+    "description": str,
+    "path": str,
+    "rate_hz": (int, float),
+    "angle_limit_deg": (int, float),
+    "altitude_m": (int, float),
+    "settle_s": (int, float),
+    "gap_s": (int, float),
+    "seed": int,
+    "max_drift_m": (int, float),
+    "abort_angle_deg": (int, float),
+    "position_hold": bool,
+    "params": dict,
+}
+MANOEUVRE_KEYS = {
+    "name": str,
+    "axis": str,
+    "input": str,
+    "signal": str,
+    "amplitude": (int, float),
+    "f_start_hz": (int, float),
+    "f_stop_hz": (int, float),
+    "duration_s": (int, float),
+    "pulse_s": (int, float),
+    "noise": (int, float),
+    "fade_s": (int, float),
+    "use": str,
+    "start_s": (int, float),
+    "filter_hz": (int, float),
+}
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """One excitation experiment on one axis."""
+
+    name: str
+    axis: str
+    input: str
+    signal: str
+    amplitude: float  # deg (angle), deg/s (rate) or % (output)
+    duration_s: float
+    use: str = "estimation"
+    f_start_hz: float = 0.1
+    f_stop_hz: float = 5.0
+    pulse_s: float = 1.0
+    noise: float = 0.0
+    fade_s: float = 0.0
+    start_s: float | None = None
+    filter_hz: float | None = None
+
+    @property
+    def sid_axis(self) -> int:
+        return SID_AXIS[(self.axis, self.input)]
+
+    @property
+    def length_s(self) -> float:
+        """How long the signal runs (a doublet lasts six pulse widths)."""
+        return 6.0 * self.pulse_s if self.signal == "doublet" else self.duration_s
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated mission."""
+
+    name: str
+    source: Path
+    path: str
+    rate_hz: float
+    angle_limit_deg: float
+    altitude_m: float
+    settle_s: float
+    gap_s: float
+    seed: int
+    max_drift_m: float
+    abort_angle_deg: float
+    position_hold: bool
+    params: dict[str, float]
+    manoeuvres: tuple[Manoeuvre, ...]
+    description: str = ""
+    text: str = field(default="", repr=False)
+
+    def schedule(self) -> list[tuple[Manoeuvre, float]]:
+        """(manoeuvre, start time in s from the end of the settle phase), in flight order."""
+        out = []
+        t = 0.0
+        for m in self.manoeuvres:
+            start = m.start_s if m.start_s is not None else t
+            out.append((m, start))
+            t = start + m.length_s + self.gap_s
+        return sorted(out, key=lambda p: p[1])
+
+    @property
+    def flight_s(self) -> float:
+        """Time from the start of the first manoeuvre to the end of the last."""
+        sched = self.schedule()
+        return max(s + m.length_s for m, s in sched) if sched else 0.0
+
+
+class _Locator:
+    """Finds the line of a key in the raw text, for error messages tomllib cannot give."""
+
+    def __init__(self, text: str) -> None:
+        self.lines = text.splitlines()
+        self.tables: list[tuple[str, int]] = []
+        for i, line in enumerate(self.lines, 1):
+            m = re.match(r"\s*(\[\[?)\s*([A-Za-z0-9_.]+)\s*\]\]?", line)
+            if m:
+                self.tables.append((m.group(2), i))
+
+    def line(self, table: str, index: int, key: str | None) -> int:
+        starts = [ln for name, ln in self.tables if name == table]
+        if index >= len(starts):
+            return 1
+        start = starts[index]
+        nxt = min([ln for _, ln in self.tables if ln > start] + [len(self.lines) + 1])
+        if key is None:
+            return start
+        for ln in range(start, nxt):
+            if re.match(rf"\s*{re.escape(key)}\s*=", self.lines[ln - 1]):
+                return ln
+        return start
+
+
+class MissionError(FileFormatError):
+    """A mission file that cannot be flown; the message lists every problem."""
+
+
+def _check_types(table: dict, spec: dict, where, problems: list[str]) -> None:
+    for key, value in table.items():
+        if key not in spec:
+            problems.append(where(key, f"unknown field '{key}'"))
+            continue
+        want = spec[key]
+        if (
+            isinstance(value, bool)
+            and want is not bool
+            and bool not in (want if isinstance(want, tuple) else (want,))
+        ):
+            problems.append(where(key, f"'{key}' must be {_type_name(want)}"))
+        elif not isinstance(value, want):
+            problems.append(where(key, f"'{key}' must be {_type_name(want)}"))
+
+
+def _type_name(t) -> str:
+    ts = t if isinstance(t, tuple) else (t,)
+    names = {
+        int: "a number",
+        float: "a number",
+        str: "a string",
+        bool: "true or false",
+        dict: "a table",
+    }
+    return " or ".join(sorted({names[x] for x in ts}))
+
+
+def parse_mission(text: str, source: Path) -> Mission:
+    """Parse and validate mission text; raises :class:`MissionError` listing all problems."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(f"{source}: {exc}") from None
+    loc = _Locator(text)
+    problems: list[str] = []
+
+    def at(table: str, index: int):
+        def where(key: str | None, msg: str) -> str:
+            return f"{source}:{loc.line(table, index, key)}: {msg}"
+
+        return where
+
+    for key in data:
+        if key not in ("mission", "manoeuvre"):
+            problems.append(f"{source}:1: unknown table '{key}'")
+    mtab = data.get("mission")
+    if not isinstance(mtab, dict):
+        raise MissionError(f"{source}:1: missing [mission] table")
+    w = at("mission", 0)
+    _check_types(mtab, MISSION_KEYS, w, problems)
+
+    def get(key, default):
+        # Wrong types are already reported; fall back to the default to keep checking.
+        v = mtab.get(key, default)
+        if isinstance(default, bool) or isinstance(v, bool):
+            return v if isinstance(v, bool) and isinstance(default, bool) else default
+        if isinstance(default, int | float):
+            return v if isinstance(v, int | float) else default
+        return v if isinstance(v, type(default)) else default
+
+    path = get("path", "onboard")
+    if path not in PATHS:
+        problems.append(w("path", f"path must be one of {', '.join(PATHS)}, not '{path}'"))
+    rate = float(get("rate_hz", 50.0))
+    limit = float(get("angle_limit_deg", 25.0))
+    if not 5.0 <= rate <= 400.0:
+        problems.append(w("rate_hz", f"rate_hz {rate:g} outside 5…400 Hz"))
+    if not 1.0 <= limit <= 60.0:
+        problems.append(w("angle_limit_deg", f"angle_limit_deg {limit:g} outside 1…60°"))
+    altitude = float(get("altitude_m", 10.0))
+    if not 1.0 <= altitude <= 100.0:
+        problems.append(w("altitude_m", f"altitude_m {altitude:g} outside 1…100 m"))
+    params_tab = mtab.get("params", {})
+    params: dict[str, float] = {}
+    if isinstance(params_tab, dict):
+        for name, value in params_tab.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                problems.append(w("params", f"parameter {name} must be a number"))
+            elif not math.isfinite(value):
+                problems.append(w("params", f"parameter {name} must be finite"))
+            else:
+                params[name] = float(value)
+
+    raw = data.get("manoeuvre", [])
+    if not isinstance(raw, list) or not raw:
+        problems.append(f"{source}:1: no [[manoeuvre]] tables")
+        raw = []
+    manoeuvres: list[Manoeuvre] = []
+    names: set[str] = set()
+    for i, tab in enumerate(raw):
+        wm = at("manoeuvre", i)
+        before = len(problems)
+        _check_types(tab, MANOEUVRE_KEYS, wm, problems)
+        for req in ("name", "axis", "input", "signal", "amplitude"):
+            if req not in tab:
+                problems.append(wm(None, f"manoeuvre {i + 1}: missing field '{req}'"))
+        if len(problems) > before:
+            continue
+        m = _manoeuvre(tab, wm, problems, path, rate, limit, names)
+        if m is not None:
+            manoeuvres.append(m)
+    mission = Mission(
+        name=str(get("name", source.stem)),
+        source=source,
+        path=path,
+        rate_hz=rate,
+        angle_limit_deg=limit,
+        altitude_m=altitude,
+        settle_s=float(get("settle_s", 5.0)),
+        gap_s=float(get("gap_s", 5.0)),
+        seed=int(get("seed", 0)),
+        max_drift_m=float(get("max_drift_m", 50.0)),
+        abort_angle_deg=float(get("abort_angle_deg", limit + 10.0)),
+        position_hold=bool(mtab.get("position_hold", True)),
+        params=params,
+        manoeuvres=tuple(manoeuvres),
+        description=str(get("description", "")),
+        text=text,
+    )
+    _check_overlaps(mission, raw, at, problems)
+    if problems:
+        raise MissionError(
+            "; ".join(problems)
+            if len(problems) == 1
+            else f"{len(problems)} problems: " + "; ".join(problems)
+        )
+    return mission
+
+
+def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> Manoeuvre | None:
+    n0 = len(problems)
+    name = tab["name"]
+    if name in names:
+        problems.append(wm("name", f"duplicate manoeuvre name '{name}'"))
+    names.add(name)
+    axis, inp, sig = tab["axis"], tab["input"], tab["signal"]
+    if axis not in AXES:
+        problems.append(wm("axis", f"unknown axis '{axis}' (one of {', '.join(AXES)})"))
+    if inp not in INPUTS:
+        problems.append(wm("input", f"unknown input '{inp}' (one of {', '.join(INPUTS)})"))
+    if sig not in SIGNALS:
+        problems.append(wm("signal", f"unknown signal '{sig}' (one of {', '.join(SIGNALS)})"))
+    if len(problems) > n0:
+        return None
+    if (axis, inp) not in SID_AXIS:
+        hint = (
+            'yaw has no angle loop, use input = "rate"'
+            if axis == "yaw"
+            else ("thrust can only be excited at the controller output")
+        )
+        problems.append(wm("input", f"axis {axis} cannot take input '{inp}': {hint}"))
+    if path == "pilot" and not (
+        (axis in ("roll", "pitch") and inp == "angle") or (axis == "yaw" and inp == "rate")
+    ):
+        problems.append(
+            wm(
+                "input",
+                f"the pilot path flies stick references only (roll/pitch "
+                f'angle, yaw rate), not {axis} {inp}; use path = "onboard"',
+            )
+        )
+    amp = float(tab["amplitude"])
+    if amp <= 0:
+        problems.append(wm("amplitude", "amplitude must be positive"))
+    if inp == "angle" and amp > limit:
+        problems.append(wm("amplitude", f"amplitude {amp:g}° above the angle limit {limit:g}°"))
+    if inp == "output" and amp > 50:
+        problems.append(wm("amplitude", f"amplitude {amp:g} % above the output limit 50 %"))
+    f0 = float(tab.get("f_start_hz", 0.1))
+    f1 = float(tab.get("f_stop_hz", 5.0))
+    dur = float(tab.get("duration_s", 0.0))
+    pulse = float(tab.get("pulse_s", 1.0))
+    if sig in ("chirp", "multisine"):
+        if f0 <= 0 or f1 <= f0:
+            problems.append(wm("f_stop_hz", f"need 0 < f_start_hz < f_stop_hz, got {f0:g}, {f1:g}"))
+        if f1 > rate / 4.0:
+            problems.append(
+                wm(
+                    "f_stop_hz",
+                    f"stop frequency {f1:g} Hz above a quarter of the "
+                    f"logging rate ({rate / 4:g} Hz)",
+                )
+            )
+        if dur <= 0:
+            problems.append(wm("duration_s", "duration_s must be positive"))
+        elif f0 > 0 and dur < 2.0 / f0:
+            problems.append(
+                wm(
+                    "duration_s",
+                    f"duration {dur:g} s too short: the chirp needs a "
+                    f"full period of {f0:g} Hz first and time to sweep",
+                )
+            )
+    elif sig == "doublet":
+        if pulse <= 0 or pulse > 30:
+            problems.append(wm("pulse_s", f"pulse_s {pulse:g} outside (0, 30] s"))
+        dur = 6.0 * pulse
+    elif dur <= 0:
+        problems.append(wm("duration_s", "duration_s must be positive"))
+    noise = float(tab.get("noise", 0.0))
+    if not 0.0 <= noise <= 1.0:
+        problems.append(wm("noise", f"noise {noise:g} outside 0…1 (fraction of the amplitude)"))
+    if inp == "angle" and noise > 0 and amp <= limit < amp * (1 + 3 * noise):
+        problems.append(
+            wm(
+                "noise",
+                f"amplitude with 3σ of noise ({amp * (1 + 3 * noise):.1f}°) "
+                f"exceeds the angle limit {limit:g}°",
+            )
+        )
+    use = tab.get("use", "estimation")
+    if use not in USES:
+        problems.append(wm("use", f"use must be estimation or validation, not '{use}'"))
+    filt = tab.get("filter_hz")
+    if filt is not None and not 0 < float(filt) < rate / 2:
+        problems.append(wm("filter_hz", f"filter_hz {filt:g} must lie below Nyquist"))
+    if len(problems) > n0:
+        return None
+    return Manoeuvre(
+        name=name,
+        axis=axis,
+        input=inp,
+        signal=sig,
+        amplitude=amp,
+        duration_s=dur,
+        use=use,
+        f_start_hz=f0,
+        f_stop_hz=f1,
+        pulse_s=pulse,
+        noise=noise,
+        fade_s=float(tab.get("fade_s", 0.0)),
+        start_s=float(tab["start_s"]) if "start_s" in tab else None,
+        filter_hz=float(filt) if filt is not None else None,
+    )
+
+
+def _check_overlaps(mission: Mission, raw, at, problems) -> None:
+    sched = mission.schedule()
+    for (a, sa), (b, sb) in zip(sched, sched[1:], strict=False):
+        if sb < sa + a.length_s:
+            idx = next(i for i, t in enumerate(raw) if t.get("name") == b.name)
+            problems.append(
+                at("manoeuvre", idx)(
+                    "start_s",
+                    f"manoeuvre '{b.name}' starts at {sb:g} s, before '{a.name}' "
+                    f"ends at {sa + a.length_s:g} s (overlapping segments)",
+                )
+            )
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise MissionError(f"{p}: cannot read ({exc.strerror})") from None
+    return parse_mission(text, p)

@@ -1,0 +1,94 @@
+"""Manoeuvre signals and datasets cut from an onboard log."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal as sps
+
+from hexagcs.campaigns.datasets import Window, excitation_runs, write_datasets
+from hexagcs.campaigns.manoeuvres import onboard_params, signal, stick_value, to_si
+from hexagcs.campaigns.mission import load_mission
+from sitl.dataflash import read_log
+from sitl.headless import Scenario, merged_params, run_scenario
+
+MISSIONS = Path(__file__).parent.parent / "missions"
+
+
+def test_onboard_params_are_valid_vehicle_values():
+    params = merged_params({})
+    m = load_mission(MISSIONS / "thesis_sim.toml")
+    for man in m.manoeuvres:
+        for name, value in onboard_params(man).items():
+            assert name in params
+        merged_params(onboard_params(man))  # each value inside its declared range
+        v = stick_value(man, man.amplitude, params)
+        assert 0 < v <= 1
+
+
+def _fly_smoke(tmp_path, rate_hz=None):
+    m = load_mission(MISSIONS / "smoke.toml")
+    sched = m.schedule()
+    t0 = 2.0
+
+    def exc(t):
+        v = np.zeros(len(t))
+        a = np.zeros(len(t))
+        for man, s in sched:
+            sel = (t >= t0 + s) & (t < t0 + s + man.length_s)
+            v[sel] = to_si(man, signal(man, t[sel] - t0 - s, np.random.default_rng(0)))
+            a[sel] = man.sid_axis
+        return v, a
+
+    log = tmp_path / "smoke.bin"
+    run_scenario(
+        Scenario(
+            duration=20,
+            start_altitude=5,
+            excitation=exc,
+            log_path=log,
+            params={"SIM_SENS_NOISE": 0},
+        )
+    )
+    # Rough windows, as a runner that only knows when it asked would give them.
+    windows = [
+        Window(man, int((t0 + s - 0.5) * 1e6), int((t0 + s + man.length_s + 0.5) * 1e6))
+        for man, s in sched
+    ]
+    if rate_hz is not None:
+        m = type(m)(**{**m.__dict__, "rate_hz": rate_hz})
+    return m, log, windows
+
+
+def test_datasets_from_log(tmp_path):
+    m, log, windows = _fly_smoke(tmp_path)
+    runs = excitation_runs(read_log(log))
+    assert [r[0] for r in runs] == [1, 1]
+    summary = write_datasets(log, windows, m, tmp_path / "datasets")
+    assert [s["manoeuvre"] for s in summary] == ["roll_chirp", "roll_doublet"]
+    # Snapped to the logged excitation: the chirp window is its exact length.
+    chirp = summary[0]
+    assert (chirp["end_us"] - chirp["start_us"]) * 1e-6 == pytest.approx(12.0, abs=0.05)
+    est = np.load(tmp_path / "datasets" / "roll_est.npz")
+    val = np.load(tmp_path / "datasets" / "roll_val.npz")
+    assert str(est["use"]) == "estimation" and str(val["use"]) == "validation"
+    assert len(est["t"]) == pytest.approx(12 * 60, abs=2)
+    # The measured rate is the true rate seen through the 20 Hz gyro filter.
+    assert np.corrcoef(est["y"], est["y_true"])[0, 1] > 0.99
+    # The excitation holds its energy in the chirp band; the virtual control carries it
+    # too, on top of the derivative kicks the reference noise causes (§4.4).
+    f, pee = sps.welch(est["exc"], fs=60, nperseg=256)
+    band = (f > 0.25) & (f < 4.5)
+    assert np.sum(pee[band]) > 0.8 * np.sum(pee)
+    f, puu = sps.welch(est["u"] - est["u"].mean(), fs=60, nperseg=256)
+    assert np.mean(puu[band]) > 1.5 * np.mean(puu[f > 8])
+    csv = (tmp_path / "datasets" / "roll_chirp.csv").read_text().splitlines()
+    assert csv[0].startswith("# units:") and csv[2] == "t,u,y,angle,ref,exc,y_true"
+
+
+def test_datasets_resampled_to_mission_rate(tmp_path):
+    m, log, windows = _fly_smoke(tmp_path, rate_hz=50.0)
+    write_datasets(log, windows, m, tmp_path / "d")
+    est = np.load(tmp_path / "d" / "roll_est.npz")
+    assert np.diff(est["t"])[0] == pytest.approx(0.02)
+    assert len(est["t"]) == pytest.approx(12 * 50, abs=3)
