@@ -1,0 +1,99 @@
+"""MAVLink 2 signing of hexa-sitl: key from a file, SETUP_SIGNING, rejections, replays."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+
+from conftest import M, Client
+
+KEY_TEXT = "correct horse battery staple"
+KEY = hashlib.sha256(KEY_TEXT.encode()).digest()
+
+
+def _sig_rejected(c: Client, at_least: int = 0) -> int:
+    """SYS_STATUS errors_count2 (signature rejections), once it reaches ``at_least``."""
+    m = c.wait("SYS_STATUS", lambda m: m.errors_count2 >= at_least, timeout=5)
+    assert m is not None, f"fewer than {at_least} signature rejections"
+    return m.errors_count2
+
+
+def _signed_client(sitl, key: bytes = KEY, accept_any: bool = False) -> Client:
+    c = sitl.client(connect=False)
+    # With accept_any the client reads the vehicle's frames whatever they are signed with.
+    c.conn.setup_signing(
+        key, sign_outgoing=True, allow_unsigned_callback=(lambda mav, mid: True) if accept_any else None
+    )
+    assert c.connect() is not None
+    return c
+
+
+def test_key_file_accepts_signed_rejects_others(start_sitl, tmp_path) -> None:
+    key_file = tmp_path / "key.txt"
+    key_file.write_text(KEY_TEXT + "\n")
+    s = start_sitl("--signing-key-file", str(key_file))
+
+    # Without the key: telemetry and reads work, changes are rejected and counted.
+    plain = s.client()
+    assert plain.param_get("ATC_RAT_RLL_P") is not None
+    before = _sig_rejected(plain)
+    plain.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.2, M.MAV_PARAM_TYPE_REAL32)
+    assert plain.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P", 1.0) is None
+    plain.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 21196, 0, 0, 0, 0, 0)
+    assert plain.wait("COMMAND_ACK", timeout=1.0) is None
+    plain.mav.rc_channels_override_send(1, 1, *([1700] * 8))
+    assert _sig_rejected(plain, before + 3) >= before + 3
+
+    # The right key: accepted; the vehicle signs what it sends.
+    good = _signed_client(s)
+    m = good.param_set("ATC_RAT_RLL_P", 0.2)
+    assert m is not None and abs(m.param_value - 0.2) < 1e-6
+    assert m.get_signed()
+
+    # A wrong key: rejected.
+    bad = _signed_client(s, hashlib.sha256(b"wrong").digest(), accept_any=True)
+    bad.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.3, M.MAV_PARAM_TYPE_REAL32)
+    assert bad.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P", 1.0) is None
+
+    # A replayed packet (captured, sent again later) is rejected.
+    replay = M.MAVLink_param_set_message(1, 1, b"ATC_RAT_RLL_P", 0.25, M.MAV_PARAM_TYPE_REAL32)
+    buf = replay.pack(good.mav)
+    good.mav.seq = (good.mav.seq + 1) % 256
+    good.conn.write(buf)
+    assert abs(good.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P").param_value - 0.25) < 1e-6
+    assert abs(good.param_set("ATC_RAT_RLL_P", 0.15).param_value - 0.15) < 1e-6
+    before = _sig_rejected(good)
+    good.conn.write(buf)
+    assert _sig_rejected(good, before + 1) > before
+    assert abs(good.param_get("ATC_RAT_RLL_P").param_value - 0.15) < 1e-6
+
+    # SETUP_SIGNING from an unsigned peer cannot replace the key.
+    before = _sig_rejected(good)
+    plain.mav.setup_signing_send(1, 1, [1] * 32, 0)
+    _sig_rejected(good, before + 1)
+    assert good.param_get("ATC_RAT_RLL_P") is not None
+    assert abs(good.param_set("ATC_RAT_RLL_P", 0.16).param_value - 0.16) < 1e-6
+
+
+def test_setup_signing_persists(start_sitl, tmp_path) -> None:
+    state = tmp_path / "vehicle"
+    s = start_sitl(state_dir=state)
+    c = s.client()
+    c.mav.setup_signing_send(1, 1, list(KEY), 0)
+    assert c.wait_text("Signing key set") is not None
+    assert (state / "signing.json").exists()
+    c.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.2, M.MAV_PARAM_TYPE_REAL32)
+    assert c.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P", 1.0) is None
+    assert s.stop() == 0
+
+    s = start_sitl(state_dir=state)
+    good = _signed_client(s)
+    assert abs(good.param_set("ATC_RAT_RLL_P", 0.2).param_value - 0.2) < 1e-6
+    plain = s.client()
+    plain.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.3, M.MAV_PARAM_TYPE_REAL32)
+    assert plain.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P", 1.0) is None
+    # A signed all-zero key switches signing off.
+    good.mav.setup_signing_send(1, 1, [0] * 32, 0)
+    assert plain.wait_text("Signing disabled") is not None  # sent unsigned now
+    assert abs(plain.param_set("ATC_RAT_RLL_P", 0.3).param_value - 0.3) < 1e-6
+    assert not (state / "signing.json").exists()
