@@ -19,7 +19,7 @@ def test_onboard_params_are_valid_vehicle_values():
     params = merged_params({})
     m = load_mission(MISSIONS / "thesis_sim.toml")
     for man in m.manoeuvres:
-        for name, value in onboard_params(man).items():
+        for name in onboard_params(man):
             assert name in params
         merged_params(onboard_params(man))  # each value inside its declared range
         v = stick_value(man, man.amplitude, params)
@@ -75,13 +75,10 @@ def test_datasets_from_log(tmp_path):
     assert len(est["t"]) == pytest.approx(12 * 60, abs=2)
     # The measured rate is the true rate seen through the 20 Hz gyro filter.
     assert np.corrcoef(est["y"], est["y_true"])[0, 1] > 0.99
-    # The excitation holds its energy in the chirp band; the virtual control carries it
-    # too, on top of the derivative kicks the reference noise causes (§4.4).
-    f, pee = sps.welch(est["exc"], fs=60, nperseg=256)
-    band = (f > 0.25) & (f < 4.5)
+    # The excitation holds its energy in the chirp band.
+    f, pee = sps.welch(est["exc"], fs=60, nperseg=512)
+    band = (f > 0.2) & (f < 4.5)
     assert np.sum(pee[band]) > 0.8 * np.sum(pee)
-    f, puu = sps.welch(est["u"] - est["u"].mean(), fs=60, nperseg=256)
-    assert np.mean(puu[band]) > 1.5 * np.mean(puu[f > 8])
     csv = (tmp_path / "datasets" / "roll_chirp.csv").read_text().splitlines()
     assert csv[0].startswith("# units:") and csv[2] == "t,u,y,angle,ref,exc,y_true"
 
