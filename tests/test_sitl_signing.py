@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-import time
 
-from conftest import M, Client
+from conftest import Client, M
 
 KEY_TEXT = "correct horse battery staple"
 KEY = hashlib.sha256(KEY_TEXT.encode()).digest()
@@ -22,7 +21,9 @@ def _signed_client(sitl, key: bytes = KEY, accept_any: bool = False) -> Client:
     c = sitl.client(connect=False)
     # With accept_any the client reads the vehicle's frames whatever they are signed with.
     c.conn.setup_signing(
-        key, sign_outgoing=True, allow_unsigned_callback=(lambda mav, mid: True) if accept_any else None
+        key,
+        sign_outgoing=True,
+        allow_unsigned_callback=(lambda mav, mid: True) if accept_any else None,
     )
     assert c.connect() is not None
     return c
@@ -60,7 +61,10 @@ def test_key_file_accepts_signed_rejects_others(start_sitl, tmp_path) -> None:
     buf = replay.pack(good.mav)
     good.mav.seq = (good.mav.seq + 1) % 256
     good.conn.write(buf)
-    assert abs(good.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P").param_value - 0.25) < 1e-6
+    assert (
+        abs(good.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P").param_value - 0.25)
+        < 1e-6
+    )
     assert abs(good.param_set("ATC_RAT_RLL_P", 0.15).param_value - 0.15) < 1e-6
     before = _sig_rejected(good)
     good.conn.write(buf)
