@@ -225,13 +225,20 @@ class CommandService:
         self.v.set_rc_override(out)
 
     def handle_manual_control(self, peer: Any, m: Any) -> None:
-        """MANUAL_CONTROL: x pitch, y roll, r yaw (−1000…1000), z throttle (0…1000)."""
+        """MANUAL_CONTROL: x pitch, y roll, r yaw (−1000…1000), z throttle (0…1000).
+
+        Only when addressed to this system; out-of-range values refuse the message.
+        """
         if m.target != mav.SYSID:
             self.link.counters.wrong_target += 1
             return
         vals = (m.x, m.y, m.z, m.r)
-        # int16 fields; 0x7FFF marks an axis as invalid in the MAVLink definition.
-        if any(abs(x) > 1000 and x != 0x7FFF for x in vals):
+        # int16 fields; 0x7FFF marks an axis as unused in the MAVLink definition. A value
+        # outside the documented range is a broken sender: refuse the whole message
+        # rather than fly a clamped guess.
+        limits = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
+        if any(v != 0x7FFF and not lo <= v <= hi for v, (lo, hi) in zip(vals, limits, strict=True)):
             self.link.counters.bad_values += 1
+            return
         x, y, z, r = (0 if v == 0x7FFF else v for v in vals)
         self.v.manual_control(x, y, z, r)
