@@ -38,6 +38,14 @@ def test_csv_with_given_structure(tmp_path, capsys, record):
     assert m["fit_sim"] > 95
 
 
+def test_json_flag_after_the_command(tmp_path, capsys, record):
+    path = write_csv(tmp_path / "roll.csv", record)
+    code = main(["ident", str(path), "--structure", "oe", "--orders", "2", "2", "1", "--json"])
+    assert code == 0
+    (m,) = json.loads(capsys.readouterr().out)["models"]
+    assert m["structure"] == "oe" and set(m) >= {"b", "f"} and "a" not in m
+
+
 def test_npz_with_validation_file_and_report(tmp_path, capsys, record):
     est = tmp_path / "est.npz"
     np.savez(est, t=record.t, u=record.u, y=record.y)

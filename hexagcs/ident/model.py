@@ -83,6 +83,8 @@ class Model:
     fit_est, fit_sim, fit_pred
         Fit % on the estimation data (simulation), and on validation data by simulation and
         by k-step-ahead prediction (``k_pred`` steps).
+    converged
+        False when an iterative search stopped at its evaluation limit; None for least squares.
     """
 
     structure: str
@@ -105,6 +107,7 @@ class Model:
     fit_sim: float | None = None
     fit_pred: float | None = None
     k_pred: int | None = None
+    converged: bool | None = None
 
     def __post_init__(self) -> None:
         for name in "abcdf":

@@ -6,7 +6,7 @@ Layout (``"format": "hexagcs-ident-model"``, ``"version": 1``)::
      "discrete": {"a", "b", "c", "d", "f"},          # powers of z⁻¹, MATLAB convention
      "continuous": {"num", "den", "delay"} | null,  # descending powers of s, delay in s
      "params", "param_names", "covariance", "std", "noise_variance", "loss", "n_samples",
-     "fit_est", "fit_sim", "fit_pred", "k_pred"}
+     "fit_est", "fit_sim", "fit_pred", "k_pred", "converged"}
 """
 
 from __future__ import annotations
@@ -87,6 +87,7 @@ def to_dict(model: Model) -> dict:
         "fit_sim": _num(model.fit_sim),
         "fit_pred": _num(model.fit_pred),
         "k_pred": model.k_pred,
+        "converged": model.converged,
     }
 
 
@@ -116,7 +117,7 @@ def from_dict(doc: dict, source: str = "model") -> Model:
                 num=cont["num"], den=cont["den"], delay=cont.get("delay", 0.0)
             ),
             fit_est=doc.get("fit_est"), fit_sim=doc.get("fit_sim"), fit_pred=doc.get("fit_pred"),
-            k_pred=doc.get("k_pred"),
+            k_pred=doc.get("k_pred"), converged=doc.get("converged"),
         )  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise IdentError(f"{source}: malformed model file ({exc})") from exc

@@ -212,7 +212,7 @@ def _initial(lay: _Layout, u: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def _pem(
     structure: str, orders: dict, lay: _Layout, u: np.ndarray, y: np.ndarray, Ts: float,
-    axis: str | None, theta0: np.ndarray | None = None, max_nfev: int = 100,
+    axis: str | None, theta0: np.ndarray | None = None, max_nfev: int = 50,
 ) -> Model:  # fmt: skip
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -229,6 +229,9 @@ def _pem(
         ftol=_FTOL,
         max_nfev=max_nfev,
     )
+    # Strongly low-passed noise drives a root of C towards z = −1, where the search crawls;
+    # by then A, B (what the tuning needs) have long converged, so the search is capped and
+    # the outcome recorded.
     polys = lay.unpack(res.x)
     # keep the stabilised filters the errors were computed with
     polys["c"], polys["f"] = stabilize(polys["c"]), stabilize(polys["f"])
@@ -244,6 +247,7 @@ def _pem(
         structure=structure, orders=orders, Ts=float(Ts), a=polys["a"], b=polys["b"],
         c=polys["c"], d=polys["d"], f=polys["f"], params=theta, param_names=lay.names(),
         covariance=cov, noise_variance=lam, loss=sse / m, n_samples=m, axis=axis,
+        converged=bool(res.status > 0),
     )  # fmt: skip
 
 

@@ -33,7 +33,7 @@ from hexagcs.ident.validate import free_responses
 
 _TYPE = re.compile(r"^P([123])([DZ]*)$")
 #: Best grid points refined by the local search (the cost has local minima in Td and Tz).
-N_STARTS = 3
+N_STARTS = 2
 
 
 @dataclass(frozen=True)
@@ -164,10 +164,11 @@ def procest(
     for x0 in starts[:N_STARTS]:
         x0 = np.clip(x0, lo, hi)
         res = optimize.least_squares(
-            cost, x0, bounds=(lo, hi), method="trf", x_scale="jac", ftol=1e-7, max_nfev=200
+            cost, x0, bounds=(lo, hi), method="trf", x_scale="jac", ftol=1e-7, max_nfev=100
         )
         if best is None or res.cost < best.cost:
             best = res
+    converged = bool(best.status > 0)
     _, k = prob.full(best.x, gain_free=True)
     theta = np.concatenate(([k], best.x))
     # a pole pair may come out in either order; report the slow pole first, like MATLAB's
@@ -187,6 +188,7 @@ def procest(
         orders={"type": pt.name, "poles": pt.poles, "zero": int(pt.zero), "delay": int(pt.delay)},
         Ts=float(Ts), a=[1.0], b=b, f=f, params=theta, param_names=pt.param_names,
         covariance=cov, noise_variance=lam, loss=sse / n, n_samples=n, axis=axis, continuous=g,
+        converged=converged,
     )  # fmt: skip
 
 
