@@ -116,3 +116,20 @@ def test_roll_truth_has_the_motor_pole():
     poles = np.abs(np.real(hover_model(p).tf("roll").poles()))
     # The motor time constant of Table 3.1 (≈ 0.23 s) is one of the poles.
     assert np.any(np.abs(poles - 4.35) < 0.1)
+
+
+def test_truth_summary_is_json_and_matches_model():
+    import json
+
+    from sitl.model.linearize import truth_summary
+
+    p = merged_params({})
+    s = json.loads(json.dumps(truth_summary(p)))
+    m = hover_model(p)
+    for axis in ("roll", "pitch", "yaw"):
+        num, den = np.array(s[axis]["num"]), np.array(s[axis]["den"])
+        w = 2 * np.pi * 2.0
+        resp = (
+            np.polyval(num, 1j * w) / np.polyval(den, 1j * w) * np.exp(-1j * w * s[axis]["delay"])
+        )
+        assert resp == pytest.approx(m.frequency_response(axis, [2.0])[0], rel=1e-9)

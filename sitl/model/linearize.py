@@ -212,3 +212,23 @@ def bandwidth_summary(model: HoverModel, axis: str) -> dict[str, float]:
         "slowest_pole": float(np.min(np.abs(poles))),
         "fastest_pole": float(np.max(np.abs(poles))),
     }
+
+
+def truth_summary(params: Mapping[str, float]) -> dict[str, dict]:
+    """JSON-ready truth per axis: continuous num/den (descending powers of s), delay (s).
+
+    Written into campaign manifests so the ground station can score models against it
+    without re-deriving the vehicle.
+    """
+    model = hover_model(params)
+    out: dict[str, dict] = {}
+    for axis in AXES:
+        g = model.tf(axis)
+        out[axis] = {
+            "num": [float(c) for c in np.atleast_1d(np.squeeze(g.num[0][0]))],
+            "den": [float(c) for c in np.atleast_1d(np.squeeze(g.den[0][0]))],
+            "delay": float(model.delay),
+            "input": INPUTS[AXES.index(axis)],
+            "output": f"{'pqr'[AXES.index(axis)]} (filtered gyro, rad/s)",
+        }
+    return out
