@@ -50,6 +50,8 @@ class Scenario:
     poshold : float
         Gain scale of the horizontal position hold (0 off, 1 LOITER's gains); LOITER mode
         holds position by itself.
+    rate_only : bool
+        With a roll or pitch rate excitation (axis 7, 8), bypass that axis's angle loop.
     log_path : Path, optional
         Write the onboard DataFlash log there.
     """
@@ -61,6 +63,7 @@ class Scenario:
     sticks: Callable[[np.ndarray], np.ndarray] | None = None
     excitation: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     poshold: float = 0.0
+    rate_only: bool = False
     start_altitude: float = 0.0
     armed: bool = True
     log_path: Path | None = None
@@ -182,6 +185,7 @@ def build_inputs(sc: Scenario, params: Mapping[str, float], t: np.ndarray) -> np
     inp[:, L.IN_MODE] = mode
     inp[:, L.IN_ARMED] = 1.0 if sc.armed else 0.0
     inp[:, L.IN_POSHOLD] = sc.poshold
+    inp[:, L.IN_RATE_ONLY] = 1.0 if sc.rate_only else 0.0
     if sc.sticks is not None:
         s = np.asarray(sc.sticks(t), dtype=float)
         inp[:, L.IN_ROLL], inp[:, L.IN_PITCH] = s[:, 0], s[:, 1]

@@ -414,6 +414,8 @@ class Vehicle:
         row[L.IN_EXC_AXIS] = self._exc_axis if self.mode == SYSTEMID else 0
         sysid_hold = self.mode == SYSTEMID and self.params["SID_POSHOLD"]
         row[L.IN_POSHOLD] = self.params["SID_POS_SCALE"] if sysid_hold else 0.0
+        rate_only = self.mode == SYSTEMID and self._exc_axis in (7, 8)
+        row[L.IN_RATE_ONLY] = 1.0 if rate_only and self.params["SID_RATE_ONLY"] else 0.0
         t_us = self.time_us
         rec = self.core.run(self._inputs)
         self.last_record = rec[0]

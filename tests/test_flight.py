@@ -205,3 +205,21 @@ def test_onboard_position_hold_during_excitation_keeps_drift_small():
     assert d_held < 15.0 and d_held < 0.5 * d_free
     # The excited roll still swings about as far as without the hold.
     assert np.ptp(held["true_roll"]) > 0.8 * np.ptp(free["true_roll"])
+
+
+def test_rate_only_excitation_bypasses_the_angle_loop():
+    def exc(t):
+        return np.where((t > 1) & (t < 2), np.radians(20), 0.0), np.full(len(t), 7)
+
+    with_angle = run_scenario(
+        Scenario(duration=2.5, start_altitude=10, excitation=exc, params=QUIET)
+    )
+    rate_only = run_scenario(
+        Scenario(duration=2.5, start_altitude=10, excitation=exc, params=QUIET, rate_only=True)
+    )
+    sel = (rate_only.t > 1.6) & (rate_only.t < 2.0)
+    # Alone, the rate loop holds the commanded 20°/s (its P–D settles near it) …
+    assert np.mean(np.degrees(rate_only["p_des"][sel])) == pytest.approx(20.0)
+    assert np.mean(np.degrees(rate_only["true_p"][sel])) > 12.0
+    # … while the angle loop, left in, pulls the rate back towards level.
+    assert np.mean(with_angle["true_p"][sel]) < 0.7 * np.mean(rate_only["true_p"][sel])

@@ -70,6 +70,7 @@ from sitl.fast.layout import (
     IN_MODE,
     IN_PITCH,
     IN_POSHOLD,
+    IN_RATE_ONLY,
     IN_ROLL,
     IN_THR,
     IN_YAW,
@@ -471,6 +472,13 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     # Outer angle loops (4.6), (4.8); yaw is rate only (4.10).
     p_des = angle_to_rate(roll_cmd, cm[CM_ROLL], cp[CP_ANG_P_R], rate_max) + add_p
     q_des = angle_to_rate(pitch_cmd, cm[CM_PITCH], cp[CP_ANG_P_P], rate_max) + add_q
+    if inp[IN_RATE_ONLY] > 0.5:
+        # Rate-loop tests: the excited axis's angle loop steps aside, so the rate
+        # controller alone answers the rate command (what a rate-loop design predicts).
+        if exc_axis == 7:
+            p_des = add_p
+        elif exc_axis == 8:
+            q_des = add_q
     p_des = min(max(p_des, -rate_max), rate_max)
     q_des = min(max(q_des, -rate_max), rate_max)
     r_des = yaw_cmd

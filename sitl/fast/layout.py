@@ -93,8 +93,19 @@ AX_RING_IX = AX_GROUND + 1  # write index of the delay ring
 AX_SIZE = AX_RING_IX + 1
 
 # --- inputs per control tick (inputs[k, :]) ---------------------------------------------
-(IN_ROLL, IN_PITCH, IN_THR, IN_YAW, IN_MODE, IN_ARMED, IN_EXC, IN_EXC_AXIS, IN_POSHOLD) = range(9)
-IN_SIZE = 9
+(
+    IN_ROLL,
+    IN_PITCH,
+    IN_THR,
+    IN_YAW,
+    IN_MODE,
+    IN_ARMED,
+    IN_EXC,
+    IN_EXC_AXIS,
+    IN_POSHOLD,
+    IN_RATE_ONLY,
+) = range(10)
+IN_SIZE = 10
 
 # --- noise per physics step and per tick -------------------------------------------------
 N_FAST = 9  # gyro xyz, accel xyz (already scaled), turbulence xyz (unit variance)

@@ -83,6 +83,17 @@ PARAMS = declare(
         "",
         "gain scale of that position loop: low keeps it well below the excited band",
     ),
+    Param(
+        "SID_RATE_ONLY",
+        0,
+        0,
+        1,
+        "",
+        "with a roll or pitch rate input (SID_AXIS 7, 8): 1 "
+        "switches that axis's angle loop off while the excitation runs, for rate-loop "
+        "step tests",
+        integer=True,
+    ),
     Param("SID_DBL_T", 1.0, 0.05, 30.0, "s", "doublet pulse width"),
 )
 
