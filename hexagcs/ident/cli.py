@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--no-prepare", action="store_true", help="neither detrend nor filter")
     p.add_argument("--k", type=int, default=5, metavar="K", help="prediction horizon (default 5)")
     p.add_argument("--criterion", choices=CRITERIA, default="sim",
-                   help="order selection: sim (validation fit, default), aic, fpe or bic")  # fmt: skip
+                   help="order selection: sim (validation simulation fit, default), pred (5-step "
+                   "prediction fit), aic, fpe or bic (use these for unstable plants)")  # fmt: skip
     p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
                    help="remove means (default), lines, or nothing before filtering")  # fmt: skip
     p.set_defaults(func=run)

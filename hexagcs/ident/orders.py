@@ -8,7 +8,10 @@ number of prediction errors, as MATLAB ``aic``/``fpe`` compute them:
 * BIC = N·ln V + d·ln N + N·(ln 2π + 1)   (MATLAB's ``'BIC'``, Rissanen's MDL)
 
 and, with validation data, ``"sim"``: the simulation fit % on the validation data, taking the
-model with the fewest parameters whose fit is within ``tol`` percentage points of the best.
+model with the fewest parameters whose fit is within ``tol`` percentage points of the best;
+``"pred"`` does the same with the 5-step prediction fit. For an unstable plant (the thesis's
+real-flight roll model) the right model's simulation diverges, so ``"sim"`` prefers wrong
+models; the information criteria do not simulate and are the choice there.
 The information criteria assume white prediction errors; after the 10th-order low-pass the
 noise is strongly coloured and they keep rewarding extra parameters that model it, while
 the validation simulation fit asks what the thesis asks (§5.5.1: the lowest order that
@@ -27,7 +30,9 @@ from hexagcs.ident.arx import arx
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 
-CRITERIA = ("aic", "fpe", "bic", "sim")
+CRITERIA = ("aic", "fpe", "bic", "sim", "pred")
+#: Horizon of the ``"pred"`` criterion (the thesis judges models by 5-step prediction).
+PRED_HORIZON = 5
 #: Fit % a smaller model may lose against the best and still be chosen by ``"sim"``.
 SIM_TOLERANCE = 0.5
 
@@ -69,11 +74,11 @@ class OrderSelection:
 
 def choose(rows: list[dict], criterion: str, tol: float = SIM_TOLERANCE) -> dict:
     """The row ``criterion`` prefers; rows carry ``n_params``, the criteria and ``fit_val``."""
-    if criterion == "sim":
-        fits = [r["fit_val"] for r in rows]
-        best = max(fits)
-        ok = [r for r in rows if r["fit_val"] >= best - tol]
-        return min(ok, key=lambda r: (r["n_params"], -r["fit_val"]))
+    if criterion in ("sim", "pred"):
+        key = "fit_val" if criterion == "sim" else "fit_val_pred"
+        best = max(r[key] for r in rows)
+        ok = [r for r in rows if r[key] >= best - tol]
+        return min(ok, key=lambda r: (r["n_params"], -r[key]))
     return min(rows, key=lambda r: (r[criterion], r["n_params"]))
 
 
@@ -86,6 +91,7 @@ def score(model: Model, validation: tuple[np.ndarray, np.ndarray] | None) -> dic
         from hexagcs.ident.validate import compare
 
         row["fit_val"] = compare(model, validation[0], validation[1])[0]
+        row["fit_val_pred"] = compare(model, validation[0], validation[1], k=PRED_HORIZON)[0]
     return row
 
 
@@ -93,8 +99,8 @@ def _check_criterion(criterion: str, validation: object | None) -> str:
     criterion = criterion.lower()
     if criterion not in CRITERIA:
         raise IdentError(f"unknown criterion {criterion!r}, use one of {', '.join(CRITERIA)}")
-    if criterion == "sim" and validation is None:
-        raise IdentError("order selection by 'sim' needs validation data")
+    if criterion in ("sim", "pred") and validation is None:
+        raise IdentError(f"order selection by {criterion!r} needs validation data")
     return criterion
 
 
@@ -120,14 +126,16 @@ def select_orders(
     na, nb, nk
         Candidate orders.
     criterion
-        ``"aic"`` (default), ``"fpe"``, ``"bic"`` or ``"sim"`` (needs ``validation``).
+        ``"aic"`` (default), ``"fpe"``, ``"bic"``, or ``"sim"`` or ``"pred"`` (these need
+        ``validation``).
     proper
         Skip candidates with nk + nb − 1 > na, whose B has more terms than A has poles: their
         continuous ZOH equivalent would need poles at z = 0 (no ``d2c``).
     validation
-        ``(u_val, y_val)``; adds the validation simulation fit to every row.
+        ``(u_val, y_val)``; adds the validation simulation and 5-step prediction fits
+        (``fit_val``, ``fit_val_pred``) to every row.
     tol
-        Fit % tolerance of ``"sim"``.
+        Fit % tolerance of ``"sim"`` and ``"pred"``.
     """
     criterion = _check_criterion(criterion, validation)
     cands = [
@@ -141,7 +149,11 @@ def select_orders(
         skip = n0max - max(a, k + b - 1)
         rows.append(score(arx(u[skip:], y[skip:], Ts, a, b, k), validation))
     best = choose(rows, criterion, tol)["orders"]
-    key = (lambda r: -r["fit_val"]) if criterion == "sim" else (lambda r: r[criterion])
+    fits = {"sim": "fit_val", "pred": "fit_val_pred"}
+
+    def key(r: dict) -> float:
+        return -r[fits[criterion]] if criterion in fits else r[criterion]
+
     return OrderSelection(
         orders=best, criterion=criterion, table=sorted(rows, key=key),
         model=arx(u, y, Ts, best["na"], best["nb"], best["nk"]),

@@ -226,7 +226,8 @@ def identify(
         Prediction horizon of ``fit_pred`` (thesis: 5 steps).
     criterion
         Order selection: ``"sim"`` (default; validation simulation fit, parsimonious),
-        ``"aic"``, ``"fpe"`` or ``"bic"`` (see ``orders``).
+        ``"pred"`` (the same with 5-step prediction), ``"aic"``, ``"fpe"`` or ``"bic"``
+        (see ``orders``; for an unstable plant use an information criterion).
     truth
         Optional true plant (see ``truth.compare_to_truth``) compared over ``band_hz``.
     max_lag
