@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from hexagcs.errors import UsageError
-from hexagcs.ident.io import AXES, read_campaign, read_data
+from hexagcs.ident.datafiles import AXES, read_campaign, read_data
 from hexagcs.ident.modelfile import save_model, to_summary_dict
 from hexagcs.ident.orders import CRITERIA
 from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult, identify

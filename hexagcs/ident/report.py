@@ -75,10 +75,19 @@ def plot_compare(r: IdentResult, out: Path) -> str:
     ax = fig.subplots()
     t = r.val.t - r.val.t[0]
     ax.plot(t, r.val.y, "k", lw=1.2, label="measured")
-    for m in r.models:
-        ax.plot(
-            t, predict(m, r.val.u, r.val.y, k=None), lw=0.9, label=f"{m.name}: {m.fit_sim:.1f} %"
-        )
+    span = float(np.max(np.abs(r.val.y))) or 1.0
+    for i, m in enumerate(r.models):
+        with np.errstate(over="ignore", invalid="ignore"):
+            yhat = predict(m, r.val.u, r.val.y, k=None)
+        bad = ~np.isfinite(yhat) | (np.abs(yhat) > 10 * span)
+        if bad.any():
+            # an unstable model's simulation diverges: draw it until it leaves the picture so
+            # the measured output stays readable
+            yhat = np.where(np.cumsum(bad) > 0, np.nan, yhat)
+            label = f"{m.name}: diverges"
+        else:
+            label = f"{m.name}: {m.fit_sim:.1f} %"
+        ax.plot(t, yhat, color=f"C{i}", lw=0.9, label=label)
     ax.set(xlabel="Time [s]", ylabel="Output", title="Simulated output, validation data")
     return _finish(fig, out / f"compare_{_tag(r)}.png", [ax], [ax], 8)
 
