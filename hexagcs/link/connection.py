@@ -1,0 +1,263 @@
+"""One MAVLink connection: frames in and out, statistics, subscribers, waiting.
+
+:class:`MavConnection` sits between a :mod:`~hexagcs.link.transport` and the protocol
+services (telemetry, commands, parameters, logs, FTP). Received bytes are cut into
+frames (:mod:`~hexagcs.link.frames`), counted per sender for packet loss from their
+sequence numbers, written to the tlog, and either handed raw to a registered bulk
+handler (LOG_DATA, FILE_TRANSFER_PROTOCOL) or decoded by pymavlink and passed to every
+subscriber. Everything runs in event-loop callbacks: nothing here blocks.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from hexagcs.link import frames as fr
+from hexagcs.link.mav import GCS_COMPID, GCS_SYSID, M
+from hexagcs.link.transport import Transport
+from hexagcs.tlog import TlogWriter
+
+log = logging.getLogger(__name__)
+
+Message = Any  # a pymavlink MAVLink_message
+Listener = Callable[[Message], None]
+RawHandler = Callable[[int, int, bytes], None]  # (sysid, compid, padded payload)
+
+
+@dataclass
+class LinkStats:
+    """What the connection received.
+
+    Attributes
+    ----------
+    received : int
+        Frames with a valid checksum.
+    lost : int
+        Frames missing from the senders' sequence numbers.
+    bad : int
+        Frames with a bad checksum or length, plus bytes of junk between frames.
+    sent : int
+        Frames sent.
+    """
+
+    received: int = 0
+    lost: int = 0
+    bad: int = 0
+    sent: int = 0
+
+    @property
+    def loss_percent(self) -> float:
+        """Lost frames as a percentage of those the senders sent."""
+        total = self.received + self.lost
+        return 100.0 * self.lost / total if total else 0.0
+
+
+class Subscription:
+    """Handle returned by :meth:`MavConnection.subscribe`; ``cancel()`` ends it."""
+
+    def __init__(self, conn: MavConnection, types: frozenset[str] | None, cb: Listener) -> None:
+        self._conn = conn
+        self.types = types
+        self.callback = cb
+
+    def cancel(self) -> None:
+        self._conn._remove(self)
+
+
+class _Writer:
+    """The file-like object pymavlink's ``MAVLink.send`` writes packed frames to."""
+
+    def __init__(self, conn: MavConnection) -> None:
+        self.conn = conn
+
+    def write(self, buf: bytes) -> None:
+        self.conn._write(bytes(buf))
+
+
+class MavConnection:
+    """Frames in and out of one transport.
+
+    Parameters
+    ----------
+    source_system, source_component : int
+        Our identity in packed frames.
+    tlog : TlogWriter, optional
+        Every frame sent and received is written there.
+    """
+
+    def __init__(
+        self,
+        source_system: int = GCS_SYSID,
+        source_component: int = GCS_COMPID,
+        tlog: TlogWriter | None = None,
+    ) -> None:
+        self.mav = M.MAVLink(_Writer(self), srcSystem=source_system, srcComponent=source_component)
+        self._rx = M.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.transport: Transport | None = None
+        self.tlog = tlog
+        self.stats = LinkStats()
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._by_type: dict[str, list[Subscription]] = {}
+        self._all: list[Subscription] = []
+        self._raw: dict[int, tuple[int, RawHandler]] = {}
+        self._stream = bytearray()
+        self.last_rx_wall = 0.0  # time.monotonic() of the last valid frame
+
+    # -- wiring ----------------------------------------------------------------------
+
+    def attach(self, transport: Transport) -> None:
+        """Send through ``transport`` from now on."""
+        self.transport = transport
+
+    def subscribe(self, callback: Listener, types: Iterable[str] | None = None) -> Subscription:
+        """Call ``callback(msg)`` for every decoded message, or those of ``types``.
+
+        Types are pymavlink names such as ``"ATTITUDE"``. Messages taken by a bulk
+        handler (see :meth:`set_raw_handler`) are not decoded and not passed on.
+        Callbacks run in the event loop and must return quickly.
+        """
+        sub = Subscription(self, frozenset(types) if types is not None else None, callback)
+        if sub.types is None:
+            self._all.append(sub)
+        else:
+            for t in sub.types:
+                self._by_type.setdefault(t, []).append(sub)
+        return sub
+
+    def _remove(self, sub: Subscription) -> None:
+        if sub.types is None:
+            if sub in self._all:
+                self._all.remove(sub)
+            return
+        for t in sub.types:
+            subs = self._by_type.get(t, [])
+            if sub in subs:
+                subs.remove(sub)
+
+    def set_raw_handler(self, msgid: int, handler: RawHandler | None) -> None:
+        """Hand frames of ``msgid`` to ``handler(sysid, compid, payload)`` undecoded.
+
+        The checksum is checked; ``payload`` is zero-padded to the message's full length.
+        None removes the handler.
+        """
+        if handler is None:
+            self._raw.pop(msgid, None)
+        else:
+            self._raw[msgid] = (M.mavlink_map[msgid].unpacker.size, handler)
+
+    # -- input -----------------------------------------------------------------------
+
+    def feed(self, data: bytes, datagram: bool = True) -> None:
+        """Process received bytes (the transport's ``on_data``)."""
+        if datagram:
+            buf: bytes | bytearray = data
+        else:
+            self._stream += data
+            buf = self._stream
+        frames, used, junk = fr.split(buf)
+        if datagram:
+            if used < len(buf):
+                junk += len(buf) - used  # a datagram holds whole frames only
+        else:
+            del self._stream[:used]
+        if junk:
+            self.stats.bad += 1
+        if not frames:
+            return
+        if self.tlog is not None:
+            self.tlog.write_frames([bytes(buf[f.start : f.end]) for f in frames])
+        now = time.monotonic()
+        last_seq = self._last_seq
+        stats = self.stats
+        raw = self._raw
+        for f in frames:
+            entry = raw.get(f.msgid)
+            if entry is not None:
+                payload = fr.payload_v2(buf, f, entry[0])
+                if payload is None:
+                    stats.bad += 1
+                    continue
+                msg = None
+            else:
+                try:
+                    msg = self._rx.decode(bytearray(buf[f.start : f.end]))
+                except M.MAVError:
+                    stats.bad += 1
+                    continue
+            stats.received += 1
+            key = (f.sysid, f.compid)
+            prev = last_seq.get(key)
+            if prev is not None:
+                stats.lost += (f.seq - prev - 1) & 0xFF
+            last_seq[key] = f.seq
+            self.last_rx_wall = now
+            if msg is None:
+                try:
+                    entry[1](f.sysid, f.compid, payload)
+                except Exception:
+                    log.exception("bulk handler for message %d failed", f.msgid)
+            else:
+                self._dispatch(msg)
+
+    def _dispatch(self, msg: Message) -> None:
+        subs = self._by_type.get(msg.get_type())
+        for sub in (*subs, *self._all) if subs else tuple(self._all):
+            try:
+                sub.callback(msg)
+            except Exception:
+                # A faulty subscriber must not stop the link.
+                log.exception("subscriber failed on %s", msg.get_type())
+
+    # -- output ----------------------------------------------------------------------
+
+    def send(self, msg: Message) -> None:
+        """Pack ``msg`` (our ids, next sequence number) and send it."""
+        self.mav.send(msg)
+
+    def _write(self, frame: bytes) -> None:
+        self.stats.sent += 1
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        if self.transport is not None:
+            self.transport.send(frame)
+
+    # -- waiting ---------------------------------------------------------------------
+
+    async def wait_message(
+        self,
+        predicate: Callable[[Message], bool] | None = None,
+        timeout: float = 1.0,
+        types: Iterable[str] | None = None,
+    ) -> Message | None:
+        """The next message (of ``types``) for which ``predicate`` holds, or None.
+
+        Returns None when ``timeout`` seconds pass without one.
+        """
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future = loop.create_future()
+
+        def check(msg: Message) -> None:
+            if fut.done():
+                return
+            if predicate is None or predicate(msg):
+                fut.set_result(msg)
+
+        sub = self.subscribe(check, types)
+        try:
+            return await asyncio.wait_for(fut, timeout)
+        except TimeoutError:
+            return None
+        finally:
+            sub.cancel()
+
+    def close(self) -> None:
+        """Close the transport and the tlog."""
+        if self.transport is not None:
+            self.transport.close()
+        if self.tlog is not None:
+            self.tlog.close()

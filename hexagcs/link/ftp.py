@@ -1,0 +1,306 @@
+"""MAVLink FTP client (FILE_TRANSFER_PROTOCOL): list, open, read and burst-read files.
+
+Requests carry a 12-byte header (sequence, session, opcode, size, request opcode, burst
+complete, padding, offset) and up to 239 data bytes. Control requests (open, list,
+terminate, CRC) wait for the reply whose sequence number follows theirs, with retries.
+A download runs two sessions on the same file: one streams burst reads from the highest
+offset received, the other fills gaps with single reads, driven by
+:class:`~hexagcs.link.transfer.Transfer`. Replies are read straight from the raw payload
+(pymavlink would build a list of 251 integers for each).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import struct
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from hexagcs.errors import FileFormatError, NoVehicleError
+from hexagcs.link.connection import MavConnection
+from hexagcs.link.mav import M
+from hexagcs.link.ranges import RangeSet
+from hexagcs.link.telemetry import Telemetry
+from hexagcs.link.transfer import MemorySink, ProgressCallback, Sink, Transfer
+
+OP_TERMINATE = 1
+OP_RESET = 2
+OP_LIST = 3
+OP_OPEN_RO = 4
+OP_READ = 5
+OP_CRC32 = 14
+OP_BURST = 15
+OP_ACK = 128
+OP_NAK = 129
+
+ERRORS = {
+    0: "none",
+    1: "failed",
+    2: "failed (errno)",
+    3: "invalid data size",
+    4: "invalid session",
+    5: "no sessions available",
+    6: "end of file",
+    7: "unknown command",
+    8: "file exists",
+    9: "file protected",
+    10: "file not found",
+}
+ERR_FAIL = 1
+ERR_EOF = 6
+ERR_NOT_FOUND = 10
+
+HDR = struct.Struct("<HBBBBBBI")
+MAX_DATA = 239
+MSG_ID = M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL
+
+
+class FtpError(Exception):
+    """The vehicle answered an FTP request with a NAK."""
+
+    def __init__(self, opcode: int, code: int) -> None:
+        self.code = code
+        super().__init__(f"FTP opcode {opcode}: {ERRORS.get(code, f'error {code}')}")
+
+
+class Reply(NamedTuple):
+    seq: int
+    session: int
+    opcode: int
+    req_opcode: int
+    burst_complete: int
+    offset: int
+    data: bytes
+
+
+class DirEntry(NamedTuple):
+    """One entry of a directory listing."""
+
+    kind: str  # "F" file, "D" directory, "S" skip
+    name: str
+    size: int
+
+
+@dataclass
+class _FtpDriver:
+    """Burst reads on one session, gap reads on another (see module docstring)."""
+
+    client: FtpClient
+    stream_session: int
+    fill_session: int
+    max_gaps: int = 32
+    gap_size: int = MAX_DATA
+
+    def stream_from(self, offset: int) -> None:
+        self.client._send(OP_BURST, self.stream_session, offset, size=MAX_DATA)
+
+    def request_range(self, start: int, end: int) -> None:
+        self.client._send(OP_READ, self.fill_session, start, size=end - start)
+
+
+class FtpClient:
+    """MAVLink FTP to the vehicle's autopilot component.
+
+    Parameters
+    ----------
+    conn : MavConnection
+        The link.
+    telemetry : Telemetry
+        Gives the target system and component.
+    """
+
+    def __init__(self, conn: MavConnection, telemetry: Telemetry) -> None:
+        self.conn = conn
+        self.tm = telemetry
+        self._seq = 0
+        self._waiters: dict[int, asyncio.Future] = {}
+        self._transfers: dict[int, tuple[Transfer, int]] = {}  # session → (xfer, role)
+        self._lock = asyncio.Lock()
+        self._next_session = 0
+        conn.set_raw_handler(MSG_ID, self._raw)
+
+    # -- wire ------------------------------------------------------------------------
+
+    def _send(
+        self, opcode: int, session: int, offset: int = 0, data: bytes = b"", size=None
+    ) -> int:
+        self._seq = (self._seq + 1) & 0xFFFF
+        hdr = HDR.pack(
+            self._seq, session, opcode, len(data) if size is None else size, 0, 0, 0, offset
+        )
+        payload = (hdr + data).ljust(251, b"\0")
+        self.conn.send(
+            M.MAVLink_file_transfer_protocol_message(
+                0, self.tm.target_system, self.tm.target_component, payload
+            )
+        )
+        return self._seq
+
+    def _raw(self, sysid: int, compid: int, payload: bytes) -> None:
+        if payload[1] != self.conn.mav.srcSystem or payload[2] not in (
+            0,
+            self.conn.mav.srcComponent,
+        ):
+            return  # for another ground station
+        seq, session, opcode, size, req_op, burst_complete, _, offset = HDR.unpack_from(payload, 3)
+        data = payload[3 + HDR.size : 3 + HDR.size + min(size, MAX_DATA)]
+        reply = Reply(seq, session, opcode, req_op, burst_complete, offset, data)
+        if req_op in (OP_BURST, OP_READ) and session in self._transfers:
+            self._transfer_reply(reply)
+            return
+        fut = self._waiters.pop((seq - 1) & 0xFFFF, None)
+        if fut is not None and not fut.done():
+            fut.set_result(reply)
+
+    def _transfer_reply(self, r: Reply) -> None:
+        xfer, _ = self._transfers[r.session]
+        if r.opcode == OP_ACK:
+            xfer.feed(r.offset, r.data)
+            if r.req_opcode == OP_BURST and (r.burst_complete or len(r.data) < MAX_DATA):
+                xfer.restart_stream()
+        elif r.opcode == OP_NAK:
+            code = r.data[0] if r.data else ERR_FAIL
+            if code == ERR_EOF:
+                if r.req_opcode == OP_BURST and xfer.hwm < xfer.size:
+                    xfer.file_ends_at(xfer.hwm)
+            else:
+                xfer.fail(FileFormatError(f"FTP read failed: {ERRORS.get(code, code)}"))
+
+    async def _call(
+        self,
+        opcode: int,
+        session: int = 0,
+        offset: int = 0,
+        data: bytes = b"",
+        timeout: float = 0.5,
+        retries: int = 3,
+    ) -> Reply:
+        """Send a control request and return its ACK.
+
+        Raises
+        ------
+        FtpError
+            On a NAK.
+        NoVehicleError
+            When no reply comes after every try.
+        """
+        loop = asyncio.get_running_loop()
+        for _ in range(retries):
+            seq = self._send(opcode, session, offset, data)
+            fut = loop.create_future()
+            self._waiters[seq] = fut
+            try:
+                reply = await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                continue
+            finally:
+                self._waiters.pop(seq, None)
+            if reply.opcode == OP_NAK:
+                raise FtpError(opcode, reply.data[0] if reply.data else ERR_FAIL)
+            return reply
+        raise NoVehicleError(f"no answer to FTP opcode {opcode} after {retries} tries")
+
+    # -- operations ------------------------------------------------------------------
+
+    async def list_dir(self, path: str) -> list[DirEntry]:
+        """Entries of directory ``path``.
+
+        Raises
+        ------
+        FtpError
+            When the directory does not exist.
+        """
+        out: list[DirEntry] = []
+        while True:
+            try:
+                r = await self._call(OP_LIST, 0, len(out), path.encode() + b"\0")
+            except FtpError as exc:
+                if exc.code == ERR_EOF:
+                    return out
+                raise
+            entries = [e for e in r.data.split(b"\0") if e]
+            if not entries:
+                return out
+            for e in entries:
+                kind, rest = chr(e[0]), e[1:].decode("utf-8", "replace")
+                name, _, size = rest.partition("\t")
+                out.append(DirEntry(kind, name, int(size) if size.isdigit() else 0))
+
+    async def open_ro(self, path: str) -> tuple[int, int]:
+        """Open ``path`` for reading; returns ``(session, size)``."""
+        for _ in range(8):
+            session = self._next_session
+            self._next_session = (self._next_session + 1) % 8
+            try:
+                r = await self._call(OP_OPEN_RO, session, 0, path.encode() + b"\0")
+            except FtpError as exc:
+                if exc.code == ERR_FAIL:
+                    # That session number is still open (e.g. our earlier open's ACK was
+                    # lost): close it and take another.
+                    await self.terminate(session)
+                    continue
+                raise
+            size = struct.unpack_from("<I", r.data.ljust(4, b"\0"))[0]
+            return r.session, size
+        raise FileFormatError(f"FTP: cannot open {path}: no free session")
+
+    async def terminate(self, session: int) -> None:
+        """Close a session (errors ignored: it may be closed already)."""
+        try:
+            await self._call(OP_TERMINATE, session, timeout=0.3, retries=2)
+        except (FtpError, NoVehicleError):
+            pass
+
+    async def read(
+        self,
+        path: str,
+        sink: Sink | None = None,
+        received: RangeSet | None = None,
+        progress: ProgressCallback | None = None,
+        expected_size: int | None = None,
+    ) -> tuple[int, bytes | None]:
+        """Download ``path``; returns ``(size, data)`` (``data`` None with a ``sink``).
+
+        Parameters
+        ----------
+        sink : Sink, optional
+            Where chunks are written; in memory when omitted.
+        received : RangeSet, optional
+            Ranges the sink holds already (resume).
+        progress : callable, optional
+            Called with :class:`~hexagcs.link.transfer.Progress`.
+        expected_size : int, optional
+            Fail when the file does not have this size.
+
+        Raises
+        ------
+        FtpError
+            When the vehicle refuses (e.g. no such file).
+        """
+        async with self._lock:
+            stream, size = await self.open_ro(path)
+            fill = None
+            try:
+                if expected_size is not None and size != expected_size:
+                    raise FileFormatError(
+                        f"{path}: {size} bytes over FTP, {expected_size} expected"
+                    )
+                fill, _ = await self.open_ro(path)
+                mem = None
+                if sink is None:
+                    mem = MemorySink(size)
+                    sink = mem
+                xfer = Transfer(size, sink, received, progress, gap_timeout=0.05, idle_timeout=0.03)
+                self._transfers[stream] = (xfer, 0)
+                self._transfers[fill] = (xfer, 1)
+                await xfer.run(_FtpDriver(self, stream, fill))
+            finally:
+                self._transfers.pop(stream, None)
+                await self.terminate(stream)
+                if fill is not None:
+                    self._transfers.pop(fill, None)
+                    await self.terminate(fill)
+        return size, (bytes(mem.data) if mem is not None else None)
+
+    def close(self) -> None:
+        self.conn.set_raw_handler(MSG_ID, None)

@@ -1,0 +1,421 @@
+"""The vehicle's state as its telemetry reports it, kept current from the messages.
+
+:class:`Telemetry` subscribes to a :class:`~hexagcs.link.connection.MavConnection` and
+updates plain attributes (mode, armed, attitude, desired rates, RC channels, servo
+outputs, virtual controls, position, altitude, vehicle time, STATUSTEXT messages, link
+quality). Read them at any time; :meth:`Telemetry.wait_for` waits for a condition on
+them. Angles are radians and rates rad/s as on the wire; the virtual controls
+Up, Uq, Ur, Uw are in percent (−100…100) like the vehicle's mixer inputs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+from hexagcs.link.connection import LinkStats, MavConnection
+from hexagcs.link.mav import COPTER_MODE_NAMES, M, text_field
+
+STATUSTEXT_KEEP = 200
+#: Longest extrapolation of the vehicle clock past its last report (wall seconds): when
+#: telemetry stops, the vehicle may have stopped too.
+CLOCK_HOLD_S = 0.25
+#: Wall time over which the vehicle clock's speed (vehicle s per wall s) is measured.
+CLOCK_WINDOW_S = 0.5
+
+
+@dataclass
+class Attitude:
+    """Estimated attitude (rad) and body rates (rad/s)."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    p: float = 0.0
+    q: float = 0.0
+    r: float = 0.0
+    time_boot_ms: int = 0
+
+
+@dataclass
+class AttitudeTarget:
+    """What the controller wants: attitude (rad), body rates (rad/s), thrust 0…1."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    p: float = 0.0
+    q: float = 0.0
+    r: float = 0.0
+    thrust: float = 0.0
+    time_boot_ms: int = 0
+
+
+@dataclass
+class VirtualControls:
+    """Controller outputs before the mixer, percent: roll, pitch, yaw moment, thrust."""
+
+    up: float = 0.0
+    uq: float = 0.0
+    ur: float = 0.0
+    uw: float = 0.0
+
+
+@dataclass
+class Position:
+    """Local position (m, north-east-down) and velocity (m/s)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    vz: float = 0.0
+    time_boot_ms: int = 0
+
+
+class StatusText(NamedTuple):
+    """One STATUSTEXT (chunks joined)."""
+
+    seq: int  # counts every text received, from 1
+    wall_time: float  # time.time() when it arrived
+    time_boot_ms: int  # vehicle time estimate when it arrived
+    severity: int
+    text: str
+
+    @property
+    def severity_name(self) -> str:
+        e = M.enums["MAV_SEVERITY"].get(self.severity)
+        return e.name.removeprefix("MAV_SEVERITY_") if e else str(self.severity)
+
+
+@dataclass
+class LinkQuality:
+    """How well the vehicle is heard."""
+
+    heartbeat_age: float  # wall seconds since its last HEARTBEAT (inf before the first)
+    received: int
+    lost: int
+    loss_percent: float
+    bad: int
+    sent: int
+
+
+def _euler(q: list[float]) -> tuple[float, float, float]:
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+class VehicleClock:
+    """The vehicle's ``time_boot_ms`` between reports, extrapolated at its own speed.
+
+    A SITL at ``--speedup`` N runs N vehicle seconds per wall second; the speed is
+    measured from successive reports so callers can schedule in vehicle time.
+    """
+
+    def __init__(self) -> None:
+        self.last_ms: int | None = None
+        self._last_wall = 0.0
+        self._samples: deque[tuple[float, int]] = deque()
+        self.speed = 1.0  # vehicle seconds per wall second
+        self._out = 0.0
+
+    def update(self, ms: int, wall: float | None = None) -> None:
+        """Record a report of ``time_boot_ms`` = ``ms``."""
+        wall = time.monotonic() if wall is None else wall
+        if self.last_ms is not None and ms < self.last_ms - 1000:
+            # The vehicle restarted: start over.
+            self._samples.clear()
+            self._out = 0.0
+        elif self.last_ms is not None and ms < self.last_ms:
+            return  # a late packet from before the last report
+        self.last_ms = ms
+        self._last_wall = wall
+        self._samples.append((wall, ms))
+        while len(self._samples) > 2 and wall - self._samples[1][0] >= CLOCK_WINDOW_S:
+            self._samples.popleft()
+        w0, m0 = self._samples[0]
+        if wall - w0 >= 0.05 and ms > m0:
+            self.speed = (ms - m0) / 1000.0 / (wall - w0)
+
+    def now_ms(self, wall: float | None = None) -> float:
+        """Estimated vehicle time (ms) now; never goes backwards; 0 before any report."""
+        if self.last_ms is None:
+            return 0.0
+        wall = time.monotonic() if wall is None else wall
+        ahead = min(max(wall - self._last_wall, 0.0), CLOCK_HOLD_S)
+        est = self.last_ms + self.speed * ahead * 1000.0
+        if est < self._out and self._out - est < 1000.0:
+            return self._out
+        self._out = est
+        return est
+
+
+_TIMED = frozenset(
+    {
+        "ATTITUDE",
+        "ATTITUDE_TARGET",
+        "SYSTEM_TIME",
+        "LOCAL_POSITION_NED",
+        "SCALED_IMU",
+        "RC_CHANNELS",
+        "NAMED_VALUE_FLOAT",
+    }
+)
+
+
+@dataclass
+class Telemetry:
+    """The vehicle's latest reported state; see the module docstring."""
+
+    conn: MavConnection
+    target_system: int = 1
+    target_component: int = 1
+    custom_mode: int | None = None
+    base_mode: int = 0
+    system_status: int = 0
+    mav_type: int = 0
+    autopilot: int = 0
+    attitude: Attitude = field(default_factory=Attitude)
+    attitude_target: AttitudeTarget = field(default_factory=AttitudeTarget)
+    virtual: VirtualControls = field(default_factory=VirtualControls)
+    position: Position = field(default_factory=Position)
+    rc_channels: list[int] = field(default_factory=lambda: [0] * 18)
+    servo_outputs: list[int] = field(default_factory=lambda: [0] * 16)
+    altitude: float = 0.0
+    climb: float = 0.0
+    throttle: int = 0
+    battery_voltage: float | None = None
+    acc: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s² (SCALED_IMU / HIGHRES_IMU)
+    gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s
+    messages: deque[StatusText] = field(default_factory=lambda: deque(maxlen=STATUSTEXT_KEEP))
+    clock: VehicleClock = field(default_factory=VehicleClock)
+    last_heartbeat: float = -math.inf  # time.monotonic()
+    seen: set[str] = field(default_factory=set)  # message types received so far
+    _text_seq: int = 0
+    _chunks: dict[int, list[bytes]] = field(default_factory=dict)
+    _waiters: list[tuple[Callable[[Telemetry], bool], asyncio.Future]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._handlers: dict[str, Callable[[Any], None]] = {
+            "HEARTBEAT": self._heartbeat,
+            "ATTITUDE": self._attitude,
+            "ATTITUDE_TARGET": self._attitude_target,
+            "ACTUATOR_CONTROL_TARGET": self._actuator,
+            "NAMED_VALUE_FLOAT": self._named_value,
+            "LOCAL_POSITION_NED": self._position,
+            "VFR_HUD": self._vfr_hud,
+            "RC_CHANNELS": self._rc,
+            "SERVO_OUTPUT_RAW": self._servo,
+            "SYS_STATUS": self._sys_status,
+            "SCALED_IMU": self._scaled_imu,
+            "HIGHRES_IMU": self._highres_imu,
+            "STATUSTEXT": self._statustext,
+        }
+        self._sub = self.conn.subscribe(self._on_message)
+
+    # -- derived values --------------------------------------------------------------
+
+    @property
+    def armed(self) -> bool:
+        """True when the last HEARTBEAT had the safety-armed flag."""
+        return bool(self.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode_name(self) -> str:
+        """Flight mode name (ArduCopter numbering), "" before the first HEARTBEAT."""
+        if self.custom_mode is None:
+            return ""
+        return COPTER_MODE_NAMES.get(self.custom_mode, str(self.custom_mode))
+
+    @property
+    def time_boot_ms(self) -> int:
+        """Last vehicle time reported (ms since the vehicle started; 0 before any)."""
+        return self.clock.last_ms or 0
+
+    def vehicle_time_s(self) -> float:
+        """Vehicle time now (s), extrapolated between reports at the vehicle's speed."""
+        return self.clock.now_ms() / 1000.0
+
+    @property
+    def heartbeat_age(self) -> float:
+        """Wall seconds since the vehicle's last HEARTBEAT."""
+        return time.monotonic() - self.last_heartbeat
+
+    @property
+    def link(self) -> LinkQuality:
+        """Link quality: heartbeat age and packet counts from sequence numbers."""
+        s: LinkStats = self.conn.stats
+        return LinkQuality(self.heartbeat_age, s.received, s.lost, s.loss_percent, s.bad, s.sent)
+
+    def texts_since(self, seq: int) -> list[StatusText]:
+        """STATUSTEXTs received after the one numbered ``seq``."""
+        return [t for t in self.messages if t.seq > seq]
+
+    @property
+    def text_seq(self) -> int:
+        """Number of the last STATUSTEXT received (0 before any)."""
+        return self._text_seq
+
+    # -- waiting ---------------------------------------------------------------------
+
+    async def wait_for(self, predicate: Callable[[Telemetry], bool], timeout: float) -> None:
+        """Return as soon as ``predicate(telemetry)`` is true (checked on every message).
+
+        Raises
+        ------
+        TimeoutError
+            When it is still false after ``timeout`` seconds.
+        """
+        if predicate(self):
+            return
+        fut = asyncio.get_running_loop().create_future()
+        entry = (predicate, fut)
+        self._waiters.append(entry)
+        try:
+            await asyncio.wait_for(fut, timeout)
+        finally:
+            if entry in self._waiters:
+                self._waiters.remove(entry)
+
+    async def sleep(
+        self, seconds: float, vehicle_time: bool = True, timeout: float | None = None
+    ) -> None:
+        """Wait ``seconds`` of vehicle time (wall time without vehicle time reports).
+
+        Raises
+        ------
+        TimeoutError
+            When vehicle time has not advanced that far after ``timeout`` wall seconds
+            (default ``10 * seconds + 5``): the vehicle stopped or runs very slowly.
+        """
+        if not vehicle_time or self.clock.last_ms is None:
+            await asyncio.sleep(seconds)
+            return
+        target = self.clock.now_ms() + seconds * 1000.0
+        limit = 10.0 * seconds + 5.0 if timeout is None else timeout
+        await self.wait_for(lambda t: t.clock.now_ms() >= target, limit)
+
+    # -- updates ---------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop following the connection."""
+        self._sub.cancel()
+
+    def _on_message(self, msg: Any) -> None:
+        if msg.get_srcSystem() != self.target_system:
+            return
+        t = msg.get_type()
+        self.seen.add(t)
+        if t in _TIMED:
+            self.clock.update(int(msg.time_boot_ms))
+        handler = self._handlers.get(t)
+        if handler is not None:
+            handler(msg)
+        if self._waiters:
+            for pred, fut in list(self._waiters):
+                if fut.done():
+                    continue
+                try:
+                    ok = pred(self)
+                except Exception as exc:
+                    fut.set_exception(exc)
+                    continue
+                if ok:
+                    fut.set_result(None)
+
+    def _heartbeat(self, m: Any) -> None:
+        if m.get_srcComponent() != self.target_component or m.type == M.MAV_TYPE_GCS:
+            return
+        self.custom_mode = int(m.custom_mode)
+        self.base_mode = int(m.base_mode)
+        self.system_status = int(m.system_status)
+        self.mav_type = int(m.type)
+        self.autopilot = int(m.autopilot)
+        self.last_heartbeat = time.monotonic()
+
+    def _attitude(self, m: Any) -> None:
+        self.attitude = Attitude(
+            m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed, m.time_boot_ms
+        )
+
+    def _attitude_target(self, m: Any) -> None:
+        roll, pitch, yaw = _euler(list(m.q))
+        self.attitude_target = AttitudeTarget(
+            roll,
+            pitch,
+            yaw,
+            m.body_roll_rate,
+            m.body_pitch_rate,
+            m.body_yaw_rate,
+            m.thrust,
+            m.time_boot_ms,
+        )
+
+    def _actuator(self, m: Any) -> None:
+        if "NAMED_VALUE_FLOAT" in self.seen:
+            return  # the named values are unclipped; prefer them when both come
+        c = m.controls
+        self.virtual = VirtualControls(c[0] * 100.0, c[1] * 100.0, c[2] * 100.0, c[3] * 100.0)
+
+    def _named_value(self, m: Any) -> None:
+        name = text_field(m.name).upper()
+        if name in ("UP", "UQ", "UR", "UW"):
+            setattr(self.virtual, name.lower(), float(m.value))
+
+    def _position(self, m: Any) -> None:
+        self.position = Position(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.time_boot_ms)
+
+    def _vfr_hud(self, m: Any) -> None:
+        self.altitude = float(m.alt)
+        self.climb = float(m.climb)
+        self.throttle = int(m.throttle)
+
+    def _rc(self, m: Any) -> None:
+        self.rc_channels = [getattr(m, f"chan{i}_raw") for i in range(1, 19)]
+
+    def _servo(self, m: Any) -> None:
+        self.servo_outputs = [getattr(m, f"servo{i}_raw") for i in range(1, 17)]
+
+    def _sys_status(self, m: Any) -> None:
+        if m.voltage_battery not in (0, 0xFFFF):
+            self.battery_voltage = m.voltage_battery / 1000.0
+
+    def _scaled_imu(self, m: Any) -> None:
+        g = 9.80665 / 1000.0
+        self.acc = (m.xacc * g, m.yacc * g, m.zacc * g)
+        self.gyro = (m.xgyro / 1000.0, m.ygyro / 1000.0, m.zgyro / 1000.0)
+
+    def _highres_imu(self, m: Any) -> None:
+        self.acc = (m.xacc, m.yacc, m.zacc)
+        self.gyro = (m.xgyro, m.ygyro, m.zgyro)
+
+    def _statustext(self, m: Any) -> None:
+        raw = m.text if isinstance(m.text, bytes) else str(m.text).encode("utf-8", "replace")
+        raw = raw.split(b"\0", 1)[0]
+        ident = getattr(m, "id", 0) or 0
+        if ident:
+            # Long texts come in 50-byte chunks sharing an id; the last is shorter.
+            parts = self._chunks.setdefault(ident, [])
+            parts.append(raw)
+            if len(raw) == 50 and len(parts) < 256:
+                return
+            raw = b"".join(self._chunks.pop(ident))
+        self._text_seq += 1
+        self.messages.append(
+            StatusText(
+                self._text_seq,
+                time.time(),
+                int(self.clock.now_ms()),
+                int(m.severity),
+                raw.decode("utf-8", "replace"),
+            )
+        )

@@ -1,0 +1,261 @@
+"""The download engine shared by the log protocol and MAVLink FTP.
+
+The vehicle streams a file in chunks from an offset (LOG_REQUEST_DATA to the end, or FTP
+burst reads); chunks lost on the way leave gaps. :class:`Transfer` records what arrived
+in a :class:`~hexagcs.link.ranges.RangeSet`, writes each chunk where it belongs, asks for
+a gap as soon as a later chunk shows it (not after a pause as MAVProxy does), asks again
+for gaps whose answer was lost, restarts the stream when it goes quiet, and reports
+progress. What to send is up to a :class:`Driver`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from hexagcs.errors import FileFormatError, NoVehicleError
+from hexagcs.link.ranges import RangeSet
+
+TICK_S = 0.005
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a download stands."""
+
+    done: int  # bytes received so far (including those of a resumed part)
+    total: int  # bytes in the file
+    rate: float  # bytes per second over the last second or so
+    eta: float | None  # seconds left at that rate (None when unknown)
+
+    @property
+    def fraction(self) -> float:
+        return self.done / self.total if self.total else 1.0
+
+
+ProgressCallback = Callable[[Progress], None]
+
+
+class Driver(Protocol):
+    """What a protocol sends for a :class:`Transfer`."""
+
+    #: Most gap requests outstanding at once.
+    max_gaps: int
+    #: Largest range one gap request asks for (bytes).
+    gap_size: int
+
+    def stream_from(self, offset: int) -> None:
+        """Ask for the file from ``offset`` onwards."""
+
+    def request_range(self, start: int, end: int) -> None:
+        """Ask for ``[start, end)`` (at most ``gap_size`` bytes)."""
+
+
+class Sink(Protocol):
+    def write_at(self, offset: int, data: bytes) -> None: ...
+
+
+class MemorySink:
+    """Collects a transfer in memory."""
+
+    def __init__(self, size: int) -> None:
+        self.data = bytearray(size)
+
+    def write_at(self, offset: int, data: bytes) -> None:
+        self.data[offset : offset + len(data)] = data
+
+
+class Transfer:
+    """One file being received.
+
+    Parameters
+    ----------
+    size : int
+        Bytes in the file.
+    sink : Sink
+        Where chunks are written (``write_at(offset, data)``).
+    received : RangeSet, optional
+        What is already there (resuming a partial download).
+    progress : callable, optional
+        Called with a :class:`Progress` about ten times a second and at the end.
+    gap_timeout : float
+        Seconds after which a gap request without an answer is sent again.
+    idle_timeout : float
+        Seconds without any data after which the stream is asked for again.
+    stall_timeout : float
+        Seconds without any data after which the download fails.
+    """
+
+    def __init__(
+        self,
+        size: int,
+        sink: Sink,
+        received: RangeSet | None = None,
+        progress: ProgressCallback | None = None,
+        gap_timeout: float = 0.05,
+        idle_timeout: float = 0.2,
+        stall_timeout: float = 5.0,
+    ) -> None:
+        self.size = int(size)
+        self.sink = sink
+        self.got = received if received is not None else RangeSet()
+        self.progress = progress
+        self.gap_timeout = gap_timeout
+        self.idle_timeout = idle_timeout
+        self.stall_timeout = stall_timeout
+        self.driver: Driver | None = None
+        self.hwm = self.got.end  # end of the highest chunk received
+        self.done_bytes = self.got.total
+        self._gaps: dict[int, float] = {}  # gap start → when it was last asked for
+        self._complete = asyncio.Event()
+        self._error: Exception | None = None
+        self.last_data = time.monotonic()
+        self.last_stream = self.last_data
+        self.requests = 0  # gap and stream requests sent
+        self.duplicates = 0
+        self._rate_mark = (self.last_data, self.done_bytes)
+        self.rate = 0.0
+        if self.done_bytes >= self.size:
+            self._complete.set()
+
+    # -- input (called from the link's bulk handlers) -----------------------------
+
+    def feed(self, offset: int, data: bytes) -> None:
+        """A chunk of the file arrived."""
+        end = offset + len(data)
+        if end > self.size:
+            if offset >= self.size:
+                return
+            data = data[: self.size - offset]
+            end = self.size
+        if not data:
+            return
+        now = time.monotonic()
+        self.last_data = now
+        if self.got.contains(offset, end):
+            self.duplicates += 1
+            return
+        self.sink.write_at(offset, data)
+        missing = sum(e - s for s, e in self.got.missing(offset, end))
+        self.got.add(offset, end)
+        self.done_bytes += missing
+        if offset > self.hwm and self.driver is not None:
+            # A later chunk came first: what lies between is lost. Ask now.
+            self._ask_gaps(self.hwm, offset, now)
+        if end > self.hwm:
+            self.hwm = end
+        self._gaps.pop(offset, None)
+        if self.done_bytes >= self.size:
+            self._complete.set()
+
+    def file_ends_at(self, offset: int) -> None:
+        """The vehicle says the file ends at ``offset``: fail if that is short."""
+        if offset < self.size and self._error is None:
+            self._error = FileFormatError(
+                f"the vehicle announced {self.size} bytes but the file ends at {offset}"
+            )
+            self._complete.set()
+
+    def fail(self, exc: Exception) -> None:
+        """End the transfer with ``exc`` (e.g. the vehicle refused)."""
+        if self._error is None:
+            self._error = exc
+            self._complete.set()
+
+    # -- requests --------------------------------------------------------------------
+
+    def _ask_gaps(self, start: int, end: int, now: float) -> None:
+        drv = self.driver
+        assert drv is not None
+        step = drv.gap_size
+        for s in range(start, end, step):
+            if len(self._gaps) >= drv.max_gaps:
+                return
+            e = min(s + step, end)
+            drv.request_range(s, e)
+            self._gaps[s] = now
+            self.requests += 1
+
+    def _service_gaps(self, now: float) -> None:
+        drv = self.driver
+        assert drv is not None
+        # Forget requests answered (by any chunk) and those too old: asked again below.
+        for s, t in list(self._gaps.items()):
+            if self.got.contains(s, s + 1) or now - t > self.gap_timeout:
+                del self._gaps[s]
+        if len(self._gaps) >= drv.max_gaps:
+            return
+        for s, e in self.got.missing(0, min(self.hwm, self.size)):
+            pos = s
+            while pos < e:
+                if len(self._gaps) >= drv.max_gaps:
+                    return
+                nxt = min(pos + drv.gap_size, e)
+                if pos not in self._gaps:
+                    drv.request_range(pos, nxt)
+                    self._gaps[pos] = now
+                    self.requests += 1
+                pos = nxt
+
+    def _report(self, now: float, final: bool = False) -> None:
+        t0, b0 = self._rate_mark
+        if now - t0 >= 0.5:
+            self.rate = (self.done_bytes - b0) / (now - t0)
+            self._rate_mark = (now, self.done_bytes)
+        if self.progress is not None:
+            left = self.size - self.done_bytes
+            eta = left / self.rate if self.rate > 0 else None
+            self.progress(Progress(self.done_bytes, self.size, self.rate, 0.0 if final else eta))
+
+    async def run(self, driver: Driver) -> None:
+        """Drive the transfer to completion.
+
+        Raises
+        ------
+        NoVehicleError
+            When no data arrives for ``stall_timeout`` seconds.
+        """
+        self.driver = driver
+        if not self._complete.is_set():
+            self.last_data = time.monotonic()
+            driver.stream_from(self.got.first_missing(0))
+        self.last_stream = time.monotonic()
+        last_report = 0.0
+        while not self._complete.is_set():
+            try:
+                await asyncio.wait_for(self._complete.wait(), TICK_S)
+            except TimeoutError:
+                pass
+            if self._complete.is_set():
+                break
+            now = time.monotonic()
+            quiet = now - self.last_data
+            if quiet > self.stall_timeout:
+                raise NoVehicleError(
+                    f"download stalled: no data for {self.stall_timeout:g} s "
+                    f"({self.done_bytes} of {self.size} bytes)"
+                )
+            if quiet > self.idle_timeout and now - self.last_stream > self.idle_timeout:
+                # The stream stopped (its request or its last packets were lost): ask
+                # from the highest chunk on; the gaps below are asked for separately.
+                if self.hwm < self.size:
+                    driver.stream_from(self.hwm)
+                    self.requests += 1
+                self.last_stream = now
+            self._service_gaps(now)
+            if now - last_report >= 0.1:
+                self._report(now)
+                last_report = now
+        if self._error is not None:
+            raise self._error
+        self._report(time.monotonic(), final=True)
+
+    def restart_stream(self) -> None:
+        """Ask for the stream again from the highest chunk (e.g. a burst ended)."""
+        if self.driver is not None and self.hwm < self.size:
+            self.driver.stream_from(self.hwm)
+            self.requests += 1
+            self.last_stream = time.monotonic()

@@ -1,0 +1,441 @@
+"""Vehicle parameters: fetch, get, set with verification, ``.param`` files, upload.
+
+The parameter protocol (PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET answered by
+PARAM_VALUE) as MAVProxy and QGroundControl use it with ArduPilot, plus ArduPilot's
+fast path: the whole table as one packed file, ``@PARAM/param.pck``, over MAVLink FTP
+(one burst instead of a packet per parameter). A set is verified by the PARAM_VALUE
+echo, which must carry the new value to float32 precision; it is sent again up to three
+times, and a refusal is reported with the STATUSTEXT the vehicle sent about it. Integer
+parameters travel as floats holding the integer (ArduPilot's "C cast" encoding).
+Files are read and written by :mod:`hexagcs.paramfile` (MAVProxy's format).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import struct
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from hexagcs import paramfile
+from hexagcs.errors import FileFormatError, NoVehicleError, RefusedError
+from hexagcs.link.connection import MavConnection
+from hexagcs.link.ftp import FtpClient, FtpError
+from hexagcs.link.mav import M, text_field
+from hexagcs.link.telemetry import Telemetry
+
+PCK_PATH = "@PARAM/param.pck"
+PCK_MAGIC = 0x671B
+PCK_MAGIC_DEFAULTS = 0x671C
+# ArduPilot's AP_PARAM types in param.pck → MAV_PARAM_TYPE and struct format.
+_PCK_TYPES = {
+    1: (M.MAV_PARAM_TYPE_INT8, "<b"),
+    2: (M.MAV_PARAM_TYPE_INT16, "<h"),
+    3: (M.MAV_PARAM_TYPE_INT32, "<i"),
+    4: (M.MAV_PARAM_TYPE_REAL32, "<f"),
+}
+SET_WINDOW = 8  # PARAM_SETs in flight at once during an upload
+REASON_WAIT_S = 0.3
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """One parameter as the vehicle reported it."""
+
+    name: str
+    value: float
+    type: int  # MAV_PARAM_TYPE
+    index: int  # -1 when unknown
+
+    @property
+    def is_integer(self) -> bool:
+        return self.type != M.MAV_PARAM_TYPE_REAL32 and self.type != M.MAV_PARAM_TYPE_REAL64
+
+
+def same_value(a: float, b: float) -> bool:
+    """True when ``a`` and ``b`` are the same parameter value as a float32 carries it.
+
+    Relative 1e-6 (a float32 keeps 7 significant digits), so that a tiny derivative
+    gain is compared as carefully as a large rate limit.
+    """
+    if a == b:
+        return True
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return False
+    return abs(a - b) <= 1e-6 * max(abs(a), abs(b))
+
+
+@dataclass(frozen=True)
+class UploadEntry:
+    """The outcome for one parameter of :meth:`Params.upload`."""
+
+    name: str
+    status: str  # "set", "unchanged" or "refused"
+    old: float | None
+    new: float
+    reason: str = ""
+
+
+@dataclass
+class UploadReport:
+    """Every parameter of an upload, in the order given."""
+
+    entries: list[UploadEntry] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when every parameter was set or already had its value."""
+        return all(e.status != "refused" for e in self.entries)
+
+    def count(self, status: str) -> int:
+        return sum(1 for e in self.entries if e.status == status)
+
+    @property
+    def refused(self) -> list[UploadEntry]:
+        return [e for e in self.entries if e.status == "refused"]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "ok": self.ok,
+            "set": self.count("set"),
+            "unchanged": self.count("unchanged"),
+            "refused": self.count("refused"),
+            "params": [e.__dict__ for e in self.entries],
+        }
+
+
+def parse_pck(data: bytes) -> list[ParamInfo]:
+    """Decode ArduPilot's packed parameter file.
+
+    Raises
+    ------
+    FileFormatError
+        For a bad magic number or a truncated entry.
+    """
+    if len(data) < 6:
+        raise FileFormatError("param.pck: too short")
+    magic, count, _total = struct.unpack_from("<HHH", data)
+    if magic not in (PCK_MAGIC, PCK_MAGIC_DEFAULTS):
+        raise FileFormatError(f"param.pck: bad magic 0x{magic:04x}")
+    out: list[ParamInfo] = []
+    pos = 6
+    last = b""
+    try:
+        while len(out) < count and pos < len(data):
+            tbyte = data[pos]
+            if tbyte == 0:
+                pos += 1  # padding so an entry does not straddle a transfer block
+                continue
+            ptype, flags = tbyte & 0x0F, tbyte >> 4
+            lbyte = data[pos + 1]
+            common, rest_len = lbyte & 0x0F, (lbyte >> 4) + 1
+            pos += 2
+            name = last[:common] + data[pos : pos + rest_len]
+            pos += rest_len
+            mav_type, fmt = _PCK_TYPES[ptype]
+            (value,) = struct.unpack_from(fmt, data, pos)
+            pos += struct.calcsize(fmt)
+            if flags & 1:
+                pos += struct.calcsize(fmt)  # default value follows; not needed here
+            if pos > len(data):
+                raise IndexError
+            out.append(ParamInfo(name.decode("ascii"), float(value), mav_type, len(out)))
+            last = name
+    except (IndexError, KeyError, struct.error, UnicodeDecodeError):
+        raise FileFormatError(f"param.pck: bad entry after {len(out)} parameters") from None
+    if len(out) != count:
+        raise FileFormatError(f"param.pck: {len(out)} of {count} parameters")
+    return out
+
+
+class Params:
+    """Parameters of one vehicle (``vehicle.param``).
+
+    Parameters
+    ----------
+    conn : MavConnection
+        The link.
+    telemetry : Telemetry
+        Target ids and STATUSTEXTs (refusal reasons).
+    ftp : FtpClient, optional
+        For the ``@PARAM/param.pck`` fast path.
+    """
+
+    def __init__(self, conn: MavConnection, telemetry: Telemetry, ftp: FtpClient | None) -> None:
+        self.conn = conn
+        self.tm = telemetry
+        self.ftp = ftp
+        self.cache: dict[str, ParamInfo] = {}
+        self.count: int | None = None  # parameters on the vehicle, once known
+        self.complete = False  # the cache holds every parameter
+        self._ftp_ok = ftp is not None
+        self._pending: dict[str, list[asyncio.Future]] = {}
+        self._listing: dict[int, str] | None = None
+        self._listing_event: asyncio.Event | None = None
+        self._sub = conn.subscribe(self._on_value, ("PARAM_VALUE",))
+
+    # -- incoming --------------------------------------------------------------------
+
+    def _on_value(self, m: Any) -> None:
+        if m.get_srcSystem() != self.tm.target_system:
+            return
+        name = text_field(m.param_id)
+        info = ParamInfo(name, float(m.param_value), int(m.param_type), int(m.param_index))
+        self.cache[name] = info
+        if m.param_count and m.param_count != 0xFFFF:
+            self.count = int(m.param_count)
+        if self._listing is not None and 0 <= info.index < 0xFFFF:
+            self._listing[info.index] = name
+            if self._listing_event is not None:
+                self._listing_event.set()
+        for fut in self._pending.pop(name, ()):
+            if not fut.done():
+                fut.set_result(info)
+
+    def _expect(self, name: str) -> asyncio.Future:
+        fut = asyncio.get_running_loop().create_future()
+        self._pending.setdefault(name, []).append(fut)
+        return fut
+
+    def _drop(self, name: str, fut: asyncio.Future) -> None:
+        futs = self._pending.get(name)
+        if futs and fut in futs:
+            futs.remove(fut)
+            if not futs:
+                del self._pending[name]
+
+    # -- fetch -----------------------------------------------------------------------
+
+    def values(self) -> dict[str, float]:
+        """Name → value of every cached parameter."""
+        return {n: p.value for n, p in self.cache.items()}
+
+    async def fetch_all(self, timeout: float = 30.0, use_ftp: bool = True) -> dict[str, float]:
+        """Every parameter of the vehicle, name → value (also kept in :attr:`cache`).
+
+        Tries ``@PARAM/param.pck`` over FTP first when ``use_ftp``; falls back to
+        PARAM_REQUEST_LIST, then asks for each missing index by PARAM_REQUEST_READ.
+
+        Raises
+        ------
+        NoVehicleError
+            When the list is still incomplete after ``timeout`` seconds.
+        """
+        if use_ftp and self._ftp_ok and self.ftp is not None:
+            try:
+                _, data = await self.ftp.read(PCK_PATH)
+                params = parse_pck(data or b"")
+            except (FtpError, NoVehicleError, FileFormatError):
+                self._ftp_ok = False  # not served (or broken): use the classic protocol
+            else:
+                self.cache = {p.name: p for p in params}
+                self.count = len(params)
+                self.complete = True
+                return self.values()
+        await self._fetch_list(timeout)
+        return self.values()
+
+    async def _fetch_list(self, timeout: float) -> None:
+        tm = self.tm
+        self._listing = {}
+        self._listing_event = asyncio.Event()
+        end = time.monotonic() + timeout
+        idle = 0.3
+        try:
+            self.conn.send(
+                M.MAVLink_param_request_list_message(tm.target_system, tm.target_component)
+            )
+            last_list = time.monotonic()
+            while True:
+                n = self.count
+                if n is not None and len(self._listing) >= n:
+                    break
+                left = end - time.monotonic()
+                if left <= 0:
+                    got = len(self._listing)
+                    raise NoVehicleError(
+                        f"parameter list incomplete after {timeout:g} s ({got} of {n or '?'})"
+                    )
+                self._listing_event.clear()
+                try:
+                    await asyncio.wait_for(self._listing_event.wait(), min(idle, left))
+                    continue
+                except TimeoutError:
+                    pass
+                if n is None:
+                    if time.monotonic() - last_list > 1.0:
+                        self.conn.send(
+                            M.MAVLink_param_request_list_message(
+                                tm.target_system, tm.target_component
+                            )
+                        )
+                        last_list = time.monotonic()
+                    continue
+                # Quiet: the stream is over. Ask for what it lost, one index at a time.
+                for i in [i for i in range(n) if i not in self._listing][:50]:
+                    self.conn.send(
+                        M.MAVLink_param_request_read_message(
+                            tm.target_system, tm.target_component, b"", i
+                        )
+                    )
+            names = set(self._listing.values())
+            self.cache = {k: v for k, v in self.cache.items() if k in names}
+            self.complete = True
+        finally:
+            self._listing = None
+            self._listing_event = None
+
+    async def get_info(self, name: str, timeout: float = 1.0, retries: int = 3) -> ParamInfo:
+        """Read one parameter from the vehicle (PARAM_REQUEST_READ by name).
+
+        Raises
+        ------
+        RefusedError
+            When the vehicle has no such parameter (no answer, as ArduPilot does).
+        """
+        tm = self.tm
+        for _ in range(retries):
+            fut = self._expect(name)
+            self.conn.send(
+                M.MAVLink_param_request_read_message(
+                    tm.target_system, tm.target_component, name.encode(), -1
+                )
+            )
+            try:
+                return await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                self._drop(name, fut)
+                if self.complete and name not in self.cache:
+                    break
+        raise RefusedError(f"{name}: no such parameter on the vehicle")
+
+    async def get(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+        """Value of ``name`` read from the vehicle now."""
+        return (await self.get_info(name, timeout, retries)).value
+
+    # -- set -------------------------------------------------------------------------
+
+    async def set(self, name: str, value: float, timeout: float = 1.0, retries: int = 3) -> float:
+        """Set ``name`` and verify the echo; returns the value the vehicle confirmed.
+
+        Raises
+        ------
+        RefusedError
+            When the vehicle keeps another value (with its STATUSTEXT reason) or has
+            no such parameter.
+        NoVehicleError
+            When no echo comes after every try.
+        """
+        value = float(value)
+        if not math.isfinite(value):
+            raise RefusedError(f"{name}: value must be finite")
+        info = self.cache.get(name)
+        if info is None:
+            if self.complete:
+                raise RefusedError(f"{name}: no such parameter on the vehicle")
+            info = await self.get_info(name)
+        tm = self.tm
+        seq = tm.text_seq
+        last: ParamInfo | None = None
+        for _ in range(retries):
+            fut = self._expect(name)
+            self.conn.send(
+                M.MAVLink_param_set_message(
+                    tm.target_system, tm.target_component, name.encode(), value, info.type
+                )
+            )
+            try:
+                echo = await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                self._drop(name, fut)
+                continue
+            if same_value(echo.value, value):
+                return echo.value
+            last = echo
+            if self._reasons(name, seq):
+                break  # refused, and told why: asking again would not change that
+        if last is None:
+            raise NoVehicleError(f"{name}: no PARAM_VALUE echo after {retries} tries")
+        reason = self._reasons(name, seq)
+        if not reason:
+            try:
+                await tm.wait_for(lambda t: bool(self._reasons(name, seq)), REASON_WAIT_S)
+            except TimeoutError:
+                pass
+            reason = self._reasons(name, seq)
+        msg = f"{name}: refused, vehicle kept {last.value:g}"
+        raise RefusedError(msg + (f" ({reason})" if reason else ""))
+
+    def _reasons(self, name: str, seq: int) -> str:
+        texts = [t.text for t in self.tm.texts_since(seq) if name in t.text]
+        return "; ".join(dict.fromkeys(texts))
+
+    async def upload(
+        self,
+        values: Mapping[str, float],
+        progress: Callable[[UploadEntry], None] | None = None,
+    ) -> UploadReport:
+        """Set every parameter of ``values``, reporting each as set, unchanged or refused.
+
+        Values the vehicle already has are not sent. Up to :data:`SET_WINDOW` sets are in
+        flight at once. ``progress`` is called with each entry as it is decided.
+        """
+        if any(n not in self.cache for n in values) and not self.complete:
+            await self.fetch_all()
+        sem = asyncio.Semaphore(SET_WINDOW)
+
+        async def one(name: str, new: float) -> UploadEntry:
+            info = self.cache.get(name)
+            old = info.value if info is not None else None
+            if info is None:
+                entry = UploadEntry(name, "refused", None, new, "no such parameter on the vehicle")
+            elif same_value(info.value, new):
+                entry = UploadEntry(name, "unchanged", old, new)
+            else:
+                async with sem:
+                    try:
+                        await self.set(name, new)
+                        entry = UploadEntry(name, "set", old, new)
+                    except (RefusedError, NoVehicleError) as exc:
+                        reason = str(exc).removeprefix(f"{name}: ")
+                        entry = UploadEntry(name, "refused", old, new, reason)
+            if progress is not None:
+                progress(entry)
+            return entry
+
+        entries = await asyncio.gather(*(one(n, float(v)) for n, v in values.items()))
+        return UploadReport(list(entries))
+
+    # -- files -----------------------------------------------------------------------
+
+    async def load(self, path: str | os.PathLike, **kw: Any) -> UploadReport:
+        """Upload the parameters of a ``.param`` file (see :meth:`upload`)."""
+        return await self.upload(paramfile.load(path), **kw)
+
+    async def save(self, path: str | os.PathLike, comments: tuple[str, ...] = ()) -> int:
+        """Fetch every parameter and write them to a ``.param`` file; returns the count."""
+        values = await self.fetch_all()
+        paramfile.save(path, values, comments)
+        return len(values)
+
+    async def diff(self, path: str | os.PathLike) -> list[paramfile.DiffEntry]:
+        """Differences between a ``.param`` file (``a``) and the vehicle (``b``).
+
+        Only names in the file are compared; a name the vehicle lacks has ``b`` None.
+        """
+        wanted = paramfile.load(path)
+        if not self.complete:
+            await self.fetch_all()
+        current = {n: self.cache[n].value for n in wanted if n in self.cache}
+        return [
+            d
+            for d in paramfile.diff(wanted, current, tol=0.0)
+            if d.a is not None and (d.b is None or not same_value(d.a, d.b))
+        ]
+
+    def close(self) -> None:
+        self._sub.cancel()

@@ -1,0 +1,236 @@
+"""One vehicle over MAVLink: connect, then telemetry, actions, parameters, RC, logs.
+
+Shaped like MAVSDK-Python, one object per protocol::
+
+    vehicle = await connect("udpout:127.0.0.1:14560")
+    print(vehicle.telemetry.mode_name, vehicle.telemetry.attitude.roll)
+    await vehicle.action.arm()
+    await vehicle.param.set("ATC_RAT_RLL_P", 0.15)
+    await vehicle.close()
+
+Everything runs on the asyncio event loop (a datagram endpoint feeds the parser; nothing
+blocks), so a Textual UI or a campaign runner can share the loop. :func:`run_sync` runs
+a coroutine against a vehicle for synchronous callers such as the command line.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+from collections.abc import Awaitable, Callable, Iterable
+from typing import Any, TypeVar
+
+from hexagcs.errors import NoVehicleError
+from hexagcs.link.action import Action
+from hexagcs.link.address import parse_address
+from hexagcs.link.connection import Listener, MavConnection, Subscription
+from hexagcs.link.ftp import FtpClient
+from hexagcs.link.mav import GCS_COMPID, GCS_SYSID, M
+from hexagcs.link.telemetry import Telemetry
+from hexagcs.link.transport import open_transport
+from hexagcs.localsitl import LocalSitl
+from hexagcs.logs import Logs
+from hexagcs.params import Params
+from hexagcs.rc import Manual
+from hexagcs.tlog import TlogWriter
+
+T = TypeVar("T")
+
+HEARTBEAT_PERIOD_S = 1.0
+#: While waiting for the vehicle our heartbeat goes out faster, so that a vehicle that
+#: only answers those who spoke first (``udpout``) is found quickly even if one is lost.
+DISCOVERY_PERIOD_S = 0.25
+
+
+class Vehicle:
+    """A connected vehicle; make one with :func:`connect`.
+
+    Attributes
+    ----------
+    telemetry : hexagcs.link.telemetry.Telemetry
+        Latest state; ``await telemetry.wait_for(pred, timeout)``.
+    action : hexagcs.link.action.Action
+        Arm, disarm, mode, COMMAND_LONG.
+    param : hexagcs.params.Params
+        Parameters: fetch, get, set with verification, files, upload.
+    manual : hexagcs.rc.Manual
+        RC override: stick model and streamer.
+    logs : hexagcs.logs.Logs
+        Onboard logs: list, download, erase.
+    ftp : hexagcs.link.ftp.FtpClient
+        MAVLink FTP.
+    conn : hexagcs.link.connection.MavConnection
+        The link itself (send any message, statistics).
+    sitl : LocalSitl or None
+        The local vehicle started for this connection, stopped by :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        conn: MavConnection,
+        target_system: int,
+        target_component: int,
+        sitl: LocalSitl | None = None,
+    ) -> None:
+        self.conn = conn
+        self.sitl = sitl
+        self.telemetry = Telemetry(conn, target_system, target_component)
+        self.action = Action(conn, self.telemetry)
+        self.ftp = FtpClient(conn, self.telemetry)
+        self.param = Params(conn, self.telemetry, self.ftp)
+        self.manual = Manual(conn, self.telemetry)
+        self.logs = Logs(conn, self.telemetry, self.ftp)
+        self._heartbeat_task: asyncio.Task | None = None
+        self._closed = False
+
+    @property
+    def target_system(self) -> int:
+        return self.telemetry.target_system
+
+    @property
+    def target_component(self) -> int:
+        return self.telemetry.target_component
+
+    def subscribe(self, callback: Listener, types: Iterable[str] | None = None) -> Subscription:
+        """Call ``callback(msg)`` for every message (or those of ``types``) received.
+
+        See :meth:`hexagcs.link.connection.MavConnection.subscribe`.
+        """
+        return self.conn.subscribe(callback, types)
+
+    def send(self, msg: Any) -> None:
+        """Send any pymavlink message (packed with our ids and sequence)."""
+        self.conn.send(msg)
+
+    def _start_heartbeat(self) -> None:
+        self._heartbeat_task = asyncio.get_running_loop().create_task(_heartbeats(self.conn))
+
+    async def close(self) -> None:
+        """Stop the RC streamer (releasing the channels), the heartbeat, the link and
+        the local vehicle if one was started."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(Exception):
+            await self.manual.stop()
+        if self._heartbeat_task is not None:
+            self._heartbeat_task.cancel()
+            with contextlib.suppress(BaseException):
+                await self._heartbeat_task
+        self.telemetry.close()
+        self.ftp.close()
+        self.conn.close()
+        if self.sitl is not None:
+            await asyncio.to_thread(self.sitl.stop)
+
+    async def __aenter__(self) -> Vehicle:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+
+def _gcs_heartbeat() -> Any:
+    return M.MAVLink_heartbeat_message(
+        M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3
+    )
+
+
+async def _heartbeats(conn: MavConnection, period: float = HEARTBEAT_PERIOD_S) -> None:
+    while True:
+        conn.send(_gcs_heartbeat())
+        await asyncio.sleep(period)
+
+
+def _is_vehicle_heartbeat(m: Any) -> bool:
+    return m.type != M.MAV_TYPE_GCS and m.autopilot != M.MAV_AUTOPILOT_INVALID
+
+
+async def connect(
+    address: str | None = None,
+    timeout: float = 10.0,
+    tlog_path: str | os.PathLike | None = None,
+    *,
+    speedup: float | str = 1.0,
+    state_dir: str | os.PathLike | None = None,
+    source_system: int = GCS_SYSID,
+    source_component: int = GCS_COMPID,
+) -> Vehicle:
+    """Connect to a vehicle and wait for its HEARTBEAT.
+
+    Parameters
+    ----------
+    address : str, optional
+        ``udpin:HOST:PORT``, ``udpout:HOST:PORT`` or ``tcp:HOST:PORT``. Without one a
+        local ``hexa-sitl`` is started (``speedup``, ``state_dir``) and stopped again by
+        :meth:`Vehicle.close`.
+    timeout : float
+        Seconds to wait for the vehicle's heartbeat (not counting the local vehicle's
+        start-up).
+    tlog_path : str or os.PathLike, optional
+        Write every packet of the session to this ``.tlog``.
+    speedup, state_dir
+        Options of the local vehicle (only without ``address``).
+    source_system, source_component : int
+        Our MAVLink ids.
+
+    Raises
+    ------
+    NoVehicleError
+        When no vehicle heartbeat arrives within ``timeout``, or the socket cannot be
+        opened.
+    UsageError
+        For a malformed address.
+    """
+    sitl = None
+    if address is None:
+        sitl = LocalSitl(speedup=speedup, state_dir=state_dir)
+        sitl.start()
+        try:
+            address = await sitl.wait_ready()
+        except BaseException:
+            sitl.stop()
+            raise
+    try:
+        addr = parse_address(address)
+        tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        conn = MavConnection(source_system, source_component, tlog)
+        try:
+            conn.attach(await open_transport(addr, conn.feed, timeout))
+            beats = asyncio.get_running_loop().create_task(_heartbeats(conn, DISCOVERY_PERIOD_S))
+            try:
+                hb = await conn.wait_message(_is_vehicle_heartbeat, timeout, types=("HEARTBEAT",))
+            finally:
+                beats.cancel()
+            if hb is None:
+                raise NoVehicleError(f"no vehicle heartbeat on {addr} within {timeout:g} s")
+        except BaseException:
+            conn.close()
+            raise
+        vehicle = Vehicle(conn, hb.get_srcSystem(), hb.get_srcComponent(), sitl)
+        vehicle.telemetry._on_message(hb)
+        vehicle._start_heartbeat()
+        return vehicle
+    except BaseException:
+        if sitl is not None:
+            sitl.stop()
+        raise
+
+
+def run_sync(
+    func: Callable[[Vehicle], Awaitable[T]], address: str | None = None, **connect_kw: Any
+) -> T:
+    """Connect, ``await func(vehicle)``, close; for callers without an event loop.
+
+    Ctrl-C closes the vehicle (and stops a local one) before KeyboardInterrupt goes on.
+    """
+
+    async def main() -> T:
+        vehicle = await connect(address, **connect_kw)
+        try:
+            return await func(vehicle)
+        finally:
+            await vehicle.close()
+
+    return asyncio.run(main())
