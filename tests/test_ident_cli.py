@@ -119,3 +119,17 @@ def test_file_errors_exit_5(tmp_path, capsys, record):
     assert "header lacks t" in capsys.readouterr().err
     assert main(["ident", str(tmp_path)]) == 5  # a directory without datasets/
     assert "not a campaign directory" in capsys.readouterr().err
+
+
+def test_reads_the_datasets_campaigns_write(tmp_path, capsys, record):
+    from hexagcs.campaigns.datasets import write_dataset
+
+    sets = tmp_path / "datasets"
+    sets.mkdir()
+    extra = {k: np.zeros(record.N) for k in ("angle", "ref", "exc", "y_true")}
+    data = {"t": record.t, "u": record.u, "y": record.y, **extra}
+    write_dataset(sets / "roll_est", data, {"axis": "roll", "rate_hz": 60.0})
+    doc = run_json(capsys, tmp_path, "--structure", "arx", "--orders", 2, 2, 1, "--detrend", "none")
+    assert doc["models"][0]["axis"] == "roll"
+    doc = run_json(capsys, sets / "roll_est.csv", "--structure", "arx", "--orders", 2, 2, 1)
+    assert doc["models"][0]["orders"] == {"na": 2, "nb": 2, "nk": 1}
