@@ -18,8 +18,10 @@ from hexagcs.errors import EXIT_USAGE, HexaError
 # Modules with a ``register(subparsers)`` function, in the order --help lists them.
 _COMMAND_MODULES = (
     "hexagcs.simcmd",
+    "hexagcs.campaigns.cli",
     "hexagcs.ident.cli",
     "hexagcs.tune.cli",
+    "hexagcs.tui.cli",
 )
 
 

@@ -1,0 +1,1 @@
+"""Terminal UI of the ground station: ``hexagcs fly`` (Textual)."""
