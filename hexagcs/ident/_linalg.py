@@ -54,6 +54,11 @@ def lstsq_tall(b: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c_scaled / norms, y - bs @ c_scaled
 
 
+def vdot(x: np.ndarray, y: np.ndarray) -> float:
+    """Σ x·y of two long vectors without BLAS (its threaded ``ddot`` stalls on busy cores)."""
+    return float(np.sum(x * y))
+
+
 def expm_small(m: np.ndarray) -> np.ndarray:
     """Matrix exponential of a small matrix by scaling and squaring a Taylor series.
 

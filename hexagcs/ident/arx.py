@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hexagcs.ident._linalg import vdot
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 
@@ -91,7 +92,7 @@ def arx(
     theta = np.linalg.solve(r, q.T @ target)
     eps = target - phi @ theta
     m, d = phi.shape
-    sse = float(eps @ eps)
+    sse = vdot(eps, eps)
     lam = sse / max(m - d, 1)
     rinv = np.linalg.solve(r, np.eye(d))
     cov = lam * (rinv @ rinv.T)

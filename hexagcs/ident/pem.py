@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import orthonormal_basis, project_out
+from hexagcs.ident._linalg import orthonormal_basis, project_out, vdot
 from hexagcs.ident.arx import arx, check_orders, regressors
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
@@ -240,7 +240,7 @@ def _pem(
     )
     eps, jac = _errors_and_jacobian(lay, theta, u, y, True)
     m = eps.size
-    sse = float(eps @ eps)
+    sse = vdot(eps, eps)
     lam = sse / max(m - d, 1)
     cov = lam * np.linalg.pinv(jac.T @ jac)
     return Model(

@@ -25,7 +25,7 @@ from itertools import combinations_with_replacement
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import lstsq_tall
+from hexagcs.ident._linalg import lstsq_tall, vdot
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
@@ -108,7 +108,9 @@ def _grid_starts(ptype: ProcessType, Ts: float, duration: float) -> list[np.ndar
     # time constants log-spaced from two samples to a fifth of the record; fewer for three
     # poles, where the combinations multiply
     taus = np.geomspace(2.0 * Ts, max(duration / 5.0, 4.0 * Ts), 6 if ptype.poles < 3 else 5)
-    delays = [0.0, Ts, 3.0 * Ts, 6.0 * Ts] if ptype.delay else [None]
+    # half-sample offsets keep the first steps of a direct feed-through model (P1DZ) away
+    # from the whole-sample points where its cost jumps
+    delays = [0.5 * Ts, 1.5 * Ts, 3.5 * Ts, 6.5 * Ts] if ptype.delay else [None]
     zeros = [0.0, taus[1], taus[3], -taus[1]] if ptype.zero else [None]
     starts = []
     for tps in combinations_with_replacement(taus[::-1], ptype.poles):
@@ -117,6 +119,29 @@ def _grid_starts(ptype: ProcessType, Ts: float, duration: float) -> list[np.ndar
                 x = list(tps) + ([td] if td is not None else []) + ([tz] if tz is not None else [])
                 starts.append(np.array(x))
     return starts
+
+
+class _Transform:
+    """Map between the search variables z and the parameters (Tp…, Td, Tz) without K."""
+
+    def __init__(self, ptype: ProcessType, td_max: float):
+        self.np, self.delay, self.td_max = ptype.poles, ptype.delay, td_max
+
+    def params(self, z: np.ndarray) -> np.ndarray:
+        x = np.array(z, dtype=float)
+        x[: self.np] = np.exp(z[: self.np])
+        if self.delay:
+            x[self.np] = self.td_max * np.sin(z[self.np]) ** 2
+        return x
+
+    def free(self, x: np.ndarray) -> np.ndarray:
+        z = np.array(x, dtype=float)
+        z[: self.np] = np.log(x[: self.np])
+        if self.delay:
+            # never start exactly at Td = 0 or td_max, where sin² has zero slope
+            frac = np.clip(x[self.np] / self.td_max, 0.01, 0.99)
+            z[self.np] = np.arcsin(np.sqrt(frac))
+        return z
 
 
 def procest(
@@ -150,24 +175,27 @@ def procest(
     if n < 10 * (pt.poles + 3):
         raise IdentError(f"too little data for process model {pt.name}: {n} samples")
     duration = n * Ts
-    tmax = max(duration, 10 * Ts)
     td_max = max_delay if max_delay is not None else min(1.0, duration / 10.0)
-    lo = [Ts / 20.0] * pt.poles + ([0.0] if pt.delay else []) + ([-tmax] if pt.zero else [])
-    hi = [tmax] * pt.poles + ([td_max] if pt.delay else []) + ([tmax] if pt.zero else [])
     prob = _Problem(pt, u, y, Ts)
+    # The search runs unconstrained (MINPACK Levenberg–Marquardt) in variables that keep the
+    # parameters feasible: Tp = exp(z) > 0, Td = td_max·sin²(z) ∈ [0, td_max], Tz free.
+    free = _Transform(pt, td_max)
 
-    def cost(x: np.ndarray) -> np.ndarray:
-        return prob.full(x, gain_free=True)[0]
+    def cost(z: np.ndarray) -> np.ndarray:
+        return prob.full(free.params(z), gain_free=True)[0]
 
-    starts = sorted(_grid_starts(pt, Ts, duration), key=lambda x: float(np.sum(cost(x) ** 2)))
+    starts = sorted(
+        (free.free(x) for x in _grid_starts(pt, Ts, duration)),
+        key=lambda z: float(np.sum(cost(z) ** 2)),
+    )
     best = None
-    for x0 in starts[:N_STARTS]:
-        x0 = np.clip(x0, lo, hi)
+    for z0 in starts[:N_STARTS]:
         res = optimize.least_squares(
-            cost, x0, bounds=(lo, hi), method="trf", x_scale="jac", ftol=1e-7, max_nfev=100
+            cost, z0, method="lm", x_scale="jac", ftol=1e-7, max_nfev=40 * (z0.size + 1)
         )
         if best is None or res.cost < best.cost:
             best = res
+    best.x = free.params(best.x)
     converged = bool(best.status > 0)
     _, k = prob.full(best.x, gain_free=True)
     theta = np.concatenate(([k], best.x))
@@ -177,7 +205,7 @@ def procest(
     theta[1 : 1 + pt.poles] = tps
     r = prob.full(theta, gain_free=False)[0]
     jac = optimize.approx_fprime(theta, lambda th: prob.full(th, gain_free=False)[0], _steps(theta))
-    sse = float(r @ r)
+    sse = vdot(r, r)
     d = theta.size
     lam = sse / max(n - d, 1)
     cov = lam * np.linalg.pinv(jac.T @ jac)

@@ -6,6 +6,8 @@ real campaign data.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from scipy import signal
 
@@ -42,7 +44,8 @@ def exp_chirp(
 
 
 def plant_data(
-    u: np.ndarray, Ts: float, num=ROLL_RATE_TF[0], den=ROLL_RATE_TF[1], delay: float = 0.0,
+    u: np.ndarray, Ts: float, num: Sequence[float] = ROLL_RATE_TF[0],
+    den: Sequence[float] = ROLL_RATE_TF[1], delay: float = 0.0,
     noise_std: float = 0.0, seed: int = 1, axis: str | None = None, name: str = "synthetic",
 ) -> IdData:  # fmt: skip
     """Output of the continuous plant num/den·e^{−delay·s} driven by ``u`` through a ZOH,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from hexagcs.ident._linalg import lstsq_tall
+from hexagcs.ident._linalg import lstsq_tall, vdot
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 
@@ -155,9 +155,9 @@ def covariance(x: np.ndarray, z: np.ndarray, lags: np.ndarray) -> np.ndarray:
     for i, tau in enumerate(lags):
         tau = int(tau)
         if tau >= 0:
-            out[i] = x[tau:] @ z[: n - tau] if tau < n else 0.0
+            out[i] = vdot(x[tau:], z[: n - tau]) if tau < n else 0.0
         else:
-            out[i] = x[: n + tau] @ z[-tau:] if -tau < n else 0.0
+            out[i] = vdot(x[: n + tau], z[-tau:]) if -tau < n else 0.0
     return out / n
 
 
@@ -244,7 +244,7 @@ def residual_tests(
     ee_bound = Z99 / np.sqrt(n)
     r_eu = covariance(eps, u, lags)
     eu_bound = cross_bound(eps, u, M)
-    scale = np.sqrt(r0 * float(u @ u) / n)
+    scale = np.sqrt(r0 * vdot(u, u) / n)
     r_eu_norm = r_eu / scale if scale > 0 else np.zeros_like(r_eu)
     eu_norm_bound = eu_bound / scale if scale > 0 else 0.0
     off = lags != 0
