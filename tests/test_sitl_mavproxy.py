@@ -67,6 +67,21 @@ class MavProxy:
             f"MAVProxy never printed {pattern!r}; output:\n" + "\n".join(self.seen[-40:])
         )
 
+    def set_param(self, name: str, value: str, timeout: float = 20.0) -> None:
+        """``param set`` until ``param show`` prints the value (MAVProxy may still be
+        refreshing its parameter table right after connecting)."""
+        end = time.monotonic() + timeout
+        while True:
+            self.cmd(f"param set {name} {value}")
+            time.sleep(0.3)
+            self.cmd(f"param show {name}")
+            try:
+                self.expect(rf"\b{name}\s+{re.escape(value)}", 1.5)
+                return
+            except AssertionError:
+                if time.monotonic() > end:
+                    raise
+
     def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.terminate()
@@ -91,11 +106,8 @@ def test_mavproxy_session(start_sitl, tmp_path) -> None:
         assert n == len(ParamStore())
 
         # Parameters: set (MAVProxy retries until the echo matches), show, persisted.
-        mp.cmd("param set DISARM_DELAY 0")
-        mp.cmd("param set ATC_RAT_RLL_P 12.5")
-        time.sleep(0.5)
-        mp.cmd("param show ATC_RAT_RLL_P")
-        mp.expect(r"ATC_RAT_RLL_P\s+12\.5")
+        mp.set_param("DISARM_DELAY", "0")
+        mp.set_param("ATC_RAT_RLL_P", "12.5")
         params = json.loads((s.state_dir / "params.json").read_text())
         assert params["ATC_RAT_RLL_P"] == 12.5 and params["DISARM_DELAY"] == 0
 

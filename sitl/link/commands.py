@@ -201,6 +201,7 @@ class CommandService:
     def handle_rc_override(self, peer: Any, m: Any) -> None:
         """RC_CHANNELS_OVERRIDE, only when addressed to this system.
 
+        Applied at once, at most one per control period and peer (see below).
         Channels 1–8: 0 releases, UINT16_MAX leaves the channel as it is. Channels 9–18
         are a MAVLink 2 extension where 0 also means "leave" (a MAVLink 1 sender or a
         truncated payload leaves them at 0). Other values outside 800–2200 µs are
@@ -222,7 +223,23 @@ class CommandService:
                 out.append(mav.UINT16_MAX)
         if bad:
             self.link.counters.bad_values += 1
+        if peer.rc_step == self.v.time_us:
+            # A second override within one control period would overwrite the first
+            # before the vehicle flew it: hold it for the next period (one held at most,
+            # a newer one replaces it), so overrides sent at up to the control rate are
+            # all applied, in order, even when the network bunches them.
+            peer.rc_held = out
+            return
+        peer.rc_step = self.v.time_us
         self.v.set_rc_override(out)
+
+    def apply_held(self, peers: Any) -> None:
+        """Apply the override each peer had held back (call before polling input)."""
+        for peer in peers:
+            if peer.rc_held is not None:
+                self.v.set_rc_override(peer.rc_held)
+                peer.rc_held = None
+                peer.rc_step = self.v.time_us
 
     def handle_manual_control(self, peer: Any, m: Any) -> None:
         """MANUAL_CONTROL: x pitch, y roll, r yaw (−1000…1000), z throttle (0…1000).

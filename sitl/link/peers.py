@@ -107,6 +107,8 @@ class Peer:
     valid: bool = False  # sent at least one valid packet (or static)
     signed_ok: bool = True  # the last message passed the signature check
     tokens: float = 0.0  # bulk packets it may be sent now (token bucket)
+    rc_step: int = -1  # vehicle time_us of the control period its last override went to
+    rc_held: list | None = None  # an override waiting for the next control period
     last_heard: float = 0.0  # wall clock (time.monotonic) of the last valid packet
     sysid: int = 255  # of the ground station, from its packets
     compid: int = 0

@@ -32,7 +32,8 @@ M = mavlink
 MAX_DATAGRAMS = 256  # read per iteration at most
 BULK_RATE = 25_000.0  # bulk packets per wall second and peer
 BULK_BURST = 400  # most bulk packets per peer in one go (fits a default receive buffer)
-MAX_LAG_S = 0.25  # wall seconds behind schedule after which pacing stops catching up
+MAX_LAG_S = 0.02  # wall seconds behind schedule after which pacing stops catching up
+MAX_LAG_STEPS = 2  # ... or this many control periods, whichever is shorter
 SOCK_BUF = 1 << 20
 NEW_PEER_GRACE_S = 5.0  # an address that sent only garbage is forgotten after this
 
@@ -348,6 +349,7 @@ class Server:
 
     def step(self) -> None:
         """One iteration: input, one control period, telemetry, bulk data."""
+        self.commands.apply_held(self.peers.values())
         self.poll()
         v = self.vehicle
         v.step()
@@ -363,6 +365,11 @@ class Server:
         t_wall = time.monotonic()
         t_sim = v.time_s
         end = None if duration_s is None else v.time_s + duration_s
+        max_lag = MAX_LAG_S
+        if self.speedup is not None:
+            # Catching up after a stall runs steps back to back, faster than the ground
+            # station can answer; give up the lost time after a couple of periods instead.
+            max_lag = max(min(MAX_LAG_S, MAX_LAG_STEPS / v.control_hz / self.speedup), 5e-4)
         try:
             while self.running and (end is None or v.time_s < end):
                 self.step()
@@ -372,7 +379,7 @@ class Server:
                 now = time.monotonic()
                 if now < target:
                     self._wait_until(target)
-                elif now - target > MAX_LAG_S:
+                elif now - target > max_lag:
                     # Too slow to keep up: carry on from here rather than rushing.
                     t_wall += now - target
         finally:
