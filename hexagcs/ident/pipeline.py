@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hexagcs.ident.arx import arx
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
@@ -62,7 +64,8 @@ class IdentResult:
     models
         One model per structure, fits filled in.
     best
-        The model with the highest validation simulation fit.
+        The model with the highest validation simulation fit (with ``criterion="sim"``) or
+        k-step prediction fit (otherwise: an unstable plant's right model does not simulate).
     freq
         H1 frequency response of the estimation data with its coherence mask.
     residuals
@@ -164,6 +167,11 @@ def _auto(
     if not fitted:
         raise IdentError(f"no {structure} model could be fitted")
     return select_model(fitted, criterion, (val.u, val.y))
+
+
+def _merit(model: Model, criterion: str) -> float:
+    fit = model.fit_sim if criterion == "sim" else model.fit_pred
+    return -np.inf if fit is None or not np.isfinite(fit) else fit
 
 
 def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
@@ -291,7 +299,7 @@ def identify(
 
     result = IdentResult(
         axis=axis, raw_est=raw_est, est=est, val=val, models=models,
-        best=max(models, key=lambda m: m.fit_sim if m.fit_sim is not None else -1e300),
+        best=max(models, key=lambda m: _merit(m, criterion)),
         freq=frequency_response(est.u, est.y, est.fs), selection=selection,
         band_hz=tuple(band_hz), cutoff_hz=cut if prepare_data else None,
     )  # fmt: skip
