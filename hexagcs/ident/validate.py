@@ -59,7 +59,7 @@ def predictor_filters(model: Model, k: int | None) -> tuple[np.ndarray, np.ndarr
     """Numerator and denominator of L = W_k = H̄_k·A·D/C, the k-step predictor's filter.
 
     With H = C/(A·D) and H̄_k its impulse response truncated to k terms,
-    ŷ(t|t−k) = W_k·G·u(t) + (1 − W_k)·y(t) (Ljung, System Identification, eq. 3.31).
+    ŷ(t|t−k) = W_k·G·u(t) + (1 − W_k)·y(t) (Ljung, System Identification, ch. 3).
     k = None means simulation (W = 1). Returns ``(l_num, c)``.
     """
     if k is None:
