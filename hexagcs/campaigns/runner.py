@@ -1,0 +1,571 @@
+"""Fly a mission: pre-flight checks, take-off, manoeuvres, landing, log, datasets.
+
+One campaign directory holds everything a later identification needs and a person wants
+to check: ``manifest.json`` (mission, parameters, software version, seed, timings,
+drift, and for a local SITL the true hover dynamics), the onboard ``flightN.bin`` logs,
+the ``sessionN.tlog`` of each connection, and ``datasets/``. The manifest is rewritten
+atomically after every step, so an interrupted campaign leaves a valid directory that
+``--resume`` continues in a new flight; data already there is never overwritten.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexagcs import __version__
+from hexagcs.campaigns import manoeuvres as mv
+from hexagcs.campaigns.datasets import Window, write_datasets
+from hexagcs.campaigns.mission import Manoeuvre, Mission
+from hexagcs.errors import FileFormatError, HexaError, NoVehicleError, RefusedError
+from hexagcs.localsitl import LocalSitl
+from hexagcs.vehicle import Vehicle, connect
+from sitl.params import atomic_write_text
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = 1
+LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
+PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
+KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
+
+
+class CampaignAborted(HexaError):
+    """The campaign stopped for safety (angle bound, lost link); the directory is valid."""
+
+    exit_code = 4
+
+
+@dataclass
+class Progress:
+    """What the runner reports while it flies."""
+
+    phase: str
+    manoeuvre: str = ""
+    done_s: float = 0.0
+    total_s: float = 0.0
+    mode: str = ""
+    armed: bool = False
+    altitude: float = 0.0
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    drift_m: float = 0.0
+
+    @property
+    def left_s(self) -> float:
+        return max(self.total_s - self.done_s, 0.0)
+
+
+@dataclass
+class Options:
+    """How to run a campaign."""
+
+    address: str | None = None
+    speedup: float | str = "max"
+    resume: bool = False
+    path: str | None = None  # override the mission's path
+    stop_after: int | None = None  # stop (as if interrupted) after this many manoeuvres
+    progress: Callable[[Progress], None] | None = None
+    seed: int | None = None
+    timeout_scale: float = 1.0
+
+
+@dataclass
+class CampaignResult:
+    out_dir: Path
+    manifest: dict[str, Any]
+    wall_s: float
+    sim_s: float
+    datasets: list[dict] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        return self.manifest["status"]
+
+
+def _software() -> dict[str, str]:
+    import numpy
+    import pymavlink
+    import scipy
+
+    return {
+        "hexagcs": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "pymavlink": getattr(pymavlink, "__version__", "?"),
+    }
+
+
+class Manifest:
+    """The campaign directory's record, saved atomically after every change."""
+
+    def __init__(self, out_dir: Path, mission: Mission, resume: bool) -> None:
+        self.path = out_dir / MANIFEST
+        if self.path.exists():
+            try:
+                old = json.loads(self.path.read_text())
+            except (OSError, ValueError) as exc:
+                raise FileFormatError(f"{self.path}: unreadable manifest ({exc})") from None
+            if not resume:
+                raise FileFormatError(
+                    f"{out_dir} already holds a campaign ({old.get('status', '?')}); "
+                    "use --resume to continue it or choose another --out"
+                )
+            if old.get("mission", {}).get("name") != mission.name:
+                raise FileFormatError(
+                    f"{out_dir} holds mission {old['mission'].get('name')!r}, not {mission.name!r}"
+                )
+            self.data = old
+        else:
+            if resume:
+                raise FileFormatError(f"{out_dir}: nothing to resume (no {MANIFEST})")
+            self.data = {
+                "format": MANIFEST_FORMAT,
+                "status": "new",
+                "mission": {
+                    "name": mission.name,
+                    "file": str(mission.source),
+                    "text": mission.text,
+                },
+                "software": _software(),
+                "seed": mission.seed,
+                "flights": [],
+                "done": [],
+                "datasets": [],
+                "timings": {},
+            }
+        out_dir.mkdir(parents=True, exist_ok=True)
+
+    def save(self) -> None:
+        atomic_write_text(self.path, json.dumps(self.data, indent=1) + "\n")
+
+    @property
+    def done(self) -> list[str]:
+        return self.data["done"]
+
+
+class Runner:
+    """Flies one mission against one vehicle connection."""
+
+    def __init__(self, mission: Mission, out_dir: Path, opts: Options) -> None:
+        self.mission = mission
+        self.out = Path(out_dir)
+        self.opts = opts
+        self.path = opts.path or mission.path
+        self.manifest = Manifest(self.out, mission, opts.resume)
+        self.vehicle: Vehicle | None = None
+        self.sitl: LocalSitl | None = None
+        self.flight: dict[str, Any] = {}
+        self.start_ne = (0.0, 0.0)
+        self.max_drift = 0.0
+        self.params: dict[str, float] = {}
+        self._t_wall0 = time.monotonic()
+        self._phase_wall: dict[str, float] = {}
+        self._restore: dict[str, float] = {}
+
+    # -- reporting ------------------------------------------------------------------------
+    def _report(self, phase: str, man: str = "", done: float = 0.0, total: float = 0.0) -> None:
+        if self.opts.progress is None or self.vehicle is None:
+            return
+        t = self.vehicle.telemetry
+        self.opts.progress(
+            Progress(
+                phase=phase,
+                manoeuvre=man,
+                done_s=done,
+                total_s=total,
+                mode=t.mode_name,
+                armed=t.armed,
+                altitude=t.altitude,
+                roll_deg=math.degrees(t.attitude.roll),
+                pitch_deg=math.degrees(t.attitude.pitch),
+                drift_m=self._drift(),
+            )
+        )
+
+    def _drift(self) -> float:
+        if self.vehicle is None:
+            return 0.0
+        pos = self.vehicle.telemetry.position
+        d = math.hypot(pos.x - self.start_ne[0], pos.y - self.start_ne[1])
+        self.max_drift = max(self.max_drift, d)
+        return d
+
+    # -- connection ---------------------------------------------------------------------
+    async def _connect(self) -> None:
+        n = len(self.manifest.data["flights"]) + 1
+        tlog = self.out / f"session{n}.tlog"
+        address = self.opts.address
+        if address is None:
+            seed = self.opts.seed if self.opts.seed is not None else self.mission.seed
+            self.sitl = LocalSitl(
+                speedup=self.opts.speedup, state_dir=self.out / "vehicle", seed=seed + n - 1
+            )
+            self.sitl.start()
+            address = await self.sitl.wait_ready()
+        self.vehicle = await connect(address, timeout=15.0, tlog_path=tlog)
+        self.manifest.data["vehicle"] = {
+            "address": address if self.opts.address else "local hexa-sitl",
+            "speedup": self.opts.speedup if self.opts.address is None else None,
+            "system": self.vehicle.target_system,
+        }
+        self.flight = {"log": None, "tlog": tlog.name, "windows": [], "number": n}
+
+    async def _close(self) -> None:
+        if self.vehicle is not None:
+            with contextlib.suppress(Exception):
+                await self.vehicle.close()
+        if self.sitl is not None:
+            await asyncio.to_thread(self.sitl.stop)
+
+    # -- flight phases -------------------------------------------------------------------
+    def _timeout(self, vehicle_s: float) -> float:
+        """Wall-clock limit for something that takes ``vehicle_s`` of vehicle time."""
+        return (10.0 * vehicle_s + 15.0) * self.opts.timeout_scale
+
+    def _check_safe(self) -> str | None:
+        t = self.vehicle.telemetry
+        bound = self.mission.abort_angle_deg
+        if abs(math.degrees(t.attitude.roll)) > bound:
+            return f"roll {math.degrees(t.attitude.roll):.1f}° beyond the {bound:g}° bound"
+        if abs(math.degrees(t.attitude.pitch)) > bound:
+            return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
+        if t.heartbeat_age > LINK_LOST_S:
+            return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
+        if self.mission.max_drift_m and self._drift() > self.mission.max_drift_m:
+            return f"drifted {self._drift():.1f} m from the start (limit {self.mission.max_drift_m:g} m)"
+        return None
+
+    async def _watch(self, done: Callable[[], bool], vehicle_s: float, what: str) -> None:
+        """Wait until ``done()`` while checking the safety bounds on every message."""
+        reason: list[str] = []
+
+        def pred(_t) -> bool:
+            why = self._check_safe()
+            if why:
+                reason.append(why)
+                return True
+            return done()
+
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self._timeout(vehicle_s)
+        while True:
+            try:
+                await self.vehicle.telemetry.wait_for(pred, min(1.0, deadline - loop.time()))
+            except TimeoutError:
+                if reason:
+                    break
+                if self._check_safe():
+                    reason.append(self._check_safe())
+                    break
+                if loop.time() >= deadline:
+                    raise NoVehicleError(
+                        f"{what}: not done within {self._timeout(vehicle_s):.0f} s of wall time"
+                    ) from None
+                continue
+            break
+        if reason:
+            raise CampaignAborted(f"{what}: {reason[0]}")
+
+    async def _sleep_vehicle(self, seconds: float, what: str) -> None:
+        t = self.vehicle.telemetry
+        end = t.vehicle_time_s() + seconds
+        await self._watch(lambda: t.vehicle_time_s() >= end, seconds, what)
+
+    async def _preflight(self) -> None:
+        v = self.vehicle
+        t = v.telemetry
+        self._report("pre-flight checks")
+        if t.armed:
+            raise RefusedError("pre-flight: the vehicle is already armed")
+        self.params = await v.param.fetch_all()
+        wanted = dict(self.mission.params)
+        wanted.setdefault("SID_POSHOLD", 1.0 if self.mission.position_hold else 0.0)
+        if self.path == "onboard":
+            # Far faster than real time a keep-alive stream cannot be relied on to beat the
+            # override timeout; the sticks only hold the throttle, and the runner watches
+            # the link itself. The previous value comes back after landing.
+            self._restore["RC_OVERRIDE_TIME"] = self.params.get("RC_OVERRIDE_TIME", 3.0)
+            wanted["RC_OVERRIDE_TIME"] = -1.0
+        unknown = [n for n in wanted if n not in self.params]
+        if unknown:
+            raise RefusedError(f"pre-flight: the vehicle has no parameter {', '.join(unknown)}")
+        report = await v.param.upload(wanted)
+        if not report.ok:
+            bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
+            raise RefusedError(f"pre-flight: parameters refused: {bad}")
+        self.params.update(wanted)
+        for name in ("ANGLE_MAX", "ATC_YRATE_MAX"):
+            if name not in self.params:
+                raise RefusedError(f"pre-flight: the vehicle has no {name}")
+        self.manifest.data["parameters"] = dict(sorted(self.params.items()))
+        if self.sitl is not None:
+            from sitl.model.linearize import truth_summary
+
+            with contextlib.suppress(Exception):
+                self.manifest.data["truth"] = truth_summary(self.params)
+        self.manifest.save()
+
+    async def _take_off(self) -> None:
+        v = self.vehicle
+        t = v.telemetry
+        self._report("take-off")
+        sticks = v.manual.sticks
+        sticks.spring_s = None
+        sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
+        rate = PILOT_RATE_HZ if self.path == "pilot" else KEEPALIVE_HZ
+        v.manual.start(rate_hz=rate, vehicle_time=True, on_send=self._on_stick_send)
+        await v.action.set_mode("ALT_HOLD")
+        await v.action.arm()
+        self._t_arm = t.vehicle_time_s()
+        pos = t.position
+        self.start_ne = (pos.x, pos.y)
+        target = self.mission.altitude_m
+        sticks.set(throttle=0.85)
+        climb_s = target / 1.0 + 5.0
+        await self._watch(lambda: t.altitude >= target - 0.3, climb_s, "take-off")
+        if self.mission.position_hold and self.path == "onboard":
+            await v.action.set_mode("LOITER")
+        sticks.set(throttle=0.5)
+        self._report("settle")
+        await self._sleep_vehicle(self.mission.settle_s, "settle")
+
+    # The pilot path: the stick signal of the running manoeuvre, plus a slow position loop
+    # so a long sweep does not wander off (the onboard path holds position onboard).
+    _pilot: tuple[Manoeuvre, float, np.ndarray, float] | None = None
+
+    def _on_stick_send(self, sticks, _t: float) -> None:
+        if self._pilot is None or self.vehicle is None:
+            return
+        m, t0, sig, rate = self._pilot
+        tel = self.vehicle.telemetry
+        k = int((tel.vehicle_time_s() - t0) * rate)
+        value = float(sig[k]) if 0 <= k < len(sig) else 0.0
+        stick = mv.stick_value(m, value, self.params)
+        corr_r, corr_p = self._position_correction(m.axis)
+        # The correction acts on the excited axis too: it is slow enough to leave the
+        # excited band alone and removes the drift a sweep's first period starts.
+        roll = corr_r + (stick if m.axis == "roll" else 0.0)
+        pitch = corr_p + (stick if m.axis == "pitch" else 0.0)
+        yaw = stick if m.axis == "yaw" else 0.0
+        sticks.set(roll=roll, pitch=pitch, yaw=yaw)
+
+    def _position_correction(self, axis: str) -> tuple[float, float]:
+        if not self.mission.position_hold:
+            return 0.0, 0.0
+        tel = self.vehicle.telemetry
+        pos = tel.position
+        kp, kv = 0.3, 0.6  # a loop well below the excited band
+        an = kv * (kp * (self.start_ne[0] - pos.x) - pos.vx)
+        ae = kv * (kp * (self.start_ne[1] - pos.y) - pos.vy)
+        yaw = tel.attitude.yaw
+        a_fwd = math.cos(yaw) * an + math.sin(yaw) * ae
+        a_right = -math.sin(yaw) * an + math.cos(yaw) * ae
+        full = math.radians(self.params.get("ANGLE_MAX", 25.0))
+        lim = math.radians(10.0) / full
+        roll = max(min(math.atan(a_right / 9.81) / full, lim), -lim)
+        pitch = max(min(-math.atan(a_fwd / 9.81) / full, lim), -lim)
+        return roll, pitch
+
+    async def _fly_onboard(self, m: Manoeuvre) -> Window:
+        v = self.vehicle
+        t = v.telemetry
+        report = await v.param.upload(mv.onboard_params(m))
+        if not report.ok:
+            bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
+            raise RefusedError(f"{m.name}: excitation parameters refused: {bad}")
+        start_us = int(t.vehicle_time_s() * 1e6)
+        await v.action.set_mode("SYSTEMID")
+        total = m.length_s
+
+        def finished() -> bool:
+            self._report("manoeuvre", m.name, t.vehicle_time_s() - start_us * 1e-6, total)
+            return t.mode_name != "SYSTEMID"
+
+        await self._watch(finished, total + 2.0, m.name)
+        end_us = int(t.vehicle_time_s() * 1e6)
+        return Window(m, start_us, end_us)
+
+    async def _fly_pilot(self, m: Manoeuvre) -> Window:
+        t = self.vehicle.telemetry
+        rate = PILOT_RATE_HZ
+        n = int(math.ceil(m.length_s * rate)) + 1
+        rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
+        sig = mv.signal(m, np.arange(n) / rate, rng)
+        t0 = t.vehicle_time_s()
+        self._pilot = (m, t0, sig, rate)
+        try:
+            end = t0 + m.length_s
+
+            def finished() -> bool:
+                now = t.vehicle_time_s()
+                self._report("manoeuvre", m.name, now - t0, m.length_s)
+                return now >= end
+
+            await self._watch(finished, m.length_s, m.name)
+        finally:
+            self._pilot = None
+            self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
+        return Window(m, int(t0 * 1e6), int(t.vehicle_time_s() * 1e6))
+
+    async def _land(self) -> None:
+        v = self.vehicle
+        t = v.telemetry
+        self._report("landing")
+        with contextlib.suppress(HexaError):
+            await v.action.set_mode("LAND")
+        await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
+        await v.manual.stop()
+        await self._restore_params()
+
+    async def _restore_params(self) -> None:
+        if self._restore and self.vehicle is not None:
+            with contextlib.suppress(HexaError):
+                await self.vehicle.param.upload(self._restore)
+            self._restore = {}
+
+    async def _abort(self, why: str) -> None:
+        """Level the vehicle and land it after a safety stop."""
+        v = self.vehicle
+        if v is None:
+            return
+        self._pilot = None
+        with contextlib.suppress(Exception):
+            v.manual.sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
+            await v.action.set_mode("LAND")
+            await v.telemetry.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
+            await self._restore_params()
+
+    async def _download(self) -> Path | None:
+        v = self.vehicle
+        entries = await v.logs.list()
+        if not entries:
+            return None
+        last = max(entries, key=lambda e: e.id)
+        path = self.out / f"flight{self.flight['number']}.bin"
+        self._report("log download")
+        await v.logs.download(last.id, path, entry=last)
+        self.flight["log"] = path.name
+        self.flight["log_id"] = last.id
+        return path
+
+    # -- the whole campaign --------------------------------------------------------------
+    async def run(self) -> CampaignResult:
+        m = self.manifest
+        todo = [(man, s) for man, s in self.mission.schedule() if man.name not in m.done]
+        if not todo:
+            m.data["status"] = "complete"
+            m.save()
+            return self._result()
+        wall0 = time.monotonic()
+        await self._connect()
+        status, reason = "running", ""
+        t = self.vehicle.telemetry
+        try:
+            m.data["status"] = "running"
+            m.data["flights"].append(self.flight)
+            m.save()
+            await self._preflight()
+            self._t_arm = t.vehicle_time_s()
+            await self._take_off()
+            for i, (man, _start) in enumerate(todo):
+                if self.opts.stop_after is not None and i >= self.opts.stop_after:
+                    status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
+                    break
+                w0 = time.monotonic()
+                win = (
+                    await self._fly_onboard(man)
+                    if self.path == "onboard"
+                    else await self._fly_pilot(man)
+                )
+                self.flight["windows"].append(
+                    {
+                        "manoeuvre": man.name,
+                        "start_us": win.start_us,
+                        "end_us": win.end_us,
+                        "wall_s": round(time.monotonic() - w0, 3),
+                    }
+                )
+                m.done.append(man.name)
+                self.flight["drift_m"] = round(self.max_drift, 2)
+                m.save()
+                self._report("gap")
+                await self._sleep_vehicle(self.mission.gap_s, "gap")
+            await self._land()
+            self.flight["sim_s"] = round(t.vehicle_time_s() - self._t_arm, 2)  # armed time
+            if status == "running":
+                status = (
+                    "complete"
+                    if set(m.done) >= {x.name for x in self.mission.manoeuvres}
+                    else "interrupted"
+                )
+        except CampaignAborted as exc:
+            status, reason = "aborted", str(exc)
+            await self._abort(reason)
+        except (asyncio.CancelledError, KeyboardInterrupt):
+            status, reason = "interrupted", "interrupted by the user"
+            await self._abort(reason)
+        except HexaError as exc:
+            status, reason = "failed", str(exc)
+            await self._abort(reason)
+        finally:
+            self.flight["drift_m"] = round(self.max_drift, 2)
+            try:
+                if self.vehicle is not None and not self.vehicle.telemetry.armed:
+                    await self._download()
+            except HexaError as exc:
+                reason = (reason + "; " if reason else "") + f"log download failed: {exc}"
+            await self._close()
+            m.data["status"] = status
+            m.data["reason"] = reason
+            wall = time.monotonic() - wall0
+            m.data["timings"] = {
+                "wall_s": round(m.data.get("timings", {}).get("wall_s", 0.0) + wall, 3),
+                "sim_s": round(sum(f.get("sim_s", 0.0) for f in m.data["flights"]), 2),
+            }
+            m.save()
+        result = self._result()
+        if status == "aborted":
+            raise CampaignAborted(f"campaign aborted: {reason} (data so far in {self.out})")
+        if status == "failed":
+            raise HexaError(f"campaign failed: {reason} (data so far in {self.out})")
+        return result
+
+    def _result(self) -> CampaignResult:
+        m = self.manifest
+        windows_by_log: list[tuple[Path, list[Window]]] = []
+        by_name = {x.name: x for x in self.mission.manoeuvres}
+        for f in m.data["flights"]:
+            if not f.get("log"):
+                continue
+            wins = [
+                Window(by_name[w["manoeuvre"]], w["start_us"], w["end_us"])
+                for w in f["windows"]
+                if w["manoeuvre"] in by_name
+            ]
+            if wins:
+                windows_by_log.append((self.out / f["log"], wins))
+        datasets: list[dict] = []
+        for log, wins in windows_by_log:
+            datasets += write_datasets(log, wins, self.mission, self.out / "datasets")
+        m.data["datasets"] = datasets
+        m.save()
+        t = m.data.get("timings", {})
+        return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
+
+
+async def run_campaign(
+    mission: Mission, out_dir: Path, opts: Options | None = None
+) -> CampaignResult:
+    """Fly ``mission`` and fill ``out_dir``; see the module docstring."""
+    return await Runner(mission, out_dir, opts or Options()).run()

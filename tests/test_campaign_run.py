@@ -1,0 +1,111 @@
+"""Campaigns end to end against a real hexa-sitl: both paths, resume, safety abort."""
+
+import asyncio
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal as sps
+
+from hexagcs.campaigns.mission import load_mission, parse_mission
+from hexagcs.campaigns.runner import CampaignAborted, Options, run_campaign
+from hexagcs.errors import FileFormatError
+
+MISSIONS = Path(__file__).parent.parent / "missions"
+SMOKE = MISSIONS / "smoke.toml"
+
+
+def _run(mission, out, **kw):
+    return asyncio.run(run_campaign(mission, out, Options(**kw)))
+
+
+def _band_fraction(x, fs, lo, hi):
+    f, p = sps.welch(x - np.mean(x), fs=fs, nperseg=min(512, len(x)))
+    return np.sum(p[(f >= lo) & (f <= hi)]) / np.sum(p)
+
+
+def test_smoke_onboard_via_cli(tmp_path):
+    out = tmp_path / "c"
+    cp = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hexagcs.cli",
+            "campaign",
+            "run",
+            str(SMOKE),
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert cp.returncode == 0, cp.stderr
+    summary = json.loads(cp.stdout)
+    assert summary["status"] == "complete" and summary["done"] == ["roll_chirp", "roll_doublet"]
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["software"]["hexagcs"] and man["seed"] == 3
+    assert man["parameters"]["SID_POSHOLD"] == 1.0
+    assert set(man["truth"]) == {"roll", "pitch", "yaw"}
+    flight = man["flights"][0]
+    assert flight["sim_s"] < 30.0  # under 30 s of simulated flight
+    assert flight["drift_m"] < 15.0
+    assert (out / flight["log"]).stat().st_size > 10_000
+    assert (out / "session1.tlog").stat().st_size > 1000
+    est = np.load(out / "datasets" / "roll_est.npz")
+    assert _band_fraction(est["exc"], 60.0, 0.2, 4.5) > 0.8
+    assert np.ptp(est["angle"]) > np.radians(8)
+    assert np.load(out / "datasets" / "roll_val.npz")["u"].size > 100
+    # A second run into the same directory refuses instead of overwriting.
+    again = subprocess.run(
+        [sys.executable, "-m", "hexagcs.cli", "campaign", "run", str(SMOKE), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert again.returncode == 5 and "already holds a campaign" in again.stderr
+    assert again.stderr.count("\n") == 1
+
+
+def test_smoke_pilot_path(tmp_path):
+    res = _run(load_mission(SMOKE), tmp_path / "p", path="pilot", speedup=20)
+    assert res.status == "complete"
+    est = np.load(tmp_path / "p" / "datasets" / "roll_est.npz")
+    # No onboard excitation: the sweep arrived through the sticks as the roll reference.
+    assert np.max(np.abs(est["exc"])) == 0.0
+    assert _band_fraction(est["ref"], 60.0, 0.2, 4.5) > 0.7
+    assert np.ptp(est["angle"]) > np.radians(8)
+    assert res.manifest["flights"][0]["drift_m"] < 15.0
+
+
+def test_interrupted_campaign_resumes(tmp_path):
+    out = tmp_path / "r"
+    mission = load_mission(SMOKE)
+    first = _run(mission, out, stop_after=1)
+    assert first.status == "interrupted" and first.manifest["done"] == ["roll_chirp"]
+    assert (out / "datasets" / "roll_est.npz").exists()
+    with pytest.raises(FileFormatError, match="--resume"):
+        _run(mission, out)
+    second = _run(mission, out, resume=True)
+    assert second.status == "complete"
+    assert second.manifest["done"] == ["roll_chirp", "roll_doublet"]
+    assert [f["log"] for f in second.manifest["flights"]] == ["flight1.bin", "flight2.bin"]
+    assert (out / "datasets" / "roll_val.npz").exists()
+
+
+def test_angle_bound_aborts_and_lands(tmp_path):
+    text = SMOKE.read_text().replace(
+        "angle_limit_deg = 25", "angle_limit_deg = 25\nabort_angle_deg = 4"
+    )
+    mission = parse_mission(text, SMOKE)
+    out = tmp_path / "a"
+    with pytest.raises(CampaignAborted, match="roll .* beyond the 4° bound"):
+        _run(mission, out)
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "aborted" and "roll" in man["reason"]
+    assert man["flights"][0]["log"]  # landed, disarmed, and the log came down
