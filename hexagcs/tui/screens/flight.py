@@ -8,14 +8,12 @@ RC override streamer reads 50 times a second.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import Screen
 from textual.widgets import Footer
 
+from hexagcs.tui.screens.base import HexaScreen
 from hexagcs.tui.transmitter import MID_THROTTLE
 from hexagcs.tui.widgets.horizon import Horizon
 from hexagcs.tui.widgets.linkstatus import LinkStatus
@@ -24,16 +22,13 @@ from hexagcs.tui.widgets.motors import MotorBars
 from hexagcs.tui.widgets.plots import AxisPlot
 from hexagcs.tui.widgets.sticks import StickDisplay
 
-if TYPE_CHECKING:
-    from hexagcs.tui.app import HexaApp
-
 REFRESH_HZ = 10.0
 #: Plots are the costliest widgets to draw; every PLOT_EVERY-th refresh redraws them.
 PLOT_EVERY = 2
 MODE_KEYS = {"1": "STABILIZE", "2": "ALT_HOLD", "3": "LOITER", "4": "LAND"}
 
 
-class FlightScreen(Screen):
+class FlightScreen(HexaScreen):
     """Instruments and the virtual transmitter."""
 
     BINDINGS = [
@@ -58,14 +53,12 @@ class FlightScreen(Screen):
         Binding("g", "toggle_plots", "Plot"),
     ]
 
+    STATUS_TIMER = False  # the instrument refresh updates the status line too
+
     def __init__(self) -> None:
         super().__init__()
         self._ticks = 0
         self.quantity = "rate"
-
-    @property
-    def hexa(self) -> HexaApp:
-        return self.app  # type: ignore[return-value]
 
     def compose(self) -> ComposeResult:
         history = self.hexa.history
@@ -82,7 +75,12 @@ class FlightScreen(Screen):
         yield Footer(compact=True)
 
     def on_mount(self) -> None:
-        self.set_interval(1.0 / REFRESH_HZ, self.refresh_instruments)
+        super().on_mount()
+        self.every(1.0 / REFRESH_HZ, self.refresh_instruments)
+        self.refresh_instruments()
+
+    def on_screen_resume(self) -> None:
+        super().on_screen_resume()
         self.refresh_instruments()
 
     # -- display -----------------------------------------------------------------------
@@ -92,15 +90,13 @@ class FlightScreen(Screen):
         self._ticks += 1
         hexa = self.hexa
         self.query_one(StickDisplay).set_sticks(*hexa.transmitter.sticks())
-        status = self.query_one(LinkStatus)
         log = self.query_one(MessageLog)
         log.add_notes(hexa.notes)
+        self.refresh_status()
         vehicle = hexa.vehicle
         if vehicle is None:
-            status.set_state(hexa.connection_state)
             return
         tm = vehicle.telemetry
-        status.update_from(tm)
         self.query_one(Horizon).set_attitude(tm.attitude.roll, tm.attitude.pitch)
         self.query_one(MotorBars).set_outputs(tm.servo_outputs, tm.throttle)
         log.add_texts(tm.messages)

@@ -14,6 +14,15 @@ TARGET_COLOR = "orange"
 UNITS = {"angle": "°", "rate": "°/s"}
 
 
+def thin(t: list[float], v: list[float], most: int) -> tuple[list[float], list[float]]:
+    """Every k-th sample so that at most about ``most`` remain (the newest always kept)."""
+    if len(t) <= most:
+        return t, v
+    k = math.ceil(len(t) / most)
+    start = (len(t) - 1) % k  # count back from the newest sample
+    return t[start::k], v[start::k]
+
+
 class AxisPlot(PlotextPlot):
     """The last :data:`WINDOW_S` seconds of one axis (roll, pitch or yaw).
 
@@ -57,8 +66,11 @@ class AxisPlot(PlotextPlot):
         plt = self.plt
         plt.clear_data()
         plt.clear_figure()
-        tm, vm = self.history.window(measured, WINDOW_S)
-        ts, vs = self.history.window(target, WINDOW_S)
+        # Two points per braille column is all the plot can show; plotext's cost grows
+        # with the points it joins, so thin the 50 Hz series to that.
+        most = max(2 * self.size.width, 20)
+        tm, vm = thin(*self.history.window(measured, WINDOW_S), most)
+        ts, vs = thin(*self.history.window(target, WINDOW_S), most)
         if ts:
             plt.plot(ts, vs, color=TARGET_COLOR, marker="braille")
         if tm:
