@@ -18,6 +18,7 @@ from hexagcs.errors import EXIT_USAGE, HexaError
 # Modules with a ``register(subparsers)`` function, in the order --help lists them.
 _COMMAND_MODULES = (
     "hexagcs.simcmd",
+    "hexagcs.corecli",
     "hexagcs.campaigns.cli",
     "hexagcs.ident.cli",
     "hexagcs.tune.cli",

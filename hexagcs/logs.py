@@ -174,7 +174,7 @@ class PartFile:
 class _LogDataDriver:
     """LOG_REQUEST_DATA for the stream (to the end) and for gaps."""
 
-    max_gaps = 32  # the vehicle keeps a limited queue of ranges (64 in hexa-sitl)
+    max_gaps = 48  # the vehicle keeps a limited queue of ranges (64 in hexa-sitl)
     gap_size = 8 * CHUNK
 
     def __init__(self, logs: Logs, log_id: int) -> None:
@@ -425,7 +425,7 @@ class Logs:
             await self.ftp.read(ftp_path, part, part.received, progress, expected_size=entry.size)
         except FtpError as exc:
             raise RefusedError(f"{ftp_path}: {exc}") from exc
-        return 0
+        return self.ftp.last_requests
 
     # -- erase -----------------------------------------------------------------------
 

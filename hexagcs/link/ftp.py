@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import struct
-from dataclasses import dataclass
+import time
 from typing import NamedTuple
 
 from hexagcs.errors import FileFormatError, NoVehicleError
@@ -81,21 +81,49 @@ class DirEntry(NamedTuple):
     size: int
 
 
-@dataclass
-class _FtpDriver:
-    """Burst reads on one session, gap reads on another (see module docstring)."""
+BURST_PACKETS = 128  # packets the vehicle sends for one burst request (ArduPilot, hexa-sitl)
+#: The next burst is asked for once the current one has come this far, so that the
+#: vehicle finds it queued and the stream has no round-trip pause between bursts.
+BURST_AHEAD = 32
 
-    client: FtpClient
-    stream_session: int
-    fill_session: int
-    max_gaps: int = 32
-    gap_size: int = MAX_DATA
+
+class _FtpDriver:
+    """Burst reads alternating on two sessions, gap reads on a third.
+
+    The vehicle queues a burst request behind the one it is sending unless it is for
+    the same session; alternating two sessions keeps one burst always waiting.
+    """
+
+    max_gaps = 64  # single reads, answered at once: no queue on the vehicle to overflow
+    gap_size = MAX_DATA
+
+    def __init__(self, client: FtpClient, streams: tuple[int, int], fill: int, size: int):
+        self.client = client
+        self.streams = streams
+        self.fill_session = fill
+        self.size = size
+        self._turn = 0
+        self.latest_session = -1
+        self.latest_start = 0
 
     def stream_from(self, offset: int) -> None:
-        self.client._send(OP_BURST, self.stream_session, offset, size=MAX_DATA)
+        session = self.streams[self._turn]
+        self._turn ^= 1
+        self.latest_session, self.latest_start = session, offset
+        self.client._send(OP_BURST, session, offset, size=MAX_DATA)
 
     def request_range(self, start: int, end: int) -> None:
         self.client._send(OP_READ, self.fill_session, start, size=end - start)
+
+    def on_burst_packet(self, xfer: Transfer, r: Reply) -> None:
+        if r.session != self.latest_session:
+            return  # an older burst, already followed by the latest
+        if r.burst_complete or len(r.data) < MAX_DATA:
+            xfer.restart_stream()  # nothing queued behind it: ask from the top
+        elif r.offset >= self.latest_start + BURST_AHEAD * MAX_DATA:
+            nxt = self.latest_start + BURST_PACKETS * MAX_DATA
+            if nxt < self.size:
+                self.stream_from(nxt)
 
 
 class FtpClient:
@@ -114,9 +142,13 @@ class FtpClient:
         self.tm = telemetry
         self._seq = 0
         self._waiters: dict[int, asyncio.Future] = {}
-        self._transfers: dict[int, tuple[Transfer, int]] = {}  # session → (xfer, role)
+        self._transfers: dict[int, tuple[Transfer, _FtpDriver]] = {}  # by session
         self._lock = asyncio.Lock()
         self._next_session = 0
+        self.rtt: float | None = None
+        self.last_requests = (
+            0  # stream and gap requests of the last read  # seconds, smoothed over control requests
+        )
         conn.set_raw_handler(MSG_ID, self._raw)
 
     # -- wire ------------------------------------------------------------------------
@@ -153,11 +185,11 @@ class FtpClient:
             fut.set_result(reply)
 
     def _transfer_reply(self, r: Reply) -> None:
-        xfer, _ = self._transfers[r.session]
+        xfer, driver = self._transfers[r.session]
         if r.opcode == OP_ACK:
             xfer.feed(r.offset, r.data)
-            if r.req_opcode == OP_BURST and (r.burst_complete or len(r.data) < MAX_DATA):
-                xfer.restart_stream()
+            if r.req_opcode == OP_BURST:
+                driver.on_burst_packet(xfer, r)
         elif r.opcode == OP_NAK:
             code = r.data[0] if r.data else ERR_FAIL
             if code == ERR_EOF:
@@ -172,8 +204,8 @@ class FtpClient:
         session: int = 0,
         offset: int = 0,
         data: bytes = b"",
-        timeout: float = 0.5,
-        retries: int = 3,
+        timeout: float | None = None,
+        retries: int = 6,
     ) -> Reply:
         """Send a control request and return its ACK.
 
@@ -185,16 +217,23 @@ class FtpClient:
             When no reply comes after every try.
         """
         loop = asyncio.get_running_loop()
+        if timeout is None:
+            # A few round trips once one has been measured: a lost reply on a fast link
+            # should not cost half a second.
+            timeout = 0.5 if self.rtt is None else min(max(4 * self.rtt + 0.05, 0.1), 1.0)
         for _ in range(retries):
             seq = self._send(opcode, session, offset, data)
             fut = loop.create_future()
             self._waiters[seq] = fut
+            sent = time.monotonic()
             try:
                 reply = await asyncio.wait_for(fut, timeout)
             except TimeoutError:
                 continue
             finally:
                 self._waiters.pop(seq, None)
+            rtt = time.monotonic() - sent
+            self.rtt = rtt if self.rtt is None else 0.8 * self.rtt + 0.2 * rtt
             if reply.opcode == OP_NAK:
                 raise FtpError(opcode, reply.data[0] if reply.data else ERR_FAIL)
             return reply
@@ -278,28 +317,30 @@ class FtpClient:
             When the vehicle refuses (e.g. no such file).
         """
         async with self._lock:
-            stream, size = await self.open_ro(path)
-            fill = None
+            sessions: list[int] = []
             try:
+                first, size = await self.open_ro(path)
+                sessions.append(first)
                 if expected_size is not None and size != expected_size:
                     raise FileFormatError(
                         f"{path}: {size} bytes over FTP, {expected_size} expected"
                     )
-                fill, _ = await self.open_ro(path)
+                for _ in range(2):
+                    sessions.append((await self.open_ro(path))[0])
                 mem = None
                 if sink is None:
                     mem = MemorySink(size)
                     sink = mem
                 xfer = Transfer(size, sink, received, progress, gap_timeout=0.05, idle_timeout=0.03)
-                self._transfers[stream] = (xfer, 0)
-                self._transfers[fill] = (xfer, 1)
-                await xfer.run(_FtpDriver(self, stream, fill))
+                driver = _FtpDriver(self, (sessions[0], sessions[1]), sessions[2], size)
+                for s in sessions:
+                    self._transfers[s] = (xfer, driver)
+                await xfer.run(driver)
+                self.last_requests = xfer.requests
             finally:
-                self._transfers.pop(stream, None)
-                await self.terminate(stream)
-                if fill is not None:
-                    self._transfers.pop(fill, None)
-                    await self.terminate(fill)
+                for s in sessions:
+                    self._transfers.pop(s, None)
+                    await self.terminate(s)
         return size, (bytes(mem.data) if mem is not None else None)
 
     def close(self) -> None:

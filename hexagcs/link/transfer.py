@@ -19,7 +19,9 @@ from typing import Protocol
 from hexagcs.errors import FileFormatError, NoVehicleError
 from hexagcs.link.ranges import RangeSet
 
-TICK_S = 0.005
+TICK_S = 0.002
+#: Bounds of the adaptive gap timeout (a few measured round trips).
+MIN_GAP_TIMEOUT_S = 0.008
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,8 @@ class Transfer:
     progress : callable, optional
         Called with a :class:`Progress` about ten times a second and at the end.
     gap_timeout : float
-        Seconds after which a gap request without an answer is sent again.
+        Seconds after which a gap request without an answer is sent again, at most;
+        once round trips have been measured, three of them (at least 8 ms).
     idle_timeout : float
         Seconds without any data after which the stream is asked for again.
     stall_timeout : float
@@ -114,8 +117,10 @@ class Transfer:
         self._error: Exception | None = None
         self.last_data = time.monotonic()
         self.last_stream = self.last_data
+        self.last_progress = self.last_data  # the stream last moved the top up
         self.requests = 0  # gap and stream requests sent
         self.duplicates = 0
+        self.rtt: float | None = None  # gap request to answer, smoothed
         self._rate_mark = (self.last_data, self.done_bytes)
         self.rate = 0.0
         if self.done_bytes >= self.size:
@@ -147,7 +152,11 @@ class Transfer:
             self._ask_gaps(self.hwm, offset, now)
         if end > self.hwm:
             self.hwm = end
-        self._gaps.pop(offset, None)
+            self.last_progress = now
+        asked = self._gaps.pop(offset, None)
+        if asked is not None:
+            rtt = now - asked
+            self.rtt = rtt if self.rtt is None else 0.9 * self.rtt + 0.1 * rtt
         if self.done_bytes >= self.size:
             self._complete.set()
 
@@ -182,9 +191,12 @@ class Transfer:
     def _service_gaps(self, now: float) -> None:
         drv = self.driver
         assert drv is not None
+        timeout = self.gap_timeout
+        if self.rtt is not None:
+            timeout = min(max(3.0 * self.rtt, MIN_GAP_TIMEOUT_S), timeout)
         # Forget requests answered (by any chunk) and those too old: asked again below.
         for s, t in list(self._gaps.items()):
-            if self.got.contains(s, s + 1) or now - t > self.gap_timeout:
+            if self.got.contains(s, s + 1) or now - t > timeout:
                 del self._gaps[s]
         if len(self._gaps) >= drv.max_gaps:
             return
@@ -220,7 +232,7 @@ class Transfer:
         """
         self.driver = driver
         if not self._complete.is_set():
-            self.last_data = time.monotonic()
+            self.last_data = self.last_progress = time.monotonic()
             driver.stream_from(self.got.first_missing(0))
         self.last_stream = time.monotonic()
         last_report = 0.0
@@ -232,15 +244,16 @@ class Transfer:
             if self._complete.is_set():
                 break
             now = time.monotonic()
-            quiet = now - self.last_data
-            if quiet > self.stall_timeout:
+            if now - self.last_data > self.stall_timeout:
                 raise NoVehicleError(
                     f"download stalled: no data for {self.stall_timeout:g} s "
                     f"({self.done_bytes} of {self.size} bytes)"
                 )
-            if quiet > self.idle_timeout and now - self.last_stream > self.idle_timeout:
+            stream_quiet = now - self.last_progress
+            if stream_quiet > self.idle_timeout and now - self.last_stream > self.idle_timeout:
                 # The stream stopped (its request or its last packets were lost): ask
-                # from the highest chunk on; the gaps below are asked for separately.
+                # from the highest chunk on; the gaps below are asked for separately,
+                # so answers to those do not count as the stream moving.
                 if self.hwm < self.size:
                     driver.stream_from(self.hwm)
                     self.requests += 1
