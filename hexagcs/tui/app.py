@@ -102,10 +102,9 @@ class HexaApp(App):
         self.transmitter = Transmitter()
         self.history = AttitudeHistory()
         self.notes = Notes()
-        #: While True the RC streamer sends centred sticks and mid throttle whatever the
-        #: keys say: a campaign flies hands-off and must not be disturbed by stray keys.
-        self.hands_off = False
         self._history_sub: Any = None
+        #: The campaign flying now (a worker of the campaign screen), for the emergency key.
+        self.campaign_worker: Any = None
 
     # -- connection --------------------------------------------------------------------
 
@@ -140,7 +139,7 @@ class HexaApp(App):
         self._history_sub = vehicle.subscribe(
             self.history.on_message, ("ATTITUDE", "ATTITUDE_TARGET")
         )
-        vehicle.manual.start(rate_hz=RC_RATE_HZ, on_send=self._on_rc_send)
+        self.resume_rc()
         where = "local hexa-sitl" if vehicle.sitl is not None else self.address
         self.connection_state = f"connected to {where}"
         self.note(self.connection_state)
@@ -152,11 +151,22 @@ class HexaApp(App):
     def _on_rc_send(self, sticks: Any, _t: float) -> None:
         # Called by the streamer before each override: the transmitter's spring-back
         # advances at the streaming rate, independent of the screen refresh.
-        roll, pitch, yaw, thr = self.transmitter.update()
-        if self.hands_off:
-            sticks.set(0.0, 0.0, 0.0, 0.5)
-        else:
-            sticks.set(roll, pitch, yaw, thr)
+        sticks.set(*self.transmitter.update())
+
+    @property
+    def rc_active(self) -> bool:
+        """True while the keys fly the vehicle (the override streamer runs)."""
+        return self.vehicle is not None and self.vehicle.manual.running
+
+    def resume_rc(self) -> None:
+        """Stream the transmitter's sticks as RC override at :data:`RC_RATE_HZ`."""
+        if self.vehicle is not None and not self.vehicle.manual.running:
+            self.vehicle.manual.start(rate_hz=RC_RATE_HZ, on_send=self._on_rc_send)
+
+    async def pause_rc(self) -> None:
+        """Stop streaming without releasing the channels (someone else takes over)."""
+        if self.vehicle is not None:
+            await self.vehicle.manual.stop(release=False)
 
     async def on_unmount(self) -> None:
         await self.close_vehicle()

@@ -133,7 +133,11 @@ class FlightScreen(HexaScreen):
         # Throttle to mid, not zero: should LAND be refused, the vehicle then holds
         # altitude (ALT_HOLD, LOITER) or sinks slowly (STABILIZE) instead of dropping.
         self.hexa.transmitter.centre(throttle=MID_THROTTLE)
-        self.query_one(MessageLog).note("EMERGENCY: sticks centred, LAND", 4)
+        self.hexa.note("EMERGENCY: sticks centred, LAND", 4)
+        campaign = self.hexa.campaign_worker
+        if campaign is not None and campaign.is_running:
+            # The runner has the sticks: stopping it makes it level and land the vehicle.
+            campaign.cancel()
         self.hexa.vehicle_task("LAND", lambda v: v.action.set_mode("LAND"))
 
     def action_toggle_plots(self) -> None:

@@ -1,0 +1,58 @@
+"""Plots of identification and tuning results: model against data, step responses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from textual_plotext import PlotextPlot
+
+from hexagcs.tui.tuning import AxisTuning
+
+
+def thin_array(t: np.ndarray, y: np.ndarray, most: int) -> tuple[list[float], list[float]]:
+    """At most about ``most`` evenly spaced samples, as lists for plotext."""
+    if len(t) > most:
+        k = math.ceil(len(t) / most)
+        t, y = t[::k], y[::k]
+    return [float(x) for x in t], [float(x) for x in y]
+
+
+class ResultPlot(PlotextPlot):
+    """One axis's result: ``"validation"`` (measured vs model) or ``"step"``."""
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes)
+        self.result: AxisTuning | None = None
+        self.kind = "validation"
+
+    def show(self, result: AxisTuning | None, kind: str | None = None) -> None:
+        """Draw ``result`` (None clears the plot) as ``kind``."""
+        self.result = result
+        if kind is not None:
+            self.kind = kind
+        plt = self.plt
+        plt.clear_data()
+        plt.clear_figure()
+        r = self.result
+        most = max(2 * self.size.width, 40)
+        if r is None:
+            plt.title("no results yet")
+        elif self.kind == "validation":
+            if len(r.val_t):
+                t, y = thin_array(r.val_t, np.degrees(r.val_y), most)
+                _, ys = thin_array(r.val_t, np.degrees(r.val_sim), most)
+                plt.plot(t, y, color="cyan", marker="braille", label="measured")
+                plt.plot(t, ys, color="orange", marker="braille", label="model")
+            fit = f"{r.fit:.1f} %" if r.fit is not None else "–"
+            plt.title(f"{r.axis} validation: {r.model or '?'} fit {fit} (deg/s vs s)")
+        else:
+            if len(r.step_t):
+                t, yd = thin_array(r.step_t, r.step_designed, most)
+                _, yf = thin_array(r.step_t, r.step_flown, most)
+                plt.plot(t, yd, color="green", marker="braille", label="designed")
+                plt.plot(t, yf, color="orange", marker="braille", label="as flown")
+                plt.title(f"{r.axis} rate step, normalised (vs s)")
+            else:
+                plt.title(f"{r.axis}: {r.error or 'no design'}")
+        self.refresh()
