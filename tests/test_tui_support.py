@@ -1,0 +1,94 @@
+"""Helpers for the terminal UI tests (no tests here).
+
+The UI runs under Textual's pilot at 80×24 against a real ``hexa-sitl``. Waiting is on
+conditions with time-outs; keys are posted straight to the app because ``Pilot.press``
+waits for the process to go idle after every key, which a UI streaming RC overrides and
+drawing 50 Hz telemetry never quite does (each press would cost up to two seconds).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import time
+import unicodedata
+from collections.abc import Callable
+from pathlib import Path
+
+from rich.console import Console
+from textual import events
+from textual.app import App
+from textual.pilot import Pilot
+
+SIZE = (80, 24)
+
+
+async def until(pilot: Pilot, cond: Callable[[], object], timeout: float = 20.0) -> bool:
+    """Wait until ``cond()`` is true or ``timeout`` seconds pass; returns the last value."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            return bool(cond())
+        await pilot.pause(0.05)
+    return True
+
+
+async def keys(pilot: Pilot, *names: str, gap: float = 0.02) -> None:
+    """Post key presses (Textual key names, or single characters) to the app."""
+    for name in names:
+        char: str | None
+        if len(name) == 1:
+            char = name
+            key = {" ": "space", "/": "slash", ".": "full_stop", "-": "minus", "_": "underscore",
+                   "+": "plus"}.get(name, name)  # fmt: skip
+        else:
+            key = name
+            try:
+                char = unicodedata.lookup(name.upper().replace("_", " "))
+            except KeyError:
+                char = None
+        pilot.app.post_message(events.Key(key, char))
+        await pilot.pause(gap)
+
+
+async def type_text(pilot: Pilot, text: str) -> None:
+    """Type ``text`` into the focused input."""
+    await keys(pilot, *text, gap=0.01)
+
+
+def screen_text(app: App) -> str:
+    """The current screen as plain text, as a terminal would show it."""
+    width, height = app.size
+    console = Console(
+        width=width,
+        height=height,
+        file=io.StringIO(),
+        force_terminal=True,
+        color_system="truecolor",
+        record=True,
+        legacy_windows=False,
+    )
+    console.print(
+        app.screen._compositor.render_update(full=True, screen_stack=app._background_screens)
+    )
+    return console.export_text()
+
+
+def screenshot(app: App, path: Path) -> str:
+    """Save an SVG screenshot to ``path``; returns its text."""
+    app.save_screenshot(path.name, str(path.parent))
+    return path.read_text()
+
+
+async def connected(pilot: Pilot, timeout: float = 30.0) -> None:
+    """Wait for the app's vehicle connection and first telemetry."""
+    app = pilot.app
+    ok = await until(pilot, lambda: app.vehicle is not None, timeout)
+    assert ok, f"no vehicle: {app.connection_state}"
+    tm = app.vehicle.telemetry
+    assert await until(pilot, lambda: "ATTITUDE" in tm.seen, 10.0)
+
+
+def run(coro) -> None:
+    """Run an async test body."""
+    asyncio.run(coro)
