@@ -215,4 +215,6 @@ class Manual:
                 if due_ms < now_ms - period_ms:
                     due_ms = now_ms + period_ms
             wait = (due_ms - now_ms) / 1000.0 / max(clock.speed, 1e-3)
-            await asyncio.sleep(_clip(wait, 0.0005, 0.05))
+            # Until the vehicle's speed is known, look often rather than oversleep.
+            longest = 0.05 if clock.measured >= 0.1 else 0.002
+            await asyncio.sleep(_clip(wait, 0.0005, longest))

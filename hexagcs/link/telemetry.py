@@ -126,6 +126,7 @@ class VehicleClock:
         self._last_wall = 0.0
         self._samples: deque[tuple[float, int]] = deque()
         self.speed = 1.0  # vehicle seconds per wall second
+        self.measured = 0.0  # wall seconds the speed was measured over (0: a guess)
         self._out = 0.0
 
     def update(self, ms: int, wall: float | None = None) -> None:
@@ -143,8 +144,9 @@ class VehicleClock:
         while len(self._samples) > 2 and wall - self._samples[1][0] >= CLOCK_WINDOW_S:
             self._samples.popleft()
         w0, m0 = self._samples[0]
-        if wall - w0 >= 0.05 and ms > m0:
+        if wall - w0 >= 0.01 and ms > m0:
             self.speed = (ms - m0) / 1000.0 / (wall - w0)
+            self.measured = wall - w0
 
     def now_ms(self, wall: float | None = None) -> float:
         """Estimated vehicle time (ms) now; never goes backwards; 0 before any report."""

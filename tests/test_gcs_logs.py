@@ -1,0 +1,150 @@
+"""Log download: byte-identical over LOG_DATA and FTP, under 10 % loss, resumed; erase."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexagcs.errors import RefusedError
+from hexagcs.localsitl import LocalSitl
+from hexagcs.vehicle import Vehicle, connect
+
+SIZE = 3_000_000 + 47  # not a whole number of chunks
+
+
+@pytest.fixture(scope="module")
+def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalSitl]:
+    state = tmp_path_factory.mktemp("vehicle")
+    logs = state / "logs"
+    logs.mkdir()
+    (logs / "00000001.BIN").write_bytes(np.random.default_rng(7).bytes(SIZE))
+    (logs / "LASTLOG.TXT").write_text("1\n")
+    with LocalSitl(speedup=20, state_dir=state) as s:
+        yield s
+
+
+@pytest.fixture()
+def lossy(sitl: LocalSitl) -> Iterator[str]:
+    """The vehicle's address through a relay dropping 10 % of the frames each way."""
+    relay = subprocess.Popen(
+        [sys.executable, "-m", "hexagcs.link.relay", "--to", f"127.0.0.1:{sitl.port}"]
+        + ["--loss", "0.1", "--seed", "11"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = relay.stdout.readline() if relay.stdout else ""
+        m = re.search(r"udp ([0-9.]+):(\d+)", line)
+        assert m, f"relay did not start: {line!r}"
+        yield f"udpout:{m.group(1)}:{m.group(2)}"
+    finally:
+        relay.terminate()
+        relay.wait(10)
+
+
+def run(address: str, func, timeout: float = 10.0):
+    async def go():
+        v = await connect(address, timeout=timeout)
+        try:
+            return await func(v)
+        finally:
+            await v.close()
+
+    return asyncio.run(go())
+
+
+@pytest.mark.parametrize("method", ["log", "ftp"])
+def test_download_is_byte_identical(sitl: LocalSitl, tmp_path: Path, method: str) -> None:
+    out = tmp_path / "log1.bin"
+    seen = []
+
+    async def go(v: Vehicle):
+        entries = await v.logs.list()
+        assert [(e.id, e.size) for e in entries] == [(1, SIZE)]
+        return await v.logs.download(1, out, method=method, progress=seen.append)
+
+    result = run(sitl.address, go)
+    assert result.method == method and result.size == SIZE
+    assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
+    assert not (tmp_path / "log1.bin.part").exists()
+    assert seen[-1].done == SIZE and seen[-1].fraction == 1.0
+
+
+@pytest.mark.parametrize("method", ["log", "ftp"])
+def test_download_under_loss_both_ways(
+    sitl: LocalSitl, lossy: str, tmp_path: Path, method: str
+) -> None:
+    out = tmp_path / "log1.bin"
+
+    async def go(v: Vehicle):
+        result = await v.logs.download(1, out, method=method)
+        return result, v.telemetry.link
+
+    result, link = run(lossy, go, timeout=10)
+    assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
+    assert 5.0 < link.loss_percent < 15.0  # measured from the sequence numbers
+    assert result.requests > 100  # gaps were asked for again
+
+
+def test_resume_after_interruption(sitl: LocalSitl, tmp_path: Path) -> None:
+    out = tmp_path / "log1.bin"
+
+    async def interrupted(v: Vehicle):
+        task = asyncio.ensure_future(v.logs.download(1, out, method="log"))
+        part = out.with_name("log1.bin.part.json")
+        while not part.exists():  # the sidecar is written every half second
+            await asyncio.sleep(0.02)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+
+    run(sitl.address, interrupted)
+    meta = json.loads(out.with_name("log1.bin.part.json").read_text())
+    assert meta["identity"]["size"] == SIZE and meta["ranges"]
+    result = run(sitl.address, lambda v: v.logs.download(1, out, method="log"))
+    assert 0 < result.resumed < SIZE
+    assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
+
+
+def test_flight_log_refused_while_armed_then_downloaded_and_erased(
+    sitl: LocalSitl, tmp_path: Path
+) -> None:
+    def hexagcs(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "hexagcs.cli", "--connect", sitl.address, "logs", *args],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            timeout=60,
+        )
+
+    async def armed(v: Vehicle):
+        await v.action.arm()  # starts log 2
+        try:
+            with pytest.raises(RefusedError, match="disarm first"):
+                await v.logs.list()
+        finally:
+            await v.action.disarm()
+
+    run(sitl.address, armed)
+    r = hexagcs("list", "--json")
+    assert r.returncode == 0, r.stderr
+    ids = [e["id"] for e in json.loads(r.stdout)]
+    assert ids == [1, 2]
+    r = hexagcs("download", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    got = Path(tmp_path / result["path"]).read_bytes()
+    assert got == (sitl.logs_dir / "00000002.BIN").read_bytes() and got[:3] == b"\xa3\x95\x80"
+    assert result["path"].startswith("hexagcs-logs") and result["path"].endswith("log2.bin")
+    r = hexagcs("erase")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(hexagcs("list", "--json").stdout) == []
