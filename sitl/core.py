@@ -89,6 +89,8 @@ def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
     cp[L.CP_VELXY_P] = p["PSC_VELXY_P"]
     cp[L.CP_LOIT_SPEED] = p["LOIT_SPEED"]
     cp[L.CP_LOIT_ANG_MAX] = math.radians(p["LOIT_ANG_MAX"])
+    # The GPS acceleration is filtered like the accelerometer, so the two subtract cleanly.
+    cp[L.CP_GPS_A_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * p["INS_ACCEL_FILTER"] * ts)
     return cp
 
 

@@ -944,3 +944,73 @@ def _close_reader(reader: Any) -> None:
         reader.filehandle.close()
     except Exception:
         pass
+
+
+def read_log_fast(
+    path: str | os.PathLike, names: Iterable[str] | None = None
+) -> dict[str, dict[str, np.ndarray]]:
+    """Read numeric messages of a ``.bin`` log with numpy; same result as :func:`read_log`.
+
+    Walks the record headers once, then decodes each message type in one go with a
+    structured dtype (pymavlink decodes record by record, which is minutes for a long
+    campaign's log). Text fields are decoded to ``str`` too; a record cut off at the end
+    of the file is ignored, and so is anything after bytes that are not a record header.
+
+    Parameters
+    ----------
+    names : iterable of str, optional
+        Only these message types (FMT is always read).
+    """
+    data = np.fromfile(os.fspath(path), dtype=np.uint8)
+    buf = data.tobytes()
+    n = len(buf)
+    want = set(names) if names is not None else None
+    fmts: dict[int, tuple[str, int, str, list[str]]] = {128: ("FMT", 89, "BBnNZ", [])}
+    offsets: dict[int, list[int]] = {}
+    i = 0
+    while i + 3 <= n:
+        if buf[i] != 0xA3 or buf[i + 1] != 0x95:
+            break  # not a record: stop, as the readers do at garbage
+        mid = buf[i + 2]
+        f = fmts.get(mid)
+        if f is None:
+            break
+        length = f[1]
+        if i + length > n:
+            break  # truncated last record
+        if mid == 128:
+            typ, ln = buf[i + 3], buf[i + 4]
+            name = buf[i + 5 : i + 9].rstrip(b"\0").decode("ascii", "replace")
+            fmt = buf[i + 9 : i + 25].rstrip(b"\0").decode("ascii", "replace")
+            labels = buf[i + 25 : i + 89].rstrip(b"\0").decode("ascii", "replace").split(",")
+            fmts[typ] = (name, ln, fmt, labels)
+        else:
+            offsets.setdefault(mid, []).append(i)
+        i += length
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for mid, offs in offsets.items():
+        name, length, fmt, labels = fmts[mid]
+        if want is not None and name not in want:
+            continue
+        fields = [("_hdr", "V3")] + [
+            (lb, _FORMATS[c][1]) for lb, c in zip(labels, fmt, strict=True)
+        ]
+        dt = np.dtype(fields)
+        if dt.itemsize != length:
+            continue  # a format this reader does not know the size of
+        idx = np.asarray(offs)[:, None] + np.arange(length)[None, :]
+        rec = data[idx].reshape(-1).view(dt)
+        cols: dict[str, np.ndarray] = {}
+        for lb, c in zip(labels, fmt, strict=True):
+            col = rec[lb]
+            kind = _FORMATS[c][3]
+            scale = _FORMATS[c][2]
+            if kind == "str":
+                col = np.array([v.rstrip(b"\0").decode("ascii", "replace") for v in col])
+            elif scale is not None:
+                col = col.astype(float) / scale
+            elif c == "M":
+                col = col.astype(np.int64)
+            cols[lb] = col
+        out[name] = cols
+    return out

@@ -3,7 +3,8 @@
 Gyro and accelerometer are sampled at the physics rate with white noise and a constant
 bias drawn once from the vehicle's seed, then low-pass filtered as the onboard software
 does before the control loop. Roll and pitch come from a complementary filter of gyro and
-accelerometer, heading from gyro and a magnetometer-like heading, altitude and climb rate
+accelerometer (with the acceleration a GPS velocity shows taken out, as ArduPilot's DCM
+does; the simulated GPS is perfect), heading from gyro and a magnetometer-like heading, altitude and climb rate
 from a barometer blended with the vertical acceleration. All noise comes from one seed;
 ``SIM_SENS_NOISE = 0`` turns every random term off for bit-for-bit repeatable runs.
 """

@@ -68,11 +68,13 @@ def test_datasets_from_log(tmp_path):
     assert [s["manoeuvre"] for s in summary] == ["roll_chirp", "roll_doublet"]
     # Snapped to the logged excitation: the chirp window is its exact length.
     chirp = summary[0]
-    assert (chirp["end_us"] - chirp["start_us"]) * 1e-6 == pytest.approx(12.0, abs=0.05)
+    assert (chirp["end_us"] - chirp["start_us"]) * 1e-6 == pytest.approx(
+        m.manoeuvres[0].length_s, abs=0.05
+    )
     est = np.load(tmp_path / "datasets" / "roll_est.npz")
     val = np.load(tmp_path / "datasets" / "roll_val.npz")
     assert str(est["use"]) == "estimation" and str(val["use"]) == "validation"
-    assert len(est["t"]) == pytest.approx(12 * 60, abs=2)
+    assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * 60, abs=2)
     # The measured rate is the true rate seen through the 20 Hz gyro filter.
     assert np.corrcoef(est["y"], est["y_true"])[0, 1] > 0.99
     # The excitation holds its energy in the chirp band.
@@ -88,4 +90,4 @@ def test_datasets_resampled_to_mission_rate(tmp_path):
     write_datasets(log, windows, m, tmp_path / "d")
     est = np.load(tmp_path / "d" / "roll_est.npz")
     assert np.diff(est["t"])[0] == pytest.approx(0.02)
-    assert len(est["t"]) == pytest.approx(12 * 50, abs=3)
+    assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * 50, abs=3)

@@ -418,3 +418,31 @@ def test_bulk_write_speed(tmp_path, capsys):
             f"\nwrite_many: {n / dt / 1e6:.1f} M records/s (12 fields, {w.size / dt / 1e6:.0f} MB/s)"
         )
     assert os.path.getsize(tmp_path / "speed.bin") == w.size
+
+
+def test_fast_reader_matches_pymavlink(tmp_path):
+    from sitl.dataflash import read_log, read_log_fast
+    from sitl.headless import Scenario, run_scenario
+
+    path = tmp_path / "h.bin"
+
+    def sticks(t):
+        s = np.zeros((len(t), 4))
+        s[:, 0] = 0.3 * np.sin(t)
+        s[:, 3] = 0.5
+        return s
+
+    run_scenario(Scenario(duration=4, start_altitude=5, sticks=sticks, log_path=path))
+    slow, fast = read_log(path), read_log_fast(path)
+    for name in ("ATT", "RATE", "VCTL", "IMU", "SIMT", "RCOU", "SIDD", "MODE", "MSG"):
+        assert set(slow[name]) == set(fast[name]), name
+        for label in slow[name]:
+            a, b = slow[name][label], fast[name][label]
+            if a.dtype.kind in "fiu":
+                np.testing.assert_allclose(b, a, rtol=1e-6, err_msg=f"{name}.{label}")
+            else:
+                assert list(a) == list(b)
+    # A cut file reads up to its last whole record, like pymavlink.
+    cut = tmp_path / "cut.bin"
+    cut.write_bytes(path.read_bytes()[:-7])
+    assert len(read_log_fast(cut)["SIMT"]["X"]) == len(read_log(cut)["SIMT"]["X"])

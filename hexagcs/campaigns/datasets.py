@@ -19,7 +19,7 @@ from scipy import signal as sps
 
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError
-from sitl.dataflash import read_log
+from sitl.dataflash import read_log_fast
 from sitl.params import atomic_write_bytes, atomic_write_text
 
 AXIS_COLUMNS = {
@@ -30,6 +30,7 @@ AXIS_COLUMNS = {
     "thrust": ("Uw", "AccZ", None, None),
 }
 COLUMNS = ("t", "u", "y", "angle", "ref", "exc", "y_true")
+LOG_MESSAGES = ("VCTL", "IMU", "ATT", "RATE", "SIDD", "SIMT", "MODE")
 UNITS = {
     "t": "s",
     "u": "%",
@@ -150,7 +151,7 @@ def write_datasets(
 ) -> list[dict]:
     """Cut and write every manoeuvre's dataset; returns one summary dict per file."""
     try:
-        log = read_log(log_path)
+        log = read_log_fast(log_path, LOG_MESSAGES)
     except Exception as exc:  # pymavlink raises many kinds on a broken file
         raise FileFormatError(f"{log_path}: cannot read the log ({exc})") from None
     if "VCTL" not in log:

@@ -47,6 +47,7 @@ def onboard_params(m: Manoeuvre) -> dict[str, float]:
         "SID_T_FADE_IN": float(m.fade_s),
         "SID_T_FADE_OUT": float(m.fade_s),
         "SID_NOISE": float(m.noise),
+        "SID_NOISE_HZ": float(m.noise_hz),
         "SID_DBL_T": float(m.pulse_s),
     }
 

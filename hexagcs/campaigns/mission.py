@@ -64,6 +64,7 @@ MANOEUVRE_KEYS = {
     "duration_s": (int, float),
     "pulse_s": (int, float),
     "noise": (int, float),
+    "noise_hz": (int, float),
     "fade_s": (int, float),
     "use": str,
     "start_s": (int, float),
@@ -86,6 +87,7 @@ class Manoeuvre:
     f_stop_hz: float = 5.0
     pulse_s: float = 1.0
     noise: float = 0.0
+    noise_hz: float = 1.0
     fade_s: float = 0.0
     start_s: float | None = None
     filter_hz: float | None = None
@@ -378,6 +380,9 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
                 f"exceeds the angle limit {limit:g}°",
             )
         )
+    noise_hz = float(tab.get("noise_hz", 1.0))
+    if not 0.05 <= noise_hz <= rate / 2:
+        problems.append(wm("noise_hz", f"noise_hz {noise_hz:g} outside 0.05 Hz…Nyquist"))
     use = tab.get("use", "estimation")
     if use not in USES:
         problems.append(wm("use", f"use must be estimation or validation, not '{use}'"))
@@ -398,6 +403,7 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
         f_stop_hz=f1,
         pulse_s=pulse,
         noise=noise,
+        noise_hz=float(tab.get("noise_hz", 1.0)),
         fade_s=float(tab.get("fade_s", 0.0)),
         start_s=float(tab["start_s"]) if "start_s" in tab else None,
         filter_hz=float(filt) if filt is not None else None,

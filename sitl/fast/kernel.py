@@ -28,6 +28,9 @@ from sitl.fast.layout import (
     CM_ALT_I,
     CM_ALT_TGT,
     CM_CLIMB,
+    CM_GPS_A,
+    CM_GPS_OK,
+    CM_GPS_V,
     CM_LAST_ARMED,
     CM_LAST_MODE,
     CM_LAST_UW,
@@ -42,6 +45,7 @@ from sitl.fast.layout import (
     CP_ANG_P_P,
     CP_ANG_P_R,
     CP_ANGLE_MAX,
+    CP_GPS_A_ALPHA,
     CP_INAV_W,
     CP_LAND_SPEED,
     CP_LOIT_ANG_MAX,
@@ -366,15 +370,35 @@ def estimate(cm, aux, cp, truth_x, tick_noise, has_noise, g):
     phi += ts * (p + sf * tt * q + cf * tt * r)
     theta += ts * (cf * q - sf * r)
     yaw = cm[CM_YAW] + ts * (sf * q + cf * r) / ct
-    # … and pull towards the accelerometer's gravity direction and the heading sensor.
-    ra, pa = accel_tilt(fx, fy, fz)
-    # The accelerometer shows gravity only when the vehicle is not accelerating; a banked
-    # multirotor feels ≈ g/cos(φ) along its own z axis, which would pull the estimate
-    # towards level. Trust it only while |f| is close to g.
+    # … and pull towards the gravity direction and the heading sensor. A multirotor's
+    # accelerometer feels its own accelerations as well as gravity (in a banked turn
+    # about g/cos φ along its own z axis, which would pull the estimate level), so the
+    # acceleration the GPS velocity shows is taken out first, as ArduPilot's DCM does.
+    vn, ve = ned_velocity(truth_x)
+    vd = ned_down_velocity(truth_x)
+    an, ae, ad = 0.0, 0.0, 0.0
+    if cm[CM_GPS_OK] > 0.5:
+        a_f = cp[CP_GPS_A_ALPHA]
+        cm[CM_GPS_A] += a_f * ((vn - cm[CM_GPS_V]) / ts - cm[CM_GPS_A])
+        cm[CM_GPS_A + 1] += a_f * ((ve - cm[CM_GPS_V + 1]) / ts - cm[CM_GPS_A + 1])
+        cm[CM_GPS_A + 2] += a_f * ((vd - cm[CM_GPS_V + 2]) / ts - cm[CM_GPS_A + 2])
+        an, ae, ad = cm[CM_GPS_A], cm[CM_GPS_A + 1], cm[CM_GPS_A + 2]
+    cm[CM_GPS_V], cm[CM_GPS_V + 1], cm[CM_GPS_V + 2] = vn, ve, vd
+    cm[CM_GPS_OK] = 1.0
+    # Body-frame acceleration with the current estimate: R_L(η̂) a_E (3.4).
+    sp, cp_ = math.sin(cm[CM_YAW]), math.cos(cm[CM_YAW])
+    st = math.sin(theta)
+    ct = math.cos(theta)
+    sf, cf = math.sin(phi), math.cos(phi)
+    abx = ct * cp_ * an + ct * sp * ae - st * ad
+    aby = (sf * st * cp_ - cf * sp) * an + (sf * st * sp + cf * cp_) * ae + sf * ct * ad
+    abz = (cf * st * cp_ + sf * sp) * an + (cf * st * sp - sf * cp_) * ae + cf * ct * ad
+    gx, gy, gz = fx - abx, fy - aby, fz - abz
+    ra, pa = accel_tilt(gx, gy, gz)
     k = cp[CP_AHRS_K]
-    f_rel = math.sqrt(fx * fx + fy * fy + fz * fz) / g - 1.0
-    if abs(f_rel) > 0.02:
-        k = 0.0
+    g_rel = math.sqrt(gx * gx + gy * gy + gz * gz) / g - 1.0
+    if abs(g_rel) > 0.1:
+        k = 0.0  # a jolt the GPS did not see: ignore it
     phi += k * wrap_pi(ra - phi)
     theta += k * (pa - theta)
     heading = truth_x[8] + (tick_noise[1] if has_noise else 0.0)
@@ -599,6 +623,14 @@ def ned_velocity(x):
     vn = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
     ve = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
     return vn, ve
+
+
+@njit(cache=True)
+def ned_down_velocity(x):
+    """Down velocity from the body velocity, third row of R_Lᵀ V (3.36c)."""
+    sf, cf = math.sin(x[6]), math.cos(x[6])
+    st, ct = math.sin(x[7]), math.cos(x[7])
+    return -st * x[3] + sf * ct * x[4] + cf * ct * x[5]
 
 
 @njit(cache=True)

@@ -68,8 +68,9 @@ CP_RAT0 = 7  # 3 axes × (P, I, D, MU, IMAX, SPW)
     CP_VELXY_P,
     CP_LOIT_SPEED,
     CP_LOIT_ANG_MAX,
-) = range(CP_RAT0 + 18, CP_RAT0 + 18 + 19)
-CP_SIZE = CP_RAT0 + 18 + 19
+    CP_GPS_A_ALPHA,
+) = range(CP_RAT0 + 18, CP_RAT0 + 18 + 20)
+CP_SIZE = CP_RAT0 + 18 + 20
 
 # --- controller memory (cm) ------------------------------------------------------------
 CM_PID0 = 0  # 3 PIDs × 3
@@ -81,7 +82,10 @@ CM_LAST_MODE = 16
 CM_LAST_UW = 17
 CM_LAST_ARMED = 18
 (CM_POS_ON, CM_POS_TGT_N, CM_POS_TGT_E) = (19, 20, 21)
-CM_SIZE = 22
+CM_GPS_V = 22  # previous GPS velocity N, E, D (3)
+CM_GPS_A = 25  # filtered GPS acceleration N, E, D (3)
+CM_GPS_OK = 28  # 1 once a previous velocity exists
+CM_SIZE = 29
 
 # --- physics auxiliary state (aux) -----------------------------------------------------
 AX_ESC_V = 0  # MAX_ROTORS motor voltages after the ESC lag

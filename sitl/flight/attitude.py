@@ -53,7 +53,16 @@ PARAMS = declare(
         "ATC_RATE_MAX", 100.0, 10.0, 720.0, "deg/s", "roll and pitch desired-rate limit (Table 4.1)"
     ),
     Param("ATC_YRATE_MAX", 100.0, 10.0, 720.0, "deg/s", "yaw rate command limit (Table 4.1)"),
-    Param("ATC_OUT_MAX", 50.0, 1.0, 100.0, "%", "limit of the virtual controls Up, Uq, Ur"),
+    Param(
+        "ATC_OUT_MAX",
+        100.0,
+        1.0,
+        100.0,
+        "%",
+        "limit of the virtual controls Up, Uq, Ur "
+        "(100 = the rotor range; at 50 the Table 4.1 rate loops fall into a saturated "
+        "limit cycle under the thesis's 15° chirps)",
+    ),
     *_rate_params("RLL", 10.0, 20.0),
     *_rate_params("PIT", 10.0, 20.0),
     *_rate_params("YAW", 60.0, 120.0),

@@ -58,6 +58,14 @@ PARAMS = declare(
     Param("SID_T_FADE_IN", 0.0, 0.0, 60.0, "s", "cosine fade-in time"),
     Param("SID_T_FADE_OUT", 0.0, 0.0, 60.0, "s", "cosine fade-out time"),
     Param(
+        "SID_NOISE_HZ",
+        1.0,
+        0.05,
+        30.0,
+        "Hz",
+        "corner frequency of the excitation noise (second-order low-pass)",
+    ),
+    Param(
         "SID_NOISE",
         0.1,
         0.0,
@@ -208,11 +216,13 @@ def generate(
     dbl_t: float = 1.0,
     noise: float = 0.0,
     rng: np.random.Generator | None = None,
+    noise_hz: float = 1.0,
 ) -> np.ndarray:
     """The excitation at times ``t`` (s from its start), in the units of ``magnitude``.
 
-    Gaussian noise of standard deviation ``noise``·``magnitude`` is added while the
-    signal runs (§5.3.1), drawn from ``rng``.
+    Gaussian noise of standard deviation ``noise``·``magnitude``, band-limited to
+    ``noise_hz`` (:func:`band_limited_noise`), is added while the signal runs (§5.3.1),
+    drawn from ``rng``.
     """
     duration = signal_duration(kind, t_rec, dbl_t)
     if kind == SIG_CHIRP:
@@ -229,5 +239,31 @@ def generate(
     if noise > 0.0:
         gen = rng if rng is not None else np.random.default_rng(0)
         running = (np.asarray(t) >= 0) & (np.asarray(t) <= duration)
-        sig = sig + running * gen.normal(0.0, noise * magnitude, size=np.shape(t))
+        sig = sig + running * band_limited_noise(t, noise * magnitude, noise_hz, gen)
     return sig
+
+
+def band_limited_noise(
+    t: np.ndarray, std: float, cutoff_hz: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Gaussian noise of standard deviation ``std``, low-passed at ``cutoff_hz``.
+
+    White noise at the loop rate would put most of its power where a rate loop that
+    differentiates its error (§4.3) turns it into saturating kicks: with the Table 4.1
+    gains, 10 % noise reaching 2 Hz and above saturates the virtual control so much that
+    the vehicle loses its mean attitude and runs away. Limited to about 1 Hz it adds
+    excitation without that (§5.3.1 asks for noise of 10 % of the amplitude, not for
+    white noise).
+    """
+    from scipy import signal as sps
+
+    t = np.asarray(t, dtype=float)
+    white = rng.standard_normal(t.shape)
+    if t.size < 8:
+        return std * white
+    fs = 1.0 / float(np.median(np.diff(t)))
+    if cutoff_hz < 0.45 * fs:
+        sos = sps.butter(2, cutoff_hz, fs=fs, output="sos")
+        white = sps.sosfilt(sos, white)
+    sd = float(np.std(white))
+    return std * white / (sd if sd > 0 else 1.0)
