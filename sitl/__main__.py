@@ -143,7 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hexa-sitl: {params.load_error}", file=sys.stderr)
         notices.append((mav.SEV_CRITICAL, params.load_error))
     if args.frame is not None and params["FRAME_CLASS"] != FRAMES[args.frame]:
-        params.set("FRAME_CLASS", FRAMES[args.frame])
+        # A frame comes with the settings it needs to fly (e.g. the quad's 4S battery).
+        from sitl.model.airframe import FRAME_PRESETS
+
+        params.update({"FRAME_CLASS": FRAMES[args.frame], **FRAME_PRESETS[FRAMES[args.frame]]})
 
     sig = signing.Signing(state / "signing.json")
     if sig.load_error:
