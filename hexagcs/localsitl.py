@@ -5,7 +5,8 @@ Without an address hexagcs runs its own simulated vehicle: :class:`LocalSitl` st
 the port it got), with a temporary state directory unless one is given, and stops it
 with SIGINT (the vehicle closes its log) when done, on interpreter exit and after
 Ctrl-C. The child runs in its own session so that Ctrl-C reaches only the ground
-station, which then stops the vehicle in order.
+station, which then stops the vehicle in order; on Linux the kernel also sends it
+SIGTERM should the ground station die without cleaning up (``PR_SET_PDEATHSIG``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,18 @@ from hexagcs.errors import NoVehicleError
 
 _READY = re.compile(r"listening on udp ([0-9.]+):(\d+)")
 STARTUP_TIMEOUT_S = 60.0  # the first start compiles the flight kernel
+
+
+def _die_with_parent() -> None:
+    # Runs in the child between fork and exec: ask the kernel for SIGTERM when the
+    # parent exits, so a killed ground station leaves no vehicle behind.
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 class LocalSitl:
@@ -105,6 +118,7 @@ class LocalSitl:
                 stderr=subprocess.PIPE,
                 text=True,
                 start_new_session=True,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
             )
         except OSError as exc:
             raise NoVehicleError(f"cannot start hexa-sitl: {exc}") from exc

@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import signal
 from collections.abc import Awaitable, Callable, Iterable
 from typing import Any, TypeVar
 
@@ -223,14 +224,33 @@ def run_sync(
 ) -> T:
     """Connect, ``await func(vehicle)``, close; for callers without an event loop.
 
-    Ctrl-C closes the vehicle (and stops a local one) before KeyboardInterrupt goes on.
+    Ctrl-C and SIGTERM close the vehicle (releasing RC, stopping a local one) and then
+    raise KeyboardInterrupt.
     """
+    terminated = False
 
     async def main() -> T:
+        nonlocal terminated
+        loop = asyncio.get_running_loop()
+        task = asyncio.current_task()
+
+        def on_term() -> None:
+            nonlocal terminated
+            terminated = True
+            if task is not None:
+                task.cancel()
+
+        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+            loop.add_signal_handler(signal.SIGTERM, on_term)
         vehicle = await connect(address, **connect_kw)
         try:
             return await func(vehicle)
         finally:
             await vehicle.close()
 
-    return asyncio.run(main())
+    try:
+        return asyncio.run(main())
+    except asyncio.CancelledError:
+        if terminated:
+            raise KeyboardInterrupt from None
+        raise
