@@ -106,16 +106,20 @@ def compare_to_truth(
     h_true, dt = truth_response(truth, f)
     if dt:
         h_model, domain = model.freqresp(w), "discrete"
-    elif model.continuous is not None or model.Ts is None:
-        cont = model.continuous if model.continuous is not None else d2c(model)
-        h_model, domain = cont.freqresp(w), "continuous"
     else:
-        # No continuous equivalent (a pole on the negative real axis): compare the sampled
-        # model with the truth seen through the zero-order hold instead.
-        ts = model.Ts
-        zoh = (1 - np.exp(-1j * w * ts)) / (1j * w * ts)
-        h_model, domain = model.freqresp(w), "discrete"
-        h_true = h_true * zoh
+        try:
+            cont = model.continuous if model.continuous is not None else d2c(model)
+        except IdentError:
+            cont = None
+        if cont is not None:
+            h_model, domain = cont.freqresp(w), "continuous"
+        else:
+            # No continuous equivalent (a pole on the negative real axis): compare the
+            # sampled model with the truth seen through the zero-order hold instead.
+            ts = model.Ts
+            zoh = (1 - np.exp(-1j * w * ts)) / (1j * w * ts)
+            h_model, domain = model.freqresp(w), "discrete"
+            h_true = h_true * zoh
     ratio = h_model / h_true
     return TruthComparison(
         f=f, model=h_model, truth=h_true, mag_err_db=20 * np.log10(np.abs(ratio)),
