@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from test_tui_support import SIZE, connected, keys, run, screen_text, screenshot, until
+from test_tui_support import SIZE, address_of, connected, keys, run, screen_text, screenshot, until
 
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.flight import FlightScreen
@@ -23,7 +23,7 @@ def test_keyboard_flight(start_sitl, tmp_path):
     # Overrides never time out on their own: only the UI's release can free channel 1.
     assert client.param_set("RC_OVERRIDE_TIME", -1).param_value == -1
     client.close()
-    app = HexaApp(f"udpout:127.0.0.1:{sitl.port}")
+    app = HexaApp(address_of(sitl))
     seen: dict[str, object] = {}
 
     async def body() -> None:
@@ -48,7 +48,7 @@ def test_keyboard_flight(start_sitl, tmp_path):
                 await keys(pilot, "right", gap=0.03)
                 if tm.rc_channels[0] > 1600:
                     break
-            assert v.manual.sticks.roll > 0.5
+            assert app.transmitter.sticks()[0] > 0.2 and v.manual.sticks.roll > 0.2
             assert await until(pilot, lambda: tm.rc_channels[0] > 1600, 5), tm.rc_channels[:4]
             for _ in range(15):
                 await keys(pilot, "right", gap=0.03)

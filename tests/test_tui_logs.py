@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
-from test_tui_support import SIZE, connected, keys, run, screen_text, screenshot, type_text, until
+from test_tui_support import (
+    SIZE,
+    address_of,
+    connected,
+    keys,
+    run,
+    screen_text,
+    screenshot,
+    type_text,
+    until,
+)
 
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
@@ -18,7 +28,7 @@ def test_helpers():
 
 def test_download_and_erase(start_sitl, tmp_path):
     sitl = start_sitl(speedup=10)
-    app = HexaApp(f"udpout:127.0.0.1:{sitl.port}")
+    app = HexaApp(address_of(sitl))
     target = tmp_path / "down" / "flight.bin"
 
     async def body() -> None:

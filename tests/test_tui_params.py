@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
-from test_tui_support import SIZE, connected, keys, run, screen_text, screenshot, type_text, until
+from test_tui_support import (
+    SIZE,
+    address_of,
+    connected,
+    keys,
+    run,
+    screen_text,
+    screenshot,
+    type_text,
+    until,
+)
 
 from hexagcs.paramfile import load
 from hexagcs.tui.app import HexaApp
@@ -31,7 +41,7 @@ async def _edit(pilot, text: str) -> None:
 
 def test_edit_parameters(start_sitl, tmp_path):
     sitl = start_sitl(speedup=5)
-    app = HexaApp(f"udpout:127.0.0.1:{sitl.port}")
+    app = HexaApp(address_of(sitl))
 
     async def body() -> None:
         async with app.run_test(size=SIZE) as pilot:

@@ -89,6 +89,12 @@ async def connected(pilot: Pilot, timeout: float = 30.0) -> None:
     assert await until(pilot, lambda: "ATTITUDE" in tm.seen, 10.0)
 
 
+def address_of(sitl) -> str:
+    """The address of a started ``hexa-sitl`` fixture, once it answers a heartbeat."""
+    sitl.client().close()  # waits (with a time-out) for the first heartbeat
+    return f"udpout:127.0.0.1:{sitl.port}"
+
+
 def run(coro) -> None:
     """Run an async test body."""
     asyncio.run(coro)

@@ -1,0 +1,179 @@
+"""Campaign screen against a real hexa-sitl: fly a short mission, identify, tune, upload;
+and a flight aborted from the keyboard."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from test_tui_support import (
+    SIZE,
+    address_of,
+    connected,
+    keys,
+    run,
+    screen_text,
+    screenshot,
+    until,
+)
+
+from hexagcs.tui.app import HexaApp
+from hexagcs.tui.screens.campaign import CampaignScreen, find_missions
+from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
+from hexagcs.tui.tuning import parse_design
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+#: A roll chirp on the controller output (the plant tuning wants), 40 s of flight.
+QUICK = """
+[mission]
+name = "quick_output"
+description = "roll chirp on the controller output"
+path = "onboard"
+rate_hz = 50
+angle_limit_deg = 25
+altitude_m = 3
+settle_s = 1
+gap_s = 1
+seed = 2
+
+[[manoeuvre]]
+name = "roll_chirp"
+axis = "roll"
+input = "output"
+signal = "chirp"
+amplitude = 4
+f_start_hz = 0.2
+f_stop_hz = 5.0
+duration_s = 20
+noise = 0.1
+filter_hz = 5.0
+use = "estimation"
+
+[[manoeuvre]]
+name = "roll_doublet"
+axis = "roll"
+input = "output"
+signal = "doublet"
+amplitude = 4
+pulse_s = 0.5
+filter_hz = 5.0
+use = "validation"
+"""
+
+
+def _missions(tmp_path: Path) -> Path:
+    d = tmp_path / "missions"
+    d.mkdir()
+    (d / "quick_output.toml").write_text(QUICK)
+    return d
+
+
+def test_missions_listed_and_invalid_ones_explained(tmp_path):
+    (tmp_path / "broken.toml").write_text("[mission]\nname = 3\n")
+    found = {p.stem: (m, err) for p, m, err in find_missions(tmp_path)}
+    assert found["broken"][0] is None and "broken.toml" in found["broken"][1]
+    names = [p.stem for p, m, _ in find_missions(MISSIONS) if m is not None]
+    assert "smoke" in names
+
+
+def test_parse_design():
+    assert parse_design("-2+4j 3") == (complex(-2, 4), 3.0)
+    assert parse_design("-1±2i") == (complex(-1, 2), 3.0)
+
+
+async def _pick(pilot, name: str) -> None:
+    """Highlight mission ``name`` and press Enter, then confirm."""
+    app = pilot.app
+    screen = app.screen
+    assert await until(pilot, lambda: bool(screen.missions), 5)
+    index = [p.stem for p, _, _ in screen.missions].index(name)
+    screen.query_one("#camp-missions").focus()
+    await keys(pilot, "home", *["down"] * index, "enter")
+    assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
+    await keys(pilot, "y")
+    assert await until(pilot, lambda: screen.flying, 5)
+
+
+def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # campaigns/ is written in the working directory
+    sitl = start_sitl(speedup=20)
+    app = HexaApp(address_of(sitl), missions_dir=_missions(tmp_path))
+    uploaded: dict[str, float] = {}
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            await keys(pilot, "f5")
+            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
+            screen = app.screen
+            await _pick(pilot, "quick_output")
+            assert not app.rc_active  # the runner has the sticks
+            assert await until(pilot, lambda: app.vehicle.telemetry.armed, 20)
+            phase = screen.query_one("#camp-phase")
+            assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 20)
+            assert await until(pilot, lambda: not screen.flying, 90)
+            assert screen.last_result is not None, [n.text for n in app.notes]
+            assert screen.last_result.status == "complete"
+            assert app.rc_active  # the keys have the sticks again
+            assert await until(pilot, lambda: bool(screen.results), 60)
+            roll = screen.results[0]
+            assert roll.axis == "roll" and roll.gains, roll.error
+            await pilot.pause(0.3)
+            text = screen_text(app)
+            assert "roll validation" in text and "fit" in text and roll.model in text, text
+            await keys(pilot, "v")
+            await pilot.pause(0.3)
+            assert "rate step" in screen_text(app)
+            svg = screenshot(app, tmp_path / "campaign.svg")
+            assert "roll" in svg
+
+            # Another design point re-tunes the same model.
+            kp_before = roll.kp
+            await keys(pilot, "p")
+            assert await until(pilot, lambda: isinstance(app.screen, PromptScreen), 5)
+            await keys(pilot, "end", "ctrl+u", *"-2+4j", " ", "2", "enter")
+            assert await until(pilot, lambda: screen.m == 2.0, 5)
+            assert screen.results[0].kp != kp_before and screen.results[0].gains
+
+            await keys(pilot, "ctrl+u")
+            assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
+            assert await until(pilot, lambda: "ATC_RAT_RLL_P" in screen_text(app), 5)
+            await keys(pilot, "y")
+            assert await until(pilot, lambda: screen.uploaded is not None, 20)
+            assert screen.uploaded.ok, screen.uploaded.as_dict()
+            uploaded.update(screen.results[0].gains)
+
+    run(body())
+    manifests = list((tmp_path / "campaigns").glob("quick_output-*/manifest.json"))
+    assert len(manifests) == 1 and json.loads(manifests[0].read_text())["status"] == "complete"
+    client = sitl.client()
+    for name in ("ATC_RAT_RLL_P", "ATC_RAT_RLL_I", "ATC_RAT_RLL_D"):
+        got = client.param_get(name).param_value
+        assert abs(got - uploaded[name]) <= 1e-5 * max(1.0, abs(uploaded[name])), name
+
+
+def test_abort_lands(start_sitl, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # Slower, so that the abort surely comes during the 20 s chirp.
+    sitl = start_sitl(speedup=5)
+    app = HexaApp(address_of(sitl), missions_dir=_missions(tmp_path))
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            tm = app.vehicle.telemetry
+            await keys(pilot, "f5")
+            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
+            screen = app.screen
+            await _pick(pilot, "quick_output")
+            phase = screen.query_one("#camp-phase")
+            assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 30)
+            await keys(pilot, "ctrl+x")
+            assert "aborting" in screen_text(app)
+            assert await until(pilot, lambda: not screen.flying, 60)
+            assert not tm.armed
+            assert await until(pilot, lambda: app.rc_active, 5)
+            assert screen.last_result is not None
+            assert screen.last_result.status == "interrupted"
+
+    run(body())
