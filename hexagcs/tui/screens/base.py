@@ -5,13 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from rich.text import Text
 from textual.screen import Screen
 from textual.timer import Timer
+from textual.widgets import Static
 
 from hexagcs.tui.widgets.linkstatus import LinkStatus
 
 if TYPE_CHECKING:
     from hexagcs.tui.app import HexaApp
+    from hexagcs.vehicle import Vehicle
 
 STATUS_HZ = 4.0
 
@@ -25,6 +28,8 @@ class HexaScreen(Screen):
 
     #: Refresh the status line on a timer of its own (off for the flight screen).
     STATUS_TIMER = True
+    #: Id of the screen's one-line result (a Static) that :meth:`show_result` writes.
+    RESULT_LINE = ""
 
     def __init__(self) -> None:
         super().__init__()
@@ -54,6 +59,17 @@ class HexaScreen(Screen):
     def on_screen_resume(self) -> None:
         for timer in self._screen_timers:
             timer.resume()
+
+    def show_result(self, text: str, style: str = "") -> None:
+        """The screen's result line: what the last operation did, or is doing."""
+        self.query_one(f"#{self.RESULT_LINE}", Static).update(Text(text, style=style))
+
+    def vehicle_or_say(self) -> Vehicle | None:
+        """The connected vehicle; without one, say so on the result line and return None."""
+        vehicle = self.hexa.vehicle
+        if vehicle is None:
+            self.show_result("no vehicle connected", "yellow")
+        return vehicle
 
     def refresh_status(self) -> None:
         """Show the link state (or the connection state before there is a vehicle)."""

@@ -75,6 +75,7 @@ def format_pole(pole: complex) -> str:
 class CampaignScreen(HexaScreen):
     """Missions, their flight, and what the data says."""
 
+    RESULT_LINE = "camp-phase"
     BINDINGS = [
         Binding("ctrl+x", "abort", "Abort"),
         Binding("ctrl+t", "analyse", "Tune"),
@@ -134,7 +135,7 @@ class CampaignScreen(HexaScreen):
             label = path.stem if mission is not None else f"{path.stem} (invalid)"
             options.add_option(Option(label, id=str(path)))
         if not self.missions:
-            self.set_phase(f"no missions in {self.hexa.missions_dir}/", "yellow")
+            self.show_result(f"no missions in {self.hexa.missions_dir}/", "yellow")
         else:
             options.highlighted = 0
 
@@ -160,13 +161,12 @@ class CampaignScreen(HexaScreen):
             return
         path, mission, error = entry
         if mission is None:
-            self.set_phase(f"✗ {path.name}: {error}", "red")
+            self.show_result(f"✗ {path.name}: {error}", "red")
             return
         if self.flying:
-            self.set_phase("a campaign is already flying (Ctrl+X aborts it)", "yellow")
+            self.show_result("a campaign is already flying (Ctrl+X aborts it)", "yellow")
             return
-        if self.hexa.vehicle is None:
-            self.set_phase("no vehicle connected", "yellow")
+        if self.vehicle_or_say() is None:
             return
 
         def done(yes: bool | None) -> None:
@@ -189,10 +189,6 @@ class CampaignScreen(HexaScreen):
     def flying(self) -> bool:
         return self._flight is not None and self._flight.is_running
 
-    def set_phase(self, text: str, style: str = "") -> None:
-        """The line under the progress bar."""
-        self.query_one("#camp-phase", Static).update(Text(text, style=style))
-
     def fly(self, mission: Any) -> None:
         """Fly ``mission`` on the connected vehicle (a worker; Ctrl+X aborts)."""
         out = CAMPAIGNS_DIR / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -204,12 +200,12 @@ class CampaignScreen(HexaScreen):
     async def _run_flight(self, mission: Any, out: Path) -> None:
         bar = self.query_one(ProgressBar)
         bar.update(total=max(mission.flight_s, 1.0), progress=0)
-        self.set_phase(f"{mission.name}: starting…")
+        self.show_result(f"{mission.name}: starting…")
         self.hexa.note(f"campaign {mission.name} → {out}")
         try:
             result = await fly_on_connected_vehicle(self.hexa, mission, out, self._on_progress)
         except HexaError as exc:
-            self.set_phase(f"✗ {exc}", "bold red")
+            self.show_result(f"✗ {exc}", "bold red")
             self.hexa.note(str(exc), 3)
             self.campaign_dir = out if (out / "manifest.json").exists() else None
             return
@@ -220,10 +216,10 @@ class CampaignScreen(HexaScreen):
         self.hexa.note(text, 6 if status == "complete" else 4)
         if status == "complete":
             bar.update(progress=bar.total)
-            self.set_phase(f"✓ {text}; identifying and tuning…", "green")
+            self.show_result(f"✓ {text}; identifying and tuning…", "green")
             self.analyse(result.out_dir)
         else:
-            self.set_phase(f"{text}: {result.manifest.get('reason', '')}", "yellow")
+            self.show_result(f"{text}: {result.manifest.get('reason', '')}", "yellow")
 
     def _on_progress(self, p: Any) -> None:
         if p.phase == "manoeuvre":
@@ -235,7 +231,7 @@ class CampaignScreen(HexaScreen):
             text = (
                 f"{p.phase} | {p.mode} {'armed' if p.armed else 'disarmed'} alt {p.altitude:4.1f} m"
             )
-        self.set_phase(text)
+        self.show_result(text)
         mission = self.flying_mission
         if p.phase == "manoeuvre" and mission is not None:
             # Progress through the mission's flight: where this manoeuvre starts in the
@@ -247,20 +243,20 @@ class CampaignScreen(HexaScreen):
         if self.flying:
             self.abort()
         else:
-            self.set_phase("no campaign flying")
+            self.show_result("no campaign flying")
 
     def abort(self) -> None:
         """Stop the campaign: the runner levels the vehicle and lands it."""
         if self._flight is not None:
             self._flight.cancel()
-            self.set_phase("aborting: levelling and landing…", "bold yellow")
+            self.show_result("aborting: levelling and landing…", "bold yellow")
             self.hexa.note("campaign aborted by the pilot", 4)
 
     # -- analysis ------------------------------------------------------------------
 
     def action_analyse(self) -> None:
         if self.campaign_dir is None:
-            self.set_phase("no campaign yet: fly one, or Ctrl+O opens a directory", "yellow")
+            self.show_result("no campaign yet: fly one, or Ctrl+O opens a directory", "yellow")
             return
         self.analyse(self.campaign_dir)
 
@@ -281,16 +277,16 @@ class CampaignScreen(HexaScreen):
 
     @work(group="analysis", exclusive=True)
     async def _run_analysis(self, directory: Path) -> None:
-        self.set_phase(f"identifying and tuning {directory}…")
+        self.show_result(f"identifying and tuning {directory}…")
         try:
             results = await asyncio.to_thread(identify_and_tune, directory, self.pole, self.m)
         except HexaError as exc:
-            self.set_phase(f"✗ {exc}", "bold red")
+            self.show_result(f"✗ {exc}", "bold red")
             return
         self.results = results
         self.show_results()
         ok = [r for r in results if r.gains]
-        self.set_phase(
+        self.show_result(
             f"{len(ok)} of {len(results)} axes tuned for λ = {format_pole(self.pole)}, "
             f"m = {self.m:g}; v plot, p pole, Ctrl+U upload",
             "green" if ok else "yellow",
@@ -338,12 +334,12 @@ class CampaignScreen(HexaScreen):
             try:
                 self.pole, self.m = parse_design(text)
             except HexaError as exc:
-                self.set_phase(f"✗ {exc}", "red")
+                self.show_result(f"✗ {exc}", "red")
                 return
             if self.results:
                 retune(self.results, self.pole, self.m)
                 self.show_results()
-            self.set_phase(f"design: λ = {format_pole(self.pole)}, m = {self.m:g}")
+            self.show_result(f"design: λ = {format_pole(self.pole)}, m = {self.m:g}")
 
         self.app.push_screen(
             PromptScreen(
@@ -359,10 +355,10 @@ class CampaignScreen(HexaScreen):
     def action_upload(self) -> None:
         gains = all_gains(self.results)
         if not gains:
-            self.set_phase("no gains to upload: identify and tune first (Ctrl+T)", "yellow")
+            self.show_result("no gains to upload: identify and tune first (Ctrl+T)", "yellow")
             return
-        if self.hexa.vehicle is None:
-            self.set_phase("no vehicle connected", "yellow")
+        vehicle = self.vehicle_or_say()
+        if vehicle is None:
             return
         listing = ", ".join(f"{k} {v:.4g}" for k, v in gains.items())
         warned = [r.axis for r in self.results if r.warnings]
@@ -370,7 +366,7 @@ class CampaignScreen(HexaScreen):
 
         def done(yes: bool | None) -> None:
             if yes:
-                self._upload(gains)
+                self._upload(vehicle, gains)
 
         self.app.push_screen(
             ConfirmScreen(f"Upload these gains to the vehicle?{caution}\n{listing}", "Upload"),
@@ -378,16 +374,12 @@ class CampaignScreen(HexaScreen):
         )
 
     @work(group="campaign-upload", exclusive=True)
-    async def _upload(self, gains: dict[str, float]) -> None:
-        vehicle = self.hexa.vehicle
-        if vehicle is None:
-            self.set_phase("no vehicle connected", "yellow")
-            return
-        self.set_phase(f"uploading {len(gains)} parameters…")
+    async def _upload(self, vehicle: Any, gains: dict[str, float]) -> None:
+        self.show_result(f"uploading {len(gains)} parameters…")
         try:
             report = await vehicle.param.upload(gains)
         except HexaError as exc:
-            self.set_phase(f"✗ upload: {exc}", "bold red")
+            self.show_result(f"✗ upload: {exc}", "bold red")
             return
         self.uploaded = report
         text = (
@@ -396,5 +388,5 @@ class CampaignScreen(HexaScreen):
         )
         if report.refused:
             text += f" ({report.refused[0].name}: {report.refused[0].reason})"
-        self.set_phase(("✓ " if report.ok else "✗ ") + text, "green" if report.ok else "red")
+        self.show_result(("✓ " if report.ok else "✗ ") + text, "green" if report.ok else "red")
         self.hexa.note(text, 6 if report.ok else 4)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
-from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -44,6 +44,7 @@ def default_path(log_id: int) -> str:
 class LogsScreen(HexaScreen):
     """The vehicle's onboard logs."""
 
+    RESULT_LINE = "log-result"
     BINDINGS = [
         Binding("ctrl+r", "list", "List"),
         Binding("ctrl+e", "erase", "Erase all"),
@@ -78,22 +79,16 @@ class LogsScreen(HexaScreen):
         if not self.listed and not self._listing and self.hexa.vehicle is not None:
             self.action_list()
 
-    def show_result(self, text: str, style: str = "") -> None:
-        """The line under the table: what the last operation did."""
-        self.query_one("#log-result", Static).update(Text(text, style=style))
-
     # -- list ----------------------------------------------------------------------
 
     def action_list(self) -> None:
-        if self.hexa.vehicle is None:
-            self.show_result("no vehicle yet", "yellow")
-            return
-        self._listing = True
-        self._list()
+        vehicle = self.vehicle_or_say()
+        if vehicle is not None:
+            self._listing = True
+            self._list(vehicle)
 
     @work(group="log-list", exclusive=True)
-    async def _list(self) -> None:
-        vehicle = self.hexa.vehicle
+    async def _list(self, vehicle: Any) -> None:
         self.show_result("listing logs…")
         try:
             entries = await vehicle.logs.list()
@@ -133,14 +128,12 @@ class LogsScreen(HexaScreen):
         if self._download is not None and self._download.is_running:
             self.show_result("a download is already running (Ctrl+X cancels it)", "yellow")
             return
-        self._download = self._run_download(log_id, path)
+        vehicle = self.vehicle_or_say()
+        if vehicle is not None:
+            self._download = self._run_download(vehicle, log_id, path)
 
     @work(group="log-download", exclusive=True)
-    async def _run_download(self, log_id: int, path: str) -> None:
-        vehicle = self.hexa.vehicle
-        if vehicle is None:
-            self.show_result("no vehicle", "yellow")
-            return
+    async def _run_download(self, vehicle: Any, log_id: int, path: str) -> None:
         entry = self.entries.get(log_id)
         bar = self.query_one(ProgressBar)
         bar.update(total=getattr(entry, "size", None) or 100, progress=0)
@@ -183,13 +176,13 @@ class LogsScreen(HexaScreen):
     # -- erase ---------------------------------------------------------------------
 
     def action_erase(self) -> None:
-        if self.hexa.vehicle is None:
-            self.show_result("no vehicle yet", "yellow")
+        vehicle = self.vehicle_or_say()
+        if vehicle is None:
             return
 
         def done(yes: bool | None) -> None:
             if yes:
-                self._erase()
+                self._erase(vehicle)
 
         n = len(self.entries)
         self.app.push_screen(
@@ -198,8 +191,7 @@ class LogsScreen(HexaScreen):
         )
 
     @work(group="log-list", exclusive=True)
-    async def _erase(self) -> None:
-        vehicle = self.hexa.vehicle
+    async def _erase(self, vehicle: Any) -> None:
         self.show_result("erasing logs…")
         try:
             await vehicle.logs.erase()

@@ -12,7 +12,6 @@ import asyncio
 import math
 from typing import Any
 
-from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -57,6 +56,7 @@ def matches(name: str, doc: str, query: str) -> bool:
 class ParamsScreen(HexaScreen):
     """The vehicle's parameters."""
 
+    RESULT_LINE = "param-result"
     BINDINGS = [
         Binding("ctrl+r", "fetch", "Fetch"),
         Binding("ctrl+l", "load", "Load"),
@@ -123,10 +123,6 @@ class ParamsScreen(HexaScreen):
         if table.row_count:
             table.move_cursor(row=min(max(cursor, 0), table.row_count - 1))
 
-    def show_result(self, text: str, style: str = "") -> None:
-        """The line under the table: what the last operation did."""
-        self.query_one("#param-result", Static).update(Text(text, style=style))
-
     def on_input_changed(self, event: Input.Changed) -> None:
         if event.input.id == "param-search":
             self.rebuild()
@@ -141,15 +137,13 @@ class ParamsScreen(HexaScreen):
     # -- fetch ---------------------------------------------------------------------
 
     def action_fetch(self) -> None:
-        if self.hexa.vehicle is None:
-            self.show_result("no vehicle yet", "yellow")
-            return
-        self._fetching = True
-        self._fetch()
+        vehicle = self.vehicle_or_say()
+        if vehicle is not None:
+            self._fetching = True
+            self._fetch(vehicle)
 
     @work(group="param-io", exclusive=True)
-    async def _fetch(self) -> None:
-        vehicle = self.hexa.vehicle
+    async def _fetch(self, vehicle: Any) -> None:
         self.show_result("fetching parameters…")
         try:
             values = await vehicle.param.fetch_all()
@@ -192,14 +186,12 @@ class ParamsScreen(HexaScreen):
         except ValueError:
             self.show_result(f"✗ {name}: {text.strip()!r} is not a number", "red")
             return
-        self._set(name, value)
+        vehicle = self.vehicle_or_say()
+        if vehicle is not None:
+            self._set(vehicle, name, value)
 
     @work(group="param-io")
-    async def _set(self, name: str, value: float) -> None:
-        vehicle = self.hexa.vehicle
-        if vehicle is None:
-            self.show_result("no vehicle", "yellow")
-            return
+    async def _set(self, vehicle: Any, name: str, value: float) -> None:
         self.show_result(f"setting {name} = {value:g}…")
         try:
             confirmed = await vehicle.param.set(name, value)
@@ -216,19 +208,16 @@ class ParamsScreen(HexaScreen):
 
     def action_load(self) -> None:
         def done(path: str | None) -> None:
-            if path:
-                self._load(path.strip())
+            vehicle = self.vehicle_or_say() if path else None
+            if vehicle is not None:
+                self._load(vehicle, path.strip())
 
         self.app.push_screen(
             PromptScreen("Load a .param file onto the vehicle", DEFAULT_FILE), done
         )
 
     @work(group="param-io", exclusive=True)
-    async def _load(self, path: str) -> None:
-        vehicle = self.hexa.vehicle
-        if vehicle is None:
-            self.show_result("no vehicle", "yellow")
-            return
+    async def _load(self, vehicle: Any, path: str) -> None:
         self.show_result(f"loading {path}…")
         try:
             report = await vehicle.param.load(path)
@@ -248,17 +237,14 @@ class ParamsScreen(HexaScreen):
 
     def action_save(self) -> None:
         def done(path: str | None) -> None:
-            if path:
-                self._save(path.strip())
+            vehicle = self.vehicle_or_say() if path else None
+            if vehicle is not None:
+                self._save(vehicle, path.strip())
 
         self.app.push_screen(PromptScreen("Save the vehicle's parameters to", DEFAULT_FILE), done)
 
     @work(group="param-io", exclusive=True)
-    async def _save(self, path: str) -> None:
-        vehicle = self.hexa.vehicle
-        if vehicle is None:
-            self.show_result("no vehicle", "yellow")
-            return
+    async def _save(self, vehicle: Any, path: str) -> None:
         self.show_result(f"saving to {path}…")
         try:
             count = await vehicle.param.save(path, ("saved by hexagcs fly",))
