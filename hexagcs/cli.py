@@ -22,6 +22,7 @@ _COMMAND_MODULES = (
     "hexagcs.campaigns.cli",
     "hexagcs.ident.cli",
     "hexagcs.tune.cli",
+    "hexagcs.tune.autotune_cli",
     "hexagcs.tui.cli",
 )
 

@@ -1,0 +1,331 @@
+"""The whole loop: campaign → log → identification → tuning → upload → verification.
+
+``hexagcs autotune MISSION --out DIR`` flies the mission's identification campaign, fits
+rate models per axis, designs PID gains by dominant pole placement (chapter 6) choosing the
+fastest dominant poles that pass the reality checks (the thesis picked them by hand and
+its gains failed in flight, §6.3.4), uploads them, flies rate steps to verify them and
+writes one report. ``hexagcs verify`` flies only the verification.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexagcs import paramfile
+from hexagcs.campaigns.mission import Mission, parse_mission
+from hexagcs.campaigns.runner import Options, run_campaign
+from hexagcs.errors import HexaError, RefusedError
+from hexagcs.tune.analysis import design_margins, designed_step_metrics, step_metrics
+from hexagcs.tune.checks import OnboardLoop, check
+from hexagcs.tune.dominant_poles import design
+from hexagcs.tune.gains import onboard_gains
+from hexagcs.tune.plant import Plant
+
+ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
+OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
+PM_WANTED = 45.0  # degrees, as flown
+STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
+STEP_S = 1.5
+
+
+@dataclass
+class AxisTune:
+    axis: str
+    model: dict[str, Any]
+    lam: complex | None = None
+    kp: float = 0.0
+    ki: float = 0.0
+    kd: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+    margins: dict[str, float] = field(default_factory=dict)
+    designed: dict[str, float] = field(default_factory=dict)
+    flown: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    verified: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dict(self.__dict__)
+        d["lam"] = [self.lam.real, self.lam.imag] if self.lam is not None else None
+        return d
+
+
+def _metrics(m) -> dict[str, float]:
+    return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
+
+
+def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0) -> AxisTune:
+    """Dominant pole placement with the fastest pole pair on the grid that passes the
+    checks (phase and gain margin as flown, flown step close to the design)."""
+    plant = Plant(tuple(cont["num"]), tuple(cont["den"]), float(cont.get("delay", 0.0)))
+    result = AxisTune(axis=axis, model=cont)
+    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
+    # margin of PM_WANTED; failing that, the pair with the largest flown margin. Gain
+    # margins are reported but not used to choose: an identified plant with an unstable
+    # pole makes every stabilising loop conditionally stable (negative GM), as (6.14) was.
+    best = None
+    for w0 in OMEGA_GRID:
+        for zeta in ZETAS:
+            lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
+            try:
+                d = design(plant, lam, m)
+                rep = check(d, loop, axis=axis)
+            except HexaError:
+                continue
+            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
+                continue
+            pm = rep.flown_margins.pm_deg
+            if not math.isfinite(pm):
+                continue
+            if best is None or pm > best[1].flown_margins.pm_deg:
+                best = (d, rep)
+            if pm >= PM_WANTED:
+                best = (d, rep)
+                break
+        if best is not None and best[1].flown_margins.pm_deg >= PM_WANTED:
+            break
+    if best is None:
+        result.warnings.append("no dominant pole pair on the grid could be placed")
+        return result
+    d, rep = best
+    g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)
+    mg = design_margins(d)
+    result.lam = d.lam
+    result.kp, result.ki, result.kd = float(d.kp), float(d.ki), float(d.kd)
+    result.params = {k: float(v) for k, v in g.params().items()}
+    result.margins = {
+        "gm_db": mg.gm_db,
+        "pm_deg": mg.pm_deg,
+        "flown_gm_db": rep.flown_margins.gm_db,
+        "flown_pm_deg": rep.flown_margins.pm_deg,
+    }
+    result.designed = _metrics(designed_step_metrics(d))
+    result.flown = _metrics(rep.flown_step)
+    result.warnings = list(rep.warnings)
+    return result
+
+
+def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
+    """A rate step on each axis, the angle loop stepped aside (SID_RATE_ONLY)."""
+    parts = [
+        "[mission]",
+        'name = "verify"',
+        'path = "onboard"',
+        "rate_hz = 60",
+        "angle_limit_deg = 25",
+        "abort_angle_deg = 60",
+        f"altitude_m = {altitude}",
+        "settle_s = 2",
+        "gap_s = 1.5",
+        "seed = 7",
+        "max_drift_m = 80",
+        "[mission.params]",
+        "SID_RATE_ONLY = 1",
+    ]
+    for ax in axes:
+        parts += [
+            "[[manoeuvre]]",
+            f'name = "{ax}_step_up"',
+            f'axis = "{ax}"',
+            'input = "rate"',
+            'signal = "step"',
+            f"amplitude = {STEP_DEG_S}",
+            f"duration_s = {STEP_S}",
+            'use = "validation"',
+        ]
+    return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
+
+
+def step_from_dataset(path: Path) -> dict[str, float]:
+    """Rise time, overshoot and settling of a rate step from its dataset."""
+    z = np.load(path)
+    t, y, ref = z["t"], z["y"], z["ref"]
+    on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    if on.size < 5:
+        return {}
+    a, b = on[0], on[-1]
+    final = float(np.median(ref[a : b + 1]))
+    tt = t[a : b + 1] - t[a]
+    yy = y[a : b + 1]
+    m = step_metrics(tt, yy * np.sign(final), abs(final))
+    return _metrics(m)
+
+
+async def _upload(address: str, params: dict[str, float]) -> dict[str, Any]:
+    from hexagcs.vehicle import connect
+
+    v = await connect(address, timeout=15.0)
+    try:
+        report = await v.param.upload(params)
+    finally:
+        await v.close()
+    if not report.ok:
+        bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
+        raise RefusedError(f"gains refused by the vehicle: {bad}")
+    return report.as_dict()
+
+
+async def verify(address: str, axes: list[str], out: Path) -> dict[str, dict[str, float]]:
+    """Fly the rate steps and measure them from the log."""
+    mission = verification_mission(axes)
+    res = await run_campaign(mission, out, Options(address=address))
+    results = {}
+    for ax in axes:
+        path = out / "datasets" / f"{ax}_step_up.npz"
+        results[ax] = step_from_dataset(path) if path.exists() else {}
+    del res
+    return results
+
+
+def _loop_from(params: dict[str, float]) -> OnboardLoop:
+    return OnboardLoop(
+        rate_hz=params.get("SCHED_LOOP_HZ", 60.0), out_max=params.get("ATC_OUT_MAX", 100.0)
+    )
+
+
+async def autotune(
+    mission: Mission, out: Path, address: str | None = None, progress=None
+) -> dict[str, Any]:
+    """Run the whole chain; returns the summary also written to ``out/autotune.json``."""
+    from hexagcs.ident.datafiles import read_campaign
+    from hexagcs.ident.modelfile import save_model, to_summary_dict
+    from hexagcs.ident.pipeline import identify
+    from hexagcs.localsitl import LocalSitl
+
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    timings: dict[str, float] = {}
+    sitl = None
+    if address is None:
+        sitl = LocalSitl(speedup="max", state_dir=out / "vehicle", seed=mission.seed)
+        sitl.start()
+        address = await sitl.wait_ready()
+    try:
+        camp = await run_campaign(
+            mission, out / "campaign", Options(address=address, progress=progress)
+        )
+        timings["campaign_s"] = time.monotonic() - t0
+        params = camp.manifest.get("parameters", {})
+        t1 = time.monotonic()
+        data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
+        tunes: dict[str, AxisTune] = {}
+        ident_rows = {}
+        loop = _loop_from(params)
+        for ax, (est, val) in data.items():
+            r = await asyncio.to_thread(identify, est, validation=val, truth=truths.get(ax))
+            best = r.best
+            save_model(out / "models" / f"{ax}.json", best)
+            summ = to_summary_dict(best)
+            ident_rows[ax] = {
+                "structure": summ["structure"],
+                "orders": summ["orders"],
+                "fit_sim": summ.get("fit_sim"),
+                "fit_pred": summ.get("fit_pred"),
+                "truth": _truth_errors(r, best),
+            }
+            if "continuous" not in summ:
+                tunes[ax] = AxisTune(ax, {}, warnings=["the model has no continuous form"])
+                continue
+            tunes[ax] = tune_axis(ax, summ["continuous"], loop)
+        timings["ident_tune_s"] = time.monotonic() - t1
+        gains = {}
+        for tu in tunes.values():
+            gains.update(tu.params)
+        comments = [f"hexagcs autotune of {mission.name}"]
+        for tu in tunes.values():
+            if tu.lam is not None:
+                comments.append(
+                    f"{tu.axis}: lambda = {tu.lam.real:.3g}{tu.lam.imag:+.3g}j, KP {tu.kp:.4g} "
+                    f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
+                )
+        paramfile.save(out / "gains.param", gains, comments=tuple(comments))
+        upload = await _upload(address, gains) if gains else {"ok": True, "set": 0}
+        t2 = time.monotonic()
+        axes = [ax for ax, tu in tunes.items() if tu.params]
+        verified = await verify(address, axes, out / "verify") if axes else {}
+        timings["verify_s"] = time.monotonic() - t2
+        for ax, m in verified.items():
+            tunes[ax].verified = m
+    finally:
+        if sitl is not None:
+            await asyncio.to_thread(sitl.stop)
+    timings["wall_s"] = time.monotonic() - t0
+    summary = {
+        "mission": mission.name,
+        "ident": ident_rows,
+        "axes": {ax: tu.as_dict() for ax, tu in tunes.items()},
+        "upload": upload,
+        "timings": {k: round(v, 2) for k, v in timings.items()},
+    }
+    (out / "autotune.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
+    write_report(summary, out)
+    return summary
+
+
+def _truth_errors(result, model) -> dict[str, float] | None:
+    cmp = result.truth.get(model.name)
+    if cmp is None:
+        return None
+    return {
+        "max_mag_err_db": float(np.max(np.abs(cmp.mag_err_db))),
+        "max_phase_err_deg": float(np.max(np.abs(cmp.phase_err_deg))),
+    }
+
+
+def write_report(summary: dict[str, Any], out: Path) -> Path:
+    """One Markdown page: models, designs, checks and verification side by side."""
+    lines = [f"# Autotune report: {summary['mission']}", ""]
+    t = summary["timings"]
+    lines += [
+        f"Campaign {t.get('campaign_s', 0):.1f} s, identification and tuning "
+        f"{t.get('ident_tune_s', 0):.1f} s, verification {t.get('verify_s', 0):.1f} s; "
+        f"{t.get('wall_s', 0):.1f} s in all.",
+        "",
+    ]
+    lines += [
+        "| axis | model | fit sim % | vs truth (dB / °) | λ | KP | KI | KD | PM flown ° |"
+        " designed rise s / overshoot % | verified rise s / overshoot % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for ax, a in summary["axes"].items():
+        idr = summary["ident"].get(ax, {})
+        tr = idr.get("truth") or {}
+        lam = a.get("lam")
+        d, v = a.get("designed", {}), a.get("verified", {})
+
+        def f(x, p=3):
+            return (
+                "–"
+                if x is None or (isinstance(x, float) and not math.isfinite(x))
+                else f"{x:.{p}g}"
+            )
+
+        lines.append(
+            f"| {ax} | {idr.get('structure', '?')} {idr.get('orders', '')} | "
+            f"{f(idr.get('fit_sim'))} | {f(tr.get('max_mag_err_db'))} / "
+            f"{f(tr.get('max_phase_err_deg'))} | "
+            f"{'–' if lam is None else f'{lam[0]:.3g}{lam[1]:+.3g}j'} | {f(a.get('kp'), 4)} | "
+            f"{f(a.get('ki'), 4)} | {f(a.get('kd'), 4)} | "
+            f"{f(a.get('margins', {}).get('flown_pm_deg'))} | {f(d.get('rise_s'))} / "
+            f"{f(d.get('overshoot_pct'))} | {f(v.get('rise_s'))} / {f(v.get('overshoot_pct'))} |"
+        )
+    lines.append("")
+    for ax, a in summary["axes"].items():
+        for w in a.get("warnings", []):
+            lines.append(f"- **{ax}**: {w}")
+    lines += [
+        "",
+        "Gains: `gains.param` (upload with `hexagcs params upload gains.param`); "
+        "models: `models/`; campaign: `campaign/`; verification flight: `verify/`.",
+        "",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path

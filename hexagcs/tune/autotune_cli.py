@@ -1,0 +1,72 @@
+"""``hexagcs autotune`` and ``hexagcs verify``."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+from pathlib import Path
+
+from hexagcs.campaigns.cli import _Printer
+from hexagcs.campaigns.mission import load_mission
+from hexagcs.errors import UsageError
+from hexagcs.tune.autotune import autotune, verify
+
+
+def run_autotune(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    out = Path(args.out)
+    if (out / "autotune.json").exists():
+        raise UsageError(f"{out} already holds an autotune result; choose another --out")
+    printer = _Printer(args.quiet or args.json)
+    try:
+        summary = asyncio.run(autotune(mission, out, address=args.connect, progress=printer))
+    finally:
+        printer.close()
+    if args.json:
+        print(json.dumps(summary, default=float))
+        return 0
+    print(f"autotune {mission.name}: {summary['timings']['wall_s']:.1f} s; report {out}/report.md")
+    for ax, a in summary["axes"].items():
+        v = a.get("verified") or {}
+        d = a.get("designed") or {}
+        print(
+            f"  {ax:5s} KP {a['kp']:.4g} KI {a['ki']:.4g} KD {a['kd']:.4g} | designed "
+            f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, flown "
+            f"{v.get('overshoot_pct', float('nan')):.1f} %"
+            + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
+        )
+    return 0
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    if args.connect is None:
+        raise UsageError("verify needs --connect ADDR (the vehicle with the gains on it)")
+    axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+    res = asyncio.run(verify(args.connect, axes, Path(args.out)))
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for ax, m in res.items():
+            print(
+                f"{ax}: rise {m.get('rise_s', float('nan')):.3f} s, overshoot "
+                f"{m.get('overshoot_pct', float('nan')):.1f} %, settling "
+                f"{m.get('settling_s', float('nan')):.2f} s"
+            )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "autotune",
+        help="campaign, identification, tuning, upload and verification in one go",
+        description=__doc__,
+    )
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=run_autotune)
+    v = sub.add_parser("verify", help="fly rate steps with the gains on the vehicle")
+    v.add_argument("--axes", default="roll,pitch,yaw")
+    v.add_argument("--out", required=True, metavar="DIR")
+    v.set_defaults(func=run_verify)

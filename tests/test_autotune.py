@@ -1,0 +1,60 @@
+"""The whole loop on the smoke mission against a real hexa-sitl: the tuned gains land on
+the vehicle and the verification flight measures the step they give."""
+
+import asyncio
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hexagcs import paramfile
+from hexagcs.campaigns.mission import load_mission
+from hexagcs.localsitl import LocalSitl
+from hexagcs.tune.autotune import autotune
+from hexagcs.vehicle import connect
+
+SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
+
+
+def test_autotune_smoke_end_to_end(tmp_path):
+    async def main():
+        sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
+        sitl.start()
+        address = await sitl.wait_ready()
+        try:
+            summary = await autotune(load_mission(SMOKE), tmp_path / "out", address=address)
+            v = await connect(address, timeout=15.0)
+            try:
+                onboard = await v.param.fetch_all()
+            finally:
+                await v.close()
+        finally:
+            await asyncio.to_thread(sitl.stop)
+        return summary, onboard
+
+    summary, onboard = asyncio.run(main())
+    roll = summary["axes"]["roll"]
+    assert roll["kp"] > 0 and roll["params"]
+    gains = paramfile.load(tmp_path / "out" / "gains.param")
+    for name, value in gains.items():
+        assert onboard[name] == pytest.approx(value, rel=1e-5, abs=1e-6), name
+    assert roll["designed"]["overshoot_pct"] >= 0
+    assert roll["verified"]["rise_s"] > 0 and roll["verified"]["overshoot_pct"] >= 0
+    assert roll["margins"]["flown_pm_deg"] > 30.0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| roll |" in report and "verified" in report
+
+
+def test_autotune_cli_refuses_existing_result(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "autotune.json").write_text(json.dumps({}))
+    cp = subprocess.run(
+        [sys.executable, "-m", "hexagcs.cli", "autotune", str(SMOKE), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert cp.returncode == 2 and "already holds" in cp.stderr
