@@ -1,0 +1,59 @@
+"""Wall time of ``hexagcs autotune missions/thesis_sim.toml`` (the whole loop).
+
+Prints one JSON object: wall_s (median of repeats) and the phases of the last run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--mission", default=str(ROOT / "missions" / "thesis_sim.toml"))
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+    walls, phases = [], {}
+    for _ in range(args.repeats):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "a"
+            t0 = time.perf_counter()
+            cp = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "hexagcs.cli",
+                    "autotune",
+                    args.mission,
+                    "--out",
+                    str(out),
+                    "--quiet",
+                ],
+                capture_output=True,
+                text=True,
+            )
+            walls.append(time.perf_counter() - t0)
+            if cp.returncode != 0:
+                print(json.dumps({"error": cp.stderr.strip()[-500:]}))
+                sys.exit(1)
+            phases = json.loads((out / "autotune.json").read_text())["timings"]
+    out = {
+        "wall_s": round(statistics.median(walls), 2),
+        "runs": [round(w, 2) for w in walls],
+        "phases": phases,
+    }
+    print(json.dumps(out) if args.json else json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
