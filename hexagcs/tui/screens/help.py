@@ -1,4 +1,4 @@
-"""Help: keys and screens, as a modal over the current screen."""
+"""Help: keys and screens, as a modal over the current screen, sized for 80×24."""
 
 from __future__ import annotations
 
@@ -6,48 +6,30 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import VerticalScroll
 from textual.screen import ModalScreen
-from textual.widgets import Markdown
+from textual.widgets import Static
 
 HELP = """\
-# hexagcs fly
+[b]hexagcs fly[/b]                                             Escape closes
+F2 flight  F3 parameters  F4 logs  F5 campaign  F1 help  Ctrl+Q quit
 
-**Screens**: F2 flight · F3 parameters · F4 logs · F5 campaign · F1 help · Ctrl+Q quit
+[b]Flight[/b]: the keys are a transmitter (mode 2)
+  ↑ ↓  pitch forward (nose down) / back  r    arm     x  disarm
+  ← →  roll left / right                 1 2  STABILIZE  ALT_HOLD
+  a d  yaw left / right                  3 4  LOITER     LAND
+  w s  throttle up / down 5 % (holds)    c    centre  g  plots rate/angle
+  h z  throttle to mid / to zero         [b]Space  emergency: centre, LAND[/b]
+Roll, pitch and yaw spring back about 0.3 s after the last key repeat;
+throttle stays. STABILIZE arms at zero throttle (z), ALT_HOLD and LOITER
+at mid or less (h), where the throttle stick holds altitude.
 
-## Flying (flight screen)
-
-| Key | Stick / action |
-|---|---|
-| ↑ ↓ | pitch forward (nose down) / back |
-| ← → | roll left / right |
-| a d | yaw left / right |
-| w s | throttle up / down (5 %, holds) |
-| h z | throttle to mid / to zero |
-| c | centre roll, pitch, yaw |
-| r x | arm / disarm |
-| 1 2 3 4 | STABILIZE · ALT_HOLD · LOITER · LAND |
-| Space | **emergency**: sticks centred, LAND |
-| g | plots: rates ↔ angles |
-
-Roll, pitch and yaw spring back to centre about 0.3 s after the last key repeat;
-throttle stays where it was put. Arming in STABILIZE wants throttle at zero (z), in
-ALT_HOLD and LOITER at most mid (h), where the stick holds altitude.
-
-## Parameters (F3)
-
-Type to filter, Enter on a row to edit, Ctrl+L load a .param file, Ctrl+S save,
-Ctrl+R fetch again.
-
-## Logs (F4)
-
-Ctrl+R list, Enter download the selected log, Ctrl+E erase all logs.
-
-## Campaign (F5)
-
-Pick a mission and press Enter to fly it, Ctrl+A aborts; after identification and
-tuning, Ctrl+U uploads the gains (after a confirmation).
-
-Press Escape or F1 to close this help.
-"""
+[b]Parameters[/b] type to filter, Enter edits the row, Ctrl+R fetch,
+           Ctrl+L load a .param file, Ctrl+S save one
+[b]Logs[/b]       Enter downloads the row, Ctrl+X cancels, Ctrl+E erases
+           all, Ctrl+R lists again
+[b]Campaign[/b]   Enter flies the mission (after a confirmation), Ctrl+X
+           aborts and lands, Ctrl+T identifies and tunes, v plot,
+           p pole λ and m, Ctrl+U uploads the gains (confirmed),
+           Ctrl+O opens a campaign directory"""
 
 
 class HelpScreen(ModalScreen[None]):
@@ -61,4 +43,4 @@ class HelpScreen(ModalScreen[None]):
 
     def compose(self) -> ComposeResult:
         with VerticalScroll(id="help-box"):
-            yield Markdown(HELP, id="help-text")
+            yield Static(HELP, id="help-text")
