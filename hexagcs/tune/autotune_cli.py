@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import time
 from pathlib import Path
 
 from hexagcs.campaigns.cli import _Printer
@@ -15,7 +16,11 @@ from hexagcs.tune.autotune import autotune, verify
 
 def run_autotune(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
-    out = Path(args.out)
+    if args.out is None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / f"{mission.name}-{stamp}"
+    else:
+        out = Path(args.out)
     if (out / "autotune.json").exists():
         raise UsageError(f"{out} already holds an autotune result; choose another --out")
     printer = _Printer(args.quiet or args.json)
@@ -63,7 +68,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
     )
     p.add_argument("mission", metavar="MISSION")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument(
+        "--out", metavar="DIR", help="result directory (default: runs/MISSION-YYYYmmdd-HHMMSS)"
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run_autotune)
     v = sub.add_parser("verify", help="fly rate steps with the gains on the vehicle")
