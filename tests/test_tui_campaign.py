@@ -152,28 +152,34 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
         assert abs(got - uploaded[name]) <= 1e-5 * max(1.0, abs(uploaded[name])), name
 
 
-def test_abort_lands(start_sitl, tmp_path, monkeypatch):
+def test_quit_during_a_campaign_lands_first(start_sitl, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    # Slower, so that the abort surely comes during the 20 s chirp.
+    # Slower, so that the quit surely comes during the 20 s chirp.
     sitl = start_sitl(speedup=5)
     app = HexaApp(address_of(sitl), missions_dir=_missions(tmp_path))
 
     async def body() -> None:
         async with app.run_test(size=SIZE) as pilot:
             await connected(pilot)
-            tm = app.vehicle.telemetry
             await keys(pilot, "f5")
             assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
             screen = app.screen
             await _pick(pilot, "quick_output")
             phase = screen.query_one("#camp-phase")
             assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 30)
-            await keys(pilot, "ctrl+x")
-            assert "aborting" in screen_text(app)
-            assert await until(pilot, lambda: not screen.flying, 60)
-            assert not tm.armed
-            assert await until(pilot, lambda: app.rc_active, 5)
-            assert screen.last_result is not None
-            assert screen.last_result.status == "interrupted"
+            # The keyboard does not fight the runner for the sticks.
+            await keys(pilot, "f2", "right", "w")
+            assert app.transmitter.sticks() == (0.0, 0.0, 0.0, 0.0)
+            await keys(pilot, "ctrl+q")
+            assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
+            await keys(pilot, "y")
+            # The app exits by itself once the runner has landed the vehicle.
+            assert await until(pilot, lambda: not app.is_running, 60)
 
     run(body())
+    assert app.vehicle is None
+    manifest = json.loads(next((tmp_path / "campaigns").glob("*/manifest.json")).read_text())
+    assert manifest["status"] == "interrupted", manifest.get("reason")
+    client = sitl.client()
+    hb = client.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1, 5)
+    assert hb is not None and not hb.base_mode & 128  # disarmed (MAV_MODE_FLAG_SAFETY_ARMED)

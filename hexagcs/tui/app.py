@@ -22,6 +22,7 @@ from hexagcs.link.mav import M
 from hexagcs.tui.history import AttitudeHistory
 from hexagcs.tui.notes import Notes
 from hexagcs.tui.screens.campaign import CampaignScreen
+from hexagcs.tui.screens.dialogs import ConfirmScreen
 from hexagcs.tui.screens.flight import FlightScreen
 from hexagcs.tui.screens.help import HelpScreen
 from hexagcs.tui.screens.logs import LogsScreen
@@ -219,3 +220,28 @@ class HexaApp(App):
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
             self.push_screen(HelpScreen())
+
+    async def action_quit(self) -> None:
+        """Quit; while a campaign flies, only after landing it (confirmed first)."""
+        worker = self.campaign_worker
+        if worker is None or not worker.is_running:
+            self.exit()
+            return
+
+        def done(yes: bool | None) -> None:
+            if yes:
+                self.run_worker(self._land_and_quit(worker), group="quit", exclusive=True)
+
+        # Quitting would cut the runner off mid-flight (it may have switched the
+        # vehicle's RC timeout off), so the vehicle is landed first.
+        self.push_screen(
+            ConfirmScreen("A campaign is flying. Abort it, land, then quit?", "Land and quit"),
+            done,
+        )
+
+    async def _land_and_quit(self, worker: Any) -> None:
+        self.note("quitting: the campaign is aborted and the vehicle lands first", 4)
+        worker.cancel()
+        with contextlib.suppress(Exception):
+            await worker.wait()
+        self.exit()

@@ -106,15 +106,26 @@ class FlightScreen(HexaScreen):
 
     # -- keys --------------------------------------------------------------------------
 
+    def _sticks_free(self) -> bool:
+        """False (and a hint) while a campaign has the sticks."""
+        campaign = self.hexa.campaign_worker
+        if campaign is not None and campaign.is_running:
+            self.notify("a campaign has the sticks; Space aborts it", severity="warning")
+            return False
+        return True
+
     def action_stick(self, axis: str, direction: int) -> None:
-        self.hexa.transmitter.nudge(axis, direction)
-        self.query_one(StickDisplay).set_sticks(*self.hexa.transmitter.sticks())
+        if self._sticks_free():
+            self.hexa.transmitter.nudge(axis, direction)
+            self.query_one(StickDisplay).set_sticks(*self.hexa.transmitter.sticks())
 
     def action_throttle(self, direction: int) -> None:
-        self.hexa.transmitter.throttle_step(direction)
+        if self._sticks_free():
+            self.hexa.transmitter.throttle_step(direction)
 
     def action_throttle_set(self, value: float) -> None:
-        self.hexa.transmitter.set_throttle(value)
+        if self._sticks_free():
+            self.hexa.transmitter.set_throttle(value)
 
     def action_centre(self) -> None:
         self.hexa.transmitter.centre()
