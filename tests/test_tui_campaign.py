@@ -79,6 +79,7 @@ def test_missions_listed_and_invalid_ones_explained(tmp_path):
 def test_parse_design():
     assert parse_design("-2+4j 3") == (complex(-2, 4), 3.0)
     assert parse_design("-1±2i") == (complex(-1, 2), 3.0)
+    assert parse_design("auto 4") == (None, 4.0)
 
 
 async def _pick(pilot, name: str) -> None:
@@ -118,6 +119,7 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: bool(screen.results), 60)
             roll = screen.results[0]
             assert roll.axis == "roll" and roll.gains, roll.error
+            assert roll.pole is not None  # chosen as autotune does
             await pilot.pause(0.3)
             text = screen_text(app)
             assert "roll validation" in text and "fit" in text and roll.model in text, text
@@ -133,6 +135,7 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: isinstance(app.screen, PromptScreen), 5)
             await keys(pilot, "end", "ctrl+u", *"-2+4j", " ", "2", "enter")
             assert await until(pilot, lambda: screen.m == 2.0, 5)
+            assert screen.pole == complex(-2, 4)
             assert screen.results[0].kp != kp_before and screen.results[0].gains
 
             await keys(pilot, "ctrl+u")

@@ -17,9 +17,24 @@ import numpy as np
 
 from hexagcs.errors import HexaError
 
-#: The thesis's design point (§6.2): λ = −2 ± 4j, other poles left of −3α.
-DEFAULT_POLE = complex(-2.0, 4.0)
+#: None: the fastest pole pair whose flown loop keeps the phase margin autotune wants
+#: (:func:`hexagcs.tune.autotune.tune_axis`).
+DEFAULT_POLE: complex | None = None
 DEFAULT_M = 3.0
+
+
+def auto_pole(
+    num: np.ndarray, den: np.ndarray, delay: float, axis: str, m: float, rate_hz: float
+) -> complex | None:
+    """The pole pair autotune would choose for this plant (None if none can be placed)."""
+    from hexagcs.tune import OnboardLoop
+    from hexagcs.tune.autotune import tune_axis as autotune_axis
+
+    cont = {"num": list(num), "den": list(den), "delay": float(delay)}
+    try:
+        return autotune_axis(axis, cont, OnboardLoop(rate_hz=rate_hz), m).lam
+    except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
 
 
 @dataclass
@@ -46,6 +61,8 @@ class AxisTuning:
         Warnings of the flown-loop check.
     num, den, delay
         The plant (continuous form of the chosen model), kept to tune again.
+    pole : complex or None
+        The dominant pole the gains place.
     """
 
     axis: str
@@ -53,6 +70,7 @@ class AxisTuning:
     num: tuple[float, ...] = ()
     den: tuple[float, ...] = ()
     delay: float = 0.0
+    pole: complex | None = None
     fit: float | None = None
     val_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     val_y: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -73,18 +91,27 @@ def tune_axis(
     num: np.ndarray,
     den: np.ndarray,
     delay: float,
-    pole: complex = DEFAULT_POLE,
+    pole: complex | None = DEFAULT_POLE,
     m: float = DEFAULT_M,
     rate_hz: float = 60.0,
     out: AxisTuning | None = None,
 ) -> AxisTuning:
-    """Design and check the rate PID of ``axis`` for the plant ``num/den·e^(−delay·s)``."""
+    """Design and check the rate PID of ``axis`` for the plant ``num/den·e^(−delay·s)``.
+
+    ``pole`` None picks it as autotune does (see :func:`auto_pole`).
+    """
     from hexagcs.tune import OnboardLoop, Plant, check, design, onboard_gains
 
     res = out if out is not None else AxisTuning(axis)
     res.num, res.den, res.delay = tuple(map(float, num)), tuple(map(float, den)), float(delay)
     res.error = ""
     res.gains = {}
+    if pole is None:
+        pole = auto_pole(num, den, delay, axis, m, rate_hz)
+        if pole is None:
+            res.error = "tuning: no dominant pole pair on autotune's grid could be placed"
+            return res
+    res.pole = pole
     try:
         plant = Plant(tuple(num), tuple(den), float(delay))
         d = design(plant, pole, m)
@@ -109,7 +136,7 @@ def tune_axis(
 
 def identify_and_tune(
     campaign_dir: str | Path,
-    pole: complex = DEFAULT_POLE,
+    pole: complex | None = DEFAULT_POLE,
     m: float = DEFAULT_M,
     rate_hz: float = 60.0,
 ) -> list[AxisTuning]:
@@ -152,7 +179,7 @@ def identify_and_tune(
 
 
 def retune(
-    results: list[AxisTuning], pole: complex, m: float, rate_hz: float = 60.0
+    results: list[AxisTuning], pole: complex | None, m: float, rate_hz: float = 60.0
 ) -> list[AxisTuning]:
     """Design again for another pole and dominance factor, on the same models."""
     for r in results:
@@ -161,8 +188,9 @@ def retune(
     return results
 
 
-def parse_design(text: str) -> tuple[complex, float]:
-    """``"-2+4j 3"`` → (λ, m); m may be left out (then :data:`DEFAULT_M`).
+def parse_design(text: str) -> tuple[complex | None, float]:
+    """``"-2+4j 3"`` → (λ, m); m may be left out (then :data:`DEFAULT_M`); a pole of
+    ``auto`` gives None (autotune's choice).
 
     Raises
     ------
@@ -174,8 +202,8 @@ def parse_design(text: str) -> tuple[complex, float]:
 
     parts = text.split()
     if not parts or len(parts) > 2:
-        raise UsageError("write the pole and optionally m, e.g. -2+4j 3")
-    pole = parse_pole(parts[0])
+        raise UsageError("write the pole (or auto) and optionally m, e.g. -2+4j 3")
+    pole = None if parts[0].lower() == "auto" else parse_pole(parts[0])
     try:
         m = float(parts[1]) if len(parts) == 2 else DEFAULT_M
     except ValueError:

@@ -67,9 +67,11 @@ def describe_mission(mission: Any) -> str:
     return "\n".join(lines)
 
 
-def format_pole(pole: complex) -> str:
-    """λ as the tune command writes it (``-2+4j``)."""
-    return f"{pole.real:g}{pole.imag:+g}j"
+def format_pole(pole: complex | None) -> str:
+    """λ as the tune command writes it (``-2+4j``), or ``auto``."""
+    if pole is None:
+        return "auto"
+    return f"{pole.real:.3g}{pole.imag:+.3g}j"
 
 
 class CampaignScreen(HexaScreen):
@@ -114,8 +116,9 @@ class CampaignScreen(HexaScreen):
         table = self.query_one(DataTable)
         for key, label, width in (
             ("axis", "Axis", 5),
-            ("model", "Model", 16),
-            ("fit", "Fit%", 5),
+            ("model", "Model", 14),
+            ("fit", "Fit%", 4),
+            ("pole", "λ", 11),
             ("kp", "KP", 7),
             ("ki", "KI", 7),
             ("kd", "KD", 7),
@@ -306,6 +309,7 @@ class CampaignScreen(HexaScreen):
                 r.axis,
                 r.model or "–",
                 "–" if r.fit is None else f"{r.fit:.0f}",
+                format_pole(r.pole) if r.gains else "–",
                 num(r.kp),
                 num(r.ki),
                 num(r.kd),
@@ -345,7 +349,8 @@ class CampaignScreen(HexaScreen):
             PromptScreen(
                 "Dominant pole λ and factor m",
                 f"{format_pole(self.pole)} {self.m:g}",
-                "other closed-loop poles go left of −m·α (thesis: λ = −2+4j, m = 3)",
+                "auto: the fastest pair keeping 45° phase margin as flown (autotune's "
+                "rule); other poles go left of −m·α (thesis: -2+4j 3)",
             ),
             done,
         )
