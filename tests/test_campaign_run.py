@@ -39,6 +39,8 @@ def test_smoke_onboard_via_cli(tmp_path):
             str(SMOKE),
             "--out",
             str(out),
+            "--speedup",
+            "20",  # bounded: at max a busy machine stretches command round trips in vehicle time
             "--json",
         ],
         capture_output=True,

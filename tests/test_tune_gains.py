@@ -21,7 +21,7 @@ def test_vehicle_defaults():
     assert DEFAULTS["ATC_RAT_RLL_P"] == 10 and DEFAULTS["ATC_RAT_PIT_D"] == 20
     assert DEFAULTS["ATC_RAT_YAW_P"] == 60 and DEFAULTS["ATC_RAT_YAW_D"] == 120
     assert DEFAULTS["ATC_RAT_RLL_I"] == 0 and DEFAULTS["ATC_RAT_RLL_MU"] == 0.001
-    assert DEFAULTS["ATC_OUT_MAX"] == 50 and DEFAULTS["SCHED_LOOP_HZ"] == 60
+    assert DEFAULTS["ATC_OUT_MAX"] == 100 and DEFAULTS["SCHED_LOOP_HZ"] == 60
 
 
 def test_mapping_is_one_to_one_with_filter_from_tf():

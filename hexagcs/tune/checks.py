@@ -72,7 +72,7 @@ class OnboardLoop:
     """
 
     rate_hz: float = 60.0
-    out_max: float = 50.0
+    out_max: float = 100.0
     imax: float = 20.0
     tf: float = 2.0 / 60.0
     spw: float = 1.0

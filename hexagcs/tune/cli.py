@@ -72,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=DEFAULTS["ATC_OUT_MAX"],
         metavar="PCT",
-        help="output limit ATC_OUT_MAX in %% (default 50)",
+        help="output limit ATC_OUT_MAX in %% (default: the vehicle's, 100)",
     )
     p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
     p.add_argument(
