@@ -112,6 +112,43 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     return result
 
 
+M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
+
+
+def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
+    """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
+    that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), relax m, then try
+    the other identified models in order of validation fit. Returns (tune, model used)."""
+    from hexagcs.ident.modelfile import to_summary_dict
+
+    ranked = [best] + sorted(
+        (m for m in models if m is not best),
+        key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
+    )
+    fallback = None
+    for model in ranked:
+        summ = to_summary_dict(model)
+        if "continuous" not in summ:
+            continue
+        for m in M_GRID:
+            tu = tune_axis(axis, summ["continuous"], loop, m)
+            if not tu.params:
+                continue
+            if m != M_GRID[0] or model is not best:
+                tu.warnings.insert(
+                    0,
+                    f"designed on {model.name} with m = {m:g}: the best "
+                    f"model ({best.name}) with m = 3 had no feasible design",
+                )
+            if tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED:
+                return tu, model
+            if fallback is None:
+                fallback = (tu, model)
+    if fallback is not None:
+        return fallback
+    return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
+
+
 def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
     """A rate step on each axis, the angle loop stepped aside (SID_RATE_ONLY)."""
     parts = [
@@ -220,20 +257,18 @@ async def autotune(
         loop = _loop_from(params)
         for ax, (est, val) in data.items():
             r = await asyncio.to_thread(identify, est, validation=val, truth=truths.get(ax))
-            best = r.best
-            save_model(out / "models" / f"{ax}.json", best)
-            summ = to_summary_dict(best)
+            tu, used = tune_from_models(ax, r.models, r.best, loop)
+            save_model(out / "models" / f"{ax}.json", used)
+            summ = to_summary_dict(used)
             ident_rows[ax] = {
                 "structure": summ["structure"],
                 "orders": summ["orders"],
                 "fit_sim": summ.get("fit_sim"),
                 "fit_pred": summ.get("fit_pred"),
-                "truth": _truth_errors(r, best),
+                "truth": _truth_errors(r, used),
+                "best_fit": r.best.name,
             }
-            if "continuous" not in summ:
-                tunes[ax] = AxisTune(ax, {}, warnings=["the model has no continuous form"])
-                continue
-            tunes[ax] = tune_axis(ax, summ["continuous"], loop)
+            tunes[ax] = tu
         timings["ident_tune_s"] = time.monotonic() - t1
         gains = {}
         for tu in tunes.values():
