@@ -39,8 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--criterion", choices=CRITERIA, default="sim",
                    help="order selection: sim (validation simulation fit, default), pred (5-step "
                    "prediction fit), aic, fpe or bic (use these for unstable plants)")  # fmt: skip
-    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
-                   help="remove means (default), lines, or nothing before filtering")  # fmt: skip
+    p.add_argument("--detrend", choices=("auto", "constant", "linear", "none"), default="auto",
+                   help="remove means, lines, or nothing before filtering; auto (default): "
+                   "nothing for campaign datasets (flown from trimmed hover), means otherwise")  # fmt: skip
     p.set_defaults(func=run)
     return p
 

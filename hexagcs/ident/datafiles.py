@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -106,8 +107,9 @@ def read_campaign(
                 raise IdentError(f"{root}: no {est_path.relative_to(root)}")
             continue
         val_path = sets / f"{ax}_val.npz"
-        val = read_npz(val_path, ax) if val_path.exists() else None
-        data[ax] = (read_npz(est_path, ax), val)
+        # the campaign runner starts every manoeuvre from trimmed hover (see IdData.at_trim)
+        val = replace(read_npz(val_path, ax), at_trim=True) if val_path.exists() else None
+        data[ax] = (replace(read_npz(est_path, ax), at_trim=True), val)
     if not data:
         raise IdentError(f"{root}: no datasets/<axis>_est.npz for {', '.join(wanted)}")
     return data, read_manifest_truth(root / "manifest.json")

@@ -24,6 +24,7 @@ from hexagcs.ident.preprocess import (
     DEFAULT_BAND_HZ,
     DEFAULT_CUTOFF_HZ,
     IdData,
+    auto_detrend,
     check_excitation,
     check_same_rate,
     prepare,
@@ -38,8 +39,11 @@ STRUCTURES = ("arx", "armax", "oe", "bj", "process")
 #: What ``identify`` tries when no structure is given (the thesis's candidates, §5.3.6;
 #: BJ is left out by default, as the thesis found it no better than ARX).
 DEFAULT_STRUCTURES = ("arx", "armax", "oe", "process")
-#: Process types tried when none is given.
-DEFAULT_PROCESS_TYPES = ("P1", "P2", "P2D", "P3")
+#: Process types tried when none is given: the thesis's lags and, for the rate dynamics of
+#: a multirotor (an integrator behind the motor lag, the gyro filter and a delay), the
+#: integrating types; with a zero the P2DIZ also follows the slow pendulum mode that blade
+#: flapping adds near 0.1 Hz.
+DEFAULT_PROCESS_TYPES = ("P1", "P2", "P2D", "P3", "P1DI", "P2DI", "P2DIZ")
 #: Number of orders each structure takes, in MATLAB's order.
 ORDER_NAMES = {
     "arx": ("na", "nb", "nk"),
@@ -196,7 +200,7 @@ def identify(
     validation: IdData | None = None,
     split_fraction: float = 2.0 / 3.0,
     prepare_data: bool = True,
-    detrend: str | None = "constant",
+    detrend: str | None = "auto",
     cutoff_hz: float | None = None,
     band_hz: tuple[float, float] | None = None,
     k_pred: int = 5,
@@ -225,7 +229,9 @@ def identify(
     prepare_data
         Detrend and low-pass both records (10th-order Butterworth, zero phase).
     detrend
-        ``"constant"`` (remove means), ``"linear"`` or None (see ``preprocess.prepare``).
+        ``"constant"`` (remove means), ``"linear"``, None (nothing) or ``"auto"``: nothing
+        for records marked ``at_trim`` (campaign datasets, flown from a trimmed hover),
+        the means otherwise (see ``preprocess.prepare`` and ``preprocess.auto_detrend``).
     cutoff_hz
         Low-pass cut-off; default 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
     band_hz
@@ -253,8 +259,8 @@ def identify(
     axis = data.axis
     cut = cutoff_hz if cutoff_hz is not None else DEFAULT_CUTOFF_HZ.get(axis or "", 5.0)
     if prepare_data:
-        est = prepare(raw_est, cutoff_hz=cut, detrend_kind=detrend)
-        val = prepare(raw_val, cutoff_hz=cut, detrend_kind=detrend)
+        est = prepare(raw_est, cutoff_hz=cut, detrend_kind=auto_detrend(raw_est, detrend))
+        val = prepare(raw_val, cutoff_hz=cut, detrend_kind=auto_detrend(raw_val, detrend))
     else:
         est, val = raw_est, raw_val
     if band_hz is None:

@@ -42,6 +42,11 @@ class IdData:
         Free label, e.g. the file it came from.
     axis
         ``"roll"``, ``"pitch"``, ``"yaw"`` or None.
+    at_trim
+        True when u and y are already deviations from the operating point: a record that
+        starts in trimmed hover, where the rate is zero and the virtual control at its trim
+        (zero for a balanced vehicle), as the campaign datasets do. ``detrend="auto"`` then
+        removes nothing.
 
     Raises
     ------
@@ -56,6 +61,7 @@ class IdData:
     Ts: float = 0.0
     name: str = ""
     axis: str | None = None
+    at_trim: bool = False
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
@@ -133,6 +139,22 @@ def detrend(data: IdData, kind: str = "constant") -> IdData:
     if kind not in ("constant", "linear"):
         raise IdentError(f"detrend kind must be 'constant' or 'linear', got {kind!r}")
     return data.with_signals(signal.detrend(data.u, type=kind), signal.detrend(data.y, type=kind))
+
+
+def auto_detrend(data: IdData, kind: str | None) -> str | None:
+    """The detrend ``prepare`` should apply: ``kind`` itself unless it is ``"auto"``.
+
+    ``"auto"`` removes nothing from a record marked ``at_trim`` and the means otherwise.
+    The rate dynamics are nearly an integrator (the rotational damping a_R/I_xx of (3.34)
+    is tiny), and for an integrator the mean of u over a short record is a poor estimate
+    of the trim: the response to the error grows linearly over the record. On a 2.4 s
+    doublet the mean differs from the trim by a percent of full control, which integrates
+    to a drift of the order of the response itself. A record known to start at the trim
+    has nothing to remove.
+    """
+    if kind != "auto":
+        return kind
+    return None if data.at_trim else "constant"
 
 
 def lowpass(data: IdData, cutoff_hz: float, order: int = 10) -> IdData:
@@ -233,6 +255,7 @@ def prepare(
     ``cutoff_hz=0`` skips the filter; a cut-off at or above Nyquist skips it too, as there is
     nothing left to remove.
     """
+    detrend_kind = auto_detrend(data, detrend_kind)
     out = detrend(data, detrend_kind) if detrend_kind else data
     if cutoff_hz is None:
         cutoff_hz = DEFAULT_CUTOFF_HZ.get(data.axis or "", 5.0)

@@ -2,8 +2,12 @@
 
 G(s) = K·(1 + Tz·s) / ((1 + Tp1·s)(1 + Tp2·s)(1 + Tp3·s)) · exp(−Td·s)
 
-with 1–3 real poles, an optional zero and an optional delay, named by MATLAB's type
-strings: ``"P2"``, ``"P2D"``, ``"P1DZ"``, ``"P3Z"``… The section 5.3.7 model is a ``"P2"``.
+with 1–3 real poles, an optional zero, an optional delay and an optional integrator (an
+extra factor 1/s), named by MATLAB's type strings: ``"P2"``, ``"P2D"``, ``"P1DZ"``,
+``"P2DI"``, ``"P3DIZ"``… The section 5.3.7 model is a ``"P2"``. The integrating types suit
+the rate dynamics of a multirotor: torque drives the angular acceleration, and the
+aerodynamic damping of the rotation (a_R/I_xx in (3.34)) is so weak that the plant is an
+integrator behind the motor lag for every frequency a flight record resolves.
 The parameters minimise the simulation error of the exact ZOH discretisation (a fractional
 delay included), so the fit is the one ``compare`` reports. K and the initial state enter
 the simulated output linearly and are solved for by least squares inside every evaluation
@@ -31,7 +35,9 @@ from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.validate import free_responses
 
-_TYPE = re.compile(r"^P([123])([DZ]*)$")
+_TYPE = re.compile(r"^P([123])([DIZ]*)$")
+# |ln Tp| bound of the search: 1e-9 s … 1e9 s, far outside anything a record resolves
+_Z_BOUND = 20.0
 #: Best grid points refined by the local search (the cost has local minima in Td and Tz).
 N_STARTS = 2
 
@@ -43,6 +49,7 @@ class ProcessType:
     poles: int
     zero: bool
     delay: bool
+    integrator: bool = False
 
     @classmethod
     def parse(cls, text: str) -> ProcessType:
@@ -50,13 +57,16 @@ class ProcessType:
         if not m or len(set(m.group(2))) != len(m.group(2)):
             raise IdentError(
                 f"unknown process model type {text!r}: use P1, P2 or P3, "
-                "optionally followed by D (delay) and Z (zero), e.g. P2D"
+                "optionally followed by D (delay), I (integrator) and Z (zero), e.g. P2DI"
             )
-        return cls(int(m.group(1)), "Z" in m.group(2), "D" in m.group(2))
+        flags = m.group(2)
+        return cls(int(m.group(1)), "Z" in flags, "D" in flags, "I" in flags)
 
     @property
     def name(self) -> str:
-        return f"P{self.poles}{'D' if self.delay else ''}{'Z' if self.zero else ''}"
+        # MATLAB's letter order: P2DIZ
+        flags = ("D" if self.delay else "") + ("I" if self.integrator else "")
+        return f"P{self.poles}{flags}{'Z' if self.zero else ''}"
 
     @property
     def param_names(self) -> list[str]:
@@ -65,13 +75,16 @@ class ProcessType:
 
 
 def process_tf(ptype: ProcessType, theta: np.ndarray) -> ContinuousModel:
-    """The transfer function of parameters ``theta`` (ordered as ``param_names``)."""
+    """The transfer function of parameters ``theta`` (ordered as ``param_names``).
+
+    With an integrator K is the velocity gain, G(s) = K·…/(s·…), as in MATLAB's ``idproc``.
+    """
     k = theta[0]
     tps = theta[1 : 1 + ptype.poles]
     i = 1 + ptype.poles
     td = theta[i] if ptype.delay else 0.0
     tz = theta[i + ptype.delay] if ptype.zero else 0.0
-    den = np.ones(1)
+    den = np.array([1.0, 0.0]) if ptype.integrator else np.ones(1)
     for tp in tps:
         den = np.convolve(den, [tp, 1.0])
     num = k * np.array([tz, 1.0]) if ptype.zero else np.array([k])
@@ -97,6 +110,9 @@ class _Problem:
         # continuous in Td.
         tps = th[1 : 1 + self.ptype.poles]
         f_plant = np.real(np.poly(np.exp(-self.Ts / tps)))
+        if self.ptype.integrator:
+            # the integrator's state: a constant output the record may start from
+            f_plant = np.convolve(f_plant, [1.0, -1.0])
         free = free_responses(np.ones(1), f_plant, self.y.size)
         basis = np.column_stack((sim, free)) if gain_free else free
         target = self.y if gain_free else self.y - sim
@@ -129,7 +145,9 @@ class _Transform:
 
     def params(self, z: np.ndarray) -> np.ndarray:
         x = np.array(z, dtype=float)
-        x[: self.np] = np.exp(z[: self.np])
+        # bounded so that a pole the data cannot place (a time constant running off towards
+        # infinity, K/(s·(1 + Tp·s)) → K/(Tp·s²)) stays computable
+        x[: self.np] = np.exp(np.clip(z[: self.np], -_Z_BOUND, _Z_BOUND))
         if self.delay:
             x[self.np] = self.td_max * np.sin(z[self.np]) ** 2
         return x
@@ -157,7 +175,8 @@ def procest(
     Ts
         Sample time in seconds; the input is taken as held between samples (ZOH).
     ptype
-        ``"P1"``–``"P3"`` with optional ``"D"`` and ``"Z"``.
+        ``"P1"``–``"P3"`` with optional ``"D"`` (delay), ``"I"`` (integrator) and ``"Z"``
+        (zero), in any order.
     max_delay
         Upper bound of Td in seconds (default: the smaller of 1 s and 1/10 of the record).
 
@@ -213,7 +232,8 @@ def procest(
     b, f = c2d_zoh(g.num, g.den, g.delay, Ts)
     return Model(
         structure="process",
-        orders={"type": pt.name, "poles": pt.poles, "zero": int(pt.zero), "delay": int(pt.delay)},
+        orders={"type": pt.name, "poles": pt.poles, "zero": int(pt.zero), "delay": int(pt.delay),
+                "integrator": int(pt.integrator)},
         Ts=float(Ts), a=[1.0], b=b, f=f, params=theta, param_names=pt.param_names,
         covariance=cov, noise_variance=lam, loss=sse / n, n_samples=n, axis=axis, continuous=g,
         converged=converged,
