@@ -12,7 +12,9 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,9 +26,9 @@ from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
 from hexagcs.tune.analysis import design_margins, designed_step_metrics, step_metrics
-from hexagcs.tune.checks import OnboardLoop, check
+from hexagcs.tune.checks import OnboardLoop, check, flown_margins
 from hexagcs.tune.dominant_poles import design
-from hexagcs.tune.gains import onboard_gains
+from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.plant import Plant
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
@@ -70,30 +72,37 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     # margin of PM_WANTED; failing that, the pair with the largest flown margin. Gain
     # margins are reported but not used to choose: an identified plant with an unstable
     # pole makes every stabilising loop conditionally stable (negative GM), as (6.14) was.
+    # Choosing needs only the flown margins (frequency domain, cheap); the full check
+    # with its time simulation runs once, on the choice.
     best = None
     for w0 in OMEGA_GRID:
         for zeta in ZETAS:
             lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
             try:
                 d = design(plant, lam, m)
-                rep = check(d, loop, axis=axis)
             except HexaError:
                 continue
             if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
                 continue
-            pm = rep.flown_margins.pm_deg
+            if refusals(onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)):
+                continue  # gains the vehicle would refuse (outside its declared ranges)
+            try:
+                pm = flown_margins(d, loop).pm_deg
+            except HexaError:
+                continue
             if not math.isfinite(pm):
                 continue
-            if best is None or pm > best[1].flown_margins.pm_deg:
-                best = (d, rep)
+            if best is None or pm > best[1]:
+                best = (d, pm)
             if pm >= PM_WANTED:
-                best = (d, rep)
+                best = (d, pm)
                 break
-        if best is not None and best[1].flown_margins.pm_deg >= PM_WANTED:
+        if best is not None and best[1] >= PM_WANTED:
             break
     if best is None:
-        result.warnings.append("no dominant pole pair on the grid could be placed")
+        result.warnings.append("no dominant pole pair on the grid gave gains the vehicle accepts")
         return result
+    best = (best[0], check(best[0], loop, axis=axis))
     d, rep = best
     g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)
     mg = design_margins(d)
@@ -147,6 +156,25 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
     if fallback is not None:
         return fallback
     return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
+
+
+def ident_and_tune(axis: str, est, val, truth, loop: OnboardLoop):
+    """Identify one axis and tune it; returns (tune, model used, summary row)."""
+    from hexagcs.ident.modelfile import to_summary_dict
+    from hexagcs.ident.pipeline import identify
+
+    r = identify(est, validation=val, truth=truth)
+    tu, used = tune_from_models(axis, r.models, r.best, loop)
+    summ = to_summary_dict(used)
+    row = {
+        "structure": summ["structure"],
+        "orders": summ["orders"],
+        "fit_sim": summ.get("fit_sim"),
+        "fit_pred": summ.get("fit_pred"),
+        "truth": _truth_errors(r, used),
+        "best_fit": r.best.name,
+    }
+    return tu, used, row
 
 
 def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
@@ -232,8 +260,7 @@ async def autotune(
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``."""
     from hexagcs.ident.datafiles import read_campaign
-    from hexagcs.ident.modelfile import save_model, to_summary_dict
-    from hexagcs.ident.pipeline import identify
+    from hexagcs.ident.modelfile import save_model
     from hexagcs.localsitl import LocalSitl
 
     out.mkdir(parents=True, exist_ok=True)
@@ -255,20 +282,18 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         ident_rows = {}
         loop = _loop_from(params)
-        for ax, (est, val) in data.items():
-            r = await asyncio.to_thread(identify, est, validation=val, truth=truths.get(ax))
-            tu, used = tune_from_models(ax, r.models, r.best, loop)
-            save_model(out / "models" / f"{ax}.json", used)
-            summ = to_summary_dict(used)
-            ident_rows[ax] = {
-                "structure": summ["structure"],
-                "orders": summ["orders"],
-                "fit_sim": summ.get("fit_sim"),
-                "fit_pred": summ.get("fit_pred"),
-                "truth": _truth_errors(r, used),
-                "best_fit": r.best.name,
+        # One process per axis: identification and tuning are CPU-bound and independent.
+        with ProcessPoolExecutor(max_workers=min(len(data), os.cpu_count() or 1)) as pool:
+            loop_ = asyncio.get_running_loop()
+            jobs = {
+                ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)
+                for ax, (est, val) in data.items()
             }
-            tunes[ax] = tu
+            for ax, job in jobs.items():
+                tu, used, row = await job
+                save_model(out / "models" / f"{ax}.json", used)
+                ident_rows[ax] = row
+                tunes[ax] = tu
         timings["ident_tune_s"] = time.monotonic() - t1
         gains = {}
         for tu in tunes.values():
