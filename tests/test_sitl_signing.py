@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import time
 
 from conftest import Client, M
 
@@ -15,6 +16,19 @@ def _sig_rejected(c: Client, at_least: int = 0) -> int:
     m = c.wait("SYS_STATUS", lambda m: m.errors_count2 >= at_least, timeout=5)
     assert m is not None, f"fewer than {at_least} signature rejections"
     return m.errors_count2
+
+
+def _catch_up(c: Client, ref: Client, timeout: float = 10.0) -> None:
+    """Read ``c`` until it has seen telemetry as recent as ``ref`` (being read) has.
+
+    A client left unread fills its socket buffer with telemetry, and while the buffer
+    is full the kernel drops whatever else arrives, such as the one PARAM_VALUE that
+    announces a change.
+    """
+    end = time.monotonic() + timeout
+    while c.boot_ms < ref.boot_ms and time.monotonic() < end:
+        c.recv(0.1)
+    assert c.boot_ms >= ref.boot_ms, "client did not catch up with the telemetry"
 
 
 def _signed_client(sitl, key: bytes = KEY, accept_any: bool = False) -> Client:
@@ -56,7 +70,10 @@ def test_key_file_accepts_signed_rejects_others(start_sitl, tmp_path) -> None:
     bad.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.3, M.MAV_PARAM_TYPE_REAL32)
     assert bad.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P", 1.0) is None
 
-    # A replayed packet (captured, sent again later) is rejected.
+    # A replayed packet (captured, sent again later) is rejected. ``good`` was not read
+    # while the wrong key was tried: let it drain first so that the answer to the first
+    # send is not lost in its full socket buffer.
+    _catch_up(good, bad)
     replay = M.MAVLink_param_set_message(1, 1, b"ATC_RAT_RLL_P", 0.25, M.MAV_PARAM_TYPE_REAL32)
     buf = replay.pack(good.mav)
     good.mav.seq = (good.mav.seq + 1) % 256
