@@ -10,9 +10,12 @@ writes one report. ``hexagcs verify`` flies only the verification.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
+import multiprocessing
 import os
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -158,6 +161,15 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
     return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
 
 
+def _pause(sitl, stop: bool) -> None:
+    """Freeze (SIGSTOP) or resume (SIGCONT) a local vehicle process; POSIX only."""
+    proc = getattr(sitl, "proc", None)
+    if proc is None or proc.poll() is not None or not hasattr(signal, "SIGSTOP"):
+        return
+    with contextlib.suppress(OSError):
+        os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
+
+
 def ident_and_tune(axis: str, est, val, truth, loop: OnboardLoop):
     """Identify one axis and tune it; returns (tune, model used, summary row)."""
     from hexagcs.ident.modelfile import to_summary_dict
@@ -279,11 +291,20 @@ async def autotune(
         params = camp.manifest.get("parameters", {})
         t1 = time.monotonic()
         data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
+        # A local vehicle at --speedup max simulates flat out even on the ground, taking a
+        # core that identification needs; it is frozen until the gains go up.
+        _pause(sitl, True)
         tunes: dict[str, AxisTune] = {}
         ident_rows = {}
         loop = _loop_from(params)
         # One process per axis: identification and tuning are CPU-bound and independent.
-        with ProcessPoolExecutor(max_workers=min(len(data), os.cpu_count() or 1)) as pool:
+        # Fresh interpreters with single-threaded BLAS: two workers each running threaded
+        # BLAS on two cores only get in each other's way.
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        ctx = multiprocessing.get_context("spawn")
+        workers = min(len(data), os.cpu_count() or 1)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             loop_ = asyncio.get_running_loop()
             jobs = {
                 ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)
@@ -295,6 +316,7 @@ async def autotune(
                 ident_rows[ax] = row
                 tunes[ax] = tu
         timings["ident_tune_s"] = time.monotonic() - t1
+        _pause(sitl, False)
         gains = {}
         for tu in tunes.values():
             gains.update(tu.params)
@@ -315,6 +337,7 @@ async def autotune(
             tunes[ax].verified = m
     finally:
         if sitl is not None:
+            _pause(sitl, False)
             await asyncio.to_thread(sitl.stop)
     timings["wall_s"] = time.monotonic() - t0
     summary = {
