@@ -7,6 +7,7 @@ whose frames may be split across reads.
 
 from __future__ import annotations
 
+import abc
 import asyncio
 import socket
 from collections.abc import Callable
@@ -28,18 +29,18 @@ def _big_buffers(sock: socket.socket) -> None:
             pass  # the default works, only with more loss under load
 
 
-class Transport:
+class Transport(abc.ABC):
     """Interface of every transport."""
 
     description = ""
 
+    @abc.abstractmethod
     def send(self, data: bytes) -> None:
         """Queue ``data`` for sending (never blocks; dropped when there is no peer yet)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def close(self) -> None:
         """Close the socket."""
-        raise NotImplementedError
 
 
 class _UdpProtocol(asyncio.DatagramProtocol):
