@@ -37,7 +37,7 @@ def run_autotune(args: argparse.Namespace) -> int:
         d = a.get("designed") or {}
         print(
             f"  {ax:5s} KP {a['kp']:.4g} KI {a['ki']:.4g} KD {a['kd']:.4g} | designed "
-            f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, flown "
+            f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, verified "
             f"{v.get('overshoot_pct', float('nan')):.1f} %"
             + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
         )
