@@ -190,7 +190,12 @@ class SimCore:
     def _draw_noise_chunk(self) -> None:
         p = self.params
         rng = self._rng_noise
-        fast = rng.standard_normal((NOISE_CHUNK * self.nsub, L.N_FAST))
+        n = NOISE_CHUNK * self.nsub
+        # Drawing normals is most of the cost outside the kernel: turbulence channels are
+        # drawn only when there is turbulence.
+        cols = L.N_FAST if p["SIM_WIND_TURB"] > 0.0 else 6
+        fast = np.zeros((n, L.N_FAST))
+        fast[:, :cols] = rng.standard_normal((n, cols))
         tick = rng.standard_normal((NOISE_CHUNK, L.N_TICK))
         on = 1.0 if self.noise_on else 0.0
         fast[:, 0:3] *= p["SIM_GYR_RND"] * on

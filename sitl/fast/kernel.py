@@ -139,6 +139,10 @@ from sitl.model.thruster import ESC_POLY, PWM_MAX, PWM_MIN
 from sitl.sensors import accel_tilt, wrap_pi
 
 STABILIZE, ALT_HOLD, LOITER, LAND, SYSTEMID = 0, 2, 5, 9, 25
+# Floating-point licence for the physics: reassociation and contraction (FMA) but not
+# "no NaN/Inf" assumptions, so a diverging state still shows as NaN. Results stay
+# deterministic on one machine and within 1e-12 of the reference (tests).
+PHYSICS_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 A3, A2, A1, A0 = ESC_POLY
 N_STATE_BODY = 12
 
@@ -152,7 +156,7 @@ def esc_volts(pwm: float, scale: float) -> float:
     return max((((A3 * d + A2) * d + A1) * d + A0) * scale, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=PHYSICS_MATH)
 def derivative(x, volts, wind_n, wind_e, wind_d, pp, geom, out, f):
     """Component form (3.36a–l) plus the motors (3.33); writes dx/dt into ``out``.
 
@@ -230,7 +234,7 @@ def derivative(x, volts, wind_n, wind_e, wind_d, pp, geom, out, f):
         out[12 + i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=PHYSICS_MATH)
 def specific_force(x, wind_n, wind_e, wind_d, pp, geom, f):
     """Accelerometer reading without noise: the non-gravitational force per unit mass."""
     phi, theta, psi = x[6], x[7], x[8]
@@ -255,7 +259,7 @@ def specific_force(x, wind_n, wind_e, wind_d, pp, geom, f):
     f[2] = (-fw - pp[PP_DRAG_T] * wa) / m
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=PHYSICS_MATH)
 def rk4(x, volts, wn, we, wd, pp, geom, dt, k1, k2, k3, k4, tmp, f0, fs):
     """Classical Runge-Kutta step, inputs held over the step.
 
@@ -311,7 +315,7 @@ def ground_contact(x, pp, geom) -> float:
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=PHYSICS_MATH)
 def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f):
     """One physics step: delay line, ESC, wind, RK4, ground, IMU sampling and filtering."""
     n = geom.shape[1]
