@@ -240,6 +240,8 @@ def run_sync(
             if task is not None:
                 task.cancel()
 
+        # Event loops without signal support (Windows, or not the main thread) raise here;
+        # SIGTERM then keeps its default action.
         with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
             loop.add_signal_handler(signal.SIGTERM, on_term)
         vehicle = await connect(address, **connect_kw)

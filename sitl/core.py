@@ -16,6 +16,7 @@ import numpy as np
 from sitl.fast import kernel
 from sitl.fast import layout as L
 from sitl.model import airframe, thruster
+from sitl.model.aero import steady_wind_ned
 from sitl.model.plant import Plant, hover_trim
 from sitl.sensors import lowpass_alpha
 
@@ -41,8 +42,6 @@ def pack_plant(plant: Plant, p: Mapping[str, float], dt: float, nsub: int, bias:
     pp[L.PP_ESC_ALPHA] = 1.0 if plant.esc_tau <= 0 else 1.0 - math.exp(-dt / plant.esc_tau)
     pp[L.PP_DRAG_T], pp[L.PP_DRAG_R] = plant.drag_t, plant.drag_r
     pp[L.PP_FLAP_K], pp[L.PP_FLAP_H] = plant.flap_k, plant.flap_h
-    from sitl.model.aero import steady_wind_ned
-
     pp[L.PP_WIND_N : L.PP_WIND_D + 1] = steady_wind_ned(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"])
     a = math.exp(-dt / p["SIM_WIND_TC"])
     pp[L.PP_TURB_A] = a

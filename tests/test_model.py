@@ -42,10 +42,7 @@ def test_fast_derivative_matches_reference(params, frame):
         f_fast = np.zeros(3)
         kernel.derivative(x, volts, wind[0], wind[1], wind[2], core.pp, core.geom, out, f_fast)
         np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-10)
-        f = np.zeros(3)
-        kernel.specific_force(x, wind[0], wind[1], wind[2], core.pp, core.geom, f)
-        np.testing.assert_allclose(f_fast, f, atol=1e-12)
-        np.testing.assert_allclose(f, rigid_body.specific_force(plant, x, wind), atol=1e-12)
+        np.testing.assert_allclose(f_fast, rigid_body.specific_force(plant, x, wind), atol=1e-12)
 
 
 def test_fast_rk4_trajectory_matches_reference(params):

@@ -169,8 +169,6 @@ class Runner:
         self.start_ne = (0.0, 0.0)
         self.max_drift = 0.0
         self.params: dict[str, float] = {}
-        self._t_wall0 = time.monotonic()
-        self._phase_wall: dict[str, float] = {}
         self._restore: dict[str, float] = {}
 
     # -- reporting ------------------------------------------------------------------------

@@ -252,12 +252,11 @@ async def _upload(address: str, params: dict[str, float]) -> dict[str, Any]:
 async def verify(address: str, axes: list[str], out: Path) -> dict[str, dict[str, float]]:
     """Fly the rate steps and measure them from the log."""
     mission = verification_mission(axes)
-    res = await run_campaign(mission, out, Options(address=address))
+    await run_campaign(mission, out, Options(address=address))
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
         results[ax] = step_from_dataset(path) if path.exists() else {}
-    del res
     return results
 
 

@@ -235,31 +235,6 @@ def derivative(x, volts, wind_n, wind_e, wind_d, pp, geom, out, f):
 
 
 @njit(cache=True, fastmath=PHYSICS_MATH)
-def specific_force(x, wind_n, wind_e, wind_d, pp, geom, f):
-    """Accelerometer reading without noise: the non-gravitational force per unit mass."""
-    phi, theta, psi = x[6], x[7], x[8]
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    sp, cp = math.sin(psi), math.cos(psi)
-    kt = pp[PP_KT]
-    fw = 0.0
-    for i in range(geom.shape[1]):
-        fw += kt * x[12 + i] * x[12 + i]
-    ua = x[3] - (ct * cp * wind_n + ct * sp * wind_e - st * wind_d)
-    va = x[4] - (
-        (sf * st * cp - cf * sp) * wind_n + (sf * st * sp + cf * cp) * wind_e + sf * ct * wind_d
-    )
-    wa = x[5] - (
-        (cf * st * cp + sf * sp) * wind_n + (cf * st * sp - sf * cp) * wind_e + cf * ct * wind_d
-    )
-    m = pp[PP_MASS]
-    kf = pp[PP_FLAP_K] * fw
-    f[0] = (-pp[PP_DRAG_T] * ua - kf * ua) / m
-    f[1] = (-pp[PP_DRAG_T] * va - kf * va) / m
-    f[2] = (-fw - pp[PP_DRAG_T] * wa) / m
-
-
-@njit(cache=True, fastmath=PHYSICS_MATH)
 def rk4(x, volts, wn, we, wd, pp, geom, dt, k1, k2, k3, k4, tmp, f0, fs):
     """Classical Runge-Kutta step, inputs held over the step.
 
@@ -640,17 +615,11 @@ def ned_down_velocity(x):
 @njit(cache=True)
 def record_truth(x, aux, pwm, pp, geom, rec_row):
     """Simulation truth at the start of the period: position, NED velocity, attitude."""
-    phi, theta, psi = x[6], x[7], x[8]
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    sp, cp = math.sin(psi), math.cos(psi)
-    u, v, w = x[3], x[4], x[5]
     rec_row[R_TRUTH + 0] = x[0]
     rec_row[R_TRUTH + 1] = x[1]
     rec_row[R_TRUTH + 2] = x[2]
-    rec_row[R_TRUTH + 3] = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
-    rec_row[R_TRUTH + 4] = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
-    rec_row[R_TRUTH + 5] = -st * u + sf * ct * v + cf * ct * w
+    rec_row[R_TRUTH + 3], rec_row[R_TRUTH + 4] = ned_velocity(x)
+    rec_row[R_TRUTH + 5] = ned_down_velocity(x)
     for j in range(6):
         rec_row[R_TRUTH + 6 + j] = x[6 + j]
     n = geom.shape[1]
