@@ -108,7 +108,8 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
             screen = app.screen
             await _pick(pilot, "quick_output")
-            assert not app.rc_active  # the runner has the sticks
+            # The runner takes the sticks once its worker is under way.
+            assert await until(pilot, lambda: not app.rc_active, 5)
             assert await until(pilot, lambda: app.vehicle.telemetry.armed, 20)
             phase = screen.query_one("#camp-phase")
             assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 20)
