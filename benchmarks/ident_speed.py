@@ -2,7 +2,8 @@
 
 ``arx_ms``: median time of ARX(2,2,1) on 15 000 samples. ``report_s``: identification of
 three axes (roll, pitch, yaw) with the four default structures and automatic orders, plus
-the full report with every figure. The data are synthetic rate responses: the models (5.5)
+the full report with every figure, as ``hexagcs ident`` runs it (one worker process per
+core); ``report_serial_s`` is the same work in this process, one axis after the other. The data are synthetic rate responses: the models (5.5)
 and (5.7) sampled at 60 Hz, driven by exponential chirps (0.1–5 Hz, yaw 0.1–2 Hz) with
 white measurement noise.
 
@@ -37,9 +38,11 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
 
     from hexagcs.ident.arx import arx
+    from hexagcs.ident.batch import AxisJob, identify_axes
     from hexagcs.ident.pipeline import identify
     from hexagcs.ident.report import write_report
     from hexagcs.ident.synthetic import ROLL_RATE_TF, YAW_RATE_TF, exp_chirp, plant_data
+    from hexagcs.workers import worker_count
 
     ts, fs = 1 / 60, 60.0
     d = plant_data(exp_chirp(0.1, 5.0, 250.0, fs, seed=0), ts, noise_std=0.002, seed=1)
@@ -60,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         est = plant_data(exp_chirp(0.1, f1, 200.0, fs, seed=10 + i), ts, seed=20 + i, **kw)
         val = plant_data(exp_chirp(0.1, f1, 100.0, fs, seed=30 + i), ts, seed=40 + i, **kw)
         records.append((est, val))
+    # The serial baseline in the same process: identification, then the figures.
     t0 = time.perf_counter()
     results = [identify(est, validation=val, detrend=None) for est, val in records]
     t1 = time.perf_counter()
@@ -67,11 +71,27 @@ def main(argv: list[str] | None = None) -> int:
         write_report(results, tmp)
         n_png = sum(1 for name in os.listdir(tmp) if name.endswith(".png"))
     t2 = time.perf_counter()
+    # What `hexagcs ident CAMPAIGN --out DIR` does: one worker process per core, each
+    # identifying an axis and drawing its figures (worker start-up included).
+    jobs = [AxisJob(est, val) for est, val in records]
+    workers = worker_count(len(jobs))
+    with tempfile.TemporaryDirectory() as tmp:
+        t3 = time.perf_counter()
+        done = identify_axes(jobs, figures_dir=tmp, workers=workers, detrend=None)
+        write_report([r for r, _ in done], tmp, figures=[f for _, f in done])
+        t4 = time.perf_counter()
+    fits = {m.name: m.fit_sim for r in results for m in r.models}
+    fits_par = {m.name: m.fit_sim for r, _ in done for m in r.models}
     out = {
         "arx_ms": round(arx_ms, 3),
-        "report_s": round(t2 - t0, 3),
-        "ident_s": round(t1 - t0, 3),
-        "plots_s": round(t2 - t1, 3),
+        "report_s": round(t4 - t3, 3),
+        "workers": workers,
+        "report_serial_s": round(t2 - t0, 3),
+        "ident_serial_s": round(t1 - t0, 3),
+        "plots_serial_s": round(t2 - t1, 3),
+        "parallel_speedup": round((t2 - t0) / (t4 - t3), 2),
+        "same_models": fits.keys() == fits_par.keys()
+        and all(abs(fits[k] - fits_par[k]) < 1e-6 for k in fits),
         "figures": n_png,
         "models": [m.name for r in results for m in r.models],
         "fit_sim_min": round(min(m.fit_sim for r in results for m in r.models), 2),

@@ -7,11 +7,13 @@ import json
 from pathlib import Path
 
 from hexagcs.errors import UsageError
+from hexagcs.ident.batch import AxisJob, identify_axes
 from hexagcs.ident.datafiles import AXES, read_campaign, read_data
 from hexagcs.ident.modelfile import save_model, to_summary_dict
 from hexagcs.ident.orders import CRITERIA
-from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult, identify
+from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult
 from hexagcs.ident.preprocess import check_same_rate
+from hexagcs.workers import worker_count
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -34,7 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--axis", choices=AXES, help="axis of the data (sets the default low-pass)")
     p.add_argument("--cutoff", type=float, metavar="HZ",
                    help="low-pass cut-off (default 5 Hz, yaw 2 Hz; 0 for none)")  # fmt: skip
+    p.add_argument("--resample", type=float, metavar="HZ",
+                   help="after the low-pass, resample to this rate (e.g. 20 Hz for a 5 Hz "
+                   "cut-off: closed-loop ARX estimates on heavily oversampled data are biased)")  # fmt: skip
     p.add_argument("--no-prepare", action="store_true", help="neither detrend nor filter")
+    p.add_argument("--jobs", type=int, metavar="N",
+                   help="axes identified in parallel processes (default: one per core)")  # fmt: skip
     p.add_argument("--k", type=int, default=5, metavar="K", help="prediction horizon (default 5)")
     p.add_argument("--criterion", choices=CRITERIA, default="sim",
                    help="order selection: sim (validation simulation fit, default), pred (5-step "
@@ -52,6 +59,10 @@ def _orders(args: argparse.Namespace) -> tuple[str | list[str] | None, list | No
         raise UsageError("--orders needs a single --structure")
     if args.k < 1:
         raise UsageError("--k must be at least 1")
+    if args.resample is not None and not args.resample > 0:
+        raise UsageError("--resample takes a positive rate in Hz")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError("--jobs must be at least 1")
     if args.orders and structure != "process":
         names = ORDER_NAMES[structure]
         if len(args.orders) != len(names):
@@ -86,26 +97,28 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.data)
     kw = dict(structure=structure, orders=orders, k_pred=args.k, criterion=args.criterion,
               prepare_data=not args.no_prepare, cutoff_hz=args.cutoff,
+              resample_hz=args.resample,
               detrend=None if args.detrend == "none" else args.detrend)  # fmt: skip
-    results: list[IdentResult] = []
     truths: dict = {}
     if path.is_dir():
         if args.validate:
             raise UsageError("--validate applies to a single data file, not a campaign directory")
         sets, truths = read_campaign(path, (args.axis,) if args.axis else None)
-        for ax, (est, val) in sets.items():
-            results.append(identify(est, validation=val, truth=truths.get(ax), **kw))
+        jobs = [AxisJob(est, val, truths.get(ax)) for ax, (est, val) in sets.items()]
     else:
         data = read_data(path, args.axis)
         val = read_data(args.validate, args.axis) if args.validate else None
         if val is not None:
             check_same_rate(data, val)
-        results.append(identify(data, validation=val, **kw))
-    if args.out:
+        jobs = [AxisJob(data, val)]
+    out = Path(args.out) if args.out else None
+    workers = args.jobs if args.jobs is not None else worker_count(len(jobs))
+    done = identify_axes(jobs, figures_dir=out, workers=workers, **kw)
+    results: list[IdentResult] = [r for r, _ in done]
+    if out is not None:
         from hexagcs.ident.report import write_report  # matplotlib only when a report is asked
 
-        out = Path(args.out)
-        report = write_report(results, out, truths)
+        report = write_report(results, out, truths, figures=[f for _, f in done])
         for r in results:
             for m in r.models:
                 save_model(out / "models" / f"{r.axis or 'data'}_{m.structure}.json", m)

@@ -28,6 +28,7 @@ from hexagcs.ident.preprocess import (
     check_excitation,
     check_same_rate,
     prepare,
+    resample,
     split,
 )
 from hexagcs.ident.process import procest
@@ -192,6 +193,19 @@ def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
     return model
 
 
+def _resampled(
+    est: IdData, val: IdData, fs: float, cutoff_hz: float | None
+) -> tuple[IdData, IdData]:
+    if fs >= est.fs:
+        raise IdentError(f"resampling to {fs:g} Hz: the data are at {est.fs:g} Hz, choose lower")
+    if cutoff_hz and fs <= 2.0 * cutoff_hz:
+        raise IdentError(
+            f"resampling to {fs:g} Hz would alias the {cutoff_hz:g} Hz band: choose above "
+            f"{2 * cutoff_hz:g} Hz"
+        )
+    return resample(est, fs), resample(val, fs)
+
+
 def identify(
     data: IdData,
     structure: str | Sequence[str] | None = None,
@@ -202,6 +216,7 @@ def identify(
     prepare_data: bool = True,
     detrend: str | None = "auto",
     cutoff_hz: float | None = None,
+    resample_hz: float | None = None,
     band_hz: tuple[float, float] | None = None,
     k_pred: int = 5,
     criterion: str = "sim",
@@ -234,6 +249,13 @@ def identify(
         the means otherwise (see ``preprocess.prepare`` and ``preprocess.auto_detrend``).
     cutoff_hz
         Low-pass cut-off; default 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
+    resample_hz
+        After the low-pass, resample both records to this rate (MATLAB's ``resample`` of
+        iddata); the models then have ``Ts = 1/resample_hz``. Closed-loop data sampled far
+        above the low-pass carry nothing above the cut-off: equation-error structures (ARX,
+        ARMAX) then place poles freely out there, and the sensor noise fed back through
+        the controller biases them. A rate of three to four times the cut-off fills the
+        band (see docs/identification.md).
     band_hz
         Band that must be excited; default 0.1 Hz to the cut-off.
     k_pred
@@ -263,6 +285,8 @@ def identify(
         val = prepare(raw_val, cutoff_hz=cut, detrend_kind=auto_detrend(raw_val, detrend))
     else:
         est, val = raw_est, raw_val
+    if resample_hz is not None:
+        est, val = _resampled(est, val, resample_hz, cut if prepare_data else None)
     if band_hz is None:
         lo = DEFAULT_BAND_HZ.get(axis or "", (0.1, 5.0))[0]
         band_hz = (lo, min(cut, 0.45 * est.fs) if cut else 0.45 * est.fs)

@@ -210,10 +210,23 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
     return lines
 
 
+def axis_figures(r: IdentResult, out: Path, truth: object | None = None) -> dict[str, str]:
+    """Draw the six figures of one axis into ``out``; returns their file names by kind."""
+    return {
+        "psd": plot_psd(r, out),
+        "coherence": plot_coherence(r, out),
+        "compare": plot_compare(r, out),
+        "residuals": plot_residuals(r, out),
+        "bode": plot_bode(r, out, truth),
+        "pz": plot_pz(r, out),
+    }
+
+
 def write_report(
     results: Sequence[IdentResult],
     out_dir: str | Path,
     truths: dict[str | None, object] | None = None,
+    figures: Sequence[dict[str, str] | None] | None = None,
 ) -> Path:
     """Write ``report.md`` and its PNG figures for each axis into ``out_dir``.
 
@@ -223,6 +236,9 @@ def write_report(
         One ``IdentResult`` per axis.
     truths
         Optional true plant per axis name, drawn in the Bode plots.
+    figures
+        Figures already drawn into ``out_dir`` (``axis_figures``, e.g. by the workers of
+        ``batch.identify_axes``), one entry per result; None entries are drawn here.
 
     Returns
     -------
@@ -233,16 +249,11 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     truths = truths or {}
     lines = ["# Identification report", ""]
-    for r in results:
+    for i, r in enumerate(results):
         truth = truths.get(r.axis)
-        figs = {
-            "psd": plot_psd(r, out),
-            "coherence": plot_coherence(r, out),
-            "compare": plot_compare(r, out),
-            "residuals": plot_residuals(r, out),
-            "bode": plot_bode(r, out, truth),
-            "pz": plot_pz(r, out),
-        }
+        figs = figures[i] if figures is not None else None
+        if figs is None:
+            figs = axis_figures(r, out, truth)
         lines += _axis_markdown(r, figs, truth)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")

@@ -13,11 +13,9 @@ import asyncio
 import contextlib
 import json
 import math
-import multiprocessing
 import os
 import signal
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +31,7 @@ from hexagcs.tune.checks import OnboardLoop, check, flown_margins
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.plant import Plant
+from hexagcs.workers import cpu_pool
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
@@ -297,13 +296,7 @@ async def autotune(
         ident_rows = {}
         loop = _loop_from(params)
         # One process per axis: identification and tuning are CPU-bound and independent.
-        # Fresh interpreters with single-threaded BLAS: two workers each running threaded
-        # BLAS on two cores only get in each other's way.
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
-        ctx = multiprocessing.get_context("spawn")
-        workers = min(len(data), os.cpu_count() or 1)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        with cpu_pool(len(data)) as pool:
             loop_ = asyncio.get_running_loop()
             jobs = {
                 ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)
