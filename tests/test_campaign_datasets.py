@@ -63,7 +63,7 @@ def _fly_smoke(tmp_path, rate_hz=None):
 def test_datasets_from_log(tmp_path):
     m, log, windows = _fly_smoke(tmp_path)
     runs = excitation_runs(read_log(log))
-    assert [r[0] for r in runs] == [1, 1]
+    assert [r[0] for r in runs] == [man.sid_axis for man in m.manoeuvres]
     summary = write_datasets(log, windows, m, tmp_path / "datasets")
     assert [s["manoeuvre"] for s in summary] == ["roll_chirp", "roll_doublet"]
     # Snapped to the logged excitation: the chirp window is its exact length.
@@ -74,11 +74,13 @@ def test_datasets_from_log(tmp_path):
     est = np.load(tmp_path / "datasets" / "roll_est.npz")
     val = np.load(tmp_path / "datasets" / "roll_val.npz")
     assert str(est["use"]) == "estimation" and str(val["use"]) == "validation"
-    assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * 60, abs=2)
+    assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * m.rate_hz, abs=2)
+    # Cut at the mission's rate from the 60 Hz loop, which held u: identification needs both.
+    assert float(est["rate_hz"]) == m.rate_hz and float(est["hold_hz"]) == pytest.approx(60.0, rel=1e-3)
     # The measured rate is the true rate seen through the 20 Hz gyro filter.
     assert np.corrcoef(est["y"], est["y_true"])[0, 1] > 0.99
     # The excitation holds its energy in the chirp band.
-    f, pee = sps.welch(est["exc"], fs=60, nperseg=512)
+    f, pee = sps.welch(est["exc"], fs=m.rate_hz, nperseg=min(512, len(est["exc"])))
     band = (f > 0.2) & (f < 4.5)
     assert np.sum(pee[band]) > 0.8 * np.sum(pee)
     csv = (tmp_path / "datasets" / "roll_chirp.csv").read_text().splitlines()

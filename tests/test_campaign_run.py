@@ -13,6 +13,8 @@ from scipy import signal as sps
 from hexagcs.campaigns.mission import load_mission, parse_mission
 from hexagcs.campaigns.runner import CampaignAborted, Options, run_campaign
 from hexagcs.errors import FileFormatError
+from hexagcs.ident import identify
+from hexagcs.ident.datafiles import read_campaign
 
 MISSIONS = Path(__file__).parent.parent / "missions"
 SMOKE = MISSIONS / "smoke.toml"
@@ -60,9 +62,24 @@ def test_smoke_onboard_via_cli(tmp_path):
     assert (out / flight["log"]).stat().st_size > 10_000
     assert (out / "session1.tlog").stat().st_size > 1000
     est = np.load(out / "datasets" / "roll_est.npz")
-    assert _band_fraction(est["exc"], 60.0, 0.2, 4.5) > 0.8
+    rate = float(est["rate_hz"])
+    assert _band_fraction(est["exc"], rate, 0.2, 4.5) > 0.8
+    # 15 % on the roll output: the vehicle answers with roll swings of several degrees.
     assert np.ptp(est["angle"]) > np.radians(8)
-    assert np.load(out / "datasets" / "roll_val.npz")["u"].size > 100
+    assert np.load(out / "datasets" / "roll_val.npz")["u"].size > 2.0 * rate
+    # The roll ARX model from these records against the simulator's exact hover dynamics,
+    # over the chirp's band (its continuous form corrected for the 60 Hz hold of u).
+    ident = subprocess.run(
+        [sys.executable, "-m", "hexagcs.cli", "ident", str(out), "--structure", "arx"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert ident.returncode == 0, ident.stderr
+    sets, truths = read_campaign(out)
+    est, val = sets["roll"]
+    r = identify(est, "arx", validation=val, truth=truths["roll"], band_hz=(0.3, 4.0))
+    tc = r.truth[r.models[0].name]
+    assert "vs truth" in ident.stdout
+    assert tc.mag_max_db < 3.0 and tc.phase_max_deg < 10.0, (tc.mag_max_db, tc.phase_max_deg)
     # A second run into the same directory refuses instead of overwriting.
     again = subprocess.run(
         [sys.executable, "-m", "hexagcs.cli", "campaign", "run", str(SMOKE), "--out", str(out)],
@@ -75,12 +92,15 @@ def test_smoke_onboard_via_cli(tmp_path):
 
 
 def test_smoke_pilot_path(tmp_path):
-    res = _run(load_mission(SMOKE), tmp_path / "p", path="pilot", speedup=20)
+    # The sticks fly references only: the smoke manoeuvres as 10° roll-angle references.
+    text = SMOKE.read_text().replace('input = "output"', 'input = "angle"')
+    mission = parse_mission(text.replace("amplitude = 15", "amplitude = 10"), SMOKE)
+    res = _run(mission, tmp_path / "p", path="pilot", speedup=20)
     assert res.status == "complete"
     est = np.load(tmp_path / "p" / "datasets" / "roll_est.npz")
     # No onboard excitation: the sweep arrived through the sticks as the roll reference.
     assert np.max(np.abs(est["exc"])) == 0.0
-    assert _band_fraction(est["ref"], 60.0, 0.2, 4.5) > 0.7
+    assert _band_fraction(est["ref"], float(est["rate_hz"]), 0.2, 4.5) > 0.7
     assert np.ptp(est["angle"]) > np.radians(8)
     assert res.manifest["flights"][0]["drift_m"] < 15.0
 

@@ -128,6 +128,13 @@ def cut(log: dict, window: Window, rate_hz: float) -> dict[str, np.ndarray]:
     return {"t": np.arange(n) / rate_hz, **data}
 
 
+def log_rate_hz(log: dict, window: Window) -> float:
+    """Rate of the virtual-control records in ``window``: the rate the loop held u at."""
+    t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
+    t = t_us[(t_us >= window.start_us) & (t_us <= window.end_us)]
+    return round(1e6 / float(np.median(np.diff(t))), 6)
+
+
 def write_dataset(path_stem: Path, data: dict[str, np.ndarray], meta: dict) -> None:
     """``<stem>.npz`` and ``<stem>.csv``, each written atomically."""
     import io
@@ -171,6 +178,8 @@ def write_datasets(
             "manoeuvre": m.name,
             "rate_hz": mission.rate_hz,
             "filter_hz": m.filter_hz if m.filter_hz is not None else 0.0,
+            # u was held at the loop rate: identification corrects for a slower dataset rate
+            "hold_hz": log_rate_hz(log, w),
         }
         write_dataset(out_dir / m.name, data, meta)
         key = (m.axis, m.use)

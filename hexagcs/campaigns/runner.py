@@ -35,6 +35,7 @@ from sitl.params import atomic_write_text
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1
 LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
+TAKEOFF_ATTEMPTS = 3
 PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
 KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
 
@@ -324,14 +325,33 @@ class Runner:
         rate = PILOT_RATE_HZ if self.path == "pilot" else KEEPALIVE_HZ
         v.manual.start(rate_hz=rate, vehicle_time=True, on_send=self._on_stick_send)
         await v.action.set_mode("ALT_HOLD")
-        await v.action.arm()
-        self._t_arm = t.vehicle_time_s()
-        pos = t.position
-        self.start_ne = (pos.x, pos.y)
         target = self.mission.altitude_m
-        sticks.set(throttle=0.85)
         climb_s = target / 1.0 + 5.0
-        await self._watch(lambda: t.altitude >= target - 0.3, climb_s, "take-off")
+        for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
+            await v.action.arm()
+            # Climb at once: the stick may not be above mid while arming (as ArduPilot),
+            # and an armed vehicle left at idle on the ground disarms after DISARM_DELAY
+            # of vehicle time, a few milliseconds of wall time at --speedup max.
+            sticks.set(throttle=0.85)
+            v.manual.send_once()
+            self._t_arm = t.vehicle_time_s()
+            pos = t.position
+            self.start_ne = (pos.x, pos.y)
+            await self._watch(
+                lambda: t.altitude >= target - 0.3 or not t.armed, climb_s, "take-off"
+            )
+            if t.armed:
+                break
+            # Disarmed on the ground before the climb command arrived: arm again.
+            sticks.set(throttle=0.5)
+            v.manual.send_once()
+            self.manifest.data.setdefault("events", []).append(
+                f"take-off: disarmed at idle before the climb command (attempt {attempt})"
+            )
+        else:
+            raise HexaError(
+                f"take-off: the vehicle disarmed on the ground {TAKEOFF_ATTEMPTS} times"
+            )
         if self.mission.position_hold and self.path == "onboard":
             await v.action.set_mode("LOITER")
         sticks.set(throttle=0.5)

@@ -31,7 +31,11 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     missing = [k for k in REQUIRED if k not in cols]
     if missing:
         raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
-    return IdData(t=cols["t"], u=cols["u"], y=cols["y"], name=path.name, axis=axis)
+    hold_hz = float(np.asarray(cols["hold_hz"]).reshape(-1)[0]) if "hold_hz" in cols else 0.0
+    return IdData(
+        t=cols["t"], u=cols["u"], y=cols["y"], name=path.name, axis=axis,
+        hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0,
+    )  # fmt: skip
 
 
 def read_csv(path: Path, axis: str | None = None) -> IdData:

@@ -17,7 +17,7 @@ import numpy as np
 from hexagcs.ident.arx import arx
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
-from hexagcs.ident.model import Model
+from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.orders import select_model, select_orders
 from hexagcs.ident.pem import armax, bj, oe
 from hexagcs.ident.preprocess import (
@@ -193,6 +193,19 @@ def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
     return model
 
 
+def intersample_delay(data: IdData) -> float:
+    """Delay (s) to add to the continuous equivalent of a model fitted to ``data``.
+
+    ``d2c`` assumes the input was held for a whole sample, which lags the sampled response by
+    Ts/2 at low frequencies. A record resampled down from a faster hold (Ts > ``hold_ts``)
+    only carries the faster hold's lag, ``hold_ts``/2: the ZOH equivalent then comes out
+    (Ts − hold_ts)/2 too early, a phase lead of 24° at 4 Hz for 60 Hz data read at 20 Hz.
+    """
+    if 0.0 < data.hold_ts < data.Ts:
+        return 0.5 * (data.Ts - data.hold_ts)
+    return 0.0
+
+
 def _resampled(
     est: IdData, val: IdData, fs: float, cutoff_hz: float | None
 ) -> tuple[IdData, IdData]:
@@ -326,6 +339,11 @@ def identify(
         else:
             m, selection[s] = _auto(est, val, s, arx_orders, criterion)
         models.append(evaluate(m, est, val, k_pred))
+    shift = intersample_delay(est)
+    for m in models:
+        if shift and m.continuous is not None:
+            m.continuous = ContinuousModel(m.continuous.num, m.continuous.den,
+                                           m.continuous.delay + shift)  # fmt: skip
 
     result = IdentResult(
         axis=axis, raw_est=raw_est, est=est, val=val, models=models,
@@ -336,5 +354,5 @@ def identify(
     for m in models:
         result.residuals[m.name] = residual_analysis(m, val.u, val.y, max_lag=max_lag)
         if truth is not None:
-            result.truth[m.name] = compare_to_truth(m, truth, band_hz)
+            result.truth[m.name] = compare_to_truth(m, truth, band_hz, hold_ts=est.hold_ts)
     return result

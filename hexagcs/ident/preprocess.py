@@ -42,6 +42,12 @@ class IdData:
         Free label, e.g. the file it came from.
     axis
         ``"roll"``, ``"pitch"``, ``"yaw"`` or None.
+    hold_ts
+        How long the input was held between changes, when that is shorter than ``Ts``: a
+        record resampled down from a faster zero-order-hold rate (a campaign dataset cut at
+        20 Hz from the 60 Hz loop, or ``resample``). 0: the input was held for ``Ts``
+        (MATLAB's InterSample ``'zoh'``). ``identify`` corrects the continuous models'
+        delay by half the difference (see ``pipeline.intersample_delay``).
     at_trim
         True when u and y are already deviations from the operating point: a record that
         starts in trimmed hover, where the rate is zero and the virtual control at its trim
@@ -62,6 +68,7 @@ class IdData:
     name: str = ""
     axis: str | None = None
     at_trim: bool = False
+    hold_ts: float = 0.0
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
@@ -191,9 +198,10 @@ def resample(data: IdData, fs: float) -> IdData:
         u, y = signal.sosfiltfilt(sos, u), signal.sosfiltfilt(sos, y)
     ts = 1.0 / fs
     t = data.t[0] + ts * np.arange(int(np.floor((data.t[-1] - data.t[0]) / ts + 1e-9)) + 1)
+    held = data.hold_ts or data.Ts
     return IdData(
         t=t, u=np.interp(t, data.t, u), y=np.interp(t, data.t, y), Ts=ts,
-        name=data.name, axis=data.axis,
+        name=data.name, axis=data.axis, hold_ts=held if held < ts else 0.0,
     )  # fmt: skip
 
 

@@ -89,14 +89,20 @@ def truth_response(truth: object, f: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def compare_to_truth(
-    model: Model, truth: object, f_band: tuple[float, float], n: int = 200
+    model: Model,
+    truth: object,
+    f_band: tuple[float, float],
+    n: int = 200,
+    hold_ts: float = 0.0,
 ) -> TruthComparison:
     """Magnitude (dB) and phase (deg) error of ``model`` against ``truth`` over ``f_band`` (Hz).
 
     A continuous truth is compared with the model's continuous ZOH equivalent (``d2c``, or
     the process model itself): the sampled model's own response at e^{jωTs} differs from the
     plant by the hold's half-sample lag, which is no identification error. A discrete truth is
-    compared with the sampled model directly.
+    compared with the sampled model directly. ``hold_ts``: the input's hold when shorter than
+    the model's sample time (see ``IdData.hold_ts``); the sampled model is then compared with
+    the truth seen through that hold.
     """
     lo, hi = f_band
     if not 0 < lo < hi:
@@ -116,7 +122,7 @@ def compare_to_truth(
         else:
             # No continuous equivalent (a pole on the negative real axis): compare the
             # sampled model with the truth seen through the zero-order hold instead.
-            ts = model.Ts
+            ts = hold_ts if 0.0 < hold_ts < model.Ts else model.Ts
             zoh = (1 - np.exp(-1j * w * ts)) / (1j * w * ts)
             h_model, domain = model.freqresp(w), "discrete"
             h_true = h_true * zoh
