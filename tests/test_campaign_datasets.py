@@ -76,7 +76,9 @@ def test_datasets_from_log(tmp_path):
     assert str(est["use"]) == "estimation" and str(val["use"]) == "validation"
     assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * m.rate_hz, abs=2)
     # Cut at the mission's rate from the 60 Hz loop, which held u: identification needs both.
-    assert float(est["rate_hz"]) == m.rate_hz and float(est["hold_hz"]) == pytest.approx(60.0, rel=1e-3)
+    assert float(est["rate_hz"]) == m.rate_hz and float(est["hold_hz"]) == pytest.approx(
+        60.0, rel=1e-3
+    )
     # The measured rate is the true rate seen through the 20 Hz gyro filter.
     assert np.corrcoef(est["y"], est["y_true"])[0, 1] > 0.99
     # The excitation holds its energy in the chirp band.
