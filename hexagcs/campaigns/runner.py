@@ -36,6 +36,8 @@ MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1
 LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
 TAKEOFF_ATTEMPTS = 3
+SETTLED_CLIMB = 0.1  # m/s: the height is steady enough to start a manoeuvre
+SETTLE_MAX_S = 10.0  # vehicle seconds to wait for it beyond the mission's settle_s
 PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
 KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
 
@@ -357,6 +359,14 @@ class Runner:
         sticks.set(throttle=0.5)
         self._report("settle")
         await self._sleep_vehicle(self.mission.settle_s, "settle")
+        # The climb overshoots the target height; an excitation that starts while the
+        # altitude loop still brakes it is flown on a throttle transient.
+        end = t.vehicle_time_s() + SETTLE_MAX_S
+        await self._watch(
+            lambda: abs(t.climb) < SETTLED_CLIMB or t.vehicle_time_s() >= end,
+            SETTLE_MAX_S,
+            "settle",
+        )
 
     # The pilot path: the stick signal of the running manoeuvre, plus a slow position loop
     # so a long sweep does not wander off (the onboard path holds position onboard).
