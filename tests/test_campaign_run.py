@@ -70,15 +70,17 @@ def test_smoke_onboard_via_cli(tmp_path):
     # The roll ARX model from these records against the simulator's exact hover dynamics,
     # over the chirp's band (its continuous form corrected for the 60 Hz hold of u).
     ident = subprocess.run(
-        [sys.executable, "-m", "hexagcs.cli", "ident", str(out), "--structure", "arx"],
+        [sys.executable, "-m", "hexagcs.cli", "ident", str(out), "--structure", "arx", "--json"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert ident.returncode == 0, ident.stderr
+    (arx,) = json.loads(ident.stdout)["models"]
+    assert arx["axis"] == "roll" and arx["structure"] == "arx"
+    assert arx["fit_sim"] >= 90.0, arx  # MATLAB's compare on the validation doublet
     sets, truths = read_campaign(out)
     est, val = sets["roll"]
     r = identify(est, "arx", validation=val, truth=truths["roll"], band_hz=(0.3, 4.0))
     tc = r.truth[r.models[0].name]
-    assert "vs truth" in ident.stdout
     assert tc.mag_max_db < 3.0 and tc.phase_max_deg < 10.0, (tc.mag_max_db, tc.phase_max_deg)
     # A second run into the same directory refuses instead of overwriting.
     again = subprocess.run(

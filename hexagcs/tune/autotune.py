@@ -36,6 +36,8 @@ from hexagcs.workers import cpu_pool
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
 PM_WANTED = 45.0  # degrees, as flown
+STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
+FULL_CHECKS = 6  # candidates given the full check (time simulation) before settling
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
 
@@ -65,18 +67,8 @@ def _metrics(m) -> dict[str, float]:
     return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
 
 
-def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0) -> AxisTune:
-    """Dominant pole placement with the fastest pole pair on the grid that passes the
-    checks (phase and gain margin as flown, flown step close to the design)."""
-    plant = Plant(tuple(cont["num"]), tuple(cont["den"]), float(cont.get("delay", 0.0)))
-    result = AxisTune(axis=axis, model=cont)
-    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
-    # margin of PM_WANTED; failing that, the pair with the largest flown margin. Gain
-    # margins are reported but not used to choose: an identified plant with an unstable
-    # pole makes every stabilising loop conditionally stable (negative GM), as (6.14) was.
-    # Choosing needs only the flown margins (frequency domain, cheap); the full check
-    # with its time simulation runs once, on the choice.
-    best = None
+def _grid_designs(plant: Plant, axis: str, loop: OnboardLoop, m: float):
+    """Designs over the pole grid, fastest first, with gains the vehicle accepts."""
     for w0 in OMEGA_GRID:
         for zeta in ZETAS:
             lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
@@ -88,23 +80,52 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
                 continue
             if refusals(onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)):
                 continue  # gains the vehicle would refuse (outside its declared ranges)
-            try:
-                pm = flown_margins(d, loop).pm_deg
-            except HexaError:
-                continue
-            if not math.isfinite(pm):
-                continue
-            if best is None or pm > best[1]:
-                best = (d, pm)
-            if pm >= PM_WANTED:
-                best = (d, pm)
-                break
-        if best is not None and best[1] >= PM_WANTED:
+            yield d
+
+
+def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0) -> AxisTune:
+    """Dominant pole placement with the fastest pole pair on the grid that passes the
+    checks (phase and gain margin as flown, flown step close to the design)."""
+    plant = Plant(tuple(cont["num"]), tuple(cont["den"]), float(cont.get("delay", 0.0)))
+    result = AxisTune(axis=axis, model=cont)
+    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
+    # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
+    # check's tolerance); failing that, the fastest with the margin, then the pair with the
+    # largest flown margin. Gain margins are reported but not used to choose: an identified
+    # plant with an unstable pole makes every stabilising loop conditionally stable
+    # (negative GM), as (6.14) was. The flown margins are cheap (frequency domain); the
+    # full check with its time simulation runs only on pairs that have the margin.
+    best_pm: tuple[Any, float] | None = None  # largest flown margin seen
+    first_ok: tuple[Any, Any] | None = None  # fastest pair with the margin, checked
+    best = None
+    checks = 0
+    for d in _grid_designs(plant, axis, loop, m):
+        try:
+            pm = flown_margins(d, loop).pm_deg
+        except HexaError:
+            continue
+        if not math.isfinite(pm):
+            continue
+        if best_pm is None or pm > best_pm[1]:
+            best_pm = (d, pm)
+        if pm < PM_WANTED:
+            continue
+        rep = check(d, loop, axis=axis)
+        checks += 1
+        if first_ok is None:
+            first_ok = (d, rep)
+        if abs(rep.flown_step.overshoot_pct - rep.designed_step.overshoot_pct) <= STEP_TOLERANCE:
+            best = (d, rep)
             break
+        if checks >= FULL_CHECKS:
+            break
+    if best is None and first_ok is not None:
+        best = first_ok
+    if best is None and best_pm is not None:
+        best = (best_pm[0], check(best_pm[0], loop, axis=axis))
     if best is None:
         result.warnings.append("no dominant pole pair on the grid gave gains the vehicle accepts")
         return result
-    best = (best[0], check(best[0], loop, axis=axis))
     d, rep = best
     g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)
     mg = design_margins(d)
@@ -123,7 +144,11 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     return result
 
 
-M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
+M_GRID = (3.0, 2.0, 1.5)
+FALLBACK_PROCESS_TYPES = (
+    "P2DI",
+    "P1DI",
+)  # dominance factors, strictest first (the thesis used 2 for yaw)
 
 
 def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
@@ -176,6 +201,25 @@ def ident_and_tune(axis: str, est, val, truth, loop: OnboardLoop):
 
     r = identify(est, validation=val, truth=truth)
     tu, used = tune_from_models(axis, r.models, r.best, loop)
+    if not tu.params:
+        # The models of the default structures gave no design: an ARX whose continuous form
+        # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
+        # leave. The plant is an integrator behind lags: the integrating process models
+        # without a zero are the simplest faithful ones left.
+        for ptype in FALLBACK_PROCESS_TYPES:
+            try:
+                extra = identify(est, "process", ptype, validation=val, truth=truth)
+            except HexaError:
+                continue
+            model = extra.models[0]
+            r.models.append(model)
+            r.truth.update(extra.truth)
+            tu, used = tune_from_models(axis, [model], model, loop)
+            if tu.params:
+                tu.warnings.insert(
+                    0, f"designed on {model.name}: no default model gave a feasible design"
+                )
+                break
     summ = to_summary_dict(used)
     row = {
         "structure": summ["structure"],
