@@ -497,13 +497,8 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     alt_prm[6] = u_lim
     tilt_cos = math.cos(cm[CM_ROLL]) * math.cos(cm[CM_PITCH])
     alt_mode = mode == ALT_HOLD or mode == SYSTEMID or mode == LAND or mode == LOITER
-    last = int(cm[CM_LAST_MODE])
-    was_alt = last == ALT_HOLD or last == SYSTEMID or last == LAND or last == LOITER
-    if alt_mode and not was_alt and cm[CM_LAST_ARMED] > 0.5:
+    if alt_mode and int(cm[CM_LAST_MODE]) != mode and cm[CM_LAST_ARMED] > 0.5:
         # Entering altitude control in flight: hold here, continue the current throttle.
-        # Between altitude modes (LOITER into SYSTEMID for an excitation) the target and
-        # the integral carry on: re-targeting to the current height while climbing would
-        # cut the throttle in the very sample the excitation starts.
         cm[CM_ALT_TGT] = cm[CM_ALT]
         ff = (alt_prm[0] + 100.0) / max(tilt_cos, 0.5) - 100.0
         a0 = (cm[CM_LAST_UW] - ff) / max(alt_prm[4], 1e-6)
