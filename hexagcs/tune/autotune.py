@@ -27,7 +27,7 @@ from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
 from hexagcs.tune.analysis import design_margins, designed_step_metrics, step_metrics
-from hexagcs.tune.checks import OnboardLoop, check, flown_margins
+from hexagcs.tune.checks import OnboardLoop, check, flown_margins, step_overshoots
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.plant import Plant
@@ -37,7 +37,7 @@ ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overs
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
 PM_WANTED = 45.0  # degrees, as flown
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
-FULL_CHECKS = 6  # candidates given the full check (time simulation) before settling
+FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
 
@@ -96,9 +96,9 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     # (negative GM), as (6.14) was. The flown margins are cheap (frequency domain); the
     # full check with its time simulation runs only on pairs that have the margin.
     best_pm: tuple[Any, float] | None = None  # largest flown margin seen
-    first_ok: tuple[Any, Any] | None = None  # fastest pair with the margin, checked
-    best = None
-    checks = 0
+    first_ok = None  # fastest pair with the margin
+    chosen = None
+    screened = 0
     for d in _grid_designs(plant, axis, loop, m):
         try:
             pm = flown_margins(d, loop).pm_deg
@@ -110,22 +110,21 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
             best_pm = (d, pm)
         if pm < PM_WANTED:
             continue
-        rep = check(d, loop, axis=axis)
-        checks += 1
         if first_ok is None:
-            first_ok = (d, rep)
-        if abs(rep.flown_step.overshoot_pct - rep.designed_step.overshoot_pct) <= STEP_TOLERANCE:
-            best = (d, rep)
+            first_ok = d
+        designed_os, flown_os = step_overshoots(d, loop)
+        screened += 1
+        if abs(flown_os - designed_os) <= STEP_TOLERANCE:
+            chosen = d
             break
-        if checks >= FULL_CHECKS:
+        if screened >= FULL_CHECKS:
             break
-    if best is None and first_ok is not None:
-        best = first_ok
-    if best is None and best_pm is not None:
-        best = (best_pm[0], check(best_pm[0], loop, axis=axis))
-    if best is None:
+    if chosen is None:
+        chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
+    if chosen is None:
         result.warnings.append("no dominant pole pair on the grid gave gains the vehicle accepts")
         return result
+    best = (chosen, check(chosen, loop, axis=axis))
     d, rep = best
     g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)
     mg = design_margins(d)
@@ -153,21 +152,24 @@ FALLBACK_PROCESS_TYPES = (
 
 def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
     """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
-    that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), relax m, then try
-    the other identified models in order of validation fit. Returns (tune, model used)."""
+    that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
+    identified models in order of validation fit, and only then relax m. Returns
+    (tune, model used)."""
     from hexagcs.ident.modelfile import to_summary_dict
 
     ranked = [best] + sorted(
         (m for m in models if m is not best),
         key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
     )
-    fallback = None
+    plants = []
     for model in ranked:
         summ = to_summary_dict(model)
-        if "continuous" not in summ:
-            continue
-        for m in M_GRID:
-            tu = tune_axis(axis, summ["continuous"], loop, m)
+        if "continuous" in summ:
+            plants.append((model, summ["continuous"]))
+    fallback = None
+    for m in M_GRID:
+        for model, cont in plants:
+            tu = tune_axis(axis, cont, loop, m)
             if not tu.params:
                 continue
             if m != M_GRID[0] or model is not best:

@@ -194,6 +194,20 @@ def simulate_onboard(
     return ts_out, y_out, u_out
 
 
+def step_overshoots(design: DominantPoleDesign, loop: OnboardLoop) -> tuple[float, float]:
+    """Overshoot (%) of the designed step and of the step as flown (``simulate_onboard``).
+
+    The time-domain half of :func:`check`, without the margins: cheap enough to screen
+    several candidate designs.
+    """
+    duration = step_horizon(design)
+    t, y, _ = simulate_onboard(design.plant, design.kp, design.ki, design.kd, loop, duration)
+    _, y_designed = designed_step(design, t)
+    ds = step_metrics(t, y_designed, 1.0)
+    fs = step_metrics(t, y / loop.step, 1.0)
+    return ds.overshoot_pct, fs.overshoot_pct
+
+
 def check(
     design: DominantPoleDesign,
     loop: OnboardLoop | None = None,
