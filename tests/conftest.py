@@ -158,8 +158,15 @@ class Client:
         return self.wait("COMMAND_ACK", lambda m: m.command == cmd, timeout)
 
     def param_get(self, name: str, timeout: float = 5.0) -> Any:
-        self.mav.param_request_read_send(1, 1, name.encode(), -1)
-        return self.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout)
+        # Re-requested every second, as a ground station does: a datagram lost on a busy
+        # machine (or in a flood) must not read as "no answer".
+        end = time.monotonic() + timeout
+        while True:
+            self.mav.param_request_read_send(1, 1, name.encode(), -1)
+            left = end - time.monotonic()
+            msg = self.wait("PARAM_VALUE", lambda m: m.param_id == name, min(1.0, max(left, 0)))
+            if msg is not None or time.monotonic() >= end:
+                return msg
 
     def param_set(self, name: str, value: float, ptype: int | None = None, timeout=5.0) -> Any:
         if ptype is None:

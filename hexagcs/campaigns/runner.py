@@ -417,8 +417,11 @@ class Runner:
         total = m.length_s
 
         def finished() -> bool:
-            self._report("manoeuvre", m.name, t.vehicle_time_s() - start_us * 1e-6, total)
-            return t.mode_name != "SYSTEMID"
+            elapsed = t.vehicle_time_s() - start_us * 1e-6
+            self._report("manoeuvre", m.name, elapsed, total)
+            # Until a heartbeat reports SYSTEMID the mode still reads as the one before;
+            # the excitation cannot end before its length has passed.
+            return elapsed >= total and t.mode_name != "SYSTEMID"
 
         await self._watch(finished, total + 2.0, m.name)
         end_us = int(t.vehicle_time_s() * 1e6)
