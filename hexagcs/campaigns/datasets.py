@@ -102,8 +102,7 @@ def cut(log: dict, window: Window, rate_hz: float) -> dict[str, np.ndarray]:
     sel = (t_us >= window.start_us) & (t_us <= window.end_us)
     if np.count_nonzero(sel) < 10:
         raise FileFormatError(f"manoeuvre {m.name}: fewer than 10 log records in its window")
-    t = (t_us[sel] - t_us[sel][0]) * 1e-6
-    fs_in = 1.0 / np.median(np.diff(t))
+    fs_in = log_rate_hz(log, window)
 
     def col(msg, name, scale=1.0):
         if name is None or msg not in log:
