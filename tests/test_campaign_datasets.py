@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from hexagcs.campaigns.datasets import Window, excitation_runs, write_datasets
+from hexagcs.campaigns.datasets import (
+    Window,
+    excitation_runs,
+    saturated_fraction,
+    saturation_warnings,
+    write_datasets,
+)
 from hexagcs.campaigns.manoeuvres import onboard_params, signal, stick_value, to_si
 from hexagcs.campaigns.mission import load_mission
 from sitl.dataflash import read_log
@@ -26,7 +32,7 @@ def test_onboard_params_are_valid_vehicle_values():
         assert 0 < v <= 1
 
 
-def _fly_smoke(tmp_path, rate_hz=None):
+def _fly_smoke(tmp_path, rate_hz=None, params=None):
     m = load_mission(MISSIONS / "smoke.toml")
     sched = m.schedule()
     t0 = 2.0
@@ -47,7 +53,7 @@ def _fly_smoke(tmp_path, rate_hz=None):
             start_altitude=5,
             excitation=exc,
             log_path=log,
-            params={"SIM_SENS_NOISE": 0},
+            params={"SIM_SENS_NOISE": 0, **(params or {})},
         )
     )
     # Rough windows, as a runner that only knows when it asked would give them.
@@ -95,3 +101,24 @@ def test_datasets_resampled_to_mission_rate(tmp_path):
     est = np.load(tmp_path / "d" / "roll_est.npz")
     assert np.diff(est["t"])[0] == pytest.approx(0.02)
     assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * 50, abs=3)
+
+
+def test_saturated_fraction_counts_samples_at_the_limit():
+    u = np.array([0.0, 99.0, 100.0, -100.0, 50.0])
+    assert saturated_fraction(u, 100.0) == pytest.approx(0.4)
+    assert saturated_fraction(u, 200.0) == 0.0
+    assert saturated_fraction(np.array([]), 100.0) == 0.0
+
+
+def test_datasets_report_time_at_the_output_limit(tmp_path):
+    # The smoke chirp adds 15 % to the roll output: with the output limited to 8 % the
+    # loop spends over a tenth of the sweep at the limit, with the default 100 % never.
+    m, log, windows = _fly_smoke(tmp_path, params={"ATC_OUT_MAX": 8.0})
+    low = write_datasets(log, windows, m, tmp_path / "low", out_max=8.0)
+    assert low[0]["saturated"] > 0.1
+    (line, *_) = saturation_warnings(low, 8.0, 0.05)
+    assert line.startswith("roll_chirp: the roll virtual control sat at its ±8 % limit")
+    m, log, windows = _fly_smoke(tmp_path)
+    normal = write_datasets(log, windows, m, tmp_path / "normal")
+    assert [d["saturated"] for d in normal] == [0.0, 0.0]
+    assert saturation_warnings(normal, 100.0, 0.05) == []

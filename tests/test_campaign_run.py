@@ -52,6 +52,8 @@ def test_smoke_onboard_via_cli(tmp_path):
     assert cp.returncode == 0, cp.stderr
     summary = json.loads(cp.stdout)
     assert summary["status"] == "complete" and summary["done"] == ["roll_chirp", "roll_doublet"]
+    # 15 % at the output keeps the rotors linear: nothing sat at the ±100 % limit.
+    assert summary["warnings"] == []
     man = json.loads((out / "manifest.json").read_text())
     assert man["software"]["hexagcs"] and man["seed"] == 3
     assert man["parameters"]["SID_POSHOLD"] == 1.0
@@ -93,9 +95,11 @@ def test_smoke_onboard_via_cli(tmp_path):
 
 
 def test_smoke_pilot_path(tmp_path):
-    # The sticks fly references only: the smoke manoeuvres as 10° roll-angle references.
+    # The sticks fly references only: the smoke manoeuvres as 5° roll-angle references
+    # (at 10° the 4 Hz end of the sweep drives the default rate loop's derivative kick
+    # into the output limit for a sixth of the time, and the vehicle's mean roll wanders).
     text = SMOKE.read_text().replace('input = "output"', 'input = "angle"')
-    mission = parse_mission(text.replace("amplitude = 15", "amplitude = 10"), SMOKE)
+    mission = parse_mission(text.replace("amplitude = 15", "amplitude = 5"), SMOKE)
     res = _run(mission, tmp_path / "p", path="pilot", speedup=20)
     assert res.status == "complete"
     est = np.load(tmp_path / "p" / "datasets" / "roll_est.npz")
@@ -103,7 +107,13 @@ def test_smoke_pilot_path(tmp_path):
     assert np.max(np.abs(est["exc"])) == 0.0
     assert _band_fraction(est["ref"], float(est["rate_hz"]), 0.2, 4.5) > 0.7
     assert np.ptp(est["angle"]) > np.radians(8)
-    assert res.manifest["flights"][0]["drift_m"] < 15.0
+    flight = res.manifest["flights"][0]
+    # The runner holds position with the sticks during and between the manoeuvres.
+    assert flight["drift_m"] < 5.0
+    # How steadily the sticks were streamed, in vehicle time (50 Hz planned: 20 ms).
+    assert all(w["stick_gap_ms"] >= 15.0 for w in flight["windows"])
+    chirp = next(d for d in res.manifest["datasets"] if d["manoeuvre"] == "roll_chirp")
+    assert chirp["saturated"] < 0.15
 
 
 def test_interrupted_campaign_resumes(tmp_path):

@@ -112,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         "done": man["done"],
         "drift_m": max((f.get("drift_m", 0.0) for f in man["flights"]), default=0.0),
         "datasets": [d["manoeuvre"] for d in result.datasets],
+        "warnings": man.get("warnings", []) + man.get("events", []),
     }
     if args.json:
         print(json.dumps(summary))
@@ -123,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
         )
         if man.get("reason"):
             print(f"  {man['reason']}")
+        for w in summary["warnings"]:
+            print(f"warning: {w}", file=sys.stderr)
     return 0 if man["status"] == "complete" else 4
 
 

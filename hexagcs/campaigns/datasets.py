@@ -134,6 +134,29 @@ def log_rate_hz(log: dict, window: Window) -> float:
     return round(1e6 / float(np.median(np.diff(t))), 6)
 
 
+def saturated_fraction(u: np.ndarray, out_max: float) -> float:
+    """Share of samples where the virtual control sat at its limit ±``out_max`` (%).
+
+    A linear model fitted to records that spend long at the limit is biased: the loop
+    was not the system the model describes while it was saturated.
+    """
+    u = np.asarray(u, dtype=float)
+    if u.size == 0:
+        return 0.0
+    return float(np.mean(np.abs(u) >= out_max * (1.0 - 1e-6)))
+
+
+def saturation_warnings(summaries: Sequence[dict], out_max: float, limit: float) -> list[str]:
+    """One line per dataset summary whose ``saturated`` share exceeds ``limit``."""
+    return [
+        f"{d['manoeuvre']}: the {d['axis']} virtual control sat at its ±{out_max:g} % limit "
+        f"for {100 * d['saturated']:.0f} % of the window; linear models fit and validate "
+        "poorly on it (lower the amplitude)"
+        for d in summaries
+        if d.get("saturated", 0.0) > limit
+    ]
+
+
 def write_dataset(path_stem: Path, data: dict[str, np.ndarray], meta: dict) -> None:
     """``<stem>.npz`` and ``<stem>.csv``, each written atomically."""
     import io
@@ -153,9 +176,17 @@ def write_dataset(path_stem: Path, data: dict[str, np.ndarray], meta: dict) -> N
 
 
 def write_datasets(
-    log_path: Path, windows: Sequence[Window], mission: Mission, out_dir: Path
+    log_path: Path,
+    windows: Sequence[Window],
+    mission: Mission,
+    out_dir: Path,
+    out_max: float = 100.0,
 ) -> list[dict]:
-    """Cut and write every manoeuvre's dataset; returns one summary dict per file."""
+    """Cut and write every manoeuvre's dataset; returns one summary dict per file.
+
+    ``out_max`` is the vehicle's virtual-control limit (ATC_OUT_MAX, %): each summary
+    says which share of the window's log records sat at it (``saturated``).
+    """
     try:
         log = read_log_fast(log_path, LOG_MESSAGES)
     except Exception as exc:  # pymavlink raises many kinds on a broken file
@@ -169,6 +200,10 @@ def write_datasets(
     for w in windows:
         m = w.manoeuvre
         data = cut(log, w, mission.rate_hz)
+        t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
+        in_window = (t_us >= w.start_us) & (t_us <= w.end_us)
+        u_loop = _field(log, "VCTL", AXIS_COLUMNS[m.axis][0])[in_window]
+        saturated = round(saturated_fraction(u_loop, out_max), 4)
         meta = {
             "axis": m.axis,
             "use": m.use,
@@ -179,6 +214,7 @@ def write_datasets(
             "filter_hz": m.filter_hz if m.filter_hz is not None else 0.0,
             # u was held at the loop rate: identification corrects for a slower dataset rate
             "hold_hz": log_rate_hz(log, w),
+            "saturated": saturated,
         }
         write_dataset(out_dir / m.name, data, meta)
         key = (m.axis, m.use)
@@ -194,6 +230,7 @@ def write_datasets(
                 "samples": int(len(data["t"])),
                 "start_us": w.start_us,
                 "end_us": w.end_us,
+                "saturated": saturated,
             }
         )
     return written

@@ -25,7 +25,7 @@ import numpy as np
 
 from hexagcs import __version__
 from hexagcs.campaigns import manoeuvres as mv
-from hexagcs.campaigns.datasets import Window, write_datasets
+from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError, HexaError, NoVehicleError, RefusedError
 from hexagcs.localsitl import LocalSitl
@@ -40,6 +40,11 @@ SETTLED_CLIMB = 0.1  # m/s: the height is steady enough to start a manoeuvre
 SETTLE_MAX_S = 10.0  # vehicle seconds to wait for it beyond the mission's settle_s
 PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
 KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
+STEADY_SPEED = 0.3  # m/s horizontal: the pilot path starts a manoeuvre from a steady hover
+STEADY_TILT = math.radians(3.0)  # ... level within this
+STEADY_MAX_S = 8.0  # vehicle seconds a gap may be stretched to reach that
+LATE_STICKS = 5  # stick periods between two sends beyond which the stream fell behind
+SATURATED_WARN = 0.05  # share of a window at the virtual-control limit worth a warning
 
 
 class CampaignAborted(HexaError):
@@ -173,6 +178,10 @@ class Runner:
         self.max_drift = 0.0
         self.params: dict[str, float] = {}
         self._restore: dict[str, float] = {}
+        # Pilot path: the runner holds position with the sticks between manoeuvres too.
+        self._holding = False
+        self._last_send = None  # vehicle time of the last stick send of a manoeuvre
+        self._stick_gap = 0.0  # longest interval between two such sends (vehicle s)
 
     # -- reporting ------------------------------------------------------------------------
     def _report(self, phase: str, man: str = "", done: float = 0.0, total: float = 0.0) -> None:
@@ -357,6 +366,7 @@ class Runner:
         if self.mission.position_hold and self.path == "onboard":
             await v.action.set_mode("LOITER")
         sticks.set(throttle=0.5)
+        self._holding = self.path == "pilot"
         self._report("settle")
         await self._sleep_vehicle(self.mission.settle_s, "settle")
         # The climb overshoots the target height; an excitation that starts while the
@@ -373,14 +383,23 @@ class Runner:
     _pilot: tuple[Manoeuvre, float, np.ndarray, float] | None = None
 
     def _on_stick_send(self, sticks, _t: float) -> None:
-        if self._pilot is None or self.vehicle is None:
+        if self.vehicle is None:
+            return
+        if self._pilot is None:
+            if self._holding:
+                corr_r, corr_p = self._position_correction()
+                sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
             return
         m, t0, sig, rate = self._pilot
         tel = self.vehicle.telemetry
-        k = int((tel.vehicle_time_s() - t0) * rate)
+        now = tel.vehicle_time_s()
+        if self._last_send is not None:
+            self._stick_gap = max(self._stick_gap, now - self._last_send)
+        self._last_send = now
+        k = int((now - t0) * rate)
         value = float(sig[k]) if 0 <= k < len(sig) else 0.0
         stick = mv.stick_value(m, value, self.params)
-        corr_r, corr_p = self._position_correction(m.axis)
+        corr_r, corr_p = self._position_correction()
         # The correction acts on the excited axis too: it is slow enough to leave the
         # excited band alone and removes the drift a sweep's first period starts.
         roll = corr_r + (stick if m.axis == "roll" else 0.0)
@@ -388,7 +407,7 @@ class Runner:
         yaw = stick if m.axis == "yaw" else 0.0
         sticks.set(roll=roll, pitch=pitch, yaw=yaw)
 
-    def _position_correction(self, axis: str) -> tuple[float, float]:
+    def _position_correction(self) -> tuple[float, float]:
         if not self.mission.position_hold:
             return 0.0, 0.0
         tel = self.vehicle.telemetry
@@ -434,6 +453,7 @@ class Runner:
         rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
         sig = mv.signal(m, np.arange(n) / rate, rng)
         t0 = t.vehicle_time_s()
+        self._last_send, self._stick_gap = None, 0.0
         self._pilot = (m, t0, sig, rate)
         try:
             end = t0 + m.length_s
@@ -447,12 +467,44 @@ class Runner:
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
+        self._note_stick_gap(m)
         return Window(m, int(t0 * 1e6), int(t.vehicle_time_s() * 1e6))
+
+    def _note_stick_gap(self, m: Manoeuvre) -> None:
+        # At a high --speedup a stalled ground station holds one stick value for a long
+        # stretch of vehicle time: the vehicle flew a different input than planned (the
+        # log still records what it flew, so the datasets stay right; the drift may not).
+        gap = self._stick_gap
+        if gap * PILOT_RATE_HZ > LATE_STICKS:
+            self.manifest.data.setdefault("events", []).append(
+                f"{m.name}: the stick stream paused for {gap * 1000:.0f} ms of vehicle time "
+                f"(planned {1000 / PILOT_RATE_HZ:.0f} ms); a lower --speedup keeps it steady"
+            )
+
+    async def _await_steady(self) -> None:
+        """Stretch a pilot-path gap until the vehicle hovers level and still.
+
+        The default rate loops settle an attitude slowly; a manoeuvre that starts while the
+        last one still tilts the vehicle carries that drift on, and the two add up.
+        """
+        t = self.vehicle.telemetry
+
+        def steady() -> bool:
+            pos, att = t.position, t.attitude
+            return (
+                math.hypot(pos.vx, pos.vy) < STEADY_SPEED
+                and abs(att.roll) < STEADY_TILT
+                and abs(att.pitch) < STEADY_TILT
+            )
+
+        end = t.vehicle_time_s() + STEADY_MAX_S
+        await self._watch(lambda: steady() or t.vehicle_time_s() >= end, STEADY_MAX_S, "gap")
 
     async def _land(self) -> None:
         v = self.vehicle
         t = v.telemetry
         self._report("landing")
+        self._holding = False
         with contextlib.suppress(HexaError):
             await v.action.set_mode("LAND")
         await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
@@ -471,6 +523,7 @@ class Runner:
         if v is None:
             return
         self._pilot = None
+        self._holding = False
         with contextlib.suppress(Exception):
             v.manual.sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
             await v.action.set_mode("LAND")
@@ -525,6 +578,11 @@ class Runner:
                         "start_us": win.start_us,
                         "end_us": win.end_us,
                         "wall_s": round(time.monotonic() - w0, 3),
+                        **(
+                            {"stick_gap_ms": round(self._stick_gap * 1000.0, 1)}
+                            if self.path == "pilot"
+                            else {}
+                        ),
                     }
                 )
                 m.done.append(man.name)
@@ -532,6 +590,8 @@ class Runner:
                 m.save()
                 self._report("gap")
                 await self._sleep_vehicle(self.mission.gap_s, "gap")
+                if self.path == "pilot" and self.mission.position_hold:
+                    await self._await_steady()
             await self._land()
             self.flight["sim_s"] = round(t.vehicle_time_s() - self._t_arm, 2)  # armed time
             if status == "running":
@@ -587,9 +647,11 @@ class Runner:
             if wins:
                 windows_by_log.append((self.out / f["log"], wins))
         datasets: list[dict] = []
+        out_max = float(m.data.get("parameters", {}).get("ATC_OUT_MAX", 100.0))
         for log, wins in windows_by_log:
-            datasets += write_datasets(log, wins, self.mission, self.out / "datasets")
+            datasets += write_datasets(log, wins, self.mission, self.out / "datasets", out_max)
         m.data["datasets"] = datasets
+        m.data["warnings"] = saturation_warnings(datasets, out_max, SATURATED_WARN)
         m.save()
         t = m.data.get("timings", {})
         return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
