@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
-import json
 import math
 import sys
 import time
@@ -18,7 +17,7 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
-from hexagcs import paramfile
+from hexagcs import jsontext, paramfile
 from hexagcs.errors import EXIT_OK, EXIT_REFUSED, FileFormatError, NoVehicleError
 from hexagcs.link.transfer import Progress
 from hexagcs.tlog import DEFAULT_DIR, default_path
@@ -93,15 +92,7 @@ def _run(args: argparse.Namespace, func: Callable[[Vehicle], Awaitable[int]]) ->
 
 
 def _print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=1, default=_jsonable))
-
-
-def _jsonable(o: Any) -> Any:
-    if hasattr(o, "__dict__"):
-        return o.__dict__
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return str(o)
+    print(jsontext.dumps(obj, indent=1))
 
 
 def _deg(x: float) -> float:

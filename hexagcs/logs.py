@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from hexagcs import jsontext
 from hexagcs.errors import FileFormatError, NoVehicleError, RefusedError, UsageError
 from hexagcs.link.connection import MavConnection
 from hexagcs.link.ftp import FtpClient, FtpError
@@ -138,7 +139,7 @@ class PartFile:
         self._saved = time.monotonic()
         meta = {"identity": self.identity, "ranges": self.received.as_list()}
         try:
-            atomic_write_text(self.sidecar, json.dumps(meta) + "\n")
+            atomic_write_text(self.sidecar, jsontext.dumps(meta) + "\n")
         except OSError:
             pass  # resuming is a convenience; the download itself goes on
 

@@ -8,13 +8,13 @@ the quickest way to see the vehicle model and its flight software at work.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from hexagcs import jsontext
 from hexagcs.errors import UsageError
 from sitl.flight.modes import ALT_HOLD
 from sitl.headless import Scenario, merged_params, run_scenario
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         "max_pwm_us": round(float(np.max(r.pwm)), 1),
     }
     if args.json:
-        print(json.dumps(summary))
+        print(jsontext.dumps(summary))
         return 0
     h = summary["hover"]
     print(

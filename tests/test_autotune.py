@@ -42,6 +42,12 @@ def test_autotune_smoke_end_to_end(tmp_path):
         assert onboard[name] == pytest.approx(value, rel=1e-5, abs=1e-6), name
     assert roll["designed"]["overshoot_pct"] >= 0
     assert roll["verified"]["rise_s"] > 0 and roll["verified"]["overshoot_pct"] >= 0
+    # The flight bears the design out: overshoot within the designed one plus 10 points.
+    assert roll["verified"]["overshoot_pct"] <= roll["designed"]["overshoot_pct"] + 10.0, roll
+    summary_file = json.loads(
+        (tmp_path / "out" / "autotune.json").read_text(), parse_constant=pytest.fail
+    )
+    assert summary_file["axes"]["roll"]["kp"] == pytest.approx(roll["kp"])
     assert roll["margins"]["flown_pm_deg"] > 30.0
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| roll |" in report and "verified" in report

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import sys
 from pathlib import Path
 
+from hexagcs import jsontext
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.campaigns.runner import Options, Progress, run_campaign
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         m = load_mission(args.mission)
         if args.json:
             print(
-                json.dumps(
+                jsontext.dumps(
                     {
                         "mission": m.name,
                         "path": m.path,
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         "warnings": man.get("warnings", []) + man.get("events", []),
     }
     if args.json:
-        print(json.dumps(summary))
+        print(jsontext.dumps(summary))
     else:
         print(
             f"campaign {mission.name}: {man['status']} in {result.wall_s:.1f} s "

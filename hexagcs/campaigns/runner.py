@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs import __version__
+from hexagcs import __version__, jsontext
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.mission import Manoeuvre, Mission
@@ -155,7 +155,7 @@ class Manifest:
         out_dir.mkdir(parents=True, exist_ok=True)
 
     def save(self) -> None:
-        atomic_write_text(self.path, json.dumps(self.data, indent=1) + "\n")
+        atomic_write_text(self.path, jsontext.dumps(self.data, indent=1) + "\n")
 
     @property
     def done(self) -> list[str]:
@@ -431,7 +431,9 @@ class Runner:
         if not report.ok:
             bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
             raise RefusedError(f"{m.name}: excitation parameters refused: {bad}")
-        start_us = int(t.vehicle_time_s() * 1e6)
+        # Windows are marked with reported vehicle time, never extrapolated: the log
+        # snaps them to the excitation it recorded, as long as they overlap it.
+        start_us = t.time_boot_ms * 1000
         await v.action.set_mode("SYSTEMID")
         total = m.length_s
 
@@ -443,8 +445,7 @@ class Runner:
             return elapsed >= total and t.mode_name != "SYSTEMID"
 
         await self._watch(finished, total + 2.0, m.name)
-        end_us = int(t.vehicle_time_s() * 1e6)
-        return Window(m, start_us, end_us)
+        return Window(m, start_us, t.time_boot_ms * 1000)
 
     async def _fly_pilot(self, m: Manoeuvre) -> Window:
         t = self.vehicle.telemetry
@@ -453,13 +454,15 @@ class Runner:
         rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
         sig = mv.signal(m, np.arange(n) / rate, rng)
         t0 = t.vehicle_time_s()
+        start_us = t.time_boot_ms * 1000
         self._last_send, self._stick_gap = None, 0.0
         self._pilot = (m, t0, sig, rate)
         try:
             end = t0 + m.length_s
 
             def finished() -> bool:
-                now = t.vehicle_time_s()
+                # Over once the vehicle has reported the end, not when extrapolated to it.
+                now = t.time_boot_ms / 1000.0
                 self._report("manoeuvre", m.name, now - t0, m.length_s)
                 return now >= end
 
@@ -468,7 +471,7 @@ class Runner:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
         self._note_stick_gap(m)
-        return Window(m, int(t0 * 1e6), int(t.vehicle_time_s() * 1e6))
+        return Window(m, start_us, t.time_boot_ms * 1000)
 
     def _note_stick_gap(self, m: Manoeuvre) -> None:
         # At a high --speedup a stalled ground station holds one stick value for a long

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from hexagcs import jsontext
 from hexagcs.errors import UsageError
 from hexagcs.ident.batch import AxisJob, identify_axes
 from hexagcs.ident.datafiles import AXES, read_campaign, read_data
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             for m in r.models:
                 save_model(out / "models" / f"{r.axis or 'data'}_{m.structure}.json", m)
     if getattr(args, "json", False):
-        print(json.dumps({"models": [to_summary_dict(m) for r in results for m in r.models]}))
+        print(jsontext.dumps({"models": [to_summary_dict(m) for r in results for m in r.models]}))
     else:
         _print_text(results)
         if args.out:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagcs import jsontext
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import FREE_POLYNOMIALS, ContinuousModel, Model
 from sitl.params import atomic_write_text
@@ -130,7 +131,7 @@ def _nan(x: float | None) -> float:
 def save_model(path: str | os.PathLike, model: Model) -> Path:
     """Write ``model`` as JSON to ``path`` atomically (temporary file, fsync, os.replace), so
     a reader never sees half a file. Returns the path."""
-    atomic_write_text(Path(path), json.dumps(to_dict(model), indent=2) + "\n")
+    atomic_write_text(Path(path), jsontext.dumps(to_dict(model), indent=2) + "\n")
     return Path(path)
 
 

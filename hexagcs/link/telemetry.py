@@ -27,6 +27,12 @@ STATUSTEXT_KEEP = 200
 CLOCK_HOLD_S = 0.25
 #: Wall time over which the vehicle clock's speed (vehicle s per wall s) is measured.
 CLOCK_WINDOW_S = 0.5
+#: ... and in vehicle time: at most this many report intervals, and never less than
+#: CLOCK_AHEAD_MIN_MS. A SITL at --speedup max that the CPU starves stops between two
+#: reports while its measured speed still says hundreds of vehicle seconds per wall
+#: second; unbounded, a few wall milliseconds would be extrapolated into seconds.
+CLOCK_AHEAD_INTERVALS = 3.0
+CLOCK_AHEAD_MIN_MS = 100.0
 
 
 @dataclass
@@ -127,6 +133,7 @@ class VehicleClock:
         self._samples: deque[tuple[float, int]] = deque()
         self.speed = 1.0  # vehicle seconds per wall second
         self.measured = 0.0  # wall seconds the speed was measured over (0: a guess)
+        self.interval_ms = 0.0  # mean vehicle time between reports
         self._out = 0.0
 
     def update(self, ms: int, wall: float | None = None) -> None:
@@ -147,6 +154,8 @@ class VehicleClock:
         if wall - w0 >= 0.01 and ms > m0:
             self.speed = (ms - m0) / 1000.0 / (wall - w0)
             self.measured = wall - w0
+        if len(self._samples) > 1:
+            self.interval_ms = (ms - m0) / (len(self._samples) - 1)
 
     def now_ms(self, wall: float | None = None) -> float:
         """Estimated vehicle time (ms) now; never goes backwards; 0 before any report."""
@@ -154,7 +163,8 @@ class VehicleClock:
             return 0.0
         wall = time.monotonic() if wall is None else wall
         ahead = min(max(wall - self._last_wall, 0.0), CLOCK_HOLD_S)
-        est = self.last_ms + self.speed * ahead * 1000.0
+        limit = max(CLOCK_AHEAD_MIN_MS, CLOCK_AHEAD_INTERVALS * self.interval_ms)
+        est = self.last_ms + min(self.speed * ahead * 1000.0, limit)
         if est < self._out and self._out - est < 1000.0:
             return self._out
         self._out = est

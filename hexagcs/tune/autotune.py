@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 import os
 import signal
@@ -22,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs import paramfile
+from hexagcs import jsontext, paramfile
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
@@ -32,6 +31,7 @@ from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.plant import Plant
 from hexagcs.workers import cpu_pool
+from sitl.params import atomic_write_text
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
@@ -385,7 +385,7 @@ async def autotune(
         "upload": upload,
         "timings": {k: round(v, 2) for k, v in timings.items()},
     }
-    (out / "autotune.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
+    atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
 

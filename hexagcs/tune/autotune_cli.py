@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import time
 from pathlib import Path
 
+from hexagcs import jsontext
 from hexagcs.campaigns.cli import _Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
@@ -29,7 +29,7 @@ def run_autotune(args: argparse.Namespace) -> int:
     finally:
         printer.close()
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(jsontext.dumps(summary))
         return 0
     print(f"autotune {mission.name}: {summary['timings']['wall_s']:.1f} s; report {out}/report.md")
     for ax, a in summary["axes"].items():
@@ -50,7 +50,7 @@ def run_verify(args: argparse.Namespace) -> int:
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
     res = asyncio.run(verify(args.connect, axes, Path(args.out)))
     if args.json:
-        print(json.dumps(res))
+        print(jsontext.dumps(res))
     else:
         for ax, m in res.items():
             print(

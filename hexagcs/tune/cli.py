@@ -7,12 +7,12 @@ hexagcs tune --num B0 B1 ... --den A0 A1 ... --pole=-A+Bj --m M [--delay TD] ...
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from hexagcs import jsontext
 from hexagcs.errors import FileFormatError, UsageError
 from hexagcs.tune.analysis import Margins, StepMetrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, check, enforce
@@ -251,13 +251,13 @@ def run(args: argparse.Namespace) -> int:
         doc = Path(args.out) / f"{prefix}.json"
         try:
             written += [str(p) for p in plot_all(d, report, loop, args.out, prefix)]
-            atomic_write_text(doc, json.dumps(res, indent=1) + "\n")
+            atomic_write_text(doc, jsontext.dumps(res, indent=1) + "\n")
         except OSError as exc:
             raise FileFormatError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
         written.append(str(doc))
     res["files"] = written
     if args.json:
-        print(json.dumps(res))
+        print(jsontext.dumps(res))
     else:
         print(_text(res, d, report, written))
     return 0
