@@ -17,21 +17,33 @@ _RANK_TOL = 1e-12
 
 
 def _scaled_gram_eig(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    # unit columns first, so the eigenvalue cut-off means the same for every column scale
-    norms = np.sqrt(np.sum(b * b, axis=0))
+    """Column norms of ``b`` and the eigenpairs of its Gram matrix with unit columns.
+
+    The scaling is applied to the n×n Gram matrix, not to a copy of the N×n ``b``: the same
+    numbers at a fraction of the memory traffic, which is what these calls spend their time on.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        g = b.T @ b
+    pre = None
+    if not np.all(np.isfinite(g)):
+        # columns so large that their squares overflow (an unstable model's simulation):
+        # bring a copy to unit peak first
+        pre = np.max(np.abs(b), axis=0)
+        pre[(pre == 0) | ~np.isfinite(pre)] = 1.0
+        g = (b / pre).T @ (b / pre)
+    norms = np.sqrt(np.diag(g)).copy()
     norms[norms == 0] = 1.0
-    bs = b / norms
-    w, v = np.linalg.eigh(bs.T @ bs)
-    return bs, w, v
+    w, v = np.linalg.eigh(g / np.outer(norms, norms))
+    return (norms if pre is None else norms * pre), w, v
 
 
 def orthonormal_basis(b: np.ndarray) -> np.ndarray:
     """Columns spanning the same space as ``b`` (N×n), orthonormal; dependent ones dropped."""
     if b.shape[1] == 0:
         return b
-    bs, w, v = _scaled_gram_eig(b)
+    norms, w, v = _scaled_gram_eig(b)
     keep = w > _RANK_TOL * max(w.max(), 0.0)
-    return bs @ (v[:, keep] / np.sqrt(w[keep]))
+    return b @ (v[:, keep] / np.sqrt(w[keep]) / norms[:, None])
 
 
 def project_out(q: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -45,13 +57,13 @@ def lstsq_tall(b: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares coefficients of y ≈ b·c and the residual y − b·c (minimum-norm c)."""
     if b.shape[1] == 0:
         return np.zeros(0), y
-    bs, w, v = _scaled_gram_eig(b)
+    norms, w, v = _scaled_gram_eig(b)
     keep = w > _RANK_TOL * max(w.max(), 0.0)
     vk = v[:, keep]
-    c_scaled = vk @ ((vk.T @ (bs.T @ y)) / w[keep])
-    norms = np.sqrt(np.sum(b * b, axis=0))
-    norms[norms == 0] = 1.0
-    return c_scaled / norms, y - bs @ c_scaled
+    d = norms.reshape((-1,) + (1,) * (np.ndim(y) - 1))  # also for y with several columns
+    wk = w[keep].reshape((-1,) + (1,) * (np.ndim(y) - 1))
+    c = (vk @ ((vk.T @ ((b.T @ y) / d)) / wk)) / d
+    return c, y - b @ c
 
 
 def vdot(x: np.ndarray, y: np.ndarray) -> float:

@@ -1,7 +1,9 @@
 """Several axes identified (and their figures drawn) side by side in worker processes.
 
-Each axis is independent work: the models, the residual tests and six figures. A campaign
-of three axes on a two-core machine takes about half the time in two workers.
+The work is shared out finer than by axis: three axes on two cores would leave one core
+idle for a third of the time. Each axis runs ``identify`` in a thread of this process,
+which fits the process-model candidates (nine tenths of the work) in the pool through
+``identify(mapper=pool.map)``, and then draws its figures in the pool as well.
 """
 
 from __future__ import annotations
@@ -24,13 +26,21 @@ class AxisJob:
     truth: object | None = None
 
 
-def _one(job: AxisJob, kw: dict[str, Any], figures_dir: Path | None):
-    result = identify(job.est, validation=job.val, truth=job.truth, **kw)
+def _figures(result: IdentResult, figures_dir: Path, truth: object | None) -> dict[str, str]:
+    from hexagcs.ident.report import axis_figures  # matplotlib only when asked
+
+    return axis_figures(result, figures_dir, truth)
+
+
+def _one(job: AxisJob, kw: dict[str, Any], figures_dir: Path | None, pool=None):
+    mapper = map if pool is None else pool.map
+    result = identify(job.est, validation=job.val, truth=job.truth, mapper=mapper, **kw)
     figures = None
     if figures_dir is not None:
-        from hexagcs.ident.report import axis_figures  # matplotlib only when asked
-
-        figures = axis_figures(result, figures_dir, job.truth)
+        if pool is None:
+            figures = _figures(result, figures_dir, job.truth)
+        else:
+            figures = pool.submit(_figures, result, figures_dir, job.truth).result()
     return result, figures
 
 
@@ -58,10 +68,14 @@ def identify_axes(
     out = Path(figures_dir) if figures_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    if workers <= 1 or len(jobs) <= 1:
+    if workers <= 1 or not jobs:
         return [_one(job, identify_kw, out) for job in jobs]
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hexagcs.ident.pipeline import DEFAULT_PROCESS_TYPES
     from hexagcs.workers import cpu_pool
 
-    with cpu_pool(len(jobs), workers) as pool:
-        futures = [pool.submit(_one, job, identify_kw, out) for job in jobs]
-        return [f.result() for f in futures]
+    with cpu_pool(len(jobs) * len(DEFAULT_PROCESS_TYPES), workers) as pool:
+        with ThreadPoolExecutor(len(jobs)) as threads:
+            futures = [threads.submit(_one, job, identify_kw, out, pool) for job in jobs]
+            return [f.result() for f in futures]

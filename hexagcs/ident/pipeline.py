@@ -9,8 +9,9 @@ Appendix B.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -148,9 +149,22 @@ def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
     raise IdentError(f"unknown model structure {structure!r}, use one of {', '.join(STRUCTURES)}")
 
 
+#: A map-like callable, ``mapper(func, iterable)``: the built-in ``map``, or the ``map`` of
+#: a process pool to fit candidate models side by side (like scipy's ``workers``).
+Mapper = Callable[[Callable, Iterable], Iterator]
+
+
+def _fit_or_none(data: IdData, structure: str, orders: dict) -> Model | None:
+    try:
+        return fit_model(data, structure, orders)
+    except IdentError:
+        return None  # e.g. too little data for the larger candidate
+
+
 def _auto(
-    est: IdData, val: IdData, structure: str, arx_orders: dict, criterion: str
-) -> tuple[Model, list]:
+    est: IdData, val: IdData, structure: str, arx_orders: dict, criterion: str,
+    mapper: Mapper = map,
+) -> tuple[Model, list]:  # fmt: skip
     """Fit ``structure`` with orders derived from the ARX selection (and a small search)."""
     na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
     if structure == "process":
@@ -163,12 +177,8 @@ def _auto(
         cands = [{"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}]
     else:
         raise IdentError(f"unknown model structure {structure!r}")
-    fitted = []
-    for o in cands:
-        try:
-            fitted.append(fit_model(est, structure, o))
-        except IdentError:
-            continue  # e.g. too little data for the larger candidate
+    fit = partial(_fit_or_none, est, structure)
+    fitted = [m for m in (mapper(fit, cands) if len(cands) > 1 else map(fit, cands)) if m]
     if not fitted:
         raise IdentError(f"no {structure} model could be fitted")
     return select_model(fitted, criterion, (val.u, val.y))
@@ -235,6 +245,7 @@ def identify(
     criterion: str = "sim",
     truth: object | None = None,
     max_lag: int = 20,
+    mapper: Mapper = map,
 ) -> IdentResult:
     """Identify one axis from input–output data.
 
@@ -281,6 +292,9 @@ def identify(
         Optional true plant (see ``truth.compare_to_truth``) compared over ``band_hz``.
     max_lag
         Lags of the residual tests.
+    mapper
+        Map-like callable the candidate models of one structure are fitted with (the
+        process-model types); a pool's ``map`` fits them side by side, with the same result.
 
     Returns
     -------
@@ -337,7 +351,7 @@ def identify(
         elif s == "arx":
             m = fit_model(est, s, arx_orders)
         else:
-            m, selection[s] = _auto(est, val, s, arx_orders, criterion)
+            m, selection[s] = _auto(est, val, s, arx_orders, criterion, mapper)
         models.append(evaluate(m, est, val, k_pred))
     shift = intersample_delay(est)
     for m in models:

@@ -77,6 +77,9 @@ class IdData:
             arr = np.asarray(getattr(self, key), dtype=float)
             if arr.ndim > 1:
                 arr = np.squeeze(arr)  # a column or row vector is fine
+            # Contiguous, so the numbers do not depend on where they are computed: a
+            # strided view and its pickled copy in a worker take different SIMD paths.
+            arr = np.ascontiguousarray(arr)
             if arr.ndim != 1:
                 raise IdentError(f"{label}{key} must be one-dimensional, got shape {arr.shape}")
             arrays[key] = arr
