@@ -48,6 +48,8 @@ def test_autotune_smoke_end_to_end(tmp_path):
         (tmp_path / "out" / "autotune.json").read_text(), parse_constant=pytest.fail
     )
     assert summary_file["axes"]["roll"]["kp"] == pytest.approx(roll["kp"])
+    # The doublet flown with the new gains is the one the designed closed loop predicts.
+    assert roll["verified"]["doublet_design_fit_pct"] > 50.0, roll["verified"]
     assert roll["margins"]["flown_pm_deg"] > 30.0
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| roll |" in report and "verified" in report

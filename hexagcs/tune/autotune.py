@@ -40,6 +40,7 @@ STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed ov
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
+DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
 
 
 @dataclass
@@ -56,6 +57,7 @@ class AxisTune:
     flown: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     verified: dict[str, float] = field(default_factory=dict)
+    closed_loop: dict[str, list[float]] = field(default_factory=dict)  # designed Gc (6.3)
 
     def as_dict(self) -> dict[str, Any]:
         d = dict(self.__dict__)
@@ -140,6 +142,7 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     result.designed = _metrics(designed_step_metrics(d))
     result.flown = _metrics(rep.flown_step)
     result.warnings = list(rep.warnings)
+    result.closed_loop = {"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]}
     return result
 
 
@@ -235,7 +238,8 @@ def ident_and_tune(axis: str, est, val, truth, loop: OnboardLoop):
 
 
 def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
-    """A rate step on each axis, the angle loop stepped aside (SID_RATE_ONLY)."""
+    """A rate step and a rate doublet on each axis, the angle loop stepped aside
+    (SID_RATE_ONLY)."""
     parts = [
         "[mission]",
         'name = "verify"',
@@ -261,6 +265,14 @@ def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
             f"amplitude = {STEP_DEG_S}",
             f"duration_s = {STEP_S}",
             'use = "validation"',
+            "[[manoeuvre]]",
+            f'name = "{ax}_doublet"',
+            f'axis = "{ax}"',
+            'input = "rate"',
+            'signal = "doublet"',
+            f"amplitude = {STEP_DEG_S}",
+            f"pulse_s = {DOUBLET_PULSE_S}",
+            'use = "validation"',
         ]
     return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
 
@@ -280,6 +292,37 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     return _metrics(m)
 
 
+def doublet_from_dataset(
+    path: Path, closed_loop: dict[str, list[float]] | None = None
+) -> dict[str, float]:
+    """How a flown rate doublet followed its reference, and how well the design foretold it.
+
+    ``peak_ratio`` is the largest measured rate over the doublet's amplitude (the reversal
+    is a step of twice the amplitude: an overshooting loop peaks above 1). With the designed
+    closed loop Gc(s) of (6.3) (``{"num", "den"}``), ``design_fit_pct`` is the fit (MATLAB's
+    compare formula) of its response to the same reference, held between samples, to the
+    measured rate: near 100 the loop flies as designed, far below it the model or the design
+    is wrong. (The fit of the rate to the reference itself says little: a well-tuned loop
+    lags a half-second pulse enough to score below zero.)
+    """
+    from hexagcs.ident.validate import fit_percent
+
+    z = np.load(path)
+    t, y, ref = z["t"], z["y"], z["ref"]
+    amp = float(np.max(np.abs(ref)))
+    if t.size < 10 or amp == 0.0:
+        return {}
+    out = {"peak_ratio": float(np.max(np.abs(y)) / amp)}
+    if closed_loop:
+        from scipy import signal as sps
+
+        ts = float(t[1] - t[0])
+        sysd = sps.cont2discrete((closed_loop["num"], closed_loop["den"]), ts, method="zoh")
+        b, a = np.ravel(sysd[0]), np.ravel(sysd[1])
+        out["design_fit_pct"] = fit_percent(y, sps.lfilter(b, a, ref))
+    return out
+
+
 async def _upload(address: str, params: dict[str, float]) -> dict[str, Any]:
     from hexagcs.vehicle import connect
 
@@ -294,14 +337,29 @@ async def _upload(address: str, params: dict[str, float]) -> dict[str, Any]:
     return report.as_dict()
 
 
-async def verify(address: str, axes: list[str], out: Path) -> dict[str, dict[str, float]]:
-    """Fly the rate steps and measure them from the log."""
+async def verify(
+    address: str,
+    axes: list[str],
+    out: Path,
+    designs: dict[str, dict[str, list[float]]] | None = None,
+) -> dict[str, dict[str, float]]:
+    """Fly a rate step and a rate doublet per axis and measure them from the log.
+
+    ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
+    then also scored against the design's prediction (``doublet_design_fit_pct``).
+    """
+    designs = designs or {}
     mission = verification_mission(axes)
     await run_campaign(mission, out, Options(address=address))
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
         results[ax] = step_from_dataset(path) if path.exists() else {}
+        path = out / "datasets" / f"{ax}_doublet.npz"
+        if path.exists():
+            results[ax].update(
+                {f"doublet_{k}": v for k, v in doublet_from_dataset(path, designs.get(ax)).items()}
+            )
     return results
 
 
@@ -369,7 +427,8 @@ async def autotune(
         upload = await _upload(address, gains) if gains else {"ok": True, "set": 0}
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
-        verified = await verify(address, axes, out / "verify") if axes else {}
+        designs = {ax: tunes[ax].closed_loop for ax in axes}
+        verified = await verify(address, axes, out / "verify", designs) if axes else {}
         timings["verify_s"] = time.monotonic() - t2
         for ax, m in verified.items():
             tunes[ax].verified = m
@@ -412,8 +471,9 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
     ]
     lines += [
         "| axis | model | fit sim % | vs truth (dB / °) | λ | KP | KI | KD | PM flown ° |"
-        " designed rise s / overshoot % | verified rise s / overshoot % |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        " designed rise s / overshoot % | verified rise s / overshoot % |"
+        " doublet: peak / reference, design's fit % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for ax, a in summary["axes"].items():
         idr = summary["ident"].get(ax, {})
@@ -435,7 +495,8 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
             f"{'–' if lam is None else f'{lam[0]:.3g}{lam[1]:+.3g}j'} | {f(a.get('kp'), 4)} | "
             f"{f(a.get('ki'), 4)} | {f(a.get('kd'), 4)} | "
             f"{f(a.get('margins', {}).get('flown_pm_deg'))} | {f(d.get('rise_s'))} / "
-            f"{f(d.get('overshoot_pct'))} | {f(v.get('rise_s'))} / {f(v.get('overshoot_pct'))} |"
+            f"{f(d.get('overshoot_pct'))} | {f(v.get('rise_s'))} / {f(v.get('overshoot_pct'))} | "
+            f"{f(v.get('doublet_peak_ratio'))}, {f(v.get('doublet_design_fit_pct'))} |"
         )
     lines.append("")
     for ax, a in summary["axes"].items():
@@ -448,5 +509,5 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
         "",
     ]
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    atomic_write_text(path, "\n".join(lines) + "\n")
     return path

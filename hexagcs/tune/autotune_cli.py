@@ -38,7 +38,8 @@ def run_autotune(args: argparse.Namespace) -> int:
         print(
             f"  {ax:5s} KP {a['kp']:.4g} KI {a['ki']:.4g} KD {a['kd']:.4g} | designed "
             f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, verified "
-            f"{v.get('overshoot_pct', float('nan')):.1f} %"
+            f"{v.get('overshoot_pct', float('nan')):.1f} %; doublet as designed "
+            f"{v.get('doublet_design_fit_pct', float('nan')):.0f} %"
             + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
         )
     return 0
@@ -54,9 +55,10 @@ def run_verify(args: argparse.Namespace) -> int:
     else:
         for ax, m in res.items():
             print(
-                f"{ax}: rise {m.get('rise_s', float('nan')):.3f} s, overshoot "
+                f"{ax}: step rise {m.get('rise_s', float('nan')):.3f} s, overshoot "
                 f"{m.get('overshoot_pct', float('nan')):.1f} %, settling "
-                f"{m.get('settling_s', float('nan')):.2f} s"
+                f"{m.get('settling_s', float('nan')):.2f} s; doublet peak "
+                f"{m.get('doublet_peak_ratio', float('nan')):.2f} of the reference"
             )
     return 0
 
@@ -73,7 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run_autotune)
-    v = sub.add_parser("verify", help="fly rate steps with the gains on the vehicle")
+    v = sub.add_parser(
+        "verify", help="fly a rate step and a rate doublet per axis with the gains on the vehicle"
+    )
     v.add_argument("--axes", default="roll,pitch,yaw")
     v.add_argument("--out", required=True, metavar="DIR")
     v.set_defaults(func=run_verify)
