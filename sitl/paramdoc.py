@@ -40,8 +40,13 @@ def render() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    path = Path(args[0]) if args else Path("docs/parameters.md")
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python -m sitl.paramdoc", description="Write the parameter reference (Markdown)."
+    )
+    ap.add_argument("path", nargs="?", default="docs/parameters.md", help="output file")
+    path = Path(ap.parse_args(argv).path)
     atomic_write_text(path, render())
     print(f"wrote {path} ({len(registry())} parameters)")
     return 0

@@ -167,6 +167,7 @@ class Vehicle:
         self._exc_axis = 0
         self._exc_index = 0
         self._exc_freq: np.ndarray | None = None
+        self._ang_err = [0.0, 0.0]  # averaged roll and pitch command error (rad), SYSTEMID
         self._inputs = np.zeros((1, L.IN_SIZE))
         self.last_record = np.zeros(L.R_SIZE)
         self.state = VehicleState(pwm=[1000.0] * self.n_rotors, rotor_speed=[0.0] * self.n_rotors)
@@ -355,6 +356,7 @@ class Vehicle:
         )
         self._exc_axis = axis
         self._exc_index = 0
+        self._ang_err = [0.0, 0.0]
         if self.mode != SYSTEMID:
             keep = (ALT_HOLD, STABILIZE, LOITER)
             self._mode_before_sysid = self.mode if self.mode in keep else ALT_HOLD
@@ -425,7 +427,32 @@ class Vehicle:
             if self._exc_freq is not None and self.mode == SYSTEMID and self._exc_index > 0:
                 freq = float(self._exc_freq[min(self._exc_index - 1, len(self._exc_freq) - 1)])
             self.log.append(t_us, rec[0], self.rc_channels, freq, int(row[L.IN_EXC_AXIS]))
+        self._guard_excitation(rec[0], bool(row[L.IN_RATE_ONLY]))
         self._after_step()
+
+    def _guard_excitation(self, rec: np.ndarray, rate_only: bool) -> None:
+        """Stop the excitation when the mean attitude is lost (SID_ANG_ERR).
+
+        The error between commanded and measured roll and pitch, averaged over about a
+        second, stays near zero while the loop follows a sweep, however fast; it grows
+        when the rate loop sits at its output limit and the attitude wanders off.
+        """
+        limit = math.radians(self.params["SID_ANG_ERR"])
+        if self.mode != SYSTEMID or self._exc_signal is None or limit <= 0.0 or rate_only:
+            return
+        k = (1.0 / self.control_hz) / exc.ANG_ERR_TAU_S
+        for i, (cmd, meas) in enumerate(((L.R_ROLL_CMD, L.R_ROLL), (L.R_PITCH_CMD, L.R_PITCH))):
+            self._ang_err[i] += k * ((rec[cmd] - rec[meas]) - self._ang_err[i])
+        worst = max(range(2), key=lambda i: abs(self._ang_err[i]))
+        if abs(self._ang_err[worst]) > limit:
+            axis = ("roll", "pitch")[worst]
+            self._exc_signal = None
+            self._enter(self._mode_before_sysid)
+            self._say(
+                SEV_WARNING,
+                f"SystemID: stopped, {axis} {math.degrees(abs(self._ang_err[worst])):.0f} deg "
+                f"from its command (SID_ANG_ERR {self.params['SID_ANG_ERR']:g})",
+            )
 
     def _after_step(self) -> None:
         if not self.armed:

@@ -142,3 +142,39 @@ def test_angle_bound_aborts_and_lands(tmp_path):
     man = json.loads((out / "manifest.json").read_text())
     assert man["status"] == "aborted" and "roll" in man["reason"]
     assert man["flights"][0]["log"]  # landed, disarmed, and the log came down
+
+
+CUT_MISSION = """
+[mission]
+name = "cut"
+path = "onboard"
+rate_hz = 20
+altitude_m = 2
+settle_s = 1
+gap_s = 0.5
+seed = 3
+[mission.params]
+SID_ANG_ERR = 5
+LAND_SPEED = 1.0
+[[manoeuvre]]
+name = "roll_push"
+axis = "roll"
+input = "output"
+signal = "step"
+amplitude = 10
+duration_s = 8
+use = "estimation"
+"""
+
+
+def test_vehicle_cuts_a_manoeuvre_that_loses_the_attitude(tmp_path):
+    # 10 % held on the roll output pushes the roll well away from its zero command: the
+    # vehicle's SID_ANG_ERR guard (5° here) ends the excitation, the campaign carries on.
+    mission = parse_mission(CUT_MISSION, tmp_path / "cut.toml")
+    res = _run(mission, tmp_path / "c", speedup=20)
+    assert res.status == "complete"
+    (event,) = [e for e in res.manifest.get("events", []) if "cut short" in e]
+    assert event.startswith("roll_push: cut short by the vehicle") and "SID_ANG_ERR" in event
+    (ds,) = res.manifest["datasets"]
+    assert 0 < ds["samples"] < 8 * 20 * 0.9
+    assert res.manifest["parameters"]["SID_ANG_ERR"] == 5.0

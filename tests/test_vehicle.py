@@ -130,3 +130,41 @@ def test_log_per_arm_cycle_reads_back(vehicle, tmp_path):
     assert np.max(att["DesRoll"]) == pytest.approx(0.4 * v.params["ANGLE_MAX"], rel=1e-3)
     assert np.all(np.abs(vctl["Up"]) <= v.params["ATC_OUT_MAX"] + 1e-3)
     assert "PARM" in data and "MODE" in data
+
+
+def _pitch_step_excitation(v, limit_deg):
+    # A 15° pitch-angle step: the default rate loop brings the angle up slowly, so the
+    # command error averaged over a second reaches several degrees before it shrinks.
+    for name, value in {
+        "SID_AXIS": 2,
+        "SID_SIGNAL": 2,
+        "SID_MAGNITUDE": 15,
+        "SID_T_REC": 6,
+        "SID_NOISE": 0,
+        "SID_POSHOLD": 0,
+        "SID_ANG_ERR": limit_deg,
+    }.items():
+        assert v.params.set(name, value) is None, name
+    assert v.set_mode(SYSTEMID) is None
+
+
+def test_excitation_stops_when_the_attitude_strays_from_its_command(vehicle):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    take_off(v)
+    t0 = v.time_s
+    _pitch_step_excitation(v, limit_deg=4)
+    assert run_until(v, lambda: v.mode != SYSTEMID, 10)
+    assert v.mode == ALT_HOLD and v.time_s - t0 < 6.0  # before the step's 6 s were up
+    (text,) = [m for m in v.messages if m.startswith("SystemID: stopped")]
+    assert "pitch" in text and "SID_ANG_ERR 4" in text
+
+
+def test_excitation_guard_leaves_a_followed_command_alone(vehicle):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    take_off(v)
+    _pitch_step_excitation(v, limit_deg=20)
+    assert run_until(v, lambda: v.mode != SYSTEMID, 10)
+    assert "SystemID: finished" in v.messages
+    assert not any(m.startswith("SystemID: stopped") for m in v.messages)

@@ -434,18 +434,32 @@ class Runner:
         # Windows are marked with reported vehicle time, never extrapolated: the log
         # snaps them to the excitation it recorded, as long as they overlap it.
         start_us = t.time_boot_ms * 1000
+        seq0 = t.text_seq
         await v.action.set_mode("SYSTEMID")
         total = m.length_s
+        stopped: list[str] = []
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
             self._report("manoeuvre", m.name, elapsed, total)
+            if not stopped:
+                stopped.extend(
+                    x.text for x in t.texts_since(seq0) if x.text.startswith("SystemID: stopped")
+                )
             # Until a heartbeat reports SYSTEMID the mode still reads as the one before;
-            # the excitation cannot end before its length has passed.
-            return elapsed >= total and t.mode_name != "SYSTEMID"
+            # the excitation cannot end before its length has passed, unless the vehicle
+            # says it stopped it (SID_ANG_ERR: the attitude got away).
+            return (elapsed >= total or bool(stopped)) and t.mode_name != "SYSTEMID"
 
         await self._watch(finished, total + 2.0, m.name)
-        return Window(m, start_us, t.time_boot_ms * 1000)
+        end_us = t.time_boot_ms * 1000
+        if stopped:
+            flown = (end_us - start_us) * 1e-6
+            self.manifest.data.setdefault("events", []).append(
+                f"{m.name}: cut short by the vehicle after about {flown:.0f} s of {total:g} s "
+                f"({stopped[0]}); its dataset holds what was flown"
+            )
+        return Window(m, start_us, end_us)
 
     async def _fly_pilot(self, m: Manoeuvre) -> Window:
         t = self.vehicle.telemetry

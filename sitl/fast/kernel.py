@@ -416,8 +416,11 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     # Pilot set-points: angle sticks and yaw-rate stick (§4.3).
     pos_scale = inp[IN_POSHOLD]
     if mode == LAND:
+        # ArduCopter's LAND with a position estimate: down where the descent began, not
+        # coasting on at whatever speed the vehicle had (a failsafe or an abort lands so)
         roll_cmd = 0.0
         pitch_cmd = 0.0
+        pos_scale = 1.0
     elif mode == LOITER:
         roll_cmd = 0.0  # the sticks move the held position instead
         pitch_cmd = 0.0

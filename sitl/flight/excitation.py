@@ -103,7 +103,21 @@ PARAMS = declare(
         integer=True,
     ),
     Param("SID_DBL_T", 1.0, 0.05, 30.0, "s", "doublet pulse width"),
+    Param(
+        "SID_ANG_ERR",
+        20.0,
+        0.0,
+        90.0,
+        "deg",
+        "stop the excitation when the roll or pitch angle strays this far from its command, "
+        "averaged over a second (0: never); a sweep that saturates the rate loop can lose the "
+        "mean attitude, and the vehicle then runs away",
+    ),
 )
+
+#: Time constant (s) of the average the SID_ANG_ERR guard compares: long against the
+#: excited band's periods, short against a runaway.
+ANG_ERR_TAU_S = 1.0
 
 
 def chirp(t: np.ndarray, f_start: float, f_stop: float, duration: float) -> np.ndarray:

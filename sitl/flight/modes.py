@@ -2,8 +2,8 @@
 
 Mode numbers are ArduCopter's so that MAVProxy and QGroundControl show and set them by
 name: STABILIZE 0 (the thesis's mode: manual throttle through (4.11), angle sticks, yaw-rate
-stick), ALT_HOLD 2 (throttle stick = climb rate, barometric altitude held), LAND 9 (level,
-descend at LAND_SPEED, disarm on the ground), LOITER 5 (ALT_HOLD plus horizontal
+stick), ALT_HOLD 2 (throttle stick = climb rate, barometric altitude held), LAND 9 (holds the
+horizontal position where it began, descends at LAND_SPEED, disarms on the ground), LOITER 5 (ALT_HOLD plus horizontal
 position hold; the sticks move the held position; position from a perfect GPS) and SYSTEMID 25 (altitude held while the
 onboard excitation of :mod:`sitl.flight.excitation` runs; unlike ArduCopter's it may be
 entered from ALT_HOLD too, so campaigns can run hands-off).
