@@ -66,3 +66,34 @@ def test_autotune_cli_refuses_existing_result(tmp_path):
         timeout=60,
     )
     assert cp.returncode == 2 and "already holds" in cp.stderr
+
+
+def test_gains_upload_remembers_and_restores_the_previous_values(tmp_path):
+    from hexagcs.tune.autotune import _restore, _upload
+
+    async def main():
+        sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
+        sitl.start()
+        address = await sitl.wait_ready()
+        try:
+            new = {"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5}
+            report, before = await _upload(address, new)
+            v = await connect(address, timeout=15.0)
+            try:
+                flown = {n: await v.param.get(n) for n in new}
+            finally:
+                await v.close()
+            restored = await _restore(address, before)
+            v = await connect(address, timeout=15.0)
+            try:
+                after = {n: await v.param.get(n) for n in new}
+            finally:
+                await v.close()
+        finally:
+            await asyncio.to_thread(sitl.stop)
+        return report, before, flown, restored, after
+
+    report, before, flown, restored, after = asyncio.run(main())
+    assert report["ok"] and before == {"ATC_RAT_RLL_P": 10.0, "ATC_RAT_RLL_D": 20.0}
+    assert flown == pytest.approx({"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5})
+    assert restored and after == before

@@ -36,6 +36,8 @@ MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1
 LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
 TAKEOFF_ATTEMPTS = 3
+FAST_VEHICLE = 2.0  # vehicle seconds per wall second above which the vehicle is a fast SITL
+DISARM_DELAY_FAST = 127.0  # s, DISARM_DELAY (its maximum) while a fast SITL flies a campaign
 SETTLED_CLIMB = 0.1  # m/s: the height is steady enough to start a manoeuvre
 SETTLE_MAX_S = 10.0  # vehicle seconds to wait for it beyond the mission's settle_s
 PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
@@ -85,6 +87,9 @@ class Options:
     progress: Callable[[Progress], None] | None = None
     seed: int | None = None
     timeout_scale: float = 1.0
+    # The vehicle at ``address`` is a hexa-sitl whose parameters describe its model: record
+    # the exact hover dynamics as for a SITL the runner starts itself.
+    sim_truth: bool = False
 
 
 @dataclass
@@ -307,6 +312,13 @@ class Runner:
             # the link itself. The previous value comes back after landing.
             self._restore["RC_OVERRIDE_TIME"] = self.params.get("RC_OVERRIDE_TIME", 3.0)
             wanted["RC_OVERRIDE_TIME"] = -1.0
+        delay = self.params.get("DISARM_DELAY", 0.0)
+        if t.clock.speed > FAST_VEHICLE and 0.0 < delay < DISARM_DELAY_FAST:
+            # Armed at idle on the ground, the vehicle disarms after DISARM_DELAY of its own
+            # time: at --speedup max 10 s pass in a few wall milliseconds, less than a
+            # loaded ground station may take to send the climb. Longer for the campaign.
+            self._restore["DISARM_DELAY"] = delay
+            wanted.setdefault("DISARM_DELAY", DISARM_DELAY_FAST)
         unknown = [n for n in wanted if n not in self.params]
         if unknown:
             raise RefusedError(f"pre-flight: the vehicle has no parameter {', '.join(unknown)}")
@@ -319,7 +331,7 @@ class Runner:
             if name not in self.params:
                 raise RefusedError(f"pre-flight: the vehicle has no {name}")
         self.manifest.data["parameters"] = dict(sorted(self.params.items()))
-        if self.sitl is not None:
+        if self.sitl is not None or self.opts.sim_truth:
             from sitl.model.linearize import truth_summary
 
             with contextlib.suppress(Exception):

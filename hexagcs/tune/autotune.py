@@ -40,6 +40,9 @@ STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed ov
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
+#: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
+#: it the model is not the vehicle, and every check run on the model proves nothing.
+MIN_FIT_PCT = 50.0
 DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
 
 
@@ -164,6 +167,22 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
         (m for m in models if m is not best),
         key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
     )
+    fits = [m.fit_sim for m in ranked if m.fit_sim is not None and math.isfinite(m.fit_sim)]
+    ranked = [m for m in ranked if m.fit_sim is not None and m.fit_sim >= MIN_FIT_PCT]
+    if not ranked:
+        top = f"{max(fits):.0f} %" if fits else "none"
+        return (
+            AxisTune(
+                axis,
+                {},
+                warnings=[
+                    f"not tuned: no model fits its validation data to {MIN_FIT_PCT:g} % "
+                    f"(best {top}); the gains on the vehicle stay (fly a cleaner campaign: "
+                    "see the campaign's warnings and events)"
+                ],
+            ),
+            best,
+        )
     plants = []
     for model in ranked:
         summ = to_summary_dict(model)
@@ -323,18 +342,35 @@ def doublet_from_dataset(
     return out
 
 
-async def _upload(address: str, params: dict[str, float]) -> dict[str, Any]:
+async def _upload(
+    address: str, params: dict[str, float]
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """Upload ``params``; returns the report and the values they replaced."""
     from hexagcs.vehicle import connect
 
     v = await connect(address, timeout=15.0)
     try:
+        before = {name: await v.param.get(name) for name in params}
         report = await v.param.upload(params)
     finally:
         await v.close()
     if not report.ok:
         bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
         raise RefusedError(f"gains refused by the vehicle: {bad}")
-    return report.as_dict()
+    return report.as_dict(), before
+
+
+async def _restore(address: str, params: dict[str, float]) -> bool:
+    from hexagcs.vehicle import connect
+
+    try:
+        v = await connect(address, timeout=15.0)
+        try:
+            return (await v.param.upload(params)).ok
+        finally:
+            await v.close()
+    except HexaError:
+        return False
 
 
 async def verify(
@@ -387,7 +423,9 @@ async def autotune(
         address = await sitl.wait_ready()
     try:
         camp = await run_campaign(
-            mission, out / "campaign", Options(address=address, progress=progress)
+            mission,
+            out / "campaign",
+            Options(address=address, progress=progress, sim_truth=sitl is not None),
         )
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
@@ -424,11 +462,24 @@ async def autotune(
                     f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
-        upload = await _upload(address, gains) if gains else {"ok": True, "set": 0}
+        upload, before = await _upload(address, gains) if gains else ({"ok": True}, {})
+        paramfile.save(out / "previous.param", before, comments=("gains before autotune",))
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
-        verified = await verify(address, axes, out / "verify", designs) if axes else {}
+        try:
+            verified = await verify(address, axes, out / "verify", designs) if axes else {}
+        except HexaError as exc:
+            # The new gains did not fly: put the old ones back before anyone flies again.
+            restored = await _restore(address, before)
+            raise HexaError(
+                f"verification failed with the new gains ({exc}); "
+                + (
+                    "the previous gains are back on the vehicle"
+                    if restored
+                    else f"restoring the previous gains failed: upload {out / 'previous.param'}"
+                )
+            ) from exc
         timings["verify_s"] = time.monotonic() - t2
         for ax, m in verified.items():
             tunes[ax].verified = m
