@@ -107,12 +107,21 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             await keys(pilot, "f5")
             assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
             screen = app.screen
+            # Every line the phase label shows, kept: at --speedup 20 the chirp's lines
+            # last a fraction of a second, which a loaded machine can poll past.
+            shown: list[str] = []
+            show_result = screen.show_result
+
+            def record(text, *args, **kwargs):
+                shown.append(str(text))
+                return show_result(text, *args, **kwargs)
+
+            monkeypatch.setattr(screen, "show_result", record)
             await _pick(pilot, "quick_output")
             # The runner takes the sticks once its worker is under way.
             assert await until(pilot, lambda: not app.rc_active, 5)
             assert await until(pilot, lambda: app.vehicle.telemetry.armed, 20)
-            phase = screen.query_one("#camp-phase")
-            assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 20)
+            assert await until(pilot, lambda: any(x.startswith("roll_chirp") for x in shown), 20)
             assert await until(pilot, lambda: not screen.flying, 90)
             assert screen.last_result is not None, [n.text for n in app.notes]
             assert screen.last_result.status == "complete"
