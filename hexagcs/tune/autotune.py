@@ -437,8 +437,10 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         ident_rows = {}
         loop = _loop_from(params)
-        # One process per axis: identification and tuning are CPU-bound and independent.
-        with cpu_pool(len(data)) as pool:
+        # One process per axis, even on fewer cores: identification and tuning are
+        # CPU-bound and independent, and an axis that needs the fallback models takes twice
+        # as long as the others.
+        with cpu_pool(len(data), one_each=True) as pool:
             loop_ = asyncio.get_running_loop()
             jobs = {
                 ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)

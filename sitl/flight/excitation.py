@@ -105,13 +105,14 @@ PARAMS = declare(
     Param("SID_DBL_T", 1.0, 0.05, 30.0, "s", "doublet pulse width"),
     Param(
         "SID_ANG_ERR",
-        20.0,
+        12.0,
         0.0,
         90.0,
         "deg",
         "stop the excitation when the roll or pitch angle strays this far from its command, "
         "averaged over a second (0: never); a sweep that saturates the rate loop can lose the "
-        "mean attitude, and the vehicle then runs away",
+        "mean attitude, and the vehicle then runs away (the thesis sweeps that complete stay "
+        "within 8°)",
     ),
 )
 
