@@ -18,23 +18,33 @@ from hexagcs.vehicle import connect
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 
 
-def test_autotune_smoke_end_to_end(tmp_path):
-    async def main():
-        sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
-        sitl.start()
-        address = await sitl.wait_ready()
-        try:
-            summary = await autotune(load_mission(SMOKE), tmp_path / "out", address=address)
-            v = await connect(address, timeout=15.0)
-            try:
-                onboard = await v.param.fetch_all()
-            finally:
-                await v.close()
-        finally:
-            await asyncio.to_thread(sitl.stop)
-        return summary, onboard
+async def _with_sitl(tmp_path, body):
+    """``await body(address)`` against a fresh local hexa-sitl, stopped afterwards."""
+    sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
+    sitl.start()
+    address = await sitl.wait_ready()
+    try:
+        return await body(address)
+    finally:
+        await asyncio.to_thread(sitl.stop)
 
-    summary, onboard = asyncio.run(main())
+
+async def _params(address, names=None):
+    v = await connect(address, timeout=15.0)
+    try:
+        if names is None:
+            return await v.param.fetch_all()
+        return {n: await v.param.get(n) for n in names}
+    finally:
+        await v.close()
+
+
+def test_autotune_smoke_end_to_end(tmp_path):
+    async def main(address):
+        summary = await autotune(load_mission(SMOKE), tmp_path / "out", address=address)
+        return summary, await _params(address)
+
+    summary, onboard = asyncio.run(_with_sitl(tmp_path, main))
     roll = summary["axes"]["roll"]
     assert roll["kp"] > 0 and roll["params"]
     gains = paramfile.load(tmp_path / "out" / "gains.param")
@@ -71,29 +81,15 @@ def test_autotune_cli_refuses_existing_result(tmp_path):
 def test_gains_upload_remembers_and_restores_the_previous_values(tmp_path):
     from hexagcs.tune.autotune import _restore, _upload
 
-    async def main():
-        sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
-        sitl.start()
-        address = await sitl.wait_ready()
-        try:
-            new = {"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5}
-            report, before = await _upload(address, new)
-            v = await connect(address, timeout=15.0)
-            try:
-                flown = {n: await v.param.get(n) for n in new}
-            finally:
-                await v.close()
-            restored = await _restore(address, before)
-            v = await connect(address, timeout=15.0)
-            try:
-                after = {n: await v.param.get(n) for n in new}
-            finally:
-                await v.close()
-        finally:
-            await asyncio.to_thread(sitl.stop)
-        return report, before, flown, restored, after
+    new = {"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5}
 
-    report, before, flown, restored, after = asyncio.run(main())
+    async def main(address):
+        report, before = await _upload(address, new)
+        flown = await _params(address, new)
+        restored = await _restore(address, before)
+        return report, before, flown, restored, await _params(address, new)
+
+    report, before, flown, restored, after = asyncio.run(_with_sitl(tmp_path, main))
     assert report["ok"] and before == {"ATC_RAT_RLL_P": 10.0, "ATC_RAT_RLL_D": 20.0}
     assert flown == pytest.approx({"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5})
     assert restored and after == before

@@ -197,10 +197,10 @@ def write_datasets(
     windows = refine_windows(windows, log)
     written = []
     first_of: dict[tuple[str, str], str] = {}
+    t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
     for w in windows:
         m = w.manoeuvre
         data = cut(log, w, mission.rate_hz)
-        t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
         in_window = (t_us >= w.start_us) & (t_us <= w.end_us)
         u_loop = _field(log, "VCTL", AXIS_COLUMNS[m.axis][0])[in_window]
         saturated = round(saturated_fraction(u_loop, out_max), 4)

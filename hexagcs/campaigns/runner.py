@@ -450,14 +450,18 @@ class Runner:
         await v.action.set_mode("SYSTEMID")
         total = m.length_s
         stopped: list[str] = []
+        texts_read = [seq0]
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
             self._report("manoeuvre", m.name, elapsed, total)
-            if not stopped:
+            if t.text_seq != texts_read[0]:  # only when a text came: checked per message
                 stopped.extend(
-                    x.text for x in t.texts_since(seq0) if x.text.startswith("SystemID: stopped")
+                    x.text
+                    for x in t.texts_since(texts_read[0])
+                    if x.text.startswith("SystemID: stopped")
                 )
+                texts_read[0] = t.text_seq
             # Until a heartbeat reports SYSTEMID the mode still reads as the one before;
             # the excitation cannot end before its length has passed, unless the vehicle
             # says it stopped it (SID_ANG_ERR: the attitude got away).

@@ -149,11 +149,8 @@ def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0
     return result
 
 
-M_GRID = (3.0, 2.0, 1.5)
-FALLBACK_PROCESS_TYPES = (
-    "P2DI",
-    "P1DI",
-)  # dominance factors, strictest first (the thesis used 2 for yaw)
+M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
+FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
 
 
 def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
@@ -335,10 +332,10 @@ def doublet_from_dataset(
     if closed_loop:
         from scipy import signal as sps
 
-        ts = float(t[1] - t[0])
-        sysd = sps.cont2discrete((closed_loop["num"], closed_loop["den"]), ts, method="zoh")
-        b, a = np.ravel(sysd[0]), np.ravel(sysd[1])
-        out["design_fit_pct"] = fit_percent(y, sps.lfilter(b, a, ref))
+        from hexagcs.ident.d2c import c2d_zoh
+
+        b, f = c2d_zoh(closed_loop["num"], closed_loop["den"], 0.0, float(t[1] - t[0]))
+        out["design_fit_pct"] = fit_percent(y, sps.lfilter(b, f, ref))
     return out
 
 
