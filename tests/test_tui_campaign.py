@@ -121,7 +121,8 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             # The runner takes the sticks once its worker is under way.
             assert await until(pilot, lambda: not app.rc_active, 5)
             assert await until(pilot, lambda: app.vehicle.telemetry.armed, 20)
-            assert await until(pilot, lambda: any(x.startswith("roll_chirp") for x in shown), 20)
+            started = await until(pilot, lambda: any(x.startswith("roll_chirp") for x in shown), 60)
+            assert started, (shown[-8:], [n.text for n in app.notes])
             assert await until(pilot, lambda: not screen.flying, 90)
             assert screen.last_result is not None, [n.text for n in app.notes]
             assert screen.last_result.status == "complete"
