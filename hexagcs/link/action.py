@@ -59,12 +59,15 @@ class Action:
         params: Sequence[float] = (),
         *,
         timeout: float = 1.0,
-        retries: int = 3,
+        retries: int = 5,
     ) -> int:
         """Send COMMAND_LONG ``command`` with up to 7 ``params``; return the ACK's result.
 
         Re-sent (``confirmation`` counting up) after ``timeout`` seconds without an ACK,
-        ``retries`` times in all. A result IN_PROGRESS waits on for the final one.
+        ``retries`` times in all. A result IN_PROGRESS waits on for the final one. Five
+        tries: on a loaded two-core machine a SITL at --speedup 20 and a ground station
+        whose event loop also draws a terminal UI went more than three seconds without an
+        answer to DO_SET_MODE.
 
         Raises
         ------
