@@ -86,11 +86,15 @@ def test_scripted_inputs_by_callback(sitl: LocalSitl) -> None:
             v.manual.start(rate_hz=25, vehicle_time=True, on_send=script)
             await v.telemetry.wait_for(lambda t: t.rc_channels[3] == 1650, 5)
             await v.telemetry.wait_for(lambda t: t.rc_channels[3] == 1350, 10)
+            await v.telemetry.wait_for(lambda t: bool(times) and times[-1] >= 3.0, 10)
             await v.manual.stop()
-            steps = [b - a for a, b in zip(times, times[1:], strict=False)]
+            steps = sorted(b - a for a, b in zip(times, times[1:], strict=False))
             # 25 Hz of vehicle time: 0.04 s apart (wall pacing would give 0.2 at
-            # speedup 5); a loaded machine may skip a send now and then.
-            assert 0.035 < sum(steps) / len(steps) < 0.1
+            # speedup 5). The median, because a ground process starved of CPU for a
+            # moment resumes at the vehicle's time without bursting the missed sends
+            # (one such stall in CI made a single 1.8 s step).
+            assert 0.035 < steps[len(steps) // 2] < 0.1
+            assert len(steps) > 30
         finally:
             await v.close()
 
