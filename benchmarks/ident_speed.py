@@ -21,16 +21,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--repeats", type=int, default=50, help="ARX repetitions (default 50)")
-    p.add_argument("--threads", type=int, help="BLAS threads (default: the environment's)")
+    p.add_argument(
+        "--threads", type=int, help="BLAS threads (default: one, as the hexagcs command sets)"
+    )
     return p.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    # must precede the first numpy import to reach the BLAS library
     if args.threads:
-        # must precede the first numpy import to reach the BLAS library
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ[var] = str(args.threads)
+    else:
+        from hexagcs.workers import single_threaded_blas
+
+        single_threaded_blas()  # as the hexagcs command does
     import json
     import tempfile
     import time

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from hexagcs import __version__
 from hexagcs.errors import EXIT_USAGE, HexaError
+from hexagcs.workers import single_threaded_blas
 
 # Modules with a ``register(subparsers)`` function, in the order --help lists them.
 _COMMAND_MODULES = (
@@ -66,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    single_threaded_blas()  # before the commands import numpy
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -82,3 +82,17 @@ def test_d2c_of_an_estimated_arx_model():
     m = arx(u, lfilter(b, a, u), ts, 2, 2, 1)
     c = d2c(m)
     assert c.den == pytest.approx([1, 4.303, 0.6024], rel=1e-6)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3 / 60, 2.5 / 60])
+def test_c2d_with_known_poles_equals_the_general_path(delay):
+    # a process model P2DI: K/(s(1 + 0.5s)(1 + 0.05s)); its poles 0, −2, −20
+    ts = 1 / 60
+    den = np.convolve([1.0, 0.0], np.convolve([0.5, 1.0], [0.05, 1.0]))
+    b, f = c2d_zoh([3.0], den, delay, ts)
+    bp, fp = c2d_zoh([3.0], den, delay, ts, poles=np.array([0.0, -2.0, -20.0]))
+    assert fp == pytest.approx(f, abs=1e-12) and bp == pytest.approx(b, abs=1e-12)
+    # and both agree with python-control's sampling (whole-sample delays only)
+    if delay == 0.0:
+        bz, az = zoh_coeffs([3.0], den, ts)
+        assert bp == pytest.approx(bz, abs=1e-12) and fp == pytest.approx(az, abs=1e-12)

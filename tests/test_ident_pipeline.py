@@ -1,4 +1,5 @@
 import control as ct
+import numpy as np
 import pytest
 
 from hexagcs.ident.errors import IdentError
@@ -80,3 +81,22 @@ def test_report_writes_markdown_and_all_figures(tmp_path, auto):
         assert png.stat().st_size > 1000
         assert f"({png.name})" in text
     assert "| arx(2,2,1)" in text and "(best)" in text and "max mag err dB" in text
+
+
+def test_process_alone_picks_its_type_without_arx_orders(roll):
+    est, val = roll
+    r = identify(est, "process", validation=val, detrend=None)
+    assert len(r.models) == 1 and r.models[0].name.startswith("process(P2")
+    assert r.models[0].fit_sim > 98
+    assert "arx" not in r.selection and len(r.selection["process"]) >= 5
+
+
+def test_bode_phases_share_one_branch():
+    from hexagcs.ident.report import _phase_deg
+
+    f = np.geomspace(0.05, 20, 200)
+    h = np.exp(1j * np.radians(190.0 - 10.0 * f))  # unwrapped from +190° at the start
+    ph = _phase_deg(h, f, 0.1)
+    assert -180.0 <= ph[np.argmin(np.abs(f - 0.1))] <= 180.0
+    assert ph[0] == pytest.approx(190.0 - 0.5 - 360.0)
+    assert np.all(np.abs(np.diff(ph)) < 10)  # still unwrapped: no jumps of 360°

@@ -127,15 +127,29 @@ def _realise(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
     return a, b, rest.reshape(1, n), np.array([[d]])
 
 
-def _ss2tf(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
-    # SISO: den = det(zI − A), num = det(zI − A + BC) − den + d·den
-    den = np.real(np.poly(a))
-    num = np.real(np.poly(a - b @ c)) - den + d * den
-    return num, den
+def _ss2tf(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, den: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """SISO transfer function of (a, b, c, d), both in descending powers of z.
+
+    den = det(zI − A) (or as given); the numerator is den·G truncated to degree n, from the
+    Markov parameters h₀ = d, h_k = C·A^{k−1}·B: G = Σ h_k z⁻ᵏ, so num_k = Σ_j den_j·h_{k−j}.
+    A few matrix–vector products instead of a second eigenvalue problem.
+    """
+    if den is None:
+        den = np.real(np.poly(a))
+    n = a.shape[0]
+    h = np.empty(n + 1)
+    h[0] = d
+    v = b[:, 0]
+    for i in range(1, n + 1):
+        h[i] = c[0] @ v
+        v = a @ v
+    return np.convolve(den, h)[: n + 1], den
 
 
 def c2d_zoh(
-    num: np.ndarray, den: np.ndarray, delay: float, Ts: float
+    num: np.ndarray, den: np.ndarray, delay: float, Ts: float, poles: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of num/den·exp(−delay·s), also for a fractional delay.
 
@@ -143,6 +157,12 @@ def c2d_zoh(
     u[k−l−1] during the first δ seconds and u[k−l] afterwards, which gives
     x[k+1] = Φx[k] + Γ(Ts−δ)u[k−l] + (Γ(Ts) − Γ(Ts−δ))u[k−l−1] with
     Γ(h) = ∫₀ʰ e^{Aσ}dσ·B (modified z-transform; Franklin, Powell & Workman).
+
+    Parameters
+    ----------
+    poles
+        The roots of ``den`` when the caller knows them (a process model's −1/Tp): the
+        discrete denominator is then ∏(1 − e^{pTs}z⁻¹) without an eigenvalue problem.
 
     Returns
     -------
@@ -173,16 +193,21 @@ def c2d_zoh(
         return e[:k, :k], e[:k, k:]
 
     phi, g_full = gamma(Ts)
+    fz = None
+    if poles is not None:
+        fz = np.real(np.poly(np.exp(np.asarray(poles) * Ts)))
     if frac:
         _, g_late = gamma(Ts - frac)
-        g_early = g_full - g_late
         # augmented state [x; u[k-l-1]]; the feed-through sees the older input
-        pa = np.block([[phi, g_early], [np.zeros((1, k)), np.zeros((1, 1))]])
+        pa = np.zeros((k + 1, k + 1))
+        pa[:k, :k] = phi
+        pa[:k, k:] = g_full - g_late
         ga = np.vstack((g_late, [[1.0]]))
         ca = np.hstack((cc, dc))
-        bz, fz = _ss2tf(pa, ga, ca, 0.0)
+        # the held input adds a pole at z = 0
+        bz, fz = _ss2tf(pa, ga, ca, 0.0, None if fz is None else np.append(fz, 0.0))
     else:
-        bz, fz = _ss2tf(phi, g_full, cc, float(dc[0, 0]))
+        bz, fz = _ss2tf(phi, g_full, cc, float(dc[0, 0]), fz)
     # ss2tf gives equal-length arrays in descending powers of z; divided by zⁿ they are
     # already the coefficients in powers of z⁻¹
     return np.concatenate((np.zeros(lag), bz)), fz

@@ -161,24 +161,32 @@ def _fit_or_none(data: IdData, structure: str, orders: dict) -> Model | None:
         return None  # e.g. too little data for the larger candidate
 
 
-def _auto(
-    est: IdData, val: IdData, structure: str, arx_orders: dict, criterion: str,
-    mapper: Mapper = map,
-) -> tuple[Model, list]:  # fmt: skip
-    """Fit ``structure`` with orders derived from the ARX selection (and a small search)."""
-    na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
+def _candidates(structure: str, arx_orders: dict | None) -> list[dict]:
+    """Orders to try for ``structure``: derived from the ARX selection, or the process types."""
     if structure == "process":
-        cands = [{"type": t} for t in DEFAULT_PROCESS_TYPES]
-    elif structure == "armax":
-        cands = [{"na": na, "nb": nb, "nc": 1, "nk": nk}]
-    elif structure == "oe":
-        cands = [{"nb": nb, "nf": na, "nk": nk}]
-    elif structure == "bj":
-        cands = [{"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}]
-    else:
+        return [{"type": t} for t in DEFAULT_PROCESS_TYPES]
+    if structure not in ("armax", "oe", "bj"):
         raise IdentError(f"unknown model structure {structure!r}")
+    if arx_orders is None:
+        raise ValueError(f"{structure} candidates are derived from ARX orders: none given")
+    na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
+    return [{"armax": {"na": na, "nb": nb, "nc": 1, "nk": nk},
+             "oe": {"nb": nb, "nf": na, "nk": nk},
+             "bj": {"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}}[structure]]  # fmt: skip
+
+
+def _fit_candidates(
+    est: IdData, structure: str, cands: list[dict], mapper: Mapper = map
+) -> Iterator[Model | None]:
+    """Fits of every candidate, as an iterator: a pool's ``map`` has started them all."""
     fit = partial(_fit_or_none, est, structure)
-    fitted = [m for m in (mapper(fit, cands) if len(cands) > 1 else map(fit, cands)) if m]
+    return mapper(fit, cands) if len(cands) > 1 else map(fit, cands)
+
+
+def _pick(
+    fits: Iterable[Model | None], structure: str, val: IdData, criterion: str
+) -> tuple[Model, list]:
+    fitted = [m for m in fits if m]
     if not fitted:
         raise IdentError(f"no {structure} model could be fitted")
     return select_model(fitted, criterion, (val.u, val.y))
@@ -338,6 +346,11 @@ def identify(
             given = {structures[0]: parse_orders(structures[0], orders)}
 
     selection: dict[str, list[dict]] = {}
+    # Process models need no ARX orders: with a pool their candidates start fitting now,
+    # beside the order selection and the other structures.
+    started = {}
+    if "process" in structures and "process" not in given:
+        started["process"] = _fit_candidates(est, "process", _candidates("process", None), mapper)
     arx_orders = given.get("arx")
     needs_arx = any(s not in given and s != "process" for s in structures)
     if needs_arx and arx_orders is None:
@@ -351,7 +364,10 @@ def identify(
         elif s == "arx":
             m = fit_model(est, s, arx_orders)
         else:
-            m, selection[s] = _auto(est, val, s, arx_orders, criterion, mapper)
+            fits = started.pop(s, None)
+            if fits is None:
+                fits = _fit_candidates(est, s, _candidates(s, arx_orders), mapper)
+            m, selection[s] = _pick(fits, s, val, criterion)
         models.append(evaluate(m, est, val, k_pred))
     shift = intersample_delay(est)
     for m in models:

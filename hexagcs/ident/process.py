@@ -103,18 +103,23 @@ class _Problem:
         if gain_free:
             th = np.concatenate(([1.0], th))
         g = process_tf(self.ptype, th)
-        b, f = c2d_zoh(g.num, g.den, g.delay, self.Ts)
+        poles = -1.0 / th[1 : 1 + self.ptype.poles]
+        if self.ptype.integrator:
+            poles = np.append(poles, 0.0)
+        b, f = c2d_zoh(g.num, g.den, g.delay, self.Ts, poles=poles)
         sim = signal.lfilter(b, f, self.u)
         # Transients of the plant's own states only (the input delay line starts empty):
         # their number does not change as Td crosses a whole sample, which keeps the cost
-        # continuous in Td.
-        tps = th[1 : 1 + self.ptype.poles]
-        f_plant = np.real(np.poly(np.exp(-self.Ts / tps)))
-        if self.ptype.integrator:
-            # the integrator's state: a constant output the record may start from
-            f_plant = np.convolve(f_plant, [1.0, -1.0])
+        # continuous in Td. With an integrator one of them is a constant output the record
+        # may start from.
+        f_plant = np.real(np.poly(np.exp(poles * self.Ts)))
         free = free_responses(np.ones(1), f_plant, self.y.size)
-        basis = np.column_stack((sim, free)) if gain_free else free
+        # one column-major block rather than np.column_stack of the strided view: the
+        # copy is a tenth of the time, and this runs thousands of times per fit
+        basis = np.empty((self.y.size, free.shape[1] + gain_free), order="F")
+        basis[:, gain_free:] = free
+        if gain_free:
+            basis[:, 0] = sim
         target = self.y if gain_free else self.y - sim
         coef, r = lstsq_tall(basis, target)
         return r, float(coef[0]) if gain_free else float(th[0])
@@ -210,7 +215,7 @@ def procest(
     best = None
     for z0 in starts[:N_STARTS]:
         res = optimize.least_squares(
-            cost, z0, method="lm", x_scale="jac", ftol=1e-7, max_nfev=40 * (z0.size + 1)
+            cost, z0, method="lm", x_scale="jac", ftol=1e-6, xtol=1e-6, max_nfev=40 * (z0.size + 1)
         )
         if best is None or res.cost < best.cost:
             best = res

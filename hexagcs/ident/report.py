@@ -24,15 +24,29 @@ from hexagcs.ident.validate import predict
 from sitl.params import atomic_write_text
 
 DPI = 90
+#: Margins around the axes in inches (left, bottom, right, top), room for the tick labels,
+#: axis labels and a title. Fixed rather than fitted with ``tight_layout``, which lays
+#: every figure out by drawing it once more: half of the report's plotting time.
+MARGINS_IN = (0.85, 0.55, 0.2, 0.4)
 
 
-def _finish(fig: Figure, path: Path, grid: Sequence, legend: Sequence, fontsize: int = 8) -> str:
-    """Grid and legends, tight layout, write the PNG; returns its file name."""
+def _finish(
+    fig: Figure, path: Path, grid: Sequence, legend: Sequence, fontsize: int = 8,
+    hspace: float = 0.2, wspace: float = 0.2,
+) -> str:  # fmt: skip
+    """Grid, legends and margins, write the PNG; returns its file name.
+
+    ``hspace`` and ``wspace`` are the gaps between subplots as fractions of their height
+    and width, as in ``Figure.subplots_adjust``.
+    """
     for ax in grid:
         ax.grid(alpha=0.3, which="both")
     for ax in legend:
         ax.legend(fontsize=fontsize)
-    fig.tight_layout()
+    w, h = fig.get_size_inches()
+    left, bottom, right, top = MARGINS_IN
+    fig.subplots_adjust(left=left / w, bottom=bottom / h, right=1 - right / w, top=1 - top / h,
+                        hspace=hspace, wspace=wspace)  # fmt: skip
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI)
     return path.name
@@ -56,7 +70,7 @@ def plot_psd(r: IdentResult, out: Path) -> str:
         f, p = psd(getattr(r.est, key), r.est.fs)
         ax.plot(f, _db(p), ":", lw=1.5, label="filtered" if r.cutoff_hz else "prepared")
         ax.set(xlabel="Frequency [Hz]", ylabel="Power [dB/Hz]", title=label)
-    return _finish(fig, out / f"psd_{_tag(r)}.png", axes, axes)
+    return _finish(fig, out / f"psd_{_tag(r)}.png", axes, axes, wspace=0.3)
 
 
 def plot_coherence(r: IdentResult, out: Path) -> str:
@@ -107,12 +121,23 @@ def plot_residuals(r: IdentResult, out: Path) -> str:
     ax1.set(ylabel="R_εε(τ)/R_εε(0)", title="Auto-correlation of residuals (B.4), 99 % bound")
     ax2.set(xlabel="Lag [samples]", ylabel="normalised R_εu(τ)",
             title="Input–residual cross-correlation (B.2), ±3√Pr (B.3)")  # fmt: skip
-    return _finish(fig, out / f"residuals_{_tag(r)}.png", (ax1, ax2), [ax1])
+    return _finish(fig, out / f"residuals_{_tag(r)}.png", (ax1, ax2), [ax1], hspace=0.35)
 
 
 def _model_response(m: Model, w: np.ndarray) -> np.ndarray:
     cont: ContinuousModel | None = m.continuous
     return cont.freqresp(w) if cont is not None else m.freqresp(w)
+
+
+def _phase_deg(h: np.ndarray, f: np.ndarray, f_ref: float) -> np.ndarray:
+    """Unwrapped phase in degrees on the branch that is within ±180° at ``f_ref``.
+
+    Every curve of a plot then shares one branch: unwrapped from its own first sample, the
+    truth of a roll axis came out 360° above models that agree with it.
+    """
+    phase = np.degrees(np.unwrap(np.angle(h)))
+    ref = phase[np.argmin(np.abs(f - f_ref))]
+    return phase - 360.0 * np.round(ref / 360.0)
 
 
 def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
@@ -121,28 +146,34 @@ def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
     nyq = 0.5 * r.est.fs
     f = np.geomspace(max(r.band_hz[0] / 3, 1e-3), 0.95 * nyq, 300)
     w = 2 * np.pi * f
+    # the curves first: the H1 points are then drawn on the branch of the best model
+    curves = []
+    if truth is not None:
+        curves.append((truth_response(truth, f)[0], dict(color="k", lw=2), "truth"))
+    for i, m in enumerate(r.models):
+        curves.append((_model_response(m, w), dict(color=f"C{i}", lw=1), m.name))
+    for h, style, label in curves:
+        ax1.semilogx(f, 20 * np.log10(np.abs(h)), label=label, **style)
+        ax2.semilogx(f, _phase_deg(h, f, r.band_hz[0]), **style)
+    ref = _phase_deg(_model_response(r.best, w), f, r.band_hz[0])
     fr = r.freq
     sel = fr.f > 0
     for mask, style, label in ((fr.mask & sel, "o", "H1, coherence ≥ 0.6"),
                                (~fr.mask & sel, "x", "H1, coherence < 0.6")):  # fmt: skip
         if mask.any():
-            ax1.semilogx(fr.f[mask], 20 * np.log10(np.abs(fr.H[mask])), style, ms=3,
+            fh = fr.f[mask]
+            ph = np.degrees(np.angle(fr.H[mask]))
+            # each point on the 360° branch nearest the best model (noise makes the points
+            # themselves unsafe to unwrap)
+            ph += 360.0 * np.round((np.interp(np.log(fh), np.log(f), ref) - ph) / 360.0)
+            ax1.semilogx(fh, 20 * np.log10(np.abs(fr.H[mask])), style, ms=3,
                          color="0.5", alpha=0.6, label=label)  # fmt: skip
-            ax2.semilogx(fr.f[mask], np.degrees(np.angle(fr.H[mask])), style, ms=3,
-                         color="0.5", alpha=0.6)  # fmt: skip
-    if truth is not None:
-        h, _ = truth_response(truth, f)
-        ax1.semilogx(f, 20 * np.log10(np.abs(h)), "k", lw=2, label="truth")
-        ax2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), "k", lw=2)
-    for i, m in enumerate(r.models):
-        h = _model_response(m, w)
-        ax1.semilogx(f, 20 * np.log10(np.abs(h)), color=f"C{i}", lw=1, label=m.name)
-        ax2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), color=f"C{i}", lw=1)
+            ax2.semilogx(fh, ph, style, ms=3, color="0.5", alpha=0.6)
     for ax in (ax1, ax2):
         ax.axvspan(*r.band_hz, color="C2", alpha=0.06)
     ax1.set(ylabel="Magnitude [dB]", title="Frequency response")
     ax2.set(xlabel="Frequency [Hz]", ylabel="Phase [deg]")
-    return _finish(fig, out / f"bode_{_tag(r)}.png", (ax1, ax2), [ax1], 7)
+    return _finish(fig, out / f"bode_{_tag(r)}.png", (ax1, ax2), [ax1], 7, hspace=0.08)
 
 
 def plot_pz(r: IdentResult, out: Path) -> str:
