@@ -1,13 +1,15 @@
 """Axes identified in worker processes, and resampling after the low-pass (closed-loop
 SITL data, where oversampling biases ARX)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.campaigns.manoeuvres import signal as man_signal
 from hexagcs.campaigns.manoeuvres import to_si
-from hexagcs.campaigns.mission import parse_mission
+from hexagcs.campaigns.mission import load_mission, parse_mission
 from hexagcs.ident import identify
 from hexagcs.ident.batch import AxisJob, identify_axes
 from hexagcs.ident.datafiles import read_npz
@@ -15,6 +17,8 @@ from hexagcs.ident.errors import IdentError
 from hexagcs.ident.report import write_report
 from hexagcs.ident.synthetic import ROLL_RATE_TF, exp_chirp, plant_data
 from sitl.headless import Scenario, run_scenario
+
+SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 
 
 def _synthetic(seed: int):
@@ -88,35 +92,58 @@ use = "validation"
 """
 
 
-def test_resampling_removes_the_closed_loop_arx_bias(tmp_path):
-    mission = parse_mission(MISSION, tmp_path / "m.toml")
-    chirp, doublet = mission.manoeuvres
-    starts = {chirp.name: 1.0, doublet.name: 1.0 + chirp.length_s + 1.0}
+def _fly_headless(mission, tmp_path, gap_s=1.0, start_altitude=5.0, **scenario):
+    """Fly the mission's manoeuvres one after the other in the headless simulator (from
+    hover, no ground station) and cut its datasets; returns (estimation, validation)."""
+    starts, t = {}, 1.0
+    for m in mission.manoeuvres:
+        starts[m.name] = t
+        t += m.length_s + gap_s
 
     def exc(t):
         v, ax = np.zeros(t.size), np.zeros(t.size, dtype=int)
-        for m in (chirp, doublet):
+        for m in mission.manoeuvres:
             on = (t >= starts[m.name]) & (t < starts[m.name] + m.length_s)
             v[on] = to_si(m, man_signal(m, t[on] - starts[m.name], np.random.default_rng(0)))
             ax[on] = m.sid_axis
         return v, ax
 
     log = tmp_path / "l.bin"
-    end = starts[doublet.name] + doublet.length_s + 1.0
     run_scenario(
-        Scenario(duration=end, start_altitude=5, excitation=exc, log_path=log,
-                 params={"SIM_FLAP_K": 0.0}, seed=1)
-    )  # fmt: skip
+        Scenario(
+            duration=t, start_altitude=start_altitude, excitation=exc, log_path=log, **scenario
+        )
+    )
     windows = [
         Window(m, int((starts[m.name] - 0.5) * 1e6), int((starts[m.name] + m.length_s + 0.5) * 1e6))
-        for m in (chirp, doublet)
+        for m in mission.manoeuvres
     ]
     write_datasets(log, windows, mission, tmp_path / "ds")
-    est = read_npz(tmp_path / "ds" / "roll_est.npz", "roll")
-    val = read_npz(tmp_path / "ds" / "roll_val.npz", "roll")
+    return (read_npz(tmp_path / "ds" / "roll_est.npz", "roll"),
+            read_npz(tmp_path / "ds" / "roll_val.npz", "roll"))  # fmt: skip
+
+
+def test_resampling_removes_the_closed_loop_arx_bias(tmp_path):
+    mission = parse_mission(MISSION, tmp_path / "m.toml")
+    est, val = _fly_headless(mission, tmp_path, params={"SIM_FLAP_K": 0.0}, seed=1)
     # The records start in trimmed hover: nothing to detrend (see preprocess.auto_detrend).
     at_60 = identify(est, "arx", validation=val, detrend=None).models[0]
     at_20 = identify(est, "arx", validation=val, detrend=None, resample_hz=20.0).models[0]
     assert at_20.Ts == pytest.approx(0.05)
     assert at_20.fit_sim > 90.0, at_20.fit_sim
     assert at_20.fit_sim > at_60.fit_sim + 5.0, (at_60.fit_sim, at_20.fit_sim)
+
+
+def test_smoke_mission_roll_arx_fits_its_validation_to_90_percent(tmp_path):
+    # missions/smoke.toml as the campaign flies it onboard (its height, gap, parameters
+    # and seed for the sensor noise), without the take-off: the same records every run.
+    # Over the noise seeds 0-9 the fit is 90.0-96.1 % (95.5 % at the mission's); flown
+    # live, where each run meets other noise, 89-96 %.
+    mission = load_mission(SMOKE)
+    est, val = _fly_headless(mission, tmp_path, gap_s=mission.gap_s,
+                             start_altitude=mission.altitude_m, params=dict(mission.params),
+                             poshold=1.0, seed=mission.seed)  # fmt: skip
+    assert est.fs == pytest.approx(20.0) and val.N > 50
+    # from trimmed hover, as the campaign's records: nothing to detrend
+    model = identify(est, "arx", validation=val, detrend=None).models[0]
+    assert model.fit_sim >= 90.0, model.fit_sim

@@ -569,23 +569,58 @@ class Runner:
         if not entries:
             return None
         last = max(entries, key=lambda e: e.id)
-        path = self.out / f"flight{self.flight['number']}.bin"
+        self.flight["log_id"] = last.id  # known before the download: --resume fetches it
+        return await self._download_flight_log(self.flight, entries)
+
+    async def _download_flight_log(self, flight: dict[str, Any], entries: list) -> Path:
+        entry = next((e for e in entries if e.id == flight["log_id"]), None)
+        if entry is None:
+            raise HexaError(f"the vehicle no longer has log {flight['log_id']}")
+        path = self.out / f"flight{flight['number']}.bin"
         self._report("log download")
-        await v.logs.download(last.id, path, entry=last)
-        self.flight["log"] = path.name
-        self.flight["log_id"] = last.id
+        await self.vehicle.logs.download(entry.id, path, entry=entry)
+        flight["log"] = path.name
         return path
+
+    async def _fetch_missing_logs(self) -> None:
+        """Download the logs of earlier flights whose download failed (``--resume``)."""
+        missing = [
+            f for f in self.manifest.data["flights"]
+            if not f.get("log") and f.get("log_id") is not None
+        ]  # fmt: skip
+        if not missing:
+            return
+        entries = await self.vehicle.logs.list()
+        for flight in missing:
+            await self._download_flight_log(flight, entries)
+            self.manifest.save()
 
     # -- the whole campaign --------------------------------------------------------------
     async def run(self) -> CampaignResult:
         m = self.manifest
         todo = [(man, s) for man, s in self.mission.schedule() if man.name not in m.done]
-        if not todo:
+        logs_missing = any(not f.get("log") and f.get("log_id") is not None
+                           for f in m.data["flights"])  # fmt: skip
+        if not todo and not logs_missing:
             m.data["status"] = "complete"
             m.save()
             return self._result()
         wall0 = time.monotonic()
         await self._connect()
+        if logs_missing:
+            try:
+                await self._fetch_missing_logs()
+            except HexaError as exc:
+                await self._close()
+                raise HexaError(
+                    f"log download failed again: {exc} (data so far in {self.out})"
+                ) from exc
+            if not todo:
+                await self._close()
+                m.data["status"] = "complete"
+                m.data["reason"] = ""
+                m.save()
+                return self._result()
         status, reason = "running", ""
         t = self.vehicle.telemetry
         try:
@@ -649,6 +684,10 @@ class Runner:
                     await self._download()
             except HexaError as exc:
                 reason = (reason + "; " if reason else "") + f"log download failed: {exc}"
+                if status == "complete":
+                    # every manoeuvre flown but not its record: --resume only downloads it
+                    status = "interrupted"
+                    reason += "; --resume downloads it"
             await self._close()
             m.data["status"] = status
             m.data["reason"] = reason

@@ -221,7 +221,12 @@ class FtpClient:
             # A few round trips once one has been measured: a lost reply on a fast link
             # should not cost half a second.
             timeout = 0.5 if self.rtt is None else min(max(4 * self.rtt + 0.05, 0.1), 1.0)
-        for _ in range(retries):
+        for attempt in range(retries):
+            if attempt:
+                # Each retry waits twice as long (up to 2 s): a vehicle starved of CPU for a
+                # moment answers late rather than never, and six tries of 0.1 s measured
+                # on a quick link gave it 0.6 s in all.
+                timeout = min(2.0 * timeout, max(timeout, 2.0))
             seq = self._send(opcode, session, offset, data)
             fut = loop.create_future()
             self._waiters[seq] = fut
