@@ -131,6 +131,26 @@ def test_interrupted_campaign_resumes(tmp_path):
     assert (out / "datasets" / "roll_val.npz").exists()
 
 
+def test_resume_downloads_a_log_that_did_not_come_down(tmp_path):
+    out = tmp_path / "l"
+    mission = load_mission(SMOKE)
+    first = _run(mission, out)
+    assert first.status == "complete"
+    # What a failed download leaves: the flight and its log id, no log, status interrupted.
+    man = json.loads((out / "manifest.json").read_text())
+    flight = man["flights"][0]
+    original = (out / flight["log"]).read_bytes()
+    (out / flight["log"]).unlink()
+    flight["log"] = None
+    man["status"], man["reason"] = "interrupted", "log download failed: (lost)"
+    (out / "manifest.json").write_text(json.dumps(man))
+    second = _run(mission, out, resume=True)
+    assert second.status == "complete" and second.manifest["reason"] == ""
+    assert len(second.manifest["flights"]) == 1  # nothing flown again
+    assert (out / "flight1.bin").read_bytes() == original
+    assert {d["manoeuvre"] for d in second.datasets} == {"roll_chirp", "roll_doublet"}
+
+
 def test_angle_bound_aborts_and_lands(tmp_path):
     text = SMOKE.read_text().replace(
         "angle_limit_deg = 25", "angle_limit_deg = 25\nabort_angle_deg = 4"
