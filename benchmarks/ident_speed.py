@@ -3,9 +3,11 @@
 ``arx_ms``: median time of ARX(2,2,1) on 15 000 samples. ``report_s``: identification of
 three axes (roll, pitch, yaw) with the four default structures and automatic orders, plus
 the full report with every figure, as ``hexagcs ident`` runs it (one worker process per
-core); ``report_serial_s`` is the same work in this process, one axis after the other. The data are synthetic rate responses: the models (5.5)
-and (5.7) sampled at 60 Hz, driven by exponential chirps (0.1–5 Hz, yaw 0.1–2 Hz) with
-white measurement noise.
+core); ``report_serial_s`` is the same work in this process, one axis after the other.
+``cores_effective`` says how many of the workers' cores the machine gave at the time (a
+pure-Python loop in one process against as many processes as workers). The data are
+synthetic rate responses: the models (5.5) and (5.7) sampled at 60 Hz, driven by
+exponential chirps (0.1–5 Hz, yaw 0.1–2 Hz) with white measurement noise.
 
 Run: ``python benchmarks/ident_speed.py [--json] [--repeats N] [--threads N]``.
 """
@@ -25,6 +27,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--threads", type=int, help="BLAS threads (default: one, as the hexagcs command sets)"
     )
     return p.parse_args(argv)
+
+
+_SPIN = "import time\nt = time.perf_counter()\nfor i in range(6_000_000): pass\nprint(time.perf_counter() - t)"
+
+
+def cores_effective(n: int) -> float:
+    """How many of ``n`` cores this machine gives right now: a pure-Python loop timed
+    alone and then in ``n`` processes at once (on a host shared with other machines the
+    second core of two often gives well under a whole one)."""
+    import subprocess
+
+    def run(k: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", _SPIN], stdout=subprocess.PIPE,
+                                  text=True) for _ in range(k)]  # fmt: skip
+        return max(float(p.communicate()[0]) for p in procs)
+
+    alone = run(1)
+    return n * alone / run(n)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         done = identify_axes(jobs, figures_dir=tmp, workers=workers, detrend=None)
         write_report([r for r, _ in done], tmp, figures=[f for _, f in done])
         t4 = time.perf_counter()
+    cores = cores_effective(workers) if workers > 1 else 1.0
     fits = {m.name: m.fit_sim for r in results for m in r.models}
     fits_par = {m.name: m.fit_sim for r, _ in done for m in r.models}
     out = {
@@ -96,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         "ident_serial_s": round(t1 - t0, 3),
         "plots_serial_s": round(t2 - t1, 3),
         "parallel_speedup": round((t2 - t0) / (t4 - t3), 2),
+        "cores_effective": round(cores, 2),
         "same_models": fits.keys() == fits_par.keys()
         and all(abs(fits[k] - fits_par[k]) < 1e-6 for k in fits),
         "figures": n_png,

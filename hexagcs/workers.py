@@ -1,21 +1,35 @@
 """A process pool for CPU-bound ground-side work (identification, tuning, plots).
 
-Workers are forked from a fresh server process (``forkserver``) rather than from the
-caller: the callers may hold threads (the UI's event loop, BLAS pools) that a fork would
-copy in an undefined state. The server imports numpy, scipy and matplotlib once and every
-worker starts with them loaded: three spawned interpreters each importing them cost 4.5 s
-of CPU on a two-core machine, a third of an identification report. Where forkserver is
-missing (Windows) the workers are spawned. The workers run single-threaded BLAS: on a
-small machine, several workers each spinning up threaded BLAS only get in each other's way.
+How the workers start matters on a small machine: an interpreter that imports numpy,
+scipy and matplotlib takes 1.5-2.5 s of CPU, and three spawned workers cost a two-core
+machine a third of an identification report before any work began.
+
+- A caller that runs a single thread (the ``hexagcs`` command) on Linux forks its workers
+  directly: they start in milliseconds with everything imported. All of them are forked
+  at once, before the pool's own management thread or the caller's threads exist.
+- A caller with threads (the UI's event loop, a thread pool) must not fork: the threads'
+  locks would be copied in an undefined state. Its workers are forked from a fresh server
+  process (``forkserver``) that imports the heavy modules once.
+- Where neither exists (Windows) the workers are spawned.
+
+The workers run single-threaded BLAS: on a small machine, several workers each spinning up
+threaded BLAS only get in each other's way.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
+import threading
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 _BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+#: What a forkserver imports before it forks workers (the heavy part of their start-up),
+#: unless the caller names its own modules.
+PRELOAD = ("hexagcs.ident.pipeline", "hexagcs.ident.report")
 
 
 def single_threaded_blas() -> None:
@@ -37,30 +51,40 @@ def worker_count(n_jobs: int, limit: int | None = None) -> int:
     return max(1, min(n_jobs, cores, limit or cores))
 
 
-#: What the workers import before they are forked (the heavy part of their start-up).
-PRELOAD = ("hexagcs.ident.pipeline", "hexagcs.ident.report", "hexagcs.tune.analysis")
+def start_method() -> str:
+    """The start method :func:`cpu_pool` uses from this thread now (see the module doc)."""
+    methods = multiprocessing.get_all_start_methods()
+    if sys.platform == "linux" and "fork" in methods and threading.active_count() == 1:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
 
 
-def _context() -> multiprocessing.context.BaseContext:
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    # read when the server starts (the first pool of this process), ignored after
-    ctx.set_forkserver_preload(list(PRELOAD))
-    return ctx
-
-
-def cpu_pool(n_jobs: int, limit: int | None = None, one_each: bool = False) -> ProcessPoolExecutor:
+def cpu_pool(
+    n_jobs: int,
+    limit: int | None = None,
+    one_each: bool = False,
+    preload: Sequence[str] = PRELOAD,
+) -> ProcessPoolExecutor:
     """A pool sized by :func:`worker_count`, its workers on one BLAS thread.
 
     With ``one_each`` every job gets its own worker even beyond the cores: for a few long
     jobs of unequal length (three axes on two cores, one of them twice the others) the
     operating system then shares the cores out, where a pool of two would leave one idle
-    while the last job runs alone.
+    while the last job runs alone. ``preload`` names the modules a forkserver imports for
+    its workers (read by the first forkserver pool of the process).
 
     The environment variables must be in place before a worker imports numpy, so they are
     set in this process (only where the user has not chosen) and inherited.
     """
     single_threaded_blas()
     workers = max(1, n_jobs) if one_each else worker_count(n_jobs, limit)
-    return ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+    method = start_method()
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload(list(preload))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    if method == "fork":
+        # A fork pool forks every worker at its first task; do it now, while this
+        # process still runs one thread (the caller may start threads next).
+        pool.submit(int).result()
+    return pool

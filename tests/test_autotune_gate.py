@@ -2,9 +2,12 @@
 
 import dataclasses
 
+import numpy as np
+
 from hexagcs.ident import identify
+from hexagcs.ident.model import ContinuousModel
 from hexagcs.ident.synthetic import ROLL_RATE_TF, exp_chirp, plant_data
-from hexagcs.tune.autotune import MIN_FIT_PCT, tune_from_models
+from hexagcs.tune.autotune import DESIGNED_OS_MAX, MIN_FIT_PCT, tune_from_models
 from hexagcs.tune.checks import OnboardLoop
 
 
@@ -30,3 +33,22 @@ def test_a_poorly_fitting_model_leaves_the_gains_alone():
     assert tu.params == {} and tu.kp == 0.0
     (warning,) = tu.warnings
     assert warning.startswith("not tuned: no model fits its validation data to 50 % (best 40 %)")
+
+
+def test_a_wild_design_gives_way_to_a_calmer_model():
+    # The roll ARX of a smoke campaign whose closed-loop data gave it a spurious unstable
+    # pole: its design promised 38 % overshoot, flew 47 %, and the flown doublet fitted
+    # the design to 37 %. A model with a lower fit but a calm design is used instead.
+    (good,) = _models()
+    wild = dataclasses.replace(
+        good,
+        fit_sim=good.fit_sim + 1.0,
+        continuous=ContinuousModel(num=np.array([0.02044, 1.4508, 31.747]),
+                                   den=np.array([1.0, 20.716, 97.389, -63.380]),
+                                   delay=1 / 60),
+    )  # fmt: skip
+    alone, _ = tune_from_models("roll", [wild], wild, OnboardLoop())
+    assert alone.designed["overshoot_pct"] > DESIGNED_OS_MAX
+    assert any("no model gave a calmer design" in w for w in alone.warnings)
+    tu, used = tune_from_models("roll", [wild, good], wild, OnboardLoop())
+    assert used is good and tu.designed["overshoot_pct"] <= DESIGNED_OS_MAX

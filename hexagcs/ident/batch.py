@@ -2,8 +2,9 @@
 
 The work is shared out finer than by axis: three axes on two cores would leave one core
 idle for a third of the time. Each axis runs ``identify`` in a thread of this process,
-which fits the process-model candidates (nine tenths of the work) in the pool through
-``identify(mapper=pool.map)``, and then draws its figures in the pool as well.
+which fits the process-model candidates (most of the work) in the pool through
+``identify(mapper=pool.map)``, and then draws its figures in the pool as well, one task
+per figure.
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ class AxisJob:
     truth: object | None = None
 
 
-def _figures(result: IdentResult, figures_dir: Path, truth: object | None) -> dict[str, str]:
-    from hexagcs.ident.report import axis_figures  # matplotlib only when asked
+def _figure(kind: str, result: IdentResult, figures_dir: Path, truth: object | None) -> str:
+    from hexagcs.ident.report import draw_figure  # matplotlib only when asked
 
-    return axis_figures(result, figures_dir, truth)
+    return draw_figure(kind, result, figures_dir, truth)
 
 
 def _one(job: AxisJob, kw: dict[str, Any], figures_dir: Path | None, pool=None):
@@ -37,10 +38,13 @@ def _one(job: AxisJob, kw: dict[str, Any], figures_dir: Path | None, pool=None):
     result = identify(job.est, validation=job.val, truth=job.truth, mapper=mapper, **kw)
     figures = None
     if figures_dir is not None:
-        if pool is None:
-            figures = _figures(result, figures_dir, job.truth)
-        else:
-            figures = pool.submit(_figures, result, figures_dir, job.truth).result()
+        from hexagcs.ident.report import FIGURE_KINDS
+
+        # one task per figure: six small jobs pack onto the cores where one per axis left
+        # a core idle while the last axis drew alone
+        n = len(FIGURE_KINDS)
+        names = mapper(_figure, FIGURE_KINDS, [result] * n, [figures_dir] * n, [job.truth] * n)
+        figures = dict(zip(FIGURE_KINDS, names, strict=True))
     return result, figures
 
 

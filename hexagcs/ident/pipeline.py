@@ -175,12 +175,29 @@ def _candidates(structure: str, arx_orders: dict | None) -> list[dict]:
              "bj": {"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}}[structure]]  # fmt: skip
 
 
+#: Relative cost of fitting each default process type (measured): a pool given the longest
+#: first packs them tighter than one that meets a P2DIZ last.
+_PROCESS_COST = {"P2DIZ": 10, "P3": 3, "P2DI": 3, "P2D": 3, "P2": 1, "P1DI": 1, "P1": 0.5}
+
+
 def _fit_candidates(
     est: IdData, structure: str, cands: list[dict], mapper: Mapper = map
-) -> Iterator[Model | None]:
-    """Fits of every candidate, as an iterator: a pool's ``map`` has started them all."""
+) -> list[Model | None] | Iterator[Model | None]:
+    """Fits of every candidate, in their order; a pool's ``map`` has started them all."""
     fit = partial(_fit_or_none, est, structure)
-    return mapper(fit, cands) if len(cands) > 1 else map(fit, cands)
+    if len(cands) < 2 or mapper is map:
+        return map(fit, cands)
+    order = sorted(range(len(cands)), key=lambda i: -_PROCESS_COST.get(cands[i].get("type"), 1))
+    fits = mapper(fit, [cands[i] for i in order])
+    return _unsorted(fits, order)
+
+
+def _unsorted(fits: Iterator, order: list[int]) -> Iterator:
+    """The results of the candidates submitted in ``order`` back in the candidates' order."""
+    out: list = [None] * len(order)
+    for i, m in zip(order, fits, strict=True):
+        out[i] = m
+    yield from out
 
 
 def _pick(

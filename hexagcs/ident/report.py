@@ -241,16 +241,22 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
     return lines
 
 
+#: The figures of one axis, in the report's order.
+FIGURE_KINDS = ("psd", "coherence", "compare", "residuals", "bode", "pz")
+
+
+def draw_figure(kind: str, r: IdentResult, out: Path, truth: object | None = None) -> str:
+    """Draw one figure of one axis (a kind of ``FIGURE_KINDS``); returns its file name."""
+    if kind == "bode":
+        return plot_bode(r, out, truth)
+    plot = {"psd": plot_psd, "coherence": plot_coherence, "compare": plot_compare,
+            "residuals": plot_residuals, "pz": plot_pz}[kind]  # fmt: skip
+    return plot(r, out)
+
+
 def axis_figures(r: IdentResult, out: Path, truth: object | None = None) -> dict[str, str]:
     """Draw the six figures of one axis into ``out``; returns their file names by kind."""
-    return {
-        "psd": plot_psd(r, out),
-        "coherence": plot_coherence(r, out),
-        "compare": plot_compare(r, out),
-        "residuals": plot_residuals(r, out),
-        "bode": plot_bode(r, out, truth),
-        "pz": plot_pz(r, out),
-    }
+    return {kind: draw_figure(kind, r, out, truth) for kind in FIGURE_KINDS}
 
 
 def write_report(

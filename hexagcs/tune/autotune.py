@@ -30,7 +30,7 @@ from hexagcs.tune.checks import OnboardLoop, check, flown_margins, step_overshoo
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.plant import Plant
-from hexagcs.workers import cpu_pool
+from hexagcs.workers import PRELOAD, cpu_pool
 from sitl.params import atomic_write_text
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
@@ -43,6 +43,12 @@ STEP_S = 1.5
 #: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
 #: it the model is not the vehicle, and every check run on the model proves nothing.
 MIN_FIT_PCT = 50.0
+#: Designed step overshoot (%) above which the next model is tried. The dominant poles
+#: promise 5 % (ζ = 0.7); the PID's zeros make 15-25 % of a good design. A plant whose
+#: other poles and zeros push it past 30 % is one the −mα rule does not describe: an
+#: ARX model of the smoke campaign with a spurious unstable pole designed 38 %, flew
+#: 47 %, and its flown doublet fitted the design to 37 %.
+DESIGNED_OS_MAX = 30.0
 DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
 
 
@@ -185,7 +191,8 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
         summ = to_summary_dict(model)
         if "continuous" in summ:
             plants.append((model, summ["continuous"]))
-    fallback = None
+    fallback = None  # the first feasible design
+    with_margin = None  # the first with the phase margin but a wild designed step
     for m in M_GRID:
         for model, cont in plants:
             tu = tune_axis(axis, cont, loop, m)
@@ -195,15 +202,27 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
                 tu.warnings.insert(
                     0,
                     f"designed on {model.name} with m = {m:g}: the best "
-                    f"model ({best.name}) with m = 3 had no feasible design",
+                    f"model ({best.name}) with m = 3 had no feasible design"
+                    + ("" if with_margin is None else " within the overshoot bound"),
                 )
-            if tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED:
+            margin = tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED
+            if margin and tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX:
                 return tu, model
+            if margin and with_margin is None:
+                with_margin = (tu, model)
             if fallback is None:
                 fallback = (tu, model)
-    if fallback is not None:
-        return fallback
-    return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
+    chosen = with_margin or fallback
+    if chosen is None:
+        return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
+    tu = chosen[0]
+    overshoot = tu.designed.get("overshoot_pct", math.inf)
+    if not overshoot <= DESIGNED_OS_MAX:
+        tu.warnings.append(
+            f"designed overshoot {overshoot:.0f} % > {DESIGNED_OS_MAX:g} %: "
+            "no model gave a calmer design"
+        )
+    return chosen
 
 
 def _pause(sitl, stop: bool) -> None:
@@ -437,7 +456,7 @@ async def autotune(
         # One process per axis, even on fewer cores: identification and tuning are
         # CPU-bound and independent, and an axis that needs the fallback models takes twice
         # as long as the others.
-        with cpu_pool(len(data), one_each=True) as pool:
+        with cpu_pool(len(data), one_each=True, preload=(*PRELOAD, __name__)) as pool:
             loop_ = asyncio.get_running_loop()
             jobs = {
                 ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)
