@@ -35,7 +35,9 @@ from sitl.params import atomic_write_text
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
-PM_WANTED = 45.0  # degrees, as flown
+# Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
+# 10-12 points over their designed overshoot; those with 57° flew within 2.
+PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
