@@ -1,6 +1,7 @@
 """Wall time of ``hexagcs autotune missions/thesis_sim.toml`` (the whole loop).
 
-Prints one JSON object: wall_s (median of repeats) and the phases of the last run.
+Prints one JSON object: wall_s (median of repeats), the phases of the last run, and per
+axis what it designed and what the verification flight measured.
 """
 
 from __future__ import annotations
@@ -15,6 +16,21 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def _axis_figures(a: dict) -> dict:
+    """What the last run designed and flew on one axis (overshoots in %)."""
+    designed, verified = a.get("designed") or {}, a.get("verified") or {}
+
+    def r(x):
+        return round(x, 1) if isinstance(x, (int, float)) else x
+
+    return {
+        "tuned": bool(a.get("params")),
+        "designed_overshoot": r(designed.get("overshoot_pct")),
+        "verified_overshoot": r(verified.get("overshoot_pct")),
+        "doublet_design_fit": r(verified.get("doublet_design_fit_pct")),
+    }
 
 
 def main() -> None:
@@ -46,11 +62,14 @@ def main() -> None:
             if cp.returncode != 0:
                 print(json.dumps({"error": cp.stderr.strip()[-500:]}))
                 sys.exit(1)
-            phases = json.loads((out / "autotune.json").read_text())["timings"]
+            summary = json.loads((out / "autotune.json").read_text())
+            phases = summary["timings"]
+            axes = {ax: _axis_figures(a) for ax, a in summary["axes"].items()}
     out = {
         "wall_s": round(statistics.median(walls), 2),
         "runs": [round(w, 2) for w in walls],
         "phases": phases,
+        "axes": axes,
     }
     print(json.dumps(out) if args.json else json.dumps(out, indent=2))
 

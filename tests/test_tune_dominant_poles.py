@@ -145,3 +145,29 @@ def test_default_pade_order_is_adequate(delay):
     assert d.kp == pytest.approx(fine.kp, rel=1e-4)
     assert d.ki == pytest.approx(fine.ki, rel=1e-4)
     assert d.kd == pytest.approx(fine.kd, rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    "plant, lam, m",
+    [
+        (Plant((8.649,), (1.0, 4.303, 0.6024)), complex(-2.1, 2.14), 3.0),  # (5.5)
+        (Plant((8.649,), (1.0, 4.303, 0.6024), delay=1 / 60), complex(-2.8, 2.86), 3.0),
+        # a smoke-campaign ARX: a spurious unstable pole, equal degrees in the delayed term
+        (Plant((0.02044, 1.4508, 31.747), (1.0, 20.716, 97.389, -63.380), delay=1 / 60),
+         complex(-4.2, 4.28), 2.0),
+        (Plant((0.004117, 0.273), (1.0, 3.081, 0.6985), delay=0.02), complex(-1.4, 1.43), 1.5),
+    ],
+)  # fmt: skip
+def test_batched_rule_slack_matches_the_scalar_reference(plant, lam, m):
+    from hexagcs.tune.dominant_poles import _rule_slack, _rule_slacks, default_pade_order
+
+    order = default_pade_order(plant, lam, m)
+    p0, p1 = characteristic(plant, lam, order)
+    bound = m * lam.real
+    kps = np.concatenate([[0.0], np.geomspace(1e-6, 1e4, 300)]) / abs(complex(plant(lam)))
+    batched = _rule_slacks(plant, lam, kps, bound, p0, p1)
+    scalar = np.array([_rule_slack(plant, lam, float(k), bound, p0, p1) for k in kps])
+    assert np.array_equal(np.isinf(batched), np.isinf(scalar))
+    fin = np.isfinite(scalar)
+    assert batched[fin] == pytest.approx(scalar[fin], rel=1e-7, abs=1e-7)
+    assert np.array_equal(batched < 0, scalar < 0)

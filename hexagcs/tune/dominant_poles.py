@@ -221,6 +221,61 @@ def _rule_slack(
     return max(right, chain_abscissa(plant, kp, ki, kd)) - bound
 
 
+def _rule_slacks(
+    plant: Plant,
+    lam: complex,
+    kps: NDArray[np.float64],
+    bound: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`_rule_slack` for many KP at once (the readable version is the reference).
+
+    The roots of P0 + KP·P1 for all KP come from one batched eigenvalue call on stacked
+    companion matrices: a design scans 600 gains, and 240 designs of one axis took 30 s
+    one root-finding call at a time. Gains where the leading coefficient cancels (the
+    degree drops) or KD is zero take the scalar path.
+    """
+    kps = np.asarray(kps, dtype=float)
+    n = max(p0.size, p1.size)
+    polys = np.pad(p0, (n - p0.size, 0)) + kps[:, None] * np.pad(p1, (n - p1.size, 0))
+    lead = polys[:, 0]
+    ki, kd = ki_kd(plant, lam, kps)
+    ki, kd = np.broadcast_to(ki, kps.shape), np.broadcast_to(kd, kps.shape)
+    regular = (np.abs(lead) > 1e-12 * np.max(np.abs(polys), axis=1)) & (kd != 0.0)
+    out = np.empty(kps.size)
+    for i in np.flatnonzero(~regular):
+        out[i] = _rule_slack(plant, lam, float(kps[i]), bound, p0, p1)
+    rows = np.flatnonzero(regular)
+    deg = n - 1
+    if rows.size == 0:
+        return out
+    if deg < 3:  # at most the dominant pair: no other poles
+        right = np.full(rows.size, -math.inf)
+    else:
+        monic = polys[rows] / lead[rows, None]
+        comp = np.zeros((rows.size, deg, deg))
+        comp[:, 0, :] = -monic[:, 1:]
+        comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+        roots = np.linalg.eigvals(comp)
+        idx = np.arange(rows.size)
+        others = np.ones(roots.shape, dtype=bool)
+        others[idx, np.argmin(np.abs(roots - lam), axis=1)] = False
+        near_conj = np.where(others, np.abs(roots - np.conj(lam)), np.inf)
+        others[idx, np.argmin(near_conj, axis=1)] = False
+        right = np.max(np.where(others, roots.real, -np.inf), axis=1)
+    chain = np.full(rows.size, -math.inf)
+    if plant.delay > 0.0:
+        # KD ≠ 0: the delayed term (KD s² + KP s + KI)·N has degree deg N + 2
+        deg_c, deg_d = len(plant.num) + 1, len(plant.den)
+        if deg_c > deg_d:
+            chain[:] = math.inf
+        elif deg_c == deg_d:
+            chain = np.log(np.abs(kd[rows] * plant.num[0] / plant.den[0])) / plant.delay
+    out[rows] = np.maximum(right, chain) - bound
+    return out
+
+
 def _at(p: NDArray[np.float64], sigma: float) -> NDArray[np.complex128]:
     """Coefficients (in ω) of the polynomial ω ↦ p(σ + jω)."""
     q = np.zeros(1, dtype=complex)
@@ -308,7 +363,7 @@ def smallest_kp(
     def slack(k: float) -> float:
         return _rule_slack(plant, lam, k, bound, p0, p1)
 
-    values = np.array([slack(k) for k in grid])
+    values = _rule_slacks(plant, lam, grid, bound, p0, p1)
     ok = np.flatnonzero(values < 0.0)
     if ok.size == 0:
         best = int(np.argmin(values))
