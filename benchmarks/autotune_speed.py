@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -41,30 +42,32 @@ def main() -> None:
     args = ap.parse_args()
     walls, phases = [], {}
     for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as d:
-            out = Path(d) / "a"
-            t0 = time.perf_counter()
-            cp = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "hexagcs.cli",
-                    "autotune",
-                    args.mission,
-                    "--out",
-                    str(out),
-                    "--quiet",
-                ],
-                capture_output=True,
-                text=True,
-            )
-            walls.append(time.perf_counter() - t0)
-            if cp.returncode != 0:
-                print(json.dumps({"error": cp.stderr.strip()[-500:]}))
-                sys.exit(1)
-            summary = json.loads((out / "autotune.json").read_text())
-            phases = summary["timings"]
-            axes = {ax: _axis_figures(a) for ax, a in summary["axes"].items()}
+        d = tempfile.mkdtemp(prefix="autotune-bench-")
+        out = Path(d) / "a"
+        t0 = time.perf_counter()
+        cp = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hexagcs.cli",
+                "autotune",
+                args.mission,
+                "--out",
+                str(out),
+                "--quiet",
+            ],
+            capture_output=True,
+            text=True,
+        )
+        walls.append(time.perf_counter() - t0)
+        if cp.returncode != 0:
+            # the directory stays for a look at what went wrong
+            print(json.dumps({"error": cp.stderr.strip()[-500:], "kept": str(out)}))
+            sys.exit(1)
+        summary = json.loads((out / "autotune.json").read_text())
+        phases = summary["timings"]
+        axes = {ax: _axis_figures(a) for ax, a in summary["axes"].items()}
+        shutil.rmtree(d)
     out = {
         "wall_s": round(statistics.median(walls), 2),
         "runs": [round(w, 2) for w in walls],
