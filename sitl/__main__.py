@@ -165,6 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Parameters the physics cannot fly with (e.g. a frame that cannot hover).
         print(f"hexa-sitl: cannot build the vehicle: {exc}", file=sys.stderr)
         return 1
+    # Before listening: a ground station that connects gets its heartbeat at once.
+    vehicle.core.warm_up()
     kwargs = {} if args.bulk_rate is None else {"bulk_rate": args.bulk_rate}
     try:
         server = Server(

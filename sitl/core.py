@@ -204,6 +204,21 @@ class SimCore:
         self._noise_fast, self._noise_tick, self._noise_pos = fast, tick, 0
 
     # -- stepping -----------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Compile the flight kernel now, without advancing the vehicle.
+
+        numba compiles on the first call (about 10 s, then cached on disk): a vehicle that
+        announced itself first would stay silent that long, longer than a ground station
+        waits for a heartbeat. One disarmed period runs on copies of the state, with zero
+        noise, so the vehicle's own series of states and noise is untouched.
+        """
+        inputs = np.zeros((1, L.IN_SIZE))
+        kernel.run(
+            self.x.copy(), self.aux.copy(), self.ring.copy(), self.cm.copy(), self.pp,
+            self.cp, self.geom, self.mixer, inputs, np.zeros((self.nsub, L.N_FAST)),
+            np.zeros((1, L.N_TICK)), np.zeros((1, L.R_SIZE)),
+        )  # fmt: skip
+
     def run(self, inputs: np.ndarray) -> np.ndarray:
         """Advance ``len(inputs)`` control periods; returns their records (n, R_SIZE)."""
         inputs = np.ascontiguousarray(inputs, dtype=np.float64)

@@ -5,6 +5,7 @@ import pytest
 
 from sitl.core import SimCore
 from sitl.fast import kernel
+from sitl.fast import layout as L
 from sitl.model import airframe, rigid_body, thruster
 from sitl.model.plant import Plant, hover_trim
 from sitl.params import defaults
@@ -142,3 +143,15 @@ def test_geometry_conventions_hexa():
     assert g.x[0] > 0 and g.y[0] > 0
     assert g.x[1] == pytest.approx(0, abs=1e-12) and g.y[1] > 0
     np.testing.assert_array_equal(g.spin, [1, -1, 1, -1, 1, -1])
+
+
+def test_warm_up_leaves_the_vehicle_where_it_was(params):
+    # The SITL compiles its kernel before it listens; that must not move the vehicle or
+    # shift its noise: a warmed core flies the same records as a cold one.
+    warm, cold = SimCore(params, seed=5), SimCore(params, seed=5)
+    warm.warm_up()
+    inputs = np.zeros((200, L.IN_SIZE))
+    inputs[:, L.IN_THR] = 0.6
+    inputs[:, L.IN_ARMED] = 1.0
+    np.testing.assert_array_equal(warm.run(inputs), cold.run(inputs))
+    assert warm.tick == cold.tick == 200
