@@ -582,12 +582,14 @@ class Runner:
         flight["log"] = path.name
         return path
 
+    def _flights_without_log(self) -> list[dict[str, Any]]:
+        """Earlier flights whose log id is known but whose download failed."""
+        return [f for f in self.manifest.data["flights"]
+                if not f.get("log") and f.get("log_id") is not None]  # fmt: skip
+
     async def _fetch_missing_logs(self) -> None:
         """Download the logs of earlier flights whose download failed (``--resume``)."""
-        missing = [
-            f for f in self.manifest.data["flights"]
-            if not f.get("log") and f.get("log_id") is not None
-        ]  # fmt: skip
+        missing = self._flights_without_log()
         if not missing:
             return
         entries = await self.vehicle.logs.list()
@@ -599,8 +601,7 @@ class Runner:
     async def run(self) -> CampaignResult:
         m = self.manifest
         todo = [(man, s) for man, s in self.mission.schedule() if man.name not in m.done]
-        logs_missing = any(not f.get("log") and f.get("log_id") is not None
-                           for f in m.data["flights"])  # fmt: skip
+        logs_missing = bool(self._flights_without_log())
         if not todo and not logs_missing:
             m.data["status"] = "complete"
             m.save()

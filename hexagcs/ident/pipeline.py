@@ -182,7 +182,7 @@ _PROCESS_COST = {"P2DIZ": 10, "P3": 3, "P2DI": 3, "P2D": 3, "P2": 1, "P1DI": 1, 
 
 def _fit_candidates(
     est: IdData, structure: str, cands: list[dict], mapper: Mapper = map
-) -> list[Model | None] | Iterator[Model | None]:
+) -> Iterator[Model | None]:
     """Fits of every candidate, in their order; a pool's ``map`` has started them all."""
     fit = partial(_fit_or_none, est, structure)
     if len(cands) < 2 or mapper is map:

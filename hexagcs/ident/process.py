@@ -112,7 +112,7 @@ class _Problem:
         # their number does not change as Td crosses a whole sample, which keeps the cost
         # continuous in Td. With an integrator one of them is a constant output the record
         # may start from.
-        f_plant = np.real(np.poly(np.exp(poles * self.Ts)))
+        f_plant = f[: poles.size + 1]  # f without the held input's pole at z = 0
         free = free_responses(np.ones(1), f_plant, self.y.size)
         # one column-major block rather than np.column_stack of the strided view: the
         # copy is a tenth of the time, and this runs thousands of times per fit
