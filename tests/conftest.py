@@ -38,6 +38,18 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def terminate(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    """SIGTERM, SIGKILL after ``timeout`` s; the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
 class Client:
     """A pymavlink ground station talking to one SITL.
 
@@ -231,14 +243,7 @@ class Sitl:
         for c in self.clients:
             c.close()
         self.clients.clear()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        return self.proc.returncode
+        return terminate(self.proc, timeout)
 
 
 @pytest.fixture
@@ -279,3 +284,39 @@ def start_sitl(tmp_path: Path) -> Iterator[Callable[..., Sitl]]:
 def sitl(start_sitl: Callable[..., Sitl]) -> Sitl:
     """One running SITL at speedup 30."""
     return start_sitl()
+
+
+# -- ArduCopter SITL (tests/arducopter.py) ------------------------------------------------
+
+
+@pytest.fixture
+def start_arducopter(tmp_path: Path) -> Iterator[Callable[..., Any]]:
+    """Factory: ``start_arducopter(*extra_args, speedup=50)`` → ``ArduCopterSitl``.
+
+    Skips (saying why) when ``HEXAGCS_ARDUCOPTER`` is unset; stops every vehicle started.
+    """
+    from arducopter import DEFAULT_SPEEDUP, ArduCopterSitl, require_binary
+
+    require_binary()
+    started: list[ArduCopterSitl] = []
+
+    def start(*args: str, speedup: float = DEFAULT_SPEEDUP) -> ArduCopterSitl:
+        s = ArduCopterSitl(tmp_path / f"arducopter-{len(started)}", speedup, *args)
+        started.append(s)
+        return s
+
+    yield start
+    for s in started:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def arducopter_module(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """One ArduCopter SITL shared by the tests of a module (they run in order, one at a
+    time, under ``--dist loadfile``); skips when ``HEXAGCS_ARDUCOPTER`` is unset."""
+    from arducopter import ArduCopterSitl, require_binary
+
+    require_binary()
+    s = ArduCopterSitl(tmp_path_factory.mktemp("arducopter"))
+    yield s
+    s.stop()
