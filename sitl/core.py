@@ -15,6 +15,7 @@ import numpy as np
 
 from sitl.fast import kernel
 from sitl.fast import layout as L
+from sitl.flight import rate_gains
 from sitl.model import airframe, thruster
 from sitl.model.aero import steady_wind_ned
 from sitl.model.plant import Plant, hover_trim
@@ -66,9 +67,9 @@ def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
     cp[L.CP_RATE_MAX] = math.radians(p["ATC_RATE_MAX"])
     cp[L.CP_YRATE_MAX] = math.radians(p["ATC_YRATE_MAX"])
     cp[L.CP_OUT_MAX] = p["ATC_OUT_MAX"]
-    for a, axis in enumerate(("RLL", "PIT", "YAW")):
-        for j, key in enumerate(("P", "I", "D", "MU", "IMAX", "SPW")):
-            cp[L.CP_RAT0 + 6 * a + j] = p[f"ATC_RAT_{axis}_{key}"]
+    for a, axis in enumerate(rate_gains.AXES):
+        block = L.CP_RAT0 + a * rate_gains.RG_SIZE
+        cp[block : block + rate_gains.RG_SIZE] = [p[n] for n in rate_gains.param_names(axis)]
     cp[L.CP_THR_EXPO] = p["THR_EXPO"]
     cp[L.CP_THR_ULIM] = p["THR_ULIM"]
     cp[L.CP_THR_HOVER] = p["THR_HOVER"]

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from hexagcs.tune.analysis import (
-    design_margins,
     designed_step_metrics,
     intended_step_metrics,
     step_metrics,
 )
 from hexagcs.tune.dominant_poles import design
+from hexagcs.tune.margins import design_margins
 from hexagcs.tune.plant import Plant, pade_order
 from hexagcs.tune.plots import plot_all
 

@@ -13,6 +13,7 @@ from scipy import signal
 
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.preprocess import IdData
+from sitl.flight.excitation import chirp
 
 #: Continuous roll-rate model (5.5) identified in simulation (rad/s per unit virtual control).
 ROLL_RATE_TF = ((8.649,), (1.0, 4.303, 0.6024))
@@ -24,23 +25,16 @@ def exp_chirp(
     f0: float, f1: float, duration: float, fs: float, amplitude: float = 1.0,
     noise: float = 0.1, seed: int = 0,
 ) -> np.ndarray:  # fmt: skip
-    """Exponential sweep from ``f0`` to ``f1`` Hz (thesis §5.2.1).
+    """Exponential sweep from ``f0`` to ``f1`` Hz (thesis §5.2.1), sampled at ``fs``.
 
-    One full period at ``f0`` comes first, then the frequency grows exponentially
-    f(t) = f0·(f1/f0)^(t/T) for the rest of ``duration``; Gaussian noise with standard
-    deviation ``noise``·amplitude is added (Fig. 5.1).
+    The vehicle's own chirp (:func:`sitl.flight.excitation.chirp`: one full period at
+    ``f0``, then f(t) = f0·(f1/f0)^(t/T)), with Gaussian noise of standard deviation
+    ``noise``·amplitude added (Fig. 5.1).
     """
     n = int(round(duration * fs))
     t = np.arange(n) / fs
-    t_dwell = 1.0 / f0
-    sweep = max(duration - t_dwell, 1.0 / fs)
-    rate = np.log(f1 / f0) / sweep
-    ts = np.clip(t - t_dwell, 0.0, None)
-    phase = np.where(
-        t < t_dwell, 2 * np.pi * f0 * t, 2 * np.pi * f0 * (t_dwell + np.expm1(rate * ts) / rate)
-    )
     rng = np.random.default_rng(seed)
-    return amplitude * (np.sin(phase) + noise * rng.standard_normal(n))
+    return amplitude * (chirp(t, f0, f1, duration) + noise * rng.standard_normal(n))
 
 
 def plant_data(

@@ -1,8 +1,7 @@
-"""Analysis of a designed loop: closed loop (6.3), stability margins, step metrics.
+"""Analysis of a designed loop: closed loop (6.3) and step metrics.
 
-Margins are computed from the loop's frequency response with the exact delay factor
-e^(−jωTd) (python-control's ``stability_margins`` on an FRD), so no Padé error enters them.
-Step responses of the designed loop use the Padé closed loop of the design.
+Step responses of the designed loop use the Padé closed loop of the design. The stability
+margins are in :mod:`hexagcs.tune.margins`.
 """
 
 from __future__ import annotations
@@ -18,18 +17,6 @@ from hexagcs.tune.dominant_poles import DominantPoleDesign
 
 
 @dataclass(frozen=True)
-class Margins:
-    """Gain margin (dB, inf when the phase never crosses −180°), phase margin (deg, inf
-    when |L| never crosses 1) and the frequencies (rad/s, nan when absent) where they are
-    read."""
-
-    gm_db: float
-    pm_deg: float
-    w_phase_cross: float
-    w_gain_cross: float
-
-
-@dataclass(frozen=True)
 class StepMetrics:
     """Rise time 10–90 % (s), overshoot (% of the final value), settling time to 2 % (s)."""
 
@@ -37,49 +24,6 @@ class StepMetrics:
     overshoot_pct: float
     settling_s: float
     final: float
-
-
-def pid_response(kp: float, ki: float, kd: float, s: ArrayLike) -> NDArray[np.complex128]:
-    """F(s) = KP + KI/s + KD·s, the ideal PID of chapter 6."""
-    s = np.asarray(s, dtype=complex)
-    return kp + ki / s + kd * s
-
-
-def frequency_grid(design: DominantPoleDesign, points: int = 4000) -> NDArray[np.float64]:
-    """Log-spaced ω (rad/s) from well below to well above every pole, zero and λ."""
-    mags = [abs(design.lam)]
-    mags += [abs(x) for x in np.concatenate([design.poles, design.zeros]) if abs(x) > 0]
-    mags += [abs(x) for x in np.roots(design.plant.D) if abs(x) > 0]
-    lo = max(min(mags) * 1e-3, 1e-5)
-    hi = min(max(mags) * 1e2, 1e6)
-    if design.plant.delay > 0:
-        hi = max(hi, 100.0 / design.plant.delay)  # resolve the delay's phase roll-off
-    return np.geomspace(lo, hi, points)
-
-
-def margins_from_response(response: NDArray[np.complex128], omega: ArrayLike) -> Margins:
-    """Margins of a loop given by its frequency response L(jω) on the grid ``omega``."""
-    omega = np.asarray(omega, dtype=float)
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
-    gm_db = math.inf if not np.isfinite(gm) else 20.0 * math.log10(gm) if gm > 0 else -math.inf
-    return Margins(
-        gm_db=float(gm_db),
-        pm_deg=float(pm) if np.isfinite(pm) else math.inf,
-        w_phase_cross=float(wpc),
-        w_gain_cross=float(wgc),
-    )
-
-
-def loop_response(design: DominantPoleDesign, omega: ArrayLike) -> NDArray[np.complex128]:
-    """L(jω) = F(jω)·G(jω) of the designed loop, exact delay."""
-    s = 1j * np.asarray(omega, dtype=float)
-    return pid_response(design.kp, design.ki, design.kd, s) * design.plant(s)
-
-
-def design_margins(design: DominantPoleDesign) -> Margins:
-    """Gain and phase margin of the designed continuous loop F·G."""
-    omega = frequency_grid(design)
-    return margins_from_response(loop_response(design, omega), omega)
 
 
 def closed_loop(design: DominantPoleDesign) -> control.TransferFunction:

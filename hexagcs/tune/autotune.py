@@ -25,10 +25,11 @@ from hexagcs import jsontext, paramfile
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
-from hexagcs.tune.analysis import design_margins, designed_step_metrics, step_metrics
-from hexagcs.tune.checks import OnboardLoop, check, flown_margins, step_overshoots
+from hexagcs.tune.analysis import designed_step_metrics, step_metrics
+from hexagcs.tune.checks import OnboardLoop, check, step_overshoots
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
+from hexagcs.tune.margins import design_margins, flown_margins
 from hexagcs.tune.plant import Plant
 from hexagcs.workers import PRELOAD, cpu_pool
 from sitl.params import atomic_write_text

@@ -28,22 +28,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from hexagcs.errors import RefusedError
 from hexagcs.tune.analysis import (
-    Margins,
     StepMetrics,
-    design_margins,
     designed_step,
-    frequency_grid,
     intended_step_metrics,
-    margins_from_response,
     step_horizon,
     step_metrics,
 )
 from hexagcs.tune.dominant_poles import DominantPoleDesign
 from hexagcs.tune.gains import onboard_gains, refusals
+from hexagcs.tune.margins import Margins, design_margins, flown_margins
 from hexagcs.tune.plant import Plant
 from sitl.flight.pid import PID_SIZE, pid_reset, pid_update
 
@@ -106,39 +103,6 @@ class CheckReport:
     t: NDArray[np.float64] = field(repr=False)
     y_designed: NDArray[np.float64] = field(repr=False)
     y_flown: NDArray[np.float64] = field(repr=False)
-
-
-def discrete_pid_response(
-    kp: float, ki: float, kd: float, tf: float, ts: float, omega: ArrayLike
-) -> NDArray[np.complex128]:
-    """F[z] of (4.3) at z = e^(jωTs): KP + KI·Ts/(1 − z⁻¹) + KD·(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
-    zi = np.exp(-1j * np.asarray(omega, dtype=float) * ts)
-    return kp + ki * ts / (1 - zi) + kd * (1 - zi) / (tf * (1 - zi) + ts)
-
-
-def flown_loop_response(
-    design: DominantPoleDesign, loop: OnboardLoop, omega: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-    """The loop as flown, F[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
-
-    The sampled loop is represented by its fundamental: the zero-order hold contributes
-    (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay, and aliasing is neglected,
-    which holds while the plant rolls off below the Nyquist frequency π/Ts. Frequencies
-    at or above π/Ts are dropped; returns the kept ω and the response there.
-    """
-    ts = 1.0 / loop.rate_hz
-    omega = np.asarray(omega, dtype=float)
-    omega = omega[omega < 0.999 * math.pi / ts]
-    s = 1j * omega
-    zoh = (1 - np.exp(-s * ts)) / (s * ts)
-    resp = discrete_pid_response(design.kp, design.ki, design.kd, loop.tf, ts, omega)
-    return omega, resp * zoh * design.plant(s)
-
-
-def flown_margins(design: DominantPoleDesign, loop: OnboardLoop) -> Margins:
-    """Margins of the loop as flown (see :func:`flown_loop_response`)."""
-    omega, resp = flown_loop_response(design, loop, frequency_grid(design))
-    return margins_from_response(resp, omega)
 
 
 def simulate_onboard(

@@ -14,17 +14,18 @@ import numpy as np
 
 from hexagcs import jsontext
 from hexagcs.errors import FileFormatError, UsageError
-from hexagcs.tune.analysis import Margins, StepMetrics
+from hexagcs.tune.analysis import StepMetrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, check, enforce
 from hexagcs.tune.dominant_poles import DominantPoleDesign, design
 from hexagcs.tune.gains import (
     DEFAULT_TF,
     DEFAULTS,
-    axis_code,
     axis_name,
+    default_gain,
     onboard_gains,
     write_gains_file,
 )
+from hexagcs.tune.margins import Margins
 from hexagcs.tune.plant import Plant, load_model
 from sitl.params import atomic_write_text
 
@@ -224,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     lam = parse_pole(args.pole)
     if not (args.rate > 0 and math.isfinite(args.rate)):
         raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
-    imax = args.imax if args.imax is not None else DEFAULTS[f"ATC_RAT_{axis_code(axis)}_IMAX"]
+    imax = args.imax if args.imax is not None else default_gain(axis, "IMAX")
     loop = OnboardLoop(
         rate_hz=args.rate,
         out_max=args.out_max,

@@ -27,10 +27,10 @@ from pathlib import Path
 
 from hexagcs import paramfile
 from hexagcs.errors import UsageError
-from sitl.flight import attitude, modes
+from sitl.flight import attitude, modes, rate_gains
 from sitl.params import Param
 
-AXES = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+AXES = dict(zip(("roll", "pitch", "yaw"), rate_gains.AXES, strict=True))
 
 DEFAULT_TF = 2.0 / 60.0
 
@@ -44,7 +44,11 @@ DEFAULTS: dict[str, float] = {name: float(p.default) for name, p in DECLARED.ite
 
 @dataclass(frozen=True)
 class OnboardGains:
-    """The parameters of one axis's rate PID, in the vehicle's units."""
+    """The parameters of one axis's rate PID, in the vehicle's units.
+
+    The gain fields are the vehicle's :data:`sitl.flight.rate_gains.KEYS` in lower case,
+    in the same order.
+    """
 
     axis: str
     p: float
@@ -61,14 +65,7 @@ class OnboardGains:
 
     def params(self) -> dict[str, float]:
         x = axis_code(self.axis)
-        return {
-            f"ATC_RAT_{x}_P": self.p,
-            f"ATC_RAT_{x}_I": self.i,
-            f"ATC_RAT_{x}_D": self.d,
-            f"ATC_RAT_{x}_MU": self.mu,
-            f"ATC_RAT_{x}_IMAX": self.imax,
-            f"ATC_RAT_{x}_SPW": self.spw,
-        }
+        return {rate_gains.param_name(x, k): getattr(self, k.lower()) for k in rate_gains.KEYS}
 
 
 def axis_code(axis: str) -> str:
@@ -84,6 +81,11 @@ def axis_code(axis: str) -> str:
 def axis_name(axis: str) -> str:
     code = axis_code(axis)
     return next(k for k, v in AXES.items() if v == code)
+
+
+def default_gain(axis: str, key: str) -> float:
+    """The vehicle's default of one rate gain, e.g. ``default_gain("roll", "IMAX")``."""
+    return DEFAULTS[rate_gains.param_name(axis_code(axis), key)]
 
 
 def onboard_gains(
@@ -103,28 +105,25 @@ def onboard_gains(
     the vehicle's default integrator limit.
     """
     if imax is None:
-        imax = DEFAULTS[f"ATC_RAT_{axis_code(axis)}_IMAX"]
+        imax = default_gain(axis, "IMAX")
     if not (tf >= 0 and math.isfinite(tf)):
         raise UsageError(f"derivative filter time constant must be ≥ 0 s, got {tf}")
     if not (imax >= 0 and math.isfinite(imax)):
         raise UsageError(f"integrator limit must be ≥ 0 %, got {imax}")
     if not 0.0 <= spw <= 1.0:
         raise UsageError(f"set-point weight must be in [0, 1], got {spw}")
-    mu = tf / kd if kd != 0 else DEFAULTS[f"ATC_RAT_{axis_code(axis)}_MU"]
+    mu = tf / kd if kd != 0 else default_gain(axis, "MU")
     return OnboardGains(axis_name(axis), float(kp), float(ki), float(kd), mu, imax, spw)
 
 
 def gains_from_params(params: Mapping[str, float], axis: str) -> OnboardGains:
     """Read one axis's gains back from a parameter set (missing names: vehicle defaults)."""
     x = axis_code(axis)
-
-    def get(suffix: str) -> float:
-        name = f"ATC_RAT_{x}_{suffix}"
-        return float(params.get(name, DEFAULTS[name]))
-
-    return OnboardGains(
-        axis_name(axis), get("P"), get("I"), get("D"), get("MU"), get("IMAX"), get("SPW")
-    )
+    values = {}
+    for key in rate_gains.KEYS:
+        name = rate_gains.param_name(x, key)
+        values[key.lower()] = float(params.get(name, DEFAULTS[name]))
+    return OnboardGains(axis_name(axis), **values)
 
 
 def refusals(gains: OnboardGains) -> list[str]:

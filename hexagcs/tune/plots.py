@@ -14,9 +14,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (backend must be chosen first)
 import numpy as np  # noqa: E402
 
-from hexagcs.tune.analysis import designed_step, frequency_grid, loop_response  # noqa: E402
-from hexagcs.tune.checks import CheckReport, OnboardLoop, flown_loop_response  # noqa: E402
+from hexagcs.tune.analysis import designed_step  # noqa: E402
+from hexagcs.tune.checks import CheckReport, OnboardLoop  # noqa: E402
 from hexagcs.tune.dominant_poles import DominantPoleDesign, characteristic  # noqa: E402
+from hexagcs.tune.margins import flown_loop_response, frequency_grid, loop_response  # noqa: E402
 from hexagcs.tune.plant import trim  # noqa: E402
 
 

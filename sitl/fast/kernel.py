@@ -54,7 +54,10 @@ from sitl.fast.layout import (
     CP_OUT_MAX,
     CP_POSXY_P,
     CP_POSZ_P,
-    CP_RAT0,
+    CP_RAT_END,
+    CP_RAT_PIT,
+    CP_RAT_RLL,
+    CP_RAT_YAW,
     CP_RATE_MAX,
     CP_SPEED_DN,
     CP_SPEED_UP,
@@ -134,6 +137,7 @@ from sitl.flight.altitude import altitude_step, climb_from_stick, position_step
 from sitl.flight.attitude import angle_to_rate, rate_loop
 from sitl.flight.mixer import mix
 from sitl.flight.pid import PID_SIZE, pid_reset
+from sitl.flight.rate_gains import RG_SPW
 from sitl.flight.throttle import throttle_map
 from sitl.model.thruster import ESC_POLY, PWM_MAX, PWM_MIN
 from sitl.sensors import accel_tilt, wrap_pi
@@ -533,21 +537,14 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
             # Idle on the ground: no integral wind-up against the ground.
             for a in range(3):
                 cm[CM_PID0 + a * PID_SIZE] = 0.0
-        up = rate_loop(cm, CM_PID0, cp[CP_RAT0 : CP_RAT0 + 6], p_des, gyro_p, ts, out_max, extra_p)
+        up = rate_loop(cm, CM_PID0, cp[CP_RAT_RLL:CP_RAT_PIT], p_des, gyro_p, ts, out_max, extra_p)
         uq = rate_loop(
-            cm,
-            CM_PID0 + PID_SIZE,
-            cp[CP_RAT0 + 6 : CP_RAT0 + 12],
-            q_des,
-            gyro_q,
-            ts,
-            out_max,
-            extra_q,
+            cm, CM_PID0 + PID_SIZE, cp[CP_RAT_PIT:CP_RAT_YAW], q_des, gyro_q, ts, out_max, extra_q
         )
         ur = rate_loop(
             cm,
             CM_PID0 + 2 * PID_SIZE,
-            cp[CP_RAT0 + 12 : CP_RAT0 + 18],
+            cp[CP_RAT_YAW:CP_RAT_END],
             r_des,
             gyro_r,
             ts,
@@ -560,9 +557,9 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
         uq = 0.0
         ur = 0.0
         u_w = -100.0
-        pid_reset(cm, CM_PID0, cp[CP_RAT0 + 5] * p_des - gyro_p)
-        pid_reset(cm, CM_PID0 + PID_SIZE, cp[CP_RAT0 + 11] * q_des - gyro_q)
-        pid_reset(cm, CM_PID0 + 2 * PID_SIZE, cp[CP_RAT0 + 17] * r_des - gyro_r)
+        pid_reset(cm, CM_PID0, cp[CP_RAT_RLL + RG_SPW] * p_des - gyro_p)
+        pid_reset(cm, CM_PID0 + PID_SIZE, cp[CP_RAT_PIT + RG_SPW] * q_des - gyro_q)
+        pid_reset(cm, CM_PID0 + 2 * PID_SIZE, cp[CP_RAT_YAW + RG_SPW] * r_des - gyro_r)
         cm[CM_ALT_I] = 0.0
         for i in range(mixer.shape[0]):
             pwm[i] = PWM_MIN

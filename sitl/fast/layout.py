@@ -4,6 +4,8 @@ The kernel keeps all state in float64 arrays so one compiled call can advance ma
 periods without touching Python objects; these constants name the slots.
 """
 
+from sitl.flight import rate_gains
+
 MAX_ROTORS = 8
 DELAY_RING = 128  # physics steps of propulsion delay the ring buffer can hold
 
@@ -47,7 +49,10 @@ PP_SIZE = 33
 
 # --- controller parameters (cp) --------------------------------------------------------
 (CP_TS, CP_ANG_P_R, CP_ANG_P_P, CP_ANGLE_MAX, CP_RATE_MAX, CP_YRATE_MAX, CP_OUT_MAX) = range(7)
-CP_RAT0 = 7  # 3 axes × (P, I, D, MU, IMAX, SPW)
+# One block of rate gains per axis (roll, pitch, yaw), each laid out as sitl.flight.rate_gains.
+CP_RAT0 = 7
+(CP_RAT_RLL, CP_RAT_PIT, CP_RAT_YAW) = (CP_RAT0 + a * rate_gains.RG_SIZE for a in range(3))
+CP_RAT_END = CP_RAT0 + len(rate_gains.AXES) * rate_gains.RG_SIZE
 (
     CP_THR_EXPO,
     CP_THR_ULIM,
@@ -69,8 +74,8 @@ CP_RAT0 = 7  # 3 axes × (P, I, D, MU, IMAX, SPW)
     CP_LOIT_SPEED,
     CP_LOIT_ANG_MAX,
     CP_GPS_A_ALPHA,
-) = range(CP_RAT0 + 18, CP_RAT0 + 18 + 20)
-CP_SIZE = CP_RAT0 + 18 + 20
+) = range(CP_RAT_END, CP_RAT_END + 20)
+CP_SIZE = CP_RAT_END + 20
 
 # --- controller memory (cm) ------------------------------------------------------------
 CM_PID0 = 0  # 3 PIDs × 3

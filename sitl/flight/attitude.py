@@ -15,26 +15,29 @@ from __future__ import annotations
 from numba import njit
 
 from sitl.flight.pid import PID_SIZE, pid_update
+from sitl.flight.rate_gains import KEYS, RG_D, RG_I, RG_IMAX, RG_MU, RG_P, RG_SPW, param_name
 from sitl.params import Param, declare
 
 
 def _rate_params(axis: str, p: float, d: float) -> tuple[Param, ...]:
+    """The six gains of :mod:`sitl.flight.rate_gains`, declared in its slot order."""
     name = {"RLL": "roll", "PIT": "pitch", "YAW": "yaw"}[axis]
+    key = {k: param_name(axis, k) for k in KEYS}
     return (
-        Param(f"ATC_RAT_{axis}_P", p, 0.0, 1000.0, "%/(rad/s)", f"{name} rate P gain K_P (4.5)"),
-        Param(f"ATC_RAT_{axis}_I", 0.0, 0.0, 1000.0, "%/rad", f"{name} rate I gain K_I (4.3)"),
-        Param(f"ATC_RAT_{axis}_D", d, 0.0, 1000.0, "%·s/rad", f"{name} rate D gain K_D (4.5)"),
+        Param(key["P"], p, 0.0, 1000.0, "%/(rad/s)", f"{name} rate P gain K_P (4.5)"),
+        Param(key["I"], 0.0, 0.0, 1000.0, "%/rad", f"{name} rate I gain K_I (4.3)"),
+        Param(key["D"], d, 0.0, 1000.0, "%·s/rad", f"{name} rate D gain K_D (4.5)"),
         Param(
-            f"ATC_RAT_{axis}_MU",
+            key["MU"],
             0.001,
             0.0,
             1.0,
             "rad/%",
             f"{name} derivative filter coefficient µ of (4.2): filter time constant K_D·µ seconds",
         ),
-        Param(f"ATC_RAT_{axis}_IMAX", 20.0, 0.0, 100.0, "%", f"{name} integrator limit"),
+        Param(key["IMAX"], 20.0, 0.0, 100.0, "%", f"{name} integrator limit"),
         Param(
-            f"ATC_RAT_{axis}_SPW",
+            key["SPW"],
             1.0,
             0.0,
             1.0,
@@ -85,18 +88,19 @@ def angle_to_rate(angle_cmd: float, angle: float, kp: float, rate_max: float) ->
 
 @njit(cache=True)
 def rate_loop(mem, off, axis_gains, rate_des, rate_meas, ts, out_max, extra):
-    """(4.7)/(4.9)/(4.10) for one axis; ``axis_gains`` = (P, I, D, MU, IMAX, SPW)."""
+    """(4.7)/(4.9)/(4.10) for one axis; ``axis_gains`` in the layout of
+    :mod:`sitl.flight.rate_gains`."""
     return pid_update(
         mem,
         off,
         rate_des,
         rate_meas,
-        axis_gains[0],
-        axis_gains[1],
-        axis_gains[2],
-        axis_gains[3],
-        axis_gains[5],
-        axis_gains[4],
+        axis_gains[RG_P],
+        axis_gains[RG_I],
+        axis_gains[RG_D],
+        axis_gains[RG_MU],
+        axis_gains[RG_SPW],
+        axis_gains[RG_IMAX],
         out_max,
         ts,
         extra,

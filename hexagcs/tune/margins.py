@@ -1,0 +1,110 @@
+"""Stability margins of a designed loop, as designed and as flown.
+
+Margins are read from the loop's frequency response with the exact delay factor
+e^(−jωTd) (python-control's ``stability_margins`` on an FRD), so no Padé error enters them.
+The designed loop is the continuous F(s)·G(s) of chapter 6; the loop as flown replaces F by
+the onboard discrete PID (4.3) and adds the zero-order hold of the sampled controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import control
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexagcs.tune.dominant_poles import DominantPoleDesign
+
+if TYPE_CHECKING:
+    from hexagcs.tune.checks import OnboardLoop
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Gain margin (dB, inf when the phase never crosses −180°), phase margin (deg, inf
+    when |L| never crosses 1) and the frequencies (rad/s, nan when absent) where they are
+    read."""
+
+    gm_db: float
+    pm_deg: float
+    w_phase_cross: float
+    w_gain_cross: float
+
+
+def pid_response(kp: float, ki: float, kd: float, s: ArrayLike) -> NDArray[np.complex128]:
+    """F(s) = KP + KI/s + KD·s, the ideal PID of chapter 6."""
+    s = np.asarray(s, dtype=complex)
+    return kp + ki / s + kd * s
+
+
+def discrete_pid_response(
+    kp: float, ki: float, kd: float, tf: float, ts: float, omega: ArrayLike
+) -> NDArray[np.complex128]:
+    """F[z] of (4.3) at z = e^(jωTs): KP + KI·Ts/(1 − z⁻¹) + KD·(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
+    zi = np.exp(-1j * np.asarray(omega, dtype=float) * ts)
+    return kp + ki * ts / (1 - zi) + kd * (1 - zi) / (tf * (1 - zi) + ts)
+
+
+def frequency_grid(design: DominantPoleDesign, points: int = 4000) -> NDArray[np.float64]:
+    """Log-spaced ω (rad/s) from well below to well above every pole, zero and λ."""
+    mags = [abs(design.lam)]
+    mags += [abs(x) for x in np.concatenate([design.poles, design.zeros]) if abs(x) > 0]
+    mags += [abs(x) for x in np.roots(design.plant.D) if abs(x) > 0]
+    lo = max(min(mags) * 1e-3, 1e-5)
+    hi = min(max(mags) * 1e2, 1e6)
+    if design.plant.delay > 0:
+        hi = max(hi, 100.0 / design.plant.delay)  # resolve the delay's phase roll-off
+    return np.geomspace(lo, hi, points)
+
+
+def margins_from_response(response: NDArray[np.complex128], omega: ArrayLike) -> Margins:
+    """Margins of a loop given by its frequency response L(jω) on the grid ``omega``."""
+    omega = np.asarray(omega, dtype=float)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
+    gm_db = math.inf if not np.isfinite(gm) else 20.0 * math.log10(gm) if gm > 0 else -math.inf
+    return Margins(
+        gm_db=float(gm_db),
+        pm_deg=float(pm) if np.isfinite(pm) else math.inf,
+        w_phase_cross=float(wpc),
+        w_gain_cross=float(wgc),
+    )
+
+
+def loop_response(design: DominantPoleDesign, omega: ArrayLike) -> NDArray[np.complex128]:
+    """L(jω) = F(jω)·G(jω) of the designed loop, exact delay."""
+    s = 1j * np.asarray(omega, dtype=float)
+    return pid_response(design.kp, design.ki, design.kd, s) * design.plant(s)
+
+
+def design_margins(design: DominantPoleDesign) -> Margins:
+    """Gain and phase margin of the designed continuous loop F·G."""
+    omega = frequency_grid(design)
+    return margins_from_response(loop_response(design, omega), omega)
+
+
+def flown_loop_response(
+    design: DominantPoleDesign, loop: OnboardLoop, omega: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    """The loop as flown, F[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
+
+    The sampled loop is represented by its fundamental: the zero-order hold contributes
+    (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay, and aliasing is neglected,
+    which holds while the plant rolls off below the Nyquist frequency π/Ts. Frequencies
+    at or above π/Ts are dropped; returns the kept ω and the response there.
+    """
+    ts = 1.0 / loop.rate_hz
+    omega = np.asarray(omega, dtype=float)
+    omega = omega[omega < 0.999 * math.pi / ts]
+    s = 1j * omega
+    zoh = (1 - np.exp(-s * ts)) / (s * ts)
+    resp = discrete_pid_response(design.kp, design.ki, design.kd, loop.tf, ts, omega)
+    return omega, resp * zoh * design.plant(s)
+
+
+def flown_margins(design: DominantPoleDesign, loop: OnboardLoop) -> Margins:
+    """Margins of the loop as flown (see :func:`flown_loop_response`)."""
+    omega, resp = flown_loop_response(design, loop, frequency_grid(design))
+    return margins_from_response(resp, omega)
