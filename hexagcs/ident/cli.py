@@ -15,6 +15,9 @@ from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult
 from hexagcs.ident.preprocess import check_same_rate
 from hexagcs.workers import worker_count
 
+#: File suffixes read as flight logs of other autopilots (hexagcs.logfiles).
+LOG_SUFFIXES = (".bin", ".ulg")
+
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``ident`` sub-command to the main parser's sub-parsers."""
@@ -22,10 +25,12 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "ident",
         help="identify attitude-rate models from input-output data",
         description="Estimate ARX, ARMAX, OE, BJ or process models from a .csv/.npz file "
-        "with columns t, u, y, or from a campaign directory (datasets/<axis>_est.npz, "
-        "<axis>_val.npz). Without validation data the record is split 2/3 : 1/3.",
+        "with columns t, u, y, from a campaign directory (datasets/<axis>_est.npz, "
+        "<axis>_val.npz), or from a flight log of ArduPilot (.bin) or PX4 (.ulg). Without "
+        "validation data the record is split 2/3 : 1/3.",
     )
-    p.add_argument("data", metavar="DATA", help=".csv or .npz file, or a campaign directory")
+    p.add_argument("data", metavar="DATA",
+                   help=".csv or .npz file, a campaign directory, or a .bin/.ulg flight log")  # fmt: skip
     p.add_argument("--structure", choices=(*STRUCTURES, "all"),
                    help="model structure (default: arx, armax, oe and process)")  # fmt: skip
     p.add_argument("--orders", nargs="+", metavar="N",
@@ -49,6 +54,12 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--detrend", choices=("auto", "constant", "linear", "none"), default="auto",
                    help="remove means, lines, or nothing before filtering; auto (default): "
                    "nothing for campaign datasets (flown from trimmed hover), means otherwise")  # fmt: skip
+    p.add_argument("--window", metavar="T0:T1",
+                   help="flight log: identify from this stretch (s since boot) only")  # fmt: skip
+    p.add_argument("--input", metavar="FIELD",
+                   help="flight log: the model input, e.g. RATE.ROut or vehicle_torque_setpoint.xyz[0]")  # fmt: skip
+    p.add_argument("--output", metavar="FIELD",
+                   help="flight log: the model output, e.g. RATE.R or vehicle_angular_velocity.xyz[0]")  # fmt: skip
     p.set_defaults(func=run)
     return p
 
@@ -99,6 +110,14 @@ def run(args: argparse.Namespace) -> int:
               prepare_data=not args.no_prepare, cutoff_hz=args.cutoff,
               resample_hz=args.resample,
               detrend=None if args.detrend == "none" else args.detrend)  # fmt: skip
+    if path.suffix.lower() in LOG_SUFFIXES:
+        if args.validate:
+            raise UsageError("--validate applies to .csv/.npz data, not to a flight log")
+        from hexagcs.logfiles.ident import run as run_log
+
+        return run_log(args, kw, _print_text)
+    if args.window or args.input or args.output:
+        raise UsageError("--window, --input and --output apply to flight logs (.bin, .ulg)")
     truths: dict = {}
     if path.is_dir():
         if args.validate:

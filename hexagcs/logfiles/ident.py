@@ -1,0 +1,395 @@
+"""``hexagcs ident FLIGHT.bin|FLIGHT.ulg``: rate models from a real flight's log.
+
+For each axis: the autopilot's input and output fields (:mod:`~hexagcs.logfiles.signals`),
+estimation and validation segments (:mod:`~hexagcs.logfiles.windows`), both on one time
+base in SI units, then the same identification (``ident.batch.identify_axes``) and report
+(``ident.report.write_report``) as a campaign's datasets, with the log's provenance, the
+parameters the vehicle flew with and the warnings added to the report.
+
+Warnings say what to change on the vehicle: a log rate too low for the band, low
+coherence, a saturated input, closed-loop data only. A log with nothing usable raises a
+one-line :class:`~hexagcs.logfiles.flightlog.LogError`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.preprocess import DEFAULT_CUTOFF_HZ, IdData
+from hexagcs.logfiles import kind_of
+from hexagcs.logfiles.flightlog import FlightLog, LogError
+from hexagcs.logfiles.signals import (
+    AXES,
+    DATAFLASH_TYPES,
+    METHOD,
+    ULOG_TOPICS,
+    Aligned,
+    Signal,
+    SignalChoice,
+    align,
+    choose,
+)
+from hexagcs.logfiles.windows import Plan, Segment, excitation_segments, parse_window, plan
+
+#: The band needs the log rate at least this many times its upper edge.
+MIN_RATE_FACTOR = 4.0
+#: Below this mean coherence over the band the data carry little of the dynamics.
+LOW_COHERENCE = 0.5
+#: Share of samples at ±1 (normalised controller output) that makes the input saturated.
+SATURATION_SHARE = 0.05
+#: ArduCopter's LOG_BITMASK bit that logs RATE (and ATT) at the loop rate.
+ATTITUDE_FAST_BIT = 0
+
+_AP_GAINS = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+_PX4_GAINS = {"roll": "ROLL", "pitch": "PITCH", "yaw": "YAW"}
+
+
+@dataclass
+class AxisData:
+    """One axis ready for identification, and what was decided on the way."""
+
+    axis: str
+    choice: SignalChoice
+    plan: Plan
+    segments: list[Segment]
+    est: IdData
+    val: IdData | None
+    aligned: Aligned
+    cutoff_hz: float | None
+    resample_hz: float | None
+    warnings: list[str] = field(default_factory=list)
+    params: dict[str, float] = field(default_factory=dict)
+
+
+def flown_parameters(log: FlightLog, axis: str, t: float) -> dict[str, float]:
+    """The rate-controller and logging parameters of ``axis`` in force at ``t``."""
+    if log.kind == "dataflash":
+        a = _AP_GAINS[axis]
+        names = [f"ATC_RAT_{a}_{k}" for k in ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE",
+                                               "FLTD", "SMAX")]  # fmt: skip
+        names += ["SCHED_LOOP_RATE", "INS_GYRO_FILTER", "LOG_BITMASK"]
+    else:
+        a = _PX4_GAINS[axis]
+        names = [f"MC_{a}RATE_{k}" for k in ("P", "I", "D", "K", "FF")] + [f"MC_{a}_P"]
+        names += ["IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "IMU_GYRO_RATEMAX", "SDLOG_PROFILE"]
+    return {n: v for n in names if (v := log.param_at(n, t)) is not None}
+
+
+def _hold_ts(log: FlightLog) -> float:
+    """How long the rate controller holds its output: one period of its loop."""
+    rate = (
+        log.param("SCHED_LOOP_RATE") if log.kind == "dataflash" else log.param("IMU_GYRO_RATEMAX")
+    )
+    return 1.0 / rate if rate and rate > 0 else 0.0
+
+
+def _iddata(a: Aligned, name: str, axis: str, hold_ts: float) -> IdData:
+    """The aligned window as identification data, timed from its first sample."""
+    ts = 1.0 / a.fs
+    hold = hold_ts if 0.0 < hold_ts < ts else 0.0
+    return IdData(t=np.arange(a.t.size) * ts, u=a.u, y=a.y, Ts=ts, name=name, axis=axis,
+                  hold_ts=hold)  # fmt: skip
+
+
+def low_rate_warning(
+    log: FlightLog, choice: SignalChoice, fs: float, band_top: float
+) -> str | None:
+    """What to change when the log rate ``fs`` is too low for a band up to ``band_top`` Hz."""
+    if fs >= MIN_RATE_FACTOR * band_top:
+        return None
+    topics = sorted({choice.input.topic, choice.output.topic})
+    head = (f"{choice.axis}: {' and '.join(topics)} logged at {fs:.3g} Hz, "
+            f"too slow for the band up to {band_top:g} Hz (needs at least "
+            f"{MIN_RATE_FACTOR * band_top:g} Hz; the rate loop's dynamics reach beyond it): ")  # fmt: skip
+    if log.kind == "dataflash":
+        bitmask = log.param("LOG_BITMASK")
+        fix = (f"set bit {ATTITUDE_FAST_BIT} (ATTITUDE_FAST) of LOG_BITMASK"
+               + (f" (LOG_BITMASK {int(bitmask)} → {int(bitmask) | 1 << ATTITUDE_FAST_BIT})"
+                  if bitmask is not None else "")
+               + ": ArduCopter logs RATE at 10 Hz without it, at the loop rate with it; "
+               "or fly SYSTEMID, which logs RATE and SIDD fast")  # fmt: skip
+    else:
+        fix = (
+            "add bit 3 (system identification) or bit 4 (high rate) to SDLOG_PROFILE "
+            "so PX4 logs the torque set-point and the angular velocity fast"
+        )
+    return head + fix
+
+
+def saturation_warning(log: FlightLog, choice: SignalChoice, u: np.ndarray) -> str | None:
+    """A warning when the normalised controller output sat at ±1 too often."""
+    if choice.closed_loop or u.size == 0 or not np.all(np.isfinite(u)):
+        return None
+    share = float(np.mean(np.abs(u) >= 0.99))
+    if share <= SATURATION_SHARE:
+        return None
+    fix = "lower SID_MAGNITUDE" if log.kind == "dataflash" else "fly smaller inputs"
+    return (f"{choice.axis}: the input {choice.input.label} sat at ±1 for {100 * share:.0f} % of "
+            f"the estimation data: a linear model fits it poorly ({fix})")  # fmt: skip
+
+
+def closed_loop_warning(log: FlightLog, choice: SignalChoice) -> str | None:
+    if not choice.closed_loop:
+        return None
+    fix = ("log vehicle_torque_setpoint (SDLOG_PROFILE bit 3, system identification)"
+           if log.kind == "ulog" else "log RATE with ROut/POut/YOut")  # fmt: skip
+    return (f"{choice.axis}: only closed-loop data ({choice.input.label} → "
+            f"{choice.output.label}): the model is the closed rate loop, not the vehicle; "
+            f"for a plant model {fix}")  # fmt: skip
+
+
+def _cutoff(log: FlightLog, axis: str, fs: float, user: float | None) -> tuple[float | None, bool]:
+    """The low-pass for this axis and whether the log rate forced it down."""
+    if user is not None:
+        return user, False
+    default = DEFAULT_CUTOFF_HZ.get(axis, 5.0)
+    if default > 0.4 * fs:
+        return round(0.4 * fs, 3), True
+    return None, False
+
+
+def prepare_axis(
+    log: FlightLog,
+    axis: str,
+    *,
+    window: tuple[float, float] | None = None,
+    input: str | None = None,
+    output: str | None = None,
+    cutoff_hz: float | None = None,
+    resample_hz: float | None = None,
+) -> AxisData:
+    """Choose signals and segments of ``axis`` and cut its estimation/validation data."""
+    choice = choose(log, axis, input, output)
+    p, segs = plan(log, choice, window)
+    a = align(log, choice, p.est.t0, p.est.t1)
+    hold = _hold_ts(log)
+    est = _iddata(a, f"{log.path.name} {p.est.describe()}", axis, hold)
+    warnings = list(p.notes)
+    val = None
+    if p.val is not None:
+        av = align(log, choice, p.val.t0, p.val.t1)
+        if abs(av.fs - a.fs) <= 1e-3 * a.fs:
+            # the same rate within the jitter of the logged times: on the estimation grid
+            av = Aligned(av.t, av.u, av.y, a.fs, av.input_hz, av.output_hz, av.u_unit,
+                         av.y_unit, av.max_gap)  # fmt: skip
+            val = _iddata(av, f"{log.path.name} {p.val.describe()}", axis, hold)
+        else:
+            warnings.append(f"{axis}: the validation segment is logged at {av.fs:.3g} Hz, the "
+                            f"estimation one at {a.fs:.3g} Hz: the estimation data are split "
+                            "instead")  # fmt: skip
+    cut, forced = _cutoff(log, axis, a.fs, cutoff_hz)
+    band_top = cut if cut is not None else DEFAULT_CUTOFF_HZ.get(axis, 5.0)
+    if forced:
+        band_top = DEFAULT_CUTOFF_HZ.get(axis, 5.0)
+    for w in (low_rate_warning(log, choice, a.fs, band_top),
+              saturation_warning(log, choice, est.u), closed_loop_warning(log, choice)):  # fmt: skip
+        if w:
+            warnings.append(w)
+    if a.max_gap > max(5.0 / a.fs, 0.25):
+        warnings.append(f"{axis}: a gap of {a.max_gap:.2f} s without records in the estimation "
+                        "segment; the time base interpolates across it")  # fmt: skip
+    eff_cut = cut if cut is not None else DEFAULT_CUTOFF_HZ.get(axis, 5.0)
+    if resample_hz is None and a.fs > 8 * eff_cut:
+        # closed-loop ARX on data sampled far above the low-pass is biased (docs/identification.md)
+        resample_hz = 4 * eff_cut
+    return AxisData(axis, choice, p, segs, est, val, a, cut, resample_hz, warnings,
+                    flown_parameters(log, axis, p.est.t0))  # fmt: skip
+
+
+def coherence_warning(log: FlightLog, axis: str, result) -> str | None:
+    """A warning when the input–output coherence is low over the band."""
+    f, c = result.freq.f, result.freq.coherence
+    lo, hi = result.band_hz
+    sel = (f >= lo) & (f <= hi)
+    if not np.any(sel):
+        return None
+    mean = float(np.mean(c[sel]))
+    if mean >= LOW_COHERENCE:
+        return None
+    fix = (
+        "fly a SYSTEMID sweep of this axis (SID_AXIS, a larger SID_MAGNITUDE)"
+        if log.kind == "dataflash"
+        else "fly PX4's autotune or sharper stick inputs on this axis"
+    )
+    return (f"{axis}: low input–output coherence ({mean:.2f} on average over {lo:g}–{hi:g} Hz): "
+            f"the input barely excites the dynamics or noise dominates; {fix}")  # fmt: skip
+
+
+def default_axes(log: FlightLog) -> list[str]:
+    """The axes the log's excitation segments excite; all three without any."""
+    excited = {s.axis for s in excitation_segments(log)}
+    if None in excited or not excited:
+        return list(AXES)
+    return [a for a in AXES if a in excited]
+
+
+def _types(kind: str, overrides: list[str]) -> list[str]:
+    base = list(DATAFLASH_TYPES if kind == "dataflash" else ULOG_TOPICS)
+    for text in overrides:
+        base.append(Signal.parse(text).topic.split(".")[0] if kind == "ulog" else
+                    Signal.parse(text).topic)  # fmt: skip
+    return base
+
+
+def log_section(log: FlightLog, axes: list[AxisData], warnings: list[str]) -> list[str]:
+    """The report's Markdown section on the log: provenance, signals, segments, parameters."""
+    size = log.path.stat().st_size / 1e6 if log.path.exists() else 0.0
+    lines = ["## Log", "",
+             f"- file: `{log.path.name}` ({'DataFlash' if log.kind == 'dataflash' else 'ULog'}, "
+             f"{size:.1f} MB)",
+             f"- autopilot: {log.provenance.describe()}",
+             f"- time base: {METHOD}"]  # fmt: skip
+    for ad in axes:
+        c = ad.choice
+        lines.append(f"- {ad.axis}: input `{c.input.label}` ({ad.aligned.u_unit or 'normalised'}) "
+                     f"→ output `{c.output.label}` ({ad.aligned.y_unit}), {c.why}; "
+                     f"{ad.aligned.fs:.4g} Hz")  # fmt: skip
+        lines.append(f"  - estimation: {ad.plan.est.describe()}; validation: "
+                     + (ad.plan.val.describe() if ad.val is not None else
+                        "the last third of the estimation segment"))  # fmt: skip
+        if ad.params:
+            lines.append("  - parameters flown: "
+                         + ", ".join(f"{k} = {v:.6g}" for k, v in ad.params.items()))  # fmt: skip
+    if log.notes:
+        lines.append("- reader: " + "; ".join(log.notes))
+    lines.append("")
+    if warnings:
+        lines += ["### Warnings", ""] + [f"- {w}" for w in warnings] + [""]
+    return lines
+
+
+def _insert_section(report: Path, section: list[str]) -> None:
+    from sitl.params import atomic_write_text
+
+    text = report.read_text(encoding="utf-8").splitlines()
+    head, rest = text[:2], text[2:]
+    atomic_write_text(report, "\n".join(head + section + rest) + "\n")
+
+
+def _identify(prepared: list[AxisData], identify_kw: dict, out: Path | None, jobs: int | None,
+              name: str, warnings: list[str]):  # fmt: skip
+    """``(AxisData, (IdentResult, figures))`` per axis, in order; axes with the same low-pass
+    and resampling share one ``identify_axes`` call (one pool of workers)."""
+    from hexagcs.ident.batch import AxisJob, identify_axes
+    from hexagcs.workers import worker_count
+
+    groups: dict[tuple, list[AxisData]] = {}
+    for ad in prepared:
+        groups.setdefault((ad.cutoff_hz, ad.resample_hz), []).append(ad)
+    done: dict[str, tuple] = {}
+    for (cut, rs), members in groups.items():
+        kw = dict(identify_kw, cutoff_hz=cut, resample_hz=rs)
+        jobs_ = [AxisJob(ad.est, ad.val) for ad in members]
+        workers = jobs or worker_count(len(jobs_) * 4)
+        try:
+            for ad, res in zip(members, identify_axes(jobs_, figures_dir=out, workers=workers, **kw),
+                               strict=True):  # fmt: skip
+                done[ad.axis] = res
+        except IdentError as exc:
+            if len(prepared) == 1:
+                raise LogError(f"{name}: {prepared[0].axis}: {exc}") from None
+            # one axis failed: try the others of the group on their own
+            for ad in members:
+                try:
+                    done[ad.axis] = identify_axes([AxisJob(ad.est, ad.val)], figures_dir=out,
+                                                  workers=workers, **kw)[0]  # fmt: skip
+                except IdentError as exc1:
+                    warnings.append(f"{ad.axis}: skipped ({exc1})")
+    return [(ad, done[ad.axis]) for ad in prepared if ad.axis in done]
+
+
+def run(args: argparse.Namespace, identify_kw: dict, print_text) -> int:
+    """``hexagcs ident`` on a log file (called by ``ident.cli.run``, which passes its
+    identification options and its text printer of results)."""
+    import sys
+
+    from hexagcs import jsontext
+    from hexagcs.ident.modelfile import save_model, to_summary_dict
+    from hexagcs.logfiles import load
+
+    path = Path(args.data)
+    kind = kind_of(path)
+    overrides = [s for s in (args.input, args.output) if s]
+    log = load(path, _types(kind, overrides))
+    window = parse_window(args.window) if args.window else None
+    axes = [args.axis] if args.axis else default_axes(log)
+    prepared: list[AxisData] = []
+    skipped: list[str] = []
+    reasons: dict[str, str] = {}
+    for ax in axes:
+        try:
+            prepared.append(prepare_axis(log, ax, window=window, input=args.input,
+                                         output=args.output, cutoff_hz=args.cutoff,
+                                         resample_hz=args.resample))  # fmt: skip
+        except (LogError, IdentError) as exc:
+            if len(axes) == 1:
+                raise
+            reasons[ax] = str(exc).removeprefix(f"{path.name}: ")
+            skipped.append(f"{ax}: skipped ({reasons[ax]})")
+    if not prepared:
+        same = {r.replace(ax, "<axis>") for ax, r in reasons.items()}
+        why = (next(iter(reasons.values())).replace(axes[0], ", ".join(axes)) if len(same) == 1
+               else "; ".join(f"{ax}: {r}" for ax, r in reasons.items()))  # fmt: skip
+        raise LogError(f"{path.name}: nothing usable for identification: {why}")
+    out = Path(args.out) if args.out else None
+    results, figures, used, warnings = [], [], [], list(skipped)
+    for ad, (r, figs) in _identify(prepared, identify_kw, out, args.jobs, path.name, warnings):
+        best = max((m.fit_sim for m in r.models if m.fit_sim is not None and np.isfinite(m.fit_sim)),
+                   default=-np.inf)  # fmt: skip
+        if best <= 0:
+            msg = (
+                f"{ad.axis}: no model explains the validation data better than its mean "
+                f"(best simulation fit {best:.0f} %): nothing usable in this log for {ad.axis}"
+            )
+            if len(prepared) == 1:
+                raise LogError(f"{path.name}: {msg}")
+            warnings.append(msg)
+            continue
+        warnings += ad.warnings
+        cw = coherence_warning(log, ad.axis, r)
+        if cw:
+            warnings.append(cw)
+        results.append(r)
+        figures.append(figs)
+        used.append(ad)
+    warnings = list(dict.fromkeys(warnings))
+    if not results:
+        raise LogError(f"{path.name}: nothing usable for identification: " + "; ".join(warnings))
+    report = None
+    if out is not None:
+        from hexagcs.ident.report import write_report
+
+        report = write_report(results, out, {}, figures=figures)
+        _insert_section(report, log_section(log, used, warnings))
+        for r in results:
+            for m in r.models:
+                save_model(out / "models" / f"{r.axis or 'data'}_{m.structure}.json", m)
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if getattr(args, "json", False):
+        print(jsontext.dumps({
+            "log": {"file": path.name, "kind": log.kind, "autopilot": log.provenance.autopilot,
+                    "vehicle": log.provenance.vehicle, "version": log.provenance.version,
+                    "frame": log.provenance.frame, "board": log.provenance.board},
+            "axes": [{"axis": ad.axis, "input": ad.choice.input.label,
+                      "output": ad.choice.output.label, "fs": ad.aligned.fs,
+                      "estimation": [ad.plan.est.t0, ad.plan.est.t1],
+                      "validation": [ad.plan.val.t0, ad.plan.val.t1] if ad.val is not None else None,
+                      "parameters": ad.params} for ad in used],
+            "warnings": warnings,
+            "models": [to_summary_dict(m) for r in results for m in r.models],
+        }))  # fmt: skip
+    else:
+        print(f"{path.name}: {log.provenance.describe()}")
+        for ad in used:
+            print(f"{ad.axis}: {ad.choice.input.label} → {ad.choice.output.label} at "
+                  f"{ad.aligned.fs:.4g} Hz; estimation {ad.plan.est.describe()}")  # fmt: skip
+        print_text(results)
+        if report is not None:
+            print(f"report: {report}")
+    return 0

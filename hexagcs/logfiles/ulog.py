@@ -1,0 +1,165 @@
+"""PX4 ULog (``.ulg``) files, read through pyulog (PX4's own parser).
+
+Each logged topic instance becomes a :class:`~hexagcs.logfiles.flightlog.Topic` (instance 0
+keeps the topic's name, others are ``name.N``), timed by its ``timestamp`` (µs since
+boot → s). ULog does not store units; the units of the fields identification uses are
+those of PX4's message definitions (``msg/*.msg``), listed in :data:`UNITS`, and fields
+named with a unit suffix (``gyro_rad``, ``accelerometer_m_s2``) get it from the suffix.
+Parameters are the initial ones updated by the logged changes; modes come from
+``vehicle_status.nav_state``, armed from ``vehicle_status.arming_state`` and airborne from
+``vehicle_land_detected.landed``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from hexagcs.logfiles.flightlog import (
+    FlightLog,
+    LogError,
+    ModeChange,
+    Provenance,
+    Topic,
+    intervals_from_events,
+)
+
+#: Topics read whatever is asked: modes, arming, landed state.
+ALWAYS = ("vehicle_status", "vehicle_land_detected")
+
+#: Units of fields in PX4's message definitions (topic → field prefix → unit).
+UNITS: dict[str, dict[str, str]] = {
+    "vehicle_angular_velocity": {"xyz": "rad/s", "xyz_derivative": "rad/s/s"},
+    "vehicle_rates_setpoint": {"roll": "rad/s", "pitch": "rad/s", "yaw": "rad/s"},
+    "vehicle_torque_setpoint": {"xyz": ""},  # normalised, -1…1
+    "vehicle_thrust_setpoint": {"xyz": ""},
+    "actuator_controls_0": {"control": ""},  # normalised, -1…1 (throttle 0…1)
+    "vehicle_attitude": {"q": ""},
+    "vehicle_attitude_setpoint": {"roll_body": "rad", "pitch_body": "rad", "yaw_body": "rad"},
+    "vehicle_angular_acceleration": {"xyz": "rad/s/s"},
+}
+_SUFFIX_UNITS = (("_rad_s", "rad/s"), ("_m_s2", "m/s/s"), ("_m_s", "m/s"), ("_rad", "rad/s"),
+                 ("_deg", "deg"), ("_m", "m"), ("_hz", "Hz"), ("_v", "V"), ("_a", "A"))  # fmt: skip
+#: PX4 nav_state numbers (vehicle_status.msg).
+NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER",
+              5: "AUTO_RTL", 10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD",
+              15: "STAB", 17: "AUTO_TAKEOFF", 18: "AUTO_LAND", 19: "AUTO_FOLLOW_TARGET",
+              20: "AUTO_PRECLAND", 21: "ORBIT", 22: "AUTO_VTOL_TAKEOFF"}  # fmt: skip
+ARMING_STATE_ARMED = 2
+_RELEASE_TYPES = {255: "", 192: "-rc", 128: "-beta", 64: "-alpha", 0: "-dev"}
+
+
+def _unit(topic: str, field: str) -> str:
+    base = re.sub(r"\[\d+\]$", "", field)
+    known = UNITS.get(topic, {})
+    if base in known:
+        return known[base]
+    # gyro_rad[0] is a rate (rad/s) in sensor_combined: PX4 names it after the radian
+    if topic == "sensor_combined" and base == "gyro_rad":
+        return "rad/s"
+    for suffix, unit in _SUFFIX_UNITS:
+        if base.endswith(suffix):
+            return unit
+    if base in ("timestamp", "timestamp_sample"):
+        return "s"
+    return ""
+
+
+def _scale(field: str) -> float:
+    return 1e-6 if re.sub(r"\[\d+\]$", "", field) in ("timestamp", "timestamp_sample") else 1.0
+
+
+def _version(info: dict) -> str:
+    rel = info.get("ver_sw_release")
+    if isinstance(rel, int | np.integer) and rel:
+        rel = int(rel)
+        major, minor, patch, kind = rel >> 24, (rel >> 16) & 255, (rel >> 8) & 255, rel & 255
+        return f"v{major}.{minor}.{patch}" + _RELEASE_TYPES.get(kind, f"-{kind}")
+    return str(info.get("ver_sw", ""))[:8]
+
+
+def _frame(params: dict) -> str:
+    parts = []
+    if "MAV_TYPE" in params:
+        from pymavlink.dialects.v20 import common
+
+        v = int(params["MAV_TYPE"])
+        enum = common.enums["MAV_TYPE"].get(v)
+        name = enum.name.removeprefix("MAV_TYPE_") if enum is not None else str(v)
+        parts.append(f"MAV_TYPE {v} ({name})")
+    if "SYS_AUTOSTART" in params:
+        parts.append(f"SYS_AUTOSTART {int(params['SYS_AUTOSTART'])}")
+    return ", ".join(parts)
+
+
+def _open(path: Path, names: list[str] | None):
+    from pyulog import ULog
+
+    try:
+        return ULog(os.fspath(path), names, disable_str_exceptions=True)
+    except FileNotFoundError:
+        raise LogError(f"no such file: {path}") from None
+    except Exception as exc:  # pyulog raises bare Exceptions and struct errors on broken files
+        raise LogError(f"{path}: cannot read the ULog ({exc})") from None
+
+
+def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightLog:
+    """Read a ULog into a :class:`~hexagcs.logfiles.flightlog.FlightLog`.
+
+    Parameters
+    ----------
+    types
+        Topic names to read (e.g. ``("vehicle_torque_setpoint",)``); None reads all.
+        vehicle_status and vehicle_land_detected are always read.
+    """
+    path = Path(path)
+    names = None if types is None else sorted(set(types) | set(ALWAYS))
+    u = _open(path, names)
+    topics: dict[str, Topic] = {}
+    for d in u.data_list:
+        key = d.name if d.multi_id == 0 else f"{d.name}.{d.multi_id}"
+        fields = {k: np.asarray(v) for k, v in d.data.items()}
+        t = fields["timestamp"].astype(np.float64) * 1e-6
+        topics[key] = Topic(key, t, fields, {k: _unit(d.name, k) for k in fields},
+                            {k: _scale(k) for k in fields})  # fmt: skip
+    params = {k: float(v) for k, v in u.initial_parameters.items()}
+    history: dict[str, list[tuple[float, float]]] = {}
+    for ts, name, value in u.changed_parameters:
+        history.setdefault(name, [(0.0, params.get(name, float(value)))]).append(
+            (ts * 1e-6, float(value)))  # fmt: skip
+        params[name] = float(value)
+    info = u.msg_info_dict
+    prov = Provenance(
+        autopilot="PX4", vehicle=str(info.get("sys_name", "PX4")), version=_version(info),
+        frame=_frame(params), board=str(info.get("ver_hw", "")),
+    )  # fmt: skip
+    t0, t1 = u.start_timestamp * 1e-6, u.last_timestamp * 1e-6
+    log = FlightLog(path=path, kind="ulog", provenance=prov, topics=topics, params=params,
+                    param_history=history, t_end=t1)  # fmt: skip
+    status = topics.get("vehicle_status")
+    if status is not None:
+        log.modes = _modes(status)
+        armed = status["arming_state"] == ARMING_STATE_ARMED
+        ch = np.flatnonzero(np.diff(np.concatenate([[not armed[0]], armed])))
+        log.armed = intervals_from_events(status.t[ch], armed[ch], t0, t1)
+    land = topics.get("vehicle_land_detected")
+    if land is not None and "landed" in land.fields:
+        flying = np.asarray(land["landed"]) == 0
+        ch = np.flatnonzero(np.diff(np.concatenate([[not flying[0]], flying])))
+        log.airborne = intervals_from_events(land.t[ch], flying[ch], t0, t1)
+    dropped = getattr(u, "dropouts", [])
+    if dropped:
+        lost = sum(getattr(d, "duration", 0) for d in dropped)
+        log.notes.append(f"{len(dropped)} logging dropout(s), {lost} ms lost")
+    return log
+
+
+def _modes(status: Topic) -> list[ModeChange]:
+    nav = np.asarray(status["nav_state"]).astype(int)
+    ch = np.flatnonzero(np.diff(np.concatenate([[-1], nav])))
+    return [ModeChange(float(status.t[i]), int(nav[i]), NAV_STATES.get(int(nav[i]), f"NAV{nav[i]}"))
+            for i in ch]  # fmt: skip

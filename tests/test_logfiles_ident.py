@@ -1,0 +1,83 @@
+"""``hexagcs ident FLIGHT.bin|.ulg``: report with provenance, honest warnings, clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hexagcs.cli import main
+from hexagcs.logfiles import dataflash
+
+DATA = Path(__file__).parent / "data"
+AC_REAL = DATA / "arducopter_4.3.7_quad_auto.bin"
+AC_SYSID = DATA / "arducopter_sitl_systemid.bin"
+PX4_OLD = DATA / "px4_cubeorange_vtol.ulg"
+
+
+def test_low_rate_log_warns_which_bit_to_set_and_reports_provenance(tmp_path, capsys):
+    out = tmp_path / "report"
+    rc = main(["ident", str(AC_REAL), "--axis", "roll", "--structure", "arx", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 0
+    warning = next(line for line in err.splitlines() if "logged at 10 Hz" in line)
+    assert "bit 0 (ATTITUDE_FAST) of LOG_BITMASK" in warning and "176126 → 176127" in warning
+    report = (out / "report.md").read_text()
+    assert "## Log" in report and "ArduCopter 4.3.7 (ArduPilot), frame QUAD/X, CubeOrange" in report
+    assert "input `RATE.ROut`" in report and "output `RATE.R` (rad/s)" in report
+    assert "ATC_RAT_RLL_P = 0.065" in report and "LOG_BITMASK = 176126" in report
+    assert "logged at 10 Hz" in report and "## roll" in report
+    assert (out / "models" / "roll_arx.json").exists()
+
+
+def test_systemid_log_estimates_on_one_sweep_and_validates_on_the_other(capsys):
+    rc = main(["ident", str(AC_SYSID), "--axis", "roll", "--structure", "arx", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    (ax,) = doc["axes"]
+    assert (ax["input"], ax["output"]) == ("RATE.ROut", "RATE.R")
+    assert ax["estimation"][1] < ax["validation"][0]  # two different sweeps
+    assert ax["fs"] == pytest.approx(100.0, rel=2e-3)
+    assert doc["log"]["vehicle"] == "ArduCopter" and doc["log"]["frame"] == "HEXA/PLUS"
+    (model,) = doc["models"]
+    assert model["fit_sim"] > 80.0
+
+
+def test_a_log_without_flight_is_a_one_line_error(tmp_path, capsys):
+    grounded = tmp_path / "grounded.bin"
+    log = dataflash.read(AC_REAL, types=())
+    dataflash.cut(AC_REAL, grounded, ["RATE", "CTUN"], t0=log.armed[0][1] + 0.5)
+    assert dataflash.read(grounded).counts["RATE"] > 100  # records, all after the landing
+    assert main(["ident", str(grounded)]) == 5
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and "nothing usable" in err and "no airborne data" in err
+    assert out == ""
+
+
+def test_a_short_px4_flight_is_a_one_line_error(capsys):
+    assert main(["ident", str(PX4_OLD), "--axis", "roll"]) == 5
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "airborne for 1.1 s in all" in err
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--window", "5:1"], "the end must be after the start"),
+        (["--window", "0:100"], "not while the vehicle was armed and airborne"),
+        (["--input", "RATE.Nope"], "no field RATE.Nope"),
+        (["--validate", "x.csv"], "--validate applies to .csv/.npz data"),
+    ],
+)
+def test_bad_log_options_are_one_line_errors(extra, message, capsys):
+    rc = main(["ident", str(AC_REAL), "--axis", "roll", *extra])
+    err = capsys.readouterr().err
+    assert rc != 0 and message in err and err.count("\n") == 1
+
+
+def test_log_options_refused_for_datasets(tmp_path, capsys):
+    data = tmp_path / "d.csv"
+    data.write_text("t,u,y\n0,0,0\n")
+    assert main(["ident", str(data), "--window", "1:2"]) == 2
+    assert "apply to flight logs" in capsys.readouterr().err
