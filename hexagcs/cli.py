@@ -24,6 +24,7 @@ _COMMAND_MODULES = (
     "hexagcs.ident.cli",
     "hexagcs.tune.cli",
     "hexagcs.tune.autotune_cli",
+    "hexagcs.robust.cli",
     "hexagcs.tui.cli",
 )
 

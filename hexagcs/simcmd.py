@@ -49,7 +49,49 @@ def _step_summary(t, cmd, meas, t0, t1) -> dict[str, float]:
     }
 
 
+def fly_draw(label: str, gains: str | None, vary: str | None, log: str | None) -> dict:
+    """Fly draw ``SEED:INDEX`` of ``hexagcs robust`` again, alone, and return its row.
+
+    The same vehicle, noise and flight as in the robust run (a test holds the two
+    together), optionally with the onboard log written.
+    """
+    from hexagcs.robust.draws import draw, parse_label
+    from hexagcs.robust.flight import FlightPlan, plan_scenario, vehicle_params
+    from hexagcs.robust.gains import GainsUnderTest, load_gains
+    from hexagcs.robust.metrics import flight_metrics
+    from hexagcs.robust.spec import load_spec
+
+    seed, index = parse_label(label)
+    target = load_gains(gains) if gains else GainsUnderTest("defaults", {})
+    items, _ = load_spec(vary)
+    d = draw(items, vehicle_params(target.params, {}), seed, index)
+    plan = FlightPlan()
+    params = {**target.params, **d.values}
+    sc = plan_scenario(plan, params, d.sim_seed, Path(log) if log else None)
+    res = run_scenario(sc)
+    return {
+        "draw": d.label,
+        "sim_seed": d.sim_seed,
+        "values": d.values,
+        **flight_metrics(res, plan),
+    }
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.draw:
+        row = fly_draw(args.draw, args.gains, args.vary, args.log)
+        if args.json:
+            print(jsontext.dumps(row))
+            return 0
+        print(f"hexagcs sim: draw {row['draw']} of hexagcs robust")
+        for name, value in row["values"].items():
+            print(f"  {name:14s} {value:.6g}")
+        for key, value in row.items():
+            if key not in ("draw", "values"):
+                print(f"  {key:22s} {value}")
+        return 0
+    if args.gains or args.vary:
+        raise UsageError("--gains and --vary go with --draw")
     if args.duration < 30:
         raise UsageError("--duration must be at least 30 s (the flight plan takes 30 s)")
     frame = FRAME_NAMES[args.frame]
@@ -130,4 +172,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", metavar="FILE", help="write the onboard DataFlash log here")
     p.add_argument("--quiet-sensors", action="store_true", help="sensor noise off")
+    p.add_argument(
+        "--draw", metavar="SEED:INDEX", help="fly one drawn vehicle of `hexagcs robust` again"
+    )
+    p.add_argument("--gains", metavar="FILE|DIR", help="with --draw: the gains checked")
+    p.add_argument("--vary", metavar="SPEC", help="with --draw: the spread of the robust run")
     p.set_defaults(func=run)

@@ -1,0 +1,78 @@
+"""What ``hexagcs robust`` checks: gains from a .param file or an autotune directory.
+
+From a .param file every parameter the simulated vehicle declares is applied (a full
+parameter dump brings its frame and limits along; a gains file just the gains). From an
+autotune directory: the vehicle's parameters as the campaign recorded them, the tuned
+``gains.param`` on top, and each axis's designed overshoot from ``autotune.json`` as the
+reference the draws are held to.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hexagcs.errors import FileFormatError, UsageError
+
+
+@dataclass
+class GainsUnderTest:
+    """Parameters to fly and what they were designed to do."""
+
+    source: str
+    params: dict[str, float]
+    design_overshoot_pct: dict[str, float] = field(default_factory=dict)
+    axes: tuple[str, ...] = ("roll", "pitch", "yaw")
+
+
+def _vehicle_only(params: dict[str, float], source: str) -> dict[str, float]:
+    """The parameters the simulated vehicle declares; others (a real autopilot's) refused."""
+    from sitl.params import registry
+
+    known = {p.name for p in registry()}
+    rate = [n for n in params if n.startswith("ATC_RAT_")]
+    foreign = [n for n in rate if n not in known]
+    if foreign:
+        raise UsageError(
+            f"{source}: {', '.join(sorted(foreign)[:4])} are not parameters of hexa-sitl's "
+            "controller: the robust check flies hexa-sitl's flight software only"
+        )
+    return {n: v for n, v in params.items() if n in known}
+
+
+def load_gains(path: str | Path) -> GainsUnderTest:
+    """A :class:`GainsUnderTest` from a .param file or an autotune output directory."""
+    from hexagcs import paramfile
+
+    path = Path(path)
+    if path.is_dir():
+        summary_path = path / "autotune.json"
+        gains_path = path / "gains.param"
+        if not summary_path.is_file() or not gains_path.is_file():
+            raise FileFormatError(f"{path}: not an autotune directory (autotune.json, gains.param)")
+        try:
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise FileFormatError(f"{summary_path}: {exc}") from exc
+        base: dict[str, float] = {}
+        manifest = path / "campaign" / "manifest.json"
+        if manifest.is_file():
+            try:
+                m = json.loads(manifest.read_text(encoding="utf-8"))
+                base = {k: float(v) for k, v in m.get("parameters", {}).items()}
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError, ValueError):
+                base = {}
+        base.update(paramfile.load(gains_path))
+        design = {}
+        for ax, tu in (summary.get("axes") or {}).items():
+            os_ = (tu.get("designed") or {}).get("overshoot_pct")
+            if tu.get("params") and os_ is not None:
+                design[ax] = float(os_)
+        # The draws are judged on the axes the autotune designed; the others keep gains it
+        # did not choose (their stability and peak attitude still count).
+        axes = tuple(design) or ("roll", "pitch", "yaw")
+        return GainsUnderTest(str(path), _vehicle_only(base, str(path)), design, axes)
+    if not path.is_file():
+        raise FileFormatError(f"{path}: no such file or directory")
+    return GainsUnderTest(str(path), _vehicle_only(paramfile.load(path), str(path)))
