@@ -158,11 +158,18 @@ class Vehicle:
         self._rc_override = [0] * N_RC
         self._rc_override_time = -math.inf
         self._rc_seen = False
-        self._gcs_time = -math.inf
+        self._rc_source: object = None  # link address of the override's sender
+        self._rc_dropped = False  # a never-ending override outlived its ground station
+        self._gcs_time = (-math.inf, -math.inf)  # (vehicle, wall) time of the last heartbeat
         self._gcs_seen = False
+        self._gcs_heard: dict[object, tuple[float, float]] = {}  # the same by sender
+        # The link sets a wall clock: heartbeats go out by the wall clock, so faster than
+        # real time a link counts as lost only after FS_GCS_TIMEOUT of both clocks.
+        self.wall_clock: Callable[[], float] | None = None
         self._landed_time = 0.0
         self._idle_time = 0.0
-        self.failsafe = ""
+        self._fs_radio = False
+        self._fs_gcs = False
         self._exc_signal: np.ndarray | None = None
         self._exc_axis = 0
         self._exc_index = 0
@@ -200,6 +207,11 @@ class Vehicle:
     def mode_name(self) -> str:
         return MODE_NAMES.get(self.mode, str(self.mode))
 
+    @property
+    def failsafe(self) -> str:
+        """The failsafe in force: "radio", "gcs" or "" (none)."""
+        return "radio" if self._fs_radio else "gcs" if self._fs_gcs else ""
+
     # -- messages -----------------------------------------------------------------------
     def _say(self, severity: int, text: str) -> None:
         if self.log is not None:
@@ -218,36 +230,87 @@ class Vehicle:
             self.log.param(self.time_us, name, value)
 
     # -- RC -----------------------------------------------------------------------------
-    def set_rc_override(self, chans: Sequence[int]) -> None:
-        """RC_CHANNELS_OVERRIDE: 0 releases a channel, 65535 leaves it as it is."""
+    def set_rc_override(self, chans: Sequence[int], source: object = None) -> bool:
+        """RC_CHANNELS_OVERRIDE: 0 releases a channel, 65535 leaves it as it is.
+
+        ``source`` names the sender (the link passes its address; in-process callers
+        leave it None). With ``RC_OVERRIDE_TIME`` < 0 an override from a sender whose
+        heartbeat has been silent for ``FS_GCS_TIMEOUT`` is refused (returns False):
+        an override that never times out must not outlive its ground station.
+        """
+        if source is not None:
+            # A sender that never sent a heartbeat gets FS_GCS_TIMEOUT from its first
+            # override, like one whose heartbeat stopped then.
+            self._gcs_heard.setdefault(source, self._now())
+            if self._never_times_out() and self._source_silent(source):
+                return False
         for i, v in enumerate(list(chans)[:N_RC]):
             if v == 65535:
                 continue
             self._rc_override[i] = int(v) if 800 <= v <= 2200 else 0
         self._rc_override_time = self.time_s
+        self._rc_source = source
+        self._rc_dropped = False
         self._rc_seen = self._rc_seen or any(self._rc_override[:4])
+        return True
 
-    def manual_control(self, x: float, y: float, z: float, r: float) -> None:
+    def manual_control(self, x: float, y: float, z: float, r: float, source: object = None) -> bool:
         """MANUAL_CONTROL: x pitch, y roll, r yaw in −1000…1000; z throttle 0…1000."""
 
         def pwm(v: float) -> int:
             return int(round(1500 + 0.5 * min(max(v, -1000.0), 1000.0)))
 
         thr = int(round(1000 + min(max(z, 0.0), 1000.0)))
-        self.set_rc_override([pwm(y), pwm(x), thr, pwm(r)] + [65535] * (N_RC - 4))
+        return self.set_rc_override([pwm(y), pwm(x), thr, pwm(r)] + [65535] * (N_RC - 4), source)
+
+    def _never_times_out(self) -> bool:
+        return self.params["RC_OVERRIDE_TIME"] < 0
+
+    def _now(self) -> tuple[float, float]:
+        wall = self.wall_clock() if self.wall_clock is not None else math.inf
+        return self.time_s, wall
+
+    def _silent_since(self, heard: tuple[float, float]) -> bool:
+        """True when ``heard`` is more than FS_GCS_TIMEOUT ago in vehicle and wall time."""
+        timeout = self.params["FS_GCS_TIMEOUT"]
+        sim, wall = self._now()
+        wall_silent = self.wall_clock is None or wall - heard[1] > timeout
+        return sim - heard[0] > timeout and wall_silent
+
+    def _source_silent(self, source: object) -> bool:
+        return self._silent_since(self._gcs_heard.get(source, (-math.inf, -math.inf)))
 
     def _rc_fresh(self) -> bool:
+        if self._rc_dropped:
+            return False
         timeout = self.params["RC_OVERRIDE_TIME"]
         return timeout < 0 or (self.time_s - self._rc_override_time) <= timeout
+
+    def _drop_orphaned_override(self) -> None:
+        """Release an override that never times out once its sender has gone silent."""
+        src = self._rc_source
+        if self._rc_dropped or src is None or not self._never_times_out():
+            return
+        if not any(self._rc_override) or not self._source_silent(src):
+            return
+        self._rc_override = [0] * N_RC
+        self._rc_dropped = True
+        self._say(
+            SEV_CRITICAL,
+            f"RC override dropped: no heartbeat from its ground station for "
+            f"{self.params['FS_GCS_TIMEOUT']:g} s",
+        )
 
     @property
     def rc_channels(self) -> list[int]:
         """The 16 channels the vehicle uses (µs; 0 where nothing drives a channel)."""
         return list(self._rc_override[:16]) if self._rc_fresh() else [0] * 16
 
-    def gcs_heartbeat(self) -> None:
-        self._gcs_time = self.time_s
+    def gcs_heartbeat(self, source: object = None) -> None:
+        """A heartbeat of the vehicle's ground station (the link filters by system id)."""
+        self._gcs_time = self._now()
         self._gcs_seen = True
+        self._gcs_heard[source] = self._gcs_time
 
     # -- arming -------------------------------------------------------------------------
     def prearm_failure(self) -> str | None:
@@ -373,22 +436,36 @@ class Vehicle:
 
     # -- stepping -----------------------------------------------------------------------
     def _check_failsafes(self) -> None:
+        """Raise and clear the radio and ground-station failsafes.
+
+        As ArduCopter: a failsafe starts when its link is lost (LAND), ends when the link
+        is back (the vehicle stays in LAND until the ground station picks a mode), and so
+        a second loss in the same flight starts it again.
+        """
+        self._drop_orphaned_override()
         if not self.armed:
-            self.failsafe = ""
+            self._fs_radio = self._fs_gcs = False
             return
-        if self.params["FS_THR_ENABLE"] and self._rc_seen and not self._rc_fresh():
-            if self.failsafe != "radio" and self.mode != LAND:
-                self.failsafe = "radio"
-                self._say(SEV_CRITICAL, "Failsafe: radio lost, landing")
+        p = self.params
+        radio_lost = bool(p["FS_THR_ENABLE"]) and self._rc_seen and not self._rc_fresh()
+        self._fs_radio = self._failsafe_edge(self._fs_radio, radio_lost, "radio")
+        gcs_lost = (
+            bool(p["FS_GCS_ENABLE"]) and self._gcs_seen and self._silent_since(self._gcs_time)
+        )
+        self._fs_gcs = self._failsafe_edge(self._fs_gcs, gcs_lost, "GCS")
+
+    def _failsafe_edge(self, active: bool, lost: bool, what: str) -> bool:
+        """Start or end one failsafe; returns whether it is in force now."""
+        if lost and not active:
+            self._say(SEV_CRITICAL, f"Failsafe: {what} lost, landing")
+            if self.mode != LAND:
                 self._exc_signal = None
                 self._enter(LAND)
-        gcs_lost = self.time_s - self._gcs_time > self.params["FS_GCS_TIMEOUT"]
-        if self.params["FS_GCS_ENABLE"] and self._gcs_seen and gcs_lost:
-            if self.failsafe != "gcs" and self.mode != LAND:
-                self.failsafe = "gcs"
-                self._say(SEV_CRITICAL, "Failsafe: GCS lost, landing")
-                self._exc_signal = None
-                self._enter(LAND)
+            return True
+        if active and not lost:
+            self._say(SEV_WARNING, f"Failsafe: {what} back, failsafe cleared")
+            return False
+        return active
 
     def _next_excitation(self) -> float:
         if self._exc_signal is None or self.mode != SYSTEMID:

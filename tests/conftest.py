@@ -74,6 +74,7 @@ class Client:
         self._hb_sent = 0.0
         self.texts: list[str] = []
         self.heartbeat_enabled = True
+        self.heartbeat_period = 0.5  # wall seconds
 
     def close(self) -> None:
         self.conn.close()
@@ -90,7 +91,7 @@ class Client:
 
     def _pump(self) -> None:
         now = time.monotonic()
-        if self.heartbeat_enabled and now - self._hb_sent > 0.5:
+        if self.heartbeat_enabled and now - self._hb_sent > self.heartbeat_period:
             self.heartbeat()
         if self.rc is not None and self.boot_ms - self._rc_sent_ms >= 200:
             self.mav.rc_channels_override_send(1, 1, *self.rc)

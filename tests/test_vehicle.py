@@ -76,14 +76,82 @@ def test_rc_loss_failsafe_lands_and_disarms(vehicle):
     assert v.state.on_ground
 
 
-def test_gcs_failsafe(vehicle):
+def _climb_back(v, alt=3.0):
+    v.set_mode(ALT_HOLD)
+    sticks(v, thr=1800)
+    assert run_until(v, lambda: v.state.alt > alt, 15)
+    sticks(v, thr=1500)
+
+
+def test_gcs_failsafe_clears_when_the_heartbeat_returns_and_triggers_again(vehicle):
     v = vehicle
     v.params.set("FS_GCS_ENABLE", 1)
     v.params.set("RC_OVERRIDE_TIME", -1)
     v.gcs_heartbeat()
     take_off(v)
-    assert run_until(v, lambda: v.failsafe == "gcs", v.params["FS_GCS_TIMEOUT"] + 1)
-    assert v.mode == LAND
+    timeout = v.params["FS_GCS_TIMEOUT"]
+    assert run_until(v, lambda: v.mode == LAND, timeout + 1) and v.failsafe == "gcs"
+    assert v.armed and not v.state.on_ground
+    v.gcs_heartbeat()
+    v.step()
+    assert v.failsafe == "" and "Failsafe: GCS back, failsafe cleared" in v.messages
+    assert v.mode == LAND  # the ground station picks the next mode
+    _climb_back(v)
+    # Second loss in the same flight: lands again, down to the ground and disarmed.
+    assert run_until(v, lambda: v.mode == LAND, timeout + 1) and v.failsafe == "gcs"
+    assert v.messages.count("Failsafe: GCS lost, landing") == 2
+    assert run_until(v, lambda: not v.armed, 40) and v.state.on_ground
+
+
+def test_radio_failsafe_clears_when_overrides_return_and_triggers_again(vehicle):
+    v = vehicle
+    take_off(v)
+    timeout = v.params["RC_OVERRIDE_TIME"]
+    assert run_until(v, lambda: v.mode == LAND, timeout + 1) and v.failsafe == "radio"
+    sticks(v, thr=1500)
+    v.step()
+    assert v.failsafe == "" and "Failsafe: radio back, failsafe cleared" in v.messages
+    _climb_back(v)
+    assert run_until(v, lambda: v.mode == LAND, timeout + 1) and v.failsafe == "radio"
+    assert run_until(v, lambda: not v.armed, 40) and v.state.on_ground
+
+
+def test_override_that_never_times_out_ends_with_its_ground_station(vehicle):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    assert v.params["FS_GCS_ENABLE"] == 0  # the safety net does not depend on it
+    gcs = ("127.0.0.1", 40000)
+    v.gcs_heartbeat(gcs)
+    v.gcs_heartbeat(("127.0.0.1", 40001))  # another ground station stays alive
+    v.set_mode(ALT_HOLD)
+    assert v.set_rc_override([1500, 1500, 1500, 1500], gcs)
+    assert v.arm() is None
+    v.set_rc_override([1500, 1500, 1800, 1500], gcs)
+    assert run_until(v, lambda: v.state.alt > 3.0, 15)
+    v.set_rc_override([1500, 1500, 1500, 1500], gcs)
+    v.gcs_heartbeat(gcs)  # its last word
+    t_silent = v.time_s
+    assert run_until(v, lambda: v.mode == LAND, v.params["FS_GCS_TIMEOUT"] + 1)
+    assert v.time_s - t_silent > v.params["FS_GCS_TIMEOUT"]
+    assert any(m.startswith("RC override dropped") for m in v.messages)
+    assert v.failsafe == "radio" and v.rc_channels == [0] * 16
+    # The silent sender's late overrides are refused; the vehicle lands and disarms.
+    assert not v.set_rc_override([1500, 1500, 2000, 1500], gcs)
+    assert run_until(v, lambda: not v.armed, 40) and v.state.on_ground
+
+
+def test_override_from_in_process_caller_never_times_out(vehicle):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    take_off(v)
+    assert not run_until(v, lambda: v.mode != ALT_HOLD, v.params["FS_GCS_TIMEOUT"] + 2)
+    assert v.armed and v.failsafe == ""
+
+
+def test_the_radio_failsafe_is_timed_by_the_override_timeout_only():
+    # FS_THR_TIMEOUT was declared and never read; with no receiver, RC_OVERRIDE_TIME is
+    # the radio failsafe's timeout (as ArduCopter's docs say of RC-override-only setups).
+    assert "FS_THR_TIMEOUT" not in ParamStore()
 
 
 def test_onboard_excitation_runs_and_returns(vehicle):

@@ -65,9 +65,27 @@ PARAMS = declare(
         "RC-loss failsafe: 1 levels, descends (LAND) and disarms on the ground",
         integer=True,
     ),
-    Param("FS_THR_TIMEOUT", 1.0, 0.1, 10.0, "s", "RC input older than this counts as lost"),
-    Param("RC_OVERRIDE_TIME", 3.0, -1.0, 120.0, "s", "RC override timeout (−1 never times out)"),
+    Param(
+        "RC_OVERRIDE_TIME",
+        3.0,
+        -1.0,
+        120.0,
+        "s",
+        "RC override timeout; the vehicle has no receiver, so this is also the radio "
+        "failsafe's timeout (−1 never times out: the override then ends when its ground "
+        "station's heartbeat has been silent for FS_GCS_TIMEOUT)",
+    ),
     Param("FS_GCS_ENABLE", 0, 0, 1, "", "ground-station heartbeat failsafe: 1 lands", integer=True),
     Param("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "s", "ground-station heartbeat timeout"),
+    Param(
+        "SYSID_MYGCS",
+        255,
+        1,
+        255,
+        "",
+        "system id of the ground station: only its RC_CHANNELS_OVERRIDE, MANUAL_CONTROL "
+        "and heartbeats (for FS_GCS_*) are used",
+        integer=True,
+    ),
     Param("LOG_SIM_TRUTH", 1, 0, 1, "", "log the simulation truth (SIMT records)", integer=True),
 )

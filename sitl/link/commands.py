@@ -198,6 +198,10 @@ class CommandService:
 
     # -- pilot input -----------------------------------------------------------------
 
+    def from_my_gcs(self, m: Any) -> bool:
+        """True when ``m`` comes from the vehicle's ground station (``SYSID_MYGCS``)."""
+        return m.get_srcSystem() == int(self.v.params["SYSID_MYGCS"])
+
     def handle_rc_override(self, peer: Any, m: Any) -> None:
         """RC_CHANNELS_OVERRIDE, only when addressed to this system.
 
@@ -209,6 +213,9 @@ class CommandService:
         """
         if m.target_system != mav.SYSID:
             self.link.counters.wrong_target += 1
+            return
+        if not self.from_my_gcs(m):
+            self.link.counters.not_my_gcs += 1
             return
         chans = [getattr(m, f"chan{i}_raw") for i in range(1, N_RC + 1)]
         out = []
@@ -231,13 +238,17 @@ class CommandService:
             peer.rc_held = out
             return
         peer.rc_step = self.v.time_us
-        self.v.set_rc_override(out)
+        self._override(peer, out)
+
+    def _override(self, peer: Any, chans: list[int]) -> None:
+        if not self.v.set_rc_override(chans, peer.addr):
+            self.link.counters.bad_values += 1
 
     def apply_held(self, peers: Any) -> None:
         """Apply the override each peer had held back (call before polling input)."""
         for peer in peers:
             if peer.rc_held is not None:
-                self.v.set_rc_override(peer.rc_held)
+                self._override(peer, peer.rc_held)
                 peer.rc_held = None
                 peer.rc_step = self.v.time_us
 
@@ -249,6 +260,9 @@ class CommandService:
         if m.target != mav.SYSID:
             self.link.counters.wrong_target += 1
             return
+        if not self.from_my_gcs(m):
+            self.link.counters.not_my_gcs += 1
+            return
         vals = (m.x, m.y, m.z, m.r)
         # int16 fields; 0x7FFF marks an axis as unused in the MAVLink definition. A value
         # outside the documented range is a broken sender: refuse the whole message
@@ -258,4 +272,5 @@ class CommandService:
             self.link.counters.bad_values += 1
             return
         x, y, z, r = (0 if v == 0x7FFF else v for v in vals)
-        self.v.manual_control(x, y, z, r)
+        if not self.v.manual_control(x, y, z, r, peer.addr):
+            self.link.counters.bad_values += 1

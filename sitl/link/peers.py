@@ -44,6 +44,9 @@ class Counters:
         Messages refused for their content: non-finite or out-of-range values, wrong types.
     wrong_target : int
         Messages addressed to another system or component (ignored, not an error).
+    not_my_gcs : int
+        RC_CHANNELS_OVERRIDE and MANUAL_CONTROL refused because they came from a system
+        other than the vehicle's ground station (``SYSID_MYGCS``).
     peer_refused : int
         Datagrams dropped because :data:`MAX_PEERS` peers were already served.
     handler_errors : int
@@ -59,6 +62,7 @@ class Counters:
     sig_rejected: int = 0
     bad_values: int = 0
     wrong_target: int = 0
+    not_my_gcs: int = 0
     peer_refused: int = 0
     handler_errors: int = 0
     send_errors: int = 0
@@ -73,6 +77,7 @@ class Counters:
             + self.bad_values
             + self.handler_errors
             + self.peer_refused
+            + self.not_my_gcs
         )
 
     def as_dict(self) -> dict[str, int]:

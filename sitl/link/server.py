@@ -98,6 +98,7 @@ class Server:
         self.ftp = FtpService(self)
         self.commands = CommandService(self)
         vehicle.on_message = self._vehicle_message
+        vehicle.wall_clock = time.monotonic
         self.running = False
         self._dispatch: dict[int, Callable[[Peer, Any], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
@@ -257,9 +258,10 @@ class Server:
             self.counters.handler_errors += 1
 
     def _heartbeat(self, peer: Peer, m: Any) -> None:
-        # Only ground stations feed the failsafe; with signing on, only signed ones.
-        if m.type == M.MAV_TYPE_GCS and peer.signed_ok:
-            self.vehicle.gcs_heartbeat()
+        # Only the vehicle's ground station (SYSID_MYGCS, as ArduPilot) feeds the
+        # failsafe; with signing on, only its signed heartbeats.
+        if m.type == M.MAV_TYPE_GCS and peer.signed_ok and self.commands.from_my_gcs(m):
+            self.vehicle.gcs_heartbeat(peer.addr)
 
     def _request_data_stream(self, peer: Peer, m: Any) -> None:
         if not mav.targets_us(m.target_system, m.target_component):
