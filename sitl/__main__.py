@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Imported after argument parsing so that --help answers without loading numba.
     from sitl.link import mav, signing
     from sitl.link.server import Server, echo_stderr, parse_hostport
-    from sitl.params import ParamStore
+    from sitl.params import ParamStore, remove_stale_temporaries
     from sitl.vehicle import Vehicle
 
     try:
@@ -138,6 +138,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     state = args.state_dir
     state.mkdir(parents=True, exist_ok=True)
     notices: list[tuple[int, str]] = []
+    for name in ("params.json", "signing.json", "logs/LASTLOG.TXT"):
+        # Left by a process killed mid-write; the file itself is whole (atomic rename).
+        remove_stale_temporaries(state / name)
     params = ParamStore(state / "params.json")
     if params.load_error:
         print(f"hexa-sitl: {params.load_error}", file=sys.stderr)
@@ -167,6 +170,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     # Before listening: a ground station that connects gets its heartbeat at once.
     vehicle.core.warm_up()
+    # The excitation's noise filter needs scipy.signal: imported on the first SYSTEMID it
+    # froze the control loop for as long as the import took (seconds on a busy machine)
+    # and the mode change went unanswered.
+    import scipy.signal  # noqa: F401
+
     kwargs = {} if args.bulk_rate is None else {"bulk_rate": args.bulk_rate}
     try:
         server = Server(

@@ -221,12 +221,22 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Replace ``path`` by ``data`` atomically (temporary file, fsync, rename)."""
+    """Replace ``path`` by ``data`` atomically (temporary file, fsync, rename).
+
+    The temporary file (``.NAME.XXXX`` next to ``path``) is removed whatever fails;
+    only a process killed mid-write leaves one, which
+    :func:`remove_stale_temporaries` clears at the next start.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        try:
+            fh = os.fdopen(fd, "wb")
+        except BaseException:
+            os.close(fd)
+            raise
+        with fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -237,3 +247,30 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         except OSError:
             pass
         raise
+
+
+def _temp_prefix(path: Path) -> str:
+    return f".{path.name}."
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Delete the temporaries :func:`atomic_write_bytes` left next to ``path``.
+
+    Call at start, before anything writes ``path``: a temporary is only left behind by
+    a process killed between creating it and renaming it over ``path``. Returns the
+    files removed.
+    """
+    path = Path(path)
+    removed = []
+    try:
+        candidates = list(path.parent.glob(_temp_prefix(path) + "*"))
+    except OSError:
+        return removed
+    for tmp in candidates:
+        try:
+            if tmp.is_file():
+                tmp.unlink()
+                removed.append(tmp)
+        except OSError:
+            pass
+    return removed

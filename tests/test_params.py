@@ -2,10 +2,13 @@
 
 import json
 import math
+import os
 from pathlib import Path
 
+import pytest
+
 from sitl import paramdoc
-from sitl.params import MAX_NAME_LEN, ParamStore, registry
+from sitl.params import MAX_NAME_LEN, ParamStore, registry, remove_stale_temporaries
 
 
 def test_registry_names_units_and_docs():
@@ -48,6 +51,35 @@ def test_no_temporary_files_left_behind(tmp_path):
         s.set("ATC_RAT_RLL_P", 10.0 + i)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.json"]
     assert json.loads((tmp_path / "p.json").read_text())["ATC_RAT_RLL_P"] == 14.0
+
+
+def test_failed_write_leaves_no_temporary_and_keeps_the_old_file(tmp_path, monkeypatch):
+    s = ParamStore(tmp_path / "p.json")
+    s.set("ATC_RAT_RLL_P", 11.0)
+
+    def broken_fsync(fd):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "fsync", broken_fsync)
+    with pytest.raises(OSError, match="disk full"):
+        s.set("ATC_RAT_RLL_P", 12.0)
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.json"]
+    assert json.loads((tmp_path / "p.json").read_text())["ATC_RAT_RLL_P"] == 11.0
+
+
+def test_stale_temporaries_are_removed_and_nothing_else(tmp_path):
+    target = tmp_path / "params.json"
+    target.write_text("{}")
+    keep = [target, tmp_path / "params.json.corrupt", tmp_path / ".other.json.x"]
+    for f in keep[1:]:
+        f.write_text("x")
+    stale = [tmp_path / ".params.json.abc123", tmp_path / ".params.json.q"]
+    for f in stale:
+        f.write_text("{half")
+    removed = remove_stale_temporaries(target)
+    assert sorted(removed) == sorted(stale)
+    assert all(f.exists() for f in keep) and not any(f.exists() for f in stale)
 
 
 def test_parameter_reference_is_current():

@@ -105,10 +105,21 @@ def test_persistence_and_corrupt_file(start_sitl, tmp_path) -> None:
     assert s.stop() == 0
 
     (state / "params.json").write_text("{ this is not json")
+    # Temporaries a process killed mid-write leaves; the next start removes them.
+    (state / "logs").mkdir(exist_ok=True)
+    stale = [
+        state / ".params.json.k9x2_q",
+        state / ".signing.json.0abc",
+        state / "logs" / ".LASTLOG.TXT.zz",
+    ]
+    for f in stale:
+        f.write_text("{half a file")
     s = start_sitl(state_dir=state)
     c = s.client()
     assert c.wait_text("corrupt") is not None
     assert "corrupt" in s.stderr()
+    assert [f.name for f in stale if f.exists()] == []
+    assert (state / "params.json.corrupt").exists()
     default = ParamStore().by_name["ATC_RAT_RLL_P"].default
     assert abs(c.param_get("ATC_RAT_RLL_P").param_value - default) < 1e-6
     # Setting a value writes a fresh, valid file.
