@@ -1,0 +1,238 @@
+"""ArduPilot's AC_PID as ArduCopter's rate loops fly it (``ATC_RAT_RLL/PIT/YAW_*``).
+
+Once per loop period Ts = 1/``SCHED_LOOP_RATE`` (400 Hz by default), with the target
+and the measured rate in rad/s and first-order low-pass filters
+y ← y + α(x − y), α = Ts/(Ts + 1/(2π·f)) (α = 1, no filter, for f = 0):
+
+    target   rT ← low-pass FLTT of the target
+    error    eF ← low-pass FLTE of (rT − measurement)
+    deriv.   dF ← low-pass FLTD of (eF[k] − eF[k−1])/Ts        (D on the filtered error)
+    integral I  ← clamp(I + KI·eF·Ts, ±IMAX), only shrinking while the mixer saturates
+    output   u  = KP·eF + I + KD·dF + FF·rT                    (normalised, ±1 at the mixer)
+
+so, linearly, u = PID(z)·LE(z)·(LT(z)·r − y) + FF·LT(z)·r with PID(z) = KP + KI·Ts/(1 − z⁻¹)
++ KD·LD(z)·(1 − z⁻¹)/Ts. The design's continuous gains map 1:1 (P in 1/(rad/s), I in
+1/rad, D in s/rad) since ArduPilot's P, I and D are the parallel gains on the error in
+rad/s. The slew limiter (SMAX), the PD limit (PDMX), D_FF and the notches are assumed off
+(their defaults). The identified model for ArduPilot goes from the normalised rate
+controller output (RATE.ROut, POut, YOut) to the body rate in rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexagcs.tune.controllers.base import (
+    RateController,
+    check_finite,
+    first_order_lowpass_alpha,
+    lowpass_response,
+    z_inverse,
+)
+from hexagcs.tune.gains import axis_code, axis_name
+from hexagcs.tune.plant import Plant
+
+LOOP_RATE_HZ = 400.0  # SCHED_LOOP_RATE of ArduCopter's SITL and most flight controllers
+OUT_MAX = 1.0
+
+# Parameter suffix → field of ACPIDGains.
+SUFFIXES = {
+    "P": "p",
+    "I": "i",
+    "D": "d",
+    "FF": "ff",
+    "IMAX": "imax",
+    "FLTT": "fltt_hz",
+    "FLTE": "flte_hz",
+    "FLTD": "fltd_hz",
+}
+
+# Parameters that the model assumes at their default (off); a vehicle with them set flies
+# a controller the model does not describe.
+ASSUMED_OFF = ("SMAX", "PDMX", "D_FF", "NTF", "NEF")
+
+
+@dataclass(frozen=True)
+class ACPIDGains:
+    """One axis's AC_PID parameters in ArduPilot's units (filters in Hz, 0 = off)."""
+
+    p: float
+    i: float
+    d: float
+    ff: float = 0.0
+    imax: float = 0.5
+    fltt_hz: float = 20.0
+    flte_hz: float = 0.0
+    fltd_hz: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_finite(asdict(self))
+
+    def params(self, axis: str) -> dict[str, float]:
+        """``ATC_RAT_X_P`` … ``ATC_RAT_X_FLTD`` for one axis."""
+        x = axis_code(axis)
+        return {f"ATC_RAT_{x}_{sfx}": float(getattr(self, f)) for sfx, f in SUFFIXES.items()}
+
+
+# ArduCopter 4.x firmware defaults: roll and pitch alike; yaw filters its error at 2.5 Hz
+# (ArduPilot's SITL defaults files raise yaw to P 0.3, I 0.02).
+DEFAULT_GAINS = {
+    "roll": ACPIDGains(0.135, 0.135, 0.0036, 0.0, 0.5, 20.0, 0.0, 20.0),
+    "pitch": ACPIDGains(0.135, 0.135, 0.0036, 0.0, 0.5, 20.0, 0.0, 20.0),
+    "yaw": ACPIDGains(0.18, 0.018, 0.0, 0.0, 0.5, 20.0, 2.5, 20.0),
+}
+
+
+def gains_from_params(params: Mapping[str, float], axis: str) -> ACPIDGains:
+    """One axis's AC_PID gains from a parameter set (missing names: ArduCopter's defaults)."""
+    x = axis_code(axis)
+    base = DEFAULT_GAINS[axis_name(axis)]
+    values = {
+        f: float(params[f"ATC_RAT_{x}_{sfx}"])
+        for sfx, f in SUFFIXES.items()
+        if f"ATC_RAT_{x}_{sfx}" in params
+    }
+    return replace(base, **values)
+
+
+def unmodelled(params: Mapping[str, float], axis: str) -> list[str]:
+    """Parameters set on the vehicle that this model of AC_PID leaves out."""
+    x = axis_code(axis)
+    return [
+        f"ATC_RAT_{x}_{sfx} = {params[f'ATC_RAT_{x}_{sfx}']:g}"
+        for sfx in ASSUMED_OFF
+        if params.get(f"ATC_RAT_{x}_{sfx}", 0.0) != 0.0
+    ]
+
+
+class ACPID(RateController):
+    """AC_PID ``update_all`` + ``update_i`` + feed-forward, with the mixer's limit flag.
+
+    The mixer's saturation (the ``limit`` argument ArduCopter passes from
+    ``motors.limit.roll`` etc.) is modelled as the previous output having reached
+    ±``out_max``.
+    """
+
+    autopilot = "arducopter"
+
+    def __init__(
+        self, gains: ACPIDGains, *, rate_hz: float = LOOP_RATE_HZ, out_max: float = OUT_MAX
+    ) -> None:
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"loop rate must be > 0 Hz, got {rate_hz}")
+        self.gains = gains
+        self.rate_hz, self.out_max = float(rate_hz), float(out_max)
+        ts = self.ts
+        self._at = first_order_lowpass_alpha(gains.fltt_hz, ts)
+        self._ae = first_order_lowpass_alpha(gains.flte_hz, ts)
+        self._ad = first_order_lowpass_alpha(gains.fltd_hz, ts)
+        self.reset()
+
+    def reset(self, target: float = 0.0, measurement: float = 0.0) -> None:
+        self._target = target
+        self._error = target - measurement
+        self._derivative = 0.0
+        self._integrator = 0.0
+        self._limit = False
+        self._fresh = True
+
+    def update(self, target: float, measurement: float) -> float:
+        g, ts = self.gains, self.ts
+        if self._fresh:  # AC_PID's first sample after a reset only loads its filters
+            self._fresh = False
+            self._target = target
+            self._error = target - measurement
+            self._derivative = 0.0
+        else:
+            error_last = self._error
+            self._target += self._at * (target - self._target)
+            self._error += self._ae * ((self._target - measurement) - self._error)
+            self._derivative += self._ad * ((self._error - error_last) / ts - self._derivative)
+        if g.i != 0.0:
+            shrinking = (self._integrator > 0 > self._error) or (self._integrator < 0 < self._error)
+            if not self._limit or shrinking:
+                self._integrator += self._error * g.i * ts
+                self._integrator = min(max(self._integrator, -g.imax), g.imax)
+        else:
+            self._integrator = 0.0
+        u = g.p * self._error + self._integrator + g.d * self._derivative + g.ff * self._target
+        self._limit = abs(u) >= self.out_max
+        return min(max(u, -self.out_max), self.out_max)
+
+    def terms(self) -> dict[str, float]:
+        """The last sample's P, I, D and FF terms (as ArduPilot logs them in PIDR/P/Y)."""
+        g = self.gains
+        return {
+            "P": g.p * self._error,
+            "I": self._integrator,
+            "D": g.d * self._derivative,
+            "FF": g.ff * self._target,
+        }
+
+    def _pid(self, zi: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        g, ts = self.gains, self.ts
+        deriv = lowpass_response(self._ad, zi) * (1 - zi) / ts
+        return g.p + g.i * ts / (1 - zi) + g.d * deriv
+
+    def feedback_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        zi = z_inverse(omega, self.ts)
+        return self._pid(zi) * lowpass_response(self._ae, zi)
+
+    def reference_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        zi = z_inverse(omega, self.ts)
+        lt = lowpass_response(self._at, zi)
+        return (self._pid(zi) * lowpass_response(self._ae, zi) + self.gains.ff) * lt
+
+    def params(self, axis: str) -> dict[str, float]:
+        return self.gains.params(axis)
+
+    def refusals(self, axis: str) -> list[str]:
+        out = super().refusals(axis)
+        if self.gains.imax > self.out_max:
+            out.append(f"IMAX {self.gains.imax:g} above the output range ±{self.out_max:g}")
+        return out
+
+    def design_plant(self, plant: Plant) -> Plant:
+        return error_filtered_plant(plant, self.gains.flte_hz)
+
+
+def error_filtered_plant(plant: Plant, flte_hz: float) -> Plant:
+    """G(s)/(1 + s/(2π·FLTE)): the plant behind AC_PID's error filter (unchanged for 0)."""
+    if flte_hz <= 0.0:
+        return plant
+    tau = 1.0 / (2.0 * math.pi * flte_hz)
+    return Plant(plant.num, tuple(np.polymul(plant.D, [tau, 1.0])), plant.delay)
+
+
+def from_design(
+    kp: float,
+    ki: float,
+    kd: float,
+    axis: str,
+    *,
+    ff: float = 0.0,
+    imax: float | None = None,
+    fltt_hz: float | None = None,
+    flte_hz: float | None = None,
+    fltd_hz: float | None = None,
+) -> ACPIDGains:
+    """AC_PID parameters for continuous gains of chapter 6 (1:1) and chosen filters.
+
+    Unset filters and IMAX keep ArduCopter's defaults for the axis.
+    """
+    base = DEFAULT_GAINS[axis_name(axis)]
+    return ACPIDGains(
+        p=kp,
+        i=ki,
+        d=kd,
+        ff=ff,
+        imax=base.imax if imax is None else imax,
+        fltt_hz=base.fltt_hz if fltt_hz is None else fltt_hz,
+        flte_hz=base.flte_hz if flte_hz is None else flte_hz,
+        fltd_hz=base.fltd_hz if fltd_hz is None else fltd_hz,
+    )
