@@ -23,11 +23,9 @@ Warnings (thresholds in :class:`Thresholds`) are issued when
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from hexagcs.errors import RefusedError
@@ -38,11 +36,11 @@ from hexagcs.tune.analysis import (
     step_horizon,
     step_metrics,
 )
+from hexagcs.tune.controllers import base as controllers
+from hexagcs.tune.controllers.hexasitl import onboard_controller
 from hexagcs.tune.dominant_poles import DominantPoleDesign
-from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.margins import Margins, design_margins, flown_margins
 from hexagcs.tune.plant import Plant
-from sitl.flight.pid import PID_SIZE, pid_reset, pid_update
 
 
 @dataclass(frozen=True)
@@ -113,59 +111,55 @@ def simulate_onboard(
     The controller is the vehicle's :func:`sitl.flight.pid.pid_update`, run every
     Ts = 1/rate_hz: u = KP·e + KI·Ts·Σe + KD·d, d[k] = Tf/(Tf+Ts)·d[k−1] +
     (ed[k] − ed[k−1])/(Tf+Ts) with ed = spw·r − y, the integral term clamped to ±imax
-    (and not integrated further into a saturated output), u clamped to ±out_max. The plant runs at the fine rate with
-    the delay rounded to whole fine steps. The reference steps at t = 0 from rest, so the
-    derivative kick of the step is included as it would be flown.
+    (and not integrated further into a saturated output), u clamped to ±out_max. The plant
+    runs at the fine rate with the delay rounded to whole fine steps
+    (:func:`hexagcs.tune.controllers.simulate_step`). The reference steps at t = 0 from
+    rest, so the derivative kick of the step is included as it would be flown.
 
     Returns
     -------
     t, y, u : ndarray
         Fine time grid (s), plant output (rad/s) and plant input after the delay (%).
     """
-    ts = 1.0 / loop.rate_hz
-    sub = max(1, round(loop.sim_rate_hz / loop.rate_hz))
-    h = ts / sub
-    a, b, c, dm = scipy.signal.tf2ss(plant.num, plant.den)
-    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, dm), h, method="zoh")
-    bd, cd, dd = bd.ravel(), cd.ravel(), float(dd.ravel()[0])
-    nd = round(plant.delay / h)
-    n = int(math.ceil(duration / ts)) * sub + 1
-    line = deque([0.0] * nd)  # commands on their way through the delay
-    x = np.zeros(ad.shape[0])
-    mem = np.zeros(PID_SIZE)
-    pid_reset(mem, 0, 0.0)  # at rest before the step: r = y = 0
-    mu = loop.tf / kd if kd != 0 else 0.0
-    u_cmd = u_in = 0.0
-    ts_out = np.arange(n) * h
-    y_out, u_out = np.empty(n), np.empty(n)
-    for i in range(n):
-        y = float(cd @ x) + dd * u_in
-        if i % sub == 0:
-            # The vehicle's own PID, so that what is checked is what flies.
-            u_cmd = pid_update(
-                mem, 0, loop.step, y, kp, ki, kd, mu, loop.spw, loop.imax, loop.out_max, ts, 0.0
-            )
-        if nd:
-            line.append(u_cmd)
-            u_in = line.popleft()
-        else:
-            u_in = u_cmd
-        y_out[i], u_out[i] = y, u_in
-        x = ad @ x + bd * u_in
-        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e12:
-            y_out[i:], u_out[i:] = np.nan, np.nan  # diverged: the rest is meaningless
-            break
-    return ts_out, y_out, u_out
+    pid = onboard_controller(kp, ki, kd, loop)
+    return controllers.simulate_step(plant, pid, loop.step, duration, loop.sim_rate_hz)
 
 
-def step_overshoots(design: DominantPoleDesign, loop: OnboardLoop) -> tuple[float, float]:
+def _controller(
+    design: DominantPoleDesign, loop: OnboardLoop, controller: controllers.RateController | None
+) -> controllers.RateController:
+    return controller or onboard_controller(design.kp, design.ki, design.kd, loop)
+
+
+def _fly(
+    design: DominantPoleDesign,
+    loop: OnboardLoop,
+    controller: controllers.RateController | None,
+    plant: Plant | None,
+    duration: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    return controllers.simulate_step(
+        plant or design.plant,
+        _controller(design, loop, controller),
+        loop.step,
+        duration,
+        loop.sim_rate_hz,
+    )
+
+
+def step_overshoots(
+    design: DominantPoleDesign,
+    loop: OnboardLoop,
+    controller: controllers.RateController | None = None,
+    plant: Plant | None = None,
+) -> tuple[float, float]:
     """Overshoot (%) of the designed step and of the step as flown (``simulate_onboard``).
 
     The time-domain half of :func:`check`, without the margins: cheap enough to screen
-    several candidate designs.
+    several candidate designs. ``controller`` and ``plant`` as in :func:`check`.
     """
     duration = step_horizon(design)
-    t, y, _ = simulate_onboard(design.plant, design.kp, design.ki, design.kd, loop, duration)
+    t, y, _ = _fly(design, loop, controller, plant, duration)
     _, y_designed = designed_step(design, t)
     ds = step_metrics(t, y_designed, 1.0)
     fs = step_metrics(t, y / loop.step, 1.0)
@@ -177,26 +171,34 @@ def check(
     loop: OnboardLoop | None = None,
     thresholds: Thresholds | None = None,
     axis: str = "roll",
+    *,
+    controller: controllers.RateController | None = None,
+    plant: Plant | None = None,
 ) -> CheckReport:
     """Compare the design with the loop as it will fly; collect warnings.
 
     ``axis`` names the parameters whose declared ranges the gains are checked against.
+    ``controller`` is the discrete controller that flies the design (default: hexa-sitl's
+    PID with ``loop``'s settings; ``loop`` then only gives the step and the simulation
+    rate) and ``plant`` the identified plant it flies against, when the design was made
+    for another (e.g. with an autopilot's error filter in series; default the design's).
     """
     loop = loop or OnboardLoop()
     th = thresholds or Thresholds()
+    ctl = _controller(design, loop, controller)
     duration = step_horizon(design)
-    t, y, u = simulate_onboard(design.plant, design.kp, design.ki, design.kd, loop, duration)
+    t, y, u = _fly(design, loop, ctl, plant, duration)
     y_flown = y / loop.step
     _, y_designed = designed_step(design, t)
     dm = design_margins(design)
-    fm = flown_margins(design, loop)
+    fm = flown_margins(design, loop, ctl, plant)
     ds = step_metrics(t, y_designed, 1.0)
     fs = step_metrics(t, y_flown, 1.0)
     h = t[1] - t[0] if t.size > 1 else 0.0
-    saturated = float(np.sum(np.abs(u) >= loop.out_max * (1 - 1e-9)) * h)
+    saturated = float(np.sum(np.abs(u) >= ctl.out_max * (1 - 1e-9)) * h)
 
     warn: list[str] = []
-    for label, mg in (("designed loop", dm), (f"as flown at {loop.rate_hz:g} Hz", fm)):
+    for label, mg in (("designed loop", dm), (f"as flown at {ctl.rate_hz:g} Hz", fm)):
         if mg.pm_deg < th.pm_min_deg:
             warn.append(f"phase margin {mg.pm_deg:.1f}° < {th.pm_min_deg:g}° ({label})")
         if mg.gm_db < th.gm_min_db:
@@ -225,13 +227,11 @@ def check(
             )
     if saturated > 0:
         warn.append(
-            f"a {math.degrees(loop.step):.3g}°/s step holds the output at its ±{loop.out_max:g} % "
+            f"a {math.degrees(loop.step):.3g}°/s step holds the output at its "
+            f"±{ctl.out_max:g}{' %' if ctl.autopilot == 'hexa-sitl' else ''} "
             f"limit for {saturated:.3g} s"
         )
-    gains = onboard_gains(
-        design.kp, design.ki, design.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw
-    )
-    warn.extend(f"the vehicle would refuse {r}" for r in refusals(gains))
+    warn.extend(f"the vehicle would refuse {r}" for r in ctl.refusals(axis))
     if np.any(design.poles.real >= 0):
         warn.append("the designed closed loop has poles in the right half plane")
     return CheckReport(

@@ -3,7 +3,8 @@
 Margins are read from the loop's frequency response with the exact delay factor
 e^(−jωTd) (python-control's ``stability_margins`` on an FRD), so no Padé error enters them.
 The designed loop is the continuous F(s)·G(s) of chapter 6; the loop as flown replaces F by
-the onboard discrete PID (4.3) and adds the zero-order hold of the sampled controller.
+the discrete controller that flies (hexa-sitl's PID (4.3) by default, any model of
+:mod:`hexagcs.tune.controllers`) and adds the zero-order hold of the sampled controller.
 """
 
 from __future__ import annotations
@@ -16,10 +17,26 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexagcs.tune.controllers.base import RateController
+from hexagcs.tune.controllers.base import flown_loop_response as controller_loop_response
+from hexagcs.tune.controllers.hexasitl import discrete_pid_response, onboard_controller
 from hexagcs.tune.dominant_poles import DominantPoleDesign
+from hexagcs.tune.plant import Plant
 
 if TYPE_CHECKING:
     from hexagcs.tune.checks import OnboardLoop
+
+__all__ = [  # discrete_pid_response: hexa-sitl's F[z], kept importable from here
+    "Margins",
+    "design_margins",
+    "discrete_pid_response",
+    "flown_loop_response",
+    "flown_margins",
+    "frequency_grid",
+    "loop_response",
+    "margins_from_response",
+    "pid_response",
+]
 
 
 @dataclass(frozen=True)
@@ -38,14 +55,6 @@ def pid_response(kp: float, ki: float, kd: float, s: ArrayLike) -> NDArray[np.co
     """F(s) = KP + KI/s + KD·s, the ideal PID of chapter 6."""
     s = np.asarray(s, dtype=complex)
     return kp + ki / s + kd * s
-
-
-def discrete_pid_response(
-    kp: float, ki: float, kd: float, tf: float, ts: float, omega: ArrayLike
-) -> NDArray[np.complex128]:
-    """F[z] of (4.3) at z = e^(jωTs): KP + KI·Ts/(1 − z⁻¹) + KD·(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
-    zi = np.exp(-1j * np.asarray(omega, dtype=float) * ts)
-    return kp + ki * ts / (1 - zi) + kd * (1 - zi) / (tf * (1 - zi) + ts)
 
 
 def frequency_grid(design: DominantPoleDesign, points: int = 4000) -> NDArray[np.float64]:
@@ -86,25 +95,32 @@ def design_margins(design: DominantPoleDesign) -> Margins:
 
 
 def flown_loop_response(
-    design: DominantPoleDesign, loop: OnboardLoop, omega: ArrayLike
+    design: DominantPoleDesign,
+    loop: OnboardLoop,
+    omega: ArrayLike,
+    controller: RateController | None = None,
+    plant: Plant | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-    """The loop as flown, F[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
+    """The loop as flown, C[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
 
-    The sampled loop is represented by its fundamental: the zero-order hold contributes
-    (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay, and aliasing is neglected,
-    which holds while the plant rolls off below the Nyquist frequency π/Ts. Frequencies
-    at or above π/Ts are dropped; returns the kept ω and the response there.
+    ``controller`` is the discrete controller that flies (default: hexa-sitl's PID (4.3)
+    with the design's gains and ``loop``'s settings), ``plant`` the identified plant
+    (default: the design's). The sampled loop is represented by its fundamental: the
+    zero-order hold contributes (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay,
+    and aliasing is neglected, which holds while the plant rolls off below the Nyquist
+    frequency π/Ts. Frequencies at or above π/Ts are dropped; returns the kept ω and the
+    response there (:func:`hexagcs.tune.controllers.flown_loop_response`).
     """
-    ts = 1.0 / loop.rate_hz
-    omega = np.asarray(omega, dtype=float)
-    omega = omega[omega < 0.999 * math.pi / ts]
-    s = 1j * omega
-    zoh = (1 - np.exp(-s * ts)) / (s * ts)
-    resp = discrete_pid_response(design.kp, design.ki, design.kd, loop.tf, ts, omega)
-    return omega, resp * zoh * design.plant(s)
+    ctl = controller or onboard_controller(design.kp, design.ki, design.kd, loop)
+    return controller_loop_response(plant or design.plant, ctl, omega)
 
 
-def flown_margins(design: DominantPoleDesign, loop: OnboardLoop) -> Margins:
+def flown_margins(
+    design: DominantPoleDesign,
+    loop: OnboardLoop,
+    controller: RateController | None = None,
+    plant: Plant | None = None,
+) -> Margins:
     """Margins of the loop as flown (see :func:`flown_loop_response`)."""
-    omega, resp = flown_loop_response(design, loop, frequency_grid(design))
+    omega, resp = flown_loop_response(design, loop, frequency_grid(design), controller, plant)
     return margins_from_response(resp, omega)

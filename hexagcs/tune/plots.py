@@ -103,12 +103,15 @@ def plot_step(design: DominantPoleDesign, report: CheckReport | None, path: Path
     return _save(fig, path)
 
 
-def plot_bode(design: DominantPoleDesign, loop: OnboardLoop | None, path: Path) -> Path:
-    """Bode plot of the loop F·G (exact delay), designed and as flown."""
+def plot_bode(
+    design: DominantPoleDesign, loop: OnboardLoop | None, path: Path, controller=None, plant=None
+) -> Path:
+    """Bode plot of the loop F·G (exact delay), designed and as flown (by ``controller``,
+    against ``plant``: see :func:`hexagcs.tune.checks.flown_loop_response`)."""
     omega = frequency_grid(design)
     curves = [("designed", omega, loop_response(design, omega))]
     if loop is not None:
-        curves.append(("as flown",) + flown_loop_response(design, loop, omega))
+        curves.append(("as flown",) + flown_loop_response(design, loop, omega, controller, plant))
     fig, (am, ph) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for label, w, resp in curves:
         am.semilogx(w, 20 * np.log10(np.abs(resp)), label=label)
@@ -125,12 +128,15 @@ def plot_bode(design: DominantPoleDesign, loop: OnboardLoop | None, path: Path) 
     return _save(fig, path)
 
 
-def plot_nyquist(design: DominantPoleDesign, loop: OnboardLoop | None, path: Path) -> Path:
+def plot_nyquist(
+    design: DominantPoleDesign, loop: OnboardLoop | None, path: Path, controller=None, plant=None
+) -> Path:
     """Nyquist curve of F·G for ω > 0 (and its mirror), with −1 marked."""
     omega = frequency_grid(design)
     curves = [("designed", loop_response(design, omega))]
     if loop is not None:
-        curves.append(("as flown", flown_loop_response(design, loop, omega)[1]))
+        resp = flown_loop_response(design, loop, omega, controller, plant)[1]
+        curves.append(("as flown", resp))
     fig, ax = plt.subplots(figsize=(6, 6))
     for label, resp in curves:
         (line,) = ax.plot(resp.real, resp.imag, label=label)
@@ -152,16 +158,21 @@ def plot_all(
     loop: OnboardLoop | None,
     outdir: str | Path,
     prefix: str = "tune",
+    controller=None,
+    plant=None,
 ) -> list[Path]:
-    """Write all five figures to ``outdir`` as ``PREFIX_<kind>.png``; return their paths."""
+    """Write all five figures to ``outdir`` as ``PREFIX_<kind>.png``; return their paths.
+
+    ``controller`` and ``plant``: the loop as flown, as for :func:`hexagcs.tune.checks.check`.
+    """
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     return [
         plot_root_locus(design, out / f"{prefix}_rlocus.png"),
         plot_pzmap(design, out / f"{prefix}_pzmap.png"),
         plot_step(design, report, out / f"{prefix}_step.png"),
-        plot_bode(design, loop, out / f"{prefix}_bode.png"),
-        plot_nyquist(design, loop, out / f"{prefix}_nyquist.png"),
+        plot_bode(design, loop, out / f"{prefix}_bode.png", controller, plant),
+        plot_nyquist(design, loop, out / f"{prefix}_nyquist.png", controller, plant),
     ]
 
 

@@ -92,3 +92,18 @@ class HexaSitlPID(RateController):
 
     def refusals(self, axis: str) -> list[str]:
         return refusals(self._gains(axis))
+
+
+def onboard_controller(kp: float, ki: float, kd: float, loop) -> HexaSitlPID:
+    """hexa-sitl's rate PID with these gains, flown as ``loop`` (an
+    :class:`hexagcs.tune.checks.OnboardLoop`) describes."""
+    return HexaSitlPID(
+        kp,
+        ki,
+        kd,
+        tf=loop.tf,
+        spw=loop.spw,
+        imax=loop.imax,
+        out_max=loop.out_max,
+        rate_hz=loop.rate_hz,
+    )
