@@ -87,14 +87,24 @@ def load(path: str | Path) -> dict[str, float]:
     FileFormatError
         When the file cannot be read or a line is malformed (see :func:`loads`).
     """
+    return loads(read_text(path), source=str(path))
+
+
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of a parameter file.
+
+    Raises
+    ------
+    FileFormatError
+        When the file cannot be read or is not text.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except OSError as exc:
         raise FileFormatError(f"{path}: cannot read: {exc.strerror or exc}") from exc
     except UnicodeDecodeError as exc:
         raise FileFormatError(f"{path}: not a text file: {exc.reason}") from exc
-    return loads(text, source=str(path))
 
 
 def _format_value(v: float) -> str:

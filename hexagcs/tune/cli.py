@@ -1,7 +1,8 @@
-"""``hexagcs tune``: PID gains by dominant pole placement, checked and written as .param.
+"""``hexagcs tune``: PID gains by dominant pole placement, checked and written for an autopilot.
 
 hexagcs tune MODEL_JSON --pole=-2+4j [--m 3] ...
 hexagcs tune --num B0 B1 ... --den A0 A1 ... --pole=-A+Bj --m M [--delay TD] ...
+hexagcs tune MODEL_JSON --pole=-8+6j --autopilot arducopter|px4 --gains FILE
 """
 
 from __future__ import annotations
@@ -12,19 +13,20 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagcs import jsontext
+from hexagcs import jsontext, paramfile, qgcparams
 from hexagcs.errors import FileFormatError, UsageError
 from hexagcs.tune.analysis import StepMetrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, check, enforce
-from hexagcs.tune.dominant_poles import DominantPoleDesign, design
-from hexagcs.tune.gains import (
-    DEFAULT_TF,
-    DEFAULTS,
-    axis_name,
-    default_gain,
-    onboard_gains,
-    write_gains_file,
+from hexagcs.tune.controllers import (
+    AUTOPILOTS,
+    DEFAULT_OUT_MAX,
+    DEFAULT_RATE_HZ,
+    RateController,
+    controller_for,
+    design_plant,
 )
+from hexagcs.tune.dominant_poles import DominantPoleDesign, design
+from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
 from hexagcs.tune.margins import Margins
 from hexagcs.tune.plant import Plant, load_model
 from sitl.params import atomic_write_text
@@ -52,11 +54,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--kp", type=float, help="use this KP instead of the smallest one")
     p.add_argument("--axis", help="roll, pitch or yaw (default: the model's, else roll)")
     p.add_argument(
+        "--autopilot",
+        choices=AUTOPILOTS,
+        default="hexa-sitl",
+        help="design for this autopilot's rate controller and write its parameters "
+        "(hexa-sitl: .param; arducopter: ATC_RAT_* as .param; px4: MC_*RATE_* in "
+        "QGroundControl's format); default hexa-sitl",
+    )
+    p.add_argument(
         "--rate",
         type=float,
-        default=DEFAULTS["SCHED_LOOP_HZ"],
         metavar="HZ",
-        help="onboard loop rate for the checks (default 60)",
+        help="onboard loop rate for the checks (default: the autopilot's, 60 or 400)",
     )
     p.add_argument(
         "--tf",
@@ -66,14 +75,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="derivative filter time constant KD·µ in s (default 2/60)",
     )
     p.add_argument(
-        "--imax", type=float, metavar="PCT", help="integrator limit in %% (default: vehicle's)"
+        "--imax",
+        type=float,
+        metavar="LIM",
+        help="integrator limit in the output's unit (hexa-sitl %%, ArduPilot IMAX, PX4 "
+        "MC_*R_INT_LIM; default: the autopilot's)",
     )
     p.add_argument(
         "--out-max",
         type=float,
-        default=DEFAULTS["ATC_OUT_MAX"],
-        metavar="PCT",
-        help="output limit ATC_OUT_MAX in %% (default: the vehicle's, 100)",
+        metavar="LIM",
+        help="output limit (hexa-sitl ATC_OUT_MAX, 100 %%; ArduPilot and PX4 1)",
+    )
+    p.add_argument("--ff", type=float, default=0.0, help="feed-forward gain (arducopter, px4)")
+    for flt, what in (("fltt", "target"), ("flte", "error"), ("fltd", "derivative")):
+        p.add_argument(
+            f"--{flt}",
+            type=float,
+            metavar="HZ",
+            help=f"arducopter: ATC_RAT_*_{flt.upper()}, {what} filter (default: ArduCopter's)",
+        )
+    p.add_argument(
+        "--dgyro",
+        type=float,
+        default=30.0,
+        metavar="HZ",
+        help="px4: IMU_DGYRO_CUTOFF, the D-term filter the checks assume (default 30)",
+    )
+    p.add_argument(
+        "--sysid", type=int, default=1, help="px4: system id written in the parameter file"
     )
     p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
     p.add_argument(
@@ -84,7 +114,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="reference step for the flown check in deg/s (default 20)",
     )
     p.add_argument("--out", metavar="DIR", help="write plots (PNG) and the design (JSON) here")
-    p.add_argument("--gains", metavar="FILE", help="write the gains as a MAVProxy .param file")
+    p.add_argument(
+        "--gains",
+        metavar="FILE",
+        help="write the gains: a .param file (hexa-sitl, arducopter) or a QGroundControl "
+        "parameter file (px4)",
+    )
     p.add_argument("--strict", action="store_true", help="refuse (exit 4) when a check warns")
     p.set_defaults(func=run)
 
@@ -173,7 +208,31 @@ def result_dict(
     }
 
 
-def comments(d: DominantPoleDesign, report: CheckReport, axis: str, loop: OnboardLoop) -> list[str]:
+def _controller_line(loop: OnboardLoop, ctl: RateController | None) -> str:
+    if ctl is None or ctl.autopilot == "hexa-sitl":
+        return (
+            f"derivative filter Tf = {loop.tf:.4g} s (MU = Tf/D); checked with "
+            f"ATC_OUT_MAX {loop.out_max:g} %, SCHED_LOOP_HZ {loop.rate_hz:g}"
+        )
+    if ctl.autopilot == "arducopter":
+        return (
+            f"checked as ArduCopter's AC_PID at SCHED_LOOP_RATE {ctl.rate_hz:g} Hz, output "
+            f"normalised to +/-{ctl.out_max:g} (design plant includes the FLTE filter)"
+        )
+    return (
+        f"checked as PX4's RateControl at {ctl.rate_hz:g} Hz (D on the measured rate, "
+        f"IMU_DGYRO_CUTOFF {ctl.gains.dgyro_cutoff_hz:g} Hz), output normalised to "
+        f"+/-{ctl.out_max:g}; ideal form: K = KP, P = 1, I = KI/KP, D = KD/KP"
+    )
+
+
+def comments(
+    d: DominantPoleDesign,
+    report: CheckReport,
+    axis: str,
+    loop: OnboardLoop,
+    ctl: RateController | None = None,
+) -> list[str]:
     """``#`` lines naming the design at the top of the gains file."""
     pl = d.plant
     dm, fm = report.designed_margins, report.flown_margins
@@ -183,12 +242,12 @@ def comments(d: DominantPoleDesign, report: CheckReport, axis: str, loop: Onboar
         f"lambda = {d.lam.real:g} +/- {d.beta:g}j, m = {d.m:g}: "
         f"KP = {d.kp:.6g}, KI = {d.ki:.6g}, KD = {d.kd:.6g}",
         f"margins designed: GM {dm.gm_db:.1f} dB, PM {dm.pm_deg:.1f} deg; "
-        f"as flown at {loop.rate_hz:g} Hz: GM {fm.gm_db:.1f} dB, PM {fm.pm_deg:.1f} deg",
+        f"as flown at {ctl.rate_hz if ctl else loop.rate_hz:g} Hz: "
+        f"GM {fm.gm_db:.1f} dB, PM {fm.pm_deg:.1f} deg",
         f"step designed: rise {report.designed_step.rise_s:.3g} s, overshoot "
         f"{report.designed_step.overshoot_pct:.1f} %; as flown: rise "
         f"{report.flown_step.rise_s:.3g} s, overshoot {report.flown_step.overshoot_pct:.1f} %",
-        f"derivative filter Tf = {loop.tf:.4g} s (MU = Tf/D); checked with "
-        f"ATC_OUT_MAX {loop.out_max:g} %, SCHED_LOOP_HZ {loop.rate_hz:g}",
+        _controller_line(loop, ctl),
     ]
     out += [f"warning: {w}" for w in report.warnings]
     return out
@@ -219,31 +278,80 @@ def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[s
     return "\n".join(lines)
 
 
-def run(args: argparse.Namespace) -> int:
-    plant, model_axis = _plant(args)
-    axis = axis_name(args.axis or model_axis or "roll")
-    lam = parse_pole(args.pole)
-    if not (args.rate > 0 and math.isfinite(args.rate)):
-        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
-    imax = args.imax if args.imax is not None else default_gain(axis, "IMAX")
-    loop = OnboardLoop(
-        rate_hz=args.rate,
-        out_max=args.out_max,
+def _loop_and_controller(
+    args: argparse.Namespace, d: DominantPoleDesign, axis: str
+) -> tuple[OnboardLoop, RateController]:
+    ap = args.autopilot
+    rate = DEFAULT_RATE_HZ[ap] if args.rate is None else args.rate
+    out_max = DEFAULT_OUT_MAX[ap] if args.out_max is None else args.out_max
+    if ap == "hexa-sitl":
+        imax = args.imax if args.imax is not None else default_gain(axis, "IMAX")
+    else:
+        imax = args.imax
+    ctl = controller_for(
+        ap,
+        d.kp,
+        d.ki,
+        d.kd,
+        axis,
+        rate_hz=rate,
+        out_max=out_max,
         imax=imax,
+        ff=args.ff,
+        tf=args.tf,
+        spw=args.spw,
+        fltt_hz=args.fltt,
+        flte_hz=args.flte,
+        fltd_hz=args.fltd,
+        dgyro_cutoff_hz=args.dgyro,
+    )
+    loop = OnboardLoop(
+        rate_hz=rate,
+        out_max=out_max,
+        imax=imax if imax is not None else OnboardLoop.imax,
         tf=args.tf,
         spw=args.spw,
         step=math.radians(args.step),
     )
-    d = design(plant, lam, args.m, kp=args.kp)
-    gains = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw)
-    report = check(d, loop, axis=axis)
+    return loop, ctl
+
+
+def _write_gains(
+    args: argparse.Namespace, params: dict[str, float], lines: list[str], axis: str
+) -> None:
+    if args.autopilot == "px4":
+        qgcparams.save(
+            args.gains,
+            params,
+            sysid=args.sysid,
+            header={"Stack": "PX4", "Vehicle": "Multi-Rotor"},
+            comments=lines,
+        )
+    else:
+        paramfile.save(args.gains, params, lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    plant, model_axis = _plant(args)
+    axis = axis_name(args.axis or model_axis or "roll")
+    lam = parse_pole(args.pole)
+    if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
+        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
+    d = design(design_plant(args.autopilot, plant, axis, args.flte), lam, args.m, kp=args.kp)
+    try:
+        loop, ctl = _loop_and_controller(args, d, axis)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    report = check(d, loop, axis=axis, controller=ctl, plant=plant)
     enforce(report, args.strict)
 
-    res = result_dict(d, report, axis, gains.params())
-    res["rate_hz"] = loop.rate_hz
+    params = ctl.params(axis)
+    res = result_dict(d, report, axis, params)
+    res["rate_hz"] = ctl.rate_hz
+    res["autopilot"] = args.autopilot
     written: list[str] = []
     if args.gains:
-        write_gains_file(args.gains, gains, comments(d, report, axis, loop))
+        _write_gains(args, params, comments(d, report, axis, loop, ctl), axis)
         written.append(str(args.gains))
     if args.out:
         from hexagcs.tune.plots import plot_all  # matplotlib only when figures are wanted
@@ -251,7 +359,7 @@ def run(args: argparse.Namespace) -> int:
         prefix = f"tune_{axis}"
         doc = Path(args.out) / f"{prefix}.json"
         try:
-            written += [str(p) for p in plot_all(d, report, loop, args.out, prefix)]
+            written += [str(p) for p in plot_all(d, report, loop, args.out, prefix, ctl, plant)]
             atomic_write_text(doc, jsontext.dumps(res, indent=1) + "\n")
         except OSError as exc:
             raise FileFormatError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc

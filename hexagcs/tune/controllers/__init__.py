@@ -24,7 +24,7 @@ from hexagcs.tune.controllers.base import (
     simulate_step,
 )
 from hexagcs.tune.controllers.hexasitl import HexaSitlPID
-from hexagcs.tune.gains import DEFAULT_TF, DEFAULTS, axis_code
+from hexagcs.tune.gains import DEFAULT_TF, DEFAULTS, default_gain
 from hexagcs.tune.plant import Plant
 
 AUTOPILOTS = ("hexa-sitl", "arducopter", "px4")
@@ -82,7 +82,7 @@ def controller_for(
     limit = DEFAULT_OUT_MAX[autopilot] if out_max is None else float(out_max)
     if autopilot == "hexa-sitl":
         if imax is None:
-            imax = DEFAULTS[f"ATC_RAT_{axis_code(axis)}_IMAX"]
+            imax = default_gain(axis, "IMAX")
         return HexaSitlPID(kp, ki, kd, tf=tf, spw=spw, imax=imax, out_max=limit, rate_hz=rate)
     if autopilot == "arducopter":
         gains = ardupilot.from_design(

@@ -1,0 +1,99 @@
+"""``hexagcs tune --autopilot arducopter|px4``: gains files that load back, QGroundControl's
+parameter file format."""
+
+import json
+
+import pytest
+
+from hexagcs import paramfile, qgcparams
+from hexagcs.cli import main
+from hexagcs.errors import FileFormatError
+
+# A hexarotor's roll from normalised rate-controller output to rad/s, with 10 ms of delay.
+MODEL = {"axis": "roll", "continuous": {"num": [60.0], "den": [0.03, 1.03, 0.5], "delay": 0.01}}
+
+
+def tune(tmp_path, capsys, *argv):
+    model = tmp_path / "roll.json"
+    model.write_text(json.dumps(MODEL))
+    rc = main(["--json", "tune", str(model), "--pole=-8+6j", *argv])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    return json.loads(out)
+
+
+def test_arducopter_param_file_loads_back(tmp_path, capsys):
+    gains = tmp_path / "roll.param"
+    res = tune(tmp_path, capsys, "--autopilot", "arducopter", "--gains", str(gains))
+    assert res["autopilot"] == "arducopter" and res["rate_hz"] == 400
+    loaded = paramfile.load(gains)
+    names = {f"ATC_RAT_RLL_{s}" for s in ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE", "FLTD")}
+    assert set(loaded) == names
+    assert paramfile.diff(loaded, res["params"]) == []
+    # ArduPilot's P, I, D are the parallel gains on the error in rad/s: 1:1 with the design
+    assert loaded["ATC_RAT_RLL_P"] == pytest.approx(res["KP"], rel=1e-5)
+    assert loaded["ATC_RAT_RLL_D"] == pytest.approx(res["KD"], rel=1e-5)
+    assert (loaded["ATC_RAT_RLL_FLTT"], loaded["ATC_RAT_RLL_FLTD"]) == (20.0, 20.0)
+    assert "AC_PID at SCHED_LOOP_RATE 400 Hz" in gains.read_text()
+    assert res["flown"]["margins"]["pm_deg"] > 40
+
+
+def test_px4_qgroundcontrol_file_loads_back(tmp_path, capsys):
+    gains = tmp_path / "roll.params"
+    res = tune(tmp_path, capsys, "--autopilot", "px4", "--gains", str(gains), "--sysid", "3")
+    text = gains.read_text()
+    lines = text.splitlines()
+    assert lines[0] == "# Onboard parameters for Vehicle 3"
+    assert "# Stack: PX4" in lines and qgcparams.COLUMNS in lines
+    rows = [line.split("\t") for line in lines if not line.startswith("#")]
+    assert all(len(r) == 5 and r[0] == "3" and r[1] == "1" and r[4] == "9" for r in rows)
+    values = {r.name: r.value for r in qgcparams.loads(text)}
+    assert set(values) == {f"MC_ROLLRATE_{x}" for x in ("K", "P", "I", "D", "FF")} | {
+        "MC_RR_INT_LIM"
+    }
+    k = values["MC_ROLLRATE_K"]
+    assert values["MC_ROLLRATE_P"] == 1.0
+    assert k == pytest.approx(res["KP"], rel=1e-6)
+    assert k * values["MC_ROLLRATE_I"] == pytest.approx(res["KI"], rel=1e-6)
+    assert k * values["MC_ROLLRATE_D"] == pytest.approx(res["KD"], rel=1e-6)
+
+
+def test_yaw_designs_for_arducopters_error_filter(tmp_path, capsys):
+    model = dict(MODEL, axis="yaw")
+    (tmp_path / "yaw.json").write_text(json.dumps(model))
+    rc = main(["--json", "tune", str(tmp_path / "yaw.json"), "--pole=-3+2j"])
+    plain = json.loads(capsys.readouterr().out)
+    rc2 = main(["--json", "tune", str(tmp_path / "yaw.json"), "--pole=-3+2j", "--autopilot",
+                "arducopter"])  # fmt: skip
+    ap = json.loads(capsys.readouterr().out)
+    assert rc == rc2 == 0
+    assert ap["params"]["ATC_RAT_YAW_FLTE"] == 2.5
+    # the 2.5 Hz filter in series is one more closed-loop pole than the plain design
+    assert len(ap["poles"]) == len(plain["poles"]) + 1
+    assert ap["KP"] != pytest.approx(plain["KP"], rel=1e-3)
+
+
+def test_qgc_format_round_trip_and_errors(tmp_path):
+    path = tmp_path / "p.params"
+    qgcparams.save(
+        path,
+        {"MC_ROLLRATE_K": 0.3, "SYS_AUTOSTART": 4001},
+        types={"SYS_AUTOSTART": qgcparams.MAV_PARAM_TYPE_INT32},
+        header={"Stack": "PX4"},
+    )
+    rows = qgcparams.load(path)
+    assert rows == [
+        qgcparams.Row(1, 1, "MC_ROLLRATE_K", 0.3, 9),
+        qgcparams.Row(1, 1, "SYS_AUTOSTART", 4001.0, 6),
+    ]
+    assert "1\t1\tMC_ROLLRATE_K\t0.3\t9" in path.read_text()
+    for bad, reason in (
+        ("1\t1\tX\t1\n", "5 tab-separated"),
+        ("1\t1\tX\tone\t9\n", "bad value"),
+        ("1\t1\tX\t1\t42\n", "MAV_PARAM_TYPE"),
+        ("1\t1\tX\t1\t9\n1\t1\tX\t2\t9\n", "twice"),
+    ):
+        with pytest.raises(FileFormatError, match=reason):
+            qgcparams.loads(bad, "f")
+    with pytest.raises(ValueError, match="integer"):
+        qgcparams.dumps({"N": 1.5}, types={"N": 6})
