@@ -85,7 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--out-max",
         type=float,
         metavar="LIM",
-        help="output limit (hexa-sitl ATC_OUT_MAX, 100 %%; ArduPilot and PX4 1)",
+        help="output limit: hexa-sitl ATC_OUT_MAX in %% (100), ArduPilot and PX4 1 (normalised)",
     )
     p.add_argument("--ff", type=float, default=0.0, help="feed-forward gain (arducopter, px4)")
     for flt, what in (("fltt", "target"), ("flte", "error"), ("fltd", "derivative")):
