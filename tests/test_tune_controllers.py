@@ -169,3 +169,17 @@ def test_lowpass_alpha_is_ardupilots():
     assert first_order_lowpass_alpha(20.0, 0.0025) == pytest.approx(
         0.0025 / (0.0025 + 1 / (2 * math.pi * 20))
     )
+
+
+def test_replay_rate_log_runs_each_record_on_the_previous_target():
+    gains = ardupilot.ACPIDGains(0.2, 0.4, 0.003, ff=0.05)
+    t = np.cumsum(np.where(np.arange(300) == 150, 0.0033, 0.0025))  # one slow loop
+    r = np.radians(np.cumsum(RNG.normal(0, 2.0, 300)))
+    y = np.radians(np.cumsum(RNG.normal(0, 2.0, 300)))
+    out = ardupilot.replay_rate_log(gains, t, r, y, limit=np.zeros(300, dtype=bool))
+    pid = ardupilot.ACPID(gains, out_max=math.inf)
+    pid.update(r[0], y[0])
+    expected = [pid.update(r[k - 1], y[k], dt=t[k] - t[k - 1]) for k in range(1, 300)]
+    assert out == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    with pytest.raises(ValueError):
+        ardupilot.replay_rate_log(gains, t[:1], r[:1], y[:1])

@@ -141,8 +141,34 @@ class ACPID(RateController):
         self._limit = False
         self._fresh = True
 
-    def update(self, target: float, measurement: float) -> float:
-        g, ts = self.gains, self.ts
+    def load_state(self, target: float, error: float, derivative: float, integrator: float) -> None:
+        """Continue from a logged state (PIDR's Tar, Err, D/KD and I): the filtered target,
+        the filtered error, the filtered derivative and the integrator."""
+        self._target, self._error = float(target), float(error)
+        self._derivative, self._integrator = float(derivative), float(integrator)
+        self._fresh = False
+
+    def update(
+        self,
+        target: float,
+        measurement: float,
+        limit: bool | None = None,
+        dt: float | None = None,
+    ) -> float:
+        """One loop period; ``limit`` is the mixer's saturation flag for this sample
+        (ArduCopter's ``motors.limit``), by default whether the last output reached
+        ±``out_max``; ``dt`` the period this sample took (ArduCopter passes the measured
+        loop time; default 1/``rate_hz``)."""
+        g = self.gains
+        if dt is None:
+            ts, at, ae, ad = self.ts, self._at, self._ae, self._ad
+        else:
+            ts = float(dt)
+            at = first_order_lowpass_alpha(g.fltt_hz, ts)
+            ae = first_order_lowpass_alpha(g.flte_hz, ts)
+            ad = first_order_lowpass_alpha(g.fltd_hz, ts)
+        if limit is not None:
+            self._limit = bool(limit)
         if self._fresh:  # AC_PID's first sample after a reset only loads its filters
             self._fresh = False
             self._target = target
@@ -150,9 +176,9 @@ class ACPID(RateController):
             self._derivative = 0.0
         else:
             error_last = self._error
-            self._target += self._at * (target - self._target)
-            self._error += self._ae * ((self._target - measurement) - self._error)
-            self._derivative += self._ad * ((self._error - error_last) / ts - self._derivative)
+            self._target += at * (target - self._target)
+            self._error += ae * ((self._target - measurement) - self._error)
+            self._derivative += ad * ((self._error - error_last) / ts - self._derivative)
         if g.i != 0.0:
             shrinking = (self._integrator > 0 > self._error) or (self._integrator < 0 < self._error)
             if not self._limit or shrinking:
@@ -236,3 +262,42 @@ def from_design(
         flte_hz=base.flte_hz if flte_hz is None else flte_hz,
         fltd_hz=base.fltd_hz if fltd_hz is None else fltd_hz,
     )
+
+
+def replay_rate_log(
+    gains: ACPIDGains,
+    time_s: ArrayLike,
+    target: ArrayLike,
+    measurement: ArrayLike,
+    limit: ArrayLike | None = None,
+    initial: tuple[float, float, float, float] | None = None,
+) -> NDArray[np.float64]:
+    """The outputs AC_PID computes for one axis of a log recorded at the loop rate.
+
+    ``time_s``, ``target`` and ``measurement`` are the RATE records' time, desired rate and
+    rate (RDes, R …) in s and rad/s; ``limit`` the mixer's flag per record (bit 0 of
+    PIDR/PIDP/PIDY.Flags), ``initial`` the state at the first record (PIDR's Tar, Err,
+    D/KD, I), without which the replay starts as after a reset. ArduCopter writes RATE
+    after its attitude controller has set the next target, so a record's RDes is what the
+    rate controller runs on at the next record; each step uses the logged period, as
+    ArduCopter passes its measured loop time. Returns one output per record from the
+    second on (RATE.ROut, POut, YOut there).
+    """
+    t = np.asarray(time_s, dtype=float)
+    r = np.asarray(target, dtype=float)
+    y = np.asarray(measurement, dtype=float)
+    if not (t.shape == r.shape == y.shape) or t.ndim != 1 or t.size < 2:
+        raise ValueError("time, target and measurement must be 1-D arrays of one length ≥ 2")
+    flags = None if limit is None else np.asarray(limit, dtype=bool)
+    # With the logged flags the mixer's saturation is known; ROut itself is not clamped.
+    pid = ACPID(gains, out_max=OUT_MAX if flags is None else math.inf)
+    if initial is not None:
+        pid.load_state(*initial)
+    else:
+        pid.reset(r[0], y[0])
+        pid.update(r[0], y[0])
+    out = np.empty(t.size - 1)
+    for k in range(1, t.size):
+        lim = None if flags is None else bool(flags[k])
+        out[k - 1] = pid.update(r[k - 1], y[k], limit=lim, dt=t[k] - t[k - 1])
+    return out
