@@ -13,6 +13,7 @@ from hexagcs.ident.modelfile import save_model, to_summary_dict
 from hexagcs.ident.orders import CRITERIA
 from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult
 from hexagcs.ident.preprocess import check_same_rate
+from hexagcs.ident.validate import INITIAL_TEXT
 from hexagcs.workers import worker_count
 
 #: File suffixes read as flight logs of other autopilots (hexagcs.logfiles).
@@ -85,8 +86,9 @@ def _orders(args: argparse.Namespace) -> tuple[str | list[str] | None, list | No
 
 def _print_text(results: list[IdentResult]) -> None:
     for r in results:
+        how = {m.fit_initial for m in r.models if m.fit_initial}
         print(f"{r.axis or 'data'}: {r.est.N} estimation / {r.val.N} validation samples, "
-              f"Ts {r.est.Ts:.6g} s")  # fmt: skip
+              f"Ts {r.est.Ts:.6g} s" + "".join(f"; {INITIAL_TEXT[h]}" for h in sorted(how)))  # fmt: skip
         for m in r.models:
             mark = "*" if m is r.best else " "
             line = (f" {mark} {m.name:<18} fit sim {m.fit_sim:6.1f} %  "

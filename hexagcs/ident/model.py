@@ -83,6 +83,9 @@ class Model:
     fit_est, fit_sim, fit_pred
         Fit % on the estimation data (simulation), and on validation data by simulation and
         by k-step-ahead prediction (``k_pred`` steps).
+    fit_initial
+        How the fits' model output started (``validate.INITIAL_LABELS``): ``"state+offsets"``
+        when the initial state and constant input and output offsets were estimated.
     converged
         False when an iterative search stopped at its evaluation limit; None for least squares.
     """
@@ -107,6 +110,7 @@ class Model:
     fit_sim: float | None = None
     fit_pred: float | None = None
     k_pred: int | None = None
+    fit_initial: str | None = None
     converged: bool | None = None
 
     def __post_init__(self) -> None:

@@ -6,7 +6,9 @@ Layout (``"format": "hexagcs-ident-model"``, ``"version": 1``)::
      "discrete": {"a", "b", "c", "d", "f"},          # powers of z⁻¹, MATLAB convention
      "continuous": {"num", "den", "delay"} | null,  # descending powers of s, delay in s
      "params", "param_names", "covariance", "std", "noise_variance", "loss", "n_samples",
-     "fit_est", "fit_sim", "fit_pred", "k_pred", "converged"}
+     "fit_est", "fit_sim", "fit_pred", "k_pred", "fit_initial", "converged"}
+
+``fit_initial`` says how the fits' model output started (``validate.INITIAL_LABELS``).
 """
 
 from __future__ import annotations
@@ -48,9 +50,9 @@ def _continuous_dict(c: ContinuousModel | None) -> dict | None:
 def to_summary_dict(model: Model) -> dict:
     """The short description ``--json`` prints.
 
-    Keys ``axis, structure, orders, Ts, a, b, c, d, f, fit_sim, fit_pred, continuous``;
-    polynomials the structure does not estimate (identically 1), fits not computed and a
-    missing continuous equivalent are left out; ``axis`` is null when unknown.
+    Keys ``axis, structure, orders, Ts, a, b, c, d, f, fit_sim, fit_pred, fit_initial,
+    continuous``; polynomials the structure does not estimate (identically 1), fits not
+    computed and a missing continuous equivalent are left out; ``axis`` is null when unknown.
     """
     out: dict = {"axis": model.axis, "structure": model.structure, "orders": dict(model.orders)}
     out["Ts"] = model.Ts
@@ -61,6 +63,8 @@ def to_summary_dict(model: Model) -> dict:
     for key in ("fit_sim", "fit_pred"):
         if getattr(model, key) is not None:
             out[key] = _num(getattr(model, key))
+    if model.fit_initial is not None:
+        out["fit_initial"] = model.fit_initial
     if model.continuous is not None:
         out["continuous"] = _continuous_dict(model.continuous)
     return out
@@ -88,6 +92,7 @@ def to_dict(model: Model) -> dict:
         "fit_sim": _num(model.fit_sim),
         "fit_pred": _num(model.fit_pred),
         "k_pred": model.k_pred,
+        "fit_initial": model.fit_initial,
         "converged": model.converged,
     }
 
@@ -118,7 +123,8 @@ def from_dict(doc: dict, source: str = "model") -> Model:
                 num=cont["num"], den=cont["den"], delay=cont.get("delay", 0.0)
             ),
             fit_est=doc.get("fit_est"), fit_sim=doc.get("fit_sim"), fit_pred=doc.get("fit_pred"),
-            k_pred=doc.get("k_pred"), converged=doc.get("converged"),
+            k_pred=doc.get("k_pred"), fit_initial=doc.get("fit_initial"),
+            converged=doc.get("converged"),
         )  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise IdentError(f"{source}: malformed model file ({exc})") from exc

@@ -82,16 +82,22 @@ def choose(rows: list[dict], criterion: str, tol: float = SIM_TOLERANCE) -> dict
     return min(rows, key=lambda r: (r[criterion], r["n_params"]))
 
 
-def score(model: Model, validation: tuple[np.ndarray, np.ndarray] | None) -> dict:
-    """A table row for ``model``: orders, loss, parameters, criteria and validation fit."""
+def score(
+    model: Model, validation: tuple[np.ndarray, np.ndarray] | None, offsets: bool = False
+) -> dict:
+    """A table row for ``model``: orders, loss, parameters, criteria and validation fit.
+
+    ``offsets``: the validation record's means were removed (see ``validate.compare``).
+    """
     row = {"orders": dict(model.orders), "loss": model.loss, "n_params": model.n_params}
     row.update(information_criteria(model.loss, model.n_params, model.n_samples))
     if validation is not None:
         # local import: validate depends on nothing here, but keep the module graph acyclic
         from hexagcs.ident.validate import compare
 
-        row["fit_val"] = compare(model, validation[0], validation[1])[0]
-        row["fit_val_pred"] = compare(model, validation[0], validation[1], k=PRED_HORIZON)[0]
+        u, y = validation
+        row["fit_val"] = compare(model, u, y, offsets=offsets)[0]
+        row["fit_val_pred"] = compare(model, u, y, k=PRED_HORIZON, offsets=offsets)[0]
     return row
 
 
@@ -115,6 +121,7 @@ def select_orders(
     proper: bool = True,
     validation: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = SIM_TOLERANCE,
+    offsets: bool = False,
 ) -> OrderSelection:
     """Choose ARX orders over a grid (MATLAB ``arxstruc``/``selstruc``).
 
@@ -136,6 +143,8 @@ def select_orders(
         (``fit_val``, ``fit_val_pred``) to every row.
     tol
         Fit % tolerance of ``"sim"`` and ``"pred"``.
+    offsets
+        The validation record's means were removed: its fits estimate its offsets.
     """
     criterion = _check_criterion(criterion, validation)
     cands = [
@@ -147,7 +156,7 @@ def select_orders(
     rows = []
     for a, b, k in cands:
         skip = n0max - max(a, k + b - 1)
-        rows.append(score(arx(u[skip:], y[skip:], Ts, a, b, k), validation))
+        rows.append(score(arx(u[skip:], y[skip:], Ts, a, b, k), validation, offsets))
     best = choose(rows, criterion, tol)["orders"]
     fits = {"sim": "fit_val", "pred": "fit_val_pred"}
 
@@ -165,9 +174,10 @@ def select_model(
     criterion: str = "aic",
     validation: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = SIM_TOLERANCE,
+    offsets: bool = False,
 ) -> tuple[Model, list[dict]]:
     """The best of already fitted models of one structure, and the table of all."""
     criterion = _check_criterion(criterion, validation)
-    rows = [score(m, validation) for m in candidates]
+    rows = [score(m, validation, offsets) for m in candidates]
     best = choose(rows, criterion, tol)
     return candidates[rows.index(best)], rows

@@ -35,7 +35,7 @@ from hexagcs.ident.preprocess import (
 from hexagcs.ident.process import procest
 from hexagcs.ident.spectra import FrequencyResponse, frequency_response
 from hexagcs.ident.truth import TruthComparison, compare_to_truth
-from hexagcs.ident.validate import ResidualAnalysis, compare, residual_analysis
+from hexagcs.ident.validate import ResidualAnalysis, compare, initial_label, residual_analysis
 
 STRUCTURES = ("arx", "armax", "oe", "bj", "process")
 #: What ``identify`` tries when no structure is given (the thesis's candidates, §5.3.6;
@@ -206,7 +206,7 @@ def _pick(
     fitted = [m for m in fits if m]
     if not fitted:
         raise IdentError(f"no {structure} model could be fitted")
-    return select_model(fitted, criterion, (val.u, val.y))
+    return select_model(fitted, criterion, (val.u, val.y), offsets=_offsets(val))
 
 
 def _merit(model: Model, criterion: str) -> float:
@@ -214,17 +214,28 @@ def _merit(model: Model, criterion: str) -> float:
     return -np.inf if fit is None or not np.isfinite(fit) else fit
 
 
+def _offsets(data: IdData) -> bool:
+    """Whether fits on ``data`` estimate its offsets: when preparation removed its means."""
+    return data.detrended is not None
+
+
 def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
-    """Fill in the continuous equivalent and the fits of ``model`` (in place; returned)."""
+    """Fill in the continuous equivalent and the fits of ``model`` (in place; returned).
+
+    The fits start from the estimated initial state, as MATLAB ``compare``'s; on a record
+    whose means were removed the input and output offsets are estimated too
+    (``validate.compare``). ``fit_initial`` says which, for the validation fits.
+    """
     if model.continuous is None:
         try:
             model.continuous = d2c(model)
         except IdentError:
             model.continuous = None  # e.g. a pole on the negative real axis
-    model.fit_est = compare(model, est.u, est.y)[0]
-    model.fit_sim = compare(model, val.u, val.y)[0]
-    model.fit_pred = compare(model, val.u, val.y, k=k_pred)[0]
+    model.fit_est = compare(model, est.u, est.y, offsets=_offsets(est))[0]
+    model.fit_sim = compare(model, val.u, val.y, offsets=_offsets(val))[0]
+    model.fit_pred = compare(model, val.u, val.y, k=k_pred, offsets=_offsets(val))[0]
     model.k_pred = k_pred
+    model.fit_initial = initial_label("estimate", _offsets(val))
     return model
 
 
@@ -371,7 +382,8 @@ def identify(
     arx_orders = given.get("arx")
     needs_arx = any(s not in given and s != "process" for s in structures)
     if needs_arx and arx_orders is None:
-        sel = select_orders(est.u, est.y, est.Ts, criterion=criterion, validation=(val.u, val.y))
+        sel = select_orders(est.u, est.y, est.Ts, criterion=criterion, validation=(val.u, val.y),
+                            offsets=_offsets(val))  # fmt: skip
         arx_orders = sel.orders
         selection["arx"] = sel.table
     models: list[Model] = []

@@ -53,6 +53,11 @@ class IdData:
         starts in trimmed hover, where the rate is zero and the virtual control at its trim
         (zero for a balanced vehicle), as the campaign datasets do. ``detrend="auto"`` then
         removes nothing.
+    detrended
+        What ``prepare`` removed from u and y (``"constant"``, ``"linear"``), None for
+        nothing. The fits then estimate the record's input and output offsets again
+        (``validate.compare``), because the means of a finite record are not its operating
+        point.
 
     Raises
     ------
@@ -69,6 +74,7 @@ class IdData:
     axis: str | None = None
     at_trim: bool = False
     hold_ts: float = 0.0
+    detrended: str | None = None
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
@@ -205,6 +211,7 @@ def resample(data: IdData, fs: float) -> IdData:
     return IdData(
         t=t, u=np.interp(t, data.t, u), y=np.interp(t, data.t, y), Ts=ts,
         name=data.name, axis=data.axis, hold_ts=held if held < ts else 0.0,
+        detrended=data.detrended,
     )  # fmt: skip
 
 
@@ -267,7 +274,7 @@ def prepare(
     nothing left to remove.
     """
     detrend_kind = auto_detrend(data, detrend_kind)
-    out = detrend(data, detrend_kind) if detrend_kind else data
+    out = replace(detrend(data, detrend_kind), detrended=detrend_kind) if detrend_kind else data
     if cutoff_hz is None:
         cutoff_hz = DEFAULT_CUTOFF_HZ.get(data.axis or "", 5.0)
     if cutoff_hz and cutoff_hz < 0.5 * data.fs:

@@ -20,7 +20,7 @@ from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.pipeline import IdentResult
 from hexagcs.ident.spectra import coherence, psd
 from hexagcs.ident.truth import truth_response
-from hexagcs.ident.validate import predict
+from hexagcs.ident.validate import INITIAL_TEXT, compare
 from sitl.params import atomic_write_text
 
 DPI = 90
@@ -92,7 +92,8 @@ def plot_compare(r: IdentResult, out: Path) -> str:
     span = float(np.max(np.abs(r.val.y))) or 1.0
     for i, m in enumerate(r.models):
         with np.errstate(over="ignore", invalid="ignore"):
-            yhat = predict(m, r.val.u, r.val.y, k=None)
+            # the output the fit was computed from
+            yhat = compare(m, r.val.u, r.val.y, offsets=m.fit_initial == "state+offsets")[1]
         bad = ~np.isfinite(yhat) | (np.abs(yhat) > 10 * span)
         if bad.any():
             # an unstable model's simulation diverges: draw it until it leaves the picture so
@@ -225,6 +226,9 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
             tc = r.truth[m.name]
             row += f" {tc.mag_max_db:.2f} | {tc.phase_max_deg:.1f} |"
         lines.append(row)
+    how = sorted({INITIAL_TEXT[m.fit_initial] for m in r.models if m.fit_initial})
+    if how:
+        lines += ["", f"Fits: {'; '.join(how)}."]
     b = r.best
     lines += ["", f"Best model {b.name}; parameters (± one standard deviation):", ""]
     lines += [

@@ -2,7 +2,10 @@
 
 Fit % is MATLAB ``compare``'s normalised root mean square measure,
 fit = 100·(1 − ‖y − ŷ‖ / ‖y − ȳ‖), for ŷ simulated (infinite horizon) or predicted k
-steps ahead. The residual tests are those of Appendix B, (B.1)–(B.4).
+steps ahead. As ``compare`` does by default, the model output starts from the initial state
+that fits the record best; ``compare`` here also estimates constant offsets of the input
+and the output, so the fit does not depend on which constants were subtracted from the
+record (see ``compare``). The residual tests are those of Appendix B, (B.1)–(B.4).
 """
 
 from __future__ import annotations
@@ -18,6 +21,17 @@ from hexagcs.ident.model import Model
 
 #: Two-sided 99 % quantile of the standard normal distribution.
 Z99 = 2.5758293035489
+#: How a fit's model output starts, as ``initial_label`` names it: at rest, from the
+#: estimated initial state (MATLAB compare's InitialCondition 'e'), or from the estimated
+#: state with estimated constant input and output offsets.
+INITIAL_LABELS = ("zero", "state", "state+offsets")
+#: The same in words, for reports.
+INITIAL_TEXT = {
+    "zero": "model output from rest",
+    "state": "model output from the least-squares initial state",
+    "state+offsets": "model output from the least-squares initial state and input and "
+    "output offsets",
+}
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
@@ -72,9 +86,17 @@ def predictor_filters(model: Model, k: int | None) -> tuple[np.ndarray, np.ndarr
     return np.convolve(hbar, model.h_den), model.c
 
 
+def initial_label(initial: str, offsets: bool) -> str:
+    """The name in ``INITIAL_LABELS`` of a fit computed with ``initial`` and ``offsets``."""
+    if initial == "zero":
+        return "zero"
+    return "state+offsets" if offsets else "state"
+
+
 def predict(
-    model: Model, u: np.ndarray, y: np.ndarray, k: int | None = 5, initial: str = "estimate"
-) -> np.ndarray:
+    model: Model, u: np.ndarray, y: np.ndarray, k: int | None = 5, initial: str = "estimate",
+    offsets: bool = False,
+) -> np.ndarray:  # fmt: skip
     """k-step-ahead prediction ŷ(t|t−k) of a polynomial model; ``k=None`` simulates.
 
     Computed as ŷ = y + W_k·(G·u − y) (see ``predictor_filters``), which equals MATLAB
@@ -87,14 +109,22 @@ def predict(
         ``"zero"``: all filters start at rest. ``"estimate"`` (MATLAB ``compare``'s default):
         the initial filter states are the least-squares fit of the transient to the data, so
         a model is not blamed for not knowing the state at t = 0.
+    offsets
+        With ``initial="estimate"``, also estimate constants δu, δy such that the model
+        describes y − δy = G·(u + δu) + H·e (MATLAB's InputOffset and OutputOffset): the
+        operating point of the record, whatever constants were removed from it before.
     """
     if initial not in ("zero", "estimate"):
         raise IdentError(f"initial must be 'zero' or 'estimate', got {initial!r}")
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
-        return _predict(model, np.asarray(u, dtype=float), np.asarray(y, dtype=float), k, initial)
+        return _predict(model, u, y, k, initial, offsets)
 
 
-def _predict(model: Model, u: np.ndarray, y: np.ndarray, k: int | None, initial: str) -> np.ndarray:
+def _predict(
+    model: Model, u: np.ndarray, y: np.ndarray, k: int | None, initial: str, offsets: bool
+) -> np.ndarray:
     gden = model.g_den
     gu = signal.lfilter(model.b, gden, u)
     lnum, lden = predictor_filters(model, k)
@@ -109,6 +139,14 @@ def _predict(model: Model, u: np.ndarray, y: np.ndarray, k: int | None, initial:
     if k is not None:
         l_free = free_responses(lnum, lden, n)
         cols.extend(l_free.T)
+    if offsets:
+        # y − δy = G·(u + δu) + H·e gives ŷ = y + L·(G·u − y) + δu·L·G·1 + δy·L·1.
+        # For a model without a pole at z = 1, G·1 lies in the span of 1 and the free
+        # responses (the least squares drops what is dependent); with an integrator it is a
+        # ramp, which no initial state gives.
+        ones = np.ones(n)
+        cols.append(signal.lfilter(lnum, lden, signal.lfilter(model.b, gden, ones)))
+        cols.append(signal.lfilter(lnum, lden, ones))
     if not cols:
         return yhat
     basis = np.column_stack(cols)
@@ -137,10 +175,22 @@ def residuals(model: Model, u: np.ndarray, y: np.ndarray, initial: str = "estima
 
 
 def compare(
-    model: Model, u: np.ndarray, y: np.ndarray, k: int | None = None, initial: str = "estimate"
-) -> tuple[float, np.ndarray]:
-    """Fit % and model output for simulation (``k=None``) or k-step prediction."""
-    yhat = predict(model, u, y, k=k, initial=initial)
+    model: Model, u: np.ndarray, y: np.ndarray, k: int | None = None, initial: str = "estimate",
+    offsets: bool = False,
+) -> tuple[float, np.ndarray]:  # fmt: skip
+    """Fit % and model output for simulation (``k=None``) or k-step prediction.
+
+    The initial state is estimated by least squares, as MATLAB ``compare`` does by default
+    (``initial="estimate"``); that is right for data given at their operating point. For a
+    record whose means were removed pass ``offsets=True``: the means of a finite record
+    are not its operating point (with slow poles the mean of y is not the response to the
+    mean of u), so y − ȳ ≠ G·(u − ū) plus any transient, and a doublet record from rest
+    lost 4–9 points of fit that way. With the input and output offsets estimated too, the
+    fit is the same whatever constants were subtracted from u and y: for a record from rest
+    at zero it is the fit of the record as recorded (up to what the two constants take
+    from the noise), for one under way that of its operating point.
+    """
+    yhat = predict(model, u, y, k=k, initial=initial, offsets=offsets)
     return fit_percent(y, yhat), yhat
 
 
