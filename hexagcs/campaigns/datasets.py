@@ -19,7 +19,7 @@ from scipy import signal as sps
 
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError
-from sitl.dataflash import read_log_fast
+from hexagcs.logfiles.dataflash import read_messages
 from sitl.params import atomic_write_bytes, atomic_write_text
 
 AXIS_COLUMNS = {
@@ -188,7 +188,7 @@ def write_datasets(
     says which share of the window's log records sat at it (``saturated``).
     """
     try:
-        log = read_log_fast(log_path, LOG_MESSAGES)
+        log = read_messages(log_path, LOG_MESSAGES)
     except Exception as exc:  # pymavlink raises many kinds on a broken file
         raise FileFormatError(f"{log_path}: cannot read the log ({exc})") from None
     if "VCTL" not in log:

@@ -140,9 +140,17 @@ class Format:
 
 def _headers(buf: np.ndarray) -> np.ndarray:
     """Offsets of every ``0xA3 0x95`` pair followed by a type byte (records and look-alikes)."""
-    n = buf.size
-    pos = np.flatnonzero(buf[: max(n - 2, 0)] == HEAD[0])
-    return pos[buf[pos + 1] == HEAD[1]]
+    n = buf.size - 2  # a header needs its type byte too
+    if n <= 0:
+        return np.zeros(0, np.int64)
+    # both header bytes in one compare: the file as 16-bit words, at even and odd offsets
+    word = HEAD[0] | HEAD[1] << 8
+    size = buf.size
+    even = np.flatnonzero(buf[: size // 2 * 2].view("<u2") == word) * 2
+    odd = np.flatnonzero(buf[1 : 1 + (size - 1) // 2 * 2].view("<u2") == word) * 2 + 1
+    heads = np.concatenate([even, odd])
+    heads.sort(kind="stable")
+    return heads[heads < n]
 
 
 def _fmt_lengths(buf: np.ndarray, heads: np.ndarray) -> dict[int, list[tuple[int, int]]]:
@@ -260,7 +268,11 @@ def _text(raw: bytes) -> str:
 
 def _bodies(buf: np.ndarray, offsets: np.ndarray, length: int) -> np.ndarray:
     """The bodies (header stripped) of records at ``offsets``, as an (n, length-3) array."""
-    return buf[offsets[:, None] + np.arange(3, length)[None, :]]
+    if offsets.size == 0:
+        return np.zeros((0, length - 3), np.uint8)
+    # rows of a strided view: numpy copies each row whole, no index array per byte
+    rows = np.lib.stride_tricks.sliding_window_view(buf, length - 3)
+    return rows[offsets + 3]
 
 
 def _columns(rec: np.ndarray, fmt: Format) -> dict[str, np.ndarray]:
@@ -416,14 +428,6 @@ def _formats(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray) -> tuple[d
     return by_id
 
 
-def _decode_small(buf, offsets, fmt: Format) -> dict[str, np.ndarray] | None:
-    dt = fmt.dtype()
-    if dt.itemsize != fmt.length - 3:
-        return None
-    rec = _bodies(buf, offsets, fmt.length).view(dt).reshape(-1)
-    return _columns(rec, fmt)
-
-
 def _apply_units(formats: dict[int, Format], tables: dict[str, dict]) -> dict[int, Format]:
     """Attach FMTU's units, multipliers and instance columns to the formats."""
     units = {}
@@ -490,7 +494,7 @@ def read(path: str | os.PathLike, types: Iterable[str] | None = None) -> DataFla
     for name in ("UNIT", "MULT", "FMTU"):
         tid = name_to_id.get(name)
         if tid is not None and counts_by_id[tid]:
-            tables[name] = _decode_small(buf, offsets[types_of == tid], formats[tid])
+            tables[name] = _decode_type(buf, offsets[types_of == tid], formats[tid], [])[0]
     formats = _apply_units(formats, {k: v for k, v in tables.items() if v is not None})
 
     wanted = set(name_to_id) if types is None else set(types) | set(ALWAYS)
