@@ -96,3 +96,26 @@ def test_c2d_with_known_poles_equals_the_general_path(delay):
     if delay == 0.0:
         bz, az = zoh_coeffs([3.0], den, ts)
         assert bp == pytest.approx(bz, abs=1e-12) and fp == pytest.approx(az, abs=1e-12)
+
+
+def test_small_logm_agrees_with_scipy():
+    from scipy import linalg
+
+    from hexagcs.ident.d2c import logm_small
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        k = int(rng.integers(1, 5))
+        # A stable discrete system with its ZOH row: eigenvalues inside the unit circle
+        # (complex pairs included) and the hold's eigenvalue 1.
+        big = np.eye(k + 1)
+        big[:k, :k] = rng.uniform(-0.9, 0.9, (k, k)) / np.sqrt(k)
+        big[:k, k] = rng.standard_normal(k)
+        if np.any(np.abs(np.linalg.eigvals(big[:k, :k]) + 1) < 0.05) or np.any(
+            np.linalg.eigvals(big[:k, :k]).real <= 0
+        ):
+            continue
+        np.testing.assert_allclose(logm_small(big), linalg.logm(big).real, atol=1e-9)
+    # an integrator beside the hold: a defective matrix, left to scipy
+    defective = np.array([[1.0, 1.0], [0.0, 1.0]])
+    np.testing.assert_allclose(logm_small(defective), linalg.logm(defective), atol=1e-12)

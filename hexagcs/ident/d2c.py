@@ -25,6 +25,28 @@ from hexagcs.ident.model import ContinuousModel, Model
 _TRIM = 1e-10
 
 
+#: Largest condition number of the eigenvectors for which the eigen-decomposition is
+#: trusted to give the matrix logarithm (beyond it, near-repeated poles: scipy's logm).
+EIG_COND_MAX = 1e6
+
+
+def logm_small(m: np.ndarray) -> np.ndarray:
+    """Principal matrix logarithm of a small diagonalisable matrix.
+
+    V·diag(log λ)·V⁻¹ from the eigen-decomposition: for the few-state models of
+    identification it agrees with ``scipy.linalg.logm`` to rounding and takes microseconds
+    instead of milliseconds (the Schur–Padé iteration of logm dominated every d2c, and
+    propagating a covariance through d2c calls it twice per parameter). A defective or
+    nearly defective matrix (a repeated pole, an integrator beside the hold's unit
+    eigenvalue) goes to logm, which handles it.
+    """
+    lam, vec = np.linalg.eig(m)
+    if np.linalg.cond(vec) > EIG_COND_MAX:
+        return linalg.logm(m)
+    out = (vec * np.log(lam.astype(complex))) @ np.linalg.inv(vec)
+    return out.real if np.max(np.abs(out.imag)) <= 1e-12 * max(1.0, np.max(np.abs(out))) else out
+
+
 def _trim_leading(p: np.ndarray) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     scale = np.max(np.abs(p)) if p.size else 0.0
@@ -84,7 +106,7 @@ def d2c_tf(b: np.ndarray, a: np.ndarray, Ts: float) -> ContinuousModel:
     big[:k, :k] = phi
     big[:k, k:] = gam
     big[k, k] = 1.0
-    log_big = linalg.logm(big)
+    log_big = logm_small(big)
     if np.iscomplexobj(log_big):
         if np.max(np.abs(log_big.imag)) > 1e-8 * max(1.0, np.max(np.abs(log_big.real))):
             raise IdentError(
