@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import time
 
+import pytest
 from conftest import Client, M
 
 KEY_TEXT = "correct horse battery staple"
@@ -118,3 +119,64 @@ def test_setup_signing_persists(start_sitl, tmp_path) -> None:
     assert plain.wait_text("Signing disabled") is not None  # sent unsigned now
     assert abs(plain.param_set("ATC_RAT_RLL_P", 0.3).param_value - 0.3) < 1e-6
     assert not (state / "signing.json").exists()
+
+
+OTHER_KEY = hashlib.sha256(b"another passphrase").digest()
+
+
+def test_setup_signing_must_be_signed_with_the_current_key(start_sitl) -> None:
+    s = start_sitl()
+    owner = s.client()
+    # Without a key anyone may set one, as in ArduPilot (docs/sitl.md: use a trusted link).
+    owner.mav.setup_signing_send(1, 1, list(KEY), 0)
+    assert owner.wait_text("Signing key set") is not None
+    owner.conn.setup_signing(KEY, sign_outgoing=True)
+    before = _sig_rejected(owner)
+
+    rogue = s.client()
+    rogue.mav.setup_signing_send(1, 1, list(OTHER_KEY), 0)
+    wrong = _signed_client(s, OTHER_KEY, accept_any=True)
+    wrong.mav.setup_signing_send(1, 1, list(OTHER_KEY), 0)
+    _catch_up(owner, wrong)
+    assert _sig_rejected(owner, before + 2) >= before + 2
+    assert abs(owner.param_set("ATC_RAT_RLL_P", 0.17).param_value - 0.17) < 1e-6
+
+    # Signed with the current key, SETUP_SIGNING replaces it.
+    owner.mav.setup_signing_send(1, 1, list(OTHER_KEY), 0)
+    _catch_up(wrong, owner)
+    assert wrong.wait_text("Signing key set") is not None
+    assert abs(wrong.param_set("ATC_RAT_RLL_P", 0.18).param_value - 0.18) < 1e-6
+    owner.mav.param_set_send(1, 1, b"ATC_RAT_RLL_P", 0.19, M.MAV_PARAM_TYPE_REAL32)
+    assert abs(wrong.param_get("ATC_RAT_RLL_P").param_value - 0.18) < 1e-6
+
+
+@pytest.mark.parametrize("stop", ["sigterm", "kill"])
+def test_captured_param_set_is_refused_after_a_restart(start_sitl, tmp_path, stop) -> None:
+    key_file = tmp_path / "key.txt"
+    key_file.write_text(KEY_TEXT + "\n")
+    state = tmp_path / "vehicle"
+    s = start_sitl("--signing-key-file", str(key_file), state_dir=state)
+    good = _signed_client(s)
+    captured = M.MAVLink_param_set_message(1, 1, b"ATC_RAT_RLL_P", 0.25, M.MAV_PARAM_TYPE_REAL32)
+    frame = captured.pack(good.mav)
+    good.mav.seq = (good.mav.seq + 1) % 256
+    good.conn.write(frame)
+    m = good.wait("PARAM_VALUE", lambda m: m.param_id == "ATC_RAT_RLL_P")
+    assert m is not None and abs(m.param_value - 0.25) < 1e-6
+    assert abs(good.param_set("ATC_RAT_RLL_P", 0.15).param_value - 0.15) < 1e-6
+    if stop == "kill":
+        s.proc.kill()  # no chance to save anything on the way out
+        s.proc.wait(10)
+    else:
+        assert s.stop() == 0
+
+    # The same key file again: a key already in use keeps what was accepted.
+    s = start_sitl("--signing-key-file", str(key_file), state_dir=state)
+    eve = s.client()
+    before = _sig_rejected(eve)
+    eve.conn.write(frame)
+    assert _sig_rejected(eve, before + 1) > before
+    assert abs(eve.param_get("ATC_RAT_RLL_P").param_value - 0.15) < 1e-6
+    # A ground station with the key still gets in straight away.
+    good = _signed_client(s)
+    assert abs(good.param_set("ATC_RAT_RLL_P", 0.16, timeout=3).param_value - 0.16) < 1e-6

@@ -4,12 +4,19 @@ Every UDP address that sends a valid packet becomes a :class:`Peer` with its own
 (a half-received frame from one peer cannot corrupt another's), its own sequence numbers,
 stream rates, parameter and log queues and FTP sessions, like one of ArduPilot's
 serial ports. Addresses given with ``--out`` are peers from the start and never expire.
+
+A ground station that exits says nothing, so peers are forgotten after
+:data:`PEER_TIMEOUT_S` of silence, and when all :data:`MAX_PEERS` slots are taken a
+newcomer that sends a valid MAVLink frame takes the slot of the peer silent longest
+(:func:`eviction_victim`): nobody can keep ground stations out by holding slots. With
+signing on, a peer that signed correctly is never replaced by one that did not.
 """
 
 from __future__ import annotations
 
 import socket
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -19,10 +26,12 @@ from sitl.link import mav
 #: take frames back to back) but kept under an Ethernet MTU to avoid IP fragmentation.
 MAX_DATAGRAM = 1200
 
-#: A peer that has said nothing for this long (wall seconds) is forgotten.
-PEER_TIMEOUT_S = 60.0
+#: A peer that has said nothing for this long (wall seconds) is forgotten. Ground stations
+#: send a heartbeat every second; longer than the ground-station failsafe's default 5 s,
+#: so a peer is never forgotten while the vehicle still counts it as there.
+PEER_TIMEOUT_S = 10.0
 
-#: Most peers served at once; datagrams from further addresses are dropped and counted.
+#: Most peers served at once; beyond that a newcomer replaces the longest-silent peer.
 MAX_PEERS = 16
 
 
@@ -48,7 +57,10 @@ class Counters:
         RC_CHANNELS_OVERRIDE and MANUAL_CONTROL refused because they came from a system
         other than the vehicle's ground station (``SYSID_MYGCS``).
     peer_refused : int
-        Datagrams dropped because :data:`MAX_PEERS` peers were already served.
+        Datagrams from new addresses dropped because every slot was taken and none could
+        be given up (garbage from the newcomer, or only signed or ``--out`` peers left).
+    peer_evicted : int
+        Peers forgotten to give their slot to a newcomer (see :func:`eviction_victim`).
     handler_errors : int
         Exceptions caught while handling a message (the message is dropped).
     send_errors : int
@@ -64,6 +76,7 @@ class Counters:
     wrong_target: int = 0
     not_my_gcs: int = 0
     peer_refused: int = 0
+    peer_evicted: int = 0
     handler_errors: int = 0
     send_errors: int = 0
 
@@ -111,6 +124,7 @@ class Peer:
     tx: Any = field(default_factory=mav.new_tx)
     valid: bool = False  # sent at least one valid packet (or static)
     signed_ok: bool = True  # the last message passed the signature check
+    trusted: bool = False  # sent at least one correctly signed frame
     tokens: float = 0.0  # bulk packets it may be sent now (token bucket)
     rc_step: int = -1  # vehicle time_us of the control period its last override went to
     rc_held: list | None = None  # an override waiting for the next control period
@@ -156,3 +170,28 @@ class Peer:
     def busy(self) -> bool:
         """True while bulk data (parameters, log entries or data, FTP bursts) is pending."""
         return bool(self.param_queue or self.log_entries or self.log_xfer or self.ftp_bursts)
+
+
+def eviction_victim(peers: Iterable[Peer], newcomer_trusted: bool, signing: bool) -> Peer | None:
+    """The peer whose slot a newcomer takes when the table is full, or None.
+
+    Peers that never sent a valid frame go first, then (with signing on) peers that never
+    signed correctly, then the one silent longest. ``--out`` peers are never given up,
+    and with signing on a newcomer that did not sign correctly may only replace peers
+    that did not either.
+
+    Parameters
+    ----------
+    peers : iterable of Peer
+        The peers served now.
+    newcomer_trusted : bool
+        The newcomer's datagram carried a frame correctly signed with the vehicle's key.
+    signing : bool
+        Whether the vehicle has a signing key.
+    """
+    candidates = [p for p in peers if not p.static]
+    if signing and not newcomer_trusted:
+        candidates = [p for p in candidates if not p.trusted]
+    if not candidates:
+        return None
+    return min(candidates, key=lambda p: (p.valid, signing and p.trusted, p.last_heard))

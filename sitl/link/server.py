@@ -24,8 +24,8 @@ from sitl.link.ftp import FtpService
 from sitl.link.logs import LogService
 from sitl.link.mav import mavlink
 from sitl.link.params import ParamService
-from sitl.link.peers import MAX_PEERS, PEER_TIMEOUT_S, Counters, Peer
-from sitl.link.signing import UNSIGNED_OK, Signing
+from sitl.link.peers import MAX_PEERS, PEER_TIMEOUT_S, Counters, Peer, eviction_victim
+from sitl.link.signing import TIMESTAMP_MAX, UNSIGNED_OK, Signing
 
 M = mavlink
 
@@ -36,6 +36,7 @@ MAX_LAG_S = 0.02  # wall seconds behind schedule after which pacing stops catchi
 MAX_LAG_STEPS = 2  # ... or this many control periods, whichever is shorter
 SOCK_BUF = 1 << 20
 NEW_PEER_GRACE_S = 5.0  # an address that sent only garbage is forgotten after this
+EVICTION_NOTE_S = 1.0  # at most one line a second about replaced peers (--verbose)
 
 
 class Server:
@@ -92,6 +93,8 @@ class Server:
         self.peers: dict[tuple[str, int], Peer] = {}
         self._link_ids = 0
         self._text_id = 0
+        self._last_eviction_note = -EVICTION_NOTE_S
+        self._told_save_error = False
         self.builder = telemetry.Builder(vehicle, self.counters)
         self.params = ParamService(self)
         self.logs = LogService(self)
@@ -146,14 +149,55 @@ class Server:
             for msg in telemetry.statustext(severity, text, self._next_text_id()):
                 peer.send(msg)
 
+    def _drop_peer(self, peer: Peer) -> None:
+        self.logs.stop(peer)
+        del self.peers[peer.addr]
+
     def _expire_peers(self, now: float) -> None:
-        for addr, peer in list(self.peers.items()):
+        for peer in list(self.peers.values()):
             if peer.static:
                 continue
             silent = now - peer.last_heard
             if silent > PEER_TIMEOUT_S or (not peer.valid and silent > NEW_PEER_GRACE_S):
-                self.logs.stop(peer)
-                del self.peers[addr]
+                self._drop_peer(peer)
+
+    def _admit(self, addr: tuple[str, int], data: bytes) -> Peer | None:
+        """A peer for a new address: a free slot, or the slot of a peer given up for it."""
+        if len(self.peers) < MAX_PEERS:
+            return self._add_peer(addr)
+        trusted = self._speaks_mavlink(data)
+        if trusted is None:
+            return None  # garbage does not take anybody's slot
+        victim = eviction_victim(self.peers.values(), trusted, self.signing.enabled)
+        if victim is None:
+            return None
+        now = time.monotonic()
+        self._drop_peer(victim)
+        self.counters.peer_evicted += 1
+        if self.echo is not None and now - self._last_eviction_note >= EVICTION_NOTE_S:
+            self._last_eviction_note = now
+            self.echo(
+                mav.SEV_INFO,
+                f"Link: {MAX_PEERS} peers, {addr[0]}:{addr[1]} took the slot of "
+                f"{victim.addr[0]}:{victim.addr[1]} (silent {now - victim.last_heard:.1f} s; "
+                f"{self.counters.peer_evicted} replaced so far)",
+            )
+        return self._add_peer(addr)
+
+    def _speaks_mavlink(self, data: bytes) -> bool | None:
+        """None unless ``data`` holds a valid frame; else whether one is correctly signed."""
+        try:
+            msgs = mav.new_rx().parse_buffer(data) or ()
+        except Exception:
+            return None
+        valid = trusted = False
+        for m in msgs:
+            if m.get_msgId() == M.MAVLINK_MSG_ID_BAD_DATA or isinstance(m, M.MAVLink_unknown):
+                continue
+            valid = True
+            if self.signing.enabled and self.signing.authentic(m.get_msgbuf(), _is_signed(m)):
+                trusted = True
+        return trusted if valid else None
 
     # -- output helpers --------------------------------------------------------------
 
@@ -201,7 +245,7 @@ class Server:
             addr = addr[:2]
             peer = self.peers.get(addr)
             if peer is None:
-                peer = self._add_peer(addr)
+                peer = self._admit(addr, data)
                 if peer is None:
                     self.counters.peer_refused += 1
                     continue
@@ -237,12 +281,14 @@ class Server:
         signed_ok = True
         if self.signing.enabled:
             hdr = m.get_header()
-            signed = bool(getattr(hdr, "incompat_flags", 0) & M.MAVLINK_IFLAG_SIGNED)
-            result = self.signing.check(m.get_msgbuf(), hdr.srcSystem, hdr.srcComponent, signed)
+            result = self.signing.check(
+                m.get_msgbuf(), hdr.srcSystem, hdr.srcComponent, _is_signed(m)
+            )
             signed_ok = result == "ok"
             if not signed_ok and mid not in UNSIGNED_OK:
                 self.counters.sig_rejected += 1
                 return
+            peer.trusted |= signed_ok
         peer.signed_ok = signed_ok
         peer.last_heard = time.monotonic()
         peer.sysid, peer.compid = m.get_srcSystem(), m.get_srcComponent()
@@ -277,7 +323,7 @@ class Server:
             self.counters.wrong_target += 1
             return
         key = bytes(bytearray(m.secret_key))
-        if len(key) != 32:
+        if len(key) != 32 or not 0 <= m.initial_timestamp <= TIMESTAMP_MAX:
             self.counters.bad_values += 1
             return
         self.signing.set_key(key, m.initial_timestamp)
@@ -322,6 +368,9 @@ class Server:
             return
         self._last_house = now
         self._expire_peers(now)
+        if self.signing.save_error is not None and not self._told_save_error:
+            self._told_save_error = True
+            self.statustext(self.signing.save_error, mav.SEV_WARNING)
         if self.signing.enabled:
             self.signing.tick()
             for peer in self.peers.values():
@@ -396,13 +445,16 @@ class Server:
         """Close transfers and the socket; keep the signing clock for the next start."""
         for peer in self.peers.values():
             self.logs.stop(peer)
-        if self.signing.enabled:
-            self.signing.tick()
-            try:
-                self.signing.save()
-            except OSError:
-                pass
+        try:
+            self.signing.close()
+        except OSError:
+            pass
         self.sock.close()
+
+
+def _is_signed(m: Any) -> bool:
+    """Whether a frame's header says it carries a signature."""
+    return bool(getattr(m.get_header(), "incompat_flags", 0) & M.MAVLINK_IFLAG_SIGNED)
 
 
 def echo_stderr(severity: int, text: str) -> None:
