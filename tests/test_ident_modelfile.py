@@ -89,3 +89,28 @@ def test_bad_files(tmp_path):
     (tmp_path / "z.json").write_text('{"format": "hexagcs-ident-model", "version": 1}')
     with pytest.raises(IdentError, match="malformed"):
         load_model(tmp_path / "z.json")
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda u, y: arx(u, y, 0.02, 2, 2, 1),
+        lambda u, y: oe(u, y, 0.02, 2, 2, 1),
+        lambda u, y: bj(u, y, 0.02, 2, 1, 1, 2, 1),
+        lambda u, y: procest(u, y, 0.02, "P2"),
+    ],
+)
+def test_model_file_carries_the_continuous_uncertainty(tmp_path, data, make):
+    from hexagcs.ident.uncertainty import continuous_covariance
+
+    m = _finish(make(*data))
+    save_model(tmp_path / "m.json", m)
+    doc = json.loads((tmp_path / "m.json").read_text())
+    unc = doc["continuous_uncertainty"]
+    want = continuous_covariance(m)
+    np.testing.assert_allclose(unc["den_std"][1:], want.den_std, rtol=1e-9)
+    np.testing.assert_allclose(unc["num_std"], want.num_std, rtol=1e-9)
+    assert unc["den_std"][0] == 0.0 and all(s > 0 for s in unc["den_std"][1:])
+    # the same numbers come back from the loaded model's covariance
+    again = continuous_covariance(load_model(tmp_path / "m.json"))
+    np.testing.assert_allclose(again.den_std, want.den_std, rtol=1e-6)

@@ -5,9 +5,13 @@ Layout (``"format": "hexagcs-ident-model"``, ``"version": 1``)::
     {"format", "version", "axis", "structure", "orders", "Ts",
      "discrete": {"a", "b", "c", "d", "f"},          # powers of z⁻¹, MATLAB convention
      "continuous": {"num", "den", "delay"} | null,  # descending powers of s, delay in s
+     "continuous_uncertainty": {"num_std", "den_std", "covariance"} | null,
      "params", "param_names", "covariance", "std", "noise_variance", "loss", "n_samples",
      "fit_est", "fit_sim", "fit_pred", "k_pred", "fit_initial", "converged"}
 
+``continuous_uncertainty`` is the parameter covariance carried through d2c to the
+continuous coefficients ``[num…, den[1:]…]`` (``hexagcs.ident.uncertainty``); it is
+written for the reader and recomputed from ``covariance`` when a model is loaded.
 ``fit_initial`` says how the fits' model output started (``validate.INITIAL_LABELS``).
 """
 
@@ -70,6 +74,22 @@ def to_summary_dict(model: Model) -> dict:
     return out
 
 
+def _continuous_uncertainty(model: Model) -> dict | None:
+    """Standard deviations and covariance of the continuous coefficients, carried from the
+    parameter covariance through d2c (None where there is no covariance)."""
+    from hexagcs.ident.errors import IdentError
+    from hexagcs.ident.uncertainty import continuous_covariance
+
+    if model.continuous is None or model.covariance is None:
+        return None
+    try:
+        unc = continuous_covariance(model)
+    except (ValueError, IdentError, np.linalg.LinAlgError):
+        return None
+    d = unc.as_dict()
+    return {k: [_list(r) for r in v] if k == "covariance" else _list(v) for k, v in d.items()}
+
+
 def to_dict(model: Model) -> dict:
     """Everything needed to rebuild the model (see the module docstring)."""
     return {
@@ -81,6 +101,7 @@ def to_dict(model: Model) -> dict:
         "Ts": model.Ts,
         "discrete": {name: _list(getattr(model, name)) for name in "abcdf"},
         "continuous": _continuous_dict(model.continuous),
+        "continuous_uncertainty": _continuous_uncertainty(model),
         "params": _list(model.params),
         "param_names": list(model.param_names),
         "covariance": None if model.covariance is None else [_list(r) for r in model.covariance],

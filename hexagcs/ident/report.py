@@ -3,7 +3,10 @@
 Figures follow the thesis's chapter 5: PSDs of input and output before and after the
 low-pass (Fig. 5.7), input–output coherence (5.1) (Fig. 5.5), simulated output against the
 validation data (Fig. 5.12), residual tests with their bounds (Fig. 5.13, Appendix B), Bode
-plots of the models against the H1 estimate and the truth, and the pole–zero map.
+plots of the models against the H1 estimate and the truth, step responses, and the
+pole–zero map. Bode and step figures shade each model's ±1 standard deviation, the
+parameter covariance carried through d2c (:mod:`hexagcs.ident.uncertainty`; MATLAB's
+``showConfidence`` draws the same one-SD region by default).
 Figures are drawn on bare Agg canvases, so nothing changes pyplot's global backend.
 """
 
@@ -141,6 +144,18 @@ def _phase_deg(h: np.ndarray, f: np.ndarray, f_ref: float) -> np.ndarray:
     return phase - 360.0 * np.round(ref / 360.0)
 
 
+def _bands(m: Model, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """±1 SD of a model's magnitude (dB) and phase (°), or None without a covariance."""
+    from hexagcs.ident.errors import IdentError
+    from hexagcs.ident.uncertainty import frequency_band
+
+    try:
+        sd_db, sd_deg = frequency_band(m, w)
+    except (ValueError, IdentError, np.linalg.LinAlgError, FloatingPointError):
+        return None
+    return (sd_db, sd_deg) if np.all(np.isfinite(sd_db)) else None
+
+
 def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
     fig = Figure(figsize=(8, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -156,6 +171,14 @@ def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
     for h, style, label in curves:
         ax1.semilogx(f, 20 * np.log10(np.abs(h)), label=label, **style)
         ax2.semilogx(f, _phase_deg(h, f, r.band_hz[0]), **style)
+    for i, m in enumerate(r.models):
+        band = _bands(m, w)
+        if band is None:
+            continue
+        h = _model_response(m, w)
+        mag, ph = 20 * np.log10(np.abs(h)), _phase_deg(h, f, r.band_hz[0])
+        ax1.fill_between(f, mag - band[0], mag + band[0], color=f"C{i}", alpha=0.15, lw=0)
+        ax2.fill_between(f, ph - band[1], ph + band[1], color=f"C{i}", alpha=0.15, lw=0)
     ref = _phase_deg(_model_response(r.best, w), f, r.band_hz[0])
     fr = r.freq
     sel = fr.f > 0
@@ -172,9 +195,33 @@ def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
             ax2.semilogx(fh, ph, style, ms=3, color="0.5", alpha=0.6)
     for ax in (ax1, ax2):
         ax.axvspan(*r.band_hz, color="C2", alpha=0.06)
-    ax1.set(ylabel="Magnitude [dB]", title="Frequency response")
+    ax1.set(ylabel="Magnitude [dB]", title="Frequency response (shaded: ±1 SD; green: the band)")
     ax2.set(xlabel="Frequency [Hz]", ylabel="Phase [deg]")
     return _finish(fig, out / f"bode_{_tag(r)}.png", (ax1, ax2), [ax1], 7, hspace=0.08)
+
+
+def plot_step(r: IdentResult, out: Path) -> str:
+    """Unit-step responses of the continuous models with their ±1 SD bands."""
+    from hexagcs.ident.errors import IdentError
+    from hexagcs.ident.uncertainty import step_band, step_response
+
+    fig = Figure(figsize=(8, 3.8))
+    ax = fig.subplots()
+    horizon = 3.0 / max(r.band_hz[0], 0.1)  # a few periods of the lowest excited frequency
+    t = np.linspace(0.0, min(horizon, 3.0), 301)
+    for i, m in enumerate(r.models):
+        if m.continuous is None:
+            continue
+        try:
+            y, sd = step_band(m, t)
+        except (ValueError, IdentError, np.linalg.LinAlgError):
+            y, sd = step_response(m.continuous, t), None
+        ax.plot(t, y, color=f"C{i}", lw=1, label=m.name)
+        if sd is not None and np.all(np.isfinite(sd)):
+            ax.fill_between(t, y - sd, y + sd, color=f"C{i}", alpha=0.15, lw=0)
+    ax.set(xlabel="Time [s]", ylabel="Output per unit input",
+           title="Step response of the continuous models (shaded: ±1 SD)")  # fmt: skip
+    return _finish(fig, out / f"step_{_tag(r)}.png", (ax,), [ax])
 
 
 def plot_pz(r: IdentResult, out: Path) -> str:
@@ -240,13 +287,14 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
                   + (f" · exp(−{c.delay:.4g}·s)" if c.delay else "")]  # fmt: skip
     lines.append("")
     for key, title in (("psd", "Spectra"), ("coherence", "Coherence"), ("compare", "Validation"),
-                       ("residuals", "Residuals"), ("bode", "Bode"), ("pz", "Poles and zeros")):  # fmt: skip
+                       ("residuals", "Residuals"), ("bode", "Bode"), ("step", "Step"),
+                       ("pz", "Poles and zeros")):  # fmt: skip
         lines += [f"![{title} {name}]({figs[key]})", ""]
     return lines
 
 
 #: The figures of one axis, in the report's order.
-FIGURE_KINDS = ("psd", "coherence", "compare", "residuals", "bode", "pz")
+FIGURE_KINDS = ("psd", "coherence", "compare", "residuals", "bode", "step", "pz")
 
 
 def draw_figure(kind: str, r: IdentResult, out: Path, truth: object | None = None) -> str:
@@ -254,12 +302,12 @@ def draw_figure(kind: str, r: IdentResult, out: Path, truth: object | None = Non
     if kind == "bode":
         return plot_bode(r, out, truth)
     plot = {"psd": plot_psd, "coherence": plot_coherence, "compare": plot_compare,
-            "residuals": plot_residuals, "pz": plot_pz}[kind]  # fmt: skip
+            "residuals": plot_residuals, "step": plot_step, "pz": plot_pz}[kind]  # fmt: skip
     return plot(r, out)
 
 
 def axis_figures(r: IdentResult, out: Path, truth: object | None = None) -> dict[str, str]:
-    """Draw the six figures of one axis into ``out``; returns their file names by kind."""
+    """Draw the figures of one axis into ``out``; returns their file names by kind."""
     return {kind: draw_figure(kind, r, out, truth) for kind in FIGURE_KINDS}
 
 
