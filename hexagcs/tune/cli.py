@@ -105,6 +105,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sysid", type=int, default=1, help="px4: system id written in the parameter file"
     )
+    p.add_argument(
+        "--log",
+        metavar="FLIGHT",
+        help="arducopter/px4: a flight log (.bin/.ulg) of the vehicle; its flown gains are "
+        "shown beside the new ones and the model predicts what they did (fit to the rate)",
+    )
+    p.add_argument(
+        "--window",
+        metavar="T0:T1",
+        help="with --log: the stretch (s since boot) to predict (default: the longest flight)",
+    )
     p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
     p.add_argument(
         "--step",
@@ -273,6 +284,21 @@ def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[s
         f"settling {i.settling_s:.3g} / {ds.settling_s:.3g} / {fs.settling_s:.3g} s",
         "parameters: " + "  ".join(f"{k} {v:.6g}" for k, v in res["params"].items()),
     ]
+    if "log" in res:
+        lg = res["log"]
+        flown = lg["flown_params"]
+        lines.append(
+            f"flown in {lg['file']} ({lg['window'][0]:.1f}–{lg['window'][1]:.1f} s): "
+            + "  ".join(
+                f"{k} {flown[k]:.6g} → {v:.6g}" if k in flown else f"{k} (not logged) → {v:.6g}"
+                for k, v in res["params"].items()
+            )
+        )
+        fit = lg["prediction_fit_pct"]
+        lines.append(
+            "the model with the flown gains predicts the logged rate: fit "
+            + (f"{fit:.1f} %" if fit is not None else "none (diverged)")
+        )
     lines += [f"warning: {w}" for w in report.warnings] or ["checks: no warnings"]
     lines += [f"wrote {w}" for w in written]
     return "\n".join(lines)
@@ -331,6 +357,25 @@ def _write_gains(
         paramfile.save(args.gains, params, lines)
 
 
+def _flown(args: argparse.Namespace, plant: Plant, axis: str) -> dict:
+    """The ``log`` part of the result: the gains flown in the log and the model's
+    prediction of what they did."""
+    from hexagcs.logfiles.windows import parse_window
+    from hexagcs.tune.flown import flown_loop, predict
+
+    if args.autopilot not in ("arducopter", "px4"):
+        raise UsageError("--log needs --autopilot arducopter or px4")
+    window = parse_window(args.window) if args.window else None
+    fl = flown_loop(args.log, axis, args.autopilot, window)
+    _, fit = predict(plant, fl)
+    return {
+        "file": fl.source,
+        "window": [float(fl.t[0]), float(fl.t[-1])],
+        "flown_params": fl.params,
+        "prediction_fit_pct": _finite(fit),
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     plant, model_axis = _plant(args)
     axis = axis_name(args.axis or model_axis or "roll")
@@ -349,6 +394,8 @@ def run(args: argparse.Namespace) -> int:
     res = result_dict(d, report, axis, params)
     res["rate_hz"] = ctl.rate_hz
     res["autopilot"] = args.autopilot
+    if args.log:
+        res["log"] = _flown(args, plant, axis)
     written: list[str] = []
     if args.gains:
         _write_gains(args, params, comments(d, report, axis, loop, ctl), axis)

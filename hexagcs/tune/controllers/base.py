@@ -113,6 +113,16 @@ def flown_loop_response(
     return omega, resp * plant(1j * omega)
 
 
+def discrete_plant(
+    plant: Plant, h: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, int]:
+    """The plant ZOH-discretised at step ``h``: A, B, C, D of x⁺ = Ax + Bu, y = Cx + Du, and
+    its delay in whole steps."""
+    a, b, c, dm = scipy.signal.tf2ss(plant.num, plant.den)
+    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, dm), h, method="zoh")
+    return ad, bd.ravel(), cd.ravel(), float(dd.ravel()[0]), round(plant.delay / h)
+
+
 def simulate_step(
     plant: Plant,
     controller: RateController,
@@ -135,10 +145,7 @@ def simulate_step(
     ts = controller.ts
     sub = max(1, round(sim_rate_hz / controller.rate_hz))
     h = ts / sub
-    a, b, c, dm = scipy.signal.tf2ss(plant.num, plant.den)
-    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, dm), h, method="zoh")
-    bd, cd, dd = bd.ravel(), cd.ravel(), float(dd.ravel()[0])
-    nd = round(plant.delay / h)
+    ad, bd, cd, dd, nd = discrete_plant(plant, h)
     n = int(math.ceil(duration / ts)) * sub + 1
     line = deque([0.0] * nd)  # commands on their way through the delay
     x = np.zeros(ad.shape[0])
