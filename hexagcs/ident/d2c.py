@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 from scipy import linalg, signal
 
+from hexagcs.errors import UsageError
 from hexagcs.ident._linalg import expm_small
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
@@ -83,7 +84,7 @@ def d2c_tf(b: np.ndarray, a: np.ndarray, Ts: float) -> ContinuousModel:
         raise IdentError("d2c: the denominator must start with a non-zero coefficient")
     nz = np.flatnonzero(b)
     if nz.size == 0:
-        return ContinuousModel(num=[0.0], den=[1.0], delay=0.0)
+        raise IdentError("d2c: the numerator is zero, the model has no response")
     nk = int(nz[0])
     extra = max(nk - 1, 0)
     b = b[extra:]  # keep the one sample of delay that the hold accounts for
@@ -94,7 +95,7 @@ def d2c_tf(b: np.ndarray, a: np.ndarray, Ts: float) -> ContinuousModel:
     while n > 1 and den[-1] == 0 and num[-1] == 0:
         num, den, n = num[:-1], den[:-1], n - 1
     if n == 1:
-        return ContinuousModel(num=[num[0]], den=[1.0], delay=extra * Ts)
+        return _continuous([num[0]], [1.0], extra * Ts)
     if den[-1] == 0:
         raise IdentError("d2c: the model has a pole at z = 0, which has no continuous equivalent")
     with warnings.catch_warnings():
@@ -120,7 +121,14 @@ def d2c_tf(b: np.ndarray, a: np.ndarray, Ts: float) -> ContinuousModel:
         warnings.simplefilter("ignore", signal.BadCoefficients)
         numc, denc = signal.ss2tf(ac, bc, c, d)
     numc = _trim_leading(numc[0])
-    return ContinuousModel(num=numc / denc[0], den=denc / denc[0], delay=extra * Ts)
+    return _continuous(numc / denc[0], denc / denc[0], extra * Ts)
+
+
+def _continuous(num: np.ndarray, den: np.ndarray, delay: float) -> ContinuousModel:
+    try:
+        return ContinuousModel(num, den, delay)
+    except UsageError as exc:  # e.g. an ill-conditioned logarithm that overflowed
+        raise IdentError(f"d2c: {exc}") from exc
 
 
 def d2c(model: Model) -> ContinuousModel:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagcs.errors import FileFormatError
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel
 from hexagcs.ident.preprocess import IdData
@@ -133,7 +134,7 @@ def read_manifest_truth(path: Path) -> dict[str, ContinuousModel]:
     out = {}
     for ax, tf in truth.items():
         try:
-            out[ax] = ContinuousModel(num=tf["num"], den=tf["den"], delay=tf.get("delay", 0.0))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise IdentError(f"{path}: truth for {ax} needs num, den (and delay)") from exc
+            out[ax] = ContinuousModel.from_dict(tf, f"{path}: truth for {ax}")
+        except FileFormatError as exc:
+            raise IdentError(str(exc)) from exc
     return out

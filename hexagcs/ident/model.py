@@ -1,10 +1,15 @@
-"""The common result of every model structure."""
+"""The common result of every model structure (the continuous model is
+``hexagcs.continuous.ContinuousModel``, shared with tuning)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from hexagcs.continuous import ContinuousModel
+
+__all__ = ["FREE_POLYNOMIALS", "ContinuousModel", "Model"]
 
 #: Polynomials each structure estimates; the others are identically 1.
 FREE_POLYNOMIALS: dict[str, tuple[str, ...]] = {
@@ -14,39 +19,6 @@ FREE_POLYNOMIALS: dict[str, tuple[str, ...]] = {
     "bj": ("b", "c", "d", "f"),
     "process": ("b", "f"),
 }
-
-
-@dataclass
-class ContinuousModel:
-    """A continuous transfer function ``num(s)/den(s) · exp(-delay·s)``.
-
-    Parameters
-    ----------
-    num, den
-        Coefficients in descending powers of ``s``; ``den`` is monic.
-    delay
-        Input delay in seconds.
-    """
-
-    num: np.ndarray
-    den: np.ndarray
-    delay: float = 0.0
-
-    def __post_init__(self) -> None:
-        self.num = np.atleast_1d(np.asarray(self.num, dtype=float))
-        self.den = np.atleast_1d(np.asarray(self.den, dtype=float))
-        self.delay = float(self.delay)
-
-    def freqresp(self, w: np.ndarray) -> np.ndarray:
-        """Complex response at angular frequencies ``w`` (rad/s)."""
-        s = 1j * np.asarray(w, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-self.delay * s)
-
-    def poles(self) -> np.ndarray:
-        return np.roots(self.den)
-
-    def zeros(self) -> np.ndarray:
-        return np.roots(self.num)
 
 
 @dataclass

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagcs import jsontext
+from hexagcs.errors import FileFormatError
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import FREE_POLYNOMIALS, ContinuousModel, Model
 from sitl.params import atomic_write_text
@@ -46,9 +47,7 @@ def _list(a: np.ndarray) -> list:
 
 
 def _continuous_dict(c: ContinuousModel | None) -> dict | None:
-    if c is None:
-        return None
-    return {"num": _list(c.num), "den": _list(c.den), "delay": float(c.delay)}
+    return None if c is None else c.to_dict()
 
 
 def to_summary_dict(model: Model) -> dict:
@@ -140,15 +139,15 @@ def from_dict(doc: dict, source: str = "model") -> Model:
             covariance=None if cov is None else np.array([arr(r) for r in cov]),
             noise_variance=_nan(doc.get("noise_variance")), loss=_nan(doc.get("loss")),
             n_samples=int(doc.get("n_samples", 0)), axis=doc.get("axis"),
-            continuous=None if cont is None else ContinuousModel(
-                num=cont["num"], den=cont["den"], delay=cont.get("delay", 0.0)
-            ),
+            continuous=None if cont is None else ContinuousModel.from_dict(cont, source),
             fit_est=doc.get("fit_est"), fit_sim=doc.get("fit_sim"), fit_pred=doc.get("fit_pred"),
             k_pred=doc.get("k_pred"), fit_initial=doc.get("fit_initial"),
             converged=doc.get("converged"),
         )  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise IdentError(f"{source}: malformed model file ({exc})") from exc
+    except FileFormatError as exc:
+        raise IdentError(str(exc)) from exc
 
 
 def _nan(x: float | None) -> float:

@@ -18,7 +18,7 @@ import numpy as np
 from hexagcs.ident.arx import arx
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
-from hexagcs.ident.model import ContinuousModel, Model
+from hexagcs.ident.model import Model
 from hexagcs.ident.orders import select_model, select_orders
 from hexagcs.ident.pem import armax, bj, oe
 from hexagcs.ident.preprocess import (
@@ -401,8 +401,7 @@ def identify(
     shift = intersample_delay(est)
     for m in models:
         if shift and m.continuous is not None:
-            m.continuous = ContinuousModel(m.continuous.num, m.continuous.den,
-                                           m.continuous.delay + shift)  # fmt: skip
+            m.continuous = m.continuous.with_delay(m.continuous.delay + shift)
 
     result = IdentResult(
         axis=axis, raw_est=raw_est, est=est, val=val, models=models,

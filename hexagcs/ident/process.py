@@ -79,6 +79,14 @@ def process_tf(ptype: ProcessType, theta: np.ndarray) -> ContinuousModel:
 
     With an integrator K is the velocity gain, G(s) = K·…/(s·…), as in MATLAB's ``idproc``.
     """
+    return ContinuousModel(*process_polynomials(ptype, theta))
+
+
+def process_polynomials(
+    ptype: ProcessType, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Numerator, monic denominator and delay of ``process_tf``, unchecked (the search's
+    inner loop)."""
     k = theta[0]
     tps = theta[1 : 1 + ptype.poles]
     i = 1 + ptype.poles
@@ -88,7 +96,7 @@ def process_tf(ptype: ProcessType, theta: np.ndarray) -> ContinuousModel:
     for tp in tps:
         den = np.convolve(den, [tp, 1.0])
     num = k * np.array([tz, 1.0]) if ptype.zero else np.array([k])
-    return ContinuousModel(num=num / den[0], den=den / den[0], delay=td)
+    return num / den[0], den / den[0], float(td)
 
 
 class _Problem:
@@ -102,11 +110,11 @@ class _Problem:
         th = np.array(theta, dtype=float)
         if gain_free:
             th = np.concatenate(([1.0], th))
-        g = process_tf(self.ptype, th)
+        num, den, delay = process_polynomials(self.ptype, th)
         poles = -1.0 / th[1 : 1 + self.ptype.poles]
         if self.ptype.integrator:
             poles = np.append(poles, 0.0)
-        b, f = c2d_zoh(g.num, g.den, g.delay, self.Ts, poles=poles)
+        b, f = c2d_zoh(num, den, delay, self.Ts, poles=poles)
         sim = signal.lfilter(b, f, self.u)
         # Transients of the plant's own states only (the input delay line starts empty):
         # their number does not change as Td crosses a whole sample, which keeps the cost

@@ -15,6 +15,7 @@ import math
 import os
 import signal
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ import numpy as np
 from hexagcs import jsontext, paramfile
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
+from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError, RefusedError
 from hexagcs.tune.analysis import designed_step_metrics, step_metrics
 from hexagcs.tune.checks import OnboardLoop, check, step_overshoots
@@ -97,11 +99,14 @@ def _grid_designs(plant: Plant, axis: str, loop: OnboardLoop, m: float):
             yield d
 
 
-def tune_axis(axis: str, cont: dict[str, Any], loop: OnboardLoop, m: float = 3.0) -> AxisTune:
+def tune_axis(
+    axis: str, cont: Plant | Mapping[str, Any], loop: OnboardLoop, m: float = 3.0
+) -> AxisTune:
     """Dominant pole placement with the fastest pole pair on the grid that passes the
-    checks (phase and gain margin as flown, flown step close to the design)."""
-    plant = Plant(tuple(cont["num"]), tuple(cont["den"]), float(cont.get("delay", 0.0)))
-    result = AxisTune(axis=axis, model=cont)
+    checks (phase and gain margin as flown, flown step close to the design). ``cont``: an
+    identified model's ``continuous`` (or its ``{"num", "den", "delay"}`` dict)."""
+    plant = as_continuous(cont)
+    result = AxisTune(axis=axis, model=plant.to_dict())
     # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
     # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
     # check's tolerance); failing that, the fastest with the margin, then the pair with the
@@ -167,8 +172,6 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
     that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
     identified models in order of validation fit, and only then relax m. Returns
     (tune, model used)."""
-    from hexagcs.ident.modelfile import to_summary_dict
-
     ranked = [best] + sorted(
         (m for m in models if m is not best),
         key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
@@ -189,11 +192,7 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
             ),
             best,
         )
-    plants = []
-    for model in ranked:
-        summ = to_summary_dict(model)
-        if "continuous" in summ:
-            plants.append((model, summ["continuous"]))
+    plants = [(model, model.continuous) for model in ranked if model.continuous is not None]
     fallback = None  # the first feasible design
     with_margin = None  # the first with the phase margin but a wild designed step
     for m in M_GRID:

@@ -1,95 +1,31 @@
-"""The identified plant G(s) = N(s)/D(s)·e^(−Td s) of (6.2) and its Padé approximation.
+"""The identified plant G(s) = N(s)/D(s)·e^(−Td s) of (6.2), its Padé order, and model files.
 
-Polynomials are numpy coefficient arrays in descending powers of s, as ``numpy.polyval``
-and python-control use them. The plant's input is the rate controller's output (virtual
-control, %), its output the body rate (rad/s).
+``Plant`` is ``hexagcs.continuous.ContinuousModel``, the type identification returns. The
+plant's input is the rate controller's output (virtual control, %), its output the body
+rate (rad/s).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import control
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
-from hexagcs.errors import FileFormatError, UsageError
+from hexagcs.continuous import ContinuousModel, trim
+from hexagcs.errors import FileFormatError
+
+__all__ = ["MAX_PADE_ORDER", "Plant", "load_model", "pade_order", "trim"]
 
 # Highest Padé order used: beyond about 10 the coefficients of the (n, n) approximant span
 # more than 30 decades for typical delays and root finding loses more than it gains.
 MAX_PADE_ORDER = 10
 
 
-def trim(p: ArrayLike) -> NDArray[np.float64]:
-    """Drop leading zero coefficients (keeping at least one) so degrees are honest."""
-    a = np.atleast_1d(np.asarray(p, dtype=float))
-    nz = np.flatnonzero(a)
-    return a[nz[0] :] if nz.size else np.zeros(1)
-
-
-@dataclass(frozen=True)
-class Plant:
-    """G(s) = N(s)/D(s)·e^(−Td s), (6.2).
-
-    Parameters
-    ----------
-    num, den : tuple of float
-        N(s) and D(s), descending powers of s.
-    delay : float
-        Td in seconds (≥ 0).
-    """
-
-    num: tuple[float, ...]
-    den: tuple[float, ...]
-    delay: float = 0.0
-
-    def __post_init__(self) -> None:
-        num, den = trim(self.num), trim(self.den)
-        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-            raise UsageError("plant coefficients must be finite")
-        if not np.any(num) or not np.any(den):
-            raise UsageError("plant numerator and denominator must not be zero")
-        if num.size > den.size:
-            raise UsageError("plant must be proper: deg N(s) > deg D(s)")
-        if not (math.isfinite(self.delay) and self.delay >= 0.0):
-            raise UsageError(f"delay must be a finite number ≥ 0 s, got {self.delay!r}")
-        object.__setattr__(self, "num", tuple(float(x) for x in num))
-        object.__setattr__(self, "den", tuple(float(x) for x in den))
-        object.__setattr__(self, "delay", float(self.delay))
-
-    @property
-    def N(self) -> NDArray[np.float64]:
-        return np.array(self.num)
-
-    @property
-    def D(self) -> NDArray[np.float64]:
-        return np.array(self.den)
-
-    def __call__(self, s: ArrayLike) -> NDArray[np.complex128]:
-        """G(s) with the exact delay factor e^(−Td s)."""
-        s = np.asarray(s, dtype=complex)
-        return np.polyval(self.N, s) / np.polyval(self.D, s) * np.exp(-self.delay * s)
-
-    def with_delay(self, delay: float) -> Plant:
-        return Plant(self.num, self.den, delay)
-
-    def pade(self, order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Numerator and denominator of e^(−Td s) ≈ Pn(s)/Pd(s), (order, order) Padé.
-
-        Without delay (or with ``order`` 0) this is 1/1.
-        """
-        if self.delay == 0.0 or order <= 0:
-            return np.ones(1), np.ones(1)
-        pn, pd = control.pade(self.delay, int(order))
-        return np.asarray(pn, dtype=float), np.asarray(pd, dtype=float)
-
-    def rational(self, order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """N·Pn / (D·Pd): the plant with its delay replaced by a Padé approximant."""
-        pn, pd = self.pade(order)
-        return np.polymul(self.N, pn), np.polymul(self.D, pd)
+#: The plant (6.2) is the continuous model identification returns: one type.
+Plant = ContinuousModel
 
 
 def pade_order(delay: float, omega_max: float, tol_deg: float = 1.0) -> int:
@@ -132,15 +68,6 @@ def load_model(path: str | Path) -> tuple[Plant, str | None]:
     cont = data.get("continuous") if isinstance(data, dict) else None
     if not isinstance(cont, dict):
         raise FileFormatError(f'{path}: no "continuous" model object')
-    try:
-        num = [float(x) for x in cont["num"]]
-        den = [float(x) for x in cont["den"]]
-        delay = float(cont.get("delay", 0.0) or 0.0)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FileFormatError(f'{path}: "continuous" needs numeric "num", "den", "delay"') from exc
-    try:
-        plant = Plant(tuple(num), tuple(den), delay)
-    except UsageError as exc:
-        raise FileFormatError(f"{path}: {exc}") from exc
+    plant = ContinuousModel.from_dict(cont, f'{path}: "continuous"')
     axis = data.get("axis")
     return plant, (str(axis) if axis is not None else None)
