@@ -28,6 +28,7 @@ def test_low_rate_log_warns_which_bit_to_set_and_reports_provenance(tmp_path, ca
     assert "input `RATE.ROut`" in report and "output `RATE.R` (rad/s)" in report
     assert "ATC_RAT_RLL_P = 0.065" in report and "LOG_BITMASK = 176126" in report
     assert "logged at 10 Hz" in report and "## roll" in report
+    assert "zero-phase low-pass at 4 Hz" in report  # the 5 Hz default lowered to 0.4 × 10 Hz
     assert (out / "models" / "roll_arx.json").exists()
 
 

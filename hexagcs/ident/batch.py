@@ -10,7 +10,7 @@ per figure.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,8 @@ class AxisJob:
     est: IdData
     val: IdData | None = None
     truth: object | None = None
+    #: Keywords of ``identify`` for this job only (e.g. its own ``cutoff_hz``), over the batch's.
+    options: dict = field(default_factory=dict)
 
 
 def _figure(kind: str, result: IdentResult, figures_dir: Path, truth: object | None) -> str:
@@ -35,6 +37,7 @@ def _figure(kind: str, result: IdentResult, figures_dir: Path, truth: object | N
 
 def _one(job: AxisJob, kw: dict[str, Any], figures_dir: Path | None, pool=None):
     mapper = map if pool is None else pool.map
+    kw = {**kw, **job.options}
     result = identify(job.est, validation=job.val, truth=job.truth, mapper=mapper, **kw)
     figures = None
     if figures_dir is not None:

@@ -273,34 +273,32 @@ def _insert_section(report: Path, section: list[str]) -> None:
 
 def _identify(prepared: list[AxisData], identify_kw: dict, out: Path | None, jobs: int | None,
               name: str, warnings: list[str]):  # fmt: skip
-    """``(AxisData, (IdentResult, figures))`` per axis, in order; axes with the same low-pass
-    and resampling share one ``identify_axes`` call (one pool of workers)."""
+    """``(AxisData, (IdentResult, figures))`` per axis, in order, all axes in one batch (one
+    pool of workers), each with its own low-pass and resampling."""
     from hexagcs.ident.batch import AxisJob, identify_axes
     from hexagcs.workers import worker_count
 
-    groups: dict[tuple, list[AxisData]] = {}
+    def job(ad: AxisData) -> AxisJob:
+        return AxisJob(ad.est, ad.val, options={"cutoff_hz": ad.cutoff_hz,
+                                                "resample_hz": ad.resample_hz})  # fmt: skip
+
+    workers = jobs or worker_count(4 * len(prepared))
+    try:
+        done = identify_axes([job(ad) for ad in prepared], figures_dir=out, workers=workers,
+                             **identify_kw)  # fmt: skip
+        return list(zip(prepared, done, strict=True))
+    except IdentError as exc:
+        if len(prepared) == 1:
+            raise LogError(f"{name}: {prepared[0].axis}: {exc}") from None
+    # one axis failed: each on its own, to report the others
+    out_list = []
     for ad in prepared:
-        groups.setdefault((ad.cutoff_hz, ad.resample_hz), []).append(ad)
-    done: dict[str, tuple] = {}
-    for (cut, rs), members in groups.items():
-        kw = dict(identify_kw, cutoff_hz=cut, resample_hz=rs)
-        jobs_ = [AxisJob(ad.est, ad.val) for ad in members]
-        workers = jobs or worker_count(len(jobs_) * 4)
         try:
-            for ad, res in zip(members, identify_axes(jobs_, figures_dir=out, workers=workers, **kw),
-                               strict=True):  # fmt: skip
-                done[ad.axis] = res
+            out_list.append((ad, identify_axes([job(ad)], figures_dir=out, workers=workers,
+                                               **identify_kw)[0]))  # fmt: skip
         except IdentError as exc:
-            if len(prepared) == 1:
-                raise LogError(f"{name}: {prepared[0].axis}: {exc}") from None
-            # one axis failed: try the others of the group on their own
-            for ad in members:
-                try:
-                    done[ad.axis] = identify_axes([AxisJob(ad.est, ad.val)], figures_dir=out,
-                                                  workers=workers, **kw)[0]  # fmt: skip
-                except IdentError as exc1:
-                    warnings.append(f"{ad.axis}: skipped ({exc1})")
-    return [(ad, done[ad.axis]) for ad in prepared if ad.axis in done]
+            warnings.append(f"{ad.axis}: skipped ({exc})")
+    return out_list
 
 
 def run(args: argparse.Namespace, identify_kw: dict, print_text) -> int:
