@@ -38,7 +38,7 @@ from hexagcs.link.mav import UINT32_MAX, M
 from hexagcs.link.ranges import RangeSet
 from hexagcs.link.telemetry import Telemetry
 from hexagcs.link.transfer import ProgressCallback, Transfer
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 CHUNK = 90
 LOG_DATA_ID = M.MAVLINK_MSG_ID_LOG_DATA

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from hexagcs.errors import FileFormatError
-from sitl.params import MAX_NAME_LEN, atomic_write_text
+from sitl.fileio import atomic_write_text
+from sitl.params import MAX_NAME_LEN
 
 _NAME = re.compile(r"[A-Za-z0-9_]+\Z")
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from hexagcs.errors import FileFormatError
 from hexagcs.paramfile import read_text
-from sitl.params import MAX_NAME_LEN, atomic_write_text
+from sitl.fileio import atomic_write_text
+from sitl.params import MAX_NAME_LEN
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9

@@ -123,9 +123,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     # Imported after argument parsing so that --help answers without loading numba.
+    from sitl.fileio import remove_stale_temporaries
     from sitl.link import mav, signing
     from sitl.link.server import Server, echo_stderr, parse_hostport
-    from sitl.params import ParamStore, remove_stale_temporaries
+    from sitl.params import ParamStore
     from sitl.vehicle import Vehicle
 
     try:

@@ -16,19 +16,13 @@ import numpy as np
 from sitl.fast import kernel
 from sitl.fast import layout as L
 from sitl.flight import rate_gains
+from sitl.flight.modes import rates_for
 from sitl.model import airframe, thruster
 from sitl.model.aero import steady_wind_ned
 from sitl.model.plant import Plant, hover_trim
 from sitl.sensors import lowpass_alpha
 
 NOISE_CHUNK = 600  # control periods of noise drawn at a time
-
-
-def rates_for(p: Mapping[str, float]) -> tuple[float, int, float]:
-    """Control rate (Hz), physics steps per control period and the physics step (s)."""
-    control_hz = float(p["SCHED_LOOP_HZ"])
-    nsub = max(1, math.ceil(float(p["SIM_RATE_HZ"]) / control_hz))
-    return control_hz, nsub, 1.0 / control_hz / nsub
 
 
 def pack_plant(plant: Plant, p: Mapping[str, float], dt: float, nsub: int, bias: np.ndarray):

@@ -8,7 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from sitl.params import Param, atomic_write_text, registry
+from sitl.fileio import atomic_write_text
+from sitl.params import Param, registry
 
 HEADER = """# Vehicle parameters
 

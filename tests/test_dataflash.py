@@ -182,11 +182,11 @@ def test_fmt_precedes_first_use(tmp_path):
     assert recs[0][0] == df.FMT_ID and recs[0][1][3] == df.FMT_ID  # FMT describes itself first
     fmtu_for = set()
     for mid, rec in recs:
-        if mid == df._BUILTIN_IDS["FMTU"]:
+        if mid == df.BUILTIN_IDS["FMTU"]:
             fmtu_for.add(rec[11])
         elif mid not in (df.FMT_ID,) and mid not in (
-            df._BUILTIN_IDS["UNIT"],
-            df._BUILTIN_IDS["MULT"],
+            df.BUILTIN_IDS["UNIT"],
+            df.BUILTIN_IDS["MULT"],
         ):
             assert mid in fmtu_for, f"record {mid} before its units"
 

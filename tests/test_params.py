@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from sitl import paramdoc
-from sitl.params import MAX_NAME_LEN, ParamStore, registry, remove_stale_temporaries
+from sitl.fileio import remove_stale_temporaries
+from sitl.params import MAX_NAME_LEN, ParamStore, registry
 
 
 def test_registry_names_units_and_docs():

@@ -20,7 +20,7 @@ from scipy import signal as sps
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError
 from hexagcs.logfiles.dataflash import read_messages
-from sitl.params import atomic_write_bytes, atomic_write_text
+from sitl.fileio import atomic_write_bytes, atomic_write_text
 
 AXIS_COLUMNS = {
     # axis: (VCTL field, IMU field, ATT angle field, SIMT rate field)

@@ -30,7 +30,7 @@ from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError, HexaError, NoVehicleError, RefusedError
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import Vehicle, connect
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1

@@ -28,7 +28,7 @@ from hexagcs import jsontext
 from hexagcs.errors import FileFormatError
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import FREE_POLYNOMIALS, ContinuousModel, Model
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 FORMAT = "hexagcs-ident-model"
 VERSION = 1

@@ -24,7 +24,7 @@ from hexagcs.ident.pipeline import IdentResult
 from hexagcs.ident.spectra import coherence, psd
 from hexagcs.ident.truth import truth_response
 from hexagcs.ident.validate import INITIAL_TEXT, compare
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 DPI = 90
 #: Margins around the axes in inches (left, bottom, right, top), room for the tick labels,

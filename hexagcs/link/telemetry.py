@@ -112,7 +112,8 @@ class LinkQuality:
     sent: int
 
 
-def _euler(q: list[float]) -> tuple[float, float, float]:
+def euler_from_quaternion(q: list[float]) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad, ZYX) of the unit quaternion ``q`` = (w, x, y, z)."""
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
@@ -360,7 +361,7 @@ class Telemetry:
         )
 
     def _attitude_target(self, m: Any) -> None:
-        roll, pitch, yaw = _euler(list(m.q))
+        roll, pitch, yaw = euler_from_quaternion(list(m.q))
         self.attitude_target = AttitudeTarget(
             roll,
             pitch,

@@ -41,7 +41,7 @@ from hexagcs.logfiles.flightlog import (
     Topic,
     intervals_from_events,
 )
-from sitl.params import atomic_write_bytes
+from sitl.fileio import atomic_write_bytes
 
 HEAD = (0xA3, 0x95)
 FMT_ID = 128

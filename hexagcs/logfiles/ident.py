@@ -264,7 +264,7 @@ def log_section(log: FlightLog, axes: list[AxisData], warnings: list[str]) -> li
 
 
 def _insert_section(report: Path, section: list[str]) -> None:
-    from sitl.params import atomic_write_text
+    from sitl.fileio import atomic_write_text
 
     text = report.read_text(encoding="utf-8").splitlines()
     head, rest = text[:2], text[2:]

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hexagcs import jsontext
-from sitl.params import atomic_write_bytes, atomic_write_text
+from sitl.fileio import atomic_write_bytes, atomic_write_text
 
 HISTOGRAMS = (
     ("overshoot_pct", "step overshoot (%)"),

@@ -13,7 +13,7 @@ from collections import deque
 from typing import Any
 
 # The telemetry's own quaternion conversion, so plots and the status line agree.
-from hexagcs.link.telemetry import _euler
+from hexagcs.link.telemetry import euler_from_quaternion
 
 #: Samples kept per series: 20 s at 50 Hz, more than any plot window shows.
 MAXLEN = 1000
@@ -70,7 +70,7 @@ class AttitudeHistory:
                 (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed),
             )
         elif kind == "ATTITUDE_TARGET":
-            roll, pitch, yaw = _euler(list(m.q))
+            roll, pitch, yaw = euler_from_quaternion(list(m.q))
             self._add(
                 TARGET,
                 t,

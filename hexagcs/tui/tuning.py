@@ -198,7 +198,7 @@ def parse_design(text: str) -> tuple[complex | None, float]:
         For text that is not a pole (and a number).
     """
     from hexagcs.errors import UsageError
-    from hexagcs.tune.cli import parse_pole
+    from hexagcs.tune.dominant_poles import parse_pole
 
     parts = text.split()
     if not parts or len(parts) > 2:

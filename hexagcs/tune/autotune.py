@@ -34,7 +34,7 @@ from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.margins import design_margins, flown_margins
 from hexagcs.tune.plant import Plant
 from hexagcs.workers import PRELOAD, cpu_pool
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first

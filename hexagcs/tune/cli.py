@@ -25,11 +25,11 @@ from hexagcs.tune.controllers import (
     controller_for,
     design_plant,
 )
-from hexagcs.tune.dominant_poles import DominantPoleDesign, design
+from hexagcs.tune.dominant_poles import DominantPoleDesign, design, parse_pole
 from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
 from hexagcs.tune.margins import Margins
 from hexagcs.tune.plant import Plant, load_model
-from sitl.params import atomic_write_text
+from sitl.fileio import atomic_write_text
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -133,15 +133,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--strict", action="store_true", help="refuse (exit 4) when a check warns")
     p.set_defaults(func=run)
-
-
-def parse_pole(text: str) -> complex:
-    """'-2+4j', '-2+4i', '-2±4j' → complex; the conjugate is implied."""
-    t = text.strip().replace(" ", "").replace("±", "+").replace("+-", "+").replace("i", "j")
-    try:
-        return complex(t)
-    except ValueError:
-        raise UsageError(f"cannot read pole {text!r}; write it like --pole=-2+4j") from None
 
 
 def _plant(args: argparse.Namespace) -> tuple[Plant, str | None]:

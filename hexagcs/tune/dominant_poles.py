@@ -40,6 +40,21 @@ from hexagcs.errors import UsageError
 from hexagcs.tune.plant import Plant, pade_order, trim
 
 
+def parse_pole(text: str) -> complex:
+    """'-2+4j', '-2+4i', '-2±4j' → λ as a complex number; the conjugate is implied.
+
+    Raises
+    ------
+    UsageError
+        For text that is not a complex number.
+    """
+    t = text.strip().replace(" ", "").replace("±", "+").replace("+-", "+").replace("i", "j")
+    try:
+        return complex(t)
+    except ValueError:
+        raise UsageError(f"cannot read pole {text!r}; write it like --pole=-2+4j") from None
+
+
 class InfeasibleDesign(UsageError):
     """No KP in the searched range satisfies the −mα rule for the chosen λ and m."""
 

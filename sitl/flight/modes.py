@@ -11,6 +11,9 @@ entered from ALT_HOLD too, so campaigns can run hands-off).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+
 from sitl.params import Param, declare
 
 STABILIZE = 0
@@ -89,3 +92,14 @@ PARAMS = declare(
     ),
     Param("LOG_SIM_TRUTH", 1, 0, 1, "", "log the simulation truth (SIMT records)", integer=True),
 )
+
+
+def rates_for(p: Mapping[str, float]) -> tuple[float, int, float]:
+    """Control rate (Hz), physics steps per control period and the physics step (s).
+
+    The physics takes a whole number of steps per control period, at least
+    ``SIM_RATE_HZ``, so the controller's zero-order hold is exact.
+    """
+    control_hz = float(p["SCHED_LOOP_HZ"])
+    nsub = max(1, math.ceil(float(p["SIM_RATE_HZ"]) / control_hz))
+    return control_hz, nsub, 1.0 / control_hz / nsub

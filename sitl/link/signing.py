@@ -26,8 +26,8 @@ import json
 import time
 from pathlib import Path
 
+from sitl.fileio import atomic_write_text
 from sitl.link.mav import mavlink
-from sitl.params import atomic_write_text
 
 M = mavlink
 

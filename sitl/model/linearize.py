@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from sitl.core import rates_for
 from sitl.flight.mixer import PWM_PER_UNIT
+from sitl.flight.modes import rates_for
 from sitl.model import airframe, thruster
 from sitl.model.plant import HoverTrim, Plant, hover_trim
 
