@@ -7,8 +7,10 @@ rates and protocols.
 from __future__ import annotations
 
 import argparse
+import importlib
 import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -118,6 +120,25 @@ def _shift(addr: tuple[str, int], instance: int) -> tuple[str, int]:
     return (addr[0], addr[1] + 10 * instance if addr[1] else 0)
 
 
+def _hover_reset(params) -> str | None:
+    """Put back the physical parameters of a stored state that cannot hover.
+
+    Returns the one-line notice, or None when the stored state hovers.
+    """
+    from sitl.model.plant import hover_failure, hover_reset
+    from sitl.params import defaults
+
+    why = hover_failure(params)
+    if why is None:
+        return None
+    fixed = hover_reset(params, defaults())
+    change = ", ".join(f"{k} {params[k]:g} -> {v:g}" for k, v in fixed.items())
+    refused = params.update(fixed)
+    if refused or hover_failure(params) is not None:
+        return None  # left to the vehicle's own error below
+    return f"stored parameters {why}; reset to defaults: {change}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hexa-sitl``."""
     args = build_parser().parse_args(argv)
@@ -152,6 +173,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         params.update({"FRAME_CLASS": FRAMES[args.frame], **FRAME_PRESETS[FRAMES[args.frame]]})
 
+    reset = _hover_reset(params)
+    if reset:
+        print(f"hexa-sitl: {reset}", file=sys.stderr)
+        notices.append((mav.SEV_CRITICAL, reset))
+
     sig = signing.Signing(state / "signing.json")
     if sig.load_error:
         print(f"hexa-sitl: {sig.load_error}", file=sys.stderr)
@@ -171,10 +197,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     # Before listening: a ground station that connects gets its heartbeat at once.
     vehicle.core.warm_up()
-    # The excitation's noise filter needs scipy.signal: imported on the first SYSTEMID it
-    # froze the control loop for as long as the import took (seconds on a busy machine)
-    # and the mode change went unanswered.
-    import scipy.signal  # noqa: F401
 
     kwargs = {} if args.bulk_rate is None else {"bulk_rate": args.bulk_rate}
     try:
@@ -196,6 +218,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     def _stop(signum: int, frame: object) -> None:
         server.stop()
 
+    # The excitation's noise filter needs scipy.signal: imported on the first SYSTEMID it
+    # froze the control loop for as long as the import took (seconds on a busy machine)
+    # and the mode change went unanswered. Imported beside the loop instead, without
+    # delaying the first heartbeat.
+    threading.Thread(target=importlib.import_module, args=("scipy.signal",), daemon=True).start()
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
 

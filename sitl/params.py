@@ -139,6 +139,7 @@ class ParamStore:
         self.path = path
         self.load_error: str | None = None
         self._listeners: list = []
+        self._vetoes: list = []
         if path is not None:
             self._load(path)
 
@@ -158,7 +159,30 @@ class ParamStore:
         """Call ``callback(name, value)`` after every accepted change."""
         self._listeners.append(callback)
 
-    def set(self, name: str, value: float, persist: bool = True) -> str | None:
+    def add_veto(self, veto) -> None:
+        """Ask ``veto(name, value, candidate)`` before every change that is in range.
+
+        ``candidate`` is the whole parameter set as it would be after the change (after
+        all the changes of one :meth:`update`); the veto returns why the change is
+        refused, or None. The owner of the values (the vehicle) refuses this way what
+        depends on its state or on other parameters.
+        """
+        self._vetoes.append(veto)
+
+    def _vetoed(self, name: str, value: float, candidate: Mapping[str, float]) -> str | None:
+        for veto in self._vetoes:
+            reason = veto(name, float(value), candidate)
+            if reason is not None:
+                return reason
+        return None
+
+    def set(
+        self,
+        name: str,
+        value: float,
+        persist: bool = True,
+        candidate: Mapping[str, float] | None = None,
+    ) -> str | None:
         """Set one value; return None when accepted, else the reason it was refused."""
         p = self.by_name.get(name)
         if p is None:
@@ -166,6 +190,12 @@ class ParamStore:
         reason = p.check(value)
         if reason is not None:
             return reason
+        if self._vetoes:
+            if candidate is None:
+                candidate = {**self.values, name: float(value)}
+            reason = self._vetoed(name, value, candidate)
+            if reason is not None:
+                return reason
         self.values[name] = float(value)
         if persist:
             self.save()
@@ -176,8 +206,13 @@ class ParamStore:
     def update(self, values: Mapping[str, float]) -> dict[str, str]:
         """Set several values, saving once; returns name → reason for refused ones."""
         refused = {}
+        candidate = dict(self.values)
         for name, value in values.items():
-            reason = self.set(name, value, persist=False)
+            p = self.by_name.get(name)
+            if p is not None and p.check(value) is None:
+                candidate[name] = float(value)
+        for name, value in values.items():
+            reason = self.set(name, value, persist=False, candidate=candidate)
             if reason is not None:
                 refused[name] = reason
         self.save()

@@ -19,17 +19,26 @@ from sitl.core import SimCore
 from sitl.dataflash import LogStore
 from sitl.fast import layout as L
 from sitl.flight import excitation as exc
+from sitl.flight.attitude import STEP_LIMITED, gain_step_refusal
 from sitl.flight.modes import ALT_HOLD, LAND, LOITER, MODE_NAMES, STABILIZE, SYSTEMID
 from sitl.logschema import LogWriter
 from sitl.model.airframe import FRAME_ROTORS
+from sitl.model.plant import HOVER_PARAMS, hover_failure
 from sitl.params import ParamStore
 
 FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that skips the checks
 MAV_TYPES = {4: 2, 6: 13, 8: 14}  # rotor count → MAV_TYPE (QUADROTOR, HEXAROTOR, OCTOROTOR)
 FRAME_LABELS = {4: "quad", 6: "hexa", 8: "octa"}
 N_RC = 18
-SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+SEV_EMERGENCY, SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 0, 2, 4, 5, 6
 LAND_DISARM_S = 1.0
+# ArduCopter's crash check: attitude error beyond 30° for 2 s while the acceleration
+# (1 Hz low-pass) stays under 3 m/s²; here also within CRASH_ALT_M of the ground.
+CRASH_ANGLE_RAD = math.radians(30.0)
+CRASH_TIME_S = 2.0
+CRASH_ACCEL_MAX = 3.0
+CRASH_ACCEL_HZ = 1.0
+CRASH_ALT_M = 1.0
 
 
 @dataclass
@@ -170,6 +179,8 @@ class Vehicle:
         self._idle_time = 0.0
         self._fs_radio = False
         self._fs_gcs = False
+        self._crash_time = 0.0
+        self._crash_acc = 0.0  # filtered |specific force| − g, m/s²
         self._exc_signal: np.ndarray | None = None
         self._exc_axis = 0
         self._exc_index = 0
@@ -181,6 +192,7 @@ class Vehicle:
         self.log_store = LogStore(Path(state_dir) / "logs") if state_dir is not None else None
         self.log: LogWriter | None = None
         self.params.on_change(self._param_changed)
+        self.params.add_veto(self._param_veto)
         if self.params.load_error:
             self._say(SEV_WARNING, self.params.load_error)
         if self.log_store is not None and self.params["LOG_DISARMED"]:
@@ -218,6 +230,20 @@ class Vehicle:
             self.log.message(self.time_us, text)
         if self.on_message is not None:
             self.on_message(severity, text)
+
+    def _param_veto(self, name: str, value: float, candidate) -> str | None:
+        """Refuse in-range values that would break the vehicle (see docs/sitl.md)."""
+        if self.armed and name in STEP_LIMITED:
+            why = gain_step_refusal(
+                name, value, self.params.values, self.params.by_name[name].default
+            )
+            if why is not None:
+                return why
+        if name in HOVER_PARAMS:
+            why = hover_failure(candidate)
+            if why is not None:
+                return f"{name} {value:g} refused: {why}"
+        return None
 
     def _param_changed(self, name: str, value: float) -> None:
         self.core.refresh()
@@ -505,6 +531,7 @@ class Vehicle:
                 freq = float(self._exc_freq[min(self._exc_index - 1, len(self._exc_freq) - 1)])
             self.log.append(t_us, rec[0], self.rc_channels, freq, int(row[L.IN_EXC_AXIS]))
         self._guard_excitation(rec[0], bool(row[L.IN_RATE_ONLY]))
+        self._check_crash(bool(row[L.IN_RATE_ONLY]))
         self._after_step()
 
     def _guard_excitation(self, rec: np.ndarray, rate_only: bool) -> None:
@@ -530,6 +557,45 @@ class Vehicle:
                 f"SystemID: stopped, {axis} {math.degrees(abs(self._ang_err[worst])):.0f} deg "
                 f"from its command (SID_ANG_ERR {self.params['SID_ANG_ERR']:g})",
             )
+
+    def _check_crash(self, rate_only: bool) -> None:
+        """Disarm a vehicle that lies on the ground far from its commanded attitude.
+
+        ArduCopter's crash check (FS_CRASH_CHECK): attitude error beyond 30° for 2 s
+        while the vehicle is not accelerating. Here it must also be within CRASH_ALT_M of
+        the ground, so a vehicle still flying, however badly, is not dropped from the sky
+        (an upset in the air recovers or falls and is then disarmed); a rate-only
+        excitation, whose angle loop is open, is skipped as ArduCopter skips ACRO.
+        """
+        s = self.state
+        ts = 1.0 / self.control_hz
+        # |specific force| − g: zero at rest whatever the attitude, and unlike the
+        # earth-frame acceleration it needs no attitude estimate (which a tumble spoils).
+        acc = abs(math.hypot(*s.acc) - self.core.plant.gravity)
+        k = 1.0 - math.exp(-2.0 * math.pi * CRASH_ACCEL_HZ * ts)
+        self._crash_acc += k * (acc - self._crash_acc)
+        if not self.armed or not self.params["FS_CRASH_CHECK"] or rate_only:
+            self._crash_time = 0.0
+            return
+
+        def wrapped(a: float) -> float:
+            return abs(math.remainder(a, 2.0 * math.pi))
+
+        err = max(wrapped(s.roll_des - s.roll), wrapped(s.pitch_des - s.pitch))
+        still = self._crash_acc < CRASH_ACCEL_MAX
+        low = s.on_ground or s.alt < CRASH_ALT_M
+        if err <= CRASH_ANGLE_RAD or not still or not low:
+            self._crash_time = 0.0
+            return
+        self._crash_time += ts
+        if self._crash_time >= CRASH_TIME_S:
+            self._say(
+                SEV_EMERGENCY,
+                f"Crash: disarming, attitude error {math.degrees(err):.0f} deg > "
+                f"{math.degrees(CRASH_ANGLE_RAD):.0f} for {CRASH_TIME_S:g} s",
+            )
+            self._crash_time = 0.0
+            self.disarm(force=True)
 
     def _after_step(self) -> None:
         if not self.armed:

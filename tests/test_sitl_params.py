@@ -133,3 +133,46 @@ def test_frame_option_sets_frame_class(start_sitl) -> None:
     hb = c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     assert hb.type == M.MAV_TYPE_OCTOROTOR
     assert c.param_get("FRAME_CLASS").param_value == 3
+
+
+def test_values_that_break_the_vehicle_are_refused(sitl) -> None:
+    c = sitl.client()
+    store = ParamStore()
+    mass = store.by_name["SIM_MASS"].default
+    c.param_set("SIM_MASS", 20.0)
+    assert c.wait_text("cannot hover") is not None, c.texts
+    assert abs(c.param_get("SIM_MASS").param_value - mass) < 1e-6
+    c.takeoff(climb_s=2.0)
+    p_default = store.by_name["ATC_RAT_RLL_P"].default
+    d_default = store.by_name["ATC_RAT_RLL_D"].default
+    for name, value, old in (
+        ("ATC_RAT_RLL_D", 0.0, d_default),
+        ("ATC_RAT_RLL_P", 1000.0, p_default),
+    ):
+        c.texts.clear()
+        m = c.param_set(name, value)
+        assert m is not None and abs(m.param_value - old) < 1e-6, (name, m)
+        assert c.wait_text("refused while armed") is not None, (name, c.texts)
+    m = c.param_set("ATC_RAT_RLL_P", 1.5 * p_default)
+    assert abs(m.param_value - 1.5 * p_default) < 1e-4
+    hb = c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert abs(c.wait("ATTITUDE").roll) < 0.2
+    assert c.wait("SYS_STATUS").errors_count3 >= 3
+
+
+def test_stored_state_that_cannot_hover_starts_with_defaults(start_sitl, tmp_path) -> None:
+    state = tmp_path / "vehicle"
+    state.mkdir()
+    (state / "params.json").write_text(json.dumps({"SIM_MASS": 20.0, "ATC_RAT_RLL_P": 12.0}))
+    s = start_sitl(state_dir=state)
+    c = s.client()
+    assert c.wait_text("cannot hover") is not None, c.texts
+    lines = [ln for ln in s.stderr().splitlines() if "cannot hover" in ln]
+    assert len(lines) == 1 and "SIM_MASS 20 -> 2.1" in lines[0], s.stderr()
+    assert abs(c.param_get("SIM_MASS").param_value - 2.1) < 1e-6
+    assert abs(c.param_get("ATC_RAT_RLL_P").param_value - 12.0) < 1e-6  # the rest is kept
+    saved = json.loads((state / "params.json").read_text())
+    assert saved["SIM_MASS"] == 2.1 and saved["ATC_RAT_RLL_P"] == 12.0
+    c.takeoff(climb_s=2.0)
+    assert c.wait("VFR_HUD", lambda m: m.alt > 1.0, 5) is not None

@@ -236,3 +236,70 @@ def test_excitation_guard_leaves_a_followed_command_alone(vehicle):
     assert run_until(v, lambda: v.mode != SYSTEMID, 10)
     assert "SystemID: finished" in v.messages
     assert not any(m.startswith("SystemID: stopped") for m in v.messages)
+
+
+def test_gain_steps_are_limited_while_armed(vehicle):
+    v = vehicle
+    p = v.params
+    take_off(v)
+    for name, value in [
+        ("ATC_RAT_RLL_P", 1000.0),  # the top of the range: flipped the vehicle
+        ("ATC_RAT_RLL_D", 0.0),
+        ("ATC_RAT_RLL_D", 1000.0),  # rocked it ±22°
+        ("ATC_RAT_PIT_P", p["ATC_RAT_PIT_P"] / 2.5),
+        ("ATC_ANG_RLL_P", 50.0),
+        ("ATC_RAT_YAW_I", p["ATC_RAT_YAW_P"] * 1.1),  # from 0: at most the P gain
+    ]:
+        old = p[name]
+        why = p.set(name, value)
+        assert why and "refused while armed" in why, (name, value, why)
+        assert p[name] == old
+    assert p.set("ATC_RAT_RLL_P", p["ATC_RAT_RLL_P"] * 1.9) is None
+    assert p.set("ATC_RAT_RLL_D", p["ATC_RAT_RLL_D"] * 0.6) is None
+    assert p.set("ATC_RAT_RLL_I", p["ATC_RAT_RLL_P"]) is None
+    assert p.set("ATC_RAT_RLL_I", 0.0) is None
+    assert p.set("ATC_RATE_MAX", 700.0) is None  # not a gain: the range applies
+    # Hard stick inputs with the new gains are far from a crash (FS_CRASH_CHECK).
+    sticks(v, roll=2000, thr=1500)
+    assert not run_until(v, lambda: not v.armed, 3)
+    sticks(v, thr=1500)
+    assert not run_until(v, lambda: not v.armed, 2)
+    v.set_mode(LAND)
+    assert run_until(v, lambda: not v.armed, 40)
+    assert p.set("ATC_RAT_RLL_P", 1000.0) is None  # on the ground, the whole range
+
+
+def test_physics_that_cannot_hover_is_refused(vehicle):
+    v = vehicle
+    p = v.params
+    why = p.set("SIM_MASS", 20.0)
+    assert why and "cannot hover" in why and p["SIM_MASS"] == 2.1
+    assert "cannot hover" in p.set("SIM_BATT_V", 5.0)
+    # A change that needs another first: the order of one update does not matter.
+    assert "cannot hover" in p.set("SIM_MASS", 3.5)
+    assert p.update({"SIM_MASS": 3.5, "SIM_BATT_V": 16.8}) == {}
+    assert p["SIM_MASS"] == 3.5
+
+
+def _upset(v):
+    """A violent upset at 3 m (a collision): nearly inverted, the estimate too."""
+    from sitl.fast import layout as L
+
+    v.core.x[6] = 0.95 * math.pi
+    v.core.cm[L.CM_ROLL] = 0.95 * math.pi
+
+
+@pytest.mark.parametrize("check", [1, 0])
+def test_crash_check_disarms_a_vehicle_that_lost_its_attitude(vehicle, check):
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    v.params.set("FS_CRASH_CHECK", check)
+    take_off(v)
+    assert not run_until(v, lambda: not v.armed, 5)
+    _upset(v)
+    disarmed = run_until(v, lambda: not v.armed, 10)
+    if check:
+        assert disarmed
+        assert any(m.startswith("Crash: disarming") for m in v.messages)
+    else:
+        assert not disarmed and v.armed

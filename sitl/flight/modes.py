@@ -79,6 +79,16 @@ PARAMS = declare(
         "station's heartbeat has been silent for FS_GCS_TIMEOUT)",
     ),
     Param("FS_GCS_ENABLE", 0, 0, 1, "", "ground-station heartbeat failsafe: 1 lands", integer=True),
+    Param(
+        "FS_CRASH_CHECK",
+        1,
+        0,
+        1,
+        "",
+        "crash check: 1 disarms a vehicle on the ground whose attitude error stays beyond "
+        "30° for 2 s while it is not accelerating (ArduCopter's)",
+        integer=True,
+    ),
     Param("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "s", "ground-station heartbeat timeout"),
     Param(
         "SYSID_MYGCS",

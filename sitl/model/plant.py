@@ -105,3 +105,43 @@ def hover_trim(plant: Plant) -> HoverTrim:
         throttle_pct=(pwm - thruster.PWM_MIN) / 10.0,
         u_w=(pwm - 1500.0) / 5.0,
     )
+
+
+#: The parameters :func:`hover_trim` depends on (through :meth:`Plant.from_params`).
+HOVER_PARAMS = (
+    "FRAME_CLASS",
+    "SIM_MASS",
+    "SIM_GRAVITY",
+    "SIM_PROP_CT",
+    "SIM_PROP_CQ",
+    "SIM_PROP_R",
+    "SIM_AIR_RHO",
+    "SIM_MOT_KV",
+    "SIM_MOT_KT",
+    "SIM_MOT_R",
+    "SIM_BATT_V",
+)
+
+
+def hover_failure(p: Mapping[str, float]) -> str | None:
+    """Why a vehicle with parameters ``p`` cannot hover ("cannot hover: …"), or None."""
+    try:
+        hover_trim(Plant.from_params(p))
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def hover_reset(p: Mapping[str, float], defaults: Mapping[str, float]) -> dict[str, float]:
+    """The physical parameters to put back so that ``p`` hovers again.
+
+    Every :data:`HOVER_PARAMS` value but the frame that differs from its default (the
+    frame's own preset, e.g. the quad's 4S battery, counting as its default).
+    """
+    frame = int(p["FRAME_CLASS"])
+    wanted = {**defaults, **airframe.FRAME_PRESETS.get(frame, {})}
+    return {
+        name: float(wanted[name])
+        for name in HOVER_PARAMS
+        if name != "FRAME_CLASS" and p[name] != wanted[name]
+    }
