@@ -86,3 +86,16 @@ def test_tune_shows_flown_gains_and_predicts_them(tmp_path, capsys):
     for wrong in (["--autopilot", "px4"], ["--autopilot", "hexa-sitl"]):
         assert main([*argv[:3], *wrong, "--log", str(LOG)]) == 2
         assert "log" in capsys.readouterr().err
+
+
+def test_px4_log_gives_the_flown_k_form_gains(tmp_path, capsys):
+    model = tmp_path / "roll.json"
+    model.write_text(json.dumps({"axis": "roll", "continuous": P2}))
+    ulg = LOG.parent / "px4_sitl_events.ulg"
+    argv = ["--json", "tune", str(model), "--pole=-15+10j", "--autopilot", "px4", "--log", str(ulg)]
+    assert main(argv) == 0
+    res = json.loads(capsys.readouterr().out)
+    flown = res["log"]["flown_params"]
+    assert (flown["MC_ROLLRATE_K"], flown["MC_ROLLRATE_P"]) == pytest.approx((1.05, 0.15))
+    assert res["log"]["prediction_fit_pct"] is not None  # a number, whatever this model's
+    assert res["params"]["MC_ROLLRATE_K"] == pytest.approx(res["KP"])
