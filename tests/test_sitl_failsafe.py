@@ -36,13 +36,18 @@ def _count(c, fragment: str) -> int:
 def test_gcs_failsafe_lands_twice_in_one_flight(start_sitl) -> None:
     s = start_sitl(speedup=SPEEDUP)
     gcs = _gcs(s)
+    # Heartbeats of another system than SYSID_MYGCS (255) do not keep the link alive.
+    stranger = _gcs(s, source_system=77)
     assert gcs.param_set("FS_GCS_ENABLE", 1).param_value == 1
     gcs.takeoff(climb_s=3.0)
     for loss in (1, 2):
         # The heartbeat stops; the RC override goes on (it is the heartbeat that is lost).
         gcs.heartbeat_enabled = False
         t0 = gcs.boot_ms
-        hb = _vehicle_hb(gcs, lambda m: m.custom_mode == LAND)
+        hb = None
+        while hb is None and gcs.boot_ms - t0 < 60_000:
+            stranger.recv(0.0)  # keeps heartbeating
+            hb = _vehicle_hb(gcs, lambda m: m.custom_mode == LAND, timeout=0.2)
         assert hb is not None, (loss, gcs.texts[-5:])
         assert _armed(hb) and hb.system_status == M.MAV_STATE_CRITICAL
         assert (gcs.boot_ms - t0) / 1000 >= 4.5  # FS_GCS_TIMEOUT, less a heartbeat period
