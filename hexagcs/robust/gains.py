@@ -41,6 +41,15 @@ def _vehicle_only(params: dict[str, float], source: str) -> dict[str, float]:
     return {n: v for n, v in params.items() if n in known}
 
 
+def sim_params(params: dict[str, float]) -> dict[str, float] | None:
+    """``params`` as the simulated vehicle's, or None when they belong to another flight
+    software (rate-controller parameters the simulator does not have)."""
+    try:
+        return _vehicle_only(dict(params), "vehicle")
+    except UsageError:
+        return None
+
+
 def load_gains(path: str | Path) -> GainsUnderTest:
     """A :class:`GainsUnderTest` from a .param file or an autotune output directory."""
     from hexagcs import paramfile

@@ -83,9 +83,14 @@ def _metrics(m) -> dict[str, float]:
     return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
 
 
-def _grid_designs(plant: Plant, axis: str, loop: OnboardLoop, m: float):
-    """Designs over the pole grid, fastest first, with gains the vehicle accepts."""
+def _grid_designs(
+    plant: Plant, axis: str, loop: OnboardLoop, m: float, omega_max: float = math.inf
+):
+    """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
+    gains the vehicle accepts."""
     for w0 in OMEGA_GRID:
+        if w0 >= omega_max:
+            continue
         for zeta in ZETAS:
             lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
             try:
@@ -100,11 +105,16 @@ def _grid_designs(plant: Plant, axis: str, loop: OnboardLoop, m: float):
 
 
 def tune_axis(
-    axis: str, cont: Plant | Mapping[str, Any], loop: OnboardLoop, m: float = 3.0
+    axis: str,
+    cont: Plant | Mapping[str, Any],
+    loop: OnboardLoop,
+    m: float = 3.0,
+    omega_max: float = math.inf,
 ) -> AxisTune:
     """Dominant pole placement with the fastest pole pair on the grid that passes the
     checks (phase and gain margin as flown, flown step close to the design). ``cont``: an
-    identified model's ``continuous`` (or its ``{"num", "den", "delay"}`` dict)."""
+    identified model's ``continuous`` (or its ``{"num", "den", "delay"}`` dict). Only pairs
+    slower than ``omega_max`` (rad/s) are tried once a faster design was dropped."""
     plant = as_continuous(cont)
     result = AxisTune(axis=axis, model=plant.to_dict())
     # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
@@ -118,7 +128,7 @@ def tune_axis(
     first_ok = None  # fastest pair with the margin
     chosen = None
     screened = 0
-    for d in _grid_designs(plant, axis, loop, m):
+    for d in _grid_designs(plant, axis, loop, m, omega_max):
         try:
             pm = flown_margins(d, loop).pm_deg
         except HexaError:
@@ -167,11 +177,11 @@ M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 
 FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
 
 
-def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
+def tune_from_models(axis: str, models: list, best, loop: OnboardLoop, omega_max: float = math.inf):
     """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
     that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
-    identified models in order of validation fit, and only then relax m. Returns
-    (tune, model used)."""
+    identified models in order of validation fit, and only then relax m. ``omega_max``
+    keeps only dominant poles slower than that (rad/s). Returns (tune, model used)."""
     ranked = [best] + sorted(
         (m for m in models if m is not best),
         key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
@@ -197,7 +207,7 @@ def tune_from_models(axis: str, models: list, best, loop: OnboardLoop):
     with_margin = None  # the first with the phase margin but a wild designed step
     for m in M_GRID:
         for model, cont in plants:
-            tu = tune_axis(axis, cont, loop, m)
+            tu = tune_axis(axis, cont, loop, m, omega_max)
             if not tu.params:
                 continue
             if m != M_GRID[0] or model is not best:
@@ -423,8 +433,37 @@ def _loop_from(params: dict[str, float]) -> OnboardLoop:
     )
 
 
+def robust_check(
+    tunes: dict[str, AxisTune],
+    models: dict[str, Any],
+    params: dict[str, float],
+    loop: OnboardLoop,
+    samples: int,
+) -> dict[str, Any] | None:
+    """The robust gate before upload (:func:`hexagcs.robust.gate.robust_gate`): designs that
+    fail on the drawn vehicles are replaced by slower ones, or dropped. Returns its record,
+    or None when it was not run (``samples`` 0, or a vehicle whose flight software the
+    simulator does not fly)."""
+    from hexagcs.robust.gains import sim_params
+    from hexagcs.robust.gate import robust_gate
+
+    base = sim_params(params)
+    if samples <= 0 or base is None:
+        return None
+
+    def retune(axis: str, omega_max: float) -> AxisTune:
+        model = models[axis]
+        return tune_from_models(axis, [model], model, loop, omega_max)[0]
+
+    return robust_gate(tunes, base, retune, samples=samples, jobs=1).as_dict()
+
+
 async def autotune(
-    mission: Mission, out: Path, address: str | None = None, progress=None
+    mission: Mission,
+    out: Path,
+    address: str | None = None,
+    progress=None,
+    robust_samples: int = 200,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``."""
     from hexagcs.ident.datafiles import read_campaign
@@ -453,6 +492,7 @@ async def autotune(
         # core that identification needs; it is frozen until the gains go up.
         _pause(sitl, True)
         tunes: dict[str, AxisTune] = {}
+        used_models: dict[str, Any] = {}
         ident_rows = {}
         loop = _loop_from(params)
         # One process per axis, even on fewer cores: identification and tuning are
@@ -466,10 +506,16 @@ async def autotune(
             }
             for ax, job in jobs.items():
                 tu, used, row = await job
+                used_models[ax] = used
                 save_model(out / "models" / f"{ax}.json", used)
                 ident_rows[ax] = row
                 tunes[ax] = tu
         timings["ident_tune_s"] = time.monotonic() - t1
+        t_gate = time.monotonic()
+        gate = await asyncio.to_thread(
+            robust_check, tunes, used_models, params, loop, robust_samples
+        )
+        timings["robust_s"] = time.monotonic() - t_gate
         _pause(sitl, False)
         gains = {}
         for tu in tunes.values():
@@ -513,6 +559,7 @@ async def autotune(
         "ident": ident_rows,
         "axes": {ax: tu.as_dict() for ax, tu in tunes.items()},
         "upload": upload,
+        "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},
     }
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
@@ -528,6 +575,30 @@ def _truth_errors(result, model) -> dict[str, float] | None:
         "max_mag_err_db": float(np.max(np.abs(cmp.mag_err_db))),
         "max_phase_err_deg": float(np.max(np.abs(cmp.phase_err_deg))),
     }
+
+
+def robust_lines(gate: dict[str, Any] | None) -> list[str]:
+    """The report's account of the robust gate: what was checked, what was dropped."""
+    if not gate:
+        return ["", "Robust check: not run (no drawn vehicles, or not a hexa-sitl vehicle)."]
+    c = gate["criteria"]
+    lines = [
+        "",
+        f"Robust check before upload: {gate['samples']} drawn vehicles (seed {gate['seed']}, "
+        f"{c['spread']}), wanted {c['min_share'] * 100:g} % passing: stable, peak attitude "
+        f"under {c['abort_angle_deg']:g}°, step overshoot at most the design's + "
+        f"{c['overshoot_margin_pts']:g} points. "
+        + ("The uploaded designs hold." if gate["holds"] else "Nothing that failed went up."),
+        "",
+    ]
+    for i, a in enumerate(gate["attempts"], 1):
+        lo, hi = a["failure_rate_ci"]
+        lines.append(
+            f"- attempt {i}: {', '.join(a['axes'])}: {a['pass_share'] * 100:.1f} % passed "
+            f"(failure rate {lo * 100:.1f}–{hi * 100:.1f} %, {a['unstable']} unstable)"
+            + ("" if a["holds"] else f"; dropped: {', '.join(a.get('dropped', {})) or '–'}")
+        )
+    return lines
 
 
 def write_report(summary: dict[str, Any], out: Path) -> Path:
@@ -573,6 +644,7 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
     for ax, a in summary["axes"].items():
         for w in a.get("warnings", []):
             lines.append(f"- **{ax}**: {w}")
+    lines += robust_lines(summary.get("robust"))
     lines += [
         "",
         "Gains: `gains.param` (upload with `hexagcs params upload gains.param`); "

@@ -25,7 +25,15 @@ def run_autotune(args: argparse.Namespace) -> int:
         raise UsageError(f"{out} already holds an autotune result; choose another --out")
     printer = _Printer(args.quiet or args.json)
     try:
-        summary = asyncio.run(autotune(mission, out, address=args.connect, progress=printer))
+        summary = asyncio.run(
+            autotune(
+                mission,
+                out,
+                address=args.connect,
+                progress=printer,
+                robust_samples=args.robust_samples,
+            )
+        )
     finally:
         printer.close()
     if args.json:
@@ -74,6 +82,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out", metavar="DIR", help="result directory (default: runs/MISSION-YYYYmmdd-HHMMSS)"
     )
     p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--robust-samples",
+        type=int,
+        default=200,
+        metavar="N",
+        help="drawn vehicles the designs must hold on before upload (0: no robust check)",
+    )
     p.set_defaults(func=run_autotune)
     v = sub.add_parser(
         "verify", help="fly a rate step and a rate doublet per axis with the gains on the vehicle"

@@ -1,0 +1,56 @@
+"""Autotune's robust gate: a design that fails on the drawn vehicles is dropped, and says so.
+
+The roll model below is what ``hexagcs autotune missions/smoke.toml`` identified for the
+simulated hexarotor (ARX(2,2,1), continuous form). Scaled down in gain, it is a model that
+believes the vehicle 2.5 times less responsive than it is, as an identification biased by
+feedback can: the fastest design on it that passes every check on the model puts gains
+2.5 times too high on the real vehicle.
+"""
+
+from __future__ import annotations
+
+from hexagcs.robust.gate import robust_gate
+from hexagcs.tune.autotune import OnboardLoop, tune_axis
+
+SMOKE_ROLL = {
+    "num": [0.00489092028237792, 1.5382857463709434],
+    "den": [1.0, 4.5003151609091105, -1.0022157803470815],
+    "delay": 0.01666649999666651,
+}
+LOOP = OnboardLoop()
+
+
+def _scaled(k: float) -> dict:
+    return {**SMOKE_ROLL, "num": [k * c for c in SMOKE_ROLL["num"]]}
+
+
+def test_gate_drops_a_design_that_fails_on_drawn_vehicles():
+    wrong = _scaled(0.25)
+    first = tune_axis("roll", wrong, LOOP)
+    assert first.params, first.warnings  # every check on the model passed
+    tunes = {"roll": first}
+    calls = []
+
+    def retune(axis, omega_max):
+        calls.append(omega_max)
+        return tune_axis(axis, wrong, LOOP, 3.0, omega_max)
+
+    record = robust_gate(tunes, {}, retune, samples=30, seed=5, jobs=1)
+    a0 = record.attempts[0]
+    assert not a0["holds"] and "roll" in a0["dropped"]
+    assert calls and calls[0] < abs(first.lam)  # the next design is a slower one
+    final = tunes["roll"]
+    assert any("dropped before upload: robust check" in w for w in final.warnings)
+    if final.params:
+        assert record.holds and abs(final.lam) < abs(first.lam)
+        assert record.attempts[-1]["holds"]
+    else:
+        assert "roll" in record.dropped_axes
+
+
+def test_gate_keeps_a_design_that_holds():
+    right = tune_axis("roll", SMOKE_ROLL, LOOP)
+    tunes = {"roll": right}
+    record = robust_gate(tunes, {}, lambda ax, w: None, samples=30, seed=5, jobs=1)
+    assert record.holds and len(record.attempts) == 1
+    assert tunes["roll"] is right
