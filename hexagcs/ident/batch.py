@@ -79,7 +79,7 @@ def identify_axes(
         return [_one(job, identify_kw, out) for job in jobs]
     from concurrent.futures import ThreadPoolExecutor
 
-    from hexagcs.ident.pipeline import DEFAULT_PROCESS_TYPES
+    from hexagcs.ident.structures import DEFAULT_PROCESS_TYPES
     from hexagcs.workers import cpu_pool
 
     with cpu_pool(len(jobs) * len(DEFAULT_PROCESS_TYPES), workers) as pool:

@@ -7,11 +7,12 @@ from pathlib import Path
 
 from hexagcs import jsontext
 from hexagcs.errors import UsageError
+from hexagcs.ident import structures
 from hexagcs.ident.batch import AxisJob, identify_axes
 from hexagcs.ident.datafiles import AXES, read_campaign, read_data
 from hexagcs.ident.modelfile import save_model, to_summary_dict
 from hexagcs.ident.orders import CRITERIA
-from hexagcs.ident.pipeline import ORDER_NAMES, STRUCTURES, IdentResult
+from hexagcs.ident.pipeline import IdentResult
 from hexagcs.ident.preprocess import check_same_rate
 from hexagcs.ident.validate import INITIAL_TEXT
 from hexagcs.workers import worker_count
@@ -32,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("data", metavar="DATA",
                    help=".csv or .npz file, a campaign directory, or a .bin/.ulg flight log")  # fmt: skip
-    p.add_argument("--structure", choices=(*STRUCTURES, "all"),
+    p.add_argument("--structure", choices=(*structures.names(), "all"),
                    help="model structure (default: arx, armax, oe and process)")  # fmt: skip
     p.add_argument("--orders", nargs="+", metavar="N",
                    help="orders in MATLAB's order: arx NA NB NK, armax NA NB NC NK, oe NB NF NK, "
@@ -75,8 +76,8 @@ def _orders(args: argparse.Namespace) -> tuple[str | list[str] | None, list | No
         raise UsageError("--resample takes a positive rate in Hz")
     if args.jobs is not None and args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
-    if args.orders and structure != "process":
-        names = ORDER_NAMES[structure]
+    names = structures.get(structure).order_names if args.orders else ()
+    if names:
         if len(args.orders) != len(names):
             raise UsageError(f"--orders for {structure} takes {' '.join(n.upper() for n in names)}")
         if not all(o.isdigit() for o in args.orders):

@@ -9,16 +9,7 @@ import numpy as np
 
 from hexagcs.continuous import ContinuousModel
 
-__all__ = ["FREE_POLYNOMIALS", "ContinuousModel", "Model"]
-
-#: Polynomials each structure estimates; the others are identically 1.
-FREE_POLYNOMIALS: dict[str, tuple[str, ...]] = {
-    "arx": ("a", "b"),
-    "armax": ("a", "b", "c"),
-    "oe": ("b", "f"),
-    "bj": ("b", "c", "d", "f"),
-    "process": ("b", "f"),
-}
+__all__ = ["ContinuousModel", "Model"]
 
 
 @dataclass
@@ -106,15 +97,10 @@ class Model:
     @property
     def name(self) -> str:
         """A short label such as ``arx(2,2,1)`` or ``process(P2D)``."""
-        if self.structure == "process":
-            return f"process({self.orders['type']})"
-        keys = {
-            "arx": ("na", "nb", "nk"),
-            "armax": ("na", "nb", "nc", "nk"),
-            "oe": ("nb", "nf", "nk"),
-            "bj": ("nb", "nc", "nd", "nf", "nk"),
-        }[self.structure]
-        return f"{self.structure}({','.join(str(self.orders[k]) for k in keys)})"
+        # the registry imports the estimators, which import this module
+        from hexagcs.ident.structures import get
+
+        return get(self.structure).label(self.orders)
 
     @property
     def nk(self) -> int:

@@ -27,7 +27,8 @@ import numpy as np
 from hexagcs import jsontext
 from hexagcs.errors import FileFormatError
 from hexagcs.ident.errors import IdentError
-from hexagcs.ident.model import FREE_POLYNOMIALS, ContinuousModel, Model
+from hexagcs.ident.model import ContinuousModel, Model
+from hexagcs.ident.structures import get as get_structure
 from sitl.fileio import atomic_write_text
 
 FORMAT = "hexagcs-ident-model"
@@ -59,7 +60,7 @@ def to_summary_dict(model: Model) -> dict:
     """
     out: dict = {"axis": model.axis, "structure": model.structure, "orders": dict(model.orders)}
     out["Ts"] = model.Ts
-    free = FREE_POLYNOMIALS[model.structure]
+    free = get_structure(model.structure).free
     for name in "abcdf":
         if name in free:
             out[name] = _list(getattr(model, name))

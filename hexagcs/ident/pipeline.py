@@ -15,12 +15,11 @@ from functools import partial
 
 import numpy as np
 
-from hexagcs.ident.arx import arx
+from hexagcs.ident import structures
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 from hexagcs.ident.orders import select_model, select_orders
-from hexagcs.ident.pem import armax, bj, oe
 from hexagcs.ident.preprocess import (
     DEFAULT_BAND_HZ,
     DEFAULT_CUTOFF_HZ,
@@ -32,27 +31,12 @@ from hexagcs.ident.preprocess import (
     resample,
     split,
 )
-from hexagcs.ident.process import procest
 from hexagcs.ident.spectra import FrequencyResponse, frequency_response
 from hexagcs.ident.truth import TruthComparison, compare_to_truth
 from hexagcs.ident.validate import ResidualAnalysis, compare, initial_label, residual_analysis
 
-STRUCTURES = ("arx", "armax", "oe", "bj", "process")
-#: What ``identify`` tries when no structure is given (the thesis's candidates, §5.3.6;
-#: BJ is left out by default, as the thesis found it no better than ARX).
-DEFAULT_STRUCTURES = ("arx", "armax", "oe", "process")
-#: Process types tried when none is given: the thesis's lags and, for the rate dynamics of
-#: a multirotor (an integrator behind the motor lag, the gyro filter and a delay), the
-#: integrating types; with a zero the P2DIZ also follows the slow pendulum mode that blade
-#: flapping adds near 0.1 Hz.
-DEFAULT_PROCESS_TYPES = ("P1", "P2", "P2D", "P3", "P1DI", "P2DI", "P2DIZ")
-#: Number of orders each structure takes, in MATLAB's order.
-ORDER_NAMES = {
-    "arx": ("na", "nb", "nk"),
-    "armax": ("na", "nb", "nc", "nk"),
-    "oe": ("nb", "nf", "nk"),
-    "bj": ("nb", "nc", "nd", "nf", "nk"),
-}
+#: Re-exported from the registry (``structures.DEFAULT_PROCESS_TYPES``).
+DEFAULT_PROCESS_TYPES = structures.DEFAULT_PROCESS_TYPES
 
 
 @dataclass
@@ -103,50 +87,20 @@ def parse_orders(structure: str, orders: Sequence | Mapping | str) -> dict:
 
     A process model takes its type string (``"P2D"``) instead.
     """
-    if structure == "process":
-        if isinstance(orders, Mapping):
-            return {"type": str(orders["type"])}
-        if isinstance(orders, str):
-            return {"type": orders}
-        if len(orders) != 1:
-            raise IdentError("a process model takes one type string such as P2 or P2D")
-        return {"type": str(orders[0])}
-    names = ORDER_NAMES[structure]
-    if isinstance(orders, Mapping):
-        missing = [n for n in names if n not in orders]
-        if missing:
-            raise IdentError(f"{structure} orders miss {', '.join(missing)}")
-        vals = [orders[n] for n in names]
-    else:
-        vals = list(orders)
-    if len(vals) != len(names):
-        raise IdentError(
-            f"{structure} takes {len(names)} orders ({' '.join(names)}), got {len(vals)}"
-        )
-    try:
-        ints = [int(v) for v in vals]
-    except (TypeError, ValueError) as exc:
-        raise IdentError(f"{structure} orders must be integers, got {vals}") from exc
-    if any(i != float(v) or i < 0 for i, v in zip(ints, vals, strict=True)):
-        raise IdentError(f"{structure} orders must be non-negative integers, got {vals}")
-    return dict(zip(names, ints, strict=True))
+    return structures.get(structure).parse_orders(orders)
 
 
 def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
-    """Estimate one model of ``structure`` with ``orders`` (a dict from ``parse_orders``)."""
-    u, y, ts, ax = data.u, data.y, data.Ts, data.axis
-    o = dict(orders)
-    if structure == "arx":
-        return arx(u, y, ts, o["na"], o["nb"], o["nk"], axis=ax)
-    if structure == "armax":
-        return armax(u, y, ts, o["na"], o["nb"], o["nc"], o["nk"], axis=ax)
-    if structure == "oe":
-        return oe(u, y, ts, o["nb"], o["nf"], o["nk"], axis=ax)
-    if structure == "bj":
-        return bj(u, y, ts, o["nb"], o["nc"], o["nd"], o["nf"], o["nk"], axis=ax)
-    if structure == "process":
-        return procest(u, y, ts, o["type"], axis=ax)
-    raise IdentError(f"unknown model structure {structure!r}, use one of {', '.join(STRUCTURES)}")
+    """Estimate one model of ``structure`` with ``orders`` (a dict from ``parse_orders``).
+
+    The model carries the registered name even when its estimator is another's (an FIR
+    estimated as an ARX without poles).
+    """
+    st = structures.get(structure)
+    m = st.estimate(data.u, data.y, data.Ts, dict(orders), data.axis)
+    if m.structure != st.name:
+        m.structure = st.name
+    return m
 
 
 #: A map-like callable, ``mapper(func, iterable)``: the built-in ``map``, or the ``map`` of
@@ -161,25 +115,6 @@ def _fit_or_none(data: IdData, structure: str, orders: dict) -> Model | None:
         return None  # e.g. too little data for the larger candidate
 
 
-def _candidates(structure: str, arx_orders: dict | None) -> list[dict]:
-    """Orders to try for ``structure``: derived from the ARX selection, or the process types."""
-    if structure == "process":
-        return [{"type": t} for t in DEFAULT_PROCESS_TYPES]
-    if structure not in ("armax", "oe", "bj"):
-        raise IdentError(f"unknown model structure {structure!r}")
-    if arx_orders is None:
-        raise ValueError(f"{structure} candidates are derived from ARX orders: none given")
-    na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
-    return [{"armax": {"na": na, "nb": nb, "nc": 1, "nk": nk},
-             "oe": {"nb": nb, "nf": na, "nk": nk},
-             "bj": {"nb": nb, "nc": 1, "nd": 1, "nf": na, "nk": nk}}[structure]]  # fmt: skip
-
-
-#: Relative cost of fitting each default process type (measured): a pool given the longest
-#: first packs them tighter than one that meets a P2DIZ last.
-_PROCESS_COST = {"P2DIZ": 10, "P3": 3, "P2DI": 3, "P2D": 3, "P2": 1, "P1DI": 1, "P1": 0.5}
-
-
 def _fit_candidates(
     est: IdData, structure: str, cands: list[dict], mapper: Mapper = map
 ) -> Iterator[Model | None]:
@@ -187,7 +122,8 @@ def _fit_candidates(
     fit = partial(_fit_or_none, est, structure)
     if len(cands) < 2 or mapper is map:
         return map(fit, cands)
-    order = sorted(range(len(cands)), key=lambda i: -_PROCESS_COST.get(cands[i].get("type"), 1))
+    cost = structures.get(structure).cost
+    order = sorted(range(len(cands)), key=lambda i: -cost(cands[i]))
     fits = mapper(fit, [cands[i] for i in order])
     return _unsorted(fits, order)
 
@@ -291,8 +227,9 @@ def identify(
         Estimation data (or all data when ``validation`` is None: it is then split
         ``split_fraction`` : rest, in time order).
     structure
-        One of ``"arx"``, ``"armax"``, ``"oe"``, ``"bj"``, ``"process"``, a sequence of them,
-        or None for ``DEFAULT_STRUCTURES``.
+        One of ``"arx"``, ``"armax"``, ``"oe"``, ``"bj"``, ``"process"`` (or another
+        registered in ``structures``), a sequence of them, or None for the registry's
+        defaults (ARX, ARMAX, OE and process).
     orders
         For a single structure, MATLAB's positional orders (ARX ``[na, nb, nk]``, ARMAX
         ``[na, nb, nc, nk]``, OE ``[nb, nf, nk]``, BJ ``[nb, nc, nd, nf, nk]``, process
@@ -356,46 +293,47 @@ def identify(
     check_excitation(est, band_hz)
 
     if structure is None:
-        structures = list(DEFAULT_STRUCTURES)
+        names = list(structures.default_names())
     elif isinstance(structure, str):
-        structures = [structure]
+        names = [structure]
     else:
-        structures = list(structure)
-    for s in structures:
-        if s not in STRUCTURES:
-            raise IdentError(f"unknown model structure {s!r}, use one of {', '.join(STRUCTURES)}")
-    if orders is not None and not isinstance(orders, Mapping) and len(structures) != 1:
+        names = list(structure)
+    chosen = {s: structures.get(s) for s in names}
+    if orders is not None and not isinstance(orders, Mapping) and len(names) != 1:
         raise IdentError("orders given for several structures: pass a mapping structure → orders")
     given: dict[str, dict] = {}
     if orders is not None:
-        if isinstance(orders, Mapping) and set(orders) <= set(STRUCTURES):
+        if isinstance(orders, Mapping) and set(orders) <= set(structures.names()):
             given = {s: parse_orders(s, o) for s, o in orders.items()}
         else:
-            given = {structures[0]: parse_orders(structures[0], orders)}
+            given = {names[0]: parse_orders(names[0], orders)}
 
     selection: dict[str, list[dict]] = {}
-    # Process models need no ARX orders: with a pool their candidates start fitting now,
-    # beside the order selection and the other structures.
+    # Structures whose candidates need no ARX orders (process models): with a pool their
+    # candidates start fitting now, beside the order selection and the other structures.
     started = {}
-    if "process" in structures and "process" not in given:
-        started["process"] = _fit_candidates(est, "process", _candidates("process", None), mapper)
+    for s, st in chosen.items():
+        if s not in given and st.candidates is not None and not st.uses_arx_orders:
+            started[s] = _fit_candidates(est, s, st.candidates(None), mapper)
     arx_orders = given.get("arx")
-    needs_arx = any(s not in given and s != "process" for s in structures)
+    needs_arx = any(
+        s not in given and (st.candidates is None or st.uses_arx_orders) for s, st in chosen.items()
+    )
     if needs_arx and arx_orders is None:
         sel = select_orders(est.u, est.y, est.Ts, criterion=criterion, validation=(val.u, val.y),
                             offsets=_offsets(val))  # fmt: skip
         arx_orders = sel.orders
         selection["arx"] = sel.table
     models: list[Model] = []
-    for s in structures:
+    for s, st in chosen.items():
         if s in given:
             m = fit_model(est, s, given[s])
-        elif s == "arx":
+        elif st.candidates is None:  # the ARX order search chose them
             m = fit_model(est, s, arx_orders)
         else:
             fits = started.pop(s, None)
             if fits is None:
-                fits = _fit_candidates(est, s, _candidates(s, arx_orders), mapper)
+                fits = _fit_candidates(est, s, st.candidates(arx_orders), mapper)
             m, selection[s] = _pick(fits, s, val, criterion)
         models.append(evaluate(m, est, val, k_pred))
     shift = intersample_delay(est)

@@ -1,0 +1,191 @@
+"""The identification structures in one registry: name, orders, estimator, order search.
+
+Adding a structure is one ``register(Structure(...))`` here (or in a caller's module): the
+pipeline, the command line (``--structure``, ``--orders``), model names and the ``--json``
+summary all read it from the registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexagcs.ident.arx import arx
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.model import Model
+from hexagcs.ident.pem import armax, bj, oe
+from hexagcs.ident.process import procest
+
+#: ``estimate(u, y, Ts, orders, axis)``: the model of one structure with the given orders.
+Estimator = Callable[[np.ndarray, np.ndarray, float, dict, "str | None"], Model]
+#: ``candidates(arx_orders)``: orders to try when none are given; ``arx_orders`` are those the
+#: ARX order search chose (None for a structure whose candidates do not derive from them).
+Candidates = Callable[["dict | None"], list[dict]]
+
+
+@dataclass(frozen=True)
+class Structure:
+    """One model structure.
+
+    Attributes
+    ----------
+    name
+        As ``--structure`` and ``Model.structure`` spell it.
+    order_names
+        Its integer orders in MATLAB's order (``("na", "nb", "nk")`` for ARX); empty for a
+        structure that takes a type string instead (process models).
+    free
+        The polynomials of A·y = B/F·u + C/D·e it estimates (the others are 1).
+    estimate
+        The estimator (see ``Estimator``).
+    candidates
+        The order search when no orders are given (see ``Candidates``); None: the ARX order
+        search (``orders.select_orders``) itself.
+    uses_arx_orders
+        ``candidates`` derive from the orders the ARX search chose.
+    default
+        Tried by ``identify`` when no structure is given.
+    cost
+        Relative cost of fitting one candidate (a pool given the longest first packs them
+        tighter).
+    """
+
+    name: str
+    order_names: tuple[str, ...]
+    free: tuple[str, ...]
+    estimate: Estimator
+    candidates: Candidates | None = None
+    uses_arx_orders: bool = False
+    default: bool = False
+    cost: Callable[[dict], float] = field(default=lambda orders: 1.0)
+
+    def parse_orders(self, orders: Sequence | Mapping | str) -> dict:
+        """Orders as a dict from MATLAB's positional form (``[na nb nk]`` for ARX…).
+
+        A structure without integer orders (process) takes its type string (``"P2D"``).
+        """
+        if not self.order_names:
+            return _type_orders(self.name, orders)
+        names = self.order_names
+        if isinstance(orders, Mapping):
+            missing = [n for n in names if n not in orders]
+            if missing:
+                raise IdentError(f"{self.name} orders miss {', '.join(missing)}")
+            vals = [orders[n] for n in names]
+        else:
+            vals = list(orders)
+        if len(vals) != len(names):
+            raise IdentError(
+                f"{self.name} takes {len(names)} orders ({' '.join(names)}), got {len(vals)}"
+            )
+        try:
+            ints = [int(v) for v in vals]
+        except (TypeError, ValueError) as exc:
+            raise IdentError(f"{self.name} orders must be integers, got {vals}") from exc
+        if any(i != float(v) or i < 0 for i, v in zip(ints, vals, strict=True)):
+            raise IdentError(f"{self.name} orders must be non-negative integers, got {vals}")
+        return dict(zip(names, ints, strict=True))
+
+    def label(self, orders: Mapping) -> str:
+        """A short model name such as ``arx(2,2,1)`` or ``process(P2D)``."""
+        if not self.order_names:
+            return f"{self.name}({orders['type']})"
+        return f"{self.name}({','.join(str(orders[k]) for k in self.order_names)})"
+
+
+def _type_orders(name: str, orders: Sequence | Mapping | str) -> dict:
+    if isinstance(orders, Mapping):
+        return {"type": str(orders["type"])}
+    if isinstance(orders, str):
+        return {"type": orders}
+    if len(orders) != 1:
+        raise IdentError(f"a {name} model takes one type string such as P2 or P2D")
+    return {"type": str(orders[0])}
+
+
+_REGISTRY: dict[str, Structure] = {}
+
+
+def register(structure: Structure) -> Structure:
+    """Add (or replace) a structure; returns it."""
+    _REGISTRY[structure.name] = structure
+    return structure
+
+
+def unregister(name: str) -> None:
+    """Remove a structure added by ``register`` (for callers that add one for a while)."""
+    _REGISTRY.pop(name, None)
+
+
+def names() -> tuple[str, ...]:
+    """Every registered structure, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def default_names() -> tuple[str, ...]:
+    """The structures ``identify`` tries when none is given."""
+    return tuple(s.name for s in _REGISTRY.values() if s.default)
+
+
+def get(name: str) -> Structure:
+    """The structure called ``name``; IdentError for an unknown one."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise IdentError(
+            f"unknown model structure {name!r}, use one of {', '.join(_REGISTRY)}"
+        ) from None
+
+
+#: Process types tried when none is given: the thesis's lags and, for the rate dynamics of
+#: a multirotor (an integrator behind the motor lag, the gyro filter and a delay), the
+#: integrating types; with a zero the P2DIZ also follows the slow pendulum mode that blade
+#: flapping adds near 0.1 Hz.
+DEFAULT_PROCESS_TYPES = ("P1", "P2", "P2D", "P3", "P1DI", "P2DI", "P2DIZ")
+#: Relative cost of fitting each default process type (measured).
+_PROCESS_COST = {"P2DIZ": 10, "P3": 3, "P2DI": 3, "P2D": 3, "P2": 1, "P1DI": 1, "P1": 0.5}
+
+
+def _from_arx(name: str, arx_orders: dict | None, **fixed: int) -> list[dict]:
+    """The one candidate of ``name`` derived from the ARX orders: nf = na, the ARX nb and
+    nk, and the noise orders ``fixed``."""
+    if arx_orders is None:
+        raise ValueError(f"{name} candidates are derived from ARX orders: none given")
+    na, nb, nk = arx_orders["na"], arx_orders["nb"], arx_orders["nk"]
+    orders = {"na": na, "nb": nb, "nf": na, "nk": nk, **fixed}
+    return [{k: orders[k] for k in get(name).order_names}]
+
+
+# The thesis's candidates (§5.3.6); BJ is left out by default, as the thesis found it no
+# better than ARX. OE and BJ take nf = na and the ARX nb, nk; ARMAX takes nc = 1.
+register(Structure(
+    "arx", ("na", "nb", "nk"), ("a", "b"),
+    lambda u, y, ts, o, ax: arx(u, y, ts, o["na"], o["nb"], o["nk"], axis=ax),
+    default=True,
+))  # fmt: skip
+register(Structure(
+    "armax", ("na", "nb", "nc", "nk"), ("a", "b", "c"),
+    lambda u, y, ts, o, ax: armax(u, y, ts, o["na"], o["nb"], o["nc"], o["nk"], axis=ax),
+    candidates=lambda a: _from_arx("armax", a, nc=1),
+    uses_arx_orders=True, default=True,
+))  # fmt: skip
+register(Structure(
+    "oe", ("nb", "nf", "nk"), ("b", "f"),
+    lambda u, y, ts, o, ax: oe(u, y, ts, o["nb"], o["nf"], o["nk"], axis=ax),
+    candidates=lambda a: _from_arx("oe", a),
+    uses_arx_orders=True, default=True,
+))  # fmt: skip
+register(Structure(
+    "bj", ("nb", "nc", "nd", "nf", "nk"), ("b", "c", "d", "f"),
+    lambda u, y, ts, o, ax: bj(u, y, ts, o["nb"], o["nc"], o["nd"], o["nf"], o["nk"], axis=ax),
+    candidates=lambda a: _from_arx("bj", a, nc=1, nd=1),
+    uses_arx_orders=True,
+))  # fmt: skip
+register(Structure(
+    "process", (), ("b", "f"),
+    lambda u, y, ts, o, ax: procest(u, y, ts, o["type"], axis=ax),
+    candidates=lambda a: [{"type": t} for t in DEFAULT_PROCESS_TYPES],
+    default=True, cost=lambda o: _PROCESS_COST.get(o.get("type"), 1),
+))  # fmt: skip
