@@ -184,3 +184,15 @@ def test_px4_autotune_states_are_segments():
         ("roll", 5, 12),
         ("pitch", 14, 21),
     ]
+
+
+def test_a_broken_ulog_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "bad.ulg"
+    bad.write_bytes(b"ULog\x01\x12\x35" + b"garbage")
+    with pytest.raises(LogError, match="cannot read the ULog") as err:
+        load(bad)
+    assert "\n" not in str(err.value)
+    cut = tmp_path / "cut.ulg"
+    cut.write_bytes(PX4_NEW.read_bytes()[:150_000])  # what pyulog reads of a cut file is kept
+    log = load(cut)
+    assert 0 < len(log.topics["vehicle_angular_velocity"]) < 1558

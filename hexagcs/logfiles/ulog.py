@@ -151,6 +151,8 @@ def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightL
         flying = np.asarray(land["landed"]) == 0
         ch = np.flatnonzero(np.diff(np.concatenate([[not flying[0]], flying])))
         log.airborne = intervals_from_events(land.t[ch], flying[ch], t0, t1)
+    if getattr(u, "file_corruption", False):
+        log.notes.append("pyulog found the file corrupt or cut off: read up to the damage")
     dropped = getattr(u, "dropouts", [])
     if dropped:
         lost = sum(getattr(d, "duration", 0) for d in dropped)
