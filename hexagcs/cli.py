@@ -2,7 +2,8 @@
 
 Each concern registers its own sub-commands (``register(subparsers)`` in its ``cli``
 module) so this file only wires them together and turns errors into one line and an exit
-code: 0 ok, 2 usage, 3 no vehicle, 4 refused by the vehicle, 5 file or format error.
+code: 0 ok, 2 usage, 3 no vehicle, 4 refused by the vehicle, 5 file or format error, 6 the
+vehicle requires MAVLink signing and ignores us (no key, or another key).
 """
 
 from __future__ import annotations
@@ -11,9 +12,11 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from hexagcs import __version__
 from hexagcs.errors import EXIT_USAGE, HexaError
+from hexagcs.link import signing
 from hexagcs.workers import single_threaded_blas
 
 # Modules with a ``register(subparsers)`` function, in the order --help lists them.
@@ -43,6 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="vehicle address (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT); "
         "default: start a local hexa-sitl",
     )
+    parser.add_argument(
+        "--signing-key-file",
+        metavar="KEY",
+        type=Path,
+        help="sign everything sent with this MAVLink 2 key (the format hexa-sitl "
+        "--signing-key-file reads: 64 hex digits, 32 raw bytes or a passphrase)",
+    )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for modname in _COMMAND_MODULES:
@@ -64,6 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
             )
         except argparse.ArgumentError:
             pass  # the command declares its own
+        # ... and --signing-key-file, so that ``hexagcs fly --signing-key-file KEY`` works.
+        command.add_argument(
+            "--signing-key-file",
+            metavar="KEY",
+            type=Path,
+            default=argparse.SUPPRESS,
+            help="sign everything sent with this MAVLink 2 key",
+        )
     return parser
 
 
@@ -75,6 +93,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     try:
+        key_file = getattr(args, "signing_key_file", None)
+        signing.use_by_default(None if key_file is None else signing.load_key_file(key_file))
         return int(args.func(args) or 0)
     except HexaError as exc:
         print(f"hexagcs: {exc}", file=sys.stderr)

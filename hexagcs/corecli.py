@@ -1,4 +1,4 @@
-"""``hexagcs status|arm|disarm|mode|params|rc|logs``: the ground station's commands.
+"""``hexagcs status|arm|disarm|mode|params|rc|logs|signing``: the ground station's commands.
 
 Each command connects (``--connect ADDR``, or a local ``hexa-sitl`` without one), does
 its work through :mod:`hexagcs.vehicle` and closes. Every session writes a ``.tlog`` in
@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs import jsontext, paramfile
-from hexagcs.errors import EXIT_OK, EXIT_REFUSED, FileFormatError, NoVehicleError
+from hexagcs.errors import EXIT_OK, EXIT_REFUSED, FileFormatError, NoVehicleError, UsageError
+from hexagcs.link import signing
 from hexagcs.link.transfer import Progress
 from hexagcs.tlog import DEFAULT_DIR, default_path
 from hexagcs.vehicle import Vehicle, run_sync
@@ -401,6 +402,73 @@ def _logs(args: argparse.Namespace) -> int:
     return _run(args, go)
 
 
+# -- signing ---------------------------------------------------------------------------
+
+
+def _signing_lines(state: dict[str, Any], accepted: bool) -> list[str]:
+    if state["signing"]:
+        ours = f"signing with key {state['key_fingerprint']} (link id {state['link_id']})"
+    else:
+        ours = "not signing (no --signing-key-file)"
+    if state["vehicle_signs"] is None:
+        theirs = "no heartbeat seen"
+    elif not state["vehicle_signs"]:
+        theirs = "does not sign"
+    elif state["vehicle_key_matches"] is None:
+        theirs = "signs (key unknown: we have none)"
+    else:
+        theirs = "signs with our key" if state["vehicle_key_matches"] else "signs with another key"
+    return [
+        f"hexagcs   {ours}",
+        f"vehicle   {theirs}",
+        f"commands  {'answered' if accepted else 'not answered'}",
+    ]
+
+
+def _signing(args: argparse.Namespace) -> int:
+    action = args.signing_action or "status"
+    if action == "keygen":
+        key = signing.write_new_key_file(args.file)
+        if args.json:
+            _print_json({"file": str(args.file), "key_fingerprint": signing.fingerprint(key)})
+        else:
+            print(f"new key {signing.fingerprint(key)} written to {args.file} (owner only)")
+        return EXIT_OK
+    new_key: bytes | None = None
+    if action == "setup":
+        if (args.key_file is None) == (args.passphrase is None):
+            raise UsageError("signing setup takes --key-file FILE or a PASSPHRASE")
+        if args.key_file is not None:
+            new_key = signing.load_key_file(args.key_file)
+        else:
+            new_key = signing.passphrase_key(args.passphrase)
+
+    async def go(v: Vehicle) -> int:
+        if action == "status":
+            accepted = await v.commands_accepted()
+        else:
+            await v.setup_signing(new_key)
+            accepted = True
+        state = v.conn.signing.as_dict()
+        if args.json:
+            _print_json({**state, "commands_answered": accepted})
+        else:
+            if action == "setup":
+                print(f"signing set up on vehicle {v.target_system}/{v.target_component}")
+            elif action == "remove":
+                print(f"signing removed from vehicle {v.target_system}/{v.target_component}")
+            for line in _signing_lines(state, accepted):
+                print(line)
+            if action == "setup":
+                where = args.key_file if args.key_file is not None else "KEY (the passphrase)"
+                print(f"give --signing-key-file {where} to hexagcs from now on")
+        if not accepted:
+            raise v.conn.no_answer("the vehicle did not answer a command")
+        return EXIT_OK
+
+    return _run(args, go)
+
+
 # -- registration ----------------------------------------------------------------------
 
 
@@ -466,3 +534,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         _link_options(q)
         q.add_argument("--json", action="store_true", default=argparse.SUPPRESS)
     p.set_defaults(func=_logs)
+
+    p = sub.add_parser(
+        "signing",
+        help="MAVLink 2 signing: show its state, set up or remove a key, make a key file",
+        description="Without an action: what hexagcs signs with, what the vehicle signs "
+        "with and whether it answers our commands (exit 6 when it ignores them for "
+        "signing).",
+    )
+    # Without an action: status with the default connection options (given after an
+    # action they apply to it; on both levels argparse would let the action's defaults win).
+    p.set_defaults(
+        func=_signing,
+        signing_action=None,
+        timeout=10.0,
+        tlog_dir=DEFAULT_DIR,
+        no_tlog=False,
+        speedup="1",
+        state_dir=None,
+    )
+    ss = p.add_subparsers(dest="signing_action", metavar="ACTION")
+    ss.add_parser("status", help="the state (the default)")
+    q = ss.add_parser(
+        "setup",
+        help="send SETUP_SIGNING with a key, then sign with it (signed with the current "
+        "--signing-key-file when the vehicle has a key)",
+    )
+    q.add_argument("--key-file", type=Path, metavar="FILE", help="the new key's file")
+    q.add_argument("passphrase", nargs="?", help="or a passphrase (SHA-256, like MAVProxy)")
+    ss.add_parser("remove", help="remove signing from the vehicle (needs its key)")
+    q = ss.add_parser("keygen", help="write a new random key file (64 hex digits)")
+    q.add_argument("file", type=Path)
+    for q in ss.choices.values():
+        if q.prog.split()[-1] != "keygen":
+            _link_options(q)
+        q.add_argument("--json", action="store_true", default=argparse.SUPPRESS)

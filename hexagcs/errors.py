@@ -7,6 +7,7 @@ EXIT_USAGE = 2
 EXIT_NO_VEHICLE = 3
 EXIT_REFUSED = 4
 EXIT_FILE = 5
+EXIT_SIGNING = 6
 
 
 class HexaError(Exception):
@@ -35,3 +36,10 @@ class FileFormatError(HexaError):
     """A file could not be read or does not have the expected format."""
 
     exit_code = EXIT_FILE
+
+
+class SigningError(RefusedError):
+    """The vehicle ignores what we send: it requires MAVLink signing and we do not sign,
+    or sign with another key."""
+
+    exit_code = EXIT_SIGNING

@@ -359,7 +359,7 @@ class Params:
             if self._reasons(name, seq):
                 break  # refused, and told why: asking again would not change that
         if last is None:
-            raise NoVehicleError(f"{name}: no PARAM_VALUE echo after {retries} tries")
+            raise self.conn.no_answer(f"{name}: no PARAM_VALUE echo after {retries} tries")
         reason = self._reasons(name, seq)
         if not reason:
             try:

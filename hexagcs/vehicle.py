@@ -22,7 +22,8 @@ import signal
 from collections.abc import Awaitable, Callable, Iterable
 from typing import Any, TypeVar
 
-from hexagcs.errors import NoVehicleError
+from hexagcs.errors import HexaError, NoVehicleError, SigningError
+from hexagcs.link import signing
 from hexagcs.link.action import Action
 from hexagcs.link.address import parse_address
 from hexagcs.link.connection import Listener, MavConnection, Subscription
@@ -104,6 +105,58 @@ class Vehicle:
         """Send any pymavlink message (packed with our ids and sequence)."""
         self.conn.send(msg)
 
+    async def commands_accepted(self, timeout: float = 1.0, tries: int = 2) -> bool:
+        """Whether the vehicle answers our commands (a MAV_CMD_REQUEST_MESSAGE for its
+        HEARTBEAT); False when it ignores them, e.g. for want of the right signing key."""
+        try:
+            await self.action.command_long(
+                M.MAV_CMD_REQUEST_MESSAGE,
+                (M.MAVLINK_MSG_ID_HEARTBEAT,),
+                timeout=timeout,
+                retries=tries,
+            )
+        except HexaError:
+            return False
+        return True
+
+    async def setup_signing(self, key: bytes | None, tries: int = 3) -> None:
+        """Give the vehicle a signing key (SETUP_SIGNING) and sign with it from now on.
+
+        As MAVProxy's ``signing setup``: SETUP_SIGNING carries ``key`` and the time, and
+        goes out signed with the key we sign with now (a vehicle with a key takes it only
+        so). None, or 32 zero bytes, removes signing (``signing remove``: zero key and
+        timestamp). Confirmed by a command the vehicle answers once we sign with the new
+        key; SETUP_SIGNING is sent again when not (``tries`` times in all).
+
+        Raises
+        ------
+        SigningError
+            When the vehicle does not answer commands signed with the new key.
+        """
+        new = key if key is not None and any(key) else None
+        if new is not None and len(new) != 32:
+            raise ValueError("a MAVLink signing key has 32 bytes")
+        old = self.conn.signing.key
+        msg = M.MAVLink_setup_signing_message(
+            self.target_system,
+            self.target_component,
+            list(new if new is not None else bytes(32)),
+            0 if new is None else signing.now_timestamp(),
+        )
+        for _ in range(max(1, tries)):
+            self.conn.sign_with(old)
+            self.conn.send(msg)
+            self.conn.sign_with(new)
+            if await self.commands_accepted():
+                return
+        self.conn.sign_with(old)
+        what = "signing removal" if new is None else "the new signing key"
+        raise SigningError(
+            f"the vehicle did not take {what}: it ignored commands signed with it after "
+            f"{max(1, tries)} SETUP_SIGNING (if it has a key, give that one with "
+            "--signing-key-file)"
+        )
+
     def _start_heartbeat(self) -> None:
         self._heartbeat_task = asyncio.get_running_loop().create_task(_heartbeats(self.conn))
 
@@ -157,6 +210,7 @@ async def connect(
     state_dir: str | os.PathLike | None = None,
     source_system: int = GCS_SYSID,
     source_component: int = GCS_COMPID,
+    signing_key: bytes | None = None,
 ) -> Vehicle:
     """Connect to a vehicle and wait for its HEARTBEAT.
 
@@ -175,6 +229,9 @@ async def connect(
         Options of the local vehicle (only without ``address``).
     source_system, source_component : int
         Our MAVLink ids.
+    signing_key : bytes, optional
+        Sign everything sent with this 32-byte MAVLink 2 key; default the one the
+        command line set (``--signing-key-file``, :func:`hexagcs.link.signing.use_by_default`).
 
     Raises
     ------
@@ -196,7 +253,8 @@ async def connect(
     try:
         addr = parse_address(address)
         tlog = TlogWriter(tlog_path) if tlog_path is not None else None
-        conn = MavConnection(source_system, source_component, tlog)
+        key = signing_key if signing_key is not None else signing.default_key()
+        conn = MavConnection(source_system, source_component, tlog, signing_key=key)
         try:
             conn.attach(await open_transport(addr, conn.feed, timeout))
             beats = asyncio.get_running_loop().create_task(_heartbeats(conn, DISCOVERY_PERIOD_S))

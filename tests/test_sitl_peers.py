@@ -7,6 +7,7 @@ vehicle sees one new peer per run; a process start would only add seconds of imp
 
 from __future__ import annotations
 
+import hashlib
 import json
 import socket
 import threading
@@ -88,3 +89,32 @@ def test_heartbeats_from_sixteen_ports_do_not_keep_ground_stations_out(start_sit
         for _ in range(3):
             assert _status(capsys, address) == 0, s.stderr()[-2000:]
     assert "took the slot of" in s.stderr()
+
+
+def test_a_signed_ground_station_keeps_its_slot_against_an_unsigned_flood(
+    start_sitl, tmp_path
+) -> None:
+    key_file = tmp_path / "key.txt"
+    key_file.write_text("peer slot passphrase\n")
+    s = start_sitl("--signing-key-file", str(key_file))
+    c = s.client(connect=False)
+    c.conn.setup_signing(hashlib.sha256(b"peer slot passphrase").digest(), sign_outgoing=True)
+    assert c.connect() is not None, s.stderr()
+    att = M.MAVLINK_MSG_ID_ATTITUDE
+    ack = c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, att, 20_000)  # 50 Hz, default 10
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    with _HeartbeatFlood(s.port, 2 * MAX_PEERS, period=0.02) as flood:
+        end = time.monotonic() + 10
+        while "took the slot of" not in s.stderr() and time.monotonic() < end:
+            c.recv(0.05)  # the flood is fighting over the other slots
+        assert "took the slot of" in s.stderr()
+        # Had the flood taken our slot, the vehicle would have forgotten our 50 Hz.
+        assert c.wait("ATTITUDE") is not None
+        start = c.boot_ms
+        count = 0
+        while c.boot_ms - start < 2000:
+            m = c.wait("ATTITUDE", timeout=5)
+            assert m is not None
+            count += 1
+        assert flood.sent > 4 * MAX_PEERS
+    assert count >= 80, count  # 100 expected in 2 s of vehicle time at 50 Hz

@@ -73,6 +73,9 @@ class Action:
         ------
         NoVehicleError
             When no COMMAND_ACK arrives after every try.
+        SigningError
+            When no COMMAND_ACK arrives and the vehicle signs its frames while we do not,
+            or with another key (after two tries: the vehicle drops what we send).
         """
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         if len(p) != 7:
@@ -85,6 +88,8 @@ class Action:
 
         async with lock:
             for attempt in range(max(1, retries)):
+                if attempt >= 2 and self.conn.signing.refusal() is not None:
+                    break  # the vehicle drops what we send; more tries will not help
                 self.conn.send(
                     M.MAVLink_command_long_message(
                         tm.target_system, tm.target_component, command, attempt, *p
@@ -95,9 +100,8 @@ class Action:
                     ack = await self.conn.wait_message(is_ack, 10 * timeout, types=("COMMAND_ACK",))
                 if ack is not None:
                     return int(ack.result)
-        raise NoVehicleError(
-            f"no answer to {command_name(command)} after {max(1, retries)} tries "
-            f"({timeout:g} s each)"
+        raise self.conn.no_answer(
+            f"no answer to {command_name(command)} after {attempt + 1} tries ({timeout:g} s each)"
         )
 
     async def command_checked(

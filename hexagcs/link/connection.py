@@ -6,6 +6,10 @@ frames (:mod:`~hexagcs.link.frames`), counted per sender for packet loss from th
 sequence numbers, written to the tlog, and either handed raw to a registered bulk
 handler (LOG_DATA, FILE_TRANSFER_PROTOCOL) or decoded by pymavlink and passed to every
 subscriber. Everything runs in event-loop callbacks: nothing here blocks.
+
+With a signing key every frame sent is signed (:mod:`~hexagcs.link.signing`); the
+signing of the vehicle's heartbeats is recorded so that :meth:`MavConnection.no_answer`
+can tell "the vehicle ignores us for want of the right key" from "no vehicle".
 """
 
 from __future__ import annotations
@@ -17,14 +21,19 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from hexagcs.errors import HexaError, NoVehicleError, SigningError
 from hexagcs.link import frames as fr
 from hexagcs.link.mav import GCS_COMPID, GCS_SYSID, M
+from hexagcs.link.signing import SigningState, new_link_id, now_timestamp
 from hexagcs.link.transport import Transport
 from hexagcs.tlog import TlogWriter
 
 log = logging.getLogger(__name__)
 
 Message = Any  # a pymavlink MAVLink_message
+#: Frames whose signing tells how the vehicle signs: its heartbeat, and the answers to
+#: our commands (so the state is current right after SETUP_SIGNING).
+SIGNING_WITNESSES = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK})
 Listener = Callable[[Message], None]
 RawHandler = Callable[[int, int, bytes], None]  # (sysid, compid, padded payload)
 
@@ -88,6 +97,8 @@ class MavConnection:
         Our identity in packed frames.
     tlog : TlogWriter, optional
         Every frame sent and received is written there.
+    signing_key : bytes, optional
+        Sign every frame sent with this 32-byte key (see :meth:`sign_with`).
     """
 
     def __init__(
@@ -95,8 +106,11 @@ class MavConnection:
         source_system: int = GCS_SYSID,
         source_component: int = GCS_COMPID,
         tlog: TlogWriter | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         self.mav = M.MAVLink(_Writer(self), srcSystem=source_system, srcComponent=source_component)
+        self.signing = SigningState()
+        self.sign_with(signing_key)
         self._rx = M.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.transport: Transport | None = None
         self.tlog = tlog
@@ -138,6 +152,33 @@ class MavConnection:
             subs = self._by_type.get(t, [])
             if sub in subs:
                 subs.remove(sub)
+
+    def sign_with(self, key: bytes | None, link_id: int | None = None) -> None:
+        """Sign every frame sent from now on with ``key`` (None: send unsigned).
+
+        ``link_id`` defaults to a random one, drawn once per connection.
+        """
+        if key is not None and len(key) != 32:
+            raise ValueError("a MAVLink signing key has 32 bytes")
+        sig = self.mav.signing
+        if link_id is None:
+            link_id = self.signing.link_id if self.signing.key is not None else new_link_id()
+        sig.secret_key = key
+        sig.sign_outgoing = key is not None
+        sig.link_id = link_id & 0xFF
+        sig.timestamp = max(sig.timestamp, now_timestamp())
+        self.signing.key = key
+        self.signing.link_id = sig.link_id
+        self.signing.vehicle_key_matches = None
+
+    def no_answer(self, what: str) -> HexaError:
+        """The error for a request the vehicle did not answer.
+
+        :class:`~hexagcs.errors.SigningError` when the vehicle signs its frames and we do
+        not sign, or sign with another key: it ignored us. NoVehicleError otherwise.
+        """
+        why = self.signing.refusal()
+        return NoVehicleError(what) if why is None else SigningError(f"{what}: {why}")
 
     def set_raw_handler(self, msgid: int, handler: RawHandler | None) -> None:
         """Hand frames of ``msgid`` to ``handler(sysid, compid, payload)`` undecoded.
@@ -189,6 +230,8 @@ class MavConnection:
                 except M.MAVError:
                     stats.bad += 1
                     continue
+                if f.msgid in SIGNING_WITNESSES and getattr(msg, "type", 0) != M.MAV_TYPE_GCS:
+                    self._note_signing(buf[f.start : f.end])
             stats.received += 1
             key = (f.sysid, f.compid)
             prev = last_seq.get(key)
@@ -204,6 +247,14 @@ class MavConnection:
             else:
                 self._dispatch(msg)
 
+    def _note_signing(self, frame: bytes | bytearray) -> None:
+        signed = frame[0] == fr.V2 and bool(frame[2] & fr.SIGNED)
+        ts = self.signing.note_frame(frame, signed)
+        if ts is not None and ts >= self.mav.signing.timestamp:
+            # Follow the vehicle's clock: a vehicle that restarted with its replay floor
+            # ahead of our wall clock takes our next frame instead of the one after it.
+            self.mav.signing.timestamp = ts + 1
+
     def _dispatch(self, msg: Message) -> None:
         subs = self._by_type.get(msg.get_type())
         for sub in (*subs, *self._all) if subs else tuple(self._all):
@@ -216,7 +267,14 @@ class MavConnection:
     # -- output ----------------------------------------------------------------------
 
     def send(self, msg: Message) -> None:
-        """Pack ``msg`` (our ids, next sequence number) and send it."""
+        """Pack ``msg`` (our ids, next sequence number, signature) and send it."""
+        sig = self.mav.signing
+        if sig.sign_outgoing:
+            # pymavlink counts the timestamp up by one per frame; keep it on the wall
+            # clock so that a long session stays within the vehicle's one-minute window.
+            now = now_timestamp()
+            if now > sig.timestamp:
+                sig.timestamp = now
         self.mav.send(msg)
 
     def _write(self, frame: bytes) -> None:

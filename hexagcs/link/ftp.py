@@ -242,7 +242,7 @@ class FtpClient:
             if reply.opcode == OP_NAK:
                 raise FtpError(opcode, reply.data[0] if reply.data else ERR_FAIL)
             return reply
-        raise NoVehicleError(f"no answer to FTP opcode {opcode} after {retries} tries")
+        raise self.conn.no_answer(f"no answer to FTP opcode {opcode} after {retries} tries")
 
     # -- operations ------------------------------------------------------------------
 

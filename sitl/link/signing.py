@@ -69,6 +69,19 @@ def now_timestamp() -> int:
     return int((time.time() - EPOCH_2015) * 100_000)
 
 
+def signed_with(key: bytes, frame: bytes | bytearray) -> bool:
+    """Whether the signed ``frame`` (whole, as received) carries a signature made with ``key``."""
+    if len(frame) < SIGNATURE_LEN + 12:
+        return False
+    expect = hashlib.sha256(key + bytes(frame[:-6])).digest()[:6]
+    return hmac.compare_digest(expect, bytes(frame[-6:]))
+
+
+def signature_timestamp(frame: bytes | bytearray) -> int:
+    """The 48-bit timestamp of a signed frame."""
+    return int.from_bytes(frame[-12:-6], "little")
+
+
 def key_from_text(data: bytes) -> bytes:
     """A 32-byte key from a key file.
 
@@ -180,10 +193,7 @@ class Signing:
 
     def authentic(self, frame: bytes | bytearray, signed: bool) -> bool:
         """Whether ``frame`` carries a signature made with the key (timestamp not checked)."""
-        if self.key is None or not signed or len(frame) < SIGNATURE_LEN + 12:
-            return False
-        expect = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
-        return hmac.compare_digest(expect, bytes(frame[-6:]))
+        return self.key is not None and signed and signed_with(self.key, frame)
 
     def check(self, frame: bytes | bytearray, sysid: int, compid: int, signed: bool) -> str:
         """Check the signature of one frame: ``ok``, ``unsigned``, ``bad`` or ``replay``.
@@ -204,7 +214,7 @@ class Signing:
         if not self.authentic(frame, signed):
             return "bad"
         link_id = frame[-13]
-        ts = int.from_bytes(frame[-12:-6], "little")
+        ts = signature_timestamp(frame)
         if ts <= self.floor:
             return "replay"
         stream = (link_id, sysid, compid)
