@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from hexagcs.cli import main
-from hexagcs.logfiles import dataflash
+from hexagcs.ident.preprocess import IdData
+from hexagcs.logfiles import dataflash, load
+from hexagcs.logfiles.ident import coherence_warning
 
 DATA = Path(__file__).parent / "data"
 AC_REAL = DATA / "arducopter_4.3.7_quad_auto.bin"
@@ -29,6 +33,7 @@ def test_low_rate_log_warns_which_bit_to_set_and_reports_provenance(tmp_path, ca
     assert "ATC_RAT_RLL_P = 0.065" in report and "LOG_BITMASK = 176126" in report
     assert "logged at 10 Hz" in report and "## roll" in report
     assert "zero-phase low-pass at 4 Hz" in report  # the 5 Hz default lowered to 0.4 × 10 Hz
+    assert "treat it as a rough model" in err  # an AUTO flight's 10 Hz records fit poorly
     assert (out / "models" / "roll_arx.json").exists()
 
 
@@ -82,3 +87,16 @@ def test_log_options_refused_for_datasets(tmp_path, capsys):
     data.write_text("t,u,y\n0,0,0\n")
     assert main(["ident", str(data), "--window", "1:2"]) == 2
     assert "apply to flight logs" in capsys.readouterr().err
+
+
+def test_coherence_warning_needs_related_input_and_output():
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(600)
+    related = np.convolve(u, [0.5, 0.3, 0.1])[:600] + 0.05 * rng.standard_normal(600)
+    log = load(AC_REAL, types=())
+    for y, warned in ((rng.standard_normal(600), True), (related, False)):
+        est = IdData(t=np.arange(600) / 50.0, u=u, y=y, axis="roll")
+        w = coherence_warning(log, "roll", SimpleNamespace(est=est, band_hz=(0.1, 5.0)))
+        assert (w is not None) == warned
+        if warned:
+            assert "low input–output coherence" in w and "SYSTEMID" in w

@@ -42,6 +42,8 @@ MIN_RATE_FACTOR = 4.0
 LOW_COHERENCE = 0.5
 #: Share of samples at ±1 (normalised controller output) that makes the input saturated.
 SATURATION_SHARE = 0.05
+#: Below this validation simulation fit (%) the model is reported as rough.
+POOR_FIT = 50.0
 #: ArduCopter's LOG_BITMASK bit that logs RATE (and ATT) at the loop rate.
 ATTITUDE_FAST_BIT = 0
 
@@ -202,8 +204,16 @@ def prepare_axis(
 
 
 def coherence_warning(log: FlightLog, axis: str, result) -> str | None:
-    """A warning when the input–output coherence is low over the band."""
-    f, c = result.freq.f, result.freq.coherence
+    """A warning when the input–output coherence of the estimation data is low over the band.
+
+    The coherence is averaged over at least 8 segments: with a single segment (a short
+    record at the report's default length) it is 1 whatever the data.
+    """
+    from hexagcs.ident.spectra import coherence, default_nperseg
+
+    est = result.est
+    nper = min(default_nperseg(est.N), max(32, est.N // 8))
+    f, c = coherence(est.u, est.y, est.fs, nper)
     lo, hi = result.band_hz
     sel = (f >= lo) & (f <= hi)
     if not np.any(sel):
@@ -349,6 +359,9 @@ def run(args: argparse.Namespace, identify_kw: dict, print_text) -> int:
             warnings.append(msg)
             continue
         warnings += ad.warnings
+        if best < POOR_FIT:
+            warnings.append(f"{ad.axis}: the best model reproduces only {best:.0f} % of the "
+                            "validation data (simulation fit): treat it as a rough model")  # fmt: skip
         cw = coherence_warning(log, ad.axis, r)
         if cw:
             warnings.append(cw)
