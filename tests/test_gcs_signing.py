@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -172,3 +173,49 @@ def test_signing_set_up_changed_and_removed_from_hexagcs(
     assert not (state / "signing.json").exists()
     code, out, _ = _hexagcs(capsys, *at, *set_p, "0.28", "--json", "--no-tlog")
     assert code == 0 and abs(json.loads(out)["value"] - 0.28) < 1e-6
+
+
+@pytest.fixture
+def signing_default() -> Iterator[None]:
+    yield
+    signing.use_by_default(None)
+
+
+def test_terminal_ui_signs_with_the_key(start_sitl, tmp_path: Path, signing_default) -> None:
+    from test_tui_support import SIZE, address_of, connected, run
+
+    from hexagcs.tui.app import HexaApp
+
+    key_file = tmp_path / "key.txt"
+    key_file.write_text(PASSPHRASE + "\n")
+    sitl = start_sitl("--signing-key-file", str(key_file), speedup=5)
+    # What ``hexagcs --signing-key-file KEY fly`` does before starting the app.
+    signing.use_by_default(signing.load_key_file(key_file))
+    app = HexaApp(address_of(sitl))
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            v = app.vehicle
+            assert v.conn.signing.key == signing.passphrase_key(PASSPHRASE)
+            assert abs(await v.param.set("ATC_RAT_RLL_P", 0.21) - 0.21) < 1e-6
+            assert v.conn.signing.vehicle_key_matches
+
+    run(body())
+
+
+def test_campaign_with_the_key_on_a_signed_vehicle(start_sitl, tmp_path: Path, capsys) -> None:
+    key_file = tmp_path / "key.txt"
+    key_file.write_text(PASSPHRASE + "\n")
+    s = start_sitl("--signing-key-file", str(key_file), speedup=20)
+    _first(capsys, s)
+    mission = Path(__file__).parent.parent / "missions" / "smoke.toml"
+    out = tmp_path / "campaign"
+    code, stdout, err = _hexagcs(
+        capsys,
+        *("--signing-key-file", str(key_file), "--connect", _address(s)),
+        *("campaign", "run", str(mission), "--out", str(out), "--json"),
+    )
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert summary["status"] == "complete" and summary["done"] == ["roll_chirp", "roll_doublet"]
