@@ -7,10 +7,8 @@ rates and protocols.
 from __future__ import annotations
 
 import argparse
-import importlib
 import signal
 import sys
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -218,11 +216,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     def _stop(signum: int, frame: object) -> None:
         server.stop()
 
-    # The excitation's noise filter needs scipy.signal: imported on the first SYSTEMID it
-    # froze the control loop for as long as the import took (seconds on a busy machine)
-    # and the mode change went unanswered. Imported beside the loop instead, without
-    # delaying the first heartbeat.
-    threading.Thread(target=importlib.import_module, args=("scipy.signal",), daemon=True).start()
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
 

@@ -61,3 +61,24 @@ def test_fade_envelope():
     env = ex.fade(t, 10.0, 2.0, 1.0)
     assert env[0] == pytest.approx(0.0) and env[-1] == pytest.approx(0.0)
     assert np.all(env[(t > 2) & (t < 9)] == 1.0)
+
+
+def test_noise_filter_is_scipys_butterworth_without_importing_scipy_signal():
+    import subprocess
+    import sys
+
+    x = np.random.default_rng(3).standard_normal(5000)
+    for fc, fs in ((1.0, 60.0), (5.0, 400.0), (20.0, 60.0)):
+        ref = signal.sosfilt(signal.butter(2, fc, fs=fs, output="sos"), x)
+        assert np.max(np.abs(ex.butter2_lowpass(x, fc, fs) - ref)) < 1e-12
+    # Entering SYSTEMID with noise must not import scipy.signal inside the control loop
+    # (seconds on a busy machine, with the mode change unanswered meanwhile).
+    code = (
+        "import sys, numpy as np\n"
+        "from sitl.flight import excitation as exc\n"
+        "t = np.arange(6000) / 60\n"
+        "exc.generate(0, t, 10, 0.2, 3, 90, 1, 1, 1, 0.1, np.random.default_rng(0))\n"
+        "print('scipy.signal' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr

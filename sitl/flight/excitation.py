@@ -12,6 +12,8 @@ SID_AXIS selects where the signal enters (Figures 5.2 and 5.3):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sitl.params import Param, declare
@@ -270,15 +272,35 @@ def band_limited_noise(
     excitation without that (§5.3.1 asks for noise of 10 % of the amplitude, not for
     white noise).
     """
-    from scipy import signal as sps
-
     t = np.asarray(t, dtype=float)
     white = rng.standard_normal(t.shape)
     if t.size < 8:
         return std * white
     fs = 1.0 / float(np.median(np.diff(t)))
     if cutoff_hz < 0.45 * fs:
-        sos = sps.butter(2, cutoff_hz, fs=fs, output="sos")
-        white = sps.sosfilt(sos, white)
+        white = butter2_lowpass(white, cutoff_hz, fs)
     sd = float(np.std(white))
     return std * white / (sd if sd > 0 else 1.0)
+
+
+def butter2_lowpass(x: np.ndarray, cutoff_hz: float, fs: float) -> np.ndarray:
+    """Second-order Butterworth low-pass (bilinear, pre-warped), from rest.
+
+    The filter ``scipy.signal.butter(2, cutoff_hz, fs=fs)`` designs, written out: the
+    vehicle runs it when SYSTEMID starts, and importing scipy.signal there froze the
+    control loop for seconds on a busy machine.
+    """
+    k = math.tan(math.pi * cutoff_hz / fs)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    b1 = 2.0 * b0
+    a1 = 2.0 * (k * k - 1.0) * norm
+    a2 = (1.0 - math.sqrt(2.0) * k + k * k) * norm
+    out = np.empty(len(x))
+    x1 = x2 = y1 = y2 = 0.0
+    for i, xi in enumerate(np.asarray(x, dtype=float).tolist()):
+        yi = b0 * (xi + x2) + b1 * x1 - a1 * y1 - a2 * y2
+        out[i] = yi
+        x2, x1 = x1, xi
+        y2, y1 = y1, yi
+    return out
