@@ -97,3 +97,21 @@ def test_qgc_format_round_trip_and_errors(tmp_path):
             qgcparams.loads(bad, "f")
     with pytest.raises(ValueError, match="integer"):
         qgcparams.dumps({"N": 1.5}, types={"N": 6})
+
+
+def test_autotune_axis_designs_for_arducopter():
+    import math
+
+    from hexagcs.tune.autotune import PM_WANTED, tune_axis
+    from hexagcs.tune.checks import OnboardLoop
+
+    loop = OnboardLoop(rate_hz=400.0, out_max=1.0, step=math.radians(20))
+    model = {"num": [12640.0], "den": [1.0, 34.32, 170.4], "delay": 0.00375}
+    r = tune_axis("roll", model, loop, autopilot="arducopter")
+    assert set(r.params) == {f"ATC_RAT_RLL_{s}" for s in
+                             ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE", "FLTD")}  # fmt: skip
+    assert r.params["ATC_RAT_RLL_P"] == pytest.approx(r.kp) and r.params["ATC_RAT_RLL_IMAX"] == 0.5
+    # faster than hexa-sitl's grid allows, with the margin as AC_PID flies it at 400 Hz
+    assert abs(r.lam) > 12.0
+    assert r.margins["flown_pm_deg"] >= PM_WANTED
+    assert abs(r.flown["overshoot_pct"] - r.designed["overshoot_pct"]) <= 10.0

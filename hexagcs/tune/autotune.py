@@ -29,6 +29,7 @@ from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError, RefusedError
 from hexagcs.tune.analysis import designed_step_metrics, step_metrics
 from hexagcs.tune.checks import OnboardLoop, check, step_overshoots
+from hexagcs.tune.controllers import controller_for, design_plant
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.margins import design_margins, flown_margins
@@ -38,6 +39,10 @@ from sitl.fileio import atomic_write_text
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
+# ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
+# hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
+FAST_OMEGA_GRID = (60.0, 48.0, 40.0, 32.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
+OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FAST_OMEGA_GRID}
 # Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
 # 10-12 points over their designed overshoot; those with 57° flew within 2.
 PM_WANTED = 50.0
@@ -84,24 +89,38 @@ def _metrics(m) -> dict[str, float]:
 
 
 def _grid_designs(
-    plant: Plant, axis: str, loop: OnboardLoop, m: float, omega_max: float = math.inf
+    plant: Plant,
+    axis: str,
+    loop: OnboardLoop,
+    m: float,
+    autopilot: str = "hexa-sitl",
+    omega_max: float = math.inf,
 ):
     """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
-    gains the vehicle accepts."""
-    for w0 in OMEGA_GRID:
+    gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
+    PID with ``loop``'s settings)."""
+    target = design_plant(autopilot, plant, axis)
+    for w0 in OMEGA_GRIDS[autopilot]:
         if w0 >= omega_max:
             continue
         for zeta in ZETAS:
             lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
             try:
-                d = design(plant, lam, m)
+                d = design(target, lam, m)
             except HexaError:
                 continue
             if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
                 continue
-            if refusals(onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)):
-                continue  # gains the vehicle would refuse (outside its declared ranges)
-            yield d
+            if autopilot == "hexa-sitl":
+                if refusals(onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)):
+                    continue  # gains the vehicle would refuse (outside its declared ranges)
+                yield d, None
+                continue
+            ctl = controller_for(
+                autopilot, d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max
+            )
+            if not ctl.refusals(axis):
+                yield d, ctl
 
 
 def tune_axis(
@@ -110,11 +129,16 @@ def tune_axis(
     loop: OnboardLoop,
     m: float = 3.0,
     omega_max: float = math.inf,
+    autopilot: str = "hexa-sitl",
 ) -> AxisTune:
     """Dominant pole placement with the fastest pole pair on the grid that passes the
     checks (phase and gain margin as flown, flown step close to the design). ``cont``: an
     identified model's ``continuous`` (or its ``{"num", "den", "delay"}`` dict). Only pairs
-    slower than ``omega_max`` (rad/s) are tried once a faster design was dropped."""
+    slower than ``omega_max`` (rad/s) are tried once a faster design was dropped.
+    ``autopilot`` names the rate controller that flies the gains (hexa-sitl, arducopter,
+    px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output limit (for
+    ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step and the
+    simulation rate."""
     plant = as_continuous(cont)
     result = AxisTune(axis=axis, model=plant.to_dict())
     # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
@@ -128,23 +152,23 @@ def tune_axis(
     first_ok = None  # fastest pair with the margin
     chosen = None
     screened = 0
-    for d in _grid_designs(plant, axis, loop, m, omega_max):
+    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max):
         try:
-            pm = flown_margins(d, loop).pm_deg
+            pm = flown_margins(d, loop, ctl, plant).pm_deg
         except HexaError:
             continue
         if not math.isfinite(pm):
             continue
         if best_pm is None or pm > best_pm[1]:
-            best_pm = (d, pm)
+            best_pm = ((d, ctl), pm)
         if pm < PM_WANTED:
             continue
         if first_ok is None:
-            first_ok = d
-        designed_os, flown_os = step_overshoots(d, loop)
+            first_ok = (d, ctl)
+        designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
         screened += 1
         if abs(flown_os - designed_os) <= STEP_TOLERANCE:
-            chosen = d
+            chosen = (d, ctl)
             break
         if screened >= FULL_CHECKS:
             break
@@ -153,13 +177,16 @@ def tune_axis(
     if chosen is None:
         result.warnings.append("no dominant pole pair on the grid gave gains the vehicle accepts")
         return result
-    best = (chosen, check(chosen, loop, axis=axis))
-    d, rep = best
-    g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)
+    d, ctl = chosen
+    rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
+    if ctl is None:
+        params = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw).params()
+    else:
+        params = ctl.params(axis)
     mg = design_margins(d)
     result.lam = d.lam
     result.kp, result.ki, result.kd = float(d.kp), float(d.ki), float(d.kd)
-    result.params = {k: float(v) for k, v in g.params().items()}
+    result.params = {k: float(v) for k, v in params.items()}
     result.margins = {
         "gm_db": mg.gm_db,
         "pm_deg": mg.pm_deg,
