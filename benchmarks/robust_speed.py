@@ -4,13 +4,14 @@ Flies ``--draws`` vehicles of the default spread with Table 4.1's gains on local
 processes (one per core), as ``hexagcs robust`` does, then the first ``--dask-draws`` of
 them again both on the local processes and on a Dask LocalCluster of the same machine (one
 single-threaded worker process per core) and compares the two walls. Also flies
-``--single`` vehicles one kernel call each in this process, the unbatched baseline.
+``--single`` draws in this process one vehicle per kernel call (the unbatched baseline)
+and sixteen per call, everything else alike.
 
 Prints one JSON object: draws, flight_s_each, wall_s, draws_per_s, rtf_per_core (flight
 seconds per wall second per core), cores, chunk, overhead_share (of the workers' time not
 spent flying), dask_local_ratio (Dask wall over local wall on the same draws, median of
-``--repeats``), single_rtf and batched_rtf (one process, one vehicle per call against
-BATCH per call), and the rows' agreement across the executors.
+``--repeats``), single_rtf and batched_rtf (one process, one vehicle per kernel call against
+sixteen, medians of ``--repeats``), and the rows' agreement across the executors.
 """
 
 from __future__ import annotations
@@ -22,32 +23,15 @@ import statistics
 import time
 
 
-def single_vehicle_rtf(n: int, plan) -> float:
-    """Flight seconds per wall second flying one vehicle per kernel call in this process."""
-    from hexagcs.robust.flight import plan_inputs
-    from sitl.core import SimCore
-    from sitl.headless import merged_params, start_in_hover
-
-    p = merged_params({})
-    cores = [SimCore(p, seed=i) for i in range(n)]
-    inputs = plan_inputs(plan, p, cores[0].control_hz)
-    warm = SimCore(p, seed=n)
-    start_in_hover(warm, plan.altitude_m)
-    warm.run(inputs[:10])  # one vehicle per call is another specialisation of the kernel
-    t0 = time.perf_counter()
-    for c in cores:
-        start_in_hover(c, plan.altitude_m)
-        c.run(inputs)
-    return n * plan.duration_s / (time.perf_counter() - t0)
-
-
-def batched_rtf(n: int, plan) -> float:
+def chunk_rtf(n: int, plan, batch: int) -> float:
+    """Flight seconds per wall second of one chunk of ``n`` draws in this process, flown
+    ``batch`` vehicles per kernel call (1: the unbatched baseline)."""
     from hexagcs.robust.flight import fly_chunk
-    from hexagcs.robust.spec import parse_spec
+    from hexagcs.robust.spec import load_spec
 
-    items = parse_spec("SIM_MASS=const(2.1)")  # the nominal vehicle n times, other seeds
+    items, _ = load_spec(None)
     t0 = time.perf_counter()
-    fly_chunk({}, items, 1, range(1, n + 1), plan)
+    fly_chunk({}, items, 1, range(1, n + 1), plan, batch=batch)
     return n * plan.duration_s / (time.perf_counter() - t0)
 
 
@@ -71,8 +55,9 @@ def main() -> None:
     plan = FlightPlan()
     cores = os.cpu_count() or 1
     _warm_up()
-    single = single_vehicle_rtf(args.single, plan)
-    batched = batched_rtf(args.single, plan)
+    chunk_rtf(4, plan, 1)  # one vehicle per call is another specialisation of the kernel
+    single = statistics.median(chunk_rtf(args.single, plan, 1) for _ in range(args.repeats))
+    batched = statistics.median(chunk_rtf(args.single, plan, 16) for _ in range(args.repeats))
 
     rows, stats = run_draws({}, items, args.seed, args.draws, plan)
     out = {

@@ -159,27 +159,40 @@ class SimCore:
         return round(self.tick * 1e6 / self.control_hz)
 
     # -- noise --------------------------------------------------------------------------
+    @property
+    def has_noise(self) -> bool:
+        """Whether the flight draws random numbers at all (sensor noise or turbulence)."""
+        return self.noise_on or self.params["SIM_WIND_TURB"] > 0.0
+
     def _noise(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Noise for the next ``n`` periods, drawn in fixed chunks so that the series
         does not depend on how the caller splits its steps."""
-        if not self.noise_on and self.params["SIM_WIND_TURB"] <= 0.0:
+        if not self.has_noise:
             return np.zeros((0, L.N_FAST)), np.zeros((0, L.N_TICK))
-        fast_rows, tick_rows = [], []
-        need = n
-        while need > 0:
+        fast = np.empty((n * self.nsub, L.N_FAST))
+        tick = np.empty((n, L.N_TICK))
+        self.noise_into(fast, tick)
+        return fast, tick
+
+    def noise_into(self, fast: np.ndarray, tick: np.ndarray) -> None:
+        """Write the noise of the next ``len(tick)`` periods into ``fast`` (``nsub`` rows
+        per period) and ``tick``: the same series :meth:`run` would draw, without
+        allocating (a batch of vehicles fills its own arrays)."""
+        n = tick.shape[0]
+        done = 0
+        while done < n:
             avail = self._noise_tick.shape[0] - self._noise_pos
             if avail <= 0:
                 self._draw_noise_chunk()
                 continue
-            take = min(avail, need)
+            take = min(avail, n - done)
             a = self._noise_pos
-            fast_rows.append(self._noise_fast[a * self.nsub : (a + take) * self.nsub])
-            tick_rows.append(self._noise_tick[a : a + take])
+            fast[done * self.nsub : (done + take) * self.nsub] = self._noise_fast[
+                a * self.nsub : (a + take) * self.nsub
+            ]
+            tick[done : done + take] = self._noise_tick[a : a + take]
             self._noise_pos += take
-            need -= take
-        if len(tick_rows) == 1:
-            return fast_rows[0], tick_rows[0]
-        return np.concatenate(fast_rows), np.concatenate(tick_rows)
+            done += take
 
     def _draw_noise_chunk(self) -> None:
         p = self.params

@@ -117,6 +117,27 @@ def vehicle_params(base: Mapping[str, float], values: Mapping[str, float]) -> di
     return merged_params({**base, **values})
 
 
+def _with_draw(nominal: dict[str, float], values: Mapping[str, float]) -> dict[str, float]:
+    """``nominal`` (already checked) with a draw's values, each checked on its own: the
+    same result as :func:`vehicle_params`, without rebuilding the registry per draw."""
+    from sitl.params import registry
+
+    decl = _declarations(registry)
+    out = dict(nominal)
+    for name, value in values.items():
+        why = decl[name].check(value)
+        if why:
+            raise ValueError(why)
+        out[name] = float(value)
+    return out
+
+
+def _declarations(registry, _cache: dict = {}) -> dict:  # noqa: B006 - a module-lifetime cache
+    if not _cache:
+        _cache.update({p.name: p for p in registry()})
+    return _cache
+
+
 def fly_chunk(
     base: Mapping[str, float],
     items: Sequence[VaryItem],
@@ -141,7 +162,7 @@ def fly_chunk(
         d = draw(items, nominal, seed, i)
         head = {"index": d.index, "draw": d.label, "sim_seed": d.sim_seed, "values": d.values}
         try:
-            p = vehicle_params(base, d.values)
+            p = _with_draw(nominal, d.values)
             core = SimCore(p, seed=d.sim_seed)
         except (ValueError, RuntimeError) as exc:
             rows[i] = {**head, "feasible": False, "reason": f"cannot fly: {exc}"}

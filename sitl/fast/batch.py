@@ -68,16 +68,15 @@ def fly_cores(cores: Sequence, inputs: np.ndarray) -> np.ndarray:
     for c in cores:
         if c.n_rotors != first.n_rotors or c.nsub != first.nsub:
             raise ValueError("a batch flies vehicles of one rotor count and loop rate")
-    noise = [c._noise(n) for c in cores]
-    has = [f.shape[0] > 0 for f, _ in noise]
-    if all(has):
-        fast = np.stack([f for f, _ in noise])
-        tick = np.stack([t for _, t in noise])
-    elif not any(has):
-        fast = np.zeros((len(cores), 0, L.N_FAST))
-        tick = np.zeros((len(cores), 0, L.N_TICK))
-    else:
+    has = {c.has_noise for c in cores}
+    if len(has) > 1:
         raise ValueError("a batch flies vehicles all with noise or all without")
+    rows = n if has.pop() else 0
+    fast = np.empty((len(cores), rows * first.nsub, L.N_FAST))
+    tick = np.empty((len(cores), rows, L.N_TICK))
+    if rows:
+        for b, c in enumerate(cores):
+            c.noise_into(fast[b], tick[b])
     xs = np.stack([c.x for c in cores])
     auxs = np.stack([c.aux for c in cores])
     rings = np.stack([c.ring for c in cores])
