@@ -24,6 +24,12 @@ from sitl.link.signing import key_from_text
 PASSPHRASE = "correct horse battery staple"
 
 
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Runs without --no-tlog write their .tlog to ./hexagcs-logs: keep them out of the tree.
+    monkeypatch.chdir(tmp_path)
+
+
 def _hexagcs(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, str, str]:
     """One ``hexagcs ARGS`` run: exit code, stdout, stderr."""
     code = cli.main([*args])
