@@ -7,8 +7,8 @@ import numpy as np
 from hexagcs.ident import identify
 from hexagcs.ident.model import ContinuousModel
 from hexagcs.ident.synthetic import ROLL_RATE_TF, exp_chirp, plant_data
-from hexagcs.tune.autotune import DESIGNED_OS_MAX, MIN_FIT_PCT, tune_from_models
 from hexagcs.tune.checks import OnboardLoop
+from hexagcs.tune.pipeline import DESIGNED_OS_MAX, MIN_FIT_PCT, tune_from_models
 
 
 def _models():

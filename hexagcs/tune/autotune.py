@@ -1,10 +1,11 @@
 """The whole loop: campaign → log → identification → tuning → upload → verification.
 
 ``hexagcs autotune MISSION --out DIR`` flies the mission's identification campaign, fits
-rate models per axis, designs PID gains by dominant pole placement (chapter 6) choosing the
-fastest dominant poles that pass the reality checks (the thesis picked them by hand and
-its gains failed in flight, §6.3.4), uploads them, flies rate steps to verify them and
-writes one report. ``hexagcs verify`` flies only the verification.
+rate models per axis and designs PID gains by dominant pole placement (chapter 6) through
+:mod:`hexagcs.tune.pipeline`, which chooses the fastest dominant poles that pass the
+reality checks (the thesis picked them by hand and its gains failed in flight, §6.3.4),
+uploads them, flies rate steps to verify them and writes one report. ``hexagcs verify``
+flies only the verification.
 """
 
 from __future__ import annotations
@@ -15,8 +16,6 @@ import math
 import os
 import signal
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,243 +24,25 @@ import numpy as np
 from hexagcs import jsontext, paramfile
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
-from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError, RefusedError
-from hexagcs.tune.analysis import designed_step_metrics, step_metrics
-from hexagcs.tune.checks import OnboardLoop, check, step_overshoots
-from hexagcs.tune.controllers import controller_for, design_plant
-from hexagcs.tune.dominant_poles import design
-from hexagcs.tune.gains import onboard_gains, refusals
-from hexagcs.tune.margins import design_margins, flown_margins
-from hexagcs.tune.plant import Plant
+from hexagcs.tune.analysis import step_metrics
+from hexagcs.tune.checks import OnboardLoop
+from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
+    DESIGNED_OS_MAX,
+    MIN_FIT_PCT,
+    PM_WANTED,
+    AxisTune,
+    ident_and_tune,
+    step_summary,
+    tune_axis,
+    tune_from_models,
+)
 from hexagcs.workers import PRELOAD, cpu_pool
 from sitl.fileio import atomic_write_text
 
-ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
-OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
-# ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
-# hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
-FAST_OMEGA_GRID = (60.0, 48.0, 40.0, 32.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
-OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FAST_OMEGA_GRID}
-# Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
-# 10-12 points over their designed overshoot; those with 57° flew within 2.
-PM_WANTED = 50.0
-STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
-FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
-#: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
-#: it the model is not the vehicle, and every check run on the model proves nothing.
-MIN_FIT_PCT = 50.0
-#: Designed step overshoot (%) above which the next model is tried. The dominant poles
-#: promise 5 % (ζ = 0.7); the PID's zeros make 15-25 % of a good design. A plant whose
-#: other poles and zeros push it past 30 % is one the −mα rule does not describe: an
-#: ARX model of the smoke campaign with a spurious unstable pole designed 38 %, flew
-#: 47 %, and its flown doublet fitted the design to 37 %.
-DESIGNED_OS_MAX = 30.0
 DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
-
-
-@dataclass
-class AxisTune:
-    axis: str
-    model: dict[str, Any]
-    lam: complex | None = None
-    kp: float = 0.0
-    ki: float = 0.0
-    kd: float = 0.0
-    params: dict[str, float] = field(default_factory=dict)
-    margins: dict[str, float] = field(default_factory=dict)
-    designed: dict[str, float] = field(default_factory=dict)
-    flown: dict[str, float] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    verified: dict[str, float] = field(default_factory=dict)
-    closed_loop: dict[str, list[float]] = field(default_factory=dict)  # designed Gc (6.3)
-
-    def as_dict(self) -> dict[str, Any]:
-        d = dict(self.__dict__)
-        d["lam"] = [self.lam.real, self.lam.imag] if self.lam is not None else None
-        return d
-
-
-def _metrics(m) -> dict[str, float]:
-    return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
-
-
-def _grid_designs(
-    plant: Plant,
-    axis: str,
-    loop: OnboardLoop,
-    m: float,
-    autopilot: str = "hexa-sitl",
-    omega_max: float = math.inf,
-):
-    """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
-    gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
-    PID with ``loop``'s settings)."""
-    target = design_plant(autopilot, plant, axis)
-    for w0 in OMEGA_GRIDS[autopilot]:
-        if w0 >= omega_max:
-            continue
-        for zeta in ZETAS:
-            lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
-            try:
-                d = design(target, lam, m)
-            except HexaError:
-                continue
-            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
-                continue
-            if autopilot == "hexa-sitl":
-                if refusals(onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw)):
-                    continue  # gains the vehicle would refuse (outside its declared ranges)
-                yield d, None
-                continue
-            ctl = controller_for(
-                autopilot, d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max
-            )
-            if not ctl.refusals(axis):
-                yield d, ctl
-
-
-def tune_axis(
-    axis: str,
-    cont: Plant | Mapping[str, Any],
-    loop: OnboardLoop,
-    m: float = 3.0,
-    omega_max: float = math.inf,
-    autopilot: str = "hexa-sitl",
-) -> AxisTune:
-    """Dominant pole placement with the fastest pole pair on the grid that passes the
-    checks (phase and gain margin as flown, flown step close to the design). ``cont``: an
-    identified model's ``continuous`` (or its ``{"num", "den", "delay"}`` dict). Only pairs
-    slower than ``omega_max`` (rad/s) are tried once a faster design was dropped.
-    ``autopilot`` names the rate controller that flies the gains (hexa-sitl, arducopter,
-    px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output limit (for
-    ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step and the
-    simulation rate."""
-    plant = as_continuous(cont)
-    result = AxisTune(axis=axis, model=plant.to_dict())
-    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
-    # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
-    # check's tolerance); failing that, the fastest with the margin, then the pair with the
-    # largest flown margin. Gain margins are reported but not used to choose: an identified
-    # plant with an unstable pole makes every stabilising loop conditionally stable
-    # (negative GM), as (6.14) was. The flown margins are cheap (frequency domain); the
-    # full check with its time simulation runs only on pairs that have the margin.
-    best_pm: tuple[Any, float] | None = None  # largest flown margin seen
-    first_ok = None  # fastest pair with the margin
-    chosen = None
-    screened = 0
-    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max):
-        try:
-            pm = flown_margins(d, loop, ctl, plant).pm_deg
-        except HexaError:
-            continue
-        if not math.isfinite(pm):
-            continue
-        if best_pm is None or pm > best_pm[1]:
-            best_pm = ((d, ctl), pm)
-        if pm < PM_WANTED:
-            continue
-        if first_ok is None:
-            first_ok = (d, ctl)
-        designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
-        screened += 1
-        if abs(flown_os - designed_os) <= STEP_TOLERANCE:
-            chosen = (d, ctl)
-            break
-        if screened >= FULL_CHECKS:
-            break
-    if chosen is None:
-        chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
-    if chosen is None:
-        result.warnings.append("no dominant pole pair on the grid gave gains the vehicle accepts")
-        return result
-    d, ctl = chosen
-    rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
-    if ctl is None:
-        params = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, spw=loop.spw).params()
-    else:
-        params = ctl.params(axis)
-    mg = design_margins(d)
-    result.lam = d.lam
-    result.kp, result.ki, result.kd = float(d.kp), float(d.ki), float(d.kd)
-    result.params = {k: float(v) for k, v in params.items()}
-    result.margins = {
-        "gm_db": mg.gm_db,
-        "pm_deg": mg.pm_deg,
-        "flown_gm_db": rep.flown_margins.gm_db,
-        "flown_pm_deg": rep.flown_margins.pm_deg,
-    }
-    result.designed = _metrics(designed_step_metrics(d))
-    result.flown = _metrics(rep.flown_step)
-    result.warnings = list(rep.warnings)
-    result.closed_loop = {"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]}
-    return result
-
-
-M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
-FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
-
-
-def tune_from_models(axis: str, models: list, best, loop: OnboardLoop, omega_max: float = math.inf):
-    """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
-    that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
-    identified models in order of validation fit, and only then relax m. ``omega_max``
-    keeps only dominant poles slower than that (rad/s). Returns (tune, model used)."""
-    ranked = [best] + sorted(
-        (m for m in models if m is not best),
-        key=lambda m: -(m.fit_sim if m.fit_sim is not None else -1e9),
-    )
-    fits = [m.fit_sim for m in ranked if m.fit_sim is not None and math.isfinite(m.fit_sim)]
-    ranked = [m for m in ranked if m.fit_sim is not None and m.fit_sim >= MIN_FIT_PCT]
-    if not ranked:
-        top = f"{max(fits):.0f} %" if fits else "none"
-        return (
-            AxisTune(
-                axis,
-                {},
-                warnings=[
-                    f"not tuned: no model fits its validation data to {MIN_FIT_PCT:g} % "
-                    f"(best {top}); the gains on the vehicle stay (fly a cleaner campaign: "
-                    "see the campaign's warnings and events)"
-                ],
-            ),
-            best,
-        )
-    plants = [(model, model.continuous) for model in ranked if model.continuous is not None]
-    fallback = None  # the first feasible design
-    with_margin = None  # the first with the phase margin but a wild designed step
-    for m in M_GRID:
-        for model, cont in plants:
-            tu = tune_axis(axis, cont, loop, m, omega_max)
-            if not tu.params:
-                continue
-            if m != M_GRID[0] or model is not best:
-                tu.warnings.insert(
-                    0,
-                    f"designed on {model.name} with m = {m:g}: the best "
-                    f"model ({best.name}) with m = 3 had no feasible design"
-                    + ("" if with_margin is None else " within the overshoot bound"),
-                )
-            margin = tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED
-            if margin and tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX:
-                return tu, model
-            if margin and with_margin is None:
-                with_margin = (tu, model)
-            if fallback is None:
-                fallback = (tu, model)
-    chosen = with_margin or fallback
-    if chosen is None:
-        return AxisTune(axis, {}, warnings=["no identified model gave a feasible design"]), best
-    tu = chosen[0]
-    overshoot = tu.designed.get("overshoot_pct", math.inf)
-    if not overshoot <= DESIGNED_OS_MAX:
-        tu.warnings.append(
-            f"designed overshoot {overshoot:.0f} % > {DESIGNED_OS_MAX:g} %: "
-            "no model gave a calmer design"
-        )
-    return chosen
 
 
 def _pause(sitl, stop: bool) -> None:
@@ -271,44 +52,6 @@ def _pause(sitl, stop: bool) -> None:
         return
     with contextlib.suppress(OSError):
         os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
-
-
-def ident_and_tune(axis: str, est, val, truth, loop: OnboardLoop):
-    """Identify one axis and tune it; returns (tune, model used, summary row)."""
-    from hexagcs.ident.modelfile import to_summary_dict
-    from hexagcs.ident.pipeline import identify
-
-    r = identify(est, validation=val, truth=truth)
-    tu, used = tune_from_models(axis, r.models, r.best, loop)
-    if not tu.params:
-        # The models of the default structures gave no design: an ARX whose continuous form
-        # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
-        # leave. The plant is an integrator behind lags: the integrating process models
-        # without a zero are the simplest faithful ones left.
-        for ptype in FALLBACK_PROCESS_TYPES:
-            try:
-                extra = identify(est, "process", ptype, validation=val, truth=truth)
-            except HexaError:
-                continue
-            model = extra.models[0]
-            r.models.append(model)
-            r.truth.update(extra.truth)
-            tu, used = tune_from_models(axis, [model], model, loop)
-            if tu.params:
-                tu.warnings.insert(
-                    0, f"designed on {model.name}: no default model gave a feasible design"
-                )
-                break
-    summ = to_summary_dict(used)
-    row = {
-        "structure": summ["structure"],
-        "orders": summ["orders"],
-        "fit_sim": summ.get("fit_sim"),
-        "fit_pred": summ.get("fit_pred"),
-        "truth": _truth_errors(r, used),
-        "best_fit": r.best.name,
-    }
-    return tu, used, row
 
 
 def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
@@ -363,7 +106,7 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     tt = t[a : b + 1] - t[a]
     yy = y[a : b + 1]
     m = step_metrics(tt, yy * np.sign(final), abs(final))
-    return _metrics(m)
+    return step_summary(m)
 
 
 def doublet_from_dataset(
@@ -592,16 +335,6 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
-
-
-def _truth_errors(result, model) -> dict[str, float] | None:
-    cmp = result.truth.get(model.name)
-    if cmp is None:
-        return None
-    return {
-        "max_mag_err_db": float(np.max(np.abs(cmp.mag_err_db))),
-        "max_phase_err_deg": float(np.max(np.abs(cmp.phase_err_deg))),
-    }
 
 
 def robust_lines(gate: dict[str, Any] | None) -> list[str]:

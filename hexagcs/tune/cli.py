@@ -3,6 +3,9 @@
 hexagcs tune MODEL_JSON --pole=-2+4j [--m 3] ...
 hexagcs tune --num B0 B1 ... --den A0 A1 ... --pole=-A+Bj --m M [--delay TD] ...
 hexagcs tune MODEL_JSON --pole=-8+6j --autopilot arducopter|px4 --gains FILE
+
+The design and its checks are :func:`hexagcs.tune.pipeline.design_at`, the step of the
+pipeline autotune and the terminal UI take when the pole pair is given.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 from hexagcs import jsontext, paramfile, qgcparams
 from hexagcs.errors import FileFormatError, UsageError
 from hexagcs.tune.analysis import StepMetrics
-from hexagcs.tune.checks import CheckReport, OnboardLoop, check, enforce
+from hexagcs.tune.checks import CheckReport, OnboardLoop, enforce
 from hexagcs.tune.controllers import (
     AUTOPILOTS,
     DEFAULT_OUT_MAX,
@@ -25,9 +28,10 @@ from hexagcs.tune.controllers import (
     controller_for,
     design_plant,
 )
-from hexagcs.tune.dominant_poles import DominantPoleDesign, design, parse_pole
+from hexagcs.tune.dominant_poles import DominantPoleDesign, parse_pole
 from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
 from hexagcs.tune.margins import Margins
+from hexagcs.tune.pipeline import design_at
 from hexagcs.tune.plant import Plant, load_model
 from sitl.fileio import atomic_write_text
 
@@ -295,42 +299,44 @@ def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[s
     return "\n".join(lines)
 
 
-def _loop_and_controller(
-    args: argparse.Namespace, d: DominantPoleDesign, axis: str
-) -> tuple[OnboardLoop, RateController]:
+def _loop(args: argparse.Namespace, axis: str) -> OnboardLoop:
     ap = args.autopilot
-    rate = DEFAULT_RATE_HZ[ap] if args.rate is None else args.rate
-    out_max = DEFAULT_OUT_MAX[ap] if args.out_max is None else args.out_max
-    if ap == "hexa-sitl":
-        imax = args.imax if args.imax is not None else default_gain(axis, "IMAX")
-    else:
-        imax = args.imax
-    ctl = controller_for(
-        ap,
-        d.kp,
-        d.ki,
-        d.kd,
-        axis,
-        rate_hz=rate,
-        out_max=out_max,
-        imax=imax,
-        ff=args.ff,
-        tf=args.tf,
-        spw=args.spw,
-        fltt_hz=args.fltt,
-        flte_hz=args.flte,
-        fltd_hz=args.fltd,
-        dgyro_cutoff_hz=args.dgyro,
-    )
-    loop = OnboardLoop(
-        rate_hz=rate,
-        out_max=out_max,
+    imax = args.imax
+    if ap == "hexa-sitl" and imax is None:
+        imax = default_gain(axis, "IMAX")
+    return OnboardLoop(
+        rate_hz=DEFAULT_RATE_HZ[ap] if args.rate is None else args.rate,
+        out_max=DEFAULT_OUT_MAX[ap] if args.out_max is None else args.out_max,
         imax=imax if imax is not None else OnboardLoop.imax,
         tf=args.tf,
         spw=args.spw,
         step=math.radians(args.step),
     )
-    return loop, ctl
+
+
+def _controller(
+    args: argparse.Namespace, d: DominantPoleDesign, axis: str, loop: OnboardLoop
+) -> RateController:
+    try:
+        return controller_for(
+            args.autopilot,
+            d.kp,
+            d.ki,
+            d.kd,
+            axis,
+            rate_hz=loop.rate_hz,
+            out_max=loop.out_max,
+            imax=loop.imax if args.autopilot == "hexa-sitl" else args.imax,
+            ff=args.ff,
+            tf=args.tf,
+            spw=args.spw,
+            fltt_hz=args.fltt,
+            flte_hz=args.flte,
+            fltd_hz=args.fltd,
+            dgyro_cutoff_hz=args.dgyro,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _write_gains(
@@ -373,15 +379,20 @@ def run(args: argparse.Namespace) -> int:
     lam = parse_pole(args.pole)
     if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
         raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
-    d = design(design_plant(args.autopilot, plant, axis, args.flte), lam, args.m, kp=args.kp)
-    try:
-        loop, ctl = _loop_and_controller(args, d, axis)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    report = check(d, loop, axis=axis, controller=ctl, plant=plant)
+    loop = _loop(args, axis)
+    tu = design_at(
+        axis,
+        plant,
+        lam,
+        args.m,
+        loop,
+        kp=args.kp,
+        design_plant=design_plant(args.autopilot, plant, axis, args.flte),
+        controller=lambda d: _controller(args, d, axis, loop),
+    )
+    d, report, ctl, params = tu.design, tu.check, tu.controller, tu.params
     enforce(report, args.strict)
 
-    params = ctl.params(axis)
     res = result_dict(d, report, axis, params)
     res["rate_hz"] = ctl.rate_hz
     res["autopilot"] = args.autopilot

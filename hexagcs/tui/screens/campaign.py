@@ -2,7 +2,8 @@
 
 The flight uses the campaign runner on the connected vehicle
 (:func:`hexagcs.tui.campaignrun.fly_on_connected_vehicle`); identification and tuning
-(:func:`hexagcs.tui.tuning.identify_and_tune`) run in a thread after a completed flight,
+(:func:`hexagcs.tune.pipeline.tune_campaign`, the pipeline autotune uses) run in a thread
+after a completed flight,
 or on a campaign directory opened with Ctrl+O. Gains go to the vehicle only after a
 confirmation, each verified by its echo.
 """
@@ -27,17 +28,11 @@ from hexagcs.errors import HexaError
 from hexagcs.tui.campaignrun import fly_on_connected_vehicle
 from hexagcs.tui.screens.base import HexaScreen
 from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
-from hexagcs.tui.tuning import (
-    DEFAULT_M,
-    DEFAULT_POLE,
-    AxisTuning,
-    all_gains,
-    identify_and_tune,
-    parse_design,
-    retune,
-)
+from hexagcs.tui.tuning import DEFAULT_M, DEFAULT_POLE, parse_design
 from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
+from hexagcs.tune.checks import OnboardLoop
+from hexagcs.tune.pipeline import PM_WANTED, AxisTune, all_gains, retune, tune_campaign
 
 CAMPAIGNS_DIR = Path("campaigns")
 
@@ -90,7 +85,7 @@ class CampaignScreen(HexaScreen):
     def __init__(self) -> None:
         super().__init__()
         self.missions: list[tuple[Path, Any, str]] = []
-        self.results: list[AxisTuning] = []
+        self.results: list[AxisTune] = []
         self.campaign_dir: Path | None = None
         self.last_result: Any = None  # CampaignResult of the last flight
         self.pole = DEFAULT_POLE
@@ -282,7 +277,9 @@ class CampaignScreen(HexaScreen):
     async def _run_analysis(self, directory: Path) -> None:
         self.show_result(f"identifying and tuning {directory}…")
         try:
-            results = await asyncio.to_thread(identify_and_tune, directory, self.pole, self.m)
+            results = await asyncio.to_thread(
+                tune_campaign, directory, OnboardLoop(), self.pole, self.m
+            )
         except HexaError as exc:
             self.show_result(f"✗ {exc}", "bold red")
             return
@@ -305,15 +302,17 @@ class CampaignScreen(HexaScreen):
 
         for r in self.results:
             note = r.error or ("; ".join(r.warnings) if r.warnings else "ok")
+            tuned = bool(r.params)
+            style = "red" if r.error or not tuned else ("yellow" if r.warnings else "green")
             table.add_row(
                 r.axis,
                 r.model or "–",
                 "–" if r.fit is None else f"{r.fit:.0f}",
-                format_pole(r.pole) if r.gains else "–",
-                num(r.kp),
-                num(r.ki),
-                num(r.kd),
-                Text(note, style="red" if r.error else ("yellow" if r.warnings else "green")),
+                format_pole(r.pole) if tuned else "–",
+                num(r.kp if tuned else None),
+                num(r.ki if tuned else None),
+                num(r.kd if tuned else None),
+                Text(note, style=style),
                 key=r.axis,
             )
         self._plot_selected()
@@ -341,7 +340,7 @@ class CampaignScreen(HexaScreen):
                 self.show_result(f"✗ {exc}", "red")
                 return
             if self.results:
-                retune(self.results, self.pole, self.m)
+                self.results = retune(self.results, OnboardLoop(), self.pole, self.m)
                 self.show_results()
             self.show_result(f"design: λ = {format_pole(self.pole)}, m = {self.m:g}")
 
@@ -349,8 +348,8 @@ class CampaignScreen(HexaScreen):
             PromptScreen(
                 "Dominant pole λ and factor m",
                 f"{format_pole(self.pole)} {self.m:g}",
-                "auto: the fastest pair keeping 45° phase margin as flown (autotune's "
-                "rule); other poles go left of −m·α (thesis: -2+4j 3)",
+                f"auto: the fastest pair keeping {PM_WANTED:g}° phase margin as flown "
+                "(autotune's rule); other poles go left of −m·α (thesis: -2+4j 3)",
             ),
             done,
         )

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from textual_plotext import PlotextPlot
 
-from hexagcs.tui.tuning import AxisTuning
+from hexagcs.tune.pipeline import AxisTune, validation_trace
 
 
 def thin_array(t: np.ndarray, y: np.ndarray, most: int) -> tuple[list[float], list[float]]:
@@ -23,10 +23,10 @@ class ResultPlot(PlotextPlot):
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
-        self.result: AxisTuning | None = None
+        self.result: AxisTune | None = None
         self.kind = "validation"
 
-    def show(self, result: AxisTuning | None, kind: str | None = None) -> None:
+    def show(self, result: AxisTune | None, kind: str | None = None) -> None:
         """Draw ``result`` (None clears the plot) as ``kind``."""
         self.result = result
         if kind is not None:
@@ -39,20 +39,21 @@ class ResultPlot(PlotextPlot):
         if r is None:
             plt.title("no results yet")
         elif self.kind == "validation":
-            if len(r.val_t):
-                t, y = thin_array(r.val_t, np.degrees(r.val_y), most)
-                _, ys = thin_array(r.val_t, np.degrees(r.val_sim), most)
+            val_t, val_y, val_sim = validation_trace(r)
+            if len(val_t):
+                t, y = thin_array(val_t, np.degrees(val_y), most)
+                _, ys = thin_array(val_t, np.degrees(val_sim), most)
                 plt.plot(t, y, color="cyan", marker="braille", label="measured")
                 plt.plot(t, ys, color="orange", marker="braille", label="model")
             fit = f"{r.fit:.1f} %" if r.fit is not None else "–"
             plt.title(f"{r.axis} validation: {r.model or '?'} fit {fit} (deg/s vs s)")
         else:
-            if len(r.step_t):
-                t, yd = thin_array(r.step_t, r.step_designed, most)
-                _, yf = thin_array(r.step_t, r.step_flown, most)
+            if r.check is not None and len(r.check.t):
+                t, yd = thin_array(r.check.t, r.check.y_designed, most)
+                _, yf = thin_array(r.check.t, r.check.y_flown, most)
                 plt.plot(t, yd, color="green", marker="braille", label="designed")
                 plt.plot(t, yf, color="orange", marker="braille", label="as flown")
                 plt.title(f"{r.axis} rate step, normalised (vs s)")
             else:
-                plt.title(f"{r.axis}: {r.error or 'no design'}")
+                plt.title(f"{r.axis}: {r.error or (r.warnings[-1] if r.warnings else 'no design')}")
         self.refresh()

@@ -1,0 +1,573 @@
+"""From data to gains, one path for ``hexagcs tune``, ``hexagcs autotune`` and the terminal UI.
+
+data → models → design → checks → gains:
+
+* :func:`ident_and_tune` identifies one axis (``hexagcs.ident.identify``, every default
+  structure) and hands the models to :func:`tune_from_models`; when none of them gives a
+  design, the integrating process models P2DI and P1DI are fitted and tried.
+* :func:`tune_from_models` refuses models whose validation fit is below
+  :data:`MIN_FIT_PCT` (gains designed on a model that is not the vehicle never fly), then
+  tries the models in order of fit, relaxing the dominance factor m only when no model
+  gives a design; on the pole grid it prefers designs that keep the phase margin as flown
+  and promise at most :data:`DESIGNED_OS_MAX` overshoot.
+* :func:`tune_axis` places the dominant poles for one plant: the fastest pole pair of the
+  grid that passes the checks, or the pole pair it is given (:func:`design_at`).
+
+Every step returns an :class:`AxisTune`: the model used, the design, its checks and the
+vehicle's parameters, with the warnings that say why a choice was made.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexagcs.continuous import as_continuous
+from hexagcs.errors import HexaError
+from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
+from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
+from hexagcs.tune.controllers import controller_for
+from hexagcs.tune.controllers import design_plant as autopilot_plant
+from hexagcs.tune.controllers.base import RateController
+from hexagcs.tune.controllers.hexasitl import onboard_controller
+from hexagcs.tune.dominant_poles import DominantPoleDesign, design
+from hexagcs.tune.gains import onboard_gains, refusals
+from hexagcs.tune.margins import flown_margins
+from hexagcs.tune.plant import Plant
+
+ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
+OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
+# ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
+# hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
+FAST_OMEGA_GRID = (60.0, 48.0, 40.0, 32.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
+OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FAST_OMEGA_GRID}
+# Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
+# 10-12 points over their designed overshoot; those with 57° flew within 2.
+PM_WANTED = 50.0
+STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
+FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
+#: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
+#: it the model is not the vehicle, and every check run on the model proves nothing.
+MIN_FIT_PCT = 50.0
+#: Designed step overshoot (%) above which the next model is tried. The dominant poles
+#: promise 5 % (ζ = 0.7); the PID's zeros make 15-25 % of a good design. A plant whose
+#: other poles and zeros push it past 30 % is one the −mα rule does not describe: an
+#: ARX model of the smoke campaign with a spurious unstable pole designed 38 %, flew
+#: 47 %, and its flown doublet fitted the design to 37 %.
+DESIGNED_OS_MAX = 30.0
+M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
+DEFAULT_M = M_GRID[0]
+FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
+
+#: Field metadata of what stays out of the JSON summary (objects and arrays for callers).
+_LOCAL = {"json": False}
+
+#: The discrete controller an autopilot flies for a design's gains.
+ControllerFor = Callable[[DominantPoleDesign], RateController]
+
+
+@dataclass
+class AxisTune:
+    """One axis from its data to the vehicle's gains.
+
+    Attributes
+    ----------
+    axis : str
+        ``"roll"``, ``"pitch"`` or ``"yaw"``.
+    model : str
+        Name of the identified model the gains are designed on, e.g. ``"armax(2,2,1,1)"``.
+    plant : dict
+        Its continuous form, ``ContinuousModel.to_dict()``.
+    fit : float or None
+        That model's validation simulation fit (%).
+    lam : complex or None
+        The upper dominant pole λ of the design; None when there is no design.
+    m : float or None
+        The dominance factor of the design.
+    kp, ki, kd : float
+        Continuous gains (chapter 6); 0 without a design.
+    params : dict
+        Parameter name → value for the vehicle; empty when the axis is not tuned.
+    margins, designed, flown : dict
+        Margins (designed and as flown), designed and flown step metrics.
+    warnings : list of str
+        What the checks found and why a model, pole pair or m was chosen.
+    error : str
+        Why the axis has no result at all (identification failed); empty otherwise.
+    verified : dict
+        What the verification flight measured (filled by autotune).
+    closed_loop : dict
+        The designed closed loop Gc(s) of (6.3), ``{"num", "den"}``.
+    design, check, controller : DominantPoleDesign, CheckReport, RateController or None
+        The design, its reality checks and the discrete controller they flew (not in
+        :meth:`as_dict`).
+    source : TuneSource or None
+        The models and validation data the axis was tuned from (not in :meth:`as_dict`).
+    """
+
+    axis: str
+    model: str = ""
+    plant: dict[str, Any] = field(default_factory=dict)
+    fit: float | None = None
+    lam: complex | None = None
+    m: float | None = None
+    kp: float = 0.0
+    ki: float = 0.0
+    kd: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+    margins: dict[str, float] = field(default_factory=dict)
+    designed: dict[str, float] = field(default_factory=dict)
+    flown: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    error: str = ""
+    verified: dict[str, float] = field(default_factory=dict)
+    closed_loop: dict[str, list[float]] = field(default_factory=dict)
+    design: DominantPoleDesign | None = field(default=None, repr=False, metadata=_LOCAL)
+    check: CheckReport | None = field(default=None, repr=False, metadata=_LOCAL)
+    controller: RateController | None = field(default=None, repr=False, metadata=_LOCAL)
+    source: TuneSource | None = field(default=None, repr=False, metadata=_LOCAL)
+
+    @property
+    def gains(self) -> dict[str, float]:
+        """The vehicle's parameters (:attr:`params`), as the UI uploads them."""
+        return self.params
+
+    @property
+    def pole(self) -> complex | None:
+        """The dominant pole λ (:attr:`lam`)."""
+        return self.lam
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON summary of the axis (``autotune.json``)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.metadata != _LOCAL}
+        d["lam"] = [self.lam.real, self.lam.imag] if self.lam is not None else None
+        return d
+
+
+@dataclass
+class TuneSource:
+    """What an axis was tuned from, kept to tune it again for another pole or m.
+
+    Attributes
+    ----------
+    models : list of Model
+        The identified models (process fallbacks included).
+    best : Model
+        The model identification chose.
+    val : IdData or None
+        The validation record (for the model-against-data plot).
+    """
+
+    models: list
+    best: Any
+    val: Any = None
+
+
+def step_summary(m: StepMetrics) -> dict[str, float]:
+    """Rise time, overshoot and settling time of step metrics, as the JSON summary has them."""
+    return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
+
+
+def result_of(
+    axis: str,
+    d: DominantPoleDesign,
+    loop: OnboardLoop,
+    controller: ControllerFor | None = None,
+    plant: Plant | None = None,
+) -> AxisTune:
+    """Gains and checks of a design.
+
+    ``controller`` builds the discrete controller that flies the design (default
+    hexa-sitl's PID with ``loop``'s settings) and gives the parameters; ``plant`` is the
+    identified plant the checks fly it against when the design was made for another
+    (default the design's). The controller is built before the checks run, so settings
+    it refuses fail first.
+    """
+    ctl = controller(d) if controller else onboard_controller(d.kp, d.ki, d.kd, loop)
+    params = ctl.params(axis)
+    rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
+    dm, fm = rep.designed_margins, rep.flown_margins
+    return AxisTune(
+        axis=axis,
+        plant=(plant if plant is not None else d.plant).to_dict(),
+        lam=d.lam,
+        m=d.m,
+        kp=float(d.kp),
+        ki=float(d.ki),
+        kd=float(d.kd),
+        params={k: float(v) for k, v in params.items()},
+        margins={
+            "gm_db": dm.gm_db,
+            "pm_deg": dm.pm_deg,
+            "flown_gm_db": fm.gm_db,
+            "flown_pm_deg": fm.pm_deg,
+        },
+        designed=step_summary(designed_step_metrics(d)),
+        flown=step_summary(rep.flown_step),
+        warnings=list(rep.warnings),
+        closed_loop={"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]},
+        design=d,
+        check=rep,
+        controller=ctl,
+    )
+
+
+def design_at(
+    axis: str,
+    plant: Mapping[str, Any] | Plant,
+    lam: complex,
+    m: float,
+    loop: OnboardLoop,
+    kp: float | None = None,
+    *,
+    design_plant: Plant | None = None,
+    controller: ControllerFor | None = None,
+) -> AxisTune:
+    """Dominant pole placement at the given λ (and KP, if given), checked.
+
+    ``design_plant`` is the plant the poles are placed for when the autopilot's controller
+    adds to the identified ``plant`` (ArduPilot's error filter); ``controller`` as in
+    :func:`result_of`.
+
+    Raises
+    ------
+    HexaError
+        When the design is infeasible or the controller refuses a setting.
+    """
+    plant = as_continuous(plant)
+    d = design(design_plant or plant, lam, m, kp=kp)
+    return result_of(axis, d, loop, controller, plant if design_plant is not None else None)
+
+
+def _grid_designs(
+    plant: Plant,
+    axis: str,
+    loop: OnboardLoop,
+    m: float,
+    autopilot: str = "hexa-sitl",
+    omega_max: float = math.inf,
+):
+    """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
+    gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
+    PID with ``loop``'s settings)."""
+    target = autopilot_plant(autopilot, plant, axis)
+    for w0 in OMEGA_GRIDS[autopilot]:
+        if w0 >= omega_max:
+            continue
+        for zeta in ZETAS:
+            lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
+            try:
+                d = design(target, lam, m)
+            except HexaError:
+                continue
+            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
+                continue
+            if autopilot == "hexa-sitl":
+                g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw)
+                if refusals(g):
+                    continue  # gains the vehicle would refuse (outside its declared ranges)
+                yield d, None
+                continue
+            ctl = controller_for(
+                autopilot, d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max
+            )
+            if not ctl.refusals(axis):
+                yield d, ctl
+
+
+def tune_axis(
+    axis: str,
+    cont: Mapping[str, Any] | Plant,
+    loop: OnboardLoop,
+    m: float = DEFAULT_M,
+    omega_max: float = math.inf,
+    autopilot: str = "hexa-sitl",
+    lam: complex | None = None,
+) -> AxisTune:
+    """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
+    pair on the grid that passes the checks (phase and gain margin as flown, flown step
+    close to the design). Without a feasible design the result has no gains and says why.
+
+    ``cont``: an identified model's ``continuous`` (or its ``{"num", "den", "delay"}``
+    dict). Only grid pairs slower than ``omega_max`` (rad/s) are tried once a faster design
+    was dropped. ``autopilot`` names the rate controller that flies the gains (hexa-sitl,
+    arducopter, px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output
+    limit (for ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step
+    and the simulation rate."""
+    plant = as_continuous(cont)
+    if lam is not None:
+        try:
+            return design_at(axis, plant, lam, m, loop)
+        except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # Numerical trouble with an odd model is a result to show, not a crash.
+            why = str(exc) if isinstance(exc, HexaError) else f"{type(exc).__name__}: {exc}"
+            lam_text = f"{lam.real:.3g}{lam.imag:+.3g}j"
+            return AxisTune(
+                axis, plant=plant.to_dict(), warnings=[f"λ = {lam_text}, m = {m:g}: {why}"]
+            )
+    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
+    # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
+    # check's tolerance); failing that, the fastest with the margin, then the pair with the
+    # largest flown margin. Gain margins are reported but not used to choose: an identified
+    # plant with an unstable pole makes every stabilising loop conditionally stable
+    # (negative GM), as (6.14) was. The flown margins are cheap (frequency domain); the
+    # full check with its time simulation runs only on pairs that have the margin.
+    best_pm: tuple[Any, float] | None = None  # largest flown margin seen
+    first_ok = None  # fastest pair with the margin
+    chosen = None
+    screened = 0
+    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max):
+        try:
+            pm = flown_margins(d, loop, ctl, plant).pm_deg
+        except HexaError:
+            continue
+        if not math.isfinite(pm):
+            continue
+        if best_pm is None or pm > best_pm[1]:
+            best_pm = ((d, ctl), pm)
+        if pm < PM_WANTED:
+            continue
+        if first_ok is None:
+            first_ok = (d, ctl)
+        designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
+        screened += 1
+        if abs(flown_os - designed_os) <= STEP_TOLERANCE:
+            chosen = (d, ctl)
+            break
+        if screened >= FULL_CHECKS:
+            break
+    if chosen is None:
+        chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
+    if chosen is None:
+        return AxisTune(
+            axis,
+            plant=plant.to_dict(),
+            warnings=["no dominant pole pair on the grid gave gains the vehicle accepts"],
+        )
+    d, ctl = chosen
+    return result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
+
+
+def _m_grid(m: float) -> tuple[float, ...]:
+    """``m`` first, then the looser factors of :data:`M_GRID`."""
+    return (m, *(x for x in M_GRID if x < m))
+
+
+def tune_from_models(
+    axis: str,
+    models: list,
+    best,
+    loop: OnboardLoop,
+    omega_max: float = math.inf,
+    *,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
+) -> tuple[AxisTune, Any]:
+    """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
+    that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
+    identified models in order of validation fit, and only then relax m. Models that fit
+    their validation data under :data:`MIN_FIT_PCT` are never used. ``omega_max`` keeps
+    only grid poles slower than that (rad/s). With ``lam`` None the
+    pole pair comes from the grid (:func:`tune_axis`) and a design that keeps
+    :data:`PM_WANTED` as flown and at most :data:`DESIGNED_OS_MAX` overshoot is preferred
+    to the next model's; with ``lam`` given, the first model that takes it is used.
+    Returns (tune, model used)."""
+    ranked = [best] + sorted(
+        (x for x in models if x is not best),
+        key=lambda x: -(x.fit_sim if x.fit_sim is not None else -1e9),
+    )
+    fits = [x.fit_sim for x in ranked if x.fit_sim is not None and math.isfinite(x.fit_sim)]
+    ranked = [x for x in ranked if x.fit_sim is not None and x.fit_sim >= MIN_FIT_PCT]
+    source = TuneSource(list(models), best)
+    if not ranked:
+        top = f"{max(fits):.0f} %" if fits else "none"
+        warning = (
+            f"not tuned: no model fits its validation data to {MIN_FIT_PCT:g} % "
+            f"(best {top}); the gains on the vehicle stay (fly a cleaner campaign: "
+            "see the campaign's warnings and events)"
+        )
+        return _named(AxisTune(axis, warnings=[warning], source=source), best), best
+    plants = [(model, model.continuous) for model in ranked if model.continuous is not None]
+    m_grid = _m_grid(m)
+    fallback = None  # the first feasible design
+    with_margin = None  # the first with the phase margin but a wild designed step
+    last_refusal = ""
+    for m_try in m_grid:
+        for model, cont in plants:
+            tu = tune_axis(axis, cont, loop, m_try, omega_max, lam=lam)
+            if not tu.params:
+                last_refusal = tu.warnings[-1] if tu.warnings else ""
+                continue
+            _named(tu, model).source = source
+            if m_try != m_grid[0] or model is not best:
+                tu.warnings.insert(
+                    0,
+                    f"designed on {model.name} with m = {m_try:g}: the best "
+                    f"model ({best.name}) with m = {m_grid[0]:g} had no feasible design"
+                    + ("" if with_margin is None else " within the overshoot bound"),
+                )
+            if lam is not None:
+                return tu, model  # the pole pair asked for, on the best model that takes it
+            margin = tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED
+            if margin and tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX:
+                return tu, model
+            if margin and with_margin is None:
+                with_margin = (tu, model)
+            if fallback is None:
+                fallback = (tu, model)
+    chosen = with_margin or fallback
+    if chosen is None:
+        warnings = ["no identified model gave a feasible design"]
+        if lam is not None and last_refusal:
+            warnings.append(last_refusal)
+        return _named(AxisTune(axis, warnings=warnings, source=source), best), best
+    tu = chosen[0]
+    overshoot = tu.designed.get("overshoot_pct", math.inf)
+    if not overshoot <= DESIGNED_OS_MAX:
+        tu.warnings.append(
+            f"designed overshoot {overshoot:.0f} % > {DESIGNED_OS_MAX:g} %: "
+            "no model gave a calmer design"
+        )
+    return chosen
+
+
+def _named(tu: AxisTune, model) -> AxisTune:
+    """Name the model ``tu`` was designed on (or, without a design, the best one)."""
+    tu.model = model.name
+    tu.fit = model.fit_sim
+    return tu
+
+
+def ident_and_tune(
+    axis: str,
+    est,
+    val,
+    truth,
+    loop: OnboardLoop,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
+) -> tuple[AxisTune, Any, dict[str, Any]]:
+    """Identify one axis and tune it; returns (tune, model used, summary row).
+
+    Raises
+    ------
+    HexaError
+        When identification fails (no usable data).
+    """
+    from hexagcs.ident.modelfile import to_summary_dict
+    from hexagcs.ident.pipeline import identify
+
+    r = identify(est, validation=val, truth=truth)
+    tu, used = tune_from_models(axis, r.models, r.best, loop, lam=lam, m=m)
+    if not tu.params:
+        # The models of the default structures gave no design: an ARX whose continuous form
+        # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
+        # leave. The plant is an integrator behind lags: the integrating process models
+        # without a zero are the simplest faithful ones left.
+        for ptype in FALLBACK_PROCESS_TYPES:
+            try:
+                extra = identify(est, "process", ptype, validation=val, truth=truth)
+            except HexaError:
+                continue
+            model = extra.models[0]
+            r.models.append(model)
+            r.truth.update(extra.truth)
+            tu, used = tune_from_models(axis, [model], model, loop, lam=lam, m=m)
+            if tu.params:
+                tu.warnings.insert(
+                    0, f"designed on {model.name}: no default model gave a feasible design"
+                )
+                break
+    tu.source = TuneSource(r.models, r.best, r.val)
+    summ = to_summary_dict(used)
+    row = {
+        "structure": summ["structure"],
+        "orders": summ["orders"],
+        "fit_sim": summ.get("fit_sim"),
+        "fit_pred": summ.get("fit_pred"),
+        "truth": _truth_errors(r, used),
+        "best_fit": r.best.name,
+    }
+    return tu, used, row
+
+
+def _truth_errors(result, model) -> dict[str, float] | None:
+    cmp = result.truth.get(model.name)
+    if cmp is None:
+        return None
+    return {
+        "max_mag_err_db": float(np.max(np.abs(cmp.mag_err_db))),
+        "max_phase_err_deg": float(np.max(np.abs(cmp.phase_err_deg))),
+    }
+
+
+def tune_campaign(
+    campaign_dir: str | Path,
+    loop: OnboardLoop | None = None,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
+) -> list[AxisTune]:
+    """:func:`ident_and_tune` for every axis a campaign directory has data for, one after
+    the other; an axis whose identification fails says so in :attr:`AxisTune.error`.
+
+    Raises
+    ------
+    hexagcs.ident.IdentError
+        When the directory has no data sets at all.
+    """
+    from hexagcs.ident.datafiles import read_campaign
+
+    loop = loop or OnboardLoop()
+    sets, truths = read_campaign(campaign_dir)
+    results = []
+    for axis, (est, val) in sets.items():
+        try:
+            tu, _, _ = ident_and_tune(axis, est, val, truths.get(axis), loop, lam, m)
+        except HexaError as exc:
+            tu = AxisTune(axis, error=f"identification: {exc}")
+        results.append(tu)
+    return results
+
+
+def retune(
+    results: Sequence[AxisTune], loop: OnboardLoop, lam: complex | None, m: float
+) -> list[AxisTune]:
+    """Tune again for another pole and dominance factor, on the models already identified."""
+    out = []
+    for r in results:
+        if r.source is None:
+            out.append(r)
+            continue
+        tu, _ = tune_from_models(r.axis, r.source.models, r.source.best, loop, lam=lam, m=m)
+        tu.source = r.source
+        out.append(tu)
+    return out
+
+
+def validation_trace(tu: AxisTune) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time (s from the start), measured output and the simulated output of the model the
+    axis was tuned on, over its validation record; empty arrays when there is none."""
+    from hexagcs.ident.validate import compare
+
+    empty = np.zeros(0)
+    src = tu.source
+    model = None
+    if src is not None:
+        model = next((x for x in src.models if x.name == tu.model), None)
+    if model is None or src.val is None:
+        return empty, empty, empty
+    _, yhat = compare(model, src.val.u, src.val.y)
+    return src.val.t - src.val.t[0], np.asarray(src.val.y), np.asarray(yhat)
+
+
+def all_gains(results: Sequence[AxisTune]) -> dict[str, float]:
+    """The parameters of every axis that was tuned."""
+    out: dict[str, float] = {}
+    for r in results:
+        out.update(r.params)
+    return out
