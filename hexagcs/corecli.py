@@ -116,6 +116,8 @@ def _status(args: argparse.Namespace) -> int:
         out = {
             "system": v.target_system,
             "component": v.target_component,
+            "autopilot": v.profile.key,
+            "autopilot_label": v.profile.label,
             "mode": tm.mode_name,
             "armed": tm.armed,
             "time_boot_ms": tm.time_boot_ms,
@@ -141,7 +143,7 @@ def _status(args: argparse.Namespace) -> int:
             _print_json(out)
             return EXIT_OK
         print(
-            f"vehicle {out['system']}/{out['component']}: {out['mode']}, "
+            f"vehicle {out['system']}/{out['component']} ({v.profile.label}): {out['mode']}, "
             f"{'ARMED' if out['armed'] else 'disarmed'}, vehicle time {tm.time_boot_ms / 1000:.1f} s"
         )
         att = out["attitude_deg"]
@@ -167,7 +169,12 @@ def _status(args: argparse.Namespace) -> int:
 def _arm(args: argparse.Namespace) -> int:
     async def go(v: Vehicle) -> int:
         if args.arm:
-            await v.action.arm(force=args.force)
+
+            def progress(state) -> None:
+                if not state.ready:
+                    print(f"waiting for pre-arm: {'; '.join(state.problems)}", file=sys.stderr)
+
+            await v.arm(force=args.force, ready_timeout=args.ready_timeout, progress=progress)
         else:
             await v.action.disarm(force=args.force)
         state = "armed" if v.telemetry.armed else "disarmed"
@@ -481,6 +488,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     for name, arm in (("arm", True), ("disarm", False)):
         p = sub.add_parser(name, help=f"{name} the motors (refusals exit 4 with the reason)")
         p.add_argument("--force", action="store_true", help="skip the checks (magic 21196)")
+        if arm:
+            p.add_argument(
+                "--ready-timeout",
+                type=float,
+                default=60.0,
+                metavar="S",
+                help="seconds to wait for the pre-arm checks to pass (default %(default)s)",
+            )
         _link_options(p)
         p.set_defaults(func=_arm, arm=arm)
 

@@ -181,6 +181,8 @@ class _LogDataDriver:
     def __init__(self, logs: Logs, log_id: int) -> None:
         self.logs = logs
         self.log_id = log_id
+        #: The vehicle serves one LOG_REQUEST_DATA at a time (see Transfer).
+        self.one_request = not logs.queues_requests
 
     def stream_from(self, offset: int) -> None:
         self.logs._request_data(self.log_id, offset, UINT32_MAX)
@@ -209,6 +211,11 @@ class Logs:
         self._xfer: Transfer | None = None
         self._xfer_id = -1
         self._ftp_names: dict[int, str] | None = None
+        #: What ``method="auto"`` uses: "ftp" (when served, else the log protocol) or "log".
+        self.auto_method = "ftp"
+        #: The vehicle queues LOG_REQUEST_DATA ranges (hexa-sitl) rather than letting each
+        #: new one replace the last (ArduPilot); the profile says which.
+        self.queues_requests = True
         conn.set_raw_handler(LOG_DATA_ID, self._on_log_data)
 
     # -- wire ------------------------------------------------------------------------
@@ -294,6 +301,48 @@ class Logs:
             f"({len(entries)} of {total[0] if total else '?'} entries)"
         )
 
+    async def settled(
+        self, log_id: int | None = None, quiet_s: float = 1.0, timeout: float = 30.0
+    ) -> LogEntry:
+        """The entry of log ``log_id`` (the newest when None) once its size has stopped
+        changing for ``quiet_s`` of vehicle time.
+
+        An autopilot may go on writing its log for a while after disarming (ArduCopter
+        does); a download started earlier would end at a size the file no longer has.
+
+        Raises
+        ------
+        NoVehicleError
+            When it still grows after ``timeout`` wall seconds, or there is no log.
+        """
+        end = time.monotonic() + timeout
+        last: LogEntry | None = None
+        while True:
+            try:
+                entries = await self.list()
+            except NoVehicleError:
+                if time.monotonic() >= end:
+                    raise
+                entries = None  # busy finishing the log: ask again
+            if entries is None:
+                await asyncio.sleep(0.2)
+                continue
+            if not entries:
+                raise NoVehicleError("the vehicle has no log")
+            now = next((e for e in entries if e.id == log_id), None) if log_id is not None \
+                else max(entries, key=lambda e: e.id)  # fmt: skip
+            if now is None:
+                raise UsageError(f"no log {log_id} on the vehicle")
+            if last is not None and (now.id, now.size) == (last.id, last.size):
+                return now
+            if time.monotonic() >= end:
+                raise NoVehicleError(f"log {now.id} still growing after {timeout:g} s")
+            last = now
+            try:
+                await self.tm.sleep(quiet_s, timeout=max(end - time.monotonic(), 0.1))
+            except TimeoutError:
+                pass
+
     async def entry(self, log_id: int) -> LogEntry:
         """The LOG_ENTRY of ``log_id``.
 
@@ -345,8 +394,8 @@ class Logs:
         progress : callable, optional
             Called with :class:`~hexagcs.link.transfer.Progress` (bytes, rate, time left).
         method : {"auto", "ftp", "log"}
-            FTP burst reads when the vehicle serves logs over FTP ("auto"), or the log
-            protocol.
+            FTP burst reads when the vehicle serves logs over FTP, or the log protocol;
+            "auto" is :attr:`auto_method`, which the autopilot's profile sets.
         resume : bool
             Continue a matching ``.part`` file left by an interrupted download.
         entry : LogEntry, optional
@@ -366,6 +415,8 @@ class Logs:
         if entry is None:
             entry = await self.entry(log_id)
         path = Path(path)
+        if method == "auto":
+            method = self.auto_method
         ftp_path = await self._ftp_path(log_id) if method != "log" else None
         if method == "ftp" and ftp_path is None:
             raise RefusedError(f"log {log_id} is not served over MAVLink FTP")

@@ -13,6 +13,7 @@ Files are read and written by :mod:`hexagcs.paramfile` (MAVProxy's format).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import struct
@@ -390,6 +391,11 @@ class Params:
 
         async def one(name: str, new: float) -> UploadEntry:
             info = self.cache.get(name)
+            if info is None:
+                # Parameters may appear after the list was fetched (ArduPilot shows a
+                # group's parameters once its enable parameter is set): ask for it.
+                with contextlib.suppress(RefusedError, NoVehicleError):
+                    info = await self.get_info(name)
             old = info.value if info is not None else None
             if info is None:
                 entry = UploadEntry(name, "refused", None, new, "no such parameter on the vehicle")

@@ -22,7 +22,8 @@ import signal
 from collections.abc import Awaitable, Callable, Iterable
 from typing import Any, TypeVar
 
-from hexagcs.errors import HexaError, NoVehicleError, SigningError
+from hexagcs.autopilots import Generic, Profile, ReadyState, attach, identify
+from hexagcs.errors import HexaError, NoVehicleError, RefusedError, SigningError
 from hexagcs.link import signing
 from hexagcs.link.action import Action
 from hexagcs.link.address import parse_address
@@ -43,6 +44,8 @@ HEARTBEAT_PERIOD_S = 1.0
 #: While waiting for the vehicle our heartbeat goes out faster, so that a vehicle that
 #: only answers those who spoke first (``udpout``) is found quickly even if one is lost.
 DISCOVERY_PERIOD_S = 0.25
+#: Wall seconds to wait for pre-arm checks to pass (a GPS fix and the EKF take a while).
+READY_TIMEOUT_S = 60.0
 
 
 class Vehicle:
@@ -66,6 +69,9 @@ class Vehicle:
         The link itself (send any message, statistics).
     sitl : LocalSitl or None
         The local vehicle started for this connection, stopped by :meth:`close`.
+    profile : hexagcs.autopilots.Profile
+        What differs on this vehicle's autopilot (modes, streams, arming, RC channels,
+        System ID, rate-controller parameters); :func:`connect` identifies it.
     """
 
     def __init__(
@@ -83,6 +89,7 @@ class Vehicle:
         self.param = Params(conn, self.telemetry, self.ftp)
         self.manual = Manual(conn, self.telemetry)
         self.logs = Logs(conn, self.telemetry, self.ftp)
+        self.profile: Profile = Generic()
         self._heartbeat_task: asyncio.Task | None = None
         self._closed = False
 
@@ -157,6 +164,50 @@ class Vehicle:
             "--signing-key-file)"
         )
 
+    async def wait_ready(
+        self, timeout: float = READY_TIMEOUT_S, progress: Callable[[ReadyState], None] | None = None
+    ) -> ReadyState:
+        """Wait until the autopilot's pre-arm checks pass (as its profile reads them).
+
+        ``progress(state)`` is called whenever what still fails changes.
+
+        Raises
+        ------
+        RefusedError
+            When they still fail after ``timeout`` wall seconds, saying what fails.
+        """
+        shown: list[tuple[str, ...]] = []
+
+        def ready(tm: Telemetry) -> bool:
+            state = self.profile.ready_state(tm)
+            if progress is not None and (not shown or shown[-1] != state.problems):
+                shown.append(state.problems)
+                progress(state)
+            return state.ready
+
+        try:
+            await self.telemetry.wait_for(ready, timeout)
+        except TimeoutError:
+            state = self.profile.ready_state(self.telemetry)
+            why = "; ".join(state.problems) or "not ready"
+            raise RefusedError(f"pre-arm checks still fail after {timeout:g} s: {why}") from None
+        return self.profile.ready_state(self.telemetry)
+
+    async def arm(
+        self,
+        force: bool = False,
+        ready_timeout: float = READY_TIMEOUT_S,
+        progress: Callable[[ReadyState], None] | None = None,
+    ) -> None:
+        """Arm as the autopilot wants it: sticks at its arming throttle (when hexagcs
+        streams them), pre-arm checks passed (unless ``force``), then the command."""
+        if self.manual.running:
+            self.manual.sticks.set(throttle=self.profile.arm_throttle)
+            self.manual.send_once()
+        if not force:
+            await self.wait_ready(ready_timeout, progress)
+        await self.action.arm(force=force)
+
     def _start_heartbeat(self) -> None:
         self._heartbeat_task = asyncio.get_running_loop().create_task(_heartbeats(self.conn))
 
@@ -211,8 +262,9 @@ async def connect(
     source_system: int = GCS_SYSID,
     source_component: int = GCS_COMPID,
     signing_key: bytes | None = None,
+    identify_autopilot: bool = True,
 ) -> Vehicle:
-    """Connect to a vehicle and wait for its HEARTBEAT.
+    """Connect to a vehicle, wait for its HEARTBEAT and identify its autopilot.
 
     Parameters
     ----------
@@ -232,6 +284,9 @@ async def connect(
     signing_key : bytes, optional
         Sign everything sent with this 32-byte MAVLink 2 key; default the one the
         command line set (``--signing-key-file``, :func:`hexagcs.link.signing.use_by_default`).
+    identify_autopilot : bool
+        Ask the vehicle which autopilot it runs (AUTOPILOT_VERSION, marker parameters),
+        set ``vehicle.profile`` and request the telemetry that profile needs.
 
     Raises
     ------
@@ -270,6 +325,12 @@ async def connect(
         vehicle = Vehicle(conn, hb.get_srcSystem(), hb.get_srcComponent(), sitl)
         vehicle.telemetry._on_message(hb)
         vehicle._start_heartbeat()
+        if identify_autopilot:
+            try:
+                await attach(vehicle, await identify(vehicle))
+            except BaseException:
+                await vehicle.close()
+                raise
         return vehicle
     except BaseException:
         if sitl is not None:

@@ -1,4 +1,5 @@
-"""hexagcs against a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``): link and parameters.
+"""hexagcs against a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``): identification,
+telemetry, parameters, arming.
 
 One vehicle serves the module; its tests run in order.
 """
@@ -6,7 +7,10 @@ One vehicle serves the module; its tests run in order.
 from __future__ import annotations
 
 import asyncio
+import json
 
+from hexagcs.autopilots import ArduCopter
+from hexagcs.cli import main
 from hexagcs.vehicle import connect
 
 
@@ -14,16 +18,30 @@ def run(coro):
     return asyncio.run(coro)
 
 
-def test_heartbeat_is_an_ardupilot_hexarotor(arducopter_module):
+def test_identified_as_arducopter_with_telemetry_it_was_asked_for(arducopter_module):
     async def go():
         v = await connect(arducopter_module.address, timeout=30)
         try:
-            return v.telemetry.autopilot, v.telemetry.mav_type
+            await v.telemetry.wait_for(
+                lambda t: {"ATTITUDE", "VFR_HUD", "SYS_STATUS", "LOCAL_POSITION_NED"} <= t.seen,
+                20,
+            )
+            return v.profile, v.telemetry.autopilot, v.telemetry.mav_type
         finally:
             await v.close()
 
-    ids = run(go())
-    assert ids == (3, 13), arducopter_module.output()  # MAV_AUTOPILOT_ARDUPILOTMEGA, HEXAROTOR
+    profile, autopilot, mav_type = run(go())
+    assert (autopilot, mav_type) == (3, 13), arducopter_module.output()
+    assert isinstance(profile, ArduCopter)
+    assert profile.label.startswith("ArduCopter 4.7.0-dev ("), profile.label
+
+
+def test_status_command_names_the_autopilot(arducopter_module, tmp_path, capsys):
+    argv = ["--connect", arducopter_module.address, "status", "--json", "--tlog-dir", str(tmp_path)]
+    assert main(argv) == 0
+    status = json.loads(capsys.readouterr().out)
+    assert status["autopilot"] == "arducopter"
+    assert status["autopilot_label"].startswith("ArduCopter 4.7.0")
 
 
 def test_every_parameter_fetched_and_one_set_verified(arducopter_module):
@@ -41,3 +59,35 @@ def test_every_parameter_fetched_and_one_set_verified(arducopter_module):
     assert len(values) == 1354
     assert abs(values["ATC_RAT_RLL_P"] - 0.135) < 1e-6
     assert abs(confirmed - 0.14) < 1e-6 and abs(reread - 0.14) < 1e-6
+
+
+def test_arms_with_throttle_low_once_ready_and_overrides_only_the_sticks(arducopter_module):
+    async def go():
+        v = await connect(arducopter_module.address, timeout=30)
+        seen = []
+        sent = []  # (channels, armed when sent)
+        orig = v.manual.send_channels
+
+        def spy(channels):
+            sent.append((list(channels), v.telemetry.armed))
+            orig(channels)
+
+        v.manual.send_channels = spy
+        try:
+            v.manual.sticks.set(throttle=0.5)
+            v.manual.start(rate_hz=20, vehicle_time=True)
+            await v.arm(ready_timeout=60, progress=seen.append)
+            armed = v.telemetry.armed
+            await v.action.disarm(force=True)
+            return armed, seen, sent
+        finally:
+            await v.close()
+
+    armed, seen, sent = run(go())
+    assert armed
+    assert seen and seen[-1].ready
+    before = [c for c, was_armed in sent[:-1] if not was_armed]
+    assert before and all(c[2] == 1000 for c in before), [c[:4] for c in before]  # throttle low
+    # only the four stick channels: 5 (the mode switch) and up are left alone
+    assert all(c[4:] == [65535] * 14 for c, _ in sent[:-1])
+    assert sent[-1][0][:4] == [0, 0, 0, 0]  # released on closing

@@ -1,8 +1,10 @@
 """Cut identification datasets out of a campaign's onboard log.
 
-For each manoeuvre: the virtual control of its axis (the model input u, %), the measured
-rate the controller used (the model output y, rad/s), plus angle, reference, excitation
-and the simulator's true rate, resampled to the mission's rate. Per axis, the first
+For each manoeuvre: the rate controller's output on its axis (the model input u: hexa-sitl's
+virtual control in %, ArduCopter's normalised RATE.ROut/POut/YOut), the measured rate (the
+model output y, rad/s), plus angle, reference, excitation and a simulator's true rate,
+resampled to the mission's rate. Where the autopilot logs each is its profile's
+:class:`LogSignals`. Per axis, the first
 estimation and the first validation manoeuvre are also written as ``<axis>_est`` and
 ``<axis>_val``, the layout ``hexagcs ident`` reads.
 """
@@ -10,7 +12,7 @@ estimation and the first validation manoeuvre are also written as ``<axis>_est``
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 
@@ -22,15 +24,7 @@ from hexagcs.errors import FileFormatError
 from hexagcs.logfiles.dataflash import read_messages
 from sitl.fileio import atomic_write_bytes, atomic_write_text
 
-AXIS_COLUMNS = {
-    # axis: (VCTL field, IMU field, ATT angle field, SIMT rate field)
-    "roll": ("Up", "GyrX", "Roll", "P"),
-    "pitch": ("Uq", "GyrY", "Pitch", "Q"),
-    "yaw": ("Ur", "GyrZ", "Yaw", "R"),
-    "thrust": ("Uw", "AccZ", None, None),
-}
 COLUMNS = ("t", "u", "y", "angle", "ref", "exc", "y_true")
-LOG_MESSAGES = ("VCTL", "IMU", "ATT", "RATE", "SIDD", "SIMT", "MODE")
 UNITS = {
     "t": "s",
     "u": "%",
@@ -40,6 +34,57 @@ UNITS = {
     "exc": "SI",
     "y_true": "rad/s",
 }
+
+
+@dataclass(frozen=True)
+class LogSignals:
+    """Where an autopilot's log keeps the signals of a dataset (its profile names them).
+
+    Each per-axis table maps roll/pitch/yaw (and thrust) to ``(message, field)``.
+    ``u`` is the rate controller's output in ``u_unit``; ``y`` the measured rate, times
+    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` are in degrees (deg/s);
+    ``truth`` a simulator's true rate (rad/s, optional). The excitation is
+    ``excitation`` (deg, deg/s or output units, ``exc_scale`` per input to SI); when
+    ``excitation_axis`` is None its windows are the stretches the message was logged.
+    """
+
+    u: dict
+    u_unit: str
+    y: dict
+    y_scale: float
+    angle: dict
+    ref_angle: dict
+    ref_rate: dict
+    truth: dict
+    excitation: tuple[str, str] = ("SIDD", "Targ")
+    excitation_axis: str | None = "Axis"
+    exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
+
+    def messages(self) -> tuple[str, ...]:
+        names = {m for table in (self.u, self.y, self.angle, self.ref_angle, self.ref_rate,
+                                 self.truth) for m, _ in table.values()}  # fmt: skip
+        return tuple(sorted(names | {self.excitation[0], "MODE"}))
+
+
+#: hexa-sitl's log: virtual controls VCTL (%), IMU gyro (rad/s), its true rates SIMT.
+HEXA_SITL_SIGNALS = LogSignals(
+    u={
+        a: ("VCTL", f)
+        for a, f in (("roll", "Up"), ("pitch", "Uq"), ("yaw", "Ur"), ("thrust", "Uw"))
+    },
+    u_unit="%",
+    y={
+        "roll": ("IMU", "GyrX"),
+        "pitch": ("IMU", "GyrY"),
+        "yaw": ("IMU", "GyrZ"),
+        "thrust": ("IMU", "AccZ"),
+    },  # fmt: skip
+    y_scale=1.0,
+    angle={"roll": ("ATT", "Roll"), "pitch": ("ATT", "Pitch"), "yaw": ("ATT", "Yaw")},
+    ref_angle={"roll": ("ATT", "DesRoll"), "pitch": ("ATT", "DesPitch"), "yaw": ("ATT", "DesYaw")},
+    ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
+    truth={"roll": ("SIMT", "P"), "pitch": ("SIMT", "Q"), "yaw": ("SIMT", "R")},
+)
 
 
 @dataclass(frozen=True)
@@ -58,12 +103,32 @@ def _field(log: dict, msg: str, name: str) -> np.ndarray:
         raise FileFormatError(f"log has no {msg}.{name} records") from None
 
 
-def excitation_runs(log: dict) -> list[tuple[int, int, int]]:
-    """(axis code, first µs, last µs) of every stretch the onboard excitation ran."""
-    if "SIDD" not in log:
+#: A pause in the excitation records longer than this (µs) separates two runs.
+RUN_GAP_US = 100_000
+
+
+def excitation_runs(
+    log: dict, signals: LogSignals = HEXA_SITL_SIGNALS
+) -> list[tuple[int | None, int, int]]:
+    """(axis code, first µs, last µs) of every stretch the onboard excitation ran.
+
+    Without an axis field (ArduCopter's SIDD) the axis is None and a stretch is a run of
+    records whose excitation is non-zero somewhere, cut where the records pause.
+    """
+    msg, value = signals.excitation
+    if msg not in log:
         return []
-    axis = np.asarray(log["SIDD"]["Axis"], dtype=int)
-    t = np.asarray(log["SIDD"]["TimeUS"], dtype=np.int64)
+    t = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
+    if signals.excitation_axis is None:
+        exc = np.asarray(log[msg][value], dtype=float)
+        cuts = np.flatnonzero(np.diff(t) > RUN_GAP_US) + 1
+        out: list[tuple[int | None, int, int]] = []
+        for idx in np.split(np.arange(len(t)), cuts):
+            live = idx[exc[idx] != 0.0]
+            if len(live):
+                out.append((None, int(t[live[0]]), int(t[live[-1]])))
+        return out
+    axis = np.asarray(log[msg][signals.excitation_axis], dtype=int)
     runs = []
     on = np.flatnonzero(np.diff(np.concatenate([[0], (axis > 0).astype(int), [0]])))
     for a, b in zip(on[::2], on[1::2], strict=True):
@@ -71,14 +136,16 @@ def excitation_runs(log: dict) -> list[tuple[int, int, int]]:
     return runs
 
 
-def refine_windows(windows: Sequence[Window], log: dict) -> list[Window]:
+def refine_windows(
+    windows: Sequence[Window], log: dict, signals: LogSignals = HEXA_SITL_SIGNALS
+) -> list[Window]:
     """Snap onboard-flown windows to the exact stretches the log's SIDD records show."""
-    runs = excitation_runs(log)
+    runs = excitation_runs(log, signals)
     out = []
     for w in windows:
         best = None
         for axis, a, b in runs:
-            if axis != w.manoeuvre.sid_axis:
+            if axis is not None and axis != w.manoeuvre.sid_axis:
                 continue
             overlap = min(b, w.end_us) - max(a, w.start_us)
             if overlap > 0 and (best is None or overlap > best[0]):
@@ -94,42 +161,52 @@ def _resample(x: np.ndarray, fs_in: float, fs_out: float) -> np.ndarray:
     return sps.resample_poly(x, ratio.numerator, ratio.denominator, padtype="line")
 
 
-def cut(log: dict, window: Window, rate_hz: float) -> dict[str, np.ndarray]:
-    """One manoeuvre's dataset (columns of :data:`COLUMNS`), SI units."""
+def cut(
+    log: dict, window: Window, rate_hz: float, signals: LogSignals = HEXA_SITL_SIGNALS
+) -> dict[str, np.ndarray]:
+    """One manoeuvre's dataset (columns of :data:`COLUMNS`), SI units (u in the
+    autopilot's output unit, ``signals.u_unit``)."""
     m = window.manoeuvre
-    vctl, gyro, att, truth = AXIS_COLUMNS[m.axis]
-    t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
+    u_msg, u_field = _need(signals.u, m.axis, "controller output")
+    t_us = np.asarray(_field(log, u_msg, "TimeUS"), dtype=np.int64)
     sel = (t_us >= window.start_us) & (t_us <= window.end_us)
     if np.count_nonzero(sel) < 10:
         raise FileFormatError(f"manoeuvre {m.name}: fewer than 10 log records in its window")
-    fs_in = log_rate_hz(log, window)
+    fs_in = log_rate_hz(log, window, signals)
 
-    def col(msg, name, scale=1.0):
-        if name is None or msg not in log:
+    def col(where, scale=1.0):
+        if where is None or where[0] not in log or where[1] not in log[where[0]]:
             return np.zeros(np.count_nonzero(sel))
+        msg, name = where
         tm = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
         v = np.asarray(log[msg][name], dtype=float) * scale
         return np.interp(t_us[sel], tm, v)
 
     deg = np.pi / 180.0
-    u = _field(log, "VCTL", vctl)[sel]
-    y = col("IMU", gyro)
-    angle = col("ATT", att, deg)
-    if m.input == "angle":
-        ref = col("ATT", "Des" + att, deg)
-    else:
-        ref = col("RATE", {"roll": "RDes", "pitch": "PDes", "yaw": "YDes"}.get(m.axis), deg)
-    exc = col("SIDD", "Targ")
-    y_true = col("SIMT", truth)
+    u = _field(log, u_msg, u_field)[sel]
+    y = col(signals.y.get(m.axis), signals.y_scale)
+    angle = col(signals.angle.get(m.axis), deg)
+    refs = signals.ref_angle if m.input == "angle" else signals.ref_rate
+    ref = col(refs.get(m.axis), deg)
+    exc = col(signals.excitation, signals.exc_scale.get(m.input, 1.0))
+    y_true = col(signals.truth.get(m.axis))
     data = {"u": u, "y": y, "angle": angle, "ref": ref, "exc": exc, "y_true": y_true}
     data = {k: _resample(v, fs_in, rate_hz) for k, v in data.items()}
     n = len(data["u"])
     return {"t": np.arange(n) / rate_hz, **data}
 
 
-def log_rate_hz(log: dict, window: Window) -> float:
-    """Rate of the virtual-control records in ``window``: the rate the loop held u at."""
-    t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
+def _need(table: dict, axis: str, what: str) -> tuple[str, str]:
+    try:
+        return table[axis]
+    except KeyError:
+        raise FileFormatError(f"this autopilot's log has no {axis} {what}") from None
+
+
+def log_rate_hz(log: dict, window: Window, signals: LogSignals = HEXA_SITL_SIGNALS) -> float:
+    """Rate of the controller-output records in ``window``: the rate the loop held u at."""
+    msg, _ = _need(signals.u, window.manoeuvre.axis, "controller output")
+    t_us = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
     t = t_us[(t_us >= window.start_us) & (t_us <= window.end_us)]
     return round(1e6 / float(np.median(np.diff(t))), 6)
 
@@ -165,7 +242,8 @@ def write_dataset(path_stem: Path, data: dict[str, np.ndarray], meta: dict) -> N
     np.savez(buf, **data, **{k: np.asarray(v) for k, v in meta.items()})
     atomic_write_bytes(path_stem.with_suffix(".npz"), buf.getvalue())
     header = ",".join(COLUMNS)
-    units = "# units: " + ", ".join(f"{c} [{UNITS[c]}]" for c in COLUMNS)
+    unit = {**UNITS, "u": str(meta.get("u_unit", UNITS["u"]))}
+    units = "# units: " + ", ".join(f"{c} [{unit[c]}]" for c in COLUMNS)
     meta_line = "# " + ", ".join(f"{k}={v}" for k, v in meta.items())
     rows = np.column_stack([data[c] for c in COLUMNS])
     sio = io.StringIO()
@@ -181,28 +259,34 @@ def write_datasets(
     mission: Mission,
     out_dir: Path,
     out_max: float = 100.0,
+    signals: LogSignals = HEXA_SITL_SIGNALS,
 ) -> list[dict]:
     """Cut and write every manoeuvre's dataset; returns one summary dict per file.
 
-    ``out_max`` is the vehicle's virtual-control limit (ATC_OUT_MAX, %): each summary
-    says which share of the window's log records sat at it (``saturated``).
+    ``out_max`` is the vehicle's controller-output limit (hexa-sitl's ATC_OUT_MAX in %,
+    1 for ArduCopter's normalised output): each summary says which share of the window's
+    log records sat at it (``saturated``). ``signals`` says where the autopilot logs what.
     """
     try:
-        log = read_messages(log_path, LOG_MESSAGES)
-    except Exception as exc:  # pymavlink raises many kinds on a broken file
+        log = read_messages(log_path, signals.messages())
+    except Exception as exc:  # a broken file raises many kinds
         raise FileFormatError(f"{log_path}: cannot read the log ({exc})") from None
-    if "VCTL" not in log:
-        raise FileFormatError(f"{log_path}: no VCTL records (not a hexagcs SITL log?)")
+    u_msgs = {msg for msg, _ in signals.u.values()}
+    if not u_msgs & set(log):
+        raise FileFormatError(
+            f"{log_path}: no {'/'.join(sorted(u_msgs))} records (not this autopilot's log?)"
+        )
     out_dir.mkdir(parents=True, exist_ok=True)
-    windows = refine_windows(windows, log)
+    windows = refine_windows(windows, log, signals)
     written = []
     first_of: dict[tuple[str, str], str] = {}
-    t_us = np.asarray(log["VCTL"]["TimeUS"], dtype=np.int64)
     for w in windows:
         m = w.manoeuvre
-        data = cut(log, w, mission.rate_hz)
+        data = cut(log, w, mission.rate_hz, signals)
+        u_msg, u_field = _need(signals.u, m.axis, "controller output")
+        t_us = np.asarray(log[u_msg]["TimeUS"], dtype=np.int64)
         in_window = (t_us >= w.start_us) & (t_us <= w.end_us)
-        u_loop = _field(log, "VCTL", AXIS_COLUMNS[m.axis][0])[in_window]
+        u_loop = _field(log, u_msg, u_field)[in_window]
         saturated = round(saturated_fraction(u_loop, out_max), 4)
         meta = {
             "axis": m.axis,
@@ -213,8 +297,9 @@ def write_datasets(
             "rate_hz": mission.rate_hz,
             "filter_hz": m.filter_hz if m.filter_hz is not None else 0.0,
             # u was held at the loop rate: identification corrects for a slower dataset rate
-            "hold_hz": log_rate_hz(log, w),
+            "hold_hz": log_rate_hz(log, w, signals),
             "saturated": saturated,
+            "u_unit": signals.u_unit,
         }
         write_dataset(out_dir / m.name, data, meta)
         key = (m.axis, m.use)

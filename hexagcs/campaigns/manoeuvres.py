@@ -13,6 +13,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from hexagcs.autopilots.base import Profile
+from hexagcs.autopilots.hexa_sitl import HexaSitl
 from hexagcs.campaigns.mission import SID_SIGNAL, Manoeuvre
 from sitl.flight import excitation as ex
 
@@ -35,30 +37,25 @@ def signal(m: Manoeuvre, t: np.ndarray, rng: np.random.Generator | None = None) 
     )
 
 
-def onboard_params(m: Manoeuvre) -> dict[str, float]:
-    """SID_* parameter values that make the onboard excitation fly ``m``."""
-    return {
-        "SID_AXIS": float(m.sid_axis),
-        "SID_SIGNAL": float(SID_SIGNAL[m.signal]),
-        "SID_MAGNITUDE": float(m.amplitude),
-        "SID_F_START_HZ": float(m.f_start_hz),
-        "SID_F_STOP_HZ": float(m.f_stop_hz),
-        "SID_T_REC": float(m.duration_s if m.signal != "doublet" else m.length_s),
-        "SID_T_FADE_IN": float(m.fade_s),
-        "SID_T_FADE_OUT": float(m.fade_s),
-        "SID_NOISE": float(m.noise),
-        "SID_NOISE_HZ": float(m.noise_hz),
-        "SID_DBL_T": float(m.pulse_s),
-    }
+def onboard_params(m: Manoeuvre, profile: Profile | None = None) -> dict[str, float]:
+    """SID_* parameter values that make the onboard excitation fly ``m`` (on hexa-sitl
+    unless another autopilot's ``profile`` is given), all groups merged."""
+    out: dict[str, float] = {}
+    for group in (profile or HexaSitl()).sid_param_groups(m):
+        out.update(group)
+    return out
 
 
-def stick_value(m: Manoeuvre, value: float, params: Mapping[str, float]) -> float:
+def stick_value(
+    m: Manoeuvre, value: float, params: Mapping[str, float], profile: Profile | None = None
+) -> float:
     """Stick deflection in [−1, 1] that commands ``value`` on the pilot path.
 
-    Roll and pitch sticks command angle (full stick = ANGLE_MAX), the yaw stick commands
-    yaw rate (full stick = ATC_YRATE_MAX), as the vehicle's STABILIZE/ALT_HOLD do.
+    Roll and pitch sticks command angle (full stick = the autopilot's lean limit), the yaw
+    stick commands yaw rate (full stick = its pilot yaw rate), as STABILIZE/ALT_HOLD do.
     """
-    full = params["ATC_YRATE_MAX"] if m.axis == "yaw" else params["ANGLE_MAX"]
+    profile = profile or HexaSitl()
+    full = profile.yaw_rate_max_dps(params) if m.axis == "yaw" else profile.angle_max_deg(params)
     return float(min(max(value / full, -1.0), 1.0))
 
 

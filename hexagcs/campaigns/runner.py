@@ -24,8 +24,10 @@ from typing import Any
 import numpy as np
 
 from hexagcs import __version__, jsontext
+from hexagcs.autopilots import profile_by_key
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
+from hexagcs.campaigns.limits import vehicle_problems
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError, HexaError, NoVehicleError, RefusedError
 from hexagcs.localsitl import LocalSitl
@@ -47,6 +49,11 @@ STEADY_TILT = math.radians(3.0)  # ... level within this
 STEADY_MAX_S = 8.0  # vehicle seconds a gap may be stretched to reach that
 LATE_STICKS = 5  # stick periods between two sends beyond which the stream fell behind
 SATURATED_WARN = 0.05  # share of a window at the virtual-control limit worth a warning
+POSITION_WAIT_S = 20.0  # vehicle s of hover to wait for a position good enough for LOITER
+DOWNLOAD_ATTEMPTS = 4  # tries of a stalled log download, each resuming the last
+HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hover throttle
+HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
+HOLD_KD = 0.06  # ... per m/s of climb
 
 
 class CampaignAborted(HexaError):
@@ -187,6 +194,7 @@ class Runner:
         self._holding = False
         self._last_send = None  # vehicle time of the last stick send of a manoeuvre
         self._stick_gap = 0.0  # longest interval between two such sends (vehicle s)
+        self._hover_samples = []
 
     # -- reporting ------------------------------------------------------------------------
     def _report(self, phase: str, man: str = "", done: float = 0.0, total: float = 0.0) -> None:
@@ -304,8 +312,19 @@ class Runner:
         if t.armed:
             raise RefusedError("pre-flight: the vehicle is already armed")
         self.params = await v.param.fetch_all()
+        profile = v.profile
+        problems = vehicle_problems(self.mission, profile, self.params, self.path)
+        if problems:
+            raise RefusedError(
+                f"pre-flight: {profile.name} cannot fly this mission: " + "; ".join(problems)
+            )
+        self.manifest.data["autopilot"] = {"profile": profile.key, "label": profile.label}
         wanted = dict(self.mission.params)
-        wanted.setdefault("SID_POSHOLD", 1.0 if self.mission.position_hold else 0.0)
+        flown = {**self.params, **wanted}
+        for name, value in profile.campaign_params(flown, self.mission).items():
+            # Logging and the like for this flight only: the vehicle's value comes back.
+            self._restore.setdefault(name, self.params[name])
+            wanted[name] = value
         if self.path == "onboard":
             # Far faster than real time a keep-alive stream cannot be relied on to beat the
             # override timeout; the sticks only hold the throttle, and the runner watches
@@ -327,9 +346,6 @@ class Runner:
             bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
             raise RefusedError(f"pre-flight: parameters refused: {bad}")
         self.params.update(wanted)
-        for name in ("ANGLE_MAX", "ATC_YRATE_MAX"):
-            if name not in self.params:
-                raise RefusedError(f"pre-flight: the vehicle has no {name}")
         self.manifest.data["parameters"] = dict(sorted(self.params.items()))
         if self.sitl is not None or self.opts.sim_truth:
             from sitl.model.linearize import truth_summary
@@ -351,7 +367,7 @@ class Runner:
         target = self.mission.altitude_m
         climb_s = target / 1.0 + 5.0
         for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
-            await v.action.arm()
+            await v.arm(progress=self._on_ready_progress)
             # Climb at once: the stick may not be above mid while arming (as ArduPilot),
             # and an armed vehicle left at idle on the ground disarms after DISARM_DELAY
             # of vehicle time, a few milliseconds of wall time at --speedup max.
@@ -375,10 +391,10 @@ class Runner:
             raise HexaError(
                 f"take-off: the vehicle disarmed on the ground {TAKEOFF_ATTEMPTS} times"
             )
-        if self.mission.position_hold and self.path == "onboard":
-            await v.action.set_mode("LOITER")
         sticks.set(throttle=0.5)
         self._holding = self.path == "pilot"
+        if self.mission.position_hold and self.path == "onboard":
+            await self._hold_position()
         self._report("settle")
         await self._sleep_vehicle(self.mission.settle_s, "settle")
         # The climb overshoots the target height; an excitation that starts while the
@@ -390,6 +406,31 @@ class Runner:
             "settle",
         )
 
+    async def _hold_position(self) -> None:
+        """LOITER, once the vehicle has a position for it; else ALT_HOLD and the sticks.
+
+        An autopilot may arm in ALT_HOLD before its position estimate is good (ArduCopter
+        does, refusing LOITER with "requires position" for a while after).
+        """
+        v = self.vehicle
+        t = v.telemetry
+        end = t.vehicle_time_s() + POSITION_WAIT_S
+        while True:
+            try:
+                await v.action.set_mode("LOITER")
+                return
+            except RefusedError as exc:
+                if t.vehicle_time_s() >= end:
+                    self.manifest.data.setdefault("events", []).append(
+                        f"LOITER refused ({exc}): position held with the sticks in ALT_HOLD"
+                    )
+                    self._holding = True
+                    return
+            await self._sleep_vehicle(1.0, "waiting for a position")
+
+    def _on_ready_progress(self, state) -> None:
+        self._report("pre-arm: " + ("ready" if state.ready else "; ".join(state.problems)))
+
     # The pilot path: the stick signal of the running manoeuvre, plus a slow position loop
     # so a long sweep does not wander off (the onboard path holds position onboard).
     _pilot: tuple[Manoeuvre, float, np.ndarray, float] | None = None
@@ -397,7 +438,14 @@ class Runner:
     def _on_stick_send(self, sticks, _t: float) -> None:
         if self.vehicle is None:
             return
+        if self._manual_thr is not None:
+            self._manual_throttle_sticks(sticks)
+            return
         if self._pilot is None:
+            tel = self.vehicle.telemetry
+            if tel.armed and tel.throttle > 0 and abs(tel.climb) < SETTLED_CLIMB * 3:
+                self._hover_samples.append(tel.throttle / 100.0)
+                del self._hover_samples[: -4 * HOVER_SAMPLES]
             if self._holding:
                 corr_r, corr_p = self._position_correction()
                 sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
@@ -410,7 +458,7 @@ class Runner:
         self._last_send = now
         k = int((now - t0) * rate)
         value = float(sig[k]) if 0 <= k < len(sig) else 0.0
-        stick = mv.stick_value(m, value, self.params)
+        stick = mv.stick_value(m, value, self.params, self.vehicle.profile)
         corr_r, corr_p = self._position_correction()
         # The correction acts on the excited axis too: it is slow enough to leave the
         # excited band alone and removes the drift a sweep's first period starts.
@@ -430,7 +478,7 @@ class Runner:
         yaw = tel.attitude.yaw
         a_fwd = math.cos(yaw) * an + math.sin(yaw) * ae
         a_right = -math.sin(yaw) * an + math.cos(yaw) * ae
-        full = math.radians(self.params.get("ANGLE_MAX", 25.0))
+        full = math.radians(self.vehicle.profile.angle_max_deg(self.params))
         lim = math.radians(10.0) / full
         roll = max(min(math.atan(a_right / 9.81) / full, lim), -lim)
         pitch = max(min(-math.atan(a_fwd / 9.81) / full, lim), -lim)
@@ -439,36 +487,58 @@ class Runner:
     async def _fly_onboard(self, m: Manoeuvre) -> Window:
         v = self.vehicle
         t = v.telemetry
-        report = await v.param.upload(mv.onboard_params(m))
-        if not report.ok:
-            bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
-            raise RefusedError(f"{m.name}: excitation parameters refused: {bad}")
+        profile = v.profile
+        for group in profile.sid_param_groups(m):
+            report = await v.param.upload(group)
+            if not report.ok:
+                bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
+                raise RefusedError(f"{m.name}: excitation parameters refused: {bad}")
+        hover_mode = t.mode_name
+        if hover_mode not in profile.systemid_from:
+            entry = profile.systemid_from[0]
+            if entry in profile.manual_throttle_modes:
+                await self._begin_manual_throttle(m)
+            await v.action.set_mode(entry)
         # Windows are marked with reported vehicle time, never extrapolated: the log
         # snaps them to the excitation it recorded, as long as they overlap it.
         start_us = t.time_boot_ms * 1000
         seq0 = t.text_seq
-        await v.action.set_mode("SYSTEMID")
-        total = m.length_s
+        total = profile.sid_length_s(m)
         stopped: list[str] = []
+        done_text: list[str] = []
         texts_read = [seq0]
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
             self._report("manoeuvre", m.name, elapsed, total)
             if t.text_seq != texts_read[0]:  # only when a text came: checked per message
-                stopped.extend(
-                    x.text
-                    for x in t.texts_since(texts_read[0])
-                    if x.text.startswith("SystemID: stopped")
-                )
+                for x in t.texts_since(texts_read[0]):
+                    if x.text.startswith(profile.systemid_end_texts):
+                        stopped.append(x.text)
+                    elif profile.systemid_finished_text and x.text.startswith(
+                        profile.systemid_finished_text
+                    ):
+                        done_text.append(x.text)
                 texts_read[0] = t.text_seq
+            over = elapsed >= total or bool(stopped) or bool(done_text)
+            if not profile.systemid_leaves_itself:
+                return over
             # Until a heartbeat reports SYSTEMID the mode still reads as the one before;
             # the excitation cannot end before its length has passed, unless the vehicle
             # says it stopped it (SID_ANG_ERR: the attitude got away).
-            return (elapsed >= total or bool(stopped)) and t.mode_name != "SYSTEMID"
+            return over and t.mode_name != "SYSTEMID"
 
-        await self._watch(finished, total + 2.0, m.name)
-        end_us = t.time_boot_ms * 1000
+        try:
+            await v.action.set_mode("SYSTEMID")
+            await self._watch(finished, total + 2.0, m.name)
+            end_us = t.time_boot_ms * 1000
+        finally:
+            if t.mode_name != hover_mode and t.armed:
+                # Back to the altitude-holding hover (the mode stays in SYSTEMID when done);
+                # after an abort the landing that follows takes over either way.
+                with contextlib.suppress(HexaError):
+                    await v.action.set_mode(hover_mode)
+            self._end_manual_throttle()
         if stopped:
             flown = (end_us - start_us) * 1e-6
             self.manifest.data.setdefault("events", []).append(
@@ -476,6 +546,45 @@ class Runner:
                 f"({stopped[0]}); its dataset holds what was flown"
             )
         return Window(m, start_us, end_us)
+
+    # Manual throttle (ArduCopter's SYSTEMID is entered from STABILIZE): the runner flies
+    # the throttle stick at the hover throttle and holds height and position with slow
+    # stick loops, as a pilot would; the vehicle holds neither in these modes.
+    _manual_thr: tuple[float, float, Manoeuvre] | None = None  # (hover 0…1, height, manoeuvre)
+    _hover_samples: list[float] = []
+
+    async def _begin_manual_throttle(self, m: Manoeuvre) -> None:
+        v = self.vehicle
+        profile = v.profile
+        if profile.hover_throttle_param:
+            # The hover throttle is learnt in flight; the stick curve uses the learnt value.
+            with contextlib.suppress(HexaError):
+                name = profile.hover_throttle_param
+                self.params[name] = await v.param.get(name)
+        samples = self._hover_samples[-HOVER_SAMPLES:]
+        measured = float(np.median(samples)) if samples else None
+        hover = profile.hover_throttle(measured, self.params)
+        self.flight.setdefault("hover_throttle", []).append(round(hover, 4))
+        self._manual_thr = (hover, v.telemetry.altitude, m)
+        self._on_stick_send(v.manual.sticks, 0.0)
+        v.manual.send_once()
+
+    def _end_manual_throttle(self) -> None:
+        if self._manual_thr is None:
+            return
+        self._manual_thr = None
+        if self.vehicle is not None:
+            self.vehicle.manual.sticks.set(roll=0.0, pitch=0.0, throttle=0.5)
+
+    def _manual_throttle_sticks(self, sticks) -> None:
+        hover, height, m = self._manual_thr
+        tel = self.vehicle.telemetry
+        thr = hover
+        if m.axis != "thrust":  # a thrust excitation must not be fought
+            thr += HOLD_KP * (height - tel.altitude) - HOLD_KD * tel.climb
+        stick = self.vehicle.profile.throttle_stick_for(thr, self.params)
+        roll, pitch = self._position_correction()
+        sticks.set(roll=roll, pitch=pitch, throttle=stick)
 
     async def _fly_pilot(self, m: Manoeuvre) -> Window:
         t = self.vehicle.telemetry
@@ -565,10 +674,20 @@ class Runner:
 
     async def _download(self) -> Path | None:
         v = self.vehicle
-        entries = await v.logs.list()
-        if not entries:
-            return None
-        last = max(entries, key=lambda e: e.id)
+        if v.profile.log_settle_s > 0:
+            # Written on after disarming: download it once it stopped growing.
+            try:
+                last = await v.logs.settled(None, v.profile.log_settle_s)
+            except NoVehicleError as exc:
+                if "no log" in str(exc):
+                    return None
+                raise
+            entries = [last]
+        else:
+            entries = await v.logs.list()
+            if not entries:
+                return None
+            last = max(entries, key=lambda e: e.id)
         self.flight["log_id"] = last.id  # known before the download: --resume fetches it
         return await self._download_flight_log(self.flight, entries)
 
@@ -577,8 +696,19 @@ class Runner:
         if entry is None:
             raise HexaError(f"the vehicle no longer has log {flight['log_id']}")
         path = self.out / f"flight{flight['number']}.bin"
-        self._report("log download")
-        await self.vehicle.logs.download(entry.id, path, entry=entry)
+        self._report("log download", done=0.0, total=entry.size)
+
+        def progress(p) -> None:
+            self._report("log download", done=float(p.done), total=float(p.total))
+
+        for attempt in range(1, DOWNLOAD_ATTEMPTS + 1):
+            try:
+                await self.vehicle.logs.download(entry.id, path, entry=entry, progress=progress)
+                break
+            except NoVehicleError:
+                # A stalled transfer keeps what came (NAME.part): the next try resumes.
+                if attempt == DOWNLOAD_ATTEMPTS:
+                    raise
         flight["log"] = path.name
         return path
 
@@ -720,9 +850,13 @@ class Runner:
             if wins:
                 windows_by_log.append((self.out / f["log"], wins))
         datasets: list[dict] = []
-        out_max = float(m.data.get("parameters", {}).get("ATC_OUT_MAX", 100.0))
+        profile = profile_by_key(m.data.get("autopilot", {}).get("profile", "hexa_sitl"))
+        out_max = profile.output_limit(m.data.get("parameters", {}))
+        signals = profile.log_signals()
         for log, wins in windows_by_log:
-            datasets += write_datasets(log, wins, self.mission, self.out / "datasets", out_max)
+            datasets += write_datasets(
+                log, wins, self.mission, self.out / "datasets", out_max, signals
+            )
         m.data["datasets"] = datasets
         m.data["warnings"] = saturation_warnings(datasets, out_max, SATURATED_WARN)
         m.save()

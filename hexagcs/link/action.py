@@ -15,7 +15,6 @@ from collections.abc import Sequence
 from hexagcs.errors import NoVehicleError, RefusedError, UsageError
 from hexagcs.link.connection import MavConnection
 from hexagcs.link.mav import (
-    COPTER_MODE_NAMES,
     COPTER_MODES,
     FORCE_MAGIC,
     RESULT_NAMES,
@@ -141,22 +140,25 @@ class Action:
         await self._confirm(lambda t: not t.armed, timeout, "disarmed")
 
     async def set_mode(self, mode: str | int, timeout: float = 3.0) -> int:
-        """Change flight mode by ArduCopter name (``"ALT_HOLD"``) or number; returns it.
+        """Change flight mode by name (``"ALT_HOLD"``) or number; returns it.
+
+        Names are those of the vehicle's autopilot (``telemetry.modes``).
 
         Raises
         ------
         UsageError
-            For a name that is not an ArduCopter mode.
+            For a name that is not one of the autopilot's modes.
         RefusedError
             When the vehicle refuses (with its reason).
         """
-        number = mode_number(mode)
+        number = mode_number(mode, self.tm.modes)
+        label = self.tm.mode_label(number)
         await self.command_checked(
             M.MAV_CMD_DO_SET_MODE,
             (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
-            f"mode {mode_label(number)}",
+            f"mode {label}",
         )
-        await self._confirm(lambda t: t.custom_mode == number, timeout, f"in {mode_label(number)}")
+        await self._confirm(lambda t: t.custom_mode == number, timeout, f"in {label}")
         return number
 
     async def request_message(self, msg_id: int) -> int:
@@ -180,18 +182,13 @@ class Action:
             ) from None
 
 
-def mode_number(mode: str | int) -> int:
-    """ArduCopter custom_mode of a name (any case) or number."""
+def mode_number(mode: str | int, modes: dict[str, int] = COPTER_MODES) -> int:
+    """custom_mode of a name (any case) or number in the table ``modes``."""
     if isinstance(mode, int):
         return mode
     text = str(mode).strip().upper()
     if text.isdigit():
         return int(text)
-    if text not in COPTER_MODES:
-        raise UsageError(f"unknown mode {mode!r}; known: {', '.join(sorted(COPTER_MODES))}")
-    return COPTER_MODES[text]
-
-
-def mode_label(number: int) -> str:
-    """Name of an ArduCopter mode number (the number when unknown)."""
-    return COPTER_MODE_NAMES.get(number, str(number))
+    if text not in modes:
+        raise UsageError(f"unknown mode {mode!r}; known: {', '.join(sorted(modes))}")
+    return modes[text]

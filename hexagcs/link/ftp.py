@@ -5,7 +5,8 @@ complete, padding, offset) and up to 239 data bytes. Control requests (open, lis
 terminate, CRC) wait for the reply whose sequence number follows theirs, with retries.
 A download runs two sessions on the same file: one streams burst reads from the highest
 offset received, the other fills gaps with single reads, driven by
-:class:`~hexagcs.link.transfer.Transfer`. Replies are read straight from the raw payload
+:class:`~hexagcs.link.transfer.Transfer`; a vehicle that keeps one session at a time
+(ArduPilot) gets both on that one. Replies are read straight from the raw payload
 (pymavlink would build a list of 251 integers for each).
 """
 
@@ -120,6 +121,8 @@ class _FtpDriver:
             return  # an older burst, already followed by the latest
         if r.burst_complete or len(r.data) < MAX_DATA:
             xfer.restart_stream()  # nothing queued behind it: ask from the top
+        elif self.streams[0] == self.streams[1]:
+            return  # one session: a new burst request would cut this one short
         elif r.offset >= self.latest_start + BURST_AHEAD * MAX_DATA:
             nxt = self.latest_start + BURST_PACKETS * MAX_DATA
             if nxt < self.size:
@@ -330,23 +333,39 @@ class FtpClient:
                     raise FileFormatError(
                         f"{path}: {size} bytes over FTP, {expected_size} expected"
                     )
-                for _ in range(2):
-                    sessions.append((await self.open_ro(path))[0])
+                try:
+                    for _ in range(2):
+                        sessions.append((await self.open_ro(path))[0])
+                except (FtpError, FileFormatError):
+                    # One session at a time (ArduPilot): bursts and gap reads share it.
+                    del sessions[1:]
+                    self._next_session = first
+                streams = (sessions[0], sessions[1 % len(sessions)])
                 mem = None
                 if sink is None:
                     mem = MemorySink(size)
                     sink = mem
-                xfer = Transfer(size, sink, received, progress, gap_timeout=0.05, idle_timeout=0.03)
-                driver = _FtpDriver(self, (sessions[0], sessions[1]), sessions[2], size)
+                xfer = Transfer(
+                    size,
+                    sink,
+                    received,
+                    progress,
+                    gap_timeout=0.05,
+                    # One session: a burst restarted while the last still runs doubles it.
+                    idle_timeout=0.03 if len(sessions) > 1 else 0.5,
+                    exact_size=expected_size is not None,
+                )
+                driver = _FtpDriver(self, streams, sessions[-1], size)
                 for s in sessions:
                     self._transfers[s] = (xfer, driver)
                 await xfer.run(driver)
                 self.last_requests = xfer.requests
+                size = xfer.size
             finally:
                 for s in sessions:
                     self._transfers.pop(s, None)
                     await self.terminate(s)
-        return size, (bytes(mem.data) if mem is not None else None)
+        return size, (bytes(mem.data[:size]) if mem is not None else None)
 
     def close(self) -> None:
         self.conn.set_raw_handler(MSG_ID, None)

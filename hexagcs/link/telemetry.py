@@ -4,7 +4,8 @@
 updates plain attributes (mode, armed, attitude, desired rates, RC channels, servo
 outputs, virtual controls, position, altitude, vehicle time, STATUSTEXT messages, link
 quality). Read them at any time; :meth:`Telemetry.wait_for` waits for a condition on
-them. Angles are radians and rates rad/s as on the wire; the virtual controls
+them. ``altitude`` is the height above home (GLOBAL_POSITION_INT's relative altitude
+when the vehicle sends it, VFR_HUD's otherwise). Angles are radians and rates rad/s as on the wire; the virtual controls
 Up, Uq, Ur, Uw are in percent (−100…100) like the vehicle's mixer inputs.
 """
 
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from hexagcs.link.connection import LinkStats, MavConnection
-from hexagcs.link.mav import COPTER_MODE_NAMES, M, text_field
+from hexagcs.link.mav import COPTER_MODES, M, text_field
 
 STATUSTEXT_KEEP = 200
 #: Longest extrapolation of the vehicle clock past its last report (wall seconds): when
@@ -83,6 +84,15 @@ class Position:
     vy: float = 0.0
     vz: float = 0.0
     time_boot_ms: int = 0
+
+
+@dataclass(frozen=True)
+class SysStatus:
+    """The sensor bit fields (MAV_SYS_STATUS_SENSOR) of the last SYS_STATUS."""
+
+    present: int = 0
+    enabled: int = 0
+    health: int = 0
 
 
 class StatusText(NamedTuple):
@@ -207,6 +217,9 @@ class Telemetry:
     climb: float = 0.0
     throttle: int = 0
     battery_voltage: float | None = None
+    sys_status: SysStatus | None = None
+    #: Flight mode name → number of the autopilot (its profile sets it on connecting).
+    modes: dict[str, int] = field(default_factory=lambda: dict(COPTER_MODES))
     acc: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s² (SCALED_IMU / HIGHRES_IMU)
     gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s
     messages: deque[StatusText] = field(default_factory=lambda: deque(maxlen=STATUSTEXT_KEEP))
@@ -214,6 +227,7 @@ class Telemetry:
     last_heartbeat: float = -math.inf  # time.monotonic()
     seen: set[str] = field(default_factory=set)  # message types received so far
     _text_seq: int = 0
+    _relative_alt: bool = False  # altitude comes from GLOBAL_POSITION_INT.relative_alt
     _chunks: dict[int, list[bytes]] = field(default_factory=dict)
     _waiters: list[tuple[Callable[[Telemetry], bool], asyncio.Future]] = field(default_factory=list)
 
@@ -226,6 +240,7 @@ class Telemetry:
             "NAMED_VALUE_FLOAT": self._named_value,
             "LOCAL_POSITION_NED": self._position,
             "VFR_HUD": self._vfr_hud,
+            "GLOBAL_POSITION_INT": self._global_position,
             "RC_CHANNELS": self._rc,
             "SERVO_OUTPUT_RAW": self._servo,
             "SYS_STATUS": self._sys_status,
@@ -244,10 +259,23 @@ class Telemetry:
 
     @property
     def mode_name(self) -> str:
-        """Flight mode name (ArduCopter numbering), "" before the first HEARTBEAT."""
+        """Flight mode name (the autopilot's numbering), "" before the first HEARTBEAT."""
         if self.custom_mode is None:
             return ""
-        return COPTER_MODE_NAMES.get(self.custom_mode, str(self.custom_mode))
+        return self.mode_label(self.custom_mode)
+
+    def mode_label(self, number: int) -> str:
+        """Name of mode ``number`` (the number when unknown)."""
+        for name, n in self.modes.items():
+            if n == number:
+                return name
+        return str(number)
+
+    def prearm_texts(self, last: int = 20) -> list[str]:
+        """The vehicle's latest distinct "PreArm: …" STATUSTEXTs (ArduPilot's way of
+        saying which pre-arm check fails), oldest first."""
+        texts = [t.text for t in list(self.messages)[-last:] if t.text.startswith("PreArm")]
+        return list(dict.fromkeys(texts))
 
     @property
     def time_boot_ms(self) -> int:
@@ -388,9 +416,16 @@ class Telemetry:
         self.position = Position(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.time_boot_ms)
 
     def _vfr_hud(self, m: Any) -> None:
-        self.altitude = float(m.alt)
+        if not self._relative_alt:
+            self.altitude = float(m.alt)
         self.climb = float(m.climb)
         self.throttle = int(m.throttle)
+
+    def _global_position(self, m: Any) -> None:
+        # VFR_HUD's alt is above mean sea level on ArduPilot; the height above home is
+        # what take-off, hover and landing are judged by.
+        self._relative_alt = True
+        self.altitude = m.relative_alt / 1000.0
 
     def _rc(self, m: Any) -> None:
         self.rc_channels = [getattr(m, f"chan{i}_raw") for i in range(1, 19)]
@@ -399,6 +434,11 @@ class Telemetry:
         self.servo_outputs = [getattr(m, f"servo{i}_raw") for i in range(1, 17)]
 
     def _sys_status(self, m: Any) -> None:
+        self.sys_status = SysStatus(
+            int(m.onboard_control_sensors_present),
+            int(m.onboard_control_sensors_enabled),
+            int(m.onboard_control_sensors_health),
+        )
         if m.voltage_battery not in (0, 0xFFFF):
             self.battery_voltage = m.voltage_battery / 1000.0
 

@@ -83,6 +83,8 @@ class Transfer:
         What is already there (resuming a partial download).
     progress : callable, optional
         Called with a :class:`Progress` about ten times a second and at the end.
+    exact_size : bool
+        False when ``size`` is only the vehicle's estimate: the file may end earlier.
     gap_timeout : float
         Seconds after which a gap request without an answer is sent again, at most;
         once round trips have been measured, three of them (at least 8 ms).
@@ -101,8 +103,10 @@ class Transfer:
         gap_timeout: float = 0.05,
         idle_timeout: float = 0.2,
         stall_timeout: float = 5.0,
+        exact_size: bool = True,
     ) -> None:
         self.size = int(size)
+        self.exact_size = exact_size
         self.sink = sink
         self.got = received if received is not None else RangeSet()
         self.progress = progress
@@ -113,6 +117,7 @@ class Transfer:
         self.hwm = self.got.end  # end of the highest chunk received
         self.done_bytes = self.got.total
         self._gaps: dict[int, float] = {}  # gap start → when it was last asked for
+        self._last_gap_ask = 0.0
         self._complete = asyncio.Event()
         self._error: Exception | None = None
         self.last_data = time.monotonic()
@@ -161,7 +166,15 @@ class Transfer:
             self._complete.set()
 
     def file_ends_at(self, offset: int) -> None:
-        """The vehicle says the file ends at ``offset``: fail if that is short."""
+        """The vehicle says the file ends at ``offset``: fail if that is short, unless the
+        size was announced as an estimate (``exact_size`` False: ArduPilot's generated
+        ``@PARAM/param.pck`` is shorter than the size its open reports)."""
+        if not self.exact_size and offset < self.size:
+            self.size = offset
+            self.done_bytes = offset - sum(e - s for s, e in self.got.missing(0, offset))
+            if self.done_bytes >= self.size:
+                self._complete.set()
+            return
         if offset < self.size and self._error is None:
             self._error = FileFormatError(
                 f"the vehicle announced {self.size} bytes but the file ends at {offset}"
@@ -191,6 +204,9 @@ class Transfer:
     def _service_gaps(self, now: float) -> None:
         drv = self.driver
         assert drv is not None
+        if getattr(drv, "one_request", False):
+            self._service_gaps_one_request(now)
+            return
         timeout = self.gap_timeout
         if self.rtt is not None:
             timeout = min(max(3.0 * self.rtt, MIN_GAP_TIMEOUT_S), timeout)
@@ -211,6 +227,22 @@ class Transfer:
                     self._gaps[pos] = now
                     self.requests += 1
                 pos = nxt
+
+    def _service_gaps_one_request(self, now: float) -> None:
+        """A vehicle that serves one request at a time (ArduPilot: each LOG_REQUEST_DATA
+        replaces the last): the stream runs to the end, then runs again from the first gap,
+        asked only when the data has stopped coming."""
+        if self.hwm < self.size:
+            return
+        if now - max(self.last_data, self._last_gap_ask) < self.idle_timeout:
+            return
+        for s, _e in self.got.missing(0, self.size):
+            # From the gap on to the end, as the first request: a range request for the
+            # same log went unanswered by ArduCopter once its stream had ended.
+            self.driver.stream_from(s)
+            self.requests += 1
+            self._last_gap_ask = now
+            return
 
     def _report(self, now: float, final: bool = False) -> None:
         t0, b0 = self._rate_mark

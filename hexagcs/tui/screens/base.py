@@ -78,4 +78,4 @@ class HexaScreen(Screen):
         if vehicle is None:
             status.set_state(self.hexa.connection_state)
         else:
-            status.update_from(vehicle.telemetry)
+            status.update_from(vehicle.telemetry, vehicle.profile.label)

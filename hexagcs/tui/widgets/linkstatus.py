@@ -1,4 +1,4 @@
-"""One status line: link health, flight mode, arming, altitude, battery."""
+"""One status line: link health, autopilot, flight mode, arming, altitude, battery."""
 
 from __future__ import annotations
 
@@ -46,14 +46,16 @@ class LinkStatus(Widget):
         self._text = Text(state, DIM)
         self.refresh()
 
-    def update_from(self, tm: Telemetry) -> None:
-        """Build the line from the telemetry now."""
+    def update_from(self, tm: Telemetry, autopilot: str = "") -> None:
+        """Build the line from the telemetry now; ``autopilot`` names what flies it."""
         q = tm.link
         label, style = link_style(q.heartbeat_age)
         t = Text(no_wrap=True, overflow="crop")
         t.append(f"● {label}", style)
         age = f"{q.heartbeat_age:.1f}s" if math.isfinite(q.heartbeat_age) else "–"
         t.append(f" hb {age} loss {q.loss_percent:.1f}% ", DIM)
+        if autopilot:
+            t.append(f"{autopilot} ", DIM)
         t.append(f" {tm.mode_name or '?'} ", Style(bold=True, reverse=True))
         t.append(" ")
         t.append(" ARMED " if tm.armed else "DISARMED", ARMED if tm.armed else DISARMED)

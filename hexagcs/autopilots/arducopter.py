@@ -1,0 +1,213 @@
+"""ArduCopter (ArduPilot's multicopter firmware), on a real vehicle or in its SITL.
+
+What it does differently from hexa-sitl, as its documentation and code say:
+
+- It sends no telemetry streams until asked (REQUEST_DATA_STREAM or
+  SET_MESSAGE_INTERVAL; its ``SRn_*`` rates start at 0).
+- It arms only with the throttle stick at the bottom, after its pre-arm checks pass
+  (SYS_STATUS's pre-arm bit; "PreArm: …" STATUSTEXTs say what fails).
+- RC channel 5 (and up) are its flight-mode switch and auxiliary functions: a ground
+  station overrides the four stick channels of RCMAP_* only and sends 65535 elsewhere.
+- Its System ID mode (25) flies an exponential chirp only, entered in flight from a
+  manual-throttle mode (STABILIZE or ACRO): the pilot's throttle still flies the vehicle
+  while it runs, and it stays in the mode when done. ``SID_AXIS`` 1–3 add to the roll,
+  pitch angle and yaw rate input, 7–9 to the body rate targets, 10–13 to the mixer;
+  ``SID_MAGNITUDE`` is deg, deg/s or a fraction of full output (0–1); ``SID_T_REC`` is at
+  most 255 s; the other ``SID_*`` parameters appear only once ``SID_AXIS`` is non-zero.
+- Its rate controllers (AC_PID) act on the rate error in rad/s with output normalised
+  to ±1, FF, target/error/derivative filters in Hz (``_FLTT``, ``_FLTE``, ``_FLTD``) and
+  IMAX, at ``SCHED_LOOP_RATE``.
+- ``ANGLE_MAX`` is in centidegrees; its logs hold RATE, PIDR/P/Y, SIDS/SIDD at the loop
+  rate only with LOG_BITMASK's fast-attitude bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from hexagcs.autopilots.base import AXIS_CODES, Profile, RateGainNames
+from hexagcs.link.mav import M
+
+SID_AXES = {
+    ("roll", "angle"): 1,
+    ("pitch", "angle"): 2,
+    ("roll", "rate"): 7,
+    ("pitch", "rate"): 8,
+    ("yaw", "rate"): 9,
+    ("roll", "output"): 10,
+    ("pitch", "output"): 11,
+    ("yaw", "output"): 12,
+    ("thrust", "output"): 13,
+}
+#: Seconds SYSTEMID waits after it is entered before the chirp starts.
+SYSTEMID_DELAY_S = 1.0
+#: LOG_BITMASK bits: ATTITUDE_FAST (ATT, RATE, PIDs and SIDD every loop with MEDIUM),
+#: ATTITUDE_MEDIUM, PID.
+LOG_ATTITUDE_FAST = 1 << 0
+LOG_ATTITUDE_MED = 1 << 1
+LOG_PID = 1 << 12
+#: Dead zone (PWM µs) of the throttle channel when RCn_DZ is not known.
+THROTTLE_DZ_DEFAULT = 30.0
+
+
+def pilot_throttle(stick_in: float, hover: float) -> float:
+    """Throttle (0…1) of ArduCopter's manual-throttle modes for normalised stick input
+    ``stick_in`` (0…1, mid stick 0.5): a cubic expo that puts ``hover`` at mid stick."""
+    expo = min(max(-(hover - 0.5) / 0.375, -0.5), 1.0)
+    return stick_in * (1.0 - expo) + expo * stick_in**3
+
+
+def stick_input_for(throttle: float, hover: float) -> float:
+    """The inverse of :func:`pilot_throttle` (bisection; the cubic rises monotonically)."""
+    lo, hi = 0.0, 1.0
+    target = min(max(throttle, 0.0), 1.0)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if pilot_throttle(mid, hover) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+class ArduCopter(Profile):
+    key = "arducopter"
+    name = "ArduCopter"
+    marker_params = ("FORMAT_VERSION", "SCHED_LOOP_RATE", "MOT_THST_HOVER")
+    sid_axes = SID_AXES
+    sid_signals: Mapping[str, int] = {}
+    sid_noise = False
+    sid_output_per_percent = 0.01
+    sid_record_max_s = 255.0
+    rate_output_unit = "1"
+    loop_rate_param = "SCHED_LOOP_RATE"
+    hover_throttle_param = "MOT_THST_HOVER"
+    arm_throttle = 0.0
+    log_settle_s = 2.0
+    # Its MAVFTP keeps one session, and burst reads on it ran at a tenth of the rate of
+    # LOG_REQUEST_DATA (2 MB: 8 s against minutes); MAVFTP stays available on request.
+    log_method = "log"
+    log_requests_queued = False
+    systemid_from = ("STABILIZE", "ACRO")
+    systemid_leaves_itself = False
+    systemid_end_texts = ("SystemID Stopped", "SystemID Parameter Error")
+    systemid_finished_text = "SystemID Finished"
+    # About 3.5 kB/s of vehicle time: a telemetry radio (57600 baud) carries it, and on a
+    # link near its limit ArduPilot drops what does not fit, COMMAND_ACKs included (arming
+    # went unanswered with twice these rates and every classic stream on top).
+    stream_rates_hz = {
+        M.MAVLINK_MSG_ID_ATTITUDE: 25.0,
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+        M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+        M.MAVLINK_MSG_ID_VFR_HUD: 5.0,
+        M.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+        M.MAVLINK_MSG_ID_SYSTEM_TIME: 2.0,
+        M.MAVLINK_MSG_ID_RC_CHANNELS: 5.0,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 5.0,
+        M.MAVLINK_MSG_ID_SCALED_IMU: 5.0,
+    }
+
+    @classmethod
+    def matches(cls, identity) -> bool:
+        return identity.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and super().matches(identity)
+
+    rc_map_params = ("RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW")
+
+    def channel_map(self, params: Mapping[str, float]) -> tuple[int, int, int, int]:
+        chans = [
+            int(params.get(n, d)) for n, d in zip(self.rc_map_params, (1, 2, 3, 4), strict=True)
+        ]
+        return (chans[0], chans[1], chans[2], chans[3])
+
+    def throttle_stick_for(self, throttle: float, params: Mapping[str, float]) -> float:
+        """Stick (0…1 of 1000–2000 µs) giving ``throttle`` in STABILIZE/ACRO/SYSTEMID.
+
+        ArduCopter scales the throttle channel from RCn_MIN plus its dead zone to
+        RCn_MAX into 0…1000 and applies the hover-centred expo of
+        :func:`pilot_throttle` with MOT_THST_HOVER.
+        """
+        ch = self.channel_map(params)[2]
+        lo = float(params.get(f"RC{ch}_MIN", 1000.0))
+        hi = float(params.get(f"RC{ch}_MAX", 2000.0))
+        dz = float(params.get(f"RC{ch}_DZ", THROTTLE_DZ_DEFAULT))
+        hover = float(params.get("MOT_THST_HOVER", 0.35))
+        x = stick_input_for(throttle, hover)
+        pwm = lo + dz + x * (hi - lo - dz)
+        return min(max((pwm - 1000.0) / 1000.0, 0.0), 1.0)
+
+    def angle_max_deg(self, params: Mapping[str, float]) -> float:
+        return float(params["ANGLE_MAX"]) / 100.0
+
+    def yaw_rate_max_dps(self, params: Mapping[str, float]) -> float:
+        for name in ("PILOT_Y_RATE", "ACRO_Y_RATE"):
+            if name in params and params[name] > 0:
+                return float(params[name])
+        return 202.5
+
+    def sid_param_groups(self, m) -> list[dict[str, float]]:
+        amp = float(m.amplitude)
+        if m.input == "output":
+            amp *= self.sid_output_per_percent
+        # SID_AXIS first: the others are hidden (and refused) while it is 0.
+        return [
+            {"SID_AXIS": float(SID_AXES[(m.axis, m.input)])},
+            {
+                "SID_MAGNITUDE": amp,
+                "SID_F_START_HZ": float(m.f_start_hz),
+                "SID_F_STOP_HZ": float(m.f_stop_hz),
+                "SID_T_REC": float(m.duration_s),
+                "SID_T_FADE_IN": float(m.fade_s),
+                "SID_T_FADE_OUT": float(m.fade_s),
+            },
+        ]
+
+    def sid_length_s(self, m) -> float:
+        # It ends after the delay, fade-in, two periods at the start frequency, the
+        # recording and the fade-out (the chirp itself is over after SID_T_REC).
+        return SYSTEMID_DELAY_S + 2.0 * m.fade_s + 2.0 / m.f_start_hz + m.duration_s
+
+    def hover_throttle(self, measured: float | None, params: Mapping[str, float]) -> float:
+        # VFR_HUD reports the throttle in whole percent, cut off (not rounded).
+        return super().hover_throttle(None if measured is None else measured + 0.005, params)
+
+    def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
+        mask = int(params.get("LOG_BITMASK", 0))
+        wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | LOG_PID
+        return {} if wanted == mask else {"LOG_BITMASK": float(wanted)}
+
+    rate_output_limit = 1.0
+
+    def log_signals(self):
+        """RATE: RDes/R/ROut (deg/s, deg/s, ±1) and the pitch and yaw columns; ATT for the
+        angles; SIDD's Targ for the excitation (no axis field: its windows are the
+        stretches SYSTEMID logged with a non-zero target)."""
+        from hexagcs.campaigns.datasets import LogSignals
+
+        deg = 3.141592653589793 / 180.0
+        return LogSignals(
+            u={"roll": ("RATE", "ROut"), "pitch": ("RATE", "POut"), "yaw": ("RATE", "YOut")},
+            u_unit="1",
+            y={"roll": ("RATE", "R"), "pitch": ("RATE", "P"), "yaw": ("RATE", "Y")},
+            y_scale=deg,
+            angle={"roll": ("ATT", "Roll"), "pitch": ("ATT", "Pitch"), "yaw": ("ATT", "Yaw")},
+            ref_angle={"roll": ("ATT", "DesRoll"), "pitch": ("ATT", "DesPitch")},
+            ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
+            truth={},
+            excitation=("SIDD", "Targ"),
+            excitation_axis=None,
+            exc_scale={"angle": deg, "rate": deg, "output": 1.0},
+        )
+
+    def rate_gain_names(self, axis: str) -> RateGainNames:
+        x = AXIS_CODES[axis]
+        return RateGainNames(
+            p=f"ATC_RAT_{x}_P",
+            i=f"ATC_RAT_{x}_I",
+            d=f"ATC_RAT_{x}_D",
+            imax=f"ATC_RAT_{x}_IMAX",
+            ff=f"ATC_RAT_{x}_FF",
+            filt_target=f"ATC_RAT_{x}_FLTT",
+            filt_error=f"ATC_RAT_{x}_FLTE",
+            filt_derivative=f"ATC_RAT_{x}_FLTD",
+        )

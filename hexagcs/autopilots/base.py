@@ -1,0 +1,308 @@
+"""What differs between autopilots, behind one interface: :class:`Profile`.
+
+A profile says how one autopilot numbers and names its flight modes, which telemetry it
+must be asked for, how it arms, which RC channels a ground station may override, how its
+System ID mode (``SID_*``) is configured and what it logs, and what its rate controller's
+parameters are called. The vehicle API, the command line, campaigns and the UI ask the
+connected vehicle's profile (``vehicle.profile``) instead of testing which autopilot it is.
+
+:class:`Identity` is what the vehicle said about itself: HEARTBEAT (autopilot, type),
+AUTOPILOT_VERSION (version, custom version) and which of the profiles' marker parameters
+it has. :func:`hexagcs.autopilots.identify` gathers it and picks the profile.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from hexagcs.link.mav import COPTER_MODES, M
+
+AXIS_CODES = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+
+
+@dataclass(frozen=True)
+class Identity:
+    """What a vehicle reported about itself.
+
+    Attributes
+    ----------
+    autopilot, mav_type : int
+        HEARTBEAT ``autopilot`` (MAV_AUTOPILOT) and ``type`` (MAV_TYPE).
+    version : str
+        AUTOPILOT_VERSION ``flight_sw_version`` as ``MAJOR.MINOR.PATCH[-type]`` ("" when
+        the vehicle did not answer).
+    custom_version : str
+        ``flight_custom_version`` as text (ArduPilot: the first 8 hex digits of its git
+        commit), "" when empty.
+    markers : frozenset of str
+        The profiles' marker parameters the vehicle has.
+    """
+
+    autopilot: int
+    mav_type: int
+    version: str = ""
+    custom_version: str = ""
+    markers: frozenset[str] = frozenset()
+
+
+def version_text(flight_sw_version: int) -> str:
+    """``0xMMmmPPTT`` (ArduPilot and PX4's layout) as "M.m.P", with "-dev", "-alpha",
+    "-beta" or "-rc" for the release types below official (255)."""
+    major = (flight_sw_version >> 24) & 0xFF
+    minor = (flight_sw_version >> 16) & 0xFF
+    patch = (flight_sw_version >> 8) & 0xFF
+    kind = flight_sw_version & 0xFF
+    suffix = ""
+    if kind < 255:
+        suffix = (
+            "-dev" if kind < 64 else "-alpha" if kind < 128 else "-beta" if kind < 192 else "-rc"
+        )
+    return f"{major}.{minor}.{patch}{suffix}"
+
+
+def custom_version_text(values: Any) -> str:
+    """``flight_custom_version`` (8 bytes, ASCII in ArduPilot) as text, "" when empty."""
+    raw = bytes(int(v) & 0xFF for v in (values or ()))
+    raw = raw.split(b"\0", 1)[0]
+    text = raw.decode("ascii", errors="replace")
+    return text if text.isprintable() else raw.hex()
+
+
+@dataclass(frozen=True)
+class RateGainNames:
+    """Parameter names of one axis's rate controller (None where it has no such term)."""
+
+    p: str
+    i: str
+    d: str
+    imax: str
+    ff: str | None = None
+    filt_target: str | None = None
+    filt_error: str | None = None
+    filt_derivative: str | None = None
+    mu: str | None = None
+    spw: str | None = None
+
+    def names(self) -> dict[str, str]:
+        """Term → parameter name of the terms that exist."""
+        return {k: v for k, v in self.__dict__.items() if v is not None}
+
+
+@dataclass(frozen=True)
+class ReadyState:
+    """Pre-arm readiness as the vehicle reports it."""
+
+    ready: bool
+    #: What still fails: unhealthy sensors from SYS_STATUS and the last pre-arm texts.
+    problems: tuple[str, ...] = ()
+
+
+class Profile:
+    """One autopilot; subclasses fill in the class attributes and override what differs.
+
+    Attributes
+    ----------
+    key, name : str
+        Short id (``"arducopter"``) and the name shown to people (``"ArduCopter"``).
+    modes : Mapping[str, int]
+        Flight mode name → ``custom_mode`` number.
+    marker_params : tuple of str
+        Parameters only this autopilot has (asked for by name to recognise it).
+    rc_map_params : tuple of str
+        Parameters naming the channels of roll, pitch, throttle and yaw: the only RC
+        channels hexagcs overrides (others are sent 65535, "ignore").
+    sid_axes : Mapping[tuple[str, str], int]
+        (axis, input) → ``SID_AXIS`` code.
+    sid_signals : Mapping[str, int]
+        Signal name → ``SID_SIGNAL`` code; empty where the mode has one signal (chirp)
+        and no such parameter.
+    sid_output_per_percent : float
+        ``SID_MAGNITUDE`` of a controller-output excitation per percent of full output.
+    sid_record_max_s : float
+        Longest ``SID_T_REC``.
+    rate_output_unit : str
+        Unit of the rate controllers' output: "%" or "1" (normalised, ±1).
+    """
+
+    key: ClassVar[str] = ""
+    name: ClassVar[str] = ""
+    modes: ClassVar[Mapping[str, int]] = COPTER_MODES
+    marker_params: ClassVar[tuple[str, ...]] = ()
+    #: Parameters that say which channels the sticks are on (read on connecting).
+    rc_map_params: ClassVar[tuple[str, ...]] = ()
+    sid_axes: ClassVar[Mapping[tuple[str, str], int]] = {}
+    sid_signals: ClassVar[Mapping[str, int]] = {}
+    sid_noise: ClassVar[bool] = False
+    sid_output_per_percent: ClassVar[float] = 1.0
+    sid_record_max_s: ClassVar[float] = math.inf
+    rate_output_unit: ClassVar[str] = "%"
+    loop_rate_param: ClassVar[str] = ""
+    hover_throttle_param: ClassVar[str] = ""
+    #: How logs come down by default: "ftp" (MAVFTP where served) or "log" (LOG_*).
+    log_method: ClassVar[str] = "ftp"
+    #: LOG_REQUEST_DATA ranges are queued (else each replaces the one being served).
+    log_requests_queued: ClassVar[bool] = True
+    #: Vehicle seconds its last log must stay the same size before it is downloaded.
+    log_settle_s: ClassVar[float] = 0.0
+    #: Throttle stick (0…1) while arming.
+    arm_throttle: ClassVar[float] = 0.0
+    #: Telemetry to ask for: message id → rate (Hz of vehicle time).
+    stream_rates_hz: ClassVar[Mapping[int, float]] = {}
+
+    def __init__(self, identity: Identity | None = None) -> None:
+        self.identity = identity
+
+    # -- recognition -------------------------------------------------------------------
+
+    @classmethod
+    def matches(cls, identity: Identity) -> bool:
+        """True when ``identity`` is this autopilot."""
+        return bool(set(cls.marker_params) & identity.markers)
+
+    @property
+    def label(self) -> str:
+        """Name and version, e.g. "ArduCopter 4.7.0-dev (6d2ddc26)"."""
+        ident = self.identity
+        text = self.name
+        if ident is not None and ident.version:
+            text += f" {ident.version}"
+            if ident.custom_version:
+                text += f" ({ident.custom_version})"
+        return text
+
+    # -- modes ---------------------------------------------------------------------------
+
+    def mode_names(self) -> dict[int, str]:
+        return {v: k for k, v in self.modes.items()}
+
+    # -- telemetry -------------------------------------------------------------------------
+
+    async def request_streams(self, vehicle: Any) -> None:
+        """Ask for the telemetry hexagcs needs (nothing by default)."""
+        for msg_id, hz in self.stream_rates_hz.items():
+            await vehicle.action.set_message_interval(msg_id, hz)
+
+    # -- arming ---------------------------------------------------------------------------
+
+    def ready_state(self, telemetry: Any) -> ReadyState:
+        """Pre-arm readiness from SYS_STATUS (MAV_SYS_STATUS_PREARM_CHECK) and texts."""
+        status = telemetry.sys_status
+        if status is None:
+            return ReadyState(False, ("no SYS_STATUS yet",))
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+        if status.present & bit and status.health & bit:
+            return ReadyState(True)
+        problems = [
+            f"{name} unhealthy"
+            for name, b in SENSOR_BITS.items()
+            if status.enabled & b and not status.health & b
+        ]
+        problems += [t for t in telemetry.prearm_texts()]
+        return ReadyState(False, tuple(dict.fromkeys(problems)) or ("pre-arm checks failing",))
+
+    # -- RC --------------------------------------------------------------------------------
+
+    def channel_map(self, params: Mapping[str, float]) -> tuple[int, int, int, int]:
+        """Channels of roll, pitch, throttle, yaw."""
+        return (1, 2, 3, 4)
+
+    def throttle_stick_for(self, throttle: float, params: Mapping[str, float]) -> float:
+        """Throttle stick (0…1) that gives ``throttle`` (0…1) in the manual-throttle mode
+        the System ID mode is flown from."""
+        return throttle
+
+    def angle_max_deg(self, params: Mapping[str, float]) -> float:
+        """Lean angle at full roll or pitch stick (deg)."""
+        raise NotImplementedError
+
+    def yaw_rate_max_dps(self, params: Mapping[str, float]) -> float:
+        """Yaw rate at full yaw stick (deg/s)."""
+        raise NotImplementedError
+
+    # -- System ID ------------------------------------------------------------------------
+
+    def sid_param_groups(self, m: Any) -> list[dict[str, float]]:
+        """``SID_*`` values that fly manoeuvre ``m`` onboard, in groups to upload in order."""
+        raise NotImplementedError
+
+    def sid_length_s(self, m: Any) -> float:
+        """Vehicle seconds from entering the System ID mode until it is over."""
+        return m.length_s
+
+    def sid_problems(self, m: Any) -> list[str]:
+        """Why ``m`` cannot be flown onboard by this autopilot (empty when it can)."""
+        problems = []
+        if (m.axis, m.input) not in self.sid_axes:
+            problems.append(f"{self.name} cannot excite the {m.axis} {m.input} onboard")
+        if self.sid_signals and m.signal not in self.sid_signals:
+            problems.append(f"{self.name}'s System ID mode has no {m.signal} signal")
+        if not self.sid_signals and m.signal != "chirp":
+            problems.append(
+                f"{self.name}'s System ID mode flies chirps only, not a {m.signal} "
+                '(use path = "pilot" for it)'
+            )
+        if m.noise and not self.sid_noise:
+            problems.append(f"{self.name}'s System ID mode adds no noise (noise = 0)")
+        if m.signal == "chirp" and m.duration_s > self.sid_record_max_s:
+            problems.append(
+                f"duration {m.duration_s:g} s above {self.name}'s SID_T_REC limit "
+                f"{self.sid_record_max_s:g} s"
+            )
+        return problems
+
+    #: Modes the System ID mode may be entered from in flight, the first preferred.
+    systemid_from: ClassVar[tuple[str, ...]] = ("ALT_HOLD",)
+    #: The System ID mode leaves itself when done (else it stays and is left by us).
+    systemid_leaves_itself: ClassVar[bool] = True
+    #: STATUSTEXT beginnings that say the excitation was stopped early.
+    systemid_end_texts: ClassVar[tuple[str, ...]] = ("SystemID: stopped",)
+    #: STATUSTEXT beginning that says it finished ("" where leaving the mode says it).
+    systemid_finished_text: ClassVar[str] = ""
+    #: Modes whose throttle stick is the throttle (no altitude hold).
+    manual_throttle_modes: ClassVar[tuple[str, ...]] = ("STABILIZE", "ACRO")
+
+    def hover_throttle(self, measured: float | None, params: Mapping[str, float]) -> float:
+        """Hover throttle (0…1): the one measured in flight, else the vehicle's parameter."""
+        if measured is not None and 0.05 < measured < 0.95:
+            return measured
+        return float(params.get(self.hover_throttle_param, 0.5))
+
+    def campaign_params(self, params: Mapping[str, float], mission: Any) -> dict[str, float]:
+        """Parameters a campaign sets for its flight (logging); restored afterwards."""
+        return {}
+
+    def log_signals(self) -> Any:
+        """Where its DataFlash log keeps a dataset's signals
+        (:class:`hexagcs.campaigns.datasets.LogSignals`)."""
+        raise NotImplementedError
+
+    #: Limit of the rate controllers' output in ``rate_output_unit`` (a parameter's name
+    #: or a number), for the saturation share of a dataset.
+    rate_output_limit: ClassVar[str | float] = 1.0
+
+    def output_limit(self, params: Mapping[str, float]) -> float:
+        lim = self.rate_output_limit
+        return float(params.get(lim, 100.0)) if isinstance(lim, str) else float(lim)
+
+    # -- rate controller ----------------------------------------------------------------
+
+    def rate_gain_names(self, axis: str) -> RateGainNames:
+        """Parameter names of ``axis``'s rate controller."""
+        raise NotImplementedError
+
+
+#: MAV_SYS_STATUS_SENSOR bit of the sensors worth naming when unhealthy.
+SENSOR_BITS: dict[str, int] = {
+    "gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+    "accelerometer": M.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+    "compass": M.MAV_SYS_STATUS_SENSOR_3D_MAG,
+    "barometer": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+    "GPS": M.MAV_SYS_STATUS_SENSOR_GPS,
+    "RC receiver": M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER,
+    "AHRS/EKF": M.MAV_SYS_STATUS_AHRS,
+    "battery": M.MAV_SYS_STATUS_SENSOR_BATTERY,
+    "logging": M.MAV_SYS_STATUS_LOGGING,
+}

@@ -1,0 +1,101 @@
+"""hexa-sitl, the simulated hexarotor of this project (``sitl/``).
+
+It numbers its modes as ArduCopter, streams its telemetry unasked, logs its virtual
+controls (VCTL, %), and its System ID mode takes every signal of the thesis (chirp,
+doublet, step, multisine) with noise, amplitudes of controller outputs in percent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from hexagcs.autopilots.base import AXIS_CODES, Profile, RateGainNames, ReadyState
+from hexagcs.link.mav import M
+
+#: SID_AXIS of (axis, input): yaw's angle input is its rate (the thesis's yaw experiment).
+SID_AXES = {
+    ("roll", "angle"): 1,
+    ("pitch", "angle"): 2,
+    ("yaw", "rate"): 3,
+    ("roll", "rate"): 7,
+    ("pitch", "rate"): 8,
+    ("roll", "output"): 10,
+    ("pitch", "output"): 11,
+    ("yaw", "output"): 12,
+    ("thrust", "output"): 13,
+}
+SID_SIGNALS = {"chirp": 0, "doublet": 1, "step": 2, "multisine": 3}
+
+
+class HexaSitl(Profile):
+    key = "hexa_sitl"
+    name = "hexa-sitl"
+    marker_params = ("LOG_SIM_TRUTH", "SCHED_LOOP_HZ")
+    sid_axes = SID_AXES
+    sid_signals = SID_SIGNALS
+    sid_noise = True
+    sid_output_per_percent = 1.0
+    sid_record_max_s = 3600.0
+    rate_output_unit = "%"
+    loop_rate_param = "SCHED_LOOP_HZ"
+    hover_throttle_param = "THR_HOVER"
+    # Its altitude-holding modes arm at mid stick as well; the campaign climbs from there.
+    arm_throttle = 0.5
+    systemid_from = ("LOITER", "ALT_HOLD")
+    systemid_leaves_itself = True
+    systemid_end_texts = ("SystemID: stopped",)
+
+    def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
+        # Its own slow position loop during the excitation (ArduCopter has none).
+        want = 1.0 if mission.position_hold else 0.0
+        return {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
+
+    def ready_state(self, telemetry) -> ReadyState:
+        # No pre-arm bit: it checks when asked to arm; its sensors are always there.
+        status = telemetry.sys_status
+        if status is None:
+            return ReadyState(False, ("no SYS_STATUS yet",))
+        bad = status.enabled & ~status.health & 0xFFFFFFFF
+        gyro = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        return ReadyState(not bad & gyro, () if not bad & gyro else ("IMU unhealthy",))
+
+    def angle_max_deg(self, params: Mapping[str, float]) -> float:
+        return float(params["ANGLE_MAX"])
+
+    def yaw_rate_max_dps(self, params: Mapping[str, float]) -> float:
+        return float(params["ATC_YRATE_MAX"])
+
+    def sid_param_groups(self, m) -> list[dict[str, float]]:
+        return [
+            {
+                "SID_AXIS": float(SID_AXES[(m.axis, m.input)]),
+                "SID_SIGNAL": float(SID_SIGNALS[m.signal]),
+                "SID_MAGNITUDE": float(m.amplitude),
+                "SID_F_START_HZ": float(m.f_start_hz),
+                "SID_F_STOP_HZ": float(m.f_stop_hz),
+                "SID_T_REC": float(m.duration_s if m.signal != "doublet" else m.length_s),
+                "SID_T_FADE_IN": float(m.fade_s),
+                "SID_T_FADE_OUT": float(m.fade_s),
+                "SID_NOISE": float(m.noise),
+                "SID_NOISE_HZ": float(m.noise_hz),
+                "SID_DBL_T": float(m.pulse_s),
+            }
+        ]
+
+    rate_output_limit = "ATC_OUT_MAX"
+
+    def log_signals(self):
+        from hexagcs.campaigns.datasets import HEXA_SITL_SIGNALS
+
+        return HEXA_SITL_SIGNALS
+
+    def rate_gain_names(self, axis: str) -> RateGainNames:
+        x = AXIS_CODES[axis]
+        return RateGainNames(
+            p=f"ATC_RAT_{x}_P",
+            i=f"ATC_RAT_{x}_I",
+            d=f"ATC_RAT_{x}_D",
+            imax=f"ATC_RAT_{x}_IMAX",
+            mu=f"ATC_RAT_{x}_MU",
+            spw=f"ATC_RAT_{x}_SPW",
+        )

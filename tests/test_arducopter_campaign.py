@@ -1,0 +1,91 @@
+"""A short identification campaign on a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``):
+SYSTEMID entered from STABILIZE at the hover throttle, LOG_BITMASK's fast-attitude bit
+on for the flight and restored, the log downloaded byte for byte, datasets from RATE and
+SIDD, and ``hexagcs ident`` on the campaign directory."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import numpy as np
+
+from hexagcs.campaigns.mission import parse_mission
+from hexagcs.campaigns.runner import Options, run_campaign
+from hexagcs.cli import main
+from hexagcs.vehicle import connect
+
+MISSION = """
+[mission]
+name = "ac_test"
+path = "onboard"
+rate_hz = 100
+angle_limit_deg = 20
+altitude_m = 2.5
+settle_s = 1
+gap_s = 0.5
+position_hold = true
+
+[mission.params]
+LAND_SPEED = 100
+# RATE, ATT and the PIDs only (the campaign adds the fast-attitude bit): a small log
+LOG_BITMASK = 4098
+
+[[manoeuvre]]
+name = "roll_rate_chirp"
+axis = "roll"
+input = "rate"
+signal = "chirp"
+amplitude = 30
+f_start_hz = 1.0
+f_stop_hz = 8.0
+duration_s = 6
+use = "estimation"
+
+[[manoeuvre]]
+name = "roll_rate_val"
+axis = "roll"
+input = "rate"
+signal = "chirp"
+amplitude = 30
+f_start_hz = 1.5
+f_stop_hz = 6.0
+duration_s = 4
+use = "validation"
+"""
+
+
+def test_systemid_campaign_log_and_datasets(start_arducopter, tmp_path, capsys):
+    sitl = start_arducopter()
+    src = tmp_path / "ac_test.toml"
+    src.write_text(MISSION)
+    mission = parse_mission(MISSION, src)
+    out = tmp_path / "camp"
+    result = asyncio.run(run_campaign(mission, out, Options(address=sitl.address)))
+    man = result.manifest
+    assert man["status"] == "complete", (man.get("reason"), man.get("events"))
+    assert man["autopilot"]["profile"] == "arducopter"
+    flight = man["flights"][0]
+    assert 0.1 < flight["hover_throttle"][0] < 0.6
+    # the log that came down is the file the vehicle wrote
+    disk = sorted(sitl.logs_dir.glob("*.BIN"))[-1].read_bytes()
+    assert (out / flight["log"]).read_bytes() == disk
+    # datasets: ArduCopter's normalised output in, body rate out, SIDD windows
+    est = np.load(out / "datasets" / "roll_est.npz")
+    assert str(est["u_unit"]) == "1" and float(est["hold_hz"]) > 300
+    assert 0.01 < np.abs(est["u"]).max() < 1.0
+    assert np.radians(5) < np.abs(est["y"]).max() < np.radians(200)
+    assert np.abs(est["exc"]).max() > np.radians(25)  # the 30°/s chirp
+    assert {d["manoeuvre"] for d in result.datasets} == {"roll_rate_chirp", "roll_rate_val"}
+
+    async def bitmask():
+        v = await connect(sitl.address, timeout=30)
+        try:
+            return await v.param.get("LOG_BITMASK", timeout=3.0, retries=5)
+        finally:
+            await v.close()
+
+    assert asyncio.run(bitmask()) == 180222  # the vehicle's own value back
+    assert main(["--json", "ident", str(out)]) == 0
+    models = json.loads(capsys.readouterr().out)["models"]
+    assert any(m["axis"] == "roll" and m["fit_sim"] > 50 for m in models)
