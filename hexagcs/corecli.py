@@ -17,8 +17,15 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
-from hexagcs import jsontext, paramfile
-from hexagcs.errors import EXIT_OK, EXIT_REFUSED, FileFormatError, NoVehicleError, UsageError
+from hexagcs import jsontext
+from hexagcs.errors import (
+    EXIT_NO_VEHICLE,
+    EXIT_OK,
+    EXIT_REFUSED,
+    FileFormatError,
+    NoVehicleError,
+    UsageError,
+)
 from hexagcs.link import signing
 from hexagcs.link.transfer import Progress
 from hexagcs.tlog import DEFAULT_DIR, default_path
@@ -245,8 +252,7 @@ async def _params_set(v: Vehicle, args: argparse.Namespace) -> int:
 
 
 async def _params_upload(v: Vehicle, args: argparse.Namespace) -> int:
-    values = paramfile.load(args.file)
-    report = await v.param.upload(values)
+    report = await v.param.load(args.file)
     if args.json:
         _print_json(report.as_dict())
     else:
@@ -254,14 +260,19 @@ async def _params_upload(v: Vehicle, args: argparse.Namespace) -> int:
         for e in report.entries:
             if e.status == "refused":
                 print(f"{e.name:<16} refused: {e.reason}")
+            elif e.status == "unanswered":
+                print(f"{e.name:<16} no answer: {e.reason}")
             elif detail:
                 was = f" (was {e.old:g})" if e.status == "set" and e.old is not None else ""
                 print(f"{e.name:<16} {e.status} {e.new:g}{was}")
         print(
             f"{report.count('set')} set, {report.count('unchanged')} unchanged, "
-            f"{report.count('refused')} refused"
+            f"{report.count('refused')} refused, {report.count('unanswered')} unanswered"
         )
-    return EXIT_OK if report.ok else EXIT_REFUSED
+    # The codes of ``params set``: a refusal by the vehicle wins over a lost answer.
+    if report.refused:
+        return EXIT_REFUSED
+    return EXIT_NO_VEHICLE if report.unanswered else EXIT_OK
 
 
 async def _params_save(v: Vehicle, args: argparse.Namespace) -> int:

@@ -1,9 +1,13 @@
 """Parameter files in MAVProxy's ``.param`` format.
 
 One ``NAME VALUE`` per line; ``#`` starts a comment (whole line or trailing); commas are
-accepted as separators (``NAME,VALUE`` as Mission Planner writes them); values may be
-decimal, exponent or ``0x`` hexadecimal. :func:`save` writes ``%-16.16s %f`` lines sorted
-by name, as MAVProxy's ``param save`` does, except that a value ``%f`` would round by more
+accepted as separators (``NAME,VALUE`` as Mission Planner writes them); values are
+decimal numbers with an optional exponent (``12``, ``-0.5``, ``1.5e-3``). As in MAVProxy,
+an integer parameter (a bitmask, an enum) may be written in ``0x`` hexadecimal, but only
+one the vehicle reports as integer-valued (``integer_names``): a hex value is never a
+float's. Python's other spellings (``1_000``, ``nan``, ``inf``) are refused.
+:func:`save` writes ``%-16.16s %f`` lines sorted by name, as MAVProxy's ``param save``
+does, except that a value ``%f`` would round by more
 than one part in 10⁴ (small values such as a derivative filter coefficient of 1e-5) is
 written with seven significant digits instead, all a MAVLink float carries.
 Saving is atomic: readers see the old file or the new one, never a part.
@@ -13,7 +17,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from pathlib import Path
 from typing import NamedTuple
 
@@ -22,6 +26,8 @@ from sitl.fileio import atomic_write_text
 from sitl.params import MAX_NAME_LEN
 
 _NAME = re.compile(r"[A-Za-z0-9_]+\Z")
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\Z")
+_HEX = re.compile(r"[+-]?0[xX][0-9A-Fa-f]+\Z")
 
 
 class DiffEntry(NamedTuple):
@@ -32,19 +38,28 @@ class DiffEntry(NamedTuple):
     b: float | None
 
 
-def _value(text: str) -> float:
+def _value(text: str, hex_ok: bool) -> float:
+    """The number ``text`` spells; ValueError (with why) for anything else."""
     t = text.strip()
-    body = t.lstrip("+-")
-    if body[:2].lower() == "0x":
+    if _HEX.match(t):
+        if not hex_ok:
+            raise ValueError("hex values only for integer parameters of the vehicle")
         return float(int(t, 16))
+    if not _DECIMAL.match(t):
+        raise ValueError("not a decimal number")
     v = float(t)
     if not math.isfinite(v):
-        raise ValueError("not finite")
+        raise ValueError("out of range")
     return v
 
 
-def loads(text: str, source: str = "<text>") -> dict[str, float]:
+def loads(
+    text: str, source: str = "<text>", integer_names: Collection[str] | None = None
+) -> dict[str, float]:
     """Parse the text of a ``.param`` file; ``source`` names it in error messages.
+
+    ``integer_names`` are the parameters that take hexadecimal values (those a vehicle
+    reports as integers); without it no value may be hex.
 
     Raises
     ------
@@ -68,9 +83,9 @@ def loads(text: str, source: str = "<text>") -> dict[str, float]:
                 f"{where}: bad parameter name {name!r} (letters, digits, _; ≤ {MAX_NAME_LEN})"
             )
         try:
-            value = _value(text_value)
-        except ValueError:
-            raise FileFormatError(f"{where}: bad value {text_value!r} for {name}") from None
+            value = _value(text_value, integer_names is not None and name in integer_names)
+        except ValueError as exc:
+            raise FileFormatError(f"{where}: bad value {text_value!r} for {name} ({exc})") from None
         if name in out:
             # A second line for the same name is almost always an editing mistake, and
             # silently keeping one of them would upload a value nobody chose.
@@ -80,15 +95,15 @@ def loads(text: str, source: str = "<text>") -> dict[str, float]:
     return out
 
 
-def load(path: str | Path) -> dict[str, float]:
-    """Read a ``.param`` file into name → value.
+def load(path: str | Path, integer_names: Collection[str] | None = None) -> dict[str, float]:
+    """Read a ``.param`` file into name → value (``integer_names``: see :func:`loads`).
 
     Raises
     ------
     FileFormatError
         When the file cannot be read or a line is malformed (see :func:`loads`).
     """
-    return loads(read_text(path), source=str(path))
+    return loads(read_text(path), source=str(path), integer_names=integer_names)
 
 
 def read_text(path: str | Path) -> str:

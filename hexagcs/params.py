@@ -5,7 +5,10 @@ PARAM_VALUE) as MAVProxy and QGroundControl use it with ArduPilot, plus ArduPilo
 fast path: the whole table as one packed file, ``@PARAM/param.pck``, over MAVLink FTP
 (one burst instead of a packet per parameter). A set is verified by the PARAM_VALUE
 echo, which must carry the new value to float32 precision; it is sent again up to three
-times, and a refusal is reported with the STATUSTEXT the vehicle sent about it. Integer
+times, and a refusal is reported with the STATUSTEXT the vehicle sent about it. A set
+whose echo does not come is read back (PARAM_REQUEST_READ) before it counts as
+unanswered: on a lossy link the echo is lost as often as the set, and a value that reads
+back as requested was applied. Only an echo that carries another value is a refusal. Integer
 parameters travel as floats holding the integer (ArduPilot's "C cast" encoding).
 Files are read and written by :mod:`hexagcs.paramfile` (MAVProxy's format).
 """
@@ -75,7 +78,7 @@ class UploadEntry:
     """The outcome for one parameter of :meth:`Params.upload`."""
 
     name: str
-    status: str  # "set", "unchanged" or "refused"
+    status: str  # "set", "unchanged", "refused" or "unanswered"
     old: float | None
     new: float
     reason: str = ""
@@ -90,7 +93,7 @@ class UploadReport:
     @property
     def ok(self) -> bool:
         """True when every parameter was set or already had its value."""
-        return all(e.status != "refused" for e in self.entries)
+        return all(e.status in ("set", "unchanged") for e in self.entries)
 
     def count(self, status: str) -> int:
         return sum(1 for e in self.entries if e.status == status)
@@ -99,12 +102,29 @@ class UploadReport:
     def refused(self) -> list[UploadEntry]:
         return [e for e in self.entries if e.status == "refused"]
 
+    @property
+    def unanswered(self) -> list[UploadEntry]:
+        return [e for e in self.entries if e.status == "unanswered"]
+
+    def error(self, what: str) -> RefusedError | NoVehicleError | None:
+        """The error an upload that is not :attr:`ok` amounts to, or None.
+
+        A refusal by the vehicle if any parameter was refused (as ``set`` raises it),
+        otherwise no answer; ``what`` starts the message.
+        """
+        bad = self.refused or self.unanswered
+        if not bad:
+            return None
+        text = f"{what}: " + "; ".join(f"{e.name}: {e.reason}" for e in bad)
+        return RefusedError(text) if self.refused else NoVehicleError(text)
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "ok": self.ok,
             "set": self.count("set"),
             "unchanged": self.count("unchanged"),
             "refused": self.count("refused"),
+            "unanswered": self.count("unanswered"),
             "params": [e.__dict__ for e in self.entries],
         }
 
@@ -323,13 +343,17 @@ class Params:
     async def set(self, name: str, value: float, timeout: float = 1.0, retries: int = 3) -> float:
         """Set ``name`` and verify the echo; returns the value the vehicle confirmed.
 
+        Each try sends PARAM_SET and waits ``timeout`` for the echo; without one it reads
+        the value back, and a value that reads as requested was applied (the echo was
+        lost). Before giving up it reads the value ``2 * retries`` more times.
+
         Raises
         ------
         RefusedError
-            When the vehicle keeps another value (with its STATUSTEXT reason) or has
-            no such parameter.
+            When the vehicle echoes another value (with its STATUSTEXT reason, if it
+            sent one) or has no such parameter.
         NoVehicleError
-            When no echo comes after every try.
+            When no echo comes after every try and no read shows the new value.
         """
         value = float(value)
         if not math.isfinite(value):
@@ -342,6 +366,7 @@ class Params:
         tm = self.tm
         seq = tm.text_seq
         last: ParamInfo | None = None
+        read: ParamInfo | None = None
         for _ in range(retries):
             fut = self._expect(name)
             self.conn.send(
@@ -353,6 +378,9 @@ class Params:
                 echo = await asyncio.wait_for(fut, timeout)
             except TimeoutError:
                 self._drop(name, fut)
+                read = await self._read_back(name, timeout) or read
+                if read is not None and same_value(read.value, value):
+                    return read.value
                 continue
             if same_value(echo.value, value):
                 return echo.value
@@ -360,7 +388,17 @@ class Params:
             if self._reasons(name, seq):
                 break  # refused, and told why: asking again would not change that
         if last is None:
-            raise self.conn.no_answer(f"{name}: no PARAM_VALUE echo after {retries} tries")
+            for _ in range(2 * retries):
+                read = await self._read_back(name, timeout) or read
+                if read is not None and same_value(read.value, value):
+                    return read.value
+            if read is not None and self._reasons(name, seq):
+                last = read  # the refusal's echo was lost, not its reason
+        if last is None:
+            still = f"; it reads {read.value:g}" if read is not None else ""
+            raise self.conn.no_answer(
+                f"{name}: no answer to PARAM_SET after {retries} tries{still}"
+            )
         reason = self._reasons(name, seq)
         if not reason:
             try:
@@ -371,6 +409,13 @@ class Params:
         msg = f"{name}: refused, vehicle kept {last.value:g}"
         raise RefusedError(msg + (f" ({reason})" if reason else ""))
 
+    async def _read_back(self, name: str, timeout: float) -> ParamInfo | None:
+        """One PARAM_REQUEST_READ of ``name``: its PARAM_VALUE, or None without one."""
+        try:
+            return await self.get_info(name, timeout, retries=1)
+        except RefusedError:
+            return None
+
     def _reasons(self, name: str, seq: int) -> str:
         texts = [t.text for t in self.tm.texts_since(seq) if name in t.text]
         return "; ".join(dict.fromkeys(texts))
@@ -380,7 +425,7 @@ class Params:
         values: Mapping[str, float],
         progress: Callable[[UploadEntry], None] | None = None,
     ) -> UploadReport:
-        """Set every parameter of ``values``, reporting each as set, unchanged or refused.
+        """Set every parameter of ``values``: each is set, unchanged, refused or unanswered.
 
         Values the vehicle already has are not sent. Up to :data:`SET_WINDOW` sets are in
         flight at once. ``progress`` is called with each entry as it is decided.
@@ -406,9 +451,12 @@ class Params:
                     try:
                         await self.set(name, new)
                         entry = UploadEntry(name, "set", old, new)
-                    except (RefusedError, NoVehicleError) as exc:
+                    except RefusedError as exc:
                         reason = str(exc).removeprefix(f"{name}: ")
                         entry = UploadEntry(name, "refused", old, new, reason)
+                    except NoVehicleError as exc:
+                        reason = str(exc).removeprefix(f"{name}: ")
+                        entry = UploadEntry(name, "unanswered", old, new, reason)
             if progress is not None:
                 progress(entry)
             return entry
@@ -419,8 +467,17 @@ class Params:
     # -- files -----------------------------------------------------------------------
 
     async def load(self, path: str | os.PathLike, **kw: Any) -> UploadReport:
-        """Upload the parameters of a ``.param`` file (see :meth:`upload`)."""
-        return await self.upload(paramfile.load(path), **kw)
+        """Upload the parameters of a ``.param`` file (see :meth:`upload`).
+
+        Hex values are accepted for the vehicle's integer parameters only.
+        """
+        return await self.upload(await self._read_file(path), **kw)
+
+    async def _read_file(self, path: str | os.PathLike) -> dict[str, float]:
+        if not self.complete:
+            await self.fetch_all()
+        integers = {n for n, p in self.cache.items() if p.is_integer}
+        return paramfile.load(path, integer_names=integers)
 
     async def save(self, path: str | os.PathLike, comments: tuple[str, ...] = ()) -> int:
         """Fetch every parameter and write them to a ``.param`` file; returns the count."""
@@ -433,9 +490,7 @@ class Params:
 
         Only names in the file are compared; a name the vehicle lacks has ``b`` None.
         """
-        wanted = paramfile.load(path)
-        if not self.complete:
-            await self.fetch_all()
+        wanted = await self._read_file(path)
         current = {n: self.cache[n].value for n in wanted if n in self.cache}
         return [
             d

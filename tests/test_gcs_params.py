@@ -147,3 +147,17 @@ def test_cli_upload_with_refused_values_exits_4(sitl: LocalSitl, tmp_path: Path)
     assert out["NOT_A_PARAM"]["status"] == "refused"
     r = cli(sitl, tmp_path, "upload", str(tmp_path / "missing.param"))
     assert r.returncode == 5 and "cannot read" in r.stderr
+
+
+def test_cli_load_takes_hex_for_integer_parameters_only(sitl: LocalSitl, tmp_path: Path) -> None:
+    f = tmp_path / "hex.param"
+    f.write_text("LOG_FILE_MAX 0x0C\n")  # an INT32 parameter: as MAVProxy, hex is fine
+    r = cli(sitl, tmp_path, "load", str(f))
+    assert r.returncode == 0, r.stderr
+    r = cli(sitl, tmp_path, "get", "LOG_FILE_MAX", "--json")
+    assert json.loads(r.stdout)["value"] == 12
+    for line, why in (("ATC_RAT_RLL_D 0x10", "hex values only"), ("ATC_RAT_RLL_D 1_9", "decimal")):
+        f.write_text(line + "\n")
+        r = cli(sitl, tmp_path, "load", str(f))
+        assert r.returncode == 5 and f"{f}:1: bad value" in r.stderr and why in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1

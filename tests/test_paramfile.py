@@ -19,7 +19,7 @@ def test_load_accepts_mavproxy_variants(tmp_path):
         "SMALL -1.5e-3\n"
         "NEG_HEX -0x10\n"
     )
-    assert paramfile.load(p) == {
+    assert paramfile.load(p, integer_names={"LOG_BITMASK", "NEG_HEX"}) == {
         "ATC_RAT_RLL_P": 5.018283,
         "ATC_RAT_RLL_I": 13.9,
         "LOG_BITMASK": 31.0,
@@ -36,6 +36,12 @@ def test_load_accepts_mavproxy_variants(tmp_path):
         ("A x1", "bad value"),
         ("A nan", "bad value"),
         ("A 0xZZ", "bad value"),
+        ("A 1_000", "bad value '1_000' for A (not a decimal number)"),
+        ("A inf", "bad value 'inf' for A (not a decimal number)"),
+        ("A -Infinity", "not a decimal number"),
+        ("A 1e400", "bad value '1e400' for A (out of range)"),
+        ("A 0x10", "hex values only for integer parameters of the vehicle"),
+        ("A 1.5.2", "not a decimal number"),
         ("THIS_NAME_IS_TOO_LONG 1", "bad parameter name"),
         ("BAD-NAME 1", "bad parameter name"),
     ],
@@ -96,3 +102,13 @@ def test_diff():
         ("D", 1.0, None),
         ("E", None, 2.0),
     ]
+
+
+def test_hex_only_for_the_integer_parameters_named():
+    text = "LOG_BITMASK 0x1F\nATC_RAT_RLL_P 0x10\n"
+    with pytest.raises(FileFormatError, match=r"x.param:2: bad value '0x10' for ATC_RAT_RLL_P"):
+        paramfile.loads(text, "x.param", integer_names={"LOG_BITMASK"})
+    assert paramfile.loads(text, integer_names={"LOG_BITMASK", "ATC_RAT_RLL_P"}) == {
+        "LOG_BITMASK": 31.0,
+        "ATC_RAT_RLL_P": 16.0,
+    }
