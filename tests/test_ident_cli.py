@@ -119,6 +119,11 @@ def test_file_errors_exit_5(tmp_path, capsys, record):
     assert "header lacks t" in capsys.readouterr().err
     assert main(["ident", str(tmp_path)]) == 5  # a directory without datasets/
     assert "not a campaign directory" in capsys.readouterr().err
+    text = tmp_path / "text.npz"
+    np.savez(text, t=record.t, u=record.u.astype(str), y=record.y)
+    assert main(["ident", str(text)]) == 5
+    err = capsys.readouterr().err
+    assert "column u is not numeric" in err and len(err.strip().splitlines()) == 1
 
 
 def test_reads_the_datasets_campaigns_write(tmp_path, capsys, record):

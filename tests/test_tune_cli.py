@@ -81,6 +81,10 @@ def test_strict_refuses_with_exit_4(tmp_path, capsys):
         (["tune", "--pole=-2+4j"], 2),
         (["tune", "missing.json", "--pole=-2+4j"], 5),
         (["tune", *THESIS_ARGS, "--pole=-2+4j", "--delay", "0.3"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--kp", "nan"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--kp", "inf"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--kp=-inf"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--m", "nan"], 2),
     ],
 )
 def test_errors_are_one_line_with_exit_code(capsys, argv, code):

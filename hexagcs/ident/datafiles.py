@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -32,9 +33,18 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     missing = [k for k in REQUIRED if k not in cols]
     if missing:
         raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
-    hold_hz = float(np.asarray(cols["hold_hz"]).reshape(-1)[0]) if "hold_hz" in cols else 0.0
+    numeric = {}
+    for k in (*REQUIRED, "hold_hz"):
+        if k not in cols:
+            continue
+        col = np.asarray(cols[k])
+        if col.dtype.kind not in "biuf":  # strings, objects, complex: not a signal
+            raise IdentError(f"{path}: column {k} is not numeric (dtype {col.dtype})")
+        numeric[k] = col.astype(float)
+    hold = numeric.get("hold_hz", np.zeros(1)).reshape(-1)
+    hold_hz = float(hold[0]) if hold.size and math.isfinite(hold[0]) else 0.0
     return IdData(
-        t=cols["t"], u=cols["u"], y=cols["y"], name=path.name, axis=axis,
+        t=numeric["t"], u=numeric["u"], y=numeric["y"], name=path.name, axis=axis,
         hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0,
     )  # fmt: skip
 

@@ -373,7 +373,18 @@ def _flown(args: argparse.Namespace, plant: Plant, axis: str) -> dict:
     }
 
 
+def _refuse_non_finite(args: argparse.Namespace) -> None:
+    # argparse's float() takes "nan" and "inf": as gains or poles they would only surface
+    # later as a failed eigenvalue computation.
+    for name, value in vars(args).items():
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            shown = " ".join(f"{v:g}" for v in values)
+            raise UsageError(f"--{name.replace('_', '-')} must be finite, got {shown}")
+
+
 def run(args: argparse.Namespace) -> int:
+    _refuse_non_finite(args)
     plant, model_axis = _plant(args)
     axis = axis_name(args.axis or model_axis or "roll")
     lam = parse_pole(args.pole)
