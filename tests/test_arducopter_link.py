@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from pathlib import Path
 
 from hexagcs.autopilots import ArduCopter
 from hexagcs.cli import main
@@ -91,3 +92,19 @@ def test_arms_with_throttle_low_once_ready_and_overrides_only_the_sticks(arducop
     # only the four stick channels: 5 (the mode switch) and up are left alone
     assert all(c[4:] == [65535] * 14 for c, _ in sent[:-1])
     assert sent[-1][0][:4] == [0, 0, 0, 0]  # released on closing
+
+
+def test_campaign_check_against_the_connected_vehicle(arducopter_module, tmp_path, capsys):
+    mission = Path(__file__).parent.parent / "missions" / "arducopter_hexa.toml"
+    assert main(["campaign", "check", str(mission), "--connect", arducopter_module.address]) == 0
+    # a doublet, and a chirp longer than SID_T_REC's 255 s: fine on hexa-sitl, not here
+    text = mission.read_text().replace("duration_s = 40", "duration_s = 300", 1)
+    text = text.replace('name = "yaw_rate_val"', 'name = "yaw_rate_val"\npulse_s = 0.5', 1)
+    text = text.replace('signal = "chirp"\namplitude = 30\nf_start_hz = 0.5\nf_stop_hz = 4.0',
+                        'signal = "doublet"\namplitude = 30\nf_start_hz = 0.5\nf_stop_hz = 4.0')  # fmt: skip
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    capsys.readouterr()
+    assert main(["campaign", "check", str(bad), "--connect", arducopter_module.address]) == 4
+    err = capsys.readouterr().err
+    assert "SID_T_REC limit 255 s" in err and "chirps only" in err, err

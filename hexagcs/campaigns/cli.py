@@ -64,9 +64,26 @@ class _Printer:
             print(file=sys.stderr)
 
 
+def _check_against_vehicle(mission, address: str) -> None:
+    """Raise RefusedError listing what the vehicle at ``address`` cannot fly."""
+    from hexagcs.campaigns.limits import vehicle_problems
+    from hexagcs.errors import RefusedError
+    from hexagcs.vehicle import run_sync
+
+    async def check(v) -> tuple[str, list[str]]:
+        params = await v.param.fetch_all()
+        return v.profile.label, vehicle_problems(mission, v.profile, params)
+
+    label, problems = run_sync(check, address, timeout=15.0)
+    if problems:
+        raise RefusedError(f"{label} cannot fly {mission.source}: " + "; ".join(problems))
+
+
 def run(args: argparse.Namespace) -> int:
     if args.campaign_cmd == "check":
         m = load_mission(args.mission)
+        if getattr(args, "connect", None):
+            _check_against_vehicle(m, args.connect)
         if args.json:
             print(
                 jsontext.dumps(
@@ -134,8 +151,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "campaign", help="validate and fly identification missions", description=__doc__
     )
     csub = p.add_subparsers(dest="campaign_cmd", metavar="ACTION", required=True)
-    chk = csub.add_parser("check", help="validate a mission file")
+    chk = csub.add_parser(
+        "check", help="validate a mission file (and, with --connect, against that vehicle)"
+    )
     chk.add_argument("mission", metavar="MISSION")
+    chk.add_argument(
+        "--connect",
+        metavar="ADDR",
+        default=argparse.SUPPRESS,
+        help="also check it against the limits of the vehicle there",
+    )
     r = csub.add_parser("run", help="fly a mission and cut its datasets")
     r.add_argument("mission", metavar="MISSION")
     r.add_argument("--out", metavar="DIR", help="campaign directory (manifest, logs, datasets)")
