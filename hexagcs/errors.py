@@ -8,6 +8,8 @@ EXIT_NO_VEHICLE = 3
 EXIT_REFUSED = 4
 EXIT_FILE = 5
 EXIT_SIGNING = 6
+EXIT_INCOMPLETE = 7
+EXIT_BUSY = 8
 
 
 class HexaError(Exception):
@@ -43,3 +45,9 @@ class SigningError(RefusedError):
     or sign with another key."""
 
     exit_code = EXIT_SIGNING
+
+
+class VehicleBusyError(HexaError):
+    """The vehicle is armed where the command needs it on the ground; it was left alone."""
+
+    exit_code = EXIT_BUSY

@@ -208,6 +208,14 @@ class Vehicle:
             await self.wait_ready(ready_timeout, progress)
         await self.action.arm(force=force)
 
+    def send_heartbeat(self) -> None:
+        """Send one ground-station HEARTBEAT now, besides the one a second of :func:`connect`.
+
+        A campaign against a SITL far faster than real time adds its own in vehicle time, so
+        that the vehicle's ground-station failsafe hears from it as often as in real time.
+        """
+        self.conn.send(_gcs_heartbeat())
+
     def _start_heartbeat(self) -> None:
         self._heartbeat_task = asyncio.get_running_loop().create_task(_heartbeats(self.conn))
 

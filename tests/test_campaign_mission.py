@@ -118,3 +118,103 @@ def test_every_problem_reported_at_once():
         )
     )
     assert msg.startswith("2 problems")
+
+
+# Every number of a mission: where GOOD (or its [mission] table) puts it, and its line.
+MISSION_NUMBERS = [
+    "abort_angle_deg",
+    "max_drift_m",
+    "gap_s",
+    "settle_s",
+    "rate_hz",
+    "angle_limit_deg",
+    "altitude_m",
+]
+MANOEUVRE_NUMBERS = ["amplitude", "f_start_hz", "f_stop_hz", "duration_s", "fade_s", "start_s"]
+
+
+def _line_of(text, key):
+    return next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith(f"{key} ="))
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "1e12", "-1e12"])
+@pytest.mark.parametrize("key", MISSION_NUMBERS + MANOEUVRE_NUMBERS)
+def test_every_number_finite_and_in_range(key, value):
+    if any(ln.startswith(f"{key} =") for ln in GOOD.splitlines()):
+        text = "\n".join(
+            f"{key} = {value}" if ln.startswith(f"{key} =") else ln for ln in GOOD.splitlines()
+        )
+    elif key in MISSION_NUMBERS:
+        text = GOOD.replace('path = "onboard"', f'path = "onboard"\n{key} = {value}')
+    else:
+        text = GOOD + f"{key} = {value}\n"
+    msg = _err(text)
+    assert f"bad.toml:{_line_of(text, key)}: {key}: " in msg, msg
+
+
+def test_nan_abort_angle_cannot_switch_the_abort_off():
+    msg = _err(GOOD.replace('path = "onboard"', 'path = "onboard"\nabort_angle_deg = nan'))
+    assert "bad.toml:5: abort_angle_deg: must be a finite number" in msg
+
+
+def test_mission_params_errors_cite_their_own_line(tmp_path):
+    text = GOOD.replace(
+        "angle_limit_deg = 25",
+        'angle_limit_deg = 25\n\n[mission.params]\nLAND_SPEED = 1.0\nSIM_SENS_NOISE = "x"\n'
+        "ATC_RAT_RLL_P = nan\nFS_GCS_ENABLE = 0",
+    )
+    msg = _err(text)
+    assert "bad.toml:10: params.SIM_SENS_NOISE: must be a number" in msg, msg
+    assert "bad.toml:11: params.ATC_RAT_RLL_P: must be a finite number" in msg
+    assert "bad.toml:12: params.FS_GCS_ENABLE: set by the campaign" in msg
+
+
+def _cli(*argv):
+    from hexagcs.cli import main
+
+    return main(list(argv))
+
+
+def test_check_holds_mission_params_to_the_sitl_registry(tmp_path, capsys):
+    path = tmp_path / "m.toml"
+    path.write_text(
+        GOOD.replace(
+            "angle_limit_deg = 25",
+            "angle_limit_deg = 25\n[mission.params]\nLAND_SPED = 1.0\nLAND_SPEED = 1e9",
+        )
+    )
+    assert _cli("campaign", "check", str(path)) == 5
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert f"{path}:8: params.LAND_SPED: hexa-sitl has no parameter LAND_SPED" in err
+    assert "did you mean LAND_SPEED?" in err
+    assert f"{path}:9: params.LAND_SPEED: 1e+09 outside" in err
+
+
+def test_non_utf8_mission_is_one_line(tmp_path, capsys):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD.replace('name = "t"', 'name = "t\xe9"').encode("latin-1"))
+    assert _cli("campaign", "check", str(path)) == 5
+    err = capsys.readouterr().err.strip()
+    assert err == f"hexagcs: {path}:3: not UTF-8 text (byte 0xe9); TOML files are UTF-8"
+
+
+def test_check_with_connect_asks_the_vehicle(start_sitl, tmp_path, capsys):
+    sitl = start_sitl()
+    sitl.client().close()  # started and answering
+    path = tmp_path / "m.toml"
+    path.write_text(
+        GOOD.replace(
+            "angle_limit_deg = 25", "angle_limit_deg = 25\n[mission.params]\nNOT_A_PARAM = 1"
+        )
+    )
+    address = f"udpout:127.0.0.1:{sitl.port}"
+    assert _cli("--connect", address, "campaign", "check", str(path)) == 5
+    err = capsys.readouterr().err
+    assert f"{path}:8: params.NOT_A_PARAM: the vehicle has no parameter NOT_A_PARAM" in err
+    path.write_text(
+        GOOD.replace(
+            "angle_limit_deg = 25", "angle_limit_deg = 25\n[mission.params]\nLAND_SPEED = 1"
+        )
+    )
+    assert _cli("--connect", address, "campaign", "check", str(path)) == 0

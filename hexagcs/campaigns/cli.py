@@ -9,9 +9,9 @@ from pathlib import Path
 
 from hexagcs import jsontext
 from hexagcs.campaigns import manoeuvres as mv
-from hexagcs.campaigns.mission import load_mission
+from hexagcs.campaigns.mission import check_params, check_params_sitl, load_mission
 from hexagcs.campaigns.runner import Options, Progress, run_campaign
-from hexagcs.errors import UsageError
+from hexagcs.errors import EXIT_INCOMPLETE, EXIT_OK, UsageError
 
 
 def _speedup(text: str) -> float | str:
@@ -65,16 +65,18 @@ class _Printer:
 
 
 def _check_against_vehicle(mission, address: str) -> None:
-    """Raise RefusedError listing what the vehicle at ``address`` cannot fly."""
+    """Hold the mission to the vehicle at ``address``: its parameters' names (exit 5,
+    file:line), then what it cannot fly (RefusedError listing each problem)."""
     from hexagcs.campaigns.limits import vehicle_problems
     from hexagcs.errors import RefusedError
     from hexagcs.vehicle import run_sync
 
-    async def check(v) -> tuple[str, list[str]]:
+    async def check(v) -> tuple[str, dict[str, float], list[str]]:
         params = await v.param.fetch_all()
-        return v.profile.label, vehicle_problems(mission, v.profile, params)
+        return v.profile.label, params, vehicle_problems(mission, v.profile, params)
 
-    label, problems = run_sync(check, address, timeout=15.0)
+    label, params, problems = run_sync(check, address, timeout=15.0)
+    check_params(mission, dict.fromkeys(params), "the vehicle")
     if problems:
         raise RefusedError(f"{label} cannot fly {mission.source}: " + "; ".join(problems))
 
@@ -84,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         m = load_mission(args.mission)
         if getattr(args, "connect", None):
             _check_against_vehicle(m, args.connect)
+        else:
+            check_params_sitl(m)
         if args.json:
             print(
                 jsontext.dumps(
@@ -106,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         raise UsageError("campaign run needs --out DIR")
     mission = load_mission(args.mission)
+    if args.connect is None:
+        check_params_sitl(mission)  # the local vehicle; a connected one is checked at pre-flight
     printer = _Printer(args.quiet or args.json)
     opts = Options(
         address=args.connect,
@@ -143,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {man['reason']}")
         for w in summary["warnings"]:
             print(f"warning: {w}", file=sys.stderr)
-    return 0 if man["status"] == "complete" else 4
+    return EXIT_OK if man["status"] == "complete" else EXIT_INCOMPLETE
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -4,7 +4,9 @@ A mission is a TOML file (format in ``missions/README.md``): a ``[mission]`` tab
 the flight settings and one ``[[manoeuvre]]`` table per experiment. :func:`load_mission`
 parses and checks everything a flight would trip over (unknown keys, axes, inputs the
 chosen path cannot fly, amplitudes beyond the angle bound, frequencies the logging rate
-cannot carry, overlapping segments) and reports each problem with file, line and field.
+cannot carry, overlapping segments, numbers that are not finite or not within their
+stated range) and reports each problem as ``file:line: field: message``.
+:func:`check_params` holds ``[mission.params]`` to the parameters a vehicle has.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from difflib import get_close_matches
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +41,27 @@ SID_AXIS = {
     ("thrust", "output"): 13,
 }
 SID_SIGNAL = {"chirp": 0, "doublet": 1, "step": 2, "multisine": 3}
+
+# Sane ranges of the mission's numbers (closed; units as in missions/README.md). A value
+# outside is a typing mistake far more often than an intention, and a NaN or an infinity
+# would silently switch a comparison (a safety bound) off.
+MISSION_RANGES = {
+    "rate_hz": (5.0, 400.0, "Hz"),
+    "angle_limit_deg": (1.0, 60.0, "°"),
+    "altitude_m": (1.0, 100.0, "m"),
+    "settle_s": (0.0, 600.0, "s"),
+    "gap_s": (0.0, 600.0, "s"),
+    "seed": (0, 2**31 - 1, ""),
+    "max_drift_m": (1.0, 1000.0, "m"),
+    "abort_angle_deg": (1.0, 90.0, "°"),
+}
+DURATION_MAX_S = 3600.0
+START_MAX_S = 7200.0
+RATE_AMPLITUDE_MAX = 360.0  # deg/s
+OUTPUT_AMPLITUDE_MAX = 50.0  # %
+#: Set by the campaign runner for the flight only (and restored after): a mission may
+#: not choose them, since they decide what happens when the ground station is lost.
+RUNNER_PARAMS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE")
 
 MISSION_KEYS = {
     "name": str,
@@ -122,6 +147,8 @@ class Mission:
     manoeuvres: tuple[Manoeuvre, ...]
     description: str = ""
     text: str = field(default="", repr=False)
+    # line of each [mission.params] entry in the file, for later checks' messages
+    param_lines: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
 
     def schedule(self) -> list[tuple[Manoeuvre, float]]:
         """(manoeuvre, start time in s from the end of the settle phase), in flight order."""
@@ -151,6 +178,9 @@ class _Locator:
             if m:
                 self.tables.append((m.group(2), i))
 
+    def has(self, table: str) -> bool:
+        return any(name == table for name, _ in self.tables)
+
     def line(self, table: str, index: int, key: str | None) -> int:
         starts = [ln for name, ln in self.tables if name == table]
         if index >= len(starts):
@@ -169,20 +199,34 @@ class MissionError(FileFormatError):
     """A mission file that cannot be flown; the message lists every problem."""
 
 
-def _check_types(table: dict, spec: dict, where, problems: list[str]) -> None:
+def _check_types(table: dict, spec: dict, where, problems: list[str]) -> set[str]:
+    """Report unknown keys, wrong types and non-finite numbers; returns the bad keys."""
+    bad: set[str] = set()
     for key, value in table.items():
         if key not in spec:
             problems.append(where(key, f"unknown field '{key}'"))
+            bad.add(key)
             continue
         want = spec[key]
         if (
             isinstance(value, bool)
             and want is not bool
             and bool not in (want if isinstance(want, tuple) else (want,))
-        ):
+        ) or not isinstance(value, want):
             problems.append(where(key, f"'{key}' must be {_type_name(want)}"))
-        elif not isinstance(value, want):
-            problems.append(where(key, f"'{key}' must be {_type_name(want)}"))
+            bad.add(key)
+        elif isinstance(value, float) and not math.isfinite(value):
+            problems.append(where(key, f"must be a finite number, not {value}"))
+            bad.add(key)
+    return bad
+
+
+def _in_range(where, key: str, value: float, lo: float, hi: float, unit: str, problems) -> bool:
+    """Report ``value`` outside [lo, hi]; True when it is inside."""
+    if lo <= value <= hi:
+        return True
+    problems.append(where(key, f"{value:g} outside {lo:g}…{hi:g} {unit}".rstrip()))
+    return False
 
 
 def _type_name(t) -> str:
@@ -197,18 +241,28 @@ def _type_name(t) -> str:
     return " or ".join(sorted({names[x] for x in ts}))
 
 
+def _toml_error(exc: tomllib.TOMLDecodeError, source: Path) -> MissionError:
+    # tomllib puts the position at the end of its message: lead with it as file:line.
+    msg = str(exc)
+    m = re.search(r"\s*\(at line (\d+), column \d+\)$", msg)
+    if m:
+        return MissionError(f"{source}:{m.group(1)}: {msg[: m.start()]}")
+    return MissionError(f"{source}: {msg}")
+
+
 def parse_mission(text: str, source: Path) -> Mission:
     """Parse and validate mission text; raises :class:`MissionError` listing all problems."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise MissionError(f"{source}: {exc}") from None
+        raise _toml_error(exc, source) from None
     loc = _Locator(text)
     problems: list[str] = []
 
     def at(table: str, index: int):
         def where(key: str | None, msg: str) -> str:
-            return f"{source}:{loc.line(table, index, key)}: {msg}"
+            line = loc.line(table, index, key)
+            return f"{source}:{line}: {key}: {msg}" if key else f"{source}:{line}: {msg}"
 
         return where
 
@@ -219,39 +273,24 @@ def parse_mission(text: str, source: Path) -> Mission:
     if not isinstance(mtab, dict):
         raise MissionError(f"{source}:1: missing [mission] table")
     w = at("mission", 0)
-    _check_types(mtab, MISSION_KEYS, w, problems)
+    bad = _check_types(mtab, MISSION_KEYS, w, problems)
 
     def get(key, default):
         # Wrong types are already reported; fall back to the default to keep checking.
-        v = mtab.get(key, default)
-        if isinstance(default, bool) or isinstance(v, bool):
-            return v if isinstance(v, bool) and isinstance(default, bool) else default
-        if isinstance(default, int | float):
-            return v if isinstance(v, int | float) else default
-        return v if isinstance(v, type(default)) else default
+        return default if key in bad else mtab.get(key, default)
+
+    def number(key: str, default: float) -> float:
+        value = get(key, default)
+        lo, hi, unit = MISSION_RANGES[key]
+        return value if _in_range(w, key, value, lo, hi, unit, problems) else default
 
     path = get("path", "onboard")
     if path not in PATHS:
         problems.append(w("path", f"path must be one of {', '.join(PATHS)}, not '{path}'"))
-    rate = float(get("rate_hz", 50.0))
-    limit = float(get("angle_limit_deg", 25.0))
-    if not 5.0 <= rate <= 400.0:
-        problems.append(w("rate_hz", f"rate_hz {rate:g} outside 5…400 Hz"))
-    if not 1.0 <= limit <= 60.0:
-        problems.append(w("angle_limit_deg", f"angle_limit_deg {limit:g} outside 1…60°"))
-    altitude = float(get("altitude_m", 10.0))
-    if not 1.0 <= altitude <= 100.0:
-        problems.append(w("altitude_m", f"altitude_m {altitude:g} outside 1…100 m"))
-    params_tab = mtab.get("params", {})
-    params: dict[str, float] = {}
-    if isinstance(params_tab, dict):
-        for name, value in params_tab.items():
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                problems.append(w("params", f"parameter {name} must be a number"))
-            elif not math.isfinite(value):
-                problems.append(w("params", f"parameter {name} must be finite"))
-            else:
-                params[name] = float(value)
+    rate = float(number("rate_hz", 50.0))
+    limit = float(number("angle_limit_deg", 25.0))
+    altitude = float(number("altitude_m", 10.0))
+    params, param_lines = _mission_params(mtab, bad, loc, source, w, problems)
 
     raw = data.get("manoeuvre", [])
     if not isinstance(raw, list) or not raw:
@@ -278,17 +317,21 @@ def parse_mission(text: str, source: Path) -> Mission:
         rate_hz=rate,
         angle_limit_deg=limit,
         altitude_m=altitude,
-        settle_s=float(get("settle_s", 5.0)),
-        gap_s=float(get("gap_s", 5.0)),
-        seed=int(get("seed", 0)),
-        max_drift_m=float(get("max_drift_m", 50.0)),
-        abort_angle_deg=float(get("abort_angle_deg", limit + 10.0)),
-        position_hold=bool(mtab.get("position_hold", True)),
+        settle_s=float(number("settle_s", 5.0)),
+        gap_s=float(number("gap_s", 5.0)),
+        seed=int(number("seed", 0)),
+        max_drift_m=float(number("max_drift_m", 50.0)),
+        abort_angle_deg=float(get("abort_angle_deg", min(limit + 10.0, 90.0))),
+        position_hold=bool(get("position_hold", True)),
         params=params,
         manoeuvres=tuple(manoeuvres),
         description=str(get("description", "")),
         text=text,
+        param_lines=param_lines,
     )
+    if "abort_angle_deg" in mtab and "abort_angle_deg" not in bad:
+        lo, hi, unit = MISSION_RANGES["abort_angle_deg"]
+        _in_range(w, "abort_angle_deg", mission.abort_angle_deg, lo, hi, unit, problems)
     _check_overlaps(mission, raw, at, problems)
     if problems:
         raise MissionError(
@@ -297,6 +340,76 @@ def parse_mission(text: str, source: Path) -> Mission:
             else f"{len(problems)} problems: " + "; ".join(problems)
         )
     return mission
+
+
+def _mission_params(mtab, bad, loc, source, w, problems) -> tuple[dict[str, float], dict]:
+    """The [mission.params] table (or an inline ``params = {…}``) with each entry's line."""
+    table = mtab.get("params", {}) if "params" not in bad else {}
+    params: dict[str, float] = {}
+    lines: dict[str, int] = {}
+    for name, value in table.items():
+        if loc.has("mission.params"):
+            lines[name] = loc.line("mission.params", 0, name)
+        else:
+            lines[name] = loc.line("mission", 0, "params")
+        where = f"{source}:{lines[name]}: params.{name}"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            problems.append(f"{where}: must be a number")
+        elif not math.isfinite(value):
+            problems.append(f"{where}: must be a finite number, not {value}")
+        elif name in RUNNER_PARAMS:
+            problems.append(
+                f"{where}: set by the campaign for the flight (ground-station failsafe "
+                "and RC override) and restored after; not a mission parameter"
+            )
+        else:
+            params[name] = float(value)
+    return params, lines
+
+
+def check_params(mission: Mission, known: Mapping[str, Any], vehicle: str) -> None:
+    """Hold ``[mission.params]`` to the parameters a vehicle has.
+
+    Parameters
+    ----------
+    mission : Mission
+        A parsed mission.
+    known : mapping
+        Name → :class:`sitl.params.Param` (the value is range-checked too) or None (the
+        name is checked only), e.g. the parameters a connected vehicle reported.
+    vehicle : str
+        What ``known`` describes, for the messages ("hexa-sitl", "the vehicle").
+
+    Raises
+    ------
+    MissionError
+        ``file:line: params.NAME: message`` for each unknown name or refused value.
+    """
+    problems = []
+    for name, value in mission.params.items():
+        where = f"{mission.source}:{mission.param_lines.get(name, 1)}: params.{name}"
+        if name not in known:
+            near = get_close_matches(name, list(known), n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            problems.append(f"{where}: {vehicle} has no parameter {name}{hint}")
+            continue
+        spec = known[name]
+        why = spec.check(value) if spec is not None else None
+        if why:
+            problems.append(f"{where}: {why.removeprefix(f'{name}: ')}")
+    if problems:
+        raise MissionError(
+            problems[0]
+            if len(problems) == 1
+            else f"{len(problems)} problems: " + "; ".join(problems)
+        )
+
+
+def check_params_sitl(mission: Mission) -> None:
+    """:func:`check_params` against the parameters of ``hexa-sitl`` (its registry)."""
+    from sitl.params import registry
+
+    check_params(mission, {p.name: p for p in registry()}, "hexa-sitl")
 
 
 def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> Manoeuvre | None:
@@ -334,16 +447,27 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
     amp = float(tab["amplitude"])
     if amp <= 0:
         problems.append(wm("amplitude", "amplitude must be positive"))
-    if inp == "angle" and amp > limit:
+    elif inp == "angle" and amp > limit:
         problems.append(wm("amplitude", f"amplitude {amp:g}° above the angle limit {limit:g}°"))
-    if inp == "output" and amp > 50:
-        problems.append(wm("amplitude", f"amplitude {amp:g} % above the output limit 50 %"))
+    elif inp == "output" and amp > OUTPUT_AMPLITUDE_MAX:
+        problems.append(
+            wm(
+                "amplitude",
+                f"amplitude {amp:g} % above the output limit {OUTPUT_AMPLITUDE_MAX:g} %",
+            )
+        )
+    elif inp == "rate" and amp > RATE_AMPLITUDE_MAX:
+        problems.append(
+            wm("amplitude", f"amplitude {amp:g}°/s above the rate limit {RATE_AMPLITUDE_MAX:g}°/s")
+        )
     f0 = float(tab.get("f_start_hz", 0.1))
     f1 = float(tab.get("f_stop_hz", 5.0))
     dur = float(tab.get("duration_s", 0.0))
     pulse = float(tab.get("pulse_s", 1.0))
     if sig in ("chirp", "multisine"):
-        if f0 <= 0 or f1 <= f0:
+        if not 0 < f0 < rate / 4.0:
+            problems.append(wm("f_start_hz", f"{f0:g} outside (0, {rate / 4:g}) Hz"))
+        elif f1 <= f0:
             problems.append(wm("f_stop_hz", f"need 0 < f_start_hz < f_stop_hz, got {f0:g}, {f1:g}"))
         if f1 > rate / 4.0:
             problems.append(
@@ -353,22 +477,21 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
                     f"logging rate ({rate / 4:g} Hz)",
                 )
             )
-        if dur <= 0:
-            problems.append(wm("duration_s", "duration_s must be positive"))
-        elif f0 > 0 and dur < 2.0 / f0:
-            problems.append(
-                wm(
-                    "duration_s",
-                    f"duration {dur:g} s too short: the chirp needs a "
-                    f"full period of {f0:g} Hz first and time to sweep",
+        if _in_range(wm, "duration_s", dur, 1e-3, DURATION_MAX_S, "s", problems):
+            if f0 > 0 and dur < 2.0 / f0:
+                problems.append(
+                    wm(
+                        "duration_s",
+                        f"duration {dur:g} s too short: the chirp needs a "
+                        f"full period of {f0:g} Hz first and time to sweep",
+                    )
                 )
-            )
     elif sig == "doublet":
         if pulse <= 0 or pulse > 30:
             problems.append(wm("pulse_s", f"pulse_s {pulse:g} outside (0, 30] s"))
         dur = 6.0 * pulse
-    elif dur <= 0:
-        problems.append(wm("duration_s", "duration_s must be positive"))
+    else:
+        _in_range(wm, "duration_s", dur, 1e-3, DURATION_MAX_S, "s", problems)
     noise = float(tab.get("noise", 0.0))
     if not 0.0 <= noise <= 1.0:
         problems.append(wm("noise", f"noise {noise:g} outside 0…1 (fraction of the amplitude)"))
@@ -383,6 +506,13 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
     noise_hz = float(tab.get("noise_hz", 1.0))
     if not 0.05 <= noise_hz <= rate / 2:
         problems.append(wm("noise_hz", f"noise_hz {noise_hz:g} outside 0.05 Hz…Nyquist"))
+    fade = float(tab.get("fade_s", 0.0))
+    _in_range(
+        wm, "fade_s", fade, 0.0, dur / 2.0 if dur > 0 else 0.0, "s (half the signal)", problems
+    )
+    start = tab.get("start_s")
+    if start is not None:
+        _in_range(wm, "start_s", float(start), 0.0, START_MAX_S, "s", problems)
     use = tab.get("use", "estimation")
     if use not in USES:
         problems.append(wm("use", f"use must be estimation or validation, not '{use}'"))
@@ -403,9 +533,9 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
         f_stop_hz=f1,
         pulse_s=pulse,
         noise=noise,
-        noise_hz=float(tab.get("noise_hz", 1.0)),
-        fade_s=float(tab.get("fade_s", 0.0)),
-        start_s=float(tab["start_s"]) if "start_s" in tab else None,
+        noise_hz=noise_hz,
+        fade_s=fade,
+        start_s=float(start) if start is not None else None,
         filter_hz=float(filt) if filt is not None else None,
     )
 
@@ -428,7 +558,14 @@ def load_mission(path: str | Path) -> Mission:
     """Read and validate a mission file."""
     p = Path(path)
     try:
-        text = p.read_text()
+        raw = p.read_bytes()
     except OSError as exc:
         raise MissionError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise MissionError(
+            f"{p}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); TOML files are UTF-8"
+        ) from None
     return parse_mission(text, p)

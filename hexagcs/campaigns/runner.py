@@ -28,8 +28,15 @@ from hexagcs.autopilots import profile_by_key
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.limits import vehicle_problems
-from hexagcs.campaigns.mission import Manoeuvre, Mission
-from hexagcs.errors import FileFormatError, HexaError, NoVehicleError, RefusedError
+from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
+from hexagcs.errors import (
+    EXIT_INCOMPLETE,
+    FileFormatError,
+    HexaError,
+    NoVehicleError,
+    RefusedError,
+    VehicleBusyError,
+)
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import Vehicle, connect
 from sitl.fileio import atomic_write_text
@@ -54,12 +61,21 @@ DOWNLOAD_ATTEMPTS = 4  # tries of a stalled log download, each resuming the last
 HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hover throttle
 HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
 HOLD_KD = 0.06  # ... per m/s of climb
+# While the campaign drives the vehicle its ground-station failsafe is on: a ground station
+# that dies leaves a vehicle that lands by itself. A vehicle far faster than real time
+# counts FS_GCS_TIMEOUT in its own time, so besides the heartbeat once a wall second the
+# runner sends one this often in vehicle time.
+HEARTBEAT_VEHICLE_S = 0.5
+#: Parameters the runner sets for the flight only: their values before the campaign go
+#: into the manifest (``restore``) before any is changed and back to the vehicle after
+#: landing, on every exit path the runner controls, and on ``--resume``.
+FLIGHT_SETTINGS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "DISARM_DELAY")
 
 
 class CampaignAborted(HexaError):
     """The campaign stopped for safety (angle bound, lost link); the directory is valid."""
 
-    exit_code = 4
+    exit_code = EXIT_INCOMPLETE
 
 
 @dataclass
@@ -163,6 +179,7 @@ class Manifest:
                 "done": [],
                 "datasets": [],
                 "timings": {},
+                "restore": {},
             }
         out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -189,7 +206,8 @@ class Runner:
         self.start_ne = (0.0, 0.0)
         self.max_drift = 0.0
         self.params: dict[str, float] = {}
-        self._restore: dict[str, float] = {}
+        self._hb_sent = -math.inf  # vehicle time of our last heartbeat from the stick stream
+        self._landing = False  # the runner itself commanded LAND
         # Pilot path: the runner holds position with the sticks between manoeuvres too.
         self._holding = False
         self._last_send = None  # vehicle time of the last stick send of a manoeuvre
@@ -265,6 +283,9 @@ class Runner:
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
         if t.heartbeat_age > LINK_LOST_S:
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
+        if t.mode_name == "LAND" and not self._landing:
+            said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]
+            return "the vehicle is landing by itself" + (f" ({said[-1]})" if said else "")
         if self.mission.max_drift_m and self._drift() > self.mission.max_drift_m:
             return f"drifted {self._drift():.1f} m from the start (limit {self.mission.max_drift_m:g} m)"
         return None
@@ -310,7 +331,7 @@ class Runner:
         t = v.telemetry
         self._report("pre-flight checks")
         if t.armed:
-            raise RefusedError("pre-flight: the vehicle is already armed")
+            raise VehicleBusyError(busy_message(t))
         self.params = await v.param.fetch_all()
         profile = v.profile
         problems = vehicle_problems(self.mission, profile, self.params, self.path)
@@ -321,30 +342,24 @@ class Runner:
         self.manifest.data["autopilot"] = {"profile": profile.key, "label": profile.label}
         wanted = dict(self.mission.params)
         flown = {**self.params, **wanted}
-        for name, value in profile.campaign_params(flown, self.mission).items():
-            # Logging and the like for this flight only: the vehicle's value comes back.
-            self._restore.setdefault(name, self.params[name])
-            wanted[name] = value
-        if self.path == "onboard":
-            # Far faster than real time a keep-alive stream cannot be relied on to beat the
-            # override timeout; the sticks only hold the throttle, and the runner watches
-            # the link itself. The previous value comes back after landing.
-            self._restore["RC_OVERRIDE_TIME"] = self.params.get("RC_OVERRIDE_TIME", 3.0)
-            wanted["RC_OVERRIDE_TIME"] = -1.0
-        delay = self.params.get("DISARM_DELAY", 0.0)
-        if t.clock.speed > FAST_VEHICLE and 0.0 < delay < DISARM_DELAY_FAST:
-            # Armed at idle on the ground, the vehicle disarms after DISARM_DELAY of its own
-            # time: at --speedup max 10 s pass in a few wall milliseconds, less than a
-            # loaded ground station may take to send the climb. Longer for the campaign.
-            self._restore["DISARM_DELAY"] = delay
-            wanted.setdefault("DISARM_DELAY", DISARM_DELAY_FAST)
+        # Logging and the like, and the failsafe settings: for this flight only.
+        settings = {**profile.campaign_params(flown, self.mission), **self._flight_settings()}
+        wanted.update(settings)
+        check_params(self.mission, dict.fromkeys(self.params), "the vehicle")
         unknown = [n for n in wanted if n not in self.params]
         if unknown:
             raise RefusedError(f"pre-flight: the vehicle has no parameter {', '.join(unknown)}")
+        # What to put back is on disk before anything changes, so that a ground station
+        # killed from here on leaves the record --resume restores. A value still waiting
+        # there is the original: the one on the vehicle now may be ours from a dead run.
+        pending = self.manifest.data.setdefault("restore", {})
+        for name in settings:
+            pending.setdefault(name, self.params[name])
+        self.manifest.save()
+        await self._note_logs_before()
         report = await v.param.upload(wanted)
         if not report.ok:
-            bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
-            raise RefusedError(f"pre-flight: parameters refused: {bad}")
+            raise report.error("pre-flight: parameters not set")
         self.params.update(wanted)
         self.manifest.data["parameters"] = dict(sorted(self.params.items()))
         if self.sitl is not None or self.opts.sim_truth:
@@ -353,6 +368,34 @@ class Runner:
             with contextlib.suppress(Exception):
                 self.manifest.data["truth"] = truth_summary(self.params)
         self.manifest.save()
+
+    def _flight_settings(self) -> dict[str, float]:
+        """The values of :data:`FLIGHT_SETTINGS` this flight needs (others stay)."""
+        speed = self.vehicle.telemetry.clock.speed
+        out = {"FS_GCS_ENABLE": 1.0}
+        if self.path == "onboard":
+            # Far faster than real time a keep-alive stream cannot be relied on to beat the
+            # override timeout; the sticks only hold the throttle. The ground-station
+            # failsafe lands the vehicle if the runner dies with the override held.
+            out["RC_OVERRIDE_TIME"] = -1.0
+        delay = self.params.get("DISARM_DELAY", 0.0)
+        if "DISARM_DELAY" in self.mission.params:
+            out["DISARM_DELAY"] = self.mission.params["DISARM_DELAY"]
+        elif speed > FAST_VEHICLE and 0.0 < delay < DISARM_DELAY_FAST:
+            # Armed at idle on the ground, the vehicle disarms after DISARM_DELAY of its own
+            # time: at --speedup max 10 s pass in a few wall milliseconds, less than a
+            # loaded ground station may take to send the climb. Longer for the campaign.
+            out["DISARM_DELAY"] = DISARM_DELAY_FAST
+        return out
+
+    async def _note_logs_before(self) -> None:
+        # The flight's log is the first one after these: found by --resume even when the
+        # ground station died before it could note the log's id.
+        try:
+            entries = await self.vehicle.logs.list()
+        except HexaError:
+            return
+        self.flight["logs_before"] = max((e.id for e in entries), default=0)
 
     async def _take_off(self) -> None:
         v = self.vehicle
@@ -374,6 +417,7 @@ class Runner:
             sticks.set(throttle=0.85)
             v.manual.send_once()
             self._t_arm = t.vehicle_time_s()
+            self.flight.setdefault("armed_utc", round(time.time(), 1))
             pos = t.position
             self.start_ne = (pos.x, pos.y)
             await self._watch(
@@ -438,6 +482,10 @@ class Runner:
     def _on_stick_send(self, sticks, _t: float) -> None:
         if self.vehicle is None:
             return
+        now = self.vehicle.telemetry.vehicle_time_s()
+        if now - self._hb_sent >= HEARTBEAT_VEHICLE_S or now < self._hb_sent:
+            self.vehicle.send_heartbeat()
+            self._hb_sent = now
         if self._manual_thr is not None:
             self._manual_throttle_sticks(sticks)
             return
@@ -491,8 +539,7 @@ class Runner:
         for group in profile.sid_param_groups(m):
             report = await v.param.upload(group)
             if not report.ok:
-                bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
-                raise RefusedError(f"{m.name}: excitation parameters refused: {bad}")
+                raise report.error(f"{m.name}: excitation parameters not set")
         hover_mode = t.mode_name
         if hover_mode not in profile.systemid_from:
             entry = profile.systemid_from[0]
@@ -647,6 +694,7 @@ class Runner:
         t = v.telemetry
         self._report("landing")
         self._holding = False
+        self._landing = True
         with contextlib.suppress(HexaError):
             await v.action.set_mode("LAND")
         await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
@@ -654,18 +702,32 @@ class Runner:
         await self._restore_params()
 
     async def _restore_params(self) -> None:
-        if self._restore and self.vehicle is not None:
-            with contextlib.suppress(HexaError):
-                await self.vehicle.param.upload(self._restore)
-            self._restore = {}
+        """Put the values in the manifest's ``restore`` back, on a vehicle on the ground.
+
+        Each value leaves the record once the vehicle has confirmed it; what could not be
+        set stays there for the next try (``--resume``).
+        """
+        pending = self.manifest.data.get("restore") or {}
+        v = self.vehicle
+        if not pending or v is None or v.telemetry.armed:
+            return
+        try:
+            report = await v.param.upload(pending)
+        except HexaError:
+            return
+        back = {e.name: e.new for e in report.entries if e.status in ("set", "unchanged")}
+        self.manifest.data["restore"] = {n: x for n, x in pending.items() if n not in back}
+        self.manifest.data.setdefault("restored", {}).update(back)  # a record, not a warning
+        self.manifest.save()
 
     async def _abort(self, why: str) -> None:
         """Level the vehicle and land it after a safety stop."""
         v = self.vehicle
-        if v is None:
-            return
+        if v is None or "armed_utc" not in self.flight:
+            return  # never armed: nothing to land (the settings come back in run's finally)
         self._pilot = None
         self._holding = False
+        self._landing = True
         with contextlib.suppress(Exception):
             v.manual.sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
             await v.action.set_mode("LAND")
@@ -673,22 +735,26 @@ class Runner:
             await self._restore_params()
 
     async def _download(self) -> Path | None:
+        """Download this flight's log, if it armed (and so started one)."""
+        if "armed_utc" not in self.flight:
+            return None
         v = self.vehicle
         if v.profile.log_settle_s > 0:
             # Written on after disarming: download it once it stopped growing.
             try:
-                last = await v.logs.settled(None, v.profile.log_settle_s)
+                entry = await v.logs.settled(None, v.profile.log_settle_s)
             except NoVehicleError as exc:
                 if "no log" in str(exc):
                     return None
                 raise
-            entries = [last]
+            entries = [entry]
         else:
             entries = await v.logs.list()
-            if not entries:
+            entry = self._find_log(self.flight, entries)
+            if entry is None:
                 return None
-            last = max(entries, key=lambda e: e.id)
-        self.flight["log_id"] = last.id  # known before the download: --resume fetches it
+        self.flight["log_id"] = entry.id  # known before the download: --resume fetches it
+        self.manifest.save()
         return await self._download_flight_log(self.flight, entries)
 
     async def _download_flight_log(self, flight: dict[str, Any], entries: list) -> Path:
@@ -712,47 +778,105 @@ class Runner:
         flight["log"] = path.name
         return path
 
+    def _find_log(self, flight: dict[str, Any], entries: list) -> Any:
+        """The vehicle's log of ``flight`` (a LogEntry), or None when it has none.
+
+        By the id noted at the landing when there is one; otherwise the first log after
+        those on the vehicle before the flight (``logs_before``) and before the next
+        flight's, not claimed by another flight; for records without ``logs_before`` the
+        first log written since the flight armed.
+        """
+        if flight.get("log_id") is not None:
+            return next((e for e in entries if e.id == flight["log_id"]), None)
+        if "armed_utc" not in flight:
+            return None  # never armed: no log of its own
+        flights = self.manifest.data["flights"]
+        claimed = {f.get("log_id") for f in flights if f is not flight}
+        free = [e for e in entries if e.id not in claimed and e.size > 0]
+        if flight.get("logs_before") is not None:
+            free = [e for e in free if e.id > flight["logs_before"]]
+        else:
+            free = [e for e in free if e.time_utc >= int(flight["armed_utc"])]
+        k = next(i for i, f in enumerate(flights) if f is flight)
+        later = [f["logs_before"] for f in flights[k + 1 :] if f.get("logs_before") is not None]
+        if later:
+            free = [e for e in free if e.id <= min(later)]
+        return min(free, key=lambda e: e.id, default=None)
+
     def _flights_without_log(self) -> list[dict[str, Any]]:
-        """Earlier flights whose log id is known but whose download failed."""
-        return [f for f in self.manifest.data["flights"]
-                if not f.get("log") and f.get("log_id") is not None]  # fmt: skip
+        """Earlier flights that flew manoeuvres (or noted a log id) but hold no log."""
+        return [
+            f
+            for f in self.manifest.data["flights"]
+            if not f.get("log")
+            and not f.get("log_lost")
+            and (f.get("log_id") is not None or f.get("windows"))
+        ]
 
     async def _fetch_missing_logs(self) -> None:
-        """Download the logs of earlier flights whose download failed (``--resume``)."""
+        """Download the logs of earlier flights that have none (``--resume``).
+
+        A flight whose log the vehicle no longer has gives its manoeuvres back to the
+        schedule: they are flown again rather than left without datasets.
+        """
         missing = self._flights_without_log()
         if not missing:
             return
         entries = await self.vehicle.logs.list()
         for flight in missing:
-            await self._download_flight_log(flight, entries)
+            entry = self._find_log(flight, entries)
+            if entry is None:
+                self._fly_again(flight)
+            else:
+                flight["log_id"] = entry.id
+                await self._download_flight_log(flight, entries)
             self.manifest.save()
+
+    def _fly_again(self, flight: dict[str, Any]) -> None:
+        names = [w["manoeuvre"] for w in flight.get("windows", [])]
+        flight["log_lost"] = True
+        done = self.manifest.done
+        done[:] = [n for n in done if n not in names]
+        self.manifest.data.setdefault("events", []).append(
+            f"flight {flight['number']}: the vehicle has no log of it; "
+            f"flying {', '.join(names) or 'nothing'} again"
+        )
+
+    def _todo(self) -> list[tuple[Manoeuvre, float]]:
+        done = self.manifest.done
+        return [(man, s) for man, s in self.mission.schedule() if man.name not in done]
+
+    def _without_dataset(self) -> list[str]:
+        have = {d["manoeuvre"] for d in self.manifest.data.get("datasets", [])}
+        return [x.name for x in self.mission.manoeuvres if x.name not in have]
 
     # -- the whole campaign --------------------------------------------------------------
     async def run(self) -> CampaignResult:
         m = self.manifest
-        todo = [(man, s) for man, s in self.mission.schedule() if man.name not in m.done]
-        logs_missing = bool(self._flights_without_log())
-        if not todo and not logs_missing:
-            m.data["status"] = "complete"
-            m.save()
-            return self._result()
         wall0 = time.monotonic()
+        if not self._todo() and not self._flights_without_log() and not m.data.get("restore"):
+            return self._finish("complete", "", wall0)
         await self._connect()
-        if logs_missing:
-            try:
-                await self._fetch_missing_logs()
-            except HexaError as exc:
-                await self._close()
-                raise HexaError(
-                    f"log download failed again: {exc} (data so far in {self.out})"
-                ) from exc
-            if not todo:
-                await self._close()
-                m.data["status"] = "complete"
-                m.data["reason"] = ""
-                m.save()
-                return self._result()
+        try:
+            if self.vehicle.telemetry.armed:
+                # Not ours to take over: after a ground station died the vehicle is landing
+                # on its failsafe (or a pilot flies it). Nothing is sent to it.
+                raise VehicleBusyError(busy_message(self.vehicle.telemetry))
+            await self._restore_params()
+            await self._fetch_missing_logs()
+        except HexaError as exc:
+            await self._close()
+            if isinstance(exc, VehicleBusyError):
+                raise
+            raise type(exc)(
+                f"log download failed again: {exc} (data so far in {self.out})"
+            ) from exc
+        todo = self._todo()
+        if not todo:
+            await self._close()
+            return self._finish("complete", "", wall0)
         status, reason = "running", ""
+        failure: HexaError | None = None
         t = self.vehicle.telemetry
         try:
             m.data["status"] = "running"
@@ -794,11 +918,7 @@ class Runner:
             await self._land()
             self.flight["sim_s"] = round(t.vehicle_time_s() - self._t_arm, 2)  # armed time
             if status == "running":
-                status = (
-                    "complete"
-                    if set(m.done) >= {x.name for x in self.mission.manoeuvres}
-                    else "interrupted"
-                )
+                status = "complete" if not self._todo() else "interrupted"
         except CampaignAborted as exc:
             status, reason = "aborted", str(exc)
             await self._abort(reason)
@@ -806,12 +926,13 @@ class Runner:
             status, reason = "interrupted", "interrupted by the user"
             await self._abort(reason)
         except HexaError as exc:
-            status, reason = "failed", str(exc)
+            status, reason, failure = "failed", str(exc), exc
             await self._abort(reason)
         finally:
             self.flight["drift_m"] = round(self.max_drift, 2)
             try:
                 if self.vehicle is not None and not self.vehicle.telemetry.armed:
+                    await self._restore_params()  # again, should landing have missed it
                     await self._download()
             except HexaError as exc:
                 reason = (reason + "; " if reason else "") + f"log download failed: {exc}"
@@ -819,20 +940,37 @@ class Runner:
                     # every manoeuvre flown but not its record: --resume only downloads it
                     status = "interrupted"
                     reason += "; --resume downloads it"
+            if m.data.get("restore"):
+                names = ", ".join(m.data["restore"])
+                reason = (reason + "; " if reason else "") + (
+                    f"{names} not restored yet (the vehicle did not land while connected); "
+                    "--resume restores them"
+                )
             await self._close()
-            m.data["status"] = status
-            m.data["reason"] = reason
-            wall = time.monotonic() - wall0
-            m.data["timings"] = {
-                "wall_s": round(m.data.get("timings", {}).get("wall_s", 0.0) + wall, 3),
-                "sim_s": round(sum(f.get("sim_s", 0.0) for f in m.data["flights"]), 2),
-            }
-            m.save()
-        result = self._result()
-        if status == "aborted":
+        result = self._finish(status, reason, wall0)
+        if result.status == "aborted":
             raise CampaignAborted(f"campaign aborted: {reason} (data so far in {self.out})")
-        if status == "failed":
-            raise HexaError(f"campaign failed: {reason} (data so far in {self.out})")
+        if result.status == "failed":
+            kind = type(failure) if failure is not None else HexaError
+            raise kind(f"campaign failed: {reason} (data so far in {self.out})")
+        return result
+
+    def _finish(self, status: str, reason: str, wall0: float) -> CampaignResult:
+        """Record the end of this run; "complete" only when every manoeuvre has a dataset."""
+        m = self.manifest
+        wall = time.monotonic() - wall0
+        m.data["timings"] = {
+            "wall_s": round(m.data.get("timings", {}).get("wall_s", 0.0) + wall, 3),
+            "sim_s": round(sum(f.get("sim_s", 0.0) for f in m.data["flights"]), 2),
+        }
+        m.data["status"], m.data["reason"] = status, reason
+        m.save()
+        result = self._result()
+        lacking = self._without_dataset()
+        if status == "complete" and lacking:
+            m.data["status"] = "incomplete"
+            m.data["reason"] = f"no dataset for {', '.join(lacking)}; --resume flies them again"
+            m.save()
         return result
 
     def _result(self) -> CampaignResult:
@@ -862,6 +1000,16 @@ class Runner:
         m.save()
         t = m.data.get("timings", {})
         return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
+
+
+def busy_message(t: Any) -> str:
+    """Why a campaign leaves an armed vehicle alone, and what to do."""
+    return (
+        f"the vehicle is armed ({t.mode_name}, {t.altitude:.1f} m): a campaign takes off "
+        "from the ground only and sends nothing to a vehicle in the air; land it (a "
+        "ground station that died leaves it to its failsafe, which lands it "
+        "FS_GCS_TIMEOUT after the last heartbeat) and run again"
+    )
 
 
 async def run_campaign(
