@@ -233,7 +233,7 @@ async def autotune(
     out: Path,
     address: str | None = None,
     progress=None,
-    robust_samples: int = 200,
+    robust_samples: int = 0,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``."""
     from hexagcs.ident.datafiles import read_campaign
