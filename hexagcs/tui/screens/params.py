@@ -108,11 +108,16 @@ class ParamsScreen(HexaScreen):
         query = self.query_one("#param-search", Input).value
         cursor = table.cursor_row
         table.clear()
+        rows = []
         for name, info in sorted(self._values().items()):
             meta = self.meta.get(name)
             doc = meta.doc if meta is not None else ""
             if query and not matches(name, doc, query):
                 continue
+            # Names that hold every word first: "rat rll p" is ATC_RAT_RLL_P before the
+            # parameters whose descriptions happen to share the words.
+            rows.append((not matches(name, "", query) if query else False, name, info, meta, doc))
+        for _, name, info, meta, doc in sorted(rows, key=lambda r: (r[0], r[1])):
             table.add_row(
                 name,
                 format_value(info.value, info.is_integer),
