@@ -61,10 +61,10 @@ use = "validation"
 """
 
 
-def _missions(tmp_path: Path) -> Path:
+def _missions(tmp_path: Path, text: str = QUICK) -> Path:
     d = tmp_path / "missions"
     d.mkdir()
-    (d / "quick_output.toml").write_text(QUICK)
+    (d / "quick_output.toml").write_text(text)
     return d
 
 
@@ -168,9 +168,12 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
 
 def test_quit_during_a_campaign_lands_first(start_sitl, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    # Slower, so that the quit surely comes during the 20 s chirp.
+    # A slower vehicle and a 300 s chirp, so that the quit surely comes while the chirp
+    # flies however loaded the machine (at 5x a 20 s chirp is 4 s of wall time, and a
+    # busy machine took longer than that to press the keys).
     sitl = start_sitl(speedup=5)
-    app = HexaApp(address_of(sitl), missions_dir=_missions(tmp_path))
+    long_chirp = QUICK.replace("duration_s = 20", "duration_s = 300")
+    app = HexaApp(address_of(sitl), missions_dir=_missions(tmp_path, long_chirp))
 
     async def body() -> None:
         async with app.run_test(size=SIZE) as pilot:
