@@ -19,17 +19,23 @@ from hexagcs.errors import EXIT_USAGE, HexaError
 from hexagcs.link import signing
 from hexagcs.workers import single_threaded_blas
 
-# Modules with a ``register(subparsers)`` function, in the order --help lists them.
-_COMMAND_MODULES = (
-    "hexagcs.simcmd",
-    "hexagcs.corecli",
-    "hexagcs.campaigns.cli",
-    "hexagcs.ident.cli",
-    "hexagcs.tune.cli",
-    "hexagcs.tune.autotune_cli",
-    "hexagcs.robust.cli",
-    "hexagcs.tui.cli",
-)
+# Modules with a ``register(subparsers)`` function, in the order --help lists them, and
+# the commands each registers. The command modules import numpy, scipy, python-control and
+# matplotlib for their work; importing all eight took longer than some commands run, so a
+# command line that names its command imports only the module that owns it (a test holds
+# this table to what the modules register).
+_COMMAND_MODULES = {
+    "hexagcs.simcmd": ("sim",),
+    "hexagcs.corecli": ("status", "arm", "disarm", "mode", "params", "rc", "logs", "signing"),
+    "hexagcs.campaigns.cli": ("campaign",),
+    "hexagcs.ident.cli": ("ident",),
+    "hexagcs.tune.cli": ("tune",),
+    "hexagcs.tune.autotune_cli": ("autotune", "verify"),
+    "hexagcs.robust.cli": ("robust",),
+    "hexagcs.tui.cli": ("fly",),
+}
+# Options of the top level that take a value (so that the value is not taken for the command).
+_VALUE_OPTIONS = ("--connect", "--signing-key-file")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,7 +43,33 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"hexagcs: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_in(argv: Sequence[str]) -> str | None:
+    """The sub-command an argument list names, or None (none given, or only options)."""
+    args = iter(argv)
+    for token in args:
+        if token == "--":
+            return next(args, None)
+        if token in _VALUE_OPTIONS:
+            next(args, None)
+        elif not token.startswith("-"):
+            return token
+    return None
+
+
+def _modules_for(argv: Sequence[str] | None) -> list[str]:
+    """The command modules to import: the one owning the command named, else all (for
+    --help, and for argparse to list the choices of a command it does not know)."""
+    if argv is not None:
+        command = command_in(argv)
+        for modname, commands in _COMMAND_MODULES.items():
+            if command in commands:
+                return [modname]
+    return list(_COMMAND_MODULES)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``hexagcs`` parser; given ``argv``, with only the sub-command it names (all of
+    them when it names none)."""
     parser = _Parser(prog="hexagcs", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"hexagcs {__version__}")
     parser.add_argument(
@@ -55,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for modname in _COMMAND_MODULES:
+    for modname in _modules_for(argv):
         try:
             module = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
@@ -87,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     single_threaded_blas()  # before the commands import numpy
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
