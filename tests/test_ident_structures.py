@@ -50,7 +50,11 @@ def test_a_registered_structure_is_usable_from_the_command_line(tmp_path, capsys
 
 
 def test_unknown_structures_and_the_defaults():
-    assert structures.default_names() == ("arx", "armax", "oe", "process")
+    assert structures.default_names() == (
+        "arx", "armax", "oe", "process", "fd", "indirect", "twostage"
+    )  # fmt: skip
+    # the closed-loop ones only for records with the excitation (and the loop)
+    assert structures.get("indirect").needs == ("r", "loop")
     assert "bj" in structures.names()
     with pytest.raises(Exception, match="unknown model structure 'narx'"):
         structures.get("narx")

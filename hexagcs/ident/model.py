@@ -51,6 +51,14 @@ class Model:
         when the initial state and constant input and output offsets were estimated.
     converged
         False when an iterative search stopped at its evaluation limit; None for least squares.
+    unstable
+        G has a pole outside the unit circle.
+    diverges
+        Unstable, and its simulation over a record runs away (a fit under −100 %); its
+        ``fit_est`` and ``fit_sim`` are then judged over windows (``fit_window``).
+    fit_window
+        For an unstable model, the validation simulation fit over short windows, each from
+        its own initial state (``closedloop.window_fit``).
     """
 
     structure: str
@@ -75,6 +83,9 @@ class Model:
     k_pred: int | None = None
     fit_initial: str | None = None
     converged: bool | None = None
+    unstable: bool = False
+    diverges: bool = False
+    fit_window: float | None = None
 
     def __post_init__(self) -> None:
         for name in "abcdf":

@@ -16,6 +16,7 @@ from functools import partial
 import numpy as np
 
 from hexagcs.ident import structures
+from hexagcs.ident.closedloop import window_fit
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
@@ -34,6 +35,12 @@ from hexagcs.ident.preprocess import (
 from hexagcs.ident.spectra import FrequencyResponse, frequency_response
 from hexagcs.ident.truth import TruthComparison, compare_to_truth
 from hexagcs.ident.validate import ResidualAnalysis, compare, initial_label, residual_analysis
+
+#: A simulation fit below this (%) of a model with an unstable pole: its simulation
+#: diverges (an unstable ARX simulated over 300 s printed −4.5e119 %).
+DIVERGED_FIT_PCT = -100.0
+#: Windows (s) over which a diverging model's simulation fit is judged instead.
+WINDOW_S = 2.0
 
 #: Re-exported from the registry (``structures.DEFAULT_PROCESS_TYPES``).
 DEFAULT_PROCESS_TYPES = structures.DEFAULT_PROCESS_TYPES
@@ -66,6 +73,11 @@ class IdentResult:
         Order-selection tables, by structure.
     band_hz
         The frequency band the input excites (used for the truth comparison).
+    cutoff_hz
+        The low-pass applied, or None.
+    choice
+        Which model won and why (``choice_reason``): ``model``, ``structure``, ``method``,
+        ``criterion``, ``reason``.
     """
 
     axis: str | None
@@ -80,6 +92,7 @@ class IdentResult:
     selection: dict[str, list[dict]] = field(default_factory=dict)
     band_hz: tuple[float, float] = (0.1, 5.0)
     cutoff_hz: float | None = None
+    choice: dict = field(default_factory=dict)
 
 
 def parse_orders(structure: str, orders: Sequence | Mapping | str) -> dict:
@@ -90,14 +103,22 @@ def parse_orders(structure: str, orders: Sequence | Mapping | str) -> dict:
     return structures.get(structure).parse_orders(orders)
 
 
-def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
+def fit_model(
+    data: IdData, structure: str, orders: Mapping, band_hz: tuple[float, float] | None = None
+) -> Model:
     """Estimate one model of ``structure`` with ``orders`` (a dict from ``parse_orders``).
 
     The model carries the registered name even when its estimator is another's (an FIR
-    estimated as an ARX without poles).
+    estimated as an ARX without poles). ``band_hz`` limits the frequency-domain fits.
     """
     st = structures.get(structure)
-    m = st.estimate(data.u, data.y, data.Ts, dict(orders), data.axis)
+    why = st.usable(data)
+    if why:
+        raise IdentError(why)
+    if st.fit_data is not None:
+        m = st.fit_data(data, dict(orders), band_hz)
+    else:
+        m = st.estimate(data.u, data.y, data.Ts, dict(orders), data.axis)
     if m.structure != st.name:
         m.structure = st.name
     return m
@@ -108,18 +129,21 @@ def fit_model(data: IdData, structure: str, orders: Mapping) -> Model:
 Mapper = Callable[[Callable, Iterable], Iterator]
 
 
-def _fit_or_none(data: IdData, structure: str, orders: dict) -> Model | None:
+def _fit_or_none(
+    data: IdData, structure: str, band_hz: tuple[float, float] | None, orders: dict
+) -> Model | None:
     try:
-        return fit_model(data, structure, orders)
-    except IdentError:
-        return None  # e.g. too little data for the larger candidate
+        return fit_model(data, structure, orders, band_hz)
+    except (IdentError, np.linalg.LinAlgError, ValueError):
+        return None  # e.g. too little data for the larger candidate, a degenerate fit
 
 
 def _fit_candidates(
-    est: IdData, structure: str, cands: list[dict], mapper: Mapper = map
-) -> Iterator[Model | None]:
+    est: IdData, structure: str, cands: list[dict], mapper: Mapper = map,
+    band_hz: tuple[float, float] | None = None,
+) -> Iterator[Model | None]:  # fmt: skip
     """Fits of every candidate, in their order; a pool's ``map`` has started them all."""
-    fit = partial(_fit_or_none, est, structure)
+    fit = partial(_fit_or_none, est, structure, band_hz)
     if len(cands) < 2 or mapper is map:
         return map(fit, cands)
     cost = structures.get(structure).cost
@@ -167,12 +191,44 @@ def evaluate(model: Model, est: IdData, val: IdData, k_pred: int = 5) -> Model:
             model.continuous = d2c(model)
         except IdentError:
             model.continuous = None  # e.g. a pole on the negative real axis
-    model.fit_est = compare(model, est.u, est.y, offsets=_offsets(est))[0]
-    model.fit_sim = compare(model, val.u, val.y, offsets=_offsets(val))[0]
+    model.unstable = bool(np.any(np.abs(model.poles()) > 1.0 + 1e-9))
+    fit_est = compare(model, est.u, est.y, offsets=_offsets(est))[0]
+    fit_sim = compare(model, val.u, val.y, offsets=_offsets(val))[0]
     model.fit_pred = compare(model, val.u, val.y, k=k_pred, offsets=_offsets(val))[0]
     model.k_pred = k_pred
     model.fit_initial = initial_label("estimate", _offsets(val))
+    model.diverges = model.unstable and not (min(fit_est, fit_sim) > DIVERGED_FIT_PCT)
+    if model.unstable:
+        # a simulation over a whole record means nothing for a model with an unstable pole:
+        # judge it over windows, each from its own initial state (closedloop.window_fit)
+        model.fit_window = window_fit(model, val.u, val.y, WINDOW_S, offsets=_offsets(val))
+    if model.diverges:
+        fit_est = window_fit(model, est.u, est.y, WINDOW_S, offsets=_offsets(est))
+        fit_sim = model.fit_window
+    model.fit_est, model.fit_sim = fit_est, fit_sim
     return model
+
+
+def _merit_text(m: Model, criterion: str) -> str:
+    what = "simulation" if criterion == "sim" else f"{m.k_pred}-step prediction"
+    fit = _merit(m, criterion)
+    windows = criterion == "sim" and m.diverges
+    return (f"{fit:.1f} % validation {what} fit"
+            + (f" over {WINDOW_S:g} s windows (it is unstable)" if windows else ""))  # fmt: skip
+
+
+def choice_reason(models: Sequence[Model], best: Model, criterion: str) -> dict:
+    """Which model ``identify`` chose, by which method, and why, for reports and ``--json``."""
+    st = structures.get(best.structure)
+    others = sorted((m for m in models if m is not best), key=lambda m: -_merit(m, criterion))
+    reason = f"{best.name} ({st.method}) has the highest: {_merit_text(best, criterion)}"
+    if others:
+        o = others[0]
+        reason += (
+            f"; next {o.name} ({structures.get(o.structure).method}), {_merit_text(o, criterion)}"
+        )
+    return {"model": best.name, "structure": best.structure, "method": st.method,
+            "criterion": criterion, "reason": reason}  # fmt: skip
 
 
 def intersample_delay(data: IdData) -> float:
@@ -293,12 +349,17 @@ def identify(
     check_excitation(est, band_hz)
 
     if structure is None:
-        names = list(structures.default_names())
+        # the closed-loop methods only where the record holds what they need
+        names = [s for s in structures.default_names() if not structures.get(s).usable(est)]
     elif isinstance(structure, str):
         names = [structure]
     else:
         names = list(structure)
     chosen = {s: structures.get(s) for s in names}
+    for st in chosen.values():
+        why = st.usable(est)
+        if why:
+            raise IdentError(why)
     if orders is not None and not isinstance(orders, Mapping) and len(names) != 1:
         raise IdentError("orders given for several structures: pass a mapping structure → orders")
     given: dict[str, dict] = {}
@@ -314,7 +375,7 @@ def identify(
     started = {}
     for s, st in chosen.items():
         if s not in given and st.candidates is not None and not st.uses_arx_orders:
-            started[s] = _fit_candidates(est, s, st.candidates(None), mapper)
+            started[s] = _fit_candidates(est, s, st.candidates(None), mapper, band_hz)
     arx_orders = given.get("arx")
     needs_arx = any(
         s not in given and (st.candidates is None or st.uses_arx_orders) for s, st in chosen.items()
@@ -327,13 +388,13 @@ def identify(
     models: list[Model] = []
     for s, st in chosen.items():
         if s in given:
-            m = fit_model(est, s, given[s])
+            m = fit_model(est, s, given[s], band_hz)
         elif st.candidates is None:  # the ARX order search chose them
             m = fit_model(est, s, arx_orders)
         else:
             fits = started.pop(s, None)
             if fits is None:
-                fits = _fit_candidates(est, s, st.candidates(arx_orders), mapper)
+                fits = _fit_candidates(est, s, st.candidates(arx_orders), mapper, band_hz)
             m, selection[s] = _pick(fits, s, val, criterion)
         models.append(evaluate(m, est, val, k_pred))
     shift = intersample_delay(est)
@@ -341,9 +402,10 @@ def identify(
         if shift and m.continuous is not None:
             m.continuous = m.continuous.with_delay(m.continuous.delay + shift)
 
+    best = max(models, key=lambda m: _merit(m, criterion))
     result = IdentResult(
-        axis=axis, raw_est=raw_est, est=est, val=val, models=models,
-        best=max(models, key=lambda m: _merit(m, criterion)),
+        axis=axis, raw_est=raw_est, est=est, val=val, models=models, best=best,
+        choice=choice_reason(models, best, criterion),
         freq=frequency_response(est.u, est.y, est.fs), selection=selection,
         band_hz=tuple(band_hz), cutoff_hz=cut if prepare_data else None,
     )  # fmt: skip

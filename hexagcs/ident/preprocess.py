@@ -53,6 +53,13 @@ class IdData:
         starts in trimmed hover, where the rate is zero and the virtual control at its trim
         (zero for a balanced vehicle), as the campaign datasets do. ``detrend="auto"`` then
         removes nothing.
+    r
+        The known excitation at the same samples (a campaign dataset's ``exc``), or None.
+        The closed-loop methods use it as instrument (:mod:`hexagcs.ident.closedloop`);
+        preparation treats it as it treats u.
+    loop
+        The onboard controller the record was flown with
+        (:class:`hexagcs.ident.closedloop.KnownLoop`), or None.
     detrended
         What ``prepare`` removed from u and y (``"constant"``, ``"linear"``), None for
         nothing. The fits then estimate the record's input and output offsets again
@@ -75,11 +82,15 @@ class IdData:
     at_trim: bool = False
     hold_ts: float = 0.0
     detrended: str | None = None
+    r: np.ndarray | None = None
+    loop: object | None = None
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
         arrays = {}
-        for key in ("t", "u", "y"):
+        for key in ("t", "u", "y", "r"):
+            if key == "r" and self.r is None:
+                continue
             arr = np.asarray(getattr(self, key), dtype=float)
             if arr.ndim > 1:
                 arr = np.squeeze(arr)  # a column or row vector is fine
@@ -91,7 +102,13 @@ class IdData:
             arrays[key] = arr
         n = {k: v.size for k, v in arrays.items()}
         if len(set(n.values())) != 1:
-            raise IdentError(f"{label}t, u and y differ in length ({n['t']}, {n['u']}, {n['y']})")
+            raise IdentError(
+                f"{label}t, u, y"
+                + (", r" if "r" in n else "")
+                + " differ in length ("
+                + ", ".join(str(v) for v in n.values())
+                + ")"
+            )
         if n["t"] < MIN_SAMPLES:
             raise IdentError(f"{label}too little data: {n['t']} samples, need {MIN_SAMPLES}")
         for key, arr in arrays.items():
@@ -134,8 +151,15 @@ class IdData:
     def fs(self) -> float:
         return 1.0 / self.Ts
 
-    def with_signals(self, u: np.ndarray, y: np.ndarray) -> IdData:
-        return replace(self, u=u, y=y)
+    def with_signals(self, u: np.ndarray, y: np.ndarray, r: np.ndarray | None = None) -> IdData:
+        """The record with new u and y (and r, when it has one: ``r`` is then required)."""
+        if self.r is not None and r is None:
+            raise ValueError("with_signals: this record has an excitation r, pass its new values")
+        return replace(self, u=u, y=y, r=r if self.r is not None else None)
+
+    def _map(self, fn) -> IdData:
+        """u, y (and r) each passed through ``fn``."""
+        return self.with_signals(fn(self.u), fn(self.y), None if self.r is None else fn(self.r))
 
 
 def check_same_rate(*records: IdData) -> None:
@@ -154,7 +178,7 @@ def detrend(data: IdData, kind: str = "constant") -> IdData:
     """
     if kind not in ("constant", "linear"):
         raise IdentError(f"detrend kind must be 'constant' or 'linear', got {kind!r}")
-    return data.with_signals(signal.detrend(data.u, type=kind), signal.detrend(data.y, type=kind))
+    return data._map(lambda x: signal.detrend(x, type=kind))
 
 
 def auto_detrend(data: IdData, kind: str | None) -> str | None:
@@ -189,7 +213,7 @@ def lowpass(data: IdData, cutoff_hz: float, order: int = 10) -> IdData:
     if not 0.0 < cutoff_hz < nyq:
         raise IdentError(f"low-pass cut-off {cutoff_hz:g} Hz must lie in (0, {nyq:g}) Hz")
     sos = signal.butter(order, cutoff_hz, btype="low", fs=data.fs, output="sos")
-    return data.with_signals(signal.sosfiltfilt(sos, data.u), signal.sosfiltfilt(sos, data.y))
+    return data._map(lambda x: signal.sosfiltfilt(sos, x))
 
 
 def resample(data: IdData, fs: float) -> IdData:
@@ -201,17 +225,19 @@ def resample(data: IdData, fs: float) -> IdData:
     """
     if fs <= 0:
         raise IdentError(f"resampling rate must be positive, got {fs:g} Hz")
-    u, y = data.u, data.y
+    u, y, r = data.u, data.y, data.r
     if fs < data.fs:
         sos = signal.butter(8, 0.8 * 0.5 * fs, fs=data.fs, output="sos")
         u, y = signal.sosfiltfilt(sos, u), signal.sosfiltfilt(sos, y)
+        r = None if r is None else signal.sosfiltfilt(sos, r)
     ts = 1.0 / fs
     t = data.t[0] + ts * np.arange(int(np.floor((data.t[-1] - data.t[0]) / ts + 1e-9)) + 1)
     held = data.hold_ts or data.Ts
     return IdData(
         t=t, u=np.interp(t, data.t, u), y=np.interp(t, data.t, y), Ts=ts,
         name=data.name, axis=data.axis, hold_ts=held if held < ts else 0.0,
-        detrended=data.detrended,
+        detrended=data.detrended, r=None if r is None else np.interp(t, data.t, r),
+        loop=data.loop,
     )  # fmt: skip
 
 
@@ -223,7 +249,8 @@ def split(data: IdData, fraction: float = 2.0 / 3.0) -> tuple[IdData, IdData]:
 
     def part(sl: slice, tag: str) -> IdData:
         name = f"{data.name}[{tag}]" if data.name else tag
-        return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], name=name)
+        r = None if data.r is None else data.r[sl]
+        return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], r=r, name=name)
 
     return part(slice(0, k), "est"), part(slice(k, None), "val")
 

@@ -9,17 +9,28 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hexagcs.ident import closedloop
 from hexagcs.ident.arx import arx
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
 from hexagcs.ident.pem import armax, bj, oe
 from hexagcs.ident.process import procest
 
+if TYPE_CHECKING:
+    from hexagcs.ident.model import ContinuousModel
+    from hexagcs.ident.preprocess import IdData
+
 #: ``estimate(u, y, Ts, orders, axis)``: the model of one structure with the given orders.
 Estimator = Callable[[np.ndarray, np.ndarray, float, dict, "str | None"], Model]
+#: ``fit_data(data, orders, band_hz)``: the model of a structure that needs more of the
+#: record than u and y (the excitation, the known loop: see ``Structure.needs``).
+DataEstimator = Callable[["IdData", dict, "tuple[float, float] | None"], Model]
+#: ``continuous_at(model, theta)``: the continuous model of ``model`` with parameters theta.
+ContinuousAt = Callable[[Model, np.ndarray], "ContinuousModel"]
 #: ``candidates(arx_orders)``: orders to try when none are given; ``arx_orders`` are those the
 #: ARX order search chose (None for a structure whose candidates do not derive from them).
 Candidates = Callable[["dict | None"], list[dict]]
@@ -50,6 +61,18 @@ class Structure:
     cost
         Relative cost of fitting one candidate (a pool given the longest first packs them
         tighter).
+    needs
+        What the estimator needs of the record besides u and y: ``"r"`` (the excitation,
+        ``IdData.r``) and ``"loop"`` (the known controller, ``IdData.loop``). A default
+        structure whose needs a record does not meet is left out for that record.
+    fit_data
+        The estimator for such a structure (see ``DataEstimator``); ``estimate`` then only
+        says so.
+    continuous_at
+        For a structure whose parameters are continuous (not the coefficients of b, f):
+        the continuous model for given parameters (the uncertainty module's map).
+    method
+        The identification method in words, for reports (direct, indirect, …).
     """
 
     name: str
@@ -60,6 +83,18 @@ class Structure:
     uses_arx_orders: bool = False
     default: bool = False
     cost: Callable[[dict], float] = field(default=lambda orders: 1.0)
+    needs: tuple[str, ...] = ()
+    fit_data: DataEstimator | None = None
+    continuous_at: ContinuousAt | None = None
+    method: str = "direct"
+
+    def usable(self, data: IdData) -> str:
+        """Why ``data`` cannot be fitted with this structure ("" when it can)."""
+        missing = [n for n in self.needs if getattr(data, n, None) is None]
+        if not missing:
+            return ""
+        what = {"r": "the excitation signal", "loop": "the onboard controller's parameters"}
+        return f"{self.name} needs {' and '.join(what.get(n, n) for n in missing)}"
 
     def parse_orders(self, orders: Sequence | Mapping | str) -> dict:
         """Orders as a dict from MATLAB's positional form (``[na nb nk]`` for ARX…).
@@ -188,4 +223,58 @@ register(Structure(
     lambda u, y, ts, o, ax: procest(u, y, ts, o["type"], axis=ax),
     candidates=lambda a: [{"type": t} for t in DEFAULT_PROCESS_TYPES],
     default=True, cost=lambda o: _PROCESS_COST.get(o.get("type"), 1),
+))  # fmt: skip
+
+
+def _needs_data(name: str) -> Estimator:
+    def estimate(u, y, ts, orders, axis):
+        raise IdentError(f"{name} is fitted from a whole record (excitation and all)")
+
+    return estimate
+
+
+#: Transfer-function orders (poles, zeros) the frequency-domain fits try: enough for the
+#: motor lag, the integrator and the slow modes blade flapping adds (the fast gyro filter
+#: is taken in by the delay).
+TF_CANDIDATES = ((1, 0), (2, 0), (2, 1), (3, 1), (3, 2), (4, 2), (4, 3))
+#: Output-error orders (nb, nf, nk) of the two-stage method's second stage.
+TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
+
+
+def _fd_fit(data, orders, band_hz, indirect: bool) -> Model:
+    if indirect:
+        est = closedloop.indirect_response(data.y, data.r, data.fs, data.loop)
+    else:
+        est = closedloop.excitation_response(data.u, data.y, data.r, data.fs)
+    est = closedloop.fit_band(est, band_hz)
+    fit = closedloop.fit_tf(est.f, est.H, est.weight, orders["np"], orders["nz"],
+                            hold_ts=data.Ts)  # fmt: skip
+    return closedloop.tf_model(fit, data.Ts, "indirect" if indirect else "fd", data.axis, data.N)
+
+
+def _two_stage(data, orders, band_hz) -> Model:
+    return closedloop.two_stage(data.u, data.y, data.r, data.Ts, orders["nb"], orders["nf"],
+                                orders["nk"], axis=data.axis)  # fmt: skip
+
+
+register(Structure(
+    "fd", ("np", "nz"), ("b", "f"), _needs_data("fd"),
+    candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
+    default=True, needs=("r",), fit_data=lambda d, o, b: _fd_fit(d, o, b, False),
+    continuous_at=closedloop.tf_continuous_at,
+    method="frequency-domain fit of P_ry/P_ru, weighted by coherence",
+))  # fmt: skip
+register(Structure(
+    "indirect", ("np", "nz"), ("b", "f"), _needs_data("indirect"),
+    candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
+    default=True, needs=("r", "loop"), fit_data=lambda d, o, b: _fd_fit(d, o, b, True),
+    continuous_at=closedloop.tf_continuous_at,
+    method="indirect: closed loop r→y with the known controller taken out",
+))  # fmt: skip
+register(Structure(
+    "twostage", ("nb", "nf", "nk"), ("b", "f"), _needs_data("twostage"),
+    candidates=lambda a: [dict(zip(("nb", "nf", "nk"), o, strict=True))
+                          for o in TWO_STAGE_CANDIDATES],
+    default=True, needs=("r",), fit_data=_two_stage, cost=lambda o: 3.0,
+    method="two-stage: output error from the projection of u on the excitation",
 ))  # fmt: skip

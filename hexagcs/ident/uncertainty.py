@@ -32,9 +32,18 @@ REL_STEP = 1e-6
 def model_at(model: Model, theta: np.ndarray) -> ContinuousModel:
     """The continuous model the parameters ``theta`` (ordered as ``param_names``) give."""
     from hexagcs.ident.d2c import d2c_tf
+    from hexagcs.ident.structures import get as get_structure
 
     theta = np.asarray(theta, dtype=float)
     delay = model.continuous.delay if model.continuous is not None else None
+    at = get_structure(model.structure).continuous_at
+    if at is not None:
+        # continuous parameters of their own (a frequency-domain fit); the delay keeps the
+        # hold correction identification added
+        g, g0 = at(model, theta), at(model, model.params)
+        if delay is not None:
+            g = ContinuousModel(g.num, g.den, g.delay + (delay - g0.delay))
+        return g
     if model.structure == "process":
         from hexagcs.ident.process import ProcessType, process_tf
 

@@ -1,0 +1,133 @@
+"""Closed-loop identification (hexagcs.ident.closedloop): on a simulated rate loop with a
+known plant and controller and coloured sensor noise fed back through the controller, the
+direct estimate is biased and the indirect, two-stage and frequency-domain methods are not;
+judged against the true plant over 0.3-4 Hz."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from hexagcs.ident import IdData, identify
+from hexagcs.ident.closedloop import (
+    KnownLoop,
+    _pid_poly,
+    fit_tf,
+    hexa_sitl_loop,
+    window_fit,
+)
+from hexagcs.ident.d2c import c2d_zoh
+from hexagcs.ident.errors import IdentError
+from hexagcs.ident.model import ContinuousModel
+from hexagcs.ident.truth import truth_response
+
+TS = 1 / 60
+# the roll-rate plant of hexa-sitl, roughly: an integrator behind the motor lag, a delay
+TRUTH = ContinuousModel(np.array([0.35 / 0.23]), np.array([1.0, 1 / 0.23, 0.0]), 0.013)
+PID = _pid_poly(10.0, 5.0, 2.0, 0.02, TS)
+LOOP = KnownLoop(*PID, *PID, TS, "test rate PID")
+BAND = (0.3, 4.0)
+
+
+def _fly(n: int, seed: int, noise: float = 0.02) -> IdData:
+    """The plant in the loop u = C·(r − y − v), v AR(1)-coloured sensor noise."""
+    rng = np.random.default_rng(seed)
+    b, f = c2d_zoh(TRUTH.num, TRUTH.den, TRUTH.delay, TS)
+    cn, cd = PID
+    r = signal.lfilter(*signal.butter(2, 6.0, fs=1 / TS), rng.standard_normal(n))
+    v = noise * signal.lfilter([1.0], [1.0, -0.95], rng.standard_normal(n))
+    y, u, e = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        # b[0] = 0 (the hold and the delay): y[k] depends on u up to k − 1 only
+        y[k] = sum(b[i] * u[k - i] for i in range(1, len(b)) if k >= i)
+        y[k] -= sum(f[i] * y[k - i] for i in range(1, len(f)) if k >= i)
+        e[k] = r[k] - y[k] - v[k]
+        u[k] = sum(cn[i] * e[k - i] for i in range(len(cn)) if k >= i)
+        u[k] = (u[k] - sum(cd[i] * u[k - i] for i in range(1, len(cd)) if k >= i)) / cd[0]
+    return IdData.from_arrays(u, y + v, TS, r=r, loop=LOOP, at_trim=True, axis="roll")
+
+
+@pytest.fixture(scope="module")
+def records():
+    return _fly(12000, 1), _fly(4000, 2)
+
+
+def _error(est, val, structure):
+    r = identify(est, structure, validation=val, truth=TRUTH, band_hz=BAND, prepare_data=False)
+    tc = r.truth[r.models[0].name]
+    return tc.mag_max_db, tc.phase_max_deg
+
+
+def test_direct_estimate_is_biased_by_the_fed_back_noise(records):
+    mag, ph = _error(*records, "arx")
+    assert mag > 3.0 and ph > 15.0, (mag, ph)
+
+
+@pytest.mark.parametrize("structure", ["fd", "indirect", "twostage"])
+def test_closed_loop_methods_are_not(records, structure):
+    mag, ph = _error(*records, structure)
+    assert mag < 1.0 and ph < 5.0, (structure, mag, ph)
+
+
+def test_without_the_excitation_the_closed_loop_methods_are_refused(records):
+    est, val = records
+    bare = IdData.from_arrays(est.u, est.y, TS)
+    with pytest.raises(IdentError, match="needs the excitation"):
+        identify(bare, "fd", prepare_data=False)
+    # by default they are left out, and the direct structures still run
+    r = identify(bare, ["arx"], prepare_data=False)
+    assert r.choice["method"] == "direct" and "highest" in r.choice["reason"]
+
+
+def test_default_identification_names_the_winner_and_why(records):
+    est, val = records
+    r = identify(est, ["arx", "fd"], validation=val, prepare_data=False, band_hz=BAND)
+    assert r.best.structure == "fd", r.choice
+    assert r.choice["model"] == r.best.name and "coherence" in r.choice["method"]
+
+
+def test_fit_tf_recovers_a_transfer_function_with_delay():
+    f = np.geomspace(0.2, 5.0, 80)
+    h = truth_response(TRUTH, f)[0]
+    fit = fit_tf(f, h, np.ones(f.size), 2, 0)
+    assert fit.delay == pytest.approx(TRUTH.delay, abs=1e-4)
+    np.testing.assert_allclose(fit.den, TRUTH.den, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(fit.num, TRUTH.num, rtol=1e-3)
+
+
+def test_hexa_sitl_loop_is_the_vehicles_pid():
+    from hexagcs.tune.controllers.hexasitl import discrete_pid_response
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    loop = hexa_sitl_loop(params, "yaw", "rate")
+    w = np.linspace(1.0, 100.0, 30)
+    c = discrete_pid_response(60.0, 0.0, 120.0, 120.0 * 0.001, 1 / 60, w)
+    np.testing.assert_allclose(loop.from_r(w), c, rtol=1e-9)
+    roll = hexa_sitl_loop(params, "roll", "angle")
+    c = discrete_pid_response(10.0, 0.0, 20.0, 0.02, 1 / 60, w)
+    np.testing.assert_allclose(roll.from_r(w), 4.0 * c, rtol=1e-9)
+    integ = (1 / 60) / (1 - np.exp(-1j * w / 60))
+    np.testing.assert_allclose(roll.from_y(w), c * (1 + 4.0 * integ), rtol=1e-9)
+    with pytest.raises(IdentError, match="yaw has no angle loop"):
+        hexa_sitl_loop(params, "yaw", "angle")
+
+
+def test_an_unstable_model_is_judged_over_windows_and_said_to_diverge():
+    from hexagcs.ident.model import Model
+    from hexagcs.ident.pipeline import evaluate
+
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(15000)
+    stable = ContinuousModel(np.array([1.0]), np.array([1.0, 0.5]), 0.0)
+    b, f = c2d_zoh(stable.num, stable.den, 0.0, 0.02)
+    y = signal.lfilter(b, f, u)
+    # the same model with its pole mirrored into the right half plane
+    bu, fu = c2d_zoh(stable.num, np.array([1.0, -0.5]), 0.0, 0.02)
+    m = Model("arx", {"na": 1, "nb": 1, "nk": 1}, 0.02, a=fu, b=bu)
+    data = IdData.from_arrays(u, y, 0.02)
+    evaluate(m, data, data)
+    assert m.unstable and m.diverges
+    # judged over windows: finite, a number that means something (not -4.5e119 %)
+    assert m.fit_sim == pytest.approx(m.fit_window)
+    assert -100.0 < m.fit_est < 100.0 and -100.0 < m.fit_sim < 100.0, (m.fit_est, m.fit_sim)
+    assert window_fit(m, u, y) == pytest.approx(m.fit_sim)
