@@ -98,7 +98,7 @@ def test_hexa_sitl_loop_is_the_vehicles_pid():
     from hexagcs.tune.controllers.hexasitl import discrete_pid_response
     from sitl.headless import merged_params
 
-    params = merged_params({})
+    params = merged_params({"SID_POSHOLD": 0})
     loop = hexa_sitl_loop(params, "yaw", "rate")
     w = np.linspace(1.0, 100.0, 30)
     c = discrete_pid_response(60.0, 0.0, 120.0, 120.0 * 0.001, 1 / 60, w)
@@ -110,6 +110,10 @@ def test_hexa_sitl_loop_is_the_vehicles_pid():
     np.testing.assert_allclose(roll.from_y(w), c * (1 + 4.0 * integ), rtol=1e-9)
     with pytest.raises(IdentError, match="yaw has no angle loop"):
         hexa_sitl_loop(params, "yaw", "angle")
+    # the position hold closes a loop around roll and pitch that this does not model
+    with pytest.raises(IdentError, match="position hold"):
+        hexa_sitl_loop(merged_params({"SID_POSHOLD": 1}), "roll", "output")
+    assert hexa_sitl_loop(merged_params({"SID_POSHOLD": 1}), "yaw", "output").r_num == (1.0,)
 
 
 def test_an_unstable_model_is_judged_over_windows_and_said_to_diverge():

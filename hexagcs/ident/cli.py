@@ -85,6 +85,17 @@ def _orders(args: argparse.Namespace) -> tuple[str | list[str] | None, list | No
     return structure, args.orders
 
 
+def _fit_text(m) -> str:
+    """The fits of one model; an unstable one says so and how it was judged."""
+    text = (f"fit sim {m.fit_sim:6.1f} %  pred({m.k_pred}) {m.fit_pred:6.1f} %  "
+            f"est {m.fit_est:6.1f} %")  # fmt: skip
+    if m.diverges:
+        return text + "  (unstable: its simulation diverges, fits over 2 s windows)"
+    if m.unstable:
+        return text + "  (unstable)"
+    return text
+
+
 def _print_text(results: list[IdentResult]) -> None:
     for r in results:
         how = {m.fit_initial for m in r.models if m.fit_initial}
@@ -92,8 +103,7 @@ def _print_text(results: list[IdentResult]) -> None:
               f"Ts {r.est.Ts:.6g} s" + "".join(f"; {INITIAL_TEXT[h]}" for h in sorted(how)))  # fmt: skip
         for m in r.models:
             mark = "*" if m is r.best else " "
-            line = (f" {mark} {m.name:<18} fit sim {m.fit_sim:6.1f} %  "
-                    f"pred({m.k_pred}) {m.fit_pred:6.1f} %  est {m.fit_est:6.1f} %")  # fmt: skip
+            line = f" {mark} {m.name:<18} {_fit_text(m)}"
             if m.continuous is not None:
                 c = m.continuous
                 num = " ".join(f"{v:.4g}" for v in c.num)
@@ -103,6 +113,11 @@ def _print_text(results: list[IdentResult]) -> None:
                 tc = r.truth[m.name]
                 line += f"  vs truth {tc.mag_max_db:.2f} dB / {tc.phase_max_deg:.1f} deg"
             print(line)
+            note = r.unstable_notes.get(m.name)
+            if note:
+                print(f"     {note}")
+        if r.choice:
+            print(f"  chosen: {r.choice['reason']}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,7 +160,10 @@ def run(args: argparse.Namespace) -> int:
             for m in r.models:
                 save_model(out / "models" / f"{r.axis or 'data'}_{m.structure}.json", m)
     if getattr(args, "json", False):
-        print(jsontext.dumps({"models": [to_summary_dict(m) for r in results for m in r.models]}))
+        print(jsontext.dumps({
+            "models": [to_summary_dict(m) for r in results for m in r.models],
+            "choice": {r.axis or "data": r.choice for r in results},
+        }))  # fmt: skip
     else:
         _print_text(results)
         if args.out:

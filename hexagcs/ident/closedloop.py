@@ -101,7 +101,9 @@ def hexa_sitl_loop(params: Mapping[str, float], axis: str, injection: str) -> Kn
     1, as shipped; SPW < 1 is refused here), ω_des = P_φ·(φ_cmd − φ̂) for roll and pitch,
     where the attitude estimate integrates the same filtered gyro each period,
     φ̂[k] = φ̂[k−1] + Ts·y[k] (its accelerometer correction, time constant AHRS_TAU, is
-    left out: it acts below 0.1 Hz). ``injection`` is where the excitation enters:
+    left out: it acts below 0.1 Hz), and the position hold of the System ID mode is not
+    modelled: a roll or pitch record flown with ``SID_POSHOLD`` gets no loop.
+    ``injection`` is where the excitation enters:
     ``"angle"`` (the angle command), ``"rate"`` (the rate command) or ``"output"`` (added
     to the controller's output, Figure 5.3).
 
@@ -127,6 +129,10 @@ def hexa_sitl_loop(params: Mapping[str, float], axis: str, injection: str) -> Kn
         raise IdentError(f"ATC_RAT_{key}_SPW = {spw:g}: only the error-derivative PID is modelled")
     if axis == "yaw" and injection == "angle":
         raise IdentError("yaw has no angle loop")
+    if axis != "yaw" and float(params.get("SID_POSHOLD", 0.0)):
+        # the slow position loop closes around the angle loop during the excitation; left
+        # out, it makes the indirect estimate of roll and pitch 15 dB wrong at 0.4 Hz
+        raise IdentError(f"{axis}: the position hold flew with the excitation (SID_POSHOLD)")
     c_num, c_den = _pid_poly(kp, ki, kd, kd * mu, ts)
     # F = C·(1 + K·Ts/(1 − z⁻¹)) for roll and pitch (the angle loop closes through φ̂)
     if k_ang:
@@ -413,7 +419,8 @@ def tf_continuous_at(model: Model, theta: np.ndarray) -> ContinuousModel:
     """The continuous model of an ``fd``/``indirect`` model with parameters ``theta``."""
     o = model.orders
     num, den, delay = tf_from_theta(theta, int(o["np"]), int(o["nz"]), float(o["w0"]))
-    return ContinuousModel(num, den, delay)
+    # a delay at its bound 0 is differenced one-sided: the response is that at 0
+    return ContinuousModel(num, den, max(delay, 0.0))
 
 
 def fit_band(est: SpectralEstimate, band_hz: tuple[float, float] | None) -> SpectralEstimate:

@@ -8,6 +8,11 @@
   and a ``manifest.json`` next to ``datasets/``. From the manifest only an optional
   ``"truth"`` object is read: ``{"roll": {"num": [...], "den": [...], "delay": 0.0}, ...}``
   (continuous, descending powers of s, delay in seconds).
+
+A column ``exc`` (a campaign dataset's known excitation) becomes ``IdData.r``, the
+instrument of the closed-loop methods (:mod:`hexagcs.ident.closedloop`); from a campaign
+of hexa-sitl the manifest's ``parameters`` also give the onboard controller each record
+was flown with (``IdData.loop``), for the indirect approach.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     if missing:
         raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
     numeric = {}
-    for k in (*REQUIRED, "hold_hz"):
+    for k in (*REQUIRED, "hold_hz", "exc", "filter_hz"):
         if k not in cols:
             continue
         col = np.asarray(cols[k])
@@ -43,9 +48,14 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
         numeric[k] = col.astype(float)
     hold = numeric.get("hold_hz", np.zeros(1)).reshape(-1)
     hold_hz = float(hold[0]) if hold.size and math.isfinite(hold[0]) else 0.0
+    filt = numeric.get("filter_hz", np.zeros(1)).reshape(-1)
+    filter_hz = float(filt[0]) if filt.size and math.isfinite(filt[0]) and filt[0] > 0 else 0.0
+    exc = numeric.get("exc")
+    # an excitation column that never moves (a pilot-flown record) is no instrument
+    r = exc if exc is not None and exc.shape == numeric["u"].shape and np.ptp(exc) > 0 else None
     return IdData(
         t=numeric["t"], u=numeric["u"], y=numeric["y"], name=path.name, axis=axis,
-        hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0,
+        hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0, r=r, filter_hz=filter_hz,
     )  # fmt: skip
 
 
@@ -114,6 +124,7 @@ def read_campaign(
     if not sets.is_dir():
         raise IdentError(f"{root}: not a campaign directory (no datasets/ folder)")
     wanted = axes or AXES
+    params = read_manifest_loop_params(root / "manifest.json")
     data: dict[str, tuple[IdData, IdData | None]] = {}
     for ax in wanted:
         est_path = sets / f"{ax}_est.npz"
@@ -123,11 +134,48 @@ def read_campaign(
             continue
         val_path = sets / f"{ax}_val.npz"
         # the campaign runner starts every manoeuvre from trimmed hover (see IdData.at_trim)
-        val = replace(read_npz(val_path, ax), at_trim=True) if val_path.exists() else None
-        data[ax] = (replace(read_npz(est_path, ax), at_trim=True), val)
+        val = _campaign_record(val_path, ax, params) if val_path.exists() else None
+        data[ax] = (_campaign_record(est_path, ax, params), val)
     if not data:
         raise IdentError(f"{root}: no datasets/<axis>_est.npz for {', '.join(wanted)}")
     return data, read_manifest_truth(root / "manifest.json")
+
+
+def _campaign_record(path: Path, axis: str, params: dict | None) -> IdData:
+    """A campaign dataset from trimmed hover, with the loop it was flown in where known."""
+    data = replace(read_npz(path, axis), at_trim=True)
+    if params is None or data.r is None:
+        return data
+    from hexagcs.ident.closedloop import hexa_sitl_loop
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            injection = str(z["input"]) if "input" in z.files else ""
+        return replace(data, loop=hexa_sitl_loop(params, axis, injection))
+    except IdentError:
+        return data  # a loop this does not describe (yaw angle, SPW < 1): no indirect fit
+
+
+def read_manifest_loop_params(path: Path) -> dict | None:
+    """The vehicle's parameters from a manifest of a hexa-sitl campaign, else None.
+
+    Only hexa-sitl's controller is modelled for the indirect approach
+    (``closedloop.hexa_sitl_loop``); other autopilots' records get the methods that need
+    no model of the controller.
+    """
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None  # read_manifest_truth says what is wrong with it
+    if not isinstance(doc, dict):
+        return None
+    profile = doc.get("autopilot", {})
+    params = doc.get("parameters")
+    if not isinstance(profile, dict) or profile.get("profile") != "hexa_sitl":
+        return None
+    return params if isinstance(params, dict) else None
 
 
 def read_manifest_truth(path: Path) -> dict[str, ContinuousModel]:

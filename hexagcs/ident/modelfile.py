@@ -55,7 +55,8 @@ def to_summary_dict(model: Model) -> dict:
     """The short description ``--json`` prints.
 
     Keys ``axis, structure, orders, Ts, a, b, c, d, f, fit_sim, fit_pred, fit_initial,
-    continuous``; polynomials the structure does not estimate (identically 1), fits not
+    continuous`` and, for a model with an unstable pole, ``unstable``, ``diverges`` and
+    ``fit_window``; polynomials the structure does not estimate (identically 1), fits not
     computed and a missing continuous equivalent are left out; ``axis`` is null when unknown.
     """
     out: dict = {"axis": model.axis, "structure": model.structure, "orders": dict(model.orders)}
@@ -71,6 +72,10 @@ def to_summary_dict(model: Model) -> dict:
         out["fit_initial"] = model.fit_initial
     if model.continuous is not None:
         out["continuous"] = _continuous_dict(model.continuous)
+    if model.unstable:
+        out["unstable"] = True
+        out["diverges"] = bool(model.diverges)
+        out["fit_window"] = _num(model.fit_window)
     return out
 
 

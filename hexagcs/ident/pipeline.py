@@ -16,7 +16,12 @@ from functools import partial
 import numpy as np
 
 from hexagcs.ident import structures
-from hexagcs.ident.closedloop import window_fit
+from hexagcs.ident.closedloop import (
+    describe_poles,
+    shared_unstable_poles,
+    unstable_poles,
+    window_fit,
+)
 from hexagcs.ident.d2c import d2c
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
@@ -78,6 +83,9 @@ class IdentResult:
     choice
         Which model won and why (``choice_reason``): ``model``, ``structure``, ``method``,
         ``criterion``, ``reason``.
+    unstable_notes
+        By model name, for models with an unstable pole: which poles, whether the
+        simulation diverges and whether the truth has such a pole (``unstable_note``).
     """
 
     axis: str | None
@@ -93,6 +101,7 @@ class IdentResult:
     band_hz: tuple[float, float] = (0.1, 5.0)
     cutoff_hz: float | None = None
     choice: dict = field(default_factory=dict)
+    unstable_notes: dict[str, str] = field(default_factory=dict)
 
 
 def parse_orders(structure: str, orders: Sequence | Mapping | str) -> dict:
@@ -166,7 +175,11 @@ def _pick(
     fitted = [m for m in fits if m]
     if not fitted:
         raise IdentError(f"no {structure} model could be fitted")
-    return select_model(fitted, criterion, (val.u, val.y), offsets=_offsets(val))
+    best, table = select_model(fitted, criterion, (val.u, val.y), offsets=_offsets(val))
+    choose = structures.get(structure).choose
+    if choose is not None:
+        best = choose(fitted)
+    return best, table
 
 
 def _merit(model: Model, criterion: str) -> float:
@@ -229,6 +242,48 @@ def choice_reason(models: Sequence[Model], best: Model, criterion: str) -> dict:
         )
     return {"model": best.name, "structure": best.structure, "method": st.method,
             "criterion": criterion, "reason": reason}  # fmt: skip
+
+
+def _truth_unstable_poles(truth: object | None) -> np.ndarray | None:
+    """The truth's right-half-plane poles (rad/s), or None when its poles are not known."""
+    from hexagcs.ident.model import ContinuousModel
+
+    if isinstance(truth, ContinuousModel):
+        return unstable_poles(truth)
+    den = getattr(truth, "den", None)
+    if den is not None and not getattr(truth, "dt", 0):
+        try:  # a python-control transfer function
+            return unstable_poles(ContinuousModel(np.ravel([1.0]), np.ravel(den[0][0]), 0.0))
+        except (TypeError, IndexError, ValueError):
+            return None
+    return None
+
+
+def unstable_note(model: Model, truth_poles: np.ndarray | None = None) -> str:
+    """What a model's unstable poles mean, in a sentence ("" for a stable model).
+
+    Says which poles lie in the right half plane, whether the model's simulation over the
+    records diverges (its fits are then over windows) and, with a truth, whether the
+    vehicle itself has such a pole: hexa-sitl's roll and pitch do (blade flapping makes
+    a slow unstable pendulum pair near 0.14 Hz), its yaw does not.
+    """
+    if not model.unstable:
+        return ""
+    rhp = unstable_poles(model.continuous)
+    where = f"poles {describe_poles(rhp)} in the right half plane" if rhp.size else (
+        "a pole outside the unit circle")  # fmt: skip
+    text = f"unstable: {where}"
+    text += (f"; its simulation diverges, so its fits are over {WINDOW_S:g} s windows"
+             if model.diverges else "; its simulation stays bounded over these records")  # fmt: skip
+    if truth_poles is not None and rhp.size:
+        shared = shared_unstable_poles(rhp, truth_poles)
+        if all(shared):
+            text += "; the truth has such poles too"
+        elif truth_poles.size:
+            text += f"; the truth's unstable poles are {describe_poles(truth_poles)}, not these"
+        else:
+            text += "; the truth is stable: these poles are spurious"
+    return text
 
 
 def intersample_delay(data: IdData) -> float:
@@ -301,7 +356,8 @@ def identify(
         for records marked ``at_trim`` (campaign datasets, flown from a trimmed hover),
         the means otherwise (see ``preprocess.prepare`` and ``preprocess.auto_detrend``).
     cutoff_hz
-        Low-pass cut-off; default 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
+        Low-pass cut-off; default the record's ``filter_hz`` (a campaign dataset's, from
+        its mission), else 5 Hz (roll, pitch, unknown) or 2 Hz (yaw).
     resample_hz
         After the low-pass, resample both records to this rate (MATLAB's ``resample`` of
         iddata); the models then have ``Ts = 1/resample_hz``. Closed-loop data sampled far
@@ -335,7 +391,12 @@ def identify(
         check_same_rate(data, validation)
         raw_est, raw_val = data, validation
     axis = data.axis
-    cut = cutoff_hz if cutoff_hz is not None else DEFAULT_CUTOFF_HZ.get(axis or "", 5.0)
+    if cutoff_hz is not None:
+        cut = cutoff_hz
+    elif data.filter_hz > 0:
+        cut = data.filter_hz  # what the experiment was designed for (the mission's filter_hz)
+    else:
+        cut = DEFAULT_CUTOFF_HZ.get(axis or "", 5.0)
     if prepare_data:
         est = prepare(raw_est, cutoff_hz=cut, detrend_kind=auto_detrend(raw_est, detrend))
         val = prepare(raw_val, cutoff_hz=cut, detrend_kind=auto_detrend(raw_val, detrend))
@@ -409,7 +470,11 @@ def identify(
         freq=frequency_response(est.u, est.y, est.fs), selection=selection,
         band_hz=tuple(band_hz), cutoff_hz=cut if prepare_data else None,
     )  # fmt: skip
+    truth_rhp = _truth_unstable_poles(truth)
     for m in models:
+        note = unstable_note(m, truth_rhp)
+        if note:
+            result.unstable_notes[m.name] = note
         result.residuals[m.name] = residual_analysis(m, val.u, val.y, max_lag=max_lag)
         if truth is not None:
             result.truth[m.name] = compare_to_truth(m, truth, band_hz, hold_ts=est.hold_ts)

@@ -60,6 +60,9 @@ class IdData:
     loop
         The onboard controller the record was flown with
         (:class:`hexagcs.ident.closedloop.KnownLoop`), or None.
+    filter_hz
+        The low-pass the experiment suggests (a campaign dataset's ``filter_hz``, the
+        mission's); 0 for none. ``identify`` uses it when no cut-off is given.
     detrended
         What ``prepare`` removed from u and y (``"constant"``, ``"linear"``), None for
         nothing. The fits then estimate the record's input and output offsets again
@@ -84,6 +87,7 @@ class IdData:
     detrended: str | None = None
     r: np.ndarray | None = None
     loop: object | None = None
+    filter_hz: float = 0.0
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""

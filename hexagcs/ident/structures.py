@@ -73,6 +73,10 @@ class Structure:
         the continuous model for given parameters (the uncertainty module's map).
     method
         The identification method in words, for reports (direct, indirect, …).
+    choose
+        Picks among the fitted candidates by the structure's own measure instead of the
+        order-selection criterion on the validation data (the frequency-domain fits: see
+        ``choose_by_fit``); the validation data then only compare structures.
     """
 
     name: str
@@ -87,6 +91,7 @@ class Structure:
     fit_data: DataEstimator | None = None
     continuous_at: ContinuousAt | None = None
     method: str = "direct"
+    choose: Callable[[list[Model]], Model] | None = None
 
     def usable(self, data: IdData) -> str:
         """Why ``data`` cannot be fitted with this structure ("" when it can)."""
@@ -241,6 +246,25 @@ TF_CANDIDATES = ((1, 0), (2, 0), (2, 1), (3, 1), (3, 2), (4, 2), (4, 3))
 TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
 
 
+#: A transfer function with more parameters must lower the weighted frequency-domain cost
+#: by more than this fraction to be preferred (the Welch bins are correlated, so an
+#: information criterion's penalty would be too weak).
+TF_COST_TOLERANCE = 0.1
+
+
+def choose_by_fit(models: list[Model]) -> Model:
+    """The smallest frequency-domain fit whose cost is within :data:`TF_COST_TOLERANCE` of
+    the best one's.
+
+    A short validation record (a doublet) holds little of the slow dynamics: on
+    hexa-sitl's roll it chose a 3-pole fit, 10° off at 0.3 Hz, over the 4-pole fit that
+    the frequency response asks for (1.7°).
+    """
+    best = min(m.loss for m in models)
+    ok = [m for m in models if m.loss <= (1.0 + TF_COST_TOLERANCE) * best]
+    return min(ok, key=lambda m: (m.n_params, m.loss))
+
+
 def _fd_fit(data, orders, band_hz, indirect: bool) -> Model:
     if indirect:
         est = closedloop.indirect_response(data.y, data.r, data.fs, data.loop)
@@ -261,14 +285,14 @@ register(Structure(
     "fd", ("np", "nz"), ("b", "f"), _needs_data("fd"),
     candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
     default=True, needs=("r",), fit_data=lambda d, o, b: _fd_fit(d, o, b, False),
-    continuous_at=closedloop.tf_continuous_at,
+    continuous_at=closedloop.tf_continuous_at, choose=choose_by_fit,
     method="frequency-domain fit of P_ry/P_ru, weighted by coherence",
 ))  # fmt: skip
 register(Structure(
     "indirect", ("np", "nz"), ("b", "f"), _needs_data("indirect"),
     candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
     default=True, needs=("r", "loop"), fit_data=lambda d, o, b: _fd_fit(d, o, b, True),
-    continuous_at=closedloop.tf_continuous_at,
+    continuous_at=closedloop.tf_continuous_at, choose=choose_by_fit,
     method="indirect: closed loop r→y with the known controller taken out",
 ))  # fmt: skip
 register(Structure(

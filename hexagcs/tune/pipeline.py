@@ -492,7 +492,10 @@ def ident_and_tune(
         "fit_pred": summ.get("fit_pred"),
         "truth": _truth_errors(r, used),
         "best_fit": r.best.name,
+        "choice": r.choice,
     }
+    if used.name in r.unstable_notes:
+        row["unstable"] = r.unstable_notes[used.name]
     return tu, used, row
 
 
