@@ -4,7 +4,9 @@
 three axes (roll, pitch, yaw) with the four default structures and automatic orders, plus
 the full report with every figure, as ``hexagcs ident`` runs it (one worker process per
 core); ``report_serial_s`` is the same work in this process, one axis after the other.
-``cores_effective`` says how many of the workers' cores the machine gave at the time (a
+``process_s`` and ``process_differences_s``: the four default process models fitted to
+the roll record with the analytic Jacobian and with forward differences (medians of three,
+alternated in this process), and their ratio. ``cores_effective`` says how many of the workers' cores the machine gave at the time (a
 pure-Python loop in one process against as many processes as workers). The data are
 synthetic rate responses: the models (5.5) and (5.7) sampled at 60 Hz, driven by
 exponential chirps (0.1–5 Hz, yaw 0.1–2 Hz) with white measurement noise.
@@ -89,6 +91,18 @@ def main(argv: list[str] | None = None) -> int:
         est = plant_data(exp_chirp(0.1, f1, 200.0, fs, seed=10 + i), ts, seed=20 + i, **kw)
         val = plant_data(exp_chirp(0.1, f1, 100.0, fs, seed=30 + i), ts, seed=40 + i, **kw)
         records.append((est, val))
+    from hexagcs.ident.process import procest
+    from hexagcs.ident.structures import DEFAULT_PROCESS_TYPES
+
+    est0 = records[0][0]
+    proc_times: dict[str, list[float]] = {"analytic": [], "differences": []}
+    for _ in range(3):
+        for how, acc in proc_times.items():
+            t0 = time.perf_counter()
+            for kind in DEFAULT_PROCESS_TYPES:
+                procest(est0.u - est0.u.mean(), est0.y - est0.y.mean(), ts, kind, jacobian=how)
+            acc.append(time.perf_counter() - t0)
+    proc_s = {k: float(np.median(v)) for k, v in proc_times.items()}
     # The serial baseline in the same process: identification, then the figures.
     t0 = time.perf_counter()
     results = [identify(est, validation=val, detrend=None) for est, val in records]
@@ -111,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     fits_par = {m.name: m.fit_sim for r, _ in done for m in r.models}
     out = {
         "arx_ms": round(arx_ms, 3),
+        "process_s": round(proc_s["analytic"], 3),
+        "process_differences_s": round(proc_s["differences"], 3),
+        "process_speedup": round(proc_s["differences"] / proc_s["analytic"], 2),
         "report_s": round(t4 - t3, 3),
         "workers": workers,
         "report_serial_s": round(t2 - t0, 3),

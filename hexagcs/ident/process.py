@@ -12,7 +12,10 @@ The parameters minimise the simulation error of the exact ZOH discretisation (a 
 delay included), so the fit is the one ``compare`` reports. K and the initial state enter
 the simulated output linearly and are solved for by least squares inside every evaluation
 (variable projection), which leaves a small, well-conditioned search over the time
-constants and the delay.
+constants and the delay. Where the model's poles are distinct, the search evaluates the
+model in its closed modal form (``modal_sensitivities``: the same ZOH samples without a
+matrix exponential, the initial state as one geometric sequence per pole) and takes its
+Jacobian analytically; elsewhere it discretises with ``c2d_zoh`` and differences.
 
 A model with as many zeros as poles (``"P1Z"``) passes input steps straight through; with
 a delay its samples jump when Td crosses a whole number of samples (the step then falls
@@ -29,7 +32,7 @@ from itertools import combinations_with_replacement
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import lstsq_tall, orthonormal_basis, project_out, vdot
+from hexagcs.ident._linalg import _scaled_gram_eig, lstsq_tall, vdot
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel, Model
@@ -38,6 +41,12 @@ from hexagcs.ident.validate import free_responses
 _TYPE = re.compile(r"^P([123])([DIZ]*)$")
 # |ln Tp| bound of the search: 1e-9 s … 1e9 s, far outside anything a record resolves
 _Z_BOUND = 20.0
+# Evaluations of the residuals per search variable and start. MINPACK counts the
+# evaluations a Jacobian costs only when it differences the residuals itself; with the
+# Jacobian given, 15 per variable allow about as many iterations as 40 did then (a
+# search that does not converge, such as an integrator the record does not have
+# cancelled by a zero, ran 40 iterations before and runs about as many now).
+_MAX_ITERATIONS = 15
 #: Best grid points refined by the local search (the cost has local minima in Td and Tz).
 N_STARTS = 2
 
@@ -147,8 +156,9 @@ class _Problem:
         """∂r/∂x of the gain-free residuals at parameters ``x`` (Tp…, Td, Tz without K).
 
         Analytic, from the modal form of the discretised model (``modal_sensitivities``)
-        and the variable-projection Jacobian in Kaufman's form, −(I − P)·(∂A/∂x)·c, with A
-        the basis [simulated output, free responses] and c its least-squares coefficients.
+        and the exact variable-projection Jacobian (Golub and Pereyra),
+        −(I − P)·(∂A/∂x)·c − (A⁺)ᵀ·(∂A/∂x)ᵀ·r, with A the basis [simulated output, free
+        responses], c its least-squares coefficients and r the residuals.
         None where the modal form does not hold (poles that coincide, or a direct
         feed-through whose delay derivative is a jump): the caller then differences.
         """
@@ -162,32 +172,56 @@ class _Problem:
         basis = np.empty((n, free.shape[1] + 1), order="F")
         basis[:, 0] = sim
         basis[:, 1:] = free
-        coef, _ = lstsq_tall(basis, self.y)
-        q = orthonormal_basis(basis)
-        d_basis_c = coef[0] * d_sim + d_free.combined(coef[1:], n)
-        return -project_out(q, d_basis_c)
+        norms, w, v = _scaled_gram_eig(basis)
+        if w.min() < _WELL_POSED * w.max():
+            # columns nearly dependent (a zero cancelling the integrator): the least-squares
+            # solution, and with it the derivative of the projection, is then ill-defined
+            return None
+        gram_inv = (v / w) @ v.T / np.outer(norms, norms)  # (AᵀA)⁻¹ from one eigenproblem
+        coef = gram_inv @ (basis.T @ self.y)
+        r = self.y - basis @ coef
+        d_basis_c = coef[0] * d_sim + d_free.combined(coef[1:], n)  # (∂A/∂x_k)·c
+        d_basis_r = np.vstack((r @ d_sim, d_free.correlated(r, n)))  # (∂A/∂x_k)ᵀ·r
+        # −(I − P)·(∂A)c − (A⁺)ᵀ(∂A)ᵀr, with P = A(AᵀA)⁻¹Aᵀ and (A⁺)ᵀ = A(AᵀA)⁻¹; the second
+        # term is small near a good fit but not on the way there
+        return -d_basis_c + basis @ (gram_inv @ (basis.T @ d_basis_c - d_basis_r))
 
 
 @dataclass
 class _FreeSensitivity:
-    """The free-response basis of the plant's poles and its derivatives, as long impulse
-    responses (column j of the basis is g(t + j), its derivative dg(t + j))."""
+    """The plant's free responses in modal form and their derivatives.
 
-    g: np.ndarray  # impulse response of 1/f_plant, n + order samples
-    dg: np.ndarray | None  # (n + order) × parameters: ∂g/∂x
+    Column j is φⱼᵗ for the pole pⱼ (φⱼ = e^{pⱼTs}) and a constant for an integrator: the
+    same space as the shifted impulse responses ``free_responses`` gives for distinct
+    poles, in columns that stay far from parallel when the poles are slow (shifted impulse
+    responses of a slow pole differ by a sample and are nearly the same column).
+    """
+
+    columns: np.ndarray  # N × order
+    d_columns: np.ndarray | None  # N × poles: ∂(column j)/∂Tpⱼ; no other column moves
+    n_par: int  # parameters (Tp…, Td, Tz)
 
     def responses(self, n: int) -> np.ndarray:
-        order = self.g.size - n
-        return np.lib.stride_tricks.sliding_window_view(self.g[1:], n)[:order].T
+        return self.columns
+
+    def correlated(self, r: np.ndarray, n: int) -> np.ndarray:
+        """(∂ column j/∂x)ᵀ·r: rows j (columns of the basis), one column per parameter."""
+        out = np.zeros((self.columns.shape[1], self.n_par))
+        for j in range(self.d_columns.shape[1]):
+            out[j, j] = r @ self.d_columns[:, j]
+        return out
 
     def combined(self, c: np.ndarray, n: int) -> np.ndarray:
-        """Σ_j c_j·∂g(t + j)/∂x: one column per parameter."""
-        out = np.zeros((n, self.dg.shape[1]))
-        for j, cj in enumerate(c, start=1):
-            out += cj * self.dg[j : j + n]
+        """Σ_j c_j·∂(column j)/∂x: one column per parameter."""
+        out = np.zeros((n, self.n_par), order="F")
+        for j in range(self.d_columns.shape[1]):
+            out[:, j] = c[j] * self.d_columns[:, j]
         return out
 
 
+# Smallest eigenvalue of the basis's (unit-column) Gram matrix, relative to the largest,
+# for which the analytic Jacobian is used: singular values 1e-5 apart.
+_WELL_POSED = 1e-10
 # Poles closer than this (relative) make the residues of the modal form cancel badly.
 _POLE_SEPARATION = 1e-3
 
@@ -221,9 +255,12 @@ def modal_sensitivities(
     if direct and ptype.delay:
         return None
     p = -1.0 / tps
-    if npl > 1:
-        gaps = np.abs(p[:, None] - p[None, :])[~np.eye(npl, dtype=bool)]
-        if np.min(gaps) < _POLE_SEPARATION * np.max(np.abs(p)):
+    # the integrator's pole at 0 counts: a time constant running off towards infinity
+    # brings a pole onto it, and the two residues cancel
+    every = np.append(p, [0.0] * ptype.integrator)
+    if every.size > 1:
+        gaps = np.abs(every[:, None] - every[None, :])[~np.eye(every.size, dtype=bool)]
+        if np.min(gaps) < _POLE_SEPARATION * np.max(np.abs(every)):
             return None
     n_par = npl + ptype.delay + ptype.zero
     i_td, i_tz = npl, npl + ptype.delay
@@ -255,28 +292,31 @@ def modal_sensitivities(
 
     n = u.size
     sim = np.zeros(n)
-    d_sim = np.zeros((n, n_par))
-    phis = np.exp(p * Ts)
+    d_sim = np.zeros((n, n_par), order="F")  # written and read column by column
     modes = [(pi, ri) for pi, ri in zip(p, r, strict=True)]
     if ptype.integrator:
         modes.append((0.0, 1.0))
     for k, (pk, rk) in enumerate(modes):
         phi = np.exp(pk * Ts)
         b1, b2, db1, db2, db1_dd, db2_dd = _mode_input_weights(pk, Ts, delta)
-        m = signal.lfilter([0.0, b1, b2], [1.0, -phi], u_lag)
+        # every filter of this mode shares the denominator 1 − φz⁻¹: filter once (w) and
+        # twice (w2), and take the numerators as shifts of those
+        w = signal.lfilter([1.0], [1.0, -phi], u_lag)
+        m = _taps(w, b1, b2, 1)
         sim += rk * m
         if not derivatives:
             continue
         if k < npl:  # a real pole: its place and its residue move with the parameters
-            dm_dp = signal.lfilter([0.0, db1, db2], [1.0, -phi], u_lag)
-            dm_dp += signal.lfilter([0.0, Ts * phi], [1.0, -phi], m)
+            w2 = signal.lfilter([1.0], [1.0, -phi], w)
+            # ∂m/∂p = (∂B)/F·u + Ts·φ·z⁻¹·B/F²·u
+            dm_dp = _taps(w, db1, db2, 1) + Ts * phi * _taps(w2, b1, b2, 2)
             d_sim[:, k] += rk * dm_dp * dp_dtp[k]
             for j in range(npl):  # residue rₖ depends on every pole
-                d_sim[:, j] += m * dr_dp[k, j] * dp_dtp[j]
+                d_sim[:, j] += m * (dr_dp[k, j] * dp_dtp[j])
             if ptype.zero:
-                d_sim[:, i_tz] += m * pk * q[k]
+                d_sim[:, i_tz] += m * (pk * q[k])
         if ptype.delay:
-            d_sim[:, i_td] += rk * signal.lfilter([0.0, db1_dd, db2_dd], [1.0, -phi], u_lag)
+            d_sim[:, i_td] += rk * _taps(w, db1_dd, db2_dd, 1)
     if direct:  # d = Tz/Tp (unit gain): G = d + r/(s − p)
         d = tz / tps[0]
         sim += d * u_lag
@@ -284,19 +324,27 @@ def modal_sensitivities(
             d_sim[:, 0] += -tz / tps[0] ** 2 * u_lag
             d_sim[:, i_tz] += u_lag / tps[0]
 
-    # free responses: g is the impulse response of 1/f_plant, f_plant = ∏(1 − φⱼz⁻¹)
-    # (·(1 − z⁻¹) with an integrator); ∂g/∂pⱼ = Ts·φⱼ·z⁻¹/(1 − φⱼz⁻¹)·g
-    order = npl + ptype.integrator
-    f_plant = np.real(np.poly(np.append(phis, [1.0] * ptype.integrator)))
-    imp = np.zeros(n + order)
-    imp[0] = 1.0
-    g = signal.lfilter([1.0], f_plant, imp)
-    if not derivatives:
-        return sim, None, _FreeSensitivity(g, None)
-    dg = np.zeros((n + order, n_par))
+    # free responses φⱼᵗ (and 1 for an integrator); ∂φⱼᵗ/∂pⱼ = t·Ts·φⱼᵗ
+    t = np.arange(n, dtype=float)
+    columns = np.empty((n, npl + ptype.integrator), order="F")
     for j in range(npl):
-        dg[:, j] = signal.lfilter([0.0, Ts * phis[j]], [1.0, -phis[j]], g) * dp_dtp[j]
-    return sim, d_sim, _FreeSensitivity(g, dg)
+        columns[:, j] = np.exp((p[j] * Ts) * t)  # φⱼᵗ
+    if ptype.integrator:
+        columns[:, npl] = 1.0
+    if not derivatives:
+        return sim, None, _FreeSensitivity(columns, None, n_par)
+    d_columns = np.empty((n, npl), order="F")
+    for j in range(npl):
+        d_columns[:, j] = (Ts * dp_dtp[j]) * t * columns[:, j]
+    return sim, d_sim, _FreeSensitivity(columns, d_columns, n_par)
+
+
+def _taps(w: np.ndarray, c1: float, c2: float, lag: int) -> np.ndarray:
+    """c1·w[k − lag] + c2·w[k − lag − 1], zero before the record."""
+    out = np.zeros(w.size)
+    out[lag:] = c1 * w[: w.size - lag]
+    out[lag + 1 :] += c2 * w[: w.size - lag - 1]
+    return out
 
 
 def _mode_input_weights(p: float, Ts: float, delta: float) -> tuple[float, ...]:
@@ -368,7 +416,7 @@ class _Transform:
 
 def procest(
     u: np.ndarray, y: np.ndarray, Ts: float, ptype: str = "P2", *, axis: str | None = None,
-    max_delay: float | None = None,
+    max_delay: float | None = None, jacobian: str = "analytic",
 ) -> Model:  # fmt: skip
     """Estimate a process model of type ``ptype`` (MATLAB ``procest(data, 'P2D')``).
 
@@ -383,6 +431,10 @@ def procest(
         (zero), in any order.
     max_delay
         Upper bound of Td in seconds (default: the smaller of 1 s and 1/10 of the record).
+    jacobian
+        ``"analytic"`` (the modal form's, where it holds) or ``"differences"`` (forward
+        differences of the residuals everywhere: the reference the speed is measured
+        against).
 
     Returns
     -------
@@ -407,8 +459,11 @@ def procest(
     def cost(z: np.ndarray) -> np.ndarray:
         return prob.full(free.params(z), gain_free=True)[0]
 
+    if jacobian not in ("analytic", "differences"):
+        raise IdentError(f"jacobian must be 'analytic' or 'differences', got {jacobian!r}")
+
     def jac(z: np.ndarray) -> np.ndarray:
-        j = prob.jacobian(free.params(z))
+        j = prob.jacobian(free.params(z)) if jacobian == "analytic" else None
         if j is None:  # coinciding poles, or a delayed feed-through: difference instead
             # forward steps as least_squares takes them by default
             return optimize.approx_fprime(z, cost, 1.49e-8 * np.maximum(np.abs(z), 1.0))
@@ -422,7 +477,7 @@ def procest(
     for z0 in starts[:N_STARTS]:
         res = optimize.least_squares(
             cost, z0, jac=jac, method="lm", x_scale="jac", ftol=1e-6, xtol=1e-6,
-            max_nfev=40 * (z0.size + 1),
+            max_nfev=_MAX_ITERATIONS * (z0.size + 1),
         )  # fmt: skip
         if best is None or res.cost < best.cost:
             best = res
