@@ -20,6 +20,7 @@ from difflib import get_close_matches
 from pathlib import Path
 from typing import Any
 
+from hexagcs.autopilots.hexa_sitl import SID_AXES, SID_SIGNALS
 from hexagcs.errors import FileFormatError
 
 AXES = ("roll", "pitch", "yaw", "thrust")
@@ -28,19 +29,11 @@ SIGNALS = ("chirp", "doublet", "step", "multisine")
 USES = ("estimation", "validation")
 PATHS = ("onboard", "pilot")
 
-# SID_AXIS codes of the onboard excitation for (axis, input).
-SID_AXIS = {
-    ("roll", "angle"): 1,
-    ("pitch", "angle"): 2,
-    ("yaw", "rate"): 3,
-    ("roll", "rate"): 7,
-    ("pitch", "rate"): 8,
-    ("roll", "output"): 10,
-    ("pitch", "output"): 11,
-    ("yaw", "output"): 12,
-    ("thrust", "output"): 13,
-}
-SID_SIGNAL = {"chirp": 0, "doublet": 1, "step": 2, "multisine": 3}
+# The (axis, input) pairs a multirotor's cascade can be excited at, with hexa-sitl's
+# SID_AXIS codes for them (its onboard excitation and its logs use these; other
+# autopilots number them in their profiles).
+SID_AXIS = SID_AXES
+SID_SIGNAL = SID_SIGNALS
 
 # Sane ranges of the mission's numbers (closed; units as in missions/README.md). A value
 # outside is a typing mistake far more often than an intention, and a NaN or an infinity
