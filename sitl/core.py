@@ -199,16 +199,18 @@ class SimCore:
         rng = self._rng_noise
         n = NOISE_CHUNK * self.nsub
         # Drawing normals is most of the cost outside the kernel: turbulence channels are
-        # drawn only when there is turbulence.
-        cols = L.N_FAST if p["SIM_WIND_TURB"] > 0.0 else 6
-        fast = np.zeros((n, L.N_FAST))
-        fast[:, :cols] = rng.standard_normal((n, cols))
+        # drawn only when there is turbulence, straight into the chunk when all are.
+        if p["SIM_WIND_TURB"] > 0.0:
+            fast = np.empty((n, L.N_FAST))
+            rng.standard_normal(out=fast)
+        else:
+            fast = np.zeros((n, L.N_FAST))
+            fast[:, :6] = rng.standard_normal((n, 6))
         tick = rng.standard_normal((NOISE_CHUNK, L.N_TICK))
         on = 1.0 if self.noise_on else 0.0
-        fast[:, 0:3] *= p["SIM_GYR_RND"] * on
-        fast[:, 3:6] *= p["SIM_ACC_RND"] * on
-        tick[:, 0] *= p["SIM_BARO_RND"] * on
-        tick[:, 1] *= p["SIM_MAG_RND"] * on
+        gyr, acc = p["SIM_GYR_RND"] * on, p["SIM_ACC_RND"] * on
+        fast *= np.array([gyr, gyr, gyr, acc, acc, acc, 1.0, 1.0, 1.0])
+        tick *= np.array([p["SIM_BARO_RND"] * on, p["SIM_MAG_RND"] * on])
         self._noise_fast, self._noise_tick, self._noise_pos = fast, tick, 0
 
     # -- stepping -----------------------------------------------------------------------

@@ -160,7 +160,7 @@ def esc_volts(pwm: float, scale: float) -> float:
     return max((((A3 * d + A2) * d + A1) * d + A0) * scale, 0.0)
 
 
-@njit(cache=True, fastmath=PHYSICS_MATH)
+@njit(cache=True, fastmath=PHYSICS_MATH, _nrt=False)
 def derivative(x, volts, wind_n, wind_e, wind_d, pp, geom, out, f):
     """Component form (3.36a–l) plus the motors (3.33); writes dx/dt into ``out``.
 
@@ -238,7 +238,7 @@ def derivative(x, volts, wind_n, wind_e, wind_d, pp, geom, out, f):
         out[12 + i] = acc
 
 
-@njit(cache=True, fastmath=PHYSICS_MATH)
+@njit(cache=True, fastmath=PHYSICS_MATH, _nrt=False)
 def rk4(x, volts, wn, we, wd, pp, geom, dt, k1, k2, k3, k4, tmp, f0, fs):
     """Classical Runge-Kutta step, inputs held over the step.
 
@@ -262,7 +262,7 @@ def rk4(x, volts, wn, we, wd, pp, geom, dt, k1, k2, k3, k4, tmp, f0, fs):
             x[i] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ground_contact(x, pp, geom) -> float:
     """Rest on the ground (z = 0 in NED) without tunnelling or bouncing.
 
@@ -294,7 +294,7 @@ def ground_contact(x, pp, geom) -> float:
     return 0.0
 
 
-@njit(cache=True, fastmath=PHYSICS_MATH)
+@njit(cache=True, fastmath=PHYSICS_MATH, _nrt=False)
 def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f):
     """One physics step: delay line, ESC, wind, RK4, ground, IMU sampling and filtering."""
     n = geom.shape[1]
@@ -340,7 +340,7 @@ def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f):
         aux[AX_ACC + j] += aa * (acc - aux[AX_ACC + j])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def estimate(cm, aux, cp, truth_x, tick_noise, has_noise, g):
     """Complementary filters for attitude, heading and altitude (Table 2.1)."""
     ts = cp[CP_TS]
@@ -401,9 +401,13 @@ def estimate(cm, aux, cp, truth_x, tick_noise, has_noise, g):
     cm[CM_CLIMB] = climb + wn * wn * ts * err
 
 
-@njit(cache=True)
-def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
-    """The flight software for one period: set-points by mode, cascade control, mixer."""
+@njit(cache=True, _nrt=False)
+def control(cm, aux, cp, mixer, inp, x, pwm, rec_row, prm, alt_prm):
+    """The flight software for one period: set-points by mode, cascade control, mixer.
+
+    ``prm`` (6) and ``alt_prm`` (7) are scratch for the position and altitude loops'
+    parameters, allocated once by the caller.
+    """
     ts = cp[CP_TS]
     armed = inp[IN_ARMED] > 0.5
     mode = int(inp[IN_MODE])
@@ -434,7 +438,6 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
         pitch_cmd = inp[IN_PITCH] * ang_max
     if pos_scale > 0.0 and not on_ground:
         vn, ve = ned_velocity(x)
-        prm = np.empty(6)
         prm[0] = cp[CP_POSXY_P]
         prm[1] = cp[CP_VELXY_P]
         prm[2] = cp[CP_LOIT_SPEED]
@@ -494,7 +497,6 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     r_des = yaw_cmd
 
     # Throttle: (4.11) in STABILIZE, the altitude cascade otherwise.
-    alt_prm = np.empty(7)
     alt_prm[0] = cp[CP_THR_HOVER]
     alt_prm[1] = cp[CP_POSZ_P]
     alt_prm[2] = cp[CP_VELZ_P]
@@ -592,7 +594,7 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row):
     rec_row[R_EXC] = exc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ned_velocity(x):
     """North and east velocity from the body velocity, R_Lᵀ V of (3.34a)."""
     sf, cf = math.sin(x[6]), math.cos(x[6])
@@ -604,7 +606,7 @@ def ned_velocity(x):
     return vn, ve
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ned_down_velocity(x):
     """Down velocity from the body velocity, third row of R_Lᵀ V (3.36c)."""
     sf, cf = math.sin(x[6]), math.cos(x[6])
@@ -612,7 +614,7 @@ def ned_down_velocity(x):
     return -st * x[3] + sf * ct * x[4] + cf * ct * x[5]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def record_truth(x, aux, pwm, pp, geom, rec_row):
     """Simulation truth at the start of the period: position, NED velocity, attitude."""
     rec_row[R_TRUTH + 0] = x[0]
@@ -647,11 +649,13 @@ def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, r
     pwm = np.empty(n)
     dummy = np.zeros(9)
     dummy_tick = np.zeros(2)
+    prm = np.empty(6)
+    alt_prm = np.empty(7)
     g = pp[PP_G]
     for k in range(n_ticks):
         tn = tick_noise[k] if has_noise else dummy_tick
         estimate(cm, aux, cp, x, tn, has_noise, g)
-        control(cm, aux, cp, mixer, inputs[k], x, pwm, rec[k])
+        control(cm, aux, cp, mixer, inputs[k], x, pwm, rec[k], prm, alt_prm)
         record_truth(x, aux, pwm, pp, geom, rec[k])
         for s in range(nsub):
             row = fast_noise[k * nsub + s] if has_noise else dummy
