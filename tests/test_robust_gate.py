@@ -29,21 +29,25 @@ def test_gate_drops_a_design_that_fails_on_drawn_vehicles():
     first = tune_axis("roll", wrong, LOOP)
     assert first.params, first.warnings  # every check on the model passed
     tunes = {"roll": first}
+    pool = [tune_axis("roll", wrong, LOOP, 3.0, w) for w in (abs(first.lam) * 0.99, 2.5, 1.2)]
     calls = []
 
-    def retune(axis, omega_max):
-        calls.append(omega_max)
-        return tune_axis(axis, wrong, LOOP, 3.0, omega_max)
+    def candidates(axis):
+        calls.append(axis)
+        return [[tu for tu in pool if tu.params]]
 
-    record = robust_gate(tunes, {}, retune, samples=30, seed=5, jobs=1)
+    record = robust_gate(tunes, {}, candidates, samples=30, seed=5, jobs=1, screen_samples=12)
     a0 = record.attempts[0]
     assert not a0["holds"] and "roll" in a0["dropped"]
-    assert calls and calls[0] < abs(first.lam)  # the next design is a slower one
+    assert "overshoot" in a0["dropped"]["roll"]  # the summary says why
+    assert calls == ["roll"]  # screened once
+    screen = record.screens["roll"]
+    assert len(screen) >= 2 and screen == sorted(screen, key=lambda r: -r["pass_share"])
     final = tunes["roll"]
     assert any("dropped before upload: robust check" in w for w in final.warnings)
     if final.params:
-        assert record.holds and abs(final.lam) < abs(first.lam)
-        assert record.attempts[-1]["holds"]
+        assert record.holds and record.attempts[-1]["holds"]
+        assert final.lam != first.lam
     else:
         assert "roll" in record.dropped_axes
 
@@ -51,6 +55,7 @@ def test_gate_drops_a_design_that_fails_on_drawn_vehicles():
 def test_gate_keeps_a_design_that_holds():
     right = tune_axis("roll", SMOKE_ROLL, LOOP)
     tunes = {"roll": right}
-    record = robust_gate(tunes, {}, lambda ax, w: None, samples=30, seed=5, jobs=1)
+    record = robust_gate(tunes, {}, lambda ax: [], samples=30, seed=5, jobs=1)
+    assert not record.screens
     assert record.holds and len(record.attempts) == 1
     assert tunes["roll"] is right

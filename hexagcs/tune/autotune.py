@@ -211,21 +211,29 @@ def robust_check(
     samples: int,
 ) -> dict[str, Any] | None:
     """The robust gate before upload (:func:`hexagcs.robust.gate.robust_gate`): designs that
-    fail on the drawn vehicles are replaced by slower ones, or dropped. Returns its record,
-    or None when it was not run (``samples`` 0, or a vehicle whose flight software the
-    simulator does not fly)."""
+    fail on the drawn vehicles are replaced by the fallback design of the axis that flies
+    best on them (any identified model, any pole pair that passes the checks), or dropped.
+    Returns its record, or None when it was not run (``samples`` 0, or a vehicle whose
+    flight software the simulator does not fly)."""
     from hexagcs.robust.gains import sim_params
     from hexagcs.robust.gate import robust_gate
+    from hexagcs.tune.pipeline import DEFAULT_M, checked_fallback, fallback_designs
 
     base = sim_params(params)
     if samples <= 0 or base is None:
         return None
+    m = {ax: tu.m or DEFAULT_M for ax, tu in tunes.items()}
+    source = {
+        ax: tu.source.models if tu.source is not None else [models[ax]] for ax, tu in tunes.items()
+    }
 
-    def retune(axis: str, omega_max: float) -> AxisTune:
-        model = models[axis]
-        return tune_from_models(axis, [model], model, loop, omega_max)[0]
+    def candidates(axis: str):
+        return fallback_designs(axis, source[axis], loop, m[axis])
 
-    return robust_gate(tunes, base, retune, samples=samples, jobs=1).as_dict()
+    def confirm(tu: AxisTune):
+        return checked_fallback(tu, loop)
+
+    return robust_gate(tunes, base, candidates, samples=samples, jobs=1, confirm=confirm).as_dict()
 
 
 async def autotune(
@@ -233,13 +241,20 @@ async def autotune(
     out: Path,
     address: str | None = None,
     progress=None,
-    robust_samples: int = 0,
+    robust_samples: int | None = None,
 ) -> dict[str, Any]:
-    """Run the whole chain; returns the summary also written to ``out/autotune.json``."""
+    """Run the whole chain; returns the summary also written to ``out/autotune.json``.
+
+    ``robust_samples``: drawn vehicles the designs must hold on before upload (default
+    :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off).
+    """
     from hexagcs.ident.datafiles import read_campaign
     from hexagcs.ident.modelfile import save_model
     from hexagcs.localsitl import LocalSitl
+    from hexagcs.robust.gate import GATE_SAMPLES
 
+    if robust_samples is None:
+        robust_samples = GATE_SAMPLES
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     timings: dict[str, float] = {}
@@ -351,13 +366,37 @@ def robust_lines(gate: dict[str, Any] | None) -> list[str]:
         + ("The uploaded designs hold." if gate["holds"] else "Nothing that failed went up."),
         "",
     ]
+
+    def lam(v) -> str:
+        return "–" if v is None else f"{v[0]:.3g}{v[1]:+.3g}j"
+
     for i, a in enumerate(gate["attempts"], 1):
         lo, hi = a["failure_rate_ci"]
+        designs = ", ".join(
+            f"{ax} λ = {lam(d['lam'])} on {d['model']}" for ax, d in a["axes"].items()
+        )
+        failed = ", ".join(f"{k} {v}" for k, v in a.get("failed", {}).items())
         lines.append(
-            f"- attempt {i}: {', '.join(a['axes'])}: {a['pass_share'] * 100:.1f} % passed "
+            f"- attempt {i}: {designs}: {a['pass_share'] * 100:.1f} % passed "
             f"(failure rate {lo * 100:.1f}–{hi * 100:.1f} %, {a['unstable']} unstable)"
+            + (f"; failed: {failed}" if failed else "")
             + ("" if a["holds"] else f"; dropped: {', '.join(a.get('dropped', {})) or '–'}")
         )
+    for ax, rows in gate.get("screens", {}).items():
+        lines += [
+            "",
+            f"Robust screen of the {ax} fallback designs ({c.get('screen_samples', '?')} "
+            "other drawn vehicles each; tried in this order, only those passing all):",
+            "",
+            "| model | λ | KP | designed overshoot % | passed % | failed |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            failed = ", ".join(f"{k} {v}" for k, v in r["failed"].items()) or "–"
+            lines.append(
+                f"| {r['model']} | {lam(r['lam'])} | {r['kp']:.3g} | "
+                f"{r['designed_overshoot_pct']:.0f} | {r['pass_share'] * 100:.0f} | {failed} |"
+            )
     return lines
 
 

@@ -23,6 +23,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -351,6 +352,68 @@ def tune_axis(
         )
     d, ctl = chosen
     return result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
+
+
+def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = DEFAULT_M):
+    """The designs an axis may fall back on when its chosen one fails on drawn vehicles,
+    one list per model, lazily.
+
+    Models that fit their validation data to :data:`MIN_FIT_PCT` come in the order of
+    their fit; each list holds the grid's pole pairs (fastest first, hexa-sitl's grid)
+    whose gains the vehicle accepts and whose designed overshoot is at most
+    :data:`DESIGNED_OS_MAX`. These are designs only, without the reality checks (the
+    phase margin as flown and the flown step cost about a second and a half each):
+    :func:`checked_fallback` runs them on the few that fly well on drawn vehicles.
+    """
+    ranked = sorted(
+        (x for x in models if x.fit_sim is not None and x.fit_sim >= MIN_FIT_PCT),
+        key=lambda x: -x.fit_sim,
+    )
+    for model in ranked:
+        if model.continuous is None:
+            continue
+        plant = as_continuous(model.continuous)
+        group = []
+        for d, _ in _grid_designs(plant, axis, loop, m):
+            try:
+                designed = step_summary(designed_step_metrics(d))
+            except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+                continue
+            if not designed["overshoot_pct"] <= DESIGNED_OS_MAX:
+                continue
+            ctl = onboard_controller(d.kp, d.ki, d.kd, loop)
+            tu = AxisTune(
+                axis=axis,
+                plant=plant.to_dict(),
+                lam=d.lam,
+                m=d.m,
+                kp=float(d.kp),
+                ki=float(d.ki),
+                kd=float(d.kd),
+                params={k: float(v) for k, v in ctl.params(axis).items()},
+                designed=designed,
+                design=d,
+            )
+            group.append(_named(tu, model))
+        yield group
+
+
+def checked_fallback(tu: AxisTune, loop: OnboardLoop) -> tuple[AxisTune | None, str]:
+    """A design of :func:`fallback_designs` with its reality checks, when it passes what a
+    chosen design passes: the phase margin :data:`PM_WANTED` as flown and a flown step
+    within :data:`STEP_TOLERANCE` of the designed one. Returns (tune or None, why not)."""
+    try:
+        out = result_of(tu.axis, tu.design, loop, None, as_continuous(tu.plant))
+    except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return None, f"checks failed: {exc}"
+    pm = out.margins.get("flown_pm_deg", -math.inf)
+    if not pm >= PM_WANTED:
+        return None, f"phase margin as flown {pm:.0f}° < {PM_WANTED:g}°"
+    gap = abs(out.flown["overshoot_pct"] - out.designed["overshoot_pct"])
+    if not gap <= STEP_TOLERANCE:
+        return None, f"flown step {gap:.0f} points from the design's"
+    _named(out, SimpleNamespace(name=tu.model, fit_sim=tu.fit))
+    return out, ""
 
 
 def _m_grid(m: float) -> tuple[float, ...]:
