@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from relay import lossy_relay
 
 from hexagcs.errors import RefusedError
 from hexagcs.localsitl import LocalSitl
@@ -34,20 +34,8 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalSitl]:
 @pytest.fixture()
 def lossy(sitl: LocalSitl) -> Iterator[str]:
     """The vehicle's address through a relay dropping 10 % of the frames each way."""
-    relay = subprocess.Popen(
-        [sys.executable, "-m", "hexagcs.link.relay", "--to", f"127.0.0.1:{sitl.port}"]
-        + ["--loss", "0.1", "--seed", "11"],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        line = relay.stdout.readline() if relay.stdout else ""
-        m = re.search(r"udp ([0-9.]+):(\d+)", line)
-        assert m, f"relay did not start: {line!r}"
-        yield f"udpout:{m.group(1)}:{m.group(2)}"
-    finally:
-        relay.terminate()
-        relay.wait(10)
+    with lossy_relay(sitl.port, 0.1, 11) as address:
+        yield address
 
 
 def run(address: str, func, timeout: float = 10.0):

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import asyncio
 import json
-import re
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from relay import lossy_relay
 
 from hexagcs.errors import EXIT_NO_VEHICLE, EXIT_OK
 from hexagcs.localsitl import LocalSitl
@@ -50,20 +50,8 @@ def sitl(tmp_path: Path) -> Iterator[LocalSitl]:
 
 @pytest.fixture()
 def lossy(sitl: LocalSitl) -> Iterator[str]:
-    relay = subprocess.Popen(
-        [sys.executable, "-m", "hexagcs.link.relay", "--to", f"127.0.0.1:{sitl.port}"]
-        + ["--loss", "0.4", "--seed", "5"],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        line = relay.stdout.readline() if relay.stdout else ""
-        m = re.search(r"udp ([0-9.]+):(\d+)", line)
-        assert m, f"relay did not start: {line!r}"
-        yield f"udpout:{m.group(1)}:{m.group(2)}"
-    finally:
-        relay.terminate()
-        relay.wait(10)
+    with lossy_relay(sitl.port, 0.4, 5) as address:
+        yield address
 
 
 def _params(address: str, tmp: Path, *args: str) -> subprocess.CompletedProcess:
