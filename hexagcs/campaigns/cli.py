@@ -64,9 +64,10 @@ class _Printer:
             print(file=sys.stderr)
 
 
-def _check_against_vehicle(mission, address: str) -> None:
+def _check_against_vehicle(mission, address: str) -> tuple[str, dict[str, float]]:
     """Hold the mission to the vehicle at ``address``: its parameters' names (exit 5,
-    file:line), then what it cannot fly (RefusedError listing each problem)."""
+    file:line), then what it cannot fly (RefusedError listing each problem). Returns the
+    vehicle's label and parameters."""
     from hexagcs.campaigns.limits import vehicle_problems
     from hexagcs.errors import RefusedError
     from hexagcs.vehicle import run_sync
@@ -79,15 +80,36 @@ def _check_against_vehicle(mission, address: str) -> None:
     check_params(mission, dict.fromkeys(params), "the vehicle")
     if problems:
         raise RefusedError(f"{label} cannot fly {mission.source}: " + "; ".join(problems))
+    return label, params
+
+
+def _linearity(mission, params: dict | None) -> list:
+    """The amplitude checks of ``hexagcs.campaigns.linearity`` for hexa-sitl's parameters
+    (the local vehicle's defaults, or the connected one's), [] for another autopilot."""
+    from hexagcs.campaigns.linearity import check_amplitudes
+    from hexagcs.errors import HexaError
+
+    if params is None:
+        from sitl.params import defaults
+
+        params = defaults()
+    elif "SCHED_LOOP_HZ" not in params or "ATC_RAT_RLL_MU" not in params:
+        return []  # not hexa-sitl: its controller is not modelled here
+    try:
+        return check_amplitudes(mission, params)
+    except HexaError:
+        return []
 
 
 def run(args: argparse.Namespace) -> int:
     if args.campaign_cmd == "check":
         m = load_mission(args.mission)
+        params = None
         if getattr(args, "connect", None):
-            _check_against_vehicle(m, args.connect)
+            _, params = _check_against_vehicle(m, args.connect)
         else:
             check_params_sitl(m)
+        linear = _linearity(m, params)
         if args.json:
             print(
                 jsontext.dumps(
@@ -96,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
                         "path": m.path,
                         "flight_s": m.flight_s,
                         "manoeuvres": [x.name for x in m.manoeuvres],
+                        "linearity": [c.as_dict() for c in linear],
                     }
                 )
             )
@@ -106,6 +129,9 @@ def run(args: argparse.Namespace) -> int:
             )
             for man in m.manoeuvres:
                 print("  " + mv.describe(man))
+            for c in linear:
+                print(("  " if c.ok else "warning: ") + c.text(),
+                      file=sys.stdout if c.ok else sys.stderr)  # fmt: skip
         return 0
     if args.out is None:
         raise UsageError("campaign run needs --out DIR")

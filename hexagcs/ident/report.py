@@ -133,15 +133,18 @@ def _model_response(m: Model, w: np.ndarray) -> np.ndarray:
     return cont.freqresp(w) if cont is not None else m.freqresp(w)
 
 
-def _phase_deg(h: np.ndarray, f: np.ndarray, f_ref: float) -> np.ndarray:
-    """Unwrapped phase in degrees on the branch that is within ±180° at ``f_ref``.
+def _phase_deg(
+    h: np.ndarray, f: np.ndarray, f_ref: float, near: float | None = None
+) -> np.ndarray:  # fmt: skip
+    """Unwrapped phase in degrees on the branch that is within ±180° at ``f_ref`` or, with
+    ``near``, on the branch whose value at ``f_ref`` is nearest ``near``.
 
     Every curve of a plot then shares one branch: unwrapped from its own first sample, the
     truth of a roll axis came out 360° above models that agree with it.
     """
     phase = np.degrees(np.unwrap(np.angle(h)))
     ref = phase[np.argmin(np.abs(f - f_ref))]
-    return phase - 360.0 * np.round(ref / 360.0)
+    return phase - 360.0 * np.round((ref - (near or 0.0)) / 360.0)
 
 
 def _bands(m: Model, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -156,7 +159,34 @@ def _bands(m: Model, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return (sd_db, sd_deg) if np.all(np.isfinite(sd_db)) else None
 
 
+def _nonparametric(r: IdentResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """The non-parametric response to draw: P_ry/P_ru with the excitation, else H1."""
+    from hexagcs.ident.closedloop import excitation_response
+
+    if r.est.r is not None:
+        e = excitation_response(r.est.u, r.est.y, r.est.r, r.est.fs)
+        return e.f, e.H, e.coherence, "P_ry/P_ru"
+    fr = r.freq
+    sel = fr.f > 0
+    return fr.f[sel], fr.H[sel], fr.coherence[sel], "H1"
+
+
+def _stretches(f: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) frequency of each run of True in ``mask``, runs of one bin dropped."""
+    out, start = [], None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = i
+        if start is not None and (not m or i == mask.size - 1):
+            end = i if m else i - 1
+            if end > start:
+                out.append((float(f[start]), float(f[end])))
+            start = None
+    return out
+
+
 def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
+    """Truth, every model with its ±1 SD band, the non-parametric estimate and the excited band."""
     fig = Figure(figsize=(8, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     nyq = 0.5 * r.est.fs
@@ -168,34 +198,44 @@ def plot_bode(r: IdentResult, out: Path, truth: object | None = None) -> str:
         curves.append((truth_response(truth, f)[0], dict(color="k", lw=2), "truth"))
     for i, m in enumerate(r.models):
         curves.append((_model_response(m, w), dict(color=f"C{i}", lw=1), m.name))
-    for h, style, label in curves:
+    # one branch for all: each curve's phase nearest the first curve's in mid-band, where
+    # the responses agree best (at the band's low end the phase of a roll axis sits near
+    # ±180°, and a branch chosen there flips between curves that agree)
+    f_mid = float(np.sqrt(r.band_hz[0] * r.band_hz[1]))
+    near = float(_phase_deg(curves[0][0], f, f_mid)[np.argmin(np.abs(f - f_mid))])
+    phases = [_phase_deg(h, f, f_mid, near) for h, _, _ in curves]
+    for (h, style, label), ph in zip(curves, phases, strict=True):
         ax1.semilogx(f, 20 * np.log10(np.abs(h)), label=label, **style)
-        ax2.semilogx(f, _phase_deg(h, f, r.band_hz[0]), **style)
+        ax2.semilogx(f, ph, **style)
     for i, m in enumerate(r.models):
         band = _bands(m, w)
         if band is None:
             continue
         h = _model_response(m, w)
-        mag, ph = 20 * np.log10(np.abs(h)), _phase_deg(h, f, r.band_hz[0])
+        mag, ph = 20 * np.log10(np.abs(h)), _phase_deg(h, f, f_mid, near)
         ax1.fill_between(f, mag - band[0], mag + band[0], color=f"C{i}", alpha=0.15, lw=0)
         ax2.fill_between(f, ph - band[1], ph + band[1], color=f"C{i}", alpha=0.15, lw=0)
-    ref = _phase_deg(_model_response(r.best, w), f, r.band_hz[0])
-    fr = r.freq
-    sel = fr.f > 0
-    for mask, style, label in ((fr.mask & sel, "o", "H1, coherence ≥ 0.6"),
-                               (~fr.mask & sel, "x", "H1, coherence < 0.6")):  # fmt: skip
+    ref = _phase_deg(_model_response(r.best, w), f, f_mid, near)
+    fh_all, h_all, coh, what = _nonparametric(r)
+    good = coh >= r.freq.threshold
+    for mask, style, label in ((good, "o", f"{what}, coherence ≥ {r.freq.threshold:g}"),
+                               (~good, "x", f"{what}, coherence < {r.freq.threshold:g}")):  # fmt: skip
         if mask.any():
-            fh = fr.f[mask]
-            ph = np.degrees(np.angle(fr.H[mask]))
+            fh = fh_all[mask]
+            ph = np.degrees(np.angle(h_all[mask]))
             # each point on the 360° branch nearest the best model (noise makes the points
             # themselves unsafe to unwrap)
             ph += 360.0 * np.round((np.interp(np.log(fh), np.log(f), ref) - ph) / 360.0)
-            ax1.semilogx(fh, 20 * np.log10(np.abs(fr.H[mask])), style, ms=3,
+            ax1.semilogx(fh, 20 * np.log10(np.abs(h_all[mask])), style, ms=3,
                          color="0.5", alpha=0.6, label=label)  # fmt: skip
             ax2.semilogx(fh, ph, style, ms=3, color="0.5", alpha=0.6)
-    for ax in (ax1, ax2):
-        ax.axvspan(*r.band_hz, color="C2", alpha=0.06)
-    ax1.set(ylabel="Magnitude [dB]", title="Frequency response (shaded: ±1 SD; green: the band)")
+    # the band the experiment excited: where the coherence holds, in contiguous stretches
+    for i, (lo, hi) in enumerate(_stretches(fh_all, good)):
+        for ax in (ax1, ax2):
+            ax.axvspan(lo, hi, color="C2", alpha=0.08, lw=0,
+                       label="excited (coherence)" if i == 0 and ax is ax1 else None)  # fmt: skip
+    ax1.set(ylabel="Magnitude [dB]",
+            title="Frequency response (shaded: ±1 SD of each model; green: the excited band)")  # fmt: skip
     ax2.set(xlabel="Frequency [Hz]", ylabel="Phase [deg]")
     return _finish(fig, out / f"bode_{_tag(r)}.png", (ax1, ax2), [ax1], 7, hspace=0.08)
 
@@ -266,7 +306,8 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
     ]
     for m in r.models:
         ra = r.residuals[m.name]
-        row = (f"| {m.name}{' (best)' if m is r.best else ''} | {_fmt(m.fit_est)} | "
+        row = (f"| {m.name}{' (best)' if m is r.best else ''}"
+               f"{' (unstable, fits over windows)' if m.diverges else ''} | {_fmt(m.fit_est)} | "
                f"{_fmt(m.fit_sim)} | {_fmt(m.fit_pred)} | {m.loss:.3g} | {m.noise_variance:.3g} | "
                f"{'yes' if ra.white else 'no'} | {'yes' if ra.independent else 'no'} |")  # fmt: skip
         if r.truth:
@@ -276,6 +317,10 @@ def _axis_markdown(r: IdentResult, figs: dict[str, str], truth: object | None) -
     how = sorted({INITIAL_TEXT[m.fit_initial] for m in r.models if m.fit_initial})
     if how:
         lines += ["", f"Fits: {'; '.join(how)}."]
+    if r.choice:
+        lines += ["", f"Chosen: {r.choice['reason']}."]
+    for mname, note in r.unstable_notes.items():
+        lines += ["", f"{mname}: {note}."]
     b = r.best
     lines += ["", f"Best model {b.name}; parameters (± one standard deviation):", ""]
     lines += [

@@ -1,0 +1,159 @@
+"""Will a mission's manoeuvres keep the rate controller out of saturation? Asked before flight.
+
+A linear model fits what the vehicle did only while the loop was linear: with the
+Table 4.1 gains the thesis's 15° chirps hold the virtual control at its limit a fifth of
+the time. Before a campaign flies, :func:`check_amplitudes` predicts each manoeuvre's
+virtual control from the closed loop (the onboard controller from the vehicle's
+parameters, :func:`hexagcs.ident.closedloop.hexa_sitl_loop`, around the plant: the
+vehicle's exact hover dynamics from its parameters, or the model of a previous run),
+u = R/(1 + G·F)·r, with the manoeuvre's own signal (noise, doublet steps and all), and
+compares its peak with :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``. The result says the
+largest amplitude that stays there (the response is linear in the amplitude).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import signal as sps
+
+from hexagcs.campaigns.manoeuvres import signal as man_signal
+from hexagcs.campaigns.manoeuvres import to_si
+from hexagcs.campaigns.mission import Manoeuvre, Mission
+
+#: The share of the controller-output limit a manoeuvre may use: the rest is for the
+#: disturbances, the position hold and what the prediction's plant does not know. Above
+#: about 90 % of the rotor range a hexa-sitl rotor also clips at its PWM limit.
+LINEAR_SHARE = 0.5
+UNITS = {"angle": "°", "rate": "°/s", "output": " %"}
+
+
+@dataclass(frozen=True)
+class AmplitudeCheck:
+    """One manoeuvre's predicted virtual control against the linear budget.
+
+    Attributes
+    ----------
+    manoeuvre, axis, input
+        Which manoeuvre.
+    amplitude
+        Its amplitude (deg, deg/s or %).
+    peak_pct
+        The predicted largest |virtual control| (% of the rotor range).
+    limit_pct
+        :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``.
+    linear_amplitude
+        The largest amplitude whose peak stays within ``limit_pct``.
+    """
+
+    manoeuvre: str
+    axis: str
+    input: str
+    amplitude: float
+    peak_pct: float
+    limit_pct: float
+    linear_amplitude: float
+
+    @property
+    def ok(self) -> bool:
+        return self.peak_pct <= self.limit_pct
+
+    def text(self) -> str:
+        unit = UNITS[self.input]
+        head = (f"{self.manoeuvre}: predicted virtual control peak {self.peak_pct:.0f} % "
+                f"(linear budget {self.limit_pct:.0f} %)")  # fmt: skip
+        if self.ok:
+            return head
+        sat = " and would saturate it" if self.peak_pct >= 2 * self.limit_pct else ""
+        return (f"{head}: it leaves the {self.axis} loop's linear range{sat}; an amplitude "
+                f"of {self.linear_amplitude:.3g}{unit} instead of {self.amplitude:g}{unit} "
+                "stays within it"
+                + ("" if self.input == "output" else
+                   " (or excite at the controller output, input = \"output\", where the "
+                   "derivative does not amplify the excitation's fast part)"))  # fmt: skip
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "ok": self.ok}
+
+
+def closed_loop_control(loop, plant) -> tuple[np.ndarray, np.ndarray]:
+    """u per unit of excitation, R/(1 + G·F), as a discrete filter (b, a) at the loop rate.
+
+    ``plant``: a continuous model (``num``, ``den``, ``delay``), discretised with the hold.
+    """
+    from hexagcs.ident.d2c import c2d_zoh
+
+    b, f = c2d_zoh(plant.num, plant.den, plant.delay, loop.ts)
+    rn, rd = np.asarray(loop.r_num), np.asarray(loop.r_den)
+    yn, yd = np.asarray(loop.y_num), np.asarray(loop.y_den)
+    fy = np.convolve(f, yd)
+    by = np.convolve(b, yn)
+    n = max(fy.size, by.size)
+    char = np.pad(fy, (0, n - fy.size)) + np.pad(by, (0, n - by.size))
+    return np.convolve(np.convolve(rn, f), yd), np.convolve(rd, char)
+
+
+def predicted_peak(m: Manoeuvre, loop, plant, seed: int = 0) -> float:
+    """The predicted largest |virtual control| (%) of manoeuvre ``m`` flown in ``loop``.
+
+    A chirp or multisine reaches, at some moment, each frequency of its band at its full
+    amplitude: the peak is the amplitude times the largest |R/(1 + G·F)| over the band,
+    times 1 + 3·noise for its noise. A doublet or step is simulated through the discrete
+    closed loop (its steps kick the derivative). Hovering without the position hold, the
+    linearised loop has a slow unstable pendulum mode (blade flapping): over a 300 s record
+    a simulation would grow without bound, over a doublet it does not.
+    """
+    amp = float(to_si(m, m.amplitude))
+    if m.signal in ("chirp", "multisine"):
+        f = np.geomspace(m.f_start_hz, m.f_stop_hz, 400)
+        w = 2 * np.pi * f
+        g = plant.freqresp(w)
+        ur = loop.from_r(w) / (1.0 + g * loop.from_y(w))
+        return float(amp * np.max(np.abs(ur)) * (1.0 + 3.0 * m.noise))
+    t = np.arange(int(np.ceil(m.length_s / loop.ts)) + int(2.0 / loop.ts)) * loop.ts
+    r = np.where(t < m.length_s, to_si(m, man_signal(m, t, np.random.default_rng(seed))), 0.0)
+    num, den = closed_loop_control(loop, plant)
+    return float(np.max(np.abs(sps.lfilter(num, den, r))))
+
+
+def vehicle_plants(params: Mapping[str, float]) -> dict:
+    """hexa-sitl's exact hover dynamics per axis for these parameters (the truth)."""
+    from hexagcs.ident.model import ContinuousModel
+    from sitl.headless import merged_params
+    from sitl.model.linearize import truth_summary
+    from sitl.params import registry
+
+    known = {p.name for p in registry()}
+    full = merged_params({k: v for k, v in params.items() if k in known})
+    return {
+        ax: ContinuousModel(np.array(tr["num"]), np.array(tr["den"]), tr["delay"])
+        for ax, tr in truth_summary(full).items()
+    }
+
+
+def check_amplitudes(
+    mission: Mission, params: Mapping[str, float], plants: Mapping | None = None
+) -> list[AmplitudeCheck]:
+    """Each roll, pitch and yaw manoeuvre's predicted peak virtual control.
+
+    ``params`` are the vehicle's (hexa-sitl's defaults with the mission's
+    ``[mission.params]`` for a local vehicle); ``plants`` the model per axis to predict with
+    (default: the exact dynamics those parameters give).
+    """
+    from hexagcs.ident.closedloop import hexa_sitl_loop
+
+    full = {**dict(params), **dict(mission.params), "SID_POSHOLD": 0.0}
+    plants = dict(plants) if plants is not None else vehicle_plants(full)
+    limit = LINEAR_SHARE * float(full.get("ATC_OUT_MAX", 100.0))
+    out = []
+    for m in mission.manoeuvres:
+        if m.axis not in plants:
+            continue  # thrust: no rate model
+        loop = hexa_sitl_loop(full, m.axis, m.input)
+        peak = predicted_peak(m, loop, plants[m.axis], seed=mission.seed)
+        lin = m.amplitude * limit / peak if peak > 0 else m.amplitude
+        out.append(AmplitudeCheck(m.name, m.axis, m.input, m.amplitude, peak, limit,
+                                  float(f"{lin:.2g}") if lin < m.amplitude else m.amplitude))  # fmt: skip
+    return out

@@ -1,0 +1,66 @@
+"""The pre-flight amplitude check (hexagcs.campaigns.linearity): the virtual control it
+predicts from the vehicle's parameters is the one the headless vehicle flies, the thesis's
+campaign is told the amplitudes that stay linear, and the recommended mission passes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexagcs.campaigns.headless import fly_headless
+from hexagcs.campaigns.linearity import LINEAR_SHARE, check_amplitudes
+from hexagcs.campaigns.mission import load_mission, parse_mission
+from sitl.params import defaults
+
+MISSIONS = Path(__file__).parent.parent / "missions"
+
+DOUBLET = """
+[mission]
+name = "d"
+rate_hz = 60
+[[manoeuvre]]
+name = "roll_doublet"
+axis = "roll"
+input = "output"
+signal = "doublet"
+amplitude = 20
+pulse_s = 1.0
+use = "estimation"
+"""
+
+
+def test_predicted_peak_is_the_flown_one(tmp_path):
+    mission = parse_mission(DOUBLET, tmp_path / "d.toml")
+    (check,) = check_amplitudes(mission, defaults())
+    camp = fly_headless(mission, tmp_path / "c", seed=1)
+    with np.load(camp / "datasets" / "roll_doublet.npz") as z:
+        flown = float(np.max(np.abs(z["u"])))
+    assert check.peak_pct == pytest.approx(flown, rel=0.1), (check.peak_pct, flown)
+
+
+def test_thesis_campaign_is_told_the_linear_amplitudes():
+    checks = {c.manoeuvre: c for c in check_amplitudes(load_mission(MISSIONS / "thesis_sim.toml"),
+                                                       defaults())}  # fmt: skip
+    roll = checks["roll_chirp"]
+    assert not roll.ok and roll.peak_pct > 100.0  # it saturates: 21 % of the record flown
+    assert 0 < roll.linear_amplitude < 1.0  # deg: the angle reference's fast part is costly
+    assert 'input = "output"' in roll.text() and "0.51°" in roll.text()
+    assert not checks["yaw_chirp"].ok
+
+
+def test_recommended_mission_stays_linear_and_check_says_so(tmp_path):
+    mission = load_mission(MISSIONS / "linear_sim.toml")
+    checks = check_amplitudes(mission, defaults())
+    assert len(checks) == 6 and all(c.ok for c in checks), [c.text() for c in checks]
+    assert all(c.limit_pct == LINEAR_SHARE * 100.0 for c in checks)
+    cp = subprocess.run(
+        [sys.executable, "-m", "hexagcs.cli", "campaign", "check", "--json",
+         str(MISSIONS / "thesis_sim.toml")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert cp.returncode == 0, cp.stderr
+    doc = json.loads(cp.stdout)
+    assert {c["manoeuvre"]: c["ok"] for c in doc["linearity"]}["roll_chirp"] is False
