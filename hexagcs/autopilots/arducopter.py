@@ -174,9 +174,66 @@ class ArduCopter(Profile):
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         mask = int(params.get("LOG_BITMASK", 0))
         wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | LOG_PID
-        return {} if wanted == mask else {"LOG_BITMASK": float(wanted)}
+        out = {} if wanted == mask else {"LOG_BITMASK": float(wanted)}
+        rates = mission is not None and mission.path == "pilot"
+        if rates and any(m.input == "rate" for m in mission.manoeuvres):
+            # ACRO's trainer adds a levelling rate to the pilot's (ACRO_TRAINER 1, 2): the
+            # rate target would no longer be the step the sticks fly.
+            if params.get("ACRO_TRAINER", 0.0) != 0.0:
+                out["ACRO_TRAINER"] = 0.0
+        return out
 
     rate_output_limit = 1.0
+    controller = "arducopter"
+    # Its System ID mode flies chirps only: rate steps and doublets are flown with the
+    # sticks in ACRO (body-rate sticks, manual throttle), logged at the loop rate.
+    pilot_rate_mode = "ACRO"
+    verify_path = "pilot"
+    verify_rate_hz = 400.0
+    # Held in ACRO, a roll or pitch step tilts the vehicle (12° at 20°/s): short, the hover
+    # mode levels it after; yaw, slower, needs longer to settle.
+    verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.5}
+    # RATE, ATT and the PIDs only (the campaign adds the loop-rate bit; the vehicle's own
+    # value comes back after landing): a log this small loses no records at the loop rate.
+    verify_params: Mapping[str, float] = {"LOG_BITMASK": float(LOG_ATTITUDE_MED | LOG_PID)}
+
+    def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
+        """ACRO's stick for a body rate: the inverse of its expo curve
+        rate = RATE·(1 − e)·x/(1 − e·|x|) (``ACRO_RP_RATE``/``_EXPO``, ``ACRO_Y_RATE``/``_EXPO``)
+        on the stick input beyond the channel's dead zone (``RCn_DZ``, ``RCn_TRIM``,
+        ``RCn_MIN``/``MAX``)."""
+        if axis == "yaw":
+            full = float(params.get("ACRO_Y_RATE", 202.5))
+            expo = float(params.get("ACRO_Y_EXPO", 0.0))
+        else:
+            full = float(params.get("ACRO_RP_RATE", 360.0))
+            expo = float(params.get("ACRO_RP_EXPO", 0.3))
+        expo = min(max(expo, -0.95), 0.95)
+        y = min(abs(rate_dps) / full, 1.0)
+        x = y / ((1.0 - expo) + expo * y) if expo < 0.95 else y  # 0…1 beyond the dead zone
+        ch = self.channel_map(params)[{"roll": 0, "pitch": 1, "yaw": 3}[axis]]
+        trim = float(params.get(f"RC{ch}_TRIM", 1500.0))
+        dz = float(params.get(f"RC{ch}_DZ", 20.0))
+        if rate_dps == 0.0 or x == 0.0:
+            return (trim - 1500.0) / 500.0
+        if rate_dps > 0:
+            pwm = trim + dz + x * (float(params.get(f"RC{ch}_MAX", 2000.0)) - trim - dz)
+        else:
+            pwm = trim - dz - x * (trim - dz - float(params.get(f"RC{ch}_MIN", 1000.0)))
+        if params.get(f"RC{ch}_REVERSED", 0.0):
+            pwm = 2.0 * trim - pwm
+        return min(max((pwm - 1500.0) / 500.0, -1.0), 1.0)
+
+    def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
+        names = self.rate_gain_names(axis)
+        wanted = {
+            "fltt_hz": names.filt_target,
+            "flte_hz": names.filt_error,
+            "fltd_hz": names.filt_derivative,
+            "imax": names.imax,
+            "ff": names.ff,
+        }
+        return {k: float(params[n]) for k, n in wanted.items() if n in params}
 
     def log_signals(self):
         """RATE: RDes/R/ROut (deg/s, deg/s, ±1) and the pitch and yaw columns; ATT for the

@@ -289,8 +289,38 @@ class Profile:
 
     # -- rate controller ----------------------------------------------------------------
 
+    #: The model of its rate controller in :mod:`hexagcs.tune.controllers` ("" where
+    #: hexagcs has none: it does not tune such a vehicle).
+    controller: ClassVar[str] = ""
+
     def rate_gain_names(self, axis: str) -> RateGainNames:
         """Parameter names of ``axis``'s rate controller."""
+        raise NotImplementedError
+
+    def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
+        """What the vehicle's rate controller of ``axis`` keeps besides P, I and D (filters,
+        integrator limit, feed-forward), as :func:`hexagcs.tune.controllers.controller_for`
+        takes it; what ``params`` lacks stays at the model's default."""
+        return {}
+
+    # -- verification flight ------------------------------------------------------------
+
+    #: Mode whose sticks command body rates, flown with manual throttle: the pilot path
+    #: flies roll and pitch rate references in it ("" where hexagcs flies none).
+    pilot_rate_mode: ClassVar[str] = ""
+    #: How a verification flight flies its rate steps and doublets: "onboard" (the System
+    #: ID mode's step and doublet) or "pilot" (the sticks, in :attr:`pilot_rate_mode`).
+    verify_path: ClassVar[str] = "onboard"
+    #: Dataset rate (Hz) of the verification flight: fast enough for the rise time.
+    verify_rate_hz: ClassVar[float] = 60.0
+    #: How long a verification rate step is held (s), per axis.
+    verify_step_s: ClassVar[Mapping[str, float]] = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
+    #: Mission parameters of the verification flight.
+    verify_params: ClassVar[Mapping[str, float]] = {}
+
+    def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
+        """Stick deflection (−1…1, 1500 ± 500 µs) that commands the body rate
+        ``rate_dps`` on ``axis`` in :attr:`pilot_rate_mode`."""
         raise NotImplementedError
 
 

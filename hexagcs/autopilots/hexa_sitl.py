@@ -44,6 +44,12 @@ class HexaSitl(Profile):
     systemid_from = ("LOITER", "ALT_HOLD")
     systemid_leaves_itself = True
     systemid_end_texts = ("SystemID: stopped",)
+    controller = "hexa-sitl"
+    # Its System ID mode steps the rate loop alone (the angle loop stepped aside).
+    verify_path = "onboard"
+    verify_rate_hz = 60.0
+    verify_step_s = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
+    verify_params = {"SID_RATE_ONLY": 1.0}
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         # Its own slow position loop during the excitation (ArduCopter has none).

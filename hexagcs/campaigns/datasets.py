@@ -173,17 +173,26 @@ def cut(
     if np.count_nonzero(sel) < 10:
         raise FileFormatError(f"manoeuvre {m.name}: fewer than 10 log records in its window")
     fs_in = log_rate_hz(log, window, signals)
+    times = t_us[sel]
+    u = _field(log, u_msg, u_field)[sel]
+    if np.max(np.diff(times)) > 1.5e6 / fs_in:
+        # The log dropped records (ArduPilot drops what its full buffer cannot take): the
+        # records left are not evenly spaced, so they are put on the loop's time grid
+        # first; resampled as they are, the dataset's time would shrink by what is missing.
+        n_grid = int(round((times[-1] - times[0]) * 1e-6 * fs_in)) + 1
+        grid = times[0] + np.arange(n_grid) * (1e6 / fs_in)
+        u = np.interp(grid, times, u)
+        times = grid
 
     def col(where, scale=1.0):
         if where is None or where[0] not in log or where[1] not in log[where[0]]:
-            return np.zeros(np.count_nonzero(sel))
+            return np.zeros(len(times))
         msg, name = where
         tm = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
         v = np.asarray(log[msg][name], dtype=float) * scale
-        return np.interp(t_us[sel], tm, v)
+        return np.interp(times, tm, v)
 
     deg = np.pi / 180.0
-    u = _field(log, u_msg, u_field)[sel]
     y = col(signals.y.get(m.axis), signals.y_scale)
     angle = col(signals.angle.get(m.axis), deg)
     refs = signals.ref_angle if m.input == "angle" else signals.ref_rate

@@ -54,6 +54,16 @@ def vehicle_problems(
             problems.append(
                 f"{where}: amplitude {m.amplitude:g}° above the vehicle's lean limit {angle_max:g}°"
             )
+        if (
+            path == "pilot"
+            and m.input == "rate"
+            and m.axis in ("roll", "pitch")
+            and not profile.pilot_rate_mode
+        ):
+            problems.append(
+                f"{where}: {profile.name} has no mode whose sticks command the {m.axis} rate "
+                '(use input = "angle", or path = "onboard")'
+            )
         if path == "pilot" and m.axis == "yaw" and m.amplitude > yaw_max:
             problems.append(
                 f"{where}: {m.amplitude:g}°/s above the yaw rate of full stick ({yaw_max:g}°/s)"

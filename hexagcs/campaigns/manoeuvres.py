@@ -53,10 +53,20 @@ def stick_value(
 
     Roll and pitch sticks command angle (full stick = the autopilot's lean limit), the yaw
     stick commands yaw rate (full stick = its pilot yaw rate), as STABILIZE/ALT_HOLD do.
+    A rate manoeuvre on an autopilot with a rate mode (:func:`flies_in_rate_mode`) is
+    flown there, with that mode's stick curve (``profile.rate_stick``).
     """
     profile = profile or HexaSitl()
+    if flies_in_rate_mode(m, profile):
+        return profile.rate_stick(m.axis, value, params)
     full = profile.yaw_rate_max_dps(params) if m.axis == "yaw" else profile.angle_max_deg(params)
     return float(min(max(value / full, -1.0), 1.0))
+
+
+def flies_in_rate_mode(m: Manoeuvre, profile: Profile) -> bool:
+    """True when the pilot path flies ``m`` in the autopilot's rate mode (ACRO): a rate
+    manoeuvre on a vehicle that has one."""
+    return m.input == "rate" and bool(profile.pilot_rate_mode)
 
 
 STICK_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}

@@ -427,14 +427,14 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
             else ("thrust can only be excited at the controller output")
         )
         problems.append(wm("input", f"axis {axis} cannot take input '{inp}': {hint}"))
-    if path == "pilot" and not (
-        (axis in ("roll", "pitch") and inp == "angle") or (axis == "yaw" and inp == "rate")
-    ):
+    # Roll and pitch rates on the pilot path are flown in the autopilot's rate mode (ACRO);
+    # whether the vehicle has one is the connected vehicle's check (campaigns.limits).
+    if path == "pilot" and not (axis in ("roll", "pitch", "yaw") and inp in ("angle", "rate")):
         problems.append(
             wm(
                 "input",
                 f"the pilot path flies stick references only (roll/pitch "
-                f'angle, yaw rate), not {axis} {inp}; use path = "onboard"',
+                f'angle or rate, yaw rate), not {axis} {inp}; use path = "onboard"',
             )
         )
     amp = float(tab["amplitude"])

@@ -16,7 +16,7 @@ import json
 import math
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,6 +113,12 @@ class Options:
     # The vehicle at ``address`` is a hexa-sitl whose parameters describe its model: record
     # the exact hover dynamics as for a SITL the runner starts itself.
     sim_truth: bool = False
+    # Flown once the vehicle hovers, instead of the mission's manoeuvres (another tuner,
+    # such as ArduPilot's AutoTune): called with the runner, it may land and disarm the
+    # vehicle itself; the runner lands it otherwise and restores its settings as always.
+    hover_task: Callable[[Runner], Awaitable[None]] | None = None
+    # Download the flight's log after landing (the datasets come from it).
+    download_log: bool = True
 
 
 @dataclass
@@ -241,6 +247,26 @@ class Runner:
         d = math.hypot(pos.x - self.start_ne[0], pos.y - self.start_ne[1])
         self.max_drift = max(self.max_drift, d)
         return d
+
+    # -- for a hover task (Options.hover_task) ------------------------------------------
+    async def watch(self, done: Callable[[], bool], vehicle_s: float, what: str) -> None:
+        """Wait until ``done()``, within the mission's safety bounds (an abort raises
+        :class:`CampaignAborted`; the runner then lands the vehicle)."""
+        await self._watch(done, vehicle_s, what)
+
+    def report(self, phase: str) -> None:
+        """Tell the progress callback what the flight does now."""
+        self._report(phase)
+
+    def release_sticks(self) -> None:
+        """Centre the sticks and stop holding position with them."""
+        self._holding = False
+        if self.vehicle is not None:
+            self.vehicle.manual.sticks.set(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.5)
+
+    def wall_timeout(self, vehicle_s: float) -> float:
+        """Wall seconds allowed for ``vehicle_s`` of vehicle time."""
+        return self._timeout(vehicle_s)
 
     # -- connection ---------------------------------------------------------------------
     async def _connect(self) -> None:
@@ -477,7 +503,8 @@ class Runner:
 
     # The pilot path: the stick signal of the running manoeuvre, plus a slow position loop
     # so a long sweep does not wander off (the onboard path holds position onboard).
-    _pilot: tuple[Manoeuvre, float, np.ndarray, float] | None = None
+    _pilot: tuple[Manoeuvre, float | None, np.ndarray, float] | None = None
+    _pilot_start_us: int | None = None
 
     def _on_stick_send(self, sticks, _t: float) -> None:
         if self.vehicle is None:
@@ -488,7 +515,8 @@ class Runner:
             self._hb_sent = now
         if self._manual_thr is not None:
             self._manual_throttle_sticks(sticks)
-            return
+            if self._pilot is None:
+                return
         if self._pilot is None:
             tel = self.vehicle.telemetry
             if tel.armed and tel.throttle > 0 and abs(tel.climb) < SETTLED_CLIMB * 3:
@@ -501,12 +529,26 @@ class Runner:
         m, t0, sig, rate = self._pilot
         tel = self.vehicle.telemetry
         now = tel.vehicle_time_s()
+        if t0 is None:
+            # The signal starts with its first stick sent, not when it was asked for: at a
+            # high --speedup a mode change's round trip alone is seconds of vehicle time.
+            t0 = now
+            self._pilot = (m, t0, sig, rate)
+            self._pilot_start_us = tel.time_boot_ms * 1000
         if self._last_send is not None:
             self._stick_gap = max(self._stick_gap, now - self._last_send)
         self._last_send = now
         k = int((now - t0) * rate)
         value = float(sig[k]) if 0 <= k < len(sig) else 0.0
-        stick = mv.stick_value(m, value, self.params, self.vehicle.profile)
+        profile = self.vehicle.profile
+        stick = mv.stick_value(m, value, self.params, profile)
+        if mv.flies_in_rate_mode(m, profile):
+            # Body-rate sticks (ACRO): only the excited axis moves; a position loop on
+            # them would command rates of its own into the step.
+            rates = {ax: profile.rate_stick(ax, 0.0, self.params) for ax in mv.STICK_INDEX}
+            rates[m.axis] = stick
+            sticks.set(roll=rates["roll"], pitch=rates["pitch"], yaw=rates["yaw"])
+            return
         corr_r, corr_p = self._position_correction()
         # The correction acts on the excited axis too: it is slow enough to leave the
         # excited band alone and removes the drift a sweep's first period starts.
@@ -634,28 +676,48 @@ class Runner:
         sticks.set(roll=roll, pitch=pitch, throttle=stick)
 
     async def _fly_pilot(self, m: Manoeuvre) -> Window:
-        t = self.vehicle.telemetry
+        v = self.vehicle
+        t = v.telemetry
         rate = PILOT_RATE_HZ
         n = int(math.ceil(m.length_s * rate)) + 1
         rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
         sig = mv.signal(m, np.arange(n) / rate, rng)
-        t0 = t.vehicle_time_s()
-        start_us = t.time_boot_ms * 1000
+        hover_mode = t.mode_name
+        rate_mode = mv.flies_in_rate_mode(m, v.profile)
+        if rate_mode:
+            # A rate reference is flown in the autopilot's rate mode (ACRO), whose throttle
+            # is the pilot's: the runner holds the height on the throttle stick.
+            await self._begin_manual_throttle(m)
+            try:
+                await v.action.set_mode(v.profile.pilot_rate_mode)
+            except HexaError:
+                self._end_manual_throttle()
+                raise
         self._last_send, self._stick_gap = None, 0.0
-        self._pilot = (m, t0, sig, rate)
+        self._pilot_start_us = None
+        self._pilot = (m, None, sig, rate)  # its start: the first stick sent
         try:
-            end = t0 + m.length_s
 
             def finished() -> bool:
                 # Over once the vehicle has reported the end, not when extrapolated to it.
+                t0 = self._pilot[1] if self._pilot is not None else None
+                if t0 is None:
+                    return False
                 now = t.time_boot_ms / 1000.0
                 self._report("manoeuvre", m.name, now - t0, m.length_s)
-                return now >= end
+                return now >= t0 + m.length_s
 
             await self._watch(finished, m.length_s, m.name)
+            start_us = self._pilot_start_us
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
+            if rate_mode:
+                if t.mode_name != hover_mode and t.armed:
+                    # Back to the hover, which levels the vehicle the step left tilted.
+                    with contextlib.suppress(HexaError):
+                        await v.action.set_mode(hover_mode)
+                self._end_manual_throttle()
         self._note_stick_gap(m)
         return Window(m, start_us, t.time_boot_ms * 1000)
 
@@ -854,7 +916,13 @@ class Runner:
     async def run(self) -> CampaignResult:
         m = self.manifest
         wall0 = time.monotonic()
-        if not self._todo() and not self._flights_without_log() and not m.data.get("restore"):
+        task = self.opts.hover_task
+        if (
+            task is None
+            and not self._todo()
+            and not self._flights_without_log()
+            and not m.data.get("restore")
+        ):
             return self._finish("complete", "", wall0)
         await self._connect()
         try:
@@ -872,7 +940,7 @@ class Runner:
                 f"log download failed again: {exc} (data so far in {self.out})"
             ) from exc
         todo = self._todo()
-        if not todo:
+        if not todo and task is None:
             await self._close()
             return self._finish("complete", "", wall0)
         status, reason = "running", ""
@@ -885,7 +953,9 @@ class Runner:
             await self._preflight()
             self._t_arm = t.vehicle_time_s()
             await self._take_off()
-            for i, (man, _start) in enumerate(todo):
+            if task is not None:
+                await task(self)
+            for i, (man, _start) in enumerate(todo if task is None else []):
                 if self.opts.stop_after is not None and i >= self.opts.stop_after:
                     status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
                     break
@@ -933,7 +1003,8 @@ class Runner:
             try:
                 if self.vehicle is not None and not self.vehicle.telemetry.armed:
                     await self._restore_params()  # again, should landing have missed it
-                    await self._download()
+                    if self.opts.download_log:
+                        await self._download()
             except HexaError as exc:
                 reason = (reason + "; " if reason else "") + f"log download failed: {exc}"
                 if status == "complete":

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import abc
 import asyncio
+import errno
 import socket
+import time
 from collections.abc import Callable
 
 from hexagcs.errors import NoVehicleError
@@ -57,6 +59,24 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         self.owner.send_errors += 1
 
 
+#: Wall seconds a ``udpin`` port in use is tried again: asyncio closes a connection's
+#: socket only on its loop's next turn, so a connection opened right after another on the
+#: same port (a campaign after a parameter upload) finds it still bound for a moment.
+BIND_RETRY_S = 1.0
+
+
+async def _bind_when_free(sock: socket.socket, target: tuple) -> None:
+    end = time.monotonic() + BIND_RETRY_S
+    while True:
+        try:
+            sock.bind(target)
+            return
+        except OSError as exc:
+            if exc.errno != errno.EADDRINUSE or time.monotonic() >= end:
+                raise
+        await asyncio.sleep(0.02)
+
+
 class UdpTransport(Transport):
     """UDP: ``udpout`` sends to a fixed address, ``udpin`` answers the last sender."""
 
@@ -73,7 +93,7 @@ class UdpTransport(Transport):
         try:
             target = (socket.gethostbyname(address.host), address.port)
             if address.scheme == "udpin":
-                sock.bind(target)
+                await _bind_when_free(sock, target)
             else:
                 sock.bind(("0.0.0.0", 0))
                 self.peer = target

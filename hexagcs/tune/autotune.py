@@ -6,6 +6,11 @@ rate models per axis and designs PID gains by dominant pole placement (chapter 6
 reality checks (the thesis picked them by hand and its gains failed in flight, §6.3.4),
 uploads them, flies rate steps to verify them and writes one report. ``hexagcs verify``
 flies only the verification.
+
+What differs per autopilot comes from its profile (:mod:`hexagcs.autopilots`): the model
+of its rate controller and what that controller keeps besides P, I and D, its loop rate
+and output limit, and how a verification flight flies a rate step (hexa-sitl: its System
+ID mode; ArduCopter: the sticks in ACRO).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from hexagcs import jsontext, paramfile
+from hexagcs.autopilots import HexaSitl, Profile, profile_by_key
+from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
@@ -54,14 +61,18 @@ def _pause(sitl, stop: bool) -> None:
         os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
 
 
-def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
-    """A rate step and a rate doublet on each axis, the angle loop stepped aside
-    (SID_RATE_ONLY)."""
+def verification_mission(
+    axes: list[str], altitude: float = 5.0, profile: Profile | None = None
+) -> Mission:
+    """A rate step and a rate doublet on each axis, flown as the autopilot's ``profile``
+    can (hexa-sitl's by default): hexa-sitl's System ID mode with the angle loop stepped
+    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
+    profile = profile or HexaSitl()
     parts = [
         "[mission]",
         'name = "verify"',
-        'path = "onboard"',
-        "rate_hz = 60",
+        f'path = "{profile.verify_path}"',
+        f"rate_hz = {profile.verify_rate_hz:g}",
         "angle_limit_deg = 25",
         "abort_angle_deg = 60",
         f"altitude_m = {altitude}",
@@ -70,7 +81,7 @@ def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
         "seed = 7",
         "max_drift_m = 80",
         "[mission.params]",
-        "SID_RATE_ONLY = 1",
+        *(f"{k} = {v:g}" for k, v in profile.verify_params.items()),
     ]
     for ax in axes:
         parts += [
@@ -80,7 +91,7 @@ def verification_mission(axes: list[str], altitude: float = 5.0) -> Mission:
             'input = "rate"',
             'signal = "step"',
             f"amplitude = {STEP_DEG_S}",
-            f"duration_s = {STEP_S}",
+            f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
             'use = "validation"',
             "[[manoeuvre]]",
             f'name = "{ax}_doublet"',
@@ -171,20 +182,39 @@ async def _restore(address: str, params: dict[str, float]) -> bool:
         return False
 
 
+async def vehicle_profile(address: str) -> Profile:
+    """The autopilot profile of the vehicle at ``address`` (one short connection)."""
+    from hexagcs.vehicle import connect
+
+    v = await connect(address, timeout=15.0)
+    try:
+        return v.profile
+    finally:
+        await v.close()
+
+
 async def verify(
     address: str,
     axes: list[str],
     out: Path,
     designs: dict[str, dict[str, list[float]]] | None = None,
+    profile: Profile | None = None,
+    flight: dict[str, float] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Fly a rate step and a rate doublet per axis and measure them from the log.
 
     ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
     then also scored against the design's prediction (``doublet_design_fit_pct``).
+    ``profile`` is the vehicle's autopilot (asked from the vehicle when None); ``flight``,
+    when given, receives the flight's armed time (``flight_s``, vehicle seconds).
     """
     designs = designs or {}
-    mission = verification_mission(axes)
-    await run_campaign(mission, out, Options(address=address))
+    if profile is None:
+        profile = await vehicle_profile(address)
+    mission = verification_mission(axes, profile=profile)
+    camp = await run_campaign(mission, out, Options(address=address))
+    if flight is not None:
+        flight["flight_s"] = float(camp.sim_s)
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
@@ -197,9 +227,15 @@ async def verify(
     return results
 
 
-def _loop_from(params: dict[str, float]) -> OnboardLoop:
+def _loop_from(params: dict[str, float], profile: Profile | None = None) -> OnboardLoop:
+    """The rate loop as the vehicle flies it: its loop rate and output limit."""
+    profile = profile or HexaSitl()
+    from hexagcs.tune.controllers import DEFAULT_RATE_HZ
+
+    default_rate = DEFAULT_RATE_HZ.get(profile.controller, 60.0)
     return OnboardLoop(
-        rate_hz=params.get("SCHED_LOOP_HZ", 60.0), out_max=params.get("ATC_OUT_MAX", 100.0)
+        rate_hz=float(params.get(profile.loop_rate_param, default_rate)),
+        out_max=profile.output_limit(params),
     )
 
 
@@ -271,6 +307,12 @@ async def autotune(
         )
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
+        profile = profile_by_key(camp.manifest.get("autopilot", {}).get("profile", ""))
+        if not profile.controller:
+            raise RefusedError(
+                f"hexagcs has no model of {profile.name}'s rate controller: nothing to tune"
+            )
+        timings["campaign_flight_s"] = float(camp.sim_s)
         t1 = time.monotonic()
         data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
         # A local vehicle at --speedup max simulates flat out even on the ground, taking a
@@ -279,14 +321,24 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         used_models: dict[str, Any] = {}
         ident_rows = {}
-        loop = _loop_from(params)
+        loop = _loop_from(params, profile)
         # One process per axis, even on fewer cores: identification and tuning are
         # CPU-bound and independent, and an axis that needs the fallback models takes twice
         # as long as the others.
         with cpu_pool(len(data), one_each=True, preload=(*PRELOAD, __name__)) as pool:
             loop_ = asyncio.get_running_loop()
             jobs = {
-                ax: loop_.run_in_executor(pool, ident_and_tune, ax, est, val, truths.get(ax), loop)
+                ax: loop_.run_in_executor(
+                    pool,
+                    _ident_and_tune_for,
+                    ax,
+                    est,
+                    val,
+                    truths.get(ax),
+                    loop,
+                    profile.controller,
+                    profile.controller_settings(params, ax) if ax in AXIS_CODES else {},
+                )
                 for ax, (est, val) in data.items()
             }
             for ax, job in jobs.items():
@@ -318,8 +370,11 @@ async def autotune(
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
+        flown: dict[str, float] = {}
         try:
-            verified = await verify(address, axes, out / "verify", designs) if axes else {}
+            verified = (
+                await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
+            )
         except HexaError as exc:
             # The new gains did not fly: put the old ones back before anyone flies again.
             restored = await _restore(address, before)
@@ -332,6 +387,8 @@ async def autotune(
                 )
             ) from exc
         timings["verify_s"] = time.monotonic() - t2
+        if "flight_s" in flown:
+            timings["verify_flight_s"] = flown["flight_s"]
         for ax, m in verified.items():
             tunes[ax].verified = m
     finally:
@@ -341,6 +398,7 @@ async def autotune(
     timings["wall_s"] = time.monotonic() - t0
     summary = {
         "mission": mission.name,
+        "autopilot": profile.label,
         "ident": ident_rows,
         "axes": {ax: tu.as_dict() for ax, tu in tunes.items()},
         "upload": upload,
@@ -350,6 +408,11 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def _ident_and_tune_for(axis, est, val, truth, loop, autopilot, settings):
+    """:func:`ident_and_tune` for one autopilot's controller (positional, for a pool)."""
+    return ident_and_tune(axis, est, val, truth, loop, autopilot=autopilot, settings=settings)
 
 
 def robust_lines(gate: dict[str, Any] | None) -> list[str]:

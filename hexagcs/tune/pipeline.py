@@ -252,11 +252,14 @@ def _grid_designs(
     m: float,
     autopilot: str = "hexa-sitl",
     omega_max: float = math.inf,
+    settings: Mapping[str, float] | None = None,
 ):
     """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
     gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
-    PID with ``loop``'s settings)."""
-    target = autopilot_plant(autopilot, plant, axis)
+    PID with ``loop``'s settings). ``settings``: what the vehicle's controller keeps besides
+    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise)."""
+    settings = dict(settings or {})
+    target = autopilot_plant(autopilot, plant, axis, settings.get("flte_hz"))
     for w0 in OMEGA_GRIDS[autopilot]:
         if w0 >= omega_max:
             continue
@@ -275,7 +278,14 @@ def _grid_designs(
                 yield d, None
                 continue
             ctl = controller_for(
-                autopilot, d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max
+                autopilot,
+                d.kp,
+                d.ki,
+                d.kd,
+                axis,
+                rate_hz=loop.rate_hz,
+                out_max=loop.out_max,
+                **settings,
             )
             if not ctl.refusals(axis):
                 yield d, ctl
@@ -289,6 +299,7 @@ def tune_axis(
     omega_max: float = math.inf,
     autopilot: str = "hexa-sitl",
     lam: complex | None = None,
+    settings: Mapping[str, float] | None = None,
 ) -> AxisTune:
     """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
     pair on the grid that passes the checks (phase and gain margin as flown, flown step
@@ -299,7 +310,8 @@ def tune_axis(
     was dropped. ``autopilot`` names the rate controller that flies the gains (hexa-sitl,
     arducopter, px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output
     limit (for ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step
-    and the simulation rate."""
+    and the simulation rate; ``settings`` what the vehicle's controller keeps besides the
+    gains (:func:`_grid_designs`)."""
     plant = as_continuous(cont)
     if lam is not None:
         try:
@@ -322,7 +334,7 @@ def tune_axis(
     first_ok = None  # fastest pair with the margin
     chosen = None
     screened = 0
-    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max):
+    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
         try:
             pm = flown_margins(d, loop, ctl, plant).pm_deg
         except HexaError:
@@ -430,6 +442,8 @@ def tune_from_models(
     *,
     lam: complex | None = None,
     m: float = DEFAULT_M,
+    autopilot: str = "hexa-sitl",
+    settings: Mapping[str, float] | None = None,
 ) -> tuple[AxisTune, Any]:
     """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
     that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
@@ -439,7 +453,9 @@ def tune_from_models(
     pole pair comes from the grid (:func:`tune_axis`) and a design that keeps
     :data:`PM_WANTED` as flown and at most :data:`DESIGNED_OS_MAX` overshoot is preferred
     to the next model's; with ``lam`` given, the first model that takes it is used.
-    Returns (tune, model used)."""
+    ``autopilot`` and ``settings``: the rate controller the gains are for, as in
+    :func:`tune_axis` (a given ``lam`` is placed for hexa-sitl's). Returns (tune, model
+    used)."""
     ranked = [best] + sorted(
         (x for x in models if x is not best),
         key=lambda x: -(x.fit_sim if x.fit_sim is not None else -1e9),
@@ -462,7 +478,9 @@ def tune_from_models(
     last_refusal = ""
     for m_try in m_grid:
         for model, cont in plants:
-            tu = tune_axis(axis, cont, loop, m_try, omega_max, lam=lam)
+            tu = tune_axis(
+                axis, cont, loop, m_try, omega_max, autopilot, lam=lam, settings=settings
+            )
             if not tu.params:
                 last_refusal = tu.warnings[-1] if tu.warnings else ""
                 continue
@@ -514,8 +532,11 @@ def ident_and_tune(
     loop: OnboardLoop,
     lam: complex | None = None,
     m: float = DEFAULT_M,
+    autopilot: str = "hexa-sitl",
+    settings: Mapping[str, float] | None = None,
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
-    """Identify one axis and tune it; returns (tune, model used, summary row).
+    """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` as
+    in :func:`tune_axis`); returns (tune, model used, summary row).
 
     Raises
     ------
@@ -526,7 +547,8 @@ def ident_and_tune(
     from hexagcs.ident.pipeline import identify
 
     r = identify(est, validation=val, truth=truth)
-    tu, used = tune_from_models(axis, r.models, r.best, loop, lam=lam, m=m)
+    how = {"lam": lam, "m": m, "autopilot": autopilot, "settings": settings}
+    tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
     if not tu.params:
         # The models of the default structures gave no design: an ARX whose continuous form
         # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
@@ -540,7 +562,7 @@ def ident_and_tune(
             model = extra.models[0]
             r.models.append(model)
             r.truth.update(extra.truth)
-            tu, used = tune_from_models(axis, [model], model, loop, lam=lam, m=m)
+            tu, used = tune_from_models(axis, [model], model, loop, **how)
             if tu.params:
                 tu.warnings.insert(
                     0, f"designed on {model.name}: no default model gave a feasible design"

@@ -1,0 +1,181 @@
+"""hexagcs's autotune against ArduPilot's own AutoTune on the ArduCopter SITL.
+
+Two fresh SITL vehicles (``$HEXAGCS_ARDUCOPTER``, the hexarotor with ArduPilot's autotest
+defaults, parameters wiped: the same starting gains), one after the other:
+
+1. ``hexagcs autotune MISSION`` (default ``missions/arducopter_hexa.toml``): identification
+   campaign through SYSTEMID, identification, tuning for AC_PID, upload, verification;
+2. ArduCopter's AutoTune (mode 15, ``AUTOTUNE_AXES`` of the same axes, the vehicle's
+   ``AUTOTUNE_AGGR`` unless ``--aggr``), landed and disarmed in AUTOTUNE so that it saves,
+   then the same verification flight (a 20°/s rate step and doublet per axis in ACRO).
+
+Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the gains:
+the campaign's flight, AutoTune's flight), ``wall_s``, ``verify_flight_s`` and per axis
+P, I, D and what the verification measured (``overshoot_pct``, ``rise_s`` 10–90 % of the
+step, ``track_rms_dps``: RMS of the measured rate minus its target over the step and the
+doublet); then the goals (hexagcs's flight at most a third of AutoTune's; on every axis
+its rise within 1.2× of AutoTune's and its overshoot at most AutoTune's + 5 points), the
+speedup and the load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+from arducopter import ENV_VAR, ArduCopterSitl  # noqa: E402
+
+from hexagcs.autopilots import ArduCopter  # noqa: E402
+from hexagcs.campaigns.mission import load_mission  # noqa: E402
+from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune  # noqa: E402
+from hexagcs.tune.autotune import autotune, verify  # noqa: E402
+
+#: Lockstep speedup of the SITL: ArduCopter's loop, EKF and MAVLink stay reliable there
+#: on two shared cores (about 10–30× real time reached), and the stick stream of the
+#: verification flight keeps up.
+SPEEDUP = 50
+
+
+def _r(x, p=4):
+    return round(float(x), p) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def track_rms_dps(verify_dir: Path, axis: str) -> float | None:
+    """RMS (deg/s) of measured rate − target over the axis's verification step and doublet."""
+    errs = []
+    for name in (f"{axis}_step_up", f"{axis}_doublet"):
+        path = verify_dir / "datasets" / f"{name}.npz"
+        if path.exists():
+            z = np.load(path)
+            errs.append(np.degrees(z["y"] - z["ref"]))
+    if not errs:
+        return None
+    e = np.concatenate(errs)
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> dict:
+    names = ArduCopter().rate_gain_names(axis)
+    return {
+        "P": _r(gains.get(names.p), 5),
+        "I": _r(gains.get(names.i), 5),
+        "D": _r(gains.get(names.d), 6),
+        "overshoot_pct": _r(verified.get("overshoot_pct"), 2),
+        "rise_s": _r(verified.get("rise_s"), 4),
+        "track_rms_dps": _r(track_rms_dps(verify_dir, axis), 3),
+    }
+
+
+def run_hexagcs(work: Path, mission: Path, speedup: float, axes: list[str]) -> dict:
+    out = work / "hexagcs"
+    with ArduCopterSitl(work / "sitl-hexagcs", speedup) as sitl:
+        t0 = time.monotonic()
+        summary = asyncio.run(
+            autotune(load_mission(mission), out, address=sitl.address, robust_samples=0)
+        )
+        wall = time.monotonic() - t0
+    t = summary["timings"]
+    res = {
+        "flight_s": _r(t.get("campaign_flight_s"), 2),
+        "wall_s": _r(wall, 2),
+        "verify_flight_s": _r(t.get("verify_flight_s"), 2),
+        "phases_s": {k: v for k, v in t.items() if k.endswith("_s")},
+        "axes": {},
+    }
+    for ax in axes:
+        a = summary["axes"].get(ax, {})
+        fig = axis_figures(a.get("params", {}), a.get("verified", {}), out / "verify", ax)
+        fig["tuned"] = bool(a.get("params"))
+        if not a.get("params"):
+            fig["why"] = (a.get("warnings") or [a.get("error", "")])[-1]
+        res["axes"][ax] = fig
+    return res
+
+
+def run_autotune(work: Path, speedup: float, axes: list[str], aggr: float | None) -> dict:
+    with ArduCopterSitl(work / "sitl-autotune", speedup) as sitl:
+        t0 = time.monotonic()
+        at = asyncio.run(
+            run_ardupilot_autotune(sitl.address, work / "autotune", axes, aggressiveness=aggr)
+        )
+        wall = time.monotonic() - t0
+        flight: dict[str, float] = {}
+        verified = asyncio.run(verify(sitl.address, axes, work / "autotune-verify", flight=flight))
+    res = {
+        "flight_s": _r(at["flight_s"], 2),
+        "wall_s": _r(wall, 2),
+        "verify_flight_s": _r(flight.get("flight_s"), 2),
+        "tune_s": _r(at["tune_s"], 2),
+        "saved": at["saved"],
+        "axes": {
+            ax: axis_figures(at["after"], verified.get(ax, {}), work / "autotune-verify", ax)
+            for ax in axes
+        },
+        "angle_and_accel": {
+            k: v for k, v in at["after"].items() if k.startswith(("ATC_ANG", "ATC_ACCEL"))
+        },
+    }
+    return res
+
+
+def goals(h: dict, a: dict) -> dict:
+    out: dict = {}
+    if h["flight_s"] and a["flight_s"]:
+        ratio = h["flight_s"] / a["flight_s"]
+        out["flight_ratio"] = _r(ratio, 3)
+        out["flight_met"] = ratio <= 1.0 / 3.0
+    for ax, ha in h["axes"].items():
+        aa = a["axes"].get(ax, {})
+        g: dict = {}
+        if ha.get("rise_s") and aa.get("rise_s"):
+            g["rise_ratio"] = _r(ha["rise_s"] / aa["rise_s"], 3)
+            g["rise_met"] = ha["rise_s"] <= 1.2 * aa["rise_s"]
+        if ha.get("overshoot_pct") is not None and aa.get("overshoot_pct") is not None:
+            g["overshoot_pts_over"] = _r(ha["overshoot_pct"] - aa["overshoot_pct"], 2)
+            g["overshoot_met"] = ha["overshoot_pct"] <= aa["overshoot_pct"] + 5.0
+        out[ax] = g
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true", help="print the JSON object only")
+    ap.add_argument("--mission", default=str(ROOT / "missions" / "arducopter_hexa.toml"))
+    ap.add_argument("--axes", default="roll,pitch,yaw")
+    ap.add_argument("--speedup", type=float, default=SPEEDUP)
+    ap.add_argument("--aggr", type=float, default=None, help="AUTOTUNE_AGGR for AutoTune")
+    args = ap.parse_args()
+    if not os.environ.get(ENV_VAR):
+        print(f"error: {ENV_VAR} is not set (the path of an ArduCopter SITL binary)")
+        return 2
+    axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+    work = Path(tempfile.mkdtemp(prefix="arducopter-autotune-bench-"))
+    h = run_hexagcs(work, Path(args.mission), args.speedup, axes)
+    a = run_autotune(work, args.speedup, axes, args.aggr)
+    result = {
+        "hexagcs": h,
+        "ardupilot_autotune": a,
+        "goals": goals(h, a),
+        "speedup": args.speedup,
+        "mission": Path(args.mission).name,
+        "load_avg": [round(x, 2) for x in os.getloadavg()],
+        "work_dir": str(work),
+    }
+    print(json.dumps(result, indent=None if args.json else 1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
