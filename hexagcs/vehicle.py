@@ -46,6 +46,8 @@ HEARTBEAT_PERIOD_S = 1.0
 DISCOVERY_PERIOD_S = 0.25
 #: Wall seconds to wait for pre-arm checks to pass (a GPS fix and the EKF take a while).
 READY_TIMEOUT_S = 60.0
+#: Vehicle seconds between the arming throttle sent and the arm command.
+ARM_STICK_SETTLE_S = 0.2
 
 
 class Vehicle:
@@ -204,6 +206,11 @@ class Vehicle:
         if self.manual.running:
             self.manual.sticks.set(throttle=self.profile.arm_throttle)
             self.manual.send_once()
+            # The override reaches the vehicle's RC input on its next read, an arm command
+            # at once: sent straight after, the arming check can see the old throttle
+            # (ArduCopter: "Throttle (RC3) is not neutral").
+            with contextlib.suppress(TimeoutError):
+                await self.telemetry.sleep(ARM_STICK_SETTLE_S, timeout=2.0)
         if not force:
             await self.wait_ready(ready_timeout, progress)
         await self.action.arm(force=force)

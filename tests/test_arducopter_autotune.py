@@ -1,0 +1,136 @@
+"""The whole autotune loop on a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``), on roll,
+and ArduPilot's own AutoTune flown by hexagcs on the same kind of vehicle.
+
+``hexagcs --connect ADDR autotune MISSION``: a short SYSTEMID roll campaign, identification,
+dominant pole placement for ArduCopter's AC_PID, the ATC_RAT_RLL_* gains uploaded and read
+back, a verification flight (rate step and doublet in ACRO), and every setting the flights
+changed back on the vehicle.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import subprocess
+import sys
+
+from hexagcs import paramfile
+from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune
+from hexagcs.vehicle import connect
+
+MISSION = """
+[mission]
+name = "ac_autotune_test"
+path = "onboard"
+rate_hz = 100
+angle_limit_deg = 20
+altitude_m = 2.5
+settle_s = 1
+gap_s = 0.5
+position_hold = true
+
+[mission.params]
+LAND_SPEED = 100
+# RATE, ATT and the PIDs only (the campaign adds the fast-attitude bit): a small log
+LOG_BITMASK = 4098
+
+[[manoeuvre]]
+name = "roll_rate_chirp"
+axis = "roll"
+input = "rate"
+signal = "chirp"
+amplitude = 30
+f_start_hz = 1.0
+f_stop_hz = 8.0
+duration_s = 6
+filter_hz = 15
+use = "estimation"
+
+[[manoeuvre]]
+name = "roll_rate_val"
+axis = "roll"
+input = "rate"
+signal = "chirp"
+amplitude = 30
+f_start_hz = 1.5
+f_stop_hz = 6.0
+duration_s = 4
+filter_hz = 15
+use = "validation"
+"""
+
+GAINS = ("ATC_RAT_RLL_P", "ATC_RAT_RLL_I", "ATC_RAT_RLL_D")
+#: The manual-throttle flights (SYSTEMID from STABILIZE, steps in ACRO) hold the height on
+#: the throttle stick from the ground: at speedup 50 on a quiet machine (30x real time) the
+#: stick stream fell behind and a sweep flew into the ground; 10 keeps it in step.
+SPEEDUP = 10
+
+
+def _read(address: str, names) -> dict[str, float]:
+    async def go():
+        v = await connect(address, timeout=30)
+        try:
+            return {n: await v.param.get(n, timeout=3.0, retries=5) for n in names}
+        finally:
+            await v.close()
+
+    return asyncio.run(go())
+
+
+def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arducopter, tmp_path):
+    sitl = start_arducopter(speedup=SPEEDUP)
+    src = tmp_path / "ac_autotune_test.toml"
+    src.write_text(MISSION)
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "hexagcs.cli", "--connect", sitl.address, "--json"]
+    r = subprocess.run(
+        [*cmd, "autotune", str(src), "--out", str(out), "--robust-samples", "0"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads(r.stdout)
+    assert summary["autopilot"].startswith("ArduCopter")
+    roll = summary["axes"]["roll"]
+    assert roll["fit"] >= 50 and roll["lam"] is not None, roll["warnings"]
+    # AC_PID's parameters, the vehicle's own filters kept
+    assert set(GAINS) <= set(roll["params"])
+    assert roll["params"]["ATC_RAT_RLL_FLTT"] == 20.0 and roll["params"]["ATC_RAT_RLL_FLTE"] == 0.0
+    assert roll["kp"] > 0 and roll["ki"] > 0
+    # the design flies (the discrete AC_PID against the model) as it promises
+    assert roll["margins"]["flown_pm_deg"] >= 45
+    # the verification flight measured the step and the doublet in ACRO
+    v = roll["verified"]
+    assert 0.0 < v["rise_s"] < 0.3 and 0.0 <= v["overshoot_pct"] < 60.0, v
+    assert 0.7 < v["doublet_peak_ratio"] < 1.6, v
+    assert summary["timings"]["verify_flight_s"] > 5.0
+    # on the vehicle: the new gains; on disk: the ones they replaced
+    on_vehicle = _read(sitl.address, (*GAINS, "LOG_BITMASK", "ACRO_TRAINER", "FS_GCS_ENABLE"))
+    for name in GAINS:
+        assert math.isclose(on_vehicle[name], roll["params"][name], rel_tol=1e-5), name
+    previous = paramfile.load(out / "previous.param")
+    assert math.isclose(previous["ATC_RAT_RLL_P"], 0.135, rel_tol=1e-5)
+    # what the two flights set for themselves is back
+    assert on_vehicle["LOG_BITMASK"] == 180222
+    assert on_vehicle["ACRO_TRAINER"] == 2 and on_vehicle["FS_GCS_ENABLE"] == 0
+    verify_manifest = json.loads((out / "verify" / "manifest.json").read_text())
+    assert verify_manifest["status"] == "complete"
+    assert {d["manoeuvre"] for d in verify_manifest["datasets"]} == {"roll_step_up", "roll_doublet"}
+
+
+def test_ardupilot_autotune_saves_its_roll_gains(start_arducopter, tmp_path):
+    sitl = start_arducopter(speedup=SPEEDUP)
+    res = asyncio.run(run_ardupilot_autotune(sitl.address, tmp_path / "at", axes=["roll"]))
+    assert res["success"] and res["saved"], res["texts"][-5:]
+    assert any(t.startswith("AutoTune: Roll complete") for t in res["texts"])
+    # what it reported is what it saved, and it changed the gains it tunes
+    assert res["after"] != res["before"]
+    assert res["after"]["ATC_RAT_RLL_D"] != res["before"]["ATC_RAT_RLL_D"]
+    assert res["after"]["ATC_ANG_RLL_P"] != res["before"]["ATC_ANG_RLL_P"]
+    assert res["flight_s"] > res["tune_s"] > 10.0
+    # the flight's own settings are back (AUTOTUNE_AXES is the mission's, and stays)
+    back = _read(sitl.address, ("FS_GCS_ENABLE", "DISARM_DELAY", "AUTOTUNE_AXES"))
+    assert back["FS_GCS_ENABLE"] == 0 and back["DISARM_DELAY"] == 10
+    assert back["AUTOTUNE_AXES"] == 1
