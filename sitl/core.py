@@ -182,6 +182,13 @@ class SimCore:
         done = 0
         while done < n:
             avail = self._noise_tick.shape[0] - self._noise_pos
+            if avail <= 0 and n - done >= NOISE_CHUNK and self._all_channels():
+                # A whole chunk goes straight where it is wanted: the same numbers,
+                # without a buffer to fill and copy.
+                a, b = done, done + NOISE_CHUNK
+                self._draw_noise_chunk(fast[a * self.nsub : b * self.nsub], tick[a:b])
+                done = b
+                continue
             if avail <= 0:
                 self._draw_noise_chunk()
                 continue
@@ -194,24 +201,35 @@ class SimCore:
             self._noise_pos += take
             done += take
 
-    def _draw_noise_chunk(self) -> None:
+    def _all_channels(self) -> bool:
+        """Whether a chunk draws every fast channel (turbulence on)."""
+        return self.params["SIM_WIND_TURB"] > 0.0
+
+    def _draw_noise_chunk(self, fast=None, tick=None) -> None:
+        """Draw the next chunk of noise into the buffer (``fast``, ``tick`` None) or into
+        the given C-contiguous arrays (only when every channel is drawn)."""
         p = self.params
         rng = self._rng_noise
         n = NOISE_CHUNK * self.nsub
+        own = fast is None
         # Drawing normals is most of the cost outside the kernel: turbulence channels are
         # drawn only when there is turbulence, straight into the chunk when all are.
-        if p["SIM_WIND_TURB"] > 0.0:
-            fast = np.empty((n, L.N_FAST))
+        if self._all_channels():
+            fast = np.empty((n, L.N_FAST)) if own else fast
             rng.standard_normal(out=fast)
         else:
             fast = np.zeros((n, L.N_FAST))
             fast[:, :6] = rng.standard_normal((n, 6))
-        tick = rng.standard_normal((NOISE_CHUNK, L.N_TICK))
+        if own:
+            tick = rng.standard_normal((NOISE_CHUNK, L.N_TICK))
+        else:
+            rng.standard_normal(out=tick)
         on = 1.0 if self.noise_on else 0.0
         gyr, acc = p["SIM_GYR_RND"] * on, p["SIM_ACC_RND"] * on
         fast *= np.array([gyr, gyr, gyr, acc, acc, acc, 1.0, 1.0, 1.0])
         tick *= np.array([p["SIM_BARO_RND"] * on, p["SIM_MAG_RND"] * on])
-        self._noise_fast, self._noise_tick, self._noise_pos = fast, tick, 0
+        if own:
+            self._noise_fast, self._noise_tick, self._noise_pos = fast, tick, 0
 
     # -- stepping -----------------------------------------------------------------------
     def warm_up(self) -> None:
