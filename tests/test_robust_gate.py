@@ -59,3 +59,40 @@ def test_gate_keeps_a_design_that_holds():
     assert not record.screens
     assert record.holds and len(record.attempts) == 1
     assert tunes["roll"] is right
+
+
+def test_gate_drops_the_thesis_pitch_design_that_ran_away():
+    # The pitch model of a `hexagcs autotune missions/thesis_sim.toml` run (mission seed 4):
+    # its design at λ = −1.4 ± 1.43j passes every check on the model, and on drawn
+    # vehicles the cascade above it rocks until it diverges, past the 60° abort bound
+    # (17 of 200 draws; 3 of the first 40).
+    from pathlib import Path
+
+    from hexagcs.ident.modelfile import load_model
+    from hexagcs.tune.pipeline import checked_fallback, fallback_designs, tune_from_models
+
+    model = load_model(Path(__file__).parent / "data" / "thesis_pitch_runaway.json")
+    first, _ = tune_from_models("pitch", [model], model, LOOP)
+    assert first.params and first.margins["flown_pm_deg"] >= 50.0, first.warnings
+    assert abs(first.lam - complex(-1.4, 1.4283)) < 1e-3
+    tunes = {"pitch": first}
+    record = robust_gate(
+        tunes,
+        {},
+        lambda ax: fallback_designs(ax, [model], LOOP, first.m),
+        confirm=lambda tu: checked_fallback(tu, LOOP),
+        samples=40,
+        screen_samples=12,
+        jobs=1,
+    )
+    a0 = record.attempts[0]
+    assert not a0["holds"] and "pitch" in a0["dropped"]
+    assert a0["failed"].get("unstable", 0) > 0 and a0["failed"].get("peak angle", 0) > 0
+    assert "unstable" in a0["dropped"]["pitch"]  # the summary says why
+    final = tunes["pitch"]
+    assert final.lam != first.lam
+    assert any("dropped before upload" in w for w in final.warnings)
+    if final.params:
+        assert record.attempts[-1]["holds"]
+    else:
+        assert "pitch" in record.dropped_axes
