@@ -7,7 +7,9 @@ it, and the chosen model of each axis scored against the exact hover dynamics ov
 0.3-4 Hz (``hexagcs.ident.fidelity``): per mission and axis the median and the worst of
 the seeds' largest magnitude and phase errors and validation fits, the models chosen, and
 whether the goals hold on every seed (roll and pitch 1 dB / 5 deg, yaw 2 dB / 10 deg,
-fits >= 90 %). Wall times are per seed (flight, identification).
+fits >= 90 %), and where hexa-sitl's excitation guard (SID_ANG_ERR) would have stopped a
+manoeuvre that the headless run flew on (``events``: such a mission does not meet the goal,
+a flown campaign would have less data). Wall times are per seed (flight, identification).
 
 Run: ``python benchmarks/ident_fidelity.py [--json] [--seeds 1 2 3 4 5] [MISSION ...]``;
 default missions: ``missions/linear_sim.toml`` (the one hexagcs recommends) and
@@ -54,11 +56,14 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.missions:
         mission = load_mission(ROOT / path if not os.path.isabs(path) else path)
         per_axis: dict[str, list] = {}
-        fly_s, ident_s = [], []
+        fly_s, ident_s, events = [], [], []
         for seed in args.seeds:
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
                 camp = fly_headless(mission, Path(tmp) / "c", seed=seed)
+                # where the vehicle's guard would have cut a manoeuvre the headless run flew on
+                doc = json.loads((camp / "manifest.json").read_text())
+                events += [f"seed {seed}: {e}" for e in doc.get("events", [])]
                 t1 = time.perf_counter()
                 scores = score_campaign(camp)
                 t2 = time.perf_counter()
@@ -85,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
             }  # fmt: skip
         out["missions"][mission.name] = {
             "file": path, "axes": axes,
-            "meets_goal": all(a["meets_goal_every_seed"] for a in axes.values()),
+            "meets_goal": not events and all(a["meets_goal_every_seed"] for a in axes.values()),
+            "events": events,
             "fly_s_median": float(np.median(fly_s)), "ident_s_median": float(np.median(ident_s)),
         }  # fmt: skip
     out["loadavg"] = list(os.getloadavg())
@@ -94,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for name, m in out["missions"].items():
             print(f"{name} ({m['file']}): goal {'met' if m['meets_goal'] else 'NOT met'}")
+            for e in m["events"]:
+                print(f"  event: {e}")
             for axis, a in m["axes"].items():
                 print(f"  {axis:5s} max {a['mag_db_max']:.2f} dB {a['phase_deg_max']:.1f} deg "
                       f"(median {a['mag_db_median']:.2f} dB {a['phase_deg_median']:.1f} deg), "

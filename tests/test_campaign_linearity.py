@@ -64,3 +64,32 @@ def test_recommended_mission_stays_linear_and_check_says_so(tmp_path):
     assert cp.returncode == 0, cp.stderr
     doc = json.loads(cp.stdout)
     assert {c["manoeuvre"]: c["ok"] for c in doc["linearity"]}["roll_chirp"] is False
+
+
+SLOW = """
+[mission]
+name = "slow"
+rate_hz = 60
+[[manoeuvre]]
+name = "roll_chirp"
+axis = "roll"
+input = "output"
+signal = "chirp"
+amplitude = 16
+f_start_hz = 0.1
+f_stop_hz = 2.0
+duration_s = 20
+use = "estimation"
+"""
+
+
+def test_a_chirp_the_attitude_guard_would_stop_is_told_so_before_flight(tmp_path):
+    # flown on hexa-sitl this stopped after 5 s: roll 12° from its command (SID_ANG_ERR)
+    mission = parse_mission(SLOW, tmp_path / "s.toml")
+    (check,) = check_amplitudes(mission, defaults())
+    assert check.peak_pct <= check.limit_pct and not check.angle_ok and not check.ok
+    assert check.angle_err_deg > 12.0 and "may stop it" in check.text()
+    assert check.linear_amplitude == pytest.approx(16.0 * 7.2 / check.angle_err_deg, rel=0.01)
+    camp = fly_headless(mission, tmp_path / "c", seed=1)
+    (event,) = json.loads((camp / "manifest.json").read_text())["events"]
+    assert event.startswith("roll_chirp: the vehicle would have stopped it")

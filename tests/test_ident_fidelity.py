@@ -19,6 +19,8 @@ MISSION = Path(__file__).parent.parent / "missions" / "linear_sim.toml"
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_recommended_mission_meets_the_goals_on_every_axis(tmp_path, seed):
     camp = fly_headless(load_mission(MISSION), tmp_path / "c", seed=seed)
+    # flown on hexa-sitl the vehicle would not have cut a manoeuvre short (SID_ANG_ERR)
+    assert json.loads((camp / "manifest.json").read_text())["events"] == []
     scores = score_campaign(camp)
     assert set(scores) == set(GOALS)
     for axis, sc in scores.items():

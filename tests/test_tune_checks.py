@@ -60,3 +60,33 @@ def test_delay_is_simulated():
     loop = OnboardLoop()
     t, y, _ = simulate_onboard(THESIS.with_delay(0.1), d.kp, d.ki, d.kd, loop, 1.0)
     assert max(abs(y[t < 0.099])) == 0.0 and abs(y[t > 0.12]).max() > 0
+
+
+def test_negative_gain_margin_around_an_unstable_plant_is_a_fact_with_its_meaning():
+    # an unstable pole, as blade flapping gives hexa-sitl's roll and pitch (a slow
+    # pendulum pair): every stabilising loop then has a lower gain limit
+    roll = Plant((1.5,), (1.0, 3.85, -2.175), 0.013)  # (s − 0.5)(s + 4.35)
+    from hexagcs.tune.pipeline import tune_axis
+
+    tu = tune_axis("roll", roll, OnboardLoop())
+    rep = tu.check
+    assert rep is not None and rep.designed_margins.gm_db < 0
+    assert not any("gain margin" in w for w in rep.warnings), rep.warnings
+    (note,) = [n for n in rep.notes if "designed loop" in n]
+    assert "lower gain limit" in note and "unstable pole (0.5 rad/s) makes" in note
+    assert "unstable below" in note and "phase margin" in note
+    assert tu.notes == list(rep.notes)
+
+
+def test_small_positive_gain_margin_stays_a_warning_that_says_what_to_do():
+    from hexagcs.tune.checks import gain_margin_message
+    from hexagcs.tune.margins import Margins
+
+    text, expected = gain_margin_message(Margins(3.0, 40.0, 20.0, 10.0), "designed loop", 6.0,
+                                         THESIS, True)  # fmt: skip
+    assert not expected and "raising the gains by 3.0 dB makes the loop unstable" in text
+    assert "slower dominant pole pair" in text
+    assert gain_margin_message(Margins(8.0, 40.0, 20.0, 10.0), "x", 6.0, THESIS, True) == (
+        "",
+        False,
+    )

@@ -71,6 +71,7 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
         Window(m, int((starts[m.name] - 0.5) * 1e6), int((starts[m.name] + m.length_s + 0.5) * 1e6))
         for m in mission.manoeuvres
     ]
+    events = _guard_events(res, mission, starts)
     full = merged_params(params)
     datasets = write_datasets(log, windows, mission, out_dir / "datasets",
                               out_max=float(full["ATC_OUT_MAX"]))  # fmt: skip
@@ -84,6 +85,40 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
         "parameters": {k: float(v) for k, v in res.params.items()},
         "truth": truth_summary(res.params),
         "datasets": datasets,
+        "events": events,
     }
     atomic_write_text(out_dir / "manifest.json", json.dumps(manifest, indent=1) + "\n")
     return out_dir
+
+
+def _guard_events(res, mission: Mission, starts: dict[str, float]) -> list[str]:
+    """Where hexa-sitl's excitation guard (SID_ANG_ERR) would have stopped a manoeuvre.
+
+    The headless run flies every manoeuvre to its end; the vehicle stops one whose roll or
+    pitch, averaged over ANG_ERR_TAU_S, strays beyond SID_ANG_ERR from its command. Such
+    a manoeuvre's dataset here holds more than a flown campaign's would: said in the
+    manifest's events as the runner says a cut.
+    """
+    from scipy.signal import lfilter
+
+    from sitl.flight.excitation import ANG_ERR_TAU_S
+
+    limit = np.radians(res.params["SID_ANG_ERR"])
+    if limit <= 0:
+        return []
+    k = (1.0 / res.control_hz) / ANG_ERR_TAU_S
+    out = []
+    for m in mission.manoeuvres:
+        if m.axis not in ("roll", "pitch"):
+            continue
+        on = (res.t >= starts[m.name]) & (res.t < starts[m.name] + m.length_s)
+        cmd, meas = (("roll_cmd", "roll"), ("pitch_cmd", "pitch"))[m.axis == "pitch"]
+        avg = lfilter([k], [1.0, k - 1.0], res[cmd][on] - res[meas][on])
+        over = np.flatnonzero(np.abs(avg) > limit)
+        if over.size:
+            out.append(
+                f"{m.name}: the vehicle would have stopped it after {over[0] / res.control_hz:.0f} s "
+                f"of {m.length_s:g} s ({m.axis} {np.degrees(abs(avg[over[0]])):.0f} deg from its "
+                f"command, SID_ANG_ERR {res.params['SID_ANG_ERR']:g}); headless, it flew on"
+            )
+    return out

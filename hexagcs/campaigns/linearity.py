@@ -7,8 +7,12 @@ virtual control from the closed loop (the onboard controller from the vehicle's
 parameters, :func:`hexagcs.ident.closedloop.hexa_sitl_loop`, around the plant: the
 vehicle's exact hover dynamics from its parameters, or the model of a previous run),
 u = R/(1 + G·F)·r, with the manoeuvre's own signal (noise, doublet steps and all), and
-compares its peak with :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``. The result says the
-largest amplitude that stays there (the response is linear in the amplitude).
+compares its peak with :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``. For roll and pitch it
+also predicts how far the attitude strays from its command, averaged as the vehicle's
+guard averages it (``SID_ANG_ERR``: hexa-sitl stops an excitation beyond it; a 16 %
+output chirp from 0.1 Hz strays 12°, and was stopped after 5 s), against
+:data:`ANGLE_SHARE` of that limit. The result says the largest amplitude that stays
+within both (the response is linear in the amplitude).
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from hexagcs.campaigns.mission import Manoeuvre, Mission
 #: disturbances, the position hold and what the prediction's plant does not know. Above
 #: about 90 % of the rotor range a hexa-sitl rotor also clips at its PWM limit.
 LINEAR_SHARE = 0.5
+#: The share of SID_ANG_ERR the averaged attitude error may reach.
+ANGLE_SHARE = 0.6
 UNITS = {"angle": "°", "rate": "°/s", "output": " %"}
 
 
@@ -45,7 +51,12 @@ class AmplitudeCheck:
     limit_pct
         :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``.
     linear_amplitude
-        The largest amplitude whose peak stays within ``limit_pct``.
+        The largest amplitude whose peak stays within ``limit_pct`` (and the attitude
+        within ``angle_limit_deg``).
+    angle_err_deg, angle_limit_deg
+        Roll and pitch: the predicted largest attitude error from the command, averaged as
+        the vehicle's guard does, and :data:`ANGLE_SHARE` of ``SID_ANG_ERR`` (0 for yaw
+        and without a guard).
     """
 
     manoeuvre: str
@@ -55,17 +66,30 @@ class AmplitudeCheck:
     peak_pct: float
     limit_pct: float
     linear_amplitude: float
+    angle_err_deg: float = 0.0
+    angle_limit_deg: float = 0.0
 
     @property
     def ok(self) -> bool:
-        return self.peak_pct <= self.limit_pct
+        return self.peak_pct <= self.limit_pct and self.angle_ok
+
+    @property
+    def angle_ok(self) -> bool:
+        return not self.angle_limit_deg or self.angle_err_deg <= self.angle_limit_deg
 
     def text(self) -> str:
         unit = UNITS[self.input]
         head = (f"{self.manoeuvre}: predicted virtual control peak {self.peak_pct:.0f} % "
                 f"(linear budget {self.limit_pct:.0f} %)")  # fmt: skip
+        if self.angle_limit_deg:
+            head += (f", attitude error {self.angle_err_deg:.1f}° (budget "
+                     f"{self.angle_limit_deg:.1f}° of SID_ANG_ERR)")  # fmt: skip
         if self.ok:
             return head
+        if self.peak_pct <= self.limit_pct:
+            return (f"{head}: the vehicle may stop it as the attitude strays; an amplitude of "
+                    f"{self.linear_amplitude:.3g}{unit} instead of {self.amplitude:g}{unit}, "
+                    "or a higher start frequency, stays within it")  # fmt: skip
         sat = " and would saturate it" if self.peak_pct >= 2 * self.limit_pct else ""
         return (f"{head}: it leaves the {self.axis} loop's linear range{sat}; an amplitude "
                 f"of {self.linear_amplitude:.3g}{unit} instead of {self.amplitude:g}{unit} "
@@ -95,6 +119,24 @@ def closed_loop_control(loop, plant) -> tuple[np.ndarray, np.ndarray]:
     return np.convolve(np.convolve(rn, f), yd), np.convolve(rd, char)
 
 
+def _closed_loop_rate(loop, plant) -> tuple[np.ndarray, np.ndarray]:
+    """y per unit of excitation, G·R/(1 + G·F) = B·R_n·F_d/(R_d·(A·F_d + B·F_n)), as a
+    discrete filter at the loop rate (the plant's own poles cancel: an unstable one must
+    not be put back)."""
+    from hexagcs.ident.d2c import c2d_zoh
+
+    b, f = c2d_zoh(plant.num, plant.den, plant.delay, loop.ts)
+    _, den = closed_loop_control(loop, plant)
+    num = np.convolve(np.convolve(np.asarray(loop.r_num), b), np.asarray(loop.y_den))
+    return num, den
+
+
+def _signal(m: Manoeuvre, ts: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(int(np.ceil(m.length_s / ts)) + int(2.0 / ts)) * ts
+    r = np.where(t < m.length_s, to_si(m, man_signal(m, t, np.random.default_rng(seed))), 0.0)
+    return t, r
+
+
 def predicted_peak(m: Manoeuvre, loop, plant, seed: int = 0) -> float:
     """The predicted largest |virtual control| (%) of manoeuvre ``m`` flown in ``loop``.
 
@@ -107,15 +149,34 @@ def predicted_peak(m: Manoeuvre, loop, plant, seed: int = 0) -> float:
     """
     amp = float(to_si(m, m.amplitude))
     if m.signal in ("chirp", "multisine"):
-        f = np.geomspace(m.f_start_hz, m.f_stop_hz, 400)
-        w = 2 * np.pi * f
-        g = plant.freqresp(w)
-        ur = loop.from_r(w) / (1.0 + g * loop.from_y(w))
+        w = 2 * np.pi * np.geomspace(m.f_start_hz, m.f_stop_hz, 400)
+        ur = loop.from_r(w) / (1.0 + plant.freqresp(w) * loop.from_y(w))
         return float(amp * np.max(np.abs(ur)) * (1.0 + 3.0 * m.noise))
-    t = np.arange(int(np.ceil(m.length_s / loop.ts)) + int(2.0 / loop.ts)) * loop.ts
-    r = np.where(t < m.length_s, to_si(m, man_signal(m, t, np.random.default_rng(seed))), 0.0)
+    _, r = _signal(m, loop.ts, seed)
     num, den = closed_loop_control(loop, plant)
     return float(np.max(np.abs(sps.lfilter(num, den, r))))
+
+
+def predicted_angle_error(m: Manoeuvre, loop, plant, seed: int = 0) -> float:
+    """The largest attitude error from the command (rad), averaged over ``ANG_ERR_TAU_S``
+    as the vehicle's guard averages it (roll and pitch: θ = ∫y, the error is the angle
+    command's part of r minus θ)."""
+    from sitl.flight.excitation import ANG_ERR_TAU_S
+
+    amp = float(to_si(m, m.amplitude))
+    cmd = 1.0 if m.input == "angle" else 0.0
+    if m.signal in ("chirp", "multisine"):
+        w = 2 * np.pi * np.geomspace(m.f_start_hz, m.f_stop_hz, 400)
+        g = plant.freqresp(w)
+        yr = g * loop.from_r(w) / (1.0 + g * loop.from_y(w))
+        err = (cmd - yr / (1j * w)) / (1.0 + 1j * w * ANG_ERR_TAU_S)
+        return float(amp * np.max(np.abs(err)) * (1.0 + 3.0 * m.noise))
+    _, r = _signal(m, loop.ts, seed)
+    num, den = _closed_loop_rate(loop, plant)
+    theta = np.cumsum(sps.lfilter(num, den, r)) * loop.ts
+    k = loop.ts / ANG_ERR_TAU_S
+    avg = sps.lfilter([k], [1.0, k - 1.0], cmd * r - theta)
+    return float(np.max(np.abs(avg)))
 
 
 def vehicle_plants(params: Mapping[str, float]) -> dict:
@@ -147,13 +208,21 @@ def check_amplitudes(
     full = {**dict(params), **dict(mission.params), "SID_POSHOLD": 0.0}
     plants = dict(plants) if plants is not None else vehicle_plants(full)
     limit = LINEAR_SHARE * float(full.get("ATC_OUT_MAX", 100.0))
+    guard = float(full.get("SID_ANG_ERR", 0.0))
     out = []
     for m in mission.manoeuvres:
         if m.axis not in plants:
             continue  # thrust: no rate model
         loop = hexa_sitl_loop(full, m.axis, m.input)
         peak = predicted_peak(m, loop, plants[m.axis], seed=mission.seed)
-        lin = m.amplitude * limit / peak if peak > 0 else m.amplitude
+        scale = limit / peak if peak > 0 else np.inf
+        err = lim_deg = 0.0
+        if m.axis != "yaw" and guard > 0:
+            err = float(np.degrees(predicted_angle_error(m, loop, plants[m.axis], mission.seed)))
+            lim_deg = ANGLE_SHARE * guard
+            scale = min(scale, lim_deg / err if err > 0 else np.inf)
+        lin = m.amplitude * scale
         out.append(AmplitudeCheck(m.name, m.axis, m.input, m.amplitude, peak, limit,
-                                  float(f"{lin:.2g}") if lin < m.amplitude else m.amplitude))  # fmt: skip
+                                  float(f"{lin:.2g}") if lin < m.amplitude else m.amplitude,
+                                  err, lim_deg))  # fmt: skip
     return out

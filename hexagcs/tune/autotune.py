@@ -504,6 +504,8 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
         )
     lines.append("")
     for ax, a in summary["axes"].items():
+        for w in a.get("notes", []):
+            lines.append(f"- **{ax}** (expected): {w}")
         for w in a.get("warnings", []):
             lines.append(f"- **{ax}**: {w}")
     lines += robust_lines(summary.get("robust"))

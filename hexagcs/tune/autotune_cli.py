@@ -48,6 +48,7 @@ def run_autotune(args: argparse.Namespace) -> int:
             f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, verified "
             f"{v.get('overshoot_pct', float('nan')):.1f} %; doublet as designed "
             f"{v.get('doublet_design_fit_pct', float('nan')):.0f} %"
+            + ("".join(f"\n        note: {w}" for w in a.get("notes", [])))
             + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
         )
     return 0

@@ -10,7 +10,9 @@ it with the designed continuous step and reads the margins of both loops.
 Warnings (thresholds in :class:`Thresholds`) are issued when
 
 * the phase margin of the designed or of the flown loop is below ``pm_min_deg`` (30°);
-* the gain margin of either is below ``gm_min_db`` (6 dB);
+* the gain margin of either is below ``gm_min_db`` (6 dB) and above 0 dB (a negative
+  margin around an unstable or integrating plant is a lower gain limit every stabilising
+  loop has: it goes to :attr:`CheckReport.notes` as a fact; see :func:`gain_margin_message`);
 * the flown overshoot differs from the designed one by more than ``overshoot_diff_pct``
   percentage points (10), or the flown rise time is more than ``rise_ratio`` (1.5) times
   longer or shorter than the designed one, or the flown step does not settle;
@@ -101,6 +103,68 @@ class CheckReport:
     t: NDArray[np.float64] = field(repr=False)
     y_designed: NDArray[np.float64] = field(repr=False)
     y_flown: NDArray[np.float64] = field(repr=False)
+    notes: tuple[str, ...] = ()
+
+
+def _slow_poles(plant: Plant) -> tuple[np.ndarray, bool]:
+    """The plant's right-half-plane poles, and whether it integrates (a pole at s = 0)."""
+    p = np.roots(np.asarray(plant.den, dtype=float))
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    rhp = p[p.real > 1e-9 * scale]
+    return rhp, bool(np.any(np.abs(p) <= 1e-9 * scale))
+
+
+def gain_margin_message(
+    mg: Margins, label: str, gm_min_db: float, plant: Plant, stable: bool
+) -> tuple[str, bool]:  # fmt: skip
+    """What a gain margin below ``gm_min_db`` means for this plant, and whether it is the
+    expected fact rather than a problem ("" when the margin is large enough).
+
+    A negative margin is a lower gain limit: the loop is stable with these gains and turns
+    unstable if they are lowered by that much (the phase crosses −180° where |L| > 1).
+    Around a plant with an unstable pole (hexa-sitl's roll and pitch: blade flapping makes
+    a slow unstable pendulum pair) or an integrator behind lags, every stabilising loop is
+    so: (6.14) was. That is said as a fact, with the factor, not as an alarm. A positive
+    margin under ``gm_min_db`` is an upper limit close by: a real warning.
+    """
+    gm = mg.gm_db
+    if not gm < gm_min_db:
+        return "", False
+    if gm < 0 and stable:
+        rhp, integrating = _slow_poles(plant)
+        factor = 10 ** (gm / 20.0)
+        if rhp.size:
+            parts = sorted({f"{z.real:.3g}±{abs(z.imag):.3g}j" if abs(z.imag) > 1e-9
+                            else f"{z.real:.3g}" for z in rhp})  # fmt: skip
+            many = rhp.size > 1
+            why = (f"the plant's unstable pole{'s' if many else ''} ({', '.join(parts)} rad/s) "
+                   + ("make" if many else "makes"))  # fmt: skip
+        elif integrating:
+            why = "the plant's integrator behind its lags makes"
+        else:
+            why = ""
+        if why:
+            return (
+                f"gain margin {gm:.1f} dB ({label}) is a lower gain limit, as {why} "
+                f"every stabilising loop: stable with these gains, unstable below "
+                f"{factor:.2g} times them; raising them is limited by the phase margin "
+                f"({mg.pm_deg:.0f}°), not by this",
+                True,
+            )
+        return (
+            f"gain margin {gm:.1f} dB ({label}): the loop turns unstable if its gains are "
+            f"lowered below {factor:.2g} times these, though the plant is stable: check the "
+            "model (a spurious slow pole?) before flying",
+            False,
+        )
+    if gm < 0:
+        return f"gain margin {gm:.1f} dB ({label}) and the closed loop is unstable", False
+    return (
+        f"gain margin {gm:.1f} dB < {gm_min_db:g} dB ({label}): raising the gains by "
+        f"{gm:.1f} dB makes the loop unstable; choose a slower dominant pole pair (smaller "
+        "|λ|) or fly these with care",
+        False,
+    )
 
 
 def simulate_onboard(
@@ -198,11 +262,18 @@ def check(
     saturated = float(np.sum(np.abs(u) >= ctl.out_max * (1 - 1e-9)) * h)
 
     warn: list[str] = []
+    notes: list[str] = []
+    stable = not np.any(design.poles.real >= 0)
     for label, mg in (("designed loop", dm), (f"as flown at {ctl.rate_hz:g} Hz", fm)):
         if mg.pm_deg < th.pm_min_deg:
-            warn.append(f"phase margin {mg.pm_deg:.1f}° < {th.pm_min_deg:g}° ({label})")
-        if mg.gm_db < th.gm_min_db:
-            warn.append(f"gain margin {mg.gm_db:.1f} dB < {th.gm_min_db:g} dB ({label})")
+            warn.append(
+                f"phase margin {mg.pm_deg:.1f}° < {th.pm_min_deg:g}° ({label}): the step "
+                "will ring; choose a slower dominant pole pair (smaller |λ|) or a larger ζ"
+            )
+        text, expected = gain_margin_message(mg, label, th.gm_min_db, plant or design.plant,
+                                             stable)  # fmt: skip
+        if text:
+            (notes if expected else warn).append(text)
     if not math.isfinite(fs.settling_s):
         warn.append(f"flown step does not settle within 2 % in {duration:.3g} s")
     if math.isfinite(fs.overshoot_pct) and math.isfinite(ds.overshoot_pct):
@@ -223,13 +294,17 @@ def check(
         if dist < limit:
             warn.append(
                 f"zero at {z.real:.4g}{z.imag:+.4g}j is {dist:.3g} from the dominant pole "
-                f"(< {limit:.3g}): the step will differ from the one λ promises"
+                f"(< {limit:.3g}): the step will differ from the one λ promises (the "
+                "designed step above says how); a pole pair farther from it, or another "
+                "model, moves it away"
             )
     if saturated > 0:
         warn.append(
             f"a {math.degrees(loop.step):.3g}°/s step holds the output at its "
             f"±{ctl.out_max:g}{' %' if ctl.autopilot == 'hexa-sitl' else ''} "
-            f"limit for {saturated:.3g} s"
+            f"limit for {saturated:.3g} s: steps that large fly slower than designed and "
+            "overshoot more; smaller ones fly as designed (a slower pole pair needs less "
+            "of the output)"
         )
     warn.extend(f"the vehicle would refuse {r}" for r in ctl.refusals(axis))
     if np.any(design.poles.real >= 0):
@@ -242,6 +317,7 @@ def check(
         flown_step=fs,
         saturated_s=saturated,
         warnings=tuple(warn),
+        notes=tuple(notes),
         t=t,
         y_designed=y_designed,
         y_flown=y_flown,

@@ -211,6 +211,7 @@ def result_dict(
         ],
         "params": params,
         "warnings": list(report.warnings),
+        "notes": list(report.notes),
     }
 
 
@@ -255,6 +256,7 @@ def comments(
         f"{report.flown_step.rise_s:.3g} s, overshoot {report.flown_step.overshoot_pct:.1f} %",
         _controller_line(loop, ctl),
     ]
+    out += [f"note: {w}" for w in report.notes]
     out += [f"warning: {w}" for w in report.warnings]
     return out
 
@@ -294,6 +296,7 @@ def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[s
             "the model with the flown gains predicts the logged rate: fit "
             + (f"{fit:.1f} %" if fit is not None else "none (diverged)")
         )
+    lines += [f"note: {w}" for w in report.notes]
     lines += [f"warning: {w}" for w in report.warnings] or ["checks: no warnings"]
     lines += [f"wrote {w}" for w in written]
     return "\n".join(lines)

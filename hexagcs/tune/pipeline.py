@@ -98,6 +98,9 @@ class AxisTune:
         Margins (designed and as flown), designed and flown step metrics.
     warnings : list of str
         What the checks found and why a model, pole pair or m was chosen.
+    notes : list of str
+        What the checks found that is expected for this plant, said as facts (a negative
+        gain margin around an unstable or integrating plant is a lower gain limit).
     error : str
         Why the axis has no result at all (identification failed); empty otherwise.
     verified : dict
@@ -125,6 +128,7 @@ class AxisTune:
     designed: dict[str, float] = field(default_factory=dict)
     flown: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     error: str = ""
     verified: dict[str, float] = field(default_factory=dict)
     closed_loop: dict[str, list[float]] = field(default_factory=dict)
@@ -211,6 +215,7 @@ def result_of(
         designed=step_summary(designed_step_metrics(d)),
         flown=step_summary(rep.flown_step),
         warnings=list(rep.warnings),
+        notes=list(rep.notes),
         closed_loop={"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]},
         design=d,
         check=rep,
