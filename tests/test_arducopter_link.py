@@ -98,10 +98,10 @@ def test_campaign_check_against_the_connected_vehicle(arducopter_module, tmp_pat
     mission = Path(__file__).parent.parent / "missions" / "arducopter_hexa.toml"
     assert main(["campaign", "check", str(mission), "--connect", arducopter_module.address]) == 0
     # a doublet, and a chirp longer than SID_T_REC's 255 s: fine on hexa-sitl, not here
-    text = mission.read_text().replace("duration_s = 40", "duration_s = 300", 1)
+    text = mission.read_text().replace("duration_s = 12", "duration_s = 300", 1)
     text = text.replace('name = "yaw_rate_val"', 'name = "yaw_rate_val"\npulse_s = 0.5', 1)
-    text = text.replace('signal = "chirp"\namplitude = 30\nf_start_hz = 0.5\nf_stop_hz = 4.0',
-                        'signal = "doublet"\namplitude = 30\nf_start_hz = 0.5\nf_stop_hz = 4.0')  # fmt: skip
+    text = text.replace('signal = "chirp"\namplitude = 30\nf_start_hz = 0.7\nf_stop_hz = 4.0',
+                        'signal = "doublet"\namplitude = 30\nf_start_hz = 0.7\nf_stop_hz = 4.0')  # fmt: skip
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     capsys.readouterr()
