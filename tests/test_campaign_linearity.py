@@ -93,3 +93,33 @@ def test_a_chirp_the_attitude_guard_would_stop_is_told_so_before_flight(tmp_path
     camp = fly_headless(mission, tmp_path / "c", seed=1)
     (event,) = json.loads((camp / "manifest.json").read_text())["events"]
     assert event.startswith("roll_chirp: the vehicle would have stopped it")
+
+
+SATURATING = """
+[mission]
+name = "sat"
+rate_hz = 60
+[[manoeuvre]]
+name = "yaw_chirp"
+axis = "yaw"
+input = "rate"
+signal = "chirp"
+amplitude = 15
+f_start_hz = 0.5
+f_stop_hz = 2.0
+duration_s = 20
+use = "estimation"
+"""
+
+
+def test_a_record_at_the_output_limit_gets_no_known_loop(tmp_path):
+    from hexagcs.ident.datafiles import read_campaign
+
+    mission = parse_mission(SATURATING, tmp_path / "s.toml")
+    assert not check_amplitudes(mission, defaults())[0].ok  # told before flight
+    camp = fly_headless(mission, tmp_path / "c", seed=1)
+    with np.load(camp / "datasets" / "yaw_chirp.npz") as z:
+        assert float(z["saturated"]) > 0.01
+    ((est, _),) = read_campaign(camp)[0].values()
+    # the indirect approach would take out a linear controller that did not fly
+    assert est.r is not None and est.loop is None

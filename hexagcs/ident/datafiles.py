@@ -31,6 +31,9 @@ from hexagcs.ident.model import ContinuousModel
 from hexagcs.ident.preprocess import IdData
 
 AXES = ("roll", "pitch", "yaw")
+#: A record whose controller output sat at its limit longer than this share gets no known
+#: loop: the indirect approach takes the controller out as the linear loop it is not then.
+MAX_SATURATED_FOR_LOOP = 0.01
 REQUIRED = ("t", "u", "y")
 
 
@@ -151,6 +154,11 @@ def _campaign_record(path: Path, axis: str, params: dict | None) -> IdData:
     try:
         with np.load(path, allow_pickle=False) as z:
             injection = str(z["input"]) if "input" in z.files else ""
+            saturated = float(z["saturated"]) if "saturated" in z.files else 0.0
+        if saturated > MAX_SATURATED_FOR_LOOP:
+            # the known loop is the linear one: a controller at its limit is not it (the
+            # thesis's yaw chirp, 20 % at the limit, gave an indirect model 5 dB off)
+            return data
         return replace(data, loop=hexa_sitl_loop(params, axis, injection))
     except IdentError:
         return data  # a loop this does not describe (yaw angle, SPW < 1): no indirect fit
