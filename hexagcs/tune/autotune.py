@@ -503,6 +503,12 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
             f"{f(v.get('doublet_peak_ratio'))}, {f(v.get('doublet_design_fit_pct'))} |"
         )
     lines.append("")
+    for ax, row in summary.get("ident", {}).items():
+        choice = row.get("choice") or {}
+        if choice.get("reason"):
+            lines.append(f"- **{ax}** identification chose {choice['reason']}")
+        if row.get("unstable"):
+            lines.append(f"- **{ax}** {row.get('structure')} model used: {row['unstable']}")
     for ax, a in summary["axes"].items():
         for w in a.get("notes", []):
             lines.append(f"- **{ax}** (expected): {w}")
