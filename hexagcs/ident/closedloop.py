@@ -405,8 +405,17 @@ def _levy(s, h, wt, n_poles, n_zeros, iterations: int = 6):
 
 
 def tf_model(fit: TfFit, Ts: float, structure: str, axis: str | None, n_samples: int = 0) -> Model:
-    """The fitted transfer function as a sampled :class:`Model` (ZOH) for validation."""
-    b, f = c2d_zoh(fit.num, fit.den, fit.delay, Ts)
+    """The fitted transfer function as a sampled :class:`Model` (ZOH) for validation.
+
+    Raises
+    ------
+    IdentError
+        When the fit has no finite sampled form (a candidate whose coefficients ran off).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        b, f = c2d_zoh(fit.num, fit.den, fit.delay, Ts)
+    if not (np.all(np.isfinite(b)) and np.all(np.isfinite(f))):
+        raise IdentError(f"tf({fit.n_poles},{fit.n_zeros}): no finite sampled model")
     return Model(
         structure=structure, orders={"np": fit.n_poles, "nz": fit.n_zeros, "w0": fit.w0},
         Ts=float(Ts), a=[1.0], b=b, f=f, params=fit.theta, param_names=list(fit.names),
