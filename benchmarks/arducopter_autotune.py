@@ -15,7 +15,8 @@ P, I, D and what the verification measured (``overshoot_pct``, ``rise_s`` 10–9
 step, ``track_rms_dps``: RMS of the measured rate minus its target over the step and the
 doublet); then the goals (hexagcs's flight at most a third of AutoTune's; on every axis
 its rise within 1.2× of AutoTune's and its overshoot at most AutoTune's + 5 points), the
-speedup and the load average.
+speedup and the load average. With ``--repeats N`` every figure is the median of N pairs
+of runs (each run's figures under ``runs``), and the goals are judged on the medians.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import asyncio
 import json
 import math
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -149,6 +151,22 @@ def goals(h: dict, a: dict) -> dict:
     return out
 
 
+def median_of(results: list[dict]) -> dict:
+    """The median of each number over runs of the same shape (None where any run has none)."""
+    first = results[0]
+    out: dict = {}
+    for k, v in first.items():
+        vals = [r.get(k) for r in results]
+        if isinstance(v, dict):
+            out[k] = median_of([x if isinstance(x, dict) else {} for x in vals])
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+            out[k] = v if all(x == v for x in vals) else vals
+        else:
+            nums = [x for x in vals if isinstance(x, (int, float))]
+            out[k] = _r(statistics.median(nums), 5) if len(nums) == len(vals) else None
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true", help="print the JSON object only")
@@ -156,23 +174,34 @@ def main() -> int:
     ap.add_argument("--axes", default="roll,pitch,yaw")
     ap.add_argument("--speedup", type=float, default=SPEEDUP)
     ap.add_argument("--aggr", type=float, default=None, help="AUTOTUNE_AGGR for AutoTune")
+    ap.add_argument("--repeats", type=int, default=1, help="pairs of runs (medians reported)")
     args = ap.parse_args()
     if not os.environ.get(ENV_VAR):
         print(f"error: {ENV_VAR} is not set (the path of an ArduCopter SITL binary)")
         return 2
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
-    work = Path(tempfile.mkdtemp(prefix="arducopter-autotune-bench-"))
-    h = run_hexagcs(work, Path(args.mission), args.speedup, axes)
-    a = run_autotune(work, args.speedup, axes, args.aggr)
+    root = Path(tempfile.mkdtemp(prefix="arducopter-autotune-bench-"))
+    hs, ats = [], []
+    for i in range(max(args.repeats, 1)):
+        work = root / f"run{i + 1}"
+        hs.append(run_hexagcs(work, Path(args.mission), args.speedup, axes))
+        ats.append(run_autotune(work, args.speedup, axes, args.aggr))
+    h, a = (median_of(hs), median_of(ats)) if len(hs) > 1 else (hs[0], ats[0])
     result = {
         "hexagcs": h,
         "ardupilot_autotune": a,
         "goals": goals(h, a),
+        "repeats": len(hs),
         "speedup": args.speedup,
         "mission": Path(args.mission).name,
         "load_avg": [round(x, 2) for x in os.getloadavg()],
-        "work_dir": str(work),
+        "work_dir": str(root),
     }
+    if len(hs) > 1:
+        result["runs"] = [
+            {"hexagcs": x, "ardupilot_autotune": y, "goals": goals(x, y)}
+            for x, y in zip(hs, ats, strict=True)
+        ]
     print(json.dumps(result, indent=None if args.json else 1))
     return 0
 
