@@ -19,6 +19,7 @@ import asyncio
 import contextlib
 import os
 import signal
+import time
 from collections.abc import Awaitable, Callable, Iterable
 from typing import Any, TypeVar
 
@@ -48,6 +49,9 @@ DISCOVERY_PERIOD_S = 0.25
 READY_TIMEOUT_S = 60.0
 #: Vehicle seconds between the arming throttle sent and the arm command.
 ARM_STICK_SETTLE_S = 0.2
+# Vehicle seconds between tries of an arming refusal that passes by itself
+# (Profile.transient_arm_refusals).
+TRANSIENT_REFUSAL_RETRY_S = 1.0
 
 
 class Vehicle:
@@ -213,7 +217,20 @@ class Vehicle:
                 await self.telemetry.sleep(ARM_STICK_SETTLE_S, timeout=2.0)
         if not force:
             await self.wait_ready(ready_timeout, progress)
-        await self.action.arm(force=force)
+        deadline = time.monotonic() + ready_timeout
+        while True:
+            try:
+                await self.action.arm(force=force)
+                return
+            except RefusedError as exc:
+                passing = any(f in str(exc) for f in self.profile.transient_arm_refusals)
+                if not passing or time.monotonic() > deadline:
+                    raise
+                if progress is not None:
+                    progress(ReadyState(False, (str(exc),)))
+            self.send_heartbeat()
+            with contextlib.suppress(TimeoutError):
+                await self.telemetry.sleep(TRANSIENT_REFUSAL_RETRY_S, timeout=5.0)
 
     def send_heartbeat(self) -> None:
         """Send one ground-station HEARTBEAT now, besides the one a second of :func:`connect`.

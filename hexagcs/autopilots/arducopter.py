@@ -83,6 +83,10 @@ class ArduCopter(Profile):
     loop_rate_param = "SCHED_LOOP_RATE"
     hover_throttle_param = "MOT_THST_HOVER"
     arm_throttle = 0.0
+    # A ground station that reconnects (a campaign's verification flight after the
+    # identification) finds the GCS failsafe still latched until the vehicle has heard its
+    # heartbeats; ArduCopter refuses to arm meanwhile ("Arm: GCS failsafe on").
+    transient_arm_refusals = ("GCS failsafe on",)
     log_settle_s = 2.0
     # Its MAVFTP keeps one session, and burst reads on it ran at a tenth of the rate of
     # LOG_REQUEST_DATA (2 MB: 8 s against minutes); MAVFTP stays available on request.

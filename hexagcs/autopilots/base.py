@@ -151,6 +151,9 @@ class Profile:
     arm_throttle: ClassVar[float] = 0.0
     #: Telemetry to ask for: message id → rate (Hz of vehicle time).
     stream_rates_hz: ClassVar[Mapping[int, float]] = {}
+    #: Fragments of arming refusals that pass by themselves once the vehicle hears this
+    #: ground station (arming is then tried again until the readiness timeout).
+    transient_arm_refusals: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, identity: Identity | None = None) -> None:
         self.identity = identity
