@@ -22,6 +22,7 @@ import random
 import socket
 import subprocess
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -36,6 +37,11 @@ DEFAULT_SPEEDUP = 50
 HOME = "-35.363261,149.165230,584,353"
 #: Instances tried; 0 is left to anyone running a SITL by hand.
 INSTANCES = range(1, 400)
+#: For flights whose throttle the ground station flies (SYSTEMID entered from STABILIZE,
+#: steps in ACRO): at 50 on a quiet machine (about 30x real time) the stick stream fell
+#: behind, ArduCopter still saw the vehicle landed when the runner entered STABILIZE
+#: ("throttle too high") or a sweep flew into the ground; 10 keeps the sticks in step.
+MANUAL_THROTTLE_SPEEDUP = 10
 
 
 def binary() -> Path | None:
@@ -166,3 +172,21 @@ class ArduCopterSitl:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+@contextlib.contextmanager
+def one_vehicle_at_a_time() -> Iterator[None]:
+    """Hold the machine's ArduCopter test lock: one ArduCopter SITL flies at a time.
+
+    Its 400 Hz loop in lockstep, the ground station flying its sticks and the pytest worker
+    beside them fill two cores; two such flights at once (two xdist workers) left one
+    verification step unmeasured, its stick stream behind the vehicle. The other worker
+    waits here and goes on with its own tests afterwards.
+    """
+    path = Path(tempfile.gettempdir()) / "hexagcs-arducopter-tests.lock"
+    with open(path, "a+") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)

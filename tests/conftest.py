@@ -296,7 +296,7 @@ def start_arducopter(tmp_path: Path) -> Iterator[Callable[..., Any]]:
 
     Skips (saying why) when ``HEXAGCS_ARDUCOPTER`` is unset; stops every vehicle started.
     """
-    from arducopter import DEFAULT_SPEEDUP, ArduCopterSitl, require_binary
+    from arducopter import DEFAULT_SPEEDUP, ArduCopterSitl, one_vehicle_at_a_time, require_binary
 
     require_binary()
     started: list[ArduCopterSitl] = []
@@ -306,18 +306,20 @@ def start_arducopter(tmp_path: Path) -> Iterator[Callable[..., Any]]:
         started.append(s)
         return s
 
-    yield start
-    for s in started:
-        s.stop()
+    with one_vehicle_at_a_time():
+        yield start
+        for s in started:
+            s.stop()
 
 
 @pytest.fixture(scope="module")
 def arducopter_module(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """One ArduCopter SITL shared by the tests of a module (they run in order, one at a
     time, under ``--dist loadfile``); skips when ``HEXAGCS_ARDUCOPTER`` is unset."""
-    from arducopter import ArduCopterSitl, require_binary
+    from arducopter import ArduCopterSitl, one_vehicle_at_a_time, require_binary
 
     require_binary()
-    s = ArduCopterSitl(tmp_path_factory.mktemp("arducopter"))
-    yield s
-    s.stop()
+    with one_vehicle_at_a_time():
+        s = ArduCopterSitl(tmp_path_factory.mktemp("arducopter"))
+        yield s
+        s.stop()

@@ -15,6 +15,8 @@ import math
 import subprocess
 import sys
 
+from arducopter import MANUAL_THROTTLE_SPEEDUP
+
 from hexagcs import paramfile
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune
 from hexagcs.vehicle import connect
@@ -62,9 +64,8 @@ use = "validation"
 
 GAINS = ("ATC_RAT_RLL_P", "ATC_RAT_RLL_I", "ATC_RAT_RLL_D")
 #: The manual-throttle flights (SYSTEMID from STABILIZE, steps in ACRO) hold the height on
-#: the throttle stick from the ground: at speedup 50 on a quiet machine (30x real time) the
-#: stick stream fell behind and a sweep flew into the ground; 10 keeps it in step.
-SPEEDUP = 10
+#: the throttle stick from the ground.
+SPEEDUP = MANUAL_THROTTLE_SPEEDUP
 
 
 def _read(address: str, names) -> dict[str, float]:

@@ -9,6 +9,7 @@ import asyncio
 import json
 
 import numpy as np
+from arducopter import MANUAL_THROTTLE_SPEEDUP
 
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
@@ -56,7 +57,7 @@ use = "validation"
 
 
 def test_systemid_campaign_log_and_datasets(start_arducopter, tmp_path, capsys):
-    sitl = start_arducopter()
+    sitl = start_arducopter(speedup=MANUAL_THROTTLE_SPEEDUP)  # SYSTEMID from STABILIZE
     src = tmp_path / "ac_test.toml"
     src.write_text(MISSION)
     mission = parse_mission(MISSION, src)

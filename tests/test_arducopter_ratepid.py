@@ -129,14 +129,17 @@ def _rate_step_flight(sitl) -> None:
 
 
 def test_acpid_model_matches_the_flown_roll_rate_controller(start_arducopter):
-    sitl = start_arducopter()
+    sitl = start_arducopter(speedup=10)  # at 50x its log dropped records every few runs
     _rate_step_flight(sitl)
     logs = sorted(sitl.logs_dir.glob("*.BIN"))
     assert logs, sitl.output()
     log = dataflash.read(logs[-1], ["RATE", "PIDR", "MODE", "ARM"])
-    rate, pidr, mode, arm = (log.messages[k] for k in ("RATE", "PIDR", "MODE", "ARM"))
+    rate, pidr, mode = (log.messages[k] for k in ("RATE", "PIDR", "MODE"))
     t_acro = mode["TimeUS"][list(mode["Mode"]).index(ACRO)]
-    t_disarm = arm["TimeUS"][-1]
+    # the disarm; some logs of this build hold no ARM record (the EV events only), and the
+    # log ends at the disarm anyway
+    arm = log.messages.get("ARM")
+    t_disarm = arm["TimeUS"][-1] if arm is not None else rate["TimeUS"][-1] + 1
     # Each rate-controller run writes a RATE and a PIDR record with the same TimeUS; pair
     # them by time (a record of either can be missing where the log's buffer was full or
     # where the log ends), and judge the runs both hold.
@@ -144,37 +147,44 @@ def test_acpid_model_matches_the_flown_roll_rate_controller(start_arducopter):
     _, hit_r, sel_p = np.intersect1d(rate["TimeUS"][win], pidr["TimeUS"], return_indices=True)
     sel = win[hit_r]
     assert sel.size >= 0.95 * win.size  # nearly every run has both records
-    # The replay is exact between dropped records (a full log buffer drops some); judge it
-    # on the longest stretch without a gap, started from the logged state there.
-    gaps = np.flatnonzero(np.diff(rate["TimeUS"][sel]) > 4000) + 1
-    bounds = np.concatenate(([0], gaps, [sel.size]))
-    i = int(np.argmax(np.diff(bounds)))
-    sel, sel_p = sel[bounds[i] : bounds[i + 1]], sel_p[bounds[i] : bounds[i + 1]]
-    if sel.size < 400:  # less than a second of runs at 400 Hz without a dropped record
-        pytest.skip(
-            f"this flight's log dropped records (longest gap-free stretch {sel.size} runs): "
-            "the exact replay is judged on tests/data/arducopter_sitl_acro_rollstep.bin instead"
-        )
-    assert np.median(np.diff(rate["TimeUS"][sel])) == 2499  # 400 Hz (µs truncated)
-    rdes = np.radians(rate["RDes"][sel].astype(float))
-    assert np.max(rdes) > math.radians(50) and np.min(rdes) < -math.radians(50)
-
     gains = ardupilot.gains_from_params(log.params, "roll")
     assert (gains.fltt_hz, gains.flte_hz, gains.fltd_hz) == (20.0, 0.0, 20.0)
     assert abs(gains.p - 0.135) < 1e-6 and abs(gains.d - 0.0036) < 1e-6
     assert ardupilot.unmodelled(log.params, "roll") == []
-    p0 = sel_p[0]
-    initial = (pidr["Tar"][p0], pidr["Err"][p0], pidr["D"][p0] / gains.d, pidr["I"][p0])
-    out = ardupilot.replay_rate_log(
-        gains,
-        rate["TimeUS"][sel] * 1e-6,
-        rdes,
-        np.radians(rate["R"][sel].astype(float)),
-        limit=pidr["Flags"][sel_p] & 1,
-        initial=initial,
-    )
-    logged = rate["ROut"][sel][1:].astype(float)
-    scale = np.max(np.abs(logged))
+    # The replay is exact between dropped records (the SITL's log drops some every few
+    # dozen runs): judge it on every stretch without a gap, each started from the state
+    # PIDR logged where it starts (the filters' memory is a few runs at 20 Hz and 400 Hz).
+    gaps = np.flatnonzero(np.diff(rate["TimeUS"][sel]) > 4000) + 1
+    bounds = np.concatenate(([0], gaps, [sel.size]))
+    judged, rdes_judged, worst = 0, [], 0.0
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        if hi - lo < 10:
+            continue
+        runs, runs_p = sel[lo:hi], sel_p[lo:hi]
+        rdes = np.radians(rate["RDes"][runs].astype(float))
+        p0 = runs_p[0]
+        initial = (pidr["Tar"][p0], pidr["Err"][p0], pidr["D"][p0] / gains.d, pidr["I"][p0])
+        out = ardupilot.replay_rate_log(
+            gains,
+            rate["TimeUS"][runs] * 1e-6,
+            rdes,
+            np.radians(rate["R"][runs].astype(float)),
+            limit=pidr["Flags"][runs_p] & 1,
+            initial=initial,
+        )
+        logged = rate["ROut"][runs][1:].astype(float)
+        worst = max(worst, float(np.max(np.abs(out - logged))))
+        judged += hi - lo
+        rdes_judged.append(rdes)
+    assert np.median(np.diff(rate["TimeUS"][sel].astype(np.int64))) == 2499  # 400 Hz
+    if judged < 400:  # less than a second of runs in stretches without a dropped record
+        pytest.skip(
+            f"this flight's log dropped too many records ({judged} runs in stretches without "
+            "a gap): the exact replay is judged on tests/data/arducopter_sitl_acro_rollstep.bin"
+        )
+    rdes_all = np.concatenate(rdes_judged)  # the step and its reversal among them
+    assert np.max(rdes_all) > math.radians(50) and np.min(rdes_all) < -math.radians(50)
+    scale = np.max(np.abs(rate["ROut"][sel].astype(float)))
     assert scale > 0.03  # the step moved the output
     # float32 onboard against float64 here: agreement to a few parts in 10⁶ of the output
-    assert np.max(np.abs(out - logged)) < 1e-5 * scale + 1e-7, np.max(np.abs(out - logged))
+    assert worst < 1e-5 * scale + 1e-7, worst
