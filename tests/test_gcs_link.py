@@ -208,7 +208,8 @@ def test_cli_status_arm_disarm_mode(sitl: LocalSitl, tmp_path: Path) -> None:
     st = json.loads(r.stdout)
     assert st["system"] == 1 and "roll" in st["attitude_deg"] and "loss_percent" in st["link"]
     assert hexagcs("mode", "STABILIZE").returncode == 0
-    assert hexagcs("arm").stdout.strip() == "armed"
+    r = hexagcs("arm")
+    assert r.stdout.strip() == "armed", r.stderr
     assert hexagcs("disarm", "--force").stdout.strip() == "disarmed"
     r = hexagcs("mode", "SYSTEMID")
     assert r.returncode == 4 and "SystemID" in r.stderr

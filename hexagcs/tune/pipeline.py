@@ -513,6 +513,13 @@ def tune_from_models(
             warnings.append(last_refusal)
         return _named(AxisTune(axis, warnings=warnings, source=source), best), best
     tu = chosen[0]
+    pm = tu.margins.get("flown_pm_deg", math.nan)
+    if not pm >= PM_WANTED:
+        tu.warnings.append(
+            f"phase margin as flown {pm:.0f}° < {PM_WANTED:g}°: no model gave a design with "
+            "the margin; the flown step will overshoot more than designed (fly another "
+            "campaign, or tune its model at a slower pole pair: hexagcs tune MODEL --pole)"
+        )
     overshoot = tu.designed.get("overshoot_pct", math.inf)
     if not overshoot <= DESIGNED_OS_MAX:
         tu.warnings.append(
