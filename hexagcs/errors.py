@@ -34,6 +34,11 @@ class RefusedError(HexaError):
     exit_code = EXIT_REFUSED
 
 
+class UnsupportedError(RefusedError, NotImplementedError):
+    """What was asked needs something hexagcs does not know of this autopilot (its System
+    ID parameters, its stick limits, its rate controller's parameter names)."""
+
+
 class FileFormatError(HexaError):
     """A file could not be read or does not have the expected format."""
 

@@ -80,3 +80,20 @@ def test_hexa_sitl_is_identified(sitl):
     profile = asyncio.run(go())
     assert isinstance(profile, HexaSitl)
     assert profile.label == "hexa-sitl 0.1.0"
+
+
+def test_what_a_generic_profile_does_not_know_is_a_one_line_refusal():
+    from hexagcs.errors import EXIT_REFUSED, UnsupportedError
+
+    generic = profile_for(Identity(12, 2))  # PX4 on a quadrotor: no profile of its own yet
+    for ask in (
+        lambda: generic.rate_gain_names("roll"),
+        lambda: generic.sid_param_groups(None),
+        lambda: generic.log_signals(),
+        lambda: generic.angle_max_deg({}),
+    ):
+        with pytest.raises(UnsupportedError) as exc:
+            ask()
+        assert exc.value.exit_code == EXIT_REFUSED
+        text = str(exc.value)
+        assert "\n" not in text and "hexagcs does not know" in text and "ArduCopter" in text

@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from hexagcs.errors import UnsupportedError
 from hexagcs.link.mav import COPTER_MODES, M
 
 AXIS_CODES = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
@@ -176,6 +177,13 @@ class Profile:
                 text += f" ({ident.custom_version})"
         return text
 
+    def unsupported(self, what: str) -> UnsupportedError:
+        """The one-line error for something this profile does not know (exit 4)."""
+        return UnsupportedError(
+            f"{self.label}: hexagcs does not know {what}; campaigns and tuning support "
+            "hexa-sitl and ArduCopter"
+        )
+
     # -- modes ---------------------------------------------------------------------------
 
     def mode_names(self) -> dict[int, str]:
@@ -219,17 +227,17 @@ class Profile:
 
     def angle_max_deg(self, params: Mapping[str, float]) -> float:
         """Lean angle at full roll or pitch stick (deg)."""
-        raise NotImplementedError
+        raise self.unsupported("its lean angle at full stick")
 
     def yaw_rate_max_dps(self, params: Mapping[str, float]) -> float:
         """Yaw rate at full yaw stick (deg/s)."""
-        raise NotImplementedError
+        raise self.unsupported("its yaw rate at full stick")
 
     # -- System ID ------------------------------------------------------------------------
 
     def sid_param_groups(self, m: Any) -> list[dict[str, float]]:
         """``SID_*`` values that fly manoeuvre ``m`` onboard, in groups to upload in order."""
-        raise NotImplementedError
+        raise self.unsupported("how its System ID mode is set up")
 
     def sid_length_s(self, m: Any) -> float:
         """Vehicle seconds from entering the System ID mode until it is over."""
@@ -280,7 +288,7 @@ class Profile:
     def log_signals(self) -> Any:
         """Where its DataFlash log keeps a dataset's signals
         (:class:`hexagcs.campaigns.datasets.LogSignals`)."""
-        raise NotImplementedError
+        raise self.unsupported("where its log keeps the rate controller's signals")
 
     #: Limit of the rate controllers' output in ``rate_output_unit`` (a parameter's name
     #: or a number), for the saturation share of a dataset.
@@ -298,7 +306,7 @@ class Profile:
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         """Parameter names of ``axis``'s rate controller."""
-        raise NotImplementedError
+        raise self.unsupported("its rate controller's parameter names")
 
     def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
         """What the vehicle's rate controller of ``axis`` keeps besides P, I and D (filters,
