@@ -91,6 +91,7 @@ def test_what_a_generic_profile_does_not_know_is_a_one_line_refusal():
         lambda: generic.sid_param_groups(None),
         lambda: generic.log_signals(),
         lambda: generic.angle_max_deg({}),
+        lambda: generic.rate_stick("roll", 20.0, {}),
     ):
         with pytest.raises(UnsupportedError) as exc:
             ask()

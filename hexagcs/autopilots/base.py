@@ -332,7 +332,7 @@ class Profile:
     def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
         """Stick deflection (−1…1, 1500 ± 500 µs) that commands the body rate
         ``rate_dps`` on ``axis`` in :attr:`pilot_rate_mode`."""
-        raise NotImplementedError
+        raise self.unsupported("its stick-to-rate curve in its rate mode")
 
 
 #: MAV_SYS_STATUS_SENSOR bit of the sensors worth naming when unhealthy.
