@@ -6,10 +6,12 @@ datasets a campaign writes) once per seed, identified as ``hexagcs autotune`` id
 it, and the chosen model of each axis scored against the exact hover dynamics over
 0.3-4 Hz (``hexagcs.ident.fidelity``): per mission and axis the median and the worst of
 the seeds' largest magnitude and phase errors and validation fits, the models chosen, and
-whether the goals hold on every seed (roll and pitch 1 dB / 5 deg, yaw 2 dB / 10 deg,
-fits >= 90 %), and where hexa-sitl's excitation guard (SID_ANG_ERR) would have stopped a
-manoeuvre that the headless run flew on (``events``: such a mission does not meet the goal,
-a flown campaign would have less data). Wall times are per seed (flight, identification).
+whether the mission's goals hold on every seed (``hexagcs.ident.fidelity.MISSION_GOALS``:
+the recommended mission roll and pitch 1 dB / 5 deg, yaw 2 dB / 10 deg, fits >= 90 %; the
+thesis's 2 dB / 10 deg on every axis), and where hexa-sitl's excitation guard (SID_ANG_ERR)
+would have stopped a manoeuvre (``events``: the headless run then flies it again stopped
+there, so that its dataset holds what a flown campaign's would). Wall times are per seed
+(flight, identification).
 
 Run: ``python benchmarks/ident_fidelity.py [--json] [--seeds 1 2 3 4 5] [MISSION ...]``;
 default missions: ``missions/linear_sim.toml`` (the one hexagcs recommends) and
@@ -48,20 +50,19 @@ def main(argv: list[str] | None = None) -> int:
 
     from hexagcs.campaigns.headless import fly_headless
     from hexagcs.campaigns.mission import load_mission
-    from hexagcs.ident.fidelity import GOALS, MIN_FIT_GOAL, SCORE_BAND_HZ, score_campaign
+    from hexagcs.ident.fidelity import SCORE_BAND_HZ, mission_goals, score_campaign
 
-    out: dict = {"band_hz": list(SCORE_BAND_HZ), "goals": {
-        "max_error": {a: {"mag_db": g[0], "phase_deg": g[1]} for a, g in GOALS.items()},
-        "min_fit_pct": MIN_FIT_GOAL}, "seeds": args.seeds, "missions": {}}  # fmt: skip
+    out: dict = {"band_hz": list(SCORE_BAND_HZ), "seeds": args.seeds, "missions": {}}
     for path in args.missions:
         mission = load_mission(ROOT / path if not os.path.isabs(path) else path)
+        goals, min_fit = mission_goals(mission.name)
         per_axis: dict[str, list] = {}
         fly_s, ident_s, events = [], [], []
         for seed in args.seeds:
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
                 camp = fly_headless(mission, Path(tmp) / "c", seed=seed)
-                # where the vehicle's guard would have cut a manoeuvre the headless run flew on
+                # where the vehicle's guard would have cut a manoeuvre (its dataset ends there)
                 doc = json.loads((camp / "manifest.json").read_text())
                 events += [f"seed {seed}: {e}" for e in doc.get("events", [])]
                 t1 = time.perf_counter()
@@ -86,11 +87,13 @@ def main(argv: list[str] | None = None) -> int:
                 "fit_pct_median": float(np.median(fit)), "fit_pct_min": float(np.min(fit)),
                 "models": [s.model for s in scs],
                 "methods": sorted({s.method for s in scs}),
-                "meets_goal_every_seed": all(s.meets(axis) for s in scs),
+                "meets_goal_every_seed": all(s.meets(axis, goals, min_fit) for s in scs),
             }  # fmt: skip
         out["missions"][mission.name] = {
             "file": path, "axes": axes,
-            "meets_goal": not events and all(a["meets_goal_every_seed"] for a in axes.values()),
+            "goals": {"max_error": {a: {"mag_db": g[0], "phase_deg": g[1]}
+                                    for a, g in goals.items()}, "min_fit_pct": min_fit},
+            "meets_goal": all(a["meets_goal_every_seed"] for a in axes.values()),
             "events": events,
             "fly_s_median": float(np.median(fly_s)), "ident_s_median": float(np.median(ident_s)),
         }  # fmt: skip

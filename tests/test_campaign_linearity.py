@@ -91,8 +91,13 @@ def test_a_chirp_the_attitude_guard_would_stop_is_told_so_before_flight(tmp_path
     assert check.angle_err_deg > 12.0 and "may stop it" in check.text()
     assert check.linear_amplitude == pytest.approx(16.0 * 7.2 / check.angle_err_deg, rel=0.01)
     camp = fly_headless(mission, tmp_path / "c", seed=1)
-    (event,) = json.loads((camp / "manifest.json").read_text())["events"]
+    manifest = json.loads((camp / "manifest.json").read_text())
+    (event,) = manifest["events"]
     assert event.startswith("roll_chirp: the vehicle would have stopped it")
+    # its dataset ends where the vehicle would have stopped it, as a flown campaign's does
+    stop_s = float(event.split("stopped it after ")[1].split(" s")[0])
+    (ds,) = manifest["datasets"]
+    assert stop_s < 19.0 and ds["samples"] == pytest.approx((stop_s + 0.5) * 60, abs=90)
 
 
 SATURATING = """

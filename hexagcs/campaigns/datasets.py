@@ -59,10 +59,16 @@ class LogSignals:
     excitation: tuple[str, str] = ("SIDD", "Targ")
     excitation_axis: str | None = "Axis"
     exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
+    #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
+    #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.
+    motors: tuple[str, tuple[str, ...]] | None = None
+    motor_limits: tuple[float, float] = (1000.0, 2000.0)
 
     def messages(self) -> tuple[str, ...]:
         names = {m for table in (self.u, self.y, self.angle, self.ref_angle, self.ref_rate,
                                  self.truth) for m, _ in table.values()}  # fmt: skip
+        if self.motors is not None:
+            names.add(self.motors[0])
         return tuple(sorted(names | {self.excitation[0], "MODE"}))
 
 
@@ -84,6 +90,7 @@ HEXA_SITL_SIGNALS = LogSignals(
     ref_angle={"roll": ("ATT", "DesRoll"), "pitch": ("ATT", "DesPitch"), "yaw": ("ATT", "DesYaw")},
     ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
     truth={"roll": ("SIMT", "P"), "pitch": ("SIMT", "Q"), "yaw": ("SIMT", "R")},
+    motors=("RCOU", tuple(f"C{i}" for i in range(1, 9))),
 )
 
 
@@ -287,16 +294,24 @@ def write_datasets(
         )
     out_dir.mkdir(parents=True, exist_ok=True)
     windows = refine_windows(windows, log, signals)
+    logged = log
+    log, clipped, mixer = with_delivered_controls(log, signals)
     written = []
     first_of: dict[tuple[str, str], str] = {}
     for w in windows:
         m = w.manoeuvre
         data = cut(log, w, mission.rate_hz, signals)
+        if clipped is not None:
+            logged_u = cut(logged, w, mission.rate_hz, signals)["u"]
+            if np.any(logged_u != data["u"]):
+                # both inputs go to identification, which keeps the one that validates better
+                data["u_logged"] = logged_u
         u_msg, u_field = _need(signals.u, m.axis, "controller output")
         t_us = np.asarray(log[u_msg]["TimeUS"], dtype=np.int64)
         in_window = (t_us >= w.start_us) & (t_us <= w.end_us)
-        u_loop = _field(log, u_msg, u_field)[in_window]
+        u_loop = _field(logged, u_msg, u_field)[in_window]
         saturated = round(saturated_fraction(u_loop, out_max), 4)
+        at_limit = round(float(np.mean(clipped[in_window])), 4) if clipped is not None else None
         meta = {
             "axis": m.axis,
             "use": m.use,
@@ -309,6 +324,8 @@ def write_datasets(
             "hold_hz": log_rate_hz(log, w, signals),
             "saturated": saturated,
             "u_unit": signals.u_unit,
+            # u: what the motors delivered where a motor clipped (u_logged: as logged)
+            "u_source": "delivered" if "u_logged" in data else "logged",
         }
         write_dataset(out_dir / m.name, data, meta)
         key = (m.axis, m.use)
@@ -325,6 +342,50 @@ def write_datasets(
                 "start_us": w.start_us,
                 "end_us": w.end_us,
                 "saturated": saturated,
+                **({} if at_limit is None else {"motors_at_limit": at_limit}),
             }
         )
     return written
+
+
+def with_delivered_controls(log: dict, signals: LogSignals):
+    """``log`` with the controller outputs replaced by what the motors delivered.
+
+    Where ``signals.motors`` names the motor outputs and a linear mixer explains them
+    (:func:`hexagcs.campaigns.actuators.fit_mixer`), the records in which a motor sat at a
+    limit get the controls its outputs actually made; the model then describes the
+    vehicle's dynamics, not the mixer's clipping. Returns the log (a shallow copy when
+    changed), the per-record clipped mask of the controls' message (None when unchanged)
+    and the mixer fit (None when unchanged: no motor records, or a mixer that is not
+    linear, as ArduCopter's thrust curve makes it).
+    """
+    from hexagcs.campaigns import actuators
+
+    if signals.motors is None:
+        return log, None, None
+    msgs = {msg for msg, _ in signals.u.values()}
+    mot_msg, mot_fields = signals.motors
+    if len(msgs) != 1 or mot_msg not in log:
+        return log, None, None
+    (u_msg,) = msgs
+    names = [f for _, f in signals.u.values()]
+    fields = [f for f in mot_fields if f in log[mot_msg]]
+    if u_msg not in log or not fields or not all(f in log[u_msg] for f in names):
+        return log, None, None
+    t = np.asarray(log[u_msg]["TimeUS"], dtype=float)
+    tm = np.asarray(log[mot_msg]["TimeUS"], dtype=float)
+    if t.size < 2 or tm.size < 2:
+        return log, None, None
+    controls = np.column_stack([np.asarray(log[u_msg][f], dtype=float) for f in names])
+    outputs = np.column_stack([np.interp(t, tm, np.asarray(log[mot_msg][f], dtype=float))
+                               for f in fields])  # fmt: skip
+    low, high = signals.motor_limits
+    mixer = actuators.fit_mixer(controls, outputs, low, high)
+    if mixer is None or not mixer.linear:
+        return log, None, None
+    delivered, clipped = actuators.delivered_controls(mixer, controls, outputs, low, high)
+    changed = dict(log)
+    changed[u_msg] = dict(log[u_msg])
+    for k, f in enumerate(names):
+        changed[u_msg][f] = delivered[:, k]
+    return changed, clipped, mixer

@@ -43,10 +43,12 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
         t += m.length_s + mission.gap_s
     rng_seed = np.random.SeedSequence(seed).spawn(len(mission.manoeuvres))
 
+    stops: dict[str, float] = {}
+
     def excitation(tt: np.ndarray):
         v, ax = np.zeros(tt.size), np.zeros(tt.size, dtype=int)
         for m, ss in zip(mission.manoeuvres, rng_seed, strict=True):
-            on = (tt >= starts[m.name]) & (tt < starts[m.name] + m.length_s)
+            on = (tt >= starts[m.name]) & (tt < starts[m.name] + stops.get(m.name, m.length_s))
             rng = np.random.default_rng(ss)
             v[on] = to_si(m, man_signal(m, tt[on] - starts[m.name], rng))
             ax[on] = m.sid_axis
@@ -60,18 +62,22 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
     params.setdefault("SID_POSHOLD", 1.0 if mission.position_hold else 0.0)
     hold = merged_params(params)
     poshold = float(hold["SID_POS_SCALE"]) if hold["SID_POSHOLD"] else 0.0
-    res = run_scenario(
-        Scenario(
-            duration=t, start_altitude=mission.altitude_m, excitation=excitation,
-            log_path=log, params=params, seed=seed,
-            poshold=poshold,
-        )
+    scenario = Scenario(
+        duration=t, start_altitude=mission.altitude_m, excitation=excitation,
+        log_path=log, params=params, seed=seed, poshold=poshold,
     )  # fmt: skip
+    res = run_scenario(scenario)
+    events, found = _guard_events(res, mission, starts)
+    if found:
+        # Flown again with the excitation stopped where the vehicle would have stopped it
+        # (it then hovers until the next manoeuvre): the datasets hold what a flown
+        # campaign's would.
+        stops.update(found)
+        res = run_scenario(scenario)
     windows = [
         Window(m, int((starts[m.name] - 0.5) * 1e6), int((starts[m.name] + m.length_s + 0.5) * 1e6))
         for m in mission.manoeuvres
     ]
-    events = _guard_events(res, mission, starts)
     full = merged_params(params)
     datasets = write_datasets(log, windows, mission, out_dir / "datasets",
                               out_max=float(full["ATC_OUT_MAX"]))  # fmt: skip
@@ -91,13 +97,16 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
     return out_dir
 
 
-def _guard_events(res, mission: Mission, starts: dict[str, float]) -> list[str]:
+def _guard_events(
+    res, mission: Mission, starts: dict[str, float]
+) -> tuple[list[str], dict[str, float]]:
     """Where hexa-sitl's excitation guard (SID_ANG_ERR) would have stopped a manoeuvre.
 
     The headless run flies every manoeuvre to its end; the vehicle stops one whose roll or
-    pitch, averaged over ANG_ERR_TAU_S, strays beyond SID_ANG_ERR from its command. Such
-    a manoeuvre's dataset here holds more than a flown campaign's would: said in the
-    manifest's events as the runner says a cut.
+    pitch, averaged over ANG_ERR_TAU_S, strays beyond SID_ANG_ERR from its command. Returns
+    the manifest's events, said as the runner says a cut, and the time into each such
+    manoeuvre where the vehicle would have stopped it (s): its dataset ends there, so that
+    it holds what a flown campaign's would.
     """
     from scipy.signal import lfilter
 
@@ -105,9 +114,9 @@ def _guard_events(res, mission: Mission, starts: dict[str, float]) -> list[str]:
 
     limit = np.radians(res.params["SID_ANG_ERR"])
     if limit <= 0:
-        return []
+        return [], {}
     k = (1.0 / res.control_hz) / ANG_ERR_TAU_S
-    out = []
+    out, stops = [], {}
     for m in mission.manoeuvres:
         if m.axis not in ("roll", "pitch"):
             continue
@@ -116,9 +125,10 @@ def _guard_events(res, mission: Mission, starts: dict[str, float]) -> list[str]:
         avg = lfilter([k], [1.0, k - 1.0], res[cmd][on] - res[meas][on])
         over = np.flatnonzero(np.abs(avg) > limit)
         if over.size:
+            stops[m.name] = over[0] / res.control_hz
             out.append(
-                f"{m.name}: the vehicle would have stopped it after {over[0] / res.control_hz:.0f} s "
+                f"{m.name}: the vehicle would have stopped it after {stops[m.name]:.0f} s "
                 f"of {m.length_s:g} s ({m.axis} {np.degrees(abs(avg[over[0]])):.0f} deg from its "
-                f"command, SID_ANG_ERR {res.params['SID_ANG_ERR']:g}); headless, it flew on"
+                f"command, SID_ANG_ERR {res.params['SID_ANG_ERR']:g}); its dataset ends there"
             )
-    return out
+    return out, stops

@@ -14,9 +14,22 @@ from pathlib import Path
 
 #: The band models are scored over (Hz): where the attitude loops cross over.
 SCORE_BAND_HZ = (0.3, 4.0)
-#: Largest magnitude (dB) and phase (°) errors per axis, and the least validation fit (%).
+#: Largest magnitude (dB) and phase (°) errors per axis, and the least validation fit (%):
+#: the goals of the mission hexagcs recommends.
 GOALS = {"roll": (1.0, 5.0), "pitch": (1.0, 5.0), "yaw": (2.0, 10.0)}
 MIN_FIT_GOAL = 90.0
+#: Per mission (by name): its goals and least fit (None: no fit goal). The thesis's
+#: campaign (Table 5.1) saturates the loop a fifth of the time and sweeps yaw only to
+#: 2 Hz: 2 dB / 10° on every axis.
+MISSION_GOALS = {
+    "linear_sim": (GOALS, MIN_FIT_GOAL),
+    "thesis_sim": ({"roll": (2.0, 10.0), "pitch": (2.0, 10.0), "yaw": (2.0, 10.0)}, None),
+}
+
+
+def mission_goals(name: str) -> tuple[dict[str, tuple[float, float]], float | None]:
+    """A mission's goals and least validation fit (:data:`GOALS` for one not listed)."""
+    return MISSION_GOALS.get(name, (GOALS, MIN_FIT_GOAL))
 
 
 @dataclass(frozen=True)
@@ -42,10 +55,13 @@ class AxisScore:
     phase_deg: float
     reason: str
 
-    def meets(self, axis: str) -> bool:
-        """Within :data:`GOALS` and :data:`MIN_FIT_GOAL`."""
-        mag, ph = GOALS[axis]
-        return self.mag_db <= mag and self.phase_deg <= ph and self.fit >= MIN_FIT_GOAL
+    def meets(
+        self, axis: str, goals: dict | None = None, min_fit: float | None = MIN_FIT_GOAL
+    ) -> bool:
+        """Within ``goals`` (default :data:`GOALS`) and ``min_fit`` (None: no fit goal)."""
+        mag, ph = (goals or GOALS)[axis]
+        fit_ok = min_fit is None or self.fit >= min_fit
+        return self.mag_db <= mag and self.phase_deg <= ph and fit_ok
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -10,7 +10,7 @@ Appendix B.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
@@ -178,7 +178,7 @@ def _pick(
     best, table = select_model(fitted, criterion, (val.u, val.y), offsets=_offsets(val))
     choose = structures.get(structure).choose
     if choose is not None:
-        best = choose(fitted)
+        best = choose(fitted, val, _offsets(val))
     return best, table
 
 
@@ -228,6 +228,66 @@ def _merit_text(m: Model, criterion: str) -> str:
     windows = criterion == "sim" and m.diverges
     return (f"{fit:.1f} % validation {what} fit"
             + (f" over {WINDOW_S:g} s windows (it is unstable)" if windows else ""))  # fmt: skip
+
+
+def _as_input(data: IdData | None, logged: bool) -> IdData | None:
+    """``data`` with u as delivered (``logged`` False) or as logged, without the other."""
+    if data is None:
+        return None
+    u = data.u_logged if logged and data.u_logged is not None else data.u
+    return replace(data, u=u, u_logged=None)
+
+
+def _identify_either_input(data: IdData, validation: IdData | None, kw: dict) -> IdentResult:
+    """Identify from what the motors delivered and from the logged output, and keep the
+    input whose closed-loop fits validate better; say which in the result's ``choice``.
+
+    Neither input is right everywhere: recovering the clipped motors' torque through the
+    linear mixer ignores that thrust goes with the square of rotor speed. On hexa-sitl's
+    yaw, flown as the thesis flew it, the delivered controls took the frequency response
+    from 1.7 dB under the truth to 0.8 dB over it; on its roll the logged output had been
+    within 0.5 dB and the delivered one was 0.8 dB over. The closed-loop fits (excitation
+    as instrument) decide, because their validation tells which input a linear model of
+    u → y describes; a direct fit, biased by the fed-back noise, can validate well on one
+    record by chance (an ARX model of that yaw validated 4 points better than the
+    frequency-domain fit and was 3.6 dB off the truth at 4 Hz).
+    """
+    requested = kw["structure"]
+    names = (list(structures.default_names()) if requested is None
+             else [requested] if isinstance(requested, str) else list(requested))  # fmt: skip
+    closed = [n for n in names
+              if structures.get(n).method != "direct" and not structures.get(n).usable(data)]  # fmt: skip
+    # the closed-loop fits alone judge the inputs (cheap); then the full set on the one kept
+    judge_kw = {**kw, "structure": closed} if closed and kw["orders"] is None else kw
+    results, errors = {}, []
+    for logged in (False, True):
+        try:
+            results[logged] = identify(_as_input(data, logged),
+                                       validation=_as_input(validation, logged), **judge_kw)  # fmt: skip
+        except IdentError as exc:
+            errors.append(exc)
+    if not results:
+        raise errors[0]
+    crit = kw["criterion"]
+
+    def judge(res: IdentResult) -> Model:
+        closed_fits = [m for m in res.models if structures.get(m.structure).method != "direct"]
+        return max(closed_fits or res.models, key=lambda m: _merit(m, crit))
+
+    pick = max(results, key=lambda lg: _merit(judge(results[lg]), crit))
+    mine = judge(results[pick])
+    other = judge(results[not pick]) if len(results) == 2 else None
+    r = results[pick]
+    if judge_kw is not kw:
+        r = identify(_as_input(data, pick), validation=_as_input(validation, pick), **kw)
+    names_of = {False: "the controls the motors delivered", True: "the controller output as logged"}
+    r.choice["input"] = "logged" if pick else "delivered"
+    why = f"input: {names_of[pick]} (a motor clipped in the record)"
+    if other is not None:
+        why += (f": {mine.name} {_merit_text(mine, crit)} against {other.name} "
+                f"{_merit_text(other, crit)} with {names_of[not pick]}")  # fmt: skip
+    r.choice["reason"] += f"; {why}"
+    return r
 
 
 def choice_reason(models: Sequence[Model], best: Model, criterion: str) -> dict:
@@ -385,6 +445,12 @@ def identify(
     -------
     IdentResult
     """
+    if data.u_logged is not None or (validation is not None and validation.u_logged is not None):
+        kw = dict(structure=structure, orders=orders, split_fraction=split_fraction,
+                  prepare_data=prepare_data, detrend=detrend, cutoff_hz=cutoff_hz,
+                  resample_hz=resample_hz, band_hz=band_hz, k_pred=k_pred, criterion=criterion,
+                  truth=truth, max_lag=max_lag, mapper=mapper)  # fmt: skip
+        return _identify_either_input(data, validation, kw)
     if validation is None:
         raw_est, raw_val = split(data, split_fraction)
     else:

@@ -74,9 +74,10 @@ class Structure:
     method
         The identification method in words, for reports (direct, indirect, …).
     choose
-        Picks among the fitted candidates by the structure's own measure instead of the
-        order-selection criterion on the validation data (the frequency-domain fits: see
-        ``choose_by_fit``); the validation data then only compare structures.
+        Picks among the fitted candidates, given them and the validation record (and
+        whether its offsets are estimated), instead of the order-selection criterion:
+        the frequency-domain fits judge unstable candidates over windows
+        (``choose_by_validation``).
     """
 
     name: str
@@ -91,7 +92,7 @@ class Structure:
     fit_data: DataEstimator | None = None
     continuous_at: ContinuousAt | None = None
     method: str = "direct"
-    choose: Callable[[list[Model]], Model] | None = None
+    choose: Callable[[list[Model], IdData, bool], Model] | None = None
 
     def usable(self, data: IdData) -> str:
         """Why ``data`` cannot be fitted with this structure ("" when it can)."""
@@ -246,23 +247,40 @@ TF_CANDIDATES = ((1, 0), (2, 0), (2, 1), (3, 1), (3, 2), (4, 2), (4, 3))
 TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
 
 
-#: A transfer function with more parameters must lower the weighted frequency-domain cost
-#: by more than this fraction to be preferred (the Welch bins are correlated, so an
-#: information criterion's penalty would be too weak).
-TF_COST_TOLERANCE = 0.1
+#: Validation fit (% points) a frequency-domain fit with fewer parameters may lose against
+#: the best and still be chosen: a 2-pole fit of a known 2-pole plant lost 2.6 points to a
+#: 3-pole one on a validation record with coloured sensor noise, and was 2.7° off the truth
+#: where the 3-pole one was 5.4°.
+TF_SIM_TOLERANCE = 3.0
 
 
-def choose_by_fit(models: list[Model]) -> Model:
-    """The smallest frequency-domain fit whose cost is within :data:`TF_COST_TOLERANCE` of
-    the best one's.
+def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False) -> Model:
+    """The fewest-parameter frequency-domain fit within :data:`TF_SIM_TOLERANCE` of the best
+    validation simulation fit.
 
-    A short validation record (a doublet) holds little of the slow dynamics: on
-    hexa-sitl's roll it chose a 3-pole fit, 10° off at 0.3 Hz, over the 4-pole fit that
-    the frequency response asks for (1.7°).
+    When a candidate has an unstable pole, every candidate is judged over windows, each
+    from its own initial state (``closedloop.window_fit``): a window's fit is always the
+    easier one, and the candidates must meet the same measure.
+
+    The fit's own cost rewards a candidate that fits a ripple of the estimate: on
+    hexa-sitl's yaw, flown as the thesis flew it, a 4-pole fit with a nearly cancelling
+    right-half-plane pair and no delay had the least cost and was 13° off the truth at
+    4 Hz, beyond the 2 Hz the sweep reached; the 3-pole fit with a delay that validation
+    prefers was 2° off.
     """
-    best = min(m.loss for m in models)
-    ok = [m for m in models if m.loss <= (1.0 + TF_COST_TOLERANCE) * best]
-    return min(ok, key=lambda m: (m.n_params, m.loss))
+    from hexagcs.ident.validate import compare
+
+    windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
+
+    def merit(m: Model) -> float:
+        fit = (closedloop.window_fit(m, val.u, val.y, offsets=offsets) if windows
+               else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
+        return fit if np.isfinite(fit) else -np.inf
+
+    fits = [merit(m) for m in models]
+    best = max(fits)
+    ok = [(m, f) for m, f in zip(models, fits, strict=True) if f >= best - TF_SIM_TOLERANCE]
+    return min(ok, key=lambda mf: (mf[0].n_params, -mf[1]))[0]
 
 
 def _fd_fit(data, orders, band_hz, indirect: bool) -> Model:
@@ -285,14 +303,14 @@ register(Structure(
     "fd", ("np", "nz"), ("b", "f"), _needs_data("fd"),
     candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
     default=True, needs=("r",), fit_data=lambda d, o, b: _fd_fit(d, o, b, False),
-    continuous_at=closedloop.tf_continuous_at, choose=choose_by_fit,
+    continuous_at=closedloop.tf_continuous_at, choose=choose_by_validation,
     method="frequency-domain fit of P_ry/P_ru, weighted by coherence",
 ))  # fmt: skip
 register(Structure(
     "indirect", ("np", "nz"), ("b", "f"), _needs_data("indirect"),
     candidates=lambda a: [{"np": p, "nz": z} for p, z in TF_CANDIDATES],
     default=True, needs=("r", "loop"), fit_data=lambda d, o, b: _fd_fit(d, o, b, True),
-    continuous_at=closedloop.tf_continuous_at, choose=choose_by_fit,
+    continuous_at=closedloop.tf_continuous_at, choose=choose_by_validation,
     method="indirect: closed loop r→y with the known controller taken out",
 ))  # fmt: skip
 register(Structure(
