@@ -157,12 +157,12 @@ def median_of(results: list[dict]) -> dict:
     out: dict = {}
     for k, v in first.items():
         vals = [r.get(k) for r in results]
+        nums = [x for x in vals if isinstance(x, (int, float)) and not isinstance(x, bool)]
         if isinstance(v, dict):
             out[k] = median_of([x if isinstance(x, dict) else {} for x in vals])
-        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+        elif not nums or any(isinstance(x, bool) for x in vals):
             out[k] = v if all(x == v for x in vals) else vals
-        else:
-            nums = [x for x in vals if isinstance(x, (int, float))]
+        else:  # a number in some run (None in a run that measured none, whichever it is)
             out[k] = _r(statistics.median(nums), 5) if len(nums) == len(vals) else None
     return out
 
