@@ -12,11 +12,13 @@ from hexagcs.ident.synthetic import ROLL_RATE_TF, exp_chirp, plant_data
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.dominant_poles import design
 from hexagcs.tune.pipeline import (
+    FIT_NEAR_PCT,
     MIN_FIT_PCT,
     AxisTune,
     TuneSource,
     all_gains,
     design_at,
+    fastest_flown,
     retune,
     tune_from_models,
     validation_trace,
@@ -26,11 +28,17 @@ THESIS_POLE = complex(-2, 4)
 
 
 @pytest.fixture(scope="module")
-def roll():
+def roll_data():
     num, den = ROLL_RATE_TF
     kw = dict(num=num, den=den, noise_std=0.002, axis="roll")
     est = plant_data(exp_chirp(0.1, 5.0, 40.0, 60.0, seed=0), 1 / 60, seed=1, **kw)
     val = plant_data(exp_chirp(0.1, 5.0, 20.0, 60.0, seed=2), 1 / 60, seed=3, **kw)
+    return est, val
+
+
+@pytest.fixture(scope="module")
+def roll(roll_data):
+    est, val = roll_data
     r = identify(est, "arx", validation=val, detrend=None)
     return r.models[0], r.val
 
@@ -86,3 +94,87 @@ def test_the_validation_plot_shows_the_model_the_gains_were_designed_on(roll):
     assert t[0] == 0.0 and len(t) == len(y) == len(ysim) == len(val.y)
     assert tu.model == model.name and tu.fit == model.fit_sim
     assert np.corrcoef(y, ysim)[0, 1] > 0.95
+
+
+# ArduCopter SITL hexa models from its SYSTEMID chirps (RATE.ROut → RATE.R, rad/s per unit
+# of normalised output; the 400 Hz loop's delay): roll and yaw process(P2), and an
+# oe(3,3,1) of another campaign's roll with a resonance at 246 rad/s and a right-half-plane
+# zero pair whose only pole pairs with the margin are slow.
+AC_ROLL = ContinuousModel(np.array([18946.24]), np.array([1.0, 65.45678, 218.56662]), 0.0037505)
+AC_YAW = ContinuousModel(np.array([1865.5484]), np.array([1.0, 133.58633, 263.09369]), 0.0037505)
+AC_ROLL_OE = ContinuousModel(
+    np.array([3.1876760881e03, -2.2174629918e05, 2.0713638202e07]),
+    np.array([1.0, 1.1279570410e01, 6.0702699404e04, 3.3158802569e05]),
+    0.0037505,
+)
+AC_LOOP = OnboardLoop(rate_hz=400.0, out_max=1.0, step=np.radians(20.0))
+
+
+def test_an_overshoot_target_trades_rise_for_overshoot():
+    from hexagcs.autopilots import ArduCopter
+    from hexagcs.tune.pipeline import tune_axis
+
+    free = tune_axis("yaw", AC_YAW, AC_LOOP, autopilot="arducopter")
+    bound = ArduCopter.design_overshoot_max["yaw"]
+    assert set(ArduCopter.design_overshoot_max) == {"yaw"}
+    held = tune_axis("yaw", AC_YAW, AC_LOOP, autopilot="arducopter", overshoot_max=bound)
+    assert free.flown["overshoot_pct"] > 15.0
+    assert held.flown["overshoot_pct"] <= bound < free.flown["overshoot_pct"]
+    assert free.flown["rise_s"] < held.flown["rise_s"] < 0.1
+    assert not any("design target" in w for w in held.warnings)
+    # a target no pair keeps: the fastest pair that passes the rest, and the warning
+    none = tune_axis("yaw", AC_YAW, AC_LOOP, autopilot="arducopter", overshoot_max=1.0)
+    assert none.params and none.flown["overshoot_pct"] > 1.0
+    assert any(w.startswith("flown overshoot") and "yaw design target" in w for w in none.warnings)
+
+
+def test_a_slightly_better_fit_with_only_slow_pairs_gives_way_to_a_faster_design(roll):
+    model, _ = roll
+    slow = dataclasses.replace(model, continuous=AC_ROLL_OE, fit_sim=80.0)
+    fast = dataclasses.replace(
+        model, structure="oe", orders={"nb": 1, "nf": 2, "nk": 1}, continuous=AC_ROLL,
+        fit_sim=78.0,
+    )  # fmt: skip
+    how = dict(autopilot="arducopter")
+    alone, _ = tune_from_models("roll", [slow], slow, AC_LOOP, **how)
+    assert alone.params and alone.flown["rise_s"] > 0.2  # the slow pair was all it had
+    tu, used = tune_from_models("roll", [slow, fast], slow, AC_LOOP, **how)
+    assert used is fast and tu.flown["rise_s"] < 0.04
+    assert tu.warnings[0].startswith(f"designed on {fast.name} (78.0 % fit): its flown step")
+    # beyond FIT_NEAR_PCT the better fit decides, however slow its design
+    far = dataclasses.replace(fast, fit_sim=80.0 - FIT_NEAR_PCT - 0.5)
+    tu, used = tune_from_models("roll", [slow, far], slow, AC_LOOP, **how)
+    assert used is slow
+
+
+def test_the_fastest_flown_of_near_fits_is_chosen_the_first_on_a_tie():
+    from types import SimpleNamespace
+
+    a = SimpleNamespace(name="arx(4,3,1)", fit_sim=70.0)
+    b = SimpleNamespace(name="process(P2)", fit_sim=68.5)
+    slow = AxisTune("pitch", flown={"rise_s": 0.3}, warnings=["x"])
+    quick = AxisTune("pitch", flown={"rise_s": 0.03})
+    same = AxisTune("pitch", flown={"rise_s": 0.3})
+    assert fastest_flown([(slow, a), (same, b)])[0] is slow
+    tu, model = fastest_flown([(slow, a), (quick, b)])
+    assert tu is quick and model is b
+    assert tu.warnings == [
+        "designed on process(P2) (68.5 % fit): its flown step rises in 30 ms, that of "
+        "arx(4,3,1) (70.0 %, within 3 points) in 300 ms"
+    ]
+
+
+def test_a_profile_s_process_types_compete_beside_identification_s_pick(roll_data):
+    from hexagcs.tune.pipeline import ident_and_tune
+
+    est, val = roll_data
+    tu, _, _ = ident_and_tune("roll", est, val, None, OnboardLoop())
+    own = [x for x in tu.source.models if x.structure == "process"]
+    assert len(own) == 1  # identification keeps the one process type it chose
+    other = next(t for t in ("P1", "P2", "P3") if t != own[0].orders["type"])
+    tu, _, _ = ident_and_tune(
+        "roll", est, val, None, OnboardLoop(), process_types=(own[0].orders["type"], other)
+    )
+    types = [x.orders["type"] for x in tu.source.models if x.structure == "process"]
+    assert sorted(types) == sorted({own[0].orders["type"], other})  # added once, not twice
+    assert tu.params

@@ -189,6 +189,17 @@ class ArduCopter(Profile):
 
     rate_output_limit = 1.0
     controller = "arducopter"
+    # Yaw flies its steps in ACRO under the attitude hold (ATC_ANG_YAW_P), which adds the
+    # heading the rate loop lagged by: designs whose flown step overshot 19 % overshot
+    # 27-34 % in the verification, against AutoTune's 21 %; the yaw loop rose three times
+    # faster than AutoTune's, and a damped design gives some of that back for less overshoot.
+    design_overshoot_max: Mapping[str, float] = {"yaw": 10.0}
+    # Two lags without a zero (the motors' and the body's) beside identification's pick: on
+    # a roll campaign its process pick was a P2DIZ whose slow zero no pole pair could
+    # leave, the best fit an OE whose only pole pair with the margin was slow (P 0.005,
+    # rise 0.4 s, flown 110°/s RMS off its target), and a P2 fitting within a point of it
+    # took 33 rad/s with P 0.12 (ArduCopter's default is 0.135).
+    competing_process_types: tuple[str, ...] = ("P2",)
     # Its System ID mode flies chirps only: rate steps and doublets are flown with the
     # sticks in ACRO (body-rate sticks, manual throttle), logged at the loop rate.
     pilot_rate_mode = "ACRO"

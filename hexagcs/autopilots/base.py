@@ -314,6 +314,15 @@ class Profile:
         takes it; what ``params`` lacks stays at the model's default."""
         return {}
 
+    #: Design target per axis: the largest overshoot (%) of the rate step as the discrete
+    #: controller flies it against the identified model
+    #: (:func:`hexagcs.tune.pipeline.tune_axis`); an axis not named has none beyond the
+    #: pipeline's checks.
+    design_overshoot_max: ClassVar[Mapping[str, float]] = {}
+    #: Process model types fitted besides identification's own pick, to compete for the
+    #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).
+    competing_process_types: ClassVar[tuple[str, ...]] = ()
+
     # -- verification flight ------------------------------------------------------------
 
     #: Mode whose sticks command body rates, flown with manual throttle: the pilot path

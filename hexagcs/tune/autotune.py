@@ -338,6 +338,8 @@ async def autotune(
                     loop,
                     profile.controller,
                     profile.controller_settings(params, ax) if ax in AXIS_CODES else {},
+                    profile.design_overshoot_max.get(ax, math.inf),
+                    profile.competing_process_types,
                 )
                 for ax, (est, val) in data.items()
             }
@@ -410,9 +412,22 @@ async def autotune(
     return summary
 
 
-def _ident_and_tune_for(axis, est, val, truth, loop, autopilot, settings):
-    """:func:`ident_and_tune` for one autopilot's controller (positional, for a pool)."""
-    return ident_and_tune(axis, est, val, truth, loop, autopilot=autopilot, settings=settings)
+def _ident_and_tune_for(
+    axis, est, val, truth, loop, autopilot, settings, overshoot_max, process_types
+):
+    """:func:`ident_and_tune` for one autopilot's controller, the axis's design target and
+    the profile's competing process models (positional, for a pool)."""
+    return ident_and_tune(
+        axis,
+        est,
+        val,
+        truth,
+        loop,
+        autopilot=autopilot,
+        settings=settings,
+        overshoot_max=overshoot_max,
+        process_types=process_types,
+    )
 
 
 def robust_lines(gate: dict[str, Any] | None) -> list[str]:

@@ -52,6 +52,10 @@ OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FA
 PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
+#: Validation fit (points) within which the models that give a design compete on how fast
+#: it flies: a model that fits a point or two better but takes only a slow pole pair (an
+#: ArduCopter pitch ARX(4,3,1), λ = −2.8 ± 2.9j, rise 0.3 s) does not decide alone.
+FIT_NEAR_PCT = 3.0
 #: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
 #: it the model is not the vehicle, and every check run on the model proves nothing.
 MIN_FIT_PCT = 50.0
@@ -296,6 +300,28 @@ def _grid_designs(
                 yield d, ctl
 
 
+def _flies_as_wanted(
+    d: DominantPoleDesign,
+    ctl: RateController | None,
+    plant: Plant,
+    loop: OnboardLoop,
+) -> tuple[float, float | None, bool]:
+    """(phase margin as flown, flown overshoot, whether the flown step keeps the designed
+    overshoot within :data:`STEP_TOLERANCE`). The margin (frequency domain) is cheap; the
+    step is simulated only for a design with :data:`PM_WANTED` (otherwise the overshoot is
+    None)."""
+    try:
+        pm = flown_margins(d, loop, ctl, plant).pm_deg
+    except HexaError:
+        return -math.inf, None, False
+    if not math.isfinite(pm):
+        return -math.inf, None, False
+    if pm < PM_WANTED:
+        return pm, None, False
+    designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
+    return pm, flown_os, abs(flown_os - designed_os) <= STEP_TOLERANCE
+
+
 def tune_axis(
     axis: str,
     cont: Mapping[str, Any] | Plant,
@@ -305,10 +331,12 @@ def tune_axis(
     autopilot: str = "hexa-sitl",
     lam: complex | None = None,
     settings: Mapping[str, float] | None = None,
+    overshoot_max: float = math.inf,
 ) -> AxisTune:
     """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
     pair on the grid that passes the checks (phase and gain margin as flown, flown step
-    close to the design). Without a feasible design the result has no gains and says why.
+    close to the design, flown overshoot at most ``overshoot_max`` %). Without a feasible
+    design the result has no gains and says why.
 
     ``cont``: an identified model's ``continuous`` (or its ``{"num", "den", "delay"}``
     dict). Only grid pairs slower than ``omega_max`` (rad/s) are tried once a faster design
@@ -316,7 +344,9 @@ def tune_axis(
     arducopter, px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output
     limit (for ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step
     and the simulation rate; ``settings`` what the vehicle's controller keeps besides the
-    gains (:func:`_grid_designs`)."""
+    gains (:func:`_grid_designs`). ``overshoot_max``: the axis's design target for the
+    flown step (an autopilot profile's ``design_overshoot_max``); a pair that passes
+    everything else but overshoots more is used only when none keeps it, with a warning."""
     plant = as_continuous(cont)
     if lam is not None:
         try:
@@ -330,35 +360,45 @@ def tune_axis(
             )
     # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
     # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
-    # check's tolerance); failing that, the fastest with the margin, then the pair with the
-    # largest flown margin. Gain margins are reported but not used to choose: an identified
-    # plant with an unstable pole makes every stabilising loop conditionally stable
-    # (negative GM), as (6.14) was. The flown margins are cheap (frequency domain); the
-    # full check with its time simulation runs only on pairs that have the margin.
+    # check's tolerance) and the axis's overshoot bound; failing the bound, the fastest
+    # that passes the rest; failing that, the fastest with the margin, then the pair with
+    # the largest flown margin. Gain margins are reported but not used to choose: an
+    # identified plant with an unstable pole makes every stabilising loop conditionally
+    # stable (negative GM), as (6.14) was. The flown margins are cheap (frequency domain);
+    # the full check with its time simulation runs only on pairs that have the margin.
     best_pm: tuple[Any, float] | None = None  # largest flown margin seen
     first_ok = None  # fastest pair with the margin
+    first_tolerant = None  # fastest pair with the margin and the step, over the bound
     chosen = None
     screened = 0
+    bounded = math.isfinite(overshoot_max)
+    limit = 2 * FULL_CHECKS if bounded else FULL_CHECKS
     for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
-        try:
-            pm = flown_margins(d, loop, ctl, plant).pm_deg
-        except HexaError:
-            continue
+        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, plant, loop)
         if not math.isfinite(pm):
             continue
         if best_pm is None or pm > best_pm[1]:
             best_pm = ((d, ctl), pm)
-        if pm < PM_WANTED:
+        if flown_os is None:
             continue
         if first_ok is None:
             first_ok = (d, ctl)
-        designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
         screened += 1
-        if abs(flown_os - designed_os) <= STEP_TOLERANCE:
-            chosen = (d, ctl)
+        if tolerant:
+            if flown_os <= overshoot_max:
+                chosen = (d, ctl)
+                break
+            if first_tolerant is None:
+                first_tolerant = (d, ctl, flown_os)
+        if screened >= limit:
             break
-        if screened >= FULL_CHECKS:
-            break
+    bound_warning = ""
+    if chosen is None and first_tolerant is not None:
+        chosen = first_tolerant[:2]
+        bound_warning = (
+            f"flown overshoot {first_tolerant[2]:.0f} % > {overshoot_max:g} % (the {axis} "
+            "design target): no pole pair on the grid with the margin kept it"
+        )
     if chosen is None:
         chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
     if chosen is None:
@@ -368,7 +408,10 @@ def tune_axis(
             warnings=["no dominant pole pair on the grid gave gains the vehicle accepts"],
         )
     d, ctl = chosen
-    return result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
+    out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
+    if bound_warning:
+        out.warnings.append(bound_warning)
+    return out
 
 
 def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = DEFAULT_M):
@@ -449,6 +492,7 @@ def tune_from_models(
     m: float = DEFAULT_M,
     autopilot: str = "hexa-sitl",
     settings: Mapping[str, float] | None = None,
+    overshoot_max: float = math.inf,
 ) -> tuple[AxisTune, Any]:
     """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
     that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
@@ -457,10 +501,12 @@ def tune_from_models(
     only grid poles slower than that (rad/s). With ``lam`` None the
     pole pair comes from the grid (:func:`tune_axis`) and a design that keeps
     :data:`PM_WANTED` as flown and at most :data:`DESIGNED_OS_MAX` overshoot is preferred
-    to the next model's; with ``lam`` given, the first model that takes it is used.
-    ``autopilot`` and ``settings``: the rate controller the gains are for, as in
-    :func:`tune_axis` (a given ``lam`` is placed for hexa-sitl's). Returns (tune, model
-    used)."""
+    to the next model's; the models fitting within :data:`FIT_NEAR_PCT` points of the
+    first one with such a design compete with it, and the design whose flown step rises
+    fastest is used (:func:`fastest_flown`). With ``lam`` given, the first model that takes
+    it is used. ``autopilot``, ``settings`` and ``overshoot_max``: the rate controller the
+    gains are for and the axis's design target, as in :func:`tune_axis` (a given ``lam`` is
+    placed for hexa-sitl's). Returns (tune, model used)."""
     ranked = [best] + sorted(
         (x for x in models if x is not best),
         key=lambda x: -(x.fit_sim if x.fit_sim is not None else -1e9),
@@ -480,17 +526,28 @@ def tune_from_models(
     m_grid = _m_grid(m)
     fallback = None  # the first feasible design
     with_margin = None  # the first with the phase margin but a wild designed step
+    good: list[tuple[AxisTune, Any]] = []  # designs with the margin and a calm step
     last_refusal = ""
     for m_try in m_grid:
         for model, cont in plants:
+            if good and model.fit_sim < good[0][1].fit_sim - FIT_NEAR_PCT:
+                continue
             tu = tune_axis(
-                axis, cont, loop, m_try, omega_max, autopilot, lam=lam, settings=settings
+                axis,
+                cont,
+                loop,
+                m_try,
+                omega_max,
+                autopilot,
+                lam=lam,
+                settings=settings,
+                overshoot_max=overshoot_max,
             )
             if not tu.params:
                 last_refusal = tu.warnings[-1] if tu.warnings else ""
                 continue
             _named(tu, model).source = source
-            if m_try != m_grid[0] or model is not best:
+            if (m_try != m_grid[0] or model is not best) and not good:
                 tu.warnings.insert(
                     0,
                     f"designed on {model.name} with m = {m_try:g}: the best "
@@ -501,11 +558,14 @@ def tune_from_models(
                 return tu, model  # the pole pair asked for, on the best model that takes it
             margin = tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED
             if margin and tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX:
-                return tu, model
+                good.append((tu, model))
+                continue
             if margin and with_margin is None:
                 with_margin = (tu, model)
             if fallback is None:
                 fallback = (tu, model)
+        if good:
+            return fastest_flown(good)
     chosen = with_margin or fallback
     if chosen is None:
         warnings = ["no identified model gave a feasible design"]
@@ -529,6 +589,31 @@ def tune_from_models(
     return chosen
 
 
+def fastest_flown(candidates: Sequence[tuple[AxisTune, Any]]) -> tuple[AxisTune, Any]:
+    """Of designs on models that fit nearly alike (the first is the best-fitting one's),
+    the one whose step as flown (:attr:`AxisTune.flown`) rises fastest; the first on a tie.
+    A choice other than the first says so in its first warning."""
+    first = candidates[0]
+
+    def rise(c: tuple[AxisTune, Any]) -> float:
+        r = c[0].flown.get("rise_s", math.inf)
+        return r if r is not None and math.isfinite(r) else math.inf
+
+    chosen = min(candidates, key=rise)  # min keeps the first of equals
+    if chosen is first or not rise(chosen) < rise(first):
+        return first
+    tu, model = chosen
+    if tu.warnings and tu.warnings[0].startswith(f"designed on {model.name} with m = "):
+        tu.warnings.pop(0)
+    tu.warnings.insert(
+        0,
+        f"designed on {model.name} ({model.fit_sim:.1f} % fit): its flown step rises in "
+        f"{rise(chosen) * 1000:.0f} ms, that of {first[1].name} ({first[1].fit_sim:.1f} %, "
+        f"within {FIT_NEAR_PCT:g} points) in {rise(first) * 1000:.0f} ms",
+    )
+    return chosen
+
+
 def _named(tu: AxisTune, model) -> AxisTune:
     """Name the model ``tu`` was designed on (or, without a design, the best one)."""
     tu.model = model.name
@@ -546,9 +631,16 @@ def ident_and_tune(
     m: float = DEFAULT_M,
     autopilot: str = "hexa-sitl",
     settings: Mapping[str, float] | None = None,
+    overshoot_max: float = math.inf,
+    process_types: Sequence[str] = (),
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
-    """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` as
-    in :func:`tune_axis`); returns (tune, model used, summary row).
+    """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` and
+    ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
+
+    ``process_types``: process models fitted besides identification's own when it chose
+    another type (an autopilot profile's ``competing_process_types``); they compete in
+    :func:`tune_from_models` like the other models, by fit and, within
+    :data:`FIT_NEAR_PCT`, by how fast their design flies.
 
     Raises
     ------
@@ -559,7 +651,22 @@ def ident_and_tune(
     from hexagcs.ident.pipeline import identify
 
     r = identify(est, validation=val, truth=truth)
-    how = {"lam": lam, "m": m, "autopilot": autopilot, "settings": settings}
+    for ptype in process_types:
+        if any(x.structure == "process" and x.orders.get("type") == ptype for x in r.models):
+            continue
+        try:
+            extra = identify(est, "process", ptype, validation=val, truth=truth)
+        except HexaError:
+            continue
+        r.models.append(extra.models[0])
+        r.truth.update(extra.truth)
+    how = {
+        "lam": lam,
+        "m": m,
+        "autopilot": autopilot,
+        "settings": settings,
+        "overshoot_max": overshoot_max,
+    }
     tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
     if not tu.params:
         # The models of the default structures gave no design: an ARX whose continuous form
@@ -574,12 +681,15 @@ def ident_and_tune(
             model = extra.models[0]
             r.models.append(model)
             r.truth.update(extra.truth)
-            tu, used = tune_from_models(axis, [model], model, loop, **how)
-            if tu.params:
-                tu.warnings.insert(
+            tried, tried_on = tune_from_models(axis, [model], model, loop, **how)
+            if tried.params:
+                tried.warnings.insert(
                     0, f"designed on {model.name}: no default model gave a feasible design"
                 )
+                tu, used = tried, tried_on
                 break
+        # Without a design on a fallback either, the axis keeps why the default models
+        # gave none (not that the last fallback fitted poorly).
     tu.source = TuneSource(r.models, r.best, r.val)
     summ = to_summary_dict(used)
     row = {
