@@ -11,9 +11,10 @@ defaults, parameters wiped: the same starting gains), one after the other:
 
 Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the gains:
 the campaign's flight, AutoTune's flight), ``wall_s``, ``verify_flight_s`` and per axis
-P, I, D and what the verification measured (``overshoot_pct``, ``rise_s`` 10–90 % of the
-step, ``track_rms_dps``: RMS of the measured rate minus its target over the step and the
-doublet); then the goals (hexagcs's flight at most a third of AutoTune's; on every axis
+P, I, D and what the verification measured (``overshoot_pct`` against the median of the
+target the rate loop flew, ``overshoot_vs_stick_pct`` against the stick's 20°/s, ``rise_s``
+10–90 % of the step, ``track_rms_dps``: RMS of the measured rate minus its target over the
+step and the doublet); then the goals (hexagcs's flight at most a third of AutoTune's; on every axis
 its rise within 1.2× of AutoTune's and its overshoot at most AutoTune's + 5 points), the
 speedup and the load average. With ``--repeats N`` every figure is the median of N pairs
 of runs (each run's figures under ``runs``), and the goals are judged on the medians.
@@ -42,7 +43,7 @@ from arducopter import ENV_VAR, ArduCopterSitl  # noqa: E402
 from hexagcs.autopilots import ArduCopter  # noqa: E402
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune  # noqa: E402
-from hexagcs.tune.autotune import autotune, verify  # noqa: E402
+from hexagcs.tune.autotune import STEP_DEG_S, autotune, verify  # noqa: E402
 
 #: Lockstep speedup of the SITL: ArduCopter's loop, EKF and MAVLink stay reliable there
 #: on two shared cores (about 10–30× real time reached), and the stick stream of the
@@ -68,6 +69,24 @@ def track_rms_dps(verify_dir: Path, axis: str) -> float | None:
     return float(np.sqrt(np.mean(e**2)))
 
 
+def stick_overshoot_pct(verify_dir: Path, axis: str) -> float | None:
+    """Peak of the measured rate over the step the stick commanded (20°/s), in %: the
+    verification's overshoot is read against the median of the target the rate loop was
+    given (RATE.RDes), which ACRO's attitude hold keeps above the stick's rate while a slow
+    loop catches up."""
+    path = verify_dir / "datasets" / f"{axis}_step_up.npz"
+    if not path.exists():
+        return None
+    z = np.load(path)
+    y, ref = z["y"], z["ref"]
+    on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    if on.size < 5:
+        return None
+    sign = np.sign(np.median(ref[on]))
+    peak = float(np.max(y[on[0] : on[-1] + 1] * sign))
+    return max(0.0, peak / math.radians(STEP_DEG_S) - 1.0) * 100.0
+
+
 def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> dict:
     names = ArduCopter().rate_gain_names(axis)
     return {
@@ -75,6 +94,7 @@ def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> di
         "I": _r(gains.get(names.i), 5),
         "D": _r(gains.get(names.d), 6),
         "overshoot_pct": _r(verified.get("overshoot_pct"), 2),
+        "overshoot_vs_stick_pct": _r(stick_overshoot_pct(verify_dir, axis), 2),
         "rise_s": _r(verified.get("rise_s"), 4),
         "track_rms_dps": _r(track_rms_dps(verify_dir, axis), 3),
     }
