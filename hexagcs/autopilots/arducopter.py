@@ -190,9 +190,10 @@ class ArduCopter(Profile):
     rate_output_limit = 1.0
     controller = "arducopter"
     # Yaw flies its steps in ACRO under the attitude hold (ATC_ANG_YAW_P), which adds the
-    # heading the rate loop lagged by: designs whose flown step overshot 19 % overshot
-    # 27-34 % in the verification, against AutoTune's 21 %; the yaw loop rose three times
-    # faster than AutoTune's, and a damped design gives some of that back for less overshoot.
+    # heading the rate loop lagged by: designs whose flown step overshot 19 % (ζ 0.7,
+    # 12 rad/s) overshot 27-34 % in the verification, against AutoTune's 21 %, rising three
+    # times faster. Held to 10 % (ζ 0.9, 8 rad/s: 8 % flown) they overshot 24.8-27.0 % and
+    # rose in 73-86 ms against AutoTune's 210-240 ms.
     design_overshoot_max: Mapping[str, float] = {"yaw": 10.0}
     # Two lags without a zero (the motors' and the body's) beside identification's pick: on
     # a roll campaign its process pick was a P2DIZ whose slow zero no pole pair could
