@@ -152,3 +152,33 @@ def test_a_saturated_sweep_is_identified_from_what_the_motors_delivered(tmp_path
     err_logged = _worst_error_db(dataclasses.replace(delivered, u=u_logged), truths["yaw"], band)
     assert err_logged > 1.2, err_logged  # the clipping taken in as dynamics
     assert err_delivered < 1.0 and err_delivered < 0.7 * err_logged, (err_delivered, err_logged)
+
+
+def test_identification_keeps_the_input_whose_closed_loop_fits_validate_better(tmp_path):
+    from pathlib import Path
+
+    from hexagcs.campaigns.mission import load_mission
+    from hexagcs.ident.pipeline import _as_input, identify
+    from hexagcs.ident.truth import compare_to_truth
+
+    thesis = Path(__file__).parent.parent / "missions" / "thesis_sim.toml"
+    camp = fly_headless(load_mission(thesis), tmp_path / "c", seed=1)
+    sets, truths = read_campaign(camp)
+    kept = {}
+    # the yaw sweep reached 2 Hz, the roll sweep 5 Hz
+    for axis, band in (("yaw", (0.3, 2.0)), ("roll", (0.3, 4.0))):
+        est, val = sets[axis]
+        assert est.u_logged is not None and val.u_logged is not None
+        r = identify(est, validation=val, structure=["arx", "fd"])
+        kept[axis] = r.choice["input"]
+        logged = kept[axis] == "logged"
+        np.testing.assert_array_equal(r.raw_est.u, est.u_logged if logged else est.u)
+        assert r.choice["reason"].count("input: ") == 1
+        other = identify(_as_input(est, not logged), validation=_as_input(val, not logged),
+                         structure=["arx", "fd"])  # fmt: skip
+        near = compare_to_truth(r.best, truths[axis], band, hold_ts=r.est.hold_ts)
+        far = compare_to_truth(other.best, truths[axis], band, hold_ts=r.est.hold_ts)
+        assert near.mag_max_db < far.mag_max_db, (axis, near.summary(), far.summary())
+    # what the motors delivered on yaw (the clipping cost it 1.7 dB as logged); the logged
+    # output on roll (there, the delivered torque overstated by the thrust's square law)
+    assert kept == {"yaw": "delivered", "roll": "logged"}

@@ -135,21 +135,3 @@ def test_an_unstable_model_is_judged_over_windows_and_said_to_diverge():
     assert m.fit_sim == pytest.approx(m.fit_window)
     assert -100.0 < m.fit_est < 100.0 and -100.0 < m.fit_sim < 100.0, (m.fit_est, m.fit_sim)
     assert window_fit(m, u, y) == pytest.approx(m.fit_sim)
-
-
-def test_a_direct_model_must_beat_the_closed_loop_one_by_the_margin(records):
-    from dataclasses import replace
-
-    from hexagcs.ident.pipeline import CLOSED_LOOP_PREFERENCE, choice_reason, choose_structure
-
-    est, val = records
-    r = identify(est, ["arx", "fd"], validation=val, band_hz=BAND, prepare_data=False)
-    direct, closed = r.models
-    assert direct.structure == "arx" and closed.structure == "fd"
-    near = replace(direct, fit_sim=closed.fit_sim + CLOSED_LOOP_PREFERENCE - 0.5)
-    assert choose_structure([near, closed], "sim") is closed
-    reason = choice_reason([near, closed], closed, "sim")["reason"]
-    assert reason.startswith(f"{closed.name} (frequency-domain") and "kept over arx" in reason
-    far = replace(direct, fit_sim=closed.fit_sim + CLOSED_LOOP_PREFERENCE + 0.5)
-    assert choose_structure([far, closed], "sim") is far
-    assert "has the highest" in choice_reason([far, closed], far, "sim")["reason"]

@@ -33,7 +33,8 @@ def test_recommended_mission_meets_the_goals_on_every_axis(tmp_path, seed):
 
 
 def test_thesis_campaign_meets_its_goals_on_every_axis(tmp_path):
-    # seed 3: a direct ARX fit of the yaw validated best and was 3.6 dB off the truth at 4 Hz
+    # seed 3: a direct ARX fit of the logged yaw output validated best and was 3.6 dB off the
+    # truth at 4 Hz
     camp = fly_headless(load_mission(THESIS), tmp_path / "c", seed=3)
     manifest = json.loads((camp / "manifest.json").read_text())
     chirps = [d for d in manifest["datasets"] if d["use"] == "estimation"]
@@ -42,6 +43,7 @@ def test_thesis_campaign_meets_its_goals_on_every_axis(tmp_path):
     assert min_fit is None
     for axis, sc in score_campaign(camp).items():
         assert sc.meets(axis, goals, min_fit), (axis, sc)
+        assert "input: " in sc.reason
 
 
 def test_headless_campaign_reads_as_a_flown_one(tmp_path):

@@ -42,7 +42,7 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     if missing:
         raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
     numeric = {}
-    for k in (*REQUIRED, "hold_hz", "exc", "filter_hz"):
+    for k in (*REQUIRED, "hold_hz", "exc", "filter_hz", "u_logged"):
         if k not in cols:
             continue
         col = np.asarray(cols[k])
@@ -56,9 +56,12 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     exc = numeric.get("exc")
     # an excitation column that never moves (a pilot-flown record) is no instrument
     r = exc if exc is not None and exc.shape == numeric["u"].shape and np.ptp(exc) > 0 else None
+    # the controller output as logged, where u is what the motors delivered (a campaign's)
+    logged = numeric.get("u_logged")
     return IdData(
         t=numeric["t"], u=numeric["u"], y=numeric["y"], name=path.name, axis=axis,
         hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0, r=r, filter_hz=filter_hz,
+        u_logged=logged if logged is not None and logged.shape == numeric["u"].shape else None,
     )  # fmt: skip
 
 

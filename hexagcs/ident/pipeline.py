@@ -10,7 +10,7 @@ Appendix B.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
@@ -230,48 +230,76 @@ def _merit_text(m: Model, criterion: str) -> str:
             + (f" over {WINDOW_S:g} s windows (it is unstable)" if windows else ""))  # fmt: skip
 
 
-#: Validation fit (% points) by which a direct model must beat the best closed-loop one (the
-#: excitation as instrument) to be chosen. A direct fit in closed loop is biased by the noise
-#: the controller feeds back and can validate well on one short record by chance: on the
-#: thesis's roll an ARX model validated 2.4 points above the frequency-domain fit and was
-#: 15.6° off the truth at 0.3 Hz, the frequency-domain fit 2°.
-CLOSED_LOOP_PREFERENCE = 3.0
+def _as_input(data: IdData | None, logged: bool) -> IdData | None:
+    """``data`` with u as delivered (``logged`` False) or as logged, without the other."""
+    if data is None:
+        return None
+    u = data.u_logged if logged and data.u_logged is not None else data.u
+    return replace(data, u=u, u_logged=None)
 
 
-def _closed_loop(m: Model) -> bool:
-    return structures.get(m.structure).method != "direct"
+def _identify_either_input(data: IdData, validation: IdData | None, kw: dict) -> IdentResult:
+    """Identify from what the motors delivered and from the logged output, and keep the
+    input whose closed-loop fits validate better; say which in the result's ``choice``.
 
+    Neither input is right everywhere: recovering the clipped motors' torque through the
+    linear mixer ignores that thrust goes with the square of rotor speed. On hexa-sitl's
+    yaw, flown as the thesis flew it, the delivered controls took the frequency response
+    from 1.7 dB under the truth to 0.8 dB over it; on its roll the logged output had been
+    within 0.5 dB and the delivered one was 0.8 dB over. The closed-loop fits (excitation
+    as instrument) decide, because their validation tells which input a linear model of
+    u → y describes; a direct fit, biased by the fed-back noise, can validate well on one
+    record by chance (an ARX model of that yaw validated 4 points better than the
+    frequency-domain fit and was 3.6 dB off the truth at 4 Hz).
+    """
+    requested = kw["structure"]
+    names = (list(structures.default_names()) if requested is None
+             else [requested] if isinstance(requested, str) else list(requested))  # fmt: skip
+    closed = [n for n in names
+              if structures.get(n).method != "direct" and not structures.get(n).usable(data)]  # fmt: skip
+    # the closed-loop fits alone judge the inputs (cheap); then the full set on the one kept
+    judge_kw = {**kw, "structure": closed} if closed and kw["orders"] is None else kw
+    results, errors = {}, []
+    for logged in (False, True):
+        try:
+            results[logged] = identify(_as_input(data, logged),
+                                       validation=_as_input(validation, logged), **judge_kw)  # fmt: skip
+        except IdentError as exc:
+            errors.append(exc)
+    if not results:
+        raise errors[0]
+    crit = kw["criterion"]
 
-def choose_structure(models: Sequence[Model], criterion: str) -> Model:
-    """The model of the best validation fit, unless it is a direct one and a closed-loop
-    model comes within :data:`CLOSED_LOOP_PREFERENCE` of it: then that one."""
-    best = max(models, key=lambda m: _merit(m, criterion))
-    closed = [m for m in models if _closed_loop(m)]
-    if _closed_loop(best) or not closed:
-        return best
-    alt = max(closed, key=lambda m: _merit(m, criterion))
-    return (
-        alt if _merit(alt, criterion) >= _merit(best, criterion) - CLOSED_LOOP_PREFERENCE else best
-    )
+    def judge(res: IdentResult) -> Model:
+        closed_fits = [m for m in res.models if structures.get(m.structure).method != "direct"]
+        return max(closed_fits or res.models, key=lambda m: _merit(m, crit))
+
+    pick = max(results, key=lambda lg: _merit(judge(results[lg]), crit))
+    mine = judge(results[pick])
+    other = judge(results[not pick]) if len(results) == 2 else None
+    r = results[pick]
+    if judge_kw is not kw:
+        r = identify(_as_input(data, pick), validation=_as_input(validation, pick), **kw)
+    names_of = {False: "the controls the motors delivered", True: "the controller output as logged"}
+    r.choice["input"] = "logged" if pick else "delivered"
+    why = f"input: {names_of[pick]} (a motor clipped in the record)"
+    if other is not None:
+        why += (f": {mine.name} {_merit_text(mine, crit)} against {other.name} "
+                f"{_merit_text(other, crit)} with {names_of[not pick]}")  # fmt: skip
+    r.choice["reason"] += f"; {why}"
+    return r
 
 
 def choice_reason(models: Sequence[Model], best: Model, criterion: str) -> dict:
     """Which model ``identify`` chose, by which method, and why, for reports and ``--json``."""
     st = structures.get(best.structure)
     others = sorted((m for m in models if m is not best), key=lambda m: -_merit(m, criterion))
-    top = others[0] if others else None
-    if top is not None and _merit(top, criterion) > _merit(best, criterion):
-        reason = (
-            f"{best.name} ({st.method}), {_merit_text(best, criterion)}, the best closed-loop "
-            f"model, kept over {top.name} ({structures.get(top.structure).method}), "
-            f"{_merit_text(top, criterion)}: within {CLOSED_LOOP_PREFERENCE:g} points, and a "
-            "direct fit in closed loop is biased by the noise the controller feeds back"
+    reason = f"{best.name} ({st.method}) has the highest: {_merit_text(best, criterion)}"
+    if others:
+        o = others[0]
+        reason += (
+            f"; next {o.name} ({structures.get(o.structure).method}), {_merit_text(o, criterion)}"
         )
-    else:
-        reason = f"{best.name} ({st.method}) has the highest: {_merit_text(best, criterion)}"
-        if top is not None:
-            reason += (f"; next {top.name} ({structures.get(top.structure).method}), "
-                       f"{_merit_text(top, criterion)}")  # fmt: skip
     return {"model": best.name, "structure": best.structure, "method": st.method,
             "criterion": criterion, "reason": reason}  # fmt: skip
 
@@ -417,6 +445,12 @@ def identify(
     -------
     IdentResult
     """
+    if data.u_logged is not None or (validation is not None and validation.u_logged is not None):
+        kw = dict(structure=structure, orders=orders, split_fraction=split_fraction,
+                  prepare_data=prepare_data, detrend=detrend, cutoff_hz=cutoff_hz,
+                  resample_hz=resample_hz, band_hz=band_hz, k_pred=k_pred, criterion=criterion,
+                  truth=truth, max_lag=max_lag, mapper=mapper)  # fmt: skip
+        return _identify_either_input(data, validation, kw)
     if validation is None:
         raw_est, raw_val = split(data, split_fraction)
     else:
@@ -495,7 +529,7 @@ def identify(
         if shift and m.continuous is not None:
             m.continuous = m.continuous.with_delay(m.continuous.delay + shift)
 
-    best = choose_structure(models, criterion)
+    best = max(models, key=lambda m: _merit(m, criterion))
     result = IdentResult(
         axis=axis, raw_est=raw_est, est=est, val=val, models=models, best=best,
         choice=choice_reason(models, best, criterion),

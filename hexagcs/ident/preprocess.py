@@ -57,6 +57,11 @@ class IdData:
         The known excitation at the same samples (a campaign dataset's ``exc``), or None.
         The closed-loop methods use it as instrument (:mod:`hexagcs.ident.closedloop`);
         preparation treats it as it treats u.
+    u_logged
+        The controller output as the vehicle logged it, where ``u`` is what the motors
+        delivered instead (the two differ where a motor sat at its limit; see
+        :mod:`hexagcs.campaigns.actuators`), or None. ``identify`` fits both and keeps the
+        input whose models validate better.
     loop
         The onboard controller the record was flown with
         (:class:`hexagcs.ident.closedloop.KnownLoop`), or None.
@@ -88,12 +93,13 @@ class IdData:
     r: np.ndarray | None = None
     loop: object | None = None
     filter_hz: float = 0.0
+    u_logged: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
         arrays = {}
-        for key in ("t", "u", "y", "r"):
-            if key == "r" and self.r is None:
+        for key in ("t", "u", "y", "r", "u_logged"):
+            if key in ("r", "u_logged") and getattr(self, key) is None:
                 continue
             arr = np.asarray(getattr(self, key), dtype=float)
             if arr.ndim > 1:
@@ -109,6 +115,7 @@ class IdData:
             raise IdentError(
                 f"{label}t, u, y"
                 + (", r" if "r" in n else "")
+                + (", u_logged" if "u_logged" in n else "")
                 + " differ in length ("
                 + ", ".join(str(v) for v in n.values())
                 + ")"
@@ -156,10 +163,13 @@ class IdData:
         return 1.0 / self.Ts
 
     def with_signals(self, u: np.ndarray, y: np.ndarray, r: np.ndarray | None = None) -> IdData:
-        """The record with new u and y (and r, when it has one: ``r`` is then required)."""
+        """The record with new u and y (and r, when it has one: ``r`` is then required).
+
+        ``u_logged`` is dropped: it describes the old u.
+        """
         if self.r is not None and r is None:
             raise ValueError("with_signals: this record has an excitation r, pass its new values")
-        return replace(self, u=u, y=y, r=r if self.r is not None else None)
+        return replace(self, u=u, y=y, r=r if self.r is not None else None, u_logged=None)
 
     def _map(self, fn) -> IdData:
         """u, y (and r) each passed through ``fn``."""
@@ -254,7 +264,9 @@ def split(data: IdData, fraction: float = 2.0 / 3.0) -> tuple[IdData, IdData]:
     def part(sl: slice, tag: str) -> IdData:
         name = f"{data.name}[{tag}]" if data.name else tag
         r = None if data.r is None else data.r[sl]
-        return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], r=r, name=name)
+        logged = None if data.u_logged is None else data.u_logged[sl]
+        return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], r=r, name=name,
+                       u_logged=logged)  # fmt: skip
 
     return part(slice(0, k), "est"), part(slice(k, None), "val")
 

@@ -252,12 +252,6 @@ TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
 #: 3-pole one on a validation record with coloured sensor noise, and was 2.7° off the truth
 #: where the 3-pole one was 5.4°.
 TF_SIM_TOLERANCE = 3.0
-#: A fit with more parameters that validates no worse is taken instead when its weighted
-#: frequency-domain cost is this many times smaller: the slow modes a short validation
-#: record hardly sees (hexa-sitl's roll pendulum pair at 0.43 ± 0.79j rad/s: the 4-pole fit,
-#: at half the 3-pole one's cost and 0.7 points better on the doublet, is within 1.4 dB of
-#: the truth at 0.1-0.3 Hz, the 3-pole one 7.8 dB).
-TF_COST_GAIN = 1.5
 
 
 def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False) -> Model:
@@ -268,9 +262,7 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     from its own initial state (``closedloop.window_fit``): a window's fit is always the
     easier one, and the candidates must meet the same measure.
 
-    A candidate with more parameters is taken instead when it validates no worse and its
-    frequency-domain cost is :data:`TF_COST_GAIN` times smaller. The cost alone rewards a
-    candidate that fits a ripple of the estimate: on
+    The fit's own cost rewards a candidate that fits a ripple of the estimate: on
     hexa-sitl's yaw, flown as the thesis flew it, a 4-pole fit with a nearly cancelling
     right-half-plane pair and no delay had the least cost and was 13° off the truth at
     4 Hz, beyond the 2 Hz the sweep reached; the 3-pole fit with a delay that validation
@@ -287,16 +279,8 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
 
     fits = [merit(m) for m in models]
     best = max(fits)
-    pairs = list(zip(models, fits, strict=True))
-    ok = [(m, f) for m, f in pairs if f >= best - TF_SIM_TOLERANCE]
-    start, start_fit = min(ok, key=lambda mf: (mf[0].n_params, -mf[1]))
-    richer = [m for m, f in pairs if m.n_params > start.n_params and f >= start_fit
-              and m.loss * TF_COST_GAIN <= start.loss]  # fmt: skip
-    if not richer:
-        return start
-    # of those, the fewest parameters at about the least cost (a far zero adds nothing)
-    least = min(m.loss for m in richer)
-    return min((m for m in richer if m.loss <= 1.1 * least), key=lambda m: (m.n_params, m.loss))
+    ok = [(m, f) for m, f in zip(models, fits, strict=True) if f >= best - TF_SIM_TOLERANCE]
+    return min(ok, key=lambda mf: (mf[0].n_params, -mf[1]))[0]
 
 
 def _fd_fit(data, orders, band_hz, indirect: bool) -> Model:
