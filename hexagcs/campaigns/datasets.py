@@ -301,14 +301,12 @@ def write_datasets(
     for w in windows:
         m = w.manoeuvre
         data = cut(log, w, mission.rate_hz, signals)
-        if clipped is not None:
-            logged_u = cut(logged, w, mission.rate_hz, signals)["u"]
-            if np.any(logged_u != data["u"]):
-                # both inputs go to identification, which keeps the one that validates better
-                data["u_logged"] = logged_u
         u_msg, u_field = _need(signals.u, m.axis, "controller output")
         t_us = np.asarray(log[u_msg]["TimeUS"], dtype=np.int64)
         in_window = (t_us >= w.start_us) & (t_us <= w.end_us)
+        if clipped is not None and clipped[in_window].any():
+            # both inputs go to identification, which keeps the one that validates better
+            data["u_logged"] = cut(logged, w, mission.rate_hz, signals)["u"]
         u_loop = _field(logged, u_msg, u_field)[in_window]
         saturated = round(saturated_fraction(u_loop, out_max), 4)
         at_limit = round(float(np.mean(clipped[in_window])), 4) if clipped is not None else None

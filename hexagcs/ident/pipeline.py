@@ -230,6 +230,14 @@ def _merit_text(m: Model, criterion: str) -> str:
             + (f" over {WINDOW_S:g} s windows (it is unstable)" if windows else ""))  # fmt: skip
 
 
+def _structure_names(structure: str | Sequence[str] | None, data: IdData) -> list[str]:
+    """The structures asked for; None: the registry's defaults, the closed-loop methods only
+    where the record holds what they need."""
+    if structure is None:
+        return [s for s in structures.default_names() if not structures.get(s).usable(data)]
+    return [structure] if isinstance(structure, str) else list(structure)
+
+
 def _as_input(data: IdData | None, logged: bool) -> IdData | None:
     """``data`` with u as delivered (``logged`` False) or as logged, without the other."""
     if data is None:
@@ -252,9 +260,7 @@ def _identify_either_input(data: IdData, validation: IdData | None, kw: dict) ->
     record by chance (an ARX model of that yaw validated 4 points better than the
     frequency-domain fit and was 3.6 dB off the truth at 4 Hz).
     """
-    requested = kw["structure"]
-    names = (list(structures.default_names()) if requested is None
-             else [requested] if isinstance(requested, str) else list(requested))  # fmt: skip
+    names = _structure_names(kw["structure"], data)
     closed = [n for n in names
               if structures.get(n).method != "direct" and not structures.get(n).usable(data)]  # fmt: skip
     # the closed-loop fits alone judge the inputs (cheap); then the full set on the one kept
@@ -475,13 +481,7 @@ def identify(
         band_hz = (lo, min(cut, 0.45 * est.fs) if cut else 0.45 * est.fs)
     check_excitation(est, band_hz)
 
-    if structure is None:
-        # the closed-loop methods only where the record holds what they need
-        names = [s for s in structures.default_names() if not structures.get(s).usable(est)]
-    elif isinstance(structure, str):
-        names = [structure]
-    else:
-        names = list(structure)
+    names = _structure_names(structure, est)
     chosen = {s: structures.get(s) for s in names}
     for st in chosen.values():
         why = st.usable(est)

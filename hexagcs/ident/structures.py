@@ -268,6 +268,7 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     4 Hz, beyond the 2 Hz the sweep reached; the 3-pole fit with a delay that validation
     prefers was 2° off.
     """
+    from hexagcs.ident.orders import choose
     from hexagcs.ident.validate import compare
 
     windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
@@ -277,10 +278,9 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
                else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
         return fit if np.isfinite(fit) else -np.inf
 
-    fits = [merit(m) for m in models]
-    best = max(fits)
-    ok = [(m, f) for m, f in zip(models, fits, strict=True) if f >= best - TF_SIM_TOLERANCE]
-    return min(ok, key=lambda mf: (mf[0].n_params, -mf[1]))[0]
+    # the order selection's own rule (fewest parameters within the tolerance), on these fits
+    rows = [{"n_params": m.n_params, "fit_val": merit(m), "model": m} for m in models]
+    return choose(rows, "sim", TF_SIM_TOLERANCE)["model"]
 
 
 def _fd_fit(data, orders, band_hz, indirect: bool) -> Model:
