@@ -96,9 +96,14 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     assert summary["autopilot"].startswith("ArduCopter")
     roll = summary["axes"]["roll"]
     assert roll["fit"] >= 50 and roll["lam"] is not None, roll["warnings"]
-    # AC_PID's parameters, the vehicle's own filters kept
+    # AC_PID's parameters: the vehicle's target and error filters kept, its derivative
+    # filter or twice it; the target's acceleration limit from the model, in ArduPilot's
+    # documented range
     assert set(GAINS) <= set(roll["params"])
     assert roll["params"]["ATC_RAT_RLL_FLTT"] == 20.0 and roll["params"]["ATC_RAT_RLL_FLTE"] == 0.0
+    assert roll["params"]["ATC_RAT_RLL_FLTD"] in (20.0, 40.0)
+    assert 30000.0 <= roll["params"]["ATC_ACCEL_R_MAX"] <= 180000.0
+    assert any(n.startswith("ATC_ACCEL_R_MAX") for n in roll["notes"]), roll["notes"]
     assert roll["kp"] > 0 and roll["ki"] > 0
     # the design flies (the discrete AC_PID against the model) as it promises
     # (45° or more; where no model of this flight gave one, at least the check's 30° and
@@ -112,11 +117,13 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     assert 0.7 < v["doublet_peak_ratio"] < 1.6, v
     assert summary["timings"]["verify_flight_s"] > 5.0
     # on the vehicle: the new gains; on disk: the ones they replaced
-    on_vehicle = _read(sitl.address, (*GAINS, "LOG_BITMASK", "ACRO_TRAINER", "FS_GCS_ENABLE"))
-    for name in GAINS:
+    uploaded = (*GAINS, "ATC_RAT_RLL_FLTD", "ATC_ACCEL_R_MAX")
+    on_vehicle = _read(sitl.address, (*uploaded, "LOG_BITMASK", "ACRO_TRAINER", "FS_GCS_ENABLE"))
+    for name in uploaded:
         assert math.isclose(on_vehicle[name], roll["params"][name], rel_tol=1e-5), name
     previous = paramfile.load(out / "previous.param")
     assert math.isclose(previous["ATC_RAT_RLL_P"], 0.135, rel_tol=1e-5)
+    assert previous["ATC_ACCEL_R_MAX"] == 110000.0
     # what the two flights set for themselves is back
     assert on_vehicle["LOG_BITMASK"] == 180222
     assert on_vehicle["ACRO_TRAINER"] == 2 and on_vehicle["FS_GCS_ENABLE"] == 0

@@ -23,7 +23,9 @@ def test_tuned_gains_upload_and_read_back(arducopter_module, tmp_path, capsys):
                "--gains", str(gains)])  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     values = paramfile.load(gains)
-    assert len(values) == 8 and values["ATC_RAT_RLL_P"] != 0.135
+    # AC_PID's eight and the target's acceleration limit
+    assert len(values) == 9 and values["ATC_RAT_RLL_P"] != 0.135
+    assert values["ATC_ACCEL_R_MAX"] != 110000.0
     capsys.readouterr()
     rc = main(["--connect", arducopter_module.address, "--json", "params", "upload", str(gains)])
     out = capsys.readouterr().out

@@ -2,7 +2,9 @@
 parameter file format."""
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from hexagcs import paramfile, qgcparams
@@ -28,7 +30,13 @@ def test_arducopter_param_file_loads_back(tmp_path, capsys):
     assert res["autopilot"] == "arducopter" and res["rate_hz"] == 400
     loaded = paramfile.load(gains)
     names = {f"ATC_RAT_RLL_{s}" for s in ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE", "FLTD")}
-    assert set(loaded) == names
+    # and the target's acceleration limit from the model: a quarter of its 54 rad/s² per
+    # unit of output (2000/((s + 0.49)(s + 33.8)), where its impulse response turns)
+    assert set(loaded) == names | {"ATC_ACCEL_R_MAX"}
+    p1, p2 = sorted(-np.roots([0.03, 1.03, 0.5]).real)
+    t_peak = math.log(p2 / p1) / (p2 - p1)
+    peak = 60.0 / 0.03 / (p2 - p1) * (math.exp(-p1 * t_peak) - math.exp(-p2 * t_peak))
+    assert loaded["ATC_ACCEL_R_MAX"] == pytest.approx(0.25 * math.degrees(peak) * 100, abs=60)
     assert paramfile.diff(loaded, res["params"]) == []
     # ArduPilot's P, I, D are the parallel gains on the error in rad/s: 1:1 with the design
     assert loaded["ATC_RAT_RLL_P"] == pytest.approx(res["KP"], rel=1e-5)
@@ -109,7 +117,12 @@ def test_autotune_axis_designs_for_arducopter():
     model = {"num": [12640.0], "den": [1.0, 34.32, 170.4], "delay": 0.00375}
     r = tune_axis("roll", model, loop, autopilot="arducopter")
     assert set(r.params) == {f"ATC_RAT_RLL_{s}" for s in
-                             ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE", "FLTD")}  # fmt: skip
+                             ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE", "FLTD")} | {
+                             "ATC_ACCEL_R_MAX"}  # fmt: skip
+    # the target's acceleration limit from the model (its documented maximum here) and a
+    # derivative filter the design may fly: the vehicle's default or twice it
+    assert r.params["ATC_ACCEL_R_MAX"] == 180000.0
+    assert r.params["ATC_RAT_RLL_FLTD"] in (20.0, 40.0)
     assert r.params["ATC_RAT_RLL_P"] == pytest.approx(r.kp) and r.params["ATC_RAT_RLL_IMAX"] == 0.5
     # faster than hexa-sitl's grid allows, with the margin as AC_PID flies it at 400 Hz
     assert abs(r.lam) > 12.0

@@ -177,7 +177,11 @@ class ArduCopter(Profile):
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         mask = int(params.get("LOG_BITMASK", 0))
-        wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | LOG_PID
+        # RATE at the loop rate always; the PID messages too unless the mission chose its
+        # messages itself (the verification flight leaves them out: its log keeps more of
+        # its RATE records).
+        chosen = mission is not None and "LOG_BITMASK" in getattr(mission, "params", {})
+        wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | (0 if chosen else LOG_PID)
         out = {} if wanted == mask else {"LOG_BITMASK": float(wanted)}
         rates = mission is not None and mission.path == "pilot"
         if rates and any(m.input == "rate" for m in mission.manoeuvres):
@@ -209,9 +213,10 @@ class ArduCopter(Profile):
     # Held in ACRO, a roll or pitch step tilts the vehicle (12° at 20°/s): short, the hover
     # mode levels it after; yaw, slower, needs longer to settle.
     verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.5}
-    # RATE, ATT and the PIDs only (the campaign adds the loop-rate bit; the vehicle's own
-    # value comes back after landing): a log this small loses no records at the loop rate.
-    verify_params: Mapping[str, float] = {"LOG_BITMASK": float(LOG_ATTITUDE_MED | LOG_PID)}
+    # RATE and ATT only (the campaign adds the loop-rate bit; the vehicle's own value comes
+    # back after landing). With the PID messages as well, ArduPilot's SITL kept about half
+    # of its 400 Hz RATE records, and a 20 ms rise spanned a handful of them.
+    verify_params: Mapping[str, float] = {"LOG_BITMASK": float(LOG_ATTITUDE_MED)}
 
     def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
         """ACRO's stick for a body rate: the inverse of its expo curve

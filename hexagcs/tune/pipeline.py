@@ -32,7 +32,7 @@ from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
 from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
-from hexagcs.tune.controllers import controller_for
+from hexagcs.tune.controllers import controller_for, settings_choices, target_shaping
 from hexagcs.tune.controllers import design_plant as autopilot_plant
 from hexagcs.tune.controllers.base import RateController
 from hexagcs.tune.controllers.hexasitl import onboard_controller
@@ -200,6 +200,10 @@ def result_of(
     ctl = controller(d) if controller else onboard_controller(d.kp, d.ki, d.kd, loop)
     params = ctl.params(axis)
     rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
+    # The target the loop is given is shaped for what the vehicle can do, not for the
+    # design: from the identified plant, the same for every design on it.
+    shaping, shaping_notes = target_shaping(ctl.autopilot, axis, plant or d.plant)
+    params.update(shaping)
     dm, fm = rep.designed_margins, rep.flown_margins
     return AxisTune(
         axis=axis,
@@ -219,7 +223,7 @@ def result_of(
         designed=step_summary(designed_step_metrics(d)),
         flown=step_summary(rep.flown_step),
         warnings=list(rep.warnings),
-        notes=list(rep.notes),
+        notes=list(rep.notes) + shaping_notes,
         closed_loop={"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]},
         design=d,
         check=rep,
@@ -269,6 +273,10 @@ def _grid_designs(
     P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise)."""
     settings = dict(settings or {})
     target = autopilot_plant(autopilot, plant, axis, settings.get("flte_hz"))
+    # Per pole pair, each setting the controller may fly (the vehicle's first): a pair
+    # that keeps its margin only with a faster derivative filter still comes before the
+    # slower pairs.
+    choices = settings_choices(autopilot, settings, loop.rate_hz, axis)
     for w0 in OMEGA_GRIDS[autopilot]:
         if w0 >= omega_max:
             continue
@@ -286,18 +294,19 @@ def _grid_designs(
                     continue  # gains the vehicle would refuse (outside its declared ranges)
                 yield d, None
                 continue
-            ctl = controller_for(
-                autopilot,
-                d.kp,
-                d.ki,
-                d.kd,
-                axis,
-                rate_hz=loop.rate_hz,
-                out_max=loop.out_max,
-                **settings,
-            )
-            if not ctl.refusals(axis):
-                yield d, ctl
+            for chosen in choices:
+                ctl = controller_for(
+                    autopilot,
+                    d.kp,
+                    d.ki,
+                    d.kd,
+                    axis,
+                    rate_hz=loop.rate_hz,
+                    out_max=loop.out_max,
+                    **chosen,
+                )
+                if not ctl.refusals(axis):
+                    yield d, ctl
 
 
 def _flies_as_wanted(

@@ -15,6 +15,8 @@ autopilot      module                                 controller
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from hexagcs.errors import UsageError
 from hexagcs.tune.controllers import ardupilot, px4
 from hexagcs.tune.controllers.base import (
@@ -109,6 +111,31 @@ def design_plant(autopilot: str, plant: Plant, axis: str, flte_hz: float | None 
     return ardupilot.error_filtered_plant(plant, flte)
 
 
+def settings_choices(
+    autopilot: str, settings: Mapping[str, float], rate_hz: float, axis: str
+) -> list[dict[str, float]]:
+    """The controller settings a design may fly on ``autopilot``, the vehicle's own first:
+    on ArduCopter the derivative filter (:func:`~.ardupilot.derivative_filter_choices`),
+    elsewhere the settings as they are."""
+    check_autopilot(autopilot)
+    settings = dict(settings)
+    if autopilot != "arducopter":
+        return [settings]
+    choices = ardupilot.derivative_filter_choices(settings.get("fltd_hz"), rate_hz, axis)
+    return [{**settings, "fltd_hz": f} for f in choices]
+
+
+def target_shaping(autopilot: str, axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
+    """The parameters that shape ``autopilot``'s rate targets for ``plant`` and notes on
+    how they were chosen: ArduCopter's acceleration limit (``ATC_ACCEL_x_MAX``,
+    :func:`~.ardupilot.accel_limit_params`); nothing for hexa-sitl and PX4, whose rate
+    loops take the target as it comes."""
+    check_autopilot(autopilot)
+    if autopilot != "arducopter":
+        return {}, []
+    return ardupilot.accel_limit_params(axis, plant)
+
+
 __all__ = [
     "AUTOPILOTS",
     "DEFAULT_OUT_MAX",
@@ -120,5 +147,7 @@ __all__ = [
     "design_plant",
     "flown_loop_response",
     "replay",
+    "settings_choices",
     "simulate_step",
+    "target_shaping",
 ]

@@ -36,6 +36,7 @@ from hexagcs.tune.controllers.base import (
 )
 from hexagcs.tune.gains import axis_code, axis_name
 from hexagcs.tune.plant import Plant
+from hexagcs.tune.shaping import AccelLimit, acceleration_limit
 
 LOOP_RATE_HZ = 400.0  # SCHED_LOOP_RATE of ArduCopter's SITL and most flight controllers
 OUT_MAX = 1.0
@@ -225,6 +226,73 @@ class ACPID(RateController):
 
     def design_plant(self, plant: Plant) -> Plant:
         return error_filtered_plant(plant, self.gains.flte_hz)
+
+
+#: Derivative filter cut-offs the design may fly, as factors of the vehicle's FLTD: its own
+#: first, then twice it. The filter's lag is what holds the loop's phase margin at the
+#: faster pole pairs (on the SITL hexarotor at 20 Hz, 32 rad/s was the fastest pair with
+#: 50° as flown; at 40 Hz, 40 rad/s), while the gyro filter before it (INS_GYRO_FILTER)
+#: still takes the noise the D term would amplify.
+FLTD_FACTORS = (1.0, 2.0)
+#: Highest derivative filter cut-off, as a share of the loop rate.
+FLTD_MAX_PER_LOOP_RATE = 0.25
+
+
+def derivative_filter_choices(fltd_hz: float | None, rate_hz: float, axis: str) -> list[float]:
+    """The FLTD values (Hz) a design may fly, the vehicle's (``fltd_hz``; None: the
+    default for the axis) first; a filter that is off (0) stays off."""
+    base = DEFAULT_GAINS[axis_name(axis)].fltd_hz if fltd_hz is None else float(fltd_hz)
+    if base <= 0.0:
+        return [base]
+    top = FLTD_MAX_PER_LOOP_RATE * rate_hz
+    out: list[float] = []
+    for f in FLTD_FACTORS:
+        v = min(base * f, max(top, base))
+        if v not in out:
+            out.append(v)
+    return out
+
+
+#: ATC_ACCEL_R/P/Y_MAX: ArduCopter's limit on the acceleration of every rate target it
+#: gives the rate loop, in cdeg/s², with the parameter's documented range (cdeg/s²; 0
+#: switches the shaping off, which hexagcs never writes) and, as the low end, the value
+#: ArduPilot's documentation calls very slow.
+ACCEL_PARAMS = {
+    "roll": ("ATC_ACCEL_R_MAX", 30000.0, 180000.0),
+    "pitch": ("ATC_ACCEL_P_MAX", 30000.0, 180000.0),
+    "yaw": ("ATC_ACCEL_Y_MAX", 9000.0, 72000.0),
+}
+#: Share of the ±1 output range the acceleration limit stands for: the rest stays for the
+#: feedback, the other axes and the thrust. ArduPilot's AutoTune measured about 0.3 of
+#: the identified acceleration per output on the SITL hexarotor's roll (5500°/s²).
+ACCEL_OUTPUT_SHARE = 0.25
+CDEG = 100.0 * 180.0 / math.pi  # cdeg per rad
+
+
+def accel_limit_params(axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
+    """``ATC_ACCEL_x_MAX`` for the acceleration :data:`ACCEL_OUTPUT_SHARE` of the output
+    gives on ``plant`` (:func:`hexagcs.tune.shaping.acceleration_limit`), within the
+    parameter's range, and a note saying how it was chosen (no parameter, and a note
+    why, when the model gives no acceleration per output)."""
+    name, low, high = ACCEL_PARAMS[axis_name(axis)]
+    lim = acceleration_limit(plant, ACCEL_OUTPUT_SHARE, low / CDEG, high / CDEG)
+    if lim is None:
+        return {}, [f"{name} left as it is: the model gives no acceleration per output"]
+    value = float(round(lim.value * CDEG, -2))
+    return {name: value}, [_accel_note(name, value, lim)]
+
+
+def _accel_note(name: str, value: float, lim: AccelLimit) -> str:
+    deg = 180.0 / math.pi
+    text = (
+        f"{name} {value:.0f} cdeg/s²: the model gives {lim.per_output * deg:.0f}°/s² "
+        f"per unit of output, {lim.model * deg:.0f}°/s² at {lim.share:g} of it"
+    )
+    if lim.bounded == "max":
+        text += " (above the parameter's documented range: its maximum)"
+    elif lim.bounded == "min":
+        text += " (below what ArduPilot calls very slow: that instead)"
+    return text
 
 
 def error_filtered_plant(plant: Plant, flte_hz: float) -> Plant:
