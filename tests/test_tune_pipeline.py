@@ -178,3 +178,36 @@ def test_a_profile_s_process_types_compete_beside_identification_s_pick(roll_dat
     types = [x.orders["type"] for x in tu.source.models if x.structure == "process"]
     assert sorted(types) == sorted({own[0].orders["type"], other})  # added once, not twice
     assert tu.params
+
+
+def test_a_design_must_hold_on_the_models_the_data_cannot_tell_apart():
+    from types import SimpleNamespace
+
+    from hexagcs.tune.pipeline import PM_HOLD, _flown_on, tune_axis
+    from hexagcs.tune.plant import Plant
+
+    # two fits alike but for the delay: the one with less of it takes a faster pair that
+    # the other would fly with too little margin
+    settings = {"fltd_hz": 20.0, "fltt_hz": 20.0, "flte_hz": 0.0}
+    late = Plant([46822.0], [1.0, 132.1, 269.2], 0.008)
+    early = Plant([46822.0], [1.0, 132.1, 269.2], 0.002)
+    a = SimpleNamespace(name="process(P2D)", fit_sim=90.0, continuous=late)
+    b = SimpleNamespace(name="arx(2,1,1)", fit_sim=89.0, continuous=early)
+
+    def designs():
+        return [
+            (tune_axis("roll", m.continuous, AC_LOOP, autopilot="arducopter", settings=settings), m)
+            for m in (a, b)
+        ]
+
+    (on_a, _), (on_b, _) = designs()
+    assert on_b.flown["rise_s"] < on_a.flown["rise_s"]
+    pm_b_on_a, _, _ = _flown_on(on_b, late, AC_LOOP)
+    pm_a_on_b, os_a_on_b, _ = _flown_on(on_a, early, AC_LOOP)
+    assert pm_b_on_a < PM_HOLD <= pm_a_on_b
+    assert os_a_on_b <= on_a.flown["overshoot_pct"] + 10.0
+    # on their own models alone the faster one would fly; flown on both, the one that holds
+    assert fastest_flown(designs())[1] is b
+    tu, model = fastest_flown(designs(), AC_LOOP)
+    assert model is a and tu.model != "arx(2,1,1)"
+    assert not any("does not hold" in w for w in tu.warnings)

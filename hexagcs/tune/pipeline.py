@@ -30,11 +30,11 @@ import numpy as np
 
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
-from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
+from hexagcs.tune.analysis import StepMetrics, designed_step_metrics, step_horizon, step_metrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
 from hexagcs.tune.controllers import controller_for, settings_choices, target_shaping
 from hexagcs.tune.controllers import design_plant as autopilot_plant
-from hexagcs.tune.controllers.base import RateController
+from hexagcs.tune.controllers.base import RateController, simulate_step
 from hexagcs.tune.controllers.hexasitl import onboard_controller
 from hexagcs.tune.dominant_poles import DominantPoleDesign, design
 from hexagcs.tune.gains import onboard_gains, refusals
@@ -51,6 +51,18 @@ OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FA
 # 10-12 points over their designed overshoot; those with 57° flew within 2.
 PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
+#: Phase margin (degrees, as flown) a design must keep on every model that fits its data
+#: within :data:`FIT_NEAR_PCT` of its own before it may fly: on an ArduCopter pitch the
+#: fastest design among near fits (an ARMAX's, 15 ms promised) kept 29° on a two-stage OE
+#: fitting a point better, and flew 45 ms with 30 % overshoot; a P2's design kept 50° on
+#: all five and promised 17-22 ms.
+PM_HOLD = 45.0
+#: A model judges the designs of the other near fits only where its own design reaches at
+#: least this share of theirs (|λ|): a model that took only a slow pair describes the
+#: band beyond its reach with poles the data did not see (an ArduCopter roll OE(3,3,1)
+#: fitting as well as a P2, with a resonance at 246 rad/s, took 5 rad/s and called the
+#: P2's 32 rad/s design unstable; that design flew, and the OE's flew 110°/s off target).
+REACH_SHARE = 0.5
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 #: Validation fit (points) within which the models that give a design compete on how fast
 #: it flies: a model that fits a point or two better but takes only a slow pole pair (an
@@ -574,7 +586,7 @@ def tune_from_models(
             if fallback is None:
                 fallback = (tu, model)
         if good:
-            return fastest_flown(good)
+            return fastest_flown(good, loop)
     chosen = with_margin or fallback
     if chosen is None:
         warnings = ["no identified model gave a feasible design"]
@@ -598,27 +610,100 @@ def tune_from_models(
     return chosen
 
 
-def fastest_flown(candidates: Sequence[tuple[AxisTune, Any]]) -> tuple[AxisTune, Any]:
+def _flown_on(tu: AxisTune, plant: Plant, loop: OnboardLoop) -> tuple[float, float, float]:
+    """(phase margin °, overshoot %, rise s) of ``tu``'s controller flown against ``plant``
+    (−inf margin, inf overshoot and rise where that loop is unstable or diverges)."""
+    d = tu.design
+    try:
+        pm = flown_margins(d, loop, tu.controller, plant).pm_deg
+    except HexaError:
+        pm = -math.inf
+    t, y, _ = simulate_step(plant, tu.controller, loop.step, step_horizon(d), loop.sim_rate_hz)
+    if not np.all(np.isfinite(y)):
+        return -math.inf, math.inf, math.inf
+    m = step_metrics(t, y / loop.step, 1.0)
+    rise = m.rise_s if math.isfinite(m.rise_s) else math.inf
+    return (pm if math.isfinite(pm) else -math.inf), m.overshoot_pct, rise
+
+
+def _holds_on_near_models(
+    candidates: Sequence[tuple[AxisTune, Any]], loop: OnboardLoop
+) -> list[tuple[float, list[str]]]:
+    """Per candidate, how its design flies on the other near-fitting models: the slowest
+    rise among them all (its own included) and where it loses :data:`PM_HOLD` or
+    overshoots more than :data:`STEP_TOLERANCE` points over its own flown step. Only the
+    models whose own design reaches :data:`REACH_SHARE` of its pole pair judge it."""
+    out = []
+    for tu, model in candidates:
+        own_os = tu.flown.get("overshoot_pct", math.inf)
+        own_rise = tu.flown.get("rise_s", math.inf)
+        worst = own_rise if own_rise is not None and math.isfinite(own_rise) else math.inf
+        lost: list[str] = []
+        reach = REACH_SHARE * abs(tu.lam) if tu.lam is not None else math.inf
+        for other_tu, other in candidates:
+            if other is model or other.continuous is None:
+                continue
+            if other_tu.lam is None or abs(other_tu.lam) < reach:
+                continue  # a model only slow pairs control says nothing of this one's band
+            pm, os_, rise = _flown_on(tu, other.continuous, loop)
+            worst = max(worst, rise)
+            if not (pm >= PM_HOLD and os_ <= own_os + STEP_TOLERANCE):
+                lost.append(f"{other.name} (PM {pm:.0f}°, overshoot {os_:.0f} %)")
+        out.append((worst, lost))
+    return out
+
+
+def fastest_flown(
+    candidates: Sequence[tuple[AxisTune, Any]], loop: OnboardLoop | None = None
+) -> tuple[AxisTune, Any]:
     """Of designs on models that fit nearly alike (the first is the best-fitting one's),
-    the one whose step as flown (:attr:`AxisTune.flown`) rises fastest; the first on a tie.
-    A choice other than the first says so in its first warning."""
+    the one whose step as flown rises fastest; the first on a tie. A choice other than the
+    first says so in its first warning.
+
+    With ``loop``, each design is also flown on the other models: those data cannot tell
+    apart from its own. Only designs that keep :data:`PM_HOLD` on all of them, overshooting
+    at most :data:`STEP_TOLERANCE` points more than on their own model, compete, on the
+    slowest rise among the models; when none does, the first is used and says where it
+    does not hold. Without ``loop``, designs compete on the rise on their own model."""
     first = candidates[0]
 
     def rise(c: tuple[AxisTune, Any]) -> float:
         r = c[0].flown.get("rise_s", math.inf)
         return r if r is not None and math.isfinite(r) else math.inf
 
-    chosen = min(candidates, key=rise)  # min keeps the first of equals
-    if chosen is first or not rise(chosen) < rise(first):
+    first_lost: list[str] = []
+    if loop is None or len(candidates) == 1:
+        chosen = min(candidates, key=rise)  # min keeps the first of equals
+        how, first_how = rise(chosen), rise(first)
+    else:
+        judged = _holds_on_near_models(candidates, loop)
+        held = [i for i, (_, lost) in enumerate(judged) if not lost]
+        first_lost = judged[0][1]
+        if not held:
+            first[0].warnings.append(
+                f"its design does not hold on the models fitting within {FIT_NEAR_PCT:g} "
+                f"points: {', '.join(first_lost)}; no other design there did"
+            )
+            return first
+        chosen = candidates[min(held, key=lambda i: judged[i][0])]  # the first of equals
+        how, first_how = judged[candidates.index(chosen)][0], judged[0][0]
+    if chosen is first or not (first_lost or how < first_how):
         return first
     tu, model = chosen
     if tu.warnings and tu.warnings[0].startswith(f"designed on {model.name} with m = "):
         tu.warnings.pop(0)
+    slowest = " at the slowest on the models within reach" if loop is not None else ""
+    other = (
+        f"the design on {first[1].name} ({first[1].fit_sim:.1f} %) does not hold on "
+        + ", ".join(first_lost)
+        if first_lost
+        else f"that of {first[1].name} ({first[1].fit_sim:.1f} %, within {FIT_NEAR_PCT:g} "
+        f"points) in {first_how * 1000:.0f} ms"
+    )
     tu.warnings.insert(
         0,
         f"designed on {model.name} ({model.fit_sim:.1f} % fit): its flown step rises in "
-        f"{rise(chosen) * 1000:.0f} ms, that of {first[1].name} ({first[1].fit_sim:.1f} %, "
-        f"within {FIT_NEAR_PCT:g} points) in {rise(first) * 1000:.0f} ms",
+        f"{how * 1000:.0f} ms{slowest}, {other}",
     )
     return chosen
 
