@@ -45,7 +45,9 @@ ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overs
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
 # ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
 # hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
-FAST_OMEGA_GRID = (60.0, 48.0, 40.0, 32.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
+# Steps of about a tenth near the top: on ArduCopter SITL models the margin as flown
+# fell from 50° to 45° between 36 and 40 rad/s.
+FAST_OMEGA_GRID = (60.0, 48.0, 44.0, 40.0, 36.0, 32.0, 28.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
 OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FAST_OMEGA_GRID}
 # Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
 # 10-12 points over their designed overshoot; those with 57° flew within 2.
