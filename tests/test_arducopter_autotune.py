@@ -129,10 +129,7 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     assert on_vehicle["ACRO_TRAINER"] == 2 and on_vehicle["FS_GCS_ENABLE"] == 0
     verify_manifest = json.loads((out / "verify" / "manifest.json").read_text())
     assert verify_manifest["status"] == "complete"
-    # three steps (ArduCopter's verify_steps: the medians over them) and the doublet
-    names = {d["manoeuvre"] for d in verify_manifest["datasets"]}
-    assert names == {"roll_step_up", "roll_step_up_2", "roll_step_up_3", "roll_doublet"}
-    assert v["steps"] >= 2, v
+    assert {d["manoeuvre"] for d in verify_manifest["datasets"]} == {"roll_step_up", "roll_doublet"}
 
 
 def test_ardupilot_autotune_saves_its_roll_gains(start_arducopter, tmp_path):

@@ -48,24 +48,3 @@ def test_verification_flies_a_step_and_a_doublet_per_axis():
         ("yaw_step_up", "step", "rate"),
         ("yaw_doublet", "doublet", "rate"),
     ]
-
-
-def test_several_steps_are_measured_by_their_medians(tmp_path):
-    from hexagcs.autopilots import ArduCopter
-    from hexagcs.tune.autotune import step_names, steps_from_datasets, verification_mission
-
-    assert step_names("roll") == ["roll_step_up"]
-    names = [m.name for m in verification_mission(["pitch"], profile=ArduCopter()).manoeuvres]
-    assert names == ["pitch_step_up", "pitch_step_up_2", "pitch_step_up_3", "pitch_doublet"]
-    t = np.arange(0.0, 1.0, 0.0025)
-    paths = []
-    for i, tau in enumerate((0.010, 0.012, 0.040)):  # one step measured badly
-        ref = np.where(t >= 0.1, 0.35, 0.0)
-        y = np.where(t >= 0.1, 0.35 * (1.0 - np.exp(-(t - 0.1) / tau)), 0.0)
-        path = tmp_path / f"s{i}.npz"
-        np.savez(path, t=t, y=y, ref=ref)
-        paths.append(path)
-    one = [steps_from_datasets([p])["rise_s"] for p in paths]
-    both = steps_from_datasets(paths + [tmp_path / "missing.npz"])
-    assert both["rise_s"] == pytest.approx(sorted(one)[1]) and both["steps"] == 3
-    assert one[0] == pytest.approx(2.197 * 0.010, abs=0.003)  # 10-90 % of a first-order lag

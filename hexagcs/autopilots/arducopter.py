@@ -217,10 +217,6 @@ class ArduCopter(Profile):
     # back after landing). With the PID messages as well, ArduPilot's SITL kept about half
     # of its 400 Hz RATE records, and a 20 ms rise spanned a handful of them.
     verify_params: Mapping[str, float] = {"LOG_BITMASK": float(LOG_ATTITUDE_MED)}
-    # Even so the SITL keeps one RATE record in two or three at 400 Hz, and a 20 ms rise
-    # spans a handful of them: one design's single step measured 18 ms on roll and 33 ms
-    # on pitch. Three steps per axis, their medians.
-    verify_steps = 3
 
     def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
         """ACRO's stick for a body rate: the inverse of its expo curve

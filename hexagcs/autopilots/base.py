@@ -337,9 +337,6 @@ class Profile:
     verify_step_s: ClassVar[Mapping[str, float]] = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
     #: Mission parameters of the verification flight.
     verify_params: ClassVar[Mapping[str, float]] = {}
-    #: Rate steps flown per axis in the verification; its rise, overshoot and settling are
-    #: the medians over them (a log that loses records measures one step poorly).
-    verify_steps: ClassVar[int] = 1
 
     def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
         """Stick deflection (−1…1, 1500 ± 500 µs) that commands the body rate

@@ -84,18 +84,15 @@ def verification_mission(
         *(f"{k} = {v:g}" for k, v in profile.verify_params.items()),
     ]
     for ax in axes:
-        for name in step_names(ax, profile.verify_steps):
-            parts += [
-                "[[manoeuvre]]",
-                f'name = "{name}"',
-                f'axis = "{ax}"',
-                'input = "rate"',
-                'signal = "step"',
-                f"amplitude = {STEP_DEG_S}",
-                f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
-                'use = "validation"',
-            ]
         parts += [
+            "[[manoeuvre]]",
+            f'name = "{ax}_step_up"',
+            f'axis = "{ax}"',
+            'input = "rate"',
+            'signal = "step"',
+            f"amplitude = {STEP_DEG_S}",
+            f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
+            'use = "validation"',
             "[[manoeuvre]]",
             f'name = "{ax}_doublet"',
             f'axis = "{ax}"',
@@ -106,31 +103,6 @@ def verification_mission(
             'use = "validation"',
         ]
     return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
-
-
-def step_names(axis: str, count: int = 1) -> list[str]:
-    """The verification's rate-step manoeuvres of one axis: ``roll_step_up``, then
-    ``roll_step_up_2`` … for a profile that flies more than one."""
-    return [f"{axis}_step_up"] + [f"{axis}_step_up_{i}" for i in range(2, count + 1)]
-
-
-def steps_from_datasets(paths: list[Path]) -> dict[str, float]:
-    """The medians of :func:`step_from_dataset` over several steps of one axis (each figure
-    over the steps that measured it), with ``steps``, how many measured a rise."""
-    each = [m for m in (step_from_dataset(p) for p in paths if p.exists()) if m]
-    if not each:
-        return {}
-
-    def finite(m: dict[str, float], key: str) -> bool:
-        return m.get(key) is not None and math.isfinite(m[key])
-
-    out: dict[str, float] = {}
-    for key in ("rise_s", "overshoot_pct", "settling_s"):
-        vals = [m[key] for m in each if finite(m, key)]
-        out[key] = float(np.median(vals)) if vals else each[0].get(key, math.nan)
-    if len(paths) > 1:
-        out["steps"] = sum(1 for m in each if finite(m, "rise_s"))
-    return out
 
 
 def step_from_dataset(path: Path) -> dict[str, float]:
@@ -229,8 +201,7 @@ async def verify(
     profile: Profile | None = None,
     flight: dict[str, float] | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Fly a rate step (``profile.verify_steps`` of them, medians) and a rate doublet per
-    axis and measure them from the log.
+    """Fly a rate step and a rate doublet per axis and measure them from the log.
 
     ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
     then also scored against the design's prediction (``doublet_design_fit_pct``).
@@ -246,8 +217,8 @@ async def verify(
         flight["flight_s"] = float(camp.sim_s)
     results = {}
     for ax in axes:
-        paths = [out / "datasets" / f"{n}.npz" for n in step_names(ax, profile.verify_steps)]
-        results[ax] = steps_from_datasets(paths)
+        path = out / "datasets" / f"{ax}_step_up.npz"
+        results[ax] = step_from_dataset(path) if path.exists() else {}
         path = out / "datasets" / f"{ax}_doublet.npz"
         if path.exists():
             results[ax].update(
