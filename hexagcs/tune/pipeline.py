@@ -612,20 +612,31 @@ def tune_from_models(
     return chosen
 
 
-def _flown_on(tu: AxisTune, plant: Plant, loop: OnboardLoop) -> tuple[float, float, float]:
+def _flown_on(
+    tu: AxisTune, plant: Plant, loop: OnboardLoop, pm_min: float = -math.inf
+) -> tuple[float, float, float]:
     """(phase margin °, overshoot %, rise s) of ``tu``'s controller flown against ``plant``
-    (−inf margin, inf overshoot and rise where that loop is unstable or diverges)."""
+    (−inf margin, inf overshoot and rise where that loop is unstable or diverges). Below
+    ``pm_min`` the step is not flown (NaN overshoot and rise). The step is flown for three
+    times the design's own settling time at most: its peak and rise come well before."""
     d = tu.design
     try:
         pm = flown_margins(d, loop, tu.controller, plant).pm_deg
     except HexaError:
         pm = -math.inf
-    t, y, _ = simulate_step(plant, tu.controller, loop.step, step_horizon(d), loop.sim_rate_hz)
+    pm = pm if math.isfinite(pm) else -math.inf
+    if pm < pm_min:
+        return pm, math.nan, math.nan
+    settle = tu.flown.get("settling_s")
+    horizon = step_horizon(d)
+    if settle is not None and math.isfinite(settle) and settle > 0:
+        horizon = min(horizon, 3.0 * settle)
+    t, y, _ = simulate_step(plant, tu.controller, loop.step, horizon, loop.sim_rate_hz)
     if not np.all(np.isfinite(y)):
         return -math.inf, math.inf, math.inf
     m = step_metrics(t, y / loop.step, 1.0)
     rise = m.rise_s if math.isfinite(m.rise_s) else math.inf
-    return (pm if math.isfinite(pm) else -math.inf), m.overshoot_pct, rise
+    return pm, m.overshoot_pct, rise
 
 
 def _holds_on_near_models(
@@ -647,9 +658,12 @@ def _holds_on_near_models(
                 continue
             if other_tu.lam is None or abs(other_tu.lam) < reach:
                 continue  # a model only slow pairs control says nothing of this one's band
-            pm, os_, rise = _flown_on(tu, other.continuous, loop)
+            pm, os_, rise = _flown_on(tu, other.continuous, loop, PM_HOLD)
+            if pm < PM_HOLD:
+                lost.append(f"{other.name} (PM {pm:.0f}°)")
+                continue
             worst = max(worst, rise)
-            if not (pm >= PM_HOLD and os_ <= own_os + STEP_TOLERANCE):
+            if not os_ <= own_os + STEP_TOLERANCE:
                 lost.append(f"{other.name} (PM {pm:.0f}°, overshoot {os_:.0f} %)")
         out.append((worst, lost))
     return out
