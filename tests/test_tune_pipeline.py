@@ -19,6 +19,7 @@ from hexagcs.tune.pipeline import (
     all_gains,
     design_at,
     fastest_flown,
+    near_fit_pct,
     retune,
     tune_from_models,
     validation_trace,
@@ -141,8 +142,10 @@ def test_a_slightly_better_fit_with_only_slow_pairs_gives_way_to_a_faster_design
     tu, used = tune_from_models("roll", [slow, fast], slow, AC_LOOP, **how)
     assert used is fast and tu.flown["rise_s"] < 0.04
     assert tu.warnings[0].startswith(f"designed on {fast.name} (78.0 % fit): its flown step")
-    # beyond FIT_NEAR_PCT the better fit decides, however slow its design
-    far = dataclasses.replace(fast, fit_sim=80.0 - FIT_NEAR_PCT - 0.5)
+    # beyond the near window (FIT_NEAR_PCT, or a quarter of the misfit: 5 points at 80 %)
+    # the better fit decides, however slow its design
+    assert near_fit_pct(80.0) == 5.0 and near_fit_pct(95.0) == FIT_NEAR_PCT
+    far = dataclasses.replace(fast, fit_sim=80.0 - near_fit_pct(80.0) - 0.5)
     tu, used = tune_from_models("roll", [slow, far], slow, AC_LOOP, **how)
     assert used is slow
 
@@ -160,7 +163,7 @@ def test_the_fastest_flown_of_near_fits_is_chosen_the_first_on_a_tie():
     assert tu is quick and model is b
     assert tu.warnings == [
         "designed on process(P2) (68.5 % fit): its flown step rises in 30 ms, that of "
-        "arx(4,3,1) (70.0 %, within 3 points) in 300 ms"
+        "arx(4,3,1) (70.0 %, within 7.5 points) in 300 ms"
     ]
 
 

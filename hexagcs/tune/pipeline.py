@@ -70,6 +70,19 @@ FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for 
 #: it flies: a model that fits a point or two better but takes only a slow pole pair (an
 #: ArduCopter pitch ARX(4,3,1), λ = −2.8 ± 2.9j, rise 0.3 s) does not decide alone.
 FIT_NEAR_PCT = 3.0
+#: ... or within this share of the best fit's misfit (100 − fit), where that is more: at
+#: 74 % the next five points say little. On an ArduCopter pitch campaign an ARX(2,1,1)
+#: fitting 73.9 % took 36 rad/s that the two-stage OE, the P2 and a frequency-domain fit
+#: (68.8, 68.4 and 67.8 %) all called unstable, and it oscillated at ±50°/s in flight.
+FIT_NEAR_SHARE = 0.25
+
+
+def near_fit_pct(best_fit: float) -> float:
+    """Validation fit points within which models count as near the best (``best_fit``, %)
+    one: :data:`FIT_NEAR_PCT`, or :data:`FIT_NEAR_SHARE` of its misfit where that is more."""
+    return max(FIT_NEAR_PCT, FIT_NEAR_SHARE * (100.0 - best_fit))
+
+
 #: Validation fit (simulation, %) a model needs before gains designed on it may fly: below
 #: it the model is not the vehicle, and every check run on the model proves nothing.
 MIN_FIT_PCT = 50.0
@@ -553,7 +566,7 @@ def tune_from_models(
     last_refusal = ""
     for m_try in m_grid:
         for model, cont in plants:
-            if good and model.fit_sim < good[0][1].fit_sim - FIT_NEAR_PCT:
+            if good and model.fit_sim < good[0][1].fit_sim - near_fit_pct(good[0][1].fit_sim):
                 continue
             tu = tune_axis(
                 axis,
@@ -641,13 +654,15 @@ def _flown_on(
 
 def _holds_on_near_models(
     candidates: Sequence[tuple[AxisTune, Any]], loop: OnboardLoop
-) -> list[tuple[float, list[str]]]:
+) -> list[tuple[float, list[str], float]]:
     """Per candidate, how its design flies on the other near-fitting models: the slowest
-    rise among them all (its own included) and where it loses :data:`PM_HOLD` or
-    overshoots more than :data:`STEP_TOLERANCE` points over its own flown step. Only the
-    models whose own design reaches :data:`REACH_SHARE` of its pole pair judge it."""
+    rise among them all (its own included), where it loses :data:`PM_HOLD` or overshoots
+    more than :data:`STEP_TOLERANCE` points over its own flown step, and its least phase
+    margin as flown. Only the models whose own design reaches :data:`REACH_SHARE` of its
+    pole pair judge it."""
     out = []
     for tu, model in candidates:
+        least_pm = tu.margins.get("flown_pm_deg", -math.inf)
         own_os = tu.flown.get("overshoot_pct", math.inf)
         own_rise = tu.flown.get("rise_s", math.inf)
         worst = own_rise if own_rise is not None and math.isfinite(own_rise) else math.inf
@@ -659,13 +674,14 @@ def _holds_on_near_models(
             if other_tu.lam is None or abs(other_tu.lam) < reach:
                 continue  # a model only slow pairs control says nothing of this one's band
             pm, os_, rise = _flown_on(tu, other.continuous, loop, PM_HOLD)
+            least_pm = min(least_pm, pm)
             if pm < PM_HOLD:
                 lost.append(f"{other.name} (PM {pm:.0f}°)")
                 continue
             worst = max(worst, rise)
             if not os_ <= own_os + STEP_TOLERANCE:
                 lost.append(f"{other.name} (PM {pm:.0f}°, overshoot {os_:.0f} %)")
-        out.append((worst, lost))
+        out.append((worst, lost, least_pm))
     return out
 
 
@@ -693,14 +709,19 @@ def fastest_flown(
         how, first_how = rise(chosen), rise(first)
     else:
         judged = _holds_on_near_models(candidates, loop)
-        held = [i for i, (_, lost) in enumerate(judged) if not lost]
+        held = [i for i, (_, lost, _) in enumerate(judged) if not lost]
         first_lost = judged[0][1]
         if not held:
-            first[0].warnings.append(
-                f"its design does not hold on the models fitting within {FIT_NEAR_PCT:g} "
-                f"points: {', '.join(first_lost)}; no other design there did"
+            # None holds everywhere: the one with the most margin where it holds least.
+            i = max(range(len(judged)), key=lambda k: judged[k][2])
+            tu, model = candidates[i]
+            tu.warnings.append(
+                f"no design on the models that fit alike holds on all of them; this one "
+                f"({model.name}'s) keeps the most margin where it holds least "
+                f"({judged[i][2]:.0f}°): {', '.join(judged[i][1])}. Fly a cleaner campaign "
+                "before trusting it"
             )
-            return first
+            return candidates[i]
         chosen = candidates[min(held, key=lambda i: judged[i][0])]  # the first of equals
         how, first_how = judged[candidates.index(chosen)][0], judged[0][0]
     if chosen is first or not (first_lost or how < first_how):
@@ -713,8 +734,8 @@ def fastest_flown(
         f"the design on {first[1].name} ({first[1].fit_sim:.1f} %) does not hold on "
         + ", ".join(first_lost)
         if first_lost
-        else f"that of {first[1].name} ({first[1].fit_sim:.1f} %, within {FIT_NEAR_PCT:g} "
-        f"points) in {first_how * 1000:.0f} ms"
+        else f"that of {first[1].name} ({first[1].fit_sim:.1f} %, within "
+        f"{near_fit_pct(first[1].fit_sim):.3g} points) in {first_how * 1000:.0f} ms"
     )
     tu.warnings.insert(
         0,
