@@ -214,3 +214,20 @@ def test_a_design_must_hold_on_the_models_the_data_cannot_tell_apart():
     tu, model = fastest_flown(designs(), AC_LOOP)
     assert model is a and tu.model != "arx(2,1,1)"
     assert not any("does not hold" in w for w in tu.warnings)
+
+
+def test_ardupilot_autotune_ends_on_each_of_its_failures_as_on_success():
+    from hexagcs.tune.ardupilot_autotune import autotune_ended
+
+    going = ["AutoTune: Roll Rate D Down 0%", "AutoTune: p=0.13 d=0.0005"]
+    assert not autotune_ended(going)
+    for last in (
+        "AutoTune: Success",
+        "AutoTune: Failed",
+        "AutoTune: Failed to level, please tune manually",
+        "AutoTune: Rate D Gain Determination Failed",
+        "AutoTune: Rate P Gain Determination Failed",
+        "AutoTune: Angle P Gain Determination Failed",
+        "AutoTune: Twitch Size Determination Failed",
+    ):
+        assert autotune_ended([*going, last]), last

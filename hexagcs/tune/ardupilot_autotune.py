@@ -37,6 +37,17 @@ AXIS_BITS = {"roll": 1, "pitch": 2, "yaw": 4}
 MODE = "AUTOTUNE"
 SUCCESS_TEXT = "AutoTune: Success"
 FAILED_TEXT = "AutoTune: Failed"
+#: Texts with which AutoTune gives up (its FAILED state) without saying "AutoTune: Failed":
+#: a gain walked to its limit, or the twitch shrank to nothing. The vehicle then hovers in
+#: AUTOTUNE with the original gains until the pilot leaves; on ArduPilot's SITL hexarotor
+#: "Rate D Gain Determination Failed" came in about one roll tune in ten.
+FAILED_TEXTS = (
+    FAILED_TEXT,  # also "AutoTune: Failed to level, please tune manually"
+    "AutoTune: Rate D Gain Determination Failed",
+    "AutoTune: Rate P Gain Determination Failed",
+    "AutoTune: Angle P Gain Determination Failed",
+    "AutoTune: Twitch Size Determination Failed",
+)
 SAVED_TEXT = "AutoTune: Saved gains"
 #: Vehicle seconds AutoTune may take for every axis before hexagcs gives up (it took
 #: several minutes per axis on ArduPilot's SITL hexarotor).
@@ -93,6 +104,11 @@ def _mission(axes: Iterable[str], aggressiveness: float | None, altitude: float)
     return dataclasses.replace(parsed, manoeuvres=())
 
 
+def autotune_ended(texts: list[str]) -> bool:
+    """Whether AutoTune's texts say it is done: success, or one of the ways it fails."""
+    return any(x.startswith((SUCCESS_TEXT, *FAILED_TEXTS)) for x in texts)
+
+
 async def _fly_autotune(runner: Runner, record: dict[str, Any]) -> None:
     """The hover task: AUTOTUNE until it is done, then land and disarm in it."""
     v = runner.vehicle
@@ -114,7 +130,7 @@ async def _fly_autotune(runner: Runner, record: dict[str, Any]) -> None:
                 if x.text.startswith("AutoTune"):
                     texts.append(x.text)
             read[0] = t.text_seq
-        return any(x.startswith((SUCCESS_TEXT, FAILED_TEXT)) for x in texts)
+        return autotune_ended(texts)
 
     runner.report("AutoTune")
     await runner.watch(done, MAX_TUNE_S, "AutoTune")
