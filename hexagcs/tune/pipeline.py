@@ -54,7 +54,7 @@ OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FA
 PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 #: Phase margin (degrees, as flown) a design must keep on every model that fits its data
-#: within :data:`FIT_NEAR_PCT` of its own before it may fly: on an ArduCopter pitch the
+#: near its own (:func:`near_fit_pct`) before it may fly: on an ArduCopter pitch the
 #: fastest design among near fits (an ARMAX's, 15 ms promised) kept 29° on a two-stage OE
 #: fitting a point better, and flew 45 ms with 30 % overshoot; a P2's design kept 50° on
 #: all five and promised 17-22 ms.
@@ -537,7 +537,7 @@ def tune_from_models(
     only grid poles slower than that (rad/s). With ``lam`` None the
     pole pair comes from the grid (:func:`tune_axis`) and a design that keeps
     :data:`PM_WANTED` as flown and at most :data:`DESIGNED_OS_MAX` overshoot is preferred
-    to the next model's; the models fitting within :data:`FIT_NEAR_PCT` points of the
+    to the next model's; the models fitting within :func:`near_fit_pct` points of the
     first one with such a design compete with it, and the design whose flown step rises
     fastest is used (:func:`fastest_flown`). With ``lam`` given, the first model that takes
     it is used. ``autopilot``, ``settings`` and ``overshoot_max``: the rate controller the
@@ -695,8 +695,9 @@ def fastest_flown(
     With ``loop``, each design is also flown on the other models: those data cannot tell
     apart from its own. Only designs that keep :data:`PM_HOLD` on all of them, overshooting
     at most :data:`STEP_TOLERANCE` points more than on their own model, compete, on the
-    slowest rise among the models; when none does, the first is used and says where it
-    does not hold. Without ``loop``, designs compete on the rise on their own model."""
+    slowest rise among the models; when none does, the one with the most margin where it
+    holds least is used, with a warning that says where it does not hold. Without
+    ``loop``, designs compete on the rise on their own model."""
     first = candidates[0]
 
     def rise(c: tuple[AxisTune, Any]) -> float:
@@ -722,8 +723,9 @@ def fastest_flown(
                 "before trusting it"
             )
             return candidates[i]
-        chosen = candidates[min(held, key=lambda i: judged[i][0])]  # the first of equals
-        how, first_how = judged[candidates.index(chosen)][0], judged[0][0]
+        best = min(held, key=lambda i: judged[i][0])  # the first of equals
+        chosen = candidates[best]
+        how, first_how = judged[best][0], judged[0][0]
     if chosen is first or not (first_lost or how < first_how):
         return first
     tu, model = chosen
@@ -771,7 +773,7 @@ def ident_and_tune(
     ``process_types``: process models fitted besides identification's own when it chose
     another type (an autopilot profile's ``competing_process_types``); they compete in
     :func:`tune_from_models` like the other models, by fit and, within
-    :data:`FIT_NEAR_PCT`, by how fast their design flies.
+    :func:`near_fit_pct`, by how fast their design flies.
 
     Raises
     ------

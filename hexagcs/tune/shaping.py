@@ -35,7 +35,7 @@ class AccelLimit:
     value : float
         The limit to fly, rad/s² (within the parameter's range).
     model : float
-        What the model gives for the share of the output, rad/s² (NaN without a model).
+        What the model gives for the share of the output, rad/s².
     per_output : float
         Peak angular acceleration per unit of output, rad/s².
     share : float
