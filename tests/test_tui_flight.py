@@ -8,13 +8,36 @@ emergency key (LAND), and the channels released when the UI exits.
 from __future__ import annotations
 
 import math
+import time
 
 from test_tui_support import SIZE, address_of, connected, keys, run, screen_text, screenshot, until
 
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.flight import FlightScreen
+from hexagcs.tui.transmitter import Transmitter
 
 SPEEDUP = 10
+
+
+class HoldableClock:
+    """Wall clock that can stand still, so the sticks' spring-back waits for the test."""
+
+    def __init__(self) -> None:
+        self._held_at: float | None = None
+        self._lost = 0.0
+
+    def __call__(self) -> float:
+        if self._held_at is not None:
+            return self._held_at
+        return time.monotonic() - self._lost
+
+    def hold(self) -> None:
+        self._held_at = self()
+
+    def release(self) -> None:
+        assert self._held_at is not None
+        self._lost = time.monotonic() - self._held_at
+        self._held_at = None
 
 
 def test_keyboard_flight(start_sitl, tmp_path):
@@ -24,6 +47,8 @@ def test_keyboard_flight(start_sitl, tmp_path):
     assert client.param_set("RC_OVERRIDE_TIME", -1).param_value == -1
     client.close()
     app = HexaApp(address_of(sitl))
+    clock = HoldableClock()
+    app.transmitter = Transmitter(clock)
     seen: dict[str, object] = {}
 
     async def body() -> None:
@@ -43,7 +68,11 @@ def test_keyboard_flight(start_sitl, tmp_path):
             assert await until(pilot, lambda: tm.altitude > 1.5, 20)
             await keys(pilot, "h")
 
-            # Roll right: auto-repeat every 30 ms for a while.
+            # Roll right: auto-repeat every 30 ms for a while. The sticks spring back on
+            # the wall clock, 0.12 s after the last press; a loaded machine can stall
+            # longer than that between a press and the override it should send, so the
+            # spring is held until the vehicle has rolled.
+            clock.hold()
             for _ in range(12):
                 await keys(pilot, "right", gap=0.03)
                 if tm.rc_channels[0] > 1600:
@@ -56,6 +85,7 @@ def test_keyboard_flight(start_sitl, tmp_path):
                     break
             assert await until(pilot, lambda: tm.attitude.roll > math.radians(8), 5)
             seen["max_roll"] = math.degrees(tm.attitude.roll)
+            clock.release()
 
             # Keys let go: the stick springs back, the vehicle levels.
             assert await until(pilot, lambda: v.manual.sticks.roll == 0.0, 2)
