@@ -135,6 +135,27 @@ def test_connect_heartbeat_arm_disarm_mode_and_tlog(sitl: LocalSitl, tmp_path: P
     assert {"HEARTBEAT", "ATTITUDE", "COMMAND_LONG", "COMMAND_ACK", "STATUSTEXT"} <= types
 
 
+def test_a_vehicle_slower_than_real_time_gets_its_own_time_to_confirm(tmp_path: Path) -> None:
+    # At speedup 0.2 its HEARTBEAT, which alone shows the armed state, comes every 5 wall
+    # seconds. Armed just after one, the next is 1 vehicle second (5 wall s) away: a
+    # 1.5 s confirmation in wall time alone would give up first.
+    async def go(address: str) -> None:
+        v = await connect(address, timeout=15)
+        try:
+            tm = v.telemetry
+            await tm.wait_for(lambda t: t.clock.last_ms is not None, 5)
+            assert await v.conn.wait_message(timeout=10, types=("HEARTBEAT",)) is not None
+            t0 = time.monotonic()
+            await v.action.arm(force=True, timeout=1.5)
+            waited = time.monotonic() - t0
+            assert tm.armed and waited > 1.5, waited
+        finally:
+            await v.close()
+
+    with LocalSitl(speedup=0.2, state_dir=tmp_path / "vehicle") as slow:
+        asyncio.run(go(slow.address))
+
+
 def test_subscribe_sees_every_message(sitl: LocalSitl) -> None:
     async def go() -> None:
         v = await connect(sitl.address, timeout=5)

@@ -10,6 +10,7 @@ acknowledgement comes after every retry.
 from __future__ import annotations
 
 import asyncio
+import time
 from collections.abc import Sequence
 
 from hexagcs.errors import NoVehicleError, RefusedError, UsageError
@@ -27,6 +28,9 @@ ACCEPTED = M.MAV_RESULT_ACCEPTED
 IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
 #: How long to wait after a refusal for the STATUSTEXT that explains it.
 REASON_WAIT_S = 0.3
+#: A confirmation waits at most this many times its timeout (plus 5 s) of wall time for a
+#: vehicle whose clock runs slow, as :meth:`Telemetry.sleep` does.
+CONFIRM_CEILING_FACTOR = 10.0
 
 
 def reason_from(texts: Sequence[StatusText]) -> str:
@@ -174,12 +178,28 @@ class Action:
         return await self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
 
     async def _confirm(self, pred, timeout: float, state: str) -> None:
+        # The new state shows in the vehicle's next HEARTBEAT, sent once a second of its
+        # own time. A vehicle that runs slower than real time (a SITL on a loaded machine)
+        # gets ``timeout`` of its own time as well as of wall time; one that has stopped
+        # talking fails after a wall-clock ceiling.
+        tm = self.tm
+        wall_end = time.monotonic() + timeout
+        vehicle_end = None if tm.clock.last_ms is None else tm.clock.now_ms() + timeout * 1000.0
+
+        def done_or_waited(t: Telemetry) -> bool:
+            if pred(t):
+                return True
+            waited_vehicle = vehicle_end is None or t.clock.now_ms() >= vehicle_end
+            return waited_vehicle and time.monotonic() >= wall_end
+
         try:
-            await self.tm.wait_for(pred, timeout)
+            await tm.wait_for(done_or_waited, CONFIRM_CEILING_FACTOR * timeout + 5.0)
         except TimeoutError:
+            pass
+        if not pred(tm):
             raise NoVehicleError(
                 f"command accepted but the vehicle did not report {state} within {timeout:g} s"
-            ) from None
+            )
 
 
 def mode_number(mode: str | int, modes: dict[str, int] = COPTER_MODES) -> int:
