@@ -45,21 +45,29 @@ from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune  # noqa: E402
 from hexagcs.tune.autotune import STEP_DEG_S, autotune, verify  # noqa: E402
 
-#: Lockstep speedup of the SITL: ArduCopter's loop, EKF and MAVLink stay reliable there
-#: on two shared cores (about 10–30× real time reached), and the stick stream of the
-#: verification flight keeps up.
-SPEEDUP = 50
+#: Lockstep speedup of the SITL. ArduCopter's loop, EKF and MAVLink stay reliable up to
+#: 50× on two shared cores, but its log does not: at 15-50× it kept 37-87 % of the 400 Hz
+#: RATE records of a verification flight, in holes of 15-50 ms that swallow a 20 ms rise
+#: (and thin the campaign's data). At 10× it kept every record.
+SPEEDUP = 10
 
 
 def _r(x, p=4):
     return round(float(x), p) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
-def track_rms_dps(verify_dir: Path, axis: str) -> float | None:
+def step_path(verify_dir: Path, verified: dict, axis: str) -> Path:
+    """The step dataset the verification measured (a step flown again has its own)."""
+    return verify_dir / verified.get("step_dataset", f"datasets/{axis}_step_up.npz")
+
+
+def track_rms_dps(verify_dir: Path, verified: dict, axis: str) -> float | None:
     """RMS (deg/s) of measured rate − target over the axis's verification step and doublet."""
     errs = []
-    for name in (f"{axis}_step_up", f"{axis}_doublet"):
-        path = verify_dir / "datasets" / f"{name}.npz"
+    for path in (
+        step_path(verify_dir, verified, axis),
+        verify_dir / "datasets" / f"{axis}_doublet.npz",
+    ):
         if path.exists():
             z = np.load(path)
             errs.append(np.degrees(z["y"] - z["ref"]))
@@ -69,12 +77,12 @@ def track_rms_dps(verify_dir: Path, axis: str) -> float | None:
     return float(np.sqrt(np.mean(e**2)))
 
 
-def stick_overshoot_pct(verify_dir: Path, axis: str) -> float | None:
+def stick_overshoot_pct(verify_dir: Path, verified: dict, axis: str) -> float | None:
     """Peak of the measured rate over the step the stick commanded (20°/s), in %: the
     verification's overshoot is read against the median of the target the rate loop was
     given (RATE.RDes), which ACRO's attitude hold keeps above the stick's rate while a slow
     loop catches up."""
-    path = verify_dir / "datasets" / f"{axis}_step_up.npz"
+    path = step_path(verify_dir, verified, axis)
     if not path.exists():
         return None
     z = np.load(path)
@@ -94,9 +102,12 @@ def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> di
         "I": _r(gains.get(names.i), 5),
         "D": _r(gains.get(names.d), 6),
         "overshoot_pct": _r(verified.get("overshoot_pct"), 2),
-        "overshoot_vs_stick_pct": _r(stick_overshoot_pct(verify_dir, axis), 2),
+        "overshoot_vs_stick_pct": _r(stick_overshoot_pct(verify_dir, verified, axis), 2),
         "rise_s": _r(verified.get("rise_s"), 4),
-        "track_rms_dps": _r(track_rms_dps(verify_dir, axis), 3),
+        "track_rms_dps": _r(track_rms_dps(verify_dir, verified, axis), 3),
+        # the longest hole of the log in the measured step's rise, and the step's flights
+        "log_gap_s": _r(verified.get("log_gap_s"), 4),
+        "step_flights": verified.get("step_flights"),
     }
 
 

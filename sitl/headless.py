@@ -218,6 +218,8 @@ def run_scenario(sc: Scenario) -> SimResult:
             DataFlashWriter(sc.log_path, close_target=True),
             core.n_rotors,
             int(params["LOG_RATE_DIV"]),
+            hole_ms=params["SIM_LOG_HOLE_MS"],
+            hole_period_s=params["SIM_LOG_HOLE_S"],
         )
         log.header(0, params, "headless", int(inputs[0, L.IN_MODE]) if n else 0)
     recs = []

@@ -148,10 +148,20 @@ def columns_from_records(
 class LogWriter:
     """Buffers control-period records and writes them as DataFlash blocks."""
 
-    def __init__(self, writer: DataFlashWriter, n_rotors: int, rate_div: int = 1) -> None:
+    def __init__(
+        self,
+        writer: DataFlashWriter,
+        n_rotors: int,
+        rate_div: int = 1,
+        hole_ms: float = 0.0,
+        hole_period_s: float = 1.0,
+    ) -> None:
         self.w = writer
         self.n_rotors = n_rotors
         self.rate_div = max(1, rate_div)
+        # Records dropped for hole_ms at the start of every hole_period_s (SIM_LOG_HOLE_*).
+        self.hole_us = int(round(hole_ms * 1000.0))
+        self.hole_period_us = max(1, int(round(hole_period_s * 1e6)))
         for name, fields in _defs(n_rotors).items():
             self.w.define(name, fields)
         self._count = 0
@@ -186,7 +196,7 @@ class LogWriter:
 
     def append(self, time_us: int, rec: np.ndarray, rcin: Sequence[int], freq: float, axis: int):
         self._count += 1
-        if (self._count - 1) % self.rate_div:
+        if (self._count - 1) % self.rate_div or self._in_hole(time_us):
             return
         self._t.append(time_us)
         self._rec.append(rec.copy())
@@ -206,12 +216,18 @@ class LogWriter:
     ) -> None:
         """Write many control periods at once (headless runs)."""
         self._drain()
-        sel = slice(None, None, self.rate_div)
+        sel = np.zeros(len(time_us), dtype=bool)
+        sel[:: self.rate_div] = True
+        if self.hole_us:
+            sel &= ~self._in_hole(np.asarray(time_us, dtype=np.int64))
         cols = columns_from_records(
             time_us[sel], rec[sel], rcin[sel], freq[sel], axis[sel], self.n_rotors
         )
         for name, c in cols.items():
             self.w.write_many(name, c)
+
+    def _in_hole(self, time_us):
+        return self.hole_us > 0 and (time_us % self.hole_period_us) < self.hole_us
 
     def _drain(self) -> None:
         if not self._t:

@@ -624,7 +624,14 @@ class Vehicle:
     def _open_log(self) -> None:
         assert self.log_store is not None
         writer = self.log_store.start_log(time_us=self.time_us)
-        self.log = LogWriter(writer, self.n_rotors, int(self.params["LOG_RATE_DIV"]))
+        p = self.params
+        self.log = LogWriter(
+            writer,
+            self.n_rotors,
+            int(p["LOG_RATE_DIV"]),
+            hole_ms=p["SIM_LOG_HOLE_MS"],
+            hole_period_s=p["SIM_LOG_HOLE_S"],
+        )
         self.log.header(self.time_us, dict(self.params.values), self.frame_name, self.mode)
 
     def _close_log(self) -> None:

@@ -7,14 +7,18 @@ import pytest
 from scipy import signal as sps
 
 from hexagcs.campaigns.datasets import (
+    HEXA_SITL_SIGNALS,
     Window,
+    cut,
     excitation_runs,
+    longest_unrecorded_s,
     saturated_fraction,
     saturation_warnings,
     write_datasets,
 )
 from hexagcs.campaigns.manoeuvres import onboard_params, signal, stick_value, to_si
 from hexagcs.campaigns.mission import load_mission
+from hexagcs.logfiles.dataflash import read_messages
 from sitl.dataflash import read_log
 from sitl.headless import Scenario, merged_params, run_scenario
 
@@ -92,7 +96,35 @@ def test_datasets_from_log(tmp_path):
     band = (f > 0.2) & (f < 4.5)
     assert np.sum(pee[band]) > 0.8 * np.sum(pee)
     csv = (tmp_path / "datasets" / "roll_chirp.csv").read_text().splitlines()
-    assert csv[0].startswith("# units:") and csv[2] == "t,u,y,angle,ref,exc,y_true"
+    assert csv[0].startswith("# units:") and csv[2] == "t,u,y,angle,ref,exc,y_true,recorded"
+    assert np.all(est["recorded"] == 1.0)  # hexa-sitl's log keeps every record
+
+
+def test_samples_interpolated_across_dropped_records_are_marked(tmp_path):
+    # A log that lost 50 ms of the loop's records in the middle of the doublet (as a full
+    # log buffer drops them): the dataset keeps its time base, and says which samples are
+    # a straight line across the hole rather than what was flown.
+    m, path, windows = _fly_smoke(tmp_path, rate_hz=60.0)  # the loop's rate
+    log = read_messages(path, HEXA_SITL_SIGNALS.messages())
+    w = windows[1]
+    msg = HEXA_SITL_SIGNALS.u["roll"][0]
+    t_us = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
+    hole_start = (w.start_us + w.end_us) // 2
+    keep = ~((t_us > hole_start) & (t_us < hole_start + 50_000))
+    holed = {**log, msg: {k: np.asarray(v)[keep] for k, v in log[msg].items()}}
+    full, cut_holed = cut(log, w, m.rate_hz), cut(holed, w, m.rate_hz)
+    assert len(cut_holed["t"]) == len(full["t"])
+    dt = 1.0 / m.rate_hz
+    assert np.all(full["recorded"] == 1.0)
+    assert longest_unrecorded_s(cut_holed["recorded"], dt) == pytest.approx(0.05, abs=1.5 * dt)
+    missing = np.flatnonzero(cut_holed["recorded"] == 0.0)
+    assert np.all(np.diff(missing) == 1)  # one hole, where it was cut
+    hole_t = (hole_start - int(t_us[(t_us >= w.start_us)][0])) * 1e-6
+    assert cut_holed["t"][missing[0]] == pytest.approx(hole_t, abs=1.5 * dt)
+    # Resampled to 20 Hz, the samples that draw on the hole are marked as well.
+    slow = cut(holed, w, 20.0)["recorded"]
+    assert 1 <= np.count_nonzero(slow == 0.0) <= 3
+    assert np.all(cut(log, w, 20.0)["recorded"] == 1.0)
 
 
 def test_datasets_resampled_to_mission_rate(tmp_path):

@@ -1,10 +1,21 @@
-"""Scoring a flown rate doublet against its reference and the designed closed loop."""
+"""Verification: a flown rate doublet scored against its reference and the designed closed
+loop, and rate steps measured only where the log kept its records."""
+
+import asyncio
 
 import numpy as np
 import pytest
 from scipy import signal as sps
 
-from hexagcs.tune.autotune import doublet_from_dataset, verification_mission
+from hexagcs.tune.autotune import (
+    STEP_GAP_SHARE,
+    STEP_REFLIGHTS,
+    doublet_from_dataset,
+    step_from_dataset,
+    step_hidden_by_log_gap,
+    verification_mission,
+    verify,
+)
 
 GC = {"num": [144.0], "den": [1.0, 16.8, 144.0]}  # ωn 12 rad/s, ζ 0.7
 
@@ -48,3 +59,67 @@ def test_verification_flies_a_step_and_a_doublet_per_axis():
         ("yaw_step_up", "step", "rate"),
         ("yaw_doublet", "doublet", "rate"),
     ]
+
+
+def _step_file(tmp_path, hole=None):
+    """A 20°/s step flown by the design GC at 400 Hz, with the records from ``hole``
+    (start, end in s after the step) dropped as a full log buffer drops them."""
+    fs = 400.0
+    t = np.arange(int(0.6 * fs)) / fs
+    on = t >= 0.1
+    ref = np.where(on, np.radians(20.0), 0.0)
+    sysd = sps.cont2discrete((GC["num"], GC["den"]), 1 / fs, method="zoh")
+    y = sps.lfilter(np.ravel(sysd[0]), np.ravel(sysd[1]), ref)
+    recorded = np.ones_like(t)
+    if hole is not None:
+        gone = (t - 0.1 >= hole[0]) & (t - 0.1 < hole[1])
+        recorded[gone] = 0.0
+        kept = ~gone
+        y, ref = np.interp(t, t[kept], y[kept]), np.interp(t, t[kept], ref[kept])
+    path = tmp_path / "step.npz"
+    np.savez(path, t=t, ref=ref, y=y, recorded=recorded)
+    return path
+
+
+def test_a_step_whose_rise_the_log_dropped_is_told_apart(tmp_path):
+    whole = step_from_dataset(_step_file(tmp_path))
+    assert whole["log_gap_s"] == 0.0 and not step_hidden_by_log_gap(whole)
+    # ζ 0.7 at 12 rad/s: 10-90 % in about 0.18 s.
+    assert whole["rise_s"] == pytest.approx(0.18, abs=0.02)
+    # 80 ms gone across the rise: read across the hole, the rise is a straight line.
+    holed = step_from_dataset(_step_file(tmp_path, (0.05, 0.13)))
+    assert holed["log_gap_s"] == pytest.approx(0.08, abs=0.003)
+    assert step_hidden_by_log_gap(holed)
+    # The same hole once the step has settled leaves rise and overshoot alone.
+    late = step_from_dataset(_step_file(tmp_path, (0.45, 0.49)))
+    assert late["log_gap_s"] == 0.0 and late["rise_s"] == pytest.approx(whole["rise_s"])
+
+
+def test_verification_flies_a_step_again_when_the_log_dropped_its_rise(start_sitl, tmp_path):
+    # hexa-sitl drops 150 ms of loop-rate records in every 200 ms: no step's rise is
+    # ever whole, so the step is flown 1 + STEP_REFLIGHTS times and then reported with a
+    # warning. Without the holes it is flown once. (Gains that reach the step's rate, in
+    # 0.14 s, unlike the defaults' proportional droop.)
+    sitl = start_sitl(speedup="max")
+    client = sitl.client()
+    client.param_set("ATC_RAT_RLL_P", 31.0)
+    client.param_set("ATC_RAT_RLL_D", 4.5)
+    client.param_set("SIM_LOG_HOLE_MS", 150)
+    client.param_set("SIM_LOG_HOLE_S", 0.2)
+    client.close()
+    flight: dict[str, float] = {}
+    address = f"udpout:127.0.0.1:{sitl.port}"
+    res = asyncio.run(verify(address, ["roll"], tmp_path / "v", flight=flight))["roll"]
+    assert res["step_flights"] == 1 + STEP_REFLIGHTS
+    assert res["log_gap_s"] > STEP_GAP_SHARE * res["rise_s"]
+    assert "dropped" in res["warning"] and "roll" in res["warning"]
+    z = np.load(tmp_path / "v" / res["step_dataset"])
+    assert 0.0 < z["recorded"].mean() < 0.5  # a quarter of the records were kept
+    assert (tmp_path / "v" / f"step-again-{STEP_REFLIGHTS}" / "manifest.json").exists()
+
+    client = sitl.client()
+    client.param_set("SIM_LOG_HOLE_MS", 0)
+    client.close()
+    whole = asyncio.run(verify(address, ["roll"], tmp_path / "w", flight=flight))["roll"]
+    assert whole["step_flights"] == 1 and whole["log_gap_s"] == 0.0 and "warning" not in whole
+    assert whole["step_dataset"] == "datasets/roll_step_up.npz"

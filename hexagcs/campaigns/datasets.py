@@ -3,8 +3,9 @@
 For each manoeuvre: the rate controller's output on its axis (the model input u: hexa-sitl's
 virtual control in %, ArduCopter's normalised RATE.ROut/POut/YOut), the measured rate (the
 model output y, rad/s), plus angle, reference, excitation and a simulator's true rate,
-resampled to the mission's rate. Where the autopilot logs each is its profile's
-:class:`LogSignals`. Per axis, the first
+resampled to the mission's rate, and ``recorded``: 1 where a sample stands on a log
+record, 0 where the log dropped records and the sample was interpolated across the hole.
+Where the autopilot logs each is its profile's :class:`LogSignals`. Per axis, the first
 estimation and the first validation manoeuvre are also written as ``<axis>_est`` and
 ``<axis>_val``, the layout ``hexagcs ident`` reads.
 """
@@ -24,7 +25,7 @@ from hexagcs.errors import FileFormatError
 from hexagcs.logfiles.dataflash import read_messages
 from sitl.fileio import atomic_write_bytes, atomic_write_text
 
-COLUMNS = ("t", "u", "y", "angle", "ref", "exc", "y_true")
+COLUMNS = ("t", "u", "y", "angle", "ref", "exc", "y_true", "recorded")
 UNITS = {
     "t": "s",
     "u": "%",
@@ -33,6 +34,7 @@ UNITS = {
     "ref": "rad|rad/s",
     "exc": "SI",
     "y_true": "rad/s",
+    "recorded": "0|1",
 }
 
 
@@ -181,6 +183,7 @@ def cut(
         raise FileFormatError(f"manoeuvre {m.name}: fewer than 10 log records in its window")
     fs_in = log_rate_hz(log, window, signals)
     times = t_us[sel]
+    records = times
     u = _field(log, u_msg, u_field)[sel]
     if np.max(np.diff(times)) > 1.5e6 / fs_in:
         # The log dropped records (ArduPilot drops what its full buffer cannot take): the
@@ -209,7 +212,44 @@ def cut(
     data = {"u": u, "y": y, "angle": angle, "ref": ref, "exc": exc, "y_true": y_true}
     data = {k: _resample(v, fs_in, rate_hz) for k, v in data.items()}
     n = len(data["u"])
-    return {"t": np.arange(n) / rate_hz, **data}
+    t = np.arange(n) / rate_hz
+    return {"t": t, **data, "recorded": recorded_mask(t, records, fs_in)}
+
+
+def recorded_mask(t: np.ndarray, records_us: np.ndarray, fs_in: float) -> np.ndarray:
+    """1.0 where a dataset sample (``t`` in s from the first record) stands on log records
+    of the controller output, 0.0 where it was interpolated across records the log dropped.
+
+    Values in a dropped stretch are a straight line, not what was flown: a verification
+    judges rise and overshoot only where records are. On a dataset resampled from the loop
+    rate ``fs_in``, a sample counts as recorded when every loop period within half a
+    dataset period of it has its record.
+    """
+    rel = (np.asarray(records_us, dtype=np.int64) - int(records_us[0])) * 1e-6
+    n_loop = int(round(rel[-1] * fs_in)) + 1
+    loop_t = np.arange(n_loop) / fs_in
+    i = np.clip(np.searchsorted(rel, loop_t), 1, len(rel) - 1) if len(rel) > 1 else None
+    if i is None:
+        have = np.ones(n_loop, dtype=bool)
+    else:
+        nearest = np.minimum(np.abs(loop_t - rel[i - 1]), np.abs(rel[i] - loop_t))
+        have = nearest <= 0.5 / fs_in + 1e-9
+    if len(t) < 2:
+        return np.ones(len(t))
+    half = 0.5 * float(t[1] - t[0])
+    lo = np.clip(np.ceil((t - half) * fs_in - 1e-9).astype(int), 0, n_loop - 1)
+    hi = np.clip(np.floor((t + half) * fs_in + 1e-9).astype(int), 0, n_loop - 1)
+    missing = np.concatenate([[0], np.cumsum(~have)])
+    none_missing = missing[np.maximum(hi, lo) + 1] - missing[lo] == 0
+    return none_missing.astype(float)
+
+
+def longest_unrecorded_s(recorded: np.ndarray, dt: float) -> float:
+    """Longest stretch (s) of consecutive samples with no log record under them."""
+    missing = np.concatenate([[0], (np.asarray(recorded) < 0.5).astype(int), [0]])
+    edges = np.flatnonzero(np.diff(missing))
+    runs = edges[1::2] - edges[::2]
+    return float(runs.max() * dt) if runs.size else 0.0
 
 
 def _need(table: dict, axis: str, what: str) -> tuple[str, str]:

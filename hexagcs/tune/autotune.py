@@ -29,6 +29,7 @@ import numpy as np
 from hexagcs import jsontext, paramfile
 from hexagcs.autopilots import HexaSitl, Profile, profile_by_key
 from hexagcs.autopilots.base import AXIS_CODES
+from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
@@ -50,6 +51,14 @@ from sitl.fileio import atomic_write_text
 STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
 STEP_S = 1.5
 DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
+#: A rate step's rise and overshoot are read from the log only where it kept its records;
+#: across a hole the dataset is a straight line. A hole in the transient longer than this
+#: share of the rise measured hides the step's shape: the step is flown again.
+STEP_GAP_SHARE = 0.25
+#: Times a step whose transient the log dropped is flown again before it is reported as
+#: it is, with a warning. (ArduCopter's SITL far faster than real time, and SD cards too
+#: slow for what is logged, drop stretches of tens of milliseconds.)
+STEP_REFLIGHTS = 2
 
 
 def _pause(sitl, stop: bool) -> None:
@@ -62,11 +71,14 @@ def _pause(sitl, stop: bool) -> None:
 
 
 def verification_mission(
-    axes: list[str], altitude: float = 5.0, profile: Profile | None = None
+    axes: list[str],
+    altitude: float = 5.0,
+    profile: Profile | None = None,
+    doublets: bool = True,
 ) -> Mission:
-    """A rate step and a rate doublet on each axis, flown as the autopilot's ``profile``
-    can (hexa-sitl's by default): hexa-sitl's System ID mode with the angle loop stepped
-    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
+    """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
+    autopilot's ``profile`` can (hexa-sitl's by default): hexa-sitl's System ID mode with
+    the angle loop stepped aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
     profile = profile or HexaSitl()
     parts = [
         "[mission]",
@@ -93,6 +105,10 @@ def verification_mission(
             f"amplitude = {STEP_DEG_S}",
             f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
             'use = "validation"',
+        ]
+        if not doublets:
+            continue
+        parts += [
             "[[manoeuvre]]",
             f'name = "{ax}_doublet"',
             f'axis = "{ax}"',
@@ -106,7 +122,14 @@ def verification_mission(
 
 
 def step_from_dataset(path: Path) -> dict[str, float]:
-    """Rise time, overshoot and settling of a rate step from its dataset."""
+    """Rise time, overshoot and settling of a rate step from its dataset.
+
+    ``log_gap_s`` is the longest stretch without log records from just before the step
+    to its peak (after the 90 % crossing): the part that rise and overshoot are read from.
+    It is infinite when the record starts with the rate already past 10 % of the step:
+    the log dropped its start (a window snapped to the logged excitation then begins
+    after the hole).
+    """
     z = np.load(path)
     t, y, ref = z["t"], z["y"], z["ref"]
     on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
@@ -115,9 +138,38 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     a, b = on[0], on[-1]
     final = float(np.median(ref[a : b + 1]))
     tt = t[a : b + 1] - t[a]
-    yy = y[a : b + 1]
-    m = step_metrics(tt, yy * np.sign(final), abs(final))
-    return step_summary(m)
+    yy = y[a : b + 1] * np.sign(final)
+    m = step_metrics(tt, yy, abs(final))
+    out = step_summary(m)
+    recorded = z["recorded"] if "recorded" in z.files else np.ones(len(t))
+    crossed = np.flatnonzero(yy >= 0.9 * abs(final))
+    peak = int(np.argmax(yy))
+    out["peak_s"] = float(tt[peak])
+    end = a + max(peak, int(crossed[0]) if crossed.size else len(yy) - 1)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
+    if a == 0 and yy[0] >= 0.1 * abs(final):
+        out["log_gap_s"] = math.inf
+    return out
+
+
+def step_hidden_by_log_gap(step: dict[str, float]) -> bool:
+    """True when the log dropped more of a measured step's transient than
+    :data:`STEP_GAP_SHARE` of its time scale (its rise, or for a step that never reached
+    90 % the time to its peak): its rise and overshoot are not what was flown."""
+    gap = step.get("log_gap_s", 0.0)
+    scale = min(step.get("rise_s", math.inf), step.get("peak_s", math.inf))
+    return gap == math.inf or (gap > 0.0 and not gap <= STEP_GAP_SHARE * scale)
+
+
+def _gap_warning(axis: str, step: dict[str, float], flights: int) -> str:
+    gap = step["log_gap_s"]
+    what = f"{gap * 1000:.0f} ms of records in" if math.isfinite(gap) else "the start of"
+    return (
+        f"{axis}: the log dropped {what} the rate step's rise in each of {flights} flights; "
+        "its rise and overshoot are not what was flown (on a SITL run it slower; on a "
+        "vehicle log fewer messages or raise LOG_FILE_BUFSIZE)"
+    )
 
 
 def doublet_from_dataset(
@@ -206,24 +258,53 @@ async def verify(
     ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
     then also scored against the design's prediction (``doublet_design_fit_pct``).
     ``profile`` is the vehicle's autopilot (asked from the vehicle when None); ``flight``,
-    when given, receives the flight's armed time (``flight_s``, vehicle seconds).
+    when given, receives the flights' armed time (``flight_s``, vehicle seconds).
+
+    A step whose rise the log dropped (:func:`step_hidden_by_log_gap`) is flown again, up to
+    :data:`STEP_REFLIGHTS` times, and the flight whose log kept most of it is measured:
+    each axis says how many flights its step took (``step_flights``), which dataset was
+    measured (``step_dataset``, under ``out``), the longest hole in its transient
+    (``log_gap_s``) and, when every flight lost it, a ``warning``.
     """
     designs = designs or {}
     if profile is None:
         profile = await vehicle_profile(address)
     mission = verification_mission(axes, profile=profile)
     camp = await run_campaign(mission, out, Options(address=address))
-    if flight is not None:
-        flight["flight_s"] = float(camp.sim_s)
+    flight_s = float(camp.sim_s)
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
         results[ax] = step_from_dataset(path) if path.exists() else {}
+        if results[ax]:
+            results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
         path = out / "datasets" / f"{ax}_doublet.npz"
         if path.exists():
             results[ax].update(
                 {f"doublet_{k}": v for k, v in doublet_from_dataset(path, designs.get(ax)).items()}
             )
+    # Steps whose rise fell in a hole of the log are flown again (steps only), and the
+    # best-logged flight of each is kept.
+    for n in range(1, STEP_REFLIGHTS + 1):
+        again = [ax for ax in axes if results[ax] and step_hidden_by_log_gap(results[ax])]
+        if not again:
+            break
+        where = out / f"step-again-{n}"
+        steps = verification_mission(again, profile=profile, doublets=False)
+        flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
+        for ax in again:
+            path = where / "datasets" / f"{ax}_step_up.npz"
+            step = step_from_dataset(path) if path.exists() else {}
+            r = results[ax]
+            r["step_flights"] += 1
+            if step and step["log_gap_s"] < r["log_gap_s"]:
+                r.update(step, step_dataset=str(path.relative_to(out)))
+    for ax in axes:
+        r = results[ax]
+        if r and step_hidden_by_log_gap(r):
+            r["warning"] = _gap_warning(ax, r, r["step_flights"])
+    if flight is not None:
+        flight["flight_s"] = flight_s
     return results
 
 
@@ -529,6 +610,14 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
             lines.append(f"- **{ax}** (expected): {w}")
         for w in a.get("warnings", []):
             lines.append(f"- **{ax}**: {w}")
+        v = a.get("verified", {})
+        if v.get("warning"):
+            lines.append(f"- **{ax}** (verification): {v['warning']}")
+        elif v.get("step_flights", 1) > 1:
+            lines.append(
+                f"- **{ax}** (verification): the rate step was flown {v['step_flights']} times: "
+                f"the log dropped records in its rise; measured from `verify/{v['step_dataset']}`"
+            )
     lines += robust_lines(summary.get("robust"))
     lines += [
         "",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import sys
 import time
 from pathlib import Path
 
@@ -68,7 +69,14 @@ def run_verify(args: argparse.Namespace) -> int:
                 f"{m.get('overshoot_pct', float('nan')):.1f} %, settling "
                 f"{m.get('settling_s', float('nan')):.2f} s; doublet peak "
                 f"{m.get('doublet_peak_ratio', float('nan')):.2f} of the reference"
+                + (
+                    f" (step flown {m['step_flights']} times)"
+                    if m.get("step_flights", 1) > 1
+                    else ""
+                )
             )
+            if m.get("warning"):
+                print(f"warning: {m['warning']}", file=sys.stderr)
     return 0
 
 

@@ -49,6 +49,25 @@ PARAMS = declare(
         "Write high-rate data records on every Nth control tick",
         integer=True,
     ),
+    # Fault injection: a real autopilot whose log buffer fills (an SD card too slow for what
+    # is logged, a SITL far faster than real time) drops stretches of its loop-rate records.
+    Param(
+        "SIM_LOG_HOLE_MS",
+        0,
+        0,
+        1000,
+        "ms",
+        "Drop the high-rate log records for this long in every SIM_LOG_HOLE_S of vehicle time, "
+        "as a full log buffer does (0: never)",
+    ),
+    Param(
+        "SIM_LOG_HOLE_S",
+        1.0,
+        0.01,
+        60.0,
+        "s",
+        "Period of the log holes of SIM_LOG_HOLE_MS",
+    ),
 )
 
 LOG_NAME_RE = re.compile(r"^(\d{8})\.BIN$")
