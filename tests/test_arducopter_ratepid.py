@@ -96,6 +96,9 @@ def _rate_step_flight(sitl) -> None:
     # The attitude estimate is what ACRO needs; the slow pre-arm checks (gyro and accel
     # consistency of the simulated IMUs) are skipped by arming with force.
     assert link.until(lambda m: any("EKF3 active" in t for t in link.texts), 60), link.texts
+    # The flight itself at 2x: at 10x on a loaded machine the SITL's log writer fell behind
+    # and dropped records in stretches, and the replay needs runs without a gap.
+    assert link.param_set("SIM_SPEEDUP", 2) == 2
     armed = False
     for _ in range(20):  # a command can be lost, or come before the vehicle is ready
         link.arm(1, force=True)
@@ -129,7 +132,7 @@ def _rate_step_flight(sitl) -> None:
 
 
 def test_acpid_model_matches_the_flown_roll_rate_controller(start_arducopter):
-    sitl = start_arducopter(speedup=10)  # at 50x its log dropped records every few runs
+    sitl = start_arducopter(speedup=10)  # to the EKF's start; the flight at 2x (below)
     _rate_step_flight(sitl)
     logs = sorted(sitl.logs_dir.glob("*.BIN"))
     assert logs, sitl.output()

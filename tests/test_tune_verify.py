@@ -123,3 +123,22 @@ def test_verification_flies_a_step_again_when_the_log_dropped_its_rise(start_sit
     whole = asyncio.run(verify(address, ["roll"], tmp_path / "w", flight=flight))["roll"]
     assert whole["step_flights"] == 1 and whole["log_gap_s"] == 0.0 and "warning" not in whole
     assert whole["step_dataset"] == "datasets/roll_step_up.npz"
+
+
+@pytest.mark.parametrize("initial_dps", [2.0, -3.0])
+def test_a_step_is_measured_from_the_rate_it_started_at(tmp_path, initial_dps):
+    # The vehicle still turned at a few degrees a second when the target moved: the same
+    # loop's rise and overshoot, measured from there (MATLAB's stepinfo with yinit).
+    whole = step_from_dataset(_step_file(tmp_path))
+    fs = 400.0
+    t = np.arange(int(0.6 * fs)) / fs
+    y0, y1 = np.radians(initial_dps), np.radians(20.0)
+    ref = np.where(t >= 0.1, y1, y0)
+    sysd = sps.cont2discrete((GC["num"], GC["den"]), 1 / fs, method="zoh")
+    y = y0 + sps.lfilter(np.ravel(sysd[0]), np.ravel(sysd[1]), ref - y0)
+    path = tmp_path / "moving.npz"
+    np.savez(path, t=t, ref=ref, y=y, recorded=np.ones_like(t))
+    moving = step_from_dataset(path)
+    assert moving["rise_s"] == pytest.approx(whole["rise_s"], abs=1 / fs)
+    assert moving["overshoot_pct"] == pytest.approx(whole["overshoot_pct"], abs=0.1)
+    assert moving["log_gap_s"] == 0.0

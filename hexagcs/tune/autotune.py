@@ -124,10 +124,16 @@ def verification_mission(
 def step_from_dataset(path: Path) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
+    As MATLAB's ``stepinfo`` with ``yinit``, the step is measured from the rate the vehicle
+    had when its target started to move to the target's median over the step: a vehicle
+    still turning at a few degrees a second when the stick moved would otherwise seem to
+    rise slower (turning with the step) or faster (against it). ``peak_s`` is the time of
+    the peak from the target's start.
+
     ``log_gap_s`` is the longest stretch without log records from just before the step
     to its peak (after the 90 % crossing): the part that rise and overshoot are read from.
-    It is infinite when the record starts with the rate already past 10 % of the step:
-    the log dropped its start (a window snapped to the logged excitation then begins
+    It is infinite when the record starts inside the step with the rate already past 10 %
+    of it: the log dropped its start (a window snapped to the logged excitation then begins
     after the hole).
     """
     z = np.load(path)
@@ -135,20 +141,27 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
     if on.size < 5:
         return {}
-    a, b = on[0], on[-1]
-    final = float(np.median(ref[a : b + 1]))
+    half, b = on[0], on[-1]
+    final = float(np.median(ref[half : b + 1]))
+    # where the target leaves its value before the step (the start of the record when the
+    # record starts inside the step)
+    moved = np.flatnonzero(np.abs(ref[: half + 1] - ref[0]) > 0.05 * abs(final - ref[0]))
+    a = max(int(moved[0]) - 1, 0) if moved.size else 0
+    y0 = float(y[a])
+    size = final - y0
+    if size == 0.0:
+        return {}
     tt = t[a : b + 1] - t[a]
-    yy = y[a : b + 1] * np.sign(final)
-    m = step_metrics(tt, yy, abs(final))
-    out = step_summary(m)
+    yy = (y[a : b + 1] - y0) / size  # 0 at the start, 1 at the target
+    out = step_summary(step_metrics(tt, yy, 1.0))
     recorded = z["recorded"] if "recorded" in z.files else np.ones(len(t))
-    crossed = np.flatnonzero(yy >= 0.9 * abs(final))
+    crossed = np.flatnonzero(yy >= 0.9)
     peak = int(np.argmax(yy))
     out["peak_s"] = float(tt[peak])
     end = a + max(peak, int(crossed[0]) if crossed.size else len(yy) - 1)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
-    if a == 0 and yy[0] >= 0.1 * abs(final):
+    if not moved.size and abs(y[0]) >= 0.1 * abs(final):
         out["log_gap_s"] = math.inf
     return out
 
