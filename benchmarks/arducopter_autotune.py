@@ -8,6 +8,7 @@ defaults, parameters wiped: the same starting gains), one after the other:
 2. ArduCopter's AutoTune (mode 15, ``AUTOTUNE_AXES`` of the same axes, the vehicle's
    ``AUTOTUNE_AGGR`` unless ``--aggr``), landed and disarmed in AUTOTUNE so that it saves,
    then the same verification flight (a 20°/s rate step and doublet per axis in ACRO).
+   When AutoTune gives up, it is flown again on a fresh vehicle (``failed_tries`` says why).
 
 Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the gains:
 the campaign's flight, AutoTune's flight), ``wall_s``, ``verify_flight_s`` and per axis
@@ -41,6 +42,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from arducopter import ENV_VAR, ArduCopterSitl  # noqa: E402
 
 from hexagcs.autopilots import ArduCopter  # noqa: E402
+from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune  # noqa: E402
 from hexagcs.tune.autotune import STEP_DEG_S, autotune, verify  # noqa: E402
@@ -50,6 +52,9 @@ from hexagcs.tune.autotune import STEP_DEG_S, autotune, verify  # noqa: E402
 #: RATE records of a verification flight, in holes of 15-50 ms that swallow a 20 ms rise
 #: (and thin the campaign's data). At 10× it kept every record.
 SPEEDUP = 10
+#: ArduPilot's AutoTune now and then gives up on this SITL ("Rate D Gain Determination
+#: Failed"); as a pilot would, it is flown again from the same starting parameters.
+AUTOTUNE_TRIES = 3
 
 
 def _r(x, p=4):
@@ -138,6 +143,23 @@ def run_hexagcs(work: Path, mission: Path, speedup: float, axes: list[str]) -> d
 
 
 def run_autotune(work: Path, speedup: float, axes: list[str], aggr: float | None) -> dict:
+    """ArduPilot's AutoTune and the verification of its gains; a try that AutoTune gives
+    up on is flown again on a fresh vehicle, up to :data:`AUTOTUNE_TRIES`, and its reason
+    kept under ``failed_tries`` (its flight is not counted in ``flight_s``)."""
+    failed: list[str] = []
+    for n in range(1, AUTOTUNE_TRIES + 1):
+        where = work if n == 1 else work / f"autotune-try{n}"
+        try:
+            res = _autotune_once(where, speedup, axes, aggr)
+        except HexaError as exc:
+            failed.append(str(exc))
+            continue
+        res["failed_tries"] = failed
+        return res
+    raise HexaError(f"AutoTune failed {AUTOTUNE_TRIES} times: {failed[-1]}")
+
+
+def _autotune_once(work: Path, speedup: float, axes: list[str], aggr: float | None) -> dict:
     with ArduCopterSitl(work / "sitl-autotune", speedup) as sitl:
         t0 = time.monotonic()
         at = asyncio.run(
