@@ -42,8 +42,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from arducopter import ENV_VAR, ArduCopterSitl  # noqa: E402
 
 from hexagcs.autopilots import ArduCopter  # noqa: E402
-from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
+from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune  # noqa: E402
 from hexagcs.tune.autotune import STEP_DEG_S, autotune, verify  # noqa: E402
 
