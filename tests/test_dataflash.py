@@ -387,7 +387,14 @@ def test_logstore_lost_lastlog_and_wrap(tmp_path):
 
 def test_params_declared():
     names = {p.name for p in df.PARAMS}
-    assert names == {"LOG_BACKEND_TYPE", "LOG_DISARMED", "LOG_FILE_MAX", "LOG_RATE_DIV"}
+    assert names == {
+        "LOG_BACKEND_TYPE",
+        "LOG_DISARMED",
+        "LOG_FILE_MAX",
+        "LOG_RATE_DIV",
+        "SIM_LOG_HOLE_MS",
+        "SIM_LOG_HOLE_S",
+    }
     assert all(len(n) <= 16 for n in names)
 
 

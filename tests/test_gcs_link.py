@@ -212,7 +212,14 @@ def test_cli_bad_address_is_a_usage_error(tmp_path: Path) -> None:
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
-def test_cli_status_arm_disarm_mode(sitl: LocalSitl, tmp_path: Path) -> None:
+def test_cli_status_arm_disarm_mode(tmp_path: Path) -> None:
+    # A vehicle of its own: the module's has seen RC overrides end, and armed it would
+    # start its radio failsafe, land and disarm within one HEARTBEAT period.
+    with LocalSitl(speedup=20, state_dir=tmp_path / "vehicle") as sitl:
+        _cli_status_arm_disarm_mode(sitl, tmp_path)
+
+
+def _cli_status_arm_disarm_mode(sitl: LocalSitl, tmp_path: Path) -> None:
     def hexagcs(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run(
             [sys.executable, "-m", "hexagcs.cli", "--connect", sitl.address, *args],

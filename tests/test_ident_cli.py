@@ -132,7 +132,7 @@ def test_reads_the_datasets_campaigns_write(tmp_path, capsys, record):
     sets = tmp_path / "datasets"
     sets.mkdir()
     extra = {k: np.zeros(record.N) for k in ("angle", "ref", "exc", "y_true")}
-    data = {"t": record.t, "u": record.u, "y": record.y, **extra}
+    data = {"t": record.t, "u": record.u, "y": record.y, **extra, "recorded": np.ones(record.N)}
     write_dataset(sets / "roll_est", data, {"axis": "roll", "rate_hz": 60.0})
     doc = run_json(capsys, tmp_path, "--structure", "arx", "--orders", 2, 2, 1, "--detrend", "none")
     assert doc["models"][0]["axis"] == "roll"

@@ -131,10 +131,11 @@ class Action:
 
     async def arm(self, force: bool = False, timeout: float = 3.0) -> None:
         """Arm (``force`` skips the pre-arm checks) and wait for the armed HEARTBEAT."""
+        seq = self.tm.text_seq
         await self.command_checked(
             M.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_MAGIC if force else 0), "arm"
         )
-        await self._confirm(lambda t: t.armed, timeout, "armed")
+        await self._confirm(lambda t: t.armed, timeout, "armed", seq)
 
     async def disarm(self, force: bool = False, timeout: float = 3.0) -> None:
         """Disarm (``force`` also in flight) and wait for the disarmed HEARTBEAT."""
@@ -177,7 +178,7 @@ class Action:
             interval = -1.0 if rate_hz == 0 else 0.0
         return await self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
 
-    async def _confirm(self, pred, timeout: float, state: str) -> None:
+    async def _confirm(self, pred, timeout: float, state: str, seq: int | None = None) -> None:
         # The new state shows in the vehicle's next HEARTBEAT, sent once a second of its
         # own time. A vehicle that runs slower than real time (a SITL on a loaded machine)
         # gets ``timeout`` of its own time as well as of wall time; one that has stopped
@@ -197,8 +198,12 @@ class Action:
         except TimeoutError:
             pass
         if not pred(tm):
+            # A vehicle can arm and disarm again between two HEARTBEATs (a failsafe on the
+            # ground): what it said since the command tells.
+            said = reason_from(tm.texts_since(seq)) if seq is not None else ""
             raise NoVehicleError(
                 f"command accepted but the vehicle did not report {state} within {timeout:g} s"
+                + (f" (it said: {said})" if said else "")
             )
 
 
