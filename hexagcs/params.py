@@ -313,10 +313,17 @@ class Params:
     async def get_info(self, name: str, timeout: float = 1.0, retries: int = 3) -> ParamInfo:
         """Read one parameter from the vehicle (PARAM_REQUEST_READ by name).
 
+        A vehicle answers nothing for a name it does not have (as ArduPilot does), and
+        nothing either when the link loses every try. Without the whole list known, an
+        unanswered read fetches it (:meth:`fetch_all`, which asks again for what the link
+        loses) to tell the two apart.
+
         Raises
         ------
         RefusedError
-            When the vehicle has no such parameter (no answer, as ArduPilot does).
+            When the vehicle has no such parameter.
+        NoVehicleError
+            When neither the read nor the list gets through.
         """
         tm = self.tm
         for _ in range(retries):
@@ -332,6 +339,10 @@ class Params:
                 self._drop(name, fut)
                 if self.complete and name not in self.cache:
                     break
+        if not self.complete:
+            await self.fetch_all()
+            if name in self.cache:
+                return self.cache[name]
         raise RefusedError(f"{name}: no such parameter on the vehicle")
 
     async def get(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
