@@ -15,9 +15,11 @@ import math
 import subprocess
 import sys
 
+import pytest
 from arducopter import MANUAL_THROTTLE_SPEEDUP
 
 from hexagcs import paramfile
+from hexagcs.errors import HexaError
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune
 from hexagcs.vehicle import connect
 
@@ -132,9 +134,26 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     assert {d["manoeuvre"] for d in verify_manifest["datasets"]} == {"roll_step_up", "roll_doublet"}
 
 
+#: ArduPilot's AutoTune itself now and then gives up on this SITL ("Rate D Gain
+#: Determination Failed"); a pilot flies it again, and so does this test (a fresh vehicle).
+AUTOTUNE_TRIES = 3
+
+
 def test_ardupilot_autotune_saves_its_roll_gains(start_arducopter, tmp_path):
-    sitl = start_arducopter(speedup=SPEEDUP)
-    res = asyncio.run(run_ardupilot_autotune(sitl.address, tmp_path / "at", axes=["roll"]))
+    for n in range(AUTOTUNE_TRIES):
+        sitl = start_arducopter(speedup=SPEEDUP)
+        try:
+            res = asyncio.run(
+                run_ardupilot_autotune(sitl.address, tmp_path / f"at{n}", axes=["roll"])
+            )
+            break
+        except HexaError as exc:
+            # its own failure, said in one line with AutoTune's words, the gains untouched
+            assert "AutoTune did not succeed" in str(exc) and "Failed" in str(exc), exc
+            assert "\n" not in str(exc)
+            sitl.stop()
+    else:
+        pytest.fail(f"ArduPilot's AutoTune failed {AUTOTUNE_TRIES} times")
     assert res["success"] and res["saved"], res["texts"][-5:]
     assert any(t.startswith("AutoTune: Roll complete") for t in res["texts"])
     # what it reported is what it saved, and it changed the gains it tunes

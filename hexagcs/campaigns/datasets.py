@@ -226,14 +226,10 @@ def recorded_mask(t: np.ndarray, records_us: np.ndarray, fs_in: float) -> np.nda
     dataset period of it has its record.
     """
     rel = (np.asarray(records_us, dtype=np.int64) - int(records_us[0])) * 1e-6
-    n_loop = int(round(rel[-1] * fs_in)) + 1
-    loop_t = np.arange(n_loop) / fs_in
-    i = np.clip(np.searchsorted(rel, loop_t), 1, len(rel) - 1) if len(rel) > 1 else None
-    if i is None:
-        have = np.ones(n_loop, dtype=bool)
-    else:
-        nearest = np.minimum(np.abs(loop_t - rel[i - 1]), np.abs(rel[i] - loop_t))
-        have = nearest <= 0.5 / fs_in + 1e-9
+    slots = np.rint(rel * fs_in).astype(int)  # each record's loop period
+    n_loop = int(slots[-1]) + 1
+    have = np.zeros(n_loop, dtype=bool)
+    have[slots] = True
     if len(t) < 2:
         return np.ones(len(t))
     half = 0.5 * float(t[1] - t[0])
