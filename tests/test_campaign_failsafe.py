@@ -24,6 +24,22 @@ from hexagcs.errors import EXIT_BUSY, EXIT_INCOMPLETE
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 LOITER, LAND = 5, 9
 SETTINGS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "DISARM_DELAY")
+#: The campaign's other settings for the flight: its position hold and the System ID
+#: parameters of its manoeuvres, restored as well.
+OTHERS = (
+    "SID_POSHOLD",
+    "SID_AXIS",
+    "SID_SIGNAL",
+    "SID_MAGNITUDE",
+    "SID_F_START_HZ",
+    "SID_F_STOP_HZ",
+    "SID_T_REC",
+    "SID_T_FADE_IN",
+    "SID_T_FADE_OUT",
+    "SID_NOISE",
+    "SID_NOISE_HZ",
+    "SID_DBL_T",
+)
 SPEEDUP = 20
 
 
@@ -97,9 +113,9 @@ def _armed(hb) -> bool:
     return bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
-def _params(client) -> dict[str, float]:
+def _params(client, names=SETTINGS) -> dict[str, float]:
     out = {}
-    for name in SETTINGS:
+    for name in names:
         m = client.param_get(name)
         assert m is not None, name
         out[name] = m.param_value
@@ -109,7 +125,7 @@ def _params(client) -> dict[str, float]:
 def test_killed_campaign_lands_on_the_failsafe_and_resume_restores(start_sitl, tmp_path):
     sitl = start_sitl(speedup=SPEEDUP)
     watcher = sitl.client(source_system=254)
-    before = _params(watcher)
+    before = _params(watcher, SETTINGS + OTHERS)
     quiet = Quiet(watcher)
     # A longer gap than the shipped smoke mission's: the kill lands between the two
     # manoeuvres, after flight 1 has flown one but before it landed and noted its log.
@@ -190,7 +206,7 @@ def test_killed_campaign_lands_on_the_failsafe_and_resume_restores(start_sitl, t
             timeout=300,
         )
         man = json.loads(manifest.read_text())
-        assert man["restore"] == {} and _params(watcher) == before
+        assert man["restore"] == {} and _params(watcher, SETTINGS + OTHERS) == before
         assert man["flights"][0]["log"] == "flight1.bin"
         if done.returncode == 0 or "log download failed" not in man["reason"] or attempt:
             break

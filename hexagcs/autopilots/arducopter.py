@@ -46,6 +46,15 @@ SYSTEMID_DELAY_S = 1.0
 LOG_ATTITUDE_FAST = 1 << 0
 LOG_ATTITUDE_MED = 1 << 1
 LOG_PID = 1 << 12
+#: FS_GCS_ENABLE: land (1 is RTL, which needs a position and flies home first).
+FS_GCS_LAND = 5.0
+#: FS_OPTIONS bit "continue if in a pilot-controlled mode on GCS failsafe" (ArduCopter's
+#: default sets it: STABILIZE, ACRO, ALT_HOLD, LOITER and SYSTEMID then ignore the lost
+#: ground station while their throttle falls to the radio's).
+FS_OPTION_GCS_CONTINUE_PILOT = 1 << 4
+#: Longest FS_GCS_TIMEOUT (s) a campaign flies with: in SYSTEMID and ACRO the vehicle
+#: holds the last throttle stick until the failsafe lands it, and does not hold its height.
+FS_GCS_TIMEOUT_MAX = 5.0
 #: Dead zone (PWM µs) of the throttle channel when RCn_DZ is not known.
 THROTTLE_DZ_DEFAULT = 30.0
 
@@ -190,6 +199,34 @@ class ArduCopter(Profile):
             if params.get("ACRO_TRAINER", 0.0) != 0.0:
                 out["ACRO_TRAINER"] = 0.0
         return out
+
+    restore_last = ("SID_AXIS",)
+
+    def flight_failsafe(
+        self, params: Mapping[str, float], path: str
+    ) -> tuple[dict[str, float], str]:
+        """LAND on a lost ground station from every mode, overrides held until then.
+
+        ArduCopter's GCS failsafe (FS_GCS_ENABLE, FS_GCS_TIMEOUT of its own time after the
+        last heartbeat of SYSID_MYGCS) clears the RC overrides and, unless FS_OPTIONS says
+        to continue (its default does in pilot-controlled modes), switches to LAND, which
+        disarms once landed. Overrides that timed out first (RC_OVERRIDE_TIME) would hand
+        STABILIZE, ACRO and SYSTEMID the radio's throttle (none at all in its SITL) before
+        the failsafe acts: they never time out during the flight.
+        """
+        out = {"FS_GCS_ENABLE": FS_GCS_LAND, "RC_OVERRIDE_TIME": -1.0}
+        options = int(params.get("FS_OPTIONS", 0))
+        if options & FS_OPTION_GCS_CONTINUE_PILOT:
+            out["FS_OPTIONS"] = float(options & ~FS_OPTION_GCS_CONTINUE_PILOT)
+        timeout = float(params.get("FS_GCS_TIMEOUT", FS_GCS_TIMEOUT_MAX))
+        if timeout > FS_GCS_TIMEOUT_MAX:
+            out["FS_GCS_TIMEOUT"] = FS_GCS_TIMEOUT_MAX
+        why = (
+            f"LAND {min(timeout, FS_GCS_TIMEOUT_MAX):g} s of vehicle time after the last "
+            "heartbeat from every mode, SYSTEMID, ACRO and STABILIZE included; the RC "
+            "overrides last until then"
+        )
+        return out, why
 
     rate_output_limit = 1.0
     controller = "arducopter"

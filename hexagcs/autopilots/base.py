@@ -285,6 +285,20 @@ class Profile:
         """Parameters a campaign sets for its flight (logging); restored afterwards."""
         return {}
 
+    # -- failsafe while a ground station drives it ---------------------------------------
+
+    #: Parameters that hide others while they are 0 (ArduCopter's SID_AXIS): restored
+    #: after the rest.
+    restore_last: ClassVar[tuple[str, ...]] = ()
+
+    def flight_failsafe(
+        self, params: Mapping[str, float], path: str
+    ) -> tuple[dict[str, float], str]:
+        """What a campaign sets for its flight so that the vehicle lands by itself from
+        every mode the campaign flies (``path``: "onboard" or "pilot") when its ground
+        station goes silent, and why; the values before are recorded and restored."""
+        raise self.unsupported("which of its failsafes lands it when its ground station is lost")
+
     def log_signals(self) -> Any:
         """Where its DataFlash log keeps a dataset's signals
         (:class:`hexagcs.campaigns.datasets.LogSignals`)."""

@@ -56,6 +56,19 @@ class HexaSitl(Profile):
         want = 1.0 if mission.position_hold else 0.0
         return {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
 
+    def flight_failsafe(
+        self, params: Mapping[str, float], path: str
+    ) -> tuple[dict[str, float], str]:
+        out = {"FS_GCS_ENABLE": 1.0}
+        why = "LAND from every mode FS_GCS_TIMEOUT after the last heartbeat"
+        if path == "onboard":
+            # Far faster than real time a keep-alive stream cannot be relied on to beat the
+            # override timeout; the sticks only hold the throttle. An override that never
+            # times out still ends when its sender has been silent for FS_GCS_TIMEOUT.
+            out["RC_OVERRIDE_TIME"] = -1.0
+            why += "; overrides kept until then"
+        return out, why
+
     def ready_state(self, telemetry) -> ReadyState:
         # No pre-arm bit: it checks when asked to arm; its sensors are always there.
         status = telemetry.sys_status

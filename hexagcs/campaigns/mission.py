@@ -54,7 +54,7 @@ RATE_AMPLITUDE_MAX = 360.0  # deg/s
 OUTPUT_AMPLITUDE_MAX = 50.0  # %
 #: Set by the campaign runner for the flight only (and restored after): a mission may
 #: not choose them, since they decide what happens when the ground station is lost.
-RUNNER_PARAMS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE")
+RUNNER_PARAMS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "FS_OPTIONS", "FS_GCS_TIMEOUT")
 
 MISSION_KEYS = {
     "name": str,

@@ -61,15 +61,12 @@ DOWNLOAD_ATTEMPTS = 4  # tries of a stalled log download, each resuming the last
 HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hover throttle
 HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
 HOLD_KD = 0.06  # ... per m/s of climb
-# While the campaign drives the vehicle its ground-station failsafe is on: a ground station
-# that dies leaves a vehicle that lands by itself. A vehicle far faster than real time
-# counts FS_GCS_TIMEOUT in its own time, so besides the heartbeat once a wall second the
-# runner sends one this often in vehicle time.
+# While the campaign drives the vehicle its ground-station failsafe is on and lands it from
+# every mode the campaign flies (what that takes differs per autopilot: its profile's
+# ``flight_failsafe``). A vehicle far faster than real time counts FS_GCS_TIMEOUT in its
+# own time, so besides the heartbeat once a wall second the runner sends one this often in
+# vehicle time.
 HEARTBEAT_VEHICLE_S = 0.5
-#: Parameters the runner sets for the flight only: their values before the campaign go
-#: into the manifest (``restore``) before any is changed and back to the vehicle after
-#: landing, on every exit path the runner controls, and on ``--resume``.
-FLIGHT_SETTINGS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "DISARM_DELAY")
 
 
 class CampaignAborted(HexaError):
@@ -369,8 +366,22 @@ class Runner:
         wanted = dict(self.mission.params)
         flown = {**self.params, **wanted}
         # Logging and the like, and the failsafe settings: for this flight only.
-        settings = {**profile.campaign_params(flown, self.mission), **self._flight_settings()}
-        wanted.update(settings)
+        failsafe, why = profile.flight_failsafe(self.params, self.path)
+        settings = {
+            **profile.campaign_params(flown, self.mission),
+            **failsafe,
+            **self._take_off_settings(),
+        }
+        # The System ID parameters the manoeuvres set are put back too; those the vehicle
+        # hides until SID_AXIS is set are recorded when they appear (_record_originals).
+        onboard = self.path == "onboard"
+        sid = {
+            n for m, _ in self._todo() if onboard for g in self._sid_groups(profile, m) for n in g
+        }
+        settings.update(
+            {n: self.params[n] for n in sorted(sid) if n in self.params and n not in settings}
+        )
+        wanted.update({n: x for n, x in settings.items() if n not in sid})
         check_params(self.mission, dict.fromkeys(self.params), "the vehicle")
         unknown = [n for n in wanted if n not in self.params]
         if unknown:
@@ -381,7 +392,10 @@ class Runner:
         pending = self.manifest.data.setdefault("restore", {})
         for name in settings:
             pending.setdefault(name, self.params[name])
+        note = "; ".join(f"{n} {_num(x)}" for n, x in failsafe.items())
+        self.manifest.data["failsafe"] = {"set": failsafe, "why": why}
         self.manifest.save()
+        self._report(f"failsafe: {note} for this flight, restored after it ({why})")
         await self._note_logs_before()
         report = await v.param.upload(wanted)
         if not report.ok:
@@ -395,24 +409,59 @@ class Runner:
                 self.manifest.data["truth"] = truth_summary(self.params)
         self.manifest.save()
 
-    def _flight_settings(self) -> dict[str, float]:
-        """The values of :data:`FLIGHT_SETTINGS` this flight needs (others stay)."""
-        speed = self.vehicle.telemetry.clock.speed
-        out = {"FS_GCS_ENABLE": 1.0}
-        if self.path == "onboard":
-            # Far faster than real time a keep-alive stream cannot be relied on to beat the
-            # override timeout; the sticks only hold the throttle. The ground-station
-            # failsafe lands the vehicle if the runner dies with the override held.
-            out["RC_OVERRIDE_TIME"] = -1.0
-        delay = self.params.get("DISARM_DELAY", 0.0)
+    def _take_off_settings(self) -> dict[str, float]:
+        """``DISARM_DELAY`` for the take-off of a vehicle far faster than real time.
+
+        Armed at idle on the ground, the vehicle disarms after DISARM_DELAY of its own
+        time: at --speedup max 10 s pass in a few wall milliseconds, less than a loaded
+        ground station may take to send the climb. It is longer for the take-off only
+        (:meth:`_after_take_off` puts the vehicle's value back once it flies), so that a
+        vehicle its ground station left on the ground disarms as it normally does.
+        """
         if "DISARM_DELAY" in self.mission.params:
-            out["DISARM_DELAY"] = self.mission.params["DISARM_DELAY"]
-        elif speed > FAST_VEHICLE and 0.0 < delay < DISARM_DELAY_FAST:
-            # Armed at idle on the ground, the vehicle disarms after DISARM_DELAY of its own
-            # time: at --speedup max 10 s pass in a few wall milliseconds, less than a
-            # loaded ground station may take to send the climb. Longer for the campaign.
-            out["DISARM_DELAY"] = DISARM_DELAY_FAST
-        return out
+            return {"DISARM_DELAY": self.mission.params["DISARM_DELAY"]}
+        speed = self.vehicle.telemetry.clock.speed
+        delay = self.params.get("DISARM_DELAY", 0.0)
+        if speed > FAST_VEHICLE and 0.0 < delay < DISARM_DELAY_FAST:
+            return {"DISARM_DELAY": DISARM_DELAY_FAST}
+        return {}
+
+    async def _after_take_off(self) -> None:
+        """The vehicle's own DISARM_DELAY back once it flies (see :meth:`_take_off_settings`)."""
+        own = (self.manifest.data.get("restore") or {}).get("DISARM_DELAY")
+        if own is None or "DISARM_DELAY" in self.mission.params:
+            return
+        if self.params.get("DISARM_DELAY") == own:
+            return
+        report = await self.vehicle.param.upload({"DISARM_DELAY": own})
+        if report.ok:
+            self.params["DISARM_DELAY"] = own
+        else:
+            self.manifest.data.setdefault("events", []).append(
+                f"DISARM_DELAY stayed at {_num(self.params['DISARM_DELAY'])} s in flight "
+                "(setting it back was not confirmed); it is restored after landing"
+            )
+
+    @staticmethod
+    def _sid_groups(profile, m: Manoeuvre) -> list[dict[str, float]]:
+        """The System ID parameter groups of ``m`` where it is flown onboard, else none."""
+        if not profile.sid_axes or profile.sid_problems(m):
+            return []
+        return profile.sid_param_groups(m)
+
+    async def _record_originals(self, names) -> None:
+        """Put the vehicle's values of ``names`` not yet recorded into ``restore`` (read
+        from the vehicle where the list fetched before the flight lacked them)."""
+        pending = self.manifest.data.setdefault("restore", {})
+        new = [n for n in names if n not in pending]
+        if not new:
+            return
+        for name in new:
+            value = self.params.get(name)
+            if value is None:
+                value = await self.vehicle.param.get(name)
+            pending[name] = float(value)
+        self.manifest.save()
 
     async def _note_logs_before(self) -> None:
         # The flight's log is the first one after these: found by --resume even when the
@@ -579,6 +628,7 @@ class Runner:
         t = v.telemetry
         profile = v.profile
         for group in profile.sid_param_groups(m):
+            await self._record_originals(group)
             report = await v.param.upload(group)
             if not report.ok:
                 raise report.error(f"{m.name}: excitation parameters not set")
@@ -773,12 +823,31 @@ class Runner:
         v = self.vehicle
         if not pending or v is None or v.telemetry.armed:
             return
-        try:
-            report = await v.param.upload(pending)
-        except HexaError:
-            return
-        back = {e.name: e.new for e in report.entries if e.status in ("set", "unchanged")}
-        self.manifest.data["restore"] = {n: x for n, x in pending.items() if n not in back}
+        # In two steps: parameters that hide others (SID_AXIS) last, once those are back.
+        last = set(v.profile.restore_last)
+        back: dict[str, float] = {}
+        gone: list[str] = []
+        for step in (
+            {n: x for n, x in pending.items() if n not in last},
+            {n: x for n, x in pending.items() if n in last},
+        ):
+            if not step:
+                continue
+            try:
+                report = await v.param.upload(step)
+            except HexaError:
+                return
+            for e in report.entries:
+                if e.status in ("set", "unchanged"):
+                    back[e.name] = e.new
+                elif e.status == "refused" and e.old is None:
+                    gone.append(e.name)  # hidden again (its enable parameter is off)
+        if gone:
+            self.manifest.data.setdefault("events", []).append(
+                f"{', '.join(gone)}: hidden by the vehicle now, not restored"
+            )
+        done = set(back) | set(gone)
+        self.manifest.data["restore"] = {n: x for n, x in pending.items() if n not in done}
         self.manifest.data.setdefault("restored", {}).update(back)  # a record, not a warning
         self.manifest.save()
 
@@ -953,6 +1022,7 @@ class Runner:
             await self._preflight()
             self._t_arm = t.vehicle_time_s()
             await self._take_off()
+            await self._after_take_off()
             if task is not None:
                 await task(self)
             for i, (man, _start) in enumerate(todo if task is None else []):
@@ -1071,6 +1141,11 @@ class Runner:
         m.save()
         t = m.data.get("timings", {})
         return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
+
+
+def _num(x: float) -> str:
+    """A parameter value as people write it (5, -1, 0.25)."""
+    return f"{x:g}"
 
 
 def busy_message(t: Any) -> str:
