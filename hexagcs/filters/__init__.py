@@ -1,0 +1,13 @@
+"""Gyro noise and the filters against it: the autopilots' digital filters, spectra of the
+gyro from flight logs, the post-filter spectrum a filter set would give, and a recommended
+notch and low-passes with what each costs in phase at the crossover.
+
+* :mod:`hexagcs.filters.digital`: ArduPilot's and PX4's filters as second-order sections.
+* :mod:`hexagcs.filters.filterset`: a vehicle's filters from its parameters; their response
+  and phase lag at a crossover (:func:`~hexagcs.filters.filterset.phase_lag_deg`).
+* :mod:`hexagcs.filters.logdata`: fast gyro samples from DataFlash and ULog logs.
+* :mod:`hexagcs.filters.spectra`: Welch spectra, peaks, motor harmonics against throttle.
+* :mod:`hexagcs.filters.analysis`: re-filtering a log, the recommendation, the report.
+
+See docs/filters.md.
+"""
