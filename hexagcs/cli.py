@@ -32,6 +32,7 @@ _COMMAND_MODULES = {
     "hexagcs.tune.cli": ("tune",),
     "hexagcs.tune.autotune_cli": ("autotune", "verify"),
     "hexagcs.robust.cli": ("robust",),
+    "hexagcs.filters.cli": ("filters",),
     "hexagcs.tui.cli": ("fly",),
 }
 # Options of the top level that take a value (so that the value is not taken for the command).

@@ -32,6 +32,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import signal
 
+from hexagcs.tune.controllers.base import first_order_lowpass_alpha
+
 #: One second-order section: numerator and denominator, ``a[0] == 1``.
 Section = tuple[np.ndarray, np.ndarray]
 
@@ -76,8 +78,7 @@ def lowpass1(cutoff_hz: float, fs: float) -> Section:
     """
     if cutoff_hz <= 0.0 or fs <= 0.0:
         return PASS
-    dt = 1.0 / fs
-    alpha = min(max(dt / (dt + 1.0 / (2.0 * np.pi * cutoff_hz)), 0.0), 1.0)
+    alpha = first_order_lowpass_alpha(cutoff_hz, 1.0 / fs)
     return np.array([alpha, 0.0, 0.0]), np.array([1.0, alpha - 1.0, 0.0])
 
 
