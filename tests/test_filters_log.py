@@ -254,3 +254,43 @@ def test_phase_lag_of_a_filter_set_is_the_filters_phase():
         < 20.0
         < filterset.phase_lag_deg(near, 10.0, 0.25)
     )
+
+
+# --- ArduCopter SITL with motor vibration: ArduPilot's own filters as the reference -------
+
+SITL = DATA / "arducopter_sitl_vibration_gyr.bin"
+
+
+@pytest.fixture(scope="module")
+def sitl():
+    return report.analyse(SITL, crossover_hz=10.0)
+
+
+def test_sitl_prediction_matches_ardupilots_post_filter_gyro(sitl):
+    rep, work = sitl
+    assert rep["source"] == "GYR" and rep["batches"] == {"pre_filter": 8, "post_filter": 8}
+    assert not any("folds back" in w for w in rep["warnings"])  # logged at the filters' rate
+    pred = rep["prediction"]
+    assert pred["available"] and len(pred["check"]) >= 2
+    for c in pred["check"]:
+        assert abs(c["difference_db"]) < 1.0, c
+    # the filters did something at the motor peak: the check is no comparison of equals
+    motor = max(work["hover_peaks"], key=lambda p: p.level_db)
+    assert 125.0 < motor.f_hz < 160.0
+    post = next(c for c in pred["check"] if c["f_hz"] == motor.f_hz)
+    assert motor.level_db - post["measured_db"] > 20.0
+
+
+def test_sitl_motor_peak_follows_throttle_and_gets_a_throttle_notch(sitl):
+    rep, _ = sitl
+    bins = rep["throttle"]["bins"]
+    f0 = [b["fundamental_hz"] for b in bins]
+    assert f0 == sorted(f0) and f0[-1] - f0[0] > 10.0  # rotor speed rises with throttle
+    p = rep["recommended"]["params"]
+    assert p["INS_HNTCH_MODE"] == 1 and p["INS_HNTCH_REF"] == pytest.approx(
+        0.39, abs=1e-3
+    )  # MOT_THST_HOVER
+    assert f0[0] * 0.9 < p["INS_HNTCH_FREQ"] < f0[-1] * 1.1
+    for r in rep["recommended"]["peaks"]:
+        if r["kind"] == "motor harmonic 1":
+            assert r["recommended_gain_db"] < r["current_gain_db"] - 10.0

@@ -28,6 +28,9 @@ from hexagcs.filters.logdata import GyroBatch, GyroLog
 HARMONIC_TARGET_DB = 30.0
 #: The attenuation a fixed resonance should get from the low-pass and notches (dB).
 RESONANCE_TARGET_DB = 20.0
+#: The gyro low-pass is not lowered to more lag at the crossover than this (degrees), or
+#: than the current one has where that is more.
+LPF_LAG_DEG = 30.0
 #: ArduPilot's harmonic notch takes at most three harmonics.
 MAX_HARMONICS = 3
 
@@ -188,6 +191,18 @@ def _cutoff_for(fset: FilterSet, peaks: Sequence[tuple[float, float]], target_db
     return best
 
 
+def _lpf_lag(cutoff_hz: float, f_hz: float, fs: float) -> float:
+    return float(-digital.phase_deg([digital.lowpass2p(cutoff_hz, fs)], [f_hz], fs)[0])
+
+
+def _cutoff_with_lag(lag_deg: float, f_hz: float, fs: float) -> float:
+    """The lowest gyro low-pass cutoff (5 Hz steps) whose lag at ``f_hz`` is at most ``lag_deg``."""
+    for fc in np.arange(5.0, 0.45 * fs, 5.0):
+        if _lpf_lag(float(fc), f_hz, fs) <= lag_deg + 1e-6:
+            return float(fc)
+    return float(0.45 * fs)
+
+
 def recommend(study: spectra.ThrottleStudy, current: FilterSet, hover: float,
               crossover_hz: float, pre: Sequence[dict], floor_db: float,
               measured_pre: bool = True) -> dict:  # fmt: skip
@@ -228,7 +243,12 @@ def recommend(study: spectra.ThrottleStudy, current: FilterSet, hover: float,
         # a post-filter log shows nothing of what the current low-pass removed: raise it no
         # more than twice (PX4's guide raises IMU_GYRO_CUTOFF a step per flight, too)
         hi = min(hi, 2.0 * current.gyro_lpf_hz)
-    cutoff = _cutoff_for(rec, uncovered, RESONANCE_TARGET_DB, 15.0, hi) if uncovered else hi
+    # ...but no more lag at the crossover than the current one has, or LPF_LAG_DEG if more
+    lo = _cutoff_with_lag(
+        max(LPF_LAG_DEG, _lpf_lag(current.gyro_lpf_hz, crossover_hz, fs)), crossover_hz, fs
+    )
+    lo = min(lo, hi)
+    cutoff = _cutoff_for(rec, uncovered, RESONANCE_TARGET_DB, lo, hi) if uncovered else hi
     rec = replace(rec, gyro_lpf_hz=cutoff)
     # the D-term low-pass: half the gyro low-pass (ArduPilot's tuning guide; PX4 alike)
     rec = replace(rec, dterm_lpf_hz=round(cutoff / 2.0, 1))

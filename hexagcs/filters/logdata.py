@@ -36,6 +36,10 @@ MIN_RATE_HZ = 200.0
 FAST_RATE_HZ = 1000.0
 #: ArduPilot's INS_LOG_BAT_OPT bits.
 BAT_SENSOR_RATE, BAT_POST, BAT_PRE_POST = 1, 2, 4
+#: Sources logged at the rate the filters run at: nothing folds that the autopilot does not see.
+SENSOR_RATE_SOURCES = ("batch sampler (ISBH/ISBD)", "GYR")
+#: ArduPilot's INS_RAW_LOG_OPT bits (raw IMU logging, GYR records).
+RAW_POST, RAW_PRE_POST = 4, 8
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,8 @@ def fast_data_warning(autopilot: str, found: str) -> str:
                 "or bit 4 (debug), or bit 7 (raw FIFO: sensor_gyro_fifo) and fly again")  # fmt: skip
     return (f"{found}: log the batch sampler: set INS_LOG_BAT_MASK 1 (first IMU), "
             "INS_LOG_BAT_OPT 4 (pre- and post-filter; 0 pre-filter only), "
-            "LOG_BITMASK bit 19 (IMU_RAW) and fly again")  # fmt: skip
+            "LOG_BITMASK bit 19 (IMU_RAW) and fly again; or, from 4.5, "
+            "INS_RAW_LOG_OPT 9 (primary gyro at its rate, pre- and post-filter)")  # fmt: skip
 
 
 def read(path: str | os.PathLike) -> GyroLog:
@@ -125,7 +130,9 @@ def _chunks(t: np.ndarray, xyz: np.ndarray, post: bool, sensor: int = 0) -> list
             if n >= CHUNK // 4:
                 fs = (n - 1) / (t[seg.stop - 1] - t[seg.start]) if n > 1 else 1 / med
                 out.append(GyroBatch(float(t[seg.start]), float(fs), xyz[seg], post, sensor))
-    return out
+    # one length for all (one spectral resolution): the full chunks, when there are any
+    full = [b for b in out if len(b.xyz) == CHUNK]
+    return full or out
 
 
 def _dataflash_batches(m: dict, params: dict) -> list[GyroBatch]:
@@ -163,21 +170,9 @@ def _read_dataflash(path: Path) -> GyroLog:
     if "ISBH" in m and "ISBD" in m and (batches := _dataflash_batches(m, params)):
         source = "batch sampler (ISBH/ISBD)"
     else:
-        batches, source = [], ""
-        for name, cols in (("GYR", ("GyrX", "GyrY", "GyrZ")), ("IMU", ("GyrX", "GyrY", "GyrZ"))):
-            if name in m and all(c in m[name] for c in cols):
-                top = log.topic(name)
-                inst = (
-                    "I" if "I" in top.fields else ("Instance" if "Instance" in top.fields else None)
-                )
-                if inst is not None:
-                    top = top.select(np.asarray(top[inst]) == 0)
-                xyz = np.stack([np.asarray(top[c], dtype=float) for c in cols], 1)
-                # DataFlash IMU/GYR store rad/s
-                batches = _chunks(top.t, xyz, post=(name == "IMU"))
-                if batches:
-                    source = name
-                    break
+        batches, source = _dataflash_series(log, params), ""
+        if batches:
+            source = "GYR" if "GYR" in m and batches[0].fs > FAST_RATE_HZ / 2 else "IMU"
     thr = None
     if "CTUN" in m and "ThO" in m["CTUN"]:
         c = log.topic("CTUN")
@@ -187,6 +182,51 @@ def _read_dataflash(path: Path) -> GyroLog:
                   airborne=list(log.airborne), warnings=warnings)  # fmt: skip
     _rate_warnings(out)
     return out
+
+
+def _dataflash_series(log, params: dict) -> list[GyroBatch]:
+    """Gyro from raw IMU logging (GYR, at the sensor rate) or IMU, instance 0, in batches.
+
+    GYR is pre-filter unless ``INS_RAW_LOG_OPT`` says otherwise: bit 2 post-filter, bit 3
+    both (the post-filter samples under the instance plus the number of gyros).
+    """
+    m = log.messages
+    opt = int(params.get("INS_RAW_LOG_OPT", 0))
+    n_gyro = sum(1 for k in ("INS_GYR_ID", "INS_GYR2_ID", "INS_GYR3_ID") if params.get(k, 0))
+    cols = ("GyrX", "GyrY", "GyrZ")
+    for name in ("GYR", "IMU"):
+        if name not in m or not all(c in m[name] for c in cols):
+            continue
+        top = log.topic(name)
+        inst = next((k for k in ("I", "Instance") if k in top.fields), None)
+        ids = np.asarray(top[inst]).astype(int) if inst else np.zeros(len(top), int)
+        if name == "IMU":
+            kinds = [(0, True)]  # IMU records carry the filtered gyro
+        elif opt & RAW_PRE_POST and n_gyro:
+            kinds = [(0, False), (n_gyro, True)]
+        else:
+            kinds = [(0, bool(opt & RAW_POST))]
+        series = []
+        for i, post in kinds:
+            sel = top.select(ids == i)
+            xyz = np.stack([np.asarray(sel[c], dtype=float) for c in cols], 1)  # rad/s
+            t = (
+                np.asarray(sel["SampleUS"], dtype=float) * 1e-6
+                if "SampleUS" in sel.fields
+                else sel.t
+            )
+            series.append((t, xyz, post))
+        if len(series) == 2:
+            # pre- and post-filter of the same samples: cut both at the same instants, so
+            # that a prediction from one is checked on the very samples of the other
+            common = np.intersect1d(series[0][0], series[1][0])
+            series = [(common, xyz[np.searchsorted(t, common)], post) for t, xyz, post in series]
+        out = []
+        for t, xyz, post in series:
+            out += _chunks(t, xyz, post)
+        if out:
+            return out
+    return []
 
 
 def _dataflash_rotor(log) -> tuple[np.ndarray, np.ndarray] | None:
@@ -254,7 +294,7 @@ def _rate_warnings(g: GyroLog) -> None:
         g.warnings.append(fast_data_warning(
             g.autopilot, f"the gyro is logged at {fs:.0f} Hz only ({g.source}), too slow for motor noise"))  # fmt: skip
         g.batches = []
-    elif fs < FAST_RATE_HZ:
+    elif fs < FAST_RATE_HZ and g.source not in SENSOR_RATE_SOURCES:
         g.warnings.append(fast_data_warning(
             g.autopilot, f"the gyro is logged at {fs:.0f} Hz ({g.source}): noise above "
             f"{fs / 2:.0f} Hz folds back into the spectrum"))  # fmt: skip

@@ -91,6 +91,7 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
             "fundamental_exponent": study.exponent, "fundamental_coefficient": study.f0_at,
             "fundamental_per_rotor_hz": study.rotor_ratio,
             "fixed_resonances_hz": study.fixed,
+            "throttle_span_tells_fixed_peaks": study.throttle_span_ok,
             "harmonics": [{"order": h.order, "points": [{"throttle": t, "f_hz": f} for t, f in h.points]}
                           for h in rec["harmonics"]],
         },
@@ -156,6 +157,9 @@ def text(report: dict) -> str:
     if t["fundamental_exponent"] is not None:
         lines.append(f"the fundamental goes as throttle^{t['fundamental_exponent']:.2f} "
                      "(a throttle notch assumes ^0.50)")  # fmt: skip
+    if not t["throttle_span_tells_fixed_peaks"]:
+        lines.append("the throttle range flown is too narrow to tell fixed resonances from motor "
+                     "peaks: fly climbs and descents (or a throttle sweep) for that")  # fmt: skip
     if t["fixed_resonances_hz"]:
         lines.append(
             "fixed resonances: " + ", ".join(f"{f:.1f} Hz" for f in t["fixed_resonances_hz"])
@@ -238,7 +242,8 @@ def _plot_spectrogram(report, work, path) -> str:
     order = [i for i in np.argsort(thr) if np.isfinite(thr[i]) and thr[i] > 0.02] or list(
         range(len(base))
     )
-    rows = [spectra.welch([base[i]]) for i in order]
+    nper = min(min(len(base[i].xyz) for i in order), 1024)
+    rows = [spectra.welch([base[i]], nper) for i in order]
     f = rows[0].f
     img = np.array([r.total_db() for r in rows])
     fig = Figure(figsize=(9, 5))

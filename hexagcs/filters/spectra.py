@@ -105,26 +105,29 @@ def harmonic_of(f_hz: float, f0: float, tol: float, max_order: int = 8) -> int:
 
 
 def harmonic_score(spec: Spectrum, f0: float, orders: int = 3) -> float:
-    """How much the first ``orders`` multiples of ``f0`` stand above the spectrum's floor
-    (its median level above :data:`FMIN_HZ`): the sum over ``n`` of the highest level
-    within 4 % (at least 1.5 bins) of ``n f0``, less the floor, where positive (dB)."""
+    """How much ``f0`` and its multiples stand above the spectrum's floor (its median level
+    above :data:`FMIN_HZ`), in dB summed: the level at ``f0``, and half the level of the
+    highest local maximum (3 dB prominence) within 6 % of each ``n f0`` (at least two bins),
+    ``n`` up to ``orders``. Halving the harmonics keeps a weak low peak with noise near its
+    multiples from outscoring a strong one."""
     db = spec.total_db()
     floor = float(np.median(db[spec.f >= FMIN_HZ]))
-    total = 0.0
-    for n in range(1, orders + 1):
-        tol = max(1.5 * spec.resolution_hz, 0.04 * n * f0)
-        sel = np.abs(spec.f - n * f0) <= tol
-        if sel.any():
-            total += max(float(db[sel].max()) - floor, 0.0)
+    idx, _ = signal.find_peaks(db, prominence=3.0)
+    total = max(spec.level_db(f0) - floor, 0.0)
+    for n in range(2, orders + 1):
+        tol = max(2 * spec.resolution_hz, HARMONIC_TOL * n * f0)
+        near = [db[i] for i in idx if abs(spec.f[i] - n * f0) <= tol]
+        if near:
+            total += 0.5 * max(float(max(near)) - floor, 0.0)
     return total
 
 
 def fundamental(spec: Spectrum, peaks: Sequence[Peak]) -> float | None:
-    """The motor fundamental: the peak whose first three multiples stand highest above the
-    floor (:func:`harmonic_score`); None without peaks."""
+    """The motor fundamental: the peak of the highest :func:`harmonic_score` (a tie goes to
+    the lower one); None without peaks."""
     if not peaks:
         return None
-    return max(sorted(p.f_hz for p in peaks), key=lambda f: harmonic_score(spec, f) + 1e-9 * -f)
+    return max(sorted(p.f_hz for p in peaks), key=lambda f: harmonic_score(spec, f) - 1e-9 * f)
 
 
 @dataclass
@@ -150,6 +153,7 @@ class ThrottleStudy:
     f0_at: float | None  # coefficient k of f0 = k throttle^p
     rotor_ratio: float | None  # f0 / rotor speed where ESC/RPM data are logged
     fixed: list[float] = field(default_factory=list)  # fixed resonances (Hz)
+    throttle_span_ok: bool = False  # the throttle range flown can tell fixed peaks apart
 
     def f0_of(self, throttle: float) -> float | None:
         """The fitted fundamental at a throttle."""
@@ -189,7 +193,12 @@ def by_throttle(batches: Sequence[GyroBatch], throttles: np.ndarray, n_bins: int
                                 float(np.mean(thr[part])),
                                 float(np.nanmean(rr)) if np.isfinite(rr).any() else float("nan"),
                                 spec, pk, f0, tuple(float(v) for v in thr[part])))  # fmt: skip
-    study.fixed = _fixed_peaks(bins)
+    # a peak can be told fixed only where the throttle flown would have moved a motor's
+    # peak (as sqrt(throttle) does) by more than two bins
+    lo, hi = float(thr[run].min()), float(thr[run].max())
+    f_ref = f_all or 0.0
+    study.throttle_span_ok = f_ref * (np.sqrt(hi / lo) - 1.0) > 2 * whole.resolution_hz
+    study.fixed = _fixed_peaks(bins) if study.throttle_span_ok else []
     for b in bins:
         b.peaks = [_classify(p, b, study.fixed) for p in b.peaks]
         b.f0_hz = _refined(b)
