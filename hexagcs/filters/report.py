@@ -164,7 +164,9 @@ def text(report: dict) -> str:
         lines.append(
             "fixed resonances: " + ", ".join(f"{f:.1f} Hz" for f in t["fixed_resonances_hz"])
         )
-    lines.append("current filters at each peak (gain of the gyro filters at the bin's throttle):")
+    lines.append(
+        "each peak against the gyro filters (their power gain averaged over the bin's batches, the notch where each batch's throttle put it):"
+    )
     for p in r["recommended"]["peaks"]:
         est = " (estimated)" if p["pre_is_estimate"] else ""
         lines.append(f"  {p['f_hz']:6.1f} Hz at throttle {p['throttle']:.2f} ({p['kind']}): pre-filter "
