@@ -294,3 +294,28 @@ def test_sitl_motor_peak_follows_throttle_and_gets_a_throttle_notch(sitl):
     for r in rep["recommended"]["peaks"]:
         if r["kind"] == "motor harmonic 1":
             assert r["recommended_gain_db"] < r["current_gain_db"] - 10.0
+
+
+def test_a_gyro_logged_slower_than_the_filters_keeps_its_notch():
+    rep, work = report.analyse(DATA / "arducopter_sitl_acro_rollstep.bin")
+    assert rep["source"] == "RATE" and rep["sample_rate_hz"] == pytest.approx(400.0, abs=1.0)
+    # the filters are modelled at ArduPilot's backend rate, not at the log's
+    assert rep["filter_rate_hz"] == 1000.0 * 2 ** int(work["g"].params.get("INS_GYRO_RATE", 0))
+    assert any("aliases" in w for w in rep["warnings"])
+    assert not any(k.startswith("INS_HNTCH") for k in rep["recommended"]["params"])
+    assert rep["recommended"]["notch_choice"] == []
+
+
+def test_px4_filters_come_from_its_parameters():
+    rep, work = report.analyse(DATA / "px4_cubeorange_vtol.ulg")
+    params = work["g"].params
+    assert rep["autopilot"] == "PX4"
+    assert rep["current"]["params"]["IMU_GYRO_CUTOFF"] == params["IMU_GYRO_CUTOFF"]
+    assert rep["current"]["params"]["IMU_DGYRO_CUTOFF"] == params["IMU_DGYRO_CUTOFF"]
+    # PX4's D-term low-pass is second order at the gyro rate, on the D path only
+    cur = work["current"]
+    lags = filterset.phase_lags(cur, 10.0, 0.5, "d")
+    b, a = signal.butter(2, params["IMU_DGYRO_CUTOFF"], fs=cur.gyro_rate_hz)
+    ref = -np.degrees(np.angle(signal.freqz(b, a, worN=[10.0], fs=cur.gyro_rate_hz)[1][0]))
+    assert lags["D-term low-pass"] == pytest.approx(ref, abs=1e-6)
+    assert "D-term low-pass" not in filterset.phase_lags(cur, 10.0, 0.5, "feedback")

@@ -205,20 +205,22 @@ def _cutoff_with_lag(lag_deg: float, f_hz: float, fs: float) -> float:
 
 def recommend(study: spectra.ThrottleStudy, current: FilterSet, hover: float,
               crossover_hz: float, pre: Sequence[dict], floor_db: float,
-              measured_pre: bool = True) -> dict:  # fmt: skip
+              measured_pre: bool = True, design_notch: bool = True) -> dict:  # fmt: skip
     """The recommended filter set and what it does, against the current one.
 
     Returns a dict: ``filters`` (the :class:`FilterSet`), ``params``, ``notch_choice``
     (every candidate notch with its worst-case attenuation of the harmonics and its phase
     lag at the crossover), ``peaks`` (each peak's attenuation by the current and the
     recommended filters), ``phase_lag_deg`` (current and recommended, per path and filter).
+    ``design_notch`` False keeps the current notches (a spectrum logged slower than the
+    filters run may show aliases, not the motors' frequencies).
     """
     fs = current.gyro_rate_hz
     harmonics = harmonics_seen(study)
     mask = harmonics_mask(harmonics, pre, floor_db)
     chosen = [h for h in harmonics if mask >> (h.order - 1) & 1]
     table = []
-    for n in notch_candidates(study, hover, mask):
+    for n in notch_candidates(study, hover, mask) if design_notch else []:
         worst = _worst_notch_db(n, chosen, fs)
         lag = -digital.phase_deg(n.sections(fs, hover), [crossover_hz], fs)[0]
         table.append({"notch": n, "worst_attenuation_db": worst, "phase_lag_deg": float(lag)})
@@ -230,7 +232,7 @@ def recommend(study: spectra.ThrottleStudy, current: FilterSet, hover: float,
         pick = (min(enough, key=lambda r: r["phase_lag_deg"]) if enough
                 else max(table, key=lambda r: r["worst_attenuation_db"]))  # fmt: skip
         notch = pick["notch"]
-    rec = replace(current, notches=(notch,) if notch else ())
+    rec = replace(current, notches=(notch,) if notch else ()) if design_notch else current
     if current.autopilot == "PX4" and notch:
         rec = replace(current, static_notches=((notch.freq_hz, notch.bandwidth_hz),))
     # the gyro low-pass: what no notch covers (fixed resonances, harmonics left out)

@@ -4,7 +4,7 @@ ArduPilot DataFlash: the batch sampler (ISBH headers, ISBD samples; gyro batches
 read first: each batch is ``smp_cnt`` contiguous samples at ``smp_rate``, pre-filter or
 post-filter as ``INS_LOG_BAT_OPT`` says (bit 1 post-filter; bit 2 both, the post-filter
 batches then carry the instance plus the number of gyros, as ArduPilot writes them).
-Without batches, GYR (raw IMU logging) and then IMU are taken at the rate they were logged.
+Without batches, GYR (raw IMU logging), IMU and RATE are taken at the rate they were logged.
 The throttle is CTUN.ThO (the ``get_throttle_out()`` a throttle notch follows); rotor speed
 comes from ESC telemetry (ESC.RPM) or the RPM sensor (RPM.rpm1) where logged.
 
@@ -164,15 +164,13 @@ def _dataflash_batches(m: dict, params: dict) -> list[GyroBatch]:
 def _read_dataflash(path: Path) -> GyroLog:
     from hexagcs.logfiles import dataflash
 
-    log = dataflash.read(path, types=("ISBH", "ISBD", "GYR", "IMU", "CTUN", "ESC", "RPM"))
+    log = dataflash.read(path, types=("ISBH", "ISBD", "GYR", "IMU", "RATE", "CTUN", "ESC", "RPM"))
     m, params = log.messages, dict(log.params)
     warnings: list[str] = []
     if "ISBH" in m and "ISBD" in m and (batches := _dataflash_batches(m, params)):
         source = "batch sampler (ISBH/ISBD)"
     else:
-        batches, source = _dataflash_series(log, params), ""
-        if batches:
-            source = "GYR" if "GYR" in m and batches[0].fs > FAST_RATE_HZ / 2 else "IMU"
+        batches, source = _dataflash_series(log, params)
     thr = None
     if "CTUN" in m and "ThO" in m["CTUN"]:
         c = log.topic("CTUN")
@@ -184,8 +182,9 @@ def _read_dataflash(path: Path) -> GyroLog:
     return out
 
 
-def _dataflash_series(log, params: dict) -> list[GyroBatch]:
-    """Gyro from raw IMU logging (GYR, at the sensor rate) or IMU, instance 0, in batches.
+def _dataflash_series(log, params: dict) -> tuple[list[GyroBatch], str]:
+    """Gyro from raw IMU logging (GYR, at the sensor rate), IMU (instance 0) or RATE (the
+    rate loop's measured rate, post-filter), in batches; and the source's name.
 
     GYR is pre-filter unless ``INS_RAW_LOG_OPT`` says otherwise: bit 2 post-filter, bit 3
     both (the post-filter samples under the instance plus the number of gyros).
@@ -225,8 +224,13 @@ def _dataflash_series(log, params: dict) -> list[GyroBatch]:
         for t, xyz, post in series:
             out += _chunks(t, xyz, post)
         if out:
-            return out
-    return []
+            return out, name
+    if "RATE" in m and all(c in m["RATE"] for c in ("R", "P", "Y")):
+        top = log.topic("RATE")
+        xyz = np.radians(np.stack([np.asarray(top[c], dtype=float) for c in ("R", "P", "Y")], 1))
+        if out := _chunks(top.t, xyz, post=True):
+            return out, "RATE"
+    return [], ""
 
 
 def _dataflash_rotor(log) -> tuple[np.ndarray, np.ndarray] | None:

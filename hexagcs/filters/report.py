@@ -37,6 +37,18 @@ def hover_throttle(g: logdata.GyroLog, running: np.ndarray) -> tuple[float, str]
     return 0.0, "no throttle logged"
 
 
+def filter_rate(g: logdata.GyroLog, fs_log: float) -> float:
+    """The rate the gyro filters run at: the log's where it logs the gyro at the sensor rate,
+    else ArduPilot's backend rate (``INS_GYRO_RATE``: 1, 2, 4 or 8 kHz) or 1 kHz for PX4
+    (its sensor rate is not in its parameters; said in the warnings)."""
+    if g.source in logdata.SENSOR_RATE_SOURCES + ("sensor_gyro",):
+        return fs_log
+    if g.autopilot == "ArduPilot":
+        return 1000.0 * 2 ** int(g.params.get("INS_GYRO_RATE", 0))
+    g.warnings.append("the gyro filters are modelled at 1 kHz (the sensor rate is not logged)")
+    return 1000.0
+
+
 def _spectrum_json(s: spectra.Spectrum) -> dict:
     db = 10 * np.log10(np.maximum(s.psd, 1e-20))
     return {"f_hz": np.round(s.f, 3), "resolution_hz": s.resolution_hz, "batches": s.n_batches,
@@ -55,12 +67,17 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
     the figures are drawn from. LogError when the log has no gyro data to analyse."""
     g = logdata.require(logdata.read(path))
     fs = float(np.median([b.fs for b in g.batches]))
-    current = filterset.from_params(g.params, g.autopilot, fs, axis)
+    current = filterset.from_params(g.params, g.autopilot, filter_rate(g, fs), axis)
     measured_pre = bool(g.pre())
     base = g.pre() or g.post()  # the spectra of what the log shows first: pre-filter
     thr = np.array([g.throttle_of(b) for b in base])
     running = thr[np.isfinite(thr) & (thr > 0.02)]
     hover, hover_src = hover_throttle(g, running)
+    if g.throttle is None:
+        # no throttle: every batch taken at the hover throttle (where the notch then sits)
+        hover = hover or float(g.params.get("INS_HNTCH_REF") or 0.5)
+        thr = np.full(len(base), hover)
+        g.warnings.append(f"the notch is placed as at throttle {hover:.2f} throughout")
     if g.throttle is None:
         hover_sel = list(base)
     else:
@@ -71,14 +88,18 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
             hover_sel = [b for b, t in zip(base, thr, strict=True) if t > 0.02] or list(base)
     hover_spec = spectra.welch(hover_sel)
     hover_peaks = spectra.find_peaks(hover_spec)
-    study = spectra.by_throttle(base, thr if g.throttle is not None else np.ones(len(base)),
-                                n_bins, np.array([g.rotor_of(b) for b in base]))  # fmt: skip
+    study = spectra.by_throttle(base, thr, n_bins, np.array([g.rotor_of(b) for b in base]))
     floor = float(np.median(hover_spec.total_db()[hover_spec.f >= spectra.FMIN_HZ]))
     pre = analysis.pre_levels(study, current, measured_pre)
-    rec = analysis.recommend(study, current, hover, crossover_hz, pre, floor, measured_pre)
+    at_rate = g.source in logdata.SENSOR_RATE_SOURCES + ("sensor_gyro",)
+    if not at_rate:
+        g.warnings.append(f"{g.source} is logged slower than the filters run: its peaks may be "
+                          "aliases, so the notch is left as it is")  # fmt: skip
+    rec = analysis.recommend(study, current, hover, crossover_hz, pre, floor, measured_pre, at_rate)
     report = {
         "log": Path(path).name, "autopilot": g.autopilot, "source": g.source,
-        "sample_rate_hz": fs, "resolution_hz": hover_spec.resolution_hz,
+        "sample_rate_hz": fs, "filter_rate_hz": current.gyro_rate_hz,
+        "resolution_hz": hover_spec.resolution_hz,
         "batches": {"pre_filter": len(g.pre()), "post_filter": len(g.post())},
         "spectra_of": "pre-filter" if measured_pre else "post-filter",
         "warnings": list(g.warnings) + list(current.notes),
