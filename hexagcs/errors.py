@@ -10,6 +10,7 @@ EXIT_FILE = 5
 EXIT_SIGNING = 6
 EXIT_INCOMPLETE = 7
 EXIT_BUSY = 8
+EXIT_SCHEDULER = 9
 
 
 class HexaError(Exception):
@@ -56,3 +57,10 @@ class VehicleBusyError(HexaError):
     """The vehicle is armed where the command needs it on the ground; it was left alone."""
 
     exit_code = EXIT_BUSY
+
+
+class SchedulerError(HexaError):
+    """The Dask scheduler of ``--scheduler`` refused the connection, did not finish the
+    handshake in time, or is no Dask scheduler."""
+
+    exit_code = EXIT_SCHEDULER

@@ -212,3 +212,117 @@ def test_command_runs_as_a_process(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["flyable"] == 4
+
+
+@pytest.mark.parametrize(
+    "text, said",
+    [
+        ("ATC_RAT_RLL_P -25\n", "ATC_RAT_RLL_P: -25 outside"),
+        ("ATC_RAT_RLL_P 1e300\n", "ATC_RAT_RLL_P: 1e+300 outside"),
+        ("ATC_RAT_RLL_P 5\nSIM_MASS 0\n", "SIM_MASS: 0 outside"),
+        ("ATC_RAT_RLL_P 5\nSIM_MASS 20\n", "cannot hover"),
+        ("", "no gain in it"),
+        ("# nothing but a comment\nSIM_MASS 2.1\n", "no gain in it"),
+    ],
+)
+def test_cli_refuses_gains_it_cannot_fly_before_flying(tmp_path, capsys, text, said):
+    """A value out of its range, a vehicle that cannot hover or a file without a gain is one
+    line and exit 5 before any worker starts (it was three chained tracebacks from a worker
+    after 20 s, or "HOLD" for hexa-sitl's default gains)."""
+    gains = tmp_path / "gains.param"
+    gains.write_text(text)
+    code, out, err = _hexagcs(capsys, "robust", str(gains), "--samples", "3", "--jobs", "1")
+    assert code == 5, (out, err)
+    assert err.count("\n") == 1 and said in err and str(gains) in err, err
+    assert "HOLD" not in out
+
+
+def test_cli_bounds_the_number_of_draws(tmp_path, capsys):
+    """A billion draws is refused at once (it was memory growing until the machine killed
+    the run)."""
+    from hexagcs.robust.executor import MAX_SAMPLES
+
+    gains = tmp_path / "gains.param"
+    gains.write_text("ATC_RAT_RLL_P 5\n")
+    code, _, err = _hexagcs(capsys, "robust", str(gains), "--samples", "1000000000")
+    assert code == 2 and err.count("\n") == 1 and f"from 1 to {MAX_SAMPLES}" in err, err
+    with pytest.raises(UsageError):
+        run_draws({}, [], 0, MAX_SAMPLES + 1, SHORT)
+
+
+def _stranger(answer: bytes | None):
+    """A TCP server on 127.0.0.1 that is no Dask scheduler: it answers ``answer`` to
+    whatever it receives, or accepts and stays silent (None). Its port and a stop."""
+    import socket
+    import threading
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    conns = []
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            conns.append(c)
+            if answer is not None:
+                c.recv(4096)
+                c.sendall(answer)
+
+    threading.Thread(target=serve, daemon=True).start()
+
+    def stop():
+        srv.close()
+        for c in conns:
+            c.close()
+
+    return srv.getsockname()[1], stop
+
+
+@pytest.mark.parametrize("kind", ["http", "silent", "refused"])
+def test_scheduler_that_is_not_one_is_one_line_and_exit_9(tmp_path, capsys, kind):
+    """An HTTP server (was a traceback allocating exabytes), a server that never answers
+    (was a 100 s hang) and a refused connection (was 19 s and exit 1, "do not hold") are
+    one line each, within the 10 s handshake deadline, with the scheduler's exit code."""
+    import socket
+    import time
+
+    pytest.importorskip("distributed", reason="the cluster extra is not installed")
+    from hexagcs.errors import EXIT_SCHEDULER
+
+    gains = tmp_path / "gains.param"
+    gains.write_text("ATC_RAT_RLL_P 5\n")
+    stop = None
+    if kind == "refused":
+        with socket.socket() as s:  # a port nothing listens on once this closes
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+    else:
+        answer = (
+            b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n" if kind == "http" else None
+        )
+        port, stop = _stranger(answer)
+    try:
+        t0 = time.monotonic()
+        code, out, err = _hexagcs(capsys, "robust", str(gains), "--samples", "2",
+                                  "--scheduler", f"tcp://127.0.0.1:{port}")  # fmt: skip
+        elapsed = time.monotonic() - t0
+    finally:
+        if stop:
+            stop()
+    assert code == EXIT_SCHEDULER, (out, err)
+    assert err.count("\n") == 1 and f"127.0.0.1:{port}" in err, err
+    assert {"http": "not a Dask scheduler", "silent": "no Dask handshake within 10 s",
+            "refused": "cannot reach"}[kind] in err  # fmt: skip
+    assert elapsed < 30.0  # the handshake deadline is 10 s; the hang was 100 s
+
+
+def test_a_real_scheduler_passes_the_probe():
+    distributed = pytest.importorskip("distributed", reason="the cluster extra is not installed")
+    from hexagcs.robust.executor import probe_scheduler
+
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        probe_scheduler(cluster.scheduler_address)

@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 from hexagcs import jsontext
-from hexagcs.errors import UsageError
 
 EXIT_DOES_NOT_HOLD = 1
 
@@ -62,11 +61,11 @@ def check_gains(
 
 def run(args: argparse.Namespace) -> int:
     from hexagcs.robust import report
+    from hexagcs.robust.executor import check_samples
     from hexagcs.robust.gains import load_gains
     from hexagcs.robust.summary import Criteria
 
-    if args.samples < 1:
-        raise UsageError("--samples must be at least 1")
+    check_samples(args.samples)
     target = load_gains(args.gains)
     criteria = Criteria(
         min_share=args.min_share / 100.0,

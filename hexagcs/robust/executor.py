@@ -19,10 +19,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from hexagcs.errors import HexaError, UsageError
+from hexagcs.errors import SchedulerError, UsageError
 from hexagcs.robust.flight import DEFAULT_PLAN, FlightPlan, fly_chunk
 from hexagcs.robust.spec import VaryItem
 
+#: Most draws one run flies: every row is kept in memory (a few kB each) until the summary,
+#: so a run is bounded before it starts rather than growing until the machine kills it.
+MAX_SAMPLES = 100_000
 MIN_CHUNK = 8
 MAX_CHUNK = 64
 CHUNKS_PER_WORKER = 6
@@ -111,6 +114,57 @@ def run_local(base, items, seed, n, plan, jobs=None, chunk=None, progress=None):
     return rows, RunStats("local", workers, size, len(parts), wall, busy)
 
 
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
+    """Return when a Dask scheduler answers at ``address``; :class:`SchedulerError` at once
+    when nothing listens there, within ``timeout`` when what listens never finishes Dask's
+    handshake or answers something else (an HTTP server, say).
+
+    ``Client(address, timeout=...)`` retries a refused connection until its timeout, twice,
+    and its timeout does not cover the handshake: a server that accepts and stays silent
+    holds it for minutes, and one that answers text has its first bytes read as a frame
+    length. A plain TCP connection first, then Dask's own handshake under one deadline.
+    """
+    import asyncio
+    import socket
+
+    from distributed.comm import connect
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, loc = parse_address(address)
+        host, port = parse_host_port(loc) if scheme in ("tcp", "tls") else (None, None)
+    except ValueError as exc:
+        raise UsageError(f"--scheduler {address}: {exc}") from None
+    if host is not None:
+        try:
+            socket.create_connection((host, port), timeout=timeout).close()
+        except OSError as exc:
+            raise SchedulerError(
+                f"cannot reach the Dask scheduler {address}: {exc.strerror or exc} "
+                "(is `dask scheduler` running there?)"
+            ) from None
+
+    async def handshake() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except TimeoutError:
+        raise SchedulerError(
+            f"{address} accepted the connection but gave no Dask handshake within "
+            f"{timeout:g} s: not a Dask scheduler, or one too busy to answer"
+        ) from None
+    except Exception as exc:  # anything a stranger's bytes make of Dask's protocol reader
+        raise SchedulerError(
+            f"{address} is not a Dask scheduler: its answer is not Dask's protocol "
+            f"({type(exc).__name__})"
+        ) from None
+
+
 def run_dask(base, items, seed, n, plan, scheduler, chunk=None, progress=None):
     """Fly draws ``0..n-1`` on the Dask cluster at ``scheduler`` (an address or a Client)."""
     try:
@@ -118,10 +172,12 @@ def run_dask(base, items, seed, n, plan, scheduler, chunk=None, progress=None):
     except ImportError:
         raise UsageError("--scheduler needs Dask: pip install 'hexagcs[cluster]'") from None
     own = not isinstance(scheduler, Client)
+    if own:
+        probe_scheduler(scheduler)
     try:
-        client = Client(scheduler, timeout=10) if own else scheduler
+        client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S) if own else scheduler
     except (OSError, TimeoutError) as exc:
-        raise HexaError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
+        raise SchedulerError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
     try:
         workers = max(
             1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
@@ -155,6 +211,15 @@ def run_dask(base, items, seed, n, plan, scheduler, chunk=None, progress=None):
     return rows, RunStats("dask", workers, size, len(parts), wall, busy)
 
 
+def check_samples(n: int) -> None:
+    """UsageError unless ``1 <= n <=`` :data:`MAX_SAMPLES`."""
+    if not 1 <= n <= MAX_SAMPLES:
+        raise UsageError(
+            f"--samples {n}: must be from 1 to {MAX_SAMPLES} (split a larger study into runs "
+            "with other --seed values)"
+        )
+
+
 def run_draws(
     base: Mapping[str, float],
     items: Sequence[VaryItem],
@@ -167,8 +232,7 @@ def run_draws(
     progress=None,
 ) -> tuple[list[dict[str, Any]], RunStats]:
     """Fly draws ``0..n-1`` of run ``seed``; rows in index order and how the run went."""
-    if n < 1:
-        raise UsageError("--samples must be at least 1")
+    check_samples(n)
     if scheduler is not None:
         return run_dask(base, items, seed, n, plan, scheduler, chunk, progress)
     return run_local(base, items, seed, n, plan, jobs, chunk, progress)

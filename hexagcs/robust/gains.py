@@ -15,6 +15,9 @@ from pathlib import Path
 
 from hexagcs.errors import FileFormatError, UsageError
 
+#: Names of the parameters that are gains of hexa-sitl's attitude controller.
+GAIN_PREFIXES = ("ATC_RAT_", "ATC_ANG_")
+
 
 @dataclass
 class GainsUnderTest:
@@ -28,9 +31,7 @@ class GainsUnderTest:
 
 def _vehicle_only(params: dict[str, float], source: str) -> dict[str, float]:
     """The parameters the simulated vehicle declares; others (a real autopilot's) refused."""
-    from sitl.params import registry
-
-    known = {p.name for p in registry()}
+    known = set(_declarations())
     rate = [n for n in params if n.startswith("ATC_RAT_")]
     foreign = [n for n in rate if n not in known]
     if foreign:
@@ -39,6 +40,37 @@ def _vehicle_only(params: dict[str, float], source: str) -> dict[str, float]:
             "controller: the robust check flies hexa-sitl's flight software only"
         )
     return {n: v for n, v in params.items() if n in known}
+
+
+def _declarations() -> dict:
+    from sitl.params import registry
+
+    return {p.name: p for p in registry()}
+
+
+def _flyable(params: dict[str, float], source: str, gains=None) -> dict[str, float]:
+    """``params`` when the simulated vehicle can fly them: each value within its
+    declaration, at least one gain among them, and a vehicle that can hover; otherwise a
+    one-line :class:`FileFormatError` naming the file, before any draw is flown.
+    ``gains`` are the names the gains file itself gave (default: ``params``)."""
+    from sitl.core import SimCore
+    from sitl.headless import merged_params
+
+    decl = _declarations()
+    for name, value in params.items():
+        why = decl[name].check(value)
+        if why:
+            raise FileFormatError(f"{source}: {why}")
+    if not any(n.startswith(GAIN_PREFIXES) for n in (params if gains is None else gains)):
+        raise FileFormatError(
+            f"{source}: no gain in it (no {'*, '.join(GAIN_PREFIXES)}* parameter): robust would "
+            "fly hexa-sitl's default gains; give the tuned gains.param or an autotune directory"
+        )
+    try:
+        SimCore(merged_params(params))
+    except ValueError as exc:
+        raise FileFormatError(f"{source}: the nominal vehicle {exc}") from None
+    return params
 
 
 def sim_params(params: dict[str, float]) -> dict[str, float] | None:
@@ -72,7 +104,8 @@ def load_gains(path: str | Path) -> GainsUnderTest:
                 base = {k: float(v) for k, v in m.get("parameters", {}).items()}
             except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError, ValueError):
                 base = {}
-        base.update(paramfile.load(gains_path))
+        tuned = paramfile.load(gains_path)
+        base.update(tuned)
         design = {}
         for ax, tu in (summary.get("axes") or {}).items():
             os_ = (tu.get("designed") or {}).get("overshoot_pct")
@@ -81,7 +114,9 @@ def load_gains(path: str | Path) -> GainsUnderTest:
         # The draws are judged on the axes the autotune designed; the others keep gains it
         # did not choose (their stability and peak attitude still count).
         axes = tuple(design) or ("roll", "pitch", "yaw")
-        return GainsUnderTest(str(path), _vehicle_only(base, str(path)), design, axes)
+        params = _flyable(_vehicle_only(base, str(path)), str(gains_path), tuned)
+        return GainsUnderTest(str(path), params, design, axes)
     if not path.is_file():
         raise FileFormatError(f"{path}: no such file or directory")
-    return GainsUnderTest(str(path), _vehicle_only(paramfile.load(path), str(path)))
+    params = _flyable(_vehicle_only(paramfile.load(path), str(path)), str(path))
+    return GainsUnderTest(str(path), params)
