@@ -8,6 +8,8 @@ from hexagcs import paramfile
 from hexagcs.cli import main
 
 THESIS_ARGS = ["--num", "0.0003662", "8.649", "--den", "1", "4.303", "0.6024"]
+# A pole at -1e300 rad/s and a gain of 1e300: a LinAlgError, or with --kp an "as flown" of inf.
+HUGE_ARGS = ["--num", "1e300", "1e300", "--den", "1e-300", "1", "1"]
 
 
 def run(capsys, *argv):
@@ -85,6 +87,11 @@ def test_strict_refuses_with_exit_4(tmp_path, capsys):
         (["tune", *THESIS_ARGS, "--pole=-2+4j", "--kp", "inf"], 2),
         (["tune", *THESIS_ARGS, "--pole=-2+4j", "--kp=-inf"], 2),
         (["tune", *THESIS_ARGS, "--pole=-2+4j", "--m", "nan"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--rate", "1e9"], 2),
+        (["tune", *THESIS_ARGS, "--pole=-2+4j", "--rate", "1e-9"], 2),
+        (["tune", *HUGE_ARGS, "--pole=-2+4j"], 2),
+        (["tune", *HUGE_ARGS, "--pole=-2+4j", "--kp", "1"], 2),
+        (["tune", "--num", "1", "--den", "1e-9", "1", "--pole=-2+4j"], 2),
     ],
 )
 def test_errors_are_one_line_with_exit_code(capsys, argv, code):
@@ -97,6 +104,14 @@ def test_bad_model_file(tmp_path, capsys):
     bad.write_text('{"axis": "roll"}')
     rc, _, err = run(capsys, "tune", str(bad), "--pole=-2+4j")
     assert rc == 5 and "continuous" in err
+
+
+def test_model_file_that_cannot_be_tuned(tmp_path, capsys):
+    bad = tmp_path / "huge.json"
+    bad.write_text(json.dumps({"axis": "roll", "continuous": {
+        "num": [1e300, 1e300], "den": [1e-300, 1, 1], "delay": 0.0}}))  # fmt: skip
+    rc, _, err = run(capsys, "tune", str(bad), "--pole=-2+4j")
+    assert rc == 5 and str(bad) in err and len(err.strip().splitlines()) == 1
 
 
 def test_help(capsys):

@@ -32,8 +32,14 @@ from hexagcs.tune.dominant_poles import DominantPoleDesign, parse_pole
 from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
 from hexagcs.tune.margins import Margins
 from hexagcs.tune.pipeline import design_at
-from hexagcs.tune.plant import Plant, load_model
+from hexagcs.tune.plant import Plant, load_model, numerical_trouble
 from sitl.fileio import atomic_write_text
+
+#: Onboard rate-loop rates ``--rate`` accepts: hexa-sitl's lowest SCHED_LOOP_HZ is 20, and
+#: 10 kHz is above any autopilot's rate loop (the check flies the step at that rate, so a
+#: rate without bound is an allocation without bound).
+MIN_RATE_HZ = 10.0
+MAX_RATE_HZ = 10_000.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -148,6 +154,11 @@ def _plant(args: argparse.Namespace) -> tuple[Plant, str | None]:
         plant, axis = Plant(tuple(args.num), tuple(args.den), 0.0), None
     else:
         raise UsageError("give a MODEL_JSON or both --num and --den")
+    why = numerical_trouble(plant)
+    if why and args.model:
+        raise FileFormatError(f"{args.model}: the model cannot be tuned: {why}")
+    if why:
+        raise UsageError(f"--num/--den cannot be tuned: {why}")
     if args.delay is not None:
         plant = plant.with_delay(args.delay)
     return plant, axis
@@ -391,8 +402,11 @@ def run(args: argparse.Namespace) -> int:
     plant, model_axis = _plant(args)
     axis = axis_name(args.axis or model_axis or "roll")
     lam = parse_pole(args.pole)
-    if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
-        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
+    if args.rate is not None and not (MIN_RATE_HZ <= args.rate <= MAX_RATE_HZ):
+        raise UsageError(
+            f"--rate must be from {MIN_RATE_HZ:g} to {MAX_RATE_HZ:g} Hz (the onboard "
+            f"loop rate), got {args.rate:g}"
+        )
     loop = _loop(args, axis)
     tu = design_at(
         axis,

@@ -17,7 +17,15 @@ import numpy as np
 from hexagcs.continuous import ContinuousModel, trim
 from hexagcs.errors import FileFormatError
 
-__all__ = ["MAX_PADE_ORDER", "Plant", "load_model", "pade_order", "trim"]
+__all__ = ["MAX_PADE_ORDER", "Plant", "load_model", "numerical_trouble", "pade_order", "trim"]
+
+#: Fastest pole or zero (rad/s) a rate plant is taken to have: 10⁶ rad/s is some 400 times
+#: the fastest loop rate hexagcs tunes for, so a root beyond it is a coefficient that lost
+#: its meaning (a leading 1e-300), not dynamics a rate loop can see or place.
+MAX_ROOT_RAD_S = 1e6
+#: Largest |G(jω)| (rad/s per unit of output) over the band a rate loop works in.
+MAX_GAIN = 1e9
+_BAND = np.logspace(-2, 5, 141)
 
 # Highest Padé order used: beyond about 10 the coefficients of the (n, n) approximant span
 # more than 30 decades for typical delays and root finding loses more than it gains.
@@ -45,6 +53,37 @@ def pade_order(delay: float, omega_max: float, tol_deg: float = 1.0) -> int:
         if np.max(np.abs(approx + w * delay)) <= math.radians(tol_deg):
             return n
     return MAX_PADE_ORDER
+
+
+def numerical_trouble(plant: Plant) -> str | None:
+    """Why ``plant`` is no rate plant hexagcs can design for in floating point, or None.
+
+    Refused: roots that are not finite or faster than :data:`MAX_ROOT_RAD_S`, and a
+    frequency response of (6.2) that is not finite or above :data:`MAX_GAIN` over
+    0.01–10⁵ rad/s. Such a model (``num [1e300, 1e300]``, ``den [1e-300, 1, 1]``) makes the
+    pole placement and the flown step meaningless numbers or linear-algebra errors.
+    """
+    with np.errstate(all="ignore"):
+        num = plant.num / plant.den[0]
+        den = plant.den / plant.den[0]
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            return "its coefficients overflow once divided by the leading one of D(s)"
+        for what, poly in (("pole", den), ("zero", num)):
+            roots = np.roots(poly) if poly.size > 1 else np.zeros(0)
+            if roots.size and not np.all(np.isfinite(roots)):
+                return f"a {what} is not finite"
+            if roots.size and np.max(np.abs(roots)) > MAX_ROOT_RAD_S:
+                return (
+                    f"a {what} at {np.max(np.abs(roots)):.3g} rad/s, beyond "
+                    f"{MAX_ROOT_RAD_S:g} rad/s: no rate plant; are the coefficients scaled?"
+                )
+        gain = np.abs(np.polyval(num, 1j * _BAND) / np.polyval(den, 1j * _BAND))
+    if not np.all(np.isfinite(gain)) or np.max(gain) > MAX_GAIN:
+        return (
+            f"|G(jω)| reaches {np.max(gain):.3g} between 0.01 and 1e5 rad/s, beyond "
+            f"{MAX_GAIN:g}: no rate plant; are the coefficients scaled?"
+        )
+    return None
 
 
 def load_model(path: str | Path) -> tuple[Plant, str | None]:
