@@ -196,3 +196,47 @@ def test_a_broken_ulog_is_a_one_line_error(tmp_path):
     cut.write_bytes(PX4_NEW.read_bytes()[:150_000])  # what pyulog reads of a cut file is kept
     log = load(cut)
     assert 0 < len(log.topics["vehicle_angular_velocity"]) < 1558
+
+
+@pytest.mark.parametrize("path", [PX4_NEW, PX4_OLD])
+def test_a_parameter_defined_as_text_is_skipped_with_a_note(tmp_path, path, capsys):
+    """``int32_t BAT1_N_CELLS`` redefined as ``char[4]`` (was a ValueError traceback): the
+    rest of the log is read, the parameter is left out and a note says so."""
+    typed = tmp_path / "typed.ulg"
+    raw = path.read_bytes()
+    assert b"int32_t BAT1_N_CELLS" in raw
+    typed.write_bytes(raw.replace(b"int32_t BAT1_N_CELLS", b"char[4] BAT1_N_CELLS"))
+    log = load(typed)
+    whole = load(path)
+    assert "BAT1_N_CELLS" not in log.params and "BAT1_N_CELLS" in whole.params
+    assert {k: v for k, v in whole.params.items() if k != "BAT1_N_CELLS"} == log.params
+    assert any("BAT1_N_CELLS" in n and "skipped" in n for n in log.notes), log.notes
+    assert len(log.topics["vehicle_angular_velocity"]) == len(
+        whole.topics["vehicle_angular_velocity"]
+    )
+    assert capsys.readouterr().out == ""
+
+
+@pytest.mark.parametrize("path", [PX4_NEW, PX4_OLD])
+def test_a_ulog_with_1000_bytes_flipped_is_read_with_a_note_or_one_line(tmp_path, path, capsys):
+    """1000 random bytes overwritten (seeded; was a ValueError traceback in some): either what
+    pyulog can read, with a note that the file is damaged, or one LogError line (exit 5);
+    pyulog's own warnings are in the note, not printed among the command's output."""
+    raw = np.frombuffer(path.read_bytes(), np.uint8)
+    read = refused = 0
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        bad = raw.copy()
+        bad[rng.choice(raw.size, 1000, replace=False)] = rng.integers(0, 256, 1000)
+        f = tmp_path / f"flipped{seed}.ulg"
+        f.write_bytes(bad.tobytes())
+        try:
+            log = load(f)
+        except LogError as exc:
+            assert "\n" not in str(exc) and exc.exit_code == 5
+            refused += 1
+            continue
+        assert any("corrupt" in n or "damaged" in n for n in log.notes), log.notes
+        read += 1
+    assert read + refused == 8 and read  # most damaged files still give their data
+    assert capsys.readouterr().out == ""

@@ -12,6 +12,8 @@ Parameters are the initial ones updated by the logged changes; modes come from
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import re
 from collections.abc import Iterable
@@ -97,14 +99,32 @@ def _frame(params: dict) -> str:
 
 
 def _open(path: Path, names: list[str] | None):
+    """pyulog's reading of ``path`` and the warnings it printed while reading it."""
     from pyulog import ULog
 
+    said = io.StringIO()
     try:
-        return ULog(os.fspath(path), names, disable_str_exceptions=True)
+        # pyulog prints what it finds wrong with a file; it becomes a note of the log
+        # instead of lines among the command's output.
+        with contextlib.redirect_stdout(said):
+            u = ULog(os.fspath(path), names, disable_str_exceptions=True)
     except FileNotFoundError:
         raise LogError(f"no such file: {path}") from None
     except Exception as exc:  # pyulog raises bare Exceptions and struct errors on broken files
         raise LogError(f"{path}: cannot read the ULog ({exc})") from None
+    return u, [line.strip() for line in said.getvalue().splitlines() if line.strip()]
+
+
+def _numeric(values: Iterable[tuple], skipped: set[str]) -> Iterable[tuple]:
+    """The entries of ``values`` whose last item is a number; names of the others into
+    ``skipped``. A parameter is int32 or float in ULog; one defined otherwise (a damaged
+    definition, ``char[4] BAT1_N_CELLS``) has no value hexagcs can use."""
+    for entry in values:
+        v = entry[-1]
+        if isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool):
+            yield entry
+        else:
+            skipped.add(str(entry[-2]))
 
 
 def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightLog:
@@ -118,20 +138,46 @@ def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightL
     """
     path = Path(path)
     names = None if types is None else sorted(set(types) | set(ALWAYS))
-    u = _open(path, names)
+    u, said = _open(path, names)
+    try:
+        return _flight_log(path, u, said)
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
+        # What pyulog read of a damaged file can still be inconsistent in ways it does not
+        # check (a topic without its timestamp, fields of unequal length).
+        raise LogError(f"{path}: the ULog is damaged: {type(exc).__name__}: {exc}") from None
+
+
+def _flight_log(path: Path, u, said: list[str]) -> FlightLog:
+    """The :class:`FlightLog` of what pyulog read of ``path``; ``said``: its warnings."""
+    notes = []
+    if said:
+        notes.append(f"pyulog: {len(said)} warning(s) reading the file, first: {said[0]}")
     topics: dict[str, Topic] = {}
+    untimed = []
     for d in u.data_list:
         key = d.name if d.multi_id == 0 else f"{d.name}.{d.multi_id}"
         fields = {k: np.asarray(v) for k, v in d.data.items()}
+        if "timestamp" not in fields:
+            untimed.append(key)
+            continue
         t = fields["timestamp"].astype(np.float64) * 1e-6
         topics[key] = Topic(key, t, fields, {k: _unit(d.name, k) for k in fields},
                             {k: _scale(k) for k in fields})  # fmt: skip
-    params = {k: float(v) for k, v in u.initial_parameters.items()}
+    if untimed:
+        notes.append(f"topics without a timestamp skipped: {', '.join(sorted(untimed))}")
+    skipped: set[str] = set()
+    params = {k: float(v) for k, v in _numeric(u.initial_parameters.items(), skipped)}
     history: dict[str, list[tuple[float, float]]] = {}
-    for ts, name, value in u.changed_parameters:
+    for ts, name, value in _numeric(u.changed_parameters, skipped):
         history.setdefault(name, [(0.0, params.get(name, float(value)))]).append(
             (ts * 1e-6, float(value)))  # fmt: skip
         params[name] = float(value)
+    if skipped:
+        notes.append(
+            f"parameters defined as no number skipped (a damaged definition): "
+            f"{', '.join(sorted(skipped)[:5])}{' …' if len(skipped) > 5 else ''}; "
+            "their values in the log are not used"
+        )
     info = u.msg_info_dict
     prov = Provenance(
         autopilot="PX4", vehicle=str(info.get("sys_name", "PX4")), version=_version(info),
@@ -151,6 +197,7 @@ def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightL
         flying = np.asarray(land["landed"]) == 0
         ch = np.flatnonzero(np.diff(np.concatenate([[not flying[0]], flying])))
         log.airborne = intervals_from_events(land.t[ch], flying[ch], t0, t1)
+    log.notes.extend(notes)
     if getattr(u, "file_corruption", False):
         log.notes.append("pyulog found the file corrupt or cut off: read up to the damage")
     dropped = getattr(u, "dropouts", [])
