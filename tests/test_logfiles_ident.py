@@ -100,3 +100,42 @@ def test_coherence_warning_needs_related_input_and_output():
         assert (w is not None) == warned
         if warned:
             assert "low input–output coherence" in w and "SYSTEMID" in w
+
+
+def _rate_times_broken(tmp_path, how: str) -> Path:
+    """The SystemID log with the TimeUS of its RATE records from halfway on moved: 30 s
+    back (``"backwards"``) or 10^15 µs on (``"jump"``)."""
+    buf = np.frombuffer(AC_SYSID.read_bytes(), np.uint8).copy()
+    offsets, _, _, _ = dataflash.record_offsets(buf)
+    rate = dataflash.read(AC_SYSID, types=("RATE",)).formats["RATE"]
+    assert rate.columns[0] == "TimeUS" and rate.format[0] == "Q"
+    recs = offsets[buf[offsets + 2] == rate.type_id]
+    for off in recs[recs.size // 2 :]:
+        t = int(buf[off + 3 : off + 11].view("<u8")[0])
+        t = t - 30_000_000 if how == "backwards" else t + 10**15
+        buf[off + 3 : off + 11] = np.frombuffer(np.uint64(t).tobytes(), np.uint8)
+    out = tmp_path / f"rate_{how}.bin"
+    out.write_bytes(buf.tobytes())
+    return out
+
+
+@pytest.mark.parametrize("how", ["backwards", "jump"])
+def test_rate_time_stamps_that_run_backwards_or_jump_are_refused(tmp_path, capsys, how):
+    """RATE time stamps moved 30 s back or 10^15 µs on halfway (were models with no word
+    that time was broken): the log's notes say so, and identification refuses in one line
+    with what to do (exit 5); a --window before a jump identifies."""
+    bad = _rate_times_broken(tmp_path, how)
+    notes = dataflash.read(bad, types=("RATE",)).notes()
+    assert any(n.startswith("RATE: time stamps") and "clock is broken" in n for n in notes), notes
+    assert not any("clock" in n for n in dataflash.read(AC_SYSID, types=("RATE",)).notes())
+    rc = main(["ident", str(bad), "--axis", "roll", "--structure", "arx"])
+    out, err = capsys.readouterr()
+    assert rc == 5 and err.count("\n") == 1 and out == "", err
+    assert "RATE time stamps" in err and "clock is broken" in err
+    assert ("another log" if how == "backwards" else "--window") in err
+    if how == "jump":
+        t = dataflash.read(bad, types=("RATE",)).topic("RATE").t
+        at = float(t[np.flatnonzero(np.diff(t) > 3600)[0]])
+        rc = main(["ident", str(bad), "--axis", "roll", "--structure", "arx",
+                   "--window", f"0:{at:.3f}", "--json"])  # fmt: skip
+        assert rc == 0, capsys.readouterr().err

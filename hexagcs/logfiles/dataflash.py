@@ -39,6 +39,7 @@ from hexagcs.logfiles.flightlog import (
     ModeChange,
     Provenance,
     Topic,
+    clock_trouble,
     intervals_from_events,
 )
 from sitl.fileio import atomic_write_bytes
@@ -377,6 +378,11 @@ class DataFlashLog:
             out.append(f"the last record was cut off ({self.truncated_bytes} bytes)")
         for name, why in self.skipped_formats.items():
             out.append(f"{name}: {why}")
+        for name, cols in self.messages.items():
+            trouble = clock_trouble(_times(cols)) if "TimeUS" in cols else None
+            if trouble:
+                out.append(f"{name}: {trouble[0]}: the log's clock is broken there; do not "
+                           "model from these records (see hexagcs ident --window)")  # fmt: skip
         return out
 
     def flightlog(self) -> FlightLog:

@@ -205,6 +205,34 @@ class FlightLog:
         return current
 
 
+#: A step between two records of one type longer than this (s) is no pause of logging but
+#: a broken clock: a flight log of many hours is one of a few records per second at least.
+MAX_TIME_STEP_S = 3600.0
+
+
+def clock_trouble(t: np.ndarray) -> tuple[str, float, bool] | None:
+    """What is wrong with the time stamps ``t`` of one record type in logged order, or None.
+
+    Returns the description, the time (s) where it first goes wrong and whether it runs
+    backwards (True) or jumps forward by more than :data:`MAX_TIME_STEP_S` (False).
+    Sorting such times would interleave records of two clocks, and a jump puts the
+    resampled time base across years: the models from either would be wrong.
+    """
+    t = np.asarray(t, dtype=float)
+    t = t[np.isfinite(t)]
+    d = np.diff(t)
+    back = np.flatnonzero(d < 0)
+    if back.size:
+        i = int(back[0])
+        return (f"time stamps run backwards {back.size} time(s), first from {t[i]:.3f} s to "
+                f"{t[i + 1]:.3f} s", float(t[i]), True)  # fmt: skip
+    jump = np.flatnonzero(d > MAX_TIME_STEP_S)
+    if jump.size:
+        i = int(jump[0])
+        return f"time stamps jump by {d[i]:.3g} s after {t[i]:.3f} s", float(t[i]), False
+    return None
+
+
 def intervals_from_events(
     times: np.ndarray, states: np.ndarray, t_start: float, t_end: float
 ) -> list[tuple[float, float]]:

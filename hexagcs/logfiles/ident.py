@@ -22,7 +22,7 @@ import numpy as np
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.preprocess import DEFAULT_CUTOFF_HZ, IdData
 from hexagcs.logfiles import kind_of
-from hexagcs.logfiles.flightlog import FlightLog, LogError
+from hexagcs.logfiles.flightlog import FlightLog, LogError, clock_trouble
 from hexagcs.logfiles.signals import (
     AXES,
     DATAFLASH_TYPES,
@@ -155,6 +155,26 @@ def _cutoff(log: FlightLog, axis: str, fs: float, user: float | None) -> tuple[f
     return None, False
 
 
+def _refuse_broken_clock(log: FlightLog, choice, window: tuple[float, float] | None) -> None:
+    """LogError when the records of the input or output (within ``window``, if given) carry
+    time stamps that run backwards or jump by hours: ordering them by time would mix two
+    clocks, and no model from them is the vehicle's."""
+    for s in (choice.input, choice.output):
+        t = log.topic(s.topic).t
+        if window is not None:
+            t = t[(t >= window[0]) & (t <= window[1])]
+        trouble = clock_trouble(t)
+        if trouble is None:
+            continue
+        what, at, backwards = trouble
+        todo = (
+            "identify from another log: records after the break overlap those before it"
+            if backwards
+            else f"identify from the records before it: --window T0:T1 with T1 ≤ {at:.3f}"
+        )
+        raise LogError(f"{log.path.name}: {s.topic} {what}: the log's clock is broken; {todo}")
+
+
 def prepare_axis(
     log: FlightLog,
     axis: str,
@@ -167,6 +187,7 @@ def prepare_axis(
 ) -> AxisData:
     """Choose signals and segments of ``axis`` and cut its estimation/validation data."""
     choice = choose(log, axis, input, output)
+    _refuse_broken_clock(log, choice, window)
     p, segs = plan(log, choice, window)
     a = align(log, choice, p.est.t0, p.est.t1)
     hold = _hold_ts(log)
