@@ -23,6 +23,7 @@ from hexagcs.errors import (
     EXIT_OK,
     EXIT_REFUSED,
     FileFormatError,
+    HexaError,
     NoVehicleError,
     UsageError,
 )
@@ -211,9 +212,27 @@ def _mode(args: argparse.Namespace) -> int:
 
 def _params(args: argparse.Namespace) -> int:
     async def go(v: Vehicle) -> int:
-        return await _PARAM_ACTIONS[args.params_action](v, args)
+        code = await _PARAM_ACTIONS[args.params_action](v, args)
+        await _warn_partial_upload(v, args)
+        return code
 
     return _run(args, go)
+
+
+async def _warn_partial_upload(v: Vehicle, args: argparse.Namespace) -> None:
+    """After the action (a ``params load`` of ``previous.param`` is the repair, and then
+    says nothing): one line on stderr when the vehicle flies a half-done gain upload."""
+    from hexagcs.uploads import partial_upload
+
+    address = getattr(args, "connect", None)
+    if address is None:
+        return
+    try:
+        why = await partial_upload(v, address)
+    except HexaError:
+        return  # the action's own outcome stands; the next command asks again
+    if why:
+        print(f"hexagcs: warning: {why}", file=sys.stderr)
 
 
 async def _params_list(v: Vehicle, args: argparse.Namespace) -> int:

@@ -64,3 +64,10 @@ class SchedulerError(HexaError):
     handshake in time, or is no Dask scheduler."""
 
     exit_code = EXIT_SCHEDULER
+
+
+class PartialUploadError(HexaError):
+    """A gain upload to the vehicle was left half-done by a ground station that died: the
+    vehicle flies a mix of old and new gains, and the message says how to restore them."""
+
+    exit_code = EXIT_INCOMPLETE

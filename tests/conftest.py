@@ -247,6 +247,13 @@ class Sitl:
         return terminate(self.proc, timeout)
 
 
+@pytest.fixture(autouse=True)
+def _ground_station_state(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each test's ground stations (and the processes it starts) keep their records of
+    unfinished gain uploads in the test's own directory, never in the user's."""
+    monkeypatch.setenv("HEXAGCS_STATE_DIR", str(tmp_path / "gcs-state"))
+
+
 @pytest.fixture
 def start_sitl(tmp_path: Path) -> Iterator[Callable[..., Sitl]]:
     """Factory: ``start_sitl(*extra_args, speedup=30, state_dir=None)`` → :class:`Sitl`."""

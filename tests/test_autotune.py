@@ -5,6 +5,7 @@ import asyncio
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -84,7 +85,7 @@ def test_gains_upload_remembers_and_restores_the_previous_values(tmp_path):
     new = {"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5}
 
     async def main(address):
-        report, before = await _upload(address, new)
+        report, before = await _upload(address, new, tmp_path / "out")
         flown = await _params(address, new)
         restored = await _restore(address, before)
         return report, before, flown, restored, await _params(address, new)
@@ -93,3 +94,113 @@ def test_gains_upload_remembers_and_restores_the_previous_values(tmp_path):
     assert report["ok"] and before == {"ATC_RAT_RLL_P": 10.0, "ATC_RAT_RLL_D": 20.0}
     assert flown == pytest.approx({"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5})
     assert restored and after == before
+
+
+def _onboard(state_dir: Path) -> dict:
+    """The parameters the vehicle has stored (it writes params.json atomically on every set)."""
+    try:
+        return json.loads((state_dir / "params.json").read_text())
+    except (OSError, ValueError):
+        return {}  # not written yet
+
+
+def _cli(cwd, address, *args, timeout=120):
+    """``hexagcs --connect ADDRESS ARGS…`` as a process in ``cwd`` (where its .tlog goes)."""
+    return subprocess.run(
+        [sys.executable, "-m", "hexagcs.cli", "--connect", address, *args],
+        capture_output=True, text=True, timeout=timeout, cwd=cwd,
+    )  # fmt: skip
+
+
+UPLOAD = (
+    "import asyncio, json, sys; from pathlib import Path; "
+    "from hexagcs.tune.autotune import _upload; "
+    "asyncio.run(_upload(sys.argv[1], json.loads(sys.argv[2]), Path(sys.argv[3])))"
+)
+
+
+def test_upload_killed_half_way_keeps_the_previous_gains_and_says_how_to_restore(
+    tmp_path, start_sitl
+):
+    """kill -9 of a ground station in the middle of autotune's gain upload (slowed by a
+    relay losing 30 % of the frames each way): the previous gains were on disk
+    before the first PARAM_SET; autotune and verify then refuse in one line (exit 7) that
+    says how to restore, ``params`` commands warn, and the restore it names clears it."""
+    from relay import lossy_relay
+
+    sitl = start_sitl(speedup=10)
+    sitl.client().close()  # up and answering
+    direct = f"udpout:127.0.0.1:{sitl.port}"
+    new = {f"ATC_RAT_{a}_{k}": v for a in ("RLL", "PIT", "YAW")
+           for k, v in (("P", 13.0), ("D", 7.5))}  # fmt: skip
+    out = tmp_path / "tuned"
+    deadline = time.monotonic() + 120.0
+    with lossy_relay(sitl.port, 0.3, seed=5) as slow:
+        proc = subprocess.Popen([sys.executable, "-c", UPLOAD, slow, json.dumps(new), str(out)])
+        try:
+            # Killed as soon as the first gain has landed on the vehicle.
+            while time.monotonic() < deadline and proc.poll() is None:
+                if any(_onboard(sitl.state_dir).get(n) == v for n, v in new.items()):
+                    break
+                time.sleep(0.01)
+            assert proc.poll() is None, "the upload ended before it could be interrupted"
+            assert (out / "previous.param").is_file()  # before the first PARAM_SET
+            proc.kill()
+            proc.wait(10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    landed = [n for n, v in new.items() if _onboard(sitl.state_dir).get(n) == v]
+    assert 0 < len(landed) < len(new), landed
+    previous = paramfile.load(out / "previous.param")
+    assert set(previous) == set(new) and all(previous[n] != new[n] for n in new)
+    assert json.loads((out / "upload.json").read_text())["state"] == "in progress"
+    restore = f"params load {out / 'previous.param'}"
+
+    r = _cli(tmp_path, direct, "verify", "--out", str(tmp_path / "v"))
+    assert r.returncode == 7 and r.stderr.count("\n") == 1 and restore in r.stderr, r.stderr
+    assert not (tmp_path / "v").exists()
+    r = _cli(tmp_path, direct, "autotune", str(SMOKE), "--out", str(tmp_path / "again"))
+    assert r.returncode == 7 and restore in r.stderr, r.stderr
+    assert not (tmp_path / "again" / "previous.param").exists()
+    r = _cli(tmp_path, direct, "params", "get", "ATC_RAT_RLL_P")
+    assert r.returncode == 0 and "warning" in r.stderr and restore in r.stderr, r.stderr
+
+    # The restore the line names puts every previous gain back, and then nobody warns.
+    r = _cli(tmp_path, direct, *restore.split())
+    assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+    assert asyncio.run(_params(direct, list(new))) == pytest.approx(previous)
+    r = _cli(tmp_path, direct, "params", "get", "ATC_RAT_RLL_P")
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert json.loads((out / "upload.json").read_text())["state"] == "restored"
+
+
+def test_a_verification_that_measured_no_rise_fails_and_restores(tmp_path):
+    """The vehicle's log keeps no high-rate record (``SIM_LOG_HOLE_MS`` 1000 of every
+    1 s): the verification step is flown again, still measures nothing, and the axis fails
+    (it was exit 0 with an empty verification): the error says so, and the gains before
+    the upload are back on the vehicle."""
+    from hexagcs.autopilots.hexa_sitl import HexaSitl
+    from hexagcs.errors import HexaError
+    from hexagcs.tune.autotune import STEP_REFLIGHTS, upload_and_verify
+
+    new = {"ATC_RAT_RLL_P": 12.0, "ATC_RAT_RLL_D": 18.0}
+
+    async def main(address):
+        v = await connect(address, timeout=15.0)
+        try:
+            await v.param.set("SIM_LOG_HOLE_MS", 1000)
+            await v.param.set("SIM_LOG_HOLE_S", 1.0)
+        finally:
+            await v.close()
+        before = await _params(address, list(new))
+        with pytest.raises(HexaError) as err:
+            await upload_and_verify(address, new, tmp_path / "out", ["roll"], {}, HexaSitl())
+        return before, str(err.value), await _params(address, list(new))
+
+    before, message, after = asyncio.run(_with_sitl(tmp_path, main))
+    assert "roll: the rate step measured no rise" in message, message
+    assert f"in {STEP_REFLIGHTS + 1} flight(s)" in message and "not verified" in message
+    assert "the previous gains are back on the vehicle" in message
+    assert after == before and before != new
+    assert (tmp_path / "out" / "verify" / f"step-again-{STEP_REFLIGHTS}").is_dir()

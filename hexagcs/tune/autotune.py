@@ -45,6 +45,7 @@ from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as aut
     tune_axis,
     tune_from_models,
 )
+from hexagcs.uploads import refuse_partial_upload
 from hexagcs.workers import PRELOAD, cpu_pool
 from sitl.fileio import atomic_write_text
 
@@ -166,6 +167,20 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     return out
 
 
+class VerificationError(HexaError):
+    """The verification flights measured nothing for an axis: its gains are not verified."""
+
+
+def step_measured(step: dict[str, float]) -> bool:
+    """True when a verification step gave a rise and an overshoot (finite numbers): a step
+    with no dataset, or one whose logged rate never crossed 90 % of its target, measured
+    nothing, and has not verified the gains."""
+    return all(
+        isinstance(step.get(k), float | int) and math.isfinite(step[k])
+        for k in ("rise_s", "overshoot_pct")
+    )
+
+
 def step_hidden_by_log_gap(step: dict[str, float]) -> bool:
     """True when the log dropped more of a measured step's transient than
     :data:`STEP_GAP_SHARE` of its time scale (its rise, or for a step that never reached
@@ -217,20 +232,40 @@ def doublet_from_dataset(
 
 
 async def _upload(
-    address: str, params: dict[str, float]
+    address: str, params: dict[str, float], out: Path
 ) -> tuple[dict[str, Any], dict[str, float]]:
-    """Upload ``params``; returns the report and the values they replaced."""
+    """Upload ``params``; returns the report and the values they replaced.
+
+    The values replaced are on disk (``out/previous.param``, with the record of the upload,
+    :func:`hexagcs.uploads.begin`) before the first PARAM_SET, so a ground station killed
+    half-way leaves what a later run needs to notice and undo it. An upload the vehicle
+    refused in part is undone.
+    """
+    from hexagcs import uploads
     from hexagcs.vehicle import connect
 
     v = await connect(address, timeout=15.0)
     try:
         before = {name: await v.param.get(name) for name in params}
+        key = uploads.vehicle_key(v.target_system, v.target_component)
+        uploads.begin(out, key, before, params, "gains before autotune")
         report = await v.param.upload(params)
+        if report.ok:
+            uploads.finish(out)
+        else:
+            undone = (await v.param.upload(before)).ok
+            if undone:
+                uploads.finish(out, "restored")
     finally:
         await v.close()
     if not report.ok:
         bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
-        raise RefusedError(f"gains refused by the vehicle: {bad}")
+        back = (
+            "the previous gains are back"
+            if undone
+            else f"restoring failed: {uploads.restore_command({'dir': out}, address)}"
+        )
+        raise RefusedError(f"gains refused by the vehicle: {bad}; {back}")
     return report.as_dict(), before
 
 
@@ -245,6 +280,38 @@ async def _restore(address: str, params: dict[str, float]) -> bool:
             await v.close()
     except HexaError:
         return False
+
+
+async def upload_and_verify(
+    address: str,
+    gains: dict[str, float],
+    out: Path,
+    axes: list[str],
+    designs: dict[str, dict[str, list[float]]],
+    profile: Profile | None,
+    flown: dict[str, float] | None = None,
+) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
+    """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
+    upload's report and the verification. A verification that fails (a safety abort, a
+    lost link, a step that measured nothing) puts the previous gains back before the
+    error is raised."""
+    upload, before = await _upload(address, gains, out) if gains else ({"ok": True}, {})
+    try:
+        verified = (
+            await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
+        )
+    except HexaError as exc:
+        # The new gains did not fly: put the old ones back before anyone flies again.
+        restored = await _restore(address, before)
+        raise HexaError(
+            f"verification failed with the new gains ({exc}); "
+            + (
+                "the previous gains are back on the vehicle"
+                if restored
+                else f"restoring the previous gains failed: upload {out / 'previous.param'}"
+            )
+        ) from exc
+    return upload, verified
 
 
 async def vehicle_profile(address: str) -> Profile:
@@ -296,10 +363,17 @@ async def verify(
             results[ax].update(
                 {f"doublet_{k}": v for k, v in doublet_from_dataset(path, designs.get(ax)).items()}
             )
-    # Steps whose rise fell in a hole of the log are flown again (steps only), and the
-    # best-logged flight of each is kept.
+    # Steps whose rise fell in a hole of the log, or that measured no rise at all, are
+    # flown again (steps only), and the best-logged flight of each is kept.
+    for ax in axes:
+        results[ax].setdefault("step_flights", 1)
     for n in range(1, STEP_REFLIGHTS + 1):
-        again = [ax for ax in axes if results[ax] and step_hidden_by_log_gap(results[ax])]
+        again = [
+            ax
+            for ax in axes
+            if not step_measured(results[ax])
+            or (results[ax] and step_hidden_by_log_gap(results[ax]))
+        ]
         if not again:
             break
         where = out / f"step-again-{n}"
@@ -310,11 +384,24 @@ async def verify(
             step = step_from_dataset(path) if path.exists() else {}
             r = results[ax]
             r["step_flights"] += 1
-            if step and step["log_gap_s"] < r["log_gap_s"]:
+            better = step_measured(step) and (
+                not step_measured(r) or step["log_gap_s"] < r["log_gap_s"]
+            )
+            if better:
                 r.update(step, step_dataset=str(path.relative_to(out)))
+    unmeasured = [ax for ax in axes if not step_measured(results[ax])]
+    if unmeasured:
+        raise VerificationError(
+            "; ".join(
+                f"{ax}: the rate step measured no rise in {results[ax]['step_flights']} "
+                "flight(s) (no record of it, or the rate never reached 90 % of the target "
+                "in the log): not verified"
+                for ax in unmeasured
+            )
+        )
     for ax in axes:
         r = results[ax]
-        if r and step_hidden_by_log_gap(r):
+        if step_hidden_by_log_gap(r):
             r["warning"] = _gap_warning(ax, r, r["step_flights"])
     if flight is not None:
         flight["flight_s"] = flight_s
@@ -393,6 +480,10 @@ async def autotune(
         sitl = LocalSitl(speedup="max", state_dir=out / "vehicle", seed=mission.seed)
         sitl.start()
         address = await sitl.wait_ready()
+    else:
+        # Gains before autotune are only the vehicle's own when no upload was left
+        # half-done on it.
+        await refuse_partial_upload(address)
     try:
         camp = await run_campaign(
             mission,
@@ -461,27 +552,13 @@ async def autotune(
                     f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
-        upload, before = await _upload(address, gains) if gains else ({"ok": True}, {})
-        paramfile.save(out / "previous.param", before, comments=("gains before autotune",))
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
         flown: dict[str, float] = {}
-        try:
-            verified = (
-                await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
-            )
-        except HexaError as exc:
-            # The new gains did not fly: put the old ones back before anyone flies again.
-            restored = await _restore(address, before)
-            raise HexaError(
-                f"verification failed with the new gains ({exc}); "
-                + (
-                    "the previous gains are back on the vehicle"
-                    if restored
-                    else f"restoring the previous gains failed: upload {out / 'previous.param'}"
-                )
-            ) from exc
+        upload, verified = await upload_and_verify(
+            address, gains, out, axes, designs, profile, flown
+        )
         timings["verify_s"] = time.monotonic() - t2
         if "flight_s" in flown:
             timings["verify_flight_s"] = flown["flight_s"]

@@ -13,6 +13,7 @@ from hexagcs.campaigns.cli import _Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
 from hexagcs.tune.autotune import autotune, verify
+from hexagcs.uploads import refuse_partial_upload
 
 
 def run_autotune(args: argparse.Namespace) -> int:
@@ -59,7 +60,13 @@ def run_verify(args: argparse.Namespace) -> int:
     if args.connect is None:
         raise UsageError("verify needs --connect ADDR (the vehicle with the gains on it)")
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
-    res = asyncio.run(verify(args.connect, axes, Path(args.out)))
+
+    async def checked_verify():
+        # Verifying a half-uploaded set would report on gains no design chose.
+        await refuse_partial_upload(args.connect)
+        return await verify(args.connect, axes, Path(args.out))
+
+    res = asyncio.run(checked_verify())
     if args.json:
         print(jsontext.dumps(res))
     else:
