@@ -119,28 +119,35 @@ UPLOAD = (
 )
 
 
-def test_upload_killed_half_way_keeps_the_previous_gains_and_says_how_to_restore(
-    tmp_path, start_sitl
-):
+def test_upload_killed_half_way_keeps_the_previous_gains_and_says_how_to_restore(tmp_path):
     """kill -9 of a ground station in the middle of autotune's gain upload (slowed by a
     relay losing 30 % of the frames each way): the previous gains were on disk
     before the first PARAM_SET; autotune and verify then refuse in one line (exit 7) that
     says how to restore, ``params`` commands warn, and the restore it names clears it."""
     from relay import lossy_relay
 
-    sitl = start_sitl(speedup=10)
-    sitl.client().close()  # up and answering
-    direct = f"udpout:127.0.0.1:{sitl.port}"
+    sitl = LocalSitl(speedup=10, state_dir=tmp_path / "vehicle", seed=3)
+    sitl.start()
+    try:
+        direct = asyncio.run(sitl.wait_ready())
+        _killed_upload_then_restore(tmp_path, sitl, direct, lossy_relay)
+    finally:
+        sitl.stop()
+
+
+def _killed_upload_then_restore(tmp_path, sitl, direct, lossy_relay):
+    port = int(direct.rsplit(":", 1)[1])
+    state = tmp_path / "vehicle"
     new = {f"ATC_RAT_{a}_{k}": v for a in ("RLL", "PIT", "YAW")
            for k, v in (("P", 13.0), ("D", 7.5))}  # fmt: skip
     out = tmp_path / "tuned"
     deadline = time.monotonic() + 120.0
-    with lossy_relay(sitl.port, 0.3, seed=5) as slow:
+    with lossy_relay(port, 0.3, seed=5) as slow:
         proc = subprocess.Popen([sys.executable, "-c", UPLOAD, slow, json.dumps(new), str(out)])
         try:
             # Killed as soon as the first gain has landed on the vehicle.
             while time.monotonic() < deadline and proc.poll() is None:
-                if any(_onboard(sitl.state_dir).get(n) == v for n, v in new.items()):
+                if any(_onboard(state).get(n) == v for n, v in new.items()):
                     break
                 time.sleep(0.01)
             assert proc.poll() is None, "the upload ended before it could be interrupted"
@@ -150,7 +157,7 @@ def test_upload_killed_half_way_keeps_the_previous_gains_and_says_how_to_restore
         finally:
             if proc.poll() is None:
                 proc.kill()
-    landed = [n for n, v in new.items() if _onboard(sitl.state_dir).get(n) == v]
+    landed = [n for n, v in new.items() if _onboard(state).get(n) == v]
     assert 0 < len(landed) < len(new), landed
     previous = paramfile.load(out / "previous.param")
     assert set(previous) == set(new) and all(previous[n] != new[n] for n in new)
@@ -176,23 +183,18 @@ def test_upload_killed_half_way_keeps_the_previous_gains_and_says_how_to_restore
 
 
 def test_a_verification_that_measured_no_rise_fails_and_restores(tmp_path):
-    """The vehicle's log keeps no high-rate record (``SIM_LOG_HOLE_MS`` 1000 of every
-    1 s): the verification step is flown again, still measures nothing, and the axis fails
-    (it was exit 0 with an empty verification): the error says so, and the gains before
-    the upload are back on the vehicle."""
+    """Roll gains with no integral and a loop gain too low to reach 90 % of a rate step
+    (KP 0.55 % per rad/s on a plant of DC gain about 14: 89 % in steady state): every
+    verification step measures no rise, not by the luck of a log hole but by what was
+    flown. The step is flown again, then the axis fails (it was exit 0 with a rise of
+    null): the error says so and the gains before the upload are back on the vehicle."""
     from hexagcs.autopilots.hexa_sitl import HexaSitl
     from hexagcs.errors import HexaError
     from hexagcs.tune.autotune import STEP_REFLIGHTS, upload_and_verify
 
-    new = {"ATC_RAT_RLL_P": 12.0, "ATC_RAT_RLL_D": 18.0}
+    new = {"ATC_RAT_RLL_P": 0.55, "ATC_RAT_RLL_I": 0.0, "ATC_RAT_RLL_D": 1.0}
 
     async def main(address):
-        v = await connect(address, timeout=15.0)
-        try:
-            await v.param.set("SIM_LOG_HOLE_MS", 1000)
-            await v.param.set("SIM_LOG_HOLE_S", 1.0)
-        finally:
-            await v.close()
         before = await _params(address, list(new))
         with pytest.raises(HexaError) as err:
             await upload_and_verify(address, new, tmp_path / "out", ["roll"], {}, HexaSitl())
