@@ -183,25 +183,26 @@ def _killed_upload_then_restore(tmp_path, sitl, direct, lossy_relay):
 
 
 def test_a_verification_that_measured_no_rise_fails_and_restores(tmp_path):
-    """Roll gains with no integral and a loop gain too low to reach 90 % of a rate step
-    (KP 0.55 % per rad/s on a plant of DC gain about 14: 89 % in steady state): every
+    """Yaw gains with no integral and a fifth of the default P: the yaw rate creeps
+    towards the 20°/s step and never crosses 90 % of it within the step, so every
     verification step measures no rise, not by the luck of a log hole but by what was
-    flown. The step is flown again, then the axis fails (it was exit 0 with a rise of
-    null): the error says so and the gains before the upload are back on the vehicle."""
+    flown (yaw, so that the weak loop leaves the vehicle level to land and arm again). The
+    step is flown again, then the axis fails (it was exit 0 with a rise of null): the
+    error says so and the gains before the upload are back on the vehicle."""
     from hexagcs.autopilots.hexa_sitl import HexaSitl
     from hexagcs.errors import HexaError
     from hexagcs.tune.autotune import STEP_REFLIGHTS, upload_and_verify
 
-    new = {"ATC_RAT_RLL_P": 0.55, "ATC_RAT_RLL_I": 0.0, "ATC_RAT_RLL_D": 1.0}
+    new = {"ATC_RAT_YAW_P": 13.0, "ATC_RAT_YAW_I": 0.0, "ATC_RAT_YAW_D": 7.5}
 
     async def main(address):
         before = await _params(address, list(new))
         with pytest.raises(HexaError) as err:
-            await upload_and_verify(address, new, tmp_path / "out", ["roll"], {}, HexaSitl())
+            await upload_and_verify(address, new, tmp_path / "out", ["yaw"], {}, HexaSitl())
         return before, str(err.value), await _params(address, list(new))
 
     before, message, after = asyncio.run(_with_sitl(tmp_path, main))
-    assert "roll: the rate step measured no rise" in message, message
+    assert "yaw: the rate step measured no rise" in message, message
     assert f"in {STEP_REFLIGHTS + 1} flight(s)" in message and "not verified" in message
     assert "the previous gains are back on the vehicle" in message
     assert after == before and before != new
