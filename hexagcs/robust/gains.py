@@ -63,8 +63,9 @@ def _flyable(params: dict[str, float], source: str, gains=None) -> dict[str, flo
             raise FileFormatError(f"{source}: {why}")
     if not any(n.startswith(GAIN_PREFIXES) for n in (params if gains is None else gains)):
         raise FileFormatError(
-            f"{source}: no gain in it (no {'*, '.join(GAIN_PREFIXES)}* parameter): robust would "
-            "fly hexa-sitl's default gains; give the tuned gains.param or an autotune directory"
+            f"{source}: no gain in it (no {'*, '.join(GAIN_PREFIXES)}* parameter): the flights "
+            "would be of hexa-sitl's default gains; give the tuned gains.param or an autotune "
+            "directory"
         )
     try:
         SimCore(merged_params(params))
