@@ -28,7 +28,51 @@ from pathlib import Path
 from hexagcs.errors import NoVehicleError
 
 _READY = re.compile(r"listening on udp ([0-9.]+):(\d+)")
-STARTUP_TIMEOUT_S = 60.0  # the first start compiles the flight kernel
+#: CPU seconds the vehicle may use before it listens (the first start compiles the flight
+#: kernel, about 10 CPU-s); where its CPU time cannot be read, wall seconds.
+STARTUP_TIMEOUT_S = 60.0
+#: ... and at most this many times that in wall time, for a vehicle the machine starves.
+STARTUP_CEILING_FACTOR = 5.0
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """CPU time (user and system, s) process ``pid`` has had; None where unknown."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class StartupWatch:
+    """Whether a starting process has had its time: ``timeout`` of its own CPU time.
+
+    A loaded machine gives a starting vehicle a fraction of a core, so its start is
+    measured by the CPU it got (as a command's confirmation is by the vehicle's clock),
+    within a wall-clock ceiling of ``STARTUP_CEILING_FACTOR`` times ``timeout``.
+    """
+
+    def __init__(self, pid: int, timeout: float = STARTUP_TIMEOUT_S) -> None:
+        self.pid = pid
+        self.timeout = timeout
+        self.wall0 = time.monotonic()
+        self.cpu0 = cpu_seconds(pid) or 0.0
+
+    def expired(self) -> bool:
+        """True once the process has used ``timeout`` CPU-s, or the wall ceiling passed."""
+        wall = time.monotonic() - self.wall0
+        cpu = cpu_seconds(self.pid)
+        if cpu is None:
+            return wall >= self.timeout
+        return cpu - self.cpu0 >= self.timeout or wall >= STARTUP_CEILING_FACTOR * self.timeout
+
+    def said(self) -> str:
+        """How long it had, for an error message."""
+        wall = time.monotonic() - self.wall0
+        cpu = cpu_seconds(self.pid)
+        if cpu is None:
+            return f"{wall:.0f} s"
+        return f"{wall:.0f} s ({cpu - self.cpu0:.0f} s of CPU)"
 
 
 def _die_with_parent() -> None:
@@ -144,22 +188,36 @@ class LocalSitl:
             raise NoVehicleError(f"hexa-sitl exited before listening: {tail}")
         return False
 
+    def _watch(self, timeout: float) -> StartupWatch:
+        if self.proc is None:
+            raise NoVehicleError("local hexa-sitl not started")
+        return StartupWatch(self.proc.pid, timeout)
+
+    def _not_started(self, watch: StartupWatch) -> NoVehicleError:
+        said = watch.said()
+        self.stop()
+        return NoVehicleError(f"hexa-sitl did not start within {said}")
+
     async def wait_ready(self, timeout: float = STARTUP_TIMEOUT_S) -> str:
-        """Wait (without blocking the loop) until the vehicle listens; its address."""
-        end = time.monotonic() + timeout
+        """Wait (without blocking the loop) until the vehicle listens; its address.
+
+        ``timeout`` is CPU seconds of the vehicle's own (see :class:`StartupWatch`).
+        """
+        watch = self._watch(timeout)
         while not self._check():
-            if time.monotonic() > end:
-                self.stop()
-                raise NoVehicleError(f"hexa-sitl did not start within {timeout:g} s")
+            if watch.expired():
+                raise self._not_started(watch)
             await asyncio.sleep(0.02)
         return self.address
 
     def wait_ready_sync(self, timeout: float = STARTUP_TIMEOUT_S) -> str:
         """:meth:`wait_ready` for code without an event loop."""
-        self._ready.wait(timeout)
+        watch = self._watch(timeout)
+        while not self._ready.wait(0.1):
+            if watch.expired():
+                break
         if not self._check():
-            self.stop()
-            raise NoVehicleError(f"hexa-sitl did not start within {timeout:g} s")
+            raise self._not_started(watch)
         return self.address
 
     def stop(self, timeout: float = 10.0) -> int | None:

@@ -25,6 +25,7 @@ os.environ["MAVLINK20"] = "1"
 
 from pymavlink import mavutil  # noqa: E402
 
+from hexagcs.localsitl import StartupWatch  # noqa: E402
 from sitl.link.mav import mavlink  # noqa: E402
 
 M = mavlink
@@ -36,6 +37,26 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def run_own_time(cmd: list[str], cpu_timeout: float, **kw: Any) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, capture_output=True, text=True)`` whose time-out is
+    ``cpu_timeout`` seconds of the child's own CPU time (:class:`StartupWatch`): on a
+    loaded machine a command's imports take many times their CPU time in wall time."""
+    with subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+    ) as proc:
+        watch = StartupWatch(proc.pid, cpu_timeout)
+        while True:
+            try:
+                out, err = proc.communicate(timeout=0.2)
+                break
+            except subprocess.TimeoutExpired:
+                if watch.expired():
+                    proc.kill()
+                    proc.communicate()
+                    raise AssertionError(f"{cmd} still running after {watch.said()}") from None
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
 def terminate(proc: subprocess.Popen, timeout: float = 15.0) -> int:
@@ -224,11 +245,25 @@ class Sitl:
         self.state_dir = state_dir
         self.log_path = log
         self.clients: list[Client] = []
+        self.listening = False
+
+    def wait_listening(self) -> None:
+        """Until the process says it listens: its start (a first one compiles the flight
+        kernel) is given CPU time of its own, which a loaded machine hands out slowly."""
+        watch = StartupWatch(self.proc.pid)
+        while not self.listening:
+            self.listening = "listening on udp" in self.stderr()
+            if not self.listening:
+                code = self.proc.poll()
+                assert code is None, f"hexa-sitl exited ({code}):\n{self.stderr()}"
+                assert not watch.expired(), f"hexa-sitl not listening after {watch.said()}"
+                time.sleep(0.05)
 
     def client(self, connect: bool = True, **kw: Any) -> Client:
         c = Client(self.port, **kw)
         self.clients.append(c)
         if connect:
+            self.wait_listening()
             hb = c.connect()
             assert hb is not None, f"no heartbeat from hexa-sitl; stderr:\n{self.stderr()}"
         return c

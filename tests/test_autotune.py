@@ -3,11 +3,11 @@ the vehicle and the verification flight measures the step they give."""
 
 import asyncio
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_own_time
 
 from hexagcs import paramfile
 from hexagcs.campaigns.mission import load_mission
@@ -69,11 +69,8 @@ def test_autotune_cli_refuses_existing_result(tmp_path):
     out = tmp_path / "o"
     out.mkdir()
     (out / "autotune.json").write_text(json.dumps({}))
-    cp = subprocess.run(
-        [sys.executable, "-m", "hexagcs.cli", "autotune", str(SMOKE), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=60,
+    cp = run_own_time(
+        [sys.executable, "-m", "hexagcs.cli", "autotune", str(SMOKE), "--out", str(out)], 60
     )
     assert cp.returncode == 2 and "already holds" in cp.stderr
 
