@@ -1,14 +1,18 @@
 """Wall time of ``hexagcs autotune missions/thesis_sim.toml`` (the whole loop).
 
 Prints one JSON object: wall_s (median of repeats), the phases of the last run, and per
-axis what it designed and what the verification flight measured.
+axis what it designed and what the verification flight measured. A run that fails prints
+why instead (``error``: exit code or signal, the command's last lines, the campaign's
+status and reason, the load average before and after) and exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -34,6 +38,38 @@ def _axis_figures(a: dict) -> dict:
     }
 
 
+def _tail(text: str, lines: int = 12) -> list[str]:
+    return [x for x in text.strip().splitlines() if x.strip()][-lines:]
+
+
+def _failure(cp: subprocess.CompletedProcess, out: Path, wall_s: float, load0: tuple) -> dict:
+    """Why a run failed, as far as its exit, its output and its directory tell.
+
+    The exit code (a signal's name when it was killed; codes in docs/groundstation.md
+    "Exit codes"), the last lines it wrote, the campaign's status and reason from its
+    manifest, and the machine's load average before and after: a loaded machine is the
+    usual suspect, and the figures say whether it was one.
+    """
+    code = cp.returncode
+    why: dict = {"exit_code": code, "wall_s": round(wall_s, 2), "kept": str(out)}
+    if code < 0:
+        why["killed_by"] = signal.Signals(-code).name
+    why["stderr"] = _tail(cp.stderr)
+    if not why["stderr"]:
+        why["stdout"] = _tail(cp.stdout)
+    manifest = out / "campaign" / "manifest.json"
+    try:
+        m = json.loads(manifest.read_text())
+        why["campaign"] = {"status": m.get("status"), "reason": m.get("reason")}
+    except (OSError, ValueError) as exc:
+        why["campaign"] = f"no manifest to read ({exc.__class__.__name__})"
+    if not (out / "autotune.json").exists():
+        why["autotune_json"] = "not written"
+    why["load_before"] = [round(x, 2) for x in load0]
+    why["load_after"] = [round(x, 2) for x in os.getloadavg()]
+    return why
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true")
@@ -44,6 +80,7 @@ def main() -> None:
     for _ in range(args.repeats):
         d = tempfile.mkdtemp(prefix="autotune-bench-")
         out = Path(d) / "a"
+        load0 = os.getloadavg()
         t0 = time.perf_counter()
         cp = subprocess.run(
             [
@@ -60,11 +97,19 @@ def main() -> None:
             text=True,
         )
         walls.append(time.perf_counter() - t0)
-        if cp.returncode != 0:
+        try:
+            summary = (
+                json.loads((out / "autotune.json").read_text()) if cp.returncode == 0 else None
+            )
+        except (OSError, ValueError):
+            summary = None
+        if summary is None:
             # the directory stays for a look at what went wrong
-            print(json.dumps({"error": cp.stderr.strip()[-500:], "kept": str(out)}))
+            error = _failure(cp, out, walls[-1], load0)
+            print(json.dumps({"error": error, "runs": [round(w, 2) for w in walls]}, indent=2))
+            print(f"autotune_speed: run {len(walls)} failed (exit {cp.returncode}); "
+                  f"see 'error' above and {out}", file=sys.stderr)  # fmt: skip
             sys.exit(1)
-        summary = json.loads((out / "autotune.json").read_text())
         phases = summary["timings"]
         axes = {ax: _axis_figures(a) for ax, a in summary["axes"].items()}
         shutil.rmtree(d)
