@@ -118,12 +118,15 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
 
             monkeypatch.setattr(screen, "show_result", record)
             await _pick(pilot, "quick_output")
+            tm = app.vehicle.telemetry
             # The runner takes the sticks once its worker is under way.
             assert await until(pilot, lambda: not app.rc_active, 5)
-            assert await until(pilot, lambda: app.vehicle.telemetry.armed, 20)
-            started = await until(pilot, lambda: any(x.startswith("roll_chirp") for x in shown), 60)
+            assert await until(pilot, lambda: tm.armed, 20, tm)
+            started = await until(
+                pilot, lambda: any(x.startswith("roll_chirp") for x in shown), 60, tm
+            )
             assert started, (shown[-8:], [n.text for n in app.notes])
-            assert await until(pilot, lambda: not screen.flying, 90)
+            assert await until(pilot, lambda: not screen.flying, 90, tm)
             assert screen.last_result is not None, [n.text for n in app.notes]
             assert screen.last_result.status == "complete"
             assert app.rc_active  # the keys have the sticks again
@@ -153,7 +156,7 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
             assert await until(pilot, lambda: "ATC_RAT_RLL_P" in screen_text(app), 5)
             await keys(pilot, "y")
-            assert await until(pilot, lambda: screen.uploaded is not None, 20)
+            assert await until(pilot, lambda: screen.uploaded is not None, 20, tm)
             assert screen.uploaded.ok, screen.uploaded.as_dict()
             uploaded.update(screen.results[0].gains)
 
@@ -183,7 +186,11 @@ def test_quit_during_a_campaign_lands_first(start_sitl, tmp_path, monkeypatch):
             screen = app.screen
             await _pick(pilot, "quick_output")
             phase = screen.query_one("#camp-phase")
-            assert await until(pilot, lambda: str(phase.render()).startswith("roll_chirp"), 30)
+            tm = app.vehicle.telemetry
+            started = await until(
+                pilot, lambda: str(phase.render()).startswith("roll_chirp"), 30, tm
+            )
+            assert started
             # The keyboard does not fight the runner for the sticks.
             await keys(pilot, "f2", "right", "w")
             assert app.transmitter.sticks() == (0.0, 0.0, 0.0, 0.0)
@@ -191,7 +198,7 @@ def test_quit_during_a_campaign_lands_first(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
             await keys(pilot, "y")
             # The app exits by itself once the runner has landed the vehicle.
-            assert await until(pilot, lambda: not app.is_running, 60)
+            assert await until(pilot, lambda: not app.is_running, 60, tm)
 
     run(body())
     assert app.vehicle is None

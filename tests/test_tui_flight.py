@@ -60,12 +60,12 @@ def test_keyboard_flight(start_sitl, tmp_path):
             assert await until(pilot, lambda: v.manual.running and v.manual.sent > 5)
 
             await keys(pilot, "2")
-            assert await until(pilot, lambda: tm.mode_name == "ALT_HOLD", 10)
+            assert await until(pilot, lambda: tm.mode_name == "ALT_HOLD", 10, tm)
             await keys(pilot, "h", "r")
-            assert await until(pilot, lambda: tm.armed, 10), list(tm.messages)[-3:]
+            assert await until(pilot, lambda: tm.armed, 10, tm), list(tm.messages)[-3:]
             await keys(pilot, *"wwwwww")
             assert v.manual.sticks.throttle == 0.8
-            assert await until(pilot, lambda: tm.altitude > 1.5, 20)
+            assert await until(pilot, lambda: tm.altitude > 1.5, 20, tm)
             await keys(pilot, "h")
 
             # Roll right: auto-repeat every 30 ms for a while. The sticks spring back on
@@ -78,19 +78,19 @@ def test_keyboard_flight(start_sitl, tmp_path):
                 if tm.rc_channels[0] > 1600:
                     break
             assert app.transmitter.sticks()[0] > 0.2 and v.manual.sticks.roll > 0.2
-            assert await until(pilot, lambda: tm.rc_channels[0] > 1600, 5), tm.rc_channels[:4]
+            assert await until(pilot, lambda: tm.rc_channels[0] > 1600, 5, tm), tm.rc_channels[:4]
             for _ in range(15):
                 await keys(pilot, "right", gap=0.03)
                 if tm.attitude.roll > math.radians(8):
                     break
-            assert await until(pilot, lambda: tm.attitude.roll > math.radians(8), 5)
+            assert await until(pilot, lambda: tm.attitude.roll > math.radians(8), 5, tm)
             seen["max_roll"] = math.degrees(tm.attitude.roll)
             clock.release()
 
             # Keys let go: the stick springs back, the vehicle levels.
             assert await until(pilot, lambda: v.manual.sticks.roll == 0.0, 2)
-            assert await until(pilot, lambda: abs(tm.rc_channels[0] - 1500) <= 5, 5)
-            assert await until(pilot, lambda: abs(tm.attitude.roll) < math.radians(3), 10)
+            assert await until(pilot, lambda: abs(tm.rc_channels[0] - 1500) <= 5, 5, tm)
+            assert await until(pilot, lambda: abs(tm.attitude.roll) < math.radians(3), 10, tm)
 
             # The instruments show all this at 80×24.
             await pilot.pause(0.3)
@@ -107,8 +107,8 @@ def test_keyboard_flight(start_sitl, tmp_path):
             # Emergency: sticks centred (throttle mid) and LAND, which lands and disarms.
             await keys(pilot, "right", "space")
             assert v.manual.sticks.roll == 0.0 and v.manual.sticks.throttle == 0.5
-            assert await until(pilot, lambda: tm.mode_name == "LAND", 5)
-            assert await until(pilot, lambda: not tm.armed, 30)
+            assert await until(pilot, lambda: tm.mode_name == "LAND", 5, tm)
+            assert await until(pilot, lambda: not tm.armed, 30, tm)
             assert "EMERGENCY" in screen_text(app)
 
     run(body())

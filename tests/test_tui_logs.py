@@ -37,16 +37,16 @@ def test_download_and_erase(start_sitl, tmp_path):
             tm = app.vehicle.telemetry
             # A short arming on the ground writes a log (STABILIZE, throttle at zero).
             await keys(pilot, "r")
-            assert await until(pilot, lambda: tm.armed, 10), list(tm.messages)[-3:]
+            assert await until(pilot, lambda: tm.armed, 10, tm), list(tm.messages)[-3:]
             t0 = tm.vehicle_time_s()
-            assert await until(pilot, lambda: tm.vehicle_time_s() > t0 + 2, 10)
+            assert await until(pilot, lambda: tm.vehicle_time_s() > t0 + 2, 10, tm)
             await keys(pilot, "x")
-            assert await until(pilot, lambda: not tm.armed, 10)
+            assert await until(pilot, lambda: not tm.armed, 10, tm)
 
             await keys(pilot, "f4")
             assert await until(pilot, lambda: isinstance(app.screen, LogsScreen), 5)
             screen = app.screen
-            assert await until(pilot, lambda: screen.listed, 10)
+            assert await until(pilot, lambda: screen.listed, 10, tm)
             assert len(screen.entries) == 1
             entry = next(iter(screen.entries.values()))
             await pilot.pause(0.2)
@@ -58,7 +58,7 @@ def test_download_and_erase(start_sitl, tmp_path):
             await keys(pilot, "end", "ctrl+u")
             await type_text(pilot, str(target))
             await keys(pilot, "enter")
-            assert await until(pilot, lambda: screen.last_result is not None, 30)
+            assert await until(pilot, lambda: screen.last_result is not None, 30, tm)
             await pilot.pause(0.2)
             text = screen_text(app)
             assert f"✓ log {entry.id}" in text and "100%" in text, text
@@ -72,7 +72,7 @@ def test_download_and_erase(start_sitl, tmp_path):
             await keys(pilot, "ctrl+e")
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)
             await keys(pilot, "y")
-            assert await until(pilot, lambda: screen.listed and not screen.entries, 15)
+            assert await until(pilot, lambda: screen.listed and not screen.entries, 15, tm)
             assert "no logs on the vehicle" in screen_text(app)
 
     run(body())

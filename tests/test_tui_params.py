@@ -49,8 +49,9 @@ def test_edit_parameters(start_sitl, tmp_path):
             await keys(pilot, "f3")
             assert await until(pilot, lambda: isinstance(app.screen, ParamsScreen), 5)
             screen = app.screen
-            assert await until(pilot, lambda: screen.fetched, 20)
-            assert await until(pilot, lambda: bool(screen.meta), 20)
+            tm = app.vehicle.telemetry
+            assert await until(pilot, lambda: screen.fetched, 20, tm)
+            assert await until(pilot, lambda: bool(screen.meta), 20, tm)
             result = screen.query_one("#param-result")
 
             # Filter down to one parameter, then into the table.
@@ -65,13 +66,13 @@ def test_edit_parameters(start_sitl, tmp_path):
 
             # A value in range: set, and confirmed by the vehicle's echo.
             await _edit(pilot, "12.5")
-            assert await until(pilot, lambda: "confirmed" in str(result.render()), 10)
+            assert await until(pilot, lambda: "confirmed" in str(result.render()), 10, tm)
             assert "✓ ATC_RAT_RLL_P = 12.5" in screen_text(app)
             assert app.vehicle.param.cache["ATC_RAT_RLL_P"].value == 12.5
 
             # Out of range: refused, with the vehicle's reason; the old value stays.
             await _edit(pilot, "5000")
-            assert await until(pilot, lambda: "refused" in str(result.render()), 10)
+            assert await until(pilot, lambda: "refused" in str(result.render()), 10, tm)
             shown = screen_text(app)
             assert "kept 12.5" in shown and "outside" in shown, shown
 
@@ -94,7 +95,7 @@ def test_edit_parameters(start_sitl, tmp_path):
             await keys(pilot, "end", "ctrl+u")
             await type_text(pilot, str(path))
             await keys(pilot, "enter")
-            assert await until(pilot, lambda: "refused" in str(result.render()), 10)
+            assert await until(pilot, lambda: "refused" in str(result.render()), 10, tm)
             assert "1 set" in str(result.render()) and "ATC_RAT_PIT_P" in str(result.render())
 
     run(body())

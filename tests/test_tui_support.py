@@ -20,14 +20,29 @@ from textual import events
 from textual.app import App
 from textual.pilot import Pilot
 
+from hexagcs.link.telemetry import Telemetry
+
 SIZE = (80, 24)
 
 
-async def until(pilot: Pilot, cond: Callable[[], object], timeout: float = 20.0) -> bool:
-    """Wait until ``cond()`` is true or ``timeout`` seconds pass; returns the last value."""
-    end = time.monotonic() + timeout
+async def until(
+    pilot: Pilot, cond: Callable[[], object], timeout: float = 20.0, tm: Telemetry | None = None
+) -> bool:
+    """Wait until ``cond()`` is true or ``timeout`` seconds pass; returns the last value.
+
+    With the vehicle's telemetry ``tm``, ``timeout`` is of the vehicle's own time as well
+    as of wall time (:meth:`Telemetry.patience`): what the vehicle does takes its time.
+    """
+    if tm is not None:
+        waited = tm.patience(timeout)
+    else:
+        end = time.monotonic() + timeout
+
+        def waited() -> bool:
+            return time.monotonic() > end
+
     while not cond():
-        if time.monotonic() > end:
+        if waited():
             return bool(cond())
         await pilot.pause(0.05)
     return True

@@ -43,7 +43,9 @@ from sitl.fileio import atomic_write_text
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1
-LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
+#: Seconds without a heartbeat, of wall time and of the vehicle's own time
+#: (:meth:`Telemetry.heartbeat_missing`), before the campaign gives up on the link.
+LINK_LOST_S = 3.0
 TAKEOFF_ATTEMPTS = 3
 FAST_VEHICLE = 2.0  # vehicle seconds per wall second above which the vehicle is a fast SITL
 DISARM_DELAY_FAST = 127.0  # s, DISARM_DELAY (its maximum) while a fast SITL flies a campaign
@@ -307,7 +309,7 @@ class Runner:
             return f"roll {math.degrees(t.attitude.roll):.1f}° beyond the {bound:g}° bound"
         if abs(math.degrees(t.attitude.pitch)) > bound:
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
-        if t.heartbeat_age > LINK_LOST_S:
+        if t.heartbeat_missing(LINK_LOST_S):
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
         if t.mode_name == "LAND" and not self._landing:
             said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]

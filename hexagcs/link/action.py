@@ -10,7 +10,6 @@ acknowledgement comes after every retry.
 from __future__ import annotations
 
 import asyncio
-import time
 from collections.abc import Sequence
 
 from hexagcs.errors import NoVehicleError, RefusedError, UsageError
@@ -22,15 +21,17 @@ from hexagcs.link.mav import (
     M,
     command_name,
 )
-from hexagcs.link.telemetry import StatusText, Telemetry
+from hexagcs.link.telemetry import (
+    PATIENCE_CEILING_FACTOR,
+    PATIENCE_CEILING_S,
+    StatusText,
+    Telemetry,
+)
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
 #: How long to wait after a refusal for the STATUSTEXT that explains it.
 REASON_WAIT_S = 0.3
-#: A confirmation waits at most this many times its timeout (plus 5 s) of wall time for a
-#: vehicle whose clock runs slow, as :meth:`Telemetry.sleep` does.
-CONFIRM_CEILING_FACTOR = 10.0
 
 
 def reason_from(texts: Sequence[StatusText]) -> str:
@@ -89,22 +90,27 @@ class Action:
         def is_ack(m) -> bool:
             return m.command == command and m.get_srcSystem() == tm.target_system
 
+        # After ``retries`` tries a vehicle slower than real time (whose clock has not
+        # yet run ``retries * timeout`` since the first) is asked again until it has.
+        waited = tm.patience(max(1, retries) * timeout)
         async with lock:
-            for attempt in range(max(1, retries)):
-                if attempt >= 2 and self.conn.signing.refusal() is not None:
+            tries = 0
+            while tries < max(1, retries) or not waited():
+                if tries >= 2 and self.conn.signing.refusal() is not None:
                     break  # the vehicle drops what we send; more tries will not help
                 self.conn.send(
                     M.MAVLink_command_long_message(
-                        tm.target_system, tm.target_component, command, attempt, *p
+                        tm.target_system, tm.target_component, command, min(tries, 255), *p
                     )
                 )
+                tries += 1
                 ack = await self.conn.wait_message(is_ack, timeout, types=("COMMAND_ACK",))
                 while ack is not None and ack.result == IN_PROGRESS:
                     ack = await self.conn.wait_message(is_ack, 10 * timeout, types=("COMMAND_ACK",))
                 if ack is not None:
                     return int(ack.result)
         raise self.conn.no_answer(
-            f"no answer to {command_name(command)} after {attempt + 1} tries ({timeout:g} s each)"
+            f"no answer to {command_name(command)} after {tries} tries ({timeout:g} s each)"
         )
 
     async def command_checked(
@@ -184,17 +190,12 @@ class Action:
         # gets ``timeout`` of its own time as well as of wall time; one that has stopped
         # talking fails after a wall-clock ceiling.
         tm = self.tm
-        wall_end = time.monotonic() + timeout
-        vehicle_end = None if tm.clock.last_ms is None else tm.clock.now_ms() + timeout * 1000.0
-
-        def done_or_waited(t: Telemetry) -> bool:
-            if pred(t):
-                return True
-            waited_vehicle = vehicle_end is None or t.clock.now_ms() >= vehicle_end
-            return waited_vehicle and time.monotonic() >= wall_end
-
+        waited = tm.patience(timeout)
         try:
-            await tm.wait_for(done_or_waited, CONFIRM_CEILING_FACTOR * timeout + 5.0)
+            await tm.wait_for(
+                lambda t: pred(t) or waited(),
+                PATIENCE_CEILING_FACTOR * timeout + PATIENCE_CEILING_S,
+            )
         except TimeoutError:
             pass
         if not pred(tm):

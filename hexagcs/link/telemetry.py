@@ -34,6 +34,10 @@ CLOCK_WINDOW_S = 0.5
 #: second; unbounded, a few wall milliseconds would be extrapolated into seconds.
 CLOCK_AHEAD_INTERVALS = 3.0
 CLOCK_AHEAD_MIN_MS = 100.0
+#: A wait given in the vehicle's own time lasts at most this many times its length (plus
+#: PATIENCE_CEILING_S) of wall time: a vehicle whose clock stands still has stopped.
+PATIENCE_CEILING_FACTOR = 10.0
+PATIENCE_CEILING_S = 5.0
 
 
 @dataclass
@@ -168,6 +172,11 @@ class VehicleClock:
         if len(self._samples) > 1:
             self.interval_ms = (ms - m0) / (len(self._samples) - 1)
 
+    @property
+    def last_wall(self) -> float:
+        """``time.monotonic()`` of the last report."""
+        return self._last_wall
+
     def now_ms(self, wall: float | None = None) -> float:
         """Estimated vehicle time (ms) now; never goes backwards; 0 before any report."""
         if self.last_ms is None:
@@ -225,6 +234,7 @@ class Telemetry:
     messages: deque[StatusText] = field(default_factory=lambda: deque(maxlen=STATUSTEXT_KEEP))
     clock: VehicleClock = field(default_factory=VehicleClock)
     last_heartbeat: float = -math.inf  # time.monotonic()
+    last_heartbeat_ms: float | None = None  # vehicle time estimate when it came
     seen: set[str] = field(default_factory=set)  # message types received so far
     _text_seq: int = 0
     _relative_alt: bool = False  # altitude comes from GLOBAL_POSITION_INT.relative_alt
@@ -291,6 +301,28 @@ class Telemetry:
         """Wall seconds since the vehicle's last HEARTBEAT."""
         return time.monotonic() - self.last_heartbeat
 
+    def heartbeat_missing(self, seconds: float) -> bool:
+        """True when no HEARTBEAT came for ``seconds`` of wall time and of the vehicle's
+        own time (it sends one a second of its time), as :meth:`patience` waits.
+
+        A vehicle that says nothing at all for ``seconds``, or whose clock is unknown,
+        misses it after ``seconds`` of wall time; one whose telemetry runs on slower
+        than real time after ``seconds`` of its time, at most
+        ``PATIENCE_CEILING_FACTOR * seconds + PATIENCE_CEILING_S`` of wall time.
+        """
+        now = time.monotonic()
+        age = now - self.last_heartbeat
+        if age <= seconds:
+            return False
+        if age >= PATIENCE_CEILING_FACTOR * seconds + PATIENCE_CEILING_S:
+            return True
+        clock = self.clock
+        if clock.last_ms is None or self.last_heartbeat_ms is None:
+            return True
+        if now - clock.last_wall >= seconds:
+            return True  # silent: a link gone, not a slow vehicle
+        return clock.now_ms() - self.last_heartbeat_ms >= seconds * 1000.0
+
     @property
     def link(self) -> LinkQuality:
         """Link quality: heartbeat age and packet counts from sequence numbers."""
@@ -326,6 +358,33 @@ class Telemetry:
         finally:
             if entry in self._waiters:
                 self._waiters.remove(entry)
+
+    def patience(self, seconds: float) -> Callable[[], bool]:
+        """A test that turns true once ``seconds`` have passed in wall time and in the
+        vehicle's own time (wall time alone before any vehicle time report).
+
+        A vehicle slower than real time (a SITL on a loaded machine, or one whose
+        telemetry the ground station reads late) gets its own time to do a thing; one
+        whose clock stands still has had its time after the wall-clock ceiling,
+        ``PATIENCE_CEILING_FACTOR * seconds + PATIENCE_CEILING_S``, and one that has
+        said nothing for ``seconds`` of wall time is not waited for beyond them.
+        """
+        now = time.monotonic()
+        wall_end = now + seconds
+        ceiling = now + PATIENCE_CEILING_FACTOR * seconds + PATIENCE_CEILING_S
+        clock = self.clock
+        vehicle_end = None if clock.last_ms is None else clock.now_ms() + seconds * 1000.0
+
+        def waited() -> bool:
+            wall = time.monotonic()
+            if wall >= ceiling:
+                return True
+            if wall < wall_end:
+                return False
+            silent = wall - clock.last_wall >= seconds
+            return vehicle_end is None or silent or clock.now_ms() >= vehicle_end
+
+        return waited
 
     async def sleep(
         self, seconds: float, vehicle_time: bool = True, timeout: float | None = None
@@ -382,6 +441,7 @@ class Telemetry:
         self.mav_type = int(m.type)
         self.autopilot = int(m.autopilot)
         self.last_heartbeat = time.monotonic()
+        self.last_heartbeat_ms = self.clock.now_ms() if self.clock.last_ms is not None else None
 
     def _attitude(self, m: Any) -> None:
         self.attitude = Attitude(
