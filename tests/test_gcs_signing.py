@@ -43,6 +43,7 @@ def _address(s: Sitl) -> str:
 
 def _first(capsys: pytest.CaptureFixture, s: Sitl, *key_args: str) -> None:
     """Wait for the vehicle (its first start compiles the flight kernel)."""
+    s.wait_listening()
     code, _, err = _hexagcs(
         capsys, *key_args, "--connect", _address(s), "status", "--no-tlog", "--timeout", "30"
     )

@@ -33,7 +33,8 @@ def _status(capsys: pytest.CaptureFixture, address: str, timeout: float = 5.0) -
 
 def _ready(capsys: pytest.CaptureFixture, s: Sitl) -> str:
     address = f"udpout:127.0.0.1:{s.port}"
-    assert _status(capsys, address, timeout=30) == 0, s.stderr()  # the first start compiles
+    s.wait_listening()  # the first start compiles the flight kernel
+    assert _status(capsys, address, timeout=30) == 0, s.stderr()
     return address
 
 
