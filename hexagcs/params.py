@@ -9,7 +9,9 @@ times, and a refusal is reported with the STATUSTEXT the vehicle sent about it. 
 whose echo does not come is read back (PARAM_REQUEST_READ) before it counts as
 unanswered: on a lossy link the echo is lost as often as the set, and a value that reads
 back as requested was applied. Only an echo that carries another value is a refusal. Integer
-parameters travel as floats holding the integer (ArduPilot's "C cast" encoding).
+parameters travel as floats holding the integer (ArduPilot's "C cast" encoding) or, for an
+autopilot whose profile says so (PX4), bytewise: the float's four bytes are the integer's
+(:func:`decode_value`, :func:`encode_value`).
 Files are read and written by :mod:`hexagcs.paramfile` (MAVProxy's format).
 """
 
@@ -43,7 +45,68 @@ _PCK_TYPES = {
     4: (M.MAV_PARAM_TYPE_REAL32, "<f"),
 }
 SET_WINDOW = 8  # PARAM_SETs in flight at once during an upload
+#: Integer MAV_PARAM_TYPEs → struct format of the integer in the float field's bytes.
+_INT_FORMATS = {
+    M.MAV_PARAM_TYPE_UINT8: "<B",
+    M.MAV_PARAM_TYPE_INT8: "<b",
+    M.MAV_PARAM_TYPE_UINT16: "<H",
+    M.MAV_PARAM_TYPE_INT16: "<h",
+    M.MAV_PARAM_TYPE_UINT32: "<I",
+    M.MAV_PARAM_TYPE_INT32: "<i",
+}
+ENCODINGS = ("cast", "bytewise")
+_FLOAT = struct.Struct("<f")
 REASON_WAIT_S = 0.3
+
+
+def decode_value(wire: bytes, ptype: int, encoding: str = "cast") -> float:
+    """The value of a PARAM_VALUE whose float field had the four bytes ``wire``.
+
+    With ``encoding`` "bytewise" an integer type's value is the integer in those bytes;
+    otherwise the float itself.
+    """
+    raw = bytes(wire[:4]).ljust(4, b"\0")
+    fmt = _INT_FORMATS.get(ptype)
+    if encoding == "bytewise" and fmt is not None:
+        return float(struct.unpack_from(fmt, raw)[0])
+    return float(_FLOAT.unpack(raw)[0])
+
+
+def encode_value(value: float, ptype: int, encoding: str = "cast") -> float:
+    """The float to send in PARAM_SET's ``param_value`` for ``value``.
+
+    Raises
+    ------
+    ValueError
+        For a bytewise integer that is not a whole number in its type's range, or whose
+        bytes read as a signalling NaN (a float cannot carry those unchanged).
+    """
+    fmt = _INT_FORMATS.get(ptype)
+    if encoding != "bytewise" or fmt is None:
+        return float(value)
+    if value != int(value):
+        raise ValueError(f"{value:g} is not a whole number")
+    try:
+        raw = struct.pack(fmt, int(value)).ljust(4, b"\0")
+    except struct.error:
+        raise ValueError(f"{value:g} is out of the parameter type's range") from None
+    carried = _FLOAT.unpack(raw)[0]
+    if _FLOAT.pack(carried) != raw:
+        raise ValueError(f"{value:g} cannot travel bytewise in a float (a signalling NaN)")
+    return carried
+
+
+def _wire_bytes(m: Any) -> bytes:
+    """The four bytes of PARAM_VALUE's ``param_value`` as received: the payload starts
+    with it, after a header of 10 bytes (MAVLink 2, which may have cut trailing zeros) or
+    6 (MAVLink 1). Read from the frame, as a float that went through Python's double
+    may not keep a NaN's bits."""
+    buf = m.get_msgbuf() if hasattr(m, "get_msgbuf") else b""
+    if len(buf) >= 6 and buf[0] in (0xFD, 0xFE):
+        start = 10 if buf[0] == 0xFD else 6
+        length = min(buf[1], 4)
+        return bytes(buf[start : start + length]).ljust(4, b"\0")
+    return _FLOAT.pack(float(m.param_value))
 
 
 @dataclass(frozen=True)
@@ -54,6 +117,8 @@ class ParamInfo:
     value: float
     type: int  # MAV_PARAM_TYPE
     index: int  # -1 when unknown
+    #: The float field's four bytes as received (empty when not from a PARAM_VALUE).
+    wire: bytes = b""
 
     @property
     def is_integer(self) -> bool:
@@ -194,10 +259,26 @@ class Params:
         self.count: int | None = None  # parameters on the vehicle, once known
         self.complete = False  # the cache holds every parameter
         self._ftp_ok = ftp is not None
+        #: How integers travel in the float field: "cast" or "bytewise" (see
+        #: :meth:`set_encoding`).
+        self.encoding = "cast"
         self._pending: dict[str, list[asyncio.Future]] = {}
         self._listing: dict[int, str] | None = None
         self._listing_event: asyncio.Event | None = None
         self._sub = conn.subscribe(self._on_value, ("PARAM_VALUE",))
+
+    def set_encoding(self, encoding: str, ftp: bool = True) -> None:
+        """Read and write integers as the autopilot carries them (``encoding`` "cast" or
+        "bytewise"); ``ftp`` False never asks for ``@PARAM/param.pck``. Parameters
+        already cached are decoded again from the bytes received."""
+        if encoding not in ENCODINGS:
+            raise ValueError(f"unknown parameter encoding {encoding!r}")
+        self.encoding = encoding
+        self._ftp_ok = self._ftp_ok and ftp
+        for name, p in list(self.cache.items()):
+            if p.wire:
+                value = decode_value(p.wire, p.type, encoding)
+                self.cache[name] = ParamInfo(p.name, value, p.type, p.index, p.wire)
 
     # -- incoming --------------------------------------------------------------------
 
@@ -205,7 +286,10 @@ class Params:
         if m.get_srcSystem() != self.tm.target_system:
             return
         name = text_field(m.param_id)
-        info = ParamInfo(name, float(m.param_value), int(m.param_type), int(m.param_index))
+        ptype = int(m.param_type)
+        wire = _wire_bytes(m)
+        value = decode_value(wire, ptype, self.encoding)
+        info = ParamInfo(name, value, ptype, int(m.param_index), wire)
         self.cache[name] = info
         if m.param_count and m.param_count != 0xFFFF:
             self.count = int(m.param_count)
@@ -374,6 +458,10 @@ class Params:
             if self.complete:
                 raise RefusedError(f"{name}: no such parameter on the vehicle")
             info = await self.get_info(name)
+        try:
+            carried = encode_value(value, info.type, self.encoding)
+        except ValueError as exc:
+            raise RefusedError(f"{name}: an integer parameter; {exc}") from None
         tm = self.tm
         seq = tm.text_seq
         last: ParamInfo | None = None
@@ -382,7 +470,7 @@ class Params:
             fut = self._expect(name)
             self.conn.send(
                 M.MAVLink_param_set_message(
-                    tm.target_system, tm.target_component, name.encode(), value, info.type
+                    tm.target_system, tm.target_component, name.encode(), carried, info.type
                 )
             )
             try:

@@ -1,4 +1,4 @@
-"""RC override: a stick model and a streamer of RC_CHANNELS_OVERRIDE.
+"""RC override: a stick model and a streamer of RC_CHANNELS_OVERRIDE or MANUAL_CONTROL.
 
 :class:`Sticks` holds roll, pitch and yaw in −1…1, spring-centred (with ``spring_s``
 they return to the centre that long after the last deflection, like a released stick)
@@ -12,6 +12,12 @@ With ``vehicle_time=True`` the period is vehicle time (the telemetry's
 sees 50 overrides per simulated second; the wall rate is capped by the event loop's
 timer resolution (about 1 kHz). Stopping sends one override with the four channels 0,
 which hands them back to the radio. A per-send callback scripts inputs.
+
+An autopilot that takes no RC override (PX4) gets the same sticks as MANUAL_CONTROL
+(``Manual.protocol = "manual_control"``, set from its profile): x pitch (forward, nose
+down, positive), y roll, r yaw in −1000…1000 and z throttle in 0…1000. It has no
+"release": when the stream stops, the vehicle's manual-control loss failsafe takes over
+after its timeout (PX4: ``COM_RC_LOSS_T``, action ``NAV_RCL_ACT``).
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from hexagcs.link.telemetry import Telemetry
 
 N_CHANNELS = 18
 DEFAULT_MAP = (1, 2, 3, 4)  # channels of roll, pitch, throttle, yaw
+PROTOCOLS = ("rc_override", "manual_control")
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -102,6 +109,17 @@ class Sticks:
             centred(self.yaw),
         )
 
+    def manual_control(self) -> tuple[int, int, int, int]:
+        """MANUAL_CONTROL x, y, z, r: pitch forward (nose down) and roll right, throttle
+        0…1000, yaw right (after springing back what was let go)."""
+        self._spring(time.monotonic())
+        return (
+            int(round(-1000 * _clip(self.pitch, -1.0, 1.0))),
+            int(round(1000 * _clip(self.roll, -1.0, 1.0))),
+            int(round(1000 * _clip(self.throttle, 0.0, 1.0))),
+            int(round(1000 * _clip(self.yaw, -1.0, 1.0))),
+        )
+
     def channels(self) -> list[int]:
         """The 18 RC_CHANNELS_OVERRIDE fields: the four sticks, the rest "ignore"."""
         out = [UINT16_MAX] * N_CHANNELS
@@ -131,6 +149,8 @@ class Manual:
         self.tm = telemetry
         self.sticks = Sticks()
         self.sent = 0
+        #: "rc_override" or "manual_control" (the autopilot's profile sets it).
+        self.protocol = "rc_override"
         self._task: asyncio.Task | None = None
 
     @property
@@ -147,12 +167,23 @@ class Manual:
         )
         self.sent += 1
 
+    def send_manual_control(self, x: int, y: int, z: int, r: int) -> None:
+        """Send one MANUAL_CONTROL with these axes (no buttons)."""
+        self.conn.send(M.MAVLink_manual_control_message(self.tm.target_system, x, y, z, r, 0))
+        self.sent += 1
+
     def send_once(self) -> None:
         """Send the sticks now."""
-        self.send_channels(self.sticks.channels())
+        if self.protocol == "manual_control":
+            self.send_manual_control(*self.sticks.manual_control())
+        else:
+            self.send_channels(self.sticks.channels())
 
     def release(self) -> None:
-        """Give the stick channels back to the radio (0 on each)."""
+        """Give the stick channels back to the radio (0 on each); MANUAL_CONTROL has no
+        such message: its stream just ends."""
+        if self.protocol == "manual_control":
+            return
         chans = [UINT16_MAX] * N_CHANNELS
         for ch in self.sticks.channel_map:
             chans[ch - 1] = 0

@@ -49,6 +49,9 @@ DISCOVERY_PERIOD_S = 0.25
 READY_TIMEOUT_S = 60.0
 #: Vehicle seconds between the arming throttle sent and the arm command.
 ARM_STICK_SETTLE_S = 0.2
+#: MANUAL_CONTROL per wall second while arming: PX4 wants more than 2 Hz (its
+#: COM_RC_LOSS_T is 0.5 s).
+MANUAL_CONTROL_HZ = 20.0
 # Vehicle seconds between tries of an arming refusal that passes by itself
 # (Profile.transient_arm_refusals).
 TRANSIENT_REFUSAL_RETRY_S = 1.0
@@ -207,8 +210,14 @@ class Vehicle:
     ) -> None:
         """Arm as the autopilot wants it: sticks at its arming throttle (when hexagcs
         streams them), pre-arm checks passed (unless ``force``), then the command."""
+        if not self.manual.running and self.manual.protocol == "manual_control":
+            # An autopilot whose sticks are MANUAL_CONTROL (PX4) counts them as its RC
+            # receiver: without the stream it refuses to arm in a stick mode. It runs on
+            # until the vehicle is closed; then the vehicle's manual-control loss
+            # failsafe acts (see hexagcs.autopilots.px4.failsafe).
+            self.manual.start(rate_hz=MANUAL_CONTROL_HZ)
         if self.manual.running:
-            self.manual.sticks.set(throttle=self.profile.arm_throttle)
+            self.manual.sticks.set(throttle=self.profile.arming_throttle(self.telemetry.mode_name))
             self.manual.send_once()
             # The override reaches the vehicle's RC input on its next read, an arm command
             # at once: sent straight after, the arming check can see the old throttle
@@ -350,7 +359,14 @@ async def connect(
             finally:
                 beats.cancel()
             if hb is None:
-                raise NoVehicleError(f"no vehicle heartbeat on {addr} within {timeout:g} s")
+                hint = ""
+                if addr.scheme == "udpout" and not addr.local_port:
+                    hint = (
+                        " (a vehicle that answers only the first ground station it heard, as"
+                        " PX4 does, ignores a new port: use udpout:HOST:PORT:LOCALPORT with"
+                        " the same LOCALPORT every time)"
+                    )
+                raise NoVehicleError(f"no vehicle heartbeat on {addr} within {timeout:g} s{hint}")
         except BaseException:
             conn.close()
             raise

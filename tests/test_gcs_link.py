@@ -79,7 +79,9 @@ def test_rangeset_against_a_bitmap() -> None:
 
 
 def test_address_parsing() -> None:
-    assert parse_address("udpout:127.0.0.1:14560") == ("udpout", "127.0.0.1", 14560)
+    assert parse_address("udpout:127.0.0.1:14560") == ("udpout", "127.0.0.1", 14560, 0)
+    assert parse_address("udpout:127.0.0.1:18570:14551").local_port == 14551
+    assert str(parse_address("udpout:127.0.0.1:18570:14551")) == "udpout:127.0.0.1:18570:14551"
     assert parse_address("udp:0.0.0.0:14550").scheme == "udpin"
     assert parse_address("tcp:localhost:5760").scheme == "tcp"
     for bad in ("14560", "serial:/dev/tty:1", "udpout:host", "udpout:h:99999"):

@@ -23,11 +23,12 @@ from hexagcs.autopilots.base import (
     version_text,
 )
 from hexagcs.autopilots.hexa_sitl import HexaSitl
+from hexagcs.autopilots.px4 import PX4
 from hexagcs.errors import HexaError
 from hexagcs.link.mav import M, text_field
 
 #: Tried in this order; the first that matches wins.
-PROFILES: tuple[type[Profile], ...] = (HexaSitl, ArduCopter)
+PROFILES: tuple[type[Profile], ...] = (HexaSitl, ArduCopter, PX4)
 #: Wall seconds to wait for the vehicle to answer (markers are re-asked every RESEND_S).
 IDENTIFY_TIMEOUT_S = 3.0
 RESEND_S = 0.5
@@ -37,6 +38,7 @@ VERSION_GRACE_S = 0.5
 __all__ = [
     "PROFILES",
     "ArduCopter",
+    "PX4",
     "Generic",
     "HexaSitl",
     "Identity",
@@ -154,6 +156,9 @@ async def attach(vehicle: Any, profile: Profile) -> None:
     """Make the vehicle API speak ``profile``: mode table, telemetry, RC channel map."""
     vehicle.profile = profile
     vehicle.telemetry.modes = dict(profile.modes)
+    vehicle.action.mode_command = profile.mode_command
+    vehicle.param.set_encoding(profile.param_encoding, profile.params_over_ftp)
+    vehicle.manual.protocol = profile.manual_protocol
     vehicle.logs.auto_method = profile.log_method
     vehicle.logs.queues_requests = profile.log_requests_queued
     try:

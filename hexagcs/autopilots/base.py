@@ -155,6 +155,17 @@ class Profile:
     #: Fragments of arming refusals that pass by themselves once the vehicle hears this
     #: ground station (arming is then tried again until the readiness timeout).
     transient_arm_refusals: ClassVar[tuple[str, ...]] = ()
+    #: How integer parameters travel in the float field of PARAM_VALUE/PARAM_SET:
+    #: "cast" (the float holds the integer's value: ArduPilot, hexa-sitl) or "bytewise"
+    #: (the float's four bytes are the integer's: PX4,
+    #: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
+    param_encoding: ClassVar[str] = "cast"
+    #: The vehicle may serve its parameter table as ``@PARAM/param.pck`` over MAVFTP.
+    params_over_ftp: ClassVar[bool] = True
+    #: How a ground station's sticks reach the vehicle: "rc_override"
+    #: (RC_CHANNELS_OVERRIDE on the channels of :meth:`channel_map`) or "manual_control"
+    #: (MANUAL_CONTROL's normalised axes).
+    manual_protocol: ClassVar[str] = "rc_override"
 
     def __init__(self, identity: Identity | None = None) -> None:
         self.identity = identity
@@ -189,6 +200,11 @@ class Profile:
     def mode_names(self) -> dict[int, str]:
         return {v: k for k, v in self.modes.items()}
 
+    def mode_command(self, custom_mode: int) -> tuple[float, ...]:
+        """MAV_CMD_DO_SET_MODE parameters that select ``custom_mode`` (the HEARTBEAT
+        number): the custom-mode flag and the number itself."""
+        return (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(custom_mode))
+
     # -- telemetry -------------------------------------------------------------------------
 
     async def request_streams(self, vehicle: Any) -> None:
@@ -213,6 +229,21 @@ class Profile:
         ]
         problems += [t for t in telemetry.prearm_texts()]
         return ReadyState(False, tuple(dict.fromkeys(problems)) or ("pre-arm checks failing",))
+
+    def arming_throttle(self, mode: str) -> float:
+        """Throttle stick (0…1) to hold while arming in flight mode ``mode``."""
+        return self.arm_throttle
+
+    # -- failsafe while a ground station flies it ------------------------------------------
+
+    def flight_params(self, params: Mapping[str, float]) -> dict[str, float]:
+        """Parameters (name → value, only those that differ from ``params``, the
+        vehicle's) a flight flown from the ground needs: the vehicle takes the ground
+        station's sticks and lands by itself when the ground station vanishes (its sticks
+        and heartbeats stop) in every mode it flies. Set for the flight and restored after
+        it; empty where the campaign runner's own settings do it (``FS_GCS_ENABLE``,
+        ``RC_OVERRIDE_TIME``)."""
+        return {}
 
     # -- RC --------------------------------------------------------------------------------
 

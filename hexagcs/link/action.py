@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from hexagcs.errors import NoVehicleError, RefusedError, UsageError
 from hexagcs.link.connection import MavConnection
@@ -55,6 +55,8 @@ class Action:
         self.conn = conn
         self.tm = telemetry
         self._locks: dict[int, asyncio.Lock] = {}
+        #: custom_mode → DO_SET_MODE parameters (the autopilot's profile sets it).
+        self.mode_command: Callable[[int], Sequence[float]] = _custom_mode_command
 
     async def command_long(
         self,
@@ -159,9 +161,7 @@ class Action:
         number = mode_number(mode, self.tm.modes)
         label = self.tm.mode_label(number)
         await self.command_checked(
-            M.MAV_CMD_DO_SET_MODE,
-            (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number),
-            f"mode {label}",
+            M.MAV_CMD_DO_SET_MODE, self.mode_command(number), f"mode {label}"
         )
         await self._confirm(lambda t: t.custom_mode == number, timeout, f"in {label}")
         return number
@@ -205,6 +205,10 @@ class Action:
                 f"command accepted but the vehicle did not report {state} within {timeout:g} s"
                 + (f" (it said: {said})" if said else "")
             )
+
+
+def _custom_mode_command(number: int) -> tuple[float, ...]:
+    return (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number))
 
 
 def mode_number(mode: str | int, modes: dict[str, int] = COPTER_MODES) -> int:

@@ -95,7 +95,7 @@ class UdpTransport(Transport):
             if address.scheme == "udpin":
                 await _bind_when_free(sock, target)
             else:
-                sock.bind(("0.0.0.0", 0))
+                await _bind_when_free(sock, ("0.0.0.0", address.local_port))
                 self.peer = target
             sock.setblocking(False)
         except OSError as exc:
