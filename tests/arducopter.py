@@ -25,8 +25,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-import pytest
-from conftest import free_udp_port, terminate
+from conftest import claim_number, free_udp_port, require_executable, terminate
 
 ENV_VAR = "HEXAGCS_ARDUCOPTER"
 #: Lockstep speedup. 50 keeps ArduCopter's 400 Hz loop, EKF and MAVLink reliable on two
@@ -52,12 +51,7 @@ def binary() -> Path | None:
 
 def require_binary() -> Path:
     """The binary, or skip the calling test saying why."""
-    path = binary()
-    if path is None:
-        pytest.skip(f"{ENV_VAR} is not set: these tests need the path of an ArduCopter SITL binary")
-    if not path.is_file() or not os.access(path, os.X_OK):
-        pytest.fail(f"{ENV_VAR}={path} is not an executable file")
-    return path
+    return require_executable(ENV_VAR, "an ArduCopter SITL binary")
 
 
 def _bindable(kind: int, port: int, host: str = "0.0.0.0") -> bool:
@@ -69,25 +63,17 @@ def _bindable(kind: int, port: int, host: str = "0.0.0.0") -> bool:
     return True
 
 
+def _ports_free(n: int) -> bool:
+    return _bindable(socket.SOCK_STREAM, 5760 + 10 * n) and _bindable(
+        socket.SOCK_DGRAM, 5501 + 10 * n
+    )
+
+
 def _claim_instance(rng: random.Random) -> tuple[int, int]:
     """An instance number whose ports are free, and the open lock file that holds it."""
-    lock_dir = Path(tempfile.gettempdir()) / "hexagcs-arducopter-instances"
-    lock_dir.mkdir(exist_ok=True)
     candidates = list(INSTANCES)
     rng.shuffle(candidates)
-    for n in candidates:
-        fd = os.open(lock_dir / f"I{n}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        if _bindable(socket.SOCK_STREAM, 5760 + 10 * n) and _bindable(
-            socket.SOCK_DGRAM, 5501 + 10 * n
-        ):
-            return n, fd
-        os.close(fd)
-    raise RuntimeError("no free ArduCopter SITL instance")
+    return claim_number("hexagcs-arducopter-instances", candidates, _ports_free)
 
 
 class ArduCopterSitl:

@@ -38,6 +38,43 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def require_executable(env_var: str, what: str) -> Path:
+    """The executable named by the environment variable ``env_var``; skips the calling
+    test, saying it needs ``what``, when the variable is unset, and fails it when the
+    path is no executable file."""
+    value = os.environ.get(env_var)
+    if not value:
+        pytest.skip(f"{env_var} is not set: these tests need the path of {what}")
+    path = Path(value)
+    if not path.is_file() or not os.access(path, os.X_OK):
+        pytest.fail(f"{env_var}={path} is not an executable file")
+    return path
+
+
+def claim_number(
+    lock_name: str, candidates: list[int], usable: Callable[[int], bool]
+) -> tuple[int, int]:
+    """The first of ``candidates`` whose lock file (``TMPDIR/lock_name/N.lock``) no other
+    process holds and for which ``usable(n)`` is true, and the open lock file holding it
+    (close it to release the number)."""
+    import fcntl
+    import tempfile
+
+    lock_dir = Path(tempfile.gettempdir()) / lock_name
+    lock_dir.mkdir(exist_ok=True)
+    for n in candidates:
+        fd = os.open(lock_dir / f"{n}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        if usable(n):
+            return n, fd
+        os.close(fd)
+    raise RuntimeError(f"no free number in {lock_name}")
+
+
 def terminate(proc: subprocess.Popen, timeout: float = 15.0) -> int:
     """SIGTERM, SIGKILL after ``timeout`` s; the exit code."""
     if proc.poll() is None:
@@ -322,4 +359,22 @@ def arducopter_module(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]
     with one_vehicle_at_a_time():
         s = ArduCopterSitl(tmp_path_factory.mktemp("arducopter"))
         yield s
+        s.stop()
+
+
+# -- PX4 SITL (tests/px4.py) ---------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def px4_module(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """One PX4 SITL (fresh state directory, its own instance) shared by the tests of a
+    module, its estimator running; skips when ``HEXAGCS_PX4`` is unset."""
+    from px4 import Px4Sitl, require_launcher
+
+    require_launcher()
+    s = Px4Sitl(tmp_path_factory.mktemp("px4"))
+    try:
+        s.wait_estimator()
+        yield s
+    finally:
         s.stop()

@@ -4,8 +4,9 @@
   and sub-mode (:mod:`.modes`), selected by DO_SET_MODE's param2 and param3.
 - Integer parameters (INT32) travel bytewise in PARAM_VALUE/PARAM_SET's float field, and
   there is no ``@PARAM/param.pck``: the list comes by PARAM_REQUEST_LIST.
-- It streams its telemetry unasked on a ground-station link; hexagcs asks only for what
-  is missing (SYSTEM_TIME, a clock before the estimator runs; HIGHRES_IMU).
+- It streams its telemetry unasked on a ground-station link, seven messages at 50 Hz;
+  hexagcs sets the rates of what it reads, stops two it does not, and asks for what is
+  missing (SYSTEM_TIME, a clock before the estimator runs; HIGHRES_IMU).
 - It takes no RC_CHANNELS_OVERRIDE: a ground station's sticks are MANUAL_CONTROL
   (x pitch, y roll, r yaw ±1000, z throttle 0…1000). It arms without a transmitter with
   MANUAL_CONTROL streaming, the throttle at mid stick in ALTCTL/POSCTL (it refuses above
@@ -52,9 +53,22 @@ class PX4(Profile):
     manual_throttle_modes = px4_modes.MANUAL_THROTTLE_MODES
     log_method = "log"
     log_requests_queued = False
+    # Its ground-station link sends seven messages at 50 Hz unasked (ATTITUDE and its
+    # quaternion, targets, positions, outputs): in a SITL ten times faster than real time,
+    # 3500 frames a wall second, under which answers to parameter reads were lost. Asked
+    # down to what hexagcs reads (about 70 frames a second of vehicle time), the two it
+    # does not read stopped, and SYSTEM_TIME (a clock before the estimator runs) and
+    # HIGHRES_IMU added.
     stream_rates_hz = {
+        M.MAVLINK_MSG_ID_ATTITUDE: 25.0,
+        M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 5.0,
+        M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0.0,
+        M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.0,
         M.MAVLINK_MSG_ID_SYSTEM_TIME: 2.0,
-        M.MAVLINK_MSG_ID_HIGHRES_IMU: 10.0,
+        M.MAVLINK_MSG_ID_HIGHRES_IMU: 5.0,
     }
 
     @classmethod
