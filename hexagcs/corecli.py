@@ -399,7 +399,11 @@ def _logs(args: argparse.Namespace) -> int:
             else:
                 print("logs erased")
             return EXIT_OK
-        out = args.out if args.out is not None else args.tlog_dir / f"log{args.id}.bin"
+        out = (
+            args.out
+            if args.out is not None
+            else args.tlog_dir / f"log{args.id}{v.profile.log_suffix}"
+        )
         bar = _ProgressBar() if sys.stderr.isatty() and not args.json else None
         try:
             result = await v.logs.download(
@@ -552,7 +556,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ls.add_parser("list", help="the onboard logs")
     q = ls.add_parser("download", help="download one log (resumable)")
     q.add_argument("id", type=int)
-    q.add_argument("--out", type=Path, metavar="PATH", help="default: TLOG_DIR/logID.bin")
+    q.add_argument(
+        "--out", type=Path, metavar="PATH", help="default: TLOG_DIR/logID.bin (.ulg for PX4)"
+    )
     q.add_argument("--method", choices=("auto", "ftp", "log"), default="auto")
     q.add_argument("--no-resume", action="store_true", help="start over, ignoring a .part")
     ls.add_parser("erase", help="erase every onboard log")

@@ -9,8 +9,9 @@ datagram with :mod:`struct` after a CRC check, not decoded by pymavlink, which w
 cap the rate far below what the link carries.
 
 When the vehicle serves its logs over MAVLink FTP (ArduPilot and hexa-sitl do, under
-``/APM/LOGS``) the download uses burst reads instead, 239 bytes a packet; the log
-protocol stays the fallback (``method="log"`` forces it).
+``/APM/LOGS``; PX4 under ``/log/<date>/<time>.ulg``) the download uses burst reads
+instead, 239 bytes a packet; the log protocol stays the fallback (``method="log"``
+forces it).
 
 A download writes ``NAME.part`` and a sidecar ``NAME.part.json`` listing the byte
 ranges received; an interrupted download resumes from them, and the finished file is
@@ -44,6 +45,7 @@ CHUNK = 90
 LOG_DATA_ID = M.MAVLINK_MSG_ID_LOG_DATA
 _LOG_DATA = struct.Struct("<IHB")  # ofs, id, count; then data[90]
 FTP_LOG_DIRS = ("/APM/LOGS", "logs")
+PX4_LOG_DIR = "/log"
 SIDECAR_EVERY_S = 0.5
 METHODS = ("auto", "ftp", "log")
 
@@ -216,6 +218,9 @@ class Logs:
         #: The vehicle queues LOG_REQUEST_DATA ranges (hexa-sitl) rather than letting each
         #: new one replace the last (ArduPilot); the profile says which.
         self.queues_requests = True
+        #: Where its FTP server keeps the logs: "dataflash" (``/APM/LOGS/NNN.BIN``, the
+        #: number the log's id) or "ulog" (PX4: ``/log/DATE/TIME.ulg``, found by size).
+        self.ftp_layout = "dataflash"
         conn.set_raw_handler(LOG_DATA_ID, self._on_log_data)
 
     # -- wire ------------------------------------------------------------------------
@@ -358,10 +363,30 @@ class Logs:
 
     # -- download --------------------------------------------------------------------
 
-    async def _ftp_path(self, log_id: int) -> str | None:
+    async def _ftp_ulog_path(self, entry: LogEntry) -> str | None:
+        """PX4's FTP path of the log ``entry`` describes: the ``.ulg`` under
+        ``/log/<date>/`` of its size. PX4 numbers LOG_ENTRY ids in the order its directory
+        scan met the files, which no listing reproduces; the size tells them apart (a
+        second file of the same size is refused rather than guessed)."""
+        assert self.ftp is not None
+        try:
+            days = [e.name for e in await self.ftp.list_dir(PX4_LOG_DIR) if e.kind == "D"]
+        except (FtpError, NoVehicleError):
+            return None
+        found = []
+        for day in days:
+            with contextlib.suppress(FtpError, NoVehicleError):
+                for e in await self.ftp.list_dir(f"{PX4_LOG_DIR}/{day}"):
+                    if e.kind == "F" and e.name.endswith(".ulg") and e.size == entry.size:
+                        found.append(f"{PX4_LOG_DIR}/{day}/{e.name}")
+        return found[0] if len(found) == 1 else None
+
+    async def _ftp_path(self, log_id: int, entry: LogEntry | None = None) -> str | None:
         """The FTP path of log ``log_id``, or None when logs are not served over FTP."""
         if self.ftp is None:
             return None
+        if self.ftp_layout == "ulog":
+            return await self._ftp_ulog_path(entry or await self.entry(log_id))
         if self._ftp_names is None:
             self._ftp_names = {}
             for d in FTP_LOG_DIRS:
@@ -417,7 +442,7 @@ class Logs:
         path = Path(path)
         if method == "auto":
             method = self.auto_method
-        ftp_path = await self._ftp_path(log_id) if method != "log" else None
+        ftp_path = await self._ftp_path(log_id, entry) if method != "log" else None
         if method == "ftp" and ftp_path is None:
             raise RefusedError(f"log {log_id} is not served over MAVLink FTP")
         identity = {"log_id": log_id, "size": entry.size, "time_utc": entry.time_utc}

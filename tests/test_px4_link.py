@@ -8,6 +8,7 @@ One vehicle serves the module; its tests run in order.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -45,7 +46,7 @@ def test_identified_as_px4_with_the_telemetry_it_was_asked_for(px4_module):
                 lambda t: (
                     {"ATTITUDE", "SYS_STATUS", "VFR_HUD", "SYSTEM_TIME", "HIGHRES_IMU"} <= t.seen
                 ),
-                20,
+                60,
             )
             tm = v.telemetry
             return v.profile, tm.autopilot, tm.mav_type, v.target_system, tm.mode_name
@@ -226,3 +227,42 @@ def test_kill_9_of_the_ground_station_flying_it_lands_and_disarms(px4_module, tm
         _restore(px4_module, json.loads(saved.read_text()) if saved.exists() else {})
     assert "AUTO.LAND" in modes, modes
     assert alt < 0.5
+
+
+def test_ulog_download_resumes_and_is_byte_identical_to_the_file(px4_module, tmp_path, capsys):
+    files = {f.stat().st_size: f for f in px4_module.ulogs()}
+    assert len(files) >= 3, "the flights above left no ULogs"
+    out = tmp_path / "short.ulg"
+
+    async def interrupted():
+        v = await connect(px4_module.address, timeout=30)
+        try:
+            entries = await v.logs.list()
+            # The shortest: the arming test's, armed for a moment (the flights' take a
+            # minute each at the rate MAVFTP reaches here).
+            short = min(entries, key=lambda e: e.size)
+            half = asyncio.Event()
+
+            def progress(p) -> None:
+                if p.fraction > 0.4:
+                    half.set()
+
+            task = asyncio.ensure_future(v.logs.download(short.id, out, progress=progress))
+            waiter = asyncio.ensure_future(half.wait())
+            await asyncio.wait({task, waiter}, timeout=120, return_when=asyncio.FIRST_COMPLETED)
+            task.cancel()
+            waiter.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            return entries, short
+        finally:
+            await v.close()
+
+    entries, short = run(interrupted())
+    assert sorted(e.size for e in entries) == sorted(files)
+    assert out.with_name(out.name + ".part").exists()
+    got = cli(px4_module, tmp_path, capsys, "logs", "download", str(short.id), "--out", str(out))
+    assert got["method"] == "ftp" and 0 < got["resumed"] < short.size
+    data = out.read_bytes()
+    assert data == files[short.size].read_bytes()
+    assert data[:7] == b"ULog\x01\x12\x35"

@@ -161,6 +161,7 @@ async def attach(vehicle: Any, profile: Profile) -> None:
     vehicle.manual.protocol = profile.manual_protocol
     vehicle.logs.auto_method = profile.log_method
     vehicle.logs.queues_requests = profile.log_requests_queued
+    vehicle.logs.ftp_layout = profile.log_ftp_layout
     try:
         await profile.request_streams(vehicle)
     except HexaError:

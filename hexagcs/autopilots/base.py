@@ -146,6 +146,10 @@ class Profile:
     log_method: ClassVar[str] = "ftp"
     #: LOG_REQUEST_DATA ranges are queued (else each replaces the one being served).
     log_requests_queued: ClassVar[bool] = True
+    #: Where its MAVFTP server keeps the logs (:attr:`hexagcs.logs.Logs.ftp_layout`).
+    log_ftp_layout: ClassVar[str] = "dataflash"
+    #: File-name suffix of its onboard logs (".bin" DataFlash, ".ulg" ULog).
+    log_suffix: ClassVar[str] = ".bin"
     #: Vehicle seconds its last log must stay the same size before it is downloaded.
     log_settle_s: ClassVar[float] = 0.0
     #: Throttle stick (0…1) while arming.

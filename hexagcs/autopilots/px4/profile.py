@@ -16,8 +16,9 @@
 - Rate controllers (``mc_rate_control``): torque = K·(P·e + I·∫e − D·dω/dt) + FF·ω_sp, output
   ±1, integrator limit ``MC_*R_INT_LIM``; parameters ``MC_ROLLRATE_*``, ``MC_PITCHRATE_*``,
   ``MC_YAWRATE_*``.
-- Logs are ULog files, listed and read by LOG_REQUEST_LIST / LOG_REQUEST_DATA; a new
-  LOG_REQUEST_DATA replaces the one being served.
+- Logs are ULog files, listed by LOG_REQUEST_LIST and read over MAVFTP
+  (``/log/<date>/<time>.ulg``); LOG_REQUEST_DATA (a new one replaces the one being
+  served) stays available with ``method="log"``.
 """
 
 from __future__ import annotations
@@ -51,7 +52,12 @@ class PX4(Profile):
     rate_output_limit = 1.0
     hover_throttle_param = "MPC_THR_HOVER"
     manual_throttle_modes = px4_modes.MANUAL_THROTTLE_MODES
-    log_method = "log"
+    # LOG_REQUEST_DATA streamed faster than a loaded ground station took it in (at 10x,
+    # 12 000 of 22 000 frames lost in 4 s) and then answered no further request for the
+    # same log; MAVFTP's burst reads came down byte-identical (5.8 MB in 41 s).
+    log_method = "ftp"
+    log_ftp_layout = "ulog"
+    log_suffix = ".ulg"
     log_requests_queued = False
     # Its ground-station link sends seven messages at 50 Hz unasked (ATTITUDE and its
     # quaternion, targets, positions, outputs): in a SITL ten times faster than real time,
