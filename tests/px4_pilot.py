@@ -21,7 +21,8 @@ async def fly(address: str, saved: str) -> None:
     v = await connect(address, timeout=30)
     tm = v.telemetry
     values = await v.param.fetch_all()
-    wanted = v.profile.flight_params(values)
+    await tm.wait_for(lambda t: t.clock.measured >= 0.5, 10)  # its speed
+    wanted = v.profile.flight_params(values, tm.clock.speed)
     with open(saved, "w") as fh:
         json.dump({n: values[n] for n in wanted}, fh)
     report = await v.param.upload(wanted)

@@ -148,7 +148,8 @@ def test_manual_flight_with_manual_control_takes_off_hovers_and_lands(px4_module
         tm = v.telemetry
         try:
             values = await v.param.fetch_all()
-            wanted = v.profile.flight_params(values)
+            await tm.wait_for(lambda t: t.clock.measured >= 0.5, 10)  # its speed
+            wanted = v.profile.flight_params(values, tm.clock.speed)
             old = {n: values[n] for n in wanted}
             assert (await v.param.upload(wanted)).ok
             try:
@@ -159,7 +160,9 @@ def test_manual_flight_with_manual_control_takes_off_hovers_and_lands(px4_module
                 v.manual.sticks.set(throttle=0.8)
                 await wait_vehicle_s(tm, lambda t: t.altitude > 3.0, 30, "climbed past 3 m")
                 v.manual.sticks.set(throttle=0.5)
-                await tm.sleep(2.0)
+                await wait_vehicle_s(
+                    tm, lambda t: abs(t.climb) < 0.3, 15, "stopped climbing at mid stick"
+                )
                 hover = []
                 end = tm.clock.now_ms() + 4000
 

@@ -84,6 +84,11 @@ def test_flight_parameters_land_it_when_the_ground_station_vanishes():
     assert failsafe.flight_params(rc_only)["COM_RC_IN_MODE"] == 2.0
     assert failsafe.flight_params(rc_only)["COM_RCL_EXCEPT"] == 0.0
     assert failsafe.flight_params({"NAV_DLL_ACT": 3.0}) == {}
+    # Ten times faster than real time it waits 10 wall seconds armed for the take-off.
+    assert failsafe.flight_params({"COM_DISARM_PRFLT": 10.0}, speed=9.6) == {
+        "COM_DISARM_PRFLT": 96.0
+    }
+    assert failsafe.flight_params({"COM_DISARM_PRFLT": 10.0}, speed=1.0) == {}
 
 
 def test_arming_throttle_per_mode():

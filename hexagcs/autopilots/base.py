@@ -240,13 +240,14 @@ class Profile:
 
     # -- failsafe while a ground station flies it ------------------------------------------
 
-    def flight_params(self, params: Mapping[str, float]) -> dict[str, float]:
+    def flight_params(self, params: Mapping[str, float], speed: float = 1.0) -> dict[str, float]:
         """Parameters (name → value, only those that differ from ``params``, the
         vehicle's) a flight flown from the ground needs: the vehicle takes the ground
         station's sticks and lands by itself when the ground station vanishes (its sticks
         and heartbeats stop) in every mode it flies. Set for the flight and restored after
         it; empty where the campaign runner's own settings do it (``FS_GCS_ENABLE``,
-        ``RC_OVERRIDE_TIME``)."""
+        ``RC_OVERRIDE_TIME``). ``speed``: the vehicle's seconds per wall second (a SITL
+        faster than real time may need longer timeouts of its own time)."""
         return {}
 
     # -- RC --------------------------------------------------------------------------------

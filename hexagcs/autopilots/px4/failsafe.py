@@ -38,6 +38,11 @@ OFFBOARD_LOSS_LAND = 4
 NO_MAVLINK_STICKS = (0, 4)
 RC_WITH_MAVLINK_FALLBACK = 2
 
+#: Vehicle seconds per wall second above which the vehicle is a fast SITL, and the wall
+#: seconds it then waits armed on the ground for the take-off.
+FAST_VEHICLE = 2.0
+PREFLIGHT_DISARM_WALL_S = 10.0
+
 FLIGHT_SETTINGS: dict[str, float] = {
     "NAV_RCL_ACT": float(LAND),
     "NAV_DLL_ACT": float(LAND),
@@ -46,11 +51,21 @@ FLIGHT_SETTINGS: dict[str, float] = {
 }
 
 
-def flight_params(params: Mapping[str, float]) -> dict[str, float]:
+def flight_params(params: Mapping[str, float], speed: float = 1.0) -> dict[str, float]:
     """The settings above that differ from the vehicle's ``params`` (see the module
-    docstring); a parameter the vehicle does not have is left out."""
+    docstring); a parameter the vehicle does not have is left out.
+
+    ``speed`` is the vehicle's seconds per wall second. Armed on the ground, PX4 disarms
+    after ``COM_DISARM_PRFLT`` (10 s) of its own time without a take-off: in a SITL ten
+    times faster than real time that is one wall second, less than a loaded ground
+    station took to send the climb (measured: disarmed twice before it rose). Faster
+    than :data:`FAST_VEHICLE` it gets :data:`PREFLIGHT_DISARM_WALL_S` of wall time.
+    """
     wanted = dict(FLIGHT_SETTINGS)
     mode = params.get("COM_RC_IN_MODE")
     if mode is not None and int(mode) in NO_MAVLINK_STICKS:
         wanted["COM_RC_IN_MODE"] = float(RC_WITH_MAVLINK_FALLBACK)
+    prflt = params.get("COM_DISARM_PRFLT")
+    if speed > FAST_VEHICLE and prflt is not None and 0.0 < prflt < PREFLIGHT_DISARM_WALL_S * speed:
+        wanted["COM_DISARM_PRFLT"] = round(PREFLIGHT_DISARM_WALL_S * speed, 1)
     return {n: v for n, v in wanted.items() if n in params and params[n] != v}

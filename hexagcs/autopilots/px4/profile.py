@@ -117,8 +117,8 @@ class PX4(Profile):
         ]
         return ReadyState(False, tuple(dict.fromkeys((*state.problems, *texts))))
 
-    def flight_params(self, params: Mapping[str, float]) -> dict[str, float]:
-        return failsafe.flight_params(params)
+    def flight_params(self, params: Mapping[str, float], speed: float = 1.0) -> dict[str, float]:
+        return failsafe.flight_params(params, speed)
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         prefix, int_lim = _RATE_NAMES[axis]
