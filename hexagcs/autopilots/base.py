@@ -146,6 +146,10 @@ class Profile:
     log_method: ClassVar[str] = "ftp"
     #: LOG_REQUEST_DATA ranges are queued (else each replaces the one being served).
     log_requests_queued: ClassVar[bool] = True
+    #: Where its MAVFTP server keeps the logs (:attr:`hexagcs.logs.Logs.ftp_layout`).
+    log_ftp_layout: ClassVar[str] = "dataflash"
+    #: File-name suffix of its onboard logs (".bin" DataFlash, ".ulg" ULog).
+    log_suffix: ClassVar[str] = ".bin"
     #: Vehicle seconds its last log must stay the same size before it is downloaded.
     log_settle_s: ClassVar[float] = 0.0
     #: Throttle stick (0…1) while arming.
@@ -155,6 +159,17 @@ class Profile:
     #: Fragments of arming refusals that pass by themselves once the vehicle hears this
     #: ground station (arming is then tried again until the readiness timeout).
     transient_arm_refusals: ClassVar[tuple[str, ...]] = ()
+    #: How integer parameters travel in the float field of PARAM_VALUE/PARAM_SET:
+    #: "cast" (the float holds the integer's value: ArduPilot, hexa-sitl) or "bytewise"
+    #: (the float's four bytes are the integer's: PX4,
+    #: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
+    param_encoding: ClassVar[str] = "cast"
+    #: The vehicle may serve its parameter table as ``@PARAM/param.pck`` over MAVFTP.
+    params_over_ftp: ClassVar[bool] = True
+    #: How a ground station's sticks reach the vehicle: "rc_override"
+    #: (RC_CHANNELS_OVERRIDE on the channels of :meth:`channel_map`) or "manual_control"
+    #: (MANUAL_CONTROL's normalised axes).
+    manual_protocol: ClassVar[str] = "rc_override"
 
     def __init__(self, identity: Identity | None = None) -> None:
         self.identity = identity
@@ -189,6 +204,11 @@ class Profile:
     def mode_names(self) -> dict[int, str]:
         return {v: k for k, v in self.modes.items()}
 
+    def mode_command(self, custom_mode: int) -> tuple[float, ...]:
+        """MAV_CMD_DO_SET_MODE parameters that select ``custom_mode`` (the HEARTBEAT
+        number): the custom-mode flag and the number itself."""
+        return (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(custom_mode))
+
     # -- telemetry -------------------------------------------------------------------------
 
     async def request_streams(self, vehicle: Any) -> None:
@@ -213,6 +233,22 @@ class Profile:
         ]
         problems += [t for t in telemetry.prearm_texts()]
         return ReadyState(False, tuple(dict.fromkeys(problems)) or ("pre-arm checks failing",))
+
+    def arming_throttle(self, mode: str) -> float:
+        """Throttle stick (0…1) to hold while arming in flight mode ``mode``."""
+        return self.arm_throttle
+
+    # -- failsafe while a ground station flies it ------------------------------------------
+
+    def flight_params(self, params: Mapping[str, float], speed: float = 1.0) -> dict[str, float]:
+        """Parameters (name → value, only those that differ from ``params``, the
+        vehicle's) a flight flown from the ground needs: the vehicle takes the ground
+        station's sticks and lands by itself when the ground station vanishes (its sticks
+        and heartbeats stop) in every mode it flies. Set for the flight and restored after
+        it; empty where the campaign runner's own settings do it (``FS_GCS_ENABLE``,
+        ``RC_OVERRIDE_TIME``). ``speed``: the vehicle's seconds per wall second (a SITL
+        faster than real time may need longer timeouts of its own time)."""
+        return {}
 
     # -- RC --------------------------------------------------------------------------------
 
