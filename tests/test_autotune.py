@@ -3,6 +3,7 @@ the vehicle and the verification flight measures the step they give."""
 
 import asyncio
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
