@@ -249,11 +249,14 @@ class Sitl:
 
 @pytest.fixture
 def start_sitl(tmp_path: Path) -> Iterator[Callable[..., Sitl]]:
-    """Factory: ``start_sitl(*extra_args, speedup=30, state_dir=None)`` → :class:`Sitl`."""
+    """Factory: ``start_sitl(*extra_args, speedup=30, state_dir=None, port=0)`` →
+    :class:`Sitl` (``port`` 0: a free one; another: a vehicle restarted where it was)."""
     started: list[Sitl] = []
 
-    def start(*args: str, speedup: str | float = 30, state_dir: Path | None = None) -> Sitl:
-        port = free_udp_port()
+    def start(
+        *args: str, speedup: str | float = 30, state_dir: Path | None = None, port: int = 0
+    ) -> Sitl:
+        port = port or free_udp_port()
         state = state_dir if state_dir is not None else tmp_path / "state"
         state.mkdir(parents=True, exist_ok=True)
         log = tmp_path / f"sitl-{len(started)}.stderr"

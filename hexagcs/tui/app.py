@@ -21,6 +21,7 @@ from hexagcs.errors import HexaError
 from hexagcs.link.mav import M
 from hexagcs.tui.history import AttitudeHistory
 from hexagcs.tui.notes import Notes
+from hexagcs.tui.reconnect import WATCH_HZ, LinkWatch, request_telemetry
 from hexagcs.tui.screens.campaign import CampaignScreen
 from hexagcs.tui.screens.dialogs import ConfirmScreen
 from hexagcs.tui.screens.flight import FlightScreen
@@ -106,11 +107,13 @@ class HexaApp(App):
         self._history_sub: Any = None
         #: The campaign flying now (a worker of the campaign screen), for the emergency key.
         self.campaign_worker: Any = None
+        self.link_watch = LinkWatch(self)
 
     # -- connection --------------------------------------------------------------------
 
     def on_mount(self) -> None:
         self.connect_vehicle()
+        self.set_interval(1.0 / WATCH_HZ, self.link_watch.check)
 
     def connect_vehicle(self) -> None:
         """Connect in the background (the UI stays live while a local SITL starts)."""
@@ -145,9 +148,7 @@ class HexaApp(App):
         self.connection_state = f"connected to {where}"
         self.note(self.connection_state)
         if self.stream_rates:
-            for msg_id, hz in STREAM_RATES_HZ.items():
-                with contextlib.suppress(HexaError):
-                    await vehicle.action.set_message_interval(msg_id, hz)
+            await request_telemetry(vehicle, STREAM_RATES_HZ, profile=False)
 
     def _on_rc_send(self, sticks: Any, _t: float) -> None:
         # Called by the streamer before each override: the transmitter's spring-back
