@@ -106,6 +106,17 @@ class UploadReport:
     def unanswered(self) -> list[UploadEntry]:
         return [e for e in self.entries if e.status == "unanswered"]
 
+    def summary(self) -> str:
+        """One line: how many were set, unchanged and refused, and the first refusal's
+        parameter and reason."""
+        text = (
+            f"{self.count('set')} set, {self.count('unchanged')} unchanged, "
+            f"{self.count('refused')} refused"
+        )
+        if self.refused:
+            text += f" ({self.refused[0].name}: {self.refused[0].reason})"
+        return text
+
     def error(self, what: str) -> RefusedError | NoVehicleError | None:
         """The error an upload that is not :attr:`ok` amounts to, or None.
 

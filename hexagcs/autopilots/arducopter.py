@@ -289,3 +289,11 @@ class ArduCopter(Profile):
             filt_error=f"ATC_RAT_{x}_FLTE",
             filt_derivative=f"ATC_RAT_{x}_FLTD",
         )
+
+    def angle_gain_names(self, axis: str) -> dict[str, str]:
+        # AC_AttitudeControl's square-root controller gains, one per axis.
+        return {"p": f"ATC_ANG_{AXIS_CODES[axis]}_P"}
+
+    def rate_limit_param(self, axis: str) -> str:
+        # ATC_RATE_R_MAX, _P_MAX, _Y_MAX: deg/s, 0 for no limit.
+        return f"ATC_RATE_{axis[0].upper()}_MAX"

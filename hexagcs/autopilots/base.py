@@ -308,6 +308,25 @@ class Profile:
         """Parameter names of ``axis``'s rate controller."""
         raise self.unsupported("its rate controller's parameter names")
 
+    def angle_gain_names(self, axis: str) -> dict[str, str]:
+        """Term (``"p"``) → parameter name of ``axis``'s angle loop, the outer loop of the
+        cascade (4.6)–(4.8); empty where hexagcs knows no such parameter."""
+        return {}
+
+    def rate_limit_param(self, axis: str) -> str:
+        """Parameter holding the largest body rate the angle loop may ask of ``axis``'s
+        rate loop, in deg/s ("" where hexagcs knows none)."""
+        return ""
+
+    def rate_limit_dps(self, axis: str, params: Mapping[str, float]) -> float:
+        """``axis``'s rate limit (deg/s) from ``params``: inf where the parameter says
+        "no limit" (0 or less); nan where the profile or ``params`` lacks it."""
+        name = self.rate_limit_param(axis)
+        if not name or name not in params:
+            return math.nan
+        value = float(params[name])
+        return value if value > 0 else math.inf
+
     def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
         """What the vehicle's rate controller of ``axis`` keeps besides P, I and D (filters,
         integrator limit, feed-forward), as :func:`hexagcs.tune.controllers.controller_for`

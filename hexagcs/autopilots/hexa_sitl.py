@@ -105,3 +105,10 @@ class HexaSitl(Profile):
             mu=f"ATC_RAT_{x}_MU",
             spw=f"ATC_RAT_{x}_SPW",
         )
+
+    def angle_gain_names(self, axis: str) -> dict[str, str]:
+        # P_phi and P_theta of (4.6) and (4.8); yaw is flown on its rate alone.
+        return {"p": f"ATC_ANG_{AXIS_CODES[axis]}_P"} if axis != "yaw" else {}
+
+    def rate_limit_param(self, axis: str) -> str:
+        return "ATC_YRATE_MAX" if axis == "yaw" else "ATC_RATE_MAX"

@@ -28,6 +28,7 @@ from hexagcs.tui.screens.flight import FlightScreen
 from hexagcs.tui.screens.help import HelpScreen
 from hexagcs.tui.screens.logs import LogsScreen
 from hexagcs.tui.screens.params import ParamsScreen
+from hexagcs.tui.screens.tuning import TuningScreen
 from hexagcs.tui.transmitter import Transmitter
 
 #: Telemetry rates asked of the vehicle (Hz): attitude and set-points fast enough for
@@ -73,6 +74,7 @@ class HexaApp(App):
         Binding("f3", "switch_mode('params')", "Param"),
         Binding("f4", "switch_mode('logs')", "Logs"),
         Binding("f5", "switch_mode('campaign')", "Camp"),
+        Binding("f6", "switch_mode('tuning')", "Tune"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
     ]
     MODES = {
@@ -80,6 +82,7 @@ class HexaApp(App):
         "params": ParamsScreen,
         "logs": LogsScreen,
         "campaign": CampaignScreen,
+        "tuning": TuningScreen,
     }
     DEFAULT_MODE = "flight"
 

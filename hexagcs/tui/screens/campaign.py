@@ -386,11 +386,6 @@ class CampaignScreen(HexaScreen):
             self.show_result(f"✗ upload: {exc}", "bold red")
             return
         self.uploaded = report
-        text = (
-            f"upload: {report.count('set')} set, {report.count('unchanged')} unchanged, "
-            f"{report.count('refused')} refused"
-        )
-        if report.refused:
-            text += f" ({report.refused[0].name}: {report.refused[0].reason})"
+        text = f"upload: {report.summary()}"
         self.show_result(("✓ " if report.ok else "✗ ") + text, "green" if report.ok else "red")
         self.hexa.note(text, 6 if report.ok else 4)

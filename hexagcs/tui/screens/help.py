@@ -10,7 +10,7 @@ from textual.widgets import Static
 
 HELP = """\
 [b]hexagcs fly[/b]                                             Escape closes
-F2 flight  F3 parameters  F4 logs  F5 campaign  F1 help  Ctrl+Q quit
+F2 fly  F3 params  F4 logs  F5 camp  F6 tune  F1 help  ^Q quit
 
 [b]Flight[/b]: the keys are a transmitter (mode 2)
   ↑ ↓  pitch forward (nose down) / back  r    arm     x  disarm
@@ -29,7 +29,10 @@ at mid or less (h), where the throttle stick holds altitude.
 [b]Campaign[/b]   Enter flies the mission (after a confirmation), Ctrl+X
            aborts and lands, Ctrl+T identifies and tunes, v plot,
            p pole λ and m, Ctrl+U uploads the gains (confirmed),
-           Ctrl+O opens a campaign directory"""
+           Ctrl+O opens a campaign directory
+[b]Tuning[/b]     ←→ axis, ↑↓ gain, + − nudge by the step, s step size,
+           l lock roll and pitch, Enter types a value, Ctrl+U uploads
+           and reads back, Ctrl+R reverts, Ctrl+S saves a .param file"""
 
 
 class HelpScreen(ModalScreen[None]):

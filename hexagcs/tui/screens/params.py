@@ -229,13 +229,7 @@ class ParamsScreen(HexaScreen):
         except HexaError as exc:
             self.show_result(f"✗ {exc}", "bold red")
             return
-        summary = (
-            f"{path}: {report.count('set')} set, {report.count('unchanged')} unchanged, "
-            f"{report.count('refused')} refused"
-        )
-        if report.refused:
-            first = report.refused[0]
-            summary += f" (first: {first.name}: {first.reason})"
+        summary = f"{path}: {report.summary()}"
         self.show_result(("✓ " if report.ok else "✗ ") + summary, "green" if report.ok else "red")
         self.hexa.note(summary, 6 if report.ok else 4)
         self.rebuild()

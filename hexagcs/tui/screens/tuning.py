@@ -1,0 +1,274 @@
+"""Tuning: the connected vehicle's rate and angle loop gains, per axis, by hand.
+
+The gains are the ones the vehicle's profile names (``rate_gain_names`` and
+``angle_gain_names``), read from the vehicle when the screen is first shown: those are
+the values revert goes back to. Values are nudged by a step (a share of the opened value)
+or typed; roll and pitch may be locked together. An upload sets what changed through the
+verified parameter API and then reads every uploaded gain back from the vehicle, so the
+table's last column is what the vehicle has, not what was sent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.widgets import Footer, Static
+
+from hexagcs import paramfile
+from hexagcs.errors import HexaError
+from hexagcs.tui.gaintable import AXES, CSV_HEADER, GainTable, gain_names
+from hexagcs.tui.screens.base import HexaScreen
+from hexagcs.tui.screens.dialogs import PromptScreen
+from hexagcs.tui.widgets.gains import AxisBar, GainsView, format_gain
+from hexagcs.tui.widgets.linkstatus import LinkStatus
+
+DEFAULT_FILE = "gains.param"
+HINT = "←→ axis ↑↓ gain +/− nudge s step l lock Enter type ^U upload ^R revert ^S save"
+
+
+class TuningScreen(HexaScreen):
+    """Rate and angle loop gains of the connected vehicle."""
+
+    CSS_PATH = "tuning.tcss"
+    RESULT_LINE = "tune-result"
+    BINDINGS = [
+        Binding("left", "axis(-1)", "Axis", show=False),
+        Binding("right", "axis(1)", "Axis", show=False),
+        Binding("up", "select(-1)", "Gain", show=False),
+        Binding("down", "select(1)", "Gain", show=False),
+        Binding("plus,equals_sign", "nudge(1)", "+", show=False),
+        Binding("minus", "nudge(-1)", "−", show=False),
+        Binding("s", "step", "Step", show=False),
+        Binding("l", "lock", "Lock", show=False),
+        Binding("enter", "type_value", "Type", show=False),
+        Binding("ctrl+u", "upload", "Upload"),
+        Binding("ctrl+r", "revert", "Revert"),
+        Binding("ctrl+s", "save", "Save"),
+    ]
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.table: GainTable | None = None
+        self.limits: dict[str, float] = {}
+        self.axis = "roll"
+        self.selected = 0
+        self.busy = False
+        self._loading = False
+
+    def compose(self) -> ComposeResult:
+        yield LinkStatus(id="status")
+        yield AxisBar(id="tune-axes")
+        yield GainsView(id="tune-gains")
+        yield Static(HINT, id="tune-hint")
+        yield Static("", id="tune-result")
+        yield Footer(compact=True)
+
+    def refresh_status(self) -> None:
+        super().refresh_status()
+        if self.table is None and not self._loading and self.hexa.vehicle is not None:
+            self._loading = True
+            self._open(self.hexa.vehicle)
+
+    # -- opening -------------------------------------------------------------------
+
+    @work(group="tune-io", exclusive=True)
+    async def _open(self, vehicle: Any) -> None:
+        """Read the profile's gains and rate limits from the vehicle (the opened values)."""
+        profile = vehicle.profile
+        names = [(a, *n) for a in AXES for n in gain_names(profile, a)]
+        if not names:
+            self.show_result(f"✗ {profile.unsupported('its gains').args[0]}", "red")
+            self._loading = False
+            return
+        self.show_result(f"reading {len(names)} gains from {profile.label}…")
+        limits = [profile.rate_limit_param(a) for a in AXES]
+        wanted = list(dict.fromkeys(filter(None, [n[3] for n in names] + limits)))
+        # All at once: one round trip instead of one per gain.
+        read = await asyncio.gather(*(vehicle.param.get(n) for n in wanted), return_exceptions=True)
+        values = {n: v for n, v in zip(wanted, read, strict=True) if isinstance(v, float)}
+        missing = [n for n, v in zip(wanted, read, strict=True) if isinstance(v, HexaError)]
+        for exc in read:
+            if isinstance(exc, BaseException) and not isinstance(exc, HexaError):
+                raise exc
+        self.table = GainTable.from_values(names, values)
+        self.limits = {a: profile.rate_limit_dps(a, values) for a in AXES}
+        self._loading = False
+        self.redraw()
+        text = f"{len(self.table.gains)} gains read from {profile.label}"
+        if missing:
+            text += f"; not on the vehicle: {', '.join(missing)}"
+        self.show_result(text, "yellow" if missing else "")
+
+    # -- drawing -------------------------------------------------------------------
+
+    def rows(self):
+        return self.table.axis(self.axis) if self.table is not None else []
+
+    def current(self):
+        rows = self.rows()
+        return rows[self.selected] if rows else None
+
+    def redraw(self) -> None:
+        if self.table is None:
+            return
+        rows = self.rows()
+        self.selected = min(self.selected, max(len(rows) - 1, 0))
+        self.query_one(AxisBar).show(self.axis, self.table, self.limits)
+        self.query_one(GainsView).show(rows, self.selected)
+
+    # -- keys ----------------------------------------------------------------------
+
+    def action_axis(self, direction: int) -> None:
+        self.axis = AXES[(AXES.index(self.axis) + direction) % len(AXES)]
+        self.redraw()
+
+    def action_select(self, direction: int) -> None:
+        n = len(self.rows())
+        if n:
+            self.selected = (self.selected + direction) % n
+            self.redraw()
+
+    def action_nudge(self, direction: int) -> None:
+        g = self.current()
+        if g is None:
+            return
+        try:
+            changed = self.table.nudge(g, direction)
+        except ValueError as exc:
+            self.show_result(f"✗ {exc}", "yellow")
+            return
+        self._say_changed(changed)
+
+    def _say_changed(self, changed) -> None:
+        self.redraw()
+        self.show_result(
+            "  ".join(f"{c.name} {format_gain(c.value)}" for c in changed)
+            + "  (not uploaded: Ctrl+U)"
+        )
+
+    def action_step(self) -> None:
+        if self.table is not None:
+            self.table.cycle_step()
+            self.redraw()
+
+    def action_lock(self) -> None:
+        if self.table is not None:
+            self.table.locked = not self.table.locked
+            self.redraw()
+            state = (
+                "locked: a change moves both by the same factor"
+                if self.table.locked
+                else "unlocked"
+            )
+            self.show_result(f"roll and pitch {state}")
+
+    def action_type_value(self) -> None:
+        g = self.current()
+        if g is None:
+            return
+
+        def done(text: str | None) -> None:
+            if text is None:
+                return
+            try:
+                changed = self.table.set_value(g, float(text.strip()))
+            except ValueError as exc:
+                why = str(exc) if g.name in str(exc) else f"{text.strip()!r} is not a number"
+                self.show_result(f"✗ {why}", "red")
+                return
+            self._say_changed(changed)
+
+        detail = f"opened at {format_gain(g.opened)}, vehicle has {format_gain(g.vehicle)}"
+        self.app.push_screen(PromptScreen(f"Set {g.name}", format_gain(g.value), detail), done)
+
+    # -- vehicle -------------------------------------------------------------------
+
+    def action_upload(self) -> None:
+        if self.table is None:
+            return
+        pending = self.table.pending()
+        if not pending:
+            self.show_result("nothing to upload: the vehicle has every value shown")
+            return
+        vehicle = self.vehicle_or_say()
+        if vehicle is not None:
+            self._upload(vehicle, pending, "upload")
+
+    def action_revert(self) -> None:
+        if self.table is None:
+            return
+        self.table.revert()
+        self.redraw()
+        pending = self.table.pending()
+        vehicle = self.vehicle_or_say() if pending else None
+        if vehicle is not None:
+            self._upload(vehicle, pending, "revert")
+        elif not pending:
+            self.show_result("reverted: the vehicle already has the gains the screen opened with")
+
+    @work(group="tune-io", exclusive=True)
+    async def _upload(self, vehicle: Any, values: dict[str, float], what: str) -> None:
+        self.busy = True
+        try:
+            self.show_result(f"{what}: setting {len(values)} gains…")
+            report = await vehicle.param.upload(values)
+            back: dict[str, float] = {}
+            for name in values:
+                try:
+                    back[name] = await vehicle.param.get(name)
+                except HexaError as exc:
+                    self.hexa.note(f"{name}: no read-back: {exc}", 4)
+            differ = self.table.read_back(back)
+            self.redraw()
+            text = f"{what}: {report.summary()}"
+            unread = [n for n in values if n not in back]
+            if differ or unread:
+                text += "; the vehicle reads " + ", ".join(
+                    [f"{n} {format_gain(back[n])}" for n in differ] + [f"{n} ?" for n in unread]
+                )
+            else:
+                text += f"; read back: all {len(back)} equal"
+            ok = report.ok and not differ and not unread
+            self.show_result(("✓ " if ok else "✗ ") + text, "green" if ok else "red")
+            self.hexa.note(text, 6 if ok else 4)
+        except HexaError as exc:
+            self.show_result(f"✗ {what}: {exc}", "bold red")
+        finally:
+            self.busy = False
+
+    # -- files ---------------------------------------------------------------------
+
+    def action_save(self) -> None:
+        if self.table is None:
+            return
+
+        def done(path: str | None) -> None:
+            if path:
+                self.save(path.strip())
+
+        self.app.push_screen(PromptScreen("Save the gains shown to", DEFAULT_FILE), done)
+
+    def save(self, path: str) -> None:
+        """Write the gains shown (all axes) to a ``.param`` file."""
+        label = self.hexa.vehicle.profile.label if self.hexa.vehicle is not None else ""
+        try:
+            paramfile.save(path, self.table.values(), (f"gains shown by hexagcs fly ({label})",))
+        except (HexaError, ValueError) as exc:
+            self.show_result(f"✗ {exc}", "bold red")
+            return
+        self.show_result(f"✓ {len(self.table.gains)} gains saved to {path}", "green")
+
+    # -- export --------------------------------------------------------------------
+
+    def export_tables(self) -> dict[str, tuple[tuple[str, ...], list[tuple[str, ...]]]]:
+        """What the export key writes as CSV besides the screenshot: the gains shown."""
+        if self.table is None:
+            return {}
+        return {"gains": (CSV_HEADER, self.table.csv_rows())}
+
+    def result_text(self) -> str:
+        return str(self.query_one(f"#{self.RESULT_LINE}", Static).render())
