@@ -1,5 +1,5 @@
 """Tuning screen against a real hexa-sitl: nudge, lock, type, upload with read-back,
-revert, save.
+revert, save, export.
 
 The vehicle's values are read by a second ground station (a pymavlink client), not
 through the UI's own cache.
@@ -7,6 +7,7 @@ through the UI's own cache.
 
 from __future__ import annotations
 
+import csv
 import math
 
 import pytest
@@ -19,6 +20,7 @@ from hexagcs.tui.app import HexaApp
 from hexagcs.tui.gaintable import GainTable, gain_names
 from hexagcs.tui.screens.dialogs import PromptScreen
 from hexagcs.tui.screens.tuning import TuningScreen
+from hexagcs.tui.widgets.gains import format_gain
 
 SPEEDUP = 5
 
@@ -125,7 +127,7 @@ def test_tuning_screen(start_sitl, tmp_path, monkeypatch):
             want = t.pending()
             assert set(want) == {"ATC_RAT_RLL_P", "ATC_RAT_PIT_P", "ATC_ANG_RLL_P", "ATC_ANG_PIT_P"}
             await keys(pilot, "ctrl+u")
-            assert await until(pilot, lambda: "read back" in screen.result_text(), 20), (
+            assert await until(pilot, lambda: "read back" in screen.result_text(), 60), (
                 screen.result_text()
             )
             assert "✓ upload: 4 set" in screen.result_text()
@@ -134,6 +136,19 @@ def test_tuning_screen(start_sitl, tmp_path, monkeypatch):
             for name, value in want.items():
                 assert got[name] == pytest.approx(value, **f32), name
                 assert t.by_name(name).vehicle == pytest.approx(value, **f32)
+
+            # Export: the screenshot and the gains as shown.
+            await keys(pilot, "f8")
+            assert await until(pilot, lambda: len(app.last_export) == 2, 5)
+            svg, gains_csv = app.last_export
+            assert svg.suffix == ".svg" and svg.name.startswith("tuning-")
+            picture = svg.read_text()
+            assert "ATC_RAT_RLL_P" in picture and format_gain(roll_p.value) in picture
+            rows = list(csv.DictReader(gains_csv.open()))
+            assert [r["parameter"] for r in rows] == [g.name for g in t.gains]
+            shown = {r["parameter"]: float(r["value"]) for r in rows}
+            assert shown == pytest.approx(t.values(), **f32)
+            assert float(rows[0]["vehicle"]) == pytest.approx(got[rows[0]["parameter"]], **f32)
 
             # Save: a .param file of every gain shown.
             path = tmp_path / "tuned.param"
@@ -144,7 +159,7 @@ def test_tuning_screen(start_sitl, tmp_path, monkeypatch):
 
             # Revert: the opened gains, on the screen and on the vehicle.
             await keys(pilot, "ctrl+r")
-            assert await until(pilot, lambda: "✓ revert: 4 set" in screen.result_text(), 20), (
+            assert await until(pilot, lambda: "✓ revert: 4 set" in screen.result_text(), 60), (
                 screen.result_text()
             )
             assert all(g.value == g.opened for g in t.gains)

@@ -75,6 +75,7 @@ class HexaApp(App):
         Binding("f4", "switch_mode('logs')", "Logs"),
         Binding("f5", "switch_mode('campaign')", "Camp"),
         Binding("f6", "switch_mode('tuning')", "Tune"),
+        Binding("f8", "export", "Export"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
     ]
     MODES = {
@@ -111,6 +112,7 @@ class HexaApp(App):
         #: The campaign flying now (a worker of the campaign screen), for the emergency key.
         self.campaign_worker: Any = None
         self.link_watch = LinkWatch(self)
+        self.last_export: list[Path] = []
 
     # -- connection --------------------------------------------------------------------
 
@@ -220,6 +222,19 @@ class HexaApp(App):
         self.run_worker(job(), name=label, group="actions")
 
     # -- actions -----------------------------------------------------------------------
+
+    def action_export(self) -> None:
+        """Save the screen as SVG (and its data as CSV) under ``exports/``."""
+        from hexagcs.tui.export import export_screen
+
+        try:
+            paths = export_screen(self)
+        except OSError as exc:
+            self.notify(f"export failed: {exc.strerror or exc}", severity="error")
+            return
+        self.last_export = paths
+        self.note("exported " + ", ".join(str(p) for p in paths))
+        self.notify("\n".join(str(p) for p in paths), title="Exported", timeout=4)
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):

@@ -10,7 +10,7 @@ from textual.widgets import Static
 
 HELP = """\
 [b]hexagcs fly[/b]                                             Escape closes
-F2 fly  F3 params  F4 logs  F5 camp  F6 tune  F1 help  ^Q quit
+F2 fly  F3 params  F4 logs  F5 camp  F6 tune  F8 export  F1 help  ^Q quit
 
 [b]Flight[/b]: the keys are a transmitter (mode 2)
   ↑ ↓  pitch forward (nose down) / back  r    arm     x  disarm
@@ -32,7 +32,8 @@ at mid or less (h), where the throttle stick holds altitude.
            Ctrl+O opens a campaign directory
 [b]Tuning[/b]     ←→ axis, ↑↓ gain, + − nudge by the step, s step size,
            l lock roll and pitch, Enter types a value, Ctrl+U uploads
-           and reads back, Ctrl+R reverts, Ctrl+S saves a .param file"""
+           and reads back, Ctrl+R reverts, Ctrl+S saves a .param file
+F8 saves the screen as SVG (and the tuning screen's data as CSV) in exports/"""
 
 
 class HelpScreen(ModalScreen[None]):
