@@ -37,11 +37,18 @@ def test_reconnect_after_vehicle_restart(start_sitl):
             tm = v.telemetry
             v.subscribe(lambda m: rc.append(m.chan3_raw), ("RC_CHANNELS",))
             v.subscribe(lambda m: att_ms.append(m.time_boot_ms), ("ATTITUDE",))
-            assert await until(pilot, lambda: v.manual.running and v.manual.sent > 5)
+            assert await until(pilot, lambda: v.manual.running and v.manual.sent > 5), [
+                n.text for n in app.notes
+            ]
 
             # A throttle the vehicle applies: 55 %.
             await keys(pilot, "h", "w")
-            assert await until(pilot, lambda: tm.rc_channels[2] == 1550, 10), tm.rc_channels[:4]
+            assert await until(pilot, lambda: app.transmitter.throttle == 0.55, 5)
+            assert await until(pilot, lambda: tm.rc_channels[2] == 1550, 30), (
+                tm.rc_channels[:4],
+                [n.text for n in app.notes][-3:],
+            )
+            assert app.link_watch.losses == 0
 
             # The vehicle process dies: LOST, and the override stops.
             sitl.stop()

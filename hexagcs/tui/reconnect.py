@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +29,8 @@ if TYPE_CHECKING:
 
 #: How often the link is looked at (Hz); also the heartbeat rate while it is lost.
 WATCH_HZ = 4.0
+#: A gap between two looks longer than this (s) is a stall of the UI, not of the link.
+STALL_S = 1.0
 
 
 def safe_throttle(armed: bool, mode: str, manual_throttle_modes: tuple[str, ...], hover: float):
@@ -91,13 +94,19 @@ class LinkWatch:
         self._rc_was_running = False
         self._restoring = False
         self._sent_at_loss = 0
+        self._last_check = -math.inf
         #: RC overrides sent between the loss and the last return (0 unless a bug).
         self.sent_while_lost = 0
 
     def check(self) -> None:
         """Look at the link now (the app calls it at :data:`WATCH_HZ`)."""
         vehicle = self.app.vehicle
-        if vehicle is None:
+        now = time.monotonic()
+        stalled = now - self._last_check > STALL_S
+        self._last_check = now
+        if vehicle is None or stalled:
+            # After a stall of the UI's own loop the heartbeats that came meanwhile may
+            # still wait in the socket: their age says nothing about the link yet.
             return
         age = vehicle.telemetry.heartbeat_age
         if not self.lost and link_lost(age):
