@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -29,8 +28,6 @@ if TYPE_CHECKING:
 
 #: How often the link is looked at (Hz); also the heartbeat rate while it is lost.
 WATCH_HZ = 4.0
-#: A gap between two looks longer than this (s) is a stall of the UI, not of the link.
-STALL_S = 1.0
 
 
 def safe_throttle(armed: bool, mode: str, manual_throttle_modes: tuple[str, ...], hover: float):
@@ -94,24 +91,24 @@ class LinkWatch:
         self._rc_was_running = False
         self._restoring = False
         self._sent_at_loss = 0
-        self._last_check = -math.inf
+        self._suspect = False
         #: RC overrides sent between the loss and the last return (0 unless a bug).
         self.sent_while_lost = 0
 
     def check(self) -> None:
         """Look at the link now (the app calls it at :data:`WATCH_HZ`)."""
         vehicle = self.app.vehicle
-        now = time.monotonic()
-        stalled = now - self._last_check > STALL_S
-        self._last_check = now
-        if vehicle is None or stalled:
-            # After a stall of the UI's own loop the heartbeats that came meanwhile may
-            # still wait in the socket: their age says nothing about the link yet.
+        if vehicle is None:
             return
         age = vehicle.telemetry.heartbeat_age
-        if not self.lost and link_lost(age):
-            self._on_lost(vehicle)
-        elif self.lost:
+        if not self.lost:
+            # Lost only when two looks in a row say so: after a stall of the UI's own
+            # loop the heartbeats that came meanwhile may still wait in the socket, and
+            # the loop reads it between two looks.
+            suspect, self._suspect = self._suspect, link_lost(age)
+            if suspect and self._suspect:
+                self._on_lost(vehicle)
+        else:
             if age <= GOOD_S:
                 if not self._restoring:
                     self._restoring = True
@@ -140,8 +137,6 @@ class LinkWatch:
         from hexagcs.tui.app import STREAM_RATES_HZ
 
         try:
-            if self.app.stream_rates:
-                await request_telemetry(vehicle, STREAM_RATES_HZ)
             tm = vehicle.telemetry
             hover = vehicle.profile.hover_throttle(None, vehicle.param.values())
             throttle = safe_throttle(
@@ -153,9 +148,12 @@ class LinkWatch:
             flying_campaign = campaign is not None and campaign.is_running
             if self._rc_was_running and not flying_campaign and self.app.vehicle is vehicle:
                 self.app.resume_rc()
+            # The sticks first: a vehicle in the air needs them more than the plots do.
+            if self.app.stream_rates:
+                await request_telemetry(vehicle, STREAM_RATES_HZ)
             self.returns += 1
             self.app.note(
-                f"link back: telemetry asked for again, sticks centred, throttle {throttle:.0%}"
+                f"link back: sticks centred, throttle {throttle:.0%}, telemetry asked for again"
             )
         finally:
             self.lost = False
