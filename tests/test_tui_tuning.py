@@ -168,3 +168,36 @@ def test_tuning_screen(start_sitl, tmp_path, monkeypatch):
                 assert back[name] == pytest.approx(t.by_name(name).opened, **f32), name
 
     run(body())
+
+
+def test_tuning_screen_arducopter(start_arducopter):
+    """The same screen on ArduCopter: its names (FF, yaw angle P, ATC_RATE_*_MAX), a
+    nudge uploaded and read back."""
+    ac = start_arducopter()
+    app = HexaApp(ac.address)
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, 120)
+            await keys(pilot, "f6")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            screen = app.screen
+            assert await until(pilot, lambda: screen.table is not None, 60), screen_text(app)
+            t = screen.table
+            for name in ("ATC_RAT_RLL_FF", "ATC_ANG_RLL_P", "ATC_RAT_YAW_D", "ATC_ANG_YAW_P"):
+                assert t.by_name(name) is not None, (name, screen.result_text())
+            assert all(not math.isnan(screen.limits[a]) for a in ("roll", "pitch", "yaw"))
+            await pilot.pause(0.3)
+            assert "ATC_RAT_RLL_FF" in screen_text(app)
+            roll_p = t.by_name("ATC_RAT_RLL_P")
+            await keys(pilot, "+")
+            assert roll_p.value == pytest.approx(1.05 * roll_p.opened)
+            await keys(pilot, "ctrl+u")
+            assert await until(pilot, lambda: "read back" in screen.result_text(), 60), (
+                screen.result_text()
+            )
+            assert "✓ upload: 1 set" in screen.result_text()
+            got = await app.vehicle.param.get("ATC_RAT_RLL_P")
+            assert got == pytest.approx(roll_p.value, rel=1e-6)
+
+    run(body())

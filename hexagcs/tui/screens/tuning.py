@@ -89,11 +89,17 @@ class TuningScreen(HexaScreen):
         wanted = list(dict.fromkeys(filter(None, [n[3] for n in names] + limits)))
         # All at once: one round trip instead of one per gain.
         read = await asyncio.gather(*(vehicle.param.get(n) for n in wanted), return_exceptions=True)
-        values = {n: v for n, v in zip(wanted, read, strict=True) if isinstance(v, float)}
-        missing = [n for n, v in zip(wanted, read, strict=True) if isinstance(v, HexaError)]
         for exc in read:
             if isinstance(exc, BaseException) and not isinstance(exc, HexaError):
                 raise exc
+        values = {n: v for n, v in zip(wanted, read, strict=True) if isinstance(v, float)}
+        missing = []
+        for name in (n for n in wanted if n not in values):
+            # Once more on its own: many reads at once over a busy link can lose one.
+            try:
+                values[name] = await vehicle.param.get(name)
+            except HexaError:
+                missing.append(name)
         self.table = GainTable.from_values(names, values)
         self.limits = {a: profile.rate_limit_dps(a, values) for a in AXES}
         self._loading = False
