@@ -21,12 +21,14 @@ from hexagcs.errors import HexaError
 from hexagcs.link.mav import M
 from hexagcs.tui.history import AttitudeHistory
 from hexagcs.tui.notes import Notes
+from hexagcs.tui.reconnect import WATCH_HZ, LinkWatch, request_telemetry
 from hexagcs.tui.screens.campaign import CampaignScreen
 from hexagcs.tui.screens.dialogs import ConfirmScreen
 from hexagcs.tui.screens.flight import FlightScreen
 from hexagcs.tui.screens.help import HelpScreen
 from hexagcs.tui.screens.logs import LogsScreen
 from hexagcs.tui.screens.params import ParamsScreen
+from hexagcs.tui.screens.tuning import TuningScreen
 from hexagcs.tui.transmitter import Transmitter
 
 #: Telemetry rates asked of the vehicle (Hz): attitude and set-points fast enough for
@@ -72,6 +74,8 @@ class HexaApp(App):
         Binding("f3", "switch_mode('params')", "Param"),
         Binding("f4", "switch_mode('logs')", "Logs"),
         Binding("f5", "switch_mode('campaign')", "Camp"),
+        Binding("f6", "switch_mode('tuning')", "Tune"),
+        Binding("f8", "export", "Export"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
     ]
     MODES = {
@@ -79,6 +83,7 @@ class HexaApp(App):
         "params": ParamsScreen,
         "logs": LogsScreen,
         "campaign": CampaignScreen,
+        "tuning": TuningScreen,
     }
     DEFAULT_MODE = "flight"
 
@@ -106,11 +111,14 @@ class HexaApp(App):
         self._history_sub: Any = None
         #: The campaign flying now (a worker of the campaign screen), for the emergency key.
         self.campaign_worker: Any = None
+        self.link_watch = LinkWatch(self)
+        self.last_export: list[Path] = []
 
     # -- connection --------------------------------------------------------------------
 
     def on_mount(self) -> None:
         self.connect_vehicle()
+        self.set_interval(1.0 / WATCH_HZ, self.link_watch.check)
 
     def connect_vehicle(self) -> None:
         """Connect in the background (the UI stays live while a local SITL starts)."""
@@ -145,9 +153,7 @@ class HexaApp(App):
         self.connection_state = f"connected to {where}"
         self.note(self.connection_state)
         if self.stream_rates:
-            for msg_id, hz in STREAM_RATES_HZ.items():
-                with contextlib.suppress(HexaError):
-                    await vehicle.action.set_message_interval(msg_id, hz)
+            await request_telemetry(vehicle, STREAM_RATES_HZ, profile=False)
 
     def _on_rc_send(self, sticks: Any, _t: float) -> None:
         # Called by the streamer before each override: the transmitter's spring-back
@@ -216,6 +222,19 @@ class HexaApp(App):
         self.run_worker(job(), name=label, group="actions")
 
     # -- actions -----------------------------------------------------------------------
+
+    def action_export(self) -> None:
+        """Save the screen as SVG (and its data as CSV) under ``exports/``."""
+        from hexagcs.tui.export import export_screen
+
+        try:
+            paths = export_screen(self)
+        except OSError as exc:
+            self.notify(f"export failed: {exc.strerror or exc}", severity="error")
+            return
+        self.last_export = paths
+        self.note("exported " + ", ".join(str(p) for p in paths))
+        self.notify("\n".join(str(p) for p in paths), title="Exported", timeout=4)
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
