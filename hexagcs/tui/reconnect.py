@@ -45,9 +45,12 @@ def safe_throttle(armed: bool, mode: str, manual_throttle_modes: tuple[str, ...]
     return MID_THROTTLE
 
 
-def link_lost(heartbeat_age: float) -> bool:
-    """True when the heartbeat is older than the status line's LOST threshold."""
-    return math.isfinite(heartbeat_age) and heartbeat_age > STALE_S
+def link_lost(telemetry: Any) -> bool:
+    """True when no heartbeat came for the status line's LOST threshold, counted in wall
+    time and in the vehicle's own time: a vehicle slower than real time (a SITL on a
+    loaded machine) that still talks is slow, not lost."""
+    age = telemetry.heartbeat_age
+    return math.isfinite(age) and telemetry.heartbeat_missing(STALE_S)
 
 
 async def request_telemetry(
@@ -105,7 +108,7 @@ class LinkWatch:
             # Lost only when two looks in a row say so: after a stall of the UI's own
             # loop the heartbeats that came meanwhile may still wait in the socket, and
             # the loop reads it between two looks.
-            suspect, self._suspect = self._suspect, link_lost(age)
+            suspect, self._suspect = self._suspect, link_lost(vehicle.telemetry)
             if suspect and self._suspect:
                 self._on_lost(vehicle)
         else:
