@@ -13,7 +13,6 @@ from hexagcs.tune.angle import (
     evaluate_angle_gain,
 )
 from hexagcs.tune.checks import Thresholds
-from hexagcs.tune.controllers.hexasitl import HexaSitlPID
 
 
 def _zeta(overshoot_pct: float) -> float:
@@ -103,22 +102,20 @@ def test_bad_rate_loops_and_forms_are_refused():
 
 
 def _sitl_rate_loop(params):
-    """hexa-sitl's closed roll-rate loop at its loop rate, from the exact linearisation and
-    the vehicle's PID (4.3)–(4.5) with set-point weight 1 (C_r = C_y)."""
+    """hexa-sitl's closed roll-rate loop at its loop rate, T = C_r·G/(1 + C_y·G), from the
+    exact linearisation and the vehicle's PID (4.3)–(4.5) with its set-point weight."""
     from sitl.model.linearize import hover_model
 
     ts = 1.0 / params["SCHED_LOOP_HZ"]
-    kd = params["ATC_RAT_RLL_D"]
-    pid = HexaSitlPID(
-        params["ATC_RAT_RLL_P"], params["ATC_RAT_RLL_I"], kd,
-        tf=kd * params["ATC_RAT_RLL_MU"], rate_hz=params["SCHED_LOOP_HZ"],
-    )  # fmt: skip
+    kp, ki, kd = (params[f"ATC_RAT_RLL_{k}"] for k in ("P", "I", "D"))
+    tf, spw = kd * params["ATC_RAT_RLL_MU"], params["ATC_RAT_RLL_SPW"]
     model = hover_model(params)
     g = discrete_rate_loop(model.tf("roll"), ts, model.delay)  # plant seen by the PID
-    z = control.tf([1.0, 0.0], [1.0], ts)
-    zi = 1 / z
-    c = pid.kp + pid.ki * ts / (1 - zi) + pid.kd * (1 - zi) / (pid.tf * (1 - zi) + ts)
-    return control.minreal(control.feedback(c * g, 1), verbose=False), ts
+    zi = 1 / control.tf([1.0, 0.0], [1.0], ts)
+    pi = kp + ki * ts / (1 - zi)
+    d = kd * (1 - zi) / (tf * (1 - zi) + ts)
+    c_y, c_r = pi + d, pi + spw * d
+    return control.minreal(c_r * control.feedback(g, c_y), verbose=False), ts
 
 
 def test_designed_angle_step_flies_on_hexa_sitl():
@@ -133,7 +130,12 @@ def test_designed_angle_step_flies_on_hexa_sitl():
     )
     d = design_angle_loop(t_rate, form)
     assert d.step.overshoot_pct <= 4.0 + 1e-6
-    step = math.radians(10.0)
+    # A step within the linear range: the rate loop's D differentiates the error (set-point
+    # weight 1, as §4.3 flew), so the target's jump P·Δφ gives a kick of KD·P·Δφ/(Tf + Ts)
+    # that must stay below ATC_OUT_MAX, or the flown step is the saturated one.
+    step = math.radians(1.0)
+    kd, tf = params["ATC_RAT_RLL_D"], params["ATC_RAT_RLL_D"] * params["ATC_RAT_RLL_MU"]
+    assert kd * d.rate_needed(step) / (tf + ts) < params["ATC_OUT_MAX"]
     assert d.rate_needed(step) < form.rate_max  # the step flies unlimited
 
     t_step, duration = 1.0, 5.0
@@ -159,3 +161,20 @@ def test_designed_angle_step_flies_on_hexa_sitl():
     assert m.overshoot_pct == pytest.approx(d.step.overshoot_pct, abs=2.0)
     assert m.overshoot_pct <= 5.0
     assert m.rise_s == pytest.approx(d.step.rise_s, rel=0.2)
+
+
+def test_table_4_1_angle_gain_is_below_the_designed_one_on_hexa_sitl():
+    # Table 4.1's empirical P_φ = 4 1/s is a safe, slower angle loop on the same vehicle:
+    # it meets the rule, and the design puts the crossover higher.
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    t_rate, _ = _sitl_rate_loop(params)
+    form = AngleLoopForm(rate_hz=params["SCHED_LOOP_HZ"])
+    table = evaluate_angle_gain(params["ATC_ANG_RLL_P"], t_rate, form)
+    d = design_angle_loop(t_rate, form)
+    assert params["ATC_ANG_RLL_P"] == 4.0
+    assert table.step.overshoot_pct <= 4.0
+    assert table.margins.gm_db > d.margins.gm_db >= Thresholds().gm_min_db - 0.05
+    assert d.p > table.p and d.crossover > table.crossover
+    assert d.step.rise_s < table.step.rise_s
