@@ -11,6 +11,7 @@ from hexagcs.tune.angle import (
     design_angle_loop,
     discrete_rate_loop,
     evaluate_angle_gain,
+    output_per_rad,
 )
 from hexagcs.tune.checks import Thresholds
 
@@ -101,9 +102,10 @@ def test_bad_rate_loops_and_forms_are_refused():
     assert len(control.poles(t)) == 3
 
 
-def _sitl_rate_loop(params):
+def _sitl_rate_loop(params, output=False):
     """hexa-sitl's closed roll-rate loop at its loop rate, T = C_r·G/(1 + C_y·G), from the
-    exact linearisation and the vehicle's PID (4.3)–(4.5) with its set-point weight."""
+    exact linearisation and the vehicle's PID (4.3)–(4.5) with its set-point weight; with
+    ``output`` also the loop from rate target to the PID's output, C_r/(1 + C_y·G)."""
     from sitl.model.linearize import hover_model
 
     ts = 1.0 / params["SCHED_LOOP_HZ"]
@@ -115,7 +117,10 @@ def _sitl_rate_loop(params):
     pi = kp + ki * ts / (1 - zi)
     d = kd * (1 - zi) / (tf * (1 - zi) + ts)
     c_y, c_r = pi + d, pi + spw * d
-    return control.minreal(c_r * control.feedback(g, c_y), verbose=False), ts
+    t_rate = control.minreal(c_r * control.feedback(g, c_y), verbose=False)
+    if output:
+        return t_rate, ts, control.minreal(c_r * control.feedback(1, c_y * g), verbose=False)
+    return t_rate, ts
 
 
 def test_designed_angle_step_flies_on_hexa_sitl():
@@ -124,7 +129,7 @@ def test_designed_angle_step_flies_on_hexa_sitl():
 
     quiet = {"SIM_SENS_NOISE": 0}
     params = merged_params(quiet)
-    t_rate, ts = _sitl_rate_loop(params)
+    t_rate, ts, u_rate = _sitl_rate_loop(params, output=True)
     form = AngleLoopForm(
         rate_hz=params["SCHED_LOOP_HZ"], rate_max=math.radians(params["ATC_RATE_MAX"])
     )
@@ -135,7 +140,9 @@ def test_designed_angle_step_flies_on_hexa_sitl():
     # that must stay below ATC_OUT_MAX, or the flown step is the saturated one.
     step = math.radians(1.0)
     kd, tf = params["ATC_RAT_RLL_D"], params["ATC_RAT_RLL_D"] * params["ATC_RAT_RLL_MU"]
-    assert kd * d.rate_needed(step) / (tf + ts) < params["ATC_OUT_MAX"]
+    u_per_rad = output_per_rad(d.p, t_rate, form, u_rate)
+    assert u_per_rad == pytest.approx(kd * d.p / (tf + ts), rel=0.05)  # the kick
+    assert u_per_rad * step < params["ATC_OUT_MAX"] < u_per_rad * math.radians(10.0)
     assert d.rate_needed(step) < form.rate_max  # the step flies unlimited
 
     t_step, duration = 1.0, 5.0

@@ -65,6 +65,7 @@ __all__ = [
     "design_angle_loop",
     "discrete_rate_loop",
     "evaluate_angle_gain",
+    "output_per_rad",
 ]
 
 #: Overshoot the design allows by default (%): one point below the 5 % goal for what the
@@ -345,6 +346,33 @@ def evaluate_angle_gain(
         accel_per_rad=accel_per_rad,
         bound=bound,
     )
+
+
+def output_per_rad(
+    p: float,
+    t_rate: control.TransferFunction,
+    form: AngleLoopForm,
+    rate_output: control.LTI,
+    duration: float | None = None,
+) -> float:
+    """Largest |rate-controller output| per radian of angle step at the angle gain ``p``.
+
+    ``rate_output`` is the closed rate loop from rate target to the controller's output,
+    C_r/(1 + C_y·G), discrete at the loop rate. The linear design holds for a step while
+    this times the step stays inside the output limit (hexa-sitl ``ATC_OUT_MAX``): a D on
+    the error turns the rate target's jump P·Δφ into a kick of KD·P·Δφ/(Tf + Ts).
+    """
+    u_tf = _siso(rate_output)
+    if not math.isclose(float(u_tf.dt or 0.0), form.ts, rel_tol=1e-6):
+        raise ValueError(f"the rate loop's output model must run at {form.ts:g} s, got {u_tf.dt}")
+    _, _, rate_target = angle_loops(p, t_rate, form)
+    if duration is None:
+        duration = _horizon(angle_margins(p, t_rate, form).w_gain_cross, form)
+    nr, dr = _poly(rate_target)
+    nu, du = _poly(u_tf)
+    both = control.tf(np.polymul(nr, nu), np.polymul(dr, du), form.ts)
+    u = _step(both, int(math.ceil(duration / form.ts)) + 1)
+    return float(np.max(np.abs(u)))
 
 
 def _why_not(d: AngleDesign, overshoot_max_pct: float, th: Thresholds) -> str:
