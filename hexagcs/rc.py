@@ -131,6 +131,8 @@ class Manual:
         self.tm = telemetry
         self.sticks = Sticks()
         self.sent = 0
+        #: Called with the 18 values of every override sent (who watches for others').
+        self.on_sent: Callable[[list[int]], None] | None = None
         self._task: asyncio.Task | None = None
 
     @property
@@ -146,6 +148,8 @@ class Manual:
             )
         )
         self.sent += 1
+        if self.on_sent is not None:
+            self.on_sent(chans)
 
     def send_once(self) -> None:
         """Send the sticks now."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import secrets
 import signal
 import time
 from collections.abc import Awaitable, Callable, Iterable
@@ -268,9 +269,16 @@ class Vehicle:
         await self.close()
 
 
+#: Sent as ``custom_mode`` of this process's ground-station heartbeats (otherwise unused in
+#: a GCS's heartbeat): two links of one hexagcs (the terminal UI and the campaign it runs)
+#: are one ground station, another hexagcs on the same vehicle is not
+#: (:mod:`hexagcs.campaigns.hold`).
+PROCESS_MARK = secrets.randbits(31) | 1
+
+
 def _gcs_heartbeat() -> Any:
     return M.MAVLink_heartbeat_message(
-        M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3
+        M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, PROCESS_MARK, M.MAV_STATE_ACTIVE, 3
     )
 
 

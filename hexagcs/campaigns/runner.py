@@ -27,6 +27,7 @@ from hexagcs import __version__, jsontext
 from hexagcs.autopilots import profile_by_key
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
+from hexagcs.campaigns.hold import ForeignWatch, busy
 from hexagcs.campaigns.limits import vehicle_problems
 from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
 from hexagcs.errors import (
@@ -204,6 +205,8 @@ class Runner:
         self.path = opts.path or mission.path
         self.manifest = Manifest(self.out, mission, opts.resume)
         self.vehicle: Vehicle | None = None
+        self.foreign: ForeignWatch | None = None  # signs of another ground station
+        self._hover_mode = ""  # the mode the vehicle hovers in between manoeuvres
         self.sitl: LocalSitl | None = None
         self.flight: dict[str, Any] = {}
         self.start_ne = (0.0, 0.0)
@@ -278,6 +281,7 @@ class Runner:
             self.sitl.start()
             address = await self.sitl.wait_ready()
         self.vehicle = await connect(address, timeout=15.0, tlog_path=tlog)
+        self.foreign = ForeignWatch(self.vehicle)
         self.manifest.data["vehicle"] = {
             "address": address if self.opts.address else "local hexa-sitl",
             "speedup": self.opts.speedup if self.opts.address is None else None,
@@ -286,6 +290,8 @@ class Runner:
         self.flight = {"log": None, "tlog": tlog.name, "windows": [], "number": n}
 
     async def _close(self) -> None:
+        if self.foreign is not None:
+            self.foreign.close()
         if self.vehicle is not None:
             with contextlib.suppress(Exception):
                 await self.vehicle.close()
@@ -485,6 +491,7 @@ class Runner:
         target = self.mission.altitude_m
         climb_s = target / 1.0 + 5.0
         for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
+            self.foreign.check("ALT_HOLD")
             await v.arm(progress=self._on_ready_progress)
             # Climb at once: the stick may not be above mid while arming (as ArduPilot),
             # and an armed vehicle left at idle on the ground disarms after DISARM_DELAY
@@ -514,6 +521,7 @@ class Runner:
         self._holding = self.path == "pilot"
         if self.mission.position_hold and self.path == "onboard":
             await self._hold_position()
+        self._hover_mode = t.mode_name
         self._report("settle")
         await self._sleep_vehicle(self.mission.settle_s, "settle")
         # The climb overshoots the target height; an excitation that starts while the
@@ -999,6 +1007,9 @@ class Runner:
                 # Not ours to take over: after a ground station died the vehicle is landing
                 # on its failsafe (or a pilot flies it). Nothing is sent to it.
                 raise VehicleBusyError(busy_message(self.vehicle.telemetry))
+            # Nothing is sent to a vehicle another ground station drives or holds.
+            await self.foreign.listened()
+            self.foreign.check()
             await self._restore_params()
             await self._fetch_missing_logs()
         except HexaError as exc:
@@ -1029,6 +1040,9 @@ class Runner:
                 if self.opts.stop_after is not None and i >= self.opts.stop_after:
                     status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
                     break
+                why = self.foreign.problem(self._hover_mode)
+                if why:
+                    raise CampaignAborted(f"before {man.name}: {busy(why)}")
                 w0 = time.monotonic()
                 win = (
                     await self._fly_onboard(man)

@@ -308,6 +308,13 @@ class Server:
         # failsafe; with signing on, only its signed heartbeats.
         if m.type == M.MAV_TYPE_GCS and peer.signed_ok and self.commands.from_my_gcs(m):
             self.vehicle.gcs_heartbeat(peer.addr)
+        if m.type == M.MAV_TYPE_GCS:
+            # Passed on to the other peers as it came, as ArduPilot routes a broadcast
+            # message to its other links: a ground station hears that another one is there.
+            buf = m.get_msgbuf()
+            for other in self.peers.values():
+                if other is not peer and other.valid:
+                    other.send_bytes(buf)
 
     def _request_data_stream(self, peer: Peer, m: Any) -> None:
         if not mav.targets_us(m.target_system, m.target_component):
