@@ -362,6 +362,9 @@ class Logs:
         """The FTP path of log ``log_id``, or None when logs are not served over FTP."""
         if self.ftp is None:
             return None
+        if self._ftp_names is not None and log_id not in self._ftp_names:
+            # Listed before this log was written (a flight since, on the same link).
+            self._ftp_names = None
         if self._ftp_names is None:
             self._ftp_names = {}
             for d in FTP_LOG_DIRS:

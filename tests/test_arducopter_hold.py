@@ -1,7 +1,11 @@
 """Two ground stations on one real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``): a second link
 (``--serial1``) carries another ground station's heartbeats, which ArduPilot routes to the
 first; hexagcs on the first refuses to fly the vehicle, in one line with exit 8, before it
-sends it anything."""
+sends it anything.
+
+ArduPilot passes a heartbeat on to every link except those it has already heard that
+system and component on: the other ground station here is component 191 (hexagcs is 190;
+another hexagcs, also 255/190, is not passed on, see docs/reliability.md)."""
 
 from __future__ import annotations
 
@@ -42,7 +46,7 @@ class OtherGcs(threading.Thread):
     def __init__(self, port: int) -> None:
         super().__init__(daemon=True)
         self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{port}", source_system=255, source_component=190
+            f"udpin:127.0.0.1:{port}", source_system=255, source_component=191
         )
         self.done = threading.Event()
         self.heard = threading.Event()

@@ -5,6 +5,7 @@ import asyncio
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -93,3 +94,78 @@ def test_gains_upload_remembers_and_restores_the_previous_values(tmp_path):
     assert report["ok"] and before == {"ATC_RAT_RLL_P": 10.0, "ATC_RAT_RLL_D": 20.0}
     assert flown == pytest.approx({"ATC_RAT_RLL_P": 31.0, "ATC_RAT_RLL_D": 4.5})
     assert restored and after == before
+
+
+def _armed_now(watcher) -> bool | None:
+    """Whether the vehicle reports itself armed (None: no heartbeat within 10 s)."""
+    from conftest import M
+
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        if time.monotonic() - watcher.sent > 1.0:
+            # Alive as a peer, but not as a ground station: the failsafe stays the vehicle's.
+            watcher.mav.heartbeat_send(
+                M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0, 0
+            )
+            watcher.sent = time.monotonic()
+        m = watcher.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+        if m is not None and m.get_srcSystem() == 1:
+            return bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    return None
+
+
+@pytest.mark.timeout(900)  # two autotunes' worth of flights and identification
+def test_autotune_resume_continues_a_killed_run(tmp_path):
+    from pymavlink import mavutil
+
+    from hexagcs.errors import EXIT_FILE
+
+    # A longer gap than the shipped mission's, so the kill falls between the manoeuvres.
+    mission = tmp_path / "smoke.toml"
+    mission.write_text(SMOKE.read_text().replace("gap_s = 0.5", "gap_s = 10"))
+    out = tmp_path / "out"
+    manifest = out / "campaign" / "manifest.json"
+    sitl = LocalSitl(speedup=20, state_dir=tmp_path / "vehicle", seed=3)
+    sitl.start()
+    try:
+        address = asyncio.run(sitl.wait_ready())
+        cmd = [sys.executable, "-m", "hexagcs.cli", "--connect", address, "--json", "autotune"]
+        cmd += [str(mission), "--out", str(out), "--robust-samples", "0"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            end = time.monotonic() + 120
+            while time.monotonic() < end and proc.poll() is None:
+                if manifest.exists() and "roll_chirp" in json.loads(manifest.read_text())["done"]:
+                    break
+                time.sleep(0.05)
+            assert proc.poll() is None, proc.communicate()
+            proc.kill()
+        finally:
+            proc.wait(10)
+        # Let the vehicle's failsafe land it, heard by a peer that is no ground station.
+        watcher = mavutil.mavlink_connection(address, source_system=254)
+        watcher.sent = 0.0
+        try:
+            end = time.monotonic() + 120
+            while _armed_now(watcher) is not False:
+                assert time.monotonic() < end, "the vehicle did not land on its failsafe"
+        finally:
+            watcher.close()
+        # Run again without --resume: refused in one line that names it.
+        again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert again.returncode == EXIT_FILE, again.stderr
+        assert "--resume" in again.stderr and len(again.stderr.strip().splitlines()) == 1
+        # With it: the campaign goes on in a second flight, and the rest follows.
+        done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+    finally:
+        sitl.stop()
+    summary = json.loads(done.stdout)
+    assert summary["axes"]["roll"]["kp"] > 0 and summary["axes"]["roll"]["verified"]
+    man = json.loads(manifest.read_text())
+    assert man["status"] == "complete" and man["done"] == ["roll_chirp", "roll_doublet"]
+    assert len(man["flights"]) == 2 and man["restore"] == {}
+    assert (out / "autotune.json").exists()
+    # A result there already: nothing to resume.
+    twice = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=60)
+    assert twice.returncode == 2 and "nothing to resume" in twice.stderr

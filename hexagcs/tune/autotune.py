@@ -30,9 +30,10 @@ from hexagcs import jsontext, paramfile
 from hexagcs.autopilots import HexaSitl, Profile, profile_by_key
 from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.campaigns.datasets import longest_unrecorded_s
+from hexagcs.campaigns.hold import changed_since, holding
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
-from hexagcs.errors import HexaError, RefusedError
+from hexagcs.errors import HexaError, RefusedError, VehicleBusyError
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -234,6 +235,25 @@ async def _upload(
     return report.as_dict(), before
 
 
+async def _check_as_left(
+    address: str, manifest: dict[str, Any], expected: dict[str, float], before: str
+) -> None:
+    """Refuse (exit 8) when the vehicle is no longer as the campaign left it
+    (:func:`hexagcs.campaigns.hold.changed_since`): another ground station flew or retuned it."""
+    from hexagcs.vehicle import connect
+
+    v = await connect(address, timeout=15.0)
+    try:
+        why = await changed_since(v, manifest, expected)
+    finally:
+        await v.close()
+    if why:
+        raise VehicleBusyError(
+            f"before {before}: the vehicle is not as the campaign left it ({why}); another "
+            "ground station had it: nothing was changed, run the autotune again"
+        )
+
+
 async def _restore(address: str, params: dict[str, float]) -> bool:
     from hexagcs.vehicle import connect
 
@@ -372,11 +392,15 @@ async def autotune(
     address: str | None = None,
     progress=None,
     robust_samples: int | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``.
 
     ``robust_samples``: drawn vehicles the designs must hold on before upload (default
-    :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off).
+    :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off). ``resume``
+    continues an interrupted run in ``out``: its campaign as ``campaign run --resume``
+    does, then everything after it again, the verification in a new directory (one left
+    by the interrupted run is kept beside it, as ``verify.interruptedN``).
     """
     from hexagcs.ident.datafiles import read_campaign
     from hexagcs.ident.modelfile import save_model
@@ -388,6 +412,7 @@ async def autotune(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     timings: dict[str, float] = {}
+    hold = contextlib.AsyncExitStack()  # the link kept while identifying
     sitl = None
     if address is None:
         sitl = LocalSitl(speedup="max", state_dir=out / "vehicle", seed=mission.seed)
@@ -397,7 +422,7 @@ async def autotune(
         camp = await run_campaign(
             mission,
             out / "campaign",
-            Options(address=address, progress=progress, sim_truth=sitl is not None),
+            Options(address=address, progress=progress, sim_truth=sitl is not None, resume=resume),
         )
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
@@ -408,6 +433,10 @@ async def autotune(
             )
         timings["campaign_flight_s"] = float(camp.sim_s)
         t1 = time.monotonic()
+        # The vehicle stays held (link and heartbeat up) while it is identified and tuned
+        # on the ground: another hexagcs hears this one and leaves it alone.
+        if sitl is None:
+            await hold.enter_async_context(holding(address))
         data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
         # A local vehicle at --speedup max simulates flat out even on the ground, taking a
         # core that identification needs; it is frozen until the gains go up.
@@ -450,6 +479,7 @@ async def autotune(
         )
         timings["robust_s"] = time.monotonic() - t_gate
         _pause(sitl, False)
+        await hold.aclose()
         gains = {}
         for tu in tunes.values():
             gains.update(tu.params)
@@ -461,12 +491,20 @@ async def autotune(
                     f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
+        flown_params = {n: params[n] for n in gains if n in params}
+        await _check_as_left(address, camp.manifest, flown_params, "uploading gains")
         upload, before = await _upload(address, gains) if gains else ({"ok": True}, {})
+        if resume and (out / "previous.param").exists():
+            # The interrupted run uploaded already: what its file holds came before it.
+            before = {**before, **paramfile.load(out / "previous.param")}
         paramfile.save(out / "previous.param", before, comments=("gains before autotune",))
+        if resume:
+            _keep_interrupted(out / "verify")
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
         flown: dict[str, float] = {}
+        await _check_as_left(address, camp.manifest, gains, "verifying")
         try:
             verified = (
                 await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
@@ -488,6 +526,7 @@ async def autotune(
         for ax, m in verified.items():
             tunes[ax].verified = m
     finally:
+        await hold.aclose()
         if sitl is not None:
             _pause(sitl, False)
             await asyncio.to_thread(sitl.stop)
@@ -504,6 +543,16 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def _keep_interrupted(path: Path) -> None:
+    """Move a directory an interrupted run left aside (``NAME.interruptedN``)."""
+    if not path.exists():
+        return
+    n = 1
+    while path.with_name(f"{path.name}.interrupted{n}").exists():
+        n += 1
+    path.rename(path.with_name(f"{path.name}.interrupted{n}"))
 
 
 def _ident_and_tune_for(

@@ -23,7 +23,11 @@ def run_autotune(args: argparse.Namespace) -> int:
     else:
         out = Path(args.out)
     if (out / "autotune.json").exists():
-        raise UsageError(f"{out} already holds an autotune result; choose another --out")
+        raise UsageError(
+            f"{out} already holds an autotune result (nothing to resume); choose another --out"
+        )
+    if args.resume and not (out / "campaign" / "manifest.json").exists():
+        raise UsageError(f"{out}: no autotune to resume (no campaign there); run without --resume")
     printer = _Printer(args.quiet or args.json)
     try:
         summary = asyncio.run(
@@ -33,6 +37,7 @@ def run_autotune(args: argparse.Namespace) -> int:
                 address=args.connect,
                 progress=printer,
                 robust_samples=args.robust_samples,
+                resume=args.resume,
             )
         )
     finally:
@@ -91,6 +96,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out", metavar="DIR", help="result directory (default: runs/MISSION-YYYYmmdd-HHMMSS)"
     )
     p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted autotune in --out: its campaign where it stopped, "
+        "then identification, tuning, upload and a new verification flight",
+    )
     p.add_argument(
         "--robust-samples",
         type=int,
