@@ -33,7 +33,7 @@ GCS_HEARD_S = 3.0
 #: Wall seconds to listen after connecting before saying nobody else is there.
 LISTEN_S = 1.5
 #: Wall seconds of our own overrides remembered, to recognise them in RC_CHANNELS.
-SENT_WINDOW_S = 3.0
+SENT_WINDOW_S = 5.0
 #: Wall seconds an override must have been ours before RC_CHANNELS is held to it (the
 #: report before it took effect showed the radio's value).
 OVERRIDE_SETTLE_S = 0.5
@@ -41,7 +41,9 @@ OVERRIDE_SETTLE_S = 0.5
 PWM_TOLERANCE = 2
 #: Reports of a stick channel at a value we never sent (since our override began) before
 #: it is another's override.
-FOREIGN_REPORTS = 2
+FOREIGN_REPORTS = 3
+#: Reported values that are a stick's (anything else, 0 or 65535 included, says no input).
+PWM_VALID = (800, 2200)
 
 
 def busy(detail: str) -> VehicleBusyError:
@@ -68,6 +70,8 @@ class ForeignWatch:
         self._sent: deque[tuple[float, tuple[int, ...]]] = deque()
         self._since: dict[int, float] = {}  # channel index → wall time our streak began
         self._foreign: dict[int, int] = {}  # channel index → reports at a foreign value
+        self._last: list[int] = []  # the last RC_CHANNELS values
+        self._before: dict[int, int] = {}  # channel index → its value before our streak
         self.foreign_rc: tuple[int, int] | None = None  # (channel, µs) last seen
         self._sub = vehicle.conn.subscribe(self._on_message, ("HEARTBEAT", "RC_CHANNELS"))
         vehicle.manual.on_sent = self._on_sent
@@ -96,13 +100,17 @@ class ForeignWatch:
             self._sent.popleft()
         for i, v in enumerate(chans):
             if 0 < v < 65535:
-                self._since.setdefault(i, now)
+                if i not in self._since:
+                    self._since[i] = now
+                    # A report from before the override reached the vehicle shows this.
+                    self._before[i] = self._last[i] if i < len(self._last) else 0
             elif v == 0:
                 self._since.pop(i, None)  # released to the radio
                 self._foreign.pop(i, None)
 
     def _check_rc(self, reported: list[int]) -> None:
         now = time.monotonic()
+        self._last = reported
         for i, since in self._since.items():
             if i >= len(reported) or now - since < OVERRIDE_SETTLE_S:
                 continue
@@ -110,6 +118,8 @@ class ForeignWatch:
             if not ours:
                 continue
             value = reported[i]
+            if not PWM_VALID[0] <= value <= PWM_VALID[1] or value == self._before.get(i):
+                continue
             if any(abs(value - x) <= PWM_TOLERANCE for x in ours):
                 continue  # ours (another's stream interleaves with it: not reset)
             self._foreign[i] = self._foreign.get(i, 0) + 1
