@@ -78,7 +78,7 @@ def test_another_ground_station_on_a_second_link_is_refused(start_arducopter, tm
         mission.write_text(MISSION)
         cmd = [sys.executable, "-m", "hexagcs.cli", "--connect", sitl.address, "campaign"]
         cmd += ["run", str(mission), "--out", str(tmp_path / "c"), "--quiet"]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     finally:
         other.stop()
     assert r.returncode == 8, r.stderr

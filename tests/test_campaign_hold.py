@@ -28,7 +28,7 @@ from hexagcs.vehicle import connect
 
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 SETTINGS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "DISARM_DELAY", "SID_AXIS", "SID_POSHOLD")
-LOITER = 5
+ALT_HOLD = 2
 
 
 def _address(sitl) -> str:
@@ -106,7 +106,7 @@ class Intruder(threading.Thread):
         if self.done.is_set():
             return
         if self.what == "mode":
-            self.client.set_mode(LOITER)
+            self.ack = self.client.set_mode(ALT_HOLD)
             self.acted = True
             return
         while not self.done.wait(0.02):
@@ -120,7 +120,7 @@ class Intruder(threading.Thread):
 
 @pytest.mark.parametrize(
     ("what", "said"),
-    [("rc", "RC channel 3 at 1580 µs"), ("mode", "mode LOITER, commanded ALT_HOLD")],
+    [("rc", "RC channel 3 at 1580 µs"), ("mode", "mode ALT_HOLD, commanded LOITER")],
 )
 def test_another_ground_station_driving_stops_the_campaign_before_its_next_manoeuvre(
     start_sitl, tmp_path, what, said
@@ -129,7 +129,7 @@ def test_another_ground_station_driving_stops_the_campaign_before_its_next_manoe
     _listener(sitl).close()  # started and answering
     # A longer gap than the shipped mission's: the intruder acts in it.
     src = tmp_path / "smoke.toml"
-    src.write_text(SMOKE.read_text().replace("gap_s = 0.5", "gap_s = 30"))
+    src.write_text(SMOKE.read_text().replace("gap_s = 0.5", "gap_s = 10"))
     mission = load_mission(src)
     out = tmp_path / "c"
     intruder = Intruder(sitl, out / "manifest.json", what)
