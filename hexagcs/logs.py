@@ -387,6 +387,9 @@ class Logs:
             return None
         if self.ftp_layout == "ulog":
             return await self._ftp_ulog_path(entry or await self.entry(log_id))
+        if self._ftp_names is not None and log_id not in self._ftp_names:
+            # Listed before this log was written (a flight since, on the same link).
+            self._ftp_names = None
         if self._ftp_names is None:
             self._ftp_names = {}
             for d in FTP_LOG_DIRS:

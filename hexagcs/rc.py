@@ -151,6 +151,8 @@ class Manual:
         self.sent = 0
         #: "rc_override" or "manual_control" (the autopilot's profile sets it).
         self.protocol = "rc_override"
+        #: Called with the 18 values of every override sent (who watches for others').
+        self.on_sent: Callable[[list[int]], None] | None = None
         self._task: asyncio.Task | None = None
 
     @property
@@ -166,6 +168,8 @@ class Manual:
             )
         )
         self.sent += 1
+        if self.on_sent is not None:
+            self.on_sent(chans)
 
     def send_manual_control(self, x: int, y: int, z: int, r: int) -> None:
         """Send one MANUAL_CONTROL with these axes (no buttons)."""

@@ -30,9 +30,10 @@ from hexagcs import jsontext, paramfile
 from hexagcs.autopilots import HexaSitl, Profile, profile_by_key
 from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.campaigns.datasets import longest_unrecorded_s
+from hexagcs.campaigns.hold import changed_since, holding
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
-from hexagcs.errors import HexaError, RefusedError
+from hexagcs.errors import HexaError, RefusedError, VehicleBusyError
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -232,14 +233,15 @@ def doublet_from_dataset(
 
 
 async def _upload(
-    address: str, params: dict[str, float], out: Path
+    address: str, params: dict[str, float], out: Path, keep_previous: bool = False
 ) -> tuple[dict[str, Any], dict[str, float]]:
     """Upload ``params``; returns the report and the values they replaced.
 
     The values replaced are on disk (``out/previous.param``, with the record of the upload,
     :func:`hexagcs.uploads.begin`) before the first PARAM_SET, so a ground station killed
     half-way leaves what a later run needs to notice and undo it. An upload the vehicle
-    refused in part is undone.
+    refused in part is undone. ``keep_previous``: an existing ``previous.param`` (an
+    interrupted run's, which came before its upload) wins over what the vehicle has now.
     """
     from hexagcs import uploads
     from hexagcs.vehicle import connect
@@ -247,6 +249,8 @@ async def _upload(
     v = await connect(address, timeout=15.0)
     try:
         before = {name: await v.param.get(name) for name in params}
+        if keep_previous and (out / "previous.param").exists():
+            before = {**before, **paramfile.load(out / "previous.param")}
         key = uploads.vehicle_key(v.target_system, v.target_component)
         uploads.begin(out, key, before, params, "gains before autotune")
         report = await v.param.upload(params)
@@ -267,6 +271,25 @@ async def _upload(
         )
         raise RefusedError(f"gains refused by the vehicle: {bad}; {back}")
     return report.as_dict(), before
+
+
+async def _check_as_left(
+    address: str, manifest: dict[str, Any], expected: dict[str, float], before: str
+) -> None:
+    """Refuse (exit 8) when the vehicle is no longer as the campaign left it
+    (:func:`hexagcs.campaigns.hold.changed_since`): another ground station flew or retuned it."""
+    from hexagcs.vehicle import connect
+
+    v = await connect(address, timeout=15.0)
+    try:
+        why = await changed_since(v, manifest, expected)
+    finally:
+        await v.close()
+    if why:
+        raise VehicleBusyError(
+            f"before {before}: the vehicle is not as the campaign left it ({why}); another "
+            "ground station had it: nothing was changed, run the autotune again"
+        )
 
 
 async def _restore(address: str, params: dict[str, float]) -> bool:
@@ -290,12 +313,31 @@ async def upload_and_verify(
     designs: dict[str, dict[str, list[float]]],
     profile: Profile | None,
     flown: dict[str, float] | None = None,
+    *,
+    manifest: dict[str, Any] | None = None,
+    flown_params: dict[str, float] | None = None,
+    resume: bool = False,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
     lost link, a step that measured nothing) puts the previous gains back before the
-    error is raised."""
-    upload, before = await _upload(address, gains, out) if gains else ({"ok": True}, {})
+    error is raised.
+
+    With the campaign's ``manifest``, the vehicle must still be as the campaign left it
+    (``flown_params``: the gains it flew with) before the upload, and carry ``gains``
+    before the verification (:func:`_check_as_left`). ``resume``: an interrupted run's
+    ``previous.param`` holds the gains from before any upload and is kept, and its
+    verification is moved aside.
+    """
+    if manifest is not None:
+        await _check_as_left(address, manifest, flown_params or {}, "uploading gains")
+    upload, before = (
+        await _upload(address, gains, out, keep_previous=resume) if gains else ({"ok": True}, {})
+    )
+    if resume:
+        _keep_interrupted(out / "verify")
+    if manifest is not None:
+        await _check_as_left(address, manifest, gains, "verifying")
     try:
         verified = (
             await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
@@ -459,11 +501,15 @@ async def autotune(
     address: str | None = None,
     progress=None,
     robust_samples: int | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``.
 
     ``robust_samples``: drawn vehicles the designs must hold on before upload (default
-    :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off).
+    :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off). ``resume``
+    continues an interrupted run in ``out``: its campaign as ``campaign run --resume``
+    does, then everything after it again, the verification in a new directory (one left
+    by the interrupted run is kept beside it, as ``verify.interruptedN``).
     """
     from hexagcs.ident.datafiles import read_campaign
     from hexagcs.ident.modelfile import save_model
@@ -475,6 +521,7 @@ async def autotune(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     timings: dict[str, float] = {}
+    hold = contextlib.AsyncExitStack()  # the link kept while identifying
     sitl = None
     if address is None:
         sitl = LocalSitl(speedup="max", state_dir=out / "vehicle", seed=mission.seed)
@@ -488,7 +535,7 @@ async def autotune(
         camp = await run_campaign(
             mission,
             out / "campaign",
-            Options(address=address, progress=progress, sim_truth=sitl is not None),
+            Options(address=address, progress=progress, sim_truth=sitl is not None, resume=resume),
         )
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
@@ -499,6 +546,10 @@ async def autotune(
             )
         timings["campaign_flight_s"] = float(camp.sim_s)
         t1 = time.monotonic()
+        # The vehicle stays held (link and heartbeat up) while it is identified and tuned
+        # on the ground: another hexagcs hears this one and leaves it alone.
+        if sitl is None:
+            await hold.enter_async_context(holding(address))
         data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
         # A local vehicle at --speedup max simulates flat out even on the ground, taking a
         # core that identification needs; it is frozen until the gains go up.
@@ -541,6 +592,7 @@ async def autotune(
         )
         timings["robust_s"] = time.monotonic() - t_gate
         _pause(sitl, False)
+        await hold.aclose()
         gains = {}
         for tu in tunes.values():
             gains.update(tu.params)
@@ -552,12 +604,22 @@ async def autotune(
                     f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
+        flown_params = {n: params[n] for n in gains if n in params}
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
         flown: dict[str, float] = {}
         upload, verified = await upload_and_verify(
-            address, gains, out, axes, designs, profile, flown
+            address,
+            gains,
+            out,
+            axes,
+            designs,
+            profile,
+            flown,
+            manifest=camp.manifest,
+            flown_params=flown_params,
+            resume=resume,
         )
         timings["verify_s"] = time.monotonic() - t2
         if "flight_s" in flown:
@@ -565,6 +627,7 @@ async def autotune(
         for ax, m in verified.items():
             tunes[ax].verified = m
     finally:
+        await hold.aclose()
         if sitl is not None:
             _pause(sitl, False)
             await asyncio.to_thread(sitl.stop)
@@ -581,6 +644,16 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def _keep_interrupted(path: Path) -> None:
+    """Move a directory an interrupted run left aside (``NAME.interruptedN``)."""
+    if not path.exists():
+        return
+    n = 1
+    while path.with_name(f"{path.name}.interrupted{n}").exists():
+        n += 1
+    path.rename(path.with_name(f"{path.name}.interrupted{n}"))
 
 
 def _ident_and_tune_for(
