@@ -231,3 +231,20 @@ def test_ardupilot_autotune_ends_on_each_of_its_failures_as_on_success():
         "AutoTune: Twitch Size Determination Failed",
     ):
         assert autotune_ended([*going, last]), last
+
+
+def test_three_autotunes_in_a_row_keep_the_derivative_filter():
+    from hexagcs.tune.pipeline import tune_axis
+    from hexagcs.tune.plant import Plant
+
+    # the SITL hexarotor's roll as identified; each design starts from the vehicle as the
+    # one before left it (its FLTD), as repeated autotunes of one vehicle do
+    plant = Plant([46822.0], [1.0, 132.1, 269.2], 0.004)
+    settings = {"fltd_hz": 20.0, "fltt_hz": 20.0, "flte_hz": 0.0}
+    seen = []
+    for _ in range(3):
+        tu = tune_axis("roll", plant, AC_LOOP, autopilot="arducopter", settings=settings)
+        seen.append((tu.params["ATC_RAT_RLL_FLTD"], tu.kp, tu.lam))
+        settings = {**settings, "fltd_hz": tu.params["ATC_RAT_RLL_FLTD"]}
+    assert seen[0] == seen[1] == seen[2]
+    assert seen[0][0] in (20.0, 40.0)

@@ -80,12 +80,14 @@ def test_only_arducopter_shapes_its_targets():
     assert set(target_shaping("arducopter", "roll", plant)[0]) == {"ATC_ACCEL_R_MAX"}
 
 
-def test_derivative_filter_choices_start_with_the_vehicles():
+def test_derivative_filter_choices_do_not_follow_the_vehicles():
     assert derivative_filter_choices(20.0, 400.0, "roll") == [20.0, 40.0]
     assert derivative_filter_choices(None, 400.0, "pitch") == [20.0, 40.0]
-    assert derivative_filter_choices(60.0, 400.0, "roll") == [60.0, 100.0]  # ≤ a quarter
+    # a value an earlier design chose does not move the choices (no 40 → 80 → 100 Hz)
+    assert derivative_filter_choices(40.0, 400.0, "roll") == [20.0, 40.0]
+    assert derivative_filter_choices(80.0, 400.0, "roll") == [20.0, 40.0]
+    assert derivative_filter_choices(20.0, 120.0, "roll") == [20.0, 30.0]  # ≤ a quarter
     assert derivative_filter_choices(0.0, 400.0, "yaw") == [0.0]  # off stays off
-    assert derivative_filter_choices(150.0, 400.0, "roll") == [150.0]
     choices = settings_choices("arducopter", {"fltd_hz": 20.0, "flte_hz": 0.0}, 400.0, "roll")
     assert choices == [{"fltd_hz": 20.0, "flte_hz": 0.0}, {"fltd_hz": 40.0, "flte_hz": 0.0}]
     assert settings_choices("px4", {"ff": 0.1}, 400.0, "roll") == [{"ff": 0.1}]

@@ -228,22 +228,26 @@ class ACPID(RateController):
         return error_filtered_plant(plant, self.gains.flte_hz)
 
 
-#: Derivative filter cut-offs the design may fly, as factors of the vehicle's FLTD: its own
-#: first, then twice it. The filter's lag is what holds the loop's phase margin at the
-#: faster pole pairs (on the SITL hexarotor at 20 Hz, 32 rad/s was the fastest pair with
-#: 50° as flown; at 40 Hz, 40 rad/s), while the gyro filter before it (INS_GYRO_FILTER)
-#: still takes the noise the D term would amplify.
+#: Derivative filter cut-offs the design may fly, as factors of ArduCopter's default FLTD
+#: for the axis (20 Hz): the default first, then twice it. The filter's lag is what holds
+#: the loop's phase margin at the faster pole pairs (on the SITL hexarotor at 20 Hz,
+#: 32 rad/s was the fastest pair with 50° as flown; at 40 Hz, 40 rad/s), while the gyro
+#: filter before it (INS_GYRO_FILTER) still takes the noise the D term would amplify.
+#: The choices never start from the vehicle's own FLTD: a design that took twice the
+#: vehicle's value made every autotune double it again (20, 40, 80, 100 Hz) on one model.
 FLTD_FACTORS = (1.0, 2.0)
 #: Highest derivative filter cut-off, as a share of the loop rate.
 FLTD_MAX_PER_LOOP_RATE = 0.25
 
 
 def derivative_filter_choices(fltd_hz: float | None, rate_hz: float, axis: str) -> list[float]:
-    """The FLTD values (Hz) a design may fly, the vehicle's (``fltd_hz``; None: the
-    default for the axis) first; a filter that is off (0) stays off."""
-    base = DEFAULT_GAINS[axis_name(axis)].fltd_hz if fltd_hz is None else float(fltd_hz)
-    if base <= 0.0:
-        return [base]
+    """The FLTD values (Hz) a design may fly: :data:`FLTD_FACTORS` of ArduCopter's default
+    for the axis, at most :data:`FLTD_MAX_PER_LOOP_RATE` of the loop rate ``rate_hz``. The
+    vehicle's value ``fltd_hz`` only matters when it is 0: a filter switched off stays off.
+    The same model thus gets the same filter however often it is tuned."""
+    if fltd_hz is not None and float(fltd_hz) <= 0.0:
+        return [0.0]
+    base = DEFAULT_GAINS[axis_name(axis)].fltd_hz
     top = FLTD_MAX_PER_LOOP_RATE * rate_hz
     out: list[float] = []
     for f in FLTD_FACTORS:
