@@ -40,6 +40,7 @@ from hexagcs.tune.dominant_poles import DominantPoleDesign, design
 from hexagcs.tune.gains import onboard_gains, refusals
 from hexagcs.tune.margins import flown_margins
 from hexagcs.tune.plant import Plant
+from hexagcs.tune.reduce import reduce_and_tune, truth_error
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
 OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
@@ -136,6 +137,12 @@ class AxisTune:
         Why the axis has no result at all (identification failed); empty otherwise.
     verified : dict
         What the verification flight measured (filled by autotune).
+    design_model : str
+        The model the poles were placed on: :attr:`model`, or its low-order reduction
+        (:mod:`hexagcs.tune.reduce`) when the full model had no feasible design.
+    reduction : dict
+        That reduction (``Reduction.as_dict``, with its error against the truth where the
+        simulator knows it); empty when the design is on the identified model itself.
     closed_loop : dict
         The designed closed loop Gc(s) of (6.3), ``{"num", "den"}``.
     design, check, controller : DominantPoleDesign, CheckReport, RateController or None
@@ -163,6 +170,8 @@ class AxisTune:
     error: str = ""
     verified: dict[str, float] = field(default_factory=dict)
     closed_loop: dict[str, list[float]] = field(default_factory=dict)
+    design_model: str = ""
+    reduction: dict[str, Any] = field(default_factory=dict)
     design: DominantPoleDesign | None = field(default=None, repr=False, metadata=_LOCAL)
     check: CheckReport | None = field(default=None, repr=False, metadata=_LOCAL)
     controller: RateController | None = field(default=None, repr=False, metadata=_LOCAL)
@@ -368,6 +377,7 @@ def tune_axis(
     lam: complex | None = None,
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
+    check_plant: Plant | None = None,
 ) -> AxisTune:
     """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
     pair on the grid that passes the checks (phase and gain margin as flown, flown step
@@ -382,11 +392,16 @@ def tune_axis(
     and the simulation rate; ``settings`` what the vehicle's controller keeps besides the
     gains (:func:`_grid_designs`). ``overshoot_max``: the axis's design target for the
     flown step (an autopilot profile's ``design_overshoot_max``); a pair that passes
-    everything else but overshoots more is used only when none keeps it, with a warning."""
+    everything else but overshoots more is used only when none keeps it, with a warning.
+    ``check_plant``: the model the checks fly the designs against when ``cont`` is a
+    reduction of it (:mod:`hexagcs.tune.reduce`); default ``cont`` itself."""
     plant = as_continuous(cont)
+    checked = plant if check_plant is None else as_continuous(check_plant)
     if lam is not None:
         try:
-            return design_at(axis, plant, lam, m, loop)
+            return design_at(
+                axis, checked, lam, m, loop, design_plant=None if check_plant is None else plant
+            )
         except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             # Numerical trouble with an odd model is a result to show, not a crash.
             why = str(exc) if isinstance(exc, HexaError) else f"{type(exc).__name__}: {exc}"
@@ -410,7 +425,7 @@ def tune_axis(
     bounded = math.isfinite(overshoot_max)
     limit = 2 * FULL_CHECKS if bounded else FULL_CHECKS
     for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
-        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, plant, loop)
+        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop)
         if not math.isfinite(pm):
             continue
         if best_pm is None or pm > best_pm[1]:
@@ -444,7 +459,7 @@ def tune_axis(
             warnings=["no dominant pole pair on the grid gave gains the vehicle accepts"],
         )
     d, ctl = chosen
-    out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
+    out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, checked)
     if bound_warning:
         out.warnings.append(bound_warning)
     return out
@@ -560,6 +575,24 @@ def tune_from_models(
         return _named(AxisTune(axis, warnings=[warning], source=source), best), best
     plants = [(model, model.continuous) for model in ranked if model.continuous is not None]
     m_grid = _m_grid(m)
+
+    def tune_axis_for(m_try: float) -> Callable[..., AxisTune]:
+        def run(cont, check_plant):
+            return tune_axis(
+                axis,
+                cont,
+                loop,
+                m_try,
+                omega_max,
+                autopilot,
+                lam=lam,
+                settings=settings,
+                overshoot_max=overshoot_max,
+                check_plant=check_plant,
+            )
+
+        return run
+
     fallback = None  # the first feasible design
     with_margin = None  # the first with the phase margin but a wild designed step
     good: list[tuple[AxisTune, Any]] = []  # designs with the margin and a calm step
@@ -579,6 +612,11 @@ def tune_from_models(
                 settings=settings,
                 overshoot_max=overshoot_max,
             )
+            if not tu.params and model is best:
+                # The best model explains the data but the −mα rule cannot place its slow
+                # poles and zeros: design on its low-order reduction over the band that
+                # matters, before any worse model (§6.1).
+                tu = reduce_and_tune(axis, model, OMEGA_GRIDS[autopilot], tu, tune_axis_for(m_try))
             if not tu.params:
                 last_refusal = tu.warnings[-1] if tu.warnings else ""
                 continue
@@ -751,6 +789,8 @@ def _named(tu: AxisTune, model) -> AxisTune:
     """Name the model ``tu`` was designed on (or, without a design, the best one)."""
     tu.model = model.name
     tu.fit = model.fit_sim
+    if not tu.design_model:
+        tu.design_model = model.name
     return tu
 
 
@@ -836,6 +876,10 @@ def ident_and_tune(
     }
     if used.name in r.unstable_notes:
         row["unstable"] = r.unstable_notes[used.name]
+    if tu.reduction and truth is not None:
+        tu.reduction["error_vs_truth"] = truth_error(as_continuous(tu.reduction["plant"]), truth)
+    row["design_model"] = tu.design_model or used.name
+    row["design_truth"] = (tu.reduction or {}).get("error_vs_truth", row["truth"])
     return tu, used, row
 
 
