@@ -601,17 +601,7 @@ def tune_from_models(
         for model, cont in plants:
             if good and model.fit_sim < good[0][1].fit_sim - near_fit_pct(good[0][1].fit_sim):
                 continue
-            tu = tune_axis(
-                axis,
-                cont,
-                loop,
-                m_try,
-                omega_max,
-                autopilot,
-                lam=lam,
-                settings=settings,
-                overshoot_max=overshoot_max,
-            )
+            tu = tune_axis_for(m_try)(cont, None)
             if not tu.params and model is best:
                 # The best model explains the data but the −mα rule cannot place its slow
                 # poles and zeros: design on its low-order reduction over the band that
