@@ -11,13 +11,14 @@ pipeline autotune and the terminal UI take when the pole pair is given.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
 from hexagcs import jsontext, paramfile, qgcparams
-from hexagcs.errors import FileFormatError, UsageError
+from hexagcs.errors import FileFormatError, RefusedError, UsageError
 from hexagcs.tune.analysis import StepMetrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, enforce
 from hexagcs.tune.controllers import (
@@ -30,9 +31,11 @@ from hexagcs.tune.controllers import (
 )
 from hexagcs.tune.dominant_poles import DominantPoleDesign, parse_pole
 from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
+from hexagcs.tune.gates import fit_gate, gain_gate, model_fit, step_gate
 from hexagcs.tune.margins import Margins
 from hexagcs.tune.pipeline import design_at
 from hexagcs.tune.plant import Plant, load_model
+from hexagcs.tune.pole_choice import choose_pole
 from sitl.fileio import atomic_write_text
 
 
@@ -52,7 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--delay", type=float, metavar="TD", help="time delay in s (overrides the model's)"
     )
     p.add_argument(
-        "--pole", required=True, metavar="-A+Bj", help="desired pole λ, e.g. --pole=-2+4j"
+        "--pole",
+        metavar="-A+Bj",
+        help="desired pole λ, e.g. --pole=-2+4j (default: chosen as autotune does, the "
+        "fastest pair of its grid that keeps the margin and the step as flown)",
     )
     p.add_argument("--m", type=float, default=3.0, help="other poles left of s = -m·α (default 3)")
     p.add_argument("--kp", type=float, help="use this KP instead of the smallest one")
@@ -135,7 +141,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="write the gains: a .param file (hexa-sitl, arducopter) or a QGroundControl "
         "parameter file (px4)",
     )
-    p.add_argument("--strict", action="store_true", help="refuse (exit 4) when a check warns")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse (exit 4, nothing written) when a check warns or a gate autotune holds "
+        "fails (model fit, sign and range of every gain, a step that rises)",
+    )
     p.set_defaults(func=run)
 
 
@@ -376,6 +387,21 @@ def _flown(args: argparse.Namespace, plant: Plant, axis: str) -> dict:
     }
 
 
+def _settings(args: argparse.Namespace) -> dict[str, float]:
+    """What the autopilot's controller keeps besides P, I and D, as the options give it
+    (the grid search of :func:`~hexagcs.tune.pole_choice.choose_pole` takes them)."""
+    given = {
+        "fltt_hz": args.fltt,
+        "flte_hz": args.flte,
+        "fltd_hz": args.fltd,
+        "imax": args.imax,
+        "ff": args.ff or None,
+    }
+    if args.autopilot == "px4":
+        given["dgyro_cutoff_hz"] = args.dgyro
+    return {k: float(v) for k, v in given.items() if v is not None}
+
+
 def _refuse_non_finite(args: argparse.Namespace) -> None:
     # argparse's float() takes "nan" and "inf": as gains or poles they would only surface
     # later as a failed eigenvalue computation.
@@ -390,26 +416,44 @@ def run(args: argparse.Namespace) -> int:
     _refuse_non_finite(args)
     plant, model_axis = _plant(args)
     axis = axis_name(args.axis or model_axis or "roll")
-    lam = parse_pole(args.pole)
+    lam = parse_pole(args.pole) if args.pole is not None else None
+    if lam is None and args.kp is not None:
+        raise UsageError("--kp needs --pole: the pole chosen without one comes with its KP")
     if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
         raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
     loop = _loop(args, axis)
-    tu = design_at(
-        axis,
-        plant,
-        lam,
-        args.m,
-        loop,
-        kp=args.kp,
-        design_plant=design_plant(args.autopilot, plant, axis, args.flte),
-        controller=lambda d: _controller(args, d, axis, loop),
-    )
+    fit_refusal = fit_gate(model_fit(args.model))
+    if args.strict and fit_refusal:
+        raise RefusedError(f"design refused (--strict): {fit_refusal[0]}")
+    chosen = ""
+    if lam is None:
+        tu, chosen = choose_pole(axis, plant, loop, args.m, args.autopilot, _settings(args))
+    else:
+        tu = design_at(
+            axis,
+            plant,
+            lam,
+            args.m,
+            loop,
+            kp=args.kp,
+            design_plant=design_plant(args.autopilot, plant, axis, args.flte),
+            controller=lambda d: _controller(args, d, axis, loop),
+        )
     d, report, ctl, params = tu.design, tu.check, tu.controller, tu.params
+    gates = (
+        fit_refusal
+        + gain_gate(d.kp, ctl.refusals(axis))
+        + step_gate(report.flown_step)
+    )
+    report = dataclasses.replace(report, warnings=(*gates, *report.warnings))
     enforce(report, args.strict)
 
     res = result_dict(d, report, axis, params)
     res["rate_hz"] = ctl.rate_hz
     res["autopilot"] = args.autopilot
+    res["gates_failed"] = gates
+    if chosen:
+        res["pole_choice"] = chosen
     if args.log:
         res["log"] = _flown(args, plant, axis)
     written: list[str] = []
@@ -431,5 +475,5 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(jsontext.dumps(res))
     else:
-        print(_text(res, d, report, written))
+        print(("\n".join([chosen, ""]) if chosen else "") + _text(res, d, report, written))
     return 0

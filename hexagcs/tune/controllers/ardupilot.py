@@ -89,6 +89,15 @@ DEFAULT_GAINS = {
 }
 
 
+#: ArduCopter's documented ranges of the rate gains (AC_AttitudeControl_Multi's
+#: parameter table), per axis: P, I, D.
+DOCUMENTED_RANGES = {
+    "roll": {"P": (0.01, 0.5), "I": (0.01, 2.0), "D": (0.0, 0.05)},
+    "pitch": {"P": (0.01, 0.5), "I": (0.01, 2.0), "D": (0.0, 0.05)},
+    "yaw": {"P": (0.1, 2.5), "I": (0.01, 1.0), "D": (0.0, 0.02)},
+}
+
+
 def gains_from_params(params: Mapping[str, float], axis: str) -> ACPIDGains:
     """One axis's AC_PID gains from a parameter set (missing names: ArduCopter's defaults)."""
     x = axis_code(axis)
@@ -222,6 +231,11 @@ class ACPID(RateController):
         out = super().refusals(axis)
         if self.gains.imax > self.out_max:
             out.append(f"IMAX {self.gains.imax:g} above the output range ±{self.out_max:g}")
+        x = axis_code(axis)
+        for sfx, (lo, hi) in DOCUMENTED_RANGES[axis_name(axis)].items():
+            v = getattr(self.gains, SUFFIXES[sfx])
+            if not lo <= v <= hi:
+                out.append(f"ATC_RAT_{x}_{sfx} = {v:.4g} outside ArduCopter's range {lo:g}-{hi:g}")
         return out
 
     def design_plant(self, plant: Plant) -> Plant:
