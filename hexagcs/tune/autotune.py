@@ -33,6 +33,7 @@ from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
+from hexagcs.tune.advice import advise, design_vs_flight, doublet_text
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -496,7 +497,7 @@ async def autotune(
         "mission": mission.name,
         "autopilot": profile.label,
         "ident": ident_rows,
-        "axes": {ax: tu.as_dict() for ax, tu in tunes.items()},
+        "axes": {ax: axis_summary(tu) for ax, tu in tunes.items()},
         "upload": upload,
         "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},
@@ -504,6 +505,16 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def axis_summary(tu: AxisTune) -> dict[str, Any]:
+    """One axis of ``autotune.json``: the tune, its warnings with what to do, and the
+    design against the flight (:func:`hexagcs.tune.advice.design_vs_flight`)."""
+    d = tu.as_dict()
+    d["warnings"] = [advise(w) for w in tu.warnings]
+    d["identified_model"] = tu.model
+    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified)
+    return d
 
 
 def _ident_and_tune_for(
@@ -572,6 +583,37 @@ def robust_lines(gate: dict[str, Any] | None) -> list[str]:
     return lines
 
 
+def design_lines(summary: dict[str, Any]) -> list[str]:
+    """Per axis: the model identified, the model designed on (with the reduction's error),
+    designed against flown step, and the verdict."""
+    lines = []
+    for ax, a in summary["axes"].items():
+        row = summary.get("ident", {}).get(ax, {})
+        red = a.get("reduction") or {}
+        err = ""
+        if red:
+            e = red.get("error_vs_identified", {})
+            err = (
+                f" ({e.get('max_mag_err_db', math.nan):.2f} dB / "
+                f"{e.get('max_phase_err_deg', math.nan):.1f}° from it"
+            )
+            t = red.get("error_vs_truth")
+            if t:
+                err += (
+                    f", {t['max_mag_err_db']:.2f} dB / {t['max_phase_err_deg']:.1f}° from "
+                    "the truth over 0.3–4 Hz"
+                )
+            err += ")"
+        dv = a.get("design_vs_flight") or {}
+        v = a.get("verified") or {}
+        lines.append(
+            f"- **{ax}** identified {a.get('model') or '–'} (best fit "
+            f"{row.get('best_fit', '–')}), designed on {a.get('design_model') or '–'}{err}: "
+            f"{dv.get('verdict', 'not verified')}; {doublet_text(v.get('doublet_design_fit_pct'))}"
+        )
+    return lines + ([""] if lines else [])
+
+
 def write_report(summary: dict[str, Any], out: Path) -> Path:
     """One Markdown page: models, designs, checks and verification side by side."""
     lines = [f"# Autotune report: {summary['mission']}", ""]
@@ -612,6 +654,7 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
             f"{f(v.get('doublet_peak_ratio'))}, {f(v.get('doublet_design_fit_pct'))} |"
         )
     lines.append("")
+    lines += design_lines(summary)
     for ax, row in summary.get("ident", {}).items():
         choice = row.get("choice") or {}
         if choice.get("reason"):

@@ -12,6 +12,7 @@ from hexagcs import jsontext
 from hexagcs.campaigns.cli import _Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
+from hexagcs.tune.advice import doublet_text
 from hexagcs.tune.autotune import autotune, verify
 
 
@@ -47,8 +48,10 @@ def run_autotune(args: argparse.Namespace) -> int:
         print(
             f"  {ax:5s} KP {a['kp']:.4g} KI {a['ki']:.4g} KD {a['kd']:.4g} | designed "
             f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, verified "
-            f"{v.get('overshoot_pct', float('nan')):.1f} %; doublet as designed "
-            f"{v.get('doublet_design_fit_pct', float('nan')):.0f} %"
+            f"{v.get('overshoot_pct', float('nan')):.1f} %; "
+            f"{doublet_text(v.get('doublet_design_fit_pct'))}"
+            + f"\n        designed on {a.get('design_model') or '–'}: "
+            + (a.get("design_vs_flight") or {}).get("verdict", "not verified")
             + ("".join(f"\n        note: {w}" for w in a.get("notes", [])))
             + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
         )

@@ -148,7 +148,7 @@ def gain_margin_message(
                 f"gain margin {gm:.1f} dB ({label}) is a lower gain limit, as {why} "
                 f"every stabilising loop: stable with these gains, unstable below "
                 f"{factor:.2g} times them; raising them is limited by the phase margin "
-                f"({mg.pm_deg:.0f}°), not by this",
+                f"({mg.pm_deg:.0f}°), not by this: nothing to change for the flight",
                 True,
             )
         return (

@@ -440,11 +440,7 @@ def run(args: argparse.Namespace) -> int:
             controller=lambda d: _controller(args, d, axis, loop),
         )
     d, report, ctl, params = tu.design, tu.check, tu.controller, tu.params
-    gates = (
-        fit_refusal
-        + gain_gate(d.kp, ctl.refusals(axis))
-        + step_gate(report.flown_step)
-    )
+    gates = fit_refusal + gain_gate(d.kp, ctl.refusals(axis)) + step_gate(report.flown_step)
     report = dataclasses.replace(report, warnings=(*gates, *report.warnings))
     enforce(report, args.strict)
 

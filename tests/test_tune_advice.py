@@ -1,0 +1,57 @@
+"""The design against the flight, and warnings that say what to do."""
+
+from __future__ import annotations
+
+from hexagcs.tune.advice import advise, design_vs_flight, doublet_text
+from hexagcs.tune.autotune import design_lines
+
+
+def test_design_vs_flight_keeps_the_goals_and_says_which_way_it_differs():
+    ok = design_vs_flight(
+        {"overshoot_pct": 19.4, "rise_s": 0.1}, {"overshoot_pct": 22.0, "rise_s": 0.11}
+    )
+    assert ok["as_designed"] and ok["verdict"].startswith("flown as designed")
+    bad = design_vs_flight(
+        {"overshoot_pct": 19.4, "rise_s": 0.1}, {"overshoot_pct": 32.3, "rise_s": 0.1}
+    )
+    assert bad["as_designed"] is False and abs(bad["overshoot_gap_pts"] - 12.9) < 1e-9
+    assert "12.9 points more than designed" in bad["verdict"] and "--pole" in bad["verdict"]
+    slow = design_vs_flight(
+        {"overshoot_pct": 10.0, "rise_s": 0.1}, {"overshoot_pct": 10.0, "rise_s": 0.2}
+    )
+    assert slow["as_designed"] is False and "slower" in slow["verdict"]
+    none = design_vs_flight({"overshoot_pct": 10.0, "rise_s": 0.1}, {})
+    assert none["as_designed"] is None and none["verdict"].startswith("not verified")
+
+
+def test_warnings_say_what_to_do():
+    w = "designed on arx(3,2,2) with m = 3: the best model (fd(4,2)) with m = 3 had no feasible design"
+    text = advise(w)
+    assert text.startswith(w) and "fits the data worse than fd(4,2):" in text
+    assert "hexagcs tune" in text
+    assert advise("something else") == "something else"
+    assert "100 % = as designed" in doublet_text(-4.0)
+
+
+def test_the_report_names_the_models_and_the_verdict_per_axis():
+    summary = {
+        "ident": {"pitch": {"best_fit": "fd(4,2)"}},
+        "axes": {
+            "pitch": {
+                "model": "fd(4,2)",
+                "design_model": "fd(4,2) reduced to 2 poles, 0 zeros, delay",
+                "reduction": {
+                    "error_vs_identified": {"max_mag_err_db": 0.36, "max_phase_err_deg": 4.8},
+                    "error_vs_truth": {"max_mag_err_db": 0.1, "max_phase_err_deg": 5.8},
+                },
+                "verified": {"doublet_design_fit_pct": 81.0},
+                "design_vs_flight": design_vs_flight(
+                    {"overshoot_pct": 18.6, "rise_s": 0.22}, {"overshoot_pct": 20.4, "rise_s": 0.14}
+                ),
+            }
+        },
+    }
+    (line, _) = design_lines(summary)
+    assert "identified fd(4,2)" in line and "designed on fd(4,2) reduced to" in line
+    assert "0.36 dB / 4.8° from it" in line and "from the truth" in line
+    assert "the flight differs from the design" in line
