@@ -55,3 +55,29 @@ def test_the_report_names_the_models_and_the_verdict_per_axis():
     assert "identified fd(4,2)" in line and "designed on fd(4,2) reduced to" in line
     assert "0.36 dB / 4.8° from it" in line and "from the truth" in line
     assert "the flight differs from the design" in line
+
+
+def test_the_flight_is_judged_against_the_design_on_the_target_it_was_given(tmp_path):
+    import numpy as np
+
+    from hexagcs.tune.advice import design_response
+    from hexagcs.tune.autotune import step_from_dataset
+
+    # a loop designed to overshoot (ζ 0.5 at 30 rad/s), given a target that an
+    # acceleration limit ramps up and an angle loop pushes past the stick's step, as
+    # ArduCopter's ACRO does, and flying exactly as designed on that target
+    w, z = 30.0, 0.5
+    cl = {"num": [w * w], "den": [1.0, 2 * z * w, w * w]}
+    t = np.arange(0, 1.0, 1 / 400)
+    ref = np.clip((t - 0.1) / 0.05, 0.0, 1.0) * 0.35
+    ref = ref + 0.1 * np.exp(-(((t - 0.25) / 0.05) ** 2))
+    y = design_response(cl, t, ref)
+    path = tmp_path / "roll_step_up.npz"
+    np.savez(path, t=t, y=y, ref=ref)
+    v = step_from_dataset(path, cl)
+    assert abs(v["designed_on_target_overshoot_pct"] - v["overshoot_pct"]) < 1e-3
+    assert abs(v["designed_on_target_rise_s"] - v["rise_s"]) < 1e-4
+    designed = {"overshoot_pct": 16.3, "rise_s": 0.04}  # the design's own step
+    dv = design_vs_flight(designed, v)
+    assert dv["as_designed"] and dv["designed"]["overshoot_pct"] == 16.3
+    assert dv["designed_on_flown_target"]["overshoot_pct"] == v["designed_on_target_overshoot_pct"]

@@ -14,11 +14,27 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 #: Largest |verified − designed overshoot| (percentage points) that counts as flown as
 #: designed.
 OVERSHOOT_GAP_PTS = 5.0
 #: Largest |verified / designed rise − 1| that counts as flown as designed.
 RISE_SHARE = 0.15
+
+
+def design_response(
+    closed_loop: Mapping[str, Any], t: np.ndarray, ref: np.ndarray, start: float = 0.0
+) -> np.ndarray:
+    """The designed closed loop Gc(s) of (6.3) (``{"num", "den"}``) driven by the logged
+    reference ``ref`` (held between the samples of ``t``, uniformly spaced), from rest at
+    the rate ``start`` (the vehicle's before the reference moved)."""
+    from scipy import signal as sps
+
+    from hexagcs.ident.d2c import c2d_zoh
+
+    b, f = c2d_zoh(closed_loop["num"], closed_loop["den"], 0.0, float(t[1] - t[0]))
+    return sps.lfilter(b, f, np.asarray(ref, dtype=float) - start) + start
 
 
 def _num(x: Any) -> float | None:
@@ -27,7 +43,12 @@ def _num(x: Any) -> float | None:
 
 def design_vs_flight(designed: Mapping[str, Any], verified: Mapping[str, Any]) -> dict[str, Any]:
     """Designed and verified overshoot (%) and rise (s), their gaps, whether they keep the
-    goals, and a verdict that says what a difference means and what to do."""
+    goals, and a verdict that says what a difference means and what to do.
+
+    Where the verification also flew the design on the target the rate loop was given
+    (``designed_on_target_*``: ArduCopter's ACRO shapes the stick's step and adds its
+    angle loop's correction), that is what the flight is judged against, like with like;
+    the design's own step stays under ``designed``."""
     d_os, v_os = _num(designed.get("overshoot_pct")), _num(verified.get("overshoot_pct"))
     d_rise, v_rise = _num(designed.get("rise_s")), _num(verified.get("rise_s"))
     out: dict[str, Any] = {
@@ -35,6 +56,11 @@ def design_vs_flight(designed: Mapping[str, Any], verified: Mapping[str, Any]) -
         "verified": {"overshoot_pct": v_os, "rise_s": v_rise},
         "goals": {"overshoot_gap_pts": OVERSHOOT_GAP_PTS, "rise_share": RISE_SHARE},
     }
+    t_os = _num(verified.get("designed_on_target_overshoot_pct"))
+    t_rise = _num(verified.get("designed_on_target_rise_s"))
+    if t_os is not None and t_rise:
+        out["designed_on_flown_target"] = {"overshoot_pct": t_os, "rise_s": t_rise}
+        d_os, d_rise = t_os, t_rise
     if None in (d_os, v_os, d_rise, v_rise) or not d_rise:
         out.update(overshoot_gap_pts=None, rise_ratio=None, as_designed=None)
         out["verdict"] = "not verified: no step was flown or measured on this axis"

@@ -33,7 +33,7 @@ from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError
-from hexagcs.tune.advice import advise, design_vs_flight, doublet_text
+from hexagcs.tune.advice import advise, design_response, design_vs_flight, doublet_text
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -122,7 +122,9 @@ def verification_mission(
     return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
 
 
-def step_from_dataset(path: Path) -> dict[str, float]:
+def step_from_dataset(
+    path: Path, closed_loop: dict[str, list[float]] | None = None
+) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
     As MATLAB's ``stepinfo`` with ``yinit``, the step is measured from the rate the vehicle
@@ -164,6 +166,14 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
     if not moved.size and abs(y[0]) >= 0.1 * abs(final):
         out["log_gap_s"] = math.inf
+    if closed_loop:
+        # Like with like: the design flown on the target the vehicle's rate loop was
+        # given (ArduCopter shapes the stick's step and adds its angle loop's correction),
+        # measured the same way as the flight.
+        pred = design_response(closed_loop, t, ref, start=y0)
+        p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
+        out["designed_on_target_rise_s"] = p["rise_s"]
+        out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
     return out
 
 
@@ -208,12 +218,7 @@ def doublet_from_dataset(
         return {}
     out = {"peak_ratio": float(np.max(np.abs(y)) / amp)}
     if closed_loop:
-        from scipy import signal as sps
-
-        from hexagcs.ident.d2c import c2d_zoh
-
-        b, f = c2d_zoh(closed_loop["num"], closed_loop["den"], 0.0, float(t[1] - t[0]))
-        out["design_fit_pct"] = fit_percent(y, sps.lfilter(b, f, ref))
+        out["design_fit_pct"] = fit_percent(y, design_response(closed_loop, t, ref))
     return out
 
 
@@ -289,7 +294,7 @@ async def verify(
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
-        results[ax] = step_from_dataset(path) if path.exists() else {}
+        results[ax] = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
         if results[ax]:
             results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
         path = out / "datasets" / f"{ax}_doublet.npz"
@@ -308,7 +313,7 @@ async def verify(
         flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
-            step = step_from_dataset(path) if path.exists() else {}
+            step = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
             r = results[ax]
             r["step_flights"] += 1
             if step and step["log_gap_s"] < r["log_gap_s"]:
