@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
+from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.tune.advice import OVERSHOOT_GAP_PTS, RISE_SHARE  # noqa: E402
 from hexagcs.tune.autotune import autotune  # noqa: E402
 
@@ -66,8 +67,12 @@ def axis_row(a: dict, ident: dict) -> dict:
 
 
 def run_once(mission, out: Path, address: str | None) -> dict:
+    """One autotune; a run that fails (a campaign aborted under load) is kept with why."""
     t0 = time.monotonic()
-    summary = asyncio.run(autotune(mission, out, address=address))
+    try:
+        summary = asyncio.run(autotune(mission, out, address=address))
+    except HexaError as exc:
+        return {"wall_s": _r(time.monotonic() - t0, 1), "error": str(exc), "axes": {}}
     return {
         "wall_s": _r(time.monotonic() - t0, 1),
         "axes": {
