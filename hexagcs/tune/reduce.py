@@ -237,8 +237,9 @@ def reduce_and_tune(
             )
             continue
         tu = run(red.plant, cont)
-        if not tu.params:
-            why = f"its reduction to {red.label} had no feasible design either"
+        if not tu.params or not tu.kp > 0.0:
+            # a P of zero or less is no rate loop (the gates of hexagcs.tune.gates)
+            why = f"its reduction to {red.label} had no feasible design with KP > 0 either"
             continue
         tu.design_model = f"{model.name} reduced to {red.label}"
         tu.reduction = red.as_dict()
