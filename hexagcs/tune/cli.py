@@ -440,7 +440,9 @@ def run(args: argparse.Namespace) -> int:
             controller=lambda d: _controller(args, d, axis, loop),
         )
     d, report, ctl, params = tu.design, tu.check, tu.controller, tu.params
-    gates = fit_refusal + gain_gate(d.kp, ctl.refusals(axis)) + step_gate(report.flown_step)
+    # ArduCopter's documented ranges too: autotune's grid keeps to them by its margins
+    refused = ctl.refusals(axis) + getattr(ctl, "out_of_range", lambda _: [])(axis)
+    gates = fit_refusal + gain_gate(d.kp, refused) + step_gate(report.flown_step)
     report = dataclasses.replace(report, warnings=(*gates, *report.warnings))
     enforce(report, args.strict)
 

@@ -231,7 +231,13 @@ class ACPID(RateController):
         out = super().refusals(axis)
         if self.gains.imax > self.out_max:
             out.append(f"IMAX {self.gains.imax:g} above the output range ±{self.out_max:g}")
+        return out
+
+    def out_of_range(self, axis: str) -> list[str]:
+        """The gains outside ArduCopter's documented ranges (:data:`DOCUMENTED_RANGES`):
+        the vehicle takes them, but they are beyond what ArduPilot calls a usable gain."""
         x = axis_code(axis)
+        out = []
         for sfx, (lo, hi) in DOCUMENTED_RANGES[axis_name(axis)].items():
             v = getattr(self.gains, SUFFIXES[sfx])
             if not lo <= v <= hi:
