@@ -34,6 +34,7 @@ from hexagcs.campaigns.hold import changed_since, holding
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError, VehicleBusyError
+from hexagcs.tune.advice import advise, design_response, design_vs_flight, doublet_text
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -123,7 +124,9 @@ def verification_mission(
     return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
 
 
-def step_from_dataset(path: Path) -> dict[str, float]:
+def step_from_dataset(
+    path: Path, closed_loop: dict[str, list[float]] | None = None
+) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
     As MATLAB's ``stepinfo`` with ``yinit``, the step is measured from the rate the vehicle
@@ -165,6 +168,14 @@ def step_from_dataset(path: Path) -> dict[str, float]:
     out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
     if not moved.size and abs(y[0]) >= 0.1 * abs(final):
         out["log_gap_s"] = math.inf
+    if closed_loop:
+        # Like with like: the design flown on the target the vehicle's rate loop was
+        # given (ArduCopter shapes the stick's step and adds its angle loop's correction),
+        # measured the same way as the flight.
+        pred = design_response(closed_loop, t, ref, start=y0)
+        p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
+        out["designed_on_target_rise_s"] = p["rise_s"]
+        out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
     return out
 
 
@@ -223,12 +234,7 @@ def doublet_from_dataset(
         return {}
     out = {"peak_ratio": float(np.max(np.abs(y)) / amp)}
     if closed_loop:
-        from scipy import signal as sps
-
-        from hexagcs.ident.d2c import c2d_zoh
-
-        b, f = c2d_zoh(closed_loop["num"], closed_loop["den"], 0.0, float(t[1] - t[0]))
-        out["design_fit_pct"] = fit_percent(y, sps.lfilter(b, f, ref))
+        out["design_fit_pct"] = fit_percent(y, design_response(closed_loop, t, ref))
     return out
 
 
@@ -397,7 +403,7 @@ async def verify(
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
-        results[ax] = step_from_dataset(path) if path.exists() else {}
+        results[ax] = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
         if results[ax]:
             results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
         path = out / "datasets" / f"{ax}_doublet.npz"
@@ -423,7 +429,7 @@ async def verify(
         flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
-            step = step_from_dataset(path) if path.exists() else {}
+            step = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
             r = results[ax]
             r["step_flights"] += 1
             better = step_measured(step) and (
@@ -636,7 +642,7 @@ async def autotune(
         "mission": mission.name,
         "autopilot": profile.label,
         "ident": ident_rows,
-        "axes": {ax: tu.as_dict() for ax, tu in tunes.items()},
+        "axes": {ax: axis_summary(tu) for ax, tu in tunes.items()},
         "upload": upload,
         "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},
@@ -654,6 +660,16 @@ def _keep_interrupted(path: Path) -> None:
     while path.with_name(f"{path.name}.interrupted{n}").exists():
         n += 1
     path.rename(path.with_name(f"{path.name}.interrupted{n}"))
+
+
+def axis_summary(tu: AxisTune) -> dict[str, Any]:
+    """One axis of ``autotune.json``: the tune, its warnings with what to do, and the
+    design against the flight (:func:`hexagcs.tune.advice.design_vs_flight`)."""
+    d = tu.as_dict()
+    d["warnings"] = [advise(w) for w in tu.warnings]
+    d["identified_model"] = tu.model
+    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified)
+    return d
 
 
 def _ident_and_tune_for(
@@ -722,6 +738,37 @@ def robust_lines(gate: dict[str, Any] | None) -> list[str]:
     return lines
 
 
+def design_lines(summary: dict[str, Any]) -> list[str]:
+    """Per axis: the model identified, the model designed on (with the reduction's error),
+    designed against flown step, and the verdict."""
+    lines = []
+    for ax, a in summary["axes"].items():
+        row = summary.get("ident", {}).get(ax, {})
+        red = a.get("reduction") or {}
+        err = ""
+        if red:
+            e = red.get("error_vs_identified", {})
+            err = (
+                f" ({e.get('max_mag_err_db', math.nan):.2f} dB / "
+                f"{e.get('max_phase_err_deg', math.nan):.1f}° from it"
+            )
+            t = red.get("error_vs_truth")
+            if t:
+                err += (
+                    f", {t['max_mag_err_db']:.2f} dB / {t['max_phase_err_deg']:.1f}° from "
+                    "the truth over 0.3–4 Hz"
+                )
+            err += ")"
+        dv = a.get("design_vs_flight") or {}
+        v = a.get("verified") or {}
+        lines.append(
+            f"- **{ax}** identified {a.get('model') or '–'} (best fit "
+            f"{row.get('best_fit', '–')}), designed on {a.get('design_model') or '–'}{err}: "
+            f"{dv.get('verdict', 'not verified')}; {doublet_text(v.get('doublet_design_fit_pct'))}"
+        )
+    return lines + ([""] if lines else [])
+
+
 def write_report(summary: dict[str, Any], out: Path) -> Path:
     """One Markdown page: models, designs, checks and verification side by side."""
     lines = [f"# Autotune report: {summary['mission']}", ""]
@@ -762,6 +809,7 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
             f"{f(v.get('doublet_peak_ratio'))}, {f(v.get('doublet_design_fit_pct'))} |"
         )
     lines.append("")
+    lines += design_lines(summary)
     for ax, row in summary.get("ident", {}).items():
         choice = row.get("choice") or {}
         if choice.get("reason"):
