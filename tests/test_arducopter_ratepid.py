@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from hexagcs.autopilots.arducopter import controller as ardupilot
 from hexagcs.logfiles import dataflash
-from hexagcs.tune.controllers import ardupilot
 
 M = mavutil.mavlink
 ACRO, STABILIZE = 1, 0

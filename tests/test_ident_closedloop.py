@@ -7,14 +7,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from hexagcs.autopilots.hexa_sitl.controller import hexa_sitl_loop
+from hexagcs.autopilots.hexa_sitl.controller import pid_poly as _pid_poly
 from hexagcs.ident import IdData, identify
-from hexagcs.ident.closedloop import (
-    KnownLoop,
-    _pid_poly,
-    fit_tf,
-    hexa_sitl_loop,
-    window_fit,
-)
+from hexagcs.ident.closedloop import KnownLoop, fit_tf, window_fit
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import ContinuousModel
@@ -95,7 +91,7 @@ def test_fit_tf_recovers_a_transfer_function_with_delay():
 
 
 def test_hexa_sitl_loop_is_the_vehicles_pid():
-    from hexagcs.tune.controllers.hexasitl import discrete_pid_response
+    from hexagcs.autopilots.hexa_sitl.controller import discrete_pid_response
     from sitl.headless import merged_params
 
     params = merged_params({"SID_POSHOLD": 0})

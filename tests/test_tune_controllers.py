@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from hexagcs.tune.controllers import (
-    ardupilot,
-    controller_for,
-    design_plant,
-    px4,
-    replay,
-    simulate_step,
-)
+from hexagcs.autopilots import px4_controller as px4
+from hexagcs.autopilots.arducopter import controller as ardupilot
+from hexagcs.autopilots.loops import controller_for, design_plant
+from hexagcs.tune.controllers import replay, simulate_step
 from hexagcs.tune.controllers.base import first_order_lowpass_alpha
 from hexagcs.tune.plant import Plant
 

@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexagcs.autopilots.arducopter import controller as ardupilot
+from hexagcs.autopilots.loops import controller_for
 from hexagcs.cli import main
 from hexagcs.logfiles import dataflash
-from hexagcs.tune.controllers import ardupilot, controller_for, simulate_step
+from hexagcs.tune.controllers import simulate_step
 from hexagcs.tune.flown import fit_pct, simulate_reference
 from hexagcs.tune.plant import Plant
 

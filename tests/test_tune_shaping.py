@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from hexagcs.tune.controllers import settings_choices, target_shaping
-from hexagcs.tune.controllers.ardupilot import (
+from hexagcs.autopilots.arducopter.controller import (
     ACCEL_OUTPUT_SHARE,
     CDEG,
     accel_limit_params,
     derivative_filter_choices,
 )
+from hexagcs.autopilots.loops import settings_choices, target_shaping
 from hexagcs.tune.plant import Plant
 from hexagcs.tune.shaping import acceleration_limit, peak_acceleration_per_output
 

@@ -22,12 +22,16 @@ from hexagcs.autopilots.base import (
     custom_version_text,
     version_text,
 )
+from hexagcs.autopilots.generic import Generic
 from hexagcs.autopilots.hexa_sitl import HexaSitl
-from hexagcs.errors import HexaError
+from hexagcs.autopilots.px4_log import Px4Log
+from hexagcs.errors import HexaError, UnsupportedError
 from hexagcs.link.mav import M, text_field
 
 #: Tried in this order; the first that matches wins.
 PROFILES: tuple[type[Profile], ...] = (HexaSitl, ArduCopter)
+#: The profiles whose flight logs hexagcs reads, by the kind of log (``FlightLog.kind``).
+LOG_PROFILES: tuple[type[Profile], ...] = (ArduCopter, Px4Log)
 #: Wall seconds to wait for the vehicle to answer (markers are re-asked every RESEND_S).
 IDENTIFY_TIMEOUT_S = 3.0
 RESEND_S = 0.5
@@ -35,7 +39,9 @@ RESEND_S = 0.5
 VERSION_GRACE_S = 0.5
 
 __all__ = [
+    "LOG_PROFILES",
     "PROFILES",
+    "Px4Log",
     "ArduCopter",
     "Generic",
     "HexaSitl",
@@ -45,35 +51,56 @@ __all__ = [
     "ReadyState",
     "attach",
     "identify",
+    "local_vehicle",
+    "log_profile",
+    "manifest_profile",
     "profile_by_key",
     "profile_for",
 ]
 
 
-class Generic(Profile):
-    """An autopilot hexagcs has no profile for: ArduCopter's mode numbers, no streams
-    asked for; campaigns refuse it."""
-
-    key = "generic"
-
-    @property
-    def name(self) -> str:  # type: ignore[override]
-        ident = self.identity
-        if ident is None:
-            return "unknown autopilot"
-        entry = M.enums["MAV_AUTOPILOT"].get(ident.autopilot)
-        return (
-            entry.name.removeprefix("MAV_AUTOPILOT_") if entry else f"autopilot {ident.autopilot}"
-        )
+def local_vehicle() -> Profile:
+    """The profile of the vehicle hexagcs starts itself when no ``--connect`` is given
+    (:class:`hexagcs.localsitl.LocalSitl`): what a mission, an excitation or a stick curve
+    is for when no vehicle is named."""
+    return HexaSitl()
 
 
-def profile_by_key(key: str) -> Profile:
-    """The profile whose ``key`` is ``key`` (hexa-sitl's for an unknown one: campaign
-    directories from before profiles were recorded are hexa-sitl's)."""
+#: The profile of a campaign directory whose manifest names none: those are from before
+#: profiles were recorded, and all of them flew hexa-sitl.
+UNRECORDED_PROFILE = HexaSitl.key
+
+
+def profile_by_key(key: str | None) -> Profile:
+    """The profile whose ``key`` is ``key``: :data:`UNRECORDED_PROFILE`'s for None (a
+    manifest without one), :class:`Generic` for a key hexagcs has no profile for."""
+    if key is None:
+        key = UNRECORDED_PROFILE
     for cls in PROFILES:
         if cls.key == key:
             return cls()
-    return HexaSitl()
+    return Generic()
+
+
+def manifest_profile(manifest: dict) -> Profile:
+    """The profile a campaign's manifest recorded (:func:`profile_by_key`)."""
+    entry = manifest.get("autopilot") if isinstance(manifest, dict) else None
+    key = entry.get("profile") if isinstance(entry, dict) else None
+    return profile_by_key(key if isinstance(key, str) else None)
+
+
+def log_profile(kind: str) -> Profile:
+    """The profile of the autopilot that writes logs of ``kind`` ("dataflash", "ulog").
+
+    Raises
+    ------
+    UnsupportedError
+        For a kind of log no profile writes.
+    """
+    for cls in LOG_PROFILES:
+        if cls.log_kind == kind:
+            return cls()
+    raise UnsupportedError(f"hexagcs reads no {kind} logs")
 
 
 def profile_for(identity: Identity) -> Profile:

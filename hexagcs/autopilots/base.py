@@ -14,14 +14,138 @@ it has. :func:`hexagcs.autopilots.identify` gathers it and picks the profile.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from hexagcs.errors import UnsupportedError
 from hexagcs.link.mav import COPTER_MODES, M
 
+if TYPE_CHECKING:
+    from hexagcs.tune.controllers.base import RateController
+    from hexagcs.tune.plant import Plant
+
+#: Axis → the three letters of the rate-controller parameters (``ATC_RAT_RLL_P``): the one
+#: table every autopilot's parameter names and log fields are built from.
 AXIS_CODES = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+
+#: Dominant pole magnitudes (rad/s) the design tries, fastest first, for a loop at about
+#: 60 Hz (hexa-sitl's).
+OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)
+# ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
+# hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
+# Steps of about a tenth near the top: on ArduCopter SITL models the margin as flown
+# fell from 50° to 45° between 36 and 40 rad/s.
+FAST_OMEGA_GRID = (60.0, 48.0, 44.0, 40.0, 36.0, 32.0, 28.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
+
+
+class LoopModel:
+    """An autopilot's onboard rate loop as hexagcs models it: the discrete controller form,
+    its filters, loop rate, output limit and target shaping. Tuning
+    (:mod:`hexagcs.tune.pipeline`), the indirect closed-loop identification
+    (:mod:`hexagcs.ident.closedloop`) and the log's flown-gain replay
+    (:mod:`hexagcs.tune.flown`) all ask this one object.
+
+    Attributes
+    ----------
+    key : str
+        The profile key of its autopilot (``"hexa_sitl"``, ``"arducopter"``, ``"px4"``).
+    cli_name : str
+        How ``hexagcs tune --autopilot`` names it.
+    rate_hz, out_max : float
+        The loop rate (Hz) and the output limit it flies by default.
+    output_unit : str
+        Unit of the output limit as shown to people (" %" or "").
+    omega_grid : tuple of float
+        Dominant pole magnitudes (rad/s) the design tries, fastest first.
+    log_kind : str
+        The kind of flight log it writes (``FlightLog.kind``: "dataflash", "ulog"), "" for
+        none hexagcs reads its flown gains from.
+    """
+
+    key: ClassVar[str] = ""
+    cli_name: ClassVar[str] = ""
+    rate_hz: ClassVar[float] = 60.0
+    out_max: ClassVar[float] = 1.0
+    output_unit: ClassVar[str] = ""
+    omega_grid: ClassVar[tuple[float, ...]] = OMEGA_GRID
+    log_kind: ClassVar[str] = ""
+    #: QGroundControl parameter-file header its gains files are written with; None: the
+    #: ``NAME,VALUE`` .param file ArduPilot and hexa-sitl read.
+    gains_header: ClassVar[Mapping[str, str] | None] = None
+
+    def default_imax(self, axis: str) -> float | None:
+        """The integrator limit its controller flies by default, where the checks need it
+        (None: the controller's own default)."""
+        return None
+
+    def controller(
+        self, kp: float, ki: float, kd: float, axis: str, **options: Any
+    ) -> RateController:
+        """The discrete controller it flies for the continuous gains KP, KI, KD
+        (``options`` as :func:`hexagcs.autopilots.loops.controller_for` takes them; those
+        it has no such setting for are ignored)."""
+        raise NotImplementedError
+
+    def grid_controllers(
+        self, d: Any, axis: str, loop: Any, choices: list[dict[str, float]]
+    ) -> Iterator[RateController | None]:
+        """The controllers that fly design ``d`` with gains the vehicle accepts, one per
+        setting in ``choices`` (None where the default controller of ``loop`` flies it)."""
+        for chosen in choices:
+            ctl = self.controller(
+                d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max, **chosen
+            )
+            if not ctl.refusals(axis):
+                yield ctl
+
+    def design_controller(
+        self, axis: str, loop: Any, settings: Mapping[str, float]
+    ) -> Callable[[Any], RateController] | None:
+        """How a design at a pole pair asked for is flown: its controller with the
+        vehicle's own settings (None: the default controller of ``loop``)."""
+        chosen = self.settings_choices(settings, loop.rate_hz, axis)[0]
+
+        def build(d: Any) -> RateController:
+            return self.controller(
+                d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max, **chosen
+            )
+
+        return build
+
+    def design_plant(self, plant: Plant, axis: str, flte_hz: float | None = None) -> Plant:
+        """The plant the continuous design should see behind its controller (the
+        identified one unless the controller adds to it)."""
+        return plant
+
+    def settings_choices(
+        self, settings: Mapping[str, float], rate_hz: float, axis: str
+    ) -> list[dict[str, float]]:
+        """The controller settings a design may fly, the vehicle's own first."""
+        return [dict(settings)]
+
+    def target_shaping(self, axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
+        """Parameters that shape its rate targets for ``plant``, and notes on the choice
+        (none: the rate loop takes the target as it comes)."""
+        return {}, []
+
+    def controller_line(self, loop: Any, ctl: RateController | None) -> str:
+        """One line for people on how the checks flew the design."""
+        return f"checked at {loop.rate_hz:g} Hz, output limit {loop.out_max:g}"
+
+    def flown_controller(self, params: Mapping[str, float], axis: str) -> RateController:
+        """The controller the vehicle flew with the logged parameters ``params``."""
+        raise UnsupportedError(f"hexagcs does not replay {self.cli_name}'s logged gains")
+
+    def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
+        """(topic, field) of the logged rate target and measured rate of ``axis``."""
+        raise UnsupportedError(f"hexagcs does not read {self.cli_name}'s logged rates")
+
+    def known_loop(self, params: Mapping[str, float], axis: str, injection: str) -> Any:
+        """The onboard controller around the plant as the indirect closed-loop
+        identification needs it (:class:`hexagcs.ident.closedloop.KnownLoop`), None where
+        it is not modelled."""
+        return None
 
 
 @dataclass(frozen=True)
@@ -99,6 +223,42 @@ class ReadyState:
     ready: bool
     #: What still fails: unhealthy sensors from SYS_STATUS and the last pre-arm texts.
     problems: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class LogSignals:
+    """Where an autopilot's log keeps the signals of a dataset (its profile names them).
+
+    Each per-axis table maps roll/pitch/yaw (and thrust) to ``(message, field)``.
+    ``u`` is the rate controller's output in ``u_unit``; ``y`` the measured rate, times
+    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` are in degrees (deg/s);
+    ``truth`` a simulator's true rate (rad/s, optional). The excitation is
+    ``excitation`` (deg, deg/s or output units, ``exc_scale`` per input to SI); when
+    ``excitation_axis`` is None its windows are the stretches the message was logged.
+    """
+
+    u: dict
+    u_unit: str
+    y: dict
+    y_scale: float
+    angle: dict
+    ref_angle: dict
+    ref_rate: dict
+    truth: dict
+    excitation: tuple[str, str] = ("SIDD", "Targ")
+    excitation_axis: str | None = "Axis"
+    exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
+    #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
+    #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.
+    motors: tuple[str, tuple[str, ...]] | None = None
+    motor_limits: tuple[float, float] = (1000.0, 2000.0)
+
+    def messages(self) -> tuple[str, ...]:
+        names = {m for table in (self.u, self.y, self.angle, self.ref_angle, self.ref_rate,
+                                 self.truth) for m, _ in table.values()}  # fmt: skip
+        if self.motors is not None:
+            names.add(self.motors[0])
+        return tuple(sorted(names | {self.excitation[0], "MODE"}))
 
 
 class Profile:
@@ -287,7 +447,7 @@ class Profile:
 
     def log_signals(self) -> Any:
         """Where its DataFlash log keeps a dataset's signals
-        (:class:`hexagcs.campaigns.datasets.LogSignals`)."""
+        (:class:`LogSignals`)."""
         raise self.unsupported("where its log keeps the rate controller's signals")
 
     #: Limit of the rate controllers' output in ``rate_output_unit`` (a parameter's name
@@ -300,9 +460,27 @@ class Profile:
 
     # -- rate controller ----------------------------------------------------------------
 
-    #: The model of its rate controller in :mod:`hexagcs.tune.controllers` ("" where
-    #: hexagcs has none: it does not tune such a vehicle).
-    controller: ClassVar[str] = ""
+    def loop_model(self) -> LoopModel | None:
+        """Its onboard rate loop as tuning, the indirect identification and the robust
+        flights model it (None where hexagcs has none: it does not tune such a vehicle)."""
+        return None
+
+    def tuning_loop(self, params: Mapping[str, float]) -> Any:
+        """The rate loop as the vehicle with ``params`` flies it: its loop rate and output
+        limit (:class:`hexagcs.tune.checks.OnboardLoop`)."""
+        from hexagcs.tune.checks import OnboardLoop
+
+        model = self.loop_model()
+        if model is None:
+            raise self.unsupported("its rate controller")
+        return OnboardLoop(
+            rate_hz=float(params.get(self.loop_rate_param, model.rate_hz)),
+            out_max=self.output_limit(params),
+            autopilot=model.key,
+        )
+
+    #: It has ArduPilot's AutoTune flight mode (``hexagcs ardupilot-autotune``).
+    has_autotune_mode: ClassVar[bool] = False
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         """Parameter names of ``axis``'s rate controller."""
@@ -342,6 +520,41 @@ class Profile:
         """Stick deflection (−1…1, 1500 ± 500 µs) that commands the body rate
         ``rate_dps`` on ``axis`` in :attr:`pilot_rate_mode`."""
         raise self.unsupported("its stick-to-rate curve in its rate mode")
+
+    # -- its flight logs (``hexagcs ident LOG``) --------------------------------------------
+
+    #: The kind of log it writes (``FlightLog.kind``: "dataflash", "ulog"), and its format's
+    #: name for people.
+    log_kind: ClassVar[str] = ""
+    log_format: ClassVar[str] = ""
+    #: Messages (topics) a rate model may be read from, to decode only those.
+    log_types: ClassVar[tuple[str, ...]] = ()
+    #: What its log needs for a rate model, for the refusal when it has none of it.
+    log_needs: ClassVar[str] = ""
+    #: Its log parameter holding the rate loop's rate (Hz).
+    log_loop_rate_param: ClassVar[str] = ""
+    #: What to change when the input saturated, when only closed-loop data were logged,
+    #: when the coherence is low.
+    saturation_fix: ClassVar[str] = "fly smaller inputs"
+    closed_loop_fix: ClassVar[str] = ""
+    coherence_fix: ClassVar[str] = ""
+
+    def log_type(self, topic: str) -> str:
+        """The message (topic) to decode for an override's ``topic``."""
+        return topic
+
+    def default_signals(self, log: Any, axis: str) -> Any:
+        """Input and output of ``axis``'s rate model in ``log``
+        (:class:`hexagcs.logfiles.signals.SignalChoice`), None when it logs neither."""
+        return None
+
+    def flown_param_names(self, axis: str) -> list[str]:
+        """Its log parameters of ``axis``'s rate controller and its logging."""
+        return []
+
+    def low_rate_fix(self, log: Any) -> str:
+        """What to change when its log holds the rate model's signals too slowly."""
+        return "log the rate controller's output and the rate faster"
 
 
 #: MAV_SYS_STATUS_SENSOR bit of the sensors worth naming when unhealthy.

@@ -13,13 +13,15 @@ estimation and the first validation manoeuvre are also written as ``<axis>_est``
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 from scipy import signal as sps
 
+from hexagcs.autopilots.base import LogSignals
+from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError
 from hexagcs.logfiles.dataflash import read_messages
@@ -36,64 +38,6 @@ UNITS = {
     "y_true": "rad/s",
     "recorded": "0|1",
 }
-
-
-@dataclass(frozen=True)
-class LogSignals:
-    """Where an autopilot's log keeps the signals of a dataset (its profile names them).
-
-    Each per-axis table maps roll/pitch/yaw (and thrust) to ``(message, field)``.
-    ``u`` is the rate controller's output in ``u_unit``; ``y`` the measured rate, times
-    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` are in degrees (deg/s);
-    ``truth`` a simulator's true rate (rad/s, optional). The excitation is
-    ``excitation`` (deg, deg/s or output units, ``exc_scale`` per input to SI); when
-    ``excitation_axis`` is None its windows are the stretches the message was logged.
-    """
-
-    u: dict
-    u_unit: str
-    y: dict
-    y_scale: float
-    angle: dict
-    ref_angle: dict
-    ref_rate: dict
-    truth: dict
-    excitation: tuple[str, str] = ("SIDD", "Targ")
-    excitation_axis: str | None = "Axis"
-    exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
-    #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
-    #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.
-    motors: tuple[str, tuple[str, ...]] | None = None
-    motor_limits: tuple[float, float] = (1000.0, 2000.0)
-
-    def messages(self) -> tuple[str, ...]:
-        names = {m for table in (self.u, self.y, self.angle, self.ref_angle, self.ref_rate,
-                                 self.truth) for m, _ in table.values()}  # fmt: skip
-        if self.motors is not None:
-            names.add(self.motors[0])
-        return tuple(sorted(names | {self.excitation[0], "MODE"}))
-
-
-#: hexa-sitl's log: virtual controls VCTL (%), IMU gyro (rad/s), its true rates SIMT.
-HEXA_SITL_SIGNALS = LogSignals(
-    u={
-        a: ("VCTL", f)
-        for a, f in (("roll", "Up"), ("pitch", "Uq"), ("yaw", "Ur"), ("thrust", "Uw"))
-    },
-    u_unit="%",
-    y={
-        "roll": ("IMU", "GyrX"),
-        "pitch": ("IMU", "GyrY"),
-        "yaw": ("IMU", "GyrZ"),
-        "thrust": ("IMU", "AccZ"),
-    },  # fmt: skip
-    y_scale=1.0,
-    angle={"roll": ("ATT", "Roll"), "pitch": ("ATT", "Pitch"), "yaw": ("ATT", "Yaw")},
-    ref_angle={"roll": ("ATT", "DesRoll"), "pitch": ("ATT", "DesPitch"), "yaw": ("ATT", "DesYaw")},
-    ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
-    truth={"roll": ("SIMT", "P"), "pitch": ("SIMT", "Q"), "yaw": ("SIMT", "R")},
-    motors=("RCOU", tuple(f"C{i}" for i in range(1, 9))),
-)
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagcs.autopilots import local_vehicle
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.campaigns.manoeuvres import signal as man_signal
 from hexagcs.campaigns.manoeuvres import to_si
 from hexagcs.campaigns.mission import Mission
 from sitl.fileio import atomic_write_text
+
+#: The vehicle a headless campaign flies: hexa-sitl's flight software, in this process.
+LOCAL = local_vehicle()
 
 #: Hover before the first manoeuvre (s): the position hold settles.
 LEAD_S = 1.0
@@ -87,7 +91,7 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
         "mission": {"name": mission.name, "source": str(mission.source)},
         "seed": seed,
         "headless": True,
-        "autopilot": {"profile": "hexa_sitl", "label": "hexa-sitl (headless)"},
+        "autopilot": {"profile": LOCAL.key, "label": f"{LOCAL.name} (headless)"},
         "parameters": {k: float(v) for k, v in res.params.items()},
         "truth": truth_summary(res.params),
         "datasets": datasets,

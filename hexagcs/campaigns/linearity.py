@@ -4,7 +4,7 @@ A linear model fits what the vehicle did only while the loop was linear: with th
 Table 4.1 gains the thesis's 15° chirps hold the virtual control at its limit a fifth of
 the time. Before a campaign flies, :func:`check_amplitudes` predicts each manoeuvre's
 virtual control from the closed loop (the onboard controller from the vehicle's
-parameters, :func:`hexagcs.ident.closedloop.hexa_sitl_loop`, around the plant: the
+parameters, :func:`hexagcs.autopilots.hexa_sitl.controller.hexa_sitl_loop`, around the plant: the
 vehicle's exact hover dynamics from its parameters, or the model of a previous run),
 u = R/(1 + G·F)·r, with the manoeuvre's own signal (noise, doublet steps and all), and
 compares its peak with :data:`LINEAR_SHARE` of ``ATC_OUT_MAX``. For roll and pitch it
@@ -203,8 +203,9 @@ def check_amplitudes(
     ``[mission.params]`` for a local vehicle); ``plants`` the model per axis to predict with
     (default: the exact dynamics those parameters give).
     """
-    from hexagcs.ident.closedloop import hexa_sitl_loop
+    from hexagcs.autopilots import local_vehicle
 
+    known = local_vehicle().loop_model()
     full = {**dict(params), **dict(mission.params), "SID_POSHOLD": 0.0}
     plants = dict(plants) if plants is not None else vehicle_plants(full)
     limit = LINEAR_SHARE * float(full.get("ATC_OUT_MAX", 100.0))
@@ -213,7 +214,7 @@ def check_amplitudes(
     for m in mission.manoeuvres:
         if m.axis not in plants:
             continue  # thrust: no rate model
-        loop = hexa_sitl_loop(full, m.axis, m.input)
+        loop = known.known_loop(full, m.axis, m.input)
         peak = predicted_peak(m, loop, plants[m.axis], seed=mission.seed)
         scale = limit / peak if peak > 0 else np.inf
         err = lim_deg = 0.0

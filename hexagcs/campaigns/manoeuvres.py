@@ -13,8 +13,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from hexagcs.autopilots import local_vehicle
 from hexagcs.autopilots.base import Profile
-from hexagcs.autopilots.hexa_sitl import HexaSitl
 from hexagcs.campaigns.mission import SID_SIGNAL, Manoeuvre
 from sitl.flight import excitation as ex
 
@@ -38,10 +38,10 @@ def signal(m: Manoeuvre, t: np.ndarray, rng: np.random.Generator | None = None) 
 
 
 def onboard_params(m: Manoeuvre, profile: Profile | None = None) -> dict[str, float]:
-    """SID_* parameter values that make the onboard excitation fly ``m`` (on hexa-sitl
-    unless another autopilot's ``profile`` is given), all groups merged."""
+    """SID_* parameter values that make the onboard excitation fly ``m`` (on the local
+    vehicle unless another autopilot's ``profile`` is given), all groups merged."""
     out: dict[str, float] = {}
-    for group in (profile or HexaSitl()).sid_param_groups(m):
+    for group in (profile or local_vehicle()).sid_param_groups(m):
         out.update(group)
     return out
 
@@ -56,7 +56,7 @@ def stick_value(
     A rate manoeuvre on an autopilot with a rate mode (:func:`flies_in_rate_mode`) is
     flown there, with that mode's stick curve (``profile.rate_stick``).
     """
-    profile = profile or HexaSitl()
+    profile = profile or local_vehicle()
     if flies_in_rate_mode(m, profile):
         return profile.rate_stick(m.axis, value, params)
     full = profile.yaw_rate_max_dps(params) if m.axis == "yaw" else profile.angle_max_deg(params)

@@ -371,7 +371,7 @@ def check_params(mission: Mission, known: Mapping[str, Any], vehicle: str) -> No
         Name → :class:`sitl.params.Param` (the value is range-checked too) or None (the
         name is checked only), e.g. the parameters a connected vehicle reported.
     vehicle : str
-        What ``known`` describes, for the messages ("hexa-sitl", "the vehicle").
+        What ``known`` describes, for the messages (the local vehicle's name, "the vehicle").
 
     Raises
     ------
@@ -400,9 +400,10 @@ def check_params(mission: Mission, known: Mapping[str, Any], vehicle: str) -> No
 
 def check_params_sitl(mission: Mission) -> None:
     """:func:`check_params` against the parameters of ``hexa-sitl`` (its registry)."""
+    from hexagcs.autopilots import local_vehicle
     from sitl.params import registry
 
-    check_params(mission, {p.name: p for p in registry()}, "hexa-sitl")
+    check_params(mission, {p.name: p for p in registry()}, local_vehicle().name)
 
 
 def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> Manoeuvre | None:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from hexagcs import __version__, jsontext
-from hexagcs.autopilots import profile_by_key
+from hexagcs.autopilots import manifest_profile
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.limits import vehicle_problems
@@ -1059,7 +1059,7 @@ class Runner:
             if wins:
                 windows_by_log.append((self.out / f["log"], wins))
         datasets: list[dict] = []
-        profile = profile_by_key(m.data.get("autopilot", {}).get("profile", "hexa_sitl"))
+        profile = manifest_profile(m.data)
         out_max = profile.output_limit(m.data.get("parameters", {}))
         signals = profile.log_signals()
         for log, wins in windows_by_log:

@@ -28,7 +28,6 @@ Arrays in, small dataclasses and :class:`~hexagcs.ident.model.Model` out.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,81 +80,6 @@ class KnownLoop:
     def from_y(self, w: np.ndarray) -> np.ndarray:
         """F(e^{jωTs}): u per unit of −y."""
         return self._eval(self.y_num, self.y_den, w)
-
-
-def _pid_poly(kp: float, ki: float, kd: float, tf: float, ts: float):
-    """(4.3) as one fraction in z⁻¹: KP + KI·Ts/(1 − z⁻¹) + KD(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
-    one_minus = np.array([1.0, -1.0])
-    d_den = np.array([tf + ts, -tf])  # Tf(1 − z⁻¹) + Ts
-    den = np.convolve(one_minus, d_den)
-    num = kp * den
-    num = num + np.concatenate((ki * ts * d_den, [0.0]))
-    num = num + kd * np.convolve(one_minus, one_minus)
-    return num, den
-
-
-def hexa_sitl_loop(params: Mapping[str, float], axis: str, injection: str) -> KnownLoop:
-    """hexa-sitl's cascade (4.6)–(4.10) around one axis, limits inactive.
-
-    The rate PID (4.3)–(4.5) acts on e = ω_des − y (with the derivative's set-point weight
-    1, as shipped; SPW < 1 is refused here), ω_des = P_φ·(φ_cmd − φ̂) for roll and pitch,
-    where the attitude estimate integrates the same filtered gyro each period,
-    φ̂[k] = φ̂[k−1] + Ts·y[k] (its accelerometer correction, time constant AHRS_TAU, is
-    left out: it acts below 0.1 Hz), and the position hold of the System ID mode is not
-    modelled: a roll or pitch record flown with ``SID_POSHOLD`` gets no loop.
-    ``injection`` is where the excitation enters:
-    ``"angle"`` (the angle command), ``"rate"`` (the rate command) or ``"output"`` (added
-    to the controller's output, Figure 5.3).
-
-    Raises
-    ------
-    IdentError
-        For an axis, injection or parameter set this does not describe.
-    """
-    key = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}.get(axis)
-    if key is None:
-        raise IdentError(f"no known loop for axis {axis!r}")
-    if injection not in ("angle", "rate", "output"):
-        raise IdentError(f"unknown injection {injection!r}")
-    try:
-        ts = 1.0 / float(params["SCHED_LOOP_HZ"])
-        kp, ki, kd = (float(params[f"ATC_RAT_{key}_{g}"]) for g in ("P", "I", "D"))
-        mu = float(params[f"ATC_RAT_{key}_MU"])
-        spw = float(params.get(f"ATC_RAT_{key}_SPW", 1.0))
-        k_ang = float(params[f"ATC_ANG_{key}_P"]) if axis != "yaw" else 0.0
-    except (KeyError, TypeError, ValueError) as exc:
-        raise IdentError(f"the vehicle's parameters lack the {axis} controller ({exc})") from None
-    if spw != 1.0:
-        raise IdentError(f"ATC_RAT_{key}_SPW = {spw:g}: only the error-derivative PID is modelled")
-    if axis == "yaw" and injection == "angle":
-        raise IdentError("yaw has no angle loop")
-    if axis != "yaw" and float(params.get("SID_POSHOLD", 0.0)):
-        # the slow position loop closes around the angle loop during the excitation; left
-        # out, it makes the indirect estimate of roll and pitch 15 dB wrong at 0.4 Hz
-        raise IdentError(f"{axis}: the position hold flew with the excitation (SID_POSHOLD)")
-    c_num, c_den = _pid_poly(kp, ki, kd, kd * mu, ts)
-    # F = C·(1 + K·Ts/(1 − z⁻¹)) for roll and pitch (the angle loop closes through φ̂)
-    if k_ang:
-        integ_den = np.array([1.0, -1.0])
-        outer_num = np.array([1.0 + k_ang * ts, -1.0])
-        y_num, y_den = np.convolve(c_num, outer_num), np.convolve(c_den, integ_den)
-    else:
-        y_num, y_den = c_num, c_den
-    if injection == "output":
-        r_num, r_den = np.ones(1), np.ones(1)
-    elif injection == "angle":
-        if not k_ang:
-            raise IdentError(f"{axis}: an angle excitation needs the angle P gain")
-        r_num, r_den = k_ang * c_num, c_den
-    else:
-        r_num, r_den = c_num, c_den
-    text = (f"hexa-sitl {axis}: {injection} excitation, "
-            + (f"angle P {k_ang:g}, " if k_ang else "")
-            + f"rate PID {kp:g}/{ki:g}/{kd:g} at {1 / ts:g} Hz")  # fmt: skip
-    return KnownLoop(
-        tuple(map(float, r_num)), tuple(map(float, r_den)), tuple(map(float, y_num)),
-        tuple(map(float, y_den)), ts, text,
-    )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -130,7 +131,7 @@ def read_campaign(
     if not sets.is_dir():
         raise IdentError(f"{root}: not a campaign directory (no datasets/ folder)")
     wanted = axes or AXES
-    params = read_manifest_loop_params(root / "manifest.json")
+    params = read_manifest_loop(root / "manifest.json")
     data: dict[str, tuple[IdData, IdData | None]] = {}
     for ax in wanted:
         est_path = sets / f"{ax}_est.npz"
@@ -147,13 +148,13 @@ def read_campaign(
     return data, read_manifest_truth(root / "manifest.json")
 
 
-def _campaign_record(path: Path, axis: str, params: dict | None) -> IdData:
-    """A campaign dataset from trimmed hover, with the loop it was flown in where known."""
+def _campaign_record(path: Path, axis: str, flown: tuple[Any, dict] | None) -> IdData:
+    """A campaign dataset from trimmed hover, with the loop it was flown in where known
+    (``flown``: the profile and the vehicle's parameters, :func:`read_manifest_loop`)."""
     data = replace(read_npz(path, axis), at_trim=True)
-    if params is None or data.r is None:
+    if flown is None or data.r is None:
         return data
-    from hexagcs.ident.closedloop import hexa_sitl_loop
-
+    profile, params = flown
     try:
         with np.load(path, allow_pickle=False) as z:
             injection = str(z["input"]) if "input" in z.files else ""
@@ -162,31 +163,36 @@ def _campaign_record(path: Path, axis: str, params: dict | None) -> IdData:
             # the known loop is the linear one: a controller at its limit is not it (the
             # thesis's yaw chirp, 20 % at the limit, gave an indirect model 5 dB off)
             return data
-        return replace(data, loop=hexa_sitl_loop(params, axis, injection))
+        loop = profile.loop_model().known_loop(params, axis, injection)
+        return data if loop is None else replace(data, loop=loop)
     except IdentError:
         return data  # a loop this does not describe (yaw angle, SPW < 1): no indirect fit
 
 
-def read_manifest_loop_params(path: Path) -> dict | None:
-    """The vehicle's parameters from a manifest of a hexa-sitl campaign, else None.
+def read_manifest_loop(path: Path) -> tuple[Any, dict] | None:
+    """The profile and the vehicle's parameters from a campaign manifest whose autopilot
+    hexagcs models the loop of (``Profile.loop_model``), else None.
 
-    Only hexa-sitl's controller is modelled for the indirect approach
-    (``closedloop.hexa_sitl_loop``); other autopilots' records get the methods that need
+    Only a loop model with a known loop (``LoopModel.known_loop``: hexa-sitl's) gives the
+    indirect approach its controller; other autopilots' records get the methods that need
     no model of the controller.
     """
+    from hexagcs.autopilots import manifest_profile
+
     if not path.exists():
         return None
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None  # read_manifest_truth says what is wrong with it
-    if not isinstance(doc, dict):
+    entry = doc.get("autopilot") if isinstance(doc, dict) else None
+    if not isinstance(entry, dict) or not isinstance(entry.get("profile"), str):
         return None
-    profile = doc.get("autopilot", {})
     params = doc.get("parameters")
-    if not isinstance(profile, dict) or profile.get("profile") != "hexa_sitl":
+    profile = manifest_profile(doc)
+    if profile.loop_model() is None or not isinstance(params, dict):
         return None
-    return params if isinstance(params, dict) else None
+    return profile, params
 
 
 def read_manifest_truth(path: Path) -> dict[str, ContinuousModel]:

@@ -19,15 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagcs.autopilots import log_profile
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.preprocess import DEFAULT_CUTOFF_HZ, IdData
 from hexagcs.logfiles import kind_of
 from hexagcs.logfiles.flightlog import FlightLog, LogError
 from hexagcs.logfiles.signals import (
     AXES,
-    DATAFLASH_TYPES,
     METHOD,
-    ULOG_TOPICS,
     Aligned,
     Signal,
     SignalChoice,
@@ -44,11 +43,6 @@ LOW_COHERENCE = 0.5
 SATURATION_SHARE = 0.05
 #: Below this validation simulation fit (%) the model is reported as rough.
 POOR_FIT = 50.0
-#: ArduCopter's LOG_BITMASK bit that logs RATE (and ATT) at the loop rate.
-ATTITUDE_FAST_BIT = 0
-
-_AP_GAINS = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
-_PX4_GAINS = {"roll": "ROLL", "pitch": "PITCH", "yaw": "YAW"}
 
 
 @dataclass
@@ -70,23 +64,13 @@ class AxisData:
 
 def flown_parameters(log: FlightLog, axis: str, t: float) -> dict[str, float]:
     """The rate-controller and logging parameters of ``axis`` in force at ``t``."""
-    if log.kind == "dataflash":
-        a = _AP_GAINS[axis]
-        names = [f"ATC_RAT_{a}_{k}" for k in ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE",
-                                               "FLTD", "SMAX")]  # fmt: skip
-        names += ["SCHED_LOOP_RATE", "INS_GYRO_FILTER", "LOG_BITMASK"]
-    else:
-        a = _PX4_GAINS[axis]
-        names = [f"MC_{a}RATE_{k}" for k in ("P", "I", "D", "K", "FF")] + [f"MC_{a}_P"]
-        names += ["IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "IMU_GYRO_RATEMAX", "SDLOG_PROFILE"]
+    names = log_profile(log.kind).flown_param_names(axis)
     return {n: v for n in names if (v := log.param_at(n, t)) is not None}
 
 
 def _hold_ts(log: FlightLog) -> float:
     """How long the rate controller holds its output: one period of its loop."""
-    rate = (
-        log.param("SCHED_LOOP_RATE") if log.kind == "dataflash" else log.param("IMU_GYRO_RATEMAX")
-    )
+    rate = log.param(log_profile(log.kind).log_loop_rate_param)
     return 1.0 / rate if rate and rate > 0 else 0.0
 
 
@@ -108,18 +92,7 @@ def low_rate_warning(
     head = (f"{choice.axis}: {' and '.join(topics)} logged at {fs:.3g} Hz, "
             f"too slow for the band up to {band_top:g} Hz (needs at least "
             f"{MIN_RATE_FACTOR * band_top:g} Hz; the rate loop's dynamics reach beyond it): ")  # fmt: skip
-    if log.kind == "dataflash":
-        bitmask = log.param("LOG_BITMASK")
-        fix = (f"set bit {ATTITUDE_FAST_BIT} (ATTITUDE_FAST) of LOG_BITMASK"
-               + (f" (LOG_BITMASK {int(bitmask)} → {int(bitmask) | 1 << ATTITUDE_FAST_BIT})"
-                  if bitmask is not None else "")
-               + ": ArduCopter logs RATE at 10 Hz without it, at the loop rate with it; "
-               "or fly SYSTEMID, which logs RATE and SIDD fast")  # fmt: skip
-    else:
-        fix = (
-            "add bit 3 (system identification) or bit 4 (high rate) to SDLOG_PROFILE "
-            "so PX4 logs the torque set-point and the angular velocity fast"
-        )
+    fix = log_profile(log.kind).low_rate_fix(log)
     return head + fix
 
 
@@ -130,7 +103,7 @@ def saturation_warning(log: FlightLog, choice: SignalChoice, u: np.ndarray) -> s
     share = float(np.mean(np.abs(u) >= 0.99))
     if share <= SATURATION_SHARE:
         return None
-    fix = "lower SID_MAGNITUDE" if log.kind == "dataflash" else "fly smaller inputs"
+    fix = log_profile(log.kind).saturation_fix
     return (f"{choice.axis}: the input {choice.input.label} sat at ±1 for {100 * share:.0f} % of "
             f"the estimation data: a linear model fits it poorly ({fix})")  # fmt: skip
 
@@ -138,11 +111,17 @@ def saturation_warning(log: FlightLog, choice: SignalChoice, u: np.ndarray) -> s
 def closed_loop_warning(log: FlightLog, choice: SignalChoice) -> str | None:
     if not choice.closed_loop:
         return None
-    fix = ("log vehicle_torque_setpoint (SDLOG_PROFILE bit 3, system identification)"
-           if log.kind == "ulog" else "log RATE with ROut/POut/YOut")  # fmt: skip
+    fix = log_profile(log.kind).closed_loop_fix
     return (f"{choice.axis}: only closed-loop data ({choice.input.label} → "
             f"{choice.output.label}): the model is the closed rate loop, not the vehicle; "
             f"for a plant model {fix}")  # fmt: skip
+
+
+def refusal(message: str, warnings: list[str]) -> str:
+    """``message`` with the warnings that explain it (a log too slow, an input saturated),
+    on one line: a refusal that drops them leaves its reader without the fix."""
+    why = list(dict.fromkeys(w for w in warnings if w))
+    return message if not why else f"{message} (warning: {'; warning: '.join(why)})"
 
 
 def _cutoff(log: FlightLog, axis: str, fs: float, user: float | None) -> tuple[float | None, bool]:
@@ -221,11 +200,7 @@ def coherence_warning(log: FlightLog, axis: str, result) -> str | None:
     mean = float(np.mean(c[sel]))
     if mean >= LOW_COHERENCE:
         return None
-    fix = (
-        "fly a SYSTEMID sweep of this axis (SID_AXIS, a larger SID_MAGNITUDE)"
-        if log.kind == "dataflash"
-        else "fly PX4's autotune or sharper stick inputs on this axis"
-    )
+    fix = log_profile(log.kind).coherence_fix
     return (f"{axis}: low input–output coherence ({mean:.2f} on average over {lo:g}–{hi:g} Hz): "
             f"the input barely excites the dynamics or noise dominates; {fix}")  # fmt: skip
 
@@ -239,18 +214,15 @@ def default_axes(log: FlightLog) -> list[str]:
 
 
 def _types(kind: str, overrides: list[str]) -> list[str]:
-    base = list(DATAFLASH_TYPES if kind == "dataflash" else ULOG_TOPICS)
-    for text in overrides:
-        base.append(Signal.parse(text).topic.split(".")[0] if kind == "ulog" else
-                    Signal.parse(text).topic)  # fmt: skip
-    return base
+    profile = log_profile(kind)
+    return [*profile.log_types, *(profile.log_type(Signal.parse(t).topic) for t in overrides)]
 
 
 def log_section(log: FlightLog, axes: list[AxisData], warnings: list[str]) -> list[str]:
     """The report's Markdown section on the log: provenance, signals, segments, parameters."""
     size = log.path.stat().st_size / 1e6 if log.path.exists() else 0.0
     lines = ["## Log", "",
-             f"- file: `{log.path.name}` ({'DataFlash' if log.kind == 'dataflash' else 'ULog'}, "
+             f"- file: `{log.path.name}` ({log_profile(log.kind).log_format}, "
              f"{size:.1f} MB)",
              f"- autopilot: {log.provenance.describe()}",
              f"- time base: {METHOD}"]  # fmt: skip
@@ -299,7 +271,8 @@ def _identify(prepared: list[AxisData], identify_kw: dict, out: Path | None, job
         return list(zip(prepared, done, strict=True))
     except IdentError as exc:
         if len(prepared) == 1:
-            raise LogError(f"{name}: {prepared[0].axis}: {exc}") from None
+            why = [*warnings, *prepared[0].warnings]
+            raise LogError(refusal(f"{name}: {prepared[0].axis}: {exc}", why)) from None
     # one axis failed: each on its own, to report the others
     out_list = []
     for ad in prepared:
@@ -307,7 +280,7 @@ def _identify(prepared: list[AxisData], identify_kw: dict, out: Path | None, job
             out_list.append((ad, identify_axes([job(ad)], figures_dir=out, workers=workers,
                                                **identify_kw)[0]))  # fmt: skip
         except IdentError as exc:
-            warnings.append(f"{ad.axis}: skipped ({exc})")
+            warnings += [f"{ad.axis}: skipped ({exc})", *ad.warnings]
     return out_list
 
 
@@ -355,8 +328,8 @@ def run(args: argparse.Namespace, identify_kw: dict, print_text) -> int:
                 f"(best simulation fit {best:.0f} %): nothing usable in this log for {ad.axis}"
             )
             if len(prepared) == 1:
-                raise LogError(f"{path.name}: {msg}")
-            warnings.append(msg)
+                raise LogError(refusal(f"{path.name}: {msg}", [*warnings, *ad.warnings]))
+            warnings += [msg, *ad.warnings]
             continue
         warnings += ad.warnings
         if best < POOR_FIT:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexagcs.autopilots import log_profile
 from hexagcs.logfiles.flightlog import FlightLog, LogError
 
 AXES = ("roll", "pitch", "yaw")
@@ -47,16 +48,6 @@ SI_UNITS = {
 #: Units ArduPilot's FMTU leaves blank: AC_PID logs its target and measurement as it runs
 #: them, in rad/s for the rate controllers.
 KNOWN_UNITS = {f"PID{a}": {"Tar": "rad/s", "Act": "rad/s", "Err": "rad/s"} for a in "RPY"}
-
-_AP_RATE = {"roll": ("ROut", "R", "RDes"), "pitch": ("POut", "P", "PDes"),
-            "yaw": ("YOut", "Y", "YDes")}  # fmt: skip
-_AP_PID = {"roll": "PIDR", "pitch": "PIDP", "yaw": "PIDY"}
-_AP_SIDD = {"roll": "Gx", "pitch": "Gy", "yaw": "Gz"}
-_PX4_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
-#: Messages/topics the choice may read, per log kind (to decode only those).
-DATAFLASH_TYPES = ("RATE", "PIDR", "PIDP", "PIDY", "SIDD", "SIDS", "CTUN", "ATUN")
-ULOG_TOPICS = ("vehicle_torque_setpoint", "actuator_controls_0", "vehicle_angular_velocity",
-               "sensor_combined", "vehicle_rates_setpoint", "autotune_attitude_control_status")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -90,12 +81,13 @@ class SignalChoice:
     why: str = ""
 
 
-def _has(log: FlightLog, topic: str, *fields: str) -> bool:
+def has_fields(log: FlightLog, topic: str, *fields: str) -> bool:
+    """True when ``topic`` has records with all of ``fields``."""
     t = log.topics.get(topic)
     return t is not None and len(t) > 0 and all(f in t.fields for f in fields)
 
 
-def _median_rate(log: FlightLog, topic: str) -> float:
+def median_rate(log: FlightLog, topic: str) -> float:
     t = log.topics[topic].t
     return 1.0 / float(np.median(np.diff(t))) if t.size > 2 else 0.0
 
@@ -113,16 +105,16 @@ def choose(
     """
     if axis not in AXES:
         raise LogError(f"unknown axis {axis!r}, use roll, pitch or yaw")
-    default = _default_dataflash(log, axis) if log.kind == "dataflash" else _default_ulog(log, axis)
+    profile = log_profile(log.kind)
+    default = profile.default_signals(log, axis)
     u = Signal.parse(input) if input else (default.input if default else None)
     y = Signal.parse(output) if output else (default.output if default else None)
     if u is None or y is None:
-        what = ("RATE (or PIDR/P/Y, SIDD)" if log.kind == "dataflash" else
-                "vehicle_torque_setpoint/actuator_controls_0 and vehicle_angular_velocity")  # fmt: skip
-        raise LogError(f"{log.path.name}: no {axis} rate-model signals in the log (needs {what}; "
+        raise LogError(f"{log.path.name}: no {axis} rate-model signals in the log (needs "
+                       f"{profile.log_needs}; "
                        "name them with --input/--output)")  # fmt: skip
     for s in (u, y):
-        if not _has(log, s.topic, *s.fields):
+        if not has_fields(log, s.topic, *s.fields):
             have = (
                 ", ".join(log.topics[s.topic].fields) if s.topic in log.topics else "no such topic"
             )
@@ -131,44 +123,6 @@ def choose(
         return default
     closed = default.closed_loop if default is not None and u == default.input else False
     return SignalChoice(axis, u, y, closed, "chosen with --input/--output")
-
-
-def _default_dataflash(log: FlightLog, axis: str) -> SignalChoice | None:
-    out_f, rate_f, _ = _AP_RATE[axis]
-    pid = _AP_PID[axis]
-    pid_terms = tuple(f for f in ("P", "I", "D", "FF") if _has(log, pid, f))
-    if len(pid_terms) >= 3 and _has(log, pid, "Act"):
-        if not _has(log, "RATE", out_f) or _median_rate(log, pid) >= 2 * _median_rate(log, "RATE"):
-            return SignalChoice(axis, Signal(pid, pid_terms), Signal(pid, ("Act",)), False,
-                                f"{pid} logged faster than RATE: its P+I+D+FF terms are the "
-                                "rate controller's output")  # fmt: skip
-    if _has(log, "RATE", out_f, rate_f):
-        return SignalChoice(axis, Signal("RATE", (out_f,)), Signal("RATE", (rate_f,)), False,
-                            "the rate controller's output and the measured rate (RATE)")  # fmt: skip
-    if _has(log, "RATE", out_f) and _has(log, "SIDD", _AP_SIDD[axis]):
-        return SignalChoice(axis, Signal("RATE", (out_f,)), Signal("SIDD", (_AP_SIDD[axis],)),
-                            False, "RATE without the rate: the SYSTEMID gyro (SIDD)")  # fmt: skip
-    return None
-
-
-def _default_ulog(log: FlightLog, axis: str) -> SignalChoice | None:
-    i = _PX4_INDEX[axis]
-    if _has(log, "vehicle_angular_velocity", f"xyz[{i}]"):
-        y = Signal("vehicle_angular_velocity", (f"xyz[{i}]",))
-    elif _has(log, "sensor_combined", f"gyro_rad[{i}]"):
-        y = Signal("sensor_combined", (f"gyro_rad[{i}]",))
-    else:
-        return None
-    if _has(log, "vehicle_torque_setpoint", f"xyz[{i}]"):
-        return SignalChoice(axis, Signal("vehicle_torque_setpoint", (f"xyz[{i}]",)), y, False,
-                            "torque set-point (the rate controller's output) → angular rate")  # fmt: skip
-    if _has(log, "actuator_controls_0", f"control[{i}]"):
-        return SignalChoice(axis, Signal("actuator_controls_0", (f"control[{i}]",)), y, False,
-                            "actuator_controls_0 (older logs' rate controller output) → rate")  # fmt: skip
-    if _has(log, "vehicle_rates_setpoint", axis):
-        return SignalChoice(axis, Signal("vehicle_rates_setpoint", (axis,)), y, True,
-                            "no torque set-point logged: rate set-point → rate (closed loop)")  # fmt: skip
-    return None
 
 
 def si_values(log: FlightLog, signal: Signal) -> tuple[np.ndarray, np.ndarray, str]:

@@ -29,6 +29,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.campaigns.runner import Options, Runner, run_campaign
 from hexagcs.errors import HexaError, NoVehicleError, RefusedError
@@ -65,7 +66,7 @@ def gain_names(profile: Any, axes: Iterable[str]) -> list[str]:
     names: list[str] = []
     for ax in axes:
         names += list(profile.rate_gain_names(ax).names().values())
-        code = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}[ax]
+        code = AXIS_CODES[ax]
         names += [f"ATC_ANG_{code}_P", f"ATC_ACCEL_{code[0]}_MAX"]
     return names
 
@@ -212,7 +213,7 @@ async def run_ardupilot_autotune(
 
     axes = list(axes)
     profile = await vehicle_profile(address)
-    if profile.key != "arducopter":
+    if not profile.has_autotune_mode:
         raise RefusedError(f"{profile.name} has no ArduPilot AutoTune mode")
     names = gain_names(profile, axes)
     wall0 = time.monotonic()

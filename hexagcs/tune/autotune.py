@@ -27,8 +27,7 @@ from typing import Any
 import numpy as np
 
 from hexagcs import jsontext, paramfile
-from hexagcs.autopilots import HexaSitl, Profile, profile_by_key
-from hexagcs.autopilots.base import AXIS_CODES
+from hexagcs.autopilots import Profile, local_vehicle, manifest_profile
 from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
@@ -36,6 +35,7 @@ from hexagcs.errors import HexaError, RefusedError
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
+    DEFAULT_M,
     DESIGNED_OS_MAX,
     MIN_FIT_PCT,
     PM_WANTED,
@@ -43,6 +43,7 @@ from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as aut
     ident_and_tune,
     step_summary,
     tune_axis,
+    tune_dataset_axis,
     tune_from_models,
 )
 from hexagcs.workers import PRELOAD, cpu_pool
@@ -77,9 +78,9 @@ def verification_mission(
     doublets: bool = True,
 ) -> Mission:
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
-    autopilot's ``profile`` can (hexa-sitl's by default): hexa-sitl's System ID mode with
-    the angle loop stepped aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
-    profile = profile or HexaSitl()
+    autopilot's ``profile`` can (the local vehicle's when none is given): hexa-sitl's System
+    ID mode with the angle loop stepped aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
+    profile = profile or local_vehicle()
     parts = [
         "[mission]",
         'name = "verify"',
@@ -321,18 +322,6 @@ async def verify(
     return results
 
 
-def _loop_from(params: dict[str, float], profile: Profile | None = None) -> OnboardLoop:
-    """The rate loop as the vehicle flies it: its loop rate and output limit."""
-    profile = profile or HexaSitl()
-    from hexagcs.tune.controllers import DEFAULT_RATE_HZ
-
-    default_rate = DEFAULT_RATE_HZ.get(profile.controller, 60.0)
-    return OnboardLoop(
-        rate_hz=float(params.get(profile.loop_rate_param, default_rate)),
-        out_max=profile.output_limit(params),
-    )
-
-
 def robust_check(
     tunes: dict[str, AxisTune],
     models: dict[str, Any],
@@ -401,8 +390,8 @@ async def autotune(
         )
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
-        profile = profile_by_key(camp.manifest.get("autopilot", {}).get("profile", ""))
-        if not profile.controller:
+        profile = manifest_profile(camp.manifest)
+        if profile.loop_model() is None:
             raise RefusedError(
                 f"hexagcs has no model of {profile.name}'s rate controller: nothing to tune"
             )
@@ -415,7 +404,7 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         used_models: dict[str, Any] = {}
         ident_rows = {}
-        loop = _loop_from(params, profile)
+        loop = profile.tuning_loop(params)
         # One process per axis, even on fewer cores: identification and tuning are
         # CPU-bound and independent, and an axis that needs the fallback models takes twice
         # as long as the others.
@@ -424,16 +413,16 @@ async def autotune(
             jobs = {
                 ax: loop_.run_in_executor(
                     pool,
-                    _ident_and_tune_for,
+                    tune_dataset_axis,
                     ax,
                     est,
                     val,
                     truths.get(ax),
+                    profile,
+                    params,
+                    None,
+                    DEFAULT_M,
                     loop,
-                    profile.controller,
-                    profile.controller_settings(params, ax) if ax in AXIS_CODES else {},
-                    profile.design_overshoot_max.get(ax, math.inf),
-                    profile.competing_process_types,
                 )
                 for ax, (est, val) in data.items()
             }
@@ -504,24 +493,6 @@ async def autotune(
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
-
-
-def _ident_and_tune_for(
-    axis, est, val, truth, loop, autopilot, settings, overshoot_max, process_types
-):
-    """:func:`ident_and_tune` for one autopilot's controller, the axis's design target and
-    the profile's competing process models (positional, for a pool)."""
-    return ident_and_tune(
-        axis,
-        est,
-        val,
-        truth,
-        loop,
-        autopilot=autopilot,
-        settings=settings,
-        overshoot_max=overshoot_max,
-        process_types=process_types,
-    )
 
 
 def robust_lines(gate: dict[str, Any] | None) -> list[str]:

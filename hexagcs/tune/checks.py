@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop, onboard_controller
+from hexagcs.autopilots.loops import loop_model
 from hexagcs.errors import RefusedError
 from hexagcs.tune.analysis import (
     StepMetrics,
@@ -39,7 +41,6 @@ from hexagcs.tune.analysis import (
     step_metrics,
 )
 from hexagcs.tune.controllers import base as controllers
-from hexagcs.tune.controllers.hexasitl import onboard_controller
 from hexagcs.tune.dominant_poles import DominantPoleDesign
 from hexagcs.tune.margins import Margins, design_margins, flown_margins
 from hexagcs.tune.plant import Plant
@@ -66,6 +67,10 @@ class OnboardLoop:
         the output limit is reached.
     sim_rate_hz : float
         Rate at which the plant is discretised (ZOH) between controller samples.
+    autopilot : str
+        Key of the loop model (:func:`hexagcs.autopilots.loops.loop_model`) whose
+        controller flies the gains. The defaults are the thesis's loop, which hexa-sitl
+        flies; a vehicle's own comes from its profile (``Profile.tuning_loop``).
     """
 
     rate_hz: float = 60.0
@@ -75,6 +80,7 @@ class OnboardLoop:
     spw: float = 1.0
     step: float = math.radians(20.0)
     sim_rate_hz: float = 1200.0
+    autopilot: str = HexaSitlLoop.key
 
 
 @dataclass(frozen=True)
@@ -301,7 +307,7 @@ def check(
     if saturated > 0:
         warn.append(
             f"a {math.degrees(loop.step):.3g}°/s step holds the output at its "
-            f"±{ctl.out_max:g}{' %' if ctl.autopilot == 'hexa-sitl' else ''} "
+            f"±{ctl.out_max:g}{loop_model(ctl.autopilot).output_unit} "
             f"limit for {saturated:.3g} s: steps that large fly slower than designed and "
             "overshoot more; smaller ones fly as designed (a slower pole pair needs less "
             "of the output)"

@@ -17,19 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from hexagcs import jsontext, paramfile, qgcparams
+from hexagcs.autopilots.loops import AUTOPILOTS, LOOP_MODELS, loop_model
 from hexagcs.errors import FileFormatError, UsageError
 from hexagcs.tune.analysis import StepMetrics
 from hexagcs.tune.checks import CheckReport, OnboardLoop, enforce
-from hexagcs.tune.controllers import (
-    AUTOPILOTS,
-    DEFAULT_OUT_MAX,
-    DEFAULT_RATE_HZ,
-    RateController,
-    controller_for,
-    design_plant,
-)
+from hexagcs.tune.controllers import RateController
 from hexagcs.tune.dominant_poles import DominantPoleDesign, parse_pole
-from hexagcs.tune.gains import DEFAULT_TF, axis_name, default_gain
+from hexagcs.tune.gains import DEFAULT_TF, axis_name
 from hexagcs.tune.margins import Margins
 from hexagcs.tune.pipeline import design_at
 from hexagcs.tune.plant import Plant, load_model
@@ -60,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--autopilot",
         choices=AUTOPILOTS,
-        default="hexa-sitl",
+        default=AUTOPILOTS[0],
         help="design for this autopilot's rate controller and write its parameters "
         "(hexa-sitl: .param; arducopter: ATC_RAT_* as .param; px4: MC_*RATE_* in "
         "QGroundControl's format); default hexa-sitl",
@@ -216,21 +210,7 @@ def result_dict(
 
 
 def _controller_line(loop: OnboardLoop, ctl: RateController | None) -> str:
-    if ctl is None or ctl.autopilot == "hexa-sitl":
-        return (
-            f"derivative filter Tf = {loop.tf:.4g} s (MU = Tf/D); checked with "
-            f"ATC_OUT_MAX {loop.out_max:g} %, SCHED_LOOP_HZ {loop.rate_hz:g}"
-        )
-    if ctl.autopilot == "arducopter":
-        return (
-            f"checked as ArduCopter's AC_PID at SCHED_LOOP_RATE {ctl.rate_hz:g} Hz, output "
-            f"normalised to +/-{ctl.out_max:g} (design plant includes the FLTE filter)"
-        )
-    return (
-        f"checked as PX4's RateControl at {ctl.rate_hz:g} Hz (D on the measured rate, "
-        f"IMU_DGYRO_CUTOFF {ctl.gains.dgyro_cutoff_hz:g} Hz), output normalised to "
-        f"+/-{ctl.out_max:g}; ideal form: K = KP, P = 1, I = KI/KP, D = KD/KP"
-    )
+    return loop_model(loop.autopilot if ctl is None else ctl.autopilot).controller_line(loop, ctl)
 
 
 def comments(
@@ -303,33 +283,33 @@ def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[s
 
 
 def _loop(args: argparse.Namespace, axis: str) -> OnboardLoop:
-    ap = args.autopilot
-    imax = args.imax
-    if ap == "hexa-sitl" and imax is None:
-        imax = default_gain(axis, "IMAX")
+    model = loop_model(args.autopilot)
+    imax = args.imax if args.imax is not None else model.default_imax(axis)
     return OnboardLoop(
-        rate_hz=DEFAULT_RATE_HZ[ap] if args.rate is None else args.rate,
-        out_max=DEFAULT_OUT_MAX[ap] if args.out_max is None else args.out_max,
+        rate_hz=model.rate_hz if args.rate is None else args.rate,
+        out_max=model.out_max if args.out_max is None else args.out_max,
         imax=imax if imax is not None else OnboardLoop.imax,
         tf=args.tf,
         spw=args.spw,
         step=math.radians(args.step),
+        autopilot=model.key,
     )
 
 
 def _controller(
     args: argparse.Namespace, d: DominantPoleDesign, axis: str, loop: OnboardLoop
 ) -> RateController:
+    model = loop_model(args.autopilot)
+    imax = args.imax if args.imax is not None else model.default_imax(axis)
     try:
-        return controller_for(
-            args.autopilot,
+        return model.controller(
             d.kp,
             d.ki,
             d.kd,
             axis,
             rate_hz=loop.rate_hz,
             out_max=loop.out_max,
-            imax=loop.imax if args.autopilot == "hexa-sitl" else args.imax,
+            imax=imax,
             ff=args.ff,
             tf=args.tf,
             spw=args.spw,
@@ -345,14 +325,9 @@ def _controller(
 def _write_gains(
     args: argparse.Namespace, params: dict[str, float], lines: list[str], axis: str
 ) -> None:
-    if args.autopilot == "px4":
-        qgcparams.save(
-            args.gains,
-            params,
-            sysid=args.sysid,
-            header={"Stack": "PX4", "Vehicle": "Multi-Rotor"},
-            comments=lines,
-        )
+    header = loop_model(args.autopilot).gains_header
+    if header is not None:
+        qgcparams.save(args.gains, params, sysid=args.sysid, header=dict(header), comments=lines)
     else:
         paramfile.save(args.gains, params, lines)
 
@@ -363,8 +338,9 @@ def _flown(args: argparse.Namespace, plant: Plant, axis: str) -> dict:
     from hexagcs.logfiles.windows import parse_window
     from hexagcs.tune.flown import flown_loop, predict
 
-    if args.autopilot not in ("arducopter", "px4"):
-        raise UsageError("--log needs --autopilot arducopter or px4")
+    readers = [m.cli_name for m in LOOP_MODELS if m.log_kind]
+    if not loop_model(args.autopilot).log_kind:
+        raise UsageError(f"--log needs --autopilot {' or '.join(readers)}")
     window = parse_window(args.window) if args.window else None
     fl = flown_loop(args.log, axis, args.autopilot, window)
     _, fit = predict(plant, fl)
@@ -401,7 +377,7 @@ def run(args: argparse.Namespace) -> int:
         args.m,
         loop,
         kp=args.kp,
-        design_plant=design_plant(args.autopilot, plant, axis, args.flte),
+        design_plant=loop_model(args.autopilot).design_plant(plant, axis, args.flte),
         controller=lambda d: _controller(args, d, axis, loop),
     )
     d, report, ctl, params = tu.design, tu.check, tu.controller, tu.params

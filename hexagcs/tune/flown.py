@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexagcs.autopilots.loops import loop_model
 from hexagcs.errors import UsageError
-from hexagcs.tune.controllers import RateController, ardupilot, px4
+from hexagcs.tune.controllers import RateController
 from hexagcs.tune.controllers.base import discrete_plant
 from hexagcs.tune.plant import Plant
 
@@ -95,26 +96,6 @@ class FlownLoop:
     controller: RateController
 
 
-def _ardupilot_controller(params: dict[str, float], axis: str) -> RateController:
-    rate = params.get("SCHED_LOOP_RATE", ardupilot.LOOP_RATE_HZ)
-    return ardupilot.ACPID(ardupilot.gains_from_params(params, axis), rate_hz=rate)
-
-
-def _px4_controller(params: dict[str, float], axis: str) -> RateController:
-    prefix, lim = px4.NAMES[{"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}[axis]]
-    defaults = px4.PX4RateGains(1.0, 0.15, 0.2, 0.003)
-    g = px4.PX4RateGains(
-        k=params.get(f"{prefix}_K", defaults.k),
-        p=params.get(f"{prefix}_P", defaults.p),
-        i=params.get(f"{prefix}_I", defaults.i),
-        d=params.get(f"{prefix}_D", defaults.d),
-        ff=params.get(f"{prefix}_FF", 0.0),
-        int_lim=params.get(lim, defaults.int_lim),
-        dgyro_cutoff_hz=params.get("IMU_DGYRO_CUTOFF", defaults.dgyro_cutoff_hz),
-    )
-    return px4.PX4RateControl(g, rate_hz=params.get("IMU_GYRO_RATEMAX", px4.LOOP_RATE_HZ))
-
-
 def flown_loop(
     path: str | Path, axis: str, autopilot: str, window: tuple[float, float] | None = None
 ) -> FlownLoop:
@@ -135,22 +116,13 @@ def flown_loop(
     from hexagcs.logfiles.flightlog import LogError
     from hexagcs.logfiles.signals import Signal, SignalChoice, align
 
+    model = loop_model(autopilot)
     kind = kind_of(path)
-    wanted = {"arducopter": "dataflash", "px4": "ulog"}.get(autopilot)
-    if kind != wanted:
+    if kind != model.log_kind:
         raise UsageError(f"{Path(path).name} is a {kind} log, not one of {autopilot}")
-    if kind == "dataflash":
-        code = {"roll": "R", "pitch": "P", "yaw": "Y"}[axis]
-        choice = SignalChoice(axis, Signal("RATE", (f"{code}Des",)), Signal("RATE", (code,)))
-        log = load(path, ["RATE"])
-    else:
-        i = {"roll": 0, "pitch": 1, "yaw": 2}[axis]
-        choice = SignalChoice(
-            axis,
-            Signal("vehicle_rates_setpoint", (axis,)),
-            Signal("vehicle_angular_velocity", (f"xyz[{i}]",)),
-        )
-        log = load(path, ["vehicle_rates_setpoint", "vehicle_angular_velocity"])
+    (t_topic, t_field), (r_topic, r_field) = model.rate_signals(axis)
+    choice = SignalChoice(axis, Signal(t_topic, (t_field,)), Signal(r_topic, (r_field,)))
+    log = load(path, list(dict.fromkeys((t_topic, r_topic))))
     if window is None:
         if not log.airborne:
             raise LogError(f"{Path(path).name}: the log shows no flight")
@@ -160,11 +132,7 @@ def flown_loop(
     from hexagcs.logfiles.ident import flown_parameters
 
     params = flown_parameters(log, axis, t0)
-    ctl = (
-        _ardupilot_controller(params, axis)
-        if kind == "dataflash"
-        else _px4_controller(params, axis)
-    )
+    ctl = model.flown_controller(params, axis)
     return FlownLoop(
         source=Path(path).name,
         axis=axis,

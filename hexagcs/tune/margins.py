@@ -17,9 +17,9 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexagcs.autopilots.hexa_sitl.controller import discrete_pid_response, onboard_controller
 from hexagcs.tune.controllers.base import RateController
 from hexagcs.tune.controllers.base import flown_loop_response as controller_loop_response
-from hexagcs.tune.controllers.hexasitl import discrete_pid_response, onboard_controller
 from hexagcs.tune.dominant_poles import DominantPoleDesign
 from hexagcs.tune.plant import Plant
 

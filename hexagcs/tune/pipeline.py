@@ -19,40 +19,40 @@ vehicle's parameters, with the warnings that say why a choice was made.
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
+from hexagcs.autopilots.base import AXIS_CODES, Profile
+from hexagcs.autopilots.hexa_sitl.controller import onboard_controller
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
-from hexagcs.tune.analysis import StepMetrics, designed_step_metrics, step_horizon, step_metrics
-from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
-from hexagcs.tune.controllers import controller_for, settings_choices, target_shaping
-from hexagcs.tune.controllers import design_plant as autopilot_plant
-from hexagcs.tune.controllers.base import RateController, simulate_step
-from hexagcs.tune.controllers.hexasitl import onboard_controller
-from hexagcs.tune.dominant_poles import DominantPoleDesign, design
-from hexagcs.tune.gains import onboard_gains, refusals
+from hexagcs.tune.analysis import designed_step_metrics, step_horizon, step_metrics
+from hexagcs.tune.checks import OnboardLoop
+from hexagcs.tune.controllers.base import simulate_step
+from hexagcs.tune.design import (  # noqa: F401  (the design's names, as the pipeline's)
+    DEFAULT_M,
+    M_GRID,
+    PM_WANTED,
+    STEP_TOLERANCE,
+    ZETAS,
+    AxisTune,
+    TuneSource,
+    design_at,
+    grid_designs,
+    result_of,
+    step_summary,
+    tune_axis,
+)
 from hexagcs.tune.margins import flown_margins
 from hexagcs.tune.plant import Plant
 
-ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
-OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)  # rad/s, fastest first
-# ArduPilot's and PX4's rate loops run at 400 Hz: a loop can be several times faster than
-# hexa-sitl's 60 Hz allows; the slow end stays for plants that need it.
-# Steps of about a tenth near the top: on ArduCopter SITL models the margin as flown
-# fell from 50° to 45° between 36 and 40 rad/s.
-FAST_OMEGA_GRID = (60.0, 48.0, 44.0, 40.0, 36.0, 32.0, 28.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
-OMEGA_GRIDS = {"hexa-sitl": OMEGA_GRID, "arducopter": FAST_OMEGA_GRID, "px4": FAST_OMEGA_GRID}
-# Phase margin, degrees, as flown: designs on smoke-campaign models with 45-48° flew
-# 10-12 points over their designed overshoot; those with 57° flew within 2.
-PM_WANTED = 50.0
-STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 #: Phase margin (degrees, as flown) a design must keep on every model that fits its data
 #: near its own (:func:`near_fit_pct`) before it may fly: on an ArduCopter pitch the
 #: fastest design among near fits (an ARMAX's, 15 ms promised) kept 29° on a two-stage OE
@@ -65,7 +65,6 @@ PM_HOLD = 45.0
 #: fitting as well as a P2, with a resonance at 246 rad/s, took 5 rad/s and called the
 #: P2's 32 rad/s design unstable; that design flew, and the OE's flew 110°/s off target).
 REACH_SHARE = 0.5
-FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 #: Validation fit (points) within which the models that give a design compete on how fast
 #: it flies: a model that fits a point or two better but takes only a slow pole pair (an
 #: ArduCopter pitch ARX(4,3,1), λ = −2.8 ± 2.9j, rise 0.3 s) does not decide alone.
@@ -92,362 +91,9 @@ MIN_FIT_PCT = 50.0
 #: ARX model of the smoke campaign with a spurious unstable pole designed 38 %, flew
 #: 47 %, and its flown doublet fitted the design to 37 %.
 DESIGNED_OS_MAX = 30.0
-M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
-DEFAULT_M = M_GRID[0]
+#: What :class:`TuneSource` keeps of how an axis was tuned.
+HOW_KEYS = ("autopilot", "settings", "overshoot_max")
 FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
-
-#: Field metadata of what stays out of the JSON summary (objects and arrays for callers).
-_LOCAL = {"json": False}
-
-#: The discrete controller an autopilot flies for a design's gains.
-ControllerFor = Callable[[DominantPoleDesign], RateController]
-
-
-@dataclass
-class AxisTune:
-    """One axis from its data to the vehicle's gains.
-
-    Attributes
-    ----------
-    axis : str
-        ``"roll"``, ``"pitch"`` or ``"yaw"``.
-    model : str
-        Name of the identified model the gains are designed on, e.g. ``"armax(2,2,1,1)"``.
-    plant : dict
-        Its continuous form, ``ContinuousModel.to_dict()``.
-    fit : float or None
-        That model's validation simulation fit (%).
-    lam : complex or None
-        The upper dominant pole λ of the design; None when there is no design.
-    m : float or None
-        The dominance factor of the design.
-    kp, ki, kd : float
-        Continuous gains (chapter 6); 0 without a design.
-    params : dict
-        Parameter name → value for the vehicle; empty when the axis is not tuned.
-    margins, designed, flown : dict
-        Margins (designed and as flown), designed and flown step metrics.
-    warnings : list of str
-        What the checks found and why a model, pole pair or m was chosen.
-    notes : list of str
-        What the checks found that is expected for this plant, said as facts (a negative
-        gain margin around an unstable or integrating plant is a lower gain limit).
-    error : str
-        Why the axis has no result at all (identification failed); empty otherwise.
-    verified : dict
-        What the verification flight measured (filled by autotune).
-    closed_loop : dict
-        The designed closed loop Gc(s) of (6.3), ``{"num", "den"}``.
-    design, check, controller : DominantPoleDesign, CheckReport, RateController or None
-        The design, its reality checks and the discrete controller they flew (not in
-        :meth:`as_dict`).
-    source : TuneSource or None
-        The models and validation data the axis was tuned from (not in :meth:`as_dict`).
-    """
-
-    axis: str
-    model: str = ""
-    plant: dict[str, Any] = field(default_factory=dict)
-    fit: float | None = None
-    lam: complex | None = None
-    m: float | None = None
-    kp: float = 0.0
-    ki: float = 0.0
-    kd: float = 0.0
-    params: dict[str, float] = field(default_factory=dict)
-    margins: dict[str, float] = field(default_factory=dict)
-    designed: dict[str, float] = field(default_factory=dict)
-    flown: dict[str, float] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
-    error: str = ""
-    verified: dict[str, float] = field(default_factory=dict)
-    closed_loop: dict[str, list[float]] = field(default_factory=dict)
-    design: DominantPoleDesign | None = field(default=None, repr=False, metadata=_LOCAL)
-    check: CheckReport | None = field(default=None, repr=False, metadata=_LOCAL)
-    controller: RateController | None = field(default=None, repr=False, metadata=_LOCAL)
-    source: TuneSource | None = field(default=None, repr=False, metadata=_LOCAL)
-
-    @property
-    def gains(self) -> dict[str, float]:
-        """The vehicle's parameters (:attr:`params`), as the UI uploads them."""
-        return self.params
-
-    @property
-    def pole(self) -> complex | None:
-        """The dominant pole λ (:attr:`lam`)."""
-        return self.lam
-
-    def as_dict(self) -> dict[str, Any]:
-        """The JSON summary of the axis (``autotune.json``)."""
-        d = {f.name: getattr(self, f.name) for f in fields(self) if f.metadata != _LOCAL}
-        d["lam"] = [self.lam.real, self.lam.imag] if self.lam is not None else None
-        return d
-
-
-@dataclass
-class TuneSource:
-    """What an axis was tuned from, kept to tune it again for another pole or m.
-
-    Attributes
-    ----------
-    models : list of Model
-        The identified models (process fallbacks included).
-    best : Model
-        The model identification chose.
-    val : IdData or None
-        The validation record (for the model-against-data plot).
-    """
-
-    models: list
-    best: Any
-    val: Any = None
-
-
-def step_summary(m: StepMetrics) -> dict[str, float]:
-    """Rise time, overshoot and settling time of step metrics, as the JSON summary has them."""
-    return {"rise_s": m.rise_s, "overshoot_pct": m.overshoot_pct, "settling_s": m.settling_s}
-
-
-def result_of(
-    axis: str,
-    d: DominantPoleDesign,
-    loop: OnboardLoop,
-    controller: ControllerFor | None = None,
-    plant: Plant | None = None,
-) -> AxisTune:
-    """Gains and checks of a design.
-
-    ``controller`` builds the discrete controller that flies the design (default
-    hexa-sitl's PID with ``loop``'s settings) and gives the parameters; ``plant`` is the
-    identified plant the checks fly it against when the design was made for another
-    (default the design's). The controller is built before the checks run, so settings
-    it refuses fail first.
-    """
-    ctl = controller(d) if controller else onboard_controller(d.kp, d.ki, d.kd, loop)
-    params = ctl.params(axis)
-    rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
-    # The target the loop is given is shaped for what the vehicle can do, not for the
-    # design: from the identified plant, the same for every design on it.
-    shaping, shaping_notes = target_shaping(ctl.autopilot, axis, plant or d.plant)
-    params.update(shaping)
-    dm, fm = rep.designed_margins, rep.flown_margins
-    return AxisTune(
-        axis=axis,
-        plant=(plant if plant is not None else d.plant).to_dict(),
-        lam=d.lam,
-        m=d.m,
-        kp=float(d.kp),
-        ki=float(d.ki),
-        kd=float(d.kd),
-        params={k: float(v) for k, v in params.items()},
-        margins={
-            "gm_db": dm.gm_db,
-            "pm_deg": dm.pm_deg,
-            "flown_gm_db": fm.gm_db,
-            "flown_pm_deg": fm.pm_deg,
-        },
-        designed=step_summary(designed_step_metrics(d)),
-        flown=step_summary(rep.flown_step),
-        warnings=list(rep.warnings),
-        notes=list(rep.notes) + shaping_notes,
-        closed_loop={"num": [float(x) for x in d.cl_num], "den": [float(x) for x in d.cl_den]},
-        design=d,
-        check=rep,
-        controller=ctl,
-    )
-
-
-def design_at(
-    axis: str,
-    plant: Mapping[str, Any] | Plant,
-    lam: complex,
-    m: float,
-    loop: OnboardLoop,
-    kp: float | None = None,
-    *,
-    design_plant: Plant | None = None,
-    controller: ControllerFor | None = None,
-) -> AxisTune:
-    """Dominant pole placement at the given λ (and KP, if given), checked.
-
-    ``design_plant`` is the plant the poles are placed for when the autopilot's controller
-    adds to the identified ``plant`` (ArduPilot's error filter); ``controller`` as in
-    :func:`result_of`.
-
-    Raises
-    ------
-    HexaError
-        When the design is infeasible or the controller refuses a setting.
-    """
-    plant = as_continuous(plant)
-    d = design(design_plant or plant, lam, m, kp=kp)
-    return result_of(axis, d, loop, controller, plant if design_plant is not None else None)
-
-
-def _grid_designs(
-    plant: Plant,
-    axis: str,
-    loop: OnboardLoop,
-    m: float,
-    autopilot: str = "hexa-sitl",
-    omega_max: float = math.inf,
-    settings: Mapping[str, float] | None = None,
-):
-    """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
-    gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
-    PID with ``loop``'s settings). ``settings``: what the vehicle's controller keeps besides
-    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise)."""
-    settings = dict(settings or {})
-    target = autopilot_plant(autopilot, plant, axis, settings.get("flte_hz"))
-    # Per pole pair, each setting the controller may fly (the vehicle's first): a pair
-    # that keeps its margin only with a faster derivative filter still comes before the
-    # slower pairs.
-    choices = settings_choices(autopilot, settings, loop.rate_hz, axis)
-    for w0 in OMEGA_GRIDS[autopilot]:
-        if w0 >= omega_max:
-            continue
-        for zeta in ZETAS:
-            lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
-            try:
-                d = design(target, lam, m)
-            except HexaError:
-                continue
-            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
-                continue
-            if autopilot == "hexa-sitl":
-                g = onboard_gains(d.kp, d.ki, d.kd, axis, tf=loop.tf, imax=loop.imax, spw=loop.spw)
-                if refusals(g):
-                    continue  # gains the vehicle would refuse (outside its declared ranges)
-                yield d, None
-                continue
-            for chosen in choices:
-                ctl = controller_for(
-                    autopilot,
-                    d.kp,
-                    d.ki,
-                    d.kd,
-                    axis,
-                    rate_hz=loop.rate_hz,
-                    out_max=loop.out_max,
-                    **chosen,
-                )
-                if not ctl.refusals(axis):
-                    yield d, ctl
-
-
-def _flies_as_wanted(
-    d: DominantPoleDesign,
-    ctl: RateController | None,
-    plant: Plant,
-    loop: OnboardLoop,
-) -> tuple[float, float | None, bool]:
-    """(phase margin as flown, flown overshoot, whether the flown step keeps the designed
-    overshoot within :data:`STEP_TOLERANCE`). The margin (frequency domain) is cheap; the
-    step is simulated only for a design with :data:`PM_WANTED` (otherwise the overshoot is
-    None)."""
-    try:
-        pm = flown_margins(d, loop, ctl, plant).pm_deg
-    except HexaError:
-        return -math.inf, None, False
-    if not math.isfinite(pm):
-        return -math.inf, None, False
-    if pm < PM_WANTED:
-        return pm, None, False
-    designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
-    return pm, flown_os, abs(flown_os - designed_os) <= STEP_TOLERANCE
-
-
-def tune_axis(
-    axis: str,
-    cont: Mapping[str, Any] | Plant,
-    loop: OnboardLoop,
-    m: float = DEFAULT_M,
-    omega_max: float = math.inf,
-    autopilot: str = "hexa-sitl",
-    lam: complex | None = None,
-    settings: Mapping[str, float] | None = None,
-    overshoot_max: float = math.inf,
-) -> AxisTune:
-    """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
-    pair on the grid that passes the checks (phase and gain margin as flown, flown step
-    close to the design, flown overshoot at most ``overshoot_max`` %). Without a feasible
-    design the result has no gains and says why.
-
-    ``cont``: an identified model's ``continuous`` (or its ``{"num", "den", "delay"}``
-    dict). Only grid pairs slower than ``omega_max`` (rad/s) are tried once a faster design
-    was dropped. ``autopilot`` names the rate controller that flies the gains (hexa-sitl,
-    arducopter, px4; :mod:`hexagcs.tune.controllers`); ``loop`` gives its rate and output
-    limit (for ArduPilot and PX4 e.g. ``OnboardLoop(rate_hz=400, out_max=1)``), the step
-    and the simulation rate; ``settings`` what the vehicle's controller keeps besides the
-    gains (:func:`_grid_designs`). ``overshoot_max``: the axis's design target for the
-    flown step (an autopilot profile's ``design_overshoot_max``); a pair that passes
-    everything else but overshoots more is used only when none keeps it, with a warning."""
-    plant = as_continuous(cont)
-    if lam is not None:
-        try:
-            return design_at(axis, plant, lam, m, loop)
-        except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            # Numerical trouble with an odd model is a result to show, not a crash.
-            why = str(exc) if isinstance(exc, HexaError) else f"{type(exc).__name__}: {exc}"
-            lam_text = f"{lam.real:.3g}{lam.imag:+.3g}j"
-            return AxisTune(
-                axis, plant=plant.to_dict(), warnings=[f"λ = {lam_text}, m = {m:g}: {why}"]
-            )
-    # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
-    # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
-    # check's tolerance) and the axis's overshoot bound; failing the bound, the fastest
-    # that passes the rest; failing that, the fastest with the margin, then the pair with
-    # the largest flown margin. Gain margins are reported but not used to choose: an
-    # identified plant with an unstable pole makes every stabilising loop conditionally
-    # stable (negative GM), as (6.14) was. The flown margins are cheap (frequency domain);
-    # the full check with its time simulation runs only on pairs that have the margin.
-    best_pm: tuple[Any, float] | None = None  # largest flown margin seen
-    first_ok = None  # fastest pair with the margin
-    first_tolerant = None  # fastest pair with the margin and the step, over the bound
-    chosen = None
-    screened = 0
-    bounded = math.isfinite(overshoot_max)
-    limit = 2 * FULL_CHECKS if bounded else FULL_CHECKS
-    for d, ctl in _grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
-        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, plant, loop)
-        if not math.isfinite(pm):
-            continue
-        if best_pm is None or pm > best_pm[1]:
-            best_pm = ((d, ctl), pm)
-        if flown_os is None:
-            continue
-        if first_ok is None:
-            first_ok = (d, ctl)
-        screened += 1
-        if tolerant:
-            if flown_os <= overshoot_max:
-                chosen = (d, ctl)
-                break
-            if first_tolerant is None:
-                first_tolerant = (d, ctl, flown_os)
-        if screened >= limit:
-            break
-    bound_warning = ""
-    if chosen is None and first_tolerant is not None:
-        chosen = first_tolerant[:2]
-        bound_warning = (
-            f"flown overshoot {first_tolerant[2]:.0f} % > {overshoot_max:g} % (the {axis} "
-            "design target): no pole pair on the grid with the margin kept it"
-        )
-    if chosen is None:
-        chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
-    if chosen is None:
-        return AxisTune(
-            axis,
-            plant=plant.to_dict(),
-            warnings=["no dominant pole pair on the grid gave gains the vehicle accepts"],
-        )
-    d, ctl = chosen
-    out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, plant)
-    if bound_warning:
-        out.warnings.append(bound_warning)
-    return out
 
 
 def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = DEFAULT_M):
@@ -470,7 +116,7 @@ def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = 
             continue
         plant = as_continuous(model.continuous)
         group = []
-        for d, _ in _grid_designs(plant, axis, loop, m):
+        for d, _ in grid_designs(plant, axis, loop, m):
             try:
                 designed = step_summary(designed_step_metrics(d))
             except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
@@ -526,7 +172,7 @@ def tune_from_models(
     *,
     lam: complex | None = None,
     m: float = DEFAULT_M,
-    autopilot: str = "hexa-sitl",
+    autopilot: str | None = None,
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
 ) -> tuple[AxisTune, Any]:
@@ -541,15 +187,16 @@ def tune_from_models(
     first one with such a design compete with it, and the design whose flown step rises
     fastest is used (:func:`fastest_flown`). With ``lam`` given, the first model that takes
     it is used. ``autopilot``, ``settings`` and ``overshoot_max``: the rate controller the
-    gains are for and the axis's design target, as in :func:`tune_axis` (a given ``lam`` is
-    placed for hexa-sitl's). Returns (tune, model used)."""
+    gains are for and the axis's design target, as in :func:`tune_axis`. Returns (tune,
+    model used)."""
     ranked = [best] + sorted(
         (x for x in models if x is not best),
         key=lambda x: -(x.fit_sim if x.fit_sim is not None else -1e9),
     )
     fits = [x.fit_sim for x in ranked if x.fit_sim is not None and math.isfinite(x.fit_sim)]
     ranked = [x for x in ranked if x.fit_sim is not None and x.fit_sim >= MIN_FIT_PCT]
-    source = TuneSource(list(models), best)
+    how = {"autopilot": autopilot, "settings": settings, "overshoot_max": overshoot_max}
+    source = TuneSource(list(models), best, loop=loop, how=how)
     if not ranked:
         top = f"{max(fits):.0f} %" if fits else "none"
         warning = (
@@ -762,7 +409,7 @@ def ident_and_tune(
     loop: OnboardLoop,
     lam: complex | None = None,
     m: float = DEFAULT_M,
-    autopilot: str = "hexa-sitl",
+    autopilot: str | None = None,
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
     process_types: Sequence[str] = (),
@@ -823,7 +470,7 @@ def ident_and_tune(
                 break
         # Without a design on a fallback either, the axis keeps why the default models
         # gave none (not that the last fallback fitted poorly).
-    tu.source = TuneSource(r.models, r.best, r.val)
+    tu.source = TuneSource(r.models, r.best, r.val, loop, {k: how[k] for k in HOW_KEYS})
     summ = to_summary_dict(used)
     row = {
         "structure": summ["structure"],
@@ -849,28 +496,102 @@ def _truth_errors(result, model) -> dict[str, float] | None:
     }
 
 
-def tune_campaign(
-    campaign_dir: str | Path,
-    loop: OnboardLoop | None = None,
+def tune_dataset_axis(
+    axis: str,
+    est,
+    val,
+    truth,
+    profile: Profile,
+    params: Mapping[str, float],
     lam: complex | None = None,
     m: float = DEFAULT_M,
+    loop: OnboardLoop | None = None,
+) -> tuple[AxisTune, Any, dict[str, Any]]:
+    """The tuning entry: one axis's data to the gains of ``profile``'s autopilot as the
+    vehicle with ``params`` flies them, for autotune, the terminal UI and a campaign
+    directory alike (:func:`ident_and_tune` with the profile's loop model, its controller
+    settings, its design target and its competing process models).
+
+    ``loop``: the rate loop (default ``profile.tuning_loop(params)``).
+
+    Raises
+    ------
+    HexaError
+        When identification fails (no usable data); UnsupportedError when hexagcs has no
+        model of the profile's rate controller.
+    """
+    model = profile.loop_model()
+    if model is None:
+        raise profile.unsupported("its rate controller: nothing to tune")
+    return ident_and_tune(
+        axis,
+        est,
+        val,
+        truth,
+        loop if loop is not None else profile.tuning_loop(params),
+        lam,
+        m,
+        autopilot=model.key,
+        settings=profile.controller_settings(params, axis) if axis in AXIS_CODES else {},
+        overshoot_max=profile.design_overshoot_max.get(axis, math.inf),
+        process_types=profile.competing_process_types,
+    )
+
+
+def campaign_profile(campaign_dir: str | Path) -> tuple[Profile, dict[str, float]]:
+    """The profile and the vehicle's parameters a campaign directory's manifest recorded.
+
+    Raises
+    ------
+    hexagcs.ident.IdentError
+        When the manifest cannot be read.
+    """
+    from hexagcs.autopilots import manifest_profile
+    from hexagcs.ident.errors import IdentError
+
+    path = Path(campaign_dir) / "manifest.json"
+    if not path.exists():
+        return manifest_profile({}), {}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise IdentError(f"{path}: unreadable manifest ({exc})") from exc
+    params = doc.get("parameters") if isinstance(doc, dict) else None
+    clean = {k: float(v) for k, v in (params or {}).items() if isinstance(v, (int, float))}
+    return manifest_profile(doc), clean
+
+
+def tune_campaign(
+    campaign_dir: str | Path,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
+    profile: Profile | None = None,
 ) -> list[AxisTune]:
-    """:func:`ident_and_tune` for every axis a campaign directory has data for, one after
-    the other; an axis whose identification fails says so in :attr:`AxisTune.error`.
+    """:func:`tune_dataset_axis` for every axis a campaign directory has data for, one after
+    the other, for the autopilot its manifest names (or ``profile``); an axis whose
+    identification fails says so in :attr:`AxisTune.error`.
 
     Raises
     ------
     hexagcs.ident.IdentError
         When the directory has no data sets at all.
+    UnsupportedError
+        When hexagcs has no model of the autopilot's rate controller.
     """
     from hexagcs.ident.datafiles import read_campaign
 
-    loop = loop or OnboardLoop()
+    recorded, params = campaign_profile(campaign_dir)
+    profile = profile or recorded
+    if profile.loop_model() is None:
+        raise profile.unsupported("its rate controller: nothing to tune")
+    loop = profile.tuning_loop(params)
     sets, truths = read_campaign(campaign_dir)
     results = []
     for axis, (est, val) in sets.items():
         try:
-            tu, _, _ = ident_and_tune(axis, est, val, truths.get(axis), loop, lam, m)
+            tu, _, _ = tune_dataset_axis(
+                axis, est, val, truths.get(axis), profile, params, lam, m, loop
+            )
         except HexaError as exc:
             tu = AxisTune(axis, error=f"identification: {exc}")
         results.append(tu)
@@ -878,16 +599,22 @@ def tune_campaign(
 
 
 def retune(
-    results: Sequence[AxisTune], loop: OnboardLoop, lam: complex | None, m: float
+    results: Sequence[AxisTune],
+    loop: OnboardLoop | None = None,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
 ) -> list[AxisTune]:
-    """Tune again for another pole and dominance factor, on the models already identified."""
+    """Tune again for another pole and dominance factor, on the models already identified,
+    for what each axis was tuned for (its loop unless ``loop`` is given)."""
     out = []
     for r in results:
         if r.source is None:
             out.append(r)
             continue
-        tu, _ = tune_from_models(r.axis, r.source.models, r.source.best, loop, lam=lam, m=m)
-        tu.source = r.source
+        src = r.source
+        use = loop if loop is not None else (src.loop or OnboardLoop())
+        tu, _ = tune_from_models(r.axis, src.models, src.best, use, lam=lam, m=m, **src.how)
+        tu.source = replace(src, loop=use)
         out.append(tu)
     return out
 

@@ -31,7 +31,6 @@ from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
 from hexagcs.tui.tuning import DEFAULT_M, DEFAULT_POLE, parse_design
 from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
-from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import PM_WANTED, AxisTune, all_gains, retune, tune_campaign
 
 CAMPAIGNS_DIR = Path("campaigns")
@@ -277,9 +276,7 @@ class CampaignScreen(HexaScreen):
     async def _run_analysis(self, directory: Path) -> None:
         self.show_result(f"identifying and tuning {directory}…")
         try:
-            results = await asyncio.to_thread(
-                tune_campaign, directory, OnboardLoop(), self.pole, self.m
-            )
+            results = await asyncio.to_thread(tune_campaign, directory, self.pole, self.m)
         except HexaError as exc:
             self.show_result(f"✗ {exc}", "bold red")
             return
@@ -340,7 +337,7 @@ class CampaignScreen(HexaScreen):
                 self.show_result(f"✗ {exc}", "red")
                 return
             if self.results:
-                self.results = retune(self.results, OnboardLoop(), self.pole, self.m)
+                self.results = retune(self.results, None, self.pole, self.m)
                 self.show_results()
             self.show_result(f"design: λ = {format_pole(self.pole)}, m = {self.m:g}")
 

@@ -21,11 +21,14 @@ part of the identified plant.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexagcs.autopilots.base import AXIS_CODES, FAST_OMEGA_GRID, LoopModel
 from hexagcs.errors import UsageError
 from hexagcs.tune.controllers.base import (
     RateController,
@@ -148,3 +151,71 @@ def from_design(
     return PX4RateGains(
         k=kp, p=1.0, i=ki / kp, d=kd / kp, ff=ff, int_lim=int_lim, dgyro_cutoff_hz=dgyro_cutoff_hz
     )
+
+
+class Px4Loop(LoopModel):
+    """PX4's multicopter rate loop: RateControl at ``IMU_GYRO_RATEMAX``, D on the measured
+    rate behind ``IMU_DGYRO_CUTOFF``, output normalised to ±1; it logs ULog."""
+
+    key = "px4"
+    cli_name = "px4"
+    rate_hz = LOOP_RATE_HZ
+    out_max = OUT_MAX
+    omega_grid = FAST_OMEGA_GRID
+    log_kind = "ulog"
+    gains_header = {"Stack": "PX4", "Vehicle": "Multi-Rotor"}
+
+    def controller(
+        self,
+        kp: float,
+        ki: float,
+        kd: float,
+        axis: str,
+        *,
+        rate_hz: float | None = None,
+        out_max: float | None = None,
+        imax: float | None = None,
+        ff: float = 0.0,
+        dgyro_cutoff_hz: float = 30.0,
+        **_: Any,
+    ) -> PX4RateControl:
+        gains = from_design(
+            kp,
+            ki,
+            kd,
+            ff=ff,
+            int_lim=0.3 if imax is None else imax,
+            dgyro_cutoff_hz=dgyro_cutoff_hz,
+        )
+        return PX4RateControl(
+            gains,
+            rate_hz=self.rate_hz if rate_hz is None else float(rate_hz),
+            out_max=self.out_max if out_max is None else float(out_max),
+        )
+
+    def controller_line(self, loop: Any, ctl: RateController | None) -> str:
+        rate = ctl.rate_hz if ctl is not None else loop.rate_hz
+        out = ctl.out_max if ctl is not None else loop.out_max
+        cutoff = f", IMU_DGYRO_CUTOFF {ctl.gains.dgyro_cutoff_hz:g} Hz" if ctl is not None else ""
+        return (
+            f"checked as PX4's RateControl at {rate:g} Hz (D on the measured rate{cutoff}), "
+            f"output normalised to +/-{out:g}; ideal form: K = KP, P = 1, I = KI/KP, D = KD/KP"
+        )
+
+    def flown_controller(self, params: Mapping[str, float], axis: str) -> RateController:
+        prefix, lim = NAMES[AXIS_CODES[axis]]
+        defaults = PX4RateGains(1.0, 0.15, 0.2, 0.003)
+        g = PX4RateGains(
+            k=params.get(f"{prefix}_K", defaults.k),
+            p=params.get(f"{prefix}_P", defaults.p),
+            i=params.get(f"{prefix}_I", defaults.i),
+            d=params.get(f"{prefix}_D", defaults.d),
+            ff=params.get(f"{prefix}_FF", 0.0),
+            int_lim=params.get(lim, defaults.int_lim),
+            dgyro_cutoff_hz=params.get("IMU_DGYRO_CUTOFF", defaults.dgyro_cutoff_hz),
+        )
+        return PX4RateControl(g, rate_hz=params.get("IMU_GYRO_RATEMAX", LOOP_RATE_HZ))
+
+    def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
+        i = {"roll": 0, "pitch": 1, "yaw": 2}[axis]
+        return ("vehicle_rates_setpoint", axis), ("vehicle_angular_velocity", f"xyz[{i}]")

@@ -25,20 +25,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from hexagcs.autopilots.base import AXIS_CODES, Profile, RateGainNames
+from hexagcs.autopilots.arducopter.signals import ARDUCOPTER_SIGNALS, SID_AXES
+from hexagcs.autopilots.base import AXIS_CODES, LogSignals, LoopModel, Profile, RateGainNames
 from hexagcs.link.mav import M
 
-SID_AXES = {
-    ("roll", "angle"): 1,
-    ("pitch", "angle"): 2,
-    ("roll", "rate"): 7,
-    ("pitch", "rate"): 8,
-    ("yaw", "rate"): 9,
-    ("roll", "output"): 10,
-    ("pitch", "output"): 11,
-    ("yaw", "output"): 12,
-    ("thrust", "output"): 13,
-}
 #: Seconds SYSTEMID waits after it is entered before the chirp starts.
 SYSTEMID_DELAY_S = 1.0
 #: LOG_BITMASK bits: ATTITUDE_FAST (ATT, RATE, PIDs and SIDD every loop with MEDIUM),
@@ -192,7 +182,7 @@ class ArduCopter(Profile):
         return out
 
     rate_output_limit = 1.0
-    controller = "arducopter"
+    has_autotune_mode = True
     # Yaw flies its steps in ACRO under the attitude hold (ATC_ANG_YAW_P), which adds the
     # heading the rate loop lagged by: designs whose flown step overshot 19 % (ζ 0.7,
     # 12 rad/s) overshot 27-34 % in the verification, against AutoTune's 21 %, rising three
@@ -256,26 +246,13 @@ class ArduCopter(Profile):
         }
         return {k: float(params[n]) for k, n in wanted.items() if n in params}
 
-    def log_signals(self):
-        """RATE: RDes/R/ROut (deg/s, deg/s, ±1) and the pitch and yaw columns; ATT for the
-        angles; SIDD's Targ for the excitation (no axis field: its windows are the
-        stretches SYSTEMID logged with a non-zero target)."""
-        from hexagcs.campaigns.datasets import LogSignals
+    def log_signals(self) -> LogSignals:
+        return ARDUCOPTER_SIGNALS
 
-        deg = 3.141592653589793 / 180.0
-        return LogSignals(
-            u={"roll": ("RATE", "ROut"), "pitch": ("RATE", "POut"), "yaw": ("RATE", "YOut")},
-            u_unit="1",
-            y={"roll": ("RATE", "R"), "pitch": ("RATE", "P"), "yaw": ("RATE", "Y")},
-            y_scale=deg,
-            angle={"roll": ("ATT", "Roll"), "pitch": ("ATT", "Pitch"), "yaw": ("ATT", "Yaw")},
-            ref_angle={"roll": ("ATT", "DesRoll"), "pitch": ("ATT", "DesPitch")},
-            ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
-            truth={},
-            excitation=("SIDD", "Targ"),
-            excitation_axis=None,
-            exc_scale={"angle": deg, "rate": deg, "output": 1.0},
-        )
+    def loop_model(self) -> LoopModel:
+        from hexagcs.autopilots.arducopter.controller import ArduCopterLoop
+
+        return ArduCopterLoop()
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         x = AXIS_CODES[axis]
@@ -289,3 +266,34 @@ class ArduCopter(Profile):
             filt_error=f"ATC_RAT_{x}_FLTE",
             filt_derivative=f"ATC_RAT_{x}_FLTD",
         )
+
+    # -- its DataFlash logs -----------------------------------------------------------------
+
+    log_kind = "dataflash"
+    log_format = "DataFlash"
+    log_types = ("RATE", "PIDR", "PIDP", "PIDY", "SIDD", "SIDS", "CTUN", "ATUN")
+    log_needs = "RATE (or PIDR/P/Y, SIDD)"
+    log_loop_rate_param = "SCHED_LOOP_RATE"
+    saturation_fix = "lower SID_MAGNITUDE"
+    closed_loop_fix = "log RATE with ROut/POut/YOut"
+    coherence_fix = "fly a SYSTEMID sweep of this axis (SID_AXIS, a larger SID_MAGNITUDE)"
+
+    def default_signals(self, log, axis: str):
+        from hexagcs.autopilots.arducopter.signals import log_rate_model_signals
+
+        return log_rate_model_signals(log, axis)
+
+    def flown_param_names(self, axis: str) -> list[str]:
+        a = AXIS_CODES[axis]
+        names = [f"ATC_RAT_{a}_{k}" for k in ("P", "I", "D", "FF", "IMAX", "FLTT", "FLTE",
+                                               "FLTD", "SMAX")]  # fmt: skip
+        return names + ["SCHED_LOOP_RATE", "INS_GYRO_FILTER", "LOG_BITMASK"]
+
+    def low_rate_fix(self, log) -> str:
+        bitmask = log.param("LOG_BITMASK")
+        bit = LOG_ATTITUDE_FAST.bit_length() - 1
+        return (f"set bit {bit} (ATTITUDE_FAST) of LOG_BITMASK"
+                + (f" (LOG_BITMASK {int(bitmask)} → {int(bitmask) | LOG_ATTITUDE_FAST})"
+                   if bitmask is not None else "")
+                + ": ArduCopter logs RATE at 10 Hz without it, at the loop rate with it; "
+                "or fly SYSTEMID, which logs RATE and SIDD fast")  # fmt: skip

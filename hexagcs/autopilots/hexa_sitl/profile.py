@@ -9,22 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from hexagcs.autopilots.base import AXIS_CODES, Profile, RateGainNames, ReadyState
+from hexagcs.autopilots.base import (
+    AXIS_CODES,
+    LogSignals,
+    LoopModel,
+    Profile,
+    RateGainNames,
+    ReadyState,
+)
+from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS, SID_AXES, SID_SIGNALS
 from hexagcs.link.mav import M
-
-#: SID_AXIS of (axis, input): yaw's angle input is its rate (the thesis's yaw experiment).
-SID_AXES = {
-    ("roll", "angle"): 1,
-    ("pitch", "angle"): 2,
-    ("yaw", "rate"): 3,
-    ("roll", "rate"): 7,
-    ("pitch", "rate"): 8,
-    ("roll", "output"): 10,
-    ("pitch", "output"): 11,
-    ("yaw", "output"): 12,
-    ("thrust", "output"): 13,
-}
-SID_SIGNALS = {"chirp": 0, "doublet": 1, "step": 2, "multisine": 3}
 
 
 class HexaSitl(Profile):
@@ -44,7 +38,6 @@ class HexaSitl(Profile):
     systemid_from = ("LOITER", "ALT_HOLD")
     systemid_leaves_itself = True
     systemid_end_texts = ("SystemID: stopped",)
-    controller = "hexa-sitl"
     # Its System ID mode steps the rate loop alone (the angle loop stepped aside).
     verify_path = "onboard"
     verify_rate_hz = 60.0
@@ -90,10 +83,13 @@ class HexaSitl(Profile):
 
     rate_output_limit = "ATC_OUT_MAX"
 
-    def log_signals(self):
-        from hexagcs.campaigns.datasets import HEXA_SITL_SIGNALS
-
+    def log_signals(self) -> LogSignals:
         return HEXA_SITL_SIGNALS
+
+    def loop_model(self) -> LoopModel:
+        from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop
+
+        return HexaSitlLoop()
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         x = AXIS_CODES[axis]

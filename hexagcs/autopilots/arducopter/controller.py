@@ -23,10 +23,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexagcs.autopilots.base import FAST_OMEGA_GRID, LoopModel
 from hexagcs.tune.controllers.base import (
     RateController,
     check_finite,
@@ -369,3 +371,73 @@ def replay_rate_log(
         lim = None if flags is None else bool(flags[k])
         out[k - 1] = pid.update(r[k - 1], y[k], limit=lim, dt=t[k] - t[k - 1])
     return out
+
+
+class ArduCopterLoop(LoopModel):
+    """ArduCopter's rate loop: AC_PID at ``SCHED_LOOP_RATE`` with its target, error and
+    derivative filters, output normalised to ±1, its targets shaped by the acceleration
+    limits ``ATC_ACCEL_x_MAX``."""
+
+    key = "arducopter"
+    cli_name = "arducopter"
+    rate_hz = LOOP_RATE_HZ
+    out_max = OUT_MAX
+    omega_grid = FAST_OMEGA_GRID
+    log_kind = "dataflash"
+
+    def controller(
+        self,
+        kp: float,
+        ki: float,
+        kd: float,
+        axis: str,
+        *,
+        rate_hz: float | None = None,
+        out_max: float | None = None,
+        imax: float | None = None,
+        ff: float = 0.0,
+        fltt_hz: float | None = None,
+        flte_hz: float | None = None,
+        fltd_hz: float | None = None,
+        **_: Any,
+    ) -> ACPID:
+        gains = from_design(
+            kp, ki, kd, axis, ff=ff, imax=imax, fltt_hz=fltt_hz, flte_hz=flte_hz, fltd_hz=fltd_hz
+        )
+        return ACPID(
+            gains,
+            rate_hz=self.rate_hz if rate_hz is None else float(rate_hz),
+            out_max=self.out_max if out_max is None else float(out_max),
+        )
+
+    def design_plant(self, plant: Plant, axis: str, flte_hz: float | None = None) -> Plant:
+        # ArduPilot filters the error before P, I and D (FLTE, 2.5 Hz on yaw by default):
+        # the poles are placed for the plant with that filter in series.
+        flte = from_design(0.0, 0.0, 0.0, axis, flte_hz=flte_hz).flte_hz
+        return error_filtered_plant(plant, flte)
+
+    def settings_choices(
+        self, settings: Mapping[str, float], rate_hz: float, axis: str
+    ) -> list[dict[str, float]]:
+        settings = dict(settings)
+        choices = derivative_filter_choices(settings.get("fltd_hz"), rate_hz, axis)
+        return [{**settings, "fltd_hz": f} for f in choices]
+
+    def target_shaping(self, axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
+        return accel_limit_params(axis, plant)
+
+    def controller_line(self, loop: Any, ctl: RateController | None) -> str:
+        rate = ctl.rate_hz if ctl is not None else loop.rate_hz
+        out = ctl.out_max if ctl is not None else loop.out_max
+        return (
+            f"checked as ArduCopter's AC_PID at SCHED_LOOP_RATE {rate:g} Hz, output "
+            f"normalised to +/-{out:g} (design plant includes the FLTE filter)"
+        )
+
+    def flown_controller(self, params: Mapping[str, float], axis: str) -> RateController:
+        rate = params.get("SCHED_LOOP_RATE", LOOP_RATE_HZ)
+        return ACPID(gains_from_params(params, axis), rate_hz=rate)
+
+    def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
+        code = {"roll": "R", "pitch": "P", "yaw": "Y"}[axis]
+        return ("RATE", f"{code}Des"), ("RATE", code)
