@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hexagcs.ident._linalg import lstsq_tall, orthonormal_basis, project_out
+from hexagcs.ident.linalg import lstsq_tall, orthonormal_basis, project_out
 
 
 def _tall(seed=0, n=2000, k=4):

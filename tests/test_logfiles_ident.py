@@ -100,3 +100,21 @@ def test_coherence_warning_needs_related_input_and_output():
         assert (w is not None) == warned
         if warned:
             assert "low input–output coherence" in w and "SYSTEMID" in w
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        # nothing in the roll input explains the roll rate: no model beats the mean
+        ["--input", "RATE.YOut", "--structure", "oe"],
+        # a window too short for both segments at 10 Hz
+        ["--window", "1480:1492"],
+    ],
+)
+def test_a_refusal_of_a_low_rate_log_says_which_bit_to_set(args, capsys):
+    rc = main(["ident", str(AC_REAL), "--axis", "roll", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 5 and len(err) == 1
+    assert "nothing usable in this log for roll" in err[0] or "too little data" in err[0]
+    assert "RATE logged at 10 Hz" in err[0]
+    assert "bit 0 (ATTITUDE_FAST) of LOG_BITMASK (LOG_BITMASK 176126 → 176127)" in err[0]

@@ -26,7 +26,7 @@ def _speedup(text: str) -> float | str:
     return v
 
 
-class _Printer:
+class Printer:
     """One status line, rewritten on a terminal; a line per phase otherwise."""
 
     def __init__(self, quiet: bool) -> None:
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if args.connect is None:
         check_params_sitl(mission)  # the local vehicle; a connected one is checked at pre-flight
-    printer = _Printer(args.quiet or args.json)
+    printer = Printer(args.quiet or args.json)
     opts = Options(
         address=args.connect,
         speedup=args.speedup,

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hexagcs.ident._linalg import vdot
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import vdot
 from hexagcs.ident.model import Model
 
 

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import lstsq_tall
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import lstsq_tall
 from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.spectra import default_nperseg
 

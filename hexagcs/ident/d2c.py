@@ -18,8 +18,8 @@ import numpy as np
 from scipy import linalg, signal
 
 from hexagcs.errors import UsageError
-from hexagcs.ident._linalg import expm_small
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import expm_small
 from hexagcs.ident.model import ContinuousModel, Model
 
 # Coefficients this small relative to the largest are round-off of exact zeros.

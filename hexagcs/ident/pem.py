@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import orthonormal_basis, project_out, vdot
 from hexagcs.ident.arx import arx, check_orders, regressors
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import orthonormal_basis, project_out, vdot
 from hexagcs.ident.model import Model
 from hexagcs.ident.validate import free_responses
 

@@ -32,9 +32,9 @@ from itertools import combinations_with_replacement
 import numpy as np
 from scipy import optimize, signal
 
-from hexagcs.ident._linalg import _scaled_gram_eig, lstsq_tall, vdot
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import lstsq_tall, scaled_gram_eig, vdot
 from hexagcs.ident.model import ContinuousModel, Model
 from hexagcs.ident.validate import free_responses
 
@@ -172,7 +172,7 @@ class _Problem:
         basis = np.empty((n, free.shape[1] + 1), order="F")
         basis[:, 0] = sim
         basis[:, 1:] = free
-        norms, w, v = _scaled_gram_eig(basis)
+        norms, w, v = scaled_gram_eig(basis)
         if w.min() < _WELL_POSED * w.max():
             # columns nearly dependent (a zero cancelling the integrator): the least-squares
             # solution, and with it the derivative of the projection, is then ill-defined

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from hexagcs.ident._linalg import lstsq_tall, vdot
 from hexagcs.ident.errors import IdentError
+from hexagcs.ident.linalg import lstsq_tall, vdot
 from hexagcs.ident.model import Model
 
 #: Two-sided 99 % quantile of the standard normal distribution.

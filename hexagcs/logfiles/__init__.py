@@ -13,6 +13,7 @@ See docs/logfiles.md.
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -24,6 +25,10 @@ __all__ = ["FlightLog", "LogError", "LogParams", "ModeChange", "Provenance", "To
            "kind_of", "load", "read_params"]  # fmt: skip
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
+
+
+#: The reader module of each kind of log (imported when a log of that kind is read).
+READERS = {"dataflash": "hexagcs.logfiles.dataflash", "ulog": "hexagcs.logfiles.ulog"}
 
 
 def kind_of(path: str | os.PathLike) -> str:
@@ -45,13 +50,8 @@ def kind_of(path: str | os.PathLike) -> str:
 
 def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightLog:
     """Read a DataFlash or ULog file; ``types`` limits the messages/topics decoded."""
-    if kind_of(path) == "ulog":
-        from hexagcs.logfiles import ulog
-
-        return ulog.load(path, types)
-    from hexagcs.logfiles import dataflash
-
-    return dataflash.load(path, types)
+    reader = importlib.import_module(READERS[kind_of(path)])
+    return reader.load(path, types)
 
 
 @dataclass(frozen=True)

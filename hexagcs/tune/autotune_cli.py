@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from hexagcs import jsontext
-from hexagcs.campaigns.cli import _Printer
+from hexagcs.campaigns.cli import Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
 from hexagcs.tune.autotune import autotune, verify
@@ -24,7 +24,7 @@ def run_autotune(args: argparse.Namespace) -> int:
         out = Path(args.out)
     if (out / "autotune.json").exists():
         raise UsageError(f"{out} already holds an autotune result; choose another --out")
-    printer = _Printer(args.quiet or args.json)
+    printer = Printer(args.quiet or args.json)
     try:
         summary = asyncio.run(
             autotune(

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -614,7 +613,7 @@ def retune(
         src = r.source
         use = loop if loop is not None else (src.loop or OnboardLoop())
         tu, _ = tune_from_models(r.axis, src.models, src.best, use, lam=lam, m=m, **src.how)
-        tu.source = replace(src, loop=use)
+        tu.source = src
         out.append(tu)
     return out
 

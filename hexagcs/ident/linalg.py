@@ -16,7 +16,7 @@ import numpy as np
 _RANK_TOL = 1e-12
 
 
-def _scaled_gram_eig(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scaled_gram_eig(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Column norms of ``b`` and the eigenpairs of its Gram matrix with unit columns.
 
     The scaling is applied to the n×n Gram matrix, not to a copy of the N×n ``b``: the same
@@ -41,7 +41,7 @@ def orthonormal_basis(b: np.ndarray) -> np.ndarray:
     """Columns spanning the same space as ``b`` (N×n), orthonormal; dependent ones dropped."""
     if b.shape[1] == 0:
         return b
-    norms, w, v = _scaled_gram_eig(b)
+    norms, w, v = scaled_gram_eig(b)
     keep = w > _RANK_TOL * max(w.max(), 0.0)
     return b @ (v[:, keep] / np.sqrt(w[keep]) / norms[:, None])
 
@@ -57,7 +57,7 @@ def lstsq_tall(b: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares coefficients of y ≈ b·c and the residual y − b·c (minimum-norm c)."""
     if b.shape[1] == 0:
         return np.zeros(0), y
-    norms, w, v = _scaled_gram_eig(b)
+    norms, w, v = scaled_gram_eig(b)
     keep = w > _RANK_TOL * max(w.max(), 0.0)
     vk = v[:, keep]
     d = norms.reshape((-1,) + (1,) * (np.ndim(y) - 1))  # also for y with several columns
