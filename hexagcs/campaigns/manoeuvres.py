@@ -77,11 +77,6 @@ def to_si(m: Manoeuvre, value: np.ndarray | float):
     return value if m.input == "output" else np.radians(value)
 
 
-def expected_peak(m: Manoeuvre) -> float:
-    """Largest commanded value without noise, manoeuvre units."""
-    return m.amplitude
-
-
 def describe(m: Manoeuvre) -> str:
     unit = {"angle": "°", "rate": "°/s", "output": " %"}[m.input]
     band = (

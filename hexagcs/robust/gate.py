@@ -51,10 +51,6 @@ class GateRecord:
         return dict(self.__dict__)
 
 
-def _omega(tu) -> float:
-    return abs(complex(tu.lam)) if tu.lam is not None else math.inf
-
-
 def blamed_axes(rows, criteria: Criteria, reference: Mapping[str, float], tuned) -> list[str]:
     """The tuned axes the failing draws point at.
 

@@ -143,8 +143,3 @@ def position_step(mem, off, n, e, vn, ve, yaw, stick_fwd, stick_right, prm, ts):
     pitch = min(max(pitch, -amax_ang), amax_ang)
     roll = min(max(roll, -amax_ang), amax_ang)
     return roll, pitch
-
-
-def hover_uw_from_cos(u_w_level: float, roll: float, pitch: float) -> float:
-    """Uw needed to hover at a tilt, with the tilt compensation of :func:`altitude_step`."""
-    return (u_w_level + 100.0) / (math.cos(roll) * math.cos(pitch)) - 100.0

@@ -22,9 +22,3 @@ def mix(mixer, up: float, uq: float, ur: float, uw: float, pwm_out) -> None:
         elif u < -100.0:
             u = -100.0
         pwm_out[i] = PWM_MID + PWM_PER_UNIT * u
-
-
-@njit(cache=True)
-def pwm_to_signal(pwm: float) -> float:
-    """Inverse of the scaling: PWM µs → rotor signal in [−100, 100]."""
-    return (pwm - PWM_MID) / PWM_PER_UNIT

@@ -11,7 +11,6 @@ filtered gyro ``(p, q, r)`` in rad/s.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -201,17 +200,6 @@ def hover_model(params: Mapping[str, float]) -> HoverModel:
     return HoverModel(
         ss=control.ss(a, b, c, np.zeros((3, 4))), delay=delay, trim=trim, state_names=names
     )
-
-
-def bandwidth_summary(model: HoverModel, axis: str) -> dict[str, float]:
-    """Poles and DC gain of one axis, for reports."""
-    g = model.tf(axis)
-    poles = control.poles(g)
-    return {
-        "dc_gain": float(np.real(control.dcgain(g))) if np.all(np.abs(poles) > 1e-9) else math.inf,
-        "slowest_pole": float(np.min(np.abs(poles))),
-        "fastest_pole": float(np.max(np.abs(poles))),
-    }
 
 
 def truth_summary(params: Mapping[str, float]) -> dict[str, dict]:

@@ -83,10 +83,3 @@ def motor_current(v_in, omega, kv: float, res: float):
 def motor_acceleration(v_in, omega, kv: float, kt: float, res: float, ip: float, kq: float):
     """(3.33b)–(3.33c) as corrected in REFERENCE.md §2: dΩ/dt = (K_t I − k_Q Ω²)/I_P."""
     return (kt * motor_current(v_in, omega, kv, res) - kq * omega * omega) / ip
-
-
-def steady_speed(v_in: float, kv: float, kt: float, res: float, kq: float) -> float:
-    """Rotor speed where (3.33) is at rest for a voltage: K_t(V − K_v Ω)/R = k_Q Ω²."""
-    # kq Ω² + (kt kv / R) Ω − kt V / R = 0, positive root
-    a, b, c = kq, kt * kv / res, -kt * v_in / res
-    return (-b + np.sqrt(b * b - 4 * a * c)) / (2 * a)
