@@ -6,32 +6,34 @@ drift, and for a local SITL the true hover dynamics), the onboard ``flightN.bin`
 the ``sessionN.tlog`` of each connection, and ``datasets/``. The manifest is rewritten
 atomically after every step, so an interrupted campaign leaves a valid directory that
 ``--resume`` continues in a new flight; data already there is never overwritten.
+
+The parts: :mod:`~hexagcs.campaigns.manifest` (the directory's record),
+:mod:`~hexagcs.campaigns.pilot` (manoeuvres flown with the sticks, the manual-throttle
+hold), :mod:`~hexagcs.campaigns.logsync` (which log each flight wrote, its download) and
+this module's :class:`Runner`, which orchestrates them: pre-flight, take-off, the onboard
+manoeuvres, landing, restoring the parameters, the datasets.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
-import platform
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hexagcs import __version__, jsontext
 from hexagcs.autopilots import manifest_profile
-from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.limits import vehicle_problems
+from hexagcs.campaigns.logsync import LogSync
+from hexagcs.campaigns.manifest import Manifest
 from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
+from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
-    FileFormatError,
     HexaError,
     NoVehicleError,
     RefusedError,
@@ -39,34 +41,15 @@ from hexagcs.errors import (
 )
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import Vehicle, connect
-from sitl.fileio import atomic_write_text
 
-MANIFEST = "manifest.json"
-MANIFEST_FORMAT = 1
 LINK_LOST_S = 3.0  # wall seconds without a heartbeat before the campaign gives up
 TAKEOFF_ATTEMPTS = 3
 FAST_VEHICLE = 2.0  # vehicle seconds per wall second above which the vehicle is a fast SITL
 DISARM_DELAY_FAST = 127.0  # s, DISARM_DELAY (its maximum) while a fast SITL flies a campaign
-SETTLED_CLIMB = 0.1  # m/s: the height is steady enough to start a manoeuvre
 SETTLE_MAX_S = 10.0  # vehicle seconds to wait for it beyond the mission's settle_s
-PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
 KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
-STEADY_SPEED = 0.3  # m/s horizontal: the pilot path starts a manoeuvre from a steady hover
-STEADY_TILT = math.radians(3.0)  # ... level within this
-STEADY_MAX_S = 8.0  # vehicle seconds a gap may be stretched to reach that
-LATE_STICKS = 5  # stick periods between two sends beyond which the stream fell behind
 SATURATED_WARN = 0.05  # share of a window at the virtual-control limit worth a warning
 POSITION_WAIT_S = 20.0  # vehicle s of hover to wait for a position good enough for LOITER
-DOWNLOAD_ATTEMPTS = 4  # tries of a stalled log download, each resuming the last
-HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hover throttle
-HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
-HOLD_KD = 0.06  # ... per m/s of climb
-# While the campaign drives the vehicle its ground-station failsafe is on and lands it from
-# every mode the campaign flies (what that takes differs per autopilot: its profile's
-# ``flight_failsafe``). A vehicle far faster than real time counts FS_GCS_TIMEOUT in its
-# own time, so besides the heartbeat once a wall second the runner sends one this often in
-# vehicle time.
-HEARTBEAT_VEHICLE_S = 0.5
 
 
 class CampaignAborted(HexaError):
@@ -131,70 +114,7 @@ class CampaignResult:
         return self.manifest["status"]
 
 
-def _software() -> dict[str, str]:
-    import numpy
-    import pymavlink
-    import scipy
-
-    return {
-        "hexagcs": __version__,
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "scipy": scipy.__version__,
-        "pymavlink": getattr(pymavlink, "__version__", "?"),
-    }
-
-
-class Manifest:
-    """The campaign directory's record, saved atomically after every change."""
-
-    def __init__(self, out_dir: Path, mission: Mission, resume: bool) -> None:
-        self.path = out_dir / MANIFEST
-        if self.path.exists():
-            try:
-                old = json.loads(self.path.read_text())
-            except (OSError, ValueError) as exc:
-                raise FileFormatError(f"{self.path}: unreadable manifest ({exc})") from None
-            if not resume:
-                raise FileFormatError(
-                    f"{out_dir} already holds a campaign ({old.get('status', '?')}); "
-                    "use --resume to continue it or choose another --out"
-                )
-            if old.get("mission", {}).get("name") != mission.name:
-                raise FileFormatError(
-                    f"{out_dir} holds mission {old['mission'].get('name')!r}, not {mission.name!r}"
-                )
-            self.data = old
-        else:
-            if resume:
-                raise FileFormatError(f"{out_dir}: nothing to resume (no {MANIFEST})")
-            self.data = {
-                "format": MANIFEST_FORMAT,
-                "status": "new",
-                "mission": {
-                    "name": mission.name,
-                    "file": str(mission.source),
-                    "text": mission.text,
-                },
-                "software": _software(),
-                "seed": mission.seed,
-                "flights": [],
-                "done": [],
-                "datasets": [],
-                "timings": {},
-                "restore": {},
-            }
-        out_dir.mkdir(parents=True, exist_ok=True)
-
-    def save(self) -> None:
-        atomic_write_text(self.path, jsontext.dumps(self.data, indent=1) + "\n")
-
-    @property
-    def done(self) -> list[str]:
-        return self.data["done"]
-
-
-class Runner:
+class Runner(PilotPath, LogSync):
     """Flies one mission against one vehicle connection."""
 
     def __init__(self, mission: Mission, out_dir: Path, opts: Options) -> None:
@@ -463,15 +383,6 @@ class Runner:
             pending[name] = float(value)
         self.manifest.save()
 
-    async def _note_logs_before(self) -> None:
-        # The flight's log is the first one after these: found by --resume even when the
-        # ground station died before it could note the log's id.
-        try:
-            entries = await self.vehicle.logs.list()
-        except HexaError:
-            return
-        self.flight["logs_before"] = max((e.id for e in entries), default=0)
-
     async def _take_off(self) -> None:
         v = self.vehicle
         t = v.telemetry
@@ -550,79 +461,6 @@ class Runner:
     def _on_ready_progress(self, state) -> None:
         self._report("pre-arm: " + ("ready" if state.ready else "; ".join(state.problems)))
 
-    # The pilot path: the stick signal of the running manoeuvre, plus a slow position loop
-    # so a long sweep does not wander off (the onboard path holds position onboard).
-    _pilot: tuple[Manoeuvre, float | None, np.ndarray, float] | None = None
-    _pilot_start_us: int | None = None
-
-    def _on_stick_send(self, sticks, _t: float) -> None:
-        if self.vehicle is None:
-            return
-        now = self.vehicle.telemetry.vehicle_time_s()
-        if now - self._hb_sent >= HEARTBEAT_VEHICLE_S or now < self._hb_sent:
-            self.vehicle.send_heartbeat()
-            self._hb_sent = now
-        if self._manual_thr is not None:
-            self._manual_throttle_sticks(sticks)
-            if self._pilot is None:
-                return
-        if self._pilot is None:
-            tel = self.vehicle.telemetry
-            if tel.armed and tel.throttle > 0 and abs(tel.climb) < SETTLED_CLIMB * 3:
-                self._hover_samples.append(tel.throttle / 100.0)
-                del self._hover_samples[: -4 * HOVER_SAMPLES]
-            if self._holding:
-                corr_r, corr_p = self._position_correction()
-                sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
-            return
-        m, t0, sig, rate = self._pilot
-        tel = self.vehicle.telemetry
-        now = tel.vehicle_time_s()
-        if t0 is None:
-            # The signal starts with its first stick sent, not when it was asked for: at a
-            # high --speedup a mode change's round trip alone is seconds of vehicle time.
-            t0 = now
-            self._pilot = (m, t0, sig, rate)
-            self._pilot_start_us = tel.time_boot_ms * 1000
-        if self._last_send is not None:
-            self._stick_gap = max(self._stick_gap, now - self._last_send)
-        self._last_send = now
-        k = int((now - t0) * rate)
-        value = float(sig[k]) if 0 <= k < len(sig) else 0.0
-        profile = self.vehicle.profile
-        stick = mv.stick_value(m, value, self.params, profile)
-        if mv.flies_in_rate_mode(m, profile):
-            # Body-rate sticks (ACRO): only the excited axis moves; a position loop on
-            # them would command rates of its own into the step.
-            rates = {ax: profile.rate_stick(ax, 0.0, self.params) for ax in mv.STICK_INDEX}
-            rates[m.axis] = stick
-            sticks.set(roll=rates["roll"], pitch=rates["pitch"], yaw=rates["yaw"])
-            return
-        corr_r, corr_p = self._position_correction()
-        # The correction acts on the excited axis too: it is slow enough to leave the
-        # excited band alone and removes the drift a sweep's first period starts.
-        roll = corr_r + (stick if m.axis == "roll" else 0.0)
-        pitch = corr_p + (stick if m.axis == "pitch" else 0.0)
-        yaw = stick if m.axis == "yaw" else 0.0
-        sticks.set(roll=roll, pitch=pitch, yaw=yaw)
-
-    def _position_correction(self) -> tuple[float, float]:
-        if not self.mission.position_hold:
-            return 0.0, 0.0
-        tel = self.vehicle.telemetry
-        pos = tel.position
-        kp, kv = 0.3, 0.6  # a loop well below the excited band
-        an = kv * (kp * (self.start_ne[0] - pos.x) - pos.vx)
-        ae = kv * (kp * (self.start_ne[1] - pos.y) - pos.vy)
-        yaw = tel.attitude.yaw
-        a_fwd = math.cos(yaw) * an + math.sin(yaw) * ae
-        a_right = -math.sin(yaw) * an + math.cos(yaw) * ae
-        full = math.radians(self.vehicle.profile.angle_max_deg(self.params))
-        lim = math.radians(10.0) / full
-        roll = max(min(math.atan(a_right / 9.81) / full, lim), -lim)
-        pitch = max(min(-math.atan(a_fwd / 9.81) / full, lim), -lim)
-        return roll, pitch
-
     async def _fly_onboard(self, m: Manoeuvre) -> Window:
         v = self.vehicle
         t = v.telemetry
@@ -692,115 +530,6 @@ class Runner:
     _manual_thr: tuple[float, float, Manoeuvre] | None = None  # (hover 0…1, height, manoeuvre)
     _hover_samples: list[float] = []
 
-    async def _begin_manual_throttle(self, m: Manoeuvre) -> None:
-        v = self.vehicle
-        profile = v.profile
-        if profile.hover_throttle_param:
-            # The hover throttle is learnt in flight; the stick curve uses the learnt value.
-            with contextlib.suppress(HexaError):
-                name = profile.hover_throttle_param
-                self.params[name] = await v.param.get(name)
-        samples = self._hover_samples[-HOVER_SAMPLES:]
-        measured = float(np.median(samples)) if samples else None
-        hover = profile.hover_throttle(measured, self.params)
-        self.flight.setdefault("hover_throttle", []).append(round(hover, 4))
-        self._manual_thr = (hover, v.telemetry.altitude, m)
-        self._on_stick_send(v.manual.sticks, 0.0)
-        v.manual.send_once()
-
-    def _end_manual_throttle(self) -> None:
-        if self._manual_thr is None:
-            return
-        self._manual_thr = None
-        if self.vehicle is not None:
-            self.vehicle.manual.sticks.set(roll=0.0, pitch=0.0, throttle=0.5)
-
-    def _manual_throttle_sticks(self, sticks) -> None:
-        hover, height, m = self._manual_thr
-        tel = self.vehicle.telemetry
-        thr = hover
-        if m.axis != "thrust":  # a thrust excitation must not be fought
-            thr += HOLD_KP * (height - tel.altitude) - HOLD_KD * tel.climb
-        stick = self.vehicle.profile.throttle_stick_for(thr, self.params)
-        roll, pitch = self._position_correction()
-        sticks.set(roll=roll, pitch=pitch, throttle=stick)
-
-    async def _fly_pilot(self, m: Manoeuvre) -> Window:
-        v = self.vehicle
-        t = v.telemetry
-        rate = PILOT_RATE_HZ
-        n = int(math.ceil(m.length_s * rate)) + 1
-        rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
-        sig = mv.signal(m, np.arange(n) / rate, rng)
-        hover_mode = t.mode_name
-        rate_mode = mv.flies_in_rate_mode(m, v.profile)
-        if rate_mode:
-            # A rate reference is flown in the autopilot's rate mode (ACRO), whose throttle
-            # is the pilot's: the runner holds the height on the throttle stick.
-            await self._begin_manual_throttle(m)
-            try:
-                await v.action.set_mode(v.profile.pilot_rate_mode)
-            except HexaError:
-                self._end_manual_throttle()
-                raise
-        self._last_send, self._stick_gap = None, 0.0
-        self._pilot_start_us = None
-        self._pilot = (m, None, sig, rate)  # its start: the first stick sent
-        try:
-
-            def finished() -> bool:
-                # Over once the vehicle has reported the end, not when extrapolated to it.
-                t0 = self._pilot[1] if self._pilot is not None else None
-                if t0 is None:
-                    return False
-                now = t.time_boot_ms / 1000.0
-                self._report("manoeuvre", m.name, now - t0, m.length_s)
-                return now >= t0 + m.length_s
-
-            await self._watch(finished, m.length_s, m.name)
-            start_us = self._pilot_start_us
-        finally:
-            self._pilot = None
-            self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
-            if rate_mode:
-                if t.mode_name != hover_mode and t.armed:
-                    # Back to the hover, which levels the vehicle the step left tilted.
-                    with contextlib.suppress(HexaError):
-                        await v.action.set_mode(hover_mode)
-                self._end_manual_throttle()
-        self._note_stick_gap(m)
-        return Window(m, start_us, t.time_boot_ms * 1000)
-
-    def _note_stick_gap(self, m: Manoeuvre) -> None:
-        # At a high --speedup a stalled ground station holds one stick value for a long
-        # stretch of vehicle time: the vehicle flew a different input than planned (the
-        # log still records what it flew, so the datasets stay right; the drift may not).
-        gap = self._stick_gap
-        if gap * PILOT_RATE_HZ > LATE_STICKS:
-            self.manifest.data.setdefault("events", []).append(
-                f"{m.name}: the stick stream paused for {gap * 1000:.0f} ms of vehicle time "
-                f"(planned {1000 / PILOT_RATE_HZ:.0f} ms); a lower --speedup keeps it steady"
-            )
-
-    async def _await_steady(self) -> None:
-        """Stretch a pilot-path gap until the vehicle hovers level and still.
-
-        The default rate loops settle an attitude slowly; a manoeuvre that starts while the
-        last one still tilts the vehicle carries that drift on, and the two add up.
-        """
-        t = self.vehicle.telemetry
-
-        def steady() -> bool:
-            pos, att = t.position, t.attitude
-            return (
-                math.hypot(pos.vx, pos.vy) < STEADY_SPEED
-                and abs(att.roll) < STEADY_TILT
-                and abs(att.pitch) < STEADY_TILT
-            )
-
-        end = t.vehicle_time_s() + STEADY_MAX_S
-        await self._watch(lambda: steady() or t.vehicle_time_s() >= end, STEADY_MAX_S, "gap")
-
     async def _land(self) -> None:
         v = self.vehicle
         t = v.telemetry
@@ -864,114 +593,6 @@ class Runner:
             await v.action.set_mode("LAND")
             await v.telemetry.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
             await self._restore_params()
-
-    async def _download(self) -> Path | None:
-        """Download this flight's log, if it armed (and so started one)."""
-        if "armed_utc" not in self.flight:
-            return None
-        v = self.vehicle
-        if v.profile.log_settle_s > 0:
-            # Written on after disarming: download it once it stopped growing.
-            try:
-                entry = await v.logs.settled(None, v.profile.log_settle_s)
-            except NoVehicleError as exc:
-                if "no log" in str(exc):
-                    return None
-                raise
-            entries = [entry]
-        else:
-            entries = await v.logs.list()
-            entry = self._find_log(self.flight, entries)
-            if entry is None:
-                return None
-        self.flight["log_id"] = entry.id  # known before the download: --resume fetches it
-        self.manifest.save()
-        return await self._download_flight_log(self.flight, entries)
-
-    async def _download_flight_log(self, flight: dict[str, Any], entries: list) -> Path:
-        entry = next((e for e in entries if e.id == flight["log_id"]), None)
-        if entry is None:
-            raise HexaError(f"the vehicle no longer has log {flight['log_id']}")
-        path = self.out / f"flight{flight['number']}.bin"
-        self._report("log download", done=0.0, total=entry.size)
-
-        def progress(p) -> None:
-            self._report("log download", done=float(p.done), total=float(p.total))
-
-        for attempt in range(1, DOWNLOAD_ATTEMPTS + 1):
-            try:
-                await self.vehicle.logs.download(entry.id, path, entry=entry, progress=progress)
-                break
-            except NoVehicleError:
-                # A stalled transfer keeps what came (NAME.part): the next try resumes.
-                if attempt == DOWNLOAD_ATTEMPTS:
-                    raise
-        flight["log"] = path.name
-        return path
-
-    def _find_log(self, flight: dict[str, Any], entries: list) -> Any:
-        """The vehicle's log of ``flight`` (a LogEntry), or None when it has none.
-
-        By the id noted at the landing when there is one; otherwise the first log after
-        those on the vehicle before the flight (``logs_before``) and before the next
-        flight's, not claimed by another flight; for records without ``logs_before`` the
-        first log written since the flight armed.
-        """
-        if flight.get("log_id") is not None:
-            return next((e for e in entries if e.id == flight["log_id"]), None)
-        if "armed_utc" not in flight:
-            return None  # never armed: no log of its own
-        flights = self.manifest.data["flights"]
-        claimed = {f.get("log_id") for f in flights if f is not flight}
-        free = [e for e in entries if e.id not in claimed and e.size > 0]
-        if flight.get("logs_before") is not None:
-            free = [e for e in free if e.id > flight["logs_before"]]
-        else:
-            free = [e for e in free if e.time_utc >= int(flight["armed_utc"])]
-        k = next(i for i, f in enumerate(flights) if f is flight)
-        later = [f["logs_before"] for f in flights[k + 1 :] if f.get("logs_before") is not None]
-        if later:
-            free = [e for e in free if e.id <= min(later)]
-        return min(free, key=lambda e: e.id, default=None)
-
-    def _flights_without_log(self) -> list[dict[str, Any]]:
-        """Earlier flights that flew manoeuvres (or noted a log id) but hold no log."""
-        return [
-            f
-            for f in self.manifest.data["flights"]
-            if not f.get("log")
-            and not f.get("log_lost")
-            and (f.get("log_id") is not None or f.get("windows"))
-        ]
-
-    async def _fetch_missing_logs(self) -> None:
-        """Download the logs of earlier flights that have none (``--resume``).
-
-        A flight whose log the vehicle no longer has gives its manoeuvres back to the
-        schedule: they are flown again rather than left without datasets.
-        """
-        missing = self._flights_without_log()
-        if not missing:
-            return
-        entries = await self.vehicle.logs.list()
-        for flight in missing:
-            entry = self._find_log(flight, entries)
-            if entry is None:
-                self._fly_again(flight)
-            else:
-                flight["log_id"] = entry.id
-                await self._download_flight_log(flight, entries)
-            self.manifest.save()
-
-    def _fly_again(self, flight: dict[str, Any]) -> None:
-        names = [w["manoeuvre"] for w in flight.get("windows", [])]
-        flight["log_lost"] = True
-        done = self.manifest.done
-        done[:] = [n for n in done if n not in names]
-        self.manifest.data.setdefault("events", []).append(
-            f"flight {flight['number']}: the vehicle has no log of it; "
-            f"flying {', '.join(names) or 'nothing'} again"
-        )
 
     def _todo(self) -> list[tuple[Manoeuvre, float]]:
         done = self.manifest.done
