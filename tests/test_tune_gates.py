@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from hexagcs.autopilots.loops import controller_for
 from hexagcs.cli import main
 from hexagcs.tune.analysis import StepMetrics
-from hexagcs.tune.controllers import controller_for
 from hexagcs.tune.gates import gain_gate, step_gate
 
 REAL_LOG = Path(__file__).parent / "data" / "arducopter_4.3.7_quad_auto.bin"

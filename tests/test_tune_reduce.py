@@ -6,8 +6,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from hexagcs.autopilots.base import OMEGA_GRID
 from hexagcs.tune.checks import OnboardLoop
-from hexagcs.tune.pipeline import OMEGA_GRID, tune_axis, tune_from_models
+from hexagcs.tune.pipeline import tune_axis, tune_from_models
 from hexagcs.tune.plant import Plant
 from hexagcs.tune.reduce import MAX_ERR_DB, MAX_ERR_DEG, design_band, reductions, response_error
 

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from hexagcs import jsontext
-from hexagcs.campaigns.cli import _Printer
+from hexagcs.campaigns.cli import Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
 from hexagcs.tune.advice import doublet_text
@@ -30,7 +30,7 @@ def run_autotune(args: argparse.Namespace) -> int:
         )
     if args.resume and not (out / "campaign" / "manifest.json").exists():
         raise UsageError(f"{out}: no autotune to resume (no campaign there); run without --resume")
-    printer = _Printer(args.quiet or args.json)
+    printer = Printer(args.quiet or args.json)
     try:
         summary = asyncio.run(
             autotune(

@@ -1,6 +1,6 @@
 """The dominant pole pair for ``hexagcs tune`` when none is given: chosen as autotune does.
 
-Autotune takes the fastest pair of its grid (``hexagcs.tune.pipeline.OMEGA_GRIDS``, damping
+Autotune takes the fastest pair of its grid (the loop model's ``omega_grid``, damping
 0.7 and 0.9) whose loop as flown keeps a phase margin of
 :data:`~hexagcs.tune.pipeline.PM_WANTED` and whose flown step stays within
 :data:`~hexagcs.tune.pipeline.STEP_TOLERANCE` points of the designed one
@@ -35,7 +35,8 @@ def choose_pole(
     RefusedError
         When no pair of the grid gives gains the autopilot accepts.
     """
-    from hexagcs.tune.pipeline import OMEGA_GRIDS, PM_WANTED, STEP_TOLERANCE, tune_axis
+    from hexagcs.autopilots.loops import loop_model
+    from hexagcs.tune.pipeline import PM_WANTED, STEP_TOLERANCE, tune_axis
 
     tu = tune_axis(axis, plant, loop, m, autopilot=autopilot, settings=settings)
     if tu.design is None:
@@ -46,7 +47,7 @@ def choose_pole(
         )
     lam = tu.lam
     w0 = abs(lam)
-    grid = OMEGA_GRIDS[autopilot]
+    grid = loop_model(autopilot or loop.autopilot).omega_grid
     pm = tu.margins.get("flown_pm_deg", math.nan)
     gap = abs(tu.flown["overshoot_pct"] - tu.designed["overshoot_pct"])
     faster = [w for w in grid if w > w0 + 1e-9]

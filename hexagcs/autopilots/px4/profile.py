@@ -25,9 +25,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from hexagcs.autopilots.base import SENSOR_BITS, Identity, Profile, RateGainNames, ReadyState
+from hexagcs.autopilots.base import SENSOR_BITS, Identity, RateGainNames, ReadyState
 from hexagcs.autopilots.px4 import failsafe
 from hexagcs.autopilots.px4 import modes as px4_modes
+from hexagcs.autopilots.px4.log import Px4Log
 from hexagcs.link.mav import M
 
 #: Axis → (rate-parameter prefix, integrator-limit parameter).
@@ -40,7 +41,7 @@ _RATE_NAMES = {
 PREFLIGHT_FAIL = "Preflight Fail"
 
 
-class PX4(Profile):
+class PX4(Px4Log):
     key = "px4"
     name = "PX4"
     modes = px4_modes.MODES
