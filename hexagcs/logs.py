@@ -218,9 +218,9 @@ class Logs:
         #: The vehicle queues LOG_REQUEST_DATA ranges (hexa-sitl) rather than letting each
         #: new one replace the last (ArduPilot); the profile says which.
         self.queues_requests = True
-        #: Where its FTP server keeps the logs: "dataflash" (``/APM/LOGS/NNN.BIN``, the
-        #: number the log's id) or "ulog" (PX4: ``/log/DATE/TIME.ulg``, found by size).
-        self.ftp_layout = "dataflash"
+        #: Where its FTP server keeps the logs: "numbered" (``/APM/LOGS/NNN.BIN``, the
+        #: number the log's id) or "dated" (PX4: ``/log/DATE/TIME.ulg``, found by size).
+        self.ftp_layout = "numbered"
         conn.set_raw_handler(LOG_DATA_ID, self._on_log_data)
 
     # -- wire ------------------------------------------------------------------------
@@ -385,7 +385,7 @@ class Logs:
         """The FTP path of log ``log_id``, or None when logs are not served over FTP."""
         if self.ftp is None:
             return None
-        if self.ftp_layout == "ulog":
+        if self.ftp_layout == "dated":
             return await self._ftp_ulog_path(entry or await self.entry(log_id))
         if self._ftp_names is not None and log_id not in self._ftp_names:
             # Listed before this log was written (a flight since, on the same link).

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hexagcs.tune.advice import advise, design_vs_flight, doublet_text
-from hexagcs.tune.autotune import design_lines
+from hexagcs.tune.autotune_report import design_lines
 
 
 def test_design_vs_flight_keeps_the_goals_and_says_which_way_it_differs():

@@ -70,6 +70,9 @@ class LoopModel:
     output_unit: ClassVar[str] = ""
     omega_grid: ClassVar[tuple[float, ...]] = OMEGA_GRID
     log_kind: ClassVar[str] = ""
+    #: Settings of its controller that ``hexagcs tune`` takes from options of its own
+    #: (``dgyro_cutoff_hz``: ``--dgyro``), beside the gains and the AC_PID-style filters.
+    tune_options: ClassVar[tuple[str, ...]] = ()
     #: QGroundControl parameter-file header its gains files are written with; None: the
     #: ``NAME,VALUE`` .param file ArduPilot and hexa-sitl read.
     gains_header: ClassVar[Mapping[str, str] | None] = None
@@ -307,7 +310,7 @@ class Profile:
     #: LOG_REQUEST_DATA ranges are queued (else each replaces the one being served).
     log_requests_queued: ClassVar[bool] = True
     #: Where its MAVFTP server keeps the logs (:attr:`hexagcs.logs.Logs.ftp_layout`).
-    log_ftp_layout: ClassVar[str] = "dataflash"
+    log_ftp_layout: ClassVar[str] = "numbered"
     #: File-name suffix of its onboard logs (".bin" DataFlash, ".ulg" ULog).
     log_suffix: ClassVar[str] = ".bin"
     #: Vehicle seconds its last log must stay the same size before it is downloaded.

@@ -43,9 +43,7 @@ from hexagcs.errors import (
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import Vehicle, connect
 
-#: Seconds without a heartbeat, of wall time and of the vehicle's own time
-#: (:meth:`Telemetry.heartbeat_missing`), before the campaign gives up on the link.
-LINK_LOST_S = 3.0
+LINK_LOST_S = 3.0  # s without a heartbeat, wall and vehicle time (Telemetry.heartbeat_missing)
 TAKEOFF_ATTEMPTS = 3
 FAST_VEHICLE = 2.0  # vehicle seconds per wall second above which the vehicle is a fast SITL
 DISARM_DELAY_FAST = 127.0  # s, DISARM_DELAY (its maximum) while a fast SITL flies a campaign

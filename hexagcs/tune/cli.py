@@ -384,8 +384,9 @@ def _settings(args: argparse.Namespace) -> dict[str, float]:
         "imax": args.imax,
         "ff": args.ff or None,
     }
-    if args.autopilot == "px4":
-        given["dgyro_cutoff_hz"] = args.dgyro
+    options = {"dgyro_cutoff_hz": args.dgyro}
+    for name in loop_model(args.autopilot).tune_options:
+        given[name] = options[name]
     return {k: float(v) for k, v in given.items() if v is not None}
 
 

@@ -162,6 +162,7 @@ class Px4Loop(LoopModel):
     rate_hz = LOOP_RATE_HZ
     out_max = OUT_MAX
     omega_grid = FAST_OMEGA_GRID
+    tune_options = ("dgyro_cutoff_hz",)
     log_kind = "ulog"
     gains_header = {"Stack": "PX4", "Vehicle": "Multi-Rotor"}
 

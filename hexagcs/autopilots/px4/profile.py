@@ -57,7 +57,7 @@ class PX4(Px4Log):
     # 12 000 of 22 000 frames lost in 4 s) and then answered no further request for the
     # same log; MAVFTP's burst reads came down byte-identical (5.8 MB in 41 s).
     log_method = "ftp"
-    log_ftp_layout = "ulog"
+    log_ftp_layout = "dated"
     log_suffix = ".ulg"
     log_requests_queued = False
     # Its ground-station link sends seven messages at 50 Hz unasked (ATTITUDE and its
