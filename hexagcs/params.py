@@ -409,9 +409,10 @@ class Params:
         """Read one parameter from the vehicle (PARAM_REQUEST_READ by name).
 
         A vehicle answers nothing for a name it does not have (as ArduPilot does), and
-        nothing either when the link loses every try. Without the whole list known, an
-        unanswered read fetches it (:meth:`fetch_all`, which asks again for what the link
-        loses) to tell the two apart.
+        nothing either when the link loses every try. An unanswered read fetches the whole
+        list (:meth:`fetch_all`, which asks again for what the link loses) to tell the two
+        apart, unless the list is known and lacks the name; a name the list has is read
+        from the list fetched again.
 
         Raises
         ------
@@ -434,7 +435,9 @@ class Params:
                 self._drop(name, fut)
                 if self.complete and name not in self.cache:
                     break
-        if not self.complete:
+        if not self.complete or name in self.cache:
+            # Unknown whether it exists, or known to exist with every read lost: the list
+            # (asked again for what the link loses) tells, with the value as it is now.
             await self.fetch_all()
             if name in self.cache:
                 return self.cache[name]
