@@ -14,6 +14,7 @@ it has. :func:`hexagcs.autopilots.identify` gathers it and picks the profile.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -39,7 +40,7 @@ OMEGA_GRID = (12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.5, 1.0)
 FAST_OMEGA_GRID = (60.0, 48.0, 44.0, 40.0, 36.0, 32.0, 28.0, 24.0, 20.0, 16.0, *OMEGA_GRID)
 
 
-class LoopModel:
+class LoopModel(ABC):
     """An autopilot's onboard rate loop as hexagcs models it: the discrete controller form,
     its filters, loop rate, output limit and target shaping. Tuning
     (:mod:`hexagcs.tune.pipeline`), the indirect closed-loop identification
@@ -82,13 +83,13 @@ class LoopModel:
         (None: the controller's own default)."""
         return None
 
+    @abstractmethod
     def controller(
         self, kp: float, ki: float, kd: float, axis: str, **options: Any
     ) -> RateController:
         """The discrete controller it flies for the continuous gains KP, KI, KD
         (``options`` as :func:`hexagcs.autopilots.loops.controller_for` takes them; those
         it has no such setting for are ignored)."""
-        raise NotImplementedError
 
     def grid_controllers(
         self, d: Any, axis: str, loop: Any, choices: list[dict[str, float]]
