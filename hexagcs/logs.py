@@ -278,7 +278,9 @@ class Logs:
         seq = tm.text_seq
         end = time.monotonic() + timeout
         try:
-            for _ in range(4):
+            # Asked again after each quiet 0.3 s until the time-out, not a fixed number of
+            # times: over a lossy link to a slow vehicle four tries took 1.2 s of the 3.
+            while time.monotonic() < end:
                 self.conn.send(
                     M.MAVLink_log_request_list_message(
                         tm.target_system, tm.target_component, 0, 0xFFFF
@@ -295,8 +297,6 @@ class Logs:
                         raise RefusedError(f"log list refused: {reason}")
                     if not event.is_set():
                         break  # quiet: ask again
-                if time.monotonic() >= end:
-                    break
         finally:
             sub.cancel()
         if total and len(entries) >= total[0]:
