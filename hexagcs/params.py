@@ -275,6 +275,7 @@ class Params:
         self.encoding = "cast"
         self._pending: dict[str, list[asyncio.Future]] = {}
         self._listing: dict[int, str] | None = None
+        self._list_task: asyncio.Task | None = None  # the list fetch in flight
         self._listing_event: asyncio.Event | None = None
         self._sub = conn.subscribe(self._on_value, ("PARAM_VALUE",))
 
@@ -352,7 +353,10 @@ class Params:
                 self.count = len(params)
                 self.complete = True
                 return self.values()
-        await self._fetch_list(timeout)
+        # One list fetch at a time: reads that lost every try may ask for it together.
+        if self._list_task is None or self._list_task.done():
+            self._list_task = asyncio.ensure_future(self._fetch_list(timeout))
+        await asyncio.shield(self._list_task)
         return self.values()
 
     async def _fetch_list(self, timeout: float) -> None:
