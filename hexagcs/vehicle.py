@@ -360,7 +360,7 @@ async def connect(
         key = signing_key if signing_key is not None else signing.default_key()
         conn = MavConnection(source_system, source_component, tlog, signing_key=key)
         try:
-            conn.attach(await open_transport(addr, conn.feed, timeout))
+            conn.attach(await open_transport(addr, conn.feed, conn.feed_datagrams, timeout))
             beats = asyncio.get_running_loop().create_task(_heartbeats(conn, DISCOVERY_PERIOD_S))
             try:
                 hb = await conn.wait_message(_is_vehicle_heartbeat, timeout, types=("HEARTBEAT",))

@@ -34,6 +34,46 @@ Message = Any  # a pymavlink MAVLink_message
 #: Frames whose signing tells how the vehicle signs: its heartbeat, and the answers to
 #: our commands (so the state is current right after SETUP_SIGNING).
 SIGNING_WITNESSES = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK})
+#: Messages that describe the vehicle's state at one moment, streamed at a fixed rate:
+#: of several from one sender read at once, only the newest is decoded. Answers, text,
+#: parameters, logs, transfers and heartbeats (also another ground station's) are always.
+LATEST_ONLY = frozenset(
+    getattr(M, f"MAVLINK_MSG_ID_{name}")
+    for name in (
+        "ATTITUDE",
+        "ATTITUDE_QUATERNION",
+        "ATTITUDE_TARGET",
+        "ACTUATOR_CONTROL_TARGET",
+        "ACTUATOR_OUTPUT_STATUS",
+        "SCALED_IMU",
+        "SCALED_IMU2",
+        "SCALED_IMU3",
+        "RAW_IMU",
+        "HIGHRES_IMU",
+        "LOCAL_POSITION_NED",
+        "GLOBAL_POSITION_INT",
+        "VFR_HUD",
+        "RC_CHANNELS",
+        "RC_CHANNELS_RAW",
+        "SERVO_OUTPUT_RAW",
+        "SYS_STATUS",
+        "SYSTEM_TIME",
+        "GPS_RAW_INT",
+        "NAV_CONTROLLER_OUTPUT",
+        "BATTERY_STATUS",
+        "VIBRATION",
+        "SCALED_PRESSURE",
+        "ALTITUDE",
+        "EXTENDED_SYS_STATE",
+        "ESTIMATOR_STATUS",
+        "ODOMETRY",
+        "AHRS",
+        "AHRS2",
+        "EKF_STATUS_REPORT",
+        "POWER_STATUS",
+        "MEMINFO",
+    )
+)
 Listener = Callable[[Message], None]
 RawHandler = Callable[[int, int, bytes], None]  # (sysid, compid, padded payload)
 
@@ -52,12 +92,17 @@ class LinkStats:
         Frames with a bad checksum or length, plus bytes of junk between frames.
     sent : int
         Frames sent.
+    skipped : int
+        Received state messages not decoded because a newer one of the same sender
+        came in the same read (the ground station had fallen behind); part of
+        ``received``.
     """
 
     received: int = 0
     lost: int = 0
     bad: int = 0
     sent: int = 0
+    skipped: int = 0
 
     @property
     def loss_percent(self) -> float:
@@ -196,56 +241,107 @@ class MavConnection:
     def feed(self, data: bytes, datagram: bool = True) -> None:
         """Process received bytes (the transport's ``on_data``)."""
         if datagram:
-            buf: bytes | bytearray = data
-        else:
-            self._stream += data
-            buf = self._stream
-        frames, used, junk = fr.split(buf)
-        if datagram:
-            if used < len(buf):
-                junk += len(buf) - used  # a datagram holds whole frames only
-        else:
-            del self._stream[:used]
+            self.feed_datagrams((data,))
+            return
+        self._stream += data
+        frames, used, junk = fr.split(self._stream)
+        buf = bytes(self._stream[:used])
+        del self._stream[:used]
         if junk:
             self.stats.bad += 1
-        if not frames:
-            return
+        if frames:
+            self._process([(buf, frames)])
+
+    def feed_datagrams(self, datagrams: Iterable[bytes]) -> None:
+        """Process datagrams read in one go (the UDP transport drains its socket).
+
+        Each holds whole frames only. Several datagrams at once mean the ground station
+        fell behind the vehicle: of each sender's :data:`LATEST_ONLY` messages only the
+        newest is decoded (see :meth:`_process`).
+        """
+        found = []
+        for data in datagrams:
+            frames, used, junk = fr.split(data)
+            junk += len(data) - used
+            if junk:
+                self.stats.bad += 1
+            if frames:
+                found.append((data, frames))
+        if found:
+            self._process(found)
+
+    @staticmethod
+    def _superseded(found: list[tuple[bytes, list[fr.Frame]]]) -> set[tuple[int, int]]:
+        """(datagram, frame) indices of state messages a newer one of the same sender
+        follows in ``found``: they describe a moment already past."""
+        newest: dict[tuple[int, int, int], tuple[int, int]] = {}
+        old: set[tuple[int, int]] = set()
+        for i, (_, frames) in enumerate(found):
+            for j, f in enumerate(frames):
+                if f.msgid in LATEST_ONLY:
+                    key = (f.msgid, f.sysid, f.compid)
+                    prev = newest.get(key)
+                    if prev is not None:
+                        old.add(prev)
+                    newest[key] = (i, j)
+        return old
+
+    def _process(self, found: list[tuple[bytes, list[fr.Frame]]]) -> None:
+        """Count, record, hand on or decode and dispatch the frames of ``found``.
+
+        A vehicle far faster than real time (a SITL at ``--speedup max``) can send more
+        than a loaded ground station decodes; the kernel then queues seconds of telemetry
+        and every answer waits behind it. The frames of a state message that a newer one
+        of the same sender follows in the same read are therefore recorded in the tlog and
+        counted (``stats.skipped``) but not decoded: the backlog drains at a fraction of
+        the cost, and what subscribers see is the vehicle's present.
+        """
         if self.tlog is not None:
-            self.tlog.write_frames([bytes(buf[f.start : f.end]) for f in frames])
+            for buf, frames in found:
+                self.tlog.write_frames([bytes(buf[f.start : f.end]) for f in frames])
+        old = self._superseded(found) if len(found) > 1 or len(found[0][1]) > 1 else ()
         now = time.monotonic()
         last_seq = self._last_seq
         stats = self.stats
         raw = self._raw
-        for f in frames:
-            entry = raw.get(f.msgid)
-            if entry is not None:
-                payload = fr.payload_v2(buf, f, entry[0])
-                if payload is None:
-                    stats.bad += 1
-                    continue
+        for i, (buf, frames) in enumerate(found):
+            for j, f in enumerate(frames):
+                entry = raw.get(f.msgid)
                 msg = None
-            else:
-                try:
-                    msg = self._rx.decode(bytearray(buf[f.start : f.end]))
-                except M.MAVError:
-                    stats.bad += 1
-                    continue
-                if f.msgid in SIGNING_WITNESSES and getattr(msg, "type", 0) != M.MAV_TYPE_GCS:
-                    self._note_signing(buf[f.start : f.end])
-            stats.received += 1
-            key = (f.sysid, f.compid)
-            prev = last_seq.get(key)
-            if prev is not None:
-                stats.lost += (f.seq - prev - 1) & 0xFF
-            last_seq[key] = f.seq
-            self.last_rx_wall = now
-            if msg is None:
-                try:
-                    entry[1](f.sysid, f.compid, payload)
-                except Exception:
-                    log.exception("bulk handler for message %d failed", f.msgid)
-            else:
-                self._dispatch(msg)
+                if old and (i, j) in old:
+                    if not fr.crc_ok(buf, f):
+                        stats.bad += 1
+                        continue
+                    stats.skipped += 1
+                    payload = None
+                elif entry is not None:
+                    payload = fr.payload_v2(buf, f, entry[0])
+                    if payload is None:
+                        stats.bad += 1
+                        continue
+                else:
+                    payload = None
+                    try:
+                        msg = self._rx.decode(bytearray(buf[f.start : f.end]))
+                    except M.MAVError:
+                        stats.bad += 1
+                        continue
+                    if f.msgid in SIGNING_WITNESSES and getattr(msg, "type", 0) != M.MAV_TYPE_GCS:
+                        self._note_signing(buf[f.start : f.end])
+                stats.received += 1
+                key = (f.sysid, f.compid)
+                prev = last_seq.get(key)
+                if prev is not None:
+                    stats.lost += (f.seq - prev - 1) & 0xFF
+                last_seq[key] = f.seq
+                self.last_rx_wall = now
+                if msg is not None:
+                    self._dispatch(msg)
+                elif payload is not None:
+                    try:
+                        entry[1](f.sysid, f.compid, payload)
+                    except Exception:
+                        log.exception("bulk handler for message %d failed", f.msgid)
 
     def _note_signing(self, frame: bytes | bytearray) -> None:
         signed = frame[0] == fr.V2 and bool(frame[2] & fr.SIGNED)

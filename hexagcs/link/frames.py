@@ -96,22 +96,26 @@ def split(buf: bytes | bytearray) -> tuple[list[Frame], int, int]:
     return frames, i, junk
 
 
+def crc_ok(buf: bytes | bytearray, f: Frame) -> bool:
+    """Whether frame ``f`` of ``buf`` (MAVLink 1 or 2) has a good checksum."""
+    info = M.mavlink_map.get(f.msgid)
+    if info is None:
+        return False
+    head = 10 if buf[f.start] == V2 else 6
+    crc_end = f.start + head + buf[f.start + 1]
+    crc = mcrf4xx(bytes([info.crc_extra]), mcrf4xx(bytes(buf[f.start + 1 : crc_end]), 0xFFFF))
+    return crc == buf[crc_end] | (buf[crc_end + 1] << 8)
+
+
 def payload_v2(buf: bytes | bytearray, f: Frame, size: int) -> bytes | None:
     """The payload of MAVLink 2 frame ``f`` zero-padded to ``size``; None if CRC is bad.
 
     MAVLink 2 drops trailing zero bytes of a payload on the wire; they are put back.
     """
-    if buf[f.start] != V2:
-        return None
-    info = M.mavlink_map.get(f.msgid)
-    if info is None:
+    if buf[f.start] != V2 or not crc_ok(buf, f):
         return None
     plen = buf[f.start + 1]
-    crc_end = f.start + 10 + plen
-    crc = mcrf4xx(bytes([info.crc_extra]), mcrf4xx(bytes(buf[f.start + 1 : crc_end]), 0xFFFF))
-    if crc != buf[crc_end] | (buf[crc_end + 1] << 8):
-        return None
-    payload = bytes(buf[f.start + 10 : crc_end])
+    payload = bytes(buf[f.start + 10 : f.start + 10 + plen])
     if plen < size:
         payload += bytes(size - plen)
     return payload

@@ -1,8 +1,9 @@
 """Non-blocking byte transports on the asyncio event loop: UDP in, UDP out and TCP.
 
-A transport delivers received bytes to a callback ``on_data(data, datagram)`` where
-``datagram`` is True when ``data`` holds whole frames (UDP) and False for a stream (TCP),
-whose frames may be split across reads.
+TCP delivers received bytes to a callback ``on_data(data, False)``: a stream, whose frames
+may be split across reads. UDP drains its socket on every wake-up and delivers the
+datagrams read to ``on_datagrams(datagrams)``, each holding whole frames: more than one
+says the ground station fell behind, which the connection uses to skip stale telemetry.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ from hexagcs.link.address import Address
 SOCK_BUF = 4 << 20
 
 OnData = Callable[[bytes, bool], None]
+OnDatagrams = Callable[[list[bytes]], None]
+#: Datagrams read per wake-up at most, so that a flood cannot starve the event loop.
+MAX_BATCH = 512
+RECV_SIZE = 65536
 
 
 def _big_buffers(sock: socket.socket) -> None:
@@ -45,20 +50,6 @@ class Transport(abc.ABC):
         """Close the socket."""
 
 
-class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, owner: UdpTransport) -> None:
-        self.owner = owner
-
-    def datagram_received(self, data: bytes, addr: tuple) -> None:
-        self.owner.peer = addr
-        self.owner.on_data(data, True)
-
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable for an earlier send (no vehicle there yet): the next
-        # heartbeat tries again, the connect timeout decides.
-        self.owner.send_errors += 1
-
-
 #: Wall seconds a ``udpin`` port in use is tried again: asyncio closes a connection's
 #: socket only on its loop's next turn, so a connection opened right after another on the
 #: same port (a campaign after a parameter upload) finds it still bound for a moment.
@@ -78,13 +69,20 @@ async def _bind_when_free(sock: socket.socket, target: tuple) -> None:
 
 
 class UdpTransport(Transport):
-    """UDP: ``udpout`` sends to a fixed address, ``udpin`` answers the last sender."""
+    """UDP: ``udpout`` sends to a fixed address, ``udpin`` answers the last sender.
 
-    def __init__(self, on_data: OnData) -> None:
-        self.on_data = on_data
+    The socket is read directly from the event loop (not through asyncio's datagram
+    transport, which hands over one datagram per loop turn): each wake-up reads all that
+    is queued, up to :data:`MAX_BATCH`, and delivers it at once.
+    """
+
+    def __init__(self, on_datagrams: OnDatagrams) -> None:
+        self.on_datagrams = on_datagrams
         self.peer: tuple | None = None
-        self.send_errors = 0
-        self._transport: asyncio.DatagramTransport | None = None
+        self.udpin = False
+        self.send_errors = 0  # ICMP errors of earlier sends, full send buffers
+        self._sock: socket.socket | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
 
     async def open(self, address: Address) -> None:
         loop = asyncio.get_running_loop()
@@ -94,6 +92,7 @@ class UdpTransport(Transport):
             target = (socket.gethostbyname(address.host), address.port)
             if address.scheme == "udpin":
                 await _bind_when_free(sock, target)
+                self.udpin = True
             else:
                 await _bind_when_free(sock, ("0.0.0.0", address.local_port))
                 self.peer = target
@@ -103,18 +102,46 @@ class UdpTransport(Transport):
             verb = "listen on" if address.scheme == "udpin" else "send to"
             raise NoVehicleError(f"cannot {verb} {address}: {exc.strerror or exc}") from exc
         self.description = str(address)
-        self._transport, _ = await loop.create_datagram_endpoint(
-            lambda: _UdpProtocol(self), sock=sock
-        )
+        self._sock, self._loop = sock, loop
+        loop.add_reader(sock.fileno(), self._read_ready)
+
+    def _read_ready(self) -> None:
+        sock = self._sock
+        if sock is None:
+            return
+        batch: list[bytes] = []
+        for _ in range(MAX_BATCH):
+            try:
+                data, addr = sock.recvfrom(RECV_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                # ICMP port unreachable for an earlier send (no vehicle there yet): the
+                # next heartbeat tries again, the connect timeout decides.
+                self.send_errors += 1
+                continue
+            if self.udpin or self.peer is None:
+                self.peer = addr
+            batch.append(data)
+        if batch:
+            self.on_datagrams(batch)
 
     def send(self, data: bytes) -> None:
-        if self._transport is None or self.peer is None or self._transport.is_closing():
+        if self._sock is None or self.peer is None:
             return
-        self._transport.sendto(data, self.peer)
+        try:
+            self._sock.sendto(data, self.peer)
+        except OSError:
+            # A full send buffer or an ICMP error: lost like a dropped packet.
+            self.send_errors += 1
 
     def close(self) -> None:
-        if self._transport is not None:
-            self._transport.close()
+        sock, self._sock = self._sock, None
+        if sock is None:
+            return
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.remove_reader(sock.fileno())
+        sock.close()
 
 
 class _TcpProtocol(asyncio.Protocol):
@@ -160,8 +187,11 @@ class TcpTransport(Transport):
             self._transport.close()
 
 
-async def open_transport(address: Address, on_data: OnData, timeout: float = 10.0) -> Transport:
-    """Open the transport for ``address``, delivering received bytes to ``on_data``.
+async def open_transport(
+    address: Address, on_data: OnData, on_datagrams: OnDatagrams, timeout: float = 10.0
+) -> Transport:
+    """Open the transport for ``address``: TCP delivers to ``on_data``, UDP to
+    ``on_datagrams``.
 
     Raises
     ------
@@ -172,6 +202,6 @@ async def open_transport(address: Address, on_data: OnData, timeout: float = 10.
         tcp = TcpTransport(on_data)
         await tcp.open(address, timeout)
         return tcp
-    udp = UdpTransport(on_data)
+    udp = UdpTransport(on_datagrams)
     await udp.open(address)
     return udp
