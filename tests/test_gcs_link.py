@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
 import subprocess
 import sys
@@ -26,6 +27,15 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def silent_port() -> Iterator[int]:
+    """A port held by a socket that never answers: heartbeats sent to "no vehicle" there
+    cannot reach another test's vehicle or ground station that got the port meanwhile."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        yield s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +156,10 @@ def test_a_vehicle_slower_than_real_time_gets_its_own_time_to_confirm(tmp_path: 
         try:
             tm = v.telemetry
             await tm.wait_for(lambda t: t.clock.last_ms is not None, 5)
-            assert await v.conn.wait_message(timeout=10, types=("HEARTBEAT",)) is not None
+            # The first heartbeat may have waited in the socket while connecting kept a
+            # loaded machine busy; the one after it arrives as it is sent.
+            for _ in range(2):
+                assert await v.conn.wait_message(timeout=15, types=("HEARTBEAT",)) is not None
             t0 = time.monotonic()
             await v.action.arm(force=True, timeout=1.5)
             waited = time.monotonic() - t0
@@ -179,8 +192,8 @@ def test_subscribe_sees_every_message(sitl: LocalSitl) -> None:
 
 def test_no_vehicle_raises_within_the_timeout() -> None:
     async def go() -> None:
-        with pytest.raises(NoVehicleError, match="no vehicle heartbeat"):
-            await connect(f"udpout:127.0.0.1:{free_port()}", timeout=0.5)
+        with silent_port() as port, pytest.raises(NoVehicleError, match="no vehicle heartbeat"):
+            await connect(f"udpout:127.0.0.1:{port}", timeout=0.5)
 
     t0 = time.monotonic()
     asyncio.run(go())
@@ -190,14 +203,18 @@ def test_no_vehicle_raises_within_the_timeout() -> None:
 @pytest.mark.parametrize("scheme", ["udpout", "udpin"])
 def test_cli_no_vehicle_exits_3(scheme: str, tmp_path: Path) -> None:
     t0 = time.monotonic()
-    r = subprocess.run(
-        [sys.executable, "-m", "hexagcs.cli", "--connect", f"{scheme}:127.0.0.1:{free_port()}"]
-        + ["status", "--timeout", "1"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=30,
-    )
+    # udpin must bind the port itself (and sends nothing until a vehicle speaks); udpout
+    # sends its heartbeats to a port a silent socket holds.
+    with contextlib.ExitStack() as stack:
+        port = free_port() if scheme == "udpin" else stack.enter_context(silent_port())
+        r = subprocess.run(
+            [sys.executable, "-m", "hexagcs.cli", "--connect", f"{scheme}:127.0.0.1:{port}"]
+            + ["status", "--timeout", "1"],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            timeout=30,
+        )
     assert r.returncode == 3, r.stderr
     assert r.stderr.count("\n") == 1 and "no vehicle heartbeat" in r.stderr
     assert time.monotonic() - t0 < 15

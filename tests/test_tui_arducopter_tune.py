@@ -34,7 +34,7 @@ def test_the_ui_tunes_an_arducopter_campaign_for_arducopter(start_arducopter, tm
             assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen), 5)
             screen = app.screen
             screen.analyse(out)
-            assert await until(pilot, lambda: bool(screen.results), 300)
+            assert await until(pilot, lambda: bool(screen.results), 300, cpu=True)
             (roll,) = screen.results
             assert roll.axis == "roll" and roll.gains, (roll.error, roll.warnings)
             names = set(roll.gains)

@@ -130,7 +130,7 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert screen.last_result is not None, [n.text for n in app.notes]
             assert screen.last_result.status == "complete"
             assert app.rc_active  # the keys have the sticks again
-            assert await until(pilot, lambda: bool(screen.results), 60)
+            assert await until(pilot, lambda: bool(screen.results), 60, cpu=True)
             roll = screen.results[0]
             assert roll.axis == "roll" and roll.gains, roll.error
             assert roll.pole is not None  # chosen as autotune does

@@ -25,15 +25,33 @@ from hexagcs.link.telemetry import Telemetry
 SIZE = (80, 24)
 
 
+#: With ``cpu=True``, wall seconds allowed per second of CPU time, plus a constant.
+CPU_CEILING_FACTOR, CPU_CEILING_S = 10.0, 30.0
+
+
 async def until(
-    pilot: Pilot, cond: Callable[[], object], timeout: float = 20.0, tm: Telemetry | None = None
+    pilot: Pilot,
+    cond: Callable[[], object],
+    timeout: float = 20.0,
+    tm: Telemetry | None = None,
+    cpu: bool = False,
 ) -> bool:
     """Wait until ``cond()`` is true or ``timeout`` seconds pass; returns the last value.
 
     With the vehicle's telemetry ``tm``, ``timeout`` is of the vehicle's own time as well
     as of wall time (:meth:`Telemetry.patience`): what the vehicle does takes its time.
+    With ``cpu``, it is of this process's CPU time (every thread), within a wall ceiling:
+    what the ground station computes (identification, tuning) takes the CPU it needs,
+    however many other processes share the machine.
     """
-    if tm is not None:
+    if cpu:
+        c0, ceiling = time.process_time(), time.monotonic()
+        ceiling += CPU_CEILING_FACTOR * timeout + CPU_CEILING_S
+
+        def waited() -> bool:
+            return time.process_time() - c0 > timeout or time.monotonic() > ceiling
+
+    elif tm is not None:
         waited = tm.patience(timeout)
     else:
         end = time.monotonic() + timeout
