@@ -53,6 +53,7 @@ def test_of_one_read_only_the_newest_state_is_decoded_and_every_answer_is(tmp_pa
     ]
     assert seen[-1].time_boot_ms == 30
     assert conn.stats.skipped == 2 and conn.stats.received == 6 and conn.stats.lost == 0
+    assert conn.frame_counts[M.MAVLINK_MSG_ID_ATTITUDE] == 4  # what the vehicles streamed
     conn.close()
     # The tlog keeps every frame, skipped or not.
     from pymavlink import mavutil

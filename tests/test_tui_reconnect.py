@@ -72,11 +72,13 @@ def test_reconnect_after_vehicle_restart(start_sitl):
             assert await until(pilot, lambda: 1000 in rc, 10), rc
             assert 1550 not in rc, rc
 
-            # Telemetry at the rate asked for again (the restarted vehicle defaults to 10 Hz).
+            # Telemetry at the rate asked for again (the restarted vehicle defaults to 10 Hz),
+            # counted in frames received: a loaded ground station decodes fewer.
             start = att_ms[-1]
+            frames0 = v.conn.frame_counts[M.MAVLINK_MSG_ID_ATTITUDE]
             assert await until(pilot, lambda: att_ms[-1] - start >= 2000, 20)
-            window = [t for t in att_ms if start < t <= start + 2000]
-            hz = len(window) / 2.0
+            frames = v.conn.frame_counts[M.MAVLINK_MSG_ID_ATTITUDE] - frames0
+            hz = frames / ((att_ms[-1] - start) / 1000.0)
             want = STREAM_RATES_HZ[M.MAVLINK_MSG_ID_ATTITUDE]
             assert hz >= 0.8 * want, (hz, want)
 

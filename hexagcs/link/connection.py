@@ -15,6 +15,7 @@ can tell "the vehicle ignores us for want of the right key" from "no vehicle".
 from __future__ import annotations
 
 import asyncio
+import collections
 import logging
 import time
 from collections.abc import Callable, Iterable
@@ -165,6 +166,9 @@ class MavConnection:
         self._all: list[Subscription] = []
         self._raw: dict[int, tuple[int, RawHandler]] = {}
         self._stream = bytearray()
+        #: Frames received (decoded or not) by message id: what the vehicle streams, also
+        #: where the ground station skipped stale ones.
+        self.frame_counts: collections.Counter[int] = collections.Counter()
         self.last_rx_wall = 0.0  # time.monotonic() of the last valid frame
 
     # -- wiring ----------------------------------------------------------------------
@@ -304,6 +308,7 @@ class MavConnection:
         last_seq = self._last_seq
         stats = self.stats
         raw = self._raw
+        counts = self.frame_counts
         for i, (buf, frames) in enumerate(found):
             for j, f in enumerate(frames):
                 entry = raw.get(f.msgid)
@@ -329,6 +334,7 @@ class MavConnection:
                     if f.msgid in SIGNING_WITNESSES and getattr(msg, "type", 0) != M.MAV_TYPE_GCS:
                         self._note_signing(buf[f.start : f.end])
                 stats.received += 1
+                counts[f.msgid] += 1
                 key = (f.sysid, f.compid)
                 prev = last_seq.get(key)
                 if prev is not None:
