@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from hexagcs.autopilots import ArduCopter
 from hexagcs.cli import main
 from hexagcs.filters import analysis, digital, filterset, logdata, report, spectra
 
 DATA = Path(__file__).parent / "data"
+#: ArduCopter's filter model: which filters run at which rate.
+ARDUPILOT = ArduCopter().filter_model()
 REAL = DATA / "arducopter_4.3.7_quad_gyro_batches.bin"
 FS = 2000.0
 
@@ -55,7 +58,7 @@ def test_real_log_current_notch_attenuation(real):
     current = work["current"]
     assert [n.freq_hz for n in current.notches] == [110.0]
     assert current.notches[0].harmonics == 3 and current.gyro_lpf_hz == 20.0
-    lpf_only = filterset.FilterSet("ArduPilot", current.gyro_rate_hz, 400.0, gyro_lpf_hz=20.0)
+    lpf_only = filterset.FilterSet(ARDUPILOT, current.gyro_rate_hz, 400.0, gyro_lpf_hz=20.0)
     rows = rep["current"]["peaks"]
     firsts = [r for r in rows if r["kind"] == "motor harmonic 1"]
     seconds = [r for r in rows if r["kind"] == "motor harmonic 2"]
@@ -142,7 +145,7 @@ def test_bad_options_are_usage_errors(capsys):
 
 NOTCH = filterset.HarmonicNotch(freq_hz=80.0, bandwidth_hz=40.0, attenuation_db=40.0,
                                 harmonics=3, ref=0.25, mode=1)  # fmt: skip
-VEHICLE = filterset.FilterSet("ArduPilot", FS, 400.0, gyro_lpf_hz=40.0, notches=(NOTCH,))
+VEHICLE = filterset.FilterSet(ARDUPILOT, FS, 400.0, gyro_lpf_hz=40.0, notches=(NOTCH,))
 
 
 def _motor_batch(rng, thr, t0, f_ref=80.0, ref=0.25, n=1024):
@@ -205,7 +208,7 @@ def test_prediction_matches_the_logged_post_filter_spectrum(synthetic):
 
 def test_prediction_tells_other_filters_apart(synthetic):
     g, _ = synthetic
-    other = filterset.FilterSet("ArduPilot", FS, 400.0, gyro_lpf_hz=40.0)  # no notch
+    other = filterset.FilterSet(ARDUPILOT, FS, 400.0, gyro_lpf_hz=40.0)  # no notch
     predicted = spectra.welch(analysis.refilter(g, other))
     measured = spectra.welch(g.post())
     f_motor = 80.0  # the fundamental at throttle 0.2 and 0.25
@@ -219,7 +222,7 @@ def test_synthetic_harmonics_fixed_mode_and_recommendation(synthetic):
     for b in study.bins:
         assert b.f0_hz == pytest.approx(80.0 * np.sqrt(b.throttle / 0.25), rel=0.02)
     assert any(abs(f - 150.0) < 3.0 for f in study.fixed)
-    current = filterset.FilterSet("ArduPilot", FS, 400.0, gyro_lpf_hz=20.0)
+    current = filterset.FilterSet(ARDUPILOT, FS, 400.0, gyro_lpf_hz=20.0)
     pre = analysis.pre_levels(study, current, measured_pre=True)
     floor = float(np.median(spectra.welch(g.pre()).total_db()))
     rec = analysis.recommend(study, current, 0.3, 10.0, pre, floor)
@@ -236,7 +239,7 @@ def test_synthetic_harmonics_fixed_mode_and_recommendation(synthetic):
 
 
 def test_phase_lag_of_a_filter_set_is_the_filters_phase():
-    fset = filterset.FilterSet("ArduPilot", FS, 400.0, gyro_lpf_hz=20.0, dterm_lpf_hz=12.0)
+    fset = filterset.FilterSet(ARDUPILOT, FS, 400.0, gyro_lpf_hz=20.0, dterm_lpf_hz=12.0)
     b, a = signal.butter(2, 20.0, fs=FS)
     lpf = -np.degrees(np.angle(signal.freqz(b, a, worN=[10.0], fs=FS)[1][0]))
     assert filterset.phase_lag_deg(fset, 10.0) == pytest.approx(lpf, abs=1e-6)
@@ -244,9 +247,9 @@ def test_phase_lag_of_a_filter_set_is_the_filters_phase():
     d = -np.degrees(np.angle(signal.freqz([alpha], [1, alpha - 1], worN=[10.0], fs=400.0)[1][0]))
     assert filterset.phase_lag_deg(fset, 10.0, path="d") == pytest.approx(lpf + d, abs=1e-6)
     # a notch far above the crossover costs little; one near it, much
-    far = filterset.FilterSet("ArduPilot", FS, 400.0, notches=(NOTCH,))
+    far = filterset.FilterSet(ARDUPILOT, FS, 400.0, notches=(NOTCH,))
     near = filterset.FilterSet(
-        "ArduPilot", FS, 400.0, notches=(filterset.HarmonicNotch(15.0, 10.0, 40.0, 1),)
+        ARDUPILOT, FS, 400.0, notches=(filterset.HarmonicNotch(15.0, 10.0, 40.0, 1),)
     )
     assert (
         filterset.phase_lag_deg(far, 10.0, 0.25)

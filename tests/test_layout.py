@@ -4,21 +4,22 @@ module reaches into another's private names."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import hexagcs
 
 ROOT = Path(hexagcs.__file__).parent
 #: Every spelling of an autopilot's key or name, and the kinds of log an autopilot writes.
-AUTOPILOT_NAMES = {"hexa-sitl", "hexa_sitl", "arducopter", "ArduCopter", "px4", "PX4"}
+AUTOPILOT_NAMES = {"hexa-sitl", "hexa_sitl", "arducopter", "ArduCopter", "ArduPilot", "px4", "PX4"}
 LOG_KINDS = {"dataflash", "ulog"}
 #: The readers of one log format each: they name the firmware that writes it when they
 #: decode a log's provenance (``Provenance.autopilot``, ArduPilot's vehicle flavours).
 FORMAT_READERS = ("logfiles/dataflash.py", "logfiles/ulog.py")
-#: Not there yet: ``hexagcs filters`` models ArduPilot's and PX4's gyro filters itself. They
-#: move into each profile's loop model when the filters are designed with the gains; until
-#: then this list says where, and nothing else may join it.
-FILTERS_NOT_YET_IN_PROFILES = ("filters/analysis.py", "filters/filterset.py", "filters/logdata.py")
+#: How an autopilot's parameters are spelt (``INS_GYRO_FILTER``, ``IMU_DGYRO_CUTOFF``).
+PARAMETER = re.compile(r"[A-Z][A-Z0-9]*_[A-Z0-9_]+")
+#: The packages that ask a profile for every parameter they read (``FilterModel``).
+ASK_THE_PROFILE = ("filters/",)
 
 
 def _modules(outside: str | None = None):
@@ -46,7 +47,7 @@ def test_no_code_outside_autopilots_names_an_autopilot():
     found = [
         f"{rel}:{node.lineno}: {node.value!r}"
         for rel, tree in _modules(outside="autopilots/")
-        if rel not in FORMAT_READERS and rel not in FILTERS_NOT_YET_IN_PROFILES
+        if rel not in FORMAT_READERS
         for node in _text_constants(tree)
         if node.value in AUTOPILOT_NAMES
     ]
@@ -56,8 +57,6 @@ def test_no_code_outside_autopilots_names_an_autopilot():
 def test_no_code_outside_autopilots_branches_on_the_kind_of_log():
     found = []
     for rel, tree in _modules(outside="autopilots/"):
-        if rel in FILTERS_NOT_YET_IN_PROFILES:
-            continue
         for node in ast.walk(tree):
             if not isinstance(node, ast.Compare):
                 continue
@@ -68,6 +67,19 @@ def test_no_code_outside_autopilots_branches_on_the_kind_of_log():
                 for s in sides
             ):
                 found.append(f"{rel}:{node.lineno}")
+    assert found == []
+
+
+def test_the_filters_name_no_autopilot_parameter():
+    # each autopilot's filter chain is built from its parameters by its profile's
+    # FilterModel; the filters package keeps the maths and asks for the rest
+    found = [
+        f"{rel}:{node.lineno}: {node.value!r}"
+        for rel, tree in _modules()
+        if rel.startswith(ASK_THE_PROFILE)
+        for node in _text_constants(tree)
+        if PARAMETER.fullmatch(node.value)
+    ]
     assert found == []
 
 

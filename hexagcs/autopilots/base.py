@@ -152,6 +152,90 @@ class LoopModel(ABC):
         return None
 
 
+def logged_param(params: Mapping[str, float], name: str, default: float) -> float:
+    """``params[name]`` as a log recorded it, ``default`` where it is missing or not finite."""
+    v = params.get(name)
+    return float(default if v is None or not math.isfinite(v) else v)
+
+
+class FilterModel(ABC):
+    """An autopilot's gyro and rate-PID filters as ``hexagcs filters`` models them: where its
+    log keeps the gyro, which filters its parameters set up, at which rate each runs.
+
+    :mod:`hexagcs.filters` keeps the digital filters' maths, the spectra, the analysis and
+    the report, and asks this object for the rest (the profile of a log is found from the
+    log's kind, :func:`hexagcs.autopilots.log_profile`, then :meth:`Profile.filter_model`).
+
+    Attributes
+    ----------
+    name : str
+        The firmware as the report names it (``"ArduPilot"``).
+    sensor_rate_sources : tuple of str
+        Gyro sources of its log sampled at the rate the filters run at: nothing folds in
+        their spectra that the autopilot does not see, and a notch may be designed from them.
+    error_filter : bool
+        Its rate PID low-passes the rate error at the loop rate before P, I and D
+        (first order; ``FilterSet.error_lpf_hz``).
+    dterm_at_gyro_rate : bool
+        Its D-term low-pass (``FilterSet.dterm_lpf_hz``) is second order at the gyro rate
+        (True) or first order at the loop rate (False); on the D path either way.
+    learned_hover_param : str
+        Its parameter holding the hover throttle it learned in flight ("" for none): the
+        hover spectrum is taken around it.
+    """
+
+    name: ClassVar[str] = ""
+    sensor_rate_sources: ClassVar[tuple[str, ...]] = ()
+    error_filter: ClassVar[bool] = False
+    dterm_at_gyro_rate: ClassVar[bool] = False
+    learned_hover_param: ClassVar[str] = ""
+
+    @abstractmethod
+    def read_gyro(self, path: Any) -> Any:
+        """Its log's gyro batches, throttle, rotor speed and parameters
+        (:class:`hexagcs.filters.logdata.GyroLog`, warnings not yet added)."""
+
+    @abstractmethod
+    def from_params(self, params: Mapping[str, float], gyro_rate_hz: float, axis: str) -> Any:
+        """The filters of one axis (:class:`hexagcs.filters.filterset.FilterSet`) from its
+        parameters; a missing one takes its default and is named in ``notes``."""
+
+    @abstractmethod
+    def params(self, fset: Any) -> dict[str, float]:
+        """The parameters that set the filters ``fset``."""
+
+    @abstractmethod
+    def notch_params(self, notch: Any) -> dict[str, float]:
+        """The parameters that set a designed notch
+        (:class:`hexagcs.filters.filterset.HarmonicNotch`) on it."""
+
+    @abstractmethod
+    def with_notch(self, fset: Any, notch: Any) -> Any:
+        """``fset`` with the designed ``notch`` in place of its own (None: without one)."""
+
+    @abstractmethod
+    def filter_rate(self, params: Mapping[str, float], source: str, fs_log: float) -> float:
+        """The rate (Hz) its gyro filters run at, for a log whose gyro ``source`` is logged
+        at ``fs_log``."""
+
+    def filter_rate_note(self, source: str) -> str:
+        """What to say of :meth:`filter_rate`'s answer ("" when the log showed it)."""
+        return ""
+
+    @abstractmethod
+    def fast_data_warning(self, found: str) -> str:
+        """What to set for gyro data fast enough for spectra, after ``found`` (one line)."""
+
+    def no_pre_filter(self) -> str:
+        """Why no post-filter prediction is made without pre-filter gyro, and how to log it."""
+        return "the log has no pre-filter gyro"
+
+    def notch_throttle(self, params: Mapping[str, float]) -> float | None:
+        """The throttle its throttle notch is referenced to (None where it has none): where
+        the notch is placed when the log has no throttle."""
+        return None
+
+
 @dataclass(frozen=True)
 class Identity:
     """What a vehicle reported about itself.
@@ -532,6 +616,11 @@ class Profile:
             out_max=self.output_limit(params),
             autopilot=model.key,
         )
+
+    def filter_model(self) -> FilterModel:
+        """Its gyro and rate-PID filters and where its log keeps the gyro, as
+        ``hexagcs filters`` models them (:class:`FilterModel`)."""
+        raise self.unsupported("its gyro filters")
 
     #: It has ArduPilot's AutoTune flight mode (``hexagcs ardupilot-autotune``).
     has_autotune_mode: ClassVar[bool] = False

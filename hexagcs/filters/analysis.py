@@ -232,9 +232,8 @@ def recommend(study: spectra.ThrottleStudy, current: FilterSet, hover: float,
         pick = (min(enough, key=lambda r: r["phase_lag_deg"]) if enough
                 else max(table, key=lambda r: r["worst_attenuation_db"]))  # fmt: skip
         notch = pick["notch"]
-    rec = replace(current, notches=(notch,) if notch else ()) if design_notch else current
-    if current.autopilot == "PX4" and notch:
-        rec = replace(current, static_notches=((notch.freq_hz, notch.bandwidth_hz),))
+    # the designed notch where the autopilot puts one (a harmonic or a static notch)
+    rec = current.model.with_notch(current, notch) if design_notch else current
     # the gyro low-pass: what no notch covers (fixed resonances, harmonics left out)
     uncovered = [(r["f_hz"], r["throttle"]) for r in pre
                  if r["kind"] == "fixed resonance"

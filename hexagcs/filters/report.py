@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from hexagcs.filters import analysis, filterset, logdata, spectra
+from hexagcs.filters import analysis, logdata, spectra
 from sitl.fileio import atomic_write_bytes
 
 #: Batches within this fraction of the hover throttle make the hover spectrum.
@@ -27,11 +27,13 @@ HOVER_BAND = 0.2
 
 
 def hover_throttle(g: logdata.GyroLog, running: np.ndarray) -> tuple[float, str]:
-    """The hover throttle: ArduCopter's learned MOT_THST_HOVER where the log has it, else
-    the median throttle of the batches with the motors running."""
-    learned = g.params.get("MOT_THST_HOVER")
+    """The hover throttle: the one the autopilot learned in flight where the log has it
+    (ArduCopter's ``MOT_THST_HOVER``), else the median throttle of the batches with the
+    motors running."""
+    name = g.model.learned_hover_param
+    learned = g.params.get(name) if name else None
     if learned and learned > 0:
-        return float(learned), "MOT_THST_HOVER"
+        return float(learned), name
     if running.size:
         return float(np.median(running)), "median throttle in flight"
     return 0.0, "no throttle logged"
@@ -39,14 +41,13 @@ def hover_throttle(g: logdata.GyroLog, running: np.ndarray) -> tuple[float, str]
 
 def filter_rate(g: logdata.GyroLog, fs_log: float) -> float:
     """The rate the gyro filters run at: the log's where it logs the gyro at the sensor rate,
-    else ArduPilot's backend rate (``INS_GYRO_RATE``: 1, 2, 4 or 8 kHz) or 1 kHz for PX4
-    (its sensor rate is not in its parameters; said in the warnings)."""
-    if g.source in logdata.SENSOR_RATE_SOURCES + ("sensor_gyro",):
-        return fs_log
-    if g.autopilot == "ArduPilot":
-        return 1000.0 * 2 ** int(g.params.get("INS_GYRO_RATE", 0))
-    g.warnings.append("the gyro filters are modelled at 1 kHz (the sensor rate is not logged)")
-    return 1000.0
+    else the one the autopilot's filter model says (ArduPilot's backend rate
+    ``INS_GYRO_RATE``; 1 kHz for PX4, whose sensor rate is not in its parameters: said in
+    the warnings)."""
+    rate = g.model.filter_rate(g.params, g.source, fs_log)
+    if note := g.model.filter_rate_note(g.source):
+        g.warnings.append(note)
+    return rate
 
 
 def _spectrum_json(s: spectra.Spectrum) -> dict:
@@ -66,8 +67,9 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
     """Analyse one log; returns ``(report, work)``: the JSON-ready report and the objects
     the figures are drawn from. LogError when the log has no gyro data to analyse."""
     g = logdata.require(logdata.read(path))
+    model = g.model
     fs = float(np.median([b.fs for b in g.batches]))
-    current = filterset.from_params(g.params, g.autopilot, filter_rate(g, fs), axis)
+    current = model.from_params(g.params, filter_rate(g, fs), axis)
     measured_pre = bool(g.pre())
     base = g.pre() or g.post()  # the spectra of what the log shows first: pre-filter
     thr = np.array([g.throttle_of(b) for b in base])
@@ -75,7 +77,7 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
     hover, hover_src = hover_throttle(g, running)
     if g.throttle is None:
         # no throttle: every batch taken at the hover throttle (where the notch then sits)
-        hover = hover or float(g.params.get("INS_HNTCH_REF") or 0.5)
+        hover = hover or float(model.notch_throttle(g.params) or 0.5)
         thr = np.full(len(base), hover)
         g.warnings.append(f"the notch is placed as at throttle {hover:.2f} throughout")
     if g.throttle is None:
@@ -91,7 +93,7 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
     study = spectra.by_throttle(base, thr, n_bins, np.array([g.rotor_of(b) for b in base]))
     floor = float(np.median(hover_spec.total_db()[hover_spec.f >= spectra.FMIN_HZ]))
     pre = analysis.pre_levels(study, current, measured_pre)
-    at_rate = g.source in logdata.SENSOR_RATE_SOURCES + ("sensor_gyro",)
+    at_rate = g.source in model.sensor_rate_sources
     if not at_rate:
         g.warnings.append(f"{g.source} is logged slower than the filters run: its peaks may be "
                           "aliases, so the notch is left as it is")  # fmt: skip
@@ -119,7 +121,7 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
         "current": {"params": current.params(), "peaks": pre},
         "recommended": {
             "params": rec["params"], "peaks": rec["peaks"],
-            "notch_choice": [{"params": r["notch"].params(), "worst_attenuation_db": r["worst_attenuation_db"],
+            "notch_choice": [{"params": model.notch_params(r["notch"]), "worst_attenuation_db": r["worst_attenuation_db"],
                               "phase_lag_deg": r["phase_lag_deg"]} for r in rec["notch_choice"]],
         },
         "crossover_hz": crossover_hz, "axis": axis,
@@ -136,8 +138,7 @@ def _prediction(g, current, recommended, hover_sel, hover, work) -> dict | None:
     """Predicted post-filter hover spectra (current and recommended filters) from the
     pre-filter batches; checked against the logged post-filter ones where both exist."""
     if not g.pre():
-        return {"available": False,
-                "why": "the log has no pre-filter batches (INS_LOG_BAT_OPT 4 logs both)"}  # fmt: skip
+        return {"available": False, "why": g.model.no_pre_filter()}
     out: dict = {"available": True}
     for name, fset in (("current", current), ("recommended", recommended)):
         spec = spectra.welch(analysis.refilter(g, fset, hover_sel))

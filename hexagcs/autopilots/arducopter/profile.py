@@ -26,7 +26,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from hexagcs.autopilots.arducopter.signals import ARDUCOPTER_SIGNALS, SID_AXES
-from hexagcs.autopilots.base import AXIS_CODES, LogSignals, LoopModel, Profile, RateGainNames
+from hexagcs.autopilots.base import (
+    AXIS_CODES,
+    FilterModel,
+    LogSignals,
+    LoopModel,
+    Profile,
+    RateGainNames,
+)
 from hexagcs.link.mav import M
 
 #: Seconds SYSTEMID waits after it is entered before the chirp starts.
@@ -290,6 +297,11 @@ class ArduCopter(Profile):
         from hexagcs.autopilots.arducopter.controller import ArduCopterLoop
 
         return ArduCopterLoop()
+
+    def filter_model(self) -> FilterModel:
+        from hexagcs.autopilots.arducopter.filters import ArduPilotFilters
+
+        return ArduPilotFilters()
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         x = AXIS_CODES[axis]
