@@ -5,6 +5,12 @@ parameter dump brings its frame and limits along; a gains file just the gains). 
 autotune directory: the vehicle's parameters as the campaign recorded them, the tuned
 ``gains.param`` on top, and each axis's designed overshoot from ``autotune.json`` as the
 reference the draws are held to.
+
+The draws fly the simulated vehicle's flight software, so the gains must be for its rate
+loop: the loop model of the profile the campaign's manifest recorded
+(:func:`hexagcs.autopilots.manifest_profile`, ``Profile.loop_model``) must be the one the
+simulated vehicle flies (:func:`simulated_loop`); gains another autopilot's controller
+maps (ArduCopter's AC_PID, PX4's RateControl) are refused, whatever their names.
 """
 
 from __future__ import annotations
@@ -12,8 +18,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hexagcs.errors import FileFormatError, UsageError
+
+if TYPE_CHECKING:
+    from hexagcs.autopilots.base import LoopModel
 
 #: Names of the parameters that are gains of hexa-sitl's attitude controller.
 GAIN_PREFIXES = ("ATC_RAT_", "ATC_ANG_")
@@ -27,6 +37,37 @@ class GainsUnderTest:
     params: dict[str, float]
     design_overshoot_pct: dict[str, float] = field(default_factory=dict)
     axes: tuple[str, ...] = ("roll", "pitch", "yaw")
+
+
+def simulated_loop() -> LoopModel:
+    """The rate loop the robust flights fly: the loop model of the simulated vehicle's
+    profile (:func:`hexagcs.autopilots.local_vehicle`)."""
+    from hexagcs.autopilots import local_vehicle
+
+    model = local_vehicle().loop_model()
+    assert model is not None  # the simulated vehicle's rate loop is modelled
+    return model
+
+
+def flies(model: LoopModel | None) -> bool:
+    """True when the robust flights fly ``model``'s controller (the simulated vehicle's)."""
+    return model is not None and model.key == simulated_loop().key
+
+
+def flown_loop(model: LoopModel | None, source: str) -> LoopModel:
+    """``model`` when the robust flights fly its controller, else a one-line UsageError
+    naming ``source``."""
+    if flies(model):
+        return model
+    sim = simulated_loop().cli_name
+    whose = (
+        f"{model.cli_name}'s rate loop"
+        if model is not None
+        else "a rate loop hexagcs has no model of"
+    )
+    raise UsageError(
+        f"{source}: gains for {whose}: the robust check flies {sim}'s flight software only"
+    )
 
 
 def _vehicle_only(params: dict[str, float], source: str) -> dict[str, float]:
@@ -97,7 +138,10 @@ def load_gains(path: str | Path) -> GainsUnderTest:
             summary = json.loads(summary_path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise FileFormatError(f"{summary_path}: {exc}") from exc
+        from hexagcs.autopilots import manifest_profile
+
         base: dict[str, float] = {}
+        m: dict = {}
         manifest = path / "campaign" / "manifest.json"
         if manifest.is_file():
             try:
@@ -105,6 +149,8 @@ def load_gains(path: str | Path) -> GainsUnderTest:
                 base = {k: float(v) for k, v in m.get("parameters", {}).items()}
             except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError, ValueError):
                 base = {}
+        # the gains were mapped by the loop model of the campaign's autopilot
+        flown_loop(manifest_profile(m).loop_model(), str(path))
         tuned = paramfile.load(gains_path)
         base.update(tuned)
         design = {}

@@ -132,6 +132,7 @@ def robust_gate(
     jobs: int | None = None,
     screen_samples: int = SCREEN_SAMPLES,
     confirm: Callable[[Any], tuple[Any, str]] | None = None,
+    loop_model: Any = None,
 ) -> GateRecord:
     """Check ``tunes`` (axis → :class:`hexagcs.tune.autotune.AxisTune`) on drawn vehicles
     and replace the designs that fail, in place; returns the record of what happened.
@@ -143,10 +144,16 @@ def robust_gate(
     runs what the screen does not (the reality checks on the model,
     :func:`hexagcs.tune.pipeline.checked_fallback`) on a design about to be tried and
     returns it checked, or None and why not; by default every screened design is tried.
+    ``loop_model`` is the loop model (:class:`hexagcs.autopilots.base.LoopModel`) that mapped
+    the designs' gains to parameters, the campaign's profile's (default: the simulated
+    vehicle's); one whose controller the drawn vehicles do not fly is refused (UsageError)
+    before any flight.
     """
     from hexagcs.robust.cli import check_gains
-    from hexagcs.robust.gains import GainsUnderTest
+    from hexagcs.robust.gains import GainsUnderTest, flown_loop, simulated_loop
     from hexagcs.tune.autotune import AxisTune
+
+    flown_loop(simulated_loop() if loop_model is None else loop_model, "robust gate")
 
     crit = criteria or Criteria()
     record = GateRecord(

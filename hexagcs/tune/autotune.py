@@ -469,13 +469,18 @@ def robust_check(
     fail on the drawn vehicles are replaced by the fallback design of the axis that flies
     best on them (any identified model, any pole pair that passes the checks), or dropped.
     Returns its record, or None when it was not run (``samples`` 0, or a vehicle whose
-    flight software the simulator does not fly)."""
-    from hexagcs.robust.gains import sim_params
+    flight software the simulator does not fly: its loop model, ``loop.autopilot``, is not
+    the simulated vehicle's, or its parameters are not the simulator's)."""
+    from hexagcs.autopilots.loops import loop_model
+    from hexagcs.robust.gains import flies, sim_params
     from hexagcs.robust.gate import robust_gate
     from hexagcs.tune.pipeline import DEFAULT_M, checked_fallback, fallback_designs
 
+    model = loop_model(loop.autopilot)
+    if samples <= 0 or not flies(model):
+        return None
     base = sim_params(params)
-    if samples <= 0 or base is None:
+    if base is None:
         return None
     m = {ax: tu.m or DEFAULT_M for ax, tu in tunes.items()}
     source = {
@@ -488,7 +493,10 @@ def robust_check(
     def confirm(tu: AxisTune):
         return checked_fallback(tu, loop)
 
-    return robust_gate(tunes, base, candidates, samples=samples, jobs=1, confirm=confirm).as_dict()
+    record = robust_gate(
+        tunes, base, candidates, samples=samples, jobs=1, confirm=confirm, loop_model=model
+    )
+    return record.as_dict()
 
 
 async def autotune(
