@@ -1,6 +1,7 @@
 """ArduCopter, on a real vehicle or in ArduPilot's SITL: its profile (:mod:`.profile`), its
-rate loop AC_PID (:mod:`.controller`) and its log signals and excitation codes
-(:mod:`.signals`)."""
+rate loop AC_PID (:mod:`.controller`), its log signals and excitation codes
+(:mod:`.signals`), and its gyro filters (:mod:`.filters`) with where its log keeps the gyro
+(:mod:`.gyrolog`)."""
 
 from hexagcs.autopilots.arducopter.profile import (
     ArduCopter,
