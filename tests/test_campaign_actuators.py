@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from hexagcs.autopilots.hexa_sitl import HEXA_SITL_SIGNALS
 from hexagcs.campaigns import actuators
-from hexagcs.campaigns.datasets import HEXA_SITL_SIGNALS, Window, cut, with_delivered_controls
+from hexagcs.campaigns.datasets import Window, cut, with_delivered_controls
 from hexagcs.campaigns.headless import fly_headless
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.ident import closedloop
@@ -144,7 +145,7 @@ def test_a_saturated_sweep_is_identified_from_what_the_motors_delivered(tmp_path
     # the same window cut from the log as logged, without the motors' outputs
     log = read_messages(camp / "flight1.bin", HEXA_SITL_SIGNALS.messages())
     window = Window(mission.manoeuvres[0], chirp["start_us"], chirp["end_us"])
-    u_logged = cut(log, window, mission.rate_hz)["u"]
+    u_logged = cut(log, window, mission.rate_hz, HEXA_SITL_SIGNALS)["u"]
     assert u_logged.shape == delivered.u.shape and np.max(np.abs(u_logged)) <= 100.0 + 5.0
     assert np.mean(np.abs(delivered.u) < np.abs(u_logged) - 1.0) > 0.05
     band = (0.9, 1.8)

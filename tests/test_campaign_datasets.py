@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
+from hexagcs.autopilots.hexa_sitl import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.datasets import (
-    HEXA_SITL_SIGNALS,
     Window,
     cut,
     excitation_runs,
@@ -72,9 +72,9 @@ def _fly_smoke(tmp_path, rate_hz=None, params=None):
 
 def test_datasets_from_log(tmp_path):
     m, log, windows = _fly_smoke(tmp_path)
-    runs = excitation_runs(read_log(log))
+    runs = excitation_runs(read_log(log), HEXA_SITL_SIGNALS)
     assert [r[0] for r in runs] == [man.sid_axis for man in m.manoeuvres]
-    summary = write_datasets(log, windows, m, tmp_path / "datasets")
+    summary = write_datasets(log, windows, m, tmp_path / "datasets", 100.0, HEXA_SITL_SIGNALS)
     assert [s["manoeuvre"] for s in summary] == ["roll_chirp", "roll_doublet"]
     # Snapped to the logged excitation: the chirp window is its exact length.
     chirp = summary[0]
@@ -112,7 +112,8 @@ def test_samples_interpolated_across_dropped_records_are_marked(tmp_path):
     hole_start = (w.start_us + w.end_us) // 2
     keep = ~((t_us > hole_start) & (t_us < hole_start + 50_000))
     holed = {**log, msg: {k: np.asarray(v)[keep] for k, v in log[msg].items()}}
-    full, cut_holed = cut(log, w, m.rate_hz), cut(holed, w, m.rate_hz)
+    full = cut(log, w, m.rate_hz, HEXA_SITL_SIGNALS)
+    cut_holed = cut(holed, w, m.rate_hz, HEXA_SITL_SIGNALS)
     assert len(cut_holed["t"]) == len(full["t"])
     dt = 1.0 / m.rate_hz
     assert np.all(full["recorded"] == 1.0)
@@ -122,14 +123,14 @@ def test_samples_interpolated_across_dropped_records_are_marked(tmp_path):
     hole_t = (hole_start - int(t_us[(t_us >= w.start_us)][0])) * 1e-6
     assert cut_holed["t"][missing[0]] == pytest.approx(hole_t, abs=1.5 * dt)
     # Resampled to 20 Hz, the samples that draw on the hole are marked as well.
-    slow = cut(holed, w, 20.0)["recorded"]
+    slow = cut(holed, w, 20.0, HEXA_SITL_SIGNALS)["recorded"]
     assert 1 <= np.count_nonzero(slow == 0.0) <= 3
-    assert np.all(cut(log, w, 20.0)["recorded"] == 1.0)
+    assert np.all(cut(log, w, 20.0, HEXA_SITL_SIGNALS)["recorded"] == 1.0)
 
 
 def test_datasets_resampled_to_mission_rate(tmp_path):
     m, log, windows = _fly_smoke(tmp_path, rate_hz=50.0)
-    write_datasets(log, windows, m, tmp_path / "d")
+    write_datasets(log, windows, m, tmp_path / "d", 100.0, HEXA_SITL_SIGNALS)
     est = np.load(tmp_path / "d" / "roll_est.npz")
     assert np.diff(est["t"])[0] == pytest.approx(0.02)
     assert len(est["t"]) == pytest.approx(m.manoeuvres[0].length_s * 50, abs=3)
@@ -146,11 +147,11 @@ def test_datasets_report_time_at_the_output_limit(tmp_path):
     # The smoke chirp adds 15 % to the roll output: with the output limited to 8 % the
     # loop spends over a tenth of the sweep at the limit, with the default 100 % never.
     m, log, windows = _fly_smoke(tmp_path, params={"ATC_OUT_MAX": 8.0})
-    low = write_datasets(log, windows, m, tmp_path / "low", out_max=8.0)
+    low = write_datasets(log, windows, m, tmp_path / "low", 8.0, HEXA_SITL_SIGNALS)
     assert low[0]["saturated"] > 0.1
     (line, *_) = saturation_warnings(low, 8.0, 0.05)
     assert line.startswith("roll_chirp: the roll virtual control sat at its ±8 % limit")
     m, log, windows = _fly_smoke(tmp_path)
-    normal = write_datasets(log, windows, m, tmp_path / "normal")
+    normal = write_datasets(log, windows, m, tmp_path / "normal", 100.0, HEXA_SITL_SIGNALS)
     assert [d["saturated"] for d in normal] == [0.0, 0.0]
     assert saturation_warnings(normal, 100.0, 0.05) == []

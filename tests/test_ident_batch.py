@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexagcs.autopilots.hexa_sitl import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.campaigns.manoeuvres import signal as man_signal
 from hexagcs.campaigns.manoeuvres import to_si
@@ -118,7 +119,7 @@ def _fly_headless(mission, tmp_path, gap_s=1.0, start_altitude=5.0, **scenario):
         Window(m, int((starts[m.name] - 0.5) * 1e6), int((starts[m.name] + m.length_s + 0.5) * 1e6))
         for m in mission.manoeuvres
     ]
-    write_datasets(log, windows, mission, tmp_path / "ds")
+    write_datasets(log, windows, mission, tmp_path / "ds", 100.0, HEXA_SITL_SIGNALS)
     return (read_npz(tmp_path / "ds" / "roll_est.npz", "roll"),
             read_npz(tmp_path / "ds" / "roll_val.npz", "roll"))  # fmt: skip
 

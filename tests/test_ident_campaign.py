@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from hexagcs.autopilots.hexa_sitl import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.ident import IdData, identify
@@ -78,7 +79,7 @@ def test_truth_within_1db_5deg_on_noise_free_sitl_data(tmp_path):
                  log_path=log, params={"SIM_SENS_NOISE": 0}, seed=1)
     )  # fmt: skip
     window = Window(man, int((t0 - 0.5) * 1e6), int((t0 + man.length_s + 0.5) * 1e6))
-    write_datasets(log, [window], mission, tmp_path / "datasets")
+    write_datasets(log, [window], mission, tmp_path / "datasets", 100.0, HEXA_SITL_SIGNALS)
     data = read_npz(tmp_path / "datasets" / "roll_est.npz", "roll")
     tr = truth_summary(res.params)["roll"]
     truth = ContinuousModel(num=tr["num"], den=tr["den"], delay=tr["delay"])

@@ -235,10 +235,14 @@ class LogSignals:
 
     Each per-axis table maps roll/pitch/yaw (and thrust) to ``(message, field)``.
     ``u`` is the rate controller's output in ``u_unit``; ``y`` the measured rate, times
-    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` are in degrees (deg/s);
-    ``truth`` a simulator's true rate (rad/s, optional). The excitation is
-    ``excitation`` (deg, deg/s or output units, ``exc_scale`` per input to SI); when
-    ``excitation_axis`` is None its windows are the stretches the message was logged.
+    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` times ``angle_scale`` to
+    rad (rad/s): degrees in DataFlash logs, radians in PX4's ULog; ``truth`` a simulator's
+    true rate (rad/s, optional). The excitation is ``excitation`` (deg, deg/s or output
+    units, ``exc_scale`` per input to SI); when ``excitation_axis`` is None its windows are
+    the stretches the message was logged; an autopilot that logs no onboard excitation has
+    None (the windows stay as the campaign timed them, the ``exc`` column is zero).
+    Topics and fields are named as :meth:`hexagcs.logfiles.FlightLog.tables` gives them
+    (``vehicle_torque_setpoint``, ``xyz[0]``).
     """
 
     u: dict
@@ -249,7 +253,8 @@ class LogSignals:
     ref_angle: dict
     ref_rate: dict
     truth: dict
-    excitation: tuple[str, str] = ("SIDD", "Targ")
+    angle_scale: float = math.pi / 180.0
+    excitation: tuple[str, str] | None = ("SIDD", "Targ")
     excitation_axis: str | None = "Axis"
     exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
     #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
@@ -262,7 +267,9 @@ class LogSignals:
                                  self.truth) for m, _ in table.values()}  # fmt: skip
         if self.motors is not None:
             names.add(self.motors[0])
-        return tuple(sorted(names | {self.excitation[0], "MODE"}))
+        if self.excitation is not None:
+            names.add(self.excitation[0])
+        return tuple(sorted(names | {"MODE"}))
 
 
 class Profile:
@@ -500,7 +507,7 @@ class Profile:
         raise self.unsupported("which of its failsafes lands it when its ground station is lost")
 
     def log_signals(self) -> Any:
-        """Where its DataFlash log keeps a dataset's signals
+        """Where its flight log (DataFlash or ULog) keeps a dataset's signals
         (:class:`LogSignals`)."""
         raise self.unsupported("where its log keeps the rate controller's signals")
 

@@ -5,7 +5,10 @@ virtual control in %, ArduCopter's normalised RATE.ROut/POut/YOut), the measured
 model output y, rad/s), plus angle, reference, excitation and a simulator's true rate,
 resampled to the mission's rate, and ``recorded``: 1 where a sample stands on a log
 record, 0 where the log dropped records and the sample was interpolated across the hole.
-Where the autopilot logs each is its profile's :class:`LogSignals`. Per axis, the first
+Where the autopilot logs each is its profile's :class:`LogSignals`; the log is read by
+:func:`hexagcs.logfiles.load`, DataFlash or ULog alike, and cut from its table view
+(:meth:`~hexagcs.logfiles.FlightLog.tables`: ``{topic: {field: values, "TimeUS": µs}}``,
+which the functions here take as ``log``). Per axis, the first
 estimation and the first validation manoeuvre are also written as ``<axis>_est`` and
 ``<axis>_val``, the layout ``hexagcs ident`` reads.
 """
@@ -20,11 +23,10 @@ from pathlib import Path
 import numpy as np
 from scipy import signal as sps
 
+from hexagcs import logfiles
 from hexagcs.autopilots.base import LogSignals
-from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.mission import Manoeuvre, Mission
 from hexagcs.errors import FileFormatError
-from hexagcs.logfiles.dataflash import read_messages
 from sitl.fileio import atomic_write_bytes, atomic_write_text
 
 COLUMNS = ("t", "u", "y", "angle", "ref", "exc", "y_true", "recorded")
@@ -60,17 +62,16 @@ def _field(log: dict, msg: str, name: str) -> np.ndarray:
 RUN_GAP_US = 100_000
 
 
-def excitation_runs(
-    log: dict, signals: LogSignals = HEXA_SITL_SIGNALS
-) -> list[tuple[int | None, int, int]]:
+def excitation_runs(log: dict, signals: LogSignals) -> list[tuple[int | None, int, int]]:
     """(axis code, first µs, last µs) of every stretch the onboard excitation ran.
 
     Without an axis field (ArduCopter's SIDD) the axis is None and a stretch is a run of
-    records whose excitation is non-zero somewhere, cut where the records pause.
+    records whose excitation is non-zero somewhere, cut where the records pause. None
+    for an autopilot that logs no excitation (PX4).
     """
-    msg, value = signals.excitation
-    if msg not in log:
+    if signals.excitation is None or signals.excitation[0] not in log:
         return []
+    msg, value = signals.excitation
     t = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
     if signals.excitation_axis is None:
         exc = np.asarray(log[msg][value], dtype=float)
@@ -89,9 +90,7 @@ def excitation_runs(
     return runs
 
 
-def refine_windows(
-    windows: Sequence[Window], log: dict, signals: LogSignals = HEXA_SITL_SIGNALS
-) -> list[Window]:
+def refine_windows(windows: Sequence[Window], log: dict, signals: LogSignals) -> list[Window]:
     """Snap onboard-flown windows to the exact stretches the log's SIDD records show."""
     runs = excitation_runs(log, signals)
     out = []
@@ -114,9 +113,7 @@ def _resample(x: np.ndarray, fs_in: float, fs_out: float) -> np.ndarray:
     return sps.resample_poly(x, ratio.numerator, ratio.denominator, padtype="line")
 
 
-def cut(
-    log: dict, window: Window, rate_hz: float, signals: LogSignals = HEXA_SITL_SIGNALS
-) -> dict[str, np.ndarray]:
+def cut(log: dict, window: Window, rate_hz: float, signals: LogSignals) -> dict[str, np.ndarray]:
     """One manoeuvre's dataset (columns of :data:`COLUMNS`), SI units (u in the
     autopilot's output unit, ``signals.u_unit``)."""
     m = window.manoeuvre
@@ -146,11 +143,10 @@ def cut(
         v = np.asarray(log[msg][name], dtype=float) * scale
         return np.interp(times, tm, v)
 
-    deg = np.pi / 180.0
     y = col(signals.y.get(m.axis), signals.y_scale)
-    angle = col(signals.angle.get(m.axis), deg)
+    angle = col(signals.angle.get(m.axis), signals.angle_scale)
     refs = signals.ref_angle if m.input == "angle" else signals.ref_rate
-    ref = col(refs.get(m.axis), deg)
+    ref = col(refs.get(m.axis), signals.angle_scale)
     exc = col(signals.excitation, signals.exc_scale.get(m.input, 1.0))
     y_true = col(signals.truth.get(m.axis))
     data = {"u": u, "y": y, "angle": angle, "ref": ref, "exc": exc, "y_true": y_true}
@@ -199,7 +195,7 @@ def _need(table: dict, axis: str, what: str) -> tuple[str, str]:
         raise FileFormatError(f"this autopilot's log has no {axis} {what}") from None
 
 
-def log_rate_hz(log: dict, window: Window, signals: LogSignals = HEXA_SITL_SIGNALS) -> float:
+def log_rate_hz(log: dict, window: Window, signals: LogSignals) -> float:
     """Rate of the controller-output records in ``window``: the rate the loop held u at."""
     msg, _ = _need(signals.u, window.manoeuvre.axis, "controller output")
     t_us = np.asarray(log[msg]["TimeUS"], dtype=np.int64)
@@ -254,17 +250,19 @@ def write_datasets(
     windows: Sequence[Window],
     mission: Mission,
     out_dir: Path,
-    out_max: float = 100.0,
-    signals: LogSignals = HEXA_SITL_SIGNALS,
+    out_max: float,
+    signals: LogSignals,
 ) -> list[dict]:
     """Cut and write every manoeuvre's dataset; returns one summary dict per file.
 
+    ``log_path`` is a DataFlash (.bin) or ULog (.ulg) file, told apart by its content.
     ``out_max`` is the vehicle's controller-output limit (hexa-sitl's ATC_OUT_MAX in %,
-    1 for ArduCopter's normalised output): each summary says which share of the window's
-    log records sat at it (``saturated``). ``signals`` says where the autopilot logs what.
+    1 for ArduCopter's and PX4's normalised output): each summary says which share of the
+    window's log records sat at it (``saturated``). ``signals`` is the profile's
+    :class:`LogSignals`: where the autopilot logs what.
     """
     try:
-        log = read_messages(log_path, signals.messages())
+        log = logfiles.load(log_path, signals.messages()).tables(signals.messages())
     except Exception as exc:  # a broken file raises many kinds
         raise FileFormatError(f"{log_path}: cannot read the log ({exc})") from None
     u_msgs = {msg for msg, _ in signals.u.values()}

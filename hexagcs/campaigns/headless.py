@@ -84,7 +84,7 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
     ]
     full = merged_params(params)
     datasets = write_datasets(log, windows, mission, out_dir / "datasets",
-                              out_max=float(full["ATC_OUT_MAX"]))  # fmt: skip
+                              float(full["ATC_OUT_MAX"]), LOCAL.log_signals())  # fmt: skip
     manifest = {
         "format": "hexagcs-campaign",
         "status": "complete",

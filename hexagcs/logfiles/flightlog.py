@@ -8,7 +8,7 @@ choice, windows and identification read only this.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,6 +174,27 @@ class FlightLog:
             return self.topics[name]
         except KeyError:
             raise LogError(f"{self.path.name}: no {name} records in the log") from None
+
+    def tables(self, names: Iterable[str] | None = None) -> dict[str, dict[str, np.ndarray]]:
+        """The topics as ``{name: {field: values, "TimeUS": µs since boot}}`` (only
+        ``names`` where given): the view a campaign's datasets are cut from by ``(topic,
+        field)``, whichever format the log is in.
+
+        The columns are the topic's own arrays. ``TimeUS`` is DataFlash's own column where
+        the topic has it, a ULog topic's ``timestamp`` (µs as well), else the topic's time.
+        """
+        want = None if names is None else set(names)
+        out = {}
+        for name, topic in self.topics.items():
+            if want is not None and name not in want:
+                continue
+            cols = dict(topic.fields)
+            if "TimeUS" not in cols:
+                cols["TimeUS"] = (np.asarray(cols["timestamp"], dtype=np.int64)
+                                  if "timestamp" in cols
+                                  else np.rint(topic.t * 1e6).astype(np.int64))  # fmt: skip
+            out[name] = cols
+        return out
 
     def param(self, name: str, default: float | None = None) -> float | None:
         """A parameter's last logged value, or ``default``."""

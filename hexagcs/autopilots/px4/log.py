@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from hexagcs.autopilots.base import LoopModel, Profile
+from hexagcs.autopilots.base import LogSignals, LoopModel, Profile
 
 _GAINS = {"roll": "ROLL", "pitch": "PITCH", "yaw": "YAW"}
 _INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
@@ -35,6 +35,11 @@ class Px4Log(Profile):
         from hexagcs.autopilots.px4.controller import Px4Loop
 
         return Px4Loop()
+
+    def log_signals(self) -> LogSignals:
+        from hexagcs.autopilots.px4.signals import PX4_SIGNALS
+
+        return PX4_SIGNALS
 
     def log_type(self, topic: str) -> str:
         # ULog overrides name a field of an array topic (``xyz[0]``) after the topic.
