@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
+from hexagcs.autopilots import HexaSitl
 from hexagcs.autopilots.hexa_sitl import HEXA_SITL_SIGNALS
 from hexagcs.campaigns.datasets import (
     Window,
@@ -29,10 +30,10 @@ def test_onboard_params_are_valid_vehicle_values():
     params = merged_params({})
     m = load_mission(MISSIONS / "thesis_sim.toml")
     for man in m.manoeuvres:
-        for name in onboard_params(man):
+        for name in onboard_params(man, HexaSitl()):
             assert name in params
-        merged_params(onboard_params(man))  # each value inside its declared range
-        v = stick_value(man, man.amplitude, params)
+        merged_params(onboard_params(man, HexaSitl()))  # each value inside its declared range
+        v = stick_value(man, man.amplitude, params, HexaSitl())
         assert 0 < v <= 1
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexagcs.autopilots import HexaSitl
 from hexagcs.campaigns.headless import fly_headless
 from hexagcs.campaigns.linearity import LINEAR_SHARE, check_amplitudes
 from hexagcs.campaigns.mission import load_mission, parse_mission
@@ -34,7 +35,7 @@ use = "estimation"
 
 def test_predicted_peak_is_the_flown_one(tmp_path):
     mission = parse_mission(DOUBLET, tmp_path / "d.toml")
-    (check,) = check_amplitudes(mission, defaults())
+    (check,) = check_amplitudes(mission, defaults(), HexaSitl())
     camp = fly_headless(mission, tmp_path / "c", seed=1)
     with np.load(camp / "datasets" / "roll_doublet.npz") as z:
         flown = float(np.max(np.abs(z["u"])))
@@ -43,7 +44,7 @@ def test_predicted_peak_is_the_flown_one(tmp_path):
 
 def test_thesis_campaign_is_told_the_linear_amplitudes():
     checks = {c.manoeuvre: c for c in check_amplitudes(load_mission(MISSIONS / "thesis_sim.toml"),
-                                                       defaults())}  # fmt: skip
+                                                       defaults(), HexaSitl())}  # fmt: skip
     roll = checks["roll_chirp"]
     assert not roll.ok and roll.peak_pct > 100.0  # it saturates: 21 % of the record flown
     assert 0 < roll.linear_amplitude < 1.0  # deg: the angle reference's fast part is costly
@@ -53,7 +54,7 @@ def test_thesis_campaign_is_told_the_linear_amplitudes():
 
 def test_recommended_mission_stays_linear_and_check_says_so(tmp_path):
     mission = load_mission(MISSIONS / "linear_sim.toml")
-    checks = check_amplitudes(mission, defaults())
+    checks = check_amplitudes(mission, defaults(), HexaSitl())
     assert len(checks) == 6 and all(c.ok for c in checks), [c.text() for c in checks]
     assert all(c.limit_pct == LINEAR_SHARE * 100.0 for c in checks)
     cp = subprocess.run(
@@ -86,7 +87,7 @@ use = "estimation"
 def test_a_chirp_the_attitude_guard_would_stop_is_told_so_before_flight(tmp_path):
     # flown on hexa-sitl this stopped after 5 s: roll 12° from its command (SID_ANG_ERR)
     mission = parse_mission(SLOW, tmp_path / "s.toml")
-    (check,) = check_amplitudes(mission, defaults())
+    (check,) = check_amplitudes(mission, defaults(), HexaSitl())
     assert check.peak_pct <= check.limit_pct and not check.angle_ok and not check.ok
     assert check.angle_err_deg > 12.0 and "may stop it" in check.text()
     assert check.linear_amplitude == pytest.approx(16.0 * 7.2 / check.angle_err_deg, rel=0.01)
@@ -121,7 +122,7 @@ def test_a_record_at_the_output_limit_gets_no_known_loop(tmp_path):
     from hexagcs.ident.datafiles import read_campaign
 
     mission = parse_mission(SATURATING, tmp_path / "s.toml")
-    assert not check_amplitudes(mission, defaults())[0].ok  # told before flight
+    assert not check_amplitudes(mission, defaults(), HexaSitl())[0].ok  # told before flight
     camp = fly_headless(mission, tmp_path / "c", seed=1)
     with np.load(camp / "datasets" / "yaw_chirp.npz") as z:
         assert float(z["saturated"]) > 0.01

@@ -94,3 +94,86 @@ def test_no_module_is_over_800_lines():
         if (n := len((ROOT / rel).read_text(encoding="utf-8").splitlines())) > 800
     }
     assert long == {}
+
+
+#: hexa-sitl's profile, its loop model and its log signals: the names a default to it uses.
+HEXA_SITL_NAMES = {"HexaSitl", "HexaSitlLoop", "HEXA_SITL_SIGNALS"}
+#: Defaults to no vehicle in particular: a caller passes the profile, its loop or signals.
+DEFAULT_CALLS = {"OnboardLoop", "local_vehicle", *HEXA_SITL_NAMES}
+#: The places outside ``autopilots/`` that may name hexa-sitl, and why; nothing else joins.
+HEXA_SITL_ALLOWED = {
+    # the vehicle hexagcs flies when no --connect is given, and its flight software flown
+    # in this process (headless campaigns): hexa-sitl by definition
+    "campaigns/headless.py": "the headless campaign flies hexa-sitl's flight software",
+    "campaigns/cli.py": "campaign check without --connect holds a mission to the local vehicle",
+    "campaigns/mission.py": "Manoeuvre.sid_axis numbers a manoeuvre with the local vehicle's "
+    "SID_AXIS codes (its onboard excitation and the headless runs); check_params_sitl "
+    "holds a mission to the local vehicle's parameters",
+    # a field default of a dataclass, not a fallback: OnboardLoop() is the thesis's loop
+    # (60 Hz, ±100 %, Tf = 2/60 s), which hexa-sitl flies; a vehicle's own comes from
+    # Profile.tuning_loop and every caller in hexagcs passes it
+    "tune/checks.py": "OnboardLoop's field defaults are the thesis's loop, hexa-sitl's",
+}
+
+
+def _hexa_sitl_defaults(rel: str, tree: ast.AST) -> list[str]:
+    """Where ``tree`` imports hexa-sitl's profile modules or names, or calls OnboardLoop()
+    without arguments or local_vehicle() (as a default or an ``or`` fallback)."""
+    found = []
+    for node in ast.walk(tree):
+        where = f"{rel}:{getattr(node, 'lineno', 0)}"
+        if isinstance(node, ast.ImportFrom) and node.module:
+            if node.module.startswith("hexagcs.autopilots.hexa_sitl"):
+                found.append(f"{where}: from {node.module} import …")
+            found += [f"{where}: imports {a.name}" for a in node.names
+                      if a.name in DEFAULT_CALLS - {"OnboardLoop"}]  # fmt: skip
+        elif isinstance(node, ast.Import):
+            found += [f"{where}: import {a.name}" for a in node.names
+                      if a.name.startswith("hexagcs.autopilots.hexa_sitl")]  # fmt: skip
+        elif isinstance(node, ast.Call):
+            f = node.func
+            name = f.id if isinstance(f, ast.Name) else getattr(f, "attr", None)
+            if name == "OnboardLoop" and not node.args and not node.keywords:
+                found.append(f"{where}: OnboardLoop()")
+            elif name in DEFAULT_CALLS - {"OnboardLoop"}:
+                found.append(f"{where}: {name}()")
+        elif isinstance(node, ast.Name) and node.id in HEXA_SITL_NAMES:
+            found.append(f"{where}: {node.id}")
+    return found
+
+
+def test_nothing_outside_autopilots_defaults_to_hexa_sitl():
+    # Such a default outside autopilots/ is a tuning core or campaign step that assumes
+    # hexa-sitl where the caller should pass its vehicle's profile, loop model or signals.
+    found = [
+        hit
+        for rel, tree in _modules(outside="autopilots/")
+        if rel not in HEXA_SITL_ALLOWED
+        for hit in _hexa_sitl_defaults(rel, tree)
+    ]
+    assert found == []
+    assert set(HEXA_SITL_ALLOWED) <= {rel for rel, _ in _modules(outside="autopilots/")}
+
+
+def test_the_hexa_sitl_check_sees_each_kind_of_default():
+    bad = (
+        "from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS\n"
+        "import hexagcs.autopilots.hexa_sitl.controller\n"
+        "from hexagcs.autopilots import HexaSitl, local_vehicle\n"
+        "def cut(log, signals=HEXA_SITL_SIGNALS, loop=None):\n"
+        "    loop = loop or OnboardLoop()\n"
+        "    return loop or HexaSitl(), local_vehicle().loop_model(), OnboardLoop(rate_hz=400)\n"
+    )
+    hits = _hexa_sitl_defaults("bad.py", ast.parse(bad))
+    assert hits == [
+        "bad.py:1: from hexagcs.autopilots.hexa_sitl.signals import …",
+        "bad.py:1: imports HEXA_SITL_SIGNALS",
+        "bad.py:2: import hexagcs.autopilots.hexa_sitl.controller",
+        "bad.py:3: imports HexaSitl",
+        "bad.py:3: imports local_vehicle",
+        "bad.py:4: HEXA_SITL_SIGNALS",
+        "bad.py:5: OnboardLoop()",
+        "bad.py:6: HexaSitl()",
+        "bad.py:6: HexaSitl",
+        "bad.py:6: local_vehicle()",
+    ]

@@ -13,7 +13,7 @@ THESIS = Plant((0.0003662, 8.649), (1.0, 4.303, 0.6024))
 
 
 def test_benign_design_has_no_warnings():
-    r = check(design(THESIS, -2 + 4j, 3))
+    r = check(design(THESIS, -2 + 4j, 3), OnboardLoop())
     assert r.warnings == ()
     assert r.flown_margins.pm_deg < r.designed_margins.pm_deg  # sampling costs phase
     assert abs(r.flown_step.overshoot_pct - r.designed_step.overshoot_pct) < 10
@@ -21,7 +21,7 @@ def test_benign_design_has_no_warnings():
 
 
 def test_large_delay_warns_and_strict_refuses():
-    r = check(design(THESIS.with_delay(0.1), -2 + 4j, 3))
+    r = check(design(THESIS.with_delay(0.1), -2 + 4j, 3), OnboardLoop())
     text = " | ".join(r.warnings)
     assert "phase margin" in text and "< 30°" in text
     assert "gain margin" in text
@@ -33,7 +33,9 @@ def test_large_delay_warns_and_strict_refuses():
 
 
 def test_nearby_zero_warns():
-    r = check(design(THESIS, -2 + 2j, 3))  # zero at −2.76 ± 0.91j, 1.32 from λ (< α = 2)
+    r = check(
+        design(THESIS, -2 + 2j, 3), OnboardLoop()
+    )  # zero at −2.76 ± 0.91j, 1.32 from λ (< α = 2)
     assert any("zero at -2.756" in w for w in r.warnings)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
+from hexagcs.autopilots import HexaSitl
 from hexagcs.tune.autotune import (
     STEP_GAP_SHARE,
     STEP_REFLIGHTS,
@@ -51,7 +52,7 @@ def test_a_slower_flight_than_designed_scores_lower(tmp_path):
 
 
 def test_verification_flies_a_step_and_a_doublet_per_axis():
-    mission = verification_mission(["roll", "yaw"])
+    mission = verification_mission(["roll", "yaw"], HexaSitl())
     names = [(m.name, m.signal, m.input) for m in mission.manoeuvres]
     assert names == [
         ("roll_step_up", "step", "rate"),

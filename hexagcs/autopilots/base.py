@@ -91,11 +91,22 @@ class LoopModel(ABC):
         (``options`` as :func:`hexagcs.autopilots.loops.controller_for` takes them; those
         it has no such setting for are ignored)."""
 
+    def loop_controller(self, kp: float, ki: float, kd: float, loop: Any) -> RateController:
+        """The default controller of ``loop`` (:class:`hexagcs.tune.checks.OnboardLoop`):
+        its controller for KP, KI, KD with nothing but what ``loop`` says, where a design
+        comes without a controller of the vehicle's own settings. Only a model whose loop
+        settings are all its controller has one (hexa-sitl's PID)."""
+        raise UnsupportedError(
+            f"{self.cli_name}'s controller flies with the vehicle's own settings, which "
+            "this design came without: build it with design_controller"
+        )
+
     def grid_controllers(
         self, d: Any, axis: str, loop: Any, choices: list[dict[str, float]]
     ) -> Iterator[RateController | None]:
         """The controllers that fly design ``d`` with gains the vehicle accepts, one per
-        setting in ``choices`` (None where the default controller of ``loop`` flies it)."""
+        setting in ``choices`` (None where the default controller of ``loop`` flies it,
+        :meth:`loop_controller`)."""
         for chosen in choices:
             ctl = self.controller(
                 d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max, **chosen
@@ -256,6 +267,8 @@ class LogSignals:
     angle_scale: float = math.pi / 180.0
     excitation: tuple[str, str] | None = ("SIDD", "Targ")
     excitation_axis: str | None = "Axis"
+    #: (axis, input) → the code ``excitation_axis`` logs for it (the profile's SID_AXIS).
+    sid_axes: Mapping[tuple[str, str], int] = field(default_factory=dict)
     exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
     #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
     #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.

@@ -68,6 +68,13 @@ def controller_for(
     return loop_model(autopilot).controller(kp, ki, kd, axis, **options)
 
 
+def loop_controller(loop: Any, kp: float, ki: float, kd: float) -> RateController:
+    """The controller that flies KP, KI, KD on ``loop`` (:class:`hexagcs.tune.checks.OnboardLoop`)
+    where no controller with the vehicle's own settings was built: the default controller
+    of the loop's autopilot (``loop.autopilot``, :meth:`LoopModel.loop_controller`)."""
+    return loop_model(loop.autopilot).loop_controller(kp, ki, kd, loop)
+
+
 def design_plant(autopilot: str, plant: Plant, axis: str, flte_hz: float | None = None) -> Plant:
     """The plant the continuous design should see behind ``autopilot``'s controller
     (:meth:`LoopModel.design_plant`)."""
@@ -96,6 +103,7 @@ __all__ = [
     "check_autopilot",
     "controller_for",
     "design_plant",
+    "loop_controller",
     "loop_model",
     "settings_choices",
     "target_shaping",

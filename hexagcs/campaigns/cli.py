@@ -6,6 +6,7 @@ import argparse
 import asyncio
 import sys
 from pathlib import Path
+from typing import Any
 
 from hexagcs import jsontext
 from hexagcs.campaigns import manoeuvres as mv
@@ -64,39 +65,41 @@ class Printer:
             print(file=sys.stderr)
 
 
-def _check_against_vehicle(mission, address: str) -> tuple[str, dict[str, float]]:
+def _check_against_vehicle(mission, address: str) -> tuple[str, dict[str, float], Any]:
     """Hold the mission to the vehicle at ``address``: its parameters' names (exit 5,
     file:line), then what it cannot fly (RefusedError listing each problem). Returns the
-    vehicle's label and parameters."""
+    vehicle's label, parameters and profile."""
     from hexagcs.campaigns.limits import vehicle_problems
     from hexagcs.errors import RefusedError
     from hexagcs.vehicle import run_sync
 
-    async def check(v) -> tuple[str, dict[str, float], list[str]]:
+    async def check(v) -> tuple[str, dict[str, float], list[str], Any]:
         params = await v.param.fetch_all()
-        return v.profile.label, params, vehicle_problems(mission, v.profile, params)
+        return v.profile.label, params, vehicle_problems(mission, v.profile, params), v.profile
 
-    label, params, problems = run_sync(check, address, timeout=15.0)
+    label, params, problems, profile = run_sync(check, address, timeout=15.0)
     check_params(mission, dict.fromkeys(params), "the vehicle")
     if problems:
         raise RefusedError(f"{label} cannot fly {mission.source}: " + "; ".join(problems))
-    return label, params
+    return label, params, profile
 
 
-def _linearity(mission, params: dict | None) -> list:
+def _linearity(mission, params: dict | None, profile: Any = None) -> list:
     """The amplitude checks of ``hexagcs.campaigns.linearity`` for hexa-sitl's parameters
-    (the local vehicle's defaults, or the connected one's), [] for another autopilot."""
+    (with ``params`` None: the defaults of the local vehicle hexagcs starts without
+    ``--connect``; else the connected one's and its ``profile``), [] for another autopilot."""
+    from hexagcs.autopilots import local_vehicle
     from hexagcs.campaigns.linearity import check_amplitudes
     from hexagcs.errors import HexaError
 
     if params is None:
         from sitl.params import defaults
 
-        params = defaults()
+        params, profile = defaults(), local_vehicle()
     elif "SCHED_LOOP_HZ" not in params or "ATC_RAT_RLL_MU" not in params:
         return []  # not hexa-sitl: its controller is not modelled here
     try:
-        return check_amplitudes(mission, params)
+        return check_amplitudes(mission, params, profile)
     except HexaError:
         return []
 
@@ -104,12 +107,12 @@ def _linearity(mission, params: dict | None) -> list:
 def run(args: argparse.Namespace) -> int:
     if args.campaign_cmd == "check":
         m = load_mission(args.mission)
-        params = None
+        params = profile = None
         if getattr(args, "connect", None):
-            _, params = _check_against_vehicle(m, args.connect)
+            _, params, profile = _check_against_vehicle(m, args.connect)
         else:
             check_params_sitl(m)
-        linear = _linearity(m, params)
+        linear = _linearity(m, params, profile)
         if args.json:
             print(
                 jsontext.dumps(

@@ -91,13 +91,15 @@ def excitation_runs(log: dict, signals: LogSignals) -> list[tuple[int | None, in
 
 
 def refine_windows(windows: Sequence[Window], log: dict, signals: LogSignals) -> list[Window]:
-    """Snap onboard-flown windows to the exact stretches the log's SIDD records show."""
+    """Snap onboard-flown windows to the exact stretches the log's SIDD records show
+    (of the manoeuvre's axis code, ``signals.sid_axes``, where the log names it)."""
     runs = excitation_runs(log, signals)
     out = []
     for w in windows:
         best = None
+        code = signals.sid_axes.get((w.manoeuvre.axis, w.manoeuvre.input))
         for axis, a, b in runs:
-            if axis is not None and axis != w.manoeuvre.sid_axis:
+            if axis is not None and axis != code:
                 continue
             overlap = min(b, w.end_us) - max(a, w.start_us)
             if overlap > 0 and (best is None or overlap > best[0]):

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import signal as sps
 
+from hexagcs.autopilots.base import Profile
 from hexagcs.campaigns.manoeuvres import signal as man_signal
 from hexagcs.campaigns.manoeuvres import to_si
 from hexagcs.campaigns.mission import Manoeuvre, Mission
@@ -195,17 +196,19 @@ def vehicle_plants(params: Mapping[str, float]) -> dict:
 
 
 def check_amplitudes(
-    mission: Mission, params: Mapping[str, float], plants: Mapping | None = None
+    mission: Mission, params: Mapping[str, float], profile: Profile, plants: Mapping | None = None
 ) -> list[AmplitudeCheck]:
     """Each roll, pitch and yaw manoeuvre's predicted peak virtual control.
 
     ``params`` are the vehicle's (hexa-sitl's defaults with the mission's
-    ``[mission.params]`` for a local vehicle); ``plants`` the model per axis to predict with
-    (default: the exact dynamics those parameters give).
+    ``[mission.params]`` for a local vehicle); ``profile`` its autopilot's, whose loop
+    model gives the controller around the plant (``LoopModel.known_loop``; none: nothing
+    is predicted); ``plants`` the model per axis to predict with (default: the exact
+    dynamics those parameters give).
     """
-    from hexagcs.autopilots import local_vehicle
-
-    known = local_vehicle().loop_model()
+    known = profile.loop_model()
+    if known is None:
+        return []
     full = {**dict(params), **dict(mission.params), "SID_POSHOLD": 0.0}
     plants = dict(plants) if plants is not None else vehicle_plants(full)
     limit = LINEAR_SHARE * float(full.get("ATC_OUT_MAX", 100.0))
@@ -215,6 +218,8 @@ def check_amplitudes(
         if m.axis not in plants:
             continue  # thrust: no rate model
         loop = known.known_loop(full, m.axis, m.input)
+        if loop is None:
+            continue  # a controller hexagcs does not model around the plant
         peak = predicted_peak(m, loop, plants[m.axis], seed=mission.seed)
         scale = limit / peak if peak > 0 else np.inf
         err = lim_deg = 0.0

@@ -13,7 +13,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hexagcs.autopilots import local_vehicle
 from hexagcs.autopilots.base import Profile
 from hexagcs.campaigns.mission import SID_SIGNAL, Manoeuvre
 from sitl.flight import excitation as ex
@@ -37,18 +36,16 @@ def signal(m: Manoeuvre, t: np.ndarray, rng: np.random.Generator | None = None) 
     )
 
 
-def onboard_params(m: Manoeuvre, profile: Profile | None = None) -> dict[str, float]:
-    """SID_* parameter values that make the onboard excitation fly ``m`` (on the local
-    vehicle unless another autopilot's ``profile`` is given), all groups merged."""
+def onboard_params(m: Manoeuvre, profile: Profile) -> dict[str, float]:
+    """SID_* parameter values that make the onboard excitation of the autopilot of
+    ``profile`` fly ``m``, all groups merged."""
     out: dict[str, float] = {}
-    for group in (profile or local_vehicle()).sid_param_groups(m):
+    for group in profile.sid_param_groups(m):
         out.update(group)
     return out
 
 
-def stick_value(
-    m: Manoeuvre, value: float, params: Mapping[str, float], profile: Profile | None = None
-) -> float:
+def stick_value(m: Manoeuvre, value: float, params: Mapping[str, float], profile: Profile) -> float:
     """Stick deflection in [−1, 1] that commands ``value`` on the pilot path.
 
     Roll and pitch sticks command angle (full stick = the autopilot's lean limit), the yaw
@@ -56,7 +53,6 @@ def stick_value(
     A rate manoeuvre on an autopilot with a rate mode (:func:`flies_in_rate_mode`) is
     flown there, with that mode's stick curve (``profile.rate_stick``).
     """
-    profile = profile or local_vehicle()
     if flies_in_rate_mode(m, profile):
         return profile.rate_stick(m.axis, value, params)
     full = profile.yaw_rate_max_dps(params) if m.axis == "yaw" else profile.angle_max_deg(params)

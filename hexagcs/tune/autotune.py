@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from hexagcs import jsontext, paramfile
-from hexagcs.autopilots import Profile, local_vehicle, manifest_profile
+from hexagcs.autopilots import Profile, manifest_profile
 from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.hold import changed_since, holding
 from hexagcs.campaigns.mission import Mission, parse_mission
@@ -77,14 +77,13 @@ def _pause(sitl, stop: bool) -> None:
 
 def verification_mission(
     axes: list[str],
+    profile: Profile,
     altitude: float = 5.0,
-    profile: Profile | None = None,
     doublets: bool = True,
 ) -> Mission:
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
-    autopilot's ``profile`` can (the local vehicle's when none is given): hexa-sitl's System
-    ID mode with the angle loop stepped aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
-    profile = profile or local_vehicle()
+    autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
+    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
     parts = [
         "[mission]",
         'name = "verify"',
@@ -399,7 +398,7 @@ async def verify(
     designs = designs or {}
     if profile is None:
         profile = await vehicle_profile(address)
-    mission = verification_mission(axes, profile=profile)
+    mission = verification_mission(axes, profile)
     camp = await run_campaign(mission, out, Options(address=address))
     flight_s = float(camp.sim_s)
     results = {}
@@ -427,7 +426,7 @@ async def verify(
         if not again:
             break
         where = out / f"step-again-{n}"
-        steps = verification_mission(again, profile=profile, doublets=False)
+        steps = verification_mission(again, profile, doublets=False)
         flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop, onboard_controller
-from hexagcs.autopilots.loops import loop_model
+from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop
+from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.errors import RefusedError
 from hexagcs.tune.analysis import (
     StepMetrics,
@@ -191,14 +191,14 @@ def simulate_onboard(
     t, y, u : ndarray
         Fine time grid (s), plant output (rad/s) and plant input after the delay (%).
     """
-    pid = onboard_controller(kp, ki, kd, loop)
+    pid = loop_controller(loop, kp, ki, kd)
     return controllers.simulate_step(plant, pid, loop.step, duration, loop.sim_rate_hz)
 
 
 def _controller(
     design: DominantPoleDesign, loop: OnboardLoop, controller: controllers.RateController | None
 ) -> controllers.RateController:
-    return controller or onboard_controller(design.kp, design.ki, design.kd, loop)
+    return controller or loop_controller(loop, design.kp, design.ki, design.kd)
 
 
 def _fly(
@@ -238,7 +238,7 @@ def step_overshoots(
 
 def check(
     design: DominantPoleDesign,
-    loop: OnboardLoop | None = None,
+    loop: OnboardLoop,
     thresholds: Thresholds | None = None,
     axis: str = "roll",
     *,
@@ -247,13 +247,13 @@ def check(
 ) -> CheckReport:
     """Compare the design with the loop as it will fly; collect warnings.
 
-    ``axis`` names the parameters whose declared ranges the gains are checked against.
-    ``controller`` is the discrete controller that flies the design (default: hexa-sitl's
-    PID with ``loop``'s settings; ``loop`` then only gives the step and the simulation
-    rate) and ``plant`` the identified plant it flies against, when the design was made
+    ``loop`` is the rate loop as the vehicle flies it (its profile's
+    ``Profile.tuning_loop``). ``axis`` names the parameters whose declared ranges the gains
+    are checked against. ``controller`` is the discrete controller that flies the design
+    (default: the loop's own, :func:`hexagcs.autopilots.loops.loop_controller`; given,
+    ``loop`` only gives the step and the simulation rate) and ``plant`` the identified plant it flies against, when the design was made
     for another (e.g. with an autopilot's error filter in series; default the design's).
     """
-    loop = loop or OnboardLoop()
     th = thresholds or Thresholds()
     ctl = _controller(design, loop, controller)
     duration = step_horizon(design)

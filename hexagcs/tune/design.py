@@ -19,8 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs.autopilots.hexa_sitl.controller import onboard_controller
-from hexagcs.autopilots.loops import loop_model
+from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
 from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
@@ -178,13 +177,13 @@ def result_of(
 ) -> AxisTune:
     """Gains and checks of a design.
 
-    ``controller`` builds the discrete controller that flies the design (default
-    hexa-sitl's PID with ``loop``'s settings) and gives the parameters; ``plant`` is the
+    ``controller`` builds the discrete controller that flies the design (default the
+    loop's own, :func:`hexagcs.autopilots.loops.loop_controller`) and gives the parameters; ``plant`` is the
     identified plant the checks fly it against when the design was made for another
     (default the design's). The controller is built before the checks run, so settings
     it refuses fail first.
     """
-    ctl = controller(d) if controller else onboard_controller(d.kp, d.ki, d.kd, loop)
+    ctl = controller(d) if controller else loop_controller(loop, d.kp, d.ki, d.kd)
     params = ctl.params(axis)
     rep = check(d, loop, axis=axis, controller=ctl, plant=plant)
     # The target the loop is given is shaped for what the vehicle can do, not for the

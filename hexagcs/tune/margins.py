@@ -17,7 +17,7 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hexagcs.autopilots.hexa_sitl.controller import discrete_pid_response, onboard_controller
+from hexagcs.autopilots.loops import loop_controller
 from hexagcs.tune.controllers.base import RateController
 from hexagcs.tune.controllers.base import flown_loop_response as controller_loop_response
 from hexagcs.tune.dominant_poles import DominantPoleDesign
@@ -26,10 +26,9 @@ from hexagcs.tune.plant import Plant
 if TYPE_CHECKING:
     from hexagcs.tune.checks import OnboardLoop
 
-__all__ = [  # discrete_pid_response: hexa-sitl's F[z], kept importable from here
+__all__ = [
     "Margins",
     "design_margins",
-    "discrete_pid_response",
     "flown_loop_response",
     "flown_margins",
     "frequency_grid",
@@ -103,15 +102,15 @@ def flown_loop_response(
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """The loop as flown, C[e^(jωTs)] · ZOH(jω) · G(jω) with the exact delay.
 
-    ``controller`` is the discrete controller that flies (default: hexa-sitl's PID (4.3)
-    with the design's gains and ``loop``'s settings), ``plant`` the identified plant
-    (default: the design's). The sampled loop is represented by its fundamental: the
+    ``controller`` is the discrete controller that flies (default: the loop's own with the
+    design's gains, :func:`hexagcs.autopilots.loops.loop_controller`), ``plant`` the
+    identified plant (default: the design's). The sampled loop is represented by its fundamental: the
     zero-order hold contributes (1 − e^(−jωTs))/(jωTs), i.e. about half a sample of delay,
     and aliasing is neglected, which holds while the plant rolls off below the Nyquist
     frequency π/Ts. Frequencies at or above π/Ts are dropped; returns the kept ω and the
     response there (:func:`hexagcs.tune.controllers.flown_loop_response`).
     """
-    ctl = controller or onboard_controller(design.kp, design.ki, design.kd, loop)
+    ctl = controller or loop_controller(loop, design.kp, design.ki, design.kd)
     return controller_loop_response(plant or design.plant, ctl, omega)
 
 

@@ -29,10 +29,9 @@ from typing import Any
 import numpy as np
 
 from hexagcs.autopilots.base import AXIS_CODES, Profile
-from hexagcs.autopilots.hexa_sitl.controller import onboard_controller
-from hexagcs.autopilots.loops import loop_model
+from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.continuous import as_continuous
-from hexagcs.errors import HexaError
+from hexagcs.errors import HexaError, UsageError
 from hexagcs.tune.analysis import designed_step_metrics, step_horizon, step_metrics
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.controllers.base import simulate_step
@@ -124,7 +123,7 @@ def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = 
                 continue
             if not designed["overshoot_pct"] <= DESIGNED_OS_MAX:
                 continue
-            ctl = onboard_controller(d.kp, d.ki, d.kd, loop)
+            ctl = loop_controller(loop, d.kp, d.ki, d.kd)
             tu = AxisTune(
                 axis=axis,
                 plant=plant.to_dict(),
@@ -631,14 +630,19 @@ def retune(
     m: float = DEFAULT_M,
 ) -> list[AxisTune]:
     """Tune again for another pole and dominance factor, on the models already identified,
-    for what each axis was tuned for (its loop unless ``loop`` is given)."""
+    for what each axis was tuned for (its loop unless ``loop`` is given: the profile's,
+    ``Profile.tuning_loop``)."""
     out = []
     for r in results:
         if r.source is None:
             out.append(r)
             continue
         src = r.source
-        use = loop if loop is not None else (src.loop or OnboardLoop())
+        use = loop if loop is not None else src.loop
+        if use is None:
+            raise UsageError(
+                f"{r.axis}: tuned for no rate loop; give the vehicle's (Profile.tuning_loop)"
+            )
         tu, _ = tune_from_models(r.axis, src.models, src.best, use, lam=lam, m=m, **src.how)
         tu.source = src
         out.append(tu)

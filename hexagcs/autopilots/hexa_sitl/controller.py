@@ -230,6 +230,9 @@ class HexaSitlLoop(LoopModel):
             rate_hz=self.rate_hz if rate_hz is None else float(rate_hz),
         )
 
+    def loop_controller(self, kp: float, ki: float, kd: float, loop: Any) -> HexaSitlPID:
+        return onboard_controller(kp, ki, kd, loop)
+
     def grid_controllers(
         self, d: Any, axis: str, loop: Any, choices: list[dict[str, float]]
     ) -> Iterator[RateController | None]:

@@ -40,4 +40,5 @@ HEXA_SITL_SIGNALS = LogSignals(
     ref_rate={"roll": ("RATE", "RDes"), "pitch": ("RATE", "PDes"), "yaw": ("RATE", "YDes")},
     truth={"roll": ("SIMT", "P"), "pitch": ("SIMT", "Q"), "yaw": ("SIMT", "R")},
     motors=("RCOU", tuple(f"C{i}" for i in range(1, 9))),
+    sid_axes=SID_AXES,
 )
