@@ -92,3 +92,21 @@ def test_small_positive_gain_margin_stays_a_warning_that_says_what_to_do():
         "",
         False,
     )
+
+
+def test_a_design_without_a_controller_is_flown_by_its_loops_own():
+    from hexagcs.autopilots.loops import loop_controller
+    from hexagcs.errors import UnsupportedError
+
+    # hexa-sitl's loop: its PID with the loop's settings (Tf, set-point weight, limits)
+    loop = OnboardLoop(rate_hz=100.0, out_max=50.0, imax=7.0, tf=0.01, spw=0.5)
+    pid = loop_controller(loop, 1.0, 2.0, 0.1)
+    assert type(pid).__name__ == "HexaSitlPID"
+    assert (pid.kp, pid.ki, pid.kd, pid.tf, pid.spw, pid.imax, pid.out_max, pid.rate_hz) == (
+        1.0, 2.0, 0.1, 0.01, 0.5, 7.0, 50.0, 100.0)  # fmt: skip
+    # a loop whose controller needs its vehicle's own settings is not flown as hexa-sitl's
+    d = design(THESIS, -2 + 4j, 3)
+    for key in ("arducopter", "px4"):
+        other = OnboardLoop(rate_hz=400.0, out_max=1.0, autopilot=key)
+        with pytest.raises(UnsupportedError, match="vehicle's own settings"):
+            check(d, other)

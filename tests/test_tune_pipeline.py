@@ -248,3 +248,14 @@ def test_three_autotunes_in_a_row_keep_the_derivative_filter():
         settings = {**settings, "fltd_hz": tu.params["ATC_RAT_RLL_FLTD"]}
     assert seen[0] == seen[1] == seen[2]
     assert seen[0][0] in (20.0, 40.0)
+
+
+def test_tuning_again_needs_the_loop_the_axis_was_tuned_for(roll):
+    from hexagcs.errors import UsageError
+
+    model, val = roll
+    untuned = AxisTune("roll", source=TuneSource([model], model, val))  # no loop recorded
+    with pytest.raises(UsageError, match="tuned for no rate loop"):
+        retune([untuned], lam=THESIS_POLE, m=3.0)
+    (again,) = retune([untuned], OnboardLoop(), lam=THESIS_POLE, m=3.0)
+    assert again.params

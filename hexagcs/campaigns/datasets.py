@@ -66,8 +66,8 @@ def excitation_runs(log: dict, signals: LogSignals) -> list[tuple[int | None, in
     """(axis code, first µs, last µs) of every stretch the onboard excitation ran.
 
     Without an axis field (ArduCopter's SIDD) the axis is None and a stretch is a run of
-    records whose excitation is non-zero somewhere, cut where the records pause. None
-    for an autopilot that logs no excitation (PX4).
+    records whose excitation is non-zero somewhere, cut where the records pause. Empty
+    for an autopilot that logs no excitation (``signals.excitation`` None: PX4).
     """
     if signals.excitation is None or signals.excitation[0] not in log:
         return []
@@ -91,8 +91,9 @@ def excitation_runs(log: dict, signals: LogSignals) -> list[tuple[int | None, in
 
 
 def refine_windows(windows: Sequence[Window], log: dict, signals: LogSignals) -> list[Window]:
-    """Snap onboard-flown windows to the exact stretches the log's SIDD records show
-    (of the manoeuvre's axis code, ``signals.sid_axes``, where the log names it)."""
+    """Snap onboard-flown windows to the exact stretches the log's excitation records
+    (SIDD) show, of the manoeuvre's axis code (``signals.sid_axes``) where the log names
+    it; windows of a log without them stay as they are."""
     runs = excitation_runs(log, signals)
     out = []
     for w in windows:
