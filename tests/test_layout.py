@@ -125,6 +125,9 @@ HEXA_SITL_ALLOWED = {
     # (60 Hz, ±100 %, Tf = 2/60 s), which hexa-sitl flies; a vehicle's own comes from
     # Profile.tuning_loop and every caller in hexagcs passes it
     "tune/checks.py": "OnboardLoop's field defaults are the thesis's loop, hexa-sitl's",
+    # the robust check flies drawn vehicles through the simulator's own flight software
+    "robust/gains.py": "the robust flights fly the local vehicle's rate loop; gains of another "
+    "autopilot are refused there",
 }
 
 
