@@ -13,7 +13,7 @@ THESIS = Plant((0.0003662, 8.649), (1.0, 4.303, 0.6024))
 
 
 def test_benign_design_has_no_warnings():
-    r = check(design(THESIS, -2 + 4j, 3))
+    r = check(design(THESIS, -2 + 4j, 3), OnboardLoop())
     assert r.warnings == ()
     assert r.flown_margins.pm_deg < r.designed_margins.pm_deg  # sampling costs phase
     assert abs(r.flown_step.overshoot_pct - r.designed_step.overshoot_pct) < 10
@@ -21,7 +21,7 @@ def test_benign_design_has_no_warnings():
 
 
 def test_large_delay_warns_and_strict_refuses():
-    r = check(design(THESIS.with_delay(0.1), -2 + 4j, 3))
+    r = check(design(THESIS.with_delay(0.1), -2 + 4j, 3), OnboardLoop())
     text = " | ".join(r.warnings)
     assert "phase margin" in text and "< 30°" in text
     assert "gain margin" in text
@@ -33,7 +33,9 @@ def test_large_delay_warns_and_strict_refuses():
 
 
 def test_nearby_zero_warns():
-    r = check(design(THESIS, -2 + 2j, 3))  # zero at −2.76 ± 0.91j, 1.32 from λ (< α = 2)
+    r = check(
+        design(THESIS, -2 + 2j, 3), OnboardLoop()
+    )  # zero at −2.76 ± 0.91j, 1.32 from λ (< α = 2)
     assert any("zero at -2.756" in w for w in r.warnings)
 
 
@@ -90,3 +92,21 @@ def test_small_positive_gain_margin_stays_a_warning_that_says_what_to_do():
         "",
         False,
     )
+
+
+def test_a_design_without_a_controller_is_flown_by_its_loops_own():
+    from hexagcs.autopilots.loops import loop_controller
+    from hexagcs.errors import UnsupportedError
+
+    # hexa-sitl's loop: its PID with the loop's settings (Tf, set-point weight, limits)
+    loop = OnboardLoop(rate_hz=100.0, out_max=50.0, imax=7.0, tf=0.01, spw=0.5)
+    pid = loop_controller(loop, 1.0, 2.0, 0.1)
+    assert type(pid).__name__ == "HexaSitlPID"
+    assert (pid.kp, pid.ki, pid.kd, pid.tf, pid.spw, pid.imax, pid.out_max, pid.rate_hz) == (
+        1.0, 2.0, 0.1, 0.01, 0.5, 7.0, 50.0, 100.0)  # fmt: skip
+    # a loop whose controller needs its vehicle's own settings is not flown as hexa-sitl's
+    d = design(THESIS, -2 + 4j, 3)
+    for key in ("arducopter", "px4"):
+        other = OnboardLoop(rate_hz=400.0, out_max=1.0, autopilot=key)
+        with pytest.raises(UnsupportedError, match="vehicle's own settings"):
+            check(d, other)

@@ -91,11 +91,22 @@ class LoopModel(ABC):
         (``options`` as :func:`hexagcs.autopilots.loops.controller_for` takes them; those
         it has no such setting for are ignored)."""
 
+    def loop_controller(self, kp: float, ki: float, kd: float, loop: Any) -> RateController:
+        """The default controller of ``loop`` (:class:`hexagcs.tune.checks.OnboardLoop`):
+        its controller for KP, KI, KD with nothing but what ``loop`` says, where a design
+        comes without a controller of the vehicle's own settings. Only a model whose loop
+        settings are all its controller has one (hexa-sitl's PID)."""
+        raise UnsupportedError(
+            f"{self.cli_name}'s controller flies with the vehicle's own settings, which "
+            "this design came without: build it with design_controller"
+        )
+
     def grid_controllers(
         self, d: Any, axis: str, loop: Any, choices: list[dict[str, float]]
     ) -> Iterator[RateController | None]:
         """The controllers that fly design ``d`` with gains the vehicle accepts, one per
-        setting in ``choices`` (None where the default controller of ``loop`` flies it)."""
+        setting in ``choices`` (None where the default controller of ``loop`` flies it,
+        :meth:`loop_controller`)."""
         for chosen in choices:
             ctl = self.controller(
                 d.kp, d.ki, d.kd, axis, rate_hz=loop.rate_hz, out_max=loop.out_max, **chosen
@@ -319,10 +330,14 @@ class LogSignals:
 
     Each per-axis table maps roll/pitch/yaw (and thrust) to ``(message, field)``.
     ``u`` is the rate controller's output in ``u_unit``; ``y`` the measured rate, times
-    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` are in degrees (deg/s);
-    ``truth`` a simulator's true rate (rad/s, optional). The excitation is
-    ``excitation`` (deg, deg/s or output units, ``exc_scale`` per input to SI); when
-    ``excitation_axis`` is None its windows are the stretches the message was logged.
+    ``y_scale`` to rad/s; ``angle``/``ref_angle``/``ref_rate`` times ``angle_scale`` to
+    rad (rad/s): degrees in DataFlash logs, radians in PX4's ULog; ``truth`` a simulator's
+    true rate (rad/s, optional). The excitation is ``excitation`` (deg, deg/s or output
+    units, ``exc_scale`` per input to SI); when ``excitation_axis`` is None its windows are
+    the stretches the message was logged; an autopilot that logs no onboard excitation has
+    None (the windows stay as the campaign timed them, the ``exc`` column is zero).
+    Topics and fields are named as :meth:`hexagcs.logfiles.FlightLog.tables` gives them
+    (``vehicle_torque_setpoint``, ``xyz[0]``).
     """
 
     u: dict
@@ -333,8 +348,11 @@ class LogSignals:
     ref_angle: dict
     ref_rate: dict
     truth: dict
-    excitation: tuple[str, str] = ("SIDD", "Targ")
+    angle_scale: float = math.pi / 180.0
+    excitation: tuple[str, str] | None = ("SIDD", "Targ")
     excitation_axis: str | None = "Axis"
+    #: (axis, input) → the code ``excitation_axis`` logs for it (the profile's SID_AXIS).
+    sid_axes: Mapping[tuple[str, str], int] = field(default_factory=dict)
     exc_scale: dict = field(default_factory=lambda: {"angle": 1.0, "rate": 1.0, "output": 1.0})
     #: The motor outputs ``(message, fields)`` and their limits, where the mixer is linear
     #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.
@@ -346,7 +364,9 @@ class LogSignals:
                                  self.truth) for m, _ in table.values()}  # fmt: skip
         if self.motors is not None:
             names.add(self.motors[0])
-        return tuple(sorted(names | {self.excitation[0], "MODE"}))
+        if self.excitation is not None:
+            names.add(self.excitation[0])
+        return tuple(sorted(names | {"MODE"}))
 
 
 class Profile:
@@ -584,7 +604,7 @@ class Profile:
         raise self.unsupported("which of its failsafes lands it when its ground station is lost")
 
     def log_signals(self) -> Any:
-        """Where its DataFlash log keeps a dataset's signals
+        """Where its flight log (DataFlash or ULog) keeps a dataset's signals
         (:class:`LogSignals`)."""
         raise self.unsupported("where its log keeps the rate controller's signals")
 
