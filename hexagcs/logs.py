@@ -193,6 +193,29 @@ class _LogDataDriver:
         self.logs._request_data(self.log_id, start, end - start)
 
 
+class _RangeDriver(_LogDataDriver):
+    """LOG_REQUEST_DATA bounded to ``[.., end)``: a stretch of a log, not the rest of it."""
+
+    def __init__(self, logs: Logs, log_id: int, end: int) -> None:
+        super().__init__(logs, log_id)
+        self.end = end
+
+    def stream_from(self, offset: int) -> None:
+        self.logs._request_data(self.log_id, offset, max(self.end - offset, 0))
+
+
+class _OffsetSink:
+    """Bytes ``[start, end)`` of a file, in memory."""
+
+    def __init__(self, start: int, end: int) -> None:
+        self.start = start
+        self.data = bytearray(end - start)
+
+    def write_at(self, offset: int, data: bytes) -> None:
+        i = offset - self.start
+        self.data[i : i + len(data)] = data
+
+
 class Logs:
     """Onboard logs of one vehicle (``vehicle.logs``).
 
@@ -464,6 +487,29 @@ class Logs:
         part.finish(entry.size)
         return DownloadResult(log_id, str(path), entry.size, seconds, used, part.resumed, requests)
 
+    async def fetch_range(
+        self, entry: LogEntry, start: int, end: int, *, stall_timeout: float = 5.0
+    ) -> bytes:
+        """Bytes ``[start, end)`` of the log ``entry`` describes, over the log protocol
+        (LOG_REQUEST_DATA of that range only; lost chunks asked for again as in a download).
+
+        Raises
+        ------
+        UsageError
+            For a range outside the log.
+        RefusedError, NoVehicleError
+            As :meth:`download`.
+        """
+        if not 0 <= start <= end <= entry.size:
+            raise UsageError(f"bytes {start}-{end} are not within log {entry.id} ({entry.size})")
+        sink = _OffsetSink(start, end)
+        if end == start:
+            return bytes(sink.data)
+        # Everything before the range counts as received: only the range is asked for.
+        xfer = Transfer(end, sink, RangeSet([(0, start)]), stall_timeout=stall_timeout)
+        await self._run_log_transfer(xfer, _RangeDriver(self, entry.id, end))
+        return bytes(sink.data)
+
     async def _download_log(
         self,
         log_id: int,
@@ -473,8 +519,13 @@ class Logs:
         stall_timeout: float,
     ) -> int:
         xfer = Transfer(entry.size, part, part.received, progress, stall_timeout=stall_timeout)
+        await self._run_log_transfer(xfer, _LogDataDriver(self, log_id))
+        return xfer.requests
+
+    async def _run_log_transfer(self, xfer: Transfer, driver: _LogDataDriver) -> None:
+        """Drive ``xfer`` over LOG_REQUEST_DATA, failing it on the vehicle's refusal."""
         seq = self.tm.text_seq
-        self._xfer, self._xfer_id = xfer, log_id
+        self._xfer, self._xfer_id = xfer, driver.log_id
 
         def check_refusal(m: Any) -> None:
             reason = self._refusal(seq)
@@ -483,14 +534,13 @@ class Logs:
 
         sub = self.conn.subscribe(check_refusal, ("STATUSTEXT",))
         try:
-            await xfer.run(_LogDataDriver(self, log_id))
+            await xfer.run(driver)
         finally:
             sub.cancel()
             self._xfer = None
             self.conn.send(
                 M.MAVLink_log_request_end_message(self.tm.target_system, self.tm.target_component)
             )
-        return xfer.requests
 
     async def _download_ftp(
         self,

@@ -658,6 +658,64 @@ def read_messages(
     return {k: v for k, v in log.messages.items() if want is None or k in want}
 
 
+#: Records in a row that must follow each other exactly where a stretch fetched from the
+#: middle of a log is taken to begin: the bytes before are the tail of a cut record, in
+#: which a look-alike header may sit.
+CHAINED = 3
+
+
+def whole_records_end(head: bytes) -> int:
+    """Where the last whole record of the start of a log ``head`` ends (0 when none)."""
+    buf = np.frombuffer(head, np.uint8)
+    offsets, _, _, _ = record_offsets(buf)
+    if offsets.size == 0:
+        return 0
+    lengths = _lengths_at(offsets, buf[offsets + 2], _fmt_lengths(buf, offsets))
+    return int(offsets[-1] + lengths[-1])
+
+
+def stitch(head: bytes, stretch: bytes) -> tuple[bytes, float, float]:
+    """A valid log of the whole records of ``head`` (the start of a log, with its FMT
+    records) followed by those of ``stretch`` (bytes from later in the same log, cut
+    anywhere), and the times (s) of the first and last timed records kept of ``stretch``
+    (inf and -inf when none). Records of different types are not strictly in time
+    order: a record of a little after the first time may have been in the part cut off.
+
+    The stretch's records are taken from the first of :data:`CHAINED` records in a row
+    that each begin where the one before ends, as the walk of :func:`record_offsets`
+    finds them with the head's formats; FMT records inside the stretch count too. A
+    record cut off at the stretch's end is dropped.
+    """
+    head = head[: whole_records_end(head)]
+    buf = np.frombuffer(head + stretch, np.uint8)
+    offsets, _, _, _ = record_offsets(buf)
+    lengths = _lengths_at(offsets, buf[offsets + 2], _fmt_lengths(buf, offsets))
+    ends = offsets + lengths
+    joined = offsets >= len(head)
+    start = offsets.size
+    for i in np.flatnonzero(joined).tolist():
+        if i + CHAINED > offsets.size:
+            break
+        if np.all(ends[i : i + CHAINED - 1] == offsets[i + 1 : i + CHAINED]):
+            start = i
+            break
+    keep = np.concatenate([np.flatnonzero(~joined), np.arange(start, offsets.size)])
+    out = buf[_spans(offsets[keep], lengths[keep])].tobytes()
+    by_id = {tid: fs[-1][1] for tid, fs in _formats(buf, offsets, buf[offsets + 2]).items()}
+    tail = offsets[start:]
+    tail = tail[_timed_types(by_id)[buf[tail + 2]]]
+    if tail.size == 0:
+        return out, np.inf, -np.inf
+    times = _bodies(buf, tail[[0, -1]], 11).copy().view("<u8").reshape(-1) * 1e-6
+    return out, float(times[0]), float(times[1])
+
+
+def _timed_types(by_id: dict[int, Format]) -> np.ndarray:
+    """Type id → whether its records start with a TimeUS (µs, ``Q``)."""
+    return np.array([tid in by_id and by_id[tid].columns[:1] == ("TimeUS",)
+                     and by_id[tid].format[:1] == "Q" for tid in range(256)])  # fmt: skip
+
+
 #: Records a cut log always keeps: its self-description, parameters, modes, texts, arming.
 HEADER_TYPES = ("FMT", "FMTU", "UNIT", "MULT", "PARM", "MODE", "MSG", "VER", "ARM", "EV")
 
@@ -687,8 +745,7 @@ def cut(
             if n in log.formats:
                 wanted[log.formats[n].type_id] = True
     keep = wanted[ids]
-    timed = np.array([tid in by_id and by_id[tid].columns[:1] == ("TimeUS",)
-                      and by_id[tid].format[:1] == "Q" for tid in range(256)])  # fmt: skip
+    timed = _timed_types(by_id)
     t = np.full(offsets.size, np.nan)
     sel = np.flatnonzero(timed[ids])
     t[sel] = _bodies(buf, offsets[sel], 11).copy().view("<u8").reshape(-1) * 1e-6

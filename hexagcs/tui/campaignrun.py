@@ -38,11 +38,14 @@ async def fly_on_connected_vehicle(
     mission: Mission,
     out_dir: Path,
     progress: Callable[[Progress], None] | None = None,
+    *,
+    download_log: bool = True,
 ) -> CampaignResult:
     """Run ``mission`` with the campaign runner on the UI's vehicle, into ``out_dir``.
 
     Cancelling the awaiting task aborts the campaign: the runner levels the vehicle,
-    lands it and keeps what was recorded (status "interrupted").
+    lands it and keeps what was recorded (status "interrupted"). ``download_log`` False
+    leaves the flight's log on the vehicle (the caller fetches what it needs of it).
 
     Raises
     ------
@@ -54,7 +57,9 @@ async def fly_on_connected_vehicle(
     address = vehicle_address(app)
     await app.pause_rc()
     try:
-        return await run_campaign(mission, out_dir, Options(address=address, progress=progress))
+        return await run_campaign(
+            mission, out_dir, Options(address=address, progress=progress, download_log=download_log)
+        )
     finally:
         app.transmitter.centre(throttle=0.0)
         app.resume_rc()

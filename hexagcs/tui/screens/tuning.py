@@ -6,11 +6,20 @@ the values revert goes back to. Values are nudged by a step (a share of the open
 or typed; roll and pitch may be locked together. An upload sets what changed through the
 verified parameter API and then reads every uploaded gain back from the vehicle, so the
 table's last column is what the vehicle has, not what was sent.
+
+``t`` flies a rate step on the axis shown (:func:`hexagcs.tui.steptest.fly_step`: the
+verification's step, from a hover, within the campaign runner's abort bounds), fetches
+only the end of the onboard log and draws the response at the loop rate beside its
+set-point, with its rise time, overshoot and settling. The last few tests of each axis
+stay listed when the axis changes.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from textual import work
@@ -25,9 +34,12 @@ from hexagcs.tui.screens.base import HexaScreen
 from hexagcs.tui.screens.dialogs import PromptScreen
 from hexagcs.tui.widgets.gains import AxisBar, GainsView, format_gain
 from hexagcs.tui.widgets.linkstatus import LinkStatus
+from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− nudge s step l lock Enter type ^U upload ^R revert ^S save"
+HINT = "←→ axis ↑↓ gain +/− nudge s step l lock Enter type t test ^U up ^R revert ^S save"
+#: Step tests listed per axis.
+TESTS_KEPT = 3
 
 
 class TuningScreen(HexaScreen):
@@ -44,6 +56,7 @@ class TuningScreen(HexaScreen):
         Binding("minus", "nudge(-1)", "−", show=False),
         Binding("s", "step", "Step", show=False),
         Binding("l", "lock", "Lock", show=False),
+        Binding("t", "step_test", "Test", show=False),
         Binding("enter", "type_value", "Type", show=False),
         Binding("ctrl+u", "upload", "Upload"),
         Binding("ctrl+r", "revert", "Revert"),
@@ -58,11 +71,15 @@ class TuningScreen(HexaScreen):
         self.selected = 0
         self.busy = False
         self._loading = False
+        self.tests: dict[str, list[Any]] = {a: [] for a in AXES}  # newest last
+        self.tests_dir: Path | None = None
 
     def compose(self) -> ComposeResult:
         yield LinkStatus(id="status")
         yield AxisBar(id="tune-axes")
         yield GainsView(id="tune-gains")
+        yield ResultPlot(id="tune-plot")
+        yield Static("", id="tune-tests")
         yield Static(HINT, id="tune-hint")
         yield Static("", id="tune-result")
         yield Footer(compact=True)
@@ -125,6 +142,21 @@ class TuningScreen(HexaScreen):
         self.selected = min(self.selected, max(len(rows) - 1, 0))
         self.query_one(AxisBar).show(self.axis, self.table, self.limits)
         self.query_one(GainsView).show(rows, self.selected)
+        self._show_tests()
+
+    def _show_tests(self) -> None:
+        """The axis's last tests, newest first, and the newest drawn."""
+        tests = self.tests.get(self.axis, [])
+        self.query_one("#tune-tests", Static).update(
+            "\n".join(step_line(i, s) for i, s in reversed(list(enumerate(tests, 1))))
+            or f"{self.axis}: no step test yet (t flies one)"
+        )
+        plot = self.query_one(ResultPlot)
+        if tests:
+            s = tests[-1]
+            plot.show_flown(f"{s.axis} rate step, deg/s vs s ({s.rate_hz:g} Hz)", s.t, s.y, s.ref)
+        else:
+            plot.show(None)
 
     # -- keys ----------------------------------------------------------------------
 
@@ -246,6 +278,42 @@ class TuningScreen(HexaScreen):
         finally:
             self.busy = False
 
+    # -- step test -----------------------------------------------------------------
+
+    def action_step_test(self) -> None:
+        if self.busy:
+            self.show_result("busy: wait for what runs to finish", "yellow")
+            return
+        if self.vehicle_or_say() is not None:
+            self._step_test(self.axis)
+
+    @work(group="tune-io", exclusive=True)
+    async def _step_test(self, axis: str) -> None:
+        from hexagcs.tui.steptest import fly_step
+
+        self.busy = True
+        try:
+            if self.tests_dir is None:
+                self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
+            out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
+            self.show_result(f"{axis} step test: taking off…")
+
+            def progress(p) -> None:
+                self.show_result(f"{axis} step test: {p.phase} {p.manoeuvre}".rstrip())
+
+            step = await fly_step(self.app, axis, out, progress)
+            self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
+            self.redraw()
+            self.show_result(
+                f"✓ {axis} step: {step_line(0, step)[3:]}; fetched {step.fetched_bytes} of "
+                f"{step.log_bytes} log bytes in {step.fetch_s:.2f} s",
+                "green",
+            )
+        except HexaError as exc:
+            self.show_result(f"✗ {axis} step test: {exc}", "bold red")
+        finally:
+            self.busy = False
+
     # -- files ---------------------------------------------------------------------
 
     def action_save(self) -> None:
@@ -278,3 +346,16 @@ class TuningScreen(HexaScreen):
 
     def result_text(self) -> str:
         return str(self.query_one(f"#{self.RESULT_LINE}", Static).render())
+
+
+def step_line(n: int, step: Any) -> str:
+    """``#2 rise 0.081 s  overshoot 4.2 %  settling 0.31 s`` of a step test's metrics."""
+
+    def num(key: str, fmt: str) -> str:
+        x = step.metrics.get(key, math.nan)
+        return format(x, fmt) if math.isfinite(x) else "–"
+
+    return (
+        f"#{n} rise {num('rise_s', '.3f')} s  overshoot {num('overshoot_pct', '.1f')} %  "
+        f"settling {num('settling_s', '.3f')} s"
+    )

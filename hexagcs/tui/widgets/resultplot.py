@@ -19,7 +19,8 @@ def thin_array(t: np.ndarray, y: np.ndarray, most: int) -> tuple[list[float], li
 
 
 class ResultPlot(PlotextPlot):
-    """One axis's result: ``"validation"`` (measured vs model) or ``"step"``."""
+    """One axis's result: ``"validation"`` (measured vs model) or ``"step"``; or a rate
+    step flown from the tuning screen (:meth:`show_flown`)."""
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
@@ -56,4 +57,20 @@ class ResultPlot(PlotextPlot):
                 plt.title(f"{r.axis} rate step, normalised (vs s)")
             else:
                 plt.title(f"{r.axis}: {r.error or (r.warnings[-1] if r.warnings else 'no design')}")
+        self.refresh()
+
+    def show_flown(self, title: str, t: np.ndarray, y: np.ndarray, ref: np.ndarray) -> None:
+        """Draw a flown step: the measured rate ``y`` beside its set-point ``ref`` (rad/s,
+        shown in deg/s) against ``t`` (s)."""
+        self.result = None
+        self.kind = "flown"
+        plt = self.plt
+        plt.clear_data()
+        plt.clear_figure()
+        most = max(2 * self.size.width, 40)
+        tt, yy = thin_array(t, np.degrees(y), most)
+        _, rr = thin_array(t, np.degrees(ref), most)
+        plt.plot(tt, rr, color="orange", marker="braille", label="set-point")
+        plt.plot(tt, yy, color="cyan", marker="braille", label="measured")
+        plt.title(title)
         self.refresh()

@@ -1,0 +1,109 @@
+"""Step test from the tuning screen against a real hexa-sitl: a rate step flown with one
+key, measured from a stretch of the onboard log fetched by range, equal to the same
+stretch of the fully downloaded log."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_tui_support import SIZE, address_of, connected, keys, run, screen_text, until
+
+from hexagcs.autopilots.hexa_sitl import HexaSitl
+from hexagcs.campaigns.datasets import Window, write_datasets
+from hexagcs.logfiles import dataflash
+from hexagcs.tui.app import HexaApp
+from hexagcs.tui.screens.tuning import TuningScreen
+from hexagcs.tui.steptest import newest_log
+from hexagcs.tune.autotune import verification_mission
+
+SPEEDUP = 5
+
+
+def test_stitch_keeps_the_records_of_a_stretch(tmp_path):
+    """A stretch cut anywhere, after the head's formats, reads as the same records."""
+    import os
+
+    src = os.path.join(os.path.dirname(__file__), "data", "arducopter_sitl_systemid.bin")
+    raw = open(src, "rb").read()
+    full = dataflash.read(src, ["RATE"]).messages["RATE"]
+    for cut_at in (len(raw) - 150_001, len(raw) - 77_777):
+        log, t0, _ = dataflash.stitch(raw[:20_000], raw[cut_at:])
+        (tmp_path / "s.bin").write_bytes(log)
+        part = dataflash.read(tmp_path / "s.bin", ["RATE"])
+        assert part.bad_bytes == 0 and part.truncated_bytes == 0
+        got = part.messages["RATE"]
+        # records of different types are not strictly in time order: a little later
+        late = got["TimeUS"] * 1e-6 >= t0 + 0.05
+        sel = full["TimeUS"] * 1e-6 >= t0 + 0.05
+        assert late.sum() == sel.sum() > 100
+        for col, v in full.items():
+            assert np.array_equal(v[sel], got[col][late]), col
+
+
+def test_step_test_from_the_tuning_screen(start_sitl, tmp_path):
+    sitl = start_sitl(speedup=SPEEDUP)
+    app = HexaApp(address_of(sitl))
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            await keys(pilot, "f6")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            screen = app.screen
+            assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
+            screen.tests_dir = tmp_path / "steps"
+            tm = app.vehicle.telemetry
+            await keys(pilot, "t")
+            assert await until(pilot, lambda: screen.tests["roll"], 120, tm=tm), (
+                screen.result_text()
+            )
+            step = screen.tests["roll"][-1]
+            await pilot.pause(0.3)
+            text = screen_text(app)
+            assert "#1 rise" in text and "overshoot" in text and "settling" in text, text
+            assert "roll rate step" in text, text
+            assert 0.0 < step.metrics["rise_s"] < 1.0
+            assert np.max(np.abs(np.degrees(step.ref))) > 15.0
+
+            # Another axis: its own list; back on roll the test is still listed.
+            await keys(pilot, "right")
+            await pilot.pause(0.2)
+            assert "pitch: no step test yet" in screen_text(app)
+            await keys(pilot, "left")
+            await pilot.pause(0.2)
+            assert "#1 rise" in screen_text(app)
+
+            # The whole log, downloaded afterwards: the same records, the same dataset.
+            entry = await newest_log(app.vehicle)
+            assert step.fetched_bytes < 0.5 * entry.size, (step.fetched_bytes, entry.size)
+            full = tmp_path / "full.bin"
+            await app.vehicle.logs.download(entry.id, full, entry=entry)
+
+        s0, s1 = step.window_us
+        want = dataflash.read(full, ["RATE"]).messages["RATE"]
+        got = dataflash.read(step.log_path, ["RATE"]).messages["RATE"]
+        inw = (want["TimeUS"] >= s0) & (want["TimeUS"] <= s1)
+        ing = (got["TimeUS"] >= s0) & (got["TimeUS"] <= s1)
+        assert inw.sum() == ing.sum() > 50
+        # drawn at the loop rate: one sample per rate-loop record
+        assert step.rate_hz == pytest.approx(1e6 / np.median(np.diff(want["TimeUS"][inw])), 1e-3)
+        assert np.allclose(np.diff(step.t), 1.0 / step.rate_hz)
+        for col, v in want.items():
+            assert np.array_equal(v[inw], got[col][ing]), col
+
+        profile = HexaSitl()
+        mission = dataclasses.replace(
+            verification_mission(["roll"], profile, doublets=False), rate_hz=step.rate_hz
+        )
+        man = next(m for m in mission.manoeuvres if m.name == "roll_step_up")
+        write_datasets(
+            full, [Window(man, s0, s1)], mission, tmp_path / "full-datasets",
+            100.0, profile.log_signals(),
+        )  # fmt: skip
+        z = np.load(tmp_path / "full-datasets" / "roll_step_up.npz")
+        assert np.array_equal(z["t"], step.t)
+        assert np.array_equal(z["y"], step.y) and np.array_equal(z["ref"], step.ref)
+
+    run(body())
