@@ -56,7 +56,9 @@ class StepTest:
     ``t`` (s from the step's start), ``y`` (measured rate) and ``ref`` (its set-point),
     rad/s at the dataset's rate (the loop rate); ``metrics`` as
     :func:`~hexagcs.tune.autotune.step_from_dataset` gives them (rise_s, overshoot_pct,
-    settling_s, peak_s, log_gap_s).
+    settling_s, peak_s, log_gap_s). ``wall_s``: from the start of the flight to the
+    measured step, of which ``flight_wall_s`` the flight (take-off to disarmed) and
+    ``fetch_s`` the fetch of the log's stretch.
     """
 
     axis: str
@@ -72,6 +74,7 @@ class StepTest:
     dataset: Path
     window_us: tuple[int, int]
     wall_s: float = 0.0
+    flight_wall_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -213,6 +216,8 @@ async def fly_step(
     mission = verification_mission([axis], vehicle.profile, doublets=False)
     out_dir.mkdir(parents=True, exist_ok=True)
     result = await fly_on_connected_vehicle(app, mission, out_dir, progress, download_log=False)
+    flown = time.monotonic()
     step = await measure_stretch(app.vehicle, result.manifest, mission, axis, out_dir)
     step.wall_s = time.monotonic() - wall0
+    step.flight_wall_s = flown - wall0
     return step

@@ -305,8 +305,8 @@ class TuningScreen(HexaScreen):
             self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
             self.redraw()
             self.show_result(
-                f"✓ {axis} step: {step_line(0, step)[3:]}; fetched {step.fetched_bytes} of "
-                f"{step.log_bytes} log bytes in {step.fetch_s:.2f} s",
+                f"✓ {axis}: {step_line(0, step)[3:]}; log {step.fetched_bytes / 1e3:.0f}/"
+                f"{step.log_bytes / 1e3:.0f} kB, {step.fetch_s:.2f} s",
                 "green",
             )
         except HexaError as exc:
@@ -349,13 +349,16 @@ class TuningScreen(HexaScreen):
 
 
 def step_line(n: int, step: Any) -> str:
-    """``#2 rise 0.081 s  overshoot 4.2 %  settling 0.31 s`` of a step test's metrics."""
+    """``#2 rise 0.081 s  overshoot 4.2 %  settling 0.31 s`` of a step test's metrics
+    (settling "none": the rate never stayed within 2 % of its set-point in the step)."""
 
-    def num(key: str, fmt: str) -> str:
+    def num(key: str, fmt: str, unit: str) -> str:
         x = step.metrics.get(key, math.nan)
-        return format(x, fmt) if math.isfinite(x) else "–"
+        if x == math.inf and key == "settling_s":
+            return "none"
+        return f"{x:{fmt}} {unit}" if math.isfinite(x) else "–"
 
     return (
-        f"#{n} rise {num('rise_s', '.3f')} s  overshoot {num('overshoot_pct', '.1f')} %  "
-        f"settling {num('settling_s', '.3f')} s"
+        f"#{n} rise {num('rise_s', '.3f', 's')}  overshoot {num('overshoot_pct', '.1f', '%')}  "
+        f"settling {num('settling_s', '.3f', 's')}"
     )
