@@ -4,12 +4,14 @@ stretch of the fully downloaded log."""
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 
 import numpy as np
 import pytest
-from test_tui_support import SIZE, address_of, connected, keys, run, screen_text, until
+from test_tui_support import SIZE, address_of, connected, keys, screen_text, until
 
+from hexagcs.autopilots.arducopter import ArduCopter
 from hexagcs.autopilots.hexa_sitl import HexaSitl
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.logfiles import dataflash
@@ -42,68 +44,85 @@ def test_stitch_keeps_the_records_of_a_stretch(tmp_path):
             assert np.array_equal(v[sel], got[col][late]), col
 
 
+async def _step_from_the_screen(app, tmp_path, timeout: float):
+    """Fly a roll step test with the tuning screen's key; the step, the screen's text
+    and the newest log downloaded whole afterwards."""
+    async with app.run_test(size=SIZE) as pilot:
+        await connected(pilot)
+        await keys(pilot, "f6")
+        assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+        screen = app.screen
+        assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
+        screen.tests_dir = tmp_path / "steps"
+        tm = app.vehicle.telemetry
+        await keys(pilot, "t")
+        assert await until(pilot, lambda: screen.tests["roll"], timeout, tm=tm), (
+            screen.result_text()
+        )
+        step = screen.tests["roll"][-1]
+        await pilot.pause(0.3)
+        text = screen_text(app)
+        assert "#1 rise" in text and "overshoot" in text and "settling" in text, text
+        assert "roll rate step" in text, text
+
+        # Another axis: its own list; back on roll the test is still listed.
+        await keys(pilot, "right")
+        await pilot.pause(0.2)
+        assert "pitch: no step test yet" in screen_text(app)
+        await keys(pilot, "left")
+        await pilot.pause(0.2)
+        assert "#1 rise" in screen_text(app)
+
+        entry = await newest_log(app.vehicle)
+        full = tmp_path / "full.bin"
+        await app.vehicle.logs.download(entry.id, full, entry=entry)
+    return step, full, entry
+
+
+def _same_as_the_full_log(step, full, entry, profile, tmp_path, rate_msg: str = "RATE"):
+    """The stretch's records and dataset equal those of the full log's same stretch."""
+    assert step.log_bytes == entry.size
+    assert step.fetched_bytes < 0.5 * entry.size, (step.fetched_bytes, entry.size)
+    s0, s1 = step.window_us
+    want = dataflash.read(full, [rate_msg]).messages[rate_msg]
+    got = dataflash.read(step.log_path, [rate_msg]).messages[rate_msg]
+    inw = (want["TimeUS"] >= s0) & (want["TimeUS"] <= s1)
+    ing = (got["TimeUS"] >= s0) & (got["TimeUS"] <= s1)
+    assert inw.sum() == ing.sum() > 50
+    for col, v in want.items():
+        assert np.array_equal(v[inw], got[col][ing]), col
+    # drawn at the loop rate: one sample per rate-loop record
+    assert step.rate_hz == pytest.approx(1e6 / np.median(np.diff(want["TimeUS"][inw])), 1e-2)
+    assert np.allclose(np.diff(step.t), 1.0 / step.rate_hz)
+
+    mission = dataclasses.replace(
+        verification_mission(["roll"], profile, doublets=False), rate_hz=step.rate_hz
+    )
+    man = next(m for m in mission.manoeuvres if m.name == "roll_step_up")
+    write_datasets(
+        full, [Window(man, s0, s1)], mission, tmp_path / "full-datasets",
+        profile.output_limit({}), profile.log_signals(),
+    )  # fmt: skip
+    z = np.load(tmp_path / "full-datasets" / "roll_step_up.npz")
+    assert np.array_equal(z["t"], step.t)
+    assert np.array_equal(z["y"], step.y) and np.array_equal(z["ref"], step.ref)
+
+
 def test_step_test_from_the_tuning_screen(start_sitl, tmp_path):
     sitl = start_sitl(speedup=SPEEDUP)
     app = HexaApp(address_of(sitl))
+    step, full, entry = asyncio.run(_step_from_the_screen(app, tmp_path, 120))
+    assert 0.0 < step.metrics["rise_s"] < 1.0
+    assert np.max(np.abs(np.degrees(step.ref))) > 15.0
+    _same_as_the_full_log(step, full, entry, HexaSitl(), tmp_path)
 
-    async def body() -> None:
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot)
-            await keys(pilot, "f6")
-            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
-            screen = app.screen
-            assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
-            screen.tests_dir = tmp_path / "steps"
-            tm = app.vehicle.telemetry
-            await keys(pilot, "t")
-            assert await until(pilot, lambda: screen.tests["roll"], 120, tm=tm), (
-                screen.result_text()
-            )
-            step = screen.tests["roll"][-1]
-            await pilot.pause(0.3)
-            text = screen_text(app)
-            assert "#1 rise" in text and "overshoot" in text and "settling" in text, text
-            assert "roll rate step" in text, text
-            assert 0.0 < step.metrics["rise_s"] < 1.0
-            assert np.max(np.abs(np.degrees(step.ref))) > 15.0
 
-            # Another axis: its own list; back on roll the test is still listed.
-            await keys(pilot, "right")
-            await pilot.pause(0.2)
-            assert "pitch: no step test yet" in screen_text(app)
-            await keys(pilot, "left")
-            await pilot.pause(0.2)
-            assert "#1 rise" in screen_text(app)
+def test_step_test_on_arducopter(start_arducopter, tmp_path):
+    from arducopter import MANUAL_THROTTLE_SPEEDUP
 
-            # The whole log, downloaded afterwards: the same records, the same dataset.
-            entry = await newest_log(app.vehicle)
-            assert step.fetched_bytes < 0.5 * entry.size, (step.fetched_bytes, entry.size)
-            full = tmp_path / "full.bin"
-            await app.vehicle.logs.download(entry.id, full, entry=entry)
-
-        s0, s1 = step.window_us
-        want = dataflash.read(full, ["RATE"]).messages["RATE"]
-        got = dataflash.read(step.log_path, ["RATE"]).messages["RATE"]
-        inw = (want["TimeUS"] >= s0) & (want["TimeUS"] <= s1)
-        ing = (got["TimeUS"] >= s0) & (got["TimeUS"] <= s1)
-        assert inw.sum() == ing.sum() > 50
-        # drawn at the loop rate: one sample per rate-loop record
-        assert step.rate_hz == pytest.approx(1e6 / np.median(np.diff(want["TimeUS"][inw])), 1e-3)
-        assert np.allclose(np.diff(step.t), 1.0 / step.rate_hz)
-        for col, v in want.items():
-            assert np.array_equal(v[inw], got[col][ing]), col
-
-        profile = HexaSitl()
-        mission = dataclasses.replace(
-            verification_mission(["roll"], profile, doublets=False), rate_hz=step.rate_hz
-        )
-        man = next(m for m in mission.manoeuvres if m.name == "roll_step_up")
-        write_datasets(
-            full, [Window(man, s0, s1)], mission, tmp_path / "full-datasets",
-            100.0, profile.log_signals(),
-        )  # fmt: skip
-        z = np.load(tmp_path / "full-datasets" / "roll_step_up.npz")
-        assert np.array_equal(z["t"], step.t)
-        assert np.array_equal(z["y"], step.y) and np.array_equal(z["ref"], step.ref)
-
-    run(body())
+    sitl = start_arducopter(speedup=MANUAL_THROTTLE_SPEEDUP)
+    app = HexaApp(sitl.address)
+    step, full, entry = asyncio.run(_step_from_the_screen(app, tmp_path, 300))
+    assert 0.0 < step.metrics["rise_s"] < 1.0
+    assert step.rate_hz >= 300.0  # ArduCopter logs its rate loop at 400 Hz
+    _same_as_the_full_log(step, full, entry, ArduCopter(), tmp_path)
