@@ -13,6 +13,10 @@ When the vehicle serves its logs over MAVLink FTP (ArduPilot and hexa-sitl do, u
 instead, 239 bytes a packet; the log protocol stays the fallback (``method="log"``
 forces it).
 
+:meth:`Logs.fetch_range` fetches only a byte range of a log, over the log protocol
+(LOG_REQUEST_DATA of that range, gaps asked for again as in a download): the step test
+of the terminal UI's tuning screen reads a stretch of a log that way.
+
 A download writes ``NAME.part`` and a sidecar ``NAME.part.json`` listing the byte
 ranges received; an interrupted download resumes from them, and the finished file is
 size-checked, synced and renamed into place atomically.

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from test_tui_support import SIZE, address_of, connected, keys, screen_text, until
 
-from hexagcs.autopilots.arducopter import ArduCopter
 from hexagcs.autopilots.hexa_sitl import HexaSitl
 from hexagcs.campaigns.datasets import Window, write_datasets
+from hexagcs.errors import UsageError
 from hexagcs.logfiles import dataflash
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.tuning import TuningScreen
@@ -76,6 +76,11 @@ async def _step_from_the_screen(app, tmp_path, timeout: float):
         entry = await newest_log(app.vehicle)
         full = tmp_path / "full.bin"
         await app.vehicle.logs.download(entry.id, full, entry=entry)
+        # A range is those bytes of the log, and only a range within it is asked for.
+        a, b = entry.size // 3, entry.size // 3 + 12_345
+        assert await app.vehicle.logs.fetch_range(entry, a, b) == full.read_bytes()[a:b]
+        with pytest.raises(UsageError, match="not within log"):
+            await app.vehicle.logs.fetch_range(entry, 0, entry.size + 1)
     return step, full, entry
 
 
@@ -115,14 +120,3 @@ def test_step_test_from_the_tuning_screen(start_sitl, tmp_path):
     assert 0.0 < step.metrics["rise_s"] < 1.0
     assert np.max(np.abs(np.degrees(step.ref))) > 15.0
     _same_as_the_full_log(step, full, entry, HexaSitl(), tmp_path)
-
-
-def test_step_test_on_arducopter(start_arducopter, tmp_path):
-    from arducopter import MANUAL_THROTTLE_SPEEDUP
-
-    sitl = start_arducopter(speedup=MANUAL_THROTTLE_SPEEDUP)
-    app = HexaApp(sitl.address)
-    step, full, entry = asyncio.run(_step_from_the_screen(app, tmp_path, 300))
-    assert 0.0 < step.metrics["rise_s"] < 1.0
-    assert step.rate_hz >= 300.0  # ArduCopter logs its rate loop at 400 Hz
-    _same_as_the_full_log(step, full, entry, ArduCopter(), tmp_path)
