@@ -710,6 +710,14 @@ def stitch(head: bytes, stretch: bytes) -> tuple[bytes, float, float]:
     return out, float(times[0]), float(times[1])
 
 
+def format_names(data: bytes) -> set[str]:
+    """Names of the messages the FMT records in ``data`` (a log's bytes) define."""
+    buf = np.frombuffer(data, np.uint8)
+    offsets, _, _, _ = record_offsets(buf)
+    fmts = _formats(buf, offsets, buf[offsets + 2])
+    return {f.name for fs in fmts.values() for _, f in fs}
+
+
 def _timed_types(by_id: dict[int, Format]) -> np.ndarray:
     """Type id → whether its records start with a TimeUS (µs, ``Q``)."""
     return np.array([tid in by_id and by_id[tid].columns[:1] == ("TimeUS",)

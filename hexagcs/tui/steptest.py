@@ -78,13 +78,6 @@ class StepTest:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _formats_in(log: bytes) -> set[str]:
-    buf = np.frombuffer(log, np.uint8)
-    offsets, _, _, _ = dataflash.record_offsets(buf)
-    types = buf[offsets + 2]
-    return {f.name for fs in dataflash._formats(buf, offsets, types).values() for _, f in fs}
-
-
 async def fetch_stretch(
     logs: Logs, entry: LogEntry, since_s: float, until_s: float, needs: tuple[str, ...] = ()
 ) -> tuple[bytes, int]:
@@ -119,7 +112,7 @@ async def fetch_stretch(
     fetched += hi - lo
     while True:
         log, t0, t1 = dataflash.stitch(head, mid)
-        missing = [m for m in needs if m not in _formats_in(log)]
+        missing = [m for m in needs if m not in dataflash.format_names(log)]
         if missing and head_end < lo:
             grown = min(2 * head_end, lo)
             head += await logs.fetch_range(entry, head_end, grown)
@@ -155,8 +148,9 @@ async def newest_log(vehicle: Any) -> LogEntry:
 async def measure_stretch(
     vehicle: Any, manifest: dict[str, Any], mission: Any, axis: str, out_dir: Path
 ) -> StepTest:
-    """Fetch the end of the newest log (:func:`fetch_stretch`), cut the step's dataset at
-    the loop rate and measure it; the campaign's ``manifest`` holds the step's window."""
+    """Fetch the step's stretch of the newest log (:func:`fetch_stretch`), cut the step's
+    dataset at the loop rate and measure it; the campaign's ``manifest`` holds the step's
+    window and the vehicle's parameters."""
     from hexagcs.campaigns.datasets import Window, write_datasets
     from hexagcs.tune.autotune import step_from_dataset
 
@@ -165,6 +159,7 @@ async def measure_stretch(
     win = next(w for w in flight["windows"] if w["manoeuvre"] == f"{axis}_step_up")
     man = next(m for m in mission.manoeuvres if m.name == win["manoeuvre"])
     params = manifest.get("parameters", {})
+    # one sample per loop run; a mission's dataset rate goes up to 400 Hz
     rate_hz = min(profile.tuning_loop(params).rate_hz, 400.0)
     mission = dataclasses.replace(mission, rate_hz=rate_hz)
     signals = profile.log_signals()
