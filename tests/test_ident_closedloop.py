@@ -131,3 +131,19 @@ def test_an_unstable_model_is_judged_over_windows_and_said_to_diverge():
     assert m.fit_sim == pytest.approx(m.fit_window)
     assert -100.0 < m.fit_est < 100.0 and -100.0 < m.fit_sim < 100.0, (m.fit_est, m.fit_sim)
     assert window_fit(m, u, y) == pytest.approx(m.fit_sim)
+
+
+def test_the_pid_polynomial_is_the_pid_the_vehicle_flies():
+    """pid_poly (and the frequency response made from it) against hexa-sitl's own PID
+    update, run in the time domain within its limits: one model of (4.3)–(4.5)."""
+    from scipy import signal as sps
+
+    from hexagcs.autopilots.hexa_sitl.controller import HexaSitlPID
+
+    kp, ki, kd, tf, ts = 10.0, 5.0, 2.0, 0.02, TS
+    pid = HexaSitlPID(kp, ki, kd, tf=tf, imax=1e9, out_max=1e9, rate_hz=1 / ts)
+    rng = np.random.default_rng(4)
+    e = rng.standard_normal(400)
+    flown = np.array([pid.update(x, 0.0) for x in e])
+    num, den = _pid_poly(kp, ki, kd, tf, ts)
+    np.testing.assert_allclose(sps.lfilter(num, den, e), flown, rtol=1e-9, atol=1e-9)

@@ -27,9 +27,12 @@ from sitl.flight.pid import PID_SIZE, pid_reset, pid_update
 def discrete_pid_response(
     kp: float, ki: float, kd: float, tf: float, ts: float, omega: ArrayLike
 ) -> NDArray[np.complex128]:
-    """F[z] of (4.3) at z = e^(jωTs): KP + KI·Ts/(1 − z⁻¹) + KD·(1 − z⁻¹)/(Tf(1 − z⁻¹) + Ts)."""
+    """F[z] of (4.3) at z = e^(jωTs), evaluated from :func:`pid_poly` (one model of the
+    PID for the frequency response and the closed-loop identification alike)."""
+    num, den = pid_poly(kp, ki, kd, tf, ts)
     zi = z_inverse(omega, ts)
-    return kp + ki * ts / (1 - zi) + kd * (1 - zi) / (tf * (1 - zi) + ts)
+    # pid_poly's coefficients are in ascending powers of z⁻¹; polyval wants descending
+    return np.polyval(num[::-1], zi) / np.polyval(den[::-1], zi)
 
 
 class HexaSitlPID(RateController):
