@@ -15,6 +15,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from px4 import wait_vehicle_s
@@ -117,9 +118,14 @@ def test_arms_without_a_transmitter_and_disarms(px4_module, tmp_path, capsys):
         try:
             await v.action.set_mode("POSCTL")
             await v.arm(ready_timeout=60)
+            armed_at = time.time()
             armed = v.telemetry.armed
             sent = v.manual.sent
             await v.action.disarm()
+            # PX4 names a ULog by the wall-clock second its logging began (HH_MM_SS.ulg):
+            # a flight armed within the same second would replace this one's log, which
+            # the download test below needs.
+            await wait_wall_second_after(armed_at)
             return armed, sent, v.telemetry.armed
         finally:
             await v.close()
@@ -127,6 +133,14 @@ def test_arms_without_a_transmitter_and_disarms(px4_module, tmp_path, capsys):
     armed, sent, still = run(go())
     # Arming streamed MANUAL_CONTROL, which PX4 takes as its RC receiver.
     assert armed and sent > 0 and not still
+
+
+async def wait_wall_second_after(t: float, timeout: float = 5.0) -> None:
+    """Return once the wall clock is in a later second than ``t`` (within ``timeout``)."""
+    end = time.monotonic() + timeout
+    while int(time.time()) <= int(t):
+        assert time.monotonic() < end, "the wall clock did not move on"
+        await asyncio.sleep(0.05)
 
 
 def _restore(px4, values: dict) -> None:
