@@ -110,8 +110,12 @@ def _cli(cwd, address, *args, timeout=120):
     )  # fmt: skip
 
 
+# One PARAM_SET in flight at a time (the upload's window is 8, more than the six gains: over
+# the lossy relay all six landed together in about one run in eight, before the kill could
+# come between them); the interruption then always falls between two gains.
 UPLOAD = (
     "import asyncio, json, sys; from pathlib import Path; "
+    "import hexagcs.params; hexagcs.params.SET_WINDOW = 1; "
     "from hexagcs.tune.autotune import _upload; "
     "asyncio.run(_upload(sys.argv[1], json.loads(sys.argv[2]), Path(sys.argv[3])))"
 )
@@ -147,7 +151,7 @@ def _killed_upload_then_restore(tmp_path, sitl, direct, lossy_relay):
             while time.monotonic() < deadline and proc.poll() is None:
                 if any(_onboard(state).get(n) == v for n, v in new.items()):
                     break
-                time.sleep(0.01)
+                time.sleep(0.001)
             assert proc.poll() is None, "the upload ended before it could be interrupted"
             assert (out / "previous.param").is_file()  # before the first PARAM_SET
             proc.kill()
