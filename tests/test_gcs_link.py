@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from conftest import free_udp_port
 from pymavlink import mavutil
 
 from hexagcs.errors import NoVehicleError, RefusedError, UsageError
@@ -21,12 +22,6 @@ from hexagcs.link.mav import M
 from hexagcs.link.ranges import RangeSet
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import connect
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextlib.contextmanager
@@ -206,7 +201,7 @@ def test_cli_no_vehicle_exits_3(scheme: str, tmp_path: Path) -> None:
     # udpin must bind the port itself (and sends nothing until a vehicle speaks); udpout
     # sends its heartbeats to a port a silent socket holds.
     with contextlib.ExitStack() as stack:
-        port = free_port() if scheme == "udpin" else stack.enter_context(silent_port())
+        port = free_udp_port() if scheme == "udpin" else stack.enter_context(silent_port())
         r = subprocess.run(
             [sys.executable, "-m", "hexagcs.cli", "--connect", f"{scheme}:127.0.0.1:{port}"]
             + ["status", "--timeout", "1"],

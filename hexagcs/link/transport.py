@@ -120,8 +120,8 @@ class UdpTransport(Transport):
                 # next heartbeat tries again, the connect timeout decides.
                 self.send_errors += 1
                 continue
-            if self.udpin or self.peer is None:
-                self.peer = addr
+            if self.udpin:
+                self.peer = addr  # answer whoever spoke last; udpout keeps its target
             batch.append(data)
         if batch:
             self.on_datagrams(batch)
