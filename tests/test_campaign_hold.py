@@ -83,14 +83,20 @@ def test_a_held_vehicle_is_refused_in_one_line_before_anything_changes(start_sit
 
 class Intruder(threading.Thread):
     """Another ground station's stick stream or mode command, from the moment the campaign
-    has flown its first manoeuvre (no heartbeats: only what it does gives it away)."""
+    has flown its first manoeuvre (no heartbeats: only what it does gives it away).
 
-    def __init__(self, sitl, manifest: Path, what: str) -> None:
+    Its sticks go out at 50 Hz of vehicle time, as the campaign's own do: the same stream
+    at 50 Hz of wall time would be one override in twenty of the vehicle's at speedup 20,
+    a stream no real ground station sends.
+    """
+
+    def __init__(self, sitl, manifest: Path, what: str, speedup: float) -> None:
         super().__init__(daemon=True)
         self.client = sitl.client(connect=False, source_system=255, source_component=191)
         self.client.heartbeat_enabled = False
         self.manifest = manifest
         self.what = what
+        self.period = 0.02 / speedup
         self.done = threading.Event()
         self.acted = False
 
@@ -109,7 +115,7 @@ class Intruder(threading.Thread):
             self.ack = self.client.set_mode(ALT_HOLD)
             self.acted = True
             return
-        while not self.done.wait(0.02):
+        while not self.done.wait(self.period):
             self.client.mav.rc_channels_override_send(1, 1, 1500, 1500, 1580, 1500, *[65535] * 14)
             self.acted = True
 
@@ -132,7 +138,7 @@ def test_another_ground_station_driving_stops_the_campaign_before_its_next_manoe
     src.write_text(SMOKE.read_text().replace("gap_s = 0.5", "gap_s = 10"))
     mission = load_mission(src)
     out = tmp_path / "c"
-    intruder = Intruder(sitl, out / "manifest.json", what)
+    intruder = Intruder(sitl, out / "manifest.json", what, speedup=20)
     intruder.start()
     try:
         with pytest.raises(CampaignAborted) as err:
