@@ -104,13 +104,17 @@ class Px4Sitl:
         Its state directory; ULog files are under ``workdir / "log"``.
     speed : float
         Its ``PX4_SIM_SPEED_FACTOR``.
+    rc_params : str
+        PX4 shell commands run before its modules start (``DIR/px4-rc.params``).
     """
 
-    def __init__(self, workdir: Path, speed: float = DEFAULT_SPEED) -> None:
+    def __init__(
+        self, workdir: Path, speed: float = DEFAULT_SPEED, rc_params: str = RC_PARAMS
+    ) -> None:
         exe = require_launcher()
         self.workdir = workdir
         self.workdir.mkdir(parents=True, exist_ok=True)
-        (self.workdir / "px4-rc.params").write_text(RC_PARAMS)
+        (self.workdir / "px4-rc.params").write_text(rc_params)
         _link_module_wrappers(exe.parent / "bin", self.workdir)
         self.speed = speed
         self.instance, self._lock_fd = _claim_instance()
@@ -154,6 +158,14 @@ class Px4Sitl:
             return self.output_path.read_text(errors="replace")
         except OSError:
             return ""
+
+    def module(self, name: str, *args: str) -> subprocess.CompletedProcess:
+        """Run PX4's ``px4-<name> --instance N ARGS`` against it (e.g. ``logger stop``)."""
+        wrapper = self.workdir / f"px4-{name}"
+        if not wrapper.exists():
+            wrapper = require_launcher().parent / "bin" / f"px4-{name}"
+        cmd = [str(wrapper), "--instance", str(self.instance), *args]
+        return subprocess.run(cmd, cwd=self.workdir, capture_output=True, text=True, timeout=30)
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

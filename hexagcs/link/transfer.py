@@ -118,6 +118,7 @@ class Transfer:
         self.done_bytes = self.got.total
         self._gaps: dict[int, float] = {}  # gap start → when it was last asked for
         self._last_gap_ask = 0.0
+        self._skip: tuple[int, float] | None = None  # the gap a stream was moved to, when
         self._complete = asyncio.Event()
         self._error: Exception | None = None
         self.last_data = time.monotonic()
@@ -145,20 +146,27 @@ class Transfer:
             return
         now = time.monotonic()
         self.last_data = now
+        one_request = getattr(self.driver, "one_request", False)
         if self.got.contains(offset, end):
             self.duplicates += 1
+            if one_request:
+                self._skip_held(end, now)
             return
         self.sink.write_at(offset, data)
         missing = sum(e - s for s, e in self.got.missing(offset, end))
         self.got.add(offset, end)
         self.done_bytes += missing
-        if offset > self.hwm and self.driver is not None:
-            # A later chunk came first: what lies between is lost. Ask now.
+        if offset > self.hwm and self.driver is not None and not one_request:
+            # A later chunk came first: what lies between is lost. Ask now. (A vehicle
+            # that serves one request at a time would drop the stream for it: its gaps
+            # wait until the stream has reached the end.)
             self._ask_gaps(self.hwm, offset, now)
         if end > self.hwm:
             self.hwm = end
             self.last_progress = now
         asked = self._gaps.pop(offset, None)
+        if asked is None and self._skip is not None and self._skip[0] == offset:
+            asked, self._skip = self._skip[1], None
         if asked is not None:
             rtt = now - asked
             self.rtt = rtt if self.rtt is None else 0.9 * self.rtt + 0.1 * rtt
@@ -228,6 +236,24 @@ class Transfer:
                     self.requests += 1
                 pos = nxt
 
+    def _skip_held(self, end: int, now: float) -> None:
+        """A stream run again from a gap is sending what is here already: ask for it
+        from the next gap instead (the request replaces the stream), once per round trip,
+        rather than take the rest of the file again."""
+        nxt = self.got.first_missing(end)
+        if nxt >= min(self.hwm, self.size):
+            return  # nothing missing ahead of it but what the stream brings next
+        rtt = self.gap_timeout if self.rtt is None else max(self.rtt, MIN_GAP_TIMEOUT_S)
+        if now - self._last_gap_ask < 2.0 * rtt:
+            return
+        if nxt - end < 2.0 * rtt * self.rate:
+            return  # the stream reaches that gap sooner than a new request would
+        self.driver.stream_from(nxt)
+        self.requests += 1
+        self._last_gap_ask = now
+        self._skip = (nxt, now)  # its first chunk measures the round trip
+        self.last_stream = now
+
     def _service_gaps_one_request(self, now: float) -> None:
         """A vehicle that serves one request at a time (ArduPilot: each LOG_REQUEST_DATA
         replaces the last): the stream runs to the end, then runs again from the first gap,
@@ -242,6 +268,7 @@ class Transfer:
             self.driver.stream_from(s)
             self.requests += 1
             self._last_gap_ask = now
+            self._skip = (s, now)
             return
 
     def _report(self, now: float, final: bool = False) -> None:
@@ -265,7 +292,9 @@ class Transfer:
         self.driver = driver
         if not self._complete.is_set():
             self.last_data = self.last_progress = time.monotonic()
-            driver.stream_from(self.got.first_missing(0))
+            first = self.got.first_missing(0)
+            driver.stream_from(first)
+            self._skip = (first, self.last_data)  # its first chunk measures the round trip
         self.last_stream = time.monotonic()
         last_report = 0.0
         while not self._complete.is_set():
