@@ -197,6 +197,41 @@ class _LogDataDriver:
         self.logs._request_data(self.log_id, start, end - start)
 
 
+class _PacedLogDriver(_LogDataDriver):
+    """The stream asked for in ranges of ``chunk`` bytes, the next one once most of the
+    last has come, so that the stream runs on without a pause.
+
+    A vehicle that answers a request to the end as fast as its loop can send (PX4: up to
+    256 kB per pass) overflows a ground station's socket in bursts and loses much of
+    them; ranges of about its pass arrive nearly whole (PX4's SITL at real time on a
+    loaded machine: 0.3 MB/s asked to the end, 1.1–2.0 MB/s in ranges of 32–256 kB).
+    """
+
+    def __init__(self, logs: Logs, log_id: int, size: int, chunk: int) -> None:
+        super().__init__(logs, log_id)
+        self.size = size
+        self.chunk = chunk
+        self.asked = (0, 0)  # the range asked for last
+
+    def stream_from(self, offset: int) -> None:
+        self.asked = (offset, min(offset + self.chunk, self.size))
+        self.logs._request_data(self.log_id, offset, self.asked[1] - offset)
+
+    def on_tick(self, xfer: Transfer, now: float) -> None:
+        start, end = self.asked
+        if end >= self.size:
+            return
+        if sum(e - s for s, e in xfer.got.missing(start, end)) > (end - start) // 4:
+            return  # most of it still on its way
+        nxt = xfer.got.first_missing(end)  # what is held already is not asked again
+        if nxt >= self.size:
+            self.asked = (start, self.size)
+            return
+        self.stream_from(nxt)
+        xfer.requests += 1
+        xfer.last_stream = now
+
+
 class _RangeDriver(_LogDataDriver):
     """LOG_REQUEST_DATA bounded to ``[.., end)``: a stretch of a log, not the rest of it."""
 
@@ -248,6 +283,9 @@ class Logs:
         #: Where its FTP server keeps the logs: "numbered" (``/APM/LOGS/NNN.BIN``, the
         #: number the log's id) or "dated" (PX4: ``/log/DATE/TIME.ulg``, found by size).
         self.ftp_layout = "numbered"
+        #: Bytes asked for per LOG_REQUEST_DATA while streaming (0: the rest of the log
+        #: at once); the profile sets it (:class:`_PacedLogDriver`).
+        self.request_chunk = 0
         conn.set_raw_handler(LOG_DATA_ID, self._on_log_data)
 
     # -- wire ------------------------------------------------------------------------
@@ -470,7 +508,8 @@ class Logs:
         if entry is None:
             entry = await self.entry(log_id)
         path = Path(path)
-        if method == "auto":
+        auto = method == "auto"
+        if auto:
             method = self.auto_method
         ftp_path = await self._ftp_path(log_id, entry) if method != "log" else None
         if method == "ftp" and ftp_path is None:
@@ -483,7 +522,20 @@ class Logs:
             if ftp_path is not None:
                 requests = await self._download_ftp(ftp_path, entry, part, progress, stall_timeout)
             else:
-                requests = await self._download_log(log_id, entry, part, progress, stall_timeout)
+                try:
+                    requests = await self._download_log(
+                        log_id, entry, part, progress, stall_timeout
+                    )
+                except NoVehicleError:
+                    # "auto" chose the log protocol (the faster on this vehicle) and it
+                    # stalled: what came stays in the part file, MAVFTP brings the rest.
+                    fallback = await self._ftp_path(log_id, entry) if auto else None
+                    if fallback is None:
+                        raise
+                    requests = await self._download_ftp(
+                        fallback, entry, part, progress, stall_timeout
+                    )
+                    used = "log+ftp"
         except BaseException:
             part.abort()
             raise
@@ -523,7 +575,12 @@ class Logs:
         stall_timeout: float,
     ) -> int:
         xfer = Transfer(entry.size, part, part.received, progress, stall_timeout=stall_timeout)
-        await self._run_log_transfer(xfer, _LogDataDriver(self, log_id))
+        driver = (
+            _PacedLogDriver(self, log_id, entry.size, self.request_chunk)
+            if self.request_chunk
+            else _LogDataDriver(self, log_id)
+        )
+        await self._run_log_transfer(xfer, driver)
         return xfer.requests
 
     async def _run_log_transfer(self, xfer: Transfer, driver: _LogDataDriver) -> None:

@@ -14,6 +14,7 @@ import pytest
 from relay import lossy_relay
 
 from hexagcs.errors import RefusedError
+from hexagcs.link.mav import M
 from hexagcs.localsitl import LocalSitl
 from hexagcs.vehicle import Vehicle, connect
 
@@ -80,6 +81,31 @@ def test_download_under_loss_both_ways(
     assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
     assert 5.0 < link.loss_percent < 15.0  # measured from the sequence numbers
     assert result.requests > 100  # gaps were asked for again
+
+
+def test_auto_finishes_over_ftp_when_the_log_protocol_stalls(
+    sitl: LocalSitl, tmp_path: Path
+) -> None:
+    """A vehicle whose profile prefers LOG_REQUEST_DATA (PX4) and stops answering it half
+    way: the download goes on over MAVFTP from what had come, byte-identical."""
+    out = tmp_path / "log1.bin"
+
+    async def go(v: Vehicle):
+        v.logs.auto_method = "log"
+        deliver = v.logs._on_log_data
+        got = [0]
+
+        def vehicle_goes_quiet(sysid: int, compid: int, payload: bytes) -> None:
+            got[0] += 1
+            if got[0] <= 5000:  # about 450 kB, then nothing more comes
+                deliver(sysid, compid, payload)
+
+        v.conn.set_raw_handler(M.MAVLINK_MSG_ID_LOG_DATA, vehicle_goes_quiet)
+        return await v.logs.download(1, out, stall_timeout=1.0)
+
+    result = run(sitl.address, go)
+    assert result.method == "log+ftp"
+    assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
 
 
 def test_resume_after_interruption(sitl: LocalSitl, tmp_path: Path) -> None:

@@ -256,12 +256,13 @@ def test_ulog_download_resumes_and_is_byte_identical_to_the_file(px4_module, tmp
         try:
             entries = await v.logs.list()
             # The shortest: the arming test's, armed for a moment (the flights' take a
-            # minute each at the rate MAVFTP reaches here).
+            # minute each to download).
             short = min(entries, key=lambda e: e.size)
             half = asyncio.Event()
 
             def progress(p) -> None:
-                if p.fraction > 0.4:
+                # Stopped at the first report: the short log comes down in a few of them.
+                if 0 < p.fraction < 1:
                     half.set()
 
             task = asyncio.ensure_future(v.logs.download(short.id, out, progress=progress))
@@ -279,7 +280,12 @@ def test_ulog_download_resumes_and_is_byte_identical_to_the_file(px4_module, tmp
     assert sorted(e.size for e in entries) == sorted(files)
     assert out.with_name(out.name + ".part").exists()
     got = cli(px4_module, tmp_path, capsys, "logs", "download", str(short.id), "--out", str(out))
-    assert got["method"] == "ftp" and 0 < got["resumed"] < short.size
+    assert got["method"] == "log" and 0 < got["resumed"] < short.size  # PX4's default
     data = out.read_bytes()
     assert data == files[short.size].read_bytes()
     assert data[:7] == b"ULog\x01\x12\x35"
+    # Over MAVFTP too, from its dated directory.
+    ftp = tmp_path / "ftp.ulg"
+    args = ("logs", "download", str(short.id), "--out", str(ftp), "--method", "ftp")
+    assert cli(px4_module, tmp_path, capsys, *args)["method"] == "ftp"
+    assert ftp.read_bytes() == data

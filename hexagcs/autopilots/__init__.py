@@ -189,6 +189,7 @@ async def attach(vehicle: Any, profile: Profile) -> None:
     vehicle.logs.auto_method = profile.log_method
     vehicle.logs.queues_requests = profile.log_requests_queued
     vehicle.logs.ftp_layout = profile.log_ftp_layout
+    vehicle.logs.request_chunk = profile.log_request_chunk
     try:
         await profile.request_streams(vehicle)
     except HexaError:

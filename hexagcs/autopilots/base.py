@@ -414,6 +414,8 @@ class Profile:
     log_method: ClassVar[str] = "ftp"
     #: LOG_REQUEST_DATA ranges are queued (else each replaces the one being served).
     log_requests_queued: ClassVar[bool] = True
+    #: Bytes per LOG_REQUEST_DATA while a log streams (0: the rest of it in one request).
+    log_request_chunk: ClassVar[int] = 0
     #: Where its MAVFTP server keeps the logs (:attr:`hexagcs.logs.Logs.ftp_layout`).
     log_ftp_layout: ClassVar[str] = "numbered"
     #: File-name suffix of its onboard logs (".bin" DataFlash, ".ulg" ULog).

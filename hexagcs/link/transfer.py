@@ -320,6 +320,9 @@ class Transfer:
                     self.requests += 1
                 self.last_stream = now
             self._service_gaps(now)
+            tick = getattr(driver, "on_tick", None)
+            if tick is not None:
+                tick(self, now)  # a driver that paces its own requests
             if now - last_report >= 0.1:
                 self._report(now)
                 last_report = now

@@ -53,13 +53,16 @@ class PX4(Px4Log):
     rate_output_limit = 1.0
     hover_throttle_param = "MPC_THR_HOVER"
     manual_throttle_modes = px4_modes.MANUAL_THROTTLE_MODES
-    # LOG_REQUEST_DATA streamed faster than a loaded ground station took it in (at 10x,
-    # 12 000 of 22 000 frames lost in 4 s) and then answered no further request for the
-    # same log; MAVFTP's burst reads came down byte-identical (5.8 MB in 41 s).
-    log_method = "ftp"
+    # Its MAVFTP serves about 0.85 MB/s at real time (22 packets per pass of its MAVLink
+    # loop); LOG_REQUEST_DATA asked for in ranges it sends in about a pass came down at
+    # 1.4 MB/s (median; asked to the end, its bursts overflowed a loaded ground station's
+    # socket and it managed 0.3). A log transfer that stalls is finished over MAVFTP.
+    log_method = "log"
     log_ftp_layout = "dated"
     log_suffix = ".ulg"
     log_requests_queued = False
+    # A request to the end is answered with up to 256 kB per pass of its MAVLink loop.
+    log_request_chunk = 128 * 1024
     # Its ground-station link sends seven messages at 50 Hz unasked (ATTITUDE and its
     # quaternion, targets, positions, outputs): in a SITL ten times faster than real time,
     # 3500 frames a wall second, under which answers to parameter reads were lost. Asked
