@@ -2,13 +2,16 @@
 
 The terminal UI (80×24, under Textual's pilot) starts its own hexa-sitl at ``--speedup``
 (default 1), opens the tuning screen (F6) and flies ``--repeat`` roll rate steps with its
-``t`` key, one after the other. Each is timed from the key to the step drawn on the
-screen, and split into the flight (take-off, hover, step, landing: vehicle time, which
-no ground station shortens), what follows the landing (finding the log, fetching its
+``t`` key, one after the other. With ``--hover`` (the default) the keys first take the
+vehicle up to a hover in ALT_HOLD, and each step is flown from there, the log's stretch
+fetched while armed; with ``--ground`` each step takes off and lands. Each is timed from
+the key to the step drawn on the screen, and split into the flight (vehicle time, which
+no ground station shortens: the step and the half second after it from a hover; take-off,
+hover, step and landing from the ground), what follows it (finding the log, fetching its
 stretch, cutting and measuring the dataset, drawing), and the fetch alone.
 
-``--json`` prints ``{"speedup", "runs", "key_to_drawn_s", "flight_s",
-"after_landing_s", "fetch_s", "fetched_bytes", "log_bytes", "each": [...]}`` with
+``--json`` prints ``{"speedup", "start", "runs", "key_to_drawn_s", "flight_s",
+"after_flight_s", "fetch_s", "fetched_bytes", "log_bytes", "each": [...]}`` with
 medians of the runs; ``--show`` prints the last screen to stderr.
 """
 
@@ -44,13 +47,34 @@ def _key(app, key: str) -> None:
     app.post_message(events.Key(key, key if len(key) == 1 else None))
 
 
-async def bench(speedup: float, repeat: int, show: bool) -> dict:
+async def _take_off(app, pilot) -> None:
+    """ALT_HOLD, arm at mid stick, climb to 4 m and hold there, with the flight keys."""
+    tm = app.vehicle.telemetry
+    for key, cond in (
+        ("2", lambda: tm.mode_name == "ALT_HOLD"),
+        ("h", lambda: True),
+        ("r", lambda: tm.armed),
+    ):
+        _key(app, key)
+        if not await _until(pilot, cond, 30):
+            raise SystemExit(f"take-off: {key} did nothing ({tm.mode_name})")
+    for _ in range(6):
+        _key(app, "w")
+    if not await _until(pilot, lambda: tm.altitude > 4.0, 60):
+        raise SystemExit(f"take-off: at {tm.altitude:.1f} m")
+    _key(app, "h")
+    await _until(pilot, lambda: abs(tm.climb) < 0.2, 20)
+
+
+async def bench(speedup: float, repeat: int, show: bool, hover: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="hexagcs-bench-") as tmp:
         app = HexaApp(speedup=speedup, state_dir=Path(tmp) / "vehicle")
         each = []
         async with app.run_test(size=SIZE) as pilot:
             if not await _until(pilot, lambda: app.vehicle is not None, 60):
                 raise SystemExit(f"no vehicle: {app.connection_state}")
+            if hover:
+                await _take_off(app, pilot)
             _key(app, "f6")
             await _until(pilot, lambda: isinstance(app.screen, TuningScreen), 10)
             screen = app.screen
@@ -70,7 +94,8 @@ async def bench(speedup: float, repeat: int, show: bool) -> dict:
                     {
                         "key_to_drawn_s": round(wall, 3),
                         "flight_s": round(s.flight_wall_s, 3),
-                        "after_landing_s": round(wall - s.flight_wall_s, 3),
+                        "after_flight_s": round(wall - s.flight_wall_s, 3),
+                        "from_hover": s.from_hover,
                         "fetch_s": round(s.fetch_s, 3),
                         "fetched_bytes": s.fetched_bytes,
                         "log_bytes": s.log_bytes,
@@ -93,8 +118,9 @@ async def bench(speedup: float, repeat: int, show: bool) -> dict:
 
     return {
         "speedup": speedup,
+        "start": "hover" if hover else "ground",
         "runs": repeat,
-        **{k: med(k) for k in ("key_to_drawn_s", "flight_s", "after_landing_s", "fetch_s")},
+        **{k: med(k) for k in ("key_to_drawn_s", "flight_s", "after_flight_s", "fetch_s")},
         "fetched_bytes": int(med("fetched_bytes")),
         "log_bytes": int(med("log_bytes")),
         "each": each,
@@ -105,10 +131,13 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--repeat", type=int, default=3)
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--hover", dest="hover", action="store_true", default=True)
+    start.add_argument("--ground", dest="hover", action="store_false")
     p.add_argument("--json", action="store_true")
     p.add_argument("--show", action="store_true", help="print the last screen to stderr")
     a = p.parse_args()
-    out = asyncio.run(bench(a.speedup, a.repeat, a.show))
+    out = asyncio.run(bench(a.speedup, a.repeat, a.show, a.hover))
     if a.json:
         print(json.dumps(out))
     else:

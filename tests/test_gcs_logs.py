@@ -102,7 +102,7 @@ def test_resume_after_interruption(sitl: LocalSitl, tmp_path: Path) -> None:
     assert out.read_bytes() == (sitl.logs_dir / "00000001.BIN").read_bytes()
 
 
-def test_flight_log_refused_while_armed_then_downloaded_and_erased(
+def test_flight_log_served_while_armed_then_downloaded_and_erased(
     sitl: LocalSitl, tmp_path: Path
 ) -> None:
     def hexagcs(*args: str) -> subprocess.CompletedProcess:
@@ -115,12 +115,23 @@ def test_flight_log_refused_while_armed_then_downloaded_and_erased(
         )
 
     async def armed(v: Vehicle):
+        delay = await v.param.get("DISARM_DELAY")
+        await v.param.set("DISARM_DELAY", 0)  # armed on the ground until disarmed
         await v.action.arm()  # starts log 2
         try:
+            # The log being written is listed and served, up to the request: it grows.
+            first = (await v.logs.list())[-1]
+            await v.telemetry.sleep(1.0, timeout=10.0)
+            later = (await v.logs.list())[-1]
+            assert v.telemetry.armed and first.id == later.id == 2
+            assert later.size > first.size > 0, (first, later)
+            got = await v.logs.fetch_range(later, 0, later.size)
+            assert got == (sitl.logs_dir / "00000002.BIN").read_bytes()[: later.size]
             with pytest.raises(RefusedError, match="disarm first"):
-                await v.logs.list()
+                await v.logs.erase()
         finally:
             await v.action.disarm()
+            await v.param.set("DISARM_DELAY", delay)
 
     run(sitl.address, armed)
     r = hexagcs("list", "--json")

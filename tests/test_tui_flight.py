@@ -10,7 +10,17 @@ from __future__ import annotations
 import math
 import time
 
-from test_tui_support import SIZE, address_of, connected, keys, run, screen_text, screenshot, until
+from test_tui_support import (
+    SIZE,
+    address_of,
+    connected,
+    hover_with_keys,
+    keys,
+    run,
+    screen_text,
+    screenshot,
+    until,
+)
 
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.flight import FlightScreen
@@ -57,16 +67,7 @@ def test_keyboard_flight(start_sitl, tmp_path):
             assert isinstance(app.screen, FlightScreen)
             v = app.vehicle
             tm = v.telemetry
-            assert await until(pilot, lambda: v.manual.running and v.manual.sent > 5)
-
-            await keys(pilot, "2")
-            assert await until(pilot, lambda: tm.mode_name == "ALT_HOLD", 10, tm)
-            await keys(pilot, "h", "r")
-            assert await until(pilot, lambda: tm.armed, 10, tm), list(tm.messages)[-3:]
-            await keys(pilot, *"wwwwww")
-            assert v.manual.sticks.throttle == 0.8
-            assert await until(pilot, lambda: tm.altitude > 1.5, 20, tm)
-            await keys(pilot, "h")
+            await hover_with_keys(pilot, app, 1.5)
 
             # Roll right: auto-repeat every 30 ms for a while. The sticks spring back on
             # the wall clock, 0.12 s after the last press; a loaded machine can stall

@@ -9,7 +9,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_tui_support import SIZE, address_of, connected, keys, screen_text, until
+from test_tui_support import (
+    SIZE,
+    address_of,
+    connected,
+    hover_with_keys,
+    keys,
+    screen_text,
+    until,
+)
 
 from hexagcs.autopilots.hexa_sitl import HexaSitl
 from hexagcs.campaigns.datasets import Window, write_datasets
@@ -62,7 +70,7 @@ async def _step_from_the_screen(app, tmp_path, timeout: float):
         step = screen.tests["roll"][-1]
         await pilot.pause(0.3)
         text = screen_text(app)
-        assert "#1 rise" in text and "overshoot" in text and "settling" in text, text
+        assert "#1 step rise" in text and "overshoot" in text and "settling" in text, text
         assert "roll rate step" in text, text
 
         # Another axis: its own list; back on roll the test is still listed.
@@ -71,7 +79,7 @@ async def _step_from_the_screen(app, tmp_path, timeout: float):
         assert "pitch: no step test yet" in screen_text(app)
         await keys(pilot, "left")
         await pilot.pause(0.2)
-        assert "#1 rise" in screen_text(app)
+        assert "#1 step rise" in screen_text(app)
 
         entry = await newest_log(app.vehicle)
         full = tmp_path / "full.bin"
@@ -120,3 +128,58 @@ def test_step_test_from_the_tuning_screen(start_sitl, tmp_path):
     assert 0.0 < step.metrics["rise_s"] < 1.0
     assert np.max(np.abs(np.degrees(step.ref))) > 15.0
     _same_as_the_full_log(step, full, entry, HexaSitl(), tmp_path)
+
+
+async def _from_the_hover(app, tmp_path, timeout: float):
+    """Take off with the keys (ALT_HOLD, climb, mid stick), then a roll step and a roll
+    doublet from the tuning screen; the log as served after them, while still armed."""
+    async with app.run_test(size=SIZE) as pilot:
+        await connected(pilot)
+        v = app.vehicle
+        tm = v.telemetry
+        await hover_with_keys(pilot, app, 3.0)
+        await keys(pilot, "f6")
+        assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+        screen = app.screen
+        assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
+        screen.tests_dir = tmp_path / "steps"
+        logs_before = len(await v.logs.list())
+        for key, n in (("t", 1), ("b", 2)):
+            await keys(pilot, key)
+            assert await until(pilot, lambda n=n: len(screen.tests["roll"]) == n, timeout, tm=tm), (
+                screen.result_text()
+            )
+            # Still hovering where it was, in the hover's mode, on the same log.
+            assert tm.armed and tm.mode_name == "ALT_HOLD" and tm.altitude > 2.0
+        await pilot.pause(0.3)
+        text = screen_text(app)
+        assert "#2 doublet rise" in text and "#1 step rise" in text and "peak ×" in text, text
+        assert "roll rate doublet" in text, text
+        entries = await v.logs.list()
+        assert len(entries) == logs_before and tm.armed
+        entry = entries[-1]
+        full = tmp_path / "full.bin"
+        await v.logs.download(entry.id, full, entry=entry, method="log")
+    return screen.tests["roll"], full, entry
+
+
+def test_step_and_doublet_from_a_hover_without_landing(start_sitl, tmp_path):
+    """From a hover the keys hold, ``t`` and ``b`` fly without a take-off or a landing,
+    and the stretch fetched while armed is the log's own."""
+    sitl = start_sitl(speedup=SPEEDUP)
+    app = HexaApp(address_of(sitl))
+    (step, doublet), full, entry = asyncio.run(_from_the_hover(app, tmp_path, 60))
+    assert step.from_hover and doublet.from_hover
+    assert step.kind == "step" and doublet.kind == "doublet"
+    assert 0.0 < step.metrics["rise_s"] < 1.0
+    assert 0.0 < doublet.metrics["rise_s"] < 1.0 and 0.5 < doublet.metrics["peak_ratio"] < 2.0
+    # the doublet's set-point reverses: both signs, each about the amplitude
+    assert np.degrees(doublet.ref.max()) > 15.0 and np.degrees(doublet.ref.min()) < -15.0
+    s0, s1 = step.window_us
+    got = dataflash.read(step.log_path, ["RATE"]).messages["RATE"]
+    want = dataflash.read(full, ["RATE"]).messages["RATE"]
+    inw = (want["TimeUS"] >= s0) & (want["TimeUS"] <= s1)
+    ing = (got["TimeUS"] >= s0) & (got["TimeUS"] <= s1)
+    assert inw.sum() == ing.sum() > 50
+    for col, v in want.items():
+        assert np.array_equal(v[inw], got[col][ing]), col

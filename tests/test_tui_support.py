@@ -122,6 +122,22 @@ async def connected(pilot: Pilot, timeout: float = 30.0) -> None:
     assert await until(pilot, lambda: "ATTITUDE" in tm.seen, 10.0)
 
 
+async def hover_with_keys(pilot: Pilot, app: App, above_m: float) -> None:
+    """Fly the connected vehicle up with the flight screen's keys: ALT_HOLD, arm at mid
+    stick, climb at 0.8 until above ``above_m``, then mid stick (which holds the height)."""
+    v = app.vehicle
+    tm = v.telemetry
+    assert await until(pilot, lambda: v.manual.running and v.manual.sent > 5)
+    await keys(pilot, "2")
+    assert await until(pilot, lambda: tm.mode_name == "ALT_HOLD", 10, tm)
+    await keys(pilot, "h", "r")
+    assert await until(pilot, lambda: tm.armed, 10, tm), list(tm.messages)[-3:]
+    await keys(pilot, *"wwwwww")
+    assert v.manual.sticks.throttle == 0.8
+    assert await until(pilot, lambda: tm.altitude > above_m, 30, tm)
+    await keys(pilot, "h")
+
+
 def address_of(sitl) -> str:
     """The address of a started ``hexa-sitl`` fixture, once it answers a heartbeat."""
     sitl.client().close()  # waits (with a time-out) for the first heartbeat

@@ -420,6 +420,9 @@ class Profile:
     log_suffix: ClassVar[str] = ".bin"
     #: Vehicle seconds its last log must stay the same size before it is downloaded.
     log_settle_s: ClassVar[float] = 0.0
+    #: It lists and serves the log it is writing while armed (else logs come down only
+    #: once it has disarmed: ArduPilot's AP_Logger answers "Disarm for log download").
+    log_served_armed: ClassVar[bool] = False
     #: Throttle stick (0…1) while arming.
     arm_throttle: ClassVar[float] = 0.0
     #: Telemetry to ask for: message id → rate (Hz of vehicle time).
@@ -576,6 +579,9 @@ class Profile:
     systemid_end_texts: ClassVar[tuple[str, ...]] = ("SystemID: stopped",)
     #: STATUSTEXT beginning that says it finished ("" where leaving the mode says it).
     systemid_finished_text: ClassVar[str] = ""
+    #: Modes that hold the altitude with the throttle stick at mid: a vehicle armed in one
+    #: of them in the air hovers (the tuning screen's step test flies from there).
+    hover_modes: ClassVar[tuple[str, ...]] = ("ALT_HOLD", "LOITER")
     #: Modes whose throttle stick is the throttle (no altitude hold).
     manual_throttle_modes: ClassVar[tuple[str, ...]] = ("STABILIZE", "ACRO")
 

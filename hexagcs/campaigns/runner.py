@@ -100,6 +100,10 @@ class Options:
     hover_task: Callable[[Runner], Awaitable[None]] | None = None
     # Download the flight's log after landing (the datasets come from it).
     download_log: bool = True
+    # Fly over this connection, already open (a ground station's own: the terminal UI's,
+    # whose ``udpin`` port a second connection could not bind), instead of opening one to
+    # ``address``; it is left open afterwards.
+    vehicle: Vehicle | None = None
 
 
 @dataclass
@@ -192,6 +196,16 @@ class Runner(PilotPath, LogSync):
     async def _connect(self) -> None:
         n = len(self.manifest.data["flights"]) + 1
         tlog = self.out / f"session{n}.tlog"
+        if self.opts.vehicle is not None:
+            self.vehicle = self.opts.vehicle
+            self.foreign = ForeignWatch(self.vehicle)
+            self.manifest.data["vehicle"] = {
+                "address": "the ground station's connection",
+                "speedup": None,
+                "system": self.vehicle.target_system,
+            }
+            self.flight = {"log": None, "tlog": None, "windows": [], "number": n}
+            return
         address = self.opts.address
         if address is None:
             seed = self.opts.seed if self.opts.seed is not None else self.mission.seed
@@ -212,7 +226,7 @@ class Runner(PilotPath, LogSync):
     async def _close(self) -> None:
         if self.foreign is not None:
             self.foreign.close()
-        if self.vehicle is not None:
+        if self.vehicle is not None and self.vehicle is not self.opts.vehicle:
             with contextlib.suppress(Exception):
                 await self.vehicle.close()
         if self.sitl is not None:
@@ -550,15 +564,16 @@ class Runner(PilotPath, LogSync):
         await v.manual.stop()
         await self._restore_params()
 
-    async def _restore_params(self) -> None:
+    async def _restore_params(self, in_air: bool = False) -> None:
         """Put the values in the manifest's ``restore`` back, on a vehicle on the ground.
 
         Each value leaves the record once the vehicle has confirmed it; what could not be
-        set stays there for the next try (``--resume``).
+        set stays there for the next try (``--resume``). ``in_air``: on a vehicle that
+        stays armed too (a manoeuvre flown from a hover that does not land after it).
         """
         pending = self.manifest.data.get("restore") or {}
         v = self.vehicle
-        if not pending or v is None or v.telemetry.armed:
+        if not pending or v is None or (v.telemetry.armed and not in_air):
             return
         # In two steps: parameters that hide others (SID_AXIS) last, once those are back.
         last = set(v.profile.restore_last)

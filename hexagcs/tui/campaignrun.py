@@ -1,10 +1,12 @@
 """Fly a campaign on the vehicle the UI is connected to.
 
-The campaign runner (:func:`hexagcs.campaigns.runner.run_campaign`) opens its own
-connection; :func:`fly_on_connected_vehicle` points it at the UI's vehicle (the local
-SITL's address, or the one the UI was given) and hands it the sticks: the UI's own RC
-override streamer stops for the flight, so two streams do not fight over the channels,
-and starts again, throttle at zero and sticks centred, once the runner is done.
+:func:`fly_on_connected_vehicle` runs the campaign runner
+(:func:`hexagcs.campaigns.runner.run_campaign`) over the UI's own connection
+(``Options.vehicle``): whatever the address (a local SITL, ``udpout:`` to a vehicle, or
+``udpin:`` where the vehicle speaks first and the port is the UI's), the flight goes
+where the UI's link goes. It hands the runner the sticks: the UI's own RC override
+streamer stops for the flight, so two streams do not fight over the channels, and starts
+again, throttle at zero and sticks centred, once the runner is done.
 """
 
 from __future__ import annotations
@@ -19,18 +21,6 @@ if TYPE_CHECKING:
     from hexagcs.campaigns.mission import Mission
     from hexagcs.campaigns.runner import CampaignResult, Progress
     from hexagcs.tui.app import HexaApp
-
-
-def vehicle_address(app: HexaApp) -> str:
-    """Address a second connection reaches the UI's vehicle at."""
-    vehicle = app.vehicle
-    if vehicle is None:
-        raise NoVehicleError("no vehicle connected")
-    if vehicle.sitl is not None:
-        return vehicle.sitl.address
-    if app.address is None:
-        raise NoVehicleError("the vehicle's address is unknown")
-    return app.address
 
 
 async def fly_on_connected_vehicle(
@@ -54,11 +44,15 @@ async def fly_on_connected_vehicle(
     """
     from hexagcs.campaigns.runner import Options, run_campaign
 
-    address = vehicle_address(app)
+    vehicle = app.vehicle
+    if vehicle is None:
+        raise NoVehicleError("no vehicle connected")
     await app.pause_rc()
     try:
         return await run_campaign(
-            mission, out_dir, Options(address=address, progress=progress, download_log=download_log)
+            mission,
+            out_dir,
+            Options(vehicle=vehicle, progress=progress, download_log=download_log),
         )
     finally:
         app.transmitter.centre(throttle=0.0)

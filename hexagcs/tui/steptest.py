@@ -1,15 +1,22 @@
-"""A rate step flown from the tuning screen, read from a stretch of the onboard log.
+"""A rate step or doublet flown from the tuning screen, read from a stretch of the
+onboard log.
 
-The flight is ``hexagcs verify``'s rate step (:func:`hexagcs.tune.autotune.verification_mission`
-without the doublet), flown by the campaign runner on the UI's vehicle
-(:func:`hexagcs.tui.campaignrun.fly_on_connected_vehicle`) with its abort bounds, but
-without downloading the log. Only the step's stretch of the newest log is fetched
-(:func:`fetch_stretch`): the head for its FMT records, the last kilobyte for its last
-time, and the bytes from shortly before the step to shortly after it (the landing that
-follows is most of the log), joined into a valid log
-(:func:`hexagcs.logfiles.dataflash.stitch`). Its dataset is cut at the vehicle's loop rate
-(:func:`hexagcs.campaigns.datasets.write_datasets`) and measured as the verification
-measures its steps (:func:`hexagcs.tune.autotune.step_from_dataset`).
+The flight is ``hexagcs verify``'s rate step or rate doublet
+(:func:`hexagcs.tune.autotune.verification_mission`), flown by the campaign runner over
+the UI's own connection with its abort bounds, but without downloading the log. From the
+ground (:func:`hexagcs.tui.campaignrun.fly_on_connected_vehicle`) it takes off, flies
+the manoeuvre and lands. From a hover the UI holds (armed in one of the profile's
+``hover_modes``: :class:`HoverFlight`) it flies the manoeuvre from there and stays in the
+air where the autopilot serves the log it is writing while armed
+(``log_served_armed``); elsewhere it lands before the log is read.
+
+Only the manoeuvre's stretch of the newest log is fetched (:func:`fetch_stretch`): the
+head for its FMT records, the last kilobyte for its last time, and the bytes from
+shortly before the manoeuvre to shortly after it, joined into a valid log
+(:func:`hexagcs.logfiles.dataflash.stitch`). Its dataset is cut at the vehicle's loop
+rate (:func:`hexagcs.campaigns.datasets.write_datasets`) and measured as the
+verification measures its steps (:func:`hexagcs.tune.autotune.step_from_dataset`; a
+doublet's first pulse as a step, and its peak over the amplitude).
 """
 
 from __future__ import annotations
@@ -24,10 +31,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hexagcs.campaigns.pilot import PILOT_RATE_HZ
+from hexagcs.campaigns.runner import KEEPALIVE_HZ, CampaignAborted, Runner
 from hexagcs.errors import HexaError, NoVehicleError
 from hexagcs.logfiles import dataflash
 
 if TYPE_CHECKING:
+    from hexagcs.campaigns.mission import Mission
     from hexagcs.campaigns.runner import Progress
     from hexagcs.logs import LogEntry, Logs
     from hexagcs.tui.app import HexaApp
@@ -43,6 +53,8 @@ AFTER_STEP_S = 0.5
 END_BYTES = 1024
 #: Log time (s) fetched beyond either end of the stretch the times foretell.
 SPARE_S = 0.5
+#: What ``t`` and ``b`` fly: the verification's manoeuvre of that signal.
+KINDS = {"step": "step_up", "doublet": "doublet"}
 
 
 class StepTestError(HexaError):
@@ -51,14 +63,15 @@ class StepTestError(HexaError):
 
 @dataclass
 class StepTest:
-    """One rate step as flown and logged.
+    """One rate step (or doublet: ``kind``) as flown and logged.
 
     ``t`` (s from the step's start), ``y`` (measured rate) and ``ref`` (its set-point),
     rad/s at the dataset's rate (the loop rate); ``metrics`` as
     :func:`~hexagcs.tune.autotune.step_from_dataset` gives them (rise_s, overshoot_pct,
     settling_s, peak_s, log_gap_s). ``wall_s``: from the start of the flight to the
     measured step, of which ``flight_wall_s`` the flight (take-off to disarmed) and
-    ``fetch_s`` the fetch of the log's stretch.
+    ``fetch_s`` the fetch of the log's stretch; ``from_hover``: flown from a hover,
+    without a take-off (and, where the log is served while armed, without a landing).
     """
 
     axis: str
@@ -75,6 +88,8 @@ class StepTest:
     window_us: tuple[int, int]
     wall_s: float = 0.0
     flight_wall_s: float = 0.0
+    kind: str = "step"
+    from_hover: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -145,18 +160,61 @@ async def newest_log(vehicle: Any) -> LogEntry:
     return max(entries, key=lambda e: e.id)
 
 
+def test_mission(axis: str, profile: Any, kind: str = "step") -> Mission:
+    """The verification's rate step (or doublet) on ``axis`` alone, as ``profile`` flies it."""
+    from hexagcs.tune.autotune import verification_mission
+
+    mission = verification_mission([axis], profile, doublets=kind == "doublet")
+    name = f"{axis}_{KINDS[kind]}"
+    return dataclasses.replace(
+        mission, manoeuvres=tuple(m for m in mission.manoeuvres if m.name == name)
+    )
+
+
+def hovering(vehicle: Any) -> bool:
+    """True when the vehicle is armed in the air in one of its profile's ``hover_modes``
+    (the modes that hold the altitude with the throttle stick at mid)."""
+    t = vehicle.telemetry
+    return t.armed and t.mode_name in vehicle.profile.hover_modes and t.altitude > 0.5
+
+
+def first_pulse_metrics(dataset: Path, out: Path) -> dict[str, float]:
+    """A doublet's first pulse measured as a step (up to the reversal of its set-point),
+    with ``peak_ratio``, its largest rate over its amplitude
+    (:func:`hexagcs.tune.autotune.doublet_from_dataset`)."""
+    from hexagcs.tune.autotune import doublet_from_dataset, step_from_dataset
+
+    z = np.load(dataset)
+    t, ref = z["t"], z["ref"]
+    amp = float(np.max(np.abs(ref)))
+    on = np.flatnonzero(np.abs(ref) > 0.5 * amp)
+    if on.size < 2:
+        return {}
+    sign = np.sign(ref[on[0]])
+    flipped = on[np.sign(ref[on]) != sign]
+    cut = int(flipped[0]) if flipped.size else len(t)
+    np.savez(out, **{k: z[k][:cut] if z[k].shape[:1] == t.shape else z[k] for k in z.files})
+    return {**step_from_dataset(out), **doublet_from_dataset(dataset)}
+
+
 async def measure_stretch(
-    vehicle: Any, manifest: dict[str, Any], mission: Any, axis: str, out_dir: Path
+    vehicle: Any,
+    manifest: dict[str, Any],
+    mission: Any,
+    axis: str,
+    out_dir: Path,
+    kind: str = "step",
 ) -> StepTest:
-    """Fetch the step's stretch of the newest log (:func:`fetch_stretch`), cut the step's
-    dataset at the loop rate and measure it; the campaign's ``manifest`` holds the step's
-    window and the vehicle's parameters."""
+    """Fetch the manoeuvre's stretch of the newest log (:func:`fetch_stretch`), cut its
+    dataset at the loop rate and measure it; the campaign's ``manifest`` holds the
+    manoeuvre's window and the vehicle's parameters."""
     from hexagcs.campaigns.datasets import Window, write_datasets
     from hexagcs.tune.autotune import step_from_dataset
 
     profile = vehicle.profile
     flight = manifest["flights"][-1]
-    win = next(w for w in flight["windows"] if w["manoeuvre"] == f"{axis}_step_up")
+    name = f"{axis}_{KINDS[kind]}"
+    win = next(w for w in flight["windows"] if w["manoeuvre"] == name)
     man = next(m for m in mission.manoeuvres if m.name == win["manoeuvre"])
     params = manifest.get("parameters", {})
     # one sample per loop run; a mission's dataset rate goes up to 400 Hz
@@ -181,15 +239,90 @@ async def measure_stretch(
     )
     dataset = out_dir / "datasets" / f"{man.name}.npz"
     if not dataset.exists():
-        raise StepTestError(f"{axis}: the log's stretch held no record of the step")
-    metrics = step_from_dataset(dataset)
+        raise StepTestError(f"{axis}: the log's stretch held no record of the {kind}")
+    if kind == "doublet":
+        metrics = first_pulse_metrics(dataset, out_dir / "first_pulse.npz")
+    else:
+        metrics = step_from_dataset(dataset)
     z = np.load(dataset)
     t = z["t"]
     return StepTest(
         axis=axis, t=t, y=z["y"], ref=z["ref"], metrics=metrics, rate_hz=rate_hz,
         fetched_bytes=fetched, log_bytes=entry.size, fetch_s=fetch_s, log_path=path,
-        dataset=dataset, window_us=(int(win["start_us"]), int(win["end_us"])),
+        dataset=dataset, window_us=(int(win["start_us"]), int(win["end_us"])), kind=kind,
     )  # fmt: skip
+
+
+class HoverFlight(Runner):
+    """The campaign runner's manoeuvres flown from a hover the ground station holds.
+
+    No take-off: the vehicle already hovers in an altitude-holding mode. As a campaign
+    does, it sets the mission's parameters and the profile's flight failsafe for the
+    flight, records what they replace in the manifest, holds the sticks (centred,
+    throttle at mid) and watches the abort bounds, which land the vehicle. After the
+    manoeuvres it lands (``land``) and restores the parameters on the ground, as a
+    campaign; otherwise it puts them back in the air and leaves the vehicle hovering.
+    """
+
+    async def fly_from_hover(self, land: bool) -> dict[str, Any]:
+        v = self.vehicle = self.opts.vehicle
+        t = v.telemetry
+        m = self.manifest
+        self.flight = {"log": None, "tlog": None, "windows": [], "number": 1}
+        m.data["flights"].append(self.flight)
+        m.data["status"] = "running"
+        self._report("reading parameters")
+        self.params = await v.param.fetch_all()
+        profile = v.profile
+        failsafe, _why = profile.flight_failsafe(self.params, self.path)
+        settings = {
+            **self.mission.params,
+            **profile.campaign_params(self.params, self.mission),
+            **failsafe,
+        }
+        changed = {n: x for n, x in settings.items() if self.params.get(n) != x}
+        pending = m.data.setdefault("restore", {})
+        for name in changed:
+            pending.setdefault(name, self.params[name])
+        m.save()
+        try:
+            if changed:
+                report = await v.param.upload(changed)
+                if not report.ok:
+                    raise report.error("hover: parameters not set")
+                self.params.update(changed)
+            m.data["parameters"] = dict(sorted(self.params.items()))
+            self.vehicle.manual.sticks.spring_s = None
+            self.release_sticks()
+            self._holding = self.path == "pilot"  # the pilot path holds position on the sticks
+            rate = PILOT_RATE_HZ if self.path == "pilot" else KEEPALIVE_HZ
+            v.manual.start(rate_hz=rate, vehicle_time=True, on_send=self._on_stick_send)
+            self._hover_mode = t.mode_name
+            self._t_arm = t.vehicle_time_s()
+            self.flight["armed_utc"] = round(time.time(), 1)
+            pos = t.position
+            self.start_ne = (pos.x, pos.y)
+            for man in self.mission.manoeuvres:
+                win = await (
+                    self._fly_onboard(man) if self.path == "onboard" else self._fly_pilot(man)
+                )
+                self.flight["windows"].append(
+                    {"manoeuvre": man.name, "start_us": win.start_us, "end_us": win.end_us}
+                )
+            # The log holds the stretch after the manoeuvre once the vehicle has flown it.
+            self._report("after the manoeuvre")
+            await self._sleep_vehicle(AFTER_STEP_S + SPARE_S, "after the manoeuvre")
+            if land:
+                await self._land()
+        except CampaignAborted as exc:
+            await self._abort(str(exc))
+            raise
+        finally:
+            if t.armed:
+                await self._restore_params(in_air=True)
+            m.data["status"] = "complete"
+            m.save()
+        return m.data
 
 
 async def fly_step(
@@ -197,22 +330,40 @@ async def fly_step(
     axis: str,
     out_dir: Path,
     progress: Callable[[Progress], None] | None = None,
+    kind: str = "step",
 ) -> StepTest:
-    """Fly ``hexagcs verify``'s rate step on ``axis`` of the UI's vehicle, from a hover in
+    """Fly ``hexagcs verify``'s rate step (or doublet) on ``axis`` of the UI's vehicle in
     the autopilot's rate mode as its profile flies it, and measure it from the end of the
-    log (:func:`measure_stretch`)."""
+    log (:func:`measure_stretch`). A vehicle that hovers flies it from there
+    (:class:`HoverFlight`); one on the ground takes off and lands."""
+    from hexagcs.campaigns.runner import Options
     from hexagcs.tui.campaignrun import fly_on_connected_vehicle
-    from hexagcs.tune.autotune import verification_mission
 
     vehicle = app.vehicle
     if vehicle is None:
         raise NoVehicleError("no vehicle connected")
     wall0 = time.monotonic()
-    mission = verification_mission([axis], vehicle.profile, doublets=False)
+    profile = vehicle.profile
+    mission = test_mission(axis, profile, kind)
     out_dir.mkdir(parents=True, exist_ok=True)
-    result = await fly_on_connected_vehicle(app, mission, out_dir, progress, download_log=False)
+    from_hover = hovering(vehicle)
+    if from_hover:
+        opts = Options(vehicle=vehicle, progress=progress, download_log=False)
+        await app.pause_rc()
+        try:
+            manifest = await HoverFlight(mission, out_dir, opts).fly_from_hover(
+                land=not profile.log_served_armed
+            )
+        finally:
+            # Mid stick holds the altitude in the hover modes; zero once landed.
+            app.transmitter.centre(throttle=0.5 if vehicle.telemetry.armed else 0.0)
+            app.resume_rc()
+    else:
+        result = await fly_on_connected_vehicle(app, mission, out_dir, progress, download_log=False)
+        manifest = result.manifest
     flown = time.monotonic()
-    step = await measure_stretch(app.vehicle, result.manifest, mission, axis, out_dir)
+    step = await measure_stretch(vehicle, manifest, mission, axis, out_dir, kind)
     step.wall_s = time.monotonic() - wall0
     step.flight_wall_s = flown - wall0
+    step.from_hover = from_hover
     return step

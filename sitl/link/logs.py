@@ -7,8 +7,14 @@ transfer that reaches the end on a whole chunk ends with a LOG_DATA of ``count``
 client knows it is complete. A further request for the same log while a transfer runs
 is served first (that is how a client fills the gaps left by lost packets) and the rest
 continues afterwards; a request for another log replaces the transfer. LOG_ERASE deletes
-every log; LOG_REQUEST_END stops the transfer. As in ArduPilot, all of these are refused
-while armed (a STATUSTEXT says so).
+every log; LOG_REQUEST_END stops the transfer.
+
+The log being written is listed and served too, armed or not: a list or a data request
+first hands the vehicle's buffered records to the file, so the entry's size and the
+bytes served reach up to the request, and the size grows between requests. Only
+LOG_ERASE is refused while armed (a STATUSTEXT says so). ArduPilot refuses all of these
+while armed; a ground station that fetches a stretch of the flight it is flying needs
+them.
 """
 
 from __future__ import annotations
@@ -64,17 +70,18 @@ class LogService:
             self.link.counters.wrong_target += 1
             return
         mid = m.get_msgId()
-        if self.link.vehicle.armed:
-            self.link.statustext("Log transfer refused: disarm first", mav.SEV_WARNING, peer)
-            self.stop(peer)
-            return
         if mid == M.MAVLINK_MSG_ID_LOG_REQUEST_LIST:
+            self.link.vehicle.flush_log()
             self._list(peer, m.start, m.end)
         elif mid == M.MAVLINK_MSG_ID_LOG_REQUEST_DATA:
+            self.link.vehicle.flush_log()
             self._request(peer, m.id, m.ofs, m.count)
         elif mid == M.MAVLINK_MSG_ID_LOG_REQUEST_END:
             self.stop(peer)
         elif mid == M.MAVLINK_MSG_ID_LOG_ERASE:
+            if self.link.vehicle.armed:
+                self.link.statustext("Log erase refused: disarm first", mav.SEV_WARNING, peer)
+                return
             self._erase()
 
     def _list(self, peer: Any, start: int, end: int) -> None:

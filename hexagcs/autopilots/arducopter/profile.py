@@ -94,6 +94,8 @@ class ArduCopter(Profile):
     # heartbeats; ArduCopter refuses to arm meanwhile ("Arm: GCS failsafe on").
     transient_arm_refusals = ("GCS failsafe on",)
     log_settle_s = 2.0
+    # AP_Logger ignores LOG_REQUEST_* while armed ("Disarm for log download").
+    log_served_armed = False
     # Its MAVFTP keeps one session, and burst reads on it ran at a tenth of the rate of
     # LOG_REQUEST_DATA (2 MB: 8 s against minutes); MAVFTP stays available on request.
     log_method = "log"

@@ -43,6 +43,8 @@ class HexaSitl(Profile):
     verify_rate_hz = 60.0
     verify_step_s = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
     verify_params = {"SID_RATE_ONLY": 1.0}
+    # The log being written is served while armed, up to the request (sitl/link/logs.py).
+    log_served_armed = True
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         # Its own slow position loop during the excitation (ArduCopter has none).

@@ -37,7 +37,7 @@ from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− nudge s step l lock Enter type t test ^U up ^R revert ^S save"
+HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet ^U up ^R rev ^S save"
 #: Step tests listed per axis.
 TESTS_KEPT = 3
 
@@ -56,7 +56,8 @@ class TuningScreen(HexaScreen):
         Binding("minus", "nudge(-1)", "−", show=False),
         Binding("s", "step", "Step", show=False),
         Binding("l", "lock", "Lock", show=False),
-        Binding("t", "step_test", "Test", show=False),
+        Binding("t", "step_test('step')", "Step", show=False),
+        Binding("b", "step_test('doublet')", "Doublet", show=False),
         Binding("enter", "type_value", "Type", show=False),
         Binding("ctrl+u", "upload", "Upload"),
         Binding("ctrl+r", "revert", "Revert"),
@@ -149,12 +150,14 @@ class TuningScreen(HexaScreen):
         tests = self.tests.get(self.axis, [])
         self.query_one("#tune-tests", Static).update(
             "\n".join(step_line(i, s) for i, s in reversed(list(enumerate(tests, 1))))
-            or f"{self.axis}: no step test yet (t flies one)"
+            or f"{self.axis}: no step test yet (t flies a step, b a doublet)"
         )
         plot = self.query_one(ResultPlot)
         if tests:
             s = tests[-1]
-            plot.show_flown(f"{s.axis} rate step, deg/s vs s ({s.rate_hz:g} Hz)", s.t, s.y, s.ref)
+            plot.show_flown(
+                f"{s.axis} rate {s.kind}, deg/s vs s ({s.rate_hz:g} Hz)", s.t, s.y, s.ref
+            )
         else:
             plot.show(None)
 
@@ -280,28 +283,30 @@ class TuningScreen(HexaScreen):
 
     # -- step test -----------------------------------------------------------------
 
-    def action_step_test(self) -> None:
+    def action_step_test(self, kind: str = "step") -> None:
         if self.busy:
             self.show_result("busy: wait for what runs to finish", "yellow")
             return
         if self.vehicle_or_say() is not None:
-            self._step_test(self.axis)
+            self._step_test(self.axis, kind)
 
     @work(group="tune-io", exclusive=True)
-    async def _step_test(self, axis: str) -> None:
-        from hexagcs.tui.steptest import fly_step
+    async def _step_test(self, axis: str, kind: str = "step") -> None:
+        from hexagcs.tui.steptest import fly_step, hovering
 
         self.busy = True
+        what = f"{axis} {kind} test"
         try:
             if self.tests_dir is None:
                 self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
             out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
-            self.show_result(f"{axis} step test: taking off…")
+            start = "from the hover" if hovering(self.hexa.vehicle) else "taking off"
+            self.show_result(f"{what}: {start}…")
 
             def progress(p) -> None:
-                self.show_result(f"{axis} step test: {p.phase} {p.manoeuvre}".rstrip())
+                self.show_result(f"{what}: {p.phase} {p.manoeuvre}".rstrip())
 
-            step = await fly_step(self.app, axis, out, progress)
+            step = await fly_step(self.app, axis, out, progress, kind)
             self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
             self.redraw()
             self.show_result(
@@ -310,7 +315,7 @@ class TuningScreen(HexaScreen):
                 "green",
             )
         except HexaError as exc:
-            self.show_result(f"✗ {axis} step test: {exc}", "bold red")
+            self.show_result(f"✗ {what}: {exc}", "bold red")
         finally:
             self.busy = False
 
@@ -358,7 +363,10 @@ def step_line(n: int, step: Any) -> str:
             return "none"
         return f"{x:{fmt}} {unit}" if math.isfinite(x) else "–"
 
+    kind = getattr(step, "kind", "step")
+    peak = f"  peak ×{num('peak_ratio', '.2f', '')}".rstrip() if kind == "doublet" else ""
     return (
-        f"#{n} rise {num('rise_s', '.3f', 's')}  overshoot {num('overshoot_pct', '.1f', '%')}  "
-        f"settling {num('settling_s', '.3f', 's')}"
+        f"#{n} {kind} rise {num('rise_s', '.3f', 's')}  "
+        f"overshoot {num('overshoot_pct', '.1f', '%')}  "
+        f"settling {num('settling_s', '.3f', 's')}{peak}"
     )

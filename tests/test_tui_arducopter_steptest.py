@@ -1,0 +1,49 @@
+"""The tuning screen's step test on a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``), which
+speaks first to the ground station's ``udpin`` port: the flight goes over the UI's own
+connection (a second one could not bind that port), and the step is read from the
+stretch of ArduCopter's log fetched after the landing (it serves no log while armed)."""
+
+from __future__ import annotations
+
+import numpy as np
+from arducopter import MANUAL_THROTTLE_SPEEDUP
+from test_tui_support import SIZE, connected, keys, run, screen_text, until
+
+from hexagcs.autopilots.arducopter import ArduCopter
+from hexagcs.tui.app import HexaApp
+from hexagcs.tui.screens.tuning import TuningScreen
+
+
+def test_step_test_on_arducopter_over_the_uis_connection(start_arducopter, tmp_path):
+    sitl = start_arducopter(speedup=MANUAL_THROTTLE_SPEEDUP)  # the steps fly in ACRO
+    assert sitl.address.startswith("udpin:")
+    app = HexaApp(sitl.address)
+    got = {}
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            v = app.vehicle
+            assert isinstance(v.profile, ArduCopter) and not v.profile.log_served_armed
+            await keys(pilot, "f6")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            screen = app.screen
+            assert await until(pilot, lambda: screen.table is not None, 60), screen_text(app)
+            screen.tests_dir = tmp_path / "steps"
+            await keys(pilot, "t")
+            assert await until(pilot, lambda: screen.tests["roll"], 120, tm=v.telemetry), (
+                screen.result_text()
+            )
+            await pilot.pause(0.3)
+            assert "#1 step rise" in screen_text(app)
+            got["step"] = screen.tests["roll"][-1]
+            got["armed"] = v.telemetry.armed
+            got["linked"] = app.vehicle is v  # the UI kept its connection throughout
+
+    run(body())
+    step = got["step"]
+    assert got["linked"] and not got["armed"] and not step.from_hover
+    assert 0.0 < step.metrics["rise_s"] < 1.0, step.metrics
+    assert np.max(np.abs(np.degrees(step.ref))) > 15.0
+    assert step.rate_hz >= 300  # ArduCopter's RATE records at its loop rate
+    assert step.fetched_bytes < step.log_bytes
