@@ -10,6 +10,7 @@ from arducopter import MANUAL_THROTTLE_SPEEDUP
 from test_tui_support import SIZE, connected, keys, run, screen_text, until
 
 from hexagcs.autopilots.arducopter import ArduCopter
+from hexagcs.logfiles import dataflash
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.tuning import TuningScreen
 
@@ -46,4 +47,8 @@ def test_step_test_on_arducopter_over_the_uis_connection(start_arducopter, tmp_p
     assert 0.0 < step.metrics["rise_s"] < 1.0, step.metrics
     assert np.max(np.abs(np.degrees(step.ref))) > 15.0
     assert step.rate_hz >= 300  # ArduCopter's RATE records at its loop rate
-    assert step.fetched_bytes < step.log_bytes
+    # The stretch holds the loop-rate records of the whole step window.
+    s0, s1 = step.window_us
+    rate = dataflash.read(step.log_path, ["RATE"]).messages["RATE"]["TimeUS"]
+    assert rate.min() <= s0 and rate.max() >= s1
+    assert len(rate[(rate >= s0) & (rate <= s1)]) > 0.9 * (s1 - s0) * 1e-6 * step.rate_hz

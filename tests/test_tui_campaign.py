@@ -20,6 +20,7 @@ from test_tui_support import (
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.campaign import CampaignScreen, find_missions
 from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
+from hexagcs.tui.screens.tuning import TuningScreen
 from hexagcs.tui.tuning import parse_design
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -151,6 +152,23 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: screen.m == 2.0, 5)
             assert screen.pole == complex(-2, 4)
             assert screen.results[0].kp != kp_before and screen.results[0].gains
+
+            # Handed over to the tuning screen: the design's gains shown there, not yet on
+            # the vehicle, and the design's step drawn.
+            await keys(pilot, "ctrl+g")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            tuning = app.screen
+            proposed = screen.results[0].gains
+            assert await until(pilot, lambda: "roll" in tuning.designs, 30), screen_text(app)
+            assert tuning.table.pending() == {
+                n: x for n, x in proposed.items() if tuning.table.by_name(n) is not None
+            }
+            assert "ATC_RAT_RLL_P" in tuning.table.pending()
+            await pilot.pause(0.3)
+            text = screen_text(app)
+            assert "campaign design loaded for roll" in text and "rate step" in text, text
+            await keys(pilot, "f5")
+            assert await until(pilot, lambda: app.screen is screen, 5)
 
             await keys(pilot, "ctrl+u")
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)

@@ -98,6 +98,8 @@ class HexaApp(App):
     ) -> None:
         super().__init__()
         self.address = address
+        # Designs the campaign screen hands over to the tuning screen (Ctrl+G there).
+        self.proposed: list | None = None
         self.speedup = speedup
         self.state_dir = state_dir
         self.missions_dir = Path(missions_dir) if missions_dir is not None else Path("missions")

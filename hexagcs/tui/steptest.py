@@ -100,9 +100,12 @@ async def fetch_stretch(
     formats of its start, as a valid DataFlash log, and the bytes fetched for it.
 
     The head (:data:`HEAD_BYTES`) gives the formats and the log's first time, its last
-    :data:`END_BYTES` its last time: a log written at a steady rate holds the stretch
-    about where the times foretell, with :data:`SPARE_S` either side. A stretch that
-    starts too late or ends too early is extended that way, twice as far each time.
+    :data:`END_BYTES` its last time. The stretch is looked for where those times put it,
+    with :data:`SPARE_S` of log either side; every fetch adds its first and last times to
+    what is known of where each time lies, so that a log written at an unsteady rate
+    (ArduCopter logs slowly until it arms) is found in a few fetches: a stretch that
+    starts too late or ends too early is extended by what the log around it foretells,
+    and one that missed altogether is fetched again where the times now put it.
     ``needs``: messages whose FMT must be in the result (the head is fetched further
     until they are).
     """
@@ -114,15 +117,20 @@ async def fetch_stretch(
     _, t_first, _ = dataflash.stitch(b"", head)
     _, _, t_last = dataflash.stitch(head, end)
     if not (math.isfinite(t_first) and math.isfinite(t_last)) or t_last <= t_first:
-        t_first, t_last, per_s = since_s, until_s, float(size)  # no clue: all of it
-    else:
-        per_s = (size - head_end) / (t_last - t_first)
-    step = max(int(SPARE_S * per_s), 1)
+        t_first, t_last = since_s, until_s  # no clue: all of it
+    known = [(head_end, t_first), (size, t_last)]  # (offset, log time) pairs
 
     def offset(t: float) -> int:
-        return min(max(int(head_end + (t - t_first) * per_s), head_end), size)
+        pts = sorted(known)
+        times = np.maximum.accumulate([p[1] for p in pts])
+        return int(np.interp(t, times, [p[0] for p in pts]))
 
-    lo, hi = max(offset(since_s) - step, head_end), min(offset(until_s) + step, size)
+    def spare(t: float) -> int:
+        """Bytes of :data:`SPARE_S` of log around time ``t``, as far as it is known."""
+        return max(offset(t + SPARE_S / 2) - offset(t - SPARE_S / 2), END_BYTES)
+
+    lo = max(offset(since_s) - spare(since_s), head_end)
+    hi = min(offset(until_s) + spare(until_s), size)
     mid = await logs.fetch_range(entry, lo, hi)
     fetched += hi - lo
     while True:
@@ -133,19 +141,30 @@ async def fetch_stretch(
             head += await logs.fetch_range(entry, head_end, grown)
             fetched += grown - head_end
             head_end = grown
+            continue
+        if math.isfinite(t0) and math.isfinite(t1):
+            known += [(lo, t0), (hi, t1)]
+        if (t0 > until_s and lo > head_end) or (t1 < since_s and hi < size):
+            # Missed altogether: where the times now put it.
+            lo = min(
+                max(offset(since_s) - spare(since_s), head_end), lo - 1 if t0 > until_s else size
+            )
+            hi = max(min(offset(until_s) + spare(until_s), size), lo + 1)
+            mid = await logs.fetch_range(entry, lo, hi)
+            fetched += hi - lo
         elif t0 > since_s and lo > head_end:
-            earlier = max(lo - step, head_end)
+            earlier = min(max(offset(since_s) - spare(since_s), head_end), lo - END_BYTES)
+            earlier = max(earlier, head_end)
             mid = await logs.fetch_range(entry, earlier, lo) + mid
             fetched += lo - earlier
             lo = earlier
         elif t1 < until_s and hi < size:
-            later = min(hi + step, size)
+            later = min(max(offset(until_s) + spare(until_s), hi + END_BYTES), size)
             mid += await logs.fetch_range(entry, hi, later)
             fetched += later - hi
             hi = later
         else:
             return log, fetched
-        step *= 2
 
 
 async def newest_log(vehicle: Any) -> LogEntry:

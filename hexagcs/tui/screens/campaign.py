@@ -78,6 +78,7 @@ class CampaignScreen(HexaScreen):
         Binding("p", "design", "Pole", show=False),
         Binding("v", "toggle_plot", "Plot", show=False),
         Binding("ctrl+u", "upload", "Upload"),
+        Binding("ctrl+g", "to_tuning", "To F6", show=False),
         Binding("ctrl+o", "open", "Open dir", show=False),
     ]
 
@@ -352,6 +353,16 @@ class CampaignScreen(HexaScreen):
         )
 
     # -- upload --------------------------------------------------------------------
+
+    def action_to_tuning(self) -> None:
+        """Hand the designs over to the tuning screen: their gains shown there as the
+        values to upload, each design's step drawn beside the steps flown there."""
+        tuned = [r for r in self.results if r.params]
+        if not tuned:
+            self.show_result("nothing to hand over: no axis tuned yet (Ctrl+T)", "yellow")
+            return
+        self.hexa.proposed = tuned
+        self.app.switch_mode("tuning")
 
     def action_upload(self) -> None:
         gains = all_gains(self.results)

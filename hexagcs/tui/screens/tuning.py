@@ -74,6 +74,8 @@ class TuningScreen(HexaScreen):
         self._loading = False
         self.tests: dict[str, list[Any]] = {a: [] for a in AXES}  # newest last
         self.tests_dir: Path | None = None
+        # Designs handed over by the campaign screen (axis → AxisTune), once applied.
+        self.designs: dict[str, Any] = {}
 
     def compose(self) -> ComposeResult:
         yield LinkStatus(id="status")
@@ -90,6 +92,32 @@ class TuningScreen(HexaScreen):
         if self.table is None and not self._loading and self.hexa.vehicle is not None:
             self._loading = True
             self._open(self.hexa.vehicle)
+        if self.table is not None and getattr(self.hexa, "proposed", None):
+            self.propose(self.hexa.proposed)
+            self.hexa.proposed = None
+
+    def propose(self, results: list[Any]) -> None:
+        """Show the gains of a campaign's designs (:class:`hexagcs.tune.design.AxisTune`)
+        as the values to upload, and keep each design to draw beside the flown steps."""
+        moved = []
+        for r in results:
+            if not r.params:
+                continue
+            self.designs[r.axis] = r
+            for name, value in r.params.items():
+                g = self.table.by_name(name)
+                if g is not None and math.isfinite(value) and value >= 0.0:
+                    g.value = float(value)
+                    moved.append(g)
+        if results and results[0].axis in AXES:
+            self.axis = results[0].axis
+        self.redraw()
+        axes = ", ".join(self.designs) or "none"
+        self.show_result(
+            f"campaign design loaded for {axes}: {len(moved)} gains shown, not uploaded "
+            "(Ctrl+U uploads, t flies a step with them)",
+            "green" if moved else "yellow",
+        )
 
     # -- opening -------------------------------------------------------------------
 
@@ -153,11 +181,21 @@ class TuningScreen(HexaScreen):
             or f"{self.axis}: no step test yet (t flies a step, b a doublet)"
         )
         plot = self.query_one(ResultPlot)
+        design = self.designs.get(self.axis)
         if tests:
             s = tests[-1]
+            predicted = {}
+            if design is not None and design.closed_loop:
+                from hexagcs.tune.advice import design_response
+
+                # The design flown on the same set-point, from the rate it started at.
+                predicted["design"] = design_response(design.closed_loop, s.t, s.ref, s.y[0])
             plot.show_flown(
-                f"{s.axis} rate {s.kind}, deg/s vs s ({s.rate_hz:g} Hz)", s.t, s.y, s.ref
-            )
+                f"{s.axis} rate {s.kind}, deg/s vs s ({s.rate_hz:g} Hz)",
+                s.t, s.y, s.ref, predicted,
+            )  # fmt: skip
+        elif design is not None:
+            plot.show(design, "step")  # the design's step, designed and as it will fly
         else:
             plot.show(None)
 

@@ -59,9 +59,17 @@ class ResultPlot(PlotextPlot):
                 plt.title(f"{r.axis}: {r.error or (r.warnings[-1] if r.warnings else 'no design')}")
         self.refresh()
 
-    def show_flown(self, title: str, t: np.ndarray, y: np.ndarray, ref: np.ndarray) -> None:
+    def show_flown(
+        self,
+        title: str,
+        t: np.ndarray,
+        y: np.ndarray,
+        ref: np.ndarray,
+        predicted: dict[str, np.ndarray] | None = None,
+    ) -> None:
         """Draw a flown step: the measured rate ``y`` beside its set-point ``ref`` (rad/s,
-        shown in deg/s) against ``t`` (s)."""
+        shown in deg/s) against ``t`` (s), and ``predicted`` responses to the same
+        set-point (label → rad/s), such as a design's."""
         self.result = None
         self.kind = "flown"
         plt = self.plt
@@ -72,5 +80,8 @@ class ResultPlot(PlotextPlot):
         _, rr = thin_array(t, np.degrees(ref), most)
         plt.plot(tt, rr, color="orange", marker="braille", label="set-point")
         plt.plot(tt, yy, color="cyan", marker="braille", label="measured")
+        for label, yp in (predicted or {}).items():
+            _, pp = thin_array(t, np.degrees(yp), most)
+            plt.plot(tt, pp, color="green", marker="braille", label=label)
         plt.title(title)
         self.refresh()
