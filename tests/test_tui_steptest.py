@@ -29,6 +29,10 @@ from hexagcs.tui.steptest import newest_log
 from hexagcs.tune.autotune import verification_mission
 
 SPEEDUP = 5
+#: For flying with the keys: the UI streams its sticks in wall time, and the vehicle's
+#: radio failsafe (RC_OVERRIDE_TIME, 3 s of vehicle time) lands it when they stop; at 5x
+#: a stall of 0.6 s of a loaded UI process is enough, at 2x it takes 1.5 s.
+SPEEDUP_KEYS = 2
 
 
 def test_stitch_keeps_the_records_of_a_stretch(tmp_path):
@@ -150,7 +154,8 @@ async def _from_the_hover(app, tmp_path, timeout: float):
                 screen.result_text()
             )
             # Still hovering where it was, in the hover's mode, on the same log.
-            assert tm.armed and tm.mode_name == "ALT_HOLD" and tm.altitude > 2.0
+            said = [x.text for x in list(tm.messages)[-6:]]
+            assert tm.armed and tm.mode_name == "ALT_HOLD" and tm.altitude > 2.0, said
         await pilot.pause(0.3)
         text = screen_text(app)
         assert "#2 doublet rise" in text and "#1 step rise" in text and "peak ×" in text, text
@@ -166,7 +171,7 @@ async def _from_the_hover(app, tmp_path, timeout: float):
 def test_step_and_doublet_from_a_hover_without_landing(start_sitl, tmp_path):
     """From a hover the keys hold, ``t`` and ``b`` fly without a take-off or a landing,
     and the stretch fetched while armed is the log's own."""
-    sitl = start_sitl(speedup=SPEEDUP)
+    sitl = start_sitl(speedup=SPEEDUP_KEYS)
     app = HexaApp(address_of(sitl))
     (step, doublet), full, entry = asyncio.run(_from_the_hover(app, tmp_path, 60))
     assert step.from_hover and doublet.from_hover

@@ -21,7 +21,9 @@ doublet's first pulse as a step, and its peak over the amplitude).
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -31,8 +33,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hexagcs.campaigns.pilot import PILOT_RATE_HZ
-from hexagcs.campaigns.runner import KEEPALIVE_HZ, CampaignAborted, Runner
+from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB
+from hexagcs.campaigns.runner import KEEPALIVE_HZ, SETTLE_MAX_S, CampaignAborted, Runner
 from hexagcs.errors import HexaError, NoVehicleError
 from hexagcs.logfiles import dataflash
 
@@ -114,8 +116,9 @@ async def fetch_stretch(
     head = await logs.fetch_range(entry, 0, head_end)
     end = await logs.fetch_range(entry, max(size - END_BYTES, head_end), size)
     fetched = len(head) + len(end)
-    _, t_first, _ = dataflash.stitch(b"", head)
-    _, _, t_last = dataflash.stitch(head, end)
+    stitch = functools.partial(asyncio.to_thread, dataflash.stitch)  # off the event loop
+    _, t_first, _ = await stitch(b"", head)
+    _, _, t_last = await stitch(head, end)
     if not (math.isfinite(t_first) and math.isfinite(t_last)) or t_last <= t_first:
         t_first, t_last = since_s, until_s  # no clue: all of it
     known = [(head_end, t_first), (size, t_last)]  # (offset, log time) pairs
@@ -134,7 +137,7 @@ async def fetch_stretch(
     mid = await logs.fetch_range(entry, lo, hi)
     fetched += hi - lo
     while True:
-        log, t0, t1 = dataflash.stitch(head, mid)
+        log, t0, t1 = await stitch(head, mid)
         missing = [m for m in needs if m not in dataflash.format_names(log)]
         if missing and head_end < lo:
             grown = min(2 * head_end, lo)
@@ -251,18 +254,22 @@ async def measure_stretch(
     )
     fetch_s = time.monotonic() - t0
     path = out_dir / "stretch.bin"
-    path.write_bytes(log)
     window = Window(man, int(win["start_us"]), int(win["end_us"]))
-    write_datasets(
-        path, [window], mission, out_dir / "datasets", profile.output_limit(params), signals
-    )
-    dataset = out_dir / "datasets" / f"{man.name}.npz"
-    if not dataset.exists():
-        raise StepTestError(f"{axis}: the log's stretch held no record of the {kind}")
-    if kind == "doublet":
-        metrics = first_pulse_metrics(dataset, out_dir / "first_pulse.npz")
-    else:
-        metrics = step_from_dataset(dataset)
+    limit = profile.output_limit(params)
+
+    def cut_and_measure() -> tuple[Path, dict[str, float]]:
+        # Off the event loop: the UI keeps streaming its sticks and heartbeat meanwhile,
+        # which a vehicle hovering on an RC override timeout of its own depends on.
+        path.write_bytes(log)
+        write_datasets(path, [window], mission, out_dir / "datasets", limit, signals)
+        dataset = out_dir / "datasets" / f"{man.name}.npz"
+        if not dataset.exists():
+            raise StepTestError(f"{axis}: the log's stretch held no record of the {kind}")
+        if kind == "doublet":
+            return dataset, first_pulse_metrics(dataset, out_dir / "first_pulse.npz")
+        return dataset, step_from_dataset(dataset)
+
+    dataset, metrics = await asyncio.to_thread(cut_and_measure)
     z = np.load(dataset)
     t = z["t"]
     return StepTest(
@@ -321,6 +328,17 @@ class HoverFlight(Runner):
             self.flight["armed_utc"] = round(time.time(), 1)
             pos = t.position
             self.start_ne = (pos.x, pos.y)
+            # A hover the keys just reached may still brake its climb: a step flown on
+            # that throttle transient is not the rate loop's alone.
+            self._report("settle")
+            end = t.vehicle_time_s() + SETTLE_MAX_S
+            await self._watch(
+                lambda: abs(t.climb) < SETTLED_CLIMB or t.vehicle_time_s() >= end,
+                SETTLE_MAX_S,
+                "settle",
+            )
+            if self.path == "pilot":
+                await self._await_steady()
             for man in self.mission.manoeuvres:
                 win = await (
                     self._fly_onboard(man) if self.path == "onboard" else self._fly_pilot(man)
@@ -374,7 +392,9 @@ async def fly_step(
                 land=not profile.log_served_armed
             )
         finally:
-            # Mid stick holds the altitude in the hover modes; zero once landed.
+            # The keys have the sticks again: mid stick holds the altitude in the hover
+            # modes; zero once landed.
+            await vehicle.manual.stop(release=False)
             app.transmitter.centre(throttle=0.5 if vehicle.telemetry.armed else 0.0)
             app.resume_rc()
     else:
