@@ -135,7 +135,11 @@ async def hover_with_keys(pilot: Pilot, app: App, above_m: float) -> None:
     await keys(pilot, *"wwwwww")
     assert v.manual.sticks.throttle == 0.8
     assert await until(pilot, lambda: tm.altitude > above_m, 30, tm), (
-        tm.armed, tm.mode_name, tm.altitude, tm.rc_channels[:4], list(tm.messages)[-3:]
+        tm.armed,
+        tm.mode_name,
+        tm.altitude,
+        tm.rc_channels[:4],
+        list(tm.messages)[-3:],
     )
     await keys(pilot, "h")
 
