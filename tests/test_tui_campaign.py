@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from test_tui_support import (
     SIZE,
     address_of,
@@ -167,6 +168,20 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             await pilot.pause(0.3)
             text = screen_text(app)
             assert "campaign design loaded for roll" in text and "rate step" in text, text
+            # A step flown with the vehicle's gains, drawn beside what the design and the
+            # model with the gains shown (the design's, not uploaded) foretell for it.
+            tuning.tests_dir = tmp_path / "steps"
+            await keys(pilot, "t")
+            assert await until(pilot, lambda: tuning.tests["roll"], 60, tm), tuning.result_text()
+            flown = tuning.tests["roll"][-1]
+            design = tuning.designs["roll"]
+            pred = tuning.predictions(flown, design)
+            assert set(pred) == {"design", "model, gains shown"}, pred
+            # The model flown with the design's gains is the design's check as flown.
+            size = float(np.median(flown.ref[np.abs(flown.ref) > 0.1])) - flown.y[0]
+            as_checked = np.interp(flown.t, design.check.t, design.check.y_flown)
+            got = (pred["model, gains shown"] - flown.y[0]) / size
+            assert np.max(np.abs(got - as_checked)) < 0.05, np.max(np.abs(got - as_checked))
             await keys(pilot, "f5")
             assert await until(pilot, lambda: app.screen is screen, 5)
 

@@ -219,6 +219,42 @@ def first_pulse_metrics(dataset: Path, out: Path) -> dict[str, float]:
     return {**step_from_dataset(out), **doublet_from_dataset(dataset)}
 
 
+def model_step(
+    design: Any, profile: Any, params: dict[str, float], t: np.ndarray, ref: np.ndarray, y0: float
+) -> np.ndarray | None:
+    """The identified model of a design (:class:`hexagcs.tune.design.AxisTune`) flown
+    with the gains ``params`` (the vehicle's parameters with the values shown) on a rate
+    step of the flown set-point ``ref`` from the rate ``y0``, at the times ``t``; None
+    where the profile has no controller for those parameters.
+
+    The controller is the one the vehicle flies for those parameters (the profile's
+    ``flown_controller``, or hexa-sitl's PID (4.5) of its gains directly), stepped by
+    :func:`hexagcs.tune.controllers.base.simulate_step` against the model.
+    """
+    from hexagcs.continuous import ContinuousModel
+    from hexagcs.errors import UnsupportedError
+    from hexagcs.tune.controllers.base import simulate_step
+
+    lm = profile.loop_model()
+    if lm is None or not design.plant or len(t) < 2:
+        return None
+    axis = design.axis
+    try:
+        ctl = lm.flown_controller(params, axis)
+    except UnsupportedError:
+        names = profile.rate_gain_names(axis)
+        try:
+            gains = [params[names.p], params[names.i], params[names.d]]
+            ctl = lm.loop_controller(*gains, profile.tuning_loop(params))
+        except (KeyError, UnsupportedError):
+            return None
+    on = np.abs(ref) > 0.5 * np.max(np.abs(ref))
+    amplitude = float(np.median(ref[on])) - y0 if on.any() else 0.0
+    plant = ContinuousModel.from_dict(design.plant)
+    tf, yf, _ = simulate_step(plant, ctl, amplitude, float(t[-1] - t[0]))
+    return y0 + np.interp(t - t[0], tf, yf)
+
+
 async def measure_stretch(
     vehicle: Any,
     manifest: dict[str, Any],

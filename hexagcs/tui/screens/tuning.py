@@ -184,12 +184,7 @@ class TuningScreen(HexaScreen):
         design = self.designs.get(self.axis)
         if tests:
             s = tests[-1]
-            predicted = {}
-            if design is not None and design.closed_loop:
-                from hexagcs.tune.advice import design_response
-
-                # The design flown on the same set-point, from the rate it started at.
-                predicted["design"] = design_response(design.closed_loop, s.t, s.ref, s.y[0])
+            predicted = self.predictions(s, design)
             plot.show_flown(
                 f"{s.axis} rate {s.kind}, deg/s vs s ({s.rate_hz:g} Hz)",
                 s.t, s.y, s.ref, predicted,
@@ -198,6 +193,31 @@ class TuningScreen(HexaScreen):
             plot.show(design, "step")  # the design's step, designed and as it will fly
         else:
             plot.show(None)
+
+    def predictions(self, s: Any, design: Any) -> dict[str, Any]:
+        """What a handed-over design foretells for the flown test ``s``: the design's own
+        closed loop on the same set-point, and (for a step) its identified model flown
+        with the gains shown now, so a nudge shows its effect before it flies."""
+        if design is None:
+            return {}
+        from hexagcs.tui.steptest import model_step
+        from hexagcs.tune.advice import design_response
+
+        out = {}
+        if design.closed_loop:
+            # From the rate the vehicle had when the set-point moved.
+            out["design"] = design_response(design.closed_loop, s.t, s.ref, s.y[0])
+        if s.kind == "step" and self.table is not None and self.hexa.vehicle is not None:
+            v = self.hexa.vehicle
+            params = {**v.param.values(), **self.table.values()}
+            try:
+                y = model_step(design, v.profile, params, s.t, s.ref, float(s.y[0]))
+            except (HexaError, ValueError) as exc:
+                self.hexa.note(f"{s.axis}: no model prediction: {exc}", 4)
+                y = None
+            if y is not None:
+                out["model, gains shown"] = y
+        return out
 
     # -- keys ----------------------------------------------------------------------
 

@@ -80,8 +80,9 @@ class ResultPlot(PlotextPlot):
         _, rr = thin_array(t, np.degrees(ref), most)
         plt.plot(tt, rr, color="orange", marker="braille", label="set-point")
         plt.plot(tt, yy, color="cyan", marker="braille", label="measured")
-        for label, yp in (predicted or {}).items():
+        colors = ("green", "magenta")
+        for (label, yp), color in zip((predicted or {}).items(), colors, strict=False):
             _, pp = thin_array(t, np.degrees(yp), most)
-            plt.plot(tt, pp, color="green", marker="braille", label=label)
+            plt.plot(tt, pp, color=color, marker="braille", label=label)
         plt.title(title)
         self.refresh()
