@@ -29,10 +29,10 @@ at mid or less (h), where the throttle stick holds altitude.
 [b]Campaign[/b]   Enter flies the mission (after a confirmation), Ctrl+X
            aborts and lands, Ctrl+T identifies and tunes, v plot,
            p pole λ and m, Ctrl+U uploads the gains (confirmed),
-           Ctrl+O opens a campaign directory
+           Ctrl+O opens a campaign directory, Ctrl+G designs to F6
 [b]Tuning[/b]     ←→ axis, ↑↓ gain, + − nudge by the step, s step size,
            l lock roll and pitch, Enter types a value, Ctrl+U uploads
-           and reads back, Ctrl+R reverts, Ctrl+S saves a .param file
+           and reads back, Ctrl+R reverts, Ctrl+S saves, t step, b doublet
 F8 saves the screen as SVG (and the tuning screen's data as CSV) in exports/"""
 
 

@@ -10,8 +10,11 @@ table's last column is what the vehicle has, not what was sent.
 ``t`` flies a rate step on the axis shown (:func:`hexagcs.tui.steptest.fly_step`: the
 verification's step, from a hover, within the campaign runner's abort bounds), fetches
 only the end of the onboard log and draws the response at the loop rate beside its
-set-point, with its rise time, overshoot and settling. The last few tests of each axis
-stay listed when the axis changes.
+set-point, with its rise time, overshoot and settling; ``b`` flies the rate doublet. The
+last few tests of each axis stay listed when the axis changes. Designs the campaign
+screen hands over (:meth:`TuningScreen.propose`) load their gains as the values shown
+and draw, beside each flown step, the design's response and the identified model's with
+the gains shown (:func:`hexagcs.tui.steptest.model_step`).
 """
 
 from __future__ import annotations
