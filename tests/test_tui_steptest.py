@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -188,3 +189,36 @@ def test_step_and_doublet_from_a_hover_without_landing(start_sitl, tmp_path):
     assert inw.sum() == ing.sum() > 50
     for col, v in want.items():
         assert np.array_equal(v[inw], got[col][ing]), col
+
+
+def test_from_a_hover_it_lands_first_where_the_log_is_not_served_armed(
+    start_sitl, tmp_path, monkeypatch
+):
+    """An autopilot that serves no log while armed (ArduCopter's AP_Logger): the step is
+    flown from the hover, then the vehicle lands and the stretch is fetched on the ground."""
+    monkeypatch.setattr(HexaSitl, "log_served_armed", False)
+    sitl = start_sitl(speedup=SPEEDUP_KEYS)
+    app = HexaApp(address_of(sitl))
+    got = {}
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            tm = app.vehicle.telemetry
+            await hover_with_keys(pilot, app, 3.0)
+            await keys(pilot, "f6")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            screen = app.screen
+            assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
+            screen.tests_dir = tmp_path / "steps"
+            await keys(pilot, "t")
+            assert await until(pilot, lambda: screen.tests["roll"], 90, tm=tm), screen.result_text()
+            got["step"], got["armed"] = screen.tests["roll"][-1], tm.armed
+            got["rc"] = app.rc_active  # the keys have the sticks again
+
+    asyncio.run(body())
+    step = got["step"]
+    assert step.from_hover and not got["armed"] and got["rc"]
+    assert 0.0 < step.metrics["rise_s"] < 1.0, step.metrics
+    manifest = json.loads((step.log_path.parent / "manifest.json").read_text())
+    assert not manifest.get("restore"), manifest.get("restore")  # put back on the ground
