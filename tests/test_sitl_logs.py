@@ -79,16 +79,22 @@ def test_log_list_download_erase(sitl) -> None:
     c.mav.log_request_data_send(1, 1, 2, len(files[2]) + 500, 90)
     c.mav.log_request_end_send(1, 1)
 
-    # Refused while armed (no auto-disarm while the test waits on the wall clock).
+    # Armed (no auto-disarm while the test waits on the wall clock): the log being
+    # written is listed and served up to the request, and it grows; only erase is refused.
     assert c.param_set("DISARM_DELAY", 0, M.MAV_PARAM_TYPE_INT32).param_value == 0
     c.send_rc(1500, 1500, 1000, 1500)
     c.wait_sim(0.2)
     assert c.arm().result == M.MAV_RESULT_ACCEPTED
     c.texts.clear()
-    c.mav.log_request_list_send(1, 1, 0, 0xFFFF)
-    assert c.wait_text("disarm") is not None
-    assert c.wait("LOG_ENTRY", timeout=0.5) is None
+    first = _entries(c)
+    c.wait_sim(0.5)
+    later = _entries(c)
+    assert sorted(later) == [1, 2, 3] and 0 < first[3].size < later[3].size
+    assert _download(c, 3, 0, later[3].size) == (
+        (sitl.state_dir / "logs" / "00000003.BIN").read_bytes()[: later[3].size]
+    )
     c.mav.log_erase_send(1, 1)
+    assert c.wait_text("disarm first") is not None
     c.wait_sim(0.2)
     assert (sitl.state_dir / "logs" / "00000001.BIN").exists(), sitl.stderr()
     assert c.disarm().result == M.MAV_RESULT_ACCEPTED
