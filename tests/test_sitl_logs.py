@@ -90,8 +90,9 @@ def test_log_list_download_erase(sitl) -> None:
     c.wait_sim(0.5)
     later = _entries(c)
     assert sorted(later) == [1, 2, 3] and 0 < first[3].size < later[3].size
-    assert _download(c, 3, 0, later[3].size) == (
-        (sitl.state_dir / "logs" / "00000003.BIN").read_bytes()[: later[3].size]
+    assert (
+        _download(c, 3, 0, later[3].size)
+        == ((sitl.state_dir / "logs" / "00000003.BIN").read_bytes()[: later[3].size])
     )
     c.mav.log_erase_send(1, 1)
     assert c.wait_text("disarm first") is not None
