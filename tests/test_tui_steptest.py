@@ -222,3 +222,28 @@ def test_from_a_hover_it_lands_first_where_the_log_is_not_served_armed(
     assert 0.0 < step.metrics["rise_s"] < 1.0, step.metrics
     manifest = json.loads((step.log_path.parent / "manifest.json").read_text())
     assert not manifest.get("restore"), manifest.get("restore")  # put back on the ground
+
+
+def test_armed_outside_a_hover_mode_is_refused_with_what_to_do(start_sitl, tmp_path):
+    """Armed in STABILIZE the step test neither takes off nor flies: it says which modes
+    it flies from."""
+    sitl = start_sitl(speedup=SPEEDUP_KEYS)
+    app = HexaApp(address_of(sitl))
+
+    async def body() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot)
+            tm = app.vehicle.telemetry
+            await keys(pilot, "f6")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            screen = app.screen
+            assert await until(pilot, lambda: screen.table is not None, 30), screen_text(app)
+            await keys(pilot, "f2", "1", "z", "r")
+            assert await until(pilot, lambda: tm.armed and tm.mode_name == "STABILIZE", 10, tm)
+            await keys(pilot, "f6", "t")
+            assert await until(pilot, lambda: "flies from a hover" in screen.result_text(), 5)
+            assert "ALT_HOLD or LOITER" in screen.result_text()
+            assert not screen.busy and tm.mode_name == "STABILIZE"
+            await keys(pilot, "f2", "x")
+
+    asyncio.run(body())

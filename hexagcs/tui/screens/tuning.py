@@ -348,8 +348,21 @@ class TuningScreen(HexaScreen):
         if self.busy:
             self.show_result("busy: wait for what runs to finish", "yellow")
             return
-        if self.vehicle_or_say() is not None:
-            self._step_test(self.axis, kind)
+        vehicle = self.vehicle_or_say()
+        if vehicle is None:
+            return
+        from hexagcs.tui.steptest import hovering
+
+        t = vehicle.telemetry
+        if t.armed and not hovering(vehicle):
+            modes = " or ".join(vehicle.profile.hover_modes)
+            self.show_result(
+                f"✗ {kind} test: armed in {t.mode_name} at {t.altitude:.1f} m; it flies from "
+                f"a hover in {modes} (keys 2, 3) or from the ground",
+                "yellow",
+            )
+            return
+        self._step_test(self.axis, kind)
 
     @work(group="tune-io", exclusive=True)
     async def _step_test(self, axis: str, kind: str = "step") -> None:
