@@ -168,11 +168,20 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             await pilot.pause(0.3)
             text = screen_text(app)
             assert "campaign design loaded for roll" in text and "rate step" in text, text
-            # A step flown with the vehicle's gains, drawn beside what the design and the
-            # model with the gains shown (the design's, not uploaded) foretell for it.
+            # Verified as autotune ends: the design's gains uploaded and read back, its
+            # step flown, drawn beside what the design and the model with the gains shown
+            # foretell for it, and judged against the design in words.
             tuning.tests_dir = tmp_path / "steps"
-            await keys(pilot, "t")
-            assert await until(pilot, lambda: tuning.tests["roll"], 60, tm), tuning.result_text()
+            await keys(pilot, "v")
+            assert await until(pilot, lambda: "roll" in tuning.verdicts, 60, tm), (
+                tuning.result_text()
+            )
+            assert not tuning.table.pending()  # the vehicle has the design's gains
+            verdict = tuning.verdicts["roll"]["verdict"]
+            assert verdict.startswith(("flown as designed", "the flight differs")), verdict
+            assert verdict in tuning.result_text().replace("\n", " ") or verdict[:40] in (
+                tuning.result_text()
+            )
             flown = tuning.tests["roll"][-1]
             design = tuning.designs["roll"]
             pred = tuning.predictions(flown, design)

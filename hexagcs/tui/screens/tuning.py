@@ -40,7 +40,7 @@ from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet ^U up ^R rev ^S save"
+HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet v verify ^U ^R ^S"
 #: Step tests listed per axis.
 TESTS_KEPT = 3
 
@@ -61,6 +61,7 @@ class TuningScreen(HexaScreen):
         Binding("l", "lock", "Lock", show=False),
         Binding("t", "step_test('step')", "Step", show=False),
         Binding("b", "step_test('doublet')", "Doublet", show=False),
+        Binding("v", "verify", "Verify", show=False),
         Binding("enter", "type_value", "Type", show=False),
         Binding("ctrl+u", "upload", "Upload"),
         Binding("ctrl+r", "revert", "Revert"),
@@ -79,6 +80,8 @@ class TuningScreen(HexaScreen):
         self.tests_dir: Path | None = None
         # Designs handed over by the campaign screen (axis → AxisTune), once applied.
         self.designs: dict[str, Any] = {}
+        # What verifying a design found (axis → design_vs_flight's record).
+        self.verdicts: dict[str, dict[str, Any]] = {}
 
     def compose(self) -> ComposeResult:
         yield LinkStatus(id="status")
@@ -316,80 +319,137 @@ class TuningScreen(HexaScreen):
     async def _upload(self, vehicle: Any, values: dict[str, float], what: str) -> None:
         self.busy = True
         try:
-            self.show_result(f"{what}: setting {len(values)} gains…")
-            report = await vehicle.param.upload(values)
-            back: dict[str, float] = {}
-            for name in values:
-                try:
-                    back[name] = await vehicle.param.get(name)
-                except HexaError as exc:
-                    self.hexa.note(f"{name}: no read-back: {exc}", 4)
-            differ = self.table.read_back(back)
-            self.redraw()
-            text = f"{what}: {report.summary()}"
-            unread = [n for n in values if n not in back]
-            if differ or unread:
-                text += "; the vehicle reads " + ", ".join(
-                    [f"{n} {format_gain(back[n])}" for n in differ] + [f"{n} ?" for n in unread]
-                )
-            else:
-                text += f"; read back: all {len(back)} equal"
-            ok = report.ok and not differ and not unread
-            self.show_result(("✓ " if ok else "✗ ") + text, "green" if ok else "red")
-            self.hexa.note(text, 6 if ok else 4)
+            await self._upload_now(vehicle, values, what)
         except HexaError as exc:
             self.show_result(f"✗ {what}: {exc}", "bold red")
         finally:
             self.busy = False
 
+    async def _upload_now(self, vehicle: Any, values: dict[str, float], what: str) -> bool:
+        """Set ``values`` and read them back; True when every one is on the vehicle."""
+        self.show_result(f"{what}: setting {len(values)} gains…")
+        report = await vehicle.param.upload(values)
+        back: dict[str, float] = {}
+        for name in values:
+            try:
+                back[name] = await vehicle.param.get(name)
+            except HexaError as exc:
+                self.hexa.note(f"{name}: no read-back: {exc}", 4)
+        differ = self.table.read_back(back)
+        self.redraw()
+        text = f"{what}: {report.summary()}"
+        unread = [n for n in values if n not in back]
+        if differ or unread:
+            text += "; the vehicle reads " + ", ".join(
+                [f"{n} {format_gain(back[n])}" for n in differ] + [f"{n} ?" for n in unread]
+            )
+        else:
+            text += f"; read back: all {len(back)} equal"
+        ok = report.ok and not differ and not unread
+        self.show_result(("✓ " if ok else "✗ ") + text, "green" if ok else "red")
+        self.hexa.note(text, 6 if ok else 4)
+        return ok
+
     # -- step test -----------------------------------------------------------------
 
-    def action_step_test(self, kind: str = "step") -> None:
+    def _flyable(self, what: str) -> Any:
+        """The vehicle when a test may fly now (else None, the result line says why)."""
         if self.busy:
             self.show_result("busy: wait for what runs to finish", "yellow")
-            return
+            return None
         vehicle = self.vehicle_or_say()
         if vehicle is None:
-            return
+            return None
         from hexagcs.tui.steptest import hovering
 
         t = vehicle.telemetry
         if t.armed and not hovering(vehicle):
             modes = " or ".join(vehicle.profile.hover_modes)
             self.show_result(
-                f"✗ {kind} test: armed in {t.mode_name} at {t.altitude:.1f} m; it flies from "
+                f"✗ {what}: armed in {t.mode_name} at {t.altitude:.1f} m; it flies from "
                 f"a hover in {modes} (keys 2, 3) or from the ground",
                 "yellow",
             )
-            return
-        self._step_test(self.axis, kind)
+            return None
+        return vehicle
+
+    def action_step_test(self, kind: str = "step") -> None:
+        if self._flyable(f"{kind} test") is not None:
+            self._step_test(self.axis, kind)
 
     @work(group="tune-io", exclusive=True)
     async def _step_test(self, axis: str, kind: str = "step") -> None:
-        from hexagcs.tui.steptest import fly_step, hovering
-
         self.busy = True
-        what = f"{axis} {kind} test"
         try:
-            if self.tests_dir is None:
-                self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
-            out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
-            start = "from the hover" if hovering(self.hexa.vehicle) else "taking off"
-            self.show_result(f"{what}: {start}…")
-
-            def progress(p) -> None:
-                self.show_result(f"{what}: {p.phase} {p.manoeuvre}".rstrip())
-
-            step = await fly_step(self.app, axis, out, progress, kind)
-            self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
-            self.redraw()
+            step = await self._fly_test(axis, kind)
             self.show_result(
                 f"✓ {axis}: {step_line(0, step)[3:]}; log {step.fetched_bytes / 1e3:.0f}/"
                 f"{step.log_bytes / 1e3:.0f} kB, {step.fetch_s:.2f} s",
                 "green",
             )
         except HexaError as exc:
-            self.show_result(f"✗ {what}: {exc}", "bold red")
+            self.show_result(f"✗ {axis} {kind} test: {exc}", "bold red")
+        finally:
+            self.busy = False
+
+    async def _fly_test(self, axis: str, kind: str) -> Any:
+        """Fly one test (:func:`hexagcs.tui.steptest.fly_step`), keep it and draw it."""
+        from hexagcs.tui.steptest import fly_step, hovering
+
+        what = f"{axis} {kind} test"
+        if self.tests_dir is None:
+            self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
+        out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
+        start = "from the hover" if hovering(self.hexa.vehicle) else "taking off"
+        self.show_result(f"{what}: {start}…")
+
+        def progress(p) -> None:
+            self.show_result(f"{what}: {p.phase} {p.manoeuvre}".rstrip())
+
+        step = await fly_step(self.app, axis, out, progress, kind)
+        self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
+        self.redraw()
+        return step
+
+    # -- verification of a design ----------------------------------------------------
+
+    def action_verify(self) -> None:
+        design = self.designs.get(self.axis)
+        if design is None:
+            self.show_result(
+                f"v verifies a campaign's design: none for {self.axis} here; hand one over "
+                "from the campaign screen (F5, Ctrl+G)",
+                "yellow",
+            )
+            return
+        vehicle = self._flyable(f"{self.axis} verification")
+        if vehicle is not None:
+            self._verify(vehicle, self.axis, design)
+
+    @work(group="tune-io", exclusive=True)
+    async def _verify(self, vehicle: Any, axis: str, design: Any) -> None:
+        """As autotune ends: the design's gains uploaded (and read back), its rate step
+        flown and measured, and the flight judged against the design in plain words
+        (:func:`hexagcs.tune.advice.design_vs_flight`)."""
+        from hexagcs.tune.advice import design_vs_flight
+
+        self.busy = True
+        try:
+            wanted = {n: x for n, x in design.params.items() if self.table.by_name(n)}
+            pending = {n: g.value for n in wanted if (g := self.table.by_name(n)).pending}
+            if pending and not await self._upload_now(vehicle, pending, f"{axis} verify"):
+                return
+            step = await self._fly_test(axis, "step")
+            verdict = design_vs_flight(design.designed, step.metrics)
+            self.verdicts[axis] = verdict
+            ok = verdict.get("as_designed")
+            self.show_result(
+                f"{'✓' if ok else '✗'} {axis} verified: {verdict['verdict']}",
+                "green" if ok else "yellow",
+            )
+            self.hexa.note(f"{axis}: {verdict['verdict']}", 6 if ok else 4)
+        except HexaError as exc:
+            self.show_result(f"✗ {axis} verification: {exc}", "bold red")
         finally:
             self.busy = False
 
