@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from test_tui_support import (
     SIZE,
     address_of,
@@ -20,6 +21,7 @@ from test_tui_support import (
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.campaign import CampaignScreen, find_missions
 from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
+from hexagcs.tui.screens.tuning import TuningScreen
 from hexagcs.tui.tuning import parse_design
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -151,6 +153,46 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             assert await until(pilot, lambda: screen.m == 2.0, 5)
             assert screen.pole == complex(-2, 4)
             assert screen.results[0].kp != kp_before and screen.results[0].gains
+
+            # Handed over to the tuning screen: the design's gains shown there, not yet on
+            # the vehicle, and the design's step drawn.
+            await keys(pilot, "ctrl+g")
+            assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+            tuning = app.screen
+            proposed = screen.results[0].gains
+            assert await until(pilot, lambda: "roll" in tuning.designs, 30), screen_text(app)
+            assert tuning.table.pending() == {
+                n: x for n, x in proposed.items() if tuning.table.by_name(n) is not None
+            }
+            assert "ATC_RAT_RLL_P" in tuning.table.pending()
+            await pilot.pause(0.3)
+            text = screen_text(app)
+            assert "campaign design loaded for roll" in text and "rate step" in text, text
+            # Verified as autotune ends: the design's gains uploaded and read back, its
+            # step flown, drawn beside what the design and the model with the gains shown
+            # foretell for it, and judged against the design in words.
+            tuning.tests_dir = tmp_path / "steps"
+            await keys(pilot, "v")
+            assert await until(pilot, lambda: "roll" in tuning.verdicts, 60, tm), (
+                tuning.result_text()
+            )
+            assert not tuning.table.pending()  # the vehicle has the design's gains
+            verdict = tuning.verdicts["roll"]["verdict"]
+            assert verdict.startswith(("flown as designed", "the flight differs")), verdict
+            assert verdict in tuning.result_text().replace("\n", " ") or verdict[:40] in (
+                tuning.result_text()
+            )
+            flown = tuning.tests["roll"][-1]
+            design = tuning.designs["roll"]
+            pred = tuning.predictions(flown, design)
+            assert set(pred) == {"design", "model, gains shown"}, pred
+            # The model flown with the design's gains is the design's check as flown.
+            size = float(np.median(flown.ref[np.abs(flown.ref) > 0.1])) - flown.y[0]
+            as_checked = np.interp(flown.t, design.check.t, design.check.y_flown)
+            got = (pred["model, gains shown"] - flown.y[0]) / size
+            assert np.max(np.abs(got - as_checked)) < 0.05, np.max(np.abs(got - as_checked))
+            await keys(pilot, "f5")
+            assert await until(pilot, lambda: app.screen is screen, 5)
 
             await keys(pilot, "ctrl+u")
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5)

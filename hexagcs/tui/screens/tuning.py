@@ -10,8 +10,11 @@ table's last column is what the vehicle has, not what was sent.
 ``t`` flies a rate step on the axis shown (:func:`hexagcs.tui.steptest.fly_step`: the
 verification's step, from a hover, within the campaign runner's abort bounds), fetches
 only the end of the onboard log and draws the response at the loop rate beside its
-set-point, with its rise time, overshoot and settling. The last few tests of each axis
-stay listed when the axis changes.
+set-point, with its rise time, overshoot and settling; ``b`` flies the rate doublet. The
+last few tests of each axis stay listed when the axis changes. Designs the campaign
+screen hands over (:meth:`TuningScreen.propose`) load their gains as the values shown
+and draw, beside each flown step, the design's response and the identified model's with
+the gains shown (:func:`hexagcs.tui.steptest.model_step`).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− nudge s step l lock Enter type t test ^U up ^R revert ^S save"
+HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet v verify ^U ^R ^S"
 #: Step tests listed per axis.
 TESTS_KEPT = 3
 
@@ -56,7 +59,9 @@ class TuningScreen(HexaScreen):
         Binding("minus", "nudge(-1)", "−", show=False),
         Binding("s", "step", "Step", show=False),
         Binding("l", "lock", "Lock", show=False),
-        Binding("t", "step_test", "Test", show=False),
+        Binding("t", "step_test('step')", "Step", show=False),
+        Binding("b", "step_test('doublet')", "Doublet", show=False),
+        Binding("v", "verify", "Verify", show=False),
         Binding("enter", "type_value", "Type", show=False),
         Binding("ctrl+u", "upload", "Upload"),
         Binding("ctrl+r", "revert", "Revert"),
@@ -73,6 +78,10 @@ class TuningScreen(HexaScreen):
         self._loading = False
         self.tests: dict[str, list[Any]] = {a: [] for a in AXES}  # newest last
         self.tests_dir: Path | None = None
+        # Designs handed over by the campaign screen (axis → AxisTune), once applied.
+        self.designs: dict[str, Any] = {}
+        # What verifying a design found (axis → design_vs_flight's record).
+        self.verdicts: dict[str, dict[str, Any]] = {}
 
     def compose(self) -> ComposeResult:
         yield LinkStatus(id="status")
@@ -89,6 +98,32 @@ class TuningScreen(HexaScreen):
         if self.table is None and not self._loading and self.hexa.vehicle is not None:
             self._loading = True
             self._open(self.hexa.vehicle)
+        if self.table is not None and getattr(self.hexa, "proposed", None):
+            self.propose(self.hexa.proposed)
+            self.hexa.proposed = None
+
+    def propose(self, results: list[Any]) -> None:
+        """Show the gains of a campaign's designs (:class:`hexagcs.tune.design.AxisTune`)
+        as the values to upload, and keep each design to draw beside the flown steps."""
+        moved = []
+        for r in results:
+            if not r.params:
+                continue
+            self.designs[r.axis] = r
+            for name, value in r.params.items():
+                g = self.table.by_name(name)
+                if g is not None and math.isfinite(value) and value >= 0.0:
+                    g.value = float(value)
+                    moved.append(g)
+        if results and results[0].axis in AXES:
+            self.axis = results[0].axis
+        self.redraw()
+        axes = ", ".join(self.designs) or "none"
+        self.show_result(
+            f"campaign design loaded for {axes}: {len(moved)} gains shown, not uploaded "
+            "(Ctrl+U uploads, t flies a step with them)",
+            "green" if moved else "yellow",
+        )
 
     # -- opening -------------------------------------------------------------------
 
@@ -149,14 +184,46 @@ class TuningScreen(HexaScreen):
         tests = self.tests.get(self.axis, [])
         self.query_one("#tune-tests", Static).update(
             "\n".join(step_line(i, s) for i, s in reversed(list(enumerate(tests, 1))))
-            or f"{self.axis}: no step test yet (t flies one)"
+            or f"{self.axis}: no step test yet (t flies a step, b a doublet)"
         )
         plot = self.query_one(ResultPlot)
+        design = self.designs.get(self.axis)
         if tests:
             s = tests[-1]
-            plot.show_flown(f"{s.axis} rate step, deg/s vs s ({s.rate_hz:g} Hz)", s.t, s.y, s.ref)
+            predicted = self.predictions(s, design)
+            plot.show_flown(
+                f"{s.axis} rate {s.kind}, deg/s vs s ({s.rate_hz:g} Hz)",
+                s.t, s.y, s.ref, predicted,
+            )  # fmt: skip
+        elif design is not None:
+            plot.show(design, "step")  # the design's step, designed and as it will fly
         else:
             plot.show(None)
+
+    def predictions(self, s: Any, design: Any) -> dict[str, Any]:
+        """What a handed-over design foretells for the flown test ``s``: the design's own
+        closed loop on the same set-point, and (for a step) its identified model flown
+        with the gains shown now, so a nudge shows its effect before it flies."""
+        if design is None:
+            return {}
+        from hexagcs.tui.steptest import model_step
+        from hexagcs.tune.advice import design_response
+
+        out = {}
+        if design.closed_loop:
+            # From the rate the vehicle had when the set-point moved.
+            out["design"] = design_response(design.closed_loop, s.t, s.ref, s.y[0])
+        if s.kind == "step" and self.table is not None and self.hexa.vehicle is not None:
+            v = self.hexa.vehicle
+            params = {**v.param.values(), **self.table.values()}
+            try:
+                y = model_step(design, v.profile, params, s.t, s.ref, float(s.y[0]))
+            except (HexaError, ValueError) as exc:
+                self.hexa.note(f"{s.axis}: no model prediction: {exc}", 4)
+                y = None
+            if y is not None:
+                out["model, gains shown"] = y
+        return out
 
     # -- keys ----------------------------------------------------------------------
 
@@ -252,65 +319,137 @@ class TuningScreen(HexaScreen):
     async def _upload(self, vehicle: Any, values: dict[str, float], what: str) -> None:
         self.busy = True
         try:
-            self.show_result(f"{what}: setting {len(values)} gains…")
-            report = await vehicle.param.upload(values)
-            back: dict[str, float] = {}
-            for name in values:
-                try:
-                    back[name] = await vehicle.param.get(name)
-                except HexaError as exc:
-                    self.hexa.note(f"{name}: no read-back: {exc}", 4)
-            differ = self.table.read_back(back)
-            self.redraw()
-            text = f"{what}: {report.summary()}"
-            unread = [n for n in values if n not in back]
-            if differ or unread:
-                text += "; the vehicle reads " + ", ".join(
-                    [f"{n} {format_gain(back[n])}" for n in differ] + [f"{n} ?" for n in unread]
-                )
-            else:
-                text += f"; read back: all {len(back)} equal"
-            ok = report.ok and not differ and not unread
-            self.show_result(("✓ " if ok else "✗ ") + text, "green" if ok else "red")
-            self.hexa.note(text, 6 if ok else 4)
+            await self._upload_now(vehicle, values, what)
         except HexaError as exc:
             self.show_result(f"✗ {what}: {exc}", "bold red")
         finally:
             self.busy = False
 
+    async def _upload_now(self, vehicle: Any, values: dict[str, float], what: str) -> bool:
+        """Set ``values`` and read them back; True when every one is on the vehicle."""
+        self.show_result(f"{what}: setting {len(values)} gains…")
+        report = await vehicle.param.upload(values)
+        back: dict[str, float] = {}
+        for name in values:
+            try:
+                back[name] = await vehicle.param.get(name)
+            except HexaError as exc:
+                self.hexa.note(f"{name}: no read-back: {exc}", 4)
+        differ = self.table.read_back(back)
+        self.redraw()
+        text = f"{what}: {report.summary()}"
+        unread = [n for n in values if n not in back]
+        if differ or unread:
+            text += "; the vehicle reads " + ", ".join(
+                [f"{n} {format_gain(back[n])}" for n in differ] + [f"{n} ?" for n in unread]
+            )
+        else:
+            text += f"; read back: all {len(back)} equal"
+        ok = report.ok and not differ and not unread
+        self.show_result(("✓ " if ok else "✗ ") + text, "green" if ok else "red")
+        self.hexa.note(text, 6 if ok else 4)
+        return ok
+
     # -- step test -----------------------------------------------------------------
 
-    def action_step_test(self) -> None:
+    def _flyable(self, what: str) -> Any:
+        """The vehicle when a test may fly now (else None, the result line says why)."""
         if self.busy:
             self.show_result("busy: wait for what runs to finish", "yellow")
-            return
-        if self.vehicle_or_say() is not None:
-            self._step_test(self.axis)
+            return None
+        vehicle = self.vehicle_or_say()
+        if vehicle is None:
+            return None
+        from hexagcs.tui.steptest import hovering
+
+        t = vehicle.telemetry
+        if t.armed and not hovering(vehicle):
+            modes = " or ".join(vehicle.profile.hover_modes)
+            self.show_result(
+                f"✗ {what}: armed in {t.mode_name} at {t.altitude:.1f} m; it flies from "
+                f"a hover in {modes} (keys 2, 3) or from the ground",
+                "yellow",
+            )
+            return None
+        return vehicle
+
+    def action_step_test(self, kind: str = "step") -> None:
+        if self._flyable(f"{kind} test") is not None:
+            self._step_test(self.axis, kind)
 
     @work(group="tune-io", exclusive=True)
-    async def _step_test(self, axis: str) -> None:
-        from hexagcs.tui.steptest import fly_step
-
+    async def _step_test(self, axis: str, kind: str = "step") -> None:
         self.busy = True
         try:
-            if self.tests_dir is None:
-                self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
-            out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
-            self.show_result(f"{axis} step test: taking off…")
-
-            def progress(p) -> None:
-                self.show_result(f"{axis} step test: {p.phase} {p.manoeuvre}".rstrip())
-
-            step = await fly_step(self.app, axis, out, progress)
-            self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
-            self.redraw()
+            step = await self._fly_test(axis, kind)
             self.show_result(
                 f"✓ {axis}: {step_line(0, step)[3:]}; log {step.fetched_bytes / 1e3:.0f}/"
                 f"{step.log_bytes / 1e3:.0f} kB, {step.fetch_s:.2f} s",
                 "green",
             )
         except HexaError as exc:
-            self.show_result(f"✗ {axis} step test: {exc}", "bold red")
+            self.show_result(f"✗ {axis} {kind} test: {exc}", "bold red")
+        finally:
+            self.busy = False
+
+    async def _fly_test(self, axis: str, kind: str) -> Any:
+        """Fly one test (:func:`hexagcs.tui.steptest.fly_step`), keep it and draw it."""
+        from hexagcs.tui.steptest import fly_step, hovering
+
+        what = f"{axis} {kind} test"
+        if self.tests_dir is None:
+            self.tests_dir = Path(tempfile.mkdtemp(prefix="hexagcs-steps-"))
+        out = self.tests_dir / f"{axis}-{sum(len(v) for v in self.tests.values()) + 1}"
+        start = "from the hover" if hovering(self.hexa.vehicle) else "taking off"
+        self.show_result(f"{what}: {start}…")
+
+        def progress(p) -> None:
+            self.show_result(f"{what}: {p.phase} {p.manoeuvre}".rstrip())
+
+        step = await fly_step(self.app, axis, out, progress, kind)
+        self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
+        self.redraw()
+        return step
+
+    # -- verification of a design ----------------------------------------------------
+
+    def action_verify(self) -> None:
+        design = self.designs.get(self.axis)
+        if design is None:
+            self.show_result(
+                f"v verifies a campaign's design: none for {self.axis} here; hand one over "
+                "from the campaign screen (F5, Ctrl+G)",
+                "yellow",
+            )
+            return
+        vehicle = self._flyable(f"{self.axis} verification")
+        if vehicle is not None:
+            self._verify(vehicle, self.axis, design)
+
+    @work(group="tune-io", exclusive=True)
+    async def _verify(self, vehicle: Any, axis: str, design: Any) -> None:
+        """As autotune ends: the design's gains uploaded (and read back), its rate step
+        flown and measured, and the flight judged against the design in plain words
+        (:func:`hexagcs.tune.advice.design_vs_flight`)."""
+        from hexagcs.tune.advice import design_vs_flight
+
+        self.busy = True
+        try:
+            wanted = {n: x for n, x in design.params.items() if self.table.by_name(n)}
+            pending = {n: g.value for n in wanted if (g := self.table.by_name(n)).pending}
+            if pending and not await self._upload_now(vehicle, pending, f"{axis} verify"):
+                return
+            step = await self._fly_test(axis, "step")
+            verdict = design_vs_flight(design.designed, step.metrics)
+            self.verdicts[axis] = verdict
+            ok = verdict.get("as_designed")
+            self.show_result(
+                f"{'✓' if ok else '✗'} {axis} verified: {verdict['verdict']}",
+                "green" if ok else "yellow",
+            )
+            self.hexa.note(f"{axis}: {verdict['verdict']}", 6 if ok else 4)
+        except HexaError as exc:
+            self.show_result(f"✗ {axis} verification: {exc}", "bold red")
         finally:
             self.busy = False
 
@@ -358,7 +497,10 @@ def step_line(n: int, step: Any) -> str:
             return "none"
         return f"{x:{fmt}} {unit}" if math.isfinite(x) else "–"
 
+    kind = getattr(step, "kind", "step")
+    peak = f"  peak ×{num('peak_ratio', '.2f', '')}".rstrip() if kind == "doublet" else ""
     return (
-        f"#{n} rise {num('rise_s', '.3f', 's')}  overshoot {num('overshoot_pct', '.1f', '%')}  "
-        f"settling {num('settling_s', '.3f', 's')}"
+        f"#{n} {kind} rise {num('rise_s', '.3f', 's')}  "
+        f"overshoot {num('overshoot_pct', '.1f', '%')}  "
+        f"settling {num('settling_s', '.3f', 's')}{peak}"
     )
