@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from test_tui_support import (
     SIZE,
     address_of,
@@ -97,6 +98,10 @@ async def _pick(pilot, name: str) -> None:
     assert await until(pilot, lambda: screen.flying, 5)
 
 
+# A campaign, its identification, a second design, the hand-over to the tuning screen and a
+# verification flight in one test: about 2.5 min on a quiet 2-core machine, over 5 on a
+# loaded one.
+@pytest.mark.timeout(600)
 def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # campaigns/ is written in the working directory
     sitl = start_sitl(speedup=20)
