@@ -28,9 +28,10 @@ def chirp_sticks(t: np.ndarray) -> np.ndarray:
     return s
 
 
-def measure(duration: float, log_dir: Path) -> float:
+def measure(duration: float, log_dir: Path, params: dict | None = None) -> float:
     sc = Scenario(
         duration=duration,
+        params=params or {},
         start_altitude=10,
         sticks=chirp_sticks,
         seed=1,
@@ -59,12 +60,23 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print JSON only")
     ap.add_argument("--duration", type=float, default=600.0, help="simulated seconds per run")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter other than its default (repeatable), e.g. SIM_VIB_MOT_MAX=20",
+    )
     args = ap.parse_args()
-    params = merged_params({})
+    extra = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        extra[name] = float(value)
+    params = merged_params(extra)
     core = SimCore(params)
     with tempfile.TemporaryDirectory() as d:
-        measure(5.0, Path(d))  # compile and warm caches
-        rtfs = [measure(args.duration, Path(d)) for _ in range(args.repeats)]
+        measure(5.0, Path(d), extra)  # compile and warm caches
+        rtfs = [measure(args.duration, Path(d), extra) for _ in range(args.repeats)]
         log_bytes = (Path(d) / "bench.bin").stat().st_size
     rtf = statistics.median(rtfs)
     physics_hz = core.control_hz * core.nsub
@@ -76,6 +88,7 @@ def main() -> None:
         "physics_hz": physics_hz,
         "control_hz": core.control_hz,
         "sensors": True,
+        "params": extra,
         "log_bytes_per_sim_s": round(log_bytes / args.duration),
         "reference_rk4_us_per_step": round(ref_us, 1),
         "speedup_vs_reference": round(ref_us / (1e6 / (rtf * physics_hz)), 1),

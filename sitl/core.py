@@ -13,6 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from sitl import imu
 from sitl.fast import kernel
 from sitl.fast import layout as L
 from sitl.flight import rate_gains
@@ -25,8 +26,16 @@ from sitl.sensors import lowpass_alpha
 NOISE_CHUNK = 600  # control periods of noise drawn at a time
 
 
-def pack_plant(plant: Plant, p: Mapping[str, float], dt: float, nsub: int, bias: np.ndarray):
-    """The plant parameter vector of :mod:`sitl.fast.layout`."""
+def pack_plant(
+    plant: Plant,
+    p: Mapping[str, float],
+    dt: float,
+    nsub: int,
+    bias: np.ndarray,
+    vib_phases: np.ndarray | None = None,
+):
+    """The plant parameter vector of :mod:`sitl.fast.layout`; ``vib_phases`` are the IMU
+    vibration's start phases (:func:`sitl.imu.draw_phases`; default all 0)."""
     pp = np.zeros(L.PP_SIZE)
     pp[L.PP_MASS] = plant.mass
     pp[L.PP_IXX], pp[L.PP_IYY], pp[L.PP_IZZ] = np.diag(plant.inertia)
@@ -47,7 +56,16 @@ def pack_plant(plant: Plant, p: Mapping[str, float], dt: float, nsub: int, bias:
     pp[L.PP_NSUB] = nsub
     pp[L.PP_DELAY] = min(round(plant.esc_delay / dt), L.DELAY_RING - 1)
     pp[L.PP_GBX : L.PP_ABZ + 1] = bias
+    if vib_phases is None:
+        vib_phases = np.zeros((3, L.VIB_HARMONICS + 1))
+    imu.pack(pp, p, 1.0 / dt, full_rotor_speed(plant), vib_phases)
     return pp
+
+
+def full_rotor_speed(plant: Plant) -> float:
+    """Steady rotor speed (rad/s) with the ESC at 2000 µs: the vibration's full speed."""
+    volts = float(thruster.esc_curve(thruster.PWM_MAX)) * thruster.esc_scale(plant.batt_v)
+    return imu.full_rotor_speed(plant.kv, plant.kt, plant.res, plant.k_q, volts)
 
 
 def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
@@ -104,6 +122,8 @@ class SimCore:
         self.seed = int(seed)
         root = np.random.default_rng(self.seed)
         self._rng_bias, self._rng_noise, self.rng_excitation = root.spawn(3)
+        # a fourth stream of its own, so the vibration leaves the other three as they were
+        self.vib_phases = imu.draw_phases(root.spawn(1)[0])
         self.plant = Plant.from_params(params)
         self.control_hz, self.nsub, self.dt = rates_for(params)
         self.n_rotors = self.plant.n_rotors
@@ -116,10 +136,12 @@ class SimCore:
         self.aux = np.zeros(L.AX_SIZE)
         self.aux[L.AX_GROUND] = 1.0
         self.aux[L.AX_ACC + 2] = -self.plant.gravity
+        imu.start_phases(self.aux, self.vib_phases)
         self.ring = np.zeros((L.DELAY_RING, self.n_rotors))
         self.cm = np.zeros(L.CM_SIZE)
         self.cm[L.CM_LAST_MODE] = -1
         self.tick = 0
+        self.imu_samples = np.zeros((0, L.N_IMU))
         self._noise_fast = np.zeros((0, L.N_FAST))
         self._noise_tick = np.zeros((0, L.N_TICK))
         self._noise_pos = 0
@@ -145,7 +167,12 @@ class SimCore:
             plant = self.plant  # a frame change takes effect on the next start
         self.plant = plant
         self.pp = pack_plant(
-            plant, p, self.dt, self.nsub, self.bias if self.noise_on else 0 * self.bias
+            plant,
+            p,
+            self.dt,
+            self.nsub,
+            self.bias if self.noise_on else 0 * self.bias,
+            self.vib_phases,
         )
         self.cp = pack_controller(p, self.control_hz)
 
@@ -244,14 +271,27 @@ class SimCore:
         kernel.run(
             self.x.copy(), self.aux.copy(), self.ring.copy(), self.cm.copy(), self.pp,
             self.cp, self.geom, self.mixer, inputs, np.zeros((self.nsub, L.N_FAST)),
-            np.zeros((1, L.N_TICK)), np.zeros((1, L.R_SIZE)),
+            np.zeros((1, L.N_TICK)), np.zeros((1, L.R_SIZE)), np.zeros((self.nsub, L.N_IMU)),
         )  # fmt: skip
 
+    @property
+    def imu_rate_hz(self) -> float:
+        """The IMU's sample rate: one sample per physics step."""
+        return self.control_hz * self.nsub
+
     def run(self, inputs: np.ndarray) -> np.ndarray:
-        """Advance ``len(inputs)`` control periods; returns their records (n, R_SIZE)."""
+        """Advance ``len(inputs)`` control periods; returns their records (n, R_SIZE).
+
+        With the IMU recorded (``INS_RAW_LOG_OPT``), :attr:`imu_samples` holds the run's
+        IMU samples afterwards: ``nsub`` rows per period of pre- and post-filter gyro
+        (:data:`~sitl.fast.layout.N_IMU`), the first taken one physics step after the
+        period's start.
+        """
         inputs = np.ascontiguousarray(inputs, dtype=np.float64)
         n = inputs.shape[0]
         rec = np.zeros((n, L.R_SIZE))
+        rows = n * self.nsub if self.pp[L.PP_IMU_REC] > 0.5 else 0
+        self.imu_samples = np.zeros((rows, L.N_IMU))
         fast, tick = self._noise(n)
         kernel.run(
             self.x,
@@ -266,6 +306,7 @@ class SimCore:
             fast,
             tick,
             rec,
+            self.imu_samples,
         )
         self.tick += n
         return rec

@@ -220,6 +220,9 @@ def run_scenario(sc: Scenario) -> SimResult:
             int(params["LOG_RATE_DIV"]),
             hole_ms=params["SIM_LOG_HOLE_MS"],
             hole_period_s=params["SIM_LOG_HOLE_S"],
+            raw_opt=int(params["INS_RAW_LOG_OPT"]),
+            nsub=core.nsub,
+            imu_hz=core.imu_rate_hz,
         )
         log.header(0, params, "headless", int(inputs[0, L.IN_MODE]) if n else 0)
     recs = []
@@ -230,7 +233,14 @@ def run_scenario(sc: Scenario) -> SimResult:
         if log is not None:
             t_us = np.rint(t[a:b] * 1e6).astype(np.uint64)
             zeros = np.zeros(b - a)
-            log.append_block(t_us, rec, np.zeros((b - a, 8)), zeros, inputs[a:b, L.IN_EXC_AXIS])
+            log.append_block(
+                t_us,
+                rec,
+                np.zeros((b - a, 8)),
+                zeros,
+                inputs[a:b, L.IN_EXC_AXIS],
+                core.imu_samples,
+            )
             log.flush()
     if log is not None:
         log.close()

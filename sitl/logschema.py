@@ -8,11 +8,15 @@ ATT  desired and estimated roll, pitch (deg), yaw (deg)
 RATE desired and measured body rates (deg/s) and the virtual controls (%), like ArduPilot's
 VCTL virtual controls Up, Uq, Ur, Uw (%) of (4.16)
 IMU  filtered gyro (rad/s) and accelerometer (m/s²)
-CTUN estimated altitude, target, climb rate
+CTUN estimated altitude, target, climb rate, throttle out (0..1 of the PWM range, ArduPilot's
+     ThO: what a throttle-referenced notch follows)
 RCIN, RCOU  RC input and motor PWM (µs)
 SIDD excitation value, instantaneous frequency and axis
 SIMT simulation truth: NED position and velocity, attitude (rad), body rates (rad/s), thrust
 SIMR rotor speeds (rad/s)
+GYR  every IMU sample of the gyro (rad/s), with INS_RAW_LOG_OPT: ArduPilot's raw IMU record
+     (I the instance: 0, and 1 for the post-filter samples when both are logged; SampleUS
+     the sample's time), at the IMU rate whatever LOG_RATE_DIV
 
 Rows are collected for a few control periods and written with one bulk call per message,
 then flushed to the OS, so a crash loses at most the last block and never leaves a torn
@@ -27,6 +31,7 @@ import numpy as np
 
 from sitl.dataflash import DataFlashWriter
 from sitl.fast import layout as L
+from sitl.imu import RAW_POST, RAW_PRE_POST
 
 BLOCK_TICKS = 6
 
@@ -68,7 +73,12 @@ def _defs(n_rotors: int) -> dict[str, list[tuple[str, str, str, str]]]:
             ("AccY", "f", "o", "-"),
             ("AccZ", "f", "o", "-"),
         ],
-        "CTUN": [("Alt", "f", "m", "-"), ("DAlt", "f", "m", "-"), ("CRt", "f", "n", "-")],
+        "CTUN": [
+            ("Alt", "f", "m", "-"),
+            ("DAlt", "f", "m", "-"),
+            ("CRt", "f", "n", "-"),
+            ("ThO", "f", "-", "-"),
+        ],
         "RCIN": rc,
         "RCOU": rc,
         "SIDD": [("Targ", "f", "-", "-"), ("F", "f", "z", "-"), ("Axis", "B", "-", "-")],
@@ -88,7 +98,51 @@ def _defs(n_rotors: int) -> dict[str, list[tuple[str, str, str, str]]]:
             ("Thr", "f", "N", "-"),
         ],
         "SIMR": [(f"O{i + 1}", "f", "E", "-") for i in range(n_rotors)],
+        "GYR": [
+            ("I", "B", "#", "-"),
+            ("SampleUS", "Q", "s", "F"),
+            ("GyrX", "f", "E", "-"),
+            ("GyrY", "f", "E", "-"),
+            ("GyrZ", "f", "E", "-"),
+        ],
     }
+
+
+def throttle_out(u_w: np.ndarray) -> np.ndarray:
+    """The throttle out, 0..1 of the PWM range, from the virtual throttle Uw (%): the
+    motors' mean PWM is 1500 + 5 Uw µs (4.16)."""
+    return np.clip((np.asarray(u_w) + 100.0) / 200.0, 0.0, 1.0)
+
+
+def gyro_columns(
+    time_us: np.ndarray, imu: np.ndarray, nsub: int, imu_hz: float, raw_opt: int
+) -> list[np.ndarray] | None:
+    """GYR columns for the IMU samples of a block of control periods starting at
+    ``time_us`` (``nsub`` samples each, the ``s``-th taken ``(s + 1)/imu_hz`` after its
+    period's start), as INS_RAW_LOG_OPT asks: pre-filter (instance 0), post-filter only
+    (bit 2), or both (bit 3: post-filter under instance 1). None without samples."""
+    if raw_opt == 0 or imu.shape[0] == 0:
+        return None
+    offs = np.rint(np.arange(1, nsub + 1) * 1e6 / imu_hz).astype(np.uint64)
+    t = (np.asarray(time_us, dtype=np.uint64)[:, None] + offs[None, :]).reshape(-1)
+    kinds = []
+    if raw_opt & RAW_PRE_POST:
+        kinds = [(0, 0), (1, 3)]
+    elif raw_opt & RAW_POST:
+        kinds = [(0, 3)]
+    else:
+        kinds = [(0, 0)]
+    cols: list[list[np.ndarray]] = [[] for _ in range(6)]
+    for inst, c in kinds:
+        cols[0].append(t)
+        cols[1].append(np.full(t.size, inst))
+        cols[2].append(t)
+        for j in range(3):
+            cols[3 + j].append(imu[:, c + j])
+    if len(kinds) == 2:
+        # interleave: each sample's pre- then post-filter record, in time order
+        return [np.stack(c, axis=1).reshape(-1) for c in cols]
+    return [c[0] for c in cols]
 
 
 def columns_from_records(
@@ -136,7 +190,13 @@ def columns_from_records(
             rec[:, L.R_AX + 1],
             rec[:, L.R_AX + 2],
         ],
-        "CTUN": [t, rec[:, L.R_ALT], rec[:, L.R_ALT_TGT], rec[:, L.R_CLIMB]],
+        "CTUN": [
+            t,
+            rec[:, L.R_ALT],
+            rec[:, L.R_ALT_TGT],
+            rec[:, L.R_CLIMB],
+            throttle_out(rec[:, L.R_UW]),
+        ],
         "RCIN": [t] + [rcin[:, i] for i in range(8)],
         "RCOU": [t] + [np.rint(pwm[:, i]) for i in range(8)],
         "SIDD": [t, rec[:, L.R_EXC], freq, axis],
@@ -155,21 +215,28 @@ class LogWriter:
         rate_div: int = 1,
         hole_ms: float = 0.0,
         hole_period_s: float = 1.0,
+        raw_opt: int = 0,
+        nsub: int = 1,
+        imu_hz: float = 0.0,
     ) -> None:
         self.w = writer
+        # The IMU record (INS_RAW_LOG_OPT): its samples per period and rate.
+        self.raw_opt, self.nsub, self.imu_hz = int(raw_opt), int(nsub), float(imu_hz)
         self.n_rotors = n_rotors
         self.rate_div = max(1, rate_div)
         # Records dropped for hole_ms at the start of every hole_period_s (SIM_LOG_HOLE_*).
         self.hole_us = int(round(hole_ms * 1000.0))
         self.hole_period_us = max(1, int(round(hole_period_s * 1e6)))
         for name, fields in _defs(n_rotors).items():
-            self.w.define(name, fields)
+            if name != "GYR" or self.raw_opt:
+                self.w.define(name, fields)
         self._count = 0
         self._t: list[int] = []
         self._rec: list[np.ndarray] = []
         self._rc: list[Sequence[int]] = []
         self._freq: list[float] = []
         self._axis: list[int] = []
+        self._imu: list[np.ndarray] = []
 
     @property
     def path(self):
@@ -178,6 +245,9 @@ class LogWriter:
     def header(self, time_us: int, params: Mapping[str, float], frame: str, mode: int) -> None:
         # "ArduCopter" lets pymavlink's tools name the modes of MODE records.
         self.w.write_message(time_us, f"ArduCopter V4.5-compatible hexagcs SITL ({frame})")
+        if self.raw_opt:
+            # one gyro, as ArduPilot logs its ids: readers count the gyros by them
+            params = {**params, "INS_GYR_ID": 1.0}
         self.w.write_params(params, time_us)
         self.w.write_mode(time_us, mode, 0)
         self.w.flush()
@@ -194,9 +264,25 @@ class LogWriter:
         self._drain()
         self.w.write_params({name: value}, time_us)
 
-    def append(self, time_us: int, rec: np.ndarray, rcin: Sequence[int], freq: float, axis: int):
+    def append(
+        self,
+        time_us: int,
+        rec: np.ndarray,
+        rcin: Sequence[int],
+        freq: float,
+        axis: int,
+        imu: np.ndarray | None = None,
+    ):
+        """One control period; ``imu`` its IMU samples (logged at every period)."""
         self._count += 1
-        if (self._count - 1) % self.rate_div or self._in_hole(time_us):
+        if self._in_hole(time_us):
+            return
+        if self.raw_opt and imu is not None and imu.shape[0]:
+            cols = gyro_columns(np.array([time_us]), imu, self.nsub, self.imu_hz, self.raw_opt)
+            self._imu.append(cols)
+        if (self._count - 1) % self.rate_div:
+            if len(self._imu) >= BLOCK_TICKS:
+                self.flush()
             return
         self._t.append(time_us)
         self._rec.append(rec.copy())
@@ -213,8 +299,9 @@ class LogWriter:
         rcin: np.ndarray,
         freq: np.ndarray,
         axis: np.ndarray,
+        imu: np.ndarray | None = None,
     ) -> None:
-        """Write many control periods at once (headless runs)."""
+        """Write many control periods at once (headless runs); ``imu`` their IMU samples."""
         self._drain()
         sel = np.zeros(len(time_us), dtype=bool)
         sel[:: self.rate_div] = True
@@ -225,11 +312,24 @@ class LogWriter:
         )
         for name, c in cols.items():
             self.w.write_many(name, c)
+        if self.raw_opt and imu is not None and imu.shape[0]:
+            keep = ~self._in_hole(np.asarray(time_us, dtype=np.int64)) if self.hole_us else None
+            t = np.asarray(time_us)
+            rows = imu.reshape(len(t), self.nsub, L.N_IMU)
+            if keep is not None:
+                t, rows = t[keep], rows[keep]
+            g = gyro_columns(t, rows.reshape(-1, L.N_IMU), self.nsub, self.imu_hz, self.raw_opt)
+            if g is not None:
+                self.w.write_many("GYR", g)
 
     def _in_hole(self, time_us):
         return self.hole_us > 0 and (time_us % self.hole_period_us) < self.hole_us
 
     def _drain(self) -> None:
+        blocks = [g for g in self._imu if g is not None]
+        if blocks:
+            self.w.write_many("GYR", [np.concatenate(c) for c in zip(*blocks, strict=True)])
+        self._imu = []
         if not self._t:
             return
         t = np.asarray(self._t, dtype=np.uint64)

@@ -36,6 +36,7 @@ _DECLARING_MODULES = (
     "sitl.flight.modes",
     "sitl.flight.excitation",
     "sitl.dataflash.store",
+    "sitl.imu",
 )
 
 

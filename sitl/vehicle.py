@@ -529,7 +529,14 @@ class Vehicle:
             freq = 0.0
             if self._exc_freq is not None and self.mode == SYSTEMID and self._exc_index > 0:
                 freq = float(self._exc_freq[min(self._exc_index - 1, len(self._exc_freq) - 1)])
-            self.log.append(t_us, rec[0], self.rc_channels, freq, int(row[L.IN_EXC_AXIS]))
+            self.log.append(
+                t_us,
+                rec[0],
+                self.rc_channels,
+                freq,
+                int(row[L.IN_EXC_AXIS]),
+                self.core.imu_samples,
+            )
         self._guard_excitation(rec[0], bool(row[L.IN_RATE_ONLY]))
         self._check_crash(bool(row[L.IN_RATE_ONLY]))
         self._after_step()
@@ -631,6 +638,9 @@ class Vehicle:
             int(p["LOG_RATE_DIV"]),
             hole_ms=p["SIM_LOG_HOLE_MS"],
             hole_period_s=p["SIM_LOG_HOLE_S"],
+            raw_opt=int(p["INS_RAW_LOG_OPT"]),
+            nsub=self.core.nsub,
+            imu_hz=self.core.imu_rate_hz,
         )
         self.log.header(self.time_us, dict(self.params.values), self.frame_name, self.mode)
 

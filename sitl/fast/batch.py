@@ -21,12 +21,15 @@ from sitl.fast.kernel import run
 
 
 @njit(cache=True)
-def run_batch(xs, auxs, rings, cms, pps, cps, geoms, mixers, inputs, fast_noise, tick_noise, recs):
+def run_batch(
+    xs, auxs, rings, cms, pps, cps, geoms, mixers, inputs, fast_noise, tick_noise, recs, imus
+):
     """Fly ``xs.shape[0]`` vehicles through the same ``inputs``.
 
     Every argument but ``inputs`` has one leading row per vehicle and the shape that
     :func:`sitl.fast.kernel.run` takes for one; ``fast_noise`` and ``tick_noise`` may have
-    zero rows per vehicle (noise off for the whole batch).
+    zero rows per vehicle (noise off for the whole batch); ``imus`` has none (a batch does
+    not record the IMU sample by sample).
     """
     for b in range(xs.shape[0]):
         run(
@@ -42,6 +45,7 @@ def run_batch(xs, auxs, rings, cms, pps, cps, geoms, mixers, inputs, fast_noise,
             fast_noise[b],
             tick_noise[b],
             recs[b],
+            imus[b],
         )
 
 
@@ -86,7 +90,8 @@ def fly_cores(cores: Sequence, inputs: np.ndarray) -> np.ndarray:
     geoms = np.stack([c.geom for c in cores])
     mixers = np.stack([c.mixer for c in cores])
     recs = np.zeros((len(cores), n, L.R_SIZE))
-    run_batch(xs, auxs, rings, cms, pps, cps, geoms, mixers, inputs, fast, tick, recs)
+    imus = np.zeros((len(cores), 0, L.N_IMU))
+    run_batch(xs, auxs, rings, cms, pps, cps, geoms, mixers, inputs, fast, tick, recs, imus)
     for b, c in enumerate(cores):
         c.x[:] = xs[b]
         c.aux[:] = auxs[b]

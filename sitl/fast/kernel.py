@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
+from sitl.fast.imu import imu_sample, mean_rotor_speed, notch_fundamental, notch_update
 from sitl.fast.layout import (
     AX_ACC,
     AX_ESC_V,
@@ -94,6 +95,8 @@ from sitl.fast.layout import (
     PP_G,
     PP_GBX,
     PP_GYR_ALPHA,
+    PP_HN_ON,
+    PP_IMU_EXT,
     PP_IP,
     PP_IXX,
     PP_IYY,
@@ -295,8 +298,13 @@ def ground_contact(x, pp, geom) -> float:
 
 
 @njit(cache=True, fastmath=PHYSICS_MATH, _nrt=False)
-def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f):
-    """One physics step: delay line, ESC, wind, RK4, ground, IMU sampling and filtering."""
+def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f, imu_row):
+    """One physics step: delay line, ESC, wind, RK4, ground, IMU sampling and filtering.
+
+    With vibration, the notch, the second-order low-pass or the IMU record on
+    (``PP_IMU_EXT``) the IMU is :func:`sitl.fast.imu.imu_sample`'s, which writes the pre-
+    and post-filter gyro into ``imu_row`` when recorded; else the plain first-order filters.
+    """
     n = geom.shape[1]
     dt = pp[PP_DT]
     ix = int(aux[AX_RING_IX])
@@ -328,6 +336,9 @@ def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f):
         f[2] = -pp[PP_G]
     aux[AX_GROUND] = ground_contact(x, pp, geom)
 
+    if pp[PP_IMU_EXT] > 0.5:
+        imu_sample(x, aux, pp, f, noise_row, has_noise, n, work[6], imu_row)
+        return
     ag = pp[PP_GYR_ALPHA]
     aa = pp[PP_ACC_ALPHA]
     for j in range(3):
@@ -635,10 +646,12 @@ def record_truth(x, aux, pwm, pp, geom, rec_row):
 
 
 @njit(cache=True)
-def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, rec):
+def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, rec, imu):
     """Advance ``inputs.shape[0]`` control periods; one row of ``rec`` per period.
 
-    ``fast_noise`` has ``nsub`` rows per period (or none: noise off), ``tick_noise`` one.
+    ``fast_noise`` has ``nsub`` rows per period (or none: noise off), ``tick_noise`` one;
+    ``imu`` receives ``nsub`` rows of :data:`~sitl.fast.layout.N_IMU` per period (the IMU
+    record, ``PP_IMU_REC``) or has none.
     """
     n_ticks = inputs.shape[0]
     nsub = int(pp[PP_NSUB])
@@ -651,12 +664,20 @@ def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, r
     dummy_tick = np.zeros(2)
     prm = np.empty(6)
     alt_prm = np.empty(7)
+    has_imu = imu.shape[0] > 0
+    dummy_imu = np.zeros(6)
     g = pp[PP_G]
     for k in range(n_ticks):
         tn = tick_noise[k] if has_noise else dummy_tick
         estimate(cm, aux, cp, x, tn, has_noise, g)
         control(cm, aux, cp, mixer, inputs[k], x, pwm, rec[k], prm, alt_prm)
         record_truth(x, aux, pwm, pp, geom, rec[k])
+        if pp[PP_HN_ON] > 0.5:
+            # The notch follows the throttle out (0..1 of the PWM range) or the rotors once
+            # per loop, as ArduCopter's dynamic notch update in its main loop.
+            thr = min(max((rec[k, R_UW] + 100.0) / 200.0, 0.0), 1.0)
+            notch_update(aux, pp, notch_fundamental(pp, thr, mean_rotor_speed(x, n)))
         for s in range(nsub):
             row = fast_noise[k * nsub + s] if has_noise else dummy
-            physics_step(x, aux, ring, pwm, pp, geom, row, has_noise, work, f)
+            imu_row = imu[k * nsub + s] if has_imu else dummy_imu
+            physics_step(x, aux, ring, pwm, pp, geom, row, has_noise, work, f, imu_row)

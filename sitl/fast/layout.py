@@ -45,7 +45,32 @@ DELAY_RING = 128  # physics steps of propulsion delay the ring buffer can hold
     PP_ABY,
     PP_ABZ,
 ) = range(33)
-PP_SIZE = 33
+# The IMU's vibration and onboard filters (sitl.imu); all zero with them off.
+PP_IMU_EXT = 33  # 1: the IMU runs sitl.fast.imu's path (vibration, notch, low-pass form, log)
+PP_IMU_REC = 34  # 1: every IMU sample is recorded (pre- and post-filter gyro)
+PP_VIB_ON = 35  # 1: vibration on the IMU
+PP_VIB_W2INV = 36  # 1 / (full rotor speed)², the amplitudes' scale
+PP_VIB_ACC = 37  # accelerometer vibration per gyro vibration, m/s² per rad/s
+VIB_HARMONICS = 8  # harmonics of the rotor rate the vibration may have
+PP_VIB_AMP = 38  # gyro amplitude per harmonic at full rotor speed, rad/s (8)
+PP_VIB_COS = PP_VIB_AMP + VIB_HARMONICS  # cos of each axis's phase per harmonic (3 × 8)
+PP_VIB_SIN = PP_VIB_COS + 3 * VIB_HARMONICS  # sin of the same (3 × 8)
+PP_RES_AMP = PP_VIB_SIN + 3 * VIB_HARMONICS  # frame resonance amplitude at full speed, rad/s
+PP_RES_W = PP_RES_AMP + 1  # frame resonance per axis, rad/s (3; 0 off)
+PP_LPF_ORD = PP_RES_W + 3  # gyro low-pass order: 1 (first order) or 2 (LowPassFilter2p)
+PP_LPF_B0 = PP_LPF_ORD + 1  # LowPassFilter2p coefficients b0, a1, a2 (b1 = 2 b0, b2 = b0)
+PP_LPF_A1 = PP_LPF_B0 + 1
+PP_LPF_A2 = PP_LPF_B0 + 2
+PP_HN_ON = PP_LPF_B0 + 3  # harmonic notch enabled
+PP_HN_MODE = PP_HN_ON + 1  # 0 fixed, 1 throttle, 2 and 3 rotor speed
+PP_HN_FREQ = PP_HN_ON + 2  # Hz
+PP_HN_REF = PP_HN_ON + 3
+PP_HN_FMRAT = PP_HN_ON + 4
+PP_HN_A = PP_HN_ON + 5  # A and Q of every notch, from INS_HNTCH_FREQ, _BW, _ATT
+PP_HN_Q = PP_HN_ON + 6
+PP_HN_HMNCS = PP_HN_ON + 7  # harmonic bit mask
+PP_IMU_HZ = PP_HN_ON + 8  # IMU sample rate (the physics rate), Hz
+PP_SIZE = PP_IMU_HZ + 1
 
 # --- controller parameters (cp) --------------------------------------------------------
 (CP_TS, CP_ANG_P_R, CP_ANG_P_P, CP_ANGLE_MAX, CP_RATE_MAX, CP_YRATE_MAX, CP_OUT_MAX) = range(7)
@@ -99,7 +124,18 @@ AX_GYR = AX_TURB + 3  # filtered gyro (3)
 AX_ACC = AX_GYR + 3  # filtered accelerometer (3)
 AX_GROUND = AX_ACC + 3  # 1 while resting on the ground
 AX_RING_IX = AX_GROUND + 1  # write index of the delay ring
-AX_SIZE = AX_RING_IX + 1
+AX_VIB_PHI = AX_RING_IX + 1  # phase of the rotor fundamental (rad)
+AX_RES_PHI = AX_VIB_PHI + 1  # phase of the frame resonance per axis (3)
+AX_IMU_INIT = AX_RES_PHI + 3  # 1 once the onboard filters have seen their first sample
+AX_LPF2 = AX_IMU_INIT + 1  # LowPassFilter2p delay elements, 2 per axis (6)
+AX_RAW = AX_LPF2 + 6  # last pre-filter gyro sample (3)
+NOTCH_MAX = 6  # notches of the harmonic notch, at most (ArduPilot's allocation)
+# Per notch: its centre (Hz, 0 before its first start), whether it runs (1) and is set up
+# (1: ArduPilot's "initialised"), b0 b1 b2 a0_inv a1 a2, then per axis x1 x2 y1 y2.
+NOTCH_CENTRE, NOTCH_ON, NOTCH_INIT, NOTCH_COEF, NOTCH_HIST = 0, 1, 2, 3, 9
+NOTCH_STRIDE = NOTCH_HIST + 3 * 4
+AX_NOTCH = AX_RAW + 3
+AX_SIZE = AX_NOTCH + NOTCH_MAX * NOTCH_STRIDE
 
 # --- inputs per control tick (inputs[k, :]) ---------------------------------------------
 (
@@ -119,6 +155,7 @@ IN_SIZE = 10
 # --- noise per physics step and per tick -------------------------------------------------
 N_FAST = 9  # gyro xyz, accel xyz (already scaled), turbulence xyz (unit variance)
 N_TICK = 2  # baro (m), heading (rad), already scaled
+N_IMU = 6  # per recorded IMU sample: pre-filter gyro xyz, post-filter gyro xyz (rad/s)
 
 # --- record per control tick (rec[k, :]) ------------------------------------------------
 (
