@@ -2,7 +2,11 @@
 
 Prints one JSON object: rtf (simulated seconds per wall second, median of repeats),
 us_per_step (wall µs per physics step), physics_hz, control_hz, and the baseline of the
-readable reference physics (vector form, one RK4 step) measured in the same process.
+readable reference physics (vector form, one RK4 step) measured in the same process; on a
+machine others load, the CPU-time figures: rtf_cpu (the same runs per CPU second of this
+process) and kernel_cpu_us_per_step (the compiled flight kernel alone, hovering with noise,
+no log: the hot loop, median of repeats). ``--set NAME=VALUE`` flies with a parameter other
+than its default (the IMU's vibration and filters, say).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from sitl.core import SimCore
+from sitl.fast import layout as L
 from sitl.headless import Scenario, merged_params, run_scenario
 from sitl.model import rigid_body
 
@@ -37,9 +42,24 @@ def measure(duration: float, log_dir: Path, params: dict | None = None) -> float
         seed=1,
         log_path=log_dir / "bench.bin",
     )
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run_scenario(sc)
-    return duration / (time.perf_counter() - t0)
+    return duration / (time.perf_counter() - t0), duration / (time.process_time() - c0)
+
+
+def kernel_cpu_us(params: dict, seconds: float = 60.0) -> float:
+    """CPU µs per physics step of the flight kernel alone: hover, noise on, no log."""
+    core = SimCore(params, seed=1)
+    n = int(seconds * core.control_hz)
+    inputs = np.zeros((n, L.IN_SIZE))
+    inputs[:, L.IN_ARMED] = 1.0
+    inputs[:, L.IN_MODE] = 2  # ALT_HOLD from the ground: take off, hold
+    inputs[:, L.IN_THR] = 0.5
+    inputs[: n // 10, L.IN_THR] = 0.8
+    core.run(inputs[:60])  # compile
+    c0 = time.process_time()
+    core.run(inputs)
+    return (time.process_time() - c0) / (n * core.nsub) * 1e6
 
 
 def reference_step_us(params: dict, steps: int = 300) -> float:
@@ -76,15 +96,19 @@ def main() -> None:
     core = SimCore(params)
     with tempfile.TemporaryDirectory() as d:
         measure(5.0, Path(d), extra)  # compile and warm caches
-        rtfs = [measure(args.duration, Path(d), extra) for _ in range(args.repeats)]
+        runs = [measure(args.duration, Path(d), extra) for _ in range(args.repeats)]
         log_bytes = (Path(d) / "bench.bin").stat().st_size
+    rtfs = [r[0] for r in runs]
     rtf = statistics.median(rtfs)
+    kernel_us = statistics.median(kernel_cpu_us(params) for _ in range(args.repeats))
     physics_hz = core.control_hz * core.nsub
     ref_us = reference_step_us(params)
     out = {
         "rtf": round(rtf, 1),
         "rtf_runs": [round(r, 1) for r in rtfs],
         "us_per_step": round(1e6 / (rtf * physics_hz), 3),
+        "rtf_cpu": round(statistics.median(r[1] for r in runs), 1),
+        "kernel_cpu_us_per_step": round(kernel_us, 3),
         "physics_hz": physics_hz,
         "control_hz": core.control_hz,
         "sensors": True,
