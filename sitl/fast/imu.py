@@ -223,9 +223,10 @@ def lpf2p_apply(aux, j, sample, b0, a1, a2) -> float:
 
 
 @njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"}, _nrt=False)
-def imu_sample(x, aux, pp, f, noise_row, has_noise, n, vib, rec) -> None:
-    """One IMU sample on the full path (see the module docstring); ``rec`` (6) receives the
-    pre- and post-filter gyro when the IMU is recorded."""
+def imu_sample(x, aux, pp, f, noise_row, has_noise, n, vib, rec, ix) -> None:
+    """One IMU sample on the full path (see the module docstring); row ``ix`` of ``rec``
+    (n x 6) receives the pre- and post-filter gyro when the IMU is recorded and ``rec``
+    has that row (a batch of vehicles records none)."""
     if pp[PP_VIB_ON] > 0.5:
         vibration(mean_rotor_speed(x, n), aux, pp, vib)
     first = aux[AX_IMU_INIT] < 0.5
@@ -234,6 +235,7 @@ def imu_sample(x, aux, pp, f, noise_row, has_noise, n, vib, rec) -> None:
     aa = pp[PP_ACC_ALPHA]
     order2 = pp[PP_LPF_ORD] > 1.5
     notch_on = pp[PP_HN_ON] > 0.5
+    record = pp[PP_IMU_REC] > 0.5 and ix < rec.shape[0]
     for j in range(3):
         gyro = x[9 + j] + pp[PP_GBX + j]
         acc = f[j] + pp[PP_ABX + j]
@@ -262,6 +264,6 @@ def imu_sample(x, aux, pp, f, noise_row, has_noise, n, vib, rec) -> None:
         else:
             aux[AX_GYR + j] += ag * (g - aux[AX_GYR + j])
         aux[AX_ACC + j] += aa * (acc - aux[AX_ACC + j])
-        if pp[PP_IMU_REC] > 0.5:
-            rec[j] = gyro
-            rec[3 + j] = aux[AX_GYR + j]
+        if record:
+            rec[ix, j] = gyro
+            rec[ix, 3 + j] = aux[AX_GYR + j]

@@ -298,12 +298,13 @@ def ground_contact(x, pp, geom) -> float:
 
 
 @njit(cache=True, fastmath=PHYSICS_MATH, _nrt=False)
-def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f, imu_row):
+def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f, imu, imu_ix):
     """One physics step: delay line, ESC, wind, RK4, ground, IMU sampling and filtering.
 
     With vibration, the notch, the second-order low-pass or the IMU record on
     (``PP_IMU_EXT``) the IMU is :func:`sitl.fast.imu.imu_sample`'s, which writes the pre-
-    and post-filter gyro into ``imu_row`` when recorded; else the plain first-order filters.
+    and post-filter gyro into row ``imu_ix`` of ``imu`` when recorded; else the plain
+    first-order filters.
     """
     n = geom.shape[1]
     dt = pp[PP_DT]
@@ -337,7 +338,7 @@ def physics_step(x, aux, ring, pwm, pp, geom, noise_row, has_noise, work, f, imu
     aux[AX_GROUND] = ground_contact(x, pp, geom)
 
     if pp[PP_IMU_EXT] > 0.5:
-        imu_sample(x, aux, pp, f, noise_row, has_noise, n, work[6], imu_row)
+        imu_sample(x, aux, pp, f, noise_row, has_noise, n, work[6], imu, imu_ix)
         return
     ag = pp[PP_GYR_ALPHA]
     aa = pp[PP_ACC_ALPHA]
@@ -664,8 +665,6 @@ def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, r
     dummy_tick = np.zeros(2)
     prm = np.empty(6)
     alt_prm = np.empty(7)
-    has_imu = imu.shape[0] > 0
-    dummy_imu = np.zeros(6)
     g = pp[PP_G]
     for k in range(n_ticks):
         tn = tick_noise[k] if has_noise else dummy_tick
@@ -679,5 +678,4 @@ def run(x, aux, ring, cm, pp, cp, geom, mixer, inputs, fast_noise, tick_noise, r
             notch_update(aux, pp, notch_fundamental(pp, thr, mean_rotor_speed(x, n)))
         for s in range(nsub):
             row = fast_noise[k * nsub + s] if has_noise else dummy
-            imu_row = imu[k * nsub + s] if has_imu else dummy_imu
-            physics_step(x, aux, ring, pwm, pp, geom, row, has_noise, work, f, imu_row)
+            physics_step(x, aux, ring, pwm, pp, geom, row, has_noise, work, f, imu, k * nsub + s)
