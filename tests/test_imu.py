@@ -189,3 +189,21 @@ def test_rotor_speed_notch_follows_the_rotors():
     assert centre == pytest.approx(w / (2 * np.pi), rel=0.06)  # one period of slew behind
     second = core.aux[L.AX_NOTCH + L.NOTCH_STRIDE + L.NOTCH_CENTRE]
     assert second == pytest.approx(2 * centre, rel=0.06)
+
+
+@pytest.mark.parametrize(("opt", "kinds"), [(1, [(0, 0)]), (4, [(0, 3)]), (8, [(0, 0), (1, 3)])])
+def test_gyro_records_as_ins_raw_log_opt_asks(opt, kinds):
+    from sitl.logschema import gyro_columns
+
+    nsub, fs = 3, 180.0
+    t = np.array([1_000_000, 1_016_667], dtype=np.uint64)
+    samples = np.arange(2 * nsub * L.N_IMU, dtype=float).reshape(-1, L.N_IMU)
+    time_us, inst, sample_us, gx, gy, gz = gyro_columns(t, samples, nsub, fs, opt)
+    assert np.all(np.diff(sample_us.astype(np.int64)) >= 0) and np.array_equal(time_us, sample_us)
+    want_t = (t[:, None] + np.rint(np.arange(1, nsub + 1) * 1e6 / fs)).reshape(-1)
+    for i, col in kinds:
+        sel = inst == i
+        np.testing.assert_array_equal(sample_us[sel], want_t)
+        np.testing.assert_array_equal(np.stack([gx, gy, gz], 1)[sel], samples[:, col : col + 3])
+    assert set(inst) == {i for i, _ in kinds}
+    assert gyro_columns(t, samples, nsub, fs, 0) is None
