@@ -7,6 +7,8 @@ accelerometer (with the acceleration a GPS velocity shows taken out, as ArduPilo
 does; the simulated GPS is perfect), heading from gyro and a magnetometer-like heading, altitude and climb rate
 from a barometer blended with the vertical acceleration. All noise comes from one seed;
 ``SIM_SENS_NOISE = 0`` turns every random term off for bit-for-bit repeatable runs.
+Vibration on the IMU, the harmonic notch and ArduPilot's second-order gyro low-pass are
+:mod:`sitl.imu`'s (all off by default).
 """
 
 from __future__ import annotations
