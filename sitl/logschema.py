@@ -17,6 +17,7 @@ SIMR rotor speeds (rad/s)
 GYR  every IMU sample of the gyro (rad/s), with INS_RAW_LOG_OPT: ArduPilot's raw IMU record
      (I the instance: 0, and 1 for the post-filter samples when both are logged; SampleUS
      the sample's time), at the IMU rate whatever LOG_RATE_DIV
+RPM  with GYR: the mean rotor speed (rpm) as an RPM sensor would give it, ArduPilot's rpm1
 
 Rows are collected for a few control periods and written with one bulk call per message,
 then flushed to the OS, so a crash loses at most the last block and never leaves a torn
@@ -36,6 +37,7 @@ from sitl.imu import RAW_POST, RAW_PRE_POST
 BLOCK_TICKS = 6
 
 _DEG = float(np.degrees(1.0))
+RAD_S_TO_RPM = 60.0 / (2.0 * np.pi)
 
 
 def _defs(n_rotors: int) -> dict[str, list[tuple[str, str, str, str]]]:
@@ -105,7 +107,12 @@ def _defs(n_rotors: int) -> dict[str, list[tuple[str, str, str, str]]]:
             ("GyrY", "f", "E", "-"),
             ("GyrZ", "f", "E", "-"),
         ],
+        "RPM": [("rpm1", "f", "q", "-")],
     }
+
+
+#: Messages written only with the IMU record (INS_RAW_LOG_OPT).
+RAW_ONLY = ("GYR", "RPM")
 
 
 def throttle_out(u_w: np.ndarray) -> np.ndarray:
@@ -228,7 +235,7 @@ class LogWriter:
         self.hole_us = int(round(hole_ms * 1000.0))
         self.hole_period_us = max(1, int(round(hole_period_s * 1e6)))
         for name, fields in _defs(n_rotors).items():
-            if name != "GYR" or self.raw_opt:
+            if name not in RAW_ONLY or self.raw_opt:
                 self.w.define(name, fields)
         self._count = 0
         self._t: list[int] = []
@@ -312,6 +319,7 @@ class LogWriter:
         )
         for name, c in cols.items():
             self.w.write_many(name, c)
+        self._write_rpm(time_us[sel], rec[sel])
         if self.raw_opt and imu is not None and imu.shape[0]:
             keep = ~self._in_hole(np.asarray(time_us, dtype=np.int64)) if self.hole_us else None
             t = np.asarray(time_us)
@@ -321,6 +329,12 @@ class LogWriter:
             g = gyro_columns(t, rows.reshape(-1, L.N_IMU), self.nsub, self.imu_hz, self.raw_opt)
             if g is not None:
                 self.w.write_many("GYR", g)
+
+    def _write_rpm(self, time_us: np.ndarray, rec: np.ndarray) -> None:
+        """RPM records with the IMU record: what the notch's rotor-speed modes follow."""
+        if self.raw_opt and len(time_us):
+            omega = rec[:, L.R_OMEGA : L.R_OMEGA + self.n_rotors].mean(axis=1)
+            self.w.write_many("RPM", [np.asarray(time_us, dtype=np.uint64), omega * RAD_S_TO_RPM])
 
     def _in_hole(self, time_us):
         return self.hole_us > 0 and (time_us % self.hole_period_us) < self.hole_us
@@ -340,6 +354,7 @@ class LogWriter:
         )
         for name, c in cols.items():
             self.w.write_many(name, c)
+        self._write_rpm(t, rec)
         self._t, self._rec, self._rc, self._freq, self._axis = [], [], [], [], []
 
     def flush(self) -> None:

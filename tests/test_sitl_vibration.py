@@ -74,6 +74,8 @@ def test_hexagcs_filters_on_a_vibrating_hexa_sitl(start_sitl, capsys):
     f1 = _rotor_hz(path, steady[0].t0, steady[-1].t1)
     assert 55.0 < f1 < 75.0
     thr = float(np.mean([g.throttle_of(b) for b in steady]))
+    # the log's RPM records (the rotors' mean) give hexagcs the rotor speed of each batch
+    assert g.rotor_of(steady[-1]) == pytest.approx(f1, rel=0.01)
 
     # the harmonic peaks where the rotors put them (within a bin and a half), told apart
     # from the frame resonance where it was set (the climb's batches move the harmonics)
