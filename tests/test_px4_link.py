@@ -280,7 +280,9 @@ def test_ulog_download_resumes_and_is_byte_identical_to_the_file(px4_module, tmp
     assert sorted(e.size for e in entries) == sorted(files)
     assert out.with_name(out.name + ".part").exists()
     got = cli(px4_module, tmp_path, capsys, "logs", "download", str(short.id), "--out", str(out))
-    assert got["method"] == "log" and 0 < got["resumed"] < short.size  # PX4's default
+    # PX4's default, LOG_REQUEST_DATA; finished over MAVFTP where PX4 stopped answering it
+    # (seen on a loaded machine after the interrupted transfer).
+    assert got["method"] in ("log", "log+ftp") and 0 < got["resumed"] < short.size
     data = out.read_bytes()
     assert data == files[short.size].read_bytes()
     assert data[:7] == b"ULog\x01\x12\x35"
