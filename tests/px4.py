@@ -39,6 +39,10 @@ DEFAULT_SPEED = 10
 INSTANCES = range(1, 64)
 GCS_PORT_BASE = 18570
 RC_PARAMS = "param set-default SDLOG_MODE 0\n"
+#: A vehicle set up for identification campaigns: PX4 reads SDLOG_PROFILE when its logger
+#: starts, so the topics a campaign's datasets read at the loop rate (24: system
+#: identification and high rate, without the default set) are chosen at boot.
+CAMPAIGN_RC_PARAMS = RC_PARAMS + "param set-default SDLOG_PROFILE 24\n"
 START_TIMEOUT_S = 60.0
 
 
@@ -106,11 +110,13 @@ class Px4Sitl:
         Its ``PX4_SIM_SPEED_FACTOR``.
     """
 
-    def __init__(self, workdir: Path, speed: float = DEFAULT_SPEED) -> None:
+    def __init__(
+        self, workdir: Path, speed: float = DEFAULT_SPEED, rc_params: str = RC_PARAMS
+    ) -> None:
         exe = require_launcher()
         self.workdir = workdir
         self.workdir.mkdir(parents=True, exist_ok=True)
-        (self.workdir / "px4-rc.params").write_text(RC_PARAMS)
+        (self.workdir / "px4-rc.params").write_text(rc_params)
         _link_module_wrappers(exe.parent / "bin", self.workdir)
         self.speed = speed
         self.instance, self._lock_fd = _claim_instance()

@@ -420,6 +420,9 @@ class Profile:
     log_suffix: ClassVar[str] = ".bin"
     #: Vehicle seconds its last log must stay the same size before it is downloaded.
     log_settle_s: ClassVar[float] = 0.0
+    #: Its log ids grow with each new log (else they follow a directory scan, and a
+    #: flight's log is found by its time, LOG_ENTRY's ``time_utc``).
+    log_ids_chronological: ClassVar[bool] = True
     #: Throttle stick (0…1) while arming.
     arm_throttle: ClassVar[float] = 0.0
     #: Telemetry to ask for: message id → rate (Hz of vehicle time).
@@ -578,6 +581,11 @@ class Profile:
     systemid_finished_text: ClassVar[str] = ""
     #: Modes whose throttle stick is the throttle (no altitude hold).
     manual_throttle_modes: ClassVar[tuple[str, ...]] = ("STABILIZE", "ACRO")
+    #: What a campaign calls the modes it flies in, by their role: the altitude-holding
+    #: mode it arms and climbs in, the mode that holds position onboard, the landing.
+    takeoff_mode: ClassVar[str] = "ALT_HOLD"
+    position_mode: ClassVar[str] = "LOITER"
+    land_mode: ClassVar[str] = "LAND"
 
     def hover_throttle(self, measured: float | None, params: Mapping[str, float]) -> float:
         """Hover throttle (0…1): the one measured in flight, else the vehicle's parameter."""

@@ -25,7 +25,8 @@ class LogSync:
             entries = await self.vehicle.logs.list()
         except HexaError:
             return
-        self.flight["logs_before"] = max((e.id for e in entries), default=0)
+        # -1 when there is none: PX4 numbers its logs from 0 (ArduPilot from 1).
+        self.flight["logs_before"] = max((e.id for e in entries), default=-1)
 
     async def _download(self) -> Path | None:
         """Download this flight's log, if it armed (and so started one)."""
@@ -33,9 +34,17 @@ class LogSync:
             return None
         v = self.vehicle
         if v.profile.log_settle_s > 0:
-            # Written on after disarming: download it once it stopped growing.
+            # Written on after disarming: download it once it stopped growing. Where the
+            # ids follow no order (PX4's) the newest id need not be this flight's log.
+            known = None
+            if not v.profile.log_ids_chronological:
+                known = self._find_log(self.flight, await v.logs.list())
+                if known is None:
+                    return None
             try:
-                entry = await v.logs.settled(None, v.profile.log_settle_s)
+                entry = await v.logs.settled(
+                    None if known is None else known.id, v.profile.log_settle_s
+                )
             except NoVehicleError as exc:
                 if "no log" in str(exc):
                     return None
@@ -54,7 +63,7 @@ class LogSync:
         entry = next((e for e in entries if e.id == flight["log_id"]), None)
         if entry is None:
             raise HexaError(f"the vehicle no longer has log {flight['log_id']}")
-        path = self.out / f"flight{flight['number']}.bin"
+        path = self.out / f"flight{flight['number']}{self.vehicle.profile.log_suffix}"
         self._report("log download", done=0.0, total=entry.size)
 
         def progress(p) -> None:
@@ -86,6 +95,11 @@ class LogSync:
         flights = self.manifest.data["flights"]
         claimed = {f.get("log_id") for f in flights if f is not flight}
         free = [e for e in entries if e.id not in claimed and e.size > 0]
+        if not self.vehicle.profile.log_ids_chronological:
+            # Numbered in the order of a directory scan (PX4): the log is the first one
+            # written since the flight armed, by the time the vehicle gives it.
+            since = [e for e in free if e.time_utc >= int(flight["armed_utc"]) - 1]
+            return min(since, key=lambda e: e.time_utc, default=None)
         if flight.get("logs_before") is not None:
             free = [e for e in free if e.id > flight["logs_before"]]
         else:

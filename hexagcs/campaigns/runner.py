@@ -232,7 +232,7 @@ class Runner(PilotPath, LogSync):
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
         if t.heartbeat_missing(LINK_LOST_S):
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
-        if t.mode_name == "LAND" and not self._landing:
+        if t.mode_name == self.vehicle.profile.land_mode and not self._landing:
             said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]
             return "the vehicle is landing by itself" + (f" ({said[-1]})" if said else "")
         if self.mission.max_drift_m and self._drift() > self.mission.max_drift_m:
@@ -293,6 +293,9 @@ class Runner(PilotPath, LogSync):
         flown = {**self.params, **wanted}
         # Logging and the like, and the failsafe settings: for this flight only.
         failsafe, why = profile.flight_failsafe(self.params, self.path)
+        # What the autopilot needs besides (PX4: its stick and link losses land it, its
+        # pre-flight disarm waits for a fast SITL's climb).
+        failsafe = {**failsafe, **profile.flight_params(self.params, v.telemetry.clock.speed)}
         settings = {
             **profile.campaign_params(flown, self.mission),
             **failsafe,
@@ -398,11 +401,12 @@ class Runner(PilotPath, LogSync):
         sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
         rate = PILOT_RATE_HZ if self.path == "pilot" else KEEPALIVE_HZ
         v.manual.start(rate_hz=rate, vehicle_time=True, on_send=self._on_stick_send)
-        await v.action.set_mode("ALT_HOLD")
+        takeoff_mode = v.profile.takeoff_mode
+        await v.action.set_mode(takeoff_mode)
         target = self.mission.altitude_m
         climb_s = target / 1.0 + 5.0
         for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
-            self.foreign.check("ALT_HOLD")
+            self.foreign.check(takeoff_mode)
             await v.arm(progress=self._on_ready_progress)
             # Climb at once: the stick may not be above mid while arming (as ArduPilot),
             # and an armed vehicle left at idle on the ground disarms after DISARM_DELAY
@@ -455,7 +459,7 @@ class Runner(PilotPath, LogSync):
         end = t.vehicle_time_s() + POSITION_WAIT_S
         while True:
             try:
-                await v.action.set_mode("LOITER")
+                await v.action.set_mode(v.profile.position_mode)
                 return
             except RefusedError as exc:
                 if t.vehicle_time_s() >= end:
@@ -545,7 +549,7 @@ class Runner(PilotPath, LogSync):
         self._holding = False
         self._landing = True
         with contextlib.suppress(HexaError):
-            await v.action.set_mode("LAND")
+            await v.action.set_mode(v.profile.land_mode)
         await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
         await v.manual.stop()
         await self._restore_params()
@@ -598,7 +602,7 @@ class Runner(PilotPath, LogSync):
         self._landing = True
         with contextlib.suppress(Exception):
             v.manual.sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
-            await v.action.set_mode("LAND")
+            await v.action.set_mode(v.profile.land_mode)
             await v.telemetry.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
             await self._restore_params()
 

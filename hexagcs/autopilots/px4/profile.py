@@ -23,6 +23,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from hexagcs.autopilots.base import SENSOR_BITS, Identity, RateGainNames, ReadyState
@@ -37,6 +38,25 @@ _RATE_NAMES = {
     "pitch": ("MC_PITCHRATE", "MC_PR_INT_LIM"),
     "yaw": ("MC_YAWRATE", "MC_YR_INT_LIM"),
 }
+#: Axis → ACRO's full-stick rate (deg/s), expo and super-expo parameters.
+_ACRO = {
+    "roll": ("MC_ACRO_R_MAX", "MC_ACRO_EXPO", "MC_ACRO_SUPEXPO"),
+    "pitch": ("MC_ACRO_P_MAX", "MC_ACRO_EXPO", "MC_ACRO_SUPEXPO"),
+    "yaw": ("MC_ACRO_Y_MAX", "MC_ACRO_EXPO_Y", "MC_ACRO_SUPEXPOY"),
+}
+#: SDLOG_PROFILE bits: 0 the default set (in a SITL build with EKF2's states and
+#: innovations at the filter's rate: about 230 kB/s of its SIH quad's flight), 1 estimator
+#: replay, 3 system identification (sensor_combined, vehicle_angular_velocity,
+#: vehicle_torque_setpoint, vehicle_acceleration, actuator_motors at full rate), 4 high
+#: rate (the same, with vehicle_rates_setpoint, vehicle_attitude(_setpoint),
+#: vehicle_thrust_setpoint and manual_control_setpoint).
+SDLOG_DEFAULT = 1 << 0
+SDLOG_REPLAY = 1 << 1
+SDLOG_SYSTEM_ID = 1 << 3
+SDLOG_HIGH_RATE = 1 << 4
+#: What a campaign's flight logs: every topic of its datasets (u, y, the rate and angle
+#: set-points) at the loop rate, without the default set and the replay.
+CAMPAIGN_LOG_PROFILE = SDLOG_SYSTEM_ID | SDLOG_HIGH_RATE
 #: Beginning of PX4's STATUSTEXTs that name a failing pre-arm check.
 PREFLIGHT_FAIL = "Preflight Fail"
 
@@ -60,6 +80,11 @@ class PX4(Px4Log):
     log_ftp_layout = "dated"
     log_suffix = ".ulg"
     log_requests_queued = False
+    # Its logger goes on writing for a moment after disarming (the process loads it
+    # measures before it closes the file), and LOG_ENTRY numbers the files in the order
+    # of its directory scan.
+    log_settle_s = 1.0
+    log_ids_chronological = False
     # Its ground-station link sends seven messages at 50 Hz unasked (ATTITUDE and its
     # quaternion, targets, positions, outputs): in a SITL ten times faster than real time,
     # 3500 frames a wall second, under which answers to parameter reads were lost. Asked
@@ -121,6 +146,79 @@ class PX4(Px4Log):
     def flight_params(self, params: Mapping[str, float], speed: float = 1.0) -> dict[str, float]:
         return failsafe.flight_params(params, speed)
 
+    def flight_failsafe(
+        self, params: Mapping[str, float], path: str
+    ) -> tuple[dict[str, float], str]:
+        # Its settings are all in flight_params (the campaign adds them with the
+        # vehicle's speed): nothing beyond them.
+        return {}, (
+            "AUTO.LAND when the sticks (MANUAL_CONTROL) stop for COM_RC_LOSS_T or the "
+            "heartbeats for COM_DL_LOSS_T, from every mode"
+        )
+
+    # -- campaigns: flown with the sticks from the ground -----------------------------------
+
+    # It arms and climbs in POSCTL, which holds height and position by itself between
+    # manoeuvres, and lands in AUTO.LAND (which disarms it on the ground).
+    takeoff_mode = "POSCTL"
+    position_mode = "POSCTL"
+    land_mode = "AUTO.LAND"
+    # No multicopter System ID mode: every manoeuvre is flown with the sticks, the rate
+    # ones in ACRO (body-rate sticks, the throttle stick is the thrust).
+    systemid_from = ()
+    pilot_rate_mode = "ACRO"
+    verify_path = "pilot"
+    verify_rate_hz = 250.0
+    # Held in ACRO, a step tilts the vehicle on: short, POSCTL levels it after.
+    verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.0}
+
+    def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
+        """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
+        value wins.
+
+        PX4 reads SDLOG_PROFILE when its logger starts (at boot; measured on its SITL:
+        set over MAVLink, the next flight's ULog still held the booted profile's topics):
+        on a vehicle booted with another profile the value is recorded but the log is
+        that profile's. See docs/px4.md.
+        """
+        chosen = mission is not None and "SDLOG_PROFILE" in getattr(mission, "params", {})
+        if chosen or "SDLOG_PROFILE" not in params:
+            return {}
+        now = int(params["SDLOG_PROFILE"])
+        wanted = CAMPAIGN_LOG_PROFILE
+        return {} if wanted == now else {"SDLOG_PROFILE": float(wanted)}
+
+    def angle_max_deg(self, params: Mapping[str, float]) -> float:
+        return float(params.get("MPC_MAN_TILT_MAX", 35.0))
+
+    def yaw_rate_max_dps(self, params: Mapping[str, float]) -> float:
+        return float(params.get("MPC_MAN_Y_MAX", 150.0))
+
+    def rate_stick(self, axis: str, rate_dps: float, params: Mapping[str, float]) -> float:
+        """ACRO's stick for a body rate: the inverse of rate = MAX·superexpo(x, e, g)
+        (``MC_ACRO_R_MAX``/``P_MAX``/``Y_MAX``, ``MC_ACRO_EXPO``/``_EXPO_Y``,
+        ``MC_ACRO_SUPEXPO``/``SUPEXPOY``), by bisection: the curve rises monotonically.
+        The sticks' sign is the rate's (MANUAL_CONTROL's x, nose down, is turned by
+        :class:`hexagcs.rc.Sticks`)."""
+        names = _ACRO[axis]
+        full = float(params.get(names[0], 100.0))
+        e = float(params.get(names[1], 0.0))
+        g = float(params.get(names[2], 0.0))
+        want = min(abs(rate_dps) / full, 1.0) if full > 0 else 0.0
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if superexpo(mid, e, g) < want:
+                lo = mid
+            else:
+                hi = mid
+        return math.copysign(0.5 * (lo + hi), rate_dps) if want > 0 else 0.0
+
+    def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
+        names = self.rate_gain_names(axis)
+        wanted = {"imax": names.imax, "ff": names.ff, "dgyro_cutoff_hz": "IMU_DGYRO_CUTOFF"}
+        return {k: float(params[n]) for k, n in wanted.items() if n in params}
+
     def rate_gain_names(self, axis: str) -> RateGainNames:
         prefix, int_lim = _RATE_NAMES[axis]
         return RateGainNames(
@@ -130,3 +228,12 @@ class PX4(Px4Log):
             imax=int_lim,
             ff=f"{prefix}_FF",
         )
+
+
+def superexpo(x: float, e: float, g: float) -> float:
+    """PX4's stick curve (``math::superexpo``) for 0 ≤ x ≤ 1: the expo
+    (1 − e)·x + e·x³ stretched by (1 − g)/(1 − x·g), e in [0, 1], g in [0, 0.99]."""
+    x = min(max(x, 0.0), 1.0)
+    e = min(max(e, 0.0), 1.0)
+    g = min(max(g, 0.0), 0.99)
+    return ((1.0 - e) * x + e * x**3) * (1.0 - g) / (1.0 - x * g)

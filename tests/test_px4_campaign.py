@@ -1,0 +1,104 @@
+"""Campaigns on a real PX4 SITL (``HEXAGCS_PX4``): the excitation flown from the ground
+with MANUAL_CONTROL sticks in ACRO, the ULog downloaded, the datasets cut from it, and
+the logging profile and failsafes set for the flight and put back after it.
+
+One vehicle (booted with the campaign's logging profile, see ``tests/px4.py``) serves the
+module; its tests run in order.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexagcs.autopilots.px4.profile import CAMPAIGN_LOG_PROFILE
+from hexagcs.campaigns.mission import load_mission
+from hexagcs.campaigns.runner import Options, run_campaign
+from hexagcs.vehicle import connect
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+#: SDLOG_PROFILE the vehicle carries before the campaign: PX4's default set.
+OWN_LOG_PROFILE = 1.0
+#: PX4_SIM_SPEED_FACTOR: half the fixture's usual, so that a loaded ground station's pauses
+#: cost the sticks half as much vehicle time.
+SPEED = 5
+
+
+@pytest.fixture(scope="module")
+def px4_campaign(tmp_path_factory: pytest.TempPathFactory):
+    from px4 import CAMPAIGN_RC_PARAMS, Px4Sitl, require_launcher
+
+    require_launcher()
+    s = Px4Sitl(tmp_path_factory.mktemp("px4c"), speed=SPEED, rc_params=CAMPAIGN_RC_PARAMS)
+    try:
+        s.wait_estimator()
+        yield s
+    finally:
+        s.stop()
+
+
+async def _params(address: str, names: list[str], values: dict[str, float] | None = None):
+    v = await connect(address, timeout=30)
+    try:
+        if values:
+            report = await v.param.upload(values)
+            assert report.ok, report.as_dict()
+        return {n: await v.param.get(n) for n in names}
+    finally:
+        await v.close()
+
+
+def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_campaign, tmp_path):
+    addr = px4_campaign.address
+    # A vehicle whose SDLOG_PROFILE is its own (the default set): the campaign sets its
+    # own for the flight and puts this one back.
+    before = asyncio.run(
+        _params(addr, ["SDLOG_PROFILE", "NAV_DLL_ACT", "NAV_RCL_ACT"],
+                {"SDLOG_PROFILE": OWN_LOG_PROFILE})
+    )  # fmt: skip
+    mission = load_mission(MISSIONS / "px4_quadx.toml")
+    res = asyncio.run(run_campaign(mission, tmp_path / "camp", Options(address=addr)))
+    man = res.manifest
+    assert res.status == "complete", (
+        man["reason"],
+        man.get("events"),
+        px4_campaign.output()[-2000:],
+    )
+    flight = man["flights"][0]
+    assert flight["log"] == "flight1.ulg"
+    assert (tmp_path / "camp" / "flight1.ulg").read_bytes()[:7] == b"ULog\x01\x12\x35"[:7]
+    # The flight's logging and failsafes were set, and the vehicle's own came back.
+    assert man["parameters"]["SDLOG_PROFILE"] == CAMPAIGN_LOG_PROFILE
+    assert man["failsafe"]["set"]["NAV_DLL_ACT"] == 3.0
+    assert man["restored"]["SDLOG_PROFILE"] == OWN_LOG_PROFILE
+    assert not man.get("restore")
+    after = asyncio.run(_params(addr, list(before)))
+    assert after == before
+    # Every manoeuvre has its dataset, at the mission's rate, from records at the loop rate.
+    names = [m.name for m in mission.manoeuvres]
+    assert [d["manoeuvre"] for d in res.datasets] == names
+    for name in names:
+        z = np.load(tmp_path / "camp" / "datasets" / f"{name}.npz")
+        assert float(z["rate_hz"]) == mission.rate_hz
+        assert float(z["hold_hz"]) >= 200.0, name  # vehicle_torque_setpoint at the loop rate
+        assert z["recorded"].mean() > 0.95, name
+        assert np.std(z["u"]) > 0.005, name  # the torque set-point moved
+    # ACRO's sticks commanded the doublet's ±30°/s (the stick curve inverted), and the
+    # vehicle's rate followed its set-point.
+    for axis in ("roll", "pitch", "yaw"):
+        z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_doublet.npz")
+        ref = np.degrees(z["ref"])
+        first = ref[: int(0.15 * mission.rate_hz)]
+        assert abs(np.max(np.abs(first)) - 30.0) < 2.0, (axis, first)
+        z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_chirp.npz")
+        n = int(5.0 * mission.rate_hz)  # the sweep, before the hover mode takes over
+        # PX4's default gains follow the sweep some 0.1 s late
+        lags = range(int(0.2 * mission.rate_hz))
+        c = max(np.corrcoef(z["ref"][: n - k], z["y"][k:n])[0, 1] for k in lags)
+        assert c > 0.5, (axis, c)
+    assert flight["drift_m"] < mission.max_drift_m
+    assert math.isfinite(res.sim_s) and res.sim_s > 0
