@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -102,3 +103,38 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
         assert c > 0.5, (axis, c)
     assert flight["drift_m"] < mission.max_drift_m
     assert math.isfinite(res.sim_s) and res.sim_s > 0
+
+
+def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
+    px4_campaign, tmp_path
+):
+    from hexagcs.tune.autotune import autotune
+
+    addr = px4_campaign.address
+    full = load_mission(MISSIONS / "px4_quadx.toml")
+    # One axis keeps the design's pole search short; the others are flown the same way.
+    mission = replace(full, manoeuvres=tuple(m for m in full.manoeuvres if m.axis == "roll"))
+    names = ["MC_ROLLRATE_K", "MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D"]
+    before = asyncio.run(_params(addr, names))
+    summary = asyncio.run(autotune(mission, tmp_path / "at", address=addr, robust_samples=0))
+    roll = summary["axes"]["roll"]
+    # Designed for PX4's RateControl at the loop rate its ULog held the torque at (SIH:
+    # 250 Hz), not IMU_GYRO_RATEMAX's 800.
+    assert summary["loop"] == {"rate_hz": 250.0, "out_max": 1.0, "autopilot": "px4"}
+    gains = {e["name"]: e["new"] for e in summary["upload"]["params"]}
+    assert summary["upload"]["ok"] and set(names) <= set(gains)
+    # The ideal form: P 1, K the design's KP, I = KI/KP, D = KD/KP.
+    assert gains["MC_ROLLRATE_P"] == 1.0
+    assert gains["MC_ROLLRATE_K"] == pytest.approx(roll["kp"], rel=1e-6)
+    assert gains["MC_ROLLRATE_I"] == pytest.approx(roll["ki"] / roll["kp"], rel=1e-6)
+    # Read back from the vehicle: what was uploaded is what it flies (float32).
+    after = asyncio.run(_params(addr, names))
+    assert after != before
+    for n in names:
+        assert after[n] == pytest.approx(gains[n], rel=1e-6), n
+    # Verified with a rate step in ACRO, measured from the verification's ULog.
+    v = roll["verified"]
+    assert math.isfinite(v["rise_s"]) and 0.0 < v["rise_s"] < 0.5, v
+    assert math.isfinite(v["overshoot_pct"]), v
+    assert (tmp_path / "at" / "verify" / "flight1.ulg").exists()
+    asyncio.run(_params(addr, names, before))  # the next test's vehicle as booted

@@ -100,3 +100,57 @@ def test_udpout_with_a_local_port():
     a = parse_address("udpout:127.0.0.1:18571:24571")
     assert (a.scheme, a.port, a.local_port) == ("udpout", 18571, 24571)
     assert parse_address("udpout:127.0.0.1:18571").local_port == 0
+
+
+def test_a_slow_ground_station_gets_two_wall_seconds_before_the_stick_loss_lands_it():
+    # PX4's SITL scaled COM_RC_LOSS_T 0.5 s by its speed 10 to 5 s of its own time.
+    assert failsafe.flight_params({"COM_RC_LOSS_T": 5.0}, speed=9.6) == {"COM_RC_LOSS_T": 19.2}
+    assert failsafe.flight_params({"COM_RC_LOSS_T": 0.5}, speed=1.0) == {}
+    assert failsafe.flight_params({"COM_RC_LOSS_T": 5.0}, speed=40.0) == {
+        "COM_RC_LOSS_T": failsafe.COM_RC_LOSS_T_MAX
+    }
+
+
+def test_acro_stick_inverts_pxs_superexpo_curve():
+    from hexagcs.autopilots.px4.profile import superexpo
+
+    px4 = PX4()
+    # its SITL's SIH airframe: 100°/s at full stick, linear
+    linear = {"MC_ACRO_R_MAX": 100.0, "MC_ACRO_EXPO": 0.0, "MC_ACRO_SUPEXPO": 0.0}
+    assert px4.rate_stick("roll", 30.0, linear) == pytest.approx(0.3, abs=1e-9)
+    assert px4.rate_stick("roll", -30.0, linear) == pytest.approx(-0.3, abs=1e-9)
+    assert px4.rate_stick("roll", 0.0, linear) == 0.0
+    assert px4.rate_stick("roll", 500.0, linear) == pytest.approx(1.0, abs=1e-9)
+    # PX4's defaults on a real vehicle: 720°/s, expo 0.69, super-expo 0.7
+    curved = {"MC_ACRO_P_MAX": 720.0, "MC_ACRO_EXPO": 0.69, "MC_ACRO_SUPEXPO": 0.7}
+    for rate in (5.0, 30.0, 200.0, -90.0):
+        x = px4.rate_stick("pitch", rate, curved)
+        assert math.copysign(720.0 * superexpo(abs(x), 0.69, 0.7), x) == pytest.approx(
+            rate, abs=1e-6
+        )
+    yaw = {"MC_ACRO_Y_MAX": 100.0, "MC_ACRO_EXPO_Y": 0.5, "MC_ACRO_SUPEXPOY": 0.0}
+    x = px4.rate_stick("yaw", 40.0, yaw)
+    assert 100.0 * superexpo(x, 0.5, 0.0) == pytest.approx(40.0, abs=1e-6)
+
+
+def test_campaign_logs_the_identification_topics_and_leaves_a_mission_its_own():
+    from hexagcs.autopilots.px4.profile import CAMPAIGN_LOG_PROFILE
+
+    assert CAMPAIGN_LOG_PROFILE == 24  # bits 3 (system identification) and 4 (high rate)
+    px4 = PX4()
+    assert px4.campaign_params({"SDLOG_PROFILE": 131.0}, None) == {"SDLOG_PROFILE": 24.0}
+    assert px4.campaign_params({"SDLOG_PROFILE": 24.0}, None) == {}
+    chosen = type("M", (), {"params": {"SDLOG_PROFILE": 9.0}})()
+    assert px4.campaign_params({"SDLOG_PROFILE": 131.0}, chosen) == {}
+
+
+def test_the_design_loop_runs_at_the_rate_the_ulog_held_the_torque_at():
+    from hexagcs.tune.checks import OnboardLoop
+
+    px4 = PX4()
+    loop = px4.tuning_loop({"IMU_GYRO_RATEMAX": 800.0})
+    assert loop.rate_hz == 800.0
+    assert px4.logged_loop(loop, [250.0, 250.0]).rate_hz == 250.0
+    assert px4.logged_loop(loop, []).rate_hz == 800.0
+    # never faster than the parameter caps it
+    assert px4.logged_loop(OnboardLoop(rate_hz=400.0), [1000.0]).rate_hz == 400.0

@@ -467,7 +467,7 @@ class Profile:
         """The one-line error for something this profile does not know (exit 4)."""
         return UnsupportedError(
             f"{self.label}: hexagcs does not know {what}; campaigns and tuning support "
-            "hexa-sitl and ArduCopter"
+            "hexa-sitl, ArduCopter and PX4"
         )
 
     # -- modes ---------------------------------------------------------------------------
@@ -644,6 +644,12 @@ class Profile:
             out_max=self.output_limit(params),
             autopilot=model.key,
         )
+
+    def logged_loop(self, loop: Any, logged_hz: list[float]) -> Any:
+        """``loop`` (:meth:`tuning_loop`) at the rate its log held the rate controller's
+        output at (``logged_hz``, the datasets' ``hold_hz``), where the parameters do not
+        say it; the parameters' rate by default."""
+        return loop
 
     def filter_model(self) -> FilterModel:
         """Its gyro and rate-PID filters and where its log keeps the gyro, as

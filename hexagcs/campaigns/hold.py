@@ -188,7 +188,17 @@ async def changed_since(
     if vehicle.telemetry.armed:
         return f"it is armed ({vehicle.telemetry.mode_name})"
     ids = [f["log_id"] for f in manifest.get("flights", []) if f.get("log_id") is not None]
-    if ids:
+    if ids and not vehicle.profile.log_ids_chronological:
+        # Its ids follow a directory scan (PX4): a newer log is one written later.
+        times = [f["log_utc"] for f in manifest.get("flights", []) if f.get("log_utc")]
+        if times:
+            entries = await vehicle.logs.list()
+            newer = [e for e in entries if e.time_utc > max(times)]
+            if newer:
+                return (
+                    f"it flew since the campaign (a log of {max(e.time_utc for e in newer)} UTC s)"
+                )
+    elif ids:
         entries = await vehicle.logs.list()
         newer = [e.id for e in entries if e.id > max(ids)]
         if newer:

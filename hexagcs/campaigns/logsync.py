@@ -56,6 +56,7 @@ class LogSync:
             if entry is None:
                 return None
         self.flight["log_id"] = entry.id  # known before the download: --resume fetches it
+        self.flight["log_utc"] = entry.time_utc  # when it was written, where ids say nothing
         self.manifest.save()
         return await self._download_flight_log(self.flight, entries)
 

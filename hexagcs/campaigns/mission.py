@@ -563,3 +563,15 @@ def load_mission(path: str | Path) -> Mission:
             f"{p}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); TOML files are UTF-8"
         ) from None
     return parse_mission(text, p)
+
+
+def hover_mission(lines: list[str], name: str) -> Mission:
+    """A mission of ``lines`` (its ``[mission]`` table, and ``[mission.params]``) without
+    manoeuvres: a flight whose hover task is another tuner's (the file format needs a
+    manoeuvre, so one is parsed and dropped)."""
+    import dataclasses
+
+    placeholder = ["[[manoeuvre]]", 'name = "none"', 'axis = "roll"', 'input = "rate"',
+                   'signal = "chirp"', "amplitude = 1", "f_start_hz = 1", "duration_s = 5"]  # fmt: skip
+    parsed = parse_mission("\n".join([*lines, *placeholder]) + "\n", Path(f"{name}.toml"))
+    return dataclasses.replace(parsed, manoeuvres=())

@@ -22,7 +22,6 @@ result names the gains before and after, the flight's armed time and AutoTune's 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import time
 from collections.abc import Iterable
@@ -30,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.autopilots.base import AXIS_CODES
-from hexagcs.campaigns.mission import parse_mission
+from hexagcs.campaigns.mission import hover_mission
 from hexagcs.campaigns.runner import Options, Runner, run_campaign
 from hexagcs.errors import HexaError, NoVehicleError, RefusedError
 
@@ -90,19 +89,7 @@ def _mission(axes: Iterable[str], aggressiveness: float | None, altitude: float)
     ]
     if aggressiveness is not None:
         lines.append(f"AUTOTUNE_AGGR = {aggressiveness:g}")
-    # A mission file needs a manoeuvre; this flight flies none (the hover task is the tune).
-    lines += [
-        "[[manoeuvre]]",
-        'name = "none"',
-        'axis = "roll"',
-        'input = "rate"',
-        'signal = "chirp"',
-        "amplitude = 1",
-        "f_start_hz = 1",
-        "duration_s = 5",
-    ]
-    parsed = parse_mission("\n".join(lines) + "\n", Path("ardupilot_autotune.toml"))
-    return dataclasses.replace(parsed, manoeuvres=())
+    return hover_mission(lines, "ardupilot_autotune")
 
 
 def autotune_ended(texts: list[str]) -> bool:

@@ -560,7 +560,10 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         used_models: dict[str, Any] = {}
         ident_rows = {}
-        loop = profile.tuning_loop(params)
+        loop = profile.logged_loop(
+            profile.tuning_loop(params),
+            [1.0 / est.hold_ts for est, _ in data.values() if est.hold_ts > 0],
+        )
         # One process per axis, even on fewer cores: identification and tuning are
         # CPU-bound and independent, and an axis that needs the fallback models takes twice
         # as long as the others.
@@ -638,6 +641,8 @@ async def autotune(
     summary = {
         "mission": mission.name,
         "autopilot": profile.label,
+        # the rate loop the designs were made for
+        "loop": {"rate_hz": loop.rate_hz, "out_max": loop.out_max, "autopilot": loop.autopilot},
         "ident": ident_rows,
         "axes": {ax: axis_summary(tu) for ax, tu in tunes.items()},
         "upload": upload,

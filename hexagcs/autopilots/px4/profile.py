@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 from hexagcs.autopilots.base import SENSOR_BITS, Identity, RateGainNames, ReadyState
 from hexagcs.autopilots.px4 import failsafe
@@ -213,6 +214,16 @@ class PX4(Px4Log):
             else:
                 hi = mid
         return math.copysign(0.5 * (lo + hi), rate_dps) if want > 0 else 0.0
+
+    def logged_loop(self, loop, logged_hz: list[float]):
+        """Its rate controller runs once per vehicle_angular_velocity, at the gyro's rate
+        capped by IMU_GYRO_RATEMAX: the gyro's own rate is in no parameter (its SITL's SIH
+        publishes at 250 Hz with IMU_GYRO_RATEMAX 800), so the rate the ULog holds the
+        torque set-point at is the loop's."""
+        rates = [hz for hz in logged_hz if hz > 0]
+        if not rates:
+            return loop
+        return replace(loop, rate_hz=min(min(rates), loop.rate_hz))
 
     def controller_settings(self, params: Mapping[str, float], axis: str) -> dict[str, float]:
         names = self.rate_gain_names(axis)
