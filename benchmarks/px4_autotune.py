@@ -39,11 +39,13 @@ from px4 import CAMPAIGN_RC_PARAMS, ENV_VAR, Px4Sitl  # noqa: E402
 from hexagcs.autopilots import PX4  # noqa: E402
 from hexagcs.autopilots.px4.autotune import run_px4_autotune  # noqa: E402
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
+from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.tune.autotune import autotune, verify  # noqa: E402
 
-#: PX4_SIM_SPEED_FACTOR: at 10x a loaded ground station's stick pauses cost the ACRO
-#: excitation twice the vehicle time they cost at 5x.
-SPEED = 5
+#: PX4_SIM_SPEED_FACTOR: a loaded ground station's stick pauses cost the ACRO excitation
+#: this many times their wall time in vehicle time (at 5x and a load average of 15 on two
+#: cores pauses of 0.9 s wall held a stick for 4.5 s of flight and spoilt every dataset).
+SPEED = 2
 
 
 def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> dict:
@@ -93,8 +95,13 @@ def run_px4(work: Path, speed: float, axes: list[str]) -> dict:
         at = asyncio.run(run_px4_autotune(sitl.address, work / "px4-autotune"))
         wall = time.monotonic() - t0
         flight: dict[str, float] = {}
-        verified = asyncio.run(verify(sitl.address, axes, work / "px4-verify", flight=flight))
+        try:
+            verified = asyncio.run(verify(sitl.address, axes, work / "px4-verify", flight=flight))
+            why = None
+        except HexaError as exc:  # an axis whose step measured nothing: reported as such
+            verified, why = {}, str(exc)
     return {
+        "verify_error": why,
         "flight_s": _r(at["flight_s"], 2),
         "wall_s": _r(wall, 2),
         "verify_flight_s": _r(flight.get("flight_s"), 2),

@@ -170,8 +170,10 @@ class PX4(Px4Log):
     pilot_rate_mode = "ACRO"
     verify_path = "pilot"
     verify_rate_hz = 250.0
-    # Held in ACRO, a step tilts the vehicle on: short, POSCTL levels it after.
-    verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.0}
+    # Held in ACRO, a step tilts the vehicle on: short, POSCTL levels it after. Yaw tilts
+    # nothing and rises slower: with PX4's autotuned yaw gains a 1 s step had not reached
+    # 90 % in three flights.
+    verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.5}
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
