@@ -42,8 +42,11 @@ RC_WITH_MAVLINK_FALLBACK = 2
 #: seconds it then waits armed on the ground for the take-off.
 FAST_VEHICLE = 2.0
 PREFLIGHT_DISARM_WALL_S = 10.0
-#: ... and the wall seconds without sticks after which it lands (COM_RC_LOSS_T, at most
-#: its parameter's limit).
+#: Vehicle seconds per wall second above which the vehicle is a SITL faster than real
+#: time, and the wall seconds without sticks after which it then lands (COM_RC_LOSS_T, at
+#: most its parameter's limit; measured at 2x: a 0.5 s pause of a loaded ground station
+#: sent the vehicle into Hold mid-campaign).
+SIMULATED = 1.2
 STICK_LOSS_WALL_S = 2.0
 COM_RC_LOSS_T_MAX = 35.0
 
@@ -59,7 +62,7 @@ def flight_params(params: Mapping[str, float], speed: float = 1.0) -> dict[str, 
     """The settings above that differ from the vehicle's ``params`` (see the module
     docstring); a parameter the vehicle does not have is left out.
 
-    ``speed`` is the vehicle's seconds per wall second. Faster than :data:`FAST_VEHICLE`,
+    ``speed`` is the vehicle's seconds per wall second. Faster than :data:`SIMULATED`,
     the manual-control loss waits :data:`STICK_LOSS_WALL_S` of wall time. Armed on the ground, PX4 disarms
     after ``COM_DISARM_PRFLT`` (10 s) of its own time without a take-off: in a SITL ten
     times faster than real time that is one wall second, less than a loaded ground
@@ -71,7 +74,7 @@ def flight_params(params: Mapping[str, float], speed: float = 1.0) -> dict[str, 
     if mode is not None and int(mode) in NO_MAVLINK_STICKS:
         wanted["COM_RC_IN_MODE"] = float(RC_WITH_MAVLINK_FALLBACK)
     loss = params.get("COM_RC_LOSS_T")
-    if speed > FAST_VEHICLE and loss is not None and 0.0 < loss < STICK_LOSS_WALL_S * speed:
+    if speed > SIMULATED and loss is not None and 0.0 < loss < STICK_LOSS_WALL_S * speed:
         # A loaded ground station far slower than its vehicle paused its sticks for more
         # than half a second of wall time (measured: 0.57 s at 10x), which PX4's SITL had
         # scaled COM_RC_LOSS_T to, and the failsafe landed it mid-campaign.
