@@ -414,6 +414,7 @@ class Runner(PilotPath, LogSync):
             sticks.set(throttle=0.85)
             v.manual.send_once()
             self._t_arm = t.vehicle_time_s()
+            self._armed_text_seq = t.text_seq
             self.flight.setdefault("armed_utc", round(time.time(), 1))
             pos = t.position
             self.start_ne = (pos.x, pos.y)
@@ -469,6 +470,23 @@ class Runner(PilotPath, LogSync):
                     self._holding = True
                     return
             await self._sleep_vehicle(1.0, "waiting for a position")
+
+    def _own_failsafe(self) -> str | None:
+        """Why the vehicle left the hover mode by itself, when its failsafe said so since the
+        take-off (PX4 enters Hold first): not another ground station's doing."""
+        t = self.vehicle.telemetry
+        if not self._hover_mode or t.mode_name == self._hover_mode:
+            return None
+        said = [x.text for x in t.texts_since(self._armed_text_seq) if "ailsafe" in x.text]
+        if not said:
+            return None
+        return (
+            f"the vehicle's failsafe took over ({said[-1].strip()}; mode {t.mode_name}); "
+            "a ground station too slow for its vehicle pauses its sticks (a lower --speedup "
+            "or a less loaded machine keeps them steady)"
+        )
+
+    _armed_text_seq = 0
 
     def _on_ready_progress(self, state) -> None:
         self._report("pre-arm: " + ("ready" if state.ready else "; ".join(state.problems)))
@@ -665,6 +683,9 @@ class Runner(PilotPath, LogSync):
                 if self.opts.stop_after is not None and i >= self.opts.stop_after:
                     status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
                     break
+                own = self._own_failsafe()
+                if own:
+                    raise CampaignAborted(f"before {man.name}: {own}")
                 why = self.foreign.problem(self._hover_mode)
                 if why:
                     raise CampaignAborted(f"before {man.name}: {busy(why)}")
