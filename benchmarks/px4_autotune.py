@@ -69,9 +69,12 @@ def run_hexagcs(work: Path, mission: Path, speed: float) -> dict:
     out = work / "hexagcs"
     with _vehicle(work / "px4-hexagcs", speed) as sitl:
         t0 = time.monotonic()
-        summary = asyncio.run(
-            autotune(load_mission(mission), out, address=sitl.address, robust_samples=0)
-        )
+        try:
+            summary = asyncio.run(
+                autotune(load_mission(mission), out, address=sitl.address, robust_samples=0)
+            )
+        except HexaError as exc:  # reported, and PX4's autotune still flown
+            return {"error": str(exc), "flight_s": None, "axes": {}}
         wall = time.monotonic() - t0
     t = summary["timings"]
     res = {
@@ -119,7 +122,7 @@ def run_px4(work: Path, speed: float, axes: list[str]) -> dict:
 
 def goals(h: dict, a: dict) -> dict:
     out: dict = {}
-    if h["flight_s"] and a["flight_s"]:
+    if h.get("flight_s") and a.get("flight_s"):
         out["flight_ratio"] = _r(h["flight_s"] / a["flight_s"], 3)
         out["flight_met"] = h["flight_s"] <= a["flight_s"]
     for ax, ha in h["axes"].items():
@@ -149,7 +152,10 @@ def main() -> int:
         return 2
     work = Path(tempfile.mkdtemp(prefix="px4-autotune-bench-"))
     h = run_hexagcs(work, Path(args.mission), args.speed)
-    a = run_px4(work, args.speed, list(h["axes"]))
+    try:
+        a = run_px4(work, args.speed, list(h["axes"]) or ["roll", "pitch", "yaw"])
+    except HexaError as exc:
+        a = {"error": str(exc), "flight_s": None, "axes": {}}
     result = {
         "hexagcs": h,
         "px4_autotune": a,
