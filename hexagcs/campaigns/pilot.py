@@ -179,6 +179,10 @@ class PilotPath:
 
             await self._watch(finished, m.length_s, m.name)
             start_us = self._pilot_start_us
+            # The window ends with the signal, before the hover mode takes over again: its
+            # levelling (PX4's POSCTL turned the heading back at 80°/s after a yaw step) is
+            # no part of the manoeuvre.
+            end_us = t.time_boot_ms * 1000
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
@@ -189,7 +193,7 @@ class PilotPath:
                         await v.action.set_mode(hover_mode)
                 self._end_manual_throttle()
         self._note_stick_gap(m)
-        return Window(m, start_us, t.time_boot_ms * 1000)
+        return Window(m, start_us, end_us)
 
     def _note_stick_gap(self, m: Manoeuvre) -> None:
         # At a high --speedup a stalled ground station holds one stick value for a long

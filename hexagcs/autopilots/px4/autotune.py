@@ -42,8 +42,9 @@ def gain_names(profile: Any) -> list[str]:
     """The rate-controller parameters of every axis and the attitude P gains it sets."""
     names: list[str] = []
     for ax in ("roll", "pitch", "yaw"):
-        names += [n for n in profile.rate_gain_names(ax).names().values()]
-        names.append(f"MC_{ax.upper()}_P")
+        rate = profile.rate_gain_names(ax)
+        # K multiplies P, I and D (RateGainNames has no such term)
+        names += [*rate.names().values(), rate.p[: -len("_P")] + "_K", f"MC_{ax.upper()}_P"]
     return names
 
 
