@@ -93,8 +93,10 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
     for axis in ("roll", "pitch", "yaw"):
         z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_doublet.npz")
         ref = np.degrees(z["ref"])
-        first = ref[: int(0.15 * mission.rate_hz)]
-        assert abs(np.max(np.abs(first)) - 30.0) < 2.0, (axis, first)
+        first = ref[: int(0.2 * mission.rate_hz)]  # the first pulse
+        # its plateau (the resampling to the dataset's rate rings at the pulse's edges)
+        plateau = np.abs(first[np.abs(first) > 20.0])
+        assert plateau.size >= 5 and abs(np.median(plateau) - 30.0) < 1.5, (axis, first)
         z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_chirp.npz")
         n = int(5.0 * mission.rate_hz)  # the sweep, before the hover mode takes over
         # PX4's default gains follow the sweep some 0.1 s late

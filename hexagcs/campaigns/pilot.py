@@ -181,8 +181,10 @@ class PilotPath:
             start_us = self._pilot_start_us
             # The window ends with the signal, before the hover mode takes over again: its
             # levelling (PX4's POSCTL turned the heading back at 80°/s after a yaw step) is
-            # no part of the manoeuvre.
-            end_us = t.time_boot_ms * 1000
+            # no part of the manoeuvre. Not before the signal's length: a report stamped
+            # more than a second late (PX4's, starved of a core) sets the reported time
+            # back ("restarted", VehicleClock), and a window ended there began after it ended.
+            end_us = max(t.time_boot_ms * 1000, start_us + round(m.length_s * 1e6))
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
