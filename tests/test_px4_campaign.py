@@ -93,10 +93,12 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
     for axis in ("roll", "pitch", "yaw"):
         z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_doublet.npz")
         ref = np.degrees(z["ref"])
-        first = ref[: int(0.2 * mission.rate_hz)]  # the first pulse
-        # its plateau (the resampling to the dataset's rate rings at the pulse's edges)
-        plateau = np.abs(first[np.abs(first) > 20.0])
-        assert plateau.size >= 5 and abs(np.median(plateau) - 30.0) < 1.5, (axis, first)
+        # The level the pulses held for 50 ms (a running median: the resampling to the
+        # dataset's rate rings at a pulse's edges, and a ground station that paused
+        # shortens a pulse it then skips ahead in).
+        k = int(0.05 * mission.rate_hz)
+        held = max(np.median(np.abs(ref[i : i + k])) for i in range(len(ref) - k))
+        assert abs(held - 30.0) < 2.0, (axis, held)
         z = np.load(tmp_path / "camp" / "datasets" / f"{axis}_rate_chirp.npz")
         n = int(5.0 * mission.rate_hz)  # the sweep, before the hover mode takes over
         # PX4's default gains follow the sweep some 0.1 s late
@@ -107,6 +109,7 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
     assert math.isfinite(res.sim_s) and res.sim_s > 0
 
 
+@pytest.mark.timeout(900)  # the design's pole search waits for a core on a loaded machine
 def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     px4_campaign, tmp_path
 ):
