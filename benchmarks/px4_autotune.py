@@ -42,10 +42,11 @@ from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.errors import HexaError  # noqa: E402
 from hexagcs.tune.autotune import autotune, verify  # noqa: E402
 
-#: PX4_SIM_SPEED_FACTOR: a loaded ground station's stick pauses cost the ACRO excitation
-#: this many times their wall time in vehicle time (at 5x and a load average of 15 on two
-#: cores pauses of 0.9 s wall held a stick for 4.5 s of flight and spoilt every dataset).
-SPEED = 2
+#: PX4_SIM_SPEED_FACTOR, as the tests fly it. A loaded ground station's stick pauses cost
+#: the ACRO excitation this many times their wall time in vehicle time (at a load average
+#: of 15 on two cores pauses of 0.9 s wall held a stick for 4.5 s of flight and spoilt every
+#: dataset); --speed 2 halves that, and takes longer.
+SPEED = 5
 
 
 def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> dict:
