@@ -39,6 +39,10 @@ DEFAULT_SPEED = 10
 INSTANCES = range(1, 64)
 GCS_PORT_BASE = 18570
 RC_PARAMS = "param set-default SDLOG_MODE 0\n"
+#: A vehicle set up for identification campaigns: PX4 reads SDLOG_PROFILE when its logger
+#: starts, so the topics a campaign's datasets read at the loop rate (24: system
+#: identification and high rate, without the default set) are chosen at boot.
+CAMPAIGN_RC_PARAMS = RC_PARAMS + "param set-default SDLOG_PROFILE 24\n"
 START_TIMEOUT_S = 60.0
 
 

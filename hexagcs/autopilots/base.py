@@ -425,6 +425,9 @@ class Profile:
     #: It lists and serves the log it is writing while armed (else logs come down only
     #: once it has disarmed: ArduPilot's AP_Logger answers "Disarm for log download").
     log_served_armed: ClassVar[bool] = False
+    #: Its log ids grow with each new log (else they follow a directory scan, and a
+    #: flight's log is found by its time, LOG_ENTRY's ``time_utc``).
+    log_ids_chronological: ClassVar[bool] = True
     #: Throttle stick (0…1) while arming.
     arm_throttle: ClassVar[float] = 0.0
     #: Telemetry to ask for: message id → rate (Hz of vehicle time).
@@ -469,7 +472,7 @@ class Profile:
         """The one-line error for something this profile does not know (exit 4)."""
         return UnsupportedError(
             f"{self.label}: hexagcs does not know {what}; campaigns and tuning support "
-            "hexa-sitl and ArduCopter"
+            "hexa-sitl, ArduCopter and PX4"
         )
 
     # -- modes ---------------------------------------------------------------------------
@@ -586,6 +589,11 @@ class Profile:
     hover_modes: ClassVar[tuple[str, ...]] = ("ALT_HOLD", "LOITER")
     #: Modes whose throttle stick is the throttle (no altitude hold).
     manual_throttle_modes: ClassVar[tuple[str, ...]] = ("STABILIZE", "ACRO")
+    #: What a campaign calls the modes it flies in, by their role: the altitude-holding
+    #: mode it arms and climbs in, the mode that holds position onboard, the landing.
+    takeoff_mode: ClassVar[str] = "ALT_HOLD"
+    position_mode: ClassVar[str] = "LOITER"
+    land_mode: ClassVar[str] = "LAND"
 
     def hover_throttle(self, measured: float | None, params: Mapping[str, float]) -> float:
         """Hover throttle (0…1): the one measured in flight, else the vehicle's parameter."""
@@ -644,6 +652,12 @@ class Profile:
             out_max=self.output_limit(params),
             autopilot=model.key,
         )
+
+    def logged_loop(self, loop: Any, logged_hz: list[float]) -> Any:
+        """``loop`` (:meth:`tuning_loop`) at the rate its log held the rate controller's
+        output at (``logged_hz``, the datasets' ``hold_hz``), where the parameters do not
+        say it; the parameters' rate by default."""
+        return loop
 
     def filter_model(self) -> FilterModel:
         """Its gyro and rate-PID filters and where its log keeps the gyro, as

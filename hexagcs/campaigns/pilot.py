@@ -179,9 +179,12 @@ class PilotPath:
 
             await self._watch(finished, m.length_s, m.name)
             start_us = self._pilot_start_us
-            # Where the manoeuvre ended: the mode change back to the hover below waits for
-            # its acknowledgement, and a rate step's window must not take in the levelling.
-            end_us = t.time_boot_ms * 1000
+            # The window ends with the signal, before the hover mode takes over again: its
+            # levelling (PX4's POSCTL turned the heading back at 80°/s after a yaw step) is
+            # no part of the manoeuvre. Not before the signal's length: a report stamped
+            # more than a second late (PX4's, starved of a core) sets the reported time
+            # back ("restarted", VehicleClock), and a window ended there began after it ended.
+            end_us = max(t.time_boot_ms * 1000, start_us + round(m.length_s * 1e6))
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)

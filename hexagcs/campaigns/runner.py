@@ -9,7 +9,7 @@ atomically after every step, so an interrupted campaign leaves a valid directory
 
 The parts: :mod:`~hexagcs.campaigns.manifest` (the directory's record),
 :mod:`~hexagcs.campaigns.pilot` (manoeuvres flown with the sticks, the manual-throttle
-hold), :mod:`~hexagcs.campaigns.logsync` (which log each flight wrote, its download) and
+hold), :mod:`~hexagcs.campaigns.onboard` (manoeuvres the vehicle's System ID mode flies), :mod:`~hexagcs.campaigns.logsync` (which log each flight wrote, its download) and
 this module's :class:`Runner`, which orchestrates them: pre-flight, take-off, the onboard
 manoeuvres, landing, restoring the parameters, the datasets.
 """
@@ -32,6 +32,7 @@ from hexagcs.campaigns.limits import vehicle_problems
 from hexagcs.campaigns.logsync import LogSync
 from hexagcs.campaigns.manifest import Manifest
 from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
+from hexagcs.campaigns.onboard import OnboardPath
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
@@ -119,7 +120,7 @@ class CampaignResult:
         return self.manifest["status"]
 
 
-class Runner(PilotPath, LogSync):
+class Runner(OnboardPath, PilotPath, LogSync):
     """Flies one mission against one vehicle connection."""
 
     def __init__(self, mission: Mission, out_dir: Path, opts: Options) -> None:
@@ -246,7 +247,7 @@ class Runner(PilotPath, LogSync):
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
         if t.heartbeat_missing(LINK_LOST_S):
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
-        if t.mode_name == "LAND" and not self._landing:
+        if t.mode_name == self.vehicle.profile.land_mode and not self._landing:
             said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]
             return "the vehicle is landing by itself" + (f" ({said[-1]})" if said else "")
         if self.mission.max_drift_m and self._drift() > self.mission.max_drift_m:
@@ -307,6 +308,9 @@ class Runner(PilotPath, LogSync):
         flown = {**self.params, **wanted}
         # Logging and the like, and the failsafe settings: for this flight only.
         failsafe, why = profile.flight_failsafe(self.params, self.path)
+        # What the autopilot needs besides (PX4: its stick and link losses land it, its
+        # pre-flight disarm waits for a fast SITL's climb).
+        failsafe = {**failsafe, **profile.flight_params(self.params, v.telemetry.clock.speed)}
         settings = {
             **profile.campaign_params(flown, self.mission),
             **failsafe,
@@ -382,13 +386,6 @@ class Runner(PilotPath, LogSync):
                 "(setting it back was not confirmed); it is restored after landing"
             )
 
-    @staticmethod
-    def _sid_groups(profile, m: Manoeuvre) -> list[dict[str, float]]:
-        """The System ID parameter groups of ``m`` where it is flown onboard, else none."""
-        if not profile.sid_axes or profile.sid_problems(m):
-            return []
-        return profile.sid_param_groups(m)
-
     async def _record_originals(self, names) -> None:
         """Put the vehicle's values of ``names`` not yet recorded into ``restore`` (read
         from the vehicle where the list fetched before the flight lacked them)."""
@@ -412,11 +409,12 @@ class Runner(PilotPath, LogSync):
         sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
         rate = PILOT_RATE_HZ if self.path == "pilot" else KEEPALIVE_HZ
         v.manual.start(rate_hz=rate, vehicle_time=True, on_send=self._on_stick_send)
-        await v.action.set_mode("ALT_HOLD")
+        takeoff_mode = v.profile.takeoff_mode
+        await v.action.set_mode(takeoff_mode)
         target = self.mission.altitude_m
         climb_s = target / 1.0 + 5.0
         for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
-            self.foreign.check("ALT_HOLD")
+            self.foreign.check(takeoff_mode)
             await v.arm(progress=self._on_ready_progress)
             # Climb at once: the stick may not be above mid while arming (as ArduPilot),
             # and an armed vehicle left at idle on the ground disarms after DISARM_DELAY
@@ -424,6 +422,7 @@ class Runner(PilotPath, LogSync):
             sticks.set(throttle=0.85)
             v.manual.send_once()
             self._t_arm = t.vehicle_time_s()
+            self._armed_text_seq = t.text_seq
             self.flight.setdefault("armed_utc", round(time.time(), 1))
             pos = t.position
             self.start_ne = (pos.x, pos.y)
@@ -469,7 +468,7 @@ class Runner(PilotPath, LogSync):
         end = t.vehicle_time_s() + POSITION_WAIT_S
         while True:
             try:
-                await v.action.set_mode("LOITER")
+                await v.action.set_mode(v.profile.position_mode)
                 return
             except RefusedError as exc:
                 if t.vehicle_time_s() >= end:
@@ -480,71 +479,25 @@ class Runner(PilotPath, LogSync):
                     return
             await self._sleep_vehicle(1.0, "waiting for a position")
 
+    def _own_failsafe(self) -> str | None:
+        """Why the vehicle left the hover mode by itself, when its failsafe said so since the
+        take-off (PX4 enters Hold first): not another ground station's doing."""
+        t = self.vehicle.telemetry
+        if not self._hover_mode or t.mode_name == self._hover_mode:
+            return None
+        said = [x.text for x in t.texts_since(self._armed_text_seq) if "ailsafe" in x.text]
+        if not said:
+            return None
+        return (
+            f"the vehicle's failsafe took over ({said[-1].strip()}; mode {t.mode_name}); "
+            "a ground station too slow for its vehicle pauses its sticks (a lower --speedup "
+            "or a less loaded machine keeps them steady)"
+        )
+
+    _armed_text_seq = 0
+
     def _on_ready_progress(self, state) -> None:
         self._report("pre-arm: " + ("ready" if state.ready else "; ".join(state.problems)))
-
-    async def _fly_onboard(self, m: Manoeuvre) -> Window:
-        v = self.vehicle
-        t = v.telemetry
-        profile = v.profile
-        for group in profile.sid_param_groups(m):
-            await self._record_originals(group)
-            report = await v.param.upload(group)
-            if not report.ok:
-                raise report.error(f"{m.name}: excitation parameters not set")
-        hover_mode = t.mode_name
-        if hover_mode not in profile.systemid_from:
-            entry = profile.systemid_from[0]
-            if entry in profile.manual_throttle_modes:
-                await self._begin_manual_throttle(m)
-            await v.action.set_mode(entry)
-        # Windows are marked with reported vehicle time, never extrapolated: the log
-        # snaps them to the excitation it recorded, as long as they overlap it.
-        start_us = t.time_boot_ms * 1000
-        seq0 = t.text_seq
-        total = profile.sid_length_s(m)
-        stopped: list[str] = []
-        done_text: list[str] = []
-        texts_read = [seq0]
-
-        def finished() -> bool:
-            elapsed = t.vehicle_time_s() - start_us * 1e-6
-            self._report("manoeuvre", m.name, elapsed, total)
-            if t.text_seq != texts_read[0]:  # only when a text came: checked per message
-                for x in t.texts_since(texts_read[0]):
-                    if x.text.startswith(profile.systemid_end_texts):
-                        stopped.append(x.text)
-                    elif profile.systemid_finished_text and x.text.startswith(
-                        profile.systemid_finished_text
-                    ):
-                        done_text.append(x.text)
-                texts_read[0] = t.text_seq
-            over = elapsed >= total or bool(stopped) or bool(done_text)
-            if not profile.systemid_leaves_itself:
-                return over
-            # Until a heartbeat reports SYSTEMID the mode still reads as the one before;
-            # the excitation cannot end before its length has passed, unless the vehicle
-            # says it stopped it (SID_ANG_ERR: the attitude got away).
-            return over and t.mode_name != "SYSTEMID"
-
-        try:
-            await v.action.set_mode("SYSTEMID")
-            await self._watch(finished, total + 2.0, m.name)
-            end_us = t.time_boot_ms * 1000
-        finally:
-            if t.mode_name != hover_mode and t.armed:
-                # Back to the altitude-holding hover (the mode stays in SYSTEMID when done);
-                # after an abort the landing that follows takes over either way.
-                with contextlib.suppress(HexaError):
-                    await v.action.set_mode(hover_mode)
-            self._end_manual_throttle()
-        if stopped:
-            flown = (end_us - start_us) * 1e-6
-            self.manifest.data.setdefault("events", []).append(
-                f"{m.name}: cut short by the vehicle after about {flown:.0f} s of {total:g} s "
-                f"({stopped[0]}); its dataset holds what was flown"
-            )
-        return Window(m, start_us, end_us)
 
     # Manual throttle (ArduCopter's SYSTEMID is entered from STABILIZE): the runner flies
     # the throttle stick at the hover throttle and holds height and position with slow
@@ -559,7 +512,7 @@ class Runner(PilotPath, LogSync):
         self._holding = False
         self._landing = True
         with contextlib.suppress(HexaError):
-            await v.action.set_mode("LAND")
+            await v.action.set_mode(v.profile.land_mode)
         await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
         await v.manual.stop()
         await self._restore_params()
@@ -613,7 +566,7 @@ class Runner(PilotPath, LogSync):
         self._landing = True
         with contextlib.suppress(Exception):
             v.manual.sticks.set(roll=0, pitch=0, yaw=0, throttle=0.5)
-            await v.action.set_mode("LAND")
+            await v.action.set_mode(v.profile.land_mode)
             await v.telemetry.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
             await self._restore_params()
 
@@ -676,6 +629,9 @@ class Runner(PilotPath, LogSync):
                 if self.opts.stop_after is not None and i >= self.opts.stop_after:
                     status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
                     break
+                own = self._own_failsafe()
+                if own:
+                    raise CampaignAborted(f"before {man.name}: {own}")
                 why = self.foreign.problem(self._hover_mode)
                 if why:
                     raise CampaignAborted(f"before {man.name}: {busy(why)}")
