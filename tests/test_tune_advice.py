@@ -79,5 +79,26 @@ def test_the_flight_is_judged_against_the_design_on_the_target_it_was_given(tmp_
     assert abs(v["designed_on_target_rise_s"] - v["rise_s"]) < 1e-4
     designed = {"overshoot_pct": 16.3, "rise_s": 0.04}  # the design's own step
     dv = design_vs_flight(designed, v)
-    assert dv["as_designed"] and dv["designed"]["overshoot_pct"] == 16.3
+    assert dv["as_designed"] and dv["design_step"]["overshoot_pct"] == 16.3
+    assert dv["judged_against"] == "designed_on_flown_target"
     assert dv["designed_on_flown_target"]["overshoot_pct"] == v["designed_on_target_overshoot_pct"]
+    assert dv["designed"] == dv["designed_on_flown_target"]
+
+
+def test_the_flight_is_judged_against_the_step_predicted_for_the_verification():
+    # the design's own step promises 19.4 %; the step predicted for the verification (the
+    # rate loop inside what the verification flies) says 31 %, and the flight did 32.3 %
+    designed = {"overshoot_pct": 19.4, "rise_s": 0.019}
+    flown = {
+        "overshoot_pct": 32.3,
+        "rise_s": 0.0205,
+        "designed_on_target_overshoot_pct": 20.0,
+        "designed_on_target_rise_s": 0.019,
+    }
+    predicted = {"overshoot_pct": 31.0, "rise_s": 0.021}
+    dv = design_vs_flight(designed, flown, predicted)
+    assert dv["judged_against"] == "predicted" and dv["designed"] == predicted
+    assert dv["as_designed"] and abs(dv["overshoot_gap_pts"] - 1.3) < 1e-9
+    assert dv["design_step"]["overshoot_pct"] == 19.4
+    # without the prediction the same flight is judged against the design on its target
+    assert design_vs_flight(designed, flown)["as_designed"] is False

@@ -19,6 +19,9 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from hexagcs.errors import UnsupportedError
 from hexagcs.link.mav import COPTER_MODES, M
 
@@ -155,6 +158,34 @@ class LoopModel(ABC):
     def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
         """(topic, field) of the logged rate target and measured rate of ``axis``."""
         raise UnsupportedError(f"hexagcs does not read {self.cli_name}'s logged rates")
+
+    def verification_step(
+        self,
+        plant: Plant,
+        controller: RateController,
+        params: Mapping[str, float],
+        axis: str,
+        rate: float,
+        step_s: float,
+    ) -> dict[str, NDArray[np.float64]]:
+        """A verification rate step of ``rate`` rad/s held ``step_s`` seconds, flown by
+        ``controller`` against ``plant`` from rest as the vehicle flies it (``params``:
+        its parameters with the new gains): the record ``t``, ``y`` (rate) and ``ref``
+        (the rate loop's target) at the loop rate, as the verification reads its log.
+        Here the step goes to the rate loop as it is (a System ID rate step); an
+        autopilot whose verification flies the sticks through a mode that shapes them
+        models that mode."""
+        from hexagcs.tune.controllers.base import simulate_target
+
+        ts = controller.ts
+        before, after = 0.1, 0.5
+        n = int(round((before + step_s + after) / ts)) + 1
+        t = np.arange(n) * ts
+        ref = np.where((t >= before) & (t < before + step_s), rate, 0.0)
+        t_fine, y_fine, _ = simulate_target(
+            plant, controller, lambda k, _y: float(ref[min(k, n - 1)]), t[-1]
+        )
+        return {"t": t, "y": np.interp(t, t_fine, y_fine), "ref": ref}
 
     def known_loop(self, params: Mapping[str, float], axis: str, injection: str) -> Any:
         """The onboard controller around the plant as the indirect closed-loop

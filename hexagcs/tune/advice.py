@@ -41,26 +41,43 @@ def _num(x: Any) -> float | None:
     return float(x) if isinstance(x, int | float) and math.isfinite(x) else None
 
 
-def design_vs_flight(designed: Mapping[str, Any], verified: Mapping[str, Any]) -> dict[str, Any]:
+def design_vs_flight(
+    designed: Mapping[str, Any],
+    verified: Mapping[str, Any],
+    predicted: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """Designed and verified overshoot (%) and rise (s), their gaps, whether they keep the
     goals, and a verdict that says what a difference means and what to do.
 
-    Where the verification also flew the design on the target the rate loop was given
-    (``designed_on_target_*``: ArduCopter's ACRO shapes the stick's step and adds its
-    angle loop's correction), that is what the flight is judged against, like with like;
-    the design's own step stays under ``designed``."""
+    Like with like: the flight is judged against the step the tuner predicted for the
+    verification (``predicted``: the gains' discrete controller against the identified
+    model, driven the way the vehicle's verification drives its rate loop, measured as
+    the flight is; :func:`hexagcs.tune.autotune.predicted_step`). Without it, against the
+    design flown on the target the rate loop was given (``designed_on_target_*`` of the
+    verification), and without that against the design's own step. ``designed`` in the
+    result is the figure judged against, ``judged_against`` says which it is, and the
+    design's own step Gc(s) of (6.3) stays under ``design_step``."""
     d_os, v_os = _num(designed.get("overshoot_pct")), _num(verified.get("overshoot_pct"))
     d_rise, v_rise = _num(designed.get("rise_s")), _num(verified.get("rise_s"))
     out: dict[str, Any] = {
-        "designed": {"overshoot_pct": d_os, "rise_s": d_rise},
+        "design_step": {"overshoot_pct": d_os, "rise_s": d_rise},
         "verified": {"overshoot_pct": v_os, "rise_s": v_rise},
         "goals": {"overshoot_gap_pts": OVERSHOOT_GAP_PTS, "rise_share": RISE_SHARE},
+        "judged_against": "design_step",
     }
     t_os = _num(verified.get("designed_on_target_overshoot_pct"))
     t_rise = _num(verified.get("designed_on_target_rise_s"))
     if t_os is not None and t_rise:
         out["designed_on_flown_target"] = {"overshoot_pct": t_os, "rise_s": t_rise}
         d_os, d_rise = t_os, t_rise
+        out["judged_against"] = "designed_on_flown_target"
+    p_os = _num((predicted or {}).get("overshoot_pct"))
+    p_rise = _num((predicted or {}).get("rise_s"))
+    if p_os is not None and p_rise:
+        out["predicted"] = {"overshoot_pct": p_os, "rise_s": p_rise}
+        d_os, d_rise = p_os, p_rise
+        out["judged_against"] = "predicted"
+    out["designed"] = {"overshoot_pct": d_os, "rise_s": d_rise}
     if None in (d_os, v_os, d_rise, v_rise) or not d_rise:
         out.update(overshoot_gap_pts=None, rise_ratio=None, as_designed=None)
         out["verdict"] = "not verified: no step was flown or measured on this axis"

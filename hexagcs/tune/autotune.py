@@ -143,7 +143,21 @@ def step_from_dataset(
     after the hole).
     """
     z = np.load(path)
-    t, y, ref = z["t"], z["y"], z["ref"]
+    recorded = z["recorded"] if "recorded" in z.files else None
+    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop)
+
+
+def step_from_record(
+    t: np.ndarray,
+    y: np.ndarray,
+    ref: np.ndarray,
+    recorded: np.ndarray | None = None,
+    closed_loop: dict[str, list[float]] | None = None,
+) -> dict[str, float]:
+    """:func:`step_from_dataset` on arrays: the time ``t`` (s, uniform), the rate ``y`` and
+    the rate loop's target ``ref`` (rad/s), ``recorded`` 1 where the log had its records
+    (default everywhere). The verification's flown step and the step the tuner predicts
+    for it (:func:`predicted_step`) are measured by this one function."""
     on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
     if on.size < 5:
         return {}
@@ -160,7 +174,7 @@ def step_from_dataset(
     tt = t[a : b + 1] - t[a]
     yy = (y[a : b + 1] - y0) / size  # 0 at the start, 1 at the target
     out = step_summary(step_metrics(tt, yy, 1.0))
-    recorded = z["recorded"] if "recorded" in z.files else np.ones(len(t))
+    recorded = np.ones(len(t)) if recorded is None else recorded
     crossed = np.flatnonzero(yy >= 0.9)
     peak = int(np.argmax(yy))
     out["peak_s"] = float(tt[peak])
@@ -177,6 +191,31 @@ def step_from_dataset(
         p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
         out["designed_on_target_rise_s"] = p["rise_s"]
         out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
+    return out
+
+
+def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> dict[str, float]:
+    """The verification's rate step on ``tu``'s axis as the tuner predicts it: the gains'
+    discrete controller (``tu.controller``) against the identified model, driven as the
+    vehicle's verification drives its rate loop (the profile's
+    :meth:`~hexagcs.autopilots.base.LoopModel.verification_step`; ``params``: the vehicle's
+    parameters with the new ones), measured by :func:`step_from_record` as the flight is.
+    Empty without a controller or a model."""
+    from hexagcs.continuous import as_continuous
+
+    model = profile.loop_model()
+    if tu.controller is None or not tu.plant or model is None:
+        return {}
+    rec = model.verification_step(
+        as_continuous(tu.plant),
+        tu.controller,
+        params,
+        tu.axis,
+        math.radians(STEP_DEG_S),
+        profile.verify_step_s.get(tu.axis, STEP_S),
+    )
+    out = step_from_record(rec["t"], rec["y"], rec["ref"])
+    out.pop("log_gap_s", None)
     return out
 
 
@@ -608,6 +647,9 @@ async def autotune(
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
         flown_params = {n: params[n] for n in gains if n in params}
+        for tu in tunes.values():
+            if tu.params:
+                tu.predicted = predicted_step(tu, profile, {**params, **gains})
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
@@ -665,5 +707,5 @@ def axis_summary(tu: AxisTune) -> dict[str, Any]:
     d = tu.as_dict()
     d["warnings"] = [advise(w) for w in tu.warnings]
     d["identified_model"] = tu.model
-    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified)
+    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified, tu.predicted)
     return d

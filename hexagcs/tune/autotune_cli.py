@@ -50,7 +50,8 @@ def run_autotune(args: argparse.Namespace) -> int:
     print(f"autotune {mission.name}: {summary['timings']['wall_s']:.1f} s; report {out}/report.md")
     for ax, a in summary["axes"].items():
         v = a.get("verified") or {}
-        d = a.get("designed") or {}
+        # the designed step as the verification flies it where the tuner predicted it
+        d = a.get("predicted") or a.get("designed") or {}
         print(
             f"  {ax:5s} KP {a['kp']:.4g} KI {a['ki']:.4g} KD {a['kd']:.4g} | designed "
             f"overshoot {d.get('overshoot_pct', float('nan')):.1f} %, verified "

@@ -110,7 +110,9 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
         idr = summary["ident"].get(ax, {})
         tr = idr.get("truth") or {}
         lam = a.get("lam")
-        d, v = a.get("designed", {}), a.get("verified", {})
+        # designed: the step predicted for the verification where there is one (the
+        # design as the vehicle's verification flies it), else the design's own
+        d, v = a.get("predicted") or a.get("designed", {}), a.get("verified", {})
 
         def f(x, p=3):
             return (

@@ -80,6 +80,12 @@ class AxisTune:
         Why the axis has no result at all (identification failed); empty otherwise.
     verified : dict
         What the verification flight measured (filled by autotune).
+    predicted : dict
+        The verification's step as the tuner predicts it, measured as the flight is: the
+        gains' discrete controller against the identified model, driven the way the
+        vehicle's verification drives its rate loop (ArduCopter: ACRO's stick shaping and
+        attitude correction), from :meth:`hexagcs.autopilots.base.LoopModel.verification_step`
+        (filled by autotune).
     design_model : str
         The model the poles were placed on: :attr:`model`, or its low-order reduction
         (:mod:`hexagcs.tune.reduce`) when the full model had no feasible design.
@@ -112,6 +118,7 @@ class AxisTune:
     notes: list[str] = field(default_factory=list)
     error: str = ""
     verified: dict[str, float] = field(default_factory=dict)
+    predicted: dict[str, float] = field(default_factory=dict)
     closed_loop: dict[str, list[float]] = field(default_factory=dict)
     design_model: str = ""
     reduction: dict[str, Any] = field(default_factory=dict)

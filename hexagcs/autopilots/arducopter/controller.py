@@ -458,6 +458,22 @@ class ArduCopterLoop(LoopModel):
             f"normalised to +/-{out:g} (design plant includes the FLTE filter)"
         )
 
+    def verification_step(
+        self,
+        plant: Plant,
+        controller: RateController,
+        params: Mapping[str, float],
+        axis: str,
+        rate: float,
+        step_s: float,
+    ) -> dict[str, NDArray[np.float64]]:
+        # The verification flies its steps on ACRO's sticks: the rate loop gets the
+        # stick's rate shaped and corrected by the attitude loop
+        # (:mod:`hexagcs.autopilots.arducopter.acro`).
+        from hexagcs.autopilots.arducopter.acro import acro_axis, acro_step
+
+        return acro_step(plant, controller, acro_axis(params, axis), rate, step_s)
+
     def flown_controller(self, params: Mapping[str, float], axis: str) -> RateController:
         rate = params.get("SCHED_LOOP_RATE", LOOP_RATE_HZ)
         return ACPID(gains_from_params(params, axis), rate_hz=rate)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import scipy.signal
@@ -142,6 +142,23 @@ def simulate_step(
     t, y, u : ndarray
         Fine time grid (s), plant output (rad/s) and plant input after the delay.
     """
+    return simulate_target(plant, controller, lambda _k, _y: step, duration, sim_rate_hz)
+
+
+def simulate_target(
+    plant: Plant,
+    controller: RateController,
+    target: Callable[[int, float], float],
+    duration: float,
+    sim_rate_hz: float = 1200.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Fly ``controller`` against ``plant`` from rest on a target that may depend on the rate.
+
+    ``target(k, y)`` gives the rate target of control period k (from 0) given the rate
+    measured there: a constant is :func:`simulate_step`; an autopilot's attitude loop
+    around its rate loop (ArduCopter's ACRO) makes it a function of what was flown.
+    Discretisation as in :func:`simulate_step`; one period at rest comes first.
+    """
     ts = controller.ts
     sub = max(1, round(sim_rate_hz / controller.rate_hz))
     h = ts / sub
@@ -159,7 +176,7 @@ def simulate_step(
     for i in range(n):
         y = float(cd @ x) + dd * u_in
         if i % sub == 0:
-            u_cmd = controller.update(step, y)
+            u_cmd = controller.update(target(i // sub, y), y)
         if nd:
             line.append(u_cmd)
             u_in = line.popleft()
