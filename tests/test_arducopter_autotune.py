@@ -14,6 +14,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from arducopter import MANUAL_THROTTLE_SPEEDUP
@@ -132,6 +133,48 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     verify_manifest = json.loads((out / "verify" / "manifest.json").read_text())
     assert verify_manifest["status"] == "complete"
     assert {d["manoeuvre"] for d in verify_manifest["datasets"]} == {"roll_step_up", "roll_doublet"}
+
+
+YAW_MODEL = Path(__file__).parent / "data" / "arducopter_sitl_yaw_model.json"
+
+
+def test_a_yaw_verification_flies_the_step_predicted_for_it(start_arducopter, tmp_path):
+    """What is designed is what flies: gains designed on a yaw model of this SITL vehicle,
+    uploaded and verified with a rate step in ACRO, overshoot within 5 points of the step
+    predicted for the verification (the gains' AC_PID against the model, inside ACRO's
+    shaping and attitude correction) and rise within 15 % of it. The design's own step
+    overshoots far less: ACRO's attitude correction adds to it."""
+    from hexagcs.autopilots import ArduCopter
+    from hexagcs.ident.modelfile import load_model
+    from hexagcs.tune.advice import design_vs_flight
+    from hexagcs.tune.autotune import predicted_step, upload_and_verify
+    from hexagcs.tune.pipeline import tune_axis
+
+    profile = ArduCopter()
+    sitl = start_arducopter(speedup=SPEEDUP)
+    names = [*profile.rate_gain_names("yaw").names().values(), "SCHED_LOOP_RATE"]
+    params = _read(sitl.address, names)
+    tu = tune_axis(
+        "yaw",
+        load_model(YAW_MODEL).continuous,
+        profile.tuning_loop(params),
+        autopilot="arducopter",
+        settings=profile.controller_settings(params, "yaw"),
+        overshoot_max=profile.design_overshoot_max["yaw"],
+    )
+    assert tu.params, tu.warnings
+    _, verified = asyncio.run(
+        upload_and_verify(
+            sitl.address, tu.params, tmp_path, ["yaw"], {"yaw": tu.closed_loop}, profile
+        )
+    )
+    flown = json.loads((tmp_path / "verify" / "manifest.json").read_text())["parameters"]
+    predicted = predicted_step(tu, profile, {**flown, **tu.params})
+    dv = design_vs_flight(tu.designed, verified["yaw"], predicted)
+    assert dv["judged_against"] == "predicted", dv
+    assert abs(dv["overshoot_gap_pts"]) <= 5.0, dv
+    assert abs(dv["rise_ratio"] - 1.0) <= 0.15, dv
+    assert verified["yaw"]["overshoot_pct"] - tu.designed["overshoot_pct"] > 10.0, dv
 
 
 #: ArduPilot's AutoTune itself now and then gives up on this SITL ("Rate D Gain
