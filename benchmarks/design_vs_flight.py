@@ -5,7 +5,11 @@ campaign seed, ``--seeds``, default 1-5) and ``missions/arducopter_hexa.toml`` o
 ArduCopter's SITL (``--arducopter-runs``, default 3; skipped without the binary in
 ``HEXAGCS_ARDUCOPTER``), per axis: the model identified and the model designed on,
 designed and verified overshoot (%) and rise (s), and on hexa-sitl the design model's
-largest error against the simulator's truth over 0.3-4 Hz.
+largest error against the simulator's truth over 0.3-4 Hz. "Designed" is what the flight is
+judged against (``judged_against``): the step autotune predicted for the verification (the
+gains' discrete controller against the identified model, driven as the verification
+drives the rate loop, measured as the flight is); the design's own step Gc(s) is
+``design_step_*``.
 
 Goals: |verified − designed overshoot| ≤ 5 points and the verified rise within 15 % of the
 designed one on every axis and run; on hexa-sitl the design model within 1 dB / 5° of the
@@ -54,6 +58,9 @@ def axis_row(a: dict, ident: dict) -> dict:
         "tuned": bool(a.get("params")),
         "identified_model": a.get("model"),
         "design_model": a.get("design_model"),
+        "judged_against": dv.get("judged_against"),
+        "design_step_overshoot_pct": _r((dv.get("design_step") or {}).get("overshoot_pct"), 2),
+        "design_step_rise_s": _r((dv.get("design_step") or {}).get("rise_s")),
         "designed_overshoot_pct": _r(d.get("overshoot_pct"), 2),
         "verified_overshoot_pct": _r(v.get("overshoot_pct"), 2),
         "overshoot_gap_pts": _r(dv.get("overshoot_gap_pts"), 2),
