@@ -143,3 +143,24 @@ def test_a_step_is_measured_from_the_rate_it_started_at(tmp_path, initial_dps):
     assert moving["rise_s"] == pytest.approx(whole["rise_s"], abs=1 / fs)
     assert moving["overshoot_pct"] == pytest.approx(whole["overshoot_pct"], abs=0.1)
     assert moving["log_gap_s"] == 0.0
+
+
+def test_a_step_is_measured_without_the_levelling_that_follows_it():
+    # a 20°/s step held 0.5 s, then (as ArduCopter's hover mode levels the tilt an ACRO
+    # step leaves) a rate target of −70°/s: the step is what is measured
+    from hexagcs.tune.advice import design_response
+    from hexagcs.tune.autotune import step_from_record
+
+    t = np.arange(0.0, 1.2, 1 / 400)
+    amp = np.radians(20.0)
+    ref = np.where((t >= 0.1) & (t < 0.6), amp, 0.0)
+    ref = ref - np.radians(70.0) * np.exp(-(((t - 0.8) / 0.08) ** 2)) * (t > 0.62)
+    y = design_response(GC, t, ref)
+    alone = design_response(GC, t[t < 0.6], ref[t < 0.6])
+    whole = step_from_record(t, y, ref, amplitude=amp)
+    step = step_from_record(t[t < 0.6], alone, ref[t < 0.6])
+    assert whole["overshoot_pct"] == pytest.approx(step["overshoot_pct"], abs=0.01)
+    assert whole["rise_s"] == pytest.approx(step["rise_s"], abs=1e-4)
+    assert whole["peak_s"] < 0.5
+    # without the amplitude the largest target is taken for the step: the levelling
+    assert step_from_record(t, y, ref)["peak_s"] > 0.6

@@ -126,7 +126,9 @@ def verification_mission(
 
 
 def step_from_dataset(
-    path: Path, closed_loop: dict[str, list[float]] | None = None
+    path: Path,
+    closed_loop: dict[str, list[float]] | None = None,
+    amplitude: float | None = None,
 ) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
@@ -144,7 +146,26 @@ def step_from_dataset(
     """
     z = np.load(path)
     recorded = z["recorded"] if "recorded" in z.files else None
-    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop)
+    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop, amplitude)
+
+
+def step_samples(ref: np.ndarray, amplitude: float | None = None) -> np.ndarray:
+    """Indices of the step in a record of its target ``ref``: where |ref| is above half of
+    its largest value, or, given the step's ``amplitude`` (rad/s, signed), the first run of
+    samples where the target is beyond half of it in its direction. What the vehicle does
+    after the step then stays out: ArduCopter's hover mode levels the tilt a held ACRO step
+    leaves with a rate target of the other sign and several times the step (−70°/s after a
+    20°/s pitch step), which a record that runs on past the step holds."""
+    ref = np.asarray(ref, dtype=float)
+    if amplitude is None or amplitude == 0.0:
+        return np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    above = np.sign(amplitude) * ref > 0.5 * abs(amplitude)
+    if not np.any(above):
+        return np.zeros(0, dtype=int)
+    first = int(np.argmax(above))
+    after = np.flatnonzero(~above[first:])
+    end = first + int(after[0]) if after.size else ref.size
+    return np.arange(first, end)
 
 
 def step_from_record(
@@ -153,12 +174,14 @@ def step_from_record(
     ref: np.ndarray,
     recorded: np.ndarray | None = None,
     closed_loop: dict[str, list[float]] | None = None,
+    amplitude: float | None = None,
 ) -> dict[str, float]:
     """:func:`step_from_dataset` on arrays: the time ``t`` (s, uniform), the rate ``y`` and
     the rate loop's target ``ref`` (rad/s), ``recorded`` 1 where the log had its records
-    (default everywhere). The verification's flown step and the step the tuner predicts
-    for it (:func:`predicted_step`) are measured by this one function."""
-    on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    (default everywhere), ``amplitude`` the step commanded (rad/s; the step is then the
+    samples :func:`step_samples` finds for it). The verification's flown step and the step
+    the tuner predicts for it (:func:`predicted_step`) are measured by this one function."""
+    on = step_samples(ref, amplitude)
     if on.size < 5:
         return {}
     half, b = on[0], on[-1]
@@ -214,7 +237,7 @@ def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> 
         math.radians(STEP_DEG_S),
         profile.verify_step_s.get(tu.axis, STEP_S),
     )
-    out = step_from_record(rec["t"], rec["y"], rec["ref"])
+    out = step_from_record(rec["t"], rec["y"], rec["ref"], amplitude=math.radians(STEP_DEG_S))
     out.pop("log_gap_s", None)
     return out
 
@@ -443,7 +466,11 @@ async def verify(
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
-        results[ax] = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
+        results[ax] = (
+            step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
+            if path.exists()
+            else {}
+        )
         if results[ax]:
             results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
         path = out / "datasets" / f"{ax}_doublet.npz"
@@ -469,7 +496,11 @@ async def verify(
         flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
-            step = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
+            step = (
+                step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
+                if path.exists()
+                else {}
+            )
             r = results[ax]
             r["step_flights"] += 1
             better = step_measured(step) and (
