@@ -15,7 +15,7 @@ import pytest
 from scipy import signal
 
 from hexagcs.autopilots import Generic, HexaSitl, log_profile
-from hexagcs.autopilots.base import FilterModel
+from hexagcs.autopilots.filtermodel import FilterModel
 from hexagcs.cli import main
 from hexagcs.errors import UnsupportedError
 from hexagcs.filters import filterset

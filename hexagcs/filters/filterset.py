@@ -27,7 +27,7 @@ import numpy as np
 from hexagcs.filters import digital
 
 if TYPE_CHECKING:
-    from hexagcs.autopilots.base import FilterModel
+    from hexagcs.autopilots.filtermodel import FilterModel
 
 
 @dataclass(frozen=True)

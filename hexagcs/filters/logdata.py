@@ -24,7 +24,7 @@ from hexagcs.logfiles import kind_of
 from hexagcs.logfiles.flightlog import LogError
 
 if TYPE_CHECKING:
-    from hexagcs.autopilots.base import FilterModel
+    from hexagcs.autopilots.filtermodel import FilterModel
 
 #: Samples per batch a continuous series is cut into (the batch sampler's usual count).
 CHUNK = 1024

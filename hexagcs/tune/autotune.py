@@ -126,7 +126,9 @@ def verification_mission(
 
 
 def step_from_dataset(
-    path: Path, closed_loop: dict[str, list[float]] | None = None
+    path: Path,
+    closed_loop: dict[str, list[float]] | None = None,
+    amplitude: float | None = None,
 ) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
@@ -143,8 +145,43 @@ def step_from_dataset(
     after the hole).
     """
     z = np.load(path)
-    t, y, ref = z["t"], z["y"], z["ref"]
-    on = np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    recorded = z["recorded"] if "recorded" in z.files else None
+    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop, amplitude)
+
+
+def step_samples(ref: np.ndarray, amplitude: float | None = None) -> np.ndarray:
+    """Indices of the step in a record of its target ``ref``: where |ref| is above half of
+    its largest value, or, given the step's ``amplitude`` (rad/s, signed), the first run of
+    samples where the target is beyond half of it in its direction. What the vehicle does
+    after the step then stays out: ArduCopter's hover mode levels the tilt a held ACRO step
+    leaves with a rate target of the other sign and several times the step (−70°/s after a
+    20°/s pitch step), which a record that runs on past the step holds."""
+    ref = np.asarray(ref, dtype=float)
+    if amplitude is None or amplitude == 0.0:
+        return np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
+    above = np.sign(amplitude) * ref > 0.5 * abs(amplitude)
+    if not np.any(above):
+        return np.zeros(0, dtype=int)
+    first = int(np.argmax(above))
+    after = np.flatnonzero(~above[first:])
+    end = first + int(after[0]) if after.size else ref.size
+    return np.arange(first, end)
+
+
+def step_from_record(
+    t: np.ndarray,
+    y: np.ndarray,
+    ref: np.ndarray,
+    recorded: np.ndarray | None = None,
+    closed_loop: dict[str, list[float]] | None = None,
+    amplitude: float | None = None,
+) -> dict[str, float]:
+    """:func:`step_from_dataset` on arrays: the time ``t`` (s, uniform), the rate ``y`` and
+    the rate loop's target ``ref`` (rad/s), ``recorded`` 1 where the log had its records
+    (default everywhere), ``amplitude`` the step commanded (rad/s; the step is then the
+    samples :func:`step_samples` finds for it). The verification's flown step and the step
+    the tuner predicts for it (:func:`predicted_step`) are measured by this one function."""
+    on = step_samples(ref, amplitude)
     if on.size < 5:
         return {}
     half, b = on[0], on[-1]
@@ -160,7 +197,7 @@ def step_from_dataset(
     tt = t[a : b + 1] - t[a]
     yy = (y[a : b + 1] - y0) / size  # 0 at the start, 1 at the target
     out = step_summary(step_metrics(tt, yy, 1.0))
-    recorded = z["recorded"] if "recorded" in z.files else np.ones(len(t))
+    recorded = np.ones(len(t)) if recorded is None else recorded
     crossed = np.flatnonzero(yy >= 0.9)
     peak = int(np.argmax(yy))
     out["peak_s"] = float(tt[peak])
@@ -177,6 +214,31 @@ def step_from_dataset(
         p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
         out["designed_on_target_rise_s"] = p["rise_s"]
         out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
+    return out
+
+
+def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> dict[str, float]:
+    """The verification's rate step on ``tu``'s axis as the tuner predicts it: the gains'
+    discrete controller (``tu.controller``) against the identified model, driven as the
+    vehicle's verification drives its rate loop (the profile's
+    :meth:`~hexagcs.autopilots.base.LoopModel.verification_step`; ``params``: the vehicle's
+    parameters with the new ones), measured by :func:`step_from_record` as the flight is.
+    Empty without a controller or a model."""
+    from hexagcs.continuous import as_continuous
+
+    model = profile.loop_model()
+    if tu.controller is None or not tu.plant or model is None:
+        return {}
+    rec = model.verification_step(
+        as_continuous(tu.plant),
+        tu.controller,
+        params,
+        tu.axis,
+        math.radians(STEP_DEG_S),
+        profile.verify_step_s.get(tu.axis, STEP_S),
+    )
+    out = step_from_record(rec["t"], rec["y"], rec["ref"], amplitude=math.radians(STEP_DEG_S))
+    out.pop("log_gap_s", None)
     return out
 
 
@@ -404,7 +466,11 @@ async def verify(
     results = {}
     for ax in axes:
         path = out / "datasets" / f"{ax}_step_up.npz"
-        results[ax] = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
+        results[ax] = (
+            step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
+            if path.exists()
+            else {}
+        )
         if results[ax]:
             results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
         path = out / "datasets" / f"{ax}_doublet.npz"
@@ -430,7 +496,11 @@ async def verify(
         flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
-            step = step_from_dataset(path, designs.get(ax)) if path.exists() else {}
+            step = (
+                step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
+                if path.exists()
+                else {}
+            )
             r = results[ax]
             r["step_flights"] += 1
             better = step_measured(step) and (
@@ -611,6 +681,9 @@ async def autotune(
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
         flown_params = {n: params[n] for n in gains if n in params}
+        for tu in tunes.values():
+            if tu.params:
+                tu.predicted = predicted_step(tu, profile, {**params, **gains})
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
@@ -670,5 +743,5 @@ def axis_summary(tu: AxisTune) -> dict[str, Any]:
     d = tu.as_dict()
     d["warnings"] = [advise(w) for w in tu.warnings]
     d["identified_model"] = tu.model
-    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified)
+    d["design_vs_flight"] = design_vs_flight(tu.designed, tu.verified, tu.predicted)
     return d

@@ -17,8 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.autopilots.arducopter import gyrolog
-from hexagcs.autopilots.base import AXIS_CODES, FilterModel
+from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.autopilots.base import logged_param as param
+from hexagcs.autopilots.filtermodel import FilterModel
 
 #: INS_HNTCH_MODE values.
 NOTCH_MODES = {0: "fixed", 1: "throttle", 2: "RPM sensor", 3: "ESC telemetry", 4: "in-flight FFT"}

@@ -28,12 +28,12 @@ from collections.abc import Mapping
 from hexagcs.autopilots.arducopter.signals import ARDUCOPTER_SIGNALS, SID_AXES
 from hexagcs.autopilots.base import (
     AXIS_CODES,
-    FilterModel,
     LogSignals,
     LoopModel,
     Profile,
     RateGainNames,
 )
+from hexagcs.autopilots.filtermodel import FilterModel
 from hexagcs.link.mav import M
 
 #: Seconds SYSTEMID waits after it is entered before the chirp starts.

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs.autopilots.base import FilterModel
 from hexagcs.autopilots.base import logged_param as param
+from hexagcs.autopilots.filtermodel import FilterModel
 
 #: The firmware as the report names it.
 FIRMWARE = "PX4"

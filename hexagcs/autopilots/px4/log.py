@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from hexagcs.autopilots.base import FilterModel, LogSignals, LoopModel, Profile
+from hexagcs.autopilots.base import LogSignals, LoopModel, Profile
+from hexagcs.autopilots.filtermodel import FilterModel
 
 _GAINS = {"roll": "ROLL", "pitch": "PITCH", "yaw": "YAW"}
 _INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
