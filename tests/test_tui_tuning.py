@@ -201,3 +201,48 @@ def test_tuning_screen_arducopter(start_arducopter):
             assert got == pytest.approx(roll_p.value, rel=1e-6)
 
     run(body())
+
+
+def test_tuning_screen_px4(tmp_path):
+    """The same screen on PX4: its names (K, FF, the attitude P, MC_*RATE_MAX), a nudge
+    uploaded and read back, in PX4's float form."""
+    from px4 import Px4Sitl, require_launcher
+
+    require_launcher()
+    px4 = Px4Sitl(tmp_path / "px4")
+    try:
+        px4.wait_estimator()
+        app = HexaApp(px4.address)
+
+        async def body() -> None:
+            async with app.run_test(size=SIZE) as pilot:
+                await connected(pilot, 120)
+                await keys(pilot, "f6")
+                assert await until(pilot, lambda: isinstance(app.screen, TuningScreen), 5)
+                screen = app.screen
+                assert await until(pilot, lambda: screen.table is not None, 60), screen_text(app)
+                t = screen.table
+                for name in ("MC_ROLLRATE_K", "MC_ROLLRATE_FF", "MC_ROLL_P", "MC_YAWRATE_D"):
+                    assert t.by_name(name) is not None, (name, screen.result_text())
+                assert screen.limits["roll"] == pytest.approx(220.0)  # PX4's default
+                roll_p = t.by_name("MC_ROLLRATE_P")
+                await keys(pilot, "+")
+                assert roll_p.value == pytest.approx(1.05 * roll_p.opened)
+                await keys(pilot, "ctrl+u")
+                assert await until(pilot, lambda: "read back" in screen.result_text(), 60), (
+                    screen.result_text()
+                )
+                assert "✓ upload: 1 set" in screen.result_text()
+                got = await app.vehicle.param.get("MC_ROLLRATE_P")
+                assert got == pytest.approx(roll_p.value, rel=1e-6)
+                # The step test reads DataFlash logs: refused on PX4, and nothing flies.
+                await keys(pilot, "t")
+                assert await until(pilot, lambda: "✗" in screen.result_text(), 10), (
+                    screen.result_text()
+                )
+                assert "ULog" in screen.result_text()
+                assert not app.vehicle.telemetry.armed
+
+        run(body())
+    finally:
+        px4.stop()

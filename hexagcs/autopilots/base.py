@@ -258,6 +258,8 @@ class RateGainNames:
     d: str
     imax: str
     ff: str | None = None
+    #: A gain on P, I and D together (PX4's ``MC_*RATE_K``).
+    k: str | None = None
     filt_target: str | None = None
     filt_error: str | None = None
     filt_derivative: str | None = None
@@ -685,6 +687,10 @@ class Profile:
     #: name for people.
     log_kind: ClassVar[str] = ""
     log_format: ClassVar[str] = ""
+    #: A stretch of its onboard log reads on its own once the log's head is known
+    #: (DataFlash: self-describing records; a ULog's data needs the whole file's layout):
+    #: the tuning screen's step test fetches only the stretch.
+    log_stretch_readable: ClassVar[bool] = False
     #: Messages (topics) a rate model may be read from, to decode only those.
     log_types: ClassVar[tuple[str, ...]] = ()
     #: What its log needs for a rate model, for the refusal when it has none of it.

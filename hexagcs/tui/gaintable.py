@@ -21,7 +21,7 @@ from hexagcs.params import same_value
 
 AXES = ("roll", "pitch", "yaw")
 #: Rate-loop terms shown, in order (those the profile names).
-RATE_TERMS = ("p", "i", "d", "ff")
+RATE_TERMS = ("p", "i", "d", "ff", "k")
 ANGLE_TERMS = ("p",)
 #: Step sizes, as shares of the value a gain had when the screen opened.
 STEPS = (0.01, 0.02, 0.05, 0.1, 0.2)
@@ -37,7 +37,7 @@ class Gain:
     Attributes
     ----------
     axis, loop, term : str
-        ``"roll"``, ``"rate"`` or ``"angle"``, ``"p"`` (``"i"``, ``"d"``, ``"ff"``).
+        ``"roll"``, ``"rate"`` or ``"angle"``, ``"p"`` (``"i"``, ``"d"``, ``"ff"``, ``"k"``).
     name : str
         The vehicle's parameter.
     opened : float

@@ -35,7 +35,7 @@ import numpy as np
 
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB
 from hexagcs.campaigns.runner import KEEPALIVE_HZ, SETTLE_MAX_S, CampaignAborted, Runner
-from hexagcs.errors import HexaError, NoVehicleError
+from hexagcs.errors import HexaError, NoVehicleError, UnsupportedError
 from hexagcs.logfiles import dataflash
 
 if TYPE_CHECKING:
@@ -232,7 +232,6 @@ def model_step(
     :func:`hexagcs.tune.controllers.base.simulate_step` against the model.
     """
     from hexagcs.continuous import ContinuousModel
-    from hexagcs.errors import UnsupportedError
     from hexagcs.tune.controllers.base import simulate_step
 
     lm = profile.loop_model()
@@ -417,6 +416,13 @@ async def fly_step(
         raise NoVehicleError("no vehicle connected")
     wall0 = time.monotonic()
     profile = vehicle.profile
+    if not profile.log_stretch_readable:
+        # Refused before anything flies.
+        raise UnsupportedError(
+            f"the step test reads a stretch of a DataFlash log, and {profile.label} writes "
+            f"{profile.log_format or 'another kind of log'}: fly the step with `hexagcs "
+            "autotune` (its verification) and read it from the downloaded log"
+        )
     mission = test_mission(axis, profile, kind)
     out_dir.mkdir(parents=True, exist_ok=True)
     from_hover = hovering(vehicle)

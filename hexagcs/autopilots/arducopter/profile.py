@@ -329,6 +329,7 @@ class ArduCopter(Profile):
     # -- its DataFlash logs -----------------------------------------------------------------
 
     log_kind = "dataflash"
+    log_stretch_readable = True
     log_format = "DataFlash"
     log_types = ("RATE", "PIDR", "PIDP", "PIDY", "SIDD", "SIDS", "CTUN", "ATUN")
     log_needs = "RATE (or PIDR/P/Y, SIDD)"

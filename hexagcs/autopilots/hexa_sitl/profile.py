@@ -23,6 +23,7 @@ from hexagcs.link.mav import M
 
 class HexaSitl(Profile):
     key = "hexa_sitl"
+    log_stretch_readable = True  # DataFlash, as ArduPilot's
     name = "hexa-sitl"
     marker_params = ("LOG_SIM_TRUTH", "SCHED_LOOP_HZ")
     sid_axes = SID_AXES

@@ -43,8 +43,7 @@ def gain_names(profile: Any) -> list[str]:
     names: list[str] = []
     for ax in ("roll", "pitch", "yaw"):
         rate = profile.rate_gain_names(ax)
-        # K multiplies P, I and D (RateGainNames has no such term)
-        names += [*rate.names().values(), rate.p[: -len("_P")] + "_K", f"MC_{ax.upper()}_P"]
+        names += [*rate.names().values(), f"MC_{ax.upper()}_P"]
     return names
 
 

@@ -235,6 +235,14 @@ class PX4(Px4Log):
         wanted = {"imax": names.imax, "ff": names.ff, "dgyro_cutoff_hz": "IMU_DGYRO_CUTOFF"}
         return {k: float(params[n]) for k, n in wanted.items() if n in params}
 
+    def angle_gain_names(self, axis: str) -> dict[str, str]:
+        # MC_ROLL_P, MC_PITCH_P, MC_YAW_P: the attitude controller's gains (1/s).
+        return {"p": f"MC_{axis.upper()}_P"}
+
+    def rate_limit_param(self, axis: str) -> str:
+        # MC_ROLLRATE_MAX and the like (deg/s): the rate the attitude loop may ask for.
+        return f"{_RATE_NAMES[axis][0]}_MAX"
+
     def rate_gain_names(self, axis: str) -> RateGainNames:
         prefix, int_lim = _RATE_NAMES[axis]
         return RateGainNames(
@@ -243,6 +251,7 @@ class PX4(Px4Log):
             d=f"{prefix}_D",
             imax=int_lim,
             ff=f"{prefix}_FF",
+            k=f"{prefix}_K",
         )
 
 
