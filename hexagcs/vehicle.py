@@ -394,6 +394,16 @@ async def connect(
         raise
 
 
+async def read_params(address: str, names: list[str]) -> dict[str, float]:
+    """The vehicle's values of ``names``, read over a connection of their own (a tuner's
+    record of the gains before and after another tuner ran)."""
+    v = await connect(address, timeout=15.0)
+    try:
+        return {n: await v.param.get(n) for n in names}
+    finally:
+        await v.close()
+
+
 def run_sync(
     func: Callable[[Vehicle], Awaitable[T]], address: str | None = None, **connect_kw: Any
 ) -> T:

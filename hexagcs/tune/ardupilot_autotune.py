@@ -32,6 +32,7 @@ from hexagcs.autopilots.base import AXIS_CODES
 from hexagcs.campaigns.mission import hover_mission
 from hexagcs.campaigns.runner import Options, Runner, run_campaign
 from hexagcs.errors import HexaError, NoVehicleError, RefusedError
+from hexagcs.vehicle import read_params
 
 AXIS_BITS = {"roll": 1, "pitch": 2, "yaw": 4}
 MODE = "AUTOTUNE"
@@ -149,16 +150,6 @@ async def _fly_autotune(runner: Runner, record: dict[str, Any]) -> None:
     done()
 
 
-async def _read(address: str, names: list[str]) -> dict[str, float]:
-    from hexagcs.vehicle import connect
-
-    v = await connect(address, timeout=15.0)
-    try:
-        return {n: await v.param.get(n) for n in names}
-    finally:
-        await v.close()
-
-
 async def run_ardupilot_autotune(
     address: str,
     out: Path,
@@ -204,7 +195,7 @@ async def run_ardupilot_autotune(
         raise RefusedError(f"{profile.name} has no ArduPilot AutoTune mode")
     names = gain_names(profile, axes)
     wall0 = time.monotonic()
-    before = await _read(address, names)
+    before = await read_params(address, names)
     record: dict[str, Any] = {}
 
     async def task(runner: Runner) -> None:
@@ -218,7 +209,7 @@ async def run_ardupilot_autotune(
     if not record.get("success"):
         said = "; ".join(record.get("texts", [])[-3:]) or "no AutoTune text"
         raise HexaError(f"ArduPilot's AutoTune did not succeed ({said}); the gains stay")
-    after = await _read(address, names)
+    after = await read_params(address, names)
     return {
         "axes": axes,
         "before": before,

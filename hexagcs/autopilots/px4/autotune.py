@@ -27,6 +27,7 @@ from hexagcs.campaigns.mission import hover_mission
 from hexagcs.campaigns.runner import Options, Runner, run_campaign
 from hexagcs.errors import HexaError, NoVehicleError, RefusedError
 from hexagcs.link.mav import M
+from hexagcs.vehicle import read_params
 
 #: ``progress`` of its answer once it identified every axis and waits for the disarm.
 WAITING_FOR_DISARM = 95
@@ -117,16 +118,6 @@ def _after(t: Any, seconds: float):
     return lambda: t.vehicle_time_s() >= end
 
 
-async def _read(address: str, names: list[str]) -> dict[str, float]:
-    from hexagcs.vehicle import connect
-
-    v = await connect(address, timeout=15.0)
-    try:
-        return {n: await v.param.get(n) for n in names}
-    finally:
-        await v.close()
-
-
 async def run_px4_autotune(
     address: str, out: Path, altitude: float = 4.0, progress=None
 ) -> dict[str, Any]:
@@ -148,7 +139,7 @@ async def run_px4_autotune(
         raise RefusedError(f"{profile.name} has no PX4 autotune")
     names = gain_names(profile)
     wall0 = time.monotonic()
-    before = await _read(address, names)
+    before = await read_params(address, names)
     record: dict[str, Any] = {}
 
     async def task(runner: Runner) -> None:
@@ -162,7 +153,7 @@ async def run_px4_autotune(
     if not record.get("success"):
         said = ", ".join(f"{p}% ({r})" for _, r, p in record.get("progress", [])[-3:])
         raise HexaError(f"PX4's autotune did not succeed (last answers: {said}); the gains stay")
-    after = await _read(address, names)
+    after = await read_params(address, names)
     return {
         "before": before,
         "after": after,
