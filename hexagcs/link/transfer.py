@@ -294,7 +294,9 @@ class Transfer:
             self.last_data = self.last_progress = time.monotonic()
             first = self.got.first_missing(0)
             driver.stream_from(first)
-            self._skip = (first, self.last_data)  # its first chunk measures the round trip
+            if getattr(driver, "one_request", False):
+                # Its first chunk measures the round trip the skips ahead are paced by.
+                self._skip = (first, self.last_data)
         self.last_stream = time.monotonic()
         last_report = 0.0
         while not self._complete.is_set():
