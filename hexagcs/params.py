@@ -458,7 +458,9 @@ class Params:
 
         Each try sends PARAM_SET and waits ``timeout`` for the echo; without one it reads
         the value back, and a value that reads as requested was applied (the echo was
-        lost). Before giving up it reads the value ``2 * retries`` more times.
+        lost). Before giving up it reads the value ``2 * retries`` more times. An echo
+        of another value with no reason from the vehicle is checked the same way: it
+        may be an answer to an earlier read that arrived in the echo's place.
 
         Raises
         ------
@@ -511,6 +513,14 @@ class Params:
                     return read.value
             if read is not None and self._reasons(name, seq):
                 last = read  # the refusal's echo was lost, not its reason
+        elif not self._reasons(name, seq):
+            # An echo of another value without a reason may be a late answer to an earlier
+            # read, taken for the echo while the real one was lost: the vehicle's value
+            # now decides, read until two reads agree.
+            confirmed = await self._settled_value(name, value, timeout, 2 * retries)
+            if confirmed is not None and same_value(confirmed.value, value):
+                return confirmed.value
+            last = confirmed or last
         if last is None:
             still = f"; it reads {read.value:g}" if read is not None else ""
             raise self.conn.no_answer(
@@ -525,6 +535,22 @@ class Params:
             reason = self._reasons(name, seq)
         msg = f"{name}: refused, vehicle kept {last.value:g}"
         raise RefusedError(msg + (f" ({reason})" if reason else ""))
+
+    async def _settled_value(
+        self, name: str, value: float, timeout: float, tries: int
+    ) -> ParamInfo | None:
+        """Read ``name`` until it shows ``value`` or two reads agree on another one."""
+        seen: ParamInfo | None = None
+        for _ in range(tries):
+            read = await self._read_back(name, timeout)
+            if read is None:
+                continue
+            if same_value(read.value, value) or (
+                seen is not None and same_value(seen.value, read.value)
+            ):
+                return read
+            seen = read
+        return seen
 
     async def _read_back(self, name: str, timeout: float) -> ParamInfo | None:
         """One PARAM_REQUEST_READ of ``name``: its PARAM_VALUE, or None without one."""

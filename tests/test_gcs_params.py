@@ -13,6 +13,7 @@ import pytest
 
 from hexagcs import paramfile
 from hexagcs.errors import RefusedError
+from hexagcs.link.mav import M, text_field
 from hexagcs.localsitl import LocalSitl
 from hexagcs.params import parse_pck, same_value
 from hexagcs.vehicle import connect
@@ -88,6 +89,45 @@ def test_api_fetch_get_set_refuse_and_upload(sitl: LocalSitl) -> None:
                 "BOGUS": "refused",
             }
             assert not report.ok and "outside" in report.refused[0].reason
+        finally:
+            await v.close()
+
+    asyncio.run(go())
+
+
+def test_a_stale_answer_taken_for_the_echo_is_not_a_refusal(sitl: LocalSitl) -> None:
+    # A PARAM_VALUE with the old value reaching the ground station just after each
+    # PARAM_SET (a list stream or a late read answer still on its way) resolves the wait
+    # for the echo. The vehicle applied the set, and says nothing against it: what it
+    # reads now decides, not the stale answer.
+    async def go() -> None:
+        v = await connect(sitl.address, timeout=5)
+        try:
+            p = v.param
+            await p.fetch_all()
+            old = p.cache["SID_MAGNITUDE"]
+            stale_mav = M.MAVLink(None, srcSystem=v.telemetry.target_system, srcComponent=1)
+            send = v.conn.send
+            stale_sent = 0
+
+            def send_then_stale(msg) -> None:
+                nonlocal stale_sent
+                send(msg)
+                if msg.get_type() == "PARAM_SET" and text_field(msg.param_id) == old.name:
+                    stale = M.MAVLink_param_value_message(
+                        old.name.encode(), old.value, old.type, p.count or 0, old.index
+                    )
+                    stale.pack(stale_mav)
+                    p._on_value(stale)
+                    stale_sent += 1
+
+            v.conn.send = send_then_stale
+            new = old.value + 1.0
+            assert await p.set(old.name, new) == new
+            assert stale_sent >= 1
+            v.conn.send = send
+            assert same_value(await p.get(old.name), new)
+            await p.set(old.name, old.value)
         finally:
             await v.close()
 

@@ -27,7 +27,11 @@ def test_helpers():
 
 
 def test_download_and_erase(start_sitl, tmp_path):
-    sitl = start_sitl(speedup=10)
+    # The UI holds the sticks from the moment it connects; the vehicle's radio failsafe
+    # fires after RC_OVERRIDE_TIME (3 s) of vehicle time without them. At speedup 2 a
+    # stall of the UI's event loop on a loaded machine must last 1.5 s of wall time to
+    # land the vehicle before the test has seen it armed (at 10 it took 0.3 s).
+    sitl = start_sitl(speedup=2)
     app = HexaApp(address_of(sitl))
     target = tmp_path / "down" / "flight.bin"
 
