@@ -11,6 +11,7 @@ EXIT_SIGNING = 6
 EXIT_INCOMPLETE = 7
 EXIT_BUSY = 8
 EXIT_SCHEDULER = 9
+EXIT_NOT_VERIFIED = 10
 
 
 class HexaError(Exception):
@@ -71,3 +72,11 @@ class PartialUploadError(HexaError):
     vehicle flies a mix of old and new gains, and the message says how to restore them."""
 
     exit_code = EXIT_INCOMPLETE
+
+
+class NotVerifiedError(HexaError):
+    """A verification flight did not verify the gains on the vehicle: it aborted, lost the
+    link, or a rate step measured no rise. After an upload the gains before it are put
+    back first, and the message says whether that worked."""
+
+    exit_code = EXIT_NOT_VERIFIED

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hexagcs.errors import FileFormatError
+from hexagcs.paramfile import loads as paramfile_loads
 from hexagcs.paramfile import read_text
 from sitl.fileio import atomic_write_text
 from sitl.params import MAX_NAME_LEN
@@ -141,6 +142,23 @@ def loads(text: str, source: str = "<text>") -> list[Row]:
 def load(path: str | Path) -> list[Row]:
     """Read a QGroundControl parameter file (see :func:`loads`)."""
     return loads(read_text(path), source=str(path))
+
+
+def load_values(path: str | Path) -> dict[str, float]:
+    """Name → value of a parameter file in QGroundControl's format (rows of tab-separated
+    fields, as ``hexagcs tune --autopilot px4 --gains`` writes) or a ``.param`` file (as
+    ``autotune`` writes ``gains.param``), whichever it is.
+
+    Raises
+    ------
+    FileFormatError
+        When the file cannot be read or a line is malformed in its format.
+    """
+    text = read_text(path)
+    rows = [r for r in text.splitlines() if r.strip() and not r.startswith("#")]
+    if rows and all("\t" in r.strip() for r in rows):
+        return {r.name: r.value for r in loads(text, source=str(path))}
+    return paramfile_loads(text, source=str(path))
 
 
 def save(path: str | Path, params: Mapping[str, float], **kwargs) -> None:

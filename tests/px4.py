@@ -211,6 +211,19 @@ class Px4Sitl:
         self.stop()
 
 
+@contextlib.contextmanager
+def campaign_vehicle(tmp_path_factory, name: str, speed: float):
+    """A PX4 booted for campaigns (:data:`CAMPAIGN_RC_PARAMS`) at ``speed``, its estimator
+    running, in a fresh directory named after ``name``; stopped on leaving."""
+    require_launcher()
+    s = Px4Sitl(tmp_path_factory.mktemp(name), speed=speed, rc_params=CAMPAIGN_RC_PARAMS)
+    try:
+        s.wait_estimator()
+        yield s
+    finally:
+        s.stop()
+
+
 async def wait_vehicle_s(tm, predicate, vehicle_s: float, what: str) -> None:
     """Wait until ``predicate(tm)`` holds, for at most ``vehicle_s`` seconds of the
     vehicle's own time (a wall ceiling of 20 times that, plus 30 s, for a vehicle that

@@ -31,15 +31,10 @@ SPEED = 5
 
 @pytest.fixture(scope="module")
 def px4_campaign(tmp_path_factory: pytest.TempPathFactory):
-    from px4 import CAMPAIGN_RC_PARAMS, Px4Sitl, require_launcher
+    from px4 import campaign_vehicle
 
-    require_launcher()
-    s = Px4Sitl(tmp_path_factory.mktemp("px4c"), speed=SPEED, rc_params=CAMPAIGN_RC_PARAMS)
-    try:
-        s.wait_estimator()
+    with campaign_vehicle(tmp_path_factory, "px4c", SPEED) as s:
         yield s
-    finally:
-        s.stop()
 
 
 async def _params(address: str, names: list[str], values: dict[str, float] | None = None):

@@ -107,6 +107,19 @@ def test_qgc_format_round_trip_and_errors(tmp_path):
         qgcparams.dumps({"N": 1.5}, types={"N": 6})
 
 
+def test_gains_files_of_either_format_give_their_values(tmp_path):
+    """``verify --gains`` takes what ``tune --autopilot px4`` writes and a ``.param`` file."""
+    values = {"MC_ROLLRATE_K": 0.3, "MC_ROLLRATE_I": 2.5}
+    qgc, param = tmp_path / "g.params", tmp_path / "g.param"
+    qgcparams.save(qgc, values, header={"Stack": "PX4"}, comments=["a design"])
+    paramfile.save(param, values, comments=["a design"])
+    assert qgcparams.load_values(qgc) == values
+    assert qgcparams.load_values(param) == values
+    qgc.write_text(qgc.read_text() + "MC_ROLLRATE_P 1\n")  # a .param row among QGC's
+    with pytest.raises(FileFormatError, match="expected 'NAME VALUE'"):
+        qgcparams.load_values(qgc)
+
+
 def test_autotune_axis_designs_for_arducopter():
     import math
 

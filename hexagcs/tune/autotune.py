@@ -26,13 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs import jsontext, paramfile
+from hexagcs import jsontext, paramfile, uploads
 from hexagcs.autopilots import Profile, manifest_profile
 from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.hold import changed_since, holding
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
-from hexagcs.errors import HexaError, RefusedError, VehicleBusyError
+from hexagcs.errors import HexaError, NotVerifiedError, RefusedError, VehicleBusyError
 from hexagcs.tune.advice import advise, design_response, design_vs_flight
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.autotune_report import write_report
@@ -242,7 +242,7 @@ def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> 
     return out
 
 
-class VerificationError(HexaError):
+class VerificationError(NotVerifiedError):
     """The verification flights measured nothing for an axis: its gains are not verified."""
 
 
@@ -312,7 +312,6 @@ async def _upload(
     refused in part is undone. ``keep_previous``: an existing ``previous.param`` (an
     interrupted run's, which came before its upload) wins over what the vehicle has now.
     """
-    from hexagcs import uploads
     from hexagcs.vehicle import connect
 
     v = await connect(address, timeout=15.0)
@@ -414,7 +413,9 @@ async def upload_and_verify(
     except HexaError as exc:
         # The new gains did not fly: put the old ones back before anyone flies again.
         restored = await _restore(address, before)
-        raise HexaError(
+        if restored and gains:
+            uploads.finish(out, "restored")
+        raise NotVerifiedError(
             f"verification failed with the new gains ({exc}); "
             + (
                 "the previous gains are back on the vehicle"

@@ -8,12 +8,12 @@ import sys
 import time
 from pathlib import Path
 
-from hexagcs import jsontext
+from hexagcs import jsontext, qgcparams
 from hexagcs.campaigns.cli import Printer
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
 from hexagcs.tune.advice import doublet_text
-from hexagcs.tune.autotune import autotune, verify
+from hexagcs.tune.autotune import autotune, upload_and_verify, verify
 from hexagcs.uploads import refuse_partial_upload
 
 
@@ -70,9 +70,16 @@ def run_verify(args: argparse.Namespace) -> int:
         raise UsageError("verify needs --connect ADDR (the vehicle with the gains on it)")
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
 
+    gains = qgcparams.load_values(args.gains) if args.gains else {}
+
     async def checked_verify():
         # Verifying a half-uploaded set would report on gains no design chose.
         await refuse_partial_upload(args.connect)
+        if gains:
+            # The gains before go to DIR/previous.param first and come back if the
+            # verification fails (exit 10), as after autotune's upload.
+            _, res = await upload_and_verify(args.connect, gains, Path(args.out), axes, {}, None)
+            return res
         return await verify(args.connect, axes, Path(args.out))
 
     res = asyncio.run(checked_verify())
@@ -126,4 +133,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     v.add_argument("--axes", default="roll,pitch,yaw")
     v.add_argument("--out", required=True, metavar="DIR")
+    v.add_argument(
+        "--gains",
+        metavar="FILE",
+        help="upload these gains first (a .param or QGroundControl parameter file, e.g. "
+        "from hexagcs tune --gains), their previous values kept in DIR/previous.param "
+        "and put back if the verification fails (exit 10)",
+    )
     v.set_defaults(func=run_verify)
