@@ -716,6 +716,11 @@ class Profile:
         """Its log parameters of ``axis``'s rate controller and its logging."""
         return []
 
+    def logs_loop_rate(self, params: Mapping[str, float]) -> bool:
+        """Whether its log, written with ``params``, holds the rate controller's output at
+        the loop's own rate (then that is the loop rate a design from the log is for)."""
+        return False
+
     def low_rate_fix(self, log: Any) -> str:
         """What to change when its log holds the rate model's signals too slowly."""
         return "log the rate controller's output and the rate faster"

@@ -197,6 +197,10 @@ def _flight_log(path: Path, u, said: list[str]) -> FlightLog:
         flying = np.asarray(land["landed"]) == 0
         ch = np.flatnonzero(np.diff(np.concatenate([[not flying[0]], flying])))
         log.airborne = intervals_from_events(land.t[ch], flying[ch], t0, t1)
+    elif status is None:
+        log.airborne = _airborne_from_messages(u.logged_messages, t0, t1)
+        if log.airborne:
+            notes.append("airborne from commander's logged messages (Takeoff/Landing detected)")
     log.notes.extend(notes)
     if getattr(u, "file_corruption", False):
         log.notes.append("pyulog found the file corrupt or cut off: read up to the damage")
@@ -205,6 +209,27 @@ def _flight_log(path: Path, u, said: list[str]) -> FlightLog:
         lost = sum(getattr(d, "duration", 0) for d in dropped)
         log.notes.append(f"{len(dropped)} logging dropout(s), {lost} ms lost")
     return log
+
+
+#: What PX4's commander logs when its land detector changes its mind.
+TAKEOFF_TEXT = "Takeoff detected"
+LANDING_TEXT = "Landing detected"
+
+
+def _airborne_from_messages(messages, t0: float, t1: float) -> list[tuple[float, float]]:
+    """Airborne stretches from the commander's logged messages, for a log without
+    vehicle_status and vehicle_land_detected (a logging profile without PX4's default set,
+    such as system identification and high rate only): from each "Takeoff detected" to the
+    next "Landing detected" or the end of the log."""
+    times, flying = [], []
+    for m in messages:
+        text = str(getattr(m, "message", ""))
+        if TAKEOFF_TEXT in text or LANDING_TEXT in text:
+            times.append(m.timestamp * 1e-6)
+            flying.append(TAKEOFF_TEXT in text)
+    if not times:
+        return []
+    return intervals_from_events(np.asarray(times), np.asarray(flying), t0, t1)
 
 
 def _modes(status: Topic) -> list[ModeChange]:

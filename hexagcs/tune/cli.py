@@ -37,6 +37,8 @@ from sitl.fileio import atomic_write_text
 #: rate without bound is an allocation without bound).
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 10_000.0
+#: PX4's default IMU_DGYRO_CUTOFF (Hz), the D-term filter ``--dgyro`` assumes without a log.
+DGYRO_HZ = 30.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -66,10 +68,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--autopilot",
         choices=AUTOPILOTS,
-        default=AUTOPILOTS[0],
         help="design for this autopilot's rate controller and write its parameters "
         "(hexa-sitl: .param; arducopter: ATC_RAT_* as .param; px4: MC_*RATE_* in "
-        "QGroundControl's format); default hexa-sitl",
+        "QGroundControl's format); default hexa-sitl, or the log's autopilot when the "
+        "model comes from --log",
     )
     p.add_argument(
         "--rate",
@@ -97,7 +99,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="LIM",
         help="output limit: hexa-sitl ATC_OUT_MAX in %% (100), ArduPilot and PX4 1 (normalised)",
     )
-    p.add_argument("--ff", type=float, default=0.0, help="feed-forward gain (arducopter, px4)")
+    p.add_argument(
+        "--ff", type=float, help="feed-forward gain (arducopter, px4; default 0, or the log's)"
+    )
     for flt, what in (("fltt", "target"), ("flte", "error"), ("fltd", "derivative")):
         p.add_argument(
             f"--{flt}",
@@ -108,9 +112,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--dgyro",
         type=float,
-        default=30.0,
         metavar="HZ",
-        help="px4: IMU_DGYRO_CUTOFF, the D-term filter the checks assume (default 30)",
+        help=f"px4: IMU_DGYRO_CUTOFF, the D-term filter the checks assume (default {DGYRO_HZ:g}, "
+        "or the log's)",
     )
     p.add_argument(
         "--sysid", type=int, default=1, help="px4: system id written in the parameter file"
@@ -263,7 +267,9 @@ def comments(
     return out
 
 
-def _text(res: dict, d: DominantPoleDesign, report: CheckReport, written: list[str]) -> str:
+def text(t: Tuned, written: list[str]) -> str:
+    """The design of one axis in words, the files written last."""
+    res, d, report = t.res, t.design, t.report
     dm, fm = report.designed_margins, report.flown_margins
     i, ds, fs = report.intended_step, report.designed_step, report.flown_step
     near = ", ".join(f"{_fmt(z)} at {dist:.3g}" for z, dist in d.nearest_zeros) or "none"
@@ -400,10 +406,22 @@ def _refuse_non_finite(args: argparse.Namespace) -> None:
             raise UsageError(f"--{name.replace('_', '-')} must be finite, got {shown}")
 
 
-def run(args: argparse.Namespace) -> int:
-    _refuse_non_finite(args)
-    plant, model_axis = _plant(args)
-    axis = axis_name(args.axis or model_axis or "roll")
+@dataclasses.dataclass
+class Tuned:
+    """One axis designed by :func:`tune_plant`: its result document and what made it."""
+
+    axis: str
+    res: dict
+    design: DominantPoleDesign
+    report: CheckReport
+    loop: OnboardLoop
+    controller: RateController
+    plant: Plant
+    chosen: str
+
+
+def _check_options(args: argparse.Namespace) -> complex | None:
+    """The pole pair asked for (None: chosen), after the options that go with it."""
     lam = parse_pole(args.pole) if args.pole is not None else None
     if lam is None and args.kp is not None:
         raise UsageError("--kp needs --pole: the pole chosen without one comes with its KP")
@@ -412,10 +430,18 @@ def run(args: argparse.Namespace) -> int:
             f"--rate must be from {MIN_RATE_HZ:g} to {MAX_RATE_HZ:g} Hz (the onboard "
             f"loop rate), got {args.rate:g}"
         )
+    return lam
+
+
+def tune_plant(args: argparse.Namespace, plant: Plant, axis: str, fit: float | None) -> Tuned:
+    """Design ``axis`` on ``plant`` as the options say, through autotune's gates: the model's
+    validation ``fit`` (None: not known), the sign and range of every gain and a flown step
+    that rises; ``--strict`` refuses (RefusedError) where a gate fails or a check warns."""
+    lam = _check_options(args)
     loop = _loop(args, axis)
-    fit_refusal = fit_gate(model_fit(args.model))
+    fit_refusal = fit_gate(fit)
     if args.strict and fit_refusal:
-        raise RefusedError(f"design refused (--strict): {fit_refusal[0]}")
+        raise RefusedError(f"design refused (--strict): {axis}: {fit_refusal[0]}")
     chosen = ""
     if lam is None:
         tu, chosen = choose_pole(axis, plant, loop, args.m, args.autopilot, _settings(args))
@@ -445,24 +471,68 @@ def run(args: argparse.Namespace) -> int:
         res["pole_choice"] = chosen
     if args.log:
         res["log"] = _flown(args, plant, axis)
+    return Tuned(axis, res, d, report, loop, ctl, plant, chosen)
+
+
+def write_outputs(args: argparse.Namespace, tuned: list[Tuned]) -> list[str]:
+    """The gains of every axis in one ``--gains`` file (the design of each named in its
+    comments) and, with ``--out``, each axis's plots and ``tune_AXIS.json``; the files
+    written."""
     written: list[str] = []
     if args.gains:
-        _write_gains(args, params, comments(d, report, axis, loop, ctl), axis)
+        params: dict[str, float] = {}
+        lines: list[str] = []
+        for t in tuned:
+            params.update(t.res["params"])
+            lines += comments(t.design, t.report, t.axis, t.loop, t.controller)
+        _write_gains(args, params, lines, tuned[0].axis)
         written.append(str(args.gains))
     if args.out:
         from hexagcs.tune.plots import plot_all  # matplotlib only when figures are wanted
 
-        prefix = f"tune_{axis}"
-        doc = Path(args.out) / f"{prefix}.json"
-        try:
-            written += [str(p) for p in plot_all(d, report, loop, args.out, prefix, ctl, plant)]
-            atomic_write_text(doc, jsontext.dumps(res, indent=1) + "\n")
-        except OSError as exc:
-            raise FileFormatError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
-        written.append(str(doc))
+        for t in tuned:
+            prefix = f"tune_{t.axis}"
+            doc = Path(args.out) / f"{prefix}.json"
+            try:
+                written += [
+                    str(p)
+                    for p in plot_all(
+                        t.design, t.report, t.loop, args.out, prefix, t.controller, t.plant
+                    )
+                ]
+                atomic_write_text(doc, jsontext.dumps(t.res, indent=1) + "\n")
+            except OSError as exc:
+                raise FileFormatError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
+            written.append(str(doc))
+    return written
+
+
+def resolve_defaults(args: argparse.Namespace) -> None:
+    """The defaults of the options a flight log may give instead (autopilot, D-term
+    filter, feed-forward), where neither the user nor a log did."""
+    if args.autopilot is None:
+        args.autopilot = AUTOPILOTS[0]
+    if args.dgyro is None:
+        args.dgyro = DGYRO_HZ
+    if args.ff is None:
+        args.ff = 0.0
+
+
+def run(args: argparse.Namespace) -> int:
+    _refuse_non_finite(args)
+    if args.model is None and not (args.num or args.den) and args.log:
+        from hexagcs.tune.fromlog import run_from_log
+
+        return run_from_log(args)
+    resolve_defaults(args)
+    plant, model_axis = _plant(args)
+    axis = axis_name(args.axis or model_axis or "roll")
+    t = tune_plant(args, plant, axis, model_fit(args.model))
+    res = t.res
+    written = write_outputs(args, [t])
     res["files"] = written
     if args.json:
         print(jsontext.dumps(res))
     else:
-        print(("\n".join([chosen, ""]) if chosen else "") + _text(res, d, report, written))
+        print(("\n".join([t.chosen, ""]) if t.chosen else "") + text(t, written))
     return 0

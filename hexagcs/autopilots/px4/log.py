@@ -77,6 +77,12 @@ class Px4Log(Profile):
         names = [f"MC_{a}RATE_{k}" for k in ("P", "I", "D", "K", "FF")] + [f"MC_{a}_P"]
         return names + ["IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "IMU_GYRO_RATEMAX", "SDLOG_PROFILE"]
 
+    def logs_loop_rate(self, params) -> bool:
+        # SDLOG_PROFILE bit 3 (system identification) and bit 4 (high rate) log
+        # vehicle_torque_setpoint at every run of the rate controller.
+        profile = int(params.get("SDLOG_PROFILE", 0))
+        return bool(profile & (1 << 3 | 1 << 4))
+
     def low_rate_fix(self, log: Any) -> str:
         return (
             "add bit 3 (system identification) or bit 4 (high rate) to SDLOG_PROFILE "
