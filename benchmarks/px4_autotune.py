@@ -3,8 +3,9 @@
 Two fresh SITL vehicles (``$HEXAGCS_PX4``, booted with the campaign's logging profile and
 PX4's defaults otherwise: the same starting gains), one after the other:
 
-1. ``hexagcs autotune MISSION`` (default ``missions/px4_quadx.toml``): the campaign flown
-   with MANUAL_CONTROL in ACRO, identification, design for PX4's RateControl, upload,
+1. ``hexagcs autotune MISSION`` (default ``missions/px4_quadx_fast.toml``: the three rate
+   chirps at once, then the three doublets at once): the campaign flown with
+   MANUAL_CONTROL in ACRO, identification, design for PX4's RateControl, upload,
    verification;
 2. PX4's autotune (MAV_CMD_DO_AUTOTUNE_ENABLE in POSCTL, the gains applied at the disarm,
    :mod:`hexagcs.autopilots.px4.autotune`), then the same verification flight (a 20°/s
@@ -145,7 +146,7 @@ def goals(h: dict, a: dict) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true", help="print the JSON object only")
-    ap.add_argument("--mission", default=str(ROOT / "missions" / "px4_quadx.toml"))
+    ap.add_argument("--mission", default=str(ROOT / "missions" / "px4_quadx_fast.toml"))
     ap.add_argument("--speed", type=float, default=SPEED, help="PX4_SIM_SPEED_FACTOR")
     args = ap.parse_args()
     if not os.environ.get(ENV_VAR):

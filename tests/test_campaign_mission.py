@@ -218,3 +218,73 @@ def test_check_with_connect_asks_the_vehicle(start_sitl, tmp_path, capsys):
         )
     )
     assert _cli("--connect", address, "campaign", "check", str(path)) == 0
+
+
+def test_px4_fast_flies_its_chirps_together_in_bands_that_never_meet():
+    import numpy as np
+
+    from sitl.flight.excitation import chirp_frequency
+
+    m = load_mission(MISSIONS / "px4_quadx_fast.toml")
+    assert [[x.name for x in f] for f in m.flights()] == [
+        ["roll_rate_chirp", "pitch_rate_chirp", "yaw_rate_chirp"],
+        ["roll_rate_doublet", "pitch_rate_doublet", "yaw_rate_doublet"],
+    ]
+    starts = dict((x.name, s) for x, s in m.schedule())
+    assert starts["roll_rate_chirp"] == starts["yaw_rate_chirp"] == 0.0
+    assert starts["roll_rate_doublet"] == 6.0 + m.gap_s  # after the longest of the sweep
+    assert m.flight_s < 9.0  # against px4_quadx.toml's six flights one after the other
+    assert m.flight_s < load_mission(MISSIONS / "px4_quadx.toml").flight_s / 3
+    t = np.linspace(0.0, 6.0, 601)
+    f = {
+        x.axis: chirp_frequency(t, x.f_start_hz, x.f_stop_hz, x.duration_s) for x in m.flights()[0]
+    }
+    for a, b in (("roll", "pitch"), ("roll", "yaw"), ("pitch", "yaw")):
+        assert np.min(np.abs(np.log(f[a] / f[b]))) > np.log(1.15), (a, b)
+    assert m.group_of(m.manoeuvres[1])[0] is m.manoeuvres[1]
+
+
+GROUP = """
+[mission]
+name = "g"
+path = "pilot"
+rate_hz = 100
+
+[[manoeuvre]]
+name = "r"
+group = "s"
+axis = "roll"
+input = "rate"
+signal = "chirp"
+amplitude = 20
+f_start_hz = 1
+f_stop_hz = 5
+duration_s = 4
+
+[[manoeuvre]]
+name = "p"
+group = "s"
+axis = "{axis}"
+input = "{input}"
+signal = "doublet"
+amplitude = 10
+{extra}
+"""
+
+
+def test_a_group_is_one_flight_of_rate_references_one_per_axis():
+    ok = parse_mission(GROUP.format(axis="pitch", input="rate", extra=""), Path("g.toml"))
+    assert [len(f) for f in ok.flights()] == [2]
+    assert [s for _, s in ok.schedule()] == [0.0, 0.0]  # together, not overlapping
+    msg = _err(GROUP.format(axis="roll", input="rate", extra=""))
+    assert "excites roll twice" in msg
+    msg = _err(GROUP.format(axis="pitch", input="angle", extra=""))
+    assert 'input = "rate" on path = "pilot"' in msg
+    msg = _err(GROUP.format(axis="pitch", input="rate", extra="start_s = 3"))
+    assert "starts with its first manoeuvre" in msg
+    split = GROUP.format(axis="pitch", input="rate", extra="").replace(
+        '[[manoeuvre]]\nname = "p"',
+        '[[manoeuvre]]\nname = "y"\naxis = "yaw"\ninput = "rate"\nsignal = "doublet"\n'
+        'amplitude = 10\n\n[[manoeuvre]]\nname = "p"',
+    )
+    assert "is split" in _err(split)

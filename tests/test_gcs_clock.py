@@ -47,3 +47,23 @@ def test_never_goes_backwards_over_small_corrections():
     ahead = c.now_ms(wall + 0.050)
     c.update(int(ms + 10), wall=wall + 0.050)  # the vehicle was slower than extrapolated
     assert c.now_ms(wall + 0.050) == ahead
+
+
+def test_a_data_stamp_seconds_old_is_no_restart():
+    """PX4's ATTITUDE_TARGET in ACRO keeps the time its attitude set-point was last
+    written; between ATTITUDE reports of a vehicle at 5x it must leave the clock alone:
+    taken for a restart, it had the clock measure hundreds of vehicle seconds per wall
+    second and run seconds ahead of the vehicle."""
+    c = VehicleClock()
+    speed, interval, frozen = 5.0, 40, 10_000
+    wall, ms = _reports(c, speed, interval, n=50, ms0=frozen + 100)
+    for k in range(1, 200):
+        ms += interval
+        wall += interval / 1000.0 / speed
+        c.update(ms, wall=wall)
+        c.update(frozen, wall=wall + 0.0002, now=False)  # stamped when ACRO began
+        assert c.speed == pytest.approx(speed, rel=0.02), k
+        assert c.now_ms(wall + 0.004) == pytest.approx(ms + 20.0), k
+    # A stamp of the sending seconds back is still a vehicle that restarted.
+    c.update(500, wall=wall + 0.01)
+    assert c.last_ms == 500

@@ -138,3 +138,30 @@ def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     assert math.isfinite(v["overshoot_pct"]), v
     assert (tmp_path / "at" / "verify" / "flight1.ulg").exists()
     asyncio.run(_params(addr, names, before))  # the next test's vehicle as booted
+
+
+def test_a_group_flies_its_rate_chirps_at_once_with_a_dataset_per_axis(px4_campaign, tmp_path):
+    """``missions/px4_quadx_fast.toml``: the three chirps in one flight of the sticks, then
+    the three doublets in another; each manoeuvre gets its dataset from the shared window,
+    each axis's torque set-point follows its own chirp and not the others'."""
+    mission = load_mission(MISSIONS / "px4_quadx_fast.toml")
+    res = asyncio.run(run_campaign(mission, tmp_path / "g", Options(address=px4_campaign.address)))
+    man = res.manifest
+    assert res.status == "complete", (man["reason"], man.get("events"))
+    wins = {w["manoeuvre"]: (w["start_us"], w["end_us"]) for w in man["flights"][0]["windows"]}
+    for flight in mission.flights():
+        spans = {wins[m.name] for m in flight}
+        assert len(spans) == 1, spans  # one window for the group
+        (start, end), longest = spans.pop(), max(m.length_s for m in flight)
+        assert end - start >= longest * 1e6 - 1, (start, end)
+    chirps = {m.axis: m for m in mission.flights()[0]}
+    sets = {ax: np.load(tmp_path / "g" / "datasets" / f"{m.name}.npz") for ax, m in chirps.items()}
+    n = min(len(z["u"]) for z in sets.values())
+    u = np.array([sets[ax]["u"][:n] for ax in ("roll", "pitch", "yaw")])
+    assert np.max(np.abs(np.corrcoef(u)[np.triu_indices(3, 1)])) < 0.3, np.corrcoef(u)
+    for ax, z in sets.items():
+        assert z["recorded"].mean() > 0.95, ax
+        k = int(4.0 * mission.rate_hz)  # within the sweep: the rate follows its set-point
+        lags = range(int(0.2 * mission.rate_hz))
+        c = max(np.corrcoef(z["ref"][: k - j], z["y"][j:k])[0, 1] for j in lags)
+        assert c > 0.5, (ax, c)

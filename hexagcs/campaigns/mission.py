@@ -87,6 +87,7 @@ MANOEUVRE_KEYS = {
     "use": str,
     "start_s": (int, float),
     "filter_hz": (int, float),
+    "group": str,
 }
 
 
@@ -109,6 +110,10 @@ class Manoeuvre:
     fade_s: float = 0.0
     start_s: float | None = None
     filter_hz: float | None = None
+    #: Manoeuvres of one group (consecutive in the file, each on its own axis, rate
+    #: references on the pilot path) are flown at once: one flight of the sticks in the
+    #: rate mode, every axis on its own signal, a dataset per manoeuvre ("" alone).
+    group: str = ""
 
     @property
     def sid_axis(self) -> int:
@@ -144,14 +149,34 @@ class Mission:
     param_lines: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
 
     def schedule(self) -> list[tuple[Manoeuvre, float]]:
-        """(manoeuvre, start time in s from the end of the settle phase), in flight order."""
+        """(manoeuvre, start time in s from the end of the settle phase), in flight order;
+        the manoeuvres of a group start together, and the next after the longest."""
         out = []
         t = 0.0
-        for m in self.manoeuvres:
-            start = m.start_s if m.start_s is not None else t
-            out.append((m, start))
-            t = start + m.length_s + self.gap_s
+        for members in self.flights():
+            lead = members[0]
+            start = lead.start_s if lead.start_s is not None else t
+            out += [(m, start) for m in members]
+            t = start + max(m.length_s for m in members) + self.gap_s
         return sorted(out, key=lambda p: p[1])
+
+    def flights(self) -> list[tuple[Manoeuvre, ...]]:
+        """The manoeuvres in file order as they are flown: a group's together, every other
+        one alone."""
+        out: list[tuple[Manoeuvre, ...]] = []
+        for m in self.manoeuvres:
+            if m.group and out and out[-1][0].group == m.group:
+                out[-1] = (*out[-1], m)
+            else:
+                out.append((m,))
+        return out
+
+    def group_of(self, m: Manoeuvre) -> tuple[Manoeuvre, ...]:
+        """The manoeuvres flown with ``m`` (``m`` first), itself alone when in no group."""
+        for members in self.flights():
+            if m in members:
+                return (m, *(x for x in members if x is not m))
+        return (m,)
 
     @property
     def flight_s(self) -> float:
@@ -325,6 +350,7 @@ def parse_mission(text: str, source: Path) -> Mission:
     if "abort_angle_deg" in mtab and "abort_angle_deg" not in bad:
         lo, hi, unit = MISSION_RANGES["abort_angle_deg"]
         _in_range(w, "abort_angle_deg", mission.abort_angle_deg, lo, hi, unit, problems)
+    _check_groups(mission, raw, at, problems)
     _check_overlaps(mission, raw, at, problems)
     if problems:
         raise MissionError(
@@ -531,11 +557,48 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
         fade_s=fade,
         start_s=float(start) if start is not None else None,
         filter_hz=float(filt) if filt is not None else None,
+        group=str(tab.get("group", "")),
     )
 
 
+def _check_groups(mission: Mission, raw, at, problems) -> None:
+    """A group's manoeuvres follow each other in the file, excite one axis each, are rate
+    references on the pilot path, and only its first may give ``start_s``."""
+    seen: set[str] = set()
+    for members in mission.flights():
+        g = members[0].group
+        if not g:
+            continue
+
+        def where(m: Manoeuvre, key: str, msg: str) -> None:
+            idx = next(i for i, t in enumerate(raw) if t.get("name") == m.name)
+            problems.append(at("manoeuvre", idx)(key, msg))
+
+        if g in seen:
+            where(members[0], "group", f"group '{g}' is split: its manoeuvres must follow "
+                  "each other in the file")  # fmt: skip
+        seen.add(g)
+        axes: set[str] = set()
+        for m in members:
+            if mission.path != "pilot" or m.input != "rate":
+                where(m, "group", "a group flies rate references with the sticks at once: "
+                      'input = "rate" on path = "pilot"')  # fmt: skip
+            if m.axis in axes:
+                where(m, "axis", f"group '{g}' excites {m.axis} twice: one manoeuvre per axis")
+            axes.add(m.axis)
+            if m is not members[0] and m.start_s is not None:
+                where(m, "start_s", f"group '{g}' starts with its first manoeuvre")
+
+
 def _check_overlaps(mission: Mission, raw, at, problems) -> None:
-    sched = mission.schedule()
+    sched: list[tuple[Manoeuvre, float]] = []
+    for m, start in mission.schedule():
+        if m.group and sched and sched[-1][0].group == m.group and sched[-1][1] == start:
+            # one flight: it lasts as long as the longest of the group
+            if m.length_s > sched[-1][0].length_s:
+                sched[-1] = (m, start)
+            continue
+        sched.append((m, start))
     for (a, sa), (b, sb) in zip(sched, sched[1:], strict=False):
         if sb < sa + a.length_s:
             idx = next(i for i, t in enumerate(raw) if t.get("name") == b.name)

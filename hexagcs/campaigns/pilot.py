@@ -16,7 +16,7 @@ import numpy as np
 from hexagcs.campaigns import manoeuvres as mv
 from hexagcs.campaigns.datasets import Window
 from hexagcs.campaigns.mission import Manoeuvre
-from hexagcs.errors import HexaError
+from hexagcs.errors import HexaError, RefusedError
 
 SETTLED_CLIMB = 0.1  # m/s: the height is steady enough to start a manoeuvre
 PILOT_RATE_HZ = 50.0  # RC override rate of the pilot path, in vehicle time
@@ -43,6 +43,8 @@ class PilotPath:
     _pilot: tuple[Manoeuvre, float | None, np.ndarray, float] | None = None
 
     _pilot_start_us: int | None = None
+    # The manoeuvres of its group flown with it, each with its signal (on the same clock).
+    _pilot_with: tuple[tuple[Manoeuvre, np.ndarray], ...] = ()
 
     def _on_stick_send(self, sticks, _t: float) -> None:
         if self.vehicle is None:
@@ -81,10 +83,13 @@ class PilotPath:
         profile = self.vehicle.profile
         stick = mv.stick_value(m, value, self.params, profile)
         if mv.flies_in_rate_mode(m, profile):
-            # Body-rate sticks (ACRO): only the excited axis moves; a position loop on
+            # Body-rate sticks (ACRO): only the excited axes move; a position loop on
             # them would command rates of its own into the step.
             rates = {ax: profile.rate_stick(ax, 0.0, self.params) for ax in mv.STICK_INDEX}
             rates[m.axis] = stick
+            for other, other_sig in self._pilot_with:
+                v = float(other_sig[k]) if 0 <= k < len(other_sig) else 0.0
+                rates[other.axis] = mv.stick_value(other, v, self.params, profile)
             sticks.set(roll=rates["roll"], pitch=rates["pitch"], yaw=rates["yaw"])
             return
         corr_r, corr_p = self._position_correction()
@@ -145,15 +150,28 @@ class PilotPath:
         roll, pitch = self._position_correction()
         sticks.set(roll=roll, pitch=pitch, throttle=stick)
 
-    async def _fly_pilot(self, m: Manoeuvre) -> Window:
+    async def _fly_pilot(self, m: Manoeuvre, together: tuple[Manoeuvre, ...] = ()) -> Window:
+        """Fly ``m`` with the sticks (and the manoeuvres of its group ``together`` at the
+        same time, each on its own axis: rate references in the rate mode only); the
+        window of the flight, as long as the longest of them."""
         v = self.vehicle
         t = v.telemetry
         rate = PILOT_RATE_HZ
-        n = int(math.ceil(m.length_s * rate)) + 1
-        rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
-        sig = mv.signal(m, np.arange(n) / rate, rng)
+        length = max(x.length_s for x in (m, *together))
+        n = int(math.ceil(length * rate)) + 1
+        seeds = self.mission.seed * 1000 + len(self.manifest.done)
+        sigs = [
+            mv.signal(x, np.arange(n) / rate, np.random.default_rng(seeds + j))
+            for j, x in enumerate((m, *together))
+        ]
+        sig = sigs[0]
         hover_mode = t.mode_name
         rate_mode = mv.flies_in_rate_mode(m, v.profile)
+        if together and not rate_mode:
+            raise RefusedError(
+                f"{m.name}: its group flies rate references at once in a rate mode (ACRO), "
+                f"which hexagcs flies on {v.profile.name} for no pilot-path manoeuvre"
+            )
         if rate_mode:
             # A rate reference is flown in the autopilot's rate mode (ACRO), whose throttle
             # is the pilot's: the runner holds the height on the throttle stick.
@@ -165,6 +183,7 @@ class PilotPath:
                 raise
         self._last_send, self._stick_gap = None, 0.0
         self._pilot_start_us = None
+        self._pilot_with = tuple(zip(together, sigs[1:], strict=True))
         self._pilot = (m, None, sig, rate)  # its start: the first stick sent
         try:
 
@@ -174,19 +193,20 @@ class PilotPath:
                 if t0 is None:
                     return False
                 now = t.time_boot_ms / 1000.0
-                self._report("manoeuvre", m.name, now - t0, m.length_s)
-                return now >= t0 + m.length_s
+                self._report("manoeuvre", m.name, now - t0, length)
+                return now >= t0 + length
 
-            await self._watch(finished, m.length_s, m.name)
+            await self._watch(finished, length, m.name)
             start_us = self._pilot_start_us
             # The window ends with the signal, before the hover mode takes over again: its
             # levelling (PX4's POSCTL turned the heading back at 80°/s after a yaw step) is
             # no part of the manoeuvre. Not before the signal's length: a report stamped
             # more than a second late (PX4's, starved of a core) sets the reported time
             # back ("restarted", VehicleClock), and a window ended there began after it ended.
-            end_us = max(t.time_boot_ms * 1000, start_us + round(m.length_s * 1e6))
+            end_us = max(t.time_boot_ms * 1000, start_us + round(length * 1e6))
         finally:
             self._pilot = None
+            self._pilot_with = ()
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
             if rate_mode:
                 if t.mode_name != hover_mode and t.armed:

@@ -626,6 +626,8 @@ class Runner(OnboardPath, PilotPath, LogSync):
             if task is not None:
                 await task(self)
             for i, (man, _start) in enumerate(todo if task is None else []):
+                if man.name in m.done:
+                    continue  # flown with its group
                 if self.opts.stop_after is not None and i >= self.opts.stop_after:
                     status, reason = "interrupted", f"stopped after {i} manoeuvre(s) as asked"
                     break
@@ -636,25 +638,27 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 if why:
                     raise CampaignAborted(f"before {man.name}: {busy(why)}")
                 w0 = time.monotonic()
+                group = [x for x in self.mission.group_of(man) if x.name not in m.done]
                 win = (
                     await self._fly_onboard(man)
                     if self.path == "onboard"
-                    else await self._fly_pilot(man)
+                    else await self._fly_pilot(man, tuple(group[1:]))
                 )
-                self.flight["windows"].append(
-                    {
-                        "manoeuvre": man.name,
-                        "start_us": win.start_us,
-                        "end_us": win.end_us,
-                        "wall_s": round(time.monotonic() - w0, 3),
-                        **(
-                            {"stick_gap_ms": round(self._stick_gap * 1000.0, 1)}
-                            if self.path == "pilot"
-                            else {}
-                        ),
-                    }
-                )
-                m.done.append(man.name)
+                for member in group:  # one window, a dataset each
+                    self.flight["windows"].append(
+                        {
+                            "manoeuvre": member.name,
+                            "start_us": win.start_us,
+                            "end_us": win.end_us,
+                            "wall_s": round(time.monotonic() - w0, 3),
+                            **(
+                                {"stick_gap_ms": round(self._stick_gap * 1000.0, 1)}
+                                if self.path == "pilot"
+                                else {}
+                            ),
+                        }
+                    )
+                    m.done.append(member.name)
                 self.flight["drift_m"] = round(self.max_drift, 2)
                 m.save()
                 self._report("gap")

@@ -151,15 +151,21 @@ class VehicleClock:
         self.interval_ms = 0.0  # mean vehicle time between reports
         self._out = 0.0
 
-    def update(self, ms: int, wall: float | None = None) -> None:
-        """Record a report of ``time_boot_ms`` = ``ms``."""
+    def update(self, ms: int, wall: float | None = None, now: bool = True) -> None:
+        """Record a report of ``time_boot_ms`` = ``ms``.
+
+        ``now`` False: the stamp is that of the data the message carries, not of its
+        sending (PX4's ATTITUDE_TARGET keeps the attitude set-point's time, which stands
+        still in ACRO: seconds old). Such a stamp moves the clock forward only; an older
+        one is not taken for a vehicle that restarted.
+        """
         wall = time.monotonic() if wall is None else wall
-        if self.last_ms is not None and ms < self.last_ms - 1000:
+        if self.last_ms is not None and ms < self.last_ms - 1000 and now:
             # The vehicle restarted: start over.
             self._samples.clear()
             self._out = 0.0
         elif self.last_ms is not None and ms < self.last_ms:
-            return  # a late packet from before the last report
+            return  # a late packet from before the last report, or a data stamp
         self.last_ms = ms
         self._last_wall = wall
         self._samples.append((wall, ms))
@@ -202,6 +208,14 @@ _TIMED = frozenset(
         "NAMED_VALUE_FLOAT",
     }
 )
+#: Of those, the messages whose ``time_boot_ms`` may be the time of the data they carry
+#: rather than of their sending (PX4: the set-point's and the estimate's): they move the
+#: clock forward only (:meth:`VehicleClock.update`). Measured on PX4's SITL in ACRO at 5x:
+#: ATTITUDE_TARGET stamped with the moment ACRO began, seconds back; each one was taken for
+#: a restart, the clock's speed was then measured over a jump of seconds (hundreds of
+#: vehicle seconds per wall second), the stick stream ran ahead of the vehicle and waited
+#: for it: 83 MANUAL_CONTROL in a 6 s chirp instead of 300, pauses of up to 0.7 s.
+_DATA_STAMPED = frozenset({"ATTITUDE_TARGET", "LOCAL_POSITION_NED"})
 
 
 @dataclass
@@ -416,7 +430,7 @@ class Telemetry:
         t = msg.get_type()
         self.seen.add(t)
         if t in _TIMED:
-            self.clock.update(int(msg.time_boot_ms))
+            self.clock.update(int(msg.time_boot_ms), now=t not in _DATA_STAMPED)
         handler = self._handlers.get(t)
         if handler is not None:
             handler(msg)

@@ -177,6 +177,9 @@ class PX4(Px4Log):
     # nothing and rises slower: with PX4's autotuned yaw gains a 1 s step had not reached
     # 90 % in three flights.
     verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.5}
+    # The yaw design's overshoot held as ArduCopter's: on its SITL the fastest yaw pair
+    # verified 21.7 % and a rise of 77 ms against PX4's own autotune's 10.5 % and 625 ms.
+    design_overshoot_max = {"yaw": 10.0}
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
