@@ -80,3 +80,15 @@ def test_logs_that_cannot_be_tuned_say_why_in_one_line(capsys):
     assert rc == EXIT_USAGE and "--autopilot px4" in err, err
     rc, _, err = run(capsys, "tune", "--log", str(CAMPAIGN), "--kp", "0.1", "--pole=-9+9j")
     assert rc == EXIT_USAGE and "--axis" in err, err
+
+
+def test_every_axis_of_a_log_is_tuned_that_can_be_and_the_others_say_why(capsys):
+    """Without --axis every axis of the log: on the roll campaign's log the pitch model
+    takes no design at the pole pair given, roll and yaw do; their gains are written, and
+    pitch is said not tuned, with the reason."""
+    rc, out, err = run(capsys, "--json", "tune", "--log", str(CAMPAIGN), "--pole=-12+9j")
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert [a["axis"] for a in doc["axes"]] == ["roll", "yaw"]
+    assert "MC_YAWRATE_K" in doc["axes"][1]["params"]
+    assert any(w.startswith("pitch: not tuned (no KP in") for w in doc["warnings"]), doc

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from hexagcs import jsontext
 from hexagcs.autopilots import log_profile
-from hexagcs.errors import UsageError
+from hexagcs.errors import RefusedError, UsageError
 from hexagcs.tune.gains import axis_name
 
 #: Low-pass (Hz) of the data a design is identified from, per axis: the band autotune's
@@ -107,16 +107,26 @@ def run_from_log(args: argparse.Namespace) -> int:
             warnings.append(f"{axis}: not tuned ({str(exc).removeprefix(f'{path.name}: ')})")
             continue
         warnings += ad.warnings
-        best = r.best
-        if best.continuous is None:
-            raise UsageError(f"{path.name}: {axis}: the best model ({best.name}) has no "
-                             "continuous form to design on")  # fmt: skip
+        best = _design_model(r)
+        if best is None:
+            raise UsageError(f"{path.name}: {axis}: no identified model has a continuous "
+                             "form to design on")  # fmt: skip
+        if best is not r.best:
+            warnings.append(f"{axis}: designed on {best.name}, the best-fitting model with a "
+                            f"continuous form ({r.best.name} has none)")  # fmt: skip
         t0 = float(ad.plan.est.t0)
         params = {n: v for n in log.params if (v := log.param_at(n, t0)) is not None}
         loop = profile.logged_loop(profile.tuning_loop(params), _logged_loop_hz(profile, ad))
         a = _axis_args(args, profile, params, loop, axis)
         plant = as_continuous(best.continuous)
-        t = tune_plant(a, plant, axis, best.fit_sim)
+        try:
+            t = tune_plant(a, plant, axis, best.fit_sim)
+        except (RefusedError, UsageError) as exc:
+            if len(axes) == 1 or args.strict:
+                raise
+            # the other axes are tuned; this one says why not (--strict refuses them all)
+            warnings.append(f"{axis}: not tuned ({exc})")
+            continue
         ident = {
             "model": {"name": best.name, **to_summary_dict(best)},
             "input": ad.choice.input.label,
@@ -129,7 +139,7 @@ def run_from_log(args: argparse.Namespace) -> int:
         tuned.append(t)
         idents.append((axis, best))
     if not tuned:
-        raise LogError(f"{path.name}: no axis could be identified: " + "; ".join(warnings))
+        raise LogError(f"{path.name}: no axis could be tuned: " + "; ".join(warnings))
     written = write_outputs(args, tuned)
     if args.out:
         for axis, best in idents:
@@ -163,6 +173,16 @@ def run_from_log(args: argparse.Namespace) -> int:
     for w in written:
         print(f"wrote {w}")
     return 0
+
+
+def _design_model(result):
+    """Identification's choice, or where it has no continuous form (a discrete pole on the
+    negative real axis) the best-fitting model that has one; None without any."""
+    others = sorted(
+        (m for m in result.models if m is not result.best),
+        key=lambda m: -(m.fit_sim if m.fit_sim is not None else -math.inf),
+    )
+    return next((m for m in (result.best, *others) if m.continuous is not None), None)
 
 
 def _logged_loop_hz(profile, ad) -> list[float]:

@@ -179,6 +179,9 @@ class PX4(Px4Log):
     verify_step_s = {"roll": 0.6, "pitch": 0.6, "yaw": 1.5}
     # The yaw design's overshoot held as ArduCopter's: on its SITL the fastest yaw pair
     # verified 21.7 % and a rise of 77 ms against PX4's own autotune's 10.5 % and 625 ms.
+    # Roll and pitch are not held: held to 10 %, no pair of the grid kept it on roll and
+    # the one chosen instead (λ = −5.6 ± 5.7j) flew 69 % and 113 ms where the fastest flew
+    # 59 % and 66 ms: the PID's zeros, not the dominant pair, make their overshoot.
     design_overshoot_max = {"yaw": 10.0}
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
