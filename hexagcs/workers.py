@@ -79,6 +79,8 @@ def cpu_pool(
     single_threaded_blas()
     workers = max(1, n_jobs) if one_each else worker_count(n_jobs, limit)
     method = start_method()
+    if method != "fork":
+        _start_resource_tracker()
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         ctx.set_forkserver_preload(list(preload))
@@ -88,3 +90,27 @@ def cpu_pool(
         # process still runs one thread (the caller may start threads next).
         pool.submit(int).result()
     return pool
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker, which a forkserver or spawned workers
+    need, also where ``sys.stderr`` has no file descriptor: the tracker hands its child
+    stderr's, and a Textual app (``hexagcs fly``) replaces stderr by a capture whose
+    descriptor is -1, which fails the start ("bad value(s) in fds_to_keep"). Its output
+    then goes where that stderr's went: nowhere."""
+    from multiprocessing import resource_tracker
+
+    try:
+        usable = sys.stderr is not None and sys.stderr.fileno() >= 0
+    except (AttributeError, OSError, ValueError):
+        usable = False
+    if usable:
+        resource_tracker.ensure_running()
+        return
+    saved = sys.stderr
+    with open(os.devnull, "w") as null:
+        sys.stderr = null
+        try:
+            resource_tracker.ensure_running()
+        finally:
+            sys.stderr = saved

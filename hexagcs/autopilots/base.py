@@ -381,6 +381,9 @@ class Profile:
     #: It lists and serves the log it is writing while armed (else logs come down only
     #: once it has disarmed: ArduPilot's AP_Logger answers "Disarm for log download").
     log_served_armed: ClassVar[bool] = False
+    #: The shipped mission (a file of ``missions/``) its identification campaign flies
+    #: by default: the tuning screen's autotune, unless the campaign screen picks another.
+    default_mission: ClassVar[str] = ""
     #: Its log ids grow with each new log (else they follow a directory scan, and a
     #: flight's log is found by its time, LOG_ENTRY's ``time_utc``).
     log_ids_chronological: ClassVar[bool] = True

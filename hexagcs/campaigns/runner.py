@@ -74,6 +74,10 @@ class Progress:
     roll_deg: float = 0.0
     pitch_deg: float = 0.0
     drift_m: float = 0.0
+    #: The manoeuvre's place in the mission (1-based) and the mission's manoeuvres; 0
+    #: outside a manoeuvre.
+    number: int = 0
+    count: int = 0
 
     @property
     def left_s(self) -> float:
@@ -150,10 +154,13 @@ class Runner(OnboardPath, PilotPath, LogSync):
         if self.opts.progress is None or self.vehicle is None:
             return
         t = self.vehicle.telemetry
+        names = [x.name for x in self.mission.manoeuvres]
         self.opts.progress(
             Progress(
                 phase=phase,
                 manoeuvre=man,
+                number=names.index(man) + 1 if man in names else 0,
+                count=len(names) if man in names else 0,
                 done_s=done,
                 total_s=total,
                 mode=t.mode_name,

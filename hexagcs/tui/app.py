@@ -100,6 +100,8 @@ class HexaApp(App):
         self.address = address
         # Designs the campaign screen hands over to the tuning screen (Ctrl+G there).
         self.proposed: list | None = None
+        # The mission file last flown on the campaign screen (the autotune proposes it).
+        self.picked_mission: Path | None = None
         self.speedup = speedup
         self.state_dir = state_dir
         self.missions_dir = Path(missions_dir) if missions_dir is not None else Path("missions")

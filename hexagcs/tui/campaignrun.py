@@ -11,9 +11,10 @@ again, throttle at zero and sticks centred, once the runner is done.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from hexagcs.errors import NoVehicleError
 
@@ -44,16 +45,31 @@ async def fly_on_connected_vehicle(
     """
     from hexagcs.campaigns.runner import Options, run_campaign
 
-    vehicle = app.vehicle
-    if vehicle is None:
-        raise NoVehicleError("no vehicle connected")
-    await app.pause_rc()
-    try:
+    async with sticks_to_runner(app) as vehicle:
         return await run_campaign(
             mission,
             out_dir,
             Options(vehicle=vehicle, progress=progress, download_log=download_log),
         )
+
+
+@contextlib.asynccontextmanager
+async def sticks_to_runner(app: HexaApp) -> AsyncIterator[Any]:
+    """The UI's vehicle, its RC override streamer stopped while the body flies it (the
+    runner streams its own sticks); afterwards the keys have the sticks again, centred,
+    throttle at zero.
+
+    Raises
+    ------
+    NoVehicleError
+        Without a connected vehicle.
+    """
+    vehicle = app.vehicle
+    if vehicle is None:
+        raise NoVehicleError("no vehicle connected")
+    await app.pause_rc()
+    try:
+        yield vehicle
     finally:
         app.transmitter.centre(throttle=0.0)
         app.resume_rc()

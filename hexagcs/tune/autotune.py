@@ -75,6 +75,42 @@ def _pause(sitl, stop: bool) -> None:
         os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
 
 
+@contextlib.asynccontextmanager
+async def _connection(address: str | None, vehicle: Any = None):
+    """A link to the vehicle: the ground station's own ``vehicle`` when it has one (the
+    terminal UI's, whose ``udpin`` port a second connection could not bind; left open),
+    else a short connection of its own to ``address``."""
+    if vehicle is not None:
+        yield vehicle
+        return
+    from hexagcs.vehicle import connect
+
+    v = await connect(address, timeout=15.0)
+    try:
+        yield v
+    finally:
+        await v.close()
+
+
+def _stage(on_stage, stage: str, detail: str = "") -> None:
+    """Tell ``on_stage`` (when given) which part of the loop runs now; it may raise a
+    :class:`~hexagcs.errors.HexaError` to stop the loop there (a user's stop)."""
+    if on_stage is not None:
+        on_stage(stage, detail)
+
+
+def _flown(camp: Any, what: str) -> None:
+    """Raise when the campaign ``camp`` was interrupted (a user's stop, a log left on the
+    vehicle): the runner lands the vehicle and returns, and nothing measured may follow
+    from a flight that did not happen."""
+    if camp.status == "interrupted":
+        from hexagcs.campaigns.runner import CampaignAborted
+
+        raise CampaignAborted(
+            f"{what} interrupted: {camp.manifest.get('reason', '')} (data so far in {camp.out_dir})"
+        )
+
+
 def verification_mission(
     axes: list[str],
     profile: Profile,
@@ -302,7 +338,11 @@ def doublet_from_dataset(
 
 
 async def _upload(
-    address: str, params: dict[str, float], out: Path, keep_previous: bool = False
+    address: str,
+    params: dict[str, float],
+    out: Path,
+    keep_previous: bool = False,
+    vehicle: Any = None,
 ) -> tuple[dict[str, Any], dict[str, float]]:
     """Upload ``params``; returns the report and the values they replaced.
 
@@ -311,12 +351,11 @@ async def _upload(
     half-way leaves what a later run needs to notice and undo it. An upload the vehicle
     refused in part is undone. ``keep_previous``: an existing ``previous.param`` (an
     interrupted run's, which came before its upload) wins over what the vehicle has now.
+    ``vehicle``: over that connection (:func:`_connection`).
     """
     from hexagcs import uploads
-    from hexagcs.vehicle import connect
 
-    v = await connect(address, timeout=15.0)
-    try:
+    async with _connection(address, vehicle) as v:
         before = {name: await v.param.get(name) for name in params}
         if keep_previous and (out / "previous.param").exists():
             before = {**before, **paramfile.load(out / "previous.param")}
@@ -329,8 +368,6 @@ async def _upload(
             undone = (await v.param.upload(before)).ok
             if undone:
                 uploads.finish(out, "restored")
-    finally:
-        await v.close()
     if not report.ok:
         bad = "; ".join(f"{e.name}: {e.reason}" for e in report.refused)
         back = (
@@ -343,17 +380,16 @@ async def _upload(
 
 
 async def _check_as_left(
-    address: str, manifest: dict[str, Any], expected: dict[str, float], before: str
+    address: str,
+    manifest: dict[str, Any],
+    expected: dict[str, float],
+    before: str,
+    vehicle: Any = None,
 ) -> None:
     """Refuse (exit 8) when the vehicle is no longer as the campaign left it
     (:func:`hexagcs.campaigns.hold.changed_since`): another ground station flew or retuned it."""
-    from hexagcs.vehicle import connect
-
-    v = await connect(address, timeout=15.0)
-    try:
+    async with _connection(address, vehicle) as v:
         why = await changed_since(v, manifest, expected)
-    finally:
-        await v.close()
     if why:
         raise VehicleBusyError(
             f"before {before}: the vehicle is not as the campaign left it ({why}); another "
@@ -361,15 +397,10 @@ async def _check_as_left(
         )
 
 
-async def _restore(address: str, params: dict[str, float]) -> bool:
-    from hexagcs.vehicle import connect
-
+async def _restore(address: str, params: dict[str, float], vehicle: Any = None) -> bool:
     try:
-        v = await connect(address, timeout=15.0)
-        try:
+        async with _connection(address, vehicle) as v:
             return (await v.param.upload(params)).ok
-        finally:
-            await v.close()
     except HexaError:
         return False
 
@@ -386,6 +417,9 @@ async def upload_and_verify(
     manifest: dict[str, Any] | None = None,
     flown_params: dict[str, float] | None = None,
     resume: bool = False,
+    vehicle: Any = None,
+    progress=None,
+    on_stage=None,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
@@ -397,23 +431,48 @@ async def upload_and_verify(
     before the verification (:func:`_check_as_left`). ``resume``: an interrupted run's
     ``previous.param`` holds the gains from before any upload and is kept, and its
     verification is moved aside.
+
+    ``vehicle``: over that connection, already open (:func:`_connection`); ``progress``
+    follows the verification flights (the runner's); ``on_stage`` hears ``"upload"`` and
+    ``"verification"`` begin (:func:`_stage`). A verification cancelled (its task) puts
+    the previous gains back too, and the cancellation goes on.
     """
+    _stage(on_stage, "upload", f"{len(gains)} gains")
     if manifest is not None:
-        await _check_as_left(address, manifest, flown_params or {}, "uploading gains")
+        await _check_as_left(
+            address, manifest, flown_params or {}, "uploading gains", vehicle=vehicle
+        )
     upload, before = (
-        await _upload(address, gains, out, keep_previous=resume) if gains else ({"ok": True}, {})
+        await _upload(address, gains, out, keep_previous=resume, vehicle=vehicle)
+        if gains
+        else ({"ok": True}, {})
     )
     if resume:
         _keep_interrupted(out / "verify")
     if manifest is not None:
-        await _check_as_left(address, manifest, gains, "verifying")
+        await _check_as_left(address, manifest, gains, "verifying", vehicle=vehicle)
     try:
+        _stage(on_stage, "verification", ", ".join(axes))
         verified = (
-            await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
+            await verify(
+                address,
+                axes,
+                out / "verify",
+                designs,
+                profile,
+                flown,
+                vehicle=vehicle,
+                progress=progress,
+            )
+            if axes
+            else {}
         )
+    except asyncio.CancelledError:
+        await _restore(address, before, vehicle)
+        raise
     except HexaError as exc:
         # The new gains did not fly: put the old ones back before anyone flies again.
-        restored = await _restore(address, before)
+        restored = await _restore(address, before, vehicle)
         raise HexaError(
             f"verification failed with the new gains ({exc}); "
             + (
@@ -425,15 +484,11 @@ async def upload_and_verify(
     return upload, verified
 
 
-async def vehicle_profile(address: str) -> Profile:
-    """The autopilot profile of the vehicle at ``address`` (one short connection)."""
-    from hexagcs.vehicle import connect
-
-    v = await connect(address, timeout=15.0)
-    try:
+async def vehicle_profile(address: str, vehicle: Any = None) -> Profile:
+    """The autopilot profile of the vehicle at ``address`` (one short connection), or of
+    the connection ``vehicle``."""
+    async with _connection(address, vehicle) as v:
         return v.profile
-    finally:
-        await v.close()
 
 
 async def verify(
@@ -443,6 +498,9 @@ async def verify(
     designs: dict[str, dict[str, list[float]]] | None = None,
     profile: Profile | None = None,
     flight: dict[str, float] | None = None,
+    *,
+    vehicle: Any = None,
+    progress=None,
 ) -> dict[str, dict[str, float]]:
     """Fly a rate step and a rate doublet per axis and measure them from the log.
 
@@ -456,12 +514,18 @@ async def verify(
     each axis says how many flights its step took (``step_flights``), which dataset was
     measured (``step_dataset``, under ``out``), the longest hole in its transient
     (``log_gap_s``) and, when every flight lost it, a ``warning``.
+
+    ``vehicle``: flown over that connection, already open (the runner's
+    ``Options.vehicle``); ``progress``: the runner's progress of each flight. A flight
+    interrupted (cancelled: the runner lands the vehicle) raises; nothing flies again.
     """
     designs = designs or {}
     if profile is None:
-        profile = await vehicle_profile(address)
+        profile = await vehicle_profile(address, vehicle)
     mission = verification_mission(axes, profile)
-    camp = await run_campaign(mission, out, Options(address=address))
+    opts = Options(address=address, vehicle=vehicle, progress=progress)
+    camp = await run_campaign(mission, out, opts)
+    _flown(camp, "verification flight")
     flight_s = float(camp.sim_s)
     results = {}
     for ax in axes:
@@ -493,7 +557,9 @@ async def verify(
             break
         where = out / f"step-again-{n}"
         steps = verification_mission(again, profile, doublets=False)
-        flight_s += float((await run_campaign(steps, where, Options(address=address))).sim_s)
+        again_camp = await run_campaign(steps, where, opts)
+        _flown(again_camp, "verification flight")
+        flight_s += float(again_camp.sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
             step = (
@@ -575,6 +641,8 @@ async def autotune(
     progress=None,
     robust_samples: int | None = None,
     resume: bool = False,
+    vehicle: Any = None,
+    on_stage=None,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``.
 
@@ -583,6 +651,16 @@ async def autotune(
     continues an interrupted run in ``out``: its campaign as ``campaign run --resume``
     does, then everything after it again, the verification in a new directory (one left
     by the interrupted run is kept beside it, as ``verify.interruptedN``).
+
+    ``vehicle``: a ground station's own connection, already open (the terminal UI's),
+    that every flight, read and upload goes over instead of connections to ``address``
+    (then only named in messages); it is left open, and the ground station holds the
+    vehicle meanwhile. ``progress`` follows the flights (the runner's
+    :class:`~hexagcs.campaigns.runner.Progress`, the verification's too); ``on_stage``
+    is called with ``(stage, detail)`` as the loop enters ``"campaign"``,
+    ``"identification"``, ``"design"``, ``"upload"`` and ``"verification"`` (a
+    :class:`~hexagcs.errors.HexaError` it raises stops the loop there; from the
+    verification on, the previous gains are put back).
     """
     from hexagcs.ident.datafiles import read_campaign
     from hexagcs.ident.modelfile import save_model
@@ -596,7 +674,15 @@ async def autotune(
     timings: dict[str, float] = {}
     hold = contextlib.AsyncExitStack()  # the link kept while identifying
     sitl = None
-    if address is None:
+    if vehicle is not None:
+        from hexagcs.uploads import partial_upload
+
+        why = await partial_upload(vehicle, address or "the ground station's connection")
+        if why:
+            from hexagcs.errors import PartialUploadError
+
+            raise PartialUploadError(why)
+    elif address is None:
         sitl = LocalSitl(speedup="max", state_dir=out / "vehicle", seed=mission.seed)
         sitl.start()
         address = await sitl.wait_ready()
@@ -605,11 +691,19 @@ async def autotune(
         # half-done on it.
         await refuse_partial_upload(address)
     try:
+        _stage(on_stage, "campaign", mission.name)
         camp = await run_campaign(
             mission,
             out / "campaign",
-            Options(address=address, progress=progress, sim_truth=sitl is not None, resume=resume),
+            Options(
+                address=address,
+                progress=progress,
+                sim_truth=sitl is not None,
+                resume=resume,
+                vehicle=vehicle,
+            ),
         )
+        _flown(camp, "campaign")
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
         profile = manifest_profile(camp.manifest)
@@ -621,8 +715,9 @@ async def autotune(
         t1 = time.monotonic()
         # The vehicle stays held (link and heartbeat up) while it is identified and tuned
         # on the ground: another hexagcs hears this one and leaves it alone.
-        if sitl is None:
+        if sitl is None and vehicle is None:
             await hold.enter_async_context(holding(address))
+        _stage(on_stage, "identification", f"{len(camp.datasets)} datasets")
         data, truths = await asyncio.to_thread(read_campaign, out / "campaign")
         # A local vehicle at --speedup max simulates flat out even on the ground, taking a
         # core that identification needs; it is frozen until the gains go up.
@@ -657,12 +752,18 @@ async def autotune(
             }
             for ax, job in jobs.items():
                 tu, used, row = await job
+                _stage(
+                    on_stage,
+                    "identification",
+                    f"{ax}: {used.name}, " + ("gains designed" if tu.params else "no design"),
+                )
                 used_models[ax] = used
                 save_model(out / "models" / f"{ax}.json", used)
                 ident_rows[ax] = row
                 tunes[ax] = tu
         timings["ident_tune_s"] = time.monotonic() - t1
         t_gate = time.monotonic()
+        _stage(on_stage, "design", f"robust check on {robust_samples} drawn vehicles")
         gate = await asyncio.to_thread(
             robust_check, tunes, used_models, params, loop, robust_samples
         )
@@ -699,6 +800,9 @@ async def autotune(
             manifest=camp.manifest,
             flown_params=flown_params,
             resume=resume,
+            vehicle=vehicle,
+            progress=progress,
+            on_stage=on_stage,
         )
         timings["verify_s"] = time.monotonic() - t2
         if "flight_s" in flown:

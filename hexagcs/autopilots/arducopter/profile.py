@@ -96,6 +96,7 @@ class ArduCopter(Profile):
     log_settle_s = 2.0
     # AP_Logger ignores LOG_REQUEST_* while armed ("Disarm for log download").
     log_served_armed = False
+    default_mission = "arducopter_hexa.toml"
     # Its MAVFTP keeps one session, and burst reads on it ran at a tenth of the rate of
     # LOG_REQUEST_DATA (2 MB: 8 s against minutes); MAVFTP stays available on request.
     log_method = "log"

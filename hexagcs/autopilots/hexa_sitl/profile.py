@@ -46,6 +46,7 @@ class HexaSitl(Profile):
     verify_params = {"SID_RATE_ONLY": 1.0}
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
+    default_mission = "linear_sim.toml"
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         # Its own slow position loop during the excitation (ArduCopter has none).

@@ -65,6 +65,7 @@ PREFLIGHT_FAIL = "Preflight Fail"
 class PX4(Px4Log):
     key = "px4"
     name = "PX4"
+    default_mission = "px4_quadx.toml"
     modes = px4_modes.MODES
     marker_params = ("SYS_AUTOSTART", "COM_RC_IN_MODE", "MC_ROLLRATE_P")
     param_encoding = "bytewise"

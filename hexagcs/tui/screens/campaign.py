@@ -191,6 +191,8 @@ class CampaignScreen(HexaScreen):
         """Fly ``mission`` on the connected vehicle (a worker; Ctrl+X aborts)."""
         out = CAMPAIGNS_DIR / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
         self.flying_mission = mission
+        # The tuning screen's autotune proposes the mission picked here.
+        self.hexa.picked_mission = mission.source
         self._flight = self._run_flight(mission, out)
         self.hexa.campaign_worker = self._flight
 

@@ -33,7 +33,9 @@ at mid or less (h), where the throttle stick holds altitude.
 [b]Tuning[/b]     ←→ axis, ↑↓ gain, + − nudge by the step, s step size,
            l lock roll and pitch, Enter types a value, Ctrl+U uploads
            and reads back, Ctrl+R reverts, Ctrl+S saves, t step, b doublet,
-           v verifies a design handed over from the campaign screen
+           v verifies a design handed over from the campaign screen,
+           A autotunes (campaign, identify, design, upload, verify),
+           Escape stops it (the vehicle lands)
 F8 saves the screen as SVG (and the tuning screen's data as CSV) in exports/"""
 
 

@@ -15,6 +15,11 @@ last few tests of each axis stay listed when the axis changes. Designs the campa
 screen hands over (:meth:`TuningScreen.propose`) load their gains as the values shown
 and draw, beside each flown step, the design's response and the identified model's with
 the gains shown (:func:`hexagcs.tui.steptest.model_step`).
+
+``A`` runs the whole ``hexagcs autotune`` (campaign, identification, design, upload,
+verification) on the connected vehicle over the UI's connection
+(:mod:`hexagcs.tui.autotunerun`), showing its stage and flight as it goes; the gains it
+leaves on the vehicle (read back) are the values shown afterwards. Escape stops it safely.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import math
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +46,9 @@ from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet v verify ^U ^R ^S"
+HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet v verify A autotune"
+#: Where an autotune writes its run (as ``hexagcs autotune`` does), in the working directory.
+RUNS_DIR = Path("runs")
 #: Step tests listed per axis.
 TESTS_KEPT = 3
 
@@ -62,6 +70,8 @@ class TuningScreen(HexaScreen):
         Binding("t", "step_test('step')", "Step", show=False),
         Binding("b", "step_test('doublet')", "Doublet", show=False),
         Binding("v", "verify", "Verify", show=False),
+        Binding("A", "autotune", "Autotune"),
+        Binding("escape,ctrl+x", "stop_autotune", "Stop", show=False),
         Binding("enter", "type_value", "Type", show=False),
         Binding("ctrl+u", "upload", "Upload"),
         Binding("ctrl+r", "revert", "Revert"),
@@ -82,6 +92,9 @@ class TuningScreen(HexaScreen):
         self.designs: dict[str, Any] = {}
         # What verifying a design found (axis → design_vs_flight's record).
         self.verdicts: dict[str, dict[str, Any]] = {}
+        # The autotune running or last run from here (hexagcs.tui.autotunerun.AutotuneRun).
+        self.autotune: Any = None
+        self._autotune_shown: list[str] = []
 
     def compose(self) -> ComposeResult:
         yield LinkStatus(id="status")
@@ -95,6 +108,9 @@ class TuningScreen(HexaScreen):
 
     def refresh_status(self) -> None:
         super().refresh_status()
+        run = self.autotune
+        if run is not None and run.active and run.lines() != self._autotune_shown:
+            self._show_tests()
         if self.table is None and not self._loading and self.hexa.vehicle is not None:
             self._loading = True
             self._open(self.hexa.vehicle)
@@ -180,11 +196,21 @@ class TuningScreen(HexaScreen):
         self._show_tests()
 
     def _show_tests(self) -> None:
-        """The axis's last tests, newest first, and the newest drawn."""
+        """The axis's last tests, newest first, and the newest drawn; while an autotune
+        runs, its stage and flight instead (and after it, its verdict first)."""
         tests = self.tests.get(self.axis, [])
+        lines = [step_line(i, s) for i, s in reversed(list(enumerate(tests, 1)))]
+        run = self.autotune
+        if run is not None and run.active:
+            lines = self._autotune_shown = run.lines()
+        elif run is not None and run.summary is not None:
+            from hexagcs.tui.autotunerun import verdict_lines
+
+            said = verdict_lines(run.summary).get(self.axis)
+            lines = ([f"autotune {said}"] if said else []) + lines
         self.query_one("#tune-tests", Static).update(
-            "\n".join(step_line(i, s) for i, s in reversed(list(enumerate(tests, 1))))
-            or f"{self.axis}: no step test yet (t flies a step, b a doublet)"
+            "\n".join(lines[:TESTS_KEPT])
+            or f"{self.axis}: no step test yet (t flies a step, b a doublet, A autotunes)"
         )
         plot = self.query_one(ResultPlot)
         design = self.designs.get(self.axis)
@@ -452,6 +478,123 @@ class TuningScreen(HexaScreen):
             self.show_result(f"✗ {axis} verification: {exc}", "bold red")
         finally:
             self.busy = False
+
+    # -- the whole autotune ----------------------------------------------------------
+
+    def action_autotune(self) -> None:
+        """Ask for the mission (proposed: the profile's, or the one the campaign screen
+        last flew), then run the whole autotune with it."""
+        from hexagcs.tui.autotunerun import default_mission_path, load_autotune_mission
+
+        if self.autotune is not None and self.autotune.active:
+            self.show_result("an autotune runs: Escape stops it", "yellow")
+            return
+        vehicle = self._flyable("autotune")
+        if vehicle is None:
+            return
+        if vehicle.telemetry.armed:
+            self.show_result(
+                "✗ autotune: its campaign takes off from the ground; land first (key 4)",
+                "yellow",
+            )
+            return
+        proposed = default_mission_path(self.hexa, vehicle.profile)
+
+        def done(text: str | None) -> None:
+            if text is None:
+                return
+            try:
+                mission = load_autotune_mission(text)
+            except HexaError as exc:
+                self.show_result(f"✗ autotune: {exc}", "red")
+                return
+            self.start_autotune(mission)
+
+        detail = (
+            "Enter flies it on the connected vehicle: take-off, the campaign, landing, "
+            "identification, design, upload, verification flights; Escape on the tuning "
+            "screen stops it (the vehicle lands)"
+        )
+        self.app.push_screen(
+            PromptScreen("Autotune with the mission", str(proposed or ""), detail), done
+        )
+
+    def start_autotune(self, mission: Any) -> None:
+        """Run the autotune of ``mission`` in a worker (the UI stays live)."""
+        from hexagcs.tui.autotunerun import AutotuneRun
+
+        out = RUNS_DIR / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        run = self.autotune = AutotuneRun(mission, out)
+        run.worker = self._autotune(run)
+        self.hexa.campaign_worker = run
+        self.hexa.note(f"autotune {mission.name} → {out}")
+        self._show_tests()
+
+    def action_stop_autotune(self) -> None:
+        run = self.autotune
+        if run is None or not run.active:
+            self.show_result("no autotune running (A starts one)")
+            return
+        run.cancel()
+        self.hexa.note(f"autotune stopped by the pilot in the {run.stage or 'start'}", 4)
+        self._show_tests()
+
+    @work(group="autotune")
+    async def _autotune(self, run: Any) -> None:
+        from hexagcs.tui.autotunerun import autotune_on_connected_vehicle, verdict_lines
+
+        self.busy = True
+        self.show_result(f"autotune {run.mission.name}: starting…")
+        try:
+            run.summary = await autotune_on_connected_vehicle(self.hexa, run)
+        except HexaError as exc:
+            run.error = str(exc)
+        except asyncio.CancelledError:
+            run.error = f"stopped in the {run.stage or 'start'}"
+            raise
+        finally:
+            run.finished = True
+            self.busy = False
+            self.hexa.campaign_worker = None
+            # What the vehicle has now, whatever happened: the autotune's gains, or the
+            # gains before it where a verification failed and they were put back.
+            await self._read_gains_back()
+            self._say_autotune(run, verdict_lines)
+
+    async def _read_gains_back(self) -> None:
+        """Read every gain of the table from the vehicle; those are the values shown."""
+        vehicle = self.hexa.vehicle
+        if self.table is None or vehicle is None:
+            return
+        back = {}
+        for g in self.table.gains:
+            try:
+                back[g.name] = await vehicle.param.get(g.name)
+            except HexaError as exc:
+                self.hexa.note(f"{g.name}: no read-back: {exc}", 4)
+        for name, value in back.items():
+            self.table.by_name(name).value = value
+        self.table.read_back(back)
+        self.limits = {a: vehicle.profile.rate_limit_dps(a, vehicle.param.values()) for a in AXES}
+        self.redraw()
+
+    def _say_autotune(self, run: Any, verdict_lines) -> None:
+        if run.summary is None:
+            text = f"✗ autotune {run.mission.name}: {run.error}"
+            self.show_result(text, "bold red")
+            self.hexa.note(text, 3)
+            return
+        axes = run.summary.get("axes", {})
+        good = [a for a, x in axes.items() if (x.get("design_vs_flight") or {}).get("as_designed")]
+        tuned = [a for a, x in axes.items() if x.get("params")]
+        for ax, line in verdict_lines(run.summary).items():
+            self.hexa.note(f"autotune {line}", 6 if ax in good else 4)
+        self.hexa.note(f"autotune {run.mission.name}: report {run.out / 'report.md'}")
+        text = (
+            f"autotune {run.mission.name}: {', '.join(tuned) or 'no axis'} tuned, read back; "
+            f"as designed: {', '.join(good) or 'none'}"
+        )
+        self.show_result(("✓ " if tuned else "✗ ") + text, "green" if tuned else "yellow")
 
     # -- files ---------------------------------------------------------------------
 
