@@ -10,15 +10,21 @@ no ground station shortens: the step and the half second after it from a hover; 
 hover, step and landing from the ground), what follows it (finding the log, fetching its
 stretch, cutting and measuring the dataset, drawing), and the fetch alone.
 
-``--json`` prints ``{"speedup", "start", "runs", "key_to_drawn_s", "flight_s",
-"after_flight_s", "fetch_s", "fetched_bytes", "log_bytes", "each": [...]}`` with
-medians of the runs; ``--show`` prints the last screen to stderr.
+With ``--arducopter`` the vehicle is ArduPilot's ArduCopter SITL (``$HEXAGCS_ARDUCOPTER``,
+the hexarotor, speaking first to the UI's ``udpin`` port) at ``--speedup`` (10 by default
+there, as its steps in ACRO want): each step takes off and lands (ArduCopter serves no
+log while armed), and the stretch is fetched from a log of the whole flight.
+
+``--json`` prints ``{"vehicle", "speedup", "start", "runs", "key_to_drawn_s", "flight_s",
+"after_flight_s", "fetch_s", "fetched_bytes", "log_bytes", "fetched_share", "each":
+[...]}`` with medians of the runs; ``--show`` prints the last screen to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import statistics
 import sys
@@ -66,9 +72,25 @@ async def _take_off(app, pilot) -> None:
     await _until(pilot, lambda: abs(tm.climb) < 0.2, 20)
 
 
-async def bench(speedup: float, repeat: int, show: bool, hover: bool = True) -> dict:
-    with tempfile.TemporaryDirectory(prefix="hexagcs-bench-") as tmp:
-        app = HexaApp(speedup=speedup, state_dir=Path(tmp) / "vehicle")
+def _arducopter(workdir: Path, speedup: float):
+    """ArduCopter's SITL as the tests start it (``tests/arducopter.py``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from arducopter import ENV_VAR, ArduCopterSitl, binary
+
+    if binary() is None:
+        raise SystemExit(f"--arducopter needs {ENV_VAR}: the path of an arducopter SITL build")
+    return ArduCopterSitl(workdir, speedup)
+
+
+async def bench(
+    speedup: float, repeat: int, show: bool, hover: bool = True, arducopter: bool = False
+) -> dict:
+    with tempfile.TemporaryDirectory(prefix="hexagcs-bench-") as tmp, contextlib.ExitStack() as st:
+        if arducopter:
+            sitl = st.enter_context(_arducopter(Path(tmp) / "arducopter", speedup))
+            app = HexaApp(sitl.address)
+        else:
+            app = HexaApp(speedup=speedup, state_dir=Path(tmp) / "vehicle")
         each = []
         async with app.run_test(size=SIZE) as pilot:
             if not await _until(pilot, lambda: app.vehicle is not None, 60):
@@ -117,27 +139,34 @@ async def bench(speedup: float, repeat: int, show: bool, hover: bool = True) -> 
         return round(statistics.median(e[key] for e in each), 3)
 
     return {
+        "vehicle": "arducopter" if arducopter else "hexa-sitl",
         "speedup": speedup,
         "start": "hover" if hover else "ground",
         "runs": repeat,
         **{k: med(k) for k in ("key_to_drawn_s", "flight_s", "after_flight_s", "fetch_s")},
         "fetched_bytes": int(med("fetched_bytes")),
         "log_bytes": int(med("log_bytes")),
+        "fetched_share": round(
+            statistics.median(e["fetched_bytes"] / e["log_bytes"] for e in each), 4
+        ),
         "each": each,
     }
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--speedup", type=float, default=None, help="1, or 10 with --arducopter")
     p.add_argument("--repeat", type=int, default=3)
     start = p.add_mutually_exclusive_group()
     start.add_argument("--hover", dest="hover", action="store_true", default=True)
     start.add_argument("--ground", dest="hover", action="store_false")
+    p.add_argument("--arducopter", action="store_true", help="ArduCopter's SITL (from the ground)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--show", action="store_true", help="print the last screen to stderr")
     a = p.parse_args()
-    out = asyncio.run(bench(a.speedup, a.repeat, a.show, a.hover))
+    speedup = a.speedup if a.speedup is not None else (10.0 if a.arducopter else 1.0)
+    hover = a.hover and not a.arducopter  # ArduCopter lands for its log anyway
+    out = asyncio.run(bench(speedup, a.repeat, a.show, hover, a.arducopter))
     if a.json:
         print(json.dumps(out))
     else:

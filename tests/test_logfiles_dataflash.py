@@ -171,3 +171,38 @@ def test_not_a_log_is_a_one_line_error(tmp_path, content):
     if content[:2] != b"\xa3\x95":
         with pytest.raises(LogError):
             kind_of(path)
+
+
+def test_formats_written_late_are_found_from_the_bytes_that_use_them(tmp_path):
+    """ArduCopter writes the FMT of its messages of dynamic ids some 80 kB into the log
+    (this file: its first 100 kB and a later stretch of the same flight, joined). Bytes
+    from late in the log hold records of types the first 16 kB do not define; their FMT
+    records, found where they were written and joined to the head, make a stretch read
+    as the whole log reads it."""
+    path = DATA / "arducopter_sitl_late_formats.bin"
+    raw = path.read_bytes()
+    head, later = raw[:16384], raw[100_003:]  # a stretch cut anywhere
+    names = {t: r[5:9].rstrip(b"\0").decode() for t, r in dataflash.format_records(raw).items()}
+    undefined = dataflash.unknown_types(head + later)
+    assert {"ESCX", "SIM2"} <= {names[t] for t in undefined}, undefined
+    assert not set(undefined) & dataflash.defined_types(head)
+    esc = next(t for t, n in names.items() if n == "ESCX")
+    assert dataflash.header_counts(later)[esc] > 100 and dataflash.header_counts(head)[esc] == 0
+
+    recs = dataflash.format_records(raw[16384:100_000])  # where ArduCopter wrote them
+    assert set(undefined) <= set(recs)
+    described = head[: dataflash.whole_records_end(head)] + b"".join(recs[t] for t in undefined)
+    full = dataflash.read(path, ["ESCX", "RATE"]).messages
+    for joined, has_escx in ((described, True), (head, False)):
+        log, t0, _ = dataflash.stitch(joined, later)
+        (tmp_path / "s.bin").write_bytes(log)
+        part = dataflash.read(tmp_path / "s.bin", ["ESCX", "RATE"])
+        assert part.bad_bytes == 0
+        assert ("ESCX" in part.messages) == has_escx
+        for name in ("ESCX", "RATE") if has_escx else ("RATE",):
+            want, got = full[name], part.messages[name]
+            sel = want["TimeUS"] * 1e-6 >= t0 + 0.05
+            late = got["TimeUS"] * 1e-6 >= t0 + 0.05
+            assert sel.sum() == late.sum() > 10, name
+            for col, v in want.items():
+                assert np.array_equal(v[sel], got[col][late]), (name, col)

@@ -1,18 +1,27 @@
 """The tuning screen's step test on a real ArduCopter SITL (``HEXAGCS_ARDUCOPTER``), which
 speaks first to the ground station's ``udpin`` port: the flight goes over the UI's own
 connection (a second one could not bind that port), and the step is read from the
-stretch of ArduCopter's log fetched after the landing (it serves no log while armed)."""
+stretch of ArduCopter's log fetched after the landing (it serves no log while armed):
+a small share of the log although ArduCopter writes the formats of many messages tens of
+kilobytes into it, and the same records as the whole log downloaded afterwards."""
 
 from __future__ import annotations
 
 import numpy as np
 from arducopter import MANUAL_THROTTLE_SPEEDUP
+from test_tui_steptest import _same_as_the_full_log
 from test_tui_support import SIZE, connected, keys, run, screen_text, until
 
 from hexagcs.autopilots.arducopter import ArduCopter
 from hexagcs.logfiles import dataflash
 from hexagcs.tui.app import HexaApp
 from hexagcs.tui.screens.tuning import TuningScreen
+from hexagcs.tui.steptest import newest_log
+
+#: Share of the log the step's stretch may fetch: the stretch itself (the step and a few
+#: seconds around it) and the formats written after the head. The whole flight's log,
+#: take-off to landing, is some 5 MB at ArduCopter's 400 Hz.
+FETCHED_SHARE = 0.25
 
 
 def test_step_test_on_arducopter_over_the_uis_connection(start_arducopter, tmp_path):
@@ -40,6 +49,10 @@ def test_step_test_on_arducopter_over_the_uis_connection(start_arducopter, tmp_p
             got["step"] = screen.tests["roll"][-1]
             got["armed"] = v.telemetry.armed
             got["linked"] = app.vehicle is v  # the UI kept its connection throughout
+            entry = await newest_log(v)
+            full = tmp_path / "full.bin"
+            await v.logs.download(entry.id, full, entry=entry)
+            got["full"], got["entry"] = full, entry
 
     run(body())
     step = got["step"]
@@ -52,3 +65,7 @@ def test_step_test_on_arducopter_over_the_uis_connection(start_arducopter, tmp_p
     rate = dataflash.read(step.log_path, ["RATE"]).messages["RATE"]["TimeUS"]
     assert rate.min() <= s0 and rate.max() >= s1
     assert len(rate[(rate >= s0) & (rate <= s1)]) > 0.9 * (s1 - s0) * 1e-6 * step.rate_hz
+    # A small share of the log, and its records and dataset those of the whole log.
+    print(f"fetched {step.fetched_bytes} of {step.log_bytes} bytes in {step.fetch_s:.2f} s")
+    assert step.fetched_bytes < FETCHED_SHARE * step.log_bytes, (step.fetched_bytes, step.log_bytes)
+    _same_as_the_full_log(step, got["full"], got["entry"], ArduCopter(), tmp_path)

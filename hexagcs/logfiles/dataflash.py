@@ -718,6 +718,49 @@ def format_names(data: bytes) -> set[str]:
     return {f.name for fs in fmts.values() for _, f in fs}
 
 
+def header_counts(data: bytes) -> np.ndarray:
+    """How often each type id (0…255) follows a record header (``0xA3 0x95``) in
+    ``data``, bytes cut anywhere from a log: its records, and a look-alike now and then."""
+    buf = np.frombuffer(data, np.uint8)
+    heads = _headers(buf)
+    return np.bincount(buf[heads + 2], minlength=256)
+
+
+def defined_types(data: bytes) -> set[int]:
+    """Type ids that the FMT records found in ``data`` define (FMT's own included)."""
+    buf = np.frombuffer(data, np.uint8)
+    return set(_fmt_lengths(buf, _headers(buf)))
+
+
+def unknown_types(data: bytes) -> dict[int, int]:
+    """Type ids of records in ``data`` (a log's start, or its head joined to a stretch)
+    that no FMT record in it defines, and how often one was found: a header right where
+    a record of a known type ends and no known record begins. (A look-alike header
+    inside a payload does not sit there.)"""
+    buf = np.frombuffer(data, np.uint8)
+    offsets, _, _, _ = record_offsets(buf)
+    if offsets.size < 2:
+        return {}
+    lengths = _lengths_at(offsets, buf[offsets + 2], _fmt_lengths(buf, offsets))
+    ends = offsets[:-1] + lengths[:-1]
+    gaps = ends[(ends != offsets[1:]) & (ends + 2 < buf.size)]
+    real = (buf[gaps] == HEAD[0]) & (buf[gaps + 1] == HEAD[1])
+    ids, counts = np.unique(buf[gaps[real] + 2], return_counts=True)
+    return dict(zip(ids.tolist(), counts.tolist(), strict=True))
+
+
+def format_records(data: bytes) -> dict[int, bytes]:
+    """Type id → the bytes of the last FMT record in ``data`` (cut anywhere) that defines
+    it: records that join the FMT records of a log's head."""
+    buf = np.frombuffer(data, np.uint8)
+    found = _fmt_lengths(buf, _headers(buf))
+    return {
+        tid: bytes(data[d[-1][0] : d[-1][0] + FMT_LENGTH])
+        for tid, d in found.items()
+        if tid != FMT_ID
+    }
+
+
 def _timed_types(by_id: dict[int, Format]) -> np.ndarray:
     """Type id → whether its records start with a TimeUS (µs, ``Q``)."""
     return np.array([tid in by_id and by_id[tid].columns[:1] == ("TimeUS",)

@@ -53,6 +53,16 @@ BEFORE_STEP_S = 1.0
 AFTER_STEP_S = 0.5
 #: Bytes of the log's end fetched for its last time.
 END_BYTES = 1024
+#: Records of a message a probe looking for its FMT spans (:meth:`FormatSearch.find`),
+#: within these bytes.
+PROBE_RECORDS = 8
+PROBE_MIN, PROBE_MAX = 1024, 16384
+#: Headers of one type in some bytes that make it a type whose FMT is looked for: at
+#: least this many, and one per this many bytes.
+RECURRING = 2
+DENSE_BYTES = 4096
+#: Bytes read either side of an FMT found, for the formats written with it.
+NEAR_BYTES = 8192
 #: Log time (s) fetched beyond either end of the stretch the times foretell.
 SPARE_S = 0.5
 #: What ``t`` and ``b`` fly: the verification's manoeuvre of that signal.
@@ -108,17 +118,27 @@ async def fetch_stretch(
     (ArduCopter logs slowly until it arms) is found in a few fetches: a stretch that
     starts too late or ends too early is extended by what the log around it foretells,
     and one that missed altogether is fetched again where the times now put it.
-    ``needs``: messages whose FMT must be in the result (the head is fetched further
-    until they are).
+
+    An autopilot that writes a message's FMT only before its first record (ArduPilot,
+    whose messages of dynamic ids get theirs tens of kilobytes into the log) leaves
+    formats out of the head, and bytes full of records of undefined types read as
+    nothing. The FMT of every type that recurs in the end or the stretch and that no FMT
+    fetched defines is looked for (:class:`FormatSearch`) and joins the head's. ``needs``:
+    messages whose FMT must be in the result where the stretch holds their records; only
+    where the search found no FMT for a type of the stretch, while a need has none, is
+    the head fetched further, doubling.
     """
     size = entry.size
     head_end = min(HEAD_BYTES, size)
     head = await logs.fetch_range(entry, 0, head_end)
-    end = await logs.fetch_range(entry, max(size - END_BYTES, head_end), size)
+    end_at = max(size - END_BYTES, head_end)
+    end = await logs.fetch_range(entry, end_at, size)
+    search = FormatSearch(logs, entry, head)
+    await search.define(end, head_end, end_at)
     fetched = len(head) + len(end)
     stitch = functools.partial(asyncio.to_thread, dataflash.stitch)  # off the event loop
     _, t_first, _ = await stitch(b"", head)
-    _, _, t_last = await stitch(head, end)
+    _, _, t_last = await stitch(search.described(), end)
     if not (math.isfinite(t_first) and math.isfinite(t_last)) or t_last <= t_first:
         t_first, t_last = since_s, until_s  # no clue: all of it
     known = [(head_end, t_first), (size, t_last)]  # (offset, log time) pairs
@@ -137,13 +157,16 @@ async def fetch_stretch(
     mid = await logs.fetch_range(entry, lo, hi)
     fetched += hi - lo
     while True:
-        log, t0, t1 = await stitch(head, mid)
+        undefined = await search.define(mid, head_end, lo)
+        log, t0, t1 = await stitch(search.described(), mid)
         missing = [m for m in needs if m not in dataflash.format_names(log)]
-        if missing and head_end < lo:
+        if missing and undefined and head_end < lo:
+            # The search missed a format: the head further, as far as it takes.
             grown = min(2 * head_end, lo)
             head += await logs.fetch_range(entry, head_end, grown)
             fetched += grown - head_end
             head_end = grown
+            search.head = head
             continue
         if math.isfinite(t0) and math.isfinite(t1):
             known += [(lo, t0), (hi, t1)]
@@ -167,7 +190,90 @@ async def fetch_stretch(
             fetched += later - hi
             hi = later
         else:
-            return log, fetched
+            return log, fetched + search.fetched
+
+
+class FormatSearch:
+    """The FMT records of a log that its head lacks, found in a few small fetches.
+
+    ``head``: the log's first bytes. :meth:`define` looks for the FMT of every type that
+    recurs in some bytes of the log and that nothing found so far defines; the records
+    found join the head's in :meth:`described`. ``fetched``: the bytes it fetched.
+    """
+
+    def __init__(self, logs: Logs, entry: LogEntry, head: bytes) -> None:
+        self.logs, self.entry, self.head = logs, entry, head
+        self.formats = b""  # FMT records found after the head
+        self.searched: set[int] = set()
+        self.fetched = 0
+        self._cut = (-1, b"")  # (length of the head, its whole records)
+
+    def described(self) -> bytes:
+        """The head's whole records and the FMT records found after it."""
+        if self._cut[0] != len(self.head):  # the head grew
+            self._cut = (len(self.head), self.head[: dataflash.whole_records_end(self.head)])
+        return self._cut[1] + self.formats
+
+    async def define(self, data: bytes, lo: int, hi: int) -> list[int]:
+        """Look for the FMT records of the types recurring in ``data`` (bytes of the log
+        after ``hi``) that none found defines, between offsets ``lo`` and ``hi``; the
+        types still undefined afterwards.
+
+        Densest first: a bisection (:meth:`find`) finds one; the bytes around it, where
+        an autopilot that writes formats as it first logs a message put the others it
+        started at about the same time (ArduPilot's messages of dynamic ids), often hold
+        the rest: every FMT record there is kept before searching again.
+        """
+        counts = dataflash.header_counts(data)
+        # A type seldom in the bytes costs the walk little (its records are skipped); a
+        # search for it would cost more than its records.
+        least = max(RECURRING, len(data) / DENSE_BYTES)
+
+        def undefined() -> list[int]:
+            have = dataflash.defined_types(self.described() + data)
+            recurring = np.flatnonzero(counts >= least).tolist()
+            return sorted((t for t in recurring if t not in have), key=lambda t: -counts[t])
+
+        for tid in undefined():
+            if tid in self.searched or tid not in undefined():
+                continue
+            self.searched.add(tid)
+            found, at = await self.find(tid, len(data) / counts[tid], lo, hi)
+            if found is None:
+                continue
+            self.formats += found
+            a, b = max(at - NEAR_BYTES, lo), min(at + NEAR_BYTES, hi)
+            near = await self.logs.fetch_range(self.entry, a, b)
+            self.fetched += b - a
+            have = dataflash.defined_types(self.described())
+            self.formats += b"".join(
+                rec for t, rec in dataflash.format_records(near).items() if t not in have
+            )
+        return [t for t in undefined() if t in self.searched]
+
+    async def find(self, type_id: int, spacing: float, lo: int, hi: int):
+        """The FMT record of ``type_id`` between offsets ``lo`` and ``hi`` and where it
+        was, or (None, -1): a bisection on where the type's records begin, its FMT just
+        before them. A probe of :data:`PROBE_RECORDS` records' worth of bytes
+        (``spacing``: bytes from one of its records to the next) that holds the FMT ends
+        the search; one that holds its records puts it before, one without them after."""
+        chunk = int(np.clip(PROBE_RECORDS * spacing, PROBE_MIN, PROBE_MAX))
+        fetch = self.logs.fetch_range
+        while hi - lo > 2 * chunk:
+            at = (lo + hi - chunk) // 2
+            data = await fetch(self.entry, at, at + chunk)
+            self.fetched += chunk
+            found = dataflash.format_records(data).get(type_id)
+            if found is not None:
+                return found, at + data.find(found)
+            if dataflash.header_counts(data)[type_id]:
+                hi = at + dataflash.FMT_LENGTH  # they begin before the probe ends
+            else:
+                lo = at + chunk - dataflash.FMT_LENGTH
+        data = await fetch(self.entry, lo, hi)
+        self.fetched += hi - lo
+        found = dataflash.format_records(data).get(type_id)
+        return (found, lo + data.find(found)) if found is not None else (None, -1)
 
 
 async def newest_log(vehicle: Any) -> LogEntry:
