@@ -155,3 +155,20 @@ def test_escape_in_the_campaign_lands_and_changes_no_gain(start_sitl, tmp_path, 
     client = sitl.client()
     for name, value in before.items():
         assert abs(client.param_get(name).param_value - value) <= 1e-6 * max(1, value), name
+
+
+def test_a_stop_on_the_ground_takes_effect_at_the_next_stage(tmp_path):
+    """Identifying (processes at work, the vehicle on the ground), a stop waits for the
+    stage to end: the axes still report, the design does not begin."""
+    from hexagcs.campaigns.mission import load_mission
+    from hexagcs.tui.autotunerun import AutotuneRun, AutotuneStopped
+
+    run_ = AutotuneRun(load_mission(SMOKE), tmp_path)
+    run_.on_stage("campaign", "smoke")
+    run_.on_stage("identification", "1 datasets")
+    run_.cancel()  # no worker is cancelled on the ground
+    assert run_.stop_asked and "stopping before the next stage" in run_.lines()[2]
+    run_.on_stage("identification", "roll: arx, gains designed")
+    with pytest.raises(AutotuneStopped, match="before the design"):
+        run_.on_stage("design", "robust check")
+    assert run_.stage == "identification"

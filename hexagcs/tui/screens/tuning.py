@@ -46,7 +46,7 @@ from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
 
 DEFAULT_FILE = "gains.param"
-HINT = "←→ axis ↑↓ gain +/− s step l lock Enter type t step b doublet v verify A autotune"
+HINT = "←→ axis ↑↓ gain +/− s step l lock ⏎ type t step b doublet v verify A autotune"
 #: Where an autotune writes its run (as ``hexagcs autotune`` does), in the working directory.
 RUNS_DIR = Path("runs")
 #: Step tests listed per axis.
