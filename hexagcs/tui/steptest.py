@@ -123,7 +123,8 @@ async def fetch_stretch(
     whose messages of dynamic ids get theirs tens of kilobytes into the log) leaves
     formats out of the head, and bytes full of records of undefined types read as
     nothing. The FMT of every type that recurs in the end or the stretch and that no FMT
-    fetched defines is looked for (:class:`FormatSearch`) and joins the head's. ``needs``:
+    fetched defines is looked for (:class:`FormatSearch`) and joins the head's; the
+    times of the search's probes say where the stretch lies before it is fetched. ``needs``:
     messages whose FMT must be in the result where the stretch holds their records; only
     where the search found no FMT for a type of the stretch, while a need has none, is
     the head fetched further, doubling.
@@ -142,6 +143,11 @@ async def fetch_stretch(
     if not (math.isfinite(t_first) and math.isfinite(t_last)) or t_last <= t_first:
         t_first, t_last = since_s, until_s  # no clue: all of it
     known = [(head_end, t_first), (size, t_last)]  # (offset, log time) pairs
+    # The search's probes say where their times lie too, now that their formats are known.
+    for at, data in search.probes:
+        _, p0, p1 = await stitch(search.described(), data)
+        if math.isfinite(p0) and math.isfinite(p1):
+            known += [(at, p0), (at + len(data), p1)]
 
     def offset(t: float) -> int:
         pts = sorted(known)
@@ -206,6 +212,7 @@ class FormatSearch:
         self.formats = b""  # FMT records found after the head
         self.searched: set[int] = set()
         self.fetched = 0
+        self.probes: list[tuple[int, bytes]] = []  # (offset, bytes) of every probe
         self._cut = (-1, b"")  # (length of the head, its whole records)
 
     def described(self) -> bytes:
@@ -245,6 +252,7 @@ class FormatSearch:
             a, b = max(at - NEAR_BYTES, lo), min(at + NEAR_BYTES, hi)
             near = await self.logs.fetch_range(self.entry, a, b)
             self.fetched += b - a
+            self.probes.append((a, near))
             have = dataflash.defined_types(self.described())
             self.formats += b"".join(
                 rec for t, rec in dataflash.format_records(near).items() if t not in have
@@ -263,6 +271,7 @@ class FormatSearch:
             at = (lo + hi - chunk) // 2
             data = await fetch(self.entry, at, at + chunk)
             self.fetched += chunk
+            self.probes.append((at, data))
             found = dataflash.format_records(data).get(type_id)
             if found is not None:
                 return found, at + data.find(found)
@@ -272,6 +281,7 @@ class FormatSearch:
                 lo = at + chunk - dataflash.FMT_LENGTH
         data = await fetch(self.entry, lo, hi)
         self.fetched += hi - lo
+        self.probes.append((lo, data))
         found = dataflash.format_records(data).get(type_id)
         return (found, lo + data.find(found)) if found is not None else (None, -1)
 
