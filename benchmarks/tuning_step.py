@@ -8,7 +8,8 @@ fetched while armed; with ``--ground`` each step takes off and lands. Each is ti
 the key to the step drawn on the screen, and split into the flight (vehicle time, which
 no ground station shortens: the step and the half second after it from a hover; take-off,
 hover, step and landing from the ground), what follows it (finding the log, fetching its
-stretch, cutting and measuring the dataset, drawing), and the fetch alone.
+stretch, cutting and measuring the dataset, drawing), the wait for the log to stop
+growing (``log_wait_s``, where the profile asks for it: ArduCopter) and the fetch alone.
 
 With ``--arducopter`` the vehicle is ArduPilot's ArduCopter SITL (``$HEXAGCS_ARDUCOPTER``,
 the hexarotor, speaking first to the UI's ``udpin`` port) at ``--speedup`` (10 by default
@@ -16,8 +17,8 @@ there, as its steps in ACRO want): each step takes off and lands (ArduCopter ser
 log while armed), and the stretch is fetched from a log of the whole flight.
 
 ``--json`` prints ``{"vehicle", "speedup", "start", "runs", "key_to_drawn_s", "flight_s",
-"after_flight_s", "fetch_s", "fetched_bytes", "log_bytes", "fetched_share", "each":
-[...]}`` with medians of the runs; ``--show`` prints the last screen to stderr.
+"after_flight_s", "log_wait_s", "fetch_s", "fetched_bytes", "log_bytes", "fetched_share",
+"each": [...]}`` with medians of the runs; ``--show`` prints the last screen to stderr.
 """
 
 from __future__ import annotations
@@ -118,6 +119,7 @@ async def bench(
                         "flight_s": round(s.flight_wall_s, 3),
                         "after_flight_s": round(wall - s.flight_wall_s, 3),
                         "from_hover": s.from_hover,
+                        "log_wait_s": round(s.log_wait_s, 3),
                         "fetch_s": round(s.fetch_s, 3),
                         "fetched_bytes": s.fetched_bytes,
                         "log_bytes": s.log_bytes,
@@ -143,7 +145,10 @@ async def bench(
         "speedup": speedup,
         "start": "hover" if hover else "ground",
         "runs": repeat,
-        **{k: med(k) for k in ("key_to_drawn_s", "flight_s", "after_flight_s", "fetch_s")},
+        **{
+            k: med(k)
+            for k in ("key_to_drawn_s", "flight_s", "after_flight_s", "log_wait_s", "fetch_s")
+        },
         "fetched_bytes": int(med("fetched_bytes")),
         "log_bytes": int(med("log_bytes")),
         "fetched_share": round(

@@ -82,7 +82,8 @@ class StepTest:
     :func:`~hexagcs.tune.autotune.step_from_dataset` gives them (rise_s, overshoot_pct,
     settling_s, peak_s, log_gap_s). ``wall_s``: from the start of the flight to the
     measured step, of which ``flight_wall_s`` the flight (take-off to disarmed) and
-    ``fetch_s`` the fetch of the log's stretch; ``from_hover``: flown from a hover,
+    ``fetch_s`` the fetch of the log's stretch, after ``log_wait_s`` spent finding the
+    log (it stopped growing, where the profile waits for that); ``from_hover``: flown from a hover,
     without a take-off (and, where the log is served while armed, without a landing).
     """
 
@@ -102,6 +103,7 @@ class StepTest:
     flight_wall_s: float = 0.0
     kind: str = "step"
     from_hover: bool = False
+    log_wait_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -394,8 +396,9 @@ async def measure_stretch(
     rate_hz = min(profile.tuning_loop(params).rate_hz, 400.0)
     mission = dataclasses.replace(mission, rate_hz=rate_hz)
     signals = profile.log_signals()
-    t0 = time.monotonic()
+    t_wait = time.monotonic()
     entry = await newest_log(vehicle)
+    t0 = time.monotonic()
     log, fetched = await fetch_stretch(
         vehicle.logs,
         entry,
@@ -425,7 +428,8 @@ async def measure_stretch(
     t = z["t"]
     return StepTest(
         axis=axis, t=t, y=z["y"], ref=z["ref"], metrics=metrics, rate_hz=rate_hz,
-        fetched_bytes=fetched, log_bytes=entry.size, fetch_s=fetch_s, log_path=path,
+        fetched_bytes=fetched, log_bytes=entry.size, fetch_s=fetch_s, log_wait_s=t0 - t_wait,
+        log_path=path,
         dataset=dataset, window_us=(int(win["start_us"]), int(win["end_us"])), kind=kind,
     )  # fmt: skip
 
