@@ -637,6 +637,38 @@ class Profile:
         rate loop, in deg/s ("" where hexagcs knows none)."""
         return ""
 
+    #: Range of its angle P parameters (1/s) the angle design may choose from.
+    angle_p_range: ClassVar[tuple[float, float]] = (0.5, 20.0)
+    #: Periods the rate loop runs behind the angle loop's rate target (ArduCopter runs its
+    #: rate controller at the start of the loop, on the target the mode set the period
+    #: before): L = P·T·I·z⁻ⁿ.
+    angle_loop_lag: ClassVar[int] = 0
+    #: Mode whose roll and pitch sticks command angles with manual throttle (STABILIZE):
+    #: the angle-step verification flies there ("" where hexagcs flies none).
+    pilot_angle_mode: ClassVar[str] = ""
+
+    def angle_loop_form(self, params: Mapping[str, float], axis: str, rate_hz: float) -> Any:
+        """How ``axis``'s angle loop runs on the vehicle with ``params``
+        (:class:`hexagcs.tune.angle.AngleLoopForm`): the loop rate, the rate limit, the
+        command's shaping and the P range; None where the axis has no angle P."""
+        from hexagcs.tune.angle import AngleLoopForm
+
+        if not self.angle_gain_names(axis):
+            return None
+        limit = self.rate_limit_dps(axis, params)
+        lo, hi = self.angle_p_range
+        return AngleLoopForm(
+            rate_hz=rate_hz,
+            rate_max=math.radians(limit) if math.isfinite(limit) else math.inf,
+            p_min=lo,
+            p_max=hi,
+        )
+
+    def angle_accel_max(self, params: Mapping[str, float], axis: str) -> float:
+        """Limit of the shaped angle command's rate change (rad/s², 0: none), as its
+        angle mode flies a stick step (ArduCopter's ``ATC_ACCEL_x_MAX``)."""
+        return 0.0
+
     def rate_limit_dps(self, axis: str, params: Mapping[str, float]) -> float:
         """``axis``'s rate limit (deg/s) from ``params``: inf where the parameter says
         "no limit" (0 or less); nan where the profile or ``params`` lacks it."""

@@ -64,6 +64,16 @@ def vehicle_problems(
                 f"{where}: {profile.name} has no mode whose sticks command the {m.axis} rate "
                 '(use input = "angle", or path = "onboard")'
             )
+        if (
+            path == "pilot"
+            and mission.manual_angle
+            and m.input == "angle"
+            and not profile.pilot_angle_mode
+        ):
+            problems.append(
+                f"{where}: {profile.name} has no angle mode with manual throttle hexagcs "
+                "flies (manual_angle = false flies it in the hover mode)"
+            )
         if path == "pilot" and m.axis == "yaw" and m.amplitude > yaw_max:
             problems.append(
                 f"{where}: {m.amplitude:g}°/s above the yaw rate of full stick ({yaw_max:g}°/s)"

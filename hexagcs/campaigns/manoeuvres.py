@@ -65,6 +65,18 @@ def flies_in_rate_mode(m: Manoeuvre, profile: Profile) -> bool:
     return m.input == "rate" and bool(profile.pilot_rate_mode)
 
 
+def manual_mode(m: Manoeuvre, profile: Profile, manual_angle: bool = False) -> str:
+    """The mode with manual throttle the pilot path flies ``m`` in ("" for the hover mode):
+    the rate mode for a rate manoeuvre (:func:`flies_in_rate_mode`), the angle mode
+    (``profile.pilot_angle_mode``, STABILIZE) for an angle manoeuvre of a mission with
+    ``manual_angle``."""
+    if flies_in_rate_mode(m, profile):
+        return profile.pilot_rate_mode
+    if manual_angle and m.input == "angle" and m.axis != "yaw":
+        return profile.pilot_angle_mode
+    return ""
+
+
 STICK_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
 
 

@@ -69,6 +69,7 @@ MISSION_KEYS = {
     "max_drift_m": (int, float),
     "abort_angle_deg": (int, float),
     "position_hold": bool,
+    "manual_angle": bool,
     "params": dict,
 }
 MANOEUVRE_KEYS = {
@@ -139,6 +140,9 @@ class Mission:
     params: dict[str, float]
     manoeuvres: tuple[Manoeuvre, ...]
     description: str = ""
+    #: Pilot path: angle manoeuvres fly in the autopilot's angle mode with manual throttle
+    #: (STABILIZE, ``profile.pilot_angle_mode``) instead of the hover mode.
+    manual_angle: bool = False
     text: str = field(default="", repr=False)
     # line of each [mission.params] entry in the file, for later checks' messages
     param_lines: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
@@ -319,6 +323,7 @@ def parse_mission(text: str, source: Path) -> Mission:
         params=params,
         manoeuvres=tuple(manoeuvres),
         description=str(get("description", "")),
+        manual_angle=bool(get("manual_angle", False)),
         text=text,
         param_lines=param_lines,
     )

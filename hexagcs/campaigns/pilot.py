@@ -153,13 +153,14 @@ class PilotPath:
         rng = np.random.default_rng(self.mission.seed * 1000 + len(self.manifest.done))
         sig = mv.signal(m, np.arange(n) / rate, rng)
         hover_mode = t.mode_name
-        rate_mode = mv.flies_in_rate_mode(m, v.profile)
-        if rate_mode:
-            # A rate reference is flown in the autopilot's rate mode (ACRO), whose throttle
-            # is the pilot's: the runner holds the height on the throttle stick.
+        manual = mv.manual_mode(m, v.profile, self.mission.manual_angle)
+        if manual:
+            # A rate reference is flown in the autopilot's rate mode (ACRO), an angle
+            # reference of a manual_angle mission in its angle mode (STABILIZE); their
+            # throttle is the pilot's: the runner holds the height on the throttle stick.
             await self._begin_manual_throttle(m)
             try:
-                await v.action.set_mode(v.profile.pilot_rate_mode)
+                await v.action.set_mode(manual)
             except HexaError:
                 self._end_manual_throttle()
                 raise
@@ -188,7 +189,7 @@ class PilotPath:
         finally:
             self._pilot = None
             self.vehicle.manual.sticks.set(roll=0, pitch=0, yaw=0)
-            if rate_mode:
+            if manual:
                 if t.mode_name != hover_mode and t.armed:
                     # Back to the hover, which levels the vehicle the step left tilted.
                     with contextlib.suppress(HexaError):

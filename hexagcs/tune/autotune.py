@@ -21,6 +21,7 @@ import math
 import os
 import signal
 import time
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, RefusedError, VehicleBusyError
 from hexagcs.tune.advice import advise, design_response, design_vs_flight
 from hexagcs.tune.analysis import step_metrics
+from hexagcs.tune.angle_stage import angle_stage, stage_params, stage_summary, verify_angles
 from hexagcs.tune.autotune_report import write_report
 from hexagcs.tune.checks import OnboardLoop
 from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as autotune's)
@@ -75,6 +77,23 @@ def _pause(sitl, stop: bool) -> None:
         os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
 
 
+def verification_head(name: str, path: str, profile: Profile, altitude: float) -> list[str]:
+    """The ``[mission]`` lines every verification flight shares (TOML lines)."""
+    return [
+        "[mission]",
+        f'name = "{name}"',
+        f'path = "{path}"',
+        f"rate_hz = {profile.verify_rate_hz:g}",
+        "angle_limit_deg = 25",
+        "abort_angle_deg = 60",
+        f"altitude_m = {altitude}",
+        "settle_s = 2",
+        "gap_s = 1.5",
+        "seed = 7",
+        "max_drift_m = 80",
+    ]
+
+
 def verification_mission(
     axes: list[str],
     profile: Profile,
@@ -84,21 +103,8 @@ def verification_mission(
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
     autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
     aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
-    parts = [
-        "[mission]",
-        'name = "verify"',
-        f'path = "{profile.verify_path}"',
-        f"rate_hz = {profile.verify_rate_hz:g}",
-        "angle_limit_deg = 25",
-        "abort_angle_deg = 60",
-        f"altitude_m = {altitude}",
-        "settle_s = 2",
-        "gap_s = 1.5",
-        "seed = 7",
-        "max_drift_m = 80",
-        "[mission.params]",
-        *(f"{k} = {v:g}" for k, v in profile.verify_params.items()),
-    ]
+    parts = verification_head("verify", profile.verify_path, profile, altitude)
+    parts += ["[mission.params]", *(f"{k} = {v:g}" for k, v in profile.verify_params.items())]
     for ax in axes:
         parts += [
             "[[manoeuvre]]",
@@ -386,11 +392,13 @@ async def upload_and_verify(
     manifest: dict[str, Any] | None = None,
     flown_params: dict[str, float] | None = None,
     resume: bool = False,
+    also: Callable[[], Awaitable[Any]] | None = None,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
     lost link, a step that measured nothing) puts the previous gains back before the
-    error is raised.
+    error is raised. ``also``: flights that verify more after the rate steps (the angle
+    steps of :mod:`hexagcs.tune.angle_stage`), under the same rule.
 
     With the campaign's ``manifest``, the vehicle must still be as the campaign left it
     (``flown_params``: the gains it flew with) before the upload, and carry ``gains``
@@ -405,12 +413,15 @@ async def upload_and_verify(
     )
     if resume:
         _keep_interrupted(out / "verify")
+        _keep_interrupted(out / "verify-angle")
     if manifest is not None:
         await _check_as_left(address, manifest, gains, "verifying")
     try:
         verified = (
             await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
         )
+        if also is not None:
+            await also()
     except HexaError as exc:
         # The new gains did not fly: put the old ones back before anyone flies again.
         restored = await _restore(address, before)
@@ -672,12 +683,23 @@ async def autotune(
         gains = {}
         for tu in tunes.values():
             gains.update(tu.params)
+        # The outer loop on the closed rate loops just designed, uploaded with them.
+        t_angle = time.monotonic()
+        angles = await asyncio.to_thread(angle_stage, tunes, profile, {**params, **gains})
+        timings["angle_design_s"] = time.monotonic() - t_angle
+        gains.update(stage_params(angles))
         comments = [f"hexagcs autotune of {mission.name}"]
         for tu in tunes.values():
             if tu.lam is not None:
                 comments.append(
                     f"{tu.axis}: lambda = {tu.lam.real:.3g}{tu.lam.imag:+.3g}j, KP {tu.kp:.4g} "
                     f"KI {tu.ki:.4g} KD {tu.kd:.4g}, PM {tu.margins['flown_pm_deg']:.0f} deg"
+                )
+        for a in angles.values():
+            if a.design is not None:
+                comments.append(
+                    f"{a.axis}: angle P {a.design.p:.3g} 1/s, predicted overshoot "
+                    f"{a.design.step.overshoot_pct:.1f} %, PM {a.design.margins.pm_deg:.0f} deg"
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
         flown_params = {n: params[n] for n in gains if n in params}
@@ -688,6 +710,12 @@ async def autotune(
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
         flown: dict[str, float] = {}
+
+        async def fly_angles() -> None:
+            t_a = time.monotonic()
+            await verify_angles(address, angles, out / "verify-angle", profile)
+            timings["angle_verify_s"] = time.monotonic() - t_a
+
         upload, verified = await upload_and_verify(
             address,
             gains,
@@ -699,6 +727,7 @@ async def autotune(
             manifest=camp.manifest,
             flown_params=flown_params,
             resume=resume,
+            also=fly_angles if angles else None,
         )
         timings["verify_s"] = time.monotonic() - t2
         if "flight_s" in flown:
@@ -718,6 +747,8 @@ async def autotune(
         "loop": {"rate_hz": loop.rate_hz, "out_max": loop.out_max, "autopilot": loop.autopilot},
         "ident": ident_rows,
         "axes": {ax: axis_summary(tu) for ax, tu in tunes.items()},
+        # the outer loop: each axis's angle P, its checks and its angle step
+        "angle": stage_summary(angles),
         "upload": upload,
         "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.tune.advice import doublet_text
+from hexagcs.tune.angle_stage import angle_lines
 from sitl.fileio import atomic_write_text
 
 
@@ -152,11 +153,13 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
                 f"- **{ax}** (verification): the rate step was flown {v['step_flights']} times: "
                 f"the log dropped records in its rise; measured from `verify/{v['step_dataset']}`"
             )
+    lines += angle_lines(summary.get("angle"))
     lines += robust_lines(summary.get("robust"))
     lines += [
         "",
         "Gains: `gains.param` (upload with `hexagcs params upload gains.param`); "
-        "models: `models/`; campaign: `campaign/`; verification flight: `verify/`.",
+        "models: `models/`; campaign: `campaign/`; verification flights: `verify/`, "
+        "`verify-angle/`.",
         "",
     ]
     path = out / "report.md"

@@ -326,6 +326,34 @@ class ArduCopter(Profile):
         # ATC_RATE_R_MAX, _P_MAX, _Y_MAX: deg/s, 0 for no limit.
         return f"ATC_RATE_{axis[0].upper()}_MAX"
 
+    # ATC_ANG_RLL_P, _PIT_P, _YAW_P: ArduPilot's documented range, 4.5 by default.
+    angle_p_range = (3.0, 12.0)
+    # Its rate controller runs at the start of the fast loop on the target the mode set
+    # in the period before (see acro.py).
+    angle_loop_lag = 1
+    pilot_angle_mode = "STABILIZE"
+
+    def angle_loop_form(self, params: Mapping[str, float], axis: str, rate_hz: float):
+        """AC_AttitudeControl's angle loop: with the body-rate feed-forward on
+        (``ATC_RATE_FF_ENAB``, its default) a stick's angle is followed by a first-order
+        lag of ``ATC_INPUT_TC`` (0.15 s by default) whose rate is fed forward; off, the
+        angle target takes the stick as it is."""
+        from dataclasses import replace
+
+        form = super().angle_loop_form(params, axis, rate_hz)
+        if form is None:
+            return None
+        fed = float(params.get("ATC_RATE_FF_ENAB", 1.0)) != 0.0
+        tc = max(float(params.get("ATC_INPUT_TC", 0.15)), 0.0) if fed else 0.0
+        return replace(form, input_tc=tc, feedforward=fed and tc > 0.0)
+
+    def angle_accel_max(self, params: Mapping[str, float], axis: str) -> float:
+        from hexagcs.autopilots.arducopter.acro import acro_axis
+
+        if float(params.get("ATC_RATE_FF_ENAB", 1.0)) == 0.0:
+            return 0.0
+        return acro_axis(params, axis).accel_max
+
     # -- its DataFlash logs -----------------------------------------------------------------
 
     log_kind = "dataflash"

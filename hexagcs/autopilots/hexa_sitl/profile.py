@@ -124,3 +124,23 @@ class HexaSitl(Profile):
 
     def rate_limit_param(self, axis: str) -> str:
         return "ATC_YRATE_MAX" if axis == "yaw" else "ATC_RATE_MAX"
+
+    # ATC_ANG_RLL_P and _PIT_P as the vehicle declares them; P_φ of Table 4.1 is 4.
+    angle_p_range = (0.5, 50.0)
+    # Its STABILIZE: angle sticks, manual throttle through (4.11).
+    pilot_angle_mode = "STABILIZE"
+
+    def hover_throttle(self, measured: float | None, params: Mapping[str, float]) -> float:
+        # Its throttle (VFR_HUD) is the virtual thrust control Uw in %, THR_HOVER too.
+        if measured is not None and 0.05 < measured < 0.95:
+            return measured
+        return float(params.get(self.hover_throttle_param, 50.0)) / 100.0
+
+    def throttle_stick_for(self, throttle: float, params: Mapping[str, float]) -> float:
+        """The stick of (4.11) that gives the virtual thrust control Uw = 100·``throttle`` %."""
+        from sitl.flight.throttle import throttle_for
+
+        u_lim = float(params.get("THR_ULIM", 100.0))
+        u_w = min(max(100.0 * throttle, -u_lim), u_lim)
+        stick = throttle_for(u_w, float(params.get("THR_EXPO", 0.5)), u_lim)
+        return min(max(stick, 0.0), 1.0)

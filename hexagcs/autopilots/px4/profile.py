@@ -243,6 +243,14 @@ class PX4(Px4Log):
         # MC_ROLLRATE_MAX and the like (deg/s): the rate the attitude loop may ask for.
         return f"{_RATE_NAMES[axis][0]}_MAX"
 
+    # MC_ROLL_P and MC_PITCH_P range to 12 (6.5 by default), MC_YAW_P to 5 (2.8).
+    angle_p_range = (0.5, 12.0)
+    pilot_angle_mode = "STABILIZED"
+
+    def angle_loop_form(self, params: Mapping[str, float], axis: str, rate_hz: float):
+        form = super().angle_loop_form(params, axis, rate_hz)
+        return replace(form, p_max=5.0) if form is not None and axis == "yaw" else form
+
     def rate_gain_names(self, axis: str) -> RateGainNames:
         prefix, int_lim = _RATE_NAMES[axis]
         return RateGainNames(

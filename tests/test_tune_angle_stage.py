@@ -1,0 +1,230 @@
+"""The angle stage of the tuning flow: the closed rate loop as it flies, the angle P designed
+on it per autopilot, the verification step sized within the limits and flown in the angle
+mode, the verdict."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from hexagcs.autopilots import PX4, ArduCopter, HexaSitl
+from hexagcs.autopilots.loops import loop_model
+from hexagcs.campaigns import manoeuvres as mv
+from hexagcs.campaigns.limits import vehicle_problems
+from hexagcs.campaigns.mission import parse_mission
+from hexagcs.continuous import ContinuousModel
+from hexagcs.tune.angle import AngleLoopForm
+from hexagcs.tune.angle_stage import (
+    OVERSHOOT_AGREE_PCT,
+    AngleTarget,
+    angle_lines,
+    angle_mission,
+    angle_stage,
+    closed_rate_loop,
+    controller_polys,
+    design_axis,
+    predicted_angle_step,
+    stage_params,
+    stage_summary,
+    verdict,
+)
+from hexagcs.tune.checks import Thresholds
+from hexagcs.tune.controllers.base import simulate_step
+from hexagcs.tune.pipeline import AxisTune
+
+
+def _controllers():
+    """A rate controller of each autopilot with everything it keeps besides P, I and D."""
+    yield loop_model("hexa_sitl").controller(12.0, 8.0, 1.5, "roll", rate_hz=60, tf=0.01)
+    yield loop_model("arducopter").controller(
+        0.12, 0.1, 0.004, "roll", rate_hz=400, ff=0.02, fltt_hz=20, flte_hz=10, fltd_hz=20
+    )
+    yield loop_model("px4").controller(0.15, 0.2, 0.003, "roll", rate_hz=250)
+
+
+@pytest.mark.parametrize("ctl", list(_controllers()), ids=lambda c: c.autopilot)
+def test_the_controllers_linear_form_replays_what_it_does(ctl):
+    # u = (n_r·r − n_y·y)/d must give, sample for sample, what the controller's own update
+    # gives on a signal well inside its limits.
+    d, n_r, n_y = controller_polys(ctl)
+    assert d[0] == 1.0
+    rng = np.random.default_rng(1)
+    r, y = 0.01 * rng.standard_normal(300), 0.01 * rng.standard_normal(300)
+    r[0] = y[0] = 0.0
+    ctl.reset(0.0, 0.0)
+    ctl.update(0.0, 0.0)  # the period at rest simulate_target flies first
+    flown = np.array([ctl.update(a, b) for a, b in zip(r, y, strict=True)])
+    linear = scipy.signal.lfilter(n_r, d, r) - scipy.signal.lfilter(n_y, d, y)
+    assert np.max(np.abs(flown - linear)) <= 1e-6 * np.max(np.abs(flown))
+
+
+def _sitl_axis(params=None, kp=10.0, ki=0.0, kd=20.0, mu=0.001, spw=1.0):
+    """hexa-sitl's roll from the exact linearisation with a rate PID as an AxisTune."""
+    from sitl.headless import merged_params
+    from sitl.model.linearize import hover_model
+
+    params = merged_params({"SIM_SENS_NOISE": 0, **(params or {})})
+    model = hover_model(params)
+    g = model.tf("roll")
+    plant = ContinuousModel(np.squeeze(g.num[0][0]), np.squeeze(g.den[0][0]), model.delay)
+    ctl = loop_model("hexa_sitl").controller(
+        kp, ki, kd, "roll", rate_hz=params["SCHED_LOOP_HZ"], tf=kd * mu, spw=spw,
+        out_max=params["ATC_OUT_MAX"],
+    )  # fmt: skip
+    tu = AxisTune(axis="roll", plant=plant.to_dict(), params=ctl.params("roll"), controller=ctl)
+    return tu, plant, ctl, params
+
+
+def test_closed_rate_loop_steps_as_the_controller_flies_against_the_plant():
+    _, plant, ctl, _ = _sitl_axis(ki=5.0)
+    t_rate, u_rate = closed_rate_loop(plant, ctl)
+    t, y, u = simulate_step(plant, ctl, 0.01, 1.5)
+    from hexagcs.tune.angle import _step
+
+    k = np.arange(int(1.5 / ctl.ts))
+    model_y = 0.01 * _step(t_rate, k.size)
+    flown_y = np.interp(k * ctl.ts, t, y)
+    # the simulation rounds the delay to its fine steps: within a percent of the step
+    assert np.max(np.abs(model_y - flown_y)) < 0.01 * 0.01
+    # the output model: its first sample is the controller's kick on the step
+    ctl.reset(0.0, 0.0)
+    ctl.update(0.0, 0.0)
+    assert 0.01 * _step(u_rate, 1)[0] == pytest.approx(ctl.update(0.01, 0.0), rel=1e-6)
+    lagged, _ = closed_rate_loop(plant, ctl, lag=1)
+    assert np.allclose(_step(lagged, k.size)[1:], _step(t_rate, k.size)[:-1], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def sitl_roll():
+    """Table 4.1's roll rate loop on hexa-sitl and its angle stage."""
+    tu, plant, ctl, params = _sitl_axis()
+    return tu, params, design_axis(tu, HexaSitl(), params)
+
+
+def test_hexa_sitl_angle_p_meets_the_rule_and_the_simulated_step_is_the_designed_one(sitl_roll):
+    tu, params, a = sitl_roll
+    ctl = tu.controller
+    d = a.design
+    assert a.param == "ATC_ANG_RLL_P" and a.previous == 4.0 and not a.refused
+    assert d.step.overshoot_pct <= 4.0 + 1e-6 and d.bound in ("overshoot", "margins")
+    assert d.margins.pm_deg >= Thresholds().pm_min_deg and d.margins.gm_db >= 6.0 - 0.05
+    # Table 4.1's P 4 is a slower loop on the same rate loop
+    assert d.p > 4.0
+    # with hexa-sitl's D on the error a 5° step kicks the output past ATC_OUT_MAX: the
+    # verification's step is sized within the linear range
+    assert a.limits["output"] < 5.0 and a.step_deg == pytest.approx(a.limits["output"], abs=0.01)
+    # the verification step simulated (limits, the vehicle's PID) is the linear design's
+    assert a.predicted["overshoot_pct"] == pytest.approx(d.step.overshoot_pct, abs=0.5)
+    assert a.predicted["rise_s"] == pytest.approx(d.step.rise_s, rel=0.05)
+    assert stage_params({"roll": a}) == {"ATC_ANG_RLL_P": round(d.p, 3)}
+    # the whole stage skips yaw (flown on its rate) and untuned axes
+    yaw = AxisTune(axis="yaw", params={"ATC_RAT_YAW_P": 1.0}, controller=ctl)
+    assert set(angle_stage({"roll": tu, "yaw": yaw, "pitch": AxisTune("pitch")},
+                           HexaSitl(), params)) == {"roll"}  # fmt: skip
+
+
+def test_a_small_output_limit_shrinks_the_step_and_says_what_to_raise():
+    tu, _, _, params = _sitl_axis({"ATC_OUT_MAX": 5.0})
+    a = design_axis(tu, HexaSitl(), params)
+    assert a.step_deg == 0.5 and a.limits["output"] < 0.5
+    assert any("output past its limit" in w and "set-point weight" in w for w in a.warnings)
+
+
+def test_an_axis_without_a_rate_design_is_refused_in_words():
+    a = design_axis(AxisTune(axis="roll", params={"x": 1.0}), HexaSitl(), {"ATC_ANG_RLL_P": 4.0})
+    assert a.design is None and "rate stage refused" in a.refused and a.params == {}
+    assert stage_summary({"roll": a})["roll"]["refused"] == a.refused
+    assert "rate stage refused" in "\n".join(angle_lines(stage_summary({"roll": a})))
+
+
+def test_each_autopilot_says_how_its_angle_loop_runs():
+    ac = ArduCopter().angle_loop_form({"ATC_INPUT_TC": 0.2, "ATC_RATE_R_MAX": 0.0}, "roll", 400)
+    assert (ac.input_tc, ac.feedforward, ac.rate_max) == (0.2, True, math.inf)
+    assert (ac.p_min, ac.p_max) == (3.0, 12.0)
+    off = ArduCopter().angle_loop_form({"ATC_RATE_FF_ENAB": 0.0}, "pitch", 400)
+    assert off.input_tc == 0.0 and not off.feedforward
+    assert ArduCopter().angle_accel_max({"ATC_ACCEL_R_MAX": 72000.0}, "roll") == pytest.approx(
+        math.radians(720.0)
+    )
+    assert ArduCopter().angle_accel_max({"ATC_RATE_FF_ENAB": 0.0}, "roll") == 0.0
+    assert ArduCopter().angle_loop_lag == 1 and ArduCopter().pilot_angle_mode == "STABILIZE"
+    sitl = HexaSitl().angle_loop_form({"ATC_RATE_MAX": 90.0}, "roll", 60)
+    assert sitl.rate_max == pytest.approx(math.radians(90.0)) and sitl.input_tc == 0.0
+    assert HexaSitl().angle_loop_form({}, "yaw", 60) is None  # yaw flies on its rate
+    px4 = PX4()
+    assert px4.angle_loop_form({"MC_YAWRATE_MAX": 200.0}, "yaw", 250).p_max == 5.0
+    assert px4.angle_loop_form({}, "roll", 250).p_max == 12.0
+    assert px4.pilot_angle_mode == "STABILIZED"
+
+
+def test_the_angle_target_shapes_limits_and_lags_as_the_autopilot():
+    form = AngleLoopForm(rate_hz=400.0, rate_max=1.0, input_tc=0.15, feedforward=True)
+    cmd = np.full(400, math.radians(10.0))
+    accel = 5.0
+    loop = AngleTarget(4.5, form, cmd, accel_max=accel, lag=1)
+    targets = [loop(k, 0.0) for k in range(400)]
+    assert targets[0] == 0.0  # a period late
+    assert max(abs(x) for x in targets) <= 1.0  # the rate limit
+    rates = np.diff(np.concatenate(([0.0], loop.shaped))) * 400.0
+    assert np.max(np.abs(np.diff(rates))) <= accel / 400.0 + 1e-12  # the accel limit
+    plain = AngleTarget(4.5, AngleLoopForm(rate_hz=60.0), np.full(5, 0.1))
+    assert plain(0, 0.0) == pytest.approx(4.5 * 0.1)  # P·Δφ at once, no shaping
+
+
+def test_arducopter_prediction_includes_the_shaping_and_its_acceleration_limit():
+    # A rate plant of ArduCopter's kind (normalised output → rad/s) under its default AC_PID
+    plant = ContinuousModel(np.array([300.0]), np.array([0.03, 1.0, 0.0]), 0.004)
+    ctl = loop_model("arducopter").controller(
+        0.135, 0.135, 0.0036, "roll", rate_hz=400, fltt_hz=20, fltd_hz=20
+    )
+    from hexagcs.tune.angle import design_angle_loop
+    from hexagcs.tune.angle_stage import _measure
+
+    form = ArduCopter().angle_loop_form({}, "roll", 400.0)
+    assert (form.input_tc, form.feedforward) == (0.15, True)
+    t_rate, _ = closed_rate_loop(plant, ctl, lag=1)
+    d = design_angle_loop(t_rate, form, rtol=1e-2)
+    assert d.margins.pm_deg >= 30.0 and d.step.overshoot_pct <= 4.0 + 1e-6
+    step = math.radians(5.0)
+    free = _measure(predicted_angle_step(plant, ctl, d.p, form, step, lag=1), step)
+    slow = _measure(predicted_angle_step(plant, ctl, d.p, form, step, 2.0, lag=1), step)
+    # the lag's step flown as the linear design says; an acceleration limit ramps it
+    assert free["rise_s"] == pytest.approx(d.step.rise_s, rel=0.1)
+    assert free["overshoot_pct"] == pytest.approx(d.step.overshoot_pct, abs=1.0)
+    assert slow["rise_s"] > 1.1 * free["rise_s"]
+
+
+def test_verdict_says_what_differs_and_what_to_do():
+    pred = {"overshoot_pct": 3.0, "rise_s": 0.3}
+    assert verdict(pred, {"overshoot_pct": 3.5, "rise_s": 0.31}) == ("flew as designed", [])
+    words, warn = verdict(pred, {"overshoot_pct": 3.0 + OVERSHOOT_AGREE_PCT + 4, "rise_s": 0.3})
+    assert words == "rise as designed, overshoot not"
+    assert any("lower the angle P" in w for w in warn) and any("identify" in w for w in warn)
+    words, _ = verdict(pred, {"overshoot_pct": 3.0, "rise_s": 0.5})
+    assert words == "overshoot as designed, rise not"
+
+
+def test_angle_verification_mission_flies_steps_in_the_angle_mode(sitl_roll):
+    _, params, a = sitl_roll
+    mission = angle_mission({"roll": a}, HexaSitl())
+    (m,) = mission.manoeuvres
+    assert mission.path == "pilot" and mission.manual_angle and not mission.position_hold
+    assert (m.axis, m.input, m.signal, m.amplitude) == ("roll", "angle", "step", a.step_deg)
+    assert mv.manual_mode(m, HexaSitl(), mission.manual_angle) == "STABILIZE"
+    assert mv.manual_mode(m, PX4(), True) == "STABILIZED"
+    assert mv.manual_mode(m, ArduCopter(), False) == ""  # the hover mode, as before
+    rate = parse_mission(
+        '[mission]\npath = "pilot"\n[[manoeuvre]]\nname = "r"\naxis = "roll"\n'
+        'input = "rate"\nsignal = "step"\namplitude = 20\nduration_s = 1\n',
+        __import__("pathlib").Path("r.toml"),
+    ).manoeuvres[0]
+    assert mv.manual_mode(rate, ArduCopter(), True) == "ACRO"
+
+    # an autopilot without such a mode is refused before flight
+    class NoAngleMode(HexaSitl):
+        pilot_angle_mode = ""
+
+    problems = vehicle_problems(mission, NoAngleMode(), params)
+    assert any("no angle mode" in p for p in problems), problems
+    assert not vehicle_problems(mission, HexaSitl(), params)
