@@ -176,3 +176,19 @@ def one_vehicle_at_a_time() -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def read_params(address: str, names) -> dict[str, float]:
+    """The vehicle's values of ``names`` over a connection of its own."""
+    import asyncio
+
+    from hexagcs.vehicle import connect
+
+    async def go():
+        v = await connect(address, timeout=30)
+        try:
+            return {n: await v.param.get(n, timeout=3.0, retries=5) for n in names}
+        finally:
+            await v.close()
+
+    return asyncio.run(go())

@@ -17,12 +17,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from arducopter import MANUAL_THROTTLE_SPEEDUP
+from arducopter import MANUAL_THROTTLE_SPEEDUP, read_params
 
 from hexagcs import paramfile
 from hexagcs.errors import HexaError
 from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune
-from hexagcs.vehicle import connect
 
 MISSION = """
 [mission]
@@ -71,17 +70,6 @@ GAINS = ("ATC_RAT_RLL_P", "ATC_RAT_RLL_I", "ATC_RAT_RLL_D")
 SPEEDUP = MANUAL_THROTTLE_SPEEDUP
 
 
-def _read(address: str, names) -> dict[str, float]:
-    async def go():
-        v = await connect(address, timeout=30)
-        try:
-            return {n: await v.param.get(n, timeout=3.0, retries=5) for n in names}
-        finally:
-            await v.close()
-
-    return asyncio.run(go())
-
-
 def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arducopter, tmp_path):
     sitl = start_arducopter(speedup=SPEEDUP)
     src = tmp_path / "ac_autotune_test.toml"
@@ -121,7 +109,9 @@ def test_autotune_command_identifies_tunes_uploads_and_verifies_roll(start_arduc
     assert summary["timings"]["verify_flight_s"] > 5.0
     # on the vehicle: the new gains; on disk: the ones they replaced
     uploaded = (*GAINS, "ATC_RAT_RLL_FLTD", "ATC_ACCEL_R_MAX")
-    on_vehicle = _read(sitl.address, (*uploaded, "LOG_BITMASK", "ACRO_TRAINER", "FS_GCS_ENABLE"))
+    on_vehicle = read_params(
+        sitl.address, (*uploaded, "LOG_BITMASK", "ACRO_TRAINER", "FS_GCS_ENABLE")
+    )
     for name in uploaded:
         assert math.isclose(on_vehicle[name], roll["params"][name], rel_tol=1e-5), name
     previous = paramfile.load(out / "previous.param")
@@ -153,7 +143,7 @@ def test_a_yaw_verification_flies_the_step_predicted_for_it(start_arducopter, tm
     profile = ArduCopter()
     sitl = start_arducopter(speedup=SPEEDUP)
     names = [*profile.rate_gain_names("yaw").names().values(), "SCHED_LOOP_RATE"]
-    params = _read(sitl.address, names)
+    params = read_params(sitl.address, names)
     tu = tune_axis(
         "yaw",
         load_model(YAW_MODEL).continuous,
@@ -205,6 +195,6 @@ def test_ardupilot_autotune_saves_its_roll_gains(start_arducopter, tmp_path):
     assert res["after"]["ATC_ANG_RLL_P"] != res["before"]["ATC_ANG_RLL_P"]
     assert res["flight_s"] > res["tune_s"] > 10.0
     # the flight's own settings are back (AUTOTUNE_AXES is the mission's, and stays)
-    back = _read(sitl.address, ("FS_GCS_ENABLE", "DISARM_DELAY", "AUTOTUNE_AXES"))
+    back = read_params(sitl.address, ("FS_GCS_ENABLE", "DISARM_DELAY", "AUTOTUNE_AXES"))
     assert back["FS_GCS_ENABLE"] == 0 and back["DISARM_DELAY"] == 10
     assert back["AUTOTUNE_AXES"] == 1

@@ -228,3 +228,26 @@ def test_angle_verification_mission_flies_steps_in_the_angle_mode(sitl_roll):
     problems = vehicle_problems(mission, NoAngleMode(), params)
     assert any("no angle mode" in p for p in problems), problems
     assert not vehicle_problems(mission, HexaSitl(), params)
+
+
+def test_an_acceleration_limit_ramps_the_step_without_shrinking_it():
+    # ArduCopter's ATC_ACCEL_R_MAX slows the shaped command's first change by far more than
+    # a 5° step asks for; the prediction flies the ramp, so the step stays 5°.
+    plant = ContinuousModel(np.array([300.0]), np.array([0.03, 1.0, 0.0]), 0.004)
+    ctl = loop_model("arducopter").controller(
+        0.135, 0.135, 0.0036, "roll", rate_hz=400, fltt_hz=20, fltd_hz=20
+    )
+    tu = AxisTune(axis="roll", plant=plant.to_dict(), params=ctl.params("roll"), controller=ctl)
+    params = {"ATC_ACCEL_R_MAX": 110000.0, "ATC_INPUT_TC": 0.15, "ATC_ANG_RLL_P": 4.5}
+    a = design_axis(tu, ArduCopter(), params)
+    assert a.limits["acceleration"] < 1.0 and a.step_deg == 5.0 and not a.warnings
+    assert any("ramps the shaped command" in n for n in a.notes)
+
+
+def test_arducopter_angles_come_from_its_loop_rate_record_where_logged():
+    from hexagcs.autopilots.arducopter.signals import ARDUCOPTER_SIGNALS as s
+
+    assert s.source(("ATT", "Roll"), {"ATT": {}, "ANG": {}}) == ("ANG", "Roll")
+    assert s.source(("ATT", "Roll"), {"ATT": {}}) == ("ATT", "Roll")  # older firmware
+    assert s.source(("RATE", "R"), {"RATE": {}, "ANG": {}}) == ("RATE", "R")
+    assert "ANG" in s.messages() and "ATT" in s.messages()

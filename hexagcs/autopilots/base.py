@@ -314,10 +314,21 @@ class LogSignals:
     #: (see :mod:`hexagcs.campaigns.actuators`); None: u is taken as logged.
     motors: tuple[str, tuple[str, ...]] | None = None
     motor_limits: tuple[float, float] = (1000.0, 2000.0)
+    #: Message → one with the same fields logged faster, taken where a log has it
+    #: (ArduCopter 4.6 and later log ATT at 10 Hz and the same angles at the loop rate
+    #: as ANG).
+    faster: Mapping[str, str] = field(default_factory=dict)
+
+    def source(self, where: tuple[str, str], log: Mapping[str, Any]) -> tuple[str, str]:
+        """``where`` (message, field), or the same field of its :attr:`faster` message
+        where ``log`` (message → its columns) has that message."""
+        fast = self.faster.get(where[0])
+        return (fast, where[1]) if fast is not None and fast in log else where
 
     def messages(self) -> tuple[str, ...]:
         names = {m for table in (self.u, self.y, self.angle, self.ref_angle, self.ref_rate,
                                  self.truth) for m, _ in table.values()}  # fmt: skip
+        names |= {self.faster[m] for m in names if m in self.faster}
         if self.motors is not None:
             names.add(self.motors[0])
         if self.excitation is not None:

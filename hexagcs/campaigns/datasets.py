@@ -139,6 +139,8 @@ def cut(log: dict, window: Window, rate_hz: float, signals: LogSignals) -> dict[
         times = grid
 
     def col(where, scale=1.0):
+        if where is not None:
+            where = signals.source(where, log)
         if where is None or where[0] not in log or where[1] not in log[where[0]]:
             return np.zeros(len(times))
         msg, name = where

@@ -408,15 +408,18 @@ def _size_step(
     if math.isfinite(ctl.out_max) and u_per_rad > 0:
         limits["output"] = math.degrees(LINEAR_SHARE * ctl.out_max / u_per_rad)
     out.limits = {k: round(v, 3) for k, v in limits.items()}
-    allowed = min([STEP_MAX_DEG, *limits.values()])
+    # The acceleration limit only ramps the shaped command's rate: the prediction flies it
+    # (AngleTarget), so it does not bound the step; the others leave the linear design.
+    bounding = {k: v for k, v in limits.items() if k != "acceleration"}
+    allowed = min([STEP_MAX_DEG, *bounding.values()])
     out.step_deg = round(max(allowed, STEP_MIN_DEG), 2)
-    if "acceleration" in limits and limits["acceleration"] < STEP_MAX_DEG:
+    if "acceleration" in limits and limits["acceleration"] < out.step_deg:
         out.notes.append(
-            f"the command's acceleration limit ramps steps above {limits['acceleration']:.2g}°: "
-            "the prediction flies it as the vehicle does"
+            f"the command's acceleration limit ramps the shaped command of steps above "
+            f"{limits['acceleration']:.2g}°: the prediction flies the ramp as the vehicle does"
         )
     if allowed < STEP_MIN_DEG:
-        which = min((k for k in limits if k != "acceleration"), key=limits.get, default="")
+        which = min(bounding, key=bounding.get, default="")
         fix = {
             "rate": f"raise the rate limit (it allows {limits.get('rate', 0):.2g}°)",
             "output": (

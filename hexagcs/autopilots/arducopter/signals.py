@@ -23,7 +23,8 @@ SID_AXES = {
 
 DEG = math.pi / 180.0
 
-#: RATE: RDes/R/ROut (deg/s, deg/s, ±1) and the pitch and yaw columns; ATT for the angles;
+#: RATE: RDes/R/ROut (deg/s, deg/s, ±1) and the pitch and yaw columns; ATT for the angles
+#: (ANG, the same at the loop rate, where the log has it);
 #: SIDD's Targ for the excitation (no axis field: its windows are the stretches SYSTEMID
 #: logged with a non-zero target).
 ARDUCOPTER_SIGNALS = LogSignals(
@@ -38,6 +39,7 @@ ARDUCOPTER_SIGNALS = LogSignals(
     excitation=("SIDD", "Targ"),
     excitation_axis=None,
     exc_scale={"angle": DEG, "rate": DEG, "output": 1.0},
+    faster={"ATT": "ANG"},
 )
 
 _RATE = {"roll": ("ROut", "R", "RDes"), "pitch": ("POut", "P", "PDes"),
