@@ -57,7 +57,13 @@ def test_model_file_gains_file_and_plots(tmp_path, capsys):
     assert rc == 0, err
     assert "KP " in out and "checks: no warnings" in out
     params = paramfile.load(gains)
-    assert sorted(params) == [f"ATC_RAT_PIT_{s}" for s in ("D", "I", "IMAX", "MU", "P", "SPW")]
+    # the rate gains and the angle P designed around their closed loop
+    rate = [f"ATC_RAT_PIT_{s}" for s in ("D", "I", "IMAX", "MU", "P", "SPW")]
+    assert sorted(params) == ["ATC_ANG_PIT_P", *rate]
+    angle = json.loads((tmp_path / "fig" / "tune_pitch.json").read_text())["angle"]
+    assert params["ATC_ANG_PIT_P"] == pytest.approx(angle["p"]) and angle["pm_deg"] >= 30.0
+    assert angle["designed"]["overshoot_pct"] <= 4.0 + 1e-6
+    assert f"angle: ATC_ANG_PIT_P {angle['p']:.3g} 1/s" in out
     assert params["ATC_RAT_PIT_P"] < 5.0  # the delay lowers KP (5.02 without)
     header = gains.read_text().splitlines()[:3]
     assert all(line.startswith("# ") for line in header) and "lambda = -2" in header[2]

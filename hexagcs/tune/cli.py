@@ -390,6 +390,45 @@ def _settings(args: argparse.Namespace) -> dict[str, float]:
     return {k: float(v) for k, v in given.items() if v is not None}
 
 
+def _angle(args: argparse.Namespace, tu, axis: str, plant: Plant):
+    """The angle stage on the design (:func:`hexagcs.tune.angle_stage.design_axis`) with
+    the autopilot's default angle-loop settings (no vehicle to read them from); None where
+    its autopilot has no angle P on ``axis``."""
+    from hexagcs.autopilots import profile_by_key
+    from hexagcs.tune.angle_stage import design_axis
+
+    if not tu.plant:
+        tu = dataclasses.replace(tu, plant=plant.to_dict())
+    a = design_axis(tu, profile_by_key(loop_model(args.autopilot).key), {})
+    if a is not None:
+        a.notes.append(
+            "the rate limit and the command's shaping are the autopilot's defaults here: "
+            "autotune reads the vehicle's"
+        )
+    return a
+
+
+def _angle_lines(a) -> list[str]:
+    if a is None:
+        return []
+    if a.design is None:
+        return [f"angle: {a.param} not designed: {a.refused}"]
+    d, pred = a.design, a.predicted
+    line = (
+        f"angle: {a.param} {d.p:.3g} 1/s ({d.bound or 'evaluated'}), GM {d.margins.gm_db:.1f} "
+        f"dB, PM {d.margins.pm_deg:.1f}°, crossover {d.crossover:.3g} rad/s; step rise "
+        f"{d.step.rise_s:.3g} s, overshoot {d.step.overshoot_pct:.1f} %"
+    )
+    if pred:
+        line += (
+            f"; a {a.step_deg:g}° step as flown: rise {pred['rise_s']:.3g} s, overshoot "
+            f"{pred['overshoot_pct']:.1f} %"
+        )
+    return (
+        [line] + [f"angle note: {n}" for n in a.notes] + [f"angle warning: {w}" for w in a.warnings]
+    )
+
+
 def _refuse_non_finite(args: argparse.Namespace) -> None:
     # argparse's float() takes "nan" and "inf": as gains or poles they would only surface
     # later as a failed eigenvalue computation.
@@ -437,7 +476,13 @@ def run(args: argparse.Namespace) -> int:
     report = dataclasses.replace(report, warnings=(*gates, *report.warnings))
     enforce(report, args.strict)
 
+    # The outer loop on the closed rate loop just designed; its P goes with the gains.
+    angle = _angle(args, tu, axis, plant)
+    if angle is not None and angle.design is not None:
+        params = {**params, **angle.params}
     res = result_dict(d, report, axis, params)
+    if angle is not None:
+        res["angle"] = angle.as_dict()
     res["rate_hz"] = ctl.rate_hz
     res["autopilot"] = args.autopilot
     res["gates_failed"] = gates
@@ -464,5 +509,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(jsontext.dumps(res))
     else:
-        print(("\n".join([chosen, ""]) if chosen else "") + _text(res, d, report, written))
+        text = _text(res, d, report, written)
+        print(("\n".join([chosen, ""]) if chosen else "") + "\n".join([text, *_angle_lines(angle)]))
     return 0
