@@ -251,3 +251,15 @@ def test_arducopter_angles_come_from_its_loop_rate_record_where_logged():
     assert s.source(("ATT", "Roll"), {"ATT": {}}) == ("ATT", "Roll")  # older firmware
     assert s.source(("RATE", "R"), {"RATE": {}, "ANG": {}}) == ("RATE", "R")
     assert "ANG" in s.messages() and "ATT" in s.messages()
+
+
+def test_an_angle_p_no_step_can_verify_is_designed_but_not_uploaded():
+    # PX4's ULog keeps the attitude as a quaternion the datasets do not read: its angle P
+    # is designed and reported, and the vehicle keeps its own.
+    plant = ContinuousModel(np.array([300.0]), np.array([0.03, 1.0, 0.0]), 0.004)
+    ctl = loop_model("px4").controller(0.15, 0.2, 0.003, "roll", rate_hz=250)
+    tu = AxisTune(axis="roll", plant=plant.to_dict(), params=ctl.params("roll"), controller=ctl)
+    a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
+    assert a.design is not None and a.step_deg == 0.0 and a.params == {}
+    assert any("not uploaded" in n and "MC_ROLL_P" in n for n in a.notes)
+    assert a.as_dict()["uploaded"] is False

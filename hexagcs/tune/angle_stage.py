@@ -38,6 +38,7 @@ from typing import Any
 import control
 import numpy as np
 
+from hexagcs.errors import UnsupportedError
 from hexagcs.ident.d2c import c2d_zoh
 from hexagcs.tune.angle import (
     OVERSHOOT_MAX_PCT,
@@ -250,6 +251,8 @@ class AngleAxis:
     refused : str
     verified : dict
         What the angle-step flight measured, with ``verdict``.
+    upload : bool
+        Whether the design goes up with the rate gains (not where no step can verify it).
     """
 
     axis: str
@@ -266,11 +269,14 @@ class AngleAxis:
     notes: list[str] = field(default_factory=list)
     refused: str = ""
     verified: dict[str, Any] = field(default_factory=dict)
+    upload: bool = True
 
     @property
     def params(self) -> dict[str, float]:
-        """The parameter to upload (empty when refused)."""
-        return {self.param: round(self.design.p, 3)} if self.design is not None else {}
+        """The parameter to upload (empty when refused or not to be uploaded)."""
+        if self.design is None or not self.upload:
+            return {}
+        return {self.param: round(self.design.p, 3)}
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"param": self.param, "previous": self.previous}
@@ -298,6 +304,7 @@ class AngleAxis:
                 accel_per_rad=d.accel_per_rad,
             )
         out.update(
+            uploaded=bool(self.params),
             step_deg=self.step_deg,
             limits_deg=self.limits,
             predicted=self.predicted,
@@ -378,12 +385,31 @@ def design_axis(
     elif not profile.pilot_angle_mode:
         out.notes.append(f"{profile.name} has no angle mode hexagcs flies: not verified")
         out.step_deg = 0.0
+    elif not _logs_angles(profile, tu.axis):
+        # An angle P that cannot be verified is not uploaded: the vehicle keeps its own.
+        out.upload = False
+        out.step_deg = 0.0
+        out.notes.append(
+            f"{out.param} {d.p:.3g} is designed and checked, not uploaded: hexagcs does not "
+            f"read {profile.name}'s logged attitude yet, so no angle step would verify it; "
+            f"set it by hand (hexagcs params set {out.param} {d.p:.3g}) and fly a step"
+        )
     if out.step_deg > 0.0:
         rec = predicted_angle_step(
             plant, ctl, d.p, form, math.radians(out.step_deg), out.accel_max, lag
         )
         out.predicted = _measure(rec, math.radians(out.step_deg))
     return out
+
+
+def _logs_angles(profile: Any, axis: str) -> bool:
+    """Whether the profile's log keeps ``axis``'s angle and its target (PX4's ULog keeps the
+    attitude as a quaternion, which the datasets do not read)."""
+    try:
+        signals = profile.log_signals()
+    except UnsupportedError:  # a profile without log signals: nothing to measure a step from
+        return False
+    return axis in signals.angle and axis in signals.ref_angle
 
 
 def _size_step(
