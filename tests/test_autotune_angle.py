@@ -4,6 +4,7 @@ step flown in STABILIZE that overshoots as the design predicts."""
 
 import asyncio
 import json
+from pathlib import Path
 
 import pytest
 
@@ -55,6 +56,17 @@ use = "validation"
 """
 
 
+def _modes(log: Path) -> list[tuple[int, int]]:
+    """(TimeUS, mode number) of each MODE record of a DataFlash log."""
+    from pymavlink import DFReader
+
+    reader = DFReader.DFReader_binary(str(log))
+    out = []
+    while (m := reader.recv_match(type="MODE")) is not None:
+        out.append((int(m.TimeUS), int(m.ModeNum)))
+    return out
+
+
 def test_autotune_designs_uploads_and_flies_the_angle_p(tmp_path):
     src = tmp_path / "roll_angle.toml"
     src.write_text(MISSION)
@@ -101,6 +113,11 @@ def test_autotune_designs_uploads_and_flies_the_angle_p(tmp_path):
     manifest = json.loads((out / "verify-angle" / "manifest.json").read_text())
     assert manifest["status"] == "complete"
     assert [d["manoeuvre"] for d in manifest["datasets"]] == ["roll_angle_step"]
+    # the step's window lies in STABILIZE (mode 0) in the vehicle's own log
+    (window,) = manifest["datasets"]
+    modes = _modes(out / "verify-angle" / "flight1.bin")
+    during = [m for t, m in modes if t <= window["start_us"]][-1]
+    assert during == 0 and not [m for t, m in modes if window["start_us"] < t < window["end_us"]]
     # the rate steps are verified beside it, and both are in the report and the JSON
     assert summary["axes"]["roll"]["verified"]["rise_s"] > 0
     saved = json.loads((out / "autotune.json").read_text(), parse_constant=lambda _: None)

@@ -148,7 +148,7 @@ def closed_rate_loop(
 
 class AngleTarget:
     """The angle loop as the vehicle runs it, one period at a time, as the rate target of
-    :func:`simulate_target`: the command (rad per period) shaped by the form's lag and the
+    :func:`simulate_target`: the command (rad, one value per period) shaped by the form's lag and the
     acceleration limit, its rate fed forward where the form says so, the angle estimated
     by integrating the measured rate (I(z) of :mod:`hexagcs.tune.angle`), the rate target
     P·(θ_t − θ) + ω_t within the rate limit, ``lag`` periods late. :attr:`shaped` keeps the
@@ -174,13 +174,12 @@ class AngleTarget:
         self.theta += ts * y
         cmd = float(self.command[min(k, self.command.size - 1)])
         if form.input_tc > 0.0:
-            want = (cmd - self.target) / form.input_tc  # the lag's rate
-        else:
-            want = (cmd - self.target) / ts
-        if self.accel_max > 0.0 and form.input_tc > 0.0:
-            step = self.accel_max * ts
-            want = min(max(want, self.rate - step), self.rate + step)
-        if form.input_tc > 0.0:
+            # the lag's rate, stepped forward as ArduCopter's shaping does (never past the
+            # command in one period), then its change held to the acceleration limit
+            want = (cmd - self.target) / max(form.input_tc, ts)
+            if self.accel_max > 0.0:
+                step = self.accel_max * ts
+                want = min(max(want, self.rate - step), self.rate + step)
             self.rate = want
             self.target += want * ts
         else:
