@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -306,6 +307,7 @@ def text(t: Tuned, written: list[str]) -> str:
         )
     lines += [f"note: {w}" for w in report.notes]
     lines += [f"warning: {w}" for w in report.warnings] or ["checks: no warnings"]
+    lines += _angle_lines(t.angle)
     lines += [f"wrote {w}" for w in written]
     return "\n".join(lines)
 
@@ -396,6 +398,45 @@ def _settings(args: argparse.Namespace) -> dict[str, float]:
     return {k: float(v) for k, v in given.items() if v is not None}
 
 
+def _angle(args: argparse.Namespace, tu, axis: str, plant: Plant):
+    """The angle stage on the design (:func:`hexagcs.tune.angle_stage.design_axis`) with
+    the autopilot's default angle-loop settings (no vehicle to read them from); None where
+    its autopilot has no angle P on ``axis``."""
+    from hexagcs.autopilots import profile_by_key
+    from hexagcs.tune.angle_stage import design_axis
+
+    if not tu.plant:
+        tu = dataclasses.replace(tu, plant=plant.to_dict())
+    a = design_axis(tu, profile_by_key(loop_model(args.autopilot).key), {})
+    if a is not None:
+        a.notes.append(
+            "the rate limit and the command's shaping are the autopilot's defaults here: "
+            "autotune reads the vehicle's"
+        )
+    return a
+
+
+def _angle_lines(a) -> list[str]:
+    if a is None:
+        return []
+    if a.design is None:
+        return [f"angle: {a.param} not designed: {a.refused}"]
+    d, pred = a.design, a.predicted
+    line = (
+        f"angle: {a.param} {d.p:.3g} 1/s ({d.bound or 'evaluated'}), GM {d.margins.gm_db:.1f} "
+        f"dB, PM {d.margins.pm_deg:.1f}°, crossover {d.crossover:.3g} rad/s; step rise "
+        f"{d.step.rise_s:.3g} s, overshoot {d.step.overshoot_pct:.1f} %"
+    )
+    if pred:
+        line += (
+            f"; a {a.step_deg:g}° step as flown: rise {pred['rise_s']:.3g} s, overshoot "
+            f"{pred['overshoot_pct']:.1f} %"
+        )
+    return (
+        [line] + [f"angle note: {n}" for n in a.notes] + [f"angle warning: {w}" for w in a.warnings]
+    )
+
+
 def _refuse_non_finite(args: argparse.Namespace) -> None:
     # argparse's float() takes "nan" and "inf": as gains or poles they would only surface
     # later as a failed eigenvalue computation.
@@ -418,6 +459,7 @@ class Tuned:
     controller: RateController
     plant: Plant
     chosen: str
+    angle: Any = None  # the angle stage's design (hexagcs.tune.angle_stage), if any
 
 
 def _check_options(args: argparse.Namespace) -> complex | None:
@@ -463,7 +505,13 @@ def tune_plant(args: argparse.Namespace, plant: Plant, axis: str, fit: float | N
     report = dataclasses.replace(report, warnings=(*gates, *report.warnings))
     enforce(report, args.strict)
 
+    # The outer loop on the closed rate loop just designed; its P goes with the gains.
+    angle = _angle(args, tu, axis, plant)
+    if angle is not None and angle.design is not None:
+        params = {**params, **angle.params}
     res = result_dict(d, report, axis, params)
+    if angle is not None:
+        res["angle"] = angle.as_dict()
     res["rate_hz"] = ctl.rate_hz
     res["autopilot"] = args.autopilot
     res["gates_failed"] = gates
@@ -471,7 +519,7 @@ def tune_plant(args: argparse.Namespace, plant: Plant, axis: str, fit: float | N
         res["pole_choice"] = chosen
     if args.log:
         res["log"] = _flown(args, plant, axis)
-    return Tuned(axis, res, d, report, loop, ctl, plant, chosen)
+    return Tuned(axis, res, d, report, loop, ctl, plant, chosen, angle)
 
 
 def write_outputs(args: argparse.Namespace, tuned: list[Tuned]) -> list[str]:
