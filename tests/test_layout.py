@@ -15,7 +15,7 @@ AUTOPILOT_NAMES = {"hexa-sitl", "hexa_sitl", "arducopter", "ArduCopter", "ArduPi
 LOG_KINDS = {"dataflash", "ulog"}
 #: The readers of one log format each: they name the firmware that writes it when they
 #: decode a log's provenance (``Provenance.autopilot``, ArduPilot's vehicle flavours).
-FORMAT_READERS = ("logfiles/dataflash.py", "logfiles/ulog.py")
+FORMAT_READERS = ("logfiles/dataflash.py", "logfiles/dataflash_meta.py", "logfiles/ulog.py")
 #: How an autopilot's parameters are spelt (``INS_GYRO_FILTER``, ``IMU_DGYRO_CUTOFF``).
 PARAMETER = re.compile(r"[A-Z][A-Z0-9]*_[A-Z0-9_]+")
 #: The packages that ask a profile for every parameter they read (``FilterModel``).

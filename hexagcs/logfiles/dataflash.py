@@ -26,13 +26,13 @@ provenance); :func:`load` → :class:`~hexagcs.logfiles.flightlog.FlightLog`;
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from hexagcs.logfiles.dataflash_meta import fill_metadata, record_times
 from hexagcs.logfiles.flightlog import (
     FlightLog,
     LogError,
@@ -40,7 +40,6 @@ from hexagcs.logfiles.flightlog import (
     Provenance,
     Topic,
     clock_trouble,
-    intervals_from_events,
 )
 from sitl.fileio import atomic_write_bytes
 
@@ -76,12 +75,6 @@ FORMAT_CHARS: dict[str, tuple[str | tuple, float | None, str]] = {
 
 #: Messages read whatever is asked: parameters, modes, texts, version, arming, events.
 ALWAYS = ("PARM", "MODE", "MSG", "VER", "ARM", "EV")
-
-#: ArduPilot's LogEvent ids used for the armed and landed state.
-EV_ARMED, EV_DISARMED, EV_LAND_COMPLETE, EV_NOT_LANDED = 10, 11, 18, 28
-
-#: ArduPilot HAL board types (VER.BT) that name the board on their own.
-BOARD_TYPES = {3: "SITL", 7: "Linux", 10: "ChibiOS", 12: "ESP32"}
 
 
 @dataclass(frozen=True)
@@ -362,7 +355,7 @@ class DataFlashLog:
         fmt = self.formats[name]
         cols = self.messages[name]
         return Topic(
-            name=name, t=_times(cols), fields=cols,
+            name=name, t=record_times(cols), fields=cols,
             units={c: fmt.units.get(c, "") for c in cols},
             scale={c: fmt.scale(c) for c in cols if c in fmt.columns},
             instance=fmt.instance,
@@ -379,7 +372,7 @@ class DataFlashLog:
         for name, why in self.skipped_formats.items():
             out.append(f"{name}: {why}")
         for name, cols in self.messages.items():
-            trouble = clock_trouble(_times(cols)) if "TimeUS" in cols else None
+            trouble = clock_trouble(record_times(cols)) if "TimeUS" in cols else None
             if trouble:
                 out.append(f"{name}: {trouble[0]}: the log's clock is broken there; do not "
                            "model from these records (see hexagcs ident --window)")  # fmt: skip
@@ -394,15 +387,6 @@ class DataFlashLog:
             modes=list(self.modes), armed=list(self.armed), airborne=list(self.airborne),
             notes=self.notes(), t_end=self.t_end,
         )  # fmt: skip
-
-
-def _times(cols: dict[str, np.ndarray]) -> np.ndarray:
-    if "TimeUS" in cols:
-        return cols["TimeUS"].astype(np.float64) * 1e-6
-    if "TimeMS" in cols:
-        return cols["TimeMS"].astype(np.float64) * 1e-3
-    n = len(next(iter(cols.values()))) if cols else 0
-    return np.full(n, np.nan)
 
 
 def _read_bytes(path: Path) -> np.ndarray:
@@ -523,7 +507,7 @@ def read(path: str | os.PathLike, types: Iterable[str] | None = None) -> DataFla
         skipped_formats=skipped,
     )  # fmt: skip
     log.t_start, log.t_end = _time_span(buf, offsets, types_of, formats)
-    _fill_metadata(log)
+    fill_metadata(log)
     return log
 
 
@@ -554,94 +538,6 @@ def _time_span(buf, offsets, types_of, formats: dict[int, Format]) -> tuple[floa
         raw = _bodies(buf, offsets[i], 11).copy().view("<u8").reshape(-1)
         ends.append(raw)
     return float(ends[0].min()) * 1e-6, float(ends[1].max()) * 1e-6
-
-
-_VERSION = re.compile(r"^(Ardu\w+|Rover|Blimp|AntennaTracker|APM:\w+)\s+V?(\d+\.\d+(?:\.\d+)?\S*)")
-_BOARD = re.compile(r"^(\S+) [0-9A-F]{8} [0-9A-F]{8} [0-9A-F]{8}$")
-
-
-def _fill_metadata(log: DataFlashLog) -> None:
-    """Parameters, modes, texts, armed/landed intervals and provenance from the small messages."""
-    m = log.messages
-    if "PARM" in m:
-        t = _times(m["PARM"])
-        seen: dict[str, list[tuple[float, float]]] = {}
-        for tc, name, value in zip(t.tolist(), m["PARM"]["Name"].tolist(),
-                                   m["PARM"]["Value"].tolist(), strict=True):  # fmt: skip
-            seen.setdefault(name, []).append((tc, value))
-            log.params[name] = value
-        log.param_history = {k: v for k, v in seen.items() if len(v) > 1}
-    if "MSG" in m:
-        log.texts = list(zip(_times(m["MSG"]).tolist(), m["MSG"]["Message"].tolist(), strict=True))
-    log.provenance = _provenance(log)
-    if "MODE" in m:
-        log.modes = _modes(m["MODE"], log.provenance.vehicle)
-    log.armed = _armed(log)
-    if "EV" in m:
-        ev = m["EV"]["Id"]
-        sel = np.isin(ev, (EV_LAND_COMPLETE, EV_NOT_LANDED))
-        log.airborne = intervals_from_events(_times(m["EV"])[sel], ev[sel] == EV_NOT_LANDED,
-                                             log.t_start, log.t_end)  # fmt: skip
-
-
-def _armed(log: DataFlashLog) -> list[tuple[float, float]]:
-    m = log.messages
-    if "ARM" in m:
-        return intervals_from_events(_times(m["ARM"]), m["ARM"]["ArmState"] > 0,
-                                     log.t_start, log.t_end)  # fmt: skip
-    if "EV" in m:
-        ev = m["EV"]["Id"]
-        sel = np.isin(ev, (EV_ARMED, EV_DISARMED))
-        return intervals_from_events(_times(m["EV"])[sel], ev[sel] == EV_ARMED,
-                                     log.t_start, log.t_end)  # fmt: skip
-    return []
-
-
-def _provenance(log: DataFlashLog) -> Provenance:
-    vehicle = version = frame = board = ""
-    ver = log.messages.get("VER")
-    texts = [s for _, s in log.texts]
-    if ver is not None and "FWS" in ver and len(ver["FWS"]):
-        texts.insert(0, ver["FWS"][0])
-    for s in texts:
-        hit = _VERSION.match(s)
-        if hit and not vehicle:
-            vehicle, version = hit.group(1), hit.group(2)
-        if s.startswith("Frame: ") and not frame:
-            frame = s[len("Frame: ") :].strip()
-        hit = _BOARD.match(s)
-        if hit and not board:
-            board = hit.group(1)
-    if ver is not None and not board and "BT" in ver and len(ver["BT"]):
-        board = BOARD_TYPES.get(int(ver["BT"][0]), "")
-    if not frame and "FRAME_CLASS" in log.params:
-        frame = f"FRAME_CLASS {log.params['FRAME_CLASS']:g}, FRAME_TYPE {log.params.get('FRAME_TYPE', 0):g}"
-    return Provenance("ArduPilot", vehicle, version, frame, board)
-
-
-def _mode_names(vehicle: str) -> dict[int, str]:
-    from pymavlink import mavutil
-
-    table = {"ArduCopter": mavutil.mode_mapping_acm, "ArduPlane": mavutil.mode_mapping_apm,
-             "Rover": mavutil.mode_mapping_rover, "ArduRover": mavutil.mode_mapping_rover,
-             "ArduSub": mavutil.mode_mapping_sub, "AntennaTracker": mavutil.mode_mapping_tracker}  # fmt: skip
-    return dict(table.get(vehicle, mavutil.mode_mapping_acm))
-
-
-def _modes(cols: dict[str, np.ndarray], vehicle: str) -> list[ModeChange]:
-    names = _mode_names(vehicle)
-    t = _times(cols)
-    if "ModeNum" in cols:
-        nums = cols["ModeNum"].astype(int)
-    else:
-        nums = np.asarray([v if isinstance(v, int | np.integer) else -1 for v in cols["Mode"]])
-    reasons = cols.get("Rsn")
-    out = []
-    for i, (tc, num) in enumerate(zip(t.tolist(), nums.tolist(), strict=True)):
-        mode = cols["Mode"][i] if "Mode" in cols else num
-        name = mode.upper() if isinstance(mode, str) else names.get(int(num), f"MODE{num}")
-        out.append(ModeChange(tc, int(num), name, int(reasons[i]) if reasons is not None else None))
-    return out
 
 
 def load(path: str | os.PathLike, types: Iterable[str] | None = None) -> FlightLog:

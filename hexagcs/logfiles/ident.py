@@ -234,7 +234,9 @@ def default_axes(log: FlightLog) -> list[str]:
     return [a for a in AXES if a in excited]
 
 
-def _types(kind: str, overrides: list[str]) -> list[str]:
+def log_types(kind: str, overrides: list[str]) -> list[str]:
+    """The message types (or topics) to read from a log of ``kind`` for identification:
+    its autopilot's rate-loop signals and those of the ``overrides`` given as signals."""
     profile = log_profile(kind)
     return [*profile.log_types, *(profile.log_type(Signal.parse(t).topic) for t in overrides)]
 
@@ -317,7 +319,7 @@ def run(args: argparse.Namespace, identify_kw: dict, print_text) -> int:
     path = Path(args.data)
     kind = kind_of(path)
     overrides = [s for s in (args.input, args.output) if s]
-    log = load(path, _types(kind, overrides))
+    log = load(path, log_types(kind, overrides))
     window = parse_window(args.window) if args.window else None
     axes = [args.axis] if args.axis else default_axes(log)
     prepared: list[AxisData] = []

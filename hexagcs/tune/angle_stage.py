@@ -570,14 +570,14 @@ async def verify_angles(
     nothing (no record, or the angle never reached 90 % of its target).
     """
     from hexagcs.campaigns.runner import Options, run_campaign
-    from hexagcs.tune.autotune import VerificationError, _flown, step_measured
+    from hexagcs.tune.autotune import VerificationError, require_flown, step_measured
 
     flown_axes = {ax: a for ax, a in stage.items() if a.step_deg > 0 and a.design is not None}
     if not flown_axes:
         return {}
     opts = Options(address=address, vehicle=vehicle, progress=progress)
     camp = await run_campaign(angle_mission(flown_axes, profile), out, opts)
-    _flown(camp, "the angle steps")
+    require_flown(camp, "the angle steps")
     results = {}
     for ax, a in flown_axes.items():
         path = out / "datasets" / f"{ax}_angle_step.npz"

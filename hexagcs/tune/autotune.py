@@ -25,17 +25,13 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hexagcs import jsontext, paramfile, uploads
 from hexagcs.autopilots import Profile, manifest_profile
-from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.hold import changed_since, holding
-from hexagcs.campaigns.mission import Mission, parse_mission
+from hexagcs.campaigns.mission import Mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError, NotVerifiedError, RefusedError, VehicleBusyError
-from hexagcs.tune.advice import advise, design_response, design_vs_flight
-from hexagcs.tune.analysis import step_metrics
+from hexagcs.tune.advice import advise, design_vs_flight
 from hexagcs.tune.angle_stage import angle_stage, stage_params, stage_summary, verify_angles
 from hexagcs.tune.autotune_report import write_report
 from hexagcs.tune.checks import OnboardLoop
@@ -51,21 +47,26 @@ from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as aut
     tune_dataset_axis,
     tune_from_models,
 )
+from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as autotune's)
+    DOUBLET_PULSE_S,
+    STEP_DEG_S,
+    STEP_GAP_SHARE,
+    STEP_REFLIGHTS,
+    STEP_S,
+    VerificationError,
+    doublet_from_dataset,
+    predicted_step,
+    step_from_dataset,
+    step_from_record,
+    step_hidden_by_log_gap,
+    step_measured,
+    step_samples,
+    verification_head,
+    verification_mission,
+)
 from hexagcs.uploads import refuse_partial_upload
 from hexagcs.workers import PRELOAD, cpu_pool
 from sitl.fileio import atomic_write_text
-
-STEP_DEG_S = 20.0  # verification rate step, as the thesis's simulation test (Figure 6.3)
-STEP_S = 1.5
-DOUBLET_PULSE_S = 0.5  # verification rate doublet: +20°/s, −20°/s, half a second each
-#: A rate step's rise and overshoot are read from the log only where it kept its records;
-#: across a hole the dataset is a straight line. A hole in the transient longer than this
-#: share of the rise measured hides the step's shape: the step is flown again.
-STEP_GAP_SHARE = 0.25
-#: Times a step whose transient the log dropped is flown again before it is reported as
-#: it is, with a warning. (ArduCopter's SITL far faster than real time, and SD cards too
-#: slow for what is logged, drop stretches of tens of milliseconds.)
-STEP_REFLIGHTS = 2
 
 
 def _pause(sitl, stop: bool) -> None:
@@ -101,7 +102,7 @@ def _stage(on_stage, stage: str, detail: str = "") -> None:
         on_stage(stage, detail)
 
 
-def _flown(camp: Any, what: str) -> None:
+def require_flown(camp: Any, what: str) -> None:
     """Raise when the campaign ``camp`` was interrupted (a user's stop, a log left on the
     vehicle): the runner lands the vehicle and returns, and nothing measured may follow
     from a flight that did not happen."""
@@ -113,200 +114,6 @@ def _flown(camp: Any, what: str) -> None:
         )
 
 
-def verification_head(name: str, path: str, profile: Profile, altitude: float) -> list[str]:
-    """The ``[mission]`` lines every verification flight shares (TOML lines)."""
-    return [
-        "[mission]",
-        f'name = "{name}"',
-        f'path = "{path}"',
-        f"rate_hz = {profile.verify_rate_hz:g}",
-        "angle_limit_deg = 25",
-        "abort_angle_deg = 60",
-        f"altitude_m = {altitude}",
-        "settle_s = 2",
-        "gap_s = 1.5",
-        "seed = 7",
-        "max_drift_m = 80",
-    ]
-
-
-def verification_mission(
-    axes: list[str],
-    profile: Profile,
-    altitude: float = 5.0,
-    doublets: bool = True,
-) -> Mission:
-    """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
-    autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
-    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
-    parts = verification_head("verify", profile.verify_path, profile, altitude)
-    parts += ["[mission.params]", *(f"{k} = {v:g}" for k, v in profile.verify_params.items())]
-    for ax in axes:
-        parts += [
-            "[[manoeuvre]]",
-            f'name = "{ax}_step_up"',
-            f'axis = "{ax}"',
-            'input = "rate"',
-            'signal = "step"',
-            f"amplitude = {STEP_DEG_S}",
-            f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
-            'use = "validation"',
-        ]
-        if not doublets:
-            continue
-        parts += [
-            "[[manoeuvre]]",
-            f'name = "{ax}_doublet"',
-            f'axis = "{ax}"',
-            'input = "rate"',
-            'signal = "doublet"',
-            f"amplitude = {STEP_DEG_S}",
-            f"pulse_s = {DOUBLET_PULSE_S}",
-            'use = "validation"',
-        ]
-    return parse_mission("\n".join(parts) + "\n", Path("verify.toml"))
-
-
-def step_from_dataset(
-    path: Path,
-    closed_loop: dict[str, list[float]] | None = None,
-    amplitude: float | None = None,
-) -> dict[str, float]:
-    """Rise time, overshoot and settling of a rate step from its dataset.
-
-    As MATLAB's ``stepinfo`` with ``yinit``, the step is measured from the rate the vehicle
-    had when its target started to move to the target's median over the step: a vehicle
-    still turning at a few degrees a second when the stick moved would otherwise seem to
-    rise slower (turning with the step) or faster (against it). ``peak_s`` is the time of
-    the peak from the target's start.
-
-    ``log_gap_s`` is the longest stretch without log records from just before the step
-    to its peak (after the 90 % crossing): the part that rise and overshoot are read from.
-    It is infinite when the record starts inside the step with the rate already past 10 %
-    of it: the log dropped its start (a window snapped to the logged excitation then begins
-    after the hole).
-    """
-    z = np.load(path)
-    recorded = z["recorded"] if "recorded" in z.files else None
-    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop, amplitude)
-
-
-def step_samples(ref: np.ndarray, amplitude: float | None = None) -> np.ndarray:
-    """Indices of the step in a record of its target ``ref``: where |ref| is above half of
-    its largest value, or, given the step's ``amplitude`` (rad/s, signed), the first run of
-    samples where the target is beyond half of it in its direction. What the vehicle does
-    after the step then stays out: ArduCopter's hover mode levels the tilt a held ACRO step
-    leaves with a rate target of the other sign and several times the step (−70°/s after a
-    20°/s pitch step), which a record that runs on past the step holds."""
-    ref = np.asarray(ref, dtype=float)
-    if amplitude is None or amplitude == 0.0:
-        return np.flatnonzero(np.abs(ref) > 0.5 * np.max(np.abs(ref)))
-    above = np.sign(amplitude) * ref > 0.5 * abs(amplitude)
-    if not np.any(above):
-        return np.zeros(0, dtype=int)
-    first = int(np.argmax(above))
-    after = np.flatnonzero(~above[first:])
-    end = first + int(after[0]) if after.size else ref.size
-    return np.arange(first, end)
-
-
-def step_from_record(
-    t: np.ndarray,
-    y: np.ndarray,
-    ref: np.ndarray,
-    recorded: np.ndarray | None = None,
-    closed_loop: dict[str, list[float]] | None = None,
-    amplitude: float | None = None,
-) -> dict[str, float]:
-    """:func:`step_from_dataset` on arrays: the time ``t`` (s, uniform), the rate ``y`` and
-    the rate loop's target ``ref`` (rad/s), ``recorded`` 1 where the log had its records
-    (default everywhere), ``amplitude`` the step commanded (rad/s; the step is then the
-    samples :func:`step_samples` finds for it). The verification's flown step and the step
-    the tuner predicts for it (:func:`predicted_step`) are measured by this one function."""
-    on = step_samples(ref, amplitude)
-    if on.size < 5:
-        return {}
-    half, b = on[0], on[-1]
-    final = float(np.median(ref[half : b + 1]))
-    # where the target leaves its value before the step (the start of the record when the
-    # record starts inside the step)
-    moved = np.flatnonzero(np.abs(ref[: half + 1] - ref[0]) > 0.05 * abs(final - ref[0]))
-    a = max(int(moved[0]) - 1, 0) if moved.size else 0
-    y0 = float(y[a])
-    size = final - y0
-    if size == 0.0:
-        return {}
-    tt = t[a : b + 1] - t[a]
-    yy = (y[a : b + 1] - y0) / size  # 0 at the start, 1 at the target
-    out = step_summary(step_metrics(tt, yy, 1.0))
-    recorded = np.ones(len(t)) if recorded is None else recorded
-    crossed = np.flatnonzero(yy >= 0.9)
-    peak = int(np.argmax(yy))
-    out["peak_s"] = float(tt[peak])
-    end = a + max(peak, int(crossed[0]) if crossed.size else len(yy) - 1)
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
-    if not moved.size and abs(y[0]) >= 0.1 * abs(final):
-        out["log_gap_s"] = math.inf
-    if closed_loop:
-        # Like with like: the design flown on the target the vehicle's rate loop was
-        # given (ArduCopter shapes the stick's step and adds its angle loop's correction),
-        # measured the same way as the flight.
-        pred = design_response(closed_loop, t, ref, start=y0)
-        p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
-        out["designed_on_target_rise_s"] = p["rise_s"]
-        out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
-    return out
-
-
-def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> dict[str, float]:
-    """The verification's rate step on ``tu``'s axis as the tuner predicts it: the gains'
-    discrete controller (``tu.controller``) against the identified model, driven as the
-    vehicle's verification drives its rate loop (the profile's
-    :meth:`~hexagcs.autopilots.base.LoopModel.verification_step`; ``params``: the vehicle's
-    parameters with the new ones), measured by :func:`step_from_record` as the flight is.
-    Empty without a controller or a model."""
-    from hexagcs.continuous import as_continuous
-
-    model = profile.loop_model()
-    if tu.controller is None or not tu.plant or model is None:
-        return {}
-    rec = model.verification_step(
-        as_continuous(tu.plant),
-        tu.controller,
-        params,
-        tu.axis,
-        math.radians(STEP_DEG_S),
-        profile.verify_step_s.get(tu.axis, STEP_S),
-    )
-    out = step_from_record(rec["t"], rec["y"], rec["ref"], amplitude=math.radians(STEP_DEG_S))
-    out.pop("log_gap_s", None)
-    return out
-
-
-class VerificationError(NotVerifiedError):
-    """The verification flights measured nothing for an axis: its gains are not verified."""
-
-
-def step_measured(step: dict[str, float]) -> bool:
-    """True when a verification step gave a rise and an overshoot (finite numbers): a step
-    with no dataset, or one whose logged rate never crossed 90 % of its target, measured
-    nothing, and has not verified the gains."""
-    return all(
-        isinstance(step.get(k), float | int) and math.isfinite(step[k])
-        for k in ("rise_s", "overshoot_pct")
-    )
-
-
-def step_hidden_by_log_gap(step: dict[str, float]) -> bool:
-    """True when the log dropped more of a measured step's transient than
-    :data:`STEP_GAP_SHARE` of its time scale (its rise, or for a step that never reached
-    90 % the time to its peak): its rise and overshoot are not what was flown."""
-    gap = step.get("log_gap_s", 0.0)
-    scale = min(step.get("rise_s", math.inf), step.get("peak_s", math.inf))
-    return gap == math.inf or (gap > 0.0 and not gap <= STEP_GAP_SHARE * scale)
-
-
 def _gap_warning(axis: str, step: dict[str, float], flights: int) -> str:
     gap = step["log_gap_s"]
     what = f"{gap * 1000:.0f} ms of records in" if math.isfinite(gap) else "the start of"
@@ -315,32 +122,6 @@ def _gap_warning(axis: str, step: dict[str, float], flights: int) -> str:
         "its rise and overshoot are not what was flown (on a SITL run it slower; on a "
         "vehicle log fewer messages or raise LOG_FILE_BUFSIZE)"
     )
-
-
-def doublet_from_dataset(
-    path: Path, closed_loop: dict[str, list[float]] | None = None
-) -> dict[str, float]:
-    """How a flown rate doublet followed its reference, and how well the design foretold it.
-
-    ``peak_ratio`` is the largest measured rate over the doublet's amplitude (the reversal
-    is a step of twice the amplitude: an overshooting loop peaks above 1). With the designed
-    closed loop Gc(s) of (6.3) (``{"num", "den"}``), ``design_fit_pct`` is the fit (MATLAB's
-    compare formula) of its response to the same reference, held between samples, to the
-    measured rate: near 100 the loop flies as designed, far below it the model or the design
-    is wrong. (The fit of the rate to the reference itself says little: a well-tuned loop
-    lags a half-second pulse enough to score below zero.)
-    """
-    from hexagcs.ident.validate import fit_percent
-
-    z = np.load(path)
-    t, y, ref = z["t"], z["y"], z["ref"]
-    amp = float(np.max(np.abs(ref)))
-    if t.size < 10 or amp == 0.0:
-        return {}
-    out = {"peak_ratio": float(np.max(np.abs(y)) / amp)}
-    if closed_loop:
-        out["design_fit_pct"] = fit_percent(y, design_response(closed_loop, t, ref))
-    return out
 
 
 async def _upload(
@@ -537,7 +318,7 @@ async def verify(
     mission = verification_mission(axes, profile)
     opts = Options(address=address, vehicle=vehicle, progress=progress)
     camp = await run_campaign(mission, out, opts)
-    _flown(camp, "verification flight")
+    require_flown(camp, "verification flight")
     flight_s = float(camp.sim_s)
     results = {}
     for ax in axes:
@@ -570,7 +351,7 @@ async def verify(
         where = out / f"step-again-{n}"
         steps = verification_mission(again, profile, doublets=False)
         again_camp = await run_campaign(steps, where, opts)
-        _flown(again_camp, "verification flight")
+        require_flown(again_camp, "verification flight")
         flight_s += float(again_camp.sim_s)
         for ax in again:
             path = where / "datasets" / f"{ax}_step_up.npz"
@@ -715,7 +496,7 @@ async def autotune(
                 vehicle=vehicle,
             ),
         )
-        _flown(camp, "campaign")
+        require_flown(camp, "campaign")
         timings["campaign_s"] = time.monotonic() - t0
         params = camp.manifest.get("parameters", {})
         profile = manifest_profile(camp.manifest)

@@ -77,7 +77,7 @@ def run_from_log(args: argparse.Namespace) -> int:
     from hexagcs.ident.modelfile import save_model, to_summary_dict
     from hexagcs.logfiles import kind_of, load
     from hexagcs.logfiles.flightlog import LogError
-    from hexagcs.logfiles.ident import _types, default_axes
+    from hexagcs.logfiles.ident import default_axes, log_types
     from hexagcs.logfiles.windows import parse_window
     from hexagcs.tune.cli import text, tune_plant, write_outputs
 
@@ -91,7 +91,7 @@ def run_from_log(args: argparse.Namespace) -> int:
             f"not of --autopilot {args.autopilot}"
         )
     args.autopilot = model.cli_name
-    log = load(path, _types(kind, []))
+    log = load(path, log_types(kind, []))
     window = parse_window(args.window) if args.window else None
     axes = [axis_name(args.axis)] if args.axis else default_axes(log)
     if args.kp is not None and len(axes) > 1:
