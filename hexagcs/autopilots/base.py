@@ -143,6 +143,14 @@ class LoopModel(ABC):
         """The controller settings a design may fly, the vehicle's own first."""
         return [dict(settings)]
 
+    def setting_changes(
+        self, settings: Mapping[str, float], params: Mapping[str, float], axis: str
+    ) -> list[str]:
+        """One line per filter setting of the vehicle (``settings``, as
+        :meth:`settings_choices` takes them) that the design's parameters ``params`` change,
+        with why (none: the design keeps them all)."""
+        return []
+
     def target_shaping(self, axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
         """Parameters that shape its rate targets for ``plant``, and notes on the choice
         (none: the rate loop takes the target as it comes)."""

@@ -42,6 +42,9 @@ class FilterModel(ABC):
     error_filter: ClassVar[bool] = False
     dterm_at_gyro_rate: ClassVar[bool] = False
     learned_hover_param: ClassVar[str] = ""
+    #: Whether each axis's D term has a low-pass parameter of its own (ArduPilot's
+    #: ``ATC_RAT_*_FLTD``) that the joint filter and gain design chooses per axis.
+    dterm_filter: ClassVar[bool] = True
 
     @abstractmethod
     def read_gyro(self, path: Any) -> Any:

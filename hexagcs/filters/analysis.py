@@ -47,7 +47,7 @@ def filter_batch(fset: FilterSet, b: GyroBatch, throttle: np.ndarray) -> GyroBat
     """One batch through the gyro-rate filters of ``fset`` (run at the batch's rate)."""
     fs = b.fs
     out = np.empty_like(b.xyz)
-    lpf = [digital.lowpass2p(fset.gyro_lpf_hz, fs)]
+    lpf = [replace(fset, gyro_rate_hz=fs).gyro_lpf_section()]
     static = [digital.notch_px4(c, bw, fs) for c, bw in fset.static_notches]
     for ax in range(3):
         y, _ = digital.apply(lpf + static, b.xyz[:, ax])

@@ -82,6 +82,16 @@ def lowpass1(cutoff_hz: float, fs: float) -> Section:
     return np.array([alpha, 0.0, 0.0]), np.array([1.0, alpha - 1.0, 0.0])
 
 
+def lowpass1_exact(cutoff_hz: float, fs: float) -> Section:
+    """First-order low-pass by the exact discretisation of ``1/(1 + s/(2 pi fc))``:
+    ``y += (x - y) alpha`` with ``alpha = 1 - exp(-2 pi fc / fs)`` (hexa-sitl's gyro filter
+    with ``INS_GYRO_FLT_ORD 1``); a cutoff of 0 or less passes the signal through."""
+    if cutoff_hz <= 0.0 or fs <= 0.0:
+        return PASS
+    alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz / fs)
+    return np.array([alpha, 0.0, 0.0]), np.array([1.0, alpha - 1.0, 0.0])
+
+
 def notch_a_q(centre_hz: float, bandwidth_hz: float, attenuation_db: float) -> tuple[float, float]:
     """ArduPilot's ``A`` (square root of the gain at the centre) and quality factor ``Q``.
 

@@ -102,6 +102,7 @@ class FilterSet:
     dterm_lpf_hz: float = 0.0
     axis: str = "roll"
     notes: tuple[str, ...] = field(default=(), compare=False)
+    gyro_lpf_order: int = 2  # 1: a first-order gyro low-pass (hexa-sitl's INS_GYRO_FLT_ORD 1)
 
     @property
     def autopilot(self) -> str:
@@ -112,10 +113,16 @@ class FilterSet:
         """The same filters run at another gyro rate (the rate the log shows)."""
         return replace(self, gyro_rate_hz=float(gyro_rate_hz))
 
+    def gyro_lpf_section(self) -> digital.Section:
+        """The gyro low-pass as it runs at the gyro rate (second order, or first)."""
+        if self.gyro_lpf_order == 1:
+            return digital.lowpass1_exact(self.gyro_lpf_hz, self.gyro_rate_hz)
+        return digital.lowpass2p(self.gyro_lpf_hz, self.gyro_rate_hz)
+
     def gyro_sections(self, throttle: float) -> list[digital.Section]:
         """Biquads at the gyro rate acting on the measured rate (all paths)."""
         fs = self.gyro_rate_hz
-        out = [digital.lowpass2p(self.gyro_lpf_hz, fs)]
+        out = [self.gyro_lpf_section()]
         for n in self.notches:
             out += n.sections(fs, throttle)
         out += [digital.notch_px4(c, bw, fs) for c, bw in self.static_notches]
@@ -162,7 +169,7 @@ def phase_lags(fset: FilterSet, crossover_hz: float, throttle: float,
     """
     f = np.array([crossover_hz], dtype=float)
     fs, fl = fset.gyro_rate_hz, fset.loop_rate_hz
-    lag = {"gyro low-pass": -digital.phase_deg([digital.lowpass2p(fset.gyro_lpf_hz, fs)], f, fs)[0]}
+    lag = {"gyro low-pass": -digital.phase_deg([fset.gyro_lpf_section()], f, fs)[0]}
     notch = fset.gyro_sections(throttle)[1:]
     lag["notch"] = -digital.phase_deg(notch, f, fs)[0] if notch else 0.0
     if fset.model.error_filter:

@@ -89,12 +89,14 @@ class GyroLog:
         return float(np.mean(hz[sel])) if sel.any() else float("nan")
 
 
-def read(path: str | os.PathLike) -> GyroLog:
-    """The gyro batches of a DataFlash or ULog file, read by its autopilot's filter model,
-    with the warnings on their rate (LogError if the file is neither)."""
+def read(path: str | os.PathLike, model: FilterModel | None = None) -> GyroLog:
+    """The gyro batches of a DataFlash or ULog file, read by its autopilot's filter model
+    (``model``; default the one of the log's kind), with the warnings on their rate
+    (LogError if the file is neither)."""
     from hexagcs.autopilots import log_profile
 
-    model = log_profile(kind_of(path)).filter_model()
+    if model is None:
+        model = log_profile(kind_of(path)).filter_model()
     out = model.read_gyro(Path(path))
     out.model = model
     rate_warnings(out)

@@ -63,10 +63,18 @@ def _peaks_json(peaks) -> list[dict]:
 
 
 def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "roll",
-            n_bins: int = 6) -> tuple[dict, dict]:  # fmt: skip
+            n_bins: int = 6, model=None) -> tuple[dict, dict]:  # fmt: skip
     """Analyse one log; returns ``(report, work)``: the JSON-ready report and the objects
-    the figures are drawn from. LogError when the log has no gyro data to analyse."""
-    g = logdata.require(logdata.read(path))
+    the figures (and the joint design, :mod:`hexagcs.filters.joint`) are drawn from.
+    ``model``: the vehicle's filter model where it is known (default the one of the log's
+    kind). LogError when the log has no gyro data to analyse."""
+    return analyse_gyro(logdata.require(logdata.read(path, model)), crossover_hz, axis, n_bins)
+
+
+def analyse_gyro(g: logdata.GyroLog, crossover_hz: float = 10.0, axis: str = "roll",
+                 n_bins: int = 6) -> tuple[dict, dict]:  # fmt: skip
+    """:func:`analyse` of gyro batches already read (``g``, with its filter model)."""
+    path = g.path
     model = g.model
     fs = float(np.median([b.fs for b in g.batches]))
     current = model.from_params(g.params, filter_rate(g, fs), axis)
@@ -129,7 +137,8 @@ def analyse(path: str | os.PathLike, crossover_hz: float = 10.0, axis: str = "ro
     }  # fmt: skip
     work = {"g": g, "current": current, "recommended": rec["filters"], "hover_spec": hover_spec,
             "hover_peaks": hover_peaks, "hover_batches": hover_sel, "study": study, "base": base,
-            "throttles": thr, "hover": hover}  # fmt: skip
+            "throttles": thr, "hover": hover, "pre": pre, "floor_db": floor,
+            "measured_pre": measured_pre, "design_notch": at_rate}  # fmt: skip
     report["prediction"] = _prediction(g, current, rec["filters"], hover_sel, hover, work)
     return report, work
 

@@ -414,4 +414,8 @@ def tune_axis(
     out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, checked)
     if bound_warning:
         out.warnings.append(bound_warning)
+    # a filter setting the design changes is said, with why
+    out.notes += loop_model(autopilot or loop.autopilot).setting_changes(
+        dict(settings or {}), out.params, axis
+    )
     return out

@@ -444,8 +444,33 @@ class ArduCopterLoop(LoopModel):
         self, settings: Mapping[str, float], rate_hz: float, axis: str
     ) -> list[dict[str, float]]:
         settings = dict(settings)
+        if settings.pop("fltd_fixed", 0.0):
+            # the joint filter and gain design chose FLTD with the gyro's noise in view
+            return [settings]
         choices = derivative_filter_choices(settings.get("fltd_hz"), rate_hz, axis)
         return [{**settings, "fltd_hz": f} for f in choices]
+
+    def setting_changes(
+        self, settings: Mapping[str, float], params: Mapping[str, float], axis: str
+    ) -> list[str]:
+        name = f"ATC_RAT_{axis_code(axis)}_FLTD"
+        own, new = settings.get("fltd_hz"), params.get(name)
+        if own is None or new is None or math.isclose(own, new, abs_tol=1e-6):
+            return []
+        if settings.get("fltd_fixed"):
+            why = "chosen with the filters against the gyro's noise (hexagcs autotune --filters)"
+        elif new > own:
+            why = (
+                "the fastest pole pair that kept the phase margin as flown needs the D term's "
+                "lag lower; the gyro's noise on D was not looked at (autotune --filters does)"
+            )
+        else:
+            why = (
+                f"ArduCopter's default for the axis: the design's choices are "
+                f"{', '.join(f'{f:g}' for f in derivative_filter_choices(None, 1e9, axis))} Hz, "
+                "never the vehicle's own value"
+            )
+        return [f"{name} {own:g} → {new:g} Hz: {why}"]
 
     def target_shaping(self, axis: str, plant: Plant) -> tuple[dict[str, float], list[str]]:
         return accel_limit_params(axis, plant)

@@ -8,6 +8,7 @@ doublet, step, multisine) with noise, amplitudes of controller outputs in percen
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from hexagcs.autopilots.base import (
     AXIS_CODES,
@@ -19,6 +20,9 @@ from hexagcs.autopilots.base import (
 )
 from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS, SID_AXES, SID_SIGNALS
 from hexagcs.link.mav import M
+
+if TYPE_CHECKING:
+    from hexagcs.autopilots.filtermodel import FilterModel
 
 
 class HexaSitl(Profile):
@@ -106,6 +110,11 @@ class HexaSitl(Profile):
         from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop
 
         return HexaSitlLoop()
+
+    def filter_model(self) -> FilterModel:
+        from hexagcs.autopilots.hexa_sitl.filters import HexaSitlFilters
+
+        return HexaSitlFilters()
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         x = AXIS_CODES[axis]

@@ -1,0 +1,588 @@
+"""Gyro filters and rate gains designed together, from one flight's gyro and its models.
+
+The identified plant of each axis goes from the rate controller's output to the rate the
+controller measures: the gyro after the vehicle's current filters. Other gyro filters make
+another plant, G·F_new/F_old, whose extra phase lag at the crossover is phase margin lost.
+:func:`design` therefore
+
+1. takes the harmonic notch of :func:`hexagcs.filters.analysis.recommend` (every chosen
+   harmonic :data:`~hexagcs.filters.analysis.HARMONIC_TARGET_DB` down at every throttle
+   flown, with the least lag at the crossover) and candidate gyro low-passes that take
+   every peak no notch covers :data:`~hexagcs.filters.analysis.RESONANCE_TARGET_DB` down;
+2. screens each candidate (a gyro low-pass for all axes, a D-term low-pass per axis where
+   the autopilot has one) with the gains designed on the current filters: the exact phase
+   margin as flown with the filter change in the loop (:func:`margins_with`), and the
+   D-term noise the pre-filter gyro would give (:func:`dterm_noise`);
+3. keeps the quietest candidate whose margin loss stays within :data:`PM_BUDGET_DEG` on every
+   axis (failing that, the one losing least), and designs the gains again on the plant
+   with the chosen filters' lag (:func:`redesign`: the change of lag at the crossover as a
+   change of the plant's delay, so that the pole placement, the margins and the flown step
+   all see it), reporting the exact margins of the result with the filters in the loop.
+
+Everything here is pure: gyro batches, models and parameters in; filters, gains, margins
+and each peak's attenuation out (:class:`JointDesign`). See docs/filters.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hexagcs.filters import analysis, digital
+from hexagcs.filters.filterset import FilterSet, phase_lag_deg
+from hexagcs.filters.logdata import GyroBatch
+
+#: Phase margin (degrees) a filter change may cost the current design at its crossover on
+#: any axis; the gains are then designed again for what it costs.
+PM_BUDGET_DEG = 5.0
+#: Gyro low-pass cutoffs tried (Hz), within what the analysis allows.
+LPF_STEP_HZ = 10.0
+#: At most this many gyro low-pass candidates are screened.
+MAX_LPF = 4
+#: The first share of each batch is left out of the D-term noise (the filters' start).
+SETTLE_SHARE = 0.25
+#: The D-term noise is the D term's RMS above this frequency (Hz; at most a quarter of the
+#: loop rate): below it is the vehicle's own motion, which the D term is there to damp.
+NOISE_FROM_HZ = 20.0
+AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class NoiseStudy:
+    """What one flight's gyro says, as :func:`hexagcs.filters.report.analyse` found it.
+
+    Attributes
+    ----------
+    study : ThrottleStudy
+        Spectra, peaks and motor harmonics per throttle bin.
+    current : FilterSet
+        The vehicle's filters (of one axis; the gyro filters are every axis's).
+    pre : list of dict
+        Per bin and peak: frequency, kind, pre-filter level (:func:`analysis.pre_levels`).
+    floor_db, hover : float
+        The hover spectrum's floor and the hover throttle.
+    measured_pre : bool
+        The log had pre-filter gyro (else levels are estimates).
+    design_notch : bool
+        The gyro was logged at the filters' rate, so a notch may be designed from it.
+    hover_batches : list of GyroBatch
+        The hover's batches (pre-filter where the log has them).
+    throttles : list of ndarray
+        The logged throttle at each sample of each hover batch.
+    """
+
+    study: Any
+    current: FilterSet
+    pre: list[dict]
+    floor_db: float
+    hover: float
+    measured_pre: bool
+    design_notch: bool
+    hover_batches: list[GyroBatch] = field(repr=False)
+    throttles: list[np.ndarray] = field(repr=False)
+
+    @classmethod
+    def from_analysis(cls, work: Mapping[str, Any]) -> NoiseStudy:
+        """From the ``work`` of :func:`hexagcs.filters.report.analyse`."""
+        g = work["g"]
+        batches = list(work["hover_batches"])
+        return cls(
+            study=work["study"], current=work["current"], pre=list(work["pre"]),
+            floor_db=float(work["floor_db"]), hover=float(work["hover"]),
+            measured_pre=bool(work["measured_pre"]), design_notch=bool(work["design_notch"]),
+            hover_batches=batches, throttles=[analysis.batch_throttle(g, b) for b in batches],
+        )  # fmt: skip
+
+
+@dataclass
+class AxisInput:
+    """One axis as designed on the current filters.
+
+    ``model``: the identified model (``hexagcs.ident.model.Model``) the gains were designed
+    on; ``tune``: that design (:class:`hexagcs.tune.design.AxisTune`, with its controller);
+    ``how``: what :func:`hexagcs.tune.pipeline.tune_from_models` took besides (autopilot,
+    settings, overshoot_max).
+    """
+
+    model: Any
+    tune: Any
+    how: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class JointDesign:
+    """The filters and gains designed together (see the module docstring).
+
+    Attributes
+    ----------
+    filters : FilterSet
+        The gyro filters (notch, low-pass) chosen, with the first axis's D-term low-pass.
+    params : dict
+        Every filter parameter to set, all axes.
+    changes : list of dict
+        Each filter parameter that changes: ``name``, ``old``, ``new``, ``reason``.
+    axes : dict
+        Per axis: ``tune`` (the AxisTune redesigned), ``dterm_lpf_hz``, ``margins`` (exact,
+        with the filters in the loop: ``pm_deg``, ``gm_db``, ``crossover_hz``,
+        ``pm_before_redesign_deg``), ``filter_lag_deg`` (feedback and D paths at the
+        crossover), ``delay_change_s``, ``dterm_noise`` (current and chosen, predicted),
+        ``lines``.
+    peaks : list of dict
+        Each peak: frequency, throttle, kind, pre-filter level, its attenuation by the current
+        and the chosen gyro filters and on the D path, and whether it meets its target.
+    candidates : list of dict
+        Every candidate screened, with its margins, D-term noise and verdict.
+    lines : list of str
+        The report, one line per filter and axis.
+    """
+
+    filters: FilterSet
+    params: dict[str, float]
+    changes: list[dict[str, Any]]
+    axes: dict[str, dict[str, Any]]
+    peaks: list[dict[str, Any]]
+    candidates: list[dict[str, Any]]
+    lines: list[str]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON summary (gains per axis as their AxisTune summary)."""
+        axes = {}
+        for ax, a in self.axes.items():
+            axes[ax] = {k: v for k, v in a.items() if k != "tune"}
+            axes[ax]["gains"] = dict(a["tune"].params) if a.get("tune") is not None else {}
+        return {"params": self.params, "changes": self.changes, "axes": axes,
+                "peaks": self.peaks, "candidates": self.candidates, "lines": self.lines}  # fmt: skip
+
+
+# -- the filters in the loop ---------------------------------------------------------------
+
+
+def gyro_change(old: FilterSet, new: FilterSet, omega: np.ndarray, throttle: float) -> np.ndarray:
+    """F_new/F_old at ``omega`` (rad/s): the gyro-rate filters' change the identified plant
+    (measured through the old ones) sees."""
+    f = np.asarray(omega, dtype=float) / (2 * math.pi)
+    h_old = digital.response(old.gyro_sections(throttle), f, old.gyro_rate_hz)
+    h_new = digital.response(new.gyro_sections(throttle), f, new.gyro_rate_hz)
+    return h_new / h_old
+
+
+def delay_change(old: FilterSet, new: FilterSet, omega: float, throttle: float) -> float:
+    """The change of lag at ``omega`` (rad/s) as a change of delay (s): what the plant's
+    delay grows by (shrinks, negative) with the new filters around the crossover."""
+    ratio = gyro_change(old, new, np.array([omega]), throttle)[0]
+    return float(-np.angle(ratio) / omega)
+
+
+def margins_with(tune: Any, plant: Any, ratio_of, controller: Any = None) -> dict[str, float]:
+    """Exact margins of ``tune``'s loop as flown on ``plant`` with the filter change
+    ``ratio_of(omega)`` in the loop (``controller``: another one than the tune's, e.g. with
+    another D-term low-pass). Crossover in Hz."""
+    from hexagcs.tune.controllers.base import flown_loop_response
+    from hexagcs.tune.margins import frequency_grid, margins_from_response
+
+    ctl = controller or tune.controller
+    om, resp = flown_loop_response(plant, ctl, frequency_grid(tune.design))
+    m = margins_from_response(resp * ratio_of(om), om)
+    return {"pm_deg": m.pm_deg, "gm_db": m.gm_db, "crossover_hz": m.w_gain_cross / (2 * math.pi)}
+
+
+def _with_fltd(tune: Any, axis: str, fltd_hz: float | None) -> Any:
+    """The tune's controller with another D-term low-pass (None: its own)."""
+    from hexagcs.autopilots.loops import loop_model
+
+    ctl = tune.controller
+    if fltd_hz is None or ctl is None:
+        return ctl
+    settings = dict(tune.source.how.get("settings") or {}) if tune.source else {}
+    settings["fltd_hz"] = fltd_hz
+    return loop_model(ctl.autopilot).controller(
+        tune.kp, tune.ki, tune.kd, axis, rate_hz=ctl.rate_hz, out_max=ctl.out_max, **settings
+    )
+
+
+# -- the D-term noise ----------------------------------------------------------------------
+
+
+def filtered_hover(noise: NoiseStudy, fset: FilterSet) -> list[np.ndarray]:
+    """The hover batches through ``fset``'s gyro filters (n x 3 each)."""
+    return [
+        analysis.filter_batch(fset, b, thr).xyz
+        for b, thr in zip(noise.hover_batches, noise.throttles, strict=True)
+    ]
+
+
+def dterm_noise(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd: float,
+                axis: str) -> float | None:  # fmt: skip
+    """RMS of the rate PID's D term in hover (the output's unit: ArduPilot's PIDR.D) from
+    gyro batches already through the gyro filters: read at the loop rate (the loop takes
+    the latest sample), the D path's filters (error filter, D-term low-pass), the
+    derivative over a loop period, times KD. None without batches."""
+    if not filtered:
+        return None
+    col = AXES.index(axis)
+    fl = fset.loop_rate_hz
+    step = max(1, int(round(fs / fl)))
+    out = []
+    for xyz in filtered:
+        y = xyz[:, col]
+        if fset.model.dterm_at_gyro_rate:
+            y, _ = digital.apply(fset.dterm_gyro_sections(), y)
+        y = y[::step]
+        e, _ = digital.apply(fset.loop_sections("d"), -y)
+        out.append(kd * np.diff(e) * fl)
+    return dterm_rms(out, fl)
+
+
+def dterm_rms(series: Sequence[np.ndarray], rate_hz: float) -> float | None:
+    """The D-term noise of D-term series sampled at the loop rate (predicted, or logged as
+    PIDR/PIDP/PIDY.D): RMS above :data:`NOISE_FROM_HZ` (a second-order Butterworth
+    high-pass; a quarter of the loop rate where that is lower), each series' first
+    :data:`SETTLE_SHARE` left out. None without samples."""
+    from scipy import signal
+
+    fc = min(NOISE_FROM_HZ, 0.25 * rate_hz)
+    sos = signal.butter(2, fc, "highpass", fs=rate_hz, output="sos")
+    kept = []
+    for d in series:
+        d = np.asarray(d, dtype=float)
+        if d.size < 16:
+            continue
+        h = signal.sosfilt(sos, d - d[0])
+        kept.append(h[int(SETTLE_SHARE * h.size) :])
+    if not kept:
+        return None
+    both = np.concatenate(kept)
+    return float(np.sqrt(np.mean(both**2))) if both.size else None
+
+
+# -- peaks ---------------------------------------------------------------------------------
+
+
+def peak_rows(noise: NoiseStudy, fset: FilterSet) -> list[dict[str, Any]]:
+    """Each peak's attenuation by the current and by ``fset``'s filters (dB, positive: down),
+    on the gyro (what P and I see) and on the D path, and whether it meets its target."""
+    rows = []
+    for r in noise.pre:
+        b = analysis._bin_of(noise.study, r["throttle"])
+        thr = b.throttles or (b.throttle,)
+        d_gain = [abs(fset.response(np.array([r["f_hz"]]), t, "d")[0]) ** 2 for t in thr]
+        d_db = float(10 * np.log10(max(np.mean(d_gain), 1e-30)))
+        att = -analysis.bin_gain_db(fset, r["f_hz"], b)
+        harmonic = r["kind"].startswith("motor harmonic")
+        target = (analysis.HARMONIC_TARGET_DB if harmonic
+                  else analysis.RESONANCE_TARGET_DB if r["kind"] == "fixed resonance" else None)  # fmt: skip
+        rows.append({
+            "f_hz": r["f_hz"], "throttle": r["throttle"], "kind": r["kind"],
+            "pre_db": r["pre_db"], "pre_is_estimate": r["pre_is_estimate"],
+            "current_attenuation_db": -r["current_gain_db"], "attenuation_db": att,
+            "d_path_attenuation_db": -d_db, "post_db": r["pre_db"] - att,
+            "target_db": target, "met": None if target is None else bool(att >= target),
+        })  # fmt: skip
+    return rows
+
+
+def _attenuation_ok(rows: Sequence[dict]) -> bool:
+    return all(r["met"] is not False for r in rows)
+
+
+def _worst_shortfall(rows: Sequence[dict]) -> float:
+    gaps = [r["target_db"] - r["attenuation_db"] for r in rows if r["target_db"] is not None]
+    return max(gaps, default=0.0)
+
+
+# -- candidates ----------------------------------------------------------------------------
+
+
+def lpf_candidates(noise: NoiseStudy, notched: FilterSet, recommended_hz: float) -> list[float]:
+    """Gyro low-pass cutoffs to screen: the analysis's recommendation, the current one, and
+    :data:`LPF_STEP_HZ` steps below the recommendation down to 20 Hz... each taking the
+    peaks to their targets with the notch (all kept when none does)."""
+    cur = noise.current
+    hi = recommended_hz
+    grid = {round(recommended_hz, 1), round(cur.gyro_lpf_hz, 1)}
+    f = recommended_hz - LPF_STEP_HZ
+    while f >= 15.0 and len(grid) < 2 * MAX_LPF:
+        grid.add(round(f, 1))
+        f -= LPF_STEP_HZ
+    cands = sorted((c for c in grid if 0 < c <= max(hi, cur.gyro_lpf_hz)), reverse=True)
+    ok = [c for c in cands if _attenuation_ok(peak_rows(noise, replace(notched, gyro_lpf_hz=c)))]
+    return (ok or cands)[:MAX_LPF]
+
+
+def dterm_candidates(fset: FilterSet, axis_settings: Mapping[str, float], lpf_hz: float,
+                     axis: str) -> list[float | None]:  # fmt: skip
+    """D-term low-pass cutoffs to screen on an axis: None (the autopilot has none of its own,
+    or its value stays), else half the gyro low-pass (ArduPilot's tuning rule), the
+    vehicle's and the loop model's choices, at most a quarter of the loop rate."""
+    if not fset.model.dterm_filter:
+        return [None]
+    top = 0.25 * fset.loop_rate_hz
+    own = axis_settings.get("fltd_hz")
+    if own is not None and own <= 0:
+        return [0.0]  # a D-term filter switched off stays off
+    vals = {round(lpf_hz / 2.0, 1), 20.0, 40.0}
+    if own:
+        vals.add(float(own))
+    return sorted(v for v in vals if 0 < v <= top)
+
+
+# -- the design ----------------------------------------------------------------------------
+
+
+def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop: Any,
+             fltd_hz: float | None) -> tuple[Any, list[str]]:  # fmt: skip
+    """The gains designed again on ``model`` with its delay changed by ``delay_s`` (the
+    filters' lag) and the D-term low-pass held at ``fltd_hz`` (None: as the loop model
+    chooses). Returns the AxisTune (checked against that plant) and notes."""
+    from hexagcs.continuous import ContinuousModel
+    from hexagcs.tune.pipeline import tune_from_models
+
+    notes = []
+    c = model.continuous
+    new_delay = float(c.delay) + delay_s
+    if new_delay < 0:
+        notes.append(f"{axis}: the filters remove {-delay_s * 1e3:.1f} ms of lag, more than the "
+                     f"model's delay ({c.delay * 1e3:.1f} ms): designed with none (conservative)")  # fmt: skip
+        new_delay = 0.0
+    m2 = replace(model, continuous=ContinuousModel(c.num, c.den, new_delay))
+    settings = dict(how.get("settings") or {})
+    if fltd_hz is not None:
+        settings["fltd_hz"] = fltd_hz
+        settings["fltd_fixed"] = 1.0
+    tu, _ = tune_from_models(
+        axis, [m2], m2, loop, autopilot=how.get("autopilot"), settings=settings,
+        overshoot_max=how.get("overshoot_max", math.inf),
+    )  # fmt: skip
+    return tu, notes
+
+
+def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
+           params: Mapping[str, float], redesign_gains: bool = True) -> JointDesign:  # fmt: skip
+    """Filters and gains together (see the module docstring).
+
+    Parameters
+    ----------
+    noise
+        The identification flight's gyro (:class:`NoiseStudy`).
+    axes
+        Per axis, its model and its design on the current filters (:class:`AxisInput`).
+    loop
+        The rate loop (:class:`hexagcs.tune.checks.OnboardLoop`).
+    params
+        The vehicle's parameters (for the per-axis filters they hold).
+    redesign_gains
+        False keeps the screened gains (no second design; for a quick look).
+    """
+    from hexagcs.continuous import as_continuous
+
+    cur = noise.current
+    model = cur.model
+    hover = noise.hover
+    tuned = {ax: a for ax, a in axes.items() if a.tune is not None and a.tune.params}
+    w_c = {ax: a.tune.check.flown_margins.w_gain_cross for ax, a in tuned.items()}
+    f_ref = float(np.nanmin(list(w_c.values()))) / (2 * math.pi) if w_c else 10.0
+    if not math.isfinite(f_ref) or f_ref <= 0:
+        f_ref = 10.0
+    rec = analysis.recommend(noise.study, cur, hover, f_ref, noise.pre, noise.floor_db,
+                             noise.measured_pre, noise.design_notch)["filters"]  # fmt: skip
+    notched = rec  # its notch (and its low-pass, one of the candidates)
+    base = filtered_hover(noise, replace(cur, axis="roll"))
+    fs = float(np.median([b.fs for b in noise.hover_batches])) if noise.hover_batches else 0.0
+    cur_noise = {}
+    for ax, a in tuned.items():
+        cur_ax = model.from_params(params, cur.gyro_rate_hz, ax)
+        cur_ax = replace(cur_ax, gyro_lpf_order=cur.gyro_lpf_order)
+        cur_noise[ax] = dterm_noise(base, fs, cur_ax, a.tune.kd, ax)
+    candidates, table = [], []
+    for lpf in lpf_candidates(noise, notched, rec.gyro_lpf_hz):
+        trial = replace(notched, gyro_lpf_hz=lpf)
+        rows = peak_rows(noise, trial)
+        filt = filtered_hover(noise, trial)
+        per_axis, fits = {}, True
+        for ax, a in tuned.items():
+            plant = as_continuous(a.tune.plant)
+            base_m = margins_with(a.tune, plant, lambda om: 1.0)
+            ratio = lambda om, t=trial: gyro_change(cur, t, om, hover)  # noqa: E731
+            settings = dict(a.how.get("settings") or {})
+            options = []
+            for fd in dterm_candidates(trial, settings, lpf, ax):
+                fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else 0.0)
+                ctl = _with_fltd(a.tune, ax, fd)
+                m = margins_with(a.tune, plant, ratio, ctl)
+                loss = base_m["pm_deg"] - m["pm_deg"]
+                dn = dterm_noise(filt, fs, fset_ax, a.tune.kd, ax)
+                options.append({"dterm_lpf_hz": fd, "pm_deg": m["pm_deg"], "pm_loss_deg": loss,
+                                "dterm_noise": dn, "within_budget": loss <= PM_BUDGET_DEG})  # fmt: skip
+            within = [o for o in options if o["within_budget"]]
+            fits = fits and bool(within)
+            pick = (min(within, key=_quiet) if within
+                    else min(options, key=lambda o: o["pm_loss_deg"]))  # fmt: skip
+            per_axis[ax] = {"options": options, "pick": pick, "pm_base_deg": base_m["pm_deg"]}
+        ok = _attenuation_ok(rows)
+        score = sum(_rel_noise(p["pick"]["dterm_noise"], cur_noise.get(ax))
+                    for ax, p in per_axis.items())  # fmt: skip
+        worst_loss = max((p["pick"]["pm_loss_deg"] for p in per_axis.values()), default=0.0)
+        candidates.append((trial, rows, per_axis, ok, fits, score, worst_loss))
+        table.append({"gyro_lpf_hz": lpf, "attenuation_met": ok, "within_budget": fits,
+                      "worst_shortfall_db": _worst_shortfall(rows), "worst_pm_loss_deg": worst_loss,
+                      "relative_dterm_noise": score,
+                      "axes": {ax: p["options"] for ax, p in per_axis.items()}})  # fmt: skip
+    # the quietest that meets the targets within the budget; else the one within the budget
+    # closest to the targets; else the one losing least
+    good = [c for c in candidates if c[3] and c[4]]
+    if good:
+        chosen, why = min(good, key=lambda c: (c[5], c[6])), "the quietest D term of those "
+        why += f"taking every peak to its target within {PM_BUDGET_DEG:g}° of phase margin"
+    elif fitting := [c for c in candidates if c[4]]:
+        chosen = min(fitting, key=lambda c: (_worst_shortfall(c[1]), c[5]))
+        why = f"no low-pass within {PM_BUDGET_DEG:g}° of phase margin took every peak to its "
+        why += "target: the one closest to it"
+    else:
+        chosen = min(candidates, key=lambda c: c[6])
+        why = f"every low-pass cost more than {PM_BUDGET_DEG:g}° of phase margin: the least"
+    trial, rows, per_axis, *_ = chosen
+    for t in table:
+        t["chosen"] = t["gyro_lpf_hz"] == trial.gyro_lpf_hz
+    out_params: dict[str, float] = {}
+    axes_out: dict[str, dict[str, Any]] = {}
+    notes: list[str] = []
+    for ax, a in tuned.items():
+        fd = per_axis[ax]["pick"]["dterm_lpf_hz"]
+        fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else 0.0)
+        out_params.update(fset_ax.params())
+        plant = as_continuous(a.tune.plant)
+        dtau = delay_change(cur, trial, w_c[ax], hover)
+        if redesign_gains:
+            tu, n = redesign(ax, a.model, dtau, a.how, loop, fd)
+            notes += n
+            if not tu.params:
+                notes.append(f"{ax}: no design with the new filters ({'; '.join(tu.warnings)}): "
+                             "the screened gains kept")  # fmt: skip
+                tu = a.tune
+        else:
+            tu = a.tune
+        ratio = lambda om, t=trial: gyro_change(cur, t, om, hover)  # noqa: E731
+        ctl = tu.controller if tu is not a.tune else _with_fltd(tu, ax, fd)
+        m = margins_with(tu, plant, ratio, ctl)
+        # the original model with the filters' exact response is the truth the redesign
+        # (on the delay-shifted plant) is judged against
+        tu.margins["flown_pm_deg"] = m["pm_deg"]
+        tu.margins["flown_gm_db"] = m["gm_db"]
+        lag_fb = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "feedback")
+        lag_d = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "d")
+        cur_ax = replace(model.from_params(params, cur.gyro_rate_hz, ax),
+                         gyro_lpf_order=cur.gyro_lpf_order)  # fmt: skip
+        lag_cur = phase_lag_deg(cur_ax, m["crossover_hz"], hover, "feedback")
+        dn = dterm_noise(filtered_hover(noise, fset_ax), fs, fset_ax, tu.kd, ax)
+        axes_out[ax] = {
+            "tune": tu, "dterm_lpf_hz": fd,
+            "margins": {**m, "pm_before_redesign_deg": per_axis[ax]["pick"]["pm_deg"],
+                        "pm_current_filters_deg": per_axis[ax]["pm_base_deg"]},
+            "filter_lag_deg": {"feedback": lag_fb, "d": lag_d, "current_feedback": lag_cur},
+            "delay_change_s": dtau,
+            "dterm_noise": {"current": cur_noise.get(ax), "chosen": dn,
+                            "unit": "rate controller output (PIDR/PIDP/PIDY.D)",
+                            "predicted_from": "pre-filter gyro" if noise.measured_pre
+                            else "post-filter gyro (the current filters' noise removed is not seen)"},
+        }  # fmt: skip
+    changes = filter_changes(params, out_params, trial, per_axis, why, f_ref)
+    lines = report_lines(trial, rows, axes_out, changes)
+    return JointDesign(trial, out_params, changes, axes_out, rows, table, lines + notes)
+
+
+def _quiet(o: Mapping[str, Any]) -> tuple[float, float]:
+    n = o["dterm_noise"]
+    return (n if n is not None else math.inf, o["pm_loss_deg"])
+
+
+def _rel_noise(n: float | None, ref: float | None) -> float:
+    if n is None:
+        return 0.0
+    return n / ref if ref else n
+
+
+def filter_changes(params: Mapping[str, float], new: Mapping[str, float], fset: FilterSet,
+                   per_axis: Mapping[str, Any], why: str, f_ref: float) -> list[dict[str, Any]]:  # fmt: skip
+    """Each filter parameter that changes, with its reason."""
+    out = []
+    for name, value in new.items():
+        old = params.get(name)
+        if old is not None and math.isclose(float(old), float(value), rel_tol=1e-6, abs_tol=1e-6):
+            continue
+        if name.startswith(("INS_HNTCH_", "IMU_GYRO_NF")):
+            reason = ("the harmonic notch on the motor harmonics: every chosen harmonic "
+                      f"{analysis.HARMONIC_TARGET_DB:g} dB down at every throttle flown (or the "
+                      f"deepest), least lag at {f_ref:.1f} Hz")  # fmt: skip
+        elif name in ("INS_GYRO_FILTER", "IMU_GYRO_CUTOFF"):
+            reason = f"gyro low-pass: {why}"
+        elif "FLTD" in name or name == "IMU_DGYRO_CUTOFF":
+            ax = next((a for a in AXES if f"_{_code(a)}_" in name), "")
+            pick = per_axis.get(ax, {}).get("pick", {})
+            reason = (f"D-term low-pass: the quietest D term within {PM_BUDGET_DEG:g}° of phase "
+                      f"margin ({pick.get('pm_loss_deg', math.nan):.1f}° lost before the gains "
+                      "were designed again)")  # fmt: skip
+        elif "FLTE" in name:
+            reason = "error filter: as the analysis keeps it"
+        else:
+            reason = "set with the filters"
+        out.append({"name": name, "old": old, "new": float(value), "reason": reason})
+    return out
+
+
+def _code(axis: str) -> str:
+    from hexagcs.autopilots.base import AXIS_CODES
+
+    return AXIS_CODES[axis]
+
+
+def _ordinal(kind: str) -> str:
+    if kind.startswith("motor harmonic"):
+        n = int(kind.split()[-1])
+        return {1: "fundamental", 2: "2nd harmonic", 3: "3rd harmonic"}.get(n, f"{n}th harmonic")
+    return kind
+
+
+def report_lines(fset: FilterSet, rows: Sequence[dict], axes: Mapping[str, dict],
+                 changes: Sequence[dict]) -> list[str]:  # fmt: skip
+    """One line per filter and axis: what each filter does to the peaks, and the margin."""
+    lines = []
+    worst = {}
+    for r in rows:
+        if r["target_db"] is None:
+            continue
+        k = _ordinal(r["kind"])
+        if k not in worst or r["attenuation_db"] < worst[k]["attenuation_db"]:
+            worst[k] = r
+    peaks = ", ".join(f"{k} {r['f_hz']:.0f} Hz −{r['attenuation_db']:.0f} dB"
+                      for k, r in sorted(worst.items(), key=lambda kv: kv[1]["f_hz"]))  # fmt: skip
+    notch = fset.notches[0] if fset.notches else None
+    if notch is not None:
+        lines.append(f"harmonic notch {notch.freq_hz:.1f} Hz, bandwidth {notch.bandwidth_hz:.1f} Hz, "
+                     f"{notch.attenuation_db:g} dB, harmonics mask {notch.harmonics}"
+                     + (f", reference throttle {notch.ref:.3f}" if notch.ref else ", fixed"))  # fmt: skip
+    lines.append(
+        f"gyro low-pass {fset.gyro_lpf_hz:g} Hz: {peaks or 'no peaks'} (worst over the throttle flown)"
+    )
+    for ax, a in axes.items():
+        m = a["margins"]
+        lag = a["filter_lag_deg"]
+        cost = lag["feedback"] - lag["current_feedback"]
+        d = a["dterm_lpf_hz"]
+        dn = a["dterm_noise"]
+        noise = ""
+        if dn["current"] is not None and dn["chosen"] is not None:
+            noise = f", D-term noise {dn['chosen']:.2g} (was {dn['current']:.2g})"
+        head = f"{ax}: " + (f"D-term low-pass {d:g} Hz, " if d is not None else "")
+        lines.append(
+            f"{head}phase margin {m['pm_deg']:.0f}° at {m['crossover_hz']:.1f} Hz "
+            f"({-cost:+.0f}° from the filter change; the filters' lag there {lag['feedback']:.0f}° "
+            f"on P and I, {lag['d']:.0f}° on D){noise}"
+        )
+    for c in changes:
+        old = "unset" if c["old"] is None else f"{c['old']:g}"
+        lines.append(f"{c['name']} {old} → {c['new']:g}: {c['reason']}")
+    return lines

@@ -1,0 +1,209 @@
+"""The joint filter and gain design (hexagcs.filters.joint): the filters' lag in the loop
+the gains are designed on, the trade of each peak's attenuation against phase margin, and
+every filter change with its reason; on synthetic gyro data and on real logs."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexagcs.autopilots import ArduCopter
+from hexagcs.autopilots.arducopter.filters import ArduPilotFilters
+from hexagcs.continuous import ContinuousModel
+from hexagcs.filters import joint, report
+from hexagcs.filters.logdata import GyroBatch, GyroLog
+from hexagcs.ident.model import Model
+from hexagcs.ident.modelfile import load_model
+from hexagcs.tune.pipeline import PM_WANTED, tune_from_models
+
+DATA = Path(__file__).parent / "data"
+REAL = DATA / "arducopter_4.3.7_quad_gyro_batches.bin"
+SITL_GYR = DATA / "arducopter_sitl_vibration_gyr.bin"
+YAW_MODEL = DATA / "arducopter_sitl_yaw_model.json"
+FS = 1000.0
+
+
+def synthetic_log(seed: int = 3) -> GyroLog:
+    """Pre-filter gyro at 1 kHz of a hover at throttle 0.3–0.45: motor harmonics at
+    f0 = 150·sqrt(throttle/0.35) Hz (the fundamental and the second, 4 and 2 deg/s), white
+    noise, a slow rocking at 1 Hz; ArduCopter's defaults (20 Hz low-pass, no notch)."""
+    rng = np.random.default_rng(seed)
+    batches = []
+    t_thr, thr = [], []
+    for k in range(24):
+        t0 = k * 1.1
+        throttle = 0.3 + 0.15 * (k % 6) / 5
+        t = t0 + np.arange(1024) / FS
+        f0 = 150.0 * math.sqrt(throttle / 0.35)
+        xyz = np.empty((1024, 3))
+        for ax in range(3):
+            ph = rng.uniform(0, 2 * np.pi, 2)
+            xyz[:, ax] = (np.radians(4.0) * np.sin(2 * np.pi * f0 * t + ph[0])
+                          + np.radians(2.0) * np.sin(4 * np.pi * f0 * t + ph[1])
+                          + np.radians(0.05) * rng.standard_normal(1024)
+                          + np.radians(1.0) * np.sin(2 * np.pi * t))  # fmt: skip
+        batches.append(GyroBatch(t0, FS, xyz, False))
+        t_thr += [t0, t0 + 1.0239]
+        thr += [throttle, throttle]
+    params = {"INS_GYRO_FILTER": 20.0, "SCHED_LOOP_RATE": 400.0, "ATC_RAT_RLL_FLTD": 20.0,
+              "ATC_RAT_RLL_FLTE": 0.0, "MOT_THST_HOVER": 0.37}  # fmt: skip
+    return GyroLog(Path("synthetic.bin"), "ArduPilot", "GYR", batches, params,
+                   (np.array(t_thr), np.array(thr)), model=ArduPilotFilters())  # fmt: skip
+
+
+def p2_model() -> Model:
+    """A rate plant like ArduCopter SITL's (normalised output to rad/s), fitting its data."""
+    cont = ContinuousModel(np.array([2000.0]), np.array([1.0, 140.0, 270.0]), 0.004)
+    return Model("process", {"type": "P2"}, 0.01, np.ones(1), np.zeros(2), continuous=cont,
+                 fit_sim=95.0)  # fmt: skip
+
+
+def how_for(params, axis="roll"):
+    p = ArduCopter()
+    return {"autopilot": "arducopter", "settings": p.controller_settings(params, axis),
+            "overshoot_max": p.design_overshoot_max.get(axis, math.inf)}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    g = synthetic_log()
+    _, work = report.analyse_gyro(g)
+    noise = joint.NoiseStudy.from_analysis(work)
+    model = p2_model()
+    params = dict(g.params)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params)
+    return noise, model, tu, jd, params, loop, how
+
+
+def test_delay_change_is_the_filters_lag_at_the_crossover():
+    """A second-order Butterworth at fc lags by atan(√2 x/(1 − x²)), x = f/fc, at f."""
+    cur = ArduPilotFilters().from_params({"INS_GYRO_FILTER": 20.0}, 1000.0, "roll")
+    faster = replace(cur, gyro_lpf_hz=80.0)
+    w = 2 * math.pi * 8.0
+
+    def lag(fc):  # the analog prototype; the bilinear transform pre-warps its cutoff only
+        x = 8.0 / fc
+        return math.atan2(math.sqrt(2) * x, 1 - x * x)
+
+    expected = (lag(80.0) - lag(20.0)) / w
+    assert joint.delay_change(cur, faster, w, 0.3) == pytest.approx(expected, rel=0.03)
+    assert joint.delay_change(cur, cur, w, 0.3) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_margin_as_flown_pays_for_a_lower_low_pass(synthetic):
+    """The filters are in the loop the margins are read from: the same gains lose phase
+    margin to a 10 Hz gyro low-pass and gain some with an 80 Hz one."""
+    noise, model, tu, *_ = synthetic
+    plant = model.continuous
+    cur = noise.current
+    same = joint.margins_with(tu, plant, lambda om: 1.0)["pm_deg"]
+    assert same == pytest.approx(tu.check.flown_margins.pm_deg, abs=0.5)
+    for fc, sign in ((10.0, -1), (80.0, 1)):
+        new = replace(cur, gyro_lpf_hz=fc)
+        pm = joint.margins_with(tu, plant, lambda om, n=new: joint.gyro_change(cur, n, om, 0.37))
+        assert sign * (pm["pm_deg"] - same) > 3.0, (fc, pm, same)
+
+
+def test_joint_design_takes_the_harmonics_down_and_keeps_the_margin(synthetic):
+    noise, model, tu, jd, params, *_ = synthetic
+    harmonics = [r for r in jd.peaks if r["kind"].startswith("motor harmonic")]
+    assert {r["kind"] for r in harmonics} >= {"motor harmonic 1", "motor harmonic 2"}
+    assert all(r["attenuation_db"] >= 30.0 for r in harmonics), harmonics
+    assert jd.filters.notches, "a harmonic notch is designed"
+    n = jd.filters.notches[0]
+    assert n.mode == 1 and n.ref == pytest.approx(0.37, abs=0.05)  # follows the throttle
+    assert n.freq_hz == pytest.approx(150 * math.sqrt(0.37 / 0.35), rel=0.05)
+    a = jd.axes["roll"]
+    # margins with the chosen filters exactly in the loop, the redesigned gains
+    assert a["margins"]["pm_deg"] >= PM_WANTED - 2.0, a["margins"]
+    assert a["tune"].margins["flown_pm_deg"] == a["margins"]["pm_deg"]
+    assert (
+        a["filter_lag_deg"]["feedback"] > 0
+        and a["filter_lag_deg"]["d"] > a["filter_lag_deg"]["feedback"]
+    )
+    # the notch removes the harmonics the 20 Hz low-pass let through: a quieter D term
+    dn = a["dterm_noise"]
+    assert dn["chosen"] < 0.5 * dn["current"], dn
+    # every filter parameter that changes says why
+    names = {c["name"] for c in jd.changes}
+    assert "INS_HNTCH_FREQ" in names and all(c["reason"] for c in jd.changes)
+    assert any(line.startswith("roll: ") and "phase margin" in line and "from the filter" in line
+               for line in jd.lines), jd.lines  # fmt: skip
+    assert any(line.startswith("gyro low-pass") and "harmonic" in line for line in jd.lines)
+
+
+def test_each_candidate_reports_its_margin_loss_and_noise(synthetic):
+    """The trade is visible: every screened low-pass with its worst margin loss, its
+    attenuation shortfall and its D-term noise; lower cutoffs cost more margin."""
+    *_, jd, _, _, _ = synthetic
+    table = sorted(jd.candidates, key=lambda c: c["gyro_lpf_hz"])
+    assert len(table) >= 2 and sum(c["chosen"] for c in table) == 1
+    losses = [c["worst_pm_loss_deg"] for c in table]
+    assert losses == sorted(losses, reverse=True), table
+    chosen = next(c for c in table if c["chosen"])
+    assert chosen["within_budget"] and chosen["attenuation_met"]
+
+
+def test_the_gains_are_designed_on_the_plant_with_the_filters_lag(synthetic):
+    """A slower gyro low-pass makes the redesign slower: its lag enters the plant's delay."""
+    noise, model, tu, _, params, loop, how = synthetic
+    slow = replace(noise.current, gyro_lpf_hz=12.0)
+    w = tu.check.flown_margins.w_gain_cross
+    dtau = joint.delay_change(noise.current, slow, w, noise.hover)
+    assert dtau > 0.004
+    tu_slow, _ = joint.redesign("roll", model, dtau, how, loop, 20.0)
+    assert tu_slow.params and abs(tu_slow.lam) < abs(tu.lam)
+    pm = joint.margins_with(tu_slow, model.continuous,
+                            lambda om: joint.gyro_change(noise.current, slow, om, noise.hover))  # fmt: skip
+    assert pm["pm_deg"] >= PM_WANTED - 3.0, pm
+
+
+def test_real_log_notch_and_margins_with_a_sitl_model():
+    """The real ArduCopter 4.3.7 flight (post-filter batches, a throttle notch at 110 Hz on
+    two harmonics, 20 Hz low-pass) with a roll-like model of ArduCopter's SITL: the screened
+    design keeps the current margin within the budget, moves the notch onto the motors'
+    fundamental near 59 Hz and says why for every change."""
+    _, work = report.analyse(REAL)
+    noise = joint.NoiseStudy.from_analysis(work)
+    assert not noise.measured_pre
+    model = load_model(YAW_MODEL)
+    params = dict(work["g"].params)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params,
+                      redesign_gains=False)  # fmt: skip
+    assert jd.filters.notches and 50.0 < jd.filters.notches[0].freq_hz < 70.0
+    changes = {c["name"]: c for c in jd.changes}
+    assert changes["INS_HNTCH_FREQ"]["old"] == 110.0
+    assert all(c["reason"] for c in jd.changes)
+    a = jd.axes["roll"]
+    loss = a["margins"]["pm_current_filters_deg"] - a["margins"]["pm_deg"]
+    assert loss <= joint.PM_BUDGET_DEG + 0.5, a["margins"]
+    assert a["dterm_noise"]["predicted_from"].startswith("post-filter")
+    assert all(r["pre_is_estimate"] for r in jd.peaks)
+
+
+def test_sitl_log_prediction_at_the_peaks():
+    """ArduCopter SITL's vibrating GYR log (pre and post at 1 kHz): the notch chosen takes
+    the motor peak 30 dB down and the D term gets quieter than with the vehicle's filters."""
+    _, work = report.analyse(SITL_GYR)
+    noise = joint.NoiseStudy.from_analysis(work)
+    model = load_model(YAW_MODEL)
+    params = dict(work["g"].params)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params,
+                      redesign_gains=False)  # fmt: skip
+    motor = [r for r in jd.peaks if r["kind"].startswith("motor harmonic")]
+    assert motor and all(r["attenuation_db"] >= 30.0 for r in motor), motor
+    dn = jd.axes["roll"]["dterm_noise"]
+    assert dn["chosen"] < dn["current"], dn
