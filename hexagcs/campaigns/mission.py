@@ -142,6 +142,9 @@ class Mission:
     text: str = field(default="", repr=False)
     # line of each [mission.params] entry in the file, for later checks' messages
     param_lines: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
+    # log the gyro fast (pre- and post-filter) for this flight, as the profile says
+    # (``hexagcs autotune --filters``); restored with the other campaign settings
+    fast_gyro_log: bool = False
 
     def schedule(self) -> list[tuple[Manoeuvre, float]]:
         """(manoeuvre, start time in s from the end of the settle phase), in flight order."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import os
 import signal
@@ -386,6 +387,7 @@ async def upload_and_verify(
     manifest: dict[str, Any] | None = None,
     flown_params: dict[str, float] | None = None,
     resume: bool = False,
+    gyro_log: bool = False,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
@@ -409,7 +411,9 @@ async def upload_and_verify(
         await _check_as_left(address, manifest, gains, "verifying")
     try:
         verified = (
-            await verify(address, axes, out / "verify", designs, profile, flown) if axes else {}
+            await verify(address, axes, out / "verify", designs, profile, flown, gyro_log)
+            if axes
+            else {}
         )
     except HexaError as exc:
         # The new gains did not fly: put the old ones back before anyone flies again.
@@ -443,8 +447,10 @@ async def verify(
     designs: dict[str, dict[str, list[float]]] | None = None,
     profile: Profile | None = None,
     flight: dict[str, float] | None = None,
+    gyro_log: bool = False,
 ) -> dict[str, dict[str, float]]:
     """Fly a rate step and a rate doublet per axis and measure them from the log.
+    ``gyro_log``: log the gyro fast too (what the filters did, ``autotune --filters``).
 
     ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
     then also scored against the design's prediction (``doublet_design_fit_pct``).
@@ -461,6 +467,8 @@ async def verify(
     if profile is None:
         profile = await vehicle_profile(address)
     mission = verification_mission(axes, profile)
+    if gyro_log:
+        mission = dataclasses.replace(mission, fast_gyro_log=True)
     camp = await run_campaign(mission, out, Options(address=address))
     flight_s = float(camp.sim_s)
     results = {}
@@ -575,8 +583,13 @@ async def autotune(
     progress=None,
     robust_samples: int | None = None,
     resume: bool = False,
+    filters: bool = False,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``.
+
+    ``filters``: log the gyro fast on the identification flight, design the gyro filters
+    with the gains from it, upload both and measure what the filters did on the
+    verification flight (:mod:`hexagcs.tune.autotune_filters`; ``summary["filters"]``).
 
     ``robust_samples``: drawn vehicles the designs must hold on before upload (default
     :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off). ``resume``
@@ -591,6 +604,9 @@ async def autotune(
 
     if robust_samples is None:
         robust_samples = GATE_SAMPLES
+    if filters:
+        mission = dataclasses.replace(mission, fast_gyro_log=True)
+    filter_summary: dict[str, Any] = {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     timings: dict[str, float] = {}
@@ -670,6 +686,17 @@ async def autotune(
         _pause(sitl, False)
         await hold.aclose()
         gains = {}
+        if filters:
+            t_f = time.monotonic()
+            try:
+                filter_gains, filter_summary = await asyncio.to_thread(
+                    design_filters, out, profile, params, tunes, used_models, loop
+                )
+                gains.update(filter_gains)
+            except HexaError as exc:
+                # the gains are still designed; the filters stay as they are, and why
+                filter_summary = {"error": f"filters not designed: {exc}"}
+            timings["filters_s"] = time.monotonic() - t_f
         for tu in tunes.values():
             gains.update(tu.params)
         comments = [f"hexagcs autotune of {mission.name}"]
@@ -699,8 +726,13 @@ async def autotune(
             manifest=camp.manifest,
             flown_params=flown_params,
             resume=resume,
+            gyro_log=filters,
         )
         timings["verify_s"] = time.monotonic() - t2
+        if filters:
+            filter_summary["verified"] = await asyncio.to_thread(
+                measure_filters, out / "verify", profile, gains, tunes
+            )
         if "flight_s" in flown:
             timings["verify_flight_s"] = flown["flight_s"]
         for ax, m in verified.items():
@@ -722,9 +754,40 @@ async def autotune(
         "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},
     }
+    if filters:
+        summary["filters"] = filter_summary
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def design_filters(out: Path, profile: Profile, params: dict[str, float],
+                   tunes: dict[str, AxisTune], models: dict[str, Any],
+                   loop: OnboardLoop) -> tuple[dict[str, float], dict[str, Any]]:  # fmt: skip
+    """The filters designed with the gains from the campaign's log
+    (:func:`hexagcs.tune.autotune_filters.design_from_campaign`): ``tunes`` take the gains
+    redesigned for them; returns the filter parameters and their summary."""
+    from hexagcs.tune.autotune_filters import design_from_campaign
+
+    jd, info = design_from_campaign(out / "campaign", profile, params, tunes, models, loop)
+    for ax, a in jd.axes.items():
+        tu = a["tune"]
+        tu.source = tunes[ax].source
+        tu.model, tu.fit = tunes[ax].model, tunes[ax].fit
+        tu.notes = list(tu.notes) + [line for line in jd.lines if line.startswith(f"{ax}: ")]
+        tunes[ax] = tu
+    return dict(jd.params), {"design": jd.as_dict(), **info}
+
+
+def measure_filters(verify_dir: Path, profile: Profile, params: dict[str, float],
+                    tunes: dict[str, AxisTune]) -> dict[str, Any]:  # fmt: skip
+    """What the filters did on the verification flight, or why that is not known."""
+    from hexagcs.tune.autotune_filters import measure_verification
+
+    try:
+        return measure_verification(verify_dir, profile, params, tunes)
+    except HexaError as exc:
+        return {"error": str(exc)}
 
 
 def _keep_interrupted(path: Path) -> None:

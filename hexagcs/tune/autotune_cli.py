@@ -40,6 +40,7 @@ def run_autotune(args: argparse.Namespace) -> int:
                 progress=printer,
                 robust_samples=args.robust_samples,
                 resume=args.resume,
+                filters=args.filters,
             )
         )
     finally:
@@ -48,6 +49,12 @@ def run_autotune(args: argparse.Namespace) -> int:
         print(jsontext.dumps(summary))
         return 0
     print(f"autotune {mission.name}: {summary['timings']['wall_s']:.1f} s; report {out}/report.md")
+    filt = summary.get("filters")
+    if filt is not None:
+        if "error" in filt:
+            print(f"warning: {filt['error']}", file=sys.stderr)
+        for line in (filt.get("design") or {}).get("lines", []):
+            print(f"  filters: {line}")
     for ax, a in summary["axes"].items():
         v = a.get("verified") or {}
         # the designed step as the verification flies it where the tuner predicted it
@@ -119,6 +126,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=200,
         metavar="N",
         help="drawn vehicles the designs must hold on before upload (0: no robust check)",
+    )
+    p.add_argument(
+        "--filters",
+        action="store_true",
+        help="log the gyro fast on the identification flight and design the gyro filters "
+        "(notch, low-passes) with the gains; measure them on the verification flight",
     )
     p.set_defaults(func=run_autotune)
     v = sub.add_parser(

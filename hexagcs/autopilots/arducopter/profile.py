@@ -43,6 +43,7 @@ SYSTEMID_DELAY_S = 1.0
 LOG_ATTITUDE_FAST = 1 << 0
 LOG_ATTITUDE_MED = 1 << 1
 LOG_PID = 1 << 12
+LOG_IMU_RAW = 1 << 19
 #: FS_GCS_ENABLE: land (1 is RTL, which needs a position and flies home first).
 FS_GCS_LAND = 5.0
 #: FS_OPTIONS bit "continue if in a pilot-controlled mode on GCS failsafe" (ArduCopter's
@@ -190,7 +191,18 @@ class ArduCopter(Profile):
         # its RATE records).
         chosen = mission is not None and "LOG_BITMASK" in getattr(mission, "params", {})
         wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | (0 if chosen else LOG_PID)
-        out = {} if wanted == mask else {"LOG_BITMASK": float(wanted)}
+        out = {}
+        if getattr(mission, "fast_gyro_log", False):
+            # the gyro pre- and post-filter at its rate for the filter design, and the PID
+            # messages for the D term's noise: raw IMU logging where the firmware has it
+            # (4.5 on: INS_RAW_LOG_OPT 9, the primary gyro, GYR), else the batch sampler
+            wanted |= LOG_IMU_RAW | LOG_PID
+            if "INS_RAW_LOG_OPT" in params:
+                out["INS_RAW_LOG_OPT"] = 9.0
+            else:
+                out |= {"INS_LOG_BAT_MASK": 1.0, "INS_LOG_BAT_OPT": 4.0}
+        if wanted != mask:
+            out["LOG_BITMASK"] = float(wanted)
         rates = mission is not None and mission.path == "pilot"
         if rates and any(m.input == "rate" for m in mission.manoeuvres):
             # ACRO's trainer adds a levelling rate to the pilot's (ACRO_TRAINER 1, 2): the

@@ -54,7 +54,10 @@ class HexaSitl(Profile):
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         # Its own slow position loop during the excitation (ArduCopter has none).
         want = 1.0 if mission.position_hold else 0.0
-        return {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
+        out = {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
+        if getattr(mission, "fast_gyro_log", False):
+            out["INS_RAW_LOG_OPT"] = 8.0  # every IMU sample, pre- and post-filter (GYR)
+        return out
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str

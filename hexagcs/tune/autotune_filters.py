@@ -1,0 +1,143 @@
+"""``hexagcs autotune --filters``: the gyro filters designed with the gains from the
+identification flight, and what they did measured on the verification flight.
+
+* :func:`design_from_campaign`: the campaign's log (fast gyro logged for it, see
+  ``Mission.fast_gyro_log``) through ``hexagcs filters``' analysis with the vehicle's filter
+  model, then :func:`hexagcs.filters.joint.design` on each axis's model and design: the
+  axes' tunes redesigned for the chosen filters and the filter parameters to upload.
+* :func:`measure_verification`: the verification flight's log: each motor peak's level
+  post- against pre-filter (the attenuation flown), the post-filter spectrum predicted
+  from the pre-filter gyro with the filters on the vehicle against the logged one, and the
+  D-term noise in hover (logged PIDR/PIDP/PIDY.D where the log has them, else the D term of
+  the logged post-filter gyro).
+
+See docs/filters.md, "Filters and gains from one flight".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexagcs.errors import HexaError
+from hexagcs.filters import joint, report, spectra
+
+
+def flight_logs(directory: Path) -> list[Path]:
+    """The onboard logs a campaign directory holds (``flightN.bin``/``.ulg``), in order."""
+    return sorted(p for p in Path(directory).glob("flight*.*") if p.suffix in (".bin", ".ulg"))
+
+
+def analysed(directory: Path, profile: Any, axis: str = "roll") -> tuple[Path, dict, dict]:
+    """The first of a campaign's logs with gyro data to analyse, analysed with the vehicle's
+    filter model: (log, report, work). HexaError when none has."""
+    why = []
+    for log in flight_logs(directory):
+        try:
+            rep, work = report.analyse(log, axis=axis, model=profile.filter_model())
+        except HexaError as exc:
+            why.append(str(exc))
+            continue
+        return log, rep, work
+    raise HexaError(
+        f"{directory}: no flight log with fast gyro data ({'; '.join(why) or 'no log'}): "
+        "the filters cannot be designed"
+    )
+
+
+def design_from_campaign(campaign: Path, profile: Any, params: Mapping[str, float],
+                         tunes: Mapping[str, Any], models: Mapping[str, Any],
+                         loop: Any) -> tuple[joint.JointDesign, dict[str, Any]]:  # fmt: skip
+    """Filters and gains together from the identification campaign (module docstring).
+
+    Returns the design (its ``axes[ax]["tune"]`` replace ``tunes``) and the analysis of the
+    log it was made from (``log``, ``warnings``, ``source``)."""
+    log, rep, work = analysed(campaign, profile)
+    noise = joint.NoiseStudy.from_analysis(work)
+    axes = {
+        ax: joint.AxisInput(models[ax], tu, dict(tu.source.how) if tu.source else {})
+        for ax, tu in tunes.items()
+        if tu.params and ax in models
+    }
+    jd = joint.design(noise, axes, loop, params)
+    info = {"log": log.name, "source": rep["source"], "warnings": rep["warnings"],
+            "spectra_of": rep["spectra_of"]}  # fmt: skip
+    return jd, info
+
+
+def _hover_post(g, hover: float) -> list:
+    post = g.post()
+    if not post or g.throttle is None:
+        return post
+    thr = np.array([g.throttle_of(b) for b in post])
+    return [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= 0.2 * hover] or post
+
+
+def logged_dterm(log: Path, axes: list[str], rate_hz: float,
+                 windows: list[tuple[float, float]]) -> dict[str, float | None]:  # fmt: skip
+    """RMS of the logged D terms (PIDR/PIDP/PIDY.D) within the hover's ``windows`` (s) above
+    the noise band (:func:`hexagcs.filters.joint.dterm_rms`), per axis; None where the log
+    has none."""
+    from hexagcs.logfiles import dataflash
+
+    names = {"roll": "PIDR", "pitch": "PIDP", "yaw": "PIDY"}
+    out: dict[str, float | None] = {ax: None for ax in axes}
+    if log.suffix != ".bin":
+        return out
+    try:
+        data = dataflash.read(log, types=tuple(names[a] for a in axes))
+    except HexaError:
+        return out
+    for ax in axes:
+        rec = data.messages.get(names[ax])
+        if rec is None or "D" not in rec or "TimeUS" not in rec:
+            continue
+        t = np.asarray(rec["TimeUS"], dtype=float) / 1e6
+        d = np.asarray(rec["D"], dtype=float)
+        parts = [d[(t >= a) & (t <= b)] for a, b in windows]
+        out[ax] = joint.dterm_rms([x for x in parts if x.size], rate_hz)
+    return out
+
+
+def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, float],
+                         tunes: Mapping[str, Any]) -> dict[str, Any]:  # fmt: skip
+    """What the filters did on the verification flight (module docstring)."""
+    log, rep, work = analysed(verify_dir, profile)
+    g, hover = work["g"], work["hover"]
+    pre_spec = work["hover_spec"] if work["measured_pre"] else None
+    post = _hover_post(g, hover)
+    peaks = []
+    if pre_spec is not None and post:
+        post_spec = spectra.welch(post)
+        for p in work["hover_peaks"]:
+            peaks.append({"f_hz": p.f_hz, "pre_db": pre_spec.level_db(p.f_hz),
+                          "post_db": post_spec.level_db(p.f_hz),
+                          "attenuation_db": pre_spec.level_db(p.f_hz) - post_spec.level_db(p.f_hz)})  # fmt: skip
+        # which are motor harmonics: those of the throttle bins' classification
+        kinds = {}
+        for b in work["study"].bins:
+            for q in b.peaks:
+                kinds.setdefault(round(q.f_hz), q.kind)
+        for r in peaks:
+            r["kind"] = next((k for f, k in kinds.items() if abs(f - r["f_hz"]) <= 3), "unknown")
+    pred = rep.get("prediction") or {}
+    fs = float(np.median([b.fs for b in g.batches]))
+    flown_noise = {}
+    filtered = [b.xyz for b in post]
+    for ax, tu in tunes.items():
+        if not tu.params:
+            continue
+        fset = g.model.from_params({**g.params, **params}, work["current"].gyro_rate_hz, ax)
+        fset = fset.with_rates(fs)
+        flown_noise[ax] = joint.dterm_noise(filtered, fs, fset, tu.kd, ax)
+    windows = [(b.t0, b.t1) for b in post]
+    logged = logged_dterm(log, list(flown_noise), work["current"].loop_rate_hz, windows)
+    return {
+        "log": log.name, "source": rep["source"], "warnings": rep["warnings"],
+        "peaks": peaks, "prediction_check": pred.get("check", []),
+        "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax], "logged": logged.get(ax)}
+                        for ax in flown_noise},
+    }  # fmt: skip
