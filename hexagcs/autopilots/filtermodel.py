@@ -86,6 +86,18 @@ class FilterModel(ABC):
         """Why no post-filter prediction is made without pre-filter gyro, and how to log it."""
         return "the log has no pre-filter gyro"
 
+    def enabling_params(
+        self, new: Mapping[str, float], current: Mapping[str, float]
+    ) -> dict[str, float]:
+        """Of the filter parameters ``new``, those to set before the others because they make
+        them visible (ArduPilot's ``INS_HNTCH_ENABLE``); ``current``: the vehicle's values."""
+        return {}
+
+    def reboot_params(self, before: Mapping[str, float], new: Mapping[str, float]) -> list[str]:
+        """The parameters changed from ``before`` to ``new`` that take effect only after a
+        reboot (ArduPilot allocates its notches at boot)."""
+        return []
+
     def notch_throttle(self, params: Mapping[str, float]) -> float | None:
         """The throttle its throttle notch is referenced to (None where it has none): where
         the notch is placed when the log has no throttle."""

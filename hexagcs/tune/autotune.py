@@ -303,9 +303,17 @@ def doublet_from_dataset(
 
 
 async def _upload(
-    address: str, params: dict[str, float], out: Path, keep_previous: bool = False
+    address: str,
+    params: dict[str, float],
+    out: Path,
+    keep_previous: bool = False,
+    first: dict[str, float] | None = None,
 ) -> tuple[dict[str, Any], dict[str, float]]:
     """Upload ``params``; returns the report and the values they replaced.
+
+    ``first``: parameters set before the others because they make them visible (a notch's
+    ENABLE); their previous values come last in ``previous.param``, so that putting the
+    values back hides the others only after they are back.
 
     The values replaced are on disk (``out/previous.param``, with the record of the upload,
     :func:`hexagcs.uploads.begin`) before the first PARAM_SET, so a ground station killed
@@ -317,11 +325,19 @@ async def _upload(
     from hexagcs.vehicle import connect
 
     v = await connect(address, timeout=15.0)
+    first = dict(first or {})
     try:
-        before = {name: await v.param.get(name) for name in params}
+        key = uploads.vehicle_key(v.target_system, v.target_component)
+        shown = {name: await v.param.get(name) for name in first}
+        if first:
+            uploads.begin(out, key, shown, first, "gains before autotune")
+            if not (await v.param.upload(first)).ok:
+                await v.param.upload(shown)
+                raise RefusedError(f"{', '.join(first)} refused by the vehicle: nothing changed")
+        before = {name: await v.param.get(name) for name in params if name not in first}
+        before |= shown
         if keep_previous and (out / "previous.param").exists():
             before = {**before, **paramfile.load(out / "previous.param")}
-        key = uploads.vehicle_key(v.target_system, v.target_component)
         uploads.begin(out, key, before, params, "gains before autotune")
         report = await v.param.upload(params)
         if report.ok:
@@ -402,9 +418,20 @@ async def upload_and_verify(
     """
     if manifest is not None:
         await _check_as_left(address, manifest, flown_params or {}, "uploading gains")
+    first = None
+    if gyro_log and profile is not None:
+        from hexagcs.tune.autotune_filters import enabling
+
+        first = await enabling(address, profile, gains)
     upload, before = (
-        await _upload(address, gains, out, keep_previous=resume) if gains else ({"ok": True}, {})
+        await _upload(address, gains, out, keep_previous=resume, first=first)
+        if gains
+        else ({"ok": True}, {})
     )
+    if gyro_log and profile is not None and gains:
+        from hexagcs.tune.autotune_filters import reboot_if_needed
+
+        upload["reboot"] = await reboot_if_needed(address, profile, before, gains)
     if resume:
         _keep_interrupted(out / "verify")
     if manifest is not None:

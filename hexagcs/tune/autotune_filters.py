@@ -25,6 +25,55 @@ import numpy as np
 from hexagcs.errors import HexaError
 from hexagcs.filters import joint, report, spectra
 
+#: How long a rebooted vehicle may take to answer again (wall seconds).
+REBOOT_TIMEOUT_S = 60.0
+#: MAVLink's MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN.
+REBOOT_COMMAND = 246
+
+
+async def enabling(address: str, profile: Any, params: Mapping[str, float]) -> dict[str, float]:
+    """The filter parameters to set before the others (:meth:`FilterModel.enabling_params`)."""
+    from hexagcs.vehicle import connect
+
+    model = profile.filter_model()
+    wanted = [n for n in params if n.endswith("ENABLE")]
+    if not wanted:
+        return {}
+    v = await connect(address, timeout=15.0)
+    try:
+        current = {n: await v.param.get(n) for n in wanted}
+    finally:
+        await v.close()
+    return model.enabling_params(params, current)
+
+
+async def reboot_if_needed(address: str, profile: Any, before: Mapping[str, float],
+                           params: Mapping[str, float]) -> dict[str, Any]:  # fmt: skip
+    """Reboot the vehicle (on the ground, disarmed) when a filter parameter uploaded takes
+    effect only then (:meth:`FilterModel.reboot_params`), wait for it and read the uploaded
+    values back. Returns what was done; HexaError when it does not come back as uploaded."""
+    from hexagcs.vehicle import connect
+
+    names = profile.filter_model().reboot_params(before, params)
+    if not names:
+        return {"needed": False}
+    v = await connect(address, timeout=15.0)
+    try:
+        if v.telemetry.armed:
+            raise HexaError(f"{', '.join(names)} need a reboot, and the vehicle is armed")
+        await v.action.command_checked(REBOOT_COMMAND, [1.0], "reboot")
+    finally:
+        await v.close()
+    v = await connect(address, timeout=REBOOT_TIMEOUT_S)
+    try:
+        back = {n: await v.param.get(n) for n in params}
+    finally:
+        await v.close()
+    wrong = [n for n, x in params.items() if not np.isclose(back[n], x, rtol=1e-5, atol=1e-6)]
+    if wrong:
+        raise HexaError(f"after the reboot the vehicle holds other values of {', '.join(wrong)}")
+    return {"needed": True, "why": names}
+
 
 def flight_logs(directory: Path) -> list[Path]:
     """The onboard logs a campaign directory holds (``flightN.bin``/``.ulg``), in order."""

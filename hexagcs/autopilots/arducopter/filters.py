@@ -115,3 +115,21 @@ class ArduPilotFilters(FilterModel):
 
     def notch_throttle(self, params: Mapping[str, float]) -> float | None:
         return params.get("INS_HNTCH_REF") or None
+
+    def enabling_params(
+        self, new: Mapping[str, float], current: Mapping[str, float]
+    ) -> dict[str, float]:
+        # a notch's other parameters stay hidden until its ENABLE is set
+        return {
+            f"{p}ENABLE": 1.0
+            for p in NOTCH_PREFIXES
+            if new.get(f"{p}ENABLE", 0.0) > 0 and current.get(f"{p}ENABLE", 0.0) <= 0
+        }
+
+    def reboot_params(self, before: Mapping[str, float], new: Mapping[str, float]) -> list[str]:
+        # AP_InertialSensor allocates the notches at boot, for the harmonics and options
+        # (double notch) set then: a notch switched on or given more filters waits for a reboot
+        names = [f"{p}{n}" for p in NOTCH_PREFIXES for n in ("ENABLE", "HMNCS", "OPTS")]
+        names.append("INS_GYRO_RATE")
+        return [n for n in names if n in new and before.get(n) is not None
+                and float(before[n]) != float(new[n])]  # fmt: skip

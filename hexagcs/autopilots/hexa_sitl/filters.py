@@ -68,6 +68,14 @@ class HexaSitlFilters(ArduPilotFilters):
                 f"{prefix}HMNCS": notch.harmonics, f"{prefix}REF": notch.ref,
                 f"{prefix}FM_RAT": notch.min_ratio}  # fmt: skip
 
+    def enabling_params(
+        self, new: Mapping[str, float], current: Mapping[str, float]
+    ) -> dict[str, float]:
+        return {}  # every parameter is always visible
+
+    def reboot_params(self, before: Mapping[str, float], new: Mapping[str, float]) -> list[str]:
+        return []  # its filters take every change at the next control period
+
     def filter_rate(self, params: Mapping[str, float], source: str, fs_log: float) -> float:
         """The IMU rate: GYR records are every IMU sample."""
         return fs_log if source in self.sensor_rate_sources else imu_rate(params)
