@@ -68,6 +68,18 @@ def how_for(params, axis="roll"):
             "overshoot_max": p.design_overshoot_max.get(axis, math.inf)}  # fmt: skip
 
 
+def screened_on_sitl_model(noise, work) -> joint.JointDesign:
+    """The screened joint design (no second gain design) of a log's gyro for roll, with
+    the yaw model identified on ArduCopter's SITL as the plant."""
+    model = load_model(YAW_MODEL)
+    params = dict(work["g"].params)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    axes = {"roll": joint.AxisInput(model, tu, how)}
+    return joint.design(noise, axes, loop, params, redesign_gains=False)
+
+
 @pytest.fixture(scope="module")
 def synthetic():
     g = synthetic_log()
@@ -173,13 +185,7 @@ def test_real_log_notch_and_margins_with_a_sitl_model():
     _, work = report.analyse(REAL)
     noise = joint.NoiseStudy.from_analysis(work)
     assert not noise.measured_pre
-    model = load_model(YAW_MODEL)
-    params = dict(work["g"].params)
-    loop = ArduCopter().tuning_loop(params)
-    how = how_for(params)
-    tu, _ = tune_from_models("roll", [model], model, loop, **how)
-    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params,
-                      redesign_gains=False)  # fmt: skip
+    jd = screened_on_sitl_model(noise, work)
     assert jd.filters.notches and 50.0 < jd.filters.notches[0].freq_hz < 70.0
     changes = {c["name"]: c for c in jd.changes}
     assert changes["INS_HNTCH_FREQ"]["old"] == 110.0
@@ -196,14 +202,58 @@ def test_sitl_log_prediction_at_the_peaks():
     the motor peak 30 dB down and the D term gets quieter than with the vehicle's filters."""
     _, work = report.analyse(SITL_GYR)
     noise = joint.NoiseStudy.from_analysis(work)
-    model = load_model(YAW_MODEL)
-    params = dict(work["g"].params)
-    loop = ArduCopter().tuning_loop(params)
-    how = how_for(params)
-    tu, _ = tune_from_models("roll", [model], model, loop, **how)
-    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params,
-                      redesign_gains=False)  # fmt: skip
+    jd = screened_on_sitl_model(noise, work)
     motor = [r for r in jd.peaks if r["kind"].startswith("motor harmonic")]
     assert motor and all(r["attenuation_db"] >= 30.0 for r in motor), motor
     dn = jd.axes["roll"]["dterm_noise"]
     assert dn["chosen"] < dn["current"], dn
+
+
+def test_a_design_that_changes_fltd_says_so_and_why():
+    """The gain design flies ArduCopter's default FLTD (or twice it), never the vehicle's
+    own 30 Hz: the change is in the axis's notes with the old and new value and why."""
+    from hexagcs.tune.pipeline import tune_axis
+
+    params = {"ATC_RAT_RLL_FLTD": 30.0}
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    tu = tune_axis("roll", p2_model().continuous, loop, autopilot="arducopter",
+                   settings=how["settings"], overshoot_max=how["overshoot_max"])  # fmt: skip
+    new = tu.params["ATC_RAT_RLL_FLTD"]
+    assert new != 30.0
+    note = next(n for n in tu.notes if n.startswith("ATC_RAT_RLL_FLTD"))
+    assert f"30 → {new:g} Hz" in note and ": " in note
+
+
+def test_fast_gyro_logging_for_the_flight_per_autopilot():
+    """What a campaign sets for a flight whose mission asks for the fast gyro: raw IMU
+    logging where the firmware has it, else the batch sampler; hexa-sitl's GYR."""
+    from types import SimpleNamespace
+
+    from hexagcs.autopilots import HexaSitl
+
+    mission = SimpleNamespace(params={}, path="onboard", manoeuvres=(), position_hold=True,
+                              fast_gyro_log=True)  # fmt: skip
+    ac = ArduCopter()
+    with_raw = ac.campaign_params({"LOG_BITMASK": 2.0, "INS_RAW_LOG_OPT": 0.0}, mission)
+    assert with_raw["INS_RAW_LOG_OPT"] == 9.0
+    assert int(with_raw["LOG_BITMASK"]) & (1 << 19) and int(with_raw["LOG_BITMASK"]) & (1 << 12)
+    batch = ac.campaign_params({"LOG_BITMASK": 2.0}, mission)
+    assert batch["INS_LOG_BAT_MASK"] == 1.0 and batch["INS_LOG_BAT_OPT"] == 4.0
+    plain = ac.campaign_params({"LOG_BITMASK": 2.0},
+                               SimpleNamespace(**{**vars(mission), "fast_gyro_log": False}))  # fmt: skip
+    assert "INS_RAW_LOG_OPT" not in plain and "INS_LOG_BAT_MASK" not in plain
+    assert HexaSitl().campaign_params({}, mission)["INS_RAW_LOG_OPT"] == 8.0
+
+
+def test_a_notch_switched_on_goes_first_and_needs_a_reboot_on_arducopter():
+    from hexagcs.autopilots.hexa_sitl.filters import HexaSitlFilters
+
+    new = {"INS_HNTCH_ENABLE": 1.0, "INS_HNTCH_FREQ": 60.0, "INS_HNTCH_HMNCS": 3.0}
+    ap = ArduPilotFilters()
+    assert ap.enabling_params(new, {"INS_HNTCH_ENABLE": 0.0}) == {"INS_HNTCH_ENABLE": 1.0}
+    assert ap.enabling_params(new, {"INS_HNTCH_ENABLE": 1.0}) == {}
+    before = {"INS_HNTCH_ENABLE": 0.0, "INS_HNTCH_FREQ": 80.0, "INS_HNTCH_HMNCS": 3.0}
+    assert ap.reboot_params(before, new) == ["INS_HNTCH_ENABLE"]
+    assert ap.reboot_params({**before, "INS_HNTCH_ENABLE": 1.0}, new) == []
+    assert HexaSitlFilters().reboot_params(before, new) == []
