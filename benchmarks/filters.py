@@ -43,7 +43,10 @@ from hexagcs.tune.autotune import autotune, measure_filters, verify  # noqa: E40
 
 #: ArduCopter SITL's motor vibration: gyro noise at the motors' rate and harmonics.
 ARDUCOPTER_VIBRATION = {
-    "SIM_VIB_MOT_MAX": 250.0,  # Hz at full throttle (ArduPilot's SITL: the motor rate)
+    # ArduPilot's SITL: a sine at the motors' rate, SIM_VIB_MOT_MAX Hz at full throttle,
+    # of amplitude SIM_GYR1_RND (deg/s), with the harmonics SIM_VIB_MOT_HMNC
+    "SIM_GYR1_RND": 1.0,
+    "SIM_VIB_MOT_MAX": 250.0,
     "SIM_VIB_MOT_MULT": 1.0,
     "SIM_VIB_MOT_HMNC": 3.0,  # the fundamental and the second harmonic
     "SIM_VIB_FREQ_X": 0.0,

@@ -68,14 +68,29 @@ def how_for(params, axis="roll"):
             "overshoot_max": p.design_overshoot_max.get(axis, math.inf)}  # fmt: skip
 
 
+#: The design tests wait for a core on a loaded machine: each gain design (the pole grid,
+#: its flown steps) takes 10-20 s alone, and several times that beside running SITLs.
+pytestmark = pytest.mark.timeout(900)
+_BASELINE: dict = {}
+
+
+def sitl_model_tune(params):
+    """The yaw model identified on ArduCopter's SITL, and its roll design on ArduCopter's
+    loop for ``params`` (designed once per loop for the tests that share it)."""
+    model = load_model(YAW_MODEL)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params)
+    key = (loop.rate_hz, loop.out_max, tuple(sorted(how["settings"].items())))
+    if key not in _BASELINE:
+        _BASELINE[key] = tune_from_models("roll", [model], model, loop, **how)[0]
+    return model, _BASELINE[key], loop, how
+
+
 def screened_on_sitl_model(noise, work) -> joint.JointDesign:
     """The screened joint design (no second gain design) of a log's gyro for roll, with
     the yaw model identified on ArduCopter's SITL as the plant."""
-    model = load_model(YAW_MODEL)
     params = dict(work["g"].params)
-    loop = ArduCopter().tuning_loop(params)
-    how = how_for(params)
-    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    model, tu, loop, how = sitl_model_tune(params)
     axes = {"roll": joint.AxisInput(model, tu, how)}
     return joint.design(noise, axes, loop, params, redesign_gains=False)
 

@@ -13,8 +13,9 @@ another plant, G·F_new/F_old, whose extra phase lag at the crossover is phase m
    the autopilot has one) with the gains designed on the current filters: the exact phase
    margin as flown with the filter change in the loop (:func:`margins_with`), and the
    D-term noise the pre-filter gyro would give (:func:`dterm_noise`);
-3. keeps the quietest candidate whose margin loss stays within :data:`PM_BUDGET_DEG` on every
-   axis (failing that, the one losing least), and designs the gains again on the plant
+3. keeps, of the candidates whose margin loss stays within :data:`PM_BUDGET_DEG` on every
+   axis, those with a D term within :data:`NOISE_SLACK` of the quietest's, the one losing
+   least margin (failing the budget, the one losing least), and designs the gains again on the plant
    with the chosen filters' lag (:func:`redesign`: the change of lag at the crossover as a
    change of the plant's delay, so that the pole placement, the margins and the flown step
    all see it), reporting the exact margins of the result with the filters in the loop.
@@ -39,6 +40,10 @@ from hexagcs.filters.logdata import GyroBatch
 #: Phase margin (degrees) a filter change may cost the current design at its crossover on
 #: any axis; the gains are then designed again for what it costs.
 PM_BUDGET_DEG = 5.0
+#: Of the candidates within the budget, those whose D-term noise is within this factor of
+#: the quietest's count as quiet; of them the one losing least margin is kept: a lower
+#: low-pass that makes the D term only a little quieter costs the gains their speed.
+NOISE_SLACK = 1.25
 #: Gyro low-pass cutoffs tried (Hz), within what the analysis allows.
 LPF_STEP_HZ = 10.0
 #: At most this many gyro low-pass candidates are screened.
@@ -410,7 +415,9 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
             settings = dict(a.how.get("settings") or {})
             options = []
             for fd in dterm_candidates(trial, settings, lpf, ax):
-                fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else 0.0)
+                fset_ax = replace(
+                    trial, axis=ax, dterm_lpf_hz=fd if fd is not None else cur.dterm_lpf_hz
+                )
                 ctl = _with_fltd(a.tune, ax, fd)
                 m = margins_with(a.tune, plant, ratio, ctl)
                 loss = base_m["pm_deg"] - m["pm_deg"]
@@ -419,8 +426,8 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
                                 "dterm_noise": dn, "within_budget": loss <= PM_BUDGET_DEG})  # fmt: skip
             within = [o for o in options if o["within_budget"]]
             fits = fits and bool(within)
-            pick = (min(within, key=_quiet) if within
-                    else min(options, key=lambda o: o["pm_loss_deg"]))  # fmt: skip
+            pick = (_quiet_least_loss(within, lambda o: o["dterm_noise"], lambda o: o["pm_loss_deg"])
+                    if within else min(options, key=lambda o: o["pm_loss_deg"]))  # fmt: skip
             per_axis[ax] = {"options": options, "pick": pick, "pm_base_deg": base_m["pm_deg"]}
         ok = _attenuation_ok(rows)
         score = sum(_rel_noise(p["pick"]["dterm_noise"], cur_noise.get(ax))
@@ -435,8 +442,10 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     # closest to the targets; else the one losing least
     good = [c for c in candidates if c[3] and c[4]]
     if good:
-        chosen, why = min(good, key=lambda c: (c[5], c[6])), "the quietest D term of those "
-        why += f"taking every peak to its target within {PM_BUDGET_DEG:g}° of phase margin"
+        chosen = _quiet_least_loss(good, lambda c: c[5], lambda c: c[6])
+        why = (f"of those taking every peak to its target within {PM_BUDGET_DEG:g}° of phase "
+               f"margin, and with a D term within {NOISE_SLACK:g}x of the quietest's, the one "
+               "losing least margin")  # fmt: skip
     elif fitting := [c for c in candidates if c[4]]:
         chosen = min(fitting, key=lambda c: (_worst_shortfall(c[1]), c[5]))
         why = f"no low-pass within {PM_BUDGET_DEG:g}° of phase margin took every peak to its "
@@ -452,7 +461,7 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     notes: list[str] = []
     for ax, a in tuned.items():
         fd = per_axis[ax]["pick"]["dterm_lpf_hz"]
-        fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else 0.0)
+        fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else cur.dterm_lpf_hz)
         out_params.update(fset_ax.params())
         plant = as_continuous(a.tune.plant)
         dtau = delay_change(cur, trial, w_c[ax], hover)
@@ -494,9 +503,14 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     return JointDesign(trial, out_params, changes, axes_out, rows, table, lines + notes)
 
 
-def _quiet(o: Mapping[str, Any]) -> tuple[float, float]:
-    n = o["dterm_noise"]
-    return (n if n is not None else math.inf, o["pm_loss_deg"])
+def _quiet_least_loss(items: Sequence, noise_of, loss_of):
+    """Of ``items``, those whose noise is within :data:`NOISE_SLACK` of the least (all where
+    the noise is not known), the one with the least margin loss."""
+    known = [noise_of(x) for x in items if noise_of(x) is not None]
+    if known:
+        limit = NOISE_SLACK * min(known)
+        items = [x for x in items if noise_of(x) is None or noise_of(x) <= limit + 1e-15]
+    return min(items, key=loss_of)
 
 
 def _rel_noise(n: float | None, ref: float | None) -> float:
@@ -522,9 +536,10 @@ def filter_changes(params: Mapping[str, float], new: Mapping[str, float], fset: 
         elif "FLTD" in name or name == "IMU_DGYRO_CUTOFF":
             ax = next((a for a in AXES if f"_{_code(a)}_" in name), "")
             pick = per_axis.get(ax, {}).get("pick", {})
-            reason = (f"D-term low-pass: the quietest D term within {PM_BUDGET_DEG:g}° of phase "
-                      f"margin ({pick.get('pm_loss_deg', math.nan):.1f}° lost before the gains "
-                      "were designed again)")  # fmt: skip
+            reason = (f"D-term low-pass: within {NOISE_SLACK:g}x of the quietest D term and "
+                      f"{PM_BUDGET_DEG:g}° of phase margin, the one losing least "
+                      f"({pick.get('pm_loss_deg', math.nan):.1f}° before the gains were designed "
+                      "again)")  # fmt: skip
         elif "FLTE" in name:
             reason = "error filter: as the analysis keeps it"
         else:

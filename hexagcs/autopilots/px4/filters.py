@@ -82,6 +82,7 @@ class Px4Filters(FilterModel):
     sensor_rate_sources = ("sensor_gyro",)
     error_filter = False
     dterm_at_gyro_rate = True
+    dterm_filter = False  # IMU_DGYRO_CUTOFF is every axis's: the joint design keeps it
 
     def read_gyro(self, path: Path) -> Any:
         return read(Path(path))
