@@ -186,13 +186,47 @@ def hexa(work: Path, axes: list[str]) -> dict:
     return runs
 
 
-def arducopter(work: Path, axes: list[str], mission: Path, speedup: float) -> dict:
+def a_from(directory: Path, axes: list[str]) -> dict:
+    """Run (a) read back from a directory an earlier run kept (``a-verify``: its
+    verification campaign, whose manifest holds AutoTune's gains)."""
+    import math
+
+    from hexagcs.autopilots import ArduCopter
+    from hexagcs.tune.autotune import STEP_DEG_S, step_from_dataset
+
+    where = directory / "a-verify"
+    params = json.loads((where / "manifest.json").read_text())["parameters"]
+    verified = {}
+    for ax in axes:
+        path = where / "datasets" / f"{ax}_step_up.npz"
+        verified[ax] = (
+            step_from_dataset(path, None, math.radians(STEP_DEG_S)) if path.exists() else {}
+        )
+    codes = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+    tunes = {ax: _Tune(params, params.get(f"ATC_RAT_{codes[ax]}_D", 0.0)) for ax in axes}
+    return {"summary": {"axes": {}}, "verified": verified, "extra_flights": 0,
+            "filters": {"verified": measure_filters(where, ArduCopter(), {}, tunes)}}  # fmt: skip
+
+
+def arducopter(work: Path, axes: list[str], mission: Path, speedup: float,
+               a_dir: Path | None = None) -> dict:  # fmt: skip
     from arducopter import ArduCopterSitl
 
     from hexagcs.tune.ardupilot_autotune import run_ardupilot_autotune
 
     runs = {}
-    with ArduCopterSitl(work / "sitl-a", speedup) as sitl:
+    if a_dir is not None:
+        runs["a"] = a_from(a_dir, axes)
+    else:
+        runs["a"] = _run_a(work, axes, speedup, ArduCopterSitl, run_ardupilot_autotune)
+    with ArduCopterSitl(work / "sitl-b", speedup) as sitl:
+        asyncio.run(_set(sitl.address, ARDUCOPTER_VIBRATION))
+        runs["b"] = run_hexagcs(work / "b", load_mission(mission), sitl.address, True)
+    return runs
+
+
+def _run_a(work: Path, axes: list[str], speedup: float, sitl_class, run_ardupilot_autotune) -> dict:
+    with sitl_class(work / "sitl-a", speedup) as sitl:
         asyncio.run(_set(sitl.address, ARDUCOPTER_VIBRATION))
         at = asyncio.run(run_ardupilot_autotune(sitl.address, work / "a-autotune", axes))
         after = at["after"]
@@ -202,13 +236,8 @@ def arducopter(work: Path, axes: list[str], mission: Path, speedup: float) -> di
         verified = asyncio.run(verify(sitl.address, axes, work / "a-verify", flight=flight,
                                       gyro_log=True))  # fmt: skip
         prof = _profile(sitl.address)
-        runs["a"] = {"summary": {"axes": {}}, "verified": verified,
-                     "filters": {"verified": measure_filters(work / "a-verify", prof, {}, tunes)},
-                     "extra_flights": 0}  # fmt: skip
-    with ArduCopterSitl(work / "sitl-b", speedup) as sitl:
-        asyncio.run(_set(sitl.address, ARDUCOPTER_VIBRATION))
-        runs["b"] = run_hexagcs(work / "b", load_mission(mission), sitl.address, True)
-    return runs
+        return {"summary": {"axes": {}}, "verified": verified, "extra_flights": 0,
+                "filters": {"verified": measure_filters(work / "a-verify", prof, {}, tunes)}}  # fmt: skip
 
 
 def main() -> int:
@@ -217,17 +246,21 @@ def main() -> int:
     ap.add_argument("--mission", default=str(ROOT / "missions" / "arducopter_hexa.toml"))
     ap.add_argument("--axes", default="roll,pitch,yaw")
     ap.add_argument("--speedup", type=float, default=10.0)
+    ap.add_argument("--a-from", type=Path, metavar="DIR",
+                    help="take run (a) from DIR/a-verify, kept from an earlier run")  # fmt: skip
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep the runs' directories here")
     ap.add_argument("--json", action="store_true", help="print JSON (the only output)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="hexagcs-filters-") as tmp:
-        work = Path(tmp)
+        work = Path(tmp) if args.keep is None else args.keep
+        work.mkdir(parents=True, exist_ok=True)
         if args.vehicle == "hexa-sitl":
             axes = ["roll"]
             runs = hexa(work, axes)
             vibration = HEXA_VIBRATION
         else:
             axes = args.axes.split(",")
-            runs = arducopter(work, axes, Path(args.mission), args.speedup)
+            runs = arducopter(work, axes, Path(args.mission), args.speedup, args.a_from)
             vibration = ARDUCOPTER_VIBRATION
         result = {"vehicle": args.vehicle, "vibration": vibration, "axes": axes}
         for name, r in runs.items():

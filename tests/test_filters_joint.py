@@ -252,7 +252,8 @@ def test_fast_gyro_logging_for_the_flight_per_autopilot():
     ac = ArduCopter()
     with_raw = ac.campaign_params({"LOG_BITMASK": 2.0, "INS_RAW_LOG_OPT": 0.0}, mission)
     assert with_raw["INS_RAW_LOG_OPT"] == 9.0
-    assert int(with_raw["LOG_BITMASK"]) & (1 << 19) and int(with_raw["LOG_BITMASK"]) & (1 << 12)
+    mask = int(with_raw["LOG_BITMASK"])
+    assert mask & (1 << 19) and mask & (1 << 12) and mask & (1 << 4)  # IMU_RAW, PID, CTUN
     batch = ac.campaign_params({"LOG_BITMASK": 2.0}, mission)
     assert batch["INS_LOG_BAT_MASK"] == 1.0 and batch["INS_LOG_BAT_OPT"] == 4.0
     plain = ac.campaign_params({"LOG_BITMASK": 2.0},

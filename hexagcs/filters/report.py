@@ -81,6 +81,10 @@ def analyse_gyro(g: logdata.GyroLog, crossover_hz: float = 10.0, axis: str = "ro
     measured_pre = bool(g.pre())
     base = g.pre() or g.post()  # the spectra of what the log shows first: pre-filter
     thr = np.array([g.throttle_of(b) for b in base])
+    if g.throttle is not None and not np.any(np.isfinite(thr) & (thr > 0.02)):
+        # a throttle logged at other times than the gyro (CTUN off meanwhile) says nothing
+        g.throttle = None
+        g.warnings.append("the logged throttle (CTUN) does not cover the gyro's samples")
     running = thr[np.isfinite(thr) & (thr > 0.02)]
     hover, hover_src = hover_throttle(g, running)
     if g.throttle is None:

@@ -62,7 +62,7 @@ def read(path: Path) -> GyroLog:
     from hexagcs.logfiles import dataflash
 
     log = dataflash.read(path, types=("ISBH", "ISBD", "GYR", "IMU", "RATE", "CTUN", "ESC", "RPM"))
-    m, params = log.messages, dict(log.params)
+    m, params = log.messages, flown_params(log)
     warnings: list[str] = []
     if "ISBH" in m and "ISBD" in m and (batches := _dataflash_batches(m, params)):
         source = BATCH_SAMPLER
@@ -75,6 +75,29 @@ def read(path: Path) -> GyroLog:
     rotor = _dataflash_rotor(log)
     return GyroLog(path, FIRMWARE, source, batches, params, thr, rotor,
                    airborne=list(log.airborne), warnings=warnings)  # fmt: skip
+
+
+def flown_params(log) -> dict[str, float]:
+    """The log's parameters as they were while the fast gyro was logged: a parameter set
+    more than once takes the value in effect at the first fast gyro record (GYR or ISBH;
+    without them, when the vehicle last left the ground). The log's last value may be one
+    put back after landing, as a campaign puts back its logging settings."""
+    params = dict(log.params)
+    t_ref = None
+    for name in ("GYR", "ISBH"):
+        rec = log.messages.get(name)
+        if rec is not None and "TimeUS" in rec and len(rec["TimeUS"]):
+            t = float(np.min(np.asarray(rec["TimeUS"], dtype=float))) * 1e-6
+            t_ref = t if t_ref is None else min(t_ref, t)
+    if t_ref is None and log.airborne:
+        t_ref = log.airborne[-1][0]
+    if t_ref is None:
+        return params
+    for name, history in log.param_history.items():
+        before = [v for t, v in history if t <= t_ref]
+        if before:
+            params[name] = float(before[-1])
+    return params
 
 
 def _dataflash_series(log, params: dict) -> tuple[list[GyroBatch], str]:

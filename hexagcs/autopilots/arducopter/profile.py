@@ -43,6 +43,7 @@ SYSTEMID_DELAY_S = 1.0
 LOG_ATTITUDE_FAST = 1 << 0
 LOG_ATTITUDE_MED = 1 << 1
 LOG_PID = 1 << 12
+LOG_CTUN = 1 << 4
 LOG_IMU_RAW = 1 << 19
 #: FS_GCS_ENABLE: land (1 is RTL, which needs a position and flies home first).
 FS_GCS_LAND = 5.0
@@ -196,7 +197,8 @@ class ArduCopter(Profile):
             # the gyro pre- and post-filter at its rate for the filter design, and the PID
             # messages for the D term's noise: raw IMU logging where the firmware has it
             # (4.5 on: INS_RAW_LOG_OPT 9, the primary gyro, GYR), else the batch sampler
-            wanted |= LOG_IMU_RAW | LOG_PID
+            # and CTUN: the throttle a throttle notch follows
+            wanted |= LOG_IMU_RAW | LOG_PID | LOG_CTUN
             if "INS_RAW_LOG_OPT" in params:
                 out["INS_RAW_LOG_OPT"] = 9.0
             else:
