@@ -273,3 +273,16 @@ def test_a_notch_switched_on_goes_first_and_needs_a_reboot_on_arducopter():
     assert ap.reboot_params(before, new) == ["INS_HNTCH_ENABLE"]
     assert ap.reboot_params({**before, "INS_HNTCH_ENABLE": 1.0}, new) == []
     assert HexaSitlFilters().reboot_params(before, new) == []
+
+
+def test_too_little_fast_gyro_is_refused_before_any_design():
+    """A flight whose logger kept a batch or two of the gyro says too little of the noise:
+    no filters are designed from it (the autotune then keeps the vehicle's)."""
+    from hexagcs.errors import HexaError
+
+    g = synthetic_log()
+    g.batches = g.batches[:2]
+    _, work = report.analyse_gyro(g)
+    noise = joint.NoiseStudy.from_analysis(work)
+    with pytest.raises(HexaError, match="too little to design filters"):
+        joint.design(noise, {}, ArduCopter().tuning_loop(g.params), g.params)

@@ -54,6 +54,8 @@ SETTLE_SHARE = 0.25
 #: loop rate): below it is the vehicle's own motion, which the D term is there to damp.
 NOISE_FROM_HZ = 20.0
 AXES = ("roll", "pitch", "yaw")
+#: Fewer hover batches than this say too little of the noise to design filters from.
+MIN_HOVER_BATCHES = 4
 
 
 @dataclass(frozen=True)
@@ -383,7 +385,15 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         False keeps the screened gains (no second design; for a quick look).
     """
     from hexagcs.continuous import as_continuous
+    from hexagcs.errors import HexaError
 
+    if len(noise.hover_batches) < MIN_HOVER_BATCHES:
+        raise HexaError(
+            f"{len(noise.hover_batches)} batch(es) of fast gyro in the hover, fewer than "
+            f"{MIN_HOVER_BATCHES}: too little to design filters from (a logger that drops "
+            "records under load cuts a continuous gyro into pieces too short: fly slower "
+            "than real time allows it, or log the batch sampler)"
+        )
     cur = noise.current
     model = cur.model
     hover = noise.hover
