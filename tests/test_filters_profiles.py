@@ -8,6 +8,7 @@ the report made through the profiles' filter models must give the same figures.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -187,10 +188,27 @@ def test_each_log_kind_is_read_by_its_profiles_filter_model():
     assert fs.params()["IMU_GYRO_NF0_FRQ"] == 75.0
 
 
-@pytest.mark.parametrize("profile", [Generic(), HexaSitl()])
-def test_a_profile_without_a_filter_model_is_refused(profile):
+def test_a_profile_without_a_filter_model_is_refused():
     with pytest.raises(UnsupportedError, match="its gyro filters"):
-        profile.filter_model()
+        Generic().filter_model()
+
+
+def test_hexa_sitl_filter_model_is_its_own():
+    """hexa-sitl's gyro low-pass is first order unless INS_GYRO_FLT_ORD says 2, it has no
+    FLTE or FLTD, and its parameters are only the low-pass and the notch it has."""
+    model = HexaSitl().filter_model()
+    fs = model.from_params({"INS_GYRO_FILTER": 30.0, "SCHED_LOOP_HZ": 60.0}, 540.0, "roll")
+    assert (fs.gyro_lpf_order, fs.loop_rate_hz, fs.error_lpf_hz, fs.dterm_lpf_hz) == (
+        1,
+        60.0,
+        0.0,
+        0.0,
+    )
+    assert fs.params() == {"INS_GYRO_FILTER": 30.0}
+    assert model.from_params({"INS_GYRO_FLT_ORD": 2}, 540.0, "roll").gyro_lpf_order == 2
+    # a first-order low-pass: 45 degrees of lag at its cutoff (well below the IMU rate)
+    lag = filterset.phase_lags(replace(fs, gyro_rate_hz=20000.0), 30.0, 0.0)["gyro low-pass"]
+    assert lag == pytest.approx(45.0, abs=1.0)
 
 
 class _LoopRateDterm(FilterModel):
