@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import os
 import signal
@@ -130,8 +131,13 @@ async def _upload(
     out: Path,
     keep_previous: bool = False,
     vehicle: Any = None,
+    first: dict[str, float] | None = None,
 ) -> tuple[dict[str, Any], dict[str, float]]:
     """Upload ``params``; returns the report and the values they replaced.
+
+    ``first``: parameters set before the others because they make them visible (a notch's
+    ENABLE); their previous values come last in ``previous.param``, so that putting the
+    values back hides the others only after they are back.
 
     The values replaced are on disk (``out/previous.param``, with the record of the upload,
     :func:`hexagcs.uploads.begin`) before the first PARAM_SET, so a ground station killed
@@ -141,11 +147,19 @@ async def _upload(
     ``vehicle``: over that connection (:func:`_connection`).
     """
 
+    first = dict(first or {})
     async with _connection(address, vehicle) as v:
-        before = {name: await v.param.get(name) for name in params}
+        key = uploads.vehicle_key(v.target_system, v.target_component)
+        shown = {name: await v.param.get(name) for name in first}
+        if first:
+            uploads.begin(out, key, shown, first, "gains before autotune")
+            if not (await v.param.upload(first)).ok:
+                await v.param.upload(shown)
+                raise RefusedError(f"{', '.join(first)} refused by the vehicle: nothing changed")
+        before = {name: await v.param.get(name) for name in params if name not in first}
+        before |= shown
         if keep_previous and (out / "previous.param").exists():
             before = {**before, **paramfile.load(out / "previous.param")}
-        key = uploads.vehicle_key(v.target_system, v.target_component)
         uploads.begin(out, key, before, params, "gains before autotune")
         report = await v.param.upload(params)
         if report.ok:
@@ -207,6 +221,7 @@ async def upload_and_verify(
     progress=None,
     on_stage=None,
     also: Callable[[], Awaitable[Any]] | None = None,
+    gyro_log: bool = False,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
@@ -230,11 +245,20 @@ async def upload_and_verify(
         await _check_as_left(
             address, manifest, flown_params or {}, "uploading gains", vehicle=vehicle
         )
+    first = None
+    if gyro_log and profile is not None:
+        from hexagcs.tune.autotune_filters import enabling
+
+        first = await enabling(address, profile, gains)
     upload, before = (
-        await _upload(address, gains, out, keep_previous=resume, vehicle=vehicle)
+        await _upload(address, gains, out, keep_previous=resume, vehicle=vehicle, first=first)
         if gains
         else ({"ok": True}, {})
     )
+    if gyro_log and profile is not None and gains:
+        from hexagcs.tune.autotune_filters import reboot_if_needed
+
+        upload["reboot"] = await reboot_if_needed(address, profile, before, gains)
     if resume:
         _keep_interrupted(out / "verify")
         _keep_interrupted(out / "verify-angle")
@@ -250,6 +274,7 @@ async def upload_and_verify(
                 designs,
                 profile,
                 flown,
+                gyro_log=gyro_log,
                 vehicle=vehicle,
                 progress=progress,
             )
@@ -292,10 +317,12 @@ async def verify(
     profile: Profile | None = None,
     flight: dict[str, float] | None = None,
     *,
+    gyro_log: bool = False,
     vehicle: Any = None,
     progress=None,
 ) -> dict[str, dict[str, float]]:
     """Fly a rate step and a rate doublet per axis and measure them from the log.
+    ``gyro_log``: log the gyro fast too (what the filters did, ``autotune --filters``).
 
     ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
     then also scored against the design's prediction (``doublet_design_fit_pct``).
@@ -316,6 +343,8 @@ async def verify(
     if profile is None:
         profile = await vehicle_profile(address, vehicle)
     mission = verification_mission(axes, profile)
+    if gyro_log:
+        mission = dataclasses.replace(mission, fast_gyro_log=True)
     opts = Options(address=address, vehicle=vehicle, progress=progress)
     camp = await run_campaign(mission, out, opts)
     require_flown(camp, "verification flight")
@@ -436,8 +465,13 @@ async def autotune(
     resume: bool = False,
     vehicle: Any = None,
     on_stage=None,
+    filters: bool = False,
 ) -> dict[str, Any]:
     """Run the whole chain; returns the summary also written to ``out/autotune.json``.
+
+    ``filters``: log the gyro fast on the identification flight, design the gyro filters
+    with the gains from it, upload both and measure what the filters did on the
+    verification flight (:mod:`hexagcs.tune.autotune_filters`; ``summary["filters"]``).
 
     ``robust_samples``: drawn vehicles the designs must hold on before upload (default
     :data:`hexagcs.robust.gate.GATE_SAMPLES`; 0 switches the gate off). ``resume``
@@ -462,6 +496,9 @@ async def autotune(
 
     if robust_samples is None:
         robust_samples = GATE_SAMPLES
+    if filters:
+        mission = dataclasses.replace(mission, fast_gyro_log=True)
+    filter_summary: dict[str, Any] = {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     timings: dict[str, float] = {}
@@ -564,6 +601,17 @@ async def autotune(
         _pause(sitl, False)
         await hold.aclose()
         gains = {}
+        if filters:
+            t_f = time.monotonic()
+            try:
+                filter_gains, filter_summary = await asyncio.to_thread(
+                    design_filters, out, profile, params, tunes, used_models, loop
+                )
+                gains.update(filter_gains)
+            except HexaError as exc:
+                # the gains are still designed; the filters stay as they are, and why
+                filter_summary = {"error": f"filters not designed: {exc}"}
+            timings["filters_s"] = time.monotonic() - t_f
         for tu in tunes.values():
             gains.update(tu.params)
         # The outer loop on the closed rate loops just designed, uploaded with them.
@@ -614,8 +662,13 @@ async def autotune(
             progress=progress,
             on_stage=on_stage,
             also=fly_angles if angles else None,
+            gyro_log=filters,
         )
         timings["verify_s"] = time.monotonic() - t2
+        if filters:
+            filter_summary["verified"] = await asyncio.to_thread(
+                measure_filters, out / "verify", profile, gains, tunes
+            )
         if "flight_s" in flown:
             timings["verify_flight_s"] = flown["flight_s"]
         for ax, m in verified.items():
@@ -639,9 +692,40 @@ async def autotune(
         "robust": gate,
         "timings": {k: round(v, 2) for k, v in timings.items()},
     }
+    if filters:
+        summary["filters"] = filter_summary
     atomic_write_text(out / "autotune.json", jsontext.dumps(summary, indent=1) + "\n")
     write_report(summary, out)
     return summary
+
+
+def design_filters(out: Path, profile: Profile, params: dict[str, float],
+                   tunes: dict[str, AxisTune], models: dict[str, Any],
+                   loop: OnboardLoop) -> tuple[dict[str, float], dict[str, Any]]:  # fmt: skip
+    """The filters designed with the gains from the campaign's log
+    (:func:`hexagcs.tune.autotune_filters.design_from_campaign`): ``tunes`` take the gains
+    redesigned for them; returns the filter parameters and their summary."""
+    from hexagcs.tune.autotune_filters import design_from_campaign
+
+    jd, info = design_from_campaign(out / "campaign", profile, params, tunes, models, loop)
+    for ax, a in jd.axes.items():
+        tu = a["tune"]
+        tu.source = tunes[ax].source
+        tu.model, tu.fit = tunes[ax].model, tunes[ax].fit
+        tu.notes = list(tu.notes) + [line for line in jd.lines if line.startswith(f"{ax}: ")]
+        tunes[ax] = tu
+    return dict(jd.params), {"design": jd.as_dict(), **info}
+
+
+def measure_filters(verify_dir: Path, profile: Profile, params: dict[str, float],
+                    tunes: dict[str, AxisTune]) -> dict[str, Any]:  # fmt: skip
+    """What the filters did on the verification flight, or why that is not known."""
+    from hexagcs.tune.autotune_filters import measure_verification
+
+    try:
+        return measure_verification(verify_dir, profile, params, tunes)
+    except HexaError as exc:
+        return {"error": str(exc)}
 
 
 def _keep_interrupted(path: Path) -> None:

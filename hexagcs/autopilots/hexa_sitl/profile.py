@@ -8,6 +8,7 @@ doublet, step, multisine) with noise, amplitudes of controller outputs in percen
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from hexagcs.autopilots.base import (
     AXIS_CODES,
@@ -19,6 +20,9 @@ from hexagcs.autopilots.base import (
 )
 from hexagcs.autopilots.hexa_sitl.signals import HEXA_SITL_SIGNALS, SID_AXES, SID_SIGNALS
 from hexagcs.link.mav import M
+
+if TYPE_CHECKING:
+    from hexagcs.autopilots.filtermodel import FilterModel
 
 
 class HexaSitl(Profile):
@@ -51,7 +55,10 @@ class HexaSitl(Profile):
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         # Its own slow position loop during the excitation (ArduCopter has none).
         want = 1.0 if mission.position_hold else 0.0
-        return {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
+        out = {} if params.get("SID_POSHOLD") == want else {"SID_POSHOLD": want}
+        if getattr(mission, "fast_gyro_log", False):
+            out["INS_RAW_LOG_OPT"] = 8.0  # every IMU sample, pre- and post-filter (GYR)
+        return out
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
@@ -107,6 +114,11 @@ class HexaSitl(Profile):
         from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop
 
         return HexaSitlLoop()
+
+    def filter_model(self) -> FilterModel:
+        from hexagcs.autopilots.hexa_sitl.filters import HexaSitlFilters
+
+        return HexaSitlFilters()
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         x = AXIS_CODES[axis]
