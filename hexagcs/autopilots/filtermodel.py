@@ -45,6 +45,13 @@ class FilterModel(ABC):
     #: Whether each axis's D term has a low-pass parameter of its own (ArduPilot's
     #: ``ATC_RAT_*_FLTD``) that the joint filter and gain design chooses per axis.
     dterm_filter: ClassVar[bool] = True
+    #: What each of its filter parameters sets, as (part of the name, role) pairs, the
+    #: first that matches deciding: "notch", "gyro" (the gyro low-pass), "dterm", "error".
+    param_roles: ClassVar[tuple[tuple[str, str], ...]] = ()
+
+    def param_role(self, name: str) -> str:
+        """What the parameter ``name`` sets (:attr:`param_roles`); "" for another."""
+        return next((role for part, role in self.param_roles if part in name), "")
 
     @abstractmethod
     def read_gyro(self, path: Any) -> Any:

@@ -537,20 +537,21 @@ def filter_changes(params: Mapping[str, float], new: Mapping[str, float], fset: 
         old = params.get(name)
         if old is not None and math.isclose(float(old), float(value), rel_tol=1e-6, abs_tol=1e-6):
             continue
-        if name.startswith(("INS_HNTCH_", "IMU_GYRO_NF")):
+        role = fset.model.param_role(name)
+        if role == "notch":
             reason = ("the harmonic notch on the motor harmonics: every chosen harmonic "
                       f"{analysis.HARMONIC_TARGET_DB:g} dB down at every throttle flown (or the "
                       f"deepest), least lag at {f_ref:.1f} Hz")  # fmt: skip
-        elif name in ("INS_GYRO_FILTER", "IMU_GYRO_CUTOFF"):
+        elif role == "gyro":
             reason = f"gyro low-pass: {why}"
-        elif "FLTD" in name or name == "IMU_DGYRO_CUTOFF":
+        elif role == "dterm":
             ax = next((a for a in AXES if f"_{_code(a)}_" in name), "")
             pick = per_axis.get(ax, {}).get("pick", {})
             reason = (f"D-term low-pass: within {NOISE_SLACK:g}x of the quietest D term and "
                       f"{PM_BUDGET_DEG:g}° of phase margin, the one losing least "
                       f"({pick.get('pm_loss_deg', math.nan):.1f}° before the gains were designed "
                       "again)")  # fmt: skip
-        elif "FLTE" in name:
+        elif role == "error":
             reason = "error filter: as the analysis keeps it"
         else:
             reason = "set with the filters"

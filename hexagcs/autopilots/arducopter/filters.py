@@ -33,6 +33,13 @@ class ArduPilotFilters(FilterModel):
     """ArduCopter's filters (see the module docstring)."""
 
     name = gyrolog.FIRMWARE
+    param_roles = (
+        ("INS_HNTCH_", "notch"),
+        ("INS_HNTC2_", "notch"),
+        ("INS_GYRO_FILTER", "gyro"),
+        ("_FLTD", "dterm"),
+        ("_FLTE", "error"),
+    )
     sensor_rate_sources = gyrolog.SENSOR_RATE_SOURCES
     error_filter = True
     dterm_at_gyro_rate = False

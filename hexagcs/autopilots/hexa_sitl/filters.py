@@ -36,6 +36,7 @@ class HexaSitlFilters(ArduPilotFilters):
     forms, its own rates and low-pass order, no FLTE/FLTD."""
 
     name = "hexa-sitl"
+    param_roles = (("INS_HNTCH_", "notch"), ("INS_GYRO_FILTER", "gyro"))
     error_filter = False
     dterm_filter = False
     learned_hover_param = ""

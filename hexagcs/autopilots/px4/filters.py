@@ -79,6 +79,11 @@ class Px4Filters(FilterModel):
     """PX4's filters (see the module docstring)."""
 
     name = FIRMWARE
+    param_roles = (
+        ("IMU_GYRO_NF", "notch"),
+        ("IMU_GYRO_CUTOFF", "gyro"),
+        ("IMU_DGYRO_CUTOFF", "dterm"),
+    )
     sensor_rate_sources = ("sensor_gyro",)
     error_filter = False
     dterm_at_gyro_rate = True
