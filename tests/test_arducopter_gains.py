@@ -23,8 +23,9 @@ def test_tuned_gains_upload_and_read_back(arducopter_module, tmp_path, capsys):
                "--gains", str(gains)])  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     values = paramfile.load(gains)
-    # AC_PID's eight and the target's acceleration limit
-    assert len(values) == 9 and values["ATC_RAT_RLL_P"] != 0.135
+    # AC_PID's eight, the target's acceleration limit and the angle loop's P
+    assert len(values) == 10 and values["ATC_RAT_RLL_P"] != 0.135
+    assert 3.0 <= values["ATC_ANG_RLL_P"] <= 12.0
     assert values["ATC_ACCEL_R_MAX"] != 110000.0
     capsys.readouterr()
     rc = main(["--connect", arducopter_module.address, "--json", "params", "upload", str(gains)])
