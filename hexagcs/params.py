@@ -520,6 +520,13 @@ class Params:
             confirmed = await self._settled_value(name, value, timeout, 2 * retries)
             if confirmed is not None and same_value(confirmed.value, value):
                 return confirmed.value
+            if not self._reasons(name, seq):
+                # Nothing the vehicle said refuses it: over a lossy link every set may
+                # have been lost, and the other value was only ever what it had.
+                now = confirmed or last
+                raise self.conn.no_answer(
+                    f"{name}: no answer to PARAM_SET after {retries} tries; it reads {now.value:g}"
+                )
             last = confirmed or last
         if last is None:
             still = f"; it reads {read.value:g}" if read is not None else ""

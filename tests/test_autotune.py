@@ -65,6 +65,15 @@ def test_autotune_smoke_end_to_end(tmp_path):
     assert roll["margins"]["flown_pm_deg"] > 30.0
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| roll |" in report and "verified" in report
+    # The angle loop's P, designed by the rule on the closed rate loop just designed,
+    # uploaded with the rate gains (read back above) and flown as an angle step in
+    # STABILIZE, judged against its prediction in the verdict.
+    angle = summary["angle"]["roll"]
+    assert angle["param"] == "ATC_ANG_RLL_P"
+    assert gains["ATC_ANG_RLL_P"] == pytest.approx(angle["p"], rel=1e-6)
+    assert angle["designed"]["overshoot_pct"] <= 4.0 + 1e-6 and angle["pm_deg"] >= 30.0
+    assert angle["verified"]["rise_s"] > 0 and angle["verified"]["verdict"], angle
+    assert "| roll | ATC_ANG_RLL_P |" in report
 
 
 def test_autotune_cli_refuses_existing_result(tmp_path):
