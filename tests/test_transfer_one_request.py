@@ -22,7 +22,9 @@ SIZE = 200 * CHUNK * 10 + 17
 
 class OneRequestServer:
     """Streams ``data`` from the offset of the latest request; a new request replaces the
-    one being served (after a round trip of one loop pass). Loses ``loss`` of its chunks."""
+    one being served (after a round trip of one loop pass). Loses ``loss`` of its chunks.
+    Its loop passes are its clock (``now``, 2 ms a pass), which the engine runs on: what
+    the engine decides then depends on the vehicle's time, not on the machine's load."""
 
     max_gaps = 64
     gap_size = CHUNK * 8
@@ -37,6 +39,7 @@ class OneRequestServer:
         self.sent_bytes = 0
         self.ranges_asked: list[tuple[int, int]] = []
         self.streams_asked: list[int] = []
+        self.now = 0.0
 
     def stream_from(self, offset: int) -> None:
         self.streams_asked.append(offset)
@@ -50,6 +53,7 @@ class OneRequestServer:
         current: tuple[int, int] | None = None
         while True:
             await asyncio.sleep(0.002)
+            self.now += 0.002
             if self.pending is not None:
                 current, self.pending = self.pending, None
             if current is None:
@@ -74,7 +78,7 @@ def download(loss: float, seed: int) -> tuple[bytes, bytes, OneRequestServer, Tr
     sink = MemorySink(SIZE)
 
     async def go() -> Transfer:
-        xfer = Transfer(SIZE, sink, idle_timeout=0.05, stall_timeout=10.0)
+        xfer = Transfer(SIZE, sink, idle_timeout=0.05, stall_timeout=10.0, clock=lambda: server.now)
         server.xfer = xfer
         task = asyncio.create_task(server.serve())
         try:

@@ -92,6 +92,10 @@ class Transfer:
         Seconds without any data after which the stream is asked for again.
     stall_timeout : float
         Seconds without any data after which the download fails.
+    clock : callable, optional
+        The time every timeout above is measured on (default ``time.monotonic``). A
+        vehicle simulated in the same process passes its own clock, so that the engine's
+        decisions follow the vehicle's time and not how busy the machine is.
     """
 
     def __init__(
@@ -104,7 +108,9 @@ class Transfer:
         idle_timeout: float = 0.2,
         stall_timeout: float = 5.0,
         exact_size: bool = True,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        self.clock = clock
         self.size = int(size)
         self.exact_size = exact_size
         self.sink = sink
@@ -121,7 +127,7 @@ class Transfer:
         self._skip: tuple[int, float] | None = None  # the gap a stream was moved to, when
         self._complete = asyncio.Event()
         self._error: Exception | None = None
-        self.last_data = time.monotonic()
+        self.last_data = self.clock()
         self.last_stream = self.last_data
         self.last_progress = self.last_data  # the stream last moved the top up
         self.requests = 0  # gap and stream requests sent
@@ -144,7 +150,7 @@ class Transfer:
             end = self.size
         if not data:
             return
-        now = time.monotonic()
+        now = self.clock()
         self.last_data = now
         one_request = getattr(self.driver, "one_request", False)
         if self.got.contains(offset, end):
@@ -291,13 +297,13 @@ class Transfer:
         """
         self.driver = driver
         if not self._complete.is_set():
-            self.last_data = self.last_progress = time.monotonic()
+            self.last_data = self.last_progress = self.clock()
             first = self.got.first_missing(0)
             driver.stream_from(first)
             if getattr(driver, "one_request", False):
                 # Its first chunk measures the round trip the skips ahead are paced by.
                 self._skip = (first, self.last_data)
-        self.last_stream = time.monotonic()
+        self.last_stream = self.clock()
         last_report = 0.0
         while not self._complete.is_set():
             try:
@@ -306,7 +312,7 @@ class Transfer:
                 pass
             if self._complete.is_set():
                 break
-            now = time.monotonic()
+            now = self.clock()
             if now - self.last_data > self.stall_timeout:
                 raise NoVehicleError(
                     f"download stalled: no data for {self.stall_timeout:g} s "
@@ -330,11 +336,11 @@ class Transfer:
                 last_report = now
         if self._error is not None:
             raise self._error
-        self._report(time.monotonic(), final=True)
+        self._report(self.clock(), final=True)
 
     def restart_stream(self) -> None:
         """Ask for the stream again from the highest chunk (e.g. a burst ended)."""
         if self.driver is not None and self.hwm < self.size:
             self.driver.stream_from(self.hwm)
             self.requests += 1
-            self.last_stream = time.monotonic()
+            self.last_stream = self.clock()
