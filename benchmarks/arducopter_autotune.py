@@ -7,7 +7,8 @@ defaults, parameters wiped: the same starting gains), one after the other:
    campaign through SYSTEMID, identification, tuning for AC_PID, upload, verification;
 2. ArduCopter's AutoTune (mode 15, ``AUTOTUNE_AXES`` of the same axes, the vehicle's
    ``AUTOTUNE_AGGR`` unless ``--aggr``), landed and disarmed in AUTOTUNE so that it saves,
-   then the same verification flight (a 20°/s rate step and doublet per axis in ACRO).
+   then the same verification flight as hexagcs's (per axis its rate step, 20°/s or
+   larger on a noisy axis, and a 20°/s doublet, in ACRO).
    When AutoTune gives up, it is flown again on a fresh vehicle (``failed_tries`` says why).
 
 Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the gains:
@@ -83,10 +84,10 @@ def track_rms_dps(verify_dir: Path, verified: dict, axis: str) -> float | None:
 
 
 def stick_overshoot_pct(verify_dir: Path, verified: dict, axis: str) -> float | None:
-    """Peak of the measured rate over the step the stick commanded (20°/s), in %: the
-    verification's overshoot is read against the median of the target the rate loop was
-    given (RATE.RDes), which ACRO's attitude hold keeps above the stick's rate while a slow
-    loop catches up."""
+    """Peak of the measured rate over the step the stick commanded (20°/s, or the larger
+    step the verification flew), in %: the verification's overshoot is read against the
+    median of the target the rate loop was given (RATE.RDes), which ACRO's attitude hold
+    keeps above the stick's rate while a slow loop catches up."""
     path = step_path(verify_dir, verified, axis)
     if not path.exists():
         return None
@@ -97,7 +98,7 @@ def stick_overshoot_pct(verify_dir: Path, verified: dict, axis: str) -> float | 
         return None
     sign = np.sign(np.median(ref[on]))
     peak = float(np.max(y[on[0] : on[-1] + 1] * sign))
-    return max(0.0, peak / math.radians(STEP_DEG_S) - 1.0) * 100.0
+    return max(0.0, peak / math.radians(verified.get("step_deg_s", STEP_DEG_S)) - 1.0) * 100.0
 
 
 def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> dict:
@@ -139,10 +140,17 @@ def run_hexagcs(work: Path, mission: Path, speedup: float, axes: list[str]) -> d
         if not a.get("params"):
             fig["why"] = (a.get("warnings") or [a.get("error", "")])[-1]
         res["axes"][ax] = fig
+    # the steps hexagcs flew (20°/s, larger on a noisy axis), for AutoTune's to fly the same
+    res["steps"] = {
+        ax: {k: a.get("verified", {}).get(k) for k in ("step_deg_s", "noise_cutoff_hz")}
+        for ax, a in summary["axes"].items()
+    }
     return res
 
 
-def run_autotune(work: Path, speedup: float, axes: list[str], aggr: float | None) -> dict:
+def run_autotune(
+    work: Path, speedup: float, axes: list[str], aggr: float | None, steps: dict | None = None
+) -> dict:
     """ArduPilot's AutoTune and the verification of its gains; a try that AutoTune gives
     up on is flown again on a fresh vehicle, up to :data:`AUTOTUNE_TRIES`, and its reason
     kept under ``failed_tries`` (its flight is not counted in ``flight_s``)."""
@@ -150,7 +158,7 @@ def run_autotune(work: Path, speedup: float, axes: list[str], aggr: float | None
     for n in range(1, AUTOTUNE_TRIES + 1):
         where = work if n == 1 else work / f"autotune-try{n}"
         try:
-            res = _autotune_once(where, speedup, axes, aggr)
+            res = _autotune_once(where, speedup, axes, aggr, steps or {})
         except HexaError as exc:
             failed.append(str(exc))
             continue
@@ -159,7 +167,11 @@ def run_autotune(work: Path, speedup: float, axes: list[str], aggr: float | None
     raise HexaError(f"AutoTune failed {AUTOTUNE_TRIES} times: {failed[-1]}")
 
 
-def _autotune_once(work: Path, speedup: float, axes: list[str], aggr: float | None) -> dict:
+def _autotune_once(
+    work: Path, speedup: float, axes: list[str], aggr: float | None, steps: dict
+) -> dict:
+    rates = {ax: s["step_deg_s"] for ax, s in steps.items() if s.get("step_deg_s")}
+    smooth = {ax: s["noise_cutoff_hz"] for ax, s in steps.items() if s.get("noise_cutoff_hz")}
     with ArduCopterSitl(work / "sitl-autotune", speedup) as sitl:
         t0 = time.monotonic()
         at = asyncio.run(
@@ -167,7 +179,12 @@ def _autotune_once(work: Path, speedup: float, axes: list[str], aggr: float | No
         )
         wall = time.monotonic() - t0
         flight: dict[str, float] = {}
-        verified = asyncio.run(verify(sitl.address, axes, work / "autotune-verify", flight=flight))
+        verified = asyncio.run(
+            verify(
+                sitl.address, axes, work / "autotune-verify", flight=flight, rates=rates,
+                smooth_hz=smooth,
+            )
+        )  # fmt: skip
     res = {
         "flight_s": _r(at["flight_s"], 2),
         "wall_s": _r(wall, 2),
@@ -238,7 +255,7 @@ def main() -> int:
     for i in range(max(args.repeats, 1)):
         work = root / f"run{i + 1}"
         hs.append(run_hexagcs(work, Path(args.mission), args.speedup, axes))
-        ats.append(run_autotune(work, args.speedup, axes, args.aggr))
+        ats.append(run_autotune(work, args.speedup, axes, args.aggr, hs[-1].get("steps")))
     h, a = (median_of(hs), median_of(ats)) if len(hs) > 1 else (hs[0], ats[0])
     result = {
         "hexagcs": h,

@@ -8,8 +8,10 @@ PX4's defaults otherwise: the same starting gains), one after the other:
    MANUAL_CONTROL in ACRO, identification, design for PX4's RateControl, upload,
    verification;
 2. PX4's autotune (MAV_CMD_DO_AUTOTUNE_ENABLE in POSCTL, the gains applied at the disarm,
-   :mod:`hexagcs.autopilots.px4.autotune`), then the same verification flight (a 20°/s
-   rate step and doublet per axis in ACRO).
+   :mod:`hexagcs.autopilots.px4.autotune`), then the same verification flight as
+   hexagcs's: per axis the rate step hexagcs flew (20°/s, larger on an axis whose rate is
+   noisy: ``step_deg_s``) and a 20°/s doublet in ACRO, each step read through the same
+   low-pass where its rate is noisy.
 
 Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the gains),
 ``wall_s``, ``verify_flight_s`` and per axis K, P, I, D and what the verification measured
@@ -58,6 +60,9 @@ def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> di
         "rise_s": _r(verified.get("rise_s"), 4),
         "track_rms_dps": _r(track_rms_dps(verify_dir, verified, axis), 3),
         "step_flights": verified.get("step_flights"),
+        "step_deg_s": verified.get("step_deg_s"),
+        "noise_pct": _r(verified.get("noise_pct"), 2),
+        "smoothed_hz": _r(verified.get("smoothed_hz"), 2),
     }
 
 
@@ -91,17 +96,32 @@ def run_hexagcs(work: Path, mission: Path, speed: float) -> dict:
         res["axes"][ax] = axis_figures(
             a.get("params", {}), a.get("verified", {}), out / "verify", ax
         )
+    # the steps hexagcs flew, for PX4's gains to fly the same
+    res["steps"] = {
+        ax: {k: a.get("verified", {}).get(k) for k in ("step_deg_s", "noise_cutoff_hz")}
+        for ax, a in summary["axes"].items()
+    }
     return res
 
 
-def run_px4(work: Path, speed: float, axes: list[str]) -> dict:
+def run_px4(work: Path, speed: float, axes: list[str], steps: dict | None = None) -> dict:
+    """PX4's autotune, then the verification hexagcs flew (``steps``: each axis's step
+    and the cut-off its noise was measured at, from hexagcs's verification)."""
+    steps = steps or {}
+    rates = {ax: s["step_deg_s"] for ax, s in steps.items() if s.get("step_deg_s")}
+    smooth = {ax: s["noise_cutoff_hz"] for ax, s in steps.items() if s.get("noise_cutoff_hz")}
     with _vehicle(work / "px4-own", speed) as sitl:
         t0 = time.monotonic()
         at = asyncio.run(run_px4_autotune(sitl.address, work / "px4-autotune"))
         wall = time.monotonic() - t0
         flight: dict[str, float] = {}
         try:
-            verified = asyncio.run(verify(sitl.address, axes, work / "px4-verify", flight=flight))
+            verified = asyncio.run(
+                verify(
+                    sitl.address, axes, work / "px4-verify", flight=flight, rates=rates,
+                    smooth_hz=smooth,
+                )
+            )  # fmt: skip
             why = None
         except HexaError as exc:  # an axis whose step measured nothing: reported as such
             verified, why = {}, str(exc)
@@ -155,7 +175,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="px4-autotune-bench-"))
     h = run_hexagcs(work, Path(args.mission), args.speed)
     try:
-        a = run_px4(work, args.speed, list(h["axes"]) or ["roll", "pitch", "yaw"])
+        a = run_px4(work, args.speed, list(h["axes"]) or ["roll", "pitch", "yaw"], h.get("steps"))
     except HexaError as exc:
         a = {"error": str(exc), "flight_s": None, "axes": {}}
     result = {

@@ -562,6 +562,10 @@ class Profile:
     systemid_end_texts: ClassVar[tuple[str, ...]] = ("SystemID: stopped",)
     #: STATUSTEXT beginning that says it finished ("" where leaving the mode says it).
     systemid_finished_text: ClassVar[str] = ""
+    #: STATUSTEXT beginning that says the excitation began ("" where it says nothing):
+    #: an excitation shorter than the heartbeat's period can begin and end between two
+    #: heartbeats, the mode never seen; this text then says it ran.
+    systemid_started_text: ClassVar[str] = ""
     #: Modes that hold the altitude with the throttle stick at mid: a vehicle armed in one
     #: of them in the air hovers (the tuning screen's step test flies from there).
     hover_modes: ClassVar[tuple[str, ...]] = ("ALT_HOLD", "LOITER")

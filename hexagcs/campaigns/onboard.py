@@ -12,7 +12,7 @@ import contextlib
 
 from hexagcs.campaigns.datasets import Window
 from hexagcs.campaigns.mission import Manoeuvre
-from hexagcs.errors import HexaError
+from hexagcs.errors import HexaError, NoVehicleError
 
 
 class OnboardPath:
@@ -70,7 +70,15 @@ class OnboardPath:
             return over and t.mode_name != "SYSTEMID"
 
         try:
-            await v.action.set_mode("SYSTEMID")
+            try:
+                await v.action.set_mode("SYSTEMID")
+            except NoVehicleError:
+                # Never seen in SYSTEMID: a short excitation may have begun and ended
+                # between two heartbeats, which the vehicle's own words then tell.
+                said = [x.text for x in t.texts_since(seq0)]
+                start = profile.systemid_started_text
+                if not (start and any(x.startswith(start) for x in said)):
+                    raise
             await self._watch(finished, total + 2.0, m.name)
             end_us = t.time_boot_ms * 1000
         finally:

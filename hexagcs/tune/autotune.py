@@ -56,6 +56,8 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     STEP_S,
     VerificationError,
     doublet_from_dataset,
+    louder_step,
+    measure_step,
     predicted_step,
     step_from_dataset,
     step_from_record,
@@ -64,6 +66,12 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     step_samples,
     verification_head,
     verification_mission,
+)
+from hexagcs.tune.verify_flights import (  # noqa: F401  (the verification's, as autotune's)
+    require_flown,
+    vehicle_link,
+    vehicle_profile,
+    verify,
 )
 from hexagcs.uploads import refuse_partial_upload
 from hexagcs.workers import PRELOAD, cpu_pool
@@ -79,50 +87,11 @@ def _pause(sitl, stop: bool) -> None:
         os.kill(proc.pid, signal.SIGSTOP if stop else signal.SIGCONT)
 
 
-@contextlib.asynccontextmanager
-async def _connection(address: str | None, vehicle: Any = None):
-    """A link to the vehicle: the ground station's own ``vehicle`` when it has one (the
-    terminal UI's, whose ``udpin`` port a second connection could not bind; left open),
-    else a short connection of its own to ``address``."""
-    if vehicle is not None:
-        yield vehicle
-        return
-    from hexagcs.vehicle import connect
-
-    v = await connect(address, timeout=15.0)
-    try:
-        yield v
-    finally:
-        await v.close()
-
-
 def _stage(on_stage, stage: str, detail: str = "") -> None:
     """Tell ``on_stage`` (when given) which part of the loop runs now; it may raise a
     :class:`~hexagcs.errors.HexaError` to stop the loop there (a user's stop)."""
     if on_stage is not None:
         on_stage(stage, detail)
-
-
-def require_flown(camp: Any, what: str) -> None:
-    """Raise when the campaign ``camp`` was interrupted (a user's stop, a log left on the
-    vehicle): the runner lands the vehicle and returns, and nothing measured may follow
-    from a flight that did not happen."""
-    if camp.status == "interrupted":
-        from hexagcs.campaigns.runner import CampaignAborted
-
-        raise CampaignAborted(
-            f"{what} interrupted: {camp.manifest.get('reason', '')} (data so far in {camp.out_dir})"
-        )
-
-
-def _gap_warning(axis: str, step: dict[str, float], flights: int) -> str:
-    gap = step["log_gap_s"]
-    what = f"{gap * 1000:.0f} ms of records in" if math.isfinite(gap) else "the start of"
-    return (
-        f"{axis}: the log dropped {what} the rate step's rise in each of {flights} flights; "
-        "its rise and overshoot are not what was flown (on a SITL run it slower; on a "
-        "vehicle log fewer messages or raise LOG_FILE_BUFSIZE)"
-    )
 
 
 async def _upload(
@@ -144,11 +113,11 @@ async def _upload(
     half-way leaves what a later run needs to notice and undo it. An upload the vehicle
     refused in part is undone. ``keep_previous``: an existing ``previous.param`` (an
     interrupted run's, which came before its upload) wins over what the vehicle has now.
-    ``vehicle``: over that connection (:func:`_connection`).
+    ``vehicle``: over that connection (:func:`vehicle_link`).
     """
 
     first = dict(first or {})
-    async with _connection(address, vehicle) as v:
+    async with vehicle_link(address, vehicle) as v:
         key = uploads.vehicle_key(v.target_system, v.target_component)
         shown = {name: await v.param.get(name) for name in first}
         if first:
@@ -188,7 +157,7 @@ async def _check_as_left(
 ) -> None:
     """Refuse (exit 8) when the vehicle is no longer as the campaign left it
     (:func:`hexagcs.campaigns.hold.changed_since`): another ground station flew or retuned it."""
-    async with _connection(address, vehicle) as v:
+    async with vehicle_link(address, vehicle) as v:
         why = await changed_since(v, manifest, expected)
     if why:
         raise VehicleBusyError(
@@ -199,7 +168,7 @@ async def _check_as_left(
 
 async def _restore(address: str, params: dict[str, float], vehicle: Any = None) -> bool:
     try:
-        async with _connection(address, vehicle) as v:
+        async with vehicle_link(address, vehicle) as v:
             return (await v.param.upload(params)).ok
     except HexaError:
         return False
@@ -222,12 +191,15 @@ async def upload_and_verify(
     on_stage=None,
     also: Callable[[], Awaitable[Any]] | None = None,
     gyro_log: bool = False,
+    rates: dict[str, float] | None = None,
+    smooth_hz: dict[str, float] | None = None,
 ) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
     """Upload ``gains`` (:func:`_upload`) and :func:`verify` ``axes`` with them; the
     upload's report and the verification. A verification that fails (a safety abort, a
     lost link, a step that measured nothing) puts the previous gains back before the
     error is raised. ``also``: flights that verify more after the rate steps (the angle
-    steps of :mod:`hexagcs.tune.angle_stage`), under the same rule.
+    steps of :mod:`hexagcs.tune.angle_stage`), under the same rule. ``rates``,
+    ``smooth_hz``: each axis's step and its cut-off for a noisy rate (:func:`verify`).
 
     With the campaign's ``manifest``, the vehicle must still be as the campaign left it
     (``flown_params``: the gains it flew with) before the upload, and carry ``gains``
@@ -235,7 +207,7 @@ async def upload_and_verify(
     ``previous.param`` holds the gains from before any upload and is kept, and its
     verification is moved aside.
 
-    ``vehicle``: over that connection, already open (:func:`_connection`); ``progress``
+    ``vehicle``: over that connection, already open (:func:`vehicle_link`); ``progress``
     follows the verification flights (the runner's); ``on_stage`` hears ``"upload"`` and
     ``"verification"`` begin (:func:`_stage`). A verification cancelled (its task) puts
     the previous gains back too, and the cancellation goes on.
@@ -277,6 +249,8 @@ async def upload_and_verify(
                 gyro_log=gyro_log,
                 vehicle=vehicle,
                 progress=progress,
+                rates=rates,
+                smooth_hz=smooth_hz,
             )
             if axes
             else {}
@@ -300,119 +274,6 @@ async def upload_and_verify(
             )
         ) from exc
     return upload, verified
-
-
-async def vehicle_profile(address: str, vehicle: Any = None) -> Profile:
-    """The autopilot profile of the vehicle at ``address`` (one short connection), or of
-    the connection ``vehicle``."""
-    async with _connection(address, vehicle) as v:
-        return v.profile
-
-
-async def verify(
-    address: str,
-    axes: list[str],
-    out: Path,
-    designs: dict[str, dict[str, list[float]]] | None = None,
-    profile: Profile | None = None,
-    flight: dict[str, float] | None = None,
-    *,
-    gyro_log: bool = False,
-    vehicle: Any = None,
-    progress=None,
-) -> dict[str, dict[str, float]]:
-    """Fly a rate step and a rate doublet per axis and measure them from the log.
-    ``gyro_log``: log the gyro fast too (what the filters did, ``autotune --filters``).
-
-    ``designs`` maps an axis to its designed closed loop ``{"num", "den"}``; the doublet is
-    then also scored against the design's prediction (``doublet_design_fit_pct``).
-    ``profile`` is the vehicle's autopilot (asked from the vehicle when None); ``flight``,
-    when given, receives the flights' armed time (``flight_s``, vehicle seconds).
-
-    A step whose rise the log dropped (:func:`step_hidden_by_log_gap`) is flown again, up to
-    :data:`STEP_REFLIGHTS` times, and the flight whose log kept most of it is measured:
-    each axis says how many flights its step took (``step_flights``), which dataset was
-    measured (``step_dataset``, under ``out``), the longest hole in its transient
-    (``log_gap_s``) and, when every flight lost it, a ``warning``.
-
-    ``vehicle``: flown over that connection, already open (the runner's
-    ``Options.vehicle``); ``progress``: the runner's progress of each flight. A flight
-    interrupted (cancelled: the runner lands the vehicle) raises; nothing flies again.
-    """
-    designs = designs or {}
-    if profile is None:
-        profile = await vehicle_profile(address, vehicle)
-    mission = verification_mission(axes, profile)
-    if gyro_log:
-        mission = dataclasses.replace(mission, fast_gyro_log=True)
-    opts = Options(address=address, vehicle=vehicle, progress=progress)
-    camp = await run_campaign(mission, out, opts)
-    require_flown(camp, "verification flight")
-    flight_s = float(camp.sim_s)
-    results = {}
-    for ax in axes:
-        path = out / "datasets" / f"{ax}_step_up.npz"
-        results[ax] = (
-            step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
-            if path.exists()
-            else {}
-        )
-        if results[ax]:
-            results[ax].update(step_dataset=str(path.relative_to(out)), step_flights=1)
-        path = out / "datasets" / f"{ax}_doublet.npz"
-        if path.exists():
-            results[ax].update(
-                {f"doublet_{k}": v for k, v in doublet_from_dataset(path, designs.get(ax)).items()}
-            )
-    # Steps whose rise fell in a hole of the log, or that measured no rise at all, are
-    # flown again (steps only), and the best-logged flight of each is kept.
-    for ax in axes:
-        results[ax].setdefault("step_flights", 1)
-    for n in range(1, STEP_REFLIGHTS + 1):
-        again = [
-            ax
-            for ax in axes
-            if not step_measured(results[ax])
-            or (results[ax] and step_hidden_by_log_gap(results[ax]))
-        ]
-        if not again:
-            break
-        where = out / f"step-again-{n}"
-        steps = verification_mission(again, profile, doublets=False)
-        again_camp = await run_campaign(steps, where, opts)
-        require_flown(again_camp, "verification flight")
-        flight_s += float(again_camp.sim_s)
-        for ax in again:
-            path = where / "datasets" / f"{ax}_step_up.npz"
-            step = (
-                step_from_dataset(path, designs.get(ax), math.radians(STEP_DEG_S))
-                if path.exists()
-                else {}
-            )
-            r = results[ax]
-            r["step_flights"] += 1
-            better = step_measured(step) and (
-                not step_measured(r) or step["log_gap_s"] < r["log_gap_s"]
-            )
-            if better:
-                r.update(step, step_dataset=str(path.relative_to(out)))
-    unmeasured = [ax for ax in axes if not step_measured(results[ax])]
-    if unmeasured:
-        raise VerificationError(
-            "; ".join(
-                f"{ax}: the rate step measured no rise in {results[ax]['step_flights']} "
-                "flight(s) (no record of it, or the rate never reached 90 % of the target "
-                "in the log): not verified"
-                for ax in unmeasured
-            )
-        )
-    for ax in axes:
-        r = results[ax]
-        if step_hidden_by_log_gap(r):
-            r["warning"] = _gap_warning(ax, r, r["step_flights"])
-    if flight is not None:
-        flight["flight_s"] = flight_s
-    return results
 
 
 def robust_check(
@@ -640,6 +501,11 @@ async def autotune(
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
+        smooth_hz = {
+            ax: 1.0 / tunes[ax].designed["rise_s"]
+            for ax in axes
+            if 0.0 < tunes[ax].designed.get("rise_s", math.inf) < math.inf
+        }
         flown: dict[str, float] = {}
 
         async def fly_angles() -> None:
@@ -663,6 +529,7 @@ async def autotune(
             on_stage=on_stage,
             also=fly_angles if angles else None,
             gyro_log=filters,
+            smooth_hz=smooth_hz,
         )
         timings["verify_s"] = time.monotonic() - t2
         if filters:
@@ -673,6 +540,15 @@ async def autotune(
             timings["verify_flight_s"] = flown["flight_s"]
         for ax, m in verified.items():
             tunes[ax].verified = m
+            if m.get("smoothed_hz") or m.get("step_deg_s", STEP_DEG_S) != STEP_DEG_S:
+                # predicted for the step flown, read as it was (through the same low-pass)
+                tunes[ax].predicted = predicted_step(
+                    tunes[ax],
+                    profile,
+                    {**params, **gains},
+                    m.get("step_deg_s", STEP_DEG_S),
+                    m.get("smoothed_hz"),
+                )
     finally:
         await hold.aclose()
         if sitl is not None:

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import butter, filtfilt
 
 from hexagcs.autopilots import Profile
 from hexagcs.campaigns.datasets import longest_unrecorded_s
@@ -29,6 +30,71 @@ STEP_GAP_SHARE = 0.25
 #: it is, with a warning. (ArduCopter's SITL far faster than real time, and SD cards too
 #: slow for what is logged, drop stretches of tens of milliseconds.)
 STEP_REFLIGHTS = 2
+#: A step whose rate's noise is over NOISE_SHARE of it is flown again larger, up to
+#: STEP_MAX_DEG_S: a peak read on a noisy rate stands above the loop's own by about twice
+#: the noise's RMS (PX4's SIH quad, whose simulated gyro has 8°/s of noise on roll: a
+#: 23 % overshoot read 70 % at 20°/s).
+NOISE_SHARE = 0.05
+STEP_MAX_DEG_S = 60.0
+#: A larger roll or pitch step is held shorter, so that the vehicle tilts no further than
+#: this (the standard step of the slowest-held profile tilts the vehicle 12–30°).
+STEP_TILT_DEG = 20.0
+#: A flown step whose rate is noisier than this share of the step is measured, and its
+#: prediction with it, through the same zero-phase low-pass (cut-off: 1 / designed rise,
+#: about three times the closed loop's bandwidth), so that the noise's peaks are not read
+#: as overshoot.
+SMOOTH_SHARE = 0.02
+
+
+def step_rate_deg_s(noise_rad_s: float | None) -> float:
+    """The verification's step (deg/s) for a rate of ``noise_rad_s`` RMS noise: at least
+    :data:`STEP_DEG_S`, large enough for the noise to be :data:`NOISE_SHARE` of it, at most
+    :data:`STEP_MAX_DEG_S`. None or a non-finite noise: the standard step."""
+    if noise_rad_s is None or not math.isfinite(noise_rad_s) or noise_rad_s <= 0.0:
+        return STEP_DEG_S
+    wanted = math.degrees(noise_rad_s) / NOISE_SHARE
+    return float(min(max(STEP_DEG_S, wanted), STEP_MAX_DEG_S))
+
+
+def louder_step(step: dict[str, float]) -> float | None:
+    """The step (deg/s) to fly again for a measured ``step`` whose rate's noise
+    (``noise_pct`` of its ``step_deg_s``) is over :data:`NOISE_SHARE` of it
+    (:func:`step_rate_deg_s`); None when the step is quiet enough, or cannot grow by a
+    fifth at least."""
+    noise, rate = step.get("noise_pct"), step.get("step_deg_s", STEP_DEG_S)
+    if noise is None or not math.isfinite(noise) or noise <= 100.0 * NOISE_SHARE:
+        return None
+    bigger = step_rate_deg_s(math.radians(rate) * noise / 100.0)
+    return bigger if bigger >= 1.2 * rate else None
+
+
+def step_hold_s(profile: Profile, axis: str, rate_deg_s: float) -> float:
+    """How long the verification holds an ``axis`` step of ``rate_deg_s``: the profile's
+    time, shortened for a roll or pitch step above :data:`STEP_DEG_S` so that the tilt
+    stays within :data:`STEP_TILT_DEG` (but never below what the standard step tilts)."""
+    hold = profile.verify_step_s.get(axis, STEP_S)
+    if axis == "yaw" or rate_deg_s <= STEP_DEG_S:
+        return hold
+    return min(hold, max(STEP_TILT_DEG, STEP_DEG_S * hold) / rate_deg_s)
+
+
+def smoothed(t: np.ndarray, y: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """``y`` through a zero-phase second-order Butterworth low-pass at ``cutoff_hz``
+    (forward and backward: no lag, so rise and peak stay where they are); ``y`` itself when
+    the record is too short or the cut-off not below its Nyquist frequency."""
+    y = np.asarray(y, dtype=float)
+    if len(t) < 16:
+        return y
+    fs = 1.0 / float(t[1] - t[0])
+    if not 0.0 < cutoff_hz < 0.45 * fs:
+        return y
+    b, a = butter(2, cutoff_hz, fs=fs)
+    return filtfilt(b, a, y)
+
+
+def rate_noise(t: np.ndarray, y: np.ndarray, cutoff_hz: float) -> float:
+    """RMS of the rate ``y`` above ``cutoff_hz`` (what :func:`smoothed` takes out)."""
+    return float(np.std(np.asarray(y, dtype=float) - smoothed(t, y, cutoff_hz)))
 
 
 def verification_head(name: str, path: str, profile: Profile, altitude: float) -> list[str]:
@@ -53,21 +119,25 @@ def verification_mission(
     profile: Profile,
     altitude: float = 5.0,
     doublets: bool = True,
+    rates: dict[str, float] | None = None,
 ) -> Mission:
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
     autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
-    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
+    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO. ``rates``: an axis's step (deg/s,
+    :func:`step_rate_deg_s`; default :data:`STEP_DEG_S`), held :func:`step_hold_s`."""
+    rates = rates or {}
     parts = verification_head("verify", profile.verify_path, profile, altitude)
     parts += ["[mission.params]", *(f"{k} = {v:g}" for k, v in profile.verify_params.items())]
     for ax in axes:
+        rate = rates.get(ax, STEP_DEG_S)
         parts += [
             "[[manoeuvre]]",
             f'name = "{ax}_step_up"',
             f'axis = "{ax}"',
             'input = "rate"',
             'signal = "step"',
-            f"amplitude = {STEP_DEG_S}",
-            f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
+            f"amplitude = {rate:g}",
+            f"duration_s = {step_hold_s(profile, ax, rate):g}",
             'use = "validation"',
         ]
         if not doublets:
@@ -89,6 +159,7 @@ def step_from_dataset(
     path: Path,
     closed_loop: dict[str, list[float]] | None = None,
     amplitude: float | None = None,
+    smooth_hz: float | None = None,
 ) -> dict[str, float]:
     """Rise time, overshoot and settling of a rate step from its dataset.
 
@@ -106,7 +177,7 @@ def step_from_dataset(
     """
     z = np.load(path)
     recorded = z["recorded"] if "recorded" in z.files else None
-    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop, amplitude)
+    return step_from_record(z["t"], z["y"], z["ref"], recorded, closed_loop, amplitude, smooth_hz)
 
 
 def step_samples(ref: np.ndarray, amplitude: float | None = None) -> np.ndarray:
@@ -135,12 +206,17 @@ def step_from_record(
     recorded: np.ndarray | None = None,
     closed_loop: dict[str, list[float]] | None = None,
     amplitude: float | None = None,
+    smooth_hz: float | None = None,
 ) -> dict[str, float]:
     """:func:`step_from_dataset` on arrays: the time ``t`` (s, uniform), the rate ``y`` and
     the rate loop's target ``ref`` (rad/s), ``recorded`` 1 where the log had its records
     (default everywhere), ``amplitude`` the step commanded (rad/s; the step is then the
     samples :func:`step_samples` finds for it). The verification's flown step and the step
-    the tuner predicts for it (:func:`predicted_step`) are measured by this one function."""
+    the tuner predicts for it (:func:`predicted_step`) are measured by this one function.
+    ``smooth_hz``: the rate (and the design's response on the target) is read through
+    :func:`smoothed` at that cut-off (a noisy rate, :data:`SMOOTH_SHARE`)."""
+    if smooth_hz:
+        y = smoothed(t, y, smooth_hz)
     on = step_samples(ref, amplitude)
     if on.size < 5:
         return {}
@@ -171,19 +247,53 @@ def step_from_record(
         # given (ArduCopter shapes the stick's step and adds its angle loop's correction),
         # measured the same way as the flight.
         pred = design_response(closed_loop, t, ref, start=y0)
+        if smooth_hz:
+            pred = smoothed(t, pred, smooth_hz)
         p = step_summary(step_metrics(tt, (pred[a : b + 1] - y0) / size, 1.0))
         out["designed_on_target_rise_s"] = p["rise_s"]
         out["designed_on_target_overshoot_pct"] = p["overshoot_pct"]
     return out
 
 
-def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> dict[str, float]:
+def measure_step(
+    path: Path,
+    design: dict[str, list[float]] | None,
+    rate_deg_s: float,
+    cutoff_hz: float | None,
+) -> dict[str, float]:
+    """A verification step from its dataset (:func:`step_from_dataset`), read through the
+    zero-phase low-pass at ``cutoff_hz`` when its rate's noise above that is over
+    :data:`SMOOTH_SHARE` of the step (``noise_pct`` above ``noise_cutoff_hz``; ``smoothed_hz``
+    when it was read through the low-pass). ``step_deg_s``: the step flown."""
+    rate = math.radians(rate_deg_s)
+    step = step_from_dataset(path, design, rate)
+    step["step_deg_s"] = rate_deg_s
+    if not cutoff_hz or not step:
+        return step
+    z = np.load(path)
+    noise = rate_noise(z["t"], z["y"], cutoff_hz) / rate
+    step["noise_pct"] = 100.0 * noise
+    step["noise_cutoff_hz"] = cutoff_hz
+    if noise > SMOOTH_SHARE:
+        step.update(step_from_dataset(path, design, rate, smooth_hz=cutoff_hz))
+        step["smoothed_hz"] = cutoff_hz
+    return step
+
+
+def predicted_step(
+    tu: AxisTune,
+    profile: Profile,
+    params: dict[str, float],
+    rate_deg_s: float = STEP_DEG_S,
+    smooth_hz: float | None = None,
+) -> dict[str, float]:
     """The verification's rate step on ``tu``'s axis as the tuner predicts it: the gains'
     discrete controller (``tu.controller``) against the identified model, driven as the
     vehicle's verification drives its rate loop (the profile's
     :meth:`~hexagcs.autopilots.base.LoopModel.verification_step`; ``params``: the vehicle's
-    parameters with the new ones), measured by :func:`step_from_record` as the flight is.
-    Empty without a controller or a model."""
+    parameters with the new ones), measured by :func:`step_from_record` as the flight is
+    (``rate_deg_s``: the step flown; ``smooth_hz``: the flight's smoothing). Empty without a
+    controller or a model."""
     from hexagcs.continuous import as_continuous
 
     model = profile.loop_model()
@@ -194,10 +304,12 @@ def predicted_step(tu: AxisTune, profile: Profile, params: dict[str, float]) -> 
         tu.controller,
         params,
         tu.axis,
-        math.radians(STEP_DEG_S),
-        profile.verify_step_s.get(tu.axis, STEP_S),
+        math.radians(rate_deg_s),
+        step_hold_s(profile, tu.axis, rate_deg_s),
     )
-    out = step_from_record(rec["t"], rec["y"], rec["ref"], amplitude=math.radians(STEP_DEG_S))
+    out = step_from_record(
+        rec["t"], rec["y"], rec["ref"], amplitude=math.radians(rate_deg_s), smooth_hz=smooth_hz
+    )
     out.pop("log_gap_s", None)
     return out
 

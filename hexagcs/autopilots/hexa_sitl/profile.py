@@ -43,6 +43,7 @@ class HexaSitl(Profile):
     systemid_from = ("LOITER", "ALT_HOLD")
     systemid_leaves_itself = True
     systemid_end_texts = ("SystemID: stopped",)
+    systemid_started_text = "SystemID: axis"
     # Its System ID mode steps the rate loop alone (the angle loop stepped aside).
     verify_path = "onboard"
     verify_rate_hz = 60.0
