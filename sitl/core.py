@@ -103,6 +103,14 @@ def pack_controller(p: Mapping[str, float], control_hz: float) -> np.ndarray:
     cp[L.CP_LOIT_ANG_MAX] = math.radians(p["LOIT_ANG_MAX"])
     # The GPS acceleration is filtered like the accelerometer, so the two subtract cleanly.
     cp[L.CP_GPS_A_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * p["INS_ACCEL_FILTER"] * ts)
+    # The schedule reads the battery the vehicle has (its monitor reads SIM_BATT_V).
+    cp[L.CP_GS_ON] = float(p["ATC_GS_ENABLE"])
+    cp[L.CP_GS_THR_REF] = p["ATC_GS_THR_REF"]
+    cp[L.CP_GS_V] = p["SIM_BATT_V"] / p["ATC_GS_V_REF"]
+    cp[L.CP_GS_C1] = p["ATC_GS_C1"]
+    cp[L.CP_GS_C2] = p["ATC_GS_C2"]
+    cp[L.CP_GS_VEXP] = p["ATC_GS_VEXP"]
+    cp[L.CP_GS_MAX] = p["ATC_GS_MAX"]
     return cp
 
 

@@ -37,6 +37,7 @@ _DECLARING_MODULES = (
     "sitl.flight.excitation",
     "sitl.dataflash.store",
     "sitl.imu",
+    "sitl.flight.schedule",
 )
 
 

@@ -50,7 +50,7 @@ def test_the_rate_loop_reads_each_slot_as_its_gain():
     ref, meas, ts, out_max = 1.0, 0.2, 1 / 60, 100.0
     mem_loop, mem_pid = np.zeros(PID_SIZE), np.zeros(PID_SIZE)
     for _ in range(90):
-        got = attitude.rate_loop(mem_loop, 0, gains, ref, meas, ts, out_max, 0.0)
+        got = attitude.rate_loop(mem_loop, 0, gains, ref, meas, ts, out_max, 0.0, 1.0)
         want = pid_update(
             mem_pid, 0, ref, meas, kp=2.0, ki=5.0, kd=0.3, mu=0.01, spw=0.5, imax=4.0,
             out_max=out_max, ts=ts, extra=0.0,

@@ -47,6 +47,13 @@ from sitl.fast.layout import (
     CP_ANG_P_R,
     CP_ANGLE_MAX,
     CP_GPS_A_ALPHA,
+    CP_GS_C1,
+    CP_GS_C2,
+    CP_GS_MAX,
+    CP_GS_ON,
+    CP_GS_THR_REF,
+    CP_GS_V,
+    CP_GS_VEXP,
     CP_INAV_W,
     CP_LAND_SPEED,
     CP_LOIT_ANG_MAX,
@@ -141,6 +148,7 @@ from sitl.flight.attitude import angle_to_rate, rate_loop
 from sitl.flight.mixer import mix
 from sitl.flight.pid import PID_SIZE, pid_reset
 from sitl.flight.rate_gains import RG_SPW
+from sitl.flight.schedule import schedule_factor
 from sitl.flight.throttle import throttle_map
 from sitl.model.thruster import ESC_POLY, PWM_MAX, PWM_MIN
 from sitl.sensors import accel_tilt, wrap_pi
@@ -551,9 +559,31 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row, prm, alt_prm):
             # Idle on the ground: no integral wind-up against the ground.
             for a in range(3):
                 cm[CM_PID0 + a * PID_SIZE] = 0.0
-        up = rate_loop(cm, CM_PID0, cp[CP_RAT_RLL:CP_RAT_PIT], p_des, gyro_p, ts, out_max, extra_p)
+        k = 1.0
+        if cp[CP_GS_ON] > 0.5:
+            # the collective throttle the rotors run at now, 0..1 of the PWM range
+            k = schedule_factor(
+                (u_w + 100.0) / 200.0,
+                cp[CP_GS_V],
+                cp[CP_GS_THR_REF],
+                cp[CP_GS_C1],
+                cp[CP_GS_C2],
+                cp[CP_GS_VEXP],
+                cp[CP_GS_MAX],
+            )
+        up = rate_loop(
+            cm, CM_PID0, cp[CP_RAT_RLL:CP_RAT_PIT], p_des, gyro_p, ts, out_max, extra_p, k
+        )
         uq = rate_loop(
-            cm, CM_PID0 + PID_SIZE, cp[CP_RAT_PIT:CP_RAT_YAW], q_des, gyro_q, ts, out_max, extra_q
+            cm,
+            CM_PID0 + PID_SIZE,
+            cp[CP_RAT_PIT:CP_RAT_YAW],
+            q_des,
+            gyro_q,
+            ts,
+            out_max,
+            extra_q,
+            k,
         )
         ur = rate_loop(
             cm,
@@ -564,6 +594,7 @@ def control(cm, aux, cp, mixer, inp, x, pwm, rec_row, prm, alt_prm):
             ts,
             out_max,
             extra_r,
+            k,
         )
         mix(mixer, up, uq, ur, u_w, pwm)
     else:

@@ -100,7 +100,18 @@ CP_RAT_END = CP_RAT0 + len(rate_gains.AXES) * rate_gains.RG_SIZE
     CP_LOIT_ANG_MAX,
     CP_GPS_A_ALPHA,
 ) = range(CP_RAT_END, CP_RAT_END + 20)
-CP_SIZE = CP_RAT_END + 20
+# The rate loops' gain schedule (sitl.flight.schedule): on, the reference throttle, the
+# battery's voltage over the reference's, c1, c2, the voltage's exponent, the limit.
+(
+    CP_GS_ON,
+    CP_GS_THR_REF,
+    CP_GS_V,
+    CP_GS_C1,
+    CP_GS_C2,
+    CP_GS_VEXP,
+    CP_GS_MAX,
+) = range(CP_RAT_END + 20, CP_RAT_END + 27)
+CP_SIZE = CP_RAT_END + 27
 
 # --- controller memory (cm) ------------------------------------------------------------
 CM_PID0 = 0  # 3 PIDs × 3

@@ -163,18 +163,20 @@ def angle_to_rate(angle_cmd: float, angle: float, kp: float, rate_max: float) ->
 
 
 @njit(cache=True)
-def rate_loop(mem, off, axis_gains, rate_des, rate_meas, ts, out_max, extra):
+def rate_loop(mem, off, axis_gains, rate_des, rate_meas, ts, out_max, extra, scale):
     """(4.7)/(4.9)/(4.10) for one axis; ``axis_gains`` in the layout of
-    :mod:`sitl.flight.rate_gains`."""
+    :mod:`sitl.flight.rate_gains`, K_P, K_I and K_D times ``scale`` (the gain schedule of
+    :mod:`sitl.flight.schedule`; 1 without it) with the derivative filter's time constant
+    K_D·µ kept."""
     return pid_update(
         mem,
         off,
         rate_des,
         rate_meas,
-        axis_gains[RG_P],
-        axis_gains[RG_I],
-        axis_gains[RG_D],
-        axis_gains[RG_MU],
+        axis_gains[RG_P] * scale,
+        axis_gains[RG_I] * scale,
+        axis_gains[RG_D] * scale,
+        axis_gains[RG_MU] / scale,
         axis_gains[RG_SPW],
         axis_gains[RG_IMAX],
         out_max,
