@@ -29,6 +29,7 @@ _COMMAND_MODULES = {
     "hexagcs.corecli": ("status", "arm", "disarm", "mode", "params", "rc", "logs", "signing"),
     "hexagcs.campaigns.cli": ("campaign",),
     "hexagcs.ident.cli": ("ident",),
+    "hexagcs.ident.envelope_cli": ("envelope",),
     "hexagcs.tune.cli": ("tune",),
     "hexagcs.tune.autotune_cli": ("autotune", "verify"),
     "hexagcs.robust.cli": ("robust",),

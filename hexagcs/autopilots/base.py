@@ -637,6 +637,10 @@ class Profile:
         say it; the parameters' rate by default."""
         return loop
 
+    def envelope_advice(self, points: Any) -> dict | None:
+        """Settings from the plant across the envelope (:mod:`hexagcs.tune.envelope_advice`)."""
+        return None
+
     def filter_model(self) -> FilterModel:
         """Its gyro and rate-PID filters and where its log keeps the gyro, as
         ``hexagcs filters`` models them (:class:`FilterModel`)."""

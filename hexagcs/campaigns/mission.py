@@ -71,6 +71,7 @@ MISSION_KEYS = {
     "position_hold": bool,
     "manual_angle": bool,
     "params": dict,
+    "points": dict,
 }
 MANOEUVRE_KEYS = {
     "name": str,
@@ -89,6 +90,7 @@ MANOEUVRE_KEYS = {
     "start_s": (int, float),
     "filter_hz": (int, float),
     "group": str,
+    "point": str,
 }
 
 
@@ -115,6 +117,9 @@ class Manoeuvre:
     #: references on the pilot path) are flown at once: one flight of the sticks in the
     #: rate mode, every axis on its own signal, a dataset per manoeuvre ("" alone).
     group: str = ""
+    #: The operating point it is flown at: a name of the mission's ``[mission.points]``,
+    #: whose parameters the campaign sets in flight before it ("" the mission's own).
+    point: str = ""
 
     @property
     def sid_axis(self) -> int:
@@ -154,6 +159,13 @@ class Mission:
     # log the gyro fast (pre- and post-filter) for this flight, as the profile says
     # (``hexagcs autotune --filters``); restored with the other campaign settings
     fast_gyro_log: bool = False
+    #: Operating points: name → parameters set in flight before the manoeuvres that name
+    #: it (``point``), for the plant across the envelope (``hexagcs envelope``).
+    points: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def point_params(self, point: str) -> dict[str, float]:
+        """The parameters a manoeuvre of ``point`` flies with ({} for the mission's own)."""
+        return dict(self.points.get(point, {}))
 
     def schedule(self) -> list[tuple[Manoeuvre, float]]:
         """(manoeuvre, start time in s from the end of the settle phase), in flight order;
@@ -316,6 +328,7 @@ def parse_mission(text: str, source: Path) -> Mission:
     limit = float(number("angle_limit_deg", 25.0))
     altitude = float(number("altitude_m", 10.0))
     params, param_lines = _mission_params(mtab, bad, loc, source, w, problems)
+    points = _mission_points(mtab, bad, loc, source, problems)
 
     raw = data.get("manoeuvre", [])
     if not isinstance(raw, list) or not raw:
@@ -333,7 +346,11 @@ def parse_mission(text: str, source: Path) -> Mission:
         if len(problems) > before:
             continue
         m = _manoeuvre(tab, wm, problems, path, rate, limit, names)
-        if m is not None:
+        if m is not None and m.point and m.point not in points:
+            known = ", ".join(points) or "none"
+            problems.append(wm("point", f"no operating point '{m.point}' in [mission.points] "
+                                        f"(defined: {known})"))  # fmt: skip
+        elif m is not None:
             manoeuvres.append(m)
     mission = Mission(
         name=str(get("name", source.stem)),
@@ -354,6 +371,7 @@ def parse_mission(text: str, source: Path) -> Mission:
         manual_angle=bool(get("manual_angle", False)),
         text=text,
         param_lines=param_lines,
+        points=points,
     )
     if "abort_angle_deg" in mtab and "abort_angle_deg" not in bad:
         lo, hi, unit = MISSION_RANGES["abort_angle_deg"]
@@ -394,6 +412,31 @@ def _mission_params(mtab, bad, loc, source, w, problems) -> tuple[dict[str, floa
     return params, lines
 
 
+def _mission_points(mtab, bad, loc, source, problems) -> dict[str, dict[str, float]]:
+    """``[mission.points]``: name → {parameter: value}, each checked as [mission.params]."""
+    table = mtab.get("points", {}) if "points" not in bad else {}
+    line = loc.line("mission.points", 0, None) if loc.has("mission.points") else 1
+    out: dict[str, dict[str, float]] = {}
+    for name, entry in table.items():
+        where = f"{source}:{line}: points.{name}"
+        if not isinstance(entry, dict) or not entry:
+            problems.append(f"{where}: must be a table of parameters, e.g. {{ SIM_MASS = 2.5 }}")
+            continue
+        values: dict[str, float] = {}
+        for key, value in entry.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                problems.append(f"{where}.{key}: must be a number")
+            elif not math.isfinite(value):
+                problems.append(f"{where}.{key}: must be a finite number, not {value}")
+            elif key in RUNNER_PARAMS:
+                problems.append(f"{where}.{key}: set by the campaign for the flight; not a "
+                                "point's parameter")  # fmt: skip
+            else:
+                values[key] = float(value)
+        out[str(name)] = values
+    return out
+
+
 def check_params(mission: Mission, known: Mapping[str, Any], vehicle: str) -> None:
     """Hold ``[mission.params]`` to the parameters a vehicle has.
 
@@ -413,8 +456,15 @@ def check_params(mission: Mission, known: Mapping[str, Any], vehicle: str) -> No
         ``file:line: params.NAME: message`` for each unknown name or refused value.
     """
     problems = []
-    for name, value in mission.params.items():
-        where = f"{mission.source}:{mission.param_lines.get(name, 1)}: params.{name}"
+    entries = [
+        (f"{mission.source}:{mission.param_lines.get(n, 1)}: params.{n}", n, x)
+        for n, x in mission.params.items()
+    ] + [
+        (f"{mission.source}: points.{pt}.{n}", n, x)
+        for pt, values in mission.points.items()
+        for n, x in values.items()
+    ]
+    for where, name, value in entries:
         if name not in known:
             near = get_close_matches(name, list(known), n=1)
             hint = f" (did you mean {near[0]}?)" if near else ""
@@ -566,6 +616,7 @@ def _manoeuvre(tab: dict[str, Any], wm, problems, path, rate, limit, names) -> M
         start_s=float(start) if start is not None else None,
         filter_hz=float(filt) if filt is not None else None,
         group=str(tab.get("group", "")),
+        point=str(tab.get("point", "")),
     )
 
 

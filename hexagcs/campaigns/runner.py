@@ -34,6 +34,7 @@ from hexagcs.campaigns.manifest import Manifest
 from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
 from hexagcs.campaigns.onboard import OnboardPath
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
+from hexagcs.campaigns.points import OperatingPoints
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
     HexaError,
@@ -124,7 +125,7 @@ class CampaignResult:
         return self.manifest["status"]
 
 
-class Runner(OnboardPath, PilotPath, LogSync):
+class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
     """Flies one mission against one vehicle connection."""
 
     def __init__(self, mission: Mission, out_dir: Path, opts: Options) -> None:
@@ -644,6 +645,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 why = self.foreign.problem(self._hover_mode)
                 if why:
                     raise CampaignAborted(f"before {man.name}: {busy(why)}")
+                await self._enter_point(man)
                 w0 = time.monotonic()
                 group = [x for x in self.mission.group_of(man) if x.name not in m.done]
                 win = (
@@ -658,6 +660,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
                             "start_us": win.start_us,
                             "end_us": win.end_us,
                             "wall_s": round(time.monotonic() - w0, 3),
+                            **({"point": member.point} if member.point else {}),
                             **(
                                 {"stick_gap_ms": round(self._stick_gap * 1000.0, 1)}
                                 if self.path == "pilot"

@@ -79,17 +79,25 @@ def truth_figures(truth: ContinuousModel, band_hz: tuple[float, float], n: int =
     return figures_from_params(np.exp(res.x[0]), np.exp(res.x[1]), res.x[2])
 
 
+#: The band the envelope's plants are fitted and compared over by default (Hz): the
+#: chirps of missions/envelope_sim.toml.
+BAND_HZ = (0.3, 4.0)
+
+
 def identify_point(
-    est: IdData, val: IdData | None = None, truth: ContinuousModel | None = None
+    est: IdData,
+    val: IdData | None = None,
+    truth: ContinuousModel | None = None,
+    band_hz: tuple[float, float] = BAND_HZ,
 ) -> tuple[PlantFigures, dict]:
     """Identify one point's plant as a P1DI; returns its figures and the fit's summary.
 
     The summary: the validation simulation fit (%) and, with a truth, the model's
-    magnitude and phase errors against it over the band.
+    magnitude and phase errors against it over ``band_hz``.
     """
     from hexagcs.ident.pipeline import identify
 
-    res = identify(est, "process", PLANT_TYPE, validation=val, truth=truth)
+    res = identify(est, "process", PLANT_TYPE, validation=val, truth=truth, band_hz=band_hz)
     m = res.best
     names = list(m.param_names)
     k, tp, td = (float(m.params[names.index(x)]) for x in ("K", "Tp1", "Td"))

@@ -198,7 +198,9 @@ def fit_gain_schedule(
 ) -> GainSchedule:
     """Fit c1, c2 and n of :class:`GainSchedule` (module doc) to identified plant gains.
 
-    With 4 points or more all three are fitted; with 3, c2 is 0; the reference point
+    With 5 points or more all three are fitted; with 4 n is 1 (thrust in proportion to the
+    motor voltage, the battery's share: four points cannot tell the battery's effect from
+    the throttle it moves); with 3, c2 is 0 as well. The reference point
     (``thr_ref``, ``v_ref``: where the rate gains were tuned) need not be among them.
     Errors are relative, as in :func:`fit_thrust_curve`. Raises HexaError with fewer than 3
     points, non-positive gains, or points that do not span the throttle.
@@ -216,7 +218,7 @@ def fit_gain_schedule(
         raise HexaError("gain schedule: the points span less than 5 % of throttle")
     d = a - thr_ref
     free_c2 = a.size >= 4
-    free_n = np.ptp(v) > 0.02
+    free_n = np.ptp(v) > 0.02 and a.size >= 5
 
     def unpack(z: np.ndarray) -> tuple[float, float, float]:
         return float(z[0]), float(z[1]) if free_c2 else 0.0, float(z[-1]) if free_n else 1.0

@@ -24,6 +24,7 @@ What it does differently from hexa-sitl, as its documentation and code say:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 from hexagcs.autopilots.arducopter.signals import ARDUCOPTER_SIGNALS, SID_AXES
 from hexagcs.autopilots.base import (
@@ -314,6 +315,11 @@ class ArduCopter(Profile):
         from hexagcs.autopilots.arducopter.controller import ArduCopterLoop
 
         return ArduCopterLoop()
+
+    def envelope_advice(self, points: Any) -> dict | None:
+        from hexagcs.tune.envelope_advice import arducopter_advice
+
+        return arducopter_advice(points["points"])
 
     def filter_model(self) -> FilterModel:
         from hexagcs.autopilots.arducopter.filters import ArduPilotFilters

@@ -8,7 +8,7 @@ doublet, step, multisine) with noise, amplitudes of controller outputs in percen
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from hexagcs.autopilots.base import (
     AXIS_CODES,
@@ -114,6 +114,11 @@ class HexaSitl(Profile):
         from hexagcs.autopilots.hexa_sitl.controller import HexaSitlLoop
 
         return HexaSitlLoop()
+
+    def envelope_advice(self, points: Any) -> dict | None:
+        from hexagcs.tune.envelope_advice import hexa_sitl_advice
+
+        return hexa_sitl_advice(points["points"], points["reference"])
 
     def filter_model(self) -> FilterModel:
         from hexagcs.autopilots.hexa_sitl.filters import HexaSitlFilters

@@ -242,6 +242,11 @@ class PX4(Px4Log):
         wanted = {"imax": names.imax, "ff": names.ff, "dgyro_cutoff_hz": "IMU_DGYRO_CUTOFF"}
         return {k: float(params[n]) for k, n in wanted.items() if n in params}
 
+    def envelope_advice(self, points) -> dict | None:
+        from hexagcs.tune.envelope_advice import px4_advice
+
+        return px4_advice(points["points"])
+
     def angle_gain_names(self, axis: str) -> dict[str, str]:
         # MC_ROLL_P, MC_PITCH_P, MC_YAW_P: the attitude controller's gains (1/s).
         return {"p": f"MC_{axis.upper()}_P"}
