@@ -53,7 +53,10 @@ def test_thrust_curve_fit_gives_arducopter_and_px4_their_parameters():
     fit = fit_thrust_curve(a, v, g)
     assert fit.expo == pytest.approx(0.65, abs=1e-3)
     assert fit.spin_min == pytest.approx(0.15, abs=1e-3)
-    pts = [EnvelopePoint(f"p{i}", ai, vi, gi) for i, (ai, vi, gi) in enumerate(zip(a, v, g))]
+    pts = [
+        EnvelopePoint(f"p{i}", ai, vi, gi)
+        for i, (ai, vi, gi) in enumerate(zip(a, v, g, strict=True))
+    ]
     ac = arducopter_advice(pts)["params"]
     assert ac["MOT_THST_EXPO"] == pytest.approx(0.65, abs=2e-3)
     assert ac["MOT_SPIN_MIN"] == pytest.approx(0.15, abs=2e-3)
