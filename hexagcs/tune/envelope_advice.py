@@ -1,8 +1,11 @@
 """What each autopilot can use from the plant identified across the envelope.
 
 The input is one row per operating point: its hover throttle (0..1 of the output range),
-its battery voltage and the plant gain identified there (roll and pitch averaged after
-each is taken relative to its own mean, so that axes of different inertia weigh alike).
+its battery voltage and the plant gain identified there above the motors' pole, K/T_p of
+the P1DI (G ≈ K/(T_p s²) where the rate loop crosses over, well above 1/(2π T_p); K alone
+moves 3.3 times from 25 % to 75 % throttle on hexa-sitl, K/T_p 2.3 times, the motors being
+faster at higher speed), roll and pitch averaged after each is taken relative to its own
+mean, so that axes of different inertia weigh alike.
 Each autopilot's profile turns the fits of :mod:`hexagcs.tune.thrust_curve` into its own
 parameters (``Profile.envelope_advice``):
 
@@ -46,7 +49,10 @@ def points_from_report(report: dict, axes: Sequence[str] = ("roll", "pitch")) ->
     for name, p in report["points"].items():
         for ax, row in p["axes"].items():
             if ax in axes:
-                per_axis.setdefault(ax, {})[name] = float(row["identified"]["gain"])
+                # K/T_p: the gain above the motors' pole, where the rate loop crosses over
+                ident = row["identified"]
+                hf = 2 * np.pi * float(ident["gain"]) * float(ident["bandwidth_hz"])
+                per_axis.setdefault(ax, {})[name] = hf
     rel: dict[str, list[float]] = {}
     for by_point in per_axis.values():
         mean = float(np.mean(list(by_point.values())))
