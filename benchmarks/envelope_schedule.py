@@ -4,7 +4,7 @@ onboard gain schedule that ``hexagcs envelope`` fits.
 1. ``missions/envelope_sim.toml`` is flown on a local hexa-sitl (one flight, four
    operating points: hover at 25/50/75 % throttle by the payload on a full battery, and
    the 50 % payload on an empty one) and ``hexagcs envelope`` fits the schedule
-   (``ATC_GS_*``) from the roll plant identified at each point.
+   (``ATC_GS_*``) from the roll and pitch plants identified at each point.
 2. At each of five points (throttle 25, 50 and 75 % at 12.6 V, and the 50 % payload at
    12.6 V and 10.5 V, 3.5 V a cell) the vehicle's own flight software is flown headless
    with a roll chirp added at the controller output (0.5–8 Hz), schedule off, then on with
@@ -34,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.campaigns.runner import Options, run_campaign  # noqa: E402
+from hexagcs.ident.envelope import BAND_HZ  # noqa: E402
 from hexagcs.ident.envelope_cli import build  # noqa: E402
 from hexagcs.tune.thrust_curve import spread_pct  # noqa: E402
 from sitl.headless import Scenario, run_scenario  # noqa: E402
@@ -95,7 +96,7 @@ def main() -> None:
         out = Path(tmp) / "c"
         res = asyncio.run(run_campaign(load_mission(ROOT / "missions" / "envelope_sim.toml"),
                                        out, Options(speedup=20)))  # fmt: skip
-        doc = build(str(out), ("roll",), (0.3, 4.0), None)
+        doc = build(str(out), ("roll", "pitch"), BAND_HZ, None)
     schedule = doc["advice"]["params"]
     rows: dict[str, dict] = {}
     for name, p in POINTS.items():

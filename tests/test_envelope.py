@@ -19,11 +19,12 @@ from sitl.flight.schedule import schedule_factor
 
 MISSIONS = Path(__file__).parent.parent / "missions"
 ENVELOPE = MISSIONS / "envelope_sim.toml"
-#: How close the identified gain's change from the mission's point comes to the truth's:
-#: the ratio (1 + change identified)/(1 + change true) within ±20 %. Flown at 15 % for 12 s
-#: per point the P1DI's gain is biased low by about a quarter at every point alike; its
-#: change follows the truth's to 3–14 % on seeds tried.
-GAIN_CHANGE_TOL = 0.20
+#: How close each identified gain's change from the mission's point comes to the truth's:
+#: the ratio (1 + change identified)/(1 + change true), for K/T_p (the gain above the
+#: motors' pole, where the loop crosses over and the schedule is fitted) within ±10 %, for
+#: K within ±20 %. Over seeds 1-3 of the mission the worst were 7 % and 11 %.
+HF_GAIN_TOL = 0.10
+GAIN_TOL = 0.20
 
 
 def test_gain_schedule_fit_recovers_the_curve_and_matches_the_vehicle():
@@ -71,7 +72,7 @@ def test_mission_points_are_checked(tmp_path):
     text = ENVELOPE.read_text()
     mission = parse_mission(text, ENVELOPE)
     assert mission.points["thr75"] == {"SIM_MASS": 2.40}
-    assert [m.point for m in mission.manoeuvres][::2] == ["", "thr25", "thr75", "empty"]
+    assert [m.point for m in mission.manoeuvres][::4] == ["", "thr25", "thr75", "empty"]
     bad = text.replace('point = "thr75"', 'point = "heavy"', 1)
     with pytest.raises(MissionError, match="no operating point 'heavy'"):
         parse_mission(bad, tmp_path / "m.toml")
@@ -87,20 +88,25 @@ def test_envelope_on_hexa_sitl_follows_the_truth_at_each_point(tmp_path):
     man = json.loads((out / "manifest.json").read_text())
     assert set(man["points"]) == {"thr25", "thr75", "empty"}
     assert man["restore"] == {} and man["restored"]["SIM_MASS"] == 2.02  # set back after
-    doc = build(str(out), ("roll",), (0.3, 4.0), None)
+    doc = build(str(out), ("roll", "pitch"), (0.4, 3.0), None)
     pts = doc["points"]
     # the flown throttle and battery of each point, from the vehicle's log
     assert pts["thr25"]["throttle"] == pytest.approx(0.25, abs=0.03)
     assert pts["mission"]["throttle"] == pytest.approx(0.50, abs=0.03)
     assert pts["thr75"]["throttle"] == pytest.approx(0.75, abs=0.03)
     assert pts["empty"]["battery_v"] == 10.5 and pts["empty"]["throttle"] > 0.75
-    change = doc["changes"]["roll"]["gain"]
-    for name in ("thr25", "thr75", "empty"):
-        got, want = change[name]["identified"], change[name]["truth"]
-        assert (1 + got) / (1 + want) == pytest.approx(1.0, abs=GAIN_CHANGE_TOL), name
-    # the truth: a quarter throttle has about twice the gain, three quarters 0.65 of it
-    assert change["thr25"]["truth"] > 0.7 and change["thr75"]["truth"] < -0.25
-    row = pts["thr25"]["axes"]["roll"]
-    assert 0.2 < row["identified"]["bandwidth_hz"] < 2.0 and 0 < row["identified"]["delay_s"] < 0.05
+    for axis in ("roll", "pitch"):
+        for fig, tol in (("hf_gain", HF_GAIN_TOL), ("gain", GAIN_TOL)):
+            change = doc["changes"][axis][fig]
+            for name in ("thr25", "thr75", "empty"):
+                got, want = change[name]["identified"], change[name]["truth"]
+                assert (1 + got) / (1 + want) == pytest.approx(1.0, abs=tol), (axis, fig, name)
+        # the truth: above the motors' pole a quarter throttle has 1.6 times the gain of
+        # half, three quarters 0.7 of it, the empty battery 0.54
+        hf = doc["changes"][axis]["hf_gain"]
+        assert hf["thr25"]["truth"] > 0.5 and -0.4 < hf["thr75"]["truth"] < -0.2
+        row = pts["thr25"]["axes"][axis]
+        assert 0.2 < row["identified"]["bandwidth_hz"] < 2.0
+        assert 0 < row["identified"]["delay_s"] < 0.05 and row["fit"]["coherence"] > 0.9
     adv = doc["advice"]["params"]
     assert adv["ATC_GS_ENABLE"] == 1 and adv["ATC_GS_C1"] < 0  # the gain falls with throttle

@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from hexagcs import jsontext
-from hexagcs.errors import UsageError
+from hexagcs.errors import HexaError, UsageError
 
 #: ``--for`` names → profile keys.
 TARGETS = {"hexa-sitl": "hexa_sitl", "arducopter": "arducopter", "px4": "px4"}
@@ -26,8 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("campaign", metavar="DIR", help="campaign directory")
     p.add_argument("--axes", default="roll,pitch", help="axes to identify (default roll,pitch)")
-    p.add_argument("--band", default="0.3:4", metavar="LO:HI",
-                   help="band the plants are fitted and compared over, Hz (default 0.3:4)")  # fmt: skip
+    p.add_argument("--band", default="0.4:3", metavar="LO:HI",
+                   help="band the plants are fitted and compared over, Hz (default 0.4:3)")  # fmt: skip
     p.add_argument("--for", dest="target", choices=tuple(TARGETS),
                    help="the autopilot to advise (default: the campaign's)")  # fmt: skip
     p.set_defaults(func=run)
@@ -55,7 +55,10 @@ def build(directory: str, axes: tuple[str, ...], band: tuple[float, float], targ
     profile = profile_by_key(TARGETS[target]) if target else manifest_profile(doc)
     points = points_from_report(report, axes)
     missing = sorted(set(report["points"]) - {p.name for p in points})
-    advice = profile.envelope_advice({"points": points, "reference": report["reference"]})
+    try:
+        advice = profile.envelope_advice({"points": points, "reference": report["reference"]})
+    except HexaError as exc:  # too few points for the fit: the report stands without it
+        advice = {"params": {}, "notes": [f"no fit: {exc}"]}
     if advice is None:
         advice = {"params": {}, "notes": [f"{profile.name}: no thrust model known to hexagcs"]}
     if missing:
@@ -81,12 +84,14 @@ def _text(out: dict) -> str:
         for ax, row in p["axes"].items():
             i, t = row["identified"], row.get("truth")
             truth = (
-                f"  (truth {t['gain']:.4g}, {t['bandwidth_hz']:.3g} Hz, {1e3 * t['delay_s']:.1f} ms)"
+                f"  (truth {t['gain']:.4g}, {t['hf_gain']:.4g}, {t['bandwidth_hz']:.3g} Hz, "
+                f"{1e3 * t['delay_s']:.1f} ms)"
                 if t
                 else ""
             )
             lines.append(
-                f"    {ax}: gain {i['gain']:.4g}, bandwidth {i['bandwidth_hz']:.3g} Hz, "
+                f"    {ax}: gain {i['gain']:.4g}, above the motors {i['hf_gain']:.4g}, "
+                f"bandwidth {i['bandwidth_hz']:.3g} Hz, "
                 f"delay {1e3 * i['delay_s']:.1f} ms{truth}"
             )
     for ax, figs in out["changes"].items():

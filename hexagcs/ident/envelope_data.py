@@ -128,7 +128,7 @@ def read_points(directory: str | Path, axes: tuple[str, ...] = ("roll", "pitch")
     if len({r.point for r in records}) < 2:
         raise IdentError(
             f"{root}: {len({r.point for r in records})} operating point(s) with an estimation "
-            "record; the envelope needs two or more ([mission.points], docs/identification.md)"
+            "record; the envelope needs two or more ([mission.points], docs/envelope.md)"
         )
     return records, doc
 
@@ -160,7 +160,7 @@ def envelope_report(records: list[PointRecord], band_hz: tuple[float, float] = B
         if ref not in by_point:
             continue
         out = changes.setdefault(axis, {})
-        for fig in ("gain", "bandwidth_hz", "delay_s"):
+        for fig in ("gain", "hf_gain", "bandwidth_hz", "delay_s"):
             got = relative_change({p: getattr(f, fig) for p, f in by_point.items()}, ref)
             tru = truth.get(axis, {})
             want = (

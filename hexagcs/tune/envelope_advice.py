@@ -50,9 +50,7 @@ def points_from_report(report: dict, axes: Sequence[str] = ("roll", "pitch")) ->
         for ax, row in p["axes"].items():
             if ax in axes:
                 # K/T_p: the gain above the motors' pole, where the rate loop crosses over
-                ident = row["identified"]
-                hf = 2 * np.pi * float(ident["gain"]) * float(ident["bandwidth_hz"])
-                per_axis.setdefault(ax, {})[name] = hf
+                per_axis.setdefault(ax, {})[name] = float(row["identified"]["hf_gain"])
     rel: dict[str, list[float]] = {}
     for by_point in per_axis.values():
         mean = float(np.mean(list(by_point.values())))
