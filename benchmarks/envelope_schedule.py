@@ -27,14 +27,13 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from scipy import signal as sps
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from hexagcs.campaigns.mission import load_mission  # noqa: E402
 from hexagcs.campaigns.runner import Options, run_campaign  # noqa: E402
-from hexagcs.ident.envelope import BAND_HZ  # noqa: E402
+from hexagcs.ident.envelope import BAND_HZ, loop_crossover  # noqa: E402
 from hexagcs.ident.envelope_cli import build  # noqa: E402
 from hexagcs.tune.thrust_curve import spread_pct  # noqa: E402
 from sitl.headless import Scenario, run_scenario  # noqa: E402
@@ -68,21 +67,9 @@ def flown_crossover(params: dict, seed: int) -> dict:
     res = run_scenario(Scenario(duration=lead + CHIRP[2] + 0.5, start_altitude=5.0,
                                 excitation=excitation, params=params, seed=seed, poshold=1.0))  # fmt: skip
     on = (res.t >= lead) & (res.t < lead + CHIRP[2])
-    d, u = res["excitation"][on], res["up"][on]
-    uc = u - d
-    fs = res.control_hz
-    f, s_du = sps.csd(d, u, fs=fs, nperseg=1024)
-    _, s_dc = sps.csd(d, uc, fs=fs, nperseg=1024)
-    band = (f >= CHIRP[0]) & (f <= CHIRP[1])
-    f, loop = f[band], -s_dc[band] / s_du[band]
-    mag = np.abs(loop)
-    below = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
-    if not below.size:
+    fc, pm = loop_crossover(res["excitation"][on], res["up"][on], res.control_hz, CHIRP[:2])
+    if fc is None:
         return {"crossover_hz": None}
-    i = below[0]
-    x = np.log(mag[i : i + 2])
-    fc = float(np.exp(np.interp(0.0, -x, np.log(f[i : i + 2]))))
-    pm = 180.0 + float(np.degrees(np.angle(loop[i])))
     return {"crossover_hz": round(fc, 3), "phase_margin_deg": round(pm, 1)}
 
 

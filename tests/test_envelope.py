@@ -9,13 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexagcs.autopilots.arducopter.envelope import arducopter_advice
+from hexagcs.autopilots.px4.envelope import px4_advice
 from hexagcs.campaigns.mission import MissionError, load_mission, parse_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.errors import HexaError
+from hexagcs.ident.envelope import loop_crossover
 from hexagcs.ident.envelope_cli import build
-from hexagcs.tune.envelope_advice import EnvelopePoint, arducopter_advice, px4_advice
+from hexagcs.tune.envelope_advice import EnvelopePoint
 from hexagcs.tune.thrust_curve import curve_slope, fit_gain_schedule, fit_thrust_curve
 from sitl.flight.schedule import schedule_factor
+from sitl.headless import Scenario, run_scenario
 
 MISSIONS = Path(__file__).parent.parent / "missions"
 ENVELOPE = MISSIONS / "envelope_sim.toml"
@@ -110,3 +114,35 @@ def test_envelope_on_hexa_sitl_follows_the_truth_at_each_point(tmp_path):
         assert 0 < row["identified"]["delay_s"] < 0.05 and row["fit"]["coherence"] > 0.9
     adv = doc["advice"]["params"]
     assert adv["ATC_GS_ENABLE"] == 1 and adv["ATC_GS_C1"] < 0  # the gain falls with throttle
+
+
+def _flown_crossover(params: dict) -> float:
+    """hexa-sitl's flight software flown headless with a roll chirp at the output; the
+    crossover the flight measures (Hz)."""
+    lead, dur, f0, f1 = 2.0, 40.0, 0.5, 8.0
+    k = np.log(f1 / f0) / dur
+
+    def excitation(tt):
+        t = tt - lead
+        x = 8.0 * np.sin(2 * np.pi * f0 * (np.exp(k * t) - 1.0) / k)
+        return np.where((t >= 0) & (t < dur), x, 0.0), np.full(tt.size, 10)  # roll output
+
+    res = run_scenario(Scenario(duration=lead + dur, start_altitude=5.0, excitation=excitation,
+                                params=params, seed=1, poshold=1.0))  # fmt: skip
+    on = (res.t >= lead) & (res.t < lead + dur)
+    fc, _ = loop_crossover(res["excitation"][on], res["up"][on], res.control_hz, (f0, f1))
+    assert fc is not None
+    return fc
+
+
+def test_onboard_schedule_holds_the_flown_crossover():
+    # the schedule hexagcs envelope fitted in one run of missions/envelope_sim.toml
+    schedule = {"ATC_GS_ENABLE": 1, "ATC_GS_THR_REF": 0.5035, "ATC_GS_V_REF": 12.6,
+                "ATC_GS_C1": -1.78, "ATC_GS_C2": 2.15}  # fmt: skip
+    half = {"SIM_MASS": 2.02}  # 50 % throttle
+    empty = {**half, "SIM_BATT_V": 10.5}  # 80 % throttle, 0.54 of the gain
+    fc_half = _flown_crossover(half)
+    assert _flown_crossover({**half, **schedule}) == pytest.approx(fc_half, rel=0.01)
+    fc_empty = _flown_crossover(empty)
+    assert fc_empty < 0.8 * fc_half
+    assert _flown_crossover({**empty, **schedule}) == pytest.approx(fc_half, rel=0.03)

@@ -178,6 +178,32 @@ def identify_point(
     return figs, summary
 
 
+def loop_crossover(d: np.ndarray, u: np.ndarray, fs: float, band_hz: tuple[float, float]):
+    """The rate loop's crossover (Hz) and phase margin (deg) measured in flight.
+
+    ``d`` is the excitation added at the controller's output, ``u`` the output with it
+    (the plant's input): with u_c = u − d the controller's part, the loop is
+    L = −S(d, u_c)/S(d, u) from the cross spectra (d is uncorrelated with the noise), and
+    the crossover is where |L| first falls through 1 in ``band_hz``. Returns
+    ``(None, None)`` where it does not cross there.
+    """
+    from scipy import signal as sps
+
+    nper = min(1024, d.size)
+    f, s_du = sps.csd(d, u, fs=fs, nperseg=nper)
+    _, s_dc = sps.csd(d, u - d, fs=fs, nperseg=nper)
+    on = (f >= band_hz[0]) & (f <= band_hz[1]) & (np.abs(s_du) > 0)
+    f, loop = f[on], -s_dc[on] / s_du[on]
+    mag = np.abs(loop)
+    cross = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
+    if not cross.size:
+        return None, None
+    i = cross[0]
+    x = np.log(mag[i : i + 2])
+    fc = float(np.exp(np.interp(0.0, -x, np.log(f[i : i + 2]))))
+    return fc, 180.0 + float(np.degrees(np.angle(loop[i])))
+
+
 def relative_change(values: dict[str, float], ref: str) -> dict[str, float]:
     """Each point's value over the reference point's, minus 1."""
     base = values[ref]

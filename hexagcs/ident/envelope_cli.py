@@ -9,8 +9,12 @@ import sys
 from hexagcs import jsontext
 from hexagcs.errors import HexaError, UsageError
 
-#: ``--for`` names → profile keys.
-TARGETS = {"hexa-sitl": "hexa_sitl", "arducopter": "arducopter", "px4": "px4"}
+
+def _targets() -> tuple[str, ...]:
+    """The profile keys ``--for`` takes."""
+    from hexagcs.autopilots import PROFILES
+
+    return tuple(p.key for p in PROFILES)
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -28,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--axes", default="roll,pitch", help="axes to identify (default roll,pitch)")
     p.add_argument("--band", default="0.4:3", metavar="LO:HI",
                    help="band the plants are fitted and compared over, Hz (default 0.4:3)")  # fmt: skip
-    p.add_argument("--for", dest="target", choices=tuple(TARGETS),
+    p.add_argument("--for", dest="target", choices=_targets(),
                    help="the autopilot to advise (default: the campaign's)")  # fmt: skip
     p.set_defaults(func=run)
     return p
@@ -52,7 +56,7 @@ def build(directory: str, axes: tuple[str, ...], band: tuple[float, float], targ
 
     records, doc = read_points(directory, axes)
     report = envelope_report(records, band)
-    profile = profile_by_key(TARGETS[target]) if target else manifest_profile(doc)
+    profile = profile_by_key(target) if target else manifest_profile(doc)
     points = points_from_report(report, axes)
     missing = sorted(set(report["points"]) - {p.name for p in points})
     try:

@@ -317,7 +317,7 @@ class ArduCopter(Profile):
         return ArduCopterLoop()
 
     def envelope_advice(self, points: Any) -> dict | None:
-        from hexagcs.tune.envelope_advice import arducopter_advice
+        from hexagcs.autopilots.arducopter.envelope import arducopter_advice
 
         return arducopter_advice(points["points"])
 

@@ -116,7 +116,7 @@ class HexaSitl(Profile):
         return HexaSitlLoop()
 
     def envelope_advice(self, points: Any) -> dict | None:
-        from hexagcs.tune.envelope_advice import hexa_sitl_advice
+        from hexagcs.autopilots.hexa_sitl.envelope import hexa_sitl_advice
 
         return hexa_sitl_advice(points["points"], points["reference"])
 

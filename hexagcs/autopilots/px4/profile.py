@@ -243,7 +243,7 @@ class PX4(Px4Log):
         return {k: float(params[n]) for k, n in wanted.items() if n in params}
 
     def envelope_advice(self, points) -> dict | None:
-        from hexagcs.tune.envelope_advice import px4_advice
+        from hexagcs.autopilots.px4.envelope import px4_advice
 
         return px4_advice(points["points"])
 
