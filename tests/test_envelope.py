@@ -146,3 +146,10 @@ def test_onboard_schedule_holds_the_flown_crossover():
     fc_empty = _flown_crossover(empty)
     assert fc_empty < 0.8 * fc_half
     assert _flown_crossover({**empty, **schedule}) == pytest.approx(fc_half, rel=0.03)
+
+
+def test_a_headless_flight_refuses_operating_points(tmp_path):
+    from hexagcs.campaigns.headless import fly_headless
+
+    with pytest.raises(MissionError, match="operating points"):
+        fly_headless(load_mission(ENVELOPE), tmp_path / "c")

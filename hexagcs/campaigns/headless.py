@@ -21,7 +21,7 @@ from hexagcs.autopilots import local_vehicle
 from hexagcs.campaigns.datasets import Window, write_datasets
 from hexagcs.campaigns.manoeuvres import signal as man_signal
 from hexagcs.campaigns.manoeuvres import to_si
-from hexagcs.campaigns.mission import Mission
+from hexagcs.campaigns.mission import Mission, MissionError
 from sitl.fileio import atomic_write_text
 
 #: The vehicle a headless campaign flies: hexa-sitl's flight software, in this process.
@@ -40,6 +40,11 @@ def fly_headless(mission: Mission, out_dir: Path, seed: int | None = None) -> Pa
     from sitl.headless import Scenario, merged_params, run_scenario
     from sitl.model.linearize import truth_summary
 
+    if any(m.point for m in mission.manoeuvres):
+        raise MissionError(
+            f"{mission.source}: its operating points ([mission.points]) are set in flight; "
+            "fly it with campaign run on a hexa-sitl, the headless run keeps one"
+        )
     seed = mission.seed if seed is None else int(seed)
     starts, t = {}, LEAD_S
     for m in mission.manoeuvres:

@@ -16,10 +16,6 @@ from __future__ import annotations
 import contextlib
 
 from hexagcs.campaigns.mission import Manoeuvre
-from hexagcs.campaigns.pilot import SETTLED_CLIMB
-
-#: Vehicle seconds to wait, beyond the mission's settle_s, for the climb to die out.
-POINT_SETTLE_MAX_S = 10.0
 
 
 class OperatingPoints:
@@ -42,15 +38,8 @@ class OperatingPoints:
             raise report.error(f"{m.name}: operating point '{m.point}' not set")
         self._point, self._point_names = m.point, frozenset(wanted)
         self._note_point(m.point, wanted)
-        t = self.vehicle.telemetry
         self._report(f"operating point {m.point or 'of the mission'}")
-        await self._sleep_vehicle(self.mission.settle_s, "settle")
-        end = t.vehicle_time_s() + POINT_SETTLE_MAX_S
-        await self._watch(
-            lambda: abs(t.climb) < SETTLED_CLIMB or t.vehicle_time_s() >= end,
-            POINT_SETTLE_MAX_S,
-            "settle",
-        )
+        await self._settle()
 
     def _note_point(self, point: str, wanted: dict[str, float]) -> None:
         """The point's parameters, and its truth where known, in the manifest."""

@@ -455,9 +455,17 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
             await self._hold_position()
         self._hover_mode = t.mode_name
         self._report("settle")
+        await self._settle()
+
+    async def _settle(self) -> None:
+        """Hover ``settle_s``, then until the climb has died out (at most SETTLE_MAX_S more).
+
+        The climb overshoots the target height (after the take-off, or a new operating
+        point's payload); an excitation that starts while the altitude loop still brakes it
+        is flown on a throttle transient.
+        """
+        t = self.vehicle.telemetry
         await self._sleep_vehicle(self.mission.settle_s, "settle")
-        # The climb overshoots the target height; an excitation that starts while the
-        # altitude loop still brakes it is flown on a throttle transient.
         end = t.vehicle_time_s() + SETTLE_MAX_S
         await self._watch(
             lambda: abs(t.climb) < SETTLED_CLIMB or t.vehicle_time_s() >= end,
