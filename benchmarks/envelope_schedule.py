@@ -120,7 +120,7 @@ def main() -> None:
                 n: {"throttle": p["throttle"], "battery_v": p["battery_v"]}
                 for n, p in doc["points"].items()
             },
-            "gain_change": doc["changes"]["roll"]["gain"],
+            "changes": doc["changes"],
         },  # fmt: skip
         "schedule": schedule,
         "schedule_fit": doc["advice"].get("fit"),
