@@ -21,6 +21,7 @@ from sitl.fast import layout as L
 from sitl.flight import excitation as exc
 from sitl.flight.attitude import STEP_LIMITED, gain_step_refusal
 from sitl.flight.modes import ALT_HOLD, LAND, LOITER, MODE_NAMES, STABILIZE, SYSTEMID
+from sitl.flight.schedule import SCHEDULE_PARAMS, schedule_step_refusal
 from sitl.logschema import LogWriter
 from sitl.model.airframe import FRAME_ROTORS
 from sitl.model.plant import HOVER_PARAMS, hover_failure
@@ -237,6 +238,11 @@ class Vehicle:
             why = gain_step_refusal(
                 name, value, self.params.values, self.params.by_name[name].default
             )
+            if why is not None:
+                return why
+        if self.armed and name in SCHEDULE_PARAMS:
+            throttle = (self.last_record[L.R_UW] + 100.0) / 200.0
+            why = schedule_step_refusal(name, value, self.params.values, candidate, throttle)
             if why is not None:
                 return why
         if name in HOVER_PARAMS:

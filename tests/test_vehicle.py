@@ -238,6 +238,21 @@ def test_excitation_guard_leaves_a_followed_command_alone(vehicle):
     assert not any(m.startswith("SystemID: stopped") for m in v.messages)
 
 
+def test_schedule_changes_are_limited_while_armed(vehicle):
+    v = vehicle
+    p = v.params
+    # on the ground anything in range; the factor is 1 at 0.25 throttle with c1 0
+    assert p.set("ATC_GS_ENABLE", 1) is None and p.set("ATC_GS_THR_REF", 0.25) is None
+    take_off(v)  # hovers at 0.4-0.6 throttle: d = 0.15-0.35
+    why = p.set("ATC_GS_C1", -4.0)  # the rate gains ×2.5 (its limit) at once
+    assert why and "refused while armed" in why and "×2.50" in why, why
+    assert p["ATC_GS_C1"] == 0.0
+    assert p.set("ATC_GS_C1", -1.0) is None  # ×1.4
+    assert p.set("ATC_GS_ENABLE", 0) is None  # back to ×1: within ×2
+    assert run_until(v, lambda: False, 2.0) is False and v.armed
+    assert abs(v.state.roll) < 0.05 and abs(v.state.pitch) < 0.05
+
+
 def test_gain_steps_are_limited_while_armed(vehicle):
     v = vehicle
     p = v.params

@@ -2,8 +2,8 @@
 
 The rate plant's gain, from the virtual control to the angular acceleration, is the slope
 of the rotors' thrust at the PWM they run at. It moves with the hover throttle (payload,
-tilt, climb) and with the battery: on hexa-sitl 2.9 times from 25 % to 75 % throttle on a
-full battery, since the ESC curve (3.37) flattens with PWM. A loop tuned at one operating
+tilt, climb) and with the battery: on hexa-sitl 2.3 times from 25 % to 75 % throttle on a
+full battery, above the motors' pole where the loop crosses over, since the ESC curve (3.37) flattens with PWM. A loop tuned at one operating
 point therefore crosses over slower at another, or with less phase margin. The schedule
 scales the rate PIDs' P, I and D by the inverse of the plant gain's change,
 
@@ -18,9 +18,16 @@ schedule changes nothing there. The derivative filter's time constant K_D·µ is
 divided by k). ``hexagcs envelope`` fits c1, c2 and n from the plant identified at several
 operating points. The excitation added at the controller output is not scaled: the
 schedule moves the controller, not the experiment.
+
+Changes in flight: like a rate gain's (:mod:`sitl.flight.attitude`), a change of an
+``ATC_GS_*`` parameter while armed may move the factor at the throttle flown by at most
+×2 (:func:`schedule_step_refusal`): switching on a schedule fitted elsewhere could
+otherwise multiply every rate gain by up to ``ATC_GS_MAX`` in one step.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 from numba import njit
 
@@ -105,3 +112,42 @@ def schedule_factor(
     if k < 1.0 / k_max:
         return 1.0 / k_max
     return k
+
+
+#: The parameters of the schedule (their changes in flight are limited).
+SCHEDULE_PARAMS = frozenset(p.name for p in PARAMS)
+#: While armed, a change may move the factor at most by this (up or down).
+MAX_FACTOR_STEP = 2.0
+
+
+def factor_of(p: Mapping[str, float], throttle: float) -> float:
+    """The factor the schedule of parameters ``p`` gives at ``throttle`` (1 when it is off)."""
+    if not p["ATC_GS_ENABLE"]:
+        return 1.0
+    return schedule_factor(
+        throttle,
+        p["SIM_BATT_V"] / p["ATC_GS_V_REF"],
+        p["ATC_GS_THR_REF"],
+        p["ATC_GS_C1"],
+        p["ATC_GS_C2"],
+        p["ATC_GS_VEXP"],
+        p["ATC_GS_MAX"],
+    )
+
+
+def schedule_step_refusal(
+    name: str, value: float, current: Mapping[str, float], candidate: Mapping[str, float],
+    throttle: float,
+) -> str | None:  # fmt: skip
+    """Why setting ``name`` to ``value`` in flight moves the rate gains too far, or None.
+
+    ``current`` and ``candidate`` are the parameters before and after, ``throttle`` the
+    collective the vehicle flies (0..1 of the PWM range).
+    """
+    ratio = factor_of(candidate, throttle) / factor_of(current, throttle)
+    if 1.0 / MAX_FACTOR_STEP <= ratio <= MAX_FACTOR_STEP:
+        return None
+    return (
+        f"{name}: {value:g} refused while armed, it moves the rate gains ×{ratio:.2f} at this "
+        f"throttle (at most ×{MAX_FACTOR_STEP:g} per change; change it in steps, or disarmed)"
+    )
