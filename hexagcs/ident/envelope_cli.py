@@ -84,7 +84,8 @@ def _text(out: dict) -> str:
     for name, p in out["points"].items():
         thr = "?" if p["throttle"] is None else f"{100 * p['throttle']:.0f} %"
         bat = "?" if p["battery_v"] is None else f"{p['battery_v']:.2f} V"
-        lines.append(f"  {name}: throttle {thr}, battery {bat}")
+        tilt = "" if p.get("tilt_deg") is None else f", tilt {p['tilt_deg']:.1f}°"
+        lines.append(f"  {name}: throttle {thr}, battery {bat}{tilt}")
         for ax, row in p["axes"].items():
             i, t = row["identified"], row.get("truth")
             truth = (

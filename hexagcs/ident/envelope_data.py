@@ -5,7 +5,10 @@ A point is what ``[mission.points]`` names (:mod:`hexagcs.campaigns.points`); th
 manoeuvres without one are the mission's own point, ``mission``. The throttle of a point
 is the mean of the log's ``CTUN.ThO`` (0..1 of the output range; hexa-sitl and ArduCopter
 log it) over its estimation window; its battery is the log's ``BAT.Volt`` there, else the
-point's ``SIM_BATT_V`` (hexa-sitl's battery).
+point's ``SIM_BATT_V`` (hexa-sitl's battery); its attitude the tilt of the log's mean
+``ATT.Roll`` and ``ATT.Pitch`` there (a wind the position hold leans into, §7.2). The
+truth of a point is the simulator's exact model at level hover without wind
+(:func:`sitl.model.linearize.hover_model`), whatever the point's wind.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ class PointRecord:
     battery_v: float | None
     params: dict[str, float] = field(default_factory=dict)
     truth: ContinuousModel | None = None
+    tilt_deg: float | None = None
 
 
 def _windows(doc: dict) -> dict[str, tuple[dict, dict]]:
@@ -57,25 +61,37 @@ def _windows(doc: dict) -> dict[str, tuple[dict, dict]]:
 
 
 def _log_means(root: Path, flight: dict, start_us: int, end_us: int) -> dict[str, float]:
-    """Mean CTUN.ThO and BAT.Volt of a flight's log over a window (what the log has)."""
+    """Mean CTUN.ThO, BAT.Volt and tilt (from ATT.Roll, ATT.Pitch, deg) of a flight's log
+    over a window (what the log has)."""
     from hexagcs import logfiles
 
     name = flight.get("log")
     if not name or not (root / name).exists():
         return {}
+    msgs = ("CTUN", "BAT", "ATT")
     try:
-        tables = logfiles.load(root / name, ("CTUN", "BAT")).tables(("CTUN", "BAT"))
+        tables = logfiles.load(root / name, msgs).tables(msgs)
     except Exception:  # a broken log: the point then has no throttle, said by the caller
         return {}
-    out = {}
-    for key, (msg, fld) in {"throttle": ("CTUN", "ThO"), "battery_v": ("BAT", "Volt")}.items():
+
+    def column(msg: str, fld: str) -> np.ndarray | None:
         tab = tables.get(msg) or {}
         if fld not in tab or "TimeUS" not in tab:
-            continue
+            return None
         t = np.asarray(tab["TimeUS"], dtype=float)
         x = np.asarray(tab[fld], dtype=float)[(t >= start_us) & (t <= end_us)]
-        if x.size and np.all(np.isfinite(x)):
+        return x if x.size and np.all(np.isfinite(x)) else None
+
+    out = {}
+    for key, (msg, fld) in {"throttle": ("CTUN", "ThO"), "battery_v": ("BAT", "Volt")}.items():
+        x = column(msg, fld)
+        if x is not None:
             out[key] = float(np.mean(x))
+    roll, pitch = column("ATT", "Roll"), column("ATT", "Pitch")
+    if roll is not None and pitch is not None and roll.size == pitch.size:
+        # the mean attitude the point hovered at (the excitation averages out)
+        c = np.cos(np.radians(np.mean(roll))) * np.cos(np.radians(np.mean(pitch)))
+        out["tilt_deg"] = float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
     return out
 
 
@@ -124,7 +140,7 @@ def read_points(directory: str | Path, axes: tuple[str, ...] = ("roll", "pitch")
         records.append(PointRecord(point, axis, est, val, means.get("throttle"),
                                    None if volts is None else float(volts),
                                    {k: float(v) for k, v in (entry.get("params") or {}).items()},
-                                   truth))  # fmt: skip
+                                   truth, means.get("tilt_deg")))  # fmt: skip
     if len({r.point for r in records}) < 2:
         raise IdentError(
             f"{root}: {len({r.point for r in records})} operating point(s) with an estimation "
@@ -145,7 +161,8 @@ def envelope_report(records: list[PointRecord], band_hz: tuple[float, float] = B
     truth: dict[str, dict[str, PlantFigures]] = {}
     for r in records:
         p = points.setdefault(r.point, {"throttle": _round(r.throttle), "battery_v":
-                                        _round(r.battery_v), "params": r.params, "axes": {}})  # fmt: skip
+                                        _round(r.battery_v), "tilt_deg": _round(r.tilt_deg),
+                                        "params": r.params, "axes": {}})  # fmt: skip
         figs, summary = identify_point(r.est, r.val, r.truth, band_hz)
         row = {"identified": figs.to_dict(), "fit": summary}
         ident.setdefault(r.axis, {})[r.point] = figs
