@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexagcs import cli, paramfile
 from hexagcs.autopilots.arducopter.envelope import arducopter_advice
 from hexagcs.autopilots.px4.envelope import px4_advice
 from hexagcs.campaigns.mission import MissionError, load_mission, parse_mission
@@ -117,6 +118,11 @@ def test_envelope_on_hexa_sitl_follows_the_truth_at_each_point(tmp_path):
         assert 0 < row["identified"]["delay_s"] < 0.05 and row["fit"]["coherence"] > 0.9
     adv = doc["advice"]["params"]
     assert adv["ATC_GS_ENABLE"] == 1 and adv["ATC_GS_C1"] < 0  # the gain falls with throttle
+    # the command line: the same advice, and a .param file for params upload
+    param = tmp_path / "schedule.param"
+    assert cli.main(["envelope", str(out), "--out", str(param)]) == 0
+    assert paramfile.load(param) == pytest.approx(adv)
+    assert cli.main(["envelope", str(out), "--band", "3:1"]) == 2
 
 
 def _flown_crossover(params: dict) -> float:

@@ -32,6 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--axes", default="roll,pitch", help="axes to identify (default roll,pitch)")
     p.add_argument("--band", default="0.4:3", metavar="LO:HI",
                    help="band the plants are fitted and compared over, Hz (default 0.4:3)")  # fmt: skip
+    p.add_argument("--out", metavar="FILE.param",
+                   help="also write the advised parameters as a .param file (params upload FILE)")  # fmt: skip
     p.add_argument("--for", dest="target", choices=_targets(),
                    help="the autopilot to advise (default: the campaign's)")  # fmt: skip
     p.set_defaults(func=run)
@@ -121,6 +123,14 @@ def run(args: argparse.Namespace) -> int:
     if bad or not axes:
         raise UsageError(f"--axes: roll, pitch or yaw, not {args.axes!r}")
     out = build(args.campaign, axes, _band(args.band), args.target)
+    if args.out:
+        from hexagcs import paramfile
+
+        notes = [
+            f"hexagcs envelope {args.campaign} for {out['autopilot']}",
+            *out["advice"]["notes"],
+        ]
+        paramfile.save(args.out, out["advice"]["params"], notes)
     if args.json:
         print(jsontext.dumps(out))
     else:
