@@ -637,10 +637,6 @@ class Profile:
         say it; the parameters' rate by default."""
         return loop
 
-    def envelope_advice(self, points: Any) -> dict | None:
-        """Settings from the plant across the envelope (:mod:`hexagcs.tune.envelope_advice`)."""
-        return None
-
     def filter_model(self) -> FilterModel:
         """Its gyro and rate-PID filters and where its log keeps the gyro, as
         ``hexagcs filters`` models them (:class:`FilterModel`)."""
@@ -648,6 +644,8 @@ class Profile:
 
     #: It has ArduPilot's AutoTune flight mode (``hexagcs ardupilot-autotune``).
     has_autotune_mode: ClassVar[bool] = False
+    #: Settings from the plant across the envelope (a method: its folder's envelope.py).
+    envelope_advice: ClassVar[Any] = None
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         """Parameter names of ``axis``'s rate controller."""

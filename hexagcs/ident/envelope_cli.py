@@ -61,8 +61,9 @@ def build(directory: str, axes: tuple[str, ...], band: tuple[float, float], targ
     profile = profile_by_key(target) if target else manifest_profile(doc)
     points = points_from_report(report, axes)
     missing = sorted(set(report["points"]) - {p.name for p in points})
+    advise = profile.envelope_advice
     try:
-        advice = profile.envelope_advice({"points": points, "reference": report["reference"]})
+        advice = advise({"points": points, "reference": report["reference"]}) if advise else None
     except HexaError as exc:  # too few points for the fit: the report stands without it
         advice = {"params": {}, "notes": [f"no fit: {exc}"]}
     if advice is None:
