@@ -648,6 +648,8 @@ class Profile:
 
     #: It has ArduPilot's AutoTune flight mode (``hexagcs ardupilot-autotune``).
     has_autotune_mode: ClassVar[bool] = False
+    #: Settings from the plant across the envelope (a method: its folder's envelope.py).
+    envelope_advice: ClassVar[Any] = None
 
     def rate_gain_names(self, axis: str) -> RateGainNames:
         """Parameter names of ``axis``'s rate controller."""
