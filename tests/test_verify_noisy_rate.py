@@ -128,3 +128,21 @@ def test_a_noisy_vehicle_flies_its_step_again_larger(start_sitl, tmp_path):
     assert math.isfinite(res["rise_s"]) and math.isfinite(res["overshoot_pct"])
     # what the profile holds for a quiet vehicle is left alone: one flight at 20°/s
     assert verification_mission(["roll"], HexaSitl()).manoeuvres[0].amplitude == STEP_DEG_S
+
+
+def test_noise_on_the_first_sample_is_not_taken_for_a_dropped_start(tmp_path):
+    # a record snapped to the excitation starts with the step (hexa-sitl's): its first
+    # rate sample, 3°/s of noise off on a 20°/s step, is no sign that the log dropped
+    # the step's start once the noise is known
+    t, y, ref = _step(20.0, math.radians(3.0), seed=2)
+    t, y, ref = t[25:] - t[25], y[25:].copy(), ref[25:]
+    y[0] = math.radians(4.0)
+    assert step_from_record(t, y, ref)["log_gap_s"] == math.inf
+    path = tmp_path / "s.npz"
+    np.savez(path, t=t, y=y, ref=ref)
+    m = measure_step(path, None, 20.0, 15.0)
+    assert m["smoothed_hz"] == 15.0 and m["log_gap_s"] == 0.0
+    # a rate truly moving at the start still is
+    y[:5] += math.radians(12.0)
+    np.savez(path, t=t, y=y, ref=ref)
+    assert measure_step(path, None, 20.0, 15.0)["log_gap_s"] == math.inf

@@ -215,7 +215,9 @@ def step_from_record(
     the tuner predicts for it (:func:`predicted_step`) are measured by this one function.
     ``smooth_hz``: the rate (and the design's response on the target) is read through
     :func:`smoothed` at that cut-off (a noisy rate, :data:`SMOOTH_SHARE`)."""
+    noise = 0.0
     if smooth_hz:
+        noise = rate_noise(t, y, smooth_hz)
         y = smoothed(t, y, smooth_hz)
     on = step_samples(ref, amplitude)
     if on.size < 5:
@@ -240,7 +242,8 @@ def step_from_record(
     end = a + max(peak, int(crossed[0]) if crossed.size else len(yy) - 1)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
-    if not moved.size and abs(y[0]) >= 0.1 * abs(final):
+    # (a rate already moving, beyond what its noise moves it: three times its RMS)
+    if not moved.size and abs(y[0]) >= 0.1 * abs(final) + 3.0 * noise:
         out["log_gap_s"] = math.inf
     if closed_loop:
         # Like with like: the design flown on the target the vehicle's rate loop was
