@@ -25,6 +25,13 @@ STEADY_TILT = math.radians(3.0)  # ... level within this
 STEADY_MAX_S = 8.0  # vehicle seconds a gap may be stretched to reach that
 LATE_STICKS = 5  # stick periods between two sends beyond which the stream fell behind
 HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hover throttle
+# The hover throttle is read over this much steady hover (vehicle s): the throttle of an
+# altitude hold that still bounces after take-off swings far both ways (hexa-sitl's Uw
+# from -75 to +89 % around 9 %), and reports taken at its turning points, where the climb
+# is small, are its extremes. A manual-throttle manoeuvre waits for such a stretch (at
+# most STEADY_MAX_S): flown at a throttle far from the hover the vehicle climbs at metres
+# a second and its angle loop does not fly as at hover.
+HOVER_WINDOW_S = 1.5
 HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
 HOLD_KD = 0.06  # ... per m/s of climb
 # While the campaign drives the vehicle its ground-station failsafe is on and lands it from
@@ -59,9 +66,11 @@ class PilotPath:
                 return
         if self._pilot is None:
             tel = self.vehicle.telemetry
-            if tel.armed and tel.throttle > 0 and abs(tel.climb) < SETTLED_CLIMB * 3:
-                self._hover_samples.append(tel.throttle / 100.0)
-                del self._hover_samples[: -4 * HOVER_SAMPLES]
+            if tel.armed:
+                # Every report, a throttle of 0 too (hexa-sitl reports a negative Uw as 0):
+                # the median of a stretch of hover is its middle whatever its extremes do.
+                self._hover_samples.append((now, tel.throttle / 100.0, tel.climb))
+                del self._hover_samples[: -8 * HOVER_SAMPLES]
             if self._holding:
                 corr_r, corr_p = self._position_correction()
                 sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
@@ -117,6 +126,18 @@ class PilotPath:
         pitch = max(min(-math.atan(a_fwd / 9.81) / full, lim), -lim)
         return roll, pitch
 
+    def _steady_hover(self) -> list[float] | None:
+        """The throttle reports of the last :data:`HOVER_WINDOW_S` of hover when the climb
+        stayed within 3 × :data:`SETTLED_CLIMB` all along, else None."""
+        s = self._hover_samples
+        if not s or s[-1][0] - s[0][0] < HOVER_WINDOW_S:
+            return None
+        now = s[-1][0]
+        window = [x for x in s if x[0] >= now - HOVER_WINDOW_S]
+        if any(abs(x[2]) >= 3 * SETTLED_CLIMB for x in window):
+            return None
+        return [x[1] for x in window]
+
     async def _begin_manual_throttle(self, m: Manoeuvre) -> None:
         v = self.vehicle
         profile = v.profile
@@ -125,7 +146,20 @@ class PilotPath:
             with contextlib.suppress(HexaError):
                 name = profile.hover_throttle_param
                 self.params[name] = await v.param.get(name)
-        samples = self._hover_samples[-HOVER_SAMPLES:]
+        t = v.telemetry
+        end = t.vehicle_time_s() + STEADY_MAX_S
+        await self._watch(
+            lambda: self._steady_hover() is not None or t.vehicle_time_s() >= end,
+            STEADY_MAX_S,
+            f"{m.name}: hover",
+        )
+        samples = self._steady_hover()
+        if samples is None:
+            self.manifest.data.setdefault("events", []).append(
+                f"{m.name}: the height was not steady for {HOVER_WINDOW_S:g} s within "
+                f"{STEADY_MAX_S:g} s; the hover throttle is the median of the last second"
+            )
+            samples = [x[1] for x in self._hover_samples[-HOVER_SAMPLES:]]
         measured = float(np.median(samples)) if samples else None
         hover = profile.hover_throttle(measured, self.params)
         self.flight.setdefault("hover_throttle", []).append(round(hover, 4))

@@ -510,7 +510,8 @@ class Runner(OnboardPath, PilotPath, LogSync):
     # the throttle stick at the hover throttle and holds height and position with slow
     # stick loops, as a pilot would; the vehicle holds neither in these modes.
     _manual_thr: tuple[float, float, Manoeuvre] | None = None  # (hover 0…1, height, manoeuvre)
-    _hover_samples: list[float] = []
+    # (vehicle s, throttle 0…1, climb m/s) of the hover, one per stick send
+    _hover_samples: list[tuple[float, float, float]] = []
 
     async def _land(self) -> None:
         v = self.vehicle
