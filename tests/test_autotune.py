@@ -14,8 +14,11 @@ from conftest import run_own_time
 from hexagcs import paramfile
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.localsitl import LocalSitl
+from hexagcs.tune.angle_stage import OVERSHOOT_AGREE_PCT
 from hexagcs.tune.autotune import autotune
 from hexagcs.vehicle import connect
+from sitl.core import SimCore
+from sitl.params import defaults
 
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 
@@ -74,6 +77,16 @@ def test_autotune_smoke_end_to_end(tmp_path):
     assert angle["designed"]["overshoot_pct"] <= 4.0 + 1e-6 and angle["pm_deg"] >= 30.0
     assert angle["verified"]["rise_s"] > 0 and angle["verified"]["verdict"], angle
     assert "| roll | ATC_ANG_RLL_P |" in report
+    # The step flies as predicted: STABILIZE's throttle is the hover's, read over a steady
+    # stretch of the altitude hold (one read at the turning points of the hold's bounce
+    # after take-off flew the step at Uw 81 % against a 9 % hover, climbing at 3 m/s, and
+    # overshot 10-13 % against 4 % predicted).
+    flight = json.loads((tmp_path / "out" / "verify-angle" / "manifest.json").read_text())
+    trim = SimCore(defaults()).trim.u_w / 100.0
+    assert flight["flights"][0]["hover_throttle"] == pytest.approx([trim], abs=0.03), flight
+    flown, predicted = angle["verified"]["overshoot_pct"], angle["predicted"]["overshoot_pct"]
+    assert abs(flown - predicted) <= OVERSHOOT_AGREE_PCT, angle
+    assert angle["verified"]["verdict"] == "flew as designed", angle
 
 
 def test_autotune_cli_refuses_existing_result(tmp_path):

@@ -17,6 +17,7 @@ AC_REAL = DATA / "arducopter_4.3.7_quad_auto.bin"
 AC_SYSID = DATA / "arducopter_sitl_systemid.bin"
 PX4_NEW = DATA / "px4_sitl_events.ulg"
 PX4_OLD = DATA / "px4_cubeorange_vtol.ulg"
+PX4_ANGLE = DATA / "px4_sitl_angle_step.ulg"
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,29 @@ def test_ulog_provenance_units_and_flight_state(logs):
     (a0, a1), (f0, f1) = new.armed[0], new.airborne[0]
     assert len(new.armed) == len(new.airborne) == 1 and a0 <= f0 < f1 <= a1
     assert f1 - f0 == pytest.approx(11.39, abs=0.01)
+
+
+def test_ulog_attitude_and_its_set_point_as_euler_angles():
+    # PX4 logs the attitude as a quaternion only: the reader adds its Euler angles, which
+    # follow the 5° roll step of the angle verification this log holds.
+    from hexagcs.logfiles.ulog import _with_euler
+
+    log = load(PX4_ANGLE)
+    att, sp = log.topics["vehicle_attitude"], log.topics["vehicle_attitude_setpoint"]
+    assert att.unit("roll") == "rad" and att.unit("q[0]") == ""
+    roll = np.interp(sp.t, att.t, att["roll"])
+    stepped = sp["roll_body"] > math.radians(4.0)
+    assert np.count_nonzero(stepped) > 100
+    assert np.median(np.degrees(roll[stepped][-200:])) == pytest.approx(5.0, abs=0.5)
+    assert np.max(np.abs(att["pitch"])) < math.radians(4.0)  # the step was on roll
+    # The conversion is PX4's own: from q_d it gives the Euler set-point PX4 v1.15 logs
+    # beside it (a log without those fields, as later versions write, gets them so).
+    fields = {k: v for k, v in sp.fields.items() if not k.endswith("_body")}
+    derived = _with_euler("vehicle_attitude_setpoint", fields)
+    for name in ("roll_body", "pitch_body", "yaw_body"):
+        np.testing.assert_allclose(derived[name], sp[name], atol=1e-5, err_msg=name)
+    # where they are logged, they are kept as logged
+    assert _with_euler("vehicle_attitude_setpoint", dict(sp.fields))["roll_body"] is sp["roll_body"]
 
 
 def test_arducopter_signals_in_si_units(logs):

@@ -254,12 +254,23 @@ def test_arducopter_angles_come_from_its_loop_rate_record_where_logged():
 
 
 def test_an_angle_p_no_step_can_verify_is_designed_but_not_uploaded():
-    # PX4's ULog keeps the attitude as a quaternion the datasets do not read: its angle P
-    # is designed and reported, and the vehicle keeps its own.
+    # A log that keeps no attitude (a profile whose signals name none): the angle P is
+    # designed and reported, and the vehicle keeps its own.
+    import dataclasses
+
+    class NoAttitudeLog(PX4):
+        def log_signals(self):
+            return dataclasses.replace(super().log_signals(), angle={})
+
     plant = ContinuousModel(np.array([300.0]), np.array([0.03, 1.0, 0.0]), 0.004)
     ctl = loop_model("px4").controller(0.15, 0.2, 0.003, "roll", rate_hz=250)
     tu = AxisTune(axis="roll", plant=plant.to_dict(), params=ctl.params("roll"), controller=ctl)
-    a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
+    a = design_axis(tu, NoAttitudeLog(), {"MC_ROLL_P": 6.5})
     assert a.design is not None and a.step_deg == 0.0 and a.params == {}
     assert any("not uploaded" in n and "MC_ROLL_P" in n for n in a.notes)
     assert a.as_dict()["uploaded"] is False
+    # PX4's own log keeps the attitude and its set-point (quaternions the ULog reader turns
+    # into Euler angles): its MC_ROLL_P goes up with the rate gains and is flown.
+    a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
+    assert a.step_deg > 0 and a.params == {"MC_ROLL_P": round(a.design.p, 3)}
+    assert a.predicted["rise_s"] > 0

@@ -31,7 +31,7 @@ HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hov
 # is small, are its extremes. A manual-throttle manoeuvre waits for such a stretch (at
 # most STEADY_MAX_S): flown at a throttle far from the hover the vehicle climbs at metres
 # a second and its angle loop does not fly as at hover.
-HOVER_WINDOW_S = 1.5
+HOVER_WINDOW_S = 2.0
 HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
 HOLD_KD = 0.06  # ... per m/s of climb
 # While the campaign drives the vehicle its ground-station failsafe is on and lands it from

@@ -5,6 +5,11 @@ keeps the topic's name, others are ``name.N``), timed by its ``timestamp`` (µs 
 boot → s). ULog does not store units; the units of the fields identification uses are
 those of PX4's message definitions (``msg/*.msg``), listed in :data:`UNITS`, and fields
 named with a unit suffix (``gyro_rad``, ``accelerometer_m_s2``) get it from the suffix.
+PX4 logs the attitude and its set-point as quaternions (``vehicle_attitude.q``,
+``vehicle_attitude_setpoint.q_d``; the Euler set-points ``roll_body``/``pitch_body``/
+``yaw_body`` only up to v1.13): each topic that has one gets its Euler angles as fields
+of their own (:func:`euler_from_quaternion`; ``roll``/``pitch``/``yaw`` of the attitude,
+``roll_body``/``pitch_body``/``yaw_body`` of a set-point that lacks them), in rad.
 Parameters are the initial ones updated by the logged changes; modes come from
 ``vehicle_status.nav_state``, armed from ``vehicle_status.arming_state`` and airborne from
 ``vehicle_land_detected.landed``.
@@ -40,8 +45,13 @@ UNITS: dict[str, dict[str, str]] = {
     "vehicle_torque_setpoint": {"xyz": ""},  # normalised, -1…1
     "vehicle_thrust_setpoint": {"xyz": ""},
     "actuator_controls_0": {"control": ""},  # normalised, -1…1 (throttle 0…1)
-    "vehicle_attitude": {"q": ""},
-    "vehicle_attitude_setpoint": {"roll_body": "rad", "pitch_body": "rad", "yaw_body": "rad"},
+    "vehicle_attitude": {"q": "", "roll": "rad", "pitch": "rad", "yaw": "rad"},
+    "vehicle_attitude_setpoint": {
+        "roll_body": "rad",
+        "pitch_body": "rad",
+        "yaw_body": "rad",
+        "q_d": "",
+    },
     "vehicle_angular_acceleration": {"xyz": "rad/s/s"},
 }
 _SUFFIX_UNITS = (("_rad_s", "rad/s"), ("_m_s2", "m/s/s"), ("_m_s", "m/s"), ("_rad", "rad/s"),
@@ -53,6 +63,39 @@ NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO
               20: "AUTO_PRECLAND", 21: "ORBIT", 22: "AUTO_VTOL_TAKEOFF"}  # fmt: skip
 ARMING_STATE_ARMED = 2
 _RELEASE_TYPES = {255: "", 192: "-rc", 128: "-beta", 64: "-alpha", 0: "-dev"}
+
+
+#: Topic → (its quaternion field, the names of the Euler angles derived from it).
+QUATERNIONS = {
+    "vehicle_attitude": ("q", ("roll", "pitch", "yaw")),
+    "vehicle_attitude_setpoint": ("q_d", ("roll_body", "pitch_body", "yaw_body")),
+}
+
+
+def euler_from_quaternion(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Roll, pitch and yaw (rad, the Z-Y-X Euler sequence) of unit quaternions ``q``
+    (n × 4, Hamilton ``w, x, y, z`` as PX4 logs them, body to NED), as PX4's
+    ``matrix::Eulerf`` of its attitude gives them away from pitch ±90°."""
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = (q / np.where(norm > 0, norm, 1.0)).T
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _with_euler(name: str, fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``fields`` of topic ``name`` with the Euler angles of its quaternion (see
+    :data:`QUATERNIONS`) where it has one and not those angles already."""
+    if name not in QUATERNIONS:
+        return fields
+    qname, names = QUATERNIONS[name]
+    parts = [f"{qname}[{i}]" for i in range(4)]
+    if not all(p in fields for p in parts) or all(n in fields for n in names):
+        return fields
+    q = np.column_stack([np.asarray(fields[p], dtype=float) for p in parts])
+    return {**fields, **dict(zip(names, euler_from_quaternion(q), strict=True))}
 
 
 def _unit(topic: str, field: str) -> str:
@@ -156,7 +199,7 @@ def _flight_log(path: Path, u, said: list[str]) -> FlightLog:
     untimed = []
     for d in u.data_list:
         key = d.name if d.multi_id == 0 else f"{d.name}.{d.multi_id}"
-        fields = {k: np.asarray(v) for k, v in d.data.items()}
+        fields = _with_euler(d.name, {k: np.asarray(v) for k, v in d.data.items()})
         if "timestamp" not in fields:
             untimed.append(key)
             continue

@@ -19,7 +19,8 @@ limit. Where the step is smaller than :data:`STEP_MIN_DEG` the warning says whic
 raise.
 
 The verification flies an angle step per roll and pitch axis in the autopilot's angle mode
-(hexa-sitl and ArduCopter STABILIZE, PX4 STABILIZED) with manual throttle, and measures
+(hexa-sitl and ArduCopter STABILIZE, PX4 STABILIZED) with manual throttle (the hover's,
+read over a steady stretch of the altitude hold before), and measures
 its rise and overshoot from the log as the rate steps are measured
 (:func:`hexagcs.tune.autotune.step_from_record`, the angle against its logged target).
 The prediction it is judged against is the same step flown in simulation: the rate
@@ -402,8 +403,8 @@ def design_axis(
 
 
 def _logs_angles(profile: Any, axis: str) -> bool:
-    """Whether the profile's log keeps ``axis``'s angle and its target (PX4's ULog keeps the
-    attitude as a quaternion, which the datasets do not read)."""
+    """Whether the profile's log keeps ``axis``'s angle and its target (PX4's ULog keeps
+    both as quaternions, which :mod:`hexagcs.logfiles.ulog` turns into Euler angles)."""
     try:
         signals = profile.log_signals()
     except UnsupportedError:  # a profile without log signals: nothing to measure a step from
