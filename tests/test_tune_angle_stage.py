@@ -274,3 +274,41 @@ def test_an_angle_p_no_step_can_verify_is_designed_but_not_uploaded():
     a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
     assert a.step_deg > 0 and a.params == {"MC_ROLL_P": round(a.design.p, 3)}
     assert a.predicted["rise_s"] > 0
+
+
+#: The roll models ``hexagcs autotune missions/thesis_sim.toml`` identified on hexa-sitl
+#: (calm, seed 2): an fd(3,1), whose slow unstable pair sits next to a zero at +1.44 rad/s
+#: (the truth's pair has its zeros at 0 and −0.05), and the reduction the rate gains were
+#: placed on; and those gains.
+FD31 = {"num": [1.4882, -2.1401], "den": [1.0, 3.3064, -6.7129, 5.9326], "delay": 0.014205}
+REDUCED = {"num": [4032.93], "den": [2782.08, 11432.84, 1.0], "delay": 0.011814}
+
+
+def _fallback_axis(reduction):
+    ctl = loop_model("hexa_sitl").controller(
+        23.11, 36.24, 4.158, "roll", rate_hz=60, tf=4.158 * 0.008016, spw=1.0, out_max=100.0
+    )
+    return AxisTune(axis="roll", plant=FD31, params=ctl.params("roll"), controller=ctl,
+                    reduction={"plant": reduction}, model="fd(3,1)",
+                    design_model="fd(3,1) reduced")  # fmt: skip
+
+
+def test_an_angle_p_on_the_reduction_is_conservative_where_the_models_disagree():
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    # No angle P carries the fd(3,1)'s slow pair; the reduction agrees with it within
+    # 0.5 dB and 10° around the angle crossover (3.5 rad/s): designed for 4 % there.
+    a = design_axis(_fallback_axis(REDUCED), HexaSitl(), params)
+    assert a.model == "fd(3,1) reduced" and a.trust["trusted"], a.trust
+    assert a.trust["band_rad_s"][0] < 2.0 < 7.0 < a.trust["band_rad_s"][1]
+    assert 3.5 < a.design.step.overshoot_pct <= 4.0 and a.as_dict()["model_agreement"]
+    # A reduction 3 dB off the identified model there: the P leaves more phase margin,
+    # and the warning says why and which campaign identifies the plant there.
+    louder = {**REDUCED, "num": [REDUCED["num"][0] * 10 ** (3 / 20)]}
+    b = design_axis(_fallback_axis(louder), HexaSitl(), params)
+    assert not b.trust["trusted"] and b.trust["mag_db"] == pytest.approx(3.0, abs=0.6)
+    assert b.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert b.design.margins.pm_deg > a.design.margins.pm_deg
+    assert any("designed for 2 % overshoot" in w and "chirps start below" in w
+               for w in b.warnings), b.warnings  # fmt: skip

@@ -72,6 +72,15 @@ PROBE_SAMPLES = 80
 ORDER_MAX = 12
 #: Relative resolution of the angle P search: the parameter is set to a few digits.
 RTOL = 5e-3
+#: The angle loop's band: from its crossover divided by this to the crossover times it.
+#: Where the design fell back to the reduction, the identified model and the reduction must
+#: agree there within :data:`TRUST_DB` and :data:`TRUST_DEG`; where they do not, the model
+#: is not trusted where the angle loop crosses and the P is designed for
+#: :data:`UNTRUSTED_OVERSHOOT_PCT` (more phase margin for what the models disagree on).
+TRUST_BAND = 2.0
+TRUST_DB = 2.0
+TRUST_DEG = 20.0
+UNTRUSTED_OVERSHOOT_PCT = 2.0
 
 
 def controller_polys(ctl: RateController) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -251,6 +260,9 @@ class AngleAxis:
     refused : str
     verified : dict
         What the angle-step flight measured, with ``verdict``.
+    trust : dict
+        Where the design fell back to the reduction: how it agrees with the identified
+        model around the angle crossover (:func:`model_agreement`).
     upload : bool
         Whether the design goes up with the rate gains (not where no step can verify it).
     """
@@ -269,6 +281,7 @@ class AngleAxis:
     notes: list[str] = field(default_factory=list)
     refused: str = ""
     verified: dict[str, Any] = field(default_factory=dict)
+    trust: dict[str, Any] = field(default_factory=dict)
     upload: bool = True
 
     @property
@@ -309,6 +322,7 @@ class AngleAxis:
             limits_deg=self.limits,
             predicted=self.predicted,
             verified=self.verified,
+            model_agreement=self.trust,
             warnings=self.warnings,
             notes=self.notes,
             refused=self.refused,
@@ -369,6 +383,22 @@ def design_axis(
             f"{tu.axis}: designed on {out.model}, not on the identified model ({why[0]}); "
             "the angle step's verification says whether it holds"
         )
+        out.trust = model_agreement(as_continuous(tu.plant), plant, d.crossover)
+        if not out.trust["trusted"] and overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT:
+            # The reduction holds where the rate loop crosses, not necessarily where the
+            # angle loop does: a P with more phase margin there.
+            d = design_angle_loop(
+                t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL
+            )
+            lo, hi = out.trust["band_rad_s"]
+            out.warnings.append(
+                f"{tu.axis}: the identified model and {out.model} differ by "
+                f"{out.trust['mag_db']:.1f} dB / {out.trust['phase_deg']:.0f}° between "
+                f"{lo:.2g} and {hi:.2g} rad/s, where the angle loop crosses: {out.param} is "
+                f"designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot instead of "
+                f"{overshoot_max_pct:g} %; a campaign whose chirps start below "
+                f"{lo / (2 * math.pi):.2g} Hz identifies the plant there"
+            )
     out.design = d
     if d.bound == "max":
         out.notes.append(
@@ -400,6 +430,24 @@ def design_axis(
         )
         out.predicted = _measure(rec, math.radians(out.step_deg))
     return out
+
+
+def model_agreement(model: Plant, design: Plant, crossover: float) -> dict[str, Any]:
+    """How far ``design`` (the plant the angle P was designed on) differs from ``model``
+    (the identified one) over the angle loop's band, ``crossover`` / :data:`TRUST_BAND`
+    to ``crossover`` × :data:`TRUST_BAND` (rad/s): the largest magnitude (dB) and phase
+    (deg) differences, and whether they are within :data:`TRUST_DB` and :data:`TRUST_DEG`."""
+    lo, hi = crossover / TRUST_BAND, crossover * TRUST_BAND
+    w = np.geomspace(lo, hi, 60)
+    ratio = np.asarray(design.freqresp(w)) / np.asarray(model.freqresp(w))
+    mag = float(np.max(np.abs(20.0 * np.log10(np.abs(ratio)))))
+    phase = float(np.max(np.abs(np.degrees(np.angle(ratio)))))
+    return {
+        "band_rad_s": [lo, hi],
+        "mag_db": mag,
+        "phase_deg": phase,
+        "trusted": bool(mag <= TRUST_DB and phase <= TRUST_DEG),
+    }
 
 
 def _logs_angles(profile: Any, axis: str) -> bool:
