@@ -298,7 +298,7 @@ def test_an_angle_p_on_the_reduction_is_conservative_where_the_models_disagree()
 
     params = merged_params({})
     # No angle P carries the fd(3,1)'s slow pair; the reduction agrees with it within
-    # 0.5 dB and 10° around the angle crossover (3.5 rad/s): designed for 4 % there.
+    # 0.3 dB and 14° around the angle crossover (3.5 rad/s): designed for 4 % there.
     a = design_axis(_fallback_axis(REDUCED), HexaSitl(), params)
     assert a.model == "fd(3,1) reduced" and a.trust["trusted"], a.trust
     assert a.trust["band_rad_s"][0] < 2.0 < 7.0 < a.trust["band_rad_s"][1]
