@@ -137,6 +137,13 @@ def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     assert math.isfinite(v["rise_s"]) and 0.0 < v["rise_s"] < 0.5, v
     assert math.isfinite(v["overshoot_pct"]), v
     assert (tmp_path / "at" / "verify" / "flight1.ulg").exists()
+    # The angle P around the new rate loop went up with it and flew a STABILIZED step,
+    # measured from the ULog's attitude and its set-point.
+    angle = summary["angle"]["roll"]
+    assert angle["uploaded"] and gains["MC_ROLL_P"] == pytest.approx(angle["p"], rel=1e-6)
+    assert angle["verified"]["rise_s"] > 0 and angle["verified"]["verdict"], angle
+    names.append("MC_ROLL_P")
+    before["MC_ROLL_P"] = angle["previous"]
     asyncio.run(_params(addr, names, before))  # the next test's vehicle as booted
 
 

@@ -312,3 +312,19 @@ def test_an_angle_p_on_the_reduction_is_conservative_where_the_models_disagree()
     assert b.design.margins.pm_deg > a.design.margins.pm_deg
     assert any("designed for 2 % overshoot" in w and "chirps start below" in w
                for w in b.warnings), b.warnings  # fmt: skip
+
+
+def test_an_angle_p_on_another_model_than_the_identified_one_is_checked_against_it():
+    # The robust gate's fallback design may be on another identified model than the one
+    # identification chose: the two are compared around the angle crossover as well.
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    tu = _fallback_axis(None)
+    tu.plant, tu.reduction, tu.model = REDUCED, {}, "arx(3,2,2)"
+    same = design_axis(tu, HexaSitl(), params, identified=REDUCED)
+    assert same.trust == {} and same.design.step.overshoot_pct > 3.5
+    louder = {**REDUCED, "num": [REDUCED["num"][0] * 10 ** (3 / 20)]}
+    (ax,) = angle_stage({"roll": tu}, HexaSitl(), params, {"roll": louder}).values()
+    assert not ax.trust["trusted"] and ax.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert any("the identified model and arx(3,2,2) differ" in w for w in ax.warnings)

@@ -331,11 +331,17 @@ class AngleAxis:
 
 
 def design_axis(
-    tu: Any, profile: Any, params: Mapping[str, float], overshoot_max_pct: float = OVERSHOOT_MAX_PCT
+    tu: Any,
+    profile: Any,
+    params: Mapping[str, float],
+    overshoot_max_pct: float = OVERSHOOT_MAX_PCT,
+    identified: Mapping[str, Any] | None = None,
 ) -> AngleAxis | None:
     """The angle stage of one tuned axis ``tu`` (:class:`hexagcs.tune.pipeline.AxisTune`)
     on the vehicle of ``profile`` with ``params`` (its parameters with the new rate
-    gains); None where the autopilot has no angle P on the axis."""
+    gains); None where the autopilot has no angle P on the axis. ``identified``: the
+    continuous model identification chose (``{"num", "den", "delay"}``), where the rate
+    design may be on another (the robust gate's fallback); default ``tu.plant``."""
     from hexagcs.continuous import as_continuous
 
     names = profile.angle_gain_names(tu.axis)
@@ -383,10 +389,14 @@ def design_axis(
             f"{tu.axis}: designed on {out.model}, not on the identified model ({why[0]}); "
             "the angle step's verification says whether it holds"
         )
-        out.trust = model_agreement(as_continuous(tu.plant), plant, d.crossover)
+    # The model identification chose, where the design is on another (its reduction, or
+    # the model of the robust gate's fallback design): where the two part around the angle
+    # crossover, neither is trusted there.
+    chosen = identified if identified is not None else tu.plant
+    if why or (identified is not None and _plant_key(identified) != _plant_key(tu.plant)):
+        out.trust = model_agreement(as_continuous(chosen), plant, d.crossover)
         if not out.trust["trusted"] and overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT:
-            # The reduction holds where the rate loop crosses, not necessarily where the
-            # angle loop does: a P with more phase margin there.
+            # A P with more phase margin there, for what the models disagree on.
             d = design_angle_loop(
                 t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL
             )
@@ -430,6 +440,22 @@ def design_axis(
         )
         out.predicted = _measure(rec, math.radians(out.step_deg))
     return out
+
+
+def _continuous_of(model: Any) -> dict[str, Any] | None:
+    """A model's continuous ``{"num", "den", "delay"}`` (None without one)."""
+    if model is None or isinstance(model, Mapping):
+        return model
+    cont = getattr(model, "continuous", None)
+    if cont is None:
+        return None
+    return cont if isinstance(cont, Mapping) else cont.to_dict()
+
+
+def _plant_key(plant: Mapping[str, Any]) -> tuple:
+    return tuple(
+        tuple(np.round(np.atleast_1d(np.asarray(plant[k], float)), 12)) for k in ("num", "den")
+    ) + (round(float(plant.get("delay", 0.0)), 12),)
 
 
 def model_agreement(model: Plant, design: Plant, crossover: float) -> dict[str, Any]:
@@ -510,15 +536,20 @@ def _size_step(
 
 
 def angle_stage(
-    tunes: Mapping[str, Any], profile: Any, params: Mapping[str, float]
+    tunes: Mapping[str, Any],
+    profile: Any,
+    params: Mapping[str, float],
+    identified: Mapping[str, Any] | None = None,
 ) -> dict[str, AngleAxis]:
     """:func:`design_axis` for every tuned axis that has an angle P; ``params``: the
-    vehicle's with the new rate gains."""
+    vehicle's with the new rate gains; ``identified``: per axis the model identification
+    chose (an :class:`hexagcs.ident.model.Model` or its continuous mapping), where a rate
+    design may be on another."""
     out = {}
     for ax, tu in tunes.items():
         if not tu.params:
             continue
-        a = design_axis(tu, profile, params)
+        a = design_axis(tu, profile, params, identified=_continuous_of((identified or {}).get(ax)))
         if a is not None:
             out[ax] = a
     return out

@@ -616,7 +616,9 @@ async def autotune(
             gains.update(tu.params)
         # The outer loop on the closed rate loops just designed, uploaded with them.
         t_angle = time.monotonic()
-        angles = await asyncio.to_thread(angle_stage, tunes, profile, {**params, **gains})
+        angles = await asyncio.to_thread(
+            angle_stage, tunes, profile, {**params, **gains}, used_models
+        )
         timings["angle_design_s"] = time.monotonic() - t_angle
         gains.update(stage_params(angles))
         comments = [f"hexagcs autotune of {mission.name}"]
