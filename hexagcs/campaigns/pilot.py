@@ -32,6 +32,7 @@ HOVER_SAMPLES = 50  # last throttle reports of the hover whose median is the hov
 # most STEADY_MAX_S): flown at a throttle far from the hover the vehicle climbs at metres
 # a second and its angle loop does not fly as at hover.
 HOVER_WINDOW_S = 2.0
+STEADY_GAP_S = 0.5  # vehicle s without a report that break such a stretch
 HOLD_KP = 0.03  # throttle (0…1) per m of height lost, in manual-throttle modes
 HOLD_KD = 0.06  # ... per m/s of climb
 # While the campaign drives the vehicle its ground-station failsafe is on and lands it from
@@ -132,8 +133,12 @@ class PilotPath:
         s = self._hover_samples
         if not s or s[-1][0] - s[0][0] < HOVER_WINDOW_S:
             return None
-        now = s[-1][0]
-        window = [x for x in s if x[0] >= now - HOVER_WINDOW_S]
+        first = next(k for k, x in enumerate(s) if x[0] >= s[-1][0] - HOVER_WINDOW_S)
+        window = s[first:]
+        # from the report before the window on: none missing for long (not seen steady)
+        times = np.array([x[0] for x in s[max(first - 1, 0) :]])
+        if times.size > 1 and float(np.max(np.diff(times))) > STEADY_GAP_S:
+            return None
         if any(abs(x[2]) >= 3 * SETTLED_CLIMB for x in window):
             return None
         return [x[1] for x in window]
@@ -161,6 +166,8 @@ class PilotPath:
             )
             samples = [x[1] for x in self._hover_samples[-HOVER_SAMPLES:]]
         measured = float(np.median(samples)) if samples else None
+        # the next manual-throttle manoeuvre reads a hover of its own, after this one
+        self._hover_samples = []
         hover = profile.hover_throttle(measured, self.params)
         self.flight.setdefault("hover_throttle", []).append(round(hover, 4))
         self._manual_thr = (hover, v.telemetry.altitude, m)
