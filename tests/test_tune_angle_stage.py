@@ -107,6 +107,7 @@ def test_hexa_sitl_angle_p_meets_the_rule_and_the_simulated_step_is_the_designed
     ctl = tu.controller
     d = a.design
     assert a.param == "ATC_ANG_RLL_P" and a.previous == 4.0 and not a.refused
+    assert a.trust == {}  # designed on the model identification chose: nothing to compare
     assert d.step.overshoot_pct <= 4.0 + 1e-6 and d.bound in ("overshoot", "margins")
     assert d.margins.pm_deg >= Thresholds().pm_min_deg and d.margins.gm_db >= 6.0 - 0.05
     # Table 4.1's P 4 is a slower loop on the same rate loop
@@ -322,8 +323,6 @@ def test_an_angle_p_on_another_model_than_the_identified_one_is_checked_against_
     params = merged_params({})
     tu = _fallback_axis(None)
     tu.plant, tu.reduction, tu.model = REDUCED, {}, "arx(3,2,2)"
-    same = design_axis(tu, HexaSitl(), params, identified=REDUCED)
-    assert same.trust == {} and same.design.step.overshoot_pct > 3.5
     louder = {**REDUCED, "num": [REDUCED["num"][0] * 10 ** (3 / 20)]}
     (ax,) = angle_stage({"roll": tu}, HexaSitl(), params, {"roll": louder}).values()
     assert not ax.trust["trusted"] and ax.design.step.overshoot_pct <= 2.0 + 1e-6
