@@ -107,6 +107,7 @@ def test_hexa_sitl_angle_p_meets_the_rule_and_the_simulated_step_is_the_designed
     ctl = tu.controller
     d = a.design
     assert a.param == "ATC_ANG_RLL_P" and a.previous == 4.0 and not a.refused
+    assert a.trust == {}  # designed on the model identification chose: nothing to compare
     assert d.step.overshoot_pct <= 4.0 + 1e-6 and d.bound in ("overshoot", "margins")
     assert d.margins.pm_deg >= Thresholds().pm_min_deg and d.margins.gm_db >= 6.0 - 0.05
     # Table 4.1's P 4 is a slower loop on the same rate loop
@@ -254,12 +255,75 @@ def test_arducopter_angles_come_from_its_loop_rate_record_where_logged():
 
 
 def test_an_angle_p_no_step_can_verify_is_designed_but_not_uploaded():
-    # PX4's ULog keeps the attitude as a quaternion the datasets do not read: its angle P
-    # is designed and reported, and the vehicle keeps its own.
+    # A log that keeps no attitude (a profile whose signals name none): the angle P is
+    # designed and reported, and the vehicle keeps its own.
+    import dataclasses
+
+    class NoAttitudeLog(PX4):
+        def log_signals(self):
+            return dataclasses.replace(super().log_signals(), angle={})
+
     plant = ContinuousModel(np.array([300.0]), np.array([0.03, 1.0, 0.0]), 0.004)
     ctl = loop_model("px4").controller(0.15, 0.2, 0.003, "roll", rate_hz=250)
     tu = AxisTune(axis="roll", plant=plant.to_dict(), params=ctl.params("roll"), controller=ctl)
-    a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
+    a = design_axis(tu, NoAttitudeLog(), {"MC_ROLL_P": 6.5})
     assert a.design is not None and a.step_deg == 0.0 and a.params == {}
     assert any("not uploaded" in n and "MC_ROLL_P" in n for n in a.notes)
     assert a.as_dict()["uploaded"] is False
+    # PX4's own log keeps the attitude and its set-point (quaternions the ULog reader turns
+    # into Euler angles): its MC_ROLL_P goes up with the rate gains and is flown.
+    a = design_axis(tu, PX4(), {"MC_ROLL_P": 6.5})
+    assert a.step_deg > 0 and a.params == {"MC_ROLL_P": round(a.design.p, 3)}
+    assert a.predicted["rise_s"] > 0
+
+
+#: The roll models ``hexagcs autotune missions/thesis_sim.toml`` identified on hexa-sitl
+#: (calm, seed 2): an fd(3,1), whose slow unstable pair sits next to a zero at +1.44 rad/s
+#: (the truth's pair has its zeros at 0 and −0.05), and the reduction the rate gains were
+#: placed on; and those gains.
+FD31 = {"num": [1.4882, -2.1401], "den": [1.0, 3.3064, -6.7129, 5.9326], "delay": 0.014205}
+REDUCED = {"num": [4032.93], "den": [2782.08, 11432.84, 1.0], "delay": 0.011814}
+
+
+def _fallback_axis(reduction):
+    ctl = loop_model("hexa_sitl").controller(
+        23.11, 36.24, 4.158, "roll", rate_hz=60, tf=4.158 * 0.008016, spw=1.0, out_max=100.0
+    )
+    return AxisTune(axis="roll", plant=FD31, params=ctl.params("roll"), controller=ctl,
+                    reduction={"plant": reduction}, model="fd(3,1)",
+                    design_model="fd(3,1) reduced")  # fmt: skip
+
+
+def test_an_angle_p_on_the_reduction_is_conservative_where_the_models_disagree():
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    # No angle P carries the fd(3,1)'s slow pair; the reduction agrees with it within
+    # 0.3 dB and 14° around the angle crossover (3.5 rad/s): designed for 4 % there.
+    a = design_axis(_fallback_axis(REDUCED), HexaSitl(), params)
+    assert a.model == "fd(3,1) reduced" and a.trust["trusted"], a.trust
+    assert a.trust["band_rad_s"][0] < 2.0 < 7.0 < a.trust["band_rad_s"][1]
+    assert 3.5 < a.design.step.overshoot_pct <= 4.0 and a.as_dict()["model_agreement"]
+    # A reduction 3 dB off the identified model there: the P leaves more phase margin,
+    # and the warning says why and which campaign identifies the plant there.
+    louder = {**REDUCED, "num": [REDUCED["num"][0] * 10 ** (3 / 20)]}
+    b = design_axis(_fallback_axis(louder), HexaSitl(), params)
+    assert not b.trust["trusted"] and b.trust["mag_db"] == pytest.approx(3.0, abs=0.6)
+    assert b.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert b.design.margins.pm_deg > a.design.margins.pm_deg
+    assert any("designed for 2 % overshoot" in w and "chirps start below" in w
+               for w in b.warnings), b.warnings  # fmt: skip
+
+
+def test_an_angle_p_on_another_model_than_the_identified_one_is_checked_against_it():
+    # The robust gate's fallback design may be on another identified model than the one
+    # identification chose: the two are compared around the angle crossover as well.
+    from sitl.headless import merged_params
+
+    params = merged_params({})
+    tu = _fallback_axis(None)
+    tu.plant, tu.reduction, tu.model = REDUCED, {}, "arx(3,2,2)"
+    louder = {**REDUCED, "num": [REDUCED["num"][0] * 10 ** (3 / 20)]}
+    (ax,) = angle_stage({"roll": tu}, HexaSitl(), params, {"roll": louder}).values()
+    assert not ax.trust["trusted"] and ax.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert any("the identified model and arx(3,2,2) differ" in w for w in ax.warnings)

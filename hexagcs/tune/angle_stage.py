@@ -19,7 +19,8 @@ limit. Where the step is smaller than :data:`STEP_MIN_DEG` the warning says whic
 raise.
 
 The verification flies an angle step per roll and pitch axis in the autopilot's angle mode
-(hexa-sitl and ArduCopter STABILIZE, PX4 STABILIZED) with manual throttle, and measures
+(hexa-sitl and ArduCopter STABILIZE, PX4 STABILIZED) with manual throttle (the hover's,
+read over a steady stretch of the altitude hold before), and measures
 its rise and overshoot from the log as the rate steps are measured
 (:func:`hexagcs.tune.autotune.step_from_record`, the angle against its logged target).
 The prediction it is judged against is the same step flown in simulation: the rate
@@ -71,6 +72,15 @@ PROBE_SAMPLES = 80
 ORDER_MAX = 12
 #: Relative resolution of the angle P search: the parameter is set to a few digits.
 RTOL = 5e-3
+#: The angle loop's band: from its crossover divided by this to the crossover times it.
+#: Where the design fell back to the reduction, the identified model and the reduction must
+#: agree there within :data:`TRUST_DB` and :data:`TRUST_DEG`; where they do not, the model
+#: is not trusted where the angle loop crosses and the P is designed for
+#: :data:`UNTRUSTED_OVERSHOOT_PCT` (more phase margin for what the models disagree on).
+TRUST_BAND = 2.0
+TRUST_DB = 2.0
+TRUST_DEG = 20.0
+UNTRUSTED_OVERSHOOT_PCT = 2.0
 
 
 def controller_polys(ctl: RateController) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -250,6 +260,9 @@ class AngleAxis:
     refused : str
     verified : dict
         What the angle-step flight measured, with ``verdict``.
+    trust : dict
+        Where the design fell back to the reduction: how it agrees with the identified
+        model around the angle crossover (:func:`model_agreement`).
     upload : bool
         Whether the design goes up with the rate gains (not where no step can verify it).
     """
@@ -268,6 +281,7 @@ class AngleAxis:
     notes: list[str] = field(default_factory=list)
     refused: str = ""
     verified: dict[str, Any] = field(default_factory=dict)
+    trust: dict[str, Any] = field(default_factory=dict)
     upload: bool = True
 
     @property
@@ -308,6 +322,7 @@ class AngleAxis:
             limits_deg=self.limits,
             predicted=self.predicted,
             verified=self.verified,
+            model_agreement=self.trust,
             warnings=self.warnings,
             notes=self.notes,
             refused=self.refused,
@@ -316,11 +331,17 @@ class AngleAxis:
 
 
 def design_axis(
-    tu: Any, profile: Any, params: Mapping[str, float], overshoot_max_pct: float = OVERSHOOT_MAX_PCT
+    tu: Any,
+    profile: Any,
+    params: Mapping[str, float],
+    overshoot_max_pct: float = OVERSHOOT_MAX_PCT,
+    identified: Mapping[str, Any] | None = None,
 ) -> AngleAxis | None:
     """The angle stage of one tuned axis ``tu`` (:class:`hexagcs.tune.pipeline.AxisTune`)
     on the vehicle of ``profile`` with ``params`` (its parameters with the new rate
-    gains); None where the autopilot has no angle P on the axis."""
+    gains); None where the autopilot has no angle P on the axis. ``identified``: the
+    continuous model identification chose (``{"num", "den", "delay"}``), where the rate
+    design may be on another (the robust gate's fallback); default ``tu.plant``."""
     from hexagcs.continuous import as_continuous
 
     names = profile.angle_gain_names(tu.axis)
@@ -368,6 +389,26 @@ def design_axis(
             f"{tu.axis}: designed on {out.model}, not on the identified model ({why[0]}); "
             "the angle step's verification says whether it holds"
         )
+    # The model identification chose, where the design is on another (its reduction, or
+    # the model of the robust gate's fallback design): where the two part around the angle
+    # crossover, neither is trusted there.
+    chosen = identified if identified is not None else tu.plant
+    if why or (identified is not None and _plant_key(identified) != _plant_key(tu.plant)):
+        out.trust = model_agreement(as_continuous(chosen), plant, d.crossover)
+        if not out.trust["trusted"] and overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT:
+            # A P with more phase margin there, for what the models disagree on.
+            d = design_angle_loop(
+                t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL
+            )
+            lo, hi = out.trust["band_rad_s"]
+            out.warnings.append(
+                f"{tu.axis}: the identified model and {out.model} differ by "
+                f"{out.trust['mag_db']:.1f} dB / {out.trust['phase_deg']:.0f}° between "
+                f"{lo:.2g} and {hi:.2g} rad/s, where the angle loop crosses: {out.param} is "
+                f"designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot instead of "
+                f"{overshoot_max_pct:g} %; a campaign whose chirps start below "
+                f"{lo / (2 * math.pi):.2g} Hz identifies the plant there"
+            )
     out.design = d
     if d.bound == "max":
         out.notes.append(
@@ -401,9 +442,43 @@ def design_axis(
     return out
 
 
+def _continuous_of(model: Any) -> dict[str, Any] | None:
+    """A model's continuous ``{"num", "den", "delay"}`` (None without one)."""
+    if model is None or isinstance(model, Mapping):
+        return model
+    cont = getattr(model, "continuous", None)
+    if cont is None:
+        return None
+    return cont if isinstance(cont, Mapping) else cont.to_dict()
+
+
+def _plant_key(plant: Mapping[str, Any]) -> tuple:
+    return tuple(
+        tuple(np.round(np.atleast_1d(np.asarray(plant[k], float)), 12)) for k in ("num", "den")
+    ) + (round(float(plant.get("delay", 0.0)), 12),)
+
+
+def model_agreement(model: Plant, design: Plant, crossover: float) -> dict[str, Any]:
+    """How far ``design`` (the plant the angle P was designed on) differs from ``model``
+    (the identified one) over the angle loop's band, ``crossover`` / :data:`TRUST_BAND`
+    to ``crossover`` × :data:`TRUST_BAND` (rad/s): the largest magnitude (dB) and phase
+    (deg) differences, and whether they are within :data:`TRUST_DB` and :data:`TRUST_DEG`."""
+    lo, hi = crossover / TRUST_BAND, crossover * TRUST_BAND
+    w = np.geomspace(lo, hi, 60)
+    ratio = np.asarray(design.freqresp(w)) / np.asarray(model.freqresp(w))
+    mag = float(np.max(np.abs(20.0 * np.log10(np.abs(ratio)))))
+    phase = float(np.max(np.abs(np.degrees(np.angle(ratio)))))
+    return {
+        "band_rad_s": [lo, hi],
+        "mag_db": mag,
+        "phase_deg": phase,
+        "trusted": bool(mag <= TRUST_DB and phase <= TRUST_DEG),
+    }
+
+
 def _logs_angles(profile: Any, axis: str) -> bool:
-    """Whether the profile's log keeps ``axis``'s angle and its target (PX4's ULog keeps the
-    attitude as a quaternion, which the datasets do not read)."""
+    """Whether the profile's log keeps ``axis``'s angle and its target (PX4's ULog keeps
+    both as quaternions, which :mod:`hexagcs.logfiles.ulog` turns into Euler angles)."""
     try:
         signals = profile.log_signals()
     except UnsupportedError:  # a profile without log signals: nothing to measure a step from
@@ -461,15 +536,20 @@ def _size_step(
 
 
 def angle_stage(
-    tunes: Mapping[str, Any], profile: Any, params: Mapping[str, float]
+    tunes: Mapping[str, Any],
+    profile: Any,
+    params: Mapping[str, float],
+    identified: Mapping[str, Any] | None = None,
 ) -> dict[str, AngleAxis]:
     """:func:`design_axis` for every tuned axis that has an angle P; ``params``: the
-    vehicle's with the new rate gains."""
+    vehicle's with the new rate gains; ``identified``: per axis the model identification
+    chose (an :class:`hexagcs.ident.model.Model` or its continuous mapping), where a rate
+    design may be on another."""
     out = {}
     for ax, tu in tunes.items():
         if not tu.params:
             continue
-        a = design_axis(tu, profile, params)
+        a = design_axis(tu, profile, params, identified=_continuous_of((identified or {}).get(ax)))
         if a is not None:
             out[ax] = a
     return out
