@@ -56,6 +56,8 @@ MANUAL_CONTROL_HZ = 20.0
 # Vehicle seconds between tries of an arming refusal that passes by itself
 # (Profile.transient_arm_refusals).
 TRANSIENT_REFUSAL_RETRY_S = 1.0
+#: How long a rebooted vehicle may take to report again (wall seconds).
+REBOOT_TIMEOUT_S = 60.0
 
 
 class Vehicle:
@@ -241,6 +243,46 @@ class Vehicle:
             self.send_heartbeat()
             with contextlib.suppress(TimeoutError):
                 await self.telemetry.sleep(TRANSIENT_REFUSAL_RETRY_S, timeout=5.0)
+
+    async def reboot(self, timeout: float = REBOOT_TIMEOUT_S) -> None:
+        """Reboot the disarmed autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) and wait until
+        it reports from a new start, its telemetry asked for again (a restarted vehicle has
+        forgotten every rate it was asked for).
+
+        The new start shows in its clock: ``time_boot_ms`` back below the value before. An
+        autopilot that streams nothing until asked (ArduCopter) is asked for SYSTEM_TIME
+        until then.
+
+        Raises
+        ------
+        RefusedError
+            When it is armed, or refuses the reboot.
+        NoVehicleError
+            When it does not report from a new start within ``timeout`` wall seconds.
+        """
+        t = self.telemetry
+        if t.armed:
+            raise RefusedError("reboot: the vehicle is armed (it reboots on the ground only)")
+        before = t.time_boot_ms
+        await self.action.command_checked(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1.0], "reboot")
+        deadline = time.monotonic() + timeout
+
+        def restarted(tm: Telemetry) -> bool:
+            return 0 < tm.time_boot_ms < before
+
+        while not restarted(t):
+            if time.monotonic() > deadline:
+                raise NoVehicleError(f"reboot: the vehicle did not come back within {timeout:g} s")
+            with contextlib.suppress(HexaError):
+                await self.action.command_long(
+                    M.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5e5),
+                    timeout=0.5,
+                    retries=1,
+                )
+            with contextlib.suppress(TimeoutError):
+                await t.wait_for(restarted, 1.0)
+        await self.profile.request_streams(self)
 
     def send_heartbeat(self) -> None:
         """Send one ground-station HEARTBEAT now, besides the one a second of :func:`connect`.

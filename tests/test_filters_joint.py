@@ -241,25 +241,38 @@ def test_a_design_that_changes_fltd_says_so_and_why():
 
 
 def test_fast_gyro_logging_for_the_flight_per_autopilot():
-    """What a campaign sets for a flight whose mission asks for the fast gyro: raw IMU
-    logging where the firmware has it, else the batch sampler; hexa-sitl's GYR."""
+    """What a campaign sets for a flight whose mission asks for the fast gyro: on ArduCopter
+    the batch sampler on every firmware (raw IMU logging's GYR and ACC streams overran the
+    SITL's logger at 10x, which dropped half the records and left the design one batch),
+    with a reboot to allocate it; hexa-sitl's GYR."""
     from types import SimpleNamespace
 
     from hexagcs.autopilots import HexaSitl
 
-    mission = SimpleNamespace(params={}, path="onboard", manoeuvres=(), position_hold=True,
-                              fast_gyro_log=True)  # fmt: skip
+    # a mission that chose its messages (missions/arducopter_hexa.toml: RATE and ATT)
+    mission = SimpleNamespace(params={"LOG_BITMASK": 2.0}, path="onboard", manoeuvres=(),
+                              position_hold=True, fast_gyro_log=True)  # fmt: skip
     ac = ArduCopter()
-    with_raw = ac.campaign_params({"LOG_BITMASK": 2.0, "INS_RAW_LOG_OPT": 0.0}, mission)
-    assert with_raw["INS_RAW_LOG_OPT"] == 9.0
-    mask = int(with_raw["LOG_BITMASK"])
-    assert mask & (1 << 19) and mask & (1 << 12) and mask & (1 << 4)  # IMU_RAW, PID, CTUN
-    batch = ac.campaign_params({"LOG_BITMASK": 2.0}, mission)
-    assert batch["INS_LOG_BAT_MASK"] == 1.0 and batch["INS_LOG_BAT_OPT"] == 4.0
+    for before in ({"LOG_BITMASK": 2.0, "INS_RAW_LOG_OPT": 0.0}, {"LOG_BITMASK": 2.0}):
+        got = ac.campaign_params(before, mission)
+        assert got["INS_LOG_BAT_MASK"] == 1.0 and got["INS_LOG_BAT_OPT"] == 4.0
+        assert "INS_RAW_LOG_OPT" not in got
+        mask = int(got["LOG_BITMASK"])
+        assert mask & (1 << 4) and not mask & (1 << 19)  # CTUN; no IMU_RAW stream
+        assert not mask & (1 << 12)  # nor the PID messages (80 kB/s of vehicle time)
+        # the sampler is allocated at boot: switched on, the campaign reboots for it
+        assert ac.campaign_reboot_params(before, got) == ["INS_LOG_BAT_MASK"]
+    on = {"LOG_BITMASK": 2.0, "INS_LOG_BAT_MASK": 1.0, "INS_LOG_BAT_OPT": 4.0}
+    assert "INS_LOG_BAT_MASK" not in ac.campaign_params(on, mission)
+    assert ac.campaign_reboot_params(on, ac.campaign_params(on, mission)) == []
+    # put back to 0 after the flight: no reboot (the sampler stops)
+    assert ac.campaign_reboot_params(on, {"INS_LOG_BAT_MASK": 0.0}) == []
     plain = ac.campaign_params({"LOG_BITMASK": 2.0},
                                SimpleNamespace(**{**vars(mission), "fast_gyro_log": False}))  # fmt: skip
     assert "INS_RAW_LOG_OPT" not in plain and "INS_LOG_BAT_MASK" not in plain
+    assert ac.campaign_reboot_params({"LOG_BITMASK": 2.0}, plain) == []
     assert HexaSitl().campaign_params({}, mission)["INS_RAW_LOG_OPT"] == 8.0
+    assert HexaSitl().campaign_reboot_params({}, {"INS_RAW_LOG_OPT": 8.0}) == []
 
 
 def test_a_notch_switched_on_goes_first_and_needs_a_reboot_on_arducopter():

@@ -322,3 +322,39 @@ def test_px4_filters_come_from_its_parameters():
     ref = -np.degrees(np.angle(signal.freqz(b, a, worN=[10.0], fs=cur.gyro_rate_hz)[1][0]))
     assert lags["D-term low-pass"] == pytest.approx(ref, abs=1e-6)
     assert "D-term low-pass" not in filterset.phase_lags(cur, 10.0, 0.5, "feedback")
+
+
+def test_a_logger_that_dropped_the_gyro_is_refused_saying_what_to_set():
+    """ArduCopter's SITL at 10x on a loaded machine with raw IMU logging (INS_RAW_LOG_OPT 9,
+    LOG_BITMASK bit 19): its logger dropped 19001 messages in these 6 s (DSF.Dp), and GYR
+    held one whole batch each of pre- and post-filter. The count is read from the log, the
+    warning says what to set, and the joint design refuses the flight with it."""
+    from hexagcs.errors import HexaError
+    from hexagcs.filters import joint
+
+    rep, work = report.analyse(DATA / "arducopter_sitl_raw_gyr_dropped.bin")
+    assert rep["source"] == "GYR" and rep["logger_dropped"] == 19001
+    assert rep["batches"] == {"pre_filter": 1, "post_filter": 1}
+    (warning,) = [w for w in rep["warnings"] if "dropped" in w]
+    assert "19001" in warning and "\n" not in warning
+    assert "INS_LOG_BAT_MASK 1" in warning and "INS_LOG_BAT_OPT 4" in warning
+    assert "reboot" in warning
+    noise = joint.NoiseStudy.from_analysis(work)
+    with pytest.raises(
+        HexaError, match=r"fewer than 4.*dropped 19001 messages.*INS_LOG_BAT_MASK 1"
+    ):
+        joint.design(noise, {}, None, {})
+
+
+def test_the_batch_sampler_keeps_whole_batches_on_a_loaded_logger():
+    """The same SITL, speedup and load with the batch sampler (INS_LOG_BAT_MASK 1,
+    INS_LOG_BAT_OPT 4, booted with it) and no raw IMU stream: the logger dropped nothing,
+    every batch is whole (1024 samples at 1 kHz), pre- and post-filter alternating."""
+    g = logdata.read(DATA / "arducopter_sitl_batches_loaded.bin")
+    assert g.source == "batch sampler (ISBH/ISBD)" and g.dropped == 0
+    assert len(g.pre()) == len(g.post()) == 4
+    assert all(len(b.xyz) == 1024 and abs(b.fs - 1000.0) < 0.1 for b in g.batches)
+    assert not [w for w in g.warnings if "dropped" in w]
+    rep, _ = report.analyse(DATA / "arducopter_sitl_batches_loaded.bin")
+    # the motor peak SIM_VIB_MOT_MAX 250 puts at 137 Hz in hover is there
+    assert any(abs(p["f_hz"] - 137.7) < 2 for p in rep["hover"]["peaks"])

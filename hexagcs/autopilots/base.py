@@ -583,6 +583,13 @@ class Profile:
         """Parameters a campaign sets for its flight (logging); restored afterwards."""
         return {}
 
+    def campaign_reboot_params(
+        self, before: Mapping[str, float], settings: Mapping[str, float]
+    ) -> list[str]:
+        """Of a campaign's ``settings`` (changed from ``before``), those that take effect
+        only at boot: the campaign reboots the disarmed vehicle after setting them."""
+        return []
+
     # -- failsafe while a ground station drives it ---------------------------------------
 
     #: Parameters that hide others while they are 0 (ArduCopter's SID_AXIS): restored

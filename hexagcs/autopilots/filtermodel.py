@@ -89,6 +89,11 @@ class FilterModel(ABC):
     def fast_data_warning(self, found: str) -> str:
         """What to set for gyro data fast enough for spectra, after ``found`` (one line)."""
 
+    def dropped_warning(self, dropped: int, source: str) -> str:
+        """What ``dropped`` messages lost by the logger while ``source`` was logged did to
+        it, and what to set instead (one line; empty when they cost the gyro nothing)."""
+        return ""
+
     def no_pre_filter(self) -> str:
         """Why no post-filter prediction is made without pre-filter gyro, and how to log it."""
         return "the log has no pre-filter gyro"

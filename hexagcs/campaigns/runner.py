@@ -351,13 +351,36 @@ class Runner(OnboardPath, PilotPath, LogSync):
         report = await v.param.upload(wanted)
         if not report.ok:
             raise report.error("pre-flight: parameters not set")
+        at_boot = profile.campaign_reboot_params(self.params, settings)
         self.params.update(wanted)
+        if at_boot:
+            await self._reboot(at_boot)
         self.manifest.data["parameters"] = dict(sorted(self.params.items()))
         if self.sitl is not None or self.opts.sim_truth:
             from sitl.model.linearize import truth_summary
 
             with contextlib.suppress(Exception):
                 self.manifest.data["truth"] = truth_summary(self.params)
+        self.manifest.save()
+
+    async def _reboot(self, names: list[str]) -> None:
+        """Reboot the disarmed vehicle for settings that take effect only at boot (ArduCopter's
+        batch sampler), and read them back from the new start."""
+        v = self.vehicle
+        self._report(f"reboot: {', '.join(names)} take effect at boot")
+        await v.reboot()
+        wrong = [
+            n
+            for n in names
+            if not math.isclose(await v.param.get(n), self.params[n], rel_tol=1e-5, abs_tol=1e-6)
+        ]
+        if wrong:
+            raise RefusedError(
+                f"pre-flight: after the reboot the vehicle holds other values of {', '.join(wrong)}"
+            )
+        self.manifest.data.setdefault("events", []).append(
+            f"rebooted for {', '.join(names)} (taken at boot)"
+        )
         self.manifest.save()
 
     def _take_off_settings(self) -> dict[str, float]:

@@ -80,6 +80,9 @@ class NoiseStudy:
         The hover's batches (pre-filter where the log has them).
     throttles : list of ndarray
         The logged throttle at each sample of each hover batch.
+    dropped : str
+        What the logger's dropped messages did to the gyro and what to set instead (the
+        filter model's warning; empty when it dropped none that mattered).
     """
 
     study: Any
@@ -91,6 +94,7 @@ class NoiseStudy:
     design_notch: bool
     hover_batches: list[GyroBatch] = field(repr=False)
     throttles: list[np.ndarray] = field(repr=False)
+    dropped: str = ""
 
     @classmethod
     def from_analysis(cls, work: Mapping[str, Any]) -> NoiseStudy:
@@ -102,6 +106,7 @@ class NoiseStudy:
             floor_db=float(work["floor_db"]), hover=float(work["hover"]),
             measured_pre=bool(work["measured_pre"]), design_notch=bool(work["design_notch"]),
             hover_batches=batches, throttles=[analysis.batch_throttle(g, b) for b in batches],
+            dropped=g.model.dropped_warning(g.dropped, g.source) if g.dropped else "",
         )  # fmt: skip
 
 
@@ -390,9 +395,13 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     if len(noise.hover_batches) < MIN_HOVER_BATCHES:
         raise HexaError(
             f"{len(noise.hover_batches)} batch(es) of fast gyro in the hover, fewer than "
-            f"{MIN_HOVER_BATCHES}: too little to design filters from (a logger that drops "
-            "records under load cuts a continuous gyro into pieces too short: fly slower "
-            "than real time allows it, or log the batch sampler)"
+            f"{MIN_HOVER_BATCHES}: too little to design filters from ("
+            + (
+                noise.dropped
+                or "a logger that drops records under load cuts a continuous gyro into "
+                "pieces too short: log the batch sampler, or fly slower than real time"
+            )
+            + ")"
         )
     cur = noise.current
     model = cur.model

@@ -65,6 +65,8 @@ class GyroLog:
     airborne: list[tuple[float, float]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     model: FilterModel | None = field(default=None, repr=False, compare=False)
+    #: Messages the autopilot's logger dropped while the gyro was logged (None: not known).
+    dropped: int | None = None
 
     def pre(self) -> list[GyroBatch]:
         return [b for b in self.batches if not b.post_filter]
@@ -127,8 +129,11 @@ def chunks(t: np.ndarray, xyz: np.ndarray, post: bool, sensor: int = 0) -> list[
 
 def rate_warnings(g: GyroLog) -> None:
     """Add to ``g``'s warnings what its gyro's rate allows (and drop batches too slow for
-    motor noise), with what its autopilot's filter model says to set."""
+    motor noise), with what its autopilot's filter model says to set; and what the messages
+    its logger dropped did to the gyro."""
     model = g.model
+    if g.dropped and (note := model.dropped_warning(g.dropped, g.source)):
+        g.warnings.append(note)
     if not g.batches:
         g.warnings.append(model.fast_data_warning("no gyro samples in the log"))
         return

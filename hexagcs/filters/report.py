@@ -115,6 +115,7 @@ def analyse_gyro(g: logdata.GyroLog, crossover_hz: float = 10.0, axis: str = "ro
         "sample_rate_hz": fs, "filter_rate_hz": current.gyro_rate_hz,
         "resolution_hz": hover_spec.resolution_hz,
         "batches": {"pre_filter": len(g.pre()), "post_filter": len(g.post())},
+        "logger_dropped": g.dropped,
         "spectra_of": "pre-filter" if measured_pre else "post-filter",
         "warnings": list(g.warnings) + list(current.notes),
         "hover": {"throttle": hover, "from": hover_src, "batches": len(hover_sel),

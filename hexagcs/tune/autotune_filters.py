@@ -27,8 +27,6 @@ from hexagcs.filters import joint, report, spectra
 
 #: How long a rebooted vehicle may take to answer again (wall seconds).
 REBOOT_TIMEOUT_S = 60.0
-#: MAVLink's MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN.
-REBOOT_COMMAND = 246
 
 
 async def enabling(address: str, profile: Any, params: Mapping[str, float]) -> dict[str, float]:
@@ -61,11 +59,7 @@ async def reboot_if_needed(address: str, profile: Any, before: Mapping[str, floa
     try:
         if v.telemetry.armed:
             raise HexaError(f"{', '.join(names)} need a reboot, and the vehicle is armed")
-        await v.action.command_checked(REBOOT_COMMAND, [1.0], "reboot")
-    finally:
-        await v.close()
-    v = await connect(address, timeout=REBOOT_TIMEOUT_S)
-    try:
+        await v.reboot(REBOOT_TIMEOUT_S)
         back = {n: await v.param.get(n) for n in params}
     finally:
         await v.close()

@@ -113,9 +113,18 @@ class ArduPilotFilters(FilterModel):
 
     def fast_data_warning(self, found: str) -> str:
         return (f"{found}: log the batch sampler: set INS_LOG_BAT_MASK 1 (first IMU), "
-                "INS_LOG_BAT_OPT 4 (pre- and post-filter; 0 pre-filter only), "
-                "LOG_BITMASK bit 19 (IMU_RAW) and fly again; or, from 4.5, "
-                "INS_RAW_LOG_OPT 9 (primary gyro at its rate, pre- and post-filter)")  # fmt: skip
+                "INS_LOG_BAT_OPT 4 (pre- and post-filter; 0 pre-filter only), reboot (it is "
+                "allocated at boot) and fly again; or, from 4.5, INS_RAW_LOG_OPT 9 with "
+                "LOG_BITMASK bit 19 (IMU_RAW: the primary gyro at its rate, pre- and "
+                "post-filter), which a busy logger drops records of")  # fmt: skip
+
+    def dropped_warning(self, dropped: int, source: str) -> str:
+        if dropped <= 0 or source == gyrolog.BATCH_SAMPLER:
+            return ""  # the sampler posts a refused record again: its batches stay whole
+        return (f"the logger dropped {dropped} messages while the gyro was logged (DSF.Dp: its "
+                f"buffer was full), which cuts a continuous gyro (GYR) into pieces: log the batch sampler "
+                "instead (INS_LOG_BAT_MASK 1, INS_LOG_BAT_OPT 4, then reboot; INS_RAW_LOG_OPT "
+                "0 and LOG_BITMASK bit 19 off), whose batches stay whole")  # fmt: skip
 
     def no_pre_filter(self) -> str:
         return "the log has no pre-filter batches (INS_LOG_BAT_OPT 4 logs both)"

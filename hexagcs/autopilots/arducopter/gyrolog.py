@@ -7,7 +7,9 @@ is ``smp_cnt`` contiguous samples at ``smp_rate``, pre-filter or post-filter as
 the instance plus the number of gyros, as ArduPilot writes them). Without batches, GYR (raw
 IMU logging), IMU and RATE are taken at the rate they were logged. The throttle is CTUN.ThO
 (the ``get_throttle_out()`` a throttle notch follows); rotor speed comes from ESC telemetry
-(ESC.RPM) or the RPM sensor (RPM.rpm1) where logged.
+(ESC.RPM) or the RPM sensor (RPM.rpm1) where logged. The logger's own count of the messages
+it dropped (DSF.Dp, cumulative, once a second) says how many went missing while the gyro
+was logged (``GyroLog.dropped``).
 """
 
 from __future__ import annotations
@@ -61,7 +63,9 @@ def read(path: Path) -> GyroLog:
     throttle and the rotor speed, the warnings on their rate not yet added."""
     from hexagcs.logfiles import dataflash
 
-    log = dataflash.read(path, types=("ISBH", "ISBD", "GYR", "IMU", "RATE", "CTUN", "ESC", "RPM"))
+    log = dataflash.read(
+        path, types=("ISBH", "ISBD", "GYR", "IMU", "RATE", "CTUN", "ESC", "RPM", "DSF")
+    )
     m, params = log.messages, flown_params(log)
     warnings: list[str] = []
     if "ISBH" in m and "ISBD" in m and (batches := _dataflash_batches(m, params)):
@@ -74,7 +78,37 @@ def read(path: Path) -> GyroLog:
         thr = (c.t, np.asarray(c["ThO"], dtype=float))
     rotor = _dataflash_rotor(log)
     return GyroLog(path, FIRMWARE, source, batches, params, thr, rotor,
-                   airborne=list(log.airborne), warnings=warnings)  # fmt: skip
+                   airborne=list(log.airborne), warnings=warnings,
+                   dropped=dropped_between(log, _gyro_span(m)))  # fmt: skip
+
+
+def _gyro_span(m: dict) -> tuple[float, float] | None:
+    """First and last TimeUS (s) of the fast gyro's records (the batch sampler's, raw IMU
+    logging's, else IMU's): the time the logger had them to write."""
+    for name in ("ISBD", "GYR", "IMU"):
+        rec = m.get(name)
+        if rec is not None and "TimeUS" in rec and len(rec["TimeUS"]):
+            t = np.asarray(rec["TimeUS"], dtype=float) * 1e-6
+            return float(t.min()), float(t.max())
+    return None
+
+
+def dropped_between(log, span: tuple[float, float] | None) -> int | None:
+    """Messages ArduPilot's logger dropped (its buffer full) from ``span[0]`` to
+    ``span[1]`` (s), from its DSF records: ``Dp`` counts since the log began, written once
+    a second, so the count is that of the last record in the span (or the first after it)
+    less the last before. None without DSF records or a span."""
+    rec = log.messages.get("DSF")
+    if span is None or rec is None or "Dp" not in rec or "TimeUS" not in rec:
+        return None
+    t = np.asarray(rec["TimeUS"], dtype=float) * 1e-6
+    dp = np.asarray(rec["Dp"], dtype=float)
+    if not t.size:
+        return None
+    before = dp[t < span[0]]
+    after = np.flatnonzero(t >= span[1])
+    end = dp[after[0]] if after.size else dp[-1]
+    return int(end - (before[-1] if before.size else 0.0))
 
 
 def flown_params(log) -> dict[str, float]:

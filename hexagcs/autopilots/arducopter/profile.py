@@ -44,7 +44,14 @@ LOG_ATTITUDE_FAST = 1 << 0
 LOG_ATTITUDE_MED = 1 << 1
 LOG_PID = 1 << 12
 LOG_CTUN = 1 << 4
-LOG_IMU_RAW = 1 << 19
+#: The batch sampler as a campaign logs the gyro fast: the first IMU, pre- and post-filter
+#: batches (INS_LOG_BAT_OPT bit 2) of INS_LOG_BAT_CNT (1024) samples, posted at its default
+#: pace (32 samples every INS_LOG_BAT_LGIN 20 ms: a pre- and a post-filter batch every 4 s
+#: or so). AP_InertialSensor allocates the sampler at boot: switched on, it needs a reboot.
+BATCH_SAMPLER_PARAMS = {"INS_LOG_BAT_MASK": 1.0, "INS_LOG_BAT_OPT": 4.0}
+#: Campaign settings that take effect only at boot ("PreArm: Batch sampling requires
+#: reboot" until then).
+BOOT_PARAMS = ("INS_LOG_BAT_MASK", "INS_LOG_BAT_CNT")
 #: FS_GCS_ENABLE: land (1 is RTL, which needs a position and flies home first).
 FS_GCS_LAND = 5.0
 #: FS_OPTIONS bit "continue if in a pilot-controlled mode on GCS failsafe" (ArduCopter's
@@ -195,15 +202,17 @@ class ArduCopter(Profile):
         wanted = mask | LOG_ATTITUDE_FAST | LOG_ATTITUDE_MED | (0 if chosen else LOG_PID)
         out = {}
         if getattr(mission, "fast_gyro_log", False):
-            # the gyro pre- and post-filter at its rate for the filter design, and the PID
-            # messages for the D term's noise: raw IMU logging where the firmware has it
-            # (4.5 on: INS_RAW_LOG_OPT 9, the primary gyro, GYR), else the batch sampler
-            # and CTUN: the throttle a throttle notch follows
-            wanted |= LOG_IMU_RAW | LOG_PID | LOG_CTUN
-            if "INS_RAW_LOG_OPT" in params:
-                out["INS_RAW_LOG_OPT"] = 9.0
-            else:
-                out |= {"INS_LOG_BAT_MASK": 1.0, "INS_LOG_BAT_OPT": 4.0}
+            # the gyro pre- and post-filter at its rate for the filter design: the batch
+            # sampler, on every firmware, and CTUN (the throttle a throttle notch follows).
+            # Raw IMU logging (INS_RAW_LOG_OPT, LOG_BITMASK's IMU_RAW) streams GYR and ACC
+            # of every IMU, some 200 kB/s of vehicle time on top of the flight's 180: at 10x
+            # on a loaded machine the SITL's logger wrote about half and dropped the rest
+            # (DSF.Dp), which cut the GYR series into pieces shorter than a batch. The
+            # sampler posts a batch's records slowly (INS_LOG_BAT_LGIN) and posts a record
+            # the logger refused again, so its batches are whole however loaded the logger
+            # (see BATCH_SAMPLER_PARAMS).
+            wanted |= LOG_CTUN
+            out |= {n: x for n, x in BATCH_SAMPLER_PARAMS.items() if params.get(n) != x}
         if wanted != mask:
             out["LOG_BITMASK"] = float(wanted)
         rates = mission is not None and mission.path == "pilot"
@@ -215,6 +224,20 @@ class ArduCopter(Profile):
         return out
 
     restore_last = ("SID_AXIS",)
+
+    def campaign_reboot_params(
+        self, before: Mapping[str, float], settings: Mapping[str, float]
+    ) -> list[str]:
+        """The batch sampler switched on (``INS_LOG_BAT_MASK`` from 0) or resized: it is
+        allocated at boot, and the vehicle refuses to arm until then. A mask put back to 0
+        needs no reboot (the sampler stops)."""
+        if float(settings.get("INS_LOG_BAT_MASK", before.get("INS_LOG_BAT_MASK", 0.0))) == 0:
+            return []
+        return [
+            n
+            for n in BOOT_PARAMS
+            if n in settings and float(before.get(n, 0.0)) != float(settings[n])
+        ]
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
