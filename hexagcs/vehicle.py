@@ -282,6 +282,9 @@ class Vehicle:
                 )
             with contextlib.suppress(TimeoutError):
                 await t.wait_for(restarted, 1.0)
+        # what the vehicle said of its pre-arm checks before it rebooted no longer holds
+        # (ArduCopter refused to arm with "Gyros inconsistent" right after its new start)
+        t.sys_status = None
         await self.profile.request_streams(self)
 
     def send_heartbeat(self) -> None:

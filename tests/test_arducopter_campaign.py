@@ -90,3 +90,45 @@ def test_systemid_campaign_log_and_datasets(start_arducopter, tmp_path, capsys):
     assert main(["--json", "ident", str(out)]) == 0
     models = json.loads(capsys.readouterr().out)["models"]
     assert any(m["axis"] == "roll" and m["fit_sim"] > 50 for m in models)
+
+
+def test_fast_gyro_campaign_logs_whole_batches_through_a_reboot(start_arducopter, tmp_path):
+    """A campaign that logs the gyro fast (``autotune --filters``) on ArduCopter's SITL with
+    motor vibration at 10x: the batch sampler switched on, the vehicle rebooted for it (it
+    is allocated at boot; ArduCopter refuses to arm until then), every gyro batch whole,
+    pre- and post-filter, the logger's dropped count read from the log, and the vehicle's
+    own settings back after landing, without a reboot."""
+    import dataclasses
+
+    from arducopter import read_params
+
+    from hexagcs.filters import logdata
+
+    sitl = start_arducopter(speedup=MANUAL_THROTTLE_SPEEDUP)
+    vibration = {"SIM_GYR1_RND": 1.0, "SIM_VIB_MOT_MAX": 250.0, "SIM_VIB_MOT_MULT": 1.0}
+
+    async def shake():
+        v = await connect(sitl.address, timeout=30)
+        try:
+            assert (await v.param.upload(vibration)).ok
+        finally:
+            await v.close()
+
+    asyncio.run(shake())
+    text = MISSION.split("[[manoeuvre]]")
+    text = "[[manoeuvre]]".join(text[:2])  # the roll chirp alone
+    mission = dataclasses.replace(parse_mission(text, tmp_path / "m.toml"), fast_gyro_log=True)
+    out = tmp_path / "camp"
+    man = asyncio.run(run_campaign(mission, out, Options(address=sitl.address))).manifest
+    assert man["status"] == "complete", (man.get("reason"), man.get("events"))
+    assert "rebooted for INS_LOG_BAT_MASK (taken at boot)" in man["events"]
+    assert man["restore"] == {} and man["parameters"]["INS_LOG_BAT_MASK"] == 1.0
+    g = logdata.read(out / man["flights"][0]["log"])
+    assert g.source == "batch sampler (ISBH/ISBD)"
+    assert len(g.pre()) >= 2 and len(g.post()) >= 2
+    assert all(len(b.xyz) == 1024 for b in g.batches)  # whole, whatever the logger dropped
+    assert g.dropped is not None  # DSF read
+    assert read_params(sitl.address, ["INS_LOG_BAT_MASK", "INS_LOG_BAT_OPT"]) == {
+        "INS_LOG_BAT_MASK": 0.0,
+        "INS_LOG_BAT_OPT": 0.0,
+    }
