@@ -14,8 +14,9 @@ mission's roll; (a) is ``hexagcs autotune`` without filters (hexa-sitl has no Au
 
 Per run and axis from the verification flight: the largest motor-harmonic peak post-filter
 relative to pre-filter (dB, ``harmonic_db``; the least attenuated harmonic), the D-term noise
-(RMS of the D term above 20 Hz in hover: the logged PIDR/PIDP/PIDY.D where the log has them,
-else the D term of the logged post-filter gyro), the phase margin as flown (designed with
+(RMS of the D term above 20 Hz in hover, :func:`dterm_figure`: the logged PIDR/PIDP/PIDY.D where
+the log has them, else the D term of the logged post-filter gyro; ``dterm_noise_pre`` beside
+it, the D term of the pre-filter gyro through the flown filters, as a cross-check), the phase margin as flown (designed with
 the filters in the loop for (b); for (a) the margin of the gains on the identified model is
 not known: null), rise and overshoot. Then the goals for (b): every harmonic ≥ 30 dB below
 its pre-filter level, D-term noise ≤ half of (a)'s, phase margin ≥ 45°, rise within 1.1× of
@@ -76,15 +77,25 @@ def figures(summary_axes: dict, verified: dict, filt_verified: dict, axes: list[
         v = verified.get(ax, {})
         dn = (filt_verified.get("dterm_noise") or {}).get(ax) or {}
         a = summary_axes.get(ax, {})
+        noise, where = dterm_figure(dn)
         out[ax] = {
             "harmonic_db": _r(worst, 1),
-            "dterm_noise": _r(dn.get("logged") or dn.get("from_post_filter_gyro"), 6),
-            "dterm_noise_from": "logged D" if dn.get("logged") else "post-filter gyro",
+            "dterm_noise": _r(noise, 6),
+            "dterm_noise_from": where,
+            "dterm_noise_pre": _r(dn.get("from_pre_filter_gyro"), 6),
             "pm_deg": _r((a.get("margins") or {}).get("flown_pm_deg"), 1),
             "rise_s": _r(v.get("rise_s"), 4),
             "overshoot_pct": _r(v.get("overshoot_pct"), 2),
         }
     return out
+
+
+def dterm_figure(dn: dict) -> tuple[float | None, str]:
+    """The D-term noise to compare and where it came from: the logged D term where the log
+    has it, else the D term of the logged post-filter gyro."""
+    if dn.get("logged"):
+        return dn["logged"], "logged D"
+    return dn.get("from_post_filter_gyro"), "post-filter gyro"
 
 
 def goals(a: dict, b: dict, axes: list[str], checks: list, extra_flights: int) -> list[dict]:

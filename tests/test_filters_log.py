@@ -358,3 +358,17 @@ def test_the_batch_sampler_keeps_whole_batches_on_a_loaded_logger():
     rep, _ = report.analyse(DATA / "arducopter_sitl_batches_loaded.bin")
     # the motor peak SIM_VIB_MOT_MAX 250 puts at 137 Hz in hover is there
     assert any(abs(p["f_hz"] - 137.7) < 2 for p in rep["hover"]["peaks"])
+
+
+def test_a_prediction_is_checked_at_the_resolution_the_batch_sampler_logged():
+    """The batch sampler writes integers (ISBH.mul per rad/s): its post-filter spectrum
+    has a floor near -92 dB that the filtered floats of the prediction lack. Checked as
+    logged (rounded the same way), a peak the filters take below that floor is predicted
+    at the floor, where the log has it, not 25 dB under it."""
+    rep, work = report.analyse(DATA / "arducopter_sitl_batches_loaded.bin")
+    assert all(b.lsb > 0 for b in work["g"].batches)
+    floats = work["predicted_current"]
+    deep = [c for c in rep["prediction"]["check"] if floats.level_db(c["f_hz"]) < -110]
+    assert len(deep) >= 2  # the second harmonic's neighbours, 258.8 and 304.7 Hz
+    for c in deep:
+        assert c["measured_db"] > -96 and abs(c["difference_db"]) <= 3.0

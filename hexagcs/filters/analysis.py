@@ -57,7 +57,15 @@ def filter_batch(fset: FilterSet, b: GyroBatch, throttle: np.ndarray) -> GyroBat
                 n.harmonics, n.double, base_hz=n.freq_hz,
             )  # fmt: skip
         out[:, ax] = y
-    return GyroBatch(b.t0, fs, out, True, b.sensor)
+    return GyroBatch(b.t0, fs, out, True, b.sensor, b.lsb)
+
+
+def as_logged(batches: Sequence[GyroBatch]) -> list[GyroBatch]:
+    """Batches rounded to the resolution their log writes (``lsb``), as the logged
+    post-filter gyro is: the batch sampler's integers put a floor under its spectrum
+    (about -90 dB summed over the axes for ArduPilot's gyro) that filtered float samples
+    lack, so a prediction to be checked against it is rounded the same way."""
+    return [replace(b, xyz=np.round(b.xyz / b.lsb) * b.lsb) if b.lsb > 0 else b for b in batches]
 
 
 def refilter(

@@ -36,13 +36,16 @@ FAST_RATE_HZ = 1000.0
 
 @dataclass(frozen=True)
 class GyroBatch:
-    """Contiguous gyro samples: start time (s), rate (Hz), ``xyz`` (n x 3, rad/s)."""
+    """Contiguous gyro samples: start time (s), rate (Hz), ``xyz`` (n x 3, rad/s); ``lsb``
+    the resolution they were logged at (rad/s; 0 for floats): ArduPilot's batch sampler
+    writes integers, ``1/mul`` rad/s apart."""
 
     t0: float
     fs: float
     xyz: np.ndarray
     post_filter: bool
     sensor: int = 0
+    lsb: float = 0.0
 
     @property
     def t1(self) -> float:

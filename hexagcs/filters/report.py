@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -168,7 +169,13 @@ def _prediction(g, current, recommended, hover_sel, hover, work) -> dict | None:
         # the same throttle range on both sides: the pre batches nearest each post batch
         measured = spectra.welch(sel)
         work["measured_post"] = measured
-        checks = analysis.compare_at_peaks(work["predicted_current"], measured,
+        # checked as logged: at the resolution the post-filter samples were written at
+        predicted = work["predicted_current"]
+        if any(b.lsb > 0 for b in sel):
+            lsb = max(b.lsb for b in sel)
+            batches = analysis.refilter(g, current, hover_sel)
+            predicted = spectra.welch(analysis.as_logged([replace(b, lsb=lsb) for b in batches]))
+        checks = analysis.compare_at_peaks(predicted, measured,
                                            [p.f_hz for p in work["hover_peaks"]])  # fmt: skip
         out["check"] = [{"f_hz": c.f_hz, "predicted_db": c.predicted_db, "measured_db": c.measured_db,
                          "difference_db": c.difference_db} for c in checks]  # fmt: skip

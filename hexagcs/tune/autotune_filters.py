@@ -8,8 +8,8 @@ identification flight, and what they did measured on the verification flight.
 * :func:`measure_verification`: the verification flight's log: each motor peak's level
   post- against pre-filter (the attenuation flown), the post-filter spectrum predicted
   from the pre-filter gyro with the filters on the vehicle against the logged one, and the
-  D-term noise in hover (logged PIDR/PIDP/PIDY.D where the log has them, else the D term of
-  the logged post-filter gyro).
+  D-term noise in hover (logged PIDR/PIDP/PIDY.D where the log has them; the D term of the
+  logged post-filter gyro, and of the pre-filter gyro through the flown filters beside it).
 
 See docs/filters.md, "Filters and gains from one flight".
 """
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from hexagcs.errors import HexaError
-from hexagcs.filters import joint, report, spectra
+from hexagcs.filters import analysis, joint, report, spectra
 
 #: How long a rebooted vehicle may take to answer again (wall seconds).
 REBOOT_TIMEOUT_S = 60.0
@@ -168,19 +168,26 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
             r["kind"] = next((k for f, k in kinds.items() if abs(f - r["f_hz"]) <= 3), "unknown")
     pred = rep.get("prediction") or {}
     fs = float(np.median([b.fs for b in g.batches]))
-    flown_noise = {}
+    flown_noise, from_pre = {}, {}
     filtered = [b.xyz for b in post]
+    pre_hover = list(work["hover_batches"]) if work["measured_pre"] else []
     for ax, tu in tunes.items():
         if not tu.params:
             continue
         fset = g.model.from_params({**g.params, **params}, work["current"].gyro_rate_hz, ax)
         fset = fset.with_rates(fs)
         flown_noise[ax] = joint.dterm_noise(filtered, fs, fset, tu.kd, ax)
+        # the same D term from the pre-filter gyro through the flown filters: a cross-check
+        # of the one above (the batch sampler writes the post-filter samples as integers,
+        # and its pre- and post-filter batches are of different moments)
+        refiltered = [b.xyz for b in analysis.refilter(g, fset, pre_hover)]
+        from_pre[ax] = joint.dterm_noise(refiltered, fs, fset, tu.kd, ax)
     windows = [(b.t0, b.t1) for b in post]
     logged = logged_dterm(log, list(flown_noise), work["current"].loop_rate_hz, windows)
     return {
         "log": log.name, "source": rep["source"], "warnings": rep["warnings"],
         "peaks": peaks, "prediction_check": pred.get("check", []),
-        "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax], "logged": logged.get(ax)}
+        "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax],
+                             "from_pre_filter_gyro": from_pre[ax], "logged": logged.get(ax)}
                         for ax in flown_noise},
     }  # fmt: skip

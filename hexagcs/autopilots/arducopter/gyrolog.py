@@ -54,7 +54,7 @@ def _dataflash_batches(m: dict, params: dict) -> list[GyroBatch]:
         else:
             post, sensor = bool(opt & BAT_POST) and not bool(opt & BAT_PRE_POST), inst
         out.append(GyroBatch(float(h["SampleUS"][i]) * 1e-6, float(h["smp_rate"][i]),
-                             xyz[:count].astype(float) / mul, post, sensor))  # fmt: skip
+                             xyz[:count].astype(float) / mul, post, sensor, 1.0 / mul))  # fmt: skip
     return [b for b in out if b.sensor == 0]
 
 
