@@ -299,3 +299,26 @@ def test_too_little_fast_gyro_is_refused_before_any_design():
     noise = joint.NoiseStudy.from_analysis(work)
     with pytest.raises(HexaError, match="too little to design filters"):
         joint.design(noise, {}, ArduCopter().tuning_loop(g.params), g.params)
+
+
+def test_each_axis_keeps_its_own_error_filter():
+    """ArduCopter's yaw runs an error filter (ATC_RAT_YAW_FLTE 2.5 Hz) that roll has not
+    (0): the joint design keeps each axis's, in the parameters, the noise it screens and
+    the lag it reports. It took roll's for every axis, reported yaw's FLTE going 2.5 → 0
+    and screened yaw's D term without it (three times noisier than flown)."""
+    g = synthetic_log()
+    g.params.update({"ATC_RAT_RLL_FLTE": 0.0, "ATC_RAT_YAW_FLTE": 2.5})
+    _, work = report.analyse_gyro(g)
+    noise = joint.NoiseStudy.from_analysis(work)
+    params = dict(g.params)
+    loop = ArduCopter().tuning_loop(params)
+    how = how_for(params, "yaw")
+    model = load_model(YAW_MODEL)
+    tu, _ = tune_from_models("yaw", [model], model, loop, **how)
+    jd = joint.design(noise, {"yaw": joint.AxisInput(model, tu, how)}, loop, params,
+                      redesign_gains=False)  # fmt: skip
+    assert jd.params["ATC_RAT_YAW_FLTE"] == 2.5
+    assert "ATC_RAT_YAW_FLTE" not in {c["name"] for c in jd.changes}
+    own = ArduCopter().filter_model().from_params(params, 1000.0, "yaw")
+    chosen = joint.on_axis(jd.filters, own, jd.axes["yaw"]["dterm_lpf_hz"])
+    assert chosen.error_lpf_hz == 2.5 and chosen.axis == "yaw"

@@ -416,11 +416,11 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     notched = rec  # its notch (and its low-pass, one of the candidates)
     base = filtered_hover(noise, replace(cur, axis="roll"))
     fs = float(np.median([b.fs for b in noise.hover_batches])) if noise.hover_batches else 0.0
-    cur_noise = {}
+    cur_noise, own = {}, {}
     for ax, a in tuned.items():
-        cur_ax = model.from_params(params, cur.gyro_rate_hz, ax)
-        cur_ax = replace(cur_ax, gyro_lpf_order=cur.gyro_lpf_order)
-        cur_noise[ax] = dterm_noise(base, fs, cur_ax, a.tune.kd, ax)
+        own[ax] = replace(model.from_params(params, cur.gyro_rate_hz, ax),
+                          gyro_lpf_order=cur.gyro_lpf_order)  # fmt: skip
+        cur_noise[ax] = dterm_noise(base, fs, own[ax], a.tune.kd, ax)
     candidates, table = [], []
     for lpf in lpf_candidates(noise, notched, rec.gyro_lpf_hz):
         trial = replace(notched, gyro_lpf_hz=lpf)
@@ -434,9 +434,7 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
             settings = dict(a.how.get("settings") or {})
             options = []
             for fd in dterm_candidates(trial, settings, lpf, ax):
-                fset_ax = replace(
-                    trial, axis=ax, dterm_lpf_hz=fd if fd is not None else cur.dterm_lpf_hz
-                )
+                fset_ax = on_axis(trial, own[ax], fd)
                 ctl = _with_fltd(a.tune, ax, fd)
                 m = margins_with(a.tune, plant, ratio, ctl)
                 loss = base_m["pm_deg"] - m["pm_deg"]
@@ -480,7 +478,7 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     notes: list[str] = []
     for ax, a in tuned.items():
         fd = per_axis[ax]["pick"]["dterm_lpf_hz"]
-        fset_ax = replace(trial, axis=ax, dterm_lpf_hz=fd if fd is not None else cur.dterm_lpf_hz)
+        fset_ax = on_axis(trial, own[ax], fd)
         out_params.update(fset_ax.params())
         plant = as_continuous(a.tune.plant)
         dtau = delay_change(cur, trial, w_c[ax], hover)
@@ -502,9 +500,7 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         tu.margins["flown_gm_db"] = m["gm_db"]
         lag_fb = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "feedback")
         lag_d = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "d")
-        cur_ax = replace(model.from_params(params, cur.gyro_rate_hz, ax),
-                         gyro_lpf_order=cur.gyro_lpf_order)  # fmt: skip
-        lag_cur = phase_lag_deg(cur_ax, m["crossover_hz"], hover, "feedback")
+        lag_cur = phase_lag_deg(own[ax], m["crossover_hz"], hover, "feedback")
         dn = dterm_noise(filtered_hover(noise, fset_ax), fs, fset_ax, tu.kd, ax)
         axes_out[ax] = {
             "tune": tu, "dterm_lpf_hz": fd,
@@ -520,6 +516,14 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     changes = filter_changes(params, out_params, trial, per_axis, why, f_ref)
     lines = report_lines(trial, rows, axes_out, changes)
     return JointDesign(trial, out_params, changes, axes_out, rows, table, lines + notes)
+
+
+def on_axis(trial: FilterSet, own: FilterSet, fd: float | None) -> FilterSet:
+    """``trial``'s gyro filters (every axis's) with the loop-rate filters of the axis whose
+    current filters are ``own``: its error filter (ArduCopter's yaw ``FLTE`` 2.5 Hz, which
+    the design keeps) and the D-term low-pass ``fd`` (None: its own)."""
+    return replace(trial, axis=own.axis, error_lpf_hz=own.error_lpf_hz,
+                   dterm_lpf_hz=fd if fd is not None else own.dterm_lpf_hz)  # fmt: skip
 
 
 def _quiet_least_loss(items: Sequence, noise_of, loss_of):
