@@ -14,7 +14,8 @@ mission's roll; (a) is ``hexagcs autotune`` without filters (hexa-sitl has no Au
 
 Per run and axis from the verification flight: the largest motor-harmonic peak post-filter
 relative to pre-filter (dB, ``harmonic_db``; the least attenuated harmonic), the D-term noise
-(RMS of the D term above 20 Hz in hover, :func:`dterm_figure`: the logged PIDR/PIDP/PIDY.D where
+(RMS of the D term above 20 Hz in hover, on the batches clear of the steps and doublets and the
+second after each, :func:`dterm_figure`: the logged PIDR/PIDP/PIDY.D where
 the log has them, else the D term of the logged post-filter gyro; ``dterm_noise_pre`` beside
 it, the D term of the pre-filter gyro through the flown filters, as a cross-check), the phase margin as flown (designed with
 the filters in the loop for (b); for (a) the margin of the gains on the identified model is

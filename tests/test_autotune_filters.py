@@ -78,3 +78,32 @@ def test_autotune_designs_filters_with_the_gains_and_measures_them(tmp_path):
     assert verified["prediction_check"]
     assert all(abs(c["difference_db"]) <= 3.0 for c in verified["prediction_check"])
     assert verified["dterm_noise"]["roll"]["from_post_filter_gyro"] is not None
+
+
+def test_the_hover_d_term_noise_leaves_out_the_manoeuvres(tmp_path):
+    """The verification's D-term noise in hover is measured on batches clear of its steps
+    and doublets (and the second after each): a step's edge above 20 Hz is the vehicle's
+    motion, not noise. On ArduCopter's SITL the batches during the steps had made the hover
+    figure 3-5 times larger, and which batches fell on a step moved it run to run."""
+    import json
+
+    import numpy as np
+
+    from hexagcs.filters.logdata import GyroBatch
+    from hexagcs.tune.autotune_filters import clear_of, manoeuvre_windows
+
+    man = {"flights": [{"log": "flight1.bin", "windows": [
+        {"manoeuvre": "roll_step_up", "start_us": 10_000_000, "end_us": 10_600_000},
+        {"manoeuvre": "roll_doublet", "start_us": 14_000_000, "end_us": 17_000_000}]}]}  # fmt: skip
+    (tmp_path / "manifest.json").write_text(json.dumps(man))
+    windows = manoeuvre_windows(tmp_path, "flight1.bin")
+    assert windows == [(10.0, 10.6), (14.0, 17.0)]
+    assert manoeuvre_windows(tmp_path, "flight2.bin") == []
+    batches = [
+        GyroBatch(t0, 1000.0, np.zeros((1024, 3)), True)
+        for t0 in (7.0, 9.5, 11.2, 12.8, 17.5, 18.1)
+    ]
+    # 9.5-10.5 overlaps the step, 11.2 starts within a second of its end, 17.5 of the doublet's
+    assert [b.t0 for b in clear_of(batches, windows)] == [7.0, 12.8, 18.1]
+    # too few left: all of them, rather than a figure from one batch
+    assert clear_of(batches[1:3], windows) == batches[1:3]

@@ -8,7 +8,8 @@ identification flight, and what they did measured on the verification flight.
 * :func:`measure_verification`: the verification flight's log: each motor peak's level
   post- against pre-filter (the attenuation flown), the post-filter spectrum predicted
   from the pre-filter gyro with the filters on the vehicle against the logged one, and the
-  D-term noise in hover (logged PIDR/PIDP/PIDY.D where the log has them; the D term of the
+  D-term noise in hover, clear of the flight's manoeuvres (logged PIDR/PIDP/PIDY.D where
+  the log has them; the D term of the
   logged post-filter gyro, and of the pre-filter gyro through the flown filters beside it).
 
 See docs/filters.md, "Filters and gains from one flight".
@@ -145,6 +146,39 @@ def logged_dterm(log: Path, axes: list[str], rate_hz: float,
     return out
 
 
+#: A batch this long (s) after a manoeuvre's end still shows it (the vehicle settling).
+SETTLE_AFTER_S = 1.0
+
+
+def manoeuvre_windows(campaign: Path, log_name: str) -> list[tuple[float, float]]:
+    """The (start, end) vehicle times (s) of the manoeuvres a campaign flew in the flight
+    whose log is ``log_name`` (its ``manifest.json``'s windows); none when not recorded."""
+    import json
+
+    try:
+        man = json.loads((Path(campaign) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return []
+    return [
+        (w["start_us"] * 1e-6, w["end_us"] * 1e-6)
+        for f in man.get("flights", [])
+        if f.get("log") == log_name
+        for w in f.get("windows", [])
+        if "start_us" in w and "end_us" in w
+    ]
+
+
+def clear_of(batches: list, windows: list[tuple[float, float]]) -> list:
+    """The batches that overlap no window (nor the :data:`SETTLE_AFTER_S` after one); all of
+    them where fewer than two would be left."""
+    kept = [
+        b
+        for b in batches
+        if not any(b.t0 < end + SETTLE_AFTER_S and b.t1 > start for start, end in windows)
+    ]
+    return kept if len(kept) >= 2 else batches
+
+
 def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, float],
                          tunes: Mapping[str, Any]) -> dict[str, Any]:  # fmt: skip
     """What the filters did on the verification flight (module docstring)."""
@@ -169,8 +203,12 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
     pred = rep.get("prediction") or {}
     fs = float(np.median([b.fs for b in g.batches]))
     flown_noise, from_pre = {}, {}
+    # the D term's noise in hover: batches clear of the flight's steps and doublets, whose
+    # own motion above 20 Hz (a step's edge) would be counted as noise
+    flown = manoeuvre_windows(verify_dir, log.name)
+    post = clear_of(post, flown)
     filtered = [b.xyz for b in post]
-    pre_hover = list(work["hover_batches"]) if work["measured_pre"] else []
+    pre_hover = clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
     for ax, tu in tunes.items():
         if not tu.params:
             continue
@@ -188,6 +226,7 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
         "log": log.name, "source": rep["source"], "warnings": rep["warnings"],
         "peaks": peaks, "prediction_check": pred.get("check", []),
         "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax],
-                             "from_pre_filter_gyro": from_pre[ax], "logged": logged.get(ax)}
+                             "from_pre_filter_gyro": from_pre[ax], "logged": logged.get(ax),
+                             "batches": {"post_filter": len(post), "pre_filter": len(pre_hover)}}
                         for ax in flown_noise},
     }  # fmt: skip
