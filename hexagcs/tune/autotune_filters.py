@@ -8,8 +8,9 @@ identification flight, and what they did measured on the verification flight.
 * :func:`measure_verification`: the verification flight's log: each motor peak's level
   post- against pre-filter (the attenuation flown), the post-filter spectrum predicted
   from the pre-filter gyro with the filters on the vehicle against the logged one, and the
-  D-term noise in hover (logged PIDR/PIDP/PIDY.D where the log has them, else the D term of
-  the logged post-filter gyro).
+  D-term noise in hover, clear of the flight's manoeuvres (logged PIDR/PIDP/PIDY.D where
+  the log has them; the D term of the
+  logged post-filter gyro, and of the pre-filter gyro through the flown filters beside it).
 
 See docs/filters.md, "Filters and gains from one flight".
 """
@@ -23,12 +24,10 @@ from typing import Any
 import numpy as np
 
 from hexagcs.errors import HexaError
-from hexagcs.filters import joint, report, spectra
+from hexagcs.filters import analysis, joint, report, spectra
 
 #: How long a rebooted vehicle may take to answer again (wall seconds).
 REBOOT_TIMEOUT_S = 60.0
-#: MAVLink's MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN.
-REBOOT_COMMAND = 246
 
 
 async def enabling(address: str, profile: Any, params: Mapping[str, float]) -> dict[str, float]:
@@ -61,11 +60,7 @@ async def reboot_if_needed(address: str, profile: Any, before: Mapping[str, floa
     try:
         if v.telemetry.armed:
             raise HexaError(f"{', '.join(names)} need a reboot, and the vehicle is armed")
-        await v.action.command_checked(REBOOT_COMMAND, [1.0], "reboot")
-    finally:
-        await v.close()
-    v = await connect(address, timeout=REBOOT_TIMEOUT_S)
-    try:
+        await v.reboot(REBOOT_TIMEOUT_S)
         back = {n: await v.param.get(n) for n in params}
     finally:
         await v.close()
@@ -151,6 +146,39 @@ def logged_dterm(log: Path, axes: list[str], rate_hz: float,
     return out
 
 
+#: A batch this long (s) after a manoeuvre's end still shows it (the vehicle settling).
+SETTLE_AFTER_S = 1.0
+
+
+def manoeuvre_windows(campaign: Path, log_name: str) -> list[tuple[float, float]]:
+    """The (start, end) vehicle times (s) of the manoeuvres a campaign flew in the flight
+    whose log is ``log_name`` (its ``manifest.json``'s windows); none when not recorded."""
+    import json
+
+    try:
+        man = json.loads((Path(campaign) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return []
+    return [
+        (w["start_us"] * 1e-6, w["end_us"] * 1e-6)
+        for f in man.get("flights", [])
+        if f.get("log") == log_name
+        for w in f.get("windows", [])
+        if "start_us" in w and "end_us" in w
+    ]
+
+
+def clear_of(batches: list, windows: list[tuple[float, float]]) -> list:
+    """The batches that overlap no window (nor the :data:`SETTLE_AFTER_S` after one); all of
+    them where fewer than two would be left."""
+    kept = [
+        b
+        for b in batches
+        if not any(b.t0 < end + SETTLE_AFTER_S and b.t1 > start for start, end in windows)
+    ]
+    return kept if len(kept) >= 2 else batches
+
+
 def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, float],
                          tunes: Mapping[str, Any]) -> dict[str, Any]:  # fmt: skip
     """What the filters did on the verification flight (module docstring)."""
@@ -174,19 +202,31 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
             r["kind"] = next((k for f, k in kinds.items() if abs(f - r["f_hz"]) <= 3), "unknown")
     pred = rep.get("prediction") or {}
     fs = float(np.median([b.fs for b in g.batches]))
-    flown_noise = {}
+    flown_noise, from_pre = {}, {}
+    # the D term's noise in hover: batches clear of the flight's steps and doublets, whose
+    # own motion above 20 Hz (a step's edge) would be counted as noise
+    flown = manoeuvre_windows(verify_dir, log.name)
+    post = clear_of(post, flown)
     filtered = [b.xyz for b in post]
+    pre_hover = clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
     for ax, tu in tunes.items():
         if not tu.params:
             continue
         fset = g.model.from_params({**g.params, **params}, work["current"].gyro_rate_hz, ax)
         fset = fset.with_rates(fs)
         flown_noise[ax] = joint.dterm_noise(filtered, fs, fset, tu.kd, ax)
+        # the same D term from the pre-filter gyro through the flown filters: a cross-check
+        # of the one above (the batch sampler writes the post-filter samples as integers,
+        # and its pre- and post-filter batches are of different moments)
+        refiltered = [b.xyz for b in analysis.refilter(g, fset, pre_hover)]
+        from_pre[ax] = joint.dterm_noise(refiltered, fs, fset, tu.kd, ax)
     windows = [(b.t0, b.t1) for b in post]
     logged = logged_dterm(log, list(flown_noise), work["current"].loop_rate_hz, windows)
     return {
         "log": log.name, "source": rep["source"], "warnings": rep["warnings"],
         "peaks": peaks, "prediction_check": pred.get("check", []),
-        "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax], "logged": logged.get(ax)}
+        "dterm_noise": {ax: {"from_post_filter_gyro": flown_noise[ax],
+                             "from_pre_filter_gyro": from_pre[ax], "logged": logged.get(ax),
+                             "batches": {"post_filter": len(post), "pre_filter": len(pre_hover)}}
                         for ax in flown_noise},
     }  # fmt: skip
