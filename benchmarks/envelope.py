@@ -8,13 +8,26 @@ on, as a user runs it):
 - ``calm``: the mission as it is;
 - ``wind``: a 5 m/s wind (``SIM_WIND_SPD``) with 1 m/s of turbulence per axis
   (``SIM_WIND_TURB``, its default correlation time);
-- ``mass``: the mass 30 % up (``SIM_MASS``);
+- ``mass``: the mass 30 % up (``SIM_MASS``), flown on a full 4S pack (``SIM_BATT_V``
+  16.8 V) as such a vehicle would be: on the 3S pack of the others it hovers at 99 % of
+  its rotors' range (``sitl.model.plant.hover_trim``), where no attitude can be excited and
+  hexagcs refuses it after the take-off; on 4S it hovers at about 75 %;
 - ``inertia_motor``: the moments of inertia ×4 (``SIM_IXX/IYY/IZZ``) and the motors' lag ×3
   (the motor and propeller inertia ``SIM_MOT_IP``, whose ratio to the motor constants is
-  the motor's mechanical time constant of (3.33));
-- ``battery``: a battery near empty, 3.5 V a cell of the 3S pack (``SIM_BATT_V`` 10.5 V).
+  the motor's mechanical time constant of (3.33)), with the altitude hold's acceleration
+  gain halved (``PSC_ACCZ_K`` 12.5) as such a vehicle's owner sets it: with the default
+  gain and the slow motors the altitude hold swings the throttle from end to end after the
+  climb, and hexagcs refuses to excite a hover that is not steady;
+- ``battery``: a battery near empty, 3.5 V a cell of the 3S pack (``SIM_BATT_V`` 10.5 V):
+  it hovers at 88 % of its rotors' range. hexa-sitl has no battery failsafe, so nothing
+  needs setting below the test voltage; what ended the first runs here was the vehicle
+  sinking to the ground under the mission's full-size chirps and disarming there. hexagcs
+  now scales every amplitude to the thrust left above the hover.
 
-Per condition, seed and axis: tuned or refused (and why), the verified rate step's overshoot
+Per run: the campaign's hover throttle, the share of the mission's amplitudes flown and
+its events (a manoeuvre the vehicle's guard stopped, flown again smaller). Per condition,
+seed and axis: tuned or refused (and why), the disturbance's share of the identification
+record (output variance in the band the excitation does not explain), the verified rate step's overshoot
 and rise against the step predicted for it (the design as the verification flies it), the
 angle step's overshoot, and the tracking RMS of the rate doublet (rate against its target).
 The JSON ends with ``goals``: every condition tuned, verified rate overshoot ≤ 10 %, rise
@@ -47,10 +60,11 @@ BASE = {"SIM_MASS": 2.1, "SIM_IXX": 0.04, "SIM_IYY": 0.04, "SIM_IZZ": 0.075, "SI
 CONDITIONS = {
     "calm": {},
     "wind": {"SIM_WIND_SPD": 5.0, "SIM_WIND_TURB": 1.0},
-    "mass": {"SIM_MASS": 1.3 * BASE["SIM_MASS"]},
+    "mass": {"SIM_MASS": 1.3 * BASE["SIM_MASS"], "SIM_BATT_V": 16.8},
     "inertia_motor": {
         **{k: 4.0 * BASE[k] for k in ("SIM_IXX", "SIM_IYY", "SIM_IZZ")},
         "SIM_MOT_IP": 3.0 * BASE["SIM_MOT_IP"],
+        "PSC_ACCZ_K": 12.5,
     },
     "battery": {"SIM_BATT_V": 10.5},
 }
@@ -116,6 +130,21 @@ def axis_row(summary: dict, ax: str, out: Path) -> dict:
     return row
 
 
+def campaign_row(path: Path) -> dict:
+    """What the campaign found about the vehicle: hover throttle, amplitudes, drift, events."""
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    f = (m.get("flights") or [{}])[-1]
+    return {
+        "hover_throttle_pct": f.get("hover_throttle_pct"),
+        "amplitude_scale": f.get("amplitude_scale"),
+        "drift_m": f.get("drift_m"),
+        "events": m.get("events", []),
+    }
+
+
 def run_one(mission: str, params: dict, seed: int, keep: bool) -> dict:
     d = Path(tempfile.mkdtemp(prefix="envelope-"))
     src = d / "mission.toml"
@@ -128,6 +157,7 @@ def run_one(mission: str, params: dict, seed: int, keep: bool) -> dict:
         text=True,
     )
     res: dict = {"seed": seed, "wall_s": round(time.perf_counter() - t0, 1)}
+    res["campaign"] = campaign_row(out / "campaign" / "manifest.json")
     try:
         summary = json.loads((out / "autotune.json").read_text()) if cp.returncode == 0 else None
     except (OSError, ValueError):
@@ -137,6 +167,9 @@ def run_one(mission: str, params: dict, seed: int, keep: bool) -> dict:
         res["error"] = {"exit_code": cp.returncode, "stderr": lines[-4:], "kept": str(d)}
         return res
     res["axes"] = {ax: axis_row(summary, ax, out) for ax in summary["axes"]}
+    for ax, row in res["axes"].items():
+        share = ((summary.get("ident") or {}).get(ax) or {}).get("disturbance") or {}
+        row["disturbance_share"] = share.get("share")
     if keep:
         res["kept"] = str(d)
     else:

@@ -583,6 +583,19 @@ class Profile:
         """Parameters a campaign sets for its flight (logging); restored afterwards."""
         return {}
 
+    def thrust_headroom(self, throttle: float) -> float:
+        """Share of the rotor range left above a hover at ``throttle`` (its reported
+        throttle, 0…1): what an excitation may turn the vehicle with."""
+        return 1.0 - throttle
+
+    def excitation_hold(
+        self, params: Mapping[str, float], lean_rad: float, max_drift_m: float
+    ) -> dict[str, float]:
+        """Parameters that hold the vehicle's position during its System ID mode against a
+        wind that takes ``lean_rad`` of lean in the hover, within the mission's drift limit
+        (empty where the autopilot holds nothing there, or holds it well enough)."""
+        return {}
+
     # -- failsafe while a ground station drives it ---------------------------------------
 
     #: Parameters that hide others while they are 0 (ArduCopter's SID_AXIS): restored

@@ -81,6 +81,7 @@ class OnboardPath:
                     await v.action.set_mode(hover_mode)
             self._end_manual_throttle()
         if stopped:
+            self._stopped_by_vehicle = stopped[0].strip()
             flown = (end_us - start_us) * 1e-6
             self.manifest.data.setdefault("events", []).append(
                 f"{m.name}: cut short by the vehicle after about {flown:.0f} s of {total:g} s "

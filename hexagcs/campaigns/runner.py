@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Awaitable, Callable
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.autopilots import manifest_profile
+from hexagcs.campaigns.amplitude import after_guard, headroom_scale, hover_problem
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.hold import ForeignWatch, busy
 from hexagcs.campaigns.limits import vehicle_problems
@@ -109,6 +111,10 @@ class Options:
     # whose ``udpin`` port a second connection could not bind), instead of opening one to
     # ``address``; it is left open afterwards.
     vehicle: Vehicle | None = None
+    # Fit the amplitudes and the excitation's position hold to the vehicle as it hovers
+    # (:meth:`Runner._fit_to_vehicle`): an identification campaign's. A test flight whose
+    # steps are judged against their commanded size (a verification) flies them as written.
+    fit_to_vehicle: bool = True
 
 
 @dataclass
@@ -148,6 +154,13 @@ class Runner(OnboardPath, PilotPath, LogSync):
         self._last_send = None  # vehicle time of the last stick send of a manoeuvre
         self._stick_gap = 0.0  # longest interval between two such sends (vehicle s)
         self._hover_samples = []
+        self._lean_samples: list[tuple[float, float]] = []  # (roll, pitch) rad in the hover
+        self._flying = False  # the take-off is over: a disarm from here is the vehicle's own
+        #: Factor on every amplitude (the thrust left above the hover), and per axis
+        #: (halved each time the vehicle's guard stopped one of its manoeuvres).
+        self._amp_scale = 1.0
+        self._axis_scale: dict[str, float] = {}
+        self._stopped_by_vehicle = ""  # the text of the vehicle's stop of the last manoeuvre
 
     # -- reporting ------------------------------------------------------------------------
     def _report(self, phase: str, man: str = "", done: float = 0.0, total: float = 0.0) -> None:
@@ -254,6 +267,14 @@ class Runner(OnboardPath, PilotPath, LogSync):
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
         if t.heartbeat_missing(LINK_LOST_S):
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
+        if self._flying and not t.armed and not self._landing:
+            said = [x.text for x in t.texts_since(self._armed_text_seq)][-3:]
+            return (
+                "the vehicle disarmed by itself"
+                + (f" ({'; '.join(x.strip() for x in said)})" if said else "")
+                + ": it came down (an excitation too large for the thrust it has left, or "
+                "its altitude hold let go); nothing more is flown"
+            )
         if t.mode_name == self.vehicle.profile.land_mode and not self._landing:
             said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]
             return "the vehicle is landing by itself" + (f" ({said[-1]})" if said else "")
@@ -453,7 +474,10 @@ class Runner(OnboardPath, PilotPath, LogSync):
         if self.mission.position_hold and self.path == "onboard":
             await self._hold_position()
         self._hover_mode = t.mode_name
+        self._flying = True
         self._report("settle")
+        self._lean_samples.clear()
+        self._hover_samples = []
         await self._sleep_vehicle(self.mission.settle_s, "settle")
         # The climb overshoots the target height; an excitation that starts while the
         # altitude loop still brakes it is flown on a throttle transient.
@@ -463,6 +487,66 @@ class Runner(OnboardPath, PilotPath, LogSync):
             SETTLE_MAX_S,
             "settle",
         )
+        # The second half of the settle: the climb's transient is over by then.
+        await self._fit_to_vehicle(self._hover_samples[len(self._hover_samples) // 2 :])
+
+    async def _fit_to_vehicle(self, throttle: list[float]) -> None:
+        """Amplitudes and position hold from the hover just flown (``throttle``: its
+        throttle reports, 0…1; :mod:`hexagcs.campaigns.amplitude`).
+
+        Raises :class:`CampaignAborted` (the runner lands) when the vehicle has almost no
+        thrust left above its hover or its hover is not steady.
+        """
+        if not throttle or not self.opts.fit_to_vehicle:
+            return
+        profile = self.vehicle.profile
+        hover = float(sorted(throttle)[len(throttle) // 2])
+        headroom = profile.thrust_headroom(hover)
+        scale = headroom_scale(headroom)
+        self.flight["hover_throttle_pct"] = round(100.0 * hover, 1)
+        self.flight["thrust_headroom_pct"] = round(100.0 * headroom, 1)
+        events = self.manifest.data.setdefault("events", [])
+        if scale <= 0.0:
+            raise CampaignAborted(
+                f"hover: the vehicle hovers at {100 * hover:.0f} % throttle, {100 * headroom:.0f} % "
+                "of its rotors' range left to turn with: too heavy for its motors and battery "
+                "to be excited (lighten it, or fly it on a fuller or larger battery)"
+            )
+        why = hover_problem(throttle)
+        if why:
+            raise CampaignAborted(f"hover: {why}")
+        self.flight["amplitude_scale"] = round(scale, 3)
+        if scale < 1.0:
+            self._amp_scale = scale
+            events.append(
+                f"amplitudes at {100 * scale:.0f} % of the mission's: the vehicle hovers at "
+                f"{100 * hover:.0f} % throttle, {100 * headroom:.0f} % of its rotors' range left"
+            )
+        if self.path != "onboard" or not self._lean_samples:
+            return
+        roll = sum(r for r, _ in self._lean_samples) / len(self._lean_samples)
+        pitch = sum(p for _, p in self._lean_samples) / len(self._lean_samples)
+        lean = math.atan(math.hypot(math.tan(roll), math.tan(pitch)))
+        hold = profile.excitation_hold(self.params, lean, self.mission.max_drift_m)
+        if not hold:
+            return
+        await self._record_originals(hold)
+        report = await self.vehicle.param.upload(hold)
+        if report.ok:
+            self.params.update(hold)
+            events.append(
+                f"hover lean {math.degrees(lean):.1f}° (wind): the excitation's position hold "
+                + ", ".join(f"{n} {_num(x)}" for n, x in hold.items())
+                + f" to stay within {self.mission.max_drift_m:g} m"
+            )
+
+    def _scaled(self, m: Manoeuvre) -> Manoeuvre:
+        """``m`` at the amplitude this vehicle flies it (:meth:`_fit_to_vehicle`, and the
+        halving after its guard stopped one of the axis's manoeuvres)."""
+        scale = self._amp_scale * self._axis_scale.get(m.axis, 1.0)
+        if scale >= 1.0:
+            return m
+        return dataclasses.replace(m, amplitude=round(m.amplitude * scale, 3))
 
     async def _hold_position(self) -> None:
         """LOITER, once the vehicle has a position for it; else ALT_HOLD and the sticks.
@@ -577,6 +661,39 @@ class Runner(OnboardPath, PilotPath, LogSync):
             await v.telemetry.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
             await self._restore_params()
 
+    async def _fly_fitted(self, man: Manoeuvre, group: list[Manoeuvre]) -> Window:
+        """Fly ``man`` (with ``group``) at this vehicle's amplitude; again smaller while
+        the vehicle's guard stops it and it still flies (:func:`after_guard`)."""
+        t = self.vehicle.telemetry
+        retries = 0
+        while True:
+            if not t.armed:
+                raise CampaignAborted(
+                    f"before {man.name}: the vehicle is not armed (mode {t.mode_name}); "
+                    "nothing is flown on the ground"
+                )
+            self._stopped_by_vehicle = ""
+            flown = self._scaled(man)
+            if self.path == "onboard":
+                win = await self._fly_onboard(flown)
+            else:
+                win = await self._fly_pilot(flown, tuple(self._scaled(x) for x in group[1:]))
+            stop = self._stopped_by_vehicle
+            scale = self._axis_scale.get(man.axis, 1.0)
+            again = after_guard(scale, retries) if stop else None
+            if again is None:
+                return dataclasses.replace(win, manoeuvre=man)
+            self._axis_scale[man.axis] = again
+            retries += 1
+            self.manifest.data.setdefault("events", []).append(
+                f"{man.name}: flown again at {self._scaled(man).amplitude:g} after the "
+                f"vehicle stopped it at {flown.amplitude:g} ({stop}); the {man.axis} axis's "
+                "later manoeuvres are flown as small"
+            )
+            self.manifest.save()
+            self._report("gap")
+            await self._sleep_vehicle(self.mission.gap_s, "gap")
+
     def _todo(self) -> list[tuple[Manoeuvre, float]]:
         done = self.manifest.done
         return [(man, s) for man, s in self.mission.schedule() if man.name not in done]
@@ -631,6 +748,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
             await self._take_off()
             await self._after_take_off()
             if task is not None:
+                self._flying = False  # a hover task may land and disarm the vehicle itself
                 await task(self)
             for i, (man, _start) in enumerate(todo if task is None else []):
                 if man.name in m.done:
@@ -646,11 +764,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
                     raise CampaignAborted(f"before {man.name}: {busy(why)}")
                 w0 = time.monotonic()
                 group = [x for x in self.mission.group_of(man) if x.name not in m.done]
-                win = (
-                    await self._fly_onboard(man)
-                    if self.path == "onboard"
-                    else await self._fly_pilot(man, tuple(group[1:]))
-                )
+                win = await self._fly_fitted(man, group)
                 for member in group:  # one window, a dataset each
                     self.flight["windows"].append(
                         {

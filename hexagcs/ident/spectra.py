@@ -92,3 +92,31 @@ def frequency_response(
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.where(puu > 0, puy / puu, np.nan + 0j)
     return FrequencyResponse(f=f, H=h, coherence=cxy, mask=cxy >= threshold, threshold=threshold)
+
+
+def disturbance_share(
+    x: np.ndarray,
+    y: np.ndarray,
+    fs: float,
+    band_hz: tuple[float, float],
+    nperseg: int | None = None,
+) -> float:
+    """Share of the output's variance within ``band_hz`` that the input ``x`` does not
+    explain: ∫(1 − Cxy)·Pyy df / ∫Pyy df over the band, Cxy the squared coherence (5.1).
+
+    With the known excitation as ``x`` (not the controller output, which carries the fed-back
+    disturbance too) this is the part of the response the wind, turbulence and sensor noise
+    made: 0 for a record the excitation alone drove, towards 1 for one the disturbance did.
+    NaN when the band holds no output power.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    # Averages make the estimate: a single segment has a coherence of 1 at every frequency.
+    nper = nperseg or max(16, x.size // 8)
+    f, pyy = signal.welch(y, fs=fs, nperseg=nper)
+    _, cxy = coherence(x, y, fs, nper)
+    sel = (f >= band_hz[0]) & (f <= band_hz[1])
+    total = float(np.sum(pyy[sel]))
+    if not total > 0.0:
+        return float("nan")
+    return float(np.sum((1.0 - cxy[sel]) * pyy[sel]) / total)

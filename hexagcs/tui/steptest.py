@@ -547,7 +547,7 @@ async def fly_step(
     out_dir.mkdir(parents=True, exist_ok=True)
     from_hover = hovering(vehicle)
     if from_hover:
-        opts = Options(vehicle=vehicle, progress=progress, download_log=False)
+        opts = Options(vehicle=vehicle, progress=progress, download_log=False, fit_to_vehicle=False)
         await app.pause_rc()
         try:
             manifest = await HoverFlight(mission, out_dir, opts).fly_from_hover(

@@ -575,7 +575,7 @@ async def verify_angles(
     flown_axes = {ax: a for ax, a in stage.items() if a.step_deg > 0 and a.design is not None}
     if not flown_axes:
         return {}
-    opts = Options(address=address, vehicle=vehicle, progress=progress)
+    opts = Options(address=address, vehicle=vehicle, progress=progress, fit_to_vehicle=False)
     camp = await run_campaign(angle_mission(flown_axes, profile), out, opts)
     require_flown(camp, "the angle steps")
     results = {}

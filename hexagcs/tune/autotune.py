@@ -345,7 +345,7 @@ async def verify(
     mission = verification_mission(axes, profile)
     if gyro_log:
         mission = dataclasses.replace(mission, fast_gyro_log=True)
-    opts = Options(address=address, vehicle=vehicle, progress=progress)
+    opts = Options(address=address, vehicle=vehicle, progress=progress, fit_to_vehicle=False)
     camp = await run_campaign(mission, out, opts)
     require_flown(camp, "verification flight")
     flight_s = float(camp.sim_s)

@@ -60,6 +60,30 @@ class HexaSitl(Profile):
             out["INS_RAW_LOG_OPT"] = 8.0  # every IMU sample, pre- and post-filter (GYR)
         return out
 
+    def thrust_headroom(self, throttle: float) -> float:
+        # Its reported throttle is Uw of (4.12); every rotor is commanded 50 % + Uw/2 of
+        # its range before the attitude's share.
+        return (1.0 - throttle) / 2.0
+
+    def excitation_hold(
+        self, params: Mapping[str, float], lean_rad: float, max_drift_m: float
+    ) -> dict[str, float]:
+        # SID_POSHOLD's loop is LOITER's at SID_POS_SCALE of its gains: proportional only,
+        # so in wind it settles downwind by an offset that goes with 1/scale².
+        from hexagcs.campaigns.amplitude import hold_scale
+
+        if not params.get("SID_POSHOLD"):
+            return {}
+        now = float(params.get("SID_POS_SCALE", 0.3))
+        scale = hold_scale(
+            lean_rad,
+            float(params.get("PSC_POSXY_P", 0.5)),
+            float(params.get("PSC_VELXY_P", 1.0)),
+            max_drift_m,
+            now,
+        )
+        return {"SID_POS_SCALE": round(scale, 3)} if scale > now + 1e-3 else {}
+
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
     ) -> tuple[dict[str, float], str]:
