@@ -8,16 +8,16 @@ on, as a user runs it):
 - ``calm``: the mission as it is;
 - ``wind``: a 5 m/s wind (``SIM_WIND_SPD``) with 1 m/s of turbulence per axis
   (``SIM_WIND_TURB``, its default correlation time);
-- ``mass``: the mass 30 % up (``SIM_MASS``), flown on a full 4S pack (``SIM_BATT_V``
-  16.8 V) as such a vehicle would be: on the 3S pack of the others it hovers at 99 % of
-  its rotors' range (``sitl.model.plant.hover_trim``), where no attitude can be excited and
-  hexagcs refuses it after the take-off; on 4S it hovers at about 75 %;
+- ``mass``: the mass 30 % up (``SIM_MASS``), flown on a 4S pack at its nominal 3.7 V a
+  cell (``SIM_BATT_V`` 14.8 V) as such a vehicle would be: on the 3S pack of the others it
+  hovers at 99 % of its rotors' range (``sitl.model.plant.hover_trim``), where no attitude
+  can be excited and hexagcs refuses it after the take-off; on 4S it hovers at 67 %;
 - ``inertia_motor``: the moments of inertia ×4 (``SIM_IXX/IYY/IZZ``) and the motors' lag ×3
   (the motor and propeller inertia ``SIM_MOT_IP``, whose ratio to the motor constants is
-  the motor's mechanical time constant of (3.33)), with the altitude hold's acceleration
-  gain halved (``PSC_ACCZ_K`` 12.5) as such a vehicle's owner sets it: with the default
-  gain and the slow motors the altitude hold swings the throttle from end to end after the
-  climb, and hexagcs refuses to excite a hover that is not steady;
+  the motor's mechanical time constant of (3.33)), with the altitude hold slowed as such a
+  vehicle's owner sets it for its motors (``PSC_POSZ_P`` 0.5, ``PSC_VELZ_I`` 0.2): with
+  the defaults and the slow motors it limit-cycles (±0.7 m, the throttle end to end; with
+  ``PSC_ACCZ_K`` halved ±0.9 m), and hexagcs refuses to excite a hover that is not steady;
 - ``battery``: a battery near empty, 3.5 V a cell of the 3S pack (``SIM_BATT_V`` 10.5 V):
   it hovers at 88 % of its rotors' range. hexa-sitl has no battery failsafe, so nothing
   needs setting below the test voltage; what ended the first runs here was the vehicle
@@ -60,11 +60,12 @@ BASE = {"SIM_MASS": 2.1, "SIM_IXX": 0.04, "SIM_IYY": 0.04, "SIM_IZZ": 0.075, "SI
 CONDITIONS = {
     "calm": {},
     "wind": {"SIM_WIND_SPD": 5.0, "SIM_WIND_TURB": 1.0},
-    "mass": {"SIM_MASS": 1.3 * BASE["SIM_MASS"], "SIM_BATT_V": 16.8},
+    "mass": {"SIM_MASS": 1.3 * BASE["SIM_MASS"], "SIM_BATT_V": 14.8},
     "inertia_motor": {
         **{k: 4.0 * BASE[k] for k in ("SIM_IXX", "SIM_IYY", "SIM_IZZ")},
         "SIM_MOT_IP": 3.0 * BASE["SIM_MOT_IP"],
-        "PSC_ACCZ_K": 12.5,
+        "PSC_POSZ_P": 0.5,
+        "PSC_VELZ_I": 0.2,
     },
     "battery": {"SIM_BATT_V": 10.5},
 }

@@ -187,14 +187,27 @@ use = "estimation"
 """
 
 
-def test_vehicle_cuts_a_manoeuvre_that_loses_the_attitude(tmp_path):
+def test_vehicle_cuts_a_manoeuvre_that_loses_the_attitude_and_it_is_flown_again_smaller(
+    tmp_path,
+):
     # 10 % held on the roll output pushes the roll well away from its zero command: the
-    # vehicle's SID_ANG_ERR guard (5° here) ends the excitation, the campaign carries on.
+    # vehicle's SID_ANG_ERR guard (5° here) ends the excitation; the campaign flies it again
+    # at half the amplitude (twice at most) and carries on.
     mission = parse_mission(CUT_MISSION, tmp_path / "cut.toml")
     res = _run(mission, tmp_path / "c", speedup=20)
     assert res.status == "complete"
-    (event,) = [e for e in res.manifest.get("events", []) if "cut short" in e]
-    assert event.startswith("roll_push: cut short by the vehicle") and "SID_ANG_ERR" in event
+    events = res.manifest.get("events", [])
+    cuts = [e for e in events if "cut short" in e]
+    again = [e for e in events if "flown again" in e]
+    assert cuts[0].startswith("roll_push: cut short by the vehicle") and "SID_ANG_ERR" in cuts[0]
+    assert again[0].startswith("roll_push: flown again at amplitude 5 after it was stopped at 10")
+    assert 1 <= len(again) <= 2 and len(cuts) in (len(again), len(again) + 1)
+    # one dataset, from the last flight of it: only its window is kept
     (ds,) = res.manifest["datasets"]
-    assert 0 < ds["samples"] < 8 * 20 * 0.9
+    (win,) = res.manifest["flights"][0]["windows"]
+    assert win["manoeuvre"] == "roll_push"
+    if len(cuts) == len(again):  # the last flight ran its whole length
+        assert ds["samples"] >= 8 * 20 * 0.9
+    else:
+        assert 0 < ds["samples"] < 8 * 20 * 0.9
     assert res.manifest["parameters"]["SID_ANG_ERR"] == 5.0

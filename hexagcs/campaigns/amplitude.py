@@ -6,8 +6,10 @@ left to turn with. Once the campaign hovers, the runner measures the hover throt
 scales every amplitude by the thrust left (:func:`headroom_scale`), refuses a vehicle with
 almost none, and says when its hover is not steady (:func:`hover_problem`: an altitude hold
 that swings the throttle across its range leaves no thrust to excite the attitude either).
-When the vehicle's own guard stops an excitation (hexa-sitl's ``SID_ANG_ERR``), the
-manoeuvre is flown again smaller (:func:`after_guard`).
+When the vehicle's own guard stops an excitation (hexa-sitl's ``SID_ANG_ERR``), or the
+runner stops it because the vehicle sinks (:func:`height_floor`: at the top of its rotors'
+range the attitude takes the thrust the height needs), the manoeuvre is flown again smaller
+(:func:`after_guard`).
 
 In steady wind the vehicle leans into it to hold its place; hexa-sitl's slow position loop
 during the excitation (``SID_POSHOLD``, proportional only) then settles downwind of the
@@ -31,11 +33,17 @@ HEADROOM_REF = 0.35
 #: Below this share of the rotor range left above the hover, nothing is excited.
 HEADROOM_MIN = 0.05
 #: Throttle spread (10th to 90th percentile, share of its range) of a hover that is steady.
-HOVER_SPREAD_MAX = 0.6
+HOVER_SPREAD_MAX = 0.5
+#: 90th percentile of the climb rate's magnitude (m/s) of a hover that is steady.
+HOVER_CLIMB_MAX = 0.8
 #: Factor on the amplitude each time the vehicle's guard stopped the manoeuvre.
 GUARD_FACTOR = 0.5
 #: Times a manoeuvre is flown again after its guard stopped it.
 GUARD_RETRIES = 2
+#: Height an excitation may lose, as a share of the mission's altitude (at least
+#: :data:`HEIGHT_LOSS_MIN_M`), before the runner stops it.
+HEIGHT_LOSS_SHARE = 0.25
+HEIGHT_LOSS_MIN_M = 0.5
 #: Share of the mission's drift limit the position loop's steady offset in wind may take.
 HOLD_DRIFT_SHARE = 0.1
 G = 9.80665
@@ -64,26 +72,42 @@ def headroom_scale(headroom: float, ref: float = HEADROOM_REF) -> float:
     return min(1.0, headroom / ref)
 
 
-def hover_problem(throttle: Sequence[float]) -> str | None:
-    """Why a hover whose throttle reports were ``throttle`` (0…1) is no place to excite the
-    attitude from, or None.
-
-    A throttle whose 10th and 90th percentiles lie more than :data:`HOVER_SPREAD_MAX` apart
-    swings across its range: the altitude hold oscillates, and at either end of the swing no
-    differential thrust is left for the attitude.
-    """
+def hover_figures(
+    throttle: Sequence[float], climb: Sequence[float]
+) -> tuple[float, float, float] | None:
+    """(10th and 90th percentile of ``throttle``, 90th percentile of ``|climb|``) of a hover,
+    or None with fewer than 5 finite reports of either."""
     x = np.asarray(throttle, dtype=float)
     x = x[np.isfinite(x)]
-    if x.size < 5:
+    c = np.abs(np.asarray(climb, dtype=float))
+    c = c[np.isfinite(c)]
+    if x.size < 5 or c.size < 5:
         return None
     lo, hi = np.percentile(x, [10.0, 90.0])
-    if hi - lo <= HOVER_SPREAD_MAX:
+    return float(lo), float(hi), float(np.percentile(c, 90.0))
+
+
+def hover_problem(throttle: Sequence[float], climb: Sequence[float]) -> str | None:
+    """Why a hover whose throttle reports were ``throttle`` (0…1) and climb rates ``climb``
+    (m/s) is no place to excite the attitude from, or None.
+
+    A throttle whose 10th and 90th percentiles lie more than :data:`HOVER_SPREAD_MAX` apart
+    swings across its range, and a climb rate whose 90th percentile of magnitude exceeds
+    :data:`HOVER_CLIMB_MAX` goes up and down: the altitude hold oscillates, at either end of
+    the swing no differential thrust is left for the attitude, and each manoeuvre would
+    start at another height.
+    """
+    figures = hover_figures(throttle, climb)
+    if figures is None:
+        return None
+    lo, hi, up_down = figures
+    if hi - lo <= HOVER_SPREAD_MAX and up_down <= HOVER_CLIMB_MAX:
         return None
     return (
         f"the hover is not steady: the throttle swings between {100 * lo:.0f} and "
-        f"{100 * hi:.0f} % (its altitude hold oscillates), so no thrust is left to excite the "
-        "attitude with; make the altitude hold steady first (lower its acceleration gain for "
-        "slow motors) and fly again"
+        f"{100 * hi:.0f} % and the height moves at up to {up_down:.1f} m/s (its altitude hold "
+        "oscillates), so no thrust is left to excite the attitude with; make the altitude "
+        "hold steady first (slower integral and position gains for slow motors) and fly again"
     )
 
 
@@ -93,6 +117,13 @@ def after_guard(scale: float, retries_done: int) -> float | None:
     if retries_done >= GUARD_RETRIES:
         return None
     return scale * GUARD_FACTOR
+
+
+def height_floor(start_m: float, altitude_m: float) -> float:
+    """The height (m) below which an excitation that began at ``start_m`` is stopped, on a
+    mission flown at ``altitude_m``: :data:`HEIGHT_LOSS_SHARE` of it lower, at least
+    :data:`HEIGHT_LOSS_MIN_M`."""
+    return start_m - max(HEIGHT_LOSS_SHARE * altitude_m, HEIGHT_LOSS_MIN_M)
 
 
 def hold_scale(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 
+from hexagcs.campaigns.amplitude import height_floor
 from hexagcs.campaigns.datasets import Window
 from hexagcs.campaigns.mission import Manoeuvre
 from hexagcs.errors import HexaError
@@ -48,10 +49,19 @@ class OnboardPath:
         stopped: list[str] = []
         done_text: list[str] = []
         texts_read = [seq0]
+        floor = height_floor(t.altitude, self.mission.altitude_m)
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
             self._report("manoeuvre", m.name, elapsed, total)
+            if t.altitude < floor and t.mode_name == "SYSTEMID":
+                # At the top of its rotors' range the attitude takes the thrust the height
+                # needs: stopped here (back to the hover below), flown again smaller.
+                stopped.append(
+                    f"stopped by hexagcs: the vehicle sank to {t.altitude:.1f} m under the "
+                    "excitation, its rotors at their limit"
+                )
+                return True
             if t.text_seq != texts_read[0]:  # only when a text came: checked per message
                 for x in t.texts_since(texts_read[0]):
                     if x.text.startswith(profile.systemid_end_texts):
@@ -82,9 +92,10 @@ class OnboardPath:
             self._end_manual_throttle()
         if stopped:
             self._stopped_by_vehicle = stopped[0].strip()
+            ours = stopped[0].startswith("stopped by hexagcs")
             flown = (end_us - start_us) * 1e-6
             self.manifest.data.setdefault("events", []).append(
-                f"{m.name}: cut short by the vehicle after about {flown:.0f} s of {total:g} s "
+                f"{m.name}: cut short by {'hexagcs' if ours else 'the vehicle'} after about {flown:.0f} s of {total:g} s "
                 f"({stopped[0]}); its dataset holds what was flown"
             )
         return Window(m, start_us, end_us)

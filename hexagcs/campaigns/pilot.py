@@ -62,8 +62,9 @@ class PilotPath:
             if tel.armed and tel.throttle > 0 and abs(tel.climb) < SETTLED_CLIMB * 3:
                 self._hover_samples.append(tel.throttle / 100.0)
                 del self._hover_samples[: -4 * HOVER_SAMPLES]
-                self._lean_samples.append((tel.attitude.roll, tel.attitude.pitch))
-                del self._lean_samples[: -4 * HOVER_SAMPLES]
+            if self._settling and tel.armed:
+                a = tel.attitude
+                self._settle_samples.append((tel.throttle / 100.0, tel.climb, a.roll, a.pitch))
             if self._holding:
                 corr_r, corr_p = self._position_correction()
                 sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)

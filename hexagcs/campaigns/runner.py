@@ -27,7 +27,12 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.autopilots import manifest_profile
-from hexagcs.campaigns.amplitude import after_guard, headroom_scale, hover_problem
+from hexagcs.campaigns.amplitude import (
+    after_guard,
+    headroom_scale,
+    hover_figures,
+    hover_problem,
+)
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
 from hexagcs.campaigns.hold import ForeignWatch, busy
 from hexagcs.campaigns.limits import vehicle_problems
@@ -54,6 +59,11 @@ SETTLE_MAX_S = 10.0  # vehicle seconds to wait for it beyond the mission's settl
 KEEPALIVE_HZ = 10.0  # RC override rate otherwise, in vehicle time
 SATURATED_WARN = 0.05  # share of a window at the virtual-control limit worth a warning
 POSITION_WAIT_S = 20.0  # vehicle s of hover to wait for a position good enough for LOITER
+HOVER_MEASURE_S = 3.0  # vehicle s of hover the thrust left and the wind are measured over
+HOVER_WINDOWS = 3  # such windows at most, while the hover is not steady
+RECENTRE_S = 30.0  # vehicle s of LOITER at most, between manoeuvres, to come back over the start
+RECENTRE_SHARE = 0.1  # of the drift limit (at least RECENTRE_MIN_M): close enough to the start
+RECENTRE_MIN_M = 2.0
 
 
 class CampaignAborted(HexaError):
@@ -145,6 +155,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
         self.sitl: LocalSitl | None = None
         self.flight: dict[str, Any] = {}
         self.start_ne = (0.0, 0.0)
+        self.hold_ne = (0.0, 0.0)  # where the hover mode began to hold the position
         self.max_drift = 0.0
         self.params: dict[str, float] = {}
         self._hb_sent = -math.inf  # vehicle time of our last heartbeat from the stick stream
@@ -154,7 +165,9 @@ class Runner(OnboardPath, PilotPath, LogSync):
         self._last_send = None  # vehicle time of the last stick send of a manoeuvre
         self._stick_gap = 0.0  # longest interval between two such sends (vehicle s)
         self._hover_samples = []
-        self._lean_samples: list[tuple[float, float]] = []  # (roll, pitch) rad in the hover
+        # (throttle 0…1, climb m/s, roll rad, pitch rad) at each stick send of the settle
+        self._settle_samples: list[tuple[float, float, float, float]] = []
+        self._settling = False
         self._flying = False  # the take-off is over: a disarm from here is the vehicle's own
         #: Factor on every amplitude (the thrust left above the hover), and per axis
         #: (halved each time the vehicle's guard stopped one of its manoeuvres).
@@ -474,10 +487,9 @@ class Runner(OnboardPath, PilotPath, LogSync):
         if self.mission.position_hold and self.path == "onboard":
             await self._hold_position()
         self._hover_mode = t.mode_name
+        self.hold_ne = (t.position.x, t.position.y)
         self._flying = True
         self._report("settle")
-        self._lean_samples.clear()
-        self._hover_samples = []
         await self._sleep_vehicle(self.mission.settle_s, "settle")
         # The climb overshoots the target height; an excitation that starts while the
         # altitude loop still brakes it is flown on a throttle transient.
@@ -487,19 +499,37 @@ class Runner(OnboardPath, PilotPath, LogSync):
             SETTLE_MAX_S,
             "settle",
         )
-        # The second half of the settle: the climb's transient is over by then.
-        await self._fit_to_vehicle(self._hover_samples[len(self._hover_samples) // 2 :])
+        if self.opts.fit_to_vehicle:
+            await self._fit_to_vehicle(await self._measure_hover())
 
-    async def _fit_to_vehicle(self, throttle: list[float]) -> None:
-        """Amplitudes and position hold from the hover just flown (``throttle``: its
-        throttle reports, 0…1; :mod:`hexagcs.campaigns.amplitude`).
+    async def _measure_hover(self) -> list[tuple[float, float, float, float]]:
+        """The hover's throttle, climb and attitude over :data:`HOVER_MEASURE_S`, measured
+        again (:data:`HOVER_WINDOWS` times at most) while it is not steady: a short settle
+        may still hold the climb's overshoot, an oscillating altitude hold never settles."""
+        samples: list[tuple[float, float, float, float]] = []
+        for _ in range(HOVER_WINDOWS):
+            self._settle_samples = []
+            self._settling = True
+            try:
+                await self._sleep_vehicle(HOVER_MEASURE_S, "measuring the hover")
+            finally:
+                self._settling = False
+            samples = list(self._settle_samples)
+            if not hover_problem([s[0] for s in samples], [s[1] for s in samples]):
+                break
+        return samples
+
+    async def _fit_to_vehicle(self, samples: list[tuple[float, float, float, float]]) -> None:
+        """Amplitudes and position hold from the hover just flown (``samples``: its
+        throttle 0…1, climb m/s, roll and pitch rad; :mod:`hexagcs.campaigns.amplitude`).
 
         Raises :class:`CampaignAborted` (the runner lands) when the vehicle has almost no
         thrust left above its hover or its hover is not steady.
         """
-        if not throttle or not self.opts.fit_to_vehicle:
+        if not samples:
             return
         profile = self.vehicle.profile
+        throttle = [s[0] for s in samples]
         hover = float(sorted(throttle)[len(throttle) // 2])
         headroom = profile.thrust_headroom(hover)
         scale = headroom_scale(headroom)
@@ -512,7 +542,12 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 "of its rotors' range left to turn with: too heavy for its motors and battery "
                 "to be excited (lighten it, or fly it on a fuller or larger battery)"
             )
-        why = hover_problem(throttle)
+        climb = [s[1] for s in samples]
+        figures = hover_figures(throttle, climb)
+        if figures is not None:
+            self.flight["hover_throttle_p10_p90_pct"] = [round(100 * x, 1) for x in figures[:2]]
+            self.flight["hover_climb_p90_ms"] = round(figures[2], 3)
+        why = hover_problem(throttle, climb)
         if why:
             raise CampaignAborted(f"hover: {why}")
         self.flight["amplitude_scale"] = round(scale, 3)
@@ -522,10 +557,10 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 f"amplitudes at {100 * scale:.0f} % of the mission's: the vehicle hovers at "
                 f"{100 * hover:.0f} % throttle, {100 * headroom:.0f} % of its rotors' range left"
             )
-        if self.path != "onboard" or not self._lean_samples:
+        if self.path != "onboard":
             return
-        roll = sum(r for r, _ in self._lean_samples) / len(self._lean_samples)
-        pitch = sum(p for _, p in self._lean_samples) / len(self._lean_samples)
+        roll = sum(s[2] for s in samples) / len(samples)
+        pitch = sum(s[3] for s in samples) / len(samples)
         lean = math.atan(math.hypot(math.tan(roll), math.tan(pitch)))
         hold = profile.excitation_hold(self.params, lean, self.mission.max_drift_m)
         if not hold:
@@ -538,6 +573,31 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 f"hover lean {math.degrees(lean):.1f}° (wind): the excitation's position hold "
                 + ", ".join(f"{n} {_num(x)}" for n, x in hold.items())
                 + f" to stay within {self.mission.max_drift_m:g} m"
+            )
+
+    async def _recentre(self) -> None:
+        """Between manoeuvres, hover in the position mode until the vehicle is back near
+        where that mode began to hold it (:data:`RECENTRE_S` at most): in wind an
+        excitation's slower position hold lets it drift downwind, and the next one would
+        start from there."""
+        t = self.vehicle.telemetry
+
+        def off() -> float:
+            pos = t.position
+            return math.hypot(pos.x - self.hold_ne[0], pos.y - self.hold_ne[1])
+
+        near = max(RECENTRE_SHARE * self.mission.max_drift_m, RECENTRE_MIN_M)
+        if off() <= near:
+            return
+        self._report("re-centring")
+        end = t.vehicle_time_s() + RECENTRE_S
+        await self._watch(
+            lambda: off() <= near or t.vehicle_time_s() >= end, RECENTRE_S, "re-centring"
+        )
+        if off() > near:
+            self.manifest.data.setdefault("events", []).append(
+                f"re-centring: still {off():.1f} m from the held position after "
+                f"{RECENTRE_S:g} s of {t.mode_name}; flying on from there"
             )
 
     def _scaled(self, m: Manoeuvre) -> Manoeuvre:
@@ -686,8 +746,8 @@ class Runner(OnboardPath, PilotPath, LogSync):
             self._axis_scale[man.axis] = again
             retries += 1
             self.manifest.data.setdefault("events", []).append(
-                f"{man.name}: flown again at {self._scaled(man).amplitude:g} after the "
-                f"vehicle stopped it at {flown.amplitude:g} ({stop}); the {man.axis} axis's "
+                f"{man.name}: flown again at amplitude {self._scaled(man).amplitude:g} after "
+                f"it was stopped at {flown.amplitude:g} ({stop}); the {man.axis} axis's "
                 "later manoeuvres are flown as small"
             )
             self.manifest.save()
@@ -786,6 +846,8 @@ class Runner(OnboardPath, PilotPath, LogSync):
                 await self._sleep_vehicle(self.mission.gap_s, "gap")
                 if self.path == "pilot" and self.mission.position_hold:
                     await self._await_steady()
+                elif self._hover_mode == self.vehicle.profile.position_mode:
+                    await self._recentre()
             await self._land()
             self.flight["sim_s"] = round(t.vehicle_time_s() - self._t_arm, 2)  # armed time
             if status == "running":
