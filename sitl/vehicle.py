@@ -513,9 +513,13 @@ class Vehicle:
         if self.failsafe and self.mode == LAND:
             roll = pitch = yaw = 0.0
         row[L.IN_ROLL], row[L.IN_PITCH], row[L.IN_YAW], row[L.IN_THR] = roll, pitch, yaw, thr
+        # The excitation first: at its end it leaves SYSTEMID, and the period must then be
+        # flown in the mode it returned to. Flown as SYSTEMID without its position hold, it
+        # dropped the held position, and LOITER began holding wherever the sweep had
+        # carried the vehicle (in wind, metres downwind of where it started).
+        row[L.IN_EXC] = self._next_excitation()
         row[L.IN_MODE] = self.mode
         row[L.IN_ARMED] = 1.0 if self.armed else 0.0
-        row[L.IN_EXC] = self._next_excitation()
         row[L.IN_EXC_AXIS] = self._exc_axis if self.mode == SYSTEMID else 0
         sysid_hold = self.mode == SYSTEMID and self.params["SID_POSHOLD"]
         row[L.IN_POSHOLD] = self.params["SID_POS_SCALE"] if sysid_hold else 0.0

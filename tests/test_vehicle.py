@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sitl.dataflash import read_log
-from sitl.flight.modes import ALT_HOLD, LAND, STABILIZE, SYSTEMID
+from sitl.fast import layout as L
+from sitl.flight.modes import ALT_HOLD, LAND, LOITER, STABILIZE, SYSTEMID
 from sitl.params import ParamStore
 from sitl.vehicle import Vehicle
 
@@ -177,6 +178,27 @@ def test_onboard_excitation_runs_and_returns(vehicle):
         peak = max(peak, abs(v.state.roll_des))
     assert v.mode == ALT_HOLD and "SystemID: finished" in v.messages
     assert peak == pytest.approx(math.radians(10), rel=0.02)
+
+
+def test_loiter_holds_its_position_again_after_an_excitation_that_ended_by_itself(vehicle):
+    # In a steady wind the excitation's slower position hold (SID_POSHOLD) lets the vehicle
+    # drift downwind; once the excitation ends LOITER brings it back over the held point.
+    v = vehicle
+    v.params.set("RC_OVERRIDE_TIME", -1)
+    v.params.set("SIM_WIND_SPD", 5.0)
+    take_off(v)
+    assert v.set_mode(LOITER) is None
+    run_until(v, lambda: False, 15.0)
+    held = v.last_record[L.R_TRUTH : L.R_TRUTH + 2].copy()
+    for name, value in {"SID_AXIS": 10, "SID_SIGNAL": 1, "SID_MAGNITUDE": 1, "SID_DBL_T": 2,
+                        "SID_NOISE": 0, "SID_POSHOLD": 1, "SID_POS_SCALE": 0.3}.items():  # fmt: skip
+        assert v.params.set(name, value) is None
+    assert v.set_mode(SYSTEMID) is None
+    assert run_until(v, lambda: v.mode != SYSTEMID, 30.0) and v.mode == LOITER
+    carried = np.hypot(*(v.last_record[L.R_TRUTH : L.R_TRUTH + 2] - held))
+    run_until(v, lambda: False, 20.0)
+    back = np.hypot(*(v.last_record[L.R_TRUTH : L.R_TRUTH + 2] - held))
+    assert carried > 3.0 and back < 1.0, (carried, back)
 
 
 def test_log_per_arm_cycle_reads_back(vehicle, tmp_path):
