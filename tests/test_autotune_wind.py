@@ -11,10 +11,9 @@ from pathlib import Path
 from hexagcs.campaigns.headless import fly_headless
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.ident.datafiles import read_campaign
-from hexagcs.ident.pipeline import identify
+from hexagcs.ident.pipeline import disturbance_of, identify
 from hexagcs.localsitl import LocalSitl
 from hexagcs.tune.autotune import autotune
-from hexagcs.tune.pipeline import disturbance_of
 
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 # hexa-sitl's turbulence pushes mostly on the position; gusts this short reach the rates.
@@ -61,6 +60,6 @@ def test_autotune_in_gusty_wind_tunes_verifies_and_reports_the_disturbance(tmp_p
 
 
 def test_the_calm_baseline_is_below_the_warning(tmp_path):
-    from hexagcs.tune.pipeline import DISTURBANCE_WARN
+    from hexagcs.ident.pipeline import DISTURBANCE_WARN
 
     assert 0.0 < _calm_share(tmp_path) < DISTURBANCE_WARN

@@ -6,8 +6,8 @@ import pytest
 from scipy import signal
 
 from hexagcs.ident.closedloop import MAX_WEIGHT, MIN_COHERENCE, coherence_weight, fit_tf
+from hexagcs.ident.pipeline import DISTURBANCE_WARN, disturbance_warning
 from hexagcs.ident.spectra import disturbance_share
-from hexagcs.tune.pipeline import DISTURBANCE_WARN, disturbance_warning
 
 FS = 50.0
 

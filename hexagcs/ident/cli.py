@@ -12,7 +12,12 @@ from hexagcs.ident.batch import AxisJob, identify_axes
 from hexagcs.ident.datafiles import AXES, read_campaign, read_data
 from hexagcs.ident.modelfile import save_model, to_summary_dict
 from hexagcs.ident.orders import CRITERIA
-from hexagcs.ident.pipeline import IdentResult
+from hexagcs.ident.pipeline import (
+    DISTURBANCE_WARN,
+    IdentResult,
+    disturbance_of,
+    disturbance_warning,
+)
 from hexagcs.ident.preprocess import check_same_rate
 from hexagcs.ident.validate import INITIAL_TEXT
 from hexagcs.workers import worker_count
@@ -118,6 +123,13 @@ def _print_text(results: list[IdentResult]) -> None:
                 print(f"     {note}")
         if r.choice:
             print(f"  chosen: {r.choice['reason']}")
+        dist = disturbance_of(r)
+        if dist["share"] is not None:
+            lo, hi = dist["band_hz"]
+            print(f"  disturbance: {100 * dist['share']:.0f} % of the output's variance in "
+                  f"{lo:g}-{hi:g} Hz not explained by the {dist['against']}")  # fmt: skip
+            if dist["share"] > DISTURBANCE_WARN:
+                print(f"  warning: {disturbance_warning(r.axis or 'data', dist)}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -163,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
         print(jsontext.dumps({
             "models": [to_summary_dict(m) for r in results for m in r.models],
             "choice": {r.axis or "data": r.choice for r in results},
+            "disturbance": {r.axis or "data": disturbance_of(r) for r in results},
         }))  # fmt: skip
     else:
         _print_text(results)

@@ -9,9 +9,11 @@ Appendix B.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +39,7 @@ from hexagcs.ident.preprocess import (
     resample,
     split,
 )
-from hexagcs.ident.spectra import FrequencyResponse, frequency_response
+from hexagcs.ident.spectra import FrequencyResponse, disturbance_share, frequency_response
 from hexagcs.ident.truth import TruthComparison, compare_to_truth
 from hexagcs.ident.validate import ResidualAnalysis, compare, initial_label, residual_analysis
 
@@ -47,6 +49,10 @@ DIVERGED_FIT_PCT = -100.0
 #: Windows (s) over which a diverging model's simulation fit is judged instead.
 WINDOW_S = 2.0
 
+#: Share of the output's variance in the excited band not explained by the excitation above
+#: which a record's disturbance is worth a warning (hexa-sitl's smoke chirp: about 0.12 in
+#: calm air).
+DISTURBANCE_WARN = 0.5
 #: Re-exported from the registry (``structures.DEFAULT_PROCESS_TYPES``).
 DEFAULT_PROCESS_TYPES = structures.DEFAULT_PROCESS_TYPES
 
@@ -545,3 +551,29 @@ def identify(
         if truth is not None:
             result.truth[m.name] = compare_to_truth(m, truth, band_hz, hold_ts=est.hold_ts)
     return result
+
+
+def disturbance_of(result) -> dict[str, Any]:
+    """The disturbance's share of an identification record (``result``: an
+    :class:`~hexagcs.ident.pipeline.IdentResult`): the output variance within the excited band
+    that the excitation does not explain (:func:`hexagcs.ident.spectra.disturbance_share`),
+    measured against the known excitation where the record has it, else against the input."""
+    est = result.est
+    x, by = (est.r, "excitation") if est.r is not None and np.ptp(est.r) > 0 else (est.u, "input")
+    share = disturbance_share(x, est.y, est.fs, result.band_hz)
+    return {
+        "share": round(share, 4) if math.isfinite(share) else None,
+        "against": by,
+        "band_hz": [round(float(b), 3) for b in result.band_hz],
+    }
+
+
+def disturbance_warning(axis: str, disturbance: Mapping[str, Any]) -> str:
+    """The warning for a record the disturbance drove more than :data:`DISTURBANCE_WARN`."""
+    lo, hi = disturbance["band_hz"]
+    return (
+        f"{axis}: {100 * disturbance['share']:.0f} % of the rate's variance in {lo:g}-{hi:g} Hz "
+        f"is not explained by the {disturbance['against']} (wind, turbulence or sensor "
+        "noise): the model rests on the rest; fly a longer or repeated chirp, a larger "
+        "amplitude, or in calmer air"
+    )

@@ -91,10 +91,6 @@ MIN_FIT_PCT = 50.0
 #: ARX model of the smoke campaign with a spurious unstable pole designed 38 %, flew
 #: 47 %, and its flown doublet fitted the design to 37 %.
 DESIGNED_OS_MAX = 30.0
-#: Share of the output's variance in the excited band not explained by the excitation above
-#: which a record's disturbance is worth a warning (hexa-sitl's smoke chirp: about 0.1 in
-#: calm air).
-DISTURBANCE_WARN = 0.5
 #: What :class:`TuneSource` keeps of how an axis was tuned.
 HOW_KEYS = ("autopilot", "settings", "overshoot_max")
 FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
@@ -496,6 +492,8 @@ def ident_and_tune(
         # Without a design on a fallback either, the axis keeps why the default models
         # gave none (not that the last fallback fitted poorly).
     tu.source = TuneSource(r.models, r.best, r.val, loop, {k: how[k] for k in HOW_KEYS})
+    from hexagcs.ident.pipeline import DISTURBANCE_WARN, disturbance_of, disturbance_warning
+
     disturbance = disturbance_of(r)
     if disturbance["share"] is not None and disturbance["share"] > DISTURBANCE_WARN:
         tu.warnings.append(disturbance_warning(axis, disturbance))
@@ -517,34 +515,6 @@ def ident_and_tune(
     row["design_model"] = tu.design_model or used.name
     row["design_truth"] = (tu.reduction or {}).get("error_vs_truth", row["truth"])
     return tu, used, row
-
-
-def disturbance_of(result) -> dict[str, Any]:
-    """The disturbance's share of an identification record (``result``: an
-    :class:`~hexagcs.ident.pipeline.IdentResult`): the output variance within the excited band
-    that the excitation does not explain (:func:`hexagcs.ident.spectra.disturbance_share`),
-    measured against the known excitation where the record has it, else against the input."""
-    from hexagcs.ident.spectra import disturbance_share
-
-    est = result.est
-    x, by = (est.r, "excitation") if est.r is not None and np.ptp(est.r) > 0 else (est.u, "input")
-    share = disturbance_share(x, est.y, est.fs, result.band_hz)
-    return {
-        "share": round(share, 4) if math.isfinite(share) else None,
-        "against": by,
-        "band_hz": [round(float(b), 3) for b in result.band_hz],
-    }
-
-
-def disturbance_warning(axis: str, disturbance: Mapping[str, Any]) -> str:
-    """The warning for a record the disturbance drove more than :data:`DISTURBANCE_WARN`."""
-    lo, hi = disturbance["band_hz"]
-    return (
-        f"{axis}: {100 * disturbance['share']:.0f} % of the rate's variance in {lo:g}-{hi:g} Hz "
-        f"is not explained by the {disturbance['against']} (wind, turbulence or sensor "
-        "noise): the model rests on the rest; fly a longer or repeated chirp, a larger "
-        "amplitude, or in calmer air"
-    )
 
 
 def _truth_errors(result, model) -> dict[str, float] | None:
