@@ -68,6 +68,8 @@ class PilotPath:
             if self._holding:
                 corr_r, corr_p = self._position_correction()
                 sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
+            elif self._recentring:
+                sticks.set(**self._recentre_sticks(), yaw=0.0)
             return
         m, t0, sig, rate = self._pilot
         tel = self.vehicle.telemetry

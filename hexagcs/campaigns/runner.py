@@ -64,6 +64,7 @@ HOVER_WINDOWS = 3  # such windows at most, while the hover is not steady
 RECENTRE_S = 30.0  # vehicle s of LOITER at most, between manoeuvres, to come back over the start
 RECENTRE_SHARE = 0.1  # of the drift limit (at least RECENTRE_MIN_M): close enough to the start
 RECENTRE_MIN_M = 2.0
+RECENTRE_STICK = 0.4  # largest share of full stick the re-centring moves the target with
 
 
 class CampaignAborted(HexaError):
@@ -168,6 +169,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
         # (throttle 0…1, climb m/s, roll rad, pitch rad) at each stick send of the settle
         self._settle_samples: list[tuple[float, float, float, float]] = []
         self._settling = False
+        self._recentring = False  # steering the position mode's target back with the sticks
         self._flying = False  # the take-off is over: a disarm from here is the vehicle's own
         #: Factor on every amplitude (the thrust left above the hover), and per axis
         #: (halved each time the vehicle's guard stopped one of its manoeuvres).
@@ -562,6 +564,7 @@ class Runner(OnboardPath, PilotPath, LogSync):
         roll = sum(s[2] for s in samples) / len(samples)
         pitch = sum(s[3] for s in samples) / len(samples)
         lean = math.atan(math.hypot(math.tan(roll), math.tan(pitch)))
+        self.flight["hover_lean_deg"] = round(math.degrees(lean), 2)
         hold = profile.excitation_hold(self.params, lean, self.mission.max_drift_m)
         if not hold:
             return
@@ -591,14 +594,37 @@ class Runner(OnboardPath, PilotPath, LogSync):
             return
         self._report("re-centring")
         end = t.vehicle_time_s() + RECENTRE_S
-        await self._watch(
-            lambda: off() <= near or t.vehicle_time_s() >= end, RECENTRE_S, "re-centring"
-        )
+        # The sticks move the position mode's target (a long sweep may have dragged it on
+        # its leash): towards the held position, until the vehicle is near it.
+        self._recentring = True
+        try:
+            await self._watch(
+                lambda: off() <= near or t.vehicle_time_s() >= end, RECENTRE_S, "re-centring"
+            )
+        finally:
+            self._recentring = False
+            self.vehicle.manual.sticks.set(roll=0.0, pitch=0.0, yaw=0.0)
         if off() > near:
             self.manifest.data.setdefault("events", []).append(
                 f"re-centring: still {off():.1f} m from the held position after "
                 f"{RECENTRE_S:g} s of {t.mode_name}; flying on from there"
             )
+
+    def _recentre_sticks(self) -> dict[str, float]:
+        """Roll and pitch sticks that move the position mode's target towards the held
+        position: a share of full stick growing with the distance (:data:`RECENTRE_STICK`
+        at most), in the body frame (pitch forward is negative)."""
+        t = self.vehicle.telemetry
+        pos = t.position
+        dn, de = self.hold_ne[0] - pos.x, self.hold_ne[1] - pos.y
+        d = math.hypot(dn, de)
+        if d <= 0.0:
+            return {"roll": 0.0, "pitch": 0.0}
+        k = min(RECENTRE_STICK, 0.05 * d) / d
+        yaw = t.attitude.yaw
+        fwd = math.cos(yaw) * dn + math.sin(yaw) * de
+        right = -math.sin(yaw) * dn + math.cos(yaw) * de
+        return {"roll": k * right, "pitch": -k * fwd}
 
     def _scaled(self, m: Manoeuvre) -> Manoeuvre:
         """``m`` at the amplitude this vehicle flies it (:meth:`_fit_to_vehicle`, and the
