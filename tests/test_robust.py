@@ -326,3 +326,15 @@ def test_a_real_scheduler_passes_the_probe():
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
         probe_scheduler(cluster.scheduler_address)
+
+
+def test_a_drawn_vehicle_at_the_top_of_its_rotors_range_is_not_flown():
+    # 12 % of the rotors' range left on a nearly empty 3S pack: a draw 10 % heavier has
+    # under 5 % left, where no gains hold it and a campaign refuses it; not counted.
+    items, _ = load_spec("mass=±10%")
+    rows = fly_chunk({"SIM_BATT_V": 10.5}, items, 1, range(40), SHORT)
+    top = [r for r in rows if "rotors' range" in r.get("reason", "")]
+    assert top and all(not r["feasible"] and r["values"]["SIM_MASS"] > 2.1 for r in top)
+    assert any(r["feasible"] for r in rows)
+    calm = fly_chunk({}, items, 1, range(10), SHORT)
+    assert all(r["feasible"] for r in calm)

@@ -149,8 +149,11 @@ def fly_chunk(
     """Draw and fly the vehicles ``indices`` of run ``seed``; one metrics row each.
 
     A drawn vehicle that cannot hover is not flown: its row says so (``feasible`` False)
-    and carries the reason.
+    and carries the reason. Nor is one that hovers with less of its rotors' range left than
+    a campaign excites with (:data:`hexagcs.campaigns.amplitude.HEADROOM_MIN`): at the top
+    of their range no gains hold it, and a campaign refuses such a vehicle.
     """
+    from hexagcs.campaigns.amplitude import HEADROOM_MIN
     from sitl.core import SimCore
     from sitl.fast.batch import fly_cores
     from sitl.headless import SimResult, start_in_hover
@@ -166,6 +169,15 @@ def fly_chunk(
             core = SimCore(p, seed=d.sim_seed)
         except (ValueError, RuntimeError) as exc:
             rows[i] = {**head, "feasible": False, "reason": f"cannot fly: {exc}"}
+            continue
+        headroom = 1.0 - core.trim.throttle_pct / 100.0
+        if headroom < HEADROOM_MIN:
+            rows[i] = {
+                **head,
+                "feasible": False,
+                "reason": f"cannot fly: it hovers at {core.trim.throttle_pct:.0f} % of its "
+                "rotors' range, no thrust left to turn with",
+            }
             continue
         start_in_hover(core, plan.altitude_m)
         pending.append((i, head, p, core))
