@@ -24,10 +24,12 @@ from hexagcs.errors import EXIT_BUSY, EXIT_INCOMPLETE
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
 LOITER, LAND = 5, 9
 SETTINGS = ("RC_OVERRIDE_TIME", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "DISARM_DELAY")
-#: The campaign's other settings for the flight: its position hold and the System ID
-#: parameters of its manoeuvres, restored as well.
+#: The campaign's other settings for the flight: its position hold (and its gain, which a
+#: hover leaning into the air may raise) and the System ID parameters of its manoeuvres,
+#: restored as well.
 OTHERS = (
     "SID_POSHOLD",
+    "SID_POS_SCALE",
     "SID_AXIS",
     "SID_SIGNAL",
     "SID_MAGNITUDE",

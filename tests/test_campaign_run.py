@@ -59,7 +59,9 @@ def test_smoke_onboard_via_cli(tmp_path):
     assert man["parameters"]["SID_POSHOLD"] == 1.0
     assert set(man["truth"]) == {"roll", "pitch", "yaw"}
     flight = man["flights"][0]
-    assert flight["sim_s"] < 30.0  # under 30 s of simulated flight
+    # under 33 s of simulated flight: 30 s, and the 3 s the campaign hovers to measure the
+    # thrust left and the wind before it excites anything
+    assert flight["sim_s"] < 33.0
     assert flight["drift_m"] < 15.0
     assert (out / flight["log"]).stat().st_size > 10_000
     assert (out / "session1.tlog").stat().st_size > 1000
