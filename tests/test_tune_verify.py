@@ -164,3 +164,17 @@ def test_a_step_is_measured_without_the_levelling_that_follows_it():
     assert whole["peak_s"] < 0.5
     # without the amplitude the largest target is taken for the step: the levelling
     assert step_from_record(t, y, ref)["peak_s"] > 0.6
+
+
+def test_a_slow_designs_verification_step_lasts_until_it_has_risen():
+    from hexagcs.autopilots import profile_by_key
+    from hexagcs.tune.steps import STEP_RISES, step_length_s, verification_mission
+
+    fast = {"num": [144.0], "den": [1.0, 16.8, 144.0]}  # ω 12 rad/s, ζ 0.7
+    slow = {"num": [1.0], "den": [1.0, 1.4, 1.0]}  # ω 1 rad/s: 90 % after about 2.6 s
+    assert step_length_s(fast, 1.5) == 1.5 and step_length_s(None, 1.5) == 1.5
+    long = step_length_s(slow, 1.5)
+    assert 2.4 * STEP_RISES < long < 2.9 * STEP_RISES
+    mission = verification_mission(["yaw"], profile_by_key("hexa_sitl"), step_s={"yaw": long})
+    (step,) = [m for m in mission.manoeuvres if m.signal == "step"]
+    assert step.duration_s == pytest.approx(long, rel=1e-3)

@@ -60,6 +60,7 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     step_from_dataset,
     step_from_record,
     step_hidden_by_log_gap,
+    step_length_s,
     step_measured,
     step_samples,
     verification_head,
@@ -342,7 +343,10 @@ async def verify(
     designs = designs or {}
     if profile is None:
         profile = await vehicle_profile(address, vehicle)
-    mission = verification_mission(axes, profile)
+    lengths = {
+        ax: step_length_s(designs.get(ax), profile.verify_step_s.get(ax, STEP_S)) for ax in axes
+    }
+    mission = verification_mission(axes, profile, step_s=lengths)
     if gyro_log:
         mission = dataclasses.replace(mission, fast_gyro_log=True)
     opts = Options(address=address, vehicle=vehicle, progress=progress, fit_to_vehicle=False)
@@ -378,7 +382,7 @@ async def verify(
         if not again:
             break
         where = out / f"step-again-{n}"
-        steps = verification_mission(again, profile, doublets=False)
+        steps = verification_mission(again, profile, doublets=False, step_s=lengths)
         again_camp = await run_campaign(steps, where, opts)
         require_flown(again_camp, "verification flight")
         flight_s += float(again_camp.sim_s)

@@ -48,15 +48,46 @@ def verification_head(name: str, path: str, profile: Profile, altitude: float) -
     ]
 
 
+#: A verification step lasts at least this many times its design's 90 % rise.
+STEP_RISES = 3.0
+
+
+def step_length_s(closed_loop: dict[str, list[float]] | None, base_s: float) -> float:
+    """How long to hold a verification step of a design whose closed loop is
+    ``closed_loop`` (``{"num", "den"}``, or None): ``base_s``, or :data:`STEP_RISES` times
+    the design's 90 % rise where that is longer (a slow vehicle's design, whose step would
+    otherwise end before it rose and measure nothing)."""
+    if not closed_loop:
+        return base_s
+    from scipy import signal as sps
+
+    try:
+        sys_ = sps.TransferFunction(closed_loop["num"], closed_loop["den"])
+        t = np.linspace(0.0, 20.0 * base_s, 4000)
+        _, y = sps.step(sys_, T=t)
+    except (ValueError, KeyError, np.linalg.LinAlgError):
+        return base_s
+    final = y[-1]
+    if not (np.isfinite(final) and final > 0):
+        return base_s
+    above = np.nonzero(y >= 0.9 * final)[0]
+    if above.size == 0:
+        return base_s
+    return float(max(base_s, STEP_RISES * t[above[0]]))
+
+
 def verification_mission(
     axes: list[str],
     profile: Profile,
     altitude: float = 5.0,
     doublets: bool = True,
+    step_s: dict[str, float] | None = None,
 ) -> Mission:
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
     autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
-    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO."""
+    aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO. ``step_s``: the step's length per
+    axis where it differs from the profile's (:func:`step_length_s`)."""
+    step_s = step_s or {}
     parts = verification_head("verify", profile.verify_path, profile, altitude)
     parts += ["[mission.params]", *(f"{k} = {v:g}" for k, v in profile.verify_params.items())]
     for ax in axes:
@@ -67,7 +98,7 @@ def verification_mission(
             'input = "rate"',
             'signal = "step"',
             f"amplitude = {STEP_DEG_S}",
-            f"duration_s = {profile.verify_step_s.get(ax, STEP_S):g}",
+            f"duration_s = {step_s.get(ax, profile.verify_step_s.get(ax, STEP_S)):g}",
             'use = "validation"',
         ]
         if not doublets:
