@@ -101,3 +101,13 @@ def test_hexa_sitl_raises_its_excitation_position_hold_in_wind_only():
 def test_the_height_an_excitation_may_lose_goes_with_the_missions_altitude():
     assert height_floor(10.2, 10.0) == pytest.approx(10.2 - HEIGHT_LOSS_SHARE * 10.0)
     assert height_floor(2.1, 1.0) == pytest.approx(2.1 - HEIGHT_LOSS_MIN_M)
+
+
+def test_hexa_sitl_holds_harder_in_flight_up_to_loiters_own_gains():
+    sitl = profile_by_key("hexa_sitl")
+    params = {"SID_POSHOLD": 1.0, "SID_POS_SCALE": 0.3}
+    assert sitl.excitation_hold_stronger(params) == {"SID_POS_SCALE": 0.6}
+    assert sitl.excitation_hold_stronger({**params, "SID_POS_SCALE": 0.6}) == {"SID_POS_SCALE": 1.0}
+    assert sitl.excitation_hold_stronger({**params, "SID_POS_SCALE": 1.0}) == {}
+    assert sitl.excitation_hold_stronger({**params, "SID_POSHOLD": 0.0}) == {}
+    assert profile_by_key("arducopter").excitation_hold_stronger(params) == {}

@@ -596,6 +596,12 @@ class Profile:
         (empty where the autopilot holds nothing there, or holds it well enough)."""
         return {}
 
+    def excitation_hold_stronger(self, params: Mapping[str, float]) -> dict[str, float]:
+        """Parameters that hold the position harder during the System ID mode than
+        ``params`` do, set in flight when an excitation carries the vehicle towards the
+        mission's drift limit (empty where there is nothing to raise)."""
+        return {}
+
     # -- failsafe while a ground station drives it ---------------------------------------
 
     #: Parameters that hide others while they are 0 (ArduCopter's SID_AXIS): restored

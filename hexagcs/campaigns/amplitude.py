@@ -44,6 +44,9 @@ GUARD_RETRIES = 2
 #: :data:`HEIGHT_LOSS_MIN_M`), before the runner stops it.
 HEIGHT_LOSS_SHARE = 0.25
 HEIGHT_LOSS_MIN_M = 0.5
+#: Shares of the mission's drift limit at which an excitation's position hold is raised in
+#: flight, once each per manoeuvre (hexa-sitl: its gain scale doubled each time).
+HOLD_RAISE_SHARES = (0.4, 0.55, 0.7)
 #: Share of the mission's drift limit the position loop's steady offset in wind may take.
 HOLD_DRIFT_SHARE = 0.1
 G = 9.80665

@@ -8,9 +8,10 @@ it ended, and puts it back in the hover. The window is marked in reported vehicl
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 
-from hexagcs.campaigns.amplitude import height_floor
+from hexagcs.campaigns.amplitude import HOLD_RAISE_SHARES, height_floor
 from hexagcs.campaigns.datasets import Window
 from hexagcs.campaigns.mission import Manoeuvre
 from hexagcs.errors import HexaError
@@ -50,6 +51,7 @@ class OnboardPath:
         done_text: list[str] = []
         texts_read = [seq0]
         floor = height_floor(t.altitude, self.mission.altitude_m)
+        raised: list[asyncio.Task] = []
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
@@ -62,6 +64,13 @@ class OnboardPath:
                     "excitation, its rotors at their limit"
                 )
                 return True
+            step = len(raised)
+            if step < len(HOLD_RAISE_SHARES) and (
+                self._drift() > HOLD_RAISE_SHARES[step] * self.mission.max_drift_m
+            ):
+                # Carried towards the drift limit (a sweep's low end in turbulence): the
+                # position hold harder at each of these shares of it, rather than an abort.
+                raised.append(asyncio.get_running_loop().create_task(self._hold_harder(m)))
             if t.text_seq != texts_read[0]:  # only when a text came: checked per message
                 for x in t.texts_since(texts_read[0]):
                     if x.text.startswith(profile.systemid_end_texts):
@@ -84,6 +93,9 @@ class OnboardPath:
             await self._watch(finished, total + 2.0, m.name)
             end_us = t.time_boot_ms * 1000
         finally:
+            for task in raised:
+                with contextlib.suppress(HexaError):
+                    await task
             if t.mode_name != hover_mode and t.armed:
                 # Back to the altitude-holding hover (the mode stays in SYSTEMID when done);
                 # after an abort the landing that follows takes over either way.
@@ -99,3 +111,19 @@ class OnboardPath:
                 f"({stopped[0]}); its dataset holds what was flown"
             )
         return Window(m, start_us, end_us)
+
+    async def _hold_harder(self, m: Manoeuvre) -> None:
+        """Raise the excitation's position hold in flight (the profile's
+        ``excitation_hold_stronger``), its value before recorded for the restore."""
+        hold = self.vehicle.profile.excitation_hold_stronger(self.params)
+        if not hold:
+            return
+        await self._record_originals(hold)
+        report = await self.vehicle.param.upload(hold)
+        if report.ok:
+            self.params.update(hold)
+            self.manifest.data.setdefault("events", []).append(
+                f"{m.name}: {self._drift():.0f} m from the start (limit "
+                f"{self.mission.max_drift_m:g} m): the excitation's position hold "
+                + ", ".join(f"{n} {x:g}" for n, x in hold.items())
+            )

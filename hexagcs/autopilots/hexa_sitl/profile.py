@@ -84,6 +84,14 @@ class HexaSitl(Profile):
         )
         return {"SID_POS_SCALE": round(scale, 3)} if scale > now + 1e-3 else {}
 
+    def excitation_hold_stronger(self, params: Mapping[str, float]) -> dict[str, float]:
+        # Twice the gain scale, up to LOITER's own: the loop stays far below the excited
+        # band (its velocity loop at SID_POS_SCALE·PSC_VELXY_P rad/s).
+        if not params.get("SID_POSHOLD"):
+            return {}
+        now = float(params.get("SID_POS_SCALE", 0.3))
+        return {"SID_POS_SCALE": round(min(2.0 * now, 1.0), 3)} if now < 1.0 else {}
+
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
     ) -> tuple[dict[str, float], str]:
