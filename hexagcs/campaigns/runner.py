@@ -61,6 +61,7 @@ SATURATED_WARN = 0.05  # share of a window at the virtual-control limit worth a 
 POSITION_WAIT_S = 20.0  # vehicle s of hover to wait for a position good enough for LOITER
 HOVER_MEASURE_S = 3.0  # vehicle s of hover the thrust left and the wind are measured over
 HOVER_WINDOWS = 3  # such windows at most, while the hover is not steady
+ON_GROUND_M = 0.3  # height below which a vehicle between manoeuvres is on the ground
 RECENTRE_S = 30.0  # vehicle s of LOITER at most, between manoeuvres, to come back over the start
 RECENTRE_SHARE = 0.1  # of the drift limit (at least RECENTRE_MIN_M): close enough to the start
 RECENTRE_MIN_M = 2.0
@@ -753,9 +754,10 @@ class Runner(OnboardPath, PilotPath, LogSync):
         t = self.vehicle.telemetry
         retries = 0
         while True:
-            if not t.armed:
+            if not t.armed or t.altitude < ON_GROUND_M:
+                state = "not armed" if not t.armed else f"on the ground ({t.altitude:.1f} m)"
                 raise CampaignAborted(
-                    f"before {man.name}: the vehicle is not armed (mode {t.mode_name}); "
+                    f"before {man.name}: the vehicle is {state}, mode {t.mode_name}; "
                     "nothing is flown on the ground"
                 )
             self._stopped_by_vehicle = ""
