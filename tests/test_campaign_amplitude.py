@@ -103,11 +103,13 @@ def test_the_height_an_excitation_may_lose_goes_with_the_missions_altitude():
     assert height_floor(2.1, 1.0) == pytest.approx(2.1 - HEIGHT_LOSS_MIN_M)
 
 
-def test_hexa_sitl_holds_harder_in_flight_up_to_loiters_own_gains():
+def test_hexa_sitl_holds_harder_in_flight_below_the_swept_band():
     sitl = profile_by_key("hexa_sitl")
-    params = {"SID_POSHOLD": 1.0, "SID_POS_SCALE": 0.3}
+    params = {"SID_POSHOLD": 1.0, "SID_POS_SCALE": 0.3, "PSC_VELXY_P": 1.0}
     assert sitl.excitation_hold_stronger(params) == {"SID_POS_SCALE": 0.6}
-    assert sitl.excitation_hold_stronger({**params, "SID_POS_SCALE": 0.6}) == {"SID_POS_SCALE": 1.0}
-    assert sitl.excitation_hold_stronger({**params, "SID_POS_SCALE": 1.0}) == {}
+    # its velocity loop at 0.1 Hz (0.628 rad/s) at most, the sweeps' usual lowest frequency
+    top = sitl.excitation_hold_stronger({**params, "SID_POS_SCALE": 0.6})
+    assert top == {"SID_POS_SCALE": pytest.approx(0.628, abs=1e-3)}
+    assert sitl.excitation_hold_stronger({**params, **top}) == {}
     assert sitl.excitation_hold_stronger({**params, "SID_POSHOLD": 0.0}) == {}
     assert profile_by_key("arducopter").excitation_hold_stronger(params) == {}

@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from hexagcs.autopilots.filtermodel import FilterModel
 
 
+#: Highest velocity-loop bandwidth (rad/s) of the excitation's position hold: 0.1 Hz.
+HOLD_BAND_RAD_S = 0.2 * 3.141592653589793
+
+
 class HexaSitl(Profile):
     key = "hexa_sitl"
     log_stretch_readable = True  # DataFlash, as ArduPilot's
@@ -85,12 +89,14 @@ class HexaSitl(Profile):
         return {"SID_POS_SCALE": round(scale, 3)} if scale > now + 1e-3 else {}
 
     def excitation_hold_stronger(self, params: Mapping[str, float]) -> dict[str, float]:
-        # Twice the gain scale, up to LOITER's own: the loop stays far below the excited
-        # band (its velocity loop at SID_POS_SCALE·PSC_VELXY_P rad/s).
+        # Twice the gain scale, up to the one whose velocity loop (SID_POS_SCALE·PSC_VELXY_P
+        # rad/s) reaches a sweep's usual lowest frequency, 0.1 Hz: at LOITER's own gains
+        # the hold answered in the band and a pitch record gave no feasible design.
         if not params.get("SID_POSHOLD"):
             return {}
         now = float(params.get("SID_POS_SCALE", 0.3))
-        return {"SID_POS_SCALE": round(min(2.0 * now, 1.0), 3)} if now < 1.0 else {}
+        top = HOLD_BAND_RAD_S / max(float(params.get("PSC_VELXY_P", 1.0)), 1e-3)
+        return {"SID_POS_SCALE": round(min(2.0 * now, top, 1.0), 3)} if now < min(top, 1.0) else {}
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
