@@ -96,7 +96,8 @@ class HexaSitl(Profile):
             return {}
         now = float(params.get("SID_POS_SCALE", 0.3))
         top = HOLD_BAND_RAD_S / max(float(params.get("PSC_VELXY_P", 1.0)), 1e-3)
-        return {"SID_POS_SCALE": round(min(2.0 * now, top, 1.0), 3)} if now < min(top, 1.0) else {}
+        want = round(min(2.0 * now, top, 1.0), 3)
+        return {"SID_POS_SCALE": want} if want > now + 1e-3 else {}
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
