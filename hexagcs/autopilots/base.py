@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from hexagcs.autopilots.excitation import ExcitationFit
 from hexagcs.errors import UnsupportedError
 from hexagcs.link.mav import COPTER_MODES, M
 
@@ -344,7 +345,7 @@ class LogSignals:
         return tuple(sorted(names | {"MODE"}))
 
 
-class Profile:
+class Profile(ExcitationFit):
     """One autopilot; subclasses fill in the class attributes and override what differs.
 
     Attributes
@@ -581,25 +582,6 @@ class Profile:
 
     def campaign_params(self, params: Mapping[str, float], mission: Any) -> dict[str, float]:
         """Parameters a campaign sets for its flight (logging); restored afterwards."""
-        return {}
-
-    def thrust_headroom(self, throttle: float) -> float:
-        """Share of the rotor range left above a hover at ``throttle`` (its reported
-        throttle, 0…1): what an excitation may turn the vehicle with."""
-        return 1.0 - throttle
-
-    def excitation_hold(
-        self, params: Mapping[str, float], lean_rad: float, max_drift_m: float
-    ) -> dict[str, float]:
-        """Parameters that hold the vehicle's position during its System ID mode against a
-        wind that takes ``lean_rad`` of lean in the hover, within the mission's drift limit
-        (empty where the autopilot holds nothing there, or holds it well enough)."""
-        return {}
-
-    def excitation_hold_stronger(self, params: Mapping[str, float]) -> dict[str, float]:
-        """Parameters that hold the position harder during the System ID mode than
-        ``params`` do, set in flight when an excitation carries the vehicle towards the
-        mission's drift limit (empty where there is nothing to raise)."""
         return {}
 
     # -- failsafe while a ground station drives it ---------------------------------------

@@ -114,16 +114,6 @@ class OnboardPath:
 
     async def _hold_harder(self, m: Manoeuvre) -> None:
         """Raise the excitation's position hold in flight (the profile's
-        ``excitation_hold_stronger``), its value before recorded for the restore."""
+        ``excitation_hold_stronger``; the runner's ``_set_hold``)."""
         hold = self.vehicle.profile.excitation_hold_stronger(self.params)
-        if not hold:
-            return
-        await self._record_originals(hold)
-        report = await self.vehicle.param.upload(hold)
-        if report.ok:
-            self.params.update(hold)
-            self.manifest.data.setdefault("events", []).append(
-                f"{m.name}: {self._drift():.0f} m from the start (limit "
-                f"{self.mission.max_drift_m:g} m): the excitation's position hold "
-                + ", ".join(f"{n} {x:g}" for n, x in hold.items())
-            )
+        await self._set_hold(hold, f"{m.name}: {self._drift():.0f} m from the start")
