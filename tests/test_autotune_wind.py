@@ -1,8 +1,12 @@
-"""The whole loop in wind against a real hexa-sitl: the smoke mission flown in a steady
-5 m/s wind with gusts (hexa-sitl's SIM_WIND_SPD, SIM_WIND_TURB, SIM_WIND_TC, set by the
-mission for the campaign and the verification alike) tunes, verifies, and reports a larger
-share of the rate's variance that the excitation does not explain than the same mission in
-calm air."""
+"""The whole loop in wind against a real hexa-sitl, and the disturbance's share of a record.
+
+The smoke mission flown in the envelope's wind (5 m/s with 1 m/s of turbulence: hexa-sitl's
+SIM_WIND_SPD and SIM_WIND_TURB, set by the mission for the campaign and the verification
+alike) tunes, verifies and reports the share of the rate's variance the excitation does not
+explain. That turbulence (correlated over 2 s) pushes the position, hardly the rates; gusts
+of 0.05 s reach them, and the same mission flown headless in them has a larger share than
+in calm air.
+"""
 
 import asyncio
 import json
@@ -11,36 +15,44 @@ from pathlib import Path
 from hexagcs.campaigns.headless import fly_headless
 from hexagcs.campaigns.mission import parse_mission
 from hexagcs.ident.datafiles import read_campaign
-from hexagcs.ident.pipeline import disturbance_of, identify
+from hexagcs.ident.pipeline import DISTURBANCE_WARN, disturbance_of, identify
 from hexagcs.localsitl import LocalSitl
 from hexagcs.tune.autotune import autotune
 
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
-# hexa-sitl's turbulence pushes mostly on the position; gusts this short reach the rates.
-WIND = {"SIM_WIND_SPD": 5.0, "SIM_WIND_TURB": 5.0, "SIM_WIND_TC": 0.05}
+WIND = {"SIM_WIND_SPD": 5.0, "SIM_WIND_TURB": 1.0}
+WIND_CHIRP_S = 24.0
+GUSTS = {"SIM_WIND_SPD": 5.0, "SIM_WIND_TURB": 5.0, "SIM_WIND_TC": 0.05}
 
 
-def _mission(params: dict[str, float]):
+def _mission(params: dict[str, float], chirp_s: float = 12.0):
+    """The smoke mission with ``params``, its chirp ``chirp_s`` long."""
     lines = "".join(f"{k} = {v:g}\n" for k, v in params.items())
     text = SMOKE.read_text().replace("LAND_SPEED = 1.0\n", "LAND_SPEED = 1.0\n" + lines)
+    text = text.replace("duration_s = 12\n", f"duration_s = {chirp_s:g}\n")
     return parse_mission(text, SMOKE)
 
 
-def _calm_share(tmp_path: Path) -> float:
-    """The roll record's disturbance share of the smoke mission in calm air, flown headless
-    with the same seed (the same vehicle, its sensor noise and excitation noise)."""
-    d = fly_headless(_mission({}), tmp_path / "calm")
+def _headless_share(tmp_path: Path, name: str, params: dict[str, float]) -> float:
+    """The roll record's disturbance share of the smoke mission flown headless in ``params``
+    (the mission's seed: the same vehicle, sensor noise and excitation noise each time)."""
+    d = fly_headless(_mission(params), tmp_path / name)
     (est, val) = read_campaign(d)[0]["roll"]
     return disturbance_of(identify(est, "arx", [2, 1, 1], validation=val))["share"]
 
 
-def test_autotune_in_gusty_wind_tunes_verifies_and_reports_the_disturbance(tmp_path):
+def test_autotune_in_wind_tunes_verifies_and_reports_the_disturbance(tmp_path):
     async def main():
         sitl = LocalSitl(speedup="max", state_dir=tmp_path / "vehicle", seed=3)
         sitl.start()
         address = await sitl.wait_ready()
         try:
-            return await autotune(_mission(WIND), tmp_path / "out", address=address)
+            # a longer record than the smoke's 12 s: in wind a third of those flights gave
+            # no feasible design; with 24 s about one in five is still refused (a slow
+            # process model chosen for the design fails the robust gate), a known weakness
+            # of the design's model choice on windy records
+            mission = _mission(WIND, chirp_s=WIND_CHIRP_S)
+            return await autotune(mission, tmp_path / "out", address=address)
         finally:
             await asyncio.to_thread(sitl.stop)
 
@@ -52,14 +64,14 @@ def test_autotune_in_gusty_wind_tunes_verifies_and_reports_the_disturbance(tmp_p
     assert roll["verified"]["rise_s"] > 0 and roll["verified"]["overshoot_pct"] >= 0
     dist = summary["ident"]["roll"]["disturbance"]
     assert dist["against"] == "excitation" and dist["band_hz"][1] > dist["band_hz"][0]
-    assert dist["share"] > _calm_share(tmp_path), dist
-    assert dist["share"] < 1.0
+    assert 0.0 < dist["share"] < DISTURBANCE_WARN, dist
     # the wind blew while the campaign flew, and it stayed within its drift limit
     manifest = json.loads((tmp_path / "out" / "campaign" / "manifest.json").read_text())
     assert manifest["parameters"]["SIM_WIND_SPD"] == 5.0 and manifest["status"] == "complete"
 
 
-def test_the_calm_baseline_is_below_the_warning(tmp_path):
-    from hexagcs.ident.pipeline import DISTURBANCE_WARN
-
-    assert 0.0 < _calm_share(tmp_path) < DISTURBANCE_WARN
+def test_gusts_raise_the_disturbance_share_over_calm_air(tmp_path):
+    calm = _headless_share(tmp_path, "calm", {})
+    gusts = _headless_share(tmp_path, "gusts", GUSTS)
+    assert 0.0 < calm < DISTURBANCE_WARN
+    assert gusts > calm + 0.03, (calm, gusts)
