@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
+from hexagcs.autopilots.excitation import ExcitationFit
 from hexagcs.autopilots.loopmodel import (  # noqa: F401  (re-exported: the profiles' names)
     FAST_OMEGA_GRID,
     OMEGA_GRID,
@@ -170,7 +171,7 @@ class LogSignals:
         return tuple(sorted(names | {"MODE"}))
 
 
-class Profile:
+class Profile(ExcitationFit):
     """One autopilot; subclasses fill in the class attributes and override what differs.
 
     Attributes

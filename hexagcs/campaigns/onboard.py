@@ -8,8 +8,10 @@ it ended, and puts it back in the hover. The window is marked in reported vehicl
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 
+from hexagcs.campaigns.amplitude import HOLD_RAISE_SHARES, height_floor
 from hexagcs.campaigns.datasets import Window
 from hexagcs.campaigns.mission import Manoeuvre
 from hexagcs.errors import HexaError, NoVehicleError
@@ -48,10 +50,27 @@ class OnboardPath:
         stopped: list[str] = []
         done_text: list[str] = []
         texts_read = [seq0]
+        floor = height_floor(t.altitude, self.mission.altitude_m)
+        raised: list[asyncio.Task] = []
 
         def finished() -> bool:
             elapsed = t.vehicle_time_s() - start_us * 1e-6
             self._report("manoeuvre", m.name, elapsed, total)
+            if t.altitude < floor and t.mode_name == "SYSTEMID":
+                # At the top of its rotors' range the attitude takes the thrust the height
+                # needs: stopped here (back to the hover below), flown again smaller.
+                stopped.append(
+                    f"stopped by hexagcs: the vehicle sank to {t.altitude:.1f} m under the "
+                    "excitation, its rotors at their limit"
+                )
+                return True
+            step = len(raised)
+            if step < len(HOLD_RAISE_SHARES) and (
+                self._drift() > HOLD_RAISE_SHARES[step] * self.mission.max_drift_m
+            ):
+                # Carried towards the drift limit (a sweep's low end in turbulence): the
+                # position hold harder at each of these shares of it, rather than an abort.
+                raised.append(asyncio.get_running_loop().create_task(self._hold_harder(m)))
             if t.text_seq != texts_read[0]:  # only when a text came: checked per message
                 for x in t.texts_since(texts_read[0]):
                     if x.text.startswith(profile.systemid_end_texts):
@@ -82,6 +101,9 @@ class OnboardPath:
             await self._watch(finished, total + 2.0, m.name)
             end_us = t.time_boot_ms * 1000
         finally:
+            for task in raised:
+                with contextlib.suppress(HexaError):
+                    await task
             if t.mode_name != hover_mode and t.armed:
                 # Back to the altitude-holding hover (the mode stays in SYSTEMID when done);
                 # after an abort the landing that follows takes over either way.
@@ -89,9 +111,17 @@ class OnboardPath:
                     await v.action.set_mode(hover_mode)
             self._end_manual_throttle()
         if stopped:
+            self._stopped_by_vehicle = stopped[0].strip()
+            ours = stopped[0].startswith("stopped by hexagcs")
             flown = (end_us - start_us) * 1e-6
             self.manifest.data.setdefault("events", []).append(
-                f"{m.name}: cut short by the vehicle after about {flown:.0f} s of {total:g} s "
+                f"{m.name}: cut short by {'hexagcs' if ours else 'the vehicle'} after about {flown:.0f} s of {total:g} s "
                 f"({stopped[0]}); its dataset holds what was flown"
             )
         return Window(m, start_us, end_us)
+
+    async def _hold_harder(self, m: Manoeuvre) -> None:
+        """Raise the excitation's position hold in flight (the profile's
+        ``excitation_hold_stronger``; the runner's ``_set_hold``)."""
+        hold = self.vehicle.profile.excitation_hold_stronger(self.params)
+        await self._set_hold(hold, f"{m.name}: {self._drift():.0f} m from the start")

@@ -72,9 +72,14 @@ class PilotPath:
                 # the median of a stretch of hover is its middle whatever its extremes do.
                 self._hover_samples.append((now, tel.throttle / 100.0, tel.climb))
                 del self._hover_samples[: -8 * HOVER_SAMPLES]
+            if self._settling and tel.armed:
+                a = tel.attitude
+                self._settle_samples.append((tel.throttle / 100.0, tel.climb, a.roll, a.pitch))
             if self._holding:
                 corr_r, corr_p = self._position_correction()
                 sticks.set(roll=corr_r, pitch=corr_p, yaw=0.0)
+            elif self._recentring:
+                sticks.set(**self._recentre_sticks(), yaw=0.0)
             return
         m, t0, sig, rate = self._pilot
         tel = self.vehicle.telemetry

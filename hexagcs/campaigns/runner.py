@@ -27,6 +27,7 @@ from typing import Any
 
 from hexagcs.autopilots import manifest_profile
 from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
+from hexagcs.campaigns.fitting import FittedFlight
 from hexagcs.campaigns.hold import ForeignWatch, busy
 from hexagcs.campaigns.limits import vehicle_problems
 from hexagcs.campaigns.logsync import LogSync
@@ -35,6 +36,7 @@ from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
 from hexagcs.campaigns.onboard import OnboardPath
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
 from hexagcs.campaigns.points import OperatingPoints
+from hexagcs.campaigns.settings import VehicleSettings
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
     HexaError,
@@ -110,6 +112,10 @@ class Options:
     # whose ``udpin`` port a second connection could not bind), instead of opening one to
     # ``address``; it is left open afterwards.
     vehicle: Vehicle | None = None
+    # Fit the amplitudes and the excitation's position hold to the vehicle as it hovers
+    # (:meth:`Runner._fit_to_vehicle`): an identification campaign's. A test flight whose
+    # steps are judged against their commanded size (a verification) flies them as written.
+    fit_to_vehicle: bool = True
 
 
 @dataclass
@@ -125,7 +131,7 @@ class CampaignResult:
         return self.manifest["status"]
 
 
-class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
+class Runner(FittedFlight, OnboardPath, PilotPath, LogSync, OperatingPoints, VehicleSettings):
     """Flies one mission against one vehicle connection."""
 
     def __init__(self, mission: Mission, out_dir: Path, opts: Options) -> None:
@@ -149,6 +155,7 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
         self._last_send = None  # vehicle time of the last stick send of a manoeuvre
         self._stick_gap = 0.0  # longest interval between two such sends (vehicle s)
         self._hover_samples = []
+        self._init_fitting()
 
     # -- reporting ------------------------------------------------------------------------
     def _report(self, phase: str, man: str = "", done: float = 0.0, total: float = 0.0) -> None:
@@ -255,6 +262,8 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
             return f"pitch {math.degrees(t.attitude.pitch):.1f}° beyond the {bound:g}° bound"
         if t.heartbeat_missing(LINK_LOST_S):
             return f"link lost (no heartbeat for {t.heartbeat_age:.1f} s)"
+        if self._flying and not t.armed and not self._landing:
+            return self._own_disarm()
         if t.mode_name == self.vehicle.profile.land_mode and not self._landing:
             said = [x.text for x in list(t.messages)[-5:] if "ailsafe" in x.text]
             return "the vehicle is landing by itself" + (f" ({said[-1]})" if said else "")
@@ -364,26 +373,6 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
                 self.manifest.data["truth"] = truth_summary(self.params)
         self.manifest.save()
 
-    async def _reboot(self, names: list[str]) -> None:
-        """Reboot the disarmed vehicle for settings that take effect only at boot (ArduCopter's
-        batch sampler), and read them back from the new start."""
-        v = self.vehicle
-        self._report(f"reboot: {', '.join(names)} take effect at boot")
-        await v.reboot()
-        wrong = [
-            n
-            for n in names
-            if not math.isclose(await v.param.get(n), self.params[n], rel_tol=1e-5, abs_tol=1e-6)
-        ]
-        if wrong:
-            raise RefusedError(
-                f"pre-flight: after the reboot the vehicle holds other values of {', '.join(wrong)}"
-            )
-        self.manifest.data.setdefault("events", []).append(
-            f"rebooted for {', '.join(names)} (taken at boot)"
-        )
-        self.manifest.save()
-
     def _take_off_settings(self) -> dict[str, float]:
         """``DISARM_DELAY`` for the take-off of a vehicle far faster than real time.
 
@@ -416,20 +405,6 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
                 f"DISARM_DELAY stayed at {_num(self.params['DISARM_DELAY'])} s in flight "
                 "(setting it back was not confirmed); it is restored after landing"
             )
-
-    async def _record_originals(self, names) -> None:
-        """Put the vehicle's values of ``names`` not yet recorded into ``restore`` (read
-        from the vehicle where the list fetched before the flight lacked them)."""
-        pending = self.manifest.data.setdefault("restore", {})
-        new = [n for n in names if n not in pending]
-        if not new:
-            return
-        for name in new:
-            value = self.params.get(name)
-            if value is None:
-                value = await self.vehicle.param.get(name)
-            pending[name] = float(value)
-        self.manifest.save()
 
     async def _take_off(self) -> None:
         v = self.vehicle
@@ -477,6 +452,8 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
         if self.mission.position_hold and self.path == "onboard":
             await self._hold_position()
         self._hover_mode = t.mode_name
+        self.hold_ne = (t.position.x, t.position.y)
+        self._flying = True
         self._report("settle")
         await self._settle()
 
@@ -495,6 +472,8 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
             SETTLE_MAX_S,
             "settle",
         )
+        if self.opts.fit_to_vehicle:
+            await self._fit_to_vehicle(await self._measure_hover())
 
     async def _hold_position(self) -> None:
         """LOITER, once the vehicle has a position for it; else ALT_HOLD and the sticks.
@@ -556,45 +535,6 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
         await t.wait_for(lambda tt: not tt.armed, self._timeout(60.0))
         await v.manual.stop()
         await self._restore_params()
-
-    async def _restore_params(self, in_air: bool = False) -> None:
-        """Put the values in the manifest's ``restore`` back, on a vehicle on the ground.
-
-        Each value leaves the record once the vehicle has confirmed it; what could not be
-        set stays there for the next try (``--resume``). ``in_air``: on a vehicle that
-        stays armed too (a manoeuvre flown from a hover that does not land after it).
-        """
-        pending = self.manifest.data.get("restore") or {}
-        v = self.vehicle
-        if not pending or v is None or (v.telemetry.armed and not in_air):
-            return
-        # In two steps: parameters that hide others (SID_AXIS) last, once those are back.
-        last = set(v.profile.restore_last)
-        back: dict[str, float] = {}
-        gone: list[str] = []
-        for step in (
-            {n: x for n, x in pending.items() if n not in last},
-            {n: x for n, x in pending.items() if n in last},
-        ):
-            if not step:
-                continue
-            try:
-                report = await v.param.upload(step)
-            except HexaError:
-                return
-            for e in report.entries:
-                if e.status in ("set", "unchanged"):
-                    back[e.name] = e.new
-                elif e.status == "refused" and e.old is None:
-                    gone.append(e.name)  # hidden again (its enable parameter is off)
-        if gone:
-            self.manifest.data.setdefault("events", []).append(
-                f"{', '.join(gone)}: hidden by the vehicle now, not restored"
-            )
-        done = set(back) | set(gone)
-        self.manifest.data["restore"] = {n: x for n, x in pending.items() if n not in done}
-        self.manifest.data.setdefault("restored", {}).update(back)  # a record, not a warning
-        self.manifest.save()
 
     async def _abort(self, why: str) -> None:
         """Level the vehicle and land it after a safety stop."""
@@ -664,6 +604,7 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
             await self._take_off()
             await self._after_take_off()
             if task is not None:
+                self._flying = False  # a hover task may land and disarm the vehicle itself
                 await task(self)
             for i, (man, _start) in enumerate(todo if task is None else []):
                 if man.name in m.done:
@@ -680,11 +621,7 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
                 await self._enter_point(man)
                 w0 = time.monotonic()
                 group = [x for x in self.mission.group_of(man) if x.name not in m.done]
-                win = (
-                    await self._fly_onboard(man)
-                    if self.path == "onboard"
-                    else await self._fly_pilot(man, tuple(group[1:]))
-                )
+                win = await self._fly_fitted(man, group)
                 for member in group:  # one window, a dataset each
                     self.flight["windows"].append(
                         {
@@ -707,6 +644,8 @@ class Runner(OnboardPath, PilotPath, LogSync, OperatingPoints):
                 await self._sleep_vehicle(self.mission.gap_s, "gap")
                 if self.path == "pilot" and self.mission.position_hold:
                     await self._await_steady()
+                elif self._hover_mode == self.vehicle.profile.position_mode:
+                    await self._recentre()
             await self._land()
             self.flight["sim_s"] = round(t.vehicle_time_s() - self._t_arm, 2)  # armed time
             if status == "running":

@@ -62,6 +62,7 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     step_from_dataset,
     step_from_record,
     step_hidden_by_log_gap,
+    step_length_s,
     step_measured,
     step_samples,
     verification_head,

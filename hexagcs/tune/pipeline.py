@@ -492,6 +492,11 @@ def ident_and_tune(
         # Without a design on a fallback either, the axis keeps why the default models
         # gave none (not that the last fallback fitted poorly).
     tu.source = TuneSource(r.models, r.best, r.val, loop, {k: how[k] for k in HOW_KEYS})
+    from hexagcs.ident.pipeline import DISTURBANCE_WARN, disturbance_of, disturbance_warning
+
+    disturbance = disturbance_of(r)
+    if disturbance["share"] is not None and disturbance["share"] > DISTURBANCE_WARN:
+        tu.warnings.append(disturbance_warning(axis, disturbance))
     summ = to_summary_dict(used)
     row = {
         "structure": summ["structure"],
@@ -502,6 +507,7 @@ def ident_and_tune(
         "best_fit": r.best.name,
         "choice": r.choice,
     }
+    row["disturbance"] = disturbance
     if used.name in r.unstable_notes:
         row["unstable"] = r.unstable_notes[used.name]
     if tu.reduction and truth is not None:

@@ -68,11 +68,14 @@ def louder_step(step: dict[str, float]) -> float | None:
     return bigger if bigger >= 1.2 * rate else None
 
 
-def step_hold_s(profile: Profile, axis: str, rate_deg_s: float) -> float:
-    """How long the verification holds an ``axis`` step of ``rate_deg_s``: the profile's
-    time, shortened for a roll or pitch step above :data:`STEP_DEG_S` so that the tilt
-    stays within :data:`STEP_TILT_DEG` (but never below what the standard step tilts)."""
-    hold = profile.verify_step_s.get(axis, STEP_S)
+def step_hold_s(
+    profile: Profile, axis: str, rate_deg_s: float, base_s: float | None = None
+) -> float:
+    """How long the verification holds an ``axis`` step of ``rate_deg_s``: ``base_s``
+    (default the profile's time), shortened for a roll or pitch step above
+    :data:`STEP_DEG_S` so that the tilt stays within :data:`STEP_TILT_DEG` (but never
+    below what the standard step tilts)."""
+    hold = profile.verify_step_s.get(axis, STEP_S) if base_s is None else base_s
     if axis == "yaw" or rate_deg_s <= STEP_DEG_S:
         return hold
     return min(hold, max(STEP_TILT_DEG, STEP_DEG_S * hold) / rate_deg_s)
@@ -114,18 +117,50 @@ def verification_head(name: str, path: str, profile: Profile, altitude: float) -
     ]
 
 
+#: A verification step lasts at least this many times its design's 90 % rise.
+STEP_RISES = 3.0
+
+
+def step_length_s(closed_loop: dict[str, list[float]] | None, base_s: float) -> float:
+    """How long to hold a verification step of a design whose closed loop is
+    ``closed_loop`` (``{"num", "den"}``, or None): ``base_s``, or :data:`STEP_RISES` times
+    the design's 90 % rise where that is longer (a slow vehicle's design, whose step would
+    otherwise end before it rose and measure nothing)."""
+    if not closed_loop:
+        return base_s
+    from scipy import signal as sps
+
+    try:
+        sys_ = sps.TransferFunction(closed_loop["num"], closed_loop["den"])
+        t = np.linspace(0.0, 20.0 * base_s, 4000)
+        _, y = sps.step(sys_, T=t)
+    except (ValueError, KeyError, np.linalg.LinAlgError):
+        return base_s
+    final = y[-1]
+    if not (np.isfinite(final) and final > 0):
+        return base_s
+    above = np.nonzero(y >= 0.9 * final)[0]
+    if above.size == 0:
+        return base_s
+    return float(max(base_s, STEP_RISES * t[above[0]]))
+
+
 def verification_mission(
     axes: list[str],
     profile: Profile,
     altitude: float = 5.0,
     doublets: bool = True,
     rates: dict[str, float] | None = None,
+    step_s: dict[str, float] | None = None,
 ) -> Mission:
     """A rate step and (unless not ``doublets``) a rate doublet on each axis, flown as the
     autopilot's ``profile`` can: hexa-sitl's System ID mode with the angle loop stepped
     aside (SID_RATE_ONLY), ArduCopter's sticks in ACRO. ``rates``: an axis's step (deg/s,
-    :func:`step_rate_deg_s`; default :data:`STEP_DEG_S`), held :func:`step_hold_s`."""
+    :func:`step_rate_deg_s`; default :data:`STEP_DEG_S`); ``step_s``: the step's length per
+    axis where it differs from the profile's (:func:`step_length_s`), either held as
+    :func:`step_hold_s` says for the step's size."""
     rates = rates or {}
+    step_s = step_s or {}
     parts = verification_head("verify", profile.verify_path, profile, altitude)
     parts += ["[mission.params]", *(f"{k} = {v:g}" for k, v in profile.verify_params.items())]
     for ax in axes:
@@ -137,7 +172,7 @@ def verification_mission(
             'input = "rate"',
             'signal = "step"',
             f"amplitude = {rate:g}",
-            f"duration_s = {step_hold_s(profile, ax, rate):g}",
+            f"duration_s = {step_hold_s(profile, ax, rate, step_s.get(ax)):g}",
             'use = "validation"',
         ]
         if not doublets:
@@ -308,7 +343,12 @@ def predicted_step(
         params,
         tu.axis,
         math.radians(rate_deg_s),
-        step_hold_s(profile, tu.axis, rate_deg_s),
+        step_hold_s(
+            profile,
+            tu.axis,
+            rate_deg_s,
+            step_length_s(tu.closed_loop, profile.verify_step_s.get(tu.axis, STEP_S)),
+        ),
     )
     out = step_from_record(
         rec["t"], rec["y"], rec["ref"], amplitude=math.radians(rate_deg_s), smooth_hz=smooth_hz

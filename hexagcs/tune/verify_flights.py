@@ -17,11 +17,13 @@ from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.tune.steps import (
     STEP_DEG_S,
     STEP_REFLIGHTS,
+    STEP_S,
     VerificationError,
     doublet_from_dataset,
     louder_step,
     measure_step,
     step_hidden_by_log_gap,
+    step_length_s,
     step_measured,
     verification_mission,
 )
@@ -119,10 +121,13 @@ async def verify(
     smooth_hz = smooth_hz or {}
     if profile is None:
         profile = await vehicle_profile(address, vehicle)
-    mission = verification_mission(axes, profile, rates=rates)
+    lengths = {
+        ax: step_length_s(designs.get(ax), profile.verify_step_s.get(ax, STEP_S)) for ax in axes
+    }
+    mission = verification_mission(axes, profile, rates=rates, step_s=lengths)
     if gyro_log:
         mission = dataclasses.replace(mission, fast_gyro_log=True)
-    opts = Options(address=address, vehicle=vehicle, progress=progress)
+    opts = Options(address=address, vehicle=vehicle, progress=progress, fit_to_vehicle=False)
     camp = await run_campaign(mission, out, opts)
     require_flown(camp, "verification flight")
     flight_s = float(camp.sim_s)
@@ -149,7 +154,11 @@ async def verify(
         rates = {**rates, **louder}
         where = out / "step-larger"
         camp2 = await run_campaign(
-            verification_mission(list(louder), profile, doublets=False, rates=rates), where, opts
+            verification_mission(
+                list(louder), profile, doublets=False, rates=rates, step_s=lengths
+            ),
+            where,
+            opts,
         )
         require_flown(camp2, "verification flight")
         flight_s += float(camp2.sim_s)
@@ -178,7 +187,7 @@ async def verify(
         if not again:
             break
         where = out / f"step-again-{n}"
-        steps = verification_mission(again, profile, doublets=False, rates=rates)
+        steps = verification_mission(again, profile, doublets=False, rates=rates, step_s=lengths)
         again_camp = await run_campaign(steps, where, opts)
         require_flown(again_camp, "verification flight")
         flight_s += float(again_camp.sim_s)

@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from hexagcs.autopilots.filtermodel import FilterModel
 
 
+#: Highest velocity-loop bandwidth (rad/s) of the excitation's position hold: 0.1 Hz.
+HOLD_BAND_RAD_S = 0.2 * 3.141592653589793
+
+
 class HexaSitl(Profile):
     key = "hexa_sitl"
     log_stretch_readable = True  # DataFlash, as ArduPilot's
@@ -60,6 +64,41 @@ class HexaSitl(Profile):
         if getattr(mission, "fast_gyro_log", False):
             out["INS_RAW_LOG_OPT"] = 8.0  # every IMU sample, pre- and post-filter (GYR)
         return out
+
+    def thrust_headroom(self, throttle: float) -> float:
+        # Its reported throttle is Uw of (4.12); every rotor is commanded 50 % + Uw/2 of
+        # its range before the attitude's share.
+        return (1.0 - throttle) / 2.0
+
+    def excitation_hold(
+        self, params: Mapping[str, float], lean_rad: float, max_drift_m: float
+    ) -> dict[str, float]:
+        # SID_POSHOLD's loop is LOITER's at SID_POS_SCALE of its gains: proportional only,
+        # so in wind it settles downwind by an offset that goes with 1/scale².
+        from hexagcs.campaigns.amplitude import hold_scale
+
+        if not params.get("SID_POSHOLD"):
+            return {}
+        now = float(params.get("SID_POS_SCALE", 0.3))
+        scale = hold_scale(
+            lean_rad,
+            float(params.get("PSC_POSXY_P", 0.5)),
+            float(params.get("PSC_VELXY_P", 1.0)),
+            max_drift_m,
+            now,
+        )
+        return {"SID_POS_SCALE": round(scale, 3)} if scale > now + 1e-3 else {}
+
+    def excitation_hold_stronger(self, params: Mapping[str, float]) -> dict[str, float]:
+        # Twice the gain scale, up to the one whose velocity loop (SID_POS_SCALE·PSC_VELXY_P
+        # rad/s) reaches a sweep's usual lowest frequency, 0.1 Hz: at LOITER's own gains
+        # the hold answered in the band and a pitch record gave no feasible design.
+        if not params.get("SID_POSHOLD"):
+            return {}
+        now = float(params.get("SID_POS_SCALE", 0.3))
+        top = HOLD_BAND_RAD_S / max(float(params.get("PSC_VELXY_P", 1.0)), 1e-3)
+        want = round(min(2.0 * now, top, 1.0), 3)
+        return {"SID_POS_SCALE": want} if want > now + 1e-3 else {}
 
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
