@@ -54,7 +54,8 @@ def test_autotune_in_wind_tunes_and_verifies_or_refuses_with_nothing_uploaded(tm
             # models near 50 % of fit), a known weakness of the design's model choice on
             # windy records, which this test holds to a clean refusal
             mission = _mission(WIND, chirp_s=WIND_CHIRP_S)
-            return await autotune(mission, tmp_path / "out", address=address)
+            # the robust gate has its own tests; here the record and the design in wind
+            return await autotune(mission, tmp_path / "out", address=address, robust_samples=0)
         finally:
             await asyncio.to_thread(sitl.stop)
 

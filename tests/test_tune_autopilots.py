@@ -56,9 +56,14 @@ def test_px4_qgroundcontrol_file_loads_back(tmp_path, capsys):
     rows = [line.split("\t") for line in lines if not line.startswith("#")]
     assert all(len(r) == 5 and r[0] == "3" and r[1] == "1" and r[4] == "9" for r in rows)
     values = {r.name: r.value for r in qgcparams.loads(text)}
+    # the rate gains, and the angle loop's P designed on the loop they close (PX4's angle
+    # P goes up with them now that its logged attitude is read to verify it)
     assert set(values) == {f"MC_ROLLRATE_{x}" for x in ("K", "P", "I", "D", "FF")} | {
-        "MC_RR_INT_LIM"
+        "MC_RR_INT_LIM",
+        "MC_ROLL_P",
     }
+    assert res["angle"]["param"] == "MC_ROLL_P" and res["angle"]["uploaded"]
+    assert values["MC_ROLL_P"] == pytest.approx(res["angle"]["p"], rel=1e-6)
     k = values["MC_ROLLRATE_K"]
     assert values["MC_ROLLRATE_P"] == 1.0
     assert k == pytest.approx(res["KP"], rel=1e-6)
