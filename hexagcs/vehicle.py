@@ -264,6 +264,11 @@ class Vehicle:
         if t.armed:
             raise RefusedError("reboot: the vehicle is armed (it reboots on the ground only)")
         before = t.time_boot_ms
+        # A clock that fell shows a new start only if a report comes before the new clock
+        # has passed the old one: a SITL far faster than real time on a loaded machine can
+        # be past it by its first report. An autopilot that counts its boots says it then.
+        counter = self.profile.boot_count_param
+        boots = await self._boot_count(counter)
         await self.action.command_checked(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1.0], "reboot")
         deadline = time.monotonic() + timeout
 
@@ -273,6 +278,9 @@ class Vehicle:
         while not restarted(t):
             if time.monotonic() > deadline:
                 raise NoVehicleError(f"reboot: the vehicle did not come back within {timeout:g} s")
+            if boots is not None and (now := await self._boot_count(counter)) is not None:
+                if now > boots:
+                    break
             with contextlib.suppress(HexaError):
                 await self.action.command_long(
                     M.MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -286,6 +294,15 @@ class Vehicle:
         # (ArduCopter refused to arm with "Gyros inconsistent" right after its new start)
         t.sys_status = None
         await self.profile.request_streams(self)
+
+    async def _boot_count(self, name: str) -> float | None:
+        """The vehicle's boot counter ``name`` read now; None without one or an answer."""
+        if not name:
+            return None
+        try:
+            return await self.param.get(name, timeout=0.5, retries=1)
+        except HexaError:
+            return None
 
     def send_heartbeat(self) -> None:
         """Send one ground-station HEARTBEAT now, besides the one a second of :func:`connect`.

@@ -33,6 +33,10 @@ ENVELOPE = MISSIONS / "envelope_sim.toml"
 #: same runs (0.95-1.05 at the other points).
 HF_GAIN_TOL = 0.10
 GAIN_TOL = 0.30
+#: At that resonant quarter throttle K/T_p scatters more from flight to flight: 0.895-1.087
+#: of the truth's change over eleven runs (four of them beside the whole suite or each
+#: other), against 0.976-1.006 at the other points in the same four.
+RESONANT = {"thr25": 0.20}
 
 
 def test_gain_schedule_fit_recovers_the_curve_and_matches_the_vehicle():
@@ -108,7 +112,8 @@ def test_envelope_on_hexa_sitl_follows_the_truth_at_each_point(tmp_path):
             change = doc["changes"][axis][fig]
             for name in ("thr25", "thr75", "empty"):
                 got, want = change[name]["identified"], change[name]["truth"]
-                assert (1 + got) / (1 + want) == pytest.approx(1.0, abs=tol), (axis, fig, name)
+                bound = max(tol, RESONANT.get(name, 0.0))
+                assert (1 + got) / (1 + want) == pytest.approx(1.0, abs=bound), (axis, fig, name)
         # the truth: above the motors' pole a quarter throttle has 1.6 times the gain of
         # half, three quarters 0.7 of it, the empty battery 0.54
         hf = doc["changes"][axis]["hf_gain"]

@@ -393,6 +393,9 @@ class Profile(ExcitationFit):
     #: an excitation shorter than the heartbeat's period can begin and end between two
     #: heartbeats, the mode never seen; this text then says it ran.
     systemid_started_text: ClassVar[str] = ""
+    #: The parameter that counts the autopilot's boots ("" where it has none): a reboot
+    #: is seen from it when the clock's fall was not.
+    boot_count_param: ClassVar[str] = ""
     #: Modes that hold the altitude with the throttle stick at mid: a vehicle armed in one
     #: of them in the air hovers (the tuning screen's step test flies from there).
     hover_modes: ClassVar[tuple[str, ...]] = ("ALT_HOLD", "LOITER")

@@ -112,6 +112,7 @@ class ArduCopter(Profile):
     log_method = "log"
     log_requests_queued = False
     systemid_from = ("STABILIZE", "ACRO")
+    boot_count_param = "STAT_BOOTCNT"
     systemid_leaves_itself = False
     systemid_end_texts = ("SystemID Stopped", "SystemID Parameter Error")
     systemid_finished_text = "SystemID Finished"
