@@ -166,9 +166,12 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             tuning = app.screen
             proposed = screen.results[0].gains
             assert await until(pilot, lambda: "roll" in tuning.designs, 30), screen_text(app)
-            assert tuning.table.pending() == {
-                n: x for n, x in proposed.items() if tuning.table.by_name(n) is not None
-            }
+            # (a negative gain, which a hand-typed pole can give, is not taken: the table
+            # keeps the vehicle's value for it)
+            known = {n: x for n, x in proposed.items() if tuning.table.by_name(n) is not None}
+            assert tuning.table.pending() == {n: x for n, x in known.items() if x >= 0.0}
+            for n in (n for n, x in known.items() if x < 0.0):
+                assert tuning.table.by_name(n).value >= 0.0, n
             assert "ATC_RAT_RLL_P" in tuning.table.pending()
             await pilot.pause(0.3)
             text = screen_text(app)
