@@ -304,16 +304,17 @@ def measure_step(
     :data:`SMOOTH_SHARE` of the step (``noise_pct`` above ``noise_cutoff_hz``; ``smoothed_hz``
     when it was read through the low-pass). ``step_deg_s``: the step flown."""
     rate = math.radians(rate_deg_s)
-    step = step_from_dataset(path, design, rate)
+    z = np.load(path)  # read once: measured raw, and again through the low-pass
+    rec = (z["t"], z["y"], z["ref"], z["recorded"] if "recorded" in z.files else None)
+    step = step_from_record(*rec, design, rate)
     step["step_deg_s"] = rate_deg_s
     if not cutoff_hz or not step:
         return step
-    z = np.load(path)
     noise = rate_noise(z["t"], z["y"], cutoff_hz) / rate
     step["noise_pct"] = 100.0 * noise
     step["noise_cutoff_hz"] = cutoff_hz
     if noise > SMOOTH_SHARE:
-        step.update(step_from_dataset(path, design, rate, smooth_hz=cutoff_hz))
+        step.update(step_from_record(*rec, design, rate, smooth_hz=cutoff_hz))
         step["smoothed_hz"] = cutoff_hz
     return step
 
