@@ -150,14 +150,20 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             svg = screenshot(app, tmp_path / "campaign.svg")
             assert "roll" in svg
 
-            # Another design point re-tunes the same model.
+            # Another design point re-tunes the same model: a pole a tenth slower than
+            # the one chosen, with m one larger. (A pole typed far from it can ask for a
+            # negative gain, which is refused with why: test_tune_gates.)
             kp_before = roll.kp
+            slower = complex(round(0.9 * roll.pole.real, 2), round(0.9 * roll.pole.imag, 2))
+            m_new = screen.m + 1.0
             await keys(pilot, "p")
             assert await until(pilot, lambda: isinstance(app.screen, PromptScreen), 5)
-            await keys(pilot, "end", "ctrl+u", *"-2+4j", " ", "2", "enter")
-            assert await until(pilot, lambda: screen.m == 2.0, 5)
-            assert screen.pole == complex(-2, 4)
-            assert screen.results[0].kp != kp_before and screen.results[0].gains
+            typed = f"{slower.real:g}{slower.imag:+g}j {m_new:g}"
+            await keys(pilot, "end", "ctrl+u", *typed, "enter")
+            assert await until(pilot, lambda: screen.m == m_new, 5)
+            assert screen.pole == slower
+            again = screen.results[0]
+            assert again.kp != kp_before and again.gains, again.warnings
 
             # Handed over to the tuning screen: the design's gains shown there, not yet on
             # the vehicle, and the design's step drawn.

@@ -37,6 +37,27 @@ def test_margins_with_exact_delay_match_high_order_pade():
     assert m.pm_deg < design_margins(design(THESIS, -2 + 4j, 3)).pm_deg - 10
 
 
+@pytest.mark.parametrize("delay, lam", [(0.0, -2 + 4j), (0.05, -2 + 4j), (0.2, -1 + 1j)])
+def test_the_margins_read_as_python_control_reads_them(delay, lam):
+    # The fast reading against python-control's own, on loops with a gain margin or none,
+    # one and several phase crossings; and a lightly damped loop crossing |L| = 1 thrice.
+    from hexagcs.tune.margins import (
+        frequency_grid,
+        loop_response,
+        margins_from_response,
+        margins_from_response_reference,
+    )
+
+    d = design(THESIS.with_delay(delay), lam, 3)
+    resonant = (20.0 + 0j) / (np.poly1d([1.0, 0.4, 4.0])(1j * frequency_grid(d)))
+    for resp, omega in ((loop_response(d, frequency_grid(d)), frequency_grid(d)),
+                        (resonant, frequency_grid(d))):  # fmt: skip
+        fast, ref = margins_from_response(resp, omega), margins_from_response_reference(resp, omega)
+        for name in ("gm_db", "pm_deg", "w_phase_cross", "w_gain_cross"):
+            a, b = getattr(fast, name), getattr(ref, name)
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-9, nan_ok=True), name
+
+
 def test_intended_step_is_appendix_c():
     # §6.2.1: λ = −2 ± 4j "rise time 0.345 seconds and an overshoot at 20.8%"
     s = intended_step_metrics(-2 + 4j)

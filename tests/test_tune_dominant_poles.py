@@ -156,6 +156,9 @@ def test_default_pade_order_is_adequate(delay):
         (Plant((0.02044, 1.4508, 31.747), (1.0, 20.716, 97.389, -63.380), delay=1 / 60),
          complex(-4.2, 4.28), 2.0),
         (Plant((0.004117, 0.273), (1.0, 3.081, 0.6985), delay=0.02), complex(-1.4, 1.43), 1.5),
+        # a fast pair on a delayed ArduCopter-like plant: a high Padé order, coefficients
+        # 1e15 apart (the batched path once sent every large KP down the scalar one)
+        (Plant((46822.0,), (1.0, 132.1, 269.2), delay=0.008), complex(-28.0, 28.0), 3.0),
     ],
 )  # fmt: skip
 def test_batched_rule_slack_matches_the_scalar_reference(plant, lam, m):

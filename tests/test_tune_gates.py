@@ -85,3 +85,26 @@ def test_tune_without_a_pole_chooses_it_as_autotune_does(capsys):
     assert res["KP"] == pytest.approx(tu.kp)
     rc, out, _ = run(capsys, "tune", *THESIS_ARGS)
     assert rc == 0 and out.startswith("pole chosen as autotune does")
+
+
+def test_a_pole_pair_typed_by_hand_passes_the_sign_gate_of_the_grid():
+    """The campaign screen's and ``retune``'s pole typed by hand: a design whose D comes
+    out negative gives no gains (and says which and why); a pole that gives positive gains
+    gives them."""
+    from hexagcs.tune.checks import OnboardLoop
+    from hexagcs.tune.dominant_poles import design
+    from hexagcs.tune.gains import DEFAULT_TF, default_gain
+    from hexagcs.tune.pipeline import tune_axis
+    from hexagcs.tune.plant import Plant
+
+    loop = OnboardLoop(imax=default_gain("roll", "IMAX"), tf=DEFAULT_TF)
+    plant = Plant((0.0003662, 8.649), (1.0, 4.303, 0.6024), 0.0)
+    slow = complex(-0.5, 2.0)
+    assert design(plant, slow, 2.0).kd < 0.0  # the pole placement itself asks for it
+    tu = tune_axis("roll", plant, loop, 2.0, lam=slow)
+    assert not tu.params
+    (warning,) = tu.warnings
+    assert "λ = -0.5+2j, m = 2" in warning and "ATC_RAT_RLL_D" in warning
+    assert "outside [0," in warning and "not proposed" in warning
+    ok = tune_axis("roll", plant, loop, 2.0, lam=complex(-2.0, 4.0))
+    assert ok.params["ATC_RAT_RLL_D"] > 0.0 and not ok.warnings

@@ -19,6 +19,7 @@ from hexagcs.tune.steps import (
     louder_step,
     measure_step,
     smoothed,
+    smoothing_hz,
     step_from_record,
     step_hold_s,
     step_rate_deg_s,
@@ -60,6 +61,29 @@ def test_a_larger_step_is_held_shorter_so_the_tilt_stays_bounded():
     mission = verification_mission(["roll"], px4, doublets=False, rates={"roll": 60.0})
     (m,) = mission.manoeuvres
     assert m.amplitude == pytest.approx(60.0) and m.duration_s == pytest.approx(hold)
+
+
+def test_a_long_roll_step_is_held_no_longer_than_its_tilt_allows():
+    # A slow design asks for a long step (step_length_s): yaw gets it, roll and pitch only
+    # as long as the profile's standard step tilts the vehicle.
+    hexa = HexaSitl()
+    standard = hexa.verify_step_s["roll"]
+    assert step_hold_s(hexa, "roll", STEP_DEG_S, 10.0) == pytest.approx(standard)
+    assert step_hold_s(hexa, "pitch", 10.0, 10.0) == pytest.approx(2 * standard)
+    assert step_hold_s(hexa, "yaw", STEP_DEG_S, 10.0) == 10.0
+
+
+def test_the_smoothing_follows_the_dominant_pair_not_a_slow_tail():
+    from hexagcs.tune.pipeline import AxisTune
+
+    tu = AxisTune("roll", lam=complex(-7.0, 7.0), designed={"rise_s": 0.23})
+    quick = smoothing_hz(tu)
+    assert quick == pytest.approx(1.0 / 0.23, rel=0.15)
+    # the same pair whose step creeps its last tenth for seconds: the same cut-off
+    tu.designed = {"rise_s": 3.4}
+    assert smoothing_hz(tu) == pytest.approx(quick)
+    assert smoothing_hz(AxisTune("roll", designed={"rise_s": 0.5})) == pytest.approx(2.0)
+    assert smoothing_hz(AxisTune("roll")) is None
 
 
 def test_the_zero_phase_low_pass_leaves_the_step_where_it_is():

@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
-import math
 import os
 import signal
 import time
@@ -59,6 +58,7 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     louder_step,
     measure_step,
     predicted_step,
+    smoothing_hz,
     step_from_dataset,
     step_from_record,
     step_hidden_by_log_gap,
@@ -504,11 +504,7 @@ async def autotune(
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
-        smooth_hz = {
-            ax: 1.0 / tunes[ax].designed["rise_s"]
-            for ax in axes
-            if 0.0 < tunes[ax].designed.get("rise_s", math.inf) < math.inf
-        }
+        smooth_hz = {ax: f for ax in axes if (f := smoothing_hz(tunes[ax])) is not None}
         flown: dict[str, float] = {}
 
         async def fly_angles() -> None:

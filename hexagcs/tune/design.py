@@ -286,6 +286,22 @@ def grid_designs(
                 yield d, ctl
 
 
+def _hand_pole_refusals(tu: AxisTune, axis: str) -> list[str]:
+    """Why the gains of a design at a given pole pair may not leave hexagcs: a P that is not
+    positive, or a value the autopilot refuses (``RateController.refusals``)."""
+    out = []
+    if not tu.kp > 0.0:
+        out.append(f"KP = {tu.kp:.4g} (a rate loop needs a positive P)")
+    if tu.controller is not None:
+        out += tu.controller.refusals(axis)
+    if out:
+        out.append(
+            "these gains would turn the loop around or off, so they are not proposed; "
+            "choose a faster pole pair or a smaller m, or let hexagcs choose the pole"
+        )
+    return out
+
+
 def _flies_as_wanted(
     d: DominantPoleDesign,
     ctl: RateController | None,
@@ -344,8 +360,9 @@ def tune_axis(
         model = loop_model(autopilot or loop.autopilot)
         settings = dict(settings or {})
         target = model.design_plant(plant, axis, settings.get("flte_hz"))
+        lam_text = f"{lam.real:.3g}{lam.imag:+.3g}j"
         try:
-            return design_at(
+            tu = design_at(
                 axis,
                 checked,
                 lam,
@@ -357,10 +374,19 @@ def tune_axis(
         except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             # Numerical trouble with an odd model is a result to show, not a crash.
             why = str(exc) if isinstance(exc, HexaError) else f"{type(exc).__name__}: {exc}"
-            lam_text = f"{lam.real:.3g}{lam.imag:+.3g}j"
             return AxisTune(
                 axis, plant=plant.to_dict(), warnings=[f"λ = {lam_text}, m = {m:g}: {why}"]
             )
+        # A pole pair typed by hand passes the same sign gate as the grid's
+        # (grid_designs): a negative gain turns the loop around, a zero P turns it off.
+        refused = _hand_pole_refusals(tu, axis)
+        if refused:
+            return AxisTune(
+                axis,
+                plant=plant.to_dict(),
+                warnings=[f"λ = {lam_text}, m = {m:g}: " + "; ".join(refused)],
+            )
+        return tu
     # The fastest pair whose loop, as flown (discrete PID, hold, delay), keeps a phase
     # margin of PM_WANTED and whose flown step keeps the designed overshoot (within the
     # check's tolerance) and the axis's overshoot bound; failing the bound, the fastest

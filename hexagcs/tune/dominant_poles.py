@@ -257,7 +257,11 @@ def _rule_slacks(
     lead = polys[:, 0]
     ki, kd = ki_kd(plant, lam, kps)
     ki, kd = np.broadcast_to(ki, kps.shape), np.broadcast_to(kd, kps.shape)
-    regular = (np.abs(lead) > 1e-12 * np.max(np.abs(polys), axis=1)) & (kd != 0.0)
+    # The leading coefficient cancels where P0's and KP·P1's nearly annul each other
+    # (measured against those two: against the whole polynomial, whose other coefficients
+    # a high Padé order makes 1e15 times larger, every large KP looked cancelled).
+    terms = np.abs(np.pad(p0, (n - p0.size, 0))[0]) + np.abs(kps * np.pad(p1, (n - p1.size, 0))[0])
+    regular = (np.abs(lead) > 1e-12 * terms) & (kd != 0.0)
     out = np.empty(kps.size)
     for i in np.flatnonzero(~regular):
         out[i] = _rule_slack(plant, lam, float(kps[i]), bound, p0, p1)

@@ -1,7 +1,8 @@
 """Stability margins of a designed loop, as designed and as flown.
 
 Margins are read from the loop's frequency response with the exact delay factor
-e^(−jωTd) (python-control's ``stability_margins`` on an FRD), so no Padé error enters them.
+e^(−jωTd) (read as python-control's ``stability_margins`` reads an FRD), so no Padé error
+enters them.
 The designed loop is the continuous F(s)·G(s) of chapter 6; the loop as flown replaces F by
 the discrete controller that flies (hexa-sitl's PID (4.3) by default, any model of
 :mod:`hexagcs.tune.controllers`) and adds the zero-order hold of the sampled controller.
@@ -16,6 +17,8 @@ from typing import TYPE_CHECKING
 import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import splev, splrep
+from scipy.optimize import brentq
 
 from hexagcs.autopilots.loops import loop_controller
 from hexagcs.tune.controllers.base import RateController
@@ -34,6 +37,7 @@ __all__ = [
     "frequency_grid",
     "loop_response",
     "margins_from_response",
+    "margins_from_response_reference",
     "pid_response",
 ]
 
@@ -69,9 +73,61 @@ def frequency_grid(design: DominantPoleDesign, points: int = 4000) -> NDArray[np
 
 
 def margins_from_response(response: NDArray[np.complex128], omega: ArrayLike) -> Margins:
-    """Margins of a loop given by its frequency response L(jω) on the grid ``omega``."""
+    """Margins of a loop given by its frequency response L(jω) on the grid ``omega``.
+
+    The same reading as python-control's ``stability_margins`` on an FRD
+    (:func:`margins_from_response_reference`): L interpolated by cubic splines through the
+    grid, its crossings of |L| = 1 and of −180° refined by Brent's method, the margins the
+    ones closest to instability. The splines are evaluated over whole arrays at once,
+    where python-control's FRD evaluates them point by point and also searches the
+    distance to −1, which the margins do not need: a tenth of the time, and the design
+    grid reads margins dozens of times per axis.
+    """
+    omega = np.asarray(omega, dtype=float)
+    resp = np.asarray(response, dtype=complex)
+    re = splrep(omega, resp.real, k=3, s=0)
+    im = splrep(omega, resp.imag, k=3, s=0)
+
+    def at(w):
+        return splev(w, re) + 1j * splev(w, im)
+
+    def angle_from_minus_one(w):
+        return float(np.angle(-at(w)))
+
+    def gain_over_one(w):
+        return float(np.abs(at(w)) - 1.0)
+
+    on_grid = at(omega)
+    flips = np.nonzero(np.diff(np.sign(np.angle(-on_grid))))[0]
+    flips = flips[np.real(on_grid[flips]) <= 0]
+    w180 = np.array([brentq(angle_from_minus_one, omega[i], omega[i + 1]) for i in flips])
+    crossings = np.nonzero(np.diff(np.sign(np.abs(on_grid) - 1.0)))[0]
+    wc = np.array([brentq(gain_over_one, omega[i], omega[i + 1]) for i in crossings])
+    gm, wpc = math.inf, math.nan
+    if w180.size:
+        with np.errstate(divide="ignore"):
+            gms = 1.0 / np.abs(at(w180))
+        if not np.isinf(gms).all():
+            with np.errstate(divide="ignore"):
+                i = int(np.argmin(np.abs(np.log(gms))))
+            gm, wpc = float(gms[i]), float(w180[i])
+    pm, wgc = math.inf, math.nan
+    if wc.size:
+        pms = np.remainder(np.angle(at(wc), deg=True), 360.0) - 180.0
+        i = int(np.argmin(np.abs(pms)))
+        pm, wgc = float(pms[i]), float(wc[i])
+    return _margins(gm, pm, wpc, wgc)
+
+
+def margins_from_response_reference(response: NDArray[np.complex128], omega: ArrayLike) -> Margins:
+    """:func:`margins_from_response` by python-control's ``stability_margins`` itself: the
+    reference the tests hold the fast reading to."""
     omega = np.asarray(omega, dtype=float)
     gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
+    return _margins(gm, pm, wpc, wgc)
+
+
+def _margins(gm: float, pm: float, wpc: float, wgc: float) -> Margins:
     gm_db = math.inf if not np.isfinite(gm) else 20.0 * math.log10(gm) if gm > 0 else -math.inf
     return Margins(
         gm_db=float(gm_db),

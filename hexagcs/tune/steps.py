@@ -40,8 +40,8 @@ STEP_MAX_DEG_S = 60.0
 #: this (the standard step of the slowest-held profile tilts the vehicle 12–30°).
 STEP_TILT_DEG = 20.0
 #: A flown step whose rate is noisier than this share of the step is measured, and its
-#: prediction with it, through the same zero-phase low-pass (cut-off: 1 / designed rise,
-#: about three times the closed loop's bandwidth), so that the noise's peaks are not read
+#: prediction with it, through the same zero-phase low-pass (:func:`smoothing_hz`: about
+#: three times the closed loop's bandwidth), so that the noise's peaks are not read
 #: as overshoot.
 SMOOTH_SHARE = 0.02
 
@@ -72,13 +72,38 @@ def step_hold_s(
     profile: Profile, axis: str, rate_deg_s: float, base_s: float | None = None
 ) -> float:
     """How long the verification holds an ``axis`` step of ``rate_deg_s``: ``base_s``
-    (default the profile's time), shortened for a roll or pitch step above
-    :data:`STEP_DEG_S` so that the tilt stays within :data:`STEP_TILT_DEG` (but never
-    below what the standard step tilts)."""
-    hold = profile.verify_step_s.get(axis, STEP_S) if base_s is None else base_s
-    if axis == "yaw" or rate_deg_s <= STEP_DEG_S:
+    (default the profile's time; longer for a slow design, :func:`step_length_s`). A roll
+    or pitch step is held no longer than tilts the vehicle by :data:`STEP_TILT_DEG`, or by
+    what the profile's standard step tilts where that is more: a rate step held longer
+    only leans the vehicle into its angle guard and flies it away sideways (a roll step
+    held 10 s for a design with a slow tail drifted 83 m). Yaw is held as long as asked."""
+    standard = profile.verify_step_s.get(axis, STEP_S)
+    hold = standard if base_s is None else base_s
+    if axis == "yaw":
         return hold
-    return min(hold, max(STEP_TILT_DEG, STEP_DEG_S * hold) / rate_deg_s)
+    return min(hold, max(STEP_TILT_DEG, STEP_DEG_S * standard) / rate_deg_s)
+
+
+def smoothing_hz(tu: AxisTune) -> float | None:
+    """The cut-off (Hz) a noisy verification step of ``tu``'s design is read through:
+    1 / the design's 90 % rise, or 1 / its dominant pair's own rise where that is faster.
+    A design whose step creeps its last tenth on a slow tail (a slow pole beside a zero
+    of the plant) has a rise of seconds while its pair answers in a fraction of one; a
+    cut-off from the creep would smooth the answer away. None without a design."""
+    rises = []
+    rise = tu.designed.get("rise_s", math.inf) if tu.designed else math.inf
+    if 0.0 < rise < math.inf:
+        rises.append(rise)
+    if tu.lam is not None and tu.lam.real < 0.0:
+        from scipy import signal as sps
+
+        w0, zeta = abs(tu.lam), -tu.lam.real / abs(tu.lam)
+        t = np.linspace(0.0, 20.0 / w0, 2000)
+        _, y = sps.step(sps.TransferFunction([w0 * w0], [1.0, 2.0 * zeta * w0, w0 * w0]), T=t)
+        pair = step_metrics(t, y, 1.0).rise_s
+        if 0.0 < pair < math.inf:
+            rises.append(pair)
+    return 1.0 / min(rises) if rises else None
 
 
 def smoothed(t: np.ndarray, y: np.ndarray, cutoff_hz: float) -> np.ndarray:
