@@ -215,7 +215,13 @@ def test_kill_9_of_the_ground_station_flying_it_lands_and_disarms(px4_module, tm
     )
     try:
         line = pilot.stdout.readline()
-        assert line.startswith("hovering"), line + pilot.stderr.read()
+        if not line.startswith("hovering"):
+            # what PX4 said and whether it still runs, beside why the pilot gave up
+            state = "running" if px4_module.alive() else "not running"
+            raise AssertionError(
+                f"{line}{pilot.stderr.read()}\nPX4 ({state}) last printed:\n"
+                + px4_module.output()[-3000:]
+            )
     finally:
         pilot.send_signal(signal.SIGKILL)
         pilot.wait(10)

@@ -122,8 +122,10 @@ class PX4(Px4Log):
 
     # Estimator checks that fail for a while after boot or a landing and pass by
     # themselves (measured on its SITL: "Preflight Fail: horizontal velocity unstable",
-    # "Preflight Fail: Yaw estimate error"); arming is tried again meanwhile.
-    transient_arm_refusals = ("velocity unstable", "estimate error")
+    # "Preflight Fail: Yaw estimate error", and the generic "Arming denied: Resolve system
+    # health failures first" of a reflight moments after a landing); arming is tried again
+    # meanwhile, up to the ready timeout, and a refusal that lasts is raised with its text.
+    transient_arm_refusals = ("velocity unstable", "estimate error", "health failures")
 
     def ready_state(self, telemetry) -> ReadyState:
         """SYS_STATUS's pre-arm bit where PX4 reports it; PX4 v1.15 does not mark it
