@@ -558,6 +558,13 @@ class Profile(ExcitationFit):
     #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).
     competing_process_types: ClassVar[tuple[str, ...]] = ()
 
+    def grey_box(self, est: Any, val: Any, params: Mapping[str, float], axis: str,
+                 rate_hz: float) -> tuple[Any, dict] | None:  # fmt: skip
+        """The axis's rate plant built from what the vehicle's parameters say and fitted
+        for the rest, (model, what it is), designed on before the identified models
+        (:func:`hexagcs.tune.pipeline.ident_and_tune`); None where the profile has none."""
+        return None
+
     # -- verification flight ------------------------------------------------------------
 
     #: Mode whose sticks command body rates, flown with manual throttle: the pilot path

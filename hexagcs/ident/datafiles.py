@@ -43,7 +43,7 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     if missing:
         raise IdentError(f"{path}: missing column(s) {', '.join(missing)} (need t, u, y)")
     numeric = {}
-    for k in (*REQUIRED, "hold_hz", "exc", "filter_hz", "u_logged"):
+    for k in (*REQUIRED, "hold_hz", "exc", "filter_hz", "u_logged", "ref"):
         if k not in cols:
             continue
         col = np.asarray(cols[k])
@@ -59,10 +59,12 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     r = exc if exc is not None and exc.shape == numeric["u"].shape and np.ptp(exc) > 0 else None
     # the controller output as logged, where u is what the motors delivered (a campaign's)
     logged = numeric.get("u_logged")
+    ref = numeric.get("ref")
     return IdData(
         t=numeric["t"], u=numeric["u"], y=numeric["y"], name=path.name, axis=axis,
         hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0, r=r, filter_hz=filter_hz,
         u_logged=logged if logged is not None and logged.shape == numeric["u"].shape else None,
+        ref=ref if ref is not None and ref.shape == numeric["u"].shape and np.ptp(ref) > 0 else None,
     )  # fmt: skip
 
 

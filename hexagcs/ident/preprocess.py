@@ -62,6 +62,10 @@ class IdData:
         delivered instead (the two differ where a motor sat at its limit; see
         :mod:`hexagcs.campaigns.actuators`), or None. ``identify`` fits both and keeps the
         input whose models validate better.
+    ref
+        The rate loop's target at the same samples (a campaign dataset's ``ref``), or
+        None. Where the excitation was flown with the sticks (no ``exc``) it is the
+        instrument of the autopilots' grey boxes (:mod:`hexagcs.autopilots.px4.plant`).
     loop
         The onboard controller the record was flown with
         (:class:`hexagcs.ident.closedloop.KnownLoop`), or None.
@@ -94,12 +98,13 @@ class IdData:
     loop: object | None = None
     filter_hz: float = 0.0
     u_logged: np.ndarray | None = None
+    ref: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""
         arrays = {}
-        for key in ("t", "u", "y", "r", "u_logged"):
-            if key in ("r", "u_logged") and getattr(self, key) is None:
+        for key in ("t", "u", "y", "r", "u_logged", "ref"):
+            if key in ("r", "u_logged", "ref") and getattr(self, key) is None:
                 continue
             arr = np.asarray(getattr(self, key), dtype=float)
             if arr.ndim > 1:
@@ -116,6 +121,7 @@ class IdData:
                 f"{label}t, u, y"
                 + (", r" if "r" in n else "")
                 + (", u_logged" if "u_logged" in n else "")
+                + (", ref" if "ref" in n else "")
                 + " differ in length ("
                 + ", ".join(str(v) for v in n.values())
                 + ")"
@@ -165,11 +171,12 @@ class IdData:
     def with_signals(self, u: np.ndarray, y: np.ndarray, r: np.ndarray | None = None) -> IdData:
         """The record with new u and y (and r, when it has one: ``r`` is then required).
 
-        ``u_logged`` is dropped: it describes the old u.
+        ``u_logged`` and ``ref`` are dropped: they describe the old signals.
         """
         if self.r is not None and r is None:
             raise ValueError("with_signals: this record has an excitation r, pass its new values")
-        return replace(self, u=u, y=y, r=r if self.r is not None else None, u_logged=None)
+        r_new = r if self.r is not None else None
+        return replace(self, u=u, y=y, r=r_new, u_logged=None, ref=None)
 
     def _map(self, fn) -> IdData:
         """u, y (and r) each passed through ``fn``."""
@@ -265,8 +272,9 @@ def split(data: IdData, fraction: float = 2.0 / 3.0) -> tuple[IdData, IdData]:
         name = f"{data.name}[{tag}]" if data.name else tag
         r = None if data.r is None else data.r[sl]
         logged = None if data.u_logged is None else data.u_logged[sl]
+        ref = None if data.ref is None else data.ref[sl]
         return replace(data, t=data.t[sl], u=data.u[sl], y=data.y[sl], r=r, name=name,
-                       u_logged=logged)  # fmt: skip
+                       u_logged=logged, ref=ref)  # fmt: skip
 
     return part(slice(0, k), "est"), part(slice(k, None), "val")
 

@@ -320,3 +320,7 @@ register(Structure(
     default=True, needs=("r",), fit_data=_two_stage, cost=lambda o: 3.0,
     method="two-stage: output error from the projection of u on the excitation",
 ))  # fmt: skip
+register(Structure(
+    "greybox", (), ("b", "f"), _needs_data("greybox"), needs=("r",),
+    method="grey box: the autopilot's known lags, gain and delay fitted to P_ry/P_ru",
+))  # fmt: skip

@@ -434,9 +434,16 @@ def ident_and_tune(
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
     process_types: Sequence[str] = (),
+    grey_box: Callable[[Any, Any, float], tuple[Any, dict] | None] | None = None,
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
     """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` and
     ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
+
+    ``grey_box``: the autopilot's grey-box plant for the axis, ``grey_box(est, val,
+    loop_rate_hz)`` giving (model, what it is) or None (an autopilot profile's
+    :meth:`~hexagcs.autopilots.base.Profile.grey_box`). Where there is one the design is
+    made on it (its known lags are the vehicle's own, where the black-box models traded
+    them for slower poles), and on the identified models only where it gives none.
 
     ``process_types``: process models fitted besides identification's own when it chose
     another type (an autopilot profile's ``competing_process_types``); they compete in
@@ -461,6 +468,9 @@ def ident_and_tune(
             continue
         r.models.append(extra.models[0])
         r.truth.update(extra.truth)
+    grey = grey_box(est, val, loop.rate_hz) if grey_box is not None else None
+    if grey is not None:
+        r.models.append(grey[0])
     how = {
         "lam": lam,
         "m": m,
@@ -468,7 +478,11 @@ def ident_and_tune(
         "settings": settings,
         "overshoot_max": overshoot_max,
     }
-    tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
+    tu = None
+    if grey is not None:
+        tu, used = tune_from_models(axis, [grey[0]], grey[0], loop, **how)
+    if tu is None or not tu.params:
+        tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
     if not tu.params:
         # The models of the default structures gave no design: an ARX whose continuous form
         # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
@@ -508,6 +522,8 @@ def ident_and_tune(
         "choice": r.choice,
     }
     row["disturbance"] = disturbance
+    if grey is not None:
+        row["grey_box"] = grey[1]
     if used.name in r.unstable_notes:
         row["unstable"] = r.unstable_notes[used.name]
     if tu.reduction and truth is not None:
@@ -566,6 +582,7 @@ def tune_dataset_axis(
         settings=profile.controller_settings(params, axis) if axis in AXIS_CODES else {},
         overshoot_max=profile.design_overshoot_max.get(axis, math.inf),
         process_types=profile.competing_process_types,
+        grey_box=lambda e, v, rate_hz: profile.grey_box(e, v, params, axis, rate_hz),
     )
 
 

@@ -187,6 +187,16 @@ class PX4(Px4Log):
     # 59 % and 66 ms: the PID's zeros, not the dominant pair, make their overshoot.
     design_overshoot_max = {"yaw": 10.0}
 
+    def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
+        """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
+        parameters, gain and delay fitted to the excitation-instrument response
+        (:mod:`hexagcs.autopilots.px4.plant`)."""
+        from hexagcs.autopilots.px4.plant import fit_axis
+
+        if axis not in ("roll", "pitch", "yaw"):
+            return None
+        return fit_axis(est, val, params, axis, rate_hz)
+
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
         value wins.
