@@ -18,7 +18,10 @@ Prints one JSON object: per tuner ``flight_s`` (vehicle seconds armed to get the
 (``overshoot_pct``, ``rise_s`` 10–90 %, ``track_rms_dps``: RMS of the measured rate minus
 its target over the step and the doublet); then ``goals``: hexagcs's flight at most PX4
 autotune's, and on every axis its tracking RMS at most 0.8 times, its rise within 1.1
-times and its overshoot at most 5 points above PX4 autotune's.
+times and its overshoot at most 5 points above PX4 autotune's; and ``grey_box_prediction``:
+per axis and tuner the overshoot the verification measured beside the one PX4's grey-box
+plant (:mod:`hexagcs.autopilots.px4.plant`, fitted to hexagcs's campaign) predicts for the
+gains flown, with the gyro noise the step's record carries fed back and without.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ def axis_figures(gains: dict, verified: dict, verify_dir: Path, axis: str) -> di
         "step_deg_s": verified.get("step_deg_s"),
         "noise_pct": _r(verified.get("noise_pct"), 2),
         "smoothed_hz": _r(verified.get("smoothed_hz"), 2),
+        "step_dataset": verified.get("step_dataset"),
     }
 
 
@@ -142,6 +146,57 @@ def run_px4(work: Path, speed: float, axes: list[str], steps: dict | None = None
     }
 
 
+def predictions(work: Path, h: dict, a: dict) -> dict:
+    """Per axis and tuner the step the verification measured against the one PX4's grey-box
+    plant (fitted to hexagcs's campaign) predicts for the gains flown, with the gyro noise
+    the step's record carries fed back (:func:`~hexagcs.autopilots.px4.plant.noisy_flown_step`)
+    and without (``clean_overshoot_pct``), read through the step's own smoothing."""
+    import math
+
+    import numpy as np
+
+    from hexagcs.autopilots.px4.plant import axis_box, flown_step, gyro_noise, noisy_flown_step
+    from hexagcs.ident.datafiles import read_campaign
+
+    camp = work / "hexagcs" / "campaign"
+    try:
+        data, _ = read_campaign(camp)
+        params = json.loads((camp / "manifest.json").read_text())["parameters"]
+    except (HexaError, OSError, ValueError, KeyError) as exc:
+        return {"error": str(exc)}
+    rate = float((h.get("loop") or {}).get("rate_hz") or 250.0)
+    out: dict = {}
+    for ax, (est, _val) in data.items():
+        box = axis_box(est, params, ax, rate)
+        if box is None:
+            continue
+        for who, res, vdir in (("hexagcs", h, "verify"), ("px4_autotune", a, "px4-verify")):
+            fig = res.get("axes", {}).get(ax, {})
+            rel = fig.get("step_dataset")
+            root = work / ("hexagcs" if who == "hexagcs" else "") / vdir
+            if not rel or not (root / rel).exists() or fig.get("overshoot_pct") is None:
+                continue
+            z = np.load(root / rel)
+            flown = json.loads((root / rel).parent.parent.joinpath("manifest.json").read_text())
+            amp = math.radians(fig["step_deg_s"])
+            smooth = fig.get("smoothed_hz")
+            args = (flown["parameters"], ax, z["t"], z["ref"], amp, smooth)
+            noisy = noisy_flown_step(box, *args, gyro_noise(z["t"], z["y"], box.known))
+            clean = flown_step(box.continuous, *args, rate_hz=rate)
+            out.setdefault(ax, {})[who] = {
+                "measured_overshoot_pct": fig["overshoot_pct"],
+                "predicted_overshoot_pct": _r(noisy.get("overshoot_pct"), 2),
+                "predicted_p10_p90": [_r(noisy.get("overshoot_p10"), 2),
+                                      _r(noisy.get("overshoot_p90"), 2)],
+                "clean_overshoot_pct": _r(clean.get("overshoot_pct"), 2),
+                "gap_pts": _r(fig["overshoot_pct"] - noisy.get("overshoot_pct", math.nan), 2),
+                "measured_rise_s": fig.get("rise_s"),
+                "predicted_rise_s": _r(noisy.get("rise_s"), 4),
+                "gyro_noise_rad_s": _r(noisy["noise_rad_s"], 4),
+            }  # fmt: skip
+    return out
+
+
 def goals(h: dict, a: dict) -> dict:
     out: dict = {}
     if h.get("flight_s") and a.get("flight_s"):
@@ -186,6 +241,7 @@ def main() -> int:
         "load_avg": [round(x, 2) for x in os.getloadavg()],
         "work_dir": str(work),
         "goals": goals(h, a),
+        "grey_box_prediction": predictions(work, h, a),
     }
     print(json.dumps(result, indent=None if args.json else 1))
     return 0

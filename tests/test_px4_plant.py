@@ -15,10 +15,13 @@ from scipy import signal
 from hexagcs.autopilots import PX4
 from hexagcs.autopilots.px4.plant import (
     KnownParts,
+    axis_box,
     fit_axis,
     fit_grey_box,
     flown_step,
+    gyro_noise,
     model_frf_check,
+    noisy_flown_step,
 )
 from hexagcs.continuous import ContinuousModel
 from hexagcs.ident.preprocess import IdData
@@ -129,3 +132,25 @@ def test_autotune_designs_px4_on_the_grey_box(rec):
     tu, used, row = tune_dataset_axis(ax, est, val, None, profile, params, None, 3.0, loop)
     assert used.name == "greybox(px4)" and tu.params
     assert row["grey_box"]["fitted"] == ["gain", "delay_s"]
+
+
+def test_with_the_gyro_noise_the_grey_box_predicts_px4s_own_steps_within_five_points(rec):
+    """PX4's own gains flew their verification steps 1.5-8 points above what the noise-free
+    models predict (the noise through the smoothing the steps are read with); with SIH's
+    gyro noise, read from each step's record above 50 Hz, fed back through the gyro filter,
+    the grey box's median measured step comes within five points on every axis, where the
+    noise-free models identification chose miss roll and yaw by more."""
+    z, meta = rec
+    misses_old = []
+    for ax in ("roll", "pitch", "yaw"):
+        a = meta["axes"][ax]
+        box = axis_box(record(z, meta, ax, "est"), meta["params"], ax, 250.0)
+        t, y, ref = z[f"{ax}_step_t"], z[f"{ax}_step_y"], z[f"{ax}_step_ref"]
+        noise = gyro_noise(t, y, box.known)
+        assert 0.01 < noise < 0.2, (ax, noise)  # SIH's gyro: 0.03 (yaw) to 0.14 (roll)
+        amp = math.radians(a["step_deg_s"])
+        pred = noisy_flown_step(box, a["px4_gains"], ax, t, ref, amp, a["smoothed_hz"], noise)
+        assert abs(pred["overshoot_pct"] - a["measured_overshoot_pct"]) <= 5.0, (ax, pred)
+        old = flown_step(identified(meta, ax), a["px4_gains"], ax, t, ref, amp, a["smoothed_hz"])
+        misses_old.append(abs(old["overshoot_pct"] - a["measured_overshoot_pct"]) > 5.0)
+    assert misses_old == [True, False, True]

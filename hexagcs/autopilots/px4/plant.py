@@ -149,6 +149,16 @@ class GreyBox:
             num, delay = np.polymul(num, [-delay, 1.0]), 0.0
         return ContinuousModel(num / den[0], den / den[0], delay)
 
+    def body(self) -> ContinuousModel:
+        """G without the gyro filter: what the rotors and the body make of the torque
+        set-point, the true rate (a lead as the zero (1 − Td·s), as in ``continuous``)."""
+        num = np.array([self.gain])
+        den = np.polymul([self.motor_tau_s, 1.0], [1.0, self.damping])
+        delay = float(self.delay_s)
+        if delay < 0:
+            num, delay = np.polymul(num, [-delay, 1.0]), 0.0
+        return ContinuousModel(num / den[0], den / den[0], delay)
+
     def response(self, omega: ArrayLike) -> NDArray[np.complex128]:
         """G(jω) with PX4's discrete gyro filter exactly (the model as fitted)."""
         return _response(
@@ -313,30 +323,38 @@ def instrument(est):
     return est.r if est.r is not None else est.ref
 
 
-def fit_axis(
-    est, val, params: Mapping[str, float], axis: str, rate_hz: float
-) -> tuple[Model, dict] | None:
+def axis_box(est, params: Mapping[str, float], axis: str, rate_hz: float) -> GreyBox | None:
     """The grey box of ``axis`` fitted to a campaign's estimation record ``est``
-    (:class:`~hexagcs.ident.preprocess.IdData` with its excitation) and validated on
-    ``val`` like the identified models, with what it is (K, Td, the lags, which were
-    fitted) and how it meets the measured response (:class:`FrfCheck`). None where the
-    record has no excitation or sweeps too little of the band."""
-    from hexagcs.ident.pipeline import evaluate
-
+    (:class:`~hexagcs.ident.preprocess.IdData` with its excitation or rate target), the
+    known parts from the vehicle's ``params`` at ``rate_hz``; None where the record has
+    no instrument or sweeps too little of the band."""
     known = KnownParts.from_params(params, axis, rate_hz)
     hold = est.hold_ts if est.hold_ts > 0 else 1.0 / rate_hz
     try:
-        box = fit_grey_box(est.u, est.y, instrument(est), est.fs, known, hold)
+        return fit_grey_box(est.u, est.y, instrument(est), est.fs, known, hold)
     except GreyBoxError:
         return None
+
+
+def fit_axis(
+    est, val, params: Mapping[str, float], axis: str, rate_hz: float
+) -> tuple[Model, dict] | None:
+    """:func:`axis_box` as an identified model validated on ``val`` like the others, with
+    what it is (K, Td, the lags, which were fitted) and how it meets the measured response
+    (:class:`FrfCheck`); None where there is no grey box."""
+    from hexagcs.ident.pipeline import evaluate
+
+    box = axis_box(est, params, axis, rate_hz)
+    if box is None:
+        return None
     model = evaluate(grey_box_model(box, est.Ts, axis, est.N), est, val)
-    check = frf_check(box.response(2 * math.pi * box.frf.f), box.frf, hold)
+    check = frf_check(box.response(2 * math.pi * box.frf.f), box.frf, box.hold_ts)
     info = {
         "K": box.gain,
         "Td_s": box.delay_s,
         "motor_tau_s": box.motor_tau_s,
         "damping": box.damping,
-        "gyro_cutoff_hz": known.gyro_cutoff_hz,
+        "gyro_cutoff_hz": box.known.gyro_cutoff_hz,
         "fitted": list(box.fitted),
         "band_hz": list(check.band_hz),
         "phase_rms_deg": check.phase_rms_deg,
@@ -382,3 +400,103 @@ def flown_step(
     ref = np.asarray(ref, dtype=float)
     y = simulate_reference(plant, ctl, t, ref)
     return step_from_record(t, y, ref, amplitude=amplitude, smooth_hz=smooth_hz)
+
+
+#: Lowest frequency (Hz) the gyro's white noise is read from in a logged rate: above the
+#: rate loop's reach, where the logged rate is the noise through the gyro filter.
+NOISE_FROM_HZ = 50.0
+#: Noisy flights a prediction of a measured step draws.
+NOISE_DRAWS = 24
+
+
+def gyro_noise(t: ArrayLike, y: ArrayLike, known: KnownParts) -> float:
+    """The gyro's white noise (rad/s RMS at the gyro's rate) a logged rate ``y`` carries:
+    the median of its spectrum over |H_g|² from :data:`NOISE_FROM_HZ` to 0.45 of the
+    sample rate (the rate loop moves nothing there). 0 for a record too slow to tell."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    if 0.45 * fs <= NOISE_FROM_HZ or y.size < 64:
+        return 0.0
+    f, p = signal.welch(y - y.mean(), fs=fs, nperseg=min(y.size, 128))
+    sel = (f >= NOISE_FROM_HZ) & (f <= 0.45 * fs)
+    level = np.median(p[sel] / np.abs(known.gyro_response(2 * math.pi * f[sel])) ** 2)
+    return float(math.sqrt(level * fs / 2.0))
+
+
+def fly_noisy(
+    box: GreyBox, controller, t: ArrayLike, ref: ArrayLike, noise: float, rng, sub: int = 5
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Fly ``controller`` on the target ``ref`` (at ``t``, held) against the grey box with
+    white gyro noise of ``noise`` rad/s on the true rate, before PX4's gyro filter, as SIH
+    adds it: the controller runs every period on the filtered measurement and holds its
+    output; the body is ZOH-stepped ``sub`` times a period. Returns the loop's sample
+    times, the filtered rate (what PX4 logs) and the target."""
+    ts = controller.ts
+    body = box.body()
+    h = ts / sub
+    a, b, c, _ = signal.tf2ss(body.num, body.den)
+    ad, bd, cd, _, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), h, method="zoh")
+    bd, cd = bd.ravel(), cd.ravel()
+    steps = round(body.delay / h)
+    fb, fa = signal.butter(2, box.known.gyro_cutoff_hz, fs=box.known.rate_hz)
+    zi = np.zeros(2)
+    t = np.asarray(t, dtype=float)
+    n = int(round((t[-1] - t[0]) / ts)) + 1
+    tk = t[0] + np.arange(n) * ts
+    target = np.interp(tk, t, np.asarray(ref, dtype=float))
+    noise_k = rng.normal(0.0, noise, n) if noise > 0 else np.zeros(n)
+    x = np.zeros(ad.shape[0])
+    line = [0.0] * steps
+    measured = np.empty(n)
+    controller.reset(0.0, 0.0)
+    for k in range(n):
+        y, zi = signal.lfilter(fb, fa, [float(cd @ x) + noise_k[k]], zi=zi)
+        measured[k] = y[0]
+        u = controller.update(float(target[k]), float(y[0]))
+        for _ in range(sub):
+            if steps:
+                line.append(u)
+                u_in = line.pop(0)
+            else:
+                u_in = u
+            x = ad @ x + bd * u_in
+    return tk, measured, target
+
+
+def noisy_flown_step(
+    box: GreyBox,
+    params: Mapping[str, float],
+    axis: str,
+    t: ArrayLike,
+    ref: ArrayLike,
+    amplitude: float,
+    smooth_hz: float | None,
+    noise: float,
+    draws: int = NOISE_DRAWS,
+    seed: int = 0,
+) -> dict[str, float]:
+    """The rate step the verification would measure for the gains ``params`` on the grey
+    box with the gyro's ``noise`` fed back: the median over ``draws`` noisy flights of the
+    target ``ref`` of each figure :func:`hexagcs.tune.steps.step_from_record` gives (read
+    through ``smooth_hz`` as the flight), and ``overshoot_p10``/``overshoot_p90``, the
+    spread one flight may land in. Seeded: the same inputs give the same figures."""
+    from hexagcs.autopilots.px4.controller import Px4Loop, PX4RateControl
+    from hexagcs.tune.steps import step_from_record
+
+    gains = Px4Loop().flown_controller(params, axis).gains
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(max(1, draws)):
+        ctl = PX4RateControl(gains, rate_hz=box.known.rate_hz)
+        tk, y, r = fly_noisy(box, ctl, t, ref, noise, rng)
+        rows.append(step_from_record(tk, y, r, amplitude=amplitude, smooth_hz=smooth_hz))
+    out: dict[str, float] = {}
+    for key in ("overshoot_pct", "rise_s"):
+        vals = np.array([row.get(key, math.nan) for row in rows], dtype=float)
+        out[key] = float(np.nanmedian(vals)) if np.any(np.isfinite(vals)) else math.nan
+        if key == "overshoot_pct" and np.any(np.isfinite(vals)):
+            out["overshoot_p10"] = float(np.nanpercentile(vals, 10))
+            out["overshoot_p90"] = float(np.nanpercentile(vals, 90))
+    out["noise_rad_s"] = noise
+    return out
