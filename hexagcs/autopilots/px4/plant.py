@@ -219,11 +219,12 @@ def fit_grey_box(
     if r is None:
         raise GreyBoxError("the grey box is fitted with the excitation as instrument: none")
     frf = swept_response(u, y, r, fs, band_hz)
-    free = [n for n, v in (("motor_tau_s", known.motor_tau_s), ("damping", known.damping))
+    # the lags no parameter gives are fitted with K (and Td)
+    lags = [n for n, v in (("motor_tau_s", known.motor_tau_s), ("damping", known.damping))
             if v is None]  # fmt: skip
     hold = hold_ts if hold_ts > 0 else 1.0 / fs
     fit_delay = frf.f.size > 0 and frf.f[-1] >= MIN_DELAY_BAND * frf.f[0]
-    n_par = 1 + int(fit_delay) + len(free)
+    n_par = 1 + int(fit_delay) + len(lags)
     if frf.f.size < n_par + 2:
         raise GreyBoxError(
             f"too few swept frequencies ({frf.f.size}) in {band_hz[0]:g}-{band_hz[1]:g} Hz"
@@ -231,8 +232,6 @@ def fit_grey_box(
     w = 2 * math.pi * frf.f
     target = frf.H / hold_response(w, hold)
     sq = np.sqrt(frf.weight)
-
-    lags = free
     n_head = 2 if fit_delay else 1
 
     def unpack(theta):
