@@ -90,7 +90,8 @@ def test_the_hover_d_term_noise_leaves_out_the_manoeuvres(tmp_path):
     import numpy as np
 
     from hexagcs.filters.logdata import GyroBatch
-    from hexagcs.tune.autotune_filters import clear_of, manoeuvre_windows
+    from hexagcs.filters.joint import clear_of
+    from hexagcs.tune.autotune_filters import manoeuvre_windows
 
     man = {"flights": [{"log": "flight1.bin", "windows": [
         {"manoeuvre": "roll_step_up", "start_us": 10_000_000, "end_us": 10_600_000},

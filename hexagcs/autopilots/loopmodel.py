@@ -150,6 +150,11 @@ class LoopModel(ABC):
         """The controller the vehicle flew with the logged parameters ``params``."""
         raise UnsupportedError(f"hexagcs does not replay {self.cli_name}'s logged gains")
 
+    def flown_pid(self, params: Mapping[str, float], axis: str) -> tuple[float, float, float]:
+        """The continuous KP, KI, KD (chapter 6's, the design's units) of the gains in
+        ``params`` (the vehicle's defaults where missing)."""
+        raise UnsupportedError(f"hexagcs does not read {self.cli_name}'s gains back")
+
     def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
         """(topic, field) of the logged rate target and measured rate of ``axis``."""
         raise UnsupportedError(f"hexagcs does not read {self.cli_name}'s logged rates")

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hexagcs.filters import analysis, digital
+from hexagcs.filters import analysis, digital, dtrade
 from hexagcs.filters.filterset import FilterSet, phase_lag_deg
 from hexagcs.filters.logdata import GyroBatch
 
@@ -95,19 +95,60 @@ class NoiseStudy:
     hover_batches: list[GyroBatch] = field(repr=False)
     throttles: list[np.ndarray] = field(repr=False)
     dropped: str = ""
+    quiet: list[int] | None = field(default=None, repr=False)
+    post_quiet: list[GyroBatch] = field(default_factory=list, repr=False)
 
     @classmethod
-    def from_analysis(cls, work: Mapping[str, Any]) -> NoiseStudy:
-        """From the ``work`` of :func:`hexagcs.filters.report.analyse`."""
+    def from_analysis(cls, work: Mapping[str, Any],
+                      windows: Sequence[tuple[float, float]] = ()) -> NoiseStudy:  # fmt: skip
+        """From the ``work`` of :func:`hexagcs.filters.report.analyse`; ``windows``: the
+        (start, end) times (s) of the flight's manoeuvres, whose motion the D-term noise
+        leaves out (:func:`clear_of`)."""
         g = work["g"]
         batches = list(work["hover_batches"])
+        kept = clear_of(batches, windows)
+        post = g.post()
         return cls(
             study=work["study"], current=work["current"], pre=list(work["pre"]),
             floor_db=float(work["floor_db"]), hover=float(work["hover"]),
             measured_pre=bool(work["measured_pre"]), design_notch=bool(work["design_notch"]),
             hover_batches=batches, throttles=[analysis.batch_throttle(g, b) for b in batches],
             dropped=g.model.dropped_warning(g.dropped, g.source) if g.dropped else "",
+            quiet=[i for i, b in enumerate(batches) if any(b is k for k in kept)],
+            post_quiet=clear_of(hover_post(g, float(work["hover"]), post), windows),
         )  # fmt: skip
+
+    @property
+    def noise_batches(self) -> list[tuple[GyroBatch, np.ndarray]]:
+        """The hover batches the D-term noise is predicted from, with their throttles:
+        those clear of the manoeuvres (all where none was said)."""
+        idx = range(len(self.hover_batches)) if self.quiet is None else self.quiet
+        return [(self.hover_batches[i], self.throttles[i]) for i in idx]
+
+
+#: A batch this long (s) after a manoeuvre's end still shows it (the vehicle settling).
+SETTLE_AFTER_S = 1.0
+
+
+def clear_of(batches: list, windows: Sequence[tuple[float, float]]) -> list:
+    """The batches that overlap no window (nor the :data:`SETTLE_AFTER_S` after one); all of
+    them where fewer than two would be left."""
+    kept = [
+        b
+        for b in batches
+        if not any(b.t0 < end + SETTLE_AFTER_S and b.t1 > start for start, end in windows)
+    ]
+    return kept if len(kept) >= 2 else batches
+
+
+def hover_post(g: Any, hover: float, post: list | None = None) -> list:
+    """The log's post-filter batches at the hover throttle (within a fifth of it; all
+    where none is or the throttle is not logged)."""
+    post = g.post() if post is None else post
+    if not post or g.throttle is None:
+        return post
+    thr = np.array([g.throttle_of(b) for b in post])
+    return [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= 0.2 * hover] or post
 
 
 @dataclass
@@ -123,6 +164,10 @@ class AxisInput:
     model: Any
     tune: Any
     how: dict[str, Any] = field(default_factory=dict)
+    #: The vehicle's current KD and the controller it flies with its current gains (None:
+    #: not known; the trade of the D term's noise then has no reference).
+    current_kd: float | None = None
+    current_controller: Any = None
 
 
 @dataclass
@@ -220,11 +265,19 @@ def _with_fltd(tune: Any, axis: str, fltd_hz: float | None) -> Any:
 
 
 def filtered_hover(noise: NoiseStudy, fset: FilterSet) -> list[np.ndarray]:
-    """The hover batches through ``fset``'s gyro filters (n x 3 each)."""
-    return [
-        analysis.filter_batch(fset, b, thr).xyz
-        for b, thr in zip(noise.hover_batches, noise.throttles, strict=True)
-    ]
+    """The hover batches clear of the manoeuvres (:attr:`NoiseStudy.noise_batches`)
+    through ``fset``'s gyro filters (n x 3 each)."""
+    return [analysis.filter_batch(fset, b, thr).xyz for b, thr in noise.noise_batches]
+
+
+def measured_dterm(noise: NoiseStudy, fset: FilterSet, kd: float, axis: str) -> float | None:
+    """The D term's noise the vehicle's filters ``fset`` and ``kd`` gave in the hover: that
+    of the logged post-filter gyro clear of the manoeuvres (None without one)."""
+    post = noise.post_quiet
+    if not post:
+        return None
+    fs = float(np.median([b.fs for b in post]))
+    return dterm_noise([b.xyz for b in post], fs, fset.with_rates(fs), kd, axis)
 
 
 def dterm_noise(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd: float,
@@ -345,13 +398,10 @@ def dterm_candidates(fset: FilterSet, axis_settings: Mapping[str, float], lpf_hz
 # -- the design ----------------------------------------------------------------------------
 
 
-def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop: Any,
-             fltd_hz: float | None) -> tuple[Any, list[str]]:  # fmt: skip
-    """The gains designed again on ``model`` with its delay changed by ``delay_s`` (the
-    filters' lag) and the D-term low-pass held at ``fltd_hz`` (None: as the loop model
-    chooses). Returns the AxisTune (checked against that plant) and notes."""
+def shifted(axis: str, model: Any, delay_s: float) -> tuple[Any, list[str]]:
+    """``model`` with its delay changed by ``delay_s`` (the filters' lag at the crossover),
+    and a note where that would make it negative (then none: conservative)."""
     from hexagcs.continuous import ContinuousModel
-    from hexagcs.tune.pipeline import tune_from_models
 
     notes = []
     c = model.continuous
@@ -360,14 +410,27 @@ def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop
         notes.append(f"{axis}: the filters remove {-delay_s * 1e3:.1f} ms of lag, more than the "
                      f"model's delay ({c.delay * 1e3:.1f} ms): designed with none (conservative)")  # fmt: skip
         new_delay = 0.0
-    m2 = replace(model, continuous=ContinuousModel(c.num, c.den, new_delay))
+    return replace(model, continuous=ContinuousModel(c.num, c.den, new_delay)), notes
+
+
+def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop: Any,
+             fltd_hz: float | None, lam: complex | None = None,
+             m: float | None = None) -> tuple[Any, list[str]]:  # fmt: skip
+    """The gains designed again on ``model`` with its delay changed by ``delay_s`` (the
+    filters' lag) and the D-term low-pass held at ``fltd_hz`` (None: as the loop model
+    chooses), at the pole pair ``lam`` with dominance ``m`` where given (the trade's
+    choice). Returns the AxisTune (checked against that plant) and notes."""
+    from hexagcs.tune.pipeline import DEFAULT_M, tune_from_models
+
+    m2, notes = shifted(axis, model, delay_s)
     settings = dict(how.get("settings") or {})
     if fltd_hz is not None:
         settings["fltd_hz"] = fltd_hz
         settings["fltd_fixed"] = 1.0
     tu, _ = tune_from_models(
         axis, [m2], m2, loop, autopilot=how.get("autopilot"), settings=settings,
-        overshoot_max=how.get("overshoot_max", math.inf),
+        overshoot_max=how.get("overshoot_max", math.inf), lam=lam,
+        m=DEFAULT_M if m is None else m,
     )  # fmt: skip
     return tu, notes
 
@@ -450,7 +513,7 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         score = sum(_rel_noise(p["pick"]["dterm_noise"], cur_noise.get(ax))
                     for ax, p in per_axis.items())  # fmt: skip
         worst_loss = max((p["pick"]["pm_loss_deg"] for p in per_axis.values()), default=0.0)
-        candidates.append((trial, rows, per_axis, ok, fits, score, worst_loss))
+        candidates.append((trial, rows, per_axis, ok, fits, score, worst_loss, filt))
         table.append({"gyro_lpf_hz": lpf, "attenuation_met": ok, "within_budget": fits,
                       "worst_shortfall_db": _worst_shortfall(rows), "worst_pm_loss_deg": worst_loss,
                       "relative_dterm_noise": score,
@@ -470,20 +533,34 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
     else:
         chosen = min(candidates, key=lambda c: c[6])
         why = f"every low-pass cost more than {PM_BUDGET_DEG:g}° of phase margin: the least"
-    trial, rows, per_axis, *_ = chosen
+    refs = {ax: reference(noise, a, own[ax], base, fs, loop) for ax, a in tuned.items()}
+    picks: dict[str, Any] = {}
+    trade_why: dict[str, str] = {}
+    if redesign_gains:
+        lpf, picks, trade_why, traded = trade(noise, tuned, own, refs, candidates, w_c, loop, fs)
+        for t in table:
+            t["trade"] = traded.get(t["gyro_lpf_hz"])
+        if lpf is not None:
+            chosen = next(c for c in candidates if c[0].gyro_lpf_hz == lpf)
+            why = ("of those taking every peak to its target, the one whose axes have the most "
+                   f"designs with a D term within {dtrade.NOISE_TARGET:g}x of the current gains' "
+                   f"that keep {dtrade.PM_FLOOR_DEG:g}° of phase margin and the rise")  # fmt: skip
+    trial, rows, per_axis, *_, chosen_filt = chosen
     for t in table:
         t["chosen"] = t["gyro_lpf_hz"] == trial.gyro_lpf_hz
     out_params: dict[str, float] = {}
     axes_out: dict[str, dict[str, Any]] = {}
     notes: list[str] = []
     for ax, a in tuned.items():
-        fd = per_axis[ax]["pick"]["dterm_lpf_hz"]
+        pick = picks.get(ax) if picks.get(ax) is not None else None
+        fd = pick.dterm_lpf_hz if pick is not None else per_axis[ax]["pick"]["dterm_lpf_hz"]
         fset_ax = on_axis(trial, own[ax], fd)
         out_params.update(fset_ax.params())
         plant = as_continuous(a.tune.plant)
         dtau = delay_change(cur, trial, w_c[ax], hover)
         if redesign_gains:
-            tu, n = redesign(ax, a.model, dtau, a.how, loop, fd)
+            lam, m_ = (pick.lam, pick.m) if pick is not None else (None, None)
+            tu, n = redesign(ax, a.model, dtau, a.how, loop, fd, lam, m_)
             notes += n
             if not tu.params:
                 notes.append(f"{ax}: no design with the new filters ({'; '.join(tu.warnings)}): "
@@ -501,21 +578,104 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         lag_fb = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "feedback")
         lag_d = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "d")
         lag_cur = phase_lag_deg(own[ax], m["crossover_hz"], hover, "feedback")
-        dn = dterm_noise(filtered_hover(noise, fset_ax), fs, fset_ax, tu.kd, ax)
+        dn = dterm_noise(chosen_filt, fs, fset_ax, tu.kd, ax)
+        ref = refs[ax]
         axes_out[ax] = {
             "tune": tu, "dterm_lpf_hz": fd,
             "margins": {**m, "pm_before_redesign_deg": per_axis[ax]["pick"]["pm_deg"],
                         "pm_current_filters_deg": per_axis[ax]["pm_base_deg"]},
             "filter_lag_deg": {"feedback": lag_fb, "d": lag_d, "current_feedback": lag_cur},
             "delay_change_s": dtau,
-            "dterm_noise": {"current": cur_noise.get(ax), "chosen": dn,
+            "rise": {"flown_s": tu.flown.get("rise_s"), "current_gains_s": ref.rise_s,
+                     "limit_s": ref.rise_limit_s},
+            "dterm_noise": {"current": ref.predicted, "current_measured": ref.measured,
+                            "current_kd": ref.kd, "target": ref.noise_target, "chosen": dn,
+                            "ratio": dn / ref.noise if dn is not None and ref.noise else None,
+                            "first_design": cur_noise.get(ax),
+                            "traded": pick is not None, "why": trade_why.get(ax, ""),
+                            "batches": {"pre_filter": len(noise.noise_batches),
+                                        "post_filter": len(noise.post_quiet)},
                             "unit": "rate controller output (PIDR/PIDP/PIDY.D)",
                             "predicted_from": "pre-filter gyro" if noise.measured_pre
                             else "post-filter gyro (the current filters' noise removed is not seen)"},
         }  # fmt: skip
     changes = filter_changes(params, out_params, trial, per_axis, why, f_ref)
+    for c in changes:
+        if trial.model.param_role(c["name"]) == "dterm":
+            ax = next((x for x in AXES if f"_{_code(x)}_" in c["name"]), "")
+            if ax in axes_out and axes_out[ax]["dterm_noise"]["traded"]:
+                c["reason"] = f"D-term low-pass with the gains: {axes_out[ax]['dterm_noise']['why']}"
     lines = report_lines(trial, rows, axes_out, changes)
     return JointDesign(trial, out_params, changes, axes_out, rows, table, lines + notes)
+
+
+def reference(noise: NoiseStudy, a: AxisInput, own: FilterSet, base: Sequence[np.ndarray],
+              fs: float, loop: Any) -> dtrade.Reference:  # fmt: skip
+    """The vehicle's current gains and filters on an axis: their D term's noise measured in
+    the hover (the logged post-filter gyro) and predicted (the pre-filter gyro ``base``
+    through ``own``), and their flown rise on the axis's identified model."""
+    from hexagcs.continuous import as_continuous
+
+    kd = a.current_kd
+    if kd is None:
+        return dtrade.Reference(None, None, None, math.nan)
+    predicted = dterm_noise(base, fs, own, kd, own.axis) if noise.measured_pre else None
+    measured = measured_dterm(noise, own, kd, own.axis)
+    rise = dtrade.current_rise(as_continuous(a.tune.plant), a.current_controller, loop)
+    first = a.tune.flown.get("rise_s", math.nan)
+    if not rise <= first:
+        # the current gains' step is not known, or slower than the design on the current
+        # filters (a model whose slow tail makes their 90 % late would let the trade slow
+        # the gains down): the rise to keep is that design's
+        return dtrade.Reference(float(kd), measured, predicted, first, "the design on the "
+                                f"current filters (the current gains' {rise * 1e3:.1f} ms)")  # fmt: skip
+    return dtrade.Reference(float(kd), measured, predicted, rise)
+
+
+def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, FilterSet],
+          refs: Mapping[str, dtrade.Reference], candidates: Sequence[tuple], w_c: Mapping[str, float],
+          loop: Any, fs: float) -> tuple[float | None, dict, dict, dict]:  # fmt: skip
+    """The D term's noise traded (:mod:`hexagcs.filters.dtrade`) over the gyro low-passes
+    that take every peak to its target, highest first, until one has a traded design on
+    every axis. Returns the low-pass chosen (None: no trade; the screening's choice
+    stands), the traded design per axis (None where there is none), why per axis, and per
+    low-pass tried what each axis's trade found."""
+    from hexagcs.continuous import as_continuous
+
+    per_lpf: dict[float, dict[str, Any]] = {}
+    whys: dict[float, dict[str, str]] = {}
+    traded: dict[float, dict[str, Any]] = {}
+    if not noise.measured_pre:
+        why = "the log has no pre-filter gyro: the D term's noise of other filters is not known"
+        return None, {}, {ax: why for ax in tuned}, {}
+    # the low-passes that take every peak to its target, or all where none does (the
+    # screening then chose the one closest to the targets)
+    pool = [c for c in candidates if c[3]] or list(candidates)
+    for trial, _rows, per_axis, _ok, *_, filt in pool:
+        lpf = trial.gyro_lpf_hz
+        per_lpf[lpf], whys[lpf], traded[lpf] = {}, {}, {}
+        for ax, a in tuned.items():
+            fltds = [o["dterm_lpf_hz"] for o in per_axis[ax]["options"]]
+            if trial.model.dterm_filter and fltds and fltds[0] not in (None, 0.0):
+                top = 0.25 * trial.loop_rate_hz
+                fltds = sorted({*fltds, *(f for f in dtrade.LOW_FLTD_HZ if f <= top)})
+            per_kd = {fd: dterm_noise(filt, fs, on_axis(trial, own[ax], fd), 1.0, ax) for fd in fltds}
+            plant = as_continuous(a.tune.plant)
+            m2, _ = shifted(ax, a.model, delay_change(noise.current, trial, w_c[ax], noise.hover))
+            ratio = lambda om, t=trial: gyro_change(noise.current, t, om, noise.hover)  # noqa: E731
+            cands = dtrade.axis_candidates(ax, plant, m2.continuous, ratio, loop, a.how,
+                                           a.tune.lam, per_kd)  # fmt: skip
+            pick, why = dtrade.choose(cands.options, refs[ax], cands.fly,
+                                      a.how.get("overshoot_max", math.inf))  # fmt: skip
+            per_lpf[lpf][ax], whys[lpf][ax] = pick, why
+            traded[lpf][ax] = {"designs": len(cands.options), "why": why,
+                               "pick": pick.as_dict() if pick is not None else None}  # fmt: skip
+        if all(p is not None for p in per_lpf[lpf].values()):
+            break
+    if not any(p is not None for d in per_lpf.values() for p in d.values()):
+        return None, {}, next(reversed(whys.values()), {}), traded
+    lpf = dtrade.rank_lpf(per_lpf)
+    return lpf, per_lpf[lpf], whys[lpf], traded
 
 
 def on_axis(trial: FilterSet, own: FilterSet, fd: float | None) -> FilterSet:
@@ -613,8 +773,14 @@ def report_lines(fset: FilterSet, rows: Sequence[dict], axes: Mapping[str, dict]
         d = a["dterm_lpf_hz"]
         dn = a["dterm_noise"]
         noise = ""
-        if dn["current"] is not None and dn["chosen"] is not None:
-            noise = f", D-term noise {dn['chosen']:.2g} (was {dn['current']:.2g})"
+        if dn["chosen"] is not None:
+            noise = f", D-term noise {dn['chosen']:.2g} predicted"
+            was = [f"{dn[k]:.2g} {w}" for k, w in (("current_measured", "measured"),
+                   ("current", "predicted")) if dn.get(k) is not None]  # fmt: skip
+            if was:
+                noise += f" (the current gains' {', '.join(was)} in the hover"
+                noise += f": {dn['ratio']:.2f}x)" if dn.get("ratio") is not None else ")"
+            noise += "" if dn.get("traded") else f"; not traded: {dn['why']}" if dn.get("why") else ""
         head = f"{ax}: " + (f"D-term low-pass {d:g} Hz, " if d is not None else "")
         lines.append(
             f"{head}phase margin {m['pm_deg']:.0f}° at {m['crossover_hz']:.1f} Hz "

@@ -100,24 +100,38 @@ def design_from_campaign(campaign: Path, profile: Any, params: Mapping[str, floa
     Returns the design (its ``axes[ax]["tune"]`` replace ``tunes``) and the analysis of the
     log it was made from (``log``, ``warnings``, ``source``)."""
     log, rep, work = analysed(campaign, profile)
-    noise = joint.NoiseStudy.from_analysis(work)
-    axes = {
-        ax: joint.AxisInput(models[ax], tu, dict(tu.source.how) if tu.source else {})
-        for ax, tu in tunes.items()
-        if tu.params and ax in models
-    }
+    noise = joint.NoiseStudy.from_analysis(work, manoeuvre_windows(campaign, log.name))
+    axes = {}
+    for ax, tu in tunes.items():
+        if tu.params and ax in models:
+            kd, ctl = current_gains(profile, params, ax, loop)
+            how = dict(tu.source.how) if tu.source else {}
+            axes[ax] = joint.AxisInput(models[ax], tu, how, kd, ctl)
     jd = joint.design(noise, axes, loop, params)
     info = {"log": log.name, "source": rep["source"], "warnings": rep["warnings"],
             "spectra_of": rep["spectra_of"]}  # fmt: skip
     return jd, info
 
 
-def _hover_post(g, hover: float) -> list:
-    post = g.post()
-    if not post or g.throttle is None:
-        return post
-    thr = np.array([g.throttle_of(b) for b in post])
-    return [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= 0.2 * hover] or post
+def current_gains(profile: Any, params: Mapping[str, float], axis: str,
+                  loop: Any) -> tuple[float | None, Any]:  # fmt: skip
+    """The vehicle's current KD on ``axis`` and the controller its current gains fly (the
+    loop model's; None for either where it does not read them back)."""
+    from hexagcs.errors import UnsupportedError
+
+    lm = profile.loop_model()
+    try:
+        kp, ki, kd = lm.flown_pid(params, axis)
+    except UnsupportedError:
+        return None, None
+    try:
+        return kd, lm.flown_controller(params, axis)
+    except UnsupportedError:
+        pass
+    try:
+        return kd, lm.loop_controller(kp, ki, kd, loop)
+    except UnsupportedError:
+        return kd, None
 
 
 def logged_dterm(log: Path, axes: list[str], rate_hz: float,
@@ -146,10 +160,6 @@ def logged_dterm(log: Path, axes: list[str], rate_hz: float,
     return out
 
 
-#: A batch this long (s) after a manoeuvre's end still shows it (the vehicle settling).
-SETTLE_AFTER_S = 1.0
-
-
 def manoeuvre_windows(campaign: Path, log_name: str) -> list[tuple[float, float]]:
     """The (start, end) vehicle times (s) of the manoeuvres a campaign flew in the flight
     whose log is ``log_name`` (its ``manifest.json``'s windows); none when not recorded."""
@@ -168,24 +178,13 @@ def manoeuvre_windows(campaign: Path, log_name: str) -> list[tuple[float, float]
     ]
 
 
-def clear_of(batches: list, windows: list[tuple[float, float]]) -> list:
-    """The batches that overlap no window (nor the :data:`SETTLE_AFTER_S` after one); all of
-    them where fewer than two would be left."""
-    kept = [
-        b
-        for b in batches
-        if not any(b.t0 < end + SETTLE_AFTER_S and b.t1 > start for start, end in windows)
-    ]
-    return kept if len(kept) >= 2 else batches
-
-
 def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, float],
                          tunes: Mapping[str, Any]) -> dict[str, Any]:  # fmt: skip
     """What the filters did on the verification flight (module docstring)."""
     log, rep, work = analysed(verify_dir, profile)
     g, hover = work["g"], work["hover"]
     pre_spec = work["hover_spec"] if work["measured_pre"] else None
-    post = _hover_post(g, hover)
+    post = joint.hover_post(g, hover)
     peaks = []
     if pre_spec is not None and post:
         post_spec = spectra.welch(post)
@@ -206,9 +205,9 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
     # the D term's noise in hover: batches clear of the flight's steps and doublets, whose
     # own motion above 20 Hz (a step's edge) would be counted as noise
     flown = manoeuvre_windows(verify_dir, log.name)
-    post = clear_of(post, flown)
+    post = joint.clear_of(post, flown)
     filtered = [b.xyz for b in post]
-    pre_hover = clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
+    pre_hover = joint.clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
     for ax, tu in tunes.items():
         if not tu.params:
             continue

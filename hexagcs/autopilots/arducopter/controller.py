@@ -503,6 +503,10 @@ class ArduCopterLoop(LoopModel):
         rate = params.get("SCHED_LOOP_RATE", LOOP_RATE_HZ)
         return ACPID(gains_from_params(params, axis), rate_hz=rate)
 
+    def flown_pid(self, params: Mapping[str, float], axis: str) -> tuple[float, float, float]:
+        g = gains_from_params(params, axis)
+        return g.p, g.i, g.d
+
     def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
         code = {"roll": "R", "pitch": "P", "yaw": "Y"}[axis]
         return ("RATE", f"{code}Des"), ("RATE", code)

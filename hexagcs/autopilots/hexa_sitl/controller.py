@@ -208,6 +208,12 @@ class HexaSitlLoop(LoopModel):
     def default_imax(self, axis: str) -> float | None:
         return default_gain(axis, "IMAX")
 
+    def flown_pid(self, params: Mapping[str, float], axis: str) -> tuple[float, float, float]:
+        key = AXIS_CODES[axis]
+        return tuple(  # type: ignore[return-value]
+            float(params.get(f"ATC_RAT_{key}_{g}", default_gain(axis, g))) for g in ("P", "I", "D")
+        )
+
     def controller(
         self,
         kp: float,

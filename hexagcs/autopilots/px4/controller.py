@@ -217,6 +217,10 @@ class Px4Loop(LoopModel):
         )
         return PX4RateControl(g, rate_hz=params.get("IMU_GYRO_RATEMAX", LOOP_RATE_HZ))
 
+    def flown_pid(self, params: Mapping[str, float], axis: str) -> tuple[float, float, float]:
+        g = self.flown_controller(params, axis).gains
+        return g.k * g.p, g.k * g.i, g.k * g.d  # the ideal form's K times P, I, D
+
     def rate_signals(self, axis: str) -> tuple[tuple[str, str], tuple[str, str]]:
         i = {"roll": 0, "pitch": 1, "yaw": 2}[axis]
         return ("vehicle_rates_setpoint", axis), ("vehicle_angular_velocity", f"xyz[{i}]")

@@ -1,0 +1,239 @@
+"""The D term's noise traded against the margin and the rise, in the joint filter and gain
+design (:func:`hexagcs.filters.joint.design`).
+
+The D term of the rate PID (4.5) is KD times the derivative of the filtered gyro; in hover
+its output above the vehicle's own motion is noise that reaches the motors. Its RMS is
+predicted from the measured pre-filter gyro through the gyro low-pass, the notch, the
+D-term low-pass and KD (:func:`hexagcs.filters.joint.dterm_noise`), and it is linear in KD:
+each filter set's noise per unit of KD is computed once, and each design's noise is its KD
+times that.
+
+The designs traded are, per D-term low-pass cutoff and dominance factor m, the pole pairs of
+the loop model's grid around the one the axis was designed with (dominant pole placement,
+chapter 6): a lower cutoff or a slower pair both make the D term quieter, the first by its
+filter, the second by a smaller KD, and both cost rise. :func:`choose` keeps, of the designs
+with :data:`PM_FLOOR_DEG` of phase margin as flown (the filters' change in the loop) and a
+flown step within the checks' tolerance, those whose rise is within :data:`RISE_KEEP` of
+the vehicle's current gains' and whose D term is at most :data:`NOISE_TARGET` of the
+current gains and filters' (measured in the same flight's hover), the quietest; where the
+current gains rise faster than any such design can, the quietest within :data:`RISE_KEEP`
+of the fastest. Where no design is that quiet, the axis keeps the design the screening of
+the filters chose, and says why.
+
+Everything here is pure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+#: The D term's noise wanted, as a share of the vehicle's current gains and filters'.
+NOISE_TARGET = 0.5
+#: A design's flown rise may be this many times the current gains' (on the same model).
+RISE_KEEP = 1.1
+#: Least phase margin (degrees) as flown, with the filters in the loop, of a traded design.
+PM_FLOOR_DEG = 45.0
+#: Dominance factors tried (the grid design's first: a smaller m is tried there only when
+#: no pair of the grid has a feasible design).
+M_TRADE = (3.0,)
+#: Pole pairs tried: those of the grid within this share of the first design's |λ|.
+OMEGA_SPAN = (0.6, 1.25)
+#: Extra D-term low-pass cutoffs (Hz) tried beside the screening's.
+LOW_FLTD_HZ = (10.0, 15.0)
+
+
+@dataclass(frozen=True)
+class Option:
+    """One design of one axis: its D-term low-pass, pole pair, gains and what it flies.
+
+    ``noise``: the D term's RMS in hover predicted for it (the rate controller's output);
+    ``rise_s``/``overshoot_pct``: its flown step on the identified model with the filters'
+    lag (NaN until flown); ``pm_deg``: its phase margin as flown with the filters' exact
+    response in the loop.
+    """
+
+    dterm_lpf_hz: float | None
+    lam: complex
+    m: float
+    kp: float
+    ki: float
+    kd: float
+    pm_deg: float
+    noise: float | None
+    rise_s: float = math.nan
+    overshoot_pct: float = math.nan
+    tolerant: bool = True
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["lam"] = [self.lam.real, self.lam.imag]
+        return d
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The vehicle's current gains and filters on one axis: the D term's noise measured in
+    the campaign's hover (``measured``; None where the log has no post-filter gyro) and
+    predicted from its pre-filter gyro (``predicted``), and the flown rise of its current
+    gains on the identified model (``rise_s``; NaN where the controller is not modelled)."""
+
+    kd: float | None
+    measured: float | None
+    predicted: float | None
+    rise_s: float
+    rise_of: str = "the current gains"
+
+    @property
+    def noise(self) -> float | None:
+        """The noise the target is a share of: the measured one, else the predicted."""
+        return self.measured if self.measured is not None else self.predicted
+
+    @property
+    def noise_target(self) -> float | None:
+        n = self.noise
+        return None if n is None else NOISE_TARGET * n
+
+    @property
+    def rise_limit_s(self) -> float:
+        return RISE_KEEP * self.rise_s if math.isfinite(self.rise_s) else math.inf
+
+
+def pairs_near(grid: Iterable[float], omega: float) -> list[float]:
+    """The grid's natural frequencies within :data:`OMEGA_SPAN` of ``omega``, fastest first."""
+    lo, hi = OMEGA_SPAN[0] * omega, OMEGA_SPAN[1] * omega
+    return sorted((w for w in grid if lo <= w <= hi), reverse=True)
+
+
+def choose(options: Sequence[Option], ref: Reference, fly: Callable[[Option], Option],
+           overshoot_max: float = math.inf) -> tuple[Option | None, str]:  # fmt: skip
+    """The quietest of the designs that keep :data:`PM_FLOOR_DEG`, the flown step (within
+    the checks' tolerance, at most ``overshoot_max`` %) and a D term of at most
+    :data:`NOISE_TARGET` of ``ref``'s, whose rise keeps that of ``ref``'s gains (within
+    :data:`RISE_KEEP`); where none of them does, whose rise is within :data:`RISE_KEEP`
+    of the fastest of them (the current gains then rise faster than any design with the
+    new filters can). None, and why, when no design is that quiet.
+
+    ``fly`` gives an option its flown step (``rise_s``, ``overshoot_pct``, ``tolerant``).
+    """
+    target = ref.noise_target
+    if target is None:
+        return None, "the D term's noise of the current gains is not known"
+    quiet = [o for o in options
+             if o.noise is not None and o.noise <= target and o.pm_deg >= PM_FLOOR_DEG]  # fmt: skip
+    if not quiet:
+        return None, (f"no design with {PM_FLOOR_DEG:g}° of phase margin has a D term within "
+                      f"{NOISE_TARGET:g}x of the current gains' ({target / NOISE_TARGET:.3g})")  # fmt: skip
+    flown = [f for f in map(fly, quiet)
+             if f.tolerant and math.isfinite(f.rise_s) and not f.overshoot_pct > overshoot_max]  # fmt: skip
+    if not flown:
+        return None, (f"no design with {PM_FLOOR_DEG:g}° of phase margin and a D term within "
+                      f"{NOISE_TARGET:g}x of the current gains' flies its step as designed")  # fmt: skip
+    fastest = min(f.rise_s for f in flown)
+    keep = [f for f in flown if f.rise_s <= ref.rise_limit_s]
+    if keep:
+        of = f"within {RISE_KEEP:g}x of {ref.rise_of}' ({ref.rise_s * 1e3:.1f} ms)"
+    else:
+        keep = [f for f in flown if f.rise_s <= RISE_KEEP * fastest]
+        of = (f"within {RISE_KEEP:g}x of the fastest such design's ({fastest * 1e3:.1f} ms; "
+              f"{ref.rise_of} rise in {ref.rise_s * 1e3:.1f} ms)")  # fmt: skip
+    pick = min(keep, key=lambda o: (o.noise, o.rise_s))
+    return pick, (
+        f"the quietest D term ({pick.noise:.3g}, {pick.noise / ref.noise:.2f}x the current "
+        f"gains') of the designs with {PM_FLOOR_DEG:g}° of phase margin whose flown rise "
+        f"({pick.rise_s * 1e3:.1f} ms) is {of}"
+    )
+
+
+def rank_lpf(per_lpf: Mapping[float, Mapping[str, Option | None]]) -> float:
+    """The gyro low-pass (one for every axis) whose axes have the most traded designs, the
+    highest cutoff of equals (the least lag on P and I)."""
+    return max(per_lpf, key=lambda f: (sum(o is not None for o in per_lpf[f].values()), f))
+
+
+@dataclass
+class Candidates:
+    """An axis's designs (:class:`Option`) with what flies them: ``flying[i]`` is the
+    (design, controller) of ``options[i]``; ``plant`` the identified model with the filters'
+    lag at the crossover added to its delay (what the flown step is simulated on)."""
+
+    options: list[Option]
+    flying: list[tuple[Any, Any]]
+    plant: Any
+    loop: Any
+
+    def fly(self, o: Option) -> Option:
+        """``o`` with its flown step (rise, overshoot, within the checks' tolerance)."""
+        from dataclasses import replace
+
+        from hexagcs.tune.analysis import designed_step, step_horizon, step_metrics
+        from hexagcs.tune.controllers.base import simulate_step
+        from hexagcs.tune.design import STEP_TOLERANCE
+
+        d, ctl = self.flying[self.options.index(o)]
+        t, y, _ = simulate_step(self.plant, ctl, self.loop.step, step_horizon(d),
+                                self.loop.sim_rate_hz)  # fmt: skip
+        if not np.all(np.isfinite(y)):
+            return replace(o, rise_s=math.inf, overshoot_pct=math.inf, tolerant=False)
+        flown = step_metrics(t, y / self.loop.step, 1.0)
+        designed = step_metrics(t, designed_step(d, t)[1], 1.0)
+        return replace(o, rise_s=flown.rise_s, overshoot_pct=flown.overshoot_pct,
+                       tolerant=abs(flown.overshoot_pct - designed.overshoot_pct) <= STEP_TOLERANCE)  # fmt: skip
+
+
+def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loop: Any,
+                    how: Mapping[str, Any], lam0: complex,
+                    noise_per_kd: Mapping[float | None, float | None]) -> Candidates:  # fmt: skip
+    """The designs of one axis to trade: per D-term low-pass cutoff of ``noise_per_kd``
+    (the D term's noise per unit of KD with that cutoff and the trial's gyro filters; None:
+    the loop model's own choice) and per m of :data:`M_TRADE`, the grid's pole pairs near
+    ``lam0`` (:func:`pairs_near`) with gains the vehicle accepts, each with its phase margin
+    as flown on ``plant`` with the filters' change ``ratio_of(omega)`` in the loop and its
+    predicted noise. ``shifted``: ``plant`` with the filters' lag as a delay (the step's)."""
+    from hexagcs.autopilots.loops import loop_model
+    from hexagcs.tune.controllers.base import flown_loop_response
+    from hexagcs.tune.design import grid_designs
+    from hexagcs.tune.margins import frequency_grid, margins_from_response
+
+    autopilot = how.get("autopilot")
+    model = loop_model(autopilot or loop.autopilot)
+    near = pairs_near(model.omega_grid, abs(lam0))
+    out = Candidates([], [], shifted, loop)
+    if not near:
+        return out
+    for fd, per_kd in noise_per_kd.items():
+        settings = dict(how.get("settings") or {})
+        if fd is not None:
+            settings.update(fltd_hz=fd, fltd_fixed=1.0)
+        for m in M_TRADE:
+            for d, ctl in grid_designs(shifted, axis, loop, m, autopilot, 1.0001 * near[0], settings):
+                if abs(d.lam) < 0.9999 * near[-1]:
+                    break
+                ctl = ctl if ctl is not None else model.loop_controller(d.kp, d.ki, d.kd, loop)
+                om, resp = flown_loop_response(plant, ctl, frequency_grid(d))
+                pm = margins_from_response(resp * ratio_of(om), om).pm_deg
+                if not math.isfinite(pm):
+                    continue
+                noise = None if per_kd is None else abs(d.kd) * per_kd
+                out.options.append(Option(fd, complex(d.lam), m, d.kp, d.ki, d.kd, pm, noise))
+                out.flying.append((d, ctl))
+    return out
+
+
+def current_rise(plant: Any, controller: Any, loop: Any, horizon_s: float = 2.0) -> float:
+    """The flown rise (s) of the vehicle's current controller on ``plant`` (NaN without a
+    controller or where its step does not reach 90 %)."""
+    from hexagcs.tune.analysis import step_metrics
+    from hexagcs.tune.controllers.base import simulate_step
+
+    if controller is None:
+        return math.nan
+    t, y, _ = simulate_step(plant, controller, loop.step, horizon_s, loop.sim_rate_hz)
+    if not np.all(np.isfinite(y)):
+        return math.nan
+    r = step_metrics(t, y / loop.step, 1.0).rise_s
+    return float(r) if math.isfinite(r) else math.nan
