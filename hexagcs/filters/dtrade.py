@@ -210,7 +210,9 @@ def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loo
         if fd is not None:
             settings.update(fltd_hz=fd, fltd_fixed=1.0)
         for m in M_TRADE:
-            for d, ctl in grid_designs(shifted, axis, loop, m, autopilot, 1.0001 * near[0], settings):
+            for d, ctl in grid_designs(
+                shifted, axis, loop, m, autopilot, 1.0001 * near[0], settings
+            ):
                 if abs(d.lam) < 0.9999 * near[-1]:
                     break
                 ctl = ctl if ctl is not None else model.loop_controller(d.kp, d.ki, d.kd, loop)

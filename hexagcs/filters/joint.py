@@ -604,7 +604,9 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         if trial.model.param_role(c["name"]) == "dterm":
             ax = next((x for x in AXES if f"_{_code(x)}_" in c["name"]), "")
             if ax in axes_out and axes_out[ax]["dterm_noise"]["traded"]:
-                c["reason"] = f"D-term low-pass with the gains: {axes_out[ax]['dterm_noise']['why']}"
+                c["reason"] = (
+                    f"D-term low-pass with the gains: {axes_out[ax]['dterm_noise']['why']}"
+                )
     lines = report_lines(trial, rows, axes_out, changes)
     return JointDesign(trial, out_params, changes, axes_out, rows, table, lines + notes)
 
@@ -659,7 +661,9 @@ def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, F
             if trial.model.dterm_filter and fltds and fltds[0] not in (None, 0.0):
                 top = 0.25 * trial.loop_rate_hz
                 fltds = sorted({*fltds, *(f for f in dtrade.LOW_FLTD_HZ if f <= top)})
-            per_kd = {fd: dterm_noise(filt, fs, on_axis(trial, own[ax], fd), 1.0, ax) for fd in fltds}
+            per_kd = {
+                fd: dterm_noise(filt, fs, on_axis(trial, own[ax], fd), 1.0, ax) for fd in fltds
+            }
             plant = as_continuous(a.tune.plant)
             m2, _ = shifted(ax, a.model, delay_change(noise.current, trial, w_c[ax], noise.hover))
             ratio = lambda om, t=trial: gyro_change(noise.current, t, om, noise.hover)  # noqa: E731
@@ -780,7 +784,9 @@ def report_lines(fset: FilterSet, rows: Sequence[dict], axes: Mapping[str, dict]
             if was:
                 noise += f" (the current gains' {', '.join(was)} in the hover"
                 noise += f": {dn['ratio']:.2f}x)" if dn.get("ratio") is not None else ")"
-            noise += "" if dn.get("traded") else f"; not traded: {dn['why']}" if dn.get("why") else ""
+            noise += (
+                "" if dn.get("traded") else f"; not traded: {dn['why']}" if dn.get("why") else ""
+            )
         head = f"{ax}: " + (f"D-term low-pass {d:g} Hz, " if d is not None else "")
         lines.append(
             f"{head}phase margin {m['pm_deg']:.0f}° at {m['crossover_hz']:.1f} Hz "
