@@ -1,0 +1,134 @@
+"""The D term's noise in the joint filter and gain design: predicted from the pre-filter
+gyro against the one the logged post-filter gyro gives (ArduCopter SITL's recorded fast
+gyro), and the trade that keeps half the current gains' noise with the margin and the
+rise (hexagcs.filters.dtrade)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexagcs.autopilots import ArduCopter
+from hexagcs.filters import dtrade, joint, report
+from hexagcs.ident.modelfile import load_model
+from hexagcs.tune.autotune_filters import current_gains
+from hexagcs.tune.pipeline import tune_from_models
+
+DATA = Path(__file__).parent / "data"
+#: pre- and post-filter GYR of the same samples at 1 kHz (INS_GYRO_FILTER 40, a notch)
+SITL_GYR = DATA / "arducopter_sitl_vibration_gyr.bin"
+#: the batch sampler's pre- and post-filter batches (of different moments)
+SITL_BATCHES = DATA / "arducopter_sitl_batches_loaded.bin"
+ROLL_MODEL = DATA / "arducopter_sitl_roll_model.json"
+KD = 0.0036  # ArduCopter's default roll and pitch D
+
+
+def _noise(path):
+    _, work = report.analyse(path)
+    return joint.NoiseStudy.from_analysis(work), work["g"]
+
+
+def _own(noise, g, axis):
+    own = ArduCopter().filter_model().from_params(g.params, noise.current.gyro_rate_hz, axis)
+    return replace(own, gyro_lpf_order=noise.current.gyro_lpf_order)
+
+
+@pytest.mark.parametrize(("path", "tolerance"), [(SITL_GYR, 0.02), (SITL_BATCHES, 0.25)])
+def test_the_predicted_dterm_noise_is_the_one_the_logged_gyro_gives(path, tolerance):
+    """The D term of the pre-filter gyro run through the vehicle's own filters (what the
+    design predicts for any filters) against the D term of the gyro the vehicle filtered
+    and logged: within 2 % on the same samples (raw IMU logging's GYR), within 25 % from
+    the batch sampler, whose pre- and post-filter batches are of different moments."""
+    noise, g = _noise(path)
+    assert noise.measured_pre and len(noise.post_quiet) >= 3
+    fs = float(np.median([b.fs for b in noise.hover_batches]))
+    # the gyro filters are every axis's: the pre-filter gyro through them once
+    filtered = joint.filtered_hover(noise, _own(noise, g, "roll"))
+    for axis in ("roll", "pitch"):
+        own = _own(noise, g, axis)
+        predicted = joint.dterm_noise(filtered, fs, own, KD, axis)
+        measured = joint.measured_dterm(noise, own, KD, axis)
+        assert measured > 1e-5, measured
+        assert predicted == pytest.approx(measured, rel=tolerance), (axis, predicted, measured)
+        # the prediction follows the filters: a 10 Hz D-term low-pass takes much of it
+        low = replace(own, dterm_lpf_hz=10.0)
+        assert joint.dterm_noise(filtered, fs, low, KD, axis) < 0.8 * predicted
+
+
+def _fly(table):
+    return lambda o: replace(o, rise_s=table[o.kd][0], overshoot_pct=table[o.kd][1])
+
+
+def _option(kd, noise, pm=50.0, fd=20.0):
+    return dtrade.Option(fd, complex(-20, 20), 3.0, 0.1, 1.0, kd, pm, noise)
+
+
+def test_the_trade_keeps_half_the_noise_the_margin_and_the_rise():
+    """Of the designs with the margin, a flown step as designed and half the current gains'
+    D-term noise, the quietest whose rise keeps the current gains' (within 1.1x); a quieter
+    design that rises too slowly or lacks the margin is not it."""
+    ref = dtrade.Reference(kd=KD, measured=1.0, predicted=0.8, rise_s=0.020)
+    options = [
+        _option(1e-3, 0.8),  # fast and noisy
+        _option(2e-3, 0.45),  # within the rise
+        _option(3e-3, 0.40),  # quieter and within the rise: this one
+        _option(4e-3, 0.2),  # quieter still, too slow
+        _option(5e-3, 0.1, pm=40.0),  # quietest, without the margin
+    ]
+    steps = {1e-3: (0.018, 5.0), 2e-3: (0.021, 5.0), 3e-3: (0.0215, 8.0), 4e-3: (0.030, 3.0),
+             5e-3: (0.019, 30.0)}  # fmt: skip
+    pick, why = dtrade.choose(options, ref, _fly(steps))
+    assert pick.kd == 3e-3 and pick.rise_s == 0.0215, why
+    assert "0.40x the current gains'" in why and "within 1.1x of the current gains'" in why
+    # measured noise is the reference: with only the prediction the target moves
+    assert dtrade.Reference(KD, None, 0.8, 0.020).noise_target == pytest.approx(0.4)
+    # an overshoot over the axis's bound is not kept
+    pick, _ = dtrade.choose(options, ref, _fly(steps), overshoot_max=6.0)
+    assert pick.kd == 2e-3
+    # when no quiet design keeps the current gains' rise, the quietest near the fastest
+    # quiet one: half the noise comes first
+    slow = {**steps, 2e-3: (0.026, 5.0), 3e-3: (0.027, 5.0), 4e-3: (0.028, 3.0)}
+    pick, why = dtrade.choose(options, ref, _fly(slow))
+    assert pick.kd == 4e-3 and "fastest such design" in why, why
+    # nothing quiet enough: no trade, and why
+    pick, why = dtrade.choose(options[:1], ref, _fly(steps))
+    assert pick is None and "0.5x" in why
+
+
+@pytest.mark.timeout(600)
+def test_the_joint_design_chooses_a_design_with_half_the_noise():
+    """ArduCopter SITL's vibrating gyro (pre-filter GYR) and its identified roll model with
+    ArduCopter's default gains: a design with half their D-term noise, the margin and the
+    rise exists, and the joint design chooses one; its noise is predicted with the gains
+    and filters it chose, and the measured noise of the current gains is reported."""
+    noise, g = _noise(SITL_GYR)
+    params = dict(g.params)
+    p = ArduCopter()
+    loop = p.tuning_loop(params)
+    model = load_model(ROLL_MODEL)
+    how = {"autopilot": "arducopter", "settings": p.controller_settings(params, "roll"),
+           "overshoot_max": p.design_overshoot_max.get("roll", math.inf)}  # fmt: skip
+    tu, _ = tune_from_models("roll", [model], model, loop, **how)
+    kd, ctl = current_gains(p, params, "roll", loop)
+    assert kd == pytest.approx(KD)
+    axes = {"roll": joint.AxisInput(model, tu, how, kd, ctl)}
+    jd = joint.design(noise, axes, loop, params)
+    a = jd.axes["roll"]
+    dn = a["dterm_noise"]
+    assert dn["traded"], dn
+    assert dn["current_measured"] == pytest.approx(dn["current"], rel=0.02)
+    assert dn["target"] == pytest.approx(0.5 * dn["current_measured"])
+    assert dn["chosen"] <= dn["target"], dn
+    assert a["margins"]["pm_deg"] >= dtrade.PM_FLOOR_DEG - 1.0, a["margins"]
+    assert a["rise"]["flown_s"] <= 1.02 * a["rise"]["limit_s"], a["rise"]
+    # the design flies the traded pair and D-term low-pass, with the KD the noise is of
+    pick = next(t for t in jd.candidates if t["chosen"])["trade"]["roll"]["pick"]
+    assert a["tune"].kd == pytest.approx(pick["kd"], rel=0.02)
+    assert a["dterm_lpf_hz"] == pick["dterm_lpf_hz"]
+    assert dn["chosen"] == pytest.approx(pick["noise"], rel=0.05)
+    line = next(x for x in jd.lines if x.startswith("roll: "))
+    assert "measured" in line and "predicted" in line
