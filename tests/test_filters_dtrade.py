@@ -132,3 +132,16 @@ def test_the_joint_design_chooses_a_design_with_half_the_noise():
     assert dn["chosen"] == pytest.approx(pick["noise"], rel=0.05)
     line = next(x for x in jd.lines if x.startswith("roll: "))
     assert "measured" in line and "predicted" in line
+
+
+def test_the_report_gives_the_flown_dterm_noise_against_the_predicted():
+    from hexagcs.tune.autotune_report import verified_noise_lines
+
+    filt = {"design": {"axes": {"roll": {"dterm_noise": {"chosen": 3e-5, "current": 3e-4,
+                                                           "current_measured": 4e-4}}}},
+            "verified": {"dterm_noise": {"roll": {"from_post_filter_gyro": 4e-5, "logged": None},
+                                         "yaw": {"from_post_filter_gyro": None}}}}  # fmt: skip
+    assert verified_noise_lines(filt) == [
+        "roll: D-term noise flown 4e-05 in hover (predicted 3e-05; the previous gains' "
+        "0.0004: 0.10x)"
+    ]

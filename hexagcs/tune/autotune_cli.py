@@ -55,6 +55,10 @@ def run_autotune(args: argparse.Namespace) -> int:
             print(f"warning: {filt['error']}", file=sys.stderr)
         for line in (filt.get("design") or {}).get("lines", []):
             print(f"  filters: {line}")
+        from hexagcs.tune.autotune_report import verified_noise_lines
+
+        for line in verified_noise_lines(filt):
+            print(f"  filters: {line}")
     for ax, a in summary["axes"].items():
         v = a.get("verified") or {}
         # the designed step as the verification flies it where the tuner predicted it

@@ -91,6 +91,25 @@ def design_lines(summary: dict[str, Any]) -> list[str]:
     return lines + ([""] if lines else [])
 
 
+def verified_noise_lines(filt: dict) -> list[str]:
+    """One line per axis: the D-term noise the verification flight measured in hover against
+    the joint design's prediction and the current gains' (``filters`` of autotune.json)."""
+    design = (filt.get("design") or {}).get("axes", {})
+    out = []
+    for ax, dn in ((filt.get("verified") or {}).get("dterm_noise") or {}).items():
+        flown = dn.get("logged") or dn.get("from_post_filter_gyro")
+        if flown is None:
+            continue
+        d = (design.get(ax) or {}).get("dterm_noise") or {}
+        was = d.get("current_measured") or d.get("current")
+        text = f"{ax}: D-term noise flown {flown:.2g} in hover"
+        if d.get("chosen") is not None:
+            text += f" (predicted {d['chosen']:.2g}"
+            text += f"; the previous gains' {was:.2g}: {flown / was:.2f}x)" if was else ")"
+        out.append(text)
+    return out
+
+
 def write_report(summary: dict[str, Any], out: Path) -> Path:
     """One Markdown page: models, designs, checks and verification side by side."""
     lines = [f"# Autotune report: {summary['mission']}", ""]
@@ -153,6 +172,8 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
                 f"- **{ax}** (verification): the rate step was flown {v['step_flights']} times: "
                 f"the log dropped records in its rise; measured from `verify/{v['step_dataset']}`"
             )
+    for line in verified_noise_lines(summary.get("filters") or {}):
+        lines.append(f"- **filters** (verification): {line}")
     lines += angle_lines(summary.get("angle"))
     lines += robust_lines(summary.get("robust"))
     lines += [
