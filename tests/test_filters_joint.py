@@ -18,6 +18,7 @@ from hexagcs.filters import joint, report
 from hexagcs.filters.logdata import GyroBatch, GyroLog
 from hexagcs.ident.model import Model
 from hexagcs.ident.modelfile import load_model
+from hexagcs.tune.autotune_filters import current_gains
 from hexagcs.tune.pipeline import PM_WANTED, tune_from_models
 
 DATA = Path(__file__).parent / "data"
@@ -105,7 +106,9 @@ def synthetic():
     loop = ArduCopter().tuning_loop(params)
     how = how_for(params)
     tu, _ = tune_from_models("roll", [model], model, loop, **how)
-    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how)}, loop, params)
+    # the vehicle's current gains (ArduCopter's defaults): the D-term noise's reference
+    kd, ctl = current_gains(ArduCopter(), params, "roll", loop)
+    jd = joint.design(noise, {"roll": joint.AxisInput(model, tu, how, kd, ctl)}, loop, params)
     return noise, model, tu, jd, params, loop, how
 
 
@@ -155,9 +158,10 @@ def test_joint_design_takes_the_harmonics_down_and_keeps_the_margin(synthetic):
         a["filter_lag_deg"]["feedback"] > 0
         and a["filter_lag_deg"]["d"] > a["filter_lag_deg"]["feedback"]
     )
-    # the notch removes the harmonics the 20 Hz low-pass let through: a quieter D term
+    # the notch removes the harmonics the 20 Hz low-pass let through, and the D term is
+    # traded with the gains: at most half the current gains' noise
     dn = a["dterm_noise"]
-    assert dn["chosen"] < 0.5 * dn["current"], dn
+    assert dn["traded"] and dn["chosen"] <= 0.5 * dn["current"], dn
     # every filter parameter that changes says why
     names = {c["name"] for c in jd.changes}
     assert "INS_HNTCH_FREQ" in names and all(c["reason"] for c in jd.changes)

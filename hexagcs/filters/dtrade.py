@@ -140,7 +140,7 @@ def choose(options: Sequence[Option], ref: Reference, fly: Callable[[Option], Op
     else:
         keep = [f for f in flown if f.rise_s <= RISE_KEEP * fastest]
         of = (f"within {RISE_KEEP:g}x of the fastest such design's ({fastest * 1e3:.1f} ms; "
-              f"{ref.rise_of} rise in {ref.rise_s * 1e3:.1f} ms)")  # fmt: skip
+              f"{ref.rise_of}: {ref.rise_s * 1e3:.1f} ms)")  # fmt: skip
     pick = min(keep, key=lambda o: (o.noise, o.rise_s))
     return pick, (
         f"the quietest D term ({pick.noise:.3g}, {pick.noise / ref.noise:.2f}x the current "

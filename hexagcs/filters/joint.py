@@ -629,8 +629,8 @@ def reference(noise: NoiseStudy, a: AxisInput, own: FilterSet, base: Sequence[np
         # the current gains' step is not known, or slower than the design on the current
         # filters (a model whose slow tail makes their 90 % late would let the trade slow
         # the gains down): the rise to keep is that design's
-        return dtrade.Reference(float(kd), measured, predicted, first, "the design on the "
-                                f"current filters (the current gains' {rise * 1e3:.1f} ms)")  # fmt: skip
+        return dtrade.Reference(float(kd), measured, predicted, first,
+                                "the design on the current filters")  # fmt: skip
     return dtrade.Reference(float(kd), measured, predicted, rise)
 
 
