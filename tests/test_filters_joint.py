@@ -225,7 +225,8 @@ def test_sitl_log_prediction_at_the_peaks():
     motor = [r for r in jd.peaks if r["kind"].startswith("motor harmonic")]
     assert motor and all(r["attenuation_db"] >= 30.0 for r in motor), motor
     dn = jd.axes["roll"]["dterm_noise"]
-    assert dn["chosen"] < dn["current"], dn
+    # the same gains with the vehicle's filters ("first_design": no current gains given)
+    assert dn["chosen"] < dn["first_design"], dn
 
 
 def test_a_design_that_changes_fltd_says_so_and_why():
