@@ -13,9 +13,9 @@ another plant, G·F_new/F_old, whose extra phase lag at the crossover is phase m
    the autopilot has one) with the gains designed on the current filters: the exact phase
    margin as flown with the filter change in the loop (:func:`margins_with`), and the
    D-term noise the pre-filter gyro would give (:func:`dterm_noise`);
-3. keeps, of the candidates whose margin loss stays within :data:`PM_BUDGET_DEG` on every
-   axis, those with a D term within :data:`NOISE_SLACK` of the quietest's, the one losing
-   least margin (failing the budget, the one losing least), and designs the gains again on the plant
+3. trades the D term's noise with the gains designed again (:func:`trade`,
+   :mod:`hexagcs.filters.dtrade`), else keeps the screening's choice (within
+   :data:`PM_BUDGET_DEG` and :data:`NOISE_SLACK`), and designs the gains again on the plant
    with the chosen filters' lag (:func:`redesign`: the change of lag at the crossover as a
    change of the plant's delay, so that the pole placement, the margins and the flown step
    all see it), reporting the exact margins of the result with the filters in the loop.
