@@ -558,6 +558,13 @@ class Profile(ExcitationFit):
     #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).
     competing_process_types: ClassVar[tuple[str, ...]] = ()
 
+    def design_models(self, result: Any, params: Mapping[str, float], axis: str) -> list:
+        """Models of a structure the autopilot's known filters fix, fitted to the
+        identification's ``result`` (:class:`hexagcs.ident.pipeline.IdentResult`) for the
+        vehicle with ``params``, designed on before identification's own where they fit as
+        well (:func:`hexagcs.tune.pipeline.ident_and_tune`); none by default."""
+        return []
+
     # -- verification flight ------------------------------------------------------------
 
     #: Mode whose sticks command body rates, flown with manual throttle: the pilot path

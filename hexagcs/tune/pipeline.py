@@ -434,6 +434,7 @@ def ident_and_tune(
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
     process_types: Sequence[str] = (),
+    design_models: Callable[[Any], list] | None = None,
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
     """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` and
     ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
@@ -442,6 +443,13 @@ def ident_and_tune(
     another type (an autopilot profile's ``competing_process_types``); they compete in
     :func:`tune_from_models` like the other models, by fit and, within
     :func:`near_fit_pct`, by how fast their design flies.
+
+    ``design_models``: given the identification's result, the models the autopilot's
+    profile knows the structure of where the fitted ones are unsure (its
+    ``design_models``: ArduCopter's plant with its gyro filter). One that fits the
+    validation record within :func:`near_fit_pct` of the best is designed on before the
+    others, which are tried only when it gives no design: the competition among near fits
+    favours the model that lags least, and the known lag is what the loop flies with.
 
     Raises
     ------
@@ -468,7 +476,17 @@ def ident_and_tune(
         "settings": settings,
         "overshoot_max": overshoot_max,
     }
-    tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
+    tu = None
+    for known in design_models(r) if design_models is not None else []:
+        r.models.append(known)
+        best_fit = r.best.fit_sim if r.best.fit_sim is not None else -math.inf
+        if known.fit_sim is not None and known.fit_sim >= best_fit - near_fit_pct(best_fit):
+            tried, tried_on = tune_from_models(axis, [known], known, loop, **how)
+            if tried.params:
+                tu, used = tried, tried_on
+                break
+    if tu is None:
+        tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
     if not tu.params:
         # The models of the default structures gave no design: an ARX whose continuous form
         # does not exist (a pole on the negative real axis), a slow zero the −mα rule cannot
@@ -566,6 +584,7 @@ def tune_dataset_axis(
         settings=profile.controller_settings(params, axis) if axis in AXIS_CODES else {},
         overshoot_max=profile.design_overshoot_max.get(axis, math.inf),
         process_types=profile.competing_process_types,
+        design_models=lambda r: profile.design_models(r, params, axis),
     )
 
 

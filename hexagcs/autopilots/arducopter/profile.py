@@ -281,6 +281,16 @@ class ArduCopter(Profile):
     # rise 0.4 s, flown 110°/s RMS off its target), and a P2 fitting within a point of it
     # took 33 rad/s with P 0.12 (ArduCopter's default is 0.135).
     competing_process_types: tuple[str, ...] = ("P2",)
+
+    def design_models(self, result: Any, params: Mapping[str, float], axis: str) -> list:
+        # Roll and pitch cross over at 10-11 Hz, beyond the campaign's chirps, where only a
+        # model with the gyro filter in its structure has the lag the loop flies with.
+        from hexagcs.autopilots.arducopter.plantmodel import design_models
+
+        return design_models(
+            result.raw_est, result.est, result.val, params, axis, tuple(result.band_hz)
+        )
+
     # Its System ID mode flies chirps only: rate steps and doublets are flown with the
     # sticks in ACRO (body-rate sticks, manual throttle), logged at the loop rate.
     pilot_rate_mode = "ACRO"
