@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hexagcs.ident import closedloop
+from hexagcs.ident import closedloop, filtered
 from hexagcs.ident.arx import arx
 from hexagcs.ident.errors import IdentError
 from hexagcs.ident.model import Model
@@ -312,6 +312,11 @@ register(Structure(
     default=True, needs=("r", "loop"), fit_data=lambda d, o, b: _fd_fit(d, o, b, True),
     continuous_at=closedloop.tf_continuous_at, choose=choose_by_validation,
     method="indirect: closed loop r→y with the known controller taken out",
+))  # fmt: skip
+register(Structure(
+    filtered.STRUCTURE, ("np", "nz", "fc"), ("b", "f"), filtered.whole_record_only,
+    needs=("r",), continuous_at=filtered.continuous_at,
+    method="frequency-domain fit of P_ry/P_ru behind the known gyro filter",
 ))  # fmt: skip
 register(Structure(
     "twostage", ("nb", "nf", "nk"), ("b", "f"), _needs_data("twostage"),
