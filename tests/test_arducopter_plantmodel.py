@@ -56,14 +56,14 @@ def test_the_roll_verification_flies_as_predicted_on_the_model_designed_on():
     sets, _ = read_campaign(CAMPAIGN, ("roll",))
     est, val = sets["roll"]
     tu, used, row = tune_dataset_axis("roll", est, val, None, profile, params)
-    assert used.structure == STRUCTURE and row["design_model"].startswith(STRUCTURE)
-    assert tu.params and tu.margins["flown_pm_deg"] >= 50.0
     flown_params = json.loads(FLOWN_PARAMS.read_text())
     flown = _flown()
     predicted = _predicted(used.continuous, flown_params)
     # the gains that run flew (designed on a P2, predicted 31.7 % there): flown 41.1 %
     assert abs(flown["overshoot_pct"] - predicted["overshoot_pct"]) <= 5.0, (flown, predicted)
     assert abs(flown["rise_s"] / predicted["rise_s"] - 1.0) <= 0.15, (flown, predicted)
+    assert used.structure == STRUCTURE and row["design_model"].startswith(STRUCTURE)
+    assert tu.params and tu.margins["flown_pm_deg"] >= 50.0
     # the P2 the campaign's identification gave, without the filter's lag at the crossover
     p2 = identify(est, "process", "P2", validation=val).models[0]
     on_p2 = _predicted(p2.continuous, flown_params)
@@ -126,3 +126,19 @@ def test_yaw_and_other_autopilots_keep_identification_s_models():
     assert arducopter.design_models(r, params, "yaw") == []
     assert arducopter.design_models(r, {**params, "INS_GYRO_FILTER": 0.0}, "roll") == []
     assert profile_by_key("hexa-sitl").design_models(r, params, "roll") == []
+
+
+def test_a_model_behind_the_filter_is_saved_read_back_and_drawn_from(tmp_path):
+    from hexagcs.ident.modelfile import load_model, save_model
+    from hexagcs.ident.uncertainty import continuous_covariance, model_at
+
+    sets, _ = read_campaign(CAMPAIGN, ("roll",))
+    model = fit_behind_lowpass(sets["roll"][0], 20.0, (0.1, 15.0))
+    g = model.continuous
+    # the parameters' map (the robust gate's draws) gives the model itself at the estimate
+    at = model_at(model, model.params)
+    assert np.allclose(at.num, g.num) and np.allclose(at.den, g.den)
+    assert continuous_covariance(model) is not None
+    back = load_model(save_model(tmp_path / "roll.json", model))
+    assert back.name == model.name == f"{STRUCTURE}(1,0,20)"
+    assert np.allclose(back.continuous.den, g.den) and back.continuous.delay == g.delay
