@@ -116,5 +116,8 @@ def fit_behind_lowpass(
 
 def whole_record_only(u, y, ts, orders, axis):
     """The estimator slot of the registry: ``gyrofd`` is fitted by
-    :func:`fit_behind_lowpass` from a whole record, never from u and y alone."""
-    raise IdentError(f"{STRUCTURE} is fitted from a whole record with its excitation")
+    :func:`fit_behind_lowpass` for an autopilot's profile, which knows the filter."""
+    raise IdentError(
+        f"{STRUCTURE} is fitted by an autopilot's profile that knows its gyro filter "
+        "(hexagcs autotune and tune on an ArduCopter campaign), not by hexagcs ident"
+    )
