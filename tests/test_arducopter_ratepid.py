@@ -66,6 +66,17 @@ class Link:
                 return True
         return False
 
+    def until_vehicle(self, cond, vehicle_s: float, wall_s: float = 600.0) -> bool:
+        """``until`` in the vehicle's time: a loaded machine slows the SITL, not the test."""
+        start, end = None, time.monotonic() + wall_s
+        while time.monotonic() < end:
+            if cond(self.pump()):
+                return True
+            start = self.boot_ms if start is None or not start else start
+            if start and self.boot_ms - start >= vehicle_s * 1000:
+                return False
+        return False
+
     def param_set(self, name: str, value: float) -> float | None:
         self.c.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
         m = []
@@ -95,7 +106,7 @@ def _rate_step_flight(sitl) -> None:
     link.sticks(1500, 1500, 1000, 1500)
     # The attitude estimate is what ACRO needs; the slow pre-arm checks (gyro and accel
     # consistency of the simulated IMUs) are skipped by arming with force.
-    assert link.until(lambda m: any("EKF3 active" in t for t in link.texts), 60), link.texts
+    assert link.until_vehicle(lambda m: any("EKF3 active" in t for t in link.texts), 60), link.texts
     # The flight itself at 2x: at 10x on a loaded machine the SITL's log writer fell behind
     # and dropped records in stretches, and the replay needs runs without a gap.
     assert link.param_set("SIM_SPEEDUP", 2) == 2
