@@ -96,3 +96,38 @@ def test_gate_drops_the_thesis_pitch_design_that_ran_away():
         assert record.attempts[-1]["holds"]
     else:
         assert "pitch" in record.dropped_axes
+
+
+def test_the_gate_flies_the_angle_p_designed_on_a_slow_rate_loop():
+    # The same pitch design, flown as autotune uploads it: with the angle P the angle stage
+    # designs on its closed rate loop (1.7/s) instead of the vehicle's 4/s, which is faster
+    # than the 1.4 rad/s rate loop under it. The draws that ran away hold.
+    from pathlib import Path
+
+    from hexagcs.autopilots.hexa_sitl.profile import HexaSitl
+    from hexagcs.ident.modelfile import load_model
+    from hexagcs.tune.angle_stage import design_axis
+    from hexagcs.tune.pipeline import tune_from_models
+    from sitl.headless import merged_params
+
+    model = load_model(Path(__file__).parent / "data" / "thesis_pitch_runaway.json")
+    first, _ = tune_from_models("pitch", [model], model, LOOP)
+    params = merged_params({})
+    profile = HexaSitl()
+    designed = []
+
+    def outer(tu):
+        a = design_axis(tu, profile, {**params, **tu.params})
+        designed.append(a.params)
+        return a.params
+
+    tunes = {"pitch": first}
+    record = robust_gate(
+        tunes, {}, lambda ax: [], samples=40, screen_samples=12, jobs=1, outer=outer
+    )
+    (p,) = (d["ATC_ANG_PIT_P"] for d in designed)  # designed once for the design
+    assert 0.5 < p < 0.5 * params["ATC_ANG_PIT_P"]
+    a0 = record.attempts[0]
+    assert a0["axes"]["pitch"]["params"]["ATC_ANG_PIT_P"] == p  # flown with it, and said
+    assert a0["holds"] and a0["failed"] == {} and record.holds
+    assert tunes["pitch"] is first

@@ -2,6 +2,7 @@
 autotune uses, and the CLI's design is the pipeline's."""
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -259,3 +260,34 @@ def test_tuning_again_needs_the_loop_the_axis_was_tuned_for(roll):
         retune([untuned], lam=THESIS_POLE, m=3.0)
     (again,) = retune([untuned], OnboardLoop(), lam=THESIS_POLE, m=3.0)
     assert again.params
+
+
+def test_hexa_sitl_holds_every_rate_axis_to_a_design_target_its_pid_cannot_always_keep():
+    # On the smoke campaign's roll model (a slow unstable pole, as hexa-sitl's rate plants
+    # have) every pair of the grid with the margin flies 21 % or more: the PID's zeros and
+    # the unstable pole, not the dominant pair, make the overshoot. The target then takes
+    # the fastest pair that passes the rest and says so, in the design and in a fallback
+    # of the robust gate alike.
+    from hexagcs.autopilots.hexa_sitl.profile import HexaSitl
+    from hexagcs.tune.pipeline import checked_fallback, fallback_designs, tune_axis
+
+    bound = HexaSitl.design_overshoot_max
+    assert set(bound) == {"roll", "pitch", "yaw"} and max(bound.values()) <= 10.0
+    roll = {
+        "num": [0.00489092028237792, 1.5382857463709434],
+        "den": [1.0, 4.5003151609091105, -1.0022157803470815],
+        "delay": 0.01666649999666651,
+    }
+    loop = OnboardLoop()
+    free = tune_axis("roll", roll, loop)
+    held = tune_axis("roll", roll, loop, overshoot_max=bound["roll"])
+    assert held.lam == free.lam and held.flown["overshoot_pct"] > 20.0
+    assert not any("design target" in w for w in free.warnings)
+    assert held.warnings[-1].startswith("flown overshoot 21 % > 8 % (the roll design target)")
+    model = SimpleNamespace(name="arx(2,2,1)", fit_sim=90.0, continuous=roll)
+    (group,) = list(fallback_designs("roll", [model], loop))
+    fast = next(tu for tu in group if tu.lam == free.lam)
+    ok, _ = checked_fallback(fast, loop)
+    assert ok is not None and not any("design target" in w for w in ok.warnings)
+    over, _ = checked_fallback(fast, loop, bound["roll"])
+    assert over is not None and "roll design target" in over.warnings[-1]

@@ -133,6 +133,7 @@ def robust_gate(
     screen_samples: int = SCREEN_SAMPLES,
     confirm: Callable[[Any], tuple[Any, str]] | None = None,
     loop_model: Any = None,
+    outer: Callable[[Any], Mapping[str, float]] | None = None,
 ) -> GateRecord:
     """Check ``tunes`` (axis → :class:`hexagcs.tune.autotune.AxisTune`) on drawn vehicles
     and replace the designs that fail, in place; returns the record of what happened.
@@ -147,7 +148,10 @@ def robust_gate(
     ``loop_model`` is the loop model (:class:`hexagcs.autopilots.base.LoopModel`) that mapped
     the designs' gains to parameters, the campaign's profile's (default: the simulated
     vehicle's); one whose controller the drawn vehicles do not fly is refused (UsageError)
-    before any flight.
+    before any flight. ``outer(tu)`` gives the parameters of the outer loop designed on an
+    axis's rate design (the angle P of :mod:`hexagcs.tune.angle_stage`, uploaded with the
+    rate gains): every draw flies them with it, so that the gains are judged as they will
+    fly, not under the vehicle's own angle P, designed for another rate loop.
     """
     from hexagcs.robust.cli import check_gains
     from hexagcs.robust.gains import GainsUnderTest, flown_loop, simulated_loop
@@ -169,10 +173,20 @@ def robust_gate(
     )
     tried: dict[str, set] = {ax: {_key(tu)} for ax, tu in tunes.items() if tu.params}
     queues: dict[str, list] = {}
+    outer_of: dict[tuple, dict[str, float]] = {}
+
+    def gains_of(ax: str, tu) -> dict[str, float]:
+        """The axis's rate gains with the outer loop designed on them (``outer``)."""
+        if outer is None:
+            return dict(tu.params)
+        key = (ax, _key(tu))
+        if key not in outer_of:
+            outer_of[key] = dict(outer(tu))
+        return {**tu.params, **outer_of[key]}
 
     def fly(tset: dict[str, Any], n: int, s: int):
         tuned = [ax for ax, tu in tset.items() if tu.params]
-        gains = {k: v for ax in tuned for k, v in tset[ax].params.items()}
+        gains = {k: v for ax in tuned for k, v in gains_of(ax, tset[ax]).items()}
         design = {ax: float(tset[ax].designed.get("overshoot_pct", 0.0)) for ax in tuned}
         target = GainsUnderTest("autotune design", {**base_params, **gains}, design, tuple(tuned))
         c = Criteria(crit.min_share, crit.overshoot_margin_pts, crit.abort_angle_deg, design)
@@ -242,7 +256,7 @@ def robust_gate(
                     "model": tunes[ax].model,
                     "lam": _lam(tunes[ax]),
                     "designed_overshoot_pct": c.design_overshoot_pct[ax],
-                    "params": tunes[ax].params,
+                    "params": gains_of(ax, tunes[ax]),
                 }
                 for ax in tuned
             },

@@ -442,7 +442,7 @@ def design_axis(
     return out
 
 
-def _continuous_of(model: Any) -> dict[str, Any] | None:
+def continuous_of(model: Any) -> dict[str, Any] | None:
     """A model's continuous ``{"num", "den", "delay"}`` (None without one)."""
     if model is None or isinstance(model, Mapping):
         return model
@@ -549,7 +549,7 @@ def angle_stage(
     for ax, tu in tunes.items():
         if not tu.params:
             continue
-        a = design_axis(tu, profile, params, identified=_continuous_of((identified or {}).get(ax)))
+        a = design_axis(tu, profile, params, identified=continuous_of((identified or {}).get(ax)))
         if a is not None:
             out[ax] = a
     return out

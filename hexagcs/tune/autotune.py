@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import math
 import os
 import signal
 import time
@@ -283,10 +284,13 @@ def robust_check(
     params: dict[str, float],
     loop: OnboardLoop,
     samples: int,
+    profile: Profile | None = None,
 ) -> dict[str, Any] | None:
     """The robust gate before upload (:func:`hexagcs.robust.gate.robust_gate`): designs that
     fail on the drawn vehicles are replaced by the fallback design of the axis that flies
     best on them (any identified model, any pole pair that passes the checks), or dropped.
+    With ``profile`` every design is flown with the angle P the angle stage designs on it
+    (:func:`hexagcs.tune.angle_stage.design_axis`), as it will be uploaded.
     Returns its record, or None when it was not run (``samples`` 0, or a vehicle whose
     flight software the simulator does not fly: its loop model, ``loop.autopilot``, is not
     the simulated vehicle's, or its parameters are not the simulator's)."""
@@ -309,12 +313,27 @@ def robust_check(
     def candidates(axis: str):
         return fallback_designs(axis, source[axis], loop, m[axis])
 
+    bound = {
+        ax: (tu.source.how.get("overshoot_max") if tu.source is not None else None)
+        for ax, tu in tunes.items()
+    }
+
     def confirm(tu: AxisTune):
-        return checked_fallback(tu, loop)
+        return checked_fallback(tu, loop, bound.get(tu.axis) or math.inf)
+
+    outer = None
+    if profile is not None:
+        from hexagcs.tune.angle_stage import continuous_of, design_axis
+
+        def outer(tu: AxisTune) -> dict[str, float]:
+            chosen = continuous_of(models.get(tu.axis))
+            a = design_axis(tu, profile, {**params, **tu.params}, identified=chosen)
+            return a.params if a is not None else {}
 
     record = robust_gate(
-        tunes, base, candidates, samples=samples, jobs=1, confirm=confirm, loop_model=model
-    )
+        tunes, base, candidates, samples=samples, jobs=1, confirm=confirm, loop_model=model,
+        outer=outer,
+    )  # fmt: skip
     return record.as_dict()
 
 
@@ -457,7 +476,7 @@ async def autotune(
         t_gate = time.monotonic()
         _stage(on_stage, "design", f"robust check on {robust_samples} drawn vehicles")
         gate = await asyncio.to_thread(
-            robust_check, tunes, used_models, params, loop, robust_samples
+            robust_check, tunes, used_models, params, loop, robust_samples, profile
         )
         timings["robust_s"] = time.monotonic() - t_gate
         _pause(sitl, False)

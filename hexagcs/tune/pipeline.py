@@ -135,15 +135,20 @@ def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = 
                 params={k: float(v) for k, v in ctl.params(axis).items()},
                 designed=designed,
                 design=d,
+                controller=ctl,  # what flies it, for the outer loop designed on it
             )
             group.append(_named(tu, model))
         yield group
 
 
-def checked_fallback(tu: AxisTune, loop: OnboardLoop) -> tuple[AxisTune | None, str]:
+def checked_fallback(
+    tu: AxisTune, loop: OnboardLoop, overshoot_max: float = math.inf
+) -> tuple[AxisTune | None, str]:
     """A design of :func:`fallback_designs` with its reality checks, when it passes what a
-    chosen design passes: the phase margin :data:`PM_WANTED` as flown and a flown step
-    within :data:`STEP_TOLERANCE` of the designed one. Returns (tune or None, why not)."""
+    chosen design passes: the phase margin :data:`PM_WANTED` as flown, a flown step
+    within :data:`STEP_TOLERANCE` of the designed one. A flown overshoot over the axis's
+    design target ``overshoot_max`` (a profile's ``design_overshoot_max``) is said in a
+    warning, as :func:`tune_axis` says it. Returns (tune or None, why not)."""
     try:
         out = result_of(tu.axis, tu.design, loop, None, as_continuous(tu.plant))
     except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -154,6 +159,11 @@ def checked_fallback(tu: AxisTune, loop: OnboardLoop) -> tuple[AxisTune | None, 
     gap = abs(out.flown["overshoot_pct"] - out.designed["overshoot_pct"])
     if not gap <= STEP_TOLERANCE:
         return None, f"flown step {gap:.0f} points from the design's"
+    if not out.flown["overshoot_pct"] <= overshoot_max:
+        out.warnings.append(
+            f"flown overshoot {out.flown['overshoot_pct']:.0f} % > {overshoot_max:g} % (the "
+            f"{tu.axis} design target): the robust screen had no design that kept it"
+        )
     _named(out, SimpleNamespace(name=tu.model, fit_sim=tu.fit))
     return out, ""
 

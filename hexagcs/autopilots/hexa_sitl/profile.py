@@ -53,6 +53,11 @@ class HexaSitl(Profile):
     verify_rate_hz = 60.0
     verify_step_s = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
     verify_params = {"SID_RATE_ONLY": 1.0}
+    # Every axis's rate step held to a few percent as flown, as the thesis's own designs
+    # overshoot: without a bound the fastest pair that kept its margin was taken, whose
+    # PID zeros made 11-24 % of overshoot, and its verification flew 9-25 %. The verified
+    # step came within 3 points of its prediction in calm air: 8 % keeps it under 10 %.
+    design_overshoot_max = {"roll": 8.0, "pitch": 8.0, "yaw": 8.0}
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
     default_mission = "linear_sim.toml"
