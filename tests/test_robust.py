@@ -338,3 +338,24 @@ def test_a_drawn_vehicle_at_the_top_of_its_rotors_range_is_not_flown():
     assert any(r["feasible"] for r in rows)
     calm = fly_chunk({}, items, 1, range(10), SHORT)
     assert all(r["feasible"] for r in calm)
+
+
+def test_a_drawn_vehicle_that_cannot_hold_its_weight_at_a_step_s_tilt_is_not_flown():
+    # The heavy vehicle of the envelope (+30 % on 4S) lifts 1.2 times its weight at full
+    # throttle; drawn 10 % heavier on propellers 3-5 % weaker, it lifts under 1.064, which
+    # holds it at the 20° a verification step may tilt it: not counted against the gains.
+    from hexagcs.tune.steps import STEP_TILT_DEG
+    from sitl.model.plant import Plant, full_thrust_ratio, hover_failure, hover_trim
+
+    heavy = {"SIM_MASS": 2.73, "SIM_BATT_V": 14.8}
+    p = merged_params(heavy)
+    lift = full_thrust_ratio(Plant.from_params(p))
+    assert 1.15 < lift < 1.25
+    # the ratio is where the vehicle stops hovering at all
+    assert hover_failure({**p, "SIM_MASS": 2.73 * lift * 1.001})
+    assert hover_trim(Plant.from_params({**p, "SIM_MASS": 2.73 * lift * 0.999})).pwm > 1995
+    items, _ = load_spec("mass=uniform(109%,110%); kt=uniform(95%,96%)")
+    (nominal, weak) = fly_chunk(heavy, items, 1, [0, 1], SHORT)
+    assert nominal["feasible"]
+    assert not weak["feasible"] and "cannot fly the steps" in weak["reason"]
+    assert f"at {STEP_TILT_DEG:g}° of tilt" in weak["reason"]

@@ -151,12 +151,20 @@ def fly_chunk(
     A drawn vehicle that cannot hover is not flown: its row says so (``feasible`` False)
     and carries the reason. Nor is one that hovers with less of its rotors' range left than
     a campaign excites with (:data:`hexagcs.campaigns.amplitude.HEADROOM_MIN`): at the top
-    of their range no gains hold it, and a campaign refuses such a vehicle.
+    of their range no gains hold it, and a campaign refuses such a vehicle. Nor is one
+    whose rotors at full throttle cannot hold its weight at the tilt a verification step
+    may take (:data:`hexagcs.tune.steps.STEP_TILT_DEG`): it sinks through the steps
+    whatever its gains (a heavy vehicle drawn 10 % heavier on weaker propellers, lifting
+    1.05 times its weight, went unstable under every design the gate flew on it).
     """
     from hexagcs.campaigns.amplitude import HEADROOM_MIN
+    from hexagcs.tune.steps import STEP_TILT_DEG
     from sitl.core import SimCore
     from sitl.fast.batch import fly_cores
     from sitl.headless import SimResult, start_in_hover
+    from sitl.model.plant import full_thrust_ratio
+
+    lift_min = 1.0 / math.cos(math.radians(STEP_TILT_DEG))
 
     nominal = vehicle_params(base, {})
     rows: dict[int, dict[str, Any]] = {}
@@ -177,6 +185,15 @@ def fly_chunk(
                 "feasible": False,
                 "reason": f"cannot fly: it hovers at {core.trim.throttle_pct:.0f} % of its "
                 "rotors' range, no thrust left to turn with",
+            }
+            continue
+        lift = full_thrust_ratio(core.plant)
+        if lift < lift_min:
+            rows[i] = {
+                **head,
+                "feasible": False,
+                "reason": f"cannot fly the steps: its rotors lift {lift:.3f} times its weight "
+                f"at full throttle, {lift_min:.3f} hold it at {STEP_TILT_DEG:g}° of tilt",
             }
             continue
         start_in_hover(core, plan.altitude_m)

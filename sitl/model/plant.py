@@ -107,6 +107,20 @@ def hover_trim(plant: Plant) -> HoverTrim:
     )
 
 
+def full_thrust_ratio(plant: Plant) -> float:
+    """The rotors' thrust at full PWM over the vehicle's weight, every rotor alike.
+
+    The motor's steady speed at the battery's voltage, V = K_v·Ω + R·k_Q·Ω²/K_t ((3.33)
+    with the propeller's torque (3.32) as its load), against the hover's: thrust goes with
+    Ω² (3.31). A vehicle tilted by θ holds its height only while this is at least 1/cos θ.
+    """
+    a = plant.res * plant.k_q / plant.kt
+    full = plant.batt_v  # (3.37) at 2000 µs, scaled to the battery (thruster.esc_scale)
+    omega = (-plant.kv + np.sqrt(plant.kv**2 + 4.0 * a * full)) / (2.0 * a)
+    hover = np.sqrt(plant.mass * plant.gravity / (plant.n_rotors * plant.k_t))
+    return float((omega / hover) ** 2)
+
+
 #: The parameters :func:`hover_trim` depends on (through :meth:`Plant.from_params`).
 HOVER_PARAMS = (
     "FRAME_CLASS",
