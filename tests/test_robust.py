@@ -359,3 +359,22 @@ def test_a_drawn_vehicle_that_cannot_hold_its_weight_at_a_step_s_tilt_is_not_flo
     assert nominal["feasible"]
     assert not weak["feasible"] and "cannot fly the steps" in weak["reason"]
     assert f"at {STEP_TILT_DEG:g}° of tilt" in weak["reason"]
+
+
+def test_a_draw_that_sinks_under_the_gains_fails_though_it_stays_upright():
+    # A yaw design of an autotune on the nearly empty battery (the vehicle lifts 1.07 times
+    # its weight): at the output's limit through its step it took the thrust the height
+    # needed, and the vehicle sank from 10 m to 0.4 m, upright and "stable"; its
+    # verification flight ended on the ground. The vehicle's own yaw gains lose under 1 m.
+    from hexagcs.robust.summary import judge
+
+    yaw = {"ATC_RAT_YAW_P": 696.69, "ATC_RAT_YAW_I": 641.59, "ATC_RAT_YAW_D": 137.96,
+           "ATC_RAT_YAW_MU": 0.0002416, "ATC_RAT_YAW_IMAX": 20.0}  # fmt: skip
+    items, _ = load_spec("mass=const(100%)")
+    (sinks,) = fly_chunk({"SIM_BATT_V": 10.5, **yaw}, items, 1, [0])
+    (holds,) = fly_chunk({"SIM_BATT_V": 10.5}, items, 1, [0])
+    assert sinks["stable"] and sinks["height_lost_m"] > 5.0
+    assert holds["stable"] and holds["height_lost_m"] < 1.0
+    crit = Criteria()
+    assert judge(sinks, crit, {}) == [f"height lost {sinks['height_lost_m']:.1f} m > 2.5"]
+    assert judge(holds, crit, {}) == []

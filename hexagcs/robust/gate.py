@@ -21,6 +21,7 @@ was checked, the screen and why a design was dropped, for the summary and the re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -91,14 +92,14 @@ def _lam(tu) -> list[float] | None:
 
 def failure_counts(rows, criteria: Criteria, reference: Mapping[str, float]) -> dict[str, int]:
     """How many flyable draws failed for each kind of reason (a draw counts once per kind:
-    "unstable", "peak angle", "AXIS overshoot")."""
+    "unstable", "peak angle", "height lost", "AXIS overshoot")."""
     from hexagcs.robust.summary import judge
 
     out: dict[str, int] = {}
     for row in rows:
         if not row.get("feasible"):
             continue
-        kinds = {" ".join(w.split(" ")[:2]) if "angle" in w or "overshoot" in w else w
+        kinds = {" ".join(w.split(" ")[:2]) if w != "unstable" else w
                  for w in judge(row, criteria, reference)}  # fmt: skip
         for k in kinds:
             out[k] = out.get(k, 0) + 1
@@ -167,6 +168,7 @@ def robust_gate(
             "min_share": crit.min_share,
             "overshoot_margin_pts": crit.overshoot_margin_pts,
             "abort_angle_deg": crit.abort_angle_deg,
+            "height_lost_max_m": crit.height_lost_max_m,
             "spread": "the default of docs/robust.md",
             "screen_samples": screen_samples,
         },
@@ -189,7 +191,7 @@ def robust_gate(
         gains = {k: v for ax in tuned for k, v in gains_of(ax, tset[ax]).items()}
         design = {ax: float(tset[ax].designed.get("overshoot_pct", 0.0)) for ax in tuned}
         target = GainsUnderTest("autotune design", {**base_params, **gains}, design, tuple(tuned))
-        c = Criteria(crit.min_share, crit.overshoot_margin_pts, crit.abort_angle_deg, design)
+        c = dataclasses.replace(crit, design_overshoot_pct=design)
         rows, summary = check_gains(target, n, None, s, jobs=jobs, criteria=c)
         ref = summary["criteria"]["reference_overshoot_pct"]
         return rows, summary, c, ref, tuned

@@ -5,6 +5,9 @@ sensors said). Step metrics follow :func:`hexagcs.tune.analysis.step_metrics` (r
 overshoot over the reference), except that the settling band is ±5 % here: with sensor
 noise, wind and turbulence a true rate never stays within ±2 % of a 20°/s step.
 
+The **height lost** is how far the vehicle sank below its start (m): a vehicle near the top
+of its rotors' range gives the attitude the thrust its height needs, and sinks.
+
 A flight is **stable** when nothing diverged: every state finite, no attitude beyond 90°,
 never down on the ground, and over the last 2 s no rate above 100°/s and no attitude
 beyond 45° (a limit cycle or a slow runaway fails here, a hover in turbulence does not).
@@ -81,6 +84,8 @@ def flight_metrics(res, plan) -> dict[str, Any]:
     peak = float(np.max(tilt)) if finite else math.inf
     row["peak_angle_deg"] = _finite(peak)
     row["drift_m"] = _finite(float(np.hypot(res["x"][-1], res["y"][-1])))
+    height = -res["z"]  # z points down
+    row["height_lost_m"] = _finite(float(height[0] - np.min(height)))
     tail = t >= t[-1] - TAIL_S
     rates = np.degrees(np.abs(np.stack([res["true_p"], res["true_q"], res["true_r"]])))
     grounded = bool(np.any(res["on_ground"] > 0.5))

@@ -37,12 +37,17 @@ class Criteria:
         Peak attitude bound, the verification flight's abort (60°).
     design_overshoot_pct : dict
         Designed overshoot per axis; missing axes take the nominal draw's.
+    height_lost_max_m : float
+        Height the flight may lose (2.5 m: a quarter of its 10 m, the share a campaign's
+        excitation may lose before it is stopped,
+        :data:`hexagcs.campaigns.amplitude.HEIGHT_LOSS_SHARE`).
     """
 
     min_share: float = 0.99
     overshoot_margin_pts: float = 15.0
     abort_angle_deg: float = 60.0
     design_overshoot_pct: Mapping[str, float] = field(default_factory=dict)
+    height_lost_max_m: float = 2.5
 
 
 def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
@@ -77,6 +82,9 @@ def judge(row: Mapping[str, Any], criteria: Criteria, reference: Mapping[str, fl
     peak = row.get("peak_angle_deg")
     if peak is None or peak >= criteria.abort_angle_deg:
         why.append(f"peak angle {'∞' if peak is None else f'{peak:.0f}'}° ≥ abort bound")
+    lost = row.get("height_lost_m")
+    if lost is not None and lost > criteria.height_lost_max_m:
+        why.append(f"height lost {lost:.1f} m > {criteria.height_lost_max_m:g}")
     for ax, ref in reference.items():
         os_ = row.get(f"{ax}_overshoot_pct")
         if os_ is None or os_ > ref + criteria.overshoot_margin_pts:
@@ -126,6 +134,7 @@ def summarise(
     keys = [f"{ax}_{m}" for ax in axes for m in ("overshoot_pct", "rise_s", "settling_s")]
     keys += [f"{ax}_doublet_peak" for ax in axes] + [f"{ax}_saturation_pct" for ax in axes]
     keys += ["peak_angle_deg", "hover_rms_angle_deg", "hover_rms_rate_dps", "drift_m"]
+    keys += ["height_lost_m"]
     ranked = sorted(flyable, key=lambda r: -_severity(r, reference))[:worst]
     reasons = dict((r["index"], why) for r, why in failures)
     return {
@@ -138,6 +147,7 @@ def summarise(
             "min_share": criteria.min_share,
             "overshoot_margin_pts": criteria.overshoot_margin_pts,
             "abort_angle_deg": criteria.abort_angle_deg,
+            "height_lost_max_m": criteria.height_lost_max_m,
             "reference_overshoot_pct": reference,
             "reference_from": {
                 ax: "design" if ax in criteria.design_overshoot_pct else "nominal draw"
