@@ -378,3 +378,9 @@ def test_a_draw_that_sinks_under_the_gains_fails_though_it_stays_upright():
     crit = Criteria()
     assert judge(sinks, crit, {}) == [f"height lost {sinks['height_lost_m']:.1f} m > 2.5"]
     assert judge(holds, crit, {}) == []
+    # judged on the nominal vehicle, whose verification flies the same steps: gains under
+    # which it sinks do not hold, however many draws pass
+    summary = summarise([sinks] + [{**holds, "index": i} for i in range(1, 200)], crit, ["yaw"])
+    assert summary["pass_share"] > crit.min_share
+    assert summary["nominal_sinks"] and not summary["holds"]
+    assert judge({**sinks, "index": 1}, crit, {}) == []  # a drawn vehicle's is reported only

@@ -120,6 +120,11 @@ def _why(summary, counts, crit: Criteria) -> str:
         f"robust check: {summary['pass_share'] * 100:.1f} % of {summary['flyable']} "
         f"drawn vehicles passed (wanted {crit.min_share * 100:g} %)"
         + (f"; failed: {parts}" if parts else "")
+        + (
+            f"; the nominal vehicle sank more than {crit.height_lost_max_m:g} m"
+            if summary.get("nominal_sinks")
+            else ""
+        )
     )
 
 

@@ -38,9 +38,13 @@ class Criteria:
     design_overshoot_pct : dict
         Designed overshoot per axis; missing axes take the nominal draw's.
     height_lost_max_m : float
-        Height the flight may lose (2.5 m: a quarter of its 10 m, the share a campaign's
-        excitation may lose before it is stopped,
-        :data:`hexagcs.campaigns.amplitude.HEIGHT_LOSS_SHARE`).
+        Height the nominal vehicle (draw 0, the one the gains were designed for) may lose
+        in the flight (2.5 m: a quarter of its 10 m, the share a campaign's excitation may
+        lose before it is stopped, :data:`hexagcs.campaigns.amplitude.HEIGHT_LOSS_SHARE`).
+        Gains under which it sinks further do not hold, whatever the draws do: its
+        verification flies the same steps. The drawn vehicles' height lost is reported,
+        not judged (a slow vehicle's slowed altitude hold loses metres under any design
+        that tilts it as the steps ask).
     """
 
     min_share: float = 0.99
@@ -83,7 +87,7 @@ def judge(row: Mapping[str, Any], criteria: Criteria, reference: Mapping[str, fl
     if peak is None or peak >= criteria.abort_angle_deg:
         why.append(f"peak angle {'∞' if peak is None else f'{peak:.0f}'}° ≥ abort bound")
     lost = row.get("height_lost_m")
-    if lost is not None and lost > criteria.height_lost_max_m:
+    if row.get("index") == 0 and lost is not None and lost > criteria.height_lost_max_m:
         why.append(f"height lost {lost:.1f} m > {criteria.height_lost_max_m:g}")
     for ax, ref in reference.items():
         os_ = row.get(f"{ax}_overshoot_pct")
@@ -131,6 +135,9 @@ def summarise(
     unstable = sum(1 for r in flyable if not r["stable"])
     rate_lo, rate_hi = clopper_pearson(k, n)
     share = (n - k) / n if n else 0.0
+    nominal_sinks = any(
+        r["index"] == 0 and any(w.startswith("height lost") for w in why) for r, why in failures
+    )
     keys = [f"{ax}_{m}" for ax in axes for m in ("overshoot_pct", "rise_s", "settling_s")]
     keys += [f"{ax}_doublet_peak" for ax in axes] + [f"{ax}_saturation_pct" for ax in axes]
     keys += ["peak_angle_deg", "hover_rms_angle_deg", "hover_rms_rate_dps", "drift_m"]
@@ -161,7 +168,8 @@ def summarise(
         "unstable": unstable,
         "unstable_rate_ci": list(clopper_pearson(unstable, n)),
         "pass_share": share,
-        "holds": bool(n > 0 and share >= criteria.min_share),
+        "holds": bool(n > 0 and share >= criteria.min_share and not nominal_sinks),
+        "nominal_sinks": nominal_sinks,
         "percentiles": percentiles(flyable, keys),
         "worst": [
             {
