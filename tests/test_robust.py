@@ -338,3 +338,49 @@ def test_a_drawn_vehicle_at_the_top_of_its_rotors_range_is_not_flown():
     assert any(r["feasible"] for r in rows)
     calm = fly_chunk({}, items, 1, range(10), SHORT)
     assert all(r["feasible"] for r in calm)
+
+
+def test_a_drawn_vehicle_that_cannot_hold_its_weight_at_a_step_s_tilt_is_not_flown():
+    # The heavy vehicle of the envelope (+30 % on 4S) lifts 1.2 times its weight at full
+    # throttle; drawn 10 % heavier on propellers 3-5 % weaker, it lifts under 1.064, which
+    # holds it at the 20° a verification step may tilt it: not counted against the gains.
+    from hexagcs.tune.steps import STEP_TILT_DEG
+    from sitl.model.plant import Plant, full_thrust_ratio, hover_failure, hover_trim
+
+    heavy = {"SIM_MASS": 2.73, "SIM_BATT_V": 14.8}
+    p = merged_params(heavy)
+    lift = full_thrust_ratio(Plant.from_params(p))
+    assert 1.15 < lift < 1.25
+    # the ratio is where the vehicle stops hovering at all
+    assert hover_failure({**p, "SIM_MASS": 2.73 * lift * 1.001})
+    assert hover_trim(Plant.from_params({**p, "SIM_MASS": 2.73 * lift * 0.999})).pwm > 1995
+    items, _ = load_spec("mass=uniform(109%,110%); kt=uniform(95%,96%)")
+    (nominal, weak) = fly_chunk(heavy, items, 1, [0, 1], SHORT)
+    assert nominal["feasible"]
+    assert not weak["feasible"] and "cannot fly the steps" in weak["reason"]
+    assert f"at {STEP_TILT_DEG:g}° of tilt" in weak["reason"]
+
+
+def test_a_draw_that_sinks_under_the_gains_fails_though_it_stays_upright():
+    # A yaw design of an autotune on the nearly empty battery (the vehicle lifts 1.07 times
+    # its weight): at the output's limit through its step it took the thrust the height
+    # needed, and the vehicle sank from 10 m to 0.4 m, upright and "stable"; its
+    # verification flight ended on the ground. The vehicle's own yaw gains lose under 1 m.
+    from hexagcs.robust.summary import judge
+
+    yaw = {"ATC_RAT_YAW_P": 696.69, "ATC_RAT_YAW_I": 641.59, "ATC_RAT_YAW_D": 137.96,
+           "ATC_RAT_YAW_MU": 0.0002416, "ATC_RAT_YAW_IMAX": 20.0}  # fmt: skip
+    items, _ = load_spec("mass=const(100%)")
+    (sinks,) = fly_chunk({"SIM_BATT_V": 10.5, **yaw}, items, 1, [0])
+    (holds,) = fly_chunk({"SIM_BATT_V": 10.5}, items, 1, [0])
+    assert sinks["stable"] and sinks["height_lost_m"] > 5.0
+    assert holds["stable"] and holds["height_lost_m"] < 1.0
+    crit = Criteria()
+    assert judge(sinks, crit, {}) == [f"height lost {sinks['height_lost_m']:.1f} m > 2.5"]
+    assert judge(holds, crit, {}) == []
+    # judged on the nominal vehicle, whose verification flies the same steps: gains under
+    # which it sinks do not hold, however many draws pass
+    summary = summarise([sinks] + [{**holds, "index": i} for i in range(1, 200)], crit, ["yaw"])
+    assert summary["pass_share"] > crit.min_share
+    assert summary["nominal_sinks"] and not summary["holds"]
+    assert judge({**sinks, "index": 1}, crit, {}) == []  # a drawn vehicle's is reported only

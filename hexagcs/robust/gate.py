@@ -21,6 +21,7 @@ was checked, the screen and why a design was dropped, for the summary and the re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -91,14 +92,14 @@ def _lam(tu) -> list[float] | None:
 
 def failure_counts(rows, criteria: Criteria, reference: Mapping[str, float]) -> dict[str, int]:
     """How many flyable draws failed for each kind of reason (a draw counts once per kind:
-    "unstable", "peak angle", "AXIS overshoot")."""
+    "unstable", "peak angle", "height lost", "AXIS overshoot")."""
     from hexagcs.robust.summary import judge
 
     out: dict[str, int] = {}
     for row in rows:
         if not row.get("feasible"):
             continue
-        kinds = {" ".join(w.split(" ")[:2]) if "angle" in w or "overshoot" in w else w
+        kinds = {" ".join(w.split(" ")[:2]) if w != "unstable" else w
                  for w in judge(row, criteria, reference)}  # fmt: skip
         for k in kinds:
             out[k] = out.get(k, 0) + 1
@@ -119,6 +120,11 @@ def _why(summary, counts, crit: Criteria) -> str:
         f"robust check: {summary['pass_share'] * 100:.1f} % of {summary['flyable']} "
         f"drawn vehicles passed (wanted {crit.min_share * 100:g} %)"
         + (f"; failed: {parts}" if parts else "")
+        + (
+            f"; the nominal vehicle sank more than {crit.height_lost_max_m:g} m"
+            if summary.get("nominal_sinks")
+            else ""
+        )
     )
 
 
@@ -133,6 +139,7 @@ def robust_gate(
     screen_samples: int = SCREEN_SAMPLES,
     confirm: Callable[[Any], tuple[Any, str]] | None = None,
     loop_model: Any = None,
+    outer: Callable[[Any], Mapping[str, float]] | None = None,
 ) -> GateRecord:
     """Check ``tunes`` (axis → :class:`hexagcs.tune.autotune.AxisTune`) on drawn vehicles
     and replace the designs that fail, in place; returns the record of what happened.
@@ -147,7 +154,10 @@ def robust_gate(
     ``loop_model`` is the loop model (:class:`hexagcs.autopilots.base.LoopModel`) that mapped
     the designs' gains to parameters, the campaign's profile's (default: the simulated
     vehicle's); one whose controller the drawn vehicles do not fly is refused (UsageError)
-    before any flight.
+    before any flight. ``outer(tu)`` gives the parameters of the outer loop designed on an
+    axis's rate design (the angle P of :mod:`hexagcs.tune.angle_stage`, uploaded with the
+    rate gains): every draw flies them with it, so that the gains are judged as they will
+    fly, not under the vehicle's own angle P, designed for another rate loop.
     """
     from hexagcs.robust.cli import check_gains
     from hexagcs.robust.gains import GainsUnderTest, flown_loop, simulated_loop
@@ -163,19 +173,30 @@ def robust_gate(
             "min_share": crit.min_share,
             "overshoot_margin_pts": crit.overshoot_margin_pts,
             "abort_angle_deg": crit.abort_angle_deg,
+            "height_lost_max_m": crit.height_lost_max_m,
             "spread": "the default of docs/robust.md",
             "screen_samples": screen_samples,
         },
     )
     tried: dict[str, set] = {ax: {_key(tu)} for ax, tu in tunes.items() if tu.params}
     queues: dict[str, list] = {}
+    outer_of: dict[tuple, dict[str, float]] = {}
+
+    def gains_of(ax: str, tu) -> dict[str, float]:
+        """The axis's rate gains with the outer loop designed on them (``outer``)."""
+        if outer is None:
+            return dict(tu.params)
+        key = (ax, _key(tu))
+        if key not in outer_of:
+            outer_of[key] = dict(outer(tu))
+        return {**tu.params, **outer_of[key]}
 
     def fly(tset: dict[str, Any], n: int, s: int):
         tuned = [ax for ax, tu in tset.items() if tu.params]
-        gains = {k: v for ax in tuned for k, v in tset[ax].params.items()}
+        gains = {k: v for ax in tuned for k, v in gains_of(ax, tset[ax]).items()}
         design = {ax: float(tset[ax].designed.get("overshoot_pct", 0.0)) for ax in tuned}
         target = GainsUnderTest("autotune design", {**base_params, **gains}, design, tuple(tuned))
-        c = Criteria(crit.min_share, crit.overshoot_margin_pts, crit.abort_angle_deg, design)
+        c = dataclasses.replace(crit, design_overshoot_pct=design)
         rows, summary = check_gains(target, n, None, s, jobs=jobs, criteria=c)
         ref = summary["criteria"]["reference_overshoot_pct"]
         return rows, summary, c, ref, tuned
@@ -242,7 +263,7 @@ def robust_gate(
                     "model": tunes[ax].model,
                     "lam": _lam(tunes[ax]),
                     "designed_overshoot_pct": c.design_overshoot_pct[ax],
-                    "params": tunes[ax].params,
+                    "params": gains_of(ax, tunes[ax]),
                 }
                 for ax in tuned
             },

@@ -53,6 +53,10 @@ class HexaSitl(Profile):
     verify_rate_hz = 60.0
     verify_step_s = {"roll": 1.5, "pitch": 1.5, "yaw": 1.5}
     verify_params = {"SID_RATE_ONLY": 1.0}
+    # No overshoot target (design_overshoot_max): the PID's zeros and the rate plants'
+    # slow unstable pole make 15-21 % at the least with the margin on most models, so an
+    # 8 % target only warned, and where it bound it took slower pairs that flew 5 points
+    # over their prediction (docs/tuning.md).
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
     default_mission = "linear_sim.toml"
