@@ -187,7 +187,9 @@ def test_fly_tune_upload(start_sitl, tmp_path, monkeypatch):
             # foretell for it, and judged against the design in words.
             tuning.tests_dir = tmp_path / "steps"
             await keys(pilot, "v")
-            assert await until(pilot, lambda: "roll" in tuning.verdicts, 60, tm), (
+            # (the flight, its log and the predictions: about 10 s alone, over a minute
+            # beside the whole suite on two cores)
+            assert await until(pilot, lambda: "roll" in tuning.verdicts, 180, tm), (
                 tuning.result_text()
             )
             assert not tuning.table.pending()  # the vehicle has the design's gains
