@@ -98,3 +98,15 @@ def test_what_a_generic_profile_does_not_know_is_a_one_line_refusal():
         assert exc.value.exit_code == EXIT_REFUSED
         text = str(exc.value)
         assert "\n" not in text and "hexagcs does not know" in text and "ArduCopter" in text
+
+
+def test_hexa_sitl_keeps_a_stalled_ground_station_s_sticks_until_its_heartbeat_failsafe():
+    # Far faster than real time the override timeout (3 s of vehicle time) is tens of
+    # milliseconds: on both paths the sticks are kept until the heartbeat's failsafe lands
+    # the vehicle, which still covers a ground station that dies.
+    from hexagcs.autopilots import HexaSitl
+
+    for path in ("onboard", "pilot"):
+        values, why = HexaSitl().flight_failsafe({}, path)
+        assert values == {"FS_GCS_ENABLE": 1.0, "RC_OVERRIDE_TIME": -1.0}, path
+        assert "FS_GCS_TIMEOUT" in why and "overrides kept" in why

@@ -107,14 +107,19 @@ class HexaSitl(Profile):
     def flight_failsafe(
         self, params: Mapping[str, float], path: str
     ) -> tuple[dict[str, float], str]:
-        out = {"FS_GCS_ENABLE": 1.0}
-        why = "LAND from every mode FS_GCS_TIMEOUT after the last heartbeat"
-        if path == "onboard":
-            # Far faster than real time a keep-alive stream cannot be relied on to beat the
-            # override timeout; the sticks only hold the throttle. An override that never
-            # times out still ends when its sender has been silent for FS_GCS_TIMEOUT.
-            out["RC_OVERRIDE_TIME"] = -1.0
-            why += "; overrides kept until then"
+        # Far faster than real time a keep-alive stream cannot be relied on to beat the
+        # override timeout (3 s of vehicle time is 60 ms at 50x: a ground station busy for
+        # that long between two sticks, as on a first run while the flight kernel
+        # compiles, had the radio failsafe land an angle step's flight). An override that
+        # never times out still ends when its sender has been silent for FS_GCS_TIMEOUT,
+        # on both paths: the excitation's (the sticks only hold the throttle) and the
+        # sticks' own (STABILIZE's angle steps, the tuning screen's step test).
+        del path
+        out = {"FS_GCS_ENABLE": 1.0, "RC_OVERRIDE_TIME": -1.0}
+        why = (
+            "LAND from every mode FS_GCS_TIMEOUT after the last heartbeat; overrides kept "
+            "until then"
+        )
         return out, why
 
     def ready_state(self, telemetry) -> ReadyState:
