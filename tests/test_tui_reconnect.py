@@ -53,7 +53,11 @@ def test_reconnect_after_vehicle_restart(start_sitl):
             # The vehicle process dies: LOST, and the override stops.
             sitl.stop()
             assert await until(pilot, lambda: "LOST" in screen_text(app), 15), screen_text(app)
-            assert await until(pilot, lambda: not v.manual.running, 2)
+            # (the watch decides on two looks a quarter second apart, each wanting 4 s of
+            # silence since the vehicle's last message, which a dying SITL can send after
+            # its last heartbeat: the status line's LOST comes first, by up to seconds on
+            # a loaded machine)
+            assert await until(pilot, lambda: not v.manual.running, 10)
             rc.clear()
             att_ms.clear()
             screens = list(app.screen_stack)
