@@ -72,7 +72,7 @@ class Link:
         while time.monotonic() < end:
             if cond(self.pump()):
                 return True
-            start = self.boot_ms if start is None or not start else start
+            start = start or self.boot_ms  # the first report of the vehicle's time
             if start and self.boot_ms - start >= vehicle_s * 1000:
                 return False
         return False
