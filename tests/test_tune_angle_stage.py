@@ -327,3 +327,35 @@ def test_an_angle_p_on_another_model_than_the_identified_one_is_checked_against_
     (ax,) = angle_stage({"roll": tu}, HexaSitl(), params, {"roll": louder}).values()
     assert not ax.trust["trusted"] and ax.design.step.overshoot_pct <= 2.0 + 1e-6
     assert any("the identified model and arx(3,2,2) differ" in w for w in ax.warnings)
+
+
+def test_a_campaigns_rate_design_goes_out_with_the_angle_p_designed_on_it():
+    # A design from a short campaign in the UI: little D, an integrator as strong as the P.
+    # Under the vehicle's angle P 4 its angle loop is unstable on hexa-sitl's exact model
+    # (the verification flight rocked ±40° and could not land); the angle P designed on it
+    # keeps the margins.
+    from hexagcs.tune.angle import angle_margins
+    from hexagcs.tune.angle_stage import with_angle_loops
+
+    tu, plant, ctl, params = _sitl_axis(kp=19.66, ki=21.96, kd=0.456, mu=0.0731)
+    form = HexaSitl().angle_loop_form(params, "roll", ctl.rate_hz)
+    t_rate, _ = closed_rate_loop(plant, ctl, HexaSitl().angle_loop_lag)
+    assert angle_margins(params["ATC_ANG_RLL_P"], t_rate, form).pm_deg < 0.0
+    untuned = AxisTune("pitch")
+    (out, same) = with_angle_loops([tu, untuned], HexaSitl(), params)
+    assert same is untuned
+    p = out.params["ATC_ANG_RLL_P"]
+    assert out.params == {**tu.params, "ATC_ANG_RLL_P": p} and "ATC_ANG_RLL_P" not in tu.params
+    margins = angle_margins(p, t_rate, form)
+    assert margins.pm_deg >= Thresholds().pm_min_deg and margins.gm_db >= 6.0 - 0.05
+    assert any(n.startswith("angle: ATC_ANG_RLL_P") and "was 4" in n for n in out.notes)
+
+
+def test_a_rate_design_whose_angle_loop_is_refused_says_what_the_rate_gains_would_fly_under():
+    from hexagcs.tune.angle_stage import with_angle_loops
+
+    tu = AxisTune(axis="roll", params={"ATC_RAT_RLL_P": 1.0})  # no controller: refused
+    (out,) = with_angle_loops([tu], HexaSitl(), {"ATC_ANG_RLL_P": 4.0})
+    assert out.params == tu.params
+    assert any("ATC_ANG_RLL_P not designed" in w and "ATC_ANG_RLL_P 4" in w for w in out.warnings)
+    assert not tu.warnings  # the design handed in is left as it was

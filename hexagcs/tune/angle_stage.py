@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -552,6 +552,49 @@ def angle_stage(
         a = design_axis(tu, profile, params, identified=continuous_of((identified or {}).get(ax)))
         if a is not None:
             out[ax] = a
+    return out
+
+
+def with_angle_loops(tunes: list[Any], profile: Any, params: Mapping[str, float]) -> list[Any]:
+    """Rate designs as autotune uploads them: each tuned axis of ``tunes``
+    (:class:`hexagcs.tune.pipeline.AxisTune`) copied with the angle P designed on its
+    closed rate loop (:func:`design_axis`) among its parameters, and the angle stage's
+    findings among its notes and warnings. ``params``: the vehicle's (a campaign's
+    manifest records them).
+
+    New rate gains under the angle P they were not designed with can fly unstable: a rate
+    loop with little derivative leaves the outer loop less phase than the old gains did
+    (on hexa-sitl, designs from a short campaign left ATC_ANG_RLL_P 4 at −17° of phase
+    margin, and the angle P designed on them kept 56–81°).
+    """
+    out = []
+    for tu in tunes:
+        if not tu.params:
+            out.append(tu)
+            continue
+        a = design_axis(tu, profile, {**params, **tu.params})
+        if a is None:
+            out.append(tu)
+            continue
+        tu = replace(tu, params={**tu.params, **a.params}, warnings=list(tu.warnings))
+        tu.notes = list(tu.notes)
+        if a.design is None:
+            kept = f"{a.previous:g}" if a.previous is not None else "the vehicle's value"
+            tu.warnings.append(
+                f"angle: {a.param} not designed ({a.refused}): the rate gains would fly under "
+                f"{a.param} {kept}, which nothing has checked around them; fly them with "
+                "`hexagcs autotune`, whose angle stage and steps check both"
+            )
+        else:
+            d = a.design
+            tu.notes.append(
+                f"angle: {a.param} {d.p:.3g} 1/s designed on this rate loop (PM "
+                f"{d.margins.pm_deg:.0f}°, step overshoot {d.step.overshoot_pct:.1f} %)"
+                + (f", was {a.previous:g}" if a.previous is not None else "")
+            )
+        tu.notes.extend(f"angle: {n}" for n in a.notes)
+        tu.warnings.extend(f"angle: {w}" for w in a.warnings)
+        out.append(tu)
     return out
 
 

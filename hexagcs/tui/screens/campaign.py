@@ -4,8 +4,9 @@ The flight uses the campaign runner on the connected vehicle
 (:func:`hexagcs.tui.campaignrun.fly_on_connected_vehicle`); identification and tuning
 (:func:`hexagcs.tune.pipeline.tune_campaign`, the pipeline autotune uses) run in a thread
 after a completed flight,
-or on a campaign directory opened with Ctrl+O. Gains go to the vehicle only after a
-confirmation, each verified by its echo.
+or on a campaign directory opened with Ctrl+O. Each rate design carries the angle P
+designed on it (:func:`hexagcs.tune.angle_stage.with_angle_loops`), as autotune uploads
+them. Gains go to the vehicle only after a confirmation, each verified by its echo.
 """
 
 from __future__ import annotations
@@ -31,7 +32,15 @@ from hexagcs.tui.screens.dialogs import ConfirmScreen, PromptScreen
 from hexagcs.tui.tuning import DEFAULT_M, DEFAULT_POLE, parse_design
 from hexagcs.tui.widgets.linkstatus import LinkStatus
 from hexagcs.tui.widgets.resultplot import ResultPlot
-from hexagcs.tune.pipeline import PM_WANTED, AxisTune, all_gains, retune, tune_campaign
+from hexagcs.tune.angle_stage import with_angle_loops
+from hexagcs.tune.pipeline import (
+    PM_WANTED,
+    AxisTune,
+    all_gains,
+    campaign_profile,
+    retune,
+    tune_campaign,
+)
 
 CAMPAIGNS_DIR = Path("campaigns")
 
@@ -87,6 +96,7 @@ class CampaignScreen(HexaScreen):
         self.missions: list[tuple[Path, Any, str]] = []
         self.results: list[AxisTune] = []
         self.campaign_dir: Path | None = None
+        self._vehicle_of_campaign: tuple | None = None  # (profile, parameters) it flew with
         self.last_result: Any = None  # CampaignResult of the last flight
         self.pole = DEFAULT_POLE
         self.m = DEFAULT_M
@@ -279,7 +289,7 @@ class CampaignScreen(HexaScreen):
     async def _run_analysis(self, directory: Path) -> None:
         self.show_result(f"identifying and tuning {directory}…")
         try:
-            results = await asyncio.to_thread(tune_campaign, directory, self.pole, self.m)
+            results = await asyncio.to_thread(self._tune, directory)
         except HexaError as exc:
             self.show_result(f"✗ {exc}", "bold red")
             return
@@ -291,6 +301,20 @@ class CampaignScreen(HexaScreen):
             f"m = {self.m:g}; v plot, p pole, Ctrl+U upload",
             "green" if ok else "yellow",
         )
+
+    def _tune(self, directory: Path) -> list[AxisTune]:
+        # The angle P designed on each rate design goes with it, as autotune uploads them:
+        # new rate gains under the old angle P are a loop nothing has checked.
+        self._vehicle_of_campaign = campaign_profile(directory)
+        return with_angle_loops(
+            tune_campaign(directory, self.pole, self.m), *self._vehicle_of_campaign
+        )
+
+    def _retune(self) -> list[AxisTune]:
+        again = retune(self.results, None, self.pole, self.m)
+        if self._vehicle_of_campaign is None:
+            return again
+        return with_angle_loops(again, *self._vehicle_of_campaign)
 
     def show_results(self) -> None:
         """Fill the results table and plot the selected axis."""
@@ -340,7 +364,7 @@ class CampaignScreen(HexaScreen):
                 self.show_result(f"✗ {exc}", "red")
                 return
             if self.results:
-                self.results = retune(self.results, None, self.pole, self.m)
+                self.results = self._retune()
                 self.show_results()
             self.show_result(f"design: λ = {format_pole(self.pole)}, m = {self.m:g}")
 
