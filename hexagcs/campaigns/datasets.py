@@ -208,6 +208,46 @@ def log_rate_hz(log: dict, window: Window, signals: LogSignals) -> float:
     return round(1e6 / float(np.median(np.diff(t))), 6)
 
 
+#: Lowest frequency (Hz) of the logged rate's noise spectrum a dataset keeps: above the
+#: rate loop's reach, where the rate the log holds at the loop's rate is the gyro's noise
+#: through its filter.
+NOISE_FROM_HZ = 50.0
+
+
+def rate_noise_spectrum(
+    y: np.ndarray, fs: float, from_hz: float = NOISE_FROM_HZ
+) -> tuple[np.ndarray, np.ndarray]:
+    """The one-sided power spectrum ((rad/s)²/Hz, Welch) of a rate ``y`` logged at ``fs``
+    from ``from_hz`` to 0.45 ``fs``: (frequencies, densities), empty for a record too
+    short or too slow to reach ``from_hz``."""
+    y = np.asarray(y, dtype=float)
+    if not (0.45 * fs > from_hz) or y.size < 64 or not np.all(np.isfinite(y)):
+        return np.zeros(0), np.zeros(0)
+    f, p = sps.welch(y - y.mean(), fs=fs, nperseg=min(y.size, 128))
+    sel = (f >= from_hz) & (f <= 0.45 * fs)
+    return f[sel], p[sel]
+
+
+def window_noise(log: dict, window: Window, signals: LogSignals) -> dict[str, np.ndarray]:
+    """The noise spectrum (:func:`rate_noise_spectrum`) of the rate the log holds over
+    ``window`` at its own rate, as ``noise_f`` and ``noise_psd``: the datasets are
+    resampled to the mission's rate, below the band where the noise alone moves the rate.
+    Empty where the log has no rate for the axis."""
+    where = signals.y.get(window.manoeuvre.axis)
+    if where is not None:
+        where = signals.source(where, log)
+    if where is None or where[0] not in log or where[1] not in log[where[0]]:
+        return {}
+    t_us = np.asarray(log[where[0]]["TimeUS"], dtype=np.int64)
+    sel = (t_us >= window.start_us) & (t_us <= window.end_us)
+    if np.count_nonzero(sel) < 64:
+        return {}
+    fs = 1e6 / float(np.median(np.diff(t_us[sel])))
+    y = np.asarray(log[where[0]][where[1]], dtype=float)[sel] * signals.y_scale
+    f, p = rate_noise_spectrum(y, fs)
+    return {"noise_f": f, "noise_psd": p} if f.size else {}
+
+
 def saturated_fraction(u: np.ndarray, out_max: float) -> float:
     """Share of samples where the virtual control sat at its limit ±``out_max`` (%).
 
@@ -231,12 +271,16 @@ def saturation_warnings(summaries: Sequence[dict], out_max: float, limit: float)
     ]
 
 
-def write_dataset(path_stem: Path, data: dict[str, np.ndarray], meta: dict) -> None:
-    """``<stem>.npz`` and ``<stem>.csv``, each written atomically."""
+def write_dataset(
+    path_stem: Path, data: dict[str, np.ndarray], meta: dict, extra: dict | None = None
+) -> None:
+    """``<stem>.npz`` and ``<stem>.csv``, each written atomically; ``extra``: arrays of
+    other lengths than the columns (the rate's noise spectrum), in the ``.npz`` only."""
     import io
 
     buf = io.BytesIO()
-    np.savez(buf, **data, **{k: np.asarray(v) for k, v in meta.items()})
+    more = {k: np.asarray(v, dtype=float) for k, v in (extra or {}).items()}
+    np.savez(buf, **data, **{k: np.asarray(v) for k, v in meta.items()}, **more)
     atomic_write_bytes(path_stem.with_suffix(".npz"), buf.getvalue())
     header = ",".join(COLUMNS)
     unit = {**UNITS, "u": str(meta.get("u_unit", UNITS["u"]))}
@@ -308,12 +352,13 @@ def write_datasets(
             # u: what the motors delivered where a motor clipped (u_logged: as logged)
             "u_source": "delivered" if "u_logged" in data else "logged",
         }
-        write_dataset(out_dir / m.name, data, meta)
+        noise = window_noise(logged, w, signals)
+        write_dataset(out_dir / m.name, data, meta, noise)
         key = (m.axis, m.use)
         if key not in first_of:
             first_of[key] = m.name
             short = "est" if m.use == "estimation" else "val"
-            write_dataset(out_dir / f"{m.axis}_{short}", data, meta)
+            write_dataset(out_dir / f"{m.axis}_{short}", data, meta, noise)
         written.append(
             {
                 "manoeuvre": m.name,

@@ -60,11 +60,18 @@ def _from_columns(cols: dict[str, np.ndarray], path: Path, axis: str | None) -> 
     # the controller output as logged, where u is what the motors delivered (a campaign's)
     logged = numeric.get("u_logged")
     ref = numeric.get("ref")
+    noise = None
+    if "noise_f" in cols and "noise_psd" in cols:
+        nf = np.asarray(cols["noise_f"], dtype=float).reshape(-1)
+        npsd = np.asarray(cols["noise_psd"], dtype=float).reshape(-1)
+        if nf.size and nf.shape == npsd.shape and np.all(np.isfinite(npsd)):
+            noise = (nf, npsd)
     return IdData(
         t=numeric["t"], u=numeric["u"], y=numeric["y"], name=path.name, axis=axis,
         hold_ts=1.0 / hold_hz if hold_hz > 0 else 0.0, r=r, filter_hz=filter_hz,
         u_logged=logged if logged is not None and logged.shape == numeric["u"].shape else None,
         ref=ref if ref is not None and ref.shape == numeric["u"].shape and np.ptp(ref) > 0 else None,
+        noise=noise,
     )  # fmt: skip
 
 

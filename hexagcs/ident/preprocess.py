@@ -69,6 +69,12 @@ class IdData:
     loop
         The onboard controller the record was flown with
         (:class:`hexagcs.ident.closedloop.KnownLoop`), or None.
+    noise
+        The logged rate's noise spectrum at the log's own rate, (frequencies Hz, one-sided
+        densities), from above the rate loop's reach (a campaign dataset's ``noise_f`` and
+        ``noise_psd``: :func:`hexagcs.campaigns.datasets.rate_noise_spectrum`), or None.
+        PX4's design flies its candidates with that noise
+        (:mod:`hexagcs.autopilots.px4.plant`).
     filter_hz
         The low-pass the experiment suggests (a campaign dataset's ``filter_hz``, the
         mission's); 0 for none. ``identify`` uses it when no cut-off is given.
@@ -99,6 +105,7 @@ class IdData:
     filter_hz: float = 0.0
     u_logged: np.ndarray | None = None
     ref: np.ndarray | None = None
+    noise: tuple[np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         label = f"{self.name}: " if self.name else ""

@@ -36,6 +36,9 @@ ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overs
 PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
+#: ... and with a predictor of the verification's noisy step (a fraction of a second each),
+#: enough to walk the grid down to pairs several times slower than the fastest with margin.
+NOISY_CHECKS = 16
 
 M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
 DEFAULT_M = M_GRID[0]
@@ -86,6 +89,10 @@ class AxisTune:
         vehicle's verification drives its rate loop (ArduCopter: ACRO's stick shaping and
         attitude correction), from :meth:`hexagcs.autopilots.base.LoopModel.verification_step`
         (filled by autotune).
+    noisy : dict
+        The verification's step as the design's ``predictor`` scored it: flown with the
+        vehicle's gyro noise fed back and measured as the flight is (PX4's grey box,
+        :class:`hexagcs.autopilots.px4.plant.NoisyVerification`); empty without one.
     design_model : str
         The model the poles were placed on: :attr:`model`, or its low-order reduction
         (:mod:`hexagcs.tune.reduce`) when the full model had no feasible design.
@@ -119,6 +126,7 @@ class AxisTune:
     error: str = ""
     verified: dict[str, float] = field(default_factory=dict)
     predicted: dict[str, float] = field(default_factory=dict)
+    noisy: dict[str, float] = field(default_factory=dict)
     closed_loop: dict[str, list[float]] = field(default_factory=dict)
     design_model: str = ""
     reduction: dict[str, Any] = field(default_factory=dict)
@@ -335,6 +343,7 @@ def tune_axis(
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
     check_plant: Plant | None = None,
+    predictor: Callable[[DominantPoleDesign, RateController | None], dict] | None = None,
 ) -> AxisTune:
     """Design for one plant: at ``lam`` if given (hexa-sitl), else with the fastest pole
     pair on the grid that passes the checks (phase and gain margin as flown, flown step
@@ -351,7 +360,16 @@ def tune_axis(
     flown step (an autopilot profile's ``design_overshoot_max``); a pair that passes
     everything else but overshoots more is used only when none keeps it, with a warning.
     ``check_plant``: the model the checks fly the designs against when ``cont`` is a
-    reduction of it (:mod:`hexagcs.tune.reduce`); default ``cont`` itself."""
+    reduction of it (:mod:`hexagcs.tune.reduce`); default ``cont`` itself.
+
+    ``predictor``: the step the verification would measure for a candidate, ``predictor(d,
+    controller)`` giving its ``overshoot_pct`` and ``rise_s`` (PX4's grey box flown with
+    the vehicle's gyro noise fed back, which lifts a step's peak as measured more the
+    faster the loop), with its own bound ``predictor.overshoot_max``. With one, the
+    overshoot the bound judges is the predicted one (``overshoot_max`` is not used): of
+    the pairs with the margin, the fastest whose predicted overshoot keeps the bound (the
+    designed step's promise is not judged: the prediction is the step as flown), else the
+    one predicted to overshoot least, with a warning."""
     plant = as_continuous(cont)
     checked = plant if check_plant is None else as_continuous(check_plant)
     if lam is not None:
@@ -400,8 +418,11 @@ def tune_axis(
     first_tolerant = None  # fastest pair with the margin and the step, over the bound
     chosen = None
     screened = 0
+    if predictor is not None:
+        overshoot_max = getattr(predictor, "overshoot_max", math.inf)
     bounded = math.isfinite(overshoot_max)
-    limit = 2 * FULL_CHECKS if bounded else FULL_CHECKS
+    limit = (NOISY_CHECKS if predictor is not None else 2 * FULL_CHECKS) if bounded else FULL_CHECKS
+    scored: dict[int, dict] = {}  # id of the design → its predicted step
     for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
         pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop)
         if not math.isfinite(pm):
@@ -413,20 +434,29 @@ def tune_axis(
         if first_ok is None:
             first_ok = (d, ctl)
         screened += 1
+        if predictor is not None:
+            # The overshoot the verification would measure, with the vehicle's noise: the
+            # step as flown is what is judged, so the designed step's promise is not.
+            scored[id(d)] = predictor(d, ctl)
+            flown_os = scored[id(d)].get("overshoot_pct", math.inf)
+            flown_os = flown_os if math.isfinite(flown_os) else math.inf
+            tolerant = True
         if tolerant:
             if flown_os <= overshoot_max:
                 chosen = (d, ctl)
                 break
-            if first_tolerant is None:
+            if first_tolerant is None or (predictor is not None and flown_os < first_tolerant[2]):
                 first_tolerant = (d, ctl, flown_os)
         if screened >= limit:
             break
     bound_warning = ""
     if chosen is None and first_tolerant is not None:
         chosen = first_tolerant[:2]
+        what = "predicted with the gyro's noise" if predictor is not None else "flown"
+        least = ", the least of those scored" if predictor is not None else ""
         bound_warning = (
-            f"flown overshoot {first_tolerant[2]:.0f} % > {overshoot_max:g} % (the {axis} "
-            "design target): no pole pair on the grid with the margin kept it"
+            f"{what} overshoot {first_tolerant[2]:.0f} % > {overshoot_max:g} % (the {axis} "
+            f"design target{least}): no pole pair on the grid with the margin kept it"
         )
     if chosen is None:
         chosen = first_ok if first_ok is not None else (best_pm[0] if best_pm else None)
@@ -438,6 +468,8 @@ def tune_axis(
         )
     d, ctl = chosen
     out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, checked)
+    if predictor is not None:
+        out.noisy = scored.get(id(d)) or predictor(d, ctl)
     if bound_warning:
         out.warnings.append(bound_warning)
     # a filter setting the design changes is said, with why

@@ -185,6 +185,7 @@ def tune_from_models(
     autopilot: str | None = None,
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
+    predictor: Callable[[Any, Any], dict] | None = None,
 ) -> tuple[AxisTune, Any]:
     """Tune on the best-fitting model; if no design is feasible there (e.g. a slow zero
     that a closed-loop pole cannot leave, so the −mα rule fails, §6.3), try the other
@@ -197,8 +198,9 @@ def tune_from_models(
     first one with such a design compete with it, and the design whose flown step rises
     fastest is used (:func:`fastest_flown`). With ``lam`` given, the first model that takes
     it is used. ``autopilot``, ``settings`` and ``overshoot_max``: the rate controller the
-    gains are for and the axis's design target, as in :func:`tune_axis`. Returns (tune,
-    model used)."""
+    gains are for and the axis's design target, as in :func:`tune_axis`; ``predictor``:
+    the step the verification would measure for a candidate on the first model (a grey
+    box's, with the vehicle's noise: :func:`tune_axis`). Returns (tune, model used)."""
     ranked = [best] + sorted(
         (x for x in models if x is not best),
         key=lambda x: -(x.fit_sim if x.fit_sim is not None else -1e9),
@@ -231,6 +233,7 @@ def tune_from_models(
                 settings=settings,
                 overshoot_max=overshoot_max,
                 check_plant=check_plant,
+                predictor=predictor if cont is plants[0][1] else None,
             )
 
         return run
@@ -451,7 +454,8 @@ def ident_and_tune(
     ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
 
     ``grey_box``: the autopilot's grey-box plant for the axis, ``grey_box(est, val,
-    loop_rate_hz)`` giving (model, what it is) or None (an autopilot profile's
+    loop_rate_hz)`` giving (model, what it is), or (model, what it is, the scorer of the
+    design's candidates: :func:`tune_axis`'s ``predictor``), or None (an autopilot profile's
     :meth:`~hexagcs.autopilots.base.Profile.grey_box`). Where there is one the design is
     made on it (its known lags are the vehicle's own, where the black-box models traded
     them for slower poles), and on the identified models only where it gives none.
@@ -489,6 +493,8 @@ def ident_and_tune(
     grey = grey_box(est, val, loop.rate_hz) if grey_box is not None else None
     if grey is not None:
         r.models.append(grey[0])
+    # a grey box may come with the scorer of its candidates (PX4's: flown with the noise)
+    predictor = grey[2] if grey is not None and len(grey) > 2 else None
     how = {
         "lam": lam,
         "m": m,
@@ -498,7 +504,9 @@ def ident_and_tune(
     }
     tu = None
     if grey is not None:
-        tried, tried_on = tune_from_models(axis, [grey[0]], grey[0], loop, **how)
+        tried, tried_on = tune_from_models(
+            axis, [grey[0]], grey[0], loop, predictor=predictor, **how
+        )
         if tried.params:
             tu, used = tried, tried_on
     for known in design_models(r) if design_models is not None and tu is None else []:

@@ -90,14 +90,20 @@ def smoothing_hz(tu: AxisTune) -> float | None:
     A design whose step creeps its last tenth on a slow tail (a slow pole beside a zero
     of the plant) has a rise of seconds while its pair answers in a fraction of one; a
     cut-off from the creep would smooth the answer away. None without a design."""
-    rises = []
     rise = tu.designed.get("rise_s", math.inf) if tu.designed else math.inf
-    if 0.0 < rise < math.inf:
-        rises.append(rise)
-    if tu.lam is not None and tu.lam.real < 0.0:
+    return smoothing_for(rise, tu.lam)
+
+
+def smoothing_for(rise_s: float, lam: complex | None) -> float | None:
+    """:func:`smoothing_hz` of a design whose step rises in ``rise_s`` (s) on the dominant
+    pole ``lam``: 1 / the faster of that rise and the pair's own. None without either."""
+    rises = []
+    if 0.0 < rise_s < math.inf:
+        rises.append(rise_s)
+    if lam is not None and lam.real < 0.0:
         from scipy import signal as sps
 
-        w0, zeta = abs(tu.lam), -tu.lam.real / abs(tu.lam)
+        w0, zeta = abs(lam), -lam.real / abs(lam)
         t = np.linspace(0.0, 20.0 / w0, 2000)
         _, y = sps.step(sps.TransferFunction([w0 * w0], [1.0, 2.0 * zeta * w0, w0 * w0]), T=t)
         pair = step_metrics(t, y, 1.0).rise_s

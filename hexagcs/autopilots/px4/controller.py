@@ -114,6 +114,30 @@ class PX4RateControl(RateController):
         self._sat = 1 if u >= self.out_max else -1 if u <= -self.out_max else 0
         return min(max(u, -self.out_max), self.out_max)
 
+    def reset_many(self, n: int) -> None:
+        """Start ``n`` loops side by side from rest, for :meth:`update_many`."""
+        self._many = {k: np.zeros(n) for k in ("prev_y", "accel", "integral", "sat")}
+
+    def update_many(self, target: float, measurement: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`update` for ``n`` loops at once (one target, one measurement each, after
+        :meth:`reset_many`): the same arithmetic on arrays, so that many noisy flights of
+        one design cost about one (:func:`hexagcs.autopilots.px4.plant.fly_noisy`)."""
+        g, ts, st = self.gains, self.ts, self._many
+        y = np.asarray(measurement, dtype=float)
+        st["accel"] += self._ad * ((y - st["prev_y"]) / ts - st["accel"])
+        st["prev_y"] = y.copy()
+        e = target - y
+        u = g.k * g.p * e + st["integral"] - g.k * g.d * st["accel"] + g.ff * target
+        e = np.where(
+            st["sat"] > 0, np.minimum(e, 0.0), np.where(st["sat"] < 0, np.maximum(e, 0.0), e)
+        )
+        factor = np.maximum(0.0, 1.0 - (e / I_FACTOR_RATE) ** 2)
+        integral = st["integral"] + factor * g.k * g.i * e * ts
+        ok = np.isfinite(integral)
+        st["integral"] = np.where(ok, np.clip(integral, -g.int_lim, g.int_lim), st["integral"])
+        st["sat"] = np.where(u >= self.out_max, 1.0, np.where(u <= -self.out_max, -1.0, 0.0))
+        return np.clip(u, -self.out_max, self.out_max)
+
     def _pi(self, zi: NDArray[np.complex128]) -> NDArray[np.complex128]:
         g, ts = self.gains, self.ts
         return g.k * g.p + g.k * g.i * ts * zi / (1 - zi)

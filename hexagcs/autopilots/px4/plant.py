@@ -34,11 +34,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
+from hexagcs.campaigns import datasets
 from hexagcs.continuous import ContinuousModel
 from hexagcs.errors import HexaError
 from hexagcs.ident.closedloop import SpectralEstimate, excitation_response
@@ -341,11 +343,15 @@ def fit_axis(
     """:func:`axis_box` as an identified model validated on ``val`` like the others, with
     what it is (K, Td, the lags, which were fitted) and how it meets the measured response
     (:class:`FrfCheck`); None where there is no grey box."""
+    box = axis_box(est, params, axis, rate_hz)
+    return None if box is None else box_model(box, est, val, axis)
+
+
+def box_model(box: GreyBox, est, val, axis: str) -> tuple[Model, dict]:
+    """The fitted ``box`` as :func:`fit_axis` gives it: the model validated on ``val``,
+    and what it is."""
     from hexagcs.ident.pipeline import evaluate
 
-    box = axis_box(est, params, axis, rate_hz)
-    if box is None:
-        return None
     model = evaluate(grey_box_model(box, est.Ts, axis, est.N), est, val)
     check = frf_check(box.response(2 * math.pi * box.frf.f), box.frf, box.hold_ts)
     info = {
@@ -360,6 +366,33 @@ def fit_axis(
         "mag_rms_db": check.mag_rms_db,
     }
     return model, info
+
+
+def record_noise(est, known: KnownParts) -> float:
+    """The gyro's white noise (rad/s) a campaign record ``est`` carries: :func:`white_noise`
+    of its logged rate's spectrum (``IdData.noise``, at the gyro's rate), 0 without one."""
+    if getattr(est, "noise", None) is None:
+        return 0.0
+    f, psd = est.noise
+    return white_noise(f, psd, known, known.rate_hz)
+
+
+def noisy_design_axis(
+    est, val, params: Mapping[str, float], axis: str, rate_hz: float, profile: Any,
+    overshoot_max: float = math.inf,
+) -> tuple[Model, dict, NoisyVerification | None] | None:  # fmt: skip
+    """:func:`fit_axis` with the scorer of the design's candidates: the grey box flown with
+    the gyro noise ``est`` carries (:func:`record_noise`; :class:`NoisyVerification`, with
+    the axis's ``overshoot_max``), None where the record has no noise spectrum. The noise
+    is said in what the box is (``gyro_noise_rad_s``)."""
+    box = axis_box(est, params, axis, rate_hz)
+    if box is None:
+        return None
+    model, info = box_model(box, est, val, axis)
+    noise = record_noise(est, box.known)
+    info["gyro_noise_rad_s"] = noise
+    scorer = NoisyVerification(box, noise, axis, profile, overshoot_max) if noise > 0 else None
+    return model, info, scorer
 
 
 def model_frf_check(model: Model, est, rate_hz: float) -> FrfCheck | None:
@@ -403,64 +436,85 @@ def flown_step(
 
 #: Lowest frequency (Hz) the gyro's white noise is read from in a logged rate: above the
 #: rate loop's reach, where the logged rate is the noise through the gyro filter.
-NOISE_FROM_HZ = 50.0
+NOISE_FROM_HZ = datasets.NOISE_FROM_HZ
 #: Noisy flights a prediction of a measured step draws.
 NOISE_DRAWS = 24
 
 
 def gyro_noise(t: ArrayLike, y: ArrayLike, known: KnownParts) -> float:
     """The gyro's white noise (rad/s RMS at the gyro's rate) a logged rate ``y`` carries:
-    the median of its spectrum over |H_g|² from :data:`NOISE_FROM_HZ` to 0.45 of the
-    sample rate (the rate loop moves nothing there). 0 for a record too slow to tell."""
+    :func:`white_noise` of its spectrum (:func:`hexagcs.campaigns.datasets.rate_noise_spectrum`)
+    from :data:`NOISE_FROM_HZ` on. 0 for a record too slow to tell."""
     t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
-    if 0.45 * fs <= NOISE_FROM_HZ or y.size < 64:
+    f, p = datasets.rate_noise_spectrum(y, fs, NOISE_FROM_HZ)
+    return white_noise(f, p, known, fs)
+
+
+def white_noise(f: ArrayLike, psd: ArrayLike, known: KnownParts, fs: float) -> float:
+    """The white gyro noise (rad/s RMS at the sample rate ``fs``) whose spectrum through
+    PX4's gyro filter is ``psd`` (one-sided, (rad/s)²/Hz) at the frequencies ``f``: the
+    median of psd/|H_g|² there (the rate loop moves nothing above :data:`NOISE_FROM_HZ`).
+    0 without a spectrum."""
+    f = np.asarray(f, dtype=float)
+    psd = np.asarray(psd, dtype=float)
+    if f.size == 0 or psd.shape != f.shape:
         return 0.0
-    f, p = signal.welch(y - y.mean(), fs=fs, nperseg=min(y.size, 128))
-    sel = (f >= NOISE_FROM_HZ) & (f <= 0.45 * fs)
-    level = np.median(p[sel] / np.abs(known.gyro_response(2 * math.pi * f[sel])) ** 2)
-    return float(math.sqrt(level * fs / 2.0))
+    level = np.median(psd / np.abs(known.gyro_response(2 * math.pi * f)) ** 2)
+    return float(math.sqrt(level * fs / 2.0)) if math.isfinite(level) and level > 0 else 0.0
 
 
 def fly_noisy(
-    box: GreyBox, controller, t: ArrayLike, ref: ArrayLike, noise: float, rng, sub: int = 5
+    box: GreyBox,
+    controller,
+    t: ArrayLike,
+    ref: ArrayLike,
+    noise: float,
+    rng,
+    sub: int = 5,
+    draws: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Fly ``controller`` on the target ``ref`` (at ``t``, held) against the grey box with
-    white gyro noise of ``noise`` rad/s on the true rate, before PX4's gyro filter, as SIH
-    adds it: the controller runs every period on the filtered measurement and holds its
-    output; the body is ZOH-stepped ``sub`` times a period. Returns the loop's sample
-    times, the filtered rate (what PX4 logs) and the target."""
+    """Fly ``controller`` (:class:`~hexagcs.autopilots.px4.controller.PX4RateControl`) on
+    the target ``ref`` (at ``t``, held) against the grey box with white gyro noise of
+    ``noise`` rad/s on the true rate, before PX4's gyro filter, as SIH adds it: the
+    controller runs every period on the filtered measurement and holds its output; the
+    body is ZOH-stepped ``sub`` times a period. ``draws`` flights with independent noise
+    are flown side by side. Returns the loop's sample times, the filtered rate (what PX4
+    logs; ``(draws, n)``, or ``(n,)`` for one draw) and the target."""
     ts = controller.ts
     body = box.body()
     h = ts / sub
     a, b, c, _ = signal.tf2ss(body.num, body.den)
     ad, bd, cd, _, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), h, method="zoh")
-    bd, cd = bd.ravel(), cd.ravel()
+    bd, cd = bd.reshape(-1, 1), cd.ravel()
     steps = round(body.delay / h)
     fb, fa = signal.butter(2, box.known.gyro_cutoff_hz, fs=box.known.rate_hz)
-    zi = np.zeros(2)
+    fb, fa = fb / fa[0], fa / fa[0]
     t = np.asarray(t, dtype=float)
     n = int(round((t[-1] - t[0]) / ts)) + 1
     tk = t[0] + np.arange(n) * ts
     target = np.interp(tk, t, np.asarray(ref, dtype=float))
-    noise_k = rng.normal(0.0, noise, n) if noise > 0 else np.zeros(n)
-    x = np.zeros(ad.shape[0])
-    line = [0.0] * steps
-    measured = np.empty(n)
-    controller.reset(0.0, 0.0)
+    m = max(1, int(draws))
+    noise_k = rng.normal(0.0, noise, (n, m)) if noise > 0 else np.zeros((n, m))
+    x = np.zeros((ad.shape[0], m))
+    z1, z2 = np.zeros(m), np.zeros(m)  # the gyro filter's state (transposed form II)
+    line = [np.zeros(m)] * steps
+    measured = np.empty((n, m))
+    controller.reset_many(m)
     for k in range(n):
-        y, zi = signal.lfilter(fb, fa, [float(cd @ x) + noise_k[k]], zi=zi)
-        measured[k] = y[0]
-        u = controller.update(float(target[k]), float(y[0]))
+        v = cd @ x + noise_k[k]
+        y = fb[0] * v + z1
+        z1 = fb[1] * v - fa[1] * y + z2
+        z2 = fb[2] * v - fa[2] * y
+        measured[k] = y
+        u = controller.update_many(float(target[k]), y)
         for _ in range(sub):
             if steps:
                 line.append(u)
-                u_in = line.pop(0)
-            else:
-                u_in = u
-            x = ad @ x + bd * u_in
-    return tk, measured, target
+                u = line.pop(0)
+            x = ad @ x + bd * u
+    out = measured.T
+    return tk, (out[0] if draws == 1 else out), target
 
 
 def noisy_flown_step(
@@ -485,11 +539,12 @@ def noisy_flown_step(
 
     gains = Px4Loop().flown_controller(params, axis).gains
     rng = np.random.default_rng(seed)
-    rows = []
-    for _ in range(max(1, draws)):
-        ctl = PX4RateControl(gains, rate_hz=box.known.rate_hz)
-        tk, y, r = fly_noisy(box, ctl, t, ref, noise, rng)
-        rows.append(step_from_record(tk, y, r, amplitude=amplitude, smooth_hz=smooth_hz))
+    ctl = PX4RateControl(gains, rate_hz=box.known.rate_hz)
+    tk, ys, r = fly_noisy(box, ctl, t, ref, noise, rng, draws=max(2, draws))
+    rows = [
+        step_from_record(tk, y, r, amplitude=amplitude, smooth_hz=smooth_hz)
+        for y in ys[: max(1, draws)]
+    ]
     out: dict[str, float] = {}
     for key in ("overshoot_pct", "rise_s"):
         vals = np.array([row.get(key, math.nan) for row in rows], dtype=float)
@@ -499,3 +554,90 @@ def noisy_flown_step(
             out["overshoot_p90"] = float(np.nanpercentile(vals, 90))
     out["noise_rad_s"] = noise
     return out
+
+
+#: Noisy flights each candidate design is scored on (:class:`NoisyVerification`): fewer
+#: than a prediction's :data:`NOISE_DRAWS`, the median moves by a point or two.
+DESIGN_DRAWS = 16
+
+
+@dataclass(frozen=True)
+class NoisyVerification:
+    """The verification's rate step as it would measure a candidate design on the grey box
+    ``box`` with the gyro's white ``noise`` (rad/s) fed back: what PX4's design scores its
+    candidates by (:func:`hexagcs.tune.design.tune_axis`'s ``predictor``).
+
+    It flies the step as the verification does: 20°/s held the profile's time, again
+    larger where the rate's noise above the design's cut-off is over 5 % of it
+    (:func:`hexagcs.tune.steps.louder_step`), read through that cut-off where the noise is
+    over 2 % (:func:`hexagcs.tune.steps.smoothing_for`, from the design's own rise);
+    ``overshoot_max``: the overshoot (%) the axis's design may promise so measured."""
+
+    box: GreyBox
+    noise: float
+    axis: str
+    profile: Any
+    overshoot_max: float = math.inf
+    draws: int = DESIGN_DRAWS
+    seed: int = 0
+
+    def step(self, controller, rate_deg_s: float) -> tuple[NDArray, NDArray, NDArray, float]:
+        """``draws`` noisy flights of a ``rate_deg_s`` step under ``controller``'s gains:
+        (times, rates ``(draws, n)``, target, amplitude rad/s)."""
+        from hexagcs.autopilots.px4.controller import PX4RateControl
+        from hexagcs.tune.steps import step_hold_s
+
+        amp = math.radians(rate_deg_s)
+        ts = 1.0 / self.box.known.rate_hz
+        before, after = 0.1, 0.5
+        hold = step_hold_s(self.profile, self.axis, rate_deg_s)
+        t = np.arange(int(round((before + hold + after) / ts)) + 1) * ts
+        ref = np.where((t >= before) & (t < before + hold), amp, 0.0)
+        ctl = PX4RateControl(controller.gains, rate_hz=self.box.known.rate_hz)
+        rng = np.random.default_rng(self.seed)
+        tk, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=max(2, self.draws))
+        return tk, ys, r, amp
+
+    def __call__(self, design, controller) -> dict[str, float]:
+        """The step the verification would measure for ``controller`` (the design's
+        :class:`~hexagcs.autopilots.px4.controller.PX4RateControl`; ``design`` the
+        :class:`~hexagcs.tune.dominant_poles.DominantPoleDesign` it flies): the median
+        ``overshoot_pct`` and ``rise_s`` over the draws, ``overshoot_p10``/``_p90``, the step
+        flown (``step_deg_s``), the cut-off (``smoothed_hz``, 0 for none) and the noise."""
+        from hexagcs.tune.analysis import designed_step_metrics
+        from hexagcs.tune.steps import (
+            SMOOTH_SHARE,
+            STEP_DEG_S,
+            louder_step,
+            rate_noise,
+            smoothing_for,
+            step_from_record,
+        )
+
+        cutoff = smoothing_for(designed_step_metrics(design).rise_s, design.lam)
+        rate = STEP_DEG_S
+        tk, ys, r, amp = self.step(controller, rate)
+
+        def share(rates) -> float:
+            if not cutoff:
+                return 0.0
+            return float(np.median([rate_noise(tk, y, cutoff) for y in rates])) / amp
+
+        noise_share = share(ys)
+        bigger = louder_step({"noise_pct": 100.0 * noise_share, "step_deg_s": rate})
+        if bigger is not None:
+            rate = bigger
+            tk, ys, r, amp = self.step(controller, rate)
+            noise_share = share(ys)
+        smooth = cutoff if noise_share > SMOOTH_SHARE else None
+        rows = [step_from_record(tk, y, r, amplitude=amp, smooth_hz=smooth) for y in ys]
+        out: dict[str, float] = {}
+        for key in ("overshoot_pct", "rise_s"):
+            vals = np.array([row.get(key, math.nan) for row in rows], dtype=float)
+            out[key] = float(np.nanmedian(vals)) if np.any(np.isfinite(vals)) else math.nan
+        os_vals = np.array([row.get("overshoot_pct", math.nan) for row in rows], dtype=float)
+        if np.any(np.isfinite(os_vals)):
+            out["overshoot_p10"] = float(np.nanpercentile(os_vals, 10))
+            out["overshoot_p90"] = float(np.nanpercentile(os_vals, 90))
+        out.update(step_deg_s=rate, smoothed_hz=float(smooth or 0.0), noise_rad_s=self.noise)
+        return out

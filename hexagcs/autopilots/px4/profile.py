@@ -186,16 +186,30 @@ class PX4(Px4Log):
     # the one chosen instead (λ = −5.6 ± 5.7j) flew 69 % and 113 ms where the fastest flew
     # 59 % and 66 ms: the PID's zeros, not the dominant pair, make their overshoot.
     design_overshoot_max = {"yaw": 10.0}
+    # The overshoot (%) a design may promise as the verification measures it with the
+    # gyro's noise fed back (the grey box flown with the noise the campaign's log carries:
+    # :class:`~hexagcs.autopilots.px4.plant.NoisyVerification`), which replaces the clean
+    # bound above. SIH's noise alone lifts a step's peak read through the verification's
+    # low-pass by 5-15 points over the loop's own, the more the faster the design (its
+    # cut-off is higher): the fastest roll and pitch pairs with the margin were predicted
+    # 36-38 % and flew 35-46 %; PX4's own gains flew 23-30 %. On yaw every pair of the
+    # grid is predicted 19-24 % and the fastest flew 11-18 %: PX4's allocator gives yaw
+    # the least room, which the model's ±1 output does not hold, so its bound keeps the
+    # fastest pair.
+    noisy_overshoot_max = {"roll": 30.0, "pitch": 30.0, "yaw": 25.0}
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
         parameters, gain and delay fitted to the excitation-instrument response
-        (:mod:`hexagcs.autopilots.px4.plant`)."""
-        from hexagcs.autopilots.px4.plant import fit_axis
+        (:mod:`hexagcs.autopilots.px4.plant`), with the scorer of the design's candidates
+        that flies them with the gyro noise the record carries
+        (:func:`~hexagcs.autopilots.px4.plant.noisy_design_axis`)."""
+        from hexagcs.autopilots.px4.plant import noisy_design_axis
 
         if axis not in ("roll", "pitch", "yaw"):
             return None
-        return fit_axis(est, val, params, axis, rate_hz)
+        bound = self.noisy_overshoot_max.get(axis, math.inf)
+        return noisy_design_axis(est, val, params, axis, rate_hz, self, bound)
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
