@@ -100,6 +100,9 @@ def run_hexagcs(work: Path, mission: Path, speed: float) -> dict:
         res["axes"][ax] = axis_figures(
             a.get("params", {}), a.get("verified", {}), out / "verify", ax
         )
+        # what the design scored the gains it chose at (the grey box with the noise)
+        noisy = a.get("noisy") or {}
+        res["axes"][ax]["designed_noisy"] = {k: _r(v, 4) for k, v in noisy.items()}
     # the steps hexagcs flew, for PX4's gains to fly the same
     res["steps"] = {
         ax: {k: a.get("verified", {}).get(k) for k in ("step_deg_s", "noise_cutoff_hz")}

@@ -38,7 +38,7 @@ STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed ov
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
 #: ... and with a predictor of the verification's noisy step (a fraction of a second each),
 #: enough to walk the grid down to pairs several times slower than the fastest with margin.
-NOISY_CHECKS = 16
+NOISY_CHECKS = 24
 
 M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
 DEFAULT_M = M_GRID[0]
@@ -267,11 +267,13 @@ def grid_designs(
     autopilot: str | None = None,
     omega_max: float = math.inf,
     settings: Mapping[str, float] | None = None,
+    looser: tuple[float, ...] = (),
 ):
     """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
     gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
     PID with ``loop``'s settings). ``settings``: what the vehicle's controller keeps besides
-    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise)."""
+    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise).
+    ``looser``: dominance factors tried at each pole pair after ``m``."""
     settings = dict(settings or {})
     model = loop_model(autopilot or loop.autopilot)
     target = model.design_plant(plant, axis, settings.get("flte_hz"))
@@ -284,14 +286,15 @@ def grid_designs(
             continue
         for zeta in ZETAS:
             lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
-            try:
-                d = design(target, lam, m)
-            except HexaError:
-                continue
-            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
-                continue
-            for ctl in model.grid_controllers(d, axis, loop, choices):
-                yield d, ctl
+            for m_try in (m, *looser):
+                try:
+                    d = design(target, lam, m_try)
+                except HexaError:
+                    continue
+                if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
+                    continue
+                for ctl in model.grid_controllers(d, axis, loop, choices):
+                    yield d, ctl
 
 
 def _hand_pole_refusals(tu: AxisTune, axis: str) -> list[str]:
@@ -315,11 +318,13 @@ def _flies_as_wanted(
     ctl: RateController | None,
     plant: Plant,
     loop: OnboardLoop,
+    predictor: Callable[[DominantPoleDesign, RateController | None], dict] | None = None,
 ) -> tuple[float, float | None, bool]:
     """(phase margin as flown, flown overshoot, whether the flown step keeps the designed
     overshoot within :data:`STEP_TOLERANCE`). The margin (frequency domain) is cheap; the
     step is simulated only for a design with :data:`PM_WANTED` (otherwise the overshoot is
-    None)."""
+    None). With a ``predictor`` (:func:`tune_axis`) the overshoot is the one it predicts and
+    the designed step is not judged."""
     try:
         pm = flown_margins(d, loop, ctl, plant).pm_deg
     except HexaError:
@@ -328,6 +333,9 @@ def _flies_as_wanted(
         return -math.inf, None, False
     if pm < PM_WANTED:
         return pm, None, False
+    if predictor is not None:
+        predicted = predictor(d, ctl).get("overshoot_pct", math.inf)
+        return pm, predicted if math.isfinite(predicted) else math.inf, True
     designed_os, flown_os = step_overshoots(d, loop, ctl, plant)
     return pm, flown_os, abs(flown_os - designed_os) <= STEP_TOLERANCE
 
@@ -367,9 +375,10 @@ def tune_axis(
     the vehicle's gyro noise fed back, which lifts a step's peak as measured more the
     faster the loop), with its own bound ``predictor.overshoot_max``. With one, the
     overshoot the bound judges is the predicted one (``overshoot_max`` is not used): of
-    the pairs with the margin, the fastest whose predicted overshoot keeps the bound (the
-    designed step's promise is not judged: the prediction is the step as flown), else the
-    one predicted to overshoot least, with a warning."""
+    the pairs with the margin, each also with the dominance factors of :data:`M_GRID`
+    looser than ``m``, the fastest whose predicted overshoot keeps the bound (the designed
+    step's promise is not judged: the prediction is the step as flown), else the one
+    predicted to overshoot least, with a warning."""
     plant = as_continuous(cont)
     checked = plant if check_plant is None else as_continuous(check_plant)
     if lam is not None:
@@ -423,8 +432,20 @@ def tune_axis(
     bounded = math.isfinite(overshoot_max)
     limit = (NOISY_CHECKS if predictor is not None else 2 * FULL_CHECKS) if bounded else FULL_CHECKS
     scored: dict[int, dict] = {}  # id of the design → its predicted step
-    for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
-        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop)
+    scorer = None
+    if predictor is not None:
+        # The overshoot the verification would measure, with the vehicle's noise: the
+        # step as flown is what is judged, so the designed step's promise is not.
+        def scorer(d, ctl):
+            scored[id(d)] = predictor(d, ctl)
+            return scored[id(d)]
+
+    # Scored with the noise, each pair is also tried with the looser dominance factors: at
+    # one speed they fed back less of it (a PX4 SIH pitch at λ = −14.4 ± 7.0j: predicted
+    # 36 % with m = 3, 32 % with 2, 30 % with 1.5).
+    looser = tuple(x for x in M_GRID if x < m) if predictor is not None else ()
+    for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings, looser):
+        pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop, scorer)
         if not math.isfinite(pm):
             continue
         if best_pm is None or pm > best_pm[1]:
@@ -434,13 +455,6 @@ def tune_axis(
         if first_ok is None:
             first_ok = (d, ctl)
         screened += 1
-        if predictor is not None:
-            # The overshoot the verification would measure, with the vehicle's noise: the
-            # step as flown is what is judged, so the designed step's promise is not.
-            scored[id(d)] = predictor(d, ctl)
-            flown_os = scored[id(d)].get("overshoot_pct", math.inf)
-            flown_os = flown_os if math.isfinite(flown_os) else math.inf
-            tolerant = True
         if tolerant:
             if flown_os <= overshoot_max:
                 chosen = (d, ctl)

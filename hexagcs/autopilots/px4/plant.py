@@ -383,15 +383,16 @@ def noisy_design_axis(
 ) -> tuple[Model, dict, NoisyVerification | None] | None:  # fmt: skip
     """:func:`fit_axis` with the scorer of the design's candidates: the grey box flown with
     the gyro noise ``est`` carries (:func:`record_noise`; :class:`NoisyVerification`, with
-    the axis's ``overshoot_max``), None where the record has no noise spectrum. The noise
-    is said in what the box is (``gyro_noise_rad_s``)."""
+    the axis's ``overshoot_max``), None where the record has no noise spectrum or the axis
+    no bound. The noise is said in what the box is (``gyro_noise_rad_s``)."""
     box = axis_box(est, params, axis, rate_hz)
     if box is None:
         return None
     model, info = box_model(box, est, val, axis)
     noise = record_noise(est, box.known)
     info["gyro_noise_rad_s"] = noise
-    scorer = NoisyVerification(box, noise, axis, profile, overshoot_max) if noise > 0 else None
+    noisy = noise > 0 and math.isfinite(overshoot_max)
+    scorer = NoisyVerification(box, noise, axis, profile, overshoot_max) if noisy else None
     return model, info, scorer
 
 

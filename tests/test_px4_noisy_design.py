@@ -1,0 +1,119 @@
+"""PX4's design scored with the gyro's noise (hexagcs.autopilots.px4.plant.NoisyVerification):
+the noise a campaign dataset keeps, the noisy flights side by side, and the choice of the
+pole pair on a recorded PX4 SITL campaign's grey box. Pure tests, no vehicle."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from hexagcs.autopilots import PX4
+from hexagcs.autopilots.px4.controller import PX4RateControl, PX4RateGains
+from hexagcs.autopilots.px4.plant import (
+    KnownParts,
+    NoisyVerification,
+    axis_box,
+    record_noise,
+    white_noise,
+)
+from hexagcs.campaigns.datasets import rate_noise_spectrum, write_dataset
+from hexagcs.ident.datafiles import read_npz
+from hexagcs.ident.preprocess import IdData
+from hexagcs.tune.design import tune_axis
+
+DATA = Path(__file__).parent / "data" / "px4_sitl_greybox.npz"
+
+
+@pytest.fixture(scope="module")
+def rec():
+    z = np.load(DATA)
+    return z, json.loads(str(z["meta"]))
+
+
+def est_record(z, meta, axis: str) -> IdData:
+    g = {k: z[f"{axis}_est_{k}"].astype(float) for k in ("t", "u", "y", "ref")}
+    hold = 1.0 / meta["axes"][axis]["hold_hz"]
+    return IdData(t=g["t"], u=g["u"], y=g["y"], ref=g["ref"], axis=axis, hold_ts=hold,
+                  at_trim=True)  # fmt: skip
+
+
+def test_the_gyro_noise_comes_back_from_the_spectrum_a_dataset_keeps(tmp_path):
+    """White noise through PX4's gyro filter, logged at 250 Hz: its spectrum above 50 Hz,
+    kept in the dataset beside the columns at the mission's rate, gives the white noise
+    back within a tenth; a record at 100 Hz keeps none (it cannot reach 50 Hz)."""
+    known = KnownParts(rate_hz=250.0, gyro_cutoff_hz=40.0, motor_tau_s=0.05, damping=1.0)
+    rng = np.random.default_rng(5)
+    b, a = signal.butter(2, 40.0, fs=250.0)
+    logged = signal.lfilter(b, a, rng.normal(0.0, 0.12, 2500))
+    f, psd = rate_noise_spectrum(logged, 250.0)
+    assert f.size > 10 and f[0] >= 50.0 and f[-1] <= 0.45 * 250.0
+    assert white_noise(f, psd, known, 250.0) == pytest.approx(0.12, rel=0.1)
+    assert rate_noise_spectrum(logged, 100.0)[0].size == 0
+    # written with a dataset at 100 Hz and read back as the record's noise
+    n = 200
+    data = {k: np.zeros(n) for k in ("u", "y", "angle", "ref", "exc", "y_true", "recorded")}
+    data["t"] = np.arange(n) / 100.0
+    data["u"] = np.sin(data["t"])
+    write_dataset(tmp_path / "roll_est", data, {"axis": "roll"}, {"noise_f": f, "noise_psd": psd})
+    est = read_npz(tmp_path / "roll_est.npz", "roll")
+    assert est.noise is not None and np.allclose(est.noise[1], psd)
+    assert record_noise(est, known) == pytest.approx(0.12, rel=0.1)
+    write_dataset(tmp_path / "old", data, {"axis": "roll"})
+    assert read_npz(tmp_path / "old.npz", "roll").noise is None
+
+
+def test_loops_flown_side_by_side_compute_what_one_loop_does():
+    gains = PX4RateGains(k=0.4, p=1.0, i=5.0, d=0.04, ff=0.01, int_lim=0.05)
+    one = PX4RateControl(gains, rate_hz=250.0)
+    many = PX4RateControl(gains, rate_hz=250.0)
+    rng = np.random.default_rng(2)
+    ys = rng.normal(0.0, 0.5, (200, 3))
+    many.reset_many(3)
+    loops = [PX4RateControl(gains, rate_hz=250.0) for _ in range(3)]
+    for k in range(200):
+        target = 0.35 if k > 20 else 0.0
+        batch = many.update_many(target, ys[k])
+        each = [c.update(target, float(ys[k, j])) for j, c in enumerate(loops)]
+        assert np.allclose(batch, each, atol=1e-12)
+    one.reset()  # the scalar loop's own state is left alone by the batch
+    assert one.update(0.0, 0.0) == 0.0
+
+
+def test_the_noisy_design_picks_gains_whose_measured_overshoot_the_noise_lifts_less(rec):
+    """On the grey box of a recorded PX4 SITL campaign with SIH's pitch gyro noise (read
+    from a verification step's record at 250 Hz), the fastest pair with the margin (the
+    choice without the noise) is predicted to measure well over 30 % once the noise is fed
+    back and read as the verification reads it; scored with the noise, the design takes a
+    pair predicted within the bound, at least five points lower, rising within twice the
+    time."""
+    z, meta = rec
+    ax = "pitch"
+    profile = PX4()
+    params = meta["params"]
+    est = est_record(z, meta, ax)
+    box = axis_box(est, params, ax, 250.0)
+    step_y = z[f"{ax}_step_y"]
+    noisy_est = replace(est, noise=rate_noise_spectrum(step_y, 250.0))
+    noise = record_noise(noisy_est, box.known)
+    assert 0.03 < noise < 0.1, noise  # SIH's pitch gyro: about 0.06 rad/s
+    scorer = NoisyVerification(box, noise, ax, profile, overshoot_max=25.0, draws=8)
+    loop = profile.logged_loop(profile.tuning_loop(params), [250.0])
+    settings = profile.controller_settings(params, ax)
+    plant = box.continuous
+    old = tune_axis(ax, plant, loop, autopilot="px4", settings=settings)
+    new = tune_axis(ax, plant, loop, autopilot="px4", settings=settings, predictor=scorer)
+    assert new.params and new.noisy
+    before = scorer(old.design, old.controller)
+    after = scorer(new.design, new.controller)
+    assert new.noisy["overshoot_pct"] == pytest.approx(after["overshoot_pct"])
+    assert after["overshoot_pct"] <= 25.0 < before["overshoot_pct"]
+    assert after["overshoot_pct"] <= before["overshoot_pct"] - 5.0
+    assert abs(new.lam) < abs(old.lam)  # a slower pair: less of the noise fed back
+    assert after["rise_s"] <= 2.0 * before["rise_s"]
+    assert math.isfinite(after["rise_s"])
