@@ -192,13 +192,14 @@ class PX4(Px4Log):
     # bound above. SIH's noise alone lifts a step's peak read through the verification's
     # low-pass by 5-15 points over the loop's own, the more the faster the design (its
     # cut-off is higher): the fastest roll and pitch pairs with the margin were predicted
-    # 34-38 % and flew 31-46 %; PX4's own gains flew 15-30 %. Pitch's steps, flown at
-    # 20-26°/s with the noise 5-6 % of them, measured 7-10 points over the prediction,
-    # roll's (34-54°/s) within 2: pitch is held lower. Yaw is not scored so: every pair of
+    # 34-38 % and flew 31-46 %; PX4's own gains flew 15-30 %. Held to 32 %, roll flew
+    # 30-31 % (within 3 points of PX4's gains); pitch held to 28 % flew 23-31 % but tracked
+    # no better than PX4's gains (0.96-1.07 times their RMS), and is held as roll (the quad
+    # is symmetric, Ixx = Iyy). Yaw is not scored so: every pair of
     # the grid is predicted 19-24 % there and the fastest flew 11-26 % (PX4's allocator
     # gives yaw the least room, which the model's ±1 output does not hold); it keeps the
     # clean bound.
-    noisy_overshoot_max = {"roll": 32.0, "pitch": 28.0}
+    noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0}
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
