@@ -195,10 +195,9 @@ class PX4(Px4Log):
     # 34-38 % and flew 31-46 %; PX4's own gains flew 15-30 %. Held to 32 %, roll flew
     # 30-31 % (within 3 points of PX4's gains); pitch held to 28 % flew 23-31 % but tracked
     # no better than PX4's gains (0.96-1.07 times their RMS), and is held as roll (the quad
-    # is symmetric, Ixx = Iyy). Yaw is not scored so: every pair of
-    # the grid is predicted 19-24 % there and the fastest flew 11-26 % (PX4's allocator
-    # gives yaw the least room, which the model's ±1 output does not hold); it keeps the
-    # clean bound.
+    # is symmetric, Ixx = Iyy). Yaw is not scored so: every pair of the grid is predicted
+    # 19-24 % there and the fastest flew 11-26 % (PX4's allocator gives yaw the least
+    # room, which the model's ±1 output does not hold); it keeps the clean bound.
     noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0}
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
