@@ -562,7 +562,10 @@ class Profile(ExcitationFit):
                  rate_hz: float) -> tuple[Any, dict] | None:  # fmt: skip
         """The axis's rate plant built from what the vehicle's parameters say and fitted
         for the rest, (model, what it is), designed on before the identified models
-        (:func:`hexagcs.tune.pipeline.ident_and_tune`); None where the profile has none."""
+        (:func:`hexagcs.tune.pipeline.ident_and_tune`); None where the profile has none.
+        A third item, where there is one, scores the design's candidates as the
+        verification would measure them (:func:`hexagcs.tune.design.tune_axis`'s
+        ``predictor``; PX4's flies them with the gyro's noise)."""
         return None
 
     def design_models(self, result: Any, params: Mapping[str, float], axis: str) -> list:
