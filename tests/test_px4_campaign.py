@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexagcs.autopilots.px4.profile import CAMPAIGN_LOG_PROFILE
+from hexagcs.autopilots.px4.profile import CAMPAIGN_LOG_PROFILE, PX4
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.campaigns.runner import Options, run_campaign
 from hexagcs.vehicle import connect
@@ -83,6 +83,9 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
         assert float(z["hold_hz"]) >= 200.0, name  # vehicle_torque_setpoint at the loop rate
         assert z["recorded"].mean() > 0.95, name
         assert np.std(z["u"]) > 0.005, name  # the torque set-point moved
+        # the rate's noise spectrum from 50 Hz at the log's rate, which 100 Hz cannot hold
+        assert z["noise_f"].size > 10 and z["noise_f"][0] >= 50.0, name
+        assert np.all(z["noise_psd"] > 0), name
     # ACRO's sticks commanded the doublet's ±30°/s (the stick curve inverted), and the
     # vehicle's rate followed its set-point.
     for axis in ("roll", "pitch", "yaw"):
@@ -121,6 +124,14 @@ def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     # Designed for PX4's RateControl at the loop rate its ULog held the torque at (SIH:
     # 250 Hz), not IMU_GYRO_RATEMAX's 800.
     assert summary["loop"] == {"rate_hz": 250.0, "out_max": 1.0, "autopilot": "px4"}
+    # Scored with the gyro noise the campaign's log carries (SIH's roll: about 0.1 rad/s),
+    # as the verification would measure the step, within the profile's bound.
+    noise = summary["ident"]["roll"]["grey_box"]["gyro_noise_rad_s"]
+    assert 0.03 < noise < 0.3, noise
+    bound = PX4.noisy_overshoot_max["roll"]
+    assert roll["noisy"]["overshoot_pct"] <= bound or any(
+        "gyro's noise" in w for w in roll["warnings"]
+    )
     gains = {e["name"]: e["new"] for e in summary["upload"]["params"]}
     assert summary["upload"]["ok"] and set(names) <= set(gains)
     # The ideal form: P 1, K the design's KP, I = KI/KP, D = KD/KP.
