@@ -111,7 +111,9 @@ def test_campaign_flies_the_sticks_in_acro_and_cuts_datasets_from_the_ulog(px4_c
 def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     px4_campaign, tmp_path
 ):
+    from hexagcs.ident.datafiles import read_campaign
     from hexagcs.tune.autotune import autotune
+    from hexagcs.tune.pipeline import campaign_loop, campaign_profile
 
     addr = px4_campaign.address
     full = load_mission(MISSIONS / "px4_quadx.toml")
@@ -124,6 +126,11 @@ def test_autotune_identifies_designs_uploads_and_verifies_the_roll_rate_loop(
     # Designed for PX4's RateControl at the loop rate its ULog held the torque at (SIH:
     # 250 Hz), not IMU_GYRO_RATEMAX's 800.
     assert summary["loop"] == {"rate_hz": 250.0, "out_max": 1.0, "autopilot": "px4"}
+    # The UI's path (tune_campaign) designs for the same loop from the campaign directory.
+    profile, params = campaign_profile(tmp_path / "at" / "campaign")
+    sets, _ = read_campaign(tmp_path / "at" / "campaign")
+    assert campaign_loop(profile, params, sets).rate_hz == 250.0
+    assert profile.tuning_loop(params).rate_hz != 250.0  # IMU_GYRO_RATEMAX's, not the loop's
     # Scored with the gyro noise the campaign's log carries (SIH's roll: about 0.1 rad/s),
     # as the verification would measure the step, within the profile's bound.
     noise = summary["ident"]["roll"]["grey_box"]["gyro_noise_rad_s"]

@@ -42,6 +42,7 @@ from hexagcs.tune.pipeline import (  # noqa: F401  (the pipeline's names, as aut
     MIN_FIT_PCT,
     PM_WANTED,
     AxisTune,
+    campaign_loop,
     ident_and_tune,
     step_summary,
     tune_axis,
@@ -436,10 +437,7 @@ async def autotune(
         tunes: dict[str, AxisTune] = {}
         used_models: dict[str, Any] = {}
         ident_rows = {}
-        loop = profile.logged_loop(
-            profile.tuning_loop(params),
-            [1.0 / est.hold_ts for est, _ in data.values() if est.hold_ts > 0],
-        )
+        loop = campaign_loop(profile, params, data)
         # One process per axis, even on fewer cores: identification and tuning are
         # CPU-bound and independent, and an axis that needs the fallback models takes twice
         # as long as the others.

@@ -646,6 +646,19 @@ def campaign_profile(campaign_dir: str | Path) -> tuple[Profile, dict[str, float
     return manifest_profile(doc), clean
 
 
+def campaign_loop(profile: Profile, params: Mapping[str, float], sets: Mapping) -> OnboardLoop:
+    """The rate loop a campaign's gains are designed for: the profile's, from the vehicle's
+    ``params``, at the rate the log held the controller's output at where the parameters
+    do not say it (PX4: :meth:`~hexagcs.autopilots.base.Profile.logged_loop`). ``sets``:
+    the campaign's data sets, axis → (estimation, validation), as ``read_campaign`` gives
+    them. The loop rate moves the grid's pole pairs: autotune and the UI design on the same.
+    """
+    return profile.logged_loop(
+        profile.tuning_loop(params),
+        [1.0 / est.hold_ts for est, _ in sets.values() if est.hold_ts > 0],
+    )
+
+
 def tune_campaign(
     campaign_dir: str | Path,
     lam: complex | None = None,
@@ -669,8 +682,8 @@ def tune_campaign(
     profile = profile or recorded
     if profile.loop_model() is None:
         raise profile.unsupported("its rate controller: nothing to tune")
-    loop = profile.tuning_loop(params)
     sets, truths = read_campaign(campaign_dir)
+    loop = campaign_loop(profile, params, sets)
     results = []
     for axis, (est, val) in sets.items():
         try:
