@@ -557,8 +557,24 @@ def ident_and_tune(
     if tu.reduction and truth is not None:
         tu.reduction["error_vs_truth"] = truth_error(as_continuous(tu.reduction["plant"]), truth)
     row["design_model"] = tu.design_model or used.name
-    row["design_truth"] = (tu.reduction or {}).get("error_vs_truth", row["truth"])
+    row["design_truth"] = design_truth(tu, used, truth) or row["truth"]
     return tu, used, row
+
+
+def design_truth(tu: AxisTune, used, truth) -> dict[str, float] | None:
+    """The model ``tu`` was designed on (its reduction, or ``used`` itself) against the
+    simulator's ``truth`` over :data:`hexagcs.tune.reduce.TRUTH_BAND_HZ`, the band a
+    design model is judged over whether it was reduced or not; None without a truth or
+    where the truth is discrete. Identification's own comparison (``truth`` of the row)
+    spans the excitation's band, down to 0.1 Hz on thesis_sim: there every model misses
+    the slow unstable pair by 8-10 dB and 50-70°, which the design band never sees."""
+    if truth is None:
+        return None
+    if tu.reduction:
+        return tu.reduction.get("error_vs_truth")
+    if used.continuous is None:
+        return None
+    return truth_error(as_continuous(used.continuous), truth)
 
 
 def _truth_errors(result, model) -> dict[str, float] | None:

@@ -39,6 +39,9 @@ N_FREQ = 120
 #: reduced model is another plant.
 MAX_ERR_DB = 2.0
 MAX_ERR_DEG = 10.0
+#: Rounds of Lawson's reweighting that take a least-squares reduction towards the least
+#: largest error over its band (:func:`_minimax`).
+MINIMAX_ROUNDS = 20
 
 
 @dataclass(frozen=True)
@@ -161,19 +164,58 @@ def fit_low_order(
         k0 = abs(hc) / abs(gc) * (1.0 if math.cos(np.angle(hc / gc)) >= 0 else -1.0)
         starts.append(np.array([k0, *p0, *z0, math.log(td0)]))
     for x0 in starts:
-        try:
-            sol = least_squares(_residual, x0, args=(poles, zeros, w, h, weight), max_nfev=400)
-        except (ValueError, FloatingPointError, OverflowError):
-            continue
-        if not np.all(np.isfinite(sol.x)):
-            continue
-        if best is None or sol.cost < best.cost:
+        sol = _solve(x0, poles, zeros, w, h, weight, 400)
+        if sol is not None and (best is None or sol.cost < best.cost):
             best = sol
     if best is None:
         return None
-    plant = _build(best.x, poles, zeros)
+    x = _minimax(best.x, poles, zeros, w, h)
+    plant = _build(x, poles, zeros)
     mag, ph = response_error(plant, h, w)
-    return Reduction(plant, (poles, zeros), (float(lo), float(hi)), mag, ph, tuple(best.x))
+    return Reduction(plant, (poles, zeros), (float(lo), float(hi)), mag, ph, tuple(x))
+
+
+def _solve(x0, poles, zeros, w, h, weight, max_nfev):
+    """The weighted least-squares fit from ``x0``, or None where it fails or leaves non-finite
+    numbers."""
+    try:
+        sol = least_squares(_residual, x0, args=(poles, zeros, w, h, weight), max_nfev=max_nfev)
+    except (ValueError, FloatingPointError, OverflowError):
+        return None
+    return sol if np.all(np.isfinite(sol.x)) else None
+
+
+def _max_error(x: np.ndarray, poles: int, zeros: int, w: np.ndarray, h: np.ndarray) -> float:
+    """The largest |ln(G/G_ref)| (nepers and radians as one complex log) over ``w``."""
+    return float(np.max(np.abs(np.log(_response(x, poles, zeros, w) / h))))
+
+
+def _minimax(x: np.ndarray, poles: int, zeros: int, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The least-squares fit ``x`` refitted towards the least largest error over ``w``.
+
+    A reduction is judged by its largest error over the band (:attr:`Reduction.faithful`,
+    and the design model's against the truth), while least squares spreads the error and
+    leaves the most of it at the band's ends: on linear_sim's pitch the two-pole fit kept
+    0.7° at the crossover and 5.4° at the slow end, where the slow dynamics left out bend
+    the phase. Lawson's reweighting (each point's weight grown by its error, then refitted)
+    moves the least-squares fit towards the Chebyshev one; the round with the least
+    largest error is kept, so the result is never worse than the least-squares fit."""
+    best_x, best_e = x, _max_error(x, poles, zeros, w, h)
+    weight = np.ones_like(w)
+    for _ in range(MINIMAX_ROUNDS):
+        e = np.abs(np.log(_response(x, poles, zeros, w) / h))
+        if not np.all(np.isfinite(e)) or not e.mean() > 0.0:
+            break
+        weight = weight * np.sqrt(e / e.mean())  # a residual's weight: its square is Lawson's
+        weight /= weight.mean()
+        sol = _solve(x, poles, zeros, w, h, weight, 20)
+        if sol is None:
+            break
+        x = sol.x
+        err = _max_error(x, poles, zeros, w, h)
+        if err < best_e:
+            best_x, best_e = x, err
+    return np.asarray(best_x)
 
 
 def reductions(

@@ -15,7 +15,7 @@ from hexagcs.autopilots import Profile
 from hexagcs.campaigns.datasets import longest_unrecorded_s
 from hexagcs.campaigns.mission import Mission, parse_mission
 from hexagcs.errors import NotVerifiedError
-from hexagcs.tune.advice import design_response
+from hexagcs.tune.advice import OVERSHOOT_GAP_PTS, RISE_SHARE, design_response
 from hexagcs.tune.analysis import step_metrics
 from hexagcs.tune.pipeline import AxisTune, step_summary
 
@@ -357,14 +357,70 @@ def predicted_step(
     :meth:`~hexagcs.autopilots.base.LoopModel.verification_step`; ``params``: the vehicle's
     parameters with the new ones), measured by :func:`step_from_record` as the flight is
     (``rate_deg_s``: the step flown; ``smooth_hz``: the flight's smoothing). Empty without a
-    controller or a model."""
+    controller or a model.
+
+    Where the poles were placed on a reduction of the identified model
+    (``tu.reduction``), the step is predicted on the reduction too. The two agree over the
+    band the reduction was fitted on; where their steps differ by more than the
+    design-against-flight goals (:data:`~hexagcs.tune.advice.OVERSHOOT_GAP_PTS`,
+    :data:`~hexagcs.tune.advice.RISE_SHARE`), the identified model's step is made by the
+    slow poles and zeros outside that band, which the reduction left out because no PID
+    places them and which a campaign's few slow cycles barely fix (thesis_sim's yaw
+    fd(3,1) has an unstable pole at 0.21 rad/s that the simulator's plant does not: a
+    design on its reduction was predicted on it at 149 % and flew 8.7 %). The prediction
+    then comes from the model the gains were designed on, and a warning in
+    ``tu.warnings`` says so with both figures."""
+    on_model = _predicted_on(tu.plant, tu, profile, params, rate_deg_s, smooth_hz)
+    red = (tu.reduction or {}).get("plant")
+    if not on_model or not red:
+        return on_model
+    on_red = _predicted_on(red, tu, profile, params, rate_deg_s, smooth_hz)
+    if not on_red or steps_agree(on_model, on_red):
+        return on_model
+    tu.warnings = [w for w in tu.warnings if not w.startswith(PREDICTED_ON_REDUCTION)]
+    tu.warnings.append(
+        f"{PREDICTED_ON_REDUCTION} ({on_red['overshoot_pct']:.1f} %, "
+        f"{on_red['rise_s'] * 1000:.0f} ms): on {tu.model or 'the identified model'} itself the "
+        f"{rate_deg_s:g}°/s step flies {on_model['overshoot_pct']:.1f} % in "
+        f"{on_model['rise_s'] * 1000:.0f} ms, made by its slow poles and zeros outside the "
+        "band both share, which the design left out; if the verification follows the "
+        "identified model instead, fly a campaign with longer slow sweeps"
+    )
+    return on_red
+
+
+#: How the warning of a prediction made on the reduction begins (one per axis).
+PREDICTED_ON_REDUCTION = "the verification's step is predicted on the reduction designed on"
+
+
+def steps_agree(a: dict[str, float], b: dict[str, float]) -> bool:
+    """Whether two predicted steps agree within the design-against-flight goals: overshoot
+    within :data:`~hexagcs.tune.advice.OVERSHOOT_GAP_PTS` points and rise within
+    :data:`~hexagcs.tune.advice.RISE_SHARE` of ``b``'s; a step that did not rise or whose
+    figures are not finite agrees with none."""
+    os_a, os_b = a.get("overshoot_pct", math.nan), b.get("overshoot_pct", math.nan)
+    rise_a, rise_b = a.get("rise_s", math.nan), b.get("rise_s", math.nan)
+    if not all(math.isfinite(x) for x in (os_a, os_b, rise_a, rise_b)) or not rise_b > 0:
+        return False
+    return abs(os_a - os_b) <= OVERSHOOT_GAP_PTS and abs(rise_a / rise_b - 1.0) <= RISE_SHARE
+
+
+def _predicted_on(
+    plant: dict,
+    tu: AxisTune,
+    profile: Profile,
+    params: dict[str, float],
+    rate_deg_s: float,
+    smooth_hz: float | None,
+) -> dict[str, float]:
+    """:func:`predicted_step`'s step on ``plant`` (a plant's dict form)."""
     from hexagcs.continuous import as_continuous
 
     model = profile.loop_model()
-    if tu.controller is None or not tu.plant or model is None:
+    if tu.controller is None or not plant or model is None:
         return {}
     rec = model.verification_step(
-        as_continuous(tu.plant),
+        as_continuous(plant),
         tu.controller,
         params,
         tu.axis,
