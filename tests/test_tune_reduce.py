@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from types import SimpleNamespace
 
 import numpy as np
@@ -33,9 +34,15 @@ ARX311 = Plant(
 LOOP = OnboardLoop()
 
 
+@functools.cache
+def _fd42_reductions():
+    """fd(4,2)'s reductions over hexa-sitl's design band, fitted once for the tests."""
+    return reductions(FD42, design_band(OMEGA_GRID))
+
+
 def test_the_reduction_keeps_the_model_over_the_design_band():
     band = design_band(OMEGA_GRID)
-    (red, *_) = reductions(FD42, band)
+    (red, *_) = _fd42_reductions()
     w = np.geomspace(*band, 200)
     mag, ph = response_error(red.plant, FD42, w)
     assert mag <= MAX_ERR_DB and ph <= MAX_ERR_DEG
@@ -67,7 +74,7 @@ def test_the_reduction_holds_the_slow_end_of_the_band_as_the_crossover():
     # bends the phase, against 0.7° at the crossover: the design model came 5.6° from the
     # truth over 0.3-4 Hz. Refitted towards the least largest error it stays within the
     # goal over that whole band (1 dB / 5°), the slow end included.
-    (red, *_) = reductions(FD42, design_band(OMEGA_GRID))
+    (red, *_) = _fd42_reductions()
     assert red.order == (2, 0)
     assert red.phase_err_deg < 3.5 and red.mag_err_db < 1.0
     wt = 2 * np.pi * np.geomspace(0.3, 4.0, 200)
