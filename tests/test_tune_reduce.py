@@ -126,10 +126,10 @@ YAW_FD31 = Plant((0.054691497423542935, 0.001132271831736973), (1.0, 4.620567052
 YAW_RED = Plant((33.28671137,), (610.205441, 2813.57953, 1.0), 0.016984483541680032)
 
 
-def _yaw_on_reduction(full):
+def _yaw_on_reduction(full, lam=complex(-1.4, 1.428)):
     from hexagcs.tune.pipeline import tune_axis
 
-    tu = tune_axis("yaw", YAW_RED, LOOP, 3.0, lam=complex(-1.4, 1.428), check_plant=full)
+    tu = tune_axis("yaw", YAW_RED, LOOP, 3.0, lam=lam, check_plant=full)
     tu.model, tu.reduction = "fd(3,1)", {"plant": YAW_RED.to_dict()}
     return tu
 
@@ -141,7 +141,8 @@ def test_the_step_is_predicted_on_the_reduction_where_slow_poles_outside_its_ban
     from hexagcs.tune.steps import PREDICTED_ON_REDUCTION, predicted_step
 
     # The reduction with a slow unstable pole and a slow zero: within 6.3° of it over the
-    # band, and a step 6.6 points wilder at 20°/s (the output's limit lets the pole grow).
+    # band, and at a slow pair a step 11 points wilder at 20°/s, past the 30 % a design
+    # may promise (the output's limit lets the pole grow).
     full = Plant(
         tuple(np.polymul(YAW_RED.num, [1.0, 0.02])),
         tuple(np.polymul(YAW_RED.den, [1.0, -0.2])),
@@ -149,7 +150,7 @@ def test_the_step_is_predicted_on_the_reduction_where_slow_poles_outside_its_ban
     )
     assert response_error(full, YAW_RED, np.geomspace(*design_band(OMEGA_GRID), 200))[1] < 7.0
     profile = local_vehicle()
-    tu = _yaw_on_reduction(full)
+    tu = _yaw_on_reduction(full, complex(-1.05, 1.071))
     assert tu.params and tu.plant == full.to_dict()
     on_red = copy.copy(tu)
     on_red.plant, on_red.reduction = YAW_RED.to_dict(), {}
@@ -157,10 +158,18 @@ def test_the_step_is_predicted_on_the_reduction_where_slow_poles_outside_its_ban
     on_full = copy.copy(tu)
     on_full.reduction = {}
     wild = predicted_step(on_full, profile, dict(tu.params))
-    assert wild["overshoot_pct"] > want["overshoot_pct"] + 5.0
+    assert wild["overshoot_pct"] > 30.0 > want["overshoot_pct"]
     got = predicted_step(tu, profile, dict(tu.params))
     assert got == want
     assert [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
+    # at the faster pair both steps are calm, 6.6 points apart: the identified model's
+    # stands (as on thesis_sim's roll, where the vehicle flew between the two)
+    tu = _yaw_on_reduction(full)
+    got = predicted_step(tu, profile, dict(tu.params))
+    on_full = copy.copy(tu)
+    on_full.reduction = {}
+    assert got == predicted_step(on_full, profile, dict(tu.params))
+    assert not [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
     # where the identified model and its reduction agree, the identified model predicts
     tu = _yaw_on_reduction(YAW_FD31)
     got = predicted_step(tu, profile, dict(tu.params))

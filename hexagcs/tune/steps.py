@@ -363,19 +363,22 @@ def predicted_step(
     (``tu.reduction``), the step is predicted on the reduction too. The two agree over the
     band the reduction was fitted on; where their steps differ by more than the
     design-against-flight goals (:data:`~hexagcs.tune.advice.OVERSHOOT_GAP_PTS`,
-    :data:`~hexagcs.tune.advice.RISE_SHARE`), the identified model's step is made by the
-    slow poles and zeros outside that band, which the reduction left out because no PID
-    places them and which a campaign's few slow cycles barely fix (thesis_sim's yaw
-    fd(3,1) has an unstable pole at 0.21 rad/s that the simulator's plant does not: a
-    design on its reduction was predicted on it at 149 % and flew 8.7 %). The prediction
-    then comes from the model the gains were designed on, and a warning in
-    ``tu.warnings`` says so with both figures."""
+    :data:`~hexagcs.tune.advice.RISE_SHARE`) and the identified model's step is wild
+    (:func:`wild_on_model`), that step is made by the slow poles and zeros outside the
+    band, which the reduction left out because no PID places them and which a campaign's
+    few slow cycles barely fix (thesis_sim's yaw fd(3,1) has an unstable pole at
+    0.21 rad/s that the simulator's plant does not: a design on its reduction was
+    predicted on it at 149 % and flew 8.7 %). The prediction then comes from the model the
+    gains were designed on, and a warning in ``tu.warnings`` says so with both figures.
+    Where both steps are calm the identified model's stands, slow poles and all: on
+    thesis_sim's roll fd(3,1) predicts 12.7-13 %, its reduction 20 %, and the vehicle,
+    whose slow unstable pair fd(3,1) partly keeps, flew 15-17 %."""
     on_model = _predicted_on(tu.plant, tu, profile, params, rate_deg_s, smooth_hz)
     red = (tu.reduction or {}).get("plant")
     if not on_model or not red:
         return on_model
     on_red = _predicted_on(red, tu, profile, params, rate_deg_s, smooth_hz)
-    if not on_red or steps_agree(on_model, on_red):
+    if not on_red or steps_agree(on_model, on_red) or not wild_on_model(on_model, on_red):
         return on_model
     tu.warnings = [w for w in tu.warnings if not w.startswith(PREDICTED_ON_REDUCTION)]
     tu.warnings.append(
@@ -403,6 +406,18 @@ def steps_agree(a: dict[str, float], b: dict[str, float]) -> bool:
     if not all(math.isfinite(x) for x in (os_a, os_b, rise_a, rise_b)) or not rise_b > 0:
         return False
     return abs(os_a - os_b) <= OVERSHOOT_GAP_PTS and abs(rise_a / rise_b - 1.0) <= RISE_SHARE
+
+
+def wild_on_model(on_model: dict[str, float], on_red: dict[str, float]) -> bool:
+    """Whether the identified model's predicted step overshoots more than
+    :data:`~hexagcs.tune.pipeline.DESIGNED_OS_MAX` (or does not settle to a figure) where
+    the reduction's stays within it: beyond it the step is one the −mα rule does not
+    describe, made by poles the design did not place."""
+    from hexagcs.tune.pipeline import DESIGNED_OS_MAX
+
+    os_model = on_model.get("overshoot_pct", math.nan)
+    os_red = on_red.get("overshoot_pct", math.nan)
+    return not os_model <= DESIGNED_OS_MAX and os_red <= DESIGNED_OS_MAX
 
 
 def _predicted_on(
