@@ -372,7 +372,7 @@ def predicted_step(
     gains were designed on, and a warning in ``tu.warnings`` says so with both figures.
     Where both steps are calm the identified model's stands, slow poles and all: on
     thesis_sim's roll fd(3,1) predicts 12.7-13 %, its reduction 20 %, and the vehicle,
-    whose slow unstable pair fd(3,1) partly keeps, flew 15-17 %."""
+    whose slow unstable pair fd(3,1) only partly keeps, flew 15-21 % (docs/tuning.md)."""
     on_model = _predicted_on(tu.plant, tu, profile, params, rate_deg_s, smooth_hz)
     red = (tu.reduction or {}).get("plant")
     if not on_model or not red:
