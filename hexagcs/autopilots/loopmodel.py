@@ -49,6 +49,9 @@ class LoopModel(ABC):
         Unit of the output limit as shown to people (" %" or "").
     omega_grid : tuple of float
         Dominant pole magnitudes (rad/s) the design tries, fastest first.
+    kp_steps : tuple of float
+        KP the design tries along each pole pair's root locus, as multiples of the
+        smallest that keeps the −mα rule.
     log_kind : str
         The kind of flight log it writes (``FlightLog.kind``: "dataflash", "ulog"), "" for
         none hexagcs reads its flown gains from.
@@ -60,6 +63,12 @@ class LoopModel(ABC):
     out_max: ClassVar[float] = 1.0
     output_unit: ClassVar[str] = ""
     omega_grid: ClassVar[tuple[float, ...]] = OMEGA_GRID
+    #: KP tried on the root locus of each pole pair, as multiples of the smallest KP that
+    #: keeps the other poles left of −mα (§6.1): every one of them keeps λ and the rule, and
+    #: the design flies the one whose loop as flown has the most phase margin
+    #: (:func:`hexagcs.tune.design.grid_designs`). ``(1.0,)``: the smallest KP, as the
+    #: thesis read it off the root locus.
+    kp_steps: ClassVar[tuple[float, ...]] = (1.0,)
     log_kind: ClassVar[str] = ""
     #: Settings of its controller that ``hexagcs tune`` takes from options of its own
     #: (``dgyro_cutoff_hz``: ``--dgyro``), beside the gains and the AC_PID-style filters.

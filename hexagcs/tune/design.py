@@ -259,14 +259,21 @@ def grid_designs(
     autopilot: str | None = None,
     omega_max: float = math.inf,
     settings: Mapping[str, float] | None = None,
+    check_plant: Plant | None = None,
 ):
     """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
     gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
     PID with ``loop``'s settings). ``settings``: what the vehicle's controller keeps besides
-    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise)."""
+    P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise).
+
+    ``check_plant``: the model the loop is flown against (default ``plant``). Where the
+    loop model tries KP along the root locus (its ``kp_steps``) and ``check_plant`` is
+    given, each pole pair and setting comes at the KP of :func:`locus_designs` whose loop
+    as flown on ``check_plant`` keeps the most phase margin."""
     settings = dict(settings or {})
     model = loop_model(autopilot or loop.autopilot)
     target = model.design_plant(plant, axis, settings.get("flte_hz"))
+    along = check_plant is not None and tuple(model.kp_steps) != (1.0,)
     # Per pole pair, each setting the controller may fly (the vehicle's first): a pair
     # that keeps its margin only with a faster derivative filter still comes before the
     # slower pairs.
@@ -280,10 +287,70 @@ def grid_designs(
                 d = design(target, lam, m)
             except HexaError:
                 continue
-            if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
+            if not _usable(d):
                 continue
-            for ctl in model.grid_controllers(d, axis, loop, choices):
-                yield d, ctl
+            if not along:
+                for ctl in model.grid_controllers(d, axis, loop, choices):
+                    yield d, ctl
+                continue
+            on_locus = locus_designs(d, model.kp_steps)
+            for chosen in choices:
+                best = _most_margin(on_locus, axis, loop, chosen, model, check_plant)
+                if best is not None:
+                    yield best
+
+
+def _usable(d: DominantPoleDesign) -> bool:
+    """Finite gains and a positive P: the sign gate every grid design passes."""
+    return all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) and d.kp > 0
+
+
+def locus_designs(d: DominantPoleDesign, steps: tuple[float, ...]) -> list[DominantPoleDesign]:
+    """The designs at λ of ``d`` (placed at the smallest KP of the −mα rule, §6.1) for KP
+    ``steps`` times that one, keeping those where the other poles still lie left of −mα
+    and the gains pass the sign gate; ``d`` itself first.
+
+    λ and λ̄ are roots of P0 + KP·P1 for every KP (6.6); only the other poles and the
+    PID's zeros move along the root locus, and with them D's lead where the loop crosses
+    over. On an ArduCopter roll plant behind its gyro filter the smallest KP at
+    λ = −22.4 ± 22.9j gave a negative D (refused); 2.75 times it gave D 1.3 ms·P and
+    53° as flown (the same pair at twice the smallest KP: 46°, at four times: 48°).
+    """
+    out = [d]
+    for k in steps:
+        if k == 1.0:
+            continue
+        try:
+            dk = design(d.plant, d.lam, d.m, kp=k * d.kp, order=d.pade_order)
+        except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            continue
+        if _usable(dk) and dk.kd >= 0.0 and dk.abscissa < dk.boundary:
+            out.append(dk)
+    return out
+
+
+def _most_margin(
+    designs: list[DominantPoleDesign],
+    axis: str,
+    loop: OnboardLoop,
+    chosen: Mapping[str, float],
+    model: Any,
+    plant: Plant,
+) -> tuple[DominantPoleDesign, RateController] | None:
+    """Of ``designs`` (one pole pair along its root locus), the one whose loop flown with
+    the controller setting ``chosen`` against ``plant`` keeps the most phase margin, with
+    that controller; the first on a tie, None when the vehicle accepts none."""
+    best: tuple[float, DominantPoleDesign, RateController] | None = None
+    for dk in designs:
+        for ctl in model.grid_controllers(dk, axis, loop, [chosen]):
+            try:
+                pm = flown_margins(dk, loop, ctl, plant).pm_deg
+            except HexaError:
+                continue
+            pm = pm if math.isfinite(pm) else -math.inf
+            if best is None or pm > best[0]:
+                best = (pm, dk, ctl)
+    return None if best is None else (best[1], best[2])
 
 
 def _hand_pole_refusals(tu: AxisTune, axis: str) -> list[str]:
@@ -402,7 +469,7 @@ def tune_axis(
     screened = 0
     bounded = math.isfinite(overshoot_max)
     limit = 2 * FULL_CHECKS if bounded else FULL_CHECKS
-    for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings):
+    for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings, checked):
         pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop)
         if not math.isfinite(pm):
             continue

@@ -42,9 +42,11 @@ def pade_order(delay: float, omega_max: float, tol_deg: float = 1.0) -> int:
     A (n, n) Padé approximant is all-pass like e^(−Td s), so on the imaginary axis only its
     phase is wrong; the error grows with ω·Td. Requiring it small over the band where the
     poles that decide the design live keeps those poles where the quasi-polynomial has them.
-    Returns 0 for no delay and at most :data:`MAX_PADE_ORDER`.
+    Returns 0 for no delay, or one whose whole phase up to ``omega_max`` is within
+    ``tol_deg`` (a fitted delay at its lower bound, 1e-24 s: its approximant's pole at
+    −2/Td made every closed-loop polynomial overflow), and at most :data:`MAX_PADE_ORDER`.
     """
-    if delay <= 0.0:
+    if delay <= 0.0 or omega_max * delay <= math.radians(tol_deg):
         return 0
     w = np.linspace(0.0, omega_max, 400)
     for n in range(1, MAX_PADE_ORDER + 1):
