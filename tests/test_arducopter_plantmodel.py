@@ -31,6 +31,16 @@ CAMPAIGN = DATA / "arducopter_sitl_roll_campaign"
 FLOWN = DATA / "arducopter_sitl_verify_roll_gains.npz"
 FLOWN_PARAMS = DATA / "arducopter_sitl_verify_roll_gains.json"
 RATE = math.radians(20.0)
+#: ArduPilot's AutoTune on the same SITL vehicle (benchmarks/arducopter_autotune.py, roll):
+#: the rate gains, angle P and acceleration limit it saved; its verification step rose in
+#: 19.6 ms, hexagcs's 32 rad/s design at the smallest KP of the −mα rule in 24.0 ms.
+AUTOTUNE_ROLL = {
+    "ATC_RAT_RLL_P": 0.13399,
+    "ATC_RAT_RLL_I": 0.13399,
+    "ATC_RAT_RLL_D": 0.00054,
+    "ATC_ANG_RLL_P": 36.0,
+    "ATC_ACCEL_R_MAX": 552281.0,
+}
 
 
 def _predicted(plant, params):
@@ -142,3 +152,44 @@ def test_a_model_behind_the_filter_is_saved_read_back_and_drawn_from(tmp_path):
     back = load_model(save_model(tmp_path / "roll.json", model))
     assert back.name == model.name == f"{STRUCTURE}(1,0,20)"
     assert np.allclose(back.continuous.den, g.den) and back.continuous.delay == g.delay
+
+
+def test_the_roll_design_behind_the_filter_takes_the_kp_of_most_margin_on_its_locus():
+    from hexagcs.tune.design import PM_WANTED, tune_axis
+    from hexagcs.tune.dominant_poles import design, smallest_kp
+    from hexagcs.tune.margins import flown_margins
+
+    profile, params = campaign_profile(CAMPAIGN)
+    sets, _ = read_campaign(CAMPAIGN, ("roll",))
+    model = fit_behind_lowpass(sets["roll"][0], params["INS_GYRO_FILTER"], (0.1, 15.0))
+    loop = profile.tuning_loop(params)
+    settings = profile.controller_settings(params, "roll")
+    tu = tune_axis("roll", model.continuous, loop, autopilot="arducopter", settings=settings)
+    # designed on the model itself: at the smallest KP of each pole pair the −mα rule
+    # allows here, D came out negative, and only a reduction without the filter had designs
+    assert tu.params and not tu.reduction, tu.warnings
+    d = tu.design
+    assert d.abscissa < d.boundary  # the other poles still left of −mα
+    kp_min = smallest_kp(d.plant, d.lam, d.m)
+    assert tu.kp > 1.5 * kp_min
+    pm = tu.margins["flown_pm_deg"]
+    assert pm >= PM_WANTED
+    # no other KP of the locus keeps more margin with the filters it flies
+    for k in profile.loop_model().kp_steps:
+        other = design(d.plant, d.lam, d.m, kp=k * kp_min)
+        ctl = profile.loop_model().controller(
+            other.kp,
+            other.ki,
+            other.kd,
+            "roll",
+            **{**settings, "fltd_hz": tu.controller.gains.fltd_hz},
+        )
+        if other.kd >= 0.0:
+            assert flown_margins(other, loop, ctl, d.plant).pm_deg <= pm + 1e-6, k
+    # its verification step, predicted as ACRO flies it with the angle P the angle stage
+    # chose for it (the documented maximum), rises within 1.2 times that of AutoTune's
+    # gains with AutoTune's own angle P and acceleration limit, overshooting less
+    ours = _predicted(model.continuous, {**params, **tu.params, "ATC_ANG_RLL_P": 12.0})
+    autotune = _predicted(model.continuous, {**params, **AUTOTUNE_ROLL})
+    assert ours["rise_s"] <= 1.2 * autotune["rise_s"], (ours, autotune)
+    assert ours["overshoot_pct"] <= autotune["overshoot_pct"] + 5.0, (ours, autotune)

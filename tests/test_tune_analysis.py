@@ -106,3 +106,15 @@ def test_plots_written(tmp_path):
     ]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+
+
+def test_a_delay_of_no_phase_over_the_band_gets_no_approximant():
+    # a fitted delay at its lower bound: its first-order approximant's pole at −2/Td
+    # (−2e24) made the closed loop's coefficients overflow and its step NaN
+    assert pade_order(1.7e-24, 400.0) == 0
+    assert pade_order(1e-3, 400.0) >= 1
+    plant = Plant((5.63e6,), (1.0, 179.9, 16178.0, 34395.0), 1.7e-24)
+    d = design(plant, complex(-22.4, 22.85), 3.0, kp=0.15)
+    assert d.pade_order == 0 and np.all(np.isfinite(d.cl_den))
+    m = designed_step_metrics(d)
+    assert math.isfinite(m.rise_s) and math.isfinite(m.overshoot_pct)
