@@ -154,7 +154,7 @@ def test_a_model_behind_the_filter_is_saved_read_back_and_drawn_from(tmp_path):
     assert np.allclose(back.continuous.den, g.den) and back.continuous.delay == g.delay
 
 
-def test_the_roll_design_behind_the_filter_takes_the_kp_of_most_margin_on_its_locus():
+def test_the_roll_design_behind_the_filter_takes_the_first_kp_on_its_locus_with_the_margin():
     from hexagcs.tune.design import PM_WANTED, tune_axis
     from hexagcs.tune.dominant_poles import design, smallest_kp
     from hexagcs.tune.margins import flown_margins
@@ -172,20 +172,18 @@ def test_the_roll_design_behind_the_filter_takes_the_kp_of_most_margin_on_its_lo
     assert d.abscissa < d.boundary  # the other poles still left of −mα
     kp_min = smallest_kp(d.plant, d.lam, d.m)
     assert tu.kp > 1.5 * kp_min
-    pm = tu.margins["flown_pm_deg"]
-    assert pm >= PM_WANTED
-    # no other KP of the locus keeps more margin with the filters it flies
+    assert tu.margins["flown_pm_deg"] >= PM_WANTED and tu.margins["flown_gm_db"] >= 6.0
+    # every smaller KP of the locus flies with less margin than wanted (or a negative D)
+    fltd = tu.controller.gains.fltd_hz
     for k in profile.loop_model().kp_steps:
+        if k * kp_min >= tu.kp * (1 - 1e-9):
+            break
         other = design(d.plant, d.lam, d.m, kp=k * kp_min)
-        ctl = profile.loop_model().controller(
-            other.kp,
-            other.ki,
-            other.kd,
-            "roll",
-            **{**settings, "fltd_hz": tu.controller.gains.fltd_hz},
-        )
         if other.kd >= 0.0:
-            assert flown_margins(other, loop, ctl, d.plant).pm_deg <= pm + 1e-6, k
+            ctl = profile.loop_model().controller(
+                other.kp, other.ki, other.kd, "roll", **{**settings, "fltd_hz": fltd}
+            )
+            assert flown_margins(other, loop, ctl, d.plant).pm_deg < PM_WANTED, k
     # its verification step, predicted as ACRO flies it with the angle P the angle stage
     # chose for it (the documented maximum), rises within 1.2 times that of AutoTune's
     # gains with AutoTune's own angle P and acceleration limit, overshooting less

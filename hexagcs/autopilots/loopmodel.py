@@ -65,7 +65,7 @@ class LoopModel(ABC):
     omega_grid: ClassVar[tuple[float, ...]] = OMEGA_GRID
     #: KP tried on the root locus of each pole pair, as multiples of the smallest KP that
     #: keeps the other poles left of −mα (§6.1): every one of them keeps λ and the rule, and
-    #: the design flies the one whose loop as flown has the most phase margin
+    #: the design flies the smallest whose loop as flown keeps the phase margin
     #: (:func:`hexagcs.tune.design.grid_designs`). ``(1.0,)``: the smallest KP, as the
     #: thesis read it off the root locus.
     kp_steps: ClassVar[tuple[float, ...]] = (1.0,)

@@ -23,10 +23,11 @@ from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
 from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
-from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
+from hexagcs.tune.checks import CheckReport, OnboardLoop, Thresholds, check, step_overshoots
 from hexagcs.tune.controllers.base import RateController
+from hexagcs.tune.controllers.base import flown_loop_response as controller_loop_response
 from hexagcs.tune.dominant_poles import DominantPoleDesign, design
-from hexagcs.tune.margins import flown_margins
+from hexagcs.tune.margins import flown_margins, frequency_grid, margins_from_response
 from hexagcs.tune.plant import Plant
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
@@ -36,6 +37,7 @@ ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overs
 PM_WANTED = 50.0
 STEP_TOLERANCE = 10.0  # percentage points between the flown and the designed overshoot
 FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for the first
+LOCUS_POINTS = 600  # frequencies the margins along a pole pair's root locus are read on
 
 M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
 DEFAULT_M = M_GRID[0]
@@ -268,8 +270,10 @@ def grid_designs(
 
     ``check_plant``: the model the loop is flown against (default ``plant``). Where the
     loop model tries KP along the root locus (its ``kp_steps``) and ``check_plant`` is
-    given, each pole pair and setting comes at the KP of :func:`locus_designs` whose loop
-    as flown on ``check_plant`` keeps the most phase margin."""
+    given, each pole pair and setting comes at the smallest KP of :func:`locus_designs`
+    whose loop as flown on ``check_plant`` keeps :data:`PM_WANTED` (at the one with the
+    most margin where none does): the thesis's smallest KP of the −mα rule wherever that
+    one keeps the margin."""
     settings = dict(settings or {})
     model = loop_model(autopilot or loop.autopilot)
     target = model.design_plant(plant, axis, settings.get("flte_hz"))
@@ -295,7 +299,7 @@ def grid_designs(
                 continue
             on_locus = locus_designs(d, model.kp_steps)
             for chosen in choices:
-                best = _most_margin(on_locus, axis, loop, chosen, model, check_plant)
+                best = _kp_with_margin(on_locus, axis, loop, chosen, model, check_plant)
                 if best is not None:
                     yield best
 
@@ -313,8 +317,8 @@ def locus_designs(d: DominantPoleDesign, steps: tuple[float, ...]) -> list[Domin
     λ and λ̄ are roots of P0 + KP·P1 for every KP (6.6); only the other poles and the
     PID's zeros move along the root locus, and with them D's lead where the loop crosses
     over. On an ArduCopter roll plant behind its gyro filter the smallest KP at
-    λ = −22.4 ± 22.9j gave a negative D (refused); 2.75 times it gave D 1.3 ms·P and
-    53° as flown (the same pair at twice the smallest KP: 46°, at four times: 48°).
+    λ = −22.4 ± 22.9j gave a negative D (refused), twice it 46° as flown and 2.5 times
+    it 52° (P 0.137, D 0.0010).
     """
     out = [d]
     for k in steps:
@@ -329,7 +333,7 @@ def locus_designs(d: DominantPoleDesign, steps: tuple[float, ...]) -> list[Domin
     return out
 
 
-def _most_margin(
+def _kp_with_margin(
     designs: list[DominantPoleDesign],
     axis: str,
     loop: OnboardLoop,
@@ -337,17 +341,32 @@ def _most_margin(
     model: Any,
     plant: Plant,
 ) -> tuple[DominantPoleDesign, RateController] | None:
-    """Of ``designs`` (one pole pair along its root locus), the one whose loop flown with
-    the controller setting ``chosen`` against ``plant`` keeps the most phase margin, with
-    that controller; the first on a tie, None when the vehicle accepts none."""
+    """Of ``designs`` (one pole pair along its root locus, KP rising), the first whose loop
+    flown with the controller setting ``chosen`` against ``plant`` keeps
+    :data:`PM_WANTED`, with that controller; where none does, the one with the most phase
+    margin; None when the vehicle accepts none. A larger KP than the smallest counts only
+    while its gain margin as flown stays at the checks'
+    :attr:`~hexagcs.tune.checks.Thresholds.gm_min_db` (or at the smallest KP's, where that
+    was less): the margin in phase is not bought with one in gain. The margins are read
+    on one grid of :data:`LOCUS_POINTS` frequencies for the whole locus; the chosen
+    design's are read again in full by the checks."""
+    omega = frequency_grid(designs[0], LOCUS_POINTS)
+    gm_floor = Thresholds().gm_min_db
     best: tuple[float, DominantPoleDesign, RateController] | None = None
-    for dk in designs:
+    for i, dk in enumerate(designs):
         for ctl in model.grid_controllers(dk, axis, loop, [chosen]):
             try:
-                pm = flown_margins(dk, loop, ctl, plant).pm_deg
-            except HexaError:
+                om, resp = controller_loop_response(plant, ctl, omega)
+                mg = margins_from_response(resp, om)
+            except (HexaError, ValueError):
                 continue
-            pm = pm if math.isfinite(pm) else -math.inf
+            if i == 0:
+                gm_floor = min(gm_floor, mg.gm_db)
+            elif not mg.gm_db >= gm_floor:
+                continue
+            pm = mg.pm_deg if math.isfinite(mg.pm_deg) else -math.inf
+            if pm >= PM_WANTED:
+                return dk, ctl
             if best is None or pm > best[0]:
                 best = (pm, dk, ctl)
     return None if best is None else (best[1], best[2])

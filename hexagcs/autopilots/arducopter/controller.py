@@ -262,7 +262,7 @@ FLTD_FACTORS = (1.0, 2.0)
 FLTD_MAX_PER_LOOP_RATE = 0.25
 #: KP tried along each pole pair's root locus (multiples of the smallest that keeps the
 #: −mα rule; :attr:`hexagcs.autopilots.loopmodel.LoopModel.kp_steps`): the design flies
-#: the one with the most phase margin as flown.
+#: the smallest that keeps the phase margin as flown.
 KP_STEPS = (1.0, 1.1, 1.2, 1.35, 1.5, 1.7, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
 
 
@@ -411,11 +411,12 @@ class ArduCopterLoop(LoopModel):
     rate_hz = LOOP_RATE_HZ
     out_max = OUT_MAX
     omega_grid = FAST_OMEGA_GRID
-    # Along the root locus of a pole pair the smallest KP of the −mα rule is seldom the
-    # loop with the most margin behind the gyro filter: on a SITL roll model with the filter
-    # known, the fastest pair the rule allows (λ = −22.4 ± 22.9j) had D < 0 there, and 53°
-    # as flown at 2.75 times it (P 0.151, D 0.0013); designed on a reduction at the
-    # smallest KPs before, roll took 32 rad/s with 50° and P 0.104, D 0.0003.
+    # Behind the gyro filter the smallest KP of the −mα rule leaves D too small to hold
+    # the margin at the fast pole pairs: on a SITL roll model with the filter known, the
+    # fastest pair the rule allows (λ = −22.4 ± 22.9j) had D < 0 there and 52° as flown
+    # at 2.5 times it (P 0.137, D 0.0010); designed on a reduction at the smallest KPs
+    # before, roll took 32 rad/s with 50° and P 0.104, D 0.0003, and rose 1.22 times
+    # slower than AutoTune's in ACRO.
     kp_steps = KP_STEPS
     log_kind = "dataflash"
 
