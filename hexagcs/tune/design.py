@@ -23,10 +23,11 @@ from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError
 from hexagcs.tune.analysis import StepMetrics, designed_step_metrics
-from hexagcs.tune.checks import CheckReport, OnboardLoop, check, step_overshoots
+from hexagcs.tune.checks import CheckReport, OnboardLoop, Thresholds, check, step_overshoots
 from hexagcs.tune.controllers.base import RateController
+from hexagcs.tune.controllers.base import flown_loop_response as controller_loop_response
 from hexagcs.tune.dominant_poles import DominantPoleDesign, design
-from hexagcs.tune.margins import flown_margins
+from hexagcs.tune.margins import flown_margins, frequency_grid, margins_from_response
 from hexagcs.tune.plant import Plant
 
 ZETAS = (0.7, 0.9)  # damping of the dominant poles (≈ 5 % and ≈ 0.2 % overshoot of (C.7))
@@ -39,6 +40,7 @@ FULL_CHECKS = 6  # candidates whose flown step is simulated before settling for 
 #: ... and with a predictor of the verification's noisy step (a fraction of a second each),
 #: enough to walk the grid down to pairs several times slower than the fastest with margin.
 NOISY_CHECKS = 24
+LOCUS_POINTS = 600  # frequencies the margins along a pole pair's root locus are read on
 
 M_GRID = (3.0, 2.0, 1.5)  # dominance factors, strictest first (the thesis used 2 for yaw)
 DEFAULT_M = M_GRID[0]
@@ -268,15 +270,24 @@ def grid_designs(
     omega_max: float = math.inf,
     settings: Mapping[str, float] | None = None,
     looser: tuple[float, ...] = (),
+    check_plant: Plant | None = None,
 ):
     """Designs over the pole grid, fastest first (slower than ``omega_max`` rad/s), with
     gains the vehicle accepts, each with the controller that flies it (None: hexa-sitl's
     PID with ``loop``'s settings). ``settings``: what the vehicle's controller keeps besides
     P, I and D (``controller_for``'s filters, ``imax``, ``ff``; its defaults otherwise).
-    ``looser``: dominance factors tried at each pole pair after ``m``."""
+    ``looser``: dominance factors tried at each pole pair after ``m``.
+
+    ``check_plant``: the model the loop is flown against (default ``plant``). Where the
+    loop model tries KP along the root locus (its ``kp_steps``) and ``check_plant`` is
+    given, each pole pair and setting comes at the smallest KP of :func:`locus_designs`
+    whose loop as flown on ``check_plant`` keeps :data:`PM_WANTED` (at the one with the
+    most margin where none does): the thesis's smallest KP of the −mα rule wherever that
+    one keeps the margin."""
     settings = dict(settings or {})
     model = loop_model(autopilot or loop.autopilot)
     target = model.design_plant(plant, axis, settings.get("flte_hz"))
+    along = check_plant is not None and tuple(model.kp_steps) != (1.0,)
     # Per pole pair, each setting the controller may fly (the vehicle's first): a pair
     # that keeps its margin only with a faster derivative filter still comes before the
     # slower pairs.
@@ -291,10 +302,84 @@ def grid_designs(
                     d = design(target, lam, m_try)
                 except HexaError:
                     continue
-                if not all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) or d.kp <= 0:
+                if not _usable(d):
                     continue
-                for ctl in model.grid_controllers(d, axis, loop, choices):
-                    yield d, ctl
+                if not along:
+                    for ctl in model.grid_controllers(d, axis, loop, choices):
+                        yield d, ctl
+                    continue
+                on_locus = locus_designs(d, model.kp_steps)
+                for chosen in choices:
+                    best = _kp_with_margin(on_locus, axis, loop, chosen, model, check_plant)
+                    if best is not None:
+                        yield best
+
+def _usable(d: DominantPoleDesign) -> bool:
+    """Finite gains and a positive P: the sign gate every grid design passes."""
+    return all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) and d.kp > 0
+
+
+def locus_designs(d: DominantPoleDesign, steps: tuple[float, ...]) -> list[DominantPoleDesign]:
+    """The designs at λ of ``d`` (placed at the smallest KP of the −mα rule, §6.1) for KP
+    ``steps`` times that one, keeping those where the other poles still lie left of −mα
+    and the gains pass the sign gate; ``d`` itself first.
+
+    λ and λ̄ are roots of P0 + KP·P1 for every KP (6.6); only the other poles and the
+    PID's zeros move along the root locus, and with them D's lead where the loop crosses
+    over. On an ArduCopter roll plant behind its gyro filter the smallest KP at
+    λ = −22.4 ± 22.9j gave a negative D (refused), twice it 46° as flown and 2.5 times
+    it 52° (P 0.137, D 0.0010).
+    """
+    out = [d]
+    for k in steps:
+        if k == 1.0:
+            continue
+        try:
+            dk = design(d.plant, d.lam, d.m, kp=k * d.kp, order=d.pade_order)
+        except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            continue
+        if _usable(dk) and dk.kd >= 0.0 and dk.abscissa < dk.boundary:
+            out.append(dk)
+    return out
+
+
+def _kp_with_margin(
+    designs: list[DominantPoleDesign],
+    axis: str,
+    loop: OnboardLoop,
+    chosen: Mapping[str, float],
+    model: Any,
+    plant: Plant,
+) -> tuple[DominantPoleDesign, RateController] | None:
+    """Of ``designs`` (one pole pair along its root locus, KP rising), the first whose loop
+    flown with the controller setting ``chosen`` against ``plant`` keeps
+    :data:`PM_WANTED`, with that controller; where none does, the one with the most phase
+    margin; None when the vehicle accepts none. A larger KP than the smallest counts only
+    while its gain margin as flown stays at the checks'
+    :attr:`~hexagcs.tune.checks.Thresholds.gm_min_db` (or at the smallest KP's, where that
+    was less): the margin in phase is not bought with one in gain. The margins are read
+    on one grid of :data:`LOCUS_POINTS` frequencies for the whole locus; the chosen
+    design's are read again in full by the checks."""
+    omega = frequency_grid(designs[0], LOCUS_POINTS)
+    gm_floor = Thresholds().gm_min_db
+    best: tuple[float, DominantPoleDesign, RateController] | None = None
+    for i, dk in enumerate(designs):
+        for ctl in model.grid_controllers(dk, axis, loop, [chosen]):
+            try:
+                om, resp = controller_loop_response(plant, ctl, omega)
+                mg = margins_from_response(resp, om)
+            except (HexaError, ValueError):
+                continue
+            if i == 0:
+                gm_floor = min(gm_floor, mg.gm_db)
+            elif not mg.gm_db >= gm_floor:
+                continue
+            pm = mg.pm_deg if math.isfinite(mg.pm_deg) else -math.inf
+            if pm >= PM_WANTED:
+                return dk, ctl
+            if best is None or pm > best[0]:
+                best = (pm, dk, ctl)
+    return None if best is None else (best[1], best[2])
 
 
 def _hand_pole_refusals(tu: AxisTune, axis: str) -> list[str]:
@@ -444,7 +529,9 @@ def tune_axis(
     # one speed they fed back less of it (a PX4 SIH pitch at λ = −14.4 ± 7.0j: predicted
     # 36 % with m = 3, 32 % with 2, 30 % with 1.5).
     looser = tuple(x for x in M_GRID if x < m) if predictor is not None else ()
-    for d, ctl in grid_designs(plant, axis, loop, m, autopilot, omega_max, settings, looser):
+    for d, ctl in grid_designs(
+        plant, axis, loop, m, autopilot, omega_max, settings, looser, check_plant=checked
+    ):
         pm, flown_os, tolerant = _flies_as_wanted(d, ctl, checked, loop, scorer)
         if not math.isfinite(pm):
             continue
