@@ -314,6 +314,7 @@ def grid_designs(
                     if best is not None:
                         yield best
 
+
 def _usable(d: DominantPoleDesign) -> bool:
     """Finite gains and a positive P: the sign gate every grid design passes."""
     return all(math.isfinite(x) for x in (d.kp, d.ki, d.kd)) and d.kp > 0
