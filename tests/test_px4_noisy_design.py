@@ -4,13 +4,12 @@ pole pair on a recorded PX4 SITL campaign's grey box. Pure tests, no vehicle."""
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from px4_greybox import greybox_record, load_greybox
 from scipy import signal
 
 from hexagcs.autopilots import PX4
@@ -24,23 +23,12 @@ from hexagcs.autopilots.px4.plant import (
 )
 from hexagcs.campaigns.datasets import rate_noise_spectrum, write_dataset
 from hexagcs.ident.datafiles import read_npz
-from hexagcs.ident.preprocess import IdData
 from hexagcs.tune.design import tune_axis
-
-DATA = Path(__file__).parent / "data" / "px4_sitl_greybox.npz"
 
 
 @pytest.fixture(scope="module")
 def rec():
-    z = np.load(DATA)
-    return z, json.loads(str(z["meta"]))
-
-
-def est_record(z, meta, axis: str) -> IdData:
-    g = {k: z[f"{axis}_est_{k}"].astype(float) for k in ("t", "u", "y", "ref")}
-    hold = 1.0 / meta["axes"][axis]["hold_hz"]
-    return IdData(t=g["t"], u=g["u"], y=g["y"], ref=g["ref"], axis=axis, hold_ts=hold,
-                  at_trim=True)  # fmt: skip
+    return load_greybox()
 
 
 def test_the_gyro_noise_comes_back_from_the_spectrum_a_dataset_keeps(tmp_path):
@@ -96,7 +84,7 @@ def test_the_noisy_design_picks_gains_whose_measured_overshoot_the_noise_lifts_l
     ax = "pitch"
     profile = PX4()
     params = meta["params"]
-    est = est_record(z, meta, ax)
+    est = greybox_record(z, meta, ax, "est")
     box = axis_box(est, params, ax, 250.0)
     step_y = z[f"{ax}_step_y"]
     noisy_est = replace(est, noise=rate_noise_spectrum(step_y, 250.0))

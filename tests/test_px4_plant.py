@@ -3,13 +3,12 @@ and on synthetic data: pure tests, no vehicle."""
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from px4_greybox import greybox_record, load_greybox
 from scipy import signal
 
 from hexagcs.autopilots import PX4
@@ -24,23 +23,11 @@ from hexagcs.autopilots.px4.plant import (
     noisy_flown_step,
 )
 from hexagcs.continuous import ContinuousModel
-from hexagcs.ident.preprocess import IdData
-
-DATA = Path(__file__).parent / "data" / "px4_sitl_greybox.npz"
 
 
 @pytest.fixture(scope="module")
 def rec():
-    z = np.load(DATA)
-    meta = json.loads(str(z["meta"]))
-    return z, meta
-
-
-def record(z, meta, axis: str, part: str) -> IdData:
-    g = {k: z[f"{axis}_{part}_{k}"].astype(float) for k in ("t", "u", "y", "ref")}
-    hold = 1.0 / meta["axes"][axis]["hold_hz"]
-    return IdData(t=g["t"], u=g["u"], y=g["y"], ref=g["ref"], axis=axis, hold_ts=hold,
-                  at_trim=True)  # fmt: skip
+    return load_greybox()
 
 
 def identified(meta, axis: str) -> ContinuousModel:
@@ -83,7 +70,7 @@ def test_a_fit_on_a_simulated_plant_finds_its_gain_and_delay():
 @pytest.mark.parametrize("axis", ["roll", "pitch"])
 def test_the_grey_box_meets_the_excitation_instrument_response_better_than_the_old_model(rec, axis):
     z, meta = rec
-    est, val = record(z, meta, axis, "est"), record(z, meta, axis, "val")
+    est, val = greybox_record(z, meta, axis, "est"), greybox_record(z, meta, axis, "val")
     model, info = fit_axis(est, val, meta["params"], axis, 250.0)
     assert model.name == "greybox(px4)"
     assert info["fitted"] == ["gain", "delay_s"]  # the lags are SIH's parameters
@@ -100,7 +87,7 @@ def test_the_grey_box_meets_the_excitation_instrument_response_better_than_the_o
 def test_roll_and_pitch_share_one_gain_as_the_quad_is_symmetric(rec):
     z, meta = rec
     gains = [
-        fit_axis(record(z, meta, ax, "est"), record(z, meta, ax, "val"), meta["params"], ax,
+        fit_axis(greybox_record(z, meta, ax, "est"), greybox_record(z, meta, ax, "val"), meta["params"], ax,
                  250.0)[1]["K"]
         for ax in ("roll", "pitch")
     ]  # fmt: skip
@@ -111,7 +98,7 @@ def test_the_grey_box_predicts_px4s_own_pitch_step_within_five_points(rec):
     z, meta = rec
     ax = "pitch"
     a = meta["axes"][ax]
-    model, _ = fit_axis(record(z, meta, ax, "est"), record(z, meta, ax, "val"), meta["params"],
+    model, _ = fit_axis(greybox_record(z, meta, ax, "est"), greybox_record(z, meta, ax, "val"), meta["params"],
                         ax, 250.0)  # fmt: skip
     t, ref = z[f"{ax}_step_t"], z[f"{ax}_step_ref"]
     amp = math.radians(a["step_deg_s"])
@@ -125,7 +112,7 @@ def test_autotune_designs_px4_on_the_grey_box(rec):
 
     z, meta = rec
     ax = "pitch"
-    est, val = record(z, meta, ax, "est"), record(z, meta, ax, "val")
+    est, val = greybox_record(z, meta, ax, "est"), greybox_record(z, meta, ax, "val")
     profile = PX4()
     params = {**meta["params"], **meta["axes"][ax]["px4_gains"]}
     loop = profile.logged_loop(profile.tuning_loop(params), [250.0])
@@ -144,7 +131,7 @@ def test_with_the_gyro_noise_the_grey_box_predicts_px4s_own_steps_within_five_po
     misses_old = []
     for ax in ("roll", "pitch", "yaw"):
         a = meta["axes"][ax]
-        box = axis_box(record(z, meta, ax, "est"), meta["params"], ax, 250.0)
+        box = axis_box(greybox_record(z, meta, ax, "est"), meta["params"], ax, 250.0)
         t, y, ref = z[f"{ax}_step_t"], z[f"{ax}_step_y"], z[f"{ax}_step_ref"]
         noise = gyro_noise(t, y, box.known)
         assert 0.01 < noise < 0.2, (ax, noise)  # SIH's gyro: 0.03 (yaw) to 0.14 (roll)

@@ -126,6 +126,20 @@ YAW_FD31 = Plant((0.054691497423542935, 0.001132271831736973), (1.0, 4.620567052
 YAW_RED = Plant((33.28671137,), (610.205441, 2813.57953, 1.0), 0.016984483541680032)
 
 
+def _assert_predicted_on_the_identified_model(tu, profile) -> None:
+    """The step of ``tu`` (designed on a reduction) is the identified model's, unflagged."""
+    import copy
+
+    from hexagcs.tune.steps import PREDICTED_ON_REDUCTION, predicted_step
+
+    on_full = copy.copy(tu)
+    on_full.reduction = {}
+    assert predicted_step(tu, profile, dict(tu.params)) == predicted_step(
+        on_full, profile, dict(tu.params)
+    )
+    assert not [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
+
+
 def _yaw_on_reduction(full, lam=complex(-1.4, 1.428)):
     from hexagcs.tune.pipeline import tune_axis
 
@@ -164,16 +178,6 @@ def test_the_step_is_predicted_on_the_reduction_where_slow_poles_outside_its_ban
     assert [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
     # at the faster pair both steps are calm, 6.6 points apart: the identified model's
     # stands (as on thesis_sim's roll, where the vehicle flew between the two)
-    tu = _yaw_on_reduction(full)
-    got = predicted_step(tu, profile, dict(tu.params))
-    on_full = copy.copy(tu)
-    on_full.reduction = {}
-    assert got == predicted_step(on_full, profile, dict(tu.params))
-    assert not [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
+    _assert_predicted_on_the_identified_model(_yaw_on_reduction(full), profile)
     # where the identified model and its reduction agree, the identified model predicts
-    tu = _yaw_on_reduction(YAW_FD31)
-    got = predicted_step(tu, profile, dict(tu.params))
-    on_full = copy.copy(tu)
-    on_full.reduction = {}
-    assert got == predicted_step(on_full, profile, dict(tu.params))
-    assert not [w for w in tu.warnings if w.startswith(PREDICTED_ON_REDUCTION)]
+    _assert_predicted_on_the_identified_model(_yaw_on_reduction(YAW_FD31), profile)
