@@ -14,7 +14,7 @@ it has. :func:`hexagcs.autopilots.identify` gathers it and picks the profile.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -34,6 +34,31 @@ if TYPE_CHECKING:
 #: Axis → the three letters of the rate-controller parameters (``ATC_RAT_RLL_P``): the one
 #: table every autopilot's parameter names and log fields are built from.
 AXIS_CODES = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW"}
+
+
+@dataclass
+class KnownPlant:
+    """A rate plant an autopilot's profile knows the structure of, designed on before the
+    identified black boxes (:meth:`Profile.known_plants`).
+
+    Attributes
+    ----------
+    model : hexagcs.ident.model.Model
+        The plant, fitted to the campaign.
+    about : dict or None
+        What it is, for the summary (PX4's grey box: its known parts and the noise).
+    predictor : callable or None
+        Scores the design's candidates as the verification would measure them
+        (:func:`hexagcs.tune.design.tune_axis`'s ``predictor``).
+    near_fit_only : bool
+        Designed on only where it fits the validation record within
+        :func:`hexagcs.tune.pipeline.near_fit_pct` of identification's best.
+    """
+
+    model: Any
+    about: dict | None = None
+    predictor: Callable[[Any, Any], dict] | None = None
+    near_fit_only: bool = False
 
 
 @dataclass(frozen=True)
@@ -574,6 +599,19 @@ class Profile(ExcitationFit):
         vehicle with ``params``, designed on before identification's own where they fit as
         well (:func:`hexagcs.tune.pipeline.ident_and_tune`); none by default."""
         return []
+
+    def known_plants(self, est: Any, val: Any, result: Any, params: Mapping[str, float],
+                     axis: str, rate_hz: float) -> Iterator[KnownPlant]:  # fmt: skip
+        """The plants this profile knows the structure of, in the order the design tries
+        them before identification's own (:func:`hexagcs.tune.pipeline.ident_and_tune`):
+        the grey box (:meth:`grey_box`), then the models its known filters fix
+        (:meth:`design_models`, only where they fit as well). Lazy: each comes only when the
+        one before gave no design."""
+        grey = self.grey_box(est, val, params, axis, rate_hz)
+        if grey is not None:
+            yield KnownPlant(grey[0], about=grey[1], predictor=grey[2] if len(grey) > 2 else None)
+        for model in self.design_models(result, params, axis):
+            yield KnownPlant(model, near_fit_only=True)
 
     # -- verification flight ------------------------------------------------------------
 

@@ -21,14 +21,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from hexagcs.autopilots.base import AXIS_CODES, Profile
+from hexagcs.autopilots.base import AXIS_CODES, KnownPlant, Profile
 from hexagcs.autopilots.loops import loop_controller, loop_model
 from hexagcs.continuous import as_continuous
 from hexagcs.errors import HexaError, UsageError
@@ -447,30 +447,24 @@ def ident_and_tune(
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
     process_types: Sequence[str] = (),
-    grey_box: Callable[[Any, Any, float], tuple[Any, dict] | None] | None = None,
-    design_models: Callable[[Any], list] | None = None,
+    known_plants: Callable[[Any, Any, Any, float], Iterable[KnownPlant]] | None = None,
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
     """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` and
     ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
 
-    ``grey_box``: the autopilot's grey-box plant for the axis, ``grey_box(est, val,
-    loop_rate_hz)`` giving (model, what it is), or (model, what it is, the scorer of the
-    design's candidates: :func:`tune_axis`'s ``predictor``), or None (an autopilot profile's
-    :meth:`~hexagcs.autopilots.base.Profile.grey_box`). Where there is one the design is
-    made on it (its known lags are the vehicle's own, where the black-box models traded
-    them for slower poles), and on the identified models only where it gives none.
+    ``known_plants``: the plants the autopilot's profile knows the structure of,
+    ``known_plants(est, val, identification's result, loop_rate_hz)`` (its
+    :meth:`~hexagcs.autopilots.base.Profile.known_plants`: PX4's grey box, ArduCopter's
+    plant behind its gyro filter). Each is designed on in turn before the identified
+    models, which are tried only where none gives a design: their known lags are the
+    vehicle's own, where the black-box models traded them for slower poles. One marked
+    ``near_fit_only`` is tried only where it fits the validation record within
+    :func:`near_fit_pct` of the best; a grey box is tried whatever its fit.
 
     ``process_types``: process models fitted besides identification's own when it chose
     another type (an autopilot profile's ``competing_process_types``); they compete in
     :func:`tune_from_models` like the other models, by fit and, within
     :func:`near_fit_pct`, by how fast their design flies.
-
-    ``design_models``: given the identification's result, the models the autopilot's
-    profile knows the structure of where the fitted ones are unsure (its
-    ``design_models``: ArduCopter's plant with its gyro filter). One that fits the
-    validation record within :func:`near_fit_pct` of the best is designed on before the
-    others, which are tried only when it gives no design: the competition among near fits
-    favours the model that lags least, and the known lag is what the loop flies with.
 
     Raises
     ------
@@ -490,11 +484,6 @@ def ident_and_tune(
             continue
         r.models.append(extra.models[0])
         r.truth.update(extra.truth)
-    grey = grey_box(est, val, loop.rate_hz) if grey_box is not None else None
-    if grey is not None:
-        r.models.append(grey[0])
-    # a grey box may come with the scorer of its candidates (PX4's: flown with the noise)
-    predictor = grey[2] if grey is not None and len(grey) > 2 else None
     how = {
         "lam": lam,
         "m": m,
@@ -503,20 +492,23 @@ def ident_and_tune(
         "overshoot_max": overshoot_max,
     }
     tu = None
-    if grey is not None:
+    about = None
+    best_fit = r.best.fit_sim if r.best.fit_sim is not None else -math.inf
+    for known in known_plants(est, val, r, loop.rate_hz) if known_plants is not None else ():
+        r.models.append(known.model)
+        if about is None:
+            about = known.about
+        fit = known.model.fit_sim
+        if known.near_fit_only and not (
+            fit is not None and fit >= best_fit - near_fit_pct(best_fit)
+        ):
+            continue
         tried, tried_on = tune_from_models(
-            axis, [grey[0]], grey[0], loop, predictor=predictor, **how
+            axis, [known.model], known.model, loop, predictor=known.predictor, **how
         )
         if tried.params:
             tu, used = tried, tried_on
-    for known in design_models(r) if design_models is not None and tu is None else []:
-        r.models.append(known)
-        best_fit = r.best.fit_sim if r.best.fit_sim is not None else -math.inf
-        if known.fit_sim is not None and known.fit_sim >= best_fit - near_fit_pct(best_fit):
-            tried, tried_on = tune_from_models(axis, [known], known, loop, **how)
-            if tried.params:
-                tu, used = tried, tried_on
-                break
+            break
     if tu is None:
         tu, used = tune_from_models(axis, r.models, r.best, loop, **how)
     if not tu.params:
@@ -558,8 +550,8 @@ def ident_and_tune(
         "choice": r.choice,
     }
     row["disturbance"] = disturbance
-    if grey is not None:
-        row["grey_box"] = grey[1]
+    if about is not None:
+        row["grey_box"] = about
     if used.name in r.unstable_notes:
         row["unstable"] = r.unstable_notes[used.name]
     if tu.reduction and truth is not None:
@@ -634,8 +626,7 @@ def tune_dataset_axis(
         settings=profile.controller_settings(params, axis) if axis in AXIS_CODES else {},
         overshoot_max=profile.design_overshoot_max.get(axis, math.inf),
         process_types=profile.competing_process_types,
-        grey_box=lambda e, v, rate_hz: profile.grey_box(e, v, params, axis, rate_hz),
-        design_models=lambda r: profile.design_models(r, params, axis),
+        known_plants=lambda e, v, r, rate_hz: profile.known_plants(e, v, r, params, axis, rate_hz),
     )
 
 
