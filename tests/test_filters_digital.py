@@ -177,3 +177,15 @@ def test_phase_of_a_lowpass_is_scipy_freqz_phase():
         digital.phase_deg([sec], f, FS), np.degrees(np.unwrap(np.angle(h))), atol=1e-6
     )
     assert digital.phase_deg([sec], [20.0], FS)[0] == pytest.approx(-90.0, abs=0.5)
+
+
+def test_notch_rows_are_the_single_notch():
+    """The vectorised coefficients the moving notch runs on are :func:`notch_aq`'s, pass-
+    throughs included (NaN, 0 and beyond Nyquist)."""
+    a, q = digital.notch_a_q(80.0, 40.0, 40.0)
+    centres = np.array([80.0, 35.5, np.nan, 0.0, 0.6 * FS, 0.3 * FS])
+    b, den = digital.notch_aq_many(centres, FS, a, q)
+    for c, bb, dd in zip(centres, b, den, strict=True):
+        want_b, want_a = digital.notch_aq(c, FS, a, q) if np.isfinite(c) else digital.PASS
+        np.testing.assert_allclose(bb, want_b, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(dd, want_a, rtol=1e-14, atol=1e-15)

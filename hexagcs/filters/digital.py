@@ -326,20 +326,28 @@ def _slot_centres(fund, harmonics, fs, double, spread) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
+def notch_aq_many(centres_hz: np.ndarray, fs: float, a: float, q: float):
+    """:func:`notch_aq` for an array of centres: numerators and denominators as rows
+    (``den[:, 0]`` = 1); a pass-through row where the centre is NaN or out of band."""
+    c = np.asarray(centres_hz, dtype=float)
+    b = np.tile(PASS[0], (c.size, 1))
+    den = np.tile(PASS[1], (c.size, 1))
+    on = np.isfinite(c) & (c > 0.0) & (c < 0.5 * fs)
+    if q <= 0.0:
+        return b, den
+    omega = 2.0 * np.pi * c[on] / fs
+    alpha = np.sin(omega) / (2.0 * q)
+    a0 = 1.0 + alpha
+    cos2 = -2.0 * np.cos(omega) / a0
+    b[on] = np.stack([(1.0 + alpha * a * a) / a0, cos2, (1.0 - alpha * a * a) / a0], axis=1)
+    den[on] = np.stack([np.ones_like(a0), cos2, (1.0 - alpha) / a0], axis=1)
+    return b, den
+
+
 def _run_slot(x, centres, starts, fs, a, q) -> np.ndarray:
     """One notch whose coefficients change at ``starts``; its past two inputs and outputs
-    carry over every change (direct form I), translated to lfilter's state by lfiltic."""
-    y = np.empty_like(x)
-    xh = np.full(2, x[0])  # ArduPilot's first sample passes and fills the history
-    yh = np.full(2, x[0])
-    ends = np.append(starts[1:], x.size)
-    for c, s, e in zip(centres, starts, ends, strict=True):
-        seg = x[s:e]
-        sec = notch_aq(c, fs, a, q) if np.isfinite(c) else PASS
-        zi = signal.lfiltic(sec[0], sec[1], yh, xh)
-        out, _ = signal.lfilter(sec[0], sec[1], seg, zi=zi)
-        y[s:e] = out
-        both_x = np.concatenate([xh[::-1], seg])
-        both_y = np.concatenate([yh[::-1], out])
-        xh, yh = both_x[::-1][:2].copy(), both_y[::-1][:2].copy()
-    return y
+    carry over every change (direct form I)."""
+    from hexagcs.filters.kernels import df1_segments
+
+    b, den = notch_aq_many(centres, fs, a, q)
+    return df1_segments(np.ascontiguousarray(x, dtype=float), b, den, np.asarray(starts))

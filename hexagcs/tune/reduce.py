@@ -42,6 +42,11 @@ MAX_ERR_DEG = 10.0
 #: Rounds of Lawson's reweighting that take a least-squares reduction towards the least
 #: largest error over its band (:func:`_minimax`).
 MINIMAX_ROUNDS = 20
+#: The reweighting stops early when its last MINIMAX_STALL rounds took less than
+#: MINIMAX_GAIN off the largest error: on hexa-sitl's reductions the rounds after that moved
+#: it by hundredths of a degree.
+MINIMAX_STALL = 3
+MINIMAX_GAIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -133,6 +138,24 @@ def _residual(x, poles, zeros, w, h, weight):
     return np.concatenate([weight * np.log(np.abs(ratio)), weight * np.angle(ratio)])
 
 
+def _jacobian(x, poles, zeros, w, h, weight):
+    """The residual's derivatives in closed form: d ln G/dK = 1/K, d ln G/d ln p =
+    s/p/(1 + s/p), d ln G/d ln z = −s/z/(1 + s/z), d ln G/d ln Td = −Td·s, whose real and
+    imaginary parts are those of the magnitude (nepers) and phase residuals. Finite
+    differences took half of a reduction's time and a step per parameter."""
+    s = 1j * w
+    cols = [np.full(w.shape, 1.0 / x[0], dtype=complex)]
+    for lp in x[1 : 1 + poles]:
+        sp = s * math.exp(-lp)
+        cols.append(sp / (1.0 + sp))
+    for lz in x[1 + poles : 1 + poles + zeros]:
+        sz = s * math.exp(-lz)
+        cols.append(-sz / (1.0 + sz))
+    cols.append(-math.exp(x[-1]) * s)
+    d = np.stack(cols, axis=1) * weight[:, None]
+    return np.concatenate([d.real, d.imag])
+
+
 def fit_low_order(
     model: Plant,
     band: tuple[float, float],
@@ -179,7 +202,9 @@ def _solve(x0, poles, zeros, w, h, weight, max_nfev):
     """The weighted least-squares fit from ``x0``, or None where it fails or leaves non-finite
     numbers."""
     try:
-        sol = least_squares(_residual, x0, args=(poles, zeros, w, h, weight), max_nfev=max_nfev)
+        sol = least_squares(
+            _residual, x0, jac=_jacobian, args=(poles, zeros, w, h, weight), max_nfev=max_nfev
+        )
     except (ValueError, FloatingPointError, OverflowError):
         return None
     return sol if np.all(np.isfinite(sol.x)) else None
@@ -202,7 +227,13 @@ def _minimax(x: np.ndarray, poles: int, zeros: int, w: np.ndarray, h: np.ndarray
     largest error is kept, so the result is never worse than the least-squares fit."""
     best_x, best_e = x, _max_error(x, poles, zeros, w, h)
     weight = np.ones_like(w)
+    history = [best_e]
     for _ in range(MINIMAX_ROUNDS):
+        if (
+            len(history) > MINIMAX_STALL
+            and best_e > (1.0 - MINIMAX_GAIN) * history[-1 - MINIMAX_STALL]
+        ):
+            break  # the last rounds no longer move the largest error
         e = np.abs(np.log(_response(x, poles, zeros, w) / h))
         if not np.all(np.isfinite(e)) or not e.mean() > 0.0:
             break
@@ -215,6 +246,7 @@ def _minimax(x: np.ndarray, poles: int, zeros: int, w: np.ndarray, h: np.ndarray
         err = _max_error(x, poles, zeros, w, h)
         if err < best_e:
             best_x, best_e = x, err
+        history.append(best_e)
     return np.asarray(best_x)
 
 
