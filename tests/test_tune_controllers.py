@@ -179,3 +179,44 @@ def test_replay_rate_log_runs_each_record_on_the_previous_target():
     assert out == pytest.approx(expected, rel=1e-12, abs=1e-15)
     with pytest.raises(ValueError):
         ardupilot.replay_rate_log(gains, t[:1], r[:1], y[:1])
+
+
+@pytest.mark.parametrize("autopilot", ["hexa-sitl", "arducopter", "px4"])
+@pytest.mark.parametrize(
+    "plant",
+    [
+        PLANT,
+        Plant((60.0,), (0.03, 1.03, 0.5), 0.013),  # a delay of several fine steps
+        Plant((0.5, 60.0), (0.03, 1.03, -0.5), 0.004),  # unstable, with a zero
+        Plant((0.02, 1.0, 3.0), (0.02, 1.0, 2.0)),  # biproper: the direct feed-through
+    ],
+)
+def test_period_at_once_flight_is_the_fine_step_reference(autopilot, plant):
+    """The flight advanced a control period at a time is the one flown fine step by fine
+    step, saturation, delay and a rate-dependent target included."""
+    from hexagcs.tune.controllers.base import simulate_target, simulate_target_reference
+
+    def target(k, y):
+        return 0.5 if k < 40 else 0.5 - 0.2 * y  # an outer loop closing on the rate
+
+    out = []
+    for fly in (simulate_target, simulate_target_reference):
+        ctl = controller_for(autopilot, 0.3, 1.5, 0.006, "roll", imax=0.3, flte_hz=8.0)
+        out.append(fly(plant, ctl, target, 0.7, 1000.0))
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_a_diverging_flight_ends_where_the_reference_ends():
+    from hexagcs.tune.controllers.base import simulate_target, simulate_target_reference
+
+    wild = Plant((5.0,), (1.0, -40.0))  # a pole at +40 rad/s that no small gain holds
+    out = []
+    for fly in (simulate_target, simulate_target_reference):
+        ctl = controller_for("px4", 0.01, 0.0, 0.0, "roll", out_max=1e30, imax=1e9)
+        out.append(fly(wild, ctl, lambda _k, _y: 1.0, 2.0))
+    t, y, u = out[0]
+    assert np.isnan(y[-1]) and not np.isnan(y[0])
+    np.testing.assert_array_equal(np.isnan(y), np.isnan(out[1][1]))
+    ok = ~np.isnan(y)
+    np.testing.assert_allclose(y[ok], out[1][1][ok], rtol=1e-6)

@@ -158,6 +158,86 @@ def simulate_target(
     measured there: a constant is :func:`simulate_step`; an autopilot's attitude loop
     around its rate loop (ArduCopter's ACRO) makes it a function of what was flown.
     Discretisation as in :func:`simulate_step`; one period at rest comes first.
+
+    Between two controller updates every input the plant sees is known (the held command
+    behind the delay), so each control period is advanced in one step of small matrix
+    products instead of one per fine step; :func:`simulate_target_reference` is the same
+    flight one fine step at a time. A period whose state leaves the finite numbers is
+    flown again step by step, so a diverging flight ends where the reference's does.
+    """
+    ts = controller.ts
+    sub = max(1, round(sim_rate_hz / controller.rate_hz))
+    h = ts / sub
+    ad, bd, cd, dd, nd = discrete_plant(plant, h)
+    n = int(math.ceil(duration / ts)) * sub + 1
+    period = _PeriodMatrices(ad, bd, cd, sub)
+    line = [0.0] * nd  # commands on their way through the delay
+    x = np.zeros(ad.shape[0])
+    controller.reset(0.0, 0.0)
+    controller.update(0.0, 0.0)  # one period at rest, as in simulate_target_reference
+    u_in = 0.0
+    t_out = np.arange(n) * h
+    y_out, u_out = np.empty(n), np.empty(n)
+    for k, i0 in enumerate(range(0, n, sub)):
+        y = float(cd @ x) + dd * u_in
+        u_cmd = controller.update(target(k, y), y)
+        queued = line + [u_cmd] * sub
+        u_seg, line = np.array(queued[:sub]), queued[sub:]
+        ys = period.obs @ x + period.markov @ u_seg
+        if dd:
+            ys = ys + dd * np.concatenate(([u_in], u_seg[:-1]))
+        x_next = period.a_sub @ x + period.ctrl @ u_seg
+        m = min(sub, n - i0)
+        if not np.all(np.isfinite(x_next)) or np.max(np.abs(x_next)) > 1e12:
+            # step by step through this period to the first diverged state
+            for j in range(m):
+                y_out[i0 + j] = float(cd @ x) + dd * u_in
+                u_in = float(u_seg[j])
+                u_out[i0 + j] = u_in
+                x = ad @ x + bd * u_in
+                if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e12:
+                    y_out[i0 + j :], u_out[i0 + j :] = np.nan, np.nan
+                    return t_out, y_out, u_out
+            continue
+        y_out[i0 : i0 + m], u_out[i0 : i0 + m] = ys[:m], u_seg[:m]
+        x, u_in = x_next, float(u_seg[-1])
+    return t_out, y_out, u_out
+
+
+class _PeriodMatrices:
+    """One control period of ``sub`` fine ZOH steps as matrices: the outputs at its fine
+    steps from the state at its start (``obs``) and from its inputs (``markov``, strictly
+    lower triangular), and the state at its end (``a_sub``, ``ctrl``)."""
+
+    def __init__(self, ad, bd, cd, sub: int) -> None:
+        powers = [np.eye(ad.shape[0])]
+        for _ in range(sub):
+            powers.append(ad @ powers[-1])
+        self.obs = np.array([cd @ p for p in powers[:sub]])
+        impulse = [float(cd @ p @ bd) for p in powers[:sub]]  # cd·ad^j·bd
+        self.markov = np.zeros((sub, sub))
+        for j in range(1, sub):
+            self.markov[j, :j] = impulse[j - 1 :: -1][:j]
+        self.a_sub = powers[sub]
+        self.ctrl = np.stack([powers[sub - 1 - j] @ bd for j in range(sub)], axis=1)
+
+
+def simulate_target_reference(
+    plant: Plant,
+    controller: RateController,
+    target: Callable[[int, float], float],
+    duration: float,
+    sim_rate_hz: float = 1200.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`simulate_target` one fine step at a time: the readable reference the fast
+    version is tested against.
+
+    Fly ``controller`` against ``plant`` from rest on a target that may depend on the rate.
+
+    ``target(k, y)`` gives the rate target of control period k (from 0) given the rate
+    measured there: a constant is :func:`simulate_step`; an autopilot's attitude loop
+    around its rate loop (ArduCopter's ACRO) makes it a function of what was flown.
+    Discretisation as in :func:`simulate_step`; one period at rest comes first.
     """
     ts = controller.ts
     sub = max(1, round(sim_rate_hz / controller.rate_hz))
