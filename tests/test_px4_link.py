@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from px4 import wait_vehicle_s
+from pymavlink.dialects.v20.common import MAV_LANDED_STATE_ON_GROUND as ON_GROUND
 
 from hexagcs.autopilots import PX4
 from hexagcs.cli import main
@@ -188,6 +189,10 @@ def test_manual_flight_with_manual_control_takes_off_hovers_and_lands(px4_module
                 await tm.wait_for(sample, 60)
                 v.manual.sticks.set(throttle=0.15)
                 await wait_vehicle_s(tm, lambda t: not t.armed, 60, "landed and disarmed")
+                # PX4 disarms on its land detector; the state it reports says so too
+                await wait_vehicle_s(
+                    tm, lambda t: t.landed_state == ON_GROUND, 10, "reported on the ground"
+                )
                 return hover, tm.altitude, tm.mode_name
             finally:
                 await v.manual.stop()
@@ -200,7 +205,11 @@ def test_manual_flight_with_manual_control_takes_off_hovers_and_lands(px4_module
     assert min(alts) > 2.5, alts
     assert max(alts) - min(alts) < 2.0, alts  # POSCTL holds its height at mid stick
     assert max(abs(h[1]) for h in hover) < 10 and max(abs(h[2]) for h in hover) < 10
-    assert alt_end < 0.5 and mode == "POSCTL"
+    # Down from the hover to the ground it took off from, as far as the estimate tells:
+    # EKF2's height drifts by decimetres over a flight (0.52 m on one run), the land
+    # detector above does not.
+    assert alt_end < min(alts) - 2.0, (alt_end, min(alts))
+    assert mode == "POSCTL"
 
 
 def test_kill_9_of_the_ground_station_flying_it_lands_and_disarms(px4_module, tmp_path):

@@ -237,6 +237,10 @@ class Telemetry:
     rc_channels: list[int] = field(default_factory=lambda: [0] * 18)
     servo_outputs: list[int] = field(default_factory=lambda: [0] * 16)
     altitude: float = 0.0
+    #: MAV_LANDED_STATE from EXTENDED_SYS_STATE (1 on the ground, 2 in the air, 3 taking off,
+    #: 4 landing); None until the vehicle sends one. The autopilot's own land detector:
+    #: the altitude estimate drifts by decimetres over a flight, this does not.
+    landed_state: int | None = None
     climb: float = 0.0
     throttle: int = 0
     battery_voltage: float | None = None
@@ -268,6 +272,7 @@ class Telemetry:
             "RC_CHANNELS": self._rc,
             "SERVO_OUTPUT_RAW": self._servo,
             "SYS_STATUS": self._sys_status,
+            "EXTENDED_SYS_STATE": self._extended_sys_state,
             "SCALED_IMU": self._scaled_imu,
             "HIGHRES_IMU": self._highres_imu,
             "STATUSTEXT": self._statustext,
@@ -515,6 +520,9 @@ class Telemetry:
         )
         if m.voltage_battery not in (0, 0xFFFF):
             self.battery_voltage = m.voltage_battery / 1000.0
+
+    def _extended_sys_state(self, m: Any) -> None:
+        self.landed_state = int(m.landed_state) or None  # 0: the vehicle does not know
 
     def _scaled_imu(self, m: Any) -> None:
         g = 9.80665 / 1000.0
