@@ -569,9 +569,28 @@ def tune_axis(
             warnings=["no dominant pole pair on the grid gave gains the vehicle accepts"],
         )
     d, ctl = chosen
+    refined = None
+    if predictor is not None and ctl is not None and hasattr(predictor, "refine"):
+        # The placed gains are where the predictor's own search starts (PX4's: KP, KI,
+        # KD and FF around them, for the tracking the verification would measure).
+        refined = predictor.refine(d, ctl, checked)
+    placed = ctl
+    if refined is not None:
+        ctl, scored[id(d)] = refined
     out = result_of(axis, d, loop, None if ctl is None else lambda _: ctl, checked)
     if predictor is not None:
         out.noisy = scored.get(id(d)) or predictor(d, ctl)
+    if refined is not None and ctl is not placed:
+        _say_refined(out, d, ctl)
+        refined_os = out.noisy.get("overshoot_pct", math.inf)
+        refined_max = getattr(predictor, "refined_bound", overshoot_max)
+        bound_warning = (
+            ""
+            if refined_os <= refined_max
+            else f"predicted with the gyro's noise overshoot {refined_os:.0f} % > "
+            f"{refined_max:g} % (the {axis} design target): neither a pole pair on the "
+            "grid with the margin nor the gains refined around it kept it"
+        )
     if bound_warning:
         out.warnings.append(bound_warning)
     # a filter setting the design changes is said, with why
@@ -579,3 +598,17 @@ def tune_axis(
         dict(settings or {}), out.params, axis
     )
     return out
+
+
+def _say_refined(out: AxisTune, d: DominantPoleDesign, ctl: RateController) -> None:
+    """Record on ``out`` that its gains are ``ctl``'s, refined from the pole placement's
+    ``d``: KP, KI, KD become the refined ones and a note says how they moved."""
+    kp, ki, kd = ctl.gains.k * ctl.gains.p, ctl.gains.k * ctl.gains.i, ctl.gains.k * ctl.gains.d
+    ff = getattr(ctl.gains, "ff", 0.0)
+    out.notes.append(
+        f"gains refined from the placed KP {d.kp:.4g}, KI {d.ki:.4g}, KD {d.kd:.4g} to "
+        f"KP {kp:.4g}, KI {ki:.4g}, KD {kd:.4g}, FF {ff:.3g}: the verification's tracking "
+        f"predicted with the gyro's noise {out.noisy.get('track_rms_dps', math.nan):.2f} deg/s "
+        f"at {out.noisy.get('overshoot_pct', math.nan):.1f} % overshoot"
+    )
+    out.kp, out.ki, out.kd = float(kp), float(ki), float(kd)

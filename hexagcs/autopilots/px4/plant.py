@@ -379,11 +379,12 @@ def record_noise(est, known: KnownParts) -> float:
 
 def noisy_design_axis(
     est, val, params: Mapping[str, float], axis: str, rate_hz: float, profile: Any,
-    overshoot_max: float = math.inf,
+    overshoot_max: float = math.inf, refined_max: float | None = None,
 ) -> tuple[Model, dict, NoisyVerification | None] | None:  # fmt: skip
     """:func:`fit_axis` with the scorer of the design's candidates: the grey box flown with
     the gyro noise ``est`` carries (:func:`record_noise`; :class:`NoisyVerification`, with
-    the axis's ``overshoot_max``), None where the record has no noise spectrum or the axis
+    the axis's ``overshoot_max`` and ``refined_max``), None where the record has no noise
+    spectrum or the axis
     no bound. The noise is said in what the box is (``gyro_noise_rad_s``)."""
     box = axis_box(est, params, axis, rate_hz)
     if box is None:
@@ -392,7 +393,12 @@ def noisy_design_axis(
     noise = record_noise(est, box.known)
     info["gyro_noise_rad_s"] = noise
     noisy = noise > 0 and math.isfinite(overshoot_max)
-    scorer = NoisyVerification(box, noise, axis, profile, overshoot_max) if noisy else None
+    refined = overshoot_max if refined_max is None else refined_max
+    scorer = (
+        NoisyVerification(box, noise, axis, profile, overshoot_max, refined_max=refined)
+        if noisy
+        else None
+    )
     return model, info, scorer
 
 
@@ -572,7 +578,9 @@ class NoisyVerification:
     larger where the rate's noise above the design's cut-off is over 5 % of it
     (:func:`hexagcs.tune.steps.louder_step`), read through that cut-off where the noise is
     over 2 % (:func:`hexagcs.tune.steps.smoothing_for`, from the design's own rise);
-    ``overshoot_max``: the overshoot (%) the axis's design may promise so measured."""
+    ``overshoot_max``: the overshoot (%) the axis's pole pair may promise so measured;
+    ``refined_max``: the one the gains refined around it keep (:meth:`refine`; default
+    ``overshoot_max``)."""
 
     box: GreyBox
     noise: float
@@ -580,6 +588,7 @@ class NoisyVerification:
     profile: Any
     overshoot_max: float = math.inf
     draws: int = DESIGN_DRAWS
+    refined_max: float | None = None
     seed: int = 0
 
     def step(self, controller, rate_deg_s: float) -> tuple[NDArray, NDArray, NDArray, float]:
@@ -598,6 +607,83 @@ class NoisyVerification:
         rng = np.random.default_rng(self.seed)
         tk, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=max(2, self.draws))
         return tk, ys, r, amp
+
+    @property
+    def refined_bound(self) -> float:
+        """The overshoot (%) the refined gains keep: ``refined_max``, else ``overshoot_max``."""
+        return self.overshoot_max if self.refined_max is None else self.refined_max
+
+    def tracking(self, controller) -> float:
+        """The tracking RMS (deg/s) the verification would measure for ``controller``'s
+        gains: the median over the draws of the RMS of the rate minus its target over its
+        20°/s step (held the profile's time) and its doublet (±20°/s, each
+        :data:`~hexagcs.tune.steps.DOUBLET_PULSE_S`), flown as one target."""
+        from hexagcs.autopilots.px4.controller import PX4RateControl
+        from hexagcs.tune.steps import DOUBLET_PULSE_S, STEP_DEG_S, step_hold_s
+
+        amp = math.radians(STEP_DEG_S)
+        ts = 1.0 / self.box.known.rate_hz
+        hold = step_hold_s(self.profile, self.axis, STEP_DEG_S)
+        parts = [(0.1, 0.0), (hold, amp), (0.3, 0.0), (DOUBLET_PULSE_S, amp),
+                 (DOUBLET_PULSE_S, -amp), (0.4, 0.0)]  # fmt: skip
+        ref = np.concatenate([np.full(int(round(d / ts)), v) for d, v in parts])
+        t = np.arange(ref.size) * ts
+        ctl = PX4RateControl(controller.gains, rate_hz=self.box.known.rate_hz)
+        rng = np.random.default_rng(self.seed)
+        _, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=max(2, self.draws))
+        rms = np.sqrt(np.mean(np.degrees(ys - r) ** 2, axis=1))
+        return float(np.median(rms))
+
+    def refine(self, design, controller, plant) -> tuple[Any, dict[str, float]] | None:
+        """The gains around the placed design's (``controller``'s, PX4's RateControl) the
+        verification would measure tracking best while its step keeps ``refined_max``:
+        of the candidates (:func:`_refine_candidates`) whose loop as flown on ``plant``
+        keeps the placed loop's phase margin (at most the design's 50°) and
+        :data:`REFINE_GM_DB`, the :data:`REFINE_SCORED` predicted to track best
+        (:meth:`tracking`) have their step predicted (:meth:`__call__`); of those within
+        the bound, tracking within :data:`REFINE_TRACK_SHARE` of the best, the one with the
+        largest KI is taken; none within it, the one predicted to overshoot least. Returns (controller, its prediction with ``track_rms_dps``), or
+        None where no candidate keeps the margins."""
+        from hexagcs.autopilots.px4.controller import PX4RateControl
+        from hexagcs.tune.controllers.base import flown_loop_response
+        from hexagcs.tune.margins import frequency_grid, margins_from_response
+
+        omega = frequency_grid(design)
+
+        def margins(ctl):
+            om, resp = flown_loop_response(plant, ctl, omega)
+            return margins_from_response(resp, om)
+
+        base = margins(controller)
+        pm_min = min(50.0, base.pm_deg)
+        gm_min = min(REFINE_GM_DB, base.gm_db)
+        kept = []
+        for gains in _refine_candidates(controller.gains):
+            ctl = PX4RateControl(gains, rate_hz=controller.rate_hz, out_max=controller.out_max)
+            mg = margins(ctl)
+            if mg.pm_deg >= pm_min and mg.gm_db >= gm_min:
+                kept.append((self.tracking(ctl), ctl))
+        if not kept:
+            return None
+        kept.sort(key=lambda x: x[0])
+        scored = kept[:REFINE_SCORED]
+        if all(ctl.gains != controller.gains for _, ctl in scored):
+            scored.append((self.tracking(controller), controller))  # the placed one
+        within, least = [], None
+        for rms, ctl in scored:
+            pred = {**self(design, ctl), "track_rms_dps": rms}
+            if pred["overshoot_pct"] <= self.refined_bound:
+                within.append((ctl, pred))
+            elif least is None or pred["overshoot_pct"] < least[1]["overshoot_pct"]:
+                least = (ctl, pred)
+        if not within:
+            return least
+        # Of those tracking within REFINE_TRACK_SHARE of the best, the strongest integrator:
+        # what holds a steady torque (a centre of mass off the middle) is kept where the
+        # tracking does not pay for it.
+        top = min(p["track_rms_dps"] for _, p in within)
+        near = [x for x in within if x[1]["track_rms_dps"] <= (1 + REFINE_TRACK_SHARE) * top]
+        return max(near, key=lambda x: x[0].gains.k * x[0].gains.i)
 
     def __call__(self, design, controller) -> dict[str, float]:
         """The step the verification would measure for ``controller`` (the design's
@@ -642,3 +728,42 @@ class NoisyVerification:
             out["overshoot_p90"] = float(np.nanpercentile(os_vals, 90))
         out.update(step_deg_s=rate, smoothed_hz=float(smooth or 0.0), noise_rad_s=self.noise)
         return out
+
+
+#: The gains the noisy design tries around the placed ones (:meth:`NoisyVerification.refine`):
+#: KP and KD times these, KI times these, and MC_*RATE_FF. On the grey boxes of the SIH
+#: quad's campaigns most of the overshoot the verification read came from the integrator
+#: (a roll at λ = −14.4 ± 7.0j: 23 % without the noise, 11-14 % with KI a quarter of it),
+#: so the trade is a lower KI for a higher KP at the same speed; FF is tried as well.
+REFINE_KP = (1.0, 1.25, 1.5, 1.75, 2.0)
+REFINE_KI = (1.0, 0.5, 0.25, 0.1)
+REFINE_KD = (0.75, 1.0, 1.35)
+REFINE_FF = (0.0, 0.02)
+#: Candidates, lowest predicted tracking RMS first, whose verification step is predicted
+#: at most (the first within the bound is taken).
+REFINE_SCORED = 24
+#: Share of the best predicted tracking RMS within which the refinement takes the strongest
+#: integrator (the roll above: KI a tenth of the placed one tracked 1 % better than a
+#: quarter, with an integrator slower than PX4's default gains').
+REFINE_TRACK_SHARE = 0.02
+#: Gain margin (dB, as flown) a refined loop keeps at least, besides the design's phase
+#: margin (or the placed loop's own, where that is less).
+REFINE_GM_DB = 6.0
+
+
+def _refine_candidates(gains) -> list:
+    """PX4 gains around ``gains`` (the placed design's): KP, KI and KD scaled by each of
+    :data:`REFINE_KP`, :data:`REFINE_KI` and :data:`REFINE_KD`, with each FF of
+    :data:`REFINE_FF` and the vehicle's own, in the ideal form; ``gains`` first."""
+    from hexagcs.autopilots.px4.controller import from_design
+
+    kp0, ki0, kd0 = gains.k * gains.p, gains.k * gains.i, gains.k * gains.d
+    out = [gains]
+    for a in REFINE_KP:
+        for b in REFINE_KI:
+            for c in REFINE_KD:
+                for ff in dict.fromkeys((gains.ff, *REFINE_FF)):
+                    out.append(from_design(a * kp0, b * ki0, c * kd0, ff=ff,
+                                           int_lim=gains.int_lim,
+                                           dgyro_cutoff_hz=gains.dgyro_cutoff_hz))  # fmt: skip
+    return list(dict.fromkeys(out))

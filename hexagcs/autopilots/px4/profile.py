@@ -198,7 +198,10 @@ class PX4(Px4Log):
     # is symmetric, Ixx = Iyy). Yaw is not scored so: every pair of the grid is predicted
     # 19-24 % there and the fastest flew 11-26 % (PX4's allocator gives yaw the least
     # room, which the model's ±1 output does not hold); it keeps the clean bound.
-    noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0}
+    noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0, "yaw": 32.0}
+    # The overshoot (%) the gains refined around the chosen pair keep, predicted so
+    # (:meth:`~hexagcs.autopilots.px4.plant.NoisyVerification.refine`).
+    refined_overshoot_max = {"roll": 20.0, "pitch": 20.0, "yaw": 10.0}
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
@@ -211,7 +214,8 @@ class PX4(Px4Log):
         if axis not in ("roll", "pitch", "yaw"):
             return None
         bound = self.noisy_overshoot_max.get(axis, math.inf)
-        return noisy_design_axis(est, val, params, axis, rate_hz, self, bound)
+        refined = self.refined_overshoot_max.get(axis)
+        return noisy_design_axis(est, val, params, axis, rate_hz, self, bound, refined)
 
     def campaign_params(self, params: Mapping[str, float], mission) -> dict[str, float]:
         """SDLOG_PROFILE :data:`CAMPAIGN_LOG_PROFILE` for the flight; the mission's own
