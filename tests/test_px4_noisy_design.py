@@ -13,7 +13,7 @@ from px4_greybox import greybox_record, load_greybox
 from scipy import signal
 
 from hexagcs.autopilots import PX4
-from hexagcs.autopilots.px4.controller import PX4RateControl, PX4RateGains
+from hexagcs.autopilots.px4.controller import Px4Loop, PX4RateControl, PX4RateGains
 from hexagcs.autopilots.px4.plant import (
     KnownParts,
     NoisyVerification,
@@ -105,3 +105,80 @@ def test_the_noisy_design_picks_gains_whose_measured_overshoot_the_noise_lifts_l
     assert abs(new.lam) < abs(old.lam)  # a slower pair: less of the noise fed back
     assert after["rise_s"] <= 2.0 * before["rise_s"]
     assert math.isfinite(after["rise_s"])
+
+
+def _refined_design(rec, ax: str):
+    """The noisy design of ``ax`` on the recorded campaign's grey box, scored with the
+    noise its verification step carried, with the profile's bounds; and the gains the
+    pole placement chose before the refinement, flown by PX4's RateControl."""
+    z, meta = rec
+    profile = PX4()
+    params = meta["params"]
+    est = greybox_record(z, meta, ax, "est")
+    noisy_est = replace(est, noise=rate_noise_spectrum(z[f"{ax}_step_y"], 250.0))
+    val = greybox_record(z, meta, ax, "val")
+    _, _, scorer = profile.grey_box(noisy_est, val, params, ax, 250.0)
+    loop = profile.logged_loop(profile.tuning_loop(params), [250.0])
+    settings = profile.controller_settings(params, ax)
+    tu = tune_axis(ax, scorer.box.continuous, loop, autopilot="px4", settings=settings,
+                   predictor=scorer)  # fmt: skip
+    d = tu.design
+    placed = Px4Loop().controller(d.kp, d.ki, d.kd, ax, rate_hz=250.0, **settings)
+    return tu, placed, scorer
+
+
+@pytest.fixture(scope="module")
+def roll_refined(rec):
+    return _refined_design(rec, "roll")
+
+
+def test_the_refined_roll_gains_track_better_and_overshoot_less_than_the_placed_ones(
+    roll_refined,
+):
+    """On the recorded roll with SIH's gyro noise the pole pair the noisy design places
+    is predicted to overshoot over 20 % as the verification reads it, most of it from the
+    integrator; the gains refined around it (a higher KP, a lower KI) are predicted to
+    overshoot within the profile's refined bound and to track the verification's step and
+    doublet at least a tenth better, better than PX4's default gains too, with the loop
+    as flown keeping 50° of phase margin and 6 dB of gain margin. The uploaded gains are
+    the refined ones in PX4's ideal form."""
+    tu, placed, scorer = roll_refined
+    bound = PX4.refined_overshoot_max["roll"]
+    before = scorer(tu.design, placed)
+    assert before["overshoot_pct"] > bound
+    after = tu.noisy
+    assert after["overshoot_pct"] <= bound
+    assert after["track_rms_dps"] <= 0.9 * scorer.tracking(placed)
+    defaults = PX4RateControl(PX4RateGains(k=1.0, p=0.15, i=0.2, d=0.003), rate_hz=250.0)
+    assert after["track_rms_dps"] <= 0.9 * scorer.tracking(defaults)
+    assert tu.margins["flown_pm_deg"] >= 50.0 - 0.5 and tu.margins["flown_gm_db"] >= 6.0
+    assert tu.kp > placed.gains.k and tu.ki < placed.gains.k * placed.gains.i
+    assert tu.params["MC_ROLLRATE_K"] == pytest.approx(tu.kp)
+    assert tu.params["MC_ROLLRATE_I"] == pytest.approx(tu.ki / tu.kp)
+    assert any("refined" in n for n in tu.notes)
+    assert not any("gyro's noise overshoot" in w for w in tu.warnings)
+
+
+def test_feed_forward_lifts_the_refined_roll_steps_overshoot(roll_refined):
+    """MC_ROLLRATE_FF pushes the torque by the target's size: on the near-integrating rate
+    plant the integrator has to take it back, so the refined gains with FF 0.02 (one of
+    the candidates) are predicted to overshoot more than without: the design leaves it
+    at 0."""
+    tu, _, scorer = roll_refined
+    assert tu.params["MC_ROLLRATE_FF"] == 0.0
+    ctl = tu.controller
+    with_ff = PX4RateControl(replace(ctl.gains, ff=0.02), rate_hz=ctl.rate_hz)
+    assert scorer(tu.design, with_ff)["overshoot_pct"] > tu.noisy["overshoot_pct"] + 1.0
+
+
+def test_yaw_is_scored_with_the_noise_and_its_refined_gains_overshoot_less(rec):
+    """Yaw is designed with the gyro's noise too: the recorded yaw's placed pair is
+    predicted over 15 % (its KI nine times its KP), the refined gains within 12 % with
+    the tracking no worse than a twentieth over the placed gains'."""
+    tu, placed, scorer = _refined_design(rec, "yaw")
+    before = scorer(tu.design, placed)
+    assert before["overshoot_pct"] > 15.0
+    assert tu.noisy["overshoot_pct"] <= 12.0
+    assert tu.noisy["overshoot_pct"] <= before["overshoot_pct"] - 5.0
+    assert tu.noisy["track_rms_dps"] <= 1.05 * scorer.tracking(placed)
+    assert tu.margins["flown_pm_deg"] >= 50.0 - 0.5

@@ -480,14 +480,17 @@ def fly_noisy(
     rng,
     sub: int = 5,
     draws: int = 1,
+    tile: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Fly ``controller`` (:class:`~hexagcs.autopilots.px4.controller.PX4RateControl`) on
     the target ``ref`` (at ``t``, held) against the grey box with white gyro noise of
     ``noise`` rad/s on the true rate, before PX4's gyro filter, as SIH adds it: the
     controller runs every period on the filtered measurement and holds its output; the
     body is ZOH-stepped ``sub`` times a period. ``draws`` flights with independent noise
-    are flown side by side. Returns the loop's sample times, the filtered rate (what PX4
-    logs; ``(draws, n)``, or ``(n,)`` for one draw) and the target."""
+    are flown side by side, each ``tile`` times over (the same noise for ``tile`` loops
+    whose gains differ: :class:`StackedGains`). Returns the loop's sample times, the
+    filtered rate (what PX4 logs; ``(draws·tile, n)``, or ``(n,)`` for one) and the
+    target."""
     ts = controller.ts
     body = box.body()
     h = ts / sub
@@ -503,6 +506,8 @@ def fly_noisy(
     target = np.interp(tk, t, np.asarray(ref, dtype=float))
     m = max(1, int(draws))
     noise_k = rng.normal(0.0, noise, (n, m)) if noise > 0 else np.zeros((n, m))
+    if tile > 1:
+        noise_k, m = np.tile(noise_k, (1, tile)), m * tile
     x = np.zeros((ad.shape[0], m))
     z1, z2 = np.zeros(m), np.zeros(m)  # the gyro filter's state (transposed form II)
     line = [np.zeros(m)] * steps
@@ -521,7 +526,7 @@ def fly_noisy(
                 u = line.pop(0)
             x = ad @ x + bd * u
     out = measured.T
-    return tk, (out[0] if draws == 1 else out), target
+    return tk, (out[0] if m == 1 else out), target
 
 
 def noisy_flown_step(
@@ -618,6 +623,11 @@ class NoisyVerification:
         gains: the median over the draws of the RMS of the rate minus its target over its
         20°/s step (held the profile's time) and its doublet (±20°/s, each
         :data:`~hexagcs.tune.steps.DOUBLET_PULSE_S`), flown as one target."""
+        return float(self.tracking_many([controller.gains], controller.rate_hz)[0])
+
+    def tracking_many(self, gains: list, rate_hz: float) -> NDArray[np.float64]:
+        """:meth:`tracking` for each of ``gains`` (sharing the integrator limit and the
+        D-term filter), flown side by side on the same noise draws."""
         from hexagcs.autopilots.px4.controller import PX4RateControl
         from hexagcs.tune.steps import DOUBLET_PULSE_S, STEP_DEG_S, step_hold_s
 
@@ -628,11 +638,13 @@ class NoisyVerification:
                  (DOUBLET_PULSE_S, -amp), (0.4, 0.0)]  # fmt: skip
         ref = np.concatenate([np.full(int(round(d / ts)), v) for d, v in parts])
         t = np.arange(ref.size) * ts
-        ctl = PX4RateControl(controller.gains, rate_hz=self.box.known.rate_hz)
+        draws = max(2, self.draws)
+        ctl = PX4RateControl(StackedGains.of(gains, draws), rate_hz=rate_hz)
         rng = np.random.default_rng(self.seed)
-        _, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=max(2, self.draws))
+        _, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=draws,
+                             tile=len(gains))  # fmt: skip
         rms = np.sqrt(np.mean(np.degrees(ys - r) ** 2, axis=1))
-        return float(np.median(rms))
+        return np.median(rms.reshape(len(gains), draws), axis=1)
 
     def refine(self, design, controller, plant) -> tuple[Any, dict[str, float]] | None:
         """The gains around the placed design's (``controller``'s, PX4's RateControl) the
@@ -657,20 +669,23 @@ class NoisyVerification:
         base = margins(controller)
         pm_min = min(50.0, base.pm_deg)
         gm_min = min(REFINE_GM_DB, base.gm_db)
-        kept = []
+        ctls = []
         for gains in _refine_candidates(controller.gains):
             ctl = PX4RateControl(gains, rate_hz=controller.rate_hz, out_max=controller.out_max)
             mg = margins(ctl)
             if mg.pm_deg >= pm_min and mg.gm_db >= gm_min:
-                kept.append((self.tracking(ctl), ctl))
-        if not kept:
+                ctls.append(ctl)
+        if not ctls:
             return None
-        kept.sort(key=lambda x: x[0])
+        rms = self.tracking_many([c.gains for c in ctls], controller.rate_hz)
+        kept = sorted(zip(rms.tolist(), ctls, strict=True), key=lambda x: x[0])
         scored = kept[:REFINE_SCORED]
         if all(ctl.gains != controller.gains for _, ctl in scored):
             scored.append((self.tracking(controller), controller))  # the placed one
         within, least = [], None
         for rms, ctl in scored:
+            if within and rms > (1 + REFINE_TRACK_SHARE) * within[0][1]["track_rms_dps"]:
+                break  # tracking worse than the share allows: none further is taken
             pred = {**self(design, ctl), "track_rms_dps": rms}
             if pred["overshoot_pct"] <= self.refined_bound:
                 within.append((ctl, pred))
@@ -728,6 +743,31 @@ class NoisyVerification:
             out["overshoot_p90"] = float(np.nanpercentile(os_vals, 90))
         out.update(step_deg_s=rate, smoothed_hz=float(smooth or 0.0), noise_rad_s=self.noise)
         return out
+
+
+@dataclass(frozen=True)
+class StackedGains:
+    """Several PX4 gain sets side by side for :meth:`PX4RateControl.update_many
+    <hexagcs.autopilots.px4.controller.PX4RateControl.update_many>`: each of K, P, I, D and
+    FF an array over the loops flown at once (the integrator limit and the D-term filter
+    shared), so that the refinement's candidates cost about one flight."""
+
+    k: NDArray[np.float64]
+    p: NDArray[np.float64]
+    i: NDArray[np.float64]
+    d: NDArray[np.float64]
+    ff: NDArray[np.float64]
+    int_lim: float
+    dgyro_cutoff_hz: float
+
+    @classmethod
+    def of(cls, gains: list, repeat: int = 1) -> StackedGains:
+        """``gains`` (:class:`~hexagcs.autopilots.px4.controller.PX4RateGains` sharing the
+        integrator limit and the filter), each repeated ``repeat`` times in a row."""
+        col = {n: np.repeat([getattr(g, n) for g in gains], repeat) for n in "kpid"}
+        ff = np.repeat([g.ff for g in gains], repeat)
+        return cls(**col, ff=ff, int_lim=gains[0].int_lim,
+                   dgyro_cutoff_hz=gains[0].dgyro_cutoff_hz)  # fmt: skip
 
 
 #: The gains the noisy design tries around the placed ones (:meth:`NoisyVerification.refine`):
