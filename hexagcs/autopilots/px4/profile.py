@@ -186,21 +186,24 @@ class PX4(Px4Log):
     # the one chosen instead (λ = −5.6 ± 5.7j) flew 69 % and 113 ms where the fastest flew
     # 59 % and 66 ms: the PID's zeros, not the dominant pair, make their overshoot.
     design_overshoot_max = {"yaw": 10.0}
-    # The overshoot (%) a design may promise as the verification measures it with the
+    # The overshoot (%) a pole pair may promise as the verification measures it with the
     # gyro's noise fed back (the grey box flown with the noise the campaign's log carries:
     # :class:`~hexagcs.autopilots.px4.plant.NoisyVerification`), which replaces the clean
     # bound above. SIH's noise alone lifts a step's peak read through the verification's
     # low-pass by 5-15 points over the loop's own, the more the faster the design (its
     # cut-off is higher): the fastest roll and pitch pairs with the margin were predicted
     # 34-38 % and flew 31-46 %; PX4's own gains flew 15-30 %. Held to 32 %, roll flew
-    # 30-31 % (within 3 points of PX4's gains); pitch held to 28 % flew 23-31 % but tracked
-    # no better than PX4's gains (0.96-1.07 times their RMS), and is held as roll (the quad
-    # is symmetric, Ixx = Iyy). Yaw is not scored so: every pair of the grid is predicted
-    # 19-24 % there and the fastest flew 11-26 % (PX4's allocator gives yaw the least
-    # room, which the model's ±1 output does not hold); it keeps the clean bound.
+    # 30-31 % and pitch 23-33 % and tracked no better than PX4's gains (0.85-1.07 times
+    # their RMS). Yaw is held alike: every pair of the grid is predicted 19-24 % there.
     noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0, "yaw": 32.0}
     # The overshoot (%) the gains refined around the chosen pair keep, predicted so
-    # (:meth:`~hexagcs.autopilots.px4.plant.NoisyVerification.refine`).
+    # (:meth:`~hexagcs.autopilots.px4.plant.NoisyVerification.refine`): most of the pair's
+    # was its integrator's (on the recorded roll 23 % without the noise for KI 6.3 times
+    # KP, where the refined gains, KI a quarter of it and KP 1.5 times, are predicted at
+    # 15 % with the noise and track a tenth better). Roll and pitch are held to PX4's own
+    # gains' (17-30 % flown); yaw, whose clean grey box predicted the fastest pair's 19 %
+    # and which flew 11-26 % (its overshoot is the PID's, not the allocator's: PX4's gains
+    # are predicted at 2-9 % and flew 4-11 %), to 10 %.
     refined_overshoot_max = {"roll": 20.0, "pitch": 20.0, "yaw": 10.0}
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
