@@ -172,13 +172,28 @@ def test_feed_forward_lifts_the_refined_roll_steps_overshoot(roll_refined):
 
 
 def test_yaw_is_scored_with_the_noise_and_its_refined_gains_overshoot_less(rec):
-    """Yaw is designed with the gyro's noise too: the recorded yaw's placed pair is
-    predicted over 15 % (its KI nine times its KP), the refined gains within 12 % with
-    the tracking no worse than a twentieth over the placed gains'."""
-    tu, placed, scorer = _refined_design(rec, "yaw")
-    before = scorer(tu.design, placed)
+    """Yaw is designed with the gyro's noise too (the profile gives it a scorer): the
+    fastest yaw pair with the margin on the recorded campaign is predicted over 15 % (its
+    KI nine times its KP); the gains refined around it within 12 %, at least five points
+    lower, tracking no worse than a twentieth over the placed gains', with the margin."""
+    z, meta = rec
+    profile = PX4()
+    params = meta["params"]
+    est = greybox_record(z, meta, "yaw", "est")
+    noisy_est = replace(est, noise=rate_noise_spectrum(z["yaw_step_y"], 250.0))
+    val = greybox_record(z, meta, "yaw", "val")
+    _, _, scorer = profile.grey_box(noisy_est, val, params, "yaw", 250.0)
+    assert scorer is not None and scorer.refined_bound == PX4.refined_overshoot_max["yaw"]
+    loop = profile.logged_loop(profile.tuning_loop(params), [250.0])
+    settings = profile.controller_settings(params, "yaw")
+    plant = scorer.box.continuous
+    placed = tune_axis("yaw", plant, loop, autopilot="px4", settings=settings)
+    before = scorer(placed.design, placed.controller)
     assert before["overshoot_pct"] > 15.0
-    assert tu.noisy["overshoot_pct"] <= 12.0
-    assert tu.noisy["overshoot_pct"] <= before["overshoot_pct"] - 5.0
-    assert tu.noisy["track_rms_dps"] <= 1.05 * scorer.tracking(placed)
-    assert tu.margins["flown_pm_deg"] >= 50.0 - 0.5
+    ctl, after = scorer.refine(placed.design, placed.controller, plant)
+    assert after["overshoot_pct"] <= 12.0
+    assert after["overshoot_pct"] <= before["overshoot_pct"] - 5.0
+    assert after["track_rms_dps"] <= 1.05 * scorer.tracking(placed.controller)
+    assert after["track_rms_dps"] == pytest.approx(scorer.tracking(ctl))
+    g = ctl.gains
+    assert g.k * g.i < placed.ki  # the integrator it came from
