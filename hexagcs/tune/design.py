@@ -602,13 +602,13 @@ def tune_axis(
 
 def _say_refined(out: AxisTune, d: DominantPoleDesign, ctl: RateController) -> None:
     """Record on ``out`` that its gains are ``ctl``'s, refined from the pole placement's
-    ``d``: KP, KI, KD become the refined ones and a note says how they moved."""
-    kp, ki, kd = ctl.gains.k * ctl.gains.p, ctl.gains.k * ctl.gains.i, ctl.gains.k * ctl.gains.d
-    ff = getattr(ctl.gains, "ff", 0.0)
+    ``d``: KP, KI, KD become the ones the refined parameters fly (the loop model's
+    ``flown_pid``) and a note says how they moved."""
+    kp, ki, kd = loop_model(ctl.autopilot).flown_pid(out.params, out.axis)
     out.notes.append(
         f"gains refined from the placed KP {d.kp:.4g}, KI {d.ki:.4g}, KD {d.kd:.4g} to "
-        f"KP {kp:.4g}, KI {ki:.4g}, KD {kd:.4g}, FF {ff:.3g}: the verification's tracking "
-        f"predicted with the gyro's noise {out.noisy.get('track_rms_dps', math.nan):.2f} deg/s "
-        f"at {out.noisy.get('overshoot_pct', math.nan):.1f} % overshoot"
+        f"KP {kp:.4g}, KI {ki:.4g}, KD {kd:.4g}: the verification's tracking predicted with "
+        f"the gyro's noise {out.noisy.get('track_rms_dps', math.nan):.2f} deg/s at "
+        f"{out.noisy.get('overshoot_pct', math.nan):.1f} % overshoot"
     )
     out.kp, out.ki, out.kd = float(kp), float(ki), float(kd)
