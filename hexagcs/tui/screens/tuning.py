@@ -38,6 +38,7 @@ from textual.widgets import Footer, Static
 
 from hexagcs import paramfile
 from hexagcs.errors import HexaError
+from hexagcs.params import same_value
 from hexagcs.tui.gaintable import AXES, CSV_HEADER, GainTable, gain_names
 from hexagcs.tui.screens.base import HexaScreen
 from hexagcs.tui.screens.dialogs import PromptScreen
@@ -362,6 +363,11 @@ class TuningScreen(HexaScreen):
             except HexaError as exc:
                 self.hexa.note(f"{name}: no read-back: {exc}", 4)
         differ = self.table.read_back(back)
+        differ += [  # the values sent that the table does not show
+            n
+            for n, x in values.items()
+            if self.table.by_name(n) is None and n in back and not same_value(back[n], x)
+        ]
         self.redraw()
         text = f"{what}: {report.summary()}"
         unread = [n for n in values if n not in back]
@@ -463,7 +469,17 @@ class TuningScreen(HexaScreen):
         try:
             wanted = {n: x for n, x in design.params.items() if self.table.by_name(n)}
             pending = {n: g.value for n in wanted if (g := self.table.by_name(n)).pending}
-            if pending and not await self._upload_now(vehicle, pending, f"{axis} verify"):
+            # What the design sets beside the gains shown (hexa-sitl's integrator limit and
+            # derivative filter) goes up with them, as autotune uploads it: the step
+            # flown is then the one the design predicts.
+            held = vehicle.param.values()
+            beside = {
+                n: x
+                for n, x in design.params.items()
+                if self.table.by_name(n) is None and not (n in held and same_value(held[n], x))
+            }
+            upload = {**pending, **beside}
+            if upload and not await self._upload_now(vehicle, upload, f"{axis} verify"):
                 return
             step = await self._fly_test(axis, "step")
             verdict = design_vs_flight(design.designed, step.metrics)
