@@ -18,6 +18,7 @@ from hexagcs.tune.angle import AngleLoopForm
 from hexagcs.tune.angle_stage import (
     OVERSHOOT_AGREE_PCT,
     AngleTarget,
+    _measure,
     angle_lines,
     angle_mission,
     angle_stage,
@@ -359,3 +360,56 @@ def test_a_rate_design_whose_angle_loop_is_refused_says_what_the_rate_gains_woul
     assert out.params == tu.params
     assert any("ATC_ANG_RLL_P not designed" in w and "ATC_ANG_RLL_P 4" in w for w in out.warnings)
     assert not tu.warnings  # the design handed in is left as it was
+
+
+# A smoke campaign's roll (chirp from 0.3 Hz): the robust gate's fallback, a slow design on
+# twostage(3,3,1), whose slow pole (−0.198) stands where the vehicle has its slow
+# unstable pair.
+TWOSTAGE = {"num": [9.0045e-05, 1.4905, 4.90572], "den": [1.0, 8.1403, 14.52723, 2.56219],
+            "delay": 0.0166665}  # fmt: skip
+
+
+def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_designed_conservatively():
+    from sitl.headless import merged_params
+    from sitl.model.linearize import hover_model
+
+    params = merged_params({})
+    ctl = loop_model("hexa_sitl").controller(
+        10.12, 5.389, 4.2126, "roll", rate_hz=60, tf=4.2126 * 0.0079127, spw=1.0,
+        out_max=100.0, imax=20.0,
+    )  # fmt: skip
+    tu = AxisTune(axis="roll", plant=TWOSTAGE, params=ctl.params("roll"), controller=ctl,
+                  model="twostage(3,3,1)")  # fmt: skip
+    as_flown = design_axis(tu, HexaSitl(), params)
+    a = design_axis(tu, HexaSitl(), params, excited_from_hz=0.3)
+    # Unaware of the campaign's band the P is set for 4 % at 0.26 Hz, below the chirp.
+    assert as_flown.design.crossover < 2 * math.pi * 0.3
+    assert as_flown.predicted["overshoot_pct"] == pytest.approx(4.0, abs=0.3)
+    assert not a.trust["trusted"] and a.trust["excited_from_rad_s"] == pytest.approx(0.6 * math.pi)
+    assert a.design.p < as_flown.design.p and a.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert any("below the campaign's lowest excitation (0.3 Hz)" in w and "chirps start at" in w
+               for w in a.warnings), a.warnings  # fmt: skip
+    # The vehicle itself (its exact linearisation) flies neither P past the target: the
+    # model's 4 % was its slow pole's creep, beyond the verdict's tolerance; the
+    # conservative P's prediction is within it.
+    g = hover_model(params).tf("roll")
+    truth = ContinuousModel(
+        np.squeeze(g.num[0][0]), np.squeeze(g.den[0][0]), hover_model(params).delay
+    )
+    flown = {}
+    for name, ax in (("as_flown", as_flown), ("conservative", a)):
+        rec = predicted_angle_step(truth, ctl, ax.design.p, ax.form, math.radians(ax.step_deg))
+        flown[name] = _measure(rec, math.radians(ax.step_deg))["overshoot_pct"]
+    assert as_flown.predicted["overshoot_pct"] - flown["as_flown"] > OVERSHOOT_AGREE_PCT
+    assert abs(a.predicted["overshoot_pct"] - flown["conservative"]) <= OVERSHOOT_AGREE_PCT
+
+
+def test_a_mission_names_the_lowest_frequency_it_excites_per_axis():
+    from pathlib import Path
+
+    from hexagcs.campaigns.mission import load_mission
+
+    root = Path(__file__).parent.parent / "missions"
+    assert load_mission(root / "smoke.toml").lowest_excited() == {"roll": 0.3}
+    thesis = load_mission(root / "thesis_sim.toml").lowest_excited()
+    assert set(thesis) == {"roll", "pitch", "yaw"} and all(0 < f < 0.3 for f in thesis.values())

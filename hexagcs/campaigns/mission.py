@@ -197,6 +197,23 @@ class Mission:
                 return (m, *(x for x in members if x is not m))
         return (m,)
 
+    def lowest_excited_hz(self, axis: str) -> float | None:
+        """The lowest frequency the estimation chirps and multisines of ``axis`` start at
+        (Hz): below it identification extrapolates. None where no such manoeuvre flies
+        the axis (a doublet or a step has no band the mission states)."""
+        starts = [
+            m.f_start_hz
+            for m in self.manoeuvres
+            if m.axis == axis and m.use == "estimation" and m.signal in ("chirp", "multisine")
+        ]
+        return min(starts) if starts else None
+
+    def lowest_excited(self) -> dict[str, float]:
+        """:meth:`lowest_excited_hz` of every axis that has one."""
+        axes = dict.fromkeys(m.axis for m in self.manoeuvres)
+        out = {ax: self.lowest_excited_hz(ax) for ax in axes}
+        return {ax: f for ax, f in out.items() if f is not None}
+
     @property
     def flight_s(self) -> float:
         """Time from the start of the first manoeuvre to the end of the last."""

@@ -336,12 +336,16 @@ def design_axis(
     params: Mapping[str, float],
     overshoot_max_pct: float = OVERSHOOT_MAX_PCT,
     identified: Mapping[str, Any] | None = None,
+    excited_from_hz: float | None = None,
 ) -> AngleAxis | None:
     """The angle stage of one tuned axis ``tu`` (:class:`hexagcs.tune.pipeline.AxisTune`)
     on the vehicle of ``profile`` with ``params`` (its parameters with the new rate
     gains); None where the autopilot has no angle P on the axis. ``identified``: the
     continuous model identification chose (``{"num", "den", "delay"}``), where the rate
-    design may be on another (the robust gate's fallback); default ``tu.plant``."""
+    design may be on another (the robust gate's fallback); default ``tu.plant``.
+    ``excited_from_hz``: the lowest frequency the campaign excited the axis at
+    (:meth:`hexagcs.campaigns.mission.Mission.lowest_excited_hz`), where known: an angle
+    loop crossing below it is designed on an extrapolated model (:func:`_below_excitation`)."""
     from hexagcs.continuous import as_continuous
 
     names = profile.angle_gain_names(tu.axis)
@@ -409,6 +413,8 @@ def design_axis(
                 f"{overshoot_max_pct:g} %; a campaign whose chirps start below "
                 f"{lo / (2 * math.pi):.2g} Hz identifies the plant there"
             )
+    if overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT and out.trust.get("trusted", True):
+        d = _below_excitation(out, d, t_rate, form, excited_from_hz, overshoot_max_pct)
     out.design = d
     if d.bound == "max":
         out.notes.append(
@@ -440,6 +446,38 @@ def design_axis(
         )
         out.predicted = _measure(rec, math.radians(out.step_deg))
     return out
+
+
+def _below_excitation(
+    out: AngleAxis,
+    d: AngleDesign,
+    t_rate: control.TransferFunction,
+    form: AngleLoopForm,
+    excited_from_hz: float | None,
+    overshoot_max_pct: float,
+) -> AngleDesign:
+    """The design ``d`` kept, or redesigned for :data:`UNTRUSTED_OVERSHOOT_PCT` where its
+    crossover lies below ``excited_from_hz``: there the model is extrapolated, and the
+    slow dynamics it misses decide the step's tail. On hexa-sitl a slow rate design (the
+    robust gate's fallback) put the angle loop at 0.26 Hz under a campaign whose chirp
+    started at 0.3 Hz: the model's slow pole made a 4 % creep past the target, where the
+    vehicle's slow unstable pair (0.43 ± 0.79j rad/s) flew no overshoot at all."""
+    if excited_from_hz is None or excited_from_hz <= 0.0:
+        return d
+    w_lo = 2.0 * math.pi * excited_from_hz
+    out.trust.update(excited_from_rad_s=w_lo, crossover_rad_s=d.crossover)
+    if d.crossover >= w_lo:
+        return d
+    out.trust["trusted"] = False
+    slower = design_angle_loop(t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL)
+    out.warnings.append(
+        f"{out.axis}: the angle loop crosses at {d.crossover / (2 * math.pi):.2g} Hz, below "
+        f"the campaign's lowest excitation ({excited_from_hz:.2g} Hz), where the model is "
+        f"extrapolated: {out.param} is designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot "
+        f"instead of {overshoot_max_pct:g} %; a campaign whose chirps start at "
+        f"{d.crossover / (2 * math.pi) / TRUST_BAND:.2g} Hz identifies the plant there"
+    )
+    return slower
 
 
 def continuous_of(model: Any) -> dict[str, Any] | None:
@@ -540,16 +578,24 @@ def angle_stage(
     profile: Any,
     params: Mapping[str, float],
     identified: Mapping[str, Any] | None = None,
+    excited_from_hz: Mapping[str, float] | None = None,
 ) -> dict[str, AngleAxis]:
     """:func:`design_axis` for every tuned axis that has an angle P; ``params``: the
     vehicle's with the new rate gains; ``identified``: per axis the model identification
     chose (an :class:`hexagcs.ident.model.Model` or its continuous mapping), where a rate
-    design may be on another."""
+    design may be on another; ``excited_from_hz``: per axis the lowest frequency the
+    campaign excited."""
     out = {}
     for ax, tu in tunes.items():
         if not tu.params:
             continue
-        a = design_axis(tu, profile, params, identified=continuous_of((identified or {}).get(ax)))
+        a = design_axis(
+            tu,
+            profile,
+            params,
+            identified=continuous_of((identified or {}).get(ax)),
+            excited_from_hz=(excited_from_hz or {}).get(ax),
+        )
         if a is not None:
             out[ax] = a
     return out

@@ -22,7 +22,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -286,6 +286,7 @@ def robust_check(
     loop: OnboardLoop,
     samples: int,
     profile: Profile | None = None,
+    excited_from_hz: Mapping[str, float] | None = None,
 ) -> dict[str, Any] | None:
     """The robust gate before upload (:func:`hexagcs.robust.gate.robust_gate`): designs that
     fail on the drawn vehicles are replaced by the fallback design of the axis that flies
@@ -328,7 +329,13 @@ def robust_check(
 
         def outer(tu: AxisTune) -> dict[str, float]:
             chosen = continuous_of(models.get(tu.axis))
-            a = design_axis(tu, profile, {**params, **tu.params}, identified=chosen)
+            a = design_axis(
+                tu,
+                profile,
+                {**params, **tu.params},
+                identified=chosen,
+                excited_from_hz=(excited_from_hz or {}).get(tu.axis),
+            )
             return a.params if a is not None else {}
 
     record = robust_gate(
@@ -474,7 +481,14 @@ async def autotune(
         t_gate = time.monotonic()
         _stage(on_stage, "design", f"robust check on {robust_samples} drawn vehicles")
         gate = await asyncio.to_thread(
-            robust_check, tunes, used_models, params, loop, robust_samples, profile
+            robust_check,
+            tunes,
+            used_models,
+            params,
+            loop,
+            robust_samples,
+            profile,
+            mission.lowest_excited(),
         )
         timings["robust_s"] = time.monotonic() - t_gate
         _pause(sitl, False)
@@ -496,7 +510,7 @@ async def autotune(
         # The outer loop on the closed rate loops just designed, uploaded with them.
         t_angle = time.monotonic()
         angles = await asyncio.to_thread(
-            angle_stage, tunes, profile, {**params, **gains}, used_models
+            angle_stage, tunes, profile, {**params, **gains}, used_models, mission.lowest_excited()
         )
         timings["angle_design_s"] = time.monotonic() - t_angle
         gains.update(stage_params(angles))
