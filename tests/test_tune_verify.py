@@ -162,8 +162,12 @@ def test_a_step_is_measured_without_the_levelling_that_follows_it():
     assert whole["overshoot_pct"] == pytest.approx(step["overshoot_pct"], abs=0.01)
     assert whole["rise_s"] == pytest.approx(step["rise_s"], abs=1e-4)
     assert whole["peak_s"] < 0.5
-    # without the amplitude the largest target is taken for the step: the levelling
-    assert step_from_record(t, y, ref)["peak_s"] > 0.6
+    # without the amplitude the largest target is taken for the step: the levelling, read
+    # as in a record of it alone
+    k = int(0.6 * 400)
+    levelling = step_from_record(t, y, ref)
+    assert levelling == pytest.approx(step_from_record(t[k:] - t[k], y[k:], ref[k:]))
+    assert levelling["rise_s"] != pytest.approx(whole["rise_s"], rel=0.1)
 
 
 def test_a_slow_designs_verification_step_lasts_until_it_has_risen():

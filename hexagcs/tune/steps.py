@@ -265,6 +265,42 @@ def step_samples(ref: np.ndarray, amplitude: float | None = None) -> np.ndarray:
     return np.arange(first, end)
 
 
+#: A step's target rises to its half-way crossing through samples each nearer the step
+#: than the one before by more than this share of the largest such rise: a slower drift
+#: before the step is not part of it (PX4's ACRO target once crept up by 0.1°/s a sample
+#: for 20 ms before it rose by 2.5°/s a sample to its 20°/s).
+STEP_START_SHARE = 0.05
+
+
+def step_start(ref: np.ndarray, half: int, final: float) -> int:
+    """Where a step starts in its target ``ref``: the last sample before the target's
+    crossing of half the step (index ``half``, towards ``final``) from which it rose to
+    that crossing without a pause, each sample nearer ``final`` than the one before by
+    more than :data:`STEP_START_SHARE` of the largest rise per sample on the way (0 when
+    the record starts inside the step or inside that rise).
+
+    The step is read from the set-point itself, from its own half-way threshold back to
+    where its rise began: a clean step starts at the sample before its jump, a target
+    slewed by the autopilot's acceleration limit (ArduCopter's ACRO) or lagged by its
+    input shaping (an angle step) where it began to move, and a target that sat off zero
+    before the step does not move the start to where it first left zero (ArduCopter's
+    pitch target once sat at 1.7-1.9°/s for 55 ms before the stick's 20°/s, from the
+    attitude correction; measured from there, the flight's rise read 2.5 times the
+    prediction's, which has no such offset)."""
+    ref = np.asarray(ref, dtype=float)
+    if half <= 0:
+        return 0
+    toward = np.sign(final - ref[half - 1])
+    a, fastest = half, 0.0
+    while a > 0:
+        rise = toward * (ref[a] - ref[a - 1])
+        fastest = max(fastest, rise)
+        if not rise > STEP_START_SHARE * fastest or rise <= 0.0:
+            break
+        a -= 1
+    return a if a < half else half - 1
+
+
 def step_from_record(
     t: np.ndarray,
     y: np.ndarray,
@@ -290,10 +326,7 @@ def step_from_record(
         return {}
     half, b = on[0], on[-1]
     final = float(np.median(ref[half : b + 1]))
-    # where the target leaves its value before the step (the start of the record when the
-    # record starts inside the step)
-    moved = np.flatnonzero(np.abs(ref[: half + 1] - ref[0]) > 0.05 * abs(final - ref[0]))
-    a = max(int(moved[0]) - 1, 0) if moved.size else 0
+    a = step_start(ref, half, final)
     y0 = float(y[a])
     size = final - y0
     if size == 0.0:
@@ -308,8 +341,9 @@ def step_from_record(
     end = a + max(peak, int(crossed[0]) if crossed.size else len(yy) - 1)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     out["log_gap_s"] = longest_unrecorded_s(recorded[max(a - 1, 0) : end + 2], dt)
-    # (a rate already moving, beyond what its noise moves it: three times its RMS)
-    if not moved.size and abs(y[0]) >= 0.1 * abs(final) + 3.0 * noise:
+    # (a record that starts inside the step, with the rate already moving beyond what its
+    # noise moves it: three times its RMS)
+    if half == 0 and abs(y[0]) >= 0.1 * abs(final) + 3.0 * noise:
         out["log_gap_s"] = math.inf
     if closed_loop:
         # Like with like: the design flown on the target the vehicle's rate loop was
