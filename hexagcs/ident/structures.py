@@ -254,6 +254,16 @@ TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
 TF_SIM_TOLERANCE = 3.0
 
 
+#: Windows (s) over which the frequency-domain fits' orders are judged when one of them has
+#: an unstable pole: long enough for the slow poles a verification step depends on (held
+#: 1.5 s, its tail settling over seconds), one period of 0.125 Hz. Over the 2 s windows the
+#: models are otherwise judged on, thesis_sim's roll took fd(3,1) or fd(2,0), whose
+#: predicted steps missed the same gains' step on the simulator's truth by 1.9-3.0 points
+#: (13.0 % predicted, 21.1 % flown on one campaign); over 8 s it takes fd(4,2), within
+#: 0.6 points of it on seeds 1-5 of the headless campaign, and linear_sim's choice stays.
+TF_WINDOW_S = 8.0
+
+
 def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False) -> Model:
     """The fewest-parameter frequency-domain fit within :data:`TF_SIM_TOLERANCE` of the best
     validation simulation fit.
@@ -274,7 +284,7 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
 
     def merit(m: Model) -> float:
-        fit = (closedloop.window_fit(m, val.u, val.y, offsets=offsets) if windows
+        fit = (closedloop.window_fit(m, val.u, val.y, TF_WINDOW_S, offsets=offsets) if windows
                else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
         return fit if np.isfinite(fit) else -np.inf
 
