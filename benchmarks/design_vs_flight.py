@@ -16,7 +16,8 @@ designed one on every axis and run; on hexa-sitl the design model within 1 dB / 
 truth on linear_sim and 2 dB / 10° on thesis_sim. The JSON ends with ``goals``: for each
 goal its figure (the worst over the runs), its limit and whether it is met.
 
-``--only hexa-sitl|arducopter`` runs one part. The machine's load slows the runs but does
+``--only hexa-sitl|arducopter`` runs one part, ``--missions`` some of hexa-sitl's campaigns,
+and ``--keep DIR`` keeps every run's autotune directory there. The machine's load slows the runs but does
 not change the figures of hexa-sitl (lockstep simulation); ArduCopter's SITL runs at
 lockstep ``--speedup`` too.
 """
@@ -89,9 +90,9 @@ def run_once(mission, out: Path, address: str | None) -> dict:
     }
 
 
-def hexa_sitl_runs(work: Path, seeds: list[int]) -> dict:
+def hexa_sitl_runs(work: Path, seeds: list[int], missions: list[str] | None = None) -> dict:
     out: dict[str, list] = {}
-    for name in TRUTH_LIMITS:
+    for name in missions or list(TRUTH_LIMITS):
         base = load_mission(ROOT / "missions" / f"{name}.toml")
         out[name] = []
         for seed in seeds:
@@ -159,11 +160,26 @@ def main() -> int:
     ap.add_argument("--seeds", default="1,2,3,4,5", help="hexa-sitl campaign seeds")
     ap.add_argument("--arducopter-runs", type=int, default=3)
     ap.add_argument("--only", choices=("hexa-sitl", "arducopter"))
+    ap.add_argument(
+        "--missions",
+        default=",".join(TRUTH_LIMITS),
+        help="hexa-sitl campaigns, of " + ", ".join(TRUTH_LIMITS),
+    )
+    ap.add_argument(
+        "--keep",
+        type=Path,
+        help="keep each run's autotune directory (campaign, models, verification) under this",
+    )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    missions = [m.strip() for m in args.missions.split(",") if m.strip()]
+    unknown = sorted(set(missions) - set(TRUTH_LIMITS))
+    if unknown:
+        ap.error(f"unknown mission {', '.join(unknown)}: one of {', '.join(TRUTH_LIMITS)}")
     with tempfile.TemporaryDirectory(prefix="design-vs-flight-") as d:
-        work = Path(d)
-        hexa = hexa_sitl_runs(work, seeds) if args.only != "arducopter" else {}
+        work = args.keep or Path(d)
+        work.mkdir(parents=True, exist_ok=True)
+        hexa = hexa_sitl_runs(work, seeds, missions) if args.only != "arducopter" else {}
         ardu = arducopter_runs(work, args.arducopter_runs) if args.only != "hexa-sitl" else []
     res = {
         "load_avg_1min": _r(os.getloadavg()[0], 2),

@@ -52,6 +52,8 @@ class LoopModel(ABC):
     kp_steps : tuple of float
         KP the design tries along each pole pair's root locus, as multiples of the
         smallest that keeps the −mα rule.
+    min_plant_poles : int
+        Poles a plant model needs to compete among the models that fit alike.
     log_kind : str
         The kind of flight log it writes (``FlightLog.kind``: "dataflash", "ulog"), "" for
         none hexagcs reads its flown gains from.
@@ -69,6 +71,10 @@ class LoopModel(ABC):
     #: (:func:`hexagcs.tune.design.grid_designs`). ``(1.0,)``: the smallest KP, as the
     #: thesis read it off the root locus.
     kp_steps: ClassVar[tuple[float, ...]] = (1.0,)
+    #: Poles a model of the vehicle's rate plant needs before its design may compete with
+    #: the other models that fit alike (:func:`hexagcs.tune.pipeline.tune_from_models`):
+    #: a model with fewer leaves out a lag the loop crosses over on. 0: any model.
+    min_plant_poles: ClassVar[int] = 0
     log_kind: ClassVar[str] = ""
     #: Settings of its controller that ``hexagcs tune`` takes from options of its own
     #: (``dgyro_cutoff_hz``: ``--dgyro``), beside the gains and the AC_PID-style filters.

@@ -235,7 +235,7 @@ def tf_from_theta(theta: np.ndarray, n_poles: int, n_zeros: int, w0: float):
 
 def fit_tf(
     f: np.ndarray, H: np.ndarray, weight: np.ndarray, n_poles: int, n_zeros: int,
-    hold_ts: float = 0.0, max_delay: float = 0.1,
+    hold_ts: float = 0.0, max_delay: float = 0.1, stable: bool = False,
 ) -> TfFit:  # fmt: skip
     """Fit G(s)·e^(−τs) of ``n_poles`` poles and ``n_zeros`` zeros to ``H`` at ``f`` (Hz).
 
@@ -289,6 +289,11 @@ def fit_tf(
     hi = np.full(n_par, np.inf)
     lo[-1], hi[-1] = 0.0, max_delay
     x0 = best[1].copy()
+    if stable:
+        # the denominator's coefficients kept ≥ 0: necessary for its poles to be stable,
+        # and for one or two poles sufficient
+        lo[n_zeros + 1 : -1] = 0.0
+        x0[n_zeros + 1 : -1] = np.maximum(x0[n_zeros + 1 : -1], 1e-9)
     x0[-1] = min(max(x0[-1], 1e-6), max_delay - 1e-6)
     res = optimize.least_squares(residual, x0, bounds=(lo, hi), method="trf", x_scale="jac",
                                  ftol=1e-10, xtol=1e-10, max_nfev=200 * n_par)  # fmt: skip

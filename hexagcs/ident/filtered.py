@@ -35,6 +35,7 @@ from hexagcs.ident.model import Model
 from hexagcs.ident.preprocess import IdData
 
 STRUCTURE = "gyrofd"
+STABLE = True
 
 
 def lowpass_den(fc_hz: float) -> np.ndarray:
@@ -104,7 +105,7 @@ def fit_behind_lowpass(
     est = fit_band(excitation_response(data.u, data.y, data.r, data.fs), band_hz)
     hold = data.hold_ts if 0.0 < data.hold_ts < data.Ts else data.Ts
     before = est.H / lowpass_response(est.f, fc_hz)
-    fit = fit_tf(est.f, before, est.weight, n_poles, n_zeros, hold_ts=hold)
+    fit = fit_tf(est.f, before, est.weight, n_poles, n_zeros, hold_ts=hold, stable=STABLE)
     g = with_lowpass(fit.num, fit.den, fit.delay, fc_hz)
     whole = TfFit(g.num, g.den, g.delay, fit.theta, fit.names, fit.covariance, fit.w0,
                   n_poles + 2, n_zeros, fit.cost)  # fmt: skip

@@ -219,6 +219,9 @@ def tune_from_models(
         return _named(AxisTune(axis, warnings=[warning], source=source), best), best
     plants = [(model, model.continuous) for model in ranked if model.continuous is not None]
     m_grid = _m_grid(m)
+    # a model of fewer poles than the vehicle's plant has designs only where no model of
+    # enough poles gives one (its design is then the fallback)
+    min_poles = loop_model(autopilot or loop.autopilot).min_plant_poles
 
     def tune_axis_for(m_try: float) -> Callable[..., AxisTune]:
         def run(cont, check_plant):
@@ -240,6 +243,7 @@ def tune_from_models(
 
     fallback = None  # the first feasible design
     with_margin = None  # the first with the phase margin but a wild designed step
+    simple = None  # the first model with a good design but fewer poles than the plant has
     good: list[tuple[AxisTune, Any]] = []  # designs with the margin and a calm step
     last_refusal = ""
     for m_try in m_grid:
@@ -263,18 +267,25 @@ def tune_from_models(
                 continue
             _named(tu, model).source = source
             if (m_try != m_grid[0] or model is not best) and not good:
+                why = "had no feasible design" + (
+                    "" if with_margin is None else " within the overshoot bound"
+                )
+                if simple is best:
+                    why = f"has fewer than the {min_poles} poles the vehicle's rate plant has"
                 tu.warnings.insert(
                     0,
                     f"designed on {model.name} with m = {m_try:g}: the best "
-                    f"model ({best.name}) with m = {m_grid[0]:g} had no feasible design"
-                    + ("" if with_margin is None else " within the overshoot bound"),
+                    f"model ({best.name}) with m = {m_grid[0]:g} {why}",
                 )
             if lam is not None:
                 return tu, model  # the pole pair asked for, on the best model that takes it
             margin = tu.margins.get("flown_pm_deg", 0.0) >= PM_WANTED
-            if margin and tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX:
+            calm = tu.designed.get("overshoot_pct", math.inf) <= DESIGNED_OS_MAX
+            if margin and calm and plant_poles(cont) >= min_poles:
                 good.append((tu, model))
                 continue
+            if margin and calm and simple is None:
+                simple = model
             if margin and with_margin is None:
                 with_margin = (tu, model)
             if fallback is None:
@@ -302,6 +313,12 @@ def tune_from_models(
             "no model gave a calmer design"
         )
     return chosen
+
+
+def plant_poles(plant: Any) -> int:
+    """Poles of a continuous plant model (its denominator's degree)."""
+    den = np.trim_zeros(np.atleast_1d(np.asarray(as_continuous(plant).den, dtype=float)), "f")
+    return max(den.size - 1, 0)
 
 
 def _flown_on(

@@ -418,6 +418,11 @@ class ArduCopterLoop(LoopModel):
     # before, roll took 32 rad/s with 50° and P 0.104, D 0.0003, and rose 1.22 times
     # slower than AutoTune's in ACRO.
     kp_steps = KP_STEPS
+    # The rate plant behind AC_PID is the motors' lag and the body at the least (and on
+    # roll and pitch the gyro filter): a first-order model of a yaw campaign (OE(1,1,1),
+    # 97.6 % against the P2's 99.2 %) took λ = −10.8 ± 5.2j where the P2 took −7.2 ± 3.5j,
+    # was predicted at 22.1 % and flew 30.8 % (the P2 predicted it at 27.5 %).
+    min_plant_poles = 2
     log_kind = "dataflash"
 
     def controller(
