@@ -261,7 +261,14 @@ TF_SIM_TOLERANCE = 3.0
 #: predicted steps missed the same gains' step on the simulator's truth by 1.9-3.0 points
 #: (13.0 % predicted, 21.1 % flown on one campaign); over 8 s it takes fd(4,2), within
 #: 0.6 points of it on seeds 1-5 of the headless campaign, and linear_sim's choice stays.
+#: Roll and pitch only, the axes whose hover has that slow unstable pair: on yaw an
+#: unstable candidate's slow pole is spurious (thesis_sim's plant has none there), and
+#: judged over 8 s the yaw fits of thesis_sim seed 3 chose the logged input, whose
+#: direct ARX was 3.6 dB off the truth.
 TF_WINDOW_S = 8.0
+#: ... and on the other axes, as every unstable model's fits are (``ident.pipeline``).
+TF_WINDOW_OTHER_S = 2.0
+TF_WINDOW_AXES = ("roll", "pitch")
 
 
 def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False) -> Model:
@@ -282,9 +289,10 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     from hexagcs.ident.validate import compare
 
     windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
+    window_s = TF_WINDOW_S if val.axis in TF_WINDOW_AXES else TF_WINDOW_OTHER_S
 
     def merit(m: Model) -> float:
-        fit = (closedloop.window_fit(m, val.u, val.y, TF_WINDOW_S, offsets=offsets) if windows
+        fit = (closedloop.window_fit(m, val.u, val.y, window_s, offsets=offsets) if windows
                else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
         return fit if np.isfinite(fit) else -np.inf
 
