@@ -382,6 +382,9 @@ def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_designed_conse
                   model="twostage(3,3,1)")  # fmt: skip
     as_flown = design_axis(tu, HexaSitl(), params)
     a = design_axis(tu, HexaSitl(), params, excited_from_hz=0.3)
+    # A campaign excited from 0.1 Hz covers the angle loop's band (crossover / 2 up).
+    covered = design_axis(tu, HexaSitl(), params, excited_from_hz=0.1)
+    assert covered.design.p == pytest.approx(as_flown.design.p) and not covered.warnings
     # Unaware of the campaign's band the P is set for 4 % at 0.26 Hz, below the chirp.
     assert as_flown.design.crossover < 2 * math.pi * 0.3
     assert as_flown.predicted["overshoot_pct"] == pytest.approx(4.0, abs=0.3)

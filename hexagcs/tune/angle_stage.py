@@ -456,24 +456,25 @@ def _below_excitation(
     excited_from_hz: float | None,
     overshoot_max_pct: float,
 ) -> AngleDesign:
-    """The design ``d`` kept, or redesigned for :data:`UNTRUSTED_OVERSHOOT_PCT` where its
-    crossover lies below ``excited_from_hz``: there the model is extrapolated, and the
-    slow dynamics it misses decide the step's tail. On hexa-sitl a slow rate design (the
-    robust gate's fallback) put the angle loop at 0.26 Hz under a campaign whose chirp
-    started at 0.3 Hz: the model's slow pole made a 4 % creep past the target, where the
-    vehicle's slow unstable pair (0.43 ± 0.79j rad/s) flew no overshoot at all."""
+    """The design ``d`` kept, or redesigned for :data:`UNTRUSTED_OVERSHOOT_PCT` where the
+    angle loop's band (its crossover / :data:`TRUST_BAND` up, as :func:`model_agreement`
+    judges it) reaches below ``excited_from_hz``: there the model is extrapolated, and the
+    slow dynamics it misses decide the step's tail. On hexa-sitl the robust gate's slow
+    fallback designs put the angle loop at 0.26 and 0.33 Hz under a campaign whose chirp
+    started at 0.3 Hz: the models' slow poles made a 4 % creep past the target, where the
+    vehicle, with its slow unstable pair (0.43 ± 0.79j rad/s), flew 0-0.6 %."""
     if excited_from_hz is None or excited_from_hz <= 0.0:
         return d
     w_lo = 2.0 * math.pi * excited_from_hz
     out.trust.update(excited_from_rad_s=w_lo, crossover_rad_s=d.crossover)
-    if d.crossover >= w_lo:
+    if d.crossover / TRUST_BAND >= w_lo:
         return d
     out.trust["trusted"] = False
     slower = design_angle_loop(t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL)
     out.warnings.append(
-        f"{out.axis}: the angle loop crosses at {d.crossover / (2 * math.pi):.2g} Hz, below "
-        f"the campaign's lowest excitation ({excited_from_hz:.2g} Hz), where the model is "
-        f"extrapolated: {out.param} is designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot "
+        f"{out.axis}: the angle loop crosses at {d.crossover / (2 * math.pi):.2g} Hz, its "
+        f"band reaching below the campaign's lowest excitation ({excited_from_hz:.2g} Hz), "
+        f"where the model is extrapolated: {out.param} is designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot "
         f"instead of {overshoot_max_pct:g} %; a campaign whose chirps start at "
         f"{d.crossover / (2 * math.pi) / TRUST_BAND:.2g} Hz identifies the plant there"
     )
