@@ -48,6 +48,13 @@ from hexagcs.tune.angle import (
     design_angle_loop,
     output_per_rad,
 )
+from hexagcs.tune.angle_trust import (
+    RTOL,
+    UNTRUSTED_OVERSHOOT_PCT,
+    below_excitation,
+    model_agreement,
+    plant_key,
+)
 from hexagcs.tune.controllers.base import RateController, simulate_target
 from hexagcs.tune.design import step_summary
 from hexagcs.tune.plant import Plant
@@ -70,17 +77,6 @@ OVERSHOOT_GOAL_PCT = 5.0
 PROBE = 1e-4
 PROBE_SAMPLES = 80
 ORDER_MAX = 12
-#: Relative resolution of the angle P search: the parameter is set to a few digits.
-RTOL = 5e-3
-#: The angle loop's band: from its crossover divided by this to the crossover times it.
-#: Where the design fell back to the reduction, the identified model and the reduction must
-#: agree there within :data:`TRUST_DB` and :data:`TRUST_DEG`; where they do not, the model
-#: is not trusted where the angle loop crosses and the P is designed for
-#: :data:`UNTRUSTED_OVERSHOOT_PCT` (more phase margin for what the models disagree on).
-TRUST_BAND = 2.0
-TRUST_DB = 2.0
-TRUST_DEG = 20.0
-UNTRUSTED_OVERSHOOT_PCT = 2.0
 
 
 def controller_polys(ctl: RateController) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -262,7 +258,7 @@ class AngleAxis:
         What the angle-step flight measured, with ``verdict``.
     trust : dict
         Where the design fell back to the reduction: how it agrees with the identified
-        model around the angle crossover (:func:`model_agreement`).
+        model around the angle crossover (:func:`hexagcs.tune.angle_trust.model_agreement`).
     upload : bool
         Whether the design goes up with the rate gains (not where no step can verify it).
     """
@@ -345,7 +341,7 @@ def design_axis(
     design may be on another (the robust gate's fallback); default ``tu.plant``.
     ``excited_from_hz``: the lowest frequency the campaign excited the axis at
     (:meth:`hexagcs.campaigns.mission.Mission.lowest_excited_hz`), where known: an angle
-    loop crossing below it is designed on an extrapolated model (:func:`_below_excitation`)."""
+    loop crossing below it is designed on an extrapolated model (:func:`hexagcs.tune.angle_trust.below_excitation`)."""
     from hexagcs.continuous import as_continuous
 
     names = profile.angle_gain_names(tu.axis)
@@ -397,7 +393,7 @@ def design_axis(
     # the model of the robust gate's fallback design): where the two part around the angle
     # crossover, neither is trusted there.
     chosen = identified if identified is not None else tu.plant
-    if why or (identified is not None and _plant_key(identified) != _plant_key(tu.plant)):
+    if why or (identified is not None and plant_key(identified) != plant_key(tu.plant)):
         out.trust = model_agreement(as_continuous(chosen), plant, d.crossover)
         if not out.trust["trusted"] and overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT:
             # A P with more phase margin there, for what the models disagree on.
@@ -414,7 +410,7 @@ def design_axis(
                 f"{lo / (2 * math.pi):.2g} Hz identifies the plant there"
             )
     if overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT and out.trust.get("trusted", True):
-        d = _below_excitation(out, d, t_rate, form, excited_from_hz, overshoot_max_pct)
+        d = below_excitation(out, d, t_rate, form, excited_from_hz, overshoot_max_pct)
     out.design = d
     if d.bound == "max":
         out.notes.append(
@@ -448,39 +444,6 @@ def design_axis(
     return out
 
 
-def _below_excitation(
-    out: AngleAxis,
-    d: AngleDesign,
-    t_rate: control.TransferFunction,
-    form: AngleLoopForm,
-    excited_from_hz: float | None,
-    overshoot_max_pct: float,
-) -> AngleDesign:
-    """The design ``d`` kept, or redesigned for :data:`UNTRUSTED_OVERSHOOT_PCT` where the
-    angle loop's band (its crossover / :data:`TRUST_BAND` up, as :func:`model_agreement`
-    judges it) reaches below ``excited_from_hz``: there the model is extrapolated, and the
-    slow dynamics it misses decide the step's tail. On hexa-sitl the robust gate's slow
-    fallback designs put the angle loop at 0.26 and 0.33 Hz under a campaign whose chirp
-    started at 0.3 Hz: the models' slow poles made a 4 % creep past the target, where the
-    vehicle, with its slow unstable pair (0.43 ± 0.79j rad/s), flew 0-0.6 %."""
-    if excited_from_hz is None or excited_from_hz <= 0.0:
-        return d
-    w_lo = 2.0 * math.pi * excited_from_hz
-    out.trust.update(excited_from_rad_s=w_lo, crossover_rad_s=d.crossover)
-    if d.crossover / TRUST_BAND >= w_lo:
-        return d
-    out.trust["trusted"] = False
-    slower = design_angle_loop(t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL)
-    out.warnings.append(
-        f"{out.axis}: the angle loop crosses at {d.crossover / (2 * math.pi):.2g} Hz, its "
-        f"band reaching below the campaign's lowest excitation ({excited_from_hz:.2g} Hz), "
-        f"where the model is extrapolated: {out.param} is designed for {UNTRUSTED_OVERSHOOT_PCT:g} % overshoot "
-        f"instead of {overshoot_max_pct:g} %; a campaign whose chirps start at "
-        f"{d.crossover / (2 * math.pi) / TRUST_BAND:.2g} Hz identifies the plant there"
-    )
-    return slower
-
-
 def continuous_of(model: Any) -> dict[str, Any] | None:
     """A model's continuous ``{"num", "den", "delay"}`` (None without one)."""
     if model is None or isinstance(model, Mapping):
@@ -489,30 +452,6 @@ def continuous_of(model: Any) -> dict[str, Any] | None:
     if cont is None:
         return None
     return cont if isinstance(cont, Mapping) else cont.to_dict()
-
-
-def _plant_key(plant: Mapping[str, Any]) -> tuple:
-    return tuple(
-        tuple(np.round(np.atleast_1d(np.asarray(plant[k], float)), 12)) for k in ("num", "den")
-    ) + (round(float(plant.get("delay", 0.0)), 12),)
-
-
-def model_agreement(model: Plant, design: Plant, crossover: float) -> dict[str, Any]:
-    """How far ``design`` (the plant the angle P was designed on) differs from ``model``
-    (the identified one) over the angle loop's band, ``crossover`` / :data:`TRUST_BAND`
-    to ``crossover`` × :data:`TRUST_BAND` (rad/s): the largest magnitude (dB) and phase
-    (deg) differences, and whether they are within :data:`TRUST_DB` and :data:`TRUST_DEG`."""
-    lo, hi = crossover / TRUST_BAND, crossover * TRUST_BAND
-    w = np.geomspace(lo, hi, 60)
-    ratio = np.asarray(design.freqresp(w)) / np.asarray(model.freqresp(w))
-    mag = float(np.max(np.abs(20.0 * np.log10(np.abs(ratio)))))
-    phase = float(np.max(np.abs(np.degrees(np.angle(ratio)))))
-    return {
-        "band_rad_s": [lo, hi],
-        "mag_db": mag,
-        "phase_deg": phase,
-        "trusted": bool(mag <= TRUST_DB and phase <= TRUST_DEG),
-    }
 
 
 def _logs_angles(profile: Any, axis: str) -> bool:
