@@ -264,7 +264,10 @@ TF_SIM_TOLERANCE = 3.0
 #: Roll and pitch only, the axes whose hover has that slow unstable pair: on yaw an
 #: unstable candidate's slow pole is spurious (thesis_sim's plant has none there), and
 #: judged over 8 s the yaw fits of thesis_sim seed 3 chose the logged input, whose
-#: direct ARX was 3.6 dB off the truth.
+#: direct ARX was 3.6 dB off the truth. A candidate must hold up over the 2 s windows too:
+#: judged over 8 s alone, linear_sim's roll took fd(3,1) on two campaigns of five (seeds 4
+#: and 5 of design_vs_flight), whose predicted steps, 24 and 29 %, flew 18 and 17 %; the
+#: fd(4,2) that holds up over both was reduced and flew within 3.8 points of its prediction.
 TF_WINDOW_S = 8.0
 #: ... and on the other axes, as every unstable model's fits are (``ident.pipeline``).
 TF_WINDOW_OTHER_S = 2.0
@@ -277,7 +280,9 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
 
     When a candidate has an unstable pole, every candidate is judged over windows, each
     from its own initial state (``closedloop.window_fit``): a window's fit is always the
-    easier one, and the candidates must meet the same measure.
+    easier one, and the candidates must meet the same measure. On roll and pitch the
+    candidate must be within the tolerance over 2 s and over :data:`TF_WINDOW_S` windows
+    alike; where none is, the longer windows judge.
 
     The fit's own cost rewards a candidate that fits a ripple of the estimate: on
     hexa-sitl's yaw, flown as the thesis flew it, a 4-pole fit with a nearly cancelling
@@ -289,15 +294,29 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     from hexagcs.ident.validate import compare
 
     windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
-    window_s = TF_WINDOW_S if val.axis in TF_WINDOW_AXES else TF_WINDOW_OTHER_S
+    lengths = (
+        (TF_WINDOW_OTHER_S, TF_WINDOW_S) if val.axis in TF_WINDOW_AXES else (TF_WINDOW_OTHER_S,)
+    )
 
-    def merit(m: Model) -> float:
+    def merit(m: Model, window_s: float) -> float:
         fit = (closedloop.window_fit(m, val.u, val.y, window_s, offsets=offsets) if windows
                else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
         return fit if np.isfinite(fit) else -np.inf
 
-    # the order selection's own rule (fewest parameters within the tolerance), on these fits
-    rows = [{"n_params": m.n_params, "fit_val": merit(m), "model": m} for m in models]
+    if not windows:
+        lengths = lengths[:1]  # one simulation over the whole record: no windows to vary
+    fits = np.array([[merit(m, w) for w in lengths] for m in models])
+    # A candidate must hold up over every window length: within the tolerance of the best
+    # over each; the fewest parameters among those (the order selection's own rule).
+    near = np.all(fits >= np.max(fits, axis=0) - TF_SIM_TOLERANCE, axis=1)
+    if near.any():
+        kept = [i for i in range(len(models)) if near[i]]
+        return models[min(kept, key=lambda i: (models[i].n_params, -fits[i, -1]))]
+    # none does: the longest windows judge, as the slow poles a step's tail depends on show
+    rows = [
+        {"n_params": m.n_params, "fit_val": f[-1], "model": m}
+        for m, f in zip(models, fits, strict=True)
+    ]
     return choose(rows, "sim", TF_SIM_TOLERANCE)["model"]
 
 
