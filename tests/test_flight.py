@@ -26,7 +26,7 @@ def test_discrete_pd_matches_4_5_by_hand():
         # (4.5): d[k] = KDµ/(KDµ+Ts) d[k−1] + (e[k] − e[k−1])/(KDµ+Ts)
         d = kd * mu / (kd * mu + ts) * d_prev + (e - e_prev) / (kd * mu + ts)
         expected = kp * e + kd * d
-        got = pid_update(mem, 0, r, y, kp, 0.0, kd, mu, 1.0, 0.0, 1e9, ts, 0.0)
+        got = pid_update(mem, 0, r, y, kp, 0.0, kd, mu, 1.0, 1.0, 0.0, 1e9, ts, 0.0)
         assert got == pytest.approx(expected, rel=1e-12)
         d_prev, e_prev = d, e
 
@@ -34,12 +34,12 @@ def test_discrete_pd_matches_4_5_by_hand():
 def test_pid_limits_and_antiwindup():
     mem = np.zeros(3)
     for _ in range(200):
-        u = pid_update(mem, 0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0, 20.0, 50.0, 0.01, 0.0)
+        u = pid_update(mem, 0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0, 1.0, 20.0, 50.0, 0.01, 0.0)
     assert 5.0 * mem[0] == pytest.approx(20.0)  # integral clamped at IMAX
     assert u == pytest.approx(30.0)
     mem = np.zeros(3)
     for _ in range(200):
-        u = pid_update(mem, 0, 10.0, 0.0, 10.0, 5.0, 0.0, 0.0, 1.0, 20.0, 50.0, 0.01, 0.0)
+        u = pid_update(mem, 0, 10.0, 0.0, 10.0, 5.0, 0.0, 0.0, 1.0, 1.0, 20.0, 50.0, 0.01, 0.0)
         assert u <= 50.0
     # Output saturated by the P term: the integral was not allowed to wind up.
     assert mem[0] == pytest.approx(0.0)

@@ -3,6 +3,8 @@ known plant and controller and coloured sensor noise fed back through the contro
 direct estimate is biased and the indirect, two-stage and frequency-domain methods are not;
 judged against the true plant over 0.3-4 Hz."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -147,3 +149,68 @@ def test_the_pid_polynomial_is_the_pid_the_vehicle_flies():
     flown = np.array([pid.update(x, 0.0) for x in e])
     num, den = _pid_poly(kp, ki, kd, tf, ts)
     np.testing.assert_allclose(sps.lfilter(num, den, e), flown, rtol=1e-9, atol=1e-9)
+
+
+def _fly_weighted(n: int, seed: int, c_r, c_y, loop: KnownLoop, noise: float = 0.02) -> IdData:
+    """The plant in the loop u = C_r·r − C_y·(y + v): a PID with set-point weights."""
+    rng = np.random.default_rng(seed)
+    b, f = c2d_zoh(TRUTH.num, TRUTH.den, TRUTH.delay, TS)
+    (rn, cd), (yn, _) = c_r, c_y
+    r = signal.lfilter(*signal.butter(2, 6.0, fs=1 / TS), rng.standard_normal(n))
+    v = noise * signal.lfilter([1.0], [1.0, -0.95], rng.standard_normal(n))
+    y, u, m = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        y[k] = sum(b[i] * u[k - i] for i in range(1, len(b)) if k >= i)
+        y[k] -= sum(f[i] * y[k - i] for i in range(1, len(f)) if k >= i)
+        m[k] = y[k] + v[k]
+        acc = sum(rn[i] * r[k - i] - yn[i] * m[k - i] for i in range(len(rn)) if k >= i)
+        u[k] = (acc - sum(cd[i] * u[k - i] for i in range(1, len(cd)) if k >= i)) / cd[0]
+    return IdData.from_arrays(u, m, TS, r=r, loop=loop, at_trim=True, axis="roll")
+
+
+def test_a_weighted_pid_is_two_controller_polynomials_and_its_plant_is_recovered():
+    """hexa-sitl's rate PID with set-point weights SPP 0.5 and SPW 0: the known loop's
+    C_r and C_y are the vehicle's PID (its time-domain update) and the indirect fit
+    through them recovers the plant; through the unweighted PID it would not."""
+    from hexagcs.autopilots.hexa_sitl.controller import HexaSitlPID, pid_polys
+    from sitl.headless import merged_params
+
+    weights = {"SPP": 0.5, "SPW": 0.0}
+    params = merged_params(
+        {"SID_POSHOLD": 0}
+        | {f"ATC_RAT_{x}_{k}": v for x in ("RLL", "YAW") for k, v in weights.items()}
+    )
+    # yaw's rate loop alone: its polynomials are the PID the vehicle flies, in the time domain
+    kp, kd, mu = (params[f"ATC_RAT_YAW_{k}"] for k in ("P", "D", "MU"))
+    rate = hexa_sitl_loop(params, "yaw", "rate")
+    assert "SPP 0.5 SPW 0" in rate.description
+    pid = HexaSitlPID(kp, 0.0, kd, tf=kd * mu, spw=0.0, spp=0.5, imax=1e9, out_max=1e9)
+    rng = np.random.default_rng(5)
+    r, ym = rng.standard_normal(200), rng.standard_normal(200)
+    u = np.array([pid.update(a, b) for a, b in zip(r, ym, strict=True)])
+    want = signal.lfilter(rate.r_num, rate.r_den, r) - signal.lfilter(rate.y_num, rate.y_den, ym)
+    np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-9)
+    kp, kd, mu = (params[f"ATC_RAT_RLL_{k}"] for k in ("P", "D", "MU"))
+    pid = HexaSitlPID(kp, 0.0, kd, tf=kd * mu, spw=0.0, spp=0.5)
+    # the angle loop closes through C_r: F = C_y + 4·C_r·Ts/(1 − z⁻¹)
+    angle = hexa_sitl_loop(params, "roll", "angle")
+    w = np.linspace(1.0, 100.0, 30)
+    integ = (1 / 60) / (1 - np.exp(-1j * w / 60))
+    np.testing.assert_allclose(angle.from_r(w), 4.0 * pid.reference_response(w), rtol=1e-9)
+    np.testing.assert_allclose(
+        angle.from_y(w),
+        pid.feedback_response(w) + 4.0 * pid.reference_response(w) * integ,
+        rtol=1e-9,
+    )
+    # the indirect fit through the two polynomials recovers a known plant (with a quarter
+    # of the other tests' sensor noise: with the reference's share of P and D halved and
+    # none, R − F·T is a difference of closer terms, and the fed-back noise weighs more)
+    c_y, c_r = pid_polys(10.0, 5.0, 2.0, 0.02, TS, 0.5, 0.0)
+    loop = KnownLoop(*c_r, *c_y, TS, "weighted PID")
+    est, val = (_fly_weighted(n, s, c_r, c_y, loop, 0.005) for n, s in ((12000, 1), (4000, 2)))
+    mag, ph = _error(est, val, "indirect")
+    assert mag < 1.0 and ph < 5.0, (mag, ph)
+    # the same records read through the unweighted PID give another plant
+    wrong = KnownLoop(*c_y, *c_y, TS, "unweighted PID")
+    mag_w, _ = _error(replace(est, loop=wrong), replace(val, loop=wrong), "indirect")
+    assert mag_w > 10.0, mag_w

@@ -554,6 +554,13 @@ class Profile(ExcitationFit):
     #: (:func:`hexagcs.tune.pipeline.tune_axis`); an axis not named has none beyond the
     #: pipeline's checks.
     design_overshoot_max: ClassVar[Mapping[str, float]] = {}
+    #: Set-point weights its rate controller has (the options of its loop model's
+    #: controller, e.g. hexa-sitl's ``("spp", "spw")``), chosen after the poles so that the
+    #: predicted rate step keeps :attr:`setpoint_overshoot_pct` (:mod:`hexagcs.tune.setpoint`);
+    #: empty where it has none.
+    setpoint_weights: ClassVar[tuple[str, ...]] = ()
+    #: The rate step's overshoot (%) the set-point weights are chosen for.
+    setpoint_overshoot_pct: ClassVar[float] = 5.0
     #: Process model types fitted besides identification's own pick, to compete for the
     #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).
     competing_process_types: ClassVar[tuple[str, ...]] = ()

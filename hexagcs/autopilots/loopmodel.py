@@ -81,6 +81,12 @@ class LoopModel(ABC):
         (``options`` as :func:`hexagcs.autopilots.loops.controller_for` takes them; those
         it has no such setting for are ignored)."""
 
+    def weighted(self, ctl: RateController, weights: Mapping[str, float]) -> RateController:
+        """``ctl`` with the set-point weights ``weights`` (name → 0…1, the names its
+        profile's ``setpoint_weights`` gives), everything else as it was; only a controller
+        with such weights has this."""
+        raise UnsupportedError(f"{self.cli_name}'s rate controller has no set-point weights")
+
     def loop_controller(self, kp: float, ki: float, kd: float, loop: Any) -> RateController:
         """The default controller of ``loop`` (:class:`hexagcs.tune.checks.OnboardLoop`):
         its controller for KP, KI, KD with nothing but what ``loop`` says, where a design

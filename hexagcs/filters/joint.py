@@ -429,8 +429,8 @@ def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop
         settings["fltd_fixed"] = 1.0
     tu, _ = tune_from_models(
         axis, [m2], m2, loop, autopilot=how.get("autopilot"), settings=settings,
-        overshoot_max=how.get("overshoot_max", math.inf), lam=lam,
-        m=DEFAULT_M if m is None else m,
+        overshoot_max=how.get("overshoot_max", math.inf), setpoint=how.get("setpoint"),
+        lam=lam, m=DEFAULT_M if m is None else m,
     )  # fmt: skip
     return tu, notes
 

@@ -168,7 +168,7 @@ def _campaign_record(path: Path, axis: str, flown: tuple[Any, dict] | None) -> I
         loop = profile.loop_model().known_loop(params, axis, injection)
         return data if loop is None else replace(data, loop=loop)
     except IdentError:
-        return data  # a loop this does not describe (yaw angle, SPW < 1): no indirect fit
+        return data  # a loop this does not describe (yaw angle, a position hold): no indirect fit
 
 
 def read_manifest_loop(path: Path) -> tuple[Any, dict] | None:

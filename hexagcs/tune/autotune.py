@@ -318,8 +318,11 @@ def robust_check(
         for ax, tu in tunes.items()
     }
 
+    setpoint = {ax: tu.source.how.get("setpoint") if tu.source is not None else None
+                for ax, tu in tunes.items()}  # fmt: skip
+
     def confirm(tu: AxisTune):
-        return checked_fallback(tu, loop, bound.get(tu.axis) or math.inf)
+        return checked_fallback(tu, loop, bound.get(tu.axis) or math.inf, setpoint.get(tu.axis))
 
     outer = None
     if profile is not None:

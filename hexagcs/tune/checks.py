@@ -62,6 +62,8 @@ class OnboardLoop:
         Derivative filter time constant Tf = KD·µ in seconds, (4.2).
     spw : float
         Set-point weight of the derivative: 1 differentiates the error, 0 the measurement.
+    spp : float
+        Set-point weight of the proportional term: P acts on spp·r − y (1: the error).
     step : float
         Reference step amplitude in rad/s (the thesis stepped 20°/s); matters only once
         the output limit is reached.
@@ -78,6 +80,7 @@ class OnboardLoop:
     imax: float = 20.0
     tf: float = 2.0 / 60.0
     spw: float = 1.0
+    spp: float = 1.0
     step: float = math.radians(20.0)
     sim_rate_hz: float = 1200.0
     autopilot: str = HexaSitlLoop.key
@@ -179,8 +182,8 @@ def simulate_onboard(
     """Fly a reference step of ``loop.step`` rad/s through the onboard PID (4.5).
 
     The controller is the vehicle's :func:`sitl.flight.pid.pid_update`, run every
-    Ts = 1/rate_hz: u = KP·e + KI·Ts·Σe + KD·d, d[k] = Tf/(Tf+Ts)·d[k−1] +
-    (ed[k] − ed[k−1])/(Tf+Ts) with ed = spw·r − y, the integral term clamped to ±imax
+    Ts = 1/rate_hz: u = KP·ep + KI·Ts·Σe + KD·d, d[k] = Tf/(Tf+Ts)·d[k−1] +
+    (ed[k] − ed[k−1])/(Tf+Ts) with ed = spw·r − y and ep = spp·r − y, the integral term clamped to ±imax
     (and not integrated further into a saturated output), u clamped to ±out_max. The plant
     runs at the fine rate with the delay rounded to whole fine steps
     (:func:`hexagcs.tune.controllers.simulate_step`). The reference steps at t = 0 from

@@ -93,7 +93,11 @@ class AxisTune:
         That reduction (``Reduction.as_dict``, with its error against the truth where the
         simulator knows it); empty when the design is on the identified model itself.
     closed_loop : dict
-        The designed closed loop Gc(s) of (6.3), ``{"num", "den"}``.
+        The designed closed loop Gc(s) of (6.3), ``{"num", "den"}`` (the reference path
+        with the set-point weights, where there are some).
+    setpoint : dict
+        The set-point weights chosen after the poles, the step they fly and why
+        (:class:`hexagcs.tune.setpoint.WeightChoice`); empty where the controller has none.
     design, check, controller : DominantPoleDesign, CheckReport, RateController or None
         The design, its reality checks and the discrete controller they flew (not in
         :meth:`as_dict`).
@@ -122,6 +126,7 @@ class AxisTune:
     closed_loop: dict[str, list[float]] = field(default_factory=dict)
     design_model: str = ""
     reduction: dict[str, Any] = field(default_factory=dict)
+    setpoint: dict[str, Any] = field(default_factory=dict)
     design: DominantPoleDesign | None = field(default=None, repr=False, metadata=_LOCAL)
     check: CheckReport | None = field(default=None, repr=False, metadata=_LOCAL)
     controller: RateController | None = field(default=None, repr=False, metadata=_LOCAL)

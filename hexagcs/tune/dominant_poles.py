@@ -31,7 +31,7 @@ that abscissa is checked against −mα as well, because no finite Padé order r
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,6 +86,9 @@ class DominantPoleDesign:
         Order of the Padé approximant used (0 without delay).
     abscissa : float
         Largest real part among the poles other than λ, λ̄ (including a neutral root chain).
+    spp, spw : float
+        Set-point weights of the proportional and the derivative term the reference sees
+        (1: the PID on the error of (6.3); :func:`weighted`).
     """
 
     plant: Plant
@@ -101,6 +104,8 @@ class DominantPoleDesign:
     nearest_zeros: tuple[tuple[complex, float], ...]
     pade_order: int
     abscissa: float
+    spp: float = 1.0
+    spw: float = 1.0
 
     @property
     def alpha(self) -> float:
@@ -186,6 +191,35 @@ def closed_loop_poly(
     num = trim(np.polymul([kd, kp, ki], nn))
     den = trim(np.polyadd(np.polymul([1.0, 0.0], dd), num))
     return num, den
+
+
+def _near_zeros(zeros: NDArray[np.complex128], lam: complex) -> tuple[tuple[complex, float], ...]:
+    """The three zeros (upper half plane and real axis) nearest λ or λ̄, with the distance."""
+    near = sorted(
+        ((complex(z), float(min(abs(z - lam), abs(z - lam.conjugate())))) for z in zeros),
+        key=lambda zd: zd[1],
+    )
+    return tuple([(z, d) for z, d in near if z.imag >= 0.0][:3])
+
+
+def weighted(d: DominantPoleDesign, spp: float = 1.0, spw: float = 1.0) -> DominantPoleDesign:
+    """``d`` with set-point weights: the reference sees spp·KP + KI/s + spw·KD·s, the
+    measurement the whole PID (two-degree-of-freedom PID). The denominator of Gc (6.3), so
+    every closed-loop pole, stays; the numerator becomes (spw·KD s² + spp·KP s + KI)·N·Pn,
+    and with it the zeros the step sees."""
+    _, den = closed_loop_poly(d.plant, d.kp, d.ki, d.kd, d.pade_order)
+    nn, _ = d.plant.rational(d.pade_order)
+    c_r = [spw * d.kd, spp * d.kp, d.ki]
+    num = trim(np.polymul(c_r, nn))
+    zeros = np.roots(trim(np.polymul(c_r, d.plant.N)))  # as design's: the delay is no zero
+    return replace(
+        d,
+        cl_num=num / den[0],
+        zeros=zeros,
+        nearest_zeros=_near_zeros(zeros, d.lam),
+        spp=float(spp),
+        spw=float(spw),
+    )
 
 
 def split_dominant(
@@ -459,11 +493,6 @@ def design(
     lead = den[0]
     others = split_dominant(poles, lam)[1]
     right = float(np.max(others.real)) if others.size else -math.inf
-    near = sorted(
-        ((complex(z), float(min(abs(z - lam), abs(z - lam.conjugate())))) for z in zeros),
-        key=lambda zd: zd[1],
-    )
-    near = [(z, d) for z, d in near if z.imag >= 0.0]
     return DominantPoleDesign(
         plant=plant,
         lam=lam,
@@ -475,7 +504,7 @@ def design(
         zeros=zeros,
         cl_num=num / lead,
         cl_den=den / lead,
-        nearest_zeros=tuple(near[:3]),
+        nearest_zeros=_near_zeros(zeros, lam),
         pade_order=int(order),
         abscissa=max(right, chain_abscissa(plant, kp, ki, kd)),
     )

@@ -11,6 +11,7 @@ X in {RLL, PIT, YAW}:
 ``ATC_RAT_X_MU``     rad/%        µ of (4.2); the derivative filter constant Tf = D·µ s
 ``ATC_RAT_X_IMAX``   %            limit of the integral term
 ``ATC_RAT_X_SPW``    —            set-point weight of the derivative (1: error, 0: y)
+``ATC_RAT_X_SPP``    —            set-point weight of the proportional term (1: error)
 ===================  ===========  ==================================================
 
 The design has a perfect derivative; a filter is needed to fly it. The gains file sets
@@ -57,6 +58,7 @@ class OnboardGains:
     mu: float
     imax: float
     spw: float
+    spp: float = 1.0
 
     @property
     def tf(self) -> float:
@@ -97,12 +99,14 @@ def onboard_gains(
     tf: float = DEFAULT_TF,
     imax: float | None = None,
     spw: float = 1.0,
+    spp: float = 1.0,
 ) -> OnboardGains:
     """Map continuous gains (chapter 6) onto one axis's onboard parameters.
 
     ``tf`` is the derivative filter time constant in seconds; MU = tf/KD. Without a
     derivative (KD = 0) MU has no effect and keeps its default. ``imax`` (%) defaults to
-    the vehicle's default integrator limit.
+    the vehicle's default integrator limit. ``spw`` and ``spp`` are the set-point weights
+    of the derivative and of the proportional term (:mod:`sitl.flight.pid`).
     """
     if imax is None:
         imax = default_gain(axis, "IMAX")
@@ -110,10 +114,13 @@ def onboard_gains(
         raise UsageError(f"derivative filter time constant must be ≥ 0 s, got {tf}")
     if not (imax >= 0 and math.isfinite(imax)):
         raise UsageError(f"integrator limit must be ≥ 0 %, got {imax}")
-    if not 0.0 <= spw <= 1.0:
-        raise UsageError(f"set-point weight must be in [0, 1], got {spw}")
+    for w in (spw, spp):
+        if not 0.0 <= w <= 1.0:
+            raise UsageError(f"set-point weight must be in [0, 1], got {w}")
     mu = tf / kd if kd != 0 else default_gain(axis, "MU")
-    return OnboardGains(axis_name(axis), float(kp), float(ki), float(kd), mu, imax, spw)
+    return OnboardGains(
+        axis_name(axis), float(kp), float(ki), float(kd), mu, imax, float(spw), float(spp)
+    )
 
 
 def gains_from_params(params: Mapping[str, float], axis: str) -> OnboardGains:

@@ -52,6 +52,7 @@ from hexagcs.tune.design import (  # noqa: F401  (the design's names, as the pip
 from hexagcs.tune.margins import flown_margins
 from hexagcs.tune.plant import Plant
 from hexagcs.tune.reduce import reduce_and_tune, truth_error
+from hexagcs.tune.setpoint import SetpointTarget, setpoint_target, with_setpoint_weights
 
 #: Phase margin (degrees, as flown) a design must keep on every model that fits its data
 #: near its own (:func:`near_fit_pct`) before it may fly: on an ArduCopter pitch the
@@ -92,7 +93,7 @@ MIN_FIT_PCT = 50.0
 #: 47 %, and its flown doublet fitted the design to 37 %.
 DESIGNED_OS_MAX = 30.0
 #: What :class:`TuneSource` keeps of how an axis was tuned.
-HOW_KEYS = ("autopilot", "settings", "overshoot_max")
+HOW_KEYS = ("autopilot", "settings", "overshoot_max", "setpoint")
 FALLBACK_PROCESS_TYPES = ("P2DI", "P1DI")
 
 
@@ -142,13 +143,18 @@ def fallback_designs(axis: str, models: Sequence, loop: OnboardLoop, m: float = 
 
 
 def checked_fallback(
-    tu: AxisTune, loop: OnboardLoop, overshoot_max: float = math.inf
+    tu: AxisTune,
+    loop: OnboardLoop,
+    overshoot_max: float = math.inf,
+    setpoint: SetpointTarget | None = None,
 ) -> tuple[AxisTune | None, str]:
     """A design of :func:`fallback_designs` with its reality checks, when it passes what a
     chosen design passes: the phase margin :data:`PM_WANTED` as flown, a flown step
     within :data:`STEP_TOLERANCE` of the designed one. A flown overshoot over the axis's
     design target ``overshoot_max`` (a profile's ``design_overshoot_max``) is said in a
-    warning, as :func:`tune_axis` says it. Returns (tune or None, why not)."""
+    warning, as :func:`tune_axis` says it. A design that passes gets the set-point weights
+    of ``setpoint`` (:func:`hexagcs.tune.setpoint.with_setpoint_weights`). Returns (tune or
+    None, why not)."""
     try:
         out = result_of(tu.axis, tu.design, loop, None, as_continuous(tu.plant))
     except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -165,7 +171,7 @@ def checked_fallback(
             f"{tu.axis} design target): the robust screen had no design that kept it"
         )
     _named(out, SimpleNamespace(name=tu.model, fit_sim=tu.fit))
-    return out, ""
+    return with_setpoint_weights(out, loop, setpoint), ""
 
 
 def _m_grid(m: float) -> tuple[float, ...]:
@@ -174,6 +180,33 @@ def _m_grid(m: float) -> tuple[float, ...]:
 
 
 def tune_from_models(
+    axis: str,
+    models: list,
+    best,
+    loop: OnboardLoop,
+    omega_max: float = math.inf,
+    *,
+    lam: complex | None = None,
+    m: float = DEFAULT_M,
+    autopilot: str | None = None,
+    settings: Mapping[str, float] | None = None,
+    overshoot_max: float = math.inf,
+    setpoint: SetpointTarget | None = None,
+) -> tuple[AxisTune, Any]:
+    """:func:`design_from_models`, then the set-point weights of ``setpoint`` (a profile's
+    :func:`hexagcs.tune.setpoint.setpoint_target`; None: the weights stay at 1) chosen for
+    the design whose poles and gains it fixed (:func:`hexagcs.tune.setpoint.with_setpoint_weights`).
+    Returns (tune, model used)."""
+    tu, used = design_from_models(
+        axis, models, best, loop, omega_max, lam=lam, m=m, autopilot=autopilot,
+        settings=settings, overshoot_max=overshoot_max,
+    )  # fmt: skip
+    if tu.source is not None:
+        tu.source.how["setpoint"] = setpoint
+    return with_setpoint_weights(tu, loop, setpoint), used
+
+
+def design_from_models(
     axis: str,
     models: list,
     best,
@@ -443,12 +476,14 @@ def ident_and_tune(
     autopilot: str | None = None,
     settings: Mapping[str, float] | None = None,
     overshoot_max: float = math.inf,
+    setpoint: SetpointTarget | None = None,
     process_types: Sequence[str] = (),
     grey_box: Callable[[Any, Any, float], tuple[Any, dict] | None] | None = None,
     design_models: Callable[[Any], list] | None = None,
 ) -> tuple[AxisTune, Any, dict[str, Any]]:
     """Identify one axis and tune it for ``autopilot``'s rate controller (``settings`` and
-    ``overshoot_max`` as in :func:`tune_axis`); returns (tune, model used, summary row).
+    ``overshoot_max`` as in :func:`tune_axis`, ``setpoint`` as in :func:`tune_from_models`);
+    returns (tune, model used, summary row).
 
     ``grey_box``: the autopilot's grey-box plant for the axis, ``grey_box(est, val,
     loop_rate_hz)`` giving (model, what it is) or None (an autopilot profile's
@@ -495,6 +530,7 @@ def ident_and_tune(
         "autopilot": autopilot,
         "settings": settings,
         "overshoot_max": overshoot_max,
+        "setpoint": setpoint,
     }
     tu = None
     if grey is not None:
@@ -609,6 +645,7 @@ def tune_dataset_axis(
         autopilot=model.key,
         settings=profile.controller_settings(params, axis) if axis in AXIS_CODES else {},
         overshoot_max=profile.design_overshoot_max.get(axis, math.inf),
+        setpoint=setpoint_target(profile) if axis in AXIS_CODES else None,
         process_types=profile.competing_process_types,
         grey_box=lambda e, v, rate_hz: profile.grey_box(e, v, params, axis, rate_hz),
         design_models=lambda r: profile.design_models(r, params, axis),

@@ -30,6 +30,7 @@ from sitl.flight.rate_gains import (
     RG_IMAX,
     RG_MU,
     RG_P,
+    RG_SPP,
     RG_SPW,
     param_name,
 )
@@ -41,7 +42,7 @@ _ARMED_RULE = "; armed: ×½…×2 per change"
 
 
 def _rate_params(axis: str, p: float, d: float) -> tuple[Param, ...]:
-    """The six gains of :mod:`sitl.flight.rate_gains`, declared in its slot order."""
+    """The seven gains of :mod:`sitl.flight.rate_gains`, declared in its slot order."""
     name = {"RLL": "roll", "PIT": "pitch", "YAW": "yaw"}[axis]
     key = {k: param_name(axis, k) for k in KEYS}
     return (
@@ -72,6 +73,16 @@ def _rate_params(axis: str, p: float, d: float) -> tuple[Param, ...]:
             "",
             f"{name} set-point weight of the "
             "derivative: 1 differentiates the error as §4.3 did, 0 only the measurement (§7.2)",
+        ),
+        Param(
+            key["SPP"],
+            1.0,
+            0.0,
+            1.0,
+            "",
+            f"{name} set-point weight of the proportional term: P acts on SPP·target − rate "
+            "(1 on the error as §4.3 did); below 1 a rate step overshoots less, the poles "
+            "and the disturbance rejection unchanged",
         ),
     )
 
@@ -178,6 +189,7 @@ def rate_loop(mem, off, axis_gains, rate_des, rate_meas, ts, out_max, extra, sca
         axis_gains[RG_D] * scale,
         axis_gains[RG_MU] / scale,
         axis_gains[RG_SPW],
+        axis_gains[RG_SPP],
         axis_gains[RG_IMAX],
         out_max,
         ts,

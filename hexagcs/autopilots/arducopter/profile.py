@@ -275,6 +275,9 @@ class ArduCopter(Profile):
     # times faster. Held to 10 % (ζ 0.9, 8 rad/s: 8 % flown) they overshot 24.8-27.0 % and
     # rose in 73-86 ms against AutoTune's 210-240 ms.
     design_overshoot_max: Mapping[str, float] = {"yaw": 10.0}
+    # AC_PID has no set-point weights: P, I and D act on the (filtered) error; its target
+    # shaping is the feed-forward and the target filter instead.
+    setpoint_weights: tuple[str, ...] = ()
     # Two lags without a zero (the motors' and the body's) beside identification's pick: on
     # a roll campaign its process pick was a P2DIZ whose slow zero no pole pair could
     # leave, the best fit an OE whose only pole pair with the margin was slow (P 0.005,

@@ -56,7 +56,11 @@ class HexaSitl(Profile):
     # No overshoot target (design_overshoot_max): the PID's zeros and the rate plants'
     # slow unstable pole make 15-21 % at the least with the margin on most models, so an
     # 8 % target only warned, and where it bound it took slower pairs that flew 5 points
-    # over their prediction (docs/tuning.md).
+    # over their prediction (docs/tuning.md). Its PID's set-point weights do what the
+    # target could not: chosen after the poles (hexagcs.tune.setpoint), they move the zeros
+    # the reference sees and bring the predicted rate step to 5 % without moving the poles.
+    setpoint_weights = ("spp", "spw")
+    setpoint_overshoot_pct = 5.0
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
     default_mission = "linear_sim.toml"

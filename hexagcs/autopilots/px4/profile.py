@@ -186,6 +186,9 @@ class PX4(Px4Log):
     # the one chosen instead (λ = −5.6 ± 5.7j) flew 69 % and 113 ms where the fastest flew
     # 59 % and 66 ms: the PID's zeros, not the dominant pair, make their overshoot.
     design_overshoot_max = {"yaw": 10.0}
+    # PX4's rate controller has no set-point weights: P and I on the error, D on the
+    # measured rate always (a fixed weight 0, modelled in its controller).
+    setpoint_weights: tuple[str, ...] = ()
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
