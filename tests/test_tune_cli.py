@@ -58,7 +58,7 @@ def test_model_file_gains_file_and_plots(tmp_path, capsys):
     assert "KP " in out and "checks: no warnings" in out
     params = paramfile.load(gains)
     # the rate gains and the angle P designed around their closed loop
-    rate = [f"ATC_RAT_PIT_{s}" for s in ("D", "I", "IMAX", "MU", "P", "SPW")]
+    rate = [f"ATC_RAT_PIT_{s}" for s in ("D", "I", "IMAX", "MU", "P", "SPP", "SPW")]
     assert sorted(params) == ["ATC_ANG_PIT_P", *rate]
     angle = json.loads((tmp_path / "fig" / "tune_pitch.json").read_text())["angle"]
     assert params["ATC_ANG_PIT_P"] == pytest.approx(angle["p"]) and angle["pm_deg"] >= 30.0

@@ -25,7 +25,7 @@ def test_vehicle_defaults():
 
 
 def test_mapping_is_one_to_one_with_filter_from_tf():
-    g = onboard_gains(5.02, 13.89, 0.66, "pitch", tf=0.04, imax=15.0, spw=0.0)
+    g = onboard_gains(5.02, 13.89, 0.66, "pitch", tf=0.04, imax=15.0, spw=0.0, spp=0.7)
     assert g.params() == {
         "ATC_RAT_PIT_P": 5.02,
         "ATC_RAT_PIT_I": 13.89,
@@ -33,6 +33,7 @@ def test_mapping_is_one_to_one_with_filter_from_tf():
         "ATC_RAT_PIT_MU": pytest.approx(0.04 / 0.66),
         "ATC_RAT_PIT_IMAX": 15.0,
         "ATC_RAT_PIT_SPW": 0.0,
+        "ATC_RAT_PIT_SPP": 0.7,
     }
     assert g.tf == pytest.approx(0.04)
     assert onboard_gains(1, 1, 1, "YAW").params()["ATC_RAT_YAW_MU"] == pytest.approx(2 / 60)
@@ -47,6 +48,8 @@ def test_refusals_follow_the_vehicle_ranges():
         onboard_gains(1, 1, 1, "thrust")
     with pytest.raises(UsageError):
         onboard_gains(1, 1, 1, "roll", spw=2)
+    with pytest.raises(UsageError):
+        onboard_gains(1, 1, 1, "roll", spp=-0.1)
 
 
 def test_gains_file_round_trip(tmp_path):

@@ -14,6 +14,7 @@ from hexagcs.campaigns.mission import load_mission
 from hexagcs.errors import UsageError
 from hexagcs.tune.advice import doublet_text
 from hexagcs.tune.autotune import autotune, upload_and_verify, verify
+from hexagcs.tune.setpoint import weights_line
 from hexagcs.uploads import refuse_partial_upload
 
 
@@ -70,6 +71,7 @@ def run_autotune(args: argparse.Namespace) -> int:
             f"{doublet_text(v.get('doublet_design_fit_pct'))}"
             + f"\n        designed on {a.get('design_model') or '–'}: "
             + (a.get("design_vs_flight") or {}).get("verdict", "not verified")
+            + (f"\n        {weights_line(a['setpoint'])}" if a.get("setpoint") else "")
             + ("".join(f"\n        note: {w}" for w in a.get("notes", [])))
             + ("".join(f"\n        warning: {w}" for w in a.get("warnings", [])))
         )

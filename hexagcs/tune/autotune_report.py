@@ -9,6 +9,7 @@ from typing import Any
 
 from hexagcs.tune.advice import doublet_text
 from hexagcs.tune.angle_stage import angle_lines
+from hexagcs.tune.setpoint import weights_line
 from sitl.fileio import atomic_write_text
 
 
@@ -88,6 +89,8 @@ def design_lines(summary: dict[str, Any]) -> list[str]:
             f"{row.get('best_fit', '–')}), designed on {a.get('design_model') or '–'}{err}: "
             f"{dv.get('verdict', 'not verified')}; {doublet_text(v.get('doublet_design_fit_pct'))}"
         )
+        if a.get("setpoint"):
+            lines.append(f"- **{ax}** {weights_line(a['setpoint'])}")
     return lines + ([""] if lines else [])
 
 

@@ -133,6 +133,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--spw", type=float, default=1.0, help="derivative set-point weight (default 1)")
     p.add_argument(
+        "--spp", type=float, default=1.0, help="proportional set-point weight (default 1)"
+    )
+    p.add_argument(
         "--step",
         type=float,
         default=20.0,
@@ -321,6 +324,7 @@ def _loop(args: argparse.Namespace, axis: str) -> OnboardLoop:
         imax=imax if imax is not None else OnboardLoop.imax,
         tf=args.tf,
         spw=args.spw,
+        spp=args.spp,
         step=math.radians(args.step),
         autopilot=model.key,
     )
@@ -343,6 +347,7 @@ def _controller(
             ff=args.ff,
             tf=args.tf,
             spw=args.spw,
+            spp=args.spp,
             fltt_hz=args.fltt,
             flte_hz=args.flte,
             fltd_hz=args.fltd,
