@@ -100,6 +100,8 @@ class RateGainNames:
     filt_derivative: str | None = None
     mu: str | None = None
     spw: str | None = None
+    #: The proportional term's set-point weight (hexa-sitl's ``ATC_RAT_*_SPP``).
+    spp: str | None = None
 
     def names(self) -> dict[str, str]:
         """Term → parameter name of the terms that exist."""

@@ -187,6 +187,7 @@ class HexaSitl(Profile):
             imax=f"ATC_RAT_{x}_IMAX",
             mu=f"ATC_RAT_{x}_MU",
             spw=f"ATC_RAT_{x}_SPW",
+            spp=f"ATC_RAT_{x}_SPP",
         )
 
     def angle_gain_names(self, axis: str) -> dict[str, str]:
