@@ -145,3 +145,16 @@ def test_the_vehicle_flies_the_weighted_step_it_was_predicted():
     assert weighted_flight["rise_s"] == pytest.approx(predicted["rise_s"], rel=0.15)
     assert weighted_flight["overshoot_pct"] < unweighted["overshoot_pct"] - 8.0
     assert profile.setpoint_overshoot_pct == 5.0
+
+
+def test_weights_cost_at_most_half_again_the_rise():
+    # no overshoot at all would take the rise from 154 ms to over 400: the weights stop at
+    # 1.5 times it, with the least overshoot there, and say the target was not reached
+    from hexagcs.tune.setpoint import RISE_MAX_RATIO
+
+    tu, loop = _tune()
+    choice = choose_weights(tu.design, onboard_controller(tu.kp, tu.ki, tu.kd, loop), PITCH,
+                            loop, SetpointTarget(("spp", "spw"), 0.0))  # fmt: skip
+    assert not choice.reached and "overshoot least" in choice.why
+    assert choice.rise_s <= RISE_MAX_RATIO * choice.unweighted_rise_s * 1.02
+    assert choice.overshoot_pct < choice.unweighted_overshoot_pct - 10.0

@@ -43,6 +43,11 @@ CONFIRM_SLACK_PCT = 0.5
 CONFIRM_TRIES = 4
 #: Rises within this share of the fastest count as equally fast.
 RISE_TIE = 0.02
+#: Longest rise the weights may cost, times the step's at weights 1. A model calmer or
+#: livelier than the vehicle asks the weights for more than the vehicle needs: on a yaw
+#: model that predicted 131 % where the vehicle flew 9 %, weights that brought the model's
+#: step to 5 % left the vehicle's creeping below 90 % of its target for the whole step.
+RISE_MAX_RATIO = 1.5
 
 
 @dataclass(frozen=True)
@@ -101,7 +106,9 @@ def choose_weights(
     """The set-point weights (``target.names``) of ``ctl`` whose step, flown against
     ``plant`` as :func:`hexagcs.tune.checks.simulate_onboard` flies it, keeps
     ``target.overshoot_pct`` with the fastest rise (10-90 %); all 1 where the step keeps it
-    already; the least overshoot the weights reach, said so, where none keeps it.
+    already; the least overshoot the weights reach, said so, where none keeps it. No weights
+    whose step rises more than :data:`RISE_MAX_RATIO` times slower than at weights 1 are
+    taken.
 
     The step is linear in each weight: y(w) = y₁ − Σ (1 − wᵢ)(y₁ − yᵢ₀), with y₁ the step at
     all weights 1 and yᵢ₀ the one with weight i at 0, so len(names) + 1 flights give every
@@ -133,7 +140,7 @@ def choose_weights(
     for w in combos:
         y = y1 - sum((1.0 - wi) * p for wi, p in zip(w, parts, strict=True))
         os, rise = _metrics(t, y)
-        if math.isfinite(rise):
+        if math.isfinite(rise) and rise <= RISE_MAX_RATIO * rise1:
             scored.append((os, rise, w))
     ok = [s for s in scored if s[0] <= target.overshoot_pct]
     if ok:
@@ -166,8 +173,9 @@ def choose_weights(
     os, rise = _metrics(tt, y)
     text = ", ".join(f"{n} {v:g}" for n, v in weights.items())
     why = (
-        f"{text}: no weights keep {target.overshoot_pct:g} %; these overshoot least "
-        f"({os:.1f} % against {os1:.1f} % at weights 1)"
+        f"{text}: no weights keep {target.overshoot_pct:g} % with a rise at most "
+        f"{RISE_MAX_RATIO:g}x the unweighted one; these overshoot least within it ({os:.1f} % "
+        f"against {os1:.1f} % at weights 1, rise {rise * 1000:.0f} ms against {rise1 * 1000:.0f})"
     )
     return WeightChoice(weights, os, rise, why=why, reached=False, tried=tried + 1, **base)
 
