@@ -158,15 +158,3 @@ def test_weights_cost_at_most_half_again_the_rise():
     assert not choice.reached and "overshoot least" in choice.why
     assert choice.rise_s <= RISE_MAX_RATIO * choice.unweighted_rise_s * 1.02
     assert choice.overshoot_pct < choice.unweighted_overshoot_pct - 10.0
-
-
-def test_a_step_at_the_output_limit_keeps_its_weights():
-    # 20 % of output: the 20°/s step holds it at the limit; the linear step the weights
-    # are chosen on is not what flies, so they stay at 1 and the reason says so
-    loop = OnboardLoop(out_max=20.0)
-    tu = result_of("pitch", design(PITCH, LAM, 3.0), loop)
-    assert tu.check.saturated_s > 0.0
-    out = with_setpoint_weights(tu, loop, TARGET)
-    assert out.setpoint["weights"] == {"spp": 1.0, "spw": 1.0}
-    assert "limit" in out.setpoint["why"] and not out.setpoint["reached"]
-    assert out.params["ATC_RAT_PIT_SPP"] == 1.0

@@ -185,8 +185,7 @@ def with_setpoint_weights(tu, loop, target: SetpointTarget | None):
     set-point weights :func:`choose_weights` picks for ``target``: its controller, the
     design's reference path (:func:`hexagcs.tune.dominant_poles.weighted`), its checks and
     parameters with them, and ``tu.setpoint`` saying which and why. Unchanged without a
-    target, a design or a controller; weights kept at 1 where the step as flown reaches
-    the output limit."""
+    target, a design or a controller."""
     from hexagcs.continuous import as_continuous
     from hexagcs.tune.design import result_of
     from hexagcs.tune.dominant_poles import weighted
@@ -194,26 +193,6 @@ def with_setpoint_weights(tu, loop, target: SetpointTarget | None):
     if target is None or not target.names or tu.design is None or tu.controller is None:
         return tu
     plant = as_continuous(tu.plant)
-    saturated = tu.check.saturated_s if tu.check is not None else 0.0
-    if saturated > 0.0:
-        # The weights are chosen on the linear loop; a step that holds the output at its
-        # limit is not it, and a vehicle that slow cannot spare the rise (the envelope's
-        # heavy-inertia yaw, at its limit for most of a second, then never reached 90 % of
-        # its weighted step's target in the verification).
-        tu.setpoint = WeightChoice(
-            {n: 1.0 for n in target.names},
-            tu.flown.get("overshoot_pct", math.nan),
-            tu.flown.get("rise_s", math.nan),
-            tu.flown.get("overshoot_pct", math.nan),
-            tu.flown.get("rise_s", math.nan),
-            target.overshoot_pct,
-            why=(
-                f"weights kept at 1: the step holds the output at its limit for "
-                f"{saturated:.2g} s, where the weights' linear step is not the loop's"
-            ),
-            reached=False,
-        ).as_dict()
-        return tu
     choice = choose_weights(tu.design, tu.controller, plant, loop, target)
     if all(v == 1.0 for v in choice.weights.values()) and all(
         getattr(tu.controller, n, 1.0) == 1.0 for n in choice.weights
