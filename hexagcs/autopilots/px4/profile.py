@@ -199,6 +199,9 @@ class PX4(Px4Log):
     # 19-24 % there and the fastest flew 11-26 % (PX4's allocator gives yaw the least
     # room, which the model's ±1 output does not hold); it keeps the clean bound.
     noisy_overshoot_max = {"roll": 32.0, "pitch": 32.0}
+    # PX4's rate controller has no set-point weights: P and I on the error, D on the
+    # measured rate always (a fixed weight 0, modelled in its controller).
+    setpoint_weights: tuple[str, ...] = ()
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
