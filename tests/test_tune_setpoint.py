@@ -110,7 +110,7 @@ def test_a_step_that_keeps_the_target_keeps_its_weights():
 
 
 def test_only_hexa_sitl_says_it_has_weights():
-    assert setpoint_target(profile_by_key("hexa_sitl")) == SetpointTarget(("spp", "spw"), 5.0)
+    assert setpoint_target(profile_by_key("hexa_sitl")) == SetpointTarget(("spp", "spw"), 5.0, 0.6)
     for key in ("arducopter", "px4"):
         assert profile_by_key(key).setpoint_weights == ()
         assert setpoint_target(profile_by_key(key)) is None

@@ -588,6 +588,11 @@ class Profile(ExcitationFit):
     setpoint_weights: ClassVar[tuple[str, ...]] = ()
     #: The rate step's overshoot (%) the set-point weights are chosen for.
     setpoint_overshoot_pct: ClassVar[float] = 5.0
+    #: Share of the rate controller's output limit the vehicle still delivers in a rate
+    #: step (its rotors clip first), where the verification's step size is chosen so that
+    #: the step stays linear (:mod:`hexagcs.tune.linear_step`) and the set-point weights
+    #: on that step as flown; None: the standard step, weights on the linear loop.
+    verify_output_share: ClassVar[float | None] = None
     #: Process model types fitted besides identification's own pick, to compete for the
     #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).
     competing_process_types: ClassVar[tuple[str, ...]] = ()

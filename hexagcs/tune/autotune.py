@@ -69,6 +69,7 @@ from hexagcs.tune.steps import (  # noqa: F401  (the verification's names, as au
     step_samples,
     verification_head,
     verification_mission,
+    verification_rates,
 )
 from hexagcs.tune.verify_flights import (  # noqa: F401  (the verification's, as autotune's)
     require_flown,
@@ -518,9 +519,12 @@ async def autotune(
                 )
         paramfile.save(out / "gains.param", gains, comments=tuple(comments))
         flown_params = {n: params[n] for n in gains if n in params}
-        for tu in tunes.values():
+        rates = verification_rates(tunes)
+        for ax, tu in tunes.items():
             if tu.params:
-                tu.predicted = predicted_step(tu, profile, {**params, **gains})
+                tu.predicted = predicted_step(
+                    tu, profile, {**params, **gains}, rates.get(ax, STEP_DEG_S)
+                )
         t2 = time.monotonic()
         axes = [ax for ax, tu in tunes.items() if tu.params]
         designs = {ax: tunes[ax].closed_loop for ax in axes}
@@ -548,6 +552,7 @@ async def autotune(
             on_stage=on_stage,
             also=fly_angles if angles else None,
             gyro_log=filters,
+            rates={ax: r for ax, r in rates.items() if ax in axes},
             smooth_hz=smooth_hz,
         )
         timings["verify_s"] = time.monotonic() - t2
@@ -559,7 +564,7 @@ async def autotune(
             timings["verify_flight_s"] = flown["flight_s"]
         for ax, m in verified.items():
             tunes[ax].verified = m
-            if m.get("smoothed_hz") or m.get("step_deg_s", STEP_DEG_S) != STEP_DEG_S:
+            if m.get("smoothed_hz") or m.get("step_deg_s", STEP_DEG_S) != rates.get(ax, STEP_DEG_S):
                 # predicted for the step flown, read as it was (through the same low-pass)
                 tunes[ax].predicted = predicted_step(
                     tunes[ax],

@@ -53,10 +53,19 @@ RISE_MAX_RATIO = 1.5
 @dataclass(frozen=True)
 class SetpointTarget:
     """What a profile's set-point weights are chosen for: their names (options of its
-    controller, e.g. ``("spp", "spw")``) and the rate step's overshoot target (%)."""
+    controller, e.g. ``("spp", "spw")``) and the rate step's overshoot target (%).
+
+    ``output_share``: where given, the share of the output limit the vehicle still
+    delivers in a step (its profile's ``verify_output_share``). The weights are then
+    chosen on the verification's step as the vehicle flies it: of the size
+    :func:`hexagcs.tune.linear_step.linear_step_deg_s` picks for the design (the largest
+    that stays linear), flown with the output held to that share and the integrator
+    limit in place. None: on a step of the loop's size, flown with the controller's own
+    limits."""
 
     names: tuple[str, ...]
     overshoot_pct: float
+    output_share: float | None = None
 
 
 @dataclass
@@ -72,6 +81,10 @@ class WeightChoice:
     why: str
     reached: bool = True
     tried: int = field(default=0)
+    #: The verification's step the weights were chosen on (deg/s) and whether it flies
+    #: as the linear loop (None: the loop's own step, not checked).
+    step_deg_s: float | None = None
+    linear: bool | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -83,17 +96,34 @@ class WeightChoice:
             "unweighted_rise_s": self.unweighted_rise_s,
             "reached": self.reached,
             "why": self.why,
+            **(
+                {"step_deg_s": self.step_deg_s, "linear_step": self.linear}
+                if self.step_deg_s is not None
+                else {}
+            ),
         }
 
 
-def _fly(plant: Plant, ctl: RateController, loop, duration: float) -> tuple[np.ndarray, np.ndarray]:
-    t, y, _ = simulate_step(plant, ctl, loop.step, duration, loop.sim_rate_hz)
-    return t, y / loop.step
+def _fly(
+    plant: Plant, ctl: RateController, loop, duration: float, amplitude: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    step = loop.step if amplitude is None else amplitude
+    t, y, _ = simulate_step(plant, ctl, step, duration, loop.sim_rate_hz)
+    return t, y / step
 
 
 def _metrics(t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     m = step_metrics(t, y, 1.0)
     return m.overshoot_pct, m.rise_s
+
+
+#: Confirmation flights of a choice whose step is not linear (the superposition that
+#: ranks the weights is then only near): more of the ranked weights are flown.
+CONFIRM_TRIES_LIMITED = 8
+#: A step for the choice is flown this many times its linear rise at most (and never
+#: longer than the design's settling horizon): the verification holds it about three
+#: rises, and its peak and rise come well before.
+CHOICE_RISES = 6.0
 
 
 def choose_weights(
@@ -108,21 +138,59 @@ def choose_weights(
     ``target.overshoot_pct`` with the fastest rise (10-90 %); all 1 where the step keeps it
     already; the least overshoot the weights reach, said so, where none keeps it. No weights
     whose step rises more than :data:`RISE_MAX_RATIO` times slower than at weights 1 are
-    taken.
+    taken, neither by the ranking nor by the flight that confirms it.
+
+    With ``target.output_share`` the step is the verification's as the vehicle flies it
+    (:class:`SetpointTarget`): its size the largest that stays linear at weights 1
+    (:func:`hexagcs.tune.linear_step.linear_step_deg_s`), its output held to that share
+    of the limit. Where even the smallest is not linear (an integral term at its limit
+    for much of the step, or the derivative's kick beyond the output), the weights are
+    chosen on that step as it flies, limits and all, so that the prediction the weights
+    were chosen on is the step the verification flies.
 
     The step is linear in each weight: y(w) = y₁ − Σ (1 − wᵢ)(y₁ − yᵢ₀), with y₁ the step at
     all weights 1 and yᵢ₀ the one with weight i at 0, so len(names) + 1 flights give every
     weight on :data:`WEIGHT_GRID`; the choice is flown to confirm it (the output and
     integrator limits are not linear).
     """
+    from hexagcs.tune.linear_step import linear_step_deg_s, with_limits
+
     model = loop_model(ctl.autopilot)
     names = tuple(target.names)
     ones = {n: 1.0 for n in names}
     duration = step_horizon(design)
-    t, y1 = _fly(plant, model.weighted(ctl, ones), loop, duration)
+    amplitude, step_deg_s, linear = None, None, None
+    tries = CONFIRM_TRIES
+
+    def limited(c: RateController) -> RateController:
+        return c
+
+    if target.output_share is not None:
+        t_lin, y_lin = _fly(plant, model.weighted(ctl, ones), loop, duration)
+        rise_lin = _metrics(t_lin, y_lin)[1]
+        if math.isfinite(rise_lin) and rise_lin > 0.0:
+            duration = min(duration, CHOICE_RISES * rise_lin)
+        share = float(target.output_share)
+        step_deg_s, linear = linear_step_deg_s(
+            plant, model.weighted(ctl, ones), duration, share, loop.sim_rate_hz
+        )
+        amplitude = math.radians(step_deg_s)
+        tries = CONFIRM_TRIES if linear else CONFIRM_TRIES_LIMITED
+
+        def limited(c: RateController) -> RateController:
+            return with_limits(c, share * c.out_max)
+
+    def fly(weights: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        return _fly(plant, limited(model.weighted(ctl, weights)), loop, duration, amplitude)
+
+    t, y1 = fly(ones)
     os1, rise1 = _metrics(t, y1)
     base = dict(
-        unweighted_overshoot_pct=os1, unweighted_rise_s=rise1, target_pct=target.overshoot_pct
+        unweighted_overshoot_pct=os1,
+        unweighted_rise_s=rise1,
+        target_pct=target.overshoot_pct,
+        step_deg_s=step_deg_s,
+        linear=linear,
     )
     if os1 <= target.overshoot_pct or not np.all(np.isfinite(y1)):
         why = (
@@ -130,10 +198,10 @@ def choose_weights(
             if np.all(np.isfinite(y1))
             else "weights kept at 1: the step diverges"
         )
-        return WeightChoice(ones, os1, rise1, why=why, **base)
+        return WeightChoice(ones, os1, rise1, why=why + _step_words(step_deg_s, linear), **base)
     parts = []
     for n in names:
-        _, y0 = _fly(plant, model.weighted(ctl, {**ones, n: 0.0}), loop, duration)
+        _, y0 = fly({**ones, n: 0.0})
         parts.append(y1 - y0)  # what weight n adds to the step, per unit
     combos = list(itertools.product(WEIGHT_GRID, repeat=len(names)))
     scored = []
@@ -149,11 +217,16 @@ def choose_weights(
         fastest = min(s[1] for s in ok)
         ok.sort(key=lambda s: (s[1] > fastest * (1 + RISE_TIE), -sum(s[2]), s[1]))
     tried = 0
-    for _, _, w in ok[:CONFIRM_TRIES]:
+    flown = []
+    for _, _, w in ok[:tries]:
         tried += 1
         weights = dict(zip(names, map(float, w), strict=True))
-        tt, y = _fly(plant, model.weighted(ctl, weights), loop, duration)
+        tt, y = fly(weights)
         os, rise = _metrics(tt, y)
+        if math.isfinite(rise) and rise <= RISE_MAX_RATIO * rise1 * (1 + RISE_TIE):
+            flown.append((os, rise, w))
+        else:
+            continue  # as flown the step creeps (a limit held it): not a choice
         if os <= target.overshoot_pct + CONFIRM_SLACK_PCT:
             text = ", ".join(f"{n} {v:g}" for n, v in weights.items())
             why = (
@@ -162,22 +235,46 @@ def choose_weights(
                 f"({rise * 1000:.0f} ms against {rise1 * 1000:.0f} ms); the poles, margins and "
                 "disturbance rejection are the design's"
             )
+            why += _step_words(step_deg_s, linear)
             return WeightChoice(weights, os, rise, why=why, tried=tried, **base)
     if not scored:
-        return WeightChoice(
-            ones, os1, rise1, why="weights kept at 1: no weighted step rises", reached=False, **base
-        )
+        why = "weights kept at 1: no weighted step rises" + _step_words(step_deg_s, linear)
+        return WeightChoice(ones, os1, rise1, why=why, reached=False, **base)
     os_min, _, w = min(scored, key=lambda s: (s[0], s[1]))
     weights = dict(zip(names, map(float, w), strict=True))
-    tt, y = _fly(plant, model.weighted(ctl, weights), loop, duration)
+    tt, y = fly(weights)
     os, rise = _metrics(tt, y)
+    tried += 1
+    if flown and not (math.isfinite(rise) and rise <= RISE_MAX_RATIO * rise1 * (1 + RISE_TIE)):
+        # the least overshoot of the ranking creeps as flown: the least of those flown
+        os, rise, w = min(flown, key=lambda s: (s[0], s[1]))
+        weights = dict(zip(names, map(float, w), strict=True))
+    elif not (math.isfinite(rise) and rise <= RISE_MAX_RATIO * rise1 * (1 + RISE_TIE)):
+        why = (
+            f"weights kept at 1: every weighted step flown rises over {RISE_MAX_RATIO:g}x "
+            "slower than the unweighted one" + _step_words(step_deg_s, linear)
+        )
+        return WeightChoice(ones, os1, rise1, why=why, reached=False, tried=tried, **base)
     text = ", ".join(f"{n} {v:g}" for n, v in weights.items())
     why = (
         f"{text}: no weights keep {target.overshoot_pct:g} % with a rise at most "
         f"{RISE_MAX_RATIO:g}x the unweighted one; these overshoot least within it ({os:.1f} % "
         f"against {os1:.1f} % at weights 1, rise {rise * 1000:.0f} ms against {rise1 * 1000:.0f})"
     )
-    return WeightChoice(weights, os, rise, why=why, reached=False, tried=tried + 1, **base)
+    why += _step_words(step_deg_s, linear)
+    return WeightChoice(weights, os, rise, why=why, reached=False, tried=tried, **base)
+
+
+def _step_words(step_deg_s: float | None, linear: bool | None) -> str:
+    """What the choice's step was, for its ``why``."""
+    if step_deg_s is None:
+        return ""
+    if linear:
+        return f"; on the {step_deg_s:g}°/s step the verification flies, linear there"
+    return (
+        f"; on the {step_deg_s:g}°/s step the verification flies, flown with the output "
+        "and integrator limits: no step of the verification's sizes stays linear"
+    )
 
 
 def with_setpoint_weights(tu, loop, target: SetpointTarget | None):
@@ -220,7 +317,12 @@ def setpoint_target(profile: Any) -> SetpointTarget | None:
     names: Sequence[str] = getattr(profile, "setpoint_weights", ())
     if not names:
         return None
-    return SetpointTarget(tuple(names), float(profile.setpoint_overshoot_pct))
+    share = getattr(profile, "verify_output_share", None)
+    return SetpointTarget(
+        tuple(names),
+        float(profile.setpoint_overshoot_pct),
+        None if share is None else float(share),
+    )
 
 
 def weights_line(setpoint: Mapping[str, Any]) -> str:

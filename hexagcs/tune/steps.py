@@ -6,6 +6,7 @@ them, so that the flight is judged like with like (hexagcs autotune and verify).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,18 @@ def step_rate_deg_s(noise_rad_s: float | None) -> float:
         return STEP_DEG_S
     wanted = math.degrees(noise_rad_s) / NOISE_SHARE
     return float(min(max(STEP_DEG_S, wanted), STEP_MAX_DEG_S))
+
+
+def verification_rates(tunes: Mapping[str, AxisTune]) -> dict[str, float]:
+    """Each axis's verification step (deg/s) where its set-point weights were chosen on
+    one of another size than :data:`STEP_DEG_S` (the largest that stays linear:
+    :mod:`hexagcs.tune.linear_step`); the others fly the standard step."""
+    out = {}
+    for ax, tu in tunes.items():
+        rate = (getattr(tu, "setpoint", None) or {}).get("step_deg_s")
+        if rate is not None and math.isfinite(rate) and rate > 0.0:
+            out[ax] = float(rate)
+    return out
 
 
 def louder_step(step: dict[str, float]) -> float | None:

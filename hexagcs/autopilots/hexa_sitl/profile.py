@@ -61,6 +61,10 @@ class HexaSitl(Profile):
     # the reference sees and bring the predicted rate step to 5 % without moving the poles.
     setpoint_weights = ("spp", "spw")
     setpoint_overshoot_pct = 5.0
+    # A yaw step of four times the inertia held ATC_OUT_MAX's 100 % for 1.3 s, and the
+    # vehicle delivered 61-87 % of it (the mixer's rotors clip first: thrust, roll and
+    # pitch take their share): a step is linear where it asks for no more than 60 %.
+    verify_output_share = 0.6
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
     default_mission = "linear_sim.toml"
