@@ -590,8 +590,8 @@ class Profile(ExcitationFit):
     setpoint_overshoot_pct: ClassVar[float] = 5.0
     #: Share of the rate controller's output limit the vehicle still delivers in a rate
     #: step (its rotors clip first), where the verification's step size is chosen so that
-    #: the step stays linear (:mod:`hexagcs.tune.linear_step`) and the set-point weights
-    #: on that step as flown; None: the standard step, weights on the linear loop.
+    #: the step stays linear (:mod:`hexagcs.tune.linear_step`), and the set-point weights
+    #: are chosen on that step; None: the standard step.
     verify_output_share: ClassVar[float | None] = None
     #: Process model types fitted besides identification's own pick, to compete for the
     #: design (:func:`hexagcs.tune.pipeline.ident_and_tune`).

@@ -57,11 +57,10 @@ class SetpointTarget:
 
     ``output_share``: where given, the share of the output limit the vehicle still
     delivers in a step (its profile's ``verify_output_share``). The weights are then
-    chosen on the verification's step as the vehicle flies it: of the size
+    chosen on the verification's step, of the size
     :func:`hexagcs.tune.linear_step.linear_step_deg_s` picks for the design (the largest
-    that stays linear), flown with the output held to that share and the integrator
-    limit in place. None: on a step of the loop's size, flown with the controller's own
-    limits."""
+    that stays linear with the output held to that share). None: on a step of the
+    loop's size. Either is flown with the controller's own limits."""
 
     names: tuple[str, ...]
     overshoot_pct: float
@@ -140,20 +139,21 @@ def choose_weights(
     whose step rises more than :data:`RISE_MAX_RATIO` times slower than at weights 1 are
     taken, neither by the ranking nor by the flight that confirms it.
 
-    With ``target.output_share`` the step is the verification's as the vehicle flies it
-    (:class:`SetpointTarget`): its size the largest that stays linear at weights 1
-    (:func:`hexagcs.tune.linear_step.linear_step_deg_s`), its output held to that share
-    of the limit. Where even the smallest is not linear (an integral term at its limit
-    for much of the step, or the derivative's kick beyond the output), the weights are
-    chosen on that step as it flies, limits and all, so that the prediction the weights
-    were chosen on is the step the verification flies.
+    With ``target.output_share`` the step is the verification's (:class:`SetpointTarget`):
+    its size the largest that stays linear at weights 1 with the output held to that
+    share of the limit (:func:`hexagcs.tune.linear_step.linear_step_deg_s`), flown as the
+    verification's prediction flies it (:func:`hexagcs.tune.steps.predicted_step`: the
+    controller's own output and integrator limits). Where even the smallest is not
+    linear (an integral term at its limit for much of the step, or the derivative's kick
+    beyond the output), the weights are chosen on that step as it flies, limits and all:
+    the step the weights were chosen on is the one predicted for the verification.
 
     The step is linear in each weight: y(w) = y₁ − Σ (1 − wᵢ)(y₁ − yᵢ₀), with y₁ the step at
     all weights 1 and yᵢ₀ the one with weight i at 0, so len(names) + 1 flights give every
     weight on :data:`WEIGHT_GRID`; the choice is flown to confirm it (the output and
     integrator limits are not linear).
     """
-    from hexagcs.tune.linear_step import linear_step_deg_s, with_limits
+    from hexagcs.tune.linear_step import linear_step_deg_s
 
     model = loop_model(ctl.autopilot)
     names = tuple(target.names)
@@ -161,10 +161,6 @@ def choose_weights(
     duration = step_horizon(design)
     amplitude, step_deg_s, linear = None, None, None
     tries = CONFIRM_TRIES
-
-    def limited(c: RateController) -> RateController:
-        return c
-
     if target.output_share is not None:
         t_lin, y_lin = _fly(plant, model.weighted(ctl, ones), loop, duration)
         rise_lin = _metrics(t_lin, y_lin)[1]
@@ -177,11 +173,9 @@ def choose_weights(
         amplitude = math.radians(step_deg_s)
         tries = CONFIRM_TRIES if linear else CONFIRM_TRIES_LIMITED
 
-        def limited(c: RateController) -> RateController:
-            return with_limits(c, share * c.out_max)
-
     def fly(weights: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        return _fly(plant, limited(model.weighted(ctl, weights)), loop, duration, amplitude)
+        # with the controller's own limits, as the verification's prediction flies it
+        return _fly(plant, model.weighted(ctl, weights), loop, duration, amplitude)
 
     t, y1 = fly(ones)
     os1, rise1 = _metrics(t, y1)
