@@ -137,6 +137,33 @@ def test_the_heavy_yaw_weights_are_chosen_on_the_step_the_vehicle_can_fly():
     assert predicted["rise_s"] == pytest.approx(flown["rise_s"], rel=0.2)
 
 
+# hexa-sitl's yaw with 30 % more mass as `hexagcs autotune` identified it in the envelope
+# benchmark (fd(3,1), an unstable pole at 3.3 rad/s), the reduction its poles were placed
+# on and the pole pair: fd(3,1) flies the design's step at 994 %, the reduction at 17 %,
+# the vehicle flew the weights chosen on fd(3,1) (SPP 0.8, SPW 0.25) at 16.7 % where the
+# reduction predicted 15.5 %
+YAW_MASS = Plant(
+    (0.06665557598395491, -0.1650763882435998),
+    (1.0, 2.820244183891585, -15.528584806026839, -0.3399671287318254),
+    0.016063799158431428,
+)
+YAW_MASS_RED = Plant(
+    (1813.870796522379,), (28607.83073205686, 159752.5915299713, 1.0), 0.0172808492075668
+)
+
+
+def test_weights_are_chosen_on_the_reduction_where_the_model_is_wild():
+    loop = OnboardLoop()
+    tu = result_of("yaw", design(YAW_MASS_RED, complex(-2.1, 2.1424), 3.0), loop, plant=YAW_MASS)
+    assert tu.kp == pytest.approx(527.9, rel=0.01)
+    tu.reduction = {"plant": YAW_MASS_RED.to_dict()}
+    out = with_setpoint_weights(tu, loop, SetpointTarget(("spp", "spw"), 5.0, SHARE))
+    sp = out.setpoint
+    assert "chosen on the reduction" in sp["why"]
+    assert sp["unweighted_overshoot_pct"] < 30.0 and sp["overshoot_pct"] < 8.0
+    assert sp["weights"] != {"spp": 0.8, "spw": 0.25}
+
+
 def test_each_axis_is_verified_on_the_step_its_weights_were_chosen_on():
     tunes = {
         "roll": SimpleNamespace(setpoint={"step_deg_s": 20.0}),

@@ -285,6 +285,15 @@ def with_setpoint_weights(tu, loop, target: SetpointTarget | None):
         return tu
     plant = as_continuous(tu.plant)
     choice = choose_weights(tu.design, tu.controller, plant, loop, target)
+    red = (tu.reduction or {}).get("plant")
+    if red and not choice.unweighted_overshoot_pct <= wild_pct():
+        # The identified model's step is wild where the design left its slow poles out:
+        # the verification's step is then predicted on the reduction designed on
+        # (hexagcs.tune.steps.predicted_step), and the weights are chosen there.
+        on_red = choose_weights(tu.design, tu.controller, as_continuous(red), loop, target)
+        if on_red.unweighted_overshoot_pct <= wild_pct():
+            choice = on_red
+            choice.why += "; chosen on the reduction designed on, where the step is predicted"
     if all(v == 1.0 for v in choice.weights.values()) and all(
         getattr(tu.controller, n, 1.0) == 1.0 for n in choice.weights
     ):
@@ -304,6 +313,14 @@ def with_setpoint_weights(tu, loop, target: SetpointTarget | None):
     tu.design, tu.check, tu.controller, tu.closed_loop = new.design, new.check, ctl, new.closed_loop
     tu.setpoint = choice.as_dict()
     return tu
+
+
+def wild_pct() -> float:
+    """The overshoot (%) beyond which a model's step is wild: the most a design may promise
+    (:data:`hexagcs.tune.pipeline.DESIGNED_OS_MAX`), as :func:`hexagcs.tune.steps.wild_on_model`."""
+    from hexagcs.tune.pipeline import DESIGNED_OS_MAX
+
+    return DESIGNED_OS_MAX
 
 
 def setpoint_target(profile: Any) -> SetpointTarget | None:
