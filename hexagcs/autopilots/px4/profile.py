@@ -205,6 +205,9 @@ class PX4(Px4Log):
     # and which flew 11-26 % (its overshoot is the PID's, not the allocator's: PX4's gains
     # are predicted at 2-9 % and flew 4-11 %), to 10 %.
     refined_overshoot_max = {"roll": 20.0, "pitch": 20.0, "yaw": 10.0}
+    # PX4's rate controller has no set-point weights: P and I on the error, D on the
+    # measured rate always (a fixed weight 0, modelled in its controller).
+    setpoint_weights: tuple[str, ...] = ()
 
     def grey_box(self, est, val, params: Mapping[str, float], axis: str, rate_hz: float):
         """PX4's rate plant: the gyro low-pass, SIH's motor lag and damping from the
