@@ -254,6 +254,23 @@ TWO_STAGE_CANDIDATES = ((2, 2, 1), (3, 3, 1), (4, 4, 1))
 TF_SIM_TOLERANCE = 3.0
 
 
+#: Windows (s) over which the frequency-domain fits' orders are judged when one of them has
+#: an unstable pole: long enough for the slow poles a verification step depends on (held
+#: 1.5 s, its tail settling over seconds), one period of 0.125 Hz. Over the 2 s windows the
+#: models are otherwise judged on, thesis_sim's roll took fd(3,1) or fd(2,0), whose
+#: predicted steps missed the same gains' step on the simulator's truth by 1.9-3.0 points
+#: (13.0 % predicted, 21.1 % flown on one campaign); over 8 s it takes fd(4,2), within
+#: 0.6 points of it on seeds 1-5 of the headless campaign, and linear_sim's choice stays.
+#: Roll and pitch only, the axes whose hover has that slow unstable pair: on yaw an
+#: unstable candidate's slow pole is spurious (thesis_sim's plant has none there), and
+#: judged over 8 s the yaw fits of thesis_sim seed 3 chose the logged input, whose
+#: direct ARX was 3.6 dB off the truth.
+TF_WINDOW_S = 8.0
+#: ... and on the other axes, as every unstable model's fits are (``ident.pipeline``).
+TF_WINDOW_OTHER_S = 2.0
+TF_WINDOW_AXES = ("roll", "pitch")
+
+
 def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False) -> Model:
     """The fewest-parameter frequency-domain fit within :data:`TF_SIM_TOLERANCE` of the best
     validation simulation fit.
@@ -272,9 +289,10 @@ def choose_by_validation(models: list[Model], val: IdData, offsets: bool = False
     from hexagcs.ident.validate import compare
 
     windows = any(np.any(np.abs(m.poles()) > 1.0 + 1e-9) for m in models)
+    window_s = TF_WINDOW_S if val.axis in TF_WINDOW_AXES else TF_WINDOW_OTHER_S
 
     def merit(m: Model) -> float:
-        fit = (closedloop.window_fit(m, val.u, val.y, offsets=offsets) if windows
+        fit = (closedloop.window_fit(m, val.u, val.y, window_s, offsets=offsets) if windows
                else compare(m, val.u, val.y, offsets=offsets)[0])  # fmt: skip
         return fit if np.isfinite(fit) else -np.inf
 
