@@ -274,6 +274,22 @@ def fit_tf(
         # the phase error wraps into (−π, π]: a fit is never rewarded for a whole turn
         return np.concatenate((sq * e.real, sq * e.imag))
 
+    powers_b = s[:, None] ** np.arange(n_zeros, -1, -1)  # d B/d b_k
+    powers_a = s[:, None] ** np.arange(n_poles - 1, -1, -1)  # d A/d a_k (a_0 = 1 fixed)
+
+    def jacobian(theta: np.ndarray) -> np.ndarray:
+        # d ln G/d b = s^k/B, d ln G/d a = −s^k/A, d ln G/d τ = −jω: finite differences
+        # took a step per parameter for what the fit has in closed form
+        b = theta[: n_zeros + 1]
+        a = np.concatenate(([1.0], theta[n_zeros + 1 : -1]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bs, as_ = np.polyval(b, s), np.polyval(a, s)
+            d = np.hstack((powers_b / bs[:, None], -powers_a / as_[:, None], -1j * w[:, None]))
+            g = bs / as_ * np.exp(-1j * w * theta[-1])
+            ok = np.isfinite(np.log(g / target)) & np.all(np.isfinite(d), axis=1)
+        d = np.where(ok[:, None], d, 0.0) * sq[:, None]  # where the residual is held at 10
+        return np.vstack((d.real, d.imag))
+
     best = None
     for tau in np.linspace(0.0, max_delay, 11):
         theta0 = _levy(s, target * np.exp(1j * w * tau), wt, n_poles, n_zeros)
@@ -290,8 +306,9 @@ def fit_tf(
     lo[-1], hi[-1] = 0.0, max_delay
     x0 = best[1].copy()
     x0[-1] = min(max(x0[-1], 1e-6), max_delay - 1e-6)
-    res = optimize.least_squares(residual, x0, bounds=(lo, hi), method="trf", x_scale="jac",
-                                 ftol=1e-10, xtol=1e-10, max_nfev=200 * n_par)  # fmt: skip
+    res = optimize.least_squares(residual, x0, jac=jacobian, bounds=(lo, hi), method="trf",
+                                 x_scale="jac", ftol=1e-10, xtol=1e-10,
+                                 max_nfev=200 * n_par)  # fmt: skip
     jac = res.jac
     dof = max(2 * f.size - n_par, 1)
     sigma2 = float(np.sum(res.fun**2)) / dof
