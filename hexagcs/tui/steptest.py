@@ -300,11 +300,16 @@ async def newest_log(vehicle: Any) -> LogEntry:
     return max(entries, key=lambda e: e.id)
 
 
-def test_mission(axis: str, profile: Any, kind: str = "step") -> Mission:
-    """The verification's rate step (or doublet) on ``axis`` alone, as ``profile`` flies it."""
+def test_mission(
+    axis: str, profile: Any, kind: str = "step", rate_deg_s: float | None = None
+) -> Mission:
+    """The verification's rate step (or doublet) on ``axis`` alone, as ``profile`` flies it;
+    of ``rate_deg_s`` where given (a design's own verification step,
+    :func:`hexagcs.tune.steps.verification_rates`)."""
     from hexagcs.tune.autotune import verification_mission
 
-    mission = verification_mission([axis], profile, doublets=kind == "doublet")
+    rates = None if rate_deg_s is None else {axis: float(rate_deg_s)}
+    mission = verification_mission([axis], profile, doublets=kind == "doublet", rates=rates)
     name = f"{axis}_{KINDS[kind]}"
     return dataclasses.replace(
         mission, manoeuvres=tuple(m for m in mission.manoeuvres if m.name == name)
@@ -365,6 +370,14 @@ def model_step(
             ctl = lm.loop_controller(*gains, profile.tuning_loop(params))
         except (KeyError, UnsupportedError):
             return None
+        # the set-point weights shown (hexa-sitl's SPP and SPW) weigh the step as flown
+        weights = {
+            w: float(params[n])
+            for w in profile.setpoint_weights
+            if (n := getattr(names, w, None)) is not None and n in params
+        }
+        if weights:
+            ctl = lm.weighted(ctl, weights)
     on = np.abs(ref) > 0.5 * np.max(np.abs(ref))
     amplitude = float(np.median(ref[on])) - y0 if on.any() else 0.0
     plant = ContinuousModel.from_dict(design.plant)
@@ -523,11 +536,12 @@ async def fly_step(
     out_dir: Path,
     progress: Callable[[Progress], None] | None = None,
     kind: str = "step",
+    rate_deg_s: float | None = None,
 ) -> StepTest:
     """Fly ``hexagcs verify``'s rate step (or doublet) on ``axis`` of the UI's vehicle in
-    the autopilot's rate mode as its profile flies it, and measure it from the end of the
-    log (:func:`measure_stretch`). A vehicle that hovers flies it from there
-    (:class:`HoverFlight`); one on the ground takes off and lands."""
+    the autopilot's rate mode as its profile flies it (of ``rate_deg_s`` where given), and
+    measure it from the end of the log (:func:`measure_stretch`). A vehicle that hovers
+    flies it from there (:class:`HoverFlight`); one on the ground takes off and lands."""
     from hexagcs.campaigns.runner import Options
     from hexagcs.tui.campaignrun import fly_on_connected_vehicle
 
@@ -543,7 +557,7 @@ async def fly_step(
             f"{profile.log_format or 'another kind of log'}: fly the step with `hexagcs "
             "autotune` (its verification) and read it from the downloaded log"
         )
-    mission = test_mission(axis, profile, kind)
+    mission = test_mission(axis, profile, kind, rate_deg_s)
     out_dir.mkdir(parents=True, exist_ok=True)
     from_hover = hovering(vehicle)
     if from_hover:

@@ -51,7 +51,7 @@ from hexagcs.tune.design import (  # noqa: F401  (the design's names, as the pip
 )
 from hexagcs.tune.margins import flown_margins
 from hexagcs.tune.plant import Plant
-from hexagcs.tune.reduce import reduce_and_tune, truth_error
+from hexagcs.tune.reduce import design_truth, reduce_and_tune, truth_error  # noqa: F401
 from hexagcs.tune.setpoint import SetpointTarget, setpoint_target, with_setpoint_weights
 
 #: Phase margin (degrees, as flown) a design must keep on every model that fits its data
@@ -613,22 +613,6 @@ def ident_and_tune(
     row["design_model"] = tu.design_model or used.name
     row["design_truth"] = design_truth(tu, used, truth) or row["truth"]
     return tu, used, row
-
-
-def design_truth(tu: AxisTune, used, truth) -> dict[str, float] | None:
-    """The model ``tu`` was designed on (its reduction, or ``used`` itself) against the
-    simulator's ``truth`` over :data:`hexagcs.tune.reduce.TRUTH_BAND_HZ`, the band a
-    design model is judged over whether it was reduced or not; None without a truth or
-    where the truth is discrete. Identification's own comparison (``truth`` of the row)
-    spans the excitation's band, down to 0.1 Hz on thesis_sim: there every model misses
-    the slow unstable pair by 8-10 dB and 50-70°, which the design band never sees."""
-    if truth is None:
-        return None
-    if tu.reduction:
-        return tu.reduction.get("error_vs_truth")
-    if used.continuous is None:
-        return None
-    return truth_error(as_continuous(used.continuous), truth)
 
 
 def _truth_errors(result, model) -> dict[str, float] | None:

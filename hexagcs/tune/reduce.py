@@ -354,3 +354,21 @@ def truth_error(plant: Plant, truth: object, band_hz: tuple[float, float] = TRUT
         return None  # a discrete truth compares with sampled models, not this plant
     mag, ph = response_error(plant, h, 2.0 * np.pi * f)
     return {"max_mag_err_db": mag, "max_phase_err_deg": ph}
+
+
+def design_truth(tu: Any, used: Any, truth: Any) -> dict[str, float] | None:
+    """The model ``tu`` (an :class:`~hexagcs.tune.design.AxisTune`) was designed on (its
+    reduction, or ``used`` itself) against the simulator's ``truth`` over :data:`hexagcs.tune.reduce.TRUTH_BAND_HZ`, the band a
+    design model is judged over whether it was reduced or not; None without a truth or
+    where the truth is discrete. Identification's own comparison (``truth`` of the row)
+    spans the excitation's band, down to 0.1 Hz on thesis_sim: there every model misses
+    the slow unstable pair by 8-10 dB and 50-70°, which the design band never sees."""
+    from hexagcs.continuous import as_continuous
+
+    if truth is None:
+        return None
+    if tu.reduction:
+        return tu.reduction.get("error_vs_truth")
+    if used.continuous is None:
+        return None
+    return truth_error(as_continuous(used.continuous), truth)

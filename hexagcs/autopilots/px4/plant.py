@@ -40,6 +40,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
+from hexagcs.autopilots.px4.refine import (  # noqa: F401  (the refinement's, as the plant's)
+    REFINE_FF,
+    REFINE_GM_DB,
+    REFINE_KD,
+    REFINE_KI,
+    REFINE_KP,
+    REFINE_SCORED,
+    REFINE_TRACK_SHARE,
+    StackedGains,
+    refine_candidates,
+)
 from hexagcs.campaigns import datasets
 from hexagcs.continuous import ContinuousModel
 from hexagcs.errors import HexaError
@@ -649,7 +660,7 @@ class NoisyVerification:
     def refine(self, design, controller, plant) -> tuple[Any, dict[str, float]] | None:
         """The gains around the placed design's (``controller``'s, PX4's RateControl) the
         verification would measure tracking best while its step keeps ``refined_max``:
-        of the candidates (:func:`_refine_candidates`) whose loop as flown on ``plant``
+        of the candidates (:func:`refine_candidates`) whose loop as flown on ``plant``
         keeps the placed loop's phase margin (at most the design's 50°) and
         :data:`REFINE_GM_DB`, the :data:`REFINE_SCORED` predicted to track best
         (:meth:`tracking`) have their step predicted (:meth:`__call__`); of those within
@@ -670,7 +681,7 @@ class NoisyVerification:
         pm_min = min(50.0, base.pm_deg)
         gm_min = min(REFINE_GM_DB, base.gm_db)
         ctls = []
-        for gains in _refine_candidates(controller.gains):
+        for gains in refine_candidates(controller.gains):
             ctl = PX4RateControl(gains, rate_hz=controller.rate_hz, out_max=controller.out_max)
             mg = margins(ctl)
             if mg.pm_deg >= pm_min and mg.gm_db >= gm_min:
@@ -743,67 +754,3 @@ class NoisyVerification:
             out["overshoot_p90"] = float(np.nanpercentile(os_vals, 90))
         out.update(step_deg_s=rate, smoothed_hz=float(smooth or 0.0), noise_rad_s=self.noise)
         return out
-
-
-@dataclass(frozen=True)
-class StackedGains:
-    """Several PX4 gain sets side by side for :meth:`PX4RateControl.update_many
-    <hexagcs.autopilots.px4.controller.PX4RateControl.update_many>`: each of K, P, I, D and
-    FF an array over the loops flown at once (the integrator limit and the D-term filter
-    shared), so that the refinement's candidates cost about one flight."""
-
-    k: NDArray[np.float64]
-    p: NDArray[np.float64]
-    i: NDArray[np.float64]
-    d: NDArray[np.float64]
-    ff: NDArray[np.float64]
-    int_lim: float
-    dgyro_cutoff_hz: float
-
-    @classmethod
-    def of(cls, gains: list, repeat: int = 1) -> StackedGains:
-        """``gains`` (:class:`~hexagcs.autopilots.px4.controller.PX4RateGains` sharing the
-        integrator limit and the filter), each repeated ``repeat`` times in a row."""
-        col = {n: np.repeat([getattr(g, n) for g in gains], repeat) for n in "kpid"}
-        ff = np.repeat([g.ff for g in gains], repeat)
-        return cls(**col, ff=ff, int_lim=gains[0].int_lim,
-                   dgyro_cutoff_hz=gains[0].dgyro_cutoff_hz)  # fmt: skip
-
-
-#: The gains the noisy design tries around the placed ones (:meth:`NoisyVerification.refine`):
-#: KP and KD times these, KI times these, and MC_*RATE_FF. On the grey boxes of the SIH
-#: quad's campaigns most of the overshoot the verification read came from the integrator
-#: (a roll at λ = −14.4 ± 7.0j: 23 % without the noise, 11-14 % with KI a quarter of it),
-#: so the trade is a lower KI for a higher KP at the same speed; FF is tried as well.
-REFINE_KP = (1.0, 1.25, 1.5, 1.75, 2.0)
-REFINE_KI = (1.0, 0.5, 0.25, 0.1)
-REFINE_KD = (0.75, 1.0, 1.35)
-REFINE_FF = (0.0, 0.02)
-#: Candidates, lowest predicted tracking RMS first, whose verification step is predicted
-#: at most (the first within the bound is taken).
-REFINE_SCORED = 24
-#: Share of the best predicted tracking RMS within which the refinement takes the strongest
-#: integrator (the roll above: KI a tenth of the placed one tracked 1 % better than a
-#: quarter, with an integrator slower than PX4's default gains').
-REFINE_TRACK_SHARE = 0.02
-#: Gain margin (dB, as flown) a refined loop keeps at least, besides the design's phase
-#: margin (or the placed loop's own, where that is less).
-REFINE_GM_DB = 6.0
-
-
-def _refine_candidates(gains) -> list:
-    """PX4 gains around ``gains`` (the placed design's): KP, KI and KD scaled by each of
-    :data:`REFINE_KP`, :data:`REFINE_KI` and :data:`REFINE_KD`, with each FF of
-    :data:`REFINE_FF` and the vehicle's own, in the ideal form; ``gains`` first."""
-    from hexagcs.autopilots.px4.controller import from_design
-
-    kp0, ki0, kd0 = gains.k * gains.p, gains.k * gains.i, gains.k * gains.d
-    out = [gains]
-    for a in REFINE_KP:
-        for b in REFINE_KI:
-            for c in REFINE_KD:
-                for ff in dict.fromkeys((gains.ff, *REFINE_FF)):
-                    out.append(from_design(a * kp0, b * ki0, c * kd0, ff=ff,
-                                           int_lim=gains.int_lim,
-                                           dgyro_cutoff_hz=gains.dgyro_cutoff_hz))  # fmt: skip
-    return list(dict.fromkeys(out))

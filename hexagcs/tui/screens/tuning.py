@@ -38,6 +38,7 @@ from textual.widgets import Footer, Static
 
 from hexagcs import paramfile
 from hexagcs.errors import HexaError
+from hexagcs.params import same_value
 from hexagcs.tui.gaintable import AXES, CSV_HEADER, GainTable, gain_names
 from hexagcs.tui.screens.base import HexaScreen
 from hexagcs.tui.screens.dialogs import PromptScreen
@@ -362,6 +363,11 @@ class TuningScreen(HexaScreen):
             except HexaError as exc:
                 self.hexa.note(f"{name}: no read-back: {exc}", 4)
         differ = self.table.read_back(back)
+        differ += [  # the values sent that the table does not show
+            n
+            for n, x in values.items()
+            if self.table.by_name(n) is None and n in back and not same_value(back[n], x)
+        ]
         self.redraw()
         text = f"{what}: {report.summary()}"
         unread = [n for n in values if n not in back]
@@ -418,7 +424,7 @@ class TuningScreen(HexaScreen):
         finally:
             self.busy = False
 
-    async def _fly_test(self, axis: str, kind: str) -> Any:
+    async def _fly_test(self, axis: str, kind: str, rate_deg_s: float | None = None) -> Any:
         """Fly one test (:func:`hexagcs.tui.steptest.fly_step`), keep it and draw it."""
         from hexagcs.tui.steptest import fly_step, hovering
 
@@ -432,7 +438,7 @@ class TuningScreen(HexaScreen):
         def progress(p) -> None:
             self.show_result(f"{what}: {p.phase} {p.manoeuvre}".rstrip())
 
-        step = await fly_step(self.app, axis, out, progress, kind)
+        step = await fly_step(self.app, axis, out, progress, kind, rate_deg_s)
         self.tests[axis] = [*self.tests[axis], step][-TESTS_KEPT:]
         self.redraw()
         return step
@@ -458,14 +464,28 @@ class TuningScreen(HexaScreen):
         flown and measured, and the flight judged against the design in plain words
         (:func:`hexagcs.tune.advice.design_vs_flight`)."""
         from hexagcs.tune.advice import design_vs_flight
+        from hexagcs.tune.steps import verification_rates
 
         self.busy = True
         try:
             wanted = {n: x for n, x in design.params.items() if self.table.by_name(n)}
             pending = {n: g.value for n in wanted if (g := self.table.by_name(n)).pending}
-            if pending and not await self._upload_now(vehicle, pending, f"{axis} verify"):
+            # What the design sets beside the gains shown (hexa-sitl's set-point weights,
+            # the integrator limit) goes up with them, as autotune uploads it: the step
+            # flown is then the one the design predicts.
+            held = vehicle.param.values()
+            beside = {
+                n: x
+                for n, x in design.params.items()
+                if self.table.by_name(n) is None and not (n in held and same_value(held[n], x))
+            }
+            upload = {**pending, **beside}
+            if upload and not await self._upload_now(vehicle, upload, f"{axis} verify"):
                 return
-            step = await self._fly_test(axis, "step")
+            # the step the design was predicted on (a linear one, where the design chose
+            # its size), as autotune's verification flies it
+            rate = verification_rates({axis: design}).get(axis)
+            step = await self._fly_test(axis, "step", rate)
             verdict = design_vs_flight(design.designed, step.metrics)
             self.verdicts[axis] = verdict
             ok = verdict.get("as_designed")
