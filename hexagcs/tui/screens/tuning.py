@@ -471,8 +471,8 @@ class TuningScreen(HexaScreen):
             wanted = {n: x for n, x in design.params.items() if self.table.by_name(n)}
             pending = {n: g.value for n in wanted if (g := self.table.by_name(n)).pending}
             # What the design sets beside the gains shown (hexa-sitl's set-point weights,
-            # the integrator limit) goes up with them, as autotune uploads it: the step
-            # flown is then the one the design predicts.
+            # the integrator limit, the derivative filter) goes up with them, as autotune
+            # uploads it: the step flown is then the one the design predicts.
             held = vehicle.param.values()
             beside = {
                 n: x
