@@ -19,7 +19,6 @@ from hexagcs.tune.angle_stage import (
     OVERSHOOT_AGREE_PCT,
     AngleTarget,
     _measure,
-    angle_lines,
     angle_mission,
     angle_stage,
     closed_rate_loop,
@@ -30,6 +29,7 @@ from hexagcs.tune.angle_stage import (
     stage_summary,
     verdict,
 )
+from hexagcs.tune.autotune_report import angle_lines
 from hexagcs.tune.checks import Thresholds
 from hexagcs.tune.controllers.base import simulate_step
 from hexagcs.tune.pipeline import AxisTune

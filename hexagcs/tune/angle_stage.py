@@ -780,37 +780,3 @@ def _angle_step(path: Path, amplitude: float) -> dict[str, float]:
 def stage_summary(stage: Mapping[str, AngleAxis]) -> dict[str, Any]:
     """The angle section of ``autotune.json``."""
     return {ax: a.as_dict() for ax, a in stage.items()}
-
-
-def angle_lines(section: Mapping[str, Any] | None) -> list[str]:
-    """The report's table of the angle loops (``autotune.json``'s ``angle`` section)."""
-    if not section:
-        return []
-
-    def f(x: Any, p: int = 3) -> str:
-        if x is None or (isinstance(x, float) and not math.isfinite(x)):
-            return "–"
-        return f"{x:.{p}g}"
-
-    lines = [
-        "",
-        "Angle loops (the P of (4.6)/(4.8) around the closed rate loop just designed; the "
-        "angle step flown in the angle mode against the same step simulated on the model):",
-        "",
-        "| axis | parameter | before | designed | bound | PM ° / GM dB | crossover rad/s |"
-        " step ° | predicted rise s / overshoot % | flown rise s / overshoot % | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    notes = []
-    for ax, a in section.items():
-        p, v = a.get("predicted") or {}, a.get("verified") or {}
-        lines.append(
-            f"| {ax} | {a['param']} | {f(a.get('previous'))} | {f(a.get('p'))} | "
-            f"{a.get('bound') or '–'} | {f(a.get('pm_deg'))} / {f(a.get('gm_db'))} | "
-            f"{f(a.get('crossover_rad_s'))} | {f(a.get('step_deg'))} | {f(p.get('rise_s'))} / "
-            f"{f(p.get('overshoot_pct'))} | {f(v.get('rise_s'))} / {f(v.get('overshoot_pct'))} | "
-            f"{v.get('verdict') or a.get('refused') or 'not flown'} |"
-        )
-        notes += [f"- **{ax}** angle (expected): {n}" for n in a.get("notes", [])]
-        notes += [f"- **{ax}** angle: {w}" for w in a.get("warnings", [])]
-    return lines + [""] + notes

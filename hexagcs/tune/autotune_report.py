@@ -4,13 +4,47 @@ the design against the verification flight, and what the robust gate checked and
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from hexagcs.tune.advice import doublet_text
-from hexagcs.tune.angle_stage import angle_lines
 from hexagcs.tune.setpoint import weights_line
 from sitl.fileio import atomic_write_text
+
+
+def angle_lines(section: Mapping[str, Any] | None) -> list[str]:
+    """The report's table of the angle loops (``autotune.json``'s ``angle`` section)."""
+    if not section:
+        return []
+
+    def f(x: Any, p: int = 3) -> str:
+        if x is None or (isinstance(x, float) and not math.isfinite(x)):
+            return "–"
+        return f"{x:.{p}g}"
+
+    lines = [
+        "",
+        "Angle loops (the P of (4.6)/(4.8) around the closed rate loop just designed; the "
+        "angle step flown in the angle mode against the same step simulated on the model):",
+        "",
+        "| axis | parameter | before | designed | bound | PM ° / GM dB | crossover rad/s |"
+        " step ° | predicted rise s / overshoot % | flown rise s / overshoot % | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    notes = []
+    for ax, a in section.items():
+        p, v = a.get("predicted") or {}, a.get("verified") or {}
+        lines.append(
+            f"| {ax} | {a['param']} | {f(a.get('previous'))} | {f(a.get('p'))} | "
+            f"{a.get('bound') or '–'} | {f(a.get('pm_deg'))} / {f(a.get('gm_db'))} | "
+            f"{f(a.get('crossover_rad_s'))} | {f(a.get('step_deg'))} | {f(p.get('rise_s'))} / "
+            f"{f(p.get('overshoot_pct'))} | {f(v.get('rise_s'))} / {f(v.get('overshoot_pct'))} | "
+            f"{v.get('verdict') or a.get('refused') or 'not flown'} |"
+        )
+        notes += [f"- **{ax}** angle (expected): {n}" for n in a.get("notes", [])]
+        notes += [f"- **{ax}** angle: {w}" for w in a.get("warnings", [])]
+    return lines + [""] + notes
 
 
 def robust_lines(gate: dict[str, Any] | None) -> list[str]:
