@@ -131,3 +131,42 @@ def test_the_gate_flies_the_angle_p_designed_on_a_slow_rate_loop():
     assert a0["axes"]["pitch"]["params"]["ATC_ANG_PIT_P"] == p  # flown with it, and said
     assert a0["holds"] and a0["failed"] == {} and record.holds
     assert tunes["pitch"] is first
+
+
+def test_a_confirmed_fallback_is_flown_with_the_angle_p_designed_with_its_weights():
+    # The gate screens a fallback design with the set-point weights it was designed with
+    # and confirms it with those chosen for it: the same poles around another closed rate
+    # loop. The full check flies the confirmed rate gains with the angle P designed on
+    # them, as the angle stage designs it for upload, not the one of the screened loop.
+    from pathlib import Path
+
+    from hexagcs.autopilots.hexa_sitl.profile import HexaSitl
+    from hexagcs.ident.modelfile import load_model
+    from hexagcs.robust.gate import OuterLoops
+    from hexagcs.tune.angle_stage import design_axis
+    from hexagcs.tune.pipeline import checked_fallback, fallback_designs
+    from hexagcs.tune.setpoint import setpoint_target
+    from sitl.headless import merged_params
+
+    model = load_model(Path(__file__).parent / "data" / "thesis_pitch_runaway.json")
+    profile, params = HexaSitl(), merged_params({})
+    target = setpoint_target(profile)
+
+    def angle_p(tu):
+        return design_axis(tu, profile, {**params, **tu.params}).params
+
+    screened = confirmed = None
+    for cand in next(iter(fallback_designs("pitch", [model], LOOP))):
+        checked, _ = checked_fallback(cand, LOOP, setpoint=target)
+        if checked is not None and checked.params["ATC_RAT_PIT_SPP"] < 1.0:
+            screened, confirmed = cand, checked
+            break
+    assert confirmed is not None and screened.params["ATC_RAT_PIT_SPP"] == 1.0
+    assert (confirmed.lam, confirmed.model) == (screened.lam, screened.model)
+    loops = OuterLoops(angle_p)
+    on_screened = loops.gains("pitch", screened)
+    on_confirmed = loops.gains("pitch", confirmed)
+    assert on_screened["ATC_ANG_PIT_P"] == angle_p(screened)["ATC_ANG_PIT_P"]
+    assert on_confirmed["ATC_ANG_PIT_P"] == angle_p(confirmed)["ATC_ANG_PIT_P"]
+    assert on_confirmed["ATC_ANG_PIT_P"] < on_screened["ATC_ANG_PIT_P"]
+    assert on_confirmed["ATC_RAT_PIT_SPP"] == confirmed.params["ATC_RAT_PIT_SPP"]

@@ -86,6 +86,29 @@ def _key(tu) -> tuple:
     return (tu.model, lam, tu.m)
 
 
+class OuterLoops:
+    """The outer loop's parameters on each rate design the gate flies (``outer``: the angle
+    P of :mod:`hexagcs.tune.angle_stage`), designed once per design and the rate parameters
+    it flies with. The same poles (the same :func:`_key`) can fly two closed rate loops: a
+    fallback design is screened with the set-point weights it was designed with and
+    confirmed with the weights chosen for it (:func:`hexagcs.tune.pipeline.checked_fallback`),
+    whose angle P is another (on thesis_sim's pitch fallback, SPP 0.75: 1.65/s where the
+    unweighted loop carries 1.72/s)."""
+
+    def __init__(self, outer: Callable[[Any], Mapping[str, float]] | None) -> None:
+        self.outer = outer
+        self._of: dict[tuple, dict[str, float]] = {}
+
+    def gains(self, ax: str, tu) -> dict[str, float]:
+        """The axis's rate gains with the outer loop designed on them."""
+        if self.outer is None:
+            return dict(tu.params)
+        key = (ax, _key(tu), tuple(sorted(tu.params.items())))
+        if key not in self._of:
+            self._of[key] = dict(self.outer(tu))
+        return {**tu.params, **self._of[key]}
+
+
 def _lam(tu) -> list[float] | None:
     return None if tu.lam is None else [tu.lam.real, tu.lam.imag]
 
@@ -180,16 +203,7 @@ def robust_gate(
     )
     tried: dict[str, set] = {ax: {_key(tu)} for ax, tu in tunes.items() if tu.params}
     queues: dict[str, list] = {}
-    outer_of: dict[tuple, dict[str, float]] = {}
-
-    def gains_of(ax: str, tu) -> dict[str, float]:
-        """The axis's rate gains with the outer loop designed on them (``outer``)."""
-        if outer is None:
-            return dict(tu.params)
-        key = (ax, _key(tu))
-        if key not in outer_of:
-            outer_of[key] = dict(outer(tu))
-        return {**tu.params, **outer_of[key]}
+    gains_of = OuterLoops(outer).gains
 
     def fly(tset: dict[str, Any], n: int, s: int):
         tuned = [ax for ax, tu in tset.items() if tu.params]
