@@ -369,17 +369,24 @@ TWOSTAGE = {"num": [9.0045e-05, 1.4905, 4.90572], "den": [1.0, 8.1403, 14.52723,
             "delay": 0.0166665}  # fmt: skip
 
 
-def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_designed_conservatively():
+def _twostage_axis():
+    """The smoke campaign's slow fallback roll design on :data:`TWOSTAGE`: (tune, the
+    vehicle's default parameters, its controller)."""
     from sitl.headless import merged_params
-    from sitl.model.linearize import hover_model
 
-    params = merged_params({})
     ctl = loop_model("hexa_sitl").controller(
         10.12, 5.389, 4.2126, "roll", rate_hz=60, tf=4.2126 * 0.0079127, spw=1.0,
         out_max=100.0, imax=20.0,
     )  # fmt: skip
     tu = AxisTune(axis="roll", plant=TWOSTAGE, params=ctl.params("roll"), controller=ctl,
                   model="twostage(3,3,1)")  # fmt: skip
+    return tu, merged_params({}), ctl
+
+
+def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_designed_conservatively():
+    from sitl.model.linearize import hover_model
+
+    tu, params, ctl = _twostage_axis()
     as_flown = design_axis(tu, HexaSitl(), params)
     a = design_axis(tu, HexaSitl(), params, excited_from_hz=0.3)
     # A campaign excited from 0.1 Hz covers the angle loop's band (crossover / 2 up).
@@ -416,3 +423,27 @@ def test_a_mission_names_the_lowest_frequency_it_excites_per_axis():
     assert load_mission(root / "smoke.toml").lowest_excited() == {"roll": 0.3}
     thesis = load_mission(root / "thesis_sim.toml").lowest_excited()
     assert set(thesis) == {"roll", "pitch", "yaw"} and all(0 < f < 0.3 for f in thesis.values())
+
+
+def test_a_campaign_tuned_after_its_flight_designs_the_angle_p_below_its_excitation(tmp_path):
+    # The campaign screen tunes a flown campaign as autotune uploads its designs: the
+    # mission its manifest recorded says where the chirps started, and the angle P of a
+    # loop crossing below it is the conservative one autotune designs.
+    from pathlib import Path
+
+    from hexagcs.campaigns.manifest import Manifest, recorded_excitation
+    from hexagcs.campaigns.mission import load_mission
+    from hexagcs.tune.angle_stage import with_angle_loops
+
+    smoke = Path(__file__).parent.parent / "missions" / "smoke.toml"
+    Manifest(tmp_path, load_mission(smoke), resume=False).save()
+    excited = recorded_excitation(tmp_path)
+    assert excited == {"roll": 0.3} and recorded_excitation(tmp_path / "elsewhere") == {}
+    tu, params, _ = _twostage_axis()
+    (unaware,) = with_angle_loops([tu], HexaSitl(), params)
+    (out,) = with_angle_loops([tu], HexaSitl(), params, excited)
+    autotune = design_axis(tu, HexaSitl(), {**params, **tu.params}, excited_from_hz=0.3)
+    p = out.params["ATC_ANG_RLL_P"]
+    assert p == autotune.params["ATC_ANG_RLL_P"] and p < unaware.params["ATC_ANG_RLL_P"]
+    assert any("below the campaign's lowest excitation (0.3 Hz)" in w for w in out.warnings)
+    assert not any("lowest excitation" in w for w in unaware.warnings)

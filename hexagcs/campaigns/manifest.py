@@ -8,7 +8,7 @@ import platform
 from pathlib import Path
 
 from hexagcs import __version__, jsontext
-from hexagcs.campaigns.mission import Mission
+from hexagcs.campaigns.mission import Mission, MissionError, parse_mission
 from hexagcs.errors import FileFormatError
 from sitl.fileio import atomic_write_text
 
@@ -77,3 +77,17 @@ class Manifest:
     @property
     def done(self) -> list[str]:
         return self.data["done"]
+
+
+def recorded_excitation(campaign_dir: str | Path) -> dict[str, float]:
+    """Per axis the lowest frequency (Hz) the mission a campaign directory's manifest
+    recorded excites (:meth:`hexagcs.campaigns.mission.Mission.lowest_excited`), for
+    designs made after the flight; empty where there is no manifest, it recorded no
+    mission text, or the text no longer parses."""
+    path = Path(campaign_dir) / MANIFEST
+    try:
+        recorded = json.loads(path.read_text(encoding="utf-8"))["mission"]
+        mission = parse_mission(recorded["text"], Path(recorded.get("file") or "mission.toml"))
+    except (OSError, ValueError, KeyError, TypeError, MissionError):
+        return {}
+    return mission.lowest_excited()

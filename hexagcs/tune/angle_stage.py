@@ -602,12 +602,18 @@ def angle_stage(
     return out
 
 
-def with_angle_loops(tunes: list[Any], profile: Any, params: Mapping[str, float]) -> list[Any]:
+def with_angle_loops(
+    tunes: list[Any],
+    profile: Any,
+    params: Mapping[str, float],
+    excited_from_hz: Mapping[str, float] | None = None,
+) -> list[Any]:
     """Rate designs as autotune uploads them: each tuned axis of ``tunes``
     (:class:`hexagcs.tune.pipeline.AxisTune`) copied with the angle P designed on its
     closed rate loop (:func:`design_axis`) among its parameters, and the angle stage's
     findings among its notes and warnings. ``params``: the vehicle's (a campaign's
-    manifest records them).
+    manifest records them); ``excited_from_hz``: per axis the lowest frequency the
+    campaign excited (:func:`hexagcs.campaigns.manifest.recorded_excitation`).
 
     New rate gains under the angle P they were not designed with can fly unstable: a rate
     loop with little derivative leaves the outer loop less phase than the old gains did
@@ -619,7 +625,12 @@ def with_angle_loops(tunes: list[Any], profile: Any, params: Mapping[str, float]
         if not tu.params:
             out.append(tu)
             continue
-        a = design_axis(tu, profile, {**params, **tu.params})
+        a = design_axis(
+            tu,
+            profile,
+            {**params, **tu.params},
+            excited_from_hz=(excited_from_hz or {}).get(tu.axis),
+        )
         if a is None:
             out.append(tu)
             continue

@@ -25,6 +25,7 @@ from textual.widgets import DataTable, Footer, OptionList, ProgressBar, Static
 from textual.widgets.option_list import Option
 from textual.worker import Worker
 
+from hexagcs.campaigns.manifest import recorded_excitation
 from hexagcs.errors import HexaError
 from hexagcs.tui.campaignrun import fly_on_connected_vehicle
 from hexagcs.tui.screens.base import HexaScreen
@@ -96,7 +97,8 @@ class CampaignScreen(HexaScreen):
         self.missions: list[tuple[Path, Any, str]] = []
         self.results: list[AxisTune] = []
         self.campaign_dir: Path | None = None
-        self._vehicle_of_campaign: tuple | None = None  # (profile, parameters) it flew with
+        # (profile, parameters) it flew with, and the lowest frequency it excited per axis
+        self._vehicle_of_campaign: tuple | None = None
         self.last_result: Any = None  # CampaignResult of the last flight
         self.pole = DEFAULT_POLE
         self.m = DEFAULT_M
@@ -305,7 +307,10 @@ class CampaignScreen(HexaScreen):
     def _tune(self, directory: Path) -> list[AxisTune]:
         # The angle P designed on each rate design goes with it, as autotune uploads them:
         # new rate gains under the old angle P are a loop nothing has checked.
-        self._vehicle_of_campaign = campaign_profile(directory)
+        self._vehicle_of_campaign = (
+            *campaign_profile(directory),
+            recorded_excitation(directory),
+        )
         return with_angle_loops(
             tune_campaign(directory, self.pole, self.m), *self._vehicle_of_campaign
         )
