@@ -56,7 +56,15 @@ class HexaSitl(Profile):
     # No overshoot target (design_overshoot_max): the PID's zeros and the rate plants'
     # slow unstable pole make 15-21 % at the least with the margin on most models, so an
     # 8 % target only warned, and where it bound it took slower pairs that flew 5 points
-    # over their prediction (docs/tuning.md).
+    # over their prediction (docs/tuning.md). Its PID's set-point weights do what the
+    # target could not: chosen after the poles (hexagcs.tune.setpoint), they move the zeros
+    # the reference sees and bring the predicted rate step to 5 % without moving the poles.
+    setpoint_weights = ("spp", "spw")
+    setpoint_overshoot_pct = 5.0
+    # A yaw step of four times the inertia held ATC_OUT_MAX's 100 % for 1.3 s, and the
+    # vehicle delivered 61-87 % of it (the mixer's rotors clip first: thrust, roll and
+    # pitch take their share): a step is linear where it asks for no more than 60 %.
+    verify_output_share = 0.6
     # The log being written is served while armed, up to the request (sitl/link/logs.py).
     log_served_armed = True
     default_mission = "linear_sim.toml"
@@ -183,6 +191,7 @@ class HexaSitl(Profile):
             imax=f"ATC_RAT_{x}_IMAX",
             mu=f"ATC_RAT_{x}_MU",
             spw=f"ATC_RAT_{x}_SPW",
+            spp=f"ATC_RAT_{x}_SPP",
         )
 
     def angle_gain_names(self, axis: str) -> dict[str, str]:
