@@ -4,9 +4,11 @@ design (:func:`hexagcs.filters.joint.design`).
 The D term of the rate PID (4.5) is KD times the derivative of the filtered gyro; in hover
 its output above the vehicle's own motion is noise that reaches the motors. Its RMS is
 predicted from the measured pre-filter gyro through the gyro low-pass, the notch, the
-D-term low-pass and KD (:func:`hexagcs.filters.joint.dterm_noise`), and it is linear in KD:
-each filter set's noise per unit of KD is computed once, and each design's noise is its KD
-times that.
+D-term low-pass and KD (:func:`hexagcs.filters.joint.dterm_noise`), with the gyro
+reshaped by the change of the loop's sensitivity from the gains it was flown with to the
+design's (:func:`hexagcs.filters.joint.sensitivity_change`: the D term's noise in hover is
+mostly the loop's own motion near its resonance), times KD: each filter set's D term per
+unit of KD is computed once, reshaped per design.
 
 The designs traded are, per D-term low-pass cutoff and dominance factor m, the pole pairs of
 the loop model's grid around the one the axis was designed with (dominant pole placement,
@@ -14,10 +16,11 @@ chapter 6): a lower cutoff or a slower pair both make the D term quieter, the fi
 filter, the second by a smaller KD, and both cost rise. :func:`choose` keeps, of the designs
 with :data:`PM_FLOOR_DEG` of phase margin as flown (the filters' change in the loop) and a
 flown step within the checks' tolerance, those whose rise is within :data:`RISE_KEEP` of
-the vehicle's current gains' and whose D term is at most :data:`NOISE_TARGET` of the
-current gains and filters' (measured in the same flight's hover), the quietest; where the
-current gains rise faster than any such design can, the quietest within :data:`RISE_KEEP`
-of the fastest. Where no design is that quiet, the axis keeps the design the screening of
+the design on the current filters' (what the tune flies without designing the filters; the
+vehicle's current gains' where that is not known) and whose D term is at most
+:data:`NOISE_TARGET` of the current gains and filters' (measured in the same flight's
+hover), the quietest; where that rise is faster than any such design can fly, the quietest
+within :data:`RISE_KEEP` of the fastest. Where no design is that quiet, the axis keeps the design the screening of
 the filters chose, and says why.
 
 Everything here is pure.
@@ -43,8 +46,15 @@ PM_FLOOR_DEG = 45.0
 M_TRADE = (3.0,)
 #: Pole pairs tried: those of the grid within this share of the first design's |λ|.
 OMEGA_SPAN = (0.6, 1.25)
-#: Extra D-term low-pass cutoffs (Hz) tried beside the screening's.
-LOW_FLTD_HZ = (10.0, 15.0)
+#: KP along each pole pair's root locus (multiples of the smallest of the −mα rule, where
+#: the loop model tries the locus): a larger KP at one pair moves the other poles and the
+#: PID's zeros, and with them KD and the loop's resonance. On ArduCopter's SITL hexarotor
+#: behind a 15 Hz gyro low-pass the designs at the smallest KP rose no faster than 24 ms.
+TRADE_KP_STEPS = (1.0, 1.35, 1.7, 2.25, 3.0)
+#: Extra D-term low-pass cutoffs (Hz) tried beside the screening's. The lowest cost D's
+#: lead at the crossover (their lag is in each design's flown loop and step); on
+#: ArduCopter's SITL hexarotor 5 and 7.5 Hz were the quietest designs at 21-23 ms of rise.
+LOW_FLTD_HZ = (5.0, 7.5, 10.0, 15.0)
 
 
 @dataclass(frozen=True)
@@ -68,6 +78,7 @@ class Option:
     rise_s: float = math.nan
     overshoot_pct: float = math.nan
     tolerant: bool = True
+    kp_step: float = 1.0
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -79,14 +90,17 @@ class Option:
 class Reference:
     """The vehicle's current gains and filters on one axis: the D term's noise measured in
     the campaign's hover (``measured``; None where the log has no post-filter gyro) and
-    predicted from its pre-filter gyro (``predicted``), and the flown rise of its current
-    gains on the identified model (``rise_s``; NaN where the controller is not modelled)."""
+    predicted from its pre-filter gyro (``predicted``), and the rise a traded design keeps
+    (``rise_s``, of ``rise_of``: the design on the current filters, or the current gains'
+    where that is not known; NaN where neither is); ``gains_rise_s`` the current gains'
+    flown rise on the identified model (NaN where the controller is not modelled)."""
 
     kd: float | None
     measured: float | None
     predicted: float | None
     rise_s: float
     rise_of: str = "the current gains"
+    gains_rise_s: float = math.nan
 
     @property
     def noise(self) -> float | None:
@@ -128,8 +142,15 @@ def choose(options: Sequence[Option], ref: Reference, fly: Callable[[Option], Op
     if not quiet:
         return None, (f"no design with {PM_FLOOR_DEG:g}° of phase margin has a D term within "
                       f"{NOISE_TARGET:g}x of the current gains' ({target / NOISE_TARGET:.3g})")  # fmt: skip
-    flown = [f for f in map(fly, quiet)
-             if f.tolerant and math.isfinite(f.rise_s) and not f.overshoot_pct > overshoot_max]  # fmt: skip
+    # flown quietest first: the first that keeps the rise is the pick, and the rest need
+    # not be flown
+    flown = []
+    for o in sorted(quiet, key=lambda o: o.noise):
+        f = fly(o)
+        if f.tolerant and math.isfinite(f.rise_s) and not f.overshoot_pct > overshoot_max:
+            flown.append(f)
+            if f.rise_s <= ref.rise_limit_s:
+                break
     if not flown:
         return None, (f"no design with {PM_FLOOR_DEG:g}° of phase margin and a D term within "
                       f"{NOISE_TARGET:g}x of the current gains' flies its step as designed")  # fmt: skip
@@ -149,10 +170,35 @@ def choose(options: Sequence[Option], ref: Reference, fly: Callable[[Option], Op
     )
 
 
-def rank_lpf(per_lpf: Mapping[float, Mapping[str, Option | None]]) -> float:
-    """The gyro low-pass (one for every axis) whose axes have the most traded designs, the
-    highest cutoff of equals (the least lag on P and I)."""
-    return max(per_lpf, key=lambda f: (sum(o is not None for o in per_lpf[f].values()), f))
+def rank_lpf(
+    per_lpf: Mapping[float, Mapping[str, Option | None]],
+    refs: Mapping[str, Reference] | None = None,
+) -> float:
+    """The gyro low-pass (one for every axis) whose axes have the most traded designs that
+    keep the rise of ``refs`` (a pick within :data:`RISE_KEEP` of the fastest quiet design
+    only counts after those), then the most traded designs; of equals the quietest (the sum
+    over the axes of each pick's D term against ``refs``'s noise, where known), then the
+    highest cutoff (the least lag on P and I)."""
+    refs = refs or {}
+
+    def keeps(ax: str, o: Option | None) -> bool:
+        ref = refs.get(ax)
+        return o is not None and (ref is None or o.rise_s <= ref.rise_limit_s)
+
+    def quiet(f: float) -> float:
+        total = 0.0
+        for ax, o in per_lpf[f].items():
+            ref = refs.get(ax)
+            if o is not None and o.noise is not None and ref is not None and ref.noise:
+                total += o.noise / ref.noise
+        return total
+
+    def key(f: float) -> tuple:
+        picks = per_lpf[f]
+        return (sum(keeps(ax, o) for ax, o in picks.items()),
+                sum(o is not None for o in picks.values()), -quiet(f), f)  # fmt: skip
+
+    return max(per_lpf, key=key)
 
 
 @dataclass
@@ -187,21 +233,25 @@ class Candidates:
 
 def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loop: Any,
                     how: Mapping[str, Any], lam0: complex,
-                    noise_per_kd: Mapping[float | None, float | None]) -> Candidates:  # fmt: skip
+                    noise_per_kd: Mapping[float | None, Callable[[Any], float | None] | None],
+                    ) -> Candidates:  # fmt: skip
     """The designs of one axis to trade: per D-term low-pass cutoff of ``noise_per_kd``
-    (the D term's noise per unit of KD with that cutoff and the trial's gyro filters; None:
-    the loop model's own choice) and per m of :data:`M_TRADE`, the grid's pole pairs near
+    (the D term's noise per unit of KD with that cutoff and the trial's gyro filters, of
+    the controller flying the design: its loop shapes the gyro in hover,
+    :func:`hexagcs.filters.joint.sensitivity_change`; a cutoff of None: the loop model's
+    own choice) and per m of :data:`M_TRADE`, the grid's pole pairs near
     ``lam0`` (:func:`pairs_near`) with gains the vehicle accepts, each with its phase margin
     as flown on ``plant`` with the filters' change ``ratio_of(omega)`` in the loop and its
     predicted noise. ``shifted``: ``plant`` with the filters' lag as a delay (the step's)."""
     from hexagcs.autopilots.loops import loop_model
     from hexagcs.tune.controllers.base import flown_loop_response
-    from hexagcs.tune.design import grid_designs
+    from hexagcs.tune.design import LOCUS_POINTS, grid_designs, locus_designs
     from hexagcs.tune.margins import frequency_grid, margins_from_response
 
     autopilot = how.get("autopilot")
     model = loop_model(autopilot or loop.autopilot)
     near = pairs_near(model.omega_grid, abs(lam0))
+    steps = [k for k in TRADE_KP_STEPS if k == 1.0 or len(model.kp_steps) > 1]
     out = Candidates([], [], shifted, loop)
     if not near:
         return out
@@ -215,15 +265,41 @@ def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loo
             ):
                 if abs(d.lam) < 0.9999 * near[-1]:
                     break
-                ctl = ctl if ctl is not None else model.loop_controller(d.kp, d.ki, d.kd, loop)
-                om, resp = flown_loop_response(plant, ctl, frequency_grid(d))
-                pm = margins_from_response(resp * ratio_of(om), om).pm_deg
-                if not math.isfinite(pm):
-                    continue
-                noise = None if per_kd is None else abs(d.kd) * per_kd
-                out.options.append(Option(fd, complex(d.lam), m, d.kp, d.ki, d.kd, pm, noise))
-                out.flying.append((d, ctl))
+                omega = frequency_grid(d, LOCUS_POINTS)
+                for k, dk, ck in _along(d, ctl, steps, model, axis, loop, settings, locus_designs):
+                    om, resp = flown_loop_response(plant, ck, omega)
+                    pm = margins_from_response(resp * ratio_of(om), om).pm_deg
+                    if not math.isfinite(pm):
+                        continue
+                    unit = None if per_kd is None else per_kd(ck)
+                    noise = None if unit is None else abs(dk.kd) * unit
+                    out.options.append(Option(fd, complex(dk.lam), m, dk.kp, dk.ki, dk.kd, pm,
+                                              noise, kp_step=k))  # fmt: skip
+                    out.flying.append((dk, ck))
     return out
+
+
+def _along(d: Any, ctl: Any, steps: Sequence[float], model: Any, axis: str, loop: Any,
+           settings: Mapping[str, float], locus_designs: Callable):  # fmt: skip
+    """(KP step, design, controller) along ``d``'s root locus for each of ``steps`` the
+    vehicle accepts: ``d`` itself (flown by ``ctl``) at 1."""
+    for k in steps:
+        if k == 1.0:
+            dk = d
+        else:
+            on = locus_designs(d, (k,))
+            if len(on) < 2:
+                continue
+            dk = on[-1]
+        if dk is d and ctl is not None:
+            yield k, dk, ctl
+            continue
+        if ctl is None:
+            yield k, dk, model.loop_controller(dk.kp, dk.ki, dk.kd, loop)
+            continue
+        choices = model.settings_choices(settings, loop.rate_hz, axis)
+        for ck in model.grid_controllers(dk, axis, loop, choices[:1]):
+            yield k, dk, ck
 
 
 def current_rise(plant: Any, controller: Any, loop: Any, horizon_s: float = 2.0) -> float:

@@ -27,7 +27,7 @@ and each peak's attenuation out (:class:`JointDesign`). See docs/filters.md.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -46,8 +46,14 @@ PM_BUDGET_DEG = 5.0
 NOISE_SLACK = 1.25
 #: Gyro low-pass cutoffs tried (Hz), within what the analysis allows.
 LPF_STEP_HZ = 10.0
+#: One cutoff this far (Hz) below the lower of the recommendation and the current one is
+#: screened too, not under :data:`LOW_LPF_MIN_HZ`: on ArduCopter's SITL hexarotor 15 Hz
+#: instead of 20 Hz made the quietest designs at 20 ms of rise 1.3 times quieter, its lag
+#: on P and I in every design's flown loop and step.
+LOW_LPF_STEP_HZ = 5.0
+LOW_LPF_MIN_HZ = 10.0
 #: At most this many gyro low-pass candidates are screened.
-MAX_LPF = 4
+MAX_LPF = 5
 #: The first share of each batch is left out of the D-term noise (the filters' start).
 SETTLE_SHARE = 0.25
 #: The D-term noise is the D term's RMS above this frequency (Hz; at most a quarter of the
@@ -281,13 +287,26 @@ def measured_dterm(noise: NoiseStudy, fset: FilterSet, kd: float, axis: str) -> 
 
 
 def dterm_noise(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd: float,
-                axis: str) -> float | None:  # fmt: skip
+                axis: str, weight: Callable[[np.ndarray], np.ndarray] | None = None,
+                ) -> float | None:  # fmt: skip
     """RMS of the rate PID's D term in hover (the output's unit: ArduPilot's PIDR.D) from
     gyro batches already through the gyro filters: read at the loop rate (the loop takes
     the latest sample), the D path's filters (error filter, D-term low-pass), the
-    derivative over a loop period, times KD. None without batches."""
-    if not filtered:
+    derivative over a loop period, times KD. ``weight``: the gain (of the frequency in Hz)
+    other gains would put on the gyro the batches were flown with
+    (:func:`sensitivity_change`); None keeps the flown one. None without batches."""
+    series = dterm_series(filtered, fs, fset, kd, axis)
+    if not series:
         return None
+    if weight is not None:
+        series = reshaped(series, fset.loop_rate_hz, weight)
+    return dterm_rms(series, fset.loop_rate_hz)
+
+
+def dterm_series(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd: float,
+                 axis: str) -> list[np.ndarray]:  # fmt: skip
+    """The D term (at the loop rate) of each gyro batch already through the gyro filters:
+    what :func:`dterm_noise` takes the RMS of."""
     col = AXES.index(axis)
     fl = fset.loop_rate_hz
     step = max(1, int(round(fs / fl)))
@@ -299,7 +318,57 @@ def dterm_noise(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd: 
         y = y[::step]
         e, _ = digital.apply(fset.loop_sections("d"), -y)
         out.append(kd * np.diff(e) * fl)
-    return dterm_rms(out, fl)
+    return out
+
+
+def reshaped(series: Sequence[np.ndarray], rate_hz: float,
+             weight: Callable[[np.ndarray], np.ndarray]) -> list[np.ndarray]:  # fmt: skip
+    """Each series with its spectrum's magnitude times ``weight`` (of the frequency in Hz),
+    its phase kept: the series a loop of another sensitivity would have shown. The mean and
+    the linear trend are taken out first (the FFT's wrap-around would make an edge of them)."""
+    out = []
+    for d in series:
+        d = np.asarray(d, dtype=float)
+        if d.size < 4:
+            out.append(d)
+            continue
+        n = np.arange(d.size)
+        d = d - np.polyval(np.polyfit(n, d, 1), n)
+        f = np.fft.rfftfreq(d.size, 1.0 / rate_hz)
+        out.append(np.fft.irfft(np.fft.rfft(d) * weight(f), n=d.size))
+    return out
+
+
+def sensitivity_change(plant: Any, new: Any, old: Any,
+                       ratio_of: Callable[[np.ndarray], np.ndarray] | None = None,
+                       ) -> Callable[[np.ndarray], np.ndarray]:  # fmt: skip
+    """|S_new / S_old| as a function of the frequency (Hz): how much the gyro in hover
+    changes when the controller ``old`` it was flown with becomes ``new`` (and the gyro
+    filters change by ``ratio_of(ω)``, :func:`gyro_change`).
+
+    The gyro in a closed loop is the sensitivity S = 1/(1 + L) times what disturbs it (the
+    sensor's noise, the motors' and the air's torques), L the loop as flown (the
+    controller, its hold and the identified ``plant``, :func:`flown_loop_response`): on
+    ArduCopter's SITL the D term's noise in hover is mostly the loop's own motion near
+    its resonance (17-24 Hz, 10-20 dB over the gyro's floor, moving with the gains), not
+    the sensor's noise. Above the loop's Nyquist frequency, and where L is not finite, the
+    change is 1."""
+    from hexagcs.tune.controllers.base import flown_loop_response
+
+    def weight(f_hz: np.ndarray) -> np.ndarray:
+        om = 2.0 * math.pi * np.maximum(np.asarray(f_hz, dtype=float), 1e-3)
+        out = np.ones(om.size)
+        on, ln = flown_loop_response(plant, new, om)
+        oo, lo = flown_loop_response(plant, old, om)
+        k = min(on.size, oo.size)
+        if ratio_of is not None and k:
+            ln = ln[:k] * ratio_of(on[:k])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = np.abs((1.0 + lo[:k]) / (1.0 + ln[:k]))
+        out[:k] = np.where(np.isfinite(w), w, 1.0)
+        return out
+
+    return weight
 
 
 def dterm_rms(series: Sequence[np.ndarray], rate_hz: float) -> float | None:
@@ -364,8 +433,9 @@ def _worst_shortfall(rows: Sequence[dict]) -> float:
 
 def lpf_candidates(noise: NoiseStudy, notched: FilterSet, recommended_hz: float) -> list[float]:
     """Gyro low-pass cutoffs to screen: the analysis's recommendation, the current one, and
-    :data:`LPF_STEP_HZ` steps below the recommendation down to 20 Hz... each taking the
-    peaks to their targets with the notch (all kept when none does)."""
+    :data:`LPF_STEP_HZ` steps below the recommendation down to 15 Hz, one
+    :data:`LOW_LPF_STEP_HZ` below the lower of the two, each taking the peaks to their
+    targets with the notch (all kept when none does)."""
     cur = noise.current
     hi = recommended_hz
     grid = {round(recommended_hz, 1), round(cur.gyro_lpf_hz, 1)}
@@ -373,6 +443,9 @@ def lpf_candidates(noise: NoiseStudy, notched: FilterSet, recommended_hz: float)
     while f >= 15.0 and len(grid) < 2 * MAX_LPF:
         grid.add(round(f, 1))
         f -= LPF_STEP_HZ
+    low = min(recommended_hz, cur.gyro_lpf_hz) - LOW_LPF_STEP_HZ
+    if low >= LOW_LPF_MIN_HZ:
+        grid.add(round(low, 1))
     cands = sorted((c for c in grid if 0 < c <= max(hi, cur.gyro_lpf_hz)), reverse=True)
     ok = [c for c in cands if _attenuation_ok(peak_rows(noise, replace(notched, gyro_lpf_hz=c)))]
     return (ok or cands)[:MAX_LPF]
@@ -415,7 +488,8 @@ def shifted(axis: str, model: Any, delay_s: float) -> tuple[Any, list[str]]:
 
 def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop: Any,
              fltd_hz: float | None, lam: complex | None = None,
-             m: float | None = None) -> tuple[Any, list[str]]:  # fmt: skip
+             m: float | None = None, kp_step: float | None = None,
+             ) -> tuple[Any, list[str]]:  # fmt: skip
     """The gains designed again on ``model`` with its delay changed by ``delay_s`` (the
     filters' lag) and the D-term low-pass held at ``fltd_hz`` (None: as the loop model
     chooses), at the pole pair ``lam`` with dominance ``m`` where given (the trade's
@@ -427,6 +501,8 @@ def redesign(axis: str, model: Any, delay_s: float, how: Mapping[str, Any], loop
     if fltd_hz is not None:
         settings["fltd_hz"] = fltd_hz
         settings["fltd_fixed"] = 1.0
+    if kp_step is not None:
+        settings["kp_step"] = kp_step
     tu, _ = tune_from_models(
         axis, [m2], m2, loop, autopilot=how.get("autopilot"), settings=settings,
         overshoot_max=how.get("overshoot_max", math.inf), lam=lam,
@@ -559,8 +635,8 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         plant = as_continuous(a.tune.plant)
         dtau = delay_change(cur, trial, w_c[ax], hover)
         if redesign_gains:
-            lam, m_ = (pick.lam, pick.m) if pick is not None else (None, None)
-            tu, n = redesign(ax, a.model, dtau, a.how, loop, fd, lam, m_)
+            lam, m_, k_ = (pick.lam, pick.m, pick.kp_step) if pick is not None else (None,) * 3
+            tu, n = redesign(ax, a.model, dtau, a.how, loop, fd, lam, m_, k_)
             notes += n
             if not tu.params:
                 notes.append(f"{ax}: no design with the new filters ({'; '.join(tu.warnings)}): "
@@ -578,7 +654,9 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
         lag_fb = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "feedback")
         lag_d = phase_lag_deg(fset_ax, m["crossover_hz"], hover, "d")
         lag_cur = phase_lag_deg(own[ax], m["crossover_hz"], hover, "feedback")
-        dn = dterm_noise(chosen_filt, fs, fset_ax, tu.kd, ax)
+        w = (sensitivity_change(plant, ctl, a.current_controller, ratio)
+             if ctl is not None and a.current_controller is not None else None)  # fmt: skip
+        dn = dterm_noise(chosen_filt, fs, fset_ax, tu.kd, ax, w)
         ref = refs[ax]
         axes_out[ax] = {
             "tune": tu, "dterm_lpf_hz": fd,
@@ -586,7 +664,8 @@ def design(noise: NoiseStudy, axes: Mapping[str, AxisInput], loop: Any,
                         "pm_current_filters_deg": per_axis[ax]["pm_base_deg"]},
             "filter_lag_deg": {"feedback": lag_fb, "d": lag_d, "current_feedback": lag_cur},
             "delay_change_s": dtau,
-            "rise": {"flown_s": tu.flown.get("rise_s"), "current_gains_s": ref.rise_s,
+            "rise": {"flown_s": tu.flown.get("rise_s"), "kept_s": ref.rise_s,
+                     "kept_of": ref.rise_of, "current_gains_s": ref.gains_rise_s,
                      "limit_s": ref.rise_limit_s},
             "dterm_noise": {"current": ref.predicted, "current_measured": ref.measured,
                             "current_kd": ref.kd, "target": ref.noise_target, "chosen": dn,
@@ -615,7 +694,14 @@ def reference(noise: NoiseStudy, a: AxisInput, own: FilterSet, base: Sequence[np
               fs: float, loop: Any) -> dtrade.Reference:  # fmt: skip
     """The vehicle's current gains and filters on an axis: their D term's noise measured in
     the hover (the logged post-filter gyro) and predicted (the pre-filter gyro ``base``
-    through ``own``), and their flown rise on the axis's identified model."""
+    through ``own``), and the rise the trade keeps: that of the design on the current
+    filters (what the tune would fly without designing the filters), the current gains'
+    flown rise on the axis's identified model where that design's is not known.
+
+    Not the current gains' where they rise faster: ArduCopter's defaults rise 7 % faster
+    than the design on the SITL hexarotor's roll (17.4 against 18.6 ms) with a KD six
+    times AutoTune's, five to nine times its D term's noise; held to their rise, the
+    trade could only pick designs as noisy as AutoTune's gains, which rise in 19.6 ms."""
     from hexagcs.continuous import as_continuous
 
     kd = a.current_kd
@@ -625,21 +711,18 @@ def reference(noise: NoiseStudy, a: AxisInput, own: FilterSet, base: Sequence[np
     measured = measured_dterm(noise, own, kd, own.axis)
     rise = dtrade.current_rise(as_continuous(a.tune.plant), a.current_controller, loop)
     first = a.tune.flown.get("rise_s", math.nan)
-    if not rise <= first:
-        # the current gains' step is not known, or slower than the design on the current
-        # filters (a model whose slow tail makes their 90 % late would let the trade slow
-        # the gains down): the rise to keep is that design's
+    if math.isfinite(first):
         return dtrade.Reference(float(kd), measured, predicted, first,
-                                "the design on the current filters")  # fmt: skip
-    return dtrade.Reference(float(kd), measured, predicted, rise)
+                                "the design on the current filters", rise)  # fmt: skip
+    return dtrade.Reference(float(kd), measured, predicted, rise, gains_rise_s=rise)
 
 
 def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, FilterSet],
           refs: Mapping[str, dtrade.Reference], candidates: Sequence[tuple], w_c: Mapping[str, float],
           loop: Any, fs: float) -> tuple[float | None, dict, dict, dict]:  # fmt: skip
     """The D term's noise traded (:mod:`hexagcs.filters.dtrade`) over the gyro low-passes
-    that take every peak to its target, highest first, until one has a traded design on
-    every axis. Returns the low-pass chosen (None: no trade; the screening's choice
+    that take every peak to its target (:func:`hexagcs.filters.dtrade.rank_lpf`: the
+    one with traded designs on the most axes, the quietest of those). Returns the low-pass chosen (None: no trade; the screening's choice
     stands), the traded design per axis (None where there is none), why per axis, and per
     low-pass tried what each axis's trade found."""
     from hexagcs.continuous import as_continuous
@@ -661,12 +744,14 @@ def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, F
             if trial.model.dterm_filter and fltds and fltds[0] not in (None, 0.0):
                 top = 0.25 * trial.loop_rate_hz
                 fltds = sorted({*fltds, *(f for f in dtrade.LOW_FLTD_HZ if f <= top)})
-            per_kd = {
-                fd: dterm_noise(filt, fs, on_axis(trial, own[ax], fd), 1.0, ax) for fd in fltds
-            }
             plant = as_continuous(a.tune.plant)
             m2, _ = shifted(ax, a.model, delay_change(noise.current, trial, w_c[ax], noise.hover))
             ratio = lambda om, t=trial: gyro_change(noise.current, t, om, noise.hover)  # noqa: E731
+            per_kd = {
+                fd: _unit_noise(filt, fs, on_axis(trial, own[ax], fd), ax, plant, ratio,
+                                a.current_controller)
+                for fd in fltds
+            }  # fmt: skip
             cands = dtrade.axis_candidates(ax, plant, m2.continuous, ratio, loop, a.how,
                                            a.tune.lam, per_kd)  # fmt: skip
             pick, why = dtrade.choose(cands.options, refs[ax], cands.fly,
@@ -674,12 +759,38 @@ def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, F
             per_lpf[lpf][ax], whys[lpf][ax] = pick, why
             traded[lpf][ax] = {"designs": len(cands.options), "why": why,
                                "pick": pick.as_dict() if pick is not None else None}  # fmt: skip
-        if all(p is not None for p in per_lpf[lpf].values()):
-            break
     if not any(p is not None for d in per_lpf.values() for p in d.values()):
         return None, {}, next(reversed(whys.values()), {}), traded
-    lpf = dtrade.rank_lpf(per_lpf)
+    lpf = dtrade.rank_lpf(per_lpf, refs)
     return lpf, per_lpf[lpf], whys[lpf], traded
+
+
+def _unit_noise(
+    filt: Sequence[np.ndarray],
+    fs: float,
+    fset: FilterSet,
+    axis: str,
+    plant: Any,
+    ratio_of: Callable,
+    current: Any,
+) -> Callable[[Any], float | None]:
+    """The D term's noise per unit of KD with the filters ``fset`` as a function of the
+    controller that flies it: the hover gyro ``filt`` reshaped by the loop's change of
+    sensitivity from the ``current`` controller's (as it was flown) to that one's; as
+    flown where either is not known."""
+    series = dterm_series(filt, fs, fset, 1.0, axis)
+    fl = fset.loop_rate_hz
+
+    def noise(ctl: Any) -> float | None:
+        if not series:
+            return None
+        if ctl is None or current is None:
+            return dterm_rms(series, fl)
+        return dterm_rms(
+            reshaped(series, fl, sensitivity_change(plant, ctl, current, ratio_of)), fl
+        )
+
+    return noise
 
 
 def on_axis(trial: FilterSet, own: FilterSet, fd: float | None) -> FilterSet:

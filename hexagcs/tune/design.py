@@ -472,15 +472,22 @@ def tune_axis(
         # for hexa-sitl), placed for the plant its controller adds to.
         model = loop_model(autopilot or loop.autopilot)
         settings = dict(settings or {})
+        # a KP along the pair's root locus, as a multiple of the −mα rule's smallest (the
+        # joint filter design's D-term trade flew that one)
+        kp_step = settings.pop("kp_step", None)
         target = model.design_plant(plant, axis, settings.get("flte_hz"))
         lam_text = f"{lam.real:.3g}{lam.imag:+.3g}j"
         try:
+            kp = None
+            if kp_step is not None and float(kp_step) != 1.0:
+                kp = float(kp_step) * design(target, lam, m).kp
             tu = design_at(
                 axis,
                 checked,
                 lam,
                 m,
                 loop,
+                kp=kp,
                 design_plant=None if target is checked else target,
                 controller=model.design_controller(axis, loop, settings),
             )
