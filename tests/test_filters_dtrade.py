@@ -145,3 +145,133 @@ def test_the_report_gives_the_flown_dterm_noise_against_the_predicted():
         "roll: D-term noise flown 4e-05 in hover (predicted 3e-05; the previous gains' "
         "0.0004: 0.10x)"
     ]
+
+
+# -- the loop's own motion in the D term ---------------------------------------------------
+
+#: the quiet hover gyro of two ArduCopter SITL flights with motor vibration: the
+#: identification campaign under the default gains (pre- and post-filter batches) and the
+#: verification under ArduPilot's AutoTune's (post-filter), with their parameters
+HOVER = DATA / "arducopter_sitl_dterm_hover"
+#: the campaign's identified models (controller output to the filtered gyro)
+VIB_MODELS = {ax: DATA / f"arducopter_sitl_vib_{ax}_model.json" for ax in ("roll", "pitch")}
+
+
+def _hover():
+    import json
+
+    return np.load(HOVER.with_suffix(".npz")), json.loads(HOVER.with_suffix(".json").read_text())
+
+
+def _fset(meta, axis):
+    own = ArduCopter().filter_model().from_params(meta["params"], meta["gyro_rate_hz"], axis)
+    return replace(own, gyro_lpf_order=meta["gyro_lpf_order"])
+
+
+def test_the_dterm_noise_of_other_gains_follows_the_loops_sensitivity():
+    """The D term in hover is mostly the loop's own motion near its resonance, which moves
+    with the gains: predicted from the default gains' campaign for AutoTune's gains (KD six
+    times smaller, the same filters), the gyro reshaped by the loop's change of sensitivity
+    (|S_new/S_old| on the identified model) gives AutoTune's D term against the defaults'
+    as flown closer than the gyro as the defaults flew it."""
+    from hexagcs.continuous import as_continuous
+    from hexagcs.filters import analysis
+    from hexagcs.filters.logdata import GyroBatch
+
+    arrays, meta = _hover()
+    d, a = meta["defaults"], meta["autotune"]
+    fs = d["fs_hz"]
+    lm = ArduCopter().loop_model()
+    errors = {}
+    for axis, code in (("roll", "RLL"), ("pitch", "PIT")):
+        fd, fa = _fset(d, axis), _fset(a, axis)
+        kd_d, kd_a = d["params"][f"ATC_RAT_{code}_D"], a["params"][f"ATC_RAT_{code}_D"]
+        assert kd_a < 0.2 * kd_d
+        pre = [GyroBatch(0.0, fs, x, False) for x in arrays["defaults_pre"]]
+        thr = arrays["defaults_pre_throttle"]
+        through = [analysis.filter_batch(fa, b, t).xyz for b, t in zip(pre, thr, strict=True)]
+        measured_d = joint.dterm_noise(
+            list(arrays["defaults_post"]), fs, fd.with_rates(fs), kd_d, axis
+        )
+        measured_a = joint.dterm_noise(
+            list(arrays["autotune_post"]), fs, fa.with_rates(fs), kd_a, axis
+        )
+        predicted_d = joint.dterm_noise(through, fs, fd, kd_d, axis)
+        plant = as_continuous(load_model(VIB_MODELS[axis]).continuous)
+        ctl_d, ctl_a = (
+            lm.flown_controller(d["params"], axis),
+            lm.flown_controller(a["params"], axis),
+        )
+        flat = joint.dterm_noise(through, fs, fa, kd_a, axis)
+        shaped = joint.dterm_noise(through, fs, fa, kd_a, axis,
+                                   joint.sensitivity_change(plant, ctl_a, ctl_d))  # fmt: skip
+        # the same controller changes nothing
+        same = joint.dterm_noise(through, fs, fa, kd_a, axis,
+                                 joint.sensitivity_change(plant, ctl_d, ctl_d))  # fmt: skip
+        assert same == pytest.approx(flat, rel=0.01)
+        flown = measured_a / measured_d
+        errors[axis] = (abs(shaped / predicted_d / flown - 1), abs(flat / predicted_d / flown - 1))
+        assert errors[axis][0] < errors[axis][1], (axis, errors)
+    # AutoTune's roll against the defaults' as flown within 6 % (the gyro as flown: 12 %)
+    assert errors["roll"][0] < 0.06, errors
+
+
+def test_the_low_pass_kept_is_the_quietest_that_keeps_the_rise():
+    """Of the gyro low-passes traded, the one whose axes have the most designs keeping the
+    rise, then the quietest against the current gains' noise: a lower low-pass whose
+    designs are quieter wins where they keep the rise, not where they only came within
+    1.1x of the fastest quiet design."""
+    ref = dtrade.Reference(kd=KD, measured=1.0, predicted=1.0, rise_s=0.020)
+    refs = {"roll": ref, "pitch": ref}
+
+    def pick(noise, rise):
+        return replace(_option(1e-3, noise), rise_s=rise)
+
+    per_lpf = {
+        20.0: {"roll": pick(0.3, 0.019), "pitch": pick(0.3, 0.019)},
+        15.0: {"roll": pick(0.2, 0.020), "pitch": pick(0.2, 0.021)},
+        10.0: {"roll": pick(0.05, 0.030), "pitch": pick(0.05, 0.030)},
+    }
+    assert dtrade.rank_lpf(per_lpf, refs) == 15.0
+    # equals in rise and noise: the highest cutoff, the least lag on P and I
+    per_lpf[15.0] = per_lpf[20.0]
+    assert dtrade.rank_lpf(per_lpf, refs) == 20.0
+    # none keeps the rise: the quietest of the most traded
+    slow = {f: {ax: replace(o, rise_s=0.03) for ax, o in p.items()} for f, p in per_lpf.items()}
+    assert dtrade.rank_lpf(slow, refs) == 10.0
+
+
+def test_the_trade_flies_the_quietest_first_and_stops_at_the_rise():
+    """The quietest design that keeps the rise is found flying the quiet designs quietest
+    first: the ones quieter than it (too slow) and it are flown, no more."""
+    ref = dtrade.Reference(kd=KD, measured=1.0, predicted=1.0, rise_s=0.020)
+    options = [_option(k * 1e-3, n) for k, n in ((1, 0.45), (2, 0.40), (3, 0.30), (4, 0.20))]
+    steps = {1e-3: (0.018, 5.0), 2e-3: (0.0215, 5.0), 3e-3: (0.021, 5.0), 4e-3: (0.030, 5.0)}
+    flown = []
+
+    def fly(o):
+        flown.append(o.kd)
+        return _fly(steps)(o)
+
+    pick, _ = dtrade.choose(options, ref, fly)
+    assert pick.kd == 3e-3 and flown == [4e-3, 3e-3]
+
+
+def test_a_design_at_a_pole_pair_takes_the_kp_step_along_its_locus():
+    """The trade's design is flown again at its pole pair and at its KP along the root
+    locus (``kp_step`` times the −mα rule's smallest KP)."""
+    import json
+
+    meta = json.loads(HOVER.with_suffix(".json").read_text())["defaults"]
+    p = ArduCopter()
+    loop = p.tuning_loop(meta["params"])
+    model = load_model(VIB_MODELS["roll"])
+    lam = complex(-25.2, 12.2049)
+    settings = p.controller_settings(meta["params"], "roll")
+    how = {"autopilot": "arducopter", "lam": lam, "m": 3.0}
+    base, _ = tune_from_models("roll", [model], model, loop, settings=settings, **how)
+    step, _ = tune_from_models("roll", [model], model, loop,
+                               settings={**settings, "kp_step": 1.35}, **how)  # fmt: skip
+    assert base.params and step.params
+    assert step.kp == pytest.approx(1.35 * base.kp, rel=1e-6)
+    assert step.lam == pytest.approx(base.lam) and step.kd != pytest.approx(base.kd)

@@ -309,16 +309,27 @@ def dterm_series(filtered: Sequence[np.ndarray], fs: float, fset: FilterSet, kd:
     what :func:`dterm_noise` takes the RMS of."""
     col = AXES.index(axis)
     fl = fset.loop_rate_hz
-    step = max(1, int(round(fs / fl)))
     out = []
     for xyz in filtered:
         y = xyz[:, col]
         if fset.model.dterm_at_gyro_rate:
             y, _ = digital.apply(fset.dterm_gyro_sections(), y)
-        y = y[::step]
+        y = y[loop_ticks(y.size, fs, fl)]
         e, _ = digital.apply(fset.loop_sections("d"), -y)
         out.append(kd * np.diff(e) * fl)
     return out
+
+
+def loop_ticks(n: int, fs: float, loop_hz: float) -> np.ndarray:
+    """Indices of the latest of ``n`` gyro samples at ``fs`` at each tick of a loop at
+    ``loop_hz``: what the loop reads. Not every ``round(fs/loop_hz)``-th sample: a 1 kHz
+    gyro under ArduCopter's 400 Hz loop is 2.5 samples a tick, and rounding 2.5 took every
+    second or every third sample as the log's rate came out a hair under or over 1 kHz,
+    a derivative at 500 or 333 Hz read as one at 400 Hz (65 % apart on one flight)."""
+    if fs <= loop_hz:
+        return np.arange(n)
+    ticks = np.arange(int(np.floor((n - 1) * loop_hz / fs)) + 1)
+    return np.minimum(np.floor(ticks * fs / loop_hz + 1e-9).astype(int), n - 1)
 
 
 def reshaped(series: Sequence[np.ndarray], rate_hz: float,
