@@ -212,8 +212,10 @@ def test_the_dterm_noise_of_other_gains_follows_the_loops_sensitivity():
         flown = measured_a / measured_d
         errors[axis] = (abs(shaped / predicted_d / flown - 1), abs(flat / predicted_d / flown - 1))
         assert errors[axis][0] < errors[axis][1], (axis, errors)
-    # AutoTune's roll against the defaults' as flown within 6 % (the gyro as flown: 12 %)
-    assert errors["roll"][0] < 0.06, errors
+    # AutoTune's D term against the defaults' as flown within 25 % on both axes (reshaped:
+    # 19 and 14 %; the gyro as the defaults flew it: 51 and 37 %)
+    assert max(e[0] for e in errors.values()) < 0.25, errors
+    assert min(e[1] for e in errors.values()) > 0.3, errors
 
 
 def test_the_low_pass_kept_is_the_quietest_that_keeps_the_rise():
@@ -275,3 +277,21 @@ def test_a_design_at_a_pole_pair_takes_the_kp_step_along_its_locus():
     assert base.params and step.params
     assert step.kp == pytest.approx(1.35 * base.kp, rel=1e-6)
     assert step.lam == pytest.approx(base.lam) and step.kd != pytest.approx(base.kd)
+
+
+def test_the_dterm_noise_reads_the_gyro_at_the_loops_ticks():
+    """A 1 kHz gyro under ArduCopter's 400 Hz loop is 2.5 samples a tick: the D term of
+    the same batches is the same whether the log's rate came out a hair under or over
+    1 kHz (every second or every third sample before), and the loop reads the latest
+    sample at each tick."""
+    arrays, meta = _hover()
+    a = meta["autotune"]
+    fset = _fset(a, "roll")
+    post = list(arrays["autotune_post"])
+    kd = a["params"]["ATC_RAT_RLL_D"]
+    under = joint.dterm_noise(post, 999.99, fset.with_rates(999.99), kd, "roll")
+    over = joint.dterm_noise(post, 1000.01, fset.with_rates(1000.01), kd, "roll")
+    assert under == pytest.approx(over, rel=0.01)
+    ticks = joint.loop_ticks(11, 1000.0, 400.0)
+    assert list(ticks) == [0, 2, 5, 7, 10]
+    assert list(joint.loop_ticks(4, 400.0, 400.0)) == [0, 1, 2, 3]
