@@ -767,6 +767,12 @@ def trade(noise: NoiseStudy, tuned: Mapping[str, AxisInput], own: Mapping[str, F
                                            a.tune.lam, per_kd)  # fmt: skip
             pick, why = dtrade.choose(cands.options, refs[ax], cands.fly,
                                       a.how.get("overshoot_max", math.inf))  # fmt: skip
+            if pick is not None and not pick.rise_s <= refs[ax].rise_limit_s:
+                # a quiet design that only comes near the fastest quiet one is not taken:
+                # on ArduCopter's SITL a 10 Hz gyro low-pass's rose in 41 ms, twice the
+                # design on the current filters
+                why = f"none keeps the rise: {why}"
+                pick = None
             per_lpf[lpf][ax], whys[lpf][ax] = pick, why
             traded[lpf][ax] = {"designs": len(cands.options), "why": why,
                                "pick": pick.as_dict() if pick is not None else None}  # fmt: skip
