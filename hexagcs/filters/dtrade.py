@@ -245,7 +245,7 @@ def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loo
     predicted noise. ``shifted``: ``plant`` with the filters' lag as a delay (the step's)."""
     from hexagcs.autopilots.loops import loop_model
     from hexagcs.tune.controllers.base import flown_loop_response
-    from hexagcs.tune.design import LOCUS_POINTS, grid_designs, locus_designs
+    from hexagcs.tune.design import LOCUS_POINTS
     from hexagcs.tune.margins import frequency_grid, margins_from_response
 
     autopilot = how.get("autopilot")
@@ -259,47 +259,61 @@ def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loo
         settings = dict(how.get("settings") or {})
         if fd is not None:
             settings.update(fltd_hz=fd, fltd_fixed=1.0)
+        choices = model.settings_choices(settings, loop.rate_hz, axis)[:1]
+        target = model.design_plant(shifted, axis, settings.get("flte_hz"))
         for m in M_TRADE:
-            for d, ctl in grid_designs(
-                shifted, axis, loop, m, autopilot, 1.0001 * near[0], settings
-            ):
-                if abs(d.lam) < 0.9999 * near[-1]:
-                    break
-                omega = frequency_grid(d, LOCUS_POINTS)
-                for k, dk, ck in _along(d, ctl, steps, model, axis, loop, settings, locus_designs):
-                    om, resp = flown_loop_response(plant, ck, omega)
-                    pm = margins_from_response(resp * ratio_of(om), om).pm_deg
-                    if not math.isfinite(pm):
-                        continue
-                    unit = None if per_kd is None else per_kd(ck)
-                    noise = None if unit is None else abs(dk.kd) * unit
-                    out.options.append(Option(fd, complex(dk.lam), m, dk.kp, dk.ki, dk.kd, pm,
-                                              noise, kp_step=k))  # fmt: skip
-                    out.flying.append((dk, ck))
+            for w0 in near:
+                for dk, k in _pair_locus(target, w0, m, steps):
+                    omega = frequency_grid(dk, LOCUS_POINTS)
+                    for ck in _controllers(dk, model, axis, loop, choices):
+                        om, resp = flown_loop_response(plant, ck, omega)
+                        pm = margins_from_response(resp * ratio_of(om), om).pm_deg
+                        if not math.isfinite(pm):
+                            continue
+                        unit = None if per_kd is None else per_kd(ck)
+                        noise = None if unit is None else abs(dk.kd) * unit
+                        out.options.append(Option(fd, complex(dk.lam), m, dk.kp, dk.ki, dk.kd,
+                                                  pm, noise, kp_step=k))  # fmt: skip
+                        out.flying.append((dk, ck))
     return out
 
 
-def _along(d: Any, ctl: Any, steps: Sequence[float], model: Any, axis: str, loop: Any,
-           settings: Mapping[str, float], locus_designs: Callable):  # fmt: skip
-    """(KP step, design, controller) along ``d``'s root locus for each of ``steps`` the
-    vehicle accepts: ``d`` itself (flown by ``ctl``) at 1."""
-    for k in steps:
-        if k == 1.0:
-            dk = d
-        else:
-            on = locus_designs(d, (k,))
-            if len(on) < 2:
-                continue
-            dk = on[-1]
-        if dk is d and ctl is not None:
-            yield k, dk, ctl
+def _pair_locus(target: Any, w0: float, m: float, steps: Sequence[float]):
+    """(design, KP step) at the pole pairs of natural frequency ``w0`` (each damping of the
+    grid) for each KP of ``steps`` times the −mα rule's smallest along the pair's root
+    locus, those the sign gate and the rule pass: the smallest KP's design itself need not
+    pass (its D is often negative behind a gyro filter, where a larger KP's is not)."""
+    from hexagcs.errors import HexaError
+    from hexagcs.tune.design import ZETAS, design
+
+    for zeta in ZETAS:
+        lam = complex(-zeta * w0, w0 * math.sqrt(1 - zeta**2))
+        try:
+            d0 = design(target, lam, m)
+        except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue
-        if ctl is None:
-            yield k, dk, model.loop_controller(dk.kp, dk.ki, dk.kd, loop)
-            continue
-        choices = model.settings_choices(settings, loop.rate_hz, axis)
-        for ck in model.grid_controllers(dk, axis, loop, choices[:1]):
-            yield k, dk, ck
+        for k in steps:
+            if k == 1.0:
+                dk = d0
+            else:
+                try:
+                    dk = design(target, lam, m, kp=k * d0.kp, order=d0.pade_order)
+                except (HexaError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+                    continue
+            ok = all(math.isfinite(x) for x in (dk.kp, dk.ki, dk.kd)) and dk.kp > 0
+            if ok and dk.kd >= 0.0 and (k == 1.0 or dk.abscissa < dk.boundary):
+                yield dk, k
+
+
+def _controllers(d: Any, model: Any, axis: str, loop: Any, choices: list):
+    """The controllers that fly ``d`` with gains the vehicle accepts (the loop's default
+    one where the loop model has no controller of its own settings)."""
+    got = False
+    for ck in model.grid_controllers(d, axis, loop, choices):
+        got = True
+        yield ck if ck is not None else model.loop_controller(d.kp, d.ki, d.kd, loop)
+    if not got and not choices:
+        yield model.loop_controller(d.kp, d.ki, d.kd, loop)
 
 
 def current_rise(plant: Any, controller: Any, loop: Any, horizon_s: float = 2.0) -> float:
