@@ -40,6 +40,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
+from hexagcs.autopilots.px4.refine import (  # noqa: F401  (the refinement's, as the plant's)
+    REFINE_FF,
+    REFINE_GM_DB,
+    REFINE_KD,
+    REFINE_KI,
+    REFINE_KP,
+    REFINE_SCORED,
+    REFINE_TRACK_SHARE,
+    StackedGains,
+    refine_candidates,
+)
 from hexagcs.campaigns import datasets
 from hexagcs.continuous import ContinuousModel
 from hexagcs.errors import HexaError
@@ -379,11 +390,12 @@ def record_noise(est, known: KnownParts) -> float:
 
 def noisy_design_axis(
     est, val, params: Mapping[str, float], axis: str, rate_hz: float, profile: Any,
-    overshoot_max: float = math.inf,
+    overshoot_max: float = math.inf, refined_max: float | None = None,
 ) -> tuple[Model, dict, NoisyVerification | None] | None:  # fmt: skip
     """:func:`fit_axis` with the scorer of the design's candidates: the grey box flown with
     the gyro noise ``est`` carries (:func:`record_noise`; :class:`NoisyVerification`, with
-    the axis's ``overshoot_max``), None where the record has no noise spectrum or the axis
+    the axis's ``overshoot_max`` and ``refined_max``), None where the record has no noise
+    spectrum or the axis
     no bound. The noise is said in what the box is (``gyro_noise_rad_s``)."""
     box = axis_box(est, params, axis, rate_hz)
     if box is None:
@@ -392,7 +404,12 @@ def noisy_design_axis(
     noise = record_noise(est, box.known)
     info["gyro_noise_rad_s"] = noise
     noisy = noise > 0 and math.isfinite(overshoot_max)
-    scorer = NoisyVerification(box, noise, axis, profile, overshoot_max) if noisy else None
+    refined = overshoot_max if refined_max is None else refined_max
+    scorer = (
+        NoisyVerification(box, noise, axis, profile, overshoot_max, refined_max=refined)
+        if noisy
+        else None
+    )
     return model, info, scorer
 
 
@@ -474,14 +491,17 @@ def fly_noisy(
     rng,
     sub: int = 5,
     draws: int = 1,
+    tile: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Fly ``controller`` (:class:`~hexagcs.autopilots.px4.controller.PX4RateControl`) on
     the target ``ref`` (at ``t``, held) against the grey box with white gyro noise of
     ``noise`` rad/s on the true rate, before PX4's gyro filter, as SIH adds it: the
     controller runs every period on the filtered measurement and holds its output; the
     body is ZOH-stepped ``sub`` times a period. ``draws`` flights with independent noise
-    are flown side by side. Returns the loop's sample times, the filtered rate (what PX4
-    logs; ``(draws, n)``, or ``(n,)`` for one draw) and the target."""
+    are flown side by side, each ``tile`` times over (the same noise for ``tile`` loops
+    whose gains differ: :class:`StackedGains`). Returns the loop's sample times, the
+    filtered rate (what PX4 logs; ``(draws·tile, n)``, or ``(n,)`` for one) and the
+    target."""
     ts = controller.ts
     body = box.body()
     h = ts / sub
@@ -497,6 +517,8 @@ def fly_noisy(
     target = np.interp(tk, t, np.asarray(ref, dtype=float))
     m = max(1, int(draws))
     noise_k = rng.normal(0.0, noise, (n, m)) if noise > 0 else np.zeros((n, m))
+    if tile > 1:
+        noise_k, m = np.tile(noise_k, (1, tile)), m * tile
     x = np.zeros((ad.shape[0], m))
     z1, z2 = np.zeros(m), np.zeros(m)  # the gyro filter's state (transposed form II)
     line = [np.zeros(m)] * steps
@@ -515,7 +537,7 @@ def fly_noisy(
                 u = line.pop(0)
             x = ad @ x + bd * u
     out = measured.T
-    return tk, (out[0] if draws == 1 else out), target
+    return tk, (out[0] if m == 1 else out), target
 
 
 def noisy_flown_step(
@@ -572,7 +594,9 @@ class NoisyVerification:
     larger where the rate's noise above the design's cut-off is over 5 % of it
     (:func:`hexagcs.tune.steps.louder_step`), read through that cut-off where the noise is
     over 2 % (:func:`hexagcs.tune.steps.smoothing_for`, from the design's own rise);
-    ``overshoot_max``: the overshoot (%) the axis's design may promise so measured."""
+    ``overshoot_max``: the overshoot (%) the axis's pole pair may promise so measured;
+    ``refined_max``: the one the gains refined around it keep (:meth:`refine`; default
+    ``overshoot_max``)."""
 
     box: GreyBox
     noise: float
@@ -580,6 +604,7 @@ class NoisyVerification:
     profile: Any
     overshoot_max: float = math.inf
     draws: int = DESIGN_DRAWS
+    refined_max: float | None = None
     seed: int = 0
 
     def step(self, controller, rate_deg_s: float) -> tuple[NDArray, NDArray, NDArray, float]:
@@ -598,6 +623,93 @@ class NoisyVerification:
         rng = np.random.default_rng(self.seed)
         tk, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=max(2, self.draws))
         return tk, ys, r, amp
+
+    @property
+    def refined_bound(self) -> float:
+        """The overshoot (%) the refined gains keep: ``refined_max``, else ``overshoot_max``."""
+        return self.overshoot_max if self.refined_max is None else self.refined_max
+
+    def tracking(self, controller) -> float:
+        """The tracking RMS (deg/s) the verification would measure for ``controller``'s
+        gains: the median over the draws of the RMS of the rate minus its target over its
+        20°/s step (held the profile's time) and its doublet (±20°/s, each
+        :data:`~hexagcs.tune.steps.DOUBLET_PULSE_S`), flown as one target."""
+        return float(self.tracking_many([controller.gains], controller.rate_hz)[0])
+
+    def tracking_many(self, gains: list, rate_hz: float) -> NDArray[np.float64]:
+        """:meth:`tracking` for each of ``gains`` (sharing the integrator limit and the
+        D-term filter), flown side by side on the same noise draws."""
+        from hexagcs.autopilots.px4.controller import PX4RateControl
+        from hexagcs.tune.steps import DOUBLET_PULSE_S, STEP_DEG_S, step_hold_s
+
+        amp = math.radians(STEP_DEG_S)
+        ts = 1.0 / self.box.known.rate_hz
+        hold = step_hold_s(self.profile, self.axis, STEP_DEG_S)
+        parts = [(0.1, 0.0), (hold, amp), (0.3, 0.0), (DOUBLET_PULSE_S, amp),
+                 (DOUBLET_PULSE_S, -amp), (0.4, 0.0)]  # fmt: skip
+        ref = np.concatenate([np.full(int(round(d / ts)), v) for d, v in parts])
+        t = np.arange(ref.size) * ts
+        draws = max(2, self.draws)
+        ctl = PX4RateControl(StackedGains.of(gains, draws), rate_hz=rate_hz)
+        rng = np.random.default_rng(self.seed)
+        _, ys, r = fly_noisy(self.box, ctl, t, ref, self.noise, rng, draws=draws,
+                             tile=len(gains))  # fmt: skip
+        rms = np.sqrt(np.mean(np.degrees(ys - r) ** 2, axis=1))
+        return np.median(rms.reshape(len(gains), draws), axis=1)
+
+    def refine(self, design, controller, plant) -> tuple[Any, dict[str, float]] | None:
+        """The gains around the placed design's (``controller``'s, PX4's RateControl) the
+        verification would measure tracking best while its step keeps ``refined_max``:
+        of the candidates (:func:`refine_candidates`) whose loop as flown on ``plant``
+        keeps the placed loop's phase margin (at most the design's 50°) and
+        :data:`REFINE_GM_DB`, the :data:`REFINE_SCORED` predicted to track best
+        (:meth:`tracking`) have their step predicted (:meth:`__call__`); of those within
+        the bound, tracking within :data:`REFINE_TRACK_SHARE` of the best, the one with the
+        largest KI is taken; none within it, the one predicted to overshoot least. Returns (controller, its prediction with ``track_rms_dps``), or
+        None where no candidate keeps the margins."""
+        from hexagcs.autopilots.px4.controller import PX4RateControl
+        from hexagcs.tune.controllers.base import flown_loop_response
+        from hexagcs.tune.margins import frequency_grid, margins_from_response
+
+        omega = frequency_grid(design)
+
+        def margins(ctl):
+            om, resp = flown_loop_response(plant, ctl, omega)
+            return margins_from_response(resp, om)
+
+        base = margins(controller)
+        pm_min = min(50.0, base.pm_deg)
+        gm_min = min(REFINE_GM_DB, base.gm_db)
+        ctls = []
+        for gains in refine_candidates(controller.gains):
+            ctl = PX4RateControl(gains, rate_hz=controller.rate_hz, out_max=controller.out_max)
+            mg = margins(ctl)
+            if mg.pm_deg >= pm_min and mg.gm_db >= gm_min:
+                ctls.append(ctl)
+        if not ctls:
+            return None
+        rms = self.tracking_many([c.gains for c in ctls], controller.rate_hz)
+        kept = sorted(zip(rms.tolist(), ctls, strict=True), key=lambda x: x[0])
+        scored = kept[:REFINE_SCORED]
+        if all(ctl.gains != controller.gains for _, ctl in scored):
+            scored.append((self.tracking(controller), controller))  # the placed one
+        within, least = [], None
+        for rms, ctl in scored:
+            if within and rms > (1 + REFINE_TRACK_SHARE) * within[0][1]["track_rms_dps"]:
+                break  # tracking worse than the share allows: none further is taken
+            pred = {**self(design, ctl), "track_rms_dps": rms}
+            if pred["overshoot_pct"] <= self.refined_bound:
+                within.append((ctl, pred))
+            elif least is None or pred["overshoot_pct"] < least[1]["overshoot_pct"]:
+                least = (ctl, pred)
+        if not within:
+            return least
+        # Of those tracking within REFINE_TRACK_SHARE of the best, the strongest integrator:
+        # what holds a steady torque (a centre of mass off the middle) is kept where the
+        # tracking does not pay for it.
+        top = min(p["track_rms_dps"] for _, p in within)
+        near = [x for x in within if x[1]["track_rms_dps"] <= (1 + REFINE_TRACK_SHARE) * top]
+        return max(near, key=lambda x: x[0].gains.k * x[0].gains.i)
 
     def __call__(self, design, controller) -> dict[str, float]:
         """The step the verification would measure for ``controller`` (the design's
