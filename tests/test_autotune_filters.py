@@ -89,7 +89,7 @@ def test_the_hover_d_term_noise_leaves_out_the_manoeuvres(tmp_path):
 
     import numpy as np
 
-    from hexagcs.filters.joint import clear_of
+    from hexagcs.filters.joint.study import clear_of
     from hexagcs.filters.logdata import GyroBatch
     from hexagcs.tune.autotune_filters import manoeuvre_windows
 

@@ -1,7 +1,7 @@
 """The D term's noise in the joint filter and gain design: predicted from the pre-filter
 gyro against the one the logged post-filter gyro gives (ArduCopter SITL's recorded fast
 gyro), and the trade that keeps half the current gains' noise with the margin and the
-rise (hexagcs.filters.dtrade)."""
+rise (hexagcs.filters.dterm)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,11 @@ import numpy as np
 import pytest
 
 from hexagcs.autopilots import ArduCopter
-from hexagcs.filters import dtrade, joint, report
+from hexagcs.filters import joint, report
+from hexagcs.filters.dterm import trade as dtrade
+from hexagcs.filters.dterm.noise import dterm_noise, loop_ticks
+from hexagcs.filters.dterm.sensitivity import sensitivity_change
+from hexagcs.filters.joint.study import filtered_hover, measured_dterm
 from hexagcs.ident.modelfile import load_model
 from hexagcs.tune.autotune_filters import current_gains
 from hexagcs.tune.pipeline import tune_from_models
@@ -47,16 +51,16 @@ def test_the_predicted_dterm_noise_is_the_one_the_logged_gyro_gives(path, tolera
     assert noise.measured_pre and len(noise.post_quiet) >= 3
     fs = float(np.median([b.fs for b in noise.hover_batches]))
     # the gyro filters are every axis's: the pre-filter gyro through them once
-    filtered = joint.filtered_hover(noise, _own(noise, g, "roll"))
+    filtered = filtered_hover(noise, _own(noise, g, "roll"))
     for axis in ("roll", "pitch"):
         own = _own(noise, g, axis)
-        predicted = joint.dterm_noise(filtered, fs, own, KD, axis)
-        measured = joint.measured_dterm(noise, own, KD, axis)
+        predicted = dterm_noise(filtered, fs, own, KD, axis)
+        measured = measured_dterm(noise, own, KD, axis)
         assert measured > 1e-5, measured
         assert predicted == pytest.approx(measured, rel=tolerance), (axis, predicted, measured)
         # the prediction follows the filters: a 10 Hz D-term low-pass takes much of it
         low = replace(own, dterm_lpf_hz=10.0)
-        assert joint.dterm_noise(filtered, fs, low, KD, axis) < 0.8 * predicted
+        assert dterm_noise(filtered, fs, low, KD, axis) < 0.8 * predicted
 
 
 def _fly(table):
@@ -190,24 +194,20 @@ def test_the_dterm_noise_of_other_gains_follows_the_loops_sensitivity():
         pre = [GyroBatch(0.0, fs, x, False) for x in arrays["defaults_pre"]]
         thr = arrays["defaults_pre_throttle"]
         through = [analysis.filter_batch(fa, b, t).xyz for b, t in zip(pre, thr, strict=True)]
-        measured_d = joint.dterm_noise(
-            list(arrays["defaults_post"]), fs, fd.with_rates(fs), kd_d, axis
-        )
-        measured_a = joint.dterm_noise(
-            list(arrays["autotune_post"]), fs, fa.with_rates(fs), kd_a, axis
-        )
-        predicted_d = joint.dterm_noise(through, fs, fd, kd_d, axis)
+        measured_d = dterm_noise(list(arrays["defaults_post"]), fs, fd.with_rates(fs), kd_d, axis)
+        measured_a = dterm_noise(list(arrays["autotune_post"]), fs, fa.with_rates(fs), kd_a, axis)
+        predicted_d = dterm_noise(through, fs, fd, kd_d, axis)
         plant = as_continuous(load_model(VIB_MODELS[axis]).continuous)
         ctl_d, ctl_a = (
             lm.flown_controller(d["params"], axis),
             lm.flown_controller(a["params"], axis),
         )
-        flat = joint.dterm_noise(through, fs, fa, kd_a, axis)
-        shaped = joint.dterm_noise(through, fs, fa, kd_a, axis,
-                                   joint.sensitivity_change(plant, ctl_a, ctl_d))  # fmt: skip
+        flat = dterm_noise(through, fs, fa, kd_a, axis)
+        shaped = dterm_noise(through, fs, fa, kd_a, axis,
+                                   sensitivity_change(plant, ctl_a, ctl_d))  # fmt: skip
         # the same controller changes nothing
-        same = joint.dterm_noise(through, fs, fa, kd_a, axis,
-                                 joint.sensitivity_change(plant, ctl_d, ctl_d))  # fmt: skip
+        same = dterm_noise(through, fs, fa, kd_a, axis,
+                                 sensitivity_change(plant, ctl_d, ctl_d))  # fmt: skip
         assert same == pytest.approx(flat, rel=0.01)
         flown = measured_a / measured_d
         errors[axis] = (abs(shaped / predicted_d / flown - 1), abs(flat / predicted_d / flown - 1))
@@ -289,9 +289,9 @@ def test_the_dterm_noise_reads_the_gyro_at_the_loops_ticks():
     fset = _fset(a, "roll")
     post = list(arrays["autotune_post"])
     kd = a["params"]["ATC_RAT_RLL_D"]
-    under = joint.dterm_noise(post, 999.99, fset.with_rates(999.99), kd, "roll")
-    over = joint.dterm_noise(post, 1000.01, fset.with_rates(1000.01), kd, "roll")
+    under = dterm_noise(post, 999.99, fset.with_rates(999.99), kd, "roll")
+    over = dterm_noise(post, 1000.01, fset.with_rates(1000.01), kd, "roll")
     assert under == pytest.approx(over, rel=0.01)
-    ticks = joint.loop_ticks(11, 1000.0, 400.0)
+    ticks = loop_ticks(11, 1000.0, 400.0)
     assert list(ticks) == [0, 2, 5, 7, 10]
-    assert list(joint.loop_ticks(4, 400.0, 400.0)) == [0, 1, 2, 3]
+    assert list(loop_ticks(4, 400.0, 400.0)) == [0, 1, 2, 3]

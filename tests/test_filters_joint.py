@@ -15,6 +15,9 @@ from hexagcs.autopilots import ArduCopter
 from hexagcs.autopilots.arducopter.filters import ArduPilotFilters
 from hexagcs.continuous import ContinuousModel
 from hexagcs.filters import joint, report
+from hexagcs.filters.joint.filter_change import delay_change, gyro_change, margins_with, on_axis
+from hexagcs.filters.joint.redesign import redesign
+from hexagcs.filters.joint.screening import PM_BUDGET_DEG
 from hexagcs.filters.logdata import GyroBatch, GyroLog
 from hexagcs.ident.model import Model
 from hexagcs.ident.modelfile import load_model
@@ -123,8 +126,8 @@ def test_delay_change_is_the_filters_lag_at_the_crossover():
         return math.atan2(math.sqrt(2) * x, 1 - x * x)
 
     expected = (lag(80.0) - lag(20.0)) / w
-    assert joint.delay_change(cur, faster, w, 0.3) == pytest.approx(expected, rel=0.03)
-    assert joint.delay_change(cur, cur, w, 0.3) == pytest.approx(0.0, abs=1e-12)
+    assert delay_change(cur, faster, w, 0.3) == pytest.approx(expected, rel=0.03)
+    assert delay_change(cur, cur, w, 0.3) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_the_margin_as_flown_pays_for_a_lower_low_pass(synthetic):
@@ -133,11 +136,11 @@ def test_the_margin_as_flown_pays_for_a_lower_low_pass(synthetic):
     noise, model, tu, *_ = synthetic
     plant = model.continuous
     cur = noise.current
-    same = joint.margins_with(tu, plant, lambda om: 1.0)["pm_deg"]
+    same = margins_with(tu, plant, lambda om: 1.0)["pm_deg"]
     assert same == pytest.approx(tu.check.flown_margins.pm_deg, abs=0.5)
     for fc, sign in ((10.0, -1), (80.0, 1)):
         new = replace(cur, gyro_lpf_hz=fc)
-        pm = joint.margins_with(tu, plant, lambda om, n=new: joint.gyro_change(cur, n, om, 0.37))
+        pm = margins_with(tu, plant, lambda om, n=new: gyro_change(cur, n, om, 0.37))
         assert sign * (pm["pm_deg"] - same) > 3.0, (fc, pm, same)
 
 
@@ -187,12 +190,12 @@ def test_the_gains_are_designed_on_the_plant_with_the_filters_lag(synthetic):
     noise, model, tu, _, params, loop, how = synthetic
     slow = replace(noise.current, gyro_lpf_hz=12.0)
     w = tu.check.flown_margins.w_gain_cross
-    dtau = joint.delay_change(noise.current, slow, w, noise.hover)
+    dtau = delay_change(noise.current, slow, w, noise.hover)
     assert dtau > 0.004
-    tu_slow, _ = joint.redesign("roll", model, dtau, how, loop, 20.0)
+    tu_slow, _ = redesign("roll", model, dtau, how, loop, 20.0)
     assert tu_slow.params and abs(tu_slow.lam) < abs(tu.lam)
-    pm = joint.margins_with(tu_slow, model.continuous,
-                            lambda om: joint.gyro_change(noise.current, slow, om, noise.hover))  # fmt: skip
+    pm = margins_with(tu_slow, model.continuous,
+                            lambda om: gyro_change(noise.current, slow, om, noise.hover))  # fmt: skip
     assert pm["pm_deg"] >= PM_WANTED - 3.0, pm
 
 
@@ -211,7 +214,7 @@ def test_real_log_notch_and_margins_with_a_sitl_model():
     assert all(c["reason"] for c in jd.changes)
     a = jd.axes["roll"]
     loss = a["margins"]["pm_current_filters_deg"] - a["margins"]["pm_deg"]
-    assert loss <= joint.PM_BUDGET_DEG + 0.5, a["margins"]
+    assert loss <= PM_BUDGET_DEG + 0.5, a["margins"]
     assert a["dterm_noise"]["predicted_from"].startswith("post-filter")
     assert all(r["pre_is_estimate"] for r in jd.peaks)
 
@@ -325,5 +328,5 @@ def test_each_axis_keeps_its_own_error_filter():
     assert jd.params["ATC_RAT_YAW_FLTE"] == 2.5
     assert "ATC_RAT_YAW_FLTE" not in {c["name"] for c in jd.changes}
     own = ArduCopter().filter_model().from_params(params, 1000.0, "yaw")
-    chosen = joint.on_axis(jd.filters, own, jd.axes["yaw"]["dterm_lpf_hz"])
+    chosen = on_axis(jd.filters, own, jd.axes["yaw"]["dterm_lpf_hz"])
     assert chosen.error_lpf_hz == 2.5 and chosen.axis == "yaw"

@@ -12,6 +12,8 @@ up and at which rate each runs) is its profile's
 :class:`~hexagcs.autopilots.base.FilterModel`, found from the log's kind.
 * :mod:`hexagcs.filters.spectra`: Welch spectra, peaks, motor harmonics against throttle.
 * :mod:`hexagcs.filters.analysis`: re-filtering a log, the recommendation, the report.
+* :mod:`hexagcs.filters.joint`: the filters and the rate gains designed together.
+* :mod:`hexagcs.filters.dterm`: the rate PID's D term in hover, its noise and its trade.
 
 See docs/filters.md.
 """

@@ -25,6 +25,8 @@ import numpy as np
 
 from hexagcs.errors import HexaError
 from hexagcs.filters import analysis, joint, report, spectra
+from hexagcs.filters.dterm.noise import dterm_noise, dterm_rms
+from hexagcs.filters.joint.study import clear_of, hover_post
 
 #: How long a rebooted vehicle may take to answer again (wall seconds).
 REBOOT_TIMEOUT_S = 60.0
@@ -137,7 +139,7 @@ def current_gains(profile: Any, params: Mapping[str, float], axis: str,
 def logged_dterm(log: Path, axes: list[str], rate_hz: float,
                  windows: list[tuple[float, float]]) -> dict[str, float | None]:  # fmt: skip
     """RMS of the logged D terms (PIDR/PIDP/PIDY.D) within the hover's ``windows`` (s) above
-    the noise band (:func:`hexagcs.filters.joint.dterm_rms`), per axis; None where the log
+    the noise band (:func:`hexagcs.filters.dterm.noise.dterm_rms`), per axis; None where the log
     has none."""
     from hexagcs.logfiles import dataflash
 
@@ -156,7 +158,7 @@ def logged_dterm(log: Path, axes: list[str], rate_hz: float,
         t = np.asarray(rec["TimeUS"], dtype=float) / 1e6
         d = np.asarray(rec["D"], dtype=float)
         parts = [d[(t >= a) & (t <= b)] for a, b in windows]
-        out[ax] = joint.dterm_rms([x for x in parts if x.size], rate_hz)
+        out[ax] = dterm_rms([x for x in parts if x.size], rate_hz)
     return out
 
 
@@ -184,7 +186,7 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
     log, rep, work = analysed(verify_dir, profile)
     g, hover = work["g"], work["hover"]
     pre_spec = work["hover_spec"] if work["measured_pre"] else None
-    post = joint.hover_post(g, hover)
+    post = hover_post(g, hover)
     peaks = []
     if pre_spec is not None and post:
         post_spec = spectra.welch(post)
@@ -205,20 +207,20 @@ def measure_verification(verify_dir: Path, profile: Any, params: Mapping[str, fl
     # the D term's noise in hover: batches clear of the flight's steps and doublets, whose
     # own motion above 20 Hz (a step's edge) would be counted as noise
     flown = manoeuvre_windows(verify_dir, log.name)
-    post = joint.clear_of(post, flown)
+    post = clear_of(post, flown)
     filtered = [b.xyz for b in post]
-    pre_hover = joint.clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
+    pre_hover = clear_of(list(work["hover_batches"]), flown) if work["measured_pre"] else []
     for ax, tu in tunes.items():
         if not tu.params:
             continue
         fset = g.model.from_params({**g.params, **params}, work["current"].gyro_rate_hz, ax)
         fset = fset.with_rates(fs)
-        flown_noise[ax] = joint.dterm_noise(filtered, fs, fset, tu.kd, ax)
+        flown_noise[ax] = dterm_noise(filtered, fs, fset, tu.kd, ax)
         # the same D term from the pre-filter gyro through the flown filters: a cross-check
         # of the one above (the batch sampler writes the post-filter samples as integers,
         # and its pre- and post-filter batches are of different moments)
         refiltered = [b.xyz for b in analysis.refilter(g, fset, pre_hover)]
-        from_pre[ax] = joint.dterm_noise(refiltered, fs, fset, tu.kd, ax)
+        from_pre[ax] = dterm_noise(refiltered, fs, fset, tu.kd, ax)
     windows = [(b.t0, b.t1) for b in post]
     logged = logged_dterm(log, list(flown_noise), work["current"].loop_rate_hz, windows)
     return {

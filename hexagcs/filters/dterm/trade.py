@@ -4,11 +4,11 @@ design (:func:`hexagcs.filters.joint.design`).
 The D term of the rate PID (4.5) is KD times the derivative of the filtered gyro; in hover
 its output above the vehicle's own motion is noise that reaches the motors. Its RMS is
 predicted from the measured pre-filter gyro through the gyro low-pass, the notch, the
-D-term low-pass and KD (:func:`hexagcs.filters.joint.dterm_noise`), with the gyro
+D-term low-pass and KD (:func:`hexagcs.filters.dterm.noise.dterm_noise`), with the gyro
 reshaped by the change of the loop's sensitivity from the gains it was flown with to the
-design's (:func:`hexagcs.filters.joint.sensitivity_change`: the D term's noise in hover is
-mostly the loop's own motion near its resonance), times KD: each filter set's D term per
-unit of KD is computed once, reshaped per design.
+design's (:func:`hexagcs.filters.dterm.sensitivity.sensitivity_change`: the D term's
+noise in hover is mostly the loop's own motion near its resonance), times KD: each filter
+set's D term per unit of KD is computed once, reshaped per design.
 
 The designs traded are, per D-term low-pass cutoff and dominance factor m, the pole pairs of
 the loop model's grid around the one the axis was designed with (dominant pole placement,
@@ -238,8 +238,8 @@ def axis_candidates(axis: str, plant: Any, shifted: Any, ratio_of: Callable, loo
     """The designs of one axis to trade: per D-term low-pass cutoff of ``noise_per_kd``
     (the D term's noise per unit of KD with that cutoff and the trial's gyro filters, of
     the controller flying the design: its loop shapes the gyro in hover,
-    :func:`hexagcs.filters.joint.sensitivity_change`; a cutoff of None: the loop model's
-    own choice) and per m of :data:`M_TRADE`, the grid's pole pairs near
+    :func:`hexagcs.filters.dterm.sensitivity.sensitivity_change`; a cutoff of None: the
+    loop model's own choice) and per m of :data:`M_TRADE`, the grid's pole pairs near
     ``lam0`` (:func:`pairs_near`) with gains the vehicle accepts, each with its phase margin
     as flown on ``plant`` with the filters' change ``ratio_of(omega)`` in the loop and its
     predicted noise. ``shifted``: ``plant`` with the filters' lag as a delay (the step's)."""
