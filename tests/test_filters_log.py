@@ -372,3 +372,39 @@ def test_a_prediction_is_checked_at_the_resolution_the_batch_sampler_logged():
     assert len(deep) >= 2  # the second harmonic's neighbours, 258.8 and 304.7 Hz
     for c in deep:
         assert c["measured_db"] > -96 and abs(c["difference_db"]) <= 3.0
+
+
+def test_a_take_off_at_the_hover_throttle_is_not_hover():
+    """A batch whose mean throttle is the hover's but whose rotors spin at two thirds of
+    their hover speed (a take-off's spool-up, a landing) vibrates at a lower fundamental:
+    where the log has the rotor speed it is left out of the hover, whose spectrum then
+    shows the motors' hover harmonics only; without the rotor speed it stays in."""
+    rng = np.random.default_rng(5)
+    hover, fs, n = 0.37, 1000.0, 1024
+    rotor = [60.0] * 10 + [40.0]  # the last batch: the rotors still spinning up
+    batches, t_rot, hz = [], [], []
+    for i, f0 in enumerate(rotor):
+        t0 = 1.1 * i
+        t = np.arange(n) / fs
+        xyz = np.column_stack([0.05 * np.sin(2 * np.pi * f0 * t + rng.uniform(0, 6.3))
+                               + 0.001 * rng.standard_normal(n) for _ in range(3)])  # fmt: skip
+        batches.append(logdata.GyroBatch(t0, fs, xyz, False))
+        t_rot += [t0, t0 + 1.0]
+        hz += [f0, f0]
+    t_thr = np.array([0.0, 1.1 * len(rotor) + 1.0])
+    params = {"INS_GYRO_FILTER": 20.0, "SCHED_LOOP_RATE": 400.0, "MOT_THST_HOVER": hover}
+
+    def hover_of(with_rotor: bool):
+        g = logdata.GyroLog(Path("spool.bin"), "ArduPilot", "GYR", list(batches), dict(params),
+                            throttle=(t_thr, np.full(2, hover)),
+                            rotor_hz=(np.array(t_rot), np.array(hz)) if with_rotor else None,
+                            model=ARDUPILOT)  # fmt: skip
+        _, work = report.analyse_gyro(g)
+        return work["hover_batches"], [p.f_hz for p in work["hover_peaks"]]
+
+    kept, peaks = hover_of(True)
+    assert [b.t0 for b in kept] == [b.t0 for b in batches[:-1]]
+    assert peaks and all(abs(f - 60.0) < 3.0 for f in peaks), peaks
+    kept, peaks = hover_of(False)
+    assert len(kept) == len(batches)
+    assert any(abs(f - 40.0) < 3.0 for f in peaks), peaks

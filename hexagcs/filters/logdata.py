@@ -93,6 +93,26 @@ class GyroLog:
         sel = (t >= batch.t0 - 0.1) & (t <= batch.t1 + 0.1)
         return float(np.mean(hz[sel])) if sel.any() else float("nan")
 
+    def steady_rotors(self, batches: list[GyroBatch], band: float) -> list[GyroBatch]:
+        """The ``batches`` whose rotor speed stays within ``band`` (a share) of the batches'
+        median rotor speed throughout; all of them where the log has no rotor speed or
+        fewer than two would be left. A take-off or a landing can have the hover's mean
+        throttle while its rotors sweep the motor harmonics through every lower frequency:
+        on hexa-sitl's smoke flight a batch of mean throttle 0.55 (the hover 0.58) held
+        rotors at 34-72 Hz around a 64 Hz hover."""
+        if self.rotor_hz is None or len(batches) < 3:
+            return batches
+        ref = np.nanmedian([self.rotor_of(b) for b in batches])
+        if not np.isfinite(ref) or ref <= 0:
+            return batches
+        t, hz = self.rotor_hz
+        kept = []
+        for b in batches:
+            x = hz[(t >= b.t0) & (t <= b.t1)]
+            if not x.size or (x.min() >= (1 - band) * ref and x.max() <= (1 + band) * ref):
+                kept.append(b)
+        return kept if len(kept) >= 2 else batches
+
 
 def read(path: str | os.PathLike, model: FilterModel | None = None) -> GyroLog:
     """The gyro batches of a DataFlash or ULog file, read by its autopilot's filter model

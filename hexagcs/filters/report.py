@@ -23,7 +23,8 @@ from matplotlib.figure import Figure
 from hexagcs.filters import analysis, logdata, spectra
 from sitl.fileio import atomic_write_bytes
 
-#: Batches within this fraction of the hover throttle make the hover spectrum.
+#: Batches within this fraction of the hover throttle make the hover spectrum, those whose
+#: rotors stay within it of their hover speed where the log has it (not a take-off's).
 HOVER_BAND = 0.2
 
 
@@ -101,6 +102,7 @@ def analyse_gyro(g: logdata.GyroLog, crossover_hz: float = 10.0, axis: str = "ro
         ]
         if len(hover_sel) < 2:  # too few near the learned value: all batches in flight
             hover_sel = [b for b, t in zip(base, thr, strict=True) if t > 0.02] or list(base)
+    hover_sel = g.steady_rotors(hover_sel, HOVER_BAND)
     hover_spec = spectra.welch(hover_sel)
     hover_peaks = spectra.find_peaks(hover_spec)
     study = spectra.by_throttle(base, thr, n_bins, np.array([g.rotor_of(b) for b in base]))
@@ -163,9 +165,11 @@ def _prediction(g, current, recommended, hover_sel, hover, work) -> dict | None:
     post = g.post()
     if post:
         thr = np.array([g.throttle_of(b) for b in post])
-        sel = [
-            b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= HOVER_BAND * hover
-        ] or post
+        sel = g.steady_rotors(
+            [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= HOVER_BAND * hover]
+            or post,
+            HOVER_BAND,
+        )
         # the same throttle range on both sides: the pre batches nearest each post batch
         measured = spectra.welch(sel)
         work["measured_post"] = measured

@@ -102,12 +102,14 @@ def clear_of(batches: list, windows: Sequence[tuple[float, float]]) -> list:
 
 def hover_post(g: Any, hover: float, post: list | None = None) -> list:
     """The log's post-filter batches at the hover throttle (within a fifth of it; all
-    where none is or the throttle is not logged)."""
+    where none is or the throttle is not logged), their rotors steady at the hover's
+    speed where the log has it (:meth:`~hexagcs.filters.logdata.GyroLog.steady_rotors`)."""
     post = g.post() if post is None else post
     if not post or g.throttle is None:
-        return post
+        return g.steady_rotors(post, 0.2) if post else post
     thr = np.array([g.throttle_of(b) for b in post])
-    return [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= 0.2 * hover] or post
+    near = [b for b, t in zip(post, thr, strict=True) if abs(t - hover) <= 0.2 * hover] or post
+    return g.steady_rotors(near, 0.2)
 
 
 @dataclass
