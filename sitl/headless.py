@@ -220,6 +220,7 @@ def run_scenario(sc: Scenario) -> SimResult:
             int(params["LOG_RATE_DIV"]),
             hole_ms=params["SIM_LOG_HOLE_MS"],
             hole_period_s=params["SIM_LOG_HOLE_S"],
+            hole_until_s=params["SIM_LOG_HOLE_END"],
             raw_opt=int(params["INS_RAW_LOG_OPT"]),
             nsub=core.nsub,
             imu_hz=core.imu_rate_hz,

@@ -222,6 +222,7 @@ class LogWriter:
         rate_div: int = 1,
         hole_ms: float = 0.0,
         hole_period_s: float = 1.0,
+        hole_until_s: float = 0.0,
         raw_opt: int = 0,
         nsub: int = 1,
         imu_hz: float = 0.0,
@@ -231,9 +232,7 @@ class LogWriter:
         self.raw_opt, self.nsub, self.imu_hz = int(raw_opt), int(nsub), float(imu_hz)
         self.n_rotors = n_rotors
         self.rate_div = max(1, rate_div)
-        # Records dropped for hole_ms at the start of every hole_period_s (SIM_LOG_HOLE_*).
-        self.hole_us = int(round(hole_ms * 1000.0))
-        self.hole_period_us = max(1, int(round(hole_period_s * 1e6)))
+        self.holes(hole_ms, hole_period_s, hole_until_s)
         for name, fields in _defs(n_rotors).items():
             if name not in RAW_ONLY or self.raw_opt:
                 self.w.define(name, fields)
@@ -244,6 +243,13 @@ class LogWriter:
         self._freq: list[float] = []
         self._axis: list[int] = []
         self._imu: list[np.ndarray] = []
+
+    def holes(self, hole_ms: float, hole_period_s: float, hole_until_s: float = 0.0) -> None:
+        """Drop the records for ``hole_ms`` at the start of every ``hole_period_s``, before
+        the vehicle time ``hole_until_s`` only (0: at every time): SIM_LOG_HOLE_*."""
+        self.hole_us = int(round(hole_ms * 1000.0))
+        self.hole_period_us = max(1, int(round(hole_period_s * 1e6)))
+        self.hole_until_us = int(round(hole_until_s * 1e6)) if hole_until_s > 0 else None
 
     @property
     def path(self):
@@ -337,7 +343,12 @@ class LogWriter:
             self.w.write_many("RPM", [np.asarray(time_us, dtype=np.uint64), omega * RAD_S_TO_RPM])
 
     def _in_hole(self, time_us):
-        return self.hole_us > 0 and (time_us % self.hole_period_us) < self.hole_us
+        if self.hole_us <= 0:
+            return False
+        hole = (time_us % self.hole_period_us) < self.hole_us
+        if self.hole_until_us is not None:
+            hole = hole & (time_us < self.hole_until_us)
+        return hole
 
     def _drain(self) -> None:
         blocks = [g for g in self._imu if g is not None]

@@ -260,6 +260,10 @@ class Vehicle:
             self._say(SEV_NOTICE, f"{name} takes effect after a restart")
         if self.log is not None:
             self.log.param(self.time_us, name, value)
+            if name == "SIM_LOG_HOLE_END":
+                # a time limit holds from when it is set, in the log already open too
+                p = self.params
+                self.log.holes(p["SIM_LOG_HOLE_MS"], p["SIM_LOG_HOLE_S"], value)
 
     # -- RC -----------------------------------------------------------------------------
     def set_rc_override(self, chans: Sequence[int], source: object = None) -> bool:
@@ -648,6 +652,7 @@ class Vehicle:
             int(p["LOG_RATE_DIV"]),
             hole_ms=p["SIM_LOG_HOLE_MS"],
             hole_period_s=p["SIM_LOG_HOLE_S"],
+            hole_until_s=p["SIM_LOG_HOLE_END"],
             raw_opt=int(p["INS_RAW_LOG_OPT"]),
             nsub=self.core.nsub,
             imu_hz=self.core.imu_rate_hz,

@@ -59,6 +59,12 @@ def test_smoke_onboard_via_cli(tmp_path):
     assert man["parameters"]["SID_POSHOLD"] == 1.0
     assert set(man["truth"]) == {"roll", "pitch", "yaw"}
     flight = man["flights"][0]
+    # a log that kept every record: nothing flown again, each manoeuvre's one flight kept
+    assert [f["number"] for f in man["flights"]] == [1]
+    assert man["records"] == {
+        name: {"flights": [{"flight": 1, "recorded": 1.0}], "kept": 1}
+        for name in ("roll_chirp", "roll_doublet")
+    }
     # under 33 s of simulated flight: 30 s, and the 3 s the campaign hovers to measure the
     # thrust left and the wind before it excites anything
     assert flight["sim_s"] < 33.0

@@ -394,6 +394,7 @@ def test_params_declared():
         "LOG_RATE_DIV",
         "SIM_LOG_HOLE_MS",
         "SIM_LOG_HOLE_S",
+        "SIM_LOG_HOLE_END",
     }
     assert all(len(n) <= 16 for n in names)
 

@@ -15,7 +15,7 @@ estimation and the first validation manoeuvre are also written as ``<axis>_est``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -294,21 +294,30 @@ def write_dataset(
     )
 
 
-def write_datasets(
+@dataclass(frozen=True)
+class CutDataset:
+    """One manoeuvre's dataset cut from a log, not yet written: its columns, the metadata
+    and extra arrays of its files, and the summary the manifest keeps of it."""
+
+    manoeuvre: Manoeuvre
+    data: dict[str, np.ndarray]
+    meta: dict
+    extra: dict[str, np.ndarray]
+    summary: dict
+
+
+def cut_datasets(
     log_path: Path,
     windows: Sequence[Window],
     mission: Mission,
-    out_dir: Path,
     out_max: float,
     signals: LogSignals,
-) -> list[dict]:
-    """Cut and write every manoeuvre's dataset; returns one summary dict per file.
+) -> list[CutDataset]:
+    """Cut every manoeuvre's dataset out of one log (see :func:`write_datasets`).
 
-    ``log_path`` is a DataFlash (.bin) or ULog (.ulg) file, told apart by its content.
-    ``out_max`` is the vehicle's controller-output limit (hexa-sitl's ATC_OUT_MAX in %,
-    1 for ArduCopter's and PX4's normalised output): each summary says which share of the
-    window's log records sat at it (``saturated``). ``signals`` is the profile's
-    :class:`LogSignals`: where the autopilot logs what.
+    Each summary also says which share of the dataset's samples stand on log records
+    (``recorded``, the mean of :func:`recorded_mask`) and the longest stretch without
+    (``longest_unrecorded_s``).
     """
     try:
         log = logfiles.load(log_path, signals.messages()).tables(signals.messages())
@@ -319,12 +328,10 @@ def write_datasets(
         raise FileFormatError(
             f"{log_path}: no {'/'.join(sorted(u_msgs))} records (not this autopilot's log?)"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
     windows = refine_windows(windows, log, signals)
     logged = log
     log, clipped, mixer = with_delivered_controls(log, signals)
-    written = []
-    first_of: dict[tuple[str, str], str] = {}
+    cuts = []
     for w in windows:
         m = w.manoeuvre
         data = cut(log, w, mission.rate_hz, signals)
@@ -352,26 +359,109 @@ def write_datasets(
             # u: what the motors delivered where a motor clipped (u_logged: as logged)
             "u_source": "delivered" if "u_logged" in data else "logged",
         }
-        noise = window_noise(logged, w, signals)
-        write_dataset(out_dir / m.name, data, meta, noise)
-        key = (m.axis, m.use)
-        if key not in first_of:
-            first_of[key] = m.name
-            short = "est" if m.use == "estimation" else "val"
-            write_dataset(out_dir / f"{m.axis}_{short}", data, meta, noise)
-        written.append(
-            {
-                "manoeuvre": m.name,
-                "axis": m.axis,
-                "use": m.use,
-                "samples": int(len(data["t"])),
-                "start_us": w.start_us,
-                "end_us": w.end_us,
-                "saturated": saturated,
-                **({} if at_limit is None else {"motors_at_limit": at_limit}),
-            }
-        )
-    return written
+        dt = 1.0 / mission.rate_hz
+        summary = {
+            "manoeuvre": m.name,
+            "axis": m.axis,
+            "use": m.use,
+            "samples": int(len(data["t"])),
+            "start_us": w.start_us,
+            "end_us": w.end_us,
+            "saturated": saturated,
+            "recorded": round(float(np.mean(data["recorded"])), 4),
+            "longest_unrecorded_s": round(longest_unrecorded_s(data["recorded"], dt), 4),
+            **({} if at_limit is None else {"motors_at_limit": at_limit}),
+        }
+        cuts.append(CutDataset(m, data, meta, window_noise(logged, w, signals), summary))
+    return cuts
+
+
+def write_cut_datasets(
+    cuts: Sequence[CutDataset], out_dir: Path, short: Collection[str] | None = None
+) -> list[dict]:
+    """Write datasets cut by :func:`cut_datasets` to ``out_dir``; returns their summaries.
+
+    ``short``: the manoeuvres also written as ``<axis>_est`` / ``<axis>_val``; by default
+    the first estimation and the first validation manoeuvre of each axis in ``cuts``.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    first_of: dict[tuple[str, str], str] = {}
+    for c in cuts:
+        first_of.setdefault((c.manoeuvre.axis, c.manoeuvre.use), c.manoeuvre.name)
+    if short is None:
+        short = set(first_of.values())
+    for c in cuts:
+        m = c.manoeuvre
+        write_dataset(out_dir / m.name, c.data, c.meta, c.extra)
+        if m.name in short:
+            alias = "est" if m.use == "estimation" else "val"
+            write_dataset(out_dir / f"{m.axis}_{alias}", c.data, c.meta, c.extra)
+    return [c.summary for c in cuts]
+
+
+def write_datasets(
+    log_path: Path,
+    windows: Sequence[Window],
+    mission: Mission,
+    out_dir: Path,
+    out_max: float,
+    signals: LogSignals,
+) -> list[dict]:
+    """Cut and write every manoeuvre's dataset; returns one summary dict per file.
+
+    ``log_path`` is a DataFlash (.bin) or ULog (.ulg) file, told apart by its content.
+    ``out_max`` is the vehicle's controller-output limit (hexa-sitl's ATC_OUT_MAX in %,
+    1 for ArduCopter's and PX4's normalised output): each summary says which share of the
+    window's log records sat at it (``saturated``) and which share of its samples stand
+    on log records (``recorded``). ``signals`` is the profile's :class:`LogSignals`:
+    where the autopilot logs what.
+    """
+    cuts = cut_datasets(log_path, windows, mission, out_max, signals)
+    return write_cut_datasets(cuts, out_dir)
+
+
+def campaign_datasets(
+    flights: Sequence[tuple[int, Path, Sequence[dict]]],
+    mission: Mission,
+    out_dir: Path,
+    out_max: float,
+    signals: LogSignals,
+) -> tuple[list[dict], dict[str, dict]]:
+    """Cut every flight's datasets and write, of each manoeuvre, the flight whose log kept
+    most of its records (:func:`hexagcs.campaigns.reflights.keep_best`).
+
+    ``flights``: (flight number, log, the manifest's windows of that flight) of each flight
+    with a log, in flight order. The short names (``<axis>_est``, ``<axis>_val``) go to
+    the first estimation and validation manoeuvre of each axis in the mission's order.
+    Returns the written datasets' summaries (in the mission's order, each with the
+    ``flight`` kept) and the manifest's ``records``: per estimation and validation
+    manoeuvre, each flight's recorded share and the flight kept.
+    """
+    from hexagcs.campaigns import reflights
+
+    by_name = {x.name: x for x in mission.manoeuvres}
+    cuts: list[tuple[int, CutDataset]] = []
+    for number, log, windows in flights:
+        wins = [
+            Window(by_name[w["manoeuvre"]], w["start_us"], w["end_us"])
+            for w in windows
+            if w["manoeuvre"] in by_name
+        ]
+        if wins:
+            cuts += [(number, c) for c in cut_datasets(log, wins, mission, out_max, signals)]
+    kept = reflights.keep_best([(n, c.manoeuvre.name, c.summary["recorded"]) for n, c in cuts])
+    order = list(by_name)
+    chosen = sorted(
+        ((n, c) for n, c in cuts if kept.kept_flight(c.manoeuvre.name) == n),
+        key=lambda nc: order.index(nc[1].manoeuvre.name),
+    )
+    first: dict[tuple[str, str], str] = {}
+    for _, c in chosen:
+        first.setdefault((c.manoeuvre.axis, c.manoeuvre.use), c.manoeuvre.name)
+    summaries = write_cut_datasets([c for _, c in chosen], out_dir, set(first.values()))
+    summaries = [{**d, "flight": n} for (n, _), d in zip(chosen, summaries, strict=True)]
+    records = {k: v for k, v in kept.record().items() if by_name[k].use in reflights.USES}
+    return summaries, records
 
 
 def with_delivered_controls(log: dict, signals: LogSignals):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Awaitable, Callable
@@ -26,7 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from hexagcs.autopilots import manifest_profile
-from hexagcs.campaigns.datasets import Window, saturation_warnings, write_datasets
+from hexagcs.campaigns import reflights
+from hexagcs.campaigns.datasets import campaign_datasets, saturation_warnings
 from hexagcs.campaigns.fitting import FittedFlight
 from hexagcs.campaigns.hold import ForeignWatch, busy
 from hexagcs.campaigns.limits import vehicle_problems
@@ -36,6 +38,7 @@ from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
 from hexagcs.campaigns.onboard import OnboardPath
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
 from hexagcs.campaigns.points import OperatingPoints
+from hexagcs.campaigns.reflights import REFLIGHTS
 from hexagcs.campaigns.settings import VehicleSettings
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
@@ -116,6 +119,10 @@ class Options:
     # (:meth:`Runner._fit_to_vehicle`): an identification campaign's. A test flight whose
     # steps are judged against their commanded size (a verification) flies them as written.
     fit_to_vehicle: bool = True
+    # Flights after the first of an identification manoeuvre whose log dropped its records
+    # (:mod:`~hexagcs.campaigns.reflights`; 0: none). A test flight (``fit_to_vehicle``
+    # False) flies none: a verification flies its steps again by its own rule.
+    reflights: int = REFLIGHTS
 
 
 @dataclass
@@ -707,31 +714,33 @@ class Runner(FittedFlight, OnboardPath, PilotPath, LogSync, OperatingPoints, Veh
 
     def _result(self) -> CampaignResult:
         m = self.manifest
-        windows_by_log: list[tuple[Path, list[Window]]] = []
-        by_name = {x.name: x for x in self.mission.manoeuvres}
-        for f in m.data["flights"]:
-            if not f.get("log"):
-                continue
-            wins = [
-                Window(by_name[w["manoeuvre"]], w["start_us"], w["end_us"])
-                for w in f["windows"]
-                if w["manoeuvre"] in by_name
-            ]
-            if wins:
-                windows_by_log.append((self.out / f["log"], wins))
-        datasets: list[dict] = []
         profile = manifest_profile(m.data)
         out_max = profile.output_limit(m.data.get("parameters", {}))
-        signals = profile.log_signals()
-        for log, wins in windows_by_log:
-            datasets += write_datasets(
-                log, wins, self.mission, self.out / "datasets", out_max, signals
-            )
-        m.data["datasets"] = datasets
+        flights = [f for f in m.data["flights"] if f.get("log")]
+        flown = [(f["number"], self.out / f["log"], f["windows"]) for f in flights]
+        datasets, records = campaign_datasets(
+            flown, self.mission, self.out / "datasets", out_max, profile.log_signals()
+        )
+        m.data["datasets"], m.data["records"] = datasets, records
         m.data["warnings"] = saturation_warnings(datasets, out_max, SATURATED_WARN)
+        if self.opts.reflights > 0 and self.opts.fit_to_vehicle:
+            m.data["warnings"] += reflights.holed_warnings(records, self.opts.reflights)
         m.save()
         t = m.data.get("timings", {})
         return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
+
+    def fly_again(self, names: list[str]) -> None:
+        """Give ``names`` back to the schedule: flown again in the next flight."""
+        done = self.manifest.done
+        done[:] = [n for n in done if n not in names]
+        records = self.manifest.data.get("records", {})
+        said = ", ".join(f"{n} {100 * reflights.kept_share(records[n]):.0f} %" for n in names)
+        self.manifest.data.setdefault("events", []).append(
+            f"the log kept under {100 * reflights.RECORDED_MIN:.0f} % of the records of "
+            f"{said} (the best flight's share): flown again in flight "
+            f"{len(self.manifest.data['flights']) + 1}"
+        )
+        self.manifest.save()
 
 
 def _num(x: float) -> str:
@@ -752,5 +761,23 @@ def busy_message(t: Any) -> str:
 async def run_campaign(
     mission: Mission, out_dir: Path, opts: Options | None = None
 ) -> CampaignResult:
-    """Fly ``mission`` and fill ``out_dir``; see the module docstring."""
-    return await Runner(mission, out_dir, opts or Options()).run()
+    """Fly ``mission`` and fill ``out_dir``; see the module docstring.
+
+    An identification campaign (``opts.fit_to_vehicle``, no hover task, its log
+    downloaded) flies again, in a flight of their own, the estimation and validation
+    manoeuvres whose log kept under :data:`~hexagcs.campaigns.reflights.RECORDED_MIN` of
+    their records, up to ``opts.reflights`` times, and keeps the best-recorded flight of
+    each (the manifest's ``records``).
+    """
+    opts = opts or Options()
+    result = await Runner(mission, out_dir, opts).run()
+    own = opts.fit_to_vehicle and opts.hover_task is None and opts.download_log
+    while own and result.status == "complete":
+        shares = reflights.shares_of(result.manifest.get("records", {}))
+        again = reflights.to_fly_again(shares, reflights=opts.reflights)
+        if not again:
+            break
+        runner = Runner(mission, out_dir, dataclasses.replace(opts, resume=True))
+        runner.fly_again(again)
+        result = await runner.run()
+    return result

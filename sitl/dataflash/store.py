@@ -68,6 +68,17 @@ PARAMS = declare(
         "s",
         "Period of the log holes of SIM_LOG_HOLE_MS",
     ),
+    # A buffer fills while the vehicle does much at once and drains when it does less: the
+    # holes can be kept to one stretch of the flight, so a manoeuvre flown again later is
+    # logged whole (what a campaign's reflights are tested on).
+    Param(
+        "SIM_LOG_HOLE_END",
+        0.0,
+        0.0,
+        1e6,
+        "s",
+        "Drop the records of SIM_LOG_HOLE_MS only before this vehicle time since boot (0: always)",
+    ),
 )
 
 LOG_NAME_RE = re.compile(r"^(\d{8})\.BIN$")
