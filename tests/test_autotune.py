@@ -68,6 +68,9 @@ def test_autotune_smoke_end_to_end(tmp_path):
     assert roll["margins"]["flown_pm_deg"] > 30.0
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| roll |" in report and "verified" in report
+    # a log that kept the campaign's records: nothing flown again, nothing to warn of
+    campaign = json.loads((tmp_path / "out" / "campaign" / "manifest.json").read_text())
+    assert len(campaign["flights"]) == 1 and summary["campaign_warnings"] == []
     # The angle loop's P, designed by the rule on the closed rate loop just designed,
     # uploaded with the rate gains (read back above) and flown as an angle step in
     # STABILIZE, judged against its prediction in the verdict.

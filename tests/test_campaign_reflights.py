@@ -52,6 +52,21 @@ def test_share_and_decision_on_recorded_masks():
     assert to_fly_again({"chirp": [0.95]}, min_share=0.99) == ["chirp"]
 
 
+def test_recorded_arducopter_campaigns():
+    # ArduCopter's SITL on a loaded machine: the yaw estimation record kept 82.5 % of its
+    # samples on records, its validation 99.8 %; the roll campaign at speedup 10 kept 99.8 % of both.
+    data = Path(__file__).parent / "data"
+    shares = {}
+    for axis in ("roll", "yaw"):
+        for use in ("est", "val"):
+            z = np.load(
+                data / f"arducopter_sitl_{axis}_campaign" / "datasets" / f"{axis}_{use}.npz"
+            )
+            shares[f"{axis}_{use}"] = [recorded_share(z["recorded"])]
+    assert shares["yaw_est"] == [pytest.approx(0.825)]
+    assert to_fly_again(shares) == ["yaw_est"]
+
+
 def test_best_recorded_flight_is_kept_and_recorded():
     kept = keep_best(
         [(1, "chirp", 0.62), (1, "doublet", 1.0), (2, "chirp", 1.0), (3, "chirp", 0.8)]
@@ -128,3 +143,26 @@ def test_campaign_flies_a_holed_chirp_again_and_keeps_the_whole_one(start_sitl, 
     again = asyncio.run(run_campaign(mission, out, Options(address=f"udpout:127.0.0.1:{sitl.port}", resume=True)))  # fmt: skip
     assert len(again.manifest["flights"]) == 2
     assert again.manifest["records"] == man["records"]
+
+
+def test_a_chirp_holed_in_every_flight_is_a_warning_that_says_what_to_do(start_sitl, tmp_path):
+    # Holes at every time: the chirp and the doublet keep about 70 % in each of their
+    # 1 + reflights flights; the campaign completes, keeps the first flight of each and
+    # warns for both.
+    sitl = start_sitl(speedup="max")
+    client = sitl.client()
+    client.param_set("SIM_LOG_HOLE_MS", 150)
+    client.param_set("SIM_LOG_HOLE_S", 0.5)
+    client.close()
+    mission = parse_mission(SMOKE.read_text(), SMOKE)
+    opts = Options(address=f"udpout:127.0.0.1:{sitl.port}", reflights=1)
+    res = asyncio.run(run_campaign(mission, tmp_path / "c", opts))
+    man = res.manifest
+    assert res.status == "complete" and len(man["flights"]) == 2
+    for name in ("roll_chirp", "roll_doublet"):
+        shares = [f["recorded"] for f in man["records"][name]["flights"]]
+        assert len(shares) == 2 and max(shares) < RECORDED_MIN
+        kept = man["records"][name]["kept"]
+        assert shares[kept - 1] == max(shares)
+    warned = [w for w in man["warnings"] if "LOG_BITMASK" in w]
+    assert [w.split(":")[0] for w in warned] == ["roll_chirp", "roll_doublet"]

@@ -596,6 +596,8 @@ async def autotune(
         "angle": stage_summary(angles),
         "upload": upload,
         "robust": gate,
+        # the campaign's own (a virtual control at its limit, a log that dropped records)
+        "campaign_warnings": list(camp.manifest.get("warnings", [])),
         "timings": {k: round(v, 2) for k, v in timings.items()},
     }
     if filters:

@@ -49,6 +49,8 @@ def run_autotune(args: argparse.Namespace) -> int:
         print(jsontext.dumps(summary))
         return 0
     print(f"autotune {mission.name}: {summary['timings']['wall_s']:.1f} s; report {out}/report.md")
+    for w in summary.get("campaign_warnings", []):
+        print(f"warning: campaign: {w}", file=sys.stderr)
     filt = summary.get("filters")
     if filt is not None:
         if "error" in filt:

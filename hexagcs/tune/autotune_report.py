@@ -153,6 +153,7 @@ def write_report(summary: dict[str, Any], out: Path) -> Path:
         )
     lines.append("")
     lines += design_lines(summary)
+    lines += [f"- **campaign**: {w}" for w in summary.get("campaign_warnings", [])]
     for ax, row in summary.get("ident", {}).items():
         choice = row.get("choice") or {}
         if choice.get("reason"):
