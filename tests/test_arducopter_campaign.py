@@ -68,9 +68,13 @@ def test_systemid_campaign_log_and_datasets(start_arducopter, tmp_path, capsys):
     assert man["autopilot"]["profile"] == "arducopter"
     flight = man["flights"][0]
     assert 0.1 < flight["hover_throttle"][0] < 0.6
-    # the log that came down is the file the vehicle wrote
+    # the log that came down is the file the vehicle wrote (the last flight's: a chirp
+    # whose records the SITL's log dropped is flown again)
     disk = sorted(sitl.logs_dir.glob("*.BIN"))[-1].read_bytes()
-    assert (out / flight["log"]).read_bytes() == disk
+    assert (out / man["flights"][-1]["log"]).read_bytes() == disk
+    for name, rec in man["records"].items():
+        kept = next(f for f in rec["flights"] if f["flight"] == rec["kept"])
+        assert kept["recorded"] == max(f["recorded"] for f in rec["flights"]), name
     # datasets: ArduCopter's normalised output in, body rate out, SIDD windows
     est = np.load(out / "datasets" / "roll_est.npz")
     assert str(est["u_unit"]) == "1" and float(est["hold_hz"]) > 300
