@@ -123,8 +123,12 @@ def test_fast_gyro_campaign_logs_whole_batches_through_a_reboot(start_arducopter
     text = "[[manoeuvre]]".join(text[:2])  # the roll chirp alone
     mission = dataclasses.replace(parse_mission(text, tmp_path / "m.toml"), fast_gyro_log=True)
     out = tmp_path / "camp"
-    man = asyncio.run(run_campaign(mission, out, Options(address=sitl.address))).manifest
+    # One flight: what is judged is the gyro batches, which the logger keeps whole where
+    # it drops RATE records (a reflight of the chirp would reboot for them again).
+    opts = Options(address=sitl.address, reflights=0)
+    man = asyncio.run(run_campaign(mission, out, opts)).manifest
     assert man["status"] == "complete", (man.get("reason"), man.get("events"))
+    assert len(man["flights"]) == 1
     assert "rebooted for INS_LOG_BAT_MASK (taken at boot)" in man["events"]
     assert man["restore"] == {} and man["parameters"]["INS_LOG_BAT_MASK"] == 1.0
     g = logdata.read(out / man["flights"][0]["log"])

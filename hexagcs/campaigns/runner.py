@@ -723,7 +723,7 @@ class Runner(FittedFlight, OnboardPath, PilotPath, LogSync, OperatingPoints, Veh
         )
         m.data["datasets"], m.data["records"] = datasets, records
         m.data["warnings"] = saturation_warnings(datasets, out_max, SATURATED_WARN)
-        if self.opts.reflights > 0 and self.opts.fit_to_vehicle:
+        if self.opts.fit_to_vehicle:  # a test flight's steps are judged by their own rule
             m.data["warnings"] += reflights.holed_warnings(records, self.opts.reflights)
         m.save()
         t = m.data.get("timings", {})
