@@ -454,3 +454,38 @@ def test_fast_reader_matches_pymavlink(tmp_path):
     cut = tmp_path / "cut.bin"
     cut.write_bytes(path.read_bytes()[:-7])
     assert len(read_log_fast(cut)["SIMT"]["X"]) == len(read_log(cut)["SIMT"]["X"])
+
+
+def test_log_holes_end_at_sim_log_hole_end(tmp_path):
+    # 100 ms of every 500 ms dropped before 1 s of vehicle time, none after; set while the
+    # log is open, a later end holds from then on.
+    from sitl.dataflash import DataFlashWriter
+    from sitl.fast import layout as L
+    from sitl.logschema import LogWriter
+
+    t = np.arange(0, 2_000_000, 2500, dtype=np.int64)  # 400 Hz for 2 s
+    n = len(t)
+    zeros = np.zeros((n, L.R_SIZE)), np.zeros((n, 8)), np.zeros(n), np.zeros(n, dtype=int)
+
+    def logged(path, until_s, later=None):
+        w = LogWriter(
+            DataFlashWriter(path), 6, hole_ms=100, hole_period_s=0.5, hole_until_s=until_s
+        )
+        half = n // 2
+        w.append_block(t[:half], *(z[:half] for z in zeros))
+        if later is not None:
+            w.holes(100, 0.5, later)
+        w.append_block(t[half:], *(z[half:] for z in zeros))
+        w.flush()
+        w.w.close()
+        return np.asarray(read_log(path)["RATE"]["TimeUS"], dtype=np.int64)
+
+    kept = logged(tmp_path / "a.bin", 1.0)
+    before, after = kept[kept < 1_000_000], kept[kept >= 1_000_000]
+    assert len(before) == 400 * 4 // 5  # a fifth dropped
+    assert len(after) == 400 and np.all(np.diff(after) == 2500)
+    always = logged(tmp_path / "b.bin", 0.0)
+    assert len(always) == 800 * 4 // 5
+    # holes at every time until 1.5 s is set at 1 s
+    late = logged(tmp_path / "c.bin", 0.0, later=1.5)
+    assert len(late) == 800 - 3 * 40
