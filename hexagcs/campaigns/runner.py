@@ -5,7 +5,10 @@ to check: ``manifest.json`` (mission, parameters, software version, seed, timing
 drift, and for a local SITL the true hover dynamics), the onboard ``flightN.bin`` logs,
 the ``sessionN.tlog`` of each connection, and ``datasets/``. The manifest is rewritten
 atomically after every step, so an interrupted campaign leaves a valid directory that
-``--resume`` continues in a new flight; data already there is never overwritten.
+``--resume`` continues in a new flight; data already there is never overwritten. An
+estimation or validation manoeuvre whose log dropped its records is flown again the same
+way, and its best-recorded flight is the one in ``datasets/``
+(:mod:`~hexagcs.campaigns.reflights`).
 
 The parts: :mod:`~hexagcs.campaigns.manifest` (the directory's record),
 :mod:`~hexagcs.campaigns.pilot` (manoeuvres flown with the sticks, the manual-throttle
