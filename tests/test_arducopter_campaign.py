@@ -68,9 +68,13 @@ def test_systemid_campaign_log_and_datasets(start_arducopter, tmp_path, capsys):
     assert man["autopilot"]["profile"] == "arducopter"
     flight = man["flights"][0]
     assert 0.1 < flight["hover_throttle"][0] < 0.6
-    # the log that came down is the file the vehicle wrote
+    # the log that came down is the file the vehicle wrote (the last flight's: a chirp
+    # whose records the SITL's log dropped is flown again)
     disk = sorted(sitl.logs_dir.glob("*.BIN"))[-1].read_bytes()
-    assert (out / flight["log"]).read_bytes() == disk
+    assert (out / man["flights"][-1]["log"]).read_bytes() == disk
+    for name, rec in man["records"].items():
+        kept = next(f for f in rec["flights"] if f["flight"] == rec["kept"])
+        assert kept["recorded"] == max(f["recorded"] for f in rec["flights"]), name
     # datasets: ArduCopter's normalised output in, body rate out, SIDD windows
     est = np.load(out / "datasets" / "roll_est.npz")
     assert str(est["u_unit"]) == "1" and float(est["hold_hz"]) > 300
@@ -119,8 +123,12 @@ def test_fast_gyro_campaign_logs_whole_batches_through_a_reboot(start_arducopter
     text = "[[manoeuvre]]".join(text[:2])  # the roll chirp alone
     mission = dataclasses.replace(parse_mission(text, tmp_path / "m.toml"), fast_gyro_log=True)
     out = tmp_path / "camp"
-    man = asyncio.run(run_campaign(mission, out, Options(address=sitl.address))).manifest
+    # One flight: what is judged is the gyro batches, which the logger keeps whole where
+    # it drops RATE records (a reflight of the chirp would reboot for them again).
+    opts = Options(address=sitl.address, reflights=0)
+    man = asyncio.run(run_campaign(mission, out, opts)).manifest
     assert man["status"] == "complete", (man.get("reason"), man.get("events"))
+    assert len(man["flights"]) == 1
     assert "rebooted for INS_LOG_BAT_MASK (taken at boot)" in man["events"]
     assert man["restore"] == {} and man["parameters"]["INS_LOG_BAT_MASK"] == 1.0
     g = logdata.read(out / man["flights"][0]["log"])
