@@ -22,6 +22,9 @@ from hexagcs.ident.datafiles import read_campaign
 from hexagcs.vehicle import connect
 
 SMOKE = Path(__file__).parent.parent / "missions" / "smoke.toml"
+#: The recorded share the hexa-sitl campaigns below ask for, above what their injected
+#: holes leave (about 70 %).
+STRICT = 0.9
 
 
 def _holed(n: int, hole: int, period: int) -> np.ndarray:
@@ -31,11 +34,11 @@ def _holed(n: int, hole: int, period: int) -> np.ndarray:
 
 def test_share_and_decision_on_recorded_masks():
     whole = np.ones(400)
-    tenth_short = _holed(400, 2, 20)  # 90 % kept: at the threshold, used as flown
-    holed = _holed(400, 6, 20)  # 70 % kept
+    tenth_short = _holed(400, 2, 20)  # 90 % kept: used as flown
+    holed = _holed(400, 10, 20)  # 50 % kept
     assert recorded_share(whole) == 1.0 and recorded_share([]) == 0.0
     assert recorded_share(tenth_short) == pytest.approx(0.9)
-    assert recorded_share(holed) == pytest.approx(0.7)
+    assert recorded_share(holed) == pytest.approx(0.5)
     shares = {
         "chirp": [recorded_share(holed)],
         "doublet": [recorded_share(whole)],
@@ -47,8 +50,8 @@ def test_share_and_decision_on_recorded_masks():
     assert to_fly_again(shares) == []
     assert reflights.still_holed(shares) == ["chirp"]
     # one flight that kept it whole is enough
-    assert to_fly_again({"chirp": [0.7, 0.95]}) == []
-    assert to_fly_again({"chirp": [0.7]}, reflights=0) == []
+    assert to_fly_again({"chirp": [0.5, 0.95]}) == []
+    assert to_fly_again({"chirp": [0.5]}, reflights=0) == []
     assert to_fly_again({"chirp": [0.95]}, min_share=0.99) == ["chirp"]
 
 
@@ -64,7 +67,9 @@ def test_recorded_arducopter_campaigns():
             )
             shares[f"{axis}_{use}"] = [recorded_share(z["recorded"])]
     assert shares["yaw_est"] == [pytest.approx(0.825)]
-    assert to_fly_again(shares) == ["yaw_est"]
+    # 82.5 % is what ArduCopter's SITL keeps at its best: used as flown; under 60 % not
+    assert to_fly_again(shares) == []
+    assert to_fly_again({**shares, "yaw_est": [0.47]}) == ["yaw_est"]
 
 
 def test_best_recorded_flight_is_kept_and_recorded():
@@ -89,7 +94,9 @@ def test_best_recorded_flight_is_kept_and_recorded():
 
 def test_campaign_flies_a_holed_chirp_again_and_keeps_the_whole_one(start_sitl, tmp_path):
     # 150 ms of every 500 ms dropped from the log until the campaign's chirp has been
-    # flown: its dataset keeps about 60 % of its samples on records, under RECORDED_MIN.
+    # flown: its dataset keeps about 70 % of its samples on records, under the 90 % this
+    # campaign asks for (Options.recorded_min; ArduCopter's SITL keeps 65-85 % in every
+    # flight, which the default of 60 % uses as flown).
     # The holes end where the gap after it begins (SIM_LOG_HOLE_END set to the vehicle's
     # time then; a 5 s gap gives the setting time to arrive before the doublet), so the
     # chirp's second flight is logged whole.
@@ -111,7 +118,8 @@ def test_campaign_flies_a_holed_chirp_again_and_keeps_the_whole_one(start_sitl, 
                 tasks.append(asyncio.ensure_future(vehicle.param.upload({"SIM_LOG_HOLE_END": end})))  # fmt: skip
 
         try:
-            res = await run_campaign(mission, out, Options(vehicle=vehicle, progress=progress))
+            opts = Options(vehicle=vehicle, progress=progress, recorded_min=STRICT)
+            res = await run_campaign(mission, out, opts)
             assert tasks and (await tasks[0]).ok
             return res
         finally:
@@ -124,7 +132,7 @@ def test_campaign_flies_a_holed_chirp_again_and_keeps_the_whole_one(start_sitl, 
     assert "roll_chirp" in [w["manoeuvre"] for w in man["flights"][1]["windows"]]
     chirp = man["records"]["roll_chirp"]
     first, second = (f["recorded"] for f in chirp["flights"])
-    assert 0.4 < first < RECORDED_MIN and second == 1.0 and chirp["kept"] == 2
+    assert 0.4 < first < STRICT and second == 1.0 and chirp["kept"] == 2
     # the doublet after the holes ended: flown once, whole (again only if the setting
     # came late; whole in the flight kept either way)
     assert reflights.kept_share(man["records"]["roll_doublet"]) == 1.0
@@ -155,13 +163,13 @@ def test_a_chirp_holed_in_every_flight_is_a_warning_that_says_what_to_do(start_s
     client.param_set("SIM_LOG_HOLE_S", 0.5)
     client.close()
     mission = parse_mission(SMOKE.read_text(), SMOKE)
-    opts = Options(address=f"udpout:127.0.0.1:{sitl.port}", reflights=1)
+    opts = Options(address=f"udpout:127.0.0.1:{sitl.port}", reflights=1, recorded_min=STRICT)
     res = asyncio.run(run_campaign(mission, tmp_path / "c", opts))
     man = res.manifest
     assert res.status == "complete" and len(man["flights"]) == 2
     for name in ("roll_chirp", "roll_doublet"):
         shares = [f["recorded"] for f in man["records"][name]["flights"]]
-        assert len(shares) == 2 and max(shares) < RECORDED_MIN
+        assert len(shares) == 2 and RECORDED_MIN < max(shares) < STRICT
         kept = man["records"][name]["kept"]
         assert shares[kept - 1] == max(shares)
     warned = [w for w in man["warnings"] if "LOG_BITMASK" in w]

@@ -19,13 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Lowest share of a dataset's samples on log records that is used as flown. On
-#: ArduCopter's SITL, campaigns whose estimation chirps kept 47-76 % of their records gave
-#: models whose designs missed their predicted overshoot by 9.6-11.1 points, where an axis
-#: whose chirp kept 99.8 % flew within 0.2 points (docs/arducopter.md). 90 % refuses a
-#: chirp with a tenth of it drawn in across holes and leaves room for the few short holes
-#: a loaded machine makes.
-RECORDED_MIN = 0.90
+#: Lowest share of a dataset's samples on log records that is used as flown. ArduCopter's
+#: SITL at speedup 10 keeps 65-85 % of its loop-rate records even on a quiet machine, in
+#: every flight alike: three design_vs_flight campaigns whose chirps kept that much (each
+#: flown three times under a 90 % threshold, to no gain) flew within 1.8 points and 6 % of
+#: their predicted steps; one whose roll chirps kept 47 % missed by 11.1 points
+#: (docs/arducopter.md). Under 60 % a chirp is more drawn-in line than flight.
+RECORDED_MIN = 0.60
 
 #: Flights of a holed manoeuvre after its first. Holes that come from the log's medium or
 #: from a SITL too fast for it come back in every flight: two more tell those apart from a
@@ -157,8 +157,11 @@ def shares_of(records: Mapping[str, Mapping]) -> dict[str, list[float]]:
     return {n: [f["recorded"] for f in r["flights"]] for n, r in records.items()}
 
 
-def holed_warnings(records: Mapping[str, Mapping], reflights: int = REFLIGHTS) -> list[str]:
+def holed_warnings(
+    records: Mapping[str, Mapping], reflights: int = REFLIGHTS, min_share: float = RECORDED_MIN
+) -> list[str]:
     """A :func:`holed_warning` for every manoeuvre of the manifest's ``records`` that
-    stayed holed in all the flights it may fly (:func:`still_holed`)."""
+    stayed under ``min_share`` in all the flights it may fly (:func:`still_holed`)."""
     shares = shares_of(records)
-    return [holed_warning(n, shares[n]) for n in still_holed(shares, reflights=reflights)]
+    held = still_holed(shares, min_share=min_share, reflights=reflights)
+    return [holed_warning(n, shares[n], min_share) for n in held]

@@ -41,7 +41,7 @@ from hexagcs.campaigns.mission import Manoeuvre, Mission, check_params
 from hexagcs.campaigns.onboard import OnboardPath
 from hexagcs.campaigns.pilot import PILOT_RATE_HZ, SETTLED_CLIMB, PilotPath
 from hexagcs.campaigns.points import OperatingPoints
-from hexagcs.campaigns.reflights import REFLIGHTS
+from hexagcs.campaigns.reflights import RECORDED_MIN, REFLIGHTS
 from hexagcs.campaigns.settings import VehicleSettings
 from hexagcs.errors import (
     EXIT_INCOMPLETE,
@@ -126,6 +126,8 @@ class Options:
     # (:mod:`~hexagcs.campaigns.reflights`; 0: none). A test flight (``fit_to_vehicle``
     # False) flies none: a verification flies its steps again by its own rule.
     reflights: int = REFLIGHTS
+    # Share of a manoeuvre's samples on log records under which it is flown again.
+    recorded_min: float = RECORDED_MIN
 
 
 @dataclass
@@ -727,7 +729,9 @@ class Runner(FittedFlight, OnboardPath, PilotPath, LogSync, OperatingPoints, Veh
         m.data["datasets"], m.data["records"] = datasets, records
         m.data["warnings"] = saturation_warnings(datasets, out_max, SATURATED_WARN)
         if self.opts.fit_to_vehicle:  # a test flight's steps are judged by their own rule
-            m.data["warnings"] += reflights.holed_warnings(records, self.opts.reflights)
+            m.data["warnings"] += reflights.holed_warnings(
+                records, self.opts.reflights, self.opts.recorded_min
+            )
         m.save()
         t = m.data.get("timings", {})
         return CampaignResult(self.out, m.data, t.get("wall_s", 0.0), t.get("sim_s", 0.0), datasets)
@@ -739,7 +743,7 @@ class Runner(FittedFlight, OnboardPath, PilotPath, LogSync, OperatingPoints, Veh
         records = self.manifest.data.get("records", {})
         said = ", ".join(f"{n} {100 * reflights.kept_share(records[n]):.0f} %" for n in names)
         self.manifest.data.setdefault("events", []).append(
-            f"the log kept under {100 * reflights.RECORDED_MIN:.0f} % of the records of "
+            f"the log kept under {100 * self.opts.recorded_min:.0f} % of the records of "
             f"{said} (the best flight's share): flown again in flight "
             f"{len(self.manifest.data['flights']) + 1}"
         )
@@ -777,7 +781,7 @@ async def run_campaign(
     own = opts.fit_to_vehicle and opts.hover_task is None and opts.download_log
     while own and result.status == "complete":
         shares = reflights.shares_of(result.manifest.get("records", {}))
-        again = reflights.to_fly_again(shares, reflights=opts.reflights)
+        again = reflights.to_fly_again(shares, opts.recorded_min, opts.reflights)
         if not again:
             break
         runner = Runner(mission, out_dir, dataclasses.replace(opts, resume=True))
