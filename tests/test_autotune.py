@@ -14,7 +14,7 @@ from conftest import run_own_time
 from hexagcs import paramfile
 from hexagcs.campaigns.mission import load_mission
 from hexagcs.localsitl import LocalSitl
-from hexagcs.tune.angle_stage import OVERSHOOT_AGREE_PCT
+from hexagcs.tune.angle_stage import OVERSHOOT_AGREE_PCT, OVERSHOOT_GOAL_PCT
 from hexagcs.tune.autotune import autotune
 from hexagcs.vehicle import connect
 from sitl.core import SimCore
@@ -88,8 +88,18 @@ def test_autotune_smoke_end_to_end(tmp_path):
     trim = SimCore(defaults()).trim.u_w / 100.0
     assert flight["flights"][0]["hover_throttle"] == pytest.approx([trim], abs=0.03), flight
     flown, predicted = angle["verified"]["overshoot_pct"], angle["predicted"]["overshoot_pct"]
-    assert abs(flown - predicted) <= OVERSHOOT_AGREE_PCT, angle
-    assert angle["verified"]["verdict"] == "flew as designed", angle
+    assert flown <= OVERSHOOT_GOAL_PCT, angle
+    if angle["model_agreement"].get("extrapolated"):
+        # The robust gate's slow fallback put the angle loop's band under the chirp's
+        # 0.3 Hz: the prediction rests on an extrapolated model, and the result says so.
+        assert any("lowest excitation (0.3 Hz)" in w for w in angle["warnings"]), angle
+        assert angle["verified"]["verdict"] in (
+            "flew as designed",
+            "not as predicted on the extrapolated model",
+        ), angle
+    else:
+        assert abs(flown - predicted) <= OVERSHOOT_AGREE_PCT, angle
+        assert angle["verified"]["verdict"] == "flew as designed", angle
 
 
 def test_autotune_cli_refuses_existing_result(tmp_path):

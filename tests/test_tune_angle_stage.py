@@ -383,35 +383,38 @@ def _twostage_axis():
     return tu, merged_params({}), ctl
 
 
-def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_designed_conservatively():
+def test_an_angle_loop_crossing_below_the_campaigns_excitation_is_marked_extrapolated():
     from sitl.model.linearize import hover_model
 
     tu, params, ctl = _twostage_axis()
-    as_flown = design_axis(tu, HexaSitl(), params)
+    unaware = design_axis(tu, HexaSitl(), params)
     a = design_axis(tu, HexaSitl(), params, excited_from_hz=0.3)
     # A campaign excited from 0.1 Hz covers the angle loop's band (crossover / 2 up).
     covered = design_axis(tu, HexaSitl(), params, excited_from_hz=0.1)
-    assert covered.design.p == pytest.approx(as_flown.design.p) and not covered.warnings
-    # Unaware of the campaign's band the P is set for 4 % at 0.26 Hz, below the chirp.
-    assert as_flown.design.crossover < 2 * math.pi * 0.3
-    assert as_flown.predicted["overshoot_pct"] == pytest.approx(4.0, abs=0.3)
-    assert not a.trust["trusted"] and a.trust["excited_from_rad_s"] == pytest.approx(0.6 * math.pi)
-    assert a.design.p < as_flown.design.p and a.design.step.overshoot_pct <= 2.0 + 1e-6
+    assert not covered.trust["extrapolated"] and not covered.warnings
+    # At 0.26 Hz, under the 0.3 Hz chirp: the P is kept (a slower angle loop is no safer
+    # against the slow unstable pair), the design marked extrapolated, the warning says
+    # where a campaign's chirps would have to start.
+    assert a.design.crossover < 2 * math.pi * 0.3 and a.trust["extrapolated"]
+    assert a.design.p == pytest.approx(unaware.design.p) == pytest.approx(covered.design.p)
+    assert a.trust["excited_from_rad_s"] == pytest.approx(0.6 * math.pi)
     assert any("below the campaign's lowest excitation (0.3 Hz)" in w and "chirps start at" in w
                for w in a.warnings), a.warnings  # fmt: skip
-    # The vehicle itself (its exact linearisation) flies neither P past the target: the
-    # model's 4 % was its slow pole's creep, beyond the verdict's tolerance; the
-    # conservative P's prediction is within it.
+    # Why the prediction is no promise there: the vehicle itself (its exact linearisation)
+    # flies the same P with no overshoot where the model's slow pole creeps 4 % past.
+    assert a.predicted["overshoot_pct"] == pytest.approx(4.0, abs=0.3)
     g = hover_model(params).tf("roll")
     truth = ContinuousModel(
         np.squeeze(g.num[0][0]), np.squeeze(g.den[0][0]), hover_model(params).delay
     )
-    flown = {}
-    for name, ax in (("as_flown", as_flown), ("conservative", a)):
-        rec = predicted_angle_step(truth, ctl, ax.design.p, ax.form, math.radians(ax.step_deg))
-        flown[name] = _measure(rec, math.radians(ax.step_deg))["overshoot_pct"]
-    assert as_flown.predicted["overshoot_pct"] - flown["as_flown"] > OVERSHOOT_AGREE_PCT
-    assert abs(a.predicted["overshoot_pct"] - flown["conservative"]) <= OVERSHOOT_AGREE_PCT
+    rec = predicted_angle_step(truth, ctl, a.design.p, a.form, math.radians(a.step_deg))
+    flown = _measure(rec, math.radians(a.step_deg))
+    assert a.predicted["overshoot_pct"] - flown["overshoot_pct"] > OVERSHOOT_AGREE_PCT
+    # and the verdict puts the difference down to the extrapolation, saying what to fly
+    words, warnings = verdict(a.predicted, flown, extrapolated=True)
+    assert words == "not as predicted on the extrapolated model"
+    assert any("chirps start lower" in w for w in warnings), warnings
+    assert verdict(a.predicted, flown)[0] == "rise as designed, overshoot not"
 
 
 def test_a_mission_names_the_lowest_frequency_it_excites_per_axis():
@@ -427,8 +430,8 @@ def test_a_mission_names_the_lowest_frequency_it_excites_per_axis():
 
 def test_a_campaign_tuned_after_its_flight_designs_the_angle_p_below_its_excitation(tmp_path):
     # The campaign screen tunes a flown campaign as autotune uploads its designs: the
-    # mission its manifest recorded says where the chirps started, and the angle P of a
-    # loop crossing below it is the conservative one autotune designs.
+    # mission its manifest recorded says where the chirps started, and an angle loop
+    # crossing below it is marked extrapolated with the same warning as autotune's.
     from pathlib import Path
 
     from hexagcs.campaigns.manifest import Manifest, recorded_excitation
@@ -444,6 +447,6 @@ def test_a_campaign_tuned_after_its_flight_designs_the_angle_p_below_its_excitat
     (out,) = with_angle_loops([tu], HexaSitl(), params, excited)
     autotune = design_axis(tu, HexaSitl(), {**params, **tu.params}, excited_from_hz=0.3)
     p = out.params["ATC_ANG_RLL_P"]
-    assert p == autotune.params["ATC_ANG_RLL_P"] and p < unaware.params["ATC_ANG_RLL_P"]
+    assert p == autotune.params["ATC_ANG_RLL_P"] == unaware.params["ATC_ANG_RLL_P"]
     assert any("below the campaign's lowest excitation (0.3 Hz)" in w for w in out.warnings)
     assert not any("lowest excitation" in w for w in unaware.warnings)

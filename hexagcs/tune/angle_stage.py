@@ -409,8 +409,7 @@ def design_axis(
                 f"{overshoot_max_pct:g} %; a campaign whose chirps start below "
                 f"{lo / (2 * math.pi):.2g} Hz identifies the plant there"
             )
-    if overshoot_max_pct > UNTRUSTED_OVERSHOOT_PCT and out.trust.get("trusted", True):
-        d = below_excitation(out, d, t_rate, form, excited_from_hz, overshoot_max_pct)
+    below_excitation(out, d, excited_from_hz)
     out.design = d
     if d.bound == "max":
         out.notes.append(
@@ -641,15 +640,26 @@ def angle_mission(stage: Mapping[str, AngleAxis], profile: Any, altitude: float 
     return parse_mission("\n".join(parts) + "\n", Path("verify_angle.toml"))
 
 
-def verdict(predicted: Mapping[str, float], flown: Mapping[str, float]) -> tuple[str, list[str]]:
+def verdict(
+    predicted: Mapping[str, float], flown: Mapping[str, float], extrapolated: bool = False
+) -> tuple[str, list[str]]:
     """The flown angle step against the prediction in words, and warnings that say what
-    to do where it differs."""
+    to do where it differs. ``extrapolated``: the prediction rests on a model extrapolated
+    below the campaign's excitation (:func:`hexagcs.tune.angle_trust.below_excitation`),
+    which is then what a difference is put down to."""
     os_f, os_p = flown.get("overshoot_pct", math.nan), predicted.get("overshoot_pct", math.nan)
     rise_f, rise_p = flown.get("rise_s", math.nan), predicted.get("rise_s", math.nan)
     warnings = []
     agree_os = abs(os_f - os_p) <= OVERSHOOT_AGREE_PCT
     agree_rise = abs(rise_f - rise_p) <= RISE_AGREE_SHARE * rise_p
-    if not agree_os or not agree_rise:
+    if (not agree_os or not agree_rise) and extrapolated:
+        warnings.append(
+            f"the angle step flew {os_f:.1f} % overshoot and {rise_f * 1000:.0f} ms rise "
+            f"against {os_p:.1f} % and {rise_p * 1000:.0f} ms predicted on a model extrapolated "
+            "below the campaign's excitation: fly a campaign whose chirps start lower (the "
+            "angle stage's warning says where) to predict it"
+        )
+    elif not agree_os or not agree_rise:
         warnings.append(
             f"the angle step flew {os_f:.1f} % overshoot and {rise_f * 1000:.0f} ms rise "
             f"against {os_p:.1f} % and {rise_p * 1000:.0f} ms predicted: the rate loop does "
@@ -661,6 +671,8 @@ def verdict(predicted: Mapping[str, float], flown: Mapping[str, float]) -> tuple
             f"the angle step overshot {os_f:.1f} % (goal ≤ {OVERSHOOT_GOAL_PCT:g} %): lower "
             "the angle P (hexagcs autotune designs it for 4 % on the model)"
         )
+    if not (agree_os and agree_rise) and extrapolated:
+        return "not as predicted on the extrapolated model", warnings
     words = (
         "flew as designed"
         if agree_os and agree_rise
@@ -709,7 +721,7 @@ async def verify_angles(
             )
         m["dataset"] = str(path.relative_to(out))
         m["flight_s"] = float(camp.sim_s)
-        m["verdict"], warnings = verdict(a.predicted, m)
+        m["verdict"], warnings = verdict(a.predicted, m, bool(a.trust.get("extrapolated")))
         a.verified = m
         a.warnings += [f"{ax}: {w}" for w in warnings]
         results[ax] = m

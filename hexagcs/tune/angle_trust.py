@@ -4,9 +4,10 @@ excitation against it (:func:`below_excitation`).
 
 The angle P of :mod:`hexagcs.tune.angle_stage` is designed on a closed rate loop whose
 plant is a model; around the angle loop's crossover that model decides the step. Where two
-models the design could use part there, or where the campaign did not excite the plant
-there, the P is designed for :data:`UNTRUSTED_OVERSHOOT_PCT` instead, with a warning that
-says which campaign would identify the plant there.
+models the design could use part there, the P is designed for
+:data:`UNTRUSTED_OVERSHOOT_PCT` instead, with a warning that says which campaign would
+identify the plant there; where the campaign did not excite the plant there, the design
+is marked extrapolated and its prediction is no promise.
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-import control
 import numpy as np
 
-from hexagcs.tune.angle import AngleDesign, AngleLoopForm, design_angle_loop
+from hexagcs.tune.angle import AngleDesign
 from hexagcs.tune.plant import Plant
 
 #: The angle loop's band: from its crossover divided by this to the crossover times it.
@@ -62,35 +62,35 @@ def model_agreement(model: Plant, design: Plant, crossover: float) -> dict[str, 
 def below_excitation(
     out: Any,
     d: AngleDesign,
-    t_rate: control.TransferFunction,
-    form: AngleLoopForm,
     excited_from_hz: float | None,
-    overshoot_max_pct: float,
-) -> AngleDesign:
-    """The design ``d`` kept, or redesigned for :data:`UNTRUSTED_OVERSHOOT_PCT` where the
-    angle loop's band (its crossover / :data:`TRUST_BAND` up, as :func:`model_agreement`
-    judges it) reaches below ``excited_from_hz``: there the model is extrapolated, and the
-    slow dynamics it misses decide the step's tail. On hexa-sitl the robust gate's slow
-    fallback designs put the angle loop at 0.26 and 0.33 Hz under a campaign whose chirp
-    started at 0.3 Hz: the models' slow poles made a 4 % creep past the target, where the
-    vehicle, with its slow unstable pair (0.43 ± 0.79j rad/s), flew 0-0.6 %.
+) -> None:
+    """Mark the angle design ``d`` of ``out`` as extrapolated where the angle loop's band
+    (its crossover / :data:`TRUST_BAND` up, as :func:`model_agreement` judges it) reaches
+    below ``excited_from_hz``: there the model was not excited, and the slow dynamics it
+    misses decide the step's tail, so its predicted step is no promise. The P is kept: a
+    slower angle loop is no safer against a slow unstable pair. On hexa-sitl the robust
+    gate's slow fallback designs put the angle loop at 0.26 and 0.33 Hz under a campaign
+    whose chirp started at 0.3 Hz: the models' slow poles predicted a 4 % creep past the
+    target, where the vehicle, with its slow unstable pair (0.43 ± 0.79j rad/s), flew
+    0-1.8 %; designed for 2 % instead, the P was so low that a step sagged short of 90 % of
+    its target and the verification failed.
 
     ``out`` is the :class:`hexagcs.tune.angle_stage.AngleAxis` being designed: its
-    ``trust`` records the band's bottom and the crossover, its ``warnings`` say why the P
-    is slower and which chirp start would identify the plant there."""
+    ``trust`` records the band's bottom, the crossover and ``extrapolated``, its
+    ``warnings`` say which chirp start would identify the plant there."""
     if excited_from_hz is None or excited_from_hz <= 0.0:
-        return d
+        return
     w_lo = 2.0 * math.pi * excited_from_hz
-    out.trust.update(excited_from_rad_s=w_lo, crossover_rad_s=d.crossover)
-    if d.crossover / TRUST_BAND >= w_lo:
-        return d
-    out.trust["trusted"] = False
-    slower = design_angle_loop(t_rate, form, overshoot_max_pct=UNTRUSTED_OVERSHOOT_PCT, rtol=RTOL)
+    extrapolated = bool(d.crossover / TRUST_BAND < w_lo)
+    out.trust.update(
+        excited_from_rad_s=w_lo, crossover_rad_s=d.crossover, extrapolated=extrapolated
+    )
+    if not extrapolated:
+        return
     out.warnings.append(
         f"{out.axis}: the angle loop crosses at {d.crossover / (2 * math.pi):.2g} Hz, its "
         f"band reaching below the campaign's lowest excitation ({excited_from_hz:.2g} Hz), "
-        f"where the model is extrapolated: {out.param} is designed for "
-        f"{UNTRUSTED_OVERSHOOT_PCT:g} % overshoot instead of {overshoot_max_pct:g} %; a campaign whose chirps start at "
-        f"{d.crossover / (2 * math.pi) / TRUST_BAND:.2g} Hz identifies the plant there"
+        "where the model is extrapolated: the angle step's prediction is no promise there; "
+        f"a campaign whose chirps start at {d.crossover / (2 * math.pi) / TRUST_BAND:.2g} Hz "
+        "identifies the plant there"
     )
-    return slower
