@@ -27,6 +27,9 @@ from sitl.model.airframe import FRAME_ROTORS
 from sitl.model.plant import HOVER_PARAMS, hover_failure
 from sitl.params import ParamStore
 
+#: Time constant (s) of the body rate the arming check's stillness is judged on.
+STILL_TC_S = 0.2
+
 FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that skips the checks
 MAV_TYPES = {4: 2, 6: 13, 8: 14}  # rotor count → MAV_TYPE (QUADROTOR, HEXAROTOR, OCTOROTOR)
 FRAME_LABELS = {4: "quad", 6: "hexa", 8: "octa"}
@@ -172,6 +175,8 @@ class Vehicle:
         self._rc_dropped = False  # a never-ending override outlived its ground station
         self._gcs_time = (-math.inf, -math.inf)  # (vehicle, wall) time of the last heartbeat
         self._gcs_seen = False
+        # The body rate the arming check judges stillness on, averaged over STILL_TC_S.
+        self._still_rate = 0.0
         self._gcs_heard: dict[object, tuple[float, float]] = {}  # the same by sender
         # The link sets a wall clock: heartbeats go out by the wall clock, so faster than
         # real time a link counts as lost only after FS_GCS_TIMEOUT of both clocks.
@@ -361,7 +366,7 @@ class Vehicle:
         s = self.state
         if abs(s.roll) > math.radians(25) or abs(s.pitch) > math.radians(25):
             return "PreArm: leaning"
-        if max(abs(s.p), abs(s.q), abs(s.r)) > math.radians(10):
+        if self._still_rate > math.radians(10):
             return "PreArm: gyros not still"
         if self.failsafe:
             return f"PreArm: {self.failsafe} failsafe"
@@ -539,6 +544,7 @@ class Vehicle:
         rec = self.core.run(self._inputs)
         self.last_record = rec[0]
         self.state = VehicleState.from_record(rec[0], self.n_rotors, self.params["SIM_BATT_V"])
+        self._average_rate()
         if self.log is not None:
             freq = 0.0
             if self._exc_freq is not None and self.mode == SYSTEMID and self._exc_index > 0:
@@ -617,6 +623,14 @@ class Vehicle:
             )
             self._crash_time = 0.0
             self.disarm(force=True)
+
+    def _average_rate(self) -> None:
+        """Average the largest body rate over :data:`STILL_TC_S` for the arming check: one
+        sample of a noisy gyro (SIM_GYR_RND 0.15 rad/s) over 10°/s refused an arm that a
+        vehicle at rest on the ground should get."""
+        s = self.state
+        alpha = min(1.0, 1.0 / (self.control_hz * STILL_TC_S))
+        self._still_rate += alpha * (max(abs(s.p), abs(s.q), abs(s.r)) - self._still_rate)
 
     def _after_step(self) -> None:
         if not self.armed:

@@ -56,6 +56,27 @@ def test_prearm_refuses_throttle_high_and_force_overrides(vehicle):
     assert v.arm(force=True) is None and v.armed
 
 
+def test_a_noisy_gyro_at_rest_arms_and_a_turning_vehicle_does_not(tmp_path):
+    # SIM_GYR_RND 0.15 rad/s: single samples of the filtered rate pass 10°/s now and then;
+    # judged on the rate averaged over STILL_TC_S the vehicle at rest arms every time.
+    store = ParamStore(tmp_path / "params.json")
+    store.set("SIM_GYR_RND", 0.15)
+    v = Vehicle(store, seed=2, state_dir=tmp_path)
+    try:
+        v.set_mode(STABILIZE)
+        sticks(v, thr=1000)
+        samples = []
+        for _ in range(600):
+            v.step()
+            samples.append(max(abs(v.state.p), abs(v.state.q), abs(v.state.r)))
+            assert v.prearm_failure() is None
+        assert max(samples) > math.radians(10)  # the noise the single samples carry
+        v._still_rate = math.radians(30)  # as just after a tumble
+        assert v.prearm_failure() == "PreArm: gyros not still"
+    finally:
+        v.close()
+
+
 def test_takeoff_hover_land_and_auto_disarm(vehicle):
     v = vehicle
     take_off(v)
